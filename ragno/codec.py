@@ -1,0 +1,175 @@
+"""Encoding and validated decoding of the stack's messages: malformed input is a typed error."""
+
+from __future__ import annotations
+
+import math
+
+from google.protobuf.descriptor import FieldDescriptor
+from google.protobuf.message import DecodeError, Message
+
+from ragno.keyspec import KeySpec
+from ragno.msgs import MESSAGE_TYPES
+
+N_LEGS = 6
+N_JOINTS = 18
+MAX_LINEAR_SPEED = 2.0    # m/s: anything faster is not a command for this robot
+MAX_YAW_RATE = 10.0       # rad/s
+_FLOATS = (FieldDescriptor.TYPE_DOUBLE, FieldDescriptor.TYPE_FLOAT)
+
+
+class MessageError(ValueError):
+    """A message that failed to decode or validate; names the key, type and reason."""
+
+    def __init__(self, reason: str, key: str = "", type_name: str = ""):
+        self.reason, self.key, self.type_name = reason, key, type_name
+        where = " ".join(x for x in (type_name, f"on {key}" if key else "") if x)
+        super().__init__(f"rejected {where}: {reason}" if where else reason)
+
+
+def message_class(type_name: str) -> type[Message]:
+    try:
+        return MESSAGE_TYPES[type_name]
+    except KeyError:
+        raise KeyError(f"unknown message type {type_name!r}") from None
+
+
+def _check_finite(msg: Message, path: str = "") -> None:
+    for fd, value in msg.ListFields():
+        name = f"{path}{fd.name}"
+        if fd.type in _FLOATS:
+            values = value if _is_repeated(fd) else (value,)
+            for i, v in enumerate(values):
+                if not math.isfinite(v):
+                    idx = f"[{i}]" if _is_repeated(fd) else ""
+                    raise MessageError(f"field {name}{idx} is {v}")
+        elif fd.type == FieldDescriptor.TYPE_MESSAGE:
+            if fd.message_type.GetOptions().map_entry:
+                if fd.message_type.fields_by_name["value"].type in _FLOATS:
+                    for k, v in value.items():
+                        if not math.isfinite(v):
+                            raise MessageError(f"field {name}[{k!r}] is {v}")
+                continue
+            items = value if _is_repeated(fd) else (value,)
+            for i, sub in enumerate(items):
+                _check_finite(sub, f"{name}[{i}]." if _is_repeated(fd) else f"{name}.")
+
+
+def _is_repeated(fd: FieldDescriptor) -> bool:
+    # protobuf >= 5 has is_repeated; older has label.
+    rep = getattr(fd, "is_repeated", None)
+    return bool(rep) if rep is not None else fd.label == FieldDescriptor.LABEL_REPEATED
+
+
+def _joint_limits():
+    """(18, 2) joint limits in radians, from the one kinematics source."""
+    import numpy as np
+
+    from ragno import kinematics
+
+    lim = np.asarray(kinematics.JOINT_LIMITS, dtype=float)
+    if lim.shape == (3, 2):
+        lim = np.tile(lim, (N_LEGS, 1))
+    return lim
+
+
+def _need_len(name: str, values, n: int, allow_empty: bool = False) -> None:
+    if allow_empty and len(values) == 0:
+        return
+    if len(values) != n:
+        raise MessageError(f"field {name} has {len(values)} values, expected {n}")
+
+
+def _validate_joint_command(m) -> None:
+    if not (m.hold or m.relax) or len(m.position):
+        _need_len("position", m.position, N_JOINTS)
+        lim = _joint_limits()
+        for i, q in enumerate(m.position):
+            if not lim[i, 0] - 1e-9 <= q <= lim[i, 1] + 1e-9:
+                raise MessageError(
+                    f"position[{i}] (leg {i // 3} joint {i % 3}) = {q:.4f} rad is outside "
+                    f"the servo range [{lim[i, 0]:.4f}, {lim[i, 1]:.4f}]")
+    _need_len("mode", m.mode, N_LEGS, allow_empty=True)
+
+
+def _validate_joint_state(m) -> None:
+    _need_len("position", m.position, N_JOINTS)
+    _need_len("velocity", m.velocity, N_JOINTS, allow_empty=True)
+    _need_len("effort", m.effort, N_JOINTS, allow_empty=True)
+    _need_len("blocked", m.blocked, N_LEGS, allow_empty=True)
+
+
+def _validate_contacts(m) -> None:
+    _need_len("contact", m.contact, N_LEGS)
+    _need_len("force", m.force, N_LEGS, allow_empty=True)
+
+
+def _validate_velocity(m) -> None:
+    if math.hypot(m.vx, m.vy) > MAX_LINEAR_SPEED:
+        raise MessageError(f"speed {math.hypot(m.vx, m.vy):.2f} m/s exceeds {MAX_LINEAR_SPEED}")
+    if abs(m.wz) > MAX_YAW_RATE:
+        raise MessageError(f"yaw rate {m.wz:.2f} rad/s exceeds {MAX_YAW_RATE}")
+
+
+def _validate_gait_phase(m) -> None:
+    _need_len("legs", m.legs, N_LEGS)
+
+
+def _validate_reflex(m) -> None:
+    if m.leg >= N_LEGS:
+        raise MessageError(f"leg {m.leg} does not exist (0..5)")
+
+
+def _validate_image(m) -> None:
+    if m.format not in ("jpeg", "png", "webp"):
+        raise MessageError(f"image format {m.format!r} is not jpeg, png or webp")
+    if not m.data:
+        raise MessageError("image has no data")
+
+
+_VALIDATORS = {
+    "ragno.JointCommand": _validate_joint_command,
+    "ragno.JointState": _validate_joint_state,
+    "ragno.FootContacts": _validate_contacts,
+    "ragno.VelocityCommand": _validate_velocity,
+    "ragno.GaitPhase": _validate_gait_phase,
+    "ragno.ReflexEvent": _validate_reflex,
+    "foxglove.CompressedImage": _validate_image,
+}
+
+
+def validate(msg: Message) -> None:
+    """Raise MessageError if `msg` breaks the contract of its type."""
+    type_name = msg.DESCRIPTOR.full_name
+    try:
+        if type_name.startswith("ragno.") and "header" in msg.DESCRIPTOR.fields_by_name \
+                and not msg.HasField("header"):
+            raise MessageError("missing field header")
+        _check_finite(msg)
+        check = _VALIDATORS.get(type_name)
+        if check:
+            check(msg)
+    except MessageError as exc:
+        exc.type_name = type_name
+        raise MessageError(exc.reason, exc.key, type_name) from None
+
+
+def decode(spec: KeySpec | str, payload: bytes, key: str = "") -> Message:
+    """Bytes -> validated message of the key's type; MessageError names what is wrong."""
+    type_name = spec if isinstance(spec, str) else spec.type_name
+    cls = message_class(type_name)
+    msg = cls()
+    try:
+        msg.ParseFromString(bytes(payload))
+    except (DecodeError, RuntimeError, ValueError) as exc:
+        raise MessageError(f"cannot parse ({exc})", key, type_name) from None
+    try:
+        validate(msg)
+    except MessageError as exc:
+        raise MessageError(exc.reason, key, type_name) from None
+    return msg
+
+
+def encode(msg: Message) -> bytes:
+    """Validated message -> bytes. Refuses to send what a receiver would reject."""
+    validate(msg)
+    return msg.SerializeToString()

@@ -1,0 +1,36 @@
+# The one registry of Zenoh key expressions (DESIGN.md §3). `make proto` generates
+# ragno/msgs/keys.py from it; code uses those constants, never key strings.
+#
+# key:   template under ragno/{robot}/ ; {service} is filled per service
+# type:  protobuf full name (ragno.* from schemas/ragno/msgs, foxglove.* well-known)
+# qos:   one of the profiles below
+# rate:  nominal Hz (0 = on event)
+robot_default: ragno1
+
+qos:
+  command:  {reliability: reliable, priority: interactive_high, express: true, congestion: block}
+  event:    {reliability: reliable, priority: interactive_high, express: true, congestion: block}
+  state:    {reliability: reliable, priority: data_high, express: true, congestion: drop}
+  data:     {reliability: reliable, priority: data, express: false, congestion: drop}
+  bulk:     {reliability: best_effort, priority: data_low, express: false, congestion: drop}
+
+keys:
+  CMD_JOINTS:     {key: cmd/joints,       type: ragno.JointCommand,    qos: command, rate: 50,  producer: gait,    consumers: [sim, bridge, hil]}
+  CMD_VELOCITY:   {key: cmd/velocity,     type: ragno.VelocityCommand, qos: command, rate: 10,  producer: planner, consumers: [gait]}
+  CMD_GAIT:       {key: cmd/gait,         type: ragno.GaitCommand,     qos: command, rate: 0,   producer: planner, consumers: [gait]}
+  STATE_JOINTS:   {key: state/joints,     type: ragno.JointState,      qos: state,   rate: 50,  producer: sim,     consumers: [gait, reflex, viewer, recorder]}
+  STATE_CONTACTS: {key: state/contacts,   type: ragno.FootContacts,    qos: state,   rate: 50,  producer: sim,     consumers: [gait, reflex, viewer]}
+  STATE_IMU:      {key: state/imu,        type: ragno.Imu,             qos: state,   rate: 50,  producer: sim,     consumers: [gait, viewer]}
+  STATE_ODOM:     {key: state/odometry,   type: ragno.BodyPose,        qos: state,   rate: 50,  producer: gait,    consumers: [planner, viewer]}
+  TRUTH_POSE:     {key: truth/pose,       type: ragno.BodyPose,        qos: data,    rate: 50,  producer: sim,     consumers: [evaluation, viewer]}
+  SIM_CLOCK:      {key: sim/clock,        type: ragno.Clock,           qos: state,   rate: 50,  producer: sim,     consumers: [gait, planner]}
+  GAIT_PHASE:     {key: gait/phase,       type: ragno.GaitPhase,       qos: state,   rate: 50,  producer: gait,    consumers: [reflex, viewer]}
+  REFLEX_EVENTS:  {key: reflex/events,    type: ragno.ReflexEvent,     qos: event,   rate: 0,   producer: reflex,  consumers: [gait, planner]}
+  CAMERA_IMAGE:   {key: camera/image,     type: foxglove.CompressedImage, qos: bulk, rate: 10,  producer: sim,     consumers: [vision, viewer]}
+  OBSTACLES:      {key: vision/obstacles, type: ragno.Obstacles,       qos: data,    rate: 10,  producer: vision,  consumers: [planner]}
+  PATH:           {key: planner/path,     type: ragno.Path,            qos: data,    rate: 1,   producer: planner, consumers: [viewer]}
+  HEALTH:         {key: "health/{service}", type: ragno.Health,       qos: data,    rate: 1,   producer: any,     consumers: [launcher, viewer]}
+  LOG:            {key: "log/{service}",  type: foxglove.Log,          qos: data,    rate: 0,   producer: any,     consumers: [recorder]}
+  # Not published: liveliness tokens and parameter queryables, one per service.
+  ALIVE:          {key: "alive/{service}", type: liveliness,           qos: data,    rate: 0,   producer: any,     consumers: [launcher]}
+  PARAMS:         {key: "params/{service}", type: queryable,           qos: command, rate: 0,   producer: any,     consumers: [cli]}
