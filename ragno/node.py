@@ -11,6 +11,9 @@ A service's main is small:
                 pub.put(make_command(state.get()))
         return 0
 
+`node.ticks()`, `node.spin()` and the first publish (`node.ready()`) declare the liveliness
+token once the service's inputs and outputs exist, so "alive" means "ready for messages".
+
 Malformed messages never reach a callback: they are counted per key, logged (rate
 limited) and shown in the health message. `Node` declares the liveliness token
 `ragno/<robot>/alive/<service>`, the parameter queryable `ragno/<robot>/params/<service>`
@@ -149,6 +152,8 @@ class Publisher:
         self._cls = codec.message_class(spec.type_name)
         self.seq = 0
         self.sent = 0
+        # The first message a service publishes means it is running: announce it.
+        self.announces = spec not in (keys.HEALTH, keys.LOG)
 
     def put(self, msg, stamp: float | None = None) -> None:
         if not isinstance(msg, self._cls):
@@ -165,6 +170,8 @@ class Publisher:
             msg.timestamp.FromNanoseconds(int(t * 1e9))
         self._pub.put(codec.encode(msg))
         self.sent += 1
+        if self.announces and self._node._token is None:
+            self._node.ready()
 
     def undeclare(self) -> None:
         self._pub.undeclare()
@@ -245,6 +252,7 @@ class Node:
         self._log_pub: Publisher | None = None
         self._install_signals = install_signals
         self.session: zenoh.Session | None = None
+        self._token = None
 
     # -- life cycle -------------------------------------------------------------------
     def open(self) -> Node:
@@ -253,8 +261,7 @@ class Node:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(sig, self._on_signal)
         self.session = zenoh.open(self.options.zenoh_config_obj())
-        self._token = self.session.liveliness().declare_token(
-            keys.ALIVE.expr(self.robot, self.service))
+        self._token = None
         self._entities.append(self.session.declare_queryable(
             keys.PARAMS.expr(self.robot, self.service), self._on_query))
         self._health_pub = self.publisher(keys.HEALTH)
@@ -289,11 +296,27 @@ class Node:
                 pass
         self._entities.clear()
         try:
-            self._token.undeclare()
+            if self._token is not None:
+                self._token.undeclare()
         except Exception:  # noqa: BLE001
             pass
         self.session.close()
         self.session = None
+
+    def ready(self) -> None:
+        """Announce the service (liveliness token) once its inputs and outputs are declared.
+
+        `ticks()`, `spin()` and the first publish on a service key call it.
+        """
+        if self._token is None and self.session is not None:
+            self._token = self.session.liveliness().declare_token(
+                keys.ALIVE.expr(self.robot, self.service))
+            self.log.info("%s ready", self.service)
+
+    def spin(self) -> None:
+        """Announce readiness and block until SIGINT/SIGTERM or stop()."""
+        self.ready()
+        self.stop_event.wait()
 
     def __enter__(self) -> Node:
         return self.open()
@@ -318,6 +341,7 @@ class Node:
 
     def ticks(self, rate_hz: float) -> Iterator[int]:
         """Yield at a fixed wall-clock rate until stopped (no drift, no catch-up bursts)."""
+        self.ready()
         period = 1.0 / rate_hz
         nxt = time.monotonic()
         n = 0
@@ -422,6 +446,10 @@ class Node:
                 return
 
     # -- parameters -------------------------------------------------------------------
+    def on_params(self, fn: Callable[[Config], None]) -> None:
+        """Call `fn(new_config)` when a validated parameter change arrives (before it applies)."""
+        self._on_params = fn
+
     def _on_query(self, query: zenoh.Query) -> None:
         try:
             payload = query.payload.to_bytes() if query.payload is not None else b""

@@ -1,0 +1,94 @@
+"""Shared fixtures: an isolated Zenoh robot name per test, and service subprocess helpers."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+RAGNO = str(Path(sys.executable).with_name("ragno"))
+
+
+@pytest.fixture
+def robot_name() -> str:
+    """A robot name no other test uses, so parallel Zenoh traffic never mixes."""
+    return f"t{uuid.uuid4().hex[:10]}"
+
+
+@pytest.fixture
+def service_env(robot_name):
+    env = dict(os.environ)
+    env["RAGNO_ROBOT"] = robot_name
+    env.setdefault("RAGNO_LOG", "INFO")
+    return env
+
+
+class Service:
+    """A `ragno <name>` subprocess, stopped (SIGTERM, then SIGKILL) at teardown."""
+
+    def __init__(self, args: list[str], env: dict[str, str], log: Path):
+        self.log_path = log
+        self._log = open(log, "wb")
+        self.proc = subprocess.Popen([RAGNO, *args], env=env, stdout=self._log,
+                                     stderr=subprocess.STDOUT, start_new_session=True)
+
+    def terminate(self, timeout: float = 5.0) -> tuple[int, float]:
+        """SIGTERM; returns (exit code, seconds it took)."""
+        t0 = time.monotonic()
+        self.proc.send_signal(signal.SIGTERM)
+        rc = self.proc.wait(timeout=timeout)
+        return rc, time.monotonic() - t0
+
+    def output(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            self.proc.wait(timeout=5)
+        self._log.close()
+
+
+@pytest.fixture
+def start_service(service_env, tmp_path):
+    started: list[Service] = []
+
+    def start(*args: str, env: dict[str, str] | None = None) -> Service:
+        svc = Service(list(args), {**service_env, **(env or {})},
+                      tmp_path / f"{args[0]}-{len(started)}.log")
+        started.append(svc)
+        return svc
+
+    yield start
+    for svc in started:
+        svc.close()
+
+
+@pytest.fixture
+def zsession(robot_name):
+    """A real Zenoh peer session for the test process, closed at teardown."""
+    import zenoh
+
+    s = zenoh.open(zenoh.Config())
+    yield s
+    s.close()
+
+
+def wait_until(pred, timeout: float = 5.0, interval: float = 0.02) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(interval)
+    return pred()
