@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 
 import zenoh
 
@@ -33,18 +34,29 @@ def _value(text: str):
 
 def query(session: zenoh.Session, robot: str, service: str, changes: dict | None,
           timeout: float) -> dict:
-    """Ask one service for its parameters (setting `changes` first). Raises on error."""
+    """Ask one service for its parameters (setting `changes` first). Raises on error.
+
+    A fresh peer session needs a moment to find the others, so an unanswered query is
+    repeated (queries are idempotent: a set sends the same values again) until `timeout`.
+    """
     payload = json.dumps(changes) if changes else None
-    replies = session.get(keys.PARAMS.expr(robot, service), payload=payload, timeout=timeout)
-    for reply in replies:
-        if reply.ok is not None:
-            return json.loads(reply.ok.payload.to_bytes())
-        err = json.loads(reply.err.payload.to_bytes()).get("error", "error")
-        raise ConfigError(err)
-    raise TimeoutError(f"service {service!r} did not answer within {timeout} s")
+    deadline = time.monotonic() + timeout
+    while True:
+        left = deadline - time.monotonic()
+        replies = session.get(keys.PARAMS.expr(robot, service), payload=payload,
+                              timeout=max(0.05, min(0.5, left)))
+        for reply in replies:
+            if reply.ok is not None:
+                return json.loads(reply.ok.payload.to_bytes())
+            err = json.loads(reply.err.payload.to_bytes()).get("error", "error")
+            raise ConfigError(err)
+        if time.monotonic() >= deadline:
+            raise TimeoutError(f"service {service!r} did not answer within {timeout} s "
+                               f"(is it running for robot {robot!r}? `ragno params --list`)")
 
 
 def alive(session: zenoh.Session, robot: str, timeout: float = 1.0) -> list[str]:
+    """Services whose liveliness token is visible now (waits `timeout` for answers)."""
     prefix = keys.ALIVE.wildcard(robot)
     names = []
     for reply in session.liveliness().get(prefix, timeout=timeout):
