@@ -95,8 +95,8 @@ class Standing:
     `body_height = foot_drop + mount height + foot radius` above flat ground.
     """
 
-    reach: float = 0.090
-    foot_drop: float = 0.060
+    reach: float = 0.070
+    foot_drop: float = 0.065
 
 
 @dataclass(frozen=True)
@@ -132,16 +132,17 @@ class RobotModel:
 def _make_robot() -> RobotModel:
     leg = LegGeometry()
     # Mounts: front and rear hips at the chamfered corners, middle hips at the side
-    # edges. Front/rear legs splay 45 deg so the six feet form a near-regular hexagon
-    # and neighbouring legs have room for +-0.05 m strides.
-    xf, yf, ym = 0.100, 0.065, 0.080
+    # edges. Front/rear legs splay 55 deg from the body axis: a body-x stride is then
+    # mostly a hip-yaw swing rather than a reach change, which the knee's 135 deg servo
+    # travel limits (a sweep over splay/reach/drop gave +-0.06 m in x, +-0.05 m in y).
+    xf, yf, ym, splay = 0.100, 0.065, 0.080, 55.0
     spec = {
-        "lf": ("left", (xf, yf), 45.0),
+        "lf": ("left", (xf, yf), splay),
         "lm": ("left", (0.0, ym), 90.0),
-        "lr": ("left", (-xf, yf), 135.0),
-        "rf": ("right", (xf, -yf), -45.0),
+        "lr": ("left", (-xf, yf), 180.0 - splay),
+        "rf": ("right", (xf, -yf), -splay),
         "rm": ("right", (0.0, -ym), -90.0),
-        "rr": ("right", (-xf, -yf), -135.0),
+        "rr": ("right", (-xf, -yf), splay - 180.0),
     }
     legs = tuple(
         LegMount(n, spec[n][0], (spec[n][1][0], spec[n][1][1], 0.0), math.radians(spec[n][2]))
