@@ -105,6 +105,27 @@ class NodeOptions:
         return conf
 
 
+def open_session(opts: NodeOptions, log: logging.Logger | None = None,
+                 stop: threading.Event | None = None) -> zenoh.Session:
+    """Open a Zenoh session; a client waits (up to RAGNO_ZENOH_WAIT s, default 30) for its
+    router so that services may start before the router in any order."""
+    wait = float(os.environ.get("RAGNO_ZENOH_WAIT", "30"))
+    deadline = time.monotonic() + wait
+    delay = 0.1
+    while True:
+        try:
+            return zenoh.open(opts.zenoh_config_obj())
+        except zenoh.ZError as exc:
+            if opts.mode != "client" or time.monotonic() + delay > deadline or \
+                    (stop is not None and stop.is_set()):
+                raise ConfigError(f"cannot open a Zenoh {opts.mode} session "
+                                  f"(connect={opts.connect}): {exc}") from None
+            if log:
+                log.info("waiting for the router at %s ...", ", ".join(opts.connect))
+            time.sleep(delay)
+            delay = min(1.0, delay * 2)
+
+
 def add_node_args(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("zenoh (defaults from RAGNO_ROBOT, RAGNO_ZENOH_MODE, "
                                   "RAGNO_ZENOH_CONNECT, RAGNO_ZENOH_LISTEN, RAGNO_ZENOH_CONFIG)")
@@ -260,7 +281,7 @@ class Node:
         if self._install_signals and threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(sig, self._on_signal)
-        self.session = zenoh.open(self.options.zenoh_config_obj())
+        self.session = open_session(self.options, self.log, self.stop_event)
         self._token = None
         self._entities.append(self.session.declare_queryable(
             keys.PARAMS.expr(self.robot, self.service), self._on_query))

@@ -7,11 +7,11 @@ import json
 import sys
 import time
 
-import zenoh
+import zenoh  # noqa: F401 - the session type in signatures
 
 from ragno.config import ConfigError
 from ragno.msgs import keys
-from ragno.node import add_node_args, node_options_from_args
+from ragno.node import add_node_args, node_options_from_args, open_session
 
 
 def register(parser: argparse.ArgumentParser) -> None:
@@ -77,7 +77,11 @@ def run(args: argparse.Namespace) -> int:
             return 2
         k, v = item.split("=", 1)
         changes[k.strip()] = _value(v)
-    session = zenoh.open(opts.zenoh_config_obj())
+    try:
+        session = open_session(opts)
+    except ConfigError as exc:
+        print(f"ragno params: {exc}", file=sys.stderr)
+        return 1
     try:
         if args.list:
             for name in alive(session, opts.robot, args.timeout):
