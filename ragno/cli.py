@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "reflex": ("services.reflex.main", "the reflex service (foot-switch events)"),
     "vision": ("services.vision.main", "camera obstacle detection"),
     "bridge": ("services.bridge.main", "Zenoh to the robot's serial link"),
+    "hil": ("services.hil.main", "hardware in the loop: the firmware in simavr drives the sim"),
     "record": ("services.recorder.main", "record ragno/** to MCAP"),
     "replay": ("ragno.replay", "republish an MCAP recording"),
     "view": ("ragno.view", "live Rerun view of the robot"),
