@@ -340,9 +340,11 @@ def local_program(name: str) -> list[str]:
     return [name]
 
 
-def load(path: str | os.PathLike, env: Mapping[str, str] | None = None) -> Project:
-    """Parse, interpolate, normalise and check a compose file. `env` overrides os.environ."""
-    path = Path(path)
+def load(path: str | os.PathLike, env: Mapping[str, str] | None = None,
+         overrides: Mapping[str, Mapping[str, Any]] | None = None) -> Project:
+    """Parse, interpolate, normalise and check a compose file. `env` overrides os.environ;
+    `overrides` maps a service to keys merged into its x-ragno-local (not interpolated)."""
+    path = Path(path).absolute()
     if not path.is_file():
         raise ComposeError(f"compose file {path} not found")
     try:
@@ -357,6 +359,15 @@ def load(path: str | os.PathLike, env: Mapping[str, str] | None = None) -> Proje
     interp = {**(read_env_file(dotenv) if dotenv.is_file() else {}), **os.environ, **(env or {})}
     unset: set[str] = set()
     raw = _interpolate_tree(raw, interp, path.name, unset)
+    for name, over in (overrides or {}).items():
+        if name not in raw["services"] or not isinstance(raw["services"][name], dict):
+            raise ComposeError(f"{path}: override for unknown service {name!r}")
+        local = dict(raw["services"][name].get("x-ragno-local") or {})
+        if "environment" in over:
+            over = {**over, "environment": {
+                **_environment(local.get("environment"), f"{name} x-ragno-local", interp),
+                **_environment(over["environment"], f"{name} override", interp)}}
+        raw["services"][name] = {**raw["services"][name], "x-ragno-local": {**local, **over}}
     ext = raw.get("x-ragno") or {}
     if not isinstance(ext, dict):
         raise ComposeError(f"{path}: x-ragno must be a mapping")
@@ -572,7 +583,7 @@ def lint(project: Project, commands: Iterable[str]) -> list[str]:
     problems = []
     for name, svc in project.services.items():
         runs = [svc.argv]
-        if svc.has_build:
+        if svc.has_build and svc.compose_command[1:] != svc.argv[1:]:
             runs.append(svc.compose_command)
         for argv in runs:
             if Path(argv[0]).name == "ragno" or argv[:3] == [sys.executable, "-m", "ragno.cli"]:
