@@ -66,8 +66,9 @@ def polygon_margin(point, feet, contact=None) -> np.ndarray:
     c = np.broadcast_to(c, f.shape[:-1])
     shape = np.broadcast_shapes(x.shape[:-1], f.shape[:-2], c.shape[:-1])
     x = np.broadcast_to(x, shape + (2,))
-    f = np.broadcast_to(f, shape + (n, 2))
     c = np.broadcast_to(c, shape + (n,))
+    # feet out of contact may be NaN (e.g. a swing leg's failed IK): they must not count
+    f = np.where(c[..., None], np.broadcast_to(f, shape + (n, 2)), 0.0)
     ii, jj = np.array([(i, j) for i in range(n) for j in range(n) if i != j]).T
     a, b = f[..., ii, :], f[..., jj, :]  # (..., m, 2)
     e = b - a
