@@ -1,0 +1,458 @@
+"""Scenario files (DESIGN.md §9): parse and validate YAML experiments; errors name the file and line.
+
+    name: slope-walk
+    terrain: {kind: slope, angle_deg: 10, axis: x, friction: 1.0, softness: 0.0}
+    start: {x: 0.0, y: 0.0, yaw_deg: 0.0}
+    gait: {type: tripod, step_height: 0.03}
+    timeline:
+      - {t: 0.0, velocity: {vx: 0.10, vy: 0.0, wz: 0.0}}
+      - {t: 6.0, gait: {type: wave}}
+    duration: 12.0
+
+`load_scenario(path)` / `parse_scenario(text)` give a frozen `Scenario`; anything unknown
+or out of range is a `ScenarioError` whose message starts with ``file:line:``. The full
+format is docs/scenarios.md. The gait section is open for extension: its known keys live
+in `GAIT_PARAMS` (add one with `register_gait_param`), every key is validated against it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+GAIT_TYPES = ("tripod", "wave", "ripple")
+ACTIONS = ("walk", "stand", "sit", "stop")
+TERRAIN_KINDS = ("flat", "slope", "steps", "rough", "holes")
+AXES = ("x", "y", "-x", "-y")
+MAX_DURATION = 24 * 3600.0
+MAX_LINEAR_SPEED = 2.0    # m/s, as ragno.codec accepts on cmd/velocity
+MAX_YAW_RATE = 10.0       # rad/s
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; str() is ``source:line: message``."""
+
+    def __init__(self, source: str, line: int | None, message: str):
+        self.source, self.line, self.message = source, line, message
+        where = f"{source}:{line}" if line else source
+        super().__init__(f"{where}: {message}")
+
+
+# ----------------------------------------------------------------- located YAML values
+class _Map(dict):
+    """A YAML mapping that remembers its own line and the line of each key (1-based)."""
+
+    line: int = 0
+    lines: dict
+
+
+class _Seq(list):
+    line: int = 0
+    lines: list
+
+
+def _located(text: str, source: str):
+    """YAML text -> plain values (dict/list/scalars) whose containers carry line numbers."""
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ScenarioError(source, mark.line + 1 if mark else None,
+                            f"not valid YAML: {problem}") from None
+    if root is None:
+        raise ScenarioError(source, 1, "the file is empty")
+    scalars = yaml.constructor.SafeConstructor()
+
+    def conv(node):
+        if isinstance(node, yaml.MappingNode):
+            out = _Map()
+            out.line, out.lines = node.start_mark.line + 1, {}
+            for knode, vnode in node.value:
+                line = knode.start_mark.line + 1
+                if not isinstance(knode, yaml.ScalarNode):
+                    raise ScenarioError(source, line, "keys must be plain names")
+                key = scalars.construct_object(knode)
+                if not isinstance(key, str):
+                    raise ScenarioError(source, line, f"key {key!r} is not a name")
+                if key in out:
+                    raise ScenarioError(source, line,
+                                        f"duplicate key {key!r} (first on line {out.lines[key]})")
+                out[key] = conv(vnode)
+                out.lines[key] = vnode.start_mark.line + 1 if not isinstance(
+                    vnode, yaml.MappingNode | yaml.SequenceNode) else line
+            return out
+        if isinstance(node, yaml.SequenceNode):
+            seq = _Seq(conv(n) for n in node.value)
+            seq.line = node.start_mark.line + 1
+            seq.lines = [n.start_mark.line + 1 for n in node.value]
+            return seq
+        try:
+            return scalars.construct_object(node)
+        except yaml.YAMLError as exc:
+            raise ScenarioError(source, node.start_mark.line + 1, f"bad value: {exc}") from None
+
+    return conv(root)
+
+
+# ------------------------------------------------------------------------ field specs
+@dataclass(frozen=True)
+class FieldSpec:
+    """One key of a section: its type, range and whether it must be present."""
+
+    type: str                       # float | int | bool | str | floats (a number or a list)
+    min: float | None = None
+    max: float | None = None
+    choices: tuple | None = None
+    required: bool = False
+    help: str = ""
+
+
+def _value(spec: FieldSpec, raw: Any, where: Callable[[], tuple[int, str]], key: str):
+    line, source = where()
+
+    def bad(msg: str):
+        return ScenarioError(source, line, f"{key}: {msg}")
+
+    if spec.type == "floats":
+        items = list(raw) if isinstance(raw, list) else [raw]
+        if not items:
+            raise bad("needs at least one number")
+        return tuple(_value(FieldSpec("float", spec.min, spec.max), v, where, key)
+                     for v in items)
+    if spec.type == "bool":
+        if not isinstance(raw, bool):
+            raise bad(f"{raw!r} is not true or false")
+        return raw
+    if spec.type in ("float", "int"):
+        if isinstance(raw, bool) or not isinstance(raw, int | float):
+            raise bad(f"{raw!r} is not a number")
+        if spec.type == "int" and not float(raw).is_integer():
+            raise bad(f"{raw!r} is not an integer")
+        if not math.isfinite(raw):
+            raise bad(f"{raw!r} is not a finite number")
+        if spec.min is not None and raw < spec.min:
+            raise bad(f"{raw} is below the minimum {spec.min}")
+        if spec.max is not None and raw > spec.max:
+            raise bad(f"{raw} is above the maximum {spec.max}")
+        return int(raw) if spec.type == "int" else float(raw)
+    if spec.type == "str":
+        if not isinstance(raw, str) or not raw.strip():
+            raise bad(f"{raw!r} is not a non-empty string")
+        if spec.choices and raw not in spec.choices:
+            raise bad(f"{raw!r} is not one of {', '.join(spec.choices)}")
+        return raw
+    raise TypeError(f"unknown field type {spec.type}")
+
+
+def _section(doc: Any, specs: dict[str, FieldSpec], what: str, source: str,
+             line: int) -> dict[str, Any]:
+    """Validate one mapping against `specs`: unknown keys, types, ranges, required keys."""
+    if not isinstance(doc, dict):
+        raise ScenarioError(source, line, f"{what} must be a mapping (key: value), "
+                                          f"not {type(doc).__name__}")
+    out = {}
+    for key, raw in doc.items():
+        kline = doc.lines.get(key, doc.line)
+        if key not in specs:
+            raise ScenarioError(source, kline, f"unknown key {key!r} in {what}; "
+                                               f"known: {', '.join(specs)}")
+        out[key] = _value(specs[key], raw, lambda kline=kline: (kline, source), f"{what}.{key}")
+    missing = [k for k, s in specs.items() if s.required and k not in out]
+    if missing:
+        raise ScenarioError(source, doc.line, f"{what} needs {', '.join(missing)}")
+    return out
+
+
+# --------------------------------------------------------------------------- sections
+_COMMON_TERRAIN = {
+    "kind": FieldSpec("str", choices=TERRAIN_KINDS, required=True),
+    "friction": FieldSpec("float", 0.01, 5.0, help="sliding friction coefficient"),
+    "softness": FieldSpec("float", 0.0, 1.0, help="0 rigid .. 1 soft (solref/solimp)"),
+    "extent": FieldSpec("float", 1.0, 100.0, help="side of the terrain square, m"),
+}
+TERRAIN_PARAMS: dict[str, dict[str, FieldSpec]] = {
+    "flat": {},
+    "slope": {"angle_deg": FieldSpec("float", -30.0, 30.0, required=True),
+              "axis": FieldSpec("str", choices=AXES),
+              "at": FieldSpec("float", -50.0, 50.0)},
+    "steps": {"height": FieldSpec("float", -0.2, 0.2, required=True),
+              "at_x": FieldSpec("floats", -50.0, 50.0, required=True)},
+    "rough": {"amplitude": FieldSpec("float", 0.0, 0.1, required=True),
+              "seed": FieldSpec("int", 0, 2**31 - 1),
+              "scale": FieldSpec("float", 0.01, 2.0),
+              "resolution": FieldSpec("float", 0.002, 0.1),
+              "clear_radius": FieldSpec("float", 0.0, 2.0)},
+    "holes": {"size": FieldSpec("float", 0.005, 1.0, required=True),
+              "at_x": FieldSpec("floats", -50.0, 50.0, required=True),
+              "at_y": FieldSpec("floats", -50.0, 50.0),
+              "depth": FieldSpec("float", 0.005, 1.0)},
+}
+_START = {"x": FieldSpec("float", -50.0, 50.0), "y": FieldSpec("float", -50.0, 50.0),
+          "yaw_deg": FieldSpec("float", -360.0, 360.0)}
+_VELOCITY = {"vx": FieldSpec("float", -MAX_LINEAR_SPEED, MAX_LINEAR_SPEED),
+             "vy": FieldSpec("float", -MAX_LINEAR_SPEED, MAX_LINEAR_SPEED),
+             "wz": FieldSpec("float", -MAX_YAW_RATE, MAX_YAW_RATE)}
+_GOAL = {"x": FieldSpec("float", -100.0, 100.0, required=True),
+         "y": FieldSpec("float", -100.0, 100.0, required=True),
+         "yaw_deg": FieldSpec("float", -360.0, 360.0)}
+# The gait section: `type` plus these parameters (ragno.msgs.GaitParams has the same
+# names). The gait service owns their meaning; register new ones with register_gait_param.
+GAIT_PARAMS: dict[str, FieldSpec] = {
+    "step_height": FieldSpec("float", 0.0, 0.1, help="foot lift, m"),
+    "stride": FieldSpec("float", 0.0, 0.2, help="maximum stride length, m"),
+    "cycle_period": FieldSpec("float", 0.1, 20.0, help="gait cycle, s"),
+    "duty_factor": FieldSpec("float", 0.05, 0.99, help="stance fraction of the cycle"),
+    "body_height": FieldSpec("float", 0.0, 0.3, help="body origin above the ground, m"),
+    "leveling": FieldSpec("bool", help="level roll/pitch on the inclinometer"),
+}
+
+
+def register_gait_param(name: str, spec: FieldSpec) -> None:
+    """Make `name` a known gait parameter (for the gait service; call before parsing)."""
+    if name == "type":
+        raise ValueError("'type' is the gait type, not a parameter")
+    GAIT_PARAMS[name] = spec
+
+
+@dataclass(frozen=True)
+class Terrain:
+    """The ground. Only the fields of `kind` matter; docs/scenarios.md describes each."""
+
+    kind: str = "flat"
+    friction: float = 1.0
+    softness: float = 0.0
+    extent: float = 20.0
+    angle_deg: float = 0.0          # slope: inclination
+    axis: str = "x"                 # slope: the ground rises along this direction
+    at: float | None = None         # slope: where the ramp starts (None: slope everywhere)
+    height: float = 0.0             # steps: rise per step (negative: steps down)
+    at_x: tuple[float, ...] = ()    # steps: edge positions; holes: hole centres
+    amplitude: float = 0.0          # rough: peak-to-peak height
+    seed: int = 0                   # rough: heightfield seed
+    scale: float = 0.08             # rough: feature size, m
+    resolution: float = 0.01        # rough: heightfield cell, m
+    clear_radius: float = 0.0       # rough: flat disc around the start, m
+    size: float = 0.0               # holes: side of the square hole
+    at_y: tuple[float, ...] = (0.0,)  # holes: y of the hole centres (one, or one per at_x)
+    depth: float = 0.1              # holes: depth
+
+
+@dataclass(frozen=True)
+class Start:
+    x: float = 0.0
+    y: float = 0.0
+    yaw_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class Velocity:
+    vx: float = 0.0
+    vy: float = 0.0
+    wz: float = 0.0
+
+
+@dataclass(frozen=True)
+class Gait:
+    """A gait type and its parameters (only the keys the file set)."""
+
+    type: str | None = "tripod"
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Goal:
+    x: float
+    y: float
+    yaw_deg: float | None = None
+
+
+@dataclass(frozen=True)
+class Event:
+    """One timeline entry: at `t` (s, sim time) the commands that are set."""
+
+    t: float
+    velocity: Velocity | None = None
+    gait: Gait | None = None
+    action: str | None = None
+    goal: Goal | None = None
+    line: int = 0
+
+
+@dataclass(frozen=True)
+class Commanded:
+    """What the timeline asks for at some time (the latest value of each command)."""
+
+    velocity: Velocity
+    gait: Gait
+    action: str
+    goal: Goal | None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    duration: float
+    terrain: Terrain = field(default_factory=Terrain)
+    start: Start = field(default_factory=Start)
+    gait: Gait = field(default_factory=Gait)
+    timeline: tuple[Event, ...] = ()
+    description: str = ""
+    seed: int = 0
+    source: str = "<string>"
+
+    def commanded_at(self, t: float) -> Commanded:
+        """The commands in force at sim time t: the initial gait, then each event up to t."""
+        vel, action, goal = Velocity(), "walk", None
+        params = dict(self.gait.params)
+        gtype = self.gait.type
+        for ev in self.timeline:
+            if ev.t > t:
+                break
+            vel = ev.velocity or vel
+            action = ev.action or action
+            goal = ev.goal or goal
+            if ev.gait is not None:
+                gtype = ev.gait.type or gtype
+                params.update(ev.gait.params)
+        return Commanded(vel, Gait(gtype, params), action, goal)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _gait(doc, what: str, source: str, line: int, need_type: bool) -> Gait:
+    specs = {"type": FieldSpec("str", choices=GAIT_TYPES, required=need_type), **GAIT_PARAMS}
+    vals = _section(doc, specs, what, source, line)
+    gtype = vals.pop("type", None)
+    if not need_type and gtype is None and not vals:
+        raise ScenarioError(source, line, f"{what} is empty")
+    return Gait(gtype, vals)
+
+
+def _terrain(doc, source: str, line: int) -> Terrain:
+    if not isinstance(doc, dict):
+        raise ScenarioError(source, line, "terrain must be a mapping with a kind")
+    kind = doc.get("kind")
+    if kind not in TERRAIN_KINDS:
+        kl = doc.lines.get("kind", doc.line)
+        raise ScenarioError(source, kl, f"terrain.kind: {kind!r} is not one of "
+                                        f"{', '.join(TERRAIN_KINDS)}")
+    vals = _section(doc, {**_COMMON_TERRAIN, **TERRAIN_PARAMS[kind]}, f"terrain ({kind})",
+                    source, line)
+    if kind == "steps":
+        xs = vals["at_x"]
+        if any(b <= a for a, b in zip(xs, xs[1:], strict=False)):
+            raise ScenarioError(source, doc.lines["at_x"], "terrain.at_x: step edges must "
+                                                           "increase")
+    if kind == "holes":
+        ys = vals.get("at_y", (0.0,))
+        if len(ys) not in (1, len(vals["at_x"])):
+            raise ScenarioError(source, doc.lines["at_y"],
+                                f"terrain.at_y: one value or one per hole "
+                                f"({len(vals['at_x'])}), not {len(ys)}")
+    return Terrain(**vals)
+
+
+def _timeline(doc, duration: float, source: str, line: int) -> tuple[Event, ...]:
+    if not isinstance(doc, list):
+        raise ScenarioError(source, line, "timeline must be a list of events")
+    events, last_t = [], 0.0
+    ev_specs = {"t": FieldSpec("float", 0.0, MAX_DURATION, required=True),
+                "velocity": None, "gait": None, "action": None, "goal": None}
+    for item, iline in zip(doc, doc.lines, strict=True):
+        if not isinstance(item, dict):
+            raise ScenarioError(source, iline, "a timeline event is a mapping with t and "
+                                               "velocity, gait, action or goal")
+        for key in item:
+            if key not in ev_specs:
+                raise ScenarioError(source, item.lines[key],
+                                    f"unknown key {key!r} in a timeline event; "
+                                    f"known: {', '.join(ev_specs)}")
+        if "t" not in item:
+            raise ScenarioError(source, item.line, "a timeline event needs t")
+        t = _value(ev_specs["t"], item["t"], lambda i=item: (i.lines["t"], source), "t")
+        if t < last_t:
+            raise ScenarioError(source, item.lines["t"],
+                                f"t: {t} is before the previous event ({last_t}); "
+                                "events must be in time order")
+        if t > duration:
+            raise ScenarioError(source, item.lines["t"],
+                                f"t: {t} is after the end of the scenario ({duration})")
+        last_t = t
+        kw: dict[str, Any] = {}
+        if "velocity" in item:
+            kw["velocity"] = Velocity(**_section(item["velocity"], _VELOCITY, "velocity",
+                                                 source, item.lines["velocity"]))
+        if "gait" in item:
+            kw["gait"] = _gait(item["gait"], "gait", source, item.lines["gait"], False)
+        if "action" in item:
+            kw["action"] = _value(FieldSpec("str", choices=ACTIONS), item["action"],
+                                  lambda i=item: (i.lines["action"], source), "action")
+        if "goal" in item:
+            kw["goal"] = Goal(**_section(item["goal"], _GOAL, "goal", source,
+                                         item.lines["goal"]))
+        if not kw:
+            raise ScenarioError(source, item.line, "a timeline event needs velocity, gait, "
+                                                   "action or goal besides t")
+        events.append(Event(t=t, line=item.line, **kw))
+    return tuple(events)
+
+
+_TOP = ("name", "description", "terrain", "start", "gait", "timeline", "duration", "seed")
+
+
+def parse_scenario(text: str, source: str = "<string>") -> Scenario:
+    """YAML text -> validated Scenario (ScenarioError names source:line on any problem)."""
+    doc = _located(text, source)
+    if not isinstance(doc, dict):
+        raise ScenarioError(source, getattr(doc, "line", 1),
+                            "a scenario is a mapping (name:, terrain:, duration: ...)")
+    for key in doc:
+        if key not in _TOP:
+            raise ScenarioError(source, doc.lines[key],
+                                f"unknown key {key!r}; known: {', '.join(_TOP)}")
+    # The top level is checked key by key so each error has the key's own line.
+    def top(key: str, spec: FieldSpec):
+        if key not in doc:
+            if spec.required:
+                raise ScenarioError(source, doc.line, f"the scenario needs {key!r}")
+            return None
+        return _value(spec, doc[key], lambda: (doc.lines[key], source), key)
+
+    name = top("name", FieldSpec("str", required=True))
+    duration = top("duration", FieldSpec("float", 0.0, MAX_DURATION, required=True))
+    if duration <= 0:
+        raise ScenarioError(source, doc.lines["duration"], "duration: must be above 0")
+    kw: dict[str, Any] = {"name": name, "duration": duration, "source": source}
+    if "description" in doc:
+        kw["description"] = top("description", FieldSpec("str"))
+    if "seed" in doc:
+        kw["seed"] = top("seed", FieldSpec("int", 0, 2**31 - 1))
+    if "terrain" in doc:
+        kw["terrain"] = _terrain(doc["terrain"], source, doc.lines["terrain"])
+    if "start" in doc:
+        kw["start"] = Start(**_section(doc["start"], _START, "start", source,
+                                       doc.lines["start"]))
+    if "gait" in doc:
+        kw["gait"] = _gait(doc["gait"], "gait", source, doc.lines["gait"], True)
+    if "timeline" in doc and doc["timeline"] is not None:
+        kw["timeline"] = _timeline(doc["timeline"], duration, source, doc.lines["timeline"])
+    return Scenario(**kw)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; a missing file is a ScenarioError too."""
+    p = Path(path)
+    if not p.is_file():
+        raise ScenarioError(str(p), None, "no such scenario file")
+    try:
+        text = p.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(p), None, f"cannot read it ({exc})") from None
+    return parse_scenario(text, str(p))

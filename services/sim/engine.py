@@ -1,0 +1,259 @@
+"""The simulated robot without I/O: physics, servos, sensors and what the firmware does, one control tick at a time."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from ragno import kinematics
+from ragno.msgs import BodyPose, Clock, FootContacts, Imu, JointCommand, JointState, LegMode
+from ragno.scenario import Scenario
+from services.sim.model import SimModel, build_model, place_standing
+from services.sim.sensors import FootSwitches, Inclinometer, Potentiometers, SensorParams
+from services.sim.servos import HS645MG, ServoBank, ServoParams
+
+N_LEGS, N_JOINTS = 6, 18
+_MODES = (LegMode.LEG_MODE_STANCE, LegMode.LEG_MODE_SWING, LegMode.LEG_MODE_RELEASE)
+
+
+@dataclass(frozen=True)
+class EngineParams:
+    timestep: float = 0.002
+    control_rate: float = 50.0
+    watchdog_s: float = 0.25          # sim time without a valid command before holding
+    settle_s: float = 0.5             # physics before t = 0, so t = 0 is a settled stance
+    seed: int = 0
+    solver_iterations: int = 20
+    servo: ServoParams = HS645MG
+    sensors: SensorParams = field(default_factory=SensorParams)
+    offscreen: tuple[int, int] = (640, 480)
+
+
+class SimEngine:
+    """Ragno on a scenario's terrain. `apply(cmd)`, then `step()` one control period.
+
+    Firmware behaviour reproduced here (DESIGN.md §5):
+      * servo limits: a command outside JOINT_LIMITS, non-finite, of the wrong length
+        or with an unknown leg mode is rejected and counted, never applied;
+      * command watchdog (sim time): once commands have started, if none arrives for
+        `watchdog_s` the servos hold the measured pose, `watchdog_tripped` is set
+        until the next valid command (before the first command the start pose is held,
+        and the flag is also set);
+      * foot-switch block: a leg in LEG_MODE_SWING whose switch closes is frozen at
+        once (checked every physics step) at its measured angles and reported in
+        `blocked` until a command gives it LEG_MODE_RELEASE.
+    """
+
+    def __init__(self, scenario: Scenario, params: EngineParams | None = None):
+        self.p = p = params or EngineParams()
+        self.scenario = scenario
+        self.sm: SimModel = build_model(scenario.terrain, p.timestep, p.servo, scenario.start,
+                                        p.offscreen, p.solver_iterations)
+        self.m = self.sm.model
+        self.d = mujoco.MjData(self.m)
+        self.period = 1.0 / p.control_rate
+        self.substeps = max(1, int(round(self.period / p.timestep)))
+        if abs(self.substeps * p.timestep - self.period) > 1e-9:
+            raise ValueError(f"the control period {self.period * 1000:g} ms is not a whole "
+                             f"number of physics steps of {p.timestep * 1000:g} ms")
+        rng = np.random.default_rng(p.seed or scenario.seed)
+        self.servos = ServoBank(p.servo)
+        self.pots = Potentiometers(p.sensors, rng)
+        self.switches = FootSwitches(p.sensors)
+        self.imu = Inclinometer(p.sensors, rng)
+        self.refresh_period = 1.0 / p.servo.refresh_hz
+        # Views into MjData (slices are views, so no copies in the hot loop).
+        self._q = self.d.qpos[self.sm.joint_qpos]
+        self._v = self.d.qvel[self.sm.joint_qvel]
+        self._touch = self.d.sensordata[self.sm.touch]
+        self._imu = self.d.sensordata[self.sm.imu]
+        self.reset()
+
+    # ----------------------------------------------------------------------- state
+    def reset(self) -> None:
+        p = self.p
+        q0 = kinematics.standing_joints()
+        place_standing(self.sm, self.d, self.scenario.start, q0)
+        self.servos.set_all(q0)
+        self.servos.enabled = True
+        self.mode = np.zeros(N_LEGS, dtype=int)
+        self.blocked = np.zeros(N_LEGS, dtype=bool)
+        self.commands_applied = 0
+        self.commands_rejected = 0
+        self.command_seq = 0
+        self.last_command_time: float | None = None
+        self.watchdog_tripped = True
+        self.tick = 1
+        # Settle: the robot is dropped from 1 mm and loads its servos, then time starts.
+        for _ in range(int(round(p.settle_s / p.timestep))):
+            self.servos.drive(self._q, self.d.ctrl)
+            mujoco.mj_step(self.m, self.d)
+        self.switches.update(self._touch)
+        self.d.time = 0.0
+        self._next_refresh = 0.0
+        self._prev_meas = self.pots.read(self._q)
+        self._meas = self._prev_meas.copy()
+        self._drive_sum = np.zeros(N_JOINTS)
+        self._imu_sum = np.zeros(6)
+        self._q_start = self._q.copy()
+        self._drive_mean = np.zeros(N_JOINTS)
+        self._imu_mean = np.array(self._imu)
+        self._velocity = np.zeros(N_JOINTS)
+        self._meas_velocity = np.zeros(N_JOINTS)
+
+    @property
+    def time(self) -> float:
+        return float(self.d.time)
+
+    def joint_angles(self) -> np.ndarray:
+        """True joint angles (18), leg-major."""
+        return self._q.copy()
+
+    def feet_world(self) -> np.ndarray:
+        return self.d.site_xpos[self.sm.foot_sites].copy()
+
+    def body_pose(self) -> np.ndarray:
+        """(x, y, z, roll, pitch, yaw) of the body in the world (ground truth)."""
+        rpy = kinematics.matrix_rpy(self.d.xmat[self.sm.torso].reshape(3, 3))
+        return np.concatenate([self.d.qpos[0:3], rpy])
+
+    def foot_forces(self) -> np.ndarray:
+        return np.array(self._touch)
+
+    # -------------------------------------------------------------------- commands
+    def check(self, cmd: JointCommand) -> str | None:
+        """Why `cmd` cannot be applied, or None (the Node's codec checks most of this
+        already; the sim checks again because nothing invalid may reach a servo)."""
+        if len(cmd.mode) not in (0, N_LEGS):
+            return f"mode has {len(cmd.mode)} values, expected {N_LEGS}"
+        if any(mo not in _MODES for mo in cmd.mode):
+            return f"unknown leg mode in {list(cmd.mode)}"
+        if cmd.hold or cmd.relax:
+            if len(cmd.position) == 0:
+                return None
+        if len(cmd.position) != N_JOINTS:
+            return f"position has {len(cmd.position)} values, expected {N_JOINTS}"
+        q = np.asarray(cmd.position, dtype=float)
+        lim = kinematics.JOINT_LIMITS_18
+        if not np.all(np.isfinite(q)):
+            return "position is not finite"
+        bad = np.flatnonzero((q < lim[:, 0] - 1e-9) | (q > lim[:, 1] + 1e-9))
+        if bad.size:
+            return f"position[{bad[0]}] = {q[bad[0]]:.4f} rad is outside the servo range"
+        return None
+
+    def apply(self, cmd: JointCommand) -> str | None:
+        """Apply a command now (the next refresh pulse carries it); returns a rejection."""
+        why = self.check(cmd)
+        if why is not None:
+            self.commands_rejected += 1
+            return why
+        modes = list(cmd.mode) or [LegMode.LEG_MODE_STANCE] * N_LEGS
+        for leg, mo in enumerate(modes):
+            if mo == LegMode.LEG_MODE_RELEASE:
+                self.blocked[leg] = False
+                mo = LegMode.LEG_MODE_STANCE
+            self.mode[leg] = mo
+        self.servos.enabled = not cmd.relax
+        if cmd.hold:
+            target = self._q.copy()
+        elif len(cmd.position):
+            target = np.asarray(cmd.position, dtype=float)
+        else:
+            target = self.servos.commanded.copy()
+        # A blocked leg keeps its frozen targets whatever the command says.
+        keep = np.repeat(self.blocked, 3)
+        self.servos.commanded[:] = np.where(keep, self.servos.commanded, target)
+        self.commands_applied += 1
+        self.command_seq = cmd.header.seq
+        self.last_command_time = self.time
+        self.watchdog_tripped = False
+        return None
+
+    def _watchdog(self) -> None:
+        if self.last_command_time is None:
+            return
+        if not self.watchdog_tripped and self.time - self.last_command_time > \
+                self.p.watchdog_s + 1e-9:
+            self.watchdog_tripped = True
+            self.servos.set_all(self._q)          # hold where the legs are now
+
+    # ------------------------------------------------------------------------ step
+    def step(self) -> None:
+        """Advance one control period (substeps of physics with the servo loops)."""
+        self._watchdog()
+        m, d, servos = self.m, self.d, self.servos
+        q, touch, imu = self._q, self._touch, self._imu
+        drive_sum, imu_sum = self._drive_sum, self._imu_sum
+        drive_sum[:] = 0.0
+        imu_sum[:] = 0.0
+        self._q_start[:] = q
+        swing = self.mode == LegMode.LEG_MODE_SWING
+        watch_swing = bool(np.any(swing & ~self.blocked))
+        for _ in range(self.substeps):
+            if d.time >= self._next_refresh - 1e-9:
+                servos.latch()
+                self._next_refresh += self.refresh_period
+            servos.drive(q, d.ctrl)
+            drive_sum += d.ctrl
+            mujoco.mj_step(m, d)
+            imu_sum += imu
+            closed_now = self.switches.update(touch)
+            if watch_swing and closed_now.any():
+                self._block(closed_now & swing & ~self.blocked)
+                watch_swing = bool(np.any(swing & ~self.blocked))
+        n = self.substeps
+        self._drive_mean = drive_sum / n
+        self._imu_mean = imu_sum / n
+        self._velocity = (q - self._q_start) / self.period
+        self.tick += 1
+        self._prev_meas = self._meas
+        self._meas = self.pots.read(q)
+        self._meas_velocity = (self._meas - self._prev_meas) / self.period
+
+    def _block(self, legs: np.ndarray) -> None:
+        for leg in np.flatnonzero(legs):
+            self.blocked[leg] = True
+            sl = slice(3 * leg, 3 * leg + 3)
+            self.servos.commanded[sl] = self._q[sl]
+            self.servos.latched[sl] = self._q[sl]
+
+    # -------------------------------------------------------------------- messages
+    def net_torque(self) -> np.ndarray:
+        if not self.servos.enabled:
+            return -self.p.servo.damping * self._velocity
+        return self.servos.net_torque(self._drive_mean, self._velocity)
+
+    def supply_current(self) -> float:
+        return self.servos.supply_current(self.net_torque(), self._velocity)
+
+    def joint_state_msg(self, rejected_elsewhere: int = 0) -> JointState:
+        return JointState(
+            position=self._meas.tolist(), velocity=self._meas_velocity.tolist(),
+            effort=self.net_torque().tolist(), blocked=self.blocked.tolist(),
+            watchdog_tripped=self.watchdog_tripped, command_seq=self.command_seq,
+            supply_current_a=self.supply_current(),
+            commands_rejected=self.commands_rejected + rejected_elsewhere)
+
+    def contacts_msg(self) -> FootContacts:
+        return FootContacts(contact=self.switches.closed.tolist(),
+                            force=[float(f) for f in self._touch])
+
+    def imu_msg(self) -> Imu:
+        ax, ay, gz, roll, pitch = self.imu.read(self._imu_mean[:3], self._imu_mean[5])
+        return Imu(accel_x=ax, accel_y=ay, gyro_z=gz, roll=roll, pitch=pitch)
+
+    def truth_msg(self) -> BodyPose:
+        x, y, z, roll, pitch, yaw = self.body_pose()
+        r = self.d.xmat[self.sm.torso].reshape(3, 3)
+        w_world = r @ self.d.qvel[3:6]            # free joint: angular velocity is local
+        return BodyPose(x=x, y=y, z=z, roll=roll, pitch=pitch, yaw=yaw,
+                        vx=float(self.d.qvel[0]), vy=float(self.d.qvel[1]),
+                        wz=float(w_world[2]), source="ground_truth")
+
+    def clock_msg(self, lockstep: bool, rtf: float = 0.0) -> Clock:
+        return Clock(sim_time=self.time, tick=self.tick, lockstep=lockstep,
+                     rtf=rtf if math.isfinite(rtf) else 0.0)
