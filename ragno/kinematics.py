@@ -285,7 +285,9 @@ def leg_ik(p, side: str, elbow: str = "up", raise_on_error: bool = True, check_l
     """Joint angles (..., 3) putting the foot at p (..., 3) in the leg base frame.
 
     Raises UnreachableError for the first unreachable point (naming it and why); with
-    ``raise_on_error=False`` returns ``(q, ok)`` like `leg_ik_batch` instead.
+    ``raise_on_error=False`` returns ``(q, ok)`` like `leg_ik_batch` instead. Eq (1) takes
+    e >= 0: the solution has the foot in front of the hip-yaw axis. Elbow down (q3 >= 0)
+    is outside the knee's servo range, so it needs ``check_limits=False``.
     """
     q, ok, reason = leg_ik_batch(p, side, elbow, check_limits)
     if not raise_on_error:
