@@ -21,9 +21,11 @@ x-ragno-env: &ragno-env
   RAGNO_LOG: ${RAGNO_LOG:-INFO}
 
 # Health checks: a service answers its parameter queryable once its Node is open.
-# start_interval polls fast while a service boots (Docker Engine >= 25; older ones ignore it).
+# start_interval polls fast while a service boots (Docker Engine >= 25; older ones ignore it);
+# afterwards every 30 s, as each probe is a short process with its own Zenoh session
+# (~0.5 s of CPU).
 x-ragno-health: &ragno-health
-  interval: 10s
+  interval: 30s
   timeout: 5s
   retries: 3
   start_period: 30s

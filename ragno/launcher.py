@@ -175,7 +175,11 @@ class Stack:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     summary = ", ".join(f"{n}: {s}" for n, s in self._status().items())
-                    raise StackError(f"stack not ready after {timeout:g} s ({summary})")
+                    looping = [u for u in self._units.values() if u.restarts]
+                    detail = "".join(f"\n{u.svc.name} restarted {u.restarts} times; last output:\n"
+                                     + "\n".join(f"  {x}" for x in list(u.tail)[-5:])
+                                     for u in looping)
+                    raise StackError(f"stack not ready after {timeout:g} s ({summary}){detail}")
                 self._cond.wait(min(left, 0.1))
 
     def wait(self, timeout: float | None = None) -> int | None:
@@ -291,7 +295,7 @@ class Stack:
                         u.state = "stopped"
                         return
                 again = u.svc.restart.should_restart(code, u.restarts)
-                self._event(f"{u.svc.name} exited with code {code}" + (
+                self._event(f"{u.svc.name} {_exit_text(code)}" + (
                     "" if again or code == 0 or u.svc.restart.policy == "no" else
                     f"; gave up after {u.restarts} restarts ({u.svc.restart})"))
                 if not again:
@@ -329,7 +333,7 @@ class Stack:
 
     def _failure_text(self, u: _Unit) -> str:
         lines = "\n".join(f"  {line}" for line in list(u.tail)[-10:])
-        why = f"exited with code {u.exit_code}" if u.exit_code is not None else u.state
+        why = _exit_text(u.exit_code) if u.exit_code is not None else u.state
         return f"service {u.svc.name} {why}" + (f"; its last output:\n{lines}" if lines else "")
 
     def _wait_dependencies(self, u: _Unit) -> bool:
@@ -345,7 +349,7 @@ class Stack:
                 if _dependency(dep.condition, d):
                     continue
                 why = ("is unhealthy" if d.unhealthy else
-                       f"exited with code {d.exit_code}" if d.exit_code is not None
+                       _exit_text(d.exit_code) if d.exit_code is not None
                        else "did not start")
             self._event(f"{u.svc.name} not started: dependency {name} {why}")
             with self._cond:
@@ -517,6 +521,13 @@ class Stack:
                 s += " (healthy)" if u.healthy else " (unhealthy)" if u.unhealthy else " (starting)"
             out[n] = s
         return out
+
+
+def _exit_text(code: int) -> str:
+    if code < 0:
+        with contextlib.suppress(ValueError):
+            return f"was killed by {signal.Signals(-code).name} (exit code {128 - code})"
+    return f"exited with code {code}"
 
 
 def _dependency(condition: str, d: _Unit) -> bool | None:
