@@ -515,11 +515,13 @@ def _service(name: str, raw: Any, project_dir: Path, interp: Mapping[str, str],
 
 
 def _endpoint_rewriter(hosts: list[str]):
-    """`tcp/router:7447` -> `tcp/127.0.0.1:7447` for every service host name: locally every
-    service is on this machine, where Docker's service DNS names do not exist."""
+    """`tcp/router:7447` -> `tcp/127.0.0.1:7447` (and `http://router:80` alike) for every
+    service host name: locally every service is on this machine, where Docker's service DNS
+    names do not exist."""
     alt = "|".join(re.escape(h) for h in sorted(set(hosts), key=len, reverse=True))
-    pattern = re.compile(rf"\b([a-z][a-z0-9+-]*)/({alt}):(\d+)\b")
-    return lambda s: pattern.sub(r"\1/127.0.0.1:\3", s)
+    # Zenoh locators (tcp/router:7447) and URLs (http://router:8000).
+    pattern = re.compile(rf"\b([a-z][a-z0-9+-]*:?/{{1,2}})({alt}):(\d+)\b")
+    return lambda s: pattern.sub(r"\g<1>127.0.0.1:\3", s)
 
 
 def _restart(value: Any, where: str) -> Restart:

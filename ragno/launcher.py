@@ -231,7 +231,8 @@ class Stack:
                 while self._alive(u) and time.monotonic() < until and not self._hurry:
                     time.sleep(0.02)
                 if self._alive(u):
-                    self._event(f"{u.svc.name} did not stop in {grace:g} s: killing it")
+                    self._event(f"{u.svc.name}: killing it (second signal)" if self._hurry else
+                                f"{u.svc.name} did not stop in {grace:g} s: killing it")
                     self._kill(u, signal.SIGKILL)
         for u in self._units.values():           # leftovers: checks, children of exited leaders
             self._kill(u, signal.SIGKILL, session_only=True)

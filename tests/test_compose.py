@@ -162,13 +162,16 @@ services:
     environment: [A=list, FROM_HOST, ABSENT]
   b:
     command: ["python", "-c", "pass"]
-    environment: {X: 1, Y: true, FROM_HOST: null, Z: "tcp/a:7447,tcp/b:1"}
+    environment: {X: 1, Y: true, FROM_HOST: null, Z: "tcp/a:7447,tcp/b:1", U: "http://a:80/x",
+                  KEEP: "tcp/ab:1,tcp/a.example:2,a:3"}
 """)
     p = compose.load(path)
     assert p.services["a"].environment == {"A": "list", "B": "lit $X", "C": "q h", "FROM_HOST": "h"}
     assert p.services["a"].argv == [sys.executable, "-c", "pass"]
     assert p.services["b"].environment == {"X": "1", "Y": "true", "FROM_HOST": "h",
-                                           "Z": "tcp/127.0.0.1:7447,tcp/127.0.0.1:1"}
+                                           "Z": "tcp/127.0.0.1:7447,tcp/127.0.0.1:1",
+                                           "U": "http://127.0.0.1:80/x",
+                                           "KEEP": "tcp/ab:1,tcp/a.example:2,a:3"}
 
 
 def test_durations_restart_and_healthcheck_forms(tmp_path):
