@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 
 
@@ -22,7 +23,7 @@ def run(args: argparse.Namespace) -> int:
     if rc or args.sweep_only:
         return rc
     try:
-        from ragno import demo_stack
+        demo_stack = importlib.import_module("ragno.demo_stack")
     except ModuleNotFoundError:
         print("(the full stack demo needs the sim and gait services)", file=sys.stderr)
         return 0
