@@ -4,7 +4,8 @@
 #   ragno up                       router, sim, gait, reflex, planner (profile sim, the default)
 #   ragno up --profile hardware    the real robot: bridge instead of sim
 #   ragno up --profile hil         the real firmware in simavr driving the MuJoCo robot
-#   ragno up -p sim -p record      ... and record ragno/** to MCAP (also: vision, viewer)
+#   ragno up -p sim -p record      ... and record ragno/** to MCAP (also: vision, viewer;
+#                                  vision wants RAGNO_SIM_CAMERA=true)
 #   docker compose --profile sim up   the same in containers (Docker has no default profile)
 name: ragno
 
@@ -78,6 +79,7 @@ services:
     environment:
       <<: *ragno-env
       MUJOCO_GL: ${MUJOCO_GL:-egl}
+      RAGNO_SIM_CAMERA: ${RAGNO_SIM_CAMERA:-false}   # true for the vision profile
     healthcheck: {<<: *ragno-health, test: ["CMD", "ragno", "params", "sim", "--ping"]}
 
   hil:
@@ -89,12 +91,12 @@ services:
       args:
         RAGNO_APT_EXTRA: gcc-avr avr-libc binutils-avr simavr libsimavr-dev libsimavrparts1 libelf-dev make gcc libc6-dev
     # The MuJoCo robot driven by the real firmware in simavr (same keys as sim and bridge).
-    command: ["ragno", "sim", "--hil"]
+    command: ["ragno", "hil"]
     profiles: [hil]
     environment:
       <<: *ragno-env
       MUJOCO_GL: ${MUJOCO_GL:-egl}
-    healthcheck: {<<: *ragno-health, test: ["CMD", "ragno", "params", "sim", "--ping"]}
+    healthcheck: {<<: *ragno-health, test: ["CMD", "ragno", "params", "hil", "--ping"]}
 
   bridge:
     <<: *ragno-service

@@ -27,7 +27,7 @@ def clean_env():
     mp = pytest.MonkeyPatch()
     for var in ("RAGNO_ROBOT", "RAGNO_ZENOH_MODE", "RAGNO_ZENOH_CONNECT", "RAGNO_ZENOH_PORT",
                 "RAGNO_ROUTER_LISTEN", "RAGNO_SERIAL_DEVICE", "RAGNO_LOG", "COMPOSE_PROFILES",
-                "MUJOCO_GL"):
+                "MUJOCO_GL", "RAGNO_SIM_CAMERA"):
         mp.delenv(var, raising=False)
     yield mp
     mp.undo()
@@ -94,7 +94,7 @@ def test_router_runs_zenohd_in_docker_and_ragno_router_locally(project):
 
 
 def test_ragno_services_share_the_zenoh_environment_and_health_check(project):
-    for name in ("sim", "gait", "reflex", "planner", "bridge", "vision", "recorder"):
+    for name in ("sim", "hil", "gait", "reflex", "planner", "bridge", "vision", "recorder"):
         svc = project.services[name]
         assert svc.compose_command[0] == "ragno"
         assert svc.environment["RAGNO_ZENOH_MODE"] == "client"
