@@ -1,0 +1,116 @@
+"""Posture, the paper's second loop: body height ramp, roll/pitch leveling, heading hold.
+
+Leveling: the feet are planned in the ground-aligned gait frame G; the body is turned
+against G by (roll_b, pitch_b), so feet go to the servos as p_B = Rc^T p_G with
+Rc = rpy(roll_b, pitch_b, 0). The inclinometer reads the body's tilt against gravity;
+turning the body by minus that tilt levels it, so the correction integrates the
+(low-passed) tilt: an I-controller, which leaves no steady error on a constant slope.
+Heading: yaw integrates the gyro; while stepping, a reference integrates the commanded
+yaw rate and the difference feeds back as a small extra yaw rate, so slip does not
+turn a straight walk into an arc.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ragno.kinematics import rpy_matrix
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class Leveler:
+    """Body roll/pitch against the gait frame that keeps the platform level."""
+
+    def __init__(self, tau: float = 0.25):
+        self.roll = 0.0          # body vs G
+        self.pitch = 0.0
+        self.tilt = np.zeros(2)  # filtered measured tilt vs gravity (roll, pitch)
+        self.tau = tau
+        self.have_imu = False
+
+    def update(self, dt: float, imu_rpy: tuple[float, float] | None, enabled: bool,
+               gain: float, max_angle: float, active: bool = True) -> None:
+        """One control step; `active` False (e.g. sitting) eases the correction out."""
+        if imu_rpy is not None:
+            a = min(1.0, dt / self.tau) if self.have_imu else 1.0
+            self.tilt += a * (np.asarray(imu_rpy, dtype=float) - self.tilt)
+            self.have_imu = True
+        if enabled and active and self.have_imu:
+            self.roll -= gain * dt * self.tilt[0]
+            self.pitch -= gain * dt * self.tilt[1]
+        else:  # ease back to the body parallel to the ground, continuously
+            k = min(1.0, gain * dt) if gain > 0 else min(1.0, dt)
+            self.roll -= k * self.roll
+            self.pitch -= k * self.pitch
+        self.roll = float(np.clip(self.roll, -max_angle, max_angle))
+        self.pitch = float(np.clip(self.pitch, -max_angle, max_angle))
+
+    def limit(self, max_angle: float) -> None:
+        self.roll = float(np.clip(self.roll, -max_angle, max_angle))
+        self.pitch = float(np.clip(self.pitch, -max_angle, max_angle))
+
+    @property
+    def rot_bg(self) -> np.ndarray:
+        """3x3 B <- G."""
+        return rpy_matrix(np.array([self.roll, self.pitch, 0.0])).T
+
+    @property
+    def rot_lb(self) -> np.ndarray:
+        """3x3 level (gravity-aligned) <- B, from the measured tilt."""
+        return rpy_matrix(np.array([self.tilt[0], self.tilt[1], 0.0]))
+
+
+class HeadingHold:
+    """Yaw from the integrated gyro, and the yaw-rate correction that holds the heading."""
+
+    def __init__(self, max_rate: float = 0.3, max_error: float = 0.6):
+        self.yaw = 0.0
+        self.ref = 0.0
+        self.max_rate = max_rate
+        self.max_error = max_error
+        self.have_gyro = False
+
+    def update(self, dt: float, gyro_z: float | None, wz_cmd: float, stepping: bool,
+               enabled: bool, gain: float) -> float:
+        if gyro_z is None:
+            return 0.0
+        self.have_gyro = True
+        self.yaw = _wrap(self.yaw + gyro_z * dt)
+        if not (stepping and enabled):
+            self.ref = self.yaw
+            return 0.0
+        self.ref = _wrap(self.ref + wz_cmd * dt)
+        err = _wrap(self.ref - self.yaw)
+        if abs(err) > self.max_error:      # pushed or turned by hand: adopt the new heading
+            self.ref, err = self.yaw, 0.0
+        return float(np.clip(gain * err, -self.max_rate, self.max_rate))
+
+
+class HeightRamp:
+    """Body height moving to its goal at a limited rate, with a soft start and stop."""
+
+    def __init__(self, height: float, rate: float = 0.03):
+        self.h = height
+        self.v = 0.0
+        self.rate = rate
+
+    def update(self, dt: float, goal: float) -> float:
+        err = goal - self.h
+        # speed proportional to the error (soft landing), capped at the rate
+        want = float(np.clip(4.0 * err, -self.rate, self.rate))
+        acc = 4.0 * self.rate          # reaches full rate in 0.25 s
+        self.v += float(np.clip(want - self.v, -acc * dt, acc * dt))
+        step = self.v * dt
+        if abs(step) > abs(err):
+            step, self.v = err, 0.0
+        self.h += step
+        return self.h
+
+    @property
+    def moving(self) -> bool:
+        return abs(self.v) > 1e-4

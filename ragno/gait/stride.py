@@ -1,0 +1,187 @@
+"""Omnidirectional strides: the steady walking cycle of a command, checked and clamped.
+
+`cycle_feet` gives the foot points of one steady cycle of a pattern under a constant
+body twist (stance feet centred on their neutral points, swings from liftoff to
+touchdown point on the lifted arc). `StrideLimiter.limit` scales a command down
+until that cycle is feasible everywhere: the stride no longer than `stride_max`, every
+foot point reachable (`ragno.kinematics` IK within the joint limits), neighbouring legs
+clear of each other (`ragno.stability.adjacent_leg_clearance`), the joints within the
+servo speed, and the centre of mass inside the support polygon by `min_margin`
+(`ragno.stability.polygon_margin`). It says which limit bound the command, and why.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ragno import kinematics, stability
+from ragno.gait.patterns import GaitPattern
+from ragno.gait.trajectory import carry, ease, lift
+from ragno.robot import LEG_NAMES
+
+COARSE = np.array([1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.05, 0.0])
+JOINT_NAMES = ("coxa", "femur", "tibia")
+
+
+@dataclass(frozen=True)
+class CycleSpec:
+    """What a steady cycle depends on besides the twist."""
+
+    pattern: GaitPattern
+    duty: float
+    period: float            # s
+    step_height: float       # m
+    stance_z: float          # foot point z in G (negative: below the body origin)
+    stride_max: float        # m, longest allowed stance travel of any foot
+    rot_bg: tuple = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # B <- G
+    rot_lb: tuple = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # level <- B
+
+
+@dataclass(frozen=True)
+class StrideLimit:
+    """The outcome of clamping one command."""
+
+    scale: float                   # 1.0: the command as asked
+    twist: tuple[float, float, float]
+    reason: str                    # empty unless scale < 1
+    min_margin: float              # m, over the cycle at the chosen scale
+    stride: float                  # m, longest foot travel at the chosen scale
+
+
+def cycle_feet(neutral, twist, spec: CycleSpec, samples: int = 48):
+    """Feet (..., K, 6, 3) in G over one steady cycle, and stance (K, 6) bool.
+
+    twist (..., 3) broadcasts (e.g. one row per candidate scale).
+    """
+    tw = np.asarray(twist, dtype=float)[..., None, None, :]        # (..., 1, 1, 3)
+    n = np.array(neutral, dtype=float)
+    n[:, 2] = spec.stance_z
+    phis = (np.arange(samples) + 0.5) / samples  # mid-sample: no beat boundary
+    theta = np.mod(phis[:, None] - np.asarray(spec.pattern.offsets)[None, :], 1.0)  # (K,6)
+    beta, period = spec.duty, spec.period
+    stance = theta < beta
+    t_st = beta * period
+    tau = np.where(stance, (theta - 0.5 * beta) * period, 0.0)
+    p_st = carry(n, tw, tau)                                         # (..., K, 6, 3)
+    aep = carry(n, tw, np.full(theta.shape, -0.5 * t_st))
+    pep = carry(n, tw, np.full(theta.shape, 0.5 * t_st))
+    u = np.where(stance, 0.0, (theta - beta) / (1.0 - beta))
+    s = ease(u)[..., None]
+    p_sw = pep + (aep - pep) * s
+    p_sw[..., 2] = p_sw[..., 2] + spec.step_height * lift(u)
+    feet = np.where(stance[..., None], p_st, p_sw)
+    return feet, stance, aep[..., 0, :, :], pep[..., 0, :, :]
+
+
+class StrideLimiter:
+    """Clamps body twists to what a pattern can walk; caches the last few answers."""
+
+    def __init__(self, neutral, min_margin: float = 0.012, min_clearance: float = 0.002,
+                 joint_speed_max: float = 5.0, samples: int = 48):
+        self.neutral = np.asarray(neutral, dtype=float)
+        self.min_margin = min_margin
+        self.min_clearance = min_clearance
+        self.joint_speed_max = joint_speed_max
+        self.samples = samples
+        self._cache: dict = {}
+
+    # -- evaluation -------------------------------------------------------------------
+    def evaluate(self, twists, spec: CycleSpec) -> dict:
+        """Per-candidate figures for twists (S, 3): feasibility and the first reason."""
+        tw = np.atleast_2d(np.asarray(twists, dtype=float))
+        feet_g, stance, aep, pep = cycle_feet(self.neutral, tw, spec, self.samples)
+        rot_bg = np.asarray(spec.rot_bg)
+        rot_lb = np.asarray(spec.rot_lb)
+        feet_b = feet_g @ rot_bg.T
+        q, ok = kinematics.joints_from_feet_body(feet_b, raise_on_error=False)  # (S,K,18)
+        reach_ok = ok.all(axis=(-1, -2))                                   # (S,)
+        stride = np.linalg.norm((aep - pep)[..., :2], axis=-1)             # (S, 6)
+        stride_ok = stride.max(axis=-1) <= spec.stride_max + 1e-9
+        qf = np.where(np.isfinite(q), q, 0.0)
+        clear = stability.adjacent_leg_clearance(qf)                       # (S,K,4)
+        clear = np.where(ok.all(axis=-1)[..., None], clear, np.inf)
+        clear_min = clear.min(axis=(-1, -2))
+        dt = spec.period / self.samples
+        dq = np.abs(np.roll(qf, -1, axis=-2) - qf) / dt                     # (S,K,18)
+        both = ok.all(axis=-1) & np.roll(ok.all(axis=-1), -1, axis=-1)
+        dq = np.where(both[..., None], dq, 0.0)
+        speed = dq.max(axis=-2)                                            # (S, 18)
+        com_b = stability.center_of_mass(qf)                               # (S,K,3)
+        feet_l = feet_b @ rot_lb.T
+        com_l = com_b @ rot_lb.T
+        margin = stability.polygon_margin(com_l, feet_l, stance)           # (S,K)
+        margin = np.where(ok.all(axis=-1), margin, -np.inf)
+        margin_min = margin.min(axis=-1)
+        feasible = (reach_ok & stride_ok & (clear_min >= self.min_clearance)
+                    & (speed.max(axis=-1) <= self.joint_speed_max)
+                    & (margin_min >= self.min_margin))
+        return {"feasible": feasible, "reach_ok": ok, "feet_b": feet_b, "stride": stride,
+                "clear": clear, "speed": speed, "margin": margin, "margin_min": margin_min,
+                "stride_ok": stride_ok, "clear_min": clear_min}
+
+    def _reason(self, ev: dict, k: int, spec: CycleSpec) -> str:
+        ok = ev["reach_ok"][k]
+        if not ok.all():
+            kk, leg = (int(v) for v in np.argwhere(~ok)[0])
+            p = ev["feet_b"][k, kk, leg]
+            try:
+                kinematics.joints_from_feet_body(np.where(ok[kk][:, None], 0.0, 0.0)
+                                                 + ev["feet_b"][k, kk])
+                why = "out of reach"
+            except kinematics.UnreachableError as exc:
+                why = exc.reason.replace("_", " ")
+            return (f"reach: leg {LEG_NAMES[leg]} cannot reach ({p[0]:.3f}, {p[1]:.3f}, "
+                    f"{p[2]:.3f}) m ({why})")
+        if not ev["stride_ok"][k]:
+            leg = int(np.argmax(ev["stride"][k]))
+            return (f"stride: leg {LEG_NAMES[leg]} would travel {ev['stride'][k, leg]:.3f} m "
+                    f"> stride {spec.stride_max:.3f} m")
+        if ev["clear_min"][k] < self.min_clearance:
+            pair = int(np.argmin(ev["clear"][k].min(axis=0)))
+            return (f"collision: legs {stability.ADJACENT_PAIR_NAMES[pair]} "
+                    f"{1000 * ev['clear_min'][k]:.1f} mm apart "
+                    f"(< {1000 * self.min_clearance:.1f} mm)")
+        if ev["speed"][k].max() > self.joint_speed_max:
+            j = int(np.argmax(ev["speed"][k]))
+            return (f"servo speed: leg {LEG_NAMES[j // 3]} {JOINT_NAMES[j % 3]} "
+                    f"{ev['speed'][k, j]:.1f} rad/s > {self.joint_speed_max:.1f} rad/s")
+        return (f"stability: margin {1000 * ev['margin_min'][k]:.1f} mm "
+                f"< {1000 * self.min_margin:.1f} mm")
+
+    # -- clamping ---------------------------------------------------------------------
+    def limit(self, twist, spec: CycleSpec) -> StrideLimit:
+        """The largest scale s <= 1 with s * twist walkable, and why it is not 1."""
+        tw = np.asarray(twist, dtype=float)
+        key = (tuple(np.round(tw, 5)), spec, self.min_margin)
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit
+        ev = self.evaluate(COARSE[:, None] * tw, spec)
+        feas = ev["feasible"]
+        if feas[0]:
+            res = StrideLimit(1.0, tuple(float(v) for v in tw), "", float(ev["margin_min"][0]),
+                              float(ev["stride"][0].max()))
+        else:
+            reason = self._reason(ev, 0, spec)
+            good = np.flatnonzero(feas)
+            if len(good) == 0:
+                res = StrideLimit(0.0, (0.0, 0.0, 0.0), reason + " (even standing still)",
+                                  float(ev["margin_min"][-1]), 0.0)
+            else:
+                lo = COARSE[good[0]]
+                hi = COARSE[good[0] - 1]
+                fine = np.linspace(hi, lo, 7)[1:-1]
+                ev2 = self.evaluate(fine[:, None] * tw, spec)
+                best, m, st = lo, ev["margin_min"][good[0]], ev["stride"][good[0]].max()
+                for i, s in enumerate(fine):
+                    if ev2["feasible"][i]:
+                        best, m, st = s, ev2["margin_min"][i], ev2["stride"][i].max()
+                        break
+                res = StrideLimit(float(best), tuple(float(v) for v in best * tw), reason,
+                                  float(m), float(st))
+        if len(self._cache) > 256:
+            self._cache.clear()
+        self._cache[key] = res
+        return res
