@@ -1,0 +1,326 @@
+/* HIL harness: one ATmega128 and six ATmega8 in lockstep, SPI, pty, I/O. */
+#include <errno.h>
+#include <getopt.h>
+#include <signal.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/prctl.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <simavr/sim_cycle_timers.h>
+
+#include "hil.h"
+#include "ptyuart.h"
+
+#define VERSION 1
+/* Pulses older than this count as "no pulse" (three 20 ms frames). */
+#define STALE_NS 60000000ll
+
+static hil_sim_t sim;
+static hil_pty_t pty;
+
+typedef struct {
+	const char *master, *legs[HIL_LEGS], *board, *link, *run_dir;
+	int nleg_elfs;
+	long quantum_us, sync_us;
+	double duration_s, max_speed;
+	int free_run;
+	long pot_mv;
+} opts_t;
+
+static void usage(FILE *f)
+{
+	fprintf(f,
+"usage: hil-harness --master ELF --leg ELF [--leg ELF ...] --board FILE\n"
+"                   [--run-dir DIR | --pty-link PATH] [--legs N]\n"
+"                   [--quantum-us US] [--sync-us US] [--duration S]\n"
+"                   [--max-speed X] [--free-run [--pot-mv MV]]\n"
+"Runs the master and the legs in lockstep. The master's UART is a pty\n"
+"(DIR/tty links to it). Coupled mode (default) talks the line protocol of\n"
+"docs/hil.md on stdin/stdout: one T line per sync period, then waits for\n"
+"an S line (sensor inputs) or Q (quit).\n");
+}
+
+static double wall_s(void)
+{
+	struct timespec t;
+
+	clock_gettime(CLOCK_MONOTONIC, &t);
+	return (double)t.tv_sec + t.tv_nsec * 1e-9;
+}
+
+static avr_cycle_count_t quantum_end(avr_t *avr, avr_cycle_count_t when,
+				     void *param)
+{
+	(void)avr;
+	(void)when;
+	(void)param;
+	return 0;
+}
+
+static uint32_t halted;
+
+/* Runs one core up to simulated time t. A timer at the quantum end bounds
+ * the sleep of an idle core, so it wakes in time for the next SPI byte. */
+static void run_core(hil_core_t *c, int64_t t, uint32_t bit)
+{
+	avr_t *avr = c->avr;
+	avr_cycle_count_t target = hil_cycles(c, t);
+
+	if (avr->cycle >= target)
+		return;
+	if (avr->state == cpu_Done || avr->state == cpu_Crashed) {
+		if (!(halted & bit))
+			fprintf(stderr, "hil: %s %s at %.6f s\n", c->name,
+				avr->state == cpu_Done ? "stopped" :
+				"crashed", (double)t * 1e-9);
+		halted |= bit;
+		avr->cycle = target;
+		return;
+	}
+	avr_cycle_timer_register(avr, target - avr->cycle, quantum_end, c);
+	while (avr->cycle < target && avr->state != cpu_Done &&
+	       avr->state != cpu_Crashed)
+		avr->run(avr);
+}
+
+static void send_report(int fd, double wall0)
+{
+	char buf[2048];
+	int n = snprintf(buf, sizeof(buf), "T %lld",
+			 (long long)(sim.now_ns / 1000));
+
+	for (int i = 0; i < HIL_SERVOS; i++)
+		n += snprintf(buf + n, sizeof(buf) - n, " %.3f",
+			      pwm_width(&sim, i, STALE_NS));
+	for (int i = 0; i < HIL_SERVOS; i++) {
+		int64_t c = i / HIL_JOINTS < sim.nlegs ?
+			sim.leg[i / HIL_JOINTS].pwm[i % HIL_JOINTS]
+				.changed_ns : -1;
+		n += snprintf(buf + n, sizeof(buf) - n, " %lld",
+			      (long long)(c < 0 ? -1 : c / 1000));
+	}
+	n += snprintf(buf + n, sizeof(buf) - n,
+		      " %lld halted=0x%02x spi=%u unrouted=%u contention=%u"
+		      " rxb=%llu txb=%llu wall_us=%lld\n",
+		      (long long)(pty.rx_bytes ? pty.rx_done_ns / 1000 : -1),
+		      halted, sim.spi_bytes, sim.spi_unrouted,
+		      sim.spi_contention, (unsigned long long)pty.rx_bytes,
+		      (unsigned long long)pty.tx_bytes,
+		      (long long)((wall_s() - wall0) * 1e6));
+	if (write(fd, buf, (size_t)n) != n)
+		exit(0);
+}
+
+/* S pot_mv[18] switches ax_mv ay_mv gz_mv; returns 1 to go on, 0 to quit. */
+static int read_inputs(FILE *in)
+{
+	char line[1024], *p, *end;
+	long v[HIL_SERVOS + 4];
+
+	for (;;) {
+		if (!fgets(line, sizeof(line), in))
+			return 0;
+		if (line[0] == 'Q')
+			return 0;
+		if (line[0] == 'S')
+			break;
+		fprintf(stderr, "hil: bad control line: %s", line);
+	}
+	p = line + 1;
+	for (int i = 0; i < HIL_SERVOS + 4; i++) {
+		v[i] = strtol(p, &end, 10);
+		if (end == p) {
+			fprintf(stderr, "hil: short S line\n");
+			return 0;
+		}
+		p = end;
+	}
+	for (int i = 0; i < sim.nlegs; i++) {
+		for (int j = 0; j < HIL_JOINTS; j++)
+			if (sim.board.pot_adc[j] >= 0)
+				sim.leg[i].adc_mv[sim.board.pot_adc[j]] =
+					(uint16_t)v[i * HIL_JOINTS + j];
+		if (((sim.foot_closed >> i) & 1) !=
+		    ((v[HIL_SERVOS] >> i) & 1))
+			set_foot(&sim, i, (int)((v[HIL_SERVOS] >> i) & 1));
+	}
+	for (int k = 0; k < HIL_BODY_SIGNALS; k++)
+		if (sim.board.body_adc[k] >= 0)
+			sim.master.adc_mv[sim.board.body_adc[k]] =
+				(uint16_t)v[HIL_SERVOS + 1 + k];
+	return 1;
+}
+
+static void on_signal(int sig)
+{
+	(void)sig;
+	pty_unlink(&pty);
+	_exit(0);
+}
+
+static int parse(int argc, char **argv, opts_t *o)
+{
+	static const struct option lo[] = {
+		{ "master", 1, 0, 'm' }, { "leg", 1, 0, 'l' },
+		{ "board", 1, 0, 'b' }, { "pty-link", 1, 0, 'p' },
+		{ "run-dir", 1, 0, 'r' }, { "legs", 1, 0, 'n' },
+		{ "quantum-us", 1, 0, 'q' }, { "sync-us", 1, 0, 's' },
+		{ "duration", 1, 0, 'd' }, { "max-speed", 1, 0, 'x' },
+		{ "free-run", 0, 0, 'f' }, { "pot-mv", 1, 0, 'v' },
+		{ "help", 0, 0, 'h' }, { 0, 0, 0, 0 },
+	};
+	int c;
+
+	memset(o, 0, sizeof(*o));
+	o->quantum_us = 10;
+	o->sync_us = 10000;
+	o->pot_mv = 2500;
+	sim.nlegs = HIL_LEGS;
+	while ((c = getopt_long(argc, argv, "h", lo, NULL)) != -1) {
+		switch (c) {
+		case 'm': o->master = optarg; break;
+		case 'l':
+			if (o->nleg_elfs == HIL_LEGS)
+				return -1;
+			o->legs[o->nleg_elfs++] = optarg;
+			break;
+		case 'b': o->board = optarg; break;
+		case 'p': o->link = optarg; break;
+		case 'r': o->run_dir = optarg; break;
+		case 'n': sim.nlegs = atoi(optarg); break;
+		case 'q': o->quantum_us = atol(optarg); break;
+		case 's': o->sync_us = atol(optarg); break;
+		case 'd': o->duration_s = atof(optarg); break;
+		case 'x': o->max_speed = atof(optarg); break;
+		case 'f': o->free_run = 1; break;
+		case 'v': o->pot_mv = atol(optarg); break;
+		case 'h': usage(stdout); exit(0);
+		default: return -1;
+		}
+	}
+	if (!o->master || !o->board || (sim.nlegs && !o->nleg_elfs) ||
+	    sim.nlegs < 0 || sim.nlegs > HIL_LEGS || o->quantum_us < 1 ||
+	    o->quantum_us > 50 || o->sync_us < o->quantum_us)
+		return -1;
+	return 0;
+}
+
+int main(int argc, char **argv)
+{
+	opts_t o;
+	char link[PATH_MAX] = "";
+	int ctl = -1;
+	FILE *in = stdin;
+	hil_board_t *b = &sim.board;
+	int64_t q, sync, next_sync = 0, next_pump = 0, end_ns;
+	double wall0;
+
+	if (parse(argc, argv, &o)) {
+		usage(stderr);
+		return 2;
+	}
+	board_defaults(b);
+	if (board_load(b, o.board))
+		return 2;
+	/* simavr prints on stdout: keep stdout for the control lines only. */
+	if (!o.free_run) {
+		ctl = dup(1);
+		dup2(2, 1);
+	}
+	prctl(PR_SET_PDEATHSIG, SIGTERM);
+	signal(SIGTERM, on_signal);
+	signal(SIGINT, on_signal);
+	signal(SIGPIPE, SIG_IGN);
+	if (o.run_dir) {
+		mkdir(o.run_dir, 0755);
+		if (!o.link)
+			snprintf(link, sizeof(link), "%s/tty", o.run_dir);
+	}
+	if (o.link)
+		snprintf(link, sizeof(link), "%s", o.link);
+
+	strcpy(sim.master.name, "master");
+	sim.master.index = -1;
+	sim.master.sim = &sim;
+	if (wire_core(&sim.master, o.master, b->master_mcu, b->master_hz,
+		      b->vcc_mv))
+		return 1;
+	for (int i = 0; i < sim.nlegs; i++) {
+		hil_core_t *l = &sim.leg[i];
+		const char *elf = o.legs[i < o.nleg_elfs ? i : 0];
+
+		snprintf(l->name, sizeof(l->name), "leg%d", i);
+		l->index = i;
+		l->sim = &sim;
+		if (wire_core(l, elf, b->leg_mcu, b->leg_hz, b->vcc_mv))
+			return 1;
+		for (int j = 0; j < HIL_JOINTS; j++)
+			if (b->pot_adc[j] >= 0)
+				l->adc_mv[b->pot_adc[j]] = (uint16_t)o.pot_mv;
+	}
+	wire_spi(&sim);
+	wire_legs(&sim);
+	wire_body(&sim);
+	if (pty_open(&pty, link) || pty_attach(&pty, &sim.master,
+						b->master_uart))
+		return 1;
+	if (ctl >= 0)
+		dprintf(ctl, "HELLO %d pty=%s link=%s quantum_us=%ld "
+			"sync_us=%ld legs=%d master_hz=%u leg_hz=%u\n",
+			VERSION, pty.slave, link[0] ? link : "-",
+			o.quantum_us, o.sync_us, sim.nlegs,
+			sim.master.avr->frequency,
+			sim.nlegs ? sim.leg[0].avr->frequency : 0);
+	else
+		fprintf(stderr, "hil: pty %s%s%s\n", pty.slave,
+			link[0] ? " -> " : "", link);
+
+	q = o.quantum_us * 1000;
+	sync = o.sync_us * 1000;
+	end_ns = (int64_t)(o.duration_s * 1e9);
+	wall0 = wall_s();
+	for (;;) {
+		if (sim.now_ns >= next_pump) {
+			pty_pump(&pty);
+			next_pump += 1000000;
+			if (o.max_speed > 0) {
+				double ahead = sim.now_ns * 1e-9 / o.max_speed
+					       - (wall_s() - wall0);
+				if (ahead > 0.0005)
+					usleep((useconds_t)(ahead * 1e6));
+			}
+		}
+		if (ctl >= 0 && sim.now_ns >= next_sync) {
+			send_report(ctl, wall0);
+			if (!read_inputs(in))
+				break;
+			next_sync += sync;
+		}
+		if (end_ns && sim.now_ns >= end_ns)
+			break;
+		sim.now_ns += q;
+		run_core(&sim.master, sim.now_ns, 1);
+		for (int i = 0; i < sim.nlegs; i++)
+			run_core(&sim.leg[i], sim.now_ns, 2u << i);
+	}
+	{
+		double w = wall_s() - wall0;
+		char buf[512];
+		int n = snprintf(buf, sizeof(buf),
+			"BYE sim_s=%.6f wall_s=%.6f speed=%.4f halted=0x%02x "
+			"spi=%u unrouted=%u contention=%u rxb=%llu txb=%llu\n",
+			sim.now_ns * 1e-9, w, w > 0 ? sim.now_ns * 1e-9 / w : 0,
+			halted, sim.spi_bytes, sim.spi_unrouted,
+			sim.spi_contention, (unsigned long long)pty.rx_bytes,
+			(unsigned long long)pty.tx_bytes);
+
+		if (write(ctl >= 0 ? ctl : 2, buf, (size_t)n) < 0)
+			n = 0;
+	}
+	pty_unlink(&pty);
+	/* Trap 7: exit rather than tearing the cores down. */
+	_exit(0);
+}

@@ -1,0 +1,114 @@
+/* Shared types of the HIL harness: cores, board wiring, measured pulses. */
+#ifndef HIL_H
+#define HIL_H
+
+#include <stdint.h>
+#include <stdio.h>
+
+#include <simavr/sim_avr.h>
+#include <simavr/sim_irq.h>
+
+#define HIL_LEGS 6
+#define HIL_JOINTS 3
+#define HIL_SERVOS (HIL_LEGS * HIL_JOINTS)
+#define HIL_MAX_IDPINS 4
+
+/* Master ADC inputs driven from the body's sensors. */
+enum { HIL_AX = 0, HIL_AY, HIL_GZ, HIL_BODY_SIGNALS };
+
+typedef struct {
+	char port;		/* 'A'..'G', 0 = not wired */
+	uint8_t pin;		/* 0..7 */
+} hil_pin_t;
+
+/* The robot's wiring, read from a board file (see board.c). */
+typedef struct {
+	char master_uart;		/* '0' or '1' */
+	hil_pin_t cs[HIL_LEGS];		/* master chip selects, active low */
+	int8_t body_adc[HIL_BODY_SIGNALS]; /* master ADC channel, -1 = none */
+	hil_pin_t ss;			/* leg SS input, mirrors its cs */
+	hil_pin_t servo[HIL_JOINTS];	/* leg servo pulse outputs */
+	int8_t pot_adc[HIL_JOINTS];	/* leg ADC channel of each pot */
+	hil_pin_t foot;			/* leg foot switch input */
+	uint8_t foot_closed_level;	/* pin level when closed */
+	hil_pin_t id[HIL_MAX_IDPINS];	/* leg address straps, bit i */
+	char master_mcu[32], leg_mcu[32];
+	uint32_t master_hz, leg_hz;	/* when the ELF has no .mmcu */
+	uint32_t vcc_mv;		/* supply when the ELF declares none */
+} hil_board_t;
+
+/* A pin the harness drives, kept across the firmware's PORT/DDR writes. */
+typedef struct {
+	uint8_t mask[8], value[8];	/* per port 'A'+i */
+} hil_drive_t;
+
+/* One measured servo channel. */
+typedef struct {
+	uint8_t level;
+	avr_cycle_count_t rise;		/* cycle of the last rising edge */
+	avr_cycle_count_t fall;		/* cycle of the last falling edge */
+	double width_us;		/* last complete pulse */
+	double prev_us;
+	int64_t changed_ns;		/* end of the last pulse that changed */
+	uint32_t pulses;
+} hil_pwm_t;
+
+struct hil_sim;
+
+typedef struct hil_core {
+	struct hil_sim *sim;
+	avr_t *avr;
+	int index;			/* -1 master, 0..5 legs */
+	char name[16];
+	uint16_t adc_mv[16];		/* value of each ADC input */
+	hil_drive_t drive;
+	uint32_t adc_triggers;
+	uint8_t spi_reply;		/* leg: last byte shifted out */
+	uint8_t spi_replied;
+	hil_pwm_t pwm[HIL_JOINTS];	/* leg: measured pulses */
+} hil_core_t;
+
+typedef struct hil_sim {
+	hil_board_t board;
+	hil_core_t master;
+	hil_core_t leg[HIL_LEGS];
+	int nlegs;
+	int64_t now_ns;			/* simulated time of the quantum end */
+	uint8_t cs_level[HIL_LEGS];	/* 0 = selected */
+	int selected;			/* leg index, -1 = none */
+	uint32_t spi_bytes, spi_unrouted, spi_contention;
+	avr_irq_t *master_spi_in;
+	avr_irq_t *leg_spi_in[HIL_LEGS];
+	uint8_t foot_closed;		/* bit i = leg i switch closed */
+	int verbose;
+} hil_sim_t;
+
+/* Nanoseconds of simulated time at a cycle count of a core. */
+static inline int64_t hil_ns(const hil_core_t *c, avr_cycle_count_t cyc)
+{
+	return (int64_t)(((unsigned __int128)cyc * 1000000000u) /
+			 c->avr->frequency);
+}
+
+/* Cycle count of a core at a simulated time. */
+static inline avr_cycle_count_t hil_cycles(const hil_core_t *c, int64_t ns)
+{
+	return (avr_cycle_count_t)(((unsigned __int128)ns *
+				    c->avr->frequency) / 1000000000u);
+}
+
+/* board.c */
+void board_defaults(hil_board_t *b);
+int board_load(hil_board_t *b, const char *path);
+
+/* wiring.c */
+int wire_core(hil_core_t *c, const char *elf, const char *mcu,
+	      uint32_t hz, uint32_t vcc_mv);
+void wire_spi(hil_sim_t *s);
+void wire_legs(hil_sim_t *s);
+void wire_body(hil_sim_t *s);
+void drive_pin(hil_core_t *c, hil_pin_t p, uint8_t level);
+void set_foot(hil_sim_t *s, int leg, int closed);
+double pwm_width(const hil_sim_t *s, int servo, int64_t stale_ns);
+
+#endif

@@ -1,0 +1,168 @@
+/* The master's UART on our own pseudo-terminal, bytes paced at the baud. */
+#include <errno.h>
+#include <fcntl.h>
+#include <pty.h>
+#include <string.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <simavr/sim_cycle_timers.h>
+
+#include "ptyuart.h"
+
+DEFINE_FIFO(uint16_t, uart_fifo);
+
+static void make_raw(int fd)
+{
+	struct termios t;
+
+	if (tcgetattr(fd, &t))
+		return;
+	cfmakeraw(&t);
+	cfsetispeed(&t, B115200);
+	cfsetospeed(&t, B115200);
+	tcsetattr(fd, TCSANOW, &t);
+}
+
+int pty_open(hil_pty_t *p, const char *link)
+{
+	char *name;
+
+	memset(p, 0, sizeof(*p));
+	if (openpty(&p->mfd, &p->sfd, NULL, NULL, NULL)) {
+		perror("hil: openpty");
+		return -1;
+	}
+	/* Raw on both ends: no echo of the host's bytes back to it. */
+	make_raw(p->sfd);
+	make_raw(p->mfd);
+	fcntl(p->mfd, F_SETFL, fcntl(p->mfd, F_GETFL) | O_NONBLOCK);
+	fcntl(p->mfd, F_SETFD, FD_CLOEXEC);
+	fcntl(p->sfd, F_SETFD, FD_CLOEXEC);
+	name = ttyname(p->sfd);
+	if (!name) {
+		perror("hil: ttyname");
+		return -1;
+	}
+	snprintf(p->slave, sizeof(p->slave), "%s", name);
+	if (link && *link) {
+		snprintf(p->link, sizeof(p->link), "%s", link);
+		unlink(link);
+		if (symlink(p->slave, link)) {
+			perror(link);
+			return -1;
+		}
+	}
+	return 0;
+}
+
+static void uart_out(avr_irq_t *irq, uint32_t value, void *param)
+{
+	hil_pty_t *p = param;
+
+	(void)irq;
+	if (p->out_len == PTY_BUF) {
+		/* Nobody reads: drop the oldest half, like a line nobody
+		 * listens to. */
+		memmove(p->out, p->out + PTY_BUF / 2, PTY_BUF / 2);
+		p->out_len = PTY_BUF / 2;
+		p->tx_dropped += PTY_BUF / 2;
+	}
+	p->out[p->out_len++] = (uint8_t)value;
+	p->tx_bytes++;
+}
+
+static avr_cycle_count_t byte_cycles(hil_pty_t *p)
+{
+	avr_cycle_count_t c = p->uart->cycles_per_byte;
+
+	/* Not configured yet: 10 bits at 115200 baud. */
+	return c ? c : p->core->avr->frequency / 11520;
+}
+
+/* The wire's byte clock: one byte into the UART per byte time, so byte k of
+ * a burst is received (k + 1) byte times after the burst started. */
+static avr_cycle_count_t feed(avr_t *avr, avr_cycle_count_t when,
+			      void *param)
+{
+	hil_pty_t *p = param;
+	avr_cycle_count_t bc = byte_cycles(p);
+
+	if (!p->in_len) {
+		p->feeding = 0;
+		return 0;
+	}
+	/* Bytes that arrive before the firmware enabled its receiver are
+	 * held, not lost: the host opened the port before "power on". */
+	if (!avr_regbit_get(avr, p->uart->rxen) ||
+	    uart_fifo_isfull(&p->uart->input)) {
+		p->rx_held++;
+		return when + bc;
+	}
+	avr_raise_irq(p->rx_irq, p->in[p->in_head]);
+	p->in_head = (p->in_head + 1) % PTY_BUF;
+	p->in_len--;
+	p->rx_bytes++;
+	p->rx_done_ns = hil_ns(p->core, when + bc);
+	if (!p->in_len) {
+		p->feeding = 0;
+		return 0;
+	}
+	return when + bc;
+}
+
+int pty_attach(hil_pty_t *p, hil_core_t *core, char uart)
+{
+	avr_t *avr = core->avr;
+
+	for (avr_io_t *io = avr->io_port; io; io = io->next)
+		if (io->kind && !strcmp(io->kind, "uart") &&
+		    ((avr_uart_t *)io)->name == uart)
+			p->uart = (avr_uart_t *)io;
+	if (!p->uart) {
+		fprintf(stderr, "hil: %s has no UART%c\n", core->name, uart);
+		return -1;
+	}
+	p->core = core;
+	p->rx_irq = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ(uart),
+				  UART_IRQ_INPUT);
+	avr_irq_register_notify(avr_io_getirq(avr,
+		AVR_IOCTL_UART_GETIRQ(uart), UART_IRQ_OUTPUT), uart_out, p);
+	return 0;
+}
+
+void pty_pump(hil_pty_t *p)
+{
+	avr_t *avr = p->core->avr;
+
+	while (p->out_len) {
+		ssize_t n = write(p->mfd, p->out, p->out_len);
+
+		if (n <= 0)
+			break;
+		memmove(p->out, p->out + n, p->out_len - (size_t)n);
+		p->out_len -= (uint32_t)n;
+	}
+	while (p->in_len < PTY_BUF) {
+		uint32_t tail = (p->in_head + p->in_len) % PTY_BUF;
+		uint32_t room = PTY_BUF - p->in_len;
+		ssize_t n;
+
+		if (room > PTY_BUF - tail)
+			room = PTY_BUF - tail;
+		n = read(p->mfd, p->in + tail, room);
+		if (n <= 0)
+			break;
+		p->in_len += (uint32_t)n;
+	}
+	if (p->in_len && !p->feeding) {
+		p->feeding = 1;
+		avr_cycle_timer_register(avr, 1, feed, p);
+	}
+}
+
+void pty_unlink(hil_pty_t *p)
+{
+	if (p->link[0])
+		unlink(p->link);
+}
