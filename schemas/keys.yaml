@@ -17,6 +17,7 @@ qos:
 keys:
   CMD_JOINTS:     {key: cmd/joints,       type: ragno.JointCommand,    qos: command, rate: 50,  producer: gait,    consumers: [sim, bridge, hil]}
   CMD_VELOCITY:   {key: cmd/velocity,     type: ragno.VelocityCommand, qos: command, rate: 10,  producer: planner, consumers: [gait]}
+  CMD_PATH:       {key: cmd/path,         type: ragno.Path,            qos: command, rate: 0,   producer: mission, consumers: [planner]}
   CMD_GAIT:       {key: cmd/gait,         type: ragno.GaitCommand,     qos: command, rate: 0,   producer: planner, consumers: [gait]}
   STATE_JOINTS:   {key: state/joints,     type: ragno.JointState,      qos: state,   rate: 50,  producer: sim,     consumers: [gait, reflex, viewer, recorder]}
   STATE_CONTACTS: {key: state/contacts,   type: ragno.FootContacts,    qos: state,   rate: 50,  producer: sim,     consumers: [gait, reflex, viewer]}

@@ -12,6 +12,7 @@ QOS_BULK = QoS(reliability='best_effort', priority='data_low', express=False, co
 
 CMD_JOINTS = KeySpec('CMD_JOINTS', 'cmd/joints', 'ragno.JointCommand', QOS_COMMAND, 50.0, 'gait', ('sim', 'bridge', 'hil'))
 CMD_VELOCITY = KeySpec('CMD_VELOCITY', 'cmd/velocity', 'ragno.VelocityCommand', QOS_COMMAND, 10.0, 'planner', ('gait',))
+CMD_PATH = KeySpec('CMD_PATH', 'cmd/path', 'ragno.Path', QOS_COMMAND, 0.0, 'mission', ('planner',))
 CMD_GAIT = KeySpec('CMD_GAIT', 'cmd/gait', 'ragno.GaitCommand', QOS_COMMAND, 0.0, 'planner', ('gait',))
 STATE_JOINTS = KeySpec('STATE_JOINTS', 'state/joints', 'ragno.JointState', QOS_STATE, 50.0, 'sim', ('gait', 'reflex', 'viewer', 'recorder'))
 STATE_CONTACTS = KeySpec('STATE_CONTACTS', 'state/contacts', 'ragno.FootContacts', QOS_STATE, 50.0, 'sim', ('gait', 'reflex', 'viewer'))
@@ -29,5 +30,5 @@ LOG = KeySpec('LOG', 'log/{service}', 'foxglove.Log', QOS_DATA, 0.0, 'any', ('re
 ALIVE = KeySpec('ALIVE', 'alive/{service}', 'liveliness', QOS_DATA, 0.0, 'any', ('launcher',))
 PARAMS = KeySpec('PARAMS', 'params/{service}', 'queryable', QOS_COMMAND, 0.0, 'any', ('cli',))
 
-ALL = (CMD_JOINTS, CMD_VELOCITY, CMD_GAIT, STATE_JOINTS, STATE_CONTACTS, STATE_IMU, STATE_ODOM, TRUTH_POSE, SIM_CLOCK, GAIT_PHASE, REFLEX_EVENTS, CAMERA_IMAGE, OBSTACLES, PATH, HEALTH, LOG, ALIVE, PARAMS,)
+ALL = (CMD_JOINTS, CMD_VELOCITY, CMD_PATH, CMD_GAIT, STATE_JOINTS, STATE_CONTACTS, STATE_IMU, STATE_ODOM, TRUTH_POSE, SIM_CLOCK, GAIT_PHASE, REFLEX_EVENTS, CAMERA_IMAGE, OBSTACLES, PATH, HEALTH, LOG, ALIVE, PARAMS,)
 BY_NAME = {k.name: k for k in ALL}

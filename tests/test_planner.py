@@ -1,0 +1,81 @@
+"""The planner's path follower reaches goals; the service follows a path over real Zenoh."""
+
+from __future__ import annotations
+
+import math
+
+from conftest import wait_until
+
+from ragno import codec
+from ragno.msgs import BodyPose, Path, Waypoint, keys
+from ragno.params_cli import alive
+from services.planner.follow import FollowParams, PathFollower
+
+
+def _drive(follower, x=0.0, y=0.0, yaw=0.0, dt=0.1, steps=600, obstacles=()):
+    for _ in range(steps):
+        vx, vy, wz = follower.command(x, y, yaw, obstacles)
+        if follower.done:
+            break
+        c, s = math.cos(yaw), math.sin(yaw)
+        x += (c * vx - s * vy) * dt
+        y += (s * vx + c * vy) * dt
+        yaw += wz * dt
+    return x, y, yaw
+
+
+def test_follower_reaches_the_goal_of_a_polyline():
+    f = PathFollower(FollowParams())
+    f.set_path([(0.3, 0.0, 0.0), (0.3, 0.3, 0.0), (0.0, 0.3, 0.0)])
+    x, y, _ = _drive(f)
+    assert f.done and math.hypot(x - 0.0, y - 0.3) < 0.035
+
+
+def test_follower_holding_heading_walks_sideways():
+    f = PathFollower(FollowParams(face_path=False))
+    f.set_path([(0.0, 0.4, 0.0)])
+    vx, vy, wz = f.command(0.0, 0.0, 0.0)
+    assert vy > 0.1 and abs(vx) < 1e-9 and abs(wz) < 1e-9
+
+
+def test_obstacle_ahead_stops_forward_motion_only():
+    f = PathFollower(FollowParams(face_path=False))
+    f.set_path([(1.0, 0.2, 0.0)])
+    vx, vy, _ = f.command(0.0, 0.0, 0.0, obstacles=[(0.05, 0.0)])
+    assert vx == 0.0 and vy > 0.0
+    vx2, _, _ = f.command(0.0, 0.0, 0.0, obstacles=[(0.3, 0.0)])
+    vx3, _, _ = f.command(0.0, 0.0, 0.0)
+    assert 0.0 < vx2 < vx3
+
+
+def test_planner_service_follows_a_path(start_service, zsession, robot_name):
+    svc = start_service("planner", "--rate-hz", "20")
+    assert wait_until(lambda: "planner" in alive(zsession, robot_name, 0.5), 10), svc.output()
+    cmds = []
+    sub = zsession.declare_subscriber(
+        keys.CMD_VELOCITY.expr(robot_name),
+        lambda s: cmds.append(codec.decode(keys.CMD_VELOCITY, s.payload.to_bytes())))
+    pose = BodyPose(x=0.0, y=0.0, yaw=0.0, source="odometry")
+    pose.header.seq = 1
+    zsession.put(keys.STATE_ODOM.expr(robot_name), pose.SerializeToString())
+    path = Path(waypoints=[Waypoint(x=1.0, y=0.0)])
+    path.header.seq = 1
+    zsession.put(keys.CMD_PATH.expr(robot_name), path.SerializeToString())
+    for _ in range(20):
+        zsession.put(keys.STATE_ODOM.expr(robot_name), pose.SerializeToString())
+        if wait_until(lambda: len(cmds) >= 3, 0.1):
+            break
+    assert len(cmds) >= 3, svc.output()
+    assert cmds[-1].vx > 0.05 and abs(cmds[-1].vy) < 1e-6
+    # At the goal: one zero command, then silence.
+    pose.x = 1.0
+    for _ in range(10):
+        zsession.put(keys.STATE_ODOM.expr(robot_name), pose.SerializeToString())
+        if wait_until(lambda: cmds[-1].vx == 0.0, 0.1):
+            break
+    assert cmds[-1].vx == 0.0 and cmds[-1].vy == 0.0, svc.output()
+    n = len(cmds)
+    assert not wait_until(lambda: len(cmds) > n, 0.4)
+    assert "goal reached" in svc.output()
+    sub.undeclare()
+    assert svc.terminate()[0] == 0
