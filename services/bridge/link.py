@@ -184,7 +184,8 @@ class SerialLink:
         now = time.monotonic()
         with self._lock:
             for f in frames:
-                if expect and f.REPLIES:
+                # SET_REFS is silent on success (only a NAK may come back): nothing to await.
+                if expect and any(r is not sp.Nak for r in f.REPLIES):
                     self._pending[f.seq] = _Pending(f.REPLIES, now, wait)
         try:
             with self._wlock:

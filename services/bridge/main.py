@@ -87,6 +87,7 @@ class Bridge:
         self.refs_sent = 0
         self.refs_refused = 0
         self.conversion_rejects = 0
+        self.naks = 0
         self.superseded = 0                 # commands replaced by a newer one before sending
         self.measurements = 0
         self.cmd_seq_of = [0] * 256         # serial seq of a SET_REFS -> JointCommand seq
@@ -123,6 +124,7 @@ class Bridge:
         add("refs_refused", lambda: self.refs_refused)
         add("commands_rejected", self.commands_rejected)
         add("commands_superseded", lambda: self.superseded)
+        add("naks", lambda: self.naks)
         add("measurements", lambda: self.measurements)
         add("config_ok", lambda: float(self.config_ok))
 
@@ -137,6 +139,8 @@ class Bridge:
     def _on_frame(self, frame: sp.Frame, rtt: float | None) -> None:
         if isinstance(frame, sp.Measurement):
             self.events.put(("meas", frame, rtt, self.node.now()))
+        elif isinstance(frame, sp.Nak) and rtt is None:
+            self.events.put(("nak", frame))
 
     # -- connection -----------------------------------------------------------------
     def connect(self, delay: float) -> float:
@@ -377,6 +381,12 @@ class Bridge:
             self.send_command()
         elif ev[0] == "meas":
             self.on_measurement(ev[1], ev[3])
+        elif ev[0] == "nak":
+            self.naks += 1
+            nak = ev[1]
+            name = sp.FRAME_TYPES[nak.order].NAME if nak.order in sp.FRAME_TYPES else nak.order
+            self._log_every("nak", 2.0, logging.WARNING, "robot refused %s seq %d: %s",
+                            name, nak.seq, sp.NakCode(nak.code).name)
         elif ev[0] == "params":
             self.apply_params(ev[1], ev[2])
 
