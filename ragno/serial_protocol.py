@@ -183,9 +183,22 @@ SPEC: dict[str, Any] = _load_spec(SPEC_PATH)
 if SPEC["crc"]["name"] != "CRC-16/CCITT-FALSE" or crc16(b"123456789") != SPEC["crc"]["check"]:
     raise ImportError("ragno.serial_protocol: the spec's CRC is not the one implemented here")
 
-# The spec's identity: CRC of its canonical JSON form. The generator writes the same
-# number into the firmware header, and VERSION_INFO reports it.
-SCHEMA_CRC: int = crc16(json.dumps(SPEC, sort_keys=True, separators=(",", ":")).encode())
+
+
+def _layout(node: Any) -> Any:
+    """The spec without its prose: what the schema CRC covers."""
+    if isinstance(node, dict):
+        return {k: _layout(v) for k, v in node.items() if k != "doc"}
+    if isinstance(node, list):
+        return [_layout(v) for v in node]
+    return node
+
+
+# The spec's identity: CRC-16 of its canonical JSON form (keys sorted, no spaces,
+# every "doc" key removed so rewording a description changes nothing). The generator
+# writes the same number into the firmware header and VERSION_INFO reports it.
+SCHEMA_CRC: int = crc16(json.dumps(_layout(SPEC), sort_keys=True,
+                                   separators=(",", ":")).encode())
 
 PROTOCOL_VERSION: int = SPEC["protocol_version"]
 BAUD: int = SPEC["baud"]

@@ -184,7 +184,7 @@ frames:
       - {name: gyro, type: u16, max: ADC_MAX, doc: yaw-rate gyro (raw 10-bit ADC)}
       - {name: blocked, type: bits, count: NUM_LEGS, doc: true = leg blocked by its foot-switch reflex}
       - {name: leg_faults, type: bits, count: NUM_LEGS,
-         doc: true = the leg's last SPI reply failed its checksum (readings are stale)}
+         doc: "true = the last SPI exchange with the leg failed a checksum, either way (readings stale)"}
       - {name: status, type: u8, flags: Status}
       - {name: errors, type: u8, flags: Errors}
       - {name: refs_seq, type: u8, doc: SEQ of the last SET_REFS applied}

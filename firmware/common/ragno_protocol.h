@@ -11,7 +11,7 @@
 #include <stdint.h>
 
 #define RP_PROTOCOL_VERSION 1u
-#define RP_SCHEMA_CRC 0xABEAu           /* CRC of the canonical spec */
+#define RP_SCHEMA_CRC 0x64D1u           /* CRC of the canonical spec */
 #define RP_BAUD 115200UL
 #define RP_BITS_PER_BYTE 10u            /* 8N1 */
 #define RP_SYNC0 0xA5u

@@ -1,0 +1,150 @@
+# Ragno firmware: AVR images for both chips, host unit tests, fuzzers, timing.
+#   make            build/master.{elf,hex}, build/leg.{elf,hex}, size check
+#   make test       host unit tests (gcc, ASan/UBSan) incl. the shared vectors
+#   make fuzz       libFuzzer on the parsers, FUZZ_SECONDS per target
+#   make measure    simavr: time to hand 18 references to the six legs
+#   make header-check  the generated protocol header matches the spec
+SHELL := /bin/bash
+BUILD := build
+PYTHON ?= python3
+VECTORS := ../tests/vectors/serial
+FUZZ_SECONDS ?= 30
+
+WARN := -Wall -Wextra -Werror -Wshadow -Wstrict-prototypes -Wpointer-arith \
+	-Wcast-qual -Wundef
+INC := -Icommon -Ihal -Imaster -Ileg
+HEADERS := $(wildcard common/*.h hal/*.h master/*.h leg/*.h) Makefile
+
+# ---- AVR images ---------------------------------------------------------
+AVR_CC := avr-gcc
+SIMAVR_INC := /usr/include/simavr
+AVR_CFLAGS := -std=gnu99 $(WARN) -Os -ffunction-sections -fdata-sections \
+	-fshort-enums -isystem $(SIMAVR_INC)
+# Keep the .mmcu section through --gc-sections, placed where simavr looks.
+AVR_LDFLAGS := -Wl,--gc-sections -Wl,--undefined=_mmcu \
+	-Wl,--section-start=.mmcu=0x910000
+
+COMMON_SRC := common/rp_crc.c common/leg_link.c
+MASTER_LOGIC := master/master.c master/config.c common/rp_parser.c $(COMMON_SRC)
+LEG_LOGIC := leg/leg.c leg/servo.c $(COMMON_SRC)
+MASTER_SRC := master/main.c hal/hal_avr_master.c $(MASTER_LOGIC)
+LEG_SRC := leg/main.c hal/hal_avr_leg.c $(LEG_LOGIC)
+
+# chip, clock, flash and RAM bytes, RAM kept free for the stack
+MASTER_MCU := atmega128
+MASTER_F := 16000000UL
+MASTER_FLASH := 131072
+MASTER_RAM := 4096
+MASTER_STACK := 512
+LEG_MCU := atmega8
+LEG_F := 8000000UL
+LEG_FLASH := 8192
+LEG_RAM := 1024
+LEG_STACK := 128
+
+.PHONY: all size test fuzz measure header-check clean
+all: $(BUILD)/master.hex $(BUILD)/leg.hex size
+
+$(BUILD):
+	@mkdir -p $@ $@/host $@/fuzz $@/sim
+
+$(BUILD)/master.elf: $(MASTER_SRC) $(HEADERS) | $(BUILD)
+	$(AVR_CC) -mmcu=$(MASTER_MCU) -DF_CPU=$(MASTER_F) $(AVR_CFLAGS) $(INC) \
+		$(MASTER_SRC) $(AVR_LDFLAGS) -o $@
+
+$(BUILD)/leg.elf: $(LEG_SRC) $(HEADERS) | $(BUILD)
+	$(AVR_CC) -mmcu=$(LEG_MCU) -DF_CPU=$(LEG_F) $(AVR_CFLAGS) $(INC) \
+		$(LEG_SRC) $(AVR_LDFLAGS) -o $@
+
+# The .mmcu section is for simavr only: never flash it (simavr trap 10).
+$(BUILD)/%.hex: $(BUILD)/%.elf
+	avr-objcopy -O ihex -R .eeprom -R .mmcu -R .fuse -R .lock \
+		-R .signature $< $@
+
+# Fails when an image does not fit its chip (or leaves too little stack).
+# avr-size -C reports flash (.text + .data) and static RAM (.data + .bss).
+define check_size
+	@out=$$(avr-size -C --mcu=$(2) $(1)); \
+	prog=$$(awk '/^Program:/ {print $$2}' <<<"$$out"); \
+	data=$$(awk '/^Data:/ {print $$2}' <<<"$$out"); \
+	printf '%-12s %-10s flash %6d / %6d B  RAM %5d / %5d B\n' \
+		$(notdir $(1)) $(2) $$prog $(3) $$data $(4); \
+	if [ $$prog -gt $(3) ]; then \
+		echo "$(1): flash $$prog B > $(3) B of the $(2)"; exit 1; fi; \
+	if [ $$data -gt $$(( $(4) - $(5) )) ]; then \
+		echo "$(1): RAM $$data B leaves < $(5) B of stack on the $(2)"; \
+		exit 1; fi
+endef
+
+size: $(BUILD)/master.elf $(BUILD)/leg.elf
+	$(call check_size,$(BUILD)/master.elf,$(MASTER_MCU),$(MASTER_FLASH),$(MASTER_RAM),$(MASTER_STACK))
+	$(call check_size,$(BUILD)/leg.elf,$(LEG_MCU),$(LEG_FLASH),$(LEG_RAM),$(LEG_STACK))
+
+# ---- host unit tests ------------------------------------------------------
+HOST_CC ?= gcc
+HOST_CFLAGS := -std=gnu99 $(WARN) -O1 -g -DRP_WANT_FIELD_TABLE \
+	-fsanitize=address,undefined -fno-sanitize-recover=all \
+	-fno-omit-frame-pointer
+TEST_SRC := $(wildcard tests/test_*.c) tests/runner.c tests/fake_legs.c \
+	hal/hal_host.c \
+	$(sort $(MASTER_LOGIC) $(LEG_LOGIC))
+
+$(BUILD)/host/vectors.inc: $(wildcard $(VECTORS)/*.json) tools/vectors2c.py \
+		| $(BUILD)
+	$(PYTHON) tools/vectors2c.py $(VECTORS) $@
+
+$(BUILD)/host/test_runner: $(TEST_SRC) $(HEADERS) tests/runner.h \
+		$(BUILD)/host/vectors.inc
+	$(HOST_CC) $(HOST_CFLAGS) $(INC) -Itests -I$(BUILD)/host $(TEST_SRC) \
+		-o $@
+
+test: $(BUILD)/host/test_runner
+	$(BUILD)/host/test_runner
+
+# ---- fuzzing (clang libFuzzer + ASan/UBSan) --------------------------------
+FUZZ_CC ?= clang
+FUZZ_CFLAGS := -std=gnu99 $(WARN) -g -O1 -DRP_WANT_FIELD_TABLE \
+	-fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all
+FUZZERS := fuzz_parser fuzz_leg
+
+$(BUILD)/fuzz/%: fuzz/%.c hal/hal_host.c $(MASTER_LOGIC) $(LEG_LOGIC) \
+		$(HEADERS) | $(BUILD)
+	$(FUZZ_CC) $(FUZZ_CFLAGS) $(INC) $< hal/hal_host.c \
+		$(sort $(MASTER_LOGIC) $(LEG_LOGIC)) -o $@
+
+# Seeds: the shared vectors' frames and streams, one file each.
+$(BUILD)/fuzz/seeds/.done: $(wildcard $(VECTORS)/*.json) tools/seeds.py \
+		| $(BUILD)
+	$(PYTHON) tools/seeds.py $(VECTORS) $(BUILD)/fuzz/seeds
+	@touch $@
+
+fuzz: $(addprefix $(BUILD)/fuzz/,$(FUZZERS)) $(BUILD)/fuzz/seeds/.done
+	@for f in $(FUZZERS); do \
+		mkdir -p $(BUILD)/fuzz/corpus-$$f; \
+		echo "== $$f for $(FUZZ_SECONDS) s"; \
+		$(BUILD)/fuzz/$$f -max_total_time=$(FUZZ_SECONDS) \
+			-max_len=1024 -timeout=5 -print_final_stats=1 \
+			-artifact_prefix=$(BUILD)/fuzz/$$f- \
+			$(BUILD)/fuzz/corpus-$$f $(BUILD)/fuzz/seeds \
+			2>$(BUILD)/fuzz/$$f.log || \
+			{ tail -40 $(BUILD)/fuzz/$$f.log; exit 1; }; \
+		grep -E 'stat::number_of_executed_units|Done' \
+			$(BUILD)/fuzz/$$f.log | tail -2; \
+	done
+
+# ---- timing in simavr ---------------------------------------------------------
+SIM_LIBS := -lsimavr -lelf -lpthread -ldl -lutil
+
+$(BUILD)/sim/spi_timing: sim/spi_timing.c common/ragno_protocol.h \
+		common/rp_crc.c | $(BUILD)
+	$(HOST_CC) -std=gnu99 $(WARN) -Wno-cast-qual -O2 -Icommon \
+		-I$(SIMAVR_INC) $< common/rp_crc.c $(SIM_LIBS) -o $@
+
+measure: $(BUILD)/master.elf $(BUILD)/sim/spi_timing
+	$(BUILD)/sim/spi_timing $(BUILD)/master.elf
+
+header-check:
+	cd .. && $(PYTHON) -m ragno.codegen_serial --check
+
+clean:
+	rm -rf $(BUILD)

@@ -1,0 +1,53 @@
+/* Pulse schedule for the three servos of a leg (see servo.h). */
+#include "servo.h"
+
+void servo_init(servo_t *s)
+{
+	uint8_t i;
+
+	for (i = 0; i < SERVO_CHANNELS; i++)
+		s->width[i] = s->pending[i] = 0;
+	/* Start as if a frame just ended, 100 us before the next one. */
+	s->phase = 3;
+	s->used = SERVO_PERIOD_US - 100u;
+}
+
+void servo_set(servo_t *s, const uint16_t width_us[SERVO_CHANNELS])
+{
+	uint8_t i;
+
+	for (i = 0; i < SERVO_CHANNELS; i++)
+		s->pending[i] = width_us[i];
+}
+
+static uint16_t slot(uint16_t w)
+{
+	return w ? w : SERVO_EMPTY_SLOT_US;
+}
+
+static uint8_t high(const servo_t *s, uint8_t ch)
+{
+	return s->width[ch] ? (uint8_t)(1u << ch) : 0u;
+}
+
+uint16_t servo_step(servo_t *s, uint8_t *pins)
+{
+	uint16_t d;
+	uint8_t i;
+
+	if (s->phase < SERVO_CHANNELS) {
+		d = slot(s->width[s->phase]);
+		s->phase++;
+		*pins = s->phase < SERVO_CHANNELS ? high(s, s->phase) : 0u;
+		s->used = (uint16_t)(s->used + d);
+		return d;
+	}
+	/* End of frame: wait out the 20 ms, latch the new widths. */
+	d = (uint16_t)(SERVO_PERIOD_US - s->used);
+	for (i = 0; i < SERVO_CHANNELS; i++)
+		s->width[i] = s->pending[i];
+	s->phase = 0;
+	s->used = 0;
+	*pins = high(s, 0);
+	return d;
+}

@@ -1,0 +1,41 @@
+/* Three servo pulses per 20 ms frame, one after the other, from one timer. */
+#ifndef SERVO_H
+#define SERVO_H
+
+#include <stdint.h>
+
+/*
+ * On an SPI-slave ATmega8 only OC1A is a usable PWM pin (SS = PB2 = OC1B),
+ * so the pulses are made in software: Timer1 runs free at 1 MHz (normal
+ * mode, not the fast-PWM mode 14 that simavr 1.6 gets wrong) and its
+ * compare-A interrupt walks this schedule. At each event the ISR first
+ * writes the pins computed one event earlier (a constant latency, so the
+ * widths are exact), then asks servo_step() for the next event:
+ *
+ *   E0 t=0       ch0 high                 (slot = width0)
+ *   E1 t=w0      ch0 low, ch1 high        (slot = width1)
+ *   E2 t=w0+w1   ch1 low, ch2 high        (slot = width2)
+ *   E3 t=w0+w1+w2 all low, wait for the 20 ms frame to end
+ *
+ * A width of 0 means no pulse on that channel (a 1 ms slot, pin low).
+ * Widths set with servo_set() are latched at the start of the next frame,
+ * so a pulse is never torn.
+ */
+#define SERVO_CHANNELS 3u
+#define SERVO_PERIOD_US 20000u
+#define SERVO_EMPTY_SLOT_US 1000u
+
+typedef struct {
+	uint16_t width[SERVO_CHANNELS];		/* this frame */
+	uint16_t pending[SERVO_CHANNELS];	/* from the next frame */
+	uint16_t used;				/* us of this frame so far */
+	uint8_t phase;				/* event just output */
+} servo_t;
+
+void servo_init(servo_t *s);
+void servo_set(servo_t *s, const uint16_t width_us[SERVO_CHANNELS]);
+/* Returns the us from the event just output to the next, and sets *pins to
+ * the channel levels at that next event (bit i = channel i high). */
+uint16_t servo_step(servo_t *s, uint8_t *pins);
+
+#endif
