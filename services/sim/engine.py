@@ -26,7 +26,7 @@ class EngineParams:
     watchdog_s: float = 0.25          # sim time without a valid command before holding
     settle_s: float = 0.5             # physics before t = 0, so t = 0 is a settled stance
     seed: int = 0
-    solver_iterations: int = 20
+    solver_iterations: int = 50
     servo: ServoParams = HS645MG
     sensors: SensorParams = field(default_factory=SensorParams)
     offscreen: tuple[int, int] = (640, 480)
@@ -64,7 +64,8 @@ class SimEngine:
         self.pots = Potentiometers(p.sensors, rng)
         self.switches = FootSwitches(p.sensors)
         self.imu = Inclinometer(p.sensors, rng)
-        self.refresh_period = 1.0 / p.servo.refresh_hz
+        # Servo pulses come every refresh period (rounded to whole physics steps).
+        self._refresh_substeps = max(1, int(round(1.0 / (p.servo.refresh_hz * p.timestep))))
         # Views into MjData (slices are views, so no copies in the hot loop).
         self._q = self.d.qpos[self.sm.joint_qpos]
         self._v = self.d.qvel[self.sm.joint_qvel]
@@ -93,7 +94,7 @@ class SimEngine:
             mujoco.mj_step(self.m, self.d)
         self.switches.update(self._touch)
         self.d.time = 0.0
-        self._next_refresh = 0.0
+        self._since_refresh = self._refresh_substeps   # the first substep is a refresh
         self._prev_meas = self.pots.read(self._q)
         self._meas = self._prev_meas.copy()
         self._drive_sum = np.zeros(N_JOINTS)
@@ -103,6 +104,8 @@ class SimEngine:
         self._imu_mean = np.array(self._imu)
         self._velocity = np.zeros(N_JOINTS)
         self._meas_velocity = np.zeros(N_JOINTS)
+        self._net = self._net_torque()
+        self._current = self.servos.supply_current(self._net, self._velocity)
 
     @property
     def time(self) -> float:
@@ -186,33 +189,46 @@ class SimEngine:
         """Advance one control period (substeps of physics with the servo loops)."""
         self._watchdog()
         m, d, servos = self.m, self.d, self.servos
-        q, touch, imu = self._q, self._touch, self._imu
+        q, touch, imu, ctrl = self._q, self._touch, self._imu, d.ctrl
+        drive, mj_step = servos.drive, mujoco.mj_step
         drive_sum, imu_sum = self._drive_sum, self._imu_sum
         drive_sum[:] = 0.0
         imu_sum[:] = 0.0
         self._q_start[:] = q
-        swing = self.mode == LegMode.LEG_MODE_SWING
-        watch_swing = bool(np.any(swing & ~self.blocked))
+        # Swing legs whose switch has opened since they lifted are watched every physics
+        # step: their threshold is the closing force, every other leg's is infinite.
+        swing = (self.mode == LegMode.LEG_MODE_SWING) & ~self.blocked
+        armed = swing & ~self.switches.closed
+        watch = bool(armed.any())
+        if watch:
+            thr = np.where(armed, self.switches.close_n, np.inf)
+        refresh, since = self._refresh_substeps, self._since_refresh
         for _ in range(self.substeps):
-            if d.time >= self._next_refresh - 1e-9:
+            if since >= refresh:
                 servos.latch()
-                self._next_refresh += self.refresh_period
-            servos.drive(q, d.ctrl)
-            drive_sum += d.ctrl
-            mujoco.mj_step(m, d)
+                since = 0
+            since += 1
+            drive(q, ctrl)
+            drive_sum += ctrl
+            mj_step(m, d)
             imu_sum += imu
-            closed_now = self.switches.update(touch)
-            if watch_swing and closed_now.any():
-                self._block(closed_now & swing & ~self.blocked)
-                watch_swing = bool(np.any(swing & ~self.blocked))
+            if watch and (touch > thr).any():
+                hit = touch > thr
+                self._block(hit)
+                thr[hit] = np.inf
+                watch = bool(np.isfinite(thr).any())
+        self._since_refresh = since
+        self.switches.update(touch)
         n = self.substeps
-        self._drive_mean = drive_sum / n
-        self._imu_mean = imu_sum / n
+        np.divide(drive_sum, n, out=self._drive_mean)
+        np.divide(imu_sum, n, out=self._imu_mean)
         self._velocity = (q - self._q_start) / self.period
         self.tick += 1
         self._prev_meas = self._meas
         self._meas = self.pots.read(q)
         self._meas_velocity = (self._meas - self._prev_meas) / self.period
+        self._net = self._net_torque()
+        self._current = self.servos.supply_current(self._net, self._velocity)
 
     def _block(self, legs: np.ndarray) -> None:
         for leg in np.flatnonzero(legs):
@@ -222,20 +238,25 @@ class SimEngine:
             self.servos.latched[sl] = self._q[sl]
 
     # -------------------------------------------------------------------- messages
-    def net_torque(self) -> np.ndarray:
+    def _net_torque(self) -> np.ndarray:
         if not self.servos.enabled:
             return -self.p.servo.damping * self._velocity
         return self.servos.net_torque(self._drive_mean, self._velocity)
 
+    def net_torque(self) -> np.ndarray:
+        """Mean output torque of each servo over the last period (incl. back-EMF), N·m."""
+        return self._net.copy()
+
     def supply_current(self) -> float:
-        return self.servos.supply_current(self.net_torque(), self._velocity)
+        """Estimated battery current over the last period, A (servos.py has the model)."""
+        return self._current
 
     def joint_state_msg(self, rejected_elsewhere: int = 0) -> JointState:
         return JointState(
             position=self._meas.tolist(), velocity=self._meas_velocity.tolist(),
-            effort=self.net_torque().tolist(), blocked=self.blocked.tolist(),
+            effort=self._net.tolist(), blocked=self.blocked.tolist(),
             watchdog_tripped=self.watchdog_tripped, command_seq=self.command_seq,
-            supply_current_a=self.supply_current(),
+            supply_current_a=self._current,
             commands_rejected=self.commands_rejected + rejected_elsewhere)
 
     def contacts_msg(self) -> FootContacts:
@@ -247,12 +268,19 @@ class SimEngine:
         return Imu(accel_x=ax, accel_y=ay, gyro_z=gz, roll=roll, pitch=pitch)
 
     def truth_msg(self) -> BodyPose:
-        x, y, z, roll, pitch, yaw = self.body_pose()
-        r = self.d.xmat[self.sm.torso].reshape(3, 3)
-        w_world = r @ self.d.qvel[3:6]            # free joint: angular velocity is local
-        return BodyPose(x=x, y=y, z=z, roll=roll, pitch=pitch, yaw=yaw,
-                        vx=float(self.d.qvel[0]), vy=float(self.d.qvel[1]),
-                        wz=float(w_world[2]), source="ground_truth")
+        qp, qv = self.d.qpos, self.d.qvel
+        w, x, y, z = qp[3], qp[4], qp[5], qp[6]
+        # ZYX angles of the body quaternion (as kinematics.matrix_rpy), scalar math: cheap.
+        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        # Free joint: linear velocity is in the world frame, angular in the body frame;
+        # the world yaw rate is the third row of R times it.
+        wz = (2 * (x * z - w * y) * qv[3] + 2 * (y * z + w * x) * qv[4]
+              + (1 - 2 * (x * x + y * y)) * qv[5])
+        return BodyPose(x=float(qp[0]), y=float(qp[1]), z=float(qp[2]), roll=roll,
+                        pitch=pitch, yaw=yaw, vx=float(qv[0]), vy=float(qv[1]), wz=float(wz),
+                        source="ground_truth")
 
     def clock_msg(self, lockstep: bool, rtf: float = 0.0) -> Clock:
         return Clock(sim_time=self.time, tick=self.tick, lockstep=lockstep,

@@ -5,10 +5,12 @@ Lockstep protocol (DESIGN.md §6; the gait service implements the other side):
   state/joints, state/contacts, state/imu, truth/pose, then sim/clock (tick=k,
   lockstep=true), all stamped with the tick's sim time. It then waits for a
   JointCommand with `tick == k` (others are stale: counted, ignored), applies it and
-  advances one control period. Until the first command ever arrives it does not
-  advance at all and republishes tick 1 every `lockstep_resend` s, so a slow-starting
-  gait loses nothing; afterwards, if no answer comes within `lockstep_timeout` (wall
-  s) it logs, keeps the previous targets (the watchdog counts in sim time) and goes on.
+  advances one control period. While it waits it republishes tick k (same tick, same
+  stamps) every `lockstep_resend` s, so a late gait or a lost message costs nothing but
+  time; a repeated tick asks for the answer again. Until the first command ever
+  arrives it never gives up (a slow-starting gait loses nothing: sim time stays at 0);
+  afterwards, if no answer comes within `lockstep_timeout` (wall s) it logs, keeps the
+  previous targets (the watchdog counts in sim time) and goes on.
 Real time: the same publications every control period, paced to the wall clock
 (× realtime_factor), clock with lockstep=false; every command received since the last
 tick is applied in order (tick ignored).
@@ -45,13 +47,13 @@ class SimConfig(Config):
                             help="stop after this much sim time, s (0: run until stopped)")
     control_rate: float = param(50.0, min=5.0, max=500.0, help="state/command rate, Hz")
     timestep: float = param(0.002, min=0.0002, max=0.01, help="physics step, s")
-    solver_iterations: int = param(20, min=1, max=500, help="MuJoCo Newton iterations")
+    solver_iterations: int = param(50, min=1, max=500, help="MuJoCo Newton iterations")
     realtime_factor: float = param(1.0, min=0.01, max=1000.0,
                                    help="real-time mode: sim seconds per wall second")
     lockstep_timeout: float = param(2.0, min=0.01, max=3600.0,
                                     help="lockstep: wall s to wait for a tick's command")
     lockstep_resend: float = param(0.5, min=0.01, max=60.0,
-                                   help="lockstep: republish the first tick this often (wall s)")
+                                   help="lockstep: republish the awaited tick this often (wall s)")
     watchdog_ms: float = param(250.0, min=10.0, max=60000.0,
                                help="hold the pose after this long without commands (sim ms)")
     noise: bool = param(True, help="sensor noise (quantisation is always on)")
@@ -65,6 +67,8 @@ class SimConfig(Config):
     camera_height: int = param(240, min=16, max=1080)
     camera_rate: float = param(10.0, min=0.1, max=60.0, help="frames per sim second")
     jpeg_quality: int = param(80, min=10, max=100)
+    batch_state: bool = param(True, help="send a tick's state in one Zenoh batch, flushed by "
+                                         "the express clock (else every message express)")
 
 
 # Parameters that may change while running (the rest shape the model: restart).
@@ -102,8 +106,14 @@ class SimService:
         for note in self.engine.sm.terrain.notes:
             log.info("terrain: %s", note)
         node.set_clock(lambda: self.engine.time)
-        self.pubs = [node.publisher(k) for k in
-                     (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU, keys.TRUTH_POSE)]
+        state = (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU, keys.TRUTH_POSE)
+        if cfg.batch_state:
+            # One Zenoh batch a tick: the state messages are queued (not express) and the
+            # express sim/clock, at the same priority, flushes them with it in order. The
+            # registry's state profile is express, which costs a write() per message
+            # (~50 us each here); receivers see the same keys, order and reliability.
+            state = tuple(replace(k, qos=replace(k.qos, express=False)) for k in state)
+        self.pubs = [node.publisher(k) for k in state]
         self.clock_pub = node.publisher(keys.SIM_CLOCK)
         self.commands: queue.Queue = queue.Queue(maxsize=10000)
         self.cmd_key = keys.CMD_JOINTS.expr(node.robot)
@@ -111,6 +121,7 @@ class SimService:
         self.stale = 0
         self.timeouts = 0
         self.answered = False           # lockstep: a command for the current tick ever came
+        self.resent = 0
         self.dropped = 0
         self._rtf = 0.0
         self._rtf_mark = (time.monotonic(), 0.0)
@@ -125,6 +136,7 @@ class SimService:
                          ("commands_rejected", self.rejected),
                          ("commands_stale", lambda: self.stale),
                          ("lockstep_timeouts", lambda: self.timeouts),
+                         ("lockstep_resent", lambda: self.resent),
                          ("supply_current_a", self.engine.supply_current),
                          ("camera_frames", lambda: self.camera.frames if self.camera else 0)):
             node.add_stat(name, fn)
@@ -223,7 +235,7 @@ class SimService:
         resend = time.monotonic() + self.cfg.lockstep_resend
         while not self.node.stopping:
             now = time.monotonic()
-            limit = deadline if started else resend
+            limit = min(deadline, resend) if started else resend
             try:
                 cmd = self.commands.get(timeout=max(0.0, min(limit - now, 0.1)))
             except queue.Empty:
@@ -234,8 +246,11 @@ class SimService:
                                 "previous targets (%d timeouts)", k, self.cfg.lockstep_timeout,
                                 self.timeouts)
                     return None
-                if not started and now >= resend:
-                    self.publish(lockstep=True)       # for a gait that came up late
+                if now >= resend:
+                    # Republish the same tick: a gait that came up late (or missed a
+                    # message) answers it; answers to a tick already done are stale.
+                    self.publish(lockstep=True)
+                    self.resent += 1
                     resend = now + self.cfg.lockstep_resend
                 continue
             if cmd.tick == k:

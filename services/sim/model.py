@@ -88,7 +88,7 @@ def _camera_xyaxes() -> np.ndarray:
 
 
 def mjcf(terrain: TerrainModel, timestep: float = 0.002, servo: ServoParams = HS645MG,
-         solver_iterations: int = 20, offscreen: tuple[int, int] = (640, 480)) -> str:
+         solver_iterations: int = 50, offscreen: tuple[int, int] = (640, 480)) -> str:
     """The complete MJCF document of Ragno standing on `terrain`."""
     body = ROBOT.body
     cam = ROBOT.camera
@@ -102,7 +102,7 @@ def mjcf(terrain: TerrainModel, timestep: float = 0.002, servo: ServoParams = HS
     return f"""<mujoco model="ragno">
 <compiler angle="radian" autolimits="true"/>
 <option timestep="{timestep:.6g}" integrator="implicitfast" solver="Newton"
-        iterations="{solver_iterations}" ls_iterations="8" tolerance="1e-8" cone="pyramidal"/>
+        iterations="{solver_iterations}" ls_iterations="20" tolerance="1e-8" cone="elliptic" impratio="10"/>
 <size memory="8M"/>
 <statistic extent="1" center="0 0 0.05"/>
 <visual><global offwidth="{max(offscreen[0], 640)}" offheight="{max(offscreen[1], 480)}"/>
@@ -164,7 +164,7 @@ def _contiguous(adrs, what: str) -> slice:
 
 def build_model(terrain: Terrain, timestep: float = 0.002, servo: ServoParams = HS645MG,
                 start: Start | None = None, offscreen: tuple[int, int] = (640, 480),
-                solver_iterations: int = 20) -> SimModel:
+                solver_iterations: int = 50) -> SimModel:
     start = start or Start()
     tm = build_terrain(terrain, timestep, (start.x, start.y))
     xml = mjcf(tm, timestep, servo, solver_iterations, offscreen)

@@ -70,10 +70,11 @@ class ServoBank:
         self.latched = np.zeros(n)       # what the servo last received (at a refresh)
         self.enabled = True              # False: no pulses (relax), the motors coast
         self._err = np.zeros(n)
-        self._tmp = np.zeros(n)
-        self._db = params.deadband_rad
-        self._kp = params.kp
-        self._tau = params.stall_torque
+        # The drive law clip(Kp·(e - clip(e, ±db)), ±τ) is piecewise linear in e: one
+        # np.interp evaluates it (the physics loop calls this 500 times a second).
+        db, kp, tau = params.deadband_rad, params.kp, params.stall_torque
+        self._xp = np.array([-db - tau / kp, -db, db, db + tau / kp])
+        self._fp = np.array([-tau, 0.0, 0.0, tau])
 
     def latch(self) -> None:
         """A refresh pulse: the servo takes the commanded target."""
@@ -89,12 +90,8 @@ class ServoBank:
         if not self.enabled:
             out[:] = 0.0
             return
-        err, tmp = self._err, self._tmp
-        np.subtract(self.latched, q, out=err)
-        np.clip(err, -self._db, self._db, out=tmp)
-        err -= tmp                               # deadband, continuous at its edges
-        err *= self._kp
-        np.clip(err, -self._tau, self._tau, out=out)
+        np.subtract(self.latched, q, out=self._err)
+        out[:] = np.interp(self._err, self._xp, self._fp)
 
     def net_torque(self, drive_mean: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """Output torque incl. back-EMF, from the mean drive torque and joint velocity."""

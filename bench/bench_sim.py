@@ -1,0 +1,230 @@
+"""Headless real-time factors of the simulator: bare mj_step, physics with servos and sensors, the service with Zenoh I/O.
+
+All on the same model in the same run, walking the scripted tripod (commands computed
+before timing, so IK is not counted):
+  rtf_bare_mj_step  a Python loop of mujoco.mj_step, controls frozen at a standing pose;
+  rtf_physics       SimEngine: apply + step (servo loops, switches, watchdog) + building
+                    the five state messages every tick, no I/O;
+  rtf_service       SimService in real time, unpaced, publishing everything at 50 Hz
+                    over Zenoh to a subscriber in another process;
+  rtf_lockstep      the same in lockstep, answered by a scripted gait in another process.
+io_cost_vs_bare is the service's I/O time per sim second as a fraction of the bare
+loop's time per sim second: (1/rtf_service - 1/rtf_physics) / (1/rtf_bare_mj_step).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a checkout
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ragno.scenario import parse_scenario  # noqa: E402
+
+SCENARIO = "name: bench\nduration: 3600\n"
+CYCLE_TICKS = 50     # the scripted walk repeats every second (50 ticks)
+
+
+def _commands(period: float):
+    from services.sim.scripted import tripod_command
+    return [tripod_command(k * period + 1.0, vx=0.08) for k in range(CYCLE_TICKS)]
+
+
+def bench_physics(seconds: float) -> dict:
+    """SimEngine walking, and the bare mj_step loop replaying the very same controls."""
+    from services.sim.engine import SimEngine
+
+    e = SimEngine(parse_scenario(SCENARIO))
+    cmds = _commands(e.period)
+    ticks = int(seconds / e.period)
+    start = mujoco.MjData(e.m)
+    mujoco.mj_copyData(start, e.m, e.d)
+    # Record the engine's controls (an untimed pass) so the bare loop does the same walk.
+    controls = np.zeros((ticks * e.substeps, e.m.nu))
+    orig, i = mujoco.mj_step, [0]
+
+    def recording(m, d):
+        controls[i[0]] = d.ctrl
+        i[0] += 1
+        orig(m, d)
+
+    mujoco.mj_step = recording
+    try:
+        for k in range(ticks):
+            e.apply(cmds[k % CYCLE_TICKS])
+            e.step()
+    finally:
+        mujoco.mj_step = orig
+    end_pose = e.body_pose()
+
+    bare = mujoco.MjData(e.m)
+    mujoco.mj_copyData(bare, e.m, start)
+    m, ctrl = e.m, bare.ctrl
+    t0 = time.perf_counter()
+    for row in controls:
+        ctrl[:] = row
+        orig(m, bare)
+    wall_bare = time.perf_counter() - t0
+
+    mujoco.mj_copyData(e.d, e.m, start)
+    e.reset()
+    t0 = time.perf_counter()
+    current = 0.0
+    for k in range(ticks):
+        e.apply(cmds[k % CYCLE_TICKS])
+        e.step()
+        e.joint_state_msg(), e.contacts_msg(), e.imu_msg(), e.truth_msg(), e.clock_msg(True)
+        current += e.supply_current()
+    wall = time.perf_counter() - t0
+    sim_t = ticks * e.period
+    return {"rtf_bare_mj_step": sim_t / wall_bare,
+            "bare_step_us": 1e6 * wall_bare / len(controls),
+            "bare_same_walk": bool(np.allclose(bare.qpos[:3], end_pose[:3], atol=1e-6)),
+            "rtf_physics": sim_t / wall, "tick_us": 1e6 * wall / ticks,
+            "walk_distance_m": float(e.body_pose()[0]),
+            "supply_current_walking_a": current / ticks}
+
+
+def bench_standing(seconds: float) -> dict:
+    from services.sim.engine import SimEngine
+
+    e = SimEngine(parse_scenario(SCENARIO))
+    ticks = int(seconds / e.period)
+    current = 0.0
+    for _ in range(ticks):
+        e.step()
+        current += e.supply_current()
+    return {"supply_current_standing_a": current / ticks}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _peer(endpoint: str, robot: str, role: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, __file__, "--_peer", role, endpoint, robot],
+                            stdout=subprocess.PIPE, stdin=subprocess.PIPE, text=True)
+
+
+def bench_service(seconds: float, lockstep: bool) -> dict:
+    from ragno.node import Node, NodeOptions
+    from services.sim.main import SimConfig, SimService
+
+    robot = f"bench{uuid.uuid4().hex[:8]}"
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    opts = NodeOptions(robot=robot, multicast=False, listen=[endpoint])
+    cfg = SimConfig(lockstep=lockstep, duration=seconds, realtime_factor=1000.0, noise=True)
+    with Node("sim", opts, params=cfg, install_signals=False) as node:
+        svc = SimService(node, cfg, parse_scenario(SCENARIO))
+        peer = _peer(endpoint, robot, "gait" if lockstep else "realtime")
+        assert peer.stdout is not None and peer.stdin is not None
+        if peer.stdout.readline().strip() != "ready":
+            raise RuntimeError("bench peer did not start")
+        time.sleep(0.5)                      # let the peers match their declarations
+        t0 = time.perf_counter()
+        if lockstep:
+            svc.run_lockstep()
+        else:
+            svc.run_realtime()
+        wall = time.perf_counter() - t0
+        sim_t = svc.engine.time
+        time.sleep(0.3)
+        peer.stdin.close()
+        got = json.loads(peer.stdout.readline() or "{}")
+        peer.wait(timeout=10)
+        svc.close()
+    name = "rtf_lockstep" if lockstep else "rtf_service"
+    return {name: sim_t / wall, f"{name}_messages_received": got.get("received", 0),
+            f"{name}_commands_applied": svc.engine.commands_applied,
+            f"{name}_stale": svc.stale, f"{name}_timeouts": svc.timeouts}
+
+
+def _peer_main(role: str, endpoint: str, robot: str) -> int:
+    """The other side, in its own process: counts every state message and answers each
+    sim/clock with the scripted walk's command (tick = the clock's in lockstep, else 0)."""
+    import zenoh
+
+    from ragno import codec
+    from ragno.msgs import JointCommand, keys
+    conf = zenoh.Config()
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    session = zenoh.open(conf)
+    count = [0]
+    lockstep = role == "gait"
+    cmds = [c.SerializeToString() for c in _commands(0.02)]
+    try:
+        pub = session.declare_publisher(keys.CMD_JOINTS.expr(robot),
+                                        congestion_control=zenoh.CongestionControl.BLOCK,
+                                        express=True)
+
+        def on_clock(sample) -> None:
+            clock = codec.decode(keys.SIM_CLOCK, sample.payload.to_bytes())
+            cmd = JointCommand()
+            cmd.ParseFromString(cmds[clock.tick % CYCLE_TICKS])
+            cmd.tick = clock.tick if lockstep else 0
+            cmd.header.stamp.CopyFrom(clock.header.stamp)
+            cmd.header.seq = clock.tick
+            pub.put(cmd.SerializeToString())
+
+        def on_state(sample) -> None:
+            count[0] += 1
+
+        subs = [session.declare_subscriber(keys.SIM_CLOCK.expr(robot), on_clock)]
+        subs += [session.declare_subscriber(k.expr(robot), on_state)
+                 for k in (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU,
+                           keys.TRUTH_POSE, keys.SIM_CLOCK)]
+        print("ready", flush=True)
+        sys.stdin.read()
+        for sub in subs:
+            sub.undeclare()
+        print(json.dumps({"received": count[0]}), flush=True)
+    finally:
+        session.close()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="bench_sim", description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=10.0, help="sim seconds per figure")
+    ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    ap.add_argument("--no-io", action="store_true", help="skip the Zenoh figures")
+    ap.add_argument("--_peer", nargs=3, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args._peer:
+        return _peer_main(*args._peer)
+    out: dict = {"timestep_s": 0.002, "control_rate_hz": 50.0, "cpus": os.cpu_count()}
+    out.update(bench_physics(args.seconds))
+    out.update(bench_standing(2.0))
+    if not args.no_io:
+        out.update(bench_service(args.seconds, lockstep=False))
+        out.update(bench_service(args.seconds, lockstep=True))
+        io = 1 / out["rtf_service"] - 1 / out["rtf_physics"]
+        out["io_cost_vs_bare"] = io * out["rtf_bare_mj_step"]
+        out["service_vs_physics"] = out["rtf_service"] / out["rtf_physics"]
+    out["goal_physics_20x"] = out["rtf_physics"] >= 20.0
+    if "io_cost_vs_bare" in out:
+        out["goal_io_30pct"] = out["io_cost_vs_bare"] <= 0.30
+    if args.json:
+        print(json.dumps(out, indent=None, sort_keys=False))
+    else:
+        for k, v in out.items():
+            print(f"{k:34} {v:.4g}" if isinstance(v, float) else f"{k:34} {v}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
