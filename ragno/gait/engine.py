@@ -35,6 +35,12 @@ from ragno.robot import LEG_NAMES, ROBOT, neutral_stance
 
 ACTIONS = ("walk", "stand", "sit", "stop")
 HOME_TOL = 0.002          # m: a foot this close to its neutral point need not step
+EARLY_CONTACT = 0.5       # swing progress after which a closed foot switch is touchdown
+SWING_MODE_FROM = 0.15    # swing progress from which the leg is sent as SWING: the
+                          # foot-switch reflex would otherwise catch the foot leaving
+DZ_RATE = 0.03            # m/s a foot off the ground plane settles at, in stance
+SAG_GAIN = 2.0            # 1/s, bandwidth of the sag estimate
+SAG_MAX = 0.025           # m
 STOP_LANDING = 0.2        # s: a swing foot is put down within this after a stop
 GOVERNOR_LOOKAHEAD = 0.12  # s
 SWING_SPEED_MAX = 0.6     # m/s, horizontal: a safety net, the limiter keeps well below
@@ -96,7 +102,7 @@ class GaitEngine:
         self.heading = HeadingHold()
         self.feet: np.ndarray | None = None      # (6, 3) in G
         self.dz = np.zeros(N_LEGS)                # foot offsets from the ground plane
-        self._settle_dz = False
+        self.sag = 0.0                            # m the servos give under the body's weight
         self.base = np.zeros((N_LEGS, 3))         # swing: ground-level point of the path
         self.u_prev = np.zeros(N_LEGS)
         self.lift_h = np.zeros(N_LEGS)
@@ -183,7 +189,8 @@ class GaitEngine:
         return self.feet is not None
 
     def ground_z(self) -> float:
-        return -(self.height.h - self.r_foot)
+        """z in G of a foot on the ground: the body height, plus the measured sag."""
+        return -(self.height.h - self.r_foot) - self.sag
 
     def reset(self, q18=None) -> None:
         """Take the robot's present posture (measured joints, or the nominal stance)."""
@@ -192,8 +199,8 @@ class GaitEngine:
         self.feet = feet_b @ self.level.rot_bg      # G <- B (rot_bg is orthonormal)
         h = float(np.clip(self.r_foot - np.median(self.feet[:, 2]), 0.02, 0.12))
         self.height.h = h
+        self.sag = 0.0
         self.dz = self.feet[:, 2] - self.ground_z()
-        self._settle_dz = True
         self.q = q.copy()
 
     def home(self) -> np.ndarray:
@@ -247,23 +254,28 @@ class GaitEngine:
                 return False
         return True
 
-    def _governor(self, twist, com_l) -> float:
-        """Largest scale of the twist that keeps every stance foot reachable and the
-        support margin from falling below half the lift margin over a short lookahead."""
-        stance = ~self.sched.swing
+    def _governor(self, twist, com_l, dt: float) -> float:
+        """Largest scale of the twist that keeps every stance foot reachable until it
+        lifts (at most a short lookahead) and the support margin from falling below half
+        the lift margin."""
+        sched = self.sched
+        stance = ~sched.swing
         if not np.any(np.abs(twist) > 1e-9) or stance.sum() < 3:
             return 1.0
         now = self._margin(self.feet, stance, com_l)
         floor = min(0.5 * self.s.lift_margin, now)
-        scales = np.array([1.0, 0.75, 0.5, 0.25])
-        for g in scales:
-            fut = carry(self.feet, g * np.asarray(twist), GOVERNOR_LOOKAHEAD)
+        to_lift = np.where(np.isfinite(sched.next_lift),
+                           (sched.next_lift - sched.phi) * sched.period, GOVERNOR_LOOKAHEAD)
+        tau = np.clip(to_lift, 0.0, GOVERNOR_LOOKAHEAD) + dt
+        for g in (1.0, 0.75, 0.5, 0.25):
+            fut = carry(self.feet, g * np.asarray(twist), tau)
             ok = self._reachable(fut)
             if not np.all(ok[stance]):
                 bad = int(np.flatnonzero(stance & ~ok)[0])
                 self._governor_reason = f"slowing: leg {LEG_NAMES[bad]} at its reach limit"
                 continue
-            if self._margin(fut, stance, com_l) < floor - 1e-6:
+            if self._margin(carry(self.feet, g * np.asarray(twist), GOVERNOR_LOOKAHEAD),
+                            stance, com_l) < floor - 1e-6:
                 self._governor_reason = "slowing: support margin"
                 continue
             if g == 1.0:
@@ -342,11 +354,11 @@ class GaitEngine:
             h_goal = self.s.body_height
         z_old = self.ground_z()
         self.height.update(dt, h_goal)
+        self._update_sag(dt, sn)
         dz_ground = self.ground_z() - z_old
-        if self._settle_dz:
-            step_dz = 0.02 * dt
-            self.dz -= np.clip(self.dz, -step_dz, step_dz) * ~sched.swing
-            self._settle_dz = bool(np.any(np.abs(self.dz) > 1e-5))
+        # feet off the ground plane (start-up posture, an early touchdown) settle onto it
+        step_dz = DZ_RATE * dt
+        self.dz -= np.clip(self.dz, -step_dz, step_dz) * ~sched.swing
 
         # 2. command: clamp, then ramp
         want = self.v_cmd if (self.action == "walk" and not halted) else np.zeros(3)
@@ -372,13 +384,19 @@ class GaitEngine:
         sched.advance(dt)
         for i in sched.due_touchdowns(t):
             self._touchdown(i, t)
-        if sn.contacts is not None and self.s.contact_touchdown:
-            hit = np.asarray(sn.contacts, bool) | (np.zeros(6, bool) if sn.blocked is None
-                                                   else np.asarray(sn.blocked, bool))
-            for i in np.flatnonzero(sched.swing & hit):
-                if sched.progress(i, t) >= 0.6:
-                    self._touchdown(i, t, early=True)
-                    events.append(f"{LEG_NAMES[i]} early touchdown")
+        if self.s.contact_touchdown and (sn.contacts is not None or sn.blocked is not None):
+            contact = np.zeros(6, bool) if sn.contacts is None else np.asarray(sn.contacts, bool)
+            blocked = np.zeros(6, bool) if sn.blocked is None else np.asarray(sn.blocked, bool)
+            for i in np.flatnonzero(sched.swing & (contact | blocked)):
+                u = sched.progress(i, t)
+                if u < EARLY_CONTACT:
+                    continue        # a scrape: a blocked leg is released (see _tick)
+                if blocked[i] and sn.joints is not None:
+                    # The reflex froze the leg where it met the ground: continue from
+                    # where the foot really is, not where the plan had got to.
+                    self.feet[i] = kinematics.feet_body(sn.joints)[i] @ self.level.rot_bg
+                    events.append(f"{LEG_NAMES[i]} blocked at u={u:.2f}: touchdown")
+                self._touchdown(i, t, early=True)
         if halted:
             for i in np.flatnonzero(sched.swing & ~self.landing):
                 sched.cut_swing(i, t, STOP_LANDING)
@@ -387,7 +405,7 @@ class GaitEngine:
         wz_corr = self.heading.update(dt, sn.gyro_z, float(self.v_state[2]), sched.stepping,
                                       self.s.heading_hold, self.s.heading_gain)
         twist = self.v_state + np.array([0.0, 0.0, wz_corr])
-        g = self._governor(twist, com_l)
+        g = self._governor(twist, com_l, dt)
         self.v_exec = g * twist
         stance = ~sched.swing
         self.feet[stance] = carry(self.feet[stance], self.v_exec, dt)
@@ -430,6 +448,23 @@ class GaitEngine:
         self.q = self._ik(self.feet)
         return self._tick(t, sn, events)
 
+    def _update_sag(self, dt: float, sn: Sensors) -> None:
+        """The paper's potentiometer loop: stance feet measured higher than commanded
+        (the servos give under load) are commanded lower by that much (an I-term)."""
+        if sn.joints is None or not sn.state_ok:
+            return
+        loaded = ~self.sched.swing
+        if sn.contacts is not None:
+            loaded &= np.asarray(sn.contacts, bool)
+        if loaded.sum() < 3:
+            return
+        meas = kinematics.feet_body(sn.joints) @ self.level.rot_bg       # G
+        # The servo error under load, filtered (not integrated: a servo deadband would
+        # wind an integral up for ever). Commanding the feet lower by it cancels it.
+        err = float(np.mean(meas[loaded, 2] - self.feet[loaded, 2]))
+        a = min(1.0, SAG_GAIN * dt)
+        self.sag = float(np.clip(self.sag + a * (err - self.sag), 0.0, SAG_MAX))
+
     def _neutral_g(self) -> np.ndarray:
         n = self.neutral.copy()
         n[:, 2] = self.ground_z()
@@ -454,9 +489,14 @@ class GaitEngine:
         swing = sched.swing.copy()
         blocked = np.zeros(N_LEGS, bool) if sn.blocked is None else np.asarray(sn.blocked,
                                                                                  bool)
-        modes = [LegMode.LEG_MODE_SWING if swing[i] else
-                 (LegMode.LEG_MODE_RELEASE if blocked[i] else LegMode.LEG_MODE_STANCE)
-                 for i in range(N_LEGS)]
+        modes = []
+        for i in range(N_LEGS):
+            if blocked[i]:          # in stance, or a scrape early in a swing: go on
+                modes.append(LegMode.LEG_MODE_RELEASE)
+            elif swing[i] and sched.progress(i, t) >= SWING_MODE_FROM:
+                modes.append(LegMode.LEG_MODE_SWING)
+            else:
+                modes.append(LegMode.LEG_MODE_STANCE)
         phase = np.zeros(N_LEGS)
         event_in = np.zeros(N_LEGS)
         for i in range(N_LEGS):

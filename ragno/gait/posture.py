@@ -68,19 +68,26 @@ class Leveler:
 class HeadingHold:
     """Yaw from the integrated gyro, and the yaw-rate correction that holds the heading."""
 
-    def __init__(self, max_rate: float = 0.3, max_error: float = 0.6):
+    def __init__(self, max_rate: float = 0.3, max_error: float = 0.6, bias_tau: float = 2.0):
         self.yaw = 0.0
         self.ref = 0.0
+        self.bias = 0.0
         self.max_rate = max_rate
         self.max_error = max_error
+        self.bias_tau = bias_tau
         self.have_gyro = False
 
     def update(self, dt: float, gyro_z: float | None, wz_cmd: float, stepping: bool,
                enabled: bool, gain: float) -> float:
         if gyro_z is None:
             return 0.0
+        if not stepping:
+            # Standing still the body does not turn: what the gyro reads is its bias
+            # (a MEMS gyro drifts; uncorrected, 0.005 rad/s is 3 deg in 10 s).
+            a = min(1.0, dt / self.bias_tau) if self.have_gyro else 1.0
+            self.bias += a * (gyro_z - self.bias)
         self.have_gyro = True
-        self.yaw = _wrap(self.yaw + gyro_z * dt)
+        self.yaw = _wrap(self.yaw + (gyro_z - self.bias) * dt)
         if not (stepping and enabled):
             self.ref = self.yaw
             return 0.0

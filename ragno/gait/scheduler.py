@@ -44,6 +44,7 @@ class LegScheduler:
         self.t_down = np.full(N_LEGS, -math.inf)   # last touchdown, s
         self.next_lift = np.full(N_LEGS, math.inf)  # Phi
         self.planned_td = np.full(N_LEGS, math.inf)  # Phi of the beat the next swing ends on
+        self.beat_td = np.full(N_LEGS, -math.inf)    # Phi of the beat the present swing ends on
         self.swings_since_switch = np.zeros(N_LEGS, dtype=int)
         self.switched_at = -math.inf
 
@@ -159,9 +160,12 @@ class LegScheduler:
         self.t_down[i] = t
         self.swings_since_switch[i] += 1
         if self.stepping:
+            # An early landing (foot switch) keeps the beat: the next liftoff is the one
+            # after the beat this swing was meant to end on, not a cycle later.
+            earliest = max(self._earliest(i, t, self.period, self.duty),
+                           self.beat_td[i] - EPS)
             self.next_lift[i], self.planned_td[i] = self._plan(
-                i, self._earliest(i, t, self.period, self.duty), self.pattern, self.duty,
-                self.shift)
+                i, earliest, self.pattern, self.duty, self.shift)
 
     def liftoff(self, i: int, t: float) -> float:
         """Lift leg i now; returns its swing duration, s."""
@@ -170,6 +174,8 @@ class LegScheduler:
         duration = min(max(rest, self.min_swing * nominal), nominal / self.min_swing)
         self.swing[i] = True
         self.t_lift[i], self.t_td[i] = t, t + duration
+        self.beat_td[i] = self.planned_td[i] if self.planned_td[i] - self.phi < 1.0 \
+            else self.phi + duration / self.period
         self.next_lift[i] = math.inf
         return duration
 

@@ -1,0 +1,277 @@
+"""The gait service: velocity and gait commands in, joint commands and leg phases out, real time or lockstep.
+
+Inputs: cmd/velocity, cmd/gait, state/joints, state/contacts, state/imu, sim/clock.
+Outputs, every control tick: cmd/joints (18 references, LegMode SWING for swing legs so
+the foot-switch reflex blocks them on contact, RELEASE for a blocked leg back in stance),
+gait/phase (per leg swing/stance, phase, time to touchdown or liftoff; support margin;
+transitioning; clamp_reason) and state/odometry.
+
+Time: in real time the loop runs on `node.ticks(rate_hz)` and commands carry tick 0.
+In lockstep (`--lockstep`, or as soon as a Clock with lockstep=true arrives) it computes
+and publishes exactly one JointCommand per sim/clock message, with that clock's tick,
+on the clock's sim_time (`node.set_clock`): never the wall clock, so a run repeats.
+The engine (`ragno.gait.GaitEngine`) is only touched from the loop thread; callbacks
+queue their messages.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import queue
+import sys
+import threading
+import time
+
+import numpy as np
+
+from ragno import kinematics
+from ragno.config import ConfigError, add_config_args, config_from_args
+from ragno.gait import GaitEngine, GaitSettings, Odometry, Sensors, Tick, pattern
+from ragno.gait.settings import changes_from_gait_params
+from ragno.msgs import BodyPose, GaitCommand, GaitPhase, GaitType, JointCommand, LegPhase, keys
+from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
+
+log = logging.getLogger("ragno.gait")
+ACTION_NAMES = {GaitCommand.ACTION_WALK: "walk", GaitCommand.ACTION_STAND: "stand",
+                GaitCommand.ACTION_SIT: "sit", GaitCommand.ACTION_STOP: "stop"}
+CLAMP_LOG_PERIOD = 5.0     # s: a persisting clamp is logged again this often
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.ToNanoseconds() * 1e-9
+
+
+class GaitService:
+    """The engine on the network. `run()` is the loop; everything else feeds it."""
+
+    def __init__(self, node: Node, cfg: GaitSettings):
+        self.node, self.cfg = node, cfg
+        self.engine = GaitEngine(cfg)
+        self.odom = Odometry()
+        self.inbox: queue.Queue = queue.Queue()
+        self.clocks: queue.Queue = queue.Queue()
+        self.lockstep = cfg.lockstep
+        self.pub_joints = node.publisher(keys.CMD_JOINTS)
+        self.pub_phase = node.publisher(keys.GAIT_PHASE)
+        self.pub_odom = node.publisher(keys.STATE_ODOM)
+        self._lock = threading.Lock()
+        self._joints = None            # (msg, arrival monotonic)
+        self._contacts = None
+        self._imu = None
+        self._sim_clock: tuple[float, float] | None = None   # real-time sim: (sim_time, mono)
+        self.ticks = 0
+        self.rejected_commands = 0
+        self.tick_ms = 0.0
+        self._clamp_logged = ("", -math.inf)
+        self._last_mode = ""
+        self._t_odom: float | None = None
+        node.subscribe(keys.STATE_JOINTS, lambda m: self._latest("_joints", m))
+        node.subscribe(keys.STATE_CONTACTS, lambda m: self._latest("_contacts", m))
+        node.subscribe(keys.STATE_IMU, lambda m: self._latest("_imu", m))
+        node.subscribe(keys.CMD_VELOCITY, lambda m: self.inbox.put(("velocity", m)))
+        node.subscribe(keys.CMD_GAIT, lambda m: self.inbox.put(("gait", m)))
+        node.subscribe(keys.SIM_CLOCK, self._on_clock)
+        node.on_params(self._on_params)
+        for name, fn in (("ticks", lambda: self.ticks), ("tick_ms", lambda: self.tick_ms),
+                         ("lockstep", lambda: float(self.lockstep)),
+                         ("gait_switches", lambda: self.engine.switches),
+                         ("commands_rejected", lambda: self.rejected_commands)):
+            node.add_stat(name, fn)
+
+    # ------------------------------------------------------------------ callbacks
+    def _latest(self, slot: str, msg) -> None:
+        with self._lock:
+            setattr(self, slot, (msg, time.monotonic()))
+
+    def _on_clock(self, msg) -> None:
+        if msg.lockstep:
+            if not self.lockstep:
+                log.info("lockstep clock seen: answering sim/clock ticks from now on")
+            self.lockstep = True
+            self.clocks.put(msg)
+        else:
+            self._sim_clock = (msg.sim_time, time.monotonic())
+
+    def _on_params(self, new: GaitSettings) -> None:
+        self.engine.check(new)          # ConfigError: the query is answered with it
+        self.inbox.put(("settings", new))
+
+    # ------------------------------------------------------------------ the loop
+    def _drain(self) -> None:
+        while True:
+            try:
+                kind, msg = self.inbox.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                if kind == "velocity":
+                    self.engine.set_velocity(msg.vx, msg.vy, msg.wz)
+                elif kind == "gait":
+                    self._gait_command(msg)
+                elif kind == "settings":
+                    self.engine.update({k: v for k, v in msg.to_dict().items()
+                                        if getattr(self.engine.s, k) != v})
+            except (ConfigError, ValueError) as exc:
+                self.rejected_commands += 1
+                log.warning("rejected a %s command: %s", kind, exc)
+            # the params queryable shows what the engine runs (gait commands change it too)
+            self.node.params = self.engine._pending or self.engine.s
+
+    def _gait_command(self, msg: GaitCommand) -> None:
+        gait = None if msg.gait == GaitType.GAIT_UNSPECIFIED else pattern(msg.gait).name
+        changes = {}
+        if msg.HasField("params"):
+            changes = changes_from_gait_params(msg.params, gait or self.engine.s.gait)
+        action = ACTION_NAMES.get(msg.action)
+        self.engine.command(action, gait, changes)
+        log.info("gait command: %s%s%s", action or "-", f", gait {gait}" if gait else "",
+                 f", {changes}" if changes else "")
+
+    def _sensors(self, t: float) -> Sensors:
+        with self._lock:
+            joints, contacts, imu = self._joints, self._contacts, self._imu
+        s = Sensors()
+        timeout = self.engine.s.state_timeout
+        if joints is not None:
+            msg, arrived = joints
+            age = (t - _stamp(msg)) if self.lockstep else (time.monotonic() - arrived)
+            s.state_ok = age <= timeout
+            s.joints = np.asarray(msg.position, dtype=float)
+            if len(msg.blocked) == 6:
+                s.blocked = np.asarray(msg.blocked, dtype=bool)
+        else:
+            s.state_ok = False
+        if contacts is not None:
+            s.contacts = np.asarray(contacts[0].contact, dtype=bool)
+        if imu is not None and (self.lockstep or time.monotonic() - imu[1] <= timeout):
+            s.tilt = (imu[0].roll, imu[0].pitch)
+            s.gyro_z = imu[0].gyro_z
+        return s
+
+    def step(self, t: float, tick: int) -> Tick:
+        t0 = time.perf_counter()
+        self._drain()
+        sn = self._sensors(t)
+        out = self.engine.step(t, sn)
+        self._publish(out, t, tick, sn)
+        self.ticks += 1
+        self.tick_ms = 1000 * (time.perf_counter() - t0)
+        self._report(out, t)
+        return out
+
+    def _publish(self, out: Tick, t: float, tick: int, sn: Sensors) -> None:
+        if out.q is None:
+            cmd = JointCommand(hold=True, tick=tick)
+        else:
+            cmd = JointCommand(position=out.q.tolist(), mode=out.modes, tick=tick)
+        self.pub_joints.put(cmd, stamp=t)
+        ph = GaitPhase(gait=out.gait.gait_type, transitioning=out.transitioning,
+                       clamp_reason=out.clamp_reason,
+                       stability_margin=max(-1.0, out.margin))
+        for i in range(6):
+            ph.legs.append(LegPhase(swing=bool(out.swing[i]), phase=float(out.phase[i]),
+                                    touchdown_in=float(out.event_in[i])))
+        self.pub_phase.put(ph, stamp=t)
+        dt = 1.0 / self.engine.s.rate_hz if self._t_odom is None else t - self._t_odom
+        self._t_odom = t
+        feet = kinematics.feet_body(sn.joints) if sn.joints is not None else None
+        stance = out.stance if sn.contacts is None else out.stance & sn.contacts
+        self.odom.update(max(dt, 0.0), feet, stance, out.twist,
+                         self.engine.heading.yaw if self.engine.heading.have_gyro else None)
+        o = self.odom
+        self.pub_odom.put(BodyPose(x=o.x, y=o.y, z=self.engine.height.h, yaw=o.yaw,
+                                   roll=self.engine.level.tilt[0],
+                                   pitch=self.engine.level.tilt[1], vx=o.vx, vy=o.vy,
+                                   wz=o.wz, source="odometry"), stamp=t)
+
+    def _report(self, out: Tick, t: float) -> None:
+        for e in out.events:
+            log.info("t=%.2f: %s", t, e)
+        if out.mode != self._last_mode:
+            log.info("t=%.2f: %s (%s)", t, out.mode, out.gait.name)
+            self._last_mode = out.mode
+        reason, when = self._clamp_logged
+        if out.clamp_reason and (out.clamp_reason != reason or t - when > CLAMP_LOG_PERIOD):
+            lim = self.engine.limit
+            log.warning("command clamped to %s: %s", np.round(lim.twist, 3).tolist() if lim
+                        else "-", out.clamp_reason)
+            self._clamp_logged = (out.clamp_reason, t)
+        elif not out.clamp_reason and reason:
+            self._clamp_logged = ("", -math.inf)
+
+    def run(self) -> None:
+        node = self.node
+        while not node.stopping:
+            if self.lockstep:
+                self._run_lockstep()
+            else:
+                self._run_realtime()
+
+    def _run_realtime(self) -> None:
+        node = self.node
+        if self._sim_clock is None:
+            node.set_clock(time.time)
+        for _ in node.ticks(self.engine.s.rate_hz):
+            if self.lockstep:
+                return
+            if self._sim_clock is not None:     # a real-time sim: its time, extrapolated
+                st, mono = self._sim_clock
+                node.set_clock(lambda st=st, mono=mono: st + time.monotonic() - mono)
+            self.step(node.now(), 0)
+
+    def _run_lockstep(self) -> None:
+        node = self.node
+        node.ready()
+        while not node.stopping:
+            try:
+                clk = self.clocks.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            t = clk.sim_time
+            node.set_clock(lambda t=t: t)
+            self._wait_state(t)
+            self.step(t, clk.tick)
+
+    def _wait_state(self, t: float, timeout: float = 0.05) -> None:
+        """The sim publishes a tick's state before its clock; if the clock overtook it
+        on the way, give the state a moment to arrive (then go on without it)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            with self._lock:
+                j = self._joints
+            if j is None or _stamp(j[0]) >= t - 1e-6:
+                return
+            time.sleep(0.0005)
+
+
+def main(cfg: GaitSettings, opts: NodeOptions) -> int:
+    with Node("gait", opts, params=cfg) as node:
+        svc = GaitService(node, cfg)
+        log.info("gait: %s, %s", cfg.gait, "lockstep" if cfg.lockstep else
+                 f"real time {cfg.rate_hz:g} Hz (lockstep when the sim's clock says so)")
+        svc.run()
+        log.info("gait: stopped after %d ticks (%d gait switches)", svc.ticks,
+                 svc.engine.switches)
+    return 0
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    add_config_args(parser, GaitSettings)
+    add_node_args(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    def go() -> int:
+        cfg = config_from_args(GaitSettings, "gait", args)
+        GaitEngine(cfg)                 # raises ConfigError on settings it cannot walk
+        return main(cfg, node_options_from_args(args))
+
+    return run_main(go)
+
+
+if __name__ == "__main__":
+    _p = argparse.ArgumentParser(prog="gait", description=__doc__.splitlines()[0])
+    register(_p)
+    sys.exit(run(_p.parse_args()))
