@@ -202,6 +202,9 @@ def test_foot_switch_in_swing_blocks_the_leg(start_service, robot, listen, zsess
     release = [0, 0, LegMode.LEG_MODE_RELEASE, 0, 0, 0]
     put_cmd(zsession, robot_name, JointCommand(position=q, mode=release), seq=2)
     assert wait_until(lambda: not any(listen.last("joints").blocked), 3)
+    robot.leg_faults[3] = True       # the master lost its SPI link to leg rf
+    h = listen.health(lambda m: m.state == Health.STATE_DEGRADED and "rf" in m.detail, 3)
+    assert h is not None and listen.last("joints").error_flags & (1 << (8 + 3))
 
 
 def test_config_mismatch_refuses_references_until_it_matches(start_service, robot, listen,
@@ -283,3 +286,23 @@ def test_missing_device_with_no_wait_exits_2(tmp_path, service_env):
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 2
     assert f"serial device {path} not found" in r.stderr
+
+
+def test_parameters_apply_live(start_service, robot, listen, zsession, robot_name, tmp_path):
+    from ragno.params_cli import query
+
+    start_bridge(start_service, robot, listen)
+    body = query(zsession, robot_name, "bridge", {"poll_rate_hz": 20}, 3.0)
+    assert body["params"]["poll_rate_hz"] == 20
+    time.sleep(0.3)
+    t0 = time.monotonic()
+    time.sleep(1.0)
+    assert 15 <= len(listen.since("joints", t0)) <= 25
+    with pytest.raises(ValueError, match="does not exist"):
+        query(zsession, robot_name, "bridge", {"calibration": str(tmp_path / "none.yaml")}, 3.0)
+    cal = tmp_path / "cal.yaml"
+    cal.write_text("offsets_us: 10\n")
+    n = len(robot.orders(sp.Config))
+    query(zsession, robot_name, "bridge", {"calibration": str(cal)}, 3.0)
+    assert wait_until(lambda: len(robot.orders(sp.Config)) > n, 3)
+    assert robot.orders(sp.Config)[-1].offsets_us == (10,) * 18

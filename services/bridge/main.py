@@ -24,6 +24,7 @@ from ragno import serial_protocol as sp
 from ragno.config import Config, ConfigError, add_config_args, config_from_args, param
 from ragno.msgs import FootContacts, Health, Imu, JointCommand, JointState, keys
 from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
+from ragno.robot import LEG_NAMES
 from services.bridge import convert
 from services.bridge.link import DeviceMissing, LinkError, SerialLink
 
@@ -90,6 +91,7 @@ class Bridge:
         self.naks = 0
         self.superseded = 0                 # commands replaced by a newer one before sending
         self.measurements = 0
+        self.leg_faults: list[bool] = [False] * sp.NUM_LEGS
         self.cmd_seq_of = [0] * 256         # serial seq of a SET_REFS -> JointCommand seq
         self.last_cmd_at: float | None = None
         self._q_prev: np.ndarray | None = None
@@ -290,6 +292,7 @@ class Bridge:
         self.consecutive_timeouts = 0
         self.last_measurement = now
         self.measurements += 1
+        self.leg_faults = list(m.leg_faults)
         if m.status & sp.Status.CONFIG_DEFAULT and self.config_ok:
             self.log.warning("robot runs its default configuration (rebooted?); pushing again")
             self.next_handshake, self.config_ok = 0.0, False
@@ -330,6 +333,10 @@ class Bridge:
                                            f"for {ms:.0f} ms; polling on")
         elif self.problem:
             self.node.set_health(*self.problem)
+        elif any(self.leg_faults):
+            legs = ", ".join(n for n, f in zip(LEG_NAMES, self.leg_faults, strict=True) if f)
+            self.node.set_health(DEGRADED, f"leg controller link fault on {legs}: "
+                                           "their joint readings are stale")
         elif not self.config_ok:
             self.node.set_health(DEGRADED, "checking the robot's configuration")
         else:
