@@ -386,3 +386,34 @@ def recover(path: str | os.PathLike, out: str | os.PathLike) -> ScanResult:
                                     "truncated": str(scan.result.truncated).lower(),
                                     "complete_bytes": str(scan.result.complete_bytes)})
     return scan.result
+
+
+@dataclass
+class FileSummary:
+    """The statistics of a finished file, from its summary section (no full read)."""
+
+    messages: int
+    start_ns: int
+    end_ns: int
+    per_topic: dict[str, int]
+    metadata: dict[str, dict[str, str]]
+
+
+def summary(path: str | os.PathLike) -> FileSummary | None:
+    """Counts and time range of a complete file; None if it has no summary (truncated)."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            s = reader.get_summary()
+            if s is None or s.statistics is None:
+                return None
+            per_topic = {s.channels[cid].topic: n
+                         for cid, n in s.statistics.channel_message_counts.items()}
+            meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+            st = s.statistics
+            return FileSummary(st.message_count, st.message_start_time, st.message_end_time,
+                               per_topic, meta)
+    except (McapError, struct.error, OSError, ValueError):
+        return None
