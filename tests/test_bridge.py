@@ -56,13 +56,13 @@ class Listener:
         with self.lock:
             return [m for ts, m in self.msgs[name] if ts >= t]
 
-    def health(self, pred, timeout: float = 5.0):
-        """Wait for a health message that satisfies pred; return it (or None)."""
+    def health(self, pred, timeout: float = 5.0, since: float = 0.0):
+        """Wait for a health message (received after `since`) that satisfies pred."""
         found = []
 
         def check():
             with self.lock:
-                found[:] = [m for _, m in self.msgs["health"] if pred(m)]
+                found[:] = [m for t, m in self.msgs["health"] if t >= since and pred(m)]
             return bool(found)
 
         return found[-1] if wait_until(check, timeout) else None
@@ -219,7 +219,8 @@ def test_config_mismatch_refuses_references_until_it_matches(start_service, robo
     assert robot.orders(sp.SetRefs) == []
     assert len(robot.orders(sp.Config)) >= 2     # pushed again every config_retry_s
     robot.config_override = None
-    assert listen.health(lambda m: m.state == Health.STATE_OK, 5) is not None
+    assert listen.health(lambda m: m.state == Health.STATE_OK, 5, since=time.monotonic()) \
+        is not None
     put_cmd(zsession, robot_name, JointCommand(position=q), seq=2)
     assert wait_until(lambda: robot.orders(sp.SetRefs), 5)
 
@@ -245,11 +246,14 @@ def test_silent_robot_degrades_then_recovers(start_service, robot, listen):
     h = listen.health(lambda m: m.state == Health.STATE_DEGRADED and "silent" in m.detail)
     assert h is not None
     assert listen.health(lambda m: m.stats.get("timeouts", 0) >= 3) is not None
+    t0 = time.monotonic()
+    time.sleep(1.0)
+    assert len(listen.since("health", t0)) <= 3          # once a second, not every poll
     n_cfg = len(robot.orders(sp.Config))
     robot.silent = False
     t0 = time.monotonic()
     assert wait_until(lambda: listen.since("joints", t0), 3)
-    assert listen.health(lambda m: m.state == Health.STATE_OK, 3) is not None
+    assert listen.health(lambda m: m.state == Health.STATE_OK, 3, since=t0) is not None
     assert len(robot.orders(sp.Config)) > n_cfg         # re-checked: it may have rebooted
 
 

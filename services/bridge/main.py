@@ -84,6 +84,7 @@ class Bridge:
         self.next_handshake = 0.0
         self.consecutive_timeouts = 0
         self.last_measurement = 0.0
+        self.last_measurement_wall = time.time()
         self.reconnects = 0
         self.refs_sent = 0
         self.refs_refused = 0
@@ -167,7 +168,7 @@ class Bridge:
         self.log.info("connected to %s at %d baud", self.cfg.device, self.cfg.baud)
         self.config_ok, self.problem, self.next_handshake = False, None, 0.0
         self.consecutive_timeouts = 0
-        self.last_measurement = time.monotonic()
+        self.last_measurement, self.last_measurement_wall = time.monotonic(), time.time()
         self.gyro_bias.reset()
         self._q_prev = None
 
@@ -290,7 +291,7 @@ class Bridge:
                           1000 * (now - self.last_measurement))
             self.next_handshake, self.config_ok = 0.0, False   # it may have rebooted
         self.consecutive_timeouts = 0
-        self.last_measurement = now
+        self.last_measurement, self.last_measurement_wall = now, time.time()
         self.measurements += 1
         self.leg_faults = list(m.leg_faults)
         if m.status & sp.Status.CONFIG_DEFAULT and self.config_ok:
@@ -328,9 +329,10 @@ class Bridge:
         if self.problem and self.problem[0] == ERROR:
             self.node.set_health(ERROR, self.problem[1])
         elif self.silent:
-            ms = 1000 * (time.monotonic() - self.last_measurement)
+            # A fixed text (the time it fell silent), so health is not republished each poll.
+            since = time.strftime("%H:%M:%S", time.localtime(self.last_measurement_wall))
             self.node.set_health(DEGRADED, f"robot silent on {self.cfg.device}: no measurement "
-                                           f"for {ms:.0f} ms; polling on")
+                                           f"since {since}; polling on")
         elif self.problem:
             self.node.set_health(*self.problem)
         elif any(self.leg_faults):
