@@ -27,6 +27,7 @@ typedef struct {
 	long quantum_us, sync_us;
 	double duration_s, max_speed;
 	int free_run;
+	int spi_simavr;
 	long pot_mv;
 } opts_t;
 
@@ -37,10 +38,12 @@ static void usage(FILE *f)
 "                   [--run-dir DIR | --pty-link PATH] [--legs N]\n"
 "                   [--quantum-us US] [--sync-us US] [--duration S]\n"
 "                   [--max-speed X] [--free-run [--pot-mv MV]]\n"
+"                   [--spi-simavr]\n"
 "Runs the master and the legs in lockstep. The master's UART is a pty\n"
 "(DIR/tty links to it). Coupled mode (default) talks the line protocol of\n"
 "docs/hil.md on stdin/stdout: one T line per sync period, then waits for\n"
-"an S line (sensor inputs) or Q (quit).\n");
+"an S line (sensor inputs) or Q (quit). SPI bytes take 8 SCK periods as\n"
+"on the chip; --spi-simavr keeps simavr's fixed 100 us per byte.\n");
 }
 
 static double wall_s(void)
@@ -104,11 +107,13 @@ static void send_report(int fd, double wall0)
 	}
 	n += snprintf(buf + n, sizeof(buf) - n,
 		      " %lld halted=0x%02x spi=%u unrouted=%u contention=%u"
-		      " rxb=%llu txb=%llu wall_us=%lld\n",
+		      " rxb=%llu txb=%llu held=%llu byte_cycles=%llu wall_us=%lld\n",
 		      (long long)(pty.rx_bytes ? pty.rx_done_ns / 1000 : -1),
 		      halted, sim.spi_bytes, sim.spi_unrouted,
 		      sim.spi_contention, (unsigned long long)pty.rx_bytes,
 		      (unsigned long long)pty.tx_bytes,
+		      (unsigned long long)pty.rx_held,
+		      (unsigned long long)pty.uart->cycles_per_byte,
 		      (long long)((wall_s() - wall0) * 1e6));
 	if (write(fd, buf, (size_t)n) != n)
 		exit(0);
@@ -170,6 +175,7 @@ static int parse(int argc, char **argv, opts_t *o)
 		{ "quantum-us", 1, 0, 'q' }, { "sync-us", 1, 0, 's' },
 		{ "duration", 1, 0, 'd' }, { "max-speed", 1, 0, 'x' },
 		{ "free-run", 0, 0, 'f' }, { "pot-mv", 1, 0, 'v' },
+		{ "spi-simavr", 0, 0, 'S' },
 		{ "help", 0, 0, 'h' }, { 0, 0, 0, 0 },
 	};
 	int c;
@@ -196,6 +202,7 @@ static int parse(int argc, char **argv, opts_t *o)
 		case 'd': o->duration_s = atof(optarg); break;
 		case 'x': o->max_speed = atof(optarg); break;
 		case 'f': o->free_run = 1; break;
+		case 'S': o->spi_simavr = 1; break;
 		case 'v': o->pot_mv = atol(optarg); break;
 		case 'h': usage(stdout); exit(0);
 		default: return -1;
@@ -261,7 +268,7 @@ int main(int argc, char **argv)
 			if (b->pot_adc[j] >= 0)
 				l->adc_mv[b->pot_adc[j]] = (uint16_t)o.pot_mv;
 	}
-	wire_spi(&sim);
+	wire_spi(&sim, !o.spi_simavr);
 	wire_legs(&sim);
 	wire_body(&sim);
 	if (pty_open(&pty, link) || pty_attach(&pty, &sim.master,

@@ -104,7 +104,7 @@ int board_load(hil_board_t *b, const char *path);
 /* wiring.c */
 int wire_core(hil_core_t *c, const char *elf, const char *mcu,
 	      uint32_t hz, uint32_t vcc_mv);
-void wire_spi(hil_sim_t *s);
+void wire_spi(hil_sim_t *s, int real_clock);
 void wire_legs(hil_sim_t *s);
 void wire_body(hil_sim_t *s);
 void drive_pin(hil_core_t *c, hil_pin_t p, uint8_t level);

@@ -72,12 +72,30 @@ static void uart_out(avr_irq_t *irq, uint32_t value, void *param)
 	p->tx_bytes++;
 }
 
+/* simavr 1.6 times a UART byte without U2X and with a parity bit whether
+ * enabled or not: at U2X, 115200 baud runs at 53 kbaud. Put the exact byte
+ * time (start + data + parity + stop bits, UBRR and U2X) back. */
+static void fix_baud(hil_pty_t *p)
+{
+	static const uint8_t data_bits[8] = { 5, 6, 7, 8, 8, 8, 8, 9 };
+	avr_t *avr = p->core->avr;
+	avr_uart_t *u = p->uart;
+	uint32_t ubrr = avr_regbit_get(avr, u->ubrrl) |
+			((uint32_t)avr_regbit_get(avr, u->ubrrh) << 8);
+	uint32_t div = avr_regbit_get(avr, u->u2x) ? 8 : 16;
+	uint8_t ucsz = avr_regbit_get(avr, u->ucsz) |
+		       (uint8_t)(avr_regbit_get(avr, u->ucsz2) << 2);
+	uint8_t parity = u->r_ucsrc && (avr->data[u->r_ucsrc] & 0x30);
+	uint32_t bits = 1u + data_bits[ucsz & 7] + (parity ? 1u : 0u) + 1u +
+			avr_regbit_get(avr, u->usbs);
+
+	u->cycles_per_byte = (avr_cycle_count_t)div * (ubrr + 1) * bits;
+}
+
 static avr_cycle_count_t byte_cycles(hil_pty_t *p)
 {
-	avr_cycle_count_t c = p->uart->cycles_per_byte;
-
-	/* Not configured yet: 10 bits at 115200 baud. */
-	return c ? c : p->core->avr->frequency / 11520;
+	fix_baud(p);
+	return p->uart->cycles_per_byte;
 }
 
 /* The wire's byte clock: one byte into the UART per byte time, so byte k of
@@ -135,6 +153,7 @@ void pty_pump(hil_pty_t *p)
 {
 	avr_t *avr = p->core->avr;
 
+	fix_baud(p);
 	while (p->out_len) {
 		ssize_t n = write(p->mfd, p->out, p->out_len);
 

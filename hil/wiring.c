@@ -9,13 +9,15 @@
 #include <simavr/avr_spi.h>
 #include <simavr/avr_timer.h>
 #include <simavr/avr_uart.h>
+#include <simavr/sim_cycle_timers.h>
 #include <simavr/sim_elf.h>
 
 #include "hil.h"
 
-/* A pulse "changed" when it differs from the previous one by more (us);
- * below that it is timer-interrupt jitter. */
-#define CHANGE_US 3.0
+/* A pulse "changed" when it differs from the previous one by more than the
+ * HS-645MG deadband (us); below that it is interrupt jitter the servo
+ * ignores anyway. */
+#define CHANGE_US 8.0
 /* A servo channel silent for this long has no pulse. */
 #define SILENT_NS 60000000ll
 
@@ -198,9 +200,59 @@ static void cs_change(avr_irq_t *irq, uint32_t value, void *param)
 	drive_pin(leg, s->board.ss, value & 1);
 }
 
-void wire_spi(hil_sim_t *s)
+/*
+ * simavr 1.6 shifts every SPI byte in a fixed 100 us, whatever SPR/SPI2X
+ * say (trap 6): six 6-byte leg transfers take 4 ms instead of the 0.65 ms
+ * of the real 1 MHz clock. With `real` timing a second SPDR write hook
+ * (simavr chains shared IO writers) moves simavr's own end-of-byte timer
+ * to 8 SCK periods after the write.
+ */
+static avr_spi_t *find_spi(avr_t *avr)
+{
+	for (avr_io_t *io = avr->io_port; io; io = io->next)
+		if (io->kind && !strcmp(io->kind, "spi"))
+			return (avr_spi_t *)io;
+	return NULL;
+}
+
+static void spdr_write_retime(avr_t *avr, avr_io_addr_t addr, uint8_t v,
+			      void *param)
+{
+	static const uint8_t div_shift[4] = { 2, 4, 6, 7 };	/* 4..128 */
+	avr_spi_t *spi = param;
+	avr_cycle_timer_slot_p t;
+	uint8_t spr, x2;
+	avr_cycle_count_t bit;
+
+	(void)addr;
+	(void)v;
+	if (!avr_regbit_get(avr, spi->spe) || !avr_regbit_get(avr, spi->mstr))
+		return;
+	spr = (uint8_t)(avr_regbit_get(avr, spi->spr[0]) |
+			(avr_regbit_get(avr, spi->spr[1]) << 1));
+	x2 = avr_regbit_get(avr, spi->spr[2]);
+	bit = ((avr_cycle_count_t)1 << div_shift[spr]) >> x2;
+	for (t = avr->cycle_timers.timer; t; t = t->next)
+		if (t->param == spi)
+			break;
+	if (!t)
+		return;
+	{
+		avr_cycle_timer_t fn = t->timer;
+
+		avr_cycle_timer_cancel(avr, fn, spi);
+		avr_cycle_timer_register(avr, 8 * bit, fn, spi);
+	}
+}
+
+void wire_spi(hil_sim_t *s, int real_clock)
 {
 	avr_irq_t *out;
+	avr_spi_t *spi = find_spi(s->master.avr);
+
+	if (real_clock && spi)
+		avr_register_io_write(s->master.avr, spi->r_spdr,
+				      spdr_write_retime, spi);
 
 	s->selected = -1;
 	s->master_spi_in = avr_io_getirq(s->master.avr,

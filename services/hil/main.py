@@ -1,0 +1,288 @@
+"""The hil service: the real firmware in simavr drives the MuJoCo robot; the bridge talks to it over a pty.
+
+Processes (docs/hil.md):
+
+    gait --cmd/joints--> bridge --pty--> hil-harness (1x ATmega128 + 6x ATmega8, simavr)
+                           ^                 |  pulse widths      ^ pots, switches,
+                           |                 v                    | accel, gyro (mV)
+    gait <--state/*------ bridge           this service: MuJoCo physics (services.sim.engine)
+                                             --> truth/pose, sim/clock
+
+The harness is a child process on a line protocol (services/hil/harness.py). Every sync
+period (10 ms of simulated time) this service sends it the sensor voltages of the
+physics state at the period's start, steps the physics through the same period with the
+servo targets measured on the leg pins at its start (both run at once, on two cores),
+then reads the pulses at the period's end. The robot contract's state/* come from the
+firmware through the bridge, exactly as on the robot; this service publishes what only
+a simulator knows: truth/pose and sim/clock (the stack's clock is the harness's
+simulated time). Lockstep: at every control tick the clock is published and the next
+period starts only once the gait service answered that tick (as `ragno sim --lockstep`).
+Real time: the harness is paced to at most `realtime_factor` x the wall clock.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # must precede `import mujoco`
+
+import argparse  # noqa: E402
+import logging  # noqa: E402
+import queue  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from ragno.config import Config, add_config_args, config_from_args, param  # noqa: E402
+from ragno.msgs import Clock, Health, keys  # noqa: E402
+from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main  # noqa: E402
+from services.hil import harness as hh  # noqa: E402
+from services.hil import signals  # noqa: E402
+
+log = logging.getLogger("ragno.hil")
+
+
+@dataclass
+class HilConfig(Config):
+    scenario: str = param("", help="scenario file (docs/scenarios.md); empty: flat ground")
+    lockstep: bool = param(False, help="advance a tick only when the gait answered it")
+    duration: float = param(0.0, min=0.0, max=1e7,
+                            help="stop after this much simulated time, s (0: until stopped)")
+    control_rate: float = param(50.0, min=5.0, max=500.0,
+                                help="sim/clock and truth/pose rate; lockstep tick rate, Hz")
+    sync_ms: float = param(10.0, min=1.0, max=100.0,
+                           help="harness <-> physics exchange period (simulated ms)")
+    quantum_us: int = param(10, min=1, max=50, help="lockstep quantum of the seven cores, us")
+    timestep: float = param(0.002, min=0.0002, max=0.01, help="physics step, s")
+    realtime_factor: float = param(1.0, min=0.0, max=1000.0,
+                                   help="real-time mode: at most this many simulated s per "
+                                   "wall s (0: as fast as it goes)")
+    lockstep_timeout: float = param(2.0, min=0.01, max=3600.0,
+                                    help="lockstep: wall s to wait for a tick's command")
+    lockstep_resend: float = param(0.5, min=0.01, max=60.0,
+                                   help="lockstep: republish the first tick this often (wall s)")
+    run_dir: str = param("", help="folder of this run: the pty link DIR/tty and the harness "
+                         "log (empty: /tmp/ragno-hil-<robot>)")
+    master_elf: str = param("", help="ATmega128 image (empty: firmware/build/master.elf)")
+    leg_elf: str = param("", help="ATmega8 image (empty: firmware/build/leg.elf)")
+    board: str = param("", help="board file: pins and ADC channels (empty: hil/board.conf)")
+    build: bool = param(True, help="make -C hil and the firmware images first")
+    noise: bool = param(True, help="accelerometer and gyro noise (as the sim)")
+    seed: int = param(0, min=0, help="noise seed (0: the scenario's seed)")
+
+
+class Coupling:
+    """The physics (a SimEngine) and the harness, stepped one sync period at a time.
+
+    Usable without a network (tests, benchmarks): `start()`, then `step()` per period.
+    """
+
+    def __init__(self, cfg: HilConfig, scenario, robot: str = keys.ROBOT_DEFAULT):
+        from services.sim.engine import EngineParams, SimEngine
+        from services.sim.sensors import SensorParams
+
+        self.cfg = cfg
+        self.sync_s = cfg.sync_ms / 1000.0
+        params = EngineParams(timestep=cfg.timestep, control_rate=1.0 / self.sync_s,
+                              seed=cfg.seed, sensors=SensorParams(noise=cfg.noise))
+        self.engine = SimEngine(scenario, params)
+        run_dir = Path(cfg.run_dir or os.environ.get("RAGNO_HIL_DIR", "")
+                       or f"/tmp/ragno-hil-{robot}")
+        self.harness = hh.Harness(
+            master_elf=cfg.master_elf or hh.MASTER_ELF, leg_elf=cfg.leg_elf or hh.LEG_ELF,
+            board=cfg.board or hh.BOARD, run_dir=run_dir, quantum_us=cfg.quantum_us,
+            sync_us=int(round(cfg.sync_ms * 1000)),
+            max_speed=0.0 if cfg.lockstep else cfg.realtime_factor)
+        self.report: hh.Report | None = None
+        self.pulsed = np.zeros(18, dtype=bool)     # servo has had a pulse since boot
+        self.wall0 = time.monotonic()
+
+    @property
+    def pty(self) -> str:
+        return self.harness.pty
+
+    def start(self) -> hh.Report:
+        self.report = self.harness.start()
+        self.wall0 = time.monotonic()
+        return self.report
+
+    def inputs(self) -> hh.Inputs:
+        """Sensor voltages of the physics state now."""
+        e = self.engine
+        imu = e.imu_msg()
+        ax, ay = signals.accel_mv(imu.accel_x, imu.accel_y)
+        return hh.Inputs(pots_mv=signals.pots_mv(e.joint_angles()),
+                         switches=e.switches.closed.tolist(), accel_x_mv=ax, accel_y_mv=ay,
+                         gyro_mv=signals.gyro_mv(imu.gyro_z))
+
+    def _drive(self, widths_us: np.ndarray) -> None:
+        """The pulses on the leg pins become the servos' targets (each pulse is a refresh).
+
+        A servo that never had a pulse holds the start pose (as the sim before its first
+        command); one whose pulses stopped goes limp: all of them -> motors off, a few ->
+        they hold where they are (the engine has one enable for all servos).
+        """
+        q, on = signals.pulses_to_angles(widths_us)
+        self.pulsed |= on
+        s = self.engine.servos
+        target = np.where(on, q, np.where(self.pulsed, self.engine.joint_angles(), s.commanded))
+        s.enabled = bool(on.any() or not self.pulsed.any())
+        s.commanded[:] = target
+        s.latched[:] = target
+
+    def step(self) -> hh.Report:
+        """One sync period: the firmware and the physics side by side."""
+        self.harness.send(self.inputs())
+        self._drive(self.report.widths_us)
+        self.engine.step()
+        self.report = self.harness.receive()
+        drift = abs(self.report.t - self.engine.time)
+        if drift > 1e-6:
+            raise hh.HarnessError(f"harness at {self.report.t:.6f} s, physics at "
+                                  f"{self.engine.time:.6f} s")
+        return self.report
+
+    def rtf(self) -> float:
+        wall = time.monotonic() - self.wall0
+        return self.engine.time / wall if wall > 0 else 0.0
+
+    def close(self) -> dict[str, str]:
+        return self.harness.close()
+
+
+class HilService:
+    """The coupling on the network: truth/pose and sim/clock out, lockstep on cmd/joints."""
+
+    def __init__(self, node: Node, cfg: HilConfig, scenario):
+        self.node, self.cfg = node, cfg
+        self.c = Coupling(cfg, scenario, node.robot)
+        node.set_clock(lambda: self.c.engine.time)
+        self.truth_pub = node.publisher(keys.TRUTH_POSE)
+        self.clock_pub = node.publisher(keys.SIM_CLOCK)
+        self.commands: queue.Queue = queue.Queue(maxsize=10000)
+        if cfg.lockstep:
+            node.subscribe(keys.CMD_JOINTS, self._on_command)
+        self.tick = 1
+        self.per_tick = max(1, int(round(1.0 / cfg.control_rate / self.c.sync_s)))
+        self.answered = False
+        self.timeouts = self.stale = 0
+        for name, fn in (("rtf", self.c.rtf), ("tick", lambda: self.tick),
+                         ("sim_time", lambda: self.c.engine.time),
+                         ("lockstep_timeouts", lambda: self.timeouts),
+                         ("firmware_halted", lambda: self.c.report.halted if self.c.report
+                          else 0),
+                         ("uart_rx_bytes", lambda: self._extra("rxb")),
+                         ("uart_tx_bytes", lambda: self._extra("txb")),
+                         ("spi_bytes", lambda: self._extra("spi"))):
+            node.add_stat(name, fn)
+
+    def _extra(self, key: str) -> float:
+        r = self.c.report
+        return float(r.extra.get(key, 0)) if r else 0.0
+
+    def _on_command(self, msg) -> None:
+        try:
+            self.commands.put_nowait(msg)
+        except queue.Full:
+            pass
+
+    def publish(self) -> None:
+        e = self.c.engine
+        self.truth_pub.put(e.truth_msg())
+        self.clock_pub.put(Clock(sim_time=e.time, tick=self.tick, lockstep=self.cfg.lockstep,
+                                 rtf=self.c.rtf()))
+
+    def _wait_for_tick(self, k: int) -> None:
+        started = self.answered
+        deadline = time.monotonic() + self.cfg.lockstep_timeout
+        resend = time.monotonic() + self.cfg.lockstep_resend
+        while not self.node.stopping:
+            now = time.monotonic()
+            try:
+                cmd = self.commands.get(timeout=max(0.0, min((deadline if started else resend)
+                                                             - now, 0.1)))
+            except queue.Empty:
+                now = time.monotonic()
+                if started and now >= deadline:
+                    self.timeouts += 1
+                    log.warning("lockstep: no command for tick %d within %.2f s (%d timeouts)",
+                                k, self.cfg.lockstep_timeout, self.timeouts)
+                    return
+                if not started and now >= resend:
+                    self.publish()
+                    resend = now + self.cfg.lockstep_resend
+                continue
+            if cmd.tick == k:
+                self.answered = True
+                return
+            self.stale += 1
+
+    def run(self) -> None:
+        c = self.c
+        c.start()
+        log.info("hil: firmware on %s (pty %s), sync %.1f ms, quantum %d us, %s",
+                 c.pty, c.harness.hello.get("pty"), self.cfg.sync_ms, self.cfg.quantum_us,
+                 "lockstep" if self.cfg.lockstep else f"real time x{self.cfg.realtime_factor:g}")
+        self.node.ready()
+        n = 0
+        while not self.node.stopping:
+            if n % self.per_tick == 0:
+                self.publish()
+                if self.cfg.lockstep:
+                    self._wait_for_tick(self.tick)
+                self.tick += 1
+            if self.cfg.duration and c.engine.time >= self.cfg.duration - 1e-9:
+                break
+            rep = c.step()
+            n += 1
+            if rep.halted:
+                self.node.set_health(Health.STATE_ERROR, f"firmware halted (0x{rep.halted:02x})")
+        self.publish()
+
+
+def main(cfg: HilConfig, opts: NodeOptions) -> int:
+    from ragno.scenario import ScenarioError, load_scenario, parse_scenario
+    from services.sim.main import DEFAULT_SCENARIO
+    try:
+        scenario = (load_scenario(cfg.scenario) if cfg.scenario
+                    else parse_scenario(DEFAULT_SCENARIO, "<built-in flat>"))
+    except ScenarioError as exc:
+        print(f"ragno hil: bad scenario: {exc}", file=sys.stderr)
+        return 2
+    if cfg.build:
+        try:
+            hh.build(firmware=not (cfg.master_elf and cfg.leg_elf))
+        except hh.HarnessError as exc:
+            print(f"ragno hil: {exc}", file=sys.stderr)
+            return 2
+    with Node("hil", opts, params=cfg) as node:
+        svc = HilService(node, cfg, scenario)
+        try:
+            svc.run()
+        except hh.HarnessError as exc:
+            log.error("hil: %s", exc)
+            return 1
+        finally:
+            bye = svc.c.close()
+            log.info("hil: stopped at t=%.3f s; harness %s", svc.c.engine.time,
+                     " ".join(f"{k}={v}" for k, v in bye.items()))
+    return 0
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    add_config_args(parser, HilConfig)
+    add_node_args(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    return run_main(lambda: main(config_from_args(HilConfig, "hil", args),
+                                 node_options_from_args(args)))
+
+
+if __name__ == "__main__":
+    _p = argparse.ArgumentParser(prog="hil", description=__doc__.splitlines()[0])
+    register(_p)
+    sys.exit(run(_p.parse_args()))
