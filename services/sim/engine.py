@@ -39,7 +39,8 @@ class SimEngine:
       * servo limits: a command outside JOINT_LIMITS, non-finite, of the wrong length
         or with an unknown leg mode is rejected and counted, never applied;
       * command watchdog (sim time): once commands have started, if none arrives for
-        `watchdog_s` the servos hold the measured pose, `watchdog_tripped` is set
+        `watchdog_s` the servos hold the present pose (targets pulled to within the
+        loaded-servo error of the measured angles), `watchdog_tripped` is set
         until the next valid command (before the first command the start pose is held,
         and the flag is also set);
       * foot-switch block: a leg in LEG_MODE_SWING whose switch closes is frozen at
@@ -179,10 +180,15 @@ class SimEngine:
     def _watchdog(self) -> None:
         if self.last_command_time is None:
             return
-        if not self.watchdog_tripped and self.time - self.last_command_time > \
-                self.p.watchdog_s + 1e-9:
+        if not self.watchdog_tripped and self.time - self.last_command_time >= \
+                self.p.watchdog_s - 1e-9:
             self.watchdog_tripped = True
-            self.servos.set_all(self._q)          # hold where the legs are now
+            # Hold where the legs are: a joint still travelling to a far target stops,
+            # but a loaded joint keeps the error that makes its holding torque (setting
+            # the target to the measured angle would let every loaded joint sag by it).
+            band = self.p.servo.saturation_error + self.p.servo.deadband_rad
+            q = self._q
+            self.servos.set_all(q + np.clip(self.servos.latched - q, -band, band))
 
     # ------------------------------------------------------------------------ step
     def step(self) -> None:
@@ -229,6 +235,7 @@ class SimEngine:
         self._meas_velocity = (self._meas - self._prev_meas) / self.period
         self._net = self._net_torque()
         self._current = self.servos.supply_current(self._net, self._velocity)
+        self._watchdog()                      # so the state of this tick shows a trip
 
     def _block(self, legs: np.ndarray) -> None:
         for leg in np.flatnonzero(legs):

@@ -43,7 +43,7 @@ def contact_params(softness: float, timestep: float) -> tuple[tuple[float, float
 
 
 def _fmt(v) -> str:
-    return " ".join(f"{float(x):.6g}" for x in np.ravel(v))
+    return " ".join(f"{float(x):.10g}" for x in np.ravel(v))
 
 
 def _direction(axis: str) -> np.ndarray:
@@ -141,19 +141,21 @@ def _slope(b: _Builder, t: Terrain, half: float) -> None:
         return
     p0 = np.array([t.at * d[0], t.at * d[1], 0.0])
     length = half - t.at + 1.0
+    ramp_center = p0 + up * length / 2 - n * BOX_HALF_THICKNESS
+    ramp_half = (length / 2, half, BOX_HALF_THICKNESS)
     if a >= 0:
-        # Uphill: the flat plane continues under the ramp, which is a thick box on top.
+        # Uphill: the flat plane continues under the ramp, a thick box on top of it.
         b.plane(0.0, half)
-        b.box(p0 + up * length / 2 - n * BOX_HALF_THICKNESS, (length / 2, half, BOX_HALF_THICKNESS),
-              xyaxes=np.concatenate([up, side]), material="ground")
     else:
-        # Downhill: the tilted plane continues under the flat part, which is a box.
+        # Downhill: an infinite plane at z = 0 would cover the ramp, so the flat part is
+        # a box too, above a floor plane below the ramp's lowest point.
         flat = half + t.at
         dir3 = np.array([d[0], d[1], 0.0])
         b.box(p0 - dir3 * flat / 2 - np.array([0, 0, BOX_HALF_THICKNESS]),
               (flat / 2, half, BOX_HALF_THICKNESS),
               xyaxes=np.concatenate([dir3, np.cross([0, 0, 1.0], dir3)]), material="ground")
-        b.plane(0.0, half, quat=_quat_from_axes(up, side, n), pos_xy=p0[:2])
+        b.plane(length * math.sin(a) - 1.0, half)
+    b.box(ramp_center, ramp_half, xyaxes=np.concatenate([up, side]), material="ground")
 
 
 def _quat_from_axes(x, y, z) -> np.ndarray:
