@@ -15,8 +15,9 @@ from services.hil import harness as hh
 from services.hil import signals
 
 pytestmark = pytest.mark.skipif(bool(hh.tools_missing()), reason=hh.SKIP_REASON)
-# Edges made by the Timer1 compare interrupt move when the SPI interrupt delays it.
-JITTER_US = 6.0
+# Edges made by the Timer1 compare interrupt move (up to ~10 us seen) when the
+# SPI interrupt delays it; docs/hil.md has the figures.
+JITTER_US = 12.0
 
 
 @pytest.fixture(scope="module")
