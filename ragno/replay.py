@@ -40,6 +40,9 @@ def register(parser: argparse.ArgumentParser) -> None:
                              "or relative to the recorded ragno/<robot>/ (default: all)")
     parser.add_argument("--with-health-log", action="store_true",
                         help="also republish the recorded health/* and log/*")
+    parser.add_argument("--block", action="store_true",
+                        help="reliable, blocking publishers for every key: nothing dropped on "
+                             "a congested link (default: each key's registry QoS)")
     parser.add_argument("--wait-subscribers", type=float, default=0.0, metavar="S",
                         help="wait up to S s for a subscriber of a replayed key to appear")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -98,9 +101,9 @@ class Replayer:
     """Publishes a recording through a Node's session; counts what it sent."""
 
     def __init__(self, node: Node, path: str, target_robot: str | None, keep: KeyFilter,
-                 speed: float, afap: bool):
+                 speed: float, afap: bool, block: bool = False):
         self.node, self.path, self.robot, self.keep = node, path, target_robot, keep
-        self.speed, self.afap = speed, afap
+        self.speed, self.afap, self.block = speed, afap, block
         self._pubs: dict[str, tuple[zenoh.Publisher, str]] = {}
         self.sent: dict[str, int] = {}
         self.total = 0
@@ -114,8 +117,10 @@ class Replayer:
             key = mcap_io.rewrite_robot(topic, self.robot) if self.robot else topic
             spec = mcap_io.spec_for_key(topic)
             q = dict(_qos_kwargs(spec.qos)) if spec is not None else {}
-            if self.afap:   # nobody paces us: block rather than drop on a full link
+            if self.afap or self.block:   # unpaced: block rather than drop on a full link
                 q["congestion_control"] = zenoh.CongestionControl.BLOCK
+            if self.block:
+                q["reliability"] = zenoh.Reliability.RELIABLE
             pub = self.node.session.declare_publisher(key, **q)
             self.node._entities.append(pub)   # undeclared with the Node
             entry = self._pubs[topic] = (pub, key)
@@ -175,7 +180,7 @@ def main(args: argparse.Namespace) -> int:
     keep = KeyFilter(args.keys, original, args.with_health_log)
     with Node("replay", opts) as node:
         rep = Replayer(node, path, target if target != original else None, keep,
-                       args.speed, args.as_fast_as_possible)
+                       args.speed, args.as_fast_as_possible, args.block)
         if info is not None:
             rep.declare_all(info.per_topic)
         node.add_stat("messages", lambda: rep.total)

@@ -53,12 +53,17 @@ def collect(zsession, robot: str):
     return got, sub
 
 
+# --block: the registry's drop-on-congestion QoS (state keys) loses ~0.1-1 % of samples
+# at the publisher on this loaded 2-core machine, for any subscriber (see test_recorder).
+# These tests check that replay sends every byte, so they ask for blocking publishers.
+
+
 def test_replay_original_timing_on_rewritten_keys(start_service, zsession, robot_name, tmp_path):
     path = tmp_path / "rec.mcap"
     expected = make_recording(path, "recorded")
     got, sub = collect(zsession, robot_name)
     svc = start_service("replay", str(path), "--robot", robot_name, "--wait-subscribers", "10",
-                        "--json", "--quiet")
+                        "--block", "--json", "--quiet")
     assert wait_until(lambda: svc.proc.poll() is not None, 20), svc.output()
     assert svc.proc.returncode == 0, svc.output()
     time.sleep(0.2)
@@ -67,7 +72,9 @@ def test_replay_original_timing_on_rewritten_keys(start_service, zsession, robot
     for rel, msgs in expected.items():
         key = f"ragno/{robot_name}/{rel}"
         mine = [d for _, k, d in data if k == key]
-        assert mine == [b for _, b in msgs], (key, len(mine), len(msgs))   # same bytes, order
+        want = [b for _, b in msgs]
+        missing = [i for i, b in enumerate(want) if b not in mine]
+        assert mine == want, (key, len(mine), len(want), missing)   # same bytes, same order
     assert not any(k.startswith("/") or "/recorded/" in k for _, k, _ in got)
     assert not any(k.endswith("/health/sim") or k.endswith("/log/sim") for _, k, _ in got)
     # Original timing: the stream spans the recording's 0.98 s, and the gaps follow it.
@@ -87,7 +94,7 @@ def test_replay_speed_filter_and_loop(start_service, zsession, robot_name, tmp_p
     make_recording(path, robot_name)
     got, sub = collect(zsession, robot_name)
     svc = start_service("replay", str(path), "--speed", "4", "--keys", "state/**",
-                        "--wait-subscribers", "10")
+                        "--wait-subscribers", "10", "--block")
     assert wait_until(lambda: svc.proc.poll() is not None, 20), svc.output()
     assert svc.proc.returncode == 0, svc.output()
     time.sleep(0.2)
