@@ -149,10 +149,15 @@ class GaitEngine:
 
     def update(self, changes: dict) -> GaitSettings:
         """Validate settings changes now; they take effect at the next tick."""
-        new = self.s.updated(changes, source="gait")
+        new = self.pending_settings.updated(changes, source="gait")
         self.check(new)
         self._pending = new
         return new
+
+    @property
+    def pending_settings(self) -> GaitSettings:
+        """The settings in force from the next tick on."""
+        return self._pending or self.s
 
     def set_velocity(self, vx: float, vy: float, wz: float) -> None:
         self.v_cmd = np.array([vx, vy, wz], dtype=float)
@@ -226,11 +231,13 @@ class GaitEngine:
     def _com_level(self) -> np.ndarray:
         return stability.center_of_mass(self.q) @ self.level.rot_lb.T
 
-    def _margin(self, feet_g: np.ndarray, support: np.ndarray, com_l=None) -> float:
+    def _margin(self, feet_g: np.ndarray, support: np.ndarray, com_l=None):
+        """Support margin (...,) of feet (..., 6, 3) in G with the legs `support` (6,)."""
         if support.sum() < 3:
-            return -math.inf
+            return np.full(feet_g.shape[:-2], -math.inf) if feet_g.ndim > 2 else -math.inf
         com_l = self._com_level() if com_l is None else com_l
-        return float(stability.polygon_margin(com_l, self._level_pts(feet_g), support))
+        m = stability.polygon_margin(com_l, self._level_pts(feet_g), support)
+        return m if feet_g.ndim > 2 else float(m)
 
     def _reachable(self, feet_g: np.ndarray) -> np.ndarray:
         """(..., 6) bool: feet (..., 6, 3) in G reachable with the present posture."""
@@ -248,11 +255,10 @@ class GaitEngine:
             return True                 # the body rests on the ground
         support = ~sw
         support[i] = False
-        for tau in (0.0, 0.5 * duration, duration):
-            fut = carry(self.feet, twist, tau)
-            if self._margin(fut, support, com_l) < self.s.lift_margin:
-                return False
-        return True
+        # the margin is concave along a straight body motion: its ends and middle suffice
+        taus = np.array([0.0, 0.5 * duration, duration])[:, None]
+        fut = carry(self.feet, np.asarray(twist)[None, :], taus)
+        return bool(np.all(self._margin(fut, support, com_l) >= self.s.lift_margin))
 
     def _governor(self, twist, com_l, dt: float) -> float:
         """Largest scale of the twist that keeps every stance foot reachable until it
@@ -267,15 +273,16 @@ class GaitEngine:
         to_lift = np.where(np.isfinite(sched.next_lift),
                            (sched.next_lift - sched.phi) * sched.period, GOVERNOR_LOOKAHEAD)
         tau = np.clip(to_lift, 0.0, GOVERNOR_LOOKAHEAD) + dt
-        for g in (1.0, 0.75, 0.5, 0.25):
-            fut = carry(self.feet, g * np.asarray(twist), tau)
-            ok = self._reachable(fut)
-            if not np.all(ok[stance]):
-                bad = int(np.flatnonzero(stance & ~ok)[0])
+        scales = np.array([1.0, 0.75, 0.5, 0.25])
+        tws = scales[:, None, None] * np.asarray(twist)[None, None, :]      # (4, 1, 3)
+        ok = self._reachable(carry(self.feet, tws, tau[None, :]))          # (4, 6)
+        margin = self._margin(carry(self.feet, tws, GOVERNOR_LOOKAHEAD), stance, com_l)
+        for k, g in enumerate(scales):
+            if not np.all(ok[k][stance]):
+                bad = int(np.flatnonzero(stance & ~ok[k])[0])
                 self._governor_reason = f"slowing: leg {LEG_NAMES[bad]} at its reach limit"
                 continue
-            if self._margin(carry(self.feet, g * np.asarray(twist), GOVERNOR_LOOKAHEAD),
-                            stance, com_l) < floor - 1e-6:
+            if margin[k] < floor - 1e-6:
                 self._governor_reason = "slowing: support margin"
                 continue
             if g == 1.0:
@@ -446,7 +453,7 @@ class GaitEngine:
             self.feet[i] = self.base[i]
             self.feet[i, 2] += self.lift_h[i] * float(lift(u))
         self.q = self._ik(self.feet)
-        return self._tick(t, sn, events)
+        return self._tick(t, sn, events, com_l)
 
     def _update_sag(self, dt: float, sn: Sensors) -> None:
         """The paper's potentiometer loop: stance feet measured higher than commanded
@@ -484,7 +491,7 @@ class GaitEngine:
                     z.copy(), -math.inf, False, "", self.sched.pattern, feet, feet,
                     np.zeros(3), "waiting", False, [])
 
-    def _tick(self, t: float, sn: Sensors, events: list[str]) -> Tick:
+    def _tick(self, t: float, sn: Sensors, events: list[str], com_l) -> Tick:
         sched = self.sched
         swing = sched.swing.copy()
         blocked = np.zeros(N_LEGS, bool) if sn.blocked is None else np.asarray(sn.blocked,
@@ -510,6 +517,6 @@ class GaitEngine:
         else:
             mode = "walking" if sched.stepping else "standing"
         return Tick(t, self.q.copy(), modes, swing, phase, event_in,
-                    self._margin(self.feet, ~swing), sched.transitioning, reason,
+                    self._margin(self.feet, ~swing, com_l), sched.transitioning, reason,
                     sched.pattern, self.feet.copy(), self.feet @ self.level.rot_bg.T,
                     self.v_exec.copy(), mode, sched.stepping, events)

@@ -17,6 +17,7 @@ queue their messages.
 from __future__ import annotations
 
 import argparse
+import heapq
 import logging
 import math
 import queue
@@ -67,6 +68,10 @@ class GaitService:
         self._clamp_logged = ("", -math.inf)
         self._last_mode = ""
         self._t_odom: float | None = None
+        self._held: list = []          # lockstep: commands stamped for a later tick
+        self._last_tick = -1
+        self._last_cmd: JointCommand | None = None
+        self._held_seq = 0
         node.subscribe(keys.STATE_JOINTS, lambda m: self._latest("_joints", m))
         node.subscribe(keys.STATE_CONTACTS, lambda m: self._latest("_contacts", m))
         node.subscribe(keys.STATE_IMU, lambda m: self._latest("_imu", m))
@@ -99,25 +104,37 @@ class GaitService:
         self.inbox.put(("settings", new))
 
     # ------------------------------------------------------------------ the loop
-    def _drain(self) -> None:
+    def _drain(self, t: float) -> None:
         while True:
             try:
                 kind, msg = self.inbox.get_nowait()
             except queue.Empty:
-                return
-            try:
-                if kind == "velocity":
-                    self.engine.set_velocity(msg.vx, msg.vy, msg.wz)
-                elif kind == "gait":
-                    self._gait_command(msg)
-                elif kind == "settings":
-                    self.engine.update({k: v for k, v in msg.to_dict().items()
-                                        if getattr(self.engine.s, k) != v})
-            except (ConfigError, ValueError) as exc:
-                self.rejected_commands += 1
-                log.warning("rejected a %s command: %s", kind, exc)
-            # the params queryable shows what the engine runs (gait commands change it too)
-            self.node.params = self.engine._pending or self.engine.s
+                break
+            if self.lockstep and kind != "settings" and _stamp(msg) > t + 1e-9:
+                # Stamped ahead on sim time: held for its tick, so a scripted timeline
+                # acts at the same tick however fast this machine is.
+                heapq.heappush(self._held, (_stamp(msg), self._held_seq, kind, msg))
+                self._held_seq += 1
+                continue
+            self._handle(kind, msg)
+        while self._held and self._held[0][0] <= t + 1e-9:
+            _, _, kind, msg = heapq.heappop(self._held)
+            self._handle(kind, msg)
+
+    def _handle(self, kind: str, msg) -> None:
+        try:
+            if kind == "velocity":
+                self.engine.set_velocity(msg.vx, msg.vy, msg.wz)
+            elif kind == "gait":
+                self._gait_command(msg)
+            elif kind == "settings":
+                self.engine.update({k: v for k, v in msg.to_dict().items()
+                                    if getattr(self.engine.pending_settings, k) != v})
+        except (ConfigError, ValueError) as exc:
+            self.rejected_commands += 1
+            log.warning("rejected a %s command: %s", kind, exc)
+        # the params queryable shows what the engine runs (gait commands change it too)
+        self.node.params = self.engine.pending_settings
 
     def _gait_command(self, msg: GaitCommand) -> None:
         gait = None if msg.gait == GaitType.GAIT_UNSPECIFIED else pattern(msg.gait).name
@@ -152,7 +169,7 @@ class GaitService:
 
     def step(self, t: float, tick: int) -> Tick:
         t0 = time.perf_counter()
-        self._drain()
+        self._drain(t)
         sn = self._sensors(t)
         out = self.engine.step(t, sn)
         self._publish(out, t, tick, sn)
@@ -167,6 +184,7 @@ class GaitService:
         else:
             cmd = JointCommand(position=out.q.tolist(), mode=out.modes, tick=tick)
         self.pub_joints.put(cmd, stamp=t)
+        self._last_cmd = cmd
         ph = GaitPhase(gait=out.gait.gait_type, transitioning=out.transitioning,
                        clamp_reason=out.clamp_reason,
                        stability_margin=max(-1.0, out.margin))
@@ -230,20 +248,26 @@ class GaitService:
             except queue.Empty:
                 continue
             t = clk.sim_time
+            if clk.tick == self._last_tick and self._last_cmd is not None:
+                # the sim asks again for a tick we answered (it resends its first tick
+                # until an answer arrives): the same answer, the engine does not step
+                self.pub_joints.put(self._last_cmd, stamp=t)
+                continue
             node.set_clock(lambda t=t: t)
             self._wait_state(t)
             self.step(t, clk.tick)
+            self._last_tick = clk.tick
 
     def _wait_state(self, t: float, timeout: float = 0.05) -> None:
-        """The sim publishes a tick's state before its clock; if the clock overtook it
-        on the way, give the state a moment to arrive (then go on without it)."""
+        """The sim publishes a tick's state before its clock; if the clock overtook some
+        of it on the way, give it a moment to arrive (then go on without it)."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             with self._lock:
-                j = self._joints
-            if j is None or _stamp(j[0]) >= t - 1e-6:
+                slots = (self._joints, self._contacts, self._imu)
+            if all(s is None or _stamp(s[0]) >= t - 1e-6 for s in slots):
                 return
-            time.sleep(0.0005)
+            time.sleep(0.0002)
 
 
 def main(cfg: GaitSettings, opts: NodeOptions) -> int:
