@@ -1,0 +1,147 @@
+"""Obstacle detection from the front camera: floor model, free-space boundary, ground-plane distances.
+
+The paper's layer 2 analyses the camera images "to detect the obstacle, its distance and
+free space". With a calibrated camera on a level body, the ground is a plane: every
+image row below the horizon maps to one distance. The floor's appearance is learned
+from the bottom strip of each frame (the ground right in front of the robot, which the
+robot has just walked over); walking up each column from the bottom, the first pixels
+that do not look like that floor mark the free-space boundary, and its row gives the
+obstacle's distance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    width: int
+    height: int
+    fovy_deg: float
+    height_m: float        # optical centre above the ground
+    pitch: float           # rad, positive looks down
+    x_offset: float        # m, camera ahead of the body origin
+
+    @property
+    def focal_px(self) -> float:
+        return (self.height / 2) / math.tan(math.radians(self.fovy_deg) / 2)
+
+    def row_distance(self, rows: np.ndarray) -> np.ndarray:
+        """Ground distance (m, along the optical axis' heading) seen at image rows; inf above
+        the horizon."""
+        depression = self.pitch + np.arctan((rows + 0.5 - self.height / 2) / self.focal_px)
+        with np.errstate(divide="ignore"):
+            d = np.where(depression > 1e-3, self.height_m / np.tan(depression), np.inf)
+        return d
+
+    def col_bearing(self, cols: np.ndarray) -> np.ndarray:
+        """Bearing (rad, left positive) of image columns."""
+        return -np.arctan((cols + 0.5 - self.width / 2) / self.focal_px)
+
+    def horizon_row(self) -> float:
+        return self.height / 2 - self.focal_px * math.tan(self.pitch) - 0.5
+
+
+@dataclass(frozen=True)
+class DetectParams:
+    floor_strip: float = 0.12     # bottom fraction of the image that is floor
+    threshold: float = 18.0       # Lab distance from the floor model that is not floor
+    min_run: int = 3              # rows in a column that must be non-floor
+    min_width_cols: int = 4       # narrower detections are noise
+    seam_cols: int = 11           # vertical features up to this wide are floor texture
+    max_range: float = 1.5        # m; beyond this everything is free
+    group_tolerance: float = 0.15  # relative distance change that splits obstacles
+
+
+@dataclass
+class Detection:
+    distance: float      # m from the body origin, straight ahead along the bearing
+    bearing: float       # rad
+    width: float         # m
+    x: float             # body frame
+    y: float
+    confidence: float
+
+
+def floor_mask(bgr: np.ndarray, p: DetectParams) -> np.ndarray:
+    """True where a pixel does not look like the floor strip at the bottom of the frame."""
+    lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2LAB).astype(np.float32)
+    h = lab.shape[0]
+    strip = lab[int(h * (1 - p.floor_strip)):].reshape(-1, 3)
+    k = 2 if len(strip) >= 8 else 1   # checkered or patterned floors have two tones
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
+    _, _, centres = cv2.kmeans(strip, k, None, crit, 2, cv2.KMEANS_PP_CENTERS)
+    d = np.min(np.linalg.norm(lab[:, :, None, :] - centres[None, None], axis=-1), axis=-1)
+    mask = (d > p.threshold).astype(np.uint8)
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    return mask.astype(bool)
+
+
+def free_rows(mask: np.ndarray, cam: CameraModel, p: DetectParams) -> np.ndarray:
+    """Per column, the lowest image row where an obstacle starts (-1 if free to the horizon)."""
+    h, w = mask.shape
+    top = max(0, int(math.ceil(cam.horizon_row())))
+    out = np.full(w, -1, dtype=int)
+    # A run of `min_run` non-floor rows: a 1-D erosion along each column.
+    run = np.ones_like(mask[top:], dtype=bool)
+    for k in range(p.min_run):
+        shifted = np.zeros_like(run)
+        shifted[: run.shape[0] - k] = mask[top + k:]
+        run &= shifted
+    for c in range(w):
+        rows = np.nonzero(run[:, c])[0]
+        if len(rows):
+            out[c] = top + rows.max() + p.min_run - 1
+    return out
+
+
+def detect(bgr: np.ndarray, cam: CameraModel, p: DetectParams = DetectParams()
+           ) -> tuple[list[Detection], float, np.ndarray]:
+    """Obstacles, the free bearing (rad) and the per-column free distance (m) of one frame."""
+    mask = floor_mask(bgr, p)
+    rows = free_rows(mask, cam, p)
+    cols = np.arange(cam.width)
+    dist = np.where(rows >= 0, cam.row_distance(rows.astype(float)), np.inf)
+    free = np.where(np.isfinite(dist) & (dist < p.max_range), dist, p.max_range)
+    # Thin vertical features (a seam in the floor, a pole farther than it looks) are not
+    # obstacles to a walking robot: a running median across columns removes them.
+    k = 2 * (p.seam_cols // 2) + 1
+    padded = np.pad(free, k // 2, mode="edge")
+    free = np.median(np.lib.stride_tricks.sliding_window_view(padded, k), axis=-1)
+    bearing = cam.col_bearing(cols.astype(float))
+    detections: list[Detection] = []
+    start = None
+    for c in range(cam.width + 1):
+        inside = c < cam.width and free[c] < p.max_range
+        if inside and start is not None and \
+                abs(free[c] - free[c - 1]) > p.group_tolerance * free[c - 1]:
+            detections += _group(start, c, free, bearing, cam, p)
+            start = c
+        elif inside and start is None:
+            start = c
+        elif not inside and start is not None:
+            detections += _group(start, c, free, bearing, cam, p)
+            start = None
+    # Widest free direction: smooth the free distance and take its best column.
+    smooth = np.convolve(np.pad(free, 7, mode="edge"), np.ones(15) / 15, mode="valid")
+    # Near-ties (within 5 %) go to the straightest direction.
+    best = np.nonzero(smooth >= 0.95 * smooth.max())[0]
+    free_bearing = float(bearing[best[np.argmin(np.abs(bearing[best]))]])
+    return detections, free_bearing, free
+
+
+def _group(a: int, b: int, free, bearing, cam: CameraModel, p: DetectParams) -> list[Detection]:
+    if b - a < p.min_width_cols:
+        return []
+    d_cam = float(np.min(free[a:b]))
+    brg = float(np.mean(bearing[a:b]))
+    width = abs(float(bearing[a] - bearing[b - 1])) * d_cam
+    x = cam.x_offset + d_cam * math.cos(brg)
+    y = d_cam * math.sin(brg)
+    conf = min(1.0, (b - a) / (4 * p.min_width_cols))
+    return [Detection(math.hypot(x, y), math.atan2(y, x), width, x, y, conf)]
