@@ -107,6 +107,7 @@ class SimEngine:
         self._meas_velocity = np.zeros(N_JOINTS)
         self._net = self._net_torque()
         self._current = self.servos.supply_current(self._net, self._velocity)
+        self._imu_reading = self.imu.read(self._imu_mean[:3], self._imu_mean[5])
 
     @property
     def time(self) -> float:
@@ -235,6 +236,9 @@ class SimEngine:
         self._meas_velocity = (self._meas - self._prev_meas) / self.period
         self._net = self._net_torque()
         self._current = self.servos.supply_current(self._net, self._velocity)
+        # Sensor noise is drawn once a tick, here, never when publishing: a republished
+        # tick (lockstep) must not shift the random stream, or runs would differ.
+        self._imu_reading = self.imu.read(self._imu_mean[:3], self._imu_mean[5])
         self._watchdog()                      # so the state of this tick shows a trip
 
     def _block(self, legs: np.ndarray) -> None:
@@ -271,7 +275,7 @@ class SimEngine:
                             force=[float(f) for f in self._touch])
 
     def imu_msg(self) -> Imu:
-        ax, ay, gz, roll, pitch = self.imu.read(self._imu_mean[:3], self._imu_mean[5])
+        ax, ay, gz, roll, pitch = self._imu_reading
         return Imu(accel_x=ax, accel_y=ay, gyro_z=gz, roll=roll, pitch=pitch)
 
     def truth_msg(self) -> BodyPose:
