@@ -13,7 +13,7 @@ import numpy as np
 
 from ragno.kinematics import body_transform, mdh_transforms, rpy_matrix
 from ragno.robot import LEG_NAMES, ROBOT, SIDES, leg_base_transforms
-from ragno.stability import center_of_mass, leg_points, polygon_margin, support_polygon
+from ragno.stability import center_of_mass, polygon_margin, support_polygon
 
 WORLD, BODY, CAMERA = "world", "body", "camera"
 LINK_NAMES = ("coxa", "femur", "tibia", "foot")      # MD-H frames 1..4 of a leg
@@ -49,6 +49,28 @@ def quat_xyzw(r) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
+def quats_xyzw(r) -> np.ndarray:
+    """(..., 4) quaternions (x, y, z, w) of rotations (..., 3, 3), batched Shepperd."""
+    r = np.asarray(r, dtype=float)
+    m = r.reshape(-1, 3, 3)
+    d0, d1, d2 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
+    # The four classic branches, each exact where its square root is largest.
+    sq = np.sqrt(np.maximum(np.stack([1 + d0 + d1 + d2, 1 + d0 - d1 - d2, 1 - d0 + d1 - d2,
+                                      1 - d0 - d1 + d2], -1), 1e-300)) * 2   # 4w 4x 4y 4z
+    a, b = m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0]
+    c, e = m[:, 1, 0] - m[:, 0, 1], m[:, 0, 1] + m[:, 1, 0]
+    f, g = m[:, 0, 2] + m[:, 2, 0], m[:, 1, 2] + m[:, 2, 1]
+    cand = np.stack([
+        np.stack([a / sq[:, 0], b / sq[:, 0], c / sq[:, 0], sq[:, 0] / 4], -1),
+        np.stack([sq[:, 1] / 4, e / sq[:, 1], f / sq[:, 1], a / sq[:, 1]], -1),
+        np.stack([e / sq[:, 2], sq[:, 2] / 4, g / sq[:, 2], b / sq[:, 2]], -1),
+        np.stack([f / sq[:, 3], g / sq[:, 3], sq[:, 3] / 4, c / sq[:, 3]], -1)], 1)
+    pick = np.argmax(np.stack([d0 + d1 + d2, d0, d1, d2], -1), -1)
+    q = cand[np.arange(len(m)), pick]
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return q.reshape(r.shape[:-2] + (4,))
+
+
 def rpy_quat_xyzw(roll: float, pitch: float, yaw: float) -> np.ndarray:
     return quat_xyzw(rpy_matrix([roll, pitch, yaw]))
 
@@ -80,17 +102,32 @@ def body_tf(pose) -> tuple[np.ndarray, np.ndarray]:
     return t[:3, 3].copy(), quat_xyzw(t[:3, :3])
 
 
-def leg_link_transforms(q18) -> list[tuple[str, str, np.ndarray]]:
-    """(parent, child, 4x4) for every leg: body <- base, base <- coxa <- femur <- tibia <- foot."""
+_LEFT = np.array([i for i, s in enumerate(SIDES) if s == "left"])
+_RIGHT = np.array([i for i, s in enumerate(SIDES) if s == "right"])
+
+
+def leg_chain(q18) -> np.ndarray:
+    """(6, 4, 4, 4): per leg the MD-H link transforms A_1..A_4 (frame j <- frame j+1).
+
+    Two batched calls (one per side) instead of one per leg: the drawing runs at 50 Hz.
+    """
     q = np.asarray(q18, dtype=float).reshape(6, 3)
+    out = np.empty((6, 4, 4, 4))
+    out[_LEFT] = mdh_transforms(q[_LEFT], "left")
+    out[_RIGHT] = mdh_transforms(q[_RIGHT], "right")
+    return out
+
+
+def leg_link_transforms(q18, chain=None) -> list[tuple[str, str, np.ndarray]]:
+    """(parent, child, 4x4) for every leg: body <- base, base <- coxa <- femur <- tibia <- foot."""
+    a = leg_chain(q18) if chain is None else chain
     out = []
-    for i, side in enumerate(SIDES):
+    for i in range(6):
         out.append((BODY, base_frame(i), _BASES[i]))
-        a = mdh_transforms(q[i], side)       # (4, 4, 4): frame j <- frame j+1
         parent = base_frame(i)
         for j in range(4):
             child = link_frame(i, j)
-            out.append((parent, child, a[j]))
+            out.append((parent, child, a[i, j]))
             parent = child
     return out
 
@@ -103,9 +140,17 @@ def camera_transform() -> np.ndarray:
     return t
 
 
-def legs_body(q18) -> np.ndarray:
-    """(6, 4, 3) hip-yaw, hip-pitch, knee and foot points of every leg in the body frame."""
-    return leg_points(np.asarray(q18, dtype=float))
+def legs_body(q18, chain=None) -> np.ndarray:
+    """(6, 4, 3) hip-yaw, hip-pitch, knee and foot points of every leg in the body frame.
+
+    The origins of MD-H frames 1..4 (= `ragno.stability.leg_points`).
+    """
+    a = leg_chain(q18) if chain is None else chain
+    cum = np.empty_like(a)
+    cum[:, 0] = _BASES @ a[:, 0]
+    for j in range(1, 4):
+        cum[:, j] = cum[:, j - 1] @ a[:, j]
+    return cum[:, :, :3, 3]
 
 
 def to_world(pose, points) -> np.ndarray:
@@ -114,12 +159,12 @@ def to_world(pose, points) -> np.ndarray:
     return np.asarray(points, dtype=float) @ t[:3, :3].T + t[:3, 3]
 
 
-def capsules(q18) -> dict[str, np.ndarray]:
+def capsules(q18, pts=None) -> dict[str, np.ndarray]:
     """Link capsules of all legs in the body frame: starts (18, 3), directions, lengths, radii.
 
     Order leg-major (3*leg + link): coxa, femur, tibia of each leg.
     """
-    pts = legs_body(q18)
+    pts = legs_body(q18) if pts is None else pts
     starts = pts[:, :3, :].reshape(18, 3)
     vec = (pts[:, 1:, :] - pts[:, :3, :]).reshape(18, 3)
     lengths = np.linalg.norm(vec, axis=-1)
@@ -127,13 +172,13 @@ def capsules(q18) -> dict[str, np.ndarray]:
     return {"starts": starts, "vectors": vec, "lengths": lengths, "radii": radii}
 
 
-def support_polygon_world(pose, q18, contact) -> np.ndarray:
+def support_polygon_world(pose, q18, contact, pts=None) -> np.ndarray:
     """(k, 3) closed loop (first point repeated) of the contact feet's hull, world frame.
 
     The height is each hull vertex's own foot height, so the polygon lies on the ground
     the feet stand on (slopes, steps). Fewer than 3 contact feet: the contact feet only.
     """
-    feet = to_world(pose, legs_body(q18)[:, 3, :])
+    feet = to_world(pose, (legs_body(q18) if pts is None else pts)[:, 3, :])
     c = np.asarray(contact, dtype=bool)
     hull = support_polygon(feet, c)
     if len(hull) == 0:

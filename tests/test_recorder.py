@@ -189,7 +189,7 @@ def test_records_stack_rates_without_loss(start_service, zsession, robot_name, t
     # Derived channels for Foxglove / rerun.
     assert res.types["/tf"] == "foxglove.FrameTransforms"
     assert res.types["/body_pose"] == "foxglove.PoseInFrame"
-    assert res.per_topic["/scene"] > 100
+    assert res.per_topic["/scene"] > 80                        # 25 Hz for 5 s
     print(f"\nrecorded {res.messages} messages, {out.stat().st_size / 1e6:.2f} MB, "
           f"recorder health: {dict(stats)}")
 

@@ -26,12 +26,13 @@ TOPICS = (TF, BODY_POSE, SCENE)
 INPUTS = (keys.TRUTH_POSE, keys.STATE_ODOM, keys.STATE_JOINTS, keys.STATE_CONTACTS)
 
 
-def _frame_transform(parent: str, child: str, t: np.ndarray, stamp_ns: int) -> FrameTransform:
+def _frame_transform(parent: str, child: str, t: np.ndarray, stamp_ns: int,
+                     quat=None) -> FrameTransform:
     ft = FrameTransform(parent_frame_id=parent, child_frame_id=child)
     ft.timestamp.FromNanoseconds(stamp_ns)
-    x, y, z = (float(v) for v in t[:3, 3])
+    x, y, z = t[:3, 3].tolist()
     ft.translation.x, ft.translation.y, ft.translation.z = x, y, z
-    qx, qy, qz, qw = (float(v) for v in geo.quat_xyzw(t[:3, :3]))
+    qx, qy, qz, qw = (geo.quat_xyzw(t[:3, :3]) if quat is None else quat).tolist()
     ft.rotation.x, ft.rotation.y, ft.rotation.z, ft.rotation.w = qx, qy, qz, qw
     return ft
 
@@ -51,13 +52,16 @@ def pose_messages(pose, stamp_ns: int) -> tuple[FrameTransforms, PoseInFrame]:
     return tf, p
 
 
-def leg_transforms(q18, stamp_ns: int) -> FrameTransforms:
+_CAMERA = geo.camera_transform()
+
+
+def leg_transforms(q18, stamp_ns: int, chain=None) -> FrameTransforms:
     """body <- leg bases <- coxa <- femur <- tibia <- foot of all legs, and body <- camera."""
+    links = geo.leg_link_transforms(q18, chain) + [(geo.BODY, geo.CAMERA, _CAMERA)]
+    quats = geo.quats_xyzw(np.stack([t[:3, :3] for _, _, t in links]))
     out = FrameTransforms()
-    for parent, child, t in geo.leg_link_transforms(q18):
-        out.transforms.append(_frame_transform(parent, child, t, stamp_ns))
-    out.transforms.append(_frame_transform(geo.BODY, geo.CAMERA, geo.camera_transform(),
-                                           stamp_ns))
+    out.transforms.extend(_frame_transform(parent, child, t, stamp_ns, q)
+                          for (parent, child, t), q in zip(links, quats, strict=True))
     return out
 
 
@@ -70,7 +74,7 @@ def _pt(p) -> Point3:
     return Point3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 
 
-def scene(q18, contact, pose, stamp_ns: int) -> SceneUpdate:
+def scene(q18, contact, pose, stamp_ns: int, pts=None) -> SceneUpdate:
     """The robot in its body frame, and the support polygon in the world frame."""
     su = SceneUpdate()
     robot = su.entities.add(frame_id=geo.BODY, id="robot", frame_locked=True)
@@ -79,7 +83,7 @@ def scene(q18, contact, pose, stamp_ns: int) -> SceneUpdate:
     robot.cubes.append(CubePrimitive(color=_color((90, 110, 140, 200))))
     robot.cubes[0].size.x, robot.cubes[0].size.y, robot.cubes[0].size.z = sx, sy, sz
     robot.cubes[0].pose.orientation.w = 1.0
-    pts = geo.legs_body(q18)
+    pts = geo.legs_body(q18) if pts is None else pts
     legs = LinePrimitive(type=LinePrimitive.LINE_LIST, thickness=0.008,
                          color=_color((220, 170, 60, 255)))
     legs.pose.orientation.w = 1.0
@@ -95,7 +99,7 @@ def scene(q18, contact, pose, stamp_ns: int) -> SceneUpdate:
         s.size.x = s.size.y = s.size.z = 2 * ROBOT.foot_radius
         robot.spheres.append(s)
     if pose is not None and contact is not None:
-        loop = geo.support_polygon_world(pose, q18, contact)
+        loop = geo.support_polygon_world(pose, q18, contact, pts)
         if len(loop) >= 2:
             poly = su.entities.add(frame_id=geo.WORLD, id="support_polygon")
             poly.timestamp.FromNanoseconds(stamp_ns)
@@ -110,9 +114,9 @@ def scene(q18, contact, pose, stamp_ns: int) -> SceneUpdate:
 class Deriver:
     """Feeds on recorded messages, returns the derived (topic, message) to write.
 
-    Rate limited (`max_hz` per output, a token bucket on the receive clock, so delivery
-    jitter at the nominal rate passes) so that a burst of joint states costs the writer
-    bounded time.
+    Rate limited (`max_hz` for /tf and /body_pose, half that for the heavier /scene; a
+    token bucket on the receive clock, so delivery jitter at the nominal rate passes) so
+    that a burst of joint states costs the writer bounded time.
     """
 
     BURST = 5.0
@@ -124,11 +128,12 @@ class Deriver:
         self.contact = None
         self._bucket: dict[str, tuple[float, int]] = {}
 
-    def _due(self, name: str, log_ns: int) -> bool:
-        if self.rate <= 0:
+    def _due(self, name: str, log_ns: int, rate: float | None = None) -> bool:
+        rate = self.rate if rate is None else rate
+        if rate <= 0:
             return True
         tokens, last = self._bucket.get(name, (self.BURST, log_ns))
-        tokens = min(self.BURST, tokens + (log_ns - last) * 1e-9 * self.rate)
+        tokens = min(self.BURST, tokens + (log_ns - last) * 1e-9 * rate)
         ok = tokens >= 1.0
         self._bucket[name] = (tokens - 1.0 if ok else tokens, log_ns)
         return ok
@@ -149,6 +154,10 @@ class Deriver:
             if not self._due("joints", log_ns):
                 return []
             q = np.array(msg.position, dtype=float)
-            return [(TF, leg_transforms(q, stamp_ns)),
-                    (SCENE, scene(q, self.contact, self.pose, stamp_ns))]
+            chain = geo.leg_chain(q)
+            out: list[tuple[str, object]] = [(TF, leg_transforms(q, stamp_ns, chain))]
+            if self._due("scene", log_ns, self.rate / 2):
+                out.append((SCENE, scene(q, self.contact, self.pose, stamp_ns,
+                                         geo.legs_body(q, chain))))
+            return out
         return []

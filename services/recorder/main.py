@@ -119,6 +119,7 @@ class Recorder:
         return self
 
     def _channel(self, key: str):
+        """(channel id, message class or None for raw, KeySpec if derived channels use it)."""
         spec = mcap_io.spec_for_key(key)
         if spec is None:
             if not self.raw_unknown:
@@ -126,8 +127,9 @@ class Recorder:
             return self.writer.channel(key, None, {"key": key, "registry": ""}), None, None
         meta = {"key": key, "registry": spec.name, "rate_hz": f"{spec.rate_hz:g}",
                 "producer": spec.producer, "reliability": spec.qos.reliability}
+        derive = self.deriver is not None and any(spec is s for s in DERIVED_INPUTS)
         return (self.writer.channel(key, spec.type_name, meta),
-                MESSAGE_TYPES[spec.type_name], spec)
+                MESSAGE_TYPES[spec.type_name], spec if derive else None)
 
     def _write(self, log_ns: int, key: str, data: bytes) -> None:
         ch = self._chan.get(key, False)
@@ -136,7 +138,7 @@ class Recorder:
         if ch is None:
             self.skipped += 1
             return
-        cid, cls, spec = ch
+        cid, cls, derive_spec = ch
         pub, seq, msg = log_ns, 0, None
         if cls is None:
             self.raw += 1
@@ -160,9 +162,9 @@ class Recorder:
                 msg = None
         self.writer.write(cid, data, log_ns, pub, seq)
         self.written += 1
-        if self.deriver is not None and msg is not None and spec in DERIVED_INPUTS:
+        if derive_spec is not None and msg is not None:
             try:
-                for topic, dmsg in self.deriver.feed(spec, msg, log_ns, pub):
+                for topic, dmsg in self.deriver.feed(derive_spec, msg, log_ns, pub):
                     self.writer.write_message(topic, dmsg, log_ns, pub)
                     self.derived_written += 1
             except Exception as exc:  # noqa: BLE001 - derived channels never stop recording
