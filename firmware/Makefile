@@ -107,10 +107,11 @@ FUZZ_CFLAGS := -std=gnu99 $(WARN) -g -O1 -DRP_WANT_FIELD_TABLE \
 	-fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all
 FUZZERS := fuzz_parser fuzz_leg
 
-$(BUILD)/fuzz/%: fuzz/%.c hal/hal_host.c $(MASTER_LOGIC) $(LEG_LOGIC) \
-		$(HEADERS) | $(BUILD)
-	$(FUZZ_CC) $(FUZZ_CFLAGS) $(INC) $< hal/hal_host.c \
-		$(sort $(MASTER_LOGIC) $(LEG_LOGIC)) -o $@
+FUZZ_SUPPORT := hal/hal_host.c tests/fake_legs.c \
+	$(sort $(MASTER_LOGIC) $(LEG_LOGIC))
+
+$(BUILD)/fuzz/%: fuzz/%.c $(FUZZ_SUPPORT) $(HEADERS) | $(BUILD)
+	$(FUZZ_CC) $(FUZZ_CFLAGS) $(INC) -Itests $< $(FUZZ_SUPPORT) -o $@
 
 # Seeds: the shared vectors' frames and streams, one file each.
 $(BUILD)/fuzz/seeds/.done: $(wildcard $(VECTORS)/*.json) tools/seeds.py \
@@ -135,10 +136,11 @@ fuzz: $(addprefix $(BUILD)/fuzz/,$(FUZZERS)) $(BUILD)/fuzz/seeds/.done
 # ---- timing in simavr ---------------------------------------------------------
 SIM_LIBS := -lsimavr -lelf -lpthread -ldl -lutil
 
-$(BUILD)/sim/spi_timing: sim/spi_timing.c common/ragno_protocol.h \
-		common/rp_crc.c | $(BUILD)
-	$(HOST_CC) -std=gnu99 $(WARN) -Wno-cast-qual -O2 -Icommon \
-		-I$(SIMAVR_INC) $< common/rp_crc.c $(SIM_LIBS) -o $@
+SIM_SUPPORT := common/rp_crc.c common/rp_parser.c common/leg_link.c
+
+$(BUILD)/sim/spi_timing: sim/spi_timing.c $(SIM_SUPPORT) $(HEADERS) | $(BUILD)
+	$(HOST_CC) -std=gnu99 $(WARN) -O2 -Icommon -isystem $(SIMAVR_INC) \
+		$< $(SIM_SUPPORT) $(SIM_LIBS) -o $@
 
 measure: $(BUILD)/master.elf $(BUILD)/sim/spi_timing
 	$(BUILD)/sim/spi_timing $(BUILD)/master.elf

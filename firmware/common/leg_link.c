@@ -11,6 +11,12 @@ static uint16_t ref12(uint16_t v)
 
 void ll_pack_cmd(const ll_cmd_t *c, uint8_t out[LL_SIZE])
 {
+	ll_fill_cmd(c, out);
+	ll_seal(out);
+}
+
+void ll_fill_cmd(const ll_cmd_t *c, uint8_t out[LL_SIZE])
+{
 	uint16_t r0 = ref12(c->ref[0]), r1 = ref12(c->ref[1]);
 	uint16_t r2 = ref12(c->ref[2]);
 	uint8_t cmd = (uint8_t)(c->mode & LL_CMD_MODE_MASK);
@@ -24,7 +30,6 @@ void ll_pack_cmd(const ll_cmd_t *c, uint8_t out[LL_SIZE])
 	out[2] = (uint8_t)r1;
 	out[3] = (uint8_t)r2;
 	out[4] = (uint8_t)((r1 >> 8) | (r2 >> 8) << 4);
-	out[5] = rp_crc8(out, LL_PAYLOAD);
 }
 
 uint8_t ll_unpack_cmd(const uint8_t in[LL_SIZE], ll_cmd_t *c)
@@ -55,15 +60,24 @@ void ll_pack_reply(const ll_reply_t *r, uint8_t out[LL_SIZE])
 	out[5] = rp_crc8(out, LL_PAYLOAD);
 }
 
-uint8_t ll_unpack_reply(const uint8_t in[LL_SIZE], ll_reply_t *r)
+uint8_t ll_check_reply(const uint8_t in[LL_SIZE])
 {
-	if (rp_crc8(in, LL_PAYLOAD) != in[5])
-		return 0;
-	if ((in[0] & (uint8_t)~LL_ST_MASK) || (in[4] & 0xC0u))
-		return 0;
+	return rp_crc8(in, LL_PAYLOAD) == in[5] &&
+		!(in[0] & (uint8_t)~LL_ST_MASK) && !(in[4] & 0xC0u);
+}
+
+void ll_read_reply(const uint8_t in[LL_SIZE], ll_reply_t *r)
+{
 	r->status = in[0];
 	r->pot[0] = (uint16_t)((in[4] & 0x03u) << 8 | in[1]);
 	r->pot[1] = (uint16_t)((in[4] >> 2 & 0x03u) << 8 | in[2]);
 	r->pot[2] = (uint16_t)((in[4] >> 4 & 0x03u) << 8 | in[3]);
+}
+
+uint8_t ll_unpack_reply(const uint8_t in[LL_SIZE], ll_reply_t *r)
+{
+	if (!ll_check_reply(in))
+		return 0;
+	ll_read_reply(in, r);
 	return 1;
 }

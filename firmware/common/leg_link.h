@@ -53,10 +53,24 @@ typedef struct {
 } ll_reply_t;
 
 void ll_pack_cmd(const ll_cmd_t *c, uint8_t out[LL_SIZE]);
+/* ll_pack_cmd in two halves (bytes 0-4, then the CRC), so the master can
+ * spread the work over the gaps between SPI bytes. */
+void ll_fill_cmd(const ll_cmd_t *c, uint8_t out[LL_SIZE]);
+static inline void ll_seal(uint8_t out[LL_SIZE]);
 /* Returns 1 and fills c when the transfer is valid, else 0. */
 uint8_t ll_unpack_cmd(const uint8_t in[LL_SIZE], ll_cmd_t *c);
 void ll_pack_reply(const ll_reply_t *r, uint8_t out[LL_SIZE]);
 uint8_t ll_unpack_reply(const uint8_t in[LL_SIZE], ll_reply_t *r);
+/* ll_unpack_reply in two halves: the checks, then the fields. */
+uint8_t ll_check_reply(const uint8_t in[LL_SIZE]);
+void ll_read_reply(const uint8_t in[LL_SIZE], ll_reply_t *r);
+
+uint8_t rp_crc8(const uint8_t *p, uint8_t n);
+
+static inline void ll_seal(uint8_t out[LL_SIZE])
+{
+	out[LL_PAYLOAD] = rp_crc8(out, LL_PAYLOAD);
+}
 
 /* Slave side byte engine, run from the leg's SPI interrupt. */
 typedef struct {

@@ -2,16 +2,26 @@
 #include "rp_crc.h"
 #include "rp_pgm.h"
 
+#ifdef __AVR__
+#include <util/crc16.h>
+#endif
+
 uint16_t rp_crc16_update(uint16_t crc, uint8_t byte)
 {
-	/* Byte-wise form of the MSB-first 0x1021 shift register: about 20
-	 * AVR cycles a byte and no table, where the bit loop takes ~80. */
+#ifdef __AVR__
+	/* avr-libc's XMODEM step is this CRC's shift register (XMODEM only
+	 * starts from 0): ~25 cycles a byte, where gcc's 16-bit shifts by
+	 * 12 and 5 below cost ~100 at -Os. */
+	return _crc_xmodem_update(crc, byte);
+#else
+	/* Byte-wise form of the MSB-first 0x1021 shift register. */
 	crc = (uint16_t)(crc >> 8 | crc << 8);
 	crc ^= byte;
 	crc ^= (uint8_t)(crc & 0xFF) >> 4;
 	crc ^= (uint16_t)(crc << 12);
 	crc ^= (uint16_t)((crc & 0xFF) << 5);
 	return crc;
+#endif
 }
 
 uint16_t rp_crc16(const uint8_t *p, uint16_t n)

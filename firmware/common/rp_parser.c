@@ -6,12 +6,16 @@
 void rp_parser_init(rp_parser_t *p)
 {
 	memset(p, 0, sizeof(*p));
+	p->crc = RP_CRC16_INIT;
 }
 
 static void drop(rp_parser_t *p, uint8_t k)
 {
 	memmove(p->buf, p->buf + k, (size_t)(p->n - k));
 	p->n = (uint8_t)(p->n - k);
+	/* a new candidate starts: its CRC is built up again */
+	p->crc_n = 0;
+	p->crc = RP_CRC16_INIT;
 }
 
 /* A candidate starting with SYNC0 failed: drop that one byte only. */
@@ -75,10 +79,15 @@ const uint8_t *rp_parser_next(rp_parser_t *p)
 			continue;
 		}
 		size = (uint8_t)(len + RP_OVERHEAD);
+		/* CRC the candidate as its bytes arrive, so a completed
+		 * frame is checked at once (the serial link leaves ~1400
+		 * idle cycles per byte, the end of a frame does not). */
+		for (k = (uint8_t)(RP_OFF_TYPE + p->crc_n);
+		     k < p->n && k < size - RP_CRC_SIZE; k++, p->crc_n++)
+			p->crc = rp_crc16_update(p->crc, b[k]);
 		if (p->n < size)
 			return 0;
-		if (rp_crc16(b + RP_OFF_TYPE, (uint16_t)(size - 4)) !=
-		    rp_get_u16(b + size - RP_CRC_SIZE)) {
+		if (p->crc != rp_get_u16(b + size - RP_CRC_SIZE)) {
 			reject(p, &p->crc_errors);
 			continue;
 		}

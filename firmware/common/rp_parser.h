@@ -19,6 +19,8 @@ typedef struct {
 	uint8_t buf[RP_MAX_FRAME];
 	uint8_t n;		/* bytes buffered */
 	uint8_t consume;	/* size of the frame handed out last */
+	uint8_t crc_n;		/* bytes from TYPE on already in crc */
+	uint16_t crc;		/* running CRC of the candidate so far */
 	uint32_t frames_ok;	/* frames handed out */
 	uint32_t crc_errors;	/* complete candidates with a bad CRC */
 	uint32_t garbage_bytes;	/* bytes dropped while hunting for a frame */

@@ -24,9 +24,14 @@ int16_t hal_uart_getc(void);		/* next received byte, -1 if none */
 uint8_t hal_uart_tx_free(void);		/* bytes free in the transmit ring */
 void hal_uart_write(const uint8_t *p, uint8_t n); /* caller checked room */
 uint8_t hal_uart_take_errors(void);	/* RP_ERRORS_RX_OVERFLOW/UART_ERROR */
-void hal_leg_select(uint8_t leg);	/* chip select low, 0..5 */
+/* Chip select of leg 0..5 low, then its first byte (preloaded in the
+ * slave: no gap needed). One call, so no compiler-scheduled work can land
+ * between the select and the first clock. */
+uint8_t hal_spi_first(uint8_t leg, uint8_t out);
 void hal_leg_deselect(void);		/* every chip select high */
-uint8_t hal_spi_xfer(uint8_t out);	/* one full-duplex byte + gap */
+/* One full-duplex byte. Waits first until LL_GAP_US have passed since the
+ * previous byte to the same leg, so work done between calls is free. */
+uint8_t hal_spi_xfer(uint8_t out);
 uint8_t hal_eeprom_busy(void);
 uint8_t hal_eeprom_read(uint16_t addr);
 void hal_eeprom_write(uint16_t addr, uint8_t value); /* starts a write */

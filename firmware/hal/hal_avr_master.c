@@ -4,7 +4,6 @@
 #include <avr/io.h>
 #include <avr/wdt.h>
 #include <util/atomic.h>
-#include <util/delay.h>
 #include "hal.h"
 #include "leg_link.h"
 #include "ragno_protocol.h"
@@ -32,13 +31,15 @@ void hal_init(void)
 	ring_init(&rx_ring);
 	ring_init(&tx_ring);
 
-	UBRR0H = UBRRH_VALUE;
-	UBRR0L = UBRRL_VALUE;
+	/* U2X before UBRR: simavr computes the bit time when UBRR0L is
+	 * written and would otherwise run the link at half speed. */
 #if USE_2X
 	UCSR0A = (1 << U2X0);
 #else
 	UCSR0A = 0;
 #endif
+	UBRR0H = UBRRH_VALUE;
+	UBRR0L = UBRRL_VALUE;
 	UCSR0C = (1 << UCSZ01) | (1 << UCSZ00);
 	UCSR0B = (1 << RXEN0) | (1 << TXEN0) | (1 << RXCIE0);
 
@@ -48,6 +49,9 @@ void hal_init(void)
 	DDRB |= (1 << PB0) | (1 << PB1) | (1 << PB2);
 	/* Mode 0, fosc/16 = 1 MHz: an 8 MHz slave needs SCK < fosc/4. */
 	SPCR = (1 << SPE) | (1 << MSTR) | (1 << SPR0);
+	/* Timer1 free-running at 2 MHz (normal mode): the SPI gap clock. */
+	TCCR1A = 0;
+	TCCR1B = (1 << CS11);
 
 	/* Timer0 CTC at 1 kHz: 16 MHz / 64 / 250. */
 	OCR0 = 249;
@@ -145,9 +149,14 @@ uint8_t hal_uart_take_errors(void)
 	return e;
 }
 
-void hal_leg_select(uint8_t leg)
+/* Timer1 tick (0.5 us) from which the selected leg can take a byte. */
+static uint16_t spi_ready;
+
+uint8_t hal_spi_first(uint8_t leg, uint8_t out)
 {
 	PORTC &= (uint8_t)~(1u << leg);
+	spi_ready = TCNT1;	/* its first byte is preloaded: no gap */
+	return hal_spi_xfer(out);
 }
 
 void hal_leg_deselect(void)
@@ -159,12 +168,17 @@ uint8_t hal_spi_xfer(uint8_t out)
 {
 	uint8_t in;
 
+	/* The slave reloads SPDR in its interrupt: wait until LL_GAP_US
+	 * after the previous byte. Whatever the caller did since counts, so
+	 * work placed between bytes is free. Only the main loop uses Timer1
+	 * (no ISR shares its TEMP register). */
+	while ((int16_t)(TCNT1 - spi_ready) < 0)
+		;
 	SPDR = out;
 	while (!(SPSR & (1 << SPIF)))
 		;
 	in = SPDR;
-	/* The slave reloads SPDR in its interrupt: give it time. */
-	_delay_us(LL_GAP_US);
+	spi_ready = (uint16_t)(TCNT1 + 2u * LL_GAP_US);
 	return in;
 }
 

@@ -88,11 +88,12 @@ uint8_t hal_uart_take_errors(void)
 	return e;
 }
 
-void hal_leg_select(uint8_t leg)
+uint8_t hal_spi_first(uint8_t leg, uint8_t out)
 {
 	host.selected = leg;
 	if (host.on_select)
 		host.on_select(leg);
+	return hal_spi_xfer(out);
 }
 
 void hal_leg_deselect(void)

@@ -67,19 +67,30 @@ uint16_t mcfg_crc(const mcfg_t *c)
 uint16_t mcfg_apply(const mcfg_t *c, uint8_t i, uint16_t ref,
 		    uint8_t *clamped)
 {
-	/* 32-bit sum: a 65535 us reference plus an offset must not wrap
-	 * into the allowed range. */
-	int32_t v = (int32_t)ref + c->offset[i];
+	int16_t off = c->offset[i];
+	uint16_t v;
 
-	if (v < (int32_t)c->min[i]) {
+	/* Saturating 16-bit add: a 65535 us reference plus an offset must
+	 * not wrap into the allowed range (and 32-bit math costs the AVR
+	 * four times as much, 18 times per order). */
+	if (off >= 0) {
+		v = (uint16_t)(ref + (uint16_t)off);
+		if (v < ref)
+			v = 0xFFFFu;	/* wrapped */
+	} else {
+		uint16_t d = (uint16_t)-off;
+
+		v = ref >= d ? (uint16_t)(ref - d) : 0u;
+	}
+	if (v < c->min[i]) {
 		*clamped = 1;
 		return c->min[i];
 	}
-	if (v > (int32_t)c->max[i]) {
+	if (v > c->max[i]) {
 		*clamped = 1;
 		return c->max[i];
 	}
-	return (uint16_t)v;
+	return v;
 }
 
 void mcfg_ee_image(const mcfg_t *c, uint8_t img[MCFG_EE_SIZE])

@@ -233,53 +233,113 @@ void master_on_frame(master_t *m, const uint8_t *f)
 	}
 }
 
-void master_spi_cycle(master_t *m)
-{
-	uint8_t out[RP_NUM_LEGS][LL_SIZE];
-	uint8_t in[RP_NUM_LEGS][LL_SIZE];
-	uint8_t leg, k;
-	ll_cmd_t c;
-	ll_reply_t r;
+/* The per-leg steps of the SPI cycle are kept out of line on purpose: when
+ * inlined, gcc hoists their address arithmetic to the top of the leg loop,
+ * between two transfers, instead of leaving it in the slave's gaps. */
+#define GAP_WORK __attribute__((noinline))
 
-	/* Pack all six first so the transfers run back to back. */
+/* Packs the transfer for one leg from the clamped references (CRC left to
+ * ll_seal). */
+static GAP_WORK void fill(const master_t *m, uint8_t leg, uint8_t out[LL_SIZE])
+{
+	ll_cmd_t c;
+	uint8_t k;
+
+	c.mode = m->mode[leg];
 	c.hold = m->hold || m->wdg;
 	c.relax = m->relaxed || !m->have_refs;
-	for (leg = 0; leg < RP_NUM_LEGS; leg++) {
-		c.mode = m->mode[leg];
-		for (k = 0; k < 3; k++)
-			c.ref[k] = m->out_ref[3 * leg + k];
-		ll_pack_cmd(&c, out[leg]);
+	for (k = 0; k < 3; k++)
+		c.ref[k] = m->out_ref[3 * leg + k];
+	ll_fill_cmd(&c, out);
+}
+
+/* Notes whether leg's reply is good; returns 1 when its fields may be
+ * read (the kept readings are otherwise the last good ones). */
+static GAP_WORK uint8_t check(master_t *m, uint8_t leg,
+			       const uint8_t in[LL_SIZE])
+{
+	uint8_t bit = (uint8_t)(1u << leg);
+	uint8_t ok = ll_check_reply(in);
+
+	/* A bad reply, or the leg saying it dropped our last transfer:
+	 * either way that link is faulty right now. */
+	if (!ok || (in[0] & LL_ST_RX_ERROR)) {
+		m->leg_faults |= bit;
+		m->errors |= RP_ERRORS_LEG_LINK;
+	} else {
+		m->leg_faults &= (uint8_t)~bit;
 	}
+	return ok;
+}
+
+static GAP_WORK void absorb_pots(master_t *m, uint8_t leg,
+				 const uint8_t in[LL_SIZE])
+{
+	ll_reply_t r;
+	uint16_t *pot = &m->pot[3 * leg];
+
+	ll_read_reply(in, &r);
+	pot[0] = r.pot[0];
+	pot[1] = r.pot[1];
+	pot[2] = r.pot[2];
+}
+
+static GAP_WORK void absorb_flags(master_t *m, uint8_t leg,
+				  const uint8_t in[LL_SIZE])
+{
+	uint8_t bit = (uint8_t)(1u << leg);
+
+	if (in[0] & LL_ST_FOOT)
+		m->foot |= bit;
+	else
+		m->foot &= (uint8_t)~bit;
+	if (in[0] & LL_ST_BLOCKED)
+		m->blocked |= bit;
+	else
+		m->blocked &= (uint8_t)~bit;
+}
+
+void master_spi_cycle(master_t *m)
+{
+	uint8_t out[2][LL_SIZE];
+	uint8_t in[2][LL_SIZE];
+	uint8_t leg, k, ok = 0;
+
+	/*
+	 * The slave needs LL_GAP_US between bytes (hal_spi_xfer waits for
+	 * it); the work of the cycle is cut into pieces shorter than that
+	 * gap and done inside it: packing the next leg, sealing it, checking
+	 * and reading the previous reply. The transfers then run back to
+	 * back at the bus's own pace.
+	 */
+	fill(m, 0, out[0]);
+	ll_seal(out[0]);
 	for (leg = 0; leg < RP_NUM_LEGS; leg++) {
-		hal_leg_select(leg);
-		for (k = 0; k < LL_SIZE; k++)
-			in[leg][k] = hal_spi_xfer(out[leg][k]);
+		uint8_t *o = out[leg & 1], *i = in[leg & 1];
+		uint8_t *next = out[(leg + 1) & 1];
+		const uint8_t *prev = in[(leg + 1) & 1];
+
+		i[0] = hal_spi_first(leg, o[0]);
+		for (k = 0; k < LL_SIZE; k++) {
+			if (k)
+				i[k] = hal_spi_xfer(o[k]);
+			if (k == 0 && leg + 1 < RP_NUM_LEGS)
+				fill(m, (uint8_t)(leg + 1), next);
+			else if (k == 1 && leg + 1 < RP_NUM_LEGS)
+				ll_seal(next);
+			else if (k == 2 && leg > 0)
+				ok = check(m, (uint8_t)(leg - 1), prev);
+			else if (k == 3 && leg > 0 && ok)
+				absorb_pots(m, (uint8_t)(leg - 1), prev);
+			else if (k == 4 && leg > 0 && ok)
+				absorb_flags(m, (uint8_t)(leg - 1), prev);
+		}
 		hal_leg_deselect();
 	}
-	for (leg = 0; leg < RP_NUM_LEGS; leg++) {
-		uint8_t bit = (uint8_t)(1u << leg);
-		uint8_t ok = ll_unpack_reply(in[leg], &r);
-
-		/* A bad reply, or the leg saying it dropped our last
-		 * transfer: either way that link is faulty right now. */
-		if (!ok || (r.status & LL_ST_RX_ERROR)) {
-			m->leg_faults |= bit;
-			m->errors |= RP_ERRORS_LEG_LINK;
-		} else {
-			m->leg_faults &= (uint8_t)~bit;
-		}
-		if (!ok)
-			continue;	/* keep the last good readings */
-		for (k = 0; k < 3; k++)
-			m->pot[3 * leg + k] = r.pot[k];
-		if (r.status & LL_ST_FOOT)
-			m->foot |= bit;
-		else
-			m->foot &= (uint8_t)~bit;
-		if (r.status & LL_ST_BLOCKED)
-			m->blocked |= bit;
-		else
-			m->blocked &= (uint8_t)~bit;
+	leg = RP_NUM_LEGS - 1;
+	if (check(m, leg, in[leg & 1])) {
+		absorb_pots(m, leg, in[leg & 1]);
+		absorb_flags(m, leg, in[leg & 1]);
 	}
 	m->last_cycle_ms = hal_millis();
 }
