@@ -25,16 +25,19 @@ STACK_KEYS = (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU, keys.TRUTH
 
 
 def stack_traffic(seconds: float, robot: str = "bench") -> list[tuple[int, str, bytes]]:
-    """(log ns, key, bytes): 6 keys at 50 Hz and a 320x240 JPEG at 10 Hz, like the sim."""
+    """(log ns, key, bytes): 6 keys at 50 Hz and a 320x240 JPEG at 10 Hz, like the sim.
+
+    Every frame is a different image: identical frames would compress to nothing.
+    """
     from test_recorder import jpeg, stack_message
 
-    image = jpeg()
     out, t0 = [], time.time_ns()
     for i in range(int(seconds * 50)):
         t = i / 50
         for spec in STACK_KEYS + (keys.CAMERA_IMAGE,):
             if spec is keys.CAMERA_IMAGE and i % 5:
                 continue
+            image = jpeg(seed=i) if spec is keys.CAMERA_IMAGE else b""
             out.append((t0 + int(t * 1e9), spec.expr(robot),
                         stack_message(spec, t, i + 1, image).SerializeToString()))
     return out
