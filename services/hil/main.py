@@ -29,6 +29,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # must precede `import mujoco`
 import argparse  # noqa: E402
 import logging  # noqa: E402
 import queue  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
@@ -70,6 +71,18 @@ class HilConfig(Config):
     leg_elf: str = param("", help="ATmega8 image (empty: firmware/build/leg.elf)")
     board: str = param("", help="board file: pins and ADC channels (empty: hil/board.conf)")
     build: bool = param(True, help="make -C hil and the firmware images first")
+    bridge: bool = param(True, help="run `ragno bridge --device DIR/tty` as a child, so the "
+                         "robot contract (state/*, cmd/joints) is served over the pty "
+                         "(--no-bridge: a separate bridge service opens the pty)")
+    bridge_poll_hz: float = param(50.0, min=1.0, max=500.0,
+                                  help="the child bridge's STATE_REQUEST rate (wall Hz)")
+    bridge_timeout_ms: float = param(500.0, min=10.0, max=5000.0,
+                                     help="the child bridge's reply timeout (wall ms): the "
+                                     "simulated link is slower than real time and pauses")
+    boot_wait_s: float = param(30.0, min=0.0, max=600.0,
+                               help="power-on: run the firmware (physics still) until the "
+                               "bridge has configured it, at most this long (wall s; 0: no "
+                               "wait); sim time starts after it")
     noise: bool = param(True, help="accelerometer and gyro noise (as the sim)")
     seed: int = param(0, min=0, help="noise seed (0: the scenario's seed)")
 
@@ -97,6 +110,7 @@ class Coupling:
             sync_us=int(round(cfg.sync_ms * 1000)),
             max_speed=0.0 if cfg.lockstep else cfg.realtime_factor)
         self.report: hh.Report | None = None
+        self.boot_t = 0.0                           # harness time at sim time 0
         self.pulsed = np.zeros(18, dtype=bool)     # servo has had a pulse since boot
         self.wall0 = time.monotonic()
 
@@ -133,16 +147,23 @@ class Coupling:
         s.commanded[:] = target
         s.latched[:] = target
 
+    def boot_step(self) -> hh.Report:
+        """One sync period of firmware with the physics still (the robot standing as it was
+        put down); sim time (the engine's) does not advance."""
+        self.report = self.harness.step(self.inputs())
+        self.boot_t = self.report.t
+        return self.report
+
     def step(self) -> hh.Report:
         """One sync period: the firmware and the physics side by side."""
         self.harness.send(self.inputs())
         self._drive(self.report.widths_us)
         self.engine.step()
         self.report = self.harness.receive()
-        drift = abs(self.report.t - self.engine.time)
+        drift = abs(self.report.t - self.boot_t - self.engine.time)
         if drift > 1e-6:
-            raise hh.HarnessError(f"harness at {self.report.t:.6f} s, physics at "
-                                  f"{self.engine.time:.6f} s")
+            raise hh.HarnessError(f"harness at {self.report.t:.6f} s (booted "
+                                  f"{self.boot_t:.3f} s), physics at {self.engine.time:.6f} s")
         return self.report
 
     def rtf(self) -> float:
@@ -165,10 +186,13 @@ class HilService:
         self.commands: queue.Queue = queue.Queue(maxsize=10000)
         if cfg.lockstep:
             node.subscribe(keys.CMD_JOINTS, self._on_command)
+        self.bridge_ok = False
+        node.subscribe(keys.HEALTH, self._on_bridge_health, service="bridge")
         self.tick = 1
         self.per_tick = max(1, int(round(1.0 / cfg.control_rate / self.c.sync_s)))
         self.answered = False
         self.timeouts = self.stale = 0
+        self.wait_s = 0.0               # wall time spent waiting for the gait (lockstep)
         for name, fn in (("rtf", self.c.rtf), ("tick", lambda: self.tick),
                          ("sim_time", lambda: self.c.engine.time),
                          ("lockstep_timeouts", lambda: self.timeouts),
@@ -182,6 +206,23 @@ class HilService:
     def _extra(self, key: str) -> float:
         r = self.c.report
         return float(r.extra.get(key, 0)) if r else 0.0
+
+    def _on_bridge_health(self, msg) -> None:
+        self.bridge_ok = msg.stats.get("config_ok", 0.0) > 0.5
+
+    def boot(self) -> None:
+        """Power-on: the firmware runs, the physics waits, until the bridge configured it."""
+        c, limit = self.c, self.cfg.boot_wait_s
+        if limit <= 0:
+            return
+        end = time.monotonic() + limit
+        while not self.bridge_ok and not self.node.stopping and time.monotonic() < end:
+            c.boot_step()
+        if self.bridge_ok:
+            log.info("hil: the bridge configured the firmware after %.3f s of firmware time; "
+                     "sim time starts", c.boot_t)
+        else:
+            log.warning("hil: no configured bridge after %.0f s; starting anyway", limit)
 
     def _on_command(self, msg) -> None:
         try:
@@ -221,18 +262,22 @@ class HilService:
             self.stale += 1
 
     def run(self) -> None:
+        """The loop (the coupling is started: `self.c.start()`)."""
         c = self.c
-        c.start()
         log.info("hil: firmware on %s (pty %s), sync %.1f ms, quantum %d us, %s",
                  c.pty, c.harness.hello.get("pty"), self.cfg.sync_ms, self.cfg.quantum_us,
                  "lockstep" if self.cfg.lockstep else f"real time x{self.cfg.realtime_factor:g}")
         self.node.ready()
+        self.boot()
+        c.wall0 = time.monotonic()
         n = 0
         while not self.node.stopping:
             if n % self.per_tick == 0:
                 self.publish()
                 if self.cfg.lockstep:
+                    t0 = time.monotonic()
                     self._wait_for_tick(self.tick)
+                    self.wait_s += time.monotonic() - t0
                 self.tick += 1
             if self.cfg.duration and c.engine.time >= self.cfg.duration - 1e-9:
                 break
@@ -241,6 +286,27 @@ class HilService:
             if rep.halted:
                 self.node.set_health(Health.STATE_ERROR, f"firmware halted (0x{rep.halted:02x})")
         self.publish()
+
+
+def start_bridge(pty: str, cfg: HilConfig) -> subprocess.Popen:
+    """`ragno bridge` on the harness's pty, in this environment (robot, router)."""
+    exe = Path(sys.executable).with_name("ragno")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "ragno.cli"]
+    cmd += ["bridge", "--device", pty, "--poll-rate-hz", f"{cfg.bridge_poll_hz:g}",
+            "--timeout-ms", f"{cfg.bridge_timeout_ms:g}", "--silent-after", "5"]
+    log.info("hil: starting %s", " ".join(cmd))
+    return subprocess.Popen(cmd)
+
+
+def stop_bridge(p: subprocess.Popen | None) -> None:
+    if p is None or p.poll() is not None:
+        return
+    p.terminate()
+    try:
+        p.wait(timeout=5)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.wait()
 
 
 def main(cfg: HilConfig, opts: NodeOptions) -> int:
@@ -260,14 +326,20 @@ def main(cfg: HilConfig, opts: NodeOptions) -> int:
             return 2
     with Node("hil", opts, params=cfg) as node:
         svc = HilService(node, cfg, scenario)
+        bridge = None
         try:
+            svc.c.start()
+            if cfg.bridge:
+                bridge = start_bridge(svc.c.pty, cfg)
             svc.run()
         except hh.HarnessError as exc:
             log.error("hil: %s", exc)
             return 1
         finally:
+            stop_bridge(bridge)
             bye = svc.c.close()
-            log.info("hil: stopped at t=%.3f s; harness %s", svc.c.engine.time,
+            log.info("hil: stopped at t=%.3f s (%.1f s wall waiting for the gait); harness %s",
+                     svc.c.engine.time, svc.wait_s,
                      " ".join(f"{k}={v}" for k, v in bye.items()))
     return 0
 

@@ -26,10 +26,7 @@ def counts_to_mv(counts) -> np.ndarray:
 
 def pots_mv(q18, cal: convert.Calibration | None = None) -> np.ndarray:
     """Potentiometer voltages (18) for joint angles (rad): the raw servo position."""
-    cal = cal or convert.Calibration()
-    us = kinematics.angles_to_pulses_us(np.asarray(q18, dtype=float)) + cal.offsets_us
-    counts = cal.pot_center + (us - convert.POT_CENTER_US) / cal.pot_us_per_count
-    return counts_to_mv(counts)
+    return counts_to_mv(convert.angles_to_pots(q18, cal or convert.Calibration()))
 
 
 def accel_mv(ax: float, ay: float, cal: convert.Calibration | None = None) -> tuple[float, float]:

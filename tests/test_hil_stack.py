@@ -1,0 +1,128 @@
+"""HIL on the whole stack: the gait service walks the robot through bridge -> pty -> firmware -> sim."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+from conftest import wait_until
+
+from ragno import codec
+from ragno.msgs import VelocityCommand, keys
+from ragno.scenario import load_scenario
+from services.hil import harness as hh
+
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(bool(hh.tools_missing()), reason=hh.SKIP_REASON)]
+
+WALK = """\
+name: hil-walk
+description: a few seconds of tripod walking straight ahead
+terrain: {kind: flat}
+gait: {type: tripod}
+timeline:
+  - {t: 0.3, velocity: {vx: 0.16}}
+duration: 3.5
+"""
+
+
+@pytest.fixture(scope="module")
+def built():
+    hh.build()
+
+
+def test_tripod_walk_in_hil_moves_like_the_sim(built, tmp_path):
+    from ragno.experiment import run_scenario
+
+    path = tmp_path / "walk.yaml"
+    path.write_text(WALK)
+    sc = load_scenario(path)
+    results = {}
+    for profile in ("sim", "hil"):
+        with open(tmp_path / f"{profile}.log", "w") as log:
+            try:
+                results[profile] = run_scenario(sc, lockstep=True, profiles=[profile], log=log,
+                                                timeout=150)
+            except RuntimeError:
+                log.flush()
+                raise AssertionError((tmp_path / f"{profile}.log").read_text()[-4000:]) from None
+    sim, hil = results["sim"], results["hil"]
+    assert not sim["fell"] and not hil["fell"], (sim, hil)
+    d_sim, d_hil = sim["displacement_m"], hil["displacement_m"]
+    assert d_sim > 0.2, sim
+    assert abs(d_hil - d_sim) <= 0.3 * d_sim, (d_sim, d_hil, hil)
+    fs, fh = sim["final_pose"], hil["final_pose"]
+    heading_sim = math.atan2(fs["y"], fs["x"])
+    heading_hil = math.atan2(fh["y"], fh["x"])
+    assert abs(heading_hil - heading_sim) < math.radians(10), (fs, fh)
+
+
+class Poses:
+    """truth/pose and state/joints as they arrive."""
+
+    def __init__(self, zsession, robot: str):
+        self.lock = threading.Lock()
+        self.poses: list[tuple[float, object]] = []
+        self.joints: list = []
+        self._subs = [zsession.declare_subscriber(keys.TRUTH_POSE.expr(robot), self._pose),
+                      zsession.declare_subscriber(keys.STATE_JOINTS.expr(robot), self._joint)]
+
+    def _pose(self, sample) -> None:
+        m = codec.decode(keys.TRUTH_POSE, sample.payload.to_bytes())
+        with self.lock:
+            self.poses.append((time.monotonic(), m))
+
+    def _joint(self, sample) -> None:
+        m = codec.decode(keys.STATE_JOINTS, sample.payload.to_bytes())
+        with self.lock:
+            self.joints.append(m)
+
+    def last(self):
+        with self.lock:
+            return self.poses[-1][1] if self.poses else None
+
+    def since(self, t: float) -> list:
+        with self.lock:
+            return [m for ts, m in self.poses if ts >= t]
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()
+
+
+def test_killing_the_gait_service_leaves_the_firmware_holding_the_stance(
+        built, start_service, zsession, robot_name):
+    poses = Poses(zsession, robot_name)
+    try:
+        hil = start_service("hil", "--no-build", "--realtime-factor", "1")
+        gait = start_service("gait")
+        assert wait_until(lambda: len(poses.joints) > 10 and poses.last() is not None, 30), \
+            hil.output()[-3000:] + gait.output()[-2000:]
+        vel = zsession.declare_publisher(keys.CMD_VELOCITY.expr(robot_name))
+        start = poses.last()
+        t_end = time.monotonic() + 3.0
+        while time.monotonic() < t_end:
+            vel.put(codec.encode(VelocityCommand(vx=0.12)))
+            time.sleep(0.1)
+        moved = poses.last()
+        assert moved.x - start.x > 0.05, (start, moved, gait.output()[-2000:])
+        gait.close()                 # SIGKILL: no last command, no goodbye
+        time.sleep(1.0)              # the watchdog (250 ms) and the motion settle
+        t0 = time.monotonic()
+        time.sleep(1.5)
+        held = poses.since(t0)
+        assert len(held) > 20, hil.output()[-3000:]
+        x = np.array([p.x for p in held])
+        z = np.array([p.z for p in held])
+        assert np.ptp(x) < 0.01, x   # standing still...
+        assert z.min() > 0.045, z    # ...on its legs, not on its belly
+        assert abs(held[-1].roll) < 0.2 and abs(held[-1].pitch) < 0.2
+        with poses.lock:
+            js = poses.joints[-1]
+        assert not any(js.blocked)
+        assert "firmware halted" not in hil.output()
+    finally:
+        poses.close()
