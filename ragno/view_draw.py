@@ -9,7 +9,8 @@ tree (world is z up, the robot's body frame is x forward, y left):
     world/robot/body       Boxes3D   world/robot/legs  Capsules3D (18 links)
     world/robot/feet       Points3D coloured by contact (green), air (grey), blocked (red)
     world/support_polygon  LineStrips3D    world/com  Points3D (green: stable)
-    world/path/truth, world/path/odometry, world/path/planned   LineStrips3D
+    world/path/truth/<n>, world/path/odometry/<n>   LineStrips3D, pieces of the path walked
+    world/path/planned     LineStrips3D (planner/path)
     camera/image           EncodedImage
     plots/joints/<leg>, plots/imu/*, plots/stability/*   Scalars
     logs/<service>         TextLog
@@ -30,7 +31,7 @@ from ragno.robot import LEG_NAMES, ROBOT, SIDES
 
 LEFT, RIGHT, BLOCKED = (70, 130, 220, 255), (230, 150, 50, 255), (230, 40, 40, 255)
 PATH_MIN_STEP = 0.005      # m between stored path points
-PATH_MAX_POINTS = 20000
+PATH_SEGMENT = 200         # points per logged path piece (see ViewModel._pose)
 _LOG_LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
 
 
@@ -142,6 +143,7 @@ class ViewModel:
     pose: np.ndarray | None = None
     truth_seen: bool = False
     paths: dict[str, list] = field(default_factory=lambda: {"truth": [], "odometry": []})
+    pieces: dict[str, int] = field(default_factory=lambda: {"truth": 0, "odometry": 0})
     _last_3d: float = -math.inf
 
     def handle(self, spec, msg, t: float | None = None, service: str = "") -> list[Draw]:
@@ -176,11 +178,17 @@ class ViewModel:
         pose = geo.pose6(msg.x, msg.y, msg.z, msg.roll, msg.pitch, msg.yaw)
         name = "truth" if truth else "odometry"
         path = self.paths[name]
+        out = []
         if not path or math.dist(path[-1][:2], pose[:2]) >= PATH_MIN_STEP:
+            # The path goes out in pieces of PATH_SEGMENT points, each its own entity, so a
+            # long walk costs O(points) to log, not O(points^2); old pieces stay visible.
+            if len(path) >= PATH_SEGMENT:
+                self.pieces[name] += 1
+                del path[:-1]            # the new piece starts where the last one ended
             path.append([pose[0], pose[1], max(0.0, pose[2] - ROBOT.body_height)])
-            del path[:-PATH_MAX_POINTS]
-        out = [Draw(f"world/path/{name}",
-                    path_strip(path, (40, 200, 60, 255) if truth else (230, 150, 50, 255)))]
+            out.append(Draw(f"world/path/{name}/{self.pieces[name]}",
+                            path_strip(path, (40, 200, 60, 255) if truth
+                                       else (230, 150, 50, 255))))
         # The body follows ground truth when there is any (sim), else odometry (robot).
         if truth or not self.truth_seen:
             self.truth_seen |= truth

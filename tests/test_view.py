@@ -57,7 +57,7 @@ def test_view_model_draws():
             for d in vm.handle(spec, stack_message(spec, t, i + 1)):
                 paths.add(d.path)
     assert {"world/robot", "world/robot/legs", "world/robot/feet", "world/support_polygon",
-            "world/com", "world/path/truth", "plots/joints/rr", "plots/imu/accel",
+            "world/com", "world/path/truth/0", "plots/joints/rr", "plots/imu/accel",
             "plots/stability/margin"} <= paths
     # 3D redraws are rate limited on the stamps: 10 joint states at 50 Hz, 5 drawn at 30 Hz.
     vm2 = ViewModel(max_3d_hz=30.0)
@@ -71,6 +71,13 @@ def test_view_model_draws():
     assert log[0].path == "logs/gait"
     blocked = leg_capsules(standing_joints(), [True] + [False] * 5)
     assert blocked is not None
+    # A long walk is logged in pieces: 500 points -> pieces 0, 1, 2.
+    vm3, pieces = ViewModel(), set()
+    for i in range(500):
+        m = stack_message(keys.TRUTH_POSE, 0.0, i)
+        m.x = i * 0.01
+        pieces |= {d.path for d in vm3.handle(keys.TRUTH_POSE, m) if "path" in d.path}
+    assert pieces == {"world/path/truth/0", "world/path/truth/1", "world/path/truth/2"}
     assert split_connect(["tcp/1.2.3.4:7447", "rerun+http://h:9876/proxy"]) == \
         (["rerun+http://h:9876/proxy"], ["tcp/1.2.3.4:7447"])
 
@@ -105,7 +112,7 @@ def test_view_saves_rrd_over_zenoh(start_service, zsession, robot_name, tmp_path
                             ("/world/robot/feet", "Points3D:positions"),
                             ("/world/robot", "Transform3D:translation"),
                             ("/world/support_polygon", "LineStrips3D:strips"),
-                            ("/world/path/truth", "LineStrips3D:strips"),
+                            ("/world/path/truth/0", "LineStrips3D:strips"),
                             ("/camera/image", "EncodedImage:blob"),
                             ("/plots/joints/lf", "Scalars:scalars"),
                             ("/plots/imu/accel", "Scalars:scalars"),

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import json
 import os
 import threading
 import time
@@ -86,6 +87,7 @@ class Recorder:
         self.raw = 0              # messages on keys the registry does not know
         self.skipped = 0
         self.gaps = 0             # header.seq jumps: lost before they reached us (upstream)
+        self.gaps_by_key: dict[str, int] = {}
         self._seq: dict[str, int] = {}
         self.flushes = 0
         self._chan: dict[str, tuple[int, type | None, object] | None] = {}
@@ -155,6 +157,7 @@ class Recorder:
                     # A publisher that restarts counts from 1 again: only forward jumps.
                     if last is not None and seq > last + 1:
                         self.gaps += seq - last - 1
+                        self.gaps_by_key[key] = self.gaps_by_key.get(key, 0) + seq - last - 1
                     self._seq[key] = seq
             except (DecodeError, RuntimeError, ValueError):
                 # Recorded anyway: the file holds what was on the wire, even garbage.
@@ -214,7 +217,8 @@ class Recorder:
             self._thread.join(timeout)
         meta = {"messages": self.written, "derived": self.derived_written,
                 "dropped": self.dropped, "malformed": self.malformed, "raw": self.raw,
-                "seq_gaps": self.gaps, "left_in_queue": len(self._q)}
+                "seq_gaps": self.gaps, "seq_gaps_by_key": json.dumps(self.gaps_by_key),
+                "left_in_queue": len(self._q)}
         self.writer.add_metadata("ragno.recorder.end", {**meta, **(summary or {})})
         self.writer.finish()
 
