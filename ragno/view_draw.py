@@ -11,7 +11,8 @@ tree (world is z up, the robot's body frame is x forward, y left):
     world/support_polygon  LineStrips3D    world/com  Points3D (green: stable)
     world/path/truth/<n>, world/path/odometry/<n>   LineStrips3D, pieces of the path walked
     world/path/planned     LineStrips3D (planner/path)
-    camera/image           EncodedImage
+    world/robot/camera     Transform3D body <- camera (static)
+    world/robot/camera/image  Pinhole + EncodedImage: the frame in 2D and as a frustum in 3D
     plots/joints/<leg>, plots/imu/*, plots/stability/*   Scalars
     logs/<service>         TextLog
 """
@@ -42,12 +43,27 @@ class Draw:
     static: bool = False
 
 
+CAMERA_IMAGE = "world/robot/camera/image"
+
+
+def camera_pinhole(width: int, height: int) -> rr.Pinhole:
+    """The front camera's intrinsics; its frame is x forward, y left, z up (FLU)."""
+    return rr.Pinhole(fov_y=math.radians(ROBOT.camera.fovy_deg), aspect_ratio=width / height,
+                      resolution=[width, height], camera_xyz=rr.ViewCoordinates.FLU,
+                      image_plane_distance=0.08)
+
+
 def static_scene() -> list[Draw]:
-    """What never changes: axes convention, body box, plot series names."""
+    """What never changes: axes convention, body box, camera mount, plot series names."""
     sx, sy, sz = ROBOT.body_size
+    cam = geo.camera_transform()
     out = [Draw("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, True),
            Draw("world/robot/body", rr.Boxes3D(half_sizes=[[sx / 2, sy / 2, sz / 2]],
-                                               colors=[(90, 110, 140, 255)]), True)]
+                                               colors=[(90, 110, 140, 255)]), True),
+           Draw("world/robot/camera", rr.Transform3D(
+               translation=cam[:3, 3], quaternion=rr.Quaternion(xyzw=geo.quat_xyzw(cam[:3, :3]))),
+               True),
+           Draw(CAMERA_IMAGE, camera_pinhole(ROBOT.camera.width, ROBOT.camera.height), True)]
     for leg in LEG_NAMES:
         out.append(Draw(f"plots/joints/{leg}",
                         rr.SeriesLines(names=[f"{leg} coxa", f"{leg} femur", f"{leg} tibia"]),
@@ -118,6 +134,19 @@ def image(m) -> rr.EncodedImage:
     return rr.EncodedImage(contents=bytes(m.data), media_type=media)
 
 
+def _image_size(m) -> tuple[int, int] | None:
+    """(width, height) from the encoded header (PIL reads it lazily), for the pinhole."""
+    try:
+        import io
+
+        from PIL import Image
+
+        with Image.open(io.BytesIO(m.data)) as im:
+            return im.size
+    except Exception:  # noqa: BLE001 - a frame we cannot size still gets drawn
+        return None
+
+
 def path_strip(points, color) -> rr.LineStrips3D:
     return rr.LineStrips3D([np.asarray(points)] if len(points) >= 2 else [], radii=0.0015,
                            colors=[color])
@@ -142,6 +171,7 @@ class ViewModel:
     blocked: np.ndarray | None = None
     pose: np.ndarray | None = None
     truth_seen: bool = False
+    image_size: tuple[int, int] | None = None
     paths: dict[str, list] = field(default_factory=lambda: {"truth": [], "odometry": []})
     pieces: dict[str, int] = field(default_factory=lambda: {"truth": 0, "odometry": 0})
     _last_3d: float = -math.inf
@@ -162,7 +192,14 @@ class ViewModel:
         if spec in (keys.TRUTH_POSE, keys.STATE_ODOM):
             return self._pose(spec, msg)
         if spec is keys.CAMERA_IMAGE:
-            return [Draw("camera/image", image(msg))]
+            out = [Draw(CAMERA_IMAGE, image(msg))]
+            size = _image_size(msg)     # the header only: ~20 us at 10 Hz
+            if size is not None and size != (self.image_size or (ROBOT.camera.width,
+                                                                  ROBOT.camera.height)):
+                out.append(Draw(CAMERA_IMAGE, camera_pinhole(*size), True))
+            if size is not None:
+                self.image_size = size
+            return out
         if spec is keys.GAIT_PHASE:
             return [Draw("plots/stability/gait_margin", rr.Scalars([msg.stability_margin]))]
         if spec is keys.PATH:

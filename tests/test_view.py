@@ -66,7 +66,9 @@ def test_view_model_draws():
               for i in range(10))
     assert n3d == 5
     img = vm.handle(keys.CAMERA_IMAGE, stack_message(keys.CAMERA_IMAGE, 0.1, 1, jpeg()))
-    assert img[0].path == "camera/image"
+    assert img[0].path == "world/robot/camera/image" and len(img) == 1   # 320x240: no new pinhole
+    small = stack_message(keys.CAMERA_IMAGE, 0.2, 2, jpeg(160, 120))
+    assert [d.static for d in vm.handle(keys.CAMERA_IMAGE, small)] == [False, True]
     log = vm.handle(keys.LOG, Log(message="hi", level=3), service="gait")
     assert log[0].path == "logs/gait"
     blocked = leg_capsules(standing_joints(), [True] + [False] * 5)
@@ -113,7 +115,8 @@ def test_view_saves_rrd_over_zenoh(start_service, zsession, robot_name, tmp_path
                             ("/world/robot", "Transform3D:translation"),
                             ("/world/support_polygon", "LineStrips3D:strips"),
                             ("/world/path/truth/0", "LineStrips3D:strips"),
-                            ("/camera/image", "EncodedImage:blob"),
+                            ("/world/robot/camera/image", "EncodedImage:blob"),
+                            ("/world/robot/camera/image", "Pinhole:image_from_camera"),
                             ("/plots/joints/lf", "Scalars:scalars"),
                             ("/plots/imu/accel", "Scalars:scalars"),
                             ("/plots/stability/margin", "Scalars:scalars")):
