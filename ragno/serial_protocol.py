@@ -328,8 +328,8 @@ def _normalise(value: Any, fs: FieldSpec, owner: str) -> Any:
         for i, b in enumerate(_sequence(value, fs.count or 0, where)):
             if isinstance(b, bool) or (isinstance(b, numbers.Integral) and int(b) in (0, 1)):
                 out.append(bool(b))
-            elif type(b).__name__ == "bool_":  # numpy.bool_ is not a bool subclass
-                out.append(bool(b))
+            elif type(b).__module__ == "numpy" and type(b).__name__ in ("bool", "bool_"):
+                out.append(bool(b))  # numpy's bool is not a bool subclass
             else:
                 raise ProtocolError(f"{where}[{i}]: {b!r} is not a bool")
         return tuple(out)
