@@ -197,21 +197,41 @@ def _peer_main(role: str, endpoint: str, robot: str) -> int:
     return 0
 
 
+# Each figure and the details measured in the same pass.
+_COMPANIONS = {"rtf_bare_mj_step": ("bare_step_us", "bare_same_walk"),
+               "rtf_physics": ("tick_us", "walk_distance_m", "supply_current_walking_a")}
+
+
+def best(out: dict, rounds: list[dict]) -> None:
+    """Merge, per figure, the round where it was highest (other work shares the cores)."""
+    for key in [k for k in rounds[0] if k in _COMPANIONS or k in ("rtf_service",
+                                                                 "rtf_lockstep")]:
+        top = max(rounds, key=lambda r: r[key])
+        out[key] = top[key]
+        for k, v in top.items():
+            if k in _COMPANIONS.get(key, ()) or (k.startswith(key + "_")):
+                out[k] = v
+        out[key + "_rounds"] = [round(r[key], 2) for r in rounds]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bench_sim", description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="sim seconds per figure")
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="rounds; each figure is the best round (the machine is shared)")
     ap.add_argument("--no-io", action="store_true", help="skip the Zenoh figures")
     ap.add_argument("--_peer", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args._peer:
         return _peer_main(*args._peer)
     out: dict = {"timestep_s": 0.002, "control_rate_hz": 50.0, "cpus": os.cpu_count()}
-    out.update(bench_physics(args.seconds))
+    rounds = max(1, args.repeat)
+    best(out, [bench_physics(args.seconds) for _ in range(rounds)])
     out.update(bench_standing(2.0))
     if not args.no_io:
-        out.update(bench_service(args.seconds, lockstep=False))
-        out.update(bench_service(args.seconds, lockstep=True))
+        best(out, [bench_service(args.seconds, lockstep=False) for _ in range(max(1, rounds - 1))])
+        best(out, [bench_service(args.seconds, lockstep=True) for _ in range(max(1, rounds - 1))])
         io = 1 / out["rtf_service"] - 1 / out["rtf_physics"]
         out["io_cost_vs_bare"] = io * out["rtf_bare_mj_step"]
         out["service_vs_physics"] = out["rtf_service"] / out["rtf_physics"]

@@ -17,6 +17,8 @@ from services.sim.servos import HS645MG, ServoBank, ServoParams
 
 N_LEGS, N_JOINTS = 6, 18
 _MODES = (LegMode.LEG_MODE_STANCE, LegMode.LEG_MODE_SWING, LegMode.LEG_MODE_RELEASE)
+_DIVERGED = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+             mujoco.mjtWarning.mjWARN_BADQPOS)
 
 
 @dataclass(frozen=True)
@@ -85,6 +87,7 @@ class SimEngine:
         self.blocked = np.zeros(N_LEGS, dtype=bool)
         self.commands_applied = 0
         self.commands_rejected = 0
+        self.instabilities = 0
         self.command_seq = 0
         self.last_command_time: float | None = None
         self.watchdog_tripped = True
@@ -210,6 +213,8 @@ class SimEngine:
         if watch:
             thr = np.where(armed, self.switches.close_n, np.inf)
         refresh, since = self._refresh_substeps, self._since_refresh
+        t_end = d.time + self.substeps * self.p.timestep
+        bad_before = self._divergences()
         for _ in range(self.substeps):
             if since >= refresh:
                 servos.latch()
@@ -225,6 +230,11 @@ class SimEngine:
                 thr[hit] = np.inf
                 watch = bool(np.isfinite(thr).any())
         self._since_refresh = since
+        if self._divergences() != bad_before:
+            # MuJoCo reset the state (and its clock) after a divergence: keep sim time
+            # monotonic for every stamp, and let the service report it.
+            self.instabilities += 1
+            d.time = t_end
         self.switches.update(touch)
         n = self.substeps
         np.divide(drive_sum, n, out=self._drive_mean)
@@ -240,6 +250,10 @@ class SimEngine:
         # tick (lockstep) must not shift the random stream, or runs would differ.
         self._imu_reading = self.imu.read(self._imu_mean[:3], self._imu_mean[5])
         self._watchdog()                      # so the state of this tick shows a trip
+
+    def _divergences(self) -> int:
+        w = self.d.warning
+        return int(sum(w[k].number for k in _DIVERGED))
 
     def _block(self, legs: np.ndarray) -> None:
         for leg in np.flatnonzero(legs):

@@ -30,7 +30,7 @@ import time  # noqa: E402
 from dataclasses import dataclass, replace  # noqa: E402
 
 from ragno.config import Config, ConfigError, add_config_args, config_from_args, param  # noqa: E402
-from ragno.msgs import CompressedImage, keys  # noqa: E402
+from ragno.msgs import CompressedImage, Health, keys  # noqa: E402
 from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main  # noqa: E402
 from ragno.scenario import Scenario, ScenarioError, load_scenario, parse_scenario  # noqa: E402
 
@@ -122,6 +122,7 @@ class SimService:
         self.timeouts = 0
         self.answered = False           # lockstep: a command for the current tick ever came
         self.resent = 0
+        self._instabilities = 0
         self.dropped = 0
         self._rtf = 0.0
         self._rtf_mark = (time.monotonic(), 0.0)
@@ -195,6 +196,14 @@ class SimService:
         self.camera = Camera(self.engine.m, self.cfg.camera_width, self.cfg.camera_height,
                              self.cfg.jpeg_quality, on_frame)
 
+    def _check_physics(self) -> None:
+        n = self.engine.instabilities
+        if n != self._instabilities:
+            self._instabilities = n
+            log.error("physics diverged (%d times): MuJoCo reset the robot's state; the "
+                      "timestep or the scenario needs a look", n)
+            self.node.set_health(Health.STATE_DEGRADED, f"physics diverged {n} times")
+
     def _update_rtf(self) -> None:
         now = time.monotonic()
         t0, s0 = self._rtf_mark
@@ -219,6 +228,7 @@ class SimService:
                 except queue.Empty:
                     break
             e.step()
+            self._check_physics()
             self._update_rtf()
             next_wall += e.period / self.cfg.realtime_factor
             delay = next_wall - time.monotonic()
@@ -270,6 +280,7 @@ class SimService:
             if cmd is not None:
                 self._apply(cmd)
             e.step()
+            self._check_physics()
             self._update_rtf()
         if not self.node.stopping:
             self.publish(lockstep=True)
@@ -279,7 +290,16 @@ class SimService:
             self.camera.close()
 
 
+def _route_mujoco_warnings() -> None:
+    """MuJoCo's warnings into the log (it would print them and append to MUJOCO_LOG.TXT
+    in the working directory)."""
+    import mujoco
+
+    mujoco.set_mju_user_warning(lambda text: log.warning("mujoco: %s", text.strip()))
+
+
 def main(cfg: SimConfig, opts: NodeOptions) -> int:
+    _route_mujoco_warnings()
     try:
         scenario = scenario_of(cfg)
     except ScenarioError as exc:
