@@ -3,6 +3,7 @@
 #   make test       host unit tests (gcc, ASan/UBSan) incl. the shared vectors
 #   make fuzz       libFuzzer on the parsers, FUZZ_SECONDS per target
 #   make measure    simavr: time to hand 18 references to the six legs
+#   make leg-check  simavr: the leg image's SPI, pulses, ADC and reflex
 #   make header-check  the generated protocol header matches the spec
 SHELL := /bin/bash
 BUILD := build
@@ -42,7 +43,7 @@ LEG_FLASH := 8192
 LEG_RAM := 1024
 LEG_STACK := 128
 
-.PHONY: all size test fuzz measure header-check clean
+.PHONY: all size test fuzz measure leg-check header-check clean
 all: $(BUILD)/master.hex $(BUILD)/leg.hex size
 
 $(BUILD):
@@ -142,8 +143,16 @@ $(BUILD)/sim/spi_timing: sim/spi_timing.c $(SIM_SUPPORT) $(HEADERS) | $(BUILD)
 	$(HOST_CC) -std=gnu99 $(WARN) -O2 -Icommon -isystem $(SIMAVR_INC) \
 		$< $(SIM_SUPPORT) $(SIM_LIBS) -o $@
 
+$(BUILD)/sim/leg_check: sim/leg_check.c $(SIM_SUPPORT) $(HEADERS) | $(BUILD)
+	$(HOST_CC) -std=gnu99 $(WARN) -O2 -Icommon -isystem $(SIMAVR_INC) \
+		$< $(SIM_SUPPORT) $(SIM_LIBS) -o $@
+
 measure: $(BUILD)/master.elf $(BUILD)/sim/spi_timing
 	$(BUILD)/sim/spi_timing $(BUILD)/master.elf
+
+# The leg image in simavr: SPI slave, pulses, ADC, reflex (smoke test).
+leg-check: $(BUILD)/leg.elf $(BUILD)/sim/leg_check
+	$(BUILD)/sim/leg_check $(BUILD)/leg.elf
 
 header-check:
 	cd .. && $(PYTHON) -m ragno.codegen_serial --check

@@ -94,6 +94,16 @@ def test_spi_distribution_time_in_simavr():
     assert float(got["real_total_us"]) < 1200
 
 
+@needs_avr
+@needs_simavr
+def test_leg_image_in_simavr():
+    """The ATmega8 image itself: SPI slave, 50 Hz pulses, ADC in mV, reflex."""
+    out = make("leg-check").stdout
+    got = dict(re.findall(r"^(\w+) (.+)$", out, re.M))
+    assert got["checks_failed"] == "0", out
+    assert got["width_us"] == "1200 1500 1900"
+
+
 @needs_clang
 @pytest.mark.slow
 @pytest.mark.parametrize("target", ["fuzz_parser", "fuzz_leg"])
