@@ -8,8 +8,11 @@ before timing, so IK is not counted):
   rtf_service       SimService in real time, unpaced, publishing everything at 50 Hz
                     over Zenoh to a subscriber in another process;
   rtf_lockstep      the same in lockstep, answered by a scripted gait in another process.
-io_cost_vs_bare is the service's I/O time per sim second as a fraction of the bare
-loop's time per sim second: (1/rtf_service - 1/rtf_physics) / (1/rtf_bare_mj_step).
+io_cost_vs_bare is the service's I/O time (main thread, in publishing and applying
+commands) per sim second as a fraction of the bare loop's time per sim second;
+service_slowdown_vs_bare the same for the whole difference service vs physics,
+(1/rtf_service - 1/rtf_physics) / (1/rtf_bare_mj_step), which also counts the Zenoh
+threads and the other process competing for the two cores.
 """
 
 from __future__ import annotations
@@ -134,6 +137,21 @@ def bench_service(seconds: float, lockstep: bool) -> dict:
         if peer.stdout.readline().strip() != "ready":
             raise RuntimeError("bench peer did not start")
         time.sleep(0.5)                      # let the peers match their declarations
+        # Account the main thread's time in I/O code: publishing (build, validate, encode,
+        # put) and applying received commands. Physics is what is left.
+        io = [0.0]
+        publish, apply = svc.publish, svc._apply
+
+        def timed(fn):
+            def wrapper(*a, **kw):
+                t = time.perf_counter()
+                try:
+                    return fn(*a, **kw)
+                finally:
+                    io[0] += time.perf_counter() - t
+            return wrapper
+
+        svc.publish, svc._apply = timed(publish), timed(apply)
         t0 = time.perf_counter()
         if lockstep:
             svc.run_lockstep()
@@ -147,7 +165,10 @@ def bench_service(seconds: float, lockstep: bool) -> dict:
         peer.wait(timeout=10)
         svc.close()
     name = "rtf_lockstep" if lockstep else "rtf_service"
-    return {name: sim_t / wall, f"{name}_messages_received": got.get("received", 0),
+    ticks = max(1, svc.engine.tick - 1)
+    return {name: sim_t / wall, f"{name}_io_us_per_tick": 1e6 * io[0] / ticks,
+            f"{name}_io_s_per_sim_s": io[0] / max(sim_t, 1e-9),
+            f"{name}_messages_received": got.get("received", 0),
             f"{name}_commands_applied": svc.engine.commands_applied,
             f"{name}_stale": svc.stale, f"{name}_timeouts": svc.timeouts}
 
@@ -165,6 +186,7 @@ def _peer_main(role: str, endpoint: str, robot: str) -> int:
     session = zenoh.open(conf)
     count = [0]
     lockstep = role == "gait"
+    answer = role != "count"
     cmds = [c.SerializeToString() for c in _commands(0.02)]
     try:
         pub = session.declare_publisher(keys.CMD_JOINTS.expr(robot),
@@ -183,7 +205,7 @@ def _peer_main(role: str, endpoint: str, robot: str) -> int:
         def on_state(sample) -> None:
             count[0] += 1
 
-        subs = [session.declare_subscriber(keys.SIM_CLOCK.expr(robot), on_clock)]
+        subs = [session.declare_subscriber(keys.SIM_CLOCK.expr(robot), on_clock)] if answer else []
         subs += [session.declare_subscriber(k.expr(robot), on_state)
                  for k in (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU,
                            keys.TRUTH_POSE, keys.SIM_CLOCK)]
@@ -232,8 +254,12 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_io:
         best(out, [bench_service(args.seconds, lockstep=False) for _ in range(max(1, rounds - 1))])
         best(out, [bench_service(args.seconds, lockstep=True) for _ in range(max(1, rounds - 1))])
-        io = 1 / out["rtf_service"] - 1 / out["rtf_physics"]
-        out["io_cost_vs_bare"] = io * out["rtf_bare_mj_step"]
+        # The I/O's share of the bare loop: main-thread time in I/O code per sim second
+        # over the bare loop's time per sim second; and the whole slowdown the same way
+        # (it also holds the Zenoh threads and the other process sharing the two cores).
+        out["io_cost_vs_bare"] = out["rtf_service_io_s_per_sim_s"] * out["rtf_bare_mj_step"]
+        slow = 1 / out["rtf_service"] - 1 / out["rtf_physics"]
+        out["service_slowdown_vs_bare"] = slow * out["rtf_bare_mj_step"]
         out["service_vs_physics"] = out["rtf_service"] / out["rtf_physics"]
     out["goal_physics_20x"] = out["rtf_physics"] >= 20.0
     if "io_cost_vs_bare" in out:

@@ -237,3 +237,16 @@ def test_same_commands_same_trajectory():
             e.step()
         poses.append(e.body_pose())
     assert np.array_equal(poses[0], poses[1])
+
+
+def test_bench_runs_and_reports_the_figures(capsys):
+    import json
+    import runpy
+    from pathlib import Path
+
+    bench = runpy.run_path(str(Path(__file__).resolve().parent.parent / "bench" /
+                               "bench_sim.py"))
+    assert bench["main"](["--seconds", "0.5", "--repeat", "1", "--no-io", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["rtf_bare_mj_step"] > 0 and out["rtf_physics"] > 0 and out["bare_same_walk"]
+    assert 1.0 < out["supply_current_standing_a"] < out["supply_current_walking_a"]
