@@ -153,6 +153,7 @@ class McapWriter:
         self.types: dict[str, str | None] = {}          # topic -> schema name (None: raw)
         self.messages = 0
         self.finished = False
+        self._size = 0
 
     def channel(self, topic: str, type_name: str | None,
                 metadata: dict[str, str] | None = None, schema: Schema | None = None,
@@ -204,18 +205,25 @@ class McapWriter:
 
     @property
     def bytes_written(self) -> int:
-        return self._size if self.finished else self._f.tell()
+        if not self.finished:
+            try:
+                self._size = self._f.tell()
+            except (OSError, ValueError):   # a failed or closed stream: the last known size
+                pass
+        return self._size
 
     def finish(self) -> None:
         """Summary, index and footer; closes the file if this writer opened it."""
         if self.finished:
             return
         self.finished = True
-        self._w.finish()
-        self._f.flush()
-        self._size = self._f.tell()
-        if self._own:
-            self._f.close()
+        try:
+            self._w.finish()
+            self._f.flush()
+            self._size = self._f.tell()
+        finally:
+            if self._own:
+                self._f.close()
 
     def __enter__(self) -> McapWriter:
         return self

@@ -346,3 +346,22 @@ def test_callback_path_is_thread_safe(tmp_path, threads=4):
         t.join()
     rec.stop()
     assert rec.written == threads * per and rec.dropped == 0
+
+
+def test_write_failure_is_reported_not_hidden():
+    """Disk full: the writer thread reports it (the service then stops, exit 1)."""
+    import io
+
+    class Full(io.BytesIO):
+        def write(self, b):
+            if self.tell() + len(b) > 4096:
+                raise OSError(28, "No space left on device")
+            return super().write(b)
+
+    errors: list = []
+    rec = Recorder(mcap_io.McapWriter(Full(), chunk_size=1024), on_error=errors.append).start()
+    for i in range(200):
+        rec.put(keys.SIM_CLOCK.expr("r1"), stack_message(keys.SIM_CLOCK, i, i).SerializeToString())
+    assert wait_until(lambda: errors, 5)
+    rec.stop()
+    assert isinstance(rec.error, OSError) and "No space" in str(errors[0])

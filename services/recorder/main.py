@@ -25,7 +25,7 @@ from google.protobuf.message import DecodeError
 from ragno import mcap_io
 from ragno.config import Config, ConfigError, add_config_args, config_from_args, param
 from ragno.keyspec import ROOT, all_keys
-from ragno.msgs import MESSAGE_TYPES
+from ragno.msgs import MESSAGE_TYPES, Health
 from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
 from services.recorder.derived import INPUTS as DERIVED_INPUTS
 from services.recorder.derived import Deriver
@@ -70,13 +70,14 @@ class Recorder:
 
     def __init__(self, writer: mcap_io.McapWriter, *, flush_s: float = 1.0,
                  derived: bool = True, derived_hz: float = 50.0, raw_unknown: bool = True,
-                 max_queue: int = 1_000_000, log=None):
+                 max_queue: int = 1_000_000, log=None, on_error=None):
         self.writer = writer
         self.flush_s = flush_s
         self.raw_unknown = raw_unknown
         self.max_queue = max_queue
         self.deriver = Deriver(derived_hz) if derived else None
         self.log = log
+        self.on_error = on_error      # called (from the writer thread) if writing fails
         self._q: deque = deque()
         # itertools.count is atomic under the GIL; `x += 1` from several Zenoh threads is not.
         self._dropped = itertools.count()
@@ -198,6 +199,8 @@ class Recorder:
             self.error = exc
             if self.log:
                 self.log.exception("recorder writer failed")
+            if self.on_error:
+                self.on_error(exc)
 
     def _flush(self) -> None:
         self.writer.flush()
@@ -219,8 +222,14 @@ class Recorder:
                 "dropped": self.dropped, "malformed": self.malformed, "raw": self.raw,
                 "seq_gaps": self.gaps, "seq_gaps_by_key": json.dumps(self.gaps_by_key),
                 "left_in_queue": len(self._q)}
-        self.writer.add_metadata("ragno.recorder.end", {**meta, **(summary or {})})
-        self.writer.finish()
+        try:
+            self.writer.add_metadata("ragno.recorder.end", {**meta, **(summary or {})})
+            self.writer.finish()
+        except Exception as exc:  # noqa: BLE001 - e.g. disk full: what was flushed stays
+            self.error = self.error or exc
+            if self.log:
+                self.log.error("could not finish the file (%s); McapScan/recover read what "
+                               "was written", exc)
 
 
 def _declare(node: Node, expr: str, callback):
@@ -253,9 +262,15 @@ def main(cfg: RecorderConfig, opts: NodeOptions) -> int:
             "host": os.uname().nodename,
             "clock": "log_time = receive time (wall, ns); publish_time = header.stamp "
                      "(stack clock: sim time in simulation, wall time on hardware)"})
+
+        def on_error(exc: BaseException) -> None:
+            # A recorder that cannot write is of no use: say so and stop (exit 1).
+            node.set_health(Health.STATE_ERROR, f"writing {out} failed: {exc}")
+            node.stop()
+
         rec = Recorder(writer, flush_s=cfg.flush_s, derived=cfg.derived,
                        derived_hz=cfg.derived_hz, raw_unknown=cfg.raw_unknown,
-                       max_queue=cfg.max_queue, log=node.log).start()
+                       max_queue=cfg.max_queue, log=node.log, on_error=on_error).start()
         for name, fn in (("messages", lambda: rec.written), ("messages_per_s", lambda: rec.rate),
                          ("bytes", lambda: writer.bytes_written), ("dropped", lambda: rec.dropped),
                          ("queued", lambda: rec.queued), ("malformed", lambda: rec.malformed),
