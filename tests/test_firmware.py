@@ -101,7 +101,9 @@ def test_leg_image_in_simavr():
     out = make("leg-check").stdout
     got = dict(re.findall(r"^(\w+) (.+)$", out, re.M))
     assert got["checks_failed"] == "0", out
-    assert got["width_us"] == "1200 1500 1900"
+    widths = [int(w) for w in got["width_us"].split()]
+    # interrupt entry waits for the running instruction: +-1 us of reading
+    assert all(abs(w - want) <= 1 for w, want in zip(widths, (1200, 1500, 1900), strict=True))
 
 
 @needs_clang

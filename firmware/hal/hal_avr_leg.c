@@ -12,10 +12,11 @@
  * potentiometers ADC0..ADC2 (PC0..PC2). */
 #define SERVO_SHIFT 5
 #define SERVO_MASK (0x07u << SERVO_SHIFT)
+#define PORTD_IDLE (1u << PD2)		/* the foot switch pull-up */
 
 static ll_slave_t slave;
 static servo_t servo;
-static volatile uint8_t next_port;	/* PORTD servo bits, next event */
+static volatile uint8_t next_portd;	/* all of PORTD at the next event */
 static uint16_t last_tcnt;
 static uint16_t acc_us;
 static uint16_t ms_now;
@@ -28,7 +29,8 @@ void hal_init(void)
 	DDRB = (1 << PB4);
 	SPCR = (1 << SPE) | (1 << SPIE);	/* slave, mode 0 */
 
-	PORTD = (1 << PD2);
+	next_portd = PORTD_IDLE;
+	PORTD = PORTD_IDLE;
 	DDRD = SERVO_MASK;
 
 	/* Timer1 free-running at 1 MHz, normal mode; compare A schedules
@@ -47,17 +49,66 @@ ISR(SPI_STC_vect)
 	SPDR = ll_slave_byte(&slave, SPDR);
 }
 
-ISR(TIMER1_COMPA_vect)
+/* The rest of the compare interrupt, with interrupts enabled. */
+void servo_isr_tail(void) __attribute__((used));
+void servo_isr_tail(void)
 {
 	uint8_t pins;
 
-	/* The edge first, at a fixed latency after the match; then let the
-	 * SPI interrupt in while the next event is computed, so the slave
-	 * never waits for the schedule arithmetic. */
-	PORTD = (uint8_t)((PORTD & (uint8_t)~SERVO_MASK) | next_port);
-	sei();
 	OCR1A = (uint16_t)(OCR1A + servo_step(&servo, &pins));
-	next_port = (uint8_t)(pins << SERVO_SHIFT);
+	next_portd = (uint8_t)(PORTD_IDLE | pins << SERVO_SHIFT);
+}
+
+/*
+ * Naked on purpose: a plain C handler saves 16 registers before its first
+ * statement, keeping interrupts off for ~7 us, and the SPI interrupt must
+ * reload SPDR within LL_GAP_US of each byte. Here the edge is written 14
+ * cycles after the vector (the same for every edge, so widths are exact),
+ * interrupts go back on, and only then are registers saved for the C
+ * part. The main loop never writes PORTD, so the whole port is written.
+ */
+ISR(TIMER1_COMPA_vect, ISR_NAKED)
+{
+	__asm__ __volatile__(
+		"push r24"			"\n\t"
+		"in r24, __SREG__"		"\n\t"
+		"push r24"			"\n\t"
+		"lds r24, next_portd"		"\n\t"
+		"out %[portd], r24"		"\n\t"
+		"sei"				"\n\t"
+		"push r0"			"\n\t"
+		"push r1"			"\n\t"
+		"clr r1"			"\n\t"
+		"push r18"			"\n\t"
+		"push r19"			"\n\t"
+		"push r20"			"\n\t"
+		"push r21"			"\n\t"
+		"push r22"			"\n\t"
+		"push r23"			"\n\t"
+		"push r25"			"\n\t"
+		"push r26"			"\n\t"
+		"push r27"			"\n\t"
+		"push r30"			"\n\t"
+		"push r31"			"\n\t"
+		"rcall servo_isr_tail"		"\n\t"
+		"pop r31"			"\n\t"
+		"pop r30"			"\n\t"
+		"pop r27"			"\n\t"
+		"pop r26"			"\n\t"
+		"pop r25"			"\n\t"
+		"pop r23"			"\n\t"
+		"pop r22"			"\n\t"
+		"pop r21"			"\n\t"
+		"pop r20"			"\n\t"
+		"pop r19"			"\n\t"
+		"pop r18"			"\n\t"
+		"pop r1"			"\n\t"
+		"pop r0"			"\n\t"
+		"pop r24"			"\n\t"
+		"out __SREG__, r24"		"\n\t"
+		"pop r24"			"\n\t"
+		"reti"				"\n\t"
+		:: [portd] "I" (_SFR_IO_ADDR(PORTD)));
 }
 
 uint16_t hal_millis(void)
@@ -135,7 +186,13 @@ uint8_t hal_foot_closed(void)
 
 void hal_servo_set(const uint16_t width_us[3])
 {
-	ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
-		servo_set(&servo, width_us);
-	}
+	uint8_t i;
+
+	/* One 16-bit word per critical section (~1 us off): the frame-start
+	 * latch may then see a mix of old and new widths for one frame,
+	 * each of them valid, rather than the SPI reload being held up. */
+	for (i = 0; i < 3; i++)
+		ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+			servo.pending[i] = width_us[i];
+		}
 }
