@@ -172,9 +172,10 @@ frames:
     direction: master_to_host
     replies: []
     doc: >-
-      The robot state (answer to STATE_REQUEST; SEQ is the request's). Joint
-      readings come from the legs' last SPI exchange, the body sensors from the
-      master's ADC.
+      The robot state (answer to STATE_REQUEST; SEQ is the request's). The master
+      exchanges with all six legs on receiving the request, so joint readings, foot
+      switches and blocks are from that exchange (each leg's reply was prepared
+      after its previous transfer); the body sensors come from the master's ADC.
     fields:
       - {name: pots, type: u16, count: NUM_SERVOS, max: ADC_MAX,
          doc: "joint potentiometers, 10-bit ADC, leg-major: index 3*leg + joint"}
