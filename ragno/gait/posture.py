@@ -1,13 +1,11 @@
-"""Posture, the paper's second loop: body height ramp, roll/pitch leveling, heading hold.
+"""Posture, the paper's second loop: leveling on the inclinometer, heading on the gyro, body height.
 
-Leveling: the feet are planned in the ground-aligned gait frame G; the body is turned
-against G by (roll_b, pitch_b), so feet go to the servos as p_B = Rc^T p_G with
-Rc = rpy(roll_b, pitch_b, 0). The inclinometer reads the body's tilt against gravity;
-turning the body by minus that tilt levels it, so the correction integrates the
-(low-passed) tilt: an I-controller, which leaves no steady error on a constant slope.
-Heading: yaw integrates the gyro; while stepping, a reference integrates the commanded
-yaw rate and the difference feeds back as a small extra yaw rate, so slip does not
-turn a straight walk into an arc.
+Leveling: the inclinometer reads the body's tilt against gravity; the correction rate is
+proportional to it (with the foot-plane integration in `ragno.gait.terrain` that makes
+an I-controller: no steady tilt on a constant slope). Heading: yaw integrates the gyro
+(minus the bias it reads while the robot stands still); while stepping, a reference
+integrates the commanded yaw rate and the difference feeds back as a small extra yaw
+rate, so slip does not turn a straight walk into an arc.
 """
 
 from __future__ import annotations
@@ -24,44 +22,29 @@ def _wrap(a: float) -> float:
 
 
 class Leveler:
-    """Body roll/pitch against the gait frame that keeps the platform level."""
+    """The inclinometer, filtered: the body's measured tilt against gravity."""
 
-    def __init__(self, tau: float = 0.25):
-        self.roll = 0.0          # body vs G
-        self.pitch = 0.0
-        self.tilt = np.zeros(2)  # filtered measured tilt vs gravity (roll, pitch)
+    def __init__(self, tau: float = 0.2):
+        self.tilt = np.zeros(2)  # (roll, pitch)
         self.tau = tau
         self.have_imu = False
 
-    def update(self, dt: float, imu_rpy: tuple[float, float] | None, enabled: bool,
-               gain: float, max_angle: float, active: bool = True) -> None:
-        """One control step; `active` False (e.g. sitting) eases the correction out."""
-        if imu_rpy is not None:
-            a = min(1.0, dt / self.tau) if self.have_imu else 1.0
-            self.tilt += a * (np.asarray(imu_rpy, dtype=float) - self.tilt)
-            self.have_imu = True
-        if enabled and active and self.have_imu:
-            self.roll -= gain * dt * self.tilt[0]
-            self.pitch -= gain * dt * self.tilt[1]
-        else:  # ease back to the body parallel to the ground, continuously
-            k = min(1.0, gain * dt) if gain > 0 else min(1.0, dt)
-            self.roll -= k * self.roll
-            self.pitch -= k * self.pitch
-        self.roll = float(np.clip(self.roll, -max_angle, max_angle))
-        self.pitch = float(np.clip(self.pitch, -max_angle, max_angle))
+    def update(self, dt: float, imu_rpy: tuple[float, float] | None) -> None:
+        if imu_rpy is None:
+            return
+        a = min(1.0, dt / self.tau) if self.have_imu else 1.0
+        self.tilt += a * (np.asarray(imu_rpy, dtype=float) - self.tilt)
+        self.have_imu = True
 
-    def limit(self, max_angle: float) -> None:
-        self.roll = float(np.clip(self.roll, -max_angle, max_angle))
-        self.pitch = float(np.clip(self.pitch, -max_angle, max_angle))
-
-    @property
-    def rot_bg(self) -> np.ndarray:
-        """3x3 B <- G."""
-        return rpy_matrix(np.array([self.roll, self.pitch, 0.0])).T
+    def rates(self, enabled: bool, gain: float) -> tuple[float, float] | None:
+        """(pitch, roll) correction rates, rad/s, or None when not leveling."""
+        if not (enabled and self.have_imu):
+            return None
+        return gain * float(self.tilt[1]), gain * float(self.tilt[0])
 
     @property
     def rot_lb(self) -> np.ndarray:
-        """3x3 level (gravity-aligned) <- B, from the measured tilt."""
+        """3x3 level (gravity-aligned) <- body, from the measured tilt."""
         return rpy_matrix(np.array([self.tilt[0], self.tilt[1], 0.0]))
 
 
@@ -108,8 +91,7 @@ class HeightRamp:
 
     def update(self, dt: float, goal: float) -> float:
         err = goal - self.h
-        # speed proportional to the error (soft landing), capped at the rate
-        want = float(np.clip(4.0 * err, -self.rate, self.rate))
+        want = float(np.clip(4.0 * err, -self.rate, self.rate))  # slows near the goal
         acc = 4.0 * self.rate          # reaches full rate in 0.25 s
         self.v += float(np.clip(want - self.v, -acc * dt, acc * dt))
         step = self.v * dt
@@ -117,7 +99,3 @@ class HeightRamp:
             step, self.v = err, 0.0
         self.h += step
         return self.h
-
-    @property
-    def moving(self) -> bool:
-        return abs(self.v) > 1e-4

@@ -35,8 +35,8 @@ class CycleSpec:
     step_height: float       # m
     stance_z: float          # foot point z in G (negative: below the body origin)
     stride_max: float        # m, longest allowed stance travel of any foot
-    rot_bg: tuple = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # B <- G
-    rot_lb: tuple = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # level <- B
+    slope: tuple[float, float] = (0.0, 0.0)   # support plane dz = b x + c y (body frame)
+    rot_lb: tuple = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # level <- body
 
 
 @dataclass(frozen=True)
@@ -51,13 +51,15 @@ class StrideLimit:
 
 
 def cycle_feet(neutral, twist, spec: CycleSpec, samples: int = 48):
-    """Feet (..., K, 6, 3) in G over one steady cycle, and stance (K, 6) bool.
+    """Feet (..., K, 6, 3) (body frame) over one steady cycle, and stance (K, 6) bool.
 
     twist (..., 3) broadcasts (e.g. one row per candidate scale).
     """
     tw = np.asarray(twist, dtype=float)[..., None, None, :]        # (..., 1, 1, 3)
     n = np.array(neutral, dtype=float)
     n[:, 2] = spec.stance_z
+    n[:, 0] -= spec.slope[0] * spec.stance_z    # as GaitEngine.neutral_points
+    n[:, 1] -= spec.slope[1] * spec.stance_z
     phis = (np.arange(samples) + 0.5) / samples  # mid-sample: no beat boundary
     theta = np.mod(phis[:, None] - np.asarray(spec.pattern.offsets)[None, :], 1.0)  # (K,6)
     beta, period = spec.duty, spec.period
@@ -70,8 +72,10 @@ def cycle_feet(neutral, twist, spec: CycleSpec, samples: int = 48):
     u = np.where(stance, 0.0, (theta - beta) / (1.0 - beta))
     s = ease(u)[..., None]
     p_sw = pep + (aep - pep) * s
-    p_sw[..., 2] = p_sw[..., 2] + spec.step_height * lift(u)
     feet = np.where(stance[..., None], p_st, p_sw)
+    b, c = spec.slope
+    feet[..., 2] = (spec.stance_z + b * feet[..., 0] + c * feet[..., 1]
+                    + np.where(stance, 0.0, spec.step_height * lift(u)))
     return feet, stance, aep[..., 0, :, :], pep[..., 0, :, :]
 
 
@@ -91,10 +95,8 @@ class StrideLimiter:
     def evaluate(self, twists, spec: CycleSpec) -> dict:
         """Per-candidate figures for twists (S, 3): feasibility and the first reason."""
         tw = np.atleast_2d(np.asarray(twists, dtype=float))
-        feet_g, stance, aep, pep = cycle_feet(self.neutral, tw, spec, self.samples)
-        rot_bg = np.asarray(spec.rot_bg)
+        feet_b, stance, aep, pep = cycle_feet(self.neutral, tw, spec, self.samples)
         rot_lb = np.asarray(spec.rot_lb)
-        feet_b = feet_g @ rot_bg.T
         q, ok = kinematics.joints_from_feet_body(feet_b, raise_on_error=False)  # (S,K,18)
         reach_ok = ok.all(axis=(-1, -2))                                   # (S,)
         stride = np.linalg.norm((aep - pep)[..., :2], axis=-1)             # (S, 6)
@@ -127,8 +129,7 @@ class StrideLimiter:
             kk, leg = (int(v) for v in np.argwhere(~ok)[0])
             p = ev["feet_b"][k, kk, leg]
             try:
-                kinematics.joints_from_feet_body(np.where(ok[kk][:, None], 0.0, 0.0)
-                                                 + ev["feet_b"][k, kk])
+                kinematics.joints_from_feet_body(ev["feet_b"][k, kk])
                 why = "out of reach"
             except kinematics.UnreachableError as exc:
                 why = exc.reason.replace("_", " ")

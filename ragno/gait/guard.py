@@ -1,0 +1,87 @@
+"""The stability guard: whether a leg may lift, and how fast the body may move meanwhile.
+
+Static stability is kept by construction, not checked after the fact:
+
+* `lift_scale`: a leg lifts only if no neighbour is in the air, the pattern's swing
+  count is not exceeded, and the feet left on the ground keep the centre of mass inside
+  their polygon by `lift_margin` for the whole swing; if that holds only with the body
+  slowed (1/2, 1/4, stopped), the swing is allowed with that speed cap;
+* `governor`: every tick, the largest scale of the body twist that keeps each stance foot
+  reachable until its liftoff and the margin above half the lift margin.
+
+Margins are measured in the gravity-aligned frame (inclinometer), feet and CoM from the
+commanded pose: `ragno.stability.polygon_margin`, batched.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ragno import kinematics, stability
+from ragno.gait.patterns import N_LEGS, NEIGHBOURS
+from ragno.gait.trajectory import carry
+from ragno.robot import LEG_NAMES
+
+LOOKAHEAD = 0.12          # s
+NEIGH = [[b for a, b in NEIGHBOURS if a == i] + [a for a, b in NEIGHBOURS if b == i]
+         for i in range(N_LEGS)]
+
+
+def margin(feet, support: np.ndarray, com_l, rot_lb: np.ndarray):
+    """Support margin (...,) of feet (..., 6, 3) (body frame) with legs `support` (6,)."""
+    feet = np.asarray(feet)
+    if support.sum() < 3:
+        return np.full(feet.shape[:-2], -math.inf) if feet.ndim > 2 else -math.inf
+    m = stability.polygon_margin(com_l, feet @ rot_lb.T, support)
+    return m if feet.ndim > 2 else float(m)
+
+
+def reachable(feet) -> np.ndarray:
+    """(..., 6) bool: feet (..., 6, 3) in the body frame within reach and joint limits."""
+    _, ok = kinematics.joints_from_feet_body(feet, raise_on_error=False)
+    return ok
+
+
+def lift_scale(i: int, feet, swing: np.ndarray, max_swing: int, twist, duration: float,
+               com_l, rot_lb, lift_margin: float, resting: bool = False) -> float | None:
+    """None if leg i may not lift now, else the body speed scale its swing needs."""
+    if swing.sum() >= max_swing or any(swing[j] for j in NEIGH[i]):
+        return None
+    if resting:
+        return 1.0                  # the body rests on the ground
+    support = ~swing
+    support[i] = False
+    # the margin is concave along a straight body motion: its ends and middle suffice
+    scales = np.array([1.0, 0.5, 0.25, 0.0])
+    taus = np.array([0.0, 0.5 * duration, duration])
+    fut = carry(feet, scales[:, None, None, None] * np.asarray(twist), taus[None, :, None])
+    ok = np.all(margin(fut, support, com_l, rot_lb) >= lift_margin, axis=-1)
+    good = np.flatnonzero(ok)
+    return float(scales[good[0]]) if len(good) else None
+
+
+def governor(feet, stance: np.ndarray, twist, to_lift: np.ndarray, dt: float, com_l, rot_lb,
+             lift_margin: float) -> tuple[float, str]:
+    """(scale, reason): the body speed every stance foot and the margin allow."""
+    if not np.any(np.abs(twist) > 1e-9) or stance.sum() < 3:
+        return 1.0, ""
+    now = margin(feet, stance, com_l, rot_lb)
+    floor = min(0.5 * lift_margin, now)
+    tau = np.clip(np.where(np.isfinite(to_lift), to_lift, LOOKAHEAD), 0.0, LOOKAHEAD) + dt
+    scales = np.array([1.0, 0.75, 0.5, 0.25])
+    tws = scales[:, None, None] * np.asarray(twist)[None, None, :]      # (4, 1, 3)
+    ok = reachable(carry(feet, tws, tau[None, :]))                       # (4, 6)
+    m = margin(carry(feet, tws, LOOKAHEAD), stance, com_l, rot_lb)
+    reason = ""
+    for k, g in enumerate(scales):
+        if not np.all(ok[k][stance]):
+            bad = int(np.flatnonzero(stance & ~ok[k])[0])
+            reason = f"slowing: leg {LEG_NAMES[bad]} at its reach limit"
+            continue
+        if m[k] < floor - 1e-6:
+            reason = "slowing: support margin"
+            continue
+        return float(g), reason
+    return 0.0, reason

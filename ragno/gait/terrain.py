@@ -1,0 +1,88 @@
+"""Terrain and attitude through the feet: where each stance foot stands, and the body on top.
+
+All in the body frame. Each foot has its ground offset dz from the nominal ground plane
+z = ground_z (the body height): a swing foot that lands early on its switch keeps the
+height it landed at (a step, a ramp); one that reaches its planned ground without
+contact feels its way down (a lower step, a hole). The plane dz = a + b x + c y through
+the stance feet is the support surface under the body:
+
+* its offset `a` goes into the body height (the body climbs with the terrain);
+* its tilt (b, c) is the body's attitude against the ground: with leveling on it is
+  driven by the inclinometer until the platform is level (turning the body by minus
+  its tilt is the same as moving the feet on that plane: z += -pitch x + roll y);
+  with leveling off it decays to zero, and the body lies parallel to its support;
+* swing feet aim at the plane (the ground they will most likely meet).
+
+One representation of the attitude (foot heights), so the leveling cannot drift against
+the terrain memory.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+N_LEGS = 6
+DZ_RATE = 0.03            # m/s the body follows the terrain under its feet at
+DZ_MAX = 0.04             # m, largest terrain offset a swing aims at
+SEARCH_RATE = 0.05        # m/s a foot that found no ground is lowered at
+SEARCH_MAX = 0.025        # m it is lowered at most
+
+
+class Terrain:
+    def __init__(self):
+        self.dz = np.zeros(N_LEGS)
+        self.searching = np.zeros(N_LEGS, dtype=bool)
+        self._search0 = np.zeros(N_LEGS)
+        self.plane = np.zeros(3)              # (a, b, c) of the last fit
+
+    def set_offsets(self, dz) -> None:
+        self.dz = np.array(dz, dtype=float)
+        self.searching[:] = False
+
+    def landed(self, i: int, dz: float, early: bool, contact: bool | None) -> None:
+        """Leg i touched down with offset dz; without contact it feels down."""
+        self.dz[i] = dz
+        self.searching[i] = not early and contact is False
+        self._search0[i] = dz
+
+    def fit(self, feet: np.ndarray, stance: np.ndarray) -> np.ndarray:
+        """(a, b, c) of dz = a + b x + c y through the stance feet (zeros if < 3)."""
+        if stance.sum() >= 3:
+            a = np.column_stack([np.ones(int(stance.sum())), feet[stance, 0], feet[stance, 1]])
+            self.plane, *_ = np.linalg.lstsq(a, self.dz[stance], rcond=None)
+        return self.plane
+
+    def predict(self, xy) -> float:
+        a, b, c = self.plane
+        return float(np.clip(a + b * xy[0] + c * xy[1], -DZ_MAX, DZ_MAX))
+
+    def update(self, dt: float, feet: np.ndarray, stance: np.ndarray, contacts,
+               tilt_rate: tuple[float, float] | None, gain: float, max_slope: float) -> None:
+        """One tick: feel down, then body height and attitude from the support plane.
+
+        tilt_rate: (d pitch, d roll) correction rates from the leveler, or None (decay).
+        """
+        if contacts is not None:
+            self.searching &= stance & ~np.asarray(contacts, bool)
+            for i in np.flatnonzero(self.searching):
+                self.dz[i] -= SEARCH_RATE * dt
+                if self._search0[i] - self.dz[i] >= SEARCH_MAX:
+                    self.searching[i] = False
+        else:
+            self.searching[:] = False
+        if stance.sum() < 3:
+            return
+        a, b, c = self.fit(feet, stance)
+        da = -float(np.clip(a, -DZ_RATE * dt, DZ_RATE * dt))
+        if tilt_rate is not None:
+            db, dc = -tilt_rate[0] * dt, tilt_rate[1] * dt
+        else:
+            k = min(1.0, gain * dt)
+            db, dc = -k * b, -k * c
+        lim = math.tan(max_slope)
+        db = float(np.clip(b + db, -lim, lim) - b)
+        dc = float(np.clip(c + dc, -lim, lim) - c)
+        self.dz += da + db * feet[:, 0] + dc * feet[:, 1]
+        self.plane = self.plane + np.array([da, db, dc])
