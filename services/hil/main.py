@@ -54,7 +54,7 @@ class HilConfig(Config):
                             help="stop after this much simulated time, s (0: until stopped)")
     control_rate: float = param(50.0, min=5.0, max=500.0,
                                 help="sim/clock and truth/pose rate; lockstep tick rate, Hz")
-    sync_ms: float = param(10.0, min=1.0, max=100.0,
+    sync_ms: float = param(2.0, min=1.0, max=100.0,
                            help="harness <-> physics exchange period (simulated ms)")
     quantum_us: int = param(10, min=1, max=50, help="lockstep quantum of the seven cores, us")
     timestep: float = param(0.002, min=0.0002, max=0.01, help="physics step, s")
@@ -65,6 +65,9 @@ class HilConfig(Config):
                                     help="lockstep: wall s to wait for a tick's command")
     lockstep_resend: float = param(0.5, min=0.01, max=60.0,
                                    help="lockstep: republish the first tick this often (wall s)")
+    lockstep_repeat: float = param(0.1, min=0.01, max=60.0,
+                                   help="lockstep: republish an unanswered clock this often "
+                                   "(wall s)")
     run_dir: str = param("", help="folder of this run: the pty link DIR/tty and the harness "
                          "log (empty: /tmp/ragno-hil-<robot>)")
     master_elf: str = param("", help="ATmega128 image (empty: firmware/build/master.elf)")
@@ -191,11 +194,12 @@ class HilService:
         self.tick = 1
         self.per_tick = max(1, int(round(1.0 / cfg.control_rate / self.c.sync_s)))
         self.answered = False
-        self.timeouts = self.stale = 0
+        self.timeouts = self.stale = self.resent = 0
         self.wait_s = 0.0               # wall time spent waiting for the gait (lockstep)
         for name, fn in (("rtf", self.c.rtf), ("tick", lambda: self.tick),
                          ("sim_time", lambda: self.c.engine.time),
                          ("lockstep_timeouts", lambda: self.timeouts),
+                         ("lockstep_resent", lambda: self.resent),
                          ("firmware_halted", lambda: self.c.report.halted if self.c.report
                           else 0),
                          ("uart_rx_bytes", lambda: self._extra("rxb")),
@@ -230,21 +234,27 @@ class HilService:
         except queue.Full:
             pass
 
+    def _clock_msg(self) -> Clock:
+        return Clock(sim_time=self.c.engine.time, tick=self.tick, lockstep=self.cfg.lockstep,
+                     rtf=self.c.rtf())
+
     def publish(self) -> None:
-        e = self.c.engine
-        self.truth_pub.put(e.truth_msg())
-        self.clock_pub.put(Clock(sim_time=e.time, tick=self.tick, lockstep=self.cfg.lockstep,
-                                 rtf=self.c.rtf()))
+        self.truth_pub.put(self.c.engine.truth_msg())
+        self.clock_pub.put(self._clock_msg())
 
     def _wait_for_tick(self, k: int) -> None:
+        """Until the gait's command for tick k arrives (or the timeout). The clock goes out
+        again every `lockstep_repeat` s meanwhile: it is a drop-on-congestion key, and the
+        gait answers a repeated tick with the same command without stepping."""
         started = self.answered
-        deadline = time.monotonic() + self.cfg.lockstep_timeout
-        resend = time.monotonic() + self.cfg.lockstep_resend
+        now = time.monotonic()
+        deadline = now + self.cfg.lockstep_timeout
+        every = self.cfg.lockstep_repeat if started else self.cfg.lockstep_resend
+        resend = now + every
         while not self.node.stopping:
             now = time.monotonic()
             try:
-                cmd = self.commands.get(timeout=max(0.0, min((deadline if started else resend)
-                                                             - now, 0.1)))
+                cmd = self.commands.get(timeout=max(0.0, min(resend - now, 0.05)))
             except queue.Empty:
                 now = time.monotonic()
                 if started and now >= deadline:
@@ -252,9 +262,13 @@ class HilService:
                     log.warning("lockstep: no command for tick %d within %.2f s (%d timeouts)",
                                 k, self.cfg.lockstep_timeout, self.timeouts)
                     return
-                if not started and now >= resend:
-                    self.publish()
-                    resend = now + self.cfg.lockstep_resend
+                if now >= resend:
+                    self.resent += 1
+                    if started:
+                        self.clock_pub.put(self._clock_msg())
+                    else:
+                        self.publish()
+                    resend = now + every
                 continue
             if cmd.tick == k:
                 self.answered = True
@@ -338,8 +352,9 @@ def main(cfg: HilConfig, opts: NodeOptions) -> int:
         finally:
             stop_bridge(bridge)
             bye = svc.c.close()
-            log.info("hil: stopped at t=%.3f s (%.1f s wall waiting for the gait); harness %s",
-                     svc.c.engine.time, svc.wait_s,
+            log.info("hil: stopped at t=%.3f s (%.1f s wall waiting for the gait, %d clocks "
+                     "resent, %d timeouts); harness %s", svc.c.engine.time, svc.wait_s,
+                     svc.resent, svc.timeouts,
                      " ".join(f"{k}={v}" for k, v in bye.items()))
     return 0
 
