@@ -60,16 +60,18 @@ def _is_repeated(fd: FieldDescriptor) -> bool:
     return bool(rep) if rep is not None else fd.label == FieldDescriptor.LABEL_REPEATED
 
 
-def _joint_limits():
-    """(18, 2) joint limits in radians, from the one kinematics source."""
-    import numpy as np
+_LIMITS: list[tuple[float, float]] | None = None
 
-    from ragno import kinematics
 
-    lim = np.asarray(kinematics.JOINT_LIMITS, dtype=float)
-    if lim.shape == (3, 2):
-        lim = np.tile(lim, (N_LEGS, 1))
-    return lim
+def _joint_limits() -> list[tuple[float, float]]:
+    """18 (low, high) joint limits in radians, from the one kinematics source (cached:
+    this runs for every joint command on every hop)."""
+    global _LIMITS
+    if _LIMITS is None:
+        from ragno import kinematics
+
+        _LIMITS = [(float(lo), float(hi)) for lo, hi in kinematics.JOINT_LIMITS_18]
+    return _LIMITS
 
 
 def _need_len(name: str, values, n: int, allow_empty: bool = False) -> None:
@@ -82,12 +84,11 @@ def _need_len(name: str, values, n: int, allow_empty: bool = False) -> None:
 def _validate_joint_command(m) -> None:
     if not (m.hold or m.relax) or len(m.position):
         _need_len("position", m.position, N_JOINTS)
-        lim = _joint_limits()
-        for i, q in enumerate(m.position):
-            if not lim[i, 0] - 1e-9 <= q <= lim[i, 1] + 1e-9:
+        for i, (q, (lo, hi)) in enumerate(zip(m.position, _joint_limits(), strict=False)):
+            if not lo - 1e-9 <= q <= hi + 1e-9:
                 raise MessageError(
                     f"position[{i}] (leg {i // 3} joint {i % 3}) = {q:.4f} rad is outside "
-                    f"the servo range [{lim[i, 0]:.4f}, {lim[i, 1]:.4f}]")
+                    f"the servo range [{lo:.4f}, {hi:.4f}]")
     _need_len("mode", m.mode, N_LEGS, allow_empty=True)
 
 

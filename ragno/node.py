@@ -421,6 +421,22 @@ class Node:
         self._entities.append(sub)
         return sub
 
+    def raw_subscriber(self, key_expr: str, callback: Callable[[zenoh.Sample], None]):
+        """A subscriber that gets the samples as they came (no decoding: the recorder's
+        case), on this node's session and undeclared when the node closes."""
+        sub = self.session.declare_subscriber(key_expr, callback)
+        self._entities.append(sub)
+        return sub
+
+    def raw_publisher(self, key: str, qos: QoS | None = None, **overrides: Any):
+        """A zenoh publisher of bytes on `key` with a registry QoS (and zenoh keyword
+        overrides), undeclared when the node closes. Prefer `publisher()` for messages."""
+        kwargs = _qos_kwargs(qos) if qos is not None else {}
+        kwargs.update(overrides)
+        pub = self.session.declare_publisher(key, **kwargs)
+        self._entities.append(pub)
+        return pub
+
     def latest(self, spec: KeySpec, service: str | None = None) -> Latest:
         holder = Latest()
         self.subscribe(spec, holder.set, service=service)

@@ -22,7 +22,7 @@ from ragno import mcap_io
 from ragno.config import ConfigError
 from ragno.keyspec import ROOT
 from ragno.msgs import keys
-from ragno.node import Node, _qos_kwargs, add_node_args, node_options_from_args, run_main
+from ragno.node import Node, add_node_args, node_options_from_args, run_main
 
 _SKIP_DEFAULT = (keys.HEALTH, keys.LOG)
 
@@ -116,13 +116,12 @@ class Replayer:
         if entry is None:
             key = mcap_io.rewrite_robot(topic, self.robot) if self.robot else topic
             spec = mcap_io.spec_for_key(topic)
-            q = dict(_qos_kwargs(spec.qos)) if spec is not None else {}
+            q = {}
             if self.afap or self.block:   # unpaced: block rather than drop on a full link
                 q["congestion_control"] = zenoh.CongestionControl.BLOCK
             if self.block:
                 q["reliability"] = zenoh.Reliability.RELIABLE
-            pub = self.node.session.declare_publisher(key, **q)
-            self.node._entities.append(pub)   # undeclared with the Node
+            pub = self.node.raw_publisher(key, spec.qos if spec is not None else None, **q)
             entry = self._pubs[topic] = (pub, key)
         return entry
 

@@ -10,8 +10,11 @@ robot_default: ragno1
 qos:
   command:  {reliability: reliable, priority: interactive_high, express: true, congestion: block}
   event:    {reliability: reliable, priority: interactive_high, express: true, congestion: block}
-  state:    {reliability: reliable, priority: data_high, express: true, congestion: drop}
-  data:     {reliability: reliable, priority: data, express: false, congestion: drop}
+  # 50 Hz state and 1-10 Hz data block rather than drop: measured here, "drop" lost
+  # 0-1 % of samples at the publisher on loopback, which the recorder must not lose.
+  # Only the camera (bulk) drops frames under congestion.
+  state:    {reliability: reliable, priority: data_high, express: true, congestion: block}
+  data:     {reliability: reliable, priority: data, express: false, congestion: block}
   bulk:     {reliability: best_effort, priority: data_low, express: false, congestion: drop}
 
 keys:

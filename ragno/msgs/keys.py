@@ -6,8 +6,8 @@ ROBOT_DEFAULT = 'ragno1'
 
 QOS_COMMAND = QoS(reliability='reliable', priority='interactive_high', express=True, congestion='block')
 QOS_EVENT = QoS(reliability='reliable', priority='interactive_high', express=True, congestion='block')
-QOS_STATE = QoS(reliability='reliable', priority='data_high', express=True, congestion='drop')
-QOS_DATA = QoS(reliability='reliable', priority='data', express=False, congestion='drop')
+QOS_STATE = QoS(reliability='reliable', priority='data_high', express=True, congestion='block')
+QOS_DATA = QoS(reliability='reliable', priority='data', express=False, congestion='block')
 QOS_BULK = QoS(reliability='best_effort', priority='data_low', express=False, congestion='drop')
 
 CMD_JOINTS = KeySpec('CMD_JOINTS', 'cmd/joints', 'ragno.JointCommand', QOS_COMMAND, 50.0, 'gait', ('sim', 'bridge', 'hil'))

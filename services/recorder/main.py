@@ -237,9 +237,7 @@ def _declare(node: Node, expr: str, callback):
 
     Node.subscribe decodes and validates; a recorder wants the bytes as they came.
     """
-    sub = node.session.declare_subscriber(expr, callback)
-    node._entities.append(sub)   # TODO: a public Node.declare_raw_subscriber
-    return sub
+    return node.raw_subscriber(expr, callback)
 
 
 def main(cfg: RecorderConfig, opts: NodeOptions) -> int:

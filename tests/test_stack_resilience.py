@@ -1,0 +1,117 @@
+"""Losing a service mid-walk: kill -9 the gait service; the robot holds, it restarts, walking resumes."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import socket
+import threading
+import time
+
+import zenoh
+from conftest import REPO, wait_until
+
+from ragno import codec
+from ragno.launcher import Stack
+from ragno.msgs import Health, JointState, VelocityCommand, keys
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Watch:
+    """What the test sees of the robot: pose, watchdog flag, health events."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.pose = None
+        self.poses: list[tuple[float, float, float, float]] = []   # wall t, x, z, tilt
+        self.watchdog = False
+        self.watchdog_seen = False
+        self.health: list[tuple[str, int]] = []
+
+    def on_pose(self, m) -> None:
+        with self.lock:
+            self.pose = m
+            tilt = math.degrees(math.hypot(m.roll, m.pitch))
+            self.poses.append((time.monotonic(), m.x, m.z, tilt))
+
+    def on_joints(self, m: JointState) -> None:
+        self.watchdog = m.watchdog_tripped
+        self.watchdog_seen |= m.watchdog_tripped
+
+    def x(self) -> float:
+        with self.lock:
+            return self.pose.x if self.pose else float("nan")
+
+
+def test_kill_gait_robot_holds_then_walks_again(tmp_path, robot_name):
+    port = _free_port()
+    env = {"RAGNO_ROBOT": robot_name, "RAGNO_ZENOH_PORT": str(port),
+           "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}"}
+    log = open(tmp_path / "stack.log", "w")
+    w = Watch()
+    with Stack(REPO / "compose.yaml", services=["sim", "gait", "reflex"], env=env,
+               out=log, backoff=(0.5, 2.0)) as stack:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps("client"))
+        conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+        s = zenoh.open(conf)
+        try:
+            def sub(spec, fn, key=None):
+                return s.declare_subscriber(key or spec.expr(robot_name),
+                                            lambda smp: fn(codec.decode(spec,
+                                                                        smp.payload.to_bytes())))
+            subs = [sub(keys.TRUTH_POSE, w.on_pose), sub(keys.STATE_JOINTS, w.on_joints),
+                    sub(keys.HEALTH, lambda h: w.health.append((h.service, h.state)),
+                        keys.HEALTH.wildcard(robot_name))]
+            vel = s.declare_publisher(keys.CMD_VELOCITY.expr(robot_name))
+            stop = threading.Event()
+
+            def drive():
+                m = VelocityCommand(vx=0.10)
+                while not stop.is_set():
+                    m.header.seq += 1
+                    vel.put(codec.encode(m))
+                    stop.wait(0.1)
+
+            driver = threading.Thread(target=drive, daemon=True)
+            driver.start()
+            sim_pid, reflex_pid = stack.pid("sim"), stack.pid("reflex")
+            assert wait_until(lambda: w.pose is not None, 30), stack.tail("sim")
+            x0 = w.x()
+            assert wait_until(lambda: w.x() - x0 > 0.10, 30), stack.tail("gait")
+
+            gait_pid = stack.pid("gait")
+            os.kill(gait_pid, signal.SIGKILL)
+            assert wait_until(lambda: w.watchdog_seen, 5), "the watchdog did not trip"
+            # Holding: while the gait is gone the body neither walks on nor sinks.
+            x_hold = w.x()
+            time.sleep(0.4)
+            with w.lock:
+                held = [p for p in w.poses if p[0] > time.monotonic() - 0.4]
+            assert held and max(abs(p[1] - x_hold) for p in held) < 0.02
+            assert min(p[2] for p in held) > 0.04 and max(p[3] for p in held) < 10
+
+            # The launcher restarts it by its policy, and the walk goes on.
+            assert wait_until(lambda: stack.pid("gait") not in (None, gait_pid), 20), \
+                stack.tail("gait")
+            x1 = w.x()
+            assert wait_until(lambda: w.x() - x1 > 0.10, 40), stack.tail("gait")
+            assert not w.watchdog
+            # The others saw a health event, nothing more: same processes, still OK.
+            assert (stack.pid("sim"), stack.pid("reflex")) == (sim_pid, reflex_pid)
+            states = {svc: st for svc, st in w.health if svc in ("sim", "reflex")}
+            assert all(st == Health.STATE_OK for st in states.values()), states
+            stop.set()
+            driver.join()
+            for x in subs:
+                x.undeclare()
+        finally:
+            s.close()
+    log.close()
