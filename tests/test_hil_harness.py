@@ -72,6 +72,9 @@ def link(built, tmp_path):
     h.start()
     lk = Link(h)
     lk.step(5)                       # 10 ms: both chips are up
+    # The master's first SPI cycle may beat the legs' start-up (LEG_LINK): reading the
+    # measurement clears the errors latched since boot.
+    lk.request(sp.StateRequest, sp.Measurement)
     yield lk
     lk.close()
     bye = h.close()

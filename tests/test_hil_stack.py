@@ -104,8 +104,13 @@ def test_killing_the_gait_service_leaves_the_firmware_holding_the_stance(
         vel = zsession.declare_publisher(keys.CMD_VELOCITY.expr(robot_name))
         start = poses.last()
         t_end = time.monotonic() + 3.0
+        seq = 0
         while time.monotonic() < t_end:
-            vel.put(codec.encode(VelocityCommand(vx=0.12)))
+            seq += 1
+            cmd = VelocityCommand(vx=0.12)
+            cmd.header.seq = seq
+            cmd.header.stamp.FromNanoseconds(time.time_ns())
+            vel.put(codec.encode(cmd))
             time.sleep(0.1)
         moved = poses.last()
         assert moved.x - start.x > 0.05, (start, moved, gait.output()[-2000:])
@@ -123,6 +128,8 @@ def test_killing_the_gait_service_leaves_the_firmware_holding_the_stance(
         with poses.lock:
             js = poses.joints[-1]
         assert not any(js.blocked)
+        # the bridge reports it: the firmware's WATCHDOG status, or no order for watchdog_ms
+        assert js.watchdog_tripped
         assert "firmware halted" not in hil.output()
     finally:
         poses.close()
