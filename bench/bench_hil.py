@@ -5,7 +5,7 @@ Speed (rtf = simulated s / wall s, the harness unpaced):
   rtf_7cores_traffic   the same with a SET_REFS and a STATE_REQUEST every 20 ms, as
                        the bridge sends them (the master relays, the legs pulse);
   rtf_master_only      the master alone (no legs wired), same traffic;
-  rtf_quantum_<q>us    7 cores with traffic at lockstep quantum q (default 10 us);
+  rtf_quantum_<q>us    7 cores with traffic at lockstep quantum q (default 5 us);
   rtf_coupled          7 cores with traffic + the MuJoCo physics (services/hil/main.py
                        Coupling, 2 ms sync), i.e. what `ragno hil` runs.
 Latency (simulated time): a SET_REFS changes all 18 references by 200 us, at a random
@@ -169,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
         out["rtf_7cores_idle"] = median(run_speed, s, traffic=False)
         out["rtf_7cores_traffic"] = median(run_speed, s)
         out["rtf_master_only"] = median(run_speed, s, legs=0)
-        for q in (2, 5, 20, 50):
+        for q in (2, 10, 20, 50):
             out[f"rtf_quantum_{q}us"] = median(run_speed, s, quantum_us=q)
         if not args.no_physics:
             out["rtf_coupled"] = median(run_coupled, s)

@@ -107,7 +107,8 @@ static void send_report(int fd, double wall0)
 	}
 	n += snprintf(buf + n, sizeof(buf) - n,
 		      " %lld halted=0x%02x spi=%u unrouted=%u contention=%u"
-		      " rxb=%llu txb=%llu held=%llu byte_cycles=%llu wall_us=%lld\n",
+		      " rxb=%llu txb=%llu held=%llu byte_cycles=%llu"
+		      " wall_us=%lld\n",
 		      (long long)(pty.rx_bytes ? pty.rx_done_ns / 1000 : -1),
 		      halted, sim.spi_bytes, sim.spi_unrouted,
 		      sim.spi_contention, (unsigned long long)pty.rx_bytes,
@@ -181,7 +182,7 @@ static int parse(int argc, char **argv, opts_t *o)
 	int c;
 
 	memset(o, 0, sizeof(*o));
-	o->quantum_us = 10;
+	o->quantum_us = 5;
 	o->sync_us = 10000;
 	o->pot_mv = 2500;
 	sim.nlegs = HIL_LEGS;

@@ -130,7 +130,7 @@ class Harness:
 
     def __init__(self, master_elf: Path | str = MASTER_ELF, leg_elf: Path | str = LEG_ELF,
                  board: Path | str = BOARD, run_dir: Path | str | None = None,
-                 quantum_us: int = 10, sync_us: int = 10000, max_speed: float = 0.0,
+                 quantum_us: int = 5, sync_us: int = 10000, max_speed: float = 0.0,
                  legs: int = N_LEGS, pty_link: str | None = None,
                  harness: Path | str = HARNESS, log_path: Path | str | None = None):
         self.run_dir = Path(run_dir) if run_dir else Path(tempfile.mkdtemp(prefix="ragno-hil-"))

@@ -56,7 +56,7 @@ class HilConfig(Config):
                                 help="sim/clock and truth/pose rate; lockstep tick rate, Hz")
     sync_ms: float = param(2.0, min=1.0, max=100.0,
                            help="harness <-> physics exchange period (simulated ms)")
-    quantum_us: int = param(10, min=1, max=50, help="lockstep quantum of the seven cores, us")
+    quantum_us: int = param(5, min=1, max=50, help="lockstep quantum of the seven cores, us")
     timestep: float = param(0.002, min=0.0002, max=0.01, help="physics step, s")
     realtime_factor: float = param(1.0, min=0.0, max=1000.0,
                                    help="real-time mode: at most this many simulated s per "
