@@ -204,10 +204,24 @@ class GaitEngine:
         pat = pattern(new.gait)
         duty, period = self._duty(pat, new), new.period(pat.name)
         if (pat, duty, period) != (self.sched.pattern, self.sched.duty, self.sched.period):
-            if self.sched.set_pattern(pat, duty, period, t):
+            if self.sched.set_pattern(pat, duty, period, t, self._budget()):
                 self.switches += 1
                 return [f"gait {old.gait} -> {new.gait}"]
         return []
+
+    def _budget(self, horizon: float = 4.0, samples: int = 40) -> np.ndarray | None:
+        """(6,) s each stance foot can walk on at the present twist before it leaves
+        its workspace (inf for swing legs), for choosing how a new pattern is joined."""
+        if self.feet is None:
+            return None
+        taus = np.linspace(0.0, horizon, samples + 1)[1:]
+        fut = carry(self.feet, self.v_state, taus[:, None])              # (k, 6, 3)
+        ok = guard.reachable(fut)
+        first_bad = np.where(ok.all(axis=0), samples, np.argmin(ok, axis=0))
+        out = np.where(first_bad < samples, taus[np.minimum(first_bad, samples - 1)],
+                       math.inf)
+        out[self.sched.swing] = math.inf
+        return out
 
     # ---------------------------------------------------------------------- state
     def ground_z(self) -> float:
@@ -335,9 +349,13 @@ class GaitEngine:
             sched.halt()
             events.append("standing")
 
-        # 3. touchdowns, governor, stance motion
+        # 3. touchdowns, governor, stance motion. Swing feet aim where the next stance is
+        # centred for the clamped goal (not the ramping present twist: after a switch
+        # to a slower gait they differ a lot).
+        aep = carry(self.neutral_points(), goal, -0.5 * sched.stance_time)
         sched.advance(dt)
         for i in sched.due_touchdowns(t):
+            self._swing(i, 1.0, aep, dt, dz_ground)      # the last bit of the swing
             self._touchdown(i, t, early=False,
                             contact=None if contacts is None else bool(contacts[i]))
         if s.contact_touchdown and (contacts is not None or sn.blocked is not None):
@@ -375,7 +393,7 @@ class GaitEngine:
 
         # 4. liftoffs
         resting = self.height.h < 0.5 * ROBOT.body_size[2] + 0.003
-        for i in sched.due_liftoffs():
+        for i in (() if halted else sched.due_liftoffs()):
             if still and home[i]:
                 sched.skip(i, t)
                 continue
@@ -395,26 +413,28 @@ class GaitEngine:
             self.lift_h[i] = self.lift_for(i)
             self.landing[i] = False
 
-        # 5. swing feet, aiming where the next stance is centred (for the clamped goal,
-        # not the ramping present twist: after a switch to a slower gait they differ)
-        aep = carry(self.neutral_points(), goal, -0.5 * sched.stance_time)
+        # 5. swing feet
         for i in np.flatnonzero(sched.swing):
-            u = sched.progress(i, t)
-            target = self.base[i].copy() if self.landing[i] else aep[i].copy()
-            target[2] = self.ground_z() + (0.0 if self.landing[i] else
-                                           self.terrain.predict(target[:2]))
-            nxt = swing_step(self.base[i], target, self.u_prev[i], u)
-            d = nxt[:2] - self.base[i, :2]      # a far-moved target must not whip the foot
-            if np.hypot(*d) > SWING_SPEED_MAX * dt:
-                nxt[:2] = self.base[i, :2] + d * (SWING_SPEED_MAX * dt / np.hypot(*d))
-            self.base[i] = nxt
-            if self.landing[i]:
-                self.base[i, 2] += dz_ground
-            self.u_prev[i] = u
-            self.feet[i] = self.base[i]
-            self.feet[i, 2] += self.lift_h[i] * float(lift(u))
+            self._swing(i, sched.progress(i, t), aep, dt, dz_ground)
         self.q = self._ik(self.feet)
         return self._tick(t, blocked, sn.state_ok, events, com_l)
+
+    def _swing(self, i: int, u: float, aep: np.ndarray, dt: float, dz_ground: float) -> None:
+        """Move swing foot i to progress u: blend its ground point towards the target,
+        add the lift."""
+        target = self.base[i].copy() if self.landing[i] else aep[i].copy()
+        target[2] = self.ground_z() + (0.0 if self.landing[i] else
+                                       self.terrain.predict(target[:2]))
+        nxt = swing_step(self.base[i], target, self.u_prev[i], u)
+        d = nxt[:2] - self.base[i, :2]          # a far-moved target must not whip the foot
+        if np.hypot(*d) > SWING_SPEED_MAX * dt:
+            nxt[:2] = self.base[i, :2] + d * (SWING_SPEED_MAX * dt / np.hypot(*d))
+        self.base[i] = nxt
+        if self.landing[i]:
+            self.base[i, 2] += dz_ground
+        self.u_prev[i] = u
+        self.feet[i] = self.base[i]
+        self.feet[i, 2] += self.lift_h[i] * float(lift(u))
 
     def _update_sag(self, dt: float, sn: Sensors, contacts) -> None:
         """The paper's potentiometer loop: stance feet measured higher than commanded

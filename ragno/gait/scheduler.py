@@ -98,11 +98,15 @@ class LegScheduler:
         self.stepping = False
         self.next_lift[:] = math.inf
 
-    def set_pattern(self, pattern: GaitPattern, duty: float, period: float, t: float) -> bool:
-        """Switch pattern, duty or period online; True if the leg sequence changed."""
+    def set_pattern(self, pattern: GaitPattern, duty: float, period: float, t: float,
+                    budget=None) -> bool:
+        """Switch pattern, duty or period online; True if the leg sequence changed.
+
+        budget (6,): s each stance foot can still walk before it leaves its workspace.
+        """
         changed = pattern is not self.pattern
         if changed and self.stepping:
-            self.shift = self.best_shift(pattern, duty, period, t)
+            self.shift = self.best_shift(pattern, duty, period, t, budget)
             self.swings_since_switch[:] = 0
             self.switched_at = t
         self.pattern, self.duty, self.period = pattern, duty, period
@@ -111,14 +115,17 @@ class LegScheduler:
         return changed
 
     def best_shift(self, pattern: GaitPattern, duty: float, period: float, t: float,
-                   candidates: int = 72) -> float:
+                   budget=None, candidates: int = 72) -> float:
         """The shift of `pattern` under which every leg's stance lasts closest to nominal.
 
         Legs on the ground count the stance they have already done; legs in the air
         count from their planned touchdown. A stance far longer than nominal would carry
-        a foot out of its workspace, a far shorter one wastes a step.
+        a foot out of its workspace, a far shorter one wastes a step. With a `budget`,
+        a stance foot that would have to wait past it (the body would have to stop for
+        it) costs far more than any mistiming.
         """
         nominal = duty * period
+        budget = np.full(N_LEGS, math.inf) if budget is None else np.asarray(budget)
         best, best_cost = 0.0, math.inf
         for c in range(candidates):
             shift = self.phi + c / candidates
@@ -134,6 +141,9 @@ class LegScheduler:
                     earliest = self.phi + max(0.0, self.min_stance * nominal - stood) / period
                     lift, _ = self._plan(i, earliest, pattern, duty, shift)
                     stance = stood + (lift - self.phi) * period
+                    over = (lift - self.phi) * period - budget[i]
+                    if over > 0:
+                        cost += 100.0 * (1.0 + over / nominal)
                 cost += ((stance - nominal) / nominal) ** 2
             if cost < best_cost - 1e-12:
                 best, best_cost = shift, cost
