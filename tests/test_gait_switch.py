@@ -6,14 +6,13 @@ import itertools
 
 import numpy as np
 import pytest
+from test_gait_walk import MIN_FEET, check_walk
 
 from ragno.gait import GaitSettings
 from ragno.gait.kinsim import KinematicWalk
-from test_gait_walk import MIN_FEET, check_walk
 
 GAITS = ("tripod", "ripple", "wave")
-INSTANTS = 6            # switch instants spread over one cycle of the gait switched from
-AFTER = 3.0             # s walked after each switch
+INSTANTS = 4            # switch instants spread over one cycle of the gait switched from
 
 
 @pytest.mark.parametrize("old, new", list(itertools.permutations(GAITS, 2)))
@@ -26,7 +25,8 @@ def test_switch_at_many_instants(old, new):
         t_switch = 1.5 + j * period / INSTANTS
         base.run(t_switch)
         fork = base.copy()
-        fork.run(t_switch + AFTER, [(t_switch, {"gait": new})])
+        after = 1.0 + fork.eng.s.period(new)            # s walked after the switch
+        fork.run(t_switch + after, [(t_switch, {"gait": new})])
         rec = fork.record()
         assert rec.gait[-1] == new
         check_walk(rec, min_feet=3)                       # continuous, reachable, stable

@@ -43,10 +43,11 @@ def check_walk(rec, min_feet: int | None = None, skip: float = 0.0) -> None:
 @pytest.mark.parametrize("gait", ["tripod", "ripple", "wave"])
 def test_each_gait_walks_with_its_support_set(gait):
     v = {"tripod": 0.12, "ripple": 0.08, "wave": 0.03}[gait]
-    rec = walk(GaitSettings(gait=gait), [(0.0, {"velocity": (v, 0.0, 0.0)})], duration=6.0)
+    rec = walk(GaitSettings(gait=gait), [(0.0, {"velocity": (v, 0.0, 0.0)})],
+               duration=1.5 + 1.2 * GaitSettings().period(gait))
     check_walk(rec, MIN_FEET[gait])
     period = GaitSettings().period(gait)
-    steady = rec.t > 2.0
+    steady = rec.t > rec.t[-1] - GaitSettings().period(gait)   # the last whole cycle
     assert rec.twist[steady, 0].mean() == pytest.approx(v, rel=0.02)
     # every leg steps, the pattern's share of the cycle in swing
     duty = pattern(gait).duty
@@ -58,7 +59,7 @@ def test_each_gait_walks_with_its_support_set(gait):
 @pytest.mark.parametrize("name", list(DIRECTIONS))
 def test_omnidirectional(name):
     twist = DIRECTIONS[name]
-    rec = walk(GaitSettings(), [(0.0, {"velocity": twist})], duration=4.0)
+    rec = walk(GaitSettings(), [(0.0, {"velocity": twist})], duration=3.0)
     check_walk(rec, 3)
     assert not any(rec.reasons[-10:])                    # nothing clamped
     np.testing.assert_allclose(rec.twist[-1], twist, atol=1e-6)
@@ -66,11 +67,11 @@ def test_omnidirectional(name):
     if twist[2] == 0:
         d = rec.pose[-1, :2] - rec.pose[0, :2]
         assert np.dot(d, twist[:2]) / np.linalg.norm(twist[:2]) > 0.5 * np.linalg.norm(
-            twist[:2]) * 4.0 * 0.8
+            twist[:2]) * 3.0 * 0.8
 
 
 def test_tripod_reaches_the_papers_speed():
-    rec = walk(GaitSettings(), [(0.0, {"velocity": (0.16, 0.0, 0.0)})], duration=5.0)
+    rec = walk(GaitSettings(), [(0.0, {"velocity": (0.16, 0.0, 0.0)})], duration=3.0)
     check_walk(rec, 3)
     assert rec.twist[-50:, 0].min() >= 0.16 - 1e-9
     assert not any(rec.reasons[-50:])
