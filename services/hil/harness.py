@@ -15,6 +15,7 @@ talks on its stdin/stdout, one exchange per sync period of simulated time:
 
 from __future__ import annotations
 
+import fcntl
 import shutil
 import subprocess
 import tempfile
@@ -67,7 +68,10 @@ def build(firmware: bool = True) -> None:
     """Build the harness and its test firmware (make -C hil), and the firmware images."""
     if tools_missing():
         raise HarnessError(f"{SKIP_REASON}: missing {', '.join(tools_missing())}")
-    with _build_lock:
+    (HIL_DIR / "build").mkdir(exist_ok=True)
+    # One build at a time, also across processes (tests, services, benchmarks).
+    with _build_lock, open(HIL_DIR / "build" / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
         _make(HIL_DIR)
         if firmware:
             _make(FIRMWARE_DIR, "build/master.elf", "build/leg.elf")
