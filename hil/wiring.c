@@ -14,10 +14,10 @@
 
 #include "hil.h"
 
-/* A pulse "changed" when it differs from the previous one by more than the
- * HS-645MG deadband (us); below that it is interrupt jitter the servo
- * ignores anyway. */
-#define CHANGE_US 8.0
+/* A pulse "changed" when it differs from the previous one by more than this
+ * (us): twice the HS-645MG deadband, above the ~9 us the firmware's edges
+ * move when an SPI interrupt delays the servo interrupt. */
+#define CHANGE_US 16.0
 /* A servo channel silent for this long has no pulse. */
 #define SILENT_NS 60000000ll
 
