@@ -330,9 +330,10 @@ class GaitEngine:
         self._update_sag(dt, sn, contacts)
         dz_ground = self.ground_z() - z_old
         level = not sitting and self.action != "sit"
-        self.terrain.update(dt, self.feet, ~sched.swing, contacts,
-                            self.level.rates(s.leveling and level, s.level_gain),
-                            s.level_gain, math.radians(s.level_max_deg))
+        if not (halted and not sched.swing.any()):      # holding a stance: nothing moves
+            self.terrain.update(dt, self.feet, ~sched.swing, contacts,
+                                self.level.rates(s.leveling and level, s.level_gain),
+                                s.level_gain, math.radians(s.level_max_deg))
 
         # 2. command: clamp, then ramp
         want = self.v_cmd if (self.action == "walk" and not halted) else np.zeros(3)

@@ -1,0 +1,92 @@
+"""`ragno run`: scenarios on the whole stack in lockstep (sim + gait over Zenoh), metrics, errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ragno.experiment import ground_height
+from ragno.scenario import Terrain
+
+REPO = Path(__file__).resolve().parent.parent
+RAGNO = str(Path(sys.executable).with_name("ragno"))
+KEYS = {"distance_m", "mean_speed_mps", "steady_speed_mps", "final_pose", "max_tilt_deg",
+        "min_stability_margin_m", "fell", "gait_switches", "rtf"}
+
+SHORT = """\
+name: short-switch
+description: a short lockstep walk with a gait switch (the end-to-end test)
+terrain: {kind: flat}
+gait: {type: tripod, step_height: 0.015}
+timeline:
+  - {t: 0.2, velocity: {vx: 0.12}}
+  - {t: 1.6, gait: {type: ripple}}
+duration: 3.0
+"""
+
+
+def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([RAGNO, "run", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=REPO)
+
+
+@pytest.fixture(scope="module")
+def short_file(tmp_path_factory) -> Path:
+    p = tmp_path_factory.mktemp("scen") / "short.yaml"
+    p.write_text(SHORT)
+    return p
+
+
+@pytest.mark.slow
+def test_short_lockstep_run_is_deterministic(short_file):
+    runs = []
+    for _ in range(2):
+        r = _run(str(short_file), "--lockstep", "--json")
+        assert r.returncode == 0, r.stderr[-3000:]
+        runs.append(json.loads(r.stdout))
+    m = runs[0]
+    assert KEYS <= set(m)
+    assert not m["fell"] and m["gait_switches"] == 1 and m["final_gait"] == "ripple"
+    assert m["min_stability_margin_m"] > 0.005
+    assert 0.2 < m["distance_m"] < 0.45 and m["final_pose"]["x"] > 0.2
+    assert abs(m["final_pose"]["y"]) < 0.05 * m["distance_m"]          # drift under 5 %
+    assert m["max_tilt_deg"] < 5 and m["rtf"] > 0
+    assert m["supply_current_a"] > 1.0
+    # lockstep: the same run twice, whatever the machine did meanwhile
+    for key in ("distance_m", "final_pose", "max_tilt_deg", "min_stability_margin_m"):
+        assert runs[1][key] == m[key], key
+
+
+@pytest.mark.slow
+def test_shipped_tripod_walk_reaches_the_papers_speed():
+    r = _run("scenarios/walk-tripod.yaml", "--lockstep", "--json")
+    assert r.returncode == 0, r.stderr[-3000:]
+    m = json.loads(r.stdout)
+    assert m["steady_speed_mps"] >= 0.16 and not m["fell"]
+    assert m["min_stability_margin_m"] > 0.01
+
+
+def test_bad_scenarios_exit_nonzero_naming_the_problem(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\nduration: 2\ntimeline:\n  - {t: 0.5, velocity: {vz: 1}}\n")
+    r = _run(str(bad), "--json")
+    assert r.returncode == 2 and "bad.yaml:4" in r.stderr and "vz" in r.stderr
+    duty = tmp_path / "duty.yaml"
+    duty.write_text("name: duty\nduration: 2\ngait: {type: tripod, duty_factor: 0.3}\n")
+    r = _run(str(duty))
+    assert r.returncode == 2 and "tripod_duty" in r.stderr
+    r = _run(str(tmp_path / "missing.yaml"))
+    assert r.returncode == 2 and "no such scenario file" in r.stderr
+
+
+def test_ground_height_of_the_terrains():
+    assert ground_height(Terrain(), 3.0, 1.0) == 0.0
+    slope = Terrain(kind="slope", angle_deg=10.0, axis="x", at=1.0)
+    assert ground_height(slope, 0.5, 0.0) == 0.0
+    assert ground_height(slope, 2.0, 0.0) == pytest.approx(0.1763, abs=1e-4)
+    steps = Terrain(kind="steps", height=0.03, at_x=(0.4, 0.7))
+    assert ground_height(steps, 0.8, 0.0) == pytest.approx(0.06)
