@@ -160,9 +160,17 @@ static int read_inputs(FILE *in)
 	return 1;
 }
 
+static int coupled;
+
+/* A stopping stack signals the whole process group: coupled, the harness
+ * lets its host finish (Q) and only exits by itself 3 s later. */
 static void on_signal(int sig)
 {
-	(void)sig;
+	if (coupled && sig != SIGALRM) {
+		coupled = 0;
+		alarm(3);
+		return;
+	}
 	pty_unlink(&pty);
 	_exit(0);
 }
@@ -237,10 +245,12 @@ int main(int argc, char **argv)
 	if (!o.free_run) {
 		ctl = dup(1);
 		dup2(2, 1);
+		coupled = 1;
 	}
 	prctl(PR_SET_PDEATHSIG, SIGTERM);
 	signal(SIGTERM, on_signal);
 	signal(SIGINT, on_signal);
+	signal(SIGALRM, on_signal);
 	signal(SIGPIPE, SIG_IGN);
 	if (o.run_dir) {
 		mkdir(o.run_dir, 0755);

@@ -312,15 +312,22 @@ def start_bridge(pty: str, cfg: HilConfig) -> subprocess.Popen:
     return subprocess.Popen(cmd)
 
 
-def stop_bridge(p: subprocess.Popen | None) -> None:
-    if p is None or p.poll() is not None:
+def stop_bridge(p: subprocess.Popen | None, c: Coupling, grace: float = 2.0) -> None:
+    """SIGTERM the bridge and keep the firmware running while it says goodbye (it sends
+    HOLD and waits for the ACK), then kill it if it is still there."""
+    if p is None:
         return
-    p.terminate()
-    try:
-        p.wait(timeout=5)
-    except subprocess.TimeoutExpired:
+    if p.poll() is None:
+        p.terminate()
+    end = time.monotonic() + grace
+    while p.poll() is None and time.monotonic() < end:
+        try:
+            c.step()
+        except hh.HarnessError:
+            break
+    if p.poll() is None:
         p.kill()
-        p.wait()
+    p.wait()
 
 
 def main(cfg: HilConfig, opts: NodeOptions) -> int:
@@ -347,10 +354,12 @@ def main(cfg: HilConfig, opts: NodeOptions) -> int:
                 bridge = start_bridge(svc.c.pty, cfg)
             svc.run()
         except hh.HarnessError as exc:
+            if node.stopping:
+                return 0
             log.error("hil: %s", exc)
             return 1
         finally:
-            stop_bridge(bridge)
+            stop_bridge(bridge, svc.c)
             bye = svc.c.close()
             log.info("hil: stopped at t=%.3f s (%.1f s wall waiting for the gait, %d clocks "
                      "resent, %d timeouts); harness %s", svc.c.engine.time, svc.wait_s,
