@@ -145,7 +145,7 @@ $(BUILD)/sim/spi_timing: sim/spi_timing.c $(SIM_SUPPORT) $(HEADERS) | $(BUILD)
 
 $(BUILD)/sim/leg_check: sim/leg_check.c $(SIM_SUPPORT) $(HEADERS) | $(BUILD)
 	$(HOST_CC) -std=gnu99 $(WARN) -O2 -Icommon -isystem $(SIMAVR_INC) \
-		$< $(SIM_SUPPORT) $(SIM_LIBS) -o $@
+		$< $(SIM_SUPPORT) $(SIM_LIBS) -lm -o $@
 
 measure: $(BUILD)/master.elf $(BUILD)/sim/spi_timing
 	$(BUILD)/sim/spi_timing $(BUILD)/master.elf

@@ -39,6 +39,8 @@
 /* Time the master leaves after each byte so the leg's SPI interrupt can
  * load the next reply byte (see docs/firmware.md for the budget). */
 #define LL_GAP_US 10u
+/* Time from a chip select going low to its first clock. */
+#define LL_SELECT_US 2u
 
 typedef struct {
 	uint8_t mode;
@@ -72,12 +74,22 @@ static inline void ll_seal(uint8_t out[LL_SIZE])
 	out[LL_PAYLOAD] = rp_crc8(out, LL_PAYLOAD);
 }
 
-/* Slave side byte engine, run from the leg's SPI interrupt. */
+/* Slave side byte engine, run from the leg's SPI interrupt. The reply is
+ * double-buffered: the interrupt shifts out tx[cur] while the main loop
+ * writes the other buffer, and the two are swapped (one byte store) only
+ * between select windows, so no long critical section is ever needed. */
 typedef struct {
 	uint8_t rx[LL_SIZE];
-	uint8_t tx[LL_SIZE];
+	uint8_t tx[2][LL_SIZE];
+	volatile uint8_t cur;	/* tx buffer being shifted out */
 	volatile uint8_t idx;	/* bytes received in this select window */
 } ll_slave_t;
+
+/* The reply buffer the next select window will shift out. */
+static inline uint8_t *ll_slave_tx(ll_slave_t *s)
+{
+	return s->tx[s->cur];
+}
 
 /* Stores the byte just received, returns the byte to load into SPDR for
  * the next one. A window longer than LL_SIZE marks idx LL_SIZE + 1 so the
@@ -89,7 +101,7 @@ static inline uint8_t ll_slave_byte(ll_slave_t *s, uint8_t in)
 	if (i < LL_SIZE) {
 		s->rx[i] = in;
 		s->idx = ++i;
-		return i < LL_SIZE ? s->tx[i] : 0xFF;
+		return i < LL_SIZE ? s->tx[s->cur][i] : 0xFF;
 	}
 	s->idx = LL_SIZE + 1;
 	return 0xFF;

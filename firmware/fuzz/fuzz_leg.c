@@ -35,7 +35,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 	leg_init(&l);
 	servo_init(&sv);
 	memset(&s, 0, sizeof(s));
-	leg_reply(&l, s.tx);
+	leg_reply(&l, ll_slave_tx(&s));
 	while (i < size) {
 		uint8_t ctl = data[i++], n = ctl & 0x0F, was = l.blocked;
 		uint8_t mode_before = l.mode, accepted = 0;
@@ -62,7 +62,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 			REQUIRE(mode_before == RP_REFLEX_MODE_SWING);
 		leg_reply(&l, tx);
 		REQUIRE(ll_unpack_reply(tx, &r));
-		memcpy(s.tx, tx, sizeof(tx));
+		memcpy(ll_slave_tx(&s), tx, sizeof(tx));
 		leg_servo_widths(&l, w);
 		for (k = 0; k < 3; k++)
 			REQUIRE(w[k] == 0 || (w[k] >= RP_PULSE_ABS_MIN_US &&

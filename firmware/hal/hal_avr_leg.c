@@ -47,6 +47,9 @@ void hal_init(void)
 ISR(SPI_STC_vect)
 {
 	SPDR = ll_slave_byte(&slave, SPDR);
+	/* The reload is done: let a servo edge in before the epilogue (it
+	 * would otherwise wait out the whole handler, ~8 us). */
+	sei();
 }
 
 /* The rest of the compare interrupt, with interrupts enabled. */
@@ -149,30 +152,51 @@ uint16_t hal_adc_value(void)
 	return ADC;
 }
 
+/* Selected, or a received byte whose interrupt has not run yet: the
+ * select window is not over for the main loop. The master deselects right
+ * after its last byte, so SS can be high before the leg has stored that
+ * byte (its interrupt delayed by another one, or by a critical section). */
+static uint8_t slave_busy(void)
+{
+	return !(PINB & (1 << PB2)) || (SPSR & (1 << SPIF));
+}
+
 uint8_t hal_slave_take(uint8_t *rx, uint8_t max)
 {
-	uint8_t n = 0, i;
+	uint8_t n, i, ok = 0;
 
-	if (!(PINB & (1 << PB2)))
-		return 0;	/* still selected */
+	/* Copy outside any critical section (every cli in the main loop
+	 * can delay a servo edge by as much), then claim the transfer only
+	 * if no new window started meanwhile; else it is dropped whole. */
+	n = slave.idx;
+	if (n == 0 || slave_busy())
+		return 0;
+	for (i = 0; i < n && i < max && i < LL_SIZE; i++)
+		rx[i] = slave.rx[i];
 	ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
-		n = slave.idx;
-		for (i = 0; i < n && i < max && i < LL_SIZE; i++)
-			rx[i] = slave.rx[i];
-		slave.idx = 0;
+		if (slave.idx == n && !slave_busy()) {
+			slave.idx = 0;
+			ok = 1;
+		}
 	}
-	return n;
+	return ok ? n : 0;
 }
 
 uint8_t hal_slave_set_reply(const uint8_t *tx, uint8_t n)
 {
-	uint8_t i, ok = 0;
+	uint8_t i, ok = 0, next = (uint8_t)!slave.cur;
 
+	if (slave_busy())
+		return 0;
+	for (i = 0; i < n && i < LL_SIZE; i++)
+		slave.tx[next][i] = tx[i];	/* not the one in use */
 	ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
-		if ((PINB & (1 << PB2)) && slave.idx == 0) {
-			for (i = 0; i < n && i < LL_SIZE; i++)
-				slave.tx[i] = tx[i];
-			SPDR = slave.tx[0];
+		if (!slave_busy() && slave.idx == 0) {
+			/* SPDR a few cycles after seeing SS high: a select can
+			 * follow at any moment (the master leaves LL_SELECT_US
+			 * before its first clock). */
+			SPDR = slave.tx[next][0];
+			slave.cur = next;
 			ok = 1;
 		}
 	}
@@ -186,13 +210,6 @@ uint8_t hal_foot_closed(void)
 
 void hal_servo_set(const uint16_t width_us[3])
 {
-	uint8_t i;
-
-	/* One 16-bit word per critical section (~1 us off): the frame-start
-	 * latch may then see a mix of old and new widths for one frame,
-	 * each of them valid, rather than the SPI reload being held up. */
-	for (i = 0; i < 3; i++)
-		ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
-			servo.pending[i] = width_us[i];
-		}
+	/* No critical section: see servo_set() and servo.h. */
+	servo_set(&servo, width_us);
 }

@@ -155,7 +155,10 @@ static uint16_t spi_ready;
 uint8_t hal_spi_first(uint8_t leg, uint8_t out)
 {
 	PORTC &= (uint8_t)~(1u << leg);
-	spi_ready = TCNT1;	/* its first byte is preloaded: no gap */
+	/* Its first byte is preloaded, so no gap: only LL_SELECT_US for the
+	 * slave to see SS low (and to finish a reply update it may have
+	 * begun just before). */
+	spi_ready = (uint16_t)(TCNT1 + 2u * LL_SELECT_US);
 	return hal_spi_xfer(out);
 }
 

@@ -7,6 +7,7 @@ void servo_init(servo_t *s)
 
 	for (i = 0; i < SERVO_CHANNELS; i++)
 		s->width[i] = s->pending[i] = 0;
+	s->fresh = 0;
 	/* Start as if a frame just ended, 100 us before the next one. */
 	s->phase = 3;
 	s->used = SERVO_PERIOD_US - 100u;
@@ -16,8 +17,12 @@ void servo_set(servo_t *s, const uint16_t width_us[SERVO_CHANNELS])
 {
 	uint8_t i;
 
+	/* Called from the main loop while the interrupt may fire at any
+	 * point: a set is only taken once it is whole. */
+	s->fresh = 0;
 	for (i = 0; i < SERVO_CHANNELS; i++)
 		s->pending[i] = width_us[i];
+	s->fresh = 1;
 }
 
 static uint16_t slot(uint16_t w)
@@ -42,10 +47,13 @@ uint16_t servo_step(servo_t *s, uint8_t *pins)
 		s->used = (uint16_t)(s->used + d);
 		return d;
 	}
-	/* End of frame: wait out the 20 ms, latch the new widths. */
+	/* End of frame: wait out the 20 ms, latch a complete new set. */
 	d = (uint16_t)(SERVO_PERIOD_US - s->used);
-	for (i = 0; i < SERVO_CHANNELS; i++)
-		s->width[i] = s->pending[i];
+	if (s->fresh) {
+		for (i = 0; i < SERVO_CHANNELS; i++)
+			s->width[i] = s->pending[i];
+		s->fresh = 0;
+	}
 	s->phase = 0;
 	s->used = 0;
 	*pins = high(s, 0);

@@ -19,7 +19,9 @@
  *
  * A width of 0 means no pulse on that channel (a 1 ms slot, pin low).
  * Widths set with servo_set() are latched at the start of the next frame,
- * so a pulse is never torn.
+ * all three together: servo_set() clears `fresh` before it writes and sets
+ * it after, so the interrupt never takes a half-written set, and no
+ * critical section is needed (the SPI interrupt is never held off).
  */
 #define SERVO_CHANNELS 3u
 #define SERVO_PERIOD_US 20000u
@@ -27,7 +29,8 @@
 
 typedef struct {
 	uint16_t width[SERVO_CHANNELS];		/* this frame */
-	uint16_t pending[SERVO_CHANNELS];	/* from the next frame */
+	volatile uint16_t pending[SERVO_CHANNELS]; /* from the next frame */
+	volatile uint8_t fresh;			/* pending is complete, new */
 	uint16_t used;				/* us of this frame so far */
 	uint8_t phase;				/* event just output */
 } servo_t;

@@ -10,6 +10,7 @@
  *   until a RELEASE, and a corrupt transfer is dropped and reported.
  * Prints "key value" lines; exit status 0 when every check passed.
  */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -29,6 +30,10 @@ static unsigned width[3], pulses[3], overlap;
 static avr_cycle_count_t last_e0, period;
 static uint8_t level;
 static int fails;
+/* while set, the largest distance of any pulse from want[] */
+static int track;
+static unsigned want[3];
+static double worst_us;
 
 static void check(int ok, const char *what)
 {
@@ -76,9 +81,13 @@ static void servo_hook(struct avr_irq_t *irq, uint32_t value, void *param)
 		}
 	} else if (level & (1u << ch)) {
 		level &= (uint8_t)~(1u << ch);
-		width[ch] = (unsigned)((avr->cycle - rise[ch]) * 1000000u /
-				       avr->frequency);
+		double w = (double)(avr->cycle - rise[ch]) * 1e6 /
+			avr->frequency;
+
+		width[ch] = (unsigned)w;
 		pulses[ch]++;
+		if (track && fabs(w - want[ch]) > worst_us)
+			worst_us = fabs(w - want[ch]);
 	}
 }
 
@@ -89,21 +98,40 @@ static void spi_hook(struct avr_irq_t *irq, uint32_t value, void *param)
 	last_out = (uint8_t)value;
 }
 
-/* One select window: returns what the leg shifted out. */
+/*
+ * One select window at the master's real pace (hal_avr_master.c): first
+ * clock LL_SELECT_US after SS falls, 8 us a byte at 1 MHz, LL_GAP_US
+ * between bytes, SS back up right after the last one. simavr hands the
+ * slave a whole byte at once, so the byte the leg shifts out is sampled
+ * from its SPDR when that byte *starts*; a reload that came later than the
+ * gap counts in late_reloads.
+ */
+static unsigned late_reloads;
+#define SPDR_DATA 0x2F		/* SPDR (I/O 0x0F) in data space */
+
 static void transfer(const uint8_t *out, uint8_t *in, int n)
 {
 	int i;
 
 	avr_raise_irq(ss_pin, 0);
-	run_us(5);
+	run_us(LL_SELECT_US);
 	for (i = 0; i < n; i++) {
-		/* the slave outputs its SPDR as the master's byte arrives */
+		uint8_t at_start = avr->data[SPDR_DATA];
+
+		run_us(8);
 		avr_raise_irq(spi_in, out[i]);
 		in[i] = last_out;
-		run_us(8 + LL_GAP_US);
+		if (in[i] != at_start)
+			late_reloads++;
+		if (i + 1 < n)
+			run_us(LL_GAP_US);
 	}
+	run_us(1);
 	avr_raise_irq(ss_pin, 1);
-	run_us(200);	/* the leg's main loop takes the transfer */
+	/* The master comes back to a leg after the five others at the
+	 * earliest (~0.5 ms); the leg turns a transfer around well within
+	 * that (~0.2 ms: take, apply, reply). */
+	run_us(500);
 }
 
 static void command(uint8_t mode, uint16_t r0, uint16_t r1, uint16_t r2,
@@ -148,6 +176,7 @@ int main(int argc, char **argv)
 			(void *)(intptr_t)ch);
 	/* trap 5: inputs driven from here must be declared external, or the
 	 * firmware's own PORT/DDR writes overwrite them */
+	memset(&ext, 0, sizeof(ext));
 	ext.name = 'B';
 	ext.mask = 1 << 2;
 	ext.value = 1 << 2;
@@ -218,6 +247,35 @@ int main(int argc, char **argv)
 	check(ok && (r.status & LL_ST_RX_ERROR), "corrupt transfer reported");
 	run_us(45000);
 	check(width[0] >= 999 && width[0] <= 1001, "corrupt refs not used");
+	/* Jitter: 400 transfers at pseudo-random phases against the servo
+	 * frame, same references, so every pulse should be exactly them. */
+	{
+		uint32_t lcg = 12345;
+		int k, rx_err = 0;
+
+		command(RP_REFLEX_MODE_STANCE, 1300, 1600, 1900, &r, &ok);
+		run_us(45000);
+		want[0] = 1300;
+		want[1] = 1600;
+		want[2] = 1900;
+		track = 1;
+		for (k = 0; k < 400; k++) {
+			command(RP_REFLEX_MODE_STANCE, 1300, 1600, 1900, &r,
+				&ok);
+			if (!ok || (r.status & LL_ST_RX_ERROR))
+				rx_err++;
+			lcg = lcg * 1103515245u + 12345u;
+			run_us(100 + (lcg >> 16) % 2900);
+		}
+		track = 0;
+		printf("stress_transfers 400\n");
+		printf("stress_link_errors %d\n", rx_err);
+		printf("late_reloads %u\n", late_reloads);
+		printf("worst_pulse_error_us %.2f\n", worst_us);
+		check(rx_err == 0, "no link errors under stress");
+		check(late_reloads == 0, "every reply byte reloaded in the gap");
+		check(worst_us < 8.0, "pulse error under one deadband");
+	}
 	printf("checks_failed %d\n", fails);
 	return fails ? 1 : 0;
 }

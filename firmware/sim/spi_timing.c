@@ -57,7 +57,7 @@ static void reply_of(int leg)
 	r.pot[0] = (uint16_t)(100 * leg + 1);
 	r.pot[1] = (uint16_t)(100 * leg + 2);
 	r.pot[2] = (uint16_t)(100 * leg + 3);
-	ll_pack_reply(&r, slave[leg].tx);
+	ll_pack_reply(&r, ll_slave_tx(&slave[leg]));
 }
 
 /* A chip-select pin changed (trap 6: simavr has no slave select). */
@@ -100,7 +100,7 @@ static void spi_hook(struct avr_irq_t *irq, uint32_t value, void *param)
 		return;
 	}
 	out = slave[selected].idx < LL_SIZE ?
-		slave[selected].tx[slave[selected].idx] : 0xFF;
+		ll_slave_tx(&slave[selected])[slave[selected].idx] : 0xFF;
 	ll_slave_byte(&slave[selected], (uint8_t)value);
 	avr_raise_irq(spi_in, out);
 }

@@ -16,8 +16,8 @@ static void service(fake_leg_t *f)
 	f->slave.idx = 0;
 	if (n)
 		leg_on_transfer(&f->leg, rx, n);
-	leg_reply(&f->leg, f->slave.tx);
-	f->spdr = f->slave.tx[0];
+	leg_reply(&f->leg, ll_slave_tx(&f->slave));
+	f->spdr = ll_slave_tx(&f->slave)[0];
 }
 
 static void on_select(int leg)
@@ -51,8 +51,8 @@ void fake_legs_init(void)
 	memset(fake_legs, 0, sizeof(fake_legs));
 	for (i = 0; i < RP_NUM_LEGS; i++) {
 		leg_init(&fake_legs[i].leg);
-		leg_reply(&fake_legs[i].leg, fake_legs[i].slave.tx);
-		fake_legs[i].spdr = fake_legs[i].slave.tx[0];
+		leg_reply(&fake_legs[i].leg, ll_slave_tx(&fake_legs[i].slave));
+		fake_legs[i].spdr = ll_slave_tx(&fake_legs[i].slave)[0];
 	}
 	cur = -1;
 	host.on_select = on_select;
@@ -65,8 +65,8 @@ void fake_legs_switch(int i, uint8_t closed)
 
 	f->foot_raw = closed;
 	leg_on_switch(&f->leg, closed, host.ms);
-	leg_reply(&f->leg, f->slave.tx);
-	f->spdr = f->slave.tx[0];
+	leg_reply(&f->leg, ll_slave_tx(&f->slave));
+	f->spdr = ll_slave_tx(&f->slave)[0];
 }
 
 void fake_legs_widths(int i, uint16_t w[3])

@@ -95,7 +95,7 @@ TEST(leg_slave_engine_shifts_reply_and_marks_overlong)
 
 	memset(&s, 0, sizeof(s));
 	for (i = 0; i < LL_SIZE; i++)
-		s.tx[i] = (uint8_t)(0xB0 + i);
+		s.tx[0][i] = (uint8_t)(0xB0 + i);
 	/* SPDR held tx[0] before the window; each byte loads the next. */
 	for (i = 0; i < LL_SIZE; i++)
 		out[i] = ll_slave_byte(&s, (uint8_t)(0x10 + i));
