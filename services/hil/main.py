@@ -29,6 +29,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # must precede `import mujoco`
 import argparse  # noqa: E402
 import logging  # noqa: E402
 import queue  # noqa: E402
+import shutil  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -105,8 +106,9 @@ class Coupling:
         params = EngineParams(timestep=cfg.timestep, control_rate=1.0 / self.sync_s,
                               seed=cfg.seed, sensors=SensorParams(noise=cfg.noise))
         self.engine = SimEngine(scenario, params)
-        run_dir = Path(cfg.run_dir or os.environ.get("RAGNO_HIL_DIR", "")
-                       or f"/tmp/ragno-hil-{robot}")
+        given = cfg.run_dir or os.environ.get("RAGNO_HIL_DIR", "")
+        run_dir = Path(given or f"/tmp/ragno-hil-{robot}")
+        self._auto_dir = run_dir if not given else None
         self.harness = hh.Harness(
             master_elf=cfg.master_elf or hh.MASTER_ELF, leg_elf=cfg.leg_elf or hh.LEG_ELF,
             board=cfg.board or hh.BOARD, run_dir=run_dir, quantum_us=cfg.quantum_us,
@@ -174,7 +176,11 @@ class Coupling:
         return self.engine.time / wall if wall > 0 else 0.0
 
     def close(self) -> dict[str, str]:
-        return self.harness.close()
+        """Stop the harness; the default run folder goes too (a given one stays)."""
+        bye = self.harness.close()
+        if self._auto_dir is not None:
+            shutil.rmtree(self._auto_dir, ignore_errors=True)
+        return bye
 
 
 class HilService:
