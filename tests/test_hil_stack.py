@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -131,5 +132,9 @@ def test_killing_the_gait_service_leaves_the_firmware_holding_the_stance(
         # the bridge reports it: the firmware's WATCHDOG status, or no order for watchdog_ms
         assert js.watchdog_tripped
         assert "firmware halted" not in hil.output()
+        # A clean stop: the bridge's goodbye, the harness, the run folder.
+        rc, took = hil.terminate(timeout=10)
+        assert rc == 0 and took < 3.0, (rc, took, hil.output()[-2000:])
+        assert not Path(f"/tmp/ragno-hil-{robot_name}").exists()
     finally:
         poses.close()
