@@ -4,9 +4,9 @@ The services run as separate processes over Zenoh, started from compose.yaml thr
 `ragno.launcher.Stack`: first the router and the gait service (with the scenario's gait
 and parameters as flags), then — once this process is connected and the initial
 commands are out — the simulator (`--scenario FILE --duration D`). The timeline is
-played on sim time (sim/clock): each command is published ahead of its time and
-stamped with it; in lockstep the gait service holds it for the tick whose sim time
-reaches the stamp, so a run gives the same result however loaded the machine is.
+played on sim time (sim/clock), each command stamped with its time; in lockstep they are
+all published before the sim starts and the gait service holds each for the tick whose
+sim time reaches its stamp, so a run gives the same result however loaded the machine is.
 Metrics come from truth/pose (ground truth), gait/phase and state/joints.
 """
 
@@ -30,7 +30,6 @@ import numpy as np
 
 from ragno.scenario import Scenario, ScenarioError, Terrain, load_scenario
 
-LEAD = 1.0            # s of sim time a lockstep command is published ahead of its time
 FALL_TILT_DEG = 45.0
 FALL_CLEARANCE = 0.03  # m: body origin this close to the ground is a body on the ground
 
@@ -229,7 +228,9 @@ def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | Non
     out = log if log is not None else sys.stderr
     rec = Recorder()
     msgs = _messages(sc)
-    lead = LEAD if lockstep else 0.0
+    # Lockstep: every command goes out before the sim starts, stamped with its time; the
+    # gait holds each for its tick, so nothing depends on how fast this process is.
+    lead = math.inf if lockstep else 0.0
     with Stack(compose_file, profiles=profiles, services=["gait"], env=env,
                overrides={"gait": {"command": gait_cmd}}, out=out) as _gait_stack:
         conf = zenoh.Config()
@@ -264,10 +265,7 @@ def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | Non
                     rec.new_clock.wait(0.2)
                     rec.new_clock.clear()
                     now = rec.sim_time
-                    if lockstep:
-                        publish_due(now + lead)
-                    else:
-                        publish_due(now)
+                    publish_due(now + lead)
                     if now >= sc.duration - 1e-6 or sim.wait(timeout=0) is not None:
                         break
                 else:

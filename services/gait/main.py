@@ -70,6 +70,7 @@ class GaitService:
         self._t_odom: float | None = None
         self._held: list = []          # lockstep: commands stamped for a later tick
         self._last_tick = -1
+        self.stale_state = 0
         self._last_cmd: JointCommand | None = None
         self._held_seq = 0
         node.subscribe(keys.STATE_JOINTS, lambda m: self._latest("_joints", m))
@@ -82,7 +83,8 @@ class GaitService:
         for name, fn in (("ticks", lambda: self.ticks), ("tick_ms", lambda: self.tick_ms),
                          ("lockstep", lambda: float(self.lockstep)),
                          ("gait_switches", lambda: self.engine.switches),
-                         ("commands_rejected", lambda: self.rejected_commands)):
+                         ("commands_rejected", lambda: self.rejected_commands),
+                         ("stale_state", lambda: self.stale_state)):
             node.add_stat(name, fn)
 
     # ------------------------------------------------------------------ callbacks
@@ -258,14 +260,21 @@ class GaitService:
             self.step(t, clk.tick)
             self._last_tick = clk.tick
 
-    def _wait_state(self, t: float, timeout: float = 0.05) -> None:
+    def _wait_state(self, t: float, timeout: float = 0.5) -> None:
         """The sim publishes a tick's state before its clock; if the clock overtook some
-        of it on the way, give it a moment to arrive (then go on without it)."""
+        of it on the way (a loaded machine), wait for it: answering on stale state would
+        make the run depend on the machine. After `timeout` go on, and say so."""
         end = time.monotonic() + timeout
-        while time.monotonic() < end:
+        while True:
             with self._lock:
                 slots = (self._joints, self._contacts, self._imu)
             if all(s is None or _stamp(s[0]) >= t - 1e-6 for s in slots):
+                return
+            if time.monotonic() >= end:
+                self.stale_state += 1
+                log.warning("lockstep: the state for t=%.3f did not arrive within %.1f s; "
+                            "answering on older state (%d times)", t, timeout,
+                            self.stale_state)
                 return
             time.sleep(0.0002)
 
