@@ -101,6 +101,10 @@ def test_leg_image_in_simavr():
     out = make("leg-check").stdout
     got = dict(re.findall(r"^(\w+) (.+)$", out, re.M))
     assert got["checks_failed"] == "0", out
+    # 400 transfers at random phases at the real SPI pace: no reply byte late, no link
+    # error, pulses within the servo's ~8 us deadband of their references
+    assert got["late_reloads"] == "0" and got["stress_link_errors"] == "0"
+    assert float(got["worst_pulse_error_us"]) < 8.0
     widths = [int(w) for w in got["width_us"].split()]
     # interrupt entry waits for the running instruction: +-1 us of reading
     assert all(abs(w - want) <= 1 for w, want in zip(widths, (1200, 1500, 1900), strict=True))

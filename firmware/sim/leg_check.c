@@ -58,7 +58,7 @@ static void run_us(double us)
 		int st = avr_run(avr);
 
 		if (st == cpu_Done || st == cpu_Crashed) {
-			fprintf(stderr, "leg_check: the AVR stopped (%d)\n", st);
+			fprintf(stderr, "leg_check: AVR stopped (%d)\n", st);
 			exit(2);
 		}
 	}
@@ -273,7 +273,7 @@ int main(int argc, char **argv)
 		printf("late_reloads %u\n", late_reloads);
 		printf("worst_pulse_error_us %.2f\n", worst_us);
 		check(rx_err == 0, "no link errors under stress");
-		check(late_reloads == 0, "every reply byte reloaded in the gap");
+		check(late_reloads == 0, "every reply byte reloaded in time");
 		check(worst_us < 8.0, "pulse error under one deadband");
 	}
 	printf("checks_failed %d\n", fails);
