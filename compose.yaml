@@ -93,9 +93,11 @@ services:
     # The MuJoCo robot driven by the real firmware in simavr (same keys as sim and bridge).
     command: ["ragno", "hil"]
     profiles: [hil]
+    stop_grace_period: 5s          # the harness, its bridge child and the pty
     environment:
       <<: *ragno-env
       MUJOCO_GL: ${MUJOCO_GL:-egl}
+      RAGNO_HIL_DIR: ${RAGNO_HIL_DIR:-/tmp/ragno-hil-${RAGNO_ROBOT:-ragno1}}
     healthcheck: {<<: *ragno-health, test: ["CMD", "ragno", "params", "hil", "--ping"]}
 
   bridge:
