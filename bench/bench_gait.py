@@ -1,0 +1,111 @@
+"""Gait figures on the simulated robot (lockstep): speed, margin, current and drift per gait; slope tilt.
+
+    ragno bench gait [--json] [--duration S]
+
+Each gait walks flat ground commanded faster than it can go, so the stride limiter
+clamps it to its own top speed; then the tripod climbs a 10 degree slope with leveling
+on and off. Everything runs as in `ragno run --lockstep` (sim and gait as processes over
+Zenoh). Goals (docs/gait.md): tripod >= 0.16 m/s, drift < 5 % of the distance walked,
+tilt < 3 deg on the slope with leveling.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from ragno.experiment import run_scenario  # noqa: E402
+from ragno.scenario import parse_scenario  # noqa: E402
+
+FLAT = """name: bench-{gait}
+description: {gait} on flat ground, commanded faster than it can walk
+terrain: {{kind: flat}}
+gait: {{type: {gait}}}
+timeline:
+  - {{t: 0.5, velocity: {{vx: 0.4}}}}
+duration: {duration}
+"""
+SLOPE = """name: bench-slope-{name}
+description: tripod up a 10 degree slope, leveling {name}
+terrain: {{kind: slope, angle_deg: 10, axis: x}}
+gait: {{type: tripod, leveling: {leveling}}}
+timeline:
+  - {{t: 0.5, velocity: {{vx: 0.10}}}}
+duration: {duration}
+"""
+
+
+def _run(text: str, tmp: Path, log) -> dict:
+    path = tmp / "scenario.yaml"
+    path.write_text(text)
+    sc = parse_scenario(text, str(path))
+    return run_scenario(sc, lockstep=True, log=log)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    ap.add_argument("--duration", type=float, default=8.0, help="sim s per flat walk (8)")
+    args = ap.parse_args(argv)
+    out: dict = {"gaits": {}, "slope": {}}
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory() as d, open(Path(d) / "services.log", "w") as log:
+        tmp = Path(d)
+        for gait in ("tripod", "ripple", "wave"):
+            dur = args.duration * (1.5 if gait == "wave" else 1.0)
+            m = _run(FLAT.format(gait=gait, duration=dur), tmp, log)
+            dist = max(m["distance_m"], 1e-9)
+            out["gaits"][gait] = {
+                "steady_speed_mps": m["steady_speed_mps"],
+                "min_stability_margin_m": m["min_stability_margin_m"],
+                "supply_current_a": m["supply_current_a"],
+                "distance_m": m["distance_m"],
+                "drift_pct": round(100 * abs(m["final_pose"]["y"]) / dist, 2),
+                "yaw_drift_deg": m["final_pose"]["yaw_deg"],
+                "max_tilt_deg": m["max_tilt_deg"],
+                "clamped_by": m["clamp_reasons"][:1],
+                "fell": m["fell"],
+                "rtf": m["rtf"],
+            }
+        for name, leveling in (("on", "true"), ("off", "false")):
+            m = _run(SLOPE.format(name=name, leveling=leveling, duration=args.duration),
+                     tmp, log)
+            out["slope"][f"leveling_{name}"] = {
+                "steady_tilt_deg": m["steady_tilt_deg"], "max_tilt_deg": m["max_tilt_deg"],
+                "steady_speed_mps": m["steady_speed_mps"],
+                "min_stability_margin_m": m["min_stability_margin_m"],
+                "supply_current_a": m["supply_current_a"], "fell": m["fell"]}
+    tri = out["gaits"]["tripod"]
+    out["goals"] = {
+        "tripod_speed_ge_0.16": tri["steady_speed_mps"] >= 0.16,
+        "drift_lt_5pct": all(g["drift_pct"] < 5 for g in out["gaits"].values()),
+        "slope_tilt_lt_3deg_leveled": out["slope"]["leveling_on"]["steady_tilt_deg"] < 3,
+        "never_fell": not any(g["fell"] for g in (*out["gaits"].values(),
+                                                    *out["slope"].values())),
+    }
+    out["wall_s"] = round(time.monotonic() - t0, 1)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print("gait     speed m/s  margin mm  current A  drift %  yaw deg  limited by")
+        for g, r in out["gaits"].items():
+            print(f"{g:8s} {r['steady_speed_mps']:9.3f} {1000 * r['min_stability_margin_m']:10.1f}"
+                  f" {r['supply_current_a']:10.2f} {r['drift_pct']:8.2f} "
+                  f"{r['yaw_drift_deg']:8.2f}  {(r['clamped_by'] or ['-'])[0]}")
+        for k, r in out["slope"].items():
+            print(f"10 deg slope, {k.replace('_', ' ')}: tilt {r['steady_tilt_deg']:.1f} deg "
+                  f"(max {r['max_tilt_deg']:.1f}), {r['steady_speed_mps']:.3f} m/s")
+        print("goals: " + ", ".join(f"{k} {'ok' if v else 'MISSED'}"
+                                    for k, v in out["goals"].items()))
+    return 0 if all(out["goals"].values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
