@@ -203,8 +203,14 @@ def _free_port() -> int:
 
 def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | None = None,
                  compose_file: str | None = None, log=None, timeout: float | None = None,
-                 robot: str | None = None) -> dict:
-    """Bring up the stack for `sc`, play it, stop everything; returns `metrics`."""
+                 robot: str | None = None,
+                 extra_services: dict[str, list[str] | None] | None = None) -> dict:
+    """Bring up the stack for `sc`, play it, stop everything; returns `metrics`.
+
+    `extra_services` maps more compose services (e.g. recorder, viewer) to a command
+    override (None: compose's command); they start after the gait, before the sim, so
+    they see the whole run, and stop after it.
+    """
     import zenoh
 
     from ragno import codec
@@ -258,9 +264,14 @@ def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | Non
                     pubs[spec].put(codec.encode(msg))
 
             publish_due(lead)
+            extra = dict(extra_services or {})
+            extras = contextlib.nullcontext() if not extra else Stack(
+                compose_file, profiles=profiles, services=list(extra), no_deps=True, env=env,
+                overrides={k: {"command": v} for k, v in extra.items() if v}, out=out)
             deadline = time.monotonic() + timeout
-            with Stack(compose_file, profiles=profiles, services=[machine], no_deps=True,
-                       env=env, overrides={machine: {"command": sim_cmd}}, out=out) as sim:
+            with extras, Stack(compose_file, profiles=profiles, services=[machine],
+                               no_deps=True, env=env, overrides={machine: {"command": sim_cmd}},
+                               out=out) as sim:
                 while time.monotonic() < deadline:
                     rec.new_clock.wait(0.2)
                     rec.new_clock.clear()
