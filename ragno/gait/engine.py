@@ -249,8 +249,10 @@ class GaitEngine:
         return n
 
     def lift_for(self, i: int) -> float:
-        """Leg i's step height: the setting, or what the leg reaches from its ground."""
-        h = -(self.ground_z() + self.terrain.dz[i]) + ROBOT.foot_radius
+        """Leg i's step height: the setting, or what the leg reaches at its swing apex
+        (over its neutral point, on the support plane)."""
+        n = self.neutral_points()[i]
+        h = -(self.ground_z() + self.terrain.predict(n[:2])) + ROBOT.foot_radius
         return float(min(self.s.step_height, max_lift(h)[i]))
 
     def home(self) -> np.ndarray:
@@ -483,7 +485,7 @@ class GaitEngine:
         if np.any(np.abs(self.v_state) > 1e-4):
             reasons.append(self._slow_reason)
         lift_h = min(self.lift_for(i) for i in range(N_LEGS))
-        if lift_h < self.s.step_height - 1e-4 and sched.stepping:
+        if lift_h < self.s.step_height - 5e-4 and sched.stepping:
             reasons.append(f"step height {self.s.step_height:.3f} m limited to {lift_h:.3f} m"
                            f" (femur range at body height {self.height.h:.3f} m)")
         if self.action in ("stop", "sit"):
