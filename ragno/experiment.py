@@ -204,12 +204,14 @@ def _free_port() -> int:
 def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | None = None,
                  compose_file: str | None = None, log=None, timeout: float | None = None,
                  robot: str | None = None,
-                 extra_services: dict[str, list[str] | None] | None = None) -> dict:
+                 extra_services: dict[str, list[str] | None] | None = None,
+                 progress=None) -> dict:
     """Bring up the stack for `sc`, play it, stop everything; returns `metrics`.
 
     `extra_services` maps more compose services (e.g. recorder, viewer) to a command
     override (None: compose's command); they start after the gait, before the sim, so
-    they see the whole run, and stop after it.
+    they see the whole run, and stop after it. `progress(sim_time, duration)` is called
+    as the run advances.
     """
     import zenoh
 
@@ -276,6 +278,8 @@ def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | Non
                     rec.new_clock.wait(0.2)
                     rec.new_clock.clear()
                     now = rec.sim_time
+                    if progress is not None:
+                        progress(now, sc.duration)
                     publish_due(now + lead)
                     if now >= sc.duration - 1e-6 or sim.wait(timeout=0) is not None:
                         break
