@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 
 import pytest
@@ -23,4 +24,4 @@ def test_demo_walks_records_and_summarises(tmp_path):
     for key in ("state/joints", "truth/pose", "cmd/joints", "gait/phase"):
         assert any(t.endswith(key) for t in topics), (key, sorted(topics))
     assert (out / "session.rrd").stat().st_size > 10_000
-    assert "fell                   False" in r.stdout
+    assert re.search(r"fell\s+False", r.stdout), r.stdout
