@@ -164,9 +164,18 @@ def test_watchdog_holds_the_stance_when_orders_stop(link):
     link.step(200)                   # 400 ms without an order (watchdog 250 ms)
     r = link.h.report
     assert np.allclose(r.widths_us, refs, atol=JITTER_US)   # still pulsing: holding, not limp
-    # (a STATE_REQUEST re-arms the firmware's watchdog: the trip shows in errors)
+    # A STATE_REQUEST is not a servo order: it does not re-arm the watchdog.
     m = link.request(sp.StateRequest, sp.Measurement)
     assert m.errors & sp.Errors.WATCHDOG_TRIPPED, m
+    assert m.status & sp.Status.WATCHDOG, m
+    for _ in range(20):              # a host that only polls: still tripped
+        link.step(5)
+        m = link.request(sp.StateRequest, sp.Measurement)
+    assert m.status & sp.Status.WATCHDOG, m
+    link.set_refs(refs)              # the next servo order re-arms it
+    link.step(5)
+    m = link.request(sp.StateRequest, sp.Measurement)
+    assert not m.status & sp.Status.WATCHDOG, m
 
 
 def test_parallel_runs_do_not_collide(built, tmp_path):

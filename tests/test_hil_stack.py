@@ -12,6 +12,7 @@ import pytest
 from conftest import wait_until
 
 from ragno import codec
+from ragno import serial_protocol as sp
 from ragno.msgs import VelocityCommand, keys
 from ragno.scenario import load_scenario
 from services.hil import harness as hh
@@ -68,6 +69,7 @@ class Poses:
         self.lock = threading.Lock()
         self.poses: list[tuple[float, object]] = []
         self.joints: list = []
+        self.joint_t: list[float] = []
         self._subs = [zsession.declare_subscriber(keys.TRUTH_POSE.expr(robot), self._pose),
                       zsession.declare_subscriber(keys.STATE_JOINTS.expr(robot), self._joint)]
 
@@ -80,6 +82,7 @@ class Poses:
         m = codec.decode(keys.STATE_JOINTS, sample.payload.to_bytes())
         with self.lock:
             self.joints.append(m)
+            self.joint_t.append(time.monotonic())
 
     def last(self):
         with self.lock:
@@ -94,7 +97,7 @@ class Poses:
             s.undeclare()
 
 
-def test_killing_the_gait_service_leaves_the_firmware_holding_the_stance(
+def test_killing_the_gait_service_makes_the_firmware_watchdog_hold_the_stance(
         built, start_service, zsession, robot_name):
     poses = Poses(zsession, robot_name)
     try:
@@ -115,6 +118,9 @@ def test_killing_the_gait_service_leaves_the_firmware_holding_the_stance(
             time.sleep(0.1)
         moved = poses.last()
         assert moved.x - start.x > 0.05, (start, moved, gait.output()[-2000:])
+        with poses.lock:
+            assert not any(j.watchdog_tripped for j in poses.joints[-10:])
+        t_kill = time.monotonic()
         gait.close()                 # SIGKILL: no last command, no goodbye
         time.sleep(1.0)              # the watchdog (250 ms) and the motion settle
         t0 = time.monotonic()
@@ -128,9 +134,16 @@ def test_killing_the_gait_service_leaves_the_firmware_holding_the_stance(
         assert abs(held[-1].roll) < 0.2 and abs(held[-1].pitch) < 0.2
         with poses.lock:
             js = poses.joints[-1]
+            trips = [t for t, j in zip(poses.joint_t, poses.joints, strict=True)
+                     if t >= t_kill and j.watchdog_tripped]
         # (a leg the gait left in swing may be blocked by its reflex: it holds too)
-        # the bridge reports it: the firmware's WATCHDOG status, or no order for watchdog_ms
-        assert js.watchdog_tripped
+        # The firmware's own watchdog tripped although the bridge kept polling (only
+        # servo orders re-arm it); the bridge maps its WATCHDOG status, nothing else.
+        assert js.watchdog_tripped, js
+        assert js.error_flags >> 16 & int(sp.Status.WATCHDOG), hex(js.error_flags)
+        trip_s = trips[0] - t_kill
+        print(f"watchdog reported {1000 * trip_s:.0f} ms after the gait was killed")
+        assert 0.2 < trip_s < 0.8, trip_s   # 250 ms, the pending ticks, the 50 Hz poll
         assert "firmware halted" not in hil.output()
         # A clean stop: the bridge's goodbye, the harness, the run folder.
         rc, took = hil.terminate(timeout=10)

@@ -13,9 +13,12 @@ radio drops. Its model, deliberately simple:
   per rad/s around mid-scale, from the `roll`, `pitch`, `yaw_rate` knobs;
 * foot switches (`set_foot`): a switch closing while its leg is in SWING blocks the leg
   (its references freeze) until a SET_REFS with RELEASE for it;
-* watchdog: no SET_REFS/HOLD/RELAX for watchdog_ms after the first SET_REFS -> hold
-  position and report WATCHDOG (and WATCHDOG_TRIPPED once);
-* knobs: `silent` (read and drop everything), `inject(bytes)` (garbage towards the
+* watchdog (the firmware's rule): only orders to the servos (SET_REFS, HOLD, RELAX) arm
+  and re-arm it, requests and CONFIG do not; none for watchdog_ms -> hold position and
+  report WATCHDOG (and WATCHDOG_TRIPPED once) until the next servo order;
+* knobs: `silent` (read and drop everything), `watchdog_enabled`, `reply_delay_s`
+  (every reply leaves that much later: a slow link), `max_requests_outstanding`
+  (observed: the most STATE_REQUESTs received and not yet answered at once), `inject(bytes)` (garbage towards the
   host), `config_override` (fields the CONFIG_DATA answer reports differently, as a
   robot with another configuration would), `received` (the orders it got).
 
@@ -71,6 +74,8 @@ class VirtualRobot:
         self._wake_r, self._wake_w = os.pipe()
         # knobs
         self.silent = False
+        self.watchdog_enabled = True
+        self.reply_delay_s = 0.0
         self.config_override: dict | None = None
         self.roll = self.pitch = self.yaw_rate = 0.0
         self.gyro_bias_counts = 0.0
@@ -79,6 +84,8 @@ class VirtualRobot:
         self.received: deque[tuple[float, sp.Frame]] = deque(maxlen=20000)
         self.dropped_bytes = 0
         self.answered = 0
+        self.requests_outstanding = 0
+        self.max_requests_outstanding = 0
         self.opens = 0
         self._reset_state()
 
@@ -91,13 +98,14 @@ class VirtualRobot:
         self.blocked = [False] * 6
         self.feet = [False] * 6
         self.hold = self.relaxed = self.watchdog = False
+        self.watchdog_armed = False
         self.no_refs = True
         self.errors = sp.Errors(0)
         self.refs_seq = 0
         self._last_order = time.monotonic()
         self._parser = sp.FrameParser()
         self._inq: deque[tuple[float, list]] = deque()
-        self._outq: deque[tuple[float, bytes]] = deque()
+        self._outq: deque[tuple[float, bytes, bool]] = deque()
         self._txbuf = bytearray()
         self._up_free = self._down_free = 0.0
 
@@ -137,6 +145,7 @@ class VirtualRobot:
             self._txbuf.clear()
             self._inq.clear()
             self._outq.clear()
+            self.requests_outstanding = 0
         os.replace(tmp, self.link)
         self.opens += 1
 
@@ -192,7 +201,9 @@ class VirtualRobot:
                     for f in self._inq.popleft()[1]:
                         self._handle(f, now)
                 while self._outq and self._outq[0][0] <= now:
-                    self._txbuf += self._outq.popleft()[1]
+                    _, data, meas = self._outq.popleft()
+                    self._txbuf += data
+                    self.requests_outstanding -= meas
                 self._flush()
                 master = self._master
                 due = [q[0][0] for q in (self._inq, self._outq) if q]
@@ -249,19 +260,21 @@ class VirtualRobot:
     def _reply(self, frame: sp.Frame, now: float) -> None:
         data = sp.encode(frame)
         self.answered += 1
-        if not self.byte_time:
+        meas = isinstance(frame, sp.Measurement)
+        if not self.byte_time and not self.reply_delay_s:
             self._txbuf += data
+            self.requests_outstanding -= meas
             return
-        start = max(now, self._down_free)
+        start = max(now + self.reply_delay_s, self._down_free)
         end = start + len(data) * self.byte_time
         self._down_free = end
         if self.duplex == "half":
             self._up_free = end
-        self._outq.append((end, data))
+        self._outq.append((end, data, meas))
 
     def _physics(self, dt: float) -> None:
         cfg = self.config
-        if not (self.no_refs or self.hold or self.relaxed or self.watchdog) and \
+        if self.watchdog_enabled and self.watchdog_armed and not self.watchdog and \
                 time.monotonic() - self._last_order > cfg.watchdog_ms / 1000.0:
             self.watchdog = True
             self.errors |= sp.Errors.WATCHDOG_TRIPPED
@@ -273,15 +286,17 @@ class VirtualRobot:
     # -- orders ----------------------------------------------------------------------
     def _handle(self, f: sp.Frame, now: float) -> None:
         self.received.append((now, f))
-        if isinstance(f, sp.StateRequest):
+        if isinstance(f, sp.StateRequest):           # a request: does not re-arm the watchdog
+            self.requests_outstanding += 1
+            self.max_requests_outstanding = max(self.max_requests_outstanding,
+                                                self.requests_outstanding)
             self._reply(self._measurement(f.seq), now)
         elif isinstance(f, sp.SetRefs):
             self._set_refs(f)
-            self._last_order = time.monotonic()
+            self._servo_order()
         elif isinstance(f, (sp.Hold, sp.Relax)):
             self.hold, self.relaxed = isinstance(f, sp.Hold), isinstance(f, sp.Relax)
-            self.watchdog = False
-            self._last_order = time.monotonic()
+            self._servo_order()
             self._reply(sp.Ack(order=f.TYPE_ID, seq=f.seq), now)
         elif isinstance(f, sp.Config):
             self.config = sp.Config(**{k: getattr(f, k) for k in
@@ -303,6 +318,10 @@ class VirtualRobot:
         else:
             self._reply(sp.Nak(order=f.TYPE_ID, code=sp.NakCode.NOT_AN_ORDER, seq=f.seq), now)
 
+    def _servo_order(self) -> None:
+        self.watchdog, self.watchdog_armed = False, True
+        self._last_order = time.monotonic()
+
     def _set_refs(self, f: sp.Frame) -> None:
         cfg = self.config
         raw = np.asarray(f.pulses_us, float) + np.asarray(cfg.offsets_us, float)
@@ -319,7 +338,7 @@ class VirtualRobot:
             self.pos_us[:] = self.target_us   # servos jump to their first pulse at power-up
         self.modes = list(f.modes)
         self.refs_seq = f.seq
-        self.no_refs = self.hold = self.relaxed = self.watchdog = False
+        self.no_refs = self.hold = self.relaxed = False
 
     def _measurement(self, seq: int) -> sp.Frame:
         pots = np.clip(np.rint((self.pos_us - US_MIN) * POT_PER_US), 0, sp.ADC_MAX)

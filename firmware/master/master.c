@@ -124,11 +124,16 @@ static void send_version(master_t *m, uint8_t seq)
 	send(m, RP_T_VERSION_INFO, seq);
 }
 
-/* A valid order re-arms the command watchdog. */
-static void order_ok(master_t *m)
+/* An order that commands the servos (SET_REFS, HOLD, RELAX) re-arms the
+ * command watchdog, and arms it the first time. Requests (STATE_REQUEST,
+ * CONFIG_READ, VERSION, PING) and CONFIG do not: a host that still polls
+ * but no longer commands (its controller died) must see the watchdog
+ * trip. */
+static void servo_order(master_t *m)
 {
 	m->last_order_ms = hal_millis();
 	m->wdg = 0;
+	m->wdg_armed = 1;
 }
 
 static void on_set_refs(master_t *m, const uint8_t *p, uint8_t seq)
@@ -152,7 +157,7 @@ static void on_set_refs(master_t *m, const uint8_t *p, uint8_t seq)
 	m->relaxed = 0;
 	m->refs_seq = seq;
 	apply_refs(m);
-	order_ok(m);
+	servo_order(m);
 	master_spi_cycle(m);
 }
 
@@ -176,7 +181,6 @@ static void on_config(master_t *m, const uint8_t *p, uint8_t seq)
 	mcfg_ee_image(&m->cfg, m->ee_img);
 	m->ee_pos = 0;
 	m->ee_active = 1;
-	order_ok(m);
 	ack(m, RP_T_CONFIG, seq);
 }
 
@@ -192,20 +196,20 @@ void master_on_frame(master_t *m, const uint8_t *f)
 	case RP_T_STATE_REQUEST:
 		/* Exchange with the legs first: the answer then reflects
 		 * the orders before it (0.7 ms, far less than the 4.8 ms
-		 * the reply takes on the wire). */
-		order_ok(m);
+		 * the reply takes on the wire). Not an order to the servos:
+		 * the command watchdog is not re-armed. */
 		master_spi_cycle(m);
 		send_measurement(m, seq);
 		break;
 	case RP_T_HOLD:
 		m->hold = 1;
-		order_ok(m);
+		servo_order(m);
 		ack(m, type, seq);
 		master_spi_cycle(m);
 		break;
 	case RP_T_RELAX:
 		m->relaxed = 1;
-		order_ok(m);
+		servo_order(m);
 		ack(m, type, seq);
 		master_spi_cycle(m);
 		break;
@@ -213,15 +217,12 @@ void master_on_frame(master_t *m, const uint8_t *f)
 		on_config(m, p, seq);
 		break;
 	case RP_T_CONFIG_READ:
-		order_ok(m);
 		send_config(m, seq);
 		break;
 	case RP_T_VERSION:
-		order_ok(m);
 		send_version(m, seq);
 		break;
 	case RP_T_PING:
-		order_ok(m);
 		memcpy(m->tx + RP_OFF_PAYLOAD + RP_PONG_TOKEN_OFF,
 		       p + RP_PING_TOKEN_OFF, 4);
 		send(m, RP_T_PONG, seq);
@@ -414,9 +415,10 @@ void master_poll(master_t *m)
 		m->errors |= RP_ERRORS_BAD_FRAME;
 	}
 	/* Read the clock after the orders: one handled in this pass has
-	 * just re-armed the watchdog. */
+	 * just re-armed the watchdog. Before the first servo order the legs
+	 * are relaxed (no pulses): nothing to guard yet. */
 	now = hal_millis();
-	if (!m->wdg &&
+	if (m->wdg_armed && !m->wdg &&
 	    (uint16_t)(now - m->last_order_ms) >= m->cfg.watchdog_ms) {
 		m->wdg = 1;
 		m->errors |= RP_ERRORS_WATCHDOG_TRIPPED;

@@ -25,6 +25,7 @@ typedef struct {
 	uint8_t hold;		/* HOLD order */
 	uint8_t relaxed;	/* RELAX order */
 	uint8_t wdg;		/* command watchdog fired */
+	uint8_t wdg_armed;	/* a servo order since boot */
 	uint8_t refs_seq;	/* SEQ of the last SET_REFS applied */
 	uint8_t errors;		/* RP_ERRORS_*, latched until reported */
 	uint16_t last_order_ms;

@@ -231,10 +231,60 @@ TEST(master_watchdog_holds_and_flags)
 	CHECK(m.wdg);
 	/* the legs were told to hold */
 	CHECK(fake_legs[0].leg.have_refs);
-	p = measure();			/* a valid order re-arms it */
+	p = measure();			/* a request does not re-arm it */
 	CHECK(p != 0);
 	CHECK(p[RP_MEASUREMENT_ERRORS_OFF] & RP_ERRORS_WATCHDOG_TRIPPED);
+	CHECK(p[RP_MEASUREMENT_STATUS_OFF] & RP_STATUS_WATCHDOG);
+	CHECK(m.wdg);
+	set_refs(1500, RP_REFLEX_MODE_STANCE);	/* a servo order does */
 	CHECK(!m.wdg);
+}
+
+/* A host that keeps polling but no longer commands (its controller died)
+ * must see the watchdog trip: only servo orders re-arm it. */
+TEST(master_watchdog_trips_while_the_host_polls)
+{
+	const uint8_t *p;
+	unsigned t;
+
+	boot();
+	set_refs(1500, RP_REFLEX_MODE_STANCE);
+	for (t = 0; t < RP_WATCHDOG_DEFAULT_MS; t += 20) {
+		host.ms += 20;
+		CHECK(measure() != 0);
+		order(RP_T_VERSION);
+		(void)replies();
+	}
+	CHECK(m.wdg);
+	p = measure();
+	CHECK(p != 0);
+	CHECK(p[RP_MEASUREMENT_STATUS_OFF] & RP_STATUS_WATCHDOG);
+	/* HOLD re-arms it (the legs hold anyway)... */
+	order(RP_T_HOLD);
+	(void)replies();
+	CHECK(!m.wdg);
+	/* ...and a CONFIG_READ does not */
+	host.ms += RP_WATCHDOG_DEFAULT_MS;
+	order(RP_T_CONFIG_READ);
+	(void)replies();
+	master_poll(&m);
+	CHECK(m.wdg);
+}
+
+/* Before the first servo order the legs are relaxed: nothing to guard,
+ * and a healthy boot reports no watchdog trip however long the host
+ * only polls. */
+TEST(master_watchdog_not_armed_before_the_first_order)
+{
+	const uint8_t *p;
+
+	boot();
+	host.ms += 5 * RP_WATCHDOG_DEFAULT_MS;
+	master_poll(&m);
+	p = measure();
+	CHECK(p != 0);
+	CHECK(!(p[RP_MEASUREMENT_STATUS_OFF] & RP_STATUS_WATCHDOG));
+	CHECK(!(p[RP_MEASUREMENT_ERRORS_OFF] & RP_ERRORS_WATCHDOG_TRIPPED));
 }
 
 TEST(master_watchdog_survives_clock_wrap)
