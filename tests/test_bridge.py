@@ -310,3 +310,36 @@ def test_parameters_apply_live(start_service, robot, listen, zsession, robot_nam
     query(zsession, robot_name, "bridge", {"calibration": str(cal)}, 3.0)
     assert wait_until(lambda: len(robot.orders(sp.Config)) > n, 3)
     assert robot.orders(sp.Config)[-1].offsets_us == (10,) * 18
+
+
+def test_watchdog_tripped_is_the_robots_own_flag(start_service, robot, listen, zsession,
+                                                 robot_name):
+    """The bridge polls all the time: only servo orders re-arm the robot's watchdog, so it
+    trips when commands stop; the bridge reports that flag and no estimate of its own."""
+    start_bridge(start_service, robot, listen)
+    q18 = kinematics.standing_joints().reshape(18)
+    robot.watchdog_enabled = False           # a robot whose watchdog does not trip...
+    put_cmd(zsession, robot_name, JointCommand(position=q18.tolist()), seq=1)
+    assert wait_until(lambda: robot.orders(sp.SetRefs), 5)
+    time.sleep(0.6)                          # > watchdog_ms without a command, polled
+    js = listen.last("joints")
+    assert not js.watchdog_tripped, js       # ...is not reported as tripped
+    robot.watchdog_enabled = True            # the rule: polling does not re-arm it
+    assert wait_until(lambda: listen.last("joints").watchdog_tripped, 3)
+    js = listen.last("joints")
+    assert js.error_flags >> 16 & int(sp.Status.WATCHDOG), hex(js.error_flags)
+    put_cmd(zsession, robot_name, JointCommand(position=q18.tolist()), seq=2)
+    assert wait_until(lambda: not listen.last("joints").watchdog_tripped, 3)
+
+
+def test_state_requests_in_flight_are_bounded(start_service, robot, listen):
+    """A slow link: replies come 200 ms late. Polling at 50 Hz with a 1 s timeout would
+    pile up ten requests (and overflow the master's transmit ring); at most
+    max_in_flight (2) are out at once, and the measurements keep coming."""
+    robot.reply_delay_s = 0.2
+    start_bridge(start_service, robot, listen, "--timeout-ms", "1000")
+    robot.max_requests_outstanding = 0
+    t0 = time.monotonic()
+    time.sleep(1.5)
+    assert robot.max_requests_outstanding <= 2, robot.max_requests_outstanding
+    assert len(listen.since("joints", t0)) >= 5

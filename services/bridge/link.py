@@ -33,10 +33,10 @@ class DeviceMissing(LinkError):
 
 
 class _Pending:
-    __slots__ = ("expect", "sent_at", "event", "reply")
+    __slots__ = ("order", "expect", "sent_at", "event", "reply")
 
-    def __init__(self, expect: tuple[type, ...], sent_at: float, wait: bool):
-        self.expect, self.sent_at = expect, sent_at
+    def __init__(self, order: type, expect: tuple[type, ...], sent_at: float, wait: bool):
+        self.order, self.expect, self.sent_at = order, expect, sent_at
         self.event = threading.Event() if wait else None
         self.reply: sp.Frame | None = None
 
@@ -186,7 +186,7 @@ class SerialLink:
             for f in frames:
                 # SET_REFS is silent on success (only a NAK may come back): nothing to await.
                 if expect and any(r is not sp.Nak for r in f.REPLIES):
-                    self._pending[f.seq] = _Pending(f.REPLIES, now, wait)
+                    self._pending[f.seq] = _Pending(type(f), f.REPLIES, now, wait)
         try:
             with self._wlock:
                 port.write(data)
@@ -225,9 +225,12 @@ class SerialLink:
         self.timeouts += len(old)
         return len(old)
 
-    def in_flight(self) -> int:
+    def in_flight(self, order: type | None = None) -> int:
+        """Orders awaiting their reply (of that frame type only, if given)."""
         with self._lock:
-            return len(self._pending)
+            if order is None:
+                return len(self._pending)
+            return sum(1 for p in self._pending.values() if p.order is order)
 
     # -- receiving -----------------------------------------------------------------
     def _read_loop(self) -> None:

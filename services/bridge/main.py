@@ -39,6 +39,8 @@ class BridgeConfig(Config):
     poll_rate_hz: float = param(50.0, min=1.0, max=500.0, help="STATE_REQUEST rate")
     timeout_ms: float = param(100.0, min=1.0, max=5000.0,
                               help="a reply later than this counts as a timeout")
+    max_in_flight: int = param(2, min=1, max=8, help="STATE_REQUESTs awaiting their answer "
+                               "at most; a poll is skipped while that many are out")
     watchdog_ms: int = param(sp.WATCHDOG_DEFAULT_MS, min=20, max=10000,
                              help="firmware command watchdog, pushed with CONFIG")
     calibration: str | None = param(None, help="YAML calibration file: servo offsets and "
@@ -90,6 +92,7 @@ class Bridge:
         self.refs_refused = 0
         self.conversion_rejects = 0
         self.naks = 0
+        self.polls_skipped = 0
         self.superseded = 0                 # commands replaced by a newer one before sending
         self.measurements = 0
         self.leg_faults: list[bool] = [False] * sp.NUM_LEGS
@@ -128,6 +131,7 @@ class Bridge:
         add("commands_rejected", self.commands_rejected)
         add("commands_superseded", lambda: self.superseded)
         add("naks", lambda: self.naks)
+        add("polls_skipped", lambda: self.polls_skipped)
         add("measurements", lambda: self.measurements)
         add("config_ok", lambda: float(self.config_ok))
 
@@ -278,6 +282,11 @@ class Bridge:
     def poll(self) -> None:
         n = self.link.expire(self.cfg.timeout_ms / 1000.0)
         self.consecutive_timeouts += n
+        # A slow link must not pile requests up (the master would drop replies:
+        # TX_OVERFLOW): at most max_in_flight out; the poll resumes as answers come.
+        if self.link.in_flight(sp.StateRequest) >= self.cfg.max_in_flight:
+            self.polls_skipped += 1
+            return
         try:
             self.link.send(sp.StateRequest(seq=self.link.next_seq()))
         except LinkError:
@@ -302,8 +311,10 @@ class Bridge:
             # Finite difference of 0.13 deg steps is noisy: smooth it a little.
             self._vel = 0.5 * self._vel + 0.5 * (q - self._q_prev) / (stamp - self._t_prev)
         self._q_prev, self._t_prev = q, stamp
-        watchdog = bool(m.status & sp.Status.WATCHDOG) or (
-            self.last_cmd_at is not None and now - self.last_cmd_at > self.cfg.watchdog_ms / 1e3)
+        # The firmware's own command watchdog (only servo orders re-arm it, so it trips
+        # when the controller dies even though the bridge keeps polling). No host-side
+        # estimate: it would report a trip the robot never had, and hide whether it had.
+        watchdog = bool(m.status & sp.Status.WATCHDOG)
         flags = int(m.errors) | sum(1 << (8 + i) for i, f in enumerate(m.leg_faults) if f) \
             | int(m.status) << 16
         js = JointState(position=q.tolist(), velocity=self._vel.tolist(),
