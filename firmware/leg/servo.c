@@ -8,8 +8,8 @@ void servo_init(servo_t *s)
 	for (i = 0; i < SERVO_CHANNELS; i++)
 		s->width[i] = s->pending[i] = 0;
 	s->fresh = 0;
-	/* Start as if a frame just ended, 100 us before the next one. */
-	s->phase = 3;
+	/* Start at the latch event, 100 us before the first frame. */
+	s->phase = SERVO_CHANNELS + 1u;
 	s->used = SERVO_PERIOD_US - 100u;
 }
 
@@ -47,7 +47,16 @@ uint16_t servo_step(servo_t *s, uint8_t *pins)
 		s->used = (uint16_t)(s->used + d);
 		return d;
 	}
-	/* End of frame: wait out the 20 ms, latch a complete new set. */
+	if (s->phase == SERVO_CHANNELS) {
+		/* E3, pulses over: idle until just before the next frame. */
+		d = (uint16_t)(SERVO_PERIOD_US - SERVO_LATCH_US - s->used);
+		s->phase++;
+		*pins = 0u;
+		s->used = (uint16_t)(s->used + d);
+		return d;
+	}
+	/* E4, SERVO_LATCH_US before the frame: latch a complete new set, so
+	 * an order that came in the idle part goes out in the next frame. */
 	d = (uint16_t)(SERVO_PERIOD_US - s->used);
 	if (s->fresh) {
 		for (i = 0; i < SERVO_CHANNELS; i++)

@@ -57,7 +57,7 @@ TEST(servo_pulses_have_the_set_widths_at_50_hz)
 
 	servo_init(&s);
 	servo_set(&s, w);
-	run(&s, 4 * 10, &t);
+	run(&s, 5 * 10, &t);
 	CHECK_EQ(t.width[0], 900);
 	CHECK_EQ(t.width[1], 1500);
 	CHECK_EQ(t.width[2], 2100);
@@ -109,6 +109,34 @@ TEST(servo_new_widths_wait_for_the_next_frame)
 	CHECK_EQ(servo_step(&s, &pins), 1000);
 	CHECK_EQ(servo_step(&s, &pins), 1000);
 	CHECK_EQ(servo_step(&s, &pins), 1000);
-	CHECK_EQ(servo_step(&s, &pins), SERVO_PERIOD_US - 3000);
+	CHECK_EQ(servo_step(&s, &pins),
+		 SERVO_PERIOD_US - SERVO_LATCH_US - 3000);
+	CHECK_EQ(servo_step(&s, &pins), SERVO_LATCH_US);
 	CHECK_EQ(servo_step(&s, &pins), 2000);
+}
+
+/* An order that comes in the idle part of a frame (after the last pulse)
+ * goes out in the very next frame, not the one after. */
+TEST(servo_order_in_the_idle_part_goes_out_next_frame)
+{
+	servo_t s;
+	uint8_t pins;
+	const uint16_t a[3] = {1000, 1000, 1000};
+	const uint16_t b[3] = {2000, 1800, 1600};
+
+	servo_init(&s);
+	servo_set(&s, a);
+	servo_step(&s, &pins);		/* E4 -> E0 */
+	servo_step(&s, &pins);		/* E0 -> E1 */
+	servo_step(&s, &pins);		/* E1 -> E2 */
+	servo_step(&s, &pins);		/* E2 -> E3 */
+	CHECK_EQ(servo_step(&s, &pins), /* E3 -> E4: idle */
+		 SERVO_PERIOD_US - SERVO_LATCH_US - 3000);
+	CHECK_EQ(pins, 0);
+	servo_set(&s, b);		/* now, 16.8 ms before the frame */
+	CHECK_EQ(servo_step(&s, &pins), SERVO_LATCH_US); /* E4 -> E0 */
+	CHECK_EQ(pins, 1);
+	CHECK_EQ(servo_step(&s, &pins), 2000);
+	CHECK_EQ(servo_step(&s, &pins), 1800);
+	CHECK_EQ(servo_step(&s, &pins), 1600);
 }
