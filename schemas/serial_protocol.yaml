@@ -78,7 +78,7 @@ flags:
   Status:
     doc: Master state at the time of the measurement (not latched).
     bits:
-      WATCHDOG: {bit: 0, doc: no valid order for watchdog_ms; legs hold position}
+      WATCHDOG: {bit: 0, doc: "no servo order (SET_REFS, HOLD, RELAX) for watchdog_ms; legs hold position"}
       HOLD: {bit: 1, doc: held by a HOLD order until the next SET_REFS}
       RELAXED: {bit: 2, doc: servo pulses off (RELAX order) until the next SET_REFS}
       CONFIG_DEFAULT: {bit: 3, doc: running on the built-in default configuration}
@@ -145,7 +145,7 @@ frames:
       - {name: max_us, type: u16, count: NUM_SERVOS, min: PULSE_ABS_MIN_US,
          max: PULSE_ABS_MAX_US, unit: us, doc: highest pulse each servo may get}
       - {name: watchdog_ms, type: u16, min: WATCHDOG_MIN_MS, max: WATCHDOG_MAX_MS,
-         unit: ms, doc: hold position when no valid order arrives for this long}
+         unit: ms, doc: "hold position when no servo order (SET_REFS, HOLD, RELAX) arrives for this long"}
   - name: CONFIG_READ
     id: 0x15
     direction: host_to_master
