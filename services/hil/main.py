@@ -141,16 +141,11 @@ class Coupling:
         """The pulses on the leg pins become the servos' targets (each pulse is a refresh).
 
         A servo that never had a pulse holds the start pose (as the sim before its first
-        command); one whose pulses stopped goes limp: all of them -> motors off, a few ->
-        they hold where they are (the engine has one enable for all servos).
+        command); one whose pulses stopped goes limp (the engine's per-servo enable).
         """
         q, on = signals.pulses_to_angles(widths_us)
         self.pulsed |= on
-        s = self.engine.servos
-        target = np.where(on, q, np.where(self.pulsed, self.engine.joint_angles(), s.commanded))
-        s.enabled = bool(on.any() or not self.pulsed.any())
-        s.commanded[:] = target
-        s.latched[:] = target
+        self.engine.set_servo_targets(q, on | ~self.pulsed)
 
     def boot_step(self) -> hh.Report:
         """One sync period of firmware with the physics still (the robot standing as it was

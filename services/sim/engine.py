@@ -83,6 +83,8 @@ class SimEngine:
         place_standing(self.sm, self.d, self.scenario.start, q0)
         self.servos.set_all(q0)
         self.servos.enabled = True
+        self._limp = np.zeros(N_JOINTS, dtype=bool)   # set_servo_targets: no pulses
+        self._some_limp = False
         self.mode = np.zeros(N_LEGS, dtype=int)
         self.blocked = np.zeros(N_LEGS, dtype=bool)
         self.commands_applied = 0
@@ -166,6 +168,8 @@ class SimEngine:
                 mo = LegMode.LEG_MODE_STANCE
             self.mode[leg] = mo
         self.servos.enabled = not cmd.relax
+        self._limp[:] = False
+        self._some_limp = False
         if cmd.hold:
             target = self._q.copy()
         elif len(cmd.position):
@@ -180,6 +184,30 @@ class SimEngine:
         self.last_command_time = self.time
         self.watchdog_tripped = False
         return None
+
+    def set_servo_targets(self, q, enabled) -> None:
+        """External servo control (a leg controller outside the sim: the HIL firmware's pulses).
+
+        `q`: 18 target angles (rad), what each servo's last pulse asked for (nan: keep the
+        present target, e.g. the start pose of a servo that never had a pulse); `enabled`:
+        18 bools, False = no pulses on that servo (it goes limp: no drive torque, only its
+        back-EMF damping). Taken at once (the pulse was measured, the servo has it) and
+        kept until the next call; `apply()` is for the stack's JointCommands instead and
+        its models (command watchdog, foot-switch block) stay idle while only this is used.
+        """
+        q = np.asarray(q, dtype=float)
+        on = np.asarray(enabled, dtype=bool)
+        if q.shape != (N_JOINTS,) or on.shape != (N_JOINTS,):
+            raise ValueError(f"servo targets need {N_JOINTS} angles and {N_JOINTS} enables")
+        if np.isinf(q).any():
+            raise ValueError("servo targets are not finite")
+        s = self.servos
+        q = np.where(on & ~np.isnan(q), q, s.commanded)
+        s.commanded[:] = q
+        s.latched[:] = q
+        s.enabled = bool(on.any())
+        np.logical_not(on, out=self._limp)
+        self._some_limp = bool(s.enabled and self._limp.any())
 
     def _watchdog(self) -> None:
         if self.last_command_time is None:
@@ -221,6 +249,8 @@ class SimEngine:
                 since = 0
             since += 1
             drive(q, ctrl)
+            if self._some_limp:
+                ctrl[self._limp] = 0.0
             drive_sum += ctrl
             mj_step(m, d)
             imu_sum += imu
