@@ -72,9 +72,6 @@ def link(built, tmp_path):
     h.start()
     lk = Link(h)
     lk.step(5)                       # 10 ms: both chips are up
-    # The master's first SPI cycle may beat the legs' start-up (LEG_LINK): reading the
-    # measurement clears the errors latched since boot.
-    lk.request(sp.StateRequest, sp.Measurement)
     yield lk
     lk.close()
     bye = h.close()
@@ -89,6 +86,17 @@ def test_boot_ping_version(link):
     v = link.request(sp.Version, sp.VersionInfo)
     assert v.protocol == sp.PROTOCOL_VERSION and v.schema_crc == sp.SCHEMA_CRC
     assert link.h.report.halted == 0
+
+
+def test_a_healthy_boot_is_clean(link):
+    # The master's first SPI cycles may beat the legs' start-up: inside its boot window
+    # that is not latched as LEG_LINK, so the first measurement reports no error at all.
+    m = link.request(sp.StateRequest, sp.Measurement)
+    assert m.errors == 0 and not any(m.leg_faults), m
+    link.step(100)                   # well past the boot window (100 ms)
+    m = link.request(sp.StateRequest, sp.Measurement)
+    assert m.errors == 0 and not any(m.leg_faults), m
+    assert not m.status & sp.Status.WATCHDOG, m     # not armed before the first order
 
 
 def test_set_refs_become_pulses_on_the_leg_pins(link):

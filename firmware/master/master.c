@@ -17,7 +17,8 @@ void master_init(master_t *m)
 		m->raw_ref[i] = m->out_ref[i] = RP_PULSE_NEUTRAL_US;
 	for (i = 0; i < RP_NUM_LEGS; i++)
 		m->mode[i] = RP_REFLEX_MODE_STANCE;
-	m->last_order_ms = m->last_cycle_ms = hal_millis();
+	m->last_order_ms = m->last_cycle_ms = m->boot_ms = hal_millis();
+	m->booting = 1;
 }
 
 /* Offset and clamp every reference: nothing outside the configured limits
@@ -266,7 +267,8 @@ static GAP_WORK uint8_t check(master_t *m, uint8_t leg,
 	 * either way that link is faulty right now. */
 	if (!ok || (in[0] & LL_ST_RX_ERROR)) {
 		m->leg_faults |= bit;
-		m->errors |= RP_ERRORS_LEG_LINK;
+		if (!m->booting)	/* not a fault: the leg is starting */
+			m->errors |= RP_ERRORS_LEG_LINK;
 	} else {
 		m->leg_faults &= (uint8_t)~bit;
 	}
@@ -418,6 +420,8 @@ void master_poll(master_t *m)
 	 * just re-armed the watchdog. Before the first servo order the legs
 	 * are relaxed (no pulses): nothing to guard yet. */
 	now = hal_millis();
+	if (m->booting && (uint16_t)(now - m->boot_ms) >= MASTER_BOOT_MS)
+		m->booting = 0;
 	if (m->wdg_armed && !m->wdg &&
 	    (uint16_t)(now - m->last_order_ms) >= m->cfg.watchdog_ms) {
 		m->wdg = 1;

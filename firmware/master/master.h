@@ -11,6 +11,11 @@
 /* Legs are exchanged with at least this often, orders or not, so the
  * measurements stay fresh ("acquisition is performed periodically"). */
 #define MASTER_CYCLE_MS 20u
+/* After reset the legs may not be up for the first SPI cycles (an ATmega8
+ * starts later than the master, up to ~65 ms with a slow start-up fuse):
+ * link faults in this window are noted in leg_faults but not latched as
+ * errors.LEG_LINK, so a healthy boot reports no error. */
+#define MASTER_BOOT_MS 100u
 /* Received bytes handled per main-loop pass: a flood of input must not
  * starve the watchdog, the SPI refresh or the EEPROM writer. */
 #define MASTER_RX_BURST 64u
@@ -30,6 +35,8 @@ typedef struct {
 	uint8_t errors;		/* RP_ERRORS_*, latched until reported */
 	uint16_t last_order_ms;
 	uint16_t last_cycle_ms;
+	uint16_t boot_ms;	/* hal_millis() at init */
+	uint8_t booting;	/* within MASTER_BOOT_MS of init */
 	uint16_t pot[RP_NUM_SERVOS];
 	uint8_t foot;		/* bit i: leg i foot switch closed */
 	uint8_t blocked;	/* bit i: leg i blocked by its reflex */

@@ -378,6 +378,8 @@ TEST(master_detects_faulty_leg_links)
 	const uint8_t *p;
 
 	boot();
+	host.ms += MASTER_BOOT_MS;	/* past the boot window */
+	master_poll(&m);
 	fake_legs[1].dead = 1;
 	fake_legs[2].flip_reply = 0x10;
 	fake_legs[5].flip_cmd = 0x01;
@@ -395,6 +397,31 @@ TEST(master_detects_faulty_leg_links)
 	p = measure();
 	CHECK(p != 0);
 	CHECK_EQ(p[RP_MEASUREMENT_LEG_FAULTS_OFF], (1u << 1) | (1u << 5));
+}
+
+/* The legs start after the master: a fault in the first MASTER_BOOT_MS is
+ * not an error (a healthy boot is clean); one that lasts beyond it is. */
+TEST(master_boot_window_hides_legs_starting_up)
+{
+	const uint8_t *p;
+
+	boot();
+	fake_legs[3].dead = 1;		/* not up yet */
+	host.ms += 20;
+	master_poll(&m);		/* the periodic cycle */
+	CHECK(m.leg_faults & (1u << 3));
+	fake_legs[3].dead = 0;		/* up */
+	host.ms += MASTER_BOOT_MS;
+	p = measure();
+	CHECK(p != 0);
+	CHECK_EQ(p[RP_MEASUREMENT_ERRORS_OFF], 0);
+	CHECK_EQ(p[RP_MEASUREMENT_LEG_FAULTS_OFF], 0);
+	/* after the window a dead leg is an error again */
+	fake_legs[3].dead = 1;
+	p = measure();
+	CHECK(p != 0);
+	CHECK(p[RP_MEASUREMENT_ERRORS_OFF] & RP_ERRORS_LEG_LINK);
+	CHECK_EQ(p[RP_MEASUREMENT_LEG_FAULTS_OFF], 1u << 3);
 }
 
 TEST(master_answers_version_and_ping)
