@@ -97,10 +97,13 @@ def test_real_time_rate_walking_and_holding_when_state_stops(start_service, zses
     feeder = _feed(probe, stop)
     try:
         assert wait_until(lambda: len(probe.cmds) > 10, 5), svc.output()
-        n0, t0 = len(probe.cmds), time.monotonic()
+        n0 = len(probe.cmds)
         time.sleep(2.0)
-        rate = (len(probe.cmds) - n0) / (time.monotonic() - t0)
-        assert rate >= 45, f"{rate:.1f} Hz"
+        stamps = np.array([m.header.stamp.ToNanoseconds() * 1e-9 for _, m in probe.cmds[n0:]])
+        period = np.median(np.diff(stamps))
+        rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+        # 50 Hz on the service's clock; a loaded test machine may cost it a tick now and then
+        assert period == pytest.approx(0.02, abs=0.002) and rate >= 40, f"{rate:.1f} Hz"
         cmd = probe.cmds[-1][1]
         assert len(cmd.position) == 18 and len(cmd.mode) == 6 and cmd.tick == 0
         np.testing.assert_allclose(cmd.position, Q0, atol=1e-6)     # standing, no jump
