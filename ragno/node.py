@@ -167,8 +167,9 @@ def _qos_kwargs(q: QoS) -> dict[str, Any]:
 class Publisher:
     """Typed publisher of one key: validates, stamps header.seq and header.stamp."""
 
-    def __init__(self, node: Node, spec: KeySpec, key: str):
+    def __init__(self, node: Node, spec: KeySpec, key: str, validate: bool = True):
         self.spec, self.key, self._node = spec, key, node
+        self.validate = validate
         self._pub = node.session.declare_publisher(key, **_qos_kwargs(spec.qos))
         self._cls = codec.message_class(spec.type_name)
         self.seq = 0
@@ -189,7 +190,7 @@ class Publisher:
                 header.stamp.FromNanoseconds(int(t * 1e9))
         elif hasattr(msg, "timestamp") and not msg.HasField("timestamp"):
             msg.timestamp.FromNanoseconds(int(t * 1e9))
-        self._pub.put(codec.encode(msg))
+        self._pub.put(codec.encode(msg) if self.validate else msg.SerializeToString())
         self.sent += 1
         if self.announces and self._node._token is None:
             self._node.ready()
@@ -386,9 +387,13 @@ class Node:
         return self._clock()
 
     # -- pub/sub ----------------------------------------------------------------------
-    def publisher(self, spec: KeySpec, service: str | None = None) -> Publisher:
+    def publisher(self, spec: KeySpec, service: str | None = None,
+                  validate: bool = True) -> Publisher:
+        """A typed publisher. `validate=False` skips the sender-side check for a hot path
+        whose messages the producer builds itself (receivers always validate); commands
+        to the robot keep it."""
         key = spec.expr(self.robot, service or (self.service if spec.per_service else None))
-        pub = Publisher(self, spec, key)
+        pub = Publisher(self, spec, key, validate)
         self._entities.append(pub)
         return pub
 

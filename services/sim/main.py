@@ -113,8 +113,10 @@ class SimService:
             # registry's state profile is express, which costs a write() per message
             # (~50 us each here); receivers see the same keys, order and reliability.
             state = tuple(replace(k, qos=replace(k.qos, express=False)) for k in state)
-        self.pubs = [node.publisher(k) for k in state]
-        self.clock_pub = node.publisher(keys.SIM_CLOCK)
+        # The sim builds its state from physics arrays every tick; receivers validate
+        # every message, so the sender-side check is skipped on this hot path.
+        self.pubs = [node.publisher(k, validate=False) for k in state]
+        self.clock_pub = node.publisher(keys.SIM_CLOCK, validate=False)
         self.commands: queue.Queue = queue.Queue(maxsize=10000)
         self.cmd_key = keys.CMD_JOINTS.expr(node.robot)
         node.subscribe(keys.CMD_JOINTS, self._on_command)
