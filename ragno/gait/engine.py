@@ -323,8 +323,8 @@ class GaitEngine:
         sitting = self.height.h < s.sit_height + 0.005
         if self.action == "sit" and not sched.swing.any():
             h_goal = s.sit_height
-        elif halted or (sitting and not home.all()):
-            h_goal = self.height.h      # hold; or step the feet home first, then stand up
+        elif halted:
+            h_goal = self.height.h      # hold the stance as it is
         else:
             h_goal = s.body_height
         z_old = self.ground_z()
@@ -345,7 +345,9 @@ class GaitEngine:
         self.v_state += np.clip(goal - self.v_state, -acc, acc)
         moving_goal = bool(np.any(np.abs(goal) > 1e-4))
         still = not moving_goal and not np.any(np.abs(self.v_state) > 1e-4)
-        if not halted and not sched.stepping and (moving_goal or not home.all()):
+        # step only at the body height asked for (standing up first, then the feet home)
+        settled = abs(h_goal - self.height.h) < 0.005
+        if not halted and not sched.stepping and settled and (moving_goal or not home.all()):
             sched.start(t)
             events.append("stepping")
         elif sched.stepping and still and not sched.swing.any() and (home.all() or halted):
@@ -379,8 +381,10 @@ class GaitEngine:
                 self.landing[i] = True
         com_l = self._com_level()
         rot_lb = self.level.rot_lb
-        wz_corr = self.heading.update(dt, sn.gyro_z, float(self.v_state[2]), sched.stepping,
-                                      s.heading_hold, s.heading_gain)
+        # heading hold only while walking somewhere: stepping home it would turn the body
+        wz_corr = self.heading.update(dt, sn.gyro_z, float(self.v_state[2]),
+                                      sched.stepping and not still, s.heading_hold,
+                                      s.heading_gain)
         twist = self.v_state + np.array([0.0, 0.0, wz_corr])
         stance = ~sched.swing
         to_lift = np.where(np.isfinite(sched.next_lift),
