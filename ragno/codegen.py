@@ -67,6 +67,34 @@ def render_keys(path: Path) -> str:
     return "\n".join(lines)
 
 
+def render_keys_doc(path: Path) -> str:
+    """keys.yaml -> docs/keys.md, the registry as a table (checked like the code)."""
+    doc = yaml.safe_load(path.read_text())
+    lines = [
+        "# Key registry",
+        "",
+        "Generated from `schemas/keys.yaml` by `make proto`; a test fails when it drifts.",
+        f"Every key is `ragno/<robot>/<key>` (`<robot>` defaults to `{doc['robot_default']}`).",
+        "",
+        "| constant | key | type | QoS | rate (Hz) | producer | consumers |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, e in doc["keys"].items():
+        rate = e.get("rate", 0)
+        lines.append(f"| `{name}` | `{e['key']}` | `{e['type']}` | {e['qos']} | "
+                     f"{rate if rate else 'event'} | {e.get('producer', '')} | "
+                     f"{', '.join(e.get('consumers', []))} |")
+    lines += ["", "QoS profiles:", "", "| profile | reliability | priority | express | "
+              "congestion |", "|---|---|---|---|---|"]
+    for name, q in doc.get("qos", {}).items():
+        lines.append(f"| {name} | {q.get('reliability', '')} | {q.get('priority', '')} | "
+                     f"{q.get('express', '')} | {q.get('congestion', '')} |")
+    return "\n".join(lines) + "\n"
+
+
+KEYS_DOC = REPO / "docs" / "keys.md"
+
+
 def generate(out_dir: Path) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     _protoc(out_dir)
@@ -92,7 +120,9 @@ def check() -> list[str]:
         drift = sorted(fresh ^ present)
         drift += [n for n in sorted(fresh & present)
                   if not filecmp.cmp(tmp_dir / n, OUT / n, shallow=False)]
-        return drift
+    if not KEYS_DOC.exists() or KEYS_DOC.read_text() != render_keys_doc(SCHEMAS / "keys.yaml"):
+        drift.append("docs/keys.md")
+    return drift
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -112,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
             (OUT / n).unlink()
         for n in generated_names(Path(tmp)):
             shutil.copy(Path(tmp) / n, OUT / n)
+    KEYS_DOC.write_text(render_keys_doc(SCHEMAS / "keys.yaml"))
     print(f"wrote {len(generated_names(OUT))} files to {OUT.relative_to(REPO)}")
     return 0
 
