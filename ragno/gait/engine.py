@@ -44,6 +44,9 @@ SAG_MAX = 0.025           # m
 MIN_LIFT = 0.005          # m: a body height that cannot lift a foot this high is refused
 LIFT_RESERVE = 0.002      # m kept below the femur's limit at the swing apex
 SWING_SPEED_MAX = 0.6     # m/s, horizontal: a safety net, the limiter keeps well below
+AIR_TOL = 0.004           # m above the plane of the lowest feet: a foot found in the air
+LAND_TIME = 0.25          # s a foot found in the air at start takes to come down
+RECOVER_TOL = 0.005       # m: a foot this far from its neutral point at start is re-placed
 
 
 @dataclass
@@ -81,6 +84,28 @@ class Tick:
     @property
     def stance(self) -> np.ndarray:
         return ~self.swing
+
+
+def ground_feet(feet: np.ndarray, contacts=None) -> np.ndarray:
+    """(6,) bool: the feet (6, 3) (body frame) standing on the ground.
+
+    The foot switches if at least three are closed; else geometry: the highest foot is
+    dropped while it stands more than AIR_TOL above the plane through the others' fit
+    (at least three stay).
+    """
+    if contacts is not None and np.asarray(contacts, bool).sum() >= 3:
+        return np.asarray(contacts, bool).copy()
+    ground = np.ones(N_LEGS, dtype=bool)
+    while ground.sum() > 3:
+        a = np.column_stack([np.ones(int(ground.sum())), feet[ground, 0], feet[ground, 1]])
+        coef, *_ = np.linalg.lstsq(a, feet[ground, 2], rcond=None)
+        res = feet[:, 2] - (coef[0] + coef[1] * feet[:, 0] + coef[2] * feet[:, 1])
+        res[~ground] = -np.inf
+        i = int(np.argmax(res))
+        if res[i] <= AIR_TOL:
+            break
+        ground[i] = False
+    return ground
 
 
 def _stance_at(h: float, lift_h: float = 0.0) -> np.ndarray:
@@ -142,6 +167,8 @@ class GaitEngine:
         self.switches = 0
         self._pending: GaitSettings | None = None
         self._slow_reason = ""
+        self.to_place: list[int] = []             # legs to re-place before walking
+        self.recovering = False                   # re-placing feet found off neutral
 
     # ------------------------------------------------------------------ configuration
     @staticmethod
@@ -228,15 +255,39 @@ class GaitEngine:
         """Body-frame z of a foot on the nominal ground: the body height and the sag."""
         return -(self.height.h - ROBOT.foot_radius) - self.sag
 
-    def reset(self, q18=None) -> None:
-        """Take the robot's present posture (measured joints, or the nominal stance)."""
+    def reset(self, q18=None, t: float = 0.0, contacts=None) -> None:
+        """Take the robot's present posture (measured joints, or the nominal stance).
+
+        Any reachable posture will do (a restart mid-stride): the ground feet (foot
+        switches, or the feet on the plane of the lowest ones) give the body height and
+        the support plane; a foot in the air is put down where it is (LAND_TIME), then
+        every foot off its neutral point is re-placed, one leg at a time and only while
+        the other five keep the lift margin, before the gait steps (`recovering`).
+        """
         q = kinematics.standing_joints() if q18 is None else np.asarray(q18, dtype=float)
-        self.feet = kinematics.feet_body(q)
-        self.height.h = float(np.clip(ROBOT.foot_radius - np.median(self.feet[:, 2]),
+        self.feet = feet = kinematics.feet_body(q)
+        ground = ground_feet(feet, contacts)
+        self.height.h = float(np.clip(ROBOT.foot_radius - np.median(feet[ground, 2]),
                                       0.02, 0.12))
+        self.height.v = 0.0
         self.sag = 0.0
-        self.terrain.set_offsets(self.feet[:, 2] - self.ground_z())
+        self.terrain.set_offsets(feet[:, 2] - self.ground_z())
+        self.terrain.fit(feet, ground)
+        self.sched.swing[:] = False
+        for i in np.flatnonzero(~ground):
+            # put down where it is: the second half of a swing from its ground point
+            self.terrain.dz[i] = 0.0
+            self.base[i] = feet[i]
+            self.base[i, 2] = self.ground_z()
+            self.lift_h[i] = max(0.0, feet[i, 2] - self.base[i, 2])
+            self.u_prev[i] = 0.5
+            self.landing[i] = True
+            self.cap[i] = 1.0
+            self.sched.put_down(i, t, LAND_TIME)
         self.q = q.copy()
+        d = np.linalg.norm(feet[:, :2] - self.neutral_points()[:, :2], axis=-1)
+        self.to_place = [int(i) for i in np.argsort(-d) if d[i] > RECOVER_TOL or not ground[i]]
+        self.recovering = bool(self.to_place)
 
     def neutral_points(self) -> np.ndarray:
         """(6, 3) where the stance feet are centred: the neutral stance on the ground,
@@ -309,7 +360,7 @@ class GaitEngine:
         if self.feet is None:
             if sn.joints is None:
                 return self._hold_tick(t)
-            self.reset(sn.joints)
+            self.reset(sn.joints, t, sn.contacts)
             events.append("initialised from joint state")
         sched, s = self.sched, self.s
         contacts = None if sn.contacts is None else np.asarray(sn.contacts, bool)
@@ -332,13 +383,20 @@ class GaitEngine:
         self._update_sag(dt, sn, contacts)
         dz_ground = self.ground_z() - z_old
         level = not sitting and self.action != "sit"
+        # A support plane under which not even standing still is walkable (a posture
+        # misread at a start, say) is relaxed towards level, whatever the inclinometer.
+        unwalkable = self.limit is not None and not self.limit.standing_ok
+        if unwalkable:
+            self.sag *= 1.0 - min(1.0, SAG_GAIN * dt)
         if not (halted and not sched.swing.any()):      # holding a stance: nothing moves
             self.terrain.update(dt, self.feet, ~sched.swing, contacts,
+                                None if unwalkable else
                                 self.level.rates(s.leveling and level, s.level_gain),
                                 s.level_gain, math.radians(s.level_max_deg))
 
         # 2. command: clamp, then ramp
-        want = self.v_cmd if (self.action == "walk" and not halted) else np.zeros(3)
+        want = self.v_cmd if (self.action == "walk" and not halted and not self.recovering) \
+            else np.zeros(3)
         self.limit = self.limiter.limit(want, self._spec())
         goal = np.asarray(self.limit.twist)
         acc = np.array([s.max_accel, s.max_accel, s.max_yaw_accel]) * dt * (3 if halted else 1)
@@ -347,7 +405,8 @@ class GaitEngine:
         still = not moving_goal and not np.any(np.abs(self.v_state) > 1e-4)
         # step only at the body height asked for (standing up first, then the feet home)
         settled = abs(h_goal - self.height.h) < 0.005
-        if not halted and not sched.stepping and settled and (moving_goal or not home.all()):
+        if not halted and not sched.stepping and settled and not self.recovering and \
+                (moving_goal or not home.all()):
             sched.start(t)
             events.append("stepping")
         elif sched.stepping and still and not sched.swing.any() and (home.all() or halted):
@@ -419,12 +478,49 @@ class GaitEngine:
             self.u_prev[i] = 0.0
             self.lift_h[i] = self.lift_for(i)
             self.landing[i] = False
+        if self.recovering and not halted:
+            events += self._replace_feet(t, settled, com_l, rot_lb, resting)
 
         # 5. swing feet
         for i in np.flatnonzero(sched.swing):
             self._swing(i, sched.progress(i, t), aep, dt, dz_ground)
         self.q = self._ik(self.feet)
         return self._tick(t, blocked, sn.state_ok, events, com_l)
+
+    def _replace_feet(self, t: float, settled: bool, com_l, rot_lb, resting: bool) -> list[str]:
+        """Recovery: one leg at a time, the farthest from its neutral point whose lift
+        the other five support by the lift margin, steps to its neutral point."""
+        sched = self.sched
+        if sched.swing.any() or not settled:
+            return []
+        if not self.to_place:
+            self.recovering = False
+            return ["feet re-placed: walking from here"]
+        dur = sched.swing_time
+        pick = None
+        for i in self.to_place:
+            if guard.lift_scale(i, self.feet, sched.swing, 1, np.zeros(3), dur, com_l,
+                                rot_lb, self.s.lift_margin, resting) is not None:
+                pick = i
+                break
+        if pick is None:
+            # no lift keeps the lift margin: the one that keeps the most, if any
+            m = [guard.margin(self.feet, ~sched.swing & (np.arange(N_LEGS) != i), com_l,
+                              rot_lb) for i in self.to_place]
+            k = int(np.argmax(m))
+            if m[k] <= 0.0:
+                self.to_place.clear()
+                self.recovering = False
+                return ["no leg can be re-placed statically: walking from here"]
+            pick = self.to_place[k]
+        self.to_place.remove(pick)
+        sched.lift_now(pick, t, dur)
+        self.base[pick] = self.feet[pick]
+        self.u_prev[pick] = 0.0
+        self.lift_h[pick] = self.lift_for(pick)
+        self.landing[pick] = False
+        self.cap[pick] = 1.0
+        return [f"{LEG_NAMES[pick]} re-placed"]
 
     def _swing(self, i: int, u: float, aep: np.ndarray, dt: float, dz_ground: float) -> None:
         """Move swing foot i to progress u: blend its ground point towards the target,
@@ -497,7 +593,8 @@ class GaitEngine:
         elif not state_ok:
             mode = "no joint state: holding"
         else:
-            mode = "walking" if sched.stepping else "standing"
+            mode = ("walking" if sched.stepping else
+                    "recovering: re-placing the feet" if self.recovering else "standing")
         return Tick(t, self.q.copy(), modes, swing, phase, event_in,
                     guard.margin(self.feet, ~swing, com_l, self.level.rot_lb),
                     sched.transitioning, "; ".join(r for r in reasons if r), sched.pattern,

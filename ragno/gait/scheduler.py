@@ -189,6 +189,19 @@ class LegScheduler:
         self.next_lift[i] = math.inf
         return duration
 
+    def lift_now(self, i: int, t: float, duration: float) -> None:
+        """Lift leg i now for `duration` s outside the pattern (not stepping: re-placing
+        a foot before walking)."""
+        self.swing[i] = True
+        self.t_lift[i], self.t_td[i] = t, t + duration
+        self.beat_td[i] = self.phi
+        self.next_lift[i] = math.inf
+
+    def put_down(self, i: int, t: float, duration: float) -> None:
+        """Leg i is in the air (found so at start): the second half of a swing, ending
+        in `duration` s (progress 0.5 now)."""
+        self.lift_now(i, t - duration, 2.0 * duration)
+
     def skip(self, i: int, t: float) -> None:
         """Leg i need not step (already where it would land): plan its next beat."""
         self.t_down[i] = t

@@ -48,6 +48,7 @@ class StrideLimit:
     reason: str                    # empty unless scale < 1
     min_margin: float              # m, over the cycle at the chosen scale
     stride: float                  # m, longest foot travel at the chosen scale
+    standing_ok: bool = True       # standing still is walkable (False: the posture is not)
 
 
 def cycle_feet(neutral, twist, spec: CycleSpec, samples: int = 48):
@@ -169,7 +170,7 @@ class StrideLimiter:
             good = np.flatnonzero(feas)
             if len(good) == 0:
                 res = StrideLimit(0.0, (0.0, 0.0, 0.0), reason + " (even standing still)",
-                                  float(ev["margin_min"][-1]), 0.0)
+                                  float(ev["margin_min"][-1]), 0.0, standing_ok=False)
             else:
                 lo = COARSE[good[0]]
                 hi = COARSE[good[0] - 1]
