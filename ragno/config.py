@@ -148,6 +148,21 @@ def _build(cls: type[C], values: dict[str, Any], source: str,
     return cls(**values)
 
 
+def load_yaml_mapping(path: str | os.PathLike, what: str,
+                      error: type[Exception] = ConfigError) -> dict:
+    """A YAML file whose top level is a mapping; `error(...)` names the file otherwise."""
+    p = Path(path)
+    if not p.is_file():
+        raise error(f"{what} {p} does not exist")
+    try:
+        doc = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise error(f"{what} {p}: not valid YAML ({exc})") from None
+    if not isinstance(doc, dict):
+        raise error(f"{what} {p}: expected a mapping at the top")
+    return doc
+
+
 def _env_name(service: str, key: str) -> str:
     return f"RAGNO_{service.upper()}_{key.upper()}"
 
@@ -163,14 +178,7 @@ def load_config(cls: type[C], service: str, *, file: str | os.PathLike | None = 
     sources: dict[str, str] = {}
     if file:
         path = Path(file)
-        if not path.is_file():
-            raise ConfigError(f"config file {path} does not exist")
-        try:
-            doc = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"config file {path}: not valid YAML ({exc})") from None
-        if not isinstance(doc, dict):
-            raise ConfigError(f"config file {path}: expected a mapping at the top")
+        doc = load_yaml_mapping(path, "config file", ConfigError)
         if isinstance(doc.get(service), dict):
             doc = doc[service]
         for key, raw in doc.items():

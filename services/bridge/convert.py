@@ -24,10 +24,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from ragno import kinematics
 from ragno import serial_protocol as sp
+from ragno.config import load_yaml_mapping
 from ragno.msgs import JointCommand, LegMode
 
 GRAVITY = 9.81
@@ -90,14 +90,7 @@ class Calibration:
         if path is None:
             return cls()
         p = Path(path)
-        if not p.is_file():
-            raise ConversionError(f"calibration file {p} does not exist")
-        try:
-            doc = yaml.safe_load(p.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConversionError(f"calibration file {p}: not valid YAML ({exc})") from None
-        if not isinstance(doc, dict):
-            raise ConversionError(f"calibration file {p}: expected a mapping")
+        doc = load_yaml_mapping(p, "calibration file", ConversionError)
         doc, w = dict(doc), str(p)
         cal = cls(
             offsets_us=_vec(doc, "offsets_us", 0, N_SERVOS, w, -400, 400),
