@@ -16,6 +16,7 @@ the benchmarks run the same code. Feet are planned in the body frame. One tick:
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -86,26 +87,31 @@ class Tick:
         return ~self.swing
 
 
-def ground_feet(feet: np.ndarray, contacts=None) -> np.ndarray:
+def ground_feet(feet: np.ndarray, contacts=None, max_slope: float = 0.4) -> np.ndarray:
     """(6,) bool: the feet (6, 3) (body frame) standing on the ground.
 
-    The foot switches if at least three are closed; else geometry: the highest foot is
-    dropped while it stands more than AIR_TOL above the plane through the others' fit
-    (at least three stay).
+    The foot switches if at least three are closed; else geometry: the ground is the
+    plane through three feet with no foot below it (by more than AIR_TOL) that holds
+    the most feet within AIR_TOL (then the least tilted); those feet are down.
     """
     if contacts is not None and np.asarray(contacts, bool).sum() >= 3:
         return np.asarray(contacts, bool).copy()
-    ground = np.ones(N_LEGS, dtype=bool)
-    while ground.sum() > 3:
-        a = np.column_stack([np.ones(int(ground.sum())), feet[ground, 0], feet[ground, 1]])
-        coef, *_ = np.linalg.lstsq(a, feet[ground, 2], rcond=None)
-        res = feet[:, 2] - (coef[0] + coef[1] * feet[:, 0] + coef[2] * feet[:, 1])
-        res[~ground] = -np.inf
-        i = int(np.argmax(res))
-        if res[i] <= AIR_TOL:
-            break
-        ground[i] = False
-    return ground
+    best, best_key = np.ones(N_LEGS, dtype=bool), None
+    for tri in itertools.combinations(range(N_LEGS), 3):
+        a = np.column_stack([np.ones(3), feet[tri, 0], feet[tri, 1]])
+        if abs(np.linalg.det(a)) < 1e-6:
+            continue
+        c0, b, c = np.linalg.solve(a, feet[tri, 2])
+        if math.hypot(b, c) > max_slope:
+            continue
+        res = feet[:, 2] - (c0 + b * feet[:, 0] + c * feet[:, 1])
+        if res.min() < -AIR_TOL:
+            continue
+        on = res <= AIR_TOL
+        key = (int(on.sum()), -math.hypot(b, c))
+        if best_key is None or key > best_key:
+            best, best_key = on, key
+    return best
 
 
 def _stance_at(h: float, lift_h: float = 0.0) -> np.ndarray:
