@@ -230,16 +230,24 @@ class GaitService:
                 self._run_realtime()
 
     def _run_realtime(self) -> None:
+        """Ticks on the wall clock; the time base is the robot's own clock: the latest joint
+        state's stamp (sim time from a sim, wall time from the bridge), extrapolated
+        since its arrival, never going back. Nothing is stepped before the first joint
+        state, so a gait started before the robot never sees its time jump backwards."""
         node = self.node
-        if self._sim_clock is None:
-            node.set_clock(time.time)
+        last = -math.inf
         for _ in node.ticks(self.engine.s.rate_hz):
             if self.lockstep:
                 return
-            if self._sim_clock is not None:     # a real-time sim: its time, extrapolated
-                st, mono = self._sim_clock
-                node.set_clock(lambda st=st, mono=mono: st + time.monotonic() - mono)
-            self.step(node.now(), 0)
+            with self._lock:
+                joints = self._joints
+            if joints is None:
+                continue
+            msg, arrived = joints
+            t = max(last, _stamp(msg) + time.monotonic() - arrived)
+            last = t
+            node.set_clock(lambda t=t: t)
+            self.step(t, 0)
 
     def _run_lockstep(self) -> None:
         node = self.node
