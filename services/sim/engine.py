@@ -17,6 +17,12 @@ from services.sim.servos import HS645MG, ServoBank, ServoParams
 
 N_LEGS, N_JOINTS = 6, 18
 _MODES = (LegMode.LEG_MODE_STANCE, LegMode.LEG_MODE_SWING, LegMode.LEG_MODE_RELEASE)
+# Plain ints and arrays for the per-command checks (the protobuf enum wrapper's attribute
+# lookups are Python code).
+_STANCE, _SWING, _RELEASE = (int(mo) for mo in _MODES)
+_MODE_SET = frozenset(_MODES)
+_LO = kinematics.JOINT_LIMITS_18[:, 0] - 1e-9
+_HI = kinematics.JOINT_LIMITS_18[:, 1] + 1e-9
 _DIVERGED = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
              mujoco.mjtWarning.mjWARN_BADQPOS)
 
@@ -137,48 +143,60 @@ class SimEngine:
     def check(self, cmd: JointCommand) -> str | None:
         """Why `cmd` cannot be applied, or None (the Node's codec checks most of this
         already; the sim checks again because nothing invalid may reach a servo)."""
-        if len(cmd.mode) not in (0, N_LEGS):
-            return f"mode has {len(cmd.mode)} values, expected {N_LEGS}"
-        if any(mo not in _MODES for mo in cmd.mode):
-            return f"unknown leg mode in {list(cmd.mode)}"
-        if cmd.hold or cmd.relax:
-            if len(cmd.position) == 0:
-                return None
-        if len(cmd.position) != N_JOINTS:
-            return f"position has {len(cmd.position)} values, expected {N_JOINTS}"
-        q = np.asarray(cmd.position, dtype=float)
-        lim = kinematics.JOINT_LIMITS_18
-        if not np.all(np.isfinite(q)):
-            return "position is not finite"
-        bad = np.flatnonzero((q < lim[:, 0] - 1e-9) | (q > lim[:, 1] + 1e-9))
-        if bad.size:
-            return f"position[{bad[0]}] = {q[bad[0]]:.4f} rad is outside the servo range"
-        return None
+        return self._check(cmd)[0]
+
+    def _check(self, cmd: JointCommand) -> tuple[str | None, np.ndarray | None]:
+        """(why not, or None; the positions as an array when there are any). Runs for
+        every command: no per-element Python loops, limits precomputed."""
+        modes = cmd.mode
+        if len(modes) not in (0, N_LEGS):
+            return f"mode has {len(modes)} values, expected {N_LEGS}", None
+        if modes and not _MODE_SET.issuperset(modes):
+            return f"unknown leg mode in {list(modes)}", None
+        n = len(cmd.position)
+        if (cmd.hold or cmd.relax) and n == 0:
+            return None, None
+        if n != N_JOINTS:
+            return f"position has {n} values, expected {N_JOINTS}", None
+        q = np.array(cmd.position[:], dtype=float)
+        if not np.isfinite(q).all():
+            return "position is not finite", None
+        bad = (q < _LO) | (q > _HI)
+        if bad.any():
+            i = int(bad.argmax())
+            return f"position[{i}] = {q[i]:.4f} rad is outside the servo range", None
+        return None, q
 
     def apply(self, cmd: JointCommand) -> str | None:
         """Apply a command now (the next refresh pulse carries it); returns a rejection."""
-        why = self.check(cmd)
+        why, q = self._check(cmd)
         if why is not None:
             self.commands_rejected += 1
             return why
-        modes = list(cmd.mode) or [LegMode.LEG_MODE_STANCE] * N_LEGS
-        for leg, mo in enumerate(modes):
-            if mo == LegMode.LEG_MODE_RELEASE:
-                self.blocked[leg] = False
-                mo = LegMode.LEG_MODE_STANCE
-            self.mode[leg] = mo
+        if len(cmd.mode):
+            modes = np.array(cmd.mode[:], dtype=int)
+            release = modes == _RELEASE
+            if release.any():
+                self.blocked[release] = False
+                modes[release] = _STANCE
+            self.mode[:] = modes
+        else:
+            self.mode[:] = _STANCE
         self.servos.enabled = not cmd.relax
         self._limp[:] = False
         self._some_limp = False
         if cmd.hold:
             target = self._q.copy()
-        elif len(cmd.position):
-            target = np.asarray(cmd.position, dtype=float)
+        elif q is not None:
+            target = q
         else:
             target = self.servos.commanded.copy()
         # A blocked leg keeps its frozen targets whatever the command says.
-        keep = np.repeat(self.blocked, 3)
-        self.servos.commanded[:] = np.where(keep, self.servos.commanded, target)
+        if self.blocked.any():
+            keep = np.repeat(self.blocked, 3)
+            self.servos.commanded[:] = np.where(keep, self.servos.commanded, target)
+        else:
+            self.servos.commanded[:] = target
         self.commands_applied += 1
         self.command_seq = cmd.header.seq
         self.last_command_time = self.time
@@ -235,7 +253,7 @@ class SimEngine:
         self._q_start[:] = q
         # Swing legs whose switch has opened since they lifted are watched every physics
         # step: their threshold is the closing force, every other leg's is infinite.
-        swing = (self.mode == LegMode.LEG_MODE_SWING) & ~self.blocked
+        swing = (self.mode == _SWING) & ~self.blocked
         armed = swing & ~self.switches.closed
         watch = bool(armed.any())
         if watch:
