@@ -324,37 +324,51 @@ class SimEngine:
         """Estimated battery current over the last period, A (servos.py has the model)."""
         return self._current
 
-    def joint_state_msg(self, rejected_elsewhere: int = 0) -> JointState:
-        return JointState(
-            position=self._meas.tolist(), velocity=self._meas_velocity.tolist(),
-            effort=self._net.tolist(), blocked=self.blocked.tolist(),
-            watchdog_tripped=self.watchdog_tripped, command_seq=self.command_seq,
-            supply_current_a=self._current,
-            commands_rejected=self.commands_rejected + rejected_elsewhere)
+    # Each *_msg fills `out` when given (the service reuses one message a key: assigning
+    # its fields costs less than building one) and returns it; header untouched.
+    def joint_state_msg(self, rejected_elsewhere: int = 0,
+                        out: JointState | None = None) -> JointState:
+        m = JointState() if out is None else out
+        m.position[:] = self._meas.tolist()
+        m.velocity[:] = self._meas_velocity.tolist()
+        m.effort[:] = self._net.tolist()
+        m.blocked[:] = self.blocked.tolist()
+        m.watchdog_tripped = self.watchdog_tripped
+        m.command_seq = self.command_seq
+        m.supply_current_a = self._current
+        m.commands_rejected = self.commands_rejected + rejected_elsewhere
+        return m
 
-    def contacts_msg(self) -> FootContacts:
-        return FootContacts(contact=self.switches.closed.tolist(),
-                            force=[float(f) for f in self._touch])
+    def contacts_msg(self, out: FootContacts | None = None) -> FootContacts:
+        m = FootContacts() if out is None else out
+        m.contact[:] = self.switches.closed.tolist()
+        m.force[:] = self._touch.tolist()
+        return m
 
-    def imu_msg(self) -> Imu:
-        ax, ay, gz, roll, pitch = self._imu_reading
-        return Imu(accel_x=ax, accel_y=ay, gyro_z=gz, roll=roll, pitch=pitch)
+    def imu_msg(self, out: Imu | None = None) -> Imu:
+        m = Imu() if out is None else out
+        m.accel_x, m.accel_y, m.gyro_z, m.roll, m.pitch = self._imu_reading
+        return m
 
-    def truth_msg(self) -> BodyPose:
-        qp, qv = self.d.qpos, self.d.qvel
-        w, x, y, z = qp[3], qp[4], qp[5], qp[6]
+    def truth_msg(self, out: BodyPose | None = None) -> BodyPose:
+        m = BodyPose() if out is None else out
+        px, py, pz, w, x, y, z = self.d.qpos[:7].tolist()
+        vx, vy, _, p, q, r = self.d.qvel[:6].tolist()
         # ZYX angles of the body quaternion (as kinematics.matrix_rpy), scalar math: cheap.
-        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-        pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        m.roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        m.pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+        m.yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         # Free joint: linear velocity is in the world frame, angular in the body frame;
         # the world yaw rate is the third row of R times it.
-        wz = (2 * (x * z - w * y) * qv[3] + 2 * (y * z + w * x) * qv[4]
-              + (1 - 2 * (x * x + y * y)) * qv[5])
-        return BodyPose(x=float(qp[0]), y=float(qp[1]), z=float(qp[2]), roll=roll,
-                        pitch=pitch, yaw=yaw, vx=float(qv[0]), vy=float(qv[1]), wz=float(wz),
-                        source="ground_truth")
+        m.wz = 2 * (x * z - w * y) * p + 2 * (y * z + w * x) * q + (1 - 2 * (x * x + y * y)) * r
+        m.x, m.y, m.z, m.vx, m.vy = px, py, pz, vx, vy
+        m.source = "ground_truth"
+        return m
 
-    def clock_msg(self, lockstep: bool, rtf: float = 0.0) -> Clock:
-        return Clock(sim_time=self.time, tick=self.tick, lockstep=lockstep,
-                     rtf=rtf if math.isfinite(rtf) else 0.0)
+    def clock_msg(self, lockstep: bool, rtf: float = 0.0, out: Clock | None = None) -> Clock:
+        m = Clock() if out is None else out
+        m.sim_time = self.time
+        m.tick = self.tick
+        m.lockstep = lockstep
+        m.rtf = rtf if math.isfinite(rtf) else 0.0
+        return m

@@ -30,7 +30,16 @@ import time  # noqa: E402
 from dataclasses import dataclass, replace  # noqa: E402
 
 from ragno.config import Config, ConfigError, add_config_args, config_from_args, param  # noqa: E402
-from ragno.msgs import CompressedImage, Health, keys  # noqa: E402
+from ragno.msgs import (  # noqa: E402
+    BodyPose,
+    Clock,
+    CompressedImage,
+    FootContacts,
+    Health,
+    Imu,
+    JointState,
+    keys,
+)
 from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main  # noqa: E402
 from ragno.scenario import Scenario, ScenarioError, load_scenario, parse_scenario  # noqa: E402
 
@@ -117,6 +126,11 @@ class SimService:
         # every message, so the sender-side check is skipped on this hot path.
         self.pubs = [node.publisher(k, validate=False) for k in state]
         self.clock_pub = node.publisher(keys.SIM_CLOCK, validate=False)
+        # One message object a key, refilled every tick (the engine assigns every field
+        # it sends, so the bytes are those of a freshly built message).
+        self._all_pubs = (*self.pubs, self.clock_pub)
+        self._msgs = (JointState(), FootContacts(), Imu(), BodyPose(), Clock())
+        self._stamps = tuple(msg.header.stamp for msg in self._msgs)
         self.commands: queue.Queue = queue.Queue(maxsize=10000)
         self.cmd_key = keys.CMD_JOINTS.expr(node.robot)
         node.subscribe(keys.CMD_JOINTS, self._on_command)
@@ -176,11 +190,21 @@ class SimService:
     # ------------------------------------------------------------------ outputs
     def publish(self, lockstep: bool) -> None:
         e = self.engine
-        msgs = (e.joint_state_msg(self.node.rejected.get(self.cmd_key, 0)), e.contacts_msg(),
-                e.imu_msg(), e.truth_msg())
-        for pub, msg in zip(self.pubs, msgs, strict=True):
+        m = self._msgs
+        # One stamp for the tick, set here (the Publisher would compute the same one from
+        # the node's clock, the sim time, for each message); it puts them with their seq.
+        ns = int(e.time * 1e9)
+        sec, nanos = divmod(ns, 1_000_000_000)
+        for stamp in self._stamps:
+            stamp.seconds = sec
+            stamp.nanos = nanos
+        e.joint_state_msg(self.node.rejected.get(self.cmd_key, 0), out=m[0])
+        e.contacts_msg(out=m[1])
+        e.imu_msg(out=m[2])
+        e.truth_msg(out=m[3])
+        e.clock_msg(lockstep, self._rtf, out=m[4])
+        for pub, msg in zip(self._all_pubs, m, strict=True):
             pub.put(msg)
-        self.clock_pub.put(e.clock_msg(lockstep, self._rtf))
         if self.camera and e.time >= self._next_frame - 1e-9:
             self._next_frame = e.time + 1.0 / self.cfg.camera_rate
             self.camera.offer(e.d.qpos, e.time)
