@@ -6,10 +6,15 @@ before timing, so IK is not counted):
   rtf_physics       SimEngine: apply + step (servo loops, switches, watchdog) + building
                     the five state messages every tick, no I/O;
   rtf_service       SimService in real time, unpaced, publishing everything at 50 Hz
-                    over Zenoh to a subscriber in another process;
+                    over Zenoh to a subscriber in another process that answers every
+                    clock with a command;
+  rtf_service_io_thread  the same with io_thread=true (an I/O thread puts);
   rtf_lockstep      the same in lockstep, answered by a scripted gait in another process.
-io_cost_vs_bare is the service's I/O time (main thread, in publishing and applying
-commands) per sim second as a fraction of the bare loop's time per sim second;
+io_cost_vs_bare is the service's I/O time per sim second as a fraction of the bare loop's
+time per sim second; I/O time is the main thread's wall time in publishing (building the
+messages, and the puts unless io_thread) and applying commands, plus the CPU time of
+the I/O thread's puts and of the Zenoh threads decoding the incoming commands
+(io_main_us_per_tick + io_thread_cpu_us_per_tick + io_decode_cpu_us_per_tick);
 service_slowdown_vs_bare the same for the whole difference service vs physics,
 (1/rtf_service - 1/rtf_physics) / (1/rtf_bare_mj_step), which also counts the Zenoh
 threads and the other process competing for the two cores.
@@ -122,14 +127,15 @@ def _peer(endpoint: str, robot: str, role: str) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stdin=subprocess.PIPE, text=True)
 
 
-def bench_service(seconds: float, lockstep: bool) -> dict:
+def bench_service(seconds: float, lockstep: bool, io_thread: bool = False) -> dict:
     from ragno.node import Node, NodeOptions
     from services.sim.main import SimConfig, SimService
 
     robot = f"bench{uuid.uuid4().hex[:8]}"
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     opts = NodeOptions(robot=robot, multicast=False, listen=[endpoint])
-    cfg = SimConfig(lockstep=lockstep, duration=seconds, realtime_factor=1000.0, noise=True)
+    cfg = SimConfig(lockstep=lockstep, duration=seconds, realtime_factor=1000.0, noise=True,
+                    io_thread=io_thread)
     with Node("sim", opts, params=cfg, install_signals=False) as node:
         svc = SimService(node, cfg, parse_scenario(SCENARIO))
         peer = _peer(endpoint, robot, "gait" if lockstep else "realtime")
@@ -152,22 +158,42 @@ def bench_service(seconds: float, lockstep: bool) -> dict:
             return wrapper
 
         svc.publish, svc._apply = timed(publish), timed(apply)
+        # The Zenoh threads' decoding of the commands (their CPU time: they take the GIL).
+        from ragno import codec
+        decode, dec = codec.decode, [0.0]
+
+        def timed_decode(*a, **kw):
+            c = time.thread_time()
+            try:
+                return decode(*a, **kw)
+            finally:
+                dec[0] += time.thread_time() - c     # += on a float: the GIL is held
+
+        codec.decode = timed_decode
         t0 = time.perf_counter()
         if lockstep:
             svc.run_lockstep()
         else:
             svc.run_realtime()
         wall = time.perf_counter() - t0
+        codec.decode = decode
         sim_t = svc.engine.time
         time.sleep(0.3)
         peer.stdin.close()
         got = json.loads(peer.stdout.readline() or "{}")
         peer.wait(timeout=10)
         svc.close()
-    name = "rtf_lockstep" if lockstep else "rtf_service"
+    name = "rtf_lockstep" if lockstep else "rtf_service_io_thread" if io_thread else "rtf_service"
     ticks = max(1, svc.engine.tick - 1)
-    return {name: sim_t / wall, f"{name}_io_us_per_tick": 1e6 * io[0] / ticks,
-            f"{name}_io_s_per_sim_s": io[0] / max(sim_t, 1e-9),
+    # The I/O thread's CPU time in puts is I/O too (it runs on the other core, or takes
+    # the GIL from the physics thread): counted in full, on top of the main thread's.
+    thread_cpu = svc._sender.cpu if svc._sender is not None else 0.0
+    total = io[0] + thread_cpu + dec[0]
+    return {name: sim_t / wall, f"{name}_io_us_per_tick": 1e6 * total / ticks,
+            f"{name}_io_main_us_per_tick": 1e6 * io[0] / ticks,
+            f"{name}_io_thread_cpu_us_per_tick": 1e6 * thread_cpu / ticks,
+            f"{name}_io_decode_cpu_us_per_tick": 1e6 * dec[0] / ticks,
+            f"{name}_io_s_per_sim_s": total / max(sim_t, 1e-9),
             f"{name}_messages_received": got.get("received", 0),
             f"{name}_commands_applied": svc.engine.commands_applied,
             f"{name}_stale": svc.stale, f"{name}_timeouts": svc.timeouts}
@@ -227,6 +253,7 @@ _COMPANIONS = {"rtf_bare_mj_step": ("bare_step_us", "bare_same_walk"),
 def best(out: dict, rounds: list[dict]) -> None:
     """Merge, per figure, the round where it was highest (other work shares the cores)."""
     for key in [k for k in rounds[0] if k in _COMPANIONS or k in ("rtf_service",
+                                                                 "rtf_service_io_thread",
                                                                  "rtf_lockstep")]:
         top = max(rounds, key=lambda r: r[key])
         out[key] = top[key]
@@ -253,11 +280,15 @@ def main(argv: list[str] | None = None) -> int:
     out.update(bench_standing(2.0))
     if not args.no_io:
         best(out, [bench_service(args.seconds, lockstep=False) for _ in range(max(1, rounds - 1))])
+        best(out, [bench_service(args.seconds, lockstep=False, io_thread=True)
+                   for _ in range(max(1, rounds - 1))])
         best(out, [bench_service(args.seconds, lockstep=True) for _ in range(max(1, rounds - 1))])
         # The I/O's share of the bare loop: main-thread time in I/O code per sim second
         # over the bare loop's time per sim second; and the whole slowdown the same way
         # (it also holds the Zenoh threads and the other process sharing the two cores).
         out["io_cost_vs_bare"] = out["rtf_service_io_s_per_sim_s"] * out["rtf_bare_mj_step"]
+        out["io_cost_vs_bare_io_thread"] = (out["rtf_service_io_thread_io_s_per_sim_s"]
+                                            * out["rtf_bare_mj_step"])
         slow = 1 / out["rtf_service"] - 1 / out["rtf_physics"]
         out["service_slowdown_vs_bare"] = slow * out["rtf_bare_mj_step"]
         out["service_vs_physics"] = out["rtf_service"] / out["rtf_physics"]

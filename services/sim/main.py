@@ -26,6 +26,7 @@ import argparse  # noqa: E402
 import logging  # noqa: E402
 import queue  # noqa: E402
 import sys  # noqa: E402
+import threading  # noqa: E402
 import time  # noqa: E402
 from dataclasses import dataclass, replace  # noqa: E402
 
@@ -76,6 +77,8 @@ class SimConfig(Config):
     camera_height: int = param(240, min=16, max=1080)
     camera_rate: float = param(10.0, min=0.1, max=60.0, help="frames per sim second")
     jpeg_quality: int = param(80, min=10, max=100)
+    io_thread: bool = param(False, help="real time: put each tick's messages from an I/O "
+                                        "thread (in order), not the physics thread")
     batch_state: bool = param(True, help="send a tick's state in one Zenoh batch, flushed by "
                                          "the express clock (else every message express)")
 
@@ -104,6 +107,52 @@ def scenario_of(cfg: SimConfig) -> Scenario:
     return load_scenario(cfg.scenario)
 
 
+def _new_msgs() -> tuple:
+    return (JointState(), FootContacts(), Imu(), BodyPose(), Clock())
+
+
+class _Sender(threading.Thread):
+    """Real time: puts each tick's five messages, in order, ticks in order, off the
+    physics thread. The physics thread fills a free slot of a small ring (the snapshot
+    of the tick: messages are copies of the state) and goes on; if the ring is full it
+    waits (counted as its I/O time), so a slow network slows the sim, never drops."""
+
+    def __init__(self, pubs: tuple, depth: int = 4):
+        super().__init__(name="sim-io", daemon=True)
+        self.pubs = pubs
+        self._slots = [_new_msgs() for _ in range(depth)]
+        self._next = 0
+        self._free = threading.Semaphore(depth)
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.cpu = 0.0          # thread CPU time in puts, s (the benchmark counts it as I/O)
+        self.ticks = 0
+
+    def submit(self, fill) -> None:
+        self._free.acquire()
+        slot = self._slots[self._next]
+        self._next = (self._next + 1) % len(self._slots)
+        fill(slot)
+        self._queue.put(slot)
+
+    def run(self) -> None:
+        while (slot := self._queue.get()) is not None:
+            c = time.thread_time()
+            try:
+                for pub, msg in zip(self.pubs, slot, strict=True):
+                    pub.put(msg)
+            except Exception:  # noqa: BLE001 - a failed put must not stop the sim
+                log.exception("sim: publishing a tick failed")
+            finally:
+                self.cpu += time.thread_time() - c
+                self.ticks += 1
+                self._free.release()
+
+    def close(self) -> None:
+        """Put what is queued, then stop."""
+        self._queue.put(None)
+        self.join(timeout=10.0)
+
+
 class SimService:
     """The engine on the network: publishers, the command queue, the two time modes."""
 
@@ -129,8 +178,8 @@ class SimService:
         # One message object a key, refilled every tick (the engine assigns every field
         # it sends, so the bytes are those of a freshly built message).
         self._all_pubs = (*self.pubs, self.clock_pub)
-        self._msgs = (JointState(), FootContacts(), Imu(), BodyPose(), Clock())
-        self._stamps = tuple(msg.header.stamp for msg in self._msgs)
+        self._msgs = _new_msgs()
+        self._sender: _Sender | None = None
         self.commands: queue.Queue = queue.Queue(maxsize=10000)
         self.cmd_key = keys.CMD_JOINTS.expr(node.robot)
         node.subscribe(keys.CMD_JOINTS, self._on_command)
@@ -188,14 +237,15 @@ class SimService:
         self.cfg = new
 
     # ------------------------------------------------------------------ outputs
-    def publish(self, lockstep: bool) -> None:
+    def _fill(self, m: tuple, lockstep: bool) -> None:
+        """The tick's five messages into `m` (one message object a key, refilled: the
+        engine assigns every field it sends, so the bytes are a fresh message's)."""
         e = self.engine
-        m = self._msgs
         # One stamp for the tick, set here (the Publisher would compute the same one from
         # the node's clock, the sim time, for each message); it puts them with their seq.
-        ns = int(e.time * 1e9)
-        sec, nanos = divmod(ns, 1_000_000_000)
-        for stamp in self._stamps:
+        sec, nanos = divmod(int(e.time * 1e9), 1_000_000_000)
+        for msg in m:
+            stamp = msg.header.stamp
             stamp.seconds = sec
             stamp.nanos = nanos
         e.joint_state_msg(self.node.rejected.get(self.cmd_key, 0), out=m[0])
@@ -203,8 +253,18 @@ class SimService:
         e.imu_msg(out=m[2])
         e.truth_msg(out=m[3])
         e.clock_msg(lockstep, self._rtf, out=m[4])
-        for pub, msg in zip(self._all_pubs, m, strict=True):
-            pub.put(msg)
+
+    def publish(self, lockstep: bool) -> None:
+        """The tick's state, truth and clock, in that order: put here, or (real time) by
+        the I/O thread, which puts every tick's messages in order."""
+        e = self.engine
+        sender = self._sender
+        if sender is not None and sender.is_alive():
+            sender.submit(lambda m: self._fill(m, lockstep))
+        else:
+            self._fill(self._msgs, lockstep)
+            for pub, msg in zip(self._all_pubs, self._msgs, strict=True):
+                pub.put(msg)
         if self.camera and e.time >= self._next_frame - 1e-9:
             self._next_frame = e.time + 1.0 / self.cfg.camera_rate
             self.camera.offer(e.d.qpos, e.time)
@@ -243,8 +303,21 @@ class SimService:
 
     # -------------------------------------------------------------------- loops
     def run_realtime(self) -> None:
-        e = self.engine
         self.node.ready()
+        # Zenoh puts release the GIL and wait to get it back (from the Zenoh threads
+        # decoding commands, from the peer sharing the cores): off the physics thread.
+        if not self.cfg.io_thread:
+            self._realtime_loop()
+            return
+        self._sender = _Sender(self._all_pubs)
+        self._sender.start()
+        try:
+            self._realtime_loop()
+        finally:
+            self._sender.close()
+
+    def _realtime_loop(self) -> None:
+        e = self.engine
         next_wall = time.monotonic()
         while not self._done():
             self.publish(lockstep=False)
