@@ -276,7 +276,10 @@ class GaitService:
         while True:
             with self._lock:
                 slots = (self._joints, self._contacts, self._imu)
-            if all(s is None or _stamp(s[0]) >= t - 1e-6 for s in slots):
+            # Joint state is required (a first clock can overtake the first state);
+            # contacts and IMU only when they exist at all.
+            if slots[0] is not None and \
+                    all(s is None or _stamp(s[0]) >= t - 1e-6 for s in slots):
                 return
             if time.monotonic() >= end:
                 self.stale_state += 1
