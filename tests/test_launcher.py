@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import io
 import os
 import signal
@@ -21,7 +20,6 @@ from ragno.launcher import Stack, StackError
 
 REPO = Path(__file__).resolve().parent.parent
 RAGNO = str(Path(sys.executable).with_name("ragno"))
-HAVE_ROUTER = "router" in cli.COMMANDS and importlib.util.find_spec("ragno.router") is not None
 
 # A service: writes its pid (and its children's) to DIR/NAME.pids, says ready, runs.
 SERVICE = r"""
@@ -378,7 +376,6 @@ finally:
 """
 
 
-@pytest.mark.skipif(not HAVE_ROUTER, reason="ragno router is not available yet")
 def test_client_reaches_the_router_by_its_service_name(tmp_path):
     port = free_port()
     (tmp_path / "client.py").write_text(CLIENT)
@@ -404,7 +401,6 @@ services:
     assert stack.exit_code == 0
 
 
-@pytest.mark.skipif(not HAVE_ROUTER, reason="ragno router is not available yet")
 def test_the_stacks_router_runs_locally(tmp_path):
     port = free_port()
     env = {"RAGNO_ZENOH_PORT": str(port), "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}"}

@@ -288,8 +288,8 @@ def test_config_read_back_check():
 
 @pytest.mark.slow
 def test_atheris_fuzz_bounded(tmp_path):
-    if importlib.util.find_spec("atheris") is None:
-        pytest.skip("atheris not installed (pip install atheris==3.0.0)")
+    # atheris is in requirements-dev.txt: its absence is a set-up failure, not a skip.
+    assert importlib.util.find_spec("atheris") is not None, "atheris missing: make dev"
     seeds = tmp_path / "seeds"
     seeds.mkdir()
     for i, v in enumerate(FRAMES["frames"] + STREAMS["streams"]):
