@@ -145,16 +145,17 @@ def bench_service(seconds: float, lockstep: bool, io_thread: bool = False) -> di
         time.sleep(0.5)                      # let the peers match their declarations
         # Account the main thread's time in I/O code: publishing (build, validate, encode,
         # put) and applying received commands. Physics is what is left.
-        io = [0.0]
+        io, io_cpu = [0.0], [0.0]
         publish, apply = svc.publish, svc._apply
 
         def timed(fn):
             def wrapper(*a, **kw):
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.thread_time()
                 try:
                     return fn(*a, **kw)
                 finally:
                     io[0] += time.perf_counter() - t
+                    io_cpu[0] += time.thread_time() - c
             return wrapper
 
         svc.publish, svc._apply = timed(publish), timed(apply)
@@ -191,6 +192,9 @@ def bench_service(seconds: float, lockstep: bool, io_thread: bool = False) -> di
     total = io[0] + thread_cpu + dec[0]
     return {name: sim_t / wall, f"{name}_io_us_per_tick": 1e6 * total / ticks,
             f"{name}_io_main_us_per_tick": 1e6 * io[0] / ticks,
+            # Its CPU part: what the wall time is without the waits (for the GIL, for
+            # the cores other work takes) — the least load-dependent of these figures.
+            f"{name}_io_main_cpu_us_per_tick": 1e6 * io_cpu[0] / ticks,
             f"{name}_io_thread_cpu_us_per_tick": 1e6 * thread_cpu / ticks,
             f"{name}_io_decode_cpu_us_per_tick": 1e6 * dec[0] / ticks,
             f"{name}_io_s_per_sim_s": total / max(sim_t, 1e-9),

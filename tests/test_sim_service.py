@@ -117,6 +117,36 @@ def test_realtime_publishes_the_robot_contract(rt):
     assert all(contacts.contact)
 
 
+def test_realtime_io_thread_puts_every_tick_in_order_and_the_last_one(tmp_path):
+    sim = Sim(tmp_path, "--io-thread", "--duration", "1.0")
+    seen: dict[int, list[str]] = {}
+    lock = threading.Lock()
+
+    def record(kind):
+        def on(msg) -> None:
+            with lock:
+                seen.setdefault(msg.header.stamp.ToNanoseconds(), []).append(kind)
+        return on
+
+    for kind, spec in (("joints", keys.STATE_JOINTS), ("contacts", keys.STATE_CONTACTS),
+                       ("imu", keys.STATE_IMU), ("clock", keys.SIM_CLOCK)):
+        sim.node.subscribe(spec, record(kind))
+    try:
+        assert wait_until(lambda: sim.proc.poll() is not None, 30.0), sim.output()
+        assert sim.proc.returncode == 0, sim.output()
+        time.sleep(0.3)
+        clock = sim.get(keys.SIM_CLOCK)
+        assert not clock.lockstep and abs(clock.sim_time - 1.0) < 1e-9   # the final tick
+        with lock:
+            ticks = {ns: sorted(kinds) for ns, kinds in seen.items() if "clock" in kinds}
+        assert len(ticks) >= 5, len(ticks)            # the client connects late
+        for ns, kinds in ticks.items():
+            assert kinds == ["clock", "contacts", "imu", "joints"], (ns, kinds)
+        assert np.allclose(np.diff(sorted(ticks)), 0.02e9)
+    finally:
+        sim.close()
+
+
 def test_a_lifted_foot_reads_open_a_pressed_one_closed(rt):
     lift = stance_command({1: 0.03})
     send_for(rt, lift, 0.6)
@@ -318,10 +348,8 @@ def test_camera_publishes_jpeg_frames(tmp_path):
               "--camera-rate", "5", "--scenario", str(REPO / "scenarios" / "steps.yaml"))
     try:
         img = sim.node.latest(keys.CAMERA_IMAGE)
-        if not wait_until(lambda: img.get() is not None, 30.0):
-            if "camera disabled" in sim.output():
-                pytest.skip("no offscreen GL here")
-            raise AssertionError(sim.output())
+        # make test installs Mesa's EGL: no frames is a failure, not a skip.
+        assert wait_until(lambda: img.get() is not None, 30.0), sim.output()
         msg = img.get()
         assert msg.format == "jpeg" and msg.frame_id == "camera"
         frame = cv2.imdecode(np.frombuffer(msg.data, np.uint8), cv2.IMREAD_COLOR)
