@@ -92,3 +92,19 @@ def wait_until(pred, timeout: float = 5.0, interval: float = 0.02) -> bool:
             return True
         time.sleep(interval)
     return pred()
+
+
+def pytest_sessionstart(session):
+    """In CI every tool the skip marks look for is installed by `make test`: a missing one
+    is a set-up failure there, never a silent skip."""
+    if not os.environ.get("CI"):
+        return
+    import shutil
+
+    missing = [t for t in ("avr-gcc", "clang", "ip") if shutil.which(t) is None]
+    if not Path("/usr/include/simavr/sim_avr.h").is_file():
+        missing.append("libsimavr-dev")
+    if os.geteuid() != 0:
+        missing.append("root (network namespaces)")
+    if missing:
+        raise pytest.UsageError("CI is missing what make test installs: " + ", ".join(missing))
