@@ -88,8 +88,11 @@ def test_missed_contact_event_end_to_end(start_service, zsession, robot_name):
     zsession.put(k_cont, contacts(False, 1.0))
     time.sleep(0.1)
     zsession.put(k_phase, phase(False, 1.2))       # touchdown scheduled, but no ground
-    for i in range(5):
+    # Keys arrive on separate threads: keep the contacts streaming as the robot does.
+    for i in range(50):
         zsession.put(k_cont, contacts(False, 1.22 + 0.02 * i))
+        if wait_until(lambda: events, 0.02):
+            break
     assert wait_until(lambda: events, 5), svc.output()
     assert events[0].kind == ReflexEvent.KIND_MISSED_CONTACT and events[0].leg == 0
     sub.undeclare()
