@@ -28,6 +28,7 @@ from ragno.gait.patterns import N_LEGS, GaitPattern, pattern
 from ragno.gait.posture import HeadingHold, HeightRamp, Leveler
 from ragno.gait.scheduler import LegScheduler
 from ragno.gait.settings import ConfigError, GaitSettings
+from ragno.gait.strategy import ContactWatch, Strategy, StrategyPolicy
 from ragno.gait.stride import CycleSpec, StrideLimit, StrideLimiter
 from ragno.gait.terrain import Terrain
 from ragno.gait.trajectory import carry, lift, swing_step
@@ -81,6 +82,7 @@ class Tick:
     mode: str
     stepping: bool
     events: list[str] = field(default_factory=list)
+    strategy: str = ""                  # the caution level and its reason (level > 0)
 
     @property
     def stance(self) -> np.ndarray:
@@ -175,6 +177,9 @@ class GaitEngine:
         self._slow_reason = ""
         self.to_place: list[int] = []             # legs to re-place before walking
         self.recovering = False                   # re-placing feet found off neutral
+        self.policy = StrategyPolicy(self.s)      # gait strategy on reflex events
+        self.watch = ContactWatch(early_from=SWING_MODE_FROM)
+        self.strat: Strategy = self.policy.strategy(self.s.gait, self.s.step_height)
 
     # ------------------------------------------------------------------ configuration
     @staticmethod
@@ -232,15 +237,43 @@ class GaitEngine:
 
     def _apply(self, new: GaitSettings, t: float) -> list[str]:
         old, self.s = self.s, new
+        self.policy.s = new
         if (new.min_margin, new.joint_speed_max) != (old.min_margin, old.joint_speed_max):
             self.limiter = self._make_limiter(new)
-        pat = pattern(new.gait)
-        duty, period = self._duty(pat, new), new.period(pat.name)
+        old_gait, self.strat = self.strat.gait, self.policy.strategy(new.gait, new.step_height)
+        return self._set_pattern(pattern(self.strat.gait), t, f"gait {old_gait} -> ")
+
+    def _set_pattern(self, pat: GaitPattern, t: float, what: str) -> list[str]:
+        # a raised step keeps the commanded vertical foot speed: the swing lasts longer
+        duty, period = self._duty(pat, self.s), self.s.period(pat.name) * self.strat.stretch
         if (pat, duty, period) != (self.sched.pattern, self.sched.duty, self.sched.period):
             if self.sched.set_pattern(pat, duty, period, t, self._budget()):
                 self.switches += 1
-                return [f"gait {old.gait} -> {new.gait}"]
+                return [what + pat.name]
         return []
+
+    def observe_reflex(self, t: float, leg: int, kind: str) -> bool:
+        """A reflex/events early or missed contact (the reflex service); True if counted."""
+        if self.s.strategy_source == "contacts":
+            return False
+        return self.policy.observe(t, leg, kind)
+
+    def _strategy(self, t: float, dt: float, contacts) -> list[str]:
+        """Own foot-switch events into the policy, and the walk at its caution level."""
+        out = []
+        sched = self.sched
+        if self.s.strategy_source != "reflex":
+            u = np.array([sched.progress(i, t) for i in range(N_LEGS)])
+            for leg, kind, detail in self.watch.update(t, sched.swing, u, sched.t_td - t,
+                                                       contacts):
+                if self.policy.observe(t, leg, kind):
+                    out.append(f"{LEG_NAMES[leg]} {kind} contact ({detail})")
+        why = self.policy.update(t, dt, sched.period, sched.stepping)
+        if why is None:
+            return out
+        old, self.strat = self.strat, self.policy.strategy(self.s.gait, self.s.step_height)
+        out.append(f"strategy {why}: {self.strat.describe().split(' (')[0]}")
+        return out + self._set_pattern(pattern(self.strat.gait), t, f"gait {old.gait} -> ")
 
     def _budget(self, horizon: float = 4.0, samples: int = 40) -> np.ndarray | None:
         """(6,) s each stance foot can walk on at the present twist before it leaves
@@ -310,7 +343,7 @@ class GaitEngine:
         (over its neutral point, on the support plane)."""
         n = self.neutral_points()[i]
         h = -(self.ground_z() + self.terrain.predict(n[:2])) + ROBOT.foot_radius
-        return float(min(self.s.step_height, max_lift(h)[i]))
+        return float(min(self.strat.step_height, max_lift(h)[i]))
 
     def home(self) -> np.ndarray:
         """(6,) bool: stance feet at their neutral points (xy)."""
@@ -372,6 +405,7 @@ class GaitEngine:
         contacts = None if sn.contacts is None else np.asarray(sn.contacts, bool)
         blocked = np.zeros(N_LEGS, bool) if sn.blocked is None else np.asarray(sn.blocked,
                                                                                  bool)
+        events += self._strategy(t, dt, contacts)
 
         # 1. posture
         self.level.update(dt, sn.tilt)
@@ -401,8 +435,8 @@ class GaitEngine:
                                 s.level_gain, math.radians(s.level_max_deg))
 
         # 2. command: clamp, then ramp
-        want = self.v_cmd if (self.action == "walk" and not halted and not self.recovering) \
-            else np.zeros(3)
+        want = self.strat.speed_scale * self.v_cmd if (
+            self.action == "walk" and not halted and not self.recovering) else np.zeros(3)
         self.limit = self.limiter.limit(want, self._spec())
         goal = np.asarray(self.limit.twist)
         acc = np.array([s.max_accel, s.max_accel, s.max_yaw_accel]) * dt * (3 if halted else 1)
@@ -588,11 +622,13 @@ class GaitEngine:
         for i in range(N_LEGS):
             phase[i], event_in[i] = sched.leg_phase(i, t)
         reasons = [self.limit.reason if self.limit is not None else ""]
+        if self.strat.level:
+            reasons.append(self.strat.describe())
         if np.any(np.abs(self.v_state) > 1e-4):
             reasons.append(self._slow_reason)
         lift_h = min(self.lift_for(i) for i in range(N_LEGS))
-        if lift_h < self.s.step_height - 5e-4 and sched.stepping:
-            reasons.append(f"step height {self.s.step_height:.3f} m limited to {lift_h:.3f} m"
+        if lift_h < self.strat.step_height - 5e-4 and sched.stepping:
+            reasons.append(f"step height {self.strat.step_height:.3f} m limited to {lift_h:.3f} m"
                            f" (femur range at body height {self.height.h:.3f} m)")
         if self.action in ("stop", "sit"):
             mode = "stopped" if self.action == "stop" else "sitting"
@@ -604,4 +640,5 @@ class GaitEngine:
         return Tick(t, self.q.copy(), modes, swing, phase, event_in,
                     guard.margin(self.feet, ~swing, com_l, self.level.rot_lb),
                     sched.transitioning, "; ".join(r for r in reasons if r), sched.pattern,
-                    self.feet.copy(), self.v_exec.copy(), mode, sched.stepping, events)
+                    self.feet.copy(), self.v_exec.copy(), mode, sched.stepping, events,
+                    self.strat.describe() if self.strat.level else "")

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ragno.config import Config, ConfigError, param
+from ragno.gait.strategy import SOURCES
 from ragno.robot import ROBOT
 
 GAITS = ("tripod", "ripple", "wave")
@@ -51,6 +52,23 @@ class GaitSettings(Config):
     state_timeout: float = param(0.5, min=0.05, max=10.0,
                                  help="no joint state for this long: hold a stable stance, s")
     contact_touchdown: bool = param(True, help="a swing foot lands early on its foot switch")
+    strategy: bool = param(True, help="change the gait strategy on repeated early/missed "
+                                      "contacts (ragno.gait.strategy)")
+    strategy_source: str = param("both", choices=SOURCES,
+                                 help="events counted: reflex/events, the gait's own foot "
+                                      "switches, or both (one contact counts once)")
+    strategy_events: int = param(3, min=1, max=50,
+                                 help="early/missed contacts within the window that raise "
+                                      "the caution level")
+    strategy_window: float = param(4.0, min=0.2, max=120.0, help="event window, s")
+    strategy_clean_cycles: float = param(3.0, min=0.5, max=100.0,
+                                         help="gait cycles without an event that lower "
+                                              "the caution level by one")
+    strategy_max_level: int = param(2, min=1, max=4, help="highest caution level")
+    strategy_step_gain: float = param(0.008, min=0.0, max=0.03,
+                                      help="step height added per caution level, m")
+    strategy_speed_scale: float = param(0.7, min=0.1, max=1.0,
+                                        help="commanded speed factor per caution level")
 
     def period(self, gait: str) -> float:
         return float(getattr(self, f"{gait}_period"))

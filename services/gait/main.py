@@ -1,6 +1,7 @@
 """The gait service: velocity and gait commands in, joint commands and leg phases out, real time or lockstep.
 
-Inputs: cmd/velocity, cmd/gait, state/joints, state/contacts, state/imu, sim/clock.
+Inputs: cmd/velocity, cmd/gait, state/joints, state/contacts, state/imu, sim/clock,
+reflex/events (early and missed contacts change the gait strategy: ragno.gait.strategy).
 Outputs, every control tick: cmd/joints (18 references, LegMode SWING for swing legs so
 the foot-switch reflex blocks them on contact, RELEASE for a blocked leg back in stance),
 gait/phase (per leg swing/stance, phase, time to touchdown or liftoff; support margin;
@@ -31,13 +32,24 @@ from ragno import kinematics
 from ragno.config import ConfigError, add_config_args, config_from_args
 from ragno.gait import GaitEngine, GaitSettings, Odometry, Sensors, Tick, pattern
 from ragno.gait.settings import changes_from_gait_params
-from ragno.msgs import BodyPose, GaitCommand, GaitPhase, GaitType, JointCommand, LegPhase, keys
+from ragno.gait.strategy import EARLY, MISSED
+from ragno.msgs import (
+    BodyPose,
+    GaitCommand,
+    GaitPhase,
+    GaitType,
+    JointCommand,
+    LegPhase,
+    ReflexEvent,
+    keys,
+)
 from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
 
 log = logging.getLogger("ragno.gait")
 ACTION_NAMES = {GaitCommand.ACTION_WALK: "walk", GaitCommand.ACTION_STAND: "stand",
                 GaitCommand.ACTION_SIT: "sit", GaitCommand.ACTION_STOP: "stop"}
 CLAMP_LOG_PERIOD = 5.0     # s: a persisting clamp is logged again this often
+REFLEX_KINDS = {ReflexEvent.KIND_EARLY_CONTACT: EARLY, ReflexEvent.KIND_MISSED_CONTACT: MISSED}
 
 
 def _stamp(msg) -> float:
@@ -73,18 +85,24 @@ class GaitService:
         self.stale_state = 0
         self._last_cmd: JointCommand | None = None
         self._held_seq = 0
+        self._t = 0.0                  # the present tick's time
+        self.reflex_events = 0
         node.subscribe(keys.STATE_JOINTS, lambda m: self._latest("_joints", m))
         node.subscribe(keys.STATE_CONTACTS, lambda m: self._latest("_contacts", m))
         node.subscribe(keys.STATE_IMU, lambda m: self._latest("_imu", m))
         node.subscribe(keys.CMD_VELOCITY, lambda m: self.inbox.put(("velocity", m)))
         node.subscribe(keys.CMD_GAIT, lambda m: self.inbox.put(("gait", m)))
         node.subscribe(keys.SIM_CLOCK, self._on_clock)
+        node.subscribe(keys.REFLEX_EVENTS, self._on_reflex)
         node.on_params(self._on_params)
         for name, fn in (("ticks", lambda: self.ticks), ("tick_ms", lambda: self.tick_ms),
                          ("lockstep", lambda: float(self.lockstep)),
                          ("gait_switches", lambda: self.engine.switches),
                          ("commands_rejected", lambda: self.rejected_commands),
-                         ("stale_state", lambda: self.stale_state)):
+                         ("stale_state", lambda: self.stale_state),
+                         ("reflex_events", lambda: self.reflex_events),
+                         ("strategy_level", lambda: self.engine.policy.level),
+                         ("strategy_changes", lambda: self.engine.policy.changes)):
             node.add_stat(name, fn)
 
     # ------------------------------------------------------------------ callbacks
@@ -101,6 +119,10 @@ class GaitService:
         else:
             self._sim_clock = (msg.sim_time, time.monotonic())
 
+    def _on_reflex(self, msg) -> None:
+        if msg.kind in REFLEX_KINDS:
+            self.inbox.put(("reflex", msg))
+
     def _on_params(self, new: GaitSettings) -> None:
         self.engine.check(new)          # ConfigError: the query is answered with it
         self.inbox.put(("settings", new))
@@ -112,7 +134,8 @@ class GaitService:
                 kind, msg = self.inbox.get_nowait()
             except queue.Empty:
                 break
-            if self.lockstep and kind != "settings" and _stamp(msg) > t + 1e-9:
+            if self.lockstep and kind not in ("settings", "reflex") and \
+                    _stamp(msg) > t + 1e-9:
                 # Stamped ahead on sim time: held for its tick, so a scripted timeline
                 # acts at the same tick however fast this machine is.
                 heapq.heappush(self._held, (_stamp(msg), self._held_seq, kind, msg))
@@ -129,6 +152,13 @@ class GaitService:
                 self.engine.set_velocity(msg.vx, msg.vy, msg.wz)
             elif kind == "gait":
                 self._gait_command(msg)
+            elif kind == "reflex":
+                # counted at the tick it arrives on (the reflex service may stamp on
+                # another clock); the engine's own foot-switch events are exact
+                self.reflex_events += 1
+                if self.engine.observe_reflex(self._t, int(msg.leg), REFLEX_KINDS[msg.kind]):
+                    log.info("t=%.2f: reflex: leg %d %s (%s)", self._t, msg.leg,
+                             REFLEX_KINDS[msg.kind], msg.detail)
             elif kind == "settings":
                 self.engine.update({k: v for k, v in msg.to_dict().items()
                                     if getattr(self.engine.pending_settings, k) != v})
@@ -171,6 +201,7 @@ class GaitService:
 
     def step(self, t: float, tick: int) -> Tick:
         t0 = time.perf_counter()
+        self._t = t
         self._drain(t)
         sn = self._sensors(t)
         out = self.engine.step(t, sn)

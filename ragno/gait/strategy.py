@@ -1,0 +1,182 @@
+"""Gait strategy on reflex events: repeated early/missed contacts make the walk more cautious.
+
+The paper's third layer blocks a leg on its foot switch and tells the layers above,
+which "usually" react by "changing the gait strategy". This is that reaction, pure and
+deterministic (time passed in):
+
+* `ContactWatch` turns the foot switches and the swing plan into the same events the
+  reflex service (`services/reflex`) publishes on reflex/events: EARLY_CONTACT (a swing
+  foot's switch closes more than `early_margin_s` before its planned touchdown, once the
+  swing is `early_from` under way — before that it is the foot leaving the ground: an
+  obstacle, a step up) and MISSED_CONTACT (a leg put down whose switch stays open for
+  `missed_grace_s`: a hole, a step down). The gait engine runs it on its own sensors, so
+  the reaction works (and a lockstep run repeats) without the reflex service too.
+* `StrategyPolicy` counts those events (one per leg, kind and step: the same contact seen
+  by the engine and by the reflex service counts once). `strategy_events` of them within
+  `strategy_window` seconds raise the caution level by one, up to `strategy_max_level`;
+  `strategy_clean_cycles` gait cycles without an event lower it by one. Level k walks
+  the k-th more stable gait of tripod -> ripple -> wave from the commanded one, with the
+  step height raised by k x `strategy_step_gain` and the commanded speed scaled by
+  `strategy_speed_scale`^k. Switching `strategy` off returns to level 0 at once.
+
+The gait change itself goes through the scheduler's online switch and the engine's
+stability guard (`ragno.gait.scheduler`, `ragno.gait.guard`), so the support margin stays
+positive through it like through any commanded switch.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from ragno.robot import LEG_NAMES
+
+N_LEGS = 6
+EARLY = "early"
+MISSED = "missed"
+KINDS = (EARLY, MISSED)
+SOURCES = ("reflex", "contacts", "both")
+ORDER = ("tripod", "ripple", "wave")     # more stable to the right
+STEP_HEIGHT_MAX = 0.05                   # m, the step_height setting's maximum
+DEDUP_S = 0.3                            # s: one event per leg and kind within this
+
+
+@dataclass(frozen=True)
+class Strategy:
+    """What the walk uses at a caution level, for a commanded gait and step height."""
+
+    level: int
+    gait: str
+    step_height: float
+    speed_scale: float
+    reason: str = ""
+    stretch: float = 1.0            # cycle period factor: the raised step at the same
+                                    # vertical foot speed (the servos' limit)
+
+    def describe(self) -> str:
+        return (f"strategy level {self.level}: {self.gait}, step {1000 * self.step_height:.0f} mm,"
+                f" period x{self.stretch:.2f}, speed x{self.speed_scale:.2f}"
+                + (f" ({self.reason})" if self.reason else ""))
+
+
+class ContactWatch:
+    """Early and missed contacts from the foot switches and the swing plan (the reflex
+    service's rules, `services/reflex`), fed once a tick."""
+
+    def __init__(self, early_margin_s: float = 0.06, missed_grace_s: float = 0.08,
+                 early_from: float = 0.15):
+        self.early_margin_s = early_margin_s
+        self.early_from = early_from
+        self.missed_grace_s = missed_grace_s
+        self.swing = np.zeros(N_LEGS, dtype=bool)
+        self.contact = np.zeros(N_LEGS, dtype=bool)
+        self.stance_since = np.full(N_LEGS, math.nan)
+        self.missed_done = np.zeros(N_LEGS, dtype=bool)
+
+    def update(self, t: float, swing, progress, touchdown_in,
+               contacts) -> list[tuple[int, str, str]]:
+        """(leg, kind, detail) for this tick. swing (6,), swing progress (6,, 0..1) and
+        touchdown_in (6,) s: the plan the contacts were measured under; contacts (6,) or
+        None (no switches: nothing)."""
+        swing = np.asarray(swing, dtype=bool)
+        out: list[tuple[int, str, str]] = []
+        if contacts is None:
+            self.swing = swing.copy()
+            return out
+        c = np.asarray(contacts, dtype=bool)
+        for i in range(N_LEGS):
+            if swing[i] and not self.swing[i]:
+                self.stance_since[i] = math.nan
+            if not swing[i] and self.swing[i]:
+                self.stance_since[i] = t
+                self.missed_done[i] = False
+            if swing[i] and c[i] and not self.contact[i] and \
+                    progress[i] >= self.early_from and touchdown_in[i] > self.early_margin_s:
+                out.append((i, EARLY, f"contact {touchdown_in[i]:.2f} s before touchdown"))
+            since = self.stance_since[i]
+            if not swing[i] and not math.isnan(since) and not c[i] and not self.missed_done[i] \
+                    and t - since > self.missed_grace_s:
+                self.missed_done[i] = True
+                out.append((i, MISSED, f"no ground {t - since:.2f} s after touchdown"))
+            if c[i] and not swing[i]:
+                self.stance_since[i] = math.nan      # found its ground
+        self.swing, self.contact = swing.copy(), c.copy()
+        return out
+
+
+class StrategyPolicy:
+    """Caution level from the reflex events; see the module doc. `s`: the GaitSettings
+    (its strategy_* fields are read at every call, so online changes apply at once)."""
+
+    def __init__(self, s):
+        self.s = s
+        self.level = 0
+        self.reason = ""
+        self.changes = 0
+        self.events: deque = deque()            # (t, leg, kind) counted, within the window
+        self.clean = 0.0                        # gait cycles since the last event or change
+        self._last: dict[tuple[int, str], float] = {}
+        self.counted = 0
+
+    def observe(self, t: float, leg: int, kind: str) -> bool:
+        """An early or missed contact of `leg` at t; False if not counted (strategy off,
+        or the same leg and kind within DEDUP_S: one contact seen twice)."""
+        if kind not in KINDS:
+            raise ValueError(f"unknown reflex event kind {kind!r}; known: {', '.join(KINDS)}")
+        if not 0 <= leg < N_LEGS:
+            raise ValueError(f"leg {leg} out of range 0..{N_LEGS - 1}")
+        last = self._last.get((leg, kind), -math.inf)
+        if not self.s.strategy or t - last < DEDUP_S:
+            return False
+        self._last[(leg, kind)] = t
+        self.events.append((t, leg, kind))
+        self.clean = 0.0
+        self.counted += 1
+        return True
+
+    def update(self, t: float, dt: float, period: float, stepping: bool) -> str | None:
+        """Advance to t (dt since the last call; period: the present gait cycle, s).
+        Returns the reason when the level changed, else None."""
+        s = self.s
+        if not s.strategy:
+            self.events.clear()
+            if self.level:
+                return self._set(0, "strategy switched off: the commanded gait")
+            return None
+        while self.events and self.events[0][0] < t - s.strategy_window:
+            self.events.popleft()
+        if len(self.events) >= s.strategy_events and self.level < s.strategy_max_level:
+            what = ", ".join(f"{LEG_NAMES[leg]} {kind}" for _, leg, kind in self.events)
+            self.events.clear()
+            return self._set(self.level + 1, f"{s.strategy_events} contact events within "
+                                             f"{s.strategy_window:g} s: {what}")
+        if self.level > s.strategy_max_level:
+            return self._set(s.strategy_max_level, "strategy_max_level lowered")
+        if stepping and period > 0:
+            self.clean += dt / period
+        if self.level and self.clean >= s.strategy_clean_cycles:
+            self.events.clear()         # older than the clean cycles: acted on already
+            return self._set(self.level - 1, f"{s.strategy_clean_cycles} clean cycles")
+        return None
+
+    def _set(self, level: int, why: str) -> str:
+        up = level > self.level
+        self.level, self.clean = level, 0.0
+        self.changes += 1
+        self.reason = why if level else ""
+        return ("more cautious: " if up else "less cautious: ") + why
+
+    def strategy(self, gait: str, step_height: float) -> Strategy:
+        """The walk at the present level for the commanded gait and step height."""
+        k = self.level
+        g = ORDER[min(ORDER.index(gait) + k, len(ORDER) - 1)]
+        h = min(STEP_HEIGHT_MAX, step_height + k * self.s.strategy_step_gain)
+        return Strategy(k, g, h, float(self.s.strategy_speed_scale) ** k, self.reason,
+                        max(1.0, h / step_height))
+
+
+__all__ = ["EARLY", "KINDS", "MISSED", "ORDER", "SOURCES", "ContactWatch", "Strategy",
+           "StrategyPolicy"]
