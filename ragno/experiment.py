@@ -8,6 +8,13 @@ played on sim time (sim/clock), each command stamped with its time; in lockstep 
 all published before the sim starts and the gait service holds each for the tick whose
 sim time reaches its stamp, so a run gives the same result however loaded the machine is.
 Metrics come from truth/pose (ground truth), gait/phase and state/joints.
+
+A scenario with a `path` (or timeline goals) also starts the planner and sends it
+cmd/path; with the `vision` profile the sim renders its camera and the vision service
+runs, so the planner sees (and walks around) the scenario's obstacles. Such a run ends
+`GOAL_LINGER_S` after the robot (ground truth) reached the goal, or at the duration, and
+its metrics add whether and when the goal was reached, how far the robot strayed from
+the straight path, and the least clearance between its footprint and each obstacle.
 """
 
 from __future__ import annotations
@@ -28,10 +35,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ragno.scenario import Scenario, ScenarioError, Terrain, load_scenario
+from ragno.scenario import Scenario, ScenarioError, Terrain, ground_level, load_scenario
 
 FALL_TILT_DEG = 45.0
 FALL_CLEARANCE = 0.03  # m: body origin this close to the ground is a body on the ground
+GOAL_TOLERANCE = 0.10  # m: truth this close to the goal has reached it
+GOAL_LINGER_S = 1.0    # s of sim time a run with a goal goes on after reaching it
+# The vision profile's camera: 160 x 120 sees a box to a few cm at 1.5 m and costs a
+# quarter of the default 320 x 240 to render, JPEG-encode and analyse (2-core hosts).
+CAMERA_FLAGS = ["--camera", "--camera-width", "160", "--camera-height", "120"]
 
 
 def register(parser: argparse.ArgumentParser) -> None:
@@ -68,16 +80,25 @@ def gait_flags(sc: Scenario) -> list[str]:
     return flags
 
 
+def _path_msg(waypoints):
+    from ragno.msgs import Path, Waypoint
+
+    return Path(frame_id="world", waypoints=[
+        Waypoint(x=w.x, y=w.y, yaw=math.radians(w.yaw_deg or 0.0)) for w in waypoints])
+
+
 def _messages(sc: Scenario):
-    """(t, key spec, message) for every timeline command, in time order."""
+    """(t, key spec, message) for every timeline command and the path, in time order."""
     from ragno.msgs import GaitCommand, GaitParams, GaitType, VelocityCommand, keys
 
     gtype = {"tripod": GaitType.GAIT_TRIPOD, "wave": GaitType.GAIT_WAVE,
              "ripple": GaitType.GAIT_RIPPLE}
     actions = {"walk": GaitCommand.ACTION_WALK, "stand": GaitCommand.ACTION_STAND,
                "sit": GaitCommand.ACTION_SIT, "stop": GaitCommand.ACTION_STOP}
-    out = []
+    out = [(0.0, keys.CMD_PATH, _path_msg(sc.path))] if sc.path else []
     for ev in sc.timeline:
+        if ev.goal is not None:
+            out.append((ev.t, keys.CMD_PATH, _path_msg([ev.goal])))
         if ev.velocity is not None:
             out.append((ev.t, keys.CMD_VELOCITY,
                         VelocityCommand(vx=ev.velocity.vx, vy=ev.velocity.vy,
@@ -99,15 +120,7 @@ def _messages(sc: Scenario):
 # --------------------------------------------------------------------------- metrics
 def ground_height(terrain: Terrain, x: float, y: float) -> float:
     """Height of the scenario's ground under (x, y) (rough and holes: their mean level)."""
-    if terrain.kind == "slope":
-        d = {"x": (1, 0), "-x": (-1, 0), "y": (0, 1), "-y": (0, -1)}[terrain.axis]
-        s = d[0] * x + d[1] * y
-        if terrain.at is not None:
-            s = max(0.0, s - terrain.at) if terrain.angle_deg >= 0 else min(0.0, s - terrain.at)
-        return math.tan(math.radians(terrain.angle_deg)) * s
-    if terrain.kind == "steps":
-        return terrain.height * sum(1 for e in terrain.at_x if x >= e)
-    return 0.0
+    return ground_level(terrain, x, y)
 
 
 @dataclass
@@ -118,6 +131,7 @@ class Recorder:
     margins: list = field(default_factory=list)     # (t, margin, gait, clamp reason)
     currents: list = field(default_factory=list)
     clocks: list = field(default_factory=list)      # (sim_time, wall)
+    reached: float | None = None                    # sim time the goal was reached
     lock: threading.Lock = field(default_factory=threading.Lock)
     new_clock: threading.Event = field(default_factory=threading.Event)
 
@@ -139,6 +153,17 @@ class Recorder:
         with self.lock:
             self.clocks.append((m.sim_time, time.monotonic()))
         self.new_clock.set()
+
+    def goal_reached_at(self, goal) -> float | None:
+        """Sim time the truth pose first came within GOAL_TOLERANCE of `goal` (None: not yet)."""
+        if goal is None:
+            return None
+        with self.lock:
+            if self.reached is None and self.poses:
+                t, x, y = self.poses[-1][:3]
+                if math.hypot(x - goal.x, y - goal.y) < GOAL_TOLERANCE:
+                    self.reached = t
+            return self.reached
 
     @property
     def sim_time(self) -> float:
@@ -191,7 +216,54 @@ def metrics(rec: Recorder, sc: Scenario) -> dict:
         "supply_current_a": round(float(np.mean(cur)), 3) if cur else None,
         "clamp_reasons": reasons[:6],
         "ticks": len(clocks),
+        **_goal_metrics(p, sc),
     }
+
+
+def _goal_metrics(p: np.ndarray, sc: Scenario) -> dict:
+    """Goal reached (and when), deviation from the straight path, clearance to obstacles."""
+    from ragno.geometry2d import polygon_distance, robot_footprint, transform
+
+    out: dict = {}
+    goal = sc.goal
+    if goal is not None:
+        d = np.hypot(p[:, 1] - goal.x, p[:, 2] - goal.y)
+        hit = np.nonzero(d < GOAL_TOLERANCE)[0]
+        out["goal_reached"] = bool(d[-1] < GOAL_TOLERANCE)
+        out["goal_distance_m"] = round(float(d[-1]), 4)
+        out["time_to_goal_s"] = round(float(p[hit[0], 0] - p[0, 0]), 3) if len(hit) else None
+        # Straying: the distance from the polyline start -> waypoints (or start -> goal).
+        line = [(sc.start.x, sc.start.y)] + [(w.x, w.y) for w in (sc.path or [goal])]
+        dev = [min(_point_segment_distance(x, y, a, b) for a, b in zip(line, line[1:],
+                                                                      strict=False))
+               for x, y in p[:: max(1, len(p) // 500), 1:3]]
+        out["max_deviation_m"] = round(float(max(dev)), 4)
+    if sc.obstacles:
+        from ragno.robot import ROBOT
+
+        fp = robot_footprint()                 # body and standing feet
+        bx, by = ROBOT.body_size[0] / 2, ROBOT.body_size[1] / 2
+        body = [(bx, by), (-bx, by), (-bx, -by), (bx, -by)]
+        rows = p[:: max(1, len(p) // 1000)]
+        obs = []
+        for ob in sc.obstacles:
+            box = list(ob.corners())
+            feet = min(polygon_distance(transform(fp, x, y, yaw), box)
+                       for x, y, yaw in rows[:, [1, 2, 6]])
+            trunk = min(polygon_distance(transform(body, x, y, yaw), box)
+                        for x, y, yaw in rows[:, [1, 2, 6]])
+            obs.append({"x": ob.x, "y": ob.y, "min_clearance_m": round(float(feet), 4),
+                        "body_clearance_m": round(float(trunk), 4)})
+        out["obstacles"] = obs
+        out["min_clearance_m"] = min(o["min_clearance_m"] for o in obs)
+    return out
+
+
+def _point_segment_distance(x: float, y: float, a, b) -> float:
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    n = dx * dx + dy * dy
+    t = 0.0 if n == 0 else max(0.0, min(1.0, ((x - a[0]) * dx + (y - a[1]) * dy) / n))
+    return math.hypot(x - a[0] - t * dx, y - a[1] - t * dy)
 
 
 # ----------------------------------------------------------------------------- running
@@ -230,8 +302,12 @@ def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | Non
            "PATH": bindir + os.pathsep + os.environ.get("PATH", "")}
     step = ["--lockstep"] if lockstep else []
     gait_cmd = ["ragno", "gait", *gait_flags(sc), *step]
+    vision = "vision" in profiles
     sim_cmd = ["ragno", machine, "--scenario", sc.source, "--duration", f"{sc.duration:g}",
-               *step]
+               *step, *(CAMERA_FLAGS if vision and machine == "sim" else [])]
+    # A path or a goal needs the planner; the vision profile adds the camera's obstacles.
+    first = ["gait", *(["planner"] if sc.goal is not None else []),
+             *(["vision"] if vision else [])]
     timeout = timeout if timeout is not None else 60.0 + 20.0 * sc.duration
     out = log if log is not None else sys.stderr
     rec = Recorder()
@@ -239,7 +315,7 @@ def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | Non
     # Lockstep: every command goes out before the sim starts, stamped with its time; the
     # gait holds each for its tick, so nothing depends on how fast this process is.
     lead = math.inf if lockstep else 0.0
-    with Stack(compose_file, profiles=profiles, services=["gait"], env=env,
+    with Stack(compose_file, profiles=profiles, services=first, env=env,
                overrides={"gait": {"command": gait_cmd}}, out=out) as _gait_stack:
         conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps("client"))
@@ -256,7 +332,7 @@ def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | Non
                         pass
                 subs.append(session.declare_subscriber(spec.expr(robot), cb))
             pubs = {k: session.declare_publisher(k.expr(robot)) for k in
-                    (keys.CMD_VELOCITY, keys.CMD_GAIT)}
+                    (keys.CMD_VELOCITY, keys.CMD_GAIT, keys.CMD_PATH)}
             time.sleep(0.3)          # let the router propagate our declarations
             pending = list(msgs)
 
@@ -283,6 +359,9 @@ def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | Non
                     publish_due(now + lead)
                     if now >= sc.duration - 1e-6 or sim.wait(timeout=0) is not None:
                         break
+                    reached = rec.goal_reached_at(sc.goal)
+                    if reached is not None and now >= reached + GOAL_LINGER_S:
+                        break
                 else:
                     raise RuntimeError(f"the run did not finish within {timeout:.0f} s "
                                        f"(sim time {rec.sim_time:.2f} of {sc.duration:g})")
@@ -306,6 +385,14 @@ def _print_human(m: dict) -> None:
           f"{m['supply_current_a']} A")
     for r in m["clamp_reasons"]:
         print(f"  clamped: {r}")
+    if "goal_reached" in m:
+        print(f"  goal reached: {m['goal_reached']} (at {m['time_to_goal_s']} s, final "
+              f"distance {m['goal_distance_m']:.3f} m), max deviation from the path "
+              f"{m['max_deviation_m']:.3f} m")
+    for ob in m.get("obstacles", []):
+        print(f"  obstacle at x={ob['x']:.2f} y={ob['y']:.2f}: min clearance "
+              f"{ob['min_clearance_m']:.3f} m (footprint), {ob['body_clearance_m']:.3f} m "
+              f"(body)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +28,7 @@ import yaml
 GAIT_TYPES = ("tripod", "wave", "ripple")
 ACTIONS = ("walk", "stand", "sit", "stop")
 TERRAIN_KINDS = ("flat", "slope", "steps", "rough", "holes")
+OBSTACLE_KINDS = ("box",)
 AXES = ("x", "y", "-x", "-y")
 MAX_DURATION = 24 * 3600.0
 MAX_LINEAR_SPEED = 2.0    # m/s, as ragno.codec accepts on cmd/velocity
@@ -213,11 +214,48 @@ GAIT_PARAMS: dict[str, FieldSpec] = {
 }
 
 
+_OBSTACLE = {
+    "kind": FieldSpec("str", choices=OBSTACLE_KINDS, required=True),
+    "x": FieldSpec("float", -50.0, 50.0, required=True, help="centre, world m"),
+    "y": FieldSpec("float", -50.0, 50.0, required=True),
+    "size_x": FieldSpec("float", 0.01, 10.0, required=True, help="side along x (before yaw), m"),
+    "size_y": FieldSpec("float", 0.01, 10.0, required=True),
+    "height": FieldSpec("float", 0.005, 2.0, help="above the ground, m (default 0.15)"),
+    "yaw_deg": FieldSpec("float", -360.0, 360.0),
+}
+_WAYPOINT = {"x": FieldSpec("float", -100.0, 100.0, required=True),
+             "y": FieldSpec("float", -100.0, 100.0, required=True),
+             "yaw_deg": FieldSpec("float", -360.0, 360.0)}
+MAX_OBSTACLES = 100
+MAX_WAYPOINTS = 1000
+
+
 def register_gait_param(name: str, spec: FieldSpec) -> None:
     """Make `name` a known gait parameter (for the gait service; call before parsing)."""
     if name == "type":
         raise ValueError("'type' is the gait type, not a parameter")
     GAIT_PARAMS[name] = spec
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A solid block standing on the ground (world frame; docs/scenarios.md, Obstacles)."""
+
+    x: float
+    y: float
+    size_x: float
+    size_y: float
+    height: float = 0.15
+    yaw_deg: float = 0.0
+    kind: str = "box"
+    line: int = 0
+
+    def corners(self) -> tuple[tuple[float, float], ...]:
+        """The four corners of its footprint, world (x, y), counter-clockwise."""
+        c, s = math.cos(math.radians(self.yaw_deg)), math.sin(math.radians(self.yaw_deg))
+        hx, hy = self.size_x / 2, self.size_y / 2
+        return tuple((self.x + c * u - s * v, self.y + s * u + c * v)
+                     for u, v in ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy)))
 
 
 @dataclass(frozen=True)
@@ -241,6 +279,21 @@ class Terrain:
     size: float = 0.0               # holes: side of the square hole
     at_y: tuple[float, ...] = (0.0,)  # holes: y of the hole centres (one, or one per at_x)
     depth: float = 0.1              # holes: depth
+    # The scenario's top-level `obstacles:` (static world geometry, built with the ground).
+    obstacles: tuple[Obstacle, ...] = ()
+
+
+def ground_level(terrain: Terrain, x: float, y: float) -> float:
+    """Height of the ground under (x, y), obstacles aside (rough and holes: their mean level)."""
+    if terrain.kind == "slope":
+        d = {"x": (1, 0), "-x": (-1, 0), "y": (0, 1), "-y": (0, -1)}[terrain.axis]
+        s = d[0] * x + d[1] * y
+        if terrain.at is not None:
+            s = max(0.0, s - terrain.at) if terrain.angle_deg >= 0 else min(0.0, s - terrain.at)
+        return math.tan(math.radians(terrain.angle_deg)) * s
+    if terrain.kind == "steps":
+        return terrain.height * sum(1 for e in terrain.at_x if x >= e)
+    return 0.0
 
 
 @dataclass(frozen=True)
@@ -267,6 +320,13 @@ class Gait:
 
 @dataclass(frozen=True)
 class Goal:
+    x: float
+    y: float
+    yaw_deg: float | None = None
+
+
+@dataclass(frozen=True)
+class Waypoint:
     x: float
     y: float
     yaw_deg: float | None = None
@@ -304,7 +364,18 @@ class Scenario:
     timeline: tuple[Event, ...] = ()
     description: str = ""
     seed: int = 0
+    path: tuple[Waypoint, ...] = ()     # world-frame waypoints for the planner, sent at t = 0
     source: str = "<string>"
+
+    @property
+    def obstacles(self) -> tuple[Obstacle, ...]:
+        return self.terrain.obstacles
+
+    @property
+    def goal(self) -> Waypoint | Goal | None:
+        """Where the robot is sent last: the path's end or the timeline's last goal."""
+        goals = [ev.goal for ev in self.timeline if ev.goal is not None]
+        return goals[-1] if goals else (self.path[-1] if self.path else None)
 
     def commanded_at(self, t: float) -> Commanded:
         """The commands in force at sim time t: the initial gait, then each event up to t."""
@@ -404,7 +475,32 @@ def _timeline(doc, duration: float, source: str, line: int) -> tuple[Event, ...]
     return tuple(events)
 
 
-_TOP = ("name", "description", "terrain", "start", "gait", "timeline", "duration", "seed")
+def _list(doc, what: str, source: str, line: int, most: int) -> list[tuple[Any, int]]:
+    if not isinstance(doc, list):
+        raise ScenarioError(source, line, f"{what} must be a list")
+    if not doc:
+        raise ScenarioError(source, line, f"{what} is empty (leave it out instead)")
+    if len(doc) > most:
+        raise ScenarioError(source, line, f"{what}: {len(doc)} entries, at most {most}")
+    return list(zip(doc, doc.lines, strict=True))
+
+
+def _obstacles(doc, source: str, line: int) -> tuple[Obstacle, ...]:
+    out = []
+    for k, (item, iline) in enumerate(_list(doc, "obstacles", source, line, MAX_OBSTACLES)):
+        vals = _section(item, _OBSTACLE, f"obstacles[{k}]", source, iline)
+        out.append(Obstacle(**vals, line=getattr(item, "line", iline)))
+    return tuple(out)
+
+
+def _path(doc, source: str, line: int) -> tuple[Waypoint, ...]:
+    return tuple(Waypoint(**_section(item, _WAYPOINT, f"path[{k}]", source, iline))
+                 for k, (item, iline) in enumerate(_list(doc, "path", source, line,
+                                                         MAX_WAYPOINTS)))
+
+
+_TOP = ("name", "description", "terrain", "start", "gait", "timeline", "duration", "seed",
+        "obstacles", "path")
 
 
 def parse_scenario(text: str, source: str = "<string>") -> Scenario:
@@ -443,6 +539,11 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
         kw["gait"] = _gait(doc["gait"], "gait", source, doc.lines["gait"], True)
     if "timeline" in doc and doc["timeline"] is not None:
         kw["timeline"] = _timeline(doc["timeline"], duration, source, doc.lines["timeline"])
+    if "obstacles" in doc:
+        obstacles = _obstacles(doc["obstacles"], source, doc.lines["obstacles"])
+        kw["terrain"] = replace(kw.get("terrain", Terrain()), obstacles=obstacles)
+    if "path" in doc:
+        kw["path"] = _path(doc["path"], source, doc.lines["path"])
     return Scenario(**kw)
 
 

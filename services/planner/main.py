@@ -1,20 +1,24 @@
-"""The trajectory planner (layer 1): follows a path from cmd/path, slowing for vision's obstacles.
+"""The trajectory planner (layer 1): follows a path from cmd/path, detouring around vision's obstacles.
 
 Idle until a path arrives: it then publishes cmd/velocity at its rate until the goal is
 reached (one zero command), so teleop or `ragno run` timelines can drive the gait
-directly when no path is active.
+directly when no path is active. The logic is services/planner/avoid.py (`Navigator`);
+this file wires it to the keys.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import threading
 from dataclasses import dataclass
 
 from ragno.config import Config, add_config_args, config_from_args, param
-from ragno.msgs import Path, VelocityCommand, keys
+from ragno.geometry2d import robot_half_width
+from ragno.msgs import Path, VelocityCommand, Waypoint, keys
 from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
-from services.planner.follow import FollowParams, PathFollower
+from services.planner.avoid import AvoidParams, Navigator, PoseHistory
+from services.planner.follow import FollowParams
 
 
 @dataclass
@@ -29,6 +33,14 @@ class PlannerConfig(Config):
     face_path: bool = param(True, help="turn to face the direction of travel")
     obstacle_stop_m: float = param(0.12, min=0.0, max=2.0, help="stop forward motion closer")
     obstacle_slow_m: float = param(0.40, min=0.0, max=5.0, help="slow down closer than this")
+    avoid: bool = param(True, help="plan detours around vision's obstacles")
+    clearance_m: float = param(0.08, min=0.0, max=1.0,
+                               help="kept between the robot's footprint and an obstacle")
+    obstacle_depth_m: float = param(0.15, min=0.0, max=2.0,
+                                    help="assumed depth of an obstacle behind its seen face")
+    max_detour_m: float = param(1.0, min=0.0, max=10.0,
+                                help="a detour needing a wider offset counts as blocked")
+    min_sightings: int = param(3, min=1, max=100, help="sightings before planning around one")
 
 
 def _follow_params(cfg: PlannerConfig) -> FollowParams:
@@ -37,25 +49,48 @@ def _follow_params(cfg: PlannerConfig) -> FollowParams:
                         slow_distance=cfg.obstacle_slow_m)
 
 
+def _avoid_params(cfg: PlannerConfig) -> AvoidParams:
+    return AvoidParams(half_width=robot_half_width(), margin=cfg.clearance_m,
+                       assumed_depth=cfg.obstacle_depth_m, min_hits=cfg.min_sightings,
+                       max_offset=cfg.max_detour_m)
+
+
 def main(cfg: PlannerConfig, opts: NodeOptions) -> int:
     with Node("planner", opts, params=cfg) as node:
-        follower = PathFollower(_follow_params(cfg))
+        nav = Navigator(_follow_params(cfg), _avoid_params(cfg))
+        lock = threading.Lock()          # callbacks and the loop share the navigator
         vel_pub = node.publisher(keys.CMD_VELOCITY)
         path_pub = node.publisher(keys.PATH)
-        pose = node.latest(keys.STATE_ODOM if cfg.pose_source == "odometry" else keys.TRUTH_POSE)
+        pose_key = keys.STATE_ODOM if cfg.pose_source == "odometry" else keys.TRUTH_POSE
+        pose = node.latest(pose_key)
+        history = PoseHistory()
         obstacles = node.latest(keys.OBSTACLES)
-        state = {"active": False}
+        state = {"active": False, "blocked": False}
 
         def on_path(msg: Path) -> None:
             wps = [(w.x, w.y, w.yaw) for w in msg.waypoints]
-            follower.set_path(wps)
-            state["active"] = bool(wps)
+            with lock:
+                nav.set_path(wps)
+                state["active"] = bool(wps)
             node.log.info("new path: %d waypoints, goal %s", len(wps), wps[-1] if wps else "-")
-            path_pub.put(Path(waypoints=msg.waypoints, frame_id="world"))
+
+        def on_pose(msg) -> None:
+            with lock:
+                history.add(msg.header.stamp.ToNanoseconds() * 1e-9, msg.x, msg.y, msg.yaw)
+
+        def on_obstacles(msg) -> None:
+            with lock:
+                at = history.at(msg.header.stamp.ToNanoseconds() * 1e-9)
+                if at is not None and node.params.avoid:
+                    nav.observe(at, [(o.x, o.y, o.width) for o in msg.obstacles])
 
         node.subscribe(keys.CMD_PATH, on_path)
-        node.on_params(lambda new: setattr(follower, "p", _follow_params(new)))
+        node.subscribe(pose_key, on_pose)
+        node.subscribe(keys.OBSTACLES, on_obstacles)
+        node.on_params(lambda new: setattr(nav.follower, "p", _follow_params(new)))
         node.add_stat("following", lambda: float(state["active"]))
+        node.add_stat("blocked", lambda: float(state["blocked"]))
+        node.add_stat("detour_m", lambda: nav.max_offset)
         for _ in node.ticks(cfg.rate_hz):
             if not state["active"]:
                 continue
@@ -64,13 +99,36 @@ def main(cfg: PlannerConfig, opts: NodeOptions) -> int:
                 continue                 # no pose: send nothing, the gait holds its stance
             obs = obstacles.get(max_age=1.0)
             near = [(o.distance, o.bearing) for o in obs.obstacles] if obs else []
-            vx, vy, wz = follower.command(p.x, p.y, p.yaw, near)
-            vel_pub.put(VelocityCommand(vx=vx, vy=vy, wz=wz))
-            if follower.done:
+            with lock:
+                vx, vy, wz = nav.command(p.x, p.y, p.yaw, near)
+                route, changed, nav.plan_changed = nav.plan, nav.plan_changed, False
+                done = not nav.active
+            # Stamped with the pose's time (sim time in the sim): a lockstep gait applies it
+            # at once instead of holding it for a wall-clock time its sim never reaches.
+            vel_pub.put(VelocityCommand(vx=vx, vy=vy, wz=wz),
+                        stamp=p.header.stamp.ToNanoseconds() * 1e-9)
+            if changed:
+                _report(node, path_pub, route, (p.x, p.y), nav.map.confirmed())
+            if route.blocked != state["blocked"]:
+                state["blocked"] = route.blocked
+                node.log.warning("blocked: %s; stopped", route.reason) if route.blocked else \
+                    node.log.info("the way is free again")
+            if done:
                 state["active"] = False
                 node.log.info("goal reached at x=%.3f y=%.3f yaw=%.1f deg", p.x, p.y,
                               math.degrees(p.yaw))
     return 0
+
+
+def _report(node: Node, pub, route, here: tuple[float, float], known) -> None:
+    """Publish the planned route on planner/path (from where the robot is) and log it."""
+    wps = [Waypoint(x=here[0], y=here[1])] + [Waypoint(x=x, y=y, yaw=yaw)
+                                             for x, y, yaw in route.waypoints]
+    pub.put(Path(waypoints=wps, frame_id="world"))
+    node.log.info("route: %d waypoints, detours %s%s; obstacles %s", len(route.waypoints),
+                  ", ".join(f"{o:+.2f} m" for o in route.detours) or "none",
+                  f" (blocked: {route.reason})" if route.blocked else "",
+                  "; ".join(f"x {min(v[0] for v in h):.2f}..{max(v[0] for v in h):.2f} y {min(v[1] for v in h):.2f}..{max(v[1] for v in h):.2f}" for h in known) or "none")
 
 
 def register(parser: argparse.ArgumentParser) -> None:

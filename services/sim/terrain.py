@@ -1,4 +1,4 @@
-"""Terrain of a scenario as MJCF: planes and boxes for flat, slope, steps, holes; a heightfield for rough."""
+"""Terrain of a scenario as MJCF: planes and boxes for flat, slope, steps, holes; a heightfield for rough; obstacle blocks."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ragno.scenario import Terrain
+from ragno.scenario import Obstacle, Terrain, ground_level
 
 TERRAIN_GROUP = 2          # geom group of the ground (ray casts for placement use it)
 # Collision bits: robot geoms are contype=2 conaffinity=1, the ground contype=1
@@ -87,6 +87,7 @@ _ASSETS = """
          width="256" height="256" mark="edge" markrgb="0.3 0.3 0.3"/>
 <material name="ground" texture="grid" texrepeat="5 5" texuniform="true" reflectance="0"/>
 <material name="block" rgba="0.55 0.45 0.35 1"/>
+<material name="obstacle" rgba="0.75 0.22 0.15 1"/>
 """
 
 
@@ -126,7 +127,25 @@ def build_terrain(terrain: Terrain, timestep: float,
         b.plane(-amp / 2, half)
     else:
         raise ValueError(f"unknown terrain kind {kind!r}")
+    for k, ob in enumerate(terrain.obstacles):
+        b.geoms.append(obstacle_geom(ob, terrain, k, b.common))
     return TerrainModel(assets=assets, geoms="\n".join(b.geoms), hfield=hfield, notes=notes)
+
+
+def obstacle_geom(ob: Obstacle, terrain: Terrain, k: int, common: str) -> str:
+    """A scenario obstacle as a box geom (`obstacle<k>`): `height` above the ground under its
+    centre, its bottom sunk below the ground under every corner so no foot slips beneath.
+    It collides with the robot like the ground does (GROUND_BITS)."""
+    if ob.kind != "box":
+        raise ValueError(f"unknown obstacle kind {ob.kind!r}")
+    bottom = min(ground_level(terrain, x, y) for x, y in ob.corners()) - BOX_HALF_THICKNESS
+    top = ground_level(terrain, ob.x, ob.y) + ob.height
+    a = math.radians(ob.yaw_deg)
+    axes = (math.cos(a), math.sin(a), 0.0, -math.sin(a), math.cos(a), 0.0)
+    return (f'<geom name="obstacle{k}" type="box" pos="{ob.x:.6g} {ob.y:.6g} '
+            f'{(top + bottom) / 2:.6g}" xyaxes="{_fmt(axes)}" '
+            f'size="{ob.size_x / 2:.6g} {ob.size_y / 2:.6g} {(top - bottom) / 2:.6g}" '
+            f'material="obstacle" {common}/>')
 
 
 def _slope(b: _Builder, t: Terrain, half: float) -> None:
