@@ -92,7 +92,8 @@ def bench_physics(seconds: float) -> dict:
     for k in range(ticks):
         e.apply(cmds[k % CYCLE_TICKS])
         e.step()
-        e.joint_state_msg(), e.contacts_msg(), e.imu_msg(), e.truth_msg(), e.clock_msg(True)
+        e.joint_state_payload(b""), e.contacts_payload(b""), e.imu_payload(b""),
+        e.truth_payload(b""), e.clock_payload(True, 0.0, b"")
         current += e.supply_current()
     wall = time.perf_counter() - t0
     sim_t = ticks * e.period
@@ -127,7 +128,7 @@ def _peer(endpoint: str, robot: str, role: str) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stdin=subprocess.PIPE, text=True)
 
 
-def bench_service(seconds: float, lockstep: bool, io_thread: bool = False) -> dict:
+def bench_service(seconds: float, lockstep: bool, process: bool = True) -> dict:
     from ragno.node import Node, NodeOptions
     from services.sim.main import SimConfig, SimService
 
@@ -135,7 +136,7 @@ def bench_service(seconds: float, lockstep: bool, io_thread: bool = False) -> di
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     opts = NodeOptions(robot=robot, multicast=False, listen=[endpoint])
     cfg = SimConfig(lockstep=lockstep, duration=seconds, realtime_factor=1000.0, noise=True,
-                    io_thread=io_thread)
+                    physics_process=process)
     with Node("sim", opts, params=cfg, install_signals=False) as node:
         svc = SimService(node, cfg, parse_scenario(SCENARIO))
         peer = _peer(endpoint, robot, "gait" if lockstep else "realtime")
@@ -143,64 +144,32 @@ def bench_service(seconds: float, lockstep: bool, io_thread: bool = False) -> di
         if peer.stdout.readline().strip() != "ready":
             raise RuntimeError("bench peer did not start")
         time.sleep(0.5)                      # let the peers match their declarations
-        # Account the main thread's time in I/O code: publishing (build, validate, encode,
-        # put) and applying received commands. Physics is what is left.
-        io, io_cpu = [0.0], [0.0]
-        publish, apply = svc.publish, svc._apply
-
-        def timed(fn):
-            def wrapper(*a, **kw):
-                t, c = time.perf_counter(), time.thread_time()
-                try:
-                    return fn(*a, **kw)
-                finally:
-                    io[0] += time.perf_counter() - t
-                    io_cpu[0] += time.thread_time() - c
-            return wrapper
-
-        svc.publish, svc._apply = timed(publish), timed(apply)
-        # The Zenoh threads' decoding of the commands (their CPU time: they take the GIL).
-        from ragno import codec
-        decode, dec = codec.decode, [0.0]
-
-        def timed_decode(*a, **kw):
-            c = time.thread_time()
-            try:
-                return decode(*a, **kw)
-            finally:
-                dec[0] += time.thread_time() - c     # += on a float: the GIL is held
-
-        codec.decode = timed_decode
-        t0 = time.perf_counter()
-        if lockstep:
-            svc.run_lockstep()
+        cpu0 = time.process_time()
+        if process:
+            if svc.run_process() != 0:
+                raise RuntimeError("the physics process failed")
         else:
-            svc.run_realtime()
-        wall = time.perf_counter() - t0
-        codec.decode = decode
-        sim_t = svc.engine.time
+            svc.run_here()
+        # This process's CPU time (the Zenoh threads too): with the physics process it is
+        # all I/O (decoding, validating, relaying, the puts), on the other core.
+        cpu = time.process_time() - cpu0
+        fig = svc.figures
         time.sleep(0.3)
         peer.stdin.close()
         got = json.loads(peer.stdout.readline() or "{}")
         peer.wait(timeout=10)
-        svc.close()
-    name = "rtf_lockstep" if lockstep else "rtf_service_io_thread" if io_thread else "rtf_service"
-    ticks = max(1, svc.engine.tick - 1)
-    # The I/O thread's CPU time in puts is I/O too (it runs on the other core, or takes
-    # the GIL from the physics thread): counted in full, on top of the main thread's.
-    thread_cpu = svc._sender.cpu if svc._sender is not None else 0.0
-    total = io[0] + thread_cpu + dec[0]
-    return {name: sim_t / wall, f"{name}_io_us_per_tick": 1e6 * total / ticks,
-            f"{name}_io_main_us_per_tick": 1e6 * io[0] / ticks,
-            # Its CPU part: what the wall time is without the waits (for the GIL, for
-            # the cores other work takes) — the least load-dependent of these figures.
-            f"{name}_io_main_cpu_us_per_tick": 1e6 * io_cpu[0] / ticks,
-            f"{name}_io_thread_cpu_us_per_tick": 1e6 * thread_cpu / ticks,
-            f"{name}_io_decode_cpu_us_per_tick": 1e6 * dec[0] / ticks,
-            f"{name}_io_s_per_sim_s": total / max(sim_t, 1e-9),
+    mode = "rtf_lockstep" if lockstep else "rtf_service"
+    name = mode if process else mode + "_in_process"
+    ticks = max(1, int(fig.get("tick", 1)) - 1)
+    return {name: fig.get("sim_time", 0.0) / max(svc.run_wall, 1e-9),
+            # The loop's wall time in publishing (building the bytes, handing them over)
+            # and taking the commands, measured by the loop itself.
+            f"{name}_io_us_per_tick": fig.get("io_us_per_tick", 0.0),
+            f"{name}_service_cpu_us_per_tick": 1e6 * cpu / ticks,
             f"{name}_messages_received": got.get("received", 0),
-            f"{name}_commands_applied": svc.engine.commands_applied,
-            f"{name}_stale": svc.stale, f"{name}_timeouts": svc.timeouts}
+            f"{name}_commands_applied": fig.get("commands_applied", 0),
+            f"{name}_stale": fig.get("commands_stale", 0),
+            f"{name}_timeouts": fig.get("lockstep_timeouts", 0)}
 
 
 def _peer_main(role: str, endpoint: str, robot: str) -> int:
@@ -256,9 +225,8 @@ _COMPANIONS = {"rtf_bare_mj_step": ("bare_step_us", "bare_same_walk"),
 
 def best(out: dict, rounds: list[dict]) -> None:
     """Merge, per figure, the round where it was highest (other work shares the cores)."""
-    for key in [k for k in rounds[0] if k in _COMPANIONS or k in ("rtf_service",
-                                                                 "rtf_service_io_thread",
-                                                                 "rtf_lockstep")]:
+    for key in [k for k in rounds[0] if k in _COMPANIONS or k in (
+            "rtf_service", "rtf_service_in_process", "rtf_lockstep")]:
         top = max(rounds, key=lambda r: r[key])
         out[key] = top[key]
         for k, v in top.items():
@@ -283,16 +251,17 @@ def main(argv: list[str] | None = None) -> int:
     best(out, [bench_physics(args.seconds) for _ in range(rounds)])
     out.update(bench_standing(2.0))
     if not args.no_io:
-        best(out, [bench_service(args.seconds, lockstep=False) for _ in range(max(1, rounds - 1))])
-        best(out, [bench_service(args.seconds, lockstep=False, io_thread=True)
-                   for _ in range(max(1, rounds - 1))])
-        best(out, [bench_service(args.seconds, lockstep=True) for _ in range(max(1, rounds - 1))])
-        # The I/O's share of the bare loop: main-thread time in I/O code per sim second
-        # over the bare loop's time per sim second; and the whole slowdown the same way
-        # (it also holds the Zenoh threads and the other process sharing the two cores).
-        out["io_cost_vs_bare"] = out["rtf_service_io_s_per_sim_s"] * out["rtf_bare_mj_step"]
-        out["io_cost_vs_bare_io_thread"] = (out["rtf_service_io_thread_io_s_per_sim_s"]
-                                            * out["rtf_bare_mj_step"])
+        n = max(1, rounds - 1)
+        best(out, [bench_service(args.seconds, lockstep=False) for _ in range(n)])
+        best(out, [bench_service(args.seconds, lockstep=False, process=False) for _ in range(n)])
+        best(out, [bench_service(args.seconds, lockstep=True) for _ in range(n)])
+        bare_tick_us = out["bare_step_us"] * round(0.02 / 0.002)
+        # The I/O's share of the bare loop: the physics loop's time in I/O per tick over
+        # the bare loop's time per tick; and the whole slowdown of the service against
+        # the physics alone, the same way (it also holds every wait for the other side).
+        out["io_cost_vs_bare"] = out["rtf_service_io_us_per_tick"] / bare_tick_us
+        out["io_cost_vs_bare_in_process"] = (out["rtf_service_in_process_io_us_per_tick"]
+                                             / bare_tick_us)
         slow = 1 / out["rtf_service"] - 1 / out["rtf_physics"]
         out["service_slowdown_vs_bare"] = slow * out["rtf_bare_mj_step"]
         out["service_vs_physics"] = out["rtf_service"] / out["rtf_physics"]

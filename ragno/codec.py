@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 
 from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import DecodeError, Message
@@ -34,24 +35,49 @@ def message_class(type_name: str) -> type[Message]:
 
 
 def _check_finite(msg: Message, path: str = "") -> None:
-    for fd, value in msg.ListFields():
-        name = f"{path}{fd.name}"
-        if fd.type in _FLOATS:
-            values = value if _is_repeated(fd) else (value,)
-            for i, v in enumerate(values):
+    for name, kind, repeated in _plan(msg.DESCRIPTOR):
+        value = getattr(msg, name)
+        if kind == _FLOAT:
+            if repeated:
+                if not all(map(math.isfinite, value)):      # a C loop; find it only if bad
+                    i = next(i for i, v in enumerate(value) if not math.isfinite(v))
+                    raise MessageError(f"field {path}{name}[{i}] is {value[i]}")
+            elif not math.isfinite(value):
+                raise MessageError(f"field {path}{name} is {value}")
+        elif kind == _FLOAT_MAP:
+            for k, v in value.items():
                 if not math.isfinite(v):
-                    idx = f"[{i}]" if _is_repeated(fd) else ""
-                    raise MessageError(f"field {name}{idx} is {v}")
-        elif fd.type == FieldDescriptor.TYPE_MESSAGE:
-            if fd.message_type.GetOptions().map_entry:
-                if fd.message_type.fields_by_name["value"].type in _FLOATS:
-                    for k, v in value.items():
-                        if not math.isfinite(v):
-                            raise MessageError(f"field {name}[{k!r}] is {v}")
-                continue
-            items = value if _is_repeated(fd) else (value,)
-            for i, sub in enumerate(items):
-                _check_finite(sub, f"{name}[{i}]." if _is_repeated(fd) else f"{name}.")
+                    raise MessageError(f"field {path}{name}[{k!r}] is {v}")
+        elif repeated:
+            for i, item in enumerate(value):
+                _check_finite(item, f"{path}{name}[{i}].")
+        elif msg.HasField(name):
+            _check_finite(value, f"{path}{name}.")
+
+
+_FLOAT, _FLOAT_MAP, _MESSAGE = 0, 1, 2
+_PLANS: dict = {}
+
+
+def _plan(desc) -> tuple:
+    """The fields of a message type that can hold a float, at any depth (cached per
+    type: the generic walk over ListFields cost ~7 us a JointCommand). A type that
+    contains itself is not walked into (the schemas have none)."""
+    plan = _PLANS.get(desc)
+    if plan is None:
+        _PLANS[desc] = ()            # a recursive type ends here while it is planned
+        out = []
+        for fd in desc.fields:
+            if fd.type in _FLOATS:
+                out.append((fd.name, _FLOAT, _is_repeated(fd)))
+            elif fd.type == FieldDescriptor.TYPE_MESSAGE:
+                if fd.message_type.GetOptions().map_entry:
+                    if fd.message_type.fields_by_name["value"].type in _FLOATS:
+                        out.append((fd.name, _FLOAT_MAP, True))
+                elif _plan(fd.message_type):
+                    out.append((fd.name, _MESSAGE, _is_repeated(fd)))
+        plan = _PLANS[desc] = tuple(out)
+    return plan
 
 
 def _is_repeated(fd: FieldDescriptor) -> bool:
@@ -82,14 +108,30 @@ def _need_len(name: str, values, n: int, allow_empty: bool = False) -> None:
 
 
 def _validate_joint_command(m) -> None:
-    if not (m.hold or m.relax) or len(m.position):
-        _need_len("position", m.position, N_JOINTS)
-        for i, (q, (lo, hi)) in enumerate(zip(m.position, _joint_limits(), strict=False)):
-            if not lo - 1e-9 <= q <= hi + 1e-9:
-                raise MessageError(
-                    f"position[{i}] (leg {i // 3} joint {i % 3}) = {q:.4f} rad is outside "
-                    f"the servo range [{lo:.4f}, {hi:.4f}]")
+    position = m.position[:]            # one C copy to a list, iterated three times
+    if not (m.hold or m.relax) or len(position):
+        _need_len("position", position, N_JOINTS)
+        low, high = _joint_bounds()
+        # Two C loops over the 18 values; the per-joint walk only to name the bad one.
+        if not (all(map(operator.le, low, position)) and all(map(operator.le, position, high))):
+            for i, (q, (lo, hi)) in enumerate(zip(position, _joint_limits(), strict=False)):
+                if not lo - 1e-9 <= q <= hi + 1e-9:
+                    raise MessageError(
+                        f"position[{i}] (leg {i // 3} joint {i % 3}) = {q:.4f} rad is outside "
+                        f"the servo range [{lo:.4f}, {hi:.4f}]")
     _need_len("mode", m.mode, N_LEGS, allow_empty=True)
+
+
+_BOUNDS: tuple[list[float], list[float]] | None = None
+
+
+def _joint_bounds() -> tuple[list[float], list[float]]:
+    """The joint limits widened by the 1e-9 rad tolerance, as two lists."""
+    global _BOUNDS
+    if _BOUNDS is None:
+        lim = _joint_limits()
+        _BOUNDS = ([lo - 1e-9 for lo, _ in lim], [hi + 1e-9 for _, hi in lim])
+    return _BOUNDS
 
 
 def _validate_joint_state(m) -> None:
@@ -138,20 +180,27 @@ _VALIDATORS = {
 }
 
 
+_RULES: dict = {}     # descriptor -> (needs a header, its validator): cached per type
+
+
 def validate(msg: Message) -> None:
     """Raise MessageError if `msg` breaks the contract of its type."""
-    type_name = msg.DESCRIPTOR.full_name
+    desc = msg.DESCRIPTOR
+    rules = _RULES.get(desc)
+    if rules is None:
+        type_name = desc.full_name
+        rules = _RULES[desc] = (
+            type_name.startswith("ragno.") and "header" in desc.fields_by_name,
+            _VALIDATORS.get(type_name))
+    needs_header, check = rules
     try:
-        if type_name.startswith("ragno.") and "header" in msg.DESCRIPTOR.fields_by_name \
-                and not msg.HasField("header"):
+        if needs_header and not msg.HasField("header"):
             raise MessageError("missing field header")
         _check_finite(msg)
-        check = _VALIDATORS.get(type_name)
         if check:
             check(msg)
     except MessageError as exc:
-        exc.type_name = type_name
-        raise MessageError(exc.reason, exc.key, type_name) from None
+        raise MessageError(exc.reason, exc.key, desc.full_name) from None
 
 
 def decode(spec: KeySpec | str, payload: bytes, key: str = "") -> Message:

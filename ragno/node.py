@@ -25,6 +25,7 @@ limited) and shown in the health message. `Node` declares the liveliness token
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import logging
 import os
@@ -195,8 +196,82 @@ class Publisher:
         if self.announces and self._node._token is None:
             self._node.ready()
 
+    def put_bytes(self, payload: bytes) -> None:
+        """Put a message its producer encoded itself (a hot path building wire bytes with
+        `ragno.wire`, header.seq = `self.seq + 1`): counted like `put`, never validated
+        here, so the producer's tests must show its bytes decode through `codec`."""
+        self.seq += 1
+        self._pub.put(payload)
+        self.sent += 1
+        if self.announces and self._node._token is None:
+            self._node.ready()
+
     def undeclare(self) -> None:
         self._pub.undeclare()
+
+
+class Inbox:
+    """Messages of one key queued as bytes by the Zenoh thread and decoded by the reader.
+
+    For a loop that takes its inputs at its own pace (the simulator's tick): the Zenoh
+    callback only appends the payload (no decoding while it holds the GIL the loop
+    needs), and `get`/`drain` decode and validate in the reader's thread, counting
+    rejects per key like `Node.subscribe`. Nothing is dropped; `maxlen` bounds memory
+    against a flooding publisher (the oldest are dropped and counted in `overflowed`).
+    """
+
+    def __init__(self, node: Node, spec: KeySpec, maxlen: int = 10000):
+        self._node, self.spec, self.maxlen = node, spec, maxlen
+        self._q: collections.deque = collections.deque()
+        self._ready = threading.Condition(threading.Lock())
+        self.overflowed = 0
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        item = (sample.payload.to_bytes(), str(sample.key_expr))
+        with self._ready:
+            if len(self._q) >= self.maxlen:
+                self._q.popleft()
+                self.overflowed += 1
+            self._q.append(item)
+            self._ready.notify()
+
+    def _decode(self, item):
+        payload, key = item
+        try:
+            return codec.decode(self.spec, payload, key=key)
+        except codec.MessageError as exc:
+            self._node._reject(key, exc)
+            return None
+
+    def drain(self) -> list:
+        """Every valid message received since the last call, in arrival order."""
+        out = []
+        q = self._q
+        while q:
+            msg = self._decode(q.popleft())      # deque.popleft is atomic
+            if msg is not None:
+                out.append(msg)
+        return out
+
+    def get(self, timeout: float | None = None):
+        """The next valid message, waiting up to `timeout` s; None if none came."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            with self._ready:
+                while not self._q:
+                    left = None if deadline is None else deadline - time.monotonic()
+                    if left is not None and left <= 0:
+                        return None
+                    self._ready.wait(left)
+                item = self._q.popleft()
+            msg = self._decode(item)
+            if msg is not None:
+                return msg
+
+    def __len__(self) -> int:
+        return len(self._q)
 
 
 class Latest:
@@ -425,6 +500,14 @@ class Node:
         sub = self.session.declare_subscriber(key, on_sample)
         self._entities.append(sub)
         return sub
+
+    def inbox(self, spec: KeySpec, service: str | None = None, maxlen: int = 10000) -> Inbox:
+        """Validated messages of `spec`, queued for a loop to `get()`/`drain()` (Inbox)."""
+        key = spec.wildcard(self.robot) if spec.per_service and service is None \
+            else spec.expr(self.robot, service)
+        box = Inbox(self, spec, maxlen)
+        self._entities.append(self.session.declare_subscriber(key, box._on_sample))
+        return box
 
     def raw_subscriber(self, key_expr: str, callback: Callable[[zenoh.Sample], None]):
         """A subscriber that gets the samples as they came (no decoding: the recorder's

@@ -117,8 +117,9 @@ def test_realtime_publishes_the_robot_contract(rt):
     assert all(contacts.contact)
 
 
-def test_realtime_io_thread_puts_every_tick_in_order_and_the_last_one(tmp_path):
-    sim = Sim(tmp_path, "--io-thread", "--duration", "1.0")
+@pytest.mark.parametrize("where", ["--physics-process", "--no-physics-process"])
+def test_realtime_puts_every_tick_in_order_and_the_last_one(tmp_path, where):
+    sim = Sim(tmp_path, where, "--duration", "1.0")
     seen: dict[int, list[str]] = {}
     lock = threading.Lock()
 
@@ -344,8 +345,11 @@ def test_cli_errors_for_missing_and_bad_scenarios(tmp_path):
 @pytest.mark.slow
 def test_camera_publishes_jpeg_frames(tmp_path):
     import cv2
-    sim = Sim(tmp_path, "--camera", "--camera-width", "160", "--camera-height", "120",
-              "--camera-rate", "5", "--scenario", str(REPO / "scenarios" / "steps.yaml"))
+    from services.sim.worker import CHUNK
+    # Big frames: a JPEG over one pipe message crosses from the physics process in chunks.
+    sim = Sim(tmp_path, "--camera", "--camera-width", "1280", "--camera-height", "960",
+              "--jpeg-quality", "100", "--camera-rate", "5",
+              "--scenario", str(REPO / "scenarios" / "steps.yaml"))
     try:
         img = sim.node.latest(keys.CAMERA_IMAGE)
         # make test installs Mesa's EGL: no frames is a failure, not a skip.
@@ -353,7 +357,7 @@ def test_camera_publishes_jpeg_frames(tmp_path):
         msg = img.get()
         assert msg.format == "jpeg" and msg.frame_id == "camera"
         frame = cv2.imdecode(np.frombuffer(msg.data, np.uint8), cv2.IMREAD_COLOR)
-        assert frame.shape == (120, 160, 3)
+        assert frame.shape == (960, 1280, 3) and len(msg.data) > CHUNK, len(msg.data)
         t = msg.timestamp.ToNanoseconds() * 1e-9
         assert t < 3600 and math.isclose(t * 5, round(t * 5), abs_tol=1e-6)  # sim time
     finally:

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from ragno import kinematics
+from ragno import kinematics, wire
 from ragno.msgs import BodyPose, Clock, FootContacts, Imu, JointCommand, JointState, LegMode
 from ragno.scenario import Scenario
 from services.sim.model import SimModel, build_model, place_standing
@@ -23,6 +23,9 @@ _STANCE, _SWING, _RELEASE = (int(mo) for mo in _MODES)
 _MODE_SET = frozenset(_MODES)
 _LO = kinematics.JOINT_LIMITS_18[:, 0] - 1e-9
 _HI = kinematics.JOINT_LIMITS_18[:, 1] + 1e-9
+_JS, _FC, _IMU, _POSE, _CLOCK = (wire.Fields(c) for c in (JointState, FootContacts, Imu,
+                                                          BodyPose, Clock))
+_TRUTH_SOURCE = wire.string(_POSE.source, "ground_truth")
 _DIVERGED = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
              mujoco.mjtWarning.mjWARN_BADQPOS)
 
@@ -112,7 +115,8 @@ class SimEngine:
         self._drive_sum = np.zeros(N_JOINTS)
         self._imu_sum = np.zeros(6)
         self._q_start = self._q.copy()
-        self._drive_mean = np.zeros(N_JOINTS)
+        # The settled stance's holding torque: the first tick reports the loaded current.
+        self._drive_mean = np.array(self.d.ctrl[:N_JOINTS])
         self._imu_mean = np.array(self._imu)
         self._velocity = np.zeros(N_JOINTS)
         self._meas_velocity = np.zeros(N_JOINTS)
@@ -324,51 +328,73 @@ class SimEngine:
         """Estimated battery current over the last period, A (servos.py has the model)."""
         return self._current
 
-    # Each *_msg fills `out` when given (the service reuses one message a key: assigning
-    # its fields costs less than building one) and returns it; header untouched.
-    def joint_state_msg(self, rejected_elsewhere: int = 0,
-                        out: JointState | None = None) -> JointState:
-        m = JointState() if out is None else out
-        m.position[:] = self._meas.tolist()
-        m.velocity[:] = self._meas_velocity.tolist()
-        m.effort[:] = self._net.tolist()
-        m.blocked[:] = self.blocked.tolist()
-        m.watchdog_tripped = self.watchdog_tripped
-        m.command_seq = self.command_seq
-        m.supply_current_a = self._current
-        m.commands_rejected = self.commands_rejected + rejected_elsewhere
-        return m
+    # The state leaves as wire bytes (ragno.wire: ~5 us for the five messages of a tick,
+    # against ~15 us filling and serialising protobuf objects). `head` is the Header's
+    # bytes (wire.header), None for no header; the *_msg forms parse those bytes, so the
+    # service and the tests see the very same content.
+    def joint_state_payload(self, head: bytes | None = None, rejected_elsewhere: int = 0) -> bytes:
+        f = _JS
+        return b"".join((
+            b"" if head is None else wire.message(f.header, head),
+            wire.packed_doubles(f.position, self._meas),
+            wire.packed_doubles(f.velocity, self._meas_velocity),
+            wire.packed_doubles(f.effort, self._net),
+            wire.packed_bools(f.blocked, self.blocked),
+            wire.boolean(f.watchdog_tripped, self.watchdog_tripped),
+            wire.uint(f.command_seq, self.command_seq),
+            wire.double(f.supply_current_a, self._current),
+            wire.uint(f.commands_rejected, self.commands_rejected + rejected_elsewhere)))
 
-    def contacts_msg(self, out: FootContacts | None = None) -> FootContacts:
-        m = FootContacts() if out is None else out
-        m.contact[:] = self.switches.closed.tolist()
-        m.force[:] = self._touch.tolist()
-        return m
+    def contacts_payload(self, head: bytes | None = None) -> bytes:
+        f = _FC
+        return b"".join((
+            b"" if head is None else wire.message(f.header, head),
+            wire.packed_bools(f.contact, self.switches.closed),
+            wire.packed_doubles(f.force, self._touch)))
 
-    def imu_msg(self, out: Imu | None = None) -> Imu:
-        m = Imu() if out is None else out
-        m.accel_x, m.accel_y, m.gyro_z, m.roll, m.pitch = self._imu_reading
-        return m
+    def imu_payload(self, head: bytes | None = None) -> bytes:
+        f, d = _IMU, wire.double
+        ax, ay, gz, roll, pitch = self._imu_reading
+        return b"".join((
+            b"" if head is None else wire.message(f.header, head),
+            d(f.accel_x, ax), d(f.accel_y, ay), d(f.gyro_z, gz), d(f.roll, roll),
+            d(f.pitch, pitch)))
 
-    def truth_msg(self, out: BodyPose | None = None) -> BodyPose:
-        m = BodyPose() if out is None else out
+    def truth_payload(self, head: bytes | None = None) -> bytes:
+        f, d = _POSE, wire.double
         px, py, pz, w, x, y, z = self.d.qpos[:7].tolist()
         vx, vy, _, p, q, r = self.d.qvel[:6].tolist()
         # ZYX angles of the body quaternion (as kinematics.matrix_rpy), scalar math: cheap.
-        m.roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-        m.pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-        m.yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         # Free joint: linear velocity is in the world frame, angular in the body frame;
         # the world yaw rate is the third row of R times it.
-        m.wz = 2 * (x * z - w * y) * p + 2 * (y * z + w * x) * q + (1 - 2 * (x * x + y * y)) * r
-        m.x, m.y, m.z, m.vx, m.vy = px, py, pz, vx, vy
-        m.source = "ground_truth"
-        return m
+        wz = 2 * (x * z - w * y) * p + 2 * (y * z + w * x) * q + (1 - 2 * (x * x + y * y)) * r
+        return b"".join((
+            b"" if head is None else wire.message(f.header, head),
+            d(f.x, px), d(f.y, py), d(f.z, pz), d(f.roll, roll), d(f.pitch, pitch),
+            d(f.yaw, yaw), d(f.vx, vx), d(f.vy, vy), d(f.wz, wz), _TRUTH_SOURCE))
 
-    def clock_msg(self, lockstep: bool, rtf: float = 0.0, out: Clock | None = None) -> Clock:
-        m = Clock() if out is None else out
-        m.sim_time = self.time
-        m.tick = self.tick
-        m.lockstep = lockstep
-        m.rtf = rtf if math.isfinite(rtf) else 0.0
-        return m
+    def clock_payload(self, lockstep: bool, rtf: float = 0.0, head: bytes | None = None) -> bytes:
+        f = _CLOCK
+        return b"".join((
+            b"" if head is None else wire.message(f.header, head),
+            wire.double(f.sim_time, self.time), wire.uint(f.tick, self.tick),
+            wire.boolean(f.lockstep, lockstep),
+            wire.double(f.rtf, rtf if math.isfinite(rtf) else 0.0)))
+
+    def joint_state_msg(self, rejected_elsewhere: int = 0) -> JointState:
+        return JointState.FromString(self.joint_state_payload(None, rejected_elsewhere))
+
+    def contacts_msg(self) -> FootContacts:
+        return FootContacts.FromString(self.contacts_payload())
+
+    def imu_msg(self) -> Imu:
+        return Imu.FromString(self.imu_payload())
+
+    def truth_msg(self) -> BodyPose:
+        return BodyPose.FromString(self.truth_payload())
+
+    def clock_msg(self, lockstep: bool, rtf: float = 0.0) -> Clock:
+        return Clock.FromString(self.clock_payload(lockstep, rtf))

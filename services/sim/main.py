@@ -1,19 +1,10 @@
 """The simulator service: Ragno in MuJoCo on a scenario's terrain, the same keys as the robot, real time or lockstep.
 
-Lockstep protocol (DESIGN.md §6; the gait service implements the other side):
-  tick k (k = 1, 2, ...; sim time (k-1)/control_rate) the sim publishes, in this order,
-  state/joints, state/contacts, state/imu, truth/pose, then sim/clock (tick=k,
-  lockstep=true), all stamped with the tick's sim time. It then waits for a
-  JointCommand with `tick == k` (others are stale: counted, ignored), applies it and
-  advances one control period. While it waits it republishes tick k (same tick, same
-  stamps) every `lockstep_resend` s, so a late gait or a lost message costs nothing but
-  time; a repeated tick asks for the answer again. Until the first command ever
-  arrives it never gives up (a slow-starting gait loses nothing: sim time stays at 0);
-  afterwards, if no answer comes within `lockstep_timeout` (wall s) it logs, keeps the
-  previous targets (the watchdog counts in sim time) and goes on.
-Real time: the same publications every control period, paced to the wall clock
-(× realtime_factor), clock with lockstep=false; every command received since the last
-tick is applied in order (tick ignored).
+The tick loop and the lockstep protocol are in services/sim/loop.py. By default the
+physics runs in its own process (services/sim/worker.py) and this one does the network:
+it decodes and validates the commands and forwards them, publishes each tick's five
+messages, and keeps the Node (parameters, health, liveliness, log). With
+`--no-physics-process` the loop runs here, on the Node directly.
 """
 
 from __future__ import annotations
@@ -23,26 +14,22 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen camera; must precede `import mujoco`
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import logging  # noqa: E402
-import queue  # noqa: E402
+import socket  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
-import threading  # noqa: E402
 import time  # noqa: E402
 from dataclasses import dataclass, replace  # noqa: E402
 
 from ragno.config import Config, ConfigError, add_config_args, config_from_args, param  # noqa: E402
-from ragno.msgs import (  # noqa: E402
-    BodyPose,
-    Clock,
-    CompressedImage,
-    FootContacts,
-    Health,
-    Imu,
-    JointState,
-    keys,
-)
+from ragno.msgs import CompressedImage, Health, keys  # noqa: E402
 from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main  # noqa: E402
 from ragno.scenario import Scenario, ScenarioError, load_scenario, parse_scenario  # noqa: E402
+from services.sim.worker import IMAGE_TIME as _IMAGE_TIME  # noqa: E402
+from services.sim.worker import REJECTED as _REJECTED  # noqa: E402
+from services.sim.worker import TICK as _TICK  # noqa: E402
+from services.sim.worker import Channel  # noqa: E402
 
 log = logging.getLogger("ragno.sim")
 logging.getLogger("OpenGL").setLevel(logging.WARNING)   # PyOpenGL's start-up chatter
@@ -77,8 +64,8 @@ class SimConfig(Config):
     camera_height: int = param(240, min=16, max=1080)
     camera_rate: float = param(10.0, min=0.1, max=60.0, help="frames per sim second")
     jpeg_quality: int = param(80, min=10, max=100)
-    io_thread: bool = param(False, help="real time: put each tick's messages from an I/O "
-                                        "thread (in order), not the physics thread")
+    physics_process: bool = param(True, help="run the physics in its own process (off: in "
+                                             "this one, sharing its GIL with the I/O)")
     batch_state: bool = param(True, help="send a tick's state in one Zenoh batch, flushed by "
                                          "the express clock (else every message express)")
 
@@ -107,63 +94,56 @@ def scenario_of(cfg: SimConfig) -> Scenario:
     return load_scenario(cfg.scenario)
 
 
-def _new_msgs() -> tuple:
-    return (JointState(), FootContacts(), Imu(), BodyPose(), Clock())
+class NodePort:
+    """The loop's Port on the Node itself (`--no-physics-process`, and the benchmark)."""
 
+    def __init__(self, svc: SimService):
+        self.svc, node = svc, svc.node
+        self._node = node
+        self.inbox = node.inbox(keys.CMD_JOINTS)
 
-class _Sender(threading.Thread):
-    """Real time: puts each tick's five messages, in order, ticks in order, off the
-    physics thread. The physics thread fills a free slot of a small ring (the snapshot
-    of the tick: messages are copies of the state) and goes on; if the ring is full it
-    waits (counted as its I/O time), so a slow network slows the sim, never drops."""
+    @property
+    def stopping(self) -> bool:
+        return self._node.stopping
 
-    def __init__(self, pubs: tuple, depth: int = 4):
-        super().__init__(name="sim-io", daemon=True)
-        self.pubs = pubs
-        self._slots = [_new_msgs() for _ in range(depth)]
-        self._next = 0
-        self._free = threading.Semaphore(depth)
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self.cpu = 0.0          # thread CPU time in puts, s (the benchmark counts it as I/O)
-        self.ticks = 0
+    def publish(self, sim_time: float, payloads: tuple) -> None:
+        self.svc.sim_time = sim_time
+        for pub, payload in zip(self.svc.pubs, payloads, strict=True):
+            pub.put_bytes(payload)
 
-    def submit(self, fill) -> None:
-        self._free.acquire()
-        slot = self._slots[self._next]
-        self._next = (self._next + 1) % len(self._slots)
-        fill(slot)
-        self._queue.put(slot)
+    def commands(self) -> list:
+        return self.inbox.drain()
 
-    def run(self) -> None:
-        while (slot := self._queue.get()) is not None:
-            c = time.thread_time()
-            try:
-                for pub, msg in zip(self.pubs, slot, strict=True):
-                    pub.put(msg)
-            except Exception:  # noqa: BLE001 - a failed put must not stop the sim
-                log.exception("sim: publishing a tick failed")
-            finally:
-                self.cpu += time.thread_time() - c
-                self.ticks += 1
-                self._free.release()
+    def wait_command(self, timeout: float):
+        return self.inbox.get(timeout)
 
-    def close(self) -> None:
-        """Put what is queued, then stop."""
-        self._queue.put(None)
-        self.join(timeout=10.0)
+    def sleep(self, seconds: float) -> None:
+        self._node.sleep(seconds)
+
+    def rejected_elsewhere(self) -> int:
+        return self._node.rejected.get(self.svc.cmd_key, 0)
+
+    def image(self, jpeg: bytes, sim_time: float) -> None:
+        self.svc.put_image(jpeg, sim_time)
+
+    def stats(self, figures: dict) -> None:
+        self.svc.on_figures(figures)
 
 
 class SimService:
-    """The engine on the network: publishers, the command queue, the two time modes."""
+    """The sim on the network: publishers, commands in, figures out; the loop in a
+    physics process (default) or here."""
 
     def __init__(self, node: Node, cfg: SimConfig, scenario: Scenario):
-        from services.sim.engine import SimEngine
-
         self.node, self.cfg, self.scenario = node, cfg, scenario
-        self.engine = SimEngine(scenario, engine_params(cfg))
-        for note in self.engine.sm.terrain.notes:
-            log.info("terrain: %s", note)
-        node.set_clock(lambda: self.engine.time)
+        self.sim_time = 0.0
+        self.figures: dict = {}
+        self.loop = None                # the SimLoop, when it runs in this process
+        self.proc: subprocess.Popen | None = None
+        self.chan: Channel | None = None
+        self._sent_rejected = 0
+        self.run_wall = 0.0             # wall s from the first tick to the end (benchmark)
+        node.set_clock(lambda: self.sim_time)
         state = (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU, keys.TRUTH_POSE)
         if cfg.batch_state:
             # One Zenoh batch a tick: the state messages are queued (not express) and the
@@ -171,59 +151,34 @@ class SimService:
             # registry's state profile is express, which costs a write() per message
             # (~50 us each here); receivers see the same keys, order and reliability.
             state = tuple(replace(k, qos=replace(k.qos, express=False)) for k in state)
-        # The sim builds its state from physics arrays every tick; receivers validate
-        # every message, so the sender-side check is skipped on this hot path.
-        self.pubs = [node.publisher(k, validate=False) for k in state]
-        self.clock_pub = node.publisher(keys.SIM_CLOCK, validate=False)
-        # One message object a key, refilled every tick (the engine assigns every field
-        # it sends, so the bytes are those of a freshly built message).
-        self._all_pubs = (*self.pubs, self.clock_pub)
-        self._msgs = _new_msgs()
-        self._sender: _Sender | None = None
-        self.commands: queue.Queue = queue.Queue(maxsize=10000)
+        # The loop writes the wire bytes itself (ragno.wire; tests check them against
+        # protobuf and the codec); receivers validate every message.
+        self.pubs = (*(node.publisher(k, validate=False) for k in state),
+                     node.publisher(keys.SIM_CLOCK, validate=False))
+        self.image_pub = node.publisher(keys.CAMERA_IMAGE) if cfg.camera else None
         self.cmd_key = keys.CMD_JOINTS.expr(node.robot)
-        node.subscribe(keys.CMD_JOINTS, self._on_command)
-        self.stale = 0
-        self.timeouts = 0
-        self.answered = False           # lockstep: a command for the current tick ever came
-        self.resent = 0
-        self._instabilities = 0
-        self.dropped = 0
-        self._rtf = 0.0
-        self._rtf_mark = (time.monotonic(), 0.0)
-        self._last_reject_log = 0.0
-        self.camera = None
-        self._next_frame = 0.0
-        if cfg.camera:
-            self._start_camera()
-        for name, fn in (("rtf", lambda: self._rtf), ("tick", lambda: self.engine.tick),
-                         ("sim_time", lambda: self.engine.time),
-                         ("commands_applied", lambda: self.engine.commands_applied),
-                         ("commands_rejected", self.rejected),
-                         ("commands_stale", lambda: self.stale),
-                         ("lockstep_timeouts", lambda: self.timeouts),
-                         ("lockstep_resent", lambda: self.resent),
-                         ("supply_current_a", self.engine.supply_current),
-                         ("camera_frames", lambda: self.camera.frames if self.camera else 0)):
-            node.add_stat(name, fn)
+        for name in ("rtf", "tick", "sim_time", "commands_applied", "commands_stale",
+                     "lockstep_timeouts", "lockstep_resent", "supply_current_a",
+                     "camera_frames", "io_us_per_tick"):
+            node.add_stat(name, lambda name=name: float(self.figures.get(name, 0.0)))
+        node.add_stat("commands_rejected", self.rejected)
         node.on_params(self._on_params)
-
-    # ------------------------------------------------------------------- inputs
-    def _on_command(self, msg) -> None:
-        try:
-            self.commands.put_nowait(msg)
-        except queue.Full:
-            self.dropped += 1
 
     def rejected(self) -> int:
         """Commands dropped by the codec (malformed, out of range) plus by the engine."""
-        return self.node.rejected.get(self.cmd_key, 0) + self.engine.commands_rejected
+        return (self.node.rejected.get(self.cmd_key, 0)
+                + int(self.figures.get("commands_rejected_engine", 0)))
 
-    def _apply(self, cmd) -> None:
-        why = self.engine.apply(cmd)
-        if why is not None and time.monotonic() - self._last_reject_log > 1.0:
-            self._last_reject_log = time.monotonic()
-            log.warning("rejected a JointCommand: %s (%d rejected)", why, self.rejected())
+    def on_figures(self, figures: dict) -> None:
+        self.figures = figures
+        if figures.get("instabilities"):
+            self.node.set_health(Health.STATE_DEGRADED,
+                                 f"physics diverged {figures['instabilities']} times")
+
+    def put_image(self, jpeg: bytes, sim_time: float) -> None:
+        msg = CompressedImage(frame_id="camera", format="jpeg", data=jpeg)
+        msg.timestamp.FromNanoseconds(int(round(sim_time * 1e9)))
+        self.image_pub.put(msg)
 
     def _on_params(self, new: Config) -> None:
         changed = {k for k, v in new.to_dict().items() if getattr(self.cfg, k) != v}
@@ -231,162 +186,112 @@ class SimService:
         if fixed:
             raise ConfigError(f"{', '.join(sorted(fixed))} cannot change while running; "
                               f"live: {', '.join(sorted(LIVE))}")
-        self.engine.p = replace(self.engine.p, watchdog_s=new.watchdog_ms / 1000.0)
-        if self.camera:
-            self.camera.quality = new.jpeg_quality
         self.cfg = new
+        if self.loop is not None:
+            self.loop.set_params(new)
+        elif self.chan is not None:
+            self._send(b"P" + json.dumps(new.to_dict()).encode())
 
-    # ------------------------------------------------------------------ outputs
-    def _fill(self, m: tuple, lockstep: bool) -> None:
-        """The tick's five messages into `m` (one message object a key, refilled: the
-        engine assigns every field it sends, so the bytes are a fresh message's)."""
-        e = self.engine
-        # One stamp for the tick, set here (the Publisher would compute the same one from
-        # the node's clock, the sim time, for each message); it puts them with their seq.
-        sec, nanos = divmod(int(e.time * 1e9), 1_000_000_000)
-        for msg in m:
-            stamp = msg.header.stamp
-            stamp.seconds = sec
-            stamp.nanos = nanos
-        e.joint_state_msg(self.node.rejected.get(self.cmd_key, 0), out=m[0])
-        e.contacts_msg(out=m[1])
-        e.imu_msg(out=m[2])
-        e.truth_msg(out=m[3])
-        e.clock_msg(lockstep, self._rtf, out=m[4])
+    # ------------------------------------------------------------- in process
+    def run_here(self) -> None:
+        from services.sim.engine import SimEngine
+        from services.sim.loop import SimLoop
 
-    def publish(self, lockstep: bool) -> None:
-        """The tick's state, truth and clock, in that order: put here, or (real time) by
-        the I/O thread, which puts every tick's messages in order."""
-        e = self.engine
-        sender = self._sender
-        if sender is not None and sender.is_alive():
-            sender.submit(lambda m: self._fill(m, lockstep))
-        else:
-            self._fill(self._msgs, lockstep)
-            for pub, msg in zip(self._all_pubs, self._msgs, strict=True):
-                pub.put(msg)
-        if self.camera and e.time >= self._next_frame - 1e-9:
-            self._next_frame = e.time + 1.0 / self.cfg.camera_rate
-            self.camera.offer(e.d.qpos, e.time)
-
-    def _start_camera(self) -> None:
-        from services.sim.sensors import Camera
-
-        pub = self.node.publisher(keys.CAMERA_IMAGE)
-
-        def on_frame(jpeg: bytes, t: float) -> None:
-            msg = CompressedImage(frame_id="camera", format="jpeg", data=jpeg)
-            msg.timestamp.FromNanoseconds(int(round(t * 1e9)))
-            pub.put(msg)
-
-        self.camera = Camera(self.engine.m, self.cfg.camera_width, self.cfg.camera_height,
-                             self.cfg.jpeg_quality, on_frame)
-
-    def _check_physics(self) -> None:
-        n = self.engine.instabilities
-        if n != self._instabilities:
-            self._instabilities = n
-            log.error("physics diverged (%d times): MuJoCo reset the robot's state; the "
-                      "timestep or the scenario needs a look", n)
-            self.node.set_health(Health.STATE_DEGRADED, f"physics diverged {n} times")
-
-    def _update_rtf(self) -> None:
-        now = time.monotonic()
-        t0, s0 = self._rtf_mark
-        if now - t0 >= 1.0:
-            self._rtf = (self.engine.time - s0) / (now - t0)
-            self._rtf_mark = (now, self.engine.time)
-
-    def _done(self) -> bool:
-        return self.node.stopping or (self.cfg.duration > 0 and
-                                      self.engine.time >= self.cfg.duration - 1e-9)
-
-    # -------------------------------------------------------------------- loops
-    def run_realtime(self) -> None:
+        engine = SimEngine(self.scenario, engine_params(self.cfg))
+        for note in engine.sm.terrain.notes:
+            log.info("terrain: %s", note)
+        self.loop = SimLoop(engine, self.cfg, NodePort(self))
         self.node.ready()
-        # Zenoh puts release the GIL and wait to get it back (from the Zenoh threads
-        # decoding commands, from the peer sharing the cores): off the physics thread.
-        if not self.cfg.io_thread:
-            self._realtime_loop()
-            return
-        self._sender = _Sender(self._all_pubs)
-        self._sender.start()
+        t0 = time.perf_counter()
+        self.loop.run()
+        self.run_wall = time.perf_counter() - t0
+
+    # ------------------------------------------------------- physics process
+    def _send(self, data: bytes) -> None:
         try:
-            self._realtime_loop()
+            self.chan.send(data)
+        except OSError:
+            pass                        # it is gone; the relay loop reports it
+
+    def _on_command(self, msg) -> None:
+        self._send(b"C" + msg.SerializeToString())
+
+    def run_process(self) -> int:
+        """Start the physics process and relay until it ends; its exit status."""
+        ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "services.sim.worker", "--fd", str(theirs.fileno())],
+            pass_fds=(theirs.fileno(),), cwd=_ROOT)
+        theirs.close()
+        self.chan = Channel(ours)
+        cfg = self.cfg.to_dict()
+        cfg["scenario"] = os.path.abspath(cfg["scenario"]) if cfg["scenario"] else ""
+        self._send(b"G" + json.dumps(cfg).encode())
+        self.node.subscribe(keys.CMD_JOINTS, self._on_command)
+        try:
+            return self._relay()
         finally:
-            self._sender.close()
-
-    def _realtime_loop(self) -> None:
-        e = self.engine
-        next_wall = time.monotonic()
-        while not self._done():
-            self.publish(lockstep=False)
-            while True:
-                try:
-                    self._apply(self.commands.get_nowait())
-                except queue.Empty:
-                    break
-            e.step()
-            self._check_physics()
-            self._update_rtf()
-            next_wall += e.period / self.cfg.realtime_factor
-            delay = next_wall - time.monotonic()
-            if delay < -0.25:           # far behind (a stall): re-anchor, no catch-up burst
-                next_wall = time.monotonic()
-            elif delay > 0 and self.node.sleep(delay):
-                break
-        self.publish(lockstep=False)    # the final state, at the end time
-
-    def _wait_for_tick(self, k: int):
-        """The command answering tick k, or None after the timeout (see module doc)."""
-        started = self.answered
-        deadline = time.monotonic() + self.cfg.lockstep_timeout
-        resend = time.monotonic() + self.cfg.lockstep_resend
-        while not self.node.stopping:
-            now = time.monotonic()
-            limit = min(deadline, resend) if started else resend
+            self.chan.close()
             try:
-                cmd = self.commands.get(timeout=max(0.0, min(limit - now, 0.1)))
-            except queue.Empty:
-                now = time.monotonic()
-                if started and now >= deadline:
-                    self.timeouts += 1
-                    log.warning("lockstep: no command for tick %d within %.2f s; holding the "
-                                "previous targets (%d timeouts)", k, self.cfg.lockstep_timeout,
-                                self.timeouts)
-                    return None
-                if now >= resend:
-                    # Republish the same tick: a gait that came up late (or missed a
-                    # message) answers it; answers to a tick already done are stale.
-                    self.publish(lockstep=True)
-                    self.resent += 1
-                    resend = now + self.cfg.lockstep_resend
-                continue
-            if cmd.tick == k:
-                self.answered = True
-                return cmd
-            self.stale += 1
-        return None
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                log.error("sim: the physics process did not stop; killing it")
+                self.proc.kill()
+                self.proc.wait()
 
-    def run_lockstep(self) -> None:
-        e = self.engine
-        self.node.ready()
-        while not self._done():
-            self.publish(lockstep=True)
-            cmd = self._wait_for_tick(e.tick)
-            if self.node.stopping:
+    def _relay(self) -> int:
+        chan, node, pubs = self.chan, self.node, self.pubs
+        unpack, head = _TICK.unpack_from, _TICK.size + 1
+        quit_sent = False
+        first = None
+        image: list[bytes] = []
+        while True:
+            if node.stopping and not quit_sent:
+                self._send(b"Q")
+                quit_sent = True
+            try:
+                batch = chan.receive(0.2)
+            except (EOFError, OSError):
                 break
-            if cmd is not None:
-                self._apply(cmd)
-            e.step()
-            self._check_physics()
-            self._update_rtf()
-        if not self.node.stopping:
-            self.publish(lockstep=True)
+            if not batch and self.proc.poll() is not None:
+                break
+            for msg in batch:
+                kind = msg[:1]
+                if kind == b"T":
+                    t, *lens = unpack(msg, 1)
+                    self.sim_time = t
+                    if first is None:
+                        first = time.perf_counter()
+                    i = head
+                    for pub, n in zip(pubs, lens, strict=True):
+                        pub.put_bytes(msg[i:i + n])
+                        i += n
+                    rejected = node.rejected.get(self.cmd_key, 0)
+                    if rejected != self._sent_rejected:
+                        self._sent_rejected = rejected
+                        self._send(b"R" + _REJECTED.pack(rejected))
+                elif kind == b"S":
+                    self.on_figures(json.loads(msg[1:]))
+                elif kind == b"i":
+                    image.append(msg[1:])
+                elif kind == b"I":
+                    (t,) = _IMAGE_TIME.unpack_from(msg, 1)
+                    image.append(msg[1 + _IMAGE_TIME.size:])
+                    self.put_image(b"".join(image), t)
+                    image.clear()
+                elif kind == b"L":
+                    log.log(msg[1], "%s", msg[2:].decode(errors="replace"))
+                elif kind == b"H":
+                    node.ready()
+                elif kind == b"E":
+                    self.run_wall = time.perf_counter() - (first or time.perf_counter())
+                    return 0
+        code = self.proc.wait(timeout=10)
+        log.error("sim: the physics process ended without finishing (exit status %s)", code)
+        return 1
 
-    def close(self) -> None:
-        if self.camera:
-            self.camera.close()
+
+_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def _route_mujoco_warnings() -> None:
@@ -406,21 +311,24 @@ def main(cfg: SimConfig, opts: NodeOptions) -> int:
         return 2
     with Node("sim", opts, params=cfg) as node:
         svc = SimService(node, cfg, scenario)
-        log.info("sim: scenario %r (%s terrain), %s, control %.0f Hz, physics %.1f ms, "
-                 "%d substeps", scenario.name, scenario.terrain.kind,
+        log.info("sim: scenario %r (%s terrain), %s, control %.0f Hz, physics %.1f ms%s",
+                 scenario.name, scenario.terrain.kind,
                  "lockstep" if cfg.lockstep else f"real time x{cfg.realtime_factor:g}",
-                 cfg.control_rate, cfg.timestep * 1000, svc.engine.substeps)
+                 cfg.control_rate, cfg.timestep * 1000,
+                 " in its own process" if cfg.physics_process else "")
+        code = 0
         try:
-            if cfg.lockstep:
-                svc.run_lockstep()
+            if cfg.physics_process:
+                code = svc.run_process()
             else:
-                svc.run_realtime()
+                svc.run_here()
         finally:
-            svc.close()
+            f = svc.figures
             log.info("sim: stopped at t=%.3f s (tick %d); %d commands applied, %d rejected, "
-                     "%d stale, %d lockstep timeouts", svc.engine.time, svc.engine.tick,
-                     svc.engine.commands_applied, svc.rejected(), svc.stale, svc.timeouts)
-    return 0
+                     "%d stale, %d lockstep timeouts", f.get("sim_time", 0.0),
+                     f.get("tick", 0), f.get("commands_applied", 0), svc.rejected(),
+                     f.get("commands_stale", 0), f.get("lockstep_timeouts", 0))
+    return code
 
 
 def register(parser: argparse.ArgumentParser) -> None:

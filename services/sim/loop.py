@@ -1,0 +1,235 @@
+"""The simulator's tick loop without Zenoh: real-time pacing, the lockstep protocol, the state as wire bytes, through a Port.
+
+Lockstep protocol (DESIGN.md §6; the gait service implements the other side):
+  tick k (k = 1, 2, ...; sim time (k-1)/control_rate) the sim publishes, in this order,
+  state/joints, state/contacts, state/imu, truth/pose, then sim/clock (tick=k,
+  lockstep=true), all stamped with the tick's sim time. It then waits for a
+  JointCommand with `tick == k` (others are stale: counted, ignored), applies it and
+  advances one control period. While it waits it republishes tick k (same tick, same
+  stamps) every `lockstep_resend` s, so a late gait or a lost message costs nothing but
+  time; a repeated tick asks for the answer again. Until the first command ever
+  arrives it never gives up (a slow-starting gait loses nothing: sim time stays at 0);
+  afterwards, if no answer comes within `lockstep_timeout` (wall s) it logs, keeps the
+  previous targets (the watchdog counts in sim time) and goes on.
+Real time: the same publications every control period, paced to the wall clock
+(× realtime_factor), clock with lockstep=false; every command received since the last
+tick is applied in order (tick ignored).
+
+The loop runs in the physics process (services/sim/worker.py) or in the service's own
+(`--no-physics-process`); the Port is what differs: a pipe to the service, or the Node.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Protocol
+
+from ragno import wire
+
+log = logging.getLogger("ragno.sim")
+
+
+class Port(Protocol):
+    """Where the loop's messages go and its commands come from."""
+
+    stopping: bool              # set when the service stops (or the pipe to it is gone)
+
+    def publish(self, sim_time: float, payloads: tuple) -> None:
+        """The tick's five messages (wire bytes) in publishing order."""
+
+    def commands(self) -> list:
+        """Valid JointCommands received since the last call, in order (never blocks)."""
+
+    def wait_command(self, timeout: float):
+        """The next valid JointCommand, or None after `timeout` wall seconds."""
+
+    def sleep(self, seconds: float) -> None:
+        """Wait (real-time pacing), handling what arrives meanwhile."""
+
+    def rejected_elsewhere(self) -> int:
+        """Commands the service's codec rejected before they reached the loop."""
+
+    def image(self, jpeg: bytes, sim_time: float) -> None:
+        """A camera frame (from the camera's thread)."""
+
+    def stats(self, figures: dict) -> None:
+        """The loop's figures, about once a second and at the end."""
+
+
+class SimLoop:
+    """One engine, one port, the two time modes (module doc)."""
+
+    def __init__(self, engine, cfg, port: Port):
+        self.engine, self.cfg, self.port = engine, cfg, port
+        self.stale = 0
+        self.timeouts = 0
+        self.resent = 0
+        self.answered = False           # lockstep: a command for the current tick ever came
+        self._seq = 0                   # header.seq of the tick's messages
+        self._instabilities = 0
+        self._last_reject_log = 0.0
+        self.rtf = 0.0
+        self.io_s = 0.0                 # wall time in publish and command intake (real time)
+        self._rtf_mark = (time.monotonic(), 0.0)
+        self._next_report = 0.0
+        self.camera = None
+        self._next_frame = 0.0
+        if cfg.camera:
+            from services.sim.sensors import Camera
+
+            self.camera = Camera(engine.m, cfg.camera_width, cfg.camera_height,
+                                 cfg.jpeg_quality, port.image)
+
+    # ------------------------------------------------------------------ figures
+    def figures(self) -> dict:
+        e = self.engine
+        return {"rtf": self.rtf, "tick": e.tick, "sim_time": e.time,
+                "commands_applied": e.commands_applied,
+                "commands_rejected_engine": e.commands_rejected,
+                "commands_stale": self.stale, "lockstep_timeouts": self.timeouts,
+                "lockstep_resent": self.resent, "supply_current_a": e.supply_current(),
+                "camera_frames": self.camera.frames if self.camera else 0,
+                "io_us_per_tick": 1e6 * self.io_s / max(1, e.tick - 1),
+                "instabilities": e.instabilities}
+
+    def set_params(self, cfg) -> None:
+        """Live parameters (the service checked which may change)."""
+        from dataclasses import replace
+
+        self.engine.p = replace(self.engine.p, watchdog_s=cfg.watchdog_ms / 1000.0)
+        if self.camera:
+            self.camera.quality = cfg.jpeg_quality
+        self.cfg = cfg
+
+    # ------------------------------------------------------------------ outputs
+    def payloads(self, lockstep: bool) -> tuple:
+        """The tick's five messages as wire bytes, in publishing order. One header for
+        all: the tick's sim time and one seq (the five always go out together)."""
+        e = self.engine
+        self._seq += 1
+        head = wire.header(int(e.time * 1e9), self._seq)
+        return (e.joint_state_payload(head, self.port.rejected_elsewhere()),
+                e.contacts_payload(head), e.imu_payload(head), e.truth_payload(head),
+                e.clock_payload(lockstep, self.rtf, head))
+
+    def publish(self, lockstep: bool) -> None:
+        e = self.engine
+        self.port.publish(e.time, self.payloads(lockstep))
+        if self.camera and e.time >= self._next_frame - 1e-9:
+            self._next_frame = e.time + 1.0 / self.cfg.camera_rate
+            self.camera.offer(e.d.qpos, e.time)
+
+    # ------------------------------------------------------------------- inputs
+    def apply(self, cmd) -> None:
+        why = self.engine.apply(cmd)
+        if why is not None and time.monotonic() - self._last_reject_log > 1.0:
+            self._last_reject_log = time.monotonic()
+            log.warning("rejected a JointCommand: %s (%d rejected by the sim)", why,
+                        self.engine.commands_rejected)
+
+    # -------------------------------------------------------------------- loops
+    def run(self) -> None:
+        try:
+            if self.cfg.lockstep:
+                self.run_lockstep()
+            else:
+                self.run_realtime()
+        finally:
+            if self.camera:
+                self.camera.close()
+            self.port.stats(self.figures())
+
+    def _done(self) -> bool:
+        return self.port.stopping or (self.cfg.duration > 0 and
+                                      self.engine.time >= self.cfg.duration - 1e-9)
+
+    def _after_step(self) -> None:
+        e = self.engine
+        if e.instabilities != self._instabilities:
+            self._instabilities = e.instabilities
+            log.error("physics diverged (%d times): MuJoCo reset the robot's state; the "
+                      "timestep or the scenario needs a look", e.instabilities)
+        now = time.monotonic()
+        t0, s0 = self._rtf_mark
+        if now - t0 >= 1.0:
+            self.rtf = (e.time - s0) / (now - t0)
+            self._rtf_mark = (now, e.time)
+        self._report(now)
+
+    def _report(self, now: float) -> None:
+        """The figures to the service twice a second (its health message shows them)."""
+        if now >= self._next_report:
+            self._next_report = now + 0.5
+            self.port.stats(self.figures())
+
+    def run_realtime(self) -> None:
+        e, port = self.engine, self.port
+        next_wall = time.monotonic()
+        clock = time.perf_counter
+        while not self._done():
+            t0 = clock()
+            self.publish(lockstep=False)
+            cmds = port.commands()
+            self.io_s += clock() - t0
+            for cmd in cmds:
+                self.apply(cmd)
+            e.step()
+            self._after_step()
+            next_wall += e.period / self.cfg.realtime_factor
+            delay = next_wall - time.monotonic()
+            if delay < -0.25:           # far behind (a stall): re-anchor, no catch-up burst
+                next_wall = time.monotonic()
+            elif delay > 0:
+                port.sleep(delay)
+        if not port.stopping:
+            self.publish(lockstep=False)    # the final state, at the end time
+
+    def _wait_for_tick(self, k: int):
+        """The command answering tick k, or None after the timeout (module doc)."""
+        started = self.answered
+        deadline = time.monotonic() + self.cfg.lockstep_timeout
+        resend = time.monotonic() + self.cfg.lockstep_resend
+        while not self.port.stopping:
+            now = time.monotonic()
+            limit = min(deadline, resend) if started else resend
+            cmd = self.port.wait_command(max(0.0, min(limit - now, 0.1)))
+            if cmd is None:
+                now = time.monotonic()
+                self._report(now)
+                if started and now >= deadline:
+                    self.timeouts += 1
+                    log.warning("lockstep: no command for tick %d within %.2f s; holding the "
+                                "previous targets (%d timeouts)", k, self.cfg.lockstep_timeout,
+                                self.timeouts)
+                    return None
+                if now >= resend:
+                    # Republish the same tick: a gait that came up late (or missed a
+                    # message) answers it; answers to a tick already done are stale.
+                    self.publish(lockstep=True)
+                    self.resent += 1
+                    resend = now + self.cfg.lockstep_resend
+                continue
+            if cmd.tick == k:
+                self.answered = True
+                return cmd
+            self.stale += 1
+            self._report(time.monotonic())
+        return None
+
+    def run_lockstep(self) -> None:
+        e = self.engine
+        clock = time.perf_counter
+        while not self._done():
+            t0 = clock()
+            self.publish(lockstep=True)
+            self.io_s += clock() - t0       # the wait for the answer is the round trip
+            cmd = self._wait_for_tick(e.tick)
+            if self.port.stopping:
+                break
+            if cmd is not None:
+                self.apply(cmd)
+            e.step()
+            self._after_step()
+        if not self.port.stopping:
+            self.publish(lockstep=True)

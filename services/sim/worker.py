@@ -1,0 +1,233 @@
+"""The sim's physics process: engine and tick loop on their own core and GIL, talking to the service over a socket pair.
+
+Why a process: mj_step releases the GIL, and any Python thread that takes it meanwhile (a
+Zenoh callback, a publishing thread) makes the physics thread wait for it back, every
+2 ms step; the Zenoh puts themselves cost more cold, after a tick of physics, than hot
+(measured: docs in services/sim/README.md). Here the physics process does no network
+I/O at all: per tick it writes one message (the five payloads) to the socket and reads
+the commands that came; the service process (services/sim/main.py) decodes, validates,
+publishes and keeps the Node (params, health, liveliness, log).
+
+Messages go over a SOCK_SEQPACKET socket pair (`Channel`: one send is one message, whole;
+one syscall a message), each starting with a kind byte:
+  service -> physics   G config JSON (first), C JointCommand bytes (validated),
+                       R codec-rejected count (u64), P live config JSON, Q stop
+  physics -> service   H ready, T tick (sim time f64, 5 × u32 lengths, payloads),
+                       S figures JSON, i/I camera frame chunk / last chunk (I: sim time
+                       f64 + the last chunk of the JPEG), L log record (level u8 + text), E end
+A closed socket means the other side is gone: the physics process stops, the service
+reports the physics process dead.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen camera; must precede `import mujoco`
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import logging  # noqa: E402
+import math  # noqa: E402
+import select  # noqa: E402
+import signal  # noqa: E402
+import socket  # noqa: E402
+import struct  # noqa: E402
+import sys  # noqa: E402
+import threading  # noqa: E402
+import time  # noqa: E402
+from collections import deque  # noqa: E402
+
+TICK = struct.Struct("<d5I")
+IMAGE_TIME = struct.Struct("<d")
+REJECTED = struct.Struct("<Q")
+CHUNK = 60_000                  # a message's body at most (SEQPACKET sends it whole)
+log = logging.getLogger("ragno.sim")
+
+
+class Channel:
+    """Whole messages over one SOCK_SEQPACKET socket; sends from several threads."""
+
+    def __init__(self, sock: socket.socket):
+        self.sock = sock
+        sock.setblocking(True)
+        self._poll = select.poll()
+        self._poll.register(sock, select.POLLIN)
+        self._lock = threading.Lock()
+
+    def send(self, data: bytes) -> None:
+        """One message (blocks while the other side's buffer is full: backpressure)."""
+        with self._lock:
+            self.sock.send(data)
+
+    def receive(self, timeout: float) -> list[bytes]:
+        """The messages waiting, after waiting up to `timeout` s for one; EOFError when
+        the other side has closed."""
+        if timeout > 0 and not self._poll.poll(math.ceil(timeout * 1000)):
+            return []
+        out = []
+        recv, flags = self.sock.recv, socket.MSG_DONTWAIT
+        while True:
+            try:
+                msg = recv(CHUNK + 64, flags)
+            except BlockingIOError:
+                return out
+            if not msg:
+                if out:
+                    return out
+                raise EOFError("the other end closed the socket")
+            out.append(msg)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class PipePort:
+    """The loop's Port over the socket to the service (services/sim/loop.py: Port)."""
+
+    def __init__(self, chan: Channel):
+        self.chan = chan
+        self.stopping = False
+        self.gone = False               # the service closed its end
+        self._commands: deque = deque()
+        self._rejected = 0
+        self.on_params = None           # fn(dict of the live config), set by run()
+        from ragno.msgs import JointCommand
+        self._parse = JointCommand.FromString
+
+    # -- to the service
+    def send(self, data: bytes) -> None:
+        if self.gone:
+            return
+        try:
+            self.chan.send(data)
+        except OSError:
+            self.gone = self.stopping = True
+
+    def publish(self, sim_time: float, payloads: tuple) -> None:
+        self.send(b"T" + TICK.pack(sim_time, *map(len, payloads)) + b"".join(payloads))
+
+    def image(self, jpeg: bytes, sim_time: float) -> None:
+        chunks = [jpeg[i:i + CHUNK] for i in range(0, len(jpeg), CHUNK)] or [b""]
+        for chunk in chunks[:-1]:
+            self.send(b"i" + chunk)
+        self.send(b"I" + IMAGE_TIME.pack(sim_time) + chunks[-1])
+
+    def stats(self, figures: dict) -> None:
+        self.send(b"S" + json.dumps(figures).encode())
+
+    # -- from the service
+    def _take(self, timeout: float) -> None:
+        """Handle what arrives within `timeout` s (0: what is there)."""
+        if self.gone:
+            return
+        try:
+            for msg in self.chan.receive(timeout):
+                self._handle(msg)
+        except (EOFError, OSError):
+            self.gone = self.stopping = True
+
+    def _handle(self, msg: bytes) -> None:
+        kind, body = msg[:1], msg[1:]
+        if kind == b"C":
+            self._commands.append(self._parse(body))
+        elif kind == b"R":
+            (self._rejected,) = REJECTED.unpack(body)
+        elif kind == b"P" and self.on_params is not None:
+            self.on_params(json.loads(body))
+        elif kind == b"Q":
+            self.stopping = True
+
+    def commands(self) -> list:
+        self._take(0.0)
+        out = list(self._commands)
+        self._commands.clear()
+        return out
+
+    def wait_command(self, timeout: float):
+        if not self._commands:
+            self._take(timeout)
+        return self._commands.popleft() if self._commands else None
+
+    def sleep(self, seconds: float) -> None:
+        """Until `seconds` from now (pacing), handling what arrives meanwhile."""
+        end = time.monotonic() + seconds
+        while not self.stopping:
+            left = end - time.monotonic()
+            if left <= 0:
+                return
+            self._take(left)
+
+    def rejected_elsewhere(self) -> int:
+        return self._rejected
+
+
+class _Forward(logging.Handler):
+    """The physics process's log records go to the service, which logs (and mirrors) them."""
+
+    def __init__(self, port: PipePort):
+        super().__init__()
+        self.port = port
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            text = record.getMessage()
+            if record.exc_info:
+                text += "\n" + logging.Formatter().formatException(record.exc_info)
+            self.port.send(b"L" + bytes((min(record.levelno, 255),)) + text.encode()[:CHUNK])
+        except Exception:  # noqa: BLE001 - logging must never stop the physics
+            pass
+
+
+def run(chan: Channel) -> int:
+    from services.sim.engine import SimEngine
+    from services.sim.loop import SimLoop
+    from services.sim.main import SimConfig, engine_params, scenario_of
+
+    port = PipePort(chan)
+    root = logging.getLogger()
+    root.handlers[:] = [_Forward(port)]
+    root.setLevel(logging.INFO)
+    first = b""
+    while not first:
+        got = chan.receive(60.0)
+        first = got[0] if got else b""
+    if first[:1] != b"G":
+        log.error("physics process: expected the configuration first, got %r", first[:1])
+        return 2
+    cfg = SimConfig(**json.loads(first[1:]))
+    import mujoco
+
+    mujoco.set_mju_user_warning(lambda text: log.warning("mujoco: %s", text.strip()))
+    engine = SimEngine(scenario_of(cfg), engine_params(cfg))
+    for note in engine.sm.terrain.notes:
+        log.info("terrain: %s", note)
+    loop = SimLoop(engine, cfg, port)
+    port.on_params = lambda new: loop.set_params(SimConfig(**new))
+    port.send(b"H")
+    loop.run()
+    port.send(b"E")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m services.sim.worker",
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument("--fd", type=int, required=True,
+                    help="the socket to the sim service (started by `ragno sim`, not by hand)")
+    args = ap.parse_args(argv)
+    # Stopping is the service's decision (Q, or its socket closing): a Ctrl-C or a
+    # SIGTERM to the process group reaches the service, which stops this process cleanly.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    chan = Channel(socket.socket(fileno=args.fd))
+    try:
+        return run(chan)
+    except (EOFError, OSError):
+        return 0                        # the service went away first
+    finally:
+        chan.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,128 @@
+"""The sim's physics process and the Node inbox: crash and stop handling, live parameters, the pipe's framing, queued decoding."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import time
+
+import pytest
+import zenoh
+from conftest import wait_until
+from test_sim_service import Sim, free_port
+
+from ragno.msgs import FootContacts, JointCommand, keys
+from ragno.node import Node, NodeOptions
+from ragno.params_cli import query
+from services.sim.worker import CHUNK, Channel, PipePort
+
+
+def _worker_pid(sim: Sim) -> int:
+    """The physics process: the sim's only child running services.sim.worker."""
+    def find() -> int | None:
+        for name in os.listdir("/proc"):
+            if not name.isdigit():
+                continue
+            try:
+                with open(f"/proc/{name}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+                with open(f"/proc/{name}/cmdline", "rb") as f:
+                    cmd = f.read()
+            except OSError:
+                continue
+            if ppid == sim.proc.pid and b"services.sim.worker" in cmd:
+                return int(name)
+        return None
+
+    assert wait_until(lambda: find() is not None, 20.0), sim.output()
+    return find()
+
+
+def test_a_dead_physics_process_ends_the_service_with_an_error(tmp_path):
+    sim = Sim(tmp_path)
+    try:
+        sim.get(keys.SIM_CLOCK)
+        os.kill(_worker_pid(sim), signal.SIGKILL)
+        assert wait_until(lambda: sim.proc.poll() is not None, 15.0), sim.output()
+        assert sim.proc.returncode == 1
+        assert "physics process ended without finishing" in sim.output()
+    finally:
+        sim.close()
+
+
+def test_sigterm_stops_the_physics_process_too(tmp_path):
+    sim = Sim(tmp_path)
+    try:
+        sim.get(keys.SIM_CLOCK)
+        worker = _worker_pid(sim)
+        sim.proc.send_signal(signal.SIGTERM)
+        assert wait_until(lambda: sim.proc.poll() is not None, 15.0), sim.output()
+        assert sim.proc.returncode == 0, sim.output()
+        assert not os.path.exists(f"/proc/{worker}") or \
+            open(f"/proc/{worker}/stat").read().split()[2] == "Z"
+    finally:
+        sim.close()
+
+
+def test_live_parameters_reach_the_physics_process(tmp_path):
+    sim = Sim(tmp_path)
+    try:
+        sim.get(keys.SIM_CLOCK)
+        session = sim.node.session
+
+        def sim_seconds_per_wall_second() -> float:
+            t0, w0 = sim.get(keys.SIM_CLOCK).sim_time, time.monotonic()
+            time.sleep(1.0)
+            return (sim.get(keys.SIM_CLOCK).sim_time - t0) / (time.monotonic() - w0)
+
+        assert 0.6 < sim_seconds_per_wall_second() < 1.4
+        body = query(session, sim.robot, "sim", {"realtime_factor": 3.0}, 5.0)
+        assert body["params"]["realtime_factor"] == 3.0
+        assert 2.0 < sim_seconds_per_wall_second() < 4.0
+        with pytest.raises(ValueError, match="cannot change while running"):
+            query(session, sim.robot, "sim", {"timestep": 0.001}, 5.0)
+    finally:
+        assert sim.close() == 0, sim.output()
+
+
+def test_channel_sends_whole_messages_and_big_frames_in_chunks():
+    a, b = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    port, far = PipePort(Channel(a)), Channel(b)
+    jpeg = bytes(range(256)) * (3 * CHUNK // 256 + 7)      # 3 full chunks and a bit
+    port.image(jpeg, 1.25)
+    port.publish(0.5, (b"j", b"cc", b"", b"pose", b"clock"))
+    got = far.receive(1.0)
+    assert [m[:1] for m in got] == [b"i", b"i", b"i", b"I", b"T"]
+    assert b"".join(m[1:] for m in got[:3]) + got[3][9:] == jpeg
+    far.send(b"C" + JointCommand(tick=7, hold=True).SerializeToString())
+    far.send(b"Q")
+    assert port.wait_command(1.0).tick == 7 and port.stopping
+    far.close()
+    assert port.commands() == [] and port.gone       # a closed end reads as gone
+
+
+def test_inbox_decodes_in_the_reader_and_counts_rejects(robot_name):
+    opts = dict(robot=robot_name, multicast=False)
+    port = free_port()
+    with Node("inboxtest", NodeOptions(listen=[f"tcp/127.0.0.1:{port}"], **opts),
+              install_signals=False) as reader, \
+            Node("inboxsend", NodeOptions(connect=[f"tcp/127.0.0.1:{port}"], **opts),
+                 install_signals=False) as sender:
+        box = reader.inbox(keys.STATE_CONTACTS)
+        pub = sender.session.declare_publisher(keys.STATE_CONTACTS.expr(robot_name),
+                                               reliability=zenoh.Reliability.RELIABLE,
+                                               congestion_control=zenoh.CongestionControl.BLOCK)
+        time.sleep(0.5)
+        good = FootContacts(contact=[True] * 6)
+        good.header.seq = 1
+        pub.put(good.SerializeToString())
+        pub.put(b"\xff not protobuf")
+        good.header.seq = 2
+        pub.put(good.SerializeToString())
+        assert box.get(5.0).header.seq == 1
+        assert wait_until(lambda: len(box) >= 1, 5.0)
+        assert [m.header.seq for m in box.drain()] == [2]          # the garbage is not
+        assert reader.rejected[keys.STATE_CONTACTS.expr(robot_name)] == 1
+        t0 = time.monotonic()
+        assert box.get(0.2) is None and time.monotonic() - t0 >= 0.19
