@@ -140,7 +140,7 @@ def _walk_with_events(settings: GaitSettings, until: float = 12.0) -> KinematicW
 
 
 def test_engine_drops_to_a_stabler_gait_and_back_with_a_positive_margin():
-    kw = _walk_with_events(GaitSettings())
+    kw = _walk_with_events(GaitSettings(strategy_speed_scale=0.7))
     rec = kw.record()
     check_walk(rec, 3)
     gaits = rec.gait

@@ -64,10 +64,10 @@ class GaitSettings(Config):
     strategy_clean_cycles: float = param(3.0, min=0.5, max=100.0,
                                          help="gait cycles without an event that lower "
                                               "the caution level by one")
-    strategy_max_level: int = param(2, min=1, max=4, help="highest caution level")
+    strategy_max_level: int = param(1, min=1, max=4, help="highest caution level")
     strategy_step_gain: float = param(0.008, min=0.0, max=0.03,
                                       help="step height added per caution level, m")
-    strategy_speed_scale: float = param(0.7, min=0.1, max=1.0,
+    strategy_speed_scale: float = param(1.0, min=0.1, max=1.0,
                                         help="commanded speed factor per caution level")
 
     def period(self, gait: str) -> float:

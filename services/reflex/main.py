@@ -3,8 +3,11 @@
 The firmware (or the sim) blocks a swing leg the instant its switch closes; this
 service tells the layers above what happened so they can choose a reaction:
 BLOCKED / RELEASED from JointState.blocked, EARLY_CONTACT when a swing foot touches
-well before its expected touchdown (an obstacle), MISSED_CONTACT when a leg enters
-stance but its switch stays open past a grace time (a hole).
+well before its expected touchdown once its swing is under way (an obstacle; a switch
+closing again as the foot leaves the ground is not one), MISSED_CONTACT when a leg enters
+stance but its switch stays open past a grace time (a hole). The gait service counts
+early and missed contacts to change its strategy (ragno.gait.strategy). Events are
+stamped with the stamp of the message that revealed them (sim time in simulation).
 """
 
 from __future__ import annotations
@@ -25,6 +28,9 @@ class ReflexConfig(Config):
                                   help="contact earlier than this before touchdown is early")
     missed_grace_s: float = param(0.08, min=0.0, max=1.0,
                                   help="stance without contact for this long is a missed step")
+    early_from: float = param(0.15, min=0.0, max=1.0,
+                              help="swing progress from which a contact is early (before: "
+                                   "the foot leaving the ground)")
 
 
 class ReflexMonitor:
@@ -39,6 +45,7 @@ class ReflexMonitor:
         self.contact = [False] * N_LEGS
         self.missed_reported = [False] * N_LEGS
         self.early_reported = [False] * N_LEGS
+        self.swing_since: list[float | None] = [None] * N_LEGS
 
     def on_blocked(self, blocked) -> list[tuple[int, int, str]]:
         events = []
@@ -55,6 +62,7 @@ class ReflexMonitor:
             if ph.swing and not self.swing[leg]:
                 self.early_reported[leg] = False
                 self.stance_since[leg] = None
+                self.swing_since[leg] = t
             if not ph.swing and self.swing[leg]:
                 self.stance_since[leg] = t
                 self.missed_reported[leg] = False
@@ -67,13 +75,23 @@ class ReflexMonitor:
         for leg in range(min(N_LEGS, len(contact))):
             c = bool(contact[leg])
             if c and not self.contact[leg] and self.swing[leg] and not self.early_reported[leg] \
-                    and self.touchdown_in[leg] > self.cfg.early_margin_s:
+                    and self.touchdown_in[leg] > self.cfg.early_margin_s \
+                    and self._progress(leg, t) >= self.cfg.early_from:
                 self.early_reported[leg] = True
                 events.append((leg, ReflexEvent.KIND_EARLY_CONTACT,
                                f"contact {self.touchdown_in[leg]:.3f} s before touchdown"))
             self.contact[leg] = c
         events += self._check_missed(t)
         return events
+
+    def _progress(self, leg: int, t: float) -> float:
+        """Swing progress 0..1 of `leg` (1 if its start was not seen)."""
+        since = self.swing_since[leg]
+        if since is None:
+            return 1.0
+        done = max(0.0, t - since)
+        total = done + self.touchdown_in[leg]
+        return done / total if total > 0 else 1.0
 
     def _check_missed(self, t: float) -> list[tuple[int, int, str]]:
         events = []
@@ -95,19 +113,21 @@ def main(cfg: ReflexConfig, opts: NodeOptions) -> int:
         counts = {"events": 0}
         node.add_stat("events", lambda: counts["events"])
 
-        def emit(events) -> None:
+        def emit(events, t: float | None = None) -> None:
             for leg, kind, detail in events:
-                pub.put(ReflexEvent(leg=leg, kind=kind, detail=detail))
+                pub.put(ReflexEvent(leg=leg, kind=kind, detail=detail), stamp=t)
                 counts["events"] += 1
                 node.log.info("leg %d: %s (%s)", leg, ReflexEvent.Kind.Name(kind), detail)
 
         def stamp(msg) -> float:
             return msg.header.stamp.ToNanoseconds() * 1e-9
 
-        node.subscribe(keys.STATE_JOINTS, lambda m: emit(monitor.on_blocked(list(m.blocked))))
-        node.subscribe(keys.GAIT_PHASE, lambda m: emit(monitor.on_phase(list(m.legs), stamp(m))))
+        node.subscribe(keys.STATE_JOINTS,
+                       lambda m: emit(monitor.on_blocked(list(m.blocked)), stamp(m)))
+        node.subscribe(keys.GAIT_PHASE,
+                       lambda m: emit(monitor.on_phase(list(m.legs), stamp(m)), stamp(m)))
         node.subscribe(keys.STATE_CONTACTS,
-                       lambda m: emit(monitor.on_contacts(list(m.contact), stamp(m))))
+                       lambda m: emit(monitor.on_contacts(list(m.contact), stamp(m)), stamp(m)))
 
         def on_params(new: Config) -> None:
             monitor.cfg = new
