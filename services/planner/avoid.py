@@ -33,7 +33,7 @@ class AvoidParams:
     min_hits: int = 3              # sightings before an obstacle is planned around
     max_offset: float = 1.0        # m, a wider detour counts as blocked
     max_range: float = 1.6         # m, farther sightings are ignored
-    min_range: float = 0.30        # m, nearer ones too (the floor model's own strip)
+    min_range: float = 0.40        # m, nearer ones too (legs, the floor model's strip)
     min_width: float = 0.03        # m, narrower sightings are noise (a leg, a seam)
     taper: float = 1.5             # entry/exit run per metre of offset (1: 45 degrees)
 
@@ -109,6 +109,7 @@ class Plan:
     waypoints: list[tuple[float, float, float]]   # world (x, y, yaw) from here to the goal
     blocked: bool = False                         # no way past: stop
     detours: list[float] = field(default_factory=list)   # lateral offset of each detour, m
+    centres: list[Point] = field(default_factory=list)   # world centre of each detour's obstacles
     reason: str = ""
 
 
@@ -139,13 +140,17 @@ def progress(path: list[Point], seg: int, s: float, x: float, y: float) -> tuple
 
 
 def plan_detours(path: list[tuple[float, float, float]], seg: int, s_from: float,
-                 obstacles: list[list[Point]], p: AvoidParams) -> Plan:
+                 obstacles: list[list[Point]], p: AvoidParams,
+                 prefer: list[tuple[Point, float]] = ()) -> Plan:
     """Waypoints from arc position (seg, s_from) of the reference `path` (its first point is
-    where following started) to its end, with detours around `obstacles` (world hulls)."""
+    where following started) to its end, with detours around `obstacles` (world hulls).
+    `prefer` holds (world point, offset) of earlier detours: a detour around obstacles
+    within 0.5 m of such a point tries that side first (no flip-flopping)."""
     infl = p.inflation
     pts = [(w[0], w[1]) for w in path]
     out: list[tuple[float, float, float]] = []
     offsets: list[float] = []
+    centres: list[Point] = []
     for i in range(seg, len(path) - 1):
         length, to_sl, to_xy = _frame(pts[i], pts[i + 1])
         yaw = path[i + 1][2]
@@ -171,8 +176,12 @@ def plan_detours(path: list[tuple[float, float, float]], seg: int, s_from: float
         for ga, gb, lmin, lmax, members in merged:
             hulls = [obstacles[k] for k in members]
             if i == len(path) - 2 and min(polygon_distance(h, [pts[-1]]) for h in hulls) < infl:
-                return Plan(out, True, offsets, "the goal is within the clearance of an obstacle")
+                return Plan(out, True, offsets, centres, "the goal is within the clearance of an obstacle")
             options = sorted((lmax + infl, lmin - infl), key=abs)
+            centre = to_xy((ga + gb) / 2, (lmin + lmax) / 2)
+            earlier = [o for q, o in prefer if math.hypot(q[0] - centre[0], q[1] - centre[1]) < 0.5]
+            if earlier and (options[0] > 0) != (earlier[0] > 0):
+                options.reverse()
             others = [h for k, h in enumerate(obstacles) if k not in members]
             chosen = None
             for off in options:
@@ -192,12 +201,13 @@ def plan_detours(path: list[tuple[float, float, float]], seg: int, s_from: float
                     chosen = (off, xy)
                     break
             if chosen is None:
-                return Plan(out, True, offsets, "blocked on both sides")
+                return Plan(out, True, offsets, centres, "blocked on both sides")
             offsets.append(chosen[0])
+            centres.append(centre)
             out += [(x, y, yaw) for x, y in chosen[1]]
             s_last = min(gb + p.taper * abs(chosen[0]), length)
         out.append(path[i + 1])
-    return Plan(out, False, offsets)
+    return Plan(out, False, offsets, centres)
 
 
 class PoseHistory:
@@ -235,6 +245,7 @@ class Navigator:
         self.replan = False
         self.plan_changed = False       # a new route to publish (planner/path)
         self.max_offset = 0.0           # largest detour offset planned, m
+        self._sides: list[tuple[Point, float]] = []   # earlier detours (see plan_detours)
 
     @property
     def active(self) -> bool:
@@ -258,7 +269,10 @@ class Navigator:
             self.replan = True
 
     def _replan(self) -> None:
-        plan = plan_detours(self.reference, self.seg, self.s, self.map.confirmed(), self.avoid)
+        self._sides += list(zip(self.plan.centres, self.plan.detours, strict=True))
+        self._sides = self._sides[-20:]
+        plan = plan_detours(self.reference, self.seg, self.s, self.map.confirmed(), self.avoid,
+                            prefer=self._sides[::-1])
         self.replan = False
         if plan.waypoints != self.plan.waypoints or plan.blocked != self.plan.blocked:
             self.plan_changed = True

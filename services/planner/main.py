@@ -98,7 +98,9 @@ def main(cfg: PlannerConfig, opts: NodeOptions) -> int:
             if p is None:
                 continue                 # no pose: send nothing, the gait holds its stance
             obs = obstacles.get(max_age=1.0)
-            near = [(o.distance, o.bearing) for o in obs.obstacles] if obs else []
+            # Avoiding, the map's detours keep the clearance; raw slowing is for avoid=false.
+            near = [(o.distance, o.bearing) for o in obs.obstacles] if obs and \
+                not node.params.avoid else []
             with lock:
                 vx, vy, wz = nav.command(p.x, p.y, p.yaw, near)
                 route, changed, nav.plan_changed = nav.plan, nav.plan_changed, False
