@@ -146,3 +146,33 @@ def test_every_terrain_kind_and_its_lists():
     assert "one value or one per hole" in str(error_of(
         "name: h\nduration: 3\nterrain: {kind: holes, size: 0.06, at_x: [0.3, 0.6], "
         "at_y: [0.1, 0.2, 0.3]}\n"))
+
+
+def test_obstacles_and_path_are_validated():
+    s = parse_scenario("name: o\nduration: 5\nobstacles:\n"
+                       "  - {kind: box, x: 0.6, y: 0.0, size_x: 0.1, size_y: 0.3, height: 0.15}\n"
+                       "path:\n  - {x: 1.0, y: 0.0}\n  - {x: 2.0, y: 0.5, yaw_deg: 90}\n")
+    ob = s.obstacles[0]
+    assert (ob.x, ob.size_y, ob.height, ob.yaw_deg) == (0.6, 0.3, 0.15, 0.0)
+    assert s.terrain.obstacles == s.obstacles         # the sim builds them with the ground
+    assert [(w.x, w.y, w.yaw_deg) for w in s.path] == [(1.0, 0.0, None), (2.0, 0.5, 90.0)]
+    assert s.goal == s.path[-1]
+    assert sorted((round(x, 9), round(y, 9)) for x, y in ob.corners()) == [
+        (0.55, -0.15), (0.55, 0.15), (0.65, -0.15), (0.65, 0.15)]
+    head = "name: o\nduration: 5\n"
+    cases = [
+        ("obstacles:\n  - {kind: box, x: 0.6, y: 0, size_x: 0.1, size_y: 0.3, heigth: 1}\n",
+         4, "unknown key 'heigth' in obstacles[0]"),
+        ("obstacles:\n  - {kind: cone, x: 0.6, y: 0, size_x: 0.1, size_y: 0.3}\n", 4,
+         "obstacles[0].kind: 'cone' is not one of box"),
+        ("obstacles:\n  - {kind: box, x: 0.6, y: 0, size_x: 0, size_y: 0.3}\n", 4,
+         "size_x: 0 is below the minimum"),
+        ("obstacles:\n  - {kind: box, x: 0.6, y: 0, size_x: 0.1}\n", 4, "needs size_y"),
+        ("obstacles: []\n", 3, "obstacles is empty"),
+        ("obstacles: {kind: box}\n", 3, "obstacles must be a list"),
+        ("path:\n  - {x: 1.0}\n", 4, "path[0] needs y"),
+        ("path:\n  - {x: 1.0, y: .inf}\n", 4, "not a finite number"),
+    ]
+    for text, line, words in cases:
+        err = error_of(head + text)
+        assert err.line == line and words in str(err), (text, str(err))
