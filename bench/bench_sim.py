@@ -85,6 +85,8 @@ def bench_physics(seconds: float) -> dict:
         orig(m, bare)
     wall_bare = time.perf_counter() - t0
 
+    from services.sim import state
+    vec = np.empty(state.SIZE)
     mujoco.mj_copyData(e.d, e.m, start)
     e.reset()
     t0 = time.perf_counter()
@@ -92,8 +94,7 @@ def bench_physics(seconds: float) -> dict:
     for k in range(ticks):
         e.apply(cmds[k % CYCLE_TICKS])
         e.step()
-        e.joint_state_payload(b""), e.contacts_payload(b""), e.imu_payload(b""),
-        e.truth_payload(b""), e.clock_payload(True, 0.0, b"")
+        state.fill(e, vec, True, 0.0)
         current += e.supply_current()
     wall = time.perf_counter() - t0
     sim_t = ticks * e.period

@@ -5,8 +5,10 @@ from __future__ import annotations
 import os
 import signal
 import socket
+import threading
 import time
 
+import numpy as np
 import pytest
 import zenoh
 from conftest import wait_until
@@ -15,7 +17,8 @@ from test_sim_service import Sim, free_port
 from ragno.msgs import FootContacts, JointCommand, keys
 from ragno.node import Node, NodeOptions
 from ragno.params_cli import query
-from services.sim.worker import CHUNK, Channel, PipePort
+from services.sim import state
+from services.sim.worker import Channel, PipePort
 
 
 def _worker_pid(sim: Sim) -> int:
@@ -86,15 +89,22 @@ def test_live_parameters_reach_the_physics_process(tmp_path):
         assert sim.close() == 0, sim.output()
 
 
-def test_channel_sends_whole_messages_and_big_frames_in_chunks():
-    a, b = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+def test_channel_frames_whole_messages_big_and_small():
+    a, b = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
     port, far = PipePort(Channel(a)), Channel(b)
-    jpeg = bytes(range(256)) * (3 * CHUNK // 256 + 7)      # 3 full chunks and a bit
-    port.image(jpeg, 1.25)
-    port.publish(0.5, (b"j", b"cc", b"", b"pose", b"clock"))
-    got = far.receive(1.0)
-    assert [m[:1] for m in got] == [b"i", b"i", b"i", b"I", b"T"]
-    assert b"".join(m[1:] for m in got[:3]) + got[3][9:] == jpeg
+    jpeg = bytes(range(256)) * 2000                        # 512 kB: over the socket buffer
+    sender = threading.Thread(target=port.image, args=(jpeg, 1.25))
+    sender.start()                                         # blocks until the far side reads
+    got: list[bytes] = []
+    while not got:
+        got = far.receive(1.0)
+    sender.join(5.0)
+    vec = np.arange(state.SIZE, dtype=float)
+    port.publish(vec)
+    got += far.receive(1.0)
+    assert [m[:1] for m in got] == [b"I", b"T"]
+    assert got[0][9:] == jpeg
+    assert np.array_equal(np.frombuffer(got[1], np.float64, state.SIZE, 1), vec)
     far.send(b"C" + JointCommand(tick=7, hold=True).SerializeToString())
     far.send(b"Q")
     assert port.wait_command(1.0).tick == 7 and port.stopping

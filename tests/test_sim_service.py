@@ -345,8 +345,8 @@ def test_cli_errors_for_missing_and_bad_scenarios(tmp_path):
 @pytest.mark.slow
 def test_camera_publishes_jpeg_frames(tmp_path):
     import cv2
-    from services.sim.worker import CHUNK
-    # Big frames: a JPEG over one pipe message crosses from the physics process in chunks.
+    # Big frames (tens of kB) cross from the physics process whole (the 512 kB case is
+    # tests/test_sim_process.py).
     sim = Sim(tmp_path, "--camera", "--camera-width", "1280", "--camera-height", "960",
               "--jpeg-quality", "100", "--camera-rate", "5",
               "--scenario", str(REPO / "scenarios" / "steps.yaml"))
@@ -357,7 +357,7 @@ def test_camera_publishes_jpeg_frames(tmp_path):
         msg = img.get()
         assert msg.format == "jpeg" and msg.frame_id == "camera"
         frame = cv2.imdecode(np.frombuffer(msg.data, np.uint8), cv2.IMREAD_COLOR)
-        assert frame.shape == (960, 1280, 3) and len(msg.data) > CHUNK, len(msg.data)
+        assert frame.shape == (960, 1280, 3) and len(msg.data) > 50_000, len(msg.data)
         t = msg.timestamp.ToNanoseconds() * 1e-9
         assert t < 3600 and math.isclose(t * 5, round(t * 5), abs_tol=1e-6)  # sim time
     finally:

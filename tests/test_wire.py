@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from ragno import wire
+from ragno import codec, wire
 from ragno.msgs import BodyPose, Clock, FootContacts, Header, Imu, JointState
 from ragno.scenario import parse_scenario
 from services.sim.engine import SimEngine
@@ -71,7 +71,7 @@ def _reference(e: SimEngine, head: Header, rejected: int, lockstep: bool, rtf: f
 
 
 @pytest.mark.parametrize("ticks", [0, 1, 37])
-def test_sim_state_payloads_are_protobufs_bytes(ticks):
+def test_sim_state_payloads_parse_as_protobufs_own(ticks):
     e = SimEngine(parse_scenario("name: w\nduration: 60\nterrain: {kind: slope, angle_deg: 5}\n"))
     for k in range(ticks):
         assert e.apply(tripod_command(k * e.period, vx=0.08)) is None
@@ -80,10 +80,16 @@ def test_sim_state_payloads_are_protobufs_bytes(ticks):
     head = Header(seq=ticks + 1)
     head.stamp.FromNanoseconds(ns)
     head.stamp.seconds = ns // 1_000_000_000
-    hb = wire.header(ns, ticks + 1)
-    got = [e.joint_state_payload(hb, rejected_elsewhere=2), e.contacts_payload(hb),
-           e.imu_payload(hb), e.truth_payload(hb), e.clock_payload(ticks % 2 == 0, 31.5, hb)]
-    assert got == _reference(e, head, 2, ticks % 2 == 0, 31.5)
+    lockstep = ticks % 2 == 0
+    got = e.state_payloads(wire.header(ns, ticks + 1), 2, lockstep, 31.5)
+    want = _reference(e, head, 2, lockstep, 31.5)
+    for cls, payload, ref in zip((JointState, FootContacts, Imu, BodyPose, Clock), got, want,
+                                 strict=True):
+        # Every scalar is written, zeros too (protobuf leaves them out): same message.
+        msg = cls.FromString(payload)
+        assert msg == cls.FromString(ref), cls.__name__
+        assert msg.SerializeToString() == ref
+        codec.validate(msg)                     # what every receiver checks
     # The message forms are those bytes parsed (no header).
     sent = JointState.FromString(got[0])
     sent.ClearField("header")
@@ -93,4 +99,4 @@ def test_sim_state_payloads_are_protobufs_bytes(ticks):
 
 def test_nonfinite_rtf_is_sent_as_zero():
     e = SimEngine(parse_scenario("name: w\nduration: 60\n"))
-    assert Clock.FromString(e.clock_payload(False, math.nan)).rtf == 0.0
+    assert Clock.FromString(e.state_payloads(None, 0, False, math.nan)[4]).rtf == 0.0

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-from ragno import kinematics, wire
+from ragno import kinematics
 from ragno.msgs import BodyPose, Clock, FootContacts, Imu, JointCommand, JointState, LegMode
 from ragno.scenario import Scenario
+from services.sim import state
 from services.sim.model import SimModel, build_model, place_standing
 from services.sim.sensors import FootSwitches, Inclinometer, Potentiometers, SensorParams
 from services.sim.servos import HS645MG, ServoBank, ServoParams
@@ -23,9 +23,6 @@ _STANCE, _SWING, _RELEASE = (int(mo) for mo in _MODES)
 _MODE_SET = frozenset(_MODES)
 _LO = kinematics.JOINT_LIMITS_18[:, 0] - 1e-9
 _HI = kinematics.JOINT_LIMITS_18[:, 1] + 1e-9
-_JS, _FC, _IMU, _POSE, _CLOCK = (wire.Fields(c) for c in (JointState, FootContacts, Imu,
-                                                          BodyPose, Clock))
-_TRUTH_SOURCE = wire.string(_POSE.source, "ground_truth")
 _DIVERGED = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
              mujoco.mjtWarning.mjWARN_BADQPOS)
 
@@ -328,73 +325,25 @@ class SimEngine:
         """Estimated battery current over the last period, A (servos.py has the model)."""
         return self._current
 
-    # The state leaves as wire bytes (ragno.wire: ~5 us for the five messages of a tick,
-    # against ~15 us filling and serialising protobuf objects). `head` is the Header's
-    # bytes (wire.header), None for no header; the *_msg forms parse those bytes, so the
-    # service and the tests see the very same content.
-    def joint_state_payload(self, head: bytes | None = None, rejected_elsewhere: int = 0) -> bytes:
-        f = _JS
-        return b"".join((
-            b"" if head is None else wire.message(f.header, head),
-            wire.packed_doubles(f.position, self._meas),
-            wire.packed_doubles(f.velocity, self._meas_velocity),
-            wire.packed_doubles(f.effort, self._net),
-            wire.packed_bools(f.blocked, self.blocked),
-            wire.boolean(f.watchdog_tripped, self.watchdog_tripped),
-            wire.uint(f.command_seq, self.command_seq),
-            wire.double(f.supply_current_a, self._current),
-            wire.uint(f.commands_rejected, self.commands_rejected + rejected_elsewhere)))
-
-    def contacts_payload(self, head: bytes | None = None) -> bytes:
-        f = _FC
-        return b"".join((
-            b"" if head is None else wire.message(f.header, head),
-            wire.packed_bools(f.contact, self.switches.closed),
-            wire.packed_doubles(f.force, self._touch)))
-
-    def imu_payload(self, head: bytes | None = None) -> bytes:
-        f, d = _IMU, wire.double
-        ax, ay, gz, roll, pitch = self._imu_reading
-        return b"".join((
-            b"" if head is None else wire.message(f.header, head),
-            d(f.accel_x, ax), d(f.accel_y, ay), d(f.gyro_z, gz), d(f.roll, roll),
-            d(f.pitch, pitch)))
-
-    def truth_payload(self, head: bytes | None = None) -> bytes:
-        f, d = _POSE, wire.double
-        px, py, pz, w, x, y, z = self.d.qpos[:7].tolist()
-        vx, vy, _, p, q, r = self.d.qvel[:6].tolist()
-        # ZYX angles of the body quaternion (as kinematics.matrix_rpy), scalar math: cheap.
-        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-        pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-        # Free joint: linear velocity is in the world frame, angular in the body frame;
-        # the world yaw rate is the third row of R times it.
-        wz = 2 * (x * z - w * y) * p + 2 * (y * z + w * x) * q + (1 - 2 * (x * x + y * y)) * r
-        return b"".join((
-            b"" if head is None else wire.message(f.header, head),
-            d(f.x, px), d(f.y, py), d(f.z, pz), d(f.roll, roll), d(f.pitch, pitch),
-            d(f.yaw, yaw), d(f.vx, vx), d(f.vy, vy), d(f.wz, wz), _TRUTH_SOURCE))
-
-    def clock_payload(self, lockstep: bool, rtf: float = 0.0, head: bytes | None = None) -> bytes:
-        f = _CLOCK
-        return b"".join((
-            b"" if head is None else wire.message(f.header, head),
-            wire.double(f.sim_time, self.time), wire.uint(f.tick, self.tick),
-            wire.boolean(f.lockstep, lockstep),
-            wire.double(f.rtf, rtf if math.isfinite(rtf) else 0.0)))
+    # The tick's messages, from the state vector (services/sim/state.py, which the
+    # service builds its wire bytes from too): the very bytes the sim publishes.
+    def state_payloads(self, head: bytes | None = None, rejected_elsewhere: int = 0,
+                       lockstep: bool = False, rtf: float = 0.0) -> tuple:
+        """(state/joints, state/contacts, state/imu, truth/pose, sim/clock) payloads."""
+        vec = state.fill(self, np.empty(state.SIZE), lockstep, rtf)
+        return state.payloads(vec, head, rejected_elsewhere)
 
     def joint_state_msg(self, rejected_elsewhere: int = 0) -> JointState:
-        return JointState.FromString(self.joint_state_payload(None, rejected_elsewhere))
+        return JointState.FromString(self.state_payloads(None, rejected_elsewhere)[0])
 
     def contacts_msg(self) -> FootContacts:
-        return FootContacts.FromString(self.contacts_payload())
+        return FootContacts.FromString(self.state_payloads()[1])
 
     def imu_msg(self) -> Imu:
-        return Imu.FromString(self.imu_payload())
+        return Imu.FromString(self.state_payloads()[2])
 
     def truth_msg(self) -> BodyPose:
-        return BodyPose.FromString(self.truth_payload())
+        return BodyPose.FromString(self.state_payloads()[3])
 
     def clock_msg(self, lockstep: bool, rtf: float = 0.0) -> Clock:
-        return Clock.FromString(self.clock_payload(lockstep, rtf))
+        return Clock.FromString(self.state_payloads(None, 0, lockstep, rtf)[4])

@@ -25,7 +25,9 @@ import logging
 import time
 from typing import Protocol
 
-from ragno import wire
+import numpy as np
+
+from services.sim import state
 
 log = logging.getLogger("ragno.sim")
 
@@ -35,8 +37,8 @@ class Port(Protocol):
 
     stopping: bool              # set when the service stops (or the pipe to it is gone)
 
-    def publish(self, sim_time: float, payloads: tuple) -> None:
-        """The tick's five messages (wire bytes) in publishing order."""
+    def publish(self, vec) -> None:
+        """The tick as a state vector (services/sim/state.py; reused after the call)."""
 
     def commands(self) -> list:
         """Valid JointCommands received since the last call, in order (never blocks)."""
@@ -46,9 +48,6 @@ class Port(Protocol):
 
     def sleep(self, seconds: float) -> None:
         """Wait (real-time pacing), handling what arrives meanwhile."""
-
-    def rejected_elsewhere(self) -> int:
-        """Commands the service's codec rejected before they reached the loop."""
 
     def image(self, jpeg: bytes, sim_time: float) -> None:
         """A camera frame (from the camera's thread)."""
@@ -66,7 +65,7 @@ class SimLoop:
         self.timeouts = 0
         self.resent = 0
         self.answered = False           # lockstep: a command for the current tick ever came
-        self._seq = 0                   # header.seq of the tick's messages
+        self._vec = np.empty(state.SIZE)    # the tick, as the port takes it
         self._instabilities = 0
         self._last_reject_log = 0.0
         self.rtf = 0.0
@@ -103,19 +102,9 @@ class SimLoop:
         self.cfg = cfg
 
     # ------------------------------------------------------------------ outputs
-    def payloads(self, lockstep: bool) -> tuple:
-        """The tick's five messages as wire bytes, in publishing order. One header for
-        all: the tick's sim time and one seq (the five always go out together)."""
-        e = self.engine
-        self._seq += 1
-        head = wire.header(int(e.time * 1e9), self._seq)
-        return (e.joint_state_payload(head, self.port.rejected_elsewhere()),
-                e.contacts_payload(head), e.imu_payload(head), e.truth_payload(head),
-                e.clock_payload(lockstep, self.rtf, head))
-
     def publish(self, lockstep: bool) -> None:
         e = self.engine
-        self.port.publish(e.time, self.payloads(lockstep))
+        self.port.publish(state.fill(e, self._vec, lockstep, self.rtf))
         if self.camera and e.time >= self._next_frame - 1e-9:
             self._next_frame = e.time + 1.0 / self.cfg.camera_rate
             self.camera.offer(e.d.qpos, e.time)

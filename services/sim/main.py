@@ -22,13 +22,14 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from dataclasses import dataclass, replace  # noqa: E402
 
+import numpy as np  # noqa: E402
+
 from ragno.config import Config, ConfigError, add_config_args, config_from_args, param  # noqa: E402
 from ragno.msgs import CompressedImage, Health, keys  # noqa: E402
 from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main  # noqa: E402
 from ragno.scenario import Scenario, ScenarioError, load_scenario, parse_scenario  # noqa: E402
+from services.sim import state  # noqa: E402
 from services.sim.worker import IMAGE_TIME as _IMAGE_TIME  # noqa: E402
-from services.sim.worker import REJECTED as _REJECTED  # noqa: E402
-from services.sim.worker import TICK as _TICK  # noqa: E402
 from services.sim.worker import Channel  # noqa: E402
 
 log = logging.getLogger("ragno.sim")
@@ -106,10 +107,8 @@ class NodePort:
     def stopping(self) -> bool:
         return self._node.stopping
 
-    def publish(self, sim_time: float, payloads: tuple) -> None:
-        self.svc.sim_time = sim_time
-        for pub, payload in zip(self.svc.pubs, payloads, strict=True):
-            pub.put_bytes(payload)
+    def publish(self, vec) -> None:
+        self.svc.put_state(vec)
 
     def commands(self) -> list:
         return self.inbox.drain()
@@ -119,9 +118,6 @@ class NodePort:
 
     def sleep(self, seconds: float) -> None:
         self._node.sleep(seconds)
-
-    def rejected_elsewhere(self) -> int:
-        return self._node.rejected.get(self.svc.cmd_key, 0)
 
     def image(self, jpeg: bytes, sim_time: float) -> None:
         self.svc.put_image(jpeg, sim_time)
@@ -141,7 +137,7 @@ class SimService:
         self.loop = None                # the SimLoop, when it runs in this process
         self.proc: subprocess.Popen | None = None
         self.chan: Channel | None = None
-        self._sent_rejected = 0
+        self._seq = 0                   # header.seq of the tick's five messages
         self.run_wall = 0.0             # wall s from the first tick to the end (benchmark)
         node.set_clock(lambda: self.sim_time)
         state = (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU, keys.TRUTH_POSE)
@@ -174,6 +170,15 @@ class SimService:
         if figures.get("instabilities"):
             self.node.set_health(Health.STATE_DEGRADED,
                                  f"physics diverged {figures['instabilities']} times")
+
+    def put_state(self, vec) -> None:
+        """A tick's state vector as its five messages, in order (one header for all)."""
+        self._seq += 1
+        self.sim_time = float(vec[state.TIME])
+        payloads = state.payloads(vec, state.header_for(vec, self._seq),
+                                  self.node.rejected.get(self.cmd_key, 0))
+        for pub, payload in zip(self.pubs, payloads, strict=True):
+            pub.put_bytes(payload)
 
     def put_image(self, jpeg: bytes, sim_time: float) -> None:
         msg = CompressedImage(frame_id="camera", format="jpeg", data=jpeg)
@@ -218,7 +223,7 @@ class SimService:
 
     def run_process(self) -> int:
         """Start the physics process and relay until it ends; its exit status."""
-        ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "services.sim.worker", "--fd", str(theirs.fileno())],
             pass_fds=(theirs.fileno(),), cwd=_ROOT)
@@ -240,11 +245,9 @@ class SimService:
                 self.proc.wait()
 
     def _relay(self) -> int:
-        chan, node, pubs = self.chan, self.node, self.pubs
-        unpack, head = _TICK.unpack_from, _TICK.size + 1
+        chan, node = self.chan, self.node
         quit_sent = False
         first = None
-        image: list[bytes] = []
         while True:
             if node.stopping and not quit_sent:
                 self._send(b"Q")
@@ -258,27 +261,14 @@ class SimService:
             for msg in batch:
                 kind = msg[:1]
                 if kind == b"T":
-                    t, *lens = unpack(msg, 1)
-                    self.sim_time = t
                     if first is None:
                         first = time.perf_counter()
-                    i = head
-                    for pub, n in zip(pubs, lens, strict=True):
-                        pub.put_bytes(msg[i:i + n])
-                        i += n
-                    rejected = node.rejected.get(self.cmd_key, 0)
-                    if rejected != self._sent_rejected:
-                        self._sent_rejected = rejected
-                        self._send(b"R" + _REJECTED.pack(rejected))
+                    self.put_state(np.frombuffer(msg, np.float64, state.SIZE, 1))
                 elif kind == b"S":
                     self.on_figures(json.loads(msg[1:]))
-                elif kind == b"i":
-                    image.append(msg[1:])
                 elif kind == b"I":
                     (t,) = _IMAGE_TIME.unpack_from(msg, 1)
-                    image.append(msg[1 + _IMAGE_TIME.size:])
-                    self.put_image(b"".join(image), t)
-                    image.clear()
+                    self.put_image(msg[1 + _IMAGE_TIME.size:], t)
                 elif kind == b"L":
                     log.log(msg[1], "%s", msg[2:].decode(errors="replace"))
                 elif kind == b"H":

@@ -8,13 +8,13 @@ I/O at all: per tick it writes one message (the five payloads) to the socket and
 the commands that came; the service process (services/sim/main.py) decodes, validates,
 publishes and keeps the Node (params, health, liveliness, log).
 
-Messages go over a SOCK_SEQPACKET socket pair (`Channel`: one send is one message, whole;
-one syscall a message), each starting with a kind byte:
+Messages go over a stream socket pair (`Channel`: u32 length + body, one syscall a
+message), each starting with a kind byte:
   service -> physics   G config JSON (first), C JointCommand bytes (validated),
-                       R codec-rejected count (u64), P live config JSON, Q stop
-  physics -> service   H ready, T tick (sim time f64, 5 × u32 lengths, payloads),
-                       S figures JSON, i/I camera frame chunk / last chunk (I: sim time
-                       f64 + the last chunk of the JPEG), L log record (level u8 + text), E end
+                       P live config JSON, Q stop
+  physics -> service   H ready, T tick (the state vector, services/sim/state.py),
+                       S figures JSON, I camera frame (sim time f64 + JPEG),
+                       L log record (level u8 + text), E end
 A closed socket means the other side is gone: the physics process stops, the service
 reports the physics process dead.
 """
@@ -38,15 +38,17 @@ import threading  # noqa: E402
 import time  # noqa: E402
 from collections import deque  # noqa: E402
 
-TICK = struct.Struct("<d5I")
 IMAGE_TIME = struct.Struct("<d")
-REJECTED = struct.Struct("<Q")
-CHUNK = 60_000                  # a message's body at most (SEQPACKET sends it whole)
+_LENGTH = struct.Struct("<I")
+_READ = 1 << 18
 log = logging.getLogger("ragno.sim")
 
 
 class Channel:
-    """Whole messages over one SOCK_SEQPACKET socket; sends from several threads."""
+    """Whole messages over one stream socket (u32 length + body); sends from several
+    threads. A stream, not SOCK_SEQPACKET: a Unix datagram queue holds only
+    net.unix.max_dgram_qlen (10) messages, so the physics would stall whenever the
+    service fell 10 messages behind; a stream buffers ~200 kB (a few hundred ticks)."""
 
     def __init__(self, sock: socket.socket):
         self.sock = sock
@@ -54,29 +56,42 @@ class Channel:
         self._poll = select.poll()
         self._poll.register(sock, select.POLLIN)
         self._lock = threading.Lock()
+        self._buf = bytearray()
 
     def send(self, data: bytes) -> None:
         """One message (blocks while the other side's buffer is full: backpressure)."""
         with self._lock:
-            self.sock.send(data)
+            self.sock.sendall(_LENGTH.pack(len(data)) + data)
 
     def receive(self, timeout: float) -> list[bytes]:
-        """The messages waiting, after waiting up to `timeout` s for one; EOFError when
-        the other side has closed."""
+        """The whole messages that have arrived, after waiting up to `timeout` s for
+        data; EOFError when the other side has closed and nothing is left."""
         if timeout > 0 and not self._poll.poll(math.ceil(timeout * 1000)):
             return []
-        out = []
-        recv, flags = self.sock.recv, socket.MSG_DONTWAIT
+        buf, recv, flags = self._buf, self.sock.recv, socket.MSG_DONTWAIT
+        closed = False
         while True:
             try:
-                msg = recv(CHUNK + 64, flags)
+                data = recv(_READ, flags)
             except BlockingIOError:
-                return out
-            if not msg:
-                if out:
-                    return out
-                raise EOFError("the other end closed the socket")
-            out.append(msg)
+                break
+            if not data:
+                closed = True
+                break
+            buf += data
+            if len(data) < _READ:       # all there was: spare the syscall that says so
+                break
+        out, i, size, unpack = [], 0, len(buf), _LENGTH.unpack_from
+        while size - i >= 4:
+            (n,) = unpack(buf, i)
+            if size - i - 4 < n:
+                break
+            out.append(bytes(buf[i + 4:i + 4 + n]))
+            i += 4 + n
+        del buf[:i]
+        if closed and not out:
+            raise EOFError("the other end closed the socket")
+        return out
 
     def close(self) -> None:
         self.sock.close()
@@ -90,7 +105,6 @@ class PipePort:
         self.stopping = False
         self.gone = False               # the service closed its end
         self._commands: deque = deque()
-        self._rejected = 0
         self.on_params = None           # fn(dict of the live config), set by run()
         from ragno.msgs import JointCommand
         self._parse = JointCommand.FromString
@@ -104,14 +118,11 @@ class PipePort:
         except OSError:
             self.gone = self.stopping = True
 
-    def publish(self, sim_time: float, payloads: tuple) -> None:
-        self.send(b"T" + TICK.pack(sim_time, *map(len, payloads)) + b"".join(payloads))
+    def publish(self, vec) -> None:
+        self.send(b"T" + vec.tobytes())
 
     def image(self, jpeg: bytes, sim_time: float) -> None:
-        chunks = [jpeg[i:i + CHUNK] for i in range(0, len(jpeg), CHUNK)] or [b""]
-        for chunk in chunks[:-1]:
-            self.send(b"i" + chunk)
-        self.send(b"I" + IMAGE_TIME.pack(sim_time) + chunks[-1])
+        self.send(b"I" + IMAGE_TIME.pack(sim_time) + jpeg)
 
     def stats(self, figures: dict) -> None:
         self.send(b"S" + json.dumps(figures).encode())
@@ -131,8 +142,6 @@ class PipePort:
         kind, body = msg[:1], msg[1:]
         if kind == b"C":
             self._commands.append(self._parse(body))
-        elif kind == b"R":
-            (self._rejected,) = REJECTED.unpack(body)
         elif kind == b"P" and self.on_params is not None:
             self.on_params(json.loads(body))
         elif kind == b"Q":
@@ -158,8 +167,6 @@ class PipePort:
                 return
             self._take(left)
 
-    def rejected_elsewhere(self) -> int:
-        return self._rejected
 
 
 class _Forward(logging.Handler):
@@ -174,7 +181,7 @@ class _Forward(logging.Handler):
             text = record.getMessage()
             if record.exc_info:
                 text += "\n" + logging.Formatter().formatException(record.exc_info)
-            self.port.send(b"L" + bytes((min(record.levelno, 255),)) + text.encode()[:CHUNK])
+            self.port.send(b"L" + bytes((min(record.levelno, 255),)) + text.encode())
         except Exception:  # noqa: BLE001 - logging must never stop the physics
             pass
 
