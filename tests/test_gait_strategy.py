@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_gait_walk import check_walk
 
 from ragno.config import ConfigError
 from ragno.gait import GaitSettings
 from ragno.gait.kinsim import KinematicWalk
 from ragno.gait.strategy import EARLY, MISSED, ContactWatch, StrategyPolicy
-from tests.test_gait_walk import check_walk
 
 
 def policy(**kw) -> StrategyPolicy:
