@@ -2,22 +2,22 @@
 
 All on the same model in the same run, walking the scripted tripod (commands computed
 before timing, so IK is not counted):
-  rtf_bare_mj_step  a Python loop of mujoco.mj_step, controls frozen at a standing pose;
-  rtf_physics       SimEngine: apply + step (servo loops, switches, watchdog) + building
-                    the five state messages every tick, no I/O;
-  rtf_service       SimService in real time, unpaced, publishing everything at 50 Hz
-                    over Zenoh to a subscriber in another process that answers every
-                    clock with a command;
-  rtf_service_io_thread  the same with io_thread=true (an I/O thread puts);
-  rtf_lockstep      the same in lockstep, answered by a scripted gait in another process.
-io_cost_vs_bare is the service's I/O time per sim second as a fraction of the bare loop's
-time per sim second; I/O time is the main thread's wall time in publishing (building the
-messages, and the puts unless io_thread) and applying commands, plus the CPU time of
-the I/O thread's puts and of the Zenoh threads decoding the incoming commands
-(io_main_us_per_tick + io_thread_cpu_us_per_tick + io_decode_cpu_us_per_tick);
-service_slowdown_vs_bare the same for the whole difference service vs physics,
-(1/rtf_service - 1/rtf_physics) / (1/rtf_bare_mj_step), which also counts the Zenoh
-threads and the other process competing for the two cores.
+  rtf_bare_mj_step  a Python loop of mujoco.mj_step replaying the walk's controls;
+  rtf_physics       SimEngine: apply + step (servo loops, switches, watchdog) + filling
+                    the tick's state vector, no I/O;
+  rtf_service       `ragno sim` as it runs by default (physics process + service process),
+                    real time unpaced, publishing everything at 50 Hz over Zenoh to a
+                    process that answers every clock with a command;
+  rtf_service_in_process  the same with --no-physics-process (the loop in the service);
+  rtf_lockstep      the default service in lockstep, answered by that process each tick.
+io_cost_vs_bare: the physics loop's wall time in I/O a tick (handing the tick over,
+taking the commands; the loop measures it, `io_us_per_tick` in the sim's health) over
+the bare loop's time a tick. service_slowdown_vs_bare: the whole difference service vs
+physics, (1/rtf_service - 1/rtf_physics) / (1/rtf_bare_mj_step): every cost and wait the
+network adds to the physics' rate. The goal (issue: "the service's I/O costs at most 30 %
+of the bare loop's rate") is checked on both. *_service_cpu_us_per_tick is the CPU time of
+this (the service) process a tick: with the physics process, all of it is I/O, on the
+other core.
 """
 
 from __future__ import annotations
@@ -268,7 +268,8 @@ def main(argv: list[str] | None = None) -> int:
         out["service_vs_physics"] = out["rtf_service"] / out["rtf_physics"]
     out["goal_physics_20x"] = out["rtf_physics"] >= 20.0
     if "io_cost_vs_bare" in out:
-        out["goal_io_30pct"] = out["io_cost_vs_bare"] <= 0.30
+        out["goal_io_30pct"] = (out["io_cost_vs_bare"] <= 0.30
+                                and out["service_slowdown_vs_bare"] <= 0.30)
     if args.json:
         print(json.dumps(out, indent=None, sort_keys=False))
     else:

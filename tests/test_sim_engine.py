@@ -250,3 +250,22 @@ def test_bench_runs_and_reports_the_figures(capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["rtf_bare_mj_step"] > 0 and out["rtf_physics"] > 0 and out["bare_same_walk"]
     assert 1.0 < out["supply_current_standing_a"] < out["supply_current_walking_a"]
+
+
+@pytest.mark.slow
+def test_bench_with_io_runs_both_process_layouts(capsys):
+    import json
+    import runpy
+    from pathlib import Path
+
+    bench = runpy.run_path(str(Path(__file__).resolve().parent.parent / "bench" /
+                               "bench_sim.py"))
+    assert bench["main"](["--seconds", "1.0", "--repeat", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for name in ("rtf_service", "rtf_service_in_process", "rtf_lockstep"):
+        assert out[name] > 0, name
+        assert out[f"{name}_commands_applied"] >= 40, name     # answered over Zenoh
+        assert out[f"{name}_messages_received"] >= 5 * 50, name
+        assert out[f"{name}_io_us_per_tick"] > 0, name
+    assert out["rtf_lockstep_stale"] == 0
+    assert {"io_cost_vs_bare", "service_slowdown_vs_bare", "goal_io_30pct"} <= out.keys()
