@@ -28,8 +28,8 @@ AVR_LDFLAGS := -Wl,--gc-sections -Wl,--undefined=_mmcu \
 COMMON_SRC := common/rp_crc.c common/leg_link.c
 MASTER_LOGIC := master/master.c master/config.c common/rp_parser.c $(COMMON_SRC)
 LEG_LOGIC := leg/leg.c leg/servo.c $(COMMON_SRC)
-MASTER_SRC := master/main.c hal/hal_avr_master.c $(MASTER_LOGIC)
-LEG_SRC := leg/main.c hal/hal_avr_leg.c $(LEG_LOGIC)
+MASTER_SRC := master/main.c hal/hal_avr_master.c hal/hal_avr_common.c $(MASTER_LOGIC)
+LEG_SRC := leg/main.c hal/hal_avr_leg.c hal/hal_avr_common.c $(LEG_LOGIC)
 
 # chip, clock, flash and RAM bytes, RAM kept free for the stack
 MASTER_MCU := atmega128

@@ -6,9 +6,10 @@
 
 /*
  * Three implementations: hal_avr_master.c (ATmega128), hal_avr_leg.c
- * (ATmega8) and hal_host.c (fakes for the host unit tests, with controls in
- * hal_host.h). Each chip implements only its own section; a logic module
- * calling the other chip's function fails to link.
+ * (ATmega8), both with hal_avr_common.c (watchdog, ADC), and hal_host.c
+ * (fakes for the host unit tests, with controls in hal_host.h). Each chip
+ * implements only its own section; a logic module calling the other chip's
+ * function fails to link.
  */
 
 /* ---- both chips ---------------------------------------------------- */

@@ -131,27 +131,6 @@ uint16_t hal_millis(void)
 	return ms_now;
 }
 
-void hal_wdt_kick(void)
-{
-	wdt_reset();
-}
-
-void hal_adc_start(uint8_t channel)
-{
-	ADMUX = (uint8_t)((1 << REFS0) | (channel & 0x07));
-	ADCSRA |= (1 << ADSC);
-}
-
-uint8_t hal_adc_busy(void)
-{
-	return (ADCSRA & (1 << ADSC)) != 0;
-}
-
-uint16_t hal_adc_value(void)
-{
-	return ADC;
-}
-
 /* Selected, or a received byte whose interrupt has not run yet: the
  * select window is not over for the main loop. The master deselects right
  * after its last byte, so SS can be high before the leg has stored that

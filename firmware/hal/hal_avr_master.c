@@ -98,27 +98,6 @@ uint16_t hal_millis(void)
 	return t;
 }
 
-void hal_wdt_kick(void)
-{
-	wdt_reset();
-}
-
-void hal_adc_start(uint8_t channel)
-{
-	ADMUX = (uint8_t)((1 << REFS0) | (channel & 0x07));
-	ADCSRA |= (1 << ADSC);
-}
-
-uint8_t hal_adc_busy(void)
-{
-	return (ADCSRA & (1 << ADSC)) != 0;
-}
-
-uint16_t hal_adc_value(void)
-{
-	return ADC;
-}
-
 int16_t hal_uart_getc(void)
 {
 	return ring_get(&rx_ring);
