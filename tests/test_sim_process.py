@@ -136,3 +136,12 @@ def test_inbox_decodes_in_the_reader_and_counts_rejects(robot_name):
         assert reader.rejected[keys.STATE_CONTACTS.expr(robot_name)] == 1
         t0 = time.monotonic()
         assert box.get(0.2) is None and time.monotonic() - t0 >= 0.19
+
+
+def test_the_physics_process_started_by_hand_says_what_it_is():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "services.sim.worker", "--fd", "57"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "not a socket" in r.stderr and "ragno sim" in r.stderr

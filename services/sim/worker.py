@@ -227,7 +227,12 @@ def main(argv: list[str] | None = None) -> int:
     # SIGTERM to the process group reaches the service, which stops this process cleanly.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    chan = Channel(socket.socket(fileno=args.fd))
+    try:
+        chan = Channel(socket.socket(fileno=args.fd))
+    except OSError as exc:
+        print(f"{ap.prog}: --fd {args.fd} is not a socket ({exc.strerror}); this process is "
+              "started by `ragno sim`", file=sys.stderr)
+        return 2
     try:
         return run(chan)
     except (EOFError, OSError):
