@@ -264,8 +264,10 @@ def test_bench_with_io_runs_both_process_layouts(capsys):
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     for name in ("rtf_service", "rtf_service_in_process", "rtf_lockstep"):
         assert out[name] > 0, name
-        assert out[f"{name}_commands_applied"] >= 40, name     # answered over Zenoh
+        # Unpaced real time runs ~50x: answers come a few ticks late, some after the end.
+        assert out[f"{name}_commands_applied"] > 0, name      # answered over Zenoh
         assert out[f"{name}_messages_received"] >= 5 * 50, name
         assert out[f"{name}_io_us_per_tick"] > 0, name
-    assert out["rtf_lockstep_stale"] == 0
+    # Lockstep waits for every answer: every tick's command is applied, none is stale.
+    assert out["rtf_lockstep_commands_applied"] == 50 and out["rtf_lockstep_stale"] == 0
     assert {"io_cost_vs_bare", "service_slowdown_vs_bare", "goal_io_30pct"} <= out.keys()
