@@ -145,3 +145,22 @@ def test_the_physics_process_started_by_hand_says_what_it_is():
     r = subprocess.run([sys.executable, "-m", "services.sim.worker", "--fd", "57"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "not a socket" in r.stderr and "ragno sim" in r.stderr
+
+
+def test_the_physics_process_never_outlives_a_killed_service(tmp_path):
+    sim = Sim(tmp_path)
+    try:
+        sim.get(keys.SIM_CLOCK)
+        worker = _worker_pid(sim)
+        sim.proc.kill()                                # no chance to say stop
+        sim.proc.wait(10)
+
+        def gone() -> bool:
+            try:
+                with open(f"/proc/{worker}/stat") as f:
+                    return f.read().rsplit(")", 1)[1].split()[0] == "Z"
+            except OSError:
+                return True
+        assert wait_until(gone, 10.0), "the physics process is still running"
+    finally:
+        sim.close()
