@@ -28,7 +28,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen camera; must precede `imp
 import argparse  # noqa: E402
 import json  # noqa: E402
 import logging  # noqa: E402
-import math  # noqa: E402
 import select  # noqa: E402
 import signal  # noqa: E402
 import socket  # noqa: E402
@@ -53,8 +52,6 @@ class Channel:
     def __init__(self, sock: socket.socket):
         self.sock = sock
         sock.setblocking(True)
-        self._poll = select.poll()
-        self._poll.register(sock, select.POLLIN)
         self._lock = threading.Lock()
         self._buf = bytearray()
 
@@ -66,7 +63,9 @@ class Channel:
     def receive(self, timeout: float) -> list[bytes]:
         """The whole messages that have arrived, after waiting up to `timeout` s for
         data; EOFError when the other side has closed and nothing is left."""
-        if timeout > 0 and not self._poll.poll(math.ceil(timeout * 1000)):
+        # select, not poll: its timeout has microseconds (poll's: milliseconds, and the
+        # real-time pacing sleeps here).
+        if timeout > 0 and not select.select((self.sock,), (), (), timeout)[0]:
             return []
         buf, recv, flags = self._buf, self.sock.recv, socket.MSG_DONTWAIT
         closed = False
