@@ -108,9 +108,16 @@ def test_contact_watch_reports_like_the_reflex_service():
     tdi = np.array([0.2, 0, 0, 0, 0, 0])
     down = np.array([False, True, True, True, True, True])
     assert w.update(0.0, swing, U, tdi, down) == []
-    ev = w.update(0.02, swing, U, tdi, down | [True, 0, 0, 0, 0, 0])     # lf hits something
+    # lf hits something: reported once the next reading still has it closed
+    assert w.update(0.02, swing, U, tdi, down | [True, 0, 0, 0, 0, 0]) == []
+    ev = w.update(0.04, swing, U, tdi, down | [True, 0, 0, 0, 0, 0])
     assert [(e[0], e[1]) for e in ev] == [(0, EARLY)]
-    assert w.update(0.04, swing, U, tdi, down | [True, 0, 0, 0, 0, 0]) == []   # once
+    assert w.update(0.06, swing, U, tdi, down | [True, 0, 0, 0, 0, 0]) == []   # once
+    # a switch that bounces (closed for one reading) is no contact
+    w.update(0.07, swing, U, tdi, down)
+    assert w.update(0.08, swing, U, tdi, down | [True, 0, 0, 0, 0, 0]) == []
+    assert w.update(0.10, swing, U, tdi, down) == []
+    assert w.update(0.12, swing, U, tdi, down) == []
     # a switch closing again as the foot leaves the ground (swing not under way): none
     w.update(0.05, swing, U, tdi, down)
     assert w.update(0.06, swing, np.full(6, 0.05), tdi, down | [True, 0, 0, 0, 0, 0]) == []

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,6 +50,7 @@ SWING_SPEED_MAX = 0.6     # m/s, horizontal: a safety net, the limiter keeps wel
 AIR_TOL = 0.004           # m above the plane of the lowest feet: a foot found in the air
 LAND_TIME = 0.25          # s a foot found in the air at start takes to come down
 RECOVER_TOL = 0.005       # m: a foot this far from its neutral point at start is re-placed
+PLAN_HISTORY = 100        # ticks of swing plans kept to judge late foot-switch readings
 
 
 @dataclass
@@ -61,6 +63,12 @@ class Sensors:
     tilt: tuple[float, float] | None = None  # inclinometer roll, pitch
     gyro_z: float | None = None
     state_ok: bool = True                    # joint state is arriving
+    # The time (stamp) of the command the robot was executing when the switches were
+    # read (JointState.command_seq's command). The switches are judged against that
+    # tick's plan, one control period on (how far the robot gets with a command in a
+    # tick), not against the present one: in real time the robot runs tens of ms behind
+    # the gait. None: the last command sent (lockstep, a perfect robot).
+    plan_t: float | None = None
 
 
 @dataclass
@@ -179,6 +187,9 @@ class GaitEngine:
         self.recovering = False                   # re-placing feet found off neutral
         self.policy = StrategyPolicy(self.s)      # gait strategy on reflex events
         self.watch = ContactWatch(early_from=SWING_MODE_FROM)
+        self.plans: deque = deque(maxlen=PLAN_HISTORY)   # (t, swing, t_lift, t_td) sent
+        self.view: tuple | None = None            # the switches' plan: (t, swing, t_lift, t_td)
+        self.await_ground = np.full(N_LEGS, math.nan)   # planned touchdown, no reading yet
         self.strat: Strategy = self.policy.strategy(self.s.gait, self.s.step_height)
 
     # ------------------------------------------------------------------ configuration
@@ -262,10 +273,13 @@ class GaitEngine:
         """Own foot-switch events into the policy, and the walk at its caution level."""
         out = []
         sched = self.sched
-        if self.s.strategy_source != "reflex":
-            u = np.array([sched.progress(i, t) for i in range(N_LEGS)])
-            for leg, kind, detail in self.watch.update(t, sched.swing, u, sched.t_td - t,
-                                                       contacts):
+        view = self.view
+        if self.s.strategy_source != "reflex" and view is not None and view[4]:
+            tv, swing, t_lift, t_td, _ = view
+            span = t_td - t_lift
+            u = np.where(span > 0, np.clip((tv - t_lift) / np.where(span > 0, span, 1.0),
+                                           0.0, 1.0), 1.0)
+            for leg, kind, detail in self.watch.update(tv, swing, u, t_td - tv, contacts):
                 if self.policy.observe(t, leg, kind):
                     out.append(f"{LEG_NAMES[leg]} {kind} contact ({detail})")
         why = self.policy.update(t, dt, sched.period, sched.stepping)
@@ -274,6 +288,26 @@ class GaitEngine:
         old, self.strat = self.strat, self.policy.strategy(self.s.gait, self.s.step_height)
         out.append(f"strategy {why}: {self.strat.describe().split(' (')[0]}")
         return out + self._set_pattern(pattern(self.strat.gait), t, f"gait {old.gait} -> ")
+
+    def _contact_view(self, t: float, plan_t: float | None, contacts) -> tuple | None:
+        """(t the switches stand for, swing, t_lift, t_td of the plan the robot executed
+        then, new reading): see Sensors.plan_t. None: no switches, or a reading older
+        than the plans kept."""
+        sched = self.sched
+        if contacts is None:
+            return None
+        if plan_t is None:
+            return (t, sched.swing.copy(), sched.t_lift.copy(), sched.t_td.copy(), True)
+        entry = None
+        for e in reversed(self.plans):
+            if e[0] <= plan_t + 1e-6:
+                entry = e
+                break
+        if entry is None:
+            return None
+        tv = min(t, plan_t + 1.0 / self.s.rate_hz)
+        last = self.view[0] if self.view is not None else -math.inf
+        return (max(tv, last), *entry[1:], tv > last + 1e-9)
 
     def _budget(self, horizon: float = 4.0, samples: int = 40) -> np.ndarray | None:
         """(6,) s each stance foot can walk on at the present twist before it leaves
@@ -405,6 +439,11 @@ class GaitEngine:
         contacts = None if sn.contacts is None else np.asarray(sn.contacts, bool)
         blocked = np.zeros(N_LEGS, bool) if sn.blocked is None else np.asarray(sn.blocked,
                                                                                  bool)
+        prev, self.view = self.view, self._contact_view(t, sn.plan_t, contacts)
+        # reading time: a foot feeling for the ground goes down with the readings that
+        # found none, so a late reading does not send it deeper than in lockstep
+        read_dt = dt if prev is None or self.view is None else \
+            min(max(self.view[0] - prev[0], 0.0), 0.2)
         events += self._strategy(t, dt, contacts)
 
         # 1. posture
@@ -432,7 +471,8 @@ class GaitEngine:
             self.terrain.update(dt, self.feet, ~sched.swing, contacts,
                                 None if unwalkable else
                                 self.level.rates(s.leveling and level, s.level_gain),
-                                s.level_gain, math.radians(s.level_max_deg))
+                                s.level_gain, math.radians(s.level_max_deg),
+                                search_dt=read_dt)
 
         # 2. command: clamp, then ramp
         want = self.strat.speed_scale * self.v_cmd if (
@@ -458,15 +498,27 @@ class GaitEngine:
         # to a slower gait they differ a lot).
         aep = carry(self.neutral_points(), goal, -0.5 * sched.stance_time)
         sched.advance(dt)
+        view = self.view
+        behind = view is not None and view[0] < t - 1e-6      # the switches lag the plan
         for i in sched.due_touchdowns(t):
             self._swing(i, 1.0, aep, dt, dz_ground)      # the last bit of the swing
-            self._touchdown(i, t, early=False,
-                            contact=None if contacts is None else bool(contacts[i]))
+            if behind:
+                # no reading of the switch at its touchdown yet: it feels for the ground
+                # only once one says there is none (a late reading is no hole)
+                self._touchdown(i, t, early=False, contact=None)
+                self.await_ground[i] = t
+            else:
+                self._touchdown(i, t, early=False,
+                                contact=None if contacts is None else bool(contacts[i]))
+        self._await_readings(view, contacts)
         if s.contact_touchdown and (contacts is not None or sn.blocked is not None):
             hit = blocked | (contacts if contacts is not None else False)
+            t_read = view[0] if view is not None else t
             for i in np.flatnonzero(sched.swing & hit):
-                u = sched.progress(i, t)
-                if u < EARLY_CONTACT:
+                # the swing's progress when the switch was read: a closure read late
+                # is judged where the foot was, not where the plan has got to since
+                u = sched.progress(i, t_read)
+                if t_read < sched.t_lift[i] or u < EARLY_CONTACT:
                     continue        # a scrape: a blocked leg is released (see _tick)
                 if blocked[i] and sn.joints is not None:
                     # The reflex froze the leg where it met the ground: go on from where
@@ -594,6 +646,17 @@ class GaitEngine:
         a = min(1.0, SAG_GAIN * dt)
         self.sag = float(np.clip(self.sag + a * (err - self.sag), 0.0, SAG_MAX))
 
+    def _await_readings(self, view, contacts) -> None:
+        """Legs put down before the switches were read at their touchdown: once a
+        reading covers it, an open switch starts the feel for the ground."""
+        for i in np.flatnonzero(~np.isnan(self.await_ground)):
+            if self.sched.swing[i] or contacts is None or view is None:
+                self.await_ground[i] = math.nan
+            elif view[0] >= self.await_ground[i] - 1e-6:
+                self.await_ground[i] = math.nan
+                if not contacts[i]:
+                    self.terrain.start_search(i)
+
     def _touchdown(self, i: int, t: float, early: bool, contact: bool | None) -> None:
         self.sched.touchdown(i, t)
         self.terrain.landed(i, self.feet[i, 2] - self.ground_z(), early, contact)
@@ -637,6 +700,7 @@ class GaitEngine:
         else:
             mode = ("walking" if sched.stepping else
                     "recovering: re-placing the feet" if self.recovering else "standing")
+        self.plans.append((t, swing.copy(), sched.t_lift.copy(), sched.t_td.copy()))
         return Tick(t, self.q.copy(), modes, swing, phase, event_in,
                     guard.margin(self.feet, ~swing, com_l, self.level.rot_lb),
                     sched.transitioning, "; ".join(r for r in reasons if r), sched.pattern,

@@ -8,9 +8,15 @@ deterministic (time passed in):
   reflex service (`services/reflex`) publishes on reflex/events: EARLY_CONTACT (a swing
   foot's switch closes more than `early_margin_s` before its planned touchdown, once the
   swing is `early_from` under way — before that it is the foot leaving the ground: an
-  obstacle, a step up) and MISSED_CONTACT (a leg put down whose switch stays open for
-  `missed_grace_s`: a hole, a step down). The gait engine runs it on its own sensors, so
-  the reaction works (and a lockstep run repeats) without the reflex service too.
+  obstacle, a step up; the switch has to stay closed for `persist_s`, so a switch
+  bouncing as the foot leaves is none) and MISSED_CONTACT (a leg put down whose switch
+  stays open for `missed_grace_s`: a hole, a step down). The gait engine runs it on its
+  own sensors, so the reaction works (and a lockstep run repeats) without the reflex
+  service too. The switches are judged against the plan the robot was executing when
+  they were read (the engine passes the plan of the command in effect, at the time the
+  reading stands for), not against the gait's present plan: in real time the robot
+  runs 50-120 ms behind the gait's clock, which made every liftoff look like an early
+  contact and every touchdown like a missed one.
 * `StrategyPolicy` counts those events (one per leg, kind and step: the same contact seen
   by the engine and by the reflex service counts once). `strategy_events` of them within
   `strategy_window` seconds raise the caution level by one, up to `strategy_max_level`;
@@ -67,10 +73,13 @@ class ContactWatch:
     service's rules, `services/reflex`), fed once a tick."""
 
     def __init__(self, early_margin_s: float = 0.06, missed_grace_s: float = 0.08,
-                 early_from: float = 0.15):
+                 early_from: float = 0.15, persist_s: float = 0.02):
         self.early_margin_s = early_margin_s
         self.early_from = early_from
         self.missed_grace_s = missed_grace_s
+        self.persist_s = persist_s
+        self.pending = np.full(N_LEGS, math.nan)     # t an early closure was first seen
+        self.pending_detail = [""] * N_LEGS
         self.swing = np.zeros(N_LEGS, dtype=bool)
         self.contact = np.zeros(N_LEGS, dtype=bool)
         self.stance_since = np.full(N_LEGS, math.nan)
@@ -78,9 +87,11 @@ class ContactWatch:
 
     def update(self, t: float, swing, progress, touchdown_in,
                contacts) -> list[tuple[int, str, str]]:
-        """(leg, kind, detail) for this tick. swing (6,), swing progress (6,, 0..1) and
-        touchdown_in (6,) s: the plan the contacts were measured under; contacts (6,) or
-        None (no switches: nothing)."""
+        """(leg, kind, detail) for this reading. t: the time (on the plan's clock) the
+        switches were read at; swing (6,), swing progress (6,, 0..1) and touchdown_in
+        (6,) s: the plan the robot was executing then; contacts (6,) or None (no
+        switches: nothing). An early closure is reported once a later reading (at least
+        `persist_s` on) still has the switch closed — landed on it or not."""
         swing = np.asarray(swing, dtype=bool)
         out: list[tuple[int, str, str]] = []
         if contacts is None:
@@ -95,7 +106,13 @@ class ContactWatch:
                 self.missed_done[i] = False
             if swing[i] and c[i] and not self.contact[i] and \
                     progress[i] >= self.early_from and touchdown_in[i] > self.early_margin_s:
-                out.append((i, EARLY, f"contact {touchdown_in[i]:.2f} s before touchdown"))
+                self.pending[i] = t
+                self.pending_detail[i] = f"contact {touchdown_in[i]:.2f} s before touchdown"
+            elif not c[i]:
+                self.pending[i] = math.nan          # a bounce: opened again
+            elif not math.isnan(self.pending[i]) and t >= self.pending[i] + self.persist_s - 1e-9:
+                self.pending[i] = math.nan
+                out.append((i, EARLY, self.pending_detail[i]))
             since = self.stance_since[i]
             if not swing[i] and not math.isnan(since) and not c[i] and not self.missed_done[i] \
                     and t - since > self.missed_grace_s:

@@ -47,6 +47,11 @@ class Terrain:
         self.searching[i] = not early and contact is False
         self._search0[i] = dz
 
+    def start_search(self, i: int) -> None:
+        """Leg i, down on its planned ground, found none (read late): it feels down."""
+        self.searching[i] = True
+        self._search0[i] = self.dz[i]
+
     def fit(self, feet: np.ndarray, stance: np.ndarray) -> np.ndarray:
         """(a, b, c) of dz = a + b x + c y through the stance feet (zeros if < 3)."""
         if stance.sum() >= 3:
@@ -59,15 +64,18 @@ class Terrain:
         return float(np.clip(a + b * xy[0] + c * xy[1], -DZ_MAX, DZ_MAX))
 
     def update(self, dt: float, feet: np.ndarray, stance: np.ndarray, contacts,
-               tilt_rate: tuple[float, float] | None, gain: float, max_slope: float) -> None:
+               tilt_rate: tuple[float, float] | None, gain: float, max_slope: float,
+               search_dt: float | None = None) -> None:
         """One tick: feel down, then body height and attitude from the support plane.
 
         tilt_rate: (d pitch, d roll) correction rates from the leveler, or None (decay).
+        search_dt: how far the switch readings advanced (default dt): a foot feels down
+        by the time it was read without ground, not by the gait's clock.
         """
         if contacts is not None:
             self.searching &= stance & ~np.asarray(contacts, bool)
             for i in np.flatnonzero(self.searching):
-                self.dz[i] -= SEARCH_RATE * dt
+                self.dz[i] -= SEARCH_RATE * (dt if search_dt is None else search_dt)
                 if self._search0[i] - self.dz[i] >= SEARCH_MAX:
                     self.searching[i] = False
         else:

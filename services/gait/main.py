@@ -87,7 +87,12 @@ class GaitService:
         self._held_seq = 0
         self._t = 0.0                  # the present tick's time
         self.reflex_events = 0
-        node.subscribe(keys.STATE_JOINTS, lambda m: self._latest("_joints", m))
+        # The plan a switch reading belongs to: JointState.command_seq names the command
+        # the robot was executing at that stamp; its stamp is the plan's time.
+        self._cmd_t: dict[int, float] = {}          # cmd/joints seq -> its stamp
+        self._applied: dict[float, int] = {}        # state stamp -> command_seq
+        self.lag_ms = 0.0                           # state stamp - its command's stamp
+        node.subscribe(keys.STATE_JOINTS, self._on_joints)
         node.subscribe(keys.STATE_CONTACTS, lambda m: self._latest("_contacts", m))
         node.subscribe(keys.STATE_IMU, lambda m: self._latest("_imu", m))
         node.subscribe(keys.CMD_VELOCITY, lambda m: self.inbox.put(("velocity", m)))
@@ -100,6 +105,7 @@ class GaitService:
                          ("gait_switches", lambda: self.engine.switches),
                          ("commands_rejected", lambda: self.rejected_commands),
                          ("stale_state", lambda: self.stale_state),
+                         ("state_lag_ms", lambda: self.lag_ms),
                          ("reflex_events", lambda: self.reflex_events),
                          ("strategy_level", lambda: self.engine.policy.level),
                          ("strategy_changes", lambda: self.engine.policy.changes)):
@@ -109,6 +115,34 @@ class GaitService:
     def _latest(self, slot: str, msg) -> None:
         with self._lock:
             setattr(self, slot, (msg, time.monotonic()))
+
+    def _on_joints(self, msg) -> None:
+        with self._lock:
+            self._joints = (msg, time.monotonic())
+            if msg.command_seq:
+                self._applied[_stamp(msg)] = msg.command_seq
+                if len(self._applied) > 200:
+                    for k in list(self._applied)[:100]:
+                        del self._applied[k]
+
+    def _plan_time(self, contacts_msg) -> float | None:
+        """Stamp of the command in effect when these switches were read (the joint state
+        of the same stamp names it; else the latest joint state's), None if unknown."""
+        ts = _stamp(contacts_msg)
+        with self._lock:
+            seq = self._applied.get(ts)
+            if seq is None and self._joints is not None:
+                seq = self._joints[0].command_seq
+        t_cmd = self._cmd_t.get(seq) if seq else None
+        if t_cmd is not None:
+            self.lag_ms = 1000 * (ts - t_cmd)
+        return t_cmd
+
+    def _sent(self, t: float) -> None:
+        self._cmd_t[self.pub_joints.seq] = t
+        if len(self._cmd_t) > 400:
+            for k in list(self._cmd_t)[:200]:
+                del self._cmd_t[k]
 
     def _on_clock(self, msg) -> None:
         if msg.lockstep:
@@ -194,6 +228,7 @@ class GaitService:
             s.state_ok = False
         if contacts is not None:
             s.contacts = np.asarray(contacts[0].contact, dtype=bool)
+            s.plan_t = self._plan_time(contacts[0])
         if imu is not None and (self.lockstep or time.monotonic() - imu[1] <= timeout):
             s.tilt = (imu[0].roll, imu[0].pitch)
             s.gyro_z = imu[0].gyro_z
@@ -217,6 +252,7 @@ class GaitService:
         else:
             cmd = JointCommand(position=out.q.tolist(), mode=out.modes, tick=tick)
         self.pub_joints.put(cmd, stamp=t)
+        self._sent(t)
         self._last_cmd = cmd
         ph = GaitPhase(gait=out.gait.gait_type, transitioning=out.transitioning,
                        clamp_reason=out.clamp_reason,
@@ -293,6 +329,7 @@ class GaitService:
                 # the sim asks again for a tick we answered (it resends its first tick
                 # until an answer arrives): the same answer, the engine does not step
                 self.pub_joints.put(self._last_cmd, stamp=t)
+                self._sent(t)
                 continue
             node.set_clock(lambda t=t: t)
             self._wait_state(t)
