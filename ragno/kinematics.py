@@ -38,7 +38,7 @@ import math
 
 import numpy as np
 
-from ragno.robot import LEG_NAMES, ROBOT, SIDES, leg_base_transforms, leg_index
+from ragno.robot import BASE_TRANSFORMS, LEG_NAMES, ROBOT, SIDES, leg_index
 
 L1, L2, L3, D = ROBOT.leg.l1, ROBOT.leg.l2, ROBOT.leg.l3, ROBOT.leg.d
 REACH_MAX = L2 + L3  # largest distance hip-pitch axis -> foot
@@ -83,6 +83,9 @@ _HALF_SPAN = (PULSE_MAX_US - PULSE_NEUTRAL_US) * RAD_PER_US
 JOINT_LIMITS = np.stack([NEUTRAL_ANGLE - _HALF_SPAN, NEUTRAL_ANGLE + _HALF_SPAN], axis=-1)
 JOINT_LIMITS_18 = np.tile(JOINT_LIMITS, (6, 1))  # leg-major, index 3*i + j
 JOINT_NAMES = ("coxa", "femur", "tibia")
+# The bounds within_limits compares against with its default tolerance, computed once
+# (the IK checks them for every point it solves).
+_LIM_LO, _LIM_HI = JOINT_LIMITS[:, 0] - 1e-9, JOINT_LIMITS[:, 1] + 1e-9
 
 
 def angle_to_pulse_us(q, joint):
@@ -112,6 +115,8 @@ def pulses_us_to_angles(us18):
 def within_limits(q, tol: float = 1e-9):
     """Boolean (...,): every joint of q (..., 3) or (..., 18) inside JOINT_LIMITS."""
     q = np.asarray(q, dtype=float)
+    if q.shape[-1] == 3 and tol == 1e-9:
+        return ((q >= _LIM_LO) & (q <= _LIM_HI)).all(axis=-1)
     lim = JOINT_LIMITS if q.shape[-1] == 3 else JOINT_LIMITS_18
     return np.all((q >= lim[:, 0] - tol) & (q <= lim[:, 1] + tol), axis=-1)
 
@@ -134,6 +139,16 @@ def _mdh_matrix(alpha, a, theta, d):
     """Rx(alpha) Tx(a) Rz(theta) Tz(d), batched over the shape of theta."""
     theta = np.asarray(theta, dtype=float)
     ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = _cos_sin_exact(alpha)
+    t = np.zeros(theta.shape + (4, 4))
+    t[..., 0, 0], t[..., 0, 1], t[..., 0, 3] = ct, -st, a
+    t[..., 1, 0], t[..., 1, 1], t[..., 1, 2], t[..., 1, 3] = st * ca, ct * ca, -sa, -sa * d
+    t[..., 2, 0], t[..., 2, 1], t[..., 2, 2], t[..., 2, 3] = st * sa, ct * sa, ca, ca * d
+    t[..., 3, 3] = 1.0
+    return t
+
+
+def _cos_sin_exact(alpha: float) -> tuple[float, float]:
     ca, sa = math.cos(alpha), math.sin(alpha)
     # Exact zeros for the quarter turns so FK(table) and the closed form agree bit-for-bit
     # in structure (cos(pi/2) = 6e-17 otherwise leaks into every product).
@@ -141,11 +156,57 @@ def _mdh_matrix(alpha, a, theta, d):
         ca = 0.0
     if abs(sa) < 1e-15:
         sa = 0.0
-    t = np.zeros(theta.shape + (4, 4))
-    t[..., 0, 0], t[..., 0, 1], t[..., 0, 3] = ct, -st, a
-    t[..., 1, 0], t[..., 1, 1], t[..., 1, 2], t[..., 1, 3] = st * ca, ct * ca, -sa, -sa * d
-    t[..., 2, 0], t[..., 2, 1], t[..., 2, 2], t[..., 2, 3] = st * sa, ct * sa, ca, ca * d
-    t[..., 3, 3] = 1.0
+    return ca, sa
+
+
+class _MdhFixed:
+    """The parts of a leg's A_1..A_4 that do not depend on q, computed once from mdh_table.
+
+    `template` (..., 4, 4, 4) holds every entry of `_mdh_matrix` that is not a function
+    of q_1..q_3 (a, alpha terms, d terms, the last row, and all of A_4, whose angle is
+    0 + 0); `chain` fills in the rest. Element by element these are the same products
+    `_mdh_matrix` computes, so the matrices are bit for bit the same.
+    """
+
+    def __init__(self, sides: tuple[str, ...]):
+        tables = np.stack([mdh_table(side) for side in sides])           # (n, 4, 4)
+        cs = np.array([[_cos_sin_exact(al) for al in tab[:, 0]] for tab in tables])
+        th0, a, d = tables[..., 2], tables[..., 1], tables[..., 3]
+        ca, sa = cs[..., 0], cs[..., 1]
+        # A_i at q = 0 (th0 + 0.0, as _mdh_matrix gets for q_4), then the entries that
+        # depend on q_1..q_3 cleared: chain writes them
+        t = np.stack([np.stack([_mdh_matrix(alpha, a[n, k], th0[n, k] + 0.0, d[n, k])
+                                for k, alpha in enumerate(tables[n, :, 0])])
+                      for n in range(len(sides))])                       # (n, 4, 4, 4)
+        t[:, :3, 0:3, 0:2] = 0.0
+        self.template = t if len(sides) > 1 else t[0]
+        self.th0 = (th0 if len(sides) > 1 else th0[0])[..., :3]
+        self.ca = (ca if len(sides) > 1 else ca[0])[..., :3]
+        self.sa = (sa if len(sides) > 1 else sa[0])[..., :3]
+        for arr in (self.template, self.th0, self.ca, self.sa):
+            arr.flags.writeable = False
+
+    def chain(self, q) -> np.ndarray:
+        """A_1..A_4 (..., [legs,] 4, 4, 4) for joints q (..., [legs,] 3)."""
+        theta = self.th0 + q
+        ct, st = np.cos(theta), np.sin(theta)
+        t = np.empty(theta.shape[:-1] + self.template.shape[-3:])
+        t[...] = self.template
+        t3 = t[..., :3, :, :]
+        t3[..., 0, 0], t3[..., 0, 1] = ct, -st
+        t3[..., 1, 0], t3[..., 1, 1] = st * self.ca, ct * self.ca
+        t3[..., 2, 0], t3[..., 2, 1] = st * self.sa, ct * self.sa
+        return t
+
+
+_MDH_SIDE = {side: _MdhFixed((side,)) for side in ("left", "right")}
+MDH_LEGS = _MdhFixed(SIDES)  # all six legs at once: q (..., 6, 3) -> (..., 6, 4, 4, 4)
+
+
+def mdh_cumulate(t) -> np.ndarray:
+    """In place: A_1..A_4 (..., 4, 4, 4) -> base <- frame 1..4 (the same matmuls, in order)."""
+    for k in range(1, 4):
+        t[..., k, :, :] = t[..., k - 1, :, :] @ t[..., k, :, :]
     return t
 
 
@@ -158,15 +219,9 @@ def mdh_transforms(q, side: str, cumulative: bool = False) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape[-1] != 3:
         raise ValueError(f"q must have shape (..., 3), got {q.shape}")
-    table = mdh_table(side)
-    thetas = [q[..., 0], q[..., 1], q[..., 2], np.zeros(q.shape[:-1])]
-    mats = [
-        _mdh_matrix(al, a, th0 + th, d) for (al, a, th0, d), th in zip(table, thetas, strict=True)
-    ]
-    if cumulative:
-        for k in range(1, 4):
-            mats[k] = mats[k - 1] @ mats[k]
-    return np.stack(mats, axis=-3)
+    _sign(side)
+    t = _MDH_SIDE[side].chain(q)
+    return mdh_cumulate(t) if cumulative else t
 
 
 def mdh_fixed_poses(side: str) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -200,12 +255,20 @@ def leg_fk(q, side: str) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape[-1] != 3:
         raise ValueError(f"q must have shape (..., 3), got {q.shape}")
-    s = _sign(side)
+    return _fk(q, _sign(side))
+
+
+def _fk(q, s):
+    """leg_fk with s = +1 right / -1 left, a float or an array (e.g. (6,) per leg)."""
     q1, q2, q3 = q[..., 0], q[..., 1], q[..., 2]
     rho = L1 + L2 * np.cos(q2) + L3 * np.cos(q2 + q3)  # radial reach of the foot
     h = L2 * np.sin(q2) + L3 * np.sin(q2 + q3)  # height in the leg's vertical plane
     c1, s1 = np.cos(q1), np.sin(q1)
-    return np.stack([c1 * rho + s1 * D, s1 * rho - c1 * D, s * h], axis=-1)
+    out = np.empty(q.shape)
+    out[..., 0] = c1 * rho + s1 * D
+    out[..., 1] = s1 * rho - c1 * D
+    out[..., 2] = s * h
+    return out
 
 
 def _wrap(a):
@@ -230,7 +293,12 @@ def leg_ik_batch(p, side: str, elbow: str = "up", check_limits: bool = True):
     p = np.asarray(p, dtype=float)
     if p.shape[-1] != 3:
         raise ValueError(f"p must have shape (..., 3), got {p.shape}")
-    s, es = _sign(side), _elbow_sign(elbow)
+    return _ik(p, _sign(side), _elbow_sign(elbow), check_limits)
+
+
+def _ik(p, s, es: float, check_limits: bool):
+    """leg_ik_batch with s = +1 / -1 a float or an array broadcasting to p[..., 0]: all
+    six legs in one pass (the operations element by element the same as for one leg)."""
     x, y, z = p[..., 0], p[..., 1], p[..., 2]
     r2 = x * x + y * y
     dead = r2 < D * D
@@ -241,14 +309,15 @@ def leg_ik_batch(p, side: str, elbow: str = "up", check_limits: bool = True):
     cos3 = (c2 - L2 * L2 - L3 * L3) / (2 * L2 * L3)  # (2a)
     beyond = cos3 > 1 + _IK_EPS
     close = cos3 < -1 - _IK_EPS
-    cos3 = np.clip(cos3, -1.0, 1.0)
+    cos3 = np.minimum(np.maximum(cos3, -1.0), 1.0)  # np.clip, without its Python overhead
     q3 = np.arctan2(es * np.sqrt(1.0 - cos3 * cos3), cos3)  # (2b)
     q2 = s * np.arctan2(z, u) + np.arctan2(L3 * np.sin(-q3), L3 * np.cos(q3) + L2)  # (3)
-    q = np.stack([_wrap(q1), _wrap(q2), q3], axis=-1)
+    q = np.empty(q3.shape + (3,))
+    q[..., 0], q[..., 1], q[..., 2] = _wrap(q1), _wrap(q2), q3
     geom_bad = dead | beyond | close
     reason = np.where(dead, 1, np.where(beyond, 2, np.where(close, 3, 0)))
     if check_limits:
-        lim_bad = ~within_limits(q) & ~geom_bad
+        lim_bad = ~((q >= _LIM_LO) & (q <= _LIM_HI)).all(axis=-1) & ~geom_bad
         reason = np.where(lim_bad, 4, reason)
     q = np.where(geom_bad[..., None], np.nan, q)
     return q, reason == 0, reason
@@ -348,8 +417,9 @@ def body_transform(pose) -> np.ndarray:
     return t
 
 
-_BASES = leg_base_transforms()  # (6, 4, 4) body <- leg base: the paper's O_i
+_BASES = BASE_TRANSFORMS  # (6, 4, 4) body <- leg base: the paper's O_i (read-only)
 _BASE_R, _BASE_T = _BASES[:, :3, :3], _BASES[:, :3, 3]
+_LEG_SIGNS = np.array([_sign(side) for side in SIDES])  # (6,) +1 right, -1 left
 
 
 def feet_body(q18) -> np.ndarray:
@@ -357,10 +427,11 @@ def feet_body(q18) -> np.ndarray:
     q = np.asarray(q18, dtype=float)
     if q.shape[-1] != 18:
         raise ValueError(f"q18 must have shape (..., 18), got {q.shape}")
-    q = q.reshape(q.shape[:-1] + (6, 3))
-    out = np.empty(q.shape)
-    for i, side in enumerate(SIDES):
-        out[..., i, :] = leg_fk(q[..., i, :], side) @ _BASE_R[i].T + _BASE_T[i]
+    fk = _fk(q.reshape(q.shape[:-1] + (6, 3)), _LEG_SIGNS)  # all legs in one pass
+    out = np.empty(fk.shape)
+    # the rotation leg by leg, as the same matmul, so the result is bit for bit the same
+    for i in range(6):
+        out[..., i, :] = fk[..., i, :] @ _BASE_R[i].T + _BASE_T[i]
     return out
 
 
@@ -387,20 +458,21 @@ def joints_from_feet_body(feet, elbow: str = "up", raise_on_error: bool = True):
     feet = np.asarray(feet, dtype=float)
     if feet.shape[-2:] != (6, 3):
         raise ValueError(f"feet must have shape (..., 6, 3), got {feet.shape}")
-    q = np.empty(feet.shape)
-    ok = np.empty(feet.shape[:-1], dtype=bool)
-    for i, side in enumerate(SIDES):
-        p = (feet[..., i, :] - _BASE_T[i]) @ _BASE_R[i]  # base <- body
-        qi, oki, reason = leg_ik_batch(p, side, elbow)
-        if raise_on_error and not np.all(oki):
-            idx = np.argwhere(~np.atleast_1d(oki))[0]
-            flat = np.ravel_multi_index(idx, np.atleast_1d(oki).shape)
-            pp, qq = p.reshape(-1, 3)[flat], qi.reshape(-1, 3)[flat]
-            err = _describe(pp, side, int(np.atleast_1d(reason).ravel()[flat]), qq, LEG_NAMES[i])
-            fb = feet.reshape(-1, 6, 3)[flat, i]
-            err.args = (f"{err.args[0]} (body frame ({fb[0]:.4f}, {fb[1]:.4f}, {fb[2]:.4f}) m)",)
-            raise err
-        q[..., i, :], ok[..., i] = qi, oki
+    p = np.empty(feet.shape)
+    for i in range(6):  # base <- body, leg by leg as the same matmul (bit for bit)
+        p[..., i, :] = (feet[..., i, :] - _BASE_T[i]) @ _BASE_R[i]
+    q, ok, reason = _ik(p, _LEG_SIGNS, _elbow_sign(elbow), True)  # all legs in one pass
+    if raise_on_error and not ok.all():
+        i = int(np.flatnonzero(~ok.reshape(-1, 6).all(axis=0))[0])  # the first leg failing
+        oki = ok[..., i]
+        idx = np.argwhere(~np.atleast_1d(oki))[0]
+        flat = np.ravel_multi_index(idx, np.atleast_1d(oki).shape)
+        pp, qq = p[..., i, :].reshape(-1, 3)[flat], q[..., i, :].reshape(-1, 3)[flat]
+        rc = int(np.atleast_1d(reason[..., i]).ravel()[flat])
+        err = _describe(pp, SIDES[i], rc, qq, LEG_NAMES[i])
+        fb = feet.reshape(-1, 6, 3)[flat, i]
+        err.args = (f"{err.args[0]} (body frame ({fb[0]:.4f}, {fb[1]:.4f}, {fb[2]:.4f}) m)",)
+        raise err
     q18 = q.reshape(feet.shape[:-2] + (18,))
     return q18 if raise_on_error else (q18, ok)
 

@@ -181,9 +181,7 @@ def leg_index(leg: int | str) -> int:
     return i
 
 
-def leg_base_rotation(i: int | str) -> np.ndarray:
-    """3x3 rotation body <- leg base frame i (right: Rz(yaw); left: Rz(yaw)·Rx(pi))."""
-    mount = ROBOT.legs[leg_index(i)]
+def _base_rotation(mount: LegMount) -> np.ndarray:
     c, s = math.cos(mount.yaw), math.sin(mount.yaw)
     rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     if mount.side == "left":
@@ -191,17 +189,41 @@ def leg_base_rotation(i: int | str) -> np.ndarray:
     return rz
 
 
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+# The mounts never change, so the base frames and the standing feet are computed once
+# here (the gait asks for them dozens of times a tick); read-only, and the public
+# functions below hand out copies because callers edit what they get (e.g. the feet).
+_BASE_ROTATIONS: tuple[np.ndarray, ...] = tuple(_frozen(_base_rotation(m)) for m in ROBOT.legs)
+
+
+def _base_transform(i: int) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, :3] = _BASE_ROTATIONS[i]
+    t[:3, 3] = ROBOT.legs[i].position
+    return t
+
+
+BASE_TRANSFORMS: np.ndarray = _frozen(np.stack([_base_transform(i) for i in range(len(ROBOT.legs))]))
+"""(6, 4, 4) body <- leg base transforms, read-only (`leg_base_transforms` gives a copy)."""
+
+
+def leg_base_rotation(i: int | str) -> np.ndarray:
+    """3x3 rotation body <- leg base frame i (right: Rz(yaw); left: Rz(yaw)·Rx(pi))."""
+    return _BASE_ROTATIONS[leg_index(i)].copy()
+
+
 def leg_base_transform(i: int | str) -> np.ndarray:
     """4x4 homogeneous transform body <- leg base frame i (the paper's O_i)."""
-    t = np.eye(4)
-    t[:3, :3] = leg_base_rotation(i)
-    t[:3, 3] = ROBOT.legs[leg_index(i)].position
-    return t
+    return BASE_TRANSFORMS[leg_index(i)].copy()
 
 
 def leg_base_transforms() -> np.ndarray:
     """(6, 4, 4) body <- leg base transforms of all legs."""
-    return np.stack([leg_base_transform(i) for i in range(len(LEG_NAMES))])
+    return BASE_TRANSFORMS.copy()
 
 
 def stance_point_base(side: str, reach: float | None = None, drop: float | None = None):
@@ -213,13 +235,21 @@ def stance_point_base(side: str, reach: float | None = None, drop: float | None 
     return np.array([reach, -ROBOT.leg.d, z])
 
 
-def neutral_stance() -> np.ndarray:
-    """(6, 3) standing foot points (foot-sphere centres) in the body frame."""
+def _neutral_stance() -> np.ndarray:
     feet = []
     for i, mount in enumerate(ROBOT.legs):
         p = stance_point_base(mount.side)
-        feet.append(leg_base_rotation(i) @ p + np.asarray(mount.position))
+        feet.append(_BASE_ROTATIONS[i] @ p + np.asarray(mount.position))
     return np.array(feet)
+
+
+NEUTRAL_STANCE: np.ndarray = _frozen(_neutral_stance())
+"""(6, 3) standing foot points, body frame, read-only (`neutral_stance` gives a copy)."""
+
+
+def neutral_stance() -> np.ndarray:
+    """(6, 3) standing foot points (foot-sphere centres) in the body frame."""
+    return NEUTRAL_STANCE.copy()
 
 
 def link_inertial(j: int, side: str) -> Inertial:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from ragno.kinematics import body_transform, mdh_transforms
-from ragno.robot import ADJACENT_LEGS, LEG_NAMES, ROBOT, SIDES, leg_base_transforms, link_inertial
+from ragno.kinematics import L1, L2, L3, D, body_transform
+from ragno.robot import ADJACENT_LEGS, BASE_TRANSFORMS, LEG_NAMES, ROBOT, SIDES, link_inertial
 
-_BASES = leg_base_transforms()  # (6, 4, 4) body <- leg base
+_BASES = BASE_TRANSFORMS  # (6, 4, 4) body <- leg base (read-only)
 
 
 # --------------------------------------------------------------------- support polygon
@@ -41,11 +43,15 @@ def support_polygon(feet, contact=None) -> np.ndarray:
     return np.array(lower[:-1] + upper[:-1])
 
 
-def _point_segment_distance(x, a, b):
-    ab = b - a
-    den = np.sum(ab * ab, axis=-1)
-    t = np.clip(np.sum((x - a) * ab, axis=-1) / np.where(den > 0, den, 1.0), 0.0, 1.0)
-    return np.linalg.norm(x - (a + t[..., None] * ab), axis=-1)
+_PAIRS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ordered pairs (i, j), i != j, of n feet as index arrays (built once per n)."""
+    if n not in _PAIRS:
+        ij = np.array([(i, j) for i in range(n) for j in range(n) if i != j], dtype=np.intp)
+        _PAIRS[n] = (ij[:, 0].copy(), ij[:, 1].copy()) if len(ij) else (ij[:0, 0], ij[:0, 0])
+    return _PAIRS[n]
 
 
 def polygon_margin(point, feet, contact=None) -> np.ndarray:
@@ -65,50 +71,160 @@ def polygon_margin(point, feet, contact=None) -> np.ndarray:
     c = np.ones(f.shape[:-1], dtype=bool) if contact is None else np.asarray(contact, bool)
     c = np.broadcast_to(c, f.shape[:-1])
     shape = np.broadcast_shapes(x.shape[:-1], f.shape[:-2], c.shape[:-1])
-    x = np.broadcast_to(x, shape + (2,))
-    c = np.broadcast_to(c, shape + (n,))
+    # One flat batch (B,) and x/y as separate arrays: every step below is then a plain
+    # elementwise operation on (B, pairs[, feet]) arrays, the same arithmetic as before.
+    nb = math.prod(shape)
+    xb = np.broadcast_to(x, shape + (2,)).reshape(nb, 2)
+    c = np.broadcast_to(c, shape + (n,)).reshape(nb, n)
     # feet out of contact may be NaN (e.g. a swing leg's failed IK): they must not count
-    f = np.where(c[..., None], np.broadcast_to(f, shape + (n, 2)), 0.0)
-    ii, jj = np.array([(i, j) for i in range(n) for j in range(n) if i != j]).T
-    a, b = f[..., ii, :], f[..., jj, :]  # (..., m, 2)
-    e = b - a
-    length = np.linalg.norm(e, axis=-1)
+    f = np.where(c[..., None], np.broadcast_to(f, shape + (n, 2)).reshape(nb, n, 2), 0.0)
     scale = max(float(np.max(np.abs(f), initial=0.0)), 1e-9)
-    # side[..., m, k]: cross(e, f_k - a) >= 0 means foot k is left of (or on) edge m
-    rel = f[..., None, :, :] - a[..., :, None, :]
-    side = e[..., :, None, 0] * rel[..., 1] - e[..., :, None, 1] * rel[..., 0]
-    left = (side >= -1e-12 * scale * scale) | ~c[..., None, :]
-    edge = c[..., ii] & c[..., jj] & np.all(left, axis=-1) & (length > 1e-12 * scale)
-    rx = x[..., None, :] - a
-    line = (e[..., 0] * rx[..., 1] - e[..., 1] * rx[..., 0]) / np.where(edge, length, 1.0)
-    inside_d = np.min(np.where(edge, line, np.inf), axis=-1)
-    seg = _point_segment_distance(x[..., None, :], a, b)
-    outside_d = np.min(np.where(edge, seg, np.inf), axis=-1)
-    margin = np.where(inside_d >= 0, inside_d, -outside_d)
-    ncontact = np.sum(c, axis=-1)
+    f0, f1 = f[..., 0], f[..., 1]                           # (B, n)
+    if nb and (c[1:] == c[0]).all():
+        # The same feet down in every pose (the guard's look-ahead): only they can make
+        # an edge or fail a side test, so the rest are dropped (5 of 30 pairs for 3).
+        keep = np.flatnonzero(c[0])
+        if len(keep) < 3:
+            return np.full(shape, -np.inf)
+        f0, f1, c, n = f0[:, keep], f1[:, keep], c[:, keep], len(keep)
+    x0, x1 = xb[:, 0:1], xb[:, 1:2]                         # (B, 1)
+    ii, jj = _pairs(n)
+    a0, a1 = f0[:, ii], f1[:, ii]                           # (B, m) edge starts
+    e0, e1 = f0[:, jj] - a0, f1[:, jj] - a1                 # edge vectors
+    length = np.sqrt(e0 * e0 + e1 * e1)                     # = np.linalg.norm, bit for bit
+    # side[b, m, k]: cross(e, f_k - a) >= 0 means foot k is left of (or on) edge m
+    thr = -1e-12 * scale * scale
+    if nb * len(ii) * n <= 4096:   # a few poses: all at once, fewest numpy calls
+        side = (e0[:, :, None] * (f1[:, None, :] - a1[:, :, None])
+                - e1[:, :, None] * (f0[:, None, :] - a0[:, :, None]))
+        left = ((side >= thr) | ~c[:, None, :]).all(axis=-1)
+    else:                          # many: foot by foot, 1/n the memory and 5x faster
+        left = np.ones(e0.shape, dtype=bool)
+        for k in range(n):
+            side = e0 * (f1[:, k:k + 1] - a1) - e1 * (f0[:, k:k + 1] - a0)
+            left &= (side >= thr) | ~c[:, k:k + 1]
+    edge = c[:, ii] & c[:, jj] & left & (length > 1e-12 * scale)
+    rx0, rx1 = x0 - a0, x1 - a1
+    line = (e0 * rx1 - e1 * rx0) / np.where(edge, length, 1.0)
+    inside_d = np.where(edge, line, np.inf).min(axis=-1)
+    margin = inside_d.copy()
+    # the distance to the polygon only where the point is outside (rare for a CoM)
+    out = np.flatnonzero(~(inside_d >= 0))
+    if len(out):
+        ab0, ab1, r0, r1 = e0[out], e1[out], rx0[out], rx1[out]
+        den = ab0 * ab0 + ab1 * ab1
+        t = np.clip((r0 * ab0 + r1 * ab1) / np.where(den > 0, den, 1.0), 0.0, 1.0)
+        d0 = x0[out] - (a0[out] + t * ab0)
+        d1 = x1[out] - (a1[out] + t * ab1)
+        seg = np.sqrt(d0 * d0 + d1 * d1)
+        margin[out] = -np.where(edge[out], seg, np.inf).min(axis=-1)
+    ncontact = c.sum(axis=-1)
     margin = np.where(ncontact >= 3, margin, -np.inf)
     # 3+ contacts but all on one point: no edge at all
     margin = np.where(np.isinf(inside_d) & (ncontact >= 3), -np.inf, margin)
-    return margin
+    return margin.reshape(shape)
 
 
 # ------------------------------------------------------------------- centre of mass
+# Per leg (6,): side sign, the base rotation's entries and translation, and per link
+# mass and centre of mass (right-leg link frames; the left mirror negates z), once.
+_S = np.array([1.0 if side == "right" else -1.0 for side in SIDES])
+_R = _BASES[:, :3, :3]                   # body <- base: [[c, -+s, 0], [s, +-c, 0], [0, 0, +-1]]
+_T = _BASES[:, :3, 3]
+_LINK_MASS = tuple(link.mass for link in ROBOT.links)
+_LINK_COM = [np.array([link_inertial(j, side).com for side in SIDES]).T for j in range(3)]
+
+
+def _total_mass() -> float:
+    mass = ROBOT.body.mass
+    for side in SIDES:
+        for j in range(3):
+            mass += link_inertial(j, side).mass
+    return mass
+
+
+_TOTAL_MASS = _total_mass()
+
+
+def _rotate(x, y, z):
+    """Base-frame vectors (..., 6) per coordinate, rotated into the body frame.
+
+    The base rotations have exact zeros (a yaw, then for left legs the flip about x),
+    so only their non-zero terms are formed.
+    """
+    return (_R[:, 0, 0] * x + _R[:, 0, 1] * y, _R[:, 1, 0] * x + _R[:, 1, 1] * y,
+            _R[:, 2, 2] * z)
+
+
+def _to_body(out, x, y, z) -> None:
+    """Base-frame points (..., 6) per coordinate -> body frame, into out (..., 6, 3)."""
+    bx, by, bz = _rotate(x, y, z)
+    out[..., 0], out[..., 1], out[..., 2] = bx + _T[:, 0], by + _T[:, 1], bz + _T[:, 2]
+
+
+class _Legs:
+    """The MD-H chain of all six legs in closed form, for joints q (..., 6, 3).
+
+    `A1·A2·A3(·A4)` multiplied out (docs/kinematics.md; alpha_1 = s·pi/2, d4 = s·d):
+    link frame 1 is Rz(q1); frames 2 and 3 are Rz(q1)·Rx(s·pi/2)·Rz(q2 [+ q3]) with
+    origins at the hip pitch (l1 along x1) and the knee. Elementwise on (..., 6) arrays
+    instead of 4x4 matrix products: the same numbers to round-off (1e-17 m), an order
+    of magnitude fewer operations and small arrays (the stride limiter asks for 576
+    poses at a time; fresh pages for big temporaries cost more than the arithmetic).
+    """
+
+    def __init__(self, q):
+        q1, q2, q3 = q[..., 0], q[..., 1], q[..., 2]
+        self.c1, self.s1 = np.cos(q1), np.sin(q1)
+        self.c2, self.s2 = np.cos(q2), np.sin(q2)
+        q23 = q2 + q3
+        self.c23, self.s23 = np.cos(q23), np.sin(q23)
+        self.rho2 = L1 + L2 * self.c2       # knee: radial reach from the hip-yaw axis
+        self.h2 = L2 * self.s2              # knee: height in the leg plane (right leg)
+
+    def _in_plane(self, ct, st, com, rho0, h0):
+        """Point com (3 x (6,)) of link frame 2 or 3 (angle ct, st in the leg plane,
+        origin at radius rho0 and height h0 there) -> base frame x, y, z."""
+        cx, cy, cz = com
+        u = rho0 + (ct * cx - st * cy)      # radial, along the leg
+        v = h0 + (st * cx + ct * cy)        # up in the leg plane (right leg)
+        w = -_S * cz                        # Rx(s pi/2) turns frame z into -s y1
+        return self.c1 * u - self.s1 * w, self.s1 * u + self.c1 * w, _S * v
+
+    def points(self) -> np.ndarray:
+        """(..., 6, 4, 3) body-frame origins of MD-H frames 1..4 (hip yaw ... foot)."""
+        c1, s1, rho2 = self.c1, self.s1, self.rho2
+        rho = rho2 + L3 * self.c23
+        h = self.h2 + L3 * self.s23
+        out = np.empty(c1.shape + (4, 3))
+        out[..., 0, :] = _T                                             # on the mount
+        _to_body(out[..., 1, :], L1 * c1, L1 * s1, 0.0)
+        _to_body(out[..., 2, :], rho2 * c1, rho2 * s1, _S * self.h2)
+        _to_body(out[..., 3, :], c1 * rho + s1 * D, s1 * rho - c1 * D, _S * h)  # = leg_fk
+        return out
+
+    def mass_moment(self) -> np.ndarray:
+        """(..., 3): the sum over legs and links of mass x link CoM, body frame."""
+        c1, s1 = self.c1, self.s1
+        cx, cy, cz = _LINK_COM[0]
+        links = ((c1 * cx - s1 * cy, s1 * cx + c1 * cy, cz),          # coxa: Rz(q1)
+                 self._in_plane(self.c2, self.s2, _LINK_COM[1], L1, 0.0),
+                 self._in_plane(self.c23, self.s23, _LINK_COM[2], self.rho2, self.h2))
+        mx, my, mz = (sum(m * p[k] for m, p in zip(_LINK_MASS, links, strict=True))
+                      for k in range(3))
+        bx, by, bz = _rotate(mx, my, mz)
+        m = sum(_LINK_MASS)  # each leg's link masses, carried by its mount's position
+        return np.stack([(bx + m * _T[:, 0]).sum(axis=-1), (by + m * _T[:, 1]).sum(axis=-1),
+                         (bz + m * _T[:, 2]).sum(axis=-1)], axis=-1)
+
+
 def center_of_mass(q18, body_pose=None) -> np.ndarray:
     """Whole-robot CoM (..., 3): body frame, or world if body_pose (..., 6) is given."""
     q = np.asarray(q18, dtype=float)
     if q.shape[-1] != 18:
         raise ValueError(f"q18 must have shape (..., 18), got {q.shape}")
-    q = q.reshape(q.shape[:-1] + (6, 3))
-    total = ROBOT.body.mass * np.asarray(ROBOT.body.com)
-    mass = ROBOT.body.mass
-    for i, side in enumerate(SIDES):
-        t = _BASES[i] @ mdh_transforms(q[..., i, :], side, cumulative=True)  # (..., 4, 4, 4)
-        for j in range(3):
-            link = link_inertial(j, side)
-            com = t[..., j, :3, :3] @ np.asarray(link.com) + t[..., j, :3, 3]
-            total = total + link.mass * com
-            mass += link.mass
-    com = total / mass
+    moment = _Legs(q.reshape(q.shape[:-1] + (6, 3))).mass_moment()
+    com = (ROBOT.body.mass * np.asarray(ROBOT.body.com) + moment) / _TOTAL_MASS
     if body_pose is None:
         return com
     tb = body_transform(body_pose)
@@ -135,12 +251,45 @@ def leg_points(q18) -> np.ndarray:
     q = np.asarray(q18, dtype=float)
     if q.shape[-1] != 18:
         raise ValueError(f"q18 must have shape (..., 18), got {q.shape}")
-    q = q.reshape(q.shape[:-1] + (6, 3))
-    out = np.empty(q.shape[:-1] + (4, 3))
-    for i, side in enumerate(SIDES):
-        t = _BASES[i] @ mdh_transforms(q[..., i, :], side, cumulative=True)
-        out[..., i, :, :] = t[..., :, :3, 3]  # frame 1 origin = frame 0 origin (a0 = d1 = 0)
-    return out
+    # frame 1 origin = frame 0 origin (a0 = d1 = 0)
+    return _Legs(q.reshape(q.shape[:-1] + (6, 3))).points()
+
+
+def _dot(u, v):
+    # (u0 v0 + u1 v1) + u2 v2: the order np.sum(u * v, axis=-1) adds in, bit for bit
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+def _clip01(v):
+    return np.minimum(np.maximum(v, 0.0), 1.0)  # np.clip(v, 0, 1) without its overhead
+
+
+def _segment_distance(p0, p1, q0, q1):
+    """segment_distance on coordinate-first arrays (3, ...): contiguous elementwise work."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f, c, b = _dot(d1, d1), _dot(d2, d2), _dot(d2, r), _dot(d1, r), _dot(d1, d2)
+    tiny = 1e-18
+    # Degenerate (point) segments are rare (never for the legs): without any, the
+    # branches for them below select nothing and can be skipped.
+    degenerate = not ((a > tiny).all() and (e > tiny).all())
+    denom = a * e - b * b
+    safe_a = np.where(a > tiny, a, 1.0) if degenerate else a
+    safe_e = np.where(e > tiny, e, 1.0) if degenerate else e
+    # s on the first segment: clamp the unconstrained solution (0 for parallel segments)
+    nonpar = denom > 1e-12 * a * e
+    s = np.where(nonpar, (b * f - c * e) / np.where(nonpar, denom, 1.0), 0.0)
+    s = _clip01(s)
+    t = (b * s + f) / safe_e
+    # t out of [0, 1]: clamp it and recompute s for the clamped t
+    t_c = _clip01(t)
+    s = np.where((t < 0) | (t > 1), _clip01((b * t_c - c) / safe_a), s)
+    t = t_c
+    if degenerate:
+        s = np.where(a <= tiny, 0.0, s)
+        t = np.where(e <= tiny, 0.0, np.where(a <= tiny, _clip01(f / safe_e), t))
+        s = np.where((e <= tiny) & (a > tiny), _clip01(-c / safe_a), s)
+    dx = (p0 + s * d1) - (q0 + t * d2)
+    return np.sqrt(_dot(dx, dx))
 
 
 def segment_distance(p0, p1, q0, q1) -> np.ndarray:
@@ -150,35 +299,21 @@ def segment_distance(p0, p1, q0, q1) -> np.ndarray:
     including the degenerate (point) segments.
     """
     p0, p1, q0, q1 = (np.asarray(v, dtype=float) for v in (p0, p1, q0, q1))
-    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a = np.sum(d1 * d1, -1)
-    e = np.sum(d2 * d2, -1)
-    f = np.sum(d2 * r, -1)
-    c = np.sum(d1 * r, -1)
-    b = np.sum(d1 * d2, -1)
-    tiny = 1e-18
-    denom = a * e - b * b
-    safe_a = np.where(a > tiny, a, 1.0)
-    safe_e = np.where(e > tiny, e, 1.0)
-    # s on the first segment: clamp the unconstrained solution (0 for parallel segments)
-    nonpar = denom > 1e-12 * a * e
-    s = np.where(nonpar, (b * f - c * e) / np.where(nonpar, denom, 1.0), 0.0)
-    s = np.clip(s, 0.0, 1.0)
-    t = (b * s + f) / safe_e
-    # t out of [0, 1]: clamp it and recompute s for the clamped t
-    t_c = np.clip(t, 0.0, 1.0)
-    s = np.where((t < 0) | (t > 1), np.clip((b * t_c - c) / safe_a, 0.0, 1.0), s)
-    t = t_c
-    # degenerate segments
-    s = np.where(a <= tiny, 0.0, s)
-    t = np.where(e <= tiny, 0.0, np.where(a <= tiny, np.clip(f / safe_e, 0.0, 1.0), t))
-    s = np.where((e <= tiny) & (a > tiny), np.clip(-c / safe_a, 0.0, 1.0), s)
-    cp = p0 + s[..., None] * d1
-    cq = q0 + t[..., None] * d2
-    return np.linalg.norm(cp - cq, axis=-1)
+    shape = np.broadcast_shapes(p0.shape, p1.shape, q0.shape, q1.shape)
+    p0, p1, q0, q1 = (np.moveaxis(np.broadcast_to(v, shape), -1, 0) for v in (p0, p1, q0, q1))
+    return _segment_distance(p0, p1, q0, q1)
 
 
 ADJACENT_PAIR_NAMES = tuple(f"{LEG_NAMES[a]}-{LEG_NAMES[b]}" for a, b in ADJACENT_LEGS)
+
+# The 4 x 9 link pairs of adjacent_leg_clearance as flat index arrays (pair-major, then
+# link ja, then link jb: the order of the per-pair meshgrid) and their radius sums.
+_JA, _JB = (g.ravel() for g in np.meshgrid(np.arange(3), np.arange(3), indexing="ij"))
+_PAIR_LA = np.repeat([la for la, _ in ADJACENT_LEGS], 9)
+_PAIR_LB = np.repeat([lb for _, lb in ADJACENT_LEGS], 9)
+_PAIR_JA, _PAIR_JB = np.tile(_JA, len(ADJACENT_LEGS)), np.tile(_JB, len(ADJACENT_LEGS))
+_RAD = np.asarray(ROBOT.link_radius)
+_PAIR_RAD = np.tile(_RAD[_JA] + _RAD[_JB], len(ADJACENT_LEGS))
 
 
 def adjacent_leg_clearance(q18) -> np.ndarray:
@@ -188,18 +323,13 @@ def adjacent_leg_clearance(q18) -> np.ndarray:
     over the 3x3 link pairs of segment distance minus both capsule radii
     (ROBOT.link_radius). Negative: the capsules overlap.
     """
-    pts = leg_points(q18)
-    rad = np.asarray(ROBOT.link_radius)
-    out = []
-    for la, lb in ADJACENT_LEGS:
-        pa, pb = pts[..., la, :, :], pts[..., lb, :, :]  # (..., 4, 3)
-        ja, jb = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
-        ja, jb = ja.ravel(), jb.ravel()
-        dist = segment_distance(
-            pa[..., ja, :], pa[..., ja + 1, :], pb[..., jb, :], pb[..., jb + 1, :]
-        ) - (rad[ja] + rad[jb])
-        out.append(np.min(dist, axis=-1))
-    return np.stack(out, axis=-1)
+    pts = np.moveaxis(leg_points(q18), -1, 0)  # (3, ..., 6, 4)
+    # all 36 segment pairs in one call (x, y, z first: contiguous per coordinate)
+    dist = _segment_distance(
+        pts[..., _PAIR_LA, _PAIR_JA], pts[..., _PAIR_LA, _PAIR_JA + 1],
+        pts[..., _PAIR_LB, _PAIR_JB], pts[..., _PAIR_LB, _PAIR_JB + 1],
+    ) - _PAIR_RAD
+    return dist.reshape(dist.shape[:-1] + (len(ADJACENT_LEGS), 9)).min(axis=-1)
 
 
 def legs_collide(q18, clearance: float = 0.0) -> np.ndarray:
