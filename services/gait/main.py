@@ -49,6 +49,13 @@ log = logging.getLogger("ragno.gait")
 ACTION_NAMES = {GaitCommand.ACTION_WALK: "walk", GaitCommand.ACTION_STAND: "stand",
                 GaitCommand.ACTION_SIT: "sit", GaitCommand.ACTION_STOP: "stop"}
 CLAMP_LOG_PERIOD = 5.0     # s: a persisting clamp is logged again this often
+# Real time: velocity commands are taken on this grid (vx, vy m/s; wz rad/s). The stride
+# limiter evaluates a cycle per new command (20-40 ms, more than a control period on a
+# loaded 2-core host); a planner's continuously varying commands made nearly every one
+# new, so ticks ran late and the robot got no fresh command for a quarter of its ticks.
+# On the grid, nearby commands share the limiter's cached answer. Lockstep takes
+# commands as they are (the tick waits for the gait anyway).
+VELOCITY_GRID = (0.005, 0.005, 0.02)
 REFLEX_KINDS = {ReflexEvent.KIND_EARLY_CONTACT: EARLY, ReflexEvent.KIND_MISSED_CONTACT: MISSED}
 
 
@@ -70,6 +77,7 @@ class GaitService:
         self.pub_phase = node.publisher(keys.GAIT_PHASE)
         self.pub_odom = node.publisher(keys.STATE_ODOM)
         self._lock = threading.Lock()
+        self._new_state = threading.Event()     # a state message arrived (real time)
         self._joints = None            # (msg, arrival monotonic)
         self._contacts = None
         self._imu = None
@@ -115,6 +123,7 @@ class GaitService:
     def _latest(self, slot: str, msg) -> None:
         with self._lock:
             setattr(self, slot, (msg, time.monotonic()))
+        self._new_state.set()
 
     def _on_joints(self, msg) -> None:
         with self._lock:
@@ -124,6 +133,7 @@ class GaitService:
                 if len(self._applied) > 200:
                     for k in list(self._applied)[:100]:
                         del self._applied[k]
+        self._new_state.set()
 
     def _plan_time(self, contacts_msg) -> float | None:
         """Stamp of the command in effect when these switches were read (the joint state
@@ -183,7 +193,10 @@ class GaitService:
     def _handle(self, kind: str, msg) -> None:
         try:
             if kind == "velocity":
-                self.engine.set_velocity(msg.vx, msg.vy, msg.wz)
+                v = (msg.vx, msg.vy, msg.wz)
+                if not self.lockstep:
+                    v = tuple(round(x / g) * g for x, g in zip(v, VELOCITY_GRID, strict=True))
+                self.engine.set_velocity(*v)
             elif kind == "gait":
                 self._gait_command(msg)
             elif kind == "reflex":
@@ -297,24 +310,59 @@ class GaitService:
                 self._run_realtime()
 
     def _run_realtime(self) -> None:
-        """Ticks on the wall clock; the time base is the robot's own clock: the latest joint
+        """A tick per robot tick: the loop steps as soon as a new joint state (and the
+        switches and IMU of the same stamp) has arrived, so every control period of the
+        robot gets a fresh command computed from its own state — on a free-running
+        50 Hz timer beating against the robot's, a quarter of the robot's ticks got no
+        new command and one in ten lost one, and the jerky feet shook the inclinometer
+        (5x the noise of lockstep) into tilting the body. At most `rate_hz`; without
+        state for 1.5 periods it ticks on the wall clock (the engine then holds a
+        stable stance). The time base is the robot's own clock: the latest joint
         state's stamp (sim time from a sim, wall time from the bridge), extrapolated
         since its arrival, never going back. Nothing is stepped before the first joint
         state, so a gait started before the robot never sees its time jump backwards."""
         node = self.node
+        node.ready()
+        period = 1.0 / self.engine.s.rate_hz
         last = -math.inf
-        for _ in node.ticks(self.engine.s.rate_hz):
+        stepped = None                  # stamp of the joint state last stepped on
+        last_step = -math.inf
+        while not node.stopping:
             if self.lockstep:
                 return
+            wait = last_step + 1.5 * period - time.monotonic()
+            self._new_state.wait(max(0.0, min(wait, 0.1)))
+            self._new_state.clear()
             with self._lock:
                 joints = self._joints
             if joints is None:
                 continue
+            now = time.monotonic()
+            fresh = _stamp(joints[0]) != stepped
+            if (fresh and now - last_step < 0.8 * period) or \
+                    (not fresh and now - last_step < 1.5 * period):
+                continue
+            if fresh:
+                self._wait_tick(_stamp(joints[0]), now + 0.004)
+            with self._lock:
+                joints = self._joints
             msg, arrived = joints
-            t = max(last, _stamp(msg) + time.monotonic() - arrived)
-            last = t
+            now = time.monotonic()
+            t = max(last, _stamp(msg) + now - arrived)
+            last, stepped, last_step = t, _stamp(msg), now
             node.set_clock(lambda t=t: t)
             self.step(t, 0)
+
+    def _wait_tick(self, stamp: float, until: float) -> None:
+        """Real time: the switches and IMU of a joint state's tick follow it by a few
+        hundred microseconds; wait for them (until `until`, monotonic)."""
+        while time.monotonic() < until:
+            with self._lock:
+                rest = (self._contacts, self._imu)
+            if all(r is None or _stamp(r[0]) >= stamp - 1e-9 for r in rest):
+                return
+            self._new_state.wait(0.0005)
+            self._new_state.clear()
 
     def _run_lockstep(self) -> None:
         node = self.node
