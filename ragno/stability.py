@@ -44,6 +44,10 @@ def support_polygon(feet, contact=None) -> np.ndarray:
 
 
 _PAIRS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+# Elements per temporary array in the batched loops below: big batches go in slices of
+# this size (48 KB), which stay in cache and reuse freed memory; larger temporaries come
+# from fresh pages whose faults cost more than the arithmetic (measured: 2x).
+_CHUNK = 6144
 
 
 def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -87,18 +91,75 @@ def polygon_margin(point, feet, contact=None) -> np.ndarray:
         if len(keep) < 3:
             return np.full(shape, -np.inf)
         f0, f1, c, n = f0[:, keep], f1[:, keep], c[:, keep], len(keep)
+        if nb <= 4 and np.isfinite(f0).all() and np.isfinite(f1).all() and np.isfinite(xb).all():
+            # one pose a tick (the guard): plain floats, the same operations, 5x faster
+            return np.array([_margin_floats(float(xb[b, 0]), float(xb[b, 1]), f0[b].tolist(),
+                                            f1[b].tolist(), scale) for b in range(nb)]
+                            ).reshape(shape)
     x0, x1 = xb[:, 0:1], xb[:, 1:2]                         # (B, 1)
     ii, jj = _pairs(n)
+    step = max(1, _CHUNK // max(1, len(ii)))
+    if nb <= step:
+        return _margin_rows(x0, x1, f0, f1, c, scale, ii, jj).reshape(shape)
+    out = np.empty(nb)
+    for r in range(0, nb, step):
+        rows = slice(r, r + step)
+        out[rows] = _margin_rows(x0[rows], x1[rows], f0[rows], f1[rows], c[rows], scale, ii, jj)
+    return out.reshape(shape)
+
+
+def _margin_floats(x0: float, x1: float, f0: list, f1: list, scale: float) -> float:
+    """polygon_margin of one pose with all n >= 3 feet down and finite, in Python floats.
+
+    Step for step the arithmetic of `_margin_rows` (IEEE doubles either way, so the
+    same bits); a pair that fails a side test is dropped at the first foot that fails.
+    """
+    n = len(f0)
+    thr, tol = -1e-12 * scale * scale, 1e-12 * scale
+    inside, edges = math.inf, []
+    for i in range(n):
+        ax, ay = f0[i], f1[i]
+        for j in range(n):
+            if j == i:
+                continue
+            ex, ey = f0[j] - ax, f1[j] - ay
+            length = math.sqrt(ex * ex + ey * ey)
+            if not length > tol:
+                continue
+            for k in range(n):
+                if not ex * (f1[k] - ay) - ey * (f0[k] - ax) >= thr:
+                    break
+            else:
+                rx, ry = x0 - ax, x1 - ay
+                inside = min(inside, (ex * ry - ey * rx) / length)
+                edges.append((ax, ay, ex, ey, rx, ry))
+    if not edges:
+        return -math.inf
+    if inside >= 0:
+        return inside
+    outside = math.inf
+    for ax, ay, ex, ey, rx, ry in edges:
+        den = ex * ex + ey * ey
+        t = min(max((rx * ex + ry * ey) / (den if den > 0 else 1.0), 0.0), 1.0)
+        d0, d1 = x0 - (ax + t * ex), x1 - (ay + t * ey)
+        outside = min(outside, math.sqrt(d0 * d0 + d1 * d1))
+    return -outside
+
+
+def _margin_rows(x0, x1, f0, f1, c, scale: float, ii, jj) -> np.ndarray:
+    """polygon_margin of B flat poses: point x0, x1 (B, 1), feet f0, f1 (B, n), contact
+    c (B, n) bool, non-contact feet zeroed; scale as polygon_margin computed it."""
+    n = f0.shape[-1]
     a0, a1 = f0[:, ii], f1[:, ii]                           # (B, m) edge starts
     e0, e1 = f0[:, jj] - a0, f1[:, jj] - a1                 # edge vectors
     length = np.sqrt(e0 * e0 + e1 * e1)                     # = np.linalg.norm, bit for bit
     # side[b, m, k]: cross(e, f_k - a) >= 0 means foot k is left of (or on) edge m
     thr = -1e-12 * scale * scale
-    if nb * len(ii) * n <= 4096:   # a few poses: all at once, fewest numpy calls
+    if len(e0) * len(ii) * n <= 4096:   # a few poses: all at once, fewest numpy calls
         side = (e0[:, :, None] * (f1[:, None, :] - a1[:, :, None])
                 - e1[:, :, None] * (f0[:, None, :] - a0[:, :, None]))
         left = ((side >= thr) | ~c[:, None, :]).all(axis=-1)
-    else:                          # many: foot by foot, 1/n the memory and 5x faster
+    else:                               # many: foot by foot, 1/n the memory, 5x faster
         left = np.ones(e0.shape, dtype=bool)
         for k in range(n):
             side = e0 * (f1[:, k:k + 1] - a1) - e1 * (f0[:, k:k + 1] - a0)
@@ -121,8 +182,7 @@ def polygon_margin(point, feet, contact=None) -> np.ndarray:
     ncontact = c.sum(axis=-1)
     margin = np.where(ncontact >= 3, margin, -np.inf)
     # 3+ contacts but all on one point: no edge at all
-    margin = np.where(np.isinf(inside_d) & (ncontact >= 3), -np.inf, margin)
-    return margin.reshape(shape)
+    return np.where(np.isinf(inside_d) & (ncontact >= 3), -np.inf, margin)
 
 
 # ------------------------------------------------------------------- centre of mass
@@ -323,13 +383,22 @@ def adjacent_leg_clearance(q18) -> np.ndarray:
     over the 3x3 link pairs of segment distance minus both capsule radii
     (ROBOT.link_radius). Negative: the capsules overlap.
     """
-    pts = np.moveaxis(leg_points(q18), -1, 0)  # (3, ..., 6, 4)
-    # all 36 segment pairs in one call (x, y, z first: contiguous per coordinate)
-    dist = _segment_distance(
-        pts[..., _PAIR_LA, _PAIR_JA], pts[..., _PAIR_LA, _PAIR_JA + 1],
-        pts[..., _PAIR_LB, _PAIR_JB], pts[..., _PAIR_LB, _PAIR_JB + 1],
-    ) - _PAIR_RAD
-    return dist.reshape(dist.shape[:-1] + (len(ADJACENT_LEGS), 9)).min(axis=-1)
+    pts = leg_points(q18)
+    shape = pts.shape[:-3]
+    pts = np.moveaxis(pts.reshape((-1, 6, 4, 3)), -1, 0)  # (3, B, 6, 4)
+    out = np.empty((pts.shape[1], len(ADJACENT_LEGS)))
+    # All 36 segment pairs in one call, x, y, z first (contiguous per coordinate), in
+    # slices of poses small enough that the temporaries stay in cache and off fresh
+    # pages: twice as fast as one pass over the limiter's 576 poses.
+    step = max(1, _CHUNK // len(_PAIR_RAD))
+    for r in range(0, pts.shape[1], step):
+        p = pts[:, r:r + step]
+        dist = _segment_distance(
+            p[..., _PAIR_LA, _PAIR_JA], p[..., _PAIR_LA, _PAIR_JA + 1],
+            p[..., _PAIR_LB, _PAIR_JB], p[..., _PAIR_LB, _PAIR_JB + 1],
+        ) - _PAIR_RAD
+        out[r:r + step] = dist.reshape(dist.shape[:-1] + (len(ADJACENT_LEGS), 9)).min(axis=-1)
+    return out.reshape(shape + (len(ADJACENT_LEGS),))
 
 
 def legs_collide(q18, clearance: float = 0.0) -> np.ndarray:
