@@ -493,3 +493,40 @@ def test_bench_ik_runs_and_agrees(capsys, monkeypatch):
     out = json.loads(capsys.readouterr().out)
     assert out["results_agree"] and out["n"] == 3000 and out["batch_solves_per_s"] > 0
     assert ROBOT.leg.l1 == L1  # the bench and the tests use the one geometry
+
+
+# ------------------------------------------------ batched paths = the per-leg ones
+def test_whole_robot_ik_and_fk_are_bit_for_bit_the_per_leg_functions():
+    # joints_from_feet_body / feet_body solve all six legs in one pass; the numbers must
+    # be exactly what leg_ik_batch / leg_fk give leg by leg (and any batch shape)
+    rng = np.random.default_rng(11)
+    bases = [leg_base_transform(i) for i in range(6)]
+    for shape in [(), (1,), (7,), (3, 5)]:
+        feet = neutral_stance() + rng.uniform(-0.07, 0.07, shape + (6, 3))
+        q18, ok = kin.joints_from_feet_body(feet, raise_on_error=False)
+        qs = np.asarray(rng.uniform(-1.5, 0.5, shape + (18,)))
+        fb = kin.feet_body(qs)
+        for i, side in enumerate(SIDES):
+            r, t = bases[i][:3, :3], bases[i][:3, 3]
+            qi, oki, _ = kin.leg_ik_batch((feet[..., i, :] - t) @ r, side)
+            np.testing.assert_array_equal(q18[..., 3 * i:3 * i + 3], qi)
+            np.testing.assert_array_equal(ok[..., i], oki)
+            fi = kin.leg_fk(qs[..., 3 * i:3 * i + 3], side) @ r.T + t
+            np.testing.assert_array_equal(fb[..., i, :], fi)
+        assert ok.shape == shape + (6,) and q18.shape == shape + (18,)
+    assert 0 < ok.mean() < 1  # both branches exercised
+
+
+def test_mdh_transforms_are_the_link_matrices_multiplied_in_order():
+    rng = np.random.default_rng(12)
+    q = rng.uniform(-2, 2, (5, 3))
+    for side in SIDES2:
+        table = kin.mdh_table(side)
+        mats = [kin._mdh_matrix(al, a, th0 + th, d) for (al, a, th0, d), th in
+                zip(table, [q[:, 0], q[:, 1], q[:, 2], np.zeros(5)], strict=True)]
+        np.testing.assert_array_equal(kin.mdh_transforms(q, side), np.stack(mats, axis=-3))
+        for k in range(1, 4):
+            mats[k] = mats[k - 1] @ mats[k]
+        np.testing.assert_array_equal(kin.mdh_transforms(q, side, cumulative=True),
+                                      np.stack(mats, axis=-3))
+    assert not kin.MDH_LEGS.template.flags.writeable

@@ -121,3 +121,37 @@ def test_gait_leg_sets_partition_the_legs():
         assert sorted(sides).count("left") in (1, 2)
     for la, lb in robot.ADJACENT_LEGS:
         assert ROBOT.legs[la].side == ROBOT.legs[lb].side and abs(la - lb) == 1
+
+
+def test_cached_geometry_is_read_only_and_handed_out_as_copies():
+    # computed once from the mounts; callers edit what they get (the gait moves feet)
+    assert not robot.NEUTRAL_STANCE.flags.writeable
+    assert not robot.BASE_TRANSFORMS.flags.writeable
+    with pytest.raises(ValueError):
+        robot.NEUTRAL_STANCE[0, 0] = 1.0
+    first = neutral_stance()
+    first[:] = 0.0
+    for get in (robot.leg_base_rotation, leg_base_transform):
+        m = get(2)
+        m[:] = 0.0
+        assert np.any(get(2) != 0.0)
+    t = robot.leg_base_transforms()
+    t[:] = 0.0
+    assert np.any(neutral_stance() != 0.0)
+    np.testing.assert_array_equal(robot.leg_base_transforms(), robot.BASE_TRANSFORMS)
+
+
+def test_cached_geometry_is_what_the_mounts_give():
+    # the same formulas as before the cache, bit for bit
+    for i, m in enumerate(ROBOT.legs):
+        c, s = math.cos(m.yaw), math.sin(m.yaw)
+        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        rot = rz @ np.diag([1.0, -1.0, -1.0]) if m.side == "left" else rz
+        np.testing.assert_array_equal(robot.leg_base_rotation(i), rot)
+        np.testing.assert_array_equal(robot.leg_base_rotation(m.name), rot)
+        t = leg_base_transform(i)
+        np.testing.assert_array_equal(t[:3, :3], rot)
+        np.testing.assert_array_equal(t[:3, 3], m.position)
+        np.testing.assert_array_equal(t[3], [0, 0, 0, 1])
+        p = robot.stance_point_base(m.side)
+        np.testing.assert_array_equal(neutral_stance()[i], rot @ p + np.asarray(m.position))
