@@ -65,6 +65,38 @@ def test_reflex_monitor_early_only_once_the_swing_is_under_way():
     mon.on_contacts([False] + [True] * 5, 0.04)
     legs[0] = Ph(True, 0.2)
     mon.on_phase(legs, 0.15)
-    ev = mon.on_contacts([True] * 6, 0.15)                # hit something mid-swing
+    assert mon.on_contacts([True] * 6, 0.15) == []        # hit something mid-swing ...
+    ev = mon.on_contacts([True] * 6, 0.17)                # ... and it stays closed
     assert [(leg, kind) for leg, kind, _ in ev] == [(0, ReflexEvent.KIND_EARLY_CONTACT)]
+    assert mon.on_contacts([True] * 6, 0.19) == []        # once
+
+
+def test_reflex_aligner_judges_a_reading_against_the_phase_the_robot_executed():
+    """Real time: the gait is 60 ms ahead; its latest phase has lf swinging, but the
+    reading belongs to a command whose phase still had lf down: no early contact."""
+    from services.reflex.main import PhaseAligner
+
+    class Ph:
+        def __init__(self, swing, tdi):
+            self.swing, self.touchdown_in = swing, tdi
+
+    al = PhaseAligner(ReflexMonitor(ReflexConfig()))
+    down = [Ph(False, 0.0)] * 6
+    for k in range(10):                                   # 0.00..0.18: all down
+        al.on_command(k + 1, 0.02 * k)
+        if k == 1:
+            al.on_joints([False] * 6, 1, 0.02)            # the robot runs commands
+        al.on_phase(down, 0.02 * k)
+    for k in range(10, 14):                               # 0.20..0.26: lf lifts (0.35 s)
+        al.on_command(k + 1, 0.02 * k)
+        al.on_phase([Ph(True, 0.35 - 0.02 * (k - 10))] + down[1:], 0.02 * k)
+    # the robot has applied command 9 (stamp 0.16) at t=0.18: the foot is still down
+    assert al.on_joints([False] * 6, 9, 0.18) == []
+    assert al.on_contacts([True] * 6, 0.18) == []
+    assert al.on_joints([False] * 6, 10, 0.20) == []         # command 10: stamp 0.18
+    assert al.on_contacts([True] * 6, 0.20) == []
+    assert al.monitor.swing[0] is False                   # the lift is not reached yet
+    assert al.on_joints([False] * 6, 13, 0.24) == []         # command 13: stamp 0.24
+    assert al.on_contacts([False] + [True] * 5, 0.24) == []   # lifted, under way
+    assert al.monitor.swing[0] is True
 

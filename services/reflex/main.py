@@ -4,15 +4,26 @@ The firmware (or the sim) blocks a swing leg the instant its switch closes; this
 service tells the layers above what happened so they can choose a reaction:
 BLOCKED / RELEASED from JointState.blocked, EARLY_CONTACT when a swing foot touches
 well before its expected touchdown once its swing is under way (an obstacle; a switch
-closing again as the foot leaves the ground is not one), MISSED_CONTACT when a leg enters
-stance but its switch stays open past a grace time (a hole). The gait service counts
-early and missed contacts to change its strategy (ragno.gait.strategy). Events are
-stamped with the stamp of the message that revealed them (sim time in simulation).
+closing again as the foot leaves the ground is not one; the switch must stay closed for
+`persist_s`), MISSED_CONTACT when a leg enters stance but its switch stays open past a
+grace time (a hole). The gait service counts early and missed contacts to change its
+strategy (ragno.gait.strategy). Events are stamped with the stamp of the message that
+revealed them (sim time in simulation).
+
+Each switch reading is judged against the gait phase the robot was executing when it was
+read, not the latest one: JointState.command_seq (same stamp as the reading) names the
+cmd/joints the robot had applied, whose stamp is that of its gait/phase; phases are
+held until a reading shows the robot has got to them. In real time the robot runs
+40-120 ms behind the gait, and judged against the latest phase every liftoff looked
+early and every touchdown missed. Without command_seq (or before the first command)
+phases are taken as they arrive.
 """
 
 from __future__ import annotations
 
 import argparse
+import threading
+from collections import deque
 from dataclasses import dataclass
 
 from ragno.config import Config, add_config_args, config_from_args, param
@@ -31,6 +42,12 @@ class ReflexConfig(Config):
     early_from: float = param(0.15, min=0.0, max=1.0,
                               help="swing progress from which a contact is early (before: "
                                    "the foot leaving the ground)")
+    persist_s: float = param(0.02, min=0.0, max=0.5,
+                             help="an early contact's switch stays closed this long (a "
+                                  "bounce is none)")
+    control_period_s: float = param(0.02, min=0.001, max=1.0,
+                                    help="the robot's control period: a reading stands for "
+                                         "this long after its command's phase")
 
 
 class ReflexMonitor:
@@ -46,6 +63,7 @@ class ReflexMonitor:
         self.missed_reported = [False] * N_LEGS
         self.early_reported = [False] * N_LEGS
         self.swing_since: list[float | None] = [None] * N_LEGS
+        self.pending: list[tuple[float, str] | None] = [None] * N_LEGS   # early, to confirm
 
     def on_blocked(self, blocked) -> list[tuple[int, int, str]]:
         events = []
@@ -74,12 +92,22 @@ class ReflexMonitor:
         events = []
         for leg in range(min(N_LEGS, len(contact))):
             c = bool(contact[leg])
+            pend = self.pending[leg]
             if c and not self.contact[leg] and self.swing[leg] and not self.early_reported[leg] \
                     and self.touchdown_in[leg] > self.cfg.early_margin_s \
                     and self._progress(leg, t) >= self.cfg.early_from:
+                self.pending[leg] = (t, f"contact {self.touchdown_in[leg]:.3f} s before "
+                                        f"touchdown")
+            elif not c:
+                self.pending[leg] = None            # a bounce: opened again
+            elif pend is not None and t >= pend[0] + self.cfg.persist_s - 1e-9:
+                self.pending[leg] = None
                 self.early_reported[leg] = True
-                events.append((leg, ReflexEvent.KIND_EARLY_CONTACT,
-                               f"contact {self.touchdown_in[leg]:.3f} s before touchdown"))
+                events.append((leg, ReflexEvent.KIND_EARLY_CONTACT, pend[1]))
+            if c and not self.swing[leg]:
+                # found its ground: the switch opening later in this stance (the foot
+                # unloading before its liftoff) is no hole
+                self.stance_since[leg] = None
             self.contact[leg] = c
         events += self._check_missed(t)
         return events
@@ -106,9 +134,60 @@ class ReflexMonitor:
         return events
 
 
+class PhaseAligner:
+    """Feeds a ReflexMonitor the gait phase the robot was executing at each switch
+    reading (see the module doc). Thread-safe: Zenoh calls back on several threads."""
+
+    def __init__(self, monitor: ReflexMonitor):
+        self.monitor = monitor
+        self.lock = threading.Lock()
+        self.cmd_t: dict[int, float] = {}           # cmd/joints seq -> stamp
+        self.applied: dict[float, int] = {}         # state stamp -> command_seq
+        self.latest_seq = 0
+        self.phases: deque = deque(maxlen=200)      # (stamp, legs) not yet reached
+
+    def on_command(self, seq: int, t: float) -> None:
+        with self.lock:
+            self.cmd_t[seq] = t
+            if len(self.cmd_t) > 400:
+                for k in list(self.cmd_t)[:200]:
+                    del self.cmd_t[k]
+
+    def on_joints(self, blocked, command_seq: int, t: float) -> list:
+        with self.lock:
+            if command_seq:
+                self.applied[t] = command_seq
+                self.latest_seq = command_seq
+                if len(self.applied) > 200:
+                    for k in list(self.applied)[:100]:
+                        del self.applied[k]
+            return self.monitor.on_blocked(blocked)
+
+    def on_phase(self, legs, t: float) -> list:
+        with self.lock:
+            if not self.latest_seq:                 # nothing to align with: as it comes
+                return self.monitor.on_phase(legs, t)
+            self.phases.append((t, legs))
+            return []
+
+    def on_contacts(self, contact, t: float) -> list:
+        with self.lock:
+            events = []
+            seq = self.applied.get(t, self.latest_seq)
+            t_cmd = self.cmd_t.get(seq) if seq else None
+            if t_cmd is None:                       # unknown: the phases so far
+                t_cmd = self.phases[-1][0] if self.phases else None
+            while self.phases and t_cmd is not None and self.phases[0][0] <= t_cmd + 1e-6:
+                ts, legs = self.phases.popleft()
+                events += self.monitor.on_phase(legs, ts)
+            t_read = t if t_cmd is None else min(t, t_cmd + self.monitor.cfg.control_period_s)
+            return events + self.monitor.on_contacts(contact, t_read)
+
+
 def main(cfg: ReflexConfig, opts: NodeOptions) -> int:
     with Node("reflex", opts, params=cfg) as node:
         monitor = ReflexMonitor(cfg)
+        align = PhaseAligner(monitor)
         pub = node.publisher(keys.REFLEX_EVENTS)
         counts = {"events": 0}
         node.add_stat("events", lambda: counts["events"])
@@ -122,12 +201,13 @@ def main(cfg: ReflexConfig, opts: NodeOptions) -> int:
         def stamp(msg) -> float:
             return msg.header.stamp.ToNanoseconds() * 1e-9
 
-        node.subscribe(keys.STATE_JOINTS,
-                       lambda m: emit(monitor.on_blocked(list(m.blocked)), stamp(m)))
+        node.subscribe(keys.CMD_JOINTS, lambda m: align.on_command(m.header.seq, stamp(m)))
+        node.subscribe(keys.STATE_JOINTS, lambda m: emit(
+            align.on_joints(list(m.blocked), m.command_seq, stamp(m)), stamp(m)))
         node.subscribe(keys.GAIT_PHASE,
-                       lambda m: emit(monitor.on_phase(list(m.legs), stamp(m)), stamp(m)))
+                       lambda m: emit(align.on_phase(list(m.legs), stamp(m)), stamp(m)))
         node.subscribe(keys.STATE_CONTACTS,
-                       lambda m: emit(monitor.on_contacts(list(m.contact), stamp(m)), stamp(m)))
+                       lambda m: emit(align.on_contacts(list(m.contact), stamp(m)), stamp(m)))
 
         def on_params(new: Config) -> None:
             monitor.cfg = new
