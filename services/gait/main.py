@@ -327,10 +327,11 @@ class GaitService:
         last = -math.inf
         stepped = None                  # stamp of the joint state last stepped on
         last_step = -math.inf
+        gap = 1.5                       # periods without state before a wall-clock tick
         while not node.stopping:
             if self.lockstep:
                 return
-            wait = last_step + 1.5 * period - time.monotonic()
+            wait = last_step + gap * period - time.monotonic()
             self._new_state.wait(max(0.0, min(wait, 0.1)))
             self._new_state.clear()
             with self._lock:
@@ -340,8 +341,9 @@ class GaitService:
             now = time.monotonic()
             fresh = _stamp(joints[0]) != stepped
             if (fresh and now - last_step < 0.8 * period) or \
-                    (not fresh and now - last_step < 1.5 * period):
+                    (not fresh and now - last_step < gap * period - 1e-4):
                 continue
+            gap = 1.5 if fresh else 1.0     # no state: on the wall clock at rate_hz
             if fresh:
                 self._wait_tick(_stamp(joints[0]), now + 0.004)
             with self._lock:
