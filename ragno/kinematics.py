@@ -200,10 +200,9 @@ class _MdhFixed:
 
 
 _MDH_SIDE = {side: _MdhFixed((side,)) for side in ("left", "right")}
-MDH_LEGS = _MdhFixed(SIDES)  # all six legs at once: q (..., 6, 3) -> (..., 6, 4, 4, 4)
 
 
-def mdh_cumulate(t) -> np.ndarray:
+def _mdh_cumulate(t) -> np.ndarray:
     """In place: A_1..A_4 (..., 4, 4, 4) -> base <- frame 1..4 (the same matmuls, in order)."""
     for k in range(1, 4):
         t[..., k, :, :] = t[..., k - 1, :, :] @ t[..., k, :, :]
@@ -221,7 +220,7 @@ def mdh_transforms(q, side: str, cumulative: bool = False) -> np.ndarray:
         raise ValueError(f"q must have shape (..., 3), got {q.shape}")
     _sign(side)
     t = _MDH_SIDE[side].chain(q)
-    return mdh_cumulate(t) if cumulative else t
+    return _mdh_cumulate(t) if cumulative else t
 
 
 def mdh_fixed_poses(side: str) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -529,4 +529,4 @@ def test_mdh_transforms_are_the_link_matrices_multiplied_in_order():
             mats[k] = mats[k - 1] @ mats[k]
         np.testing.assert_array_equal(kin.mdh_transforms(q, side, cumulative=True),
                                       np.stack(mats, axis=-3))
-    assert not kin.MDH_LEGS.template.flags.writeable
+    assert not kin._MDH_SIDE["left"].template.flags.writeable  # computed once, shared
