@@ -1,16 +1,17 @@
 # Walk a straight 2 m path with a box in the way: vision sees it, the planner walks around.
 #   ragno run scenarios/obstacle-avoid.yaml --profile vision            (real time)
 #   ragno run scenarios/obstacle-avoid.yaml --profile vision --lockstep (repeatable)
-# Leveling off: the ground is flat, and in real time the inclinometer reads 5-8x the
-# lockstep noise (commands that miss a sim tick jerk the body), which the leveling
-# integrated into body tilts of 5-10 degrees that made vision see floor as obstacles.
+# Real time on a loaded 2-core host is not reliable yet: the gait misses some sim ticks
+# (its stride limiter takes 20-40 ms per new planner command), the jerks make the
+# inclinometer read 5-8x the lockstep noise, leveling turns that into body tilts of
+# 5-10 degrees and vision then sees floor as obstacles (services/planner/README.md).
 name: obstacle-avoid
 description: >-
   A straight 2 m path along x with a 0.1 x 0.3 x 0.15 m box across it at x = 1.0; the
   camera's obstacles make the planner detour around the box and rejoin the path.
 terrain: {kind: flat}
 start: {x: 0.0, y: 0.0, yaw_deg: 0.0}
-gait: {type: tripod, step_height: 0.03, cycle_period: 1.0, leveling: false}
+gait: {type: tripod, step_height: 0.03, cycle_period: 1.0}
 obstacles:
   - {kind: box, x: 1.0, y: 0.0, size_x: 0.1, size_y: 0.3, height: 0.15}
 path:
