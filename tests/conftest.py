@@ -13,6 +13,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
+# Offscreen rendering as the services use it (they set it before importing mujoco too).
+os.environ.setdefault("MUJOCO_GL", "egl")
 RAGNO = str(Path(sys.executable).with_name("ragno"))
 
 

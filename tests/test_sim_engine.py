@@ -271,3 +271,30 @@ def test_bench_with_io_runs_both_process_layouts(capsys):
     # Lockstep waits for every answer: every tick's command is applied, none is stale.
     assert out["rtf_lockstep_commands_applied"] == 50 and out["rtf_lockstep_stale"] == 0
     assert {"io_cost_vs_bare", "service_slowdown_vs_bare", "goal_io_30pct"} <= out.keys()
+
+
+def test_camera_in_lockstep_renders_every_frame_offered():
+    import threading
+
+    from services.sim.sensors import Camera
+
+    e = engine()
+    got, lock = [], threading.Lock()
+
+    def on_frame(jpeg: bytes, t: float) -> None:
+        with lock:
+            got.append(t)
+
+    cam = Camera(e.m, 64, 48, 80, on_frame)
+    try:
+        for k in range(20):                  # far faster than it renders: it must wait
+            cam.offer(e.d.qpos, 0.1 * k, wait=True)
+        cam.offer(e.d.qpos, 2.0, wait=True)  # the last one waits for the 20th to be taken
+        import time
+        end = time.monotonic() + 10
+        while time.monotonic() < end and len(got) < 21:
+            time.sleep(0.01)
+    finally:
+        cam.close()
+    assert cam.error is None, cam.error       # make test installs Mesa's EGL
+    assert cam.dropped == 0 and got == [0.1 * k for k in range(20)] + [2.0]

@@ -107,7 +107,7 @@ class SimLoop:
         self.port.publish(state.fill(e, self._vec, lockstep, self.rtf))
         if self.camera and e.time >= self._next_frame - 1e-9:
             self._next_frame = e.time + 1.0 / self.cfg.camera_rate
-            self.camera.offer(e.d.qpos, e.time)
+            self.camera.offer(e.d.qpos, e.time, wait=self.cfg.lockstep)
 
     # ------------------------------------------------------------------- inputs
     def apply(self, cmd) -> None:

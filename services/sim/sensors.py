@@ -89,7 +89,9 @@ class Camera:
 
     The physics thread hands over a copy of qpos and the sim time (`offer`); the worker
     renders it with its own MjData and GL context, so rendering never touches the
-    physics state and a slow frame is dropped rather than slowing the sim down.
+    physics state. In real time a slow frame is dropped rather than slowing the sim
+    down; in lockstep none is (the sim waits), so a run's frames do not depend on the
+    machine.
     `on_frame(jpeg_bytes, sim_time)` is called from the worker thread.
     """
 
@@ -107,12 +109,18 @@ class Camera:
         self._thread = threading.Thread(target=self._run, name="sim-camera", daemon=True)
         self._thread.start()
 
-    def offer(self, qpos: np.ndarray, sim_time: float) -> None:
+    def offer(self, qpos: np.ndarray, sim_time: float, wait: bool = False) -> None:
+        """A frame to render. `wait` (lockstep): wait until the previous offer has been
+        taken rather than drop it, so every offered frame goes out, however slow."""
         with self._cv:
+            if wait:
+                self._cv.wait_for(lambda: self._slot is None or self._stop or
+                                  self.error is not None or not self._thread.is_alive(),
+                                  timeout=10.0)
             if self._slot is not None:
                 self.dropped += 1
             self._slot = (qpos.copy(), sim_time)
-            self._cv.notify()
+            self._cv.notify_all()
 
     def close(self) -> None:
         with self._cv:
@@ -142,6 +150,7 @@ class Camera:
                         return
                     qpos, t = self._slot
                     self._slot = None
+                    self._cv.notify_all()       # a waiting offer may go on
                 t0 = time.perf_counter()
                 data.qpos[:] = qpos
                 mujoco.mj_kinematics(self.model, data)
