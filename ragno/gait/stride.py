@@ -68,8 +68,10 @@ def cycle_feet(neutral, twist, spec: CycleSpec, samples: int = 48):
     t_st = beta * period
     tau = np.where(stance, (theta - 0.5 * beta) * period, 0.0)
     p_st = carry(n, tw, tau)                                         # (..., K, 6, 3)
-    aep = carry(n, tw, np.full(theta.shape, -0.5 * t_st))
-    pep = carry(n, tw, np.full(theta.shape, 0.5 * t_st))
+    # touchdown and liftoff points do not depend on the sample: one row (..., 1, 6, 3),
+    # broadcast below (element by element the same values as a (K, 6) tau of them)
+    aep = carry(n, tw, np.full((1, theta.shape[1]), -0.5 * t_st))
+    pep = carry(n, tw, np.full((1, theta.shape[1]), 0.5 * t_st))
     u = np.where(stance, 0.0, (theta - beta) / (1.0 - beta))
     s = ease(u)[..., None]
     p_sw = pep + (aep - pep) * s
@@ -93,36 +95,81 @@ class StrideLimiter:
         self._cache: dict = {}
 
     # -- evaluation -------------------------------------------------------------------
-    def evaluate(self, twists, spec: CycleSpec) -> dict:
-        """Per-candidate figures for twists (S, 3): feasibility and the first reason."""
+    def evaluate(self, twists, spec: CycleSpec, first: bool = False) -> dict:
+        """Per-candidate figures for twists (S, 3): feasibility and the first reason.
+
+        Reach (IK) and stride come first and are cheap; leg clearance, servo speed and
+        the support margin are computed only for candidates that pass both (clearance
+        inf, margin -inf for the others: they are infeasible anyway). With `first`, the
+        candidates are checked in order and checking stops at the first feasible one
+        (what `limit` needs): later candidates are left unchecked, infeasible. The
+        figures of every candidate checked are the same bits either way.
+        """
         tw = np.atleast_2d(np.asarray(twists, dtype=float))
+        n_c = len(tw)
         feet_b, stance, aep, pep = cycle_feet(self.neutral, tw, spec, self.samples)
         rot_lb = np.asarray(spec.rot_lb)
-        q, ok = kinematics.joints_from_feet_body(feet_b, raise_on_error=False)  # (S,K,18)
-        reach_ok = ok.all(axis=(-1, -2))                                   # (S,)
         stride = np.linalg.norm((aep - pep)[..., :2], axis=-1)             # (S, 6)
         stride_ok = stride.max(axis=-1) <= spec.stride_max + 1e-9
-        qf = np.where(np.isfinite(q), q, 0.0)
-        clear = stability.adjacent_leg_clearance(qf)                       # (S,K,4)
-        clear = np.where(ok.all(axis=-1)[..., None], clear, np.inf)
-        clear_min = clear.min(axis=(-1, -2))
-        dt = spec.period / self.samples
-        dq = np.abs(np.roll(qf, -1, axis=-2) - qf) / dt                     # (S,K,18)
-        both = ok.all(axis=-1) & np.roll(ok.all(axis=-1), -1, axis=-1)
-        dq = np.where(both[..., None], dq, 0.0)
-        speed = dq.max(axis=-2)                                            # (S, 18)
-        com_b = stability.center_of_mass(qf)                               # (S,K,3)
+        k_n = feet_b.shape[-3]
+        q = np.full((n_c, k_n, 18), np.nan)
+        ok = np.zeros((n_c, k_n, 6), dtype=bool)
+        clear = np.full((n_c, k_n, 4), np.inf)
+        speed = np.zeros((n_c, 18))
+        margin = np.full((n_c, k_n), -np.inf)
+        feasible = np.zeros(n_c, dtype=bool)
         feet_l = feet_b @ rot_lb.T
-        com_l = com_b @ rot_lb.T
-        margin = stability.polygon_margin(com_l, feet_l, stance)           # (S,K)
-        margin = np.where(ok.all(axis=-1), margin, -np.inf)
-        margin_min = margin.min(axis=-1)
-        feasible = (reach_ok & stride_ok & (clear_min >= self.min_clearance)
-                    & (speed.max(axis=-1) <= self.joint_speed_max)
-                    & (margin_min >= self.min_margin))
+        # polygon_margin's degeneracy tolerances scale with the largest stance foot
+        # coordinate of its whole batch: a pose carrying exactly that is added to each
+        # subset, so every candidate gets the bits it gets among all of them
+        f_max = float(np.max(np.abs(np.where(stance[..., None], feet_l[..., :2], 0.0)),
+                             initial=0.0))
+        dt = spec.period / self.samples
+        ik_done, k, chunk = 0, 0, 1
+        while k < n_c:
+            if k >= ik_done:
+                # IK: the first candidate alone when only the first feasible one is
+                # wanted (a command as asked usually is), then all the rest at once
+                hi = 1 if first and ik_done == 0 else n_c
+                q[ik_done:hi], ok[ik_done:hi] = kinematics.joints_from_feet_body(
+                    feet_b[ik_done:hi], raise_on_error=False)
+                ik_done = hi
+            sel = [j for j in range(k, ik_done) if stride_ok[j] and ok[j].all()]
+            if first:
+                sel = sel[:chunk]           # 1, 1, 2, 4 ... candidates a check
+                chunk *= 2 if k else 1
+            k = sel[-1] + 1 if first and sel else ik_done
+            if not sel:
+                continue
+            self._check(sel, q, feet_l, stance, f_max, rot_lb, dt, clear, speed, margin)
+            feasible[sel] = ((clear[sel].min(axis=(-1, -2)) >= self.min_clearance)
+                             & (speed[sel].max(axis=-1) <= self.joint_speed_max)
+                             & (margin[sel].min(axis=-1) >= self.min_margin))
+            if first and feasible[sel].any():
+                break
         return {"feasible": feasible, "reach_ok": ok, "feet_b": feet_b, "stride": stride,
-                "clear": clear, "speed": speed, "margin": margin, "margin_min": margin_min,
-                "stride_ok": stride_ok, "clear_min": clear_min}
+                "clear": clear, "speed": speed, "margin": margin,
+                "margin_min": margin.min(axis=-1), "stride_ok": stride_ok,
+                "clear_min": clear.min(axis=(-1, -2))}
+
+    @staticmethod
+    def _check(sel, q, feet_l, stance, f_max, rot_lb, dt, clear, speed, margin) -> None:
+        """Clearance, joint speed and support margin of the candidates sel (reachable
+        everywhere, so q is finite), into clear, speed and margin."""
+        qs = q[sel]                                                        # (n, K, 18)
+        n, k_n = qs.shape[:2]
+        clear[sel] = stability.adjacent_leg_clearance(qs)                  # (n, K, 4)
+        speed[sel] = (np.abs(np.roll(qs, -1, axis=-2) - qs) / dt).max(axis=-2)
+        com_l = stability.center_of_mass(qs) @ rot_lb.T                    # (n, K, 3)
+        # one flat batch plus a pose with a foot at the largest stance coordinate (all
+        # six feet on one point: no polygon, its own margin -inf, ignored)
+        pts = np.concatenate([com_l.reshape(-1, 3), np.zeros((1, 3))])
+        extra = np.zeros((1, 6, 3))
+        extra[..., 0] = f_max
+        feet = np.concatenate([feet_l[sel].reshape(-1, 6, 3), extra])
+        down = np.concatenate([np.broadcast_to(stance, (n, k_n, 6)).reshape(-1, 6),
+                               np.ones((1, 6), dtype=bool)])
+        margin[sel] = stability.polygon_margin(pts, feet, down)[:-1].reshape(n, k_n)
 
     def _reason(self, ev: dict, k: int, spec: CycleSpec) -> str:
         ok = ev["reach_ok"][k]
@@ -160,7 +207,7 @@ class StrideLimiter:
         hit = self._cache.get(key)
         if hit is not None:
             return hit
-        ev = self.evaluate(COARSE[:, None] * tw, spec)
+        ev = self.evaluate(COARSE[:, None] * tw, spec, first=True)
         feas = ev["feasible"]
         if feas[0]:
             res = StrideLimit(1.0, tuple(float(v) for v in tw), "", float(ev["margin_min"][0]),
@@ -175,7 +222,7 @@ class StrideLimiter:
                 lo = COARSE[good[0]]
                 hi = COARSE[good[0] - 1]
                 fine = np.linspace(hi, lo, 7)[1:-1]
-                ev2 = self.evaluate(fine[:, None] * tw, spec)
+                ev2 = self.evaluate(fine[:, None] * tw, spec, first=True)
                 best, m, st = lo, ev["margin_min"][good[0]], ev["stride"][good[0]].max()
                 for i, s in enumerate(fine):
                     if ev2["feasible"][i]:
