@@ -98,12 +98,14 @@ class StrideLimiter:
     def evaluate(self, twists, spec: CycleSpec, first: bool = False) -> dict:
         """Per-candidate figures for twists (S, 3): feasibility and the first reason.
 
-        Reach (IK) and stride come first and are cheap; leg clearance, servo speed and
-        the support margin are computed only for candidates that pass both (clearance
-        inf, margin -inf for the others: they are infeasible anyway). With `first`, the
-        candidates are checked in order and checking stops at the first feasible one
-        (what `limit` needs): later candidates are left unchecked, infeasible. The
-        figures of every candidate checked are the same bits either way.
+        Stride and reach (IK) come first and are cheap; servo speed, leg clearance and
+        the support margin are computed only for candidates that pass both (speed 0,
+        clearance inf, margin -inf for the others: they are infeasible anyway). With
+        `first`, what `limit` needs: candidates are checked in order and checking stops
+        at the first feasible one (later ones are left unchecked, infeasible), and past
+        the first candidate (up to the last) clearance and margin only where the joint
+        speed passes.
+        Every figure computed has the same bits either way.
         """
         tw = np.atleast_2d(np.asarray(twists, dtype=float))
         n_c = len(tw)
@@ -125,23 +127,33 @@ class StrideLimiter:
         f_max = float(np.max(np.abs(np.where(stance[..., None], feet_l[..., :2], 0.0)),
                              initial=0.0))
         dt = spec.period / self.samples
-        ik_done, k, chunk = 0, 0, 1
-        while k < n_c:
-            if k >= ik_done:
+        done, nxt, chunk = 0, 0, 1     # candidates [0, done) have IK; [0, nxt) decided
+        while nxt < n_c:
+            if nxt >= done:
                 # IK: the first candidate alone when only the first feasible one is
                 # wanted (a command as asked usually is), then all the rest at once
-                hi = 1 if first and ik_done == 0 else n_c
-                q[ik_done:hi], ok[ik_done:hi] = kinematics.joints_from_feet_body(
-                    feet_b[ik_done:hi], raise_on_error=False)
-                ik_done = hi
-            sel = [j for j in range(k, ik_done) if stride_ok[j] and ok[j].all()]
+                hi = 1 if first and done == 0 else n_c
+                q[done:hi], ok[done:hi] = kinematics.joints_from_feet_body(
+                    feet_b[done:hi], raise_on_error=False)
+                new = np.arange(done, hi)
+                new = new[stride_ok[new] & ok[new].all(axis=(-1, -2))]
+                if len(new):        # cheap: every reachable candidate at once
+                    qs = q[new]
+                    speed[new] = (np.abs(np.roll(qs, -1, axis=-2) - qs) / dt).max(axis=-2)
+                done = hi
+            # clearance and margin (the costly checks): with `first`, only where the
+            # joint speed passes (but always the first candidate, whose first failing
+            # check is the reason, and the last, standing still in `limit`: its margin
+            # is reported if none is feasible), 1, 1, 2, 4 ... candidates at a time
+            sel = [j for j in range(nxt, done) if stride_ok[j] and ok[j].all() and (
+                not first or j in (0, n_c - 1) or speed[j].max() <= self.joint_speed_max)]
             if first:
-                sel = sel[:chunk]           # 1, 1, 2, 4 ... candidates a check
-                chunk *= 2 if k else 1
-            k = sel[-1] + 1 if first and sel else ik_done
+                sel = sel[:chunk]
+                chunk *= 2 if nxt else 1
+            nxt = sel[-1] + 1 if first and sel else done
             if not sel:
                 continue
-            self._check(sel, q, feet_l, stance, f_max, rot_lb, dt, clear, speed, margin)
+            self._check(sel, q, feet_l, stance, f_max, rot_lb, clear, margin)
             feasible[sel] = ((clear[sel].min(axis=(-1, -2)) >= self.min_clearance)
                              & (speed[sel].max(axis=-1) <= self.joint_speed_max)
                              & (margin[sel].min(axis=-1) >= self.min_margin))
@@ -153,13 +165,12 @@ class StrideLimiter:
                 "clear_min": clear.min(axis=(-1, -2))}
 
     @staticmethod
-    def _check(sel, q, feet_l, stance, f_max, rot_lb, dt, clear, speed, margin) -> None:
-        """Clearance, joint speed and support margin of the candidates sel (reachable
-        everywhere, so q is finite), into clear, speed and margin."""
+    def _check(sel, q, feet_l, stance, f_max, rot_lb, clear, margin) -> None:
+        """Leg clearance and support margin of the candidates sel (reachable everywhere,
+        so q is finite), into clear and margin."""
         qs = q[sel]                                                        # (n, K, 18)
         n, k_n = qs.shape[:2]
         clear[sel] = stability.adjacent_leg_clearance(qs)                  # (n, K, 4)
-        speed[sel] = (np.abs(np.roll(qs, -1, axis=-2) - qs) / dt).max(axis=-2)
         com_l = stability.center_of_mass(qs) @ rot_lb.T                    # (n, K, 3)
         # one flat batch plus a pose with a foot at the largest stance coordinate (all
         # six feet on one point: no polygon, its own margin -inf, ignored)
