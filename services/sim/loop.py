@@ -12,8 +12,9 @@ Lockstep protocol (DESIGN.md §6; the gait service implements the other side):
   afterwards, if no answer comes within `lockstep_timeout` (wall s) it logs, keeps the
   previous targets (the watchdog counts in sim time) and goes on.
 Real time: the same publications every control period, paced to the wall clock
-(× realtime_factor), clock with lockstep=false; every command received since the last
-tick is applied in order (tick ignored).
+(× realtime_factor), clock with lockstep=false. After publishing tick k the loop waits
+out the period, then applies every command received since in order (tick ignored) and
+steps: a gait answering within the period acts on the very next step.
 
 The loop runs in the physics process (services/sim/worker.py) or in the service's own
 (`--no-physics-process`); the Port is what differs: a pipe to the service, or the Node.
@@ -153,26 +154,32 @@ class SimLoop:
             self.port.stats(self.figures())
 
     def run_realtime(self) -> None:
+        """Publish the tick, wait out the period taking what arrives, apply it, step: a
+        command answering tick k's state acts in tick k's step (one period of latency,
+        as in lockstep), not in the next one."""
         e, port = self.engine, self.port
         next_wall = time.monotonic()
         clock = time.perf_counter
         while not self._done():
             t0 = clock()
             self.publish(lockstep=False)
-            cmds = port.commands()
             self.io_s += clock() - t0
-            for cmd in cmds:
-                self.apply(cmd)
-            e.step()
-            self._after_step()
             next_wall += e.period / self.cfg.realtime_factor
             delay = next_wall - time.monotonic()
             if delay < -0.25:           # far behind (a stall): re-anchor, no catch-up burst
                 next_wall = time.monotonic()
             elif delay > 0:
                 port.sleep(delay)
-        if not port.stopping:
-            self.publish(lockstep=False)    # the final state, at the end time
+            if port.stopping:
+                return
+            t0 = clock()
+            cmds = port.commands()
+            self.io_s += clock() - t0
+            for cmd in cmds:
+                self.apply(cmd)
+            e.step()
+            self._after_step()
+        self.publish(lockstep=False)    # the final state, at the end time
 
     def _wait_for_tick(self, k: int):
         """The command answering tick k, or None after the timeout (module doc)."""
