@@ -99,9 +99,8 @@ class NodePort:
     """The loop's Port on the Node itself (`--no-physics-process`, and the benchmark)."""
 
     def __init__(self, svc: SimService):
-        self.svc, node = svc, svc.node
-        self._node = node
-        self.inbox = node.inbox(keys.CMD_JOINTS)
+        self.svc, self._node = svc, svc.node
+        self.inbox = svc.node.inbox(keys.CMD_JOINTS)
 
     @property
     def stopping(self) -> bool:
@@ -147,8 +146,8 @@ class SimService:
             # registry's state profile is express, which costs a write() per message
             # (~50 us each here); receivers see the same keys, order and reliability.
             state = tuple(replace(k, qos=replace(k.qos, express=False)) for k in state)
-        # The loop writes the wire bytes itself (ragno.wire; tests check them against
-        # protobuf and the codec); receivers validate every message.
+        # put_state writes the wire bytes itself (services/sim/state.py; tests check them
+        # against protobuf and the codec); receivers validate every message.
         self.pubs = (*(node.publisher(k, validate=False) for k in state),
                      node.publisher(keys.SIM_CLOCK, validate=False))
         self.image_pub = node.publisher(keys.CAMERA_IMAGE) if cfg.camera else None
