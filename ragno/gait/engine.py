@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import struct
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -191,6 +192,10 @@ class GaitEngine:
         self.view: tuple | None = None            # the switches' plan: (t, swing, t_lift, t_td)
         self.await_ground = np.full(N_LEGS, math.nan)   # planned touchdown, no reading yet
         self.strat: Strategy = self.policy.strategy(self.s.gait, self.s.step_height)
+        self._neutral_key: bytes | None = None    # neutral_points, lift_heights: cached
+        self._neutral = self.neutral
+        self._lifts_key: tuple | None = None
+        self._lifts: tuple[float, ...] = ()
 
     # ------------------------------------------------------------------ configuration
     @staticmethod
@@ -362,22 +367,43 @@ class GaitEngine:
         self.to_place = [int(i) for i in np.argsort(-d) if d[i] > RECOVER_TOL or not ground[i]]
         self.recovering = bool(self.to_place)
 
+    def _posture_key(self) -> bytes:
+        # what the neutral points and step heights depend on, bit for bit (a -0.0 is
+        # not a 0.0 here): they are computed once per posture, not per call
+        return struct.pack("2d", self.height.h, self.sag) + self.terrain.plane.tobytes()
+
     def neutral_points(self) -> np.ndarray:
         """(6, 3) where the stance feet are centred: the neutral stance on the ground,
         moved along the support plane's tilt as a rotation would (on a leveled slope the
-        feet stay under their hips along the ground normal, not straight below them)."""
-        n = _stance_at(self.height.h + self.sag)
-        _, b, c = self.terrain.plane
-        n[:, 0] -= b * n[:, 2]
-        n[:, 1] -= c * n[:, 2]
-        return n
+        feet stay under their hips along the ground normal, not straight below them).
+        Read-only (computed once per posture)."""
+        key = self._posture_key()
+        if key != self._neutral_key:
+            n = _stance_at(self.height.h + self.sag)
+            _, b, c = self.terrain.plane
+            n[:, 0] -= b * n[:, 2]
+            n[:, 1] -= c * n[:, 2]
+            n.setflags(write=False)
+            self._neutral, self._neutral_key = n, key
+        return self._neutral
+
+    def lift_heights(self) -> tuple[float, ...]:
+        """(6,) each leg's step height: the setting, or what the leg reaches at its
+        swing apex (over its neutral point, on the support plane). Computed once per
+        posture and step height."""
+        key = (self._posture_key(), self.strat.step_height)
+        if key != self._lifts_key:
+            n, gz = self.neutral_points(), self.ground_z()
+            lifts = []
+            for i in range(N_LEGS):
+                h = -(gz + self.terrain.predict(n[i, :2])) + ROBOT.foot_radius
+                lifts.append(float(min(self.strat.step_height, max_lift(h)[i])))
+            self._lifts, self._lifts_key = tuple(lifts), key
+        return self._lifts
 
     def lift_for(self, i: int) -> float:
-        """Leg i's step height: the setting, or what the leg reaches at its swing apex
-        (over its neutral point, on the support plane)."""
-        n = self.neutral_points()[i]
-        h = -(self.ground_z() + self.terrain.predict(n[:2])) + ROBOT.foot_radius
-        return float(min(self.strat.step_height, max_lift(h)[i]))
+        """Leg i's step height (`lift_heights`)."""
+        return self.lift_heights()[i]
 
     def home(self) -> np.ndarray:
         """(6,) bool: stance feet at their neutral points (xy)."""
@@ -389,7 +415,7 @@ class GaitEngine:
         _, b, c = self.terrain.plane
         tr, tp = np.round(np.degrees(self.level.tilt) * 2) / 2
         rot_lb = kinematics.rpy_matrix(np.radians([tr, tp, 0.0]))
-        lift_h = min(self.lift_for(i) for i in range(N_LEGS))
+        lift_h = min(self.lift_heights())
         return CycleSpec(self.sched.pattern, self.sched.duty, self.sched.period,
                          round(lift_h, 3), round(self.ground_z(), 3), self.s.stride,
                          (round(float(b), 3), round(float(c), 3)),
@@ -689,7 +715,7 @@ class GaitEngine:
             reasons.append(self.strat.describe())
         if np.any(np.abs(self.v_state) > 1e-4):
             reasons.append(self._slow_reason)
-        lift_h = min(self.lift_for(i) for i in range(N_LEGS))
+        lift_h = min(self.lift_heights())
         if lift_h < self.strat.step_height - 5e-4 and sched.stepping:
             reasons.append(f"step height {self.strat.step_height:.3f} m limited to {lift_h:.3f} m"
                            f" (femur range at body height {self.height.h:.3f} m)")

@@ -61,7 +61,8 @@ class Terrain:
 
     def predict(self, xy) -> float:
         a, b, c = self.plane
-        return float(np.clip(a + b * xy[0] + c * xy[1], -DZ_MAX, DZ_MAX))
+        # min/max, not np.clip: the same value, without its overhead on a scalar
+        return float(min(max(a + b * xy[0] + c * xy[1], -DZ_MAX), DZ_MAX))
 
     def update(self, dt: float, feet: np.ndarray, stance: np.ndarray, contacts,
                tilt_rate: tuple[float, float] | None, gain: float, max_slope: float,

@@ -25,6 +25,7 @@ import queue
 import sys
 import threading
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -74,7 +75,15 @@ class GaitService:
         self.clocks: queue.Queue = queue.Queue()
         self.lockstep = cfg.lockstep
         self.pub_joints = node.publisher(keys.CMD_JOINTS)
-        self.pub_phase = node.publisher(keys.GAIT_PHASE)
+        # gait/phase and state/odometry leave in one Zenoh batch a tick: the phase is
+        # queued (not express) and the express odometry, put right after it at the same
+        # priority (the state profile), flushes both, in order. Each express put is a
+        # write() and, with congestion control BLOCK and Zenoh's two batches per
+        # priority, can wait for the TX thread: on a loaded 2-core host the two
+        # express puts took 50-150 us a tick, the pair 5 us (cmd/joints stays express,
+        # alone at its priority, first: the robot waits for it).
+        self.pub_phase = node.publisher(replace(keys.GAIT_PHASE, qos=replace(
+            keys.GAIT_PHASE.qos, express=False, priority=keys.STATE_ODOM.qos.priority)))
         self.pub_odom = node.publisher(keys.STATE_ODOM)
         self._lock = threading.Lock()
         self._new_state = threading.Event()     # a state message arrived (real time)
@@ -273,7 +282,6 @@ class GaitService:
         for i in range(6):
             ph.legs.append(LegPhase(swing=bool(out.swing[i]), phase=float(out.phase[i]),
                                     touchdown_in=float(out.event_in[i])))
-        self.pub_phase.put(ph, stamp=t)
         dt = 1.0 / self.engine.s.rate_hz if self._t_odom is None else t - self._t_odom
         self._t_odom = t
         feet = kinematics.feet_body(sn.joints) if sn.joints is not None else None
@@ -281,10 +289,11 @@ class GaitService:
         self.odom.update(max(dt, 0.0), feet, stance, out.twist,
                          self.engine.heading.yaw if self.engine.heading.have_gyro else None)
         o = self.odom
-        self.pub_odom.put(BodyPose(x=o.x, y=o.y, z=self.engine.height.h, yaw=o.yaw,
-                                   roll=self.engine.level.tilt[0],
-                                   pitch=self.engine.level.tilt[1], vx=o.vx, vy=o.vy,
-                                   wz=o.wz, source="odometry"), stamp=t)
+        odom = BodyPose(x=o.x, y=o.y, z=self.engine.height.h, yaw=o.yaw,
+                        roll=self.engine.level.tilt[0], pitch=self.engine.level.tilt[1],
+                        vx=o.vx, vy=o.vy, wz=o.wz, source="odometry")
+        self.pub_phase.put(ph, stamp=t)         # queued, then flushed with the odometry
+        self.pub_odom.put(odom, stamp=t)
 
     def _report(self, out: Tick, t: float) -> None:
         for e in out.events:
