@@ -6,7 +6,9 @@ Each gait walks flat ground commanded faster than it can go, so the stride limit
 clamps it to its own top speed; then the tripod climbs a 10 degree slope with leveling
 on and off. Everything runs as in `ragno run --lockstep` (sim and gait as processes over
 Zenoh). Goals (docs/gait.md): tripod >= 0.16 m/s, drift < 5 % of the distance walked,
-tilt < 3 deg on the slope with leveling.
+tilt < 3 deg on the slope with leveling. `timing` (in process, no sim): the engine's ms
+per tick on the kinematic tripod walk at 0.16 m/s, and the stride limiter's ms per new
+command (a cache miss), walkable as asked and clamped.
 """
 
 from __future__ import annotations
@@ -47,6 +49,38 @@ def _run(text: str, tmp: Path, log) -> dict:
     path.write_text(text)
     sc = parse_scenario(text, str(path))
     return run_scenario(sc, lockstep=True, log=log)
+
+
+def gait_timing(ticks: int = 300, rounds: int = 3) -> dict:
+    """Engine ms per tick (kinematic walk) and stride limiter ms per new command."""
+    import numpy as np
+
+    from ragno.gait import GaitSettings
+    from ragno.gait.kinsim import KinematicWalk
+
+    def walk(n):
+        w, ts = KinematicWalk(GaitSettings(gait="tripod")), []
+        for k in range(n):
+            t = time.perf_counter()
+            w.step({"velocity": (0.16, 0.0, 0.0)} if k == 0 else None)
+            ts.append(time.perf_counter() - t)
+        return w, 1000 * float(np.mean(ts[30:]))
+
+    engine = min(walk(ticks)[1] for _ in range(rounds))
+    w, _ = walk(60)
+    spec, lim = w.eng._spec(), w.eng.limiter
+
+    def miss(v):
+        lim._cache.clear()
+        t = time.perf_counter()
+        lim.limit(v, spec)
+        return 1000 * (time.perf_counter() - t)
+
+    return {"engine_ms_per_tick": round(engine, 3),
+            "limiter_ms_new_command": round(float(np.median(
+                [miss((0.10, 0.0, 0.0)) for _ in range(15)])), 2),
+            "limiter_ms_new_command_clamped": round(float(np.median(
+                [miss((0.4, 0.0, 0.0)) for _ in range(15)])), 2)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -91,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
                                                     *out["slope"].values())),
     }
     out["wall_s"] = round(time.monotonic() - t0, 1)
+    out["timing"] = gait_timing()
     if args.json:
         print(json.dumps(out))
     else:
@@ -102,6 +137,10 @@ def main(argv: list[str] | None = None) -> int:
         for k, r in out["slope"].items():
             print(f"10 deg slope, {k.replace('_', ' ')}: tilt {r['steady_tilt_deg']:.1f} deg "
                   f"(max {r['max_tilt_deg']:.1f}), {r['steady_speed_mps']:.3f} m/s")
+        tm = out["timing"]
+        print(f"engine {tm['engine_ms_per_tick']:.2f} ms/tick; stride limiter per new command "
+              f"{tm['limiter_ms_new_command']:.1f} ms ({tm['limiter_ms_new_command_clamped']:.1f} "
+              f"ms clamped); {out['wall_s']:.0f} s wall")
         print("goals: " + ", ".join(f"{k} {'ok' if v else 'MISSED'}"
                                     for k, v in out["goals"].items()))
     return 0 if all(out["goals"].values()) else 1

@@ -51,9 +51,10 @@ ACTION_NAMES = {GaitCommand.ACTION_WALK: "walk", GaitCommand.ACTION_STAND: "stan
                 GaitCommand.ACTION_SIT: "sit", GaitCommand.ACTION_STOP: "stop"}
 CLAMP_LOG_PERIOD = 5.0     # s: a persisting clamp is logged again this often
 # Real time: velocity commands are taken on this grid (vx, vy m/s; wz rad/s). The stride
-# limiter evaluates a cycle per new command (20-40 ms, more than a control period on a
-# loaded 2-core host); a planner's continuously varying commands made nearly every one
-# new, so ticks ran late and the robot got no fresh command for a quarter of its ticks.
+# limiter evaluates a cycle per new command (~2 ms, ~5 ms clamped; it was 20-40 ms, more
+# than a control period on a loaded 2-core host); a planner's continuously varying
+# commands made nearly every one new, so ticks ran late and the robot got no fresh
+# command for a quarter of its ticks.
 # On the grid, nearby commands share the limiter's cached answer. Lockstep takes
 # commands as they are (the tick waits for the gait anyway).
 VELOCITY_GRID = (0.005, 0.005, 0.02)
