@@ -143,7 +143,11 @@ def test_killing_the_gait_service_makes_the_firmware_watchdog_hold_the_stance(
         assert js.error_flags >> 16 & int(sp.Status.WATCHDOG), hex(js.error_flags)
         trip_s = trips[0] - t_kill
         print(f"watchdog reported {1000 * trip_s:.0f} ms after the gait was killed")
-        assert 0.2 < trip_s < 0.8, trip_s   # 250 ms, the pending ticks, the 50 Hz poll
+        # 250 ms after the last order the firmware got, which can be up to ~3 control
+        # periods older than the kill (the gait answers each state as it comes, the
+        # bridge polls at 50 Hz, the harness paces firmware time only roughly to the
+        # wall clock); on the late side the pending ticks and the poll.
+        assert 0.15 < trip_s < 0.8, trip_s
         assert "firmware halted" not in hil.output()
         # A clean stop: the bridge's goodbye, the harness, the run folder.
         rc, took = hil.terminate(timeout=10)
