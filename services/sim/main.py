@@ -275,6 +275,9 @@ class SimService:
                 elif kind == b"E":
                     self.run_wall = time.perf_counter() - (first or time.perf_counter())
                     return 0
+                else:
+                    log.warning("sim: unknown message kind %r from the physics process "
+                                "(%d bytes): ignored", kind, len(msg))
         code = self.proc.wait(timeout=10)
         log.error("sim: the physics process ended without finishing (exit status %s)", code)
         return 1

@@ -145,6 +145,9 @@ class PipePort:
             self.on_params(json.loads(body))
         elif kind == b"Q":
             self.stopping = True
+        elif kind != b"P":
+            log.warning("physics process: unknown message kind %r from the service (%d "
+                        "bytes): ignored", kind, len(msg))
 
     def commands(self) -> list:
         self._take(0.0)
