@@ -45,10 +45,10 @@ apt:
 	fi
 
 proto: dev
-	$(PY) -m ragno.codegen
+	$(PY) tools/codegen.py
 
 proto-check: dev
-	$(PY) -m ragno.codegen --check
+	$(PY) tools/codegen.py --check
 
 lint: dev
 	$(BIN)/ruff check .

@@ -22,8 +22,9 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tests"))  # the test harnesses (kinsim)
 
-from ragno.experiment import run_scenario  # noqa: E402
+from ragno.experiment.runner import run_scenario  # noqa: E402
 from ragno.scenario import parse_scenario  # noqa: E402
 
 FLAT = """name: bench-{gait}
@@ -54,9 +55,9 @@ def _run(text: str, tmp: Path, log) -> dict:
 def gait_timing(ticks: int = 300, rounds: int = 3) -> dict:
     """Engine ms per tick (kinematic walk) and stride limiter ms per new command."""
     import numpy as np
+    from kinsim import KinematicWalk
 
     from ragno.gait import GaitSettings
-    from ragno.gait.kinsim import KinematicWalk
 
     def walk(n):
         w, ts = KinematicWalk(GaitSettings(gait="tripod")), []

@@ -30,9 +30,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 import serial  # noqa: E402
+from ragno.services.hil import harness as hh  # noqa: E402
 
-from ragno import serial_protocol as sp  # noqa: E402
-from services.hil import harness as hh  # noqa: E402
+from ragno.link import protocol as sp  # noqa: E402
 
 
 class Host:
@@ -76,9 +76,10 @@ def run_speed(seconds: float, legs: int = 6, quantum_us: int = 10, traffic: bool
 
 
 def run_coupled(seconds: float) -> float:
+    from ragno.services.hil.main import Coupling, HilConfig
+    from ragno.services.sim.main import DEFAULT_SCENARIO
+
     from ragno.scenario import parse_scenario
-    from services.hil.main import Coupling, HilConfig
-    from services.sim.main import DEFAULT_SCENARIO
 
     tmp = tempfile.TemporaryDirectory(prefix="bench-hil-")
     c = Coupling(HilConfig(realtime_factor=0.0, run_dir=tmp.name),
@@ -86,7 +87,7 @@ def run_coupled(seconds: float) -> float:
     c.start()
     try:
         host = Host(c.harness)
-        from ragno import kinematics
+        from ragno.robot import kinematics
         stand = kinematics.angles_to_pulses_us(kinematics.standing_joints())
         every = int(round(0.02 / c.sync_s))
         n = int(round(seconds / c.sync_s))

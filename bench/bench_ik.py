@@ -1,4 +1,4 @@
-"""Batch leg-IK throughput: vectorised ragno.kinematics.leg_ik_batch vs a per-point math loop."""
+"""Batch leg-IK throughput: vectorised ragno.robot.kinematics.leg_ik_batch vs a per-point math loop."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a checkout
 
-from ragno import kinematics as kin  # noqa: E402
+from ragno.robot import kinematics as kin  # noqa: E402
 
 
 def ik_point(x: float, y: float, z: float, s: float) -> tuple[float, float, float] | None:

@@ -30,8 +30,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # run from a checkout
 
-from ragno import serial_protocol as sp  # noqa: E402
-from services.bridge.link import SerialLink  # noqa: E402
+from ragno.services.bridge.link import SerialLink  # noqa: E402
+
+from ragno.link import protocol as sp  # noqa: E402
 
 PAPER_FRAMES_PER_S = 10.0
 

@@ -15,10 +15,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from mcap.writer import CompressionType  # noqa: E402
 from mcap.writer import Writer as BareWriter  # noqa: E402
+from ragno.services.recorder.main import Recorder  # noqa: E402
 
-from ragno import mcap_io  # noqa: E402
 from ragno.msgs import keys  # noqa: E402
-from services.recorder.main import Recorder  # noqa: E402
+from ragno.record import mcap_io  # noqa: E402
 
 STACK_KEYS = (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU, keys.TRUTH_POSE,
               keys.SIM_CLOCK, keys.GAIT_PHASE)

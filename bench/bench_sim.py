@@ -33,6 +33,8 @@ import uuid
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a checkout
+# The test harnesses (kinsim, scripted) live with the tests.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
@@ -45,13 +47,13 @@ CYCLE_TICKS = 50     # the scripted walk repeats every second (50 ticks)
 
 
 def _commands(period: float):
-    from services.sim.scripted import tripod_command
+    from scripted import tripod_command
     return [tripod_command(k * period + 1.0, vx=0.08) for k in range(CYCLE_TICKS)]
 
 
 def bench_physics(seconds: float) -> dict:
     """SimEngine walking, and the bare mj_step loop replaying the very same controls."""
-    from services.sim.engine import SimEngine
+    from ragno.twin.engine import SimEngine
 
     e = SimEngine(parse_scenario(SCENARIO))
     cmds = _commands(e.period)
@@ -85,7 +87,7 @@ def bench_physics(seconds: float) -> dict:
         orig(m, bare)
     wall_bare = time.perf_counter() - t0
 
-    from services.sim import state
+    from ragno.twin import state
     vec = np.empty(state.SIZE)
     mujoco.mj_copyData(e.d, e.m, start)
     e.reset()
@@ -107,7 +109,7 @@ def bench_physics(seconds: float) -> dict:
 
 
 def bench_standing(seconds: float) -> dict:
-    from services.sim.engine import SimEngine
+    from ragno.twin.engine import SimEngine
 
     e = SimEngine(parse_scenario(SCENARIO))
     ticks = int(seconds / e.period)
@@ -130,8 +132,9 @@ def _peer(endpoint: str, robot: str, role: str) -> subprocess.Popen:
 
 
 def bench_service(seconds: float, lockstep: bool, process: bool = True) -> dict:
-    from ragno.node import Node, NodeOptions
-    from services.sim.main import SimConfig, SimService
+    from ragno.services.sim.main import SimConfig, SimService
+
+    from ragno.runtime.node import Node, NodeOptions
 
     robot = f"bench{uuid.uuid4().hex[:8]}"
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
@@ -178,8 +181,8 @@ def _peer_main(role: str, endpoint: str, robot: str) -> int:
     sim/clock with the scripted walk's command (tick = the clock's in lockstep, else 0)."""
     import zenoh
 
-    from ragno import codec
     from ragno.msgs import JointCommand, keys
+    from ragno.runtime import codec
     conf = zenoh.Config()
     conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
     conf.insert_json5("scouting/multicast/enabled", "false")

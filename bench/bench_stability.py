@@ -15,7 +15,7 @@ Two workloads, the two ways the gait calls these functions:
 
 Then whole-gait figures with the reference functions patched in and out:
 `StrideLimiter.evaluate` per call, and the engine's ms per tick on the kinematic walk
-(`ragno.gait.kinsim`, tripod at 0.16 m/s).
+(`kinsim`, tripod at 0.16 m/s).
 """
 
 from __future__ import annotations
@@ -31,9 +31,24 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a checkout
+# The test harnesses (kinsim, scripted) live with the tests.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
-from ragno import kinematics, robot, stability  # noqa: E402
-from ragno.kinematics import (  # noqa: E402
+from ragno.robot import geometry as robot
+from ragno.robot import (
+    kinematics,
+    stability,  # noqa: E402
+)
+from ragno.robot.geometry import (  # noqa: E402
+    ADJACENT_LEGS,
+    LEG_NAMES,
+    ROBOT,
+    SIDES,
+    leg_index,
+    link_inertial,
+    stance_point_base,
+)
+from ragno.robot.kinematics import (  # noqa: E402
     JOINT_LIMITS,
     JOINT_LIMITS_18,
     L1,
@@ -47,20 +62,11 @@ from ragno.kinematics import (  # noqa: E402
     body_transform,
     mdh_table,
 )
-from ragno.robot import (  # noqa: E402
-    ADJACENT_LEGS,
-    LEG_NAMES,
-    ROBOT,
-    SIDES,
-    leg_index,
-    link_inertial,
-    stance_point_base,
-)
 
 _IK_EPS = 1e-12
 
 
-# ----------------------------------------------------------- reference: ragno/robot.py
+# ----------------------------------------------------------- reference: ragno/robot/geometry.py
 def ref_leg_base_rotation(i):
     mount = ROBOT.legs[leg_index(i)]
     c, s = math.cos(mount.yaw), math.sin(mount.yaw)
@@ -89,7 +95,7 @@ def ref_neutral_stance():
     return np.array(feet)
 
 
-# ------------------------------------------------------ reference: ragno/kinematics.py
+# ------------------------------------------------------ reference: ragno/robot/kinematics.py
 def ref_within_limits(q, tol=1e-9):
     q = np.asarray(q, dtype=float)
     lim = JOINT_LIMITS if q.shape[-1] == 3 else JOINT_LIMITS_18
@@ -197,7 +203,7 @@ def ref_joints_from_feet_body(feet, elbow="up", raise_on_error=True):
     return q18 if raise_on_error else (q18, ok)
 
 
-# ------------------------------------------------------- reference: ragno/stability.py
+# ------------------------------------------------------- reference: ragno/robot/stability.py
 def ref_point_segment_distance(x, a, b):
     ab = b - a
     den = np.sum(ab * ab, axis=-1)
@@ -470,8 +476,9 @@ def reference_patched():
 
 
 def gait_figures(repeat: int, ticks: int) -> dict:
+    from kinsim import KinematicWalk
+
     from ragno.gait import stride
-    from ragno.gait.kinsim import KinematicWalk
     from ragno.gait.settings import GaitSettings
 
     def walk():

@@ -155,7 +155,7 @@ leg-check: $(BUILD)/leg.elf $(BUILD)/sim/leg_check
 	$(BUILD)/sim/leg_check $(BUILD)/leg.elf
 
 header-check:
-	cd .. && $(PYTHON) -m ragno.codegen_serial --check
+	cd .. && $(PYTHON) tools/codegen_serial.py --check
 
 clean:
 	rm -rf $(BUILD)

@@ -31,7 +31,7 @@ TERRAIN_KINDS = ("flat", "slope", "steps", "rough", "holes")
 OBSTACLE_KINDS = ("box",)
 AXES = ("x", "y", "-x", "-y")
 MAX_DURATION = 24 * 3600.0
-MAX_LINEAR_SPEED = 2.0    # m/s, as ragno.codec accepts on cmd/velocity
+MAX_LINEAR_SPEED = 2.0    # m/s, as ragno.runtime.codec accepts on cmd/velocity
 MAX_YAW_RATE = 10.0       # rad/s
 
 

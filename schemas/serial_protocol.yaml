@@ -1,6 +1,6 @@
 # The Ragno serial link (host <-> ATmega128 master over Bluetooth RS-232): the ONE
-# declaration of every frame. ragno/serial_protocol.py reads it at import time and
-# ragno/codegen_serial.py generates firmware/common/ragno_protocol.h and the frame
+# declaration of every frame. ragno/link/protocol.py reads it at import time and
+# tools/codegen_serial.py generates firmware/common/ragno_protocol.h and the frame
 # tables in docs/protocol.md from it; a test fails when either drifts.
 #
 # Wire format of every frame (all multi-byte fields little-endian, CRC included):

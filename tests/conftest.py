@@ -16,6 +16,8 @@ REPO = Path(__file__).resolve().parent.parent
 # Offscreen rendering as the services use it (they set it before importing mujoco too).
 os.environ.setdefault("MUJOCO_GL", "egl")
 RAGNO = str(Path(sys.executable).with_name("ragno"))
+# Build-time tools (the code generators) are scripts in tools/, imported by the drift tests.
+sys.path.insert(0, str(REPO / "tools"))
 
 
 @pytest.fixture

@@ -12,9 +12,10 @@ import pytest
 from conftest import RAGNO, wait_until
 from virtual_robot import VirtualRobot
 
-from ragno import codec, kinematics
-from ragno import serial_protocol as sp
+from ragno.link import protocol as sp
 from ragno.msgs import Health, JointCommand, LegMode, keys
+from ragno.robot import kinematics
+from ragno.runtime import codec
 
 FAST = ["--timeout-ms", "60", "--silent-after", "3", "--reconnect-min-s", "0.05",
         "--reconnect-max-s", "0.3", "--config-retry-s", "0.3"]
@@ -293,7 +294,7 @@ def test_missing_device_with_no_wait_exits_2(tmp_path, service_env):
 
 
 def test_parameters_apply_live(start_service, robot, listen, zsession, robot_name, tmp_path):
-    from ragno.params_cli import query
+    from ragno.cli.params import query
 
     start_bridge(start_service, robot, listen)
     body = query(zsession, robot_name, "bridge", {"poll_rate_hz": 20}, 3.0)

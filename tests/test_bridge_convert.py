@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 import virtual_robot as vr
 
-from ragno import kinematics
-from ragno import serial_protocol as sp
+from ragno.link import convert
+from ragno.link import protocol as sp
+from ragno.link.convert import Calibration, ConversionError
 from ragno.msgs import JointCommand, LegMode
-from services.bridge import convert
-from services.bridge.convert import Calibration, ConversionError
+from ragno.robot import kinematics
 
 
 def test_default_pots_span_the_servo_range_like_the_sim():

@@ -8,10 +8,10 @@ import time
 
 import pytest
 from conftest import RAGNO, wait_until
+from ragno.services.bridge.link import DeviceMissing, LinkError, SerialLink
 from virtual_robot import VirtualRobot
 
-from ragno import serial_protocol as sp
-from services.bridge.link import DeviceMissing, LinkError, SerialLink
+from ragno.link import protocol as sp
 
 
 @pytest.fixture

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ragno import compose
 from ragno.cli import COMMANDS
-from ragno.compose import ComposeError, interpolate
+from ragno.launch import compose
+from ragno.launch.compose import ComposeError, interpolate
 
 REPO = Path(__file__).resolve().parent.parent
 COMPOSE = REPO / "compose.yaml"

@@ -8,7 +8,7 @@ import subprocess
 import pytest
 from conftest import RAGNO, REPO
 
-from ragno import mcap_io
+from ragno.record import mcap_io
 
 
 @pytest.mark.slow

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from ragno.experiment import ground_height
+from ragno.experiment.runner import ground_height
 from ragno.scenario import Terrain
 
 REPO = Path(__file__).resolve().parent.parent

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from ragno import kinematics
 from ragno.gait import PATTERNS, RIPPLE, TRIPOD, WAVE, GaitSettings, LegScheduler, min_feet_down
 from ragno.gait.engine import GaitEngine, max_lift
 from ragno.gait.odometry import Odometry
@@ -17,7 +16,8 @@ from ragno.gait.settings import ConfigError
 from ragno.gait.stride import CycleSpec, StrideLimiter, cycle_feet
 from ragno.gait.terrain import Terrain
 from ragno.gait.trajectory import body_motion, carry, ease, lift, swing_step
-from ragno.robot import TRIPODS, WAVE_ORDER, neutral_stance
+from ragno.robot import kinematics
+from ragno.robot.geometry import TRIPODS, WAVE_ORDER, neutral_stance
 
 NEUTRAL = neutral_stance()
 
@@ -34,7 +34,7 @@ def test_support_sets_of_each_pattern(p, feet):
 def test_duty_factors_and_the_papers_beats():
     assert TRIPOD.duty == 0.5 and RIPPLE.duty == pytest.approx(2 / 3)
     assert WAVE.duty == pytest.approx(5 / 6)
-    # tripod: the two tripods of ragno.robot alternate, each half a cycle in the air
+    # tripod: the two tripods of ragno.robot.geometry alternate, each half a cycle in the air
     for phi in np.linspace(0, 1, 40, endpoint=False) + 0.01:
         down = set(np.flatnonzero(TRIPOD.stance(phi)))
         assert down in (set(TRIPODS[0]), set(TRIPODS[1]))

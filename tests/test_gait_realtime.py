@@ -28,7 +28,7 @@ duration: 8.0
 
 
 def test_flat_realtime_walk_has_no_reflex_events_or_strategy_change(tmp_path):
-    from ragno.experiment import run_scenario
+    from ragno.experiment.runner import run_scenario
 
     path = tmp_path / "flat.yaml"
     path.write_text(FLAT)

@@ -11,11 +11,11 @@ import functools
 
 import numpy as np
 import pytest
+from kinsim import KinematicWalk
 
-from ragno import kinematics, stability
 from ragno.gait import GaitSettings
 from ragno.gait.engine import AIR_TOL, GaitEngine, Sensors, ground_feet
-from ragno.gait.kinsim import KinematicWalk
+from ragno.robot import kinematics, stability
 
 DT = 0.02
 POSE0 = kinematics.standing_body_pose()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import wait_until
 
-from ragno import codec, kinematics
+from ragno.cli.params import alive, query
 from ragno.config import ConfigError
 from ragno.msgs import (
     Clock,
@@ -22,7 +22,8 @@ from ragno.msgs import (
     VelocityCommand,
     keys,
 )
-from ragno.params_cli import alive, query
+from ragno.robot import kinematics
+from ragno.runtime import codec
 
 Q0 = kinematics.standing_joints().tolist()
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from kinsim import KinematicWalk
 from test_gait_walk import check_walk
 
 from ragno.config import ConfigError
 from ragno.gait import GaitSettings
-from ragno.gait.kinsim import KinematicWalk
 from ragno.gait.strategy import EARLY, MISSED, ContactWatch, StrategyPolicy
 
 

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import re
 
+from ragno.services.reflex.main import ReflexConfig, ReflexMonitor
+
 from ragno.msgs import ReflexEvent
 from ragno.scenario import load_scenario
-from services.reflex.main import ReflexConfig, ReflexMonitor
 
 # The shipped holes scenario, shortened: the front feet reach the first holes at ~3 s.
 HOLES = """\
@@ -21,7 +22,7 @@ duration: 7.0
 
 
 def test_reflex_events_make_the_gait_cautious_over_holes(tmp_path, monkeypatch):
-    from ragno.experiment import run_scenario
+    from ragno.experiment.runner import run_scenario
 
     path = tmp_path / "holes.yaml"
     path.write_text(HOLES)
@@ -74,7 +75,7 @@ def test_reflex_monitor_early_only_once_the_swing_is_under_way():
 def test_reflex_aligner_judges_a_reading_against_the_phase_the_robot_executed():
     """Real time: the gait is 60 ms ahead; its latest phase has lf swinging, but the
     reading belongs to a command whose phase still had lf down: no early contact."""
-    from services.reflex.main import PhaseAligner
+    from ragno.services.reflex.main import PhaseAligner
 
     class Ph:
         def __init__(self, swing, tdi):

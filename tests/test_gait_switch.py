@@ -6,10 +6,10 @@ import itertools
 
 import numpy as np
 import pytest
+from kinsim import KinematicWalk
 from test_gait_walk import MIN_FEET, check_walk
 
 from ragno.gait import GaitSettings
-from ragno.gait.kinsim import KinematicWalk
 
 GAITS = ("tripod", "ripple", "wave")
 INSTANTS = 4            # switch instants spread over one cycle of the gait switched from

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from kinsim import KinematicWalk, walk
 
-from ragno import kinematics
 from ragno.gait import GaitSettings
 from ragno.gait.engine import GaitEngine, Sensors
-from ragno.gait.kinsim import KinematicWalk, walk
 from ragno.gait.patterns import pattern
+from ragno.robot import kinematics
 
 MIN_FEET = {"tripod": 3, "ripple": 4, "wave": 5}
 # Per 20 ms tick: a swing foot moves at most this far (~1 m/s), a joint at most this much.

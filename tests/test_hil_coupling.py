@@ -6,11 +6,11 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from ragno.services.hil.main import Coupling
 
-from ragno import kinematics
+from ragno.robot import kinematics
 from ragno.scenario import parse_scenario
-from services.hil.main import Coupling
-from services.sim.engine import EngineParams, SimEngine
+from ragno.twin.engine import EngineParams, SimEngine
 
 
 def engine() -> SimEngine:

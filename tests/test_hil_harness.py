@@ -7,12 +7,12 @@ import threading
 import numpy as np
 import pytest
 import serial
+from ragno.services.hil import harness as hh
+from ragno.services.hil import signals
 
-from ragno import kinematics
-from ragno import serial_protocol as sp
-from services.bridge import convert
-from services.hil import harness as hh
-from services.hil import signals
+from ragno.link import convert
+from ragno.link import protocol as sp
+from ragno.robot import kinematics
 
 pytestmark = pytest.mark.skipif(bool(hh.tools_missing()), reason=hh.SKIP_REASON)
 # Edges made by the Timer1 compare interrupt move (up to ~10 us seen) when the

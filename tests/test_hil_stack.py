@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import wait_until
+from ragno.services.hil import harness as hh
 
-from ragno import codec
-from ragno import serial_protocol as sp
+from ragno.link import protocol as sp
 from ragno.msgs import VelocityCommand, keys
+from ragno.runtime import codec
 from ragno.scenario import load_scenario
-from services.hil import harness as hh
 
 pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(bool(hh.tools_missing()), reason=hh.SKIP_REASON)]
@@ -37,7 +37,7 @@ def built():
 
 
 def test_tripod_walk_in_hil_moves_like_the_sim(built, tmp_path):
-    from ragno.experiment import run_scenario
+    from ragno.experiment.runner import run_scenario
 
     path = tmp_path / "walk.yaml"
     path.write_text(WALK)

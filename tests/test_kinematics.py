@@ -1,4 +1,4 @@
-"""Tests of ragno.kinematics: MD-H convention, FK/IK inverses, errors, mirror symmetry, eq 4."""
+"""Tests of ragno.robot.kinematics: MD-H convention, FK/IK inverses, errors, mirror symmetry, eq 4."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ragno import kinematics as kin
-from ragno.robot import LEG_NAMES, ROBOT, SIDES, leg_base_transform, neutral_stance
+from ragno.robot import kinematics as kin
+from ragno.robot.geometry import LEG_NAMES, ROBOT, SIDES, leg_base_transform, neutral_stance
 
 L1, L2, L3, D = 0.0323, 0.0450, 0.0700, 0.0193
 SIDES2 = ("right", "left")

@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from ragno import cli
-from ragno.launcher import Stack, StackError
+from ragno.launch.launcher import Stack, StackError
 
 REPO = Path(__file__).resolve().parent.parent
 RAGNO = str(Path(sys.executable).with_name("ragno"))

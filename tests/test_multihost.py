@@ -63,9 +63,9 @@ def test_service_on_another_host_through_the_router(hosts, service_env, tmp_path
 
 PROBE = r'''
 import json, sys, time
-from ragno import codec
+from ragno.runtime import codec
 from ragno.msgs import VelocityCommand, keys
-from ragno.node import NodeOptions, open_session
+from ragno.runtime.node import NodeOptions, open_session
 robot, endpoint, seconds = sys.argv[1], sys.argv[2], float(sys.argv[3])
 s = open_session(NodeOptions(robot=robot, mode="client", connect=[endpoint]))
 poses = []

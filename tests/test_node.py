@@ -7,9 +7,9 @@ import time
 
 from conftest import wait_until
 
-from ragno import codec
+from ragno.cli.params import alive, query
 from ragno.msgs import FootContacts, GaitPhase, Health, JointState, LegPhase, ReflexEvent, keys
-from ragno.params_cli import alive, query
+from ragno.runtime import codec
 
 
 def _health_listener(zsession, robot):

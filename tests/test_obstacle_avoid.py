@@ -51,7 +51,7 @@ def test_scenario_obstacles_are_solid_boxes_in_the_sim():
     import numpy as np
 
     from ragno.scenario import parse_scenario
-    from services.sim.model import build_model
+    from ragno.twin.model import build_model
 
     sc = parse_scenario("name: o\nduration: 1\nterrain: {kind: steps, height: 0.03, at_x: 0.5}\n"
                         "obstacles:\n  - {kind: box, x: 0.8, y: 0.1, size_x: 0.1, size_y: 0.3,"
@@ -71,7 +71,7 @@ def test_scenario_obstacles_are_solid_boxes_in_the_sim():
 def test_goal_and_clearance_metrics():
     import numpy as np
 
-    from ragno.experiment import _goal_metrics
+    from ragno.experiment.runner import _goal_metrics
     from ragno.scenario import parse_scenario
 
     sc = parse_scenario("name: o\nduration: 9\nobstacles:\n  - {kind: box, x: 1.0, y: 0.0, "

@@ -6,11 +6,11 @@ import math
 
 import pytest
 from conftest import wait_until
+from ragno.services.planner.follow import FollowParams, PathFollower
 
-from ragno import codec
+from ragno.cli.params import alive
 from ragno.msgs import BodyPose, Path, Waypoint, keys
-from ragno.params_cli import alive
-from services.planner.follow import FollowParams, PathFollower
+from ragno.runtime import codec
 
 
 def _drive(follower, x=0.0, y=0.0, yaw=0.0, dt=0.1, steps=600, obstacles=()):
@@ -83,7 +83,7 @@ def test_planner_service_follows_a_path(start_service, zsession, robot_name):
 
 
 # ------------------------------------------------------------------ obstacle avoidance
-from services.planner.avoid import (  # noqa: E402
+from ragno.services.planner.avoid import (  # noqa: E402
     AvoidParams,
     Navigator,
     ObstacleMap,
@@ -104,7 +104,7 @@ def test_a_box_on_the_path_gets_a_detour_that_rejoins_it():
     ys = [w[1] for w in plan.waypoints]
     assert ys[0] == 0.0 and ys[-1] == 0.0 and max(map(abs, ys)) == pytest.approx(abs(off))
     # The detour's legs keep the inflation from the box.
-    from ragno.geometry2d import segment_polygon_distance
+    from ragno.robot.plane import segment_polygon_distance
     pts = [(0.0, 0.0)] + [(w[0], w[1]) for w in plan.waypoints]
     assert min(segment_polygon_distance(a, b, BOX) for a, b in
                zip(pts, pts[1:], strict=False)) >= 0.24 - 1e-9
@@ -146,7 +146,7 @@ def test_sightings_merge_into_one_confirmed_obstacle():
 
 
 def test_navigator_walks_around_a_box_it_sees():
-    from ragno.geometry2d import polygon_distance, robot_footprint, transform
+    from ragno.robot.plane import polygon_distance, robot_footprint, transform
 
     nav = Navigator(FollowParams(), AvoidParams(half_width=0.16, margin=0.08))
     nav.set_path([(2.0, 0.0, 0.0)])

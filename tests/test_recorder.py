@@ -13,9 +13,8 @@ import time
 import numpy as np
 import zenoh
 from conftest import wait_until
+from ragno.services.recorder.main import Recorder, _without_overlaps, key_exprs
 
-from ragno import codec, mcap_io
-from ragno.kinematics import standing_body_pose, standing_joints
 from ragno.msgs import (
     BodyPose,
     Clock,
@@ -28,7 +27,9 @@ from ragno.msgs import (
     Log,
     keys,
 )
-from services.recorder.main import Recorder, _without_overlaps, key_exprs
+from ragno.record import mcap_io
+from ragno.robot.kinematics import standing_body_pose, standing_joints
+from ragno.runtime import codec
 
 RATE_KEYS = (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU, keys.TRUTH_POSE,
              keys.SIM_CLOCK, keys.GAIT_PHASE)

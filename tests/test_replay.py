@@ -9,9 +9,9 @@ import time
 from conftest import wait_until
 from test_recorder import RATE_KEYS, jpeg, stack_message
 
-from ragno import mcap_io
 from ragno.msgs import Health, Log, keys
-from ragno.replay import KeyFilter
+from ragno.record import mcap_io
+from ragno.record.replay import KeyFilter
 
 SECONDS, RATE = 1.0, 50.0
 

@@ -1,4 +1,4 @@
-"""Tests of ragno.robot: the one geometry (mounts, frames, masses, stance) and its conventions."""
+"""Tests of ragno.robot.geometry: the one geometry (mounts, frames, masses, stance) and its conventions."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from ragno import robot
-from ragno.robot import LEG_NAMES, ROBOT, leg_base_transform, neutral_stance
+from ragno.robot import geometry as robot
+from ragno.robot.geometry import LEG_NAMES, ROBOT, leg_base_transform, neutral_stance
 
 MIRROR = np.diag([1.0, -1.0, 1.0])
 

@@ -9,7 +9,7 @@ import time
 import zenoh
 from conftest import wait_until
 
-from ragno.params_cli import alive, query
+from ragno.cli.params import alive, query
 
 
 def _free_port() -> int:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 
+import codegen
 import pytest
 
-from ragno import codec, codegen, kinematics
 from ragno.msgs import (
     MESSAGE_TYPES,
     CompressedImage,
@@ -16,6 +16,8 @@ from ragno.msgs import (
     VelocityCommand,
     keys,
 )
+from ragno.robot import kinematics
+from ragno.runtime import codec
 
 
 def test_generated_code_matches_schemas():

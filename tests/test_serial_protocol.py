@@ -10,13 +10,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import codegen_serial
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ragno import codegen_serial
-from ragno import serial_protocol as sp
+from ragno.link import protocol as sp
 
 REPO = Path(__file__).resolve().parent.parent
 VECTORS = REPO / "tests" / "vectors" / "serial"

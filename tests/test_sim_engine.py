@@ -6,15 +6,15 @@ import math
 
 import numpy as np
 import pytest
+from scripted import tripod_command
 
-from ragno import kinematics
 from ragno.msgs import JointCommand, LegMode
-from ragno.robot import neutral_stance
+from ragno.robot import kinematics
+from ragno.robot.geometry import neutral_stance
 from ragno.scenario import parse_scenario
-from services.sim.engine import EngineParams, SimEngine
-from services.sim.scripted import tripod_command
-from services.sim.sensors import SensorParams
-from services.sim.servos import HS645MG, ServoBank
+from ragno.twin.engine import EngineParams, SimEngine
+from ragno.twin.sensors import SensorParams
+from ragno.twin.servos import HS645MG, ServoBank
 
 SWING, STANCE, RELEASE = LegMode.LEG_MODE_SWING, LegMode.LEG_MODE_STANCE, LegMode.LEG_MODE_RELEASE
 
@@ -276,7 +276,7 @@ def test_bench_with_io_runs_both_process_layouts(capsys):
 def test_camera_in_lockstep_renders_every_frame_offered():
     import threading
 
-    from services.sim.sensors import Camera
+    from ragno.twin.sensors import Camera
 
     e = engine()
     got, lock = [], threading.Lock()

@@ -1,4 +1,4 @@
-"""The sim's MuJoCo model: legs agree with ragno.kinematics, servo parameters, every terrain kind."""
+"""The sim's MuJoCo model: legs agree with ragno.robot.kinematics, servo parameters, every terrain kind."""
 
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from ragno import kinematics
-from ragno.robot import LEG_NAMES, ROBOT
+from ragno.robot import kinematics
+from ragno.robot.geometry import LEG_NAMES, ROBOT
 from ragno.scenario import Start, Terrain, parse_scenario
-from services.sim.model import build_model, ground_height, place_standing
-from services.sim.servos import HS645MG
-from services.sim.terrain import contact_params
+from ragno.twin.model import build_model, ground_height, place_standing
+from ragno.twin.servos import HS645MG
+from ragno.twin.terrain import contact_params
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +38,7 @@ def test_feet_agree_with_leg_fk_for_random_joints(flat):
         assert np.abs(feet_body - kinematics.feet_body(q)).max() < 1e-3
         # Per leg, in the leg base frame, against leg_fk itself.
         for i in range(6):
-            from ragno.robot import leg_base_transform
+            from ragno.robot.geometry import leg_base_transform
             t = leg_base_transform(i)
             in_base = t[:3, :3].T @ (feet_body[i] - t[:3, 3])
             fk = kinematics.leg_fk(q[3 * i:3 * i + 3], ROBOT.legs[i].side)
@@ -110,7 +110,7 @@ def test_softness_maps_to_solref_and_sinks_the_feet():
     (tc0, _), imp0 = contact_params(0.0, 0.002)
     (tc1, _), imp1 = contact_params(1.0, 0.002)
     assert tc0 == pytest.approx(0.005) and tc1 == pytest.approx(0.04) and imp1[0] < imp0[0]
-    from services.sim.engine import SimEngine
+    from ragno.twin.engine import SimEngine
     z = {}
     for soft in (0.0, 1.0):
         e = SimEngine(parse_scenario(f"name: s\nduration: 1\nterrain: {{kind: flat, "

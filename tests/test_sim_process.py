@@ -12,17 +12,17 @@ import numpy as np
 import pytest
 import zenoh
 from conftest import wait_until
+from ragno.services.sim.worker import Channel, PipePort
 from test_sim_service import Sim, free_port
 
+from ragno.cli.params import query
 from ragno.msgs import FootContacts, JointCommand, keys
-from ragno.node import Node, NodeOptions
-from ragno.params_cli import query
-from services.sim import state
-from services.sim.worker import Channel, PipePort
+from ragno.runtime.node import Node, NodeOptions
+from ragno.twin import state
 
 
 def _worker_pid(sim: Sim) -> int:
-    """The physics process: the sim's only child running services.sim.worker."""
+    """The physics process: the sim's only child running ragno.services.sim.worker."""
     def find() -> int | None:
         for name in os.listdir("/proc"):
             if not name.isdigit():
@@ -34,7 +34,7 @@ def _worker_pid(sim: Sim) -> int:
                     cmd = f.read()
             except OSError:
                 continue
-            if ppid == sim.proc.pid and b"services.sim.worker" in cmd:
+            if ppid == sim.proc.pid and b"ragno.services.sim.worker" in cmd:
                 return int(name)
         return None
 
@@ -142,7 +142,7 @@ def test_the_physics_process_started_by_hand_says_what_it_is():
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "services.sim.worker", "--fd", "57"],
+    r = subprocess.run([sys.executable, "-m", "ragno.services.sim.worker", "--fd", "57"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "not a socket" in r.stderr and "ragno sim" in r.stderr
 

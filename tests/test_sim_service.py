@@ -17,8 +17,8 @@ import pytest
 from conftest import RAGNO, wait_until
 
 from ragno.msgs import JointCommand, keys
-from ragno.node import Node, NodeOptions
-from ragno.robot import neutral_stance
+from ragno.robot.geometry import neutral_stance
+from ragno.runtime.node import Node, NodeOptions
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -71,7 +71,7 @@ class Sim:
 
 
 def stance_command(lift: dict[int, float] | None = None, **kw) -> JointCommand:
-    from ragno import kinematics
+    from ragno.robot import kinematics
     feet = neutral_stance()
     for leg, dz in (lift or {}).items():
         feet[leg, 2] += dz
@@ -204,7 +204,7 @@ class ScriptedGait:
     sinusoidal tripod walk corrected by the tick's own inclinometer reading."""
 
     def __init__(self, sim: Sim, ticks: int | None = None):
-        from services.sim.scripted import tripod_feet
+        from scripted import tripod_feet
         self.sim, self.limit, self.tripod_feet = sim, ticks, tripod_feet
         self.lock = threading.Condition()
         self.imu: dict[int, object] = {}
@@ -233,7 +233,7 @@ class ScriptedGait:
             self.truth[m.header.stamp.ToNanoseconds()] = (m.x, m.y, m.z, m.roll, m.pitch, m.yaw)
 
     def _clock(self, clock) -> None:
-        from ragno import kinematics
+        from ragno.robot import kinematics
         ns = clock.header.stamp.ToNanoseconds()
         with self.lock:
             self.order.append(("clock", ns))

@@ -1,4 +1,4 @@
-"""Tests of ragno.stability: support polygon, margin, CoM, and the adjacent-leg collision check."""
+"""Tests of ragno.robot.stability: support polygon, margin, CoM, and the adjacent-leg collision check."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ragno import kinematics as kin
-from ragno import stability as stab
-from ragno.robot import ROBOT, SIDES, TRIPODS, leg_base_transform, link_inertial
+from ragno.robot import kinematics as kin
+from ragno.robot import stability as stab
+from ragno.robot.geometry import ROBOT, SIDES, TRIPODS, leg_base_transform, link_inertial
 
 SQUARE = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.5, 0], [0.2, 0.7, 0]])
 

@@ -13,9 +13,9 @@ import time
 import zenoh
 from conftest import REPO, wait_until
 
-from ragno import codec
-from ragno.launcher import Stack
+from ragno.launch.launcher import Stack
 from ragno.msgs import Health, JointState, VelocityCommand, keys
+from ragno.runtime import codec
 
 
 def _free_port() -> int:

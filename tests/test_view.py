@@ -10,12 +10,12 @@ import rerun as rr
 from conftest import wait_until
 from test_recorder import jpeg, publishers, stack_message
 
-from ragno import view_geometry as geo
-from ragno.kinematics import body_transform, feet_body, standing_body_pose, standing_joints
+from ragno.cli.params import alive
 from ragno.msgs import JointState, Log, keys
-from ragno.params_cli import alive
-from ragno.view import split_connect
-from ragno.view_draw import ViewModel, leg_capsules, static_scene
+from ragno.robot.kinematics import body_transform, feet_body, standing_body_pose, standing_joints
+from ragno.view import geometry as geo
+from ragno.view.draw import ViewModel, leg_capsules, static_scene
+from ragno.view.live import split_connect
 
 
 def test_geometry_matches_kinematics():

@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 from conftest import wait_until
+from ragno.services.vision.detect import DetectParams, detect
+from ragno.services.vision.main import camera_model
 
-from ragno import codec
+from ragno.cli.params import alive
 from ragno.msgs import keys
-from ragno.params_cli import alive
-from services.vision.detect import DetectParams, detect
-from services.vision.main import camera_model
+from ragno.runtime import codec
 
 
 def _render(cam, wall_at: float, wall_cols: tuple[int, int] | None):

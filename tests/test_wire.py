@@ -1,4 +1,4 @@
-"""ragno.wire and the sim's wire-built state: byte for byte what protobuf's SerializeToString writes."""
+"""ragno.runtime.wire and the sim's wire-built state: byte for byte what protobuf's SerializeToString writes."""
 
 from __future__ import annotations
 
@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from scripted import tripod_command
 
-from ragno import codec, wire
 from ragno.msgs import BodyPose, Clock, FootContacts, Header, Imu, JointState
+from ragno.runtime import codec, wire
 from ragno.scenario import parse_scenario
-from services.sim.engine import SimEngine
-from services.sim.scripted import tripod_command
+from ragno.twin.engine import SimEngine
 
 
 @pytest.mark.parametrize("n", [0, 1, 127, 128, 300, 2**31 - 1, 2**32, 2**63, 2**64 - 1])

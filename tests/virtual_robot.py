@@ -1,6 +1,6 @@
 """Test fixture: a virtual Ragno master on a pty, answering the serial protocol (until the simavr harness).
 
-NOT robot code. It speaks through `ragno.serial_protocol` on the master side of a pty
+NOT robot code. It speaks through `ragno.link.protocol` on the master side of a pty
 and publishes the slave side as a symlink (the path the bridge opens), so tests can
 make the device vanish (`disappear()`: the pty is closed and the symlink removed) and
 come back (`reappear()`: a new pty behind the same symlink), like /dev/rfcomm0 when the
@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ragno import serial_protocol as sp
+from ragno.link import protocol as sp
 
 G = 9.81
 US_MIN, US_MAX = 900.0, 2100.0

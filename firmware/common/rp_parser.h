@@ -13,7 +13,7 @@
  * and the buffer is rescanned from the byte after it, so a frame hidden behind
  * a truncated or corrupt one is still found. Field values are not checked
  * here: the receiver validates them (the master NAKs bad orders).
- * Same algorithm and counters as ragno.serial_protocol.FrameParser.
+ * Same algorithm and counters as ragno.link.protocol.FrameParser.
  */
 typedef struct {
 	uint8_t buf[RP_MAX_FRAME];

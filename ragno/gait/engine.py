@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ragno import kinematics, stability
 from ragno.gait import guard
 from ragno.gait.patterns import N_LEGS, GaitPattern, pattern
 from ragno.gait.posture import HeadingHold, HeightRamp, Leveler
@@ -35,7 +34,8 @@ from ragno.gait.stride import CycleSpec, StrideLimit, StrideLimiter
 from ragno.gait.terrain import Terrain
 from ragno.gait.trajectory import carry, lift, swing_step
 from ragno.msgs import LegMode
-from ragno.robot import LEG_NAMES, ROBOT, neutral_stance
+from ragno.robot import kinematics, stability
+from ragno.robot.geometry import LEG_NAMES, ROBOT, neutral_stance
 
 ACTIONS = ("walk", "stand", "sit", "stop")
 HOME_TOL = 0.002          # m: a foot this close to its neutral point need not step

@@ -10,7 +10,7 @@ Static stability is kept by construction, not checked after the fact:
   reachable until its liftoff and the margin above half the lift margin.
 
 Margins are measured in the gravity-aligned frame (inclinometer), feet and CoM from the
-commanded pose: `ragno.stability.polygon_margin`, batched.
+commanded pose: `ragno.robot.stability.polygon_margin`, batched.
 """
 
 from __future__ import annotations
@@ -19,10 +19,10 @@ import math
 
 import numpy as np
 
-from ragno import kinematics, stability
 from ragno.gait.patterns import N_LEGS, NEIGHBOURS
 from ragno.gait.trajectory import carry
-from ragno.robot import LEG_NAMES
+from ragno.robot import kinematics, stability
+from ragno.robot.geometry import LEG_NAMES
 
 LOOKAHEAD = 0.12          # s
 NEIGH = [[b for a, b in NEIGHBOURS if a == i] + [a for a, b in NEIGHBOURS if b == i]

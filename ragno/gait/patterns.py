@@ -17,11 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ragno.msgs import GaitType
-from ragno.robot import ADJACENT_LEGS, TRIPODS, WAVE_ORDER
+from ragno.robot.geometry import ADJACENT_LEGS, TRIPODS, WAVE_ORDER
 
 N_LEGS = 6
 # Neighbours for the "never lift two neighbours together" rule: the same-side pairs of
-# ragno.robot plus the front, middle and rear cross pairs. Every tripod splits each pair.
+# ragno.robot.geometry plus the front, middle and rear cross pairs. Every tripod splits each pair.
 NEIGHBOURS: tuple[tuple[int, int], ...] = tuple(ADJACENT_LEGS) + ((0, 3), (1, 4), (2, 5))
 
 

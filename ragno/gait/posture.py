@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from ragno.kinematics import rpy_matrix
+from ragno.robot.kinematics import rpy_matrix
 
 
 def _wrap(a: float) -> float:

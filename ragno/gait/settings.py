@@ -11,7 +11,7 @@ from typing import Any
 
 from ragno.config import Config, ConfigError, param
 from ragno.gait.strategy import SOURCES
-from ragno.robot import ROBOT
+from ragno.robot.geometry import ROBOT
 
 GAITS = ("tripod", "ripple", "wave")
 

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ragno.robot import LEG_NAMES
+from ragno.robot.geometry import LEG_NAMES
 
 N_LEGS = 6
 EARLY = "early"

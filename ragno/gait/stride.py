@@ -4,10 +4,10 @@
 body twist (stance feet centred on their neutral points, swings from liftoff to
 touchdown point on the lifted arc). `StrideLimiter.limit` scales a command down
 until that cycle is feasible everywhere: the stride no longer than `stride_max`, every
-foot point reachable (`ragno.kinematics` IK within the joint limits), neighbouring legs
-clear of each other (`ragno.stability.adjacent_leg_clearance`), the joints within the
+foot point reachable (`ragno.robot.kinematics` IK within the joint limits), neighbouring legs
+clear of each other (`ragno.robot.stability.adjacent_leg_clearance`), the joints within the
 servo speed, and the centre of mass inside the support polygon by `min_margin`
-(`ragno.stability.polygon_margin`). It says which limit bound the command, and why.
+(`ragno.robot.stability.polygon_margin`). It says which limit bound the command, and why.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ragno import kinematics, stability
 from ragno.gait.patterns import GaitPattern
 from ragno.gait.trajectory import carry, ease, lift
-from ragno.robot import LEG_NAMES
+from ragno.robot import kinematics, stability
+from ragno.robot.geometry import LEG_NAMES
 
 COARSE = np.array([1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.05, 0.0])
 JOINT_NAMES = ("coxa", "femur", "tibia")

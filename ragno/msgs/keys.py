@@ -1,6 +1,6 @@
 """Key registry, generated from schemas/keys.yaml by `make proto`. Do not edit."""
 
-from ragno.keyspec import KeySpec, QoS
+from ragno.msgs.keyspec import KeySpec, QoS
 
 ROBOT_DEFAULT = 'ragno1'
 

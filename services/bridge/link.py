@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 import serial
 
-from ragno import serial_protocol as sp
+from ragno.link import protocol as sp
 
 
 class LinkError(Exception):

@@ -19,14 +19,14 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from ragno.services.bridge.link import DeviceMissing, LinkError, SerialLink
 
-from ragno import serial_protocol as sp
 from ragno.config import Config, ConfigError, add_config_args, config_from_args, param
+from ragno.link import convert
+from ragno.link import protocol as sp
 from ragno.msgs import FootContacts, Health, Imu, JointCommand, JointState, keys
-from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
-from ragno.robot import LEG_NAMES
-from services.bridge import convert
-from services.bridge.link import DeviceMissing, LinkError, SerialLink
+from ragno.robot.geometry import LEG_NAMES
+from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
 
 OK, DEGRADED, ERROR = Health.STATE_OK, Health.STATE_DEGRADED, Health.STATE_ERROR
 

@@ -29,7 +29,6 @@ from dataclasses import replace
 
 import numpy as np
 
-from ragno import kinematics
 from ragno.config import ConfigError, add_config_args, config_from_args
 from ragno.gait import GaitEngine, GaitSettings, Odometry, Sensors, Tick, pattern
 from ragno.gait.settings import changes_from_gait_params
@@ -44,7 +43,8 @@ from ragno.msgs import (
     ReflexEvent,
     keys,
 )
-from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
+from ragno.robot import kinematics
+from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
 
 log = logging.getLogger("ragno.gait")
 ACTION_NAMES = {GaitCommand.ACTION_WALK: "walk", GaitCommand.ACTION_STAND: "stand",

@@ -26,7 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
+from ragno import REPO
+
+ROOT = REPO
 HIL_DIR = ROOT / "hil"
 HARNESS = HIL_DIR / "build" / "hil-harness"
 BOARD = HIL_DIR / "board.conf"

@@ -5,7 +5,7 @@ Processes (docs/hil.md):
     gait --cmd/joints--> bridge --pty--> hil-harness (1x ATmega128 + 6x ATmega8, simavr)
                            ^                 |  pulse widths      ^ pots, switches,
                            |                 v                    | accel, gyro (mV)
-    gait <--state/*------ bridge           this service: MuJoCo physics (services.sim.engine)
+    gait <--state/*------ bridge           this service: MuJoCo physics (ragno.twin.engine)
                                              --> truth/pose, sim/clock
 
 The harness is a child process on a line protocol (services/hil/harness.py). Every sync
@@ -37,12 +37,12 @@ from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from ragno.services.hil import harness as hh  # noqa: E402
+from ragno.services.hil import signals  # noqa: E402
 
 from ragno.config import Config, add_config_args, config_from_args, param  # noqa: E402
 from ragno.msgs import Clock, Health, keys  # noqa: E402
-from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main  # noqa: E402
-from services.hil import harness as hh  # noqa: E402
-from services.hil import signals  # noqa: E402
+from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main  # noqa: E402
 
 log = logging.getLogger("ragno.hil")
 
@@ -98,8 +98,8 @@ class Coupling:
     """
 
     def __init__(self, cfg: HilConfig, scenario, robot: str = keys.ROBOT_DEFAULT):
-        from services.sim.engine import EngineParams, SimEngine
-        from services.sim.sensors import SensorParams
+        from ragno.twin.engine import EngineParams, SimEngine
+        from ragno.twin.sensors import SensorParams
 
         self.cfg = cfg
         self.sync_s = cfg.sync_ms / 1000.0
@@ -332,8 +332,9 @@ def stop_bridge(p: subprocess.Popen | None, c: Coupling, grace: float = 2.0) -> 
 
 
 def main(cfg: HilConfig, opts: NodeOptions) -> int:
+    from ragno.services.sim.main import DEFAULT_SCENARIO
+
     from ragno.scenario import ScenarioError, load_scenario, parse_scenario
-    from services.sim.main import DEFAULT_SCENARIO
     try:
         scenario = (load_scenario(cfg.scenario) if cfg.scenario
                     else parse_scenario(DEFAULT_SCENARIO, "<built-in flat>"))

@@ -1,6 +1,6 @@
 """Physical quantities -> the voltages the firmware's ADCs see, and pulses -> servo targets.
 
-The sensor models are the bridge's (`services/bridge/convert.py`, whose defaults are the
+The sensor models are the bridge's (`ragno/link/convert.py`, whose defaults are the
 sim's), inverted: whatever the firmware measures here, the bridge turns back into the
 same angles and rates. The ADCs run on AVCC = `SUPPLY_MV` (declared in the firmware's
 .mmcu section); simavr truncates mV * 1023 / AVCC, so each voltage carries half a count
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ragno import kinematics
-from services.bridge import convert
+from ragno.link import convert
+from ragno.robot import kinematics
 
 SUPPLY_MV = 5000.0
 ADC_FULL = 1023.0

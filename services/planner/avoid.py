@@ -18,15 +18,16 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
-from ragno.geometry2d import Point, convex_hull, polygon_distance, segment_polygon_distance
-from services.planner.follow import FollowParams, PathFollower
+from ragno.services.planner.follow import FollowParams, PathFollower
+
+from ragno.robot.plane import Point, convex_hull, polygon_distance, segment_polygon_distance
 
 EPS = 1e-6
 
 
 @dataclass(frozen=True)
 class AvoidParams:
-    half_width: float = 0.16       # m, robot footprint half-width (ragno.geometry2d)
+    half_width: float = 0.16       # m, robot footprint half-width (ragno.robot.plane)
     margin: float = 0.08           # m, clearance kept beyond the half-width
     assumed_depth: float = 0.15    # m, unseen depth of an obstacle behind its face
     merge_distance: float = 0.08   # m, sightings this close are one obstacle

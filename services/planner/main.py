@@ -13,12 +13,13 @@ import math
 import threading
 from dataclasses import dataclass
 
+from ragno.services.planner.avoid import AvoidParams, Navigator, PoseHistory
+from ragno.services.planner.follow import FollowParams
+
 from ragno.config import Config, add_config_args, config_from_args, param
-from ragno.geometry2d import robot_half_width
 from ragno.msgs import Path, VelocityCommand, Waypoint, keys
-from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
-from services.planner.avoid import AvoidParams, Navigator, PoseHistory
-from services.planner.follow import FollowParams
+from ragno.robot.plane import robot_half_width
+from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
 
 
 @dataclass

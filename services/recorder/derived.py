@@ -17,9 +17,9 @@ from foxglove_schemas_protobuf.Point3_pb2 import Point3
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
 
-from ragno import view_geometry as geo
 from ragno.msgs import FrameTransform, FrameTransforms, PoseInFrame, keys
-from ragno.robot import ROBOT
+from ragno.robot.geometry import ROBOT
+from ragno.view import geometry as geo
 
 TF, BODY_POSE, SCENE = "/tf", "/body_pose", "/scene"
 TOPICS = (TF, BODY_POSE, SCENE)
@@ -39,7 +39,7 @@ def _frame_transform(parent: str, child: str, t: np.ndarray, stamp_ns: int,
 
 def pose_messages(pose, stamp_ns: int) -> tuple[FrameTransforms, PoseInFrame]:
     """world <- body as a transform and as a pose."""
-    from ragno.kinematics import body_transform
+    from ragno.robot.kinematics import body_transform
 
     t = body_transform(pose)
     tf = FrameTransforms(transforms=[_frame_transform(geo.WORLD, geo.BODY, t, stamp_ns)])

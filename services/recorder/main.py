@@ -4,7 +4,7 @@ The Zenoh callback only stamps the receive time and appends the raw bytes to a q
 writer thread looks the key up in the registry (channel = the key, schema = its protobuf
 type, embedded), takes the publish time from the message's stamp, writes zstd chunks and
 closes a chunk at least every `flush_s` seconds, so a killed recorder loses at most that
-much (`ragno.mcap_io.recover` reads or repairs the file). SIGTERM finishes the file
+much (`ragno.record.mcap_io.recover` reads or repairs the file). SIGTERM finishes the file
 (summary and index). See services/recorder/README.md and docs/recording.md.
 """
 
@@ -21,14 +21,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from google.protobuf.message import DecodeError
+from ragno.services.recorder.derived import INPUTS as DERIVED_INPUTS
+from ragno.services.recorder.derived import Deriver
 
-from ragno import mcap_io
 from ragno.config import Config, ConfigError, add_config_args, config_from_args, param
-from ragno.keyspec import ROOT, all_keys
 from ragno.msgs import MESSAGE_TYPES, Health
-from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
-from services.recorder.derived import INPUTS as DERIVED_INPUTS
-from services.recorder.derived import Deriver
+from ragno.msgs.keyspec import ROOT, all_keys
+from ragno.record import mcap_io
+from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
 
 
 @dataclass

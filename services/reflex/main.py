@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 from ragno.config import Config, add_config_args, config_from_args, param
 from ragno.msgs import ReflexEvent, keys
-from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
+from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
 
 N_LEGS = 6
 

@@ -28,7 +28,7 @@ from typing import Protocol
 
 import numpy as np
 
-from services.sim import state
+from ragno.twin import state
 
 log = logging.getLogger("ragno.sim")
 
@@ -39,7 +39,7 @@ class Port(Protocol):
     stopping: bool              # set when the service stops (or the pipe to it is gone)
 
     def publish(self, vec) -> None:
-        """The tick as a state vector (services/sim/state.py; reused after the call)."""
+        """The tick as a state vector (ragno/twin/state.py; reused after the call)."""
 
     def commands(self) -> list:
         """Valid JointCommands received since the last call, in order (never blocks)."""
@@ -76,7 +76,7 @@ class SimLoop:
         self.camera = None
         self._next_frame = 0.0
         if cfg.camera:
-            from services.sim.sensors import Camera
+            from ragno.twin.sensors import Camera
 
             self.camera = Camera(engine.m, cfg.camera_width, cfg.camera_height,
                                  cfg.jpeg_quality, port.image)

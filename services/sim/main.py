@@ -23,14 +23,15 @@ import time  # noqa: E402
 from dataclasses import dataclass, replace  # noqa: E402
 
 import numpy as np  # noqa: E402
+from ragno.services.sim.worker import IMAGE_TIME as _IMAGE_TIME  # noqa: E402
+from ragno.services.sim.worker import Channel  # noqa: E402
 
+from ragno import REPO  # noqa
 from ragno.config import Config, ConfigError, add_config_args, config_from_args, param  # noqa: E402
 from ragno.msgs import CompressedImage, Health, keys  # noqa: E402
-from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main  # noqa: E402
+from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main  # noqa: E402
 from ragno.scenario import Scenario, ScenarioError, load_scenario, parse_scenario  # noqa: E402
-from services.sim import state  # noqa: E402
-from services.sim.worker import IMAGE_TIME as _IMAGE_TIME  # noqa: E402
-from services.sim.worker import Channel  # noqa: E402
+from ragno.twin import state  # noqa: E402
 
 log = logging.getLogger("ragno.sim")
 logging.getLogger("OpenGL").setLevel(logging.WARNING)   # PyOpenGL's start-up chatter
@@ -77,8 +78,8 @@ LIVE = {"realtime_factor", "lockstep_timeout", "lockstep_resend", "watchdog_ms",
 
 
 def engine_params(cfg: SimConfig):
-    from services.sim.engine import EngineParams
-    from services.sim.sensors import SensorParams
+    from ragno.twin.engine import EngineParams
+    from ragno.twin.sensors import SensorParams
 
     sensors = SensorParams(noise=cfg.noise, gyro_bias=cfg.gyro_bias,
                            switch_close_n=cfg.switch_force,
@@ -146,7 +147,7 @@ class SimService:
             # registry's state profile is express, which costs a write() per message
             # (~50 us each here); receivers see the same keys, order and reliability.
             state = tuple(replace(k, qos=replace(k.qos, express=False)) for k in state)
-        # put_state writes the wire bytes itself (services/sim/state.py; tests check them
+        # put_state writes the wire bytes itself (ragno/twin/state.py; tests check them
         # against protobuf and the codec); receivers validate every message.
         self.pubs = (*(node.publisher(k, validate=False) for k in state),
                      node.publisher(keys.SIM_CLOCK, validate=False))
@@ -198,8 +199,9 @@ class SimService:
 
     # ------------------------------------------------------------- in process
     def run_here(self) -> None:
-        from services.sim.engine import SimEngine
-        from services.sim.loop import SimLoop
+        from ragno.services.sim.loop import SimLoop
+
+        from ragno.twin.engine import SimEngine
 
         engine = SimEngine(self.scenario, engine_params(self.cfg))
         for note in engine.sm.terrain.notes:
@@ -224,8 +226,8 @@ class SimService:
         """Start the physics process and relay until it ends; its exit status."""
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "services.sim.worker", "--fd", str(theirs.fileno())],
-            pass_fds=(theirs.fileno(),), cwd=_ROOT)
+            [sys.executable, "-m", "ragno.services.sim.worker", "--fd", str(theirs.fileno())],
+            pass_fds=(theirs.fileno(),), cwd=REPO)
         theirs.close()
         self.chan = Channel(ours)
         cfg = self.cfg.to_dict()
@@ -283,7 +285,6 @@ class SimService:
         return 1
 
 
-_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def _route_mujoco_warnings() -> None:

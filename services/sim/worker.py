@@ -12,7 +12,7 @@ Messages go over a stream socket pair (`Channel`: u32 length + body, one syscall
 message), each starting with a kind byte:
   service -> physics   G config JSON (first), C JointCommand bytes (validated),
                        P live config JSON, Q stop
-  physics -> service   H ready, T tick (the state vector, services/sim/state.py),
+  physics -> service   H ready, T tick (the state vector, ragno/twin/state.py),
                        S figures JSON, I camera frame (sim time f64 + JPEG),
                        L log record (level u8 + text), E end
 A closed socket means the other side is gone: the physics process stops, the service
@@ -189,9 +189,10 @@ class _Forward(logging.Handler):
 
 
 def run(chan: Channel) -> int:
-    from services.sim.engine import SimEngine
-    from services.sim.loop import SimLoop
-    from services.sim.main import SimConfig, engine_params, scenario_of
+    from ragno.services.sim.loop import SimLoop
+    from ragno.services.sim.main import SimConfig, engine_params, scenario_of
+
+    from ragno.twin.engine import SimEngine
 
     port = PipePort(chan)
     root = logging.getLogger()
@@ -220,7 +221,7 @@ def run(chan: Channel) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m services.sim.worker",
+    ap = argparse.ArgumentParser(prog="python -m ragno.services.sim.worker",
                                  description=__doc__.splitlines()[0])
     ap.add_argument("--fd", type=int, required=True,
                     help="the socket to the sim service (started by `ragno sim`, not by hand)")

@@ -7,12 +7,12 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from ragno.services.vision.detect import CameraModel, DetectParams, detect
 
 from ragno.config import Config, add_config_args, config_from_args, param
 from ragno.msgs import CompressedImage, Obstacle, Obstacles, keys
-from ragno.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
-from ragno.robot import ROBOT
-from services.vision.detect import CameraModel, DetectParams, detect
+from ragno.robot.geometry import ROBOT
+from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
 
 
 @dataclass
@@ -24,7 +24,7 @@ class VisionConfig(Config):
 
 
 def camera_model(width: int, height: int) -> CameraModel:
-    """The front camera of ragno.robot, at the standing body height."""
+    """The front camera of ragno.robot.geometry, at the standing body height."""
     cam = ROBOT.camera
     return CameraModel(width, height, cam.fovy_deg, ROBOT.body_height + cam.position[2],
                        cam.rpy[1], cam.position[0])

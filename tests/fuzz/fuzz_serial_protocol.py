@@ -25,7 +25,7 @@ import atheris
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 with atheris.instrument_imports():
-    from ragno import serial_protocol as sp
+    from ragno.link import protocol as sp
 
 CLASSES = list(sp.FRAME_TYPES.values())
 

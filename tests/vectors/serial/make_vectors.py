@@ -20,7 +20,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[2]))
 
-from ragno import serial_protocol as sp  # noqa: E402
+from ragno.link import protocol as sp  # noqa: E402
 
 RNG = random.Random(20080601)  # fixed: the vectors must not change between runs
 

@@ -1,0 +1,73 @@
+"""The `ragno` command: one entry point, subcommands imported only when used."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# name -> (module, one-line help). Each module defines `register(parser)` and
+# `run(args) -> int`. Modules are imported lazily so `ragno --help` is instant and
+# a broken optional part never takes the whole CLI down.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "up": ("ragno.launch.launcher", "run compose.yaml as local processes (profiles, depends_on, restart)"),
+    "router": ("ragno.launch.router", "run a Zenoh router (for hosts without zenohd)"),
+    "run": ("ragno.experiment.runner", "run a scenario on the stack and print its metrics"),
+    "sim": ("ragno.services.sim.main", "the MuJoCo simulator service"),
+    "gait": ("ragno.services.gait.main", "the gait service: tripod, wave, ripple"),
+    "planner": ("ragno.services.planner.main", "the trajectory planner service"),
+    "reflex": ("ragno.services.reflex.main", "the reflex service (foot-switch events)"),
+    "vision": ("ragno.services.vision.main", "camera obstacle detection"),
+    "bridge": ("ragno.services.bridge.main", "Zenoh to the robot's serial link"),
+    "hil": ("ragno.services.hil.main", "hardware in the loop: the firmware in simavr drives the sim"),
+    "record": ("ragno.services.recorder.main", "record ragno/** to MCAP"),
+    "replay": ("ragno.record.replay", "republish an MCAP recording"),
+    "view": ("ragno.view.live", "live Rerun view of the robot"),
+    "kin": ("ragno.cli.kin", "kinematics tools: fk, ik, workspace sweep"),
+    "bench": ("ragno.cli.bench", "run a benchmark from bench/ (ragno bench NAME --json)"),
+    "demo": ("ragno.experiment.demo", "the demo: walk scenarios/demo.yaml on the simulator"),
+    "params": ("ragno.cli.params", "get or set a running service's parameters"),
+}
+
+
+def _top_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="ragno",
+        description="Ragno hexapod control stack. `ragno COMMAND --help` for each command.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="commands:\n" + "\n".join(f"  {n:<9} {h}" for n, (_, h) in COMMANDS.items()),
+    )
+    p.add_argument("command", nargs="?", help="one of the commands below")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    top = _top_parser()
+    if not argv or argv[0] in ("-h", "--help"):
+        top.print_help()
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        top.print_usage(sys.stderr)
+        print(f"ragno: unknown command {name!r}; known: {', '.join(COMMANDS)}", file=sys.stderr)
+        return 2
+    module_name, help_text = COMMANDS[name]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name and module_name.startswith(exc.name):
+            print(f"ragno {name}: not available in this build ({module_name} missing)", file=sys.stderr)
+            return 2
+        raise
+    parser = argparse.ArgumentParser(prog=f"ragno {name}", description=help_text)
+    module.register(parser)
+    args = parser.parse_args(rest)
+    try:
+        return int(module.run(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,103 @@
+"""`ragno params`: list running services, read or change a service's parameters."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import zenoh  # noqa: F401 - the session type in signatures
+
+from ragno.config import ConfigError
+from ragno.msgs import keys
+from ragno.runtime.node import add_node_args, node_options_from_args, open_session
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("service", nargs="?", help="service name (omit with --list)")
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
+                        help="change a parameter (repeatable); values are JSON or strings")
+    parser.add_argument("--list", action="store_true", help="list the services alive now")
+    parser.add_argument("--ping", action="store_true",
+                        help="exit 0 if the service answers, 1 otherwise (a health check)")
+    parser.add_argument("--timeout", type=float, default=2.0, help="seconds to wait (2)")
+    add_node_args(parser)
+
+
+def _value(text: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def query(session: zenoh.Session, robot: str, service: str, changes: dict | None,
+          timeout: float) -> dict:
+    """Ask one service for its parameters (setting `changes` first). Raises on error.
+
+    A fresh peer session needs a moment to find the others, so an unanswered query is
+    repeated (queries are idempotent: a set sends the same values again) until `timeout`.
+    """
+    payload = json.dumps(changes) if changes else None
+    deadline = time.monotonic() + timeout
+    while True:
+        left = deadline - time.monotonic()
+        replies = session.get(keys.PARAMS.expr(robot, service), payload=payload,
+                              timeout=max(0.05, min(0.5, left)))
+        for reply in replies:
+            if reply.ok is not None:
+                return json.loads(reply.ok.payload.to_bytes())
+            err = json.loads(reply.err.payload.to_bytes()).get("error", "error")
+            raise ConfigError(err)
+        if time.monotonic() >= deadline:
+            raise TimeoutError(f"service {service!r} did not answer within {timeout} s "
+                               f"(is it running for robot {robot!r}? `ragno params --list`)")
+
+
+def alive(session: zenoh.Session, robot: str, timeout: float = 1.0) -> list[str]:
+    """Services whose liveliness token is visible now (waits `timeout` for answers)."""
+    prefix = keys.ALIVE.wildcard(robot)
+    names = []
+    for reply in session.liveliness().get(prefix, timeout=timeout):
+        if reply.ok is not None:
+            names.append(str(reply.ok.key_expr).rsplit("/", 1)[-1])
+    return sorted(set(names))
+
+
+def run(args: argparse.Namespace) -> int:
+    opts = node_options_from_args(args)
+    if not args.list and not args.service:
+        print("ragno params: name a service, or use --list", file=sys.stderr)
+        return 2
+    changes = {}
+    for item in args.set:
+        if "=" not in item:
+            print(f"ragno params: --set {item!r}: expected KEY=VALUE", file=sys.stderr)
+            return 2
+        k, v = item.split("=", 1)
+        changes[k.strip()] = _value(v)
+    try:
+        session = open_session(opts)
+    except ConfigError as exc:
+        print(f"ragno params: {exc}", file=sys.stderr)
+        return 1
+    try:
+        if args.list:
+            for name in alive(session, opts.robot, args.timeout):
+                print(name)
+            return 0
+        try:
+            body = query(session, opts.robot, args.service, changes, args.timeout)
+        except TimeoutError as exc:
+            if not args.ping:
+                print(f"ragno params: {exc}", file=sys.stderr)
+            return 1
+        except ConfigError as exc:
+            print(f"ragno params: {args.service} refused: {exc}", file=sys.stderr)
+            return 1
+        if not args.ping:
+            print(json.dumps(body["params"], indent=2, sort_keys=True))
+        return 0
+    finally:
+        session.close()

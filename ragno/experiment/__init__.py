@@ -1,0 +1,1 @@
+"""Experiments: running a scenario on the stack, its metrics, the demo."""

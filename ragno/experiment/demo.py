@@ -1,0 +1,30 @@
+"""`ragno demo` (what `make demo` runs): the kinematics sweep, then the stack walking on the sim."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default=None, help="output folder (default runs/<timestamp>)")
+    parser.add_argument("--sweep-only", action="store_true",
+                        help="only the kinematics workspace and stability sweep")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ragno.cli import kin as kin_cli
+
+    print("== 1. kinematics: workspace, stride reach and stability sweep", flush=True)
+    sweep = argparse.ArgumentParser()
+    kin_cli.register(sweep)
+    rc = kin_cli.run(sweep.parse_args(["sweep"]))
+    if rc or args.sweep_only:
+        return rc
+    try:
+        demo_stack = importlib.import_module("ragno.experiment.demo_stack")
+    except ModuleNotFoundError:
+        print("(the full stack demo needs the sim and gait services)", file=sys.stderr)
+        return 0
+    return demo_stack.run_demo(args.out)

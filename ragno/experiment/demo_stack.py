@@ -1,0 +1,79 @@
+"""The stack part of `make demo`: walk scenarios/demo.yaml on the sim, record MCAP and Rerun, summarise."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from ragno import REPO
+from ragno.experiment.runner import run_scenario
+from ragno.launch.launcher import find_compose_file
+from ragno.scenario import load_scenario
+
+
+class _Progress:
+    """One line per few sim seconds, so a long run shows it is alive."""
+
+    def __init__(self, every: float = 3.0):
+        self.every, self.next, self.t0 = every, 0.0, time.monotonic()
+
+    def __call__(self, t: float, duration: float) -> None:
+        if t >= self.next:
+            self.next = t + self.every
+            wall = time.monotonic() - self.t0
+            print(f"   sim {t:5.1f} / {duration:.0f} s   (wall {wall:5.1f} s)", flush=True)
+
+
+def _size(path: Path) -> str:
+    if not path.exists():
+        return "missing"
+    n = path.stat().st_size
+    return f"{n / 1e6:.1f} MB" if n > 1e5 else f"{n / 1e3:.1f} kB"
+
+
+def run_demo(out_dir: str | None = None, scenario: str | None = None) -> int:
+    from ragno.record import mcap_io
+
+    out = Path(out_dir or REPO / "runs" / time.strftime("%Y%m%d-%H%M%S"))
+    out.mkdir(parents=True, exist_ok=True)
+    mcap, rrd, log_path = out / "session.mcap", out / "session.rrd", out / "services.log"
+    sc = load_scenario(scenario or REPO / "scenarios" / "demo.yaml")
+    print(f"== 2. the stack on the simulator: {sc.name} ({sc.duration:g} s sim, lockstep)",
+          flush=True)
+    print(f"   {sc.description}" if sc.description else "", flush=True)
+    print(f"   services' output: {log_path}", flush=True)
+    with open(log_path, "w") as log:
+        metrics = run_scenario(
+            sc, lockstep=True, compose_file=str(find_compose_file()), log=log,
+            extra_services={"recorder": ["ragno", "record", "--out", str(mcap)],
+                            "viewer": ["ragno", "view", "--save", str(rrd)]},
+            progress=_Progress())
+    summary = mcap_io.summary(mcap)
+    fp = metrics["final_pose"]
+    rows = [
+        ("distance walked", f"{metrics['distance_m']:.3f} m"),
+        ("mean / steady speed", f"{metrics['mean_speed_mps']:.3f} / "
+                                f"{metrics['steady_speed_mps']:.3f} m/s"),
+        ("final pose", f"x {fp['x']:+.3f} m, y {fp['y']:+.3f} m, yaw {fp['yaw_deg']:+.1f} deg"),
+        ("max body tilt", f"{metrics['max_tilt_deg']:.1f} deg"),
+        ("min stability margin", f"{metrics['min_stability_margin_m']} m"),
+        ("fell", str(metrics["fell"])),
+        ("gait switches", f"{metrics['gait_switches']} (final {metrics['final_gait']})"),
+        ("supply current (est.)", f"{metrics['supply_current_a']} A"),
+        ("real-time factor", f"{metrics['rtf']:.2f}"),
+        ("recorded messages", f"{summary.messages} on {len(summary.per_topic)} channels"
+         if summary else "file not finished"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    print("\n== summary")
+    for k, v in rows:
+        print(f"   {k:<{width}}  {v}")
+    print("\n== files")
+    print(f"   MCAP recording  {mcap}  ({_size(mcap)})  - Foxglove, or `rerun {mcap.name}`")
+    print(f"   Rerun view      {rrd}  ({_size(rrd)})  - `rerun {rrd}`")
+    print(f"   services' log   {log_path}")
+    ok = summary is not None and rrd.exists() and not metrics["fell"]
+    if not ok:
+        print("demo: something is missing or the robot fell; see the log above", file=sys.stderr)
+    return 0 if ok else 1

@@ -1,0 +1,1 @@
+"""Launching: compose.yaml as a plan, the local launcher, a Zenoh router."""

@@ -1,0 +1,1 @@
+"""The serial link to the robot: the frame codec and the frames <-> messages conversion."""

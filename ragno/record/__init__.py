@@ -1,0 +1,1 @@
+"""Recording: MCAP files written, read, recovered and replayed."""

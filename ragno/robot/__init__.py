@@ -1,0 +1,1 @@
+"""The robot model: geometry, leg and body kinematics, stability, ground-plane geometry."""

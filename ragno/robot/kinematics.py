@@ -1,0 +1,595 @@
+"""Leg and whole-robot kinematics of Ragno: MD-H tables, FK, the paper's geometric IK, servo pulses.
+
+Convention (see docs/kinematics.md for the derivation and the paper's misprints)
+-------------------------------------------------------------------------------
+Modified D-H (Craig): the transform from link frame i-1 to link frame i is
+
+    A_i = Rx(alpha_{i-1}) · Tx(a_{i-1}) · Rz(theta_offset_i + q_i) · Tz(d_i)
+
+with rows ``(alpha_prev, a_prev, theta_offset, d)`` from `mdh_table` (q_4 = 0: frame 4 is
+the foot point, the centre of the foot sphere). Right leg = the paper's Table 1;
+left leg = its mirror image: alpha_1 = -pi/2 and d_4 = -d (the paper's sentence, with the
+sign of alpha_1 that the mirror requires). Mirroring flips every z axis, so the left base
+frame points z *down* (`ragno.robot.leg_base_transform` includes that), and the same joint
+vector q puts a left leg in the mirror image of a right leg's pose. In its own base frame
+the left foot is the right foot with z negated.
+
+A MuJoCo chain built from `mdh_table` is exactly `leg_fk`: body i is placed in body i-1 at
+``pos = (a, -sin(alpha)·d, cos(alpha)·d)`` and ``quat = Rx(alpha)·Rz(theta_offset)``
+(`mdh_fixed_poses` computes both) with a hinge about its local z axis whose angle is q_i;
+this works because Rz(q) commutes with Tz(d).
+
+IK (paper eqs 1, 2a-b and 3): with r = |(x, y)|, e = sqrt(r² - d²), c = |(e - l1, z)|,
+
+    q1 = atan2(y, x) + atan2(d, e)                                      (1)
+    cos q3 = (c² - l2² - l3²) / (2 l2 l3)                               (2a)
+    q3 = atan2(-+sqrt(1 - cos² q3), cos q3)   (- elbow up, + elbow down) (2b)
+    q2 = s·atan2(z, e - l1) + atan2(l3 sin(-q3), l3 cos q3 + l2)        (3)
+
+with s = +1 right, -1 left. For the right leg (3) is the paper's (3a) verbatim; for the
+left leg it is (3b)'s first term with (3a)'s f (the printed (3b) inverts neither table:
+tests/test_kinematics.py shows it). "Elbow up" (q3 <= 0) is the knee above the line
+hip-pitch to foot on both sides.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ragno.robot.geometry import BASE_TRANSFORMS, LEG_NAMES, ROBOT, SIDES, leg_index
+
+L1, L2, L3, D = ROBOT.leg.l1, ROBOT.leg.l2, ROBOT.leg.l3, ROBOT.leg.d
+REACH_MAX = L2 + L3  # largest distance hip-pitch axis -> foot
+REACH_MIN = L3 - L2  # smallest (knee fully folded)
+_IK_EPS = 1e-12  # round-off allowance on |cos q3| <= 1 at the workspace boundary
+
+
+class UnreachableError(ValueError):
+    """A foot point the leg cannot reach; `reason` is one of REASONS, `leg` when known."""
+
+    REASONS = ("dead_zone", "beyond_reach", "too_close", "joint_limits")
+
+    def __init__(self, message: str, reason: str, point=None, leg: str | None = None):
+        super().__init__(message)
+        self.reason = reason
+        self.point = point
+        self.leg = leg
+
+
+def _sign(side: str) -> float:
+    if side == "right":
+        return 1.0
+    if side == "left":
+        return -1.0
+    raise ValueError(f"side must be 'left' or 'right', not {side!r}")
+
+
+# --------------------------------------------------------------------------- servos
+# HS-645MG: 0.9-2.1 ms, neutral 1.5 ms, 45 deg per 400 us (Hitec data sheet), so the
+# 1200 us span is 135 deg of travel. Neutral angle per joint is where the servo sits at
+# 1500 us; it is chosen so the standing pose is mid-range: coxa straight out, femur
+# horizontal, tibia perpendicular to the femur (pointing down).
+PULSE_MIN_US, PULSE_NEUTRAL_US, PULSE_MAX_US = 900.0, 1500.0, 2100.0
+DEG_PER_US = 45.0 / 400.0
+RAD_PER_US = math.radians(DEG_PER_US)
+NEUTRAL_ANGLE = np.array([0.0, 0.0, -math.pi / 2])  # rad at 1500 us, per joint j
+# +1: a longer pulse increases q. The mirror convention gives left and right the same
+# q for mirror-image poses, and mirrored servos turn mirrored, so one table serves both.
+PULSE_DIRECTION = np.array([1.0, 1.0, 1.0])
+_HALF_SPAN = (PULSE_MAX_US - PULSE_NEUTRAL_US) * RAD_PER_US
+# JOINT_LIMITS[j] = (lo, hi) rad: the angles reached at 900 and 2100 us.
+JOINT_LIMITS = np.stack([NEUTRAL_ANGLE - _HALF_SPAN, NEUTRAL_ANGLE + _HALF_SPAN], axis=-1)
+JOINT_LIMITS_18 = np.tile(JOINT_LIMITS, (6, 1))  # leg-major, index 3*i + j
+JOINT_NAMES = ("coxa", "femur", "tibia")
+# The bounds within_limits compares against with its default tolerance, computed once
+# (the IK checks them for every point it solves).
+_LIM_LO, _LIM_HI = JOINT_LIMITS[:, 0] - 1e-9, JOINT_LIMITS[:, 1] + 1e-9
+
+
+def angle_to_pulse_us(q, joint):
+    """Servo pulse width (us) for joint angle q (rad) of joint index 0..2 (broadcasts)."""
+    j = np.asarray(joint)
+    q = np.asarray(q, dtype=float)
+    return PULSE_NEUTRAL_US + (q - NEUTRAL_ANGLE[j]) / (PULSE_DIRECTION[j] * RAD_PER_US)
+
+
+def pulse_us_to_angle(us, joint):
+    """Joint angle (rad) of joint index 0..2 for a servo pulse width in us (broadcasts)."""
+    j = np.asarray(joint)
+    us = np.asarray(us, dtype=float)
+    return NEUTRAL_ANGLE[j] + PULSE_DIRECTION[j] * RAD_PER_US * (us - PULSE_NEUTRAL_US)
+
+
+def angles_to_pulses_us(q18):
+    """(..., 18) joint angles -> (..., 18) pulse widths, leg-major 3*i + j."""
+    return angle_to_pulse_us(q18, np.arange(18) % 3)
+
+
+def pulses_us_to_angles(us18):
+    """(..., 18) pulse widths -> (..., 18) joint angles."""
+    return pulse_us_to_angle(us18, np.arange(18) % 3)
+
+
+def within_limits(q, tol: float = 1e-9):
+    """Boolean (...,): every joint of q (..., 3) or (..., 18) inside JOINT_LIMITS."""
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1] == 3 and tol == 1e-9:
+        return ((q >= _LIM_LO) & (q <= _LIM_HI)).all(axis=-1)
+    lim = JOINT_LIMITS if q.shape[-1] == 3 else JOINT_LIMITS_18
+    return np.all((q >= lim[:, 0] - tol) & (q <= lim[:, 1] + tol), axis=-1)
+
+
+# ---------------------------------------------------------------------------- MD-H
+def mdh_table(side: str) -> np.ndarray:
+    """(4, 4) MD-H rows (alpha_prev, a_prev, theta_offset, d) of a leg, links 1..4."""
+    s = _sign(side)
+    return np.array(
+        [
+            [0.0, 0.0, 0.0, 0.0],
+            [s * math.pi / 2, L1, 0.0, 0.0],
+            [0.0, L2, 0.0, 0.0],
+            [0.0, L3, 0.0, s * D],
+        ]
+    )
+
+
+def _mdh_matrix(alpha, a, theta, d):
+    """Rx(alpha) Tx(a) Rz(theta) Tz(d), batched over the shape of theta."""
+    theta = np.asarray(theta, dtype=float)
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = _cos_sin_exact(alpha)
+    t = np.zeros(theta.shape + (4, 4))
+    t[..., 0, 0], t[..., 0, 1], t[..., 0, 3] = ct, -st, a
+    t[..., 1, 0], t[..., 1, 1], t[..., 1, 2], t[..., 1, 3] = st * ca, ct * ca, -sa, -sa * d
+    t[..., 2, 0], t[..., 2, 1], t[..., 2, 2], t[..., 2, 3] = st * sa, ct * sa, ca, ca * d
+    t[..., 3, 3] = 1.0
+    return t
+
+
+def _cos_sin_exact(alpha: float) -> tuple[float, float]:
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    # Exact zeros for the quarter turns so FK(table) and the closed form agree bit-for-bit
+    # in structure (cos(pi/2) = 6e-17 otherwise leaks into every product).
+    if abs(ca) < 1e-15:
+        ca = 0.0
+    if abs(sa) < 1e-15:
+        sa = 0.0
+    return ca, sa
+
+
+class _MdhFixed:
+    """The parts of a leg's A_1..A_4 that do not depend on q, computed once from mdh_table.
+
+    `template` (..., 4, 4, 4) holds every entry of `_mdh_matrix` that is not a function
+    of q_1..q_3 (a, alpha terms, d terms, the last row, and all of A_4, whose angle is
+    0 + 0); `chain` fills in the rest. Element by element these are the same products
+    `_mdh_matrix` computes, so the matrices are bit for bit the same.
+    """
+
+    def __init__(self, sides: tuple[str, ...]):
+        tables = np.stack([mdh_table(side) for side in sides])           # (n, 4, 4)
+        cs = np.array([[_cos_sin_exact(al) for al in tab[:, 0]] for tab in tables])
+        th0, a, d = tables[..., 2], tables[..., 1], tables[..., 3]
+        ca, sa = cs[..., 0], cs[..., 1]
+        # A_i at q = 0 (th0 + 0.0, as _mdh_matrix gets for q_4), then the entries that
+        # depend on q_1..q_3 cleared: chain writes them
+        t = np.stack([np.stack([_mdh_matrix(alpha, a[n, k], th0[n, k] + 0.0, d[n, k])
+                                for k, alpha in enumerate(tables[n, :, 0])])
+                      for n in range(len(sides))])                       # (n, 4, 4, 4)
+        t[:, :3, 0:3, 0:2] = 0.0
+        self.template = t if len(sides) > 1 else t[0]
+        self.th0 = (th0 if len(sides) > 1 else th0[0])[..., :3]
+        self.ca = (ca if len(sides) > 1 else ca[0])[..., :3]
+        self.sa = (sa if len(sides) > 1 else sa[0])[..., :3]
+        for arr in (self.template, self.th0, self.ca, self.sa):
+            arr.flags.writeable = False
+
+    def chain(self, q) -> np.ndarray:
+        """A_1..A_4 (..., [legs,] 4, 4, 4) for joints q (..., [legs,] 3)."""
+        theta = self.th0 + q
+        ct, st = np.cos(theta), np.sin(theta)
+        t = np.empty(theta.shape[:-1] + self.template.shape[-3:])
+        t[...] = self.template
+        t3 = t[..., :3, :, :]
+        t3[..., 0, 0], t3[..., 0, 1] = ct, -st
+        t3[..., 1, 0], t3[..., 1, 1] = st * self.ca, ct * self.ca
+        t3[..., 2, 0], t3[..., 2, 1] = st * self.sa, ct * self.sa
+        return t
+
+
+_MDH_SIDE = {side: _MdhFixed((side,)) for side in ("left", "right")}
+
+
+def _mdh_cumulate(t) -> np.ndarray:
+    """In place: A_1..A_4 (..., 4, 4, 4) -> base <- frame 1..4 (the same matmuls, in order)."""
+    for k in range(1, 4):
+        t[..., k, :, :] = t[..., k - 1, :, :] @ t[..., k, :, :]
+    return t
+
+
+def mdh_transforms(q, side: str, cumulative: bool = False) -> np.ndarray:
+    """Link transforms A_1..A_4 of a leg for joints q (..., 3): array (..., 4, 4, 4).
+
+    ``[..., i, :, :]`` is A_{i+1} (frame i <- frame i+1); with ``cumulative=True`` it is
+    base <- frame i+1 instead (frame 4 = foot point), which is what a drawing needs.
+    """
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1] != 3:
+        raise ValueError(f"q must have shape (..., 3), got {q.shape}")
+    _sign(side)
+    t = _MDH_SIDE[side].chain(q)
+    return _mdh_cumulate(t) if cumulative else t
+
+
+def mdh_fixed_poses(side: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """For a MuJoCo chain: (pos (3,), quat wxyz (4,)) of body i in body i-1, i = 1..4.
+
+    Body i carries a hinge about its local z axis (angle q_i) for i = 1..3; body 4 is the
+    foot (no joint). pos/quat are Rx(alpha)·Tx(a)·Rz(theta_offset)·Tz(d).
+    """
+    out = []
+    for alpha, a, th0, d in mdh_table(side):
+        pos = np.array([a, -math.sin(alpha) * d, math.cos(alpha) * d])
+        qx = np.array([math.cos(alpha / 2), math.sin(alpha / 2), 0.0, 0.0])
+        qz = np.array([math.cos(th0 / 2), 0.0, 0.0, math.sin(th0 / 2)])
+        w1, x1, y1, z1 = qx
+        w2, x2, y2, z2 = qz
+        quat = np.array(
+            [
+                w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+            ]
+        )
+        out.append((pos, quat))
+    return out
+
+
+# ------------------------------------------------------------------------- leg FK/IK
+def leg_fk(q, side: str) -> np.ndarray:
+    """Foot point (..., 3) in the leg base frame for joints q (..., 3) (= A1·A2·A3·A4)."""
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1] != 3:
+        raise ValueError(f"q must have shape (..., 3), got {q.shape}")
+    return _fk(q, _sign(side))
+
+
+def _fk(q, s):
+    """leg_fk with s = +1 right / -1 left, a float or an array (e.g. (6,) per leg)."""
+    q1, q2, q3 = q[..., 0], q[..., 1], q[..., 2]
+    rho = L1 + L2 * np.cos(q2) + L3 * np.cos(q2 + q3)  # radial reach of the foot
+    h = L2 * np.sin(q2) + L3 * np.sin(q2 + q3)  # height in the leg's vertical plane
+    c1, s1 = np.cos(q1), np.sin(q1)
+    out = np.empty(q.shape)
+    out[..., 0] = c1 * rho + s1 * D
+    out[..., 1] = s1 * rho - c1 * D
+    out[..., 2] = s * h
+    return out
+
+
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _elbow_sign(elbow: str) -> float:
+    if elbow == "up":
+        return -1.0
+    if elbow == "down":
+        return 1.0
+    raise ValueError(f"elbow must be 'up' or 'down', not {elbow!r}")
+
+
+def leg_ik_batch(p, side: str, elbow: str = "up", check_limits: bool = True):
+    """Non-raising IK for planners: (q (..., 3), ok (...,) bool, reason (...,) int).
+
+    `reason` is 0 for a solution, else 1 + the index into UnreachableError.REASONS (the
+    first that applies); q is NaN where no solution exists at all (dead zone, out of
+    reach) and the nearest-limit-violating solution where only the joint limits fail.
+    """
+    p = np.asarray(p, dtype=float)
+    if p.shape[-1] != 3:
+        raise ValueError(f"p must have shape (..., 3), got {p.shape}")
+    return _ik(p, _sign(side), _elbow_sign(elbow), check_limits)
+
+
+def _ik(p, s, es: float, check_limits: bool):
+    """leg_ik_batch with s = +1 / -1 a float or an array broadcasting to p[..., 0]: all
+    six legs in one pass (the operations element by element the same as for one leg)."""
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    r2 = x * x + y * y
+    dead = r2 < D * D
+    e = np.sqrt(np.maximum(r2 - D * D, 0.0))
+    q1 = np.arctan2(y, x) + np.arctan2(D, e)  # (1)
+    u = e - L1
+    c2 = u * u + z * z
+    cos3 = (c2 - L2 * L2 - L3 * L3) / (2 * L2 * L3)  # (2a)
+    beyond = cos3 > 1 + _IK_EPS
+    close = cos3 < -1 - _IK_EPS
+    cos3 = np.minimum(np.maximum(cos3, -1.0), 1.0)  # np.clip, without its Python overhead
+    q3 = np.arctan2(es * np.sqrt(1.0 - cos3 * cos3), cos3)  # (2b)
+    q2 = s * np.arctan2(z, u) + np.arctan2(L3 * np.sin(-q3), L3 * np.cos(q3) + L2)  # (3)
+    q = np.empty(q3.shape + (3,))
+    q[..., 0], q[..., 1], q[..., 2] = _wrap(q1), _wrap(q2), q3
+    geom_bad = dead | beyond | close
+    reason = np.where(dead, 1, np.where(beyond, 2, np.where(close, 3, 0)))
+    if check_limits:
+        lim_bad = ~((q >= _LIM_LO) & (q <= _LIM_HI)).all(axis=-1) & ~geom_bad
+        reason = np.where(lim_bad, 4, reason)
+    q = np.where(geom_bad[..., None], np.nan, q)
+    return q, reason == 0, reason
+
+
+def _describe(p, side: str, reason_code: int, q, leg: str | None) -> UnreachableError:
+    x, y, z = (float(v) for v in p)
+    who = f"leg {leg} ({side})" if leg else f"{side} leg"
+    pt = f"({x:.4f}, {y:.4f}, {z:.4f}) m"
+    reason = UnreachableError.REASONS[reason_code - 1]
+    if reason == "dead_zone":
+        r = math.hypot(x, y)
+        msg = f"{who}: foot point {pt} unreachable: inside the r < d dead zone (r={r:.4f} m < d={D} m)"
+    elif reason in ("beyond_reach", "too_close"):
+        e = math.sqrt(max(x * x + y * y - D * D, 0.0))
+        c = math.hypot(e - L1, z)
+        if reason == "beyond_reach":
+            why = f"beyond reach (hip-pitch to foot {c:.4f} m > l2+l3={REACH_MAX:.4f} m)"
+        else:
+            why = f"too close to the hip (hip-pitch to foot {c:.4f} m < l3-l2={REACH_MIN:.4f} m)"
+        msg = f"{who}: foot point {pt} unreachable: {why}"
+    else:
+        bad = [
+            f"q{j + 1}={math.degrees(q[j]):.1f} deg not in "
+            f"[{math.degrees(JOINT_LIMITS[j, 0]):.1f}, {math.degrees(JOINT_LIMITS[j, 1]):.1f}]"
+            for j in range(3)
+            if not JOINT_LIMITS[j, 0] - 1e-9 <= q[j] <= JOINT_LIMITS[j, 1] + 1e-9
+        ]
+        msg = f"{who}: foot point {pt} unreachable: outside the joint limits ({'; '.join(bad)})"
+    return UnreachableError(msg, reason, point=(x, y, z), leg=leg)
+
+
+def leg_ik(p, side: str, elbow: str = "up", raise_on_error: bool = True, check_limits=True):
+    """Joint angles (..., 3) putting the foot at p (..., 3) in the leg base frame.
+
+    Raises UnreachableError for the first unreachable point (naming it and why); with
+    ``raise_on_error=False`` returns ``(q, ok)`` like `leg_ik_batch` instead. Eq (1) takes
+    e >= 0: the solution has the foot in front of the hip-yaw axis. Elbow down (q3 >= 0)
+    is outside the knee's servo range, so it needs ``check_limits=False``.
+    """
+    q, ok, reason = leg_ik_batch(p, side, elbow, check_limits)
+    if not raise_on_error:
+        return q, ok
+    if not np.all(ok):
+        p = np.asarray(p, dtype=float)
+        idx = np.argwhere(~np.atleast_1d(ok))[0]
+        pp = p.reshape(-1, 3)[np.ravel_multi_index(idx, np.atleast_1d(ok).shape)]
+        qq = q.reshape(-1, 3)[np.ravel_multi_index(idx, np.atleast_1d(ok).shape)]
+        rc = int(np.atleast_1d(reason)[tuple(idx)])
+        err = _describe(pp, side, rc, qq, None)
+        if p.ndim > 1:
+            err.args = (f"{err.args[0]} [at index {tuple(int(i) for i in idx)}]",)
+        raise err
+    return q
+
+
+# ------------------------------------------------------------------ whole robot (eq 4)
+def rpy_matrix(rpy) -> np.ndarray:
+    """(..., 3, 3) rotation from (roll, pitch, yaw): R = Rz(yaw)·Ry(pitch)·Rx(roll)."""
+    rpy = np.asarray(rpy, dtype=float)
+    cr, sr = np.cos(rpy[..., 0]), np.sin(rpy[..., 0])
+    cp, sp = np.cos(rpy[..., 1]), np.sin(rpy[..., 1])
+    cy, sy = np.cos(rpy[..., 2]), np.sin(rpy[..., 2])
+    r = np.empty(rpy.shape[:-1] + (3, 3))
+    r[..., 0, 0], r[..., 0, 1], r[..., 0, 2] = (
+        cy * cp,
+        cy * sp * sr - sy * cr,
+        cy * sp * cr + sy * sr,
+    )
+    r[..., 1, 0], r[..., 1, 1], r[..., 1, 2] = (
+        sy * cp,
+        sy * sp * sr + cy * cr,
+        sy * sp * cr - cy * sr,
+    )
+    r[..., 2, 0], r[..., 2, 1], r[..., 2, 2] = -sp, cp * sr, cp * cr
+    return r
+
+
+def matrix_rpy(r) -> np.ndarray:
+    """(..., 3) (roll, pitch, yaw) of rotation matrices (..., 3, 3); inverse of rpy_matrix."""
+    r = np.asarray(r, dtype=float)
+    yaw = np.arctan2(r[..., 1, 0], r[..., 0, 0])
+    pitch = np.arctan2(-r[..., 2, 0], np.hypot(r[..., 2, 1], r[..., 2, 2]))
+    roll = np.arctan2(r[..., 2, 1], r[..., 2, 2])
+    return np.stack([roll, pitch, yaw], axis=-1)
+
+
+def body_transform(pose) -> np.ndarray:
+    """(..., 4, 4) world <- body for a body pose (..., 6) = (x, y, z, roll, pitch, yaw)."""
+    pose = np.asarray(pose, dtype=float)
+    if pose.shape[-1] != 6:
+        raise ValueError(f"body pose must have shape (..., 6), got {pose.shape}")
+    t = np.zeros(pose.shape[:-1] + (4, 4))
+    t[..., :3, :3] = rpy_matrix(pose[..., 3:])
+    t[..., :3, 3] = pose[..., :3]
+    t[..., 3, 3] = 1.0
+    return t
+
+
+_BASES = BASE_TRANSFORMS  # (6, 4, 4) body <- leg base: the paper's O_i (read-only)
+_BASE_R, _BASE_T = _BASES[:, :3, :3], _BASES[:, :3, 3]
+_LEG_SIGNS = np.array([_sign(side) for side in SIDES])  # (6,) +1 right, -1 left
+
+
+def feet_body(q18) -> np.ndarray:
+    """(..., 6, 3) foot points in the body frame for joints q18 (..., 18)."""
+    q = np.asarray(q18, dtype=float)
+    if q.shape[-1] != 18:
+        raise ValueError(f"q18 must have shape (..., 18), got {q.shape}")
+    fk = _fk(q.reshape(q.shape[:-1] + (6, 3)), _LEG_SIGNS)  # all legs in one pass
+    out = np.empty(fk.shape)
+    # the rotation leg by leg, as the same matmul, so the result is bit for bit the same
+    for i in range(6):
+        out[..., i, :] = fk[..., i, :] @ _BASE_R[i].T + _BASE_T[i]
+    return out
+
+
+def robot_fk(body_pose, q18) -> np.ndarray:
+    """(..., 6, 3) world foot points: S = O_R · O_i · A1..A4 (paper eq 4)."""
+    fb = feet_body(q18)
+    t = body_transform(body_pose)
+    return np.einsum("...ij,...kj->...ki", t[..., :3, :3], fb) + t[..., None, :3, 3]
+
+
+def world_to_body(body_pose, points) -> np.ndarray:
+    """Points (..., k, 3) in world -> body frame of body_pose (..., 6)."""
+    t = body_transform(body_pose)
+    pts = np.asarray(points, dtype=float) - t[..., None, :3, 3]
+    return pts @ t[..., :3, :3]
+
+
+def joints_from_feet_body(feet, elbow: str = "up", raise_on_error: bool = True):
+    """18 joints (..., 18) from foot points in the body frame (..., 6, 3).
+
+    Raises UnreachableError naming the leg; with ``raise_on_error=False`` returns
+    ``(q18, ok (..., 6))``.
+    """
+    feet = np.asarray(feet, dtype=float)
+    if feet.shape[-2:] != (6, 3):
+        raise ValueError(f"feet must have shape (..., 6, 3), got {feet.shape}")
+    p = np.empty(feet.shape)
+    for i in range(6):  # base <- body, leg by leg as the same matmul (bit for bit)
+        p[..., i, :] = (feet[..., i, :] - _BASE_T[i]) @ _BASE_R[i]
+    q, ok, reason = _ik(p, _LEG_SIGNS, _elbow_sign(elbow), True)  # all legs in one pass
+    if raise_on_error and not ok.all():
+        i = int(np.flatnonzero(~ok.reshape(-1, 6).all(axis=0))[0])  # the first leg failing
+        oki = ok[..., i]
+        idx = np.argwhere(~np.atleast_1d(oki))[0]
+        flat = np.ravel_multi_index(idx, np.atleast_1d(oki).shape)
+        pp, qq = p[..., i, :].reshape(-1, 3)[flat], q[..., i, :].reshape(-1, 3)[flat]
+        rc = int(np.atleast_1d(reason[..., i]).ravel()[flat])
+        err = _describe(pp, SIDES[i], rc, qq, LEG_NAMES[i])
+        fb = feet.reshape(-1, 6, 3)[flat, i]
+        err.args = (f"{err.args[0]} (body frame ({fb[0]:.4f}, {fb[1]:.4f}, {fb[2]:.4f}) m)",)
+        raise err
+    q18 = q.reshape(feet.shape[:-2] + (18,))
+    return q18 if raise_on_error else (q18, ok)
+
+
+def robot_ik(body_pose, feet_world, elbow: str = "up", raise_on_error: bool = True):
+    """18 joints (..., 18) placing the feet at world points (..., 6, 3) for a body pose."""
+    return joints_from_feet_body(world_to_body(body_pose, feet_world), elbow, raise_on_error)
+
+
+def standing_joints(elbow: str = "up") -> np.ndarray:
+    """(18,) joint vector of the nominal standing pose (`ragno.robot.neutral_stance`)."""
+    from ragno.robot.geometry import neutral_stance
+
+    return joints_from_feet_body(neutral_stance(), elbow)
+
+
+def standing_body_pose() -> np.ndarray:
+    """(6,) world body pose of the nominal stance at the origin on flat ground (z = 0)."""
+    return np.array([0.0, 0.0, ROBOT.body_height, 0.0, 0.0, 0.0])
+
+
+# ------------------------------------------------------------- body motion from feet
+def rigid_fit(p_from, p_to, weights=None, planar: bool = False) -> np.ndarray:
+    """Least-squares rigid transform T (..., 4, 4) with p_to ≈ T·p_from (Kabsch).
+
+    p_from, p_to: (..., k, 3). weights (..., k) (0 drops a point, e.g. swing legs).
+    ``planar=True`` fits only x, y and yaw (z and tilt untouched): the 2-D Kabsch.
+    """
+    a = np.asarray(p_from, dtype=float)
+    b = np.asarray(p_to, dtype=float)
+    if a.shape != b.shape or a.shape[-1] != 3:
+        raise ValueError(f"point sets must both be (..., k, 3), got {a.shape} and {b.shape}")
+    w = (
+        np.ones(a.shape[:-1])
+        if weights is None
+        else np.broadcast_to(np.asarray(weights, dtype=float), a.shape[:-1])
+    )
+    wsum = w.sum(axis=-1, keepdims=True)
+    if np.any(wsum <= 0):
+        raise ValueError("rigid_fit needs at least one point with positive weight")
+    dims = 2 if planar else 3
+    ca = (w[..., None] * a).sum(-2) / wsum
+    cb = (w[..., None] * b).sum(-2) / wsum
+    ac, bc = a - ca[..., None, :], b - cb[..., None, :]
+    h = np.einsum("...k,...ki,...kj->...ij", w, ac[..., :dims], bc[..., :dims])
+    u, _, vt = np.linalg.svd(h)
+    det = np.linalg.det(np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2))
+    fix = np.ones(h.shape[:-1])
+    fix[..., -1] = np.sign(det) + (det == 0)  # no reflections
+    r_d = np.swapaxes(vt, -1, -2) @ (fix[..., :, None] * np.swapaxes(u, -1, -2))
+    r = np.broadcast_to(np.eye(3), a.shape[:-2] + (3, 3)).copy()
+    r[..., :dims, :dims] = r_d
+    t = cb - np.einsum("...ij,...j->...i", r, ca)
+    if planar:
+        t[..., 2] = 0.0
+    out = np.zeros(a.shape[:-2] + (4, 4))
+    out[..., :3, :3], out[..., :3, 3], out[..., 3, 3] = r, t, 1.0
+    return out
+
+
+def body_motion_from_feet(feet_before, feet_after, contact=None, planar: bool = False):
+    """Body displacement (..., 4, 4) from the stance feet's motion in the body frame.
+
+    The paper's "the tip moves right, so the hip (body) moves left": stance feet stay put
+    in the world, so if their body-frame points go from `feet_before` to `feet_after`
+    (..., k, 3), the body moved by the inverse of the feet's rigid motion. The result is
+    the new body frame expressed in the old one (old_body <- new_body). `contact` (..., k)
+    masks the stance feet.
+    """
+    t = rigid_fit(feet_before, feet_after, weights=contact, planar=planar)
+    inv = np.zeros_like(t)
+    r = t[..., :3, :3]
+    inv[..., :3, :3] = np.swapaxes(r, -1, -2)
+    inv[..., :3, 3] = -np.einsum("...ji,...j->...i", r, t[..., :3, 3])
+    inv[..., 3, 3] = 1.0
+    return inv
+
+
+def transform_to_xyyaw(t) -> np.ndarray:
+    """(..., 3) (dx, dy, dyaw) of planar transforms (..., 4, 4)."""
+    t = np.asarray(t, dtype=float)
+    return np.stack([t[..., 0, 3], t[..., 1, 3], np.arctan2(t[..., 1, 0], t[..., 0, 0])], -1)
+
+
+__all__ = [
+    "D",
+    "JOINT_LIMITS",
+    "JOINT_LIMITS_18",
+    "JOINT_NAMES",
+    "L1",
+    "L2",
+    "L3",
+    "LEG_NAMES",
+    "NEUTRAL_ANGLE",
+    "UnreachableError",
+    "angle_to_pulse_us",
+    "angles_to_pulses_us",
+    "body_motion_from_feet",
+    "body_transform",
+    "feet_body",
+    "joints_from_feet_body",
+    "leg_fk",
+    "leg_ik",
+    "leg_ik_batch",
+    "leg_index",
+    "matrix_rpy",
+    "mdh_fixed_poses",
+    "mdh_table",
+    "mdh_transforms",
+    "pulse_us_to_angle",
+    "pulses_us_to_angles",
+    "rigid_fit",
+    "robot_fk",
+    "robot_ik",
+    "rpy_matrix",
+    "standing_body_pose",
+    "standing_joints",
+    "transform_to_xyyaw",
+    "within_limits",
+    "world_to_body",
+]

@@ -1,0 +1,1 @@
+"""The node runtime: Zenoh sessions, typed endpoints, validated codec, wire bytes."""

@@ -1,0 +1,1 @@
+"""The MuJoCo robot: model, servos, sensors, terrain, the engine sim and hil step."""

@@ -1,0 +1,1 @@
+"""The live Rerun view: what it draws and the geometry behind it."""

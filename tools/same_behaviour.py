@@ -1,0 +1,86 @@
+"""Record every scenario's lockstep metrics, or check them against a record, bit for bit.
+
+A refactor must not change behaviour: a lockstep run is deterministic, so its metrics
+JSON (all but the machine-dependent `rtf`) is the same before and after. Run
+
+    .venv/bin/python tools/same_behaviour.py record before.json     # on the old code
+    .venv/bin/python tools/same_behaviour.py compare before.json    # on the new code
+
+`compare` prints each scenario that differs, field by field, and exits 1 if any does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+# Wall-clock figures: they depend on the machine, not on the behaviour.
+MACHINE_DEPENDENT = {"rtf"}
+
+
+def scenario_files(names: list[str]) -> list[Path]:
+    files = sorted((REPO / "scenarios").glob("*.yaml"))
+    return [f for f in files if not names or f.stem in names]
+
+
+def run_one(path: Path) -> dict:
+    ragno = Path(sys.executable).with_name("ragno")
+    proc = subprocess.run([str(ragno), "run", str(path), "--lockstep", "--json"],
+                          capture_output=True, text=True, cwd=REPO)
+    if proc.returncode != 0:
+        return {"error": f"exit {proc.returncode}: {proc.stderr.strip()[-400:]}"}
+    m = json.loads(proc.stdout.strip().splitlines()[-1])
+    return {k: v for k, v in m.items() if k not in MACHINE_DEPENDENT}
+
+
+def record(out: Path, names: list[str]) -> int:
+    results = {}
+    for i, f in enumerate(scenario_files(names), 1):
+        t0 = time.monotonic()
+        results[f.stem] = run_one(f)
+        print(f"[{i}] {f.stem}: {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
+    out.write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
+    print(f"wrote {out} ({len(results)} scenarios)")
+    return 0
+
+
+def diff(a, b, path=""):
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            yield from diff(a.get(k), b.get(k), f"{path}.{k}" if path else k)
+    elif a != b:
+        yield f"{path}: {a!r} -> {b!r}"
+
+
+def compare(ref: Path, names: list[str]) -> int:
+    before = json.loads(ref.read_text())
+    bad = 0
+    for f in scenario_files(names):
+        if f.stem not in before:
+            print(f"{f.stem}: not in {ref}, skipped")
+            continue
+        changes = list(diff(before[f.stem], run_one(f)))
+        print(f"{f.stem}: {'same' if not changes else 'DIFFERS'}", flush=True)
+        for c in changes:
+            print(f"   {c}")
+        bad += bool(changes)
+    print(f"{bad} scenario(s) differ")
+    return 1 if bad else 0
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("action", choices=["record", "compare"])
+    p.add_argument("file", type=Path, help="the metrics record (JSON)")
+    p.add_argument("scenarios", nargs="*", help="scenario names (default: all)")
+    a = p.parse_args()
+    return record(a.file, a.scenarios) if a.action == "record" else compare(a.file, a.scenarios)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
