@@ -77,11 +77,15 @@ def gait_timing(ticks: int = 300, rounds: int = 3) -> dict:
         lim.limit(v, spec)
         return 1000 * (time.perf_counter() - t)
 
-    return {"engine_ms_per_tick": round(engine, 3),
-            "limiter_ms_new_command": round(float(np.median(
-                [miss((0.10, 0.0, 0.0)) for _ in range(15)])), 2),
-            "limiter_ms_new_command_clamped": round(float(np.median(
-                [miss((0.4, 0.0, 0.0)) for _ in range(15)])), 2)}
+    return {
+        "engine_ms_per_tick": round(engine, 3),
+        "limiter_ms_new_command": round(
+            float(np.median([miss((0.10, 0.0, 0.0)) for _ in range(15)])), 2
+        ),
+        "limiter_ms_new_command_clamped": round(
+            float(np.median([miss((0.4, 0.0, 0.0)) for _ in range(15)])), 2
+        ),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -110,20 +114,21 @@ def main(argv: list[str] | None = None) -> int:
                 "rtf": m["rtf"],
             }
         for name, leveling in (("on", "true"), ("off", "false")):
-            m = _run(SLOPE.format(name=name, leveling=leveling, duration=args.duration),
-                     tmp, log)
+            m = _run(SLOPE.format(name=name, leveling=leveling, duration=args.duration), tmp, log)
             out["slope"][f"leveling_{name}"] = {
-                "steady_tilt_deg": m["steady_tilt_deg"], "max_tilt_deg": m["max_tilt_deg"],
+                "steady_tilt_deg": m["steady_tilt_deg"],
+                "max_tilt_deg": m["max_tilt_deg"],
                 "steady_speed_mps": m["steady_speed_mps"],
                 "min_stability_margin_m": m["min_stability_margin_m"],
-                "supply_current_a": m["supply_current_a"], "fell": m["fell"]}
+                "supply_current_a": m["supply_current_a"],
+                "fell": m["fell"],
+            }
     tri = out["gaits"]["tripod"]
     out["goals"] = {
         "tripod_speed_ge_0.16": tri["steady_speed_mps"] >= 0.16,
         "drift_lt_5pct": all(g["drift_pct"] < 5 for g in out["gaits"].values()),
         "slope_tilt_lt_3deg_leveled": out["slope"]["leveling_on"]["steady_tilt_deg"] < 3,
-        "never_fell": not any(g["fell"] for g in (*out["gaits"].values(),
-                                                    *out["slope"].values())),
+        "never_fell": not any(g["fell"] for g in (*out["gaits"].values(), *out["slope"].values())),
     }
     out["wall_s"] = round(time.monotonic() - t0, 1)
     out["timing"] = gait_timing()
@@ -132,18 +137,25 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print("gait     speed m/s  margin mm  current A  drift %  yaw deg  limited by")
         for g, r in out["gaits"].items():
-            print(f"{g:8s} {r['steady_speed_mps']:9.3f} {1000 * r['min_stability_margin_m']:10.1f}"
-                  f" {r['supply_current_a']:10.2f} {r['drift_pct']:8.2f} "
-                  f"{r['yaw_drift_deg']:8.2f}  {(r['clamped_by'] or ['-'])[0]}")
+            print(
+                f"{g:8s} {r['steady_speed_mps']:9.3f} {1000 * r['min_stability_margin_m']:10.1f}"
+                f" {r['supply_current_a']:10.2f} {r['drift_pct']:8.2f} "
+                f"{r['yaw_drift_deg']:8.2f}  {(r['clamped_by'] or ['-'])[0]}"
+            )
         for k, r in out["slope"].items():
-            print(f"10 deg slope, {k.replace('_', ' ')}: tilt {r['steady_tilt_deg']:.1f} deg "
-                  f"(max {r['max_tilt_deg']:.1f}), {r['steady_speed_mps']:.3f} m/s")
+            print(
+                f"10 deg slope, {k.replace('_', ' ')}: tilt {r['steady_tilt_deg']:.1f} deg "
+                f"(max {r['max_tilt_deg']:.1f}), {r['steady_speed_mps']:.3f} m/s"
+            )
         tm = out["timing"]
-        print(f"engine {tm['engine_ms_per_tick']:.2f} ms/tick; stride limiter per new command "
-              f"{tm['limiter_ms_new_command']:.1f} ms ({tm['limiter_ms_new_command_clamped']:.1f} "
-              f"ms clamped); {out['wall_s']:.0f} s wall")
-        print("goals: " + ", ".join(f"{k} {'ok' if v else 'MISSED'}"
-                                    for k, v in out["goals"].items()))
+        print(
+            f"engine {tm['engine_ms_per_tick']:.2f} ms/tick; stride limiter per new command "
+            f"{tm['limiter_ms_new_command']:.1f} ms ({tm['limiter_ms_new_command_clamped']:.1f} "
+            f"ms clamped); {out['wall_s']:.0f} s wall"
+        )
+        print(
+            "goals: " + ", ".join(f"{k} {'ok' if v else 'MISSED'}" for k, v in out["goals"].items())
+        )
     return 0 if all(out["goals"].values()) else 1
 
 

@@ -57,8 +57,9 @@ class Host:
 LEG_ELF = hh.LEG_ELF
 
 
-def run_speed(seconds: float, legs: int = 6, quantum_us: int = 10, traffic: bool = True,
-              sync_us: int = 10000) -> float:
+def run_speed(
+    seconds: float, legs: int = 6, quantum_us: int = 10, traffic: bool = True, sync_us: int = 10000
+) -> float:
     inputs = hh.Inputs()
     with hh.Harness(legs=legs, quantum_us=quantum_us, sync_us=sync_us, leg_elf=LEG_ELF) as h:
         host = Host(h)
@@ -82,12 +83,14 @@ def run_coupled(seconds: float) -> float:
     from ragno.scenario import parse_scenario
 
     tmp = tempfile.TemporaryDirectory(prefix="bench-hil-")
-    c = Coupling(HilConfig(realtime_factor=0.0, run_dir=tmp.name),
-                 parse_scenario(DEFAULT_SCENARIO, "<flat>"))
+    c = Coupling(
+        HilConfig(realtime_factor=0.0, run_dir=tmp.name), parse_scenario(DEFAULT_SCENARIO, "<flat>")
+    )
     c.start()
     try:
         host = Host(c.harness)
         from ragno.robot import kinematics
+
         stand = kinematics.angles_to_pulses_us(kinematics.standing_joints())
         every = int(round(0.02 / c.sync_s))
         n = int(round(seconds / c.sync_s))
@@ -116,7 +119,7 @@ def run_latency(trials: int, seed: int = 1) -> dict:
         host.refs(cur)
         h.run_for(0.1, inputs)
         for i in range(trials):
-            h.run_for(float(rng.uniform(0.0, 0.02)) + 0.02, inputs)   # random frame phase
+            h.run_for(float(rng.uniform(0.0, 0.02)) + 0.02, inputs)  # random frame phase
             jitter = max(jitter, float(np.max(np.abs(h.report.widths_us - cur))))
             cur = b if i % 2 == 0 else a
             before = h.report.changed_t.copy()
@@ -124,8 +127,7 @@ def run_latency(trials: int, seed: int = 1) -> dict:
             end = h.report.t + 0.1
             while h.report.t < end:
                 r = h.step(inputs)
-                done = np.all(np.abs(r.widths_us - cur) < 20) and \
-                    np.all(r.changed_t != before)
+                done = np.all(np.abs(r.widths_us - cur) < 20) and np.all(r.changed_t != before)
                 if done:
                     break
             else:
@@ -133,13 +135,15 @@ def run_latency(trials: int, seed: int = 1) -> dict:
             lat.append(float(np.max(r.changed_t) - r.rx_t))
             host.drain()
     ms = np.array(lat) * 1000.0
-    return {"latency_ms_min": round(float(ms.min()), 2),
-            "latency_ms_median": round(float(np.median(ms)), 2),
-            "latency_ms_p95": round(float(np.percentile(ms, 95)), 2),
-            "latency_ms_max": round(float(ms.max()), 2),
-            "frame_on_wire_ms": round(sp.SetRefs.SIZE * 10 / sp.BAUD * 1000, 2),
-            "latency_trials": trials,
-            "jitter_us_max": round(jitter, 3)}
+    return {
+        "latency_ms_min": round(float(ms.min()), 2),
+        "latency_ms_median": round(float(np.median(ms)), 2),
+        "latency_ms_p95": round(float(np.percentile(ms, 95)), 2),
+        "latency_ms_max": round(float(ms.max()), 2),
+        "frame_on_wire_ms": round(sp.SetRefs.SIZE * 10 / sp.BAUD * 1000, 2),
+        "latency_trials": trials,
+        "jitter_us_max": round(jitter, 3),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -148,8 +152,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trials", type=int, default=40, help="latency trials")
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
     ap.add_argument("--no-physics", action="store_true", help="skip rtf_coupled (MuJoCo)")
-    ap.add_argument("--repeat", type=int, default=3,
-                    help="speed figures: the median of this many runs (a shared machine)")
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        help="speed figures: the median of this many runs (a shared machine)",
+    )
     ap.add_argument("--leg-elf", help="another ATmega8 image (default firmware/build/leg.elf)")
     ap.add_argument("--latency-only", action="store_true", help="only the latency figures")
     args = ap.parse_args(argv)

@@ -58,26 +58,42 @@ def run_exchanges(link: SerialLink, seconds: float, depth: int, warmup: float = 
     while time.perf_counter() < t_end:
         if not slots.acquire(timeout=1.0):
             raise RuntimeError("the virtual robot stopped answering")
-        pulses[sent % sp.NUM_SERVOS] = 1400 + sent % 200     # a moving reference
-        link.send(sp.SetRefs(pulses_us=pulses, modes=modes, seq=link.next_seq()),
-                  sp.StateRequest(seq=link.next_seq()))
+        pulses[sent % sp.NUM_SERVOS] = 1400 + sent % 200  # a moving reference
+        link.send(
+            sp.SetRefs(pulses_us=pulses, modes=modes, seq=link.next_seq()),
+            sp.StateRequest(seq=link.next_seq()),
+        )
         sent += 1
-    for _ in range(depth):                                     # let the tail come back
+    for _ in range(depth):  # let the tail come back
         slots.acquire(timeout=1.0)
     t0, t1 = t_start + warmup, t_end
     n = sum(1 for t in got if t0 <= t < t1)
-    window = sorted(rtts[len(rtts) // 10:]) or [float("nan")]
-    return {"exchanges_per_s": n / seconds, "sent": sent, "answered": len(got),
-            "rtt_ms_p50": 1000 * window[len(window) // 2],
-            "rtt_ms_p99": 1000 * window[min(len(window) - 1, int(0.99 * len(window)))]}
+    window = sorted(rtts[len(rtts) // 10 :]) or [float("nan")]
+    return {
+        "exchanges_per_s": n / seconds,
+        "sent": sent,
+        "answered": len(got),
+        "rtt_ms_p50": 1000 * window[len(window) // 2],
+        "rtt_ms_p99": 1000 * window[min(len(window) - 1, int(0.99 * len(window)))],
+    }
 
 
 def measure(duplex: str, baud: int, seconds: float, depth: int, tmp: Path) -> dict:
     link_path = tmp / f"robot-{duplex}-{depth}.tty"
     robot = subprocess.Popen(
-        [sys.executable, str(ROOT / "tests" / "virtual_robot.py"), "--link", str(link_path),
-         "--pace-baud", str(baud), "--duplex", duplex],
-        stdout=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            str(ROOT / "tests" / "virtual_robot.py"),
+            "--link",
+            str(link_path),
+            "--pace-baud",
+            str(baud),
+            "--duplex",
+            duplex,
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         line = robot.stdout.readline()
         if not line.startswith("ready"):
@@ -99,8 +115,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bench_link", description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="measuring time per run")
     ap.add_argument("--depth", type=int, default=2, help="exchanges in flight (1: none)")
-    ap.add_argument("--duplex", choices=("half", "full"), default="half",
-                    help="wire model of the paced robot (default half: the limit's model)")
+    ap.add_argument(
+        "--duplex",
+        choices=("half", "full"),
+        default="half",
+        help="wire model of the paced robot (default half: the limit's model)",
+    )
     ap.add_argument("--baud", type=int, default=sp.BAUD)
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
@@ -111,8 +131,11 @@ def main(argv: list[str] | None = None) -> int:
     limit = bytes_per_s / (up + down if args.duplex == "half" else max(up, down))
     with tempfile.TemporaryDirectory(prefix="bench_link") as tmp:
         piped = measure(args.duplex, args.baud, args.seconds, args.depth, Path(tmp))
-        single = measure(args.duplex, args.baud, min(args.seconds, 2.0), 1, Path(tmp)) \
-            if args.depth > 1 else piped
+        single = (
+            measure(args.duplex, args.baud, min(args.seconds, 2.0), 1, Path(tmp))
+            if args.depth > 1
+            else piped
+        )
     rate = piped["exchanges_per_s"]
     out = {
         "bench": "link",
@@ -136,13 +159,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"serial link at {args.baud} baud 8N1, {args.duplex} duplex, "
-              f"{up + down} bytes per exchange")
-        print(f"  pipelined (depth {args.depth}): {rate:7.1f} exchanges/s "
-              f"= {out['ratio']:.1%} of {limit:.1f}/s, {out['vs_paper']:.1f}x the paper's 10/s")
+        print(
+            f"serial link at {args.baud} baud 8N1, {args.duplex} duplex, "
+            f"{up + down} bytes per exchange"
+        )
+        print(
+            f"  pipelined (depth {args.depth}): {rate:7.1f} exchanges/s "
+            f"= {out['ratio']:.1%} of {limit:.1f}/s, {out['vs_paper']:.1f}x the paper's 10/s"
+        )
         print(f"  one at a time      : {out['unpipelined_per_s']:7.1f} exchanges/s")
-        print(f"  round trip         : p50 {out['rtt_ms_p50']:.2f} ms, "
-              f"p99 {out['rtt_ms_p99']:.2f} ms")
+        print(
+            f"  round trip         : p50 {out['rtt_ms_p50']:.2f} ms, p99 {out['rtt_ms_p99']:.2f} ms"
+        )
         print(f"  goal (>= 80 % of the limit, >= 5x the paper): {out['goal_met']}")
     return 0 if clean else 1
 

@@ -43,11 +43,12 @@ import numpy as np  # noqa: E402
 from ragno.scenario import parse_scenario  # noqa: E402
 
 SCENARIO = "name: bench\nduration: 3600\n"
-CYCLE_TICKS = 50     # the scripted walk repeats every second (50 ticks)
+CYCLE_TICKS = 50  # the scripted walk repeats every second (50 ticks)
 
 
 def _commands(period: float):
     from scripted import tripod_command
+
     return [tripod_command(k * period + 1.0, vx=0.08) for k in range(CYCLE_TICKS)]
 
 
@@ -88,6 +89,7 @@ def bench_physics(seconds: float) -> dict:
     wall_bare = time.perf_counter() - t0
 
     from ragno.twin import state
+
     vec = np.empty(state.SIZE)
     mujoco.mj_copyData(e.d, e.m, start)
     e.reset()
@@ -100,12 +102,15 @@ def bench_physics(seconds: float) -> dict:
         current += e.supply_current()
     wall = time.perf_counter() - t0
     sim_t = ticks * e.period
-    return {"rtf_bare_mj_step": sim_t / wall_bare,
-            "bare_step_us": 1e6 * wall_bare / len(controls),
-            "bare_same_walk": bool(np.allclose(bare.qpos[:3], end_pose[:3], atol=1e-6)),
-            "rtf_physics": sim_t / wall, "tick_us": 1e6 * wall / ticks,
-            "walk_distance_m": float(e.body_pose()[0]),
-            "supply_current_walking_a": current / ticks}
+    return {
+        "rtf_bare_mj_step": sim_t / wall_bare,
+        "bare_step_us": 1e6 * wall_bare / len(controls),
+        "bare_same_walk": bool(np.allclose(bare.qpos[:3], end_pose[:3], atol=1e-6)),
+        "rtf_physics": sim_t / wall,
+        "tick_us": 1e6 * wall / ticks,
+        "walk_distance_m": float(e.body_pose()[0]),
+        "supply_current_walking_a": current / ticks,
+    }
 
 
 def bench_standing(seconds: float) -> dict:
@@ -127,8 +132,12 @@ def _free_port() -> int:
 
 
 def _peer(endpoint: str, robot: str, role: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, __file__, "--_peer", role, endpoint, robot],
-                            stdout=subprocess.PIPE, stdin=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, __file__, "--_peer", role, endpoint, robot],
+        stdout=subprocess.PIPE,
+        stdin=subprocess.PIPE,
+        text=True,
+    )
 
 
 def bench_service(seconds: float, lockstep: bool, process: bool = True) -> dict:
@@ -139,15 +148,20 @@ def bench_service(seconds: float, lockstep: bool, process: bool = True) -> dict:
     robot = f"bench{uuid.uuid4().hex[:8]}"
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     opts = NodeOptions(robot=robot, multicast=False, listen=[endpoint])
-    cfg = SimConfig(lockstep=lockstep, duration=seconds, realtime_factor=1000.0, noise=True,
-                    physics_process=process)
+    cfg = SimConfig(
+        lockstep=lockstep,
+        duration=seconds,
+        realtime_factor=1000.0,
+        noise=True,
+        physics_process=process,
+    )
     with Node("sim", opts, params=cfg, install_signals=False) as node:
         svc = SimService(node, cfg, parse_scenario(SCENARIO))
         peer = _peer(endpoint, robot, "gait" if lockstep else "realtime")
         assert peer.stdout is not None and peer.stdin is not None
         if peer.stdout.readline().strip() != "ready":
             raise RuntimeError("bench peer did not start")
-        time.sleep(0.5)                      # let the peers match their declarations
+        time.sleep(0.5)  # let the peers match their declarations
         cpu0 = time.process_time()
         if process:
             if svc.run_process() != 0:
@@ -165,15 +179,17 @@ def bench_service(seconds: float, lockstep: bool, process: bool = True) -> dict:
     mode = "rtf_lockstep" if lockstep else "rtf_service"
     name = mode if process else mode + "_in_process"
     ticks = max(1, int(fig.get("tick", 1)) - 1)
-    return {name: fig.get("sim_time", 0.0) / max(svc.run_wall, 1e-9),
-            # The loop's wall time in publishing (building the bytes, handing them over)
-            # and taking the commands, measured by the loop itself.
-            f"{name}_io_us_per_tick": fig.get("io_us_per_tick", 0.0),
-            f"{name}_service_cpu_us_per_tick": 1e6 * cpu / ticks,
-            f"{name}_messages_received": got.get("received", 0),
-            f"{name}_commands_applied": fig.get("commands_applied", 0),
-            f"{name}_stale": fig.get("commands_stale", 0),
-            f"{name}_timeouts": fig.get("lockstep_timeouts", 0)}
+    return {
+        name: fig.get("sim_time", 0.0) / max(svc.run_wall, 1e-9),
+        # The loop's wall time in publishing (building the bytes, handing them over)
+        # and taking the commands, measured by the loop itself.
+        f"{name}_io_us_per_tick": fig.get("io_us_per_tick", 0.0),
+        f"{name}_service_cpu_us_per_tick": 1e6 * cpu / ticks,
+        f"{name}_messages_received": got.get("received", 0),
+        f"{name}_commands_applied": fig.get("commands_applied", 0),
+        f"{name}_stale": fig.get("commands_stale", 0),
+        f"{name}_timeouts": fig.get("lockstep_timeouts", 0),
+    }
 
 
 def _peer_main(role: str, endpoint: str, robot: str) -> int:
@@ -183,6 +199,7 @@ def _peer_main(role: str, endpoint: str, robot: str) -> int:
 
     from ragno.msgs import JointCommand, keys
     from ragno.runtime import codec
+
     conf = zenoh.Config()
     conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
     conf.insert_json5("scouting/multicast/enabled", "false")
@@ -192,9 +209,11 @@ def _peer_main(role: str, endpoint: str, robot: str) -> int:
     answer = role != "count"
     cmds = [c.SerializeToString() for c in _commands(0.02)]
     try:
-        pub = session.declare_publisher(keys.CMD_JOINTS.expr(robot),
-                                        congestion_control=zenoh.CongestionControl.BLOCK,
-                                        express=True)
+        pub = session.declare_publisher(
+            keys.CMD_JOINTS.expr(robot),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            express=True,
+        )
 
         def on_clock(sample) -> None:
             clock = codec.decode(keys.SIM_CLOCK, sample.payload.to_bytes())
@@ -209,9 +228,16 @@ def _peer_main(role: str, endpoint: str, robot: str) -> int:
             count[0] += 1
 
         subs = [session.declare_subscriber(keys.SIM_CLOCK.expr(robot), on_clock)] if answer else []
-        subs += [session.declare_subscriber(k.expr(robot), on_state)
-                 for k in (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU,
-                           keys.TRUTH_POSE, keys.SIM_CLOCK)]
+        subs += [
+            session.declare_subscriber(k.expr(robot), on_state)
+            for k in (
+                keys.STATE_JOINTS,
+                keys.STATE_CONTACTS,
+                keys.STATE_IMU,
+                keys.TRUTH_POSE,
+                keys.SIM_CLOCK,
+            )
+        ]
         print("ready", flush=True)
         sys.stdin.read()
         for sub in subs:
@@ -223,14 +249,19 @@ def _peer_main(role: str, endpoint: str, robot: str) -> int:
 
 
 # Each figure and the details measured in the same pass.
-_COMPANIONS = {"rtf_bare_mj_step": ("bare_step_us", "bare_same_walk"),
-               "rtf_physics": ("tick_us", "walk_distance_m", "supply_current_walking_a")}
+_COMPANIONS = {
+    "rtf_bare_mj_step": ("bare_step_us", "bare_same_walk"),
+    "rtf_physics": ("tick_us", "walk_distance_m", "supply_current_walking_a"),
+}
 
 
 def best(out: dict, rounds: list[dict]) -> None:
     """Merge, per figure, the round where it was highest (other work shares the cores)."""
-    for key in [k for k in rounds[0] if k in _COMPANIONS or k in (
-            "rtf_service", "rtf_service_in_process", "rtf_lockstep")]:
+    for key in [
+        k
+        for k in rounds[0]
+        if k in _COMPANIONS or k in ("rtf_service", "rtf_service_in_process", "rtf_lockstep")
+    ]:
         top = max(rounds, key=lambda r: r[key])
         out[key] = top[key]
         for k, v in top.items():
@@ -243,8 +274,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bench_sim", description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="sim seconds per figure")
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    ap.add_argument("--repeat", type=int, default=3,
-                    help="rounds; each figure is the best round (the machine is shared)")
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        help="rounds; each figure is the best round (the machine is shared)",
+    )
     ap.add_argument("--no-io", action="store_true", help="skip the Zenoh figures")
     ap.add_argument("--_peer", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -264,15 +299,17 @@ def main(argv: list[str] | None = None) -> int:
         # the bare loop's time per tick; and the whole slowdown of the service against
         # the physics alone, the same way (it also holds every wait for the other side).
         out["io_cost_vs_bare"] = out["rtf_service_io_us_per_tick"] / bare_tick_us
-        out["io_cost_vs_bare_in_process"] = (out["rtf_service_in_process_io_us_per_tick"]
-                                             / bare_tick_us)
+        out["io_cost_vs_bare_in_process"] = (
+            out["rtf_service_in_process_io_us_per_tick"] / bare_tick_us
+        )
         slow = 1 / out["rtf_service"] - 1 / out["rtf_physics"]
         out["service_slowdown_vs_bare"] = slow * out["rtf_bare_mj_step"]
         out["service_vs_physics"] = out["rtf_service"] / out["rtf_physics"]
     out["goal_physics_20x"] = out["rtf_physics"] >= 20.0
     if "io_cost_vs_bare" in out:
-        out["goal_io_30pct"] = (out["io_cost_vs_bare"] <= 0.30
-                                and out["service_slowdown_vs_bare"] <= 0.30)
+        out["goal_io_30pct"] = (
+            out["io_cost_vs_bare"] <= 0.30 and out["service_slowdown_vs_bare"] <= 0.30
+        )
     if args.json:
         print(json.dumps(out, indent=None, sort_keys=False))
     else:

@@ -326,16 +326,22 @@ def same(a, b) -> bool:
     if isinstance(a, tuple):
         return all(same(x, y) for x, y in zip(a, b, strict=True))
     a, b = np.asarray(a), np.asarray(b)
-    return (a.shape == b.shape and a.dtype == b.dtype
-            and bool(np.array_equal(a, b, equal_nan=a.dtype.kind == "f")))
+    return (
+        a.shape == b.shape
+        and a.dtype == b.dtype
+        and bool(np.array_equal(a, b, equal_nan=a.dtype.kind == "f"))
+    )
 
 
 def max_diff(a, b) -> float:
     """0.0 if bit for bit the same, else the largest |a - b| (inf: shapes, NaNs or
     non-float values differ)."""
     if isinstance(a, (tuple, dict)):
-        pairs = zip(a.values(), b.values(), strict=True) if isinstance(a, dict) else zip(
-            a, b, strict=True)
+        pairs = (
+            zip(a.values(), b.values(), strict=True)
+            if isinstance(a, dict)
+            else zip(a, b, strict=True)
+        )
         return max(max_diff(x, y) for x, y in pairs)
     if same(a, b):
         return 0.0
@@ -382,7 +388,7 @@ def _cases(rng):
     qb = q_stand + rng.uniform(-0.3, 0.3, (12, 48, 18))
     feet1 = st + rng.uniform(-0.02, 0.02, (6, 3))
     feetb = st + rng.uniform(-0.04, 0.04, (12, 48, 6, 3))
-    look = st + rng.uniform(-0.02, 0.02, (4, 3, 6, 3))     # the guard's lift look-ahead
+    look = st + rng.uniform(-0.02, 0.02, (4, 3, 6, 3))  # the guard's lift look-ahead
     stance1 = np.array([True, False, True, False, True, True])
     stanceb = rng.random((48, 6)) < 0.6
     com1 = ref_center_of_mass(q1)
@@ -399,53 +405,127 @@ def _cases(rng):
         def call():
             it[0] = (it[0] + 1) % len(args_list)
             return fn(*args_list[it[0]])
+
         return call
 
     qbs = [(q,) for q in pts]
     return [
         ("robot.neutral_stance", "tick", ref_neutral_stance, robot.neutral_stance),
-        ("robot.leg_base_rotation", "tick", lambda: ref_leg_base_rotation(3),
-         lambda: robot.leg_base_rotation(3)),
-        ("robot.leg_base_transforms", "tick", ref_leg_base_transforms,
-         robot.leg_base_transforms),
-        ("kinematics.mdh_transforms(cum)", "tick", lambda: ref_mdh_transforms(q1[:3], "left", True),
-         lambda: kinematics.mdh_transforms(q1[:3], "left", True)),
-        ("kinematics.mdh_transforms(cum)", "batch", lambda: ref_mdh_transforms(qb[..., :3], "left", True),
-         lambda: kinematics.mdh_transforms(qb[..., :3], "left", True)),
-        ("kinematics.leg_ik_batch", "tick", lambda: ref_leg_ik_batch(p_leg[0], "right"),
-         lambda: kinematics.leg_ik_batch(p_leg[0], "right")),
-        ("kinematics.leg_ik_batch", "batch", lambda: ref_leg_ik_batch(p_leg, "right"),
-         lambda: kinematics.leg_ik_batch(p_leg, "right")),
-        ("kinematics.feet_body", "tick", lambda: ref_feet_body(q1), lambda: kinematics.feet_body(q1)),
-        ("kinematics.feet_body", "batch", lambda: ref_feet_body(qb), lambda: kinematics.feet_body(qb)),
-        ("kinematics.joints_from_feet_body", "tick",
-         lambda: ref_joints_from_feet_body(feet1, raise_on_error=False),
-         lambda: kinematics.joints_from_feet_body(feet1, raise_on_error=False)),
-        ("kinematics.joints_from_feet_body", "batch",
-         lambda: ref_joints_from_feet_body(feetb, raise_on_error=False),
-         lambda: kinematics.joints_from_feet_body(feetb, raise_on_error=False)),
-        ("stability.polygon_margin", "tick", lambda: ref_polygon_margin(com1, feet1, stance1),
-         lambda: stability.polygon_margin(com1, feet1, stance1)),
-        ("stability.polygon_margin", "look-ahead 12",
-         lambda: ref_polygon_margin(com1, look, stance1),
-         lambda: stability.polygon_margin(com1, look, stance1)),
-        ("stability.polygon_margin", "batch", lambda: ref_polygon_margin(comb, feetb, stanceb),
-         lambda: stability.polygon_margin(comb, feetb, stanceb)),
-        ("stability.center_of_mass", "tick", cycle(ref_center_of_mass, [(q1,), (q1 + 1e-6,)]),
-         cycle(stability.center_of_mass, [(q1,), (q1 + 1e-6,)])),
-        ("stability.center_of_mass", "batch", cycle(ref_center_of_mass, qbs),
-         cycle(stability.center_of_mass, qbs)),
-        ("stability.leg_points", "batch", cycle(ref_leg_points, qbs),
-         cycle(stability.leg_points, qbs)),
-        ("stability.segment_distance", "batch 576x9", lambda: ref_segment_distance(*segs),
-         lambda: stability.segment_distance(*segs)),
-        ("stability.adjacent_leg_clearance", "tick", cycle(ref_adjacent_leg_clearance, [(q1,), (q1 + 1e-6,)]),
-         cycle(stability.adjacent_leg_clearance, [(q1,), (q1 + 1e-6,)])),
-        ("stability.adjacent_leg_clearance", "batch", cycle(ref_adjacent_leg_clearance, qbs),
-         cycle(stability.adjacent_leg_clearance, qbs)),
-        ("stability.stability_margin", "batch",
-         lambda: ref_stability_margin(np.zeros(6), qb[0], stanceb),
-         lambda: stability.stability_margin(np.zeros(6), qb[0], stanceb)),
+        (
+            "robot.leg_base_rotation",
+            "tick",
+            lambda: ref_leg_base_rotation(3),
+            lambda: robot.leg_base_rotation(3),
+        ),
+        ("robot.leg_base_transforms", "tick", ref_leg_base_transforms, robot.leg_base_transforms),
+        (
+            "kinematics.mdh_transforms(cum)",
+            "tick",
+            lambda: ref_mdh_transforms(q1[:3], "left", True),
+            lambda: kinematics.mdh_transforms(q1[:3], "left", True),
+        ),
+        (
+            "kinematics.mdh_transforms(cum)",
+            "batch",
+            lambda: ref_mdh_transforms(qb[..., :3], "left", True),
+            lambda: kinematics.mdh_transforms(qb[..., :3], "left", True),
+        ),
+        (
+            "kinematics.leg_ik_batch",
+            "tick",
+            lambda: ref_leg_ik_batch(p_leg[0], "right"),
+            lambda: kinematics.leg_ik_batch(p_leg[0], "right"),
+        ),
+        (
+            "kinematics.leg_ik_batch",
+            "batch",
+            lambda: ref_leg_ik_batch(p_leg, "right"),
+            lambda: kinematics.leg_ik_batch(p_leg, "right"),
+        ),
+        (
+            "kinematics.feet_body",
+            "tick",
+            lambda: ref_feet_body(q1),
+            lambda: kinematics.feet_body(q1),
+        ),
+        (
+            "kinematics.feet_body",
+            "batch",
+            lambda: ref_feet_body(qb),
+            lambda: kinematics.feet_body(qb),
+        ),
+        (
+            "kinematics.joints_from_feet_body",
+            "tick",
+            lambda: ref_joints_from_feet_body(feet1, raise_on_error=False),
+            lambda: kinematics.joints_from_feet_body(feet1, raise_on_error=False),
+        ),
+        (
+            "kinematics.joints_from_feet_body",
+            "batch",
+            lambda: ref_joints_from_feet_body(feetb, raise_on_error=False),
+            lambda: kinematics.joints_from_feet_body(feetb, raise_on_error=False),
+        ),
+        (
+            "stability.polygon_margin",
+            "tick",
+            lambda: ref_polygon_margin(com1, feet1, stance1),
+            lambda: stability.polygon_margin(com1, feet1, stance1),
+        ),
+        (
+            "stability.polygon_margin",
+            "look-ahead 12",
+            lambda: ref_polygon_margin(com1, look, stance1),
+            lambda: stability.polygon_margin(com1, look, stance1),
+        ),
+        (
+            "stability.polygon_margin",
+            "batch",
+            lambda: ref_polygon_margin(comb, feetb, stanceb),
+            lambda: stability.polygon_margin(comb, feetb, stanceb),
+        ),
+        (
+            "stability.center_of_mass",
+            "tick",
+            cycle(ref_center_of_mass, [(q1,), (q1 + 1e-6,)]),
+            cycle(stability.center_of_mass, [(q1,), (q1 + 1e-6,)]),
+        ),
+        (
+            "stability.center_of_mass",
+            "batch",
+            cycle(ref_center_of_mass, qbs),
+            cycle(stability.center_of_mass, qbs),
+        ),
+        (
+            "stability.leg_points",
+            "batch",
+            cycle(ref_leg_points, qbs),
+            cycle(stability.leg_points, qbs),
+        ),
+        (
+            "stability.segment_distance",
+            "batch 576x9",
+            lambda: ref_segment_distance(*segs),
+            lambda: stability.segment_distance(*segs),
+        ),
+        (
+            "stability.adjacent_leg_clearance",
+            "tick",
+            cycle(ref_adjacent_leg_clearance, [(q1,), (q1 + 1e-6,)]),
+            cycle(stability.adjacent_leg_clearance, [(q1,), (q1 + 1e-6,)]),
+        ),
+        (
+            "stability.adjacent_leg_clearance",
+            "batch",
+            cycle(ref_adjacent_leg_clearance, qbs),
+            cycle(stability.adjacent_leg_clearance, qbs),
+        ),
+        (
+            "stability.stability_margin",
+            "batch",
+            lambda: ref_stability_margin(np.zeros(6), qb[0], stanceb),
+            lambda: stability.stability_margin(np.zeros(6), qb[0], stanceb),
+        ),
     ]
 
 
@@ -510,8 +590,11 @@ def gait_figures(repeat: int, ticks: int) -> dict:
         ref_ev = evaluate()
         ref_us = per_call_us(evaluate, repeat, 0.3)
     out["StrideLimiter.evaluate"] = {
-        "ref_ms": round(ref_us / 1000, 3), "new_ms": round(new_us / 1000, 3),
-        "speedup": round(ref_us / new_us, 2), "max_diff": max_diff(ref_ev, new_ev)}
+        "ref_ms": round(ref_us / 1000, 3),
+        "new_ms": round(new_us / 1000, 3),
+        "speedup": round(ref_us / new_us, 2),
+        "max_diff": max_diff(ref_ev, new_ev),
+    }
     best_new, best_ref = math.inf, math.inf
     for _ in range(max(1, repeat // 2)):
         w_new, ms = walk()
@@ -521,10 +604,15 @@ def gait_figures(repeat: int, ticks: int) -> dict:
         best_ref = min(best_ref, ms)
     rn, rr = w_new.record(), w_ref.record()
     out["engine ms/tick (kinematic walk)"] = {
-        "ref_ms": round(best_ref, 3), "new_ms": round(best_new, 3),
+        "ref_ms": round(best_ref, 3),
+        "new_ms": round(best_new, 3),
         "speedup": round(best_ref / best_new, 2),
-        "max_diff": (max_diff((rn.q, rn.feet, rn.margin), (rr.q, rr.feet, rr.margin))
-                     if rn.reasons == rr.reasons else math.inf)}
+        "max_diff": (
+            max_diff((rn.q, rn.feet, rn.margin), (rr.q, rr.feet, rr.margin))
+            if rn.reasons == rr.reasons
+            else math.inf
+        ),
+    }
     return out
 
 
@@ -541,24 +629,38 @@ def main(argv: list[str] | None = None) -> int:
         diff = max_diff(ref(), new())
         ref_us = per_call_us(ref, args.repeat)
         new_us = per_call_us(new, args.repeat)
-        rows.append({"function": name, "workload": load, "ref_us": round(ref_us, 1),
-                     "new_us": round(new_us, 1), "speedup": round(ref_us / new_us, 1),
-                     "max_diff": diff})
+        rows.append(
+            {
+                "function": name,
+                "workload": load,
+                "ref_us": round(ref_us, 1),
+                "new_us": round(new_us, 1),
+                "speedup": round(ref_us / new_us, 1),
+                "max_diff": diff,
+            }
+        )
     gait = {} if args.no_gait else gait_figures(args.repeat, args.ticks)
     if args.json:
         print(json.dumps({"functions": rows, "gait": gait}))
     else:
+
         def agree(d):
             return "bit-identical" if d == 0 else f"max |diff| {d:.1e}"
 
-        print(f"{'function':36s} {'workload':14s} {'ref us':>10s} {'new us':>10s} "
-              f"{'speedup':>8s}  result vs ref")
+        print(
+            f"{'function':36s} {'workload':14s} {'ref us':>10s} {'new us':>10s} "
+            f"{'speedup':>8s}  result vs ref"
+        )
         for r in rows:
-            print(f"{r['function']:36s} {r['workload']:14s} {r['ref_us']:10.1f} "
-                  f"{r['new_us']:10.1f} {r['speedup']:7.1f}x  {agree(r['max_diff'])}")
+            print(
+                f"{r['function']:36s} {r['workload']:14s} {r['ref_us']:10.1f} "
+                f"{r['new_us']:10.1f} {r['speedup']:7.1f}x  {agree(r['max_diff'])}"
+            )
         for k, r in gait.items():
-            print(f"{k:51s} {r['ref_ms']:8.3f} ms {r['new_ms']:7.3f} ms {r['speedup']:6.2f}x  "
-                  f"{agree(r['max_diff'])}")
+            print(
+                f"{k:51s} {r['ref_ms']:8.3f} ms {r['new_ms']:7.3f} ms {r['speedup']:6.2f}x  "
+                f"{agree(r['max_diff'])}"
+            )
     worst = max([r["max_diff"] for r in rows] + [r["max_diff"] for r in gait.values()])
     return 0 if worst <= TOL else 1
 

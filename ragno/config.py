@@ -33,8 +33,14 @@ class ConfigError(ValueError):
     """A bad configuration value; the message names the key and its source."""
 
 
-def param(default: Any, *, min: float | None = None, max: float | None = None,  # noqa: A002
-          choices: tuple | None = None, help: str = "") -> Any:  # noqa: A002
+def param(
+    default: Any,
+    *,
+    min: float | None = None,
+    max: float | None = None,  # noqa: A002
+    choices: tuple | None = None,
+    help: str = "",
+) -> Any:  # noqa: A002
     """A configuration field with its range and help text."""
     meta = {"min": min, "max": max, "choices": choices, "help": help}
     if isinstance(default, (list, dict)):
@@ -140,16 +146,18 @@ def _check_range(f: dataclasses.Field, value: Any, where: str) -> None:
             raise ConfigError(f"{where}: {value} is above the maximum {m['max']}")
 
 
-def _build(cls: type[C], values: dict[str, Any], source: str,
-           sources: dict[str, str] | None = None) -> C:
+def _build(
+    cls: type[C], values: dict[str, Any], source: str, sources: dict[str, str] | None = None
+) -> C:
     for name, f in _fields(cls).items():
         where = (sources or {}).get(name) or f"{source}: {name}"
         _check_range(f, values[name], where)
     return cls(**values)
 
 
-def load_yaml_mapping(path: str | os.PathLike, what: str,
-                      error: type[Exception] = ConfigError) -> dict:
+def load_yaml_mapping(
+    path: str | os.PathLike, what: str, error: type[Exception] = ConfigError
+) -> dict:
     """A YAML file whose top level is a mapping; `error(...)` names the file otherwise."""
     p = Path(path)
     if not p.is_file():
@@ -167,14 +175,21 @@ def _env_name(service: str, key: str) -> str:
     return f"RAGNO_{service.upper()}_{key.upper()}"
 
 
-def load_config(cls: type[C], service: str, *, file: str | os.PathLike | None = None,
-                env: typing.Mapping[str, str] | None = None,
-                flags: dict[str, Any] | None = None) -> C:
+def load_config(
+    cls: type[C],
+    service: str,
+    *,
+    file: str | os.PathLike | None = None,
+    env: typing.Mapping[str, str] | None = None,
+    flags: dict[str, Any] | None = None,
+) -> C:
     """Merge defaults, file, environment and flags into a checked `cls` instance."""
     env = os.environ if env is None else env
     fields = _fields(cls)
-    values = {n: (f.default_factory() if f.default_factory is not dataclasses.MISSING
-                  else f.default) for n, f in fields.items()}
+    values = {
+        n: (f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default)
+        for n, f in fields.items()
+    }
     sources: dict[str, str] = {}
     if file:
         path = Path(file)
@@ -183,8 +198,9 @@ def load_config(cls: type[C], service: str, *, file: str | os.PathLike | None = 
             doc = doc[service]
         for key, raw in doc.items():
             if key not in fields:
-                raise ConfigError(f"{path}: unknown key {key!r} for {service}; "
-                                  f"known: {', '.join(fields)}")
+                raise ConfigError(
+                    f"{path}: unknown key {key!r} for {service}; known: {', '.join(fields)}"
+                )
             values[key] = _coerce(fields[key], raw, f"{path}: {key}")
             sources[key] = f"{path}: {key}"
     for key, f in fields.items():
@@ -204,26 +220,31 @@ def load_config(cls: type[C], service: str, *, file: str | os.PathLike | None = 
 
 def add_config_args(parser: argparse.ArgumentParser, cls: type[Config]) -> None:
     """`--config FILE` and one flag per field, each with its default, range and help."""
-    parser.add_argument("--config", metavar="FILE",
-                        help="YAML file: the fields below at the top level or in a section "
-                             "named after the service")
+    parser.add_argument(
+        "--config",
+        metavar="FILE",
+        help="YAML file: the fields below at the top level or in a section named after the service",
+    )
     group = parser.add_argument_group("configuration (also RAGNO_<SERVICE>_<KEY> in the env)")
     for name, f in _fields(cls).items():
         tp, _ = _base_type(f.type)
         m = f.metadata
-        default = f.default_factory() if f.default_factory is not dataclasses.MISSING \
-            else f.default
+        default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
         bits = [m.get("help") or ""]
         if m.get("min") is not None or m.get("max") is not None:
             bits.append(f"range {m.get('min', '')}..{m.get('max', '')}")
         bits.append(f"default {default!r}")
-        kwargs: dict[str, Any] = {"dest": f"cfg_{name}", "default": None,
-                                  "help": "; ".join(b for b in bits if b)}
+        kwargs: dict[str, Any] = {
+            "dest": f"cfg_{name}",
+            "default": None,
+            "help": "; ".join(b for b in bits if b),
+        }
         if tp is bool:
             kwargs["action"] = argparse.BooleanOptionalAction
         else:
-            kwargs["metavar"] = "|".join(map(str, m["choices"])) if m.get("choices") else \
-                name.upper()
+            kwargs["metavar"] = (
+                "|".join(map(str, m["choices"])) if m.get("choices") else name.upper()
+            )
         group.add_argument(f"--{name.replace('_', '-')}", **kwargs)
 
 

@@ -31,8 +31,8 @@ TERRAIN_KINDS = ("flat", "slope", "steps", "rough", "holes")
 OBSTACLE_KINDS = ("box",)
 AXES = ("x", "y", "-x", "-y")
 MAX_DURATION = 24 * 3600.0
-MAX_LINEAR_SPEED = 2.0    # m/s, as ragno.runtime.codec accepts on cmd/velocity
-MAX_YAW_RATE = 10.0       # rad/s
+MAX_LINEAR_SPEED = 2.0  # m/s, as ragno.runtime.codec accepts on cmd/velocity
+MAX_YAW_RATE = 10.0  # rad/s
 
 
 class ScenarioError(ValueError):
@@ -64,8 +64,9 @@ def _located(text: str, source: str):
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc)
-        raise ScenarioError(source, mark.line + 1 if mark else None,
-                            f"not valid YAML: {problem}") from None
+        raise ScenarioError(
+            source, mark.line + 1 if mark else None, f"not valid YAML: {problem}"
+        ) from None
     if root is None:
         raise ScenarioError(source, 1, "the file is empty")
     scalars = yaml.constructor.SafeConstructor()
@@ -82,11 +83,15 @@ def _located(text: str, source: str):
                 if not isinstance(key, str):
                     raise ScenarioError(source, line, f"key {key!r} is not a name")
                 if key in out:
-                    raise ScenarioError(source, line,
-                                        f"duplicate key {key!r} (first on line {out.lines[key]})")
+                    raise ScenarioError(
+                        source, line, f"duplicate key {key!r} (first on line {out.lines[key]})"
+                    )
                 out[key] = conv(vnode)
-                out.lines[key] = vnode.start_mark.line + 1 if not isinstance(
-                    vnode, yaml.MappingNode | yaml.SequenceNode) else line
+                out.lines[key] = (
+                    vnode.start_mark.line + 1
+                    if not isinstance(vnode, yaml.MappingNode | yaml.SequenceNode)
+                    else line
+                )
             return out
         if isinstance(node, yaml.SequenceNode):
             seq = _Seq(conv(n) for n in node.value)
@@ -106,7 +111,7 @@ def _located(text: str, source: str):
 class FieldSpec:
     """One key of a section: its type, range and whether it must be present."""
 
-    type: str                       # float | int | bool | str | floats (a number or a list)
+    type: str  # float | int | bool | str | floats (a number or a list)
     min: float | None = None
     max: float | None = None
     choices: tuple | None = None
@@ -124,8 +129,7 @@ def _value(spec: FieldSpec, raw: Any, where: Callable[[], tuple[int, str]], key:
         items = list(raw) if isinstance(raw, list) else [raw]
         if not items:
             raise bad("needs at least one number")
-        return tuple(_value(FieldSpec("float", spec.min, spec.max), v, where, key)
-                     for v in items)
+        return tuple(_value(FieldSpec("float", spec.min, spec.max), v, where, key) for v in items)
     if spec.type == "bool":
         if not isinstance(raw, bool):
             raise bad(f"{raw!r} is not true or false")
@@ -151,18 +155,21 @@ def _value(spec: FieldSpec, raw: Any, where: Callable[[], tuple[int, str]], key:
     raise TypeError(f"unknown field type {spec.type}")
 
 
-def _section(doc: Any, specs: dict[str, FieldSpec], what: str, source: str,
-             line: int) -> dict[str, Any]:
+def _section(
+    doc: Any, specs: dict[str, FieldSpec], what: str, source: str, line: int
+) -> dict[str, Any]:
     """Validate one mapping against `specs`: unknown keys, types, ranges, required keys."""
     if not isinstance(doc, dict):
-        raise ScenarioError(source, line, f"{what} must be a mapping (key: value), "
-                                          f"not {type(doc).__name__}")
+        raise ScenarioError(
+            source, line, f"{what} must be a mapping (key: value), not {type(doc).__name__}"
+        )
     out = {}
     for key, raw in doc.items():
         kline = doc.lines.get(key, doc.line)
         if key not in specs:
-            raise ScenarioError(source, kline, f"unknown key {key!r} in {what}; "
-                                               f"known: {', '.join(specs)}")
+            raise ScenarioError(
+                source, kline, f"unknown key {key!r} in {what}; known: {', '.join(specs)}"
+            )
         out[key] = _value(specs[key], raw, lambda kline=kline: (kline, source), f"{what}.{key}")
     missing = [k for k, s in specs.items() if s.required and k not in out]
     if missing:
@@ -179,29 +186,44 @@ _COMMON_TERRAIN = {
 }
 TERRAIN_PARAMS: dict[str, dict[str, FieldSpec]] = {
     "flat": {},
-    "slope": {"angle_deg": FieldSpec("float", -30.0, 30.0, required=True),
-              "axis": FieldSpec("str", choices=AXES),
-              "at": FieldSpec("float", -50.0, 50.0)},
-    "steps": {"height": FieldSpec("float", -0.2, 0.2, required=True),
-              "at_x": FieldSpec("floats", -50.0, 50.0, required=True)},
-    "rough": {"amplitude": FieldSpec("float", 0.0, 0.1, required=True),
-              "seed": FieldSpec("int", 0, 2**31 - 1),
-              "scale": FieldSpec("float", 0.01, 2.0),
-              "resolution": FieldSpec("float", 0.002, 0.1),
-              "clear_radius": FieldSpec("float", 0.0, 2.0)},
-    "holes": {"size": FieldSpec("float", 0.005, 1.0, required=True),
-              "at_x": FieldSpec("floats", -50.0, 50.0, required=True),
-              "at_y": FieldSpec("floats", -50.0, 50.0),
-              "depth": FieldSpec("float", 0.005, 1.0)},
+    "slope": {
+        "angle_deg": FieldSpec("float", -30.0, 30.0, required=True),
+        "axis": FieldSpec("str", choices=AXES),
+        "at": FieldSpec("float", -50.0, 50.0),
+    },
+    "steps": {
+        "height": FieldSpec("float", -0.2, 0.2, required=True),
+        "at_x": FieldSpec("floats", -50.0, 50.0, required=True),
+    },
+    "rough": {
+        "amplitude": FieldSpec("float", 0.0, 0.1, required=True),
+        "seed": FieldSpec("int", 0, 2**31 - 1),
+        "scale": FieldSpec("float", 0.01, 2.0),
+        "resolution": FieldSpec("float", 0.002, 0.1),
+        "clear_radius": FieldSpec("float", 0.0, 2.0),
+    },
+    "holes": {
+        "size": FieldSpec("float", 0.005, 1.0, required=True),
+        "at_x": FieldSpec("floats", -50.0, 50.0, required=True),
+        "at_y": FieldSpec("floats", -50.0, 50.0),
+        "depth": FieldSpec("float", 0.005, 1.0),
+    },
 }
-_START = {"x": FieldSpec("float", -50.0, 50.0), "y": FieldSpec("float", -50.0, 50.0),
-          "yaw_deg": FieldSpec("float", -360.0, 360.0)}
-_VELOCITY = {"vx": FieldSpec("float", -MAX_LINEAR_SPEED, MAX_LINEAR_SPEED),
-             "vy": FieldSpec("float", -MAX_LINEAR_SPEED, MAX_LINEAR_SPEED),
-             "wz": FieldSpec("float", -MAX_YAW_RATE, MAX_YAW_RATE)}
-_GOAL = {"x": FieldSpec("float", -100.0, 100.0, required=True),
-         "y": FieldSpec("float", -100.0, 100.0, required=True),
-         "yaw_deg": FieldSpec("float", -360.0, 360.0)}
+_START = {
+    "x": FieldSpec("float", -50.0, 50.0),
+    "y": FieldSpec("float", -50.0, 50.0),
+    "yaw_deg": FieldSpec("float", -360.0, 360.0),
+}
+_VELOCITY = {
+    "vx": FieldSpec("float", -MAX_LINEAR_SPEED, MAX_LINEAR_SPEED),
+    "vy": FieldSpec("float", -MAX_LINEAR_SPEED, MAX_LINEAR_SPEED),
+    "wz": FieldSpec("float", -MAX_YAW_RATE, MAX_YAW_RATE),
+}
+_GOAL = {
+    "x": FieldSpec("float", -100.0, 100.0, required=True),
+    "y": FieldSpec("float", -100.0, 100.0, required=True),
+    "yaw_deg": FieldSpec("float", -360.0, 360.0),
+}
 # The gait section: `type` plus these parameters (ragno.msgs.GaitParams has the same
 # names). The gait service owns their meaning; register new ones with register_gait_param.
 GAIT_PARAMS: dict[str, FieldSpec] = {
@@ -223,9 +245,11 @@ _OBSTACLE = {
     "height": FieldSpec("float", 0.005, 2.0, help="above the ground, m (default 0.15)"),
     "yaw_deg": FieldSpec("float", -360.0, 360.0),
 }
-_WAYPOINT = {"x": FieldSpec("float", -100.0, 100.0, required=True),
-             "y": FieldSpec("float", -100.0, 100.0, required=True),
-             "yaw_deg": FieldSpec("float", -360.0, 360.0)}
+_WAYPOINT = {
+    "x": FieldSpec("float", -100.0, 100.0, required=True),
+    "y": FieldSpec("float", -100.0, 100.0, required=True),
+    "yaw_deg": FieldSpec("float", -360.0, 360.0),
+}
 MAX_OBSTACLES = 100
 MAX_WAYPOINTS = 1000
 
@@ -254,8 +278,10 @@ class Obstacle:
         """The four corners of its footprint, world (x, y), counter-clockwise."""
         c, s = math.cos(math.radians(self.yaw_deg)), math.sin(math.radians(self.yaw_deg))
         hx, hy = self.size_x / 2, self.size_y / 2
-        return tuple((self.x + c * u - s * v, self.y + s * u + c * v)
-                     for u, v in ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy)))
+        return tuple(
+            (self.x + c * u - s * v, self.y + s * u + c * v)
+            for u, v in ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy))
+        )
 
 
 @dataclass(frozen=True)
@@ -266,19 +292,19 @@ class Terrain:
     friction: float = 1.0
     softness: float = 0.0
     extent: float = 20.0
-    angle_deg: float = 0.0          # slope: inclination
-    axis: str = "x"                 # slope: the ground rises along this direction
-    at: float | None = None         # slope: where the ramp starts (None: slope everywhere)
-    height: float = 0.0             # steps: rise per step (negative: steps down)
-    at_x: tuple[float, ...] = ()    # steps: edge positions; holes: hole centres
-    amplitude: float = 0.0          # rough: peak-to-peak height
-    seed: int = 0                   # rough: heightfield seed
-    scale: float = 0.08             # rough: feature size, m
-    resolution: float = 0.01        # rough: heightfield cell, m
-    clear_radius: float = 0.0       # rough: flat disc around the start, m
-    size: float = 0.0               # holes: side of the square hole
+    angle_deg: float = 0.0  # slope: inclination
+    axis: str = "x"  # slope: the ground rises along this direction
+    at: float | None = None  # slope: where the ramp starts (None: slope everywhere)
+    height: float = 0.0  # steps: rise per step (negative: steps down)
+    at_x: tuple[float, ...] = ()  # steps: edge positions; holes: hole centres
+    amplitude: float = 0.0  # rough: peak-to-peak height
+    seed: int = 0  # rough: heightfield seed
+    scale: float = 0.08  # rough: feature size, m
+    resolution: float = 0.01  # rough: heightfield cell, m
+    clear_radius: float = 0.0  # rough: flat disc around the start, m
+    size: float = 0.0  # holes: side of the square hole
     at_y: tuple[float, ...] = (0.0,)  # holes: y of the hole centres (one, or one per at_x)
-    depth: float = 0.1              # holes: depth
+    depth: float = 0.1  # holes: depth
     # The scenario's top-level `obstacles:` (static world geometry, built with the ground).
     obstacles: tuple[Obstacle, ...] = ()
 
@@ -364,7 +390,7 @@ class Scenario:
     timeline: tuple[Event, ...] = ()
     description: str = ""
     seed: int = 0
-    path: tuple[Waypoint, ...] = ()     # world-frame waypoints for the planner, sent at t = 0
+    path: tuple[Waypoint, ...] = ()  # world-frame waypoints for the planner, sent at t = 0
     source: str = "<string>"
 
     @property
@@ -412,21 +438,24 @@ def _terrain(doc, source: str, line: int) -> Terrain:
     kind = doc.get("kind")
     if kind not in TERRAIN_KINDS:
         kl = doc.lines.get("kind", doc.line)
-        raise ScenarioError(source, kl, f"terrain.kind: {kind!r} is not one of "
-                                        f"{', '.join(TERRAIN_KINDS)}")
-    vals = _section(doc, {**_COMMON_TERRAIN, **TERRAIN_PARAMS[kind]}, f"terrain ({kind})",
-                    source, line)
+        raise ScenarioError(
+            source, kl, f"terrain.kind: {kind!r} is not one of {', '.join(TERRAIN_KINDS)}"
+        )
+    vals = _section(
+        doc, {**_COMMON_TERRAIN, **TERRAIN_PARAMS[kind]}, f"terrain ({kind})", source, line
+    )
     if kind == "steps":
         xs = vals["at_x"]
         if any(b <= a for a, b in zip(xs, xs[1:], strict=False)):
-            raise ScenarioError(source, doc.lines["at_x"], "terrain.at_x: step edges must "
-                                                           "increase")
+            raise ScenarioError(source, doc.lines["at_x"], "terrain.at_x: step edges must increase")
     if kind == "holes":
         ys = vals.get("at_y", (0.0,))
         if len(ys) not in (1, len(vals["at_x"])):
-            raise ScenarioError(source, doc.lines["at_y"],
-                                f"terrain.at_y: one value or one per hole "
-                                f"({len(vals['at_x'])}), not {len(ys)}")
+            raise ScenarioError(
+                source,
+                doc.lines["at_y"],
+                f"terrain.at_y: one value or one per hole ({len(vals['at_x'])}), not {len(ys)}",
+            )
     return Terrain(**vals)
 
 
@@ -434,43 +463,61 @@ def _timeline(doc, duration: float, source: str, line: int) -> tuple[Event, ...]
     if not isinstance(doc, list):
         raise ScenarioError(source, line, "timeline must be a list of events")
     events, last_t = [], 0.0
-    ev_specs = {"t": FieldSpec("float", 0.0, MAX_DURATION, required=True),
-                "velocity": None, "gait": None, "action": None, "goal": None}
+    ev_specs = {
+        "t": FieldSpec("float", 0.0, MAX_DURATION, required=True),
+        "velocity": None,
+        "gait": None,
+        "action": None,
+        "goal": None,
+    }
     for item, iline in zip(doc, doc.lines, strict=True):
         if not isinstance(item, dict):
-            raise ScenarioError(source, iline, "a timeline event is a mapping with t and "
-                                               "velocity, gait, action or goal")
+            raise ScenarioError(
+                source,
+                iline,
+                "a timeline event is a mapping with t and velocity, gait, action or goal",
+            )
         for key in item:
             if key not in ev_specs:
-                raise ScenarioError(source, item.lines[key],
-                                    f"unknown key {key!r} in a timeline event; "
-                                    f"known: {', '.join(ev_specs)}")
+                raise ScenarioError(
+                    source,
+                    item.lines[key],
+                    f"unknown key {key!r} in a timeline event; known: {', '.join(ev_specs)}",
+                )
         if "t" not in item:
             raise ScenarioError(source, item.line, "a timeline event needs t")
         t = _value(ev_specs["t"], item["t"], lambda i=item: (i.lines["t"], source), "t")
         if t < last_t:
-            raise ScenarioError(source, item.lines["t"],
-                                f"t: {t} is before the previous event ({last_t}); "
-                                "events must be in time order")
+            raise ScenarioError(
+                source,
+                item.lines["t"],
+                f"t: {t} is before the previous event ({last_t}); events must be in time order",
+            )
         if t > duration:
-            raise ScenarioError(source, item.lines["t"],
-                                f"t: {t} is after the end of the scenario ({duration})")
+            raise ScenarioError(
+                source, item.lines["t"], f"t: {t} is after the end of the scenario ({duration})"
+            )
         last_t = t
         kw: dict[str, Any] = {}
         if "velocity" in item:
-            kw["velocity"] = Velocity(**_section(item["velocity"], _VELOCITY, "velocity",
-                                                 source, item.lines["velocity"]))
+            kw["velocity"] = Velocity(
+                **_section(item["velocity"], _VELOCITY, "velocity", source, item.lines["velocity"])
+            )
         if "gait" in item:
             kw["gait"] = _gait(item["gait"], "gait", source, item.lines["gait"], False)
         if "action" in item:
-            kw["action"] = _value(FieldSpec("str", choices=ACTIONS), item["action"],
-                                  lambda i=item: (i.lines["action"], source), "action")
+            kw["action"] = _value(
+                FieldSpec("str", choices=ACTIONS),
+                item["action"],
+                lambda i=item: (i.lines["action"], source),
+                "action",
+            )
         if "goal" in item:
-            kw["goal"] = Goal(**_section(item["goal"], _GOAL, "goal", source,
-                                         item.lines["goal"]))
+            kw["goal"] = Goal(**_section(item["goal"], _GOAL, "goal", source, item.lines["goal"]))
         if not kw:
-            raise ScenarioError(source, item.line, "a timeline event needs velocity, gait, "
-                                                   "action or goal besides t")
+            raise ScenarioError(
+                source, item.line, "a timeline event needs velocity, gait, action or goal besides t"
+            )
         events.append(Event(t=t, line=item.line, **kw))
     return tuple(events)
 
@@ -494,25 +541,41 @@ def _obstacles(doc, source: str, line: int) -> tuple[Obstacle, ...]:
 
 
 def _path(doc, source: str, line: int) -> tuple[Waypoint, ...]:
-    return tuple(Waypoint(**_section(item, _WAYPOINT, f"path[{k}]", source, iline))
-                 for k, (item, iline) in enumerate(_list(doc, "path", source, line,
-                                                         MAX_WAYPOINTS)))
+    return tuple(
+        Waypoint(**_section(item, _WAYPOINT, f"path[{k}]", source, iline))
+        for k, (item, iline) in enumerate(_list(doc, "path", source, line, MAX_WAYPOINTS))
+    )
 
 
-_TOP = ("name", "description", "terrain", "start", "gait", "timeline", "duration", "seed",
-        "obstacles", "path")
+_TOP = (
+    "name",
+    "description",
+    "terrain",
+    "start",
+    "gait",
+    "timeline",
+    "duration",
+    "seed",
+    "obstacles",
+    "path",
+)
 
 
 def parse_scenario(text: str, source: str = "<string>") -> Scenario:
     """YAML text -> validated Scenario (ScenarioError names source:line on any problem)."""
     doc = _located(text, source)
     if not isinstance(doc, dict):
-        raise ScenarioError(source, getattr(doc, "line", 1),
-                            "a scenario is a mapping (name:, terrain:, duration: ...)")
+        raise ScenarioError(
+            source,
+            getattr(doc, "line", 1),
+            "a scenario is a mapping (name:, terrain:, duration: ...)",
+        )
     for key in doc:
         if key not in _TOP:
-            raise ScenarioError(source, doc.lines[key],
-                                f"unknown key {key!r}; known: {', '.join(_TOP)}")
+            raise ScenarioError(
+                source, doc.lines[key], f"unknown key {key!r}; known: {', '.join(_TOP)}"
+            )
+
     # The top level is checked key by key so each error has the key's own line.
     def top(key: str, spec: FieldSpec):
         if key not in doc:
@@ -533,8 +596,7 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
     if "terrain" in doc:
         kw["terrain"] = _terrain(doc["terrain"], source, doc.lines["terrain"])
     if "start" in doc:
-        kw["start"] = Start(**_section(doc["start"], _START, "start", source,
-                                       doc.lines["start"]))
+        kw["start"] = Start(**_section(doc["start"], _START, "start", source, doc.lines["start"]))
     if "gait" in doc:
         kw["gait"] = _gait(doc["gait"], "gait", source, doc.lines["gait"], True)
     if "timeline" in doc and doc["timeline"] is not None:

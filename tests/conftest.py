@@ -40,8 +40,13 @@ class Service:
     def __init__(self, args: list[str], env: dict[str, str], log: Path):
         self.log_path = log
         self._log = open(log, "wb")
-        self.proc = subprocess.Popen([RAGNO, *args], env=env, stdout=self._log,
-                                     stderr=subprocess.STDOUT, start_new_session=True)
+        self.proc = subprocess.Popen(
+            [RAGNO, *args],
+            env=env,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
 
     def terminate(self, timeout: float = 5.0) -> tuple[int, float]:
         """SIGTERM; returns (exit code, seconds it took)."""
@@ -69,8 +74,9 @@ def start_service(service_env, tmp_path):
     started: list[Service] = []
 
     def start(*args: str, env: dict[str, str] | None = None) -> Service:
-        svc = Service(list(args), {**service_env, **(env or {})},
-                      tmp_path / f"{args[0]}-{len(started)}.log")
+        svc = Service(
+            list(args), {**service_env, **(env or {})}, tmp_path / f"{args[0]}-{len(started)}.log"
+        )
         started.append(svc)
         return svc
 

@@ -28,14 +28,14 @@ from ragno.robot import kinematics, stability
 class Record:
     """Arrays over the ticks of a walk (k ticks)."""
 
-    t: np.ndarray            # (k,)
-    q: np.ndarray            # (k, 18)
-    feet: np.ndarray         # (k, 6, 3) commanded, body frame
-    feet_world: np.ndarray   # (k, 6, 3)
-    stance: np.ndarray       # (k, 6) bool
-    margin: np.ndarray       # (k,) ragno.robot.stability margin of the commanded pose
-    pose: np.ndarray         # (k, 3) body x, y, yaw
-    twist: np.ndarray        # (k, 3) executed
+    t: np.ndarray  # (k,)
+    q: np.ndarray  # (k, 18)
+    feet: np.ndarray  # (k, 6, 3) commanded, body frame
+    feet_world: np.ndarray  # (k, 6, 3)
+    stance: np.ndarray  # (k, 6) bool
+    margin: np.ndarray  # (k,) ragno.robot.stability margin of the commanded pose
+    pose: np.ndarray  # (k, 3) body x, y, yaw
+    twist: np.ndarray  # (k, 3) executed
     gait: list[str]
     transitioning: np.ndarray
     reasons: list[str]
@@ -83,7 +83,7 @@ class KinematicWalk:
         world = np.empty((6, 3))
         world[:, 0] = x + c * tick.feet[:, 0] - s * tick.feet[:, 1]
         world[:, 1] = y + s * tick.feet[:, 0] + c * tick.feet[:, 1]
-        world[:, 2] = tick.feet[:, 2] - self.eng.ground_z()     # above the flat ground
+        world[:, 2] = tick.feet[:, 2] - self.eng.ground_z()  # above the flat ground
         self.rows.append((t, tick, world, self.pose.copy()))
         self.k += 1
         return tick
@@ -104,16 +104,25 @@ class KinematicWalk:
         stance = np.array([tk.stance for tk in ticks])
         pose0 = kinematics.standing_body_pose()
         margin = stability.stability_margin(np.broadcast_to(pose0, (len(q), 6)), q, stance)
-        return Record(np.array([r[0] for r in self.rows]), q,
-                      np.array([tk.feet for tk in ticks]), np.array([r[2] for r in self.rows]),
-                      stance, np.asarray(margin), np.array([r[3] for r in self.rows]),
-                      np.array([tk.twist for tk in ticks]), [tk.gait.name for tk in ticks],
-                      np.array([tk.transitioning for tk in ticks]),
-                      [tk.clamp_reason for tk in ticks], ticks)
+        return Record(
+            np.array([r[0] for r in self.rows]),
+            q,
+            np.array([tk.feet for tk in ticks]),
+            np.array([r[2] for r in self.rows]),
+            stance,
+            np.asarray(margin),
+            np.array([r[3] for r in self.rows]),
+            np.array([tk.twist for tk in ticks]),
+            [tk.gait.name for tk in ticks],
+            np.array([tk.transitioning for tk in ticks]),
+            [tk.clamp_reason for tk in ticks],
+            ticks,
+        )
 
 
-def walk(settings: GaitSettings | None = None, timeline=(), duration: float = 5.0,
-         dt: float = 0.02) -> Record:
+def walk(
+    settings: GaitSettings | None = None, timeline=(), duration: float = 5.0, dt: float = 0.02
+) -> Record:
     """Run a timeline [(t, {"velocity": (vx, vy, wz), "gait": ..., "action": ...,
     "changes": {...}})] on the perfect robot and return the record."""
     return KinematicWalk(settings, dt).run(duration, timeline).record()

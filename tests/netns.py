@@ -8,7 +8,7 @@ import subprocess
 import uuid
 from dataclasses import dataclass
 
-SUBNET = "10.213.{n}.{host}"   # only ever inside namespaces this fixture creates
+SUBNET = "10.213.{n}.{host}"  # only ever inside namespaces this fixture creates
 
 
 def can_make_namespaces() -> str | None:

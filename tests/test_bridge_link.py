@@ -93,11 +93,15 @@ def test_missing_device_and_urls(tmp_path):
 
 
 def test_bench_link_reaches_the_goal():
-    r = subprocess.run([RAGNO, "bench", "link", "--json", "--seconds", "1"],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [RAGNO, "bench", "link", "--json", "--seconds", "1"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["limit_per_s"] == pytest.approx(115200 / 10 / 111)
-    assert out["exchanges_per_s"] >= 50          # 5x the paper's 10 frames/s, even when loaded
-    assert out["ratio"] >= 0.6                   # typically ~1.0 (see docs/bridge.md)
+    assert out["exchanges_per_s"] >= 50  # 5x the paper's 10 frames/s, even when loaded
+    assert out["ratio"] >= 0.6  # typically ~1.0 (see docs/bridge.md)
     assert set(out) >= {"exchanges_per_s", "limit_per_s", "ratio"}

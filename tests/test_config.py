@@ -22,18 +22,25 @@ class Demo(Config):
 def test_defaults_file_env_flags_in_order(tmp_path):
     f = tmp_path / "c.yaml"
     f.write_text("demo:\n  rate_hz: 60\n  gait: wave\n")
-    cfg = load_config(Demo, "demo", file=f, env={"RAGNO_DEMO_RATE_HZ": "70"},
-                      flags={"leveling": False})
+    cfg = load_config(
+        Demo, "demo", file=f, env={"RAGNO_DEMO_RATE_HZ": "70"}, flags={"leveling": False}
+    )
     assert (cfg.rate_hz, cfg.gait, cfg.leveling, cfg.legs) == (70.0, "wave", False, [0, 1])
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"env": {"RAGNO_DEMO_RATE_HZ": "1000"}}, "environment RAGNO_DEMO_RATE_HZ: 1000.0 is above"),
-    ({"env": {"RAGNO_DEMO_RATE_HZ": "fast"}}, "RAGNO_DEMO_RATE_HZ: could not convert"),
-    ({"flags": {"gait": "gallop"}}, "flag --gait: 'gallop' is not one of tripod, wave"),
-    ({"flags": {"leveling": "maybe"}}, "'maybe' is not a boolean"),
-    ({"env": {"RAGNO_DEMO_RATE_HZ": "nan"}}, "not a finite number"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (
+            {"env": {"RAGNO_DEMO_RATE_HZ": "1000"}},
+            "environment RAGNO_DEMO_RATE_HZ: 1000.0 is above",
+        ),
+        ({"env": {"RAGNO_DEMO_RATE_HZ": "fast"}}, "RAGNO_DEMO_RATE_HZ: could not convert"),
+        ({"flags": {"gait": "gallop"}}, "flag --gait: 'gallop' is not one of tripod, wave"),
+        ({"flags": {"leveling": "maybe"}}, "'maybe' is not a boolean"),
+        ({"env": {"RAGNO_DEMO_RATE_HZ": "nan"}}, "not a finite number"),
+    ],
+)
 def test_bad_values_name_their_source(kwargs, match):
     with pytest.raises(ConfigError, match=match):
         load_config(Demo, "demo", **{"env": {}, **kwargs})

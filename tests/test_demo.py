@@ -14,8 +14,9 @@ from ragno.record import mcap_io
 @pytest.mark.slow
 def test_demo_walks_records_and_summarises(tmp_path):
     out = tmp_path / "run"
-    r = subprocess.run([RAGNO, "demo", "--out", str(out)], cwd=REPO, capture_output=True,
-                       text=True, timeout=600)
+    r = subprocess.run(
+        [RAGNO, "demo", "--out", str(out)], cwd=REPO, capture_output=True, text=True, timeout=600
+    )
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     assert "== summary" in r.stdout and "gait switches" in r.stdout
     summary = mcap_io.summary(out / "session.mcap")

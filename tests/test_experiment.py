@@ -14,8 +14,17 @@ from ragno.scenario import Terrain
 
 REPO = Path(__file__).resolve().parent.parent
 RAGNO = str(Path(sys.executable).with_name("ragno"))
-KEYS = {"distance_m", "mean_speed_mps", "steady_speed_mps", "final_pose", "max_tilt_deg",
-        "min_stability_margin_m", "fell", "gait_switches", "rtf"}
+KEYS = {
+    "distance_m",
+    "mean_speed_mps",
+    "steady_speed_mps",
+    "final_pose",
+    "max_tilt_deg",
+    "min_stability_margin_m",
+    "fell",
+    "gait_switches",
+    "rtf",
+}
 
 SHORT = """\
 name: short-switch
@@ -30,8 +39,9 @@ duration: 3.0
 
 
 def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([RAGNO, "run", *args], capture_output=True, text=True,
-                          timeout=timeout, cwd=REPO)
+    return subprocess.run(
+        [RAGNO, "run", *args], capture_output=True, text=True, timeout=timeout, cwd=REPO
+    )
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +64,7 @@ def test_short_lockstep_run_is_deterministic(short_file, tmp_path):
     assert not m["fell"] and m["gait_switches"] == 1 and m["final_gait"] == "ripple"
     assert m["min_stability_margin_m"] > 0.005
     assert 0.2 < m["distance_m"] < 0.45 and m["final_pose"]["x"] > 0.2
-    assert abs(m["final_pose"]["y"]) < 0.05 * m["distance_m"]          # drift under 5 %
+    assert abs(m["final_pose"]["y"]) < 0.05 * m["distance_m"]  # drift under 5 %
     assert m["max_tilt_deg"] < 5 and m["rtf"] > 0
     assert m["supply_current_a"] > 1.0
     # Lockstep: the same run twice, whatever the machine did meanwhile. Not to the bit:

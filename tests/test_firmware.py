@@ -13,12 +13,16 @@ REPO = Path(__file__).resolve().parent.parent
 FW = REPO / "firmware"
 BUILD = FW / "build"
 
-needs_avr = pytest.mark.skipif(shutil.which("avr-gcc") is None,
-                               reason="avr-gcc not installed (make test installs it)")
-needs_clang = pytest.mark.skipif(shutil.which("clang") is None,
-                                 reason="clang not installed (make test installs it)")
-needs_simavr = pytest.mark.skipif(not Path("/usr/include/simavr/sim_avr.h").is_file(),
-                                  reason="libsimavr-dev not installed (make test installs it)")
+needs_avr = pytest.mark.skipif(
+    shutil.which("avr-gcc") is None, reason="avr-gcc not installed (make test installs it)"
+)
+needs_clang = pytest.mark.skipif(
+    shutil.which("clang") is None, reason="clang not installed (make test installs it)"
+)
+needs_simavr = pytest.mark.skipif(
+    not Path("/usr/include/simavr/sim_avr.h").is_file(),
+    reason="libsimavr-dev not installed (make test installs it)",
+)
 
 CHIPS = {  # elf: (mcu, flash bytes, RAM bytes)
     "master.elf": ("atmega128", 128 * 1024, 4 * 1024),
@@ -27,10 +31,15 @@ CHIPS = {  # elf: (mcu, flash bytes, RAM bytes)
 
 
 def make(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    proc = subprocess.run(["make", "--no-print-directory", "-C", str(FW), *args],
-                          capture_output=True, text=True, timeout=timeout)
-    assert proc.returncode == 0, f"make {' '.join(args)} failed:\n{proc.stdout[-4000:]}\n" \
-                                 f"{proc.stderr[-4000:]}"
+    proc = subprocess.run(
+        ["make", "--no-print-directory", "-C", str(FW), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert proc.returncode == 0, (
+        f"make {' '.join(args)} failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
+    )
     return proc
 
 
@@ -43,8 +52,9 @@ def test_host_unit_tests_pass():
 
 def test_c_code_matches_the_shared_vectors():
     make("build/host/test_runner")
-    proc = subprocess.run([str(BUILD / "host" / "test_runner"), "vectors"], capture_output=True,
-                          text=True, timeout=60)
+    proc = subprocess.run(
+        [str(BUILD / "host" / "test_runner"), "vectors"], capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 0, proc.stdout
     m = re.search(r"^(\d+) passed, 0 failed$", proc.stdout, re.M)
     assert m and int(m.group(1)) >= 5, proc.stdout
@@ -58,24 +68,36 @@ def test_avr_images_build_and_fit():
         used_flash, used_ram = map(int, re.findall(r"(\d+) /", line))
         assert mcu in line
         assert 0 < used_flash <= flash and 0 < used_ram <= ram, line
-        size = subprocess.run(["avr-size", "-C", f"--mcu={mcu}", str(BUILD / elf)],
-                              capture_output=True, text=True, check=True).stdout
+        size = subprocess.run(
+            ["avr-size", "-C", f"--mcu={mcu}", str(BUILD / elf)],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
         assert re.search(rf"^Program:\s+{used_flash} bytes", size, re.M), size
         # the simavr section stays in the elf and is stripped from the flash image
-        sections = subprocess.run(["avr-objdump", "-h", str(BUILD / elf)], capture_output=True,
-                                  text=True, check=True).stdout
+        sections = subprocess.run(
+            ["avr-objdump", "-h", str(BUILD / elf)], capture_output=True, text=True, check=True
+        ).stdout
         assert ".mmcu" in sections
         hexfile = (BUILD / elf).with_suffix(".hex")
-        hexsize = subprocess.run(["avr-size", str(hexfile)], capture_output=True, text=True,
-                                 check=True).stdout.splitlines()[1].split()
+        hexsize = (
+            subprocess.run(["avr-size", str(hexfile)], capture_output=True, text=True, check=True)
+            .stdout.splitlines()[1]
+            .split()
+        )
         assert int(hexsize[1]) == used_flash  # .mmcu (92 B at 0x910000) is not in it
 
 
 @needs_avr
 def test_size_check_fails_an_oversized_image(tmp_path):
     make()
-    proc = subprocess.run(["make", "-C", str(FW), "size", "LEG_FLASH=1024"],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        ["make", "-C", str(FW), "size", "LEG_FLASH=1024"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode != 0
     assert "flash" in proc.stdout + proc.stderr
 

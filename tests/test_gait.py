@@ -79,7 +79,7 @@ def test_swing_blend_is_continuous_and_lands_on_a_moving_target():
     path = [base]
     for k in range(1, len(us)):
         if k == 10:
-            target = target + [0.02, 0.01, 0.0]         # the command changed mid-swing
+            target = target + [0.02, 0.01, 0.0]  # the command changed mid-swing
         path.append(swing_step(path[-1], target, us[k - 1], us[k]))
     path = np.array(path)
     assert np.abs(np.diff(path, axis=0)).max() < 0.01
@@ -93,7 +93,7 @@ def test_steady_cycle_stance_feet_centre_on_neutral():
     np.testing.assert_allclose((aep + pep)[:, :2] / 2, NEUTRAL[:, :2], atol=1e-9)
     np.testing.assert_allclose(aep[:, 0] - pep[:, 0], 0.1 * 0.4, atol=1e-9)
     assert stance.sum(axis=1).min() == 3
-    assert feet[~stance][:, 2].max() > -0.065 + 0.01           # swings are lifted
+    assert feet[~stance][:, 2].max() > -0.065 + 0.01  # swings are lifted
 
 
 # --------------------------------------------------------------------------- stride
@@ -103,25 +103,35 @@ def limiter():
 
 
 def _spec(p=TRIPOD, **kw):
-    base = dict(pattern=p, duty=p.duty, period=p.period, step_height=0.015, stance_z=-0.065,
-                stride_max=0.09)
+    base = dict(
+        pattern=p, duty=p.duty, period=p.period, step_height=0.015, stance_z=-0.065, stride_max=0.09
+    )
     base.update(kw)
     return CycleSpec(**base)
 
 
 def test_feasible_commands_are_not_clamped(limiter):
-    for twist in [(0.1, 0, 0), (0, 0.08, 0), (-0.1, 0, 0), (0.06, 0.06, 0), (0, 0, 0.6),
-                  (0.06, 0, 0.3)]:
+    for twist in [
+        (0.1, 0, 0),
+        (0, 0.08, 0),
+        (-0.1, 0, 0),
+        (0.06, 0.06, 0),
+        (0, 0, 0.6),
+        (0.06, 0, 0.3),
+    ]:
         r = limiter.limit(twist, _spec())
         assert r.scale == 1.0 and r.reason == "", (twist, r)
 
 
-@pytest.mark.parametrize("spec_kw, twist, word", [
-    ({"stride_max": 0.03}, (0.12, 0, 0), "stride"),
-    ({"pattern": WAVE, "duty": 5 / 6, "period": 2.1}, (0.2, 0, 0), "reach"),
-    ({"step_height": 0.02}, (0.2, 0, 0), "servo speed"),
-    ({}, (0.0, 0.0, 3.0), ""),
-])
+@pytest.mark.parametrize(
+    "spec_kw, twist, word",
+    [
+        ({"stride_max": 0.03}, (0.12, 0, 0), "stride"),
+        ({"pattern": WAVE, "duty": 5 / 6, "period": 2.1}, (0.2, 0, 0), "reach"),
+        ({"step_height": 0.02}, (0.2, 0, 0), "servo speed"),
+        ({}, (0.0, 0.0, 3.0), ""),
+    ],
+)
 def test_clamping_says_why(limiter, spec_kw, twist, word):
     spec = _spec(**spec_kw)
     r = limiter.limit(twist, spec)
@@ -137,7 +147,7 @@ def test_stability_and_collision_limits(limiter):
     strict = StrideLimiter(NEUTRAL, min_margin=0.045)
     r = strict.limit((0.1, 0.0, 0.0), _spec())
     assert r.scale < 1 and r.reason.startswith("stability")
-    close = StrideLimiter(NEUTRAL, min_clearance=0.06)   # the legs stand 77 mm apart
+    close = StrideLimiter(NEUTRAL, min_clearance=0.06)  # the legs stand 77 mm apart
     r = close.limit((0.15, 0.0, 0.0), _spec())
     assert r.reason.startswith("collision") and "legs" in r.reason
 
@@ -148,7 +158,7 @@ def test_every_clamped_cycle_is_reachable(limiter):
         for twist in [(0.3, 0, 0), (0, -0.3, 0), (0.2, 0.2, 0.5), (0, 0, -2.0)]:
             r = limiter.limit(twist, spec)
             feet, *_ = cycle_feet(NEUTRAL, r.twist, spec)
-            kinematics.joints_from_feet_body(feet)       # raises if one is unreachable
+            kinematics.joints_from_feet_body(feet)  # raises if one is unreachable
 
 
 # -------------------------------------------------------------------------- scheduler
@@ -167,7 +177,7 @@ def test_early_touchdown_keeps_the_beat():
     for i in TRIPODS[0]:
         s.liftoff(i, 0.0)
     s.advance(0.3)
-    s.touchdown(0, 0.3)                   # landed early on its switch
+    s.touchdown(0, 0.3)  # landed early on its switch
     s.advance(0.3)
     for i in TRIPODS[0][1:]:
         s.touchdown(i, 0.5)
@@ -179,7 +189,7 @@ def test_best_shift_keeps_stances_near_nominal():
     s = LegScheduler(TRIPOD, 0.5, 0.8)
     s.start(0.0)
     t = 0.0
-    for _ in range(60):                   # walk the tripod schedule for a while
+    for _ in range(60):  # walk the tripod schedule for a while
         t += 0.02
         s.advance(0.02)
         for i in s.due_touchdowns(t):
@@ -202,10 +212,10 @@ def test_leveling_rates_and_terrain_plane():
     ter = Terrain()
     feet = NEUTRAL.copy()
     stance = np.ones(6, bool)
-    for _ in range(200):       # a nose-down body: the front feet go down, the rear up
+    for _ in range(200):  # a nose-down body: the front feet go down, the rear up
         ter.update(0.02, feet, stance, None, (0.2, 0.0), 2.0, math.radians(12))
     assert ter.dz[0] < 0 < ter.dz[2]
-    assert abs(ter.plane[0]) < 1e-3     # the offset under the body went into the height
+    assert abs(ter.plane[0]) < 1e-3  # the offset under the body went into the height
     assert ter.plane[1] == pytest.approx(-math.tan(math.radians(12)), rel=1e-6)  # capped
 
 
@@ -215,7 +225,7 @@ def test_heading_hold_counters_drift_and_learns_the_gyro_bias():
         hh.update(0.02, 0.005, 0.0, stepping=False, enabled=True, gain=1.5)
     assert hh.bias == pytest.approx(0.005, abs=1e-4)
     corr = 0.0
-    for _ in range(50):         # walking, the body turns left by itself
+    for _ in range(50):  # walking, the body turns left by itself
         corr = hh.update(0.02, 0.005 + 0.1, 0.0, stepping=True, enabled=True, gain=1.5)
     assert corr < 0
 
@@ -227,8 +237,7 @@ def test_odometry_from_stance_feet():
     for _ in range(50):
         od.update(0.02, feet, stance, (0, 0, 0))
         feet = carry(feet, (0.1, 0.0, 0.2), 0.02)
-    assert od.x == pytest.approx(0.1 * 0.98, abs=0.01) and od.yaw == pytest.approx(0.196,
-                                                                                 abs=1e-3)
+    assert od.x == pytest.approx(0.1 * 0.98, abs=0.01) and od.yaw == pytest.approx(0.196, abs=1e-3)
 
 
 def test_settings_validation():

@@ -36,8 +36,13 @@ def test_flat_realtime_walk_has_no_reflex_events_or_strategy_change(tmp_path):
     with open(log_path, "w") as log:
         try:
             # the reflex service too: its events count (strategy_source both)
-            m = run_scenario(load_scenario(path), lockstep=False, log=log, timeout=90,
-                             extra_services={"reflex": None})
+            m = run_scenario(
+                load_scenario(path),
+                lockstep=False,
+                log=log,
+                timeout=90,
+                extra_services={"reflex": None},
+            )
         except RuntimeError:
             log.flush()
             raise AssertionError(log_path.read_text()[-4000:]) from None

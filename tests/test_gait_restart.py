@@ -43,10 +43,9 @@ def restart(q, twist, contacts=None, seconds: float = 6.0, settings=None):
     eng.set_velocity(*twist)
     ticks, meas = [], np.asarray(q, dtype=float)
     for k in range(int(round(seconds / DT))):
-        tk = eng.step(10.0 + k * DT, Sensors(joints=meas,
-                                             contacts=contacts if k == 0 else None))
+        tk = eng.step(10.0 + k * DT, Sensors(joints=meas, contacts=contacts if k == 0 else None))
         ticks.append(tk)
-        meas = tk.q                       # exact servos
+        meas = tk.q  # exact servos
     return eng, ticks
 
 
@@ -64,9 +63,10 @@ def check_recovery(q0, ticks, twist, within: float = 4.0) -> None:
     assert np.all(kinematics.within_limits(q))
     # walking at the commanded speed again within `within` s, and it stays so
     v = np.array([tk.twist for tk in ticks])
-    full = np.flatnonzero(np.all(np.abs(v - twist) < 0.05 * np.abs(twist).max() + 1e-6,
-                                 axis=1))
-    assert len(full) and full[0] * DT < within, f"walking after {full[0] * DT if len(full) else None} s"
+    full = np.flatnonzero(np.all(np.abs(v - twist) < 0.05 * np.abs(twist).max() + 1e-6, axis=1))
+    assert len(full) and full[0] * DT < within, (
+        f"walking after {full[0] * DT if len(full) else None} s"
+    )
     assert np.all(np.abs(v[-10:] - twist) < 1e-6)
     assert not any(tk.clamp_reason for tk in ticks[-10:])
 
@@ -77,9 +77,9 @@ def test_restart_from_a_tripod_walk_at_any_instant(k):
     q, swing = snapshots(twist)[k]
     eng, ticks = restart(q, twist)
     check_recovery(q, ticks, twist)
-    first = ticks[0]          # the feet found in the air are put down first, where they are
+    first = ticks[0]  # the feet found in the air are put down first, where they are
     assert np.all(first.swing[swing])
-    if swing.any():           # and nothing lifts before they are down
+    if swing.any():  # and nothing lifts before they are down
         assert not any("re-placed" in e for e in first.events)
 
 
@@ -105,13 +105,14 @@ def test_restart_with_feet_beyond_the_stride_and_high_in_the_air():
         feet = kinematics.feet_body(kinematics.standing_joints())
         feet[:, 0] += rng.uniform(-0.045, 0.045, 6)
         feet[:, 1] += rng.uniform(-0.02, 0.02, 6)
-        up = np.array([1, 0, 1, 0, 1, 0], bool) if trial % 2 else ~np.array([1, 0, 1, 0, 1, 0],
-                                                                             bool)
+        up = (
+            np.array([1, 0, 1, 0, 1, 0], bool) if trial % 2 else ~np.array([1, 0, 1, 0, 1, 0], bool)
+        )
         feet[up, 2] += rng.uniform(0.005, 0.03, 3)
         q, ok = kinematics.joints_from_feet_body(feet, raise_on_error=False)
         assert ok.all()
         if stability.stability_margin(POSE0, q, ~up) <= 0.005:
-            continue                   # not a posture the robot could be held in
+            continue  # not a posture the robot could be held in
         assert np.array_equal(ground_feet(feet), ~up)
         _, ticks = restart(q, (0.10, 0.0, 0.0))
         check_recovery(q, ticks, (0.10, 0.0, 0.0), within=4.5)

@@ -43,10 +43,12 @@ class Probe:
         self.phases: list = []
         self.lock = threading.Lock()
         self.subs = [
-            session.declare_subscriber(keys.CMD_JOINTS.expr(robot), self._on(self.cmds,
-                                                                             keys.CMD_JOINTS)),
-            session.declare_subscriber(keys.GAIT_PHASE.expr(robot),
-                                       self._on(self.phases, keys.GAIT_PHASE)),
+            session.declare_subscriber(
+                keys.CMD_JOINTS.expr(robot), self._on(self.cmds, keys.CMD_JOINTS)
+            ),
+            session.declare_subscriber(
+                keys.GAIT_PHASE.expr(robot), self._on(self.phases, keys.GAIT_PHASE)
+            ),
         ]
 
     def _on(self, store, spec):
@@ -54,6 +56,7 @@ class Probe:
             m = codec.decode(spec, sample.payload.to_bytes())
             with self.lock:
                 store.append((time.monotonic(), m))
+
         return cb
 
     def put(self, spec, msg, t: float = 0.0) -> None:
@@ -85,13 +88,15 @@ def _feed(probe, stop: threading.Event, rate: float = 50.0) -> threading.Thread:
         while not stop.is_set():
             probe.state(time.time())
             time.sleep(1.0 / rate)
+
     th = threading.Thread(target=loop, daemon=True)
     th.start()
     return th
 
 
-def test_real_time_rate_walking_and_holding_when_state_stops(start_service, zsession,
-                                                             robot_name, probe):
+def test_real_time_rate_walking_and_holding_when_state_stops(
+    start_service, zsession, robot_name, probe
+):
     svc = start_service("gait", "--rate-hz", "50", "--state-timeout", "0.3")
     _wait_alive(zsession, robot_name, svc)
     stop = threading.Event()
@@ -107,7 +112,7 @@ def test_real_time_rate_walking_and_holding_when_state_stops(start_service, zses
         assert period == pytest.approx(0.02, abs=0.002) and rate >= 40, f"{rate:.1f} Hz"
         cmd = probe.cmds[-1][1]
         assert len(cmd.position) == 18 and len(cmd.mode) == 6 and cmd.tick == 0
-        np.testing.assert_allclose(cmd.position, Q0, atol=1e-6)     # standing, no jump
+        np.testing.assert_allclose(cmd.position, Q0, atol=1e-6)  # standing, no jump
         for _ in range(5):
             probe.put(keys.CMD_VELOCITY, VelocityCommand(vx=0.1))
         assert wait_until(lambda: any(lp.swing for lp in probe.phases[-1][1].legs), 3)
@@ -133,17 +138,18 @@ def test_real_time_rate_walking_and_holding_when_state_stops(start_service, zses
 def test_lockstep_answers_each_clock_tick_once(start_service, zsession, robot_name, probe):
     svc = start_service("gait", "--lockstep")
     _wait_alive(zsession, robot_name, svc)
-    probe.put(keys.CMD_VELOCITY, VelocityCommand(vx=0.12), t=0.2)   # held until t = 0.2
+    probe.put(keys.CMD_VELOCITY, VelocityCommand(vx=0.12), t=0.2)  # held until t = 0.2
     time.sleep(0.2)
     positions = []
     for k in range(1, 41):
         t = (k - 1) * 0.02
         probe.state(t)
         probe.put(keys.SIM_CLOCK, Clock(tick=k, sim_time=t, lockstep=True), t)
-        assert wait_until(lambda k=k: any(m.tick == k for _, m in probe.cmds), 3), \
+        assert wait_until(lambda k=k: any(m.tick == k for _, m in probe.cmds), 3), (
             f"no answer to tick {k}\n{svc.output()}"
+        )
         positions.append(next(m.position for _, m in probe.cmds if m.tick == k))
-    time.sleep(0.3)                                   # no extra, no wall-clock commands
+    time.sleep(0.3)  # no extra, no wall-clock commands
     ticks = [m.tick for _, m in probe.cmds]
     assert ticks == list(range(1, 41))
     stamps = [m.header.stamp.ToNanoseconds() * 1e-9 for _, m in probe.cmds]
@@ -162,12 +168,17 @@ def test_params_set_and_rejected(start_service, zsession, robot_name):
     _wait_alive(zsession, robot_name, svc)
     got = query(zsession, robot_name, "gait", None, 5)["params"]
     assert got["gait"] == "tripod" and got["rate_hz"] >= 50
-    got = query(zsession, robot_name, "gait", {"step_height": 0.02, "tripod_period": 0.9},
-                5)["params"]
+    got = query(zsession, robot_name, "gait", {"step_height": 0.02, "tripod_period": 0.9}, 5)[
+        "params"
+    ]
     assert got["step_height"] == 0.02 and got["tripod_period"] == 0.9
-    for bad, word in [({"tripod_duty": 0.3}, "tripod_duty"), ({"body_height": 0.2}, "maximum"),
-                      ({"sit_height": 0.03}, "sit_height"), ({"gallop": 1}, "unknown key"),
-                      ({"gait": "canter"}, "not one of")]:
+    for bad, word in [
+        ({"tripod_duty": 0.3}, "tripod_duty"),
+        ({"body_height": 0.2}, "maximum"),
+        ({"sit_height": 0.03}, "sit_height"),
+        ({"gallop": 1}, "unknown key"),
+        ({"gait": "canter"}, "not one of"),
+    ]:
         with pytest.raises(ConfigError, match=word):
             query(zsession, robot_name, "gait", bad, 5)
     assert query(zsession, robot_name, "gait", None, 5)["params"]["step_height"] == 0.02
@@ -186,7 +197,7 @@ def test_gait_command_switches_and_rejects(start_service, zsession, robot_name, 
         assert wait_until(lambda: probe.phases[-1][1].gait == GaitType.GAIT_WAVE, 3)
         assert query(zsession, robot_name, "gait", None, 5)["params"]["gait"] == "wave"
         bad = GaitCommand(gait=GaitType.GAIT_TRIPOD)
-        bad.params.duty_factor = 0.2                     # fewer than three feet down
+        bad.params.duty_factor = 0.2  # fewer than three feet down
         probe.put(keys.CMD_GAIT, bad)
         assert wait_until(lambda: "rejected a gait command" in svc.output(), 3)
         time.sleep(0.2)

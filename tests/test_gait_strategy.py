@@ -34,9 +34,9 @@ def test_repeated_events_in_the_window_raise_the_level_once():
 def test_one_contact_seen_twice_counts_once():
     p = policy(strategy_events=2)
     assert p.observe(1.0, 4, MISSED)
-    assert not p.observe(1.08, 4, MISSED)          # the reflex service's copy of it
-    assert p.observe(1.08, 4, EARLY)               # another kind is another event
-    assert p.observe(1.5, 4, MISSED)               # the next step's
+    assert not p.observe(1.08, 4, MISSED)  # the reflex service's copy of it
+    assert p.observe(1.08, 4, EARLY)  # another kind is another event
+    assert p.observe(1.5, 4, MISSED)  # the next step's
     with pytest.raises(ValueError, match="kind"):
         p.observe(2.0, 0, "stumble")
     with pytest.raises(ValueError, match="leg"):
@@ -49,17 +49,17 @@ def test_levels_cap_and_come_back_after_clean_cycles():
         p.observe(t, k, MISSED)
         p.observe(t + 0.01, k, EARLY)
         p.update(t + 0.01, 0.02, 1.0, True)
-    assert p.level == 2 and p.changes == 2          # capped at strategy_max_level
+    assert p.level == 2 and p.changes == 2  # capped at strategy_max_level
     t = 2.01
     while p.level == 2:
         t += 0.02
         p.update(t, 0.02, 1.0, True)
-    assert t == pytest.approx(4.0, abs=0.03)        # two cycles of 1 s
-    for _ in range(500):                            # standing still counts nothing
+    assert t == pytest.approx(4.0, abs=0.03)  # two cycles of 1 s
+    for _ in range(500):  # standing still counts nothing
         p.update(t, 0.02, 1.0, False)
     assert p.level == 1
-    p.observe(t + 0.5, 0, EARLY)                    # one event: not enough to raise it,
-    for _ in range(90):                             # but it resets the clean count
+    p.observe(t + 0.5, 0, EARLY)  # one event: not enough to raise it,
+    for _ in range(90):  # but it resets the clean count
         t += 0.02
         p.update(t, 0.02, 1.0, True)
     assert p.level == 1
@@ -72,8 +72,13 @@ def test_levels_cap_and_come_back_after_clean_cycles():
 def test_the_ladder_and_switching_it_off():
     p = policy(strategy_events=1, strategy_step_gain=0.01, strategy_speed_scale=0.5)
     st = p.strategy("tripod", 0.02)
-    assert (st.level, st.gait, st.step_height, st.speed_scale, st.stretch) == \
-        (0, "tripod", 0.02, 1.0, 1.0)
+    assert (st.level, st.gait, st.step_height, st.speed_scale, st.stretch) == (
+        0,
+        "tripod",
+        0.02,
+        1.0,
+        1.0,
+    )
     p.observe(0.0, 0, MISSED)
     p.update(0.0, 0.02, 0.7, True)
     st = p.strategy("tripod", 0.02)
@@ -82,7 +87,7 @@ def test_the_ladder_and_switching_it_off():
     assert "ripple" in st.describe() and "contact events" in st.describe()
     assert p.strategy("ripple", 0.02).gait == "wave"
     assert p.strategy("wave", 0.045).gait == "wave"
-    assert p.strategy("wave", 0.045).step_height == 0.05        # the setting's maximum
+    assert p.strategy("wave", 0.045).step_height == 0.05  # the setting's maximum
     p.s = p.s.updated({"strategy": False})
     assert p.update(0.1, 0.02, 0.7, True).startswith("less cautious: strategy switched off")
     assert p.level == 0 and not p.observe(0.2, 1, EARLY)
@@ -112,7 +117,7 @@ def test_contact_watch_reports_like_the_reflex_service():
     assert w.update(0.02, swing, U, tdi, down | [True, 0, 0, 0, 0, 0]) == []
     ev = w.update(0.04, swing, U, tdi, down | [True, 0, 0, 0, 0, 0])
     assert [(e[0], e[1]) for e in ev] == [(0, EARLY)]
-    assert w.update(0.06, swing, U, tdi, down | [True, 0, 0, 0, 0, 0]) == []   # once
+    assert w.update(0.06, swing, U, tdi, down | [True, 0, 0, 0, 0, 0]) == []  # once
     # a switch that bounces (closed for one reading) is no contact
     w.update(0.07, swing, U, tdi, down)
     assert w.update(0.08, swing, U, tdi, down | [True, 0, 0, 0, 0, 0]) == []
@@ -135,12 +140,12 @@ def test_contact_watch_reports_like_the_reflex_service():
     ev = w2.update(0.12, np.zeros(6, bool), U, np.zeros(6), open_rm)
     assert [(e[0], e[1]) for e in ev] == [(4, MISSED)]
     assert w2.update(0.3, np.zeros(6, bool), U, np.zeros(6), open_rm) == []
-    assert w2.update(0.3, np.zeros(6, bool), U, np.zeros(6), None) == []   # no switches
+    assert w2.update(0.3, np.zeros(6, bool), U, np.zeros(6), None) == []  # no switches
 
 
 def _walk_with_events(settings: GaitSettings, until: float = 12.0) -> KinematicWalk:
     kw = KinematicWalk(settings).run(2.0, [(0.0, {"velocity": (0.12, 0.0, 0.0)})])
-    for k, leg in enumerate((0, 4, 2)):                   # three holes found in a row
+    for k, leg in enumerate((0, 4, 2)):  # three holes found in a row
         kw.eng.observe_reflex(kw.k * kw.dt, leg, MISSED)
         kw.run(2.0 + 0.1 * (k + 1))
     return kw.run(until)
@@ -152,9 +157,9 @@ def test_engine_drops_to_a_stabler_gait_and_back_with_a_positive_margin():
     check_walk(rec, 3)
     gaits = rec.gait
     first = gaits.index("ripple")
-    assert 2.0 < rec.t[first] < 2.5                      # switched at the third event
+    assert 2.0 < rec.t[first] < 2.5  # switched at the third event
     back = len(gaits) - 1 - gaits[::-1].index("ripple") + 1
-    assert gaits[back:] and set(gaits[back:]) == {"tripod"}        # back to the command
+    assert gaits[back:] and set(gaits[back:]) == {"tripod"}  # back to the command
     assert rec.stance[first:back].sum(axis=1).min() >= 3
     strat = [tk.strategy for tk in rec.ticks]
     assert any("strategy level 1: ripple" in r for r in rec.reasons)

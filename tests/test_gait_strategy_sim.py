@@ -31,8 +31,13 @@ def test_reflex_events_make_the_gait_cautious_over_holes(tmp_path, monkeypatch):
     log_path = tmp_path / "run.log"
     with open(log_path, "w") as log:
         try:
-            m = run_scenario(load_scenario(path), lockstep=True, log=log, timeout=120,
-                             extra_services={"reflex": None})
+            m = run_scenario(
+                load_scenario(path),
+                lockstep=True,
+                log=log,
+                timeout=120,
+                extra_services={"reflex": None},
+            )
         except RuntimeError:
             log.flush()
             raise AssertionError(log_path.read_text()[-4000:]) from None
@@ -58,18 +63,18 @@ def test_reflex_monitor_early_only_once_the_swing_is_under_way():
     mon.on_phase(legs, 0.0)
     mon.on_contacts([True] * 6, 0.0)
     legs = [Ph(True, 0.35)] + [Ph(False, 0.0)] * 5
-    mon.on_phase(legs, 0.0)                               # lf lifts: a 0.35 s swing
+    mon.on_phase(legs, 0.0)  # lf lifts: a 0.35 s swing
     mon.on_contacts([False] + [True] * 5, 0.02)
     legs[0] = Ph(True, 0.32)
     mon.on_phase(legs, 0.03)
-    assert mon.on_contacts([True] * 6, 0.03) == []        # the foot leaving the ground
+    assert mon.on_contacts([True] * 6, 0.03) == []  # the foot leaving the ground
     mon.on_contacts([False] + [True] * 5, 0.04)
     legs[0] = Ph(True, 0.2)
     mon.on_phase(legs, 0.15)
-    assert mon.on_contacts([True] * 6, 0.15) == []        # hit something mid-swing ...
-    ev = mon.on_contacts([True] * 6, 0.17)                # ... and it stays closed
+    assert mon.on_contacts([True] * 6, 0.15) == []  # hit something mid-swing ...
+    ev = mon.on_contacts([True] * 6, 0.17)  # ... and it stays closed
     assert [(leg, kind) for leg, kind, _ in ev] == [(0, ReflexEvent.KIND_EARLY_CONTACT)]
-    assert mon.on_contacts([True] * 6, 0.19) == []        # once
+    assert mon.on_contacts([True] * 6, 0.19) == []  # once
 
 
 def test_reflex_aligner_judges_a_reading_against_the_phase_the_robot_executed():
@@ -83,21 +88,20 @@ def test_reflex_aligner_judges_a_reading_against_the_phase_the_robot_executed():
 
     al = PhaseAligner(ReflexMonitor(ReflexConfig()))
     down = [Ph(False, 0.0)] * 6
-    for k in range(10):                                   # 0.00..0.18: all down
+    for k in range(10):  # 0.00..0.18: all down
         al.on_command(k + 1, 0.02 * k)
         if k == 1:
-            al.on_joints([False] * 6, 1, 0.02)            # the robot runs commands
+            al.on_joints([False] * 6, 1, 0.02)  # the robot runs commands
         al.on_phase(down, 0.02 * k)
-    for k in range(10, 14):                               # 0.20..0.26: lf lifts (0.35 s)
+    for k in range(10, 14):  # 0.20..0.26: lf lifts (0.35 s)
         al.on_command(k + 1, 0.02 * k)
         al.on_phase([Ph(True, 0.35 - 0.02 * (k - 10))] + down[1:], 0.02 * k)
     # the robot has applied command 9 (stamp 0.16) at t=0.18: the foot is still down
     assert al.on_joints([False] * 6, 9, 0.18) == []
     assert al.on_contacts([True] * 6, 0.18) == []
-    assert al.on_joints([False] * 6, 10, 0.20) == []         # command 10: stamp 0.18
+    assert al.on_joints([False] * 6, 10, 0.20) == []  # command 10: stamp 0.18
     assert al.on_contacts([True] * 6, 0.20) == []
-    assert al.monitor.swing[0] is False                   # the lift is not reached yet
-    assert al.on_joints([False] * 6, 13, 0.24) == []         # command 13: stamp 0.24
-    assert al.on_contacts([False] + [True] * 5, 0.24) == []   # lifted, under way
+    assert al.monitor.swing[0] is False  # the lift is not reached yet
+    assert al.on_joints([False] * 6, 13, 0.24) == []  # command 13: stamp 0.24
+    assert al.on_contacts([False] + [True] * 5, 0.24) == []  # lifted, under way
     assert al.monitor.swing[0] is True
-

@@ -14,8 +14,10 @@ from ragno.twin.engine import EngineParams, SimEngine
 
 
 def engine() -> SimEngine:
-    return SimEngine(parse_scenario("name: t\nduration: 60\nterrain: {kind: flat}\n"),
-                     EngineParams(control_rate=500.0))
+    return SimEngine(
+        parse_scenario("name: t\nduration: 60\nterrain: {kind: flat}\n"),
+        EngineParams(control_rate=500.0),
+    )
 
 
 def run(e: SimEngine, seconds: float) -> None:
@@ -27,22 +29,22 @@ def test_external_targets_with_a_per_servo_enable():
     e = engine()
     q0 = e.joint_angles()
     q = q0.copy()
-    q[3] += 0.2                               # leg 1's coxa turns
+    q[3] += 0.2  # leg 1's coxa turns
     on = np.ones(18, dtype=bool)
-    on[0:3] = False                           # leg 0 gets no pulses: limp
+    on[0:3] = False  # leg 0 gets no pulses: limp
     e.set_servo_targets(q, on)
     assert e.servos.enabled
     run(e, 0.5)
     assert abs(e.joint_angles()[3] - q[3]) < 0.03, e.joint_angles()[3]
-    assert np.all(e.d.ctrl[0:3] == 0.0)       # no drive torque on the limp servos...
-    assert np.any(e.d.ctrl[3:] != 0.0)        # ...the others hold the body up
+    assert np.all(e.d.ctrl[0:3] == 0.0)  # no drive torque on the limp servos...
+    assert np.any(e.d.ctrl[3:] != 0.0)  # ...the others hold the body up
     assert e.truth_msg().z > 0.045
     # nan keeps the present target (a servo that never had a pulse: its start pose)
     e.set_servo_targets(np.full(18, np.nan), np.ones(18, dtype=bool))
     assert e.servos.commanded[3] == pytest.approx(q[3])
     assert not e._some_limp
     run(e, 0.1)
-    assert np.any(e.d.ctrl[0:3] != 0.0)       # enabled again: driven
+    assert np.any(e.d.ctrl[0:3] != 0.0)  # enabled again: driven
     # none enabled: all limp, as the sim's relax
     e.set_servo_targets(q0, np.zeros(18, dtype=bool))
     assert not e.servos.enabled
@@ -61,14 +63,14 @@ def test_hil_pulses_drive_through_the_hook():
     w = np.zeros(18)
     w[3:] = kinematics.angles_to_pulses_us(q0)[3:]
     Coupling._drive(c, w)
-    assert e.servos.enabled and not e._some_limp          # leg 0 never pulsed: start pose
+    assert e.servos.enabled and not e._some_limp  # leg 0 never pulsed: start pose
     start = np.asarray(kinematics.standing_joints(), float).reshape(18)
     assert np.allclose(e.servos.commanded[0:3], start[0:3])
     assert np.allclose(e.servos.commanded[3:], q0[3:], atol=0.002)
     w[0:3] = 1500.0
     Coupling._drive(c, w)
-    w[0:3] = 0.0                                            # leg 0's pulses stop
+    w[0:3] = 0.0  # leg 0's pulses stop
     Coupling._drive(c, w)
     assert e.servos.enabled and list(np.flatnonzero(e._limp)) == [0, 1, 2]
-    Coupling._drive(c, np.zeros(18))                        # all stop: motors off
+    Coupling._drive(c, np.zeros(18))  # all stop: motors off
     assert not e.servos.enabled

@@ -56,8 +56,10 @@ class Link:
                 if isinstance(f, reply_cls) and f.seq == seq:
                     self.frames.remove(f)
                     return f
-        raise AssertionError(f"no {reply_cls.__name__} to seq {seq} within {max_s} s "
-                             f"(got {self.frames}); log: {self.h.log_tail()}")
+        raise AssertionError(
+            f"no {reply_cls.__name__} to seq {seq} within {max_s} s "
+            f"(got {self.frames}); log: {self.h.log_tail()}"
+        )
 
     def set_refs(self, pulses, modes=(sp.ReflexMode.STANCE,) * 6) -> None:
         self.send(sp.SetRefs, pulses_us=[int(round(p)) for p in pulses], modes=list(modes))
@@ -71,7 +73,7 @@ def link(built, tmp_path):
     h = hh.Harness(run_dir=tmp_path / "run", sync_us=2000)
     h.start()
     lk = Link(h)
-    lk.step(5)                       # 10 ms: both chips are up
+    lk.step(5)  # 10 ms: both chips are up
     yield lk
     lk.close()
     bye = h.close()
@@ -93,16 +95,16 @@ def test_a_healthy_boot_is_clean(link):
     # that is not latched as LEG_LINK, so the first measurement reports no error at all.
     m = link.request(sp.StateRequest, sp.Measurement)
     assert m.errors == 0 and not any(m.leg_faults), m
-    link.step(100)                   # well past the boot window (100 ms)
+    link.step(100)  # well past the boot window (100 ms)
     m = link.request(sp.StateRequest, sp.Measurement)
     assert m.errors == 0 and not any(m.leg_faults), m
-    assert not m.status & sp.Status.WATCHDOG, m     # not armed before the first order
+    assert not m.status & sp.Status.WATCHDOG, m  # not armed before the first order
 
 
 def test_set_refs_become_pulses_on_the_leg_pins(link):
     refs = 1000 + 60 * np.arange(18)
     link.set_refs(refs)
-    r = link.step(30)                # 60 ms: an order waits up to two servo frames
+    r = link.step(30)  # 60 ms: an order waits up to two servo frames
     assert np.allclose(r.widths_us, refs, atol=JITTER_US), r.widths_us - refs
     assert int(r.extra["unrouted"]) == 0 and int(r.extra["contention"]) == 0
     # The same references again: nothing changes any more.
@@ -117,13 +119,19 @@ def test_adc_injection_reaches_the_measurement_frame(link):
     lim = kinematics.JOINT_LIMITS_18
     q = lim[:, 0] + np.linspace(0.05, 0.95, 18) * (lim[:, 1] - lim[:, 0])
     ax, ay, wz = 2.0, -1.5, 0.3
-    link.inputs = hh.Inputs(pots_mv=signals.pots_mv(q), accel_x_mv=signals.accel_mv(ax, ay)[0],
-                            accel_y_mv=signals.accel_mv(ax, ay)[1], gyro_mv=signals.gyro_mv(wz))
-    link.step(20)                    # the legs sample their pots, the master its sensors
+    link.inputs = hh.Inputs(
+        pots_mv=signals.pots_mv(q),
+        accel_x_mv=signals.accel_mv(ax, ay)[0],
+        accel_y_mv=signals.accel_mv(ax, ay)[1],
+        gyro_mv=signals.gyro_mv(wz),
+    )
+    link.step(20)  # the legs sample their pots, the master its sensors
     m = link.request(sp.StateRequest, sp.Measurement)
     cal = convert.Calibration()
-    want_pots = cal.pot_center + (kinematics.angles_to_pulses_us(q) - convert.POT_CENTER_US) \
-        / cal.pot_us_per_count
+    want_pots = (
+        cal.pot_center
+        + (kinematics.angles_to_pulses_us(q) - convert.POT_CENTER_US) / cal.pot_us_per_count
+    )
     assert np.allclose(m.pots, want_pots, atol=1.0), np.asarray(m.pots) - want_pots
     assert abs(m.accel_x - (511.5 + ax / 9.81 * 200)) <= 1.0
     assert abs(m.accel_y - (511.5 + ay / 9.81 * 200)) <= 1.0
@@ -138,12 +146,12 @@ def test_foot_switch_in_swing_blocks_the_leg_within_one_servo_period(link):
     # Leg 0's switch closes at t0 while the host keeps moving leg 0's references.
     t0 = link.h.report.t
     link.inputs = hh.Inputs(switches=[True] + [False] * 5)
-    for k in range(1, 16):           # 90 ms of ramps, one order per 6 ms
+    for k in range(1, 16):  # 90 ms of ramps, one order per 6 ms
         refs = base.copy()
-        refs[0:6] += 20 * k          # leg 1 (stance, switch open) follows
+        refs[0:6] += 20 * k  # leg 1 (stance, switch open) follows
         link.set_refs(refs, modes)
         link.step(3)
-    r = link.step(25)                # an order waits up to two frames (docs/hil.md)
+    r = link.step(25)  # an order waits up to two frames (docs/hil.md)
     m = link.request(sp.StateRequest, sp.Measurement)
     assert m.blocked[0] and not any(m.blocked[1:]), m
     assert m.foot_switches[0] and not any(m.leg_faults) and not m.errors, m
@@ -169,18 +177,18 @@ def test_watchdog_holds_the_stance_when_orders_stop(link):
         link.step(5)
     m = link.request(sp.StateRequest, sp.Measurement)
     assert not m.status & sp.Status.WATCHDOG
-    link.step(200)                   # 400 ms without an order (watchdog 250 ms)
+    link.step(200)  # 400 ms without an order (watchdog 250 ms)
     r = link.h.report
-    assert np.allclose(r.widths_us, refs, atol=JITTER_US)   # still pulsing: holding, not limp
+    assert np.allclose(r.widths_us, refs, atol=JITTER_US)  # still pulsing: holding, not limp
     # A STATE_REQUEST is not a servo order: it does not re-arm the watchdog.
     m = link.request(sp.StateRequest, sp.Measurement)
     assert m.errors & sp.Errors.WATCHDOG_TRIPPED, m
     assert m.status & sp.Status.WATCHDOG, m
-    for _ in range(20):              # a host that only polls: still tripped
+    for _ in range(20):  # a host that only polls: still tripped
         link.step(5)
         m = link.request(sp.StateRequest, sp.Measurement)
     assert m.status & sp.Status.WATCHDOG, m
-    link.set_refs(refs)              # the next servo order re-arms it
+    link.set_refs(refs)  # the next servo order re-arms it
     link.step(5)
     m = link.request(sp.StateRequest, sp.Measurement)
     assert not m.status & sp.Status.WATCHDOG, m
@@ -210,8 +218,12 @@ def test_test_firmware_spi_routing_and_pwm(built, tmp_path):
     """The harness's own firmware: SPI by chip select, hardware PWM (timer mode 14)."""
     pots = 200 + 100 * np.arange(18)
     inputs = hh.Inputs(pots_mv=pots, accel_x_mv=1000, accel_y_mv=2000, gyro_mv=3000)
-    with hh.Harness(master_elf=hh.TESTFW_MASTER, leg_elf=hh.TESTFW_LEG,
-                    board=hh.TESTFW_BOARD, run_dir=tmp_path / "run") as h:
+    with hh.Harness(
+        master_elf=hh.TESTFW_MASTER,
+        leg_elf=hh.TESTFW_LEG,
+        board=hh.TESTFW_BOARD,
+        run_dir=tmp_path / "run",
+    ) as h:
         port = serial.Serial(h.pty, sp.BAUD, timeout=0)
         h.run_for(0.02, inputs)
         port.write(b"P")

@@ -17,8 +17,7 @@ from ragno.msgs import VelocityCommand, keys
 from ragno.runtime import codec
 from ragno.scenario import load_scenario
 
-pytestmark = [pytest.mark.slow,
-              pytest.mark.skipif(bool(hh.tools_missing()), reason=hh.SKIP_REASON)]
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(bool(hh.tools_missing()), reason=hh.SKIP_REASON)]
 
 WALK = """\
 name: hil-walk
@@ -46,8 +45,9 @@ def test_tripod_walk_in_hil_moves_like_the_sim(built, tmp_path):
     for profile in ("sim", "hil"):
         with open(tmp_path / f"{profile}.log", "w") as log:
             try:
-                results[profile] = run_scenario(sc, lockstep=True, profiles=[profile], log=log,
-                                                timeout=150)
+                results[profile] = run_scenario(
+                    sc, lockstep=True, profiles=[profile], log=log, timeout=150
+                )
             except RuntimeError:
                 log.flush()
                 raise AssertionError((tmp_path / f"{profile}.log").read_text()[-4000:]) from None
@@ -70,8 +70,10 @@ class Poses:
         self.poses: list[tuple[float, object]] = []
         self.joints: list = []
         self.joint_t: list[float] = []
-        self._subs = [zsession.declare_subscriber(keys.TRUTH_POSE.expr(robot), self._pose),
-                      zsession.declare_subscriber(keys.STATE_JOINTS.expr(robot), self._joint)]
+        self._subs = [
+            zsession.declare_subscriber(keys.TRUTH_POSE.expr(robot), self._pose),
+            zsession.declare_subscriber(keys.STATE_JOINTS.expr(robot), self._joint),
+        ]
 
     def _pose(self, sample) -> None:
         m = codec.decode(keys.TRUTH_POSE, sample.payload.to_bytes())
@@ -98,13 +100,15 @@ class Poses:
 
 
 def test_killing_the_gait_service_makes_the_firmware_watchdog_hold_the_stance(
-        built, start_service, zsession, robot_name):
+    built, start_service, zsession, robot_name
+):
     poses = Poses(zsession, robot_name)
     try:
         hil = start_service("hil", "--no-build", "--realtime-factor", "1")
         gait = start_service("gait")
-        assert wait_until(lambda: len(poses.joints) > 10 and poses.last() is not None, 30), \
+        assert wait_until(lambda: len(poses.joints) > 10 and poses.last() is not None, 30), (
             hil.output()[-3000:] + gait.output()[-2000:]
+        )
         vel = zsession.declare_publisher(keys.CMD_VELOCITY.expr(robot_name))
         start = poses.last()
         t_end = time.monotonic() + 3.0
@@ -121,21 +125,24 @@ def test_killing_the_gait_service_makes_the_firmware_watchdog_hold_the_stance(
         with poses.lock:
             assert not any(j.watchdog_tripped for j in poses.joints[-10:])
         t_kill = time.monotonic()
-        gait.close()                 # SIGKILL: no last command, no goodbye
-        time.sleep(1.0)              # the watchdog (250 ms) and the motion settle
+        gait.close()  # SIGKILL: no last command, no goodbye
+        time.sleep(1.0)  # the watchdog (250 ms) and the motion settle
         t0 = time.monotonic()
         time.sleep(1.5)
         held = poses.since(t0)
         assert len(held) > 20, hil.output()[-3000:]
         x = np.array([p.x for p in held])
         z = np.array([p.z for p in held])
-        assert np.ptp(x) < 0.01, x   # standing still...
-        assert z.min() > 0.045, z    # ...on its legs, not on its belly
+        assert np.ptp(x) < 0.01, x  # standing still...
+        assert z.min() > 0.045, z  # ...on its legs, not on its belly
         assert abs(held[-1].roll) < 0.2 and abs(held[-1].pitch) < 0.2
         with poses.lock:
             js = poses.joints[-1]
-            trips = [t for t, j in zip(poses.joint_t, poses.joints, strict=True)
-                     if t >= t_kill and j.watchdog_tripped]
+            trips = [
+                t
+                for t, j in zip(poses.joint_t, poses.joints, strict=True)
+                if t >= t_kill and j.watchdog_tripped
+            ]
         # (a leg the gait left in swing may be blocked by its reflex: it holds too)
         # The firmware's own watchdog tripped although the bridge kept polling (only
         # servo orders re-arm it); the bridge maps its WATCHDOG status, nothing else.

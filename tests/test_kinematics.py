@@ -509,9 +509,9 @@ def test_whole_robot_ik_and_fk_are_bit_for_bit_the_per_leg_functions():
         for i, side in enumerate(SIDES):
             r, t = bases[i][:3, :3], bases[i][:3, 3]
             qi, oki, _ = kin.leg_ik_batch((feet[..., i, :] - t) @ r, side)
-            np.testing.assert_array_equal(q18[..., 3 * i:3 * i + 3], qi)
+            np.testing.assert_array_equal(q18[..., 3 * i : 3 * i + 3], qi)
             np.testing.assert_array_equal(ok[..., i], oki)
-            fi = kin.leg_fk(qs[..., 3 * i:3 * i + 3], side) @ r.T + t
+            fi = kin.leg_fk(qs[..., 3 * i : 3 * i + 3], side) @ r.T + t
             np.testing.assert_array_equal(fb[..., i, :], fi)
         assert ok.shape == shape + (6,) and q18.shape == shape + (18,)
     assert 0 < ok.mean() < 1  # both branches exercised
@@ -522,11 +522,16 @@ def test_mdh_transforms_are_the_link_matrices_multiplied_in_order():
     q = rng.uniform(-2, 2, (5, 3))
     for side in SIDES2:
         table = kin.mdh_table(side)
-        mats = [kin._mdh_matrix(al, a, th0 + th, d) for (al, a, th0, d), th in
-                zip(table, [q[:, 0], q[:, 1], q[:, 2], np.zeros(5)], strict=True)]
+        mats = [
+            kin._mdh_matrix(al, a, th0 + th, d)
+            for (al, a, th0, d), th in zip(
+                table, [q[:, 0], q[:, 1], q[:, 2], np.zeros(5)], strict=True
+            )
+        ]
         np.testing.assert_array_equal(kin.mdh_transforms(q, side), np.stack(mats, axis=-3))
         for k in range(1, 4):
             mats[k] = mats[k - 1] @ mats[k]
-        np.testing.assert_array_equal(kin.mdh_transforms(q, side, cumulative=True),
-                                      np.stack(mats, axis=-3))
+        np.testing.assert_array_equal(
+            kin.mdh_transforms(q, side, cumulative=True), np.stack(mats, axis=-3)
+        )
     assert not kin._MDH_SIDE["left"].template.flags.writeable  # computed once, shared

@@ -67,7 +67,7 @@ def gone(pid: int) -> bool:
         state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
     except (FileNotFoundError, ProcessLookupError):
         return True
-    return state in ("Z", "X")      # a zombie waiting for init counts as gone
+    return state in ("Z", "X")  # a zombie waiting for init counts as gone
 
 
 def wait_until(pred, timeout: float = 10.0) -> bool:
@@ -80,8 +80,9 @@ def wait_until(pred, timeout: float = 10.0) -> bool:
 
 
 def read_pids(tmp_path: Path, *names: str) -> list[int]:
-    assert wait_until(lambda: all((tmp_path / f"{n}.pids").exists() for n in names)), \
+    assert wait_until(lambda: all((tmp_path / f"{n}.pids").exists() for n in names)), (
         f"services {names} did not start"
+    )
     return [int(p) for n in names for p in (tmp_path / f"{n}.pids").read_text().split()]
 
 
@@ -108,9 +109,14 @@ class UpProcess:
     """`ragno up` as a subprocess, its output collected; killed with its group at the end."""
 
     def __init__(self, *args: str, env: dict | None = None):
-        self.proc = subprocess.Popen([RAGNO, "up", "--no-color", *args], stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, text=True, start_new_session=True,
-                                     env={**os.environ, **(env or {})})
+        self.proc = subprocess.Popen(
+            [RAGNO, "up", "--no-color", *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            start_new_session=True,
+            env={**os.environ, **(env or {})},
+        )
         self.lines: list[str] = []
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -155,9 +161,12 @@ def leftovers():
 
 # -- the command -----------------------------------------------------------------------------
 
+
 def test_sigterm_stops_every_process_and_its_children(tmp_path, svc, up, leftovers, monkeypatch):
     monkeypatch.delenv("GREETING", raising=False)
-    path = compose_file(tmp_path, f"""
+    path = compose_file(
+        tmp_path,
+        f"""
 services:
   a:
     command: [python, "{svc}", a, "{tmp_path}", children]
@@ -165,19 +174,21 @@ services:
   stubborn:
     command: [python, "{svc}", stubborn, "{tmp_path}", ignore-term]
     stop_grace_period: 1s
-""")
+""",
+    )
     p = up("-f", str(path))
     pids = read_pids(tmp_path, "a", "stubborn")
     leftovers.extend(pids)
     assert len(pids) == 4
     assert wait_until(lambda: "stubborn | stubborn ready GREETING=-" in p.lines)
-    assert wait_until(lambda: "a        | a ready GREETING=hello" in p.lines)    # aligned
+    assert wait_until(lambda: "a        | a ready GREETING=hello" in p.lines)  # aligned
     t0 = time.monotonic()
     p.proc.send_signal(signal.SIGTERM)
     assert p.proc.wait(timeout=8) == 0, p.output()
     assert time.monotonic() - t0 < 4.0
-    assert wait_until(lambda: all(gone(pid) for pid in pids), 2.0), \
-        [pid for pid in pids if not gone(pid)]
+    assert wait_until(lambda: all(gone(pid) for pid in pids), 2.0), [
+        pid for pid in pids if not gone(pid)
+    ]
     out = p.output()
     assert "SIGTERM: stopping" in out
     assert "stubborn did not stop in 1 s: killing it" in out
@@ -185,7 +196,9 @@ services:
 
 
 def test_services_die_with_a_killed_launcher(tmp_path, svc, up, leftovers):
-    path = compose_file(tmp_path, f"services:\n  a: {{command: [python, '{svc}', a, '{tmp_path}']}}\n")
+    path = compose_file(
+        tmp_path, f"services:\n  a: {{command: [python, '{svc}', a, '{tmp_path}']}}\n"
+    )
     p = up("-f", str(path))
     [pid] = read_pids(tmp_path, "a")
     leftovers.append(pid)
@@ -194,11 +207,14 @@ def test_services_die_with_a_killed_launcher(tmp_path, svc, up, leftovers):
 
 
 def test_exit_code_of_a_service_that_fails_without_restart(tmp_path, up):
-    path = compose_file(tmp_path, """
+    path = compose_file(
+        tmp_path,
+        """
 services:
   once: {command: [python, -c, "print('bye'); raise SystemExit(4)"], restart: "no"}
   fine: {command: [python, -c, "print('ok')"]}
-""")
+""",
+    )
     p = up("-f", str(path))
     assert p.proc.wait(timeout=10) == 4
     out = p.output()
@@ -208,7 +224,9 @@ services:
 
 def test_dry_run_prints_the_plan_for_the_selected_profiles(tmp_path, capsys, monkeypatch):
     monkeypatch.delenv("COMPOSE_PROFILES", raising=False)
-    path = compose_file(tmp_path, """
+    path = compose_file(
+        tmp_path,
+        """
 x-ragno: {default_profiles: [sim]}
 services:
   router: {command: [ragno, router], x-ragno-local: {command: [python, -c, pass]}}
@@ -216,7 +234,8 @@ services:
         environment: {RAGNO_ZENOH_CONNECT: "tcp/router:7447"}}
   bridge: {command: [ragno, bridge], profiles: [hardware], depends_on: [router]}
   rec: {command: [ragno, record], profiles: [record], depends_on: [router]}
-""")
+""",
+    )
 
     def plan(*args: str) -> dict:
         assert cli.main(["up", "-f", str(path), "--dry-run", *args]) == 0
@@ -233,28 +252,42 @@ services:
     assert plan("rec", "--no-deps")["start_order"] == ["rec"]
 
 
-@pytest.mark.parametrize("text, args, message", [
-    (None, [], "compose file .*missing.yaml not found"),
-    ("services: {a: {command: x, depends_on: [b]}, b: {command: x, depends_on: [a]}}", [],
-     "depends_on cycle: a -> b -> a"),
-    ("services: {a: {command: x}}", ["--services", "a,zz"], "unknown service 'zz'; known: a"),
-    ("services: {a: {command: x}}", ["-p", "nope"], "no service has profile 'nope'"),
-    ("services: {a: {command: x, depends_on: [ghost]}}", [], "depends_on unknown service 'ghost'"),
-])
+@pytest.mark.parametrize(
+    "text, args, message",
+    [
+        (None, [], "compose file .*missing.yaml not found"),
+        (
+            "services: {a: {command: x, depends_on: [b]}, b: {command: x, depends_on: [a]}}",
+            [],
+            "depends_on cycle: a -> b -> a",
+        ),
+        ("services: {a: {command: x}}", ["--services", "a,zz"], "unknown service 'zz'; known: a"),
+        ("services: {a: {command: x}}", ["-p", "nope"], "no service has profile 'nope'"),
+        (
+            "services: {a: {command: x, depends_on: [ghost]}}",
+            [],
+            "depends_on unknown service 'ghost'",
+        ),
+    ],
+)
 def test_bad_files_are_clear_errors(tmp_path, capsys, text, args, message):
     path = compose_file(tmp_path, text) if text else tmp_path / "missing.yaml"
     assert cli.main(["up", "-f", str(path), *args]) == 2
     err = capsys.readouterr().err
     assert err.startswith("ragno up: ")
     import re
+
     assert re.search(message, err), err
 
 
 # -- the Python API ----------------------------------------------------------------------------
 
+
 def test_depends_on_order_and_health_gating(tmp_path):
     ready = tmp_path / "ready"
-    path = compose_file(tmp_path, f"""
+    path = compose_file(
+        tmp_path,
+        f"""
 services:
   init:
     command: [python, -c, "import time; time.sleep(0.2); print('init done')"]
@@ -269,21 +302,28 @@ services:
   app:
     command: [python, -c, "import os, time; print('db ready:', os.path.exists('{ready}'), flush=True); time.sleep(60)"]
     depends_on: {{db: {{condition: service_healthy}}, init: {{condition: service_started}}}}
-""")
+""",
+    )
     lines = Lines()
     with Stack(path, out=lines) as stack:
         assert stack.status() == {"init": "exited", "db": "running (healthy)", "app": "running"}
         assert wait_until(lambda: lines.of("app"), 5.0)
         pids = [stack.pid("db"), stack.pid("app")]
     assert lines.of("app") == ["db ready: True"]
-    assert lines.index("init exited with code 0") < lines.index("db started") \
-        < lines.index("db is healthy") < lines.index("app started")
+    assert (
+        lines.index("init exited with code 0")
+        < lines.index("db started")
+        < lines.index("db is healthy")
+        < lines.index("app started")
+    )
     assert stack.exit_code == 0
     assert all(gone(pid) for pid in pids)
 
 
 def test_unhealthy_dependency_stops_the_start(tmp_path):
-    path = compose_file(tmp_path, """
+    path = compose_file(
+        tmp_path,
+        """
 services:
   db:
     command: [python, -c, "import time; print('db up', flush=True); time.sleep(60)"]
@@ -291,10 +331,13 @@ services:
   app:
     command: [python, -c, "import time; time.sleep(60)"]
     depends_on: {db: {condition: service_healthy}}
-""")
+""",
+    )
     lines = Lines()
     stack = Stack(path, out=lines)
-    with pytest.raises(StackError, match=r"service app not started: its dependency db is unhealthy"):
+    with pytest.raises(
+        StackError, match=r"service app not started: its dependency db is unhealthy"
+    ):
         stack.start(timeout=10)
     assert "db is unhealthy: not yet" in lines.events()
     assert not any(e.startswith("app started") for e in lines.events())
@@ -303,11 +346,14 @@ services:
 
 
 def test_restart_on_failure_gives_up_after_max(tmp_path):
-    path = compose_file(tmp_path, """
+    path = compose_file(
+        tmp_path,
+        """
 services:
   crash: {command: [python, -c, "print('boom'); raise SystemExit(3)"], restart: "on-failure:2"}
   steady: {command: [python, -c, "import time; time.sleep(60)"], restart: on-failure}
-""")
+""",
+    )
     lines = Lines()
     stack = Stack(path, out=lines, backoff=(0.1, 1.0)).start(wait=False)
     try:
@@ -325,11 +371,14 @@ services:
 
 
 def test_restart_always_restarts_a_clean_exit_and_output_is_prefixed(tmp_path):
-    path = compose_file(tmp_path, """
+    path = compose_file(
+        tmp_path,
+        """
 services:
   tick: {command: [python, -c, "print('tick')"], restart: always}
   a-long-name: {command: [python, -c, "import sys, time; print('to stderr', file=sys.stderr); time.sleep(60)"]}
-""")
+""",
+    )
     out = io.StringIO()
     stack = Stack(path, out=out, color=True, backoff=(0.05, 0.1)).start()
     try:
@@ -345,17 +394,23 @@ services:
 
 
 def test_overrides_and_env_reach_the_process(tmp_path):
-    path = compose_file(tmp_path, """
+    path = compose_file(
+        tmp_path,
+        """
 services:
   show:
     command: [python, -c, "print('never')"]
     environment: {ROBOT: "${RAGNO_ROBOT:-ragno1}", FIXED: from-compose}
-""")
+""",
+    )
     lines = Lines()
     script = "import os; print(os.environ['ROBOT'], os.environ['FIXED'], os.environ['EXTRA'])"
-    with Stack(path, env={"RAGNO_ROBOT": "exp42"}, out=lines,
-               overrides={"show": {"command": ["python", "-c", script],
-                                   "environment": {"EXTRA": "x"}}}) as stack:
+    with Stack(
+        path,
+        env={"RAGNO_ROBOT": "exp42"},
+        out=lines,
+        overrides={"show": {"command": ["python", "-c", script], "environment": {"EXTRA": "x"}}},
+    ) as stack:
         assert wait_until(lambda: stack.status()["show"] == "exited", 5.0)
     assert lines.of("show") == ["exp42 from-compose x"]
 
@@ -379,7 +434,9 @@ finally:
 def test_client_reaches_the_router_by_its_service_name(tmp_path):
     port = free_port()
     (tmp_path / "client.py").write_text(CLIENT)
-    path = compose_file(tmp_path, f"""
+    path = compose_file(
+        tmp_path,
+        f"""
 services:
   router:
     command: [ragno, router, --no-multicast, --listen, "tcp/127.0.0.1:{port}"]
@@ -389,10 +446,11 @@ services:
       start_period: 10s
       start_interval: 100ms
   client:
-    command: [python, "{tmp_path / 'client.py'}"]
+    command: [python, "{tmp_path / "client.py"}"]
     environment: {{RAGNO_ZENOH_CONNECT: "tcp/router:{port}"}}
     depends_on: {{router: {{condition: service_healthy}}}}
-""")
+""",
+    )
     lines = Lines()
     with Stack(path, out=lines) as stack:
         assert wait_until(lambda: stack.status()["client"] in ("exited", "failed"), 10.0)

@@ -10,8 +10,9 @@ import pytest
 from conftest import RAGNO, wait_until
 from netns import can_make_namespaces, make_hosts
 
-pytestmark = pytest.mark.skipif(can_make_namespaces() is not None,
-                                reason=can_make_namespaces() or "")
+pytestmark = pytest.mark.skipif(
+    can_make_namespaces() is not None, reason=can_make_namespaces() or ""
+)
 
 
 @pytest.fixture
@@ -25,8 +26,13 @@ class NsProc:
     def __init__(self, hosts, ns, argv, env, log):
         self.log = log
         self._f = open(log, "wb")
-        self.proc = subprocess.Popen(hosts.cmd(ns, argv), env=env, stdout=self._f,
-                                     stderr=subprocess.STDOUT, start_new_session=True)
+        self.proc = subprocess.Popen(
+            hosts.cmd(ns, argv),
+            env=env,
+            stdout=self._f,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
 
     def stop(self) -> int:
         if self.proc.poll() is None:
@@ -46,22 +52,33 @@ class NsProc:
 def test_service_on_another_host_through_the_router(hosts, service_env, tmp_path, robot_name):
     endpoint = f"tcp/{hosts.addr_a}:7447"
     env = {**service_env, "RAGNO_ZENOH_MODE": "client", "RAGNO_ZENOH_CONNECT": endpoint}
-    router = NsProc(hosts, hosts.a, [RAGNO, "router", "--listen", endpoint], service_env,
-                    tmp_path / "router.log")
+    router = NsProc(
+        hosts,
+        hosts.a,
+        [RAGNO, "router", "--listen", endpoint],
+        service_env,
+        tmp_path / "router.log",
+    )
     reflex = NsProc(hosts, hosts.b, [RAGNO, "reflex"], env, tmp_path / "reflex.log")
     try:
         # A client on host A (beside the router) sees the service that runs on host B.
         def answered() -> bool:
-            r = subprocess.run(hosts.cmd(hosts.a, [RAGNO, "params", "reflex", "--timeout", "1"]),
-                               env=env, capture_output=True, text=True, timeout=30)
+            r = subprocess.run(
+                hosts.cmd(hosts.a, [RAGNO, "params", "reflex", "--timeout", "1"]),
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=30,
+            )
             return r.returncode == 0 and "missed_grace_s" in r.stdout
+
         assert wait_until(answered, 30, 0.5), reflex.output() + router.output()
     finally:
         assert reflex.stop() == 0, reflex.output()
         assert router.stop() == 0, router.output()
 
 
-PROBE = r'''
+PROBE = r"""
 import json, sys, time
 from ragno.runtime import codec
 from ragno.msgs import VelocityCommand, keys
@@ -85,7 +102,7 @@ while time.monotonic() < t_end:
 print(json.dumps({"x0": x0, "x1": poses[-1].x if poses else None, "n": len(poses)}))
 sub.undeclare()
 s.close()
-'''
+"""
 
 
 def test_robot_walks_with_gait_on_another_host(hosts, service_env, tmp_path, robot_name):
@@ -94,16 +111,27 @@ def test_robot_walks_with_gait_on_another_host(hosts, service_env, tmp_path, rob
 
     endpoint = f"tcp/{hosts.addr_a}:7447"
     env = {**service_env, "RAGNO_ZENOH_MODE": "client", "RAGNO_ZENOH_CONNECT": endpoint}
-    procs = [NsProc(hosts, hosts.a, [RAGNO, "router", "--listen", endpoint], service_env,
-                    tmp_path / "router.log"),
-             NsProc(hosts, hosts.a, [RAGNO, "sim"], env, tmp_path / "sim.log"),
-             NsProc(hosts, hosts.b, [RAGNO, "gait"], env, tmp_path / "gait.log")]
+    procs = [
+        NsProc(
+            hosts,
+            hosts.a,
+            [RAGNO, "router", "--listen", endpoint],
+            service_env,
+            tmp_path / "router.log",
+        ),
+        NsProc(hosts, hosts.a, [RAGNO, "sim"], env, tmp_path / "sim.log"),
+        NsProc(hosts, hosts.b, [RAGNO, "gait"], env, tmp_path / "gait.log"),
+    ]
     try:
         import sys
 
-        r = subprocess.run(hosts.cmd(hosts.a, [sys.executable, "-c", PROBE, robot_name,
-                                               endpoint, "6"]),
-                           env=env, capture_output=True, text=True, timeout=120)
+        r = subprocess.run(
+            hosts.cmd(hosts.a, [sys.executable, "-c", PROBE, robot_name, endpoint, "6"]),
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert r.returncode == 0, r.stderr + "".join(p.output() for p in procs)
         out = json.loads(r.stdout.strip().splitlines()[-1])
         assert out["x0"] is not None, "no pose from the sim on host A"

@@ -16,7 +16,8 @@ def _health_listener(zsession, robot):
     seen = []
     sub = zsession.declare_subscriber(
         keys.HEALTH.expr(robot, "reflex"),
-        lambda s: seen.append(codec.decode(keys.HEALTH, s.payload.to_bytes())))
+        lambda s: seen.append(codec.decode(keys.HEALTH, s.payload.to_bytes())),
+    )
     return seen, sub
 
 
@@ -39,13 +40,14 @@ def test_service_lifecycle_over_zenoh(start_service, zsession, robot_name):
 
     # Malformed messages are rejected and counted; the service lives on and still works.
     zsession.put(keys.STATE_CONTACTS.expr(robot_name), b"\xff\xfe not protobuf")
-    bad = FootContacts(contact=[True] * 3)             # wrong length
+    bad = FootContacts(contact=[True] * 3)  # wrong length
     bad.header.seq = 1
     zsession.put(keys.STATE_CONTACTS.expr(robot_name), bad.SerializeToString())
     events = []
     esub = zsession.declare_subscriber(
         keys.REFLEX_EVENTS.expr(robot_name),
-        lambda s: events.append(codec.decode(keys.REFLEX_EVENTS, s.payload.to_bytes())))
+        lambda s: events.append(codec.decode(keys.REFLEX_EVENTS, s.payload.to_bytes())),
+    )
     state = JointState(position=[0.0] * 18, blocked=[False, True, False, False, False, False])
     state.header.stamp.FromNanoseconds(1)
     zsession.put(keys.STATE_JOINTS.expr(robot_name), state.SerializeToString())
@@ -71,7 +73,8 @@ def test_missed_contact_event_end_to_end(start_service, zsession, robot_name):
     events = []
     sub = zsession.declare_subscriber(
         keys.REFLEX_EVENTS.expr(robot_name),
-        lambda s: events.append(codec.decode(keys.REFLEX_EVENTS, s.payload.to_bytes())))
+        lambda s: events.append(codec.decode(keys.REFLEX_EVENTS, s.payload.to_bytes())),
+    )
 
     def phase(swing_leg0: bool, t: float) -> bytes:
         m = GaitPhase(legs=[LegPhase(swing=(i == 0 and swing_leg0)) for i in range(6)])
@@ -87,7 +90,7 @@ def test_missed_contact_event_end_to_end(start_service, zsession, robot_name):
     zsession.put(k_phase, phase(True, 1.0))
     zsession.put(k_cont, contacts(False, 1.0))
     time.sleep(0.1)
-    zsession.put(k_phase, phase(False, 1.2))       # touchdown scheduled, but no ground
+    zsession.put(k_phase, phase(False, 1.2))  # touchdown scheduled, but no ground
     # Keys arrive on separate threads: keep the contacts streaming as the robot does.
     for i in range(50):
         zsession.put(k_cont, contacts(False, 1.22 + 0.02 * i))
@@ -104,11 +107,17 @@ def test_params_cli_ping(start_service, service_env, robot_name, zsession):
 
     from conftest import RAGNO
 
-    r = subprocess.run([RAGNO, "params", "reflex", "--ping", "--timeout", "0.5"],
-                       env=service_env, capture_output=True, text=True, timeout=20)
-    assert r.returncode == 1                       # nothing running yet
+    r = subprocess.run(
+        [RAGNO, "params", "reflex", "--ping", "--timeout", "0.5"],
+        env=service_env,
+        capture_output=True,
+        text=True,
+        timeout=20,
+    )
+    assert r.returncode == 1  # nothing running yet
     start_service("reflex")
     assert wait_until(lambda: "reflex" in alive(zsession, robot_name, 0.5), 10)
-    r = subprocess.run([RAGNO, "params", "reflex"], env=service_env, capture_output=True,
-                       text=True, timeout=20)
+    r = subprocess.run(
+        [RAGNO, "params", "reflex"], env=service_env, capture_output=True, text=True, timeout=20
+    )
     assert r.returncode == 0 and json.loads(r.stdout)["early_margin_s"] == 0.06

@@ -24,10 +24,26 @@ RAGNO = str(Path(sys.executable).with_name("ragno"))
 def test_walks_around_the_box_to_the_goal(tmp_path):
     log = tmp_path / "run.log"
     t0 = time.monotonic()
-    r = subprocess.run([RAGNO, "run", "scenarios/obstacle-avoid.yaml", "--profile", "vision",
-                        "--lockstep", "--json", "--log", str(log), "--timeout", "90"],
-                       capture_output=True, text=True, timeout=120, cwd=REPO,
-                       env={**os.environ, "MUJOCO_GL": "egl"})
+    r = subprocess.run(
+        [
+            RAGNO,
+            "run",
+            "scenarios/obstacle-avoid.yaml",
+            "--profile",
+            "vision",
+            "--lockstep",
+            "--json",
+            "--log",
+            str(log),
+            "--timeout",
+            "90",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO,
+        env={**os.environ, "MUJOCO_GL": "egl"},
+    )
     wall = time.monotonic() - t0
     out = log.read_text(errors="replace")[-4000:] if log.exists() else ""
     assert r.returncode == 0, r.stderr[-3000:] + out
@@ -35,15 +51,17 @@ def test_walks_around_the_box_to_the_goal(tmp_path):
     assert m["goal_reached"], (m, out)
     assert m["goal_distance_m"] < 0.1 and m["time_to_goal_s"] is not None
     ob = m["obstacles"][0]
-    assert ob["min_clearance_m"] > 0.0, m          # no foot or body touched the box
+    assert ob["min_clearance_m"] > 0.0, m  # no foot or body touched the box
     assert ob["body_clearance_m"] > 0.05, m
     # Around, not through: the box spans y = -0.15..0.15 and the robot's footprint is
     # ~0.16 m wide on each side, so passing it needs more than 0.3 m off the line.
     assert m["max_deviation_m"] > 0.3, m
     assert "detours -0." in log.read_text() or "detours +0." in log.read_text()
     assert not m["fell"]
-    print(f"time to goal {m['time_to_goal_s']} s sim, clearance {ob['min_clearance_m']} m, "
-          f"deviation {m['max_deviation_m']} m, wall {wall:.1f} s")
+    print(
+        f"time to goal {m['time_to_goal_s']} s sim, clearance {ob['min_clearance_m']} m, "
+        f"deviation {m['max_deviation_m']} m, wall {wall:.1f} s"
+    )
 
 
 def test_scenario_obstacles_are_solid_boxes_in_the_sim():
@@ -53,19 +71,21 @@ def test_scenario_obstacles_are_solid_boxes_in_the_sim():
     from ragno.scenario import parse_scenario
     from ragno.twin.model import build_model
 
-    sc = parse_scenario("name: o\nduration: 1\nterrain: {kind: steps, height: 0.03, at_x: 0.5}\n"
-                        "obstacles:\n  - {kind: box, x: 0.8, y: 0.1, size_x: 0.1, size_y: 0.3,"
-                        " height: 0.15, yaw_deg: 90}\n")
+    sc = parse_scenario(
+        "name: o\nduration: 1\nterrain: {kind: steps, height: 0.03, at_x: 0.5}\n"
+        "obstacles:\n  - {kind: box, x: 0.8, y: 0.1, size_x: 0.1, size_y: 0.3,"
+        " height: 0.15, yaw_deg: 90}\n"
+    )
     m = build_model(sc.terrain).model
     g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "obstacle0")
-    assert g >= 0 and m.geom_contype[g] == 1 and m.geom_conaffinity[g] == 2   # robot collides
+    assert g >= 0 and m.geom_contype[g] == 1 and m.geom_conaffinity[g] == 2  # robot collides
     top = m.geom_pos[g][2] + m.geom_size[g][2]
-    assert top == pytest.approx(0.03 + 0.15)               # standing on the step
+    assert top == pytest.approx(0.03 + 0.15)  # standing on the step
     assert np.allclose(m.geom_size[g][:2], (0.05, 0.15))
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     xmat = d.geom_xmat[g].reshape(3, 3)
-    assert abs(xmat[1, 0]) == pytest.approx(1.0)           # yawed 90 degrees
+    assert abs(xmat[1, 0]) == pytest.approx(1.0)  # yawed 90 degrees
 
 
 def test_goal_and_clearance_metrics():
@@ -74,10 +94,12 @@ def test_goal_and_clearance_metrics():
     from ragno.experiment.runner import _goal_metrics
     from ragno.scenario import parse_scenario
 
-    sc = parse_scenario("name: o\nduration: 9\nobstacles:\n  - {kind: box, x: 1.0, y: 0.0, "
-                        "size_x: 0.1, size_y: 0.3}\npath:\n  - {x: 2.0, y: 0.0}\n")
+    sc = parse_scenario(
+        "name: o\nduration: 9\nobstacles:\n  - {kind: box, x: 1.0, y: 0.0, "
+        "size_x: 0.1, size_y: 0.3}\npath:\n  - {x: 2.0, y: 0.0}\n"
+    )
     t = np.linspace(0, 8, 81)
-    y = 0.45 * np.sin(np.pi * t / 8)                    # an arc around the box
+    y = 0.45 * np.sin(np.pi * t / 8)  # an arc around the box
     p = np.column_stack([t, 2.0 * t / 8, y, np.full_like(t, 0.07), 0 * t, 0 * t, 0 * t])
     m = _goal_metrics(p, sc)
     assert m["goal_reached"] and m["time_to_goal_s"] == pytest.approx(7.7, abs=0.2)
@@ -85,5 +107,5 @@ def test_goal_and_clearance_metrics():
     ob = m["obstacles"][0]
     assert 0.0 < ob["min_clearance_m"] < ob["body_clearance_m"]
     straight = p.copy()
-    straight[:, 2] = 0.0                                # through the box
+    straight[:, 2] = 0.0  # through the box
     assert _goal_metrics(straight, sc)["min_clearance_m"] == 0.0

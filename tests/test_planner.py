@@ -55,7 +55,8 @@ def test_planner_service_follows_a_path(start_service, zsession, robot_name):
     cmds = []
     sub = zsession.declare_subscriber(
         keys.CMD_VELOCITY.expr(robot_name),
-        lambda s: cmds.append(codec.decode(keys.CMD_VELOCITY, s.payload.to_bytes())))
+        lambda s: cmds.append(codec.decode(keys.CMD_VELOCITY, s.payload.to_bytes())),
+    )
     pose = BodyPose(x=0.0, y=0.0, yaw=0.0, source="odometry")
     pose.header.seq = 1
     zsession.put(keys.STATE_ODOM.expr(robot_name), pose.SerializeToString())
@@ -92,7 +93,7 @@ from ragno.services.planner.avoid import (  # noqa: E402
     plan_detours,
 )
 
-BOX = [(0.95, -0.15), (1.05, -0.15), (1.05, 0.15), (0.95, 0.15)]   # across the x axis
+BOX = [(0.95, -0.15), (1.05, -0.15), (1.05, 0.15), (0.95, 0.15)]  # across the x axis
 
 
 def test_a_box_on_the_path_gets_a_detour_that_rejoins_it():
@@ -105,9 +106,12 @@ def test_a_box_on_the_path_gets_a_detour_that_rejoins_it():
     assert ys[0] == 0.0 and ys[-1] == 0.0 and max(map(abs, ys)) == pytest.approx(abs(off))
     # The detour's legs keep the inflation from the box.
     from ragno.robot.plane import segment_polygon_distance
+
     pts = [(0.0, 0.0)] + [(w[0], w[1]) for w in plan.waypoints]
-    assert min(segment_polygon_distance(a, b, BOX) for a, b in
-               zip(pts, pts[1:], strict=False)) >= 0.24 - 1e-9
+    assert (
+        min(segment_polygon_distance(a, b, BOX) for a, b in zip(pts, pts[1:], strict=False))
+        >= 0.24 - 1e-9
+    )
     # Off the corridor: no detour.
     beside = [(x, y + 0.6) for x, y in BOX]
     assert plan_detours([(0, 0, 0), (2, 0, 0)], 0, 0.0, [beside], p).detours == []
@@ -115,16 +119,16 @@ def test_a_box_on_the_path_gets_a_detour_that_rejoins_it():
 
 def test_the_free_side_is_taken_and_both_closed_stops():
     p = AvoidParams(half_width=0.16, margin=0.08)
-    off_centre = [(x, y + 0.05) for x, y in BOX]          # more of it left: go right
+    off_centre = [(x, y + 0.05) for x, y in BOX]  # more of it left: go right
     assert plan_detours([(0, 0, 0), (2, 0, 0)], 0, 0.0, [off_centre], p).detours[0] < 0
     wall_r = [(0.7, -0.5), (1.3, -0.5), (1.3, -0.45), (0.7, -0.45)]
     plan = plan_detours([(0, 0, 0), (2, 0, 0)], 0, 0.0, [off_centre, wall_r], p)
-    assert plan.detours[0] > 0 and not plan.blocked       # right closed: left
+    assert plan.detours[0] > 0 and not plan.blocked  # right closed: left
     wall_l = [(x, -y) for x, y in wall_r]
     plan = plan_detours([(0, 0, 0), (2, 0, 0)], 0, 0.0, [off_centre, wall_r, wall_l], p)
     assert plan.blocked and "both sides" in plan.reason
     wide = [(0.95, -2.0), (1.05, -2.0), (1.05, 2.0), (0.95, 2.0)]
-    assert plan_detours([(0, 0, 0), (2, 0, 0)], 0, 0.0, [wide], p).blocked   # > max_offset
+    assert plan_detours([(0, 0, 0), (2, 0, 0)], 0, 0.0, [wide], p).blocked  # > max_offset
     on_goal = [(1.9, -0.1), (2.1, -0.1), (2.1, 0.1), (1.9, 0.1)]
     assert "goal" in plan_detours([(0, 0, 0), (2, 0, 0)], 0, 0.0, [on_goal], p).reason
 
@@ -140,7 +144,7 @@ def test_sightings_merge_into_one_confirmed_obstacle():
     # Too near (legs), too narrow (seams) or too far: ignored.
     assert not m.add_sightings((0, 0, 0), [(0.2, 0.0, 0.3), (1.0, 0.5, 0.01), (3.0, 0, 0.3)])
     assert len(m.items) == 1
-    poly = face_polygon(1.0, 1.0, math.pi / 2, 0.5, 0.0, 0.2, 0.1)   # facing +y
+    poly = face_polygon(1.0, 1.0, math.pi / 2, 0.5, 0.0, 0.2, 0.1)  # facing +y
     assert min(v[1] for v in poly) == pytest.approx(1.5)
     assert max(v[1] for v in poly) == pytest.approx(1.6)
 
@@ -154,9 +158,9 @@ def test_navigator_walks_around_a_box_it_sees():
     clearance, widest = math.inf, 0.0
     for _ in range(800):
         c, s = math.cos(yaw), math.sin(yaw)
-        fx, fy = 0.95 - x, -y                               # the face's centre, body frame
+        fx, fy = 0.95 - x, -y  # the face's centre, body frame
         bx, by = c * fx + s * fy, -s * fx + c * fy
-        if bx > 0.4 and abs(math.atan2(by, bx)) < 0.5:      # in the camera's view
+        if bx > 0.4 and abs(math.atan2(by, bx)) < 0.5:  # in the camera's view
             nav.observe((x, y, yaw), [(bx, by, 0.3)])
         vx, vy, wz = nav.command(x, y, yaw)
         if not nav.active:
@@ -165,8 +169,7 @@ def test_navigator_walks_around_a_box_it_sees():
         y += (s * vx + c * vy) * 0.1
         yaw += wz * 0.1
         widest = max(widest, abs(y))
-        clearance = min(clearance, polygon_distance(transform(robot_footprint(), x, y, yaw),
-                                                    BOX))
+        clearance = min(clearance, polygon_distance(transform(robot_footprint(), x, y, yaw), BOX))
     assert not nav.active and math.hypot(x - 2.0, y) < 0.05
     assert widest > 0.3 and clearance > 0.03
     assert nav.max_offset == pytest.approx(0.39)
@@ -175,7 +178,7 @@ def test_navigator_walks_around_a_box_it_sees():
 def test_navigator_stops_when_blocked():
     nav = Navigator(FollowParams(), AvoidParams(min_hits=1, max_offset=0.3))
     nav.set_path([(2.0, 0.0, 0.0)])
-    nav.observe((0.0, 0.0, 0.0), [(0.9, 0.0, 1.0)])     # a 1 m wide wall 0.9 m ahead
+    nav.observe((0.0, 0.0, 0.0), [(0.9, 0.0, 1.0)])  # a 1 m wide wall 0.9 m ahead
     assert nav.command(0.0, 0.0, 0.0) == (0.0, 0.0, 0.0)
     assert nav.blocked and nav.active and nav.plan_changed
 
@@ -185,4 +188,4 @@ def test_pose_history_finds_the_pose_of_a_frame():
     for k in range(30):
         h.add(k * 0.1, k * 0.01, 0.0, 0.0)
     assert h.at(2.5)[0] == pytest.approx(0.25)
-    assert h.at(5.0) is None and h.at(0.5) is None     # beyond the tolerance; forgotten
+    assert h.at(5.0) is None and h.at(0.5) is None  # beyond the tolerance; forgotten

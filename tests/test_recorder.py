@@ -31,8 +31,14 @@ from ragno.record import mcap_io
 from ragno.robot.kinematics import standing_body_pose, standing_joints
 from ragno.runtime import codec
 
-RATE_KEYS = (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU, keys.TRUTH_POSE,
-             keys.SIM_CLOCK, keys.GAIT_PHASE)
+RATE_KEYS = (
+    keys.STATE_JOINTS,
+    keys.STATE_CONTACTS,
+    keys.STATE_IMU,
+    keys.TRUTH_POSE,
+    keys.SIM_CLOCK,
+    keys.GAIT_PHASE,
+)
 
 
 def jpeg(width: int = 320, height: int = 240, seed: int = 0) -> bytes:
@@ -52,19 +58,22 @@ def stack_message(spec, t: float, seq: int, image: bytes = b""):
     pose = standing_body_pose() + np.array([0.05 * t, 0, 0, 0, 0, 0.1 * t])
     contact = [bool((i + int(t * 2)) % 2) or i < 3 for i in range(6)]
     msg = {
-        keys.STATE_JOINTS: lambda: JointState(position=list(q), velocity=[0.0] * 18,
-                                              blocked=[False] * 6),
+        keys.STATE_JOINTS: lambda: JointState(
+            position=list(q), velocity=[0.0] * 18, blocked=[False] * 6
+        ),
         keys.STATE_CONTACTS: lambda: FootContacts(contact=contact, force=[1.0] * 6),
         keys.STATE_IMU: lambda: Imu(accel_x=0.1 * math.sin(t), gyro_z=0.1, roll=0.01),
-        keys.TRUTH_POSE: lambda: BodyPose(x=pose[0], y=pose[1], z=pose[2], yaw=pose[5],
-                                          source="ground_truth"),
-        keys.STATE_ODOM: lambda: BodyPose(x=pose[0] * 0.98, y=pose[1], z=pose[2], yaw=pose[5],
-                                          source="odometry"),
+        keys.TRUTH_POSE: lambda: BodyPose(
+            x=pose[0], y=pose[1], z=pose[2], yaw=pose[5], source="ground_truth"
+        ),
+        keys.STATE_ODOM: lambda: BodyPose(
+            x=pose[0] * 0.98, y=pose[1], z=pose[2], yaw=pose[5], source="odometry"
+        ),
         keys.SIM_CLOCK: lambda: Clock(sim_time=t, tick=seq),
-        keys.GAIT_PHASE: lambda: GaitPhase(legs=[LegPhase(swing=not c) for c in contact],
-                                           stability_margin=0.03),
-        keys.CAMERA_IMAGE: lambda: CompressedImage(format="jpeg", data=image,
-                                                   frame_id="camera"),
+        keys.GAIT_PHASE: lambda: GaitPhase(
+            legs=[LegPhase(swing=not c) for c in contact], stability_margin=0.03
+        ),
+        keys.CAMERA_IMAGE: lambda: CompressedImage(format="jpeg", data=image, frame_id="camera"),
     }[spec]()
     if spec is keys.CAMERA_IMAGE:
         msg.timestamp.FromNanoseconds(int(t * 1e9))
@@ -77,10 +86,15 @@ def stack_message(spec, t: float, seq: int, image: bytes = b""):
 def qos(spec, block: bool = False) -> dict:
     """The registry's QoS; `block`: reliable and blocking instead (no transport loss)."""
     q = spec.qos
-    return {"congestion_control": zenoh.CongestionControl.BLOCK
-            if block or q.congestion == "block" else zenoh.CongestionControl.DROP,
-            "reliability": zenoh.Reliability.RELIABLE if block or q.reliability == "reliable"
-            else zenoh.Reliability.BEST_EFFORT, "express": q.express}
+    return {
+        "congestion_control": zenoh.CongestionControl.BLOCK
+        if block or q.congestion == "block"
+        else zenoh.CongestionControl.DROP,
+        "reliability": zenoh.Reliability.RELIABLE
+        if block or q.reliability == "reliable"
+        else zenoh.Reliability.BEST_EFFORT,
+        "express": q.express,
+    }
 
 
 def publishers(zsession, robot, specs, block=False, health=None):
@@ -91,8 +105,9 @@ def publishers(zsession, robot, specs, block=False, health=None):
     recorder's health counts a raw message (`health`: list filled by recorder_health).
     """
     pubs = {s: zsession.declare_publisher(s.expr(robot), **qos(s, block)) for s in specs}
-    assert wait_until(lambda: all(bool(p.matching_status) for p in pubs.values()), 10), \
+    assert wait_until(lambda: all(bool(p.matching_status) for p in pubs.values()), 10), (
         "the recorder's subscriber never matched"
+    )
     if health is not None:
         probe = zsession.declare_publisher(f"ragno/{robot}/test/probe")
 
@@ -105,8 +120,14 @@ def publishers(zsession, robot, specs, block=False, health=None):
     return pubs
 
 
-def publish_stack(pubs, robot, seconds: float, rate_hz: float = 50.0, image_every: int = 5,
-                  t_sent: list | None = None) -> dict[str, int]:
+def publish_stack(
+    pubs,
+    robot,
+    seconds: float,
+    rate_hz: float = 50.0,
+    image_every: int = 5,
+    t_sent: list | None = None,
+) -> dict[str, int]:
     """The sim's and gait's traffic at their rates; returns messages sent per key."""
     sent: dict[str, int] = {}
     image = jpeg()
@@ -132,7 +153,8 @@ def recorder_health(zsession, robot):
     seen: list = []
     sub = zsession.declare_subscriber(
         keys.HEALTH.expr(robot, "recorder"),
-        lambda s: seen.append(codec.decode(keys.HEALTH, s.payload.to_bytes())))
+        lambda s: seen.append(codec.decode(keys.HEALTH, s.payload.to_bytes())),
+    )
     return seen, sub
 
 
@@ -145,8 +167,9 @@ def test_records_stack_rates_without_loss(start_service, zsession, robot_name, t
     # *publisher*, for any subscriber; that is the QoS doing its job, not the recorder.
     # The recorder counts such losses from header.seq jumps (seq_gaps); here it must
     # record every message sent.
-    pubs = publishers(zsession, robot_name, RATE_KEYS + (keys.CAMERA_IMAGE,), block=True,
-                      health=health)
+    pubs = publishers(
+        zsession, robot_name, RATE_KEYS + (keys.CAMERA_IMAGE,), block=True, health=health
+    )
     log_pub = zsession.declare_publisher(keys.LOG.expr(robot_name, "sim"))
     log_pub.put(Log(level=2, message="hello from the sim", name="sim").SerializeToString())
     sent = publish_stack(pubs, robot_name, 5.0)
@@ -183,40 +206,50 @@ def test_records_stack_rates_without_loss(start_service, zsession, robot_name, t
     else:
         raise AssertionError("no image recorded")
     joints = [m for m in msgs if m.topic == keys.STATE_JOINTS.expr(robot_name)]
-    assert joints[3].publish_time == int(3 / 50 * 1e9)          # the stamp, sim time
+    assert joints[3].publish_time == int(3 / 50 * 1e9)  # the stamp, sim time
     assert joints[3].sequence == 4
-    assert abs(joints[3].log_time - time.time_ns()) < 60e9      # receive time, wall clock
+    assert abs(joints[3].log_time - time.time_ns()) < 60e9  # receive time, wall clock
     assert all(a.log_time <= b.log_time for a, b in zip(joints, joints[1:], strict=False))
     # Derived channels for Foxglove / rerun.
     assert res.types["/tf"] == "foxglove.FrameTransforms"
     assert res.types["/body_pose"] == "foxglove.PoseInFrame"
-    assert res.per_topic["/scene"] > 80                        # 25 Hz for 5 s
-    print(f"\nrecorded {res.messages} messages, {out.stat().st_size / 1e6:.2f} MB, "
-          f"recorder health: {dict(stats)}")
+    assert res.per_topic["/scene"] > 80  # 25 Hz for 5 s
+    print(
+        f"\nrecorded {res.messages} messages, {out.stat().st_size / 1e6:.2f} MB, "
+        f"recorder health: {dict(stats)}"
+    )
 
 
 def test_burst_of_small_messages(start_service, zsession, robot_name, tmp_path):
     out = tmp_path / "burst.mcap"
     health, hsub = recorder_health(zsession, robot_name)
     svc = start_service("record", "--out", str(out), "--keys", "sim/**,health/recorder,test/**")
-    pub = publishers(zsession, robot_name, (keys.SIM_CLOCK,), block=True,
-                     health=health)[keys.SIM_CLOCK]
+    pub = publishers(zsession, robot_name, (keys.SIM_CLOCK,), block=True, health=health)[
+        keys.SIM_CLOCK
+    ]
     n = 5000
-    payloads = [stack_message(keys.SIM_CLOCK, i * 1e-3, i + 1).SerializeToString()
-                for i in range(n)]
+    payloads = [
+        stack_message(keys.SIM_CLOCK, i * 1e-3, i + 1).SerializeToString() for i in range(n)
+    ]
     t0 = time.monotonic()
     for p in payloads:
         pub.put(p)
     took = time.monotonic() - t0
-    assert wait_until(lambda: health and health[-1].stats.get("messages", 0) >= n
-                      and health[-1].stats.get("queued", 1) == 0, 10), svc.output()
+    assert wait_until(
+        lambda: (
+            health
+            and health[-1].stats.get("messages", 0) >= n
+            and health[-1].stats.get("queued", 1) == 0
+        ),
+        10,
+    ), svc.output()
     time.sleep(0.3)
     rc, _ = svc.terminate(10)
     assert rc == 0, svc.output()
     hsub.undeclare()
     res = mcap_io.McapScan(out).scan()
     assert res.per_topic[keys.SIM_CLOCK.expr(robot_name)] == n
-    assert not any(t.startswith("/") for t in res.per_topic)       # no derived inputs here
+    assert not any(t.startswith("/") for t in res.per_topic)  # no derived inputs here
     print(f"\nburst: {n} messages published in {took:.3f} s ({n / took:.0f}/s), all recorded")
 
 
@@ -238,7 +271,7 @@ def test_kill9_loses_at_most_the_last_second(start_service, zsession, robot_name
     assert res.truncated
     sent_keys = {s.expr(robot_name) for s in RATE_KEYS}
     recovered = sum(n for k, n in res.per_topic.items() if k in sent_keys)
-    early = sum(1 for t, _ in t_sent if t <= t_kill - 1.0 - 0.2)   # older than the flush period
+    early = sum(1 for t, _ in t_sent if t <= t_kill - 1.0 - 0.2)  # older than the flush period
     assert recovered >= early, (recovered, early, len(t_sent))
     fixed = tmp_path / "fixed.mcap"
     mcap_io.recover(out, fixed)
@@ -248,8 +281,10 @@ def test_kill9_loses_at_most_the_last_second(start_service, zsession, robot_name
         summary = make_reader(f).get_summary()
     assert summary is not None and summary.statistics.message_count >= recovered
     lost = len(t_sent) - recovered
-    print(f"\nkill -9 after {len(t_sent)} messages in {seconds} s: {recovered} recovered, "
-          f"lost {lost} (the last {lost / 300:.2f} s at 300 msg/s)")
+    print(
+        f"\nkill -9 after {len(t_sent)} messages in {seconds} s: {recovered} recovered, "
+        f"lost {lost} (the last {lost / 300:.2f} s at 300 msg/s)"
+    )
 
 
 def _synthetic_recording(path, robot, seconds=1.0, rate=50.0):
@@ -262,8 +297,11 @@ def _synthetic_recording(path, robot, seconds=1.0, rate=50.0):
         for spec in RATE_KEYS + (keys.CAMERA_IMAGE,):
             if spec is keys.CAMERA_IMAGE and i % 5:
                 continue
-            rec.put(spec.expr(robot), stack_message(spec, t, i + 1, image).SerializeToString(),
-                    t0 + int(t * 1e9))
+            rec.put(
+                spec.expr(robot),
+                stack_message(spec, t, i + 1, image).SerializeToString(),
+                t0 + int(t * 1e9),
+            )
     rec.put(f"ragno/{robot}/custom/thing", b"\x00raw bytes", t0)
     rec.put(keys.HEALTH.expr(robot, "sim"), b"\xff\xfe not protobuf", t0)
     rec.stop()
@@ -275,19 +313,18 @@ def test_registry_mapping_raw_and_malformed(tmp_path):
     assert mcap_io.spec_for_key("ragno/r1/log/sim") is keys.LOG
     assert mcap_io.spec_for_key("ragno/r1/camera/image") is keys.CAMERA_IMAGE
     assert mcap_io.spec_for_key("ragno/r1/health/a/b") is None
-    assert mcap_io.spec_for_key("ragno/r1/alive/sim") is None     # liveliness, not data
+    assert mcap_io.spec_for_key("ragno/r1/alive/sim") is None  # liveliness, not data
     assert mcap_io.spec_for_key("other/r1/state/joints") is None
     assert mcap_io.rewrite_robot("ragno/a/state/imu", "b") == "ragno/b/state/imu"
     assert key_exprs("", "r1") == ["ragno/r1/**"]
     assert key_exprs("state/**, ragno/r2/cmd/*", "r1") == ["ragno/r1/state/**", "ragno/r2/cmd/*"]
-    assert _without_overlaps(["ragno/r1/**", "ragno/r1/state/*", "ragno/r1/**"]) == \
-        ["ragno/r1/**"]
+    assert _without_overlaps(["ragno/r1/**", "ragno/r1/state/*", "ragno/r1/**"]) == ["ragno/r1/**"]
 
     rec = _synthetic_recording(tmp_path / "a.mcap", "r1")
     assert rec.raw == 1 and rec.malformed == 1 and rec.dropped == 0
     res = mcap_io.McapScan(tmp_path / "a.mcap").scan()
-    assert res.types["ragno/r1/custom/thing"] is None               # raw, schema-less channel
-    assert res.per_topic["ragno/r1/health/sim"] == 1                # garbage recorded as is
+    assert res.types["ragno/r1/custom/thing"] is None  # raw, schema-less channel
+    assert res.per_topic["ragno/r1/health/sim"] == 1  # garbage recorded as is
 
     skip = Recorder(mcap_io.McapWriter(tmp_path / "b.mcap"), raw_unknown=False).start()
     skip.put("ragno/r1/custom/thing", b"x")
@@ -313,8 +350,12 @@ def test_rerun_reads_recordings(tmp_path, robot_name):
     # The CLI path users take: rerun mcap convert -> .rrd, read back.
     rrd = tmp_path / "session.rrd"
     exe = os.path.join(os.path.dirname(sys.executable), "rerun")
-    proc = subprocess.run([exe, "mcap", "convert", str(path), "-o", str(rrd)],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [exe, "mcap", "convert", str(path), "-o", str(rrd)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 0, proc.stderr
     paths = {c.entity_path for c in rr.chunk.RrdReader(rrd).stream()}
     assert {image, "/tf", "/body_pose"} <= paths
@@ -325,8 +366,11 @@ def test_rerun_reads_recordings(tmp_path, robot_name):
     cut.write_bytes(data[: int(len(data) * 0.7)])
     ours = mcap_io.McapScan(cut).scan()
     assert ours.truncated and ours.messages > 0
-    theirs = sum(c.num_rows for c in rr.chunk.McapReader(cut, recover=True).stream()
-                 if c.entity_path == image and not c.is_static)
+    theirs = sum(
+        c.num_rows
+        for c in rr.chunk.McapReader(cut, recover=True).stream()
+        if c.entity_path == image and not c.is_static
+    )
     assert theirs == ours.per_topic.get(image[1:], 0)
 
 

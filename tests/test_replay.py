@@ -62,8 +62,17 @@ def test_replay_original_timing_on_rewritten_keys(start_service, zsession, robot
     path = tmp_path / "rec.mcap"
     expected = make_recording(path, "recorded")
     got, sub = collect(zsession, robot_name)
-    svc = start_service("replay", str(path), "--robot", robot_name, "--wait-subscribers", "10",
-                        "--block", "--json", "--quiet")
+    svc = start_service(
+        "replay",
+        str(path),
+        "--robot",
+        robot_name,
+        "--wait-subscribers",
+        "10",
+        "--block",
+        "--json",
+        "--quiet",
+    )
     assert wait_until(lambda: svc.proc.poll() is not None, 20), svc.output()
     assert svc.proc.returncode == 0, svc.output()
     time.sleep(0.2)
@@ -74,7 +83,7 @@ def test_replay_original_timing_on_rewritten_keys(start_service, zsession, robot
         mine = [d for _, k, d in data if k == key]
         want = [b for _, b in msgs]
         missing = [i for i, b in enumerate(want) if b not in mine]
-        assert mine == want, (key, len(mine), len(want), missing)   # same bytes, same order
+        assert mine == want, (key, len(mine), len(want), missing)  # same bytes, same order
     assert not any(k.startswith("/") or "/recorded/" in k for _, k, _ in got)
     assert not any(k.endswith("/health/sim") or k.endswith("/log/sim") for _, k, _ in got)
     # Original timing: the stream spans the recording's 0.98 s, and the gaps follow it.
@@ -84,7 +93,7 @@ def test_replay_original_timing_on_rewritten_keys(start_service, zsession, robot
     mid = joints[25] - joints[0]
     assert abs(mid - 0.5) < 0.1, mid
     out = svc.output()
-    summary = json.loads(out[out.index("{"): out.rindex("}") + 1])
+    summary = json.loads(out[out.index("{") : out.rindex("}") + 1])
     assert summary["messages"] == sum(len(v) for v in expected.values())
     assert summary["recorded_robot"] == "recorded" and summary["robot"] == robot_name
 
@@ -93,24 +102,37 @@ def test_replay_speed_filter_and_loop(start_service, zsession, robot_name, tmp_p
     path = tmp_path / "rec.mcap"
     make_recording(path, robot_name)
     got, sub = collect(zsession, robot_name)
-    svc = start_service("replay", str(path), "--speed", "4", "--keys", "state/**",
-                        "--wait-subscribers", "10", "--block")
+    svc = start_service(
+        "replay",
+        str(path),
+        "--speed",
+        "4",
+        "--keys",
+        "state/**",
+        "--wait-subscribers",
+        "10",
+        "--block",
+    )
     assert wait_until(lambda: svc.proc.poll() is not None, 20), svc.output()
     assert svc.proc.returncode == 0, svc.output()
     time.sleep(0.2)
     data = [g for g in got if "/health/" not in g[1] and "/log/" not in g[1]]
-    assert {k.split("/", 2)[2] for _, k, _ in data} == {"state/joints", "state/contacts",
-                                                        "state/imu"}
+    assert {k.split("/", 2)[2] for _, k, _ in data} == {
+        "state/joints",
+        "state/contacts",
+        "state/imu",
+    }
     joints = [t for t, k, _ in data if k.endswith("/state/joints")]
     assert len(joints) == 50
-    assert 0.18 < joints[-1] - joints[0] < 0.45                  # 0.98 s / 4
+    assert 0.18 < joints[-1] - joints[0] < 0.45  # 0.98 s / 4
     assert "replayed 150 messages on 3 keys" in svc.output()
 
     # As fast as possible, looping, until SIGTERM: a clean stop.
     got.clear()
     svc = start_service("replay", str(path), "--as-fast-as-possible", "--loop", "--quiet")
-    assert wait_until(lambda: sum(k.endswith("/state/joints") for _, k, _ in got) > 500, 20), \
+    assert wait_until(lambda: sum(k.endswith("/state/joints") for _, k, _ in got) > 500, 20), (
         svc.output()
+    )
     rc, took = svc.terminate(5)
     assert rc == 0 and took < 2.0, svc.output()
     assert "passes" in svc.output()

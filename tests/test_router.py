@@ -26,9 +26,12 @@ def _listening(port: int) -> bool:
 def test_services_meet_through_the_router(start_service, robot_name):
     port = _free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    client_env = {"RAGNO_ZENOH_MODE": "client", "RAGNO_ZENOH_CONNECT": endpoint,
-                  "RAGNO_ZENOH_MULTICAST": "0"}
-    svc = start_service("reflex", env=client_env)     # before the router: it must wait
+    client_env = {
+        "RAGNO_ZENOH_MODE": "client",
+        "RAGNO_ZENOH_CONNECT": endpoint,
+        "RAGNO_ZENOH_MULTICAST": "0",
+    }
+    svc = start_service("reflex", env=client_env)  # before the router: it must wait
     time.sleep(0.5)
     router = start_service("router", "--listen", endpoint, "--no-multicast")
     assert wait_until(lambda: _listening(port), 15), router.output()
@@ -38,8 +41,9 @@ def test_services_meet_through_the_router(start_service, robot_name):
     conf.insert_json5("scouting/multicast/enabled", "false")
     session = zenoh.open(conf)
     try:
-        assert wait_until(lambda: "reflex" in alive(session, robot_name, 0.5), 15), \
+        assert wait_until(lambda: "reflex" in alive(session, robot_name, 0.5), 15), (
             svc.output() + router.output()
+        )
         assert query(session, robot_name, "reflex", None, 3.0)["params"]["missed_grace_s"]
     finally:
         session.close()

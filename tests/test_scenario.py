@@ -34,8 +34,7 @@ def error_of(text: str) -> ScenarioError:
     return info.value
 
 
-@pytest.mark.parametrize("path", sorted((REPO / "scenarios").glob("*.yaml")),
-                         ids=lambda p: p.name)
+@pytest.mark.parametrize("path", sorted((REPO / "scenarios").glob("*.yaml")), ids=lambda p: p.name)
 def test_repository_scenarios_are_valid(path):
     s = load_scenario(path)
     assert s.name and s.duration > 0
@@ -61,18 +60,21 @@ def test_defaults_for_a_minimal_file():
     assert s.timeline == ()
 
 
-@pytest.mark.parametrize("old,new,line,words", [
-    ("friction: 1.0", "fricton: 1.0", 2, "unknown key 'fricton'"),
-    ("axis: x", "axis: z", 2, "'z' is not one of"),
-    ("vx: 0.10", "vx: fast", 6, "'fast' is not a number"),
-    ("vx: 0.10", "vx: 9.0", 6, "above the maximum"),
-    ("{type: wave}", "{type: gallop}", 7, "'gallop' is not one of"),
-    ("{type: wave}", "{tpye: wave}", 7, "unknown key 'tpye'"),
-    ("t: 6.0", "t: 60.0", 7, "after the end"),
-    ("duration: 12.0", "duration: -1", 8, "below the minimum"),
-    ("softness: 0.0", "softness: 2", 2, "above the maximum"),
-    ("start: {x: 0.0,", "start: {x: .nan,", 3, "not a finite number"),
-])
+@pytest.mark.parametrize(
+    "old,new,line,words",
+    [
+        ("friction: 1.0", "fricton: 1.0", 2, "unknown key 'fricton'"),
+        ("axis: x", "axis: z", 2, "'z' is not one of"),
+        ("vx: 0.10", "vx: fast", 6, "'fast' is not a number"),
+        ("vx: 0.10", "vx: 9.0", 6, "above the maximum"),
+        ("{type: wave}", "{type: gallop}", 7, "'gallop' is not one of"),
+        ("{type: wave}", "{tpye: wave}", 7, "unknown key 'tpye'"),
+        ("t: 6.0", "t: 60.0", 7, "after the end"),
+        ("duration: 12.0", "duration: -1", 8, "below the minimum"),
+        ("softness: 0.0", "softness: 2", 2, "above the maximum"),
+        ("start: {x: 0.0,", "start: {x: .nan,", 3, "not a finite number"),
+    ],
+)
 def test_bad_values_name_their_line(old, new, line, words):
     assert old in GOOD
     err = error_of(GOOD.replace(old, new))
@@ -99,10 +101,11 @@ def test_structural_errors():
     assert "not valid YAML" in str(err) and err.line == 3
     assert "not valid YAML" in str(error_of("name: a\n  bad: indent\n"))
     assert "the file is empty" in str(error_of(""))
-    assert error_of("name: a\nname: b\nduration: 1\n").line == 2            # duplicate
+    assert error_of("name: a\nname: b\nduration: 1\n").line == 2  # duplicate
     assert "needs 'duration'" in str(error_of("name: a\n"))
-    assert "terrain (slope) needs angle_deg" in str(error_of(
-        "name: a\nduration: 1\nterrain: {kind: slope}\n"))
+    assert "terrain (slope) needs angle_deg" in str(
+        error_of("name: a\nduration: 1\nterrain: {kind: slope}\n")
+    )
     assert "kind" in str(error_of("name: a\nduration: 1\nterrain: {kind: lava}\n"))
     # A key of another terrain kind is unknown for this one.
     assert error_of("name: a\nduration: 1\nterrain: {kind: flat, amplitude: 0.1}\n").line == 3
@@ -122,11 +125,14 @@ def test_missing_file_is_a_scenario_error(tmp_path):
 
 
 def test_gait_parameters_are_an_open_validated_table():
-    s = parse_scenario("name: g\nduration: 3\ngait: {type: ripple, step_height: 0.02, "
-                       "duty_factor: 0.7, leveling: true}\n")
+    s = parse_scenario(
+        "name: g\nduration: 3\ngait: {type: ripple, step_height: 0.02, "
+        "duty_factor: 0.7, leveling: true}\n"
+    )
     assert s.gait.params == {"step_height": 0.02, "duty_factor": 0.7, "leveling": True}
-    assert "not true or false" in str(error_of(
-        "name: g\nduration: 3\ngait: {type: wave, leveling: 3}\n"))
+    assert "not true or false" in str(
+        error_of("name: g\nduration: 3\ngait: {type: wave, leveling: 3}\n")
+    )
     register_gait_param("swing_profile_k", FieldSpec("float", 0.0, 1.0))
     try:
         s = parse_scenario("name: g\nduration: 3\ngait: {type: wave, swing_profile_k: 0.5}\n")
@@ -136,37 +142,57 @@ def test_gait_parameters_are_an_open_validated_table():
 
 
 def test_every_terrain_kind_and_its_lists():
-    s = parse_scenario("name: h\nduration: 3\nterrain: {kind: holes, size: 0.06, "
-                       "at_x: [0.3, 0.6], at_y: [0.1, -0.1], depth: 0.05}\n")
+    s = parse_scenario(
+        "name: h\nduration: 3\nterrain: {kind: holes, size: 0.06, "
+        "at_x: [0.3, 0.6], at_y: [0.1, -0.1], depth: 0.05}\n"
+    )
     assert s.terrain.at_x == (0.3, 0.6) and s.terrain.at_y == (0.1, -0.1)
     s = parse_scenario("name: st\nduration: 3\nterrain: {kind: steps, height: 0.02, at_x: 0.5}\n")
     assert s.terrain.at_x == (0.5,)
     s = parse_scenario("name: r\nduration: 3\nterrain: {kind: rough, amplitude: 0.02, seed: 4}\n")
     assert s.terrain.seed == 4
-    assert "one value or one per hole" in str(error_of(
-        "name: h\nduration: 3\nterrain: {kind: holes, size: 0.06, at_x: [0.3, 0.6], "
-        "at_y: [0.1, 0.2, 0.3]}\n"))
+    assert "one value or one per hole" in str(
+        error_of(
+            "name: h\nduration: 3\nterrain: {kind: holes, size: 0.06, at_x: [0.3, 0.6], "
+            "at_y: [0.1, 0.2, 0.3]}\n"
+        )
+    )
 
 
 def test_obstacles_and_path_are_validated():
-    s = parse_scenario("name: o\nduration: 5\nobstacles:\n"
-                       "  - {kind: box, x: 0.6, y: 0.0, size_x: 0.1, size_y: 0.3, height: 0.15}\n"
-                       "path:\n  - {x: 1.0, y: 0.0}\n  - {x: 2.0, y: 0.5, yaw_deg: 90}\n")
+    s = parse_scenario(
+        "name: o\nduration: 5\nobstacles:\n"
+        "  - {kind: box, x: 0.6, y: 0.0, size_x: 0.1, size_y: 0.3, height: 0.15}\n"
+        "path:\n  - {x: 1.0, y: 0.0}\n  - {x: 2.0, y: 0.5, yaw_deg: 90}\n"
+    )
     ob = s.obstacles[0]
     assert (ob.x, ob.size_y, ob.height, ob.yaw_deg) == (0.6, 0.3, 0.15, 0.0)
-    assert s.terrain.obstacles == s.obstacles         # the sim builds them with the ground
+    assert s.terrain.obstacles == s.obstacles  # the sim builds them with the ground
     assert [(w.x, w.y, w.yaw_deg) for w in s.path] == [(1.0, 0.0, None), (2.0, 0.5, 90.0)]
     assert s.goal == s.path[-1]
     assert sorted((round(x, 9), round(y, 9)) for x, y in ob.corners()) == [
-        (0.55, -0.15), (0.55, 0.15), (0.65, -0.15), (0.65, 0.15)]
+        (0.55, -0.15),
+        (0.55, 0.15),
+        (0.65, -0.15),
+        (0.65, 0.15),
+    ]
     head = "name: o\nduration: 5\n"
     cases = [
-        ("obstacles:\n  - {kind: box, x: 0.6, y: 0, size_x: 0.1, size_y: 0.3, heigth: 1}\n",
-         4, "unknown key 'heigth' in obstacles[0]"),
-        ("obstacles:\n  - {kind: cone, x: 0.6, y: 0, size_x: 0.1, size_y: 0.3}\n", 4,
-         "obstacles[0].kind: 'cone' is not one of box"),
-        ("obstacles:\n  - {kind: box, x: 0.6, y: 0, size_x: 0, size_y: 0.3}\n", 4,
-         "size_x: 0 is below the minimum"),
+        (
+            "obstacles:\n  - {kind: box, x: 0.6, y: 0, size_x: 0.1, size_y: 0.3, heigth: 1}\n",
+            4,
+            "unknown key 'heigth' in obstacles[0]",
+        ),
+        (
+            "obstacles:\n  - {kind: cone, x: 0.6, y: 0, size_x: 0.1, size_y: 0.3}\n",
+            4,
+            "obstacles[0].kind: 'cone' is not one of box",
+        ),
+        (
+            "obstacles:\n  - {kind: box, x: 0.6, y: 0, size_x: 0, size_y: 0.3}\n",
+            4,
+            "size_x: 0 is below the minimum",
+        ),
         ("obstacles:\n  - {kind: box, x: 0.6, y: 0, size_x: 0.1}\n", 4, "needs size_y"),
         ("obstacles: []\n", 3, "obstacles is empty"),
         ("obstacles: {kind: box}\n", 3, "obstacles must be a list"),

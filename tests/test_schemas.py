@@ -26,8 +26,10 @@ def test_generated_code_matches_schemas():
 
 def test_render_keys_rejects_unknown_fields(tmp_path):
     bad = tmp_path / "keys.yaml"
-    bad.write_text("robot_default: r\nqos: {a: {reliability: reliable}}\n"
-                   "keys:\n  X: {key: x, type: ragno.Imu, qos: a, colour: red}\n")
+    bad.write_text(
+        "robot_default: r\nqos: {a: {reliability: reliable}}\n"
+        "keys:\n  X: {key: x, type: ragno.Imu, qos: a, colour: red}\n"
+    )
     with pytest.raises(SystemExit, match="unknown fields.*colour"):
         codegen.render_keys(bad)
 
@@ -57,14 +59,17 @@ def test_valid_joint_command_round_trips():
     assert list(out.position) == list(m.position)
 
 
-@pytest.mark.parametrize("mutate, reason", [
-    (lambda m: m.position.__setitem__(4, math.nan), r"position\[4\] is nan"),
-    (lambda m: m.position.__setitem__(0, math.inf), r"position\[0\] is inf"),
-    (lambda m: m.position.pop(), "has 17 values, expected 18"),
-    (lambda m: m.position.__setitem__(7, 9.0), r"position\[7\] \(leg 2 joint 1\).*outside"),
-    (lambda m: m.mode.extend([1, 1]), "mode has 2 values, expected 6"),
-    (lambda m: m.ClearField("header"), "missing field header"),
-])
+@pytest.mark.parametrize(
+    "mutate, reason",
+    [
+        (lambda m: m.position.__setitem__(4, math.nan), r"position\[4\] is nan"),
+        (lambda m: m.position.__setitem__(0, math.inf), r"position\[0\] is inf"),
+        (lambda m: m.position.pop(), "has 17 values, expected 18"),
+        (lambda m: m.position.__setitem__(7, 9.0), r"position\[7\] \(leg 2 joint 1\).*outside"),
+        (lambda m: m.mode.extend([1, 1]), "mode has 2 values, expected 6"),
+        (lambda m: m.ClearField("header"), "missing field header"),
+    ],
+)
 def test_bad_joint_commands_are_rejected_with_a_reason(mutate, reason):
     m = _cmd()
     mutate(m)
@@ -72,7 +77,7 @@ def test_bad_joint_commands_are_rejected_with_a_reason(mutate, reason):
         codec.decode(keys.CMD_JOINTS, m.SerializeToString(), key="ragno/r/cmd/joints")
     assert "ragno.JointCommand" in str(err.value) and "ragno/r/cmd/joints" in str(err.value)
     with pytest.raises(codec.MessageError):
-        codec.encode(m)                 # and nothing malformed is ever sent
+        codec.encode(m)  # and nothing malformed is ever sent
 
 
 def test_garbage_bytes_and_wrong_type_are_rejected():

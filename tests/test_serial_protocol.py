@@ -54,9 +54,21 @@ def test_crc_is_ccitt_false():
 def test_frame_sizes_and_link_budget():
     assert sp.BAUD == 115200 and sp.BITS_PER_BYTE == 10
     assert sp.FRAME_SIZE == {
-        "SET_REFS": 49, "STATE_REQUEST": 7, "HOLD": 7, "RELAX": 7, "CONFIG": 117,
-        "CONFIG_READ": 7, "VERSION": 7, "PING": 11, "MEASUREMENT": 55, "ACK": 8, "NAK": 9,
-        "CONFIG_DATA": 120, "VERSION_INFO": 13, "PONG": 11}
+        "SET_REFS": 49,
+        "STATE_REQUEST": 7,
+        "HOLD": 7,
+        "RELAX": 7,
+        "CONFIG": 117,
+        "CONFIG_READ": 7,
+        "VERSION": 7,
+        "PING": 11,
+        "MEASUREMENT": 55,
+        "ACK": 8,
+        "NAK": 9,
+        "CONFIG_DATA": 120,
+        "VERSION_INFO": 13,
+        "PONG": 11,
+    }
     assert sp.MAX_FRAME_SIZE == 120
     assert sp.EXCHANGE_BYTES == 49 + 7 + 55
     assert sp.EXCHANGE_TIME_S == pytest.approx(111 * 10 / 115200)
@@ -131,8 +143,11 @@ def test_stream_vectors_resync_like_the_firmware(vec):
     want = [bytes.fromhex(h) for h in vec["frames"]]
     rng = random.Random(vec["name"])
     cuts = sorted(rng.sample(range(1, len(data)), min(8, len(data) - 1)))
-    for chunks in ([data], [data[i:i + 1] for i in range(len(data))],
-                   [data[a:b] for a, b in zip([0, *cuts], [*cuts, len(data)], strict=True)]):
+    for chunks in (
+        [data],
+        [data[i : i + 1] for i in range(len(data))],
+        [data[a:b] for a, b in zip([0, *cuts], [*cuts, len(data)], strict=True)],
+    ):
         p = sp.FrameParser()
         got = [f.encode() for c in chunks for f in p.feed(c)]
         assert got == want
@@ -158,8 +173,12 @@ def test_every_frame_survives_garbage_without_syncs(parts, tail):
 
 
 @settings(max_examples=150, deadline=None)
-@given(st.lists(st.one_of(_frames, st.binary(max_size=40),
-                          _frames.map(lambda f: f[: len(f) // 2])), max_size=10))
+@given(
+    st.lists(
+        st.one_of(_frames, st.binary(max_size=40), _frames.map(lambda f: f[: len(f) // 2])),
+        max_size=10,
+    )
+)
 def test_accepted_frames_are_exact_input_bytes(parts):
     stream = b"".join(parts)
     p = sp.FrameParser()
@@ -193,19 +212,22 @@ def _refs(**over):
     return kw
 
 
-@pytest.mark.parametrize("over, message", [
-    ({"pulses_us": [1500] * 17 + [70000]}, "pulses_us[17]: 70000 is outside 0..65535"),
-    ({"pulses_us": [-1] + [1500] * 17}, "outside 0..65535"),
-    ({"pulses_us": [math.nan] + [1500] * 17}, "pulses_us[0]: nan is not a finite number"),
-    ({"pulses_us": [math.inf] * 18}, "not a finite number"),
-    ({"pulses_us": [True] * 18}, "is not a number"),
-    ({"pulses_us": ["1500"] * 18}, "is not a number"),
-    ({"pulses_us": [1500] * 17}, "expected 18 values, got 17"),
-    ({"pulses_us": 1500}, "expected a sequence of 18 values"),
-    ({"modes": [0, 1, 2, 3, 0, 0]}, "modes[3]: 3 is not a ReflexMode"),
-    ({"seq": 256}, "seq: 256 is not an integer in 0..255"),
-    ({"seq": 1.5}, "seq"),
-])
+@pytest.mark.parametrize(
+    "over, message",
+    [
+        ({"pulses_us": [1500] * 17 + [70000]}, "pulses_us[17]: 70000 is outside 0..65535"),
+        ({"pulses_us": [-1] + [1500] * 17}, "outside 0..65535"),
+        ({"pulses_us": [math.nan] + [1500] * 17}, "pulses_us[0]: nan is not a finite number"),
+        ({"pulses_us": [math.inf] * 18}, "not a finite number"),
+        ({"pulses_us": [True] * 18}, "is not a number"),
+        ({"pulses_us": ["1500"] * 18}, "is not a number"),
+        ({"pulses_us": [1500] * 17}, "expected 18 values, got 17"),
+        ({"pulses_us": 1500}, "expected a sequence of 18 values"),
+        ({"modes": [0, 1, 2, 3, 0, 0]}, "modes[3]: 3 is not a ReflexMode"),
+        ({"seq": 256}, "seq: 256 is not an integer in 0..255"),
+        ({"seq": 1.5}, "seq"),
+    ],
+)
 def test_set_refs_bad_values_raise(over, message):
     with pytest.raises(sp.ProtocolError, match=message.replace("[", r"\[").replace("]", r"\]")):
         sp.SetRefs(**_refs(**over))
@@ -222,30 +244,72 @@ def test_reals_and_numpy_are_accepted_and_normalised():
     f = sp.SetRefs(**_refs(pulses_us=np.full(18, 1499.6), modes=np.array([0, 1, 2, 0, 1, 2])))
     assert f.pulses_us == (1500,) * 18 and isinstance(f.pulses_us, tuple)
     assert f.modes[1] is sp.ReflexMode.SWING
-    m = sp.Measurement(pots=np.arange(18), foot_switches=np.array([True, False] * 3),
-                       accel_x=np.uint16(5), accel_y=0, gyro=1023, blocked=[0] * 6,
-                       leg_faults=[False] * 6, status=sp.Status.HOLD, errors=0, refs_seq=1)
+    m = sp.Measurement(
+        pots=np.arange(18),
+        foot_switches=np.array([True, False] * 3),
+        accel_x=np.uint16(5),
+        accel_y=0,
+        gyro=1023,
+        blocked=[0] * 6,
+        leg_faults=[False] * 6,
+        status=sp.Status.HOLD,
+        errors=0,
+        refs_seq=1,
+    )
     assert m.foot_switches == (True, False) * 3 and m.errors == sp.Errors(0)
     assert sp.decode(m.encode()) == m
 
 
 def test_ranges_flags_and_rules_from_the_spec():
     with pytest.raises(sp.ProtocolError, match="outside 0..1023"):
-        sp.Measurement(pots=[1024] * 18, foot_switches=[0] * 6, accel_x=0, accel_y=0, gyro=0,
-                       blocked=[0] * 6, leg_faults=[0] * 6, status=0, errors=0, refs_seq=0)
+        sp.Measurement(
+            pots=[1024] * 18,
+            foot_switches=[0] * 6,
+            accel_x=0,
+            accel_y=0,
+            gyro=0,
+            blocked=[0] * 6,
+            leg_faults=[0] * 6,
+            status=0,
+            errors=0,
+            refs_seq=0,
+        )
     with pytest.raises(sp.ProtocolError, match="reserved Status bits"):
-        sp.Measurement(pots=[0] * 18, foot_switches=[0] * 6, accel_x=0, accel_y=0, gyro=0,
-                       blocked=[0] * 6, leg_faults=[0] * 6, status=0x40, errors=0, refs_seq=0)
+        sp.Measurement(
+            pots=[0] * 18,
+            foot_switches=[0] * 6,
+            accel_x=0,
+            accel_y=0,
+            gyro=0,
+            blocked=[0] * 6,
+            leg_faults=[0] * 6,
+            status=0x40,
+            errors=0,
+            refs_seq=0,
+        )
     with pytest.raises(sp.ProtocolError, match="is not a bool"):
-        sp.Measurement(pots=[0] * 18, foot_switches=[2] * 6, accel_x=0, accel_y=0, gyro=0,
-                       blocked=[0] * 6, leg_faults=[0] * 6, status=0, errors=0, refs_seq=0)
+        sp.Measurement(
+            pots=[0] * 18,
+            foot_switches=[2] * 6,
+            accel_x=0,
+            accel_y=0,
+            gyro=0,
+            blocked=[0] * 6,
+            leg_faults=[0] * 6,
+            status=0,
+            errors=0,
+            refs_seq=0,
+        )
     cfg = sp.default_config()
     with pytest.raises(sp.ProtocolError, match=r"min_us\[4\]=2200 > max_us\[4\]=2100"):
-        sp.Config(offsets_us=cfg.offsets_us, max_us=cfg.max_us, watchdog_ms=250,
-                  min_us=[900] * 4 + [2200] + [900] * 13)
+        sp.Config(
+            offsets_us=cfg.offsets_us,
+            max_us=cfg.max_us,
+            watchdog_ms=250,
+            min_us=[900] * 4 + [2200] + [900] * 13,
+        )
     with pytest.raises(sp.ProtocolError, match="outside 20..10000"):
-        sp.Config(offsets_us=cfg.offsets_us, min_us=cfg.min_us, max_us=cfg.max_us,
-                  watchdog_ms=5)
+        sp.Config(offsets_us=cfg.offsets_us, min_us=cfg.min_us, max_us=cfg.max_us, watchdog_ms=5)
     with pytest.raises(sp.ProtocolError, match="outside -400..400"):
         sp.Config(offsets_us=[401] * 18, min_us=cfg.min_us, max_us=cfg.max_us, watchdog_ms=20)
 
@@ -260,9 +324,20 @@ def test_decode_rejects_with_typed_errors():
         sp.decode(raw[:2] + b"\x7f" + raw[3:])
     with pytest.raises(sp.ProtocolError, match="bad sync"):
         sp.decode(b"\x00" + raw[1:])
-    bits = bytearray(sp.Measurement(
-        pots=[0] * 18, foot_switches=[0] * 6, accel_x=0, accel_y=0, gyro=0, blocked=[0] * 6,
-        leg_faults=[0] * 6, status=0, errors=0, refs_seq=0).encode())
+    bits = bytearray(
+        sp.Measurement(
+            pots=[0] * 18,
+            foot_switches=[0] * 6,
+            accel_x=0,
+            accel_y=0,
+            gyro=0,
+            blocked=[0] * 6,
+            leg_faults=[0] * 6,
+            status=0,
+            errors=0,
+            refs_seq=0,
+        ).encode()
+    )
     bits[5 + 36] = 0x40  # foot_switches bit 6 is unused
     bits[-2:] = sp.crc16(bytes(bits[2:-2])).to_bytes(2, "little")
     with pytest.raises(sp.ProtocolError, match="unused bits"):
@@ -270,15 +345,27 @@ def test_decode_rejects_with_typed_errors():
 
 
 def test_config_read_back_check():
-    cfg = sp.Config(offsets_us=list(range(-9, 9)), min_us=[800] * 18, max_us=[2200] * 18,
-                    watchdog_ms=100, seq=4)
-    data = sp.ConfigData(offsets_us=cfg.offsets_us, min_us=cfg.min_us, max_us=cfg.max_us,
-                         watchdog_ms=100, config_crc=sp.config_crc(cfg),
-                         source=sp.ConfigSource.HOST)
+    cfg = sp.Config(
+        offsets_us=list(range(-9, 9)), min_us=[800] * 18, max_us=[2200] * 18, watchdog_ms=100, seq=4
+    )
+    data = sp.ConfigData(
+        offsets_us=cfg.offsets_us,
+        min_us=cfg.min_us,
+        max_us=cfg.max_us,
+        watchdog_ms=100,
+        config_crc=sp.config_crc(cfg),
+        source=sp.ConfigSource.HOST,
+    )
     assert sp.config_crc(cfg) == sp.crc16(cfg.payload()) == sp.config_crc(data)
     assert sp.config_matches(cfg, data)
-    stale = sp.ConfigData(offsets_us=cfg.offsets_us, min_us=cfg.min_us, max_us=cfg.max_us,
-                          watchdog_ms=100, config_crc=sp.config_crc(cfg) ^ 1, source=1)
+    stale = sp.ConfigData(
+        offsets_us=cfg.offsets_us,
+        min_us=cfg.min_us,
+        max_us=cfg.max_us,
+        watchdog_ms=100,
+        config_crc=sp.config_crc(cfg) ^ 1,
+        source=1,
+    )
     assert not sp.config_matches(cfg, stale)
     assert sp.default_config().min_us == (sp.PULSE_MIN_US,) * 18
 
@@ -295,8 +382,19 @@ def test_atheris_fuzz_bounded(tmp_path):
     for i, v in enumerate(FRAMES["frames"] + STREAMS["streams"]):
         (seeds / f"s{i}").write_bytes(bytes.fromhex(v["hex"]))
     proc = subprocess.run(
-        [sys.executable, str(REPO / "tests/fuzz/fuzz_serial_protocol.py"), "-max_total_time=8",
-         "-max_len=512", "-timeout=10", f"-artifact_prefix={tmp_path}/", str(seeds)],
-        capture_output=True, text=True, timeout=60, cwd=tmp_path)
+        [
+            sys.executable,
+            str(REPO / "tests/fuzz/fuzz_serial_protocol.py"),
+            "-max_total_time=8",
+            "-max_len=512",
+            "-timeout=10",
+            f"-artifact_prefix={tmp_path}/",
+            str(seeds),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "Done" in proc.stderr

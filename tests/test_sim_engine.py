@@ -20,8 +20,9 @@ SWING, STANCE, RELEASE = LegMode.LEG_MODE_SWING, LegMode.LEG_MODE_STANCE, LegMod
 
 
 def engine(terrain: str = "{kind: flat}", **kw) -> SimEngine:
-    return SimEngine(parse_scenario(f"name: t\nduration: 60\nterrain: {terrain}\n"),
-                     EngineParams(**kw))
+    return SimEngine(
+        parse_scenario(f"name: t\nduration: 60\nterrain: {terrain}\n"), EngineParams(**kw)
+    )
 
 
 def feet_command(lift: dict[int, float] | None = None, modes=None, **kw) -> JointCommand:
@@ -47,13 +48,13 @@ def test_standing_ten_seconds_drifts_under_5_mm():
     run(e, 10.0, feet_command())
     drift = np.linalg.norm(e.body_pose()[:3] - p0[:3])
     assert drift < 0.005, f"drift {drift * 1000:.2f} mm"
-    assert abs(e.body_pose()[2] - 0.073) < 0.003              # at the nominal height
+    assert abs(e.body_pose()[2] - 0.073) < 0.003  # at the nominal height
     assert e.switches.closed.all()
 
 
 def test_foot_pressed_reads_closed_lifted_reads_open():
     e = engine()
-    run(e, 0.6, feet_command({1: 0.03}))        # the middle leg: the others stay loaded
+    run(e, 0.6, feet_command({1: 0.03}))  # the middle leg: the others stay loaded
     msg = e.contacts_msg()
     assert list(msg.contact) == [True, False, True, True, True, True]
     assert msg.force[1] == 0.0 and min(np.delete(msg.force, 1)) > 1.0
@@ -69,8 +70,9 @@ def test_foot_pressed_reads_closed_lifted_reads_open():
     assert sw.closed.all()
 
 
-@pytest.mark.parametrize("axis,field,sign", [("x", "pitch", -1), ("y", "roll", 1),
-                                             ("-x", "pitch", 1)])
+@pytest.mark.parametrize(
+    "axis,field,sign", [("x", "pitch", -1), ("y", "roll", 1), ("-x", "pitch", 1)]
+)
 def test_inclinometer_reads_a_10_degree_slope_within_1_degree(axis, field, sign):
     e = engine(f"{{kind: slope, angle_deg: 10, axis: {axis}}}")
     run(e, 0.5)
@@ -96,14 +98,14 @@ def test_swing_block_freezes_the_leg_until_release():
     run(e, 0.5, feet_command({0: 0.03}))
     assert not e.switches.closed[0]
     swing = [SWING, STANCE, STANCE, STANCE, STANCE, STANCE]
-    for i in range(40):                         # lower the swing foot 2 mm a tick
+    for i in range(40):  # lower the swing foot 2 mm a tick
         e.apply(feet_command({0: 0.03 - 0.002 * i}, swing))
         e.step()
         if e.blocked[0]:
             break
     assert e.blocked[0] and not e.blocked[1:].any()
     frozen = e.joint_angles()[:3]
-    run(e, 0.4, feet_command({0: -0.03}, swing))   # keeps pushing down: ignored
+    run(e, 0.4, feet_command({0: -0.03}, swing))  # keeps pushing down: ignored
     assert np.abs(e.joint_angles()[:3] - frozen).max() < 0.02
     assert list(e.joint_state_msg().blocked) == [True] + [False] * 5
     e.apply(feet_command({}, [RELEASE] + [STANCE] * 5))
@@ -115,42 +117,45 @@ def test_swing_block_freezes_the_leg_until_release():
 def test_a_swing_leg_still_on_the_ground_is_not_blocked():
     e = engine()
     swing = [SWING] + [STANCE] * 5
-    run(e, 0.3, feet_command({}, swing))        # switch closed all along: no closing edge
+    run(e, 0.3, feet_command({}, swing))  # switch closed all along: no closing edge
     assert not e.blocked.any()
 
 
 def test_watchdog_holds_the_pose_when_commands_stop():
     e = engine(watchdog_s=0.06)
-    assert e.watchdog_tripped                   # nothing received yet
-    for k in range(25):                         # leg 0 rising: a moving target
+    assert e.watchdog_tripped  # nothing received yet
+    for k in range(25):  # leg 0 rising: a moving target
         e.apply(feet_command({0: 0.0004 * k}))
         e.step()
     assert not e.watchdog_tripped
-    e.apply(feet_command({0: 0.03}))            # a far target (0.5 rad away), then silence
+    e.apply(feet_command({0: 0.03}))  # a far target (0.5 rad away), then silence
     run(e, 0.06)
     assert e.watchdog_tripped and e.joint_state_msg().watchdog_tripped
     held = e.joint_angles()
     run(e, 0.3)
     settled = e.joint_angles()
     band = HS645MG.saturation_error + HS645MG.deadband_rad
-    assert np.abs(settled - held).max() < band + 0.01      # stops where it is
+    assert np.abs(settled - held).max() < band + 0.01  # stops where it is
     body = e.body_pose()
     run(e, 1.0)
-    assert np.abs(e.joint_angles() - settled).max() < 0.01   # and stays: no sagging
+    assert np.abs(e.joint_angles() - settled).max() < 0.01  # and stays: no sagging
     assert np.abs(e.body_pose()[:3] - body[:3]).max() < 0.001
     far = np.asarray(feet_command({0: 0.03}).position[:3])
-    assert np.abs(e.joint_angles()[:3] - far).max() > 0.05     # it never got there
+    assert np.abs(e.joint_angles()[:3] - far).max() > 0.05  # it never got there
     e.apply(feet_command())
     assert not e.watchdog_tripped
 
 
-@pytest.mark.parametrize("mutate,why", [
-    (lambda c: c.position.__setitem__(4, float("nan")), "not finite"),
-    (lambda c: c.position.__setitem__(2, 3.0), "outside the servo range"),
-    (lambda c: c.position.pop(), "expected 18"),
-    (lambda c: c.mode.extend([7, 0, 0, 0, 0, 0]), "unknown leg mode"),
-    (lambda c: c.mode.extend([0, 0]), "expected 6"),
-])
+@pytest.mark.parametrize(
+    "mutate,why",
+    [
+        (lambda c: c.position.__setitem__(4, float("nan")), "not finite"),
+        (lambda c: c.position.__setitem__(2, 3.0), "outside the servo range"),
+        (lambda c: c.position.pop(), "expected 18"),
+        (lambda c: c.mode.extend([7, 0, 0, 0, 0, 0]), "unknown leg mode"),
+        (lambda c: c.mode.extend([0, 0]), "expected 6"),
+    ],
+)
 def test_invalid_commands_are_rejected_and_never_applied(mutate, why):
     e = engine()
     before = e.servos.commanded.copy()
@@ -172,7 +177,7 @@ def test_hold_and_relax():
     z0 = e.body_pose()[2]
     e.apply(JointCommand(relax=True))
     run(e, 0.5)
-    assert e.body_pose()[2] < z0 - 0.01         # no torque: the body sinks onto its legs
+    assert e.body_pose()[2] < z0 - 0.01  # no torque: the body sinks onto its legs
     assert e.supply_current() == pytest.approx(HS645MG.board_current + 18 * 0.009)
 
 
@@ -222,9 +227,9 @@ def test_walk_goes_forward_and_draws_paper_like_current():
         e.step()
         walking.append(e.supply_current())
     dist = e.body_pose()[0] - x0
-    assert 0.2 < dist < 0.4, dist                  # ~0.08 m/s for 4 s (with the ramp-up)
+    assert 0.2 < dist < 0.4, dist  # ~0.08 m/s for 4 s (with the ramp-up)
     assert 1.0 < np.mean(standing) < 4.0
-    assert 4.0 < np.mean(walking[50:]) < 10.0      # the paper measured 6.3 A walking
+    assert 4.0 < np.mean(walking[50:]) < 10.0  # the paper measured 6.3 A walking
     assert len(e.joint_state_msg().effort) == 18
 
 
@@ -244,8 +249,7 @@ def test_bench_runs_and_reports_the_figures(capsys):
     import runpy
     from pathlib import Path
 
-    bench = runpy.run_path(str(Path(__file__).resolve().parent.parent / "bench" /
-                               "bench_sim.py"))
+    bench = runpy.run_path(str(Path(__file__).resolve().parent.parent / "bench" / "bench_sim.py"))
     assert bench["main"](["--seconds", "0.5", "--repeat", "1", "--no-io", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["rtf_bare_mj_step"] > 0 and out["rtf_physics"] > 0 and out["bare_same_walk"]
@@ -258,14 +262,13 @@ def test_bench_with_io_runs_both_process_layouts(capsys):
     import runpy
     from pathlib import Path
 
-    bench = runpy.run_path(str(Path(__file__).resolve().parent.parent / "bench" /
-                               "bench_sim.py"))
+    bench = runpy.run_path(str(Path(__file__).resolve().parent.parent / "bench" / "bench_sim.py"))
     assert bench["main"](["--seconds", "1.0", "--repeat", "1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     for name in ("rtf_service", "rtf_service_in_process", "rtf_lockstep"):
         assert out[name] > 0, name
         # Unpaced real time runs ~50x: answers come a few ticks late, some after the end.
-        assert out[f"{name}_commands_applied"] > 0, name      # answered over Zenoh
+        assert out[f"{name}_commands_applied"] > 0, name  # answered over Zenoh
         assert out[f"{name}_messages_received"] >= 5 * 50, name
         assert out[f"{name}_io_us_per_tick"] > 0, name
     # Lockstep waits for every answer: every tick's command is applied, none is stale.
@@ -287,14 +290,15 @@ def test_camera_in_lockstep_renders_every_frame_offered():
 
     cam = Camera(e.m, 64, 48, 80, on_frame)
     try:
-        for k in range(20):                  # far faster than it renders: it must wait
+        for k in range(20):  # far faster than it renders: it must wait
             cam.offer(e.d.qpos, 0.1 * k, wait=True)
         cam.offer(e.d.qpos, 2.0, wait=True)  # the last one waits for the 20th to be taken
         import time
+
         end = time.monotonic() + 10
         while time.monotonic() < end and len(got) < 21:
             time.sleep(0.01)
     finally:
         cam.close()
-    assert cam.error is None, cam.error       # make test installs Mesa's EGL
+    assert cam.error is None, cam.error  # make test installs Mesa's EGL
     assert cam.dropped == 0 and got == [0.1 * k for k in range(20)] + [2.0]

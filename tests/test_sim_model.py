@@ -39,9 +39,10 @@ def test_feet_agree_with_leg_fk_for_random_joints(flat):
         # Per leg, in the leg base frame, against leg_fk itself.
         for i in range(6):
             from ragno.robot.geometry import leg_base_transform
+
             t = leg_base_transform(i)
             in_base = t[:3, :3].T @ (feet_body[i] - t[:3, 3])
-            fk = kinematics.leg_fk(q[3 * i:3 * i + 3], ROBOT.legs[i].side)
+            fk = kinematics.leg_fk(q[3 * i : 3 * i + 3], ROBOT.legs[i].side)
             assert np.allclose(in_base, fk, atol=1e-9)
 
 
@@ -72,9 +73,12 @@ def _height(terrain: Terrain, x: float, y: float = 0.0) -> float:
 def test_slope_heights_and_directions():
     t = math.tan(math.radians(10))
     assert _height(Terrain(kind="slope", angle_deg=10, axis="x"), 1.0) == pytest.approx(t, abs=1e-6)
-    assert _height(Terrain(kind="slope", angle_deg=10, axis="-x"), 1.0) == pytest.approx(-t, abs=1e-6)
-    assert _height(Terrain(kind="slope", angle_deg=10, axis="y"), 0.0, 0.5) == \
-        pytest.approx(0.5 * t, abs=1e-6)
+    assert _height(Terrain(kind="slope", angle_deg=10, axis="-x"), 1.0) == pytest.approx(
+        -t, abs=1e-6
+    )
+    assert _height(Terrain(kind="slope", angle_deg=10, axis="y"), 0.0, 0.5) == pytest.approx(
+        0.5 * t, abs=1e-6
+    )
     ramp = Terrain(kind="slope", angle_deg=10, axis="x", at=0.5)
     assert _height(ramp, 0.2) == pytest.approx(0.0, abs=1e-6)
     assert _height(ramp, 1.5) == pytest.approx(t, abs=1e-6)
@@ -97,11 +101,12 @@ def test_steps_holes_and_rough_heights():
     sm = build_model(rough)
     d = mujoco.MjData(sm.model)
     mujoco.mj_forward(sm.model, d)
-    hs = [ground_height(sm, d, x, y) for x, y in np.random.default_rng(1).uniform(-1.5, 1.5,
-                                                                               (200, 2))]
+    hs = [
+        ground_height(sm, d, x, y) for x, y in np.random.default_rng(1).uniform(-1.5, 1.5, (200, 2))
+    ]
     assert -0.015 - 1e-6 <= min(hs) and max(hs) <= 0.015 + 1e-6 and np.ptp(hs) > 0.015
     centre = [ground_height(sm, d, x, y) for x, y in ((0, 0), (0.1, 0.05), (-0.12, -0.1))]
-    assert np.allclose(centre, 0.0, atol=1e-4)            # flattened around the start
+    assert np.allclose(centre, 0.0, atol=1e-4)  # flattened around the start
     again = build_model(rough)
     assert np.array_equal(again.model.hfield_data, sm.model.hfield_data)  # seeded
 
@@ -111,18 +116,23 @@ def test_softness_maps_to_solref_and_sinks_the_feet():
     (tc1, _), imp1 = contact_params(1.0, 0.002)
     assert tc0 == pytest.approx(0.005) and tc1 == pytest.approx(0.04) and imp1[0] < imp0[0]
     from ragno.twin.engine import SimEngine
+
     z = {}
     for soft in (0.0, 1.0):
-        e = SimEngine(parse_scenario(f"name: s\nduration: 1\nterrain: {{kind: flat, "
-                                     f"softness: {soft}}}\n"))
+        e = SimEngine(
+            parse_scenario(f"name: s\nduration: 1\nterrain: {{kind: flat, softness: {soft}}}\n")
+        )
         z[soft] = e.feet_world()[:, 2].mean()
-    assert z[0.0] - ROBOT.foot_radius > -0.0005           # rigid: under half a mm
-    assert z[1.0] < z[0.0] - 0.003                        # soft: the feet sink millimetres
+    assert z[0.0] - ROBOT.foot_radius > -0.0005  # rigid: under half a mm
+    assert z[1.0] < z[0.0] - 0.003  # soft: the feet sink millimetres
 
 
 def test_start_pose_sits_on_the_ground_of_any_terrain():
-    for text in ("{kind: flat}", "{kind: slope, angle_deg: 15, axis: y}",
-                 "{kind: steps, height: 0.05, at_x: [0.3]}"):
+    for text in (
+        "{kind: flat}",
+        "{kind: slope, angle_deg: 15, axis: y}",
+        "{kind: steps, height: 0.05, at_x: [0.3]}",
+    ):
         sm = build_model(parse_scenario(f"name: a\nduration: 1\nterrain: {text}\n").terrain)
         d = mujoco.MjData(sm.model)
         place_standing(sm, d, Start(x=0.5, y=0.2, yaw_deg=30), kinematics.standing_joints())

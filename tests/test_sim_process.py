@@ -23,6 +23,7 @@ from ragno.twin import state
 
 def _worker_pid(sim: Sim) -> int:
     """The physics process: the sim's only child running ragno.services.sim.worker."""
+
     def find() -> int | None:
         for name in os.listdir("/proc"):
             if not name.isdigit():
@@ -62,8 +63,10 @@ def test_sigterm_stops_the_physics_process_too(tmp_path):
         sim.proc.send_signal(signal.SIGTERM)
         assert wait_until(lambda: sim.proc.poll() is not None, 15.0), sim.output()
         assert sim.proc.returncode == 0, sim.output()
-        assert not os.path.exists(f"/proc/{worker}") or \
-            open(f"/proc/{worker}/stat").read().split()[2] == "Z"
+        assert (
+            not os.path.exists(f"/proc/{worker}")
+            or open(f"/proc/{worker}/stat").read().split()[2] == "Z"
+        )
     finally:
         sim.close()
 
@@ -92,9 +95,9 @@ def test_live_parameters_reach_the_physics_process(tmp_path):
 def test_channel_frames_whole_messages_big_and_small():
     a, b = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
     port, far = PipePort(Channel(a)), Channel(b)
-    jpeg = bytes(range(256)) * 2000                        # 512 kB: over the socket buffer
+    jpeg = bytes(range(256)) * 2000  # 512 kB: over the socket buffer
     sender = threading.Thread(target=port.image, args=(jpeg, 1.25))
-    sender.start()                                         # blocks until the far side reads
+    sender.start()  # blocks until the far side reads
     got: list[bytes] = []
     while not got:
         got = far.receive(1.0)
@@ -109,20 +112,30 @@ def test_channel_frames_whole_messages_big_and_small():
     far.send(b"Q")
     assert port.wait_command(1.0).tick == 7 and port.stopping
     far.close()
-    assert port.commands() == [] and port.gone       # a closed end reads as gone
+    assert port.commands() == [] and port.gone  # a closed end reads as gone
 
 
 def test_inbox_decodes_in_the_reader_and_counts_rejects(robot_name):
     opts = dict(robot=robot_name, multicast=False)
     port = free_port()
-    with Node("inboxtest", NodeOptions(listen=[f"tcp/127.0.0.1:{port}"], **opts),
-              install_signals=False) as reader, \
-            Node("inboxsend", NodeOptions(connect=[f"tcp/127.0.0.1:{port}"], **opts),
-                 install_signals=False) as sender:
+    with (
+        Node(
+            "inboxtest",
+            NodeOptions(listen=[f"tcp/127.0.0.1:{port}"], **opts),
+            install_signals=False,
+        ) as reader,
+        Node(
+            "inboxsend",
+            NodeOptions(connect=[f"tcp/127.0.0.1:{port}"], **opts),
+            install_signals=False,
+        ) as sender,
+    ):
         box = reader.inbox(keys.STATE_CONTACTS)
-        pub = sender.session.declare_publisher(keys.STATE_CONTACTS.expr(robot_name),
-                                               reliability=zenoh.Reliability.RELIABLE,
-                                               congestion_control=zenoh.CongestionControl.BLOCK)
+        pub = sender.session.declare_publisher(
+            keys.STATE_CONTACTS.expr(robot_name),
+            reliability=zenoh.Reliability.RELIABLE,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
         time.sleep(0.5)
         good = FootContacts(contact=[True] * 6)
         good.header.seq = 1
@@ -132,7 +145,7 @@ def test_inbox_decodes_in_the_reader_and_counts_rejects(robot_name):
         pub.put(good.SerializeToString())
         assert box.get(5.0).header.seq == 1
         assert wait_until(lambda: len(box) >= 1, 5.0)
-        assert [m.header.seq for m in box.drain()] == [2]          # the garbage is not
+        assert [m.header.seq for m in box.drain()] == [2]  # the garbage is not
         assert reader.rejected[keys.STATE_CONTACTS.expr(robot_name)] == 1
         t0 = time.monotonic()
         assert box.get(0.2) is None and time.monotonic() - t0 >= 0.19
@@ -142,8 +155,12 @@ def test_the_physics_process_started_by_hand_says_what_it_is():
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "ragno.services.sim.worker", "--fd", "57"],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "ragno.services.sim.worker", "--fd", "57"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and "not a socket" in r.stderr and "ragno sim" in r.stderr
 
 
@@ -152,7 +169,7 @@ def test_the_physics_process_never_outlives_a_killed_service(tmp_path):
     try:
         sim.get(keys.SIM_CLOCK)
         worker = _worker_pid(sim)
-        sim.proc.kill()                                # no chance to say stop
+        sim.proc.kill()  # no chance to say stop
         sim.proc.wait(10)
 
         def gone() -> bool:
@@ -161,6 +178,7 @@ def test_the_physics_process_never_outlives_a_killed_service(tmp_path):
                     return f.read().rsplit(")", 1)[1].split()[0] == "Z"
             except OSError:
                 return True
+
         assert wait_until(gone, 10.0), "the physics process is still running"
     finally:
         sim.close()

@@ -38,14 +38,29 @@ class Sim:
         env = {**os.environ, "RAGNO_ROBOT": self.robot, "RAGNO_ZENOH_MULTICAST": "0"}
         self.log = tmp / f"sim-{self.robot}.log"
         self._out = open(self.log, "wb")
-        self.proc = subprocess.Popen([RAGNO, "sim", "--listen", self.endpoint, *args], env=env,
-                                     stdout=self._out, stderr=subprocess.STDOUT, cwd=REPO)
-        self.node = Node("simtest", NodeOptions(robot=self.robot, connect=[self.endpoint],
-                                                multicast=False), install_signals=False)
+        self.proc = subprocess.Popen(
+            [RAGNO, "sim", "--listen", self.endpoint, *args],
+            env=env,
+            stdout=self._out,
+            stderr=subprocess.STDOUT,
+            cwd=REPO,
+        )
+        self.node = Node(
+            "simtest",
+            NodeOptions(robot=self.robot, connect=[self.endpoint], multicast=False),
+            install_signals=False,
+        )
         self.node.open()
-        self.latest = {k.name: self.node.latest(k) for k in
-                       (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU,
-                        keys.TRUTH_POSE, keys.SIM_CLOCK)}
+        self.latest = {
+            k.name: self.node.latest(k)
+            for k in (
+                keys.STATE_JOINTS,
+                keys.STATE_CONTACTS,
+                keys.STATE_IMU,
+                keys.TRUTH_POSE,
+                keys.SIM_CLOCK,
+            )
+        }
         self.cmd = self.node.publisher(keys.CMD_JOINTS)
 
     def get(self, spec, timeout: float = 10.0):
@@ -72,6 +87,7 @@ class Sim:
 
 def stance_command(lift: dict[int, float] | None = None, **kw) -> JointCommand:
     from ragno.robot import kinematics
+
     feet = neutral_stance()
     for leg, dz in (lift or {}).items():
         feet[leg, 2] += dz
@@ -108,11 +124,11 @@ def test_realtime_publishes_the_robot_contract(rt):
     imu, pose = rt.get(keys.STATE_IMU), rt.get(keys.TRUTH_POSE)
     assert abs(imu.roll) < 0.02 and abs(imu.pitch) < 0.02
     assert pose.source == "ground_truth" and abs(pose.z - 0.073) < 0.005
-    assert stamp(clock) < 3600                         # sim time, not wall time
+    assert stamp(clock) < 3600  # sim time, not wall time
     n0, t0 = rt.latest["SIM_CLOCK"].count, clock.sim_time
     time.sleep(1.0)
     rate = rt.latest["SIM_CLOCK"].count - n0
-    assert 35 <= rate <= 60, rate                      # 50 Hz, paced to the wall clock
+    assert 35 <= rate <= 60, rate  # 50 Hz, paced to the wall clock
     assert 0.7 < rt.get(keys.SIM_CLOCK).sim_time - t0 < 1.3
     assert all(contacts.contact)
 
@@ -127,20 +143,25 @@ def test_realtime_puts_every_tick_in_order_and_the_last_one(tmp_path, where):
         def on(msg) -> None:
             with lock:
                 seen.setdefault(msg.header.stamp.ToNanoseconds(), []).append(kind)
+
         return on
 
-    for kind, spec in (("joints", keys.STATE_JOINTS), ("contacts", keys.STATE_CONTACTS),
-                       ("imu", keys.STATE_IMU), ("clock", keys.SIM_CLOCK)):
+    for kind, spec in (
+        ("joints", keys.STATE_JOINTS),
+        ("contacts", keys.STATE_CONTACTS),
+        ("imu", keys.STATE_IMU),
+        ("clock", keys.SIM_CLOCK),
+    ):
         sim.node.subscribe(spec, record(kind))
     try:
         assert wait_until(lambda: sim.proc.poll() is not None, 30.0), sim.output()
         assert sim.proc.returncode == 0, sim.output()
         time.sleep(0.3)
         clock = sim.get(keys.SIM_CLOCK)
-        assert not clock.lockstep and abs(clock.sim_time - 1.0) < 1e-9   # the final tick
+        assert not clock.lockstep and abs(clock.sim_time - 1.0) < 1e-9  # the final tick
         with lock:
             ticks = {ns: sorted(kinds) for ns, kinds in seen.items() if "clock" in kinds}
-        assert len(ticks) >= 5, len(ticks)            # the client connects late
+        assert len(ticks) >= 5, len(ticks)  # the client connects late
         for ns, kinds in ticks.items():
             assert kinds == ["clock", "contacts", "imu", "joints"], (ns, kinds)
         assert np.allclose(np.diff(sorted(ticks)), 0.02e9)
@@ -151,8 +172,10 @@ def test_realtime_puts_every_tick_in_order_and_the_last_one(tmp_path, where):
 def test_a_lifted_foot_reads_open_a_pressed_one_closed(rt):
     lift = stance_command({1: 0.03})
     send_for(rt, lift, 0.6)
-    assert wait_until(lambda: list(rt.get(keys.STATE_CONTACTS).contact) ==
-                      [True, False, True, True, True, True], 3.0)
+    assert wait_until(
+        lambda: list(rt.get(keys.STATE_CONTACTS).contact) == [True, False, True, True, True, True],
+        3.0,
+    )
     send_for(rt, stance_command(), 0.6)
     assert wait_until(lambda: all(rt.get(keys.STATE_CONTACTS).contact), 3.0)
 
@@ -168,14 +191,14 @@ def test_nan_garbage_and_out_of_range_commands_are_rejected_and_the_sim_goes_on(
     far = stance_command()
     far.position[2] = 3.0
     far.header.seq = 2
-    for payload in (nan.SerializeToString(), b"\xff\xfe garbage \x00\x01",
-                    far.SerializeToString()):
+    for payload in (nan.SerializeToString(), b"\xff\xfe garbage \x00\x01", far.SerializeToString()):
         rt.node.session.put(key, payload)
-    assert wait_until(lambda: rt.get(keys.STATE_JOINTS).commands_rejected >= before + 3, 3.0), \
+    assert wait_until(lambda: rt.get(keys.STATE_JOINTS).commands_rejected >= before + 3, 3.0), (
         rt.output()
+    )
     tick = rt.get(keys.SIM_CLOCK).tick
     time.sleep(0.3)
-    assert rt.get(keys.SIM_CLOCK).tick > tick + 5      # still running
+    assert rt.get(keys.SIM_CLOCK).tick > tick + 5  # still running
     pose = rt.get(keys.TRUTH_POSE)
     assert abs(pose.z - pose0.z) < 0.003 and abs(pose.roll) < 0.02 and abs(pose.pitch) < 0.02
     assert rt.proc.poll() is None
@@ -205,6 +228,7 @@ class ScriptedGait:
 
     def __init__(self, sim: Sim, ticks: int | None = None):
         from scripted import tripod_feet
+
         self.sim, self.limit, self.tripod_feet = sim, ticks, tripod_feet
         self.lock = threading.Condition()
         self.imu: dict[int, object] = {}
@@ -234,6 +258,7 @@ class ScriptedGait:
 
     def _clock(self, clock) -> None:
         from ragno.robot import kinematics
+
         ns = clock.header.stamp.ToNanoseconds()
         with self.lock:
             self.order.append(("clock", ns))
@@ -250,21 +275,28 @@ class ScriptedGait:
         q, _ = kinematics.joints_from_feet_body(feet, raise_on_error=False)
         q = np.where(np.isfinite(q), q, kinematics.standing_joints())
         q = np.clip(q, kinematics.JOINT_LIMITS_18[:, 0], kinematics.JOINT_LIMITS_18[:, 1])
-        self.sim.cmd.put(JointCommand(position=q.tolist(), tick=clock.tick),
-                         stamp=clock.sim_time)
+        self.sim.cmd.put(JointCommand(position=q.tolist(), tick=clock.tick), stamp=clock.sim_time)
         with self.lock:
             self.answered.append(clock.tick)
 
 
 def test_lockstep_protocol(tmp_path):
-    sim = Sim(tmp_path, "--lockstep", "--lockstep-resend", "0.2", "--lockstep-timeout", "0.5",
-              "--watchdog-ms", "100")
+    sim = Sim(
+        tmp_path,
+        "--lockstep",
+        "--lockstep-resend",
+        "0.2",
+        "--lockstep-timeout",
+        "0.5",
+        "--watchdog-ms",
+        "100",
+    )
     try:
         first = sim.get(keys.SIM_CLOCK)
-        time.sleep(0.6)                                # nobody answers: time stands still
+        time.sleep(0.6)  # nobody answers: time stands still
         clock = sim.get(keys.SIM_CLOCK)
         assert first.lockstep and clock.tick == 1 and clock.sim_time == 0.0
-        assert sim.latest["SIM_CLOCK"].count >= 3      # tick 1 republished while waiting
+        assert sim.latest["SIM_CLOCK"].count >= 3  # tick 1 republished while waiting
         # A real-time command (tick 0) and a wrong tick are stale, not applied.
         sim.cmd.put(stance_command(tick=0))
         sim.cmd.put(stance_command(tick=7))
@@ -324,32 +356,49 @@ def test_lockstep_gives_the_same_walk_on_an_idle_and_a_loaded_machine(tmp_path):
     end = int(round(2.0e9))
     assert end in idle and end in loaded, (max(idle), max(loaded))
     common = sorted(set(idle) & set(loaded))
-    assert len(common) > 90                            # ~101 ticks, truth may drop a few
+    assert len(common) > 90  # ~101 ticks, truth may drop a few
     diff = max(np.abs(np.subtract(idle[t], loaded[t])).max() for t in common)
     assert diff <= 1e-9, diff
-    assert idle[end][0] > 0.05                         # it did walk
+    assert idle[end][0] > 0.05  # it did walk
 
 
 # ------------------------------------------------------------------------- CLI, camera
 def test_cli_errors_for_missing_and_bad_scenarios(tmp_path):
-    r = subprocess.run([RAGNO, "sim", "--scenario", str(tmp_path / "missing.yaml")],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [RAGNO, "sim", "--scenario", str(tmp_path / "missing.yaml")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and "no such scenario file" in r.stderr
     bad = tmp_path / "bad.yaml"
     bad.write_text("name: b\nduration: 5\nterrain: {kind: slope, angle_deg: 95}\n")
-    r = subprocess.run([RAGNO, "sim", "--scenario", str(bad)], capture_output=True, text=True,
-                       timeout=60)
+    r = subprocess.run(
+        [RAGNO, "sim", "--scenario", str(bad)], capture_output=True, text=True, timeout=60
+    )
     assert r.returncode == 2 and f"{bad}:3:" in r.stderr and "angle_deg" in r.stderr
 
 
 @pytest.mark.slow
 def test_camera_publishes_jpeg_frames(tmp_path):
     import cv2
+
     # Big frames (tens of kB) cross from the physics process whole (the 512 kB case is
     # tests/test_sim_process.py).
-    sim = Sim(tmp_path, "--camera", "--camera-width", "1280", "--camera-height", "960",
-              "--jpeg-quality", "100", "--camera-rate", "5",
-              "--scenario", str(REPO / "scenarios" / "steps.yaml"))
+    sim = Sim(
+        tmp_path,
+        "--camera",
+        "--camera-width",
+        "1280",
+        "--camera-height",
+        "960",
+        "--jpeg-quality",
+        "100",
+        "--camera-rate",
+        "5",
+        "--scenario",
+        str(REPO / "scenarios" / "steps.yaml"),
+    )
     try:
         img = sim.node.latest(keys.CAMERA_IMAGE)
         # make test installs Mesa's EGL: no frames is a failure, not a skip.

@@ -256,8 +256,13 @@ def _frames(q18):
     # body <- MD-H frames 1..4 from the 4x4 matrices (what leg_points and the CoM
     # computed before they went closed form)
     q = np.asarray(q18).reshape(q18.shape[:-1] + (6, 3))
-    return np.stack([leg_base_transform(i) @ kin.mdh_transforms(q[..., i, :], side, True)
-                     for i, side in enumerate(SIDES)], axis=-4)
+    return np.stack(
+        [
+            leg_base_transform(i) @ kin.mdh_transforms(q[..., i, :], side, True)
+            for i, side in enumerate(SIDES)
+        ],
+        axis=-4,
+    )
 
 
 def test_closed_form_leg_points_and_com_match_the_matrix_chain():
@@ -269,10 +274,10 @@ def test_closed_form_leg_points_and_com_match_the_matrix_chain():
     for i, side in enumerate(SIDES):
         for j in range(3):
             link = link_inertial(j, side)
-            total = total + link.mass * (t[:, i, j, :3, :3] @ np.asarray(link.com)
-                                         + t[:, i, j, :3, 3])
-    np.testing.assert_allclose(stab.center_of_mass(q), total / ROBOT.total_mass, rtol=0,
-                               atol=1e-15)
+            total = total + link.mass * (
+                t[:, i, j, :3, :3] @ np.asarray(link.com) + t[:, i, j, :3, 3]
+            )
+    np.testing.assert_allclose(stab.center_of_mass(q), total / ROBOT.total_mass, rtol=0, atol=1e-15)
     assert stab.leg_points(q[0]).shape == (6, 4, 3)
     assert stab.center_of_mass(q[0]).shape == (3,)
 
@@ -284,13 +289,13 @@ def test_polygon_margin_paths_agree_bit_for_bit():
     feet = kin.feet_body(kin.standing_joints()) + rng.uniform(-0.04, 0.04, (300, 6, 3))
     pts = rng.uniform(-0.2, 0.2, (300, 2))
     for contact in (None, [1, 0, 1, 0, 1, 0], [1, 1, 1, 0, 1, 1], [1, 1, 0, 0, 0, 0]):
-        big = stab.polygon_margin(pts, feet, contact)          # sliced batch
+        big = stab.polygon_margin(pts, feet, contact)  # sliced batch
         few = stab.polygon_margin(pts[:7], feet[:7], contact)  # one numpy pass
         one = [stab.polygon_margin(pts[k], feet[k], contact) for k in range(7)]  # floats
         np.testing.assert_array_equal(big[:7], few)
         np.testing.assert_array_equal(few, one)
         assert np.ndim(one[0]) == 0
-    varying = rng.random((300, 6)) < 0.6                      # per-pose contacts
+    varying = rng.random((300, 6)) < 0.6  # per-pose contacts
     big = stab.polygon_margin(pts, feet, varying)
     one = [stab.polygon_margin(pts[k], feet[k], varying[k]) for k in range(300)]
     np.testing.assert_array_equal(big, one)
@@ -300,7 +305,7 @@ def test_polygon_margin_paths_agree_bit_for_bit():
 def test_leg_clearance_batches_agree_with_single_poses():
     rng = np.random.default_rng(23)
     q = kin.standing_joints() + rng.uniform(-0.4, 0.4, (400, 18))
-    big = stab.adjacent_leg_clearance(q)          # more poses than one slice
+    big = stab.adjacent_leg_clearance(q)  # more poses than one slice
     one = np.array([stab.adjacent_leg_clearance(qk) for qk in q])
     np.testing.assert_array_equal(big, one)
     assert big.shape == (400, 4)
@@ -308,7 +313,15 @@ def test_leg_clearance_batches_agree_with_single_poses():
     pts = stab.leg_points(q[:5])
     rad = np.asarray(ROBOT.link_radius)
     for p, (la, lb) in enumerate(((0, 1), (1, 2), (3, 4), (4, 5))):
-        best = np.min([stab.segment_distance(pts[:, la, ja], pts[:, la, ja + 1],
-                                             pts[:, lb, jb], pts[:, lb, jb + 1])
-                       - (rad[ja] + rad[jb]) for ja in range(3) for jb in range(3)], axis=0)
+        best = np.min(
+            [
+                stab.segment_distance(
+                    pts[:, la, ja], pts[:, la, ja + 1], pts[:, lb, jb], pts[:, lb, jb + 1]
+                )
+                - (rad[ja] + rad[jb])
+                for ja in range(3)
+                for jb in range(3)
+            ],
+            axis=0,
+        )
         np.testing.assert_array_equal(big[:5, p], best)

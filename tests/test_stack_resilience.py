@@ -30,7 +30,7 @@ class Watch:
     def __init__(self):
         self.lock = threading.Lock()
         self.pose = None
-        self.poses: list[tuple[float, float, float, float]] = []   # wall t, x, z, tilt
+        self.poses: list[tuple[float, float, float, float]] = []  # wall t, x, z, tilt
         self.watchdog = False
         self.watchdog_seen = False
         self.health: list[tuple[str, int]] = []
@@ -52,24 +52,41 @@ class Watch:
 
 def test_kill_gait_robot_holds_then_walks_again(tmp_path, robot_name):
     port = _free_port()
-    env = {"RAGNO_ROBOT": robot_name, "RAGNO_ZENOH_PORT": str(port),
-           "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}"}
+    env = {
+        "RAGNO_ROBOT": robot_name,
+        "RAGNO_ZENOH_PORT": str(port),
+        "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}",
+    }
     log = open(tmp_path / "stack.log", "w")
     w = Watch()
-    with Stack(REPO / "compose.yaml", services=["sim", "gait", "reflex"], env=env,
-               out=log, backoff=(0.5, 2.0)) as stack:
+    with Stack(
+        REPO / "compose.yaml",
+        services=["sim", "gait", "reflex"],
+        env=env,
+        out=log,
+        backoff=(0.5, 2.0),
+    ) as stack:
         conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps("client"))
         conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
         s = zenoh.open(conf)
         try:
+
             def sub(spec, fn, key=None):
-                return s.declare_subscriber(key or spec.expr(robot_name),
-                                            lambda smp: fn(codec.decode(spec,
-                                                                        smp.payload.to_bytes())))
-            subs = [sub(keys.TRUTH_POSE, w.on_pose), sub(keys.STATE_JOINTS, w.on_joints),
-                    sub(keys.HEALTH, lambda h: w.health.append((h.service, h.state)),
-                        keys.HEALTH.wildcard(robot_name))]
+                return s.declare_subscriber(
+                    key or spec.expr(robot_name),
+                    lambda smp: fn(codec.decode(spec, smp.payload.to_bytes())),
+                )
+
+            subs = [
+                sub(keys.TRUTH_POSE, w.on_pose),
+                sub(keys.STATE_JOINTS, w.on_joints),
+                sub(
+                    keys.HEALTH,
+                    lambda h: w.health.append((h.service, h.state)),
+                    keys.HEALTH.wildcard(robot_name),
+                ),
+            ]
             vel = s.declare_publisher(keys.CMD_VELOCITY.expr(robot_name))
             stop = threading.Event()
 
@@ -99,8 +116,9 @@ def test_kill_gait_robot_holds_then_walks_again(tmp_path, robot_name):
             assert min(p[2] for p in held) > 0.04 and max(p[3] for p in held) < 10
 
             # The launcher restarts it by its policy, and the walk goes on.
-            assert wait_until(lambda: stack.pid("gait") not in (None, gait_pid), 20), \
-                stack.tail("gait")
+            assert wait_until(lambda: stack.pid("gait") not in (None, gait_pid), 20), stack.tail(
+                "gait"
+            )
             x1 = w.x()
             assert wait_until(lambda: w.x() - x1 > 0.10, 40), stack.tail("gait")
             assert not w.watchdog

@@ -21,14 +21,18 @@ from ragno.view.live import split_connect
 def test_geometry_matches_kinematics():
     q = standing_joints()
     pts = geo.legs_body(q)
-    assert np.allclose(pts[:, 3, :], feet_body(q), atol=1e-9)      # capsule ends = FK feet
+    assert np.allclose(pts[:, 3, :], feet_body(q), atol=1e-9)  # capsule ends = FK feet
     c = geo.capsules(q)
     assert np.allclose(c["starts"] + c["vectors"], pts[:, 1:, :].reshape(18, 3))
-    for v in c["vectors"]:                     # +z rotated by the capsule quaternion = link
+    for v in c["vectors"]:  # +z rotated by the capsule quaternion = link
         x, y, z, w = geo.quat_z_to(v)
-        r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        r = np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+            ]
+        )
         assert np.allclose(r @ [0, 0, 1], v / np.linalg.norm(v), atol=1e-9)
     pose = standing_body_pose()
     t, qt = geo.body_tf(pose)
@@ -56,17 +60,29 @@ def test_view_model_draws():
         for spec in (keys.TRUTH_POSE, keys.STATE_CONTACTS, keys.STATE_JOINTS, keys.STATE_IMU):
             for d in vm.handle(spec, stack_message(spec, t, i + 1)):
                 paths.add(d.path)
-    assert {"world/robot", "world/robot/legs", "world/robot/feet", "world/support_polygon",
-            "world/com", "world/path/truth/0", "plots/joints/rr", "plots/imu/accel",
-            "plots/stability/margin"} <= paths
+    assert {
+        "world/robot",
+        "world/robot/legs",
+        "world/robot/feet",
+        "world/support_polygon",
+        "world/com",
+        "world/path/truth/0",
+        "plots/joints/rr",
+        "plots/imu/accel",
+        "plots/stability/margin",
+    } <= paths
     # 3D redraws are rate limited on the stamps: 10 joint states at 50 Hz, 5 drawn at 30 Hz.
     vm2 = ViewModel(max_3d_hz=30.0)
-    n3d = sum(any(d.path == "world/robot/legs" for d in
-                  vm2.handle(keys.STATE_JOINTS, stack_message(keys.STATE_JOINTS, i / 50, i)))
-              for i in range(10))
+    n3d = sum(
+        any(
+            d.path == "world/robot/legs"
+            for d in vm2.handle(keys.STATE_JOINTS, stack_message(keys.STATE_JOINTS, i / 50, i))
+        )
+        for i in range(10)
+    )
     assert n3d == 5
     img = vm.handle(keys.CAMERA_IMAGE, stack_message(keys.CAMERA_IMAGE, 0.1, 1, jpeg()))
-    assert img[0].path == "world/robot/camera/image" and len(img) == 1   # 320x240: no new pinhole
+    assert img[0].path == "world/robot/camera/image" and len(img) == 1  # 320x240: no new pinhole
     small = stack_message(keys.CAMERA_IMAGE, 0.2, 2, jpeg(160, 120))
     assert [d.static for d in vm.handle(keys.CAMERA_IMAGE, small)] == [False, True]
     log = vm.handle(keys.LOG, Log(message="hi", level=3), service="gait")
@@ -80,16 +96,24 @@ def test_view_model_draws():
         m.x = i * 0.01
         pieces |= {d.path for d in vm3.handle(keys.TRUTH_POSE, m) if "path" in d.path}
     assert pieces == {"world/path/truth/0", "world/path/truth/1", "world/path/truth/2"}
-    assert split_connect(["tcp/1.2.3.4:7447", "rerun+http://h:9876/proxy"]) == \
-        (["rerun+http://h:9876/proxy"], ["tcp/1.2.3.4:7447"])
+    assert split_connect(["tcp/1.2.3.4:7447", "rerun+http://h:9876/proxy"]) == (
+        ["rerun+http://h:9876/proxy"],
+        ["tcp/1.2.3.4:7447"],
+    )
 
 
 def test_view_saves_rrd_over_zenoh(start_service, zsession, robot_name, tmp_path):
     rrd = tmp_path / "view.rrd"
     svc = start_service("view", "--save", str(rrd), "--duration", "4")
     assert wait_until(lambda: "viewer" in alive(zsession, robot_name, 0.3), 15), svc.output()
-    specs = (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU, keys.TRUTH_POSE,
-             keys.CAMERA_IMAGE, keys.GAIT_PHASE)
+    specs = (
+        keys.STATE_JOINTS,
+        keys.STATE_CONTACTS,
+        keys.STATE_IMU,
+        keys.TRUTH_POSE,
+        keys.CAMERA_IMAGE,
+        keys.GAIT_PHASE,
+    )
     pubs = publishers(zsession, robot_name, specs, block=True)
     image = jpeg()
     for i in range(40):
@@ -99,7 +123,7 @@ def test_view_saves_rrd_over_zenoh(start_service, zsession, robot_name, tmp_path
                 continue
             pub.put(stack_message(spec, t, i + 1, image).SerializeToString())
         time.sleep(0.02)
-    bad = JointState(position=[0.0] * 5)             # rejected by the viewer's Node, no crash
+    bad = JointState(position=[0.0] * 5)  # rejected by the viewer's Node, no crash
     bad.header.seq = 1
     pubs[keys.STATE_JOINTS].put(bad.SerializeToString())
     assert wait_until(lambda: svc.proc.poll() is not None, 15), svc.output()
@@ -110,15 +134,17 @@ def test_view_saves_rrd_over_zenoh(start_service, zsession, robot_name, tmp_path
     for chunk in rr.chunk.RrdReader(rrd).stream():
         found.setdefault(chunk.entity_path, set()).update(chunk.to_record_batch().schema.names)
         timelines.update(chunk.timeline_names)
-    for path, component in (("/world/robot/legs", "Capsules3D:lengths"),
-                            ("/world/robot/feet", "Points3D:positions"),
-                            ("/world/robot", "Transform3D:translation"),
-                            ("/world/support_polygon", "LineStrips3D:strips"),
-                            ("/world/path/truth/0", "LineStrips3D:strips"),
-                            ("/world/robot/camera/image", "EncodedImage:blob"),
-                            ("/world/robot/camera/image", "Pinhole:image_from_camera"),
-                            ("/plots/joints/lf", "Scalars:scalars"),
-                            ("/plots/imu/accel", "Scalars:scalars"),
-                            ("/plots/stability/margin", "Scalars:scalars")):
+    for path, component in (
+        ("/world/robot/legs", "Capsules3D:lengths"),
+        ("/world/robot/feet", "Points3D:positions"),
+        ("/world/robot", "Transform3D:translation"),
+        ("/world/support_polygon", "LineStrips3D:strips"),
+        ("/world/path/truth/0", "LineStrips3D:strips"),
+        ("/world/robot/camera/image", "EncodedImage:blob"),
+        ("/world/robot/camera/image", "Pinhole:image_from_camera"),
+        ("/plots/joints/lf", "Scalars:scalars"),
+        ("/plots/imu/accel", "Scalars:scalars"),
+        ("/plots/stability/margin", "Scalars:scalars"),
+    ):
         assert component in found.get(path, set()), (path, sorted(found.get(path, ())))
     assert "stack_time" in timelines

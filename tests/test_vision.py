@@ -17,7 +17,7 @@ from ragno.runtime import codec
 def _render(cam, wall_at: float, wall_cols: tuple[int, int] | None):
     """A checkered ground plane seen by `cam`, with a uniform wall `wall_at` m ahead."""
     img = np.zeros((cam.height, cam.width, 3), np.uint8)
-    img[:] = (230, 200, 150)                                  # sky
+    img[:] = (230, 200, 150)  # sky
     rows = np.arange(cam.height, dtype=float)
     d = cam.row_distance(rows)
     for r in range(cam.height):
@@ -30,7 +30,7 @@ def _render(cam, wall_at: float, wall_cols: tuple[int, int] | None):
             img[r, c] = (tone, tone, tone + 5)
     if wall_cols:
         r0 = int(np.argmin(np.abs(np.where(np.isfinite(d), d, 1e9) - wall_at)))
-        img[: r0 + 1, wall_cols[0]:wall_cols[1]] = (40, 90, 160)
+        img[: r0 + 1, wall_cols[0] : wall_cols[1]] = (40, 90, 160)
     return img
 
 
@@ -39,18 +39,18 @@ def test_row_distance_matches_the_mount():
     # The optical axis meets the ground at h / tan(pitch).
     centre = cam.row_distance(np.array([cam.height / 2 - 0.5]))[0]
     assert abs(centre - cam.height_m / math.tan(cam.pitch)) < 1e-9
-    assert not np.isfinite(cam.row_distance(np.array([0.0]))[0])     # above the horizon
+    assert not np.isfinite(cam.row_distance(np.array([0.0]))[0])  # above the horizon
 
 
 def test_detects_a_wall_at_its_distance_and_bearing():
     cam = camera_model(160, 120)
-    img = _render(cam, 0.35, (100, 150))                     # right of centre
+    img = _render(cam, 0.35, (100, 150))  # right of centre
     found, free_bearing, _ = detect(img, cam, DetectParams())
     assert len(found) == 1
     ob = found[0]
     assert abs((ob.x - cam.x_offset) - 0.35) < 0.35 * 0.08
     assert ob.bearing < 0 and ob.y < 0
-    assert free_bearing > 0                                  # the free side is the left
+    assert free_bearing > 0  # the free side is the left
 
 
 def test_free_ground_has_no_obstacles():
@@ -62,15 +62,25 @@ def test_free_ground_has_no_obstacles():
 
 def test_sim_camera_sees_the_step(start_service, zsession, robot_name, tmp_path):
     """The real MuJoCo camera, rendered offscreen, in front of the 0.4 m step."""
-    sim = start_service("sim", "--scenario", "scenarios/steps.yaml", "--camera",
-                        "--camera-width", "160", "--camera-height", "120")
+    sim = start_service(
+        "sim",
+        "--scenario",
+        "scenarios/steps.yaml",
+        "--camera",
+        "--camera-width",
+        "160",
+        "--camera-height",
+        "120",
+    )
     vis = start_service("vision")
-    assert wait_until(lambda: {"sim", "vision"} <= set(alive(zsession, robot_name, 0.5)), 30), \
+    assert wait_until(lambda: {"sim", "vision"} <= set(alive(zsession, robot_name, 0.5)), 30), (
         sim.output() + vis.output()
+    )
     got = []
     sub = zsession.declare_subscriber(
         keys.OBSTACLES.expr(robot_name),
-        lambda s: got.append(codec.decode(keys.OBSTACLES, s.payload.to_bytes())))
+        lambda s: got.append(codec.decode(keys.OBSTACLES, s.payload.to_bytes())),
+    )
     assert wait_until(lambda: any(m.obstacles for m in got), 30), sim.output() + vis.output()
     ob = [m for m in got if m.obstacles][-1].obstacles[0]
     assert abs(ob.x - 0.40) < 0.05 and abs(ob.bearing) < 0.15, ob

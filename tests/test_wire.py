@@ -24,7 +24,7 @@ def test_varint_is_protobufs(n):
 def test_header_is_protobufs(ns, seq):
     ref = Header(seq=seq)
     ref.stamp.FromNanoseconds(ns)
-    ref.stamp.seconds = ns // 1_000_000_000     # present even at 0 s, 0 ns
+    ref.stamp.seconds = ns // 1_000_000_000  # present even at 0 s, 0 ns
     assert wire.header(ns, seq) == ref.SerializeToString()
     framed = Header(seq=seq, frame_id="body")
     framed.stamp.CopyFrom(ref.stamp)
@@ -43,25 +43,42 @@ def test_packed_and_empty_repeated_fields():
     q = rng.normal(size=18)
     b = rng.random(6) > 0.5
     ref = JointState(position=q.tolist(), blocked=b.tolist())
-    assert (wire.packed_doubles(f.position, q) + wire.packed_bools(f.blocked, b)
-            == ref.SerializeToString())
+    assert (
+        wire.packed_doubles(f.position, q) + wire.packed_bools(f.blocked, b)
+        == ref.SerializeToString()
+    )
     assert wire.packed_doubles(f.velocity, np.zeros(0)) == b""
     assert wire.string(wire.Fields(BodyPose).source, "") == b""
 
 
 def _reference(e: SimEngine, head: Header, rejected: int, lockstep: bool, rtf: float):
     """The five messages built field by field with protobuf, from the engine's state."""
-    js = JointState(position=e._meas.tolist(), velocity=e._meas_velocity.tolist(),
-                    effort=e._net.tolist(), blocked=e.blocked.tolist(),
-                    watchdog_tripped=e.watchdog_tripped, command_seq=e.command_seq,
-                    supply_current_a=e._current,
-                    commands_rejected=e.commands_rejected + rejected)
+    js = JointState(
+        position=e._meas.tolist(),
+        velocity=e._meas_velocity.tolist(),
+        effort=e._net.tolist(),
+        blocked=e.blocked.tolist(),
+        watchdog_tripped=e.watchdog_tripped,
+        command_seq=e.command_seq,
+        supply_current_a=e._current,
+        commands_rejected=e.commands_rejected + rejected,
+    )
     fc = FootContacts(contact=e.switches.closed.tolist(), force=np.asarray(e._touch).tolist())
     ax, ay, gz, roll, pitch = e._imu_reading
     imu = Imu(accel_x=ax, accel_y=ay, gyro_z=gz, roll=roll, pitch=pitch)
-    t = e.truth_msg()       # its values; the bytes are compared below field by field
-    pose = BodyPose(x=t.x, y=t.y, z=t.z, roll=t.roll, pitch=t.pitch, yaw=t.yaw, vx=t.vx,
-                    vy=t.vy, wz=t.wz, source="ground_truth")
+    t = e.truth_msg()  # its values; the bytes are compared below field by field
+    pose = BodyPose(
+        x=t.x,
+        y=t.y,
+        z=t.z,
+        roll=t.roll,
+        pitch=t.pitch,
+        yaw=t.yaw,
+        vx=t.vx,
+        vy=t.vy,
+        wz=t.wz,
+        source="ground_truth",
+    )
     clock = Clock(sim_time=e.time, tick=e.tick, lockstep=lockstep, rtf=rtf)
     out = []
     for m in (js, fc, imu, pose, clock):
@@ -83,13 +100,14 @@ def test_sim_state_payloads_parse_as_protobufs_own(ticks):
     lockstep = ticks % 2 == 0
     got = e.state_payloads(wire.header(ns, ticks + 1), 2, lockstep, 31.5)
     want = _reference(e, head, 2, lockstep, 31.5)
-    for cls, payload, ref in zip((JointState, FootContacts, Imu, BodyPose, Clock), got, want,
-                                 strict=True):
+    for cls, payload, ref in zip(
+        (JointState, FootContacts, Imu, BodyPose, Clock), got, want, strict=True
+    ):
         # Every scalar is written, zeros too (protobuf leaves them out): same message.
         msg = cls.FromString(payload)
         assert msg == cls.FromString(ref), cls.__name__
         assert msg.SerializeToString() == ref
-        codec.validate(msg)                     # what every receiver checks
+        codec.validate(msg)  # what every receiver checks
     # The message forms are those bytes parsed (no header).
     sent = JointState.FromString(got[0])
     sent.ClearField("header")

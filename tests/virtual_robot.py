@@ -61,8 +61,14 @@ MID = sp.ADC_MAX / 2.0
 class VirtualRobot:
     """The master + legs + servos behind one pty. start() / stop(); knobs are attributes."""
 
-    def __init__(self, link: str | Path, *, tau_s: float = 0.03, pace_baud: float | None = None,
-                 duplex: str = "half"):
+    def __init__(
+        self,
+        link: str | Path,
+        *,
+        tau_s: float = 0.03,
+        pace_baud: float | None = None,
+        duplex: str = "half",
+    ):
         self.link = Path(link)
         self.tau_s = tau_s
         self.byte_time = 10.0 / pace_baud if pace_baud else 0.0
@@ -131,7 +137,7 @@ class VirtualRobot:
 
     def _open_pty(self) -> None:
         master, slave = os.openpty()
-        tty.setraw(slave)        # no echo, no line discipline: bytes as they are
+        tty.setraw(slave)  # no echo, no line discipline: bytes as they are
         tty.setraw(master)
         os.set_blocking(master, False)
         name = os.ttyname(slave)
@@ -182,7 +188,7 @@ class VirtualRobot:
         with self._lock:
             if closed and not self.feet[leg] and self.modes[leg] == sp.ReflexMode.SWING:
                 self.blocked[leg] = True
-                self.target_us[3 * leg:3 * leg + 3] = self.pos_us[3 * leg:3 * leg + 3]
+                self.target_us[3 * leg : 3 * leg + 3] = self.pos_us[3 * leg : 3 * leg + 3]
             self.feet[leg] = closed
 
     def orders(self, cls: type | None = None) -> list[sp.Frame]:
@@ -213,7 +219,7 @@ class VirtualRobot:
             try:
                 r, _, _ = select.select(rl, [master] if want_write else [], [], timeout)
             except (OSError, ValueError):
-                continue               # the pty was closed under us by disappear()
+                continue  # the pty was closed under us by disappear()
             if self._wake_r in r:
                 os.read(self._wake_r, 64)
             if master >= 0 and master in r:
@@ -225,7 +231,7 @@ class VirtualRobot:
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
-            return                     # no slave open right now (EIO): nobody is there
+            return  # no slave open right now (EIO): nobody is there
         t = time.monotonic()
         with self._lock:
             if self.silent:
@@ -253,7 +259,7 @@ class VirtualRobot:
             pass
         except OSError:
             self._txbuf.clear()
-        if len(self._txbuf) > 65536:   # nobody reads: a real UART would overrun too
+        if len(self._txbuf) > 65536:  # nobody reads: a real UART would overrun too
             self._txbuf.clear()
             self.errors |= sp.Errors.TX_OVERFLOW
 
@@ -274,8 +280,12 @@ class VirtualRobot:
 
     def _physics(self, dt: float) -> None:
         cfg = self.config
-        if self.watchdog_enabled and self.watchdog_armed and not self.watchdog and \
-                time.monotonic() - self._last_order > cfg.watchdog_ms / 1000.0:
+        if (
+            self.watchdog_enabled
+            and self.watchdog_armed
+            and not self.watchdog
+            and time.monotonic() - self._last_order > cfg.watchdog_ms / 1000.0
+        ):
             self.watchdog = True
             self.errors |= sp.Errors.WATCHDOG_TRIPPED
             self.target_us[:] = self.pos_us
@@ -286,10 +296,11 @@ class VirtualRobot:
     # -- orders ----------------------------------------------------------------------
     def _handle(self, f: sp.Frame, now: float) -> None:
         self.received.append((now, f))
-        if isinstance(f, sp.StateRequest):           # a request: does not re-arm the watchdog
+        if isinstance(f, sp.StateRequest):  # a request: does not re-arm the watchdog
             self.requests_outstanding += 1
-            self.max_requests_outstanding = max(self.max_requests_outstanding,
-                                                self.requests_outstanding)
+            self.max_requests_outstanding = max(
+                self.max_requests_outstanding, self.requests_outstanding
+            )
             self._reply(self._measurement(f.seq), now)
         elif isinstance(f, sp.SetRefs):
             self._set_refs(f)
@@ -299,20 +310,33 @@ class VirtualRobot:
             self._servo_order()
             self._reply(sp.Ack(order=f.TYPE_ID, seq=f.seq), now)
         elif isinstance(f, sp.Config):
-            self.config = sp.Config(**{k: getattr(f, k) for k in
-                                       ("offsets_us", "min_us", "max_us", "watchdog_ms")})
+            self.config = sp.Config(
+                **{k: getattr(f, k) for k in ("offsets_us", "min_us", "max_us", "watchdog_ms")}
+            )
             self.config_source = sp.ConfigSource.HOST
             self._reply(sp.Ack(order=f.TYPE_ID, seq=f.seq), now)
         elif isinstance(f, sp.ConfigRead):
-            values = {k: getattr(self.config, k) for k in
-                      ("offsets_us", "min_us", "max_us", "watchdog_ms")}
+            values = {
+                k: getattr(self.config, k)
+                for k in ("offsets_us", "min_us", "max_us", "watchdog_ms")
+            }
             values.update(self.config_override or {})
             crc = sp.config_crc(sp.Config(**values))
-            self._reply(sp.ConfigData(**values, config_crc=crc, source=self.config_source,
-                                      seq=f.seq), now)
+            self._reply(
+                sp.ConfigData(**values, config_crc=crc, source=self.config_source, seq=f.seq), now
+            )
         elif isinstance(f, sp.Version):
-            self._reply(sp.VersionInfo(protocol=sp.PROTOCOL_VERSION, fw_major=0, fw_minor=1,
-                                       fw_patch=0, schema_crc=sp.SCHEMA_CRC, seq=f.seq), now)
+            self._reply(
+                sp.VersionInfo(
+                    protocol=sp.PROTOCOL_VERSION,
+                    fw_major=0,
+                    fw_minor=1,
+                    fw_patch=0,
+                    schema_crc=sp.SCHEMA_CRC,
+                    seq=f.seq,
+                ),
+                now,
+            )
         elif isinstance(f, sp.Ping):
             self._reply(sp.Pong(token=f.token, seq=f.seq), now)
         else:
@@ -335,7 +359,7 @@ class VirtualRobot:
             if not self.blocked[leg]:
                 self.target_us[sl] = clamped[sl]
         if self.no_refs:
-            self.pos_us[:] = self.target_us   # servos jump to their first pulse at power-up
+            self.pos_us[:] = self.target_us  # servos jump to their first pulse at power-up
         self.modes = list(f.modes)
         self.refs_seq = f.seq
         self.no_refs = self.hold = self.relaxed = False
@@ -346,20 +370,29 @@ class VirtualRobot:
         ay = G * math.sin(self.roll) * math.cos(self.pitch)
         adc = lambda v: int(min(sp.ADC_MAX, max(0, round(v))))  # noqa: E731
         status = sp.Status(0)
-        for on, bit in ((self.watchdog, sp.Status.WATCHDOG), (self.hold, sp.Status.HOLD),
-                        (self.relaxed, sp.Status.RELAXED), (self.no_refs, sp.Status.NO_REFS),
-                        (self.config_source == sp.ConfigSource.DEFAULTS,
-                         sp.Status.CONFIG_DEFAULT)):
+        for on, bit in (
+            (self.watchdog, sp.Status.WATCHDOG),
+            (self.hold, sp.Status.HOLD),
+            (self.relaxed, sp.Status.RELAXED),
+            (self.no_refs, sp.Status.NO_REFS),
+            (self.config_source == sp.ConfigSource.DEFAULTS, sp.Status.CONFIG_DEFAULT),
+        ):
             if on:
                 status |= bit
         errors, self.errors = self.errors, sp.Errors(0)
         return sp.Measurement(
-            pots=[int(p) for p in pots], foot_switches=list(self.feet),
+            pots=[int(p) for p in pots],
+            foot_switches=list(self.feet),
             accel_x=adc(MID + ax / G * ACCEL_COUNTS_PER_G),
             accel_y=adc(MID + ay / G * ACCEL_COUNTS_PER_G),
             gyro=adc(MID + self.yaw_rate * GYRO_COUNTS_PER_RAD_S + self.gyro_bias_counts),
-            blocked=list(self.blocked), leg_faults=list(self.leg_faults),
-            status=status, errors=errors, refs_seq=self.refs_seq, seq=seq)
+            blocked=list(self.blocked),
+            leg_faults=list(self.leg_faults),
+            status=status,
+            errors=errors,
+            refs_seq=self.refs_seq,
+            seq=seq,
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -369,8 +402,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duplex", choices=("half", "full"), default="half")
     ap.add_argument("--tau-s", type=float, default=0.03)
     args = ap.parse_args(argv)
-    robot = VirtualRobot(args.link, tau_s=args.tau_s, pace_baud=args.pace_baud,
-                         duplex=args.duplex).start()
+    robot = VirtualRobot(
+        args.link, tau_s=args.tau_s, pace_baud=args.pace_baud, duplex=args.duplex
+    ).start()
     done = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: done.set())

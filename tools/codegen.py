@@ -24,8 +24,14 @@ def _protoc(out_dir: Path) -> None:
 
     include = Path(protoc.__file__).parent / "_proto"
     protos = sorted(str(p.relative_to(SCHEMAS)) for p in PROTO_DIR.glob("*.proto"))
-    args = ["protoc", f"-I{SCHEMAS}", f"-I{include}", f"--python_out={out_dir}",
-            f"--pyi_out={out_dir}", *protos]
+    args = [
+        "protoc",
+        f"-I{SCHEMAS}",
+        f"-I{include}",
+        f"--python_out={out_dir}",
+        f"--pyi_out={out_dir}",
+        *protos,
+    ]
     if protoc.main(args) != 0:
         raise SystemExit("protoc failed (see above)")
 
@@ -81,14 +87,23 @@ def render_keys_doc(path: Path) -> str:
     ]
     for name, e in doc["keys"].items():
         rate = e.get("rate", 0)
-        lines.append(f"| `{name}` | `{e['key']}` | `{e['type']}` | {e['qos']} | "
-                     f"{rate if rate else 'event'} | {e.get('producer', '')} | "
-                     f"{', '.join(e.get('consumers', []))} |")
-    lines += ["", "QoS profiles:", "", "| profile | reliability | priority | express | "
-              "congestion |", "|---|---|---|---|---|"]
+        lines.append(
+            f"| `{name}` | `{e['key']}` | `{e['type']}` | {e['qos']} | "
+            f"{rate if rate else 'event'} | {e.get('producer', '')} | "
+            f"{', '.join(e.get('consumers', []))} |"
+        )
+    lines += [
+        "",
+        "QoS profiles:",
+        "",
+        "| profile | reliability | priority | express | congestion |",
+        "|---|---|---|---|---|",
+    ]
     for name, q in doc.get("qos", {}).items():
-        lines.append(f"| {name} | {q.get('reliability', '')} | {q.get('priority', '')} | "
-                     f"{q.get('express', '')} | {q.get('congestion', '')} |")
+        lines.append(
+            f"| {name} | {q.get('reliability', '')} | {q.get('priority', '')} | "
+            f"{q.get('express', '')} | {q.get('congestion', '')} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -107,8 +122,11 @@ def generate(out_dir: Path) -> None:
 
 
 def generated_names(directory: Path) -> set[str]:
-    return {p.name for p in directory.iterdir()
-            if p.name.endswith(("_pb2.py", "_pb2.pyi")) or p.name == "keys.py"}
+    return {
+        p.name
+        for p in directory.iterdir()
+        if p.name.endswith(("_pb2.py", "_pb2.pyi")) or p.name == "keys.py"
+    }
 
 
 def check() -> list[str]:
@@ -118,8 +136,11 @@ def check() -> list[str]:
         generate(tmp_dir)
         fresh, present = generated_names(tmp_dir), generated_names(OUT)
         drift = sorted(fresh ^ present)
-        drift += [n for n in sorted(fresh & present)
-                  if not filecmp.cmp(tmp_dir / n, OUT / n, shallow=False)]
+        drift += [
+            n
+            for n in sorted(fresh & present)
+            if not filecmp.cmp(tmp_dir / n, OUT / n, shallow=False)
+        ]
     if not KEYS_DOC.exists() or KEYS_DOC.read_text() != render_keys_doc(SCHEMAS / "keys.yaml"):
         drift.append("docs/keys.md")
     return drift

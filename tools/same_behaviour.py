@@ -30,8 +30,12 @@ def scenario_files(names: list[str]) -> list[Path]:
 
 def run_one(path: Path) -> dict:
     ragno = Path(sys.executable).with_name("ragno")
-    proc = subprocess.run([str(ragno), "run", str(path), "--lockstep", "--json"],
-                          capture_output=True, text=True, cwd=REPO)
+    proc = subprocess.run(
+        [str(ragno), "run", str(path), "--lockstep", "--json"],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
     if proc.returncode != 0:
         return {"error": f"exit {proc.returncode}: {proc.stderr.strip()[-400:]}"}
     m = json.loads(proc.stdout.strip().splitlines()[-1])

@@ -1,6 +1,6 @@
 """Write the shared vectors' frames and streams as libFuzzer seed files.
 
-    python3 firmware/tools/seeds.py tests/vectors/serial build/fuzz/seeds
+python3 firmware/tools/seeds.py tests/vectors/serial build/fuzz/seeds
 """
 
 from __future__ import annotations

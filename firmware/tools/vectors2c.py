@@ -35,19 +35,25 @@ def main(argv: list[str]) -> int:
             values = value if isinstance(value, list) else [value]
             ints = ", ".join(f"{int(x)}LL" for x in values)
             lines.append(f"static const int64_t vf_{i}_{j}[] = {{{ints}}};")
-            fields.append(f"{{{c_str(fname)}, {len(values)}, "
-                          f"{1 if isinstance(value, list) else 0}, vf_{i}_{j}}}")
+            fields.append(
+                f"{{{c_str(fname)}, {len(values)}, "
+                f"{1 if isinstance(value, list) else 0}, vf_{i}_{j}}}"
+            )
         lines.append(f"static const vec_field_t vfl_{i}[] = {{{', '.join(fields) or '{0}'}}};")
         lines.append(c_bytes(f"vb_{i}", bytes.fromhex(v["hex"])))
-        rows.append(f"\t{{{c_str(v['name'])}, RP_T_{v['type']}, {v['seq']}, vfl_{i}, "
-                    f"{len(fields)}, vb_{i}, {len(v['hex']) // 2}}},")
+        rows.append(
+            f"\t{{{c_str(v['name'])}, RP_T_{v['type']}, {v['seq']}, vfl_{i}, "
+            f"{len(fields)}, vb_{i}, {len(v['hex']) // 2}}},"
+        )
     lines += ["static const vec_frame_t vec_frames[] = {", *rows, "};", ""]
 
     rows = []
     for i, r in enumerate(frames["rejected_orders"]):
         lines.append(c_bytes(f"vr_{i}", bytes.fromhex(r["hex"])))
-        rows.append(f"\t{{{c_str(r['name'])}, vr_{i}, {len(r['hex']) // 2}, "
-                    f"{r['nak_order']}, {r['nak_code']}}},")
+        rows.append(
+            f"\t{{{c_str(r['name'])}, vr_{i}, {len(r['hex']) // 2}, "
+            f"{r['nak_order']}, {r['nak_code']}}},"
+        )
     lines += ["static const vec_rejected_t vec_rejected[] = {", *rows, "};", ""]
 
     rows = []
@@ -55,15 +61,19 @@ def main(argv: list[str]) -> int:
         lines.append(c_bytes(f"vs_{i}", bytes.fromhex(s["hex"])))
         for j, f in enumerate(s["frames"]):
             lines.append(c_bytes(f"vsf_{i}_{j}", bytes.fromhex(f)))
-        lines.append(f"static const uint8_t *const vsfl_{i}[] = "
-                     f"{{{', '.join(f'vsf_{i}_{j}' for j in range(len(s['frames']))) or '0'}}};")
+        lines.append(
+            f"static const uint8_t *const vsfl_{i}[] = "
+            f"{{{', '.join(f'vsf_{i}_{j}' for j in range(len(s['frames']))) or '0'}}};"
+        )
         c = s["counters"]
-        rows.append(f"\t{{{c_str(s['name'])}, vs_{i}, {len(s['hex']) // 2}, vsfl_{i}, "
-                    f"{len(s['frames'])}, {{{c['frames_ok']}, {c['crc_errors']}, "
-                    f"{c['garbage_bytes']}, {c['length_errors']}, {c['type_errors']}}}, "
-                    f"{s['pending']}}},")
+        rows.append(
+            f"\t{{{c_str(s['name'])}, vs_{i}, {len(s['hex']) // 2}, vsfl_{i}, "
+            f"{len(s['frames'])}, {{{c['frames_ok']}, {c['crc_errors']}, "
+            f"{c['garbage_bytes']}, {c['length_errors']}, {c['type_errors']}}}, "
+            f"{s['pending']}}},"
+        )
     lines += ["static const vec_stream_t vec_streams[] = {", *rows, "};", ""]
-    lines.append(f'#define VEC_SCHEMA_CRC {frames["schema_crc"]}u')
+    lines.append(f"#define VEC_SCHEMA_CRC {frames['schema_crc']}u")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n")
     return 0

@@ -10,7 +10,10 @@ import sys
 # `run(args) -> int`. Modules are imported lazily so `ragno --help` is instant and
 # a broken optional part never takes the whole CLI down.
 COMMANDS: dict[str, tuple[str, str]] = {
-    "up": ("ragno.launch.launcher", "run compose.yaml as local processes (profiles, depends_on, restart)"),
+    "up": (
+        "ragno.launch.launcher",
+        "run compose.yaml as local processes (profiles, depends_on, restart)",
+    ),
     "router": ("ragno.launch.router", "run a Zenoh router (for hosts without zenohd)"),
     "run": ("ragno.experiment.runner", "run a scenario on the stack and print its metrics"),
     "sim": ("ragno.services.sim.main", "the MuJoCo simulator service"),
@@ -19,7 +22,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "reflex": ("ragno.services.reflex.main", "the reflex service (foot-switch events)"),
     "vision": ("ragno.services.vision.main", "camera obstacle detection"),
     "bridge": ("ragno.services.bridge.main", "Zenoh to the robot's serial link"),
-    "hil": ("ragno.services.hil.main", "hardware in the loop: the firmware in simavr drives the sim"),
+    "hil": (
+        "ragno.services.hil.main",
+        "hardware in the loop: the firmware in simavr drives the sim",
+    ),
     "record": ("ragno.services.recorder.main", "record ragno/** to MCAP"),
     "replay": ("ragno.record.replay", "republish an MCAP recording"),
     "view": ("ragno.view.live", "live Rerun view of the robot"),
@@ -57,7 +63,10 @@ def main(argv: list[str] | None = None) -> int:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
         if exc.name and module_name.startswith(exc.name):
-            print(f"ragno {name}: not available in this build ({module_name} missing)", file=sys.stderr)
+            print(
+                f"ragno {name}: not available in this build ({module_name} missing)",
+                file=sys.stderr,
+            )
             return 2
         raise
     parser = argparse.ArgumentParser(prog=f"ragno {name}", description=help_text)

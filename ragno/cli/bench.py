@@ -12,7 +12,7 @@ BENCH_DIR = REPO / "bench"
 
 
 def _names() -> list[str]:
-    return sorted(p.stem[len("bench_"):] for p in BENCH_DIR.glob("bench_*.py"))
+    return sorted(p.stem[len("bench_") :] for p in BENCH_DIR.glob("bench_*.py"))
 
 
 def register(parser: argparse.ArgumentParser) -> None:
@@ -26,8 +26,10 @@ def run(args: argparse.Namespace) -> int:
         return 0
     path = BENCH_DIR / f"bench_{args.name}.py"
     if not path.is_file():
-        print(f"ragno bench: no benchmark {args.name!r}; known: {', '.join(_names())}",
-              file=sys.stderr)
+        print(
+            f"ragno bench: no benchmark {args.name!r}; known: {', '.join(_names())}",
+            file=sys.stderr,
+        )
         return 2
     sys.argv = [str(path), *args.rest]
     try:

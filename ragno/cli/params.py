@@ -16,11 +16,19 @@ from ragno.runtime.node import add_node_args, node_options_from_args, open_sessi
 
 def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("service", nargs="?", help="service name (omit with --list)")
-    parser.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
-                        help="change a parameter (repeatable); values are JSON or strings")
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        default=[],
+        help="change a parameter (repeatable); values are JSON or strings",
+    )
     parser.add_argument("--list", action="store_true", help="list the services alive now")
-    parser.add_argument("--ping", action="store_true",
-                        help="exit 0 if the service answers, 1 otherwise (a health check)")
+    parser.add_argument(
+        "--ping",
+        action="store_true",
+        help="exit 0 if the service answers, 1 otherwise (a health check)",
+    )
     parser.add_argument("--timeout", type=float, default=2.0, help="seconds to wait (2)")
     add_node_args(parser)
 
@@ -32,8 +40,9 @@ def _value(text: str):
         return text
 
 
-def query(session: zenoh.Session, robot: str, service: str, changes: dict | None,
-          timeout: float) -> dict:
+def query(
+    session: zenoh.Session, robot: str, service: str, changes: dict | None, timeout: float
+) -> dict:
     """Ask one service for its parameters (setting `changes` first). Raises on error.
 
     A fresh peer session needs a moment to find the others, so an unanswered query is
@@ -43,16 +52,19 @@ def query(session: zenoh.Session, robot: str, service: str, changes: dict | None
     deadline = time.monotonic() + timeout
     while True:
         left = deadline - time.monotonic()
-        replies = session.get(keys.PARAMS.expr(robot, service), payload=payload,
-                              timeout=max(0.05, min(0.5, left)))
+        replies = session.get(
+            keys.PARAMS.expr(robot, service), payload=payload, timeout=max(0.05, min(0.5, left))
+        )
         for reply in replies:
             if reply.ok is not None:
                 return json.loads(reply.ok.payload.to_bytes())
             err = json.loads(reply.err.payload.to_bytes()).get("error", "error")
             raise ConfigError(err)
         if time.monotonic() >= deadline:
-            raise TimeoutError(f"service {service!r} did not answer within {timeout} s "
-                               f"(is it running for robot {robot!r}? `ragno params --list`)")
+            raise TimeoutError(
+                f"service {service!r} did not answer within {timeout} s "
+                f"(is it running for robot {robot!r}? `ragno params --list`)"
+            )
 
 
 def alive(session: zenoh.Session, robot: str, timeout: float = 1.0) -> list[str]:

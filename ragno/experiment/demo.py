@@ -9,8 +9,11 @@ import sys
 
 def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None, help="output folder (default runs/<timestamp>)")
-    parser.add_argument("--sweep-only", action="store_true",
-                        help="only the kinematics workspace and stability sweep")
+    parser.add_argument(
+        "--sweep-only",
+        action="store_true",
+        help="only the kinematics workspace and stability sweep",
+    )
 
 
 def run(args: argparse.Namespace) -> int:

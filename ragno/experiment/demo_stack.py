@@ -39,22 +39,31 @@ def run_demo(out_dir: str | None = None, scenario: str | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     mcap, rrd, log_path = out / "session.mcap", out / "session.rrd", out / "services.log"
     sc = load_scenario(scenario or REPO / "scenarios" / "demo.yaml")
-    print(f"== 2. the stack on the simulator: {sc.name} ({sc.duration:g} s sim, lockstep)",
-          flush=True)
+    print(
+        f"== 2. the stack on the simulator: {sc.name} ({sc.duration:g} s sim, lockstep)", flush=True
+    )
     print(f"   {sc.description}" if sc.description else "", flush=True)
     print(f"   services' output: {log_path}", flush=True)
     with open(log_path, "w") as log:
         metrics = run_scenario(
-            sc, lockstep=True, compose_file=str(find_compose_file()), log=log,
-            extra_services={"recorder": ["ragno", "record", "--out", str(mcap)],
-                            "viewer": ["ragno", "view", "--save", str(rrd)]},
-            progress=_Progress())
+            sc,
+            lockstep=True,
+            compose_file=str(find_compose_file()),
+            log=log,
+            extra_services={
+                "recorder": ["ragno", "record", "--out", str(mcap)],
+                "viewer": ["ragno", "view", "--save", str(rrd)],
+            },
+            progress=_Progress(),
+        )
     summary = mcap_io.summary(mcap)
     fp = metrics["final_pose"]
     rows = [
         ("distance walked", f"{metrics['distance_m']:.3f} m"),
-        ("mean / steady speed", f"{metrics['mean_speed_mps']:.3f} / "
-                                f"{metrics['steady_speed_mps']:.3f} m/s"),
+        (
+            "mean / steady speed",
+            f"{metrics['mean_speed_mps']:.3f} / {metrics['steady_speed_mps']:.3f} m/s",
+        ),
         ("final pose", f"x {fp['x']:+.3f} m, y {fp['y']:+.3f} m, yaw {fp['yaw_deg']:+.1f} deg"),
         ("max body tilt", f"{metrics['max_tilt_deg']:.1f} deg"),
         ("min stability margin", f"{metrics['min_stability_margin_m']} m"),
@@ -62,8 +71,12 @@ def run_demo(out_dir: str | None = None, scenario: str | None = None) -> int:
         ("gait switches", f"{metrics['gait_switches']} (final {metrics['final_gait']})"),
         ("supply current (est.)", f"{metrics['supply_current_a']} A"),
         ("real-time factor", f"{metrics['rtf']:.2f}"),
-        ("recorded messages", f"{summary.messages} on {len(summary.per_topic)} channels"
-         if summary else "file not finished"),
+        (
+            "recorded messages",
+            f"{summary.messages} on {len(summary.per_topic)} channels"
+            if summary
+            else "file not finished",
+        ),
     ]
     width = max(len(k) for k, _ in rows)
     print("\n== summary")

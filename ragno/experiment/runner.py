@@ -40,7 +40,7 @@ from ragno.scenario import Scenario, ScenarioError, Terrain, ground_level, load_
 FALL_TILT_DEG = 45.0
 FALL_CLEARANCE = 0.03  # m: body origin this close to the ground is a body on the ground
 GOAL_TOLERANCE = 0.10  # m: truth this close to the goal has reached it
-GOAL_LINGER_S = 1.0    # s of sim time a run with a goal goes on after reaching it
+GOAL_LINGER_S = 1.0  # s of sim time a run with a goal goes on after reaching it
 # The vision profile's camera: 160 x 120 sees a box to a few cm at 1.5 m and costs a
 # quarter of the default 320 x 240 to render, JPEG-encode and analyse (2-core hosts).
 CAMERA_FLAGS = ["--camera", "--camera-width", "160", "--camera-height", "120"]
@@ -49,16 +49,30 @@ CAMERA_FLAGS = ["--camera", "--camera-width", "160", "--camera-height", "120"]
 def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario file (docs/scenarios.md)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--lockstep", action="store_true",
-                        help="the sim advances only when the gait answered (deterministic)")
-    parser.add_argument("--profile", action="append", default=[], metavar="P",
-                        help="compose profile (default sim; hil drives the simulated firmware)")
+    parser.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="the sim advances only when the gait answered (deterministic)",
+    )
+    parser.add_argument(
+        "--profile",
+        action="append",
+        default=[],
+        metavar="P",
+        help="compose profile (default sim; hil drives the simulated firmware)",
+    )
     parser.add_argument("--compose", metavar="FILE", help="compose file (default: compose.yaml)")
-    parser.add_argument("--log", metavar="FILE",
-                        help="write the services' output here (default: a temporary file, "
-                             "shown on failure)")
-    parser.add_argument("--timeout", type=float, default=None,
-                        help="wall-clock limit, s (default: 60 + 20 x duration)")
+    parser.add_argument(
+        "--log",
+        metavar="FILE",
+        help="write the services' output here (default: a temporary file, shown on failure)",
+    )
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        help="wall-clock limit, s (default: 60 + 20 x duration)",
+    )
 
 
 # --------------------------------------------------------------------------- commands
@@ -83,26 +97,39 @@ def gait_flags(sc: Scenario) -> list[str]:
 def _path_msg(waypoints):
     from ragno.msgs import Path, Waypoint
 
-    return Path(frame_id="world", waypoints=[
-        Waypoint(x=w.x, y=w.y, yaw=math.radians(w.yaw_deg or 0.0)) for w in waypoints])
+    return Path(
+        frame_id="world",
+        waypoints=[Waypoint(x=w.x, y=w.y, yaw=math.radians(w.yaw_deg or 0.0)) for w in waypoints],
+    )
 
 
 def _messages(sc: Scenario):
     """(t, key spec, message) for every timeline command and the path, in time order."""
     from ragno.msgs import GaitCommand, GaitParams, GaitType, VelocityCommand, keys
 
-    gtype = {"tripod": GaitType.GAIT_TRIPOD, "wave": GaitType.GAIT_WAVE,
-             "ripple": GaitType.GAIT_RIPPLE}
-    actions = {"walk": GaitCommand.ACTION_WALK, "stand": GaitCommand.ACTION_STAND,
-               "sit": GaitCommand.ACTION_SIT, "stop": GaitCommand.ACTION_STOP}
+    gtype = {
+        "tripod": GaitType.GAIT_TRIPOD,
+        "wave": GaitType.GAIT_WAVE,
+        "ripple": GaitType.GAIT_RIPPLE,
+    }
+    actions = {
+        "walk": GaitCommand.ACTION_WALK,
+        "stand": GaitCommand.ACTION_STAND,
+        "sit": GaitCommand.ACTION_SIT,
+        "stop": GaitCommand.ACTION_STOP,
+    }
     out = [(0.0, keys.CMD_PATH, _path_msg(sc.path))] if sc.path else []
     for ev in sc.timeline:
         if ev.goal is not None:
             out.append((ev.t, keys.CMD_PATH, _path_msg([ev.goal])))
         if ev.velocity is not None:
-            out.append((ev.t, keys.CMD_VELOCITY,
-                        VelocityCommand(vx=ev.velocity.vx, vy=ev.velocity.vy,
-                                        wz=ev.velocity.wz)))
+            out.append(
+                (
+                    ev.t,
+                    keys.CMD_VELOCITY,
+                    VelocityCommand(vx=ev.velocity.vx, vy=ev.velocity.vy, wz=ev.velocity.wz),
+                )
+            )
         if ev.gait is not None or ev.action is not None:
             cmd = GaitCommand()
             if ev.gait is not None:
@@ -127,23 +154,25 @@ def ground_height(terrain: Terrain, x: float, y: float) -> float:
 class Recorder:
     """What the run produced, collected from the Zenoh callbacks."""
 
-    poses: list = field(default_factory=list)       # (t, x, y, z, roll, pitch, yaw)
-    margins: list = field(default_factory=list)     # (t, margin, gait, clamp reason)
+    poses: list = field(default_factory=list)  # (t, x, y, z, roll, pitch, yaw)
+    margins: list = field(default_factory=list)  # (t, margin, gait, clamp reason)
     currents: list = field(default_factory=list)
-    clocks: list = field(default_factory=list)      # (sim_time, wall)
-    reached: float | None = None                    # sim time the goal was reached
+    clocks: list = field(default_factory=list)  # (sim_time, wall)
+    reached: float | None = None  # sim time the goal was reached
     lock: threading.Lock = field(default_factory=threading.Lock)
     new_clock: threading.Event = field(default_factory=threading.Event)
 
     def on_pose(self, m) -> None:
         with self.lock:
-            self.poses.append((m.header.stamp.ToNanoseconds() * 1e-9, m.x, m.y, m.z, m.roll,
-                               m.pitch, m.yaw))
+            self.poses.append(
+                (m.header.stamp.ToNanoseconds() * 1e-9, m.x, m.y, m.z, m.roll, m.pitch, m.yaw)
+            )
 
     def on_phase(self, m) -> None:
         with self.lock:
-            self.margins.append((m.header.stamp.ToNanoseconds() * 1e-9, m.stability_margin,
-                                 m.gait, m.clamp_reason))
+            self.margins.append(
+                (m.header.stamp.ToNanoseconds() * 1e-9, m.stability_margin, m.gait, m.clamp_reason)
+            )
 
     def on_joints(self, m) -> None:
         with self.lock:
@@ -185,11 +214,10 @@ def metrics(rec: Recorder, sc: Scenario) -> dict:
     distance = float(np.sum(np.hypot(np.diff(dec[:, 1]), np.diff(dec[:, 2]))))
     span = float(t[-1] - t[0])
     half = p[t >= t[0] + span / 2]
-    steady = float(np.hypot(*(half[-1, 1:3] - half[0, 1:3])) / max(1e-9, half[-1, 0] -
-                                                                   half[0, 0]))
+    steady = float(np.hypot(*(half[-1, 1:3] - half[0, 1:3])) / max(1e-9, half[-1, 0] - half[0, 0]))
     tilt = np.degrees(np.arccos(np.clip(np.cos(p[:, 4]) * np.cos(p[:, 5]), -1, 1)))
     clearance = np.array([z - ground_height(sc.terrain, x, y) for x, y, z in p[:, 1:4]])
-    valid = [m for m in ph if m[1] > -1.0 + 1e-9]       # -1: the gait was not initialised
+    valid = [m for m in ph if m[1] > -1.0 + 1e-9]  # -1: the gait was not initialised
     gaits = [m[2] for m in ph]
     switches = sum(1 for a, b in zip(gaits, gaits[1:], strict=False) if a != b)
     reasons = sorted({m[3] for m in ph if m[3]})
@@ -204,8 +232,11 @@ def metrics(rec: Recorder, sc: Scenario) -> dict:
         "displacement_m": round(float(np.hypot(*(p[-1, 1:3] - p[0, 1:3]))), 4),
         "mean_speed_mps": round(distance / max(span, 1e-9), 4),
         "steady_speed_mps": round(steady, 4),
-        "final_pose": {"x": round(float(p[-1, 1]), 4), "y": round(float(p[-1, 2]), 4),
-                       "yaw_deg": round(math.degrees(p[-1, 6]), 2)},
+        "final_pose": {
+            "x": round(float(p[-1, 1]), 4),
+            "y": round(float(p[-1, 2]), 4),
+            "yaw_deg": round(math.degrees(p[-1, 6]), 2),
+        },
         "max_tilt_deg": round(float(tilt.max()), 2),
         "steady_tilt_deg": round(float(tilt[t >= t[0] + span / 2].max()), 2),
         "min_stability_margin_m": round(min(m[1] for m in valid), 4) if valid else None,
@@ -234,26 +265,36 @@ def _goal_metrics(p: np.ndarray, sc: Scenario) -> dict:
         out["time_to_goal_s"] = round(float(p[hit[0], 0] - p[0, 0]), 3) if len(hit) else None
         # Straying: the distance from the polyline start -> waypoints (or start -> goal).
         line = [(sc.start.x, sc.start.y)] + [(w.x, w.y) for w in (sc.path or [goal])]
-        dev = [min(_point_segment_distance(x, y, a, b) for a, b in zip(line, line[1:],
-                                                                      strict=False))
-               for x, y in p[:: max(1, len(p) // 500), 1:3]]
+        dev = [
+            min(_point_segment_distance(x, y, a, b) for a, b in zip(line, line[1:], strict=False))
+            for x, y in p[:: max(1, len(p) // 500), 1:3]
+        ]
         out["max_deviation_m"] = round(float(max(dev)), 4)
     if sc.obstacles:
         from ragno.robot.geometry import ROBOT
 
-        fp = robot_footprint()                 # body and standing feet
+        fp = robot_footprint()  # body and standing feet
         bx, by = ROBOT.body_size[0] / 2, ROBOT.body_size[1] / 2
         body = [(bx, by), (-bx, by), (-bx, -by), (bx, -by)]
         rows = p[:: max(1, len(p) // 1000)]
         obs = []
         for ob in sc.obstacles:
             box = list(ob.corners())
-            feet = min(polygon_distance(transform(fp, x, y, yaw), box)
-                       for x, y, yaw in rows[:, [1, 2, 6]])
-            trunk = min(polygon_distance(transform(body, x, y, yaw), box)
-                        for x, y, yaw in rows[:, [1, 2, 6]])
-            obs.append({"x": ob.x, "y": ob.y, "min_clearance_m": round(float(feet), 4),
-                        "body_clearance_m": round(float(trunk), 4)})
+            feet = min(
+                polygon_distance(transform(fp, x, y, yaw), box) for x, y, yaw in rows[:, [1, 2, 6]]
+            )
+            trunk = min(
+                polygon_distance(transform(body, x, y, yaw), box)
+                for x, y, yaw in rows[:, [1, 2, 6]]
+            )
+            obs.append(
+                {
+                    "x": ob.x,
+                    "y": ob.y,
+                    "min_clearance_m": round(float(feet), 4),
+                    "body_clearance_m": round(float(trunk), 4),
+                }
+            )
         out["obstacles"] = obs
         out["min_clearance_m"] = min(o["min_clearance_m"] for o in obs)
     return out
@@ -273,11 +314,17 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | None = None,
-                 compose_file: str | None = None, log=None, timeout: float | None = None,
-                 robot: str | None = None,
-                 extra_services: dict[str, list[str] | None] | None = None,
-                 progress=None) -> dict:
+def run_scenario(
+    sc: Scenario,
+    lockstep: bool = False,
+    profiles: list[str] | None = None,
+    compose_file: str | None = None,
+    log=None,
+    timeout: float | None = None,
+    robot: str | None = None,
+    extra_services: dict[str, list[str] | None] | None = None,
+    progress=None,
+) -> dict:
     """Bring up the stack for `sc`, play it, stop everything; returns `metrics`.
 
     `extra_services` maps more compose services (e.g. recorder, viewer) to a command
@@ -297,17 +344,27 @@ def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | Non
     port = _free_port()
     robot = robot or f"run{uuid.uuid4().hex[:8]}"
     bindir = str(Path(sys.executable).parent)
-    env = {"RAGNO_ROBOT": robot, "RAGNO_ZENOH_PORT": str(port),
-           "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}",
-           "PATH": bindir + os.pathsep + os.environ.get("PATH", "")}
+    env = {
+        "RAGNO_ROBOT": robot,
+        "RAGNO_ZENOH_PORT": str(port),
+        "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}",
+        "PATH": bindir + os.pathsep + os.environ.get("PATH", ""),
+    }
     step = ["--lockstep"] if lockstep else []
     gait_cmd = ["ragno", "gait", *gait_flags(sc), *step]
     vision = "vision" in profiles
-    sim_cmd = ["ragno", machine, "--scenario", sc.source, "--duration", f"{sc.duration:g}",
-               *step, *(CAMERA_FLAGS if vision and machine == "sim" else [])]
+    sim_cmd = [
+        "ragno",
+        machine,
+        "--scenario",
+        sc.source,
+        "--duration",
+        f"{sc.duration:g}",
+        *step,
+        *(CAMERA_FLAGS if vision and machine == "sim" else []),
+    ]
     # A path or a goal needs the planner; the vision profile adds the camera's obstacles.
-    first = ["gait", *(["planner"] if sc.goal is not None else []),
-             *(["vision"] if vision else [])]
+    first = ["gait", *(["planner"] if sc.goal is not None else []), *(["vision"] if vision else [])]
     timeout = timeout if timeout is not None else 60.0 + 20.0 * sc.duration
     out = log if log is not None else sys.stderr
     rec = Recorder()
@@ -315,25 +372,39 @@ def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | Non
     # Lockstep: every command goes out before the sim starts, stamped with its time; the
     # gait holds each for its tick, so nothing depends on how fast this process is.
     lead = math.inf if lockstep else 0.0
-    with Stack(compose_file, profiles=profiles, services=first, env=env,
-               overrides={"gait": {"command": gait_cmd}}, out=out) as _gait_stack:
+    with Stack(
+        compose_file,
+        profiles=profiles,
+        services=first,
+        env=env,
+        overrides={"gait": {"command": gait_cmd}},
+        out=out,
+    ) as _gait_stack:
         conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps("client"))
         conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
         session = zenoh.open(conf)
         try:
             subs = []
-            for spec, fn in ((keys.TRUTH_POSE, rec.on_pose), (keys.GAIT_PHASE, rec.on_phase),
-                             (keys.STATE_JOINTS, rec.on_joints), (keys.SIM_CLOCK, rec.on_clock)):
+            for spec, fn in (
+                (keys.TRUTH_POSE, rec.on_pose),
+                (keys.GAIT_PHASE, rec.on_phase),
+                (keys.STATE_JOINTS, rec.on_joints),
+                (keys.SIM_CLOCK, rec.on_clock),
+            ):
+
                 def cb(sample, spec=spec, fn=fn):
                     try:
                         fn(codec.decode(spec, sample.payload.to_bytes()))
                     except codec.MessageError:
                         pass
+
                 subs.append(session.declare_subscriber(spec.expr(robot), cb))
-            pubs = {k: session.declare_publisher(k.expr(robot)) for k in
-                    (keys.CMD_VELOCITY, keys.CMD_GAIT, keys.CMD_PATH)}
-            time.sleep(0.3)          # let the router propagate our declarations
+            pubs = {
+                k: session.declare_publisher(k.expr(robot))
+                for k in (keys.CMD_VELOCITY, keys.CMD_GAIT, keys.CMD_PATH)
+            }
+            time.sleep(0.3)  # let the router propagate our declarations
             pending = list(msgs)
 
             def publish_due(until: float) -> None:
@@ -343,13 +414,32 @@ def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | Non
 
             publish_due(lead)
             extra = dict(extra_services or {})
-            extras = contextlib.nullcontext() if not extra else Stack(
-                compose_file, profiles=profiles, services=list(extra), no_deps=True, env=env,
-                overrides={k: {"command": v} for k, v in extra.items() if v}, out=out)
+            extras = (
+                contextlib.nullcontext()
+                if not extra
+                else Stack(
+                    compose_file,
+                    profiles=profiles,
+                    services=list(extra),
+                    no_deps=True,
+                    env=env,
+                    overrides={k: {"command": v} for k, v in extra.items() if v},
+                    out=out,
+                )
+            )
             deadline = time.monotonic() + timeout
-            with extras, Stack(compose_file, profiles=profiles, services=[machine],
-                               no_deps=True, env=env, overrides={machine: {"command": sim_cmd}},
-                               out=out) as sim:
+            with (
+                extras,
+                Stack(
+                    compose_file,
+                    profiles=profiles,
+                    services=[machine],
+                    no_deps=True,
+                    env=env,
+                    overrides={machine: {"command": sim_cmd}},
+                    out=out,
+                ) as sim,
+            ):
                 while time.monotonic() < deadline:
                     rec.new_clock.wait(0.2)
                     rec.new_clock.clear()
@@ -363,9 +453,11 @@ def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | Non
                     if reached is not None and now >= reached + GOAL_LINGER_S:
                         break
                 else:
-                    raise RuntimeError(f"the run did not finish within {timeout:.0f} s "
-                                       f"(sim time {rec.sim_time:.2f} of {sc.duration:g})")
-                time.sleep(0.1)      # the last messages
+                    raise RuntimeError(
+                        f"the run did not finish within {timeout:.0f} s "
+                        f"(sim time {rec.sim_time:.2f} of {sc.duration:g})"
+                    )
+                time.sleep(0.1)  # the last messages
             for s in subs:
                 s.undeclare()
         finally:
@@ -376,23 +468,33 @@ def run_scenario(sc: Scenario, lockstep: bool = False, profiles: list[str] | Non
 def _print_human(m: dict) -> None:
     fp = m["final_pose"]
     print(f"scenario {m['scenario']}: {m['duration_s']:.1f} s sim at {m['rtf']:.2f}x real time")
-    print(f"  distance {m['distance_m']:.3f} m, mean {m['mean_speed_mps']:.3f} m/s, steady "
-          f"{m['steady_speed_mps']:.3f} m/s")
+    print(
+        f"  distance {m['distance_m']:.3f} m, mean {m['mean_speed_mps']:.3f} m/s, steady "
+        f"{m['steady_speed_mps']:.3f} m/s"
+    )
     print(f"  final pose x={fp['x']:.3f} y={fp['y']:.3f} yaw={fp['yaw_deg']:.1f} deg")
-    print(f"  max tilt {m['max_tilt_deg']:.1f} deg (second half {m['steady_tilt_deg']:.1f}), "
-          f"min stability margin {m['min_stability_margin_m']} m, fell: {m['fell']}")
-    print(f"  gait switches {m['gait_switches']} (final {m['final_gait']}), supply "
-          f"{m['supply_current_a']} A")
+    print(
+        f"  max tilt {m['max_tilt_deg']:.1f} deg (second half {m['steady_tilt_deg']:.1f}), "
+        f"min stability margin {m['min_stability_margin_m']} m, fell: {m['fell']}"
+    )
+    print(
+        f"  gait switches {m['gait_switches']} (final {m['final_gait']}), supply "
+        f"{m['supply_current_a']} A"
+    )
     for r in m["clamp_reasons"]:
         print(f"  clamped: {r}")
     if "goal_reached" in m:
-        print(f"  goal reached: {m['goal_reached']} (at {m['time_to_goal_s']} s, final "
-              f"distance {m['goal_distance_m']:.3f} m), max deviation from the path "
-              f"{m['max_deviation_m']:.3f} m")
+        print(
+            f"  goal reached: {m['goal_reached']} (at {m['time_to_goal_s']} s, final "
+            f"distance {m['goal_distance_m']:.3f} m), max deviation from the path "
+            f"{m['max_deviation_m']:.3f} m"
+        )
     for ob in m.get("obstacles", []):
-        print(f"  obstacle at x={ob['x']:.2f} y={ob['y']:.2f}: min clearance "
-              f"{ob['min_clearance_m']:.3f} m (footprint), {ob['body_clearance_m']:.3f} m "
-              f"(body)")
+        print(
+            f"  obstacle at x={ob['x']:.2f} y={ob['y']:.2f}: min clearance "
+            f"{ob['min_clearance_m']:.3f} m (footprint), {ob['body_clearance_m']:.3f} m "
+            f"(body)"
+        )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -408,17 +510,28 @@ def run(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"ragno run: bad scenario: {exc}", file=sys.stderr)
         return 2
-    log_path = Path(args.log) if args.log else Path(tempfile.mkstemp(
-        prefix=f"ragno-run-{sc.name}-", suffix=".log")[1])
+    log_path = (
+        Path(args.log)
+        if args.log
+        else Path(tempfile.mkstemp(prefix=f"ragno-run-{sc.name}-", suffix=".log")[1])
+    )
     with open(log_path, "w") as log:
         try:
-            m = run_scenario(sc, lockstep=args.lockstep, profiles=args.profile,
-                             compose_file=args.compose, log=log, timeout=args.timeout)
+            m = run_scenario(
+                sc,
+                lockstep=args.lockstep,
+                profiles=args.profile,
+                compose_file=args.compose,
+                log=log,
+                timeout=args.timeout,
+            )
         except (StackError, RuntimeError) as exc:
             log.flush()
             print(f"ragno run: {exc}\n--- last service output ({log_path}):", file=sys.stderr)
-            print("".join(log_path.read_text(errors="replace").splitlines(True)[-30:]),
-                  file=sys.stderr)
+            print(
+                "".join(log_path.read_text(errors="replace").splitlines(True)[-30:]),
+                file=sys.stderr,
+            )
             return 1
     if not args.log:
         log_path.unlink(missing_ok=True)

@@ -18,7 +18,23 @@ from ragno.gait.settings import GAITS, GaitSettings
 from ragno.gait.stride import CycleSpec, StrideLimit, StrideLimiter, cycle_feet
 
 __all__ = [
-    "ACTIONS", "GAITS", "PATTERNS", "RIPPLE", "TRIPOD", "WAVE", "CycleSpec", "GaitEngine",
-    "GaitPattern", "GaitSettings", "LegScheduler", "Odometry", "Sensors", "StrideLimit",
-    "StrideLimiter", "Tick", "cycle_feet", "min_feet_down", "pattern",
+    "ACTIONS",
+    "GAITS",
+    "PATTERNS",
+    "RIPPLE",
+    "TRIPOD",
+    "WAVE",
+    "CycleSpec",
+    "GaitEngine",
+    "GaitPattern",
+    "GaitSettings",
+    "LegScheduler",
+    "Odometry",
+    "Sensors",
+    "StrideLimit",
+    "StrideLimiter",
+    "Tick",
+    "cycle_feet",
+    "min_feet_down",
+    "pattern",
 ]

@@ -38,32 +38,32 @@ from ragno.robot import kinematics, stability
 from ragno.robot.geometry import LEG_NAMES, ROBOT, neutral_stance
 
 ACTIONS = ("walk", "stand", "sit", "stop")
-HOME_TOL = 0.002          # m: a foot this close to its neutral point need not step
-STOP_LANDING = 0.2        # s: a swing foot is put down within this after a stop
-EARLY_CONTACT = 0.5       # swing progress after which a closed foot switch is touchdown
-SWING_MODE_FROM = 0.15    # swing progress from which the leg is sent as SWING: the
-                          # foot-switch reflex would otherwise catch the foot leaving
-SAG_GAIN = 2.0            # 1/s, bandwidth of the sag estimate
-SAG_MAX = 0.025           # m
-MIN_LIFT = 0.005          # m: a body height that cannot lift a foot this high is refused
-LIFT_RESERVE = 0.002      # m kept below the femur's limit at the swing apex
-SWING_SPEED_MAX = 0.6     # m/s, horizontal: a safety net, the limiter keeps well below
-AIR_TOL = 0.004           # m above the plane of the lowest feet: a foot found in the air
-LAND_TIME = 0.25          # s a foot found in the air at start takes to come down
-RECOVER_TOL = 0.005       # m: a foot this far from its neutral point at start is re-placed
-PLAN_HISTORY = 100        # ticks of swing plans kept to judge late foot-switch readings
+HOME_TOL = 0.002  # m: a foot this close to its neutral point need not step
+STOP_LANDING = 0.2  # s: a swing foot is put down within this after a stop
+EARLY_CONTACT = 0.5  # swing progress after which a closed foot switch is touchdown
+SWING_MODE_FROM = 0.15  # swing progress from which the leg is sent as SWING: the
+# foot-switch reflex would otherwise catch the foot leaving
+SAG_GAIN = 2.0  # 1/s, bandwidth of the sag estimate
+SAG_MAX = 0.025  # m
+MIN_LIFT = 0.005  # m: a body height that cannot lift a foot this high is refused
+LIFT_RESERVE = 0.002  # m kept below the femur's limit at the swing apex
+SWING_SPEED_MAX = 0.6  # m/s, horizontal: a safety net, the limiter keeps well below
+AIR_TOL = 0.004  # m above the plane of the lowest feet: a foot found in the air
+LAND_TIME = 0.25  # s a foot found in the air at start takes to come down
+RECOVER_TOL = 0.005  # m: a foot this far from its neutral point at start is re-placed
+PLAN_HISTORY = 100  # ticks of swing plans kept to judge late foot-switch readings
 
 
 @dataclass
 class Sensors:
     """What the robot reported for this tick (None: not available)."""
 
-    joints: np.ndarray | None = None        # (18,) measured joint angles
-    contacts: np.ndarray | None = None      # (6,) foot switches
-    blocked: np.ndarray | None = None       # (6,) legs blocked by their reflex
+    joints: np.ndarray | None = None  # (18,) measured joint angles
+    contacts: np.ndarray | None = None  # (6,) foot switches
+    blocked: np.ndarray | None = None  # (6,) legs blocked by their reflex
     tilt: tuple[float, float] | None = None  # inclinometer roll, pitch
     gyro_z: float | None = None
-    state_ok: bool = True                    # joint state is arriving
+    state_ok: bool = True  # joint state is arriving
     # The time (stamp) of the command the robot was executing when the switches were
     # read (JointState.command_seq's command). The switches are judged against that
     # tick's plan, one control period on (how far the robot gets with a command in a
@@ -77,21 +77,21 @@ class Tick:
     """The engine's output for one tick."""
 
     t: float
-    q: np.ndarray | None                # (18,) joint references; None: hold (no state yet)
+    q: np.ndarray | None  # (18,) joint references; None: hold (no state yet)
     modes: list[int]
     swing: np.ndarray
     phase: np.ndarray
-    event_in: np.ndarray                # s to the next touchdown (swing) or liftoff
-    margin: float                       # m, support margin now (-inf: < 3 feet)
+    event_in: np.ndarray  # s to the next touchdown (swing) or liftoff
+    margin: float  # m, support margin now (-inf: < 3 feet)
     transitioning: bool
     clamp_reason: str
     gait: GaitPattern
-    feet: np.ndarray                    # (6, 3) commanded feet, body frame
-    twist: np.ndarray                   # executed body twist (vx, vy, wz)
+    feet: np.ndarray  # (6, 3) commanded feet, body frame
+    twist: np.ndarray  # executed body twist (vx, vy, wz)
     mode: str
     stepping: bool
     events: list[str] = field(default_factory=list)
-    strategy: str = ""                  # the caution level and its reason (level > 0)
+    strategy: str = ""  # the caution level and its reason (level > 0)
 
     @property
     def stance(self) -> np.ndarray:
@@ -167,13 +167,13 @@ class GaitEngine:
         self.level = Leveler()
         self.heading = HeadingHold()
         self.terrain = Terrain()
-        self.feet: np.ndarray | None = None      # (6, 3) commanded, body frame
-        self.sag = 0.0                            # m the servos give under the weight
-        self.base = np.zeros((N_LEGS, 3))         # swing: ground-level point of the path
+        self.feet: np.ndarray | None = None  # (6, 3) commanded, body frame
+        self.sag = 0.0  # m the servos give under the weight
+        self.base = np.zeros((N_LEGS, 3))  # swing: ground-level point of the path
         self.u_prev = np.zeros(N_LEGS)
         self.lift_h = np.zeros(N_LEGS)
         self.landing = np.zeros(N_LEGS, dtype=bool)
-        self.cap = np.ones(N_LEGS)                # body speed scale while leg i swings
+        self.cap = np.ones(N_LEGS)  # body speed scale while leg i swings
         self.v_cmd = np.zeros(3)
         self.v_state = np.zeros(3)
         self.v_exec = np.zeros(3)
@@ -184,15 +184,15 @@ class GaitEngine:
         self.switches = 0
         self._pending: GaitSettings | None = None
         self._slow_reason = ""
-        self.to_place: list[int] = []             # legs to re-place before walking
-        self.recovering = False                   # re-placing feet found off neutral
-        self.policy = StrategyPolicy(self.s)      # gait strategy on reflex events
+        self.to_place: list[int] = []  # legs to re-place before walking
+        self.recovering = False  # re-placing feet found off neutral
+        self.policy = StrategyPolicy(self.s)  # gait strategy on reflex events
         self.watch = ContactWatch(early_from=SWING_MODE_FROM)
-        self.plans: deque = deque(maxlen=PLAN_HISTORY)   # (t, swing, t_lift, t_td) sent
-        self.view: tuple | None = None            # the switches' plan: (t, swing, t_lift, t_td)
-        self.await_ground = np.full(N_LEGS, math.nan)   # planned touchdown, no reading yet
+        self.plans: deque = deque(maxlen=PLAN_HISTORY)  # (t, swing, t_lift, t_td) sent
+        self.view: tuple | None = None  # the switches' plan: (t, swing, t_lift, t_td)
+        self.await_ground = np.full(N_LEGS, math.nan)  # planned touchdown, no reading yet
         self.strat: Strategy = self.policy.strategy(self.s.gait, self.s.step_height)
-        self._neutral_key: bytes | None = None    # neutral_points, lift_heights: cached
+        self._neutral_key: bytes | None = None  # neutral_points, lift_heights: cached
         self._neutral = self.neutral
         self._lifts_key: tuple | None = None
         self._lifts: tuple[float, ...] = ()
@@ -204,8 +204,9 @@ class GaitEngine:
 
     @staticmethod
     def _make_limiter(s: GaitSettings) -> StrideLimiter:
-        return StrideLimiter(neutral_stance(), min_margin=s.min_margin,
-                             joint_speed_max=s.joint_speed_max)
+        return StrideLimiter(
+            neutral_stance(), min_margin=s.min_margin, joint_speed_max=s.joint_speed_max
+        )
 
     def check(self, s: GaitSettings) -> None:
         """Raise ConfigError if settings cannot be walked (e.g. an unreachable height)."""
@@ -220,8 +221,10 @@ class GaitEngine:
             except kinematics.UnreachableError as exc:
                 raise ConfigError(f"{label} {h:.3f} m: {exc}") from None
         if max_lift(s.body_height).min() < MIN_LIFT:
-            raise ConfigError(f"body_height {s.body_height:.3f} m: the feet cannot lift "
-                              f"{1000 * MIN_LIFT:.0f} mm off the ground from there")
+            raise ConfigError(
+                f"body_height {s.body_height:.3f} m: the feet cannot lift "
+                f"{1000 * MIN_LIFT:.0f} mm off the ground from there"
+            )
 
     @property
     def pending_settings(self) -> GaitSettings:
@@ -238,8 +241,9 @@ class GaitEngine:
     def set_velocity(self, vx: float, vy: float, wz: float) -> None:
         self.v_cmd = np.array([vx, vy, wz], dtype=float)
 
-    def command(self, action: str | None = None, gait: str | None = None,
-                changes: dict | None = None) -> None:
+    def command(
+        self, action: str | None = None, gait: str | None = None, changes: dict | None = None
+    ) -> None:
         """A gait command: action (walk/stand/sit/stop), gait name, settings changes."""
         if action is not None and action not in ACTIONS:
             raise ValueError(f"unknown action {action!r}; known: {', '.join(ACTIONS)}")
@@ -282,8 +286,9 @@ class GaitEngine:
         if self.s.strategy_source != "reflex" and view is not None and view[4]:
             tv, swing, t_lift, t_td, _ = view
             span = t_td - t_lift
-            u = np.where(span > 0, np.clip((tv - t_lift) / np.where(span > 0, span, 1.0),
-                                           0.0, 1.0), 1.0)
+            u = np.where(
+                span > 0, np.clip((tv - t_lift) / np.where(span > 0, span, 1.0), 0.0, 1.0), 1.0
+            )
             for leg, kind, detail in self.watch.update(tv, swing, u, t_td - tv, contacts):
                 if self.policy.observe(t, leg, kind):
                     out.append(f"{LEG_NAMES[leg]} {kind} contact ({detail})")
@@ -320,11 +325,10 @@ class GaitEngine:
         if self.feet is None:
             return None
         taus = np.linspace(0.0, horizon, samples + 1)[1:]
-        fut = carry(self.feet, self.v_state, taus[:, None])              # (k, 6, 3)
+        fut = carry(self.feet, self.v_state, taus[:, None])  # (k, 6, 3)
         ok = guard.reachable(fut)
         first_bad = np.where(ok.all(axis=0), samples, np.argmin(ok, axis=0))
-        out = np.where(first_bad < samples, taus[np.minimum(first_bad, samples - 1)],
-                       math.inf)
+        out = np.where(first_bad < samples, taus[np.minimum(first_bad, samples - 1)], math.inf)
         out[self.sched.swing] = math.inf
         return out
 
@@ -345,8 +349,7 @@ class GaitEngine:
         q = kinematics.standing_joints() if q18 is None else np.asarray(q18, dtype=float)
         self.feet = feet = kinematics.feet_body(q)
         ground = ground_feet(feet, contacts)
-        self.height.h = float(np.clip(ROBOT.foot_radius - np.median(feet[ground, 2]),
-                                      0.02, 0.12))
+        self.height.h = float(np.clip(ROBOT.foot_radius - np.median(feet[ground, 2]), 0.02, 0.12))
         self.height.v = 0.0
         self.sag = 0.0
         self.terrain.set_offsets(feet[:, 2] - self.ground_z())
@@ -416,10 +419,16 @@ class GaitEngine:
         tr, tp = np.round(np.degrees(self.level.tilt) * 2) / 2
         rot_lb = kinematics.rpy_matrix(np.radians([tr, tp, 0.0]))
         lift_h = min(self.lift_heights())
-        return CycleSpec(self.sched.pattern, self.sched.duty, self.sched.period,
-                         round(lift_h, 3), round(self.ground_z(), 3), self.s.stride,
-                         (round(float(b), 3), round(float(c), 3)),
-                         tuple(map(tuple, np.round(rot_lb, 6))))
+        return CycleSpec(
+            self.sched.pattern,
+            self.sched.duty,
+            self.sched.period,
+            round(lift_h, 3),
+            round(self.ground_z(), 3),
+            self.s.stride,
+            (round(float(b), 3), round(float(c), 3)),
+            tuple(map(tuple, np.round(rot_lb, 6))),
+        )
 
     def _com_level(self) -> np.ndarray:
         return stability.center_of_mass(self.q) @ self.level.rot_lb.T
@@ -449,8 +458,7 @@ class GaitEngine:
     def step(self, t: float, sensors: Sensors | None = None) -> Tick:
         """One control tick at time t (s, on the stack's clock)."""
         sn = sensors or Sensors()
-        dt = 1.0 / self.s.rate_hz if self.t_prev is None else min(max(t - self.t_prev, 0.0),
-                                                                   0.2)
+        dt = 1.0 / self.s.rate_hz if self.t_prev is None else min(max(t - self.t_prev, 0.0), 0.2)
         self.t_prev = t
         events: list[str] = []
         if self._pending is not None:
@@ -463,13 +471,13 @@ class GaitEngine:
             events.append("initialised from joint state")
         sched, s = self.sched, self.s
         contacts = None if sn.contacts is None else np.asarray(sn.contacts, bool)
-        blocked = np.zeros(N_LEGS, bool) if sn.blocked is None else np.asarray(sn.blocked,
-                                                                                 bool)
+        blocked = np.zeros(N_LEGS, bool) if sn.blocked is None else np.asarray(sn.blocked, bool)
         prev, self.view = self.view, self._contact_view(t, sn.plan_t, contacts)
         # reading time: a foot feeling for the ground goes down with the readings that
         # found none, so a late reading does not send it deeper than in lockstep
-        read_dt = dt if prev is None or self.view is None else \
-            min(max(self.view[0] - prev[0], 0.0), 0.2)
+        read_dt = (
+            dt if prev is None or self.view is None else min(max(self.view[0] - prev[0], 0.0), 0.2)
+        )
         events += self._strategy(t, dt, contacts)
 
         # 1. posture
@@ -480,7 +488,7 @@ class GaitEngine:
         if self.action == "sit" and not sched.swing.any():
             h_goal = s.sit_height
         elif halted:
-            h_goal = self.height.h      # hold the stance as it is
+            h_goal = self.height.h  # hold the stance as it is
         else:
             h_goal = s.body_height
         z_old = self.ground_z()
@@ -493,16 +501,24 @@ class GaitEngine:
         unwalkable = self.limit is not None and not self.limit.standing_ok
         if unwalkable:
             self.sag *= 1.0 - min(1.0, SAG_GAIN * dt)
-        if not (halted and not sched.swing.any()):      # holding a stance: nothing moves
-            self.terrain.update(dt, self.feet, ~sched.swing, contacts,
-                                None if unwalkable else
-                                self.level.rates(s.leveling and level, s.level_gain),
-                                s.level_gain, math.radians(s.level_max_deg),
-                                search_dt=read_dt)
+        if not (halted and not sched.swing.any()):  # holding a stance: nothing moves
+            self.terrain.update(
+                dt,
+                self.feet,
+                ~sched.swing,
+                contacts,
+                None if unwalkable else self.level.rates(s.leveling and level, s.level_gain),
+                s.level_gain,
+                math.radians(s.level_max_deg),
+                search_dt=read_dt,
+            )
 
         # 2. command: clamp, then ramp
-        want = self.strat.speed_scale * self.v_cmd if (
-            self.action == "walk" and not halted and not self.recovering) else np.zeros(3)
+        want = (
+            self.strat.speed_scale * self.v_cmd
+            if (self.action == "walk" and not halted and not self.recovering)
+            else np.zeros(3)
+        )
         self.limit = self.limiter.limit(want, self._spec())
         goal = np.asarray(self.limit.twist)
         acc = np.array([s.max_accel, s.max_accel, s.max_yaw_accel]) * dt * (3 if halted else 1)
@@ -511,8 +527,13 @@ class GaitEngine:
         still = not moving_goal and not np.any(np.abs(self.v_state) > 1e-4)
         # step only at the body height asked for (standing up first, then the feet home)
         settled = abs(h_goal - self.height.h) < 0.005
-        if not halted and not sched.stepping and settled and not self.recovering and \
-                (moving_goal or not home.all()):
+        if (
+            not halted
+            and not sched.stepping
+            and settled
+            and not self.recovering
+            and (moving_goal or not home.all())
+        ):
             sched.start(t)
             events.append("stepping")
         elif sched.stepping and still and not sched.swing.any() and (home.all() or halted):
@@ -525,17 +546,18 @@ class GaitEngine:
         aep = carry(self.neutral_points(), goal, -0.5 * sched.stance_time)
         sched.advance(dt)
         view = self.view
-        behind = view is not None and view[0] < t - 1e-6      # the switches lag the plan
+        behind = view is not None and view[0] < t - 1e-6  # the switches lag the plan
         for i in sched.due_touchdowns(t):
-            self._swing(i, 1.0, aep, dt, dz_ground)      # the last bit of the swing
+            self._swing(i, 1.0, aep, dt, dz_ground)  # the last bit of the swing
             if behind:
                 # no reading of the switch at its touchdown yet: it feels for the ground
                 # only once one says there is none (a late reading is no hole)
                 self._touchdown(i, t, early=False, contact=None)
                 self.await_ground[i] = t
             else:
-                self._touchdown(i, t, early=False,
-                                contact=None if contacts is None else bool(contacts[i]))
+                self._touchdown(
+                    i, t, early=False, contact=None if contacts is None else bool(contacts[i])
+                )
         self._await_readings(view, contacts)
         if s.contact_touchdown and (contacts is not None or sn.blocked is not None):
             hit = blocked | (contacts if contacts is not None else False)
@@ -545,7 +567,7 @@ class GaitEngine:
                 # is judged where the foot was, not where the plan has got to since
                 u = sched.progress(i, t_read)
                 if t_read < sched.t_lift[i] or u < EARLY_CONTACT:
-                    continue        # a scrape: a blocked leg is released (see _tick)
+                    continue  # a scrape: a blocked leg is released (see _tick)
                 if blocked[i] and sn.joints is not None:
                     # The reflex froze the leg where it met the ground: go on from where
                     # the foot really is, not where the plan had got to.
@@ -559,15 +581,22 @@ class GaitEngine:
         com_l = self._com_level()
         rot_lb = self.level.rot_lb
         # heading hold only while walking somewhere: stepping home it would turn the body
-        wz_corr = self.heading.update(dt, sn.gyro_z, float(self.v_state[2]),
-                                      sched.stepping and not still, s.heading_hold,
-                                      s.heading_gain)
+        wz_corr = self.heading.update(
+            dt,
+            sn.gyro_z,
+            float(self.v_state[2]),
+            sched.stepping and not still,
+            s.heading_hold,
+            s.heading_gain,
+        )
         twist = self.v_state + np.array([0.0, 0.0, wz_corr])
         stance = ~sched.swing
-        to_lift = np.where(np.isfinite(sched.next_lift),
-                           (sched.next_lift - sched.phi) * sched.period, np.inf)
-        g, self._slow_reason = guard.governor(self.feet, stance, twist, to_lift, dt, com_l,
-                                              rot_lb, s.lift_margin)
+        to_lift = np.where(
+            np.isfinite(sched.next_lift), (sched.next_lift - sched.phi) * sched.period, np.inf
+        )
+        g, self._slow_reason = guard.governor(
+            self.feet, stance, twist, to_lift, dt, com_l, rot_lb, s.lift_margin
+        )
         cap = float(np.min(self.cap[sched.swing], initial=1.0))
         if cap < g:
             g, self._slow_reason = cap, "slowing: a leg swings over a narrow support"
@@ -577,15 +606,25 @@ class GaitEngine:
 
         # 4. liftoffs
         resting = self.height.h < 0.5 * ROBOT.body_size[2] + 0.003
-        for i in (() if halted else sched.due_liftoffs()):
+        for i in () if halted else sched.due_liftoffs():
             if still and home[i]:
                 sched.skip(i, t)
                 continue
-            duration = max((sched.planned_td[i] - sched.phi) * sched.period,
-                           sched.min_swing * sched.swing_time)
-            scale = guard.lift_scale(i, self.feet, sched.swing, sched.pattern.max_swing,
-                                     self.v_exec, duration, com_l, rot_lb, s.lift_margin,
-                                     resting)
+            duration = max(
+                (sched.planned_td[i] - sched.phi) * sched.period, sched.min_swing * sched.swing_time
+            )
+            scale = guard.lift_scale(
+                i,
+                self.feet,
+                sched.swing,
+                sched.pattern.max_swing,
+                self.v_exec,
+                duration,
+                com_l,
+                rot_lb,
+                s.lift_margin,
+                resting,
+            )
             if scale is None:
                 continue
             if scale < 1.0:
@@ -617,14 +656,29 @@ class GaitEngine:
         dur = sched.swing_time
         pick = None
         for i in self.to_place:
-            if guard.lift_scale(i, self.feet, sched.swing, 1, np.zeros(3), dur, com_l,
-                                rot_lb, self.s.lift_margin, resting) is not None:
+            if (
+                guard.lift_scale(
+                    i,
+                    self.feet,
+                    sched.swing,
+                    1,
+                    np.zeros(3),
+                    dur,
+                    com_l,
+                    rot_lb,
+                    self.s.lift_margin,
+                    resting,
+                )
+                is not None
+            ):
                 pick = i
                 break
         if pick is None:
             # no lift keeps the lift margin: the one that keeps the most, if any
-            m = [guard.margin(self.feet, ~sched.swing & (np.arange(N_LEGS) != i), com_l,
-                              rot_lb) for i in self.to_place]
+            m = [
+                guard.margin(self.feet, ~sched.swing & (np.arange(N_LEGS) != i), com_l, rot_lb)
+                for i in self.to_place
+            ]
             k = int(np.argmax(m))
             if m[k] <= 0.0:
                 self.to_place.clear()
@@ -644,10 +698,9 @@ class GaitEngine:
         """Move swing foot i to progress u: blend its ground point towards the target,
         add the lift."""
         target = self.base[i].copy() if self.landing[i] else aep[i].copy()
-        target[2] = self.ground_z() + (0.0 if self.landing[i] else
-                                       self.terrain.predict(target[:2]))
+        target[2] = self.ground_z() + (0.0 if self.landing[i] else self.terrain.predict(target[:2]))
         nxt = swing_step(self.base[i], target, self.u_prev[i], u)
-        d = nxt[:2] - self.base[i, :2]          # a far-moved target must not whip the foot
+        d = nxt[:2] - self.base[i, :2]  # a far-moved target must not whip the foot
         if np.hypot(*d) > SWING_SPEED_MAX * dt:
             nxt[:2] = self.base[i, :2] + d * (SWING_SPEED_MAX * dt / np.hypot(*d))
         self.base[i] = nxt
@@ -691,17 +744,30 @@ class GaitEngine:
 
     def _hold_tick(self, t: float) -> Tick:
         z = np.zeros(N_LEGS)
-        return Tick(t, None, [LegMode.LEG_MODE_STANCE] * N_LEGS, np.zeros(N_LEGS, bool), z,
-                    z.copy(), -math.inf, False, "", self.sched.pattern,
-                    kinematics.feet_body(self.q), np.zeros(3), "waiting for joint state",
-                    False, [])
+        return Tick(
+            t,
+            None,
+            [LegMode.LEG_MODE_STANCE] * N_LEGS,
+            np.zeros(N_LEGS, bool),
+            z,
+            z.copy(),
+            -math.inf,
+            False,
+            "",
+            self.sched.pattern,
+            kinematics.feet_body(self.q),
+            np.zeros(3),
+            "waiting for joint state",
+            False,
+            [],
+        )
 
     def _tick(self, t: float, blocked, state_ok: bool, events: list[str], com_l) -> Tick:
         sched = self.sched
         swing = sched.swing.copy()
         modes = []
         for i in range(N_LEGS):
-            if blocked[i]:          # in stance, or a scrape early in a swing: go on
+            if blocked[i]:  # in stance, or a scrape early in a swing: go on
                 modes.append(LegMode.LEG_MODE_RELEASE)
             elif swing[i] and sched.progress(i, t) >= SWING_MODE_FROM:
                 modes.append(LegMode.LEG_MODE_SWING)
@@ -717,18 +783,38 @@ class GaitEngine:
             reasons.append(self._slow_reason)
         lift_h = min(self.lift_heights())
         if lift_h < self.strat.step_height - 5e-4 and sched.stepping:
-            reasons.append(f"step height {self.strat.step_height:.3f} m limited to {lift_h:.3f} m"
-                           f" (femur range at body height {self.height.h:.3f} m)")
+            reasons.append(
+                f"step height {self.strat.step_height:.3f} m limited to {lift_h:.3f} m"
+                f" (femur range at body height {self.height.h:.3f} m)"
+            )
         if self.action in ("stop", "sit"):
             mode = "stopped" if self.action == "stop" else "sitting"
         elif not state_ok:
             mode = "no joint state: holding"
         else:
-            mode = ("walking" if sched.stepping else
-                    "recovering: re-placing the feet" if self.recovering else "standing")
+            mode = (
+                "walking"
+                if sched.stepping
+                else "recovering: re-placing the feet"
+                if self.recovering
+                else "standing"
+            )
         self.plans.append((t, swing.copy(), sched.t_lift.copy(), sched.t_td.copy()))
-        return Tick(t, self.q.copy(), modes, swing, phase, event_in,
-                    guard.margin(self.feet, ~swing, com_l, self.level.rot_lb),
-                    sched.transitioning, "; ".join(r for r in reasons if r), sched.pattern,
-                    self.feet.copy(), self.v_exec.copy(), mode, sched.stepping, events,
-                    self.strat.describe() if self.strat.level else "")
+        return Tick(
+            t,
+            self.q.copy(),
+            modes,
+            swing,
+            phase,
+            event_in,
+            guard.margin(self.feet, ~swing, com_l, self.level.rot_lb),
+            sched.transitioning,
+            "; ".join(r for r in reasons if r),
+            sched.pattern,
+            self.feet.copy(),
+            self.v_exec.copy(),
+            mode,
+            sched.stepping,
+            events,
+            self.strat.describe() if self.strat.level else "",
+        )

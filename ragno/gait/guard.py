@@ -24,9 +24,11 @@ from ragno.gait.trajectory import carry
 from ragno.robot import kinematics, stability
 from ragno.robot.geometry import LEG_NAMES
 
-LOOKAHEAD = 0.12          # s
-NEIGH = [[b for a, b in NEIGHBOURS if a == i] + [a for a, b in NEIGHBOURS if b == i]
-         for i in range(N_LEGS)]
+LOOKAHEAD = 0.12  # s
+NEIGH = [
+    [b for a, b in NEIGHBOURS if a == i] + [a for a, b in NEIGHBOURS if b == i]
+    for i in range(N_LEGS)
+]
 
 
 def margin(feet, support: np.ndarray, com_l, rot_lb: np.ndarray):
@@ -44,13 +46,23 @@ def reachable(feet) -> np.ndarray:
     return ok
 
 
-def lift_scale(i: int, feet, swing: np.ndarray, max_swing: int, twist, duration: float,
-               com_l, rot_lb, lift_margin: float, resting: bool = False) -> float | None:
+def lift_scale(
+    i: int,
+    feet,
+    swing: np.ndarray,
+    max_swing: int,
+    twist,
+    duration: float,
+    com_l,
+    rot_lb,
+    lift_margin: float,
+    resting: bool = False,
+) -> float | None:
     """None if leg i may not lift now, else the body speed scale its swing needs."""
     if swing.sum() >= max_swing or any(swing[j] for j in NEIGH[i]):
         return None
     if resting:
-        return 1.0                  # the body rests on the ground
+        return 1.0  # the body rests on the ground
     support = ~swing
     support[i] = False
     # the margin is concave along a straight body motion: its ends and middle suffice
@@ -62,8 +74,16 @@ def lift_scale(i: int, feet, swing: np.ndarray, max_swing: int, twist, duration:
     return float(scales[good[0]]) if len(good) else None
 
 
-def governor(feet, stance: np.ndarray, twist, to_lift: np.ndarray, dt: float, com_l, rot_lb,
-             lift_margin: float) -> tuple[float, str]:
+def governor(
+    feet,
+    stance: np.ndarray,
+    twist,
+    to_lift: np.ndarray,
+    dt: float,
+    com_l,
+    rot_lb,
+    lift_margin: float,
+) -> tuple[float, str]:
     """(scale, reason): the body speed every stance foot and the margin allow."""
     if not np.any(np.abs(twist) > 1e-9) or stance.sum() < 3:
         return 1.0, ""
@@ -71,8 +91,8 @@ def governor(feet, stance: np.ndarray, twist, to_lift: np.ndarray, dt: float, co
     floor = min(0.5 * lift_margin, now)
     tau = np.clip(np.where(np.isfinite(to_lift), to_lift, LOOKAHEAD), 0.0, LOOKAHEAD) + dt
     scales = np.array([1.0, 0.75, 0.5, 0.25])
-    tws = scales[:, None, None] * np.asarray(twist)[None, None, :]      # (4, 1, 3)
-    ok = reachable(carry(feet, tws, tau[None, :]))                       # (4, 6)
+    tws = scales[:, None, None] * np.asarray(twist)[None, None, :]  # (4, 1, 3)
+    ok = reachable(carry(feet, tws, tau[None, :]))  # (4, 6)
     m = margin(carry(feet, tws, LOOKAHEAD), stance, com_l, rot_lb)
     reason = ""
     for k, g in enumerate(scales):

@@ -23,8 +23,14 @@ class Odometry:
         self._prev_feet: np.ndarray | None = None
         self._prev_stance: np.ndarray | None = None
 
-    def update(self, dt: float, feet_b: np.ndarray | None, stance: np.ndarray,
-               twist, yaw_gyro: float | None = None) -> None:
+    def update(
+        self,
+        dt: float,
+        feet_b: np.ndarray | None,
+        stance: np.ndarray,
+        twist,
+        yaw_gyro: float | None = None,
+    ) -> None:
         """feet_b: measured feet (6, 3) body frame (None: none); stance: (6,) bool."""
         d = None
         if feet_b is not None and self._prev_feet is not None:

@@ -30,13 +30,13 @@ class GaitPattern:
     """One gait: touchdown phase offset per leg and the duty factors it allows."""
 
     name: str
-    gait_type: int                     # ragno.msgs.GaitType value
-    offsets: tuple[float, ...]         # touchdown phase of each leg, [0, 1)
-    duty: float                        # default duty factor (stance fraction)
-    duty_min: float                    # below this two legs of a beat overlap
+    gait_type: int  # ragno.msgs.GaitType value
+    offsets: tuple[float, ...]  # touchdown phase of each leg, [0, 1)
+    duty: float  # default duty factor (stance fraction)
+    duty_min: float  # below this two legs of a beat overlap
     duty_max: float
-    min_support: int                   # feet down at every instant (steady state)
-    period: float                      # default cycle period, s
+    min_support: int  # feet down at every instant (steady state)
+    period: float  # default cycle period, s
 
     @property
     def max_swing(self) -> int:
@@ -52,24 +52,26 @@ class GaitPattern:
 
     def check_duty(self, duty: float) -> None:
         if not self.duty_min - 1e-9 <= duty <= self.duty_max + 1e-9:
-            raise ValueError(f"{self.name} duty factor {duty:.3f} is outside "
-                             f"[{self.duty_min:.3f}, {self.duty_max:.3f}] (below the minimum "
-                             f"fewer than {self.min_support} feet would be down)")
+            raise ValueError(
+                f"{self.name} duty factor {duty:.3f} is outside "
+                f"[{self.duty_min:.3f}, {self.duty_max:.3f}] (below the minimum "
+                f"fewer than {self.min_support} feet would be down)"
+            )
 
 
 def _tripod_offsets() -> tuple[float, ...]:
     off = [0.0] * N_LEGS
     for leg in TRIPODS[0]:
-        off[leg] = 0.5          # swings in [0, 0.5), touches down at 0.5
+        off[leg] = 0.5  # swings in [0, 0.5), touches down at 0.5
     for leg in TRIPODS[1]:
-        off[leg] = 0.0          # swings in [0.5, 1)
+        off[leg] = 0.0  # swings in [0.5, 1)
     return tuple(off)
 
 
 def _wave_offsets() -> tuple[float, ...]:
     off = [0.0] * N_LEGS
     for beat, leg in enumerate(WAVE_ORDER):
-        off[leg] = ((beat + 1) / 6.0) % 1.0   # swings in beat k: [k/6, (k+1)/6)
+        off[leg] = ((beat + 1) / 6.0) % 1.0  # swings in beat k: [k/6, (k+1)/6)
     return tuple(off)
 
 
@@ -80,8 +82,7 @@ def _ripple_offsets() -> tuple[float, ...]:
 
 
 TRIPOD = GaitPattern("tripod", GaitType.GAIT_TRIPOD, _tripod_offsets(), 0.5, 0.5, 0.75, 3, 0.8)
-RIPPLE = GaitPattern("ripple", GaitType.GAIT_RIPPLE, _ripple_offsets(), 2 / 3, 2 / 3, 0.85, 4,
-                     1.2)
+RIPPLE = GaitPattern("ripple", GaitType.GAIT_RIPPLE, _ripple_offsets(), 2 / 3, 2 / 3, 0.85, 4, 1.2)
 WAVE = GaitPattern("wave", GaitType.GAIT_WAVE, _wave_offsets(), 5 / 6, 5 / 6, 0.95, 5, 2.4)
 
 PATTERNS: dict[str, GaitPattern] = {p.name: p for p in (TRIPOD, RIPPLE, WAVE)}
@@ -94,8 +95,9 @@ def pattern(name_or_type: str | int) -> GaitPattern:
         try:
             return PATTERNS[name_or_type]
         except KeyError:
-            raise ValueError(f"unknown gait {name_or_type!r}; known: "
-                             f"{', '.join(PATTERNS)}") from None
+            raise ValueError(
+                f"unknown gait {name_or_type!r}; known: {', '.join(PATTERNS)}"
+            ) from None
     try:
         return BY_TYPE[int(name_or_type)]
     except KeyError:

@@ -60,8 +60,15 @@ class HeadingHold:
         self.bias_tau = bias_tau
         self.have_gyro = False
 
-    def update(self, dt: float, gyro_z: float | None, wz_cmd: float, stepping: bool,
-               enabled: bool, gain: float) -> float:
+    def update(
+        self,
+        dt: float,
+        gyro_z: float | None,
+        wz_cmd: float,
+        stepping: bool,
+        enabled: bool,
+        gain: float,
+    ) -> float:
         if gyro_z is None:
             return 0.0
         if not stepping:
@@ -76,7 +83,7 @@ class HeadingHold:
             return 0.0
         self.ref = _wrap(self.ref + wz_cmd * dt)
         err = _wrap(self.ref - self.yaw)
-        if abs(err) > self.max_error:      # pushed or turned by hand: adopt the new heading
+        if abs(err) > self.max_error:  # pushed or turned by hand: adopt the new heading
             self.ref, err = self.yaw, 0.0
         return float(np.clip(gain * err, -self.max_rate, self.max_rate))
 
@@ -92,7 +99,7 @@ class HeightRamp:
     def update(self, dt: float, goal: float) -> float:
         err = goal - self.h
         want = float(np.clip(4.0 * err, -self.rate, self.rate))  # slows near the goal
-        acc = 4.0 * self.rate          # reaches full rate in 0.25 s
+        acc = 4.0 * self.rate  # reaches full rate in 0.25 s
         self.v += float(np.clip(want - self.v, -acc * dt, acc * dt))
         step = self.v * dt
         if abs(step) > abs(err):

@@ -30,21 +30,27 @@ EPS = 1e-9
 class LegScheduler:
     """Per-leg liftoff/touchdown timing under a (switchable) gait pattern."""
 
-    def __init__(self, pattern: GaitPattern, duty: float, period: float,
-                 min_swing: float = 0.8, min_stance: float = 0.3):
+    def __init__(
+        self,
+        pattern: GaitPattern,
+        duty: float,
+        period: float,
+        min_swing: float = 0.8,
+        min_stance: float = 0.3,
+    ):
         self.pattern, self.duty, self.period = pattern, duty, period
-        self.min_swing = min_swing          # shortest swing, fraction of the nominal
-        self.min_stance = min_stance        # shortest stance, fraction of the nominal
+        self.min_swing = min_swing  # shortest swing, fraction of the nominal
+        self.min_stance = min_stance  # shortest stance, fraction of the nominal
         self.phi = 0.0
         self.shift = 0.0
         self.stepping = False
         self.swing = np.zeros(N_LEGS, dtype=bool)
         self.t_lift = np.zeros(N_LEGS)
-        self.t_td = np.zeros(N_LEGS)        # planned touchdown time of a swing, s
-        self.t_down = np.full(N_LEGS, -math.inf)   # last touchdown, s
+        self.t_td = np.zeros(N_LEGS)  # planned touchdown time of a swing, s
+        self.t_down = np.full(N_LEGS, -math.inf)  # last touchdown, s
         self.next_lift = np.full(N_LEGS, math.inf)  # Phi
         self.planned_td = np.full(N_LEGS, math.inf)  # Phi of the beat the next swing ends on
-        self.beat_td = np.full(N_LEGS, -math.inf)    # Phi of the beat the present swing ends on
+        self.beat_td = np.full(N_LEGS, -math.inf)  # Phi of the beat the present swing ends on
         self.swings_since_switch = np.zeros(N_LEGS, dtype=int)
         self.switched_at = -math.inf
 
@@ -57,8 +63,9 @@ class LegScheduler:
     def swing_time(self) -> float:
         return (1.0 - self.duty) * self.period
 
-    def _plan(self, i: int, earliest: float, pattern: GaitPattern, duty: float,
-              shift: float) -> tuple[float, float]:
+    def _plan(
+        self, i: int, earliest: float, pattern: GaitPattern, duty: float, shift: float
+    ) -> tuple[float, float]:
         """(liftoff Phi, touchdown Phi) of leg i's next swing, not before `earliest`.
 
         A beat may be joined late by up to (1 - min_swing) of a swing: the swing is then
@@ -79,8 +86,12 @@ class LegScheduler:
         for i in range(N_LEGS):
             if not self.swing[i]:
                 self.next_lift[i], self.planned_td[i] = self._plan(
-                    i, self._earliest(i, t, self.period, self.duty), self.pattern,
-                    self.duty, self.shift)
+                    i,
+                    self._earliest(i, t, self.period, self.duty),
+                    self.pattern,
+                    self.duty,
+                    self.shift,
+                )
 
     # -- starting, stopping, switching -------------------------------------------------
     def start(self, t: float) -> None:
@@ -98,8 +109,9 @@ class LegScheduler:
         self.stepping = False
         self.next_lift[:] = math.inf
 
-    def set_pattern(self, pattern: GaitPattern, duty: float, period: float, t: float,
-                    budget=None) -> bool:
+    def set_pattern(
+        self, pattern: GaitPattern, duty: float, period: float, t: float, budget=None
+    ) -> bool:
         """Switch pattern, duty or period online; True if the leg sequence changed.
 
         budget (6,): s each stance foot can still walk before it leaves its workspace.
@@ -114,8 +126,15 @@ class LegScheduler:
             self._replan(t)
         return changed
 
-    def best_shift(self, pattern: GaitPattern, duty: float, period: float, t: float,
-                   budget=None, candidates: int = 72) -> float:
+    def best_shift(
+        self,
+        pattern: GaitPattern,
+        duty: float,
+        period: float,
+        t: float,
+        budget=None,
+        candidates: int = 72,
+    ) -> float:
         """The shift of `pattern` under which every leg's stance lasts closest to nominal.
 
         Legs on the ground count the stance they have already done; legs in the air
@@ -161,8 +180,9 @@ class LegScheduler:
         """Stance legs whose liftoff time has come, most overdue first."""
         if not self.stepping:
             return []
-        due = [i for i in range(N_LEGS)
-               if not self.swing[i] and self.phi >= self.next_lift[i] - EPS]
+        due = [
+            i for i in range(N_LEGS) if not self.swing[i] and self.phi >= self.next_lift[i] - EPS
+        ]
         return sorted(due, key=lambda i: (self.next_lift[i], i))
 
     def touchdown(self, i: int, t: float) -> None:
@@ -172,10 +192,10 @@ class LegScheduler:
         if self.stepping:
             # An early landing (foot switch) keeps the beat: the next liftoff is the one
             # after the beat this swing was meant to end on, not a cycle later.
-            earliest = max(self._earliest(i, t, self.period, self.duty),
-                           self.beat_td[i] - EPS)
+            earliest = max(self._earliest(i, t, self.period, self.duty), self.beat_td[i] - EPS)
             self.next_lift[i], self.planned_td[i] = self._plan(
-                i, earliest, self.pattern, self.duty, self.shift)
+                i, earliest, self.pattern, self.duty, self.shift
+            )
 
     def liftoff(self, i: int, t: float) -> float:
         """Lift leg i now; returns its swing duration, s."""
@@ -184,8 +204,11 @@ class LegScheduler:
         duration = min(max(rest, self.min_swing * nominal), nominal / self.min_swing)
         self.swing[i] = True
         self.t_lift[i], self.t_td[i] = t, t + duration
-        self.beat_td[i] = self.planned_td[i] if self.planned_td[i] - self.phi < 1.0 \
+        self.beat_td[i] = (
+            self.planned_td[i]
+            if self.planned_td[i] - self.phi < 1.0
             else self.phi + duration / self.period
+        )
         self.next_lift[i] = math.inf
         return duration
 
@@ -207,8 +230,8 @@ class LegScheduler:
         self.t_down[i] = t
         self.swings_since_switch[i] += 1
         self.next_lift[i], self.planned_td[i] = self._plan(
-            i, self.phi + self.min_stance * self.duty + EPS, self.pattern, self.duty,
-            self.shift)
+            i, self.phi + self.min_stance * self.duty + EPS, self.pattern, self.duty, self.shift
+        )
 
     def progress(self, i: int, t: float) -> float:
         """Swing progress u of leg i, 0 at liftoff, 1 at touchdown."""

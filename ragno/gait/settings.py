@@ -18,24 +18,33 @@ GAITS = ("tripod", "ripple", "wave")
 
 @dataclass
 class GaitSettings(Config):
-    rate_hz: float = param(50.0, min=10.0, max=500.0,
-                           help="control rate in real-time mode, Hz (servos refresh at 50)")
-    lockstep: bool = param(False, help="answer the sim's lockstep clock only (also "
-                                       "switched on by the first lockstep Clock)")
+    rate_hz: float = param(
+        50.0, min=10.0, max=500.0, help="control rate in real-time mode, Hz (servos refresh at 50)"
+    )
+    lockstep: bool = param(
+        False,
+        help="answer the sim's lockstep clock only (also switched on by the first lockstep Clock)",
+    )
     gait: str = param("tripod", choices=GAITS, help="gait at start")
     step_height: float = param(0.015, min=0.005, max=0.05, help="foot lift, m")
-    stride: float = param(0.09, min=0.0, max=0.14,
-                          help="maximum stride length (stance travel of a foot), m")
+    stride: float = param(
+        0.09, min=0.0, max=0.14, help="maximum stride length (stance travel of a foot), m"
+    )
     tripod_period: float = param(0.7, min=0.3, max=10.0, help="tripod cycle period, s")
     ripple_period: float = param(1.05, min=0.45, max=15.0, help="ripple cycle period, s")
     wave_period: float = param(2.1, min=0.9, max=30.0, help="wave cycle period, s")
     tripod_duty: float = param(0.5, min=0.5, max=0.75, help="tripod duty factor")
     ripple_duty: float = param(2 / 3, min=0.6666, max=0.85, help="ripple duty factor")
     wave_duty: float = param(5 / 6, min=0.8333, max=0.95, help="wave duty factor")
-    body_height: float = param(round(ROBOT.body_height, 4), min=0.04, max=0.10,
-                               help="body origin above the ground while standing, m")
-    sit_height: float = param(0.035, min=0.03, max=0.06,
-                              help="body height when sat (a crouch: the legs are short), m")
+    body_height: float = param(
+        round(ROBOT.body_height, 4),
+        min=0.04,
+        max=0.10,
+        help="body origin above the ground while standing, m",
+    )
+    sit_height: float = param(
+        0.035, min=0.03, max=0.06, help="body height when sat (a crouch: the legs are short), m"
+    )
     leveling: bool = param(True, help="level roll and pitch on the inclinometer")
     level_gain: float = param(2.0, min=0.0, max=20.0, help="leveling integral gain, 1/s")
     level_max_deg: float = param(12.0, min=0.0, max=20.0, help="largest leveling angle, deg")
@@ -43,32 +52,49 @@ class GaitSettings(Config):
     heading_gain: float = param(1.5, min=0.0, max=10.0, help="heading gain, 1/s")
     max_accel: float = param(0.4, min=0.01, max=5.0, help="body acceleration limit, m/s^2")
     max_yaw_accel: float = param(2.0, min=0.05, max=20.0, help="yaw acceleration, rad/s^2")
-    min_margin: float = param(0.012, min=0.0, max=0.06,
-                              help="stability margin a commanded stride keeps, m")
-    lift_margin: float = param(0.006, min=0.0, max=0.06,
-                               help="margin the other feet must keep for a leg to lift, m")
-    joint_speed_max: float = param(5.0, min=0.5, max=10.0,
-                                   help="fastest joint motion a stride may ask, rad/s")
-    state_timeout: float = param(0.5, min=0.05, max=10.0,
-                                 help="no joint state for this long: hold a stable stance, s")
+    min_margin: float = param(
+        0.012, min=0.0, max=0.06, help="stability margin a commanded stride keeps, m"
+    )
+    lift_margin: float = param(
+        0.006, min=0.0, max=0.06, help="margin the other feet must keep for a leg to lift, m"
+    )
+    joint_speed_max: float = param(
+        5.0, min=0.5, max=10.0, help="fastest joint motion a stride may ask, rad/s"
+    )
+    state_timeout: float = param(
+        0.5, min=0.05, max=10.0, help="no joint state for this long: hold a stable stance, s"
+    )
     contact_touchdown: bool = param(True, help="a swing foot lands early on its foot switch")
-    strategy: bool = param(True, help="change the gait strategy on repeated early/missed "
-                                      "contacts (ragno.gait.strategy)")
-    strategy_source: str = param("both", choices=SOURCES,
-                                 help="events counted: reflex/events, the gait's own foot "
-                                      "switches, or both (one contact counts once)")
-    strategy_events: int = param(3, min=1, max=50,
-                                 help="early/missed contacts within the window that raise "
-                                      "the caution level")
+    strategy: bool = param(
+        True,
+        help="change the gait strategy on repeated early/missed contacts (ragno.gait.strategy)",
+    )
+    strategy_source: str = param(
+        "both",
+        choices=SOURCES,
+        help="events counted: reflex/events, the gait's own foot "
+        "switches, or both (one contact counts once)",
+    )
+    strategy_events: int = param(
+        3,
+        min=1,
+        max=50,
+        help="early/missed contacts within the window that raise the caution level",
+    )
     strategy_window: float = param(4.0, min=0.2, max=120.0, help="event window, s")
-    strategy_clean_cycles: float = param(3.0, min=0.5, max=100.0,
-                                         help="gait cycles without an event that lower "
-                                              "the caution level by one")
+    strategy_clean_cycles: float = param(
+        3.0,
+        min=0.5,
+        max=100.0,
+        help="gait cycles without an event that lower the caution level by one",
+    )
     strategy_max_level: int = param(1, min=1, max=4, help="highest caution level")
-    strategy_step_gain: float = param(0.008, min=0.0, max=0.03,
-                                      help="step height added per caution level, m")
-    strategy_speed_scale: float = param(1.0, min=0.1, max=1.0,
-                                        help="commanded speed factor per caution level")
+    strategy_step_gain: float = param(
+        0.008, min=0.0, max=0.03, help="step height added per caution level, m"
+    )
+    strategy_speed_scale: float = param(
+        1.0, min=0.1, max=1.0, help="commanded speed factor per caution level"
+    )
 
     def period(self, gait: str) -> float:
         return float(getattr(self, f"{gait}_period"))
@@ -103,5 +129,10 @@ def changes_from_scenario(params: dict[str, Any], gait: str) -> dict[str, Any]:
     return out
 
 
-__all__ = ["GAITS", "ConfigError", "GaitSettings", "changes_from_gait_params",
-           "changes_from_scenario"]
+__all__ = [
+    "GAITS",
+    "ConfigError",
+    "GaitSettings",
+    "changes_from_gait_params",
+    "changes_from_scenario",
+]

@@ -45,9 +45,9 @@ EARLY = "early"
 MISSED = "missed"
 KINDS = (EARLY, MISSED)
 SOURCES = ("reflex", "contacts", "both")
-ORDER = ("tripod", "ripple", "wave")     # more stable to the right
-STEP_HEIGHT_MAX = 0.05                   # m, the step_height setting's maximum
-DEDUP_S = 0.3                            # s: one event per leg and kind within this
+ORDER = ("tripod", "ripple", "wave")  # more stable to the right
+STEP_HEIGHT_MAX = 0.05  # m, the step_height setting's maximum
+DEDUP_S = 0.3  # s: one event per leg and kind within this
 
 
 @dataclass(frozen=True)
@@ -59,34 +59,42 @@ class Strategy:
     step_height: float
     speed_scale: float
     reason: str = ""
-    stretch: float = 1.0            # cycle period factor: the raised step at the same
-                                    # vertical foot speed (the servos' limit)
+    stretch: float = 1.0  # cycle period factor: the raised step at the same
+    # vertical foot speed (the servos' limit)
 
     def describe(self) -> str:
-        return (f"strategy level {self.level}: {self.gait}, step {1000 * self.step_height:.0f} mm,"
-                f" period x{self.stretch:.2f}, speed x{self.speed_scale:.2f}"
-                + (f" ({self.reason})" if self.reason else ""))
+        return (
+            f"strategy level {self.level}: {self.gait}, step {1000 * self.step_height:.0f} mm,"
+            f" period x{self.stretch:.2f}, speed x{self.speed_scale:.2f}"
+            + (f" ({self.reason})" if self.reason else "")
+        )
 
 
 class ContactWatch:
     """Early and missed contacts from the foot switches and the swing plan (the reflex
     service's rules, `services/reflex`), fed once a tick."""
 
-    def __init__(self, early_margin_s: float = 0.06, missed_grace_s: float = 0.08,
-                 early_from: float = 0.15, persist_s: float = 0.02):
+    def __init__(
+        self,
+        early_margin_s: float = 0.06,
+        missed_grace_s: float = 0.08,
+        early_from: float = 0.15,
+        persist_s: float = 0.02,
+    ):
         self.early_margin_s = early_margin_s
         self.early_from = early_from
         self.missed_grace_s = missed_grace_s
         self.persist_s = persist_s
-        self.pending = np.full(N_LEGS, math.nan)     # t an early closure was first seen
+        self.pending = np.full(N_LEGS, math.nan)  # t an early closure was first seen
         self.pending_detail = [""] * N_LEGS
         self.swing = np.zeros(N_LEGS, dtype=bool)
         self.contact = np.zeros(N_LEGS, dtype=bool)
         self.stance_since = np.full(N_LEGS, math.nan)
         self.missed_done = np.zeros(N_LEGS, dtype=bool)
 
-    def update(self, t: float, swing, progress, touchdown_in,
-               contacts) -> list[tuple[int, str, str]]:
+    def update(
+        self, t: float, swing, progress, touchdown_in, contacts
+    ) -> list[tuple[int, str, str]]:
         """(leg, kind, detail) for this reading. t: the time (on the plan's clock) the
         switches were read at; swing (6,), swing progress (6,, 0..1) and touchdown_in
         (6,) s: the plan the robot was executing then; contacts (6,) or None (no
@@ -104,22 +112,32 @@ class ContactWatch:
             if not swing[i] and self.swing[i]:
                 self.stance_since[i] = t
                 self.missed_done[i] = False
-            if swing[i] and c[i] and not self.contact[i] and \
-                    progress[i] >= self.early_from and touchdown_in[i] > self.early_margin_s:
+            if (
+                swing[i]
+                and c[i]
+                and not self.contact[i]
+                and progress[i] >= self.early_from
+                and touchdown_in[i] > self.early_margin_s
+            ):
                 self.pending[i] = t
                 self.pending_detail[i] = f"contact {touchdown_in[i]:.2f} s before touchdown"
             elif not c[i]:
-                self.pending[i] = math.nan          # a bounce: opened again
+                self.pending[i] = math.nan  # a bounce: opened again
             elif not math.isnan(self.pending[i]) and t >= self.pending[i] + self.persist_s - 1e-9:
                 self.pending[i] = math.nan
                 out.append((i, EARLY, self.pending_detail[i]))
             since = self.stance_since[i]
-            if not swing[i] and not math.isnan(since) and not c[i] and not self.missed_done[i] \
-                    and t - since > self.missed_grace_s:
+            if (
+                not swing[i]
+                and not math.isnan(since)
+                and not c[i]
+                and not self.missed_done[i]
+                and t - since > self.missed_grace_s
+            ):
                 self.missed_done[i] = True
                 out.append((i, MISSED, f"no ground {t - since:.2f} s after touchdown"))
             if c[i] and not swing[i]:
-                self.stance_since[i] = math.nan      # found its ground
+                self.stance_since[i] = math.nan  # found its ground
         self.swing, self.contact = swing.copy(), c.copy()
         return out
 
@@ -133,8 +151,8 @@ class StrategyPolicy:
         self.level = 0
         self.reason = ""
         self.changes = 0
-        self.events: deque = deque()            # (t, leg, kind) counted, within the window
-        self.clean = 0.0                        # gait cycles since the last event or change
+        self.events: deque = deque()  # (t, leg, kind) counted, within the window
+        self.clean = 0.0  # gait cycles since the last event or change
         self._last: dict[tuple[int, str], float] = {}
         self.counted = 0
 
@@ -168,14 +186,16 @@ class StrategyPolicy:
         if len(self.events) >= s.strategy_events and self.level < s.strategy_max_level:
             what = ", ".join(f"{LEG_NAMES[leg]} {kind}" for _, leg, kind in self.events)
             self.events.clear()
-            return self._set(self.level + 1, f"{s.strategy_events} contact events within "
-                                             f"{s.strategy_window:g} s: {what}")
+            return self._set(
+                self.level + 1,
+                f"{s.strategy_events} contact events within {s.strategy_window:g} s: {what}",
+            )
         if self.level > s.strategy_max_level:
             return self._set(s.strategy_max_level, "strategy_max_level lowered")
         if stepping and period > 0:
             self.clean += dt / period
         if self.level and self.clean >= s.strategy_clean_cycles:
-            self.events.clear()         # older than the clean cycles: acted on already
+            self.events.clear()  # older than the clean cycles: acted on already
             return self._set(self.level - 1, f"{s.strategy_clean_cycles} clean cycles")
         return None
 
@@ -191,9 +211,18 @@ class StrategyPolicy:
         k = self.level
         g = ORDER[min(ORDER.index(gait) + k, len(ORDER) - 1)]
         h = min(STEP_HEIGHT_MAX, step_height + k * self.s.strategy_step_gain)
-        return Strategy(k, g, h, float(self.s.strategy_speed_scale) ** k, self.reason,
-                        max(1.0, h / step_height))
+        return Strategy(
+            k, g, h, float(self.s.strategy_speed_scale) ** k, self.reason, max(1.0, h / step_height)
+        )
 
 
-__all__ = ["EARLY", "KINDS", "MISSED", "ORDER", "SOURCES", "ContactWatch", "Strategy",
-           "StrategyPolicy"]
+__all__ = [
+    "EARLY",
+    "KINDS",
+    "MISSED",
+    "ORDER",
+    "SOURCES",
+    "ContactWatch",
+    "Strategy",
+    "StrategyPolicy",
+]

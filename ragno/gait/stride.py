@@ -31,11 +31,11 @@ class CycleSpec:
 
     pattern: GaitPattern
     duty: float
-    period: float            # s
-    step_height: float       # m
-    stance_z: float          # foot point z in G (negative: below the body origin)
-    stride_max: float        # m, longest allowed stance travel of any foot
-    slope: tuple[float, float] = (0.0, 0.0)   # support plane dz = b x + c y (body frame)
+    period: float  # s
+    step_height: float  # m
+    stance_z: float  # foot point z in G (negative: below the body origin)
+    stride_max: float  # m, longest allowed stance travel of any foot
+    slope: tuple[float, float] = (0.0, 0.0)  # support plane dz = b x + c y (body frame)
     rot_lb: tuple = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # level <- body
 
 
@@ -43,12 +43,12 @@ class CycleSpec:
 class StrideLimit:
     """The outcome of clamping one command."""
 
-    scale: float                   # 1.0: the command as asked
+    scale: float  # 1.0: the command as asked
     twist: tuple[float, float, float]
-    reason: str                    # empty unless scale < 1
-    min_margin: float              # m, over the cycle at the chosen scale
-    stride: float                  # m, longest foot travel at the chosen scale
-    standing_ok: bool = True       # standing still is walkable (False: the posture is not)
+    reason: str  # empty unless scale < 1
+    min_margin: float  # m, over the cycle at the chosen scale
+    stride: float  # m, longest foot travel at the chosen scale
+    standing_ok: bool = True  # standing still is walkable (False: the posture is not)
 
 
 def cycle_feet(neutral, twist, spec: CycleSpec, samples: int = 48):
@@ -56,10 +56,10 @@ def cycle_feet(neutral, twist, spec: CycleSpec, samples: int = 48):
 
     twist (..., 3) broadcasts (e.g. one row per candidate scale).
     """
-    tw = np.asarray(twist, dtype=float)[..., None, None, :]        # (..., 1, 1, 3)
+    tw = np.asarray(twist, dtype=float)[..., None, None, :]  # (..., 1, 1, 3)
     n = np.array(neutral, dtype=float)
     n[:, 2] = spec.stance_z
-    n[:, 0] -= spec.slope[0] * spec.stance_z    # as GaitEngine.neutral_points
+    n[:, 0] -= spec.slope[0] * spec.stance_z  # as GaitEngine.neutral_points
     n[:, 1] -= spec.slope[1] * spec.stance_z
     phis = (np.arange(samples) + 0.5) / samples  # mid-sample: no beat boundary
     theta = np.mod(phis[:, None] - np.asarray(spec.pattern.offsets)[None, :], 1.0)  # (K,6)
@@ -67,7 +67,7 @@ def cycle_feet(neutral, twist, spec: CycleSpec, samples: int = 48):
     stance = theta < beta
     t_st = beta * period
     tau = np.where(stance, (theta - 0.5 * beta) * period, 0.0)
-    p_st = carry(n, tw, tau)                                         # (..., K, 6, 3)
+    p_st = carry(n, tw, tau)  # (..., K, 6, 3)
     # touchdown and liftoff points do not depend on the sample: one row (..., 1, 6, 3),
     # broadcast below (element by element the same values as a (K, 6) tau of them)
     aep = carry(n, tw, np.full((1, theta.shape[1]), -0.5 * t_st))
@@ -77,16 +77,26 @@ def cycle_feet(neutral, twist, spec: CycleSpec, samples: int = 48):
     p_sw = pep + (aep - pep) * s
     feet = np.where(stance[..., None], p_st, p_sw)
     b, c = spec.slope
-    feet[..., 2] = (spec.stance_z + b * feet[..., 0] + c * feet[..., 1]
-                    + np.where(stance, 0.0, spec.step_height * lift(u)))
+    feet[..., 2] = (
+        spec.stance_z
+        + b * feet[..., 0]
+        + c * feet[..., 1]
+        + np.where(stance, 0.0, spec.step_height * lift(u))
+    )
     return feet, stance, aep[..., 0, :, :], pep[..., 0, :, :]
 
 
 class StrideLimiter:
     """Clamps body twists to what a pattern can walk; caches the last few answers."""
 
-    def __init__(self, neutral, min_margin: float = 0.012, min_clearance: float = 0.002,
-                 joint_speed_max: float = 5.0, samples: int = 48):
+    def __init__(
+        self,
+        neutral,
+        min_margin: float = 0.012,
+        min_clearance: float = 0.002,
+        joint_speed_max: float = 5.0,
+        samples: int = 48,
+    ):
         self.neutral = np.asarray(neutral, dtype=float)
         self.min_margin = min_margin
         self.min_clearance = min_clearance
@@ -111,7 +121,7 @@ class StrideLimiter:
         n_c = len(tw)
         feet_b, stance, aep, pep = cycle_feet(self.neutral, tw, spec, self.samples)
         rot_lb = np.asarray(spec.rot_lb)
-        stride = np.linalg.norm((aep - pep)[..., :2], axis=-1)             # (S, 6)
+        stride = np.linalg.norm((aep - pep)[..., :2], axis=-1)  # (S, 6)
         stride_ok = stride.max(axis=-1) <= spec.stride_max + 1e-9
         k_n = feet_b.shape[-3]
         q = np.full((n_c, k_n, 18), np.nan)
@@ -124,20 +134,22 @@ class StrideLimiter:
         # polygon_margin's degeneracy tolerances scale with the largest stance foot
         # coordinate of its whole batch: a pose carrying exactly that is added to each
         # subset, so every candidate gets the bits it gets among all of them
-        f_max = float(np.max(np.abs(np.where(stance[..., None], feet_l[..., :2], 0.0)),
-                             initial=0.0))
+        f_max = float(
+            np.max(np.abs(np.where(stance[..., None], feet_l[..., :2], 0.0)), initial=0.0)
+        )
         dt = spec.period / self.samples
-        done, nxt, chunk = 0, 0, 1     # candidates [0, done) have IK; [0, nxt) decided
+        done, nxt, chunk = 0, 0, 1  # candidates [0, done) have IK; [0, nxt) decided
         while nxt < n_c:
             if nxt >= done:
                 # IK: the first candidate alone when only the first feasible one is
                 # wanted (a command as asked usually is), then all the rest at once
                 hi = 1 if first and done == 0 else n_c
                 q[done:hi], ok[done:hi] = kinematics.joints_from_feet_body(
-                    feet_b[done:hi], raise_on_error=False)
+                    feet_b[done:hi], raise_on_error=False
+                )
                 new = np.arange(done, hi)
                 new = new[stride_ok[new] & ok[new].all(axis=(-1, -2))]
-                if len(new):        # cheap: every reachable candidate at once
+                if len(new):  # cheap: every reachable candidate at once
                     qs = q[new]
                     speed[new] = (np.abs(np.roll(qs, -1, axis=-2) - qs) / dt).max(axis=-2)
                 done = hi
@@ -145,8 +157,13 @@ class StrideLimiter:
             # joint speed passes (but always the first candidate, whose first failing
             # check is the reason, and the last, standing still in `limit`: its margin
             # is reported if none is feasible), 1, 1, 2, 4 ... candidates at a time
-            sel = [j for j in range(nxt, done) if stride_ok[j] and ok[j].all() and (
-                not first or j in (0, n_c - 1) or speed[j].max() <= self.joint_speed_max)]
+            sel = [
+                j
+                for j in range(nxt, done)
+                if stride_ok[j]
+                and ok[j].all()
+                and (not first or j in (0, n_c - 1) or speed[j].max() <= self.joint_speed_max)
+            ]
             if first:
                 sel = sel[:chunk]
                 chunk *= 2 if nxt else 1
@@ -154,32 +171,43 @@ class StrideLimiter:
             if not sel:
                 continue
             self._check(sel, q, feet_l, stance, f_max, rot_lb, clear, margin)
-            feasible[sel] = ((clear[sel].min(axis=(-1, -2)) >= self.min_clearance)
-                             & (speed[sel].max(axis=-1) <= self.joint_speed_max)
-                             & (margin[sel].min(axis=-1) >= self.min_margin))
+            feasible[sel] = (
+                (clear[sel].min(axis=(-1, -2)) >= self.min_clearance)
+                & (speed[sel].max(axis=-1) <= self.joint_speed_max)
+                & (margin[sel].min(axis=-1) >= self.min_margin)
+            )
             if first and feasible[sel].any():
                 break
-        return {"feasible": feasible, "reach_ok": ok, "feet_b": feet_b, "stride": stride,
-                "clear": clear, "speed": speed, "margin": margin,
-                "margin_min": margin.min(axis=-1), "stride_ok": stride_ok,
-                "clear_min": clear.min(axis=(-1, -2))}
+        return {
+            "feasible": feasible,
+            "reach_ok": ok,
+            "feet_b": feet_b,
+            "stride": stride,
+            "clear": clear,
+            "speed": speed,
+            "margin": margin,
+            "margin_min": margin.min(axis=-1),
+            "stride_ok": stride_ok,
+            "clear_min": clear.min(axis=(-1, -2)),
+        }
 
     @staticmethod
     def _check(sel, q, feet_l, stance, f_max, rot_lb, clear, margin) -> None:
         """Leg clearance and support margin of the candidates sel (reachable everywhere,
         so q is finite), into clear and margin."""
-        qs = q[sel]                                                        # (n, K, 18)
+        qs = q[sel]  # (n, K, 18)
         n, k_n = qs.shape[:2]
-        clear[sel] = stability.adjacent_leg_clearance(qs)                  # (n, K, 4)
-        com_l = stability.center_of_mass(qs) @ rot_lb.T                    # (n, K, 3)
+        clear[sel] = stability.adjacent_leg_clearance(qs)  # (n, K, 4)
+        com_l = stability.center_of_mass(qs) @ rot_lb.T  # (n, K, 3)
         # one flat batch plus a pose with a foot at the largest stance coordinate (all
         # six feet on one point: no polygon, its own margin -inf, ignored)
         pts = np.concatenate([com_l.reshape(-1, 3), np.zeros((1, 3))])
         extra = np.zeros((1, 6, 3))
         extra[..., 0] = f_max
         feet = np.concatenate([feet_l[sel].reshape(-1, 6, 3), extra])
-        down = np.concatenate([np.broadcast_to(stance, (n, k_n, 6)).reshape(-1, 6),
-                               np.ones((1, 6), dtype=bool)])
+        down = np.concatenate(
+            [np.broadcast_to(stance, (n, k_n, 6)).reshape(-1, 6), np.ones((1, 6), dtype=bool)]
+        )
         margin[sel] = stability.polygon_margin(pts, feet, down)[:-1].reshape(n, k_n)
 
     def _reason(self, ev: dict, k: int, spec: CycleSpec) -> str:
@@ -192,23 +220,33 @@ class StrideLimiter:
                 why = "out of reach"
             except kinematics.UnreachableError as exc:
                 why = exc.reason.replace("_", " ")
-            return (f"reach: leg {LEG_NAMES[leg]} cannot reach ({p[0]:.3f}, {p[1]:.3f}, "
-                    f"{p[2]:.3f}) m ({why})")
+            return (
+                f"reach: leg {LEG_NAMES[leg]} cannot reach ({p[0]:.3f}, {p[1]:.3f}, "
+                f"{p[2]:.3f}) m ({why})"
+            )
         if not ev["stride_ok"][k]:
             leg = int(np.argmax(ev["stride"][k]))
-            return (f"stride: leg {LEG_NAMES[leg]} would travel {ev['stride'][k, leg]:.3f} m "
-                    f"> stride {spec.stride_max:.3f} m")
+            return (
+                f"stride: leg {LEG_NAMES[leg]} would travel {ev['stride'][k, leg]:.3f} m "
+                f"> stride {spec.stride_max:.3f} m"
+            )
         if ev["clear_min"][k] < self.min_clearance:
             pair = int(np.argmin(ev["clear"][k].min(axis=0)))
-            return (f"collision: legs {stability.ADJACENT_PAIR_NAMES[pair]} "
-                    f"{1000 * ev['clear_min'][k]:.1f} mm apart "
-                    f"(< {1000 * self.min_clearance:.1f} mm)")
+            return (
+                f"collision: legs {stability.ADJACENT_PAIR_NAMES[pair]} "
+                f"{1000 * ev['clear_min'][k]:.1f} mm apart "
+                f"(< {1000 * self.min_clearance:.1f} mm)"
+            )
         if ev["speed"][k].max() > self.joint_speed_max:
             j = int(np.argmax(ev["speed"][k]))
-            return (f"servo speed: leg {LEG_NAMES[j // 3]} {JOINT_NAMES[j % 3]} "
-                    f"{ev['speed'][k, j]:.1f} rad/s > {self.joint_speed_max:.1f} rad/s")
-        return (f"stability: margin {1000 * ev['margin_min'][k]:.1f} mm "
-                f"< {1000 * self.min_margin:.1f} mm")
+            return (
+                f"servo speed: leg {LEG_NAMES[j // 3]} {JOINT_NAMES[j % 3]} "
+                f"{ev['speed'][k, j]:.1f} rad/s > {self.joint_speed_max:.1f} rad/s"
+            )
+        return (
+            f"stability: margin {1000 * ev['margin_min'][k]:.1f} mm "
+            f"< {1000 * self.min_margin:.1f} mm"
+        )
 
     # -- clamping ---------------------------------------------------------------------
     def limit(self, twist, spec: CycleSpec) -> StrideLimit:
@@ -221,14 +259,25 @@ class StrideLimiter:
         ev = self.evaluate(COARSE[:, None] * tw, spec, first=True)
         feas = ev["feasible"]
         if feas[0]:
-            res = StrideLimit(1.0, tuple(float(v) for v in tw), "", float(ev["margin_min"][0]),
-                              float(ev["stride"][0].max()))
+            res = StrideLimit(
+                1.0,
+                tuple(float(v) for v in tw),
+                "",
+                float(ev["margin_min"][0]),
+                float(ev["stride"][0].max()),
+            )
         else:
             reason = self._reason(ev, 0, spec)
             good = np.flatnonzero(feas)
             if len(good) == 0:
-                res = StrideLimit(0.0, (0.0, 0.0, 0.0), reason + " (even standing still)",
-                                  float(ev["margin_min"][-1]), 0.0, standing_ok=False)
+                res = StrideLimit(
+                    0.0,
+                    (0.0, 0.0, 0.0),
+                    reason + " (even standing still)",
+                    float(ev["margin_min"][-1]),
+                    0.0,
+                    standing_ok=False,
+                )
             else:
                 lo = COARSE[good[0]]
                 hi = COARSE[good[0] - 1]
@@ -239,8 +288,9 @@ class StrideLimiter:
                     if ev2["feasible"][i]:
                         best, m, st = s, ev2["margin_min"][i], ev2["stride"][i].max()
                         break
-                res = StrideLimit(float(best), tuple(float(v) for v in best * tw), reason,
-                                  float(m), float(st))
+                res = StrideLimit(
+                    float(best), tuple(float(v) for v in best * tw), reason, float(m), float(st)
+                )
         if len(self._cache) > 256:
             self._cache.clear()
         self._cache[key] = res

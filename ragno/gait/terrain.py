@@ -24,10 +24,10 @@ import math
 import numpy as np
 
 N_LEGS = 6
-DZ_RATE = 0.03            # m/s the body follows the terrain under its feet at
-DZ_MAX = 0.04             # m, largest terrain offset a swing aims at
-SEARCH_RATE = 0.05        # m/s a foot that found no ground is lowered at
-SEARCH_MAX = 0.025        # m it is lowered at most
+DZ_RATE = 0.03  # m/s the body follows the terrain under its feet at
+DZ_MAX = 0.04  # m, largest terrain offset a swing aims at
+SEARCH_RATE = 0.05  # m/s a foot that found no ground is lowered at
+SEARCH_MAX = 0.025  # m it is lowered at most
 
 
 class Terrain:
@@ -35,7 +35,7 @@ class Terrain:
         self.dz = np.zeros(N_LEGS)
         self.searching = np.zeros(N_LEGS, dtype=bool)
         self._search0 = np.zeros(N_LEGS)
-        self.plane = np.zeros(3)              # (a, b, c) of the last fit
+        self.plane = np.zeros(3)  # (a, b, c) of the last fit
 
     def set_offsets(self, dz) -> None:
         self.dz = np.array(dz, dtype=float)
@@ -64,9 +64,17 @@ class Terrain:
         # min/max, not np.clip: the same value, without its overhead on a scalar
         return float(min(max(a + b * xy[0] + c * xy[1], -DZ_MAX), DZ_MAX))
 
-    def update(self, dt: float, feet: np.ndarray, stance: np.ndarray, contacts,
-               tilt_rate: tuple[float, float] | None, gain: float, max_slope: float,
-               search_dt: float | None = None) -> None:
+    def update(
+        self,
+        dt: float,
+        feet: np.ndarray,
+        stance: np.ndarray,
+        contacts,
+        tilt_rate: tuple[float, float] | None,
+        gain: float,
+        max_slope: float,
+        search_dt: float | None = None,
+    ) -> None:
         """One tick: feel down, then body height and attitude from the support plane.
 
         tilt_rate: (d pitch, d roll) correction rates from the leveler, or None (decay).

@@ -45,8 +45,10 @@ class ComposeError(ValueError):
 
 # -- interpolation (${VAR}, ${VAR:-default}, ${VAR-default}, ${VAR:?err}, ${VAR:+alt}, $$) ---
 
-def interpolate(text: str, env: Mapping[str, str], where: str = "",
-                unset: set[str] | None = None) -> str:
+
+def interpolate(
+    text: str, env: Mapping[str, str], where: str = "", unset: set[str] | None = None
+) -> str:
     """Expand variables the way Compose does; `unset` collects names used without a value."""
     out, i, n = [], 0, len(text)
     while i < n:
@@ -61,7 +63,7 @@ def interpolate(text: str, env: Mapping[str, str], where: str = "",
             end = _closing_brace(text, i + 2)
             if end < 0:
                 raise ComposeError(f"{where}: unterminated '${{' in {text!r}")
-            out.append(_expand(text[i + 2:end], env, where, unset))
+            out.append(_expand(text[i + 2 : end], env, where, unset))
             i = end + 1
         elif m := _NAME.match(text, i + 1):
             if m.group() not in env and unset is not None:
@@ -92,7 +94,7 @@ def _expand(body: str, env: Mapping[str, str], where: str, unset: set[str] | Non
     m = _NAME.match(body)
     if not m:
         raise ComposeError(f"{where}: invalid variable '${{{body}}}'")
-    name, rest = m.group(), body[m.end():]
+    name, rest = m.group(), body[m.end() :]
     value = env.get(name)
     if rest == "":
         if value is None and unset is not None:
@@ -100,7 +102,7 @@ def _expand(body: str, env: Mapping[str, str], where: str, unset: set[str] | Non
         return value or ""
     for op in (":-", ":?", ":+", "-", "?", "+"):
         if rest.startswith(op):
-            arg = rest[len(op):]
+            arg = rest[len(op) :]
             present = value is not None and (value != "" or ":" not in op)
             if op.endswith("-"):
                 return value if present else interpolate(arg, env, where, unset)
@@ -149,6 +151,7 @@ def read_env_file(path: Path, env: Mapping[str, str] | None = None) -> dict[str,
 
 # -- the normalised model --------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Dependency:
     condition: str = "service_started"
@@ -176,7 +179,7 @@ class Restart:
 @dataclass(frozen=True)
 class Healthcheck:
     argv: tuple[str, ...]
-    interval: float = 30.0      # Compose's defaults
+    interval: float = 30.0  # Compose's defaults
     timeout: float = 30.0
     retries: int = 3
     start_period: float = 0.0
@@ -186,8 +189,8 @@ class Healthcheck:
 @dataclass
 class Service:
     name: str
-    argv: list[str]                      # resolved for a local run
-    environment: dict[str, str]          # what the compose file sets (not the host's)
+    argv: list[str]  # resolved for a local run
+    environment: dict[str, str]  # what the compose file sets (not the host's)
     depends_on: dict[str, Dependency] = field(default_factory=dict)
     restart: Restart = field(default_factory=Restart)
     healthcheck: Healthcheck | None = None
@@ -195,7 +198,7 @@ class Service:
     stop_signal: int = signal.SIGTERM
     stop_grace_period: float | None = None
     working_dir: Path = Path(".")
-    compose_command: list[str] = field(default_factory=list)   # what Docker would run
+    compose_command: list[str] = field(default_factory=list)  # what Docker would run
     has_build: bool = False
 
     def enabled_by(self, profiles: Iterable[str]) -> bool:
@@ -214,15 +217,21 @@ class Plan:
     def levels(self) -> list[list[str]]:
         """Services grouped by dependency depth: level 0 needs nothing, stop runs backwards."""
         depth: dict[str, int] = {}
-        for name, svc in self.services.items():     # already in topological order
+        for name, svc in self.services.items():  # already in topological order
             depth[name] = 1 + max((depth[d] for d in svc.depends_on), default=-1)
-        return [[n for n in self.services if depth[n] == lv]
-                for lv in range(max(depth.values(), default=-1) + 1)]
+        return [
+            [n for n in self.services if depth[n] == lv]
+            for lv in range(max(depth.values(), default=-1) + 1)
+        ]
 
     def describe(self) -> dict[str, Any]:
         """The resolved plan as plain data (what `ragno up --dry-run` prints)."""
-        out: dict[str, Any] = {"file": str(self.file), "profiles": list(self.profiles),
-                               "start_order": list(self.services), "services": {}}
+        out: dict[str, Any] = {
+            "file": str(self.file),
+            "profiles": list(self.profiles),
+            "start_order": list(self.services),
+            "services": {},
+        }
         for name, s in self.services.items():
             d: dict[str, Any] = {"command": s.argv, "working_dir": str(s.working_dir)}
             if s.environment:
@@ -232,10 +241,14 @@ class Plan:
             d["restart"] = str(s.restart)
             if s.healthcheck:
                 h = s.healthcheck
-                d["healthcheck"] = {"test": list(h.argv), "interval": h.interval,
-                                    "timeout": h.timeout, "retries": h.retries,
-                                    "start_period": h.start_period,
-                                    "start_interval": h.start_interval}
+                d["healthcheck"] = {
+                    "test": list(h.argv),
+                    "interval": h.interval,
+                    "timeout": h.timeout,
+                    "retries": h.retries,
+                    "start_period": h.start_period,
+                    "start_interval": h.start_interval,
+                }
             if s.profiles:
                 d["profiles"] = list(s.profiles)
             out["services"][name] = d
@@ -245,7 +258,7 @@ class Plan:
 @dataclass
 class Project:
     file: Path
-    services: dict[str, Service]          # in file order
+    services: dict[str, Service]  # in file order
     default_profiles: tuple[str, ...] = ()
     warnings: list[str] = field(default_factory=list)
 
@@ -253,8 +266,12 @@ class Project:
     def known_profiles(self) -> set[str]:
         return {p for s in self.services.values() for p in s.profiles}
 
-    def select(self, profiles: Iterable[str] | None = None,
-               services: Iterable[str] | None = None, no_deps: bool = False) -> Plan:
+    def select(
+        self,
+        profiles: Iterable[str] | None = None,
+        services: Iterable[str] | None = None,
+        no_deps: bool = False,
+    ) -> Plan:
         """Compose semantics: services enabled by the active profiles (or the named ones),
         plus their dependencies (required ones even from inactive profiles)."""
         active = _split(profiles or [])
@@ -262,13 +279,16 @@ class Project:
             active = _split([os.environ.get("COMPOSE_PROFILES", "")]) or list(self.default_profiles)
         for p in active:
             if p != "*" and p not in self.known_profiles:
-                raise ComposeError(f"{self.file}: no service has profile {p!r}; known profiles: "
-                                   f"{', '.join(sorted(self.known_profiles)) or 'none'}")
+                raise ComposeError(
+                    f"{self.file}: no service has profile {p!r}; known profiles: "
+                    f"{', '.join(sorted(self.known_profiles)) or 'none'}"
+                )
         wanted = _split(services or [])
         for name in wanted:
             if name not in self.services:
-                raise ComposeError(f"{self.file}: unknown service {name!r}; known: "
-                                   f"{', '.join(self.services)}")
+                raise ComposeError(
+                    f"{self.file}: unknown service {name!r}; known: {', '.join(self.services)}"
+                )
         targets = wanted or [n for n, s in self.services.items() if s.enabled_by(active)]
         if not targets:
             raise ComposeError(f"{self.file}: no service is enabled by profiles {active}")
@@ -297,13 +317,13 @@ def _split(items: Iterable[str]) -> list[str]:
 def topological_order(services: Mapping[str, Service]) -> list[str]:
     """Names in dependency order (file order among equals); a cycle is a ComposeError."""
     order: list[str] = []
-    state: dict[str, int] = {}      # 1 visiting, 2 done
+    state: dict[str, int] = {}  # 1 visiting, 2 done
 
     def visit(name: str, path: list[str]) -> None:
         if state.get(name) == 2:
             return
         if state.get(name) == 1:
-            cycle = path[path.index(name):] + [name]
+            cycle = path[path.index(name) :] + [name]
             raise ComposeError(f"depends_on cycle: {' -> '.join(cycle)}")
         state[name] = 1
         for dep in services[name].depends_on:
@@ -317,6 +337,7 @@ def topological_order(services: Mapping[str, Service]) -> list[str]:
 
 
 # -- loading ---------------------------------------------------------------------------------
+
 
 def duration(value: Any, where: str) -> float:
     """Seconds from a Compose duration ('1m30s', '500ms', '2s') or a number."""
@@ -340,8 +361,11 @@ def local_program(name: str) -> list[str]:
     return [name]
 
 
-def load(path: str | os.PathLike, env: Mapping[str, str] | None = None,
-         overrides: Mapping[str, Mapping[str, Any]] | None = None) -> Project:
+def load(
+    path: str | os.PathLike,
+    env: Mapping[str, str] | None = None,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+) -> Project:
     """Parse, interpolate, normalise and check a compose file. `env` overrides os.environ;
     `overrides` maps a service to keys merged into its x-ragno-local (not interpolated)."""
     path = Path(path).absolute()
@@ -351,7 +375,11 @@ def load(path: str | os.PathLike, env: Mapping[str, str] | None = None,
         raw = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         raise ComposeError(f"{path}: not valid YAML: {exc}") from None
-    if not isinstance(raw, dict) or not isinstance(raw.get("services"), dict) or not raw["services"]:
+    if (
+        not isinstance(raw, dict)
+        or not isinstance(raw.get("services"), dict)
+        or not raw["services"]
+    ):
         raise ComposeError(f"{path}: expected a mapping with a non-empty 'services' mapping")
     project_dir = path.resolve().parent
     dotenv = project_dir / ".env"
@@ -364,23 +392,28 @@ def load(path: str | os.PathLike, env: Mapping[str, str] | None = None,
             raise ComposeError(f"{path}: override for unknown service {name!r}")
         local = dict(raw["services"][name].get("x-ragno-local") or {})
         if "environment" in over:
-            over = {**over, "environment": {
-                **_environment(local.get("environment"), f"{name} x-ragno-local", interp),
-                **_environment(over["environment"], f"{name} override", interp)}}
+            over = {
+                **over,
+                "environment": {
+                    **_environment(local.get("environment"), f"{name} x-ragno-local", interp),
+                    **_environment(over["environment"], f"{name} override", interp),
+                },
+            }
         raw["services"][name] = {**raw["services"][name], "x-ragno-local": {**local, **over}}
     ext = raw.get("x-ragno") or {}
     if not isinstance(ext, dict):
         raise ComposeError(f"{path}: x-ragno must be a mapping")
     names = list(raw["services"])
-    services = {n: _service(n, raw["services"][n], project_dir, interp, names, path)
-                for n in names}
+    services = {n: _service(n, raw["services"][n], project_dir, interp, names, path) for n in names}
     for name, svc in services.items():
         for dep, spec in svc.depends_on.items():
             if dep not in services:
                 raise ComposeError(f"{path}: service {name!r} depends_on unknown service {dep!r}")
             if spec.condition == "service_healthy" and services[dep].healthcheck is None:
-                raise ComposeError(f"{path}: service {name!r} waits for {dep!r} to be healthy, "
-                                   f"but {dep!r} has no healthcheck")
+                raise ComposeError(
+                    f"{path}: service {name!r} waits for {dep!r} to be healthy, "
+                    f"but {dep!r} has no healthcheck"
+                )
     try:
         topological_order(services)
     except ComposeError as exc:
@@ -389,8 +422,9 @@ def load(path: str | os.PathLike, env: Mapping[str, str] | None = None,
     project = Project(path, services, defaults)
     for p in defaults:
         if p not in project.known_profiles:
-            raise ComposeError(f"{path}: x-ragno.default_profiles names {p!r}, "
-                               "which no service has")
+            raise ComposeError(
+                f"{path}: x-ragno.default_profiles names {p!r}, which no service has"
+            )
     project.warnings = [f"variable {v} is not set; using an empty string" for v in sorted(unset)]
     return project
 
@@ -436,8 +470,9 @@ def _environment(value: Any, where: str, host: Mapping[str, str]) -> dict[str, s
     return out
 
 
-def _service(name: str, raw: Any, project_dir: Path, interp: Mapping[str, str],
-             names: list[str], path: Path) -> Service:
+def _service(
+    name: str, raw: Any, project_dir: Path, interp: Mapping[str, str], names: list[str], path: Path
+) -> Service:
     where = f"{path}: service {name!r}"
     if not _SERVICE_NAME.match(name):
         raise ComposeError(f"{where}: a service name may use only letters, digits, '.', '_', '-'")
@@ -448,12 +483,16 @@ def _service(name: str, raw: Any, project_dir: Path, interp: Mapping[str, str],
         raise ComposeError(f"{where}: x-ragno-local may set only {', '.join(LOCAL_KEYS)}")
     eff = {**raw, **{k: v for k, v in local.items() if k != "environment"}}
     if "image" in raw and "build" not in raw and not ({"command", "entrypoint"} & set(local)):
-        raise ComposeError(f"{where}: runs image {raw['image']!r}, which has no local "
-                           "equivalent; say what runs here with x-ragno-local: {command: [...]}")
-    compose_argv = _argv(raw.get("entrypoint"), f"{where}.entrypoint") + \
-        _argv(raw.get("command"), f"{where}.command")
-    argv = _argv(eff.get("entrypoint"), f"{where}.entrypoint") + \
-        _argv(eff.get("command"), f"{where}.command")
+        raise ComposeError(
+            f"{where}: runs image {raw['image']!r}, which has no local "
+            "equivalent; say what runs here with x-ragno-local: {command: [...]}"
+        )
+    compose_argv = _argv(raw.get("entrypoint"), f"{where}.entrypoint") + _argv(
+        raw.get("command"), f"{where}.command"
+    )
+    argv = _argv(eff.get("entrypoint"), f"{where}.entrypoint") + _argv(
+        eff.get("command"), f"{where}.command"
+    )
     if not argv:
         raise ComposeError(f"{where}: no command to run (give it `command:`)")
     rewrite = _endpoint_rewriter(names + [str(raw["hostname"])] if raw.get("hostname") else names)
@@ -481,8 +520,10 @@ def _service(name: str, raw: Any, project_dir: Path, interp: Mapping[str, str],
             spec = spec or {}
             cond = spec.get("condition", "service_started")
             if cond not in CONDITIONS:
-                raise ComposeError(f"{where}: depends_on {d}: condition {cond!r} is not one of "
-                                   f"{', '.join(CONDITIONS)}")
+                raise ComposeError(
+                    f"{where}: depends_on {d}: condition {cond!r} is not one of "
+                    f"{', '.join(CONDITIONS)}"
+                )
             depends[str(d)] = Dependency(cond, bool(spec.get("required", True)))
     else:
         raise ComposeError(f"{where}: depends_on must be a list or a mapping")
@@ -506,8 +547,11 @@ def _service(name: str, raw: Any, project_dir: Path, interp: Mapping[str, str],
         healthcheck=_healthcheck(eff.get("healthcheck"), where, rewrite),
         profiles=profiles,
         stop_signal=_signal(raw.get("stop_signal", "SIGTERM"), where),
-        stop_grace_period=(duration(raw["stop_grace_period"], f"{where}.stop_grace_period")
-                           if "stop_grace_period" in raw else None),
+        stop_grace_period=(
+            duration(raw["stop_grace_period"], f"{where}.stop_grace_period")
+            if "stop_grace_period" in raw
+            else None
+        ),
         working_dir=workdir,
         compose_command=compose_argv,
         has_build="build" in raw,
@@ -525,7 +569,7 @@ def _endpoint_rewriter(hosts: list[str]):
 
 
 def _restart(value: Any, where: str) -> Restart:
-    if value is None or value is False:     # YAML 1.1 reads an unquoted `no` as false
+    if value is None or value is False:  # YAML 1.1 reads an unquoted `no` as false
         return Restart("no")
     text = str(value)
     policy, _, count = text.partition(":")
@@ -533,8 +577,9 @@ def _restart(value: Any, where: str) -> Restart:
         return Restart(policy)
     if policy == "on-failure" and (not count or count.isdigit()):
         return Restart("on-failure", int(count) if count else None)
-    raise ComposeError(f"{where}: restart {text!r} is not one of no, always, unless-stopped, "
-                       "on-failure[:max]")
+    raise ComposeError(
+        f"{where}: restart {text!r} is not one of no, always, unless-stopped, on-failure[:max]"
+    )
 
 
 def _healthcheck(raw: Any, where: str, rewrite) -> Healthcheck | None:
@@ -554,8 +599,10 @@ def _healthcheck(raw: Any, where: str, rewrite) -> Healthcheck | None:
     elif isinstance(test, list) and len(test) == 2 and test[0] == "CMD-SHELL":
         argv = ["/bin/sh", "-c", str(test[1])]
     else:
-        raise ComposeError(f"{where}: healthcheck test must be a string, [CMD, ...], "
-                           f"[CMD-SHELL, cmd] or [NONE]; got {test!r}")
+        raise ComposeError(
+            f"{where}: healthcheck test must be a string, [CMD, ...], "
+            f"[CMD-SHELL, cmd] or [NONE]; got {test!r}"
+        )
 
     def dur(key: str, default: float) -> float:
         return duration(raw[key], f"{where}.healthcheck.{key}") if key in raw else default
@@ -565,8 +612,14 @@ def _healthcheck(raw: Any, where: str, rewrite) -> Healthcheck | None:
         retries = int(raw.get("retries", 3))
     except (TypeError, ValueError):
         raise ComposeError(f"{where}: healthcheck retries must be a number") from None
-    return Healthcheck(tuple(rewrite(a) for a in argv), interval, dur("timeout", 30.0),
-                       max(retries, 1), dur("start_period", 0.0), dur("start_interval", 5.0))
+    return Healthcheck(
+        tuple(rewrite(a) for a in argv),
+        interval,
+        dur("timeout", 30.0),
+        max(retries, 1),
+        dur("start_period", 0.0),
+        dur("start_interval", 5.0),
+    )
 
 
 def _signal(value: Any, where: str) -> int:
@@ -593,13 +646,19 @@ def lint(project: Project, commands: Iterable[str]) -> list[str]:
                 if sub not in commands:
                     problems.append(f"{name}: runs `ragno {sub}`, not a ragno command")
             elif svc.has_build:
-                problems.append(f"{name}: built from the Dockerfile but runs {argv[0]!r}, "
-                                "not the ragno console script")
+                problems.append(
+                    f"{name}: built from the Dockerfile but runs {argv[0]!r}, "
+                    "not the ragno console script"
+                )
         for dep, spec in svc.depends_on.items():
             other = project.services[dep]
             # Compose refuses to start a service whose required dependency is disabled.
-            if spec.required and other.profiles and not (
-                    svc.profiles and set(svc.profiles) <= set(other.profiles)):
-                problems.append(f"{name}: requires {dep}, which only runs with profiles "
-                                f"{list(other.profiles)}")
+            if (
+                spec.required
+                and other.profiles
+                and not (svc.profiles and set(svc.profiles) <= set(other.profiles))
+            ):
+                problems.append(
+                    f"{name}: requires {dep}, which only runs with profiles {list(other.profiles)}"
+                )
     return problems

@@ -55,18 +55,20 @@ import yaml
 from ragno.launch import compose
 from ragno.launch.compose import ComposeError, Plan, Service
 
-DEFAULT_GRACE = 3.0          # seconds between SIGTERM and SIGKILL, unless stop_grace_period
-BACKOFF = (0.5, 30.0)        # restart delay: first, doubling up to max; reset after 10 s up
+DEFAULT_GRACE = 3.0  # seconds between SIGTERM and SIGKILL, unless stop_grace_period
+BACKOFF = (0.5, 30.0)  # restart delay: first, doubling up to max; reset after 10 s up
 _COLORS = ("36", "33", "32", "35", "34", "31", "96", "93", "92", "95", "94", "91")
 _LINUX = sys.platform.startswith("linux")
 # Exec'd in front of each command: dies with the launcher even if it is SIGKILLed
 # (PR_SET_PDEATHSIG survives exec; checking getppid closes the fork/prctl race).
-_GUARD = ("import ctypes,os,sys\n"
-          "ctypes.CDLL(None).prctl(1, 9)\n"
-          "os.getppid() == int(sys.argv[1]) or sys.exit(137)\n"
-          "try: os.execvp(sys.argv[2], sys.argv[2:])\n"
-          "except OSError as e: sys.stderr.write(f'cannot run {sys.argv[2]}: {e}\\n'); "
-          "sys.exit(127)\n")
+_GUARD = (
+    "import ctypes,os,sys\n"
+    "ctypes.CDLL(None).prctl(1, 9)\n"
+    "os.getppid() == int(sys.argv[1]) or sys.exit(137)\n"
+    "try: os.execvp(sys.argv[2], sys.argv[2:])\n"
+    "except OSError as e: sys.stderr.write(f'cannot run {sys.argv[2]}: {e}\\n'); "
+    "sys.exit(127)\n"
+)
 _live_stacks: weakref.WeakSet[Stack] = weakref.WeakSet()
 
 
@@ -80,8 +82,8 @@ class _Unit:
     def __init__(self, svc: Service, color: str):
         self.svc, self.color = svc, color
         self.proc: subprocess.Popen | None = None
-        self.checks: set[subprocess.Popen] = set()     # health probes running now
-        self.state = "created"   # created waiting running restarting exited failed stopped
+        self.checks: set[subprocess.Popen] = set()  # health probes running now
+        self.state = "created"  # created waiting running restarting exited failed stopped
         self.started = self.healthy = self.unhealthy = self.done = self.failed = False
         self.exit_code: int | None = None
         self.restarts = 0
@@ -102,14 +104,22 @@ def find_compose_file(start: Path | None = None) -> Path:
 class Stack:
     """A compose plan running as local processes. See the module docstring."""
 
-    def __init__(self, file: str | os.PathLike | None = None, *, profiles: Iterable[str] = (),
-                 services: Iterable[str] | None = None, no_deps: bool = False,
-                 env: Mapping[str, str] | None = None,
-                 overrides: Mapping[str, Mapping[str, Any]] | None = None,
-                 out: IO[str] | Callable[[str, str], None] | None = None,
-                 color: bool | None = None, grace: float | None = None,
-                 backoff: tuple[float, float] = BACKOFF, abort_on_failure: bool = False,
-                 plan: Plan | None = None):
+    def __init__(
+        self,
+        file: str | os.PathLike | None = None,
+        *,
+        profiles: Iterable[str] = (),
+        services: Iterable[str] | None = None,
+        no_deps: bool = False,
+        env: Mapping[str, str] | None = None,
+        overrides: Mapping[str, Mapping[str, Any]] | None = None,
+        out: IO[str] | Callable[[str, str], None] | None = None,
+        color: bool | None = None,
+        grace: float | None = None,
+        backoff: tuple[float, float] = BACKOFF,
+        abort_on_failure: bool = False,
+        plan: Plan | None = None,
+    ):
         self._env = dict(env or {})
         if plan is None:
             path = Path(file) if file else find_compose_file()
@@ -121,14 +131,19 @@ class Stack:
         self.plan = plan
         self._out = sys.stdout if out is None else out
         if color is None:
-            color = (not callable(self._out) and hasattr(self._out, "isatty")
-                     and self._out.isatty() and "NO_COLOR" not in os.environ)
+            color = (
+                not callable(self._out)
+                and hasattr(self._out, "isatty")
+                and self._out.isatty()
+                and "NO_COLOR" not in os.environ
+            )
         self._color = color
         self._grace, self._backoff, self._abort = grace, backoff, abort_on_failure
         self._cond = threading.Condition()
         self._write_lock = threading.Lock()
-        self._units = {n: _Unit(s, _COLORS[i % len(_COLORS)])
-                       for i, (n, s) in enumerate(plan.services.items())}
+        self._units = {
+            n: _Unit(s, _COLORS[i % len(_COLORS)]) for i, (n, s) in enumerate(plan.services.items())
+        }
         self._width = max(len(n) for n in [*self._units, "up"])
         self._stop_evt = threading.Event()
         self._stopping = self._stopped = self._started = False
@@ -146,8 +161,10 @@ class Stack:
         _live_stacks.add(self)
         for w in self.warnings:
             self._event(f"warning: {w}")
-        self._event(f"starting {', '.join(self._units)}"
-                    + (f" (profiles: {', '.join(self.plan.profiles)})" if self.plan.profiles else ""))
+        self._event(
+            f"starting {', '.join(self._units)}"
+            + (f" (profiles: {', '.join(self.plan.profiles)})" if self.plan.profiles else "")
+        )
         for u in self._units.values():
             self._thread(u, self._supervise, u)
         if wait:
@@ -176,9 +193,11 @@ class Stack:
                 if left <= 0:
                     summary = ", ".join(f"{n}: {s}" for n, s in self._status().items())
                     looping = [u for u in self._units.values() if u.restarts]
-                    detail = "".join(f"\n{u.svc.name} restarted {u.restarts} times; last output:\n"
-                                     + "\n".join(f"  {x}" for x in list(u.tail)[-5:])
-                                     for u in looping)
+                    detail = "".join(
+                        f"\n{u.svc.name} restarted {u.restarts} times; last output:\n"
+                        + "\n".join(f"  {x}" for x in list(u.tail)[-5:])
+                        for u in looping
+                    )
                     raise StackError(f"stack not ready after {timeout:g} s ({summary}){detail}")
                 self._cond.wait(min(left, 0.1))
 
@@ -188,22 +207,26 @@ class Stack:
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             with self._cond:
-                if (self._fatal or self._stop_requested or self._stopping
-                        or all(u.done for u in self._units.values())):
+                if (
+                    self._fatal
+                    or self._stop_requested
+                    or self._stopping
+                    or all(u.done for u in self._units.values())
+                ):
                     return self.exit_code
                 if deadline is not None and time.monotonic() >= deadline:
                     return None
                 announce = not self._announced_ready and self._is_ready()
                 self._announced_ready |= announce
                 if not announce:
-                    self._cond.wait(0.1)   # short: signal handlers only set flags
+                    self._cond.wait(0.1)  # short: signal handlers only set flags
             if announce:
                 self._event("all services are up")
 
     def request_stop(self, reason: str = "stop requested") -> None:
         """Ask wait() to return; safe from a signal handler (sets a flag only)."""
         if self._stopping or self._stop_requested:
-            self._hurry = True         # a second Ctrl-C: no more grace
+            self._hurry = True  # a second Ctrl-C: no more grace
         self._stop_requested = reason
 
     def stop(self, timeout: float | None = None) -> int:
@@ -223,18 +246,29 @@ class Stack:
                 self._kill(u, u.svc.stop_signal)
             level_t = time.monotonic()
             for u in live:
-                grace = timeout if timeout is not None else (
-                    self._grace if self._grace is not None else
-                    u.svc.stop_grace_period if u.svc.stop_grace_period is not None else DEFAULT_GRACE)
+                grace = (
+                    timeout
+                    if timeout is not None
+                    else (
+                        self._grace
+                        if self._grace is not None
+                        else u.svc.stop_grace_period
+                        if u.svc.stop_grace_period is not None
+                        else DEFAULT_GRACE
+                    )
+                )
                 # Every level gets a moment even when an earlier one used the whole grace.
                 until = max(t0 + grace, level_t + 0.5)
                 while self._alive(u) and time.monotonic() < until and not self._hurry:
                     time.sleep(0.02)
                 if self._alive(u):
-                    self._event(f"{u.svc.name}: killing it (second signal)" if self._hurry else
-                                f"{u.svc.name} did not stop in {grace:g} s: killing it")
+                    self._event(
+                        f"{u.svc.name}: killing it (second signal)"
+                        if self._hurry
+                        else f"{u.svc.name} did not stop in {grace:g} s: killing it"
+                    )
                     self._kill(u, signal.SIGKILL)
-        for u in self._units.values():           # leftovers: checks, children of exited leaders
+        for u in self._units.values():  # leftovers: checks, children of exited leaders
             self._kill(u, signal.SIGKILL, session_only=True)
             with self._cond:
                 checks = list(u.checks)
@@ -284,7 +318,7 @@ class Stack:
                 if started is None:
                     return
                 code = u.proc.wait() if started else 127
-                self._kill(u, signal.SIGKILL, session_only=True)   # as Docker ends a container
+                self._kill(u, signal.SIGKILL, session_only=True)  # as Docker ends a container
                 for t in u.threads:
                     if t.name.endswith("-out"):
                         t.join(timeout=1.0)
@@ -296,9 +330,14 @@ class Stack:
                         u.state = "stopped"
                         return
                 again = u.svc.restart.should_restart(code, u.restarts)
-                self._event(f"{u.svc.name} {_exit_text(code)}" + (
-                    "" if again or code == 0 or u.svc.restart.policy == "no" else
-                    f"; gave up after {u.restarts} restarts ({u.svc.restart})"))
+                self._event(
+                    f"{u.svc.name} {_exit_text(code)}"
+                    + (
+                        ""
+                        if again or code == 0 or u.svc.restart.policy == "no"
+                        else f"; gave up after {u.restarts} restarts ({u.svc.restart})"
+                    )
+                )
                 if not again:
                     self._finish(u, code)
                     return
@@ -306,8 +345,10 @@ class Stack:
                 delay = min(self._backoff[0] * 2 ** max(quick_failures - 1, 0), self._backoff[1])
                 u.restarts += 1
                 limit = f"/{u.svc.restart.max_retries}" if u.svc.restart.max_retries else ""
-                self._event(f"{u.svc.name} restarting in {delay:.1f} s "
-                            f"(restart {u.restarts}{limit}, {u.svc.restart})")
+                self._event(
+                    f"{u.svc.name} restarting in {delay:.1f} s "
+                    f"(restart {u.restarts}{limit}, {u.svc.restart})"
+                )
                 with self._cond:
                     u.state = "restarting"
                 if self._stop_evt.wait(delay):
@@ -343,21 +384,28 @@ class Stack:
         for name, dep in u.svc.depends_on.items():
             d = self._units[name]
             with self._cond:
-                self._cond.wait_for(lambda d=d, c=dep.condition:
-                                    self._stopping or _dependency(c, d) is not None)
+                self._cond.wait_for(
+                    lambda d=d, c=dep.condition: self._stopping or _dependency(c, d) is not None
+                )
                 if self._stopping:
                     return False
                 if _dependency(dep.condition, d):
                     continue
-                why = ("is unhealthy" if d.unhealthy else
-                       _exit_text(d.exit_code) if d.exit_code is not None
-                       else "did not start")
+                why = (
+                    "is unhealthy"
+                    if d.unhealthy
+                    else _exit_text(d.exit_code)
+                    if d.exit_code is not None
+                    else "did not start"
+                )
             self._event(f"{u.svc.name} not started: dependency {name} {why}")
             with self._cond:
                 u.state, u.done = "failed", True
                 self._exit_code = self._exit_code or 1
-                self._fatal = self._fatal or (f"service {u.svc.name} not started: its dependency "
-                                              f"{name} {why}\n{self._failure_text(d)}")
+                self._fatal = self._fatal or (
+                    f"service {u.svc.name} not started: its dependency "
+                    f"{name} {why}\n{self._failure_text(d)}"
+                )
                 self._cond.notify_all()
             return False
         return True
@@ -366,27 +414,34 @@ class Stack:
         env = {**os.environ, **self._env}
         # The venv's bin first: `ragno`/`python` inside shells and child processes too.
         env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
-        env.setdefault("PYTHONUNBUFFERED", "1")   # line-by-line output through the pipe
+        env.setdefault("PYTHONUNBUFFERED", "1")  # line-by-line output through the pipe
         env.update(svc.environment)
         return env
 
     def _popen(self, argv: list[str], svc: Service, **kw: Any) -> subprocess.Popen:
         if _LINUX:
             argv = [sys.executable, "-c", _GUARD, str(os.getpid()), *argv]
-        return subprocess.Popen(argv, cwd=svc.working_dir, env=self._process_env(svc),
-                                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, start_new_session=True, **kw)
+        return subprocess.Popen(
+            argv,
+            cwd=svc.working_dir,
+            env=self._process_env(svc),
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            **kw,
+        )
 
     def _spawn(self, u: _Unit) -> bool | None:
         """True: running; False: could not be started (counts as exit 127); None: stopping."""
         error = None
-        with self._cond:   # under the lock: stop() never misses a process started late
+        with self._cond:  # under the lock: stop() never misses a process started late
             if self._stopping:
                 return None
             try:
                 u.proc = self._popen(u.svc.argv, u.svc)
                 u.started, u.healthy, u.unhealthy, u.state = True, False, False, "running"
-            except OSError as exc:    # e.g. its working_dir is gone
+            except OSError as exc:  # e.g. its working_dir is gone
                 u.proc, error = None, exc
             u.threads = [t for t in u.threads if t.is_alive()]
             self._cond.notify_all()
@@ -506,13 +561,15 @@ class Stack:
                     prefix = f"\033[{color}m{prefix}\033[0m"
                 out.write(prefix + line + "\n")
                 out.flush()
-            except (ValueError, OSError):   # closed or broken output must not stop the stack
+            except (ValueError, OSError):  # closed or broken output must not stop the stack
                 pass
 
     def _is_ready(self) -> bool:
-        return all((u.done and u.exit_code == 0) or
-                   (u.state == "running" and (u.healthy or u.svc.healthcheck is None))
-                   for u in self._units.values())
+        return all(
+            (u.done and u.exit_code == 0)
+            or (u.state == "running" and (u.healthy or u.svc.healthcheck is None))
+            for u in self._units.values()
+        )
 
     def _status(self) -> dict[str, str]:
         out = {}
@@ -555,7 +612,7 @@ def _session_members(sid: int) -> list[int]:
                 fields = f.read().rsplit(b")", 1)[1].split()
         except (OSError, IndexError):
             continue
-        if len(fields) > 3 and int(fields[3]) == sid:    # state ppid pgrp session ...
+        if len(fields) > 3 and int(fields[3]) == sid:  # state ppid pgrp session ...
             members.append(int(entry))
     return members
 
@@ -568,37 +625,68 @@ def _stop_leftover_stacks() -> None:
 
 # -- the command ------------------------------------------------------------------------------
 
+
 def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("service", nargs="*", help="services to start (default: by profiles)")
     parser.add_argument("-f", "--file", help="compose file (default: ./compose.yaml or a parent's)")
-    parser.add_argument("-p", "--profile", action="append", default=[],
-                        help="activate a profile (repeatable or a,b; default: x-ragno."
-                             "default_profiles, i.e. sim; '*' for all)")
-    parser.add_argument("-s", "--services", action="append", default=[], metavar="A,B",
-                        help="only these services, plus their dependencies")
+    parser.add_argument(
+        "-p",
+        "--profile",
+        action="append",
+        default=[],
+        help="activate a profile (repeatable or a,b; default: x-ragno."
+        "default_profiles, i.e. sim; '*' for all)",
+    )
+    parser.add_argument(
+        "-s",
+        "--services",
+        action="append",
+        default=[],
+        metavar="A,B",
+        help="only these services, plus their dependencies",
+    )
     parser.add_argument("--no-deps", action="store_true", help="do not start dependencies")
     parser.add_argument("--dry-run", action="store_true", help="print the resolved plan and exit")
-    parser.add_argument("-t", "--timeout", type=float, default=None, metavar="SECONDS",
-                        help="grace between SIGTERM and SIGKILL on stop "
-                             f"(default: stop_grace_period, else {DEFAULT_GRACE:g})")
-    parser.add_argument("--abort-on-failure", action="store_true",
-                        help="stop everything when a service fails without a restart")
+    parser.add_argument(
+        "-t",
+        "--timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="grace between SIGTERM and SIGKILL on stop "
+        f"(default: stop_grace_period, else {DEFAULT_GRACE:g})",
+    )
+    parser.add_argument(
+        "--abort-on-failure",
+        action="store_true",
+        help="stop everything when a service fails without a restart",
+    )
     parser.add_argument("--no-color", action="store_true", help="no colors in the output")
 
 
 def run(args: argparse.Namespace) -> int:
     try:
-        stack = Stack(args.file, profiles=args.profile, services=[*args.services, *args.service],
-                      no_deps=args.no_deps, grace=args.timeout, color=False if args.no_color else None,
-                      abort_on_failure=args.abort_on_failure)
+        stack = Stack(
+            args.file,
+            profiles=args.profile,
+            services=[*args.services, *args.service],
+            no_deps=args.no_deps,
+            grace=args.timeout,
+            color=False if args.no_color else None,
+            abort_on_failure=args.abort_on_failure,
+        )
     except ComposeError as exc:
         print(f"ragno up: {exc}", file=sys.stderr)
         return 2
     if args.dry_run:
         for w in stack.warnings:
             print(f"# warning: {w}")
-        print(yaml.safe_dump(stack.plan.describe(), sort_keys=False, width=120,
-                             default_flow_style=None), end="")
+        print(
+            yaml.safe_dump(
+                stack.plan.describe(), sort_keys=False, width=120, default_flow_style=None
+            ),
+            end="",
+        )
         return 0
 
     def on_signal(signum: int, _frame: object) -> None:

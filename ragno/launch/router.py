@@ -14,13 +14,21 @@ DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 
 
 def register(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--listen", action="append", metavar="ENDPOINT",
-                        help=f"endpoint to listen on (repeatable; default {DEFAULT_LISTEN}, "
-                             "or RAGNO_ZENOH_LISTEN)")
-    parser.add_argument("--connect", action="append", metavar="ENDPOINT",
-                        help="another router to connect to (repeatable)")
-    parser.add_argument("--no-multicast", action="store_true",
-                        help="do not answer multicast scouting")
+    parser.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"endpoint to listen on (repeatable; default {DEFAULT_LISTEN}, or RAGNO_ZENOH_LISTEN)",
+    )
+    parser.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help="another router to connect to (repeatable)",
+    )
+    parser.add_argument(
+        "--no-multicast", action="store_true", help="do not answer multicast scouting"
+    )
     parser.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 configuration file")
 
 

@@ -55,8 +55,15 @@ class ConversionError(ValueError):
     """A command or calibration that cannot become a valid frame (nothing is sent)."""
 
 
-def _vec(doc: dict, key: str, default: float, n: int, where: str,
-         lo: float | None = None, hi: float | None = None) -> np.ndarray:
+def _vec(
+    doc: dict,
+    key: str,
+    default: float,
+    n: int,
+    where: str,
+    lo: float | None = None,
+    hi: float | None = None,
+) -> np.ndarray:
     raw = doc.pop(key, default)
     arr = np.asarray([raw] * n if np.isscalar(raw) else raw, dtype=float)
     if arr.shape != (n,):
@@ -77,10 +84,12 @@ class Calibration:
     max_us: np.ndarray = field(default_factory=lambda: np.full(N_SERVOS, sp.PULSE_MAX_US, float))
     pot_center: np.ndarray = field(default_factory=lambda: np.full(N_SERVOS, DEFAULT_POT_CENTER))
     pot_us_per_count: np.ndarray = field(
-        default_factory=lambda: np.full(N_SERVOS, DEFAULT_POT_US_PER_COUNT))
+        default_factory=lambda: np.full(N_SERVOS, DEFAULT_POT_US_PER_COUNT)
+    )
     accel_zero: np.ndarray = field(default_factory=lambda: np.full(2, DEFAULT_ACCEL_ZERO))
     accel_counts_per_g: np.ndarray = field(
-        default_factory=lambda: np.full(2, DEFAULT_ACCEL_COUNTS_PER_G))
+        default_factory=lambda: np.full(2, DEFAULT_ACCEL_COUNTS_PER_G)
+    )
     gyro_zero: float = DEFAULT_GYRO_ZERO
     gyro_counts_per_rad_s: float = DEFAULT_GYRO_COUNTS_PER_RAD_S
 
@@ -97,18 +106,21 @@ class Calibration:
             min_us=_vec(doc, "min_us", sp.PULSE_MIN_US, N_SERVOS, w, 500, 2500),
             max_us=_vec(doc, "max_us", sp.PULSE_MAX_US, N_SERVOS, w, 500, 2500),
             pot_center=_vec(doc, "pot_center", DEFAULT_POT_CENTER, N_SERVOS, w, 0, sp.ADC_MAX),
-            pot_us_per_count=_vec(doc, "pot_us_per_count", DEFAULT_POT_US_PER_COUNT,
-                                  N_SERVOS, w),
+            pot_us_per_count=_vec(doc, "pot_us_per_count", DEFAULT_POT_US_PER_COUNT, N_SERVOS, w),
             accel_zero=_vec(doc, "accel_zero", DEFAULT_ACCEL_ZERO, 2, w, 0, sp.ADC_MAX),
             accel_counts_per_g=_vec(doc, "accel_counts_per_g", DEFAULT_ACCEL_COUNTS_PER_G, 2, w),
             gyro_zero=float(_vec(doc, "gyro_zero", DEFAULT_GYRO_ZERO, 1, w, 0, sp.ADC_MAX)[0]),
-            gyro_counts_per_rad_s=float(_vec(doc, "gyro_counts_per_rad_s",
-                                             DEFAULT_GYRO_COUNTS_PER_RAD_S, 1, w)[0]),
+            gyro_counts_per_rad_s=float(
+                _vec(doc, "gyro_counts_per_rad_s", DEFAULT_GYRO_COUNTS_PER_RAD_S, 1, w)[0]
+            ),
         )
         if doc:
             raise ConversionError(f"calibration file {p}: unknown keys {', '.join(doc)}")
-        if np.any(cal.pot_us_per_count == 0) or np.any(cal.accel_counts_per_g == 0) \
-                or cal.gyro_counts_per_rad_s == 0:
+        if (
+            np.any(cal.pot_us_per_count == 0)
+            or np.any(cal.accel_counts_per_g == 0)
+            or cal.gyro_counts_per_rad_s == 0
+        ):
             raise ConversionError(f"calibration file {p}: a scale factor is zero")
         if np.any(cal.min_us > cal.max_us):
             raise ConversionError(f"calibration file {p}: min_us > max_us for a servo")
@@ -116,10 +128,13 @@ class Calibration:
 
     def config_frame(self, watchdog_ms: int, seq: int = 0) -> sp.Frame:
         """The CONFIG frame that sets this calibration on the master (ProtocolError if invalid)."""
-        return sp.Config(offsets_us=[int(round(v)) for v in self.offsets_us],
-                         min_us=[int(round(v)) for v in self.min_us],
-                         max_us=[int(round(v)) for v in self.max_us],
-                         watchdog_ms=int(watchdog_ms), seq=seq)
+        return sp.Config(
+            offsets_us=[int(round(v)) for v in self.offsets_us],
+            min_us=[int(round(v)) for v in self.min_us],
+            max_us=[int(round(v)) for v in self.max_us],
+            watchdog_ms=int(watchdog_ms),
+            seq=seq,
+        )
 
     def ref_limits_us(self) -> tuple[np.ndarray, np.ndarray]:
         """Reference range per servo such that ref + offset stays within [min_us, max_us]

@@ -186,7 +186,6 @@ if SPEC["crc"]["name"] != "CRC-16/CCITT-FALSE" or crc16(b"123456789") != SPEC["c
     raise ImportError("ragno.link.protocol: the spec's CRC is not the one implemented here")
 
 
-
 def _layout(node: Any) -> Any:
     """The spec without its prose: what the schema CRC covers."""
     if isinstance(node, dict):
@@ -199,8 +198,7 @@ def _layout(node: Any) -> Any:
 # The spec's identity: CRC-16 of its canonical JSON form (keys sorted, no spaces,
 # every "doc" key removed so rewording a description changes nothing). The generator
 # writes the same number into the firmware header and VERSION_INFO reports it.
-SCHEMA_CRC: int = crc16(json.dumps(_layout(SPEC), sort_keys=True,
-                                   separators=(",", ":")).encode())
+SCHEMA_CRC: int = crc16(json.dumps(_layout(SPEC), sort_keys=True, separators=(",", ":")).encode())
 
 PROTOCOL_VERSION: int = SPEC["protocol_version"]
 BAUD: int = SPEC["baud"]
@@ -242,8 +240,17 @@ def _field_spec(raw: dict[str, Any], offset: int, where: str) -> FieldSpec:
     smax = _resolve(raw.get("max"), CONSTANTS, where)
     lo = lo if smin is None else max(lo, smin)
     hi = hi if smax is None else min(hi, smax)
-    fs = FieldSpec(raw["name"], ftype, count, offset, size, lo, hi,
-                   unit=raw.get("unit"), doc=str(raw.get("doc", "")))
+    fs = FieldSpec(
+        raw["name"],
+        ftype,
+        count,
+        offset,
+        size,
+        lo,
+        hi,
+        unit=raw.get("unit"),
+        doc=str(raw.get("doc", "")),
+    )
     if "enum" in raw:
         fs.enum = ENUMS[raw["enum"]]
     if "flags" in raw:
@@ -263,9 +270,18 @@ def _frame_specs() -> list[FrameSpec]:
         for rule in raw.get("rules", []):
             if rule not in _RULE_CHECKS:
                 raise ImportError(f"ragno.link.protocol: rule {rule!r} not implemented")
-        specs.append(FrameSpec(raw["name"], raw["id"], raw["direction"], fields, off,
-                               list(raw.get("replies", [])), list(raw.get("rules", [])),
-                               str(raw.get("doc", ""))))
+        specs.append(
+            FrameSpec(
+                raw["name"],
+                raw["id"],
+                raw["direction"],
+                fields,
+                off,
+                list(raw.get("replies", [])),
+                list(raw.get("rules", [])),
+                str(raw.get("doc", "")),
+            )
+        )
     return specs
 
 
@@ -305,7 +321,9 @@ def _scalar(value: Any, fs: FieldSpec, where: str) -> Any:
             if isinstance(exc, ProtocolError):
                 raise
             names = ", ".join(f"{m.name}={m.value}" for m in fs.enum)
-            raise ProtocolError(f"{where}: {value!r} is not a {fs.enum.__name__} ({names})") from None
+            raise ProtocolError(
+                f"{where}: {value!r} is not a {fs.enum.__name__} ({names})"
+            ) from None
     v = _to_int(value, fs, where)
     if fs.flags is not None:
         if v & ~fs.flags_mask:
@@ -336,8 +354,9 @@ def _normalise(value: Any, fs: FieldSpec, owner: str) -> Any:
                 raise ProtocolError(f"{where}[{i}]: {b!r} is not a bool")
         return tuple(out)
     if fs.count is not None:
-        return tuple(_scalar(v, fs, f"{where}[{i}]")
-                     for i, v in enumerate(_sequence(value, fs.count, where)))
+        return tuple(
+            _scalar(v, fs, f"{where}[{i}]") for i, v in enumerate(_sequence(value, fs.count, where))
+        )
     return _scalar(value, fs, where)
 
 
@@ -390,16 +409,18 @@ class Frame:
     def from_payload(cls, payload: bytes, seq: int = 0) -> Frame:
         """Decode a payload of this frame type (fields are range-checked)."""
         if len(payload) != cls.PAYLOAD_LEN:
-            raise LengthError(f"{cls.__name__}: payload is {len(payload)} bytes, "
-                              f"expected {cls.PAYLOAD_LEN}")
+            raise LengthError(
+                f"{cls.__name__}: payload is {len(payload)} bytes, expected {cls.PAYLOAD_LEN}"
+            )
         kwargs: dict[str, Any] = {}
         for fs in cls.SPEC.fields:
-            chunk = payload[fs.offset:fs.offset + fs.size]
+            chunk = payload[fs.offset : fs.offset + fs.size]
             if fs.type == "bits":
                 packed = int.from_bytes(chunk, "little")
                 if packed >> (fs.count or 0):
-                    raise ProtocolError(f"{cls.__name__}.{fs.name}: unused bits set "
-                                        f"in 0x{packed:0{2 * fs.size}X}")
+                    raise ProtocolError(
+                        f"{cls.__name__}.{fs.name}: unused bits set in 0x{packed:0{2 * fs.size}X}"
+                    )
                 kwargs[fs.name] = [bool(packed >> i & 1) for i in range(fs.count or 0)]
             else:
                 code = _INT_TYPES[fs.type][0]
@@ -418,14 +439,22 @@ def _make_class(fspec: FrameSpec) -> type[Frame]:
     doc_fields = "".join(
         f"\n    {fs.name}: {fs.type}{f'[{fs.count}]' if fs.count else ''}"
         f"{f' ({fs.unit})' if fs.unit else ''} {fs.lo}..{fs.hi}. {fs.doc}"
-        for fs in fspec.fields)
+        for fs in fspec.fields
+    )
     cls = dataclasses.make_dataclass(
-        _camel(fspec.name), fields, bases=(Frame,), frozen=True, kw_only=True,
+        _camel(fspec.name),
+        fields,
+        bases=(Frame,),
+        frozen=True,
+        kw_only=True,
         namespace={
             "__doc__": f"{fspec.name} (0x{fspec.id:02X}, {fspec.direction}, "
-                       f"{fspec.size} bytes): {fspec.doc}{doc_fields}",
-            "SPEC": fspec, "TYPE_ID": fspec.id, "NAME": fspec.name,
-            "SIZE": fspec.size, "PAYLOAD_LEN": fspec.payload_len,
+            f"{fspec.size} bytes): {fspec.doc}{doc_fields}",
+            "SPEC": fspec,
+            "TYPE_ID": fspec.id,
+            "NAME": fspec.name,
+            "SIZE": fspec.size,
+            "PAYLOAD_LEN": fspec.payload_len,
             "__module__": __name__,
         },
     )
@@ -507,8 +536,10 @@ def decode(data: bytes | bytearray | memoryview) -> Frame:
     if cls is None:
         raise UnknownTypeError(f"decode: unknown frame type 0x{data[2]:02X}")
     if data[3] != cls.PAYLOAD_LEN or len(data) != cls.SIZE:
-        raise LengthError(f"decode: {cls.NAME} has LEN {data[3]} and {len(data)} bytes, "
-                          f"expected {cls.PAYLOAD_LEN} and {cls.SIZE}")
+        raise LengthError(
+            f"decode: {cls.NAME} has LEN {data[3]} and {len(data)} bytes, "
+            f"expected {cls.PAYLOAD_LEN} and {cls.SIZE}"
+        )
     got, want = int.from_bytes(data[-2:], "little"), crc16(data[2:-2])
     if got != want:
         raise CrcError(f"decode: {cls.NAME} CRC 0x{got:04X}, computed 0x{want:04X}")
@@ -518,8 +549,14 @@ def decode(data: bytes | bytearray | memoryview) -> Frame:
 class FrameParser:
     """Streaming frame decoder with resynchronisation (see the module docstring)."""
 
-    _COUNTERS = ("frames_ok", "crc_errors", "garbage_bytes", "length_errors",
-                 "type_errors", "value_errors")
+    _COUNTERS = (
+        "frames_ok",
+        "crc_errors",
+        "garbage_bytes",
+        "length_errors",
+        "type_errors",
+        "value_errors",
+    )
 
     def __init__(self) -> None:
         self._buf = bytearray()
@@ -584,14 +621,15 @@ class FrameParser:
             if n - i < size:
                 break
             end = i + size
-            if crc16(buf[i + 2:end - 2]) != buf[end - 2] | buf[end - 1] << 8:
+            if crc16(buf[i + 2 : end - 2]) != buf[end - 2] | buf[end - 1] << 8:
                 self._drop_sync("crc_errors")
                 i += 1
                 continue
             cls = FRAME_TYPES[buf[i + 2]]
             try:
-                out.append(cls.from_payload(bytes(buf[i + HEADER_SIZE:end - CRC_SIZE]),
-                                            seq=buf[i + 4]))
+                out.append(
+                    cls.from_payload(bytes(buf[i + HEADER_SIZE : end - CRC_SIZE]), seq=buf[i + 4])
+                )
                 self.frames_ok += 1
             except ProtocolError as exc:
                 self.value_errors += 1
@@ -615,9 +653,13 @@ _CONFIG_FIELDS = [fs.name for fs in Config.SPEC.fields]
 
 def default_config(seq: int = 0) -> Frame:
     """The firmware's built-in configuration as a CONFIG frame."""
-    return Config(offsets_us=[0] * NUM_SERVOS, min_us=[PULSE_MIN_US] * NUM_SERVOS,
-                  max_us=[PULSE_MAX_US] * NUM_SERVOS, watchdog_ms=WATCHDOG_DEFAULT_MS,
-                  seq=seq)
+    return Config(
+        offsets_us=[0] * NUM_SERVOS,
+        min_us=[PULSE_MIN_US] * NUM_SERVOS,
+        max_us=[PULSE_MAX_US] * NUM_SERVOS,
+        watchdog_ms=WATCHDOG_DEFAULT_MS,
+        seq=seq,
+    )
 
 
 def config_crc(cfg: Frame) -> int:
@@ -630,18 +672,61 @@ def config_crc(cfg: Frame) -> int:
 
 def config_matches(sent: Frame, read_back: Frame) -> bool:
     """True when a CONFIG_DATA holds exactly the sent CONFIG and its CRC agrees."""
-    return (all(getattr(sent, n) == getattr(read_back, n) for n in _CONFIG_FIELDS)
-            and read_back.config_crc == config_crc(sent))  # type: ignore[attr-defined]
+    return all(
+        getattr(sent, n) == getattr(read_back, n) for n in _CONFIG_FIELDS
+    ) and read_back.config_crc == config_crc(sent)  # type: ignore[attr-defined]
 
 
 __all__ = [
-    "ADC_MAX", "BAUD", "BITS_PER_BYTE", "BYTE_TIME_S", "CONSTANTS", "CRC_SIZE",
-    "EXCHANGE_BYTES", "EXCHANGE_TIME_S", "FRAME_SIZE", "FRAME_TYPES", "HEADER_SIZE",
-    "MAX_EXCHANGE_RATE_HZ", "MAX_FRAME_SIZE", "NUM_LEGS", "NUM_SERVOS", "OVERHEAD",
-    "PROTOCOL_VERSION", "SCHEMA_CRC", "SYNC", "Ack", "Config", "ConfigData",
-    "ConfigRead", "ConfigSource", "CrcError", "Errors", "Frame", "FrameParser", "Hold",
-    "LengthError", "Measurement", "Nak", "NakCode", "Ping", "Pong", "ProtocolError",
-    "ReflexMode", "Relax", "SetRefs", "StateRequest", "Status", "UnknownTypeError",
-    "Version", "VersionInfo", "config_crc", "config_matches", "crc16", "decode",
-    "default_config", "encode", "link_time_s",
+    "ADC_MAX",
+    "BAUD",
+    "BITS_PER_BYTE",
+    "BYTE_TIME_S",
+    "CONSTANTS",
+    "CRC_SIZE",
+    "EXCHANGE_BYTES",
+    "EXCHANGE_TIME_S",
+    "FRAME_SIZE",
+    "FRAME_TYPES",
+    "HEADER_SIZE",
+    "MAX_EXCHANGE_RATE_HZ",
+    "MAX_FRAME_SIZE",
+    "NUM_LEGS",
+    "NUM_SERVOS",
+    "OVERHEAD",
+    "PROTOCOL_VERSION",
+    "SCHEMA_CRC",
+    "SYNC",
+    "Ack",
+    "Config",
+    "ConfigData",
+    "ConfigRead",
+    "ConfigSource",
+    "CrcError",
+    "Errors",
+    "Frame",
+    "FrameParser",
+    "Hold",
+    "LengthError",
+    "Measurement",
+    "Nak",
+    "NakCode",
+    "Ping",
+    "Pong",
+    "ProtocolError",
+    "ReflexMode",
+    "Relax",
+    "SetRefs",
+    "StateRequest",
+    "Status",
+    "UnknownTypeError",
+    "Version",
+    "VersionInfo",
+    "config_crc",
+    "config_matches",
+    "crc16",
+    "decode",
+    "default_config",
+    "encode",
+    "link_time_s",
 ]

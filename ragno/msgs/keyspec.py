@@ -9,10 +9,10 @@ ROOT = "ragno"
 
 @dataclass(frozen=True)
 class QoS:
-    reliability: str = "reliable"        # reliable | best_effort
-    priority: str = "data"               # zenoh.Priority name, lower case
+    reliability: str = "reliable"  # reliable | best_effort
+    priority: str = "data"  # zenoh.Priority name, lower case
     express: bool = False
-    congestion: str = "drop"             # drop | block
+    congestion: str = "drop"  # drop | block
 
 
 @dataclass(frozen=True)
@@ -20,8 +20,8 @@ class KeySpec:
     """One entry of schemas/keys.yaml."""
 
     name: str
-    template: str                        # relative to ragno/<robot>/
-    type_name: str                       # protobuf full name, or liveliness / queryable
+    template: str  # relative to ragno/<robot>/
+    type_name: str  # protobuf full name, or liveliness / queryable
     qos: QoS = field(default_factory=QoS)
     rate_hz: float = 0.0
     producer: str = ""

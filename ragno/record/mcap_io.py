@@ -36,7 +36,7 @@ from ragno.msgs import MESSAGE_TYPES, keys
 from ragno.msgs.keyspec import ROOT, KeySpec
 
 PROTOBUF = "protobuf"
-RAW_ENCODING = "application/octet-stream"   # bytes of a key the registry does not know
+RAW_ENCODING = "application/octet-stream"  # bytes of a key the registry does not know
 LIBRARY = "ragno-mcap/1"
 MAGIC = b"\x89MCAP0\r\n"
 DEFAULT_CHUNK_SIZE = 2 * 1024 * 1024
@@ -104,7 +104,7 @@ def spec_for_key(key: str) -> KeySpec | None:
     if spec is not None:
         return spec
     for prefix, spec in _PER_SERVICE:
-        tail = rest[len(prefix):]
+        tail = rest[len(prefix) :]
         if rest.startswith(prefix) and tail and "/" not in tail:
             return spec
     return None
@@ -128,7 +128,7 @@ def stamp_ns(msg: Message) -> int | None:
 
 def seq_of(msg: Message) -> int:
     if "header" in msg.DESCRIPTOR.fields_by_name:
-        return msg.header.seq & 0xFFFFFFFF      # MCAP sequence is uint32
+        return msg.header.seq & 0xFFFFFFFF  # MCAP sequence is uint32
     return 0
 
 
@@ -136,28 +136,42 @@ def seq_of(msg: Message) -> int:
 class McapWriter:
     """An MCAP file with one channel per topic, protobuf schemas embedded, zstd chunks."""
 
-    def __init__(self, output: str | os.PathLike | IO[bytes], *,
-                 chunk_size: int = DEFAULT_CHUNK_SIZE, compression: str = "zstd",
-                 library: str = LIBRARY):
+    def __init__(
+        self,
+        output: str | os.PathLike | IO[bytes],
+        *,
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        compression: str = "zstd",
+        library: str = LIBRARY,
+    ):
         if isinstance(output, (str, os.PathLike)):
             self._f: IO[bytes] = open(output, "wb")
             self._own = True
         else:
             self._f, self._own = output, False
-        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}[compression]
+        comp = {
+            "zstd": CompressionType.ZSTD,
+            "lz4": CompressionType.LZ4,
+            "none": CompressionType.NONE,
+        }[compression]
         self._w = _Writer(self._f, chunk_size=chunk_size, compression=comp)
         self._w.start(profile="", library=library)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
-        self.types: dict[str, str | None] = {}          # topic -> schema name (None: raw)
+        self.types: dict[str, str | None] = {}  # topic -> schema name (None: raw)
         self.messages = 0
         self.finished = False
         self._size = 0
 
-    def channel(self, topic: str, type_name: str | None,
-                metadata: dict[str, str] | None = None, schema: Schema | None = None,
-                message_encoding: str | None = None, cls: type[Message] | None = None) -> int:
+    def channel(
+        self,
+        topic: str,
+        type_name: str | None,
+        metadata: dict[str, str] | None = None,
+        schema: Schema | None = None,
+        message_encoding: str | None = None,
+        cls: type[Message] | None = None,
+    ) -> int:
         """Channel id of a topic, declaring it (and its schema) on first use.
 
         `schema` (a record read from another file) is copied as is instead of being built
@@ -167,34 +181,42 @@ class McapWriter:
         if cid is not None:
             return cid
         if type_name is None:
-            cid = self._w.register_channel(topic, message_encoding or RAW_ENCODING, 0,
-                                           metadata or {})
+            cid = self._w.register_channel(
+                topic, message_encoding or RAW_ENCODING, 0, metadata or {}
+            )
         else:
             sid = self._schemas.get(type_name)
             if sid is None:
                 if schema is not None:
                     sid = self._w.register_schema(schema.name, schema.encoding, schema.data)
                 else:
-                    sid = self._w.register_schema(type_name, PROTOBUF,
-                                                  file_descriptor_set(cls or type_name))
+                    sid = self._w.register_schema(
+                        type_name, PROTOBUF, file_descriptor_set(cls or type_name)
+                    )
                 self._schemas[type_name] = sid
-            cid = self._w.register_channel(topic, message_encoding or PROTOBUF, sid,
-                                           metadata or {})
+            cid = self._w.register_channel(topic, message_encoding or PROTOBUF, sid, metadata or {})
         self._channels[topic] = cid
         self.types[topic] = type_name
         return cid
 
-    def write(self, channel_id: int, data: bytes, log_time: int, publish_time: int,
-              sequence: int = 0) -> None:
+    def write(
+        self, channel_id: int, data: bytes, log_time: int, publish_time: int, sequence: int = 0
+    ) -> None:
         self._w.add_message(channel_id, log_time, data, publish_time, sequence)
         self.messages += 1
 
-    def write_message(self, topic: str, msg: Message, log_time: int,
-                      publish_time: int | None = None) -> None:
+    def write_message(
+        self, topic: str, msg: Message, log_time: int, publish_time: int | None = None
+    ) -> None:
         """Write a protobuf message object (derived channels, tests, tools)."""
         cid = self.channel(topic, msg.DESCRIPTOR.full_name, cls=type(msg))
-        self.write(cid, msg.SerializeToString(), log_time,
-                   log_time if publish_time is None else publish_time, seq_of(msg))
+        self.write(
+            cid,
+            msg.SerializeToString(),
+            log_time,
+            log_time if publish_time is None else publish_time,
+            seq_of(msg),
+        )
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._w.add_metadata(name, {k: str(v) for k, v in data.items()})
@@ -208,7 +230,7 @@ class McapWriter:
         if not self.finished:
             try:
                 self._size = self._f.tell()
-            except (OSError, ValueError):   # a failed or closed stream: the last known size
+            except (OSError, ValueError):  # a failed or closed stream: the last known size
                 pass
         return self._size
 
@@ -238,10 +260,10 @@ class RecordedMessage:
     """One message of a recording, with its channel's topic and schema."""
 
     topic: str
-    schema_name: str | None     # protobuf full name; None on a raw channel
+    schema_name: str | None  # protobuf full name; None on a raw channel
     encoding: str
-    log_time: int               # ns, receive time (wall clock)
-    publish_time: int           # ns, the message's stamp (stack clock)
+    log_time: int  # ns, receive time (wall clock)
+    publish_time: int  # ns, the message's stamp (stack clock)
     sequence: int
     data: bytes
     schema_data: bytes | None = None
@@ -276,7 +298,7 @@ class ScanResult:
     start_ns: int | None = None
     end_ns: int | None = None
     truncated: bool = False
-    complete_bytes: int = 0     # bytes up to the last complete record
+    complete_bytes: int = 0  # bytes up to the last complete record
     bad_chunks: int = 0
 
 
@@ -298,11 +320,11 @@ class McapScan:
         while True:
             head = f.read(9)
             if len(head) < 9:
-                self.result.truncated = True   # no footer: the writer never finished
+                self.result.truncated = True  # no footer: the writer never finished
                 return
             opcode, length = struct.unpack("<BQ", head)
             if pos + 9 + length > size:
-                self.result.truncated = True   # the last record was cut
+                self.result.truncated = True  # the last record was cut
                 return
             body = f.read(length)
             pos += 9 + length
@@ -345,20 +367,33 @@ class McapScan:
                         sc = self.schemas.get(ch.schema_id)
                         res.messages += 1
                         res.per_topic[ch.topic] = res.per_topic.get(ch.topic, 0) + 1
-                        res.start_ns = rec.log_time if res.start_ns is None \
+                        res.start_ns = (
+                            rec.log_time
+                            if res.start_ns is None
                             else min(res.start_ns, rec.log_time)
-                        res.end_ns = rec.log_time if res.end_ns is None \
-                            else max(res.end_ns, rec.log_time)
-                        yield RecordedMessage(ch.topic, sc.name if sc else None,
-                                              ch.message_encoding, rec.log_time,
-                                              rec.publish_time, rec.sequence, rec.data,
-                                              sc.data if sc else None)
+                        )
+                        res.end_ns = (
+                            rec.log_time if res.end_ns is None else max(res.end_ns, rec.log_time)
+                        )
+                        yield RecordedMessage(
+                            ch.topic,
+                            sc.name if sc else None,
+                            ch.message_encoding,
+                            rec.log_time,
+                            rec.publish_time,
+                            rec.sequence,
+                            rec.data,
+                            sc.data if sc else None,
+                        )
                     elif isinstance(rec, Schema):
                         self.schemas[rec.id] = rec
                     elif isinstance(rec, Channel):
                         self.channels[rec.id] = rec
-                        res.types[rec.topic] = (self.schemas[rec.schema_id].name
-                                                if rec.schema_id in self.schemas else None)
+                        res.types[rec.topic] = (
+                            self.schemas[rec.schema_id].name
+                            if rec.schema_id in self.schemas
+                            else None
+                        )
                     elif isinstance(rec, Metadata):
                         self.metadata[rec.name] = dict(rec.metadata)
 
@@ -369,8 +404,9 @@ class McapScan:
         return self.result
 
 
-def read_messages(path: str | os.PathLike,
-                  topics: Iterable[str] | None = None) -> list[RecordedMessage]:
+def read_messages(
+    path: str | os.PathLike, topics: Iterable[str] | None = None
+) -> list[RecordedMessage]:
     """All (recoverable) messages of a file, in file order."""
     return list(McapScan(path).messages(topics))
 
@@ -384,15 +420,24 @@ def recover(path: str | os.PathLike, out: str | os.PathLike) -> ScanResult:
             cid = ids.get(m.topic)
             if cid is None:
                 ch = next(c for c in scan.channels.values() if c.topic == m.topic)
-                cid = ids[m.topic] = w.channel(m.topic, m.schema_name, dict(ch.metadata),
-                                               schema=scan.schemas.get(ch.schema_id),
-                                               message_encoding=ch.message_encoding)
+                cid = ids[m.topic] = w.channel(
+                    m.topic,
+                    m.schema_name,
+                    dict(ch.metadata),
+                    schema=scan.schemas.get(ch.schema_id),
+                    message_encoding=ch.message_encoding,
+                )
             w.write(cid, m.data, m.log_time, m.publish_time, m.sequence)
         for name, data in scan.metadata.items():
             w.add_metadata(name, data)
-        w.add_metadata("recovery", {"source": os.fspath(path),
-                                    "truncated": str(scan.result.truncated).lower(),
-                                    "complete_bytes": str(scan.result.complete_bytes)})
+        w.add_metadata(
+            "recovery",
+            {
+                "source": os.fspath(path),
+                "truncated": str(scan.result.truncated).lower(),
+                "complete_bytes": str(scan.result.complete_bytes),
+            },
+        )
     return scan.result
 
 
@@ -417,11 +462,13 @@ def summary(path: str | os.PathLike) -> FileSummary | None:
             s = reader.get_summary()
             if s is None or s.statistics is None:
                 return None
-            per_topic = {s.channels[cid].topic: n
-                         for cid, n in s.statistics.channel_message_counts.items()}
+            per_topic = {
+                s.channels[cid].topic: n for cid, n in s.statistics.channel_message_counts.items()
+            }
             meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
             st = s.statistics
-            return FileSummary(st.message_count, st.message_start_time, st.message_end_time,
-                               per_topic, meta)
+            return FileSummary(
+                st.message_count, st.message_start_time, st.message_end_time, per_topic, meta
+            )
     except (McapError, struct.error, OSError, ValueError):
         return None

@@ -30,24 +30,45 @@ _SKIP_DEFAULT = (keys.HEALTH, keys.LOG)
 def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", help="an MCAP recording (ragno record)")
     pace = parser.add_mutually_exclusive_group()
-    pace.add_argument("--speed", type=float, default=1.0,
-                      help="time scale: 2 = twice as fast (default 1, the original timing)")
-    pace.add_argument("--as-fast-as-possible", action="store_true",
-                      help="no waiting between messages (publishers then block, not drop)")
+    pace.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        help="time scale: 2 = twice as fast (default 1, the original timing)",
+    )
+    pace.add_argument(
+        "--as-fast-as-possible",
+        action="store_true",
+        help="no waiting between messages (publishers then block, not drop)",
+    )
     parser.add_argument("--loop", action="store_true", help="start again at the end")
-    parser.add_argument("--keys", metavar="EXPR",
-                        help="only keys matching these expressions, comma separated: absolute "
-                             "or relative to the recorded ragno/<robot>/ (default: all)")
-    parser.add_argument("--with-health-log", action="store_true",
-                        help="also republish the recorded health/* and log/*")
-    parser.add_argument("--block", action="store_true",
-                        help="reliable, blocking publishers for every key: nothing dropped on "
-                             "a congested link (default: each key's registry QoS)")
-    parser.add_argument("--wait-subscribers", type=float, default=0.0, metavar="S",
-                        help="wait up to S s for a subscriber of a replayed key to appear")
+    parser.add_argument(
+        "--keys",
+        metavar="EXPR",
+        help="only keys matching these expressions, comma separated: absolute "
+        "or relative to the recorded ragno/<robot>/ (default: all)",
+    )
+    parser.add_argument(
+        "--with-health-log",
+        action="store_true",
+        help="also republish the recorded health/* and log/*",
+    )
+    parser.add_argument(
+        "--block",
+        action="store_true",
+        help="reliable, blocking publishers for every key: nothing dropped on "
+        "a congested link (default: each key's registry QoS)",
+    )
+    parser.add_argument(
+        "--wait-subscribers",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="wait up to S s for a subscriber of a replayed key to appear",
+    )
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
-    add_node_args(parser)   # --robot NAME: the robot to publish as (rewrites the prefix)
+    add_node_args(parser)  # --robot NAME: the robot to publish as (rewrites the prefix)
 
 
 def recorded_robot(path: str) -> str | None:
@@ -74,8 +95,11 @@ class KeyFilter:
         self.exprs = []
         for part in (p.strip() for p in (exprs or "").split(",")):
             if part:
-                full = part if part.startswith(f"{ROOT}/") or robot is None \
+                full = (
+                    part
+                    if part.startswith(f"{ROOT}/") or robot is None
                     else f"{ROOT}/{robot}/{part}"
+                )
                 self.exprs.append(zenoh.KeyExpr(full))
         self.with_health_log = with_health_log
         self._cache: dict[str, bool] = {}
@@ -88,7 +112,7 @@ class KeyFilter:
 
     def _decide(self, topic: str) -> bool:
         if mcap_io.split_key(topic) is None:
-            return False            # derived channels (/tf ...) are not Zenoh keys
+            return False  # derived channels (/tf ...) are not Zenoh keys
         if not self.with_health_log and mcap_io.spec_for_key(topic) in _SKIP_DEFAULT:
             return False
         if self.exprs:
@@ -100,15 +124,23 @@ class KeyFilter:
 class Replayer:
     """Publishes a recording through a Node's session; counts what it sent."""
 
-    def __init__(self, node: Node, path: str, target_robot: str | None, keep: KeyFilter,
-                 speed: float, afap: bool, block: bool = False):
+    def __init__(
+        self,
+        node: Node,
+        path: str,
+        target_robot: str | None,
+        keep: KeyFilter,
+        speed: float,
+        afap: bool,
+        block: bool = False,
+    ):
         self.node, self.path, self.robot, self.keep = node, path, target_robot, keep
         self.speed, self.afap, self.block = speed, afap, block
         self._pubs: dict[str, tuple[zenoh.Publisher, str]] = {}
         self.sent: dict[str, int] = {}
         self.total = 0
-        self.position_s = 0.0      # recording time reached, s
-        self.lag_s = 0.0           # worst lateness against the schedule
+        self.position_s = 0.0  # recording time reached, s
+        self.lag_s = 0.0  # worst lateness against the schedule
 
     def publisher(self, topic: str) -> tuple[zenoh.Publisher, str]:
         """(publisher, key) of a recorded topic, with the registry's QoS for the key."""
@@ -117,7 +149,7 @@ class Replayer:
             key = mcap_io.rewrite_robot(topic, self.robot) if self.robot else topic
             spec = mcap_io.spec_for_key(topic)
             q = {}
-            if self.afap or self.block:   # unpaced: block rather than drop on a full link
+            if self.afap or self.block:  # unpaced: block rather than drop on a full link
                 q["congestion_control"] = zenoh.CongestionControl.BLOCK
             if self.block:
                 q["reliability"] = zenoh.Reliability.RELIABLE
@@ -178,8 +210,15 @@ def main(args: argparse.Namespace) -> int:
     duration = (info.end_ns - info.start_ns) * 1e-9 if info else None
     keep = KeyFilter(args.keys, original, args.with_health_log)
     with Node("replay", opts) as node:
-        rep = Replayer(node, path, target if target != original else None, keep,
-                       args.speed, args.as_fast_as_possible, args.block)
+        rep = Replayer(
+            node,
+            path,
+            target if target != original else None,
+            keep,
+            args.speed,
+            args.as_fast_as_possible,
+            args.block,
+        )
         if info is not None:
             rep.declare_all(info.per_topic)
         node.add_stat("messages", lambda: rep.total)
@@ -189,7 +228,7 @@ def main(args: argparse.Namespace) -> int:
             end = time.monotonic() + args.wait_subscribers
             while not rep.matched() and time.monotonic() < end and not node.stopping:
                 node.sleep(0.05)
-            node.sleep(0.5)   # matching is announced before every peer link is up
+            node.sleep(0.5)  # matching is announced before every peer link is up
         t0, last = time.monotonic(), [0.0]
         total_s = f"{duration:.1f}" if duration is not None else "?"
         pace = "as fast as possible" if args.as_fast_as_possible else f"x{args.speed:g}"
@@ -200,8 +239,11 @@ def main(args: argparse.Namespace) -> int:
             now = time.monotonic()
             if not args.quiet and now - last[0] >= 1.0:
                 last[0] = now
-                print(f"replay {rep.position_s:7.1f} / {total_s} s  {rep.total} messages  "
-                      f"({pace})", file=sys.stderr, flush=True)
+                print(
+                    f"replay {rep.position_s:7.1f} / {total_s} s  {rep.total} messages  ({pace})",
+                    file=sys.stderr,
+                    flush=True,
+                )
 
         passes = 0
         while rep.play_once(progress):
@@ -209,16 +251,27 @@ def main(args: argparse.Namespace) -> int:
             if not args.loop:
                 break
         took = time.monotonic() - t0
-        result = {"file": path, "messages": rep.total, "keys": len(rep.sent), "passes": passes,
-                  "seconds": round(took, 3), "recording_s": duration,
-                  "robot": target, "recorded_robot": original, "max_lag_s": round(rep.lag_s, 4),
-                  "per_key": rep.sent, "stopped": node.stopping}
+        result = {
+            "file": path,
+            "messages": rep.total,
+            "keys": len(rep.sent),
+            "passes": passes,
+            "seconds": round(took, 3),
+            "recording_s": duration,
+            "robot": target,
+            "recorded_robot": original,
+            "max_lag_s": round(rep.lag_s, 4),
+            "per_key": rep.sent,
+            "stopped": node.stopping,
+        }
         if args.json:
             print(json.dumps(result, indent=2))
         else:
-            print(f"replayed {rep.total} messages on {len(rep.sent)} keys in {took:.2f} s "
-                  f"({passes} pass{'es' if passes != 1 else ''}, recording {total_s} s, "
-                  f"{pace}, worst lag {rep.lag_s * 1e3:.1f} ms){rewrite}")
+            print(
+                f"replayed {rep.total} messages on {len(rep.sent)} keys in {took:.2f} s "
+                f"({passes} pass{'es' if passes != 1 else ''}, recording {total_s} s, "
+                f"{pace}, worst lag {rep.lag_s * 1e3:.1f} ms){rewrite}"
+            )
             for key, n in sorted(rep.sent.items()):
                 print(f"  {n:8d}  {key}")
     return 0

@@ -207,7 +207,9 @@ def _base_transform(i: int) -> np.ndarray:
     return t
 
 
-BASE_TRANSFORMS: np.ndarray = _frozen(np.stack([_base_transform(i) for i in range(len(ROBOT.legs))]))
+BASE_TRANSFORMS: np.ndarray = _frozen(
+    np.stack([_base_transform(i) for i in range(len(ROBOT.legs))])
+)
 """(6, 4, 4) body <- leg base transforms, read-only (`leg_base_transforms` gives a copy)."""
 
 

@@ -169,15 +169,23 @@ class _MdhFixed:
     """
 
     def __init__(self, sides: tuple[str, ...]):
-        tables = np.stack([mdh_table(side) for side in sides])           # (n, 4, 4)
+        tables = np.stack([mdh_table(side) for side in sides])  # (n, 4, 4)
         cs = np.array([[_cos_sin_exact(al) for al in tab[:, 0]] for tab in tables])
         th0, a, d = tables[..., 2], tables[..., 1], tables[..., 3]
         ca, sa = cs[..., 0], cs[..., 1]
         # A_i at q = 0 (th0 + 0.0, as _mdh_matrix gets for q_4), then the entries that
         # depend on q_1..q_3 cleared: chain writes them
-        t = np.stack([np.stack([_mdh_matrix(alpha, a[n, k], th0[n, k] + 0.0, d[n, k])
-                                for k, alpha in enumerate(tables[n, :, 0])])
-                      for n in range(len(sides))])                       # (n, 4, 4, 4)
+        t = np.stack(
+            [
+                np.stack(
+                    [
+                        _mdh_matrix(alpha, a[n, k], th0[n, k] + 0.0, d[n, k])
+                        for k, alpha in enumerate(tables[n, :, 0])
+                    ]
+                )
+                for n in range(len(sides))
+            ]
+        )  # (n, 4, 4, 4)
         t[:, :3, 0:3, 0:2] = 0.0
         self.template = t if len(sides) > 1 else t[0]
         self.th0 = (th0 if len(sides) > 1 else th0[0])[..., :3]

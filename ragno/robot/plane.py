@@ -71,8 +71,13 @@ def segment_polygon_distance(a: Point, b: Point, poly: Sequence[Point]) -> float
     for c, d in _edges(poly):
         if _segments_cross(a, b, c, d):
             return 0.0
-        best = min(best, _point_segment(a, c, d), _point_segment(b, c, d),
-                   _point_segment(c, a, b), _point_segment(d, a, b))
+        best = min(
+            best,
+            _point_segment(a, c, d),
+            _point_segment(b, c, d),
+            _point_segment(c, a, b),
+            _point_segment(d, a, b),
+        )
     return best
 
 

@@ -90,7 +90,7 @@ def polygon_margin(point, feet, contact=None) -> np.ndarray:
     # feet out of contact may be NaN (e.g. a swing leg's failed IK): they must not count
     f = np.where(c[..., None], np.broadcast_to(f, shape + (n, 2)).reshape(nb, n, 2), 0.0)
     scale = max(float(np.max(np.abs(f), initial=0.0)), 1e-9)
-    f0, f1 = f[..., 0], f[..., 1]                           # (B, n)
+    f0, f1 = f[..., 0], f[..., 1]  # (B, n)
     if nb and (c[1:] == c[0]).all():
         # The same feet down in every pose (the guard's look-ahead): only they can make
         # an edge or fail a side test, so the rest are dropped (5 of 30 pairs for 3).
@@ -100,10 +100,15 @@ def polygon_margin(point, feet, contact=None) -> np.ndarray:
         f0, f1, c, n = f0[:, keep], f1[:, keep], c[:, keep], len(keep)
         if nb <= 4 and np.isfinite(f0).all() and np.isfinite(f1).all() and np.isfinite(xb).all():
             # one pose a tick (the guard): plain floats, the same operations, 5x faster
-            return np.array([_margin_floats(float(xb[b, 0]), float(xb[b, 1]), f0[b].tolist(),
-                                            f1[b].tolist(), scale) for b in range(nb)]
-                            ).reshape(shape)
-    x0, x1 = xb[:, 0:1], xb[:, 1:2]                         # (B, 1)
+            return np.array(
+                [
+                    _margin_floats(
+                        float(xb[b, 0]), float(xb[b, 1]), f0[b].tolist(), f1[b].tolist(), scale
+                    )
+                    for b in range(nb)
+                ]
+            ).reshape(shape)
+    x0, x1 = xb[:, 0:1], xb[:, 1:2]  # (B, 1)
     ii, jj = _pairs(n)
     step = max(1, _CHUNK // max(1, len(ii)))
     if nb <= step:
@@ -157,20 +162,21 @@ def _margin_rows(x0, x1, f0, f1, c, scale: float, ii, jj) -> np.ndarray:
     """polygon_margin of B flat poses: point x0, x1 (B, 1), feet f0, f1 (B, n), contact
     c (B, n) bool, non-contact feet zeroed; scale as polygon_margin computed it."""
     n = f0.shape[-1]
-    a0, a1 = f0[:, ii], f1[:, ii]                           # (B, m) edge starts
-    e0, e1 = f0[:, jj] - a0, f1[:, jj] - a1                 # edge vectors
-    length = np.sqrt(e0 * e0 + e1 * e1)                     # = np.linalg.norm, bit for bit
+    a0, a1 = f0[:, ii], f1[:, ii]  # (B, m) edge starts
+    e0, e1 = f0[:, jj] - a0, f1[:, jj] - a1  # edge vectors
+    length = np.sqrt(e0 * e0 + e1 * e1)  # = np.linalg.norm, bit for bit
     # side[b, m, k]: cross(e, f_k - a) >= 0 means foot k is left of (or on) edge m
     thr = -1e-12 * scale * scale
-    if len(e0) * len(ii) * n <= 4096:   # a few poses: all at once, fewest numpy calls
-        side = (e0[:, :, None] * (f1[:, None, :] - a1[:, :, None])
-                - e1[:, :, None] * (f0[:, None, :] - a0[:, :, None]))
+    if len(e0) * len(ii) * n <= 4096:  # a few poses: all at once, fewest numpy calls
+        side = e0[:, :, None] * (f1[:, None, :] - a1[:, :, None]) - e1[:, :, None] * (
+            f0[:, None, :] - a0[:, :, None]
+        )
         left = ((side >= thr) | ~c[:, None, :]).all(axis=-1)
-    else:                               # many: foot by foot, 1/n the memory, 5x faster
+    else:  # many: foot by foot, 1/n the memory, 5x faster
         left = np.ones(e0.shape, dtype=bool)
         for k in range(n):
-            side = e0 * (f1[:, k:k + 1] - a1) - e1 * (f0[:, k:k + 1] - a0)
-            left &= (side >= thr) | ~c[:, k:k + 1]
+            side = e0 * (f1[:, k : k + 1] - a1) - e1 * (f0[:, k : k + 1] - a0)
+            left &= (side >= thr) | ~c[:, k : k + 1]
     edge = c[:, ii] & c[:, jj] & left & (length > 1e-12 * scale)
     rx0, rx1 = x0 - a0, x1 - a1
     line = (e0 * rx1 - e1 * rx0) / np.where(edge, length, 1.0)
@@ -196,7 +202,7 @@ def _margin_rows(x0, x1, f0, f1, c, scale: float, ii, jj) -> np.ndarray:
 # Per leg (6,): side sign, the base rotation's entries and translation, and per link
 # mass and centre of mass (right-leg link frames; the left mirror negates z), once.
 _S = np.array([1.0 if side == "right" else -1.0 for side in SIDES])
-_R = _BASES[:, :3, :3]                   # body <- base: [[c, -+s, 0], [s, +-c, 0], [0, 0, +-1]]
+_R = _BASES[:, :3, :3]  # body <- base: [[c, -+s, 0], [s, +-c, 0], [0, 0, +-1]]
 _T = _BASES[:, :3, 3]
 _LINK_MASS = tuple(link.mass for link in ROBOT.links)
 _LINK_COM = [np.array([link_inertial(j, side).com for side in SIDES]).T for j in range(3)]
@@ -219,8 +225,7 @@ def _rotate(x, y, z):
     The base rotations have exact zeros (a yaw, then for left legs the flip about x),
     so only their non-zero terms are formed.
     """
-    return (_R[:, 0, 0] * x + _R[:, 0, 1] * y, _R[:, 1, 0] * x + _R[:, 1, 1] * y,
-            _R[:, 2, 2] * z)
+    return (_R[:, 0, 0] * x + _R[:, 0, 1] * y, _R[:, 1, 0] * x + _R[:, 1, 1] * y, _R[:, 2, 2] * z)
 
 
 def _to_body(out, x, y, z) -> None:
@@ -246,16 +251,16 @@ class _Legs:
         self.c2, self.s2 = np.cos(q2), np.sin(q2)
         q23 = q2 + q3
         self.c23, self.s23 = np.cos(q23), np.sin(q23)
-        self.rho2 = L1 + L2 * self.c2       # knee: radial reach from the hip-yaw axis
-        self.h2 = L2 * self.s2              # knee: height in the leg plane (right leg)
+        self.rho2 = L1 + L2 * self.c2  # knee: radial reach from the hip-yaw axis
+        self.h2 = L2 * self.s2  # knee: height in the leg plane (right leg)
 
     def _in_plane(self, ct, st, com, rho0, h0):
         """Point com (3 x (6,)) of link frame 2 or 3 (angle ct, st in the leg plane,
         origin at radius rho0 and height h0 there) -> base frame x, y, z."""
         cx, cy, cz = com
-        u = rho0 + (ct * cx - st * cy)      # radial, along the leg
-        v = h0 + (st * cx + ct * cy)        # up in the leg plane (right leg)
-        w = -_S * cz                        # Rx(s pi/2) turns frame z into -s y1
+        u = rho0 + (ct * cx - st * cy)  # radial, along the leg
+        v = h0 + (st * cx + ct * cy)  # up in the leg plane (right leg)
+        w = -_S * cz  # Rx(s pi/2) turns frame z into -s y1
         return self.c1 * u - self.s1 * w, self.s1 * u + self.c1 * w, _S * v
 
     def points(self) -> np.ndarray:
@@ -264,7 +269,7 @@ class _Legs:
         rho = rho2 + L3 * self.c23
         h = self.h2 + L3 * self.s23
         out = np.empty(c1.shape + (4, 3))
-        out[..., 0, :] = _T                                             # on the mount
+        out[..., 0, :] = _T  # on the mount
         _to_body(out[..., 1, :], L1 * c1, L1 * s1, 0.0)
         _to_body(out[..., 2, :], rho2 * c1, rho2 * s1, _S * self.h2)
         _to_body(out[..., 3, :], c1 * rho + s1 * D, s1 * rho - c1 * D, _S * h)  # = leg_fk
@@ -274,15 +279,24 @@ class _Legs:
         """(..., 3): the sum over legs and links of mass x link CoM, body frame."""
         c1, s1 = self.c1, self.s1
         cx, cy, cz = _LINK_COM[0]
-        links = ((c1 * cx - s1 * cy, s1 * cx + c1 * cy, cz),          # coxa: Rz(q1)
-                 self._in_plane(self.c2, self.s2, _LINK_COM[1], L1, 0.0),
-                 self._in_plane(self.c23, self.s23, _LINK_COM[2], self.rho2, self.h2))
-        mx, my, mz = (sum(m * p[k] for m, p in zip(_LINK_MASS, links, strict=True))
-                      for k in range(3))
+        links = (
+            (c1 * cx - s1 * cy, s1 * cx + c1 * cy, cz),  # coxa: Rz(q1)
+            self._in_plane(self.c2, self.s2, _LINK_COM[1], L1, 0.0),
+            self._in_plane(self.c23, self.s23, _LINK_COM[2], self.rho2, self.h2),
+        )
+        mx, my, mz = (
+            sum(m * p[k] for m, p in zip(_LINK_MASS, links, strict=True)) for k in range(3)
+        )
         bx, by, bz = _rotate(mx, my, mz)
         m = sum(_LINK_MASS)  # each leg's link masses, carried by its mount's position
-        return np.stack([(bx + m * _T[:, 0]).sum(axis=-1), (by + m * _T[:, 1]).sum(axis=-1),
-                         (bz + m * _T[:, 2]).sum(axis=-1)], axis=-1)
+        return np.stack(
+            [
+                (bx + m * _T[:, 0]).sum(axis=-1),
+                (by + m * _T[:, 1]).sum(axis=-1),
+                (bz + m * _T[:, 2]).sum(axis=-1),
+            ],
+            axis=-1,
+        )
 
 
 def center_of_mass(q18, body_pose=None) -> np.ndarray:
@@ -399,12 +413,17 @@ def adjacent_leg_clearance(q18) -> np.ndarray:
     # pages: twice as fast as one pass over the limiter's 576 poses.
     step = max(1, _CHUNK // len(_PAIR_RAD))
     for r in range(0, pts.shape[1], step):
-        p = pts[:, r:r + step]
-        dist = _segment_distance(
-            p[..., _PAIR_LA, _PAIR_JA], p[..., _PAIR_LA, _PAIR_JA + 1],
-            p[..., _PAIR_LB, _PAIR_JB], p[..., _PAIR_LB, _PAIR_JB + 1],
-        ) - _PAIR_RAD
-        out[r:r + step] = dist.reshape(dist.shape[:-1] + (len(ADJACENT_LEGS), 9)).min(axis=-1)
+        p = pts[:, r : r + step]
+        dist = (
+            _segment_distance(
+                p[..., _PAIR_LA, _PAIR_JA],
+                p[..., _PAIR_LA, _PAIR_JA + 1],
+                p[..., _PAIR_LB, _PAIR_JB],
+                p[..., _PAIR_LB, _PAIR_JB + 1],
+            )
+            - _PAIR_RAD
+        )
+        out[r : r + step] = dist.reshape(dist.shape[:-1] + (len(ADJACENT_LEGS), 9)).min(axis=-1)
     return out.reshape(shape + (len(ADJACENT_LEGS),))
 
 

@@ -13,8 +13,8 @@ from ragno.msgs.keyspec import KeySpec
 
 N_LEGS = 6
 N_JOINTS = 18
-MAX_LINEAR_SPEED = 2.0    # m/s: anything faster is not a command for this robot
-MAX_YAW_RATE = 10.0       # rad/s
+MAX_LINEAR_SPEED = 2.0  # m/s: anything faster is not a command for this robot
+MAX_YAW_RATE = 10.0  # rad/s
 _FLOATS = (FieldDescriptor.TYPE_DOUBLE, FieldDescriptor.TYPE_FLOAT)
 
 
@@ -39,7 +39,7 @@ def _check_finite(msg: Message, path: str = "") -> None:
         value = getattr(msg, name)
         if kind == _FLOAT:
             if repeated:
-                if not all(map(math.isfinite, value)):      # a C loop; find it only if bad
+                if not all(map(math.isfinite, value)):  # a C loop; find it only if bad
                     i = next(i for i, v in enumerate(value) if not math.isfinite(v))
                     raise MessageError(f"field {path}{name}[{i}] is {value[i]}")
             elif not math.isfinite(value):
@@ -65,7 +65,7 @@ def _plan(desc) -> tuple:
     contains itself is not walked into (the schemas have none)."""
     plan = _PLANS.get(desc)
     if plan is None:
-        _PLANS[desc] = ()            # a recursive type ends here while it is planned
+        _PLANS[desc] = ()  # a recursive type ends here while it is planned
         out = []
         for fd in desc.fields:
             if fd.type in _FLOATS:
@@ -108,7 +108,7 @@ def _need_len(name: str, values, n: int, allow_empty: bool = False) -> None:
 
 
 def _validate_joint_command(m) -> None:
-    position = m.position[:]            # one C copy to a list, iterated three times
+    position = m.position[:]  # one C copy to a list, iterated three times
     if not (m.hold or m.relax) or len(position):
         _need_len("position", position, N_JOINTS)
         low, high = _joint_bounds()
@@ -118,7 +118,8 @@ def _validate_joint_command(m) -> None:
                 if not lo - 1e-9 <= q <= hi + 1e-9:
                     raise MessageError(
                         f"position[{i}] (leg {i // 3} joint {i % 3}) = {q:.4f} rad is outside "
-                        f"the servo range [{lo:.4f}, {hi:.4f}]")
+                        f"the servo range [{lo:.4f}, {hi:.4f}]"
+                    )
     _need_len("mode", m.mode, N_LEGS, allow_empty=True)
 
 
@@ -180,7 +181,7 @@ _VALIDATORS = {
 }
 
 
-_RULES: dict = {}     # descriptor -> (needs a header, its validator): cached per type
+_RULES: dict = {}  # descriptor -> (needs a header, its validator): cached per type
 
 
 def validate(msg: Message) -> None:
@@ -191,7 +192,8 @@ def validate(msg: Message) -> None:
         type_name = desc.full_name
         rules = _RULES[desc] = (
             type_name.startswith("ragno.") and "header" in desc.fields_by_name,
-            _VALIDATORS.get(type_name))
+            _VALIDATORS.get(type_name),
+        )
     needs_header, check = rules
     try:
         if needs_header and not msg.HasField("header"):

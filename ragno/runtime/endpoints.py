@@ -16,18 +16,29 @@ from ragno.runtime import codec
 if TYPE_CHECKING:
     from ragno.runtime.node import Node
 
-_PRIORITY = {n.lower(): getattr(zenoh.Priority, n) for n in
-             ("REAL_TIME", "INTERACTIVE_HIGH", "INTERACTIVE_LOW", "DATA_HIGH", "DATA",
-              "DATA_LOW", "BACKGROUND")}
+_PRIORITY = {
+    n.lower(): getattr(zenoh.Priority, n)
+    for n in (
+        "REAL_TIME",
+        "INTERACTIVE_HIGH",
+        "INTERACTIVE_LOW",
+        "DATA_HIGH",
+        "DATA",
+        "DATA_LOW",
+        "BACKGROUND",
+    )
+}
 
 
 def _qos_kwargs(q: QoS) -> dict[str, Any]:
     return {
         "priority": _PRIORITY[q.priority],
-        "congestion_control": zenoh.CongestionControl.BLOCK if q.congestion == "block"
+        "congestion_control": zenoh.CongestionControl.BLOCK
+        if q.congestion == "block"
         else zenoh.CongestionControl.DROP,
         "express": q.express,
-        "reliability": zenoh.Reliability.RELIABLE if q.reliability == "reliable"
+        "reliability": zenoh.Reliability.RELIABLE
+        if q.reliability == "reliable"
         else zenoh.Reliability.BEST_EFFORT,
     }
 
@@ -47,8 +58,9 @@ class Publisher:
 
     def put(self, msg, stamp: float | None = None) -> None:
         if not isinstance(msg, self._cls):
-            raise TypeError(f"{self.key} carries {self.spec.type_name}, not "
-                            f"{type(msg).DESCRIPTOR.full_name}")
+            raise TypeError(
+                f"{self.key} carries {self.spec.type_name}, not {type(msg).DESCRIPTOR.full_name}"
+            )
         self.seq += 1
         t = self._node.now() if stamp is None else stamp
         header = getattr(msg, "header", None)
@@ -117,7 +129,7 @@ class Inbox:
         out = []
         q = self._q
         while q:
-            msg = self._decode(q.popleft())      # deque.popleft is atomic
+            msg = self._decode(q.popleft())  # deque.popleft is atomic
             if msg is not None:
                 out.append(msg)
         return out
@@ -170,5 +182,3 @@ class Latest:
 
     def age(self) -> float:
         return float("inf") if self._msg is None else time.monotonic() - self.received_at
-
-

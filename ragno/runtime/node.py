@@ -44,12 +44,28 @@ from ragno.msgs.keyspec import KeySpec, QoS
 from ragno.runtime import codec
 from ragno.runtime.endpoints import Inbox, Latest, Publisher, _qos_kwargs
 
-__all__ = ["Inbox", "Latest", "MODES", "Node", "NodeOptions", "Publisher", "add_node_args",
-           "node_options_from_args", "open_session", "run_main", "setup_logging"]
+__all__ = [
+    "Inbox",
+    "Latest",
+    "MODES",
+    "Node",
+    "NodeOptions",
+    "Publisher",
+    "add_node_args",
+    "node_options_from_args",
+    "open_session",
+    "run_main",
+    "setup_logging",
+]
 
 MODES = ("peer", "client", "router")
-_LOG_LEVEL = {logging.DEBUG: 1, logging.INFO: 2, logging.WARNING: 3, logging.ERROR: 4,
-              logging.CRITICAL: 5}
+_LOG_LEVEL = {
+    logging.DEBUG: 1,
+    logging.INFO: 2,
+    logging.WARNING: 3,
+    logging.ERROR: 4,
+    logging.CRITICAL: 5,
+}
 
 
 @dataclass
@@ -57,11 +73,11 @@ class NodeOptions:
     """Where and how a node connects. From RAGNO_* environment variables and flags."""
 
     robot: str = keys.ROBOT_DEFAULT
-    mode: str = "peer"                 # peer | client | router
-    connect: list[str] = field(default_factory=list)   # e.g. tcp/10.0.0.2:7447
+    mode: str = "peer"  # peer | client | router
+    connect: list[str] = field(default_factory=list)  # e.g. tcp/10.0.0.2:7447
     listen: list[str] = field(default_factory=list)
-    zenoh_config: str | None = None    # a Zenoh JSON5 config file, applied first
-    multicast: bool = True             # multicast scouting (peers find each other)
+    zenoh_config: str | None = None  # a Zenoh JSON5 config file, applied first
+    multicast: bool = True  # multicast scouting (peers find each other)
     health_period: float = 1.0
 
     @classmethod
@@ -81,8 +97,10 @@ class NodeOptions:
 
     def check(self) -> None:
         if self.mode not in MODES:
-            raise ConfigError(f"zenoh mode {self.mode!r} is not one of {', '.join(MODES)} "
-                              "(RAGNO_ZENOH_MODE / --zenoh-mode)")
+            raise ConfigError(
+                f"zenoh mode {self.mode!r} is not one of {', '.join(MODES)} "
+                "(RAGNO_ZENOH_MODE / --zenoh-mode)"
+            )
         if not self.robot or "/" in self.robot or "*" in self.robot:
             raise ConfigError(f"robot name {self.robot!r}: one path segment, no wildcards")
         for ep in self.connect + self.listen:
@@ -91,8 +109,10 @@ class NodeOptions:
         if self.zenoh_config and not os.path.isfile(self.zenoh_config):
             raise ConfigError(f"zenoh config file {self.zenoh_config} does not exist")
         if self.mode == "client" and not self.connect:
-            raise ConfigError("client mode needs a router to connect to "
-                              "(RAGNO_ZENOH_CONNECT=tcp/host:7447 or --connect)")
+            raise ConfigError(
+                "client mode needs a router to connect to "
+                "(RAGNO_ZENOH_CONNECT=tcp/host:7447 or --connect)"
+            )
 
     def zenoh_config_obj(self) -> zenoh.Config:
         conf = zenoh.Config.from_file(self.zenoh_config) if self.zenoh_config else zenoh.Config()
@@ -106,8 +126,9 @@ class NodeOptions:
         return conf
 
 
-def open_session(opts: NodeOptions, log: logging.Logger | None = None,
-                 stop: threading.Event | None = None) -> zenoh.Session:
+def open_session(
+    opts: NodeOptions, log: logging.Logger | None = None, stop: threading.Event | None = None
+) -> zenoh.Session:
     """Open a Zenoh session; a client waits (up to RAGNO_ZENOH_WAIT s, default 30) for its
     router so that services may start before the router in any order."""
     wait = float(os.environ.get("RAGNO_ZENOH_WAIT", "30"))
@@ -117,10 +138,14 @@ def open_session(opts: NodeOptions, log: logging.Logger | None = None,
         try:
             return zenoh.open(opts.zenoh_config_obj())
         except zenoh.ZError as exc:
-            if opts.mode != "client" or time.monotonic() + delay > deadline or \
-                    (stop is not None and stop.is_set()):
-                raise ConfigError(f"cannot open a Zenoh {opts.mode} session "
-                                  f"(connect={opts.connect}): {exc}") from None
+            if (
+                opts.mode != "client"
+                or time.monotonic() + delay > deadline
+                or (stop is not None and stop.is_set())
+            ):
+                raise ConfigError(
+                    f"cannot open a Zenoh {opts.mode} session (connect={opts.connect}): {exc}"
+                ) from None
             if log:
                 log.info("waiting for the router at %s ...", ", ".join(opts.connect))
             time.sleep(delay)
@@ -128,12 +153,18 @@ def open_session(opts: NodeOptions, log: logging.Logger | None = None,
 
 
 def add_node_args(parser: argparse.ArgumentParser) -> None:
-    g = parser.add_argument_group("zenoh (defaults from RAGNO_ROBOT, RAGNO_ZENOH_MODE, "
-                                  "RAGNO_ZENOH_CONNECT, RAGNO_ZENOH_LISTEN, RAGNO_ZENOH_CONFIG)")
+    g = parser.add_argument_group(
+        "zenoh (defaults from RAGNO_ROBOT, RAGNO_ZENOH_MODE, "
+        "RAGNO_ZENOH_CONNECT, RAGNO_ZENOH_LISTEN, RAGNO_ZENOH_CONFIG)"
+    )
     g.add_argument("--robot", help="robot name, the key prefix ragno/<robot>/ (default ragno1)")
     g.add_argument("--zenoh-mode", choices=MODES, help="peer (default), client or router")
-    g.add_argument("--connect", action="append", metavar="ENDPOINT",
-                   help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    g.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
     g.add_argument("--listen", action="append", metavar="ENDPOINT", help="endpoint to listen on")
     g.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 configuration file")
 
@@ -165,8 +196,13 @@ class _ZenohLogHandler(logging.Handler):
             return
         self._busy.on = True
         try:
-            msg = Log(level=_LOG_LEVEL.get(record.levelno, 2), message=record.getMessage(),
-                      name=self.node.service, file=record.pathname, line=record.lineno)
+            msg = Log(
+                level=_LOG_LEVEL.get(record.levelno, 2),
+                message=record.getMessage(),
+                name=self.node.service,
+                file=record.pathname,
+                line=record.lineno,
+            )
             self.node._log_pub.put(msg)
         except Exception:  # noqa: BLE001 - logging must never take a service down
             pass
@@ -177,10 +213,14 @@ class _ZenohLogHandler(logging.Handler):
 class Node:
     """One service's presence on the stack. Use as a context manager."""
 
-    def __init__(self, service: str, options: NodeOptions | None = None,
-                 params: Config | None = None,
-                 on_params: Callable[[Config], None] | None = None,
-                 install_signals: bool = True):
+    def __init__(
+        self,
+        service: str,
+        options: NodeOptions | None = None,
+        params: Config | None = None,
+        on_params: Callable[[Config], None] | None = None,
+        install_signals: bool = True,
+    ):
         self.service = service
         self.options = options or NodeOptions.from_env()
         self.robot = self.options.robot
@@ -208,19 +248,28 @@ class Node:
                 signal.signal(sig, self._on_signal)
         self.session = open_session(self.options, self.log, self.stop_event)
         self._token = None
-        self._entities.append(self.session.declare_queryable(
-            keys.PARAMS.expr(self.robot, self.service), self._on_query))
+        self._entities.append(
+            self.session.declare_queryable(
+                keys.PARAMS.expr(self.robot, self.service), self._on_query
+            )
+        )
         self._health_pub = self.publisher(keys.HEALTH)
         self._log_pub = self.publisher(keys.LOG)
         self._log_handler = _ZenohLogHandler(self)
         self.log.addHandler(self._log_handler)
-        self.log.info("%s up: robot=%s mode=%s connect=%s listen=%s", self.service, self.robot,
-                      self.options.mode, self.options.connect or "-",
-                      self.options.listen or "-")
+        self.log.info(
+            "%s up: robot=%s mode=%s connect=%s listen=%s",
+            self.service,
+            self.robot,
+            self.options.mode,
+            self.options.connect or "-",
+            self.options.listen or "-",
+        )
         if self.params is not None:
             self.log.info("%s config: %s", self.service, self.params.describe())
-        self._health_thread = threading.Thread(target=self._health_loop, daemon=True,
-                                               name=f"{self.service}-health")
+        self._health_thread = threading.Thread(
+            target=self._health_loop, daemon=True, name=f"{self.service}-health"
+        )
         self._health_thread.start()
         return self
 
@@ -256,7 +305,8 @@ class Node:
         """
         if self._token is None and self.session is not None:
             self._token = self.session.liveliness().declare_token(
-                keys.ALIVE.expr(self.robot, self.service))
+                keys.ALIVE.expr(self.robot, self.service)
+            )
             self.log.info("%s ready", self.service)
 
     def spin(self) -> None:
@@ -296,7 +346,7 @@ class Node:
             n += 1
             nxt += period
             delay = nxt - time.monotonic()
-            if delay < -period:          # fell behind by more than a tick: re-anchor
+            if delay < -period:  # fell behind by more than a tick: re-anchor
                 nxt = time.monotonic()
                 delay = 0.0
             if self.stop_event.wait(max(0.0, delay)):
@@ -311,8 +361,9 @@ class Node:
         return self._clock()
 
     # -- pub/sub ----------------------------------------------------------------------
-    def publisher(self, spec: KeySpec, service: str | None = None,
-                  validate: bool = True) -> Publisher:
+    def publisher(
+        self, spec: KeySpec, service: str | None = None, validate: bool = True
+    ) -> Publisher:
         """A typed publisher. `validate=False` skips the sender-side check for a hot path
         whose messages the producer builds itself (receivers always validate); commands
         to the robot keep it."""
@@ -321,8 +372,13 @@ class Node:
         self._entities.append(pub)
         return pub
 
-    def subscribe(self, spec: KeySpec, callback: Callable[[Any], None],
-                  service: str | None = None, raw_key: bool = False):
+    def subscribe(
+        self,
+        spec: KeySpec,
+        callback: Callable[[Any], None],
+        service: str | None = None,
+        raw_key: bool = False,
+    ):
         """Deliver validated messages of `spec` to `callback(msg)` (or `(msg, key)`)."""
         if spec.per_service and service is None:
             key = spec.wildcard(self.robot)
@@ -352,8 +408,11 @@ class Node:
 
     def inbox(self, spec: KeySpec, service: str | None = None, maxlen: int = 10000) -> Inbox:
         """Validated messages of `spec`, queued for a loop to `get()`/`drain()` (Inbox)."""
-        key = spec.wildcard(self.robot) if spec.per_service and service is None \
+        key = (
+            spec.wildcard(self.robot)
+            if spec.per_service and service is None
             else spec.expr(self.robot, service)
+        )
         box = Inbox(self, spec, maxlen)
         self._entities.append(self.session.declare_subscriber(key, box._on_sample))
         return box
@@ -397,8 +456,12 @@ class Node:
             self._publish_health()
 
     def _publish_health(self) -> None:
-        h = Health(service=self.service, state=self._state, detail=self._detail,
-                   uptime=time.monotonic() - self._started)
+        h = Health(
+            service=self.service,
+            state=self._state,
+            detail=self._detail,
+            uptime=time.monotonic() - self._started,
+        )
         for name, fn in self._stats.items():
             try:
                 v = float(fn())
@@ -441,8 +504,10 @@ class Node:
                     self._on_params(new)
                 self.params = new
                 self.log.info("%s parameters set: %s", self.service, changes)
-            body = {"service": self.service,
-                    "params": self.params.to_dict() if self.params is not None else {}}
+            body = {
+                "service": self.service,
+                "params": self.params.to_dict() if self.params is not None else {},
+            }
             query.reply(query.key_expr, json.dumps(body))
         except (ConfigError, ValueError) as exc:
             query.reply_err(json.dumps({"error": str(exc)}))
@@ -461,10 +526,13 @@ def setup_logging(level: str | None = None) -> None:
         return
     _LOGGING_READY = True
     logging.basicConfig(
-        level=getattr(logging, (level or os.environ.get("RAGNO_LOG", "INFO")).upper(),
-                      logging.INFO),
+        level=getattr(
+            logging, (level or os.environ.get("RAGNO_LOG", "INFO")).upper(), logging.INFO
+        ),
         format="%(asctime)s.%(msecs)03d %(levelname)-5s %(name)s: %(message)s",
-        datefmt="%H:%M:%S", stream=sys.stderr)
+        datefmt="%H:%M:%S",
+        stream=sys.stderr,
+    )
 
 
 def run_main(main: Callable[..., int], *args: Any) -> int:

@@ -57,16 +57,26 @@ class Fields:
     def __init__(self, cls):
         self.type_name = cls.DESCRIPTOR.full_name
         for fd in cls.DESCRIPTOR.fields:
-            if fd.type in (FieldDescriptor.TYPE_DOUBLE, FieldDescriptor.TYPE_FIXED64,
-                           FieldDescriptor.TYPE_SFIXED64):
+            if fd.type in (
+                FieldDescriptor.TYPE_DOUBLE,
+                FieldDescriptor.TYPE_FIXED64,
+                FieldDescriptor.TYPE_SFIXED64,
+            ):
                 wire = _I64
-            elif fd.type in (FieldDescriptor.TYPE_FLOAT, FieldDescriptor.TYPE_FIXED32,
-                             FieldDescriptor.TYPE_SFIXED32, FieldDescriptor.TYPE_SINT32,
-                             FieldDescriptor.TYPE_SINT64):
+            elif fd.type in (
+                FieldDescriptor.TYPE_FLOAT,
+                FieldDescriptor.TYPE_FIXED32,
+                FieldDescriptor.TYPE_SFIXED32,
+                FieldDescriptor.TYPE_SINT32,
+                FieldDescriptor.TYPE_SINT64,
+            ):
                 # Not used by the hot paths; refuse rather than write them wrong.
                 wire = None
-            elif fd.type in (FieldDescriptor.TYPE_MESSAGE, FieldDescriptor.TYPE_STRING,
-                             FieldDescriptor.TYPE_BYTES):
+            elif fd.type in (
+                FieldDescriptor.TYPE_MESSAGE,
+                FieldDescriptor.TYPE_STRING,
+                FieldDescriptor.TYPE_BYTES,
+            ):
                 wire = _LEN
             else:
                 wire = _VARINT

@@ -23,16 +23,19 @@ _STANCE, _SWING, _RELEASE = (int(mo) for mo in _MODES)
 _MODE_SET = frozenset(_MODES)
 _LO = kinematics.JOINT_LIMITS_18[:, 0] - 1e-9
 _HI = kinematics.JOINT_LIMITS_18[:, 1] + 1e-9
-_DIVERGED = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
-             mujoco.mjtWarning.mjWARN_BADQPOS)
+_DIVERGED = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+)
 
 
 @dataclass(frozen=True)
 class EngineParams:
     timestep: float = 0.002
     control_rate: float = 50.0
-    watchdog_s: float = 0.25          # sim time without a valid command before holding
-    settle_s: float = 0.5             # physics before t = 0, so t = 0 is a settled stance
+    watchdog_s: float = 0.25  # sim time without a valid command before holding
+    settle_s: float = 0.5  # physics before t = 0, so t = 0 is a settled stance
     seed: int = 0
     solver_iterations: int = 50
     servo: ServoParams = HS645MG
@@ -59,15 +62,18 @@ class SimEngine:
     def __init__(self, scenario: Scenario, params: EngineParams | None = None):
         self.p = p = params or EngineParams()
         self.scenario = scenario
-        self.sm: SimModel = build_model(scenario.terrain, p.timestep, p.servo, scenario.start,
-                                        p.offscreen, p.solver_iterations)
+        self.sm: SimModel = build_model(
+            scenario.terrain, p.timestep, p.servo, scenario.start, p.offscreen, p.solver_iterations
+        )
         self.m = self.sm.model
         self.d = mujoco.MjData(self.m)
         self.period = 1.0 / p.control_rate
         self.substeps = max(1, int(round(self.period / p.timestep)))
         if abs(self.substeps * p.timestep - self.period) > 1e-9:
-            raise ValueError(f"the control period {self.period * 1000:g} ms is not a whole "
-                             f"number of physics steps of {p.timestep * 1000:g} ms")
+            raise ValueError(
+                f"the control period {self.period * 1000:g} ms is not a whole "
+                f"number of physics steps of {p.timestep * 1000:g} ms"
+            )
         rng = np.random.default_rng(p.seed or scenario.seed)
         self.servos = ServoBank(p.servo)
         self.pots = Potentiometers(p.sensors, rng)
@@ -89,7 +95,7 @@ class SimEngine:
         place_standing(self.sm, self.d, self.scenario.start, q0)
         self.servos.set_all(q0)
         self.servos.enabled = True
-        self._limp = np.zeros(N_JOINTS, dtype=bool)   # set_servo_targets: no pulses
+        self._limp = np.zeros(N_JOINTS, dtype=bool)  # set_servo_targets: no pulses
         self._some_limp = False
         self.mode = np.zeros(N_LEGS, dtype=int)
         self.blocked = np.zeros(N_LEGS, dtype=bool)
@@ -106,7 +112,7 @@ class SimEngine:
             mujoco.mj_step(self.m, self.d)
         self.switches.update(self._touch)
         self.d.time = 0.0
-        self._since_refresh = self._refresh_substeps   # the first substep is a refresh
+        self._since_refresh = self._refresh_substeps  # the first substep is a refresh
         self._prev_meas = self.pots.read(self._q)
         self._meas = self._prev_meas.copy()
         self._drive_sum = np.zeros(N_JOINTS)
@@ -231,8 +237,10 @@ class SimEngine:
     def _watchdog(self) -> None:
         if self.last_command_time is None:
             return
-        if not self.watchdog_tripped and self.time - self.last_command_time >= \
-                self.p.watchdog_s - 1e-9:
+        if (
+            not self.watchdog_tripped
+            and self.time - self.last_command_time >= self.p.watchdog_s - 1e-9
+        ):
             self.watchdog_tripped = True
             # Hold where the legs are: a joint still travelling to a far target stops,
             # but a loaded joint keeps the error that makes its holding torque (setting
@@ -298,7 +306,7 @@ class SimEngine:
         # Sensor noise is drawn once a tick, here, never when publishing: a republished
         # tick (lockstep) must not shift the random stream, or runs would differ.
         self._imu_reading = self.imu.read(self._imu_mean[:3], self._imu_mean[5])
-        self._watchdog()                      # so the state of this tick shows a trip
+        self._watchdog()  # so the state of this tick shows a trip
 
     def _divergences(self) -> int:
         w = self.d.warning
@@ -327,8 +335,13 @@ class SimEngine:
 
     # The tick's messages, from the state vector (ragno/twin/state.py, which the
     # service builds its wire bytes from too): the very bytes the sim publishes.
-    def state_payloads(self, head: bytes | None = None, rejected_elsewhere: int = 0,
-                       lockstep: bool = False, rtf: float = 0.0) -> tuple:
+    def state_payloads(
+        self,
+        head: bytes | None = None,
+        rejected_elsewhere: int = 0,
+        lockstep: bool = False,
+        rtf: float = 0.0,
+    ) -> tuple:
         """(state/joints, state/contacts, state/imu, truth/pose, sim/clock) payloads."""
         vec = state.fill(self, np.empty(state.SIZE), lockstep, rtf)
         return state.payloads(vec, head, rejected_elsewhere)

@@ -21,10 +21,10 @@ from ragno.scenario import Start, Terrain
 from ragno.twin.servos import HS645MG, ServoParams
 from ragno.twin.terrain import TERRAIN_GROUP, TerrainModel, build_terrain
 
-ROBOT_BITS = 'contype="2" conaffinity="1"'   # see terrain.GROUND_BITS
+ROBOT_BITS = 'contype="2" conaffinity="1"'  # see terrain.GROUND_BITS
 VISUAL = 'contype="0" conaffinity="0" group="1"'
 JOINTS = ("coxa", "femur", "tibia")
-SWITCH_MARGIN = 0.003    # m: the touch zone reaches this far beyond the foot sphere
+SWITCH_MARGIN = 0.003  # m: the touch zone reaches this far beyond the foot sphere
 
 
 def _f(v) -> str:
@@ -39,8 +39,10 @@ def _quat_of_matrix(r: np.ndarray) -> np.ndarray:
 
 def _inertial(j: int, side: str) -> str:
     inert = link_inertial(j, side)
-    return (f'<inertial pos="{_f(inert.com)}" mass="{inert.mass:.6g}" '
-            f'diaginertia="{_f(inert.inertia)}"/>')
+    return (
+        f'<inertial pos="{_f(inert.com)}" mass="{inert.mass:.6g}" '
+        f'diaginertia="{_f(inert.inertia)}"/>'
+    )
 
 
 def _leg(i: int, servo: ServoParams) -> str:
@@ -51,8 +53,7 @@ def _leg(i: int, servo: ServoParams) -> str:
     radius = ROBOT.link_radius
     foot_pos = poses[3][0]
     lengths = (ROBOT.leg.l1, ROBOT.leg.l2)
-    joint_attrs = (f'damping="{servo.damping:.6g}" armature="{servo.armature:.6g}" '
-                   f'limited="true"')
+    joint_attrs = f'damping="{servo.damping:.6g}" armature="{servo.armature:.6g}" limited="true"'
     out = []
     for j in range(3):
         if j == 0:
@@ -62,21 +63,31 @@ def _leg(i: int, servo: ServoParams) -> str:
         lo, hi = lim[j, 0] - servo.limit_margin, lim[j, 1] + servo.limit_margin
         jn = f"{name}_{JOINTS[j]}"
         out.append(f'<body name="{jn}" pos="{_f(pos)}" quat="{_f(quat)}">')
-        out.append(f'<joint name="{jn}" type="hinge" axis="0 0 1" range="{lo:.9g} {hi:.9g}" '
-                   f'{joint_attrs}/>')
+        out.append(
+            f'<joint name="{jn}" type="hinge" axis="0 0 1" range="{lo:.9g} {hi:.9g}" '
+            f"{joint_attrs}/>"
+        )
         out.append(_inertial(j, side))
         if j < 2:
-            out.append(f'<geom name="{jn}_link" type="capsule" size="{radius[j]:.4g}" '
-                       f'fromto="0 0 0 {lengths[j]:.6g} 0 0" material="link" {VISUAL}/>')
+            out.append(
+                f'<geom name="{jn}_link" type="capsule" size="{radius[j]:.4g}" '
+                f'fromto="0 0 0 {lengths[j]:.6g} 0 0" material="link" {VISUAL}/>'
+            )
     # The tibia (body 3) carries the foot point, MD-H frame 4 (q4 = 0, a fixed frame).
     tip = np.asarray(foot_pos)
     shaft_end = tip * (1 - 0.02 / np.linalg.norm(tip))  # stop short of the foot sphere
-    out.append(f'<geom name="{name}_tibia_link" type="capsule" size="{radius[2]:.4g}" '
-               f'fromto="0 0 0 {_f(shaft_end)}" material="link" {ROBOT_BITS}/>')
-    out.append(f'<geom name="{name}_foot" type="sphere" size="{ROBOT.foot_radius:.6g}" '
-               f'pos="{_f(tip)}" material="foot" {ROBOT_BITS} condim="3"/>')
-    out.append(f'<site name="{name}_foot" type="sphere" '
-               f'size="{ROBOT.foot_radius + SWITCH_MARGIN:.6g}" pos="{_f(tip)}" group="3"/>')
+    out.append(
+        f'<geom name="{name}_tibia_link" type="capsule" size="{radius[2]:.4g}" '
+        f'fromto="0 0 0 {_f(shaft_end)}" material="link" {ROBOT_BITS}/>'
+    )
+    out.append(
+        f'<geom name="{name}_foot" type="sphere" size="{ROBOT.foot_radius:.6g}" '
+        f'pos="{_f(tip)}" material="foot" {ROBOT_BITS} condim="3"/>'
+    )
+    out.append(
+        f'<site name="{name}_foot" type="sphere" '
+        f'size="{ROBOT.foot_radius + SWITCH_MARGIN:.6g}" pos="{_f(tip)}" group="3"/>'
+    )
     out.append("</body></body></body>")
     return "\n".join(out)
 
@@ -87,8 +98,13 @@ def _camera_xyaxes() -> np.ndarray:
     return np.concatenate([r @ [0.0, -1.0, 0.0], r @ [0.0, 0.0, 1.0]])
 
 
-def mjcf(terrain: TerrainModel, timestep: float = 0.002, servo: ServoParams = HS645MG,
-         solver_iterations: int = 50, offscreen: tuple[int, int] = (640, 480)) -> str:
+def mjcf(
+    terrain: TerrainModel,
+    timestep: float = 0.002,
+    servo: ServoParams = HS645MG,
+    solver_iterations: int = 50,
+    offscreen: tuple[int, int] = (640, 480),
+) -> str:
     """The complete MJCF document of Ragno standing on `terrain`."""
     body = ROBOT.body
     cam = ROBOT.camera
@@ -96,7 +112,9 @@ def mjcf(terrain: TerrainModel, timestep: float = 0.002, servo: ServoParams = HS
     actuators = "\n".join(
         f'<motor name="{n}_{j}" joint="{n}_{j}" gear="1" ctrllimited="true" '
         f'ctrlrange="{-servo.stall_torque:.6g} {servo.stall_torque:.6g}"/>'
-        for n in LEG_NAMES for j in JOINTS)
+        for n in LEG_NAMES
+        for j in JOINTS
+    )
     touch = "\n".join(f'<touch name="{n}_switch" site="{n}_foot"/>' for n in LEG_NAMES)
     half = np.asarray(ROBOT.body_size) / 2
     return f"""<mujoco model="ragno">
@@ -146,10 +164,10 @@ class SimModel:
     model: mujoco.MjModel
     xml: str
     terrain: TerrainModel
-    joint_qpos: slice      # the 18 hinge angles in qpos, leg-major 3*i + j
+    joint_qpos: slice  # the 18 hinge angles in qpos, leg-major 3*i + j
     joint_qvel: slice
-    touch: slice           # 6 foot-switch forces in sensordata
-    imu: slice             # accelerometer (3) then gyro (3) in sensordata
+    touch: slice  # 6 foot-switch forces in sensordata
+    imu: slice  # accelerometer (3) then gyro (3) in sensordata
     foot_sites: np.ndarray
     foot_geoms: np.ndarray
     torso: int
@@ -162,9 +180,14 @@ def _contiguous(adrs, what: str) -> slice:
     return slice(adrs[0], adrs[0] + len(adrs))
 
 
-def build_model(terrain: Terrain, timestep: float = 0.002, servo: ServoParams = HS645MG,
-                start: Start | None = None, offscreen: tuple[int, int] = (640, 480),
-                solver_iterations: int = 50) -> SimModel:
+def build_model(
+    terrain: Terrain,
+    timestep: float = 0.002,
+    servo: ServoParams = HS645MG,
+    start: Start | None = None,
+    offscreen: tuple[int, int] = (640, 480),
+    solver_iterations: int = 50,
+) -> SimModel:
     start = start or Start()
     tm = build_terrain(terrain, timestep, (start.x, start.y))
     xml = mjcf(tm, timestep, servo, solver_iterations, offscreen)
@@ -179,31 +202,37 @@ def build_model(terrain: Terrain, timestep: float = 0.002, servo: ServoParams = 
     if int(sens("gyro")) != acc + 3:
         raise RuntimeError("gyro must follow the accelerometer in sensordata")
     return SimModel(
-        model=m, xml=xml, terrain=tm,
+        model=m,
+        xml=xml,
+        terrain=tm,
         joint_qpos=_contiguous(m.jnt_qposadr[jids], "joint angles"),
         joint_qvel=_contiguous(m.jnt_dofadr[jids], "joint velocities"),
-        touch=touch, imu=slice(acc, acc + 6),
-        foot_sites=np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{n}_foot")
-                             for n in LEG_NAMES]),
-        foot_geoms=np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{n}_foot")
-                             for n in LEG_NAMES]),
+        touch=touch,
+        imu=slice(acc, acc + 6),
+        foot_sites=np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{n}_foot") for n in LEG_NAMES]
+        ),
+        foot_geoms=np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{n}_foot") for n in LEG_NAMES]
+        ),
         torso=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "torso"),
     )
 
 
-def ground_height(sm: SimModel, data: mujoco.MjData, x: float, y: float,
-                  top: float = 5.0) -> float:
+def ground_height(sm: SimModel, data: mujoco.MjData, x: float, y: float, top: float = 5.0) -> float:
     """Height of the ground below (x, y): a ray cast against the terrain geoms only."""
     groups = np.zeros(6, dtype=np.uint8)
     groups[TERRAIN_GROUP] = 1
     gid = np.zeros(1, dtype=np.int32)
-    dist = mujoco.mj_ray(sm.model, data, np.array([x, y, top]), np.array([0.0, 0.0, -1.0]),
-                         groups, 1, -1, gid)
+    dist = mujoco.mj_ray(
+        sm.model, data, np.array([x, y, top]), np.array([0.0, 0.0, -1.0]), groups, 1, -1, gid
+    )
     return top - dist if dist >= 0 else -math.inf
 
 
-def place_standing(sm: SimModel, data: mujoco.MjData, start: Start, q18: np.ndarray,
-                   clearance: float = 0.001) -> None:
+def place_standing(
+    sm: SimModel, data: mujoco.MjData, start: Start, q18: np.ndarray, clearance: float = 0.001
+) -> None:
     """Put the robot at the start, its body parallel to the ground under its feet.
 
     The body's tilt and height come from a plane fitted to the ground below the six
@@ -227,9 +256,8 @@ def place_standing(sm: SimModel, data: mujoco.MjData, start: Start, q18: np.ndar
     fwd = rz[:, 0] - n * (rz[:, 0] @ n)
     fwd /= np.linalg.norm(fwd)
     rot = np.column_stack([fwd, np.cross(n, fwd), n])
-    feet_rel = feet_b @ rot.T                           # foot points minus body origin
-    ground0 = np.array([ground_height(sm, data, start.x + p[0], start.y + p[1])
-                        for p in feet_rel])
+    feet_rel = feet_b @ rot.T  # foot points minus body origin
+    ground0 = np.array([ground_height(sm, data, start.x + p[0], start.y + p[1]) for p in feet_rel])
     ground0 = np.where(np.isfinite(ground0), ground0, h)
     z = np.max(ground0 + ROBOT.foot_radius + clearance - feet_rel[:, 2])
     data.qpos[0:3] = (start.x, start.y, z)

@@ -19,12 +19,12 @@ log = logging.getLogger("ragno.sim")
 class SensorParams:
     noise: bool = True
     adc_bits: int = 10
-    pot_noise_lsb: float = 0.5        # potentiometer + ADC noise, in ADC counts (1 sigma)
-    switch_close_n: float = 1.0       # foot switch closes above this normal force
-    switch_open_n: float = 0.6        # ... and opens again below this one (hysteresis)
-    accel_noise: float = 0.03         # m/s², 1 sigma per reading
-    gyro_noise: float = 0.003         # rad/s
-    gyro_bias: float = 0.005          # rad/s, a constant offset (the paper integrates it)
+    pot_noise_lsb: float = 0.5  # potentiometer + ADC noise, in ADC counts (1 sigma)
+    switch_close_n: float = 1.0  # foot switch closes above this normal force
+    switch_open_n: float = 0.6  # ... and opens again below this one (hysteresis)
+    accel_noise: float = 0.03  # m/s², 1 sigma per reading
+    gyro_noise: float = 0.003  # rad/s
+    gyro_bias: float = 0.005  # rad/s, a constant offset (the paper integrates it)
 
 
 class Potentiometers:
@@ -33,7 +33,7 @@ class Potentiometers:
     def __init__(self, p: SensorParams, rng: np.random.Generator):
         lim = kinematics.JOINT_LIMITS_18
         self.lo, span = lim[:, 0], lim[:, 1] - lim[:, 0]
-        self.full = 2 ** p.adc_bits - 1
+        self.full = 2**p.adc_bits - 1
         self.lsb = span / self.full
         self.sigma = p.pot_noise_lsb if p.noise else 0.0
         self.rng = rng
@@ -95,8 +95,9 @@ class Camera:
     `on_frame(jpeg_bytes, sim_time)` is called from the worker thread.
     """
 
-    def __init__(self, model, width: int, height: int, quality: int, on_frame,
-                 camera: str = "front"):
+    def __init__(
+        self, model, width: int, height: int, quality: int, on_frame, camera: str = "front"
+    ):
         self.model, self.width, self.height, self.quality = model, width, height, quality
         self.on_frame, self.camera = on_frame, camera
         self._slot: tuple[np.ndarray, float] | None = None
@@ -114,9 +115,15 @@ class Camera:
         taken rather than drop it, so every offered frame goes out, however slow."""
         with self._cv:
             if wait:
-                self._cv.wait_for(lambda: self._slot is None or self._stop or
-                                  self.error is not None or not self._thread.is_alive(),
-                                  timeout=10.0)
+                self._cv.wait_for(
+                    lambda: (
+                        self._slot is None
+                        or self._stop
+                        or self.error is not None
+                        or not self._thread.is_alive()
+                    ),
+                    timeout=10.0,
+                )
             if self._slot is not None:
                 self.dropped += 1
             self._slot = (qpos.copy(), sim_time)
@@ -133,6 +140,7 @@ class Camera:
 
         import cv2
         import mujoco
+
         try:
             renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
         except Exception as exc:  # noqa: BLE001 - no GL: the sim goes on without a camera
@@ -150,7 +158,7 @@ class Camera:
                         return
                     qpos, t = self._slot
                     self._slot = None
-                    self._cv.notify_all()       # a waiting offer may go on
+                    self._cv.notify_all()  # a waiting offer may go on
                 t0 = time.perf_counter()
                 data.qpos[:] = qpos
                 mujoco.mj_kinematics(self.model, data)

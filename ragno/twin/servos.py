@@ -27,20 +27,20 @@ from ragno.robot import kinematics
 
 @dataclass(frozen=True)
 class ServoParams:
-    stall_torque: float = 0.9        # N·m at the output shaft (paper: "about 0.9 Nm")
-    no_load_speed: float = 5.0       # rad/s (0.20 s/60° at 6 V)
-    saturation_error: float = 0.05   # rad of error at which the drive is at full duty
-    deadband_us: float = 8.0         # HS-645MG deadband width, in pulse microseconds
-    refresh_hz: float = 50.0         # pulse refresh rate
-    armature: float = 0.003          # kg·m²: rotor inertia × gear ratio² (~1e-7 × 170²)
+    stall_torque: float = 0.9  # N·m at the output shaft (paper: "about 0.9 Nm")
+    no_load_speed: float = 5.0  # rad/s (0.20 s/60° at 6 V)
+    saturation_error: float = 0.05  # rad of error at which the drive is at full duty
+    deadband_us: float = 8.0  # HS-645MG deadband width, in pulse microseconds
+    refresh_hz: float = 50.0  # pulse refresh rate
+    armature: float = 0.003  # kg·m²: rotor inertia × gear ratio² (~1e-7 × 170²)
     limit_margin: float = math.radians(3.0)  # mechanical stop beyond the pulse range
     # Supply current (per servo, at 6 V): idle 9 mA and no-load running 450 mA are
     # Hitec's figures; the stall current is not published, 2.5 A is a typical
     # measurement for this size of motor.
-    idle_current: float = 0.009      # A, electronics of one servo
-    no_load_current: float = 0.45    # A at full no-load speed (friction of motor + gears)
-    stall_current: float = 2.5       # A at stall torque
-    board_current: float = 0.25      # A: master + 6 leg controllers, radio, sensors
+    idle_current: float = 0.009  # A, electronics of one servo
+    no_load_current: float = 0.45  # A at full no-load speed (friction of motor + gears)
+    stall_current: float = 2.5  # A at stall torque
+    board_current: float = 0.25  # A: master + 6 leg controllers, radio, sensors
 
     @property
     def damping(self) -> float:
@@ -66,9 +66,9 @@ class ServoBank:
 
     def __init__(self, params: ServoParams, n: int = 18):
         self.p = params
-        self.commanded = np.zeros(n)     # the latest pulse target from the leg controller
-        self.latched = np.zeros(n)       # what the servo last received (at a refresh)
-        self.enabled = True              # False: no pulses (relax), the motors coast
+        self.commanded = np.zeros(n)  # the latest pulse target from the leg controller
+        self.latched = np.zeros(n)  # what the servo last received (at a refresh)
+        self.enabled = True  # False: no pulses (relax), the motors coast
         self._err = np.zeros(n)
         # The drive law clip(Kp·(e - clip(e, ±db)), ±τ) is piecewise linear in e: one
         # np.interp evaluates it (the physics loop calls this 500 times a second).
@@ -109,6 +109,9 @@ class ServoBank:
             return p.board_current + n * p.idle_current
         per_torque = p.stall_current / p.stall_torque
         moving = np.minimum(np.abs(velocity) / p.no_load_speed, 1.0)
-        return float(p.board_current + n * p.idle_current
-                     + per_torque * np.abs(net_torque).sum()
-                     + p.no_load_current * moving.sum())
+        return float(
+            p.board_current
+            + n * p.idle_current
+            + per_torque * np.abs(net_torque).sum()
+            + p.no_load_current * moving.sum()
+        )

@@ -24,9 +24,9 @@ N_LEGS, N_JOINTS = 6, 18
 # Layout of the vector.
 POS, VEL, EFF = slice(0, 18), slice(18, 36), slice(36, 54)
 BLOCKED, CONTACT, FORCE = slice(54, 60), slice(60, 66), slice(66, 72)
-IMU = slice(72, 77)                 # accel_x, accel_y, gyro_z, roll, pitch
-QPOS, QVEL = slice(77, 84), slice(84, 90)   # free joint: position + quaternion, velocity
-WATCHDOG, COMMAND_SEQ, CURRENT, REJECTED = 90, 91, 92, 93   # REJECTED: by the engine
+IMU = slice(72, 77)  # accel_x, accel_y, gyro_z, roll, pitch
+QPOS, QVEL = slice(77, 84), slice(84, 90)  # free joint: position + quaternion, velocity
+WATCHDOG, COMMAND_SEQ, CURRENT, REJECTED = 90, 91, 92, 93  # REJECTED: by the engine
 TIME, TICK, LOCKSTEP, RTF = 94, 95, 96, 97
 SIZE = 98
 NBYTES = 8 * SIZE
@@ -44,17 +44,27 @@ def fill(e, out: np.ndarray, lockstep: bool = False, rtf: float = 0.0) -> np.nda
     d = e.d
     out[QPOS] = d.qpos[:7]
     out[QVEL] = d.qvel[:6]
-    out[WATCHDOG:] = (e.watchdog_tripped, e.command_seq, e._current, e.commands_rejected,
-                      d.time, e.tick, lockstep, rtf if math.isfinite(rtf) else 0.0)
+    out[WATCHDOG:] = (
+        e.watchdog_tripped,
+        e.command_seq,
+        e._current,
+        e.commands_rejected,
+        d.time,
+        e.tick,
+        lockstep,
+        rtf if math.isfinite(rtf) else 0.0,
+    )
     return out
 
 
-_JS, _FC, _IMU, _POSE, _CLOCK = (wire.Fields(c) for c in (JointState, FootContacts, Imu,
-                                                          BodyPose, Clock))
-_HEADER_TAG = _JS.header            # field 1 in every message
+_JS, _FC, _IMU, _POSE, _CLOCK = (
+    wire.Fields(c) for c in (JointState, FootContacts, Imu, BodyPose, Clock)
+)
+_HEADER_TAG = _JS.header  # field 1 in every message
 # Fixed-length packed arrays: tag and length once.
-_P_POS, _P_VEL, _P_EFF = (t + wire.varint(8 * N_JOINTS) for t in (_JS.position, _JS.velocity,
-                                                                  _JS.effort))
+_P_POS, _P_VEL, _P_EFF = (
+    t + wire.varint(8 * N_JOINTS) for t in (_JS.position, _JS.velocity, _JS.effort)
+)
 _P_BLOCKED = _JS.blocked + wire.varint(N_LEGS)
 _P_CONTACT, _P_FORCE = _FC.contact + wire.varint(N_LEGS), _FC.force + wire.varint(8 * N_LEGS)
 _TRUTH_SOURCE = wire.string(_POSE.source, "ground_truth")
@@ -90,30 +100,58 @@ def payloads(v: np.ndarray, head: bytes | None = None, rejected_elsewhere: int =
     h = b"" if head is None else wire.message(_HEADER_TAG, head)
     s = v[WATCHDOG:].tolist()
     watchdog, command_seq, current, rejected, sim_time, tick, lockstep, rtf = s
-    joints = b"".join((
-        h, _P_POS, v[POS].tobytes(), _P_VEL, v[VEL].tobytes(), _P_EFF, v[EFF].tobytes(),
-        _P_BLOCKED, (v[BLOCKED] != 0).tobytes(),
-        _JS_SCALARS.pack(_JS_TAGS[0], watchdog != 0, _JS_TAGS[1], current),
-        wire.uint(_JS.command_seq, int(command_seq)),
-        wire.uint(_JS.commands_rejected, int(rejected) + rejected_elsewhere)))
-    contacts = b"".join((h, _P_CONTACT, (v[CONTACT] != 0).tobytes(), _P_FORCE,
-                         v[FORCE].tobytes()))
+    joints = b"".join(
+        (
+            h,
+            _P_POS,
+            v[POS].tobytes(),
+            _P_VEL,
+            v[VEL].tobytes(),
+            _P_EFF,
+            v[EFF].tobytes(),
+            _P_BLOCKED,
+            (v[BLOCKED] != 0).tobytes(),
+            _JS_SCALARS.pack(_JS_TAGS[0], watchdog != 0, _JS_TAGS[1], current),
+            wire.uint(_JS.command_seq, int(command_seq)),
+            wire.uint(_JS.commands_rejected, int(rejected) + rejected_elsewhere),
+        )
+    )
+    contacts = b"".join((h, _P_CONTACT, (v[CONTACT] != 0).tobytes(), _P_FORCE, v[FORCE].tobytes()))
     imu = h + _IMU_SCALARS.pack(*_interleave(_IMU_TAGS, v[IMU].tolist()))
     px, py, pz, w, x, y, z = v[QPOS].tolist()
     vx, vy, _, p, q, r = v[QVEL].tolist()
     # ZYX angles of the body quaternion (as kinematics.matrix_rpy). Free joint: linear
     # velocity in the world frame, angular in the body frame; the world yaw rate is the
     # third row of R times it.
-    pose = h + _POSE_SCALARS.pack(*_interleave(_POSE_TAGS, (
-        px, py, pz,
-        math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
-        math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))),
-        math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)),
-        vx, vy,
-        2 * (x * z - w * y) * p + 2 * (y * z + w * x) * q + (1 - 2 * (x * x + y * y)) * r,
-    ))) + _TRUTH_SOURCE
-    clock = h + _CLOCK_SCALARS.pack(_CLOCK_TAGS[0], sim_time, _CLOCK_TAGS[1], lockstep != 0,
-                                    _CLOCK_TAGS[2], rtf) + wire.uint(_CLOCK.tick, int(tick))
+    pose = (
+        h
+        + _POSE_SCALARS.pack(
+            *_interleave(
+                _POSE_TAGS,
+                (
+                    px,
+                    py,
+                    pz,
+                    math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
+                    math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))),
+                    math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)),
+                    vx,
+                    vy,
+                    2 * (x * z - w * y) * p
+                    + 2 * (y * z + w * x) * q
+                    + (1 - 2 * (x * x + y * y)) * r,
+                ),
+            )
+        )
+        + _TRUTH_SOURCE
+    )
+    clock = (
+        h
+        + _CLOCK_SCALARS.pack(
+            _CLOCK_TAGS[0], sim_time, _CLOCK_TAGS[1], lockstep != 0, _CLOCK_TAGS[2], rtf
+        )
+        + wire.uint(_CLOCK.tick, int(tick))
+    )
     return joints, contacts, imu, pose, clock
 
 

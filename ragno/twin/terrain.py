@@ -9,12 +9,12 @@ import numpy as np
 
 from ragno.scenario import Obstacle, Terrain, ground_level
 
-TERRAIN_GROUP = 2          # geom group of the ground (ray casts for placement use it)
+TERRAIN_GROUP = 2  # geom group of the ground (ray casts for placement use it)
 # Collision bits: robot geoms are contype=2 conaffinity=1, the ground contype=1
 # conaffinity=2, so the robot touches the ground but neither itself nor other ground geoms.
 GROUND_BITS = 'contype="1" conaffinity="2"'
 BOX_HALF_THICKNESS = 0.05  # m; boxes are thick so a foot can never tunnel through
-MAX_HFIELD_CELLS = 600     # per side: bounds memory and compile time
+MAX_HFIELD_CELLS = 600  # per side: bounds memory and compile time
 
 
 @dataclass
@@ -23,12 +23,13 @@ class TerrainModel:
 
     assets: str
     geoms: str
-    hfield: np.ndarray | None = None          # (nrow, ncol) in [0, 1], rows along y
+    hfield: np.ndarray | None = None  # (nrow, ncol) in [0, 1], rows along y
     notes: list[str] = field(default_factory=list)
 
 
-def contact_params(softness: float, timestep: float) -> tuple[tuple[float, float],
-                                                              tuple[float, float, float]]:
+def contact_params(
+    softness: float, timestep: float
+) -> tuple[tuple[float, float], tuple[float, float, float]]:
     """(solref, solimp) for softness 0 (rigid) .. 1 (soft).
 
     solref's time constant goes geometrically from 2.5 timesteps (the stiffest MuJoCo
@@ -56,28 +57,37 @@ class _Builder:
         solref, solimp = contact_params(terrain.softness, timestep)
         # priority=1: the ground's friction and softness decide every robot contact
         # (MuJoCo would otherwise take the max friction of the two geoms).
-        self.common = (f'{GROUND_BITS} group="{TERRAIN_GROUP}" priority="1" '
-                       f'friction="{terrain.friction:.6g} 0.005 0.0001" '
-                       f'solref="{_fmt(solref)}" solimp="{_fmt(solimp)}" condim="3"')
+        self.common = (
+            f'{GROUND_BITS} group="{TERRAIN_GROUP}" priority="1" '
+            f'friction="{terrain.friction:.6g} 0.005 0.0001" '
+            f'solref="{_fmt(solref)}" solimp="{_fmt(solimp)}" condim="3"'
+        )
         self.geoms: list[str] = []
         self.n = 0
 
     def plane(self, z: float, half: float, quat=None, pos_xy=(0.0, 0.0)) -> None:
         q = f' quat="{_fmt(quat)}"' if quat is not None else ""
-        self.geoms.append(f'<geom name="ground{self.n}" type="plane" '
-                          f'pos="{pos_xy[0]:.6g} {pos_xy[1]:.6g} {z:.6g}"{q} '
-                          f'size="{half:.6g} {half:.6g} 0.05" material="ground" {self.common}/>')
+        self.geoms.append(
+            f'<geom name="ground{self.n}" type="plane" '
+            f'pos="{pos_xy[0]:.6g} {pos_xy[1]:.6g} {z:.6g}"{q} '
+            f'size="{half:.6g} {half:.6g} 0.05" material="ground" {self.common}/>'
+        )
         self.n += 1
 
     def box(self, center, half, xyaxes=None, material="block") -> None:
         axes = f' xyaxes="{_fmt(xyaxes)}"' if xyaxes is not None else ""
-        self.geoms.append(f'<geom name="ground{self.n}" type="box" pos="{_fmt(center)}"{axes} '
-                          f'size="{_fmt(half)}" material="{material}" {self.common}/>')
+        self.geoms.append(
+            f'<geom name="ground{self.n}" type="box" pos="{_fmt(center)}"{axes} '
+            f'size="{_fmt(half)}" material="{material}" {self.common}/>'
+        )
         self.n += 1
 
     def box_xy(self, x0, x1, y0, y1, top, bottom, material="block") -> None:
-        self.box(((x0 + x1) / 2, (y0 + y1) / 2, (top + bottom) / 2),
-                 ((x1 - x0) / 2, (y1 - y0) / 2, (top - bottom) / 2), material=material)
+        self.box(
+            ((x0 + x1) / 2, (y0 + y1) / 2, (top + bottom) / 2),
+            ((x1 - x0) / 2, (y1 - y0) / 2, (top - bottom) / 2),
+            material=material,
+        )
 
 
 _ASSETS = """
@@ -91,8 +101,9 @@ _ASSETS = """
 """
 
 
-def build_terrain(terrain: Terrain, timestep: float,
-                  start_xy: tuple[float, float] = (0.0, 0.0)) -> TerrainModel:
+def build_terrain(
+    terrain: Terrain, timestep: float, start_xy: tuple[float, float] = (0.0, 0.0)
+) -> TerrainModel:
     """MJCF <asset> and <worldbody> pieces of `terrain` (see docs/scenarios.md)."""
     b = _Builder(terrain, timestep)
     half = terrain.extent / 2
@@ -115,15 +126,21 @@ def build_terrain(terrain: Terrain, timestep: float,
     elif kind == "rough":
         hfield, side, res = rough_heights(terrain, start_xy)
         if res > terrain.resolution + 1e-12:
-            notes.append(f"rough patch {side:.2f} m at {res * 1000:.1f} mm cells "
-                         f"(capped at {MAX_HFIELD_CELLS} cells a side)")
+            notes.append(
+                f"rough patch {side:.2f} m at {res * 1000:.1f} mm cells "
+                f"(capped at {MAX_HFIELD_CELLS} cells a side)"
+            )
         amp = max(terrain.amplitude, 1e-4)
-        assets += (f'<hfield name="rough" nrow="{hfield.shape[0]}" ncol="{hfield.shape[1]}" '
-                   f'size="{side / 2:.6g} {side / 2:.6g} {amp:.6g} {BOX_HALF_THICKNESS}"/>')
+        assets += (
+            f'<hfield name="rough" nrow="{hfield.shape[0]}" ncol="{hfield.shape[1]}" '
+            f'size="{side / 2:.6g} {side / 2:.6g} {amp:.6g} {BOX_HALF_THICKNESS}"/>'
+        )
         # Heights span [-amp/2, +amp/2]; the plane around the patch lies at its lowest level.
-        b.geoms.append(f'<geom name="rough" type="hfield" hfield="rough" '
-                       f'pos="{start_xy[0]:.6g} {start_xy[1]:.6g} {-amp / 2:.6g}" '
-                       f'material="ground" {b.common}/>')
+        b.geoms.append(
+            f'<geom name="rough" type="hfield" hfield="rough" '
+            f'pos="{start_xy[0]:.6g} {start_xy[1]:.6g} {-amp / 2:.6g}" '
+            f'material="ground" {b.common}/>'
+        )
         b.plane(-amp / 2, half)
     else:
         raise ValueError(f"unknown terrain kind {kind!r}")
@@ -142,16 +159,18 @@ def obstacle_geom(ob: Obstacle, terrain: Terrain, k: int, common: str) -> str:
     top = ground_level(terrain, ob.x, ob.y) + ob.height
     a = math.radians(ob.yaw_deg)
     axes = (math.cos(a), math.sin(a), 0.0, -math.sin(a), math.cos(a), 0.0)
-    return (f'<geom name="obstacle{k}" type="box" pos="{ob.x:.6g} {ob.y:.6g} '
-            f'{(top + bottom) / 2:.6g}" xyaxes="{_fmt(axes)}" '
-            f'size="{ob.size_x / 2:.6g} {ob.size_y / 2:.6g} {(top - bottom) / 2:.6g}" '
-            f'material="obstacle" {common}/>')
+    return (
+        f'<geom name="obstacle{k}" type="box" pos="{ob.x:.6g} {ob.y:.6g} '
+        f'{(top + bottom) / 2:.6g}" xyaxes="{_fmt(axes)}" '
+        f'size="{ob.size_x / 2:.6g} {ob.size_y / 2:.6g} {(top - bottom) / 2:.6g}" '
+        f'material="obstacle" {common}/>'
+    )
 
 
 def _slope(b: _Builder, t: Terrain, half: float) -> None:
     a = math.radians(t.angle_deg)
     d = _direction(t.axis)
-    up = np.array([math.cos(a) * d[0], math.cos(a) * d[1], math.sin(a)])   # up the slope
+    up = np.array([math.cos(a) * d[0], math.cos(a) * d[1], math.sin(a)])  # up the slope
     n = np.array([-math.sin(a) * d[0], -math.sin(a) * d[1], math.cos(a)])  # surface normal
     side = np.cross(n, up)
     if t.at is None:
@@ -170,9 +189,12 @@ def _slope(b: _Builder, t: Terrain, half: float) -> None:
         # a box too, above a floor plane below the ramp's lowest point.
         flat = half + t.at
         dir3 = np.array([d[0], d[1], 0.0])
-        b.box(p0 - dir3 * flat / 2 - np.array([0, 0, BOX_HALF_THICKNESS]),
-              (flat / 2, half, BOX_HALF_THICKNESS),
-              xyaxes=np.concatenate([dir3, np.cross([0, 0, 1.0], dir3)]), material="ground")
+        b.box(
+            p0 - dir3 * flat / 2 - np.array([0, 0, BOX_HALF_THICKNESS]),
+            (flat / 2, half, BOX_HALF_THICKNESS),
+            xyaxes=np.concatenate([dir3, np.cross([0, 0, 1.0], dir3)]),
+            material="ground",
+        )
         b.plane(length * math.sin(a) - 1.0, half)
     b.box(ramp_center, ramp_half, xyaxes=np.concatenate([up, side]), material="ground")
 
@@ -182,8 +204,14 @@ def _quat_from_axes(x, y, z) -> np.ndarray:
     r = np.column_stack([x, y, z])
     w = math.sqrt(max(0.0, 1 + r[0, 0] + r[1, 1] + r[2, 2])) / 2
     if w > 1e-6:
-        return np.array([w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w),
-                         (r[1, 0] - r[0, 1]) / (4 * w)])
+        return np.array(
+            [
+                w,
+                (r[2, 1] - r[1, 2]) / (4 * w),
+                (r[0, 2] - r[2, 0]) / (4 * w),
+                (r[1, 0] - r[0, 1]) / (4 * w),
+            ]
+        )
     i = int(np.argmax(np.diag(r)))
     j, k = (i + 1) % 3, (i + 2) % 3
     s = math.sqrt(max(0.0, 1 + r[i, i] - r[j, j] - r[k, k])) * 2
@@ -238,7 +266,7 @@ def rough_heights(t: Terrain, start_xy=(0.0, 0.0)) -> tuple[np.ndarray, float, f
     h = np.real(np.fft.ifft2(np.fft.fft2(noise) * kernel))
     h = (h - h.min()) / max(np.ptp(h), 1e-12)
     coords = (np.arange(n) * res) - side / 2
-    gx, gy = np.meshgrid(coords, coords, indexing="xy")   # rows along y, columns along x
+    gx, gy = np.meshgrid(coords, coords, indexing="xy")  # rows along y, columns along x
     edge = np.minimum(side / 2 - np.abs(gx), side / 2 - np.abs(gy)) / (0.1 * side / 2)
     h *= np.clip(edge, 0.0, 1.0)
     if t.clear_radius > 0:

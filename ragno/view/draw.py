@@ -31,8 +31,8 @@ from ragno.robot.geometry import LEG_NAMES, ROBOT, SIDES
 from ragno.view import geometry as geo
 
 LEFT, RIGHT, BLOCKED = (70, 130, 220, 255), (230, 150, 50, 255), (230, 40, 40, 255)
-PATH_MIN_STEP = 0.005      # m between stored path points
-PATH_SEGMENT = 200         # points per logged path piece (see ViewModel._pose)
+PATH_MIN_STEP = 0.005  # m between stored path points
+PATH_SEGMENT = 200  # points per logged path piece (see ViewModel._pose)
 _LOG_LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
 
 
@@ -48,32 +48,50 @@ CAMERA_IMAGE = "world/robot/camera/image"
 
 def camera_pinhole(width: int, height: int) -> rr.Pinhole:
     """The front camera's intrinsics; its frame is x forward, y left, z up (FLU)."""
-    return rr.Pinhole(fov_y=math.radians(ROBOT.camera.fovy_deg), aspect_ratio=width / height,
-                      resolution=[width, height], camera_xyz=rr.ViewCoordinates.FLU,
-                      image_plane_distance=0.08)
+    return rr.Pinhole(
+        fov_y=math.radians(ROBOT.camera.fovy_deg),
+        aspect_ratio=width / height,
+        resolution=[width, height],
+        camera_xyz=rr.ViewCoordinates.FLU,
+        image_plane_distance=0.08,
+    )
 
 
 def static_scene() -> list[Draw]:
     """What never changes: axes convention, body box, camera mount, plot series names."""
     sx, sy, sz = ROBOT.body_size
     cam = geo.camera_transform()
-    out = [Draw("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, True),
-           Draw("world/robot/body", rr.Boxes3D(half_sizes=[[sx / 2, sy / 2, sz / 2]],
-                                               colors=[(90, 110, 140, 255)]), True),
-           Draw("world/robot/camera", rr.Transform3D(
-               translation=cam[:3, 3], quaternion=rr.Quaternion(xyzw=geo.quat_xyzw(cam[:3, :3]))),
-               True),
-           Draw(CAMERA_IMAGE, camera_pinhole(ROBOT.camera.width, ROBOT.camera.height), True)]
+    out = [
+        Draw("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, True),
+        Draw(
+            "world/robot/body",
+            rr.Boxes3D(half_sizes=[[sx / 2, sy / 2, sz / 2]], colors=[(90, 110, 140, 255)]),
+            True,
+        ),
+        Draw(
+            "world/robot/camera",
+            rr.Transform3D(
+                translation=cam[:3, 3], quaternion=rr.Quaternion(xyzw=geo.quat_xyzw(cam[:3, :3]))
+            ),
+            True,
+        ),
+        Draw(CAMERA_IMAGE, camera_pinhole(ROBOT.camera.width, ROBOT.camera.height), True),
+    ]
     for leg in LEG_NAMES:
-        out.append(Draw(f"plots/joints/{leg}",
-                        rr.SeriesLines(names=[f"{leg} coxa", f"{leg} femur", f"{leg} tibia"]),
-                        True))
-    out += [Draw("plots/imu/accel", rr.SeriesLines(names=["accel x", "accel y"]), True),
-            Draw("plots/imu/tilt", rr.SeriesLines(names=["roll", "pitch"]), True),
-            Draw("plots/imu/gyro_z", rr.SeriesLines(names=["gyro z"]), True),
-            Draw("plots/stability/margin", rr.SeriesLines(names=["static margin (m)"]), True),
-            Draw("plots/stability/gait_margin", rr.SeriesLines(names=["gait's margin (m)"]),
-                 True)]
+        out.append(
+            Draw(
+                f"plots/joints/{leg}",
+                rr.SeriesLines(names=[f"{leg} coxa", f"{leg} femur", f"{leg} tibia"]),
+                True,
+            )
+        )
+    out += [
+        Draw("plots/imu/accel", rr.SeriesLines(names=["accel x", "accel y"]), True),
+        Draw("plots/imu/tilt", rr.SeriesLines(names=["roll", "pitch"]), True),
+        Draw("plots/imu/gyro_z", rr.SeriesLines(names=["gyro z"]), True),
+        Draw("plots/stability/margin", rr.SeriesLines(names=["static margin (m)"]), True),
+        Draw("plots/stability/gait_margin", rr.SeriesLines(names=["gait's margin (m)"]), True),
+    ]
     return out
 
 
@@ -88,17 +106,29 @@ def leg_capsules(q18, blocked=None) -> rr.Capsules3D:
     quats = [geo.quat_z_to(v) for v in c["vectors"]]
     colors = []
     for i, side in enumerate(SIDES):
-        col = BLOCKED if blocked is not None and len(blocked) == 6 and blocked[i] else \
-            (LEFT if side == "left" else RIGHT)
+        col = (
+            BLOCKED
+            if blocked is not None and len(blocked) == 6 and blocked[i]
+            else (LEFT if side == "left" else RIGHT)
+        )
         colors += [col] * 3
-    return rr.Capsules3D(lengths=c["lengths"], radii=c["radii"], translations=c["starts"],
-                         quaternions=[rr.Quaternion(xyzw=q) for q in quats], colors=colors)
+    return rr.Capsules3D(
+        lengths=c["lengths"],
+        radii=c["radii"],
+        translations=c["starts"],
+        quaternions=[rr.Quaternion(xyzw=q) for q in quats],
+        colors=colors,
+    )
 
 
 def feet_points(q18, contact=None, blocked=None) -> rr.Points3D:
     feet = geo.legs_body(q18)[:, 3, :]
-    return rr.Points3D(feet, radii=ROBOT.foot_radius * 1.3,
-                       colors=geo.foot_colors(contact, blocked), labels=list(LEG_NAMES))
+    return rr.Points3D(
+        feet,
+        radii=ROBOT.foot_radius * 1.3,
+        colors=geo.foot_colors(contact, blocked),
+        labels=list(LEG_NAMES),
+    )
 
 
 def support_draws(pose, q18, contact) -> list[Draw]:
@@ -107,12 +137,22 @@ def support_draws(pose, q18, contact) -> list[Draw]:
     com, margin = geo.com_and_margin(pose, q18, contact)
     ground_z = float(np.mean(loop[:, 2])) if len(loop) else 0.0
     stable = math.isfinite(margin) and margin > 0
-    out = [Draw("world/support_polygon",
-                rr.LineStrips3D([loop] if len(loop) >= 2 else [], radii=0.002,
-                                colors=[(40, 200, 60, 255)])),
-           Draw("world/com", rr.Points3D([[com[0], com[1], ground_z]], radii=0.006,
-                                         colors=[(40, 200, 60, 255) if stable
-                                                 else (230, 40, 40, 255)]))]
+    out = [
+        Draw(
+            "world/support_polygon",
+            rr.LineStrips3D(
+                [loop] if len(loop) >= 2 else [], radii=0.002, colors=[(40, 200, 60, 255)]
+            ),
+        ),
+        Draw(
+            "world/com",
+            rr.Points3D(
+                [[com[0], com[1], ground_z]],
+                radii=0.006,
+                colors=[(40, 200, 60, 255) if stable else (230, 40, 40, 255)],
+            ),
+        ),
+    ]
     if math.isfinite(margin):
         out.append(Draw("plots/stability/margin", rr.Scalars([margin])))
     return out
@@ -124,9 +164,11 @@ def joint_scalars(q18) -> list[Draw]:
 
 
 def imu_scalars(m) -> list[Draw]:
-    return [Draw("plots/imu/accel", rr.Scalars([m.accel_x, m.accel_y])),
-            Draw("plots/imu/tilt", rr.Scalars([m.roll, m.pitch])),
-            Draw("plots/imu/gyro_z", rr.Scalars([m.gyro_z]))]
+    return [
+        Draw("plots/imu/accel", rr.Scalars([m.accel_x, m.accel_y])),
+        Draw("plots/imu/tilt", rr.Scalars([m.roll, m.pitch])),
+        Draw("plots/imu/gyro_z", rr.Scalars([m.gyro_z])),
+    ]
 
 
 def image(m) -> rr.EncodedImage:
@@ -148,8 +190,9 @@ def _image_size(m) -> tuple[int, int] | None:
 
 
 def path_strip(points, color) -> rr.LineStrips3D:
-    return rr.LineStrips3D([np.asarray(points)] if len(points) >= 2 else [], radii=0.0015,
-                           colors=[color])
+    return rr.LineStrips3D(
+        [np.asarray(points)] if len(points) >= 2 else [], radii=0.0015, colors=[color]
+    )
 
 
 def stamp_s(msg) -> float | None:
@@ -193,9 +236,10 @@ class ViewModel:
             return self._pose(spec, msg)
         if spec is keys.CAMERA_IMAGE:
             out = [Draw(CAMERA_IMAGE, image(msg))]
-            size = _image_size(msg)     # the header only: ~20 us at 10 Hz
-            if size is not None and size != (self.image_size or (ROBOT.camera.width,
-                                                                  ROBOT.camera.height)):
+            size = _image_size(msg)  # the header only: ~20 us at 10 Hz
+            if size is not None and size != (
+                self.image_size or (ROBOT.camera.width, ROBOT.camera.height)
+            ):
                 out.append(Draw(CAMERA_IMAGE, camera_pinhole(*size), True))
             if size is not None:
                 self.image_size = size
@@ -206,8 +250,12 @@ class ViewModel:
             pts = [[w.x, w.y, 0.0] for w in msg.waypoints]
             return [Draw("world/path/planned", path_strip(pts, (200, 80, 200, 255)))]
         if spec is keys.LOG:
-            return [Draw(f"logs/{service or msg.name or 'unknown'}",
-                         rr.TextLog(msg.message, level=_LOG_LEVELS.get(msg.level, "INFO")))]
+            return [
+                Draw(
+                    f"logs/{service or msg.name or 'unknown'}",
+                    rr.TextLog(msg.message, level=_LOG_LEVELS.get(msg.level, "INFO")),
+                )
+            ]
         return []
 
     def _pose(self, spec, msg) -> list[Draw]:
@@ -221,11 +269,14 @@ class ViewModel:
             # long walk costs O(points) to log, not O(points^2); old pieces stay visible.
             if len(path) >= PATH_SEGMENT:
                 self.pieces[name] += 1
-                del path[:-1]            # the new piece starts where the last one ended
+                del path[:-1]  # the new piece starts where the last one ended
             path.append([pose[0], pose[1], max(0.0, pose[2] - ROBOT.body_height)])
-            out.append(Draw(f"world/path/{name}/{self.pieces[name]}",
-                            path_strip(path, (40, 200, 60, 255) if truth
-                                       else (230, 150, 50, 255))))
+            out.append(
+                Draw(
+                    f"world/path/{name}/{self.pieces[name]}",
+                    path_strip(path, (40, 200, 60, 255) if truth else (230, 150, 50, 255)),
+                )
+            )
         # The body follows ground truth when there is any (sim), else odometry (robot).
         if truth or not self.truth_seen:
             self.truth_seen |= truth
@@ -241,8 +292,10 @@ class ViewModel:
             if t - self._last_3d < 1.0 / self.max_3d_hz and t >= self._last_3d:
                 return []
             self._last_3d = t
-        out = [Draw("world/robot/legs", leg_capsules(self.q, self.blocked)),
-               Draw("world/robot/feet", feet_points(self.q, self.contact, self.blocked))]
+        out = [
+            Draw("world/robot/legs", leg_capsules(self.q, self.blocked)),
+            Draw("world/robot/feet", feet_points(self.q, self.contact, self.blocked)),
+        ]
         if self.pose is not None and self.contact is not None:
             out += support_draws(self.pose, self.q, self.contact)
         return out

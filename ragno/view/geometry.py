@@ -16,7 +16,7 @@ from ragno.robot.kinematics import body_transform, mdh_transforms, rpy_matrix
 from ragno.robot.stability import center_of_mass, polygon_margin, support_polygon
 
 WORLD, BODY, CAMERA = "world", "body", "camera"
-LINK_NAMES = ("coxa", "femur", "tibia", "foot")      # MD-H frames 1..4 of a leg
+LINK_NAMES = ("coxa", "femur", "tibia", "foot")  # MD-H frames 1..4 of a leg
 _BASES = leg_base_transforms()
 
 
@@ -55,16 +55,29 @@ def quats_xyzw(r) -> np.ndarray:
     m = r.reshape(-1, 3, 3)
     d0, d1, d2 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
     # The four classic branches, each exact where its square root is largest.
-    sq = np.sqrt(np.maximum(np.stack([1 + d0 + d1 + d2, 1 + d0 - d1 - d2, 1 - d0 + d1 - d2,
-                                      1 - d0 - d1 + d2], -1), 1e-300)) * 2   # 4w 4x 4y 4z
+    sq = (
+        np.sqrt(
+            np.maximum(
+                np.stack(
+                    [1 + d0 + d1 + d2, 1 + d0 - d1 - d2, 1 - d0 + d1 - d2, 1 - d0 - d1 + d2], -1
+                ),
+                1e-300,
+            )
+        )
+        * 2
+    )  # 4w 4x 4y 4z
     a, b = m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0]
     c, e = m[:, 1, 0] - m[:, 0, 1], m[:, 0, 1] + m[:, 1, 0]
     f, g = m[:, 0, 2] + m[:, 2, 0], m[:, 1, 2] + m[:, 2, 1]
-    cand = np.stack([
-        np.stack([a / sq[:, 0], b / sq[:, 0], c / sq[:, 0], sq[:, 0] / 4], -1),
-        np.stack([sq[:, 1] / 4, e / sq[:, 1], f / sq[:, 1], a / sq[:, 1]], -1),
-        np.stack([e / sq[:, 2], sq[:, 2] / 4, g / sq[:, 2], b / sq[:, 2]], -1),
-        np.stack([f / sq[:, 3], g / sq[:, 3], sq[:, 3] / 4, c / sq[:, 3]], -1)], 1)
+    cand = np.stack(
+        [
+            np.stack([a / sq[:, 0], b / sq[:, 0], c / sq[:, 0], sq[:, 0] / 4], -1),
+            np.stack([sq[:, 1] / 4, e / sq[:, 1], f / sq[:, 1], a / sq[:, 1]], -1),
+            np.stack([e / sq[:, 2], sq[:, 2] / 4, g / sq[:, 2], b / sq[:, 2]], -1),
+            np.stack([f / sq[:, 3], g / sq[:, 3], sq[:, 3] / 4, c / sq[:, 3]], -1),
+        ],
+        1,
+    )
     pick = np.argmax(np.stack([d0 + d1 + d2, d0, d1, d2], -1), -1)
     q = cand[np.arange(len(m)), pick]
     q /= np.linalg.norm(q, axis=-1, keepdims=True)
@@ -82,8 +95,8 @@ def quat_z_to(direction) -> np.ndarray:
     if n < 1e-12:
         return np.array([0.0, 0.0, 0.0, 1.0])
     d = d / n
-    c = d[2]                                   # cos of the angle between z and d
-    axis = np.array([-d[1], d[0], 0.0])        # z x d
+    c = d[2]  # cos of the angle between z and d
+    axis = np.array([-d[1], d[0], 0.0])  # z x d
     s = np.linalg.norm(axis)
     if s < 1e-12:
         return np.array([0.0, 0.0, 0.0, 1.0]) if c > 0 else np.array([1.0, 0.0, 0.0, 0.0])

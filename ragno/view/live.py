@@ -24,21 +24,38 @@ from ragno.config import ConfigError
 from ragno.msgs import keys
 from ragno.runtime.node import Node, add_node_args, node_options_from_args, run_main
 
-DRAWN = (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU, keys.TRUTH_POSE,
-         keys.STATE_ODOM, keys.CAMERA_IMAGE, keys.GAIT_PHASE, keys.PATH, keys.LOG)
+DRAWN = (
+    keys.STATE_JOINTS,
+    keys.STATE_CONTACTS,
+    keys.STATE_IMU,
+    keys.TRUTH_POSE,
+    keys.STATE_ODOM,
+    keys.CAMERA_IMAGE,
+    keys.GAIT_PHASE,
+    keys.PATH,
+    keys.LOG,
+)
 TIMELINE = "stack_time"
 DEFAULT_SPAWN_URL = "rerun+http://127.0.0.1:9876/proxy"
 
 
 def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--save", metavar="FILE.rrd", help="write the view to an .rrd file")
-    parser.add_argument("--spawn", action="store_true", help="start a Rerun viewer and stream to it")
+    parser.add_argument(
+        "--spawn", action="store_true", help="start a Rerun viewer and stream to it"
+    )
     parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-    parser.add_argument("--max-3d-hz", type=float, default=30.0,
-                        help="redraw the 3D robot at most this often (stack time; default 30)")
+    parser.add_argument(
+        "--max-3d-hz",
+        type=float,
+        default=30.0,
+        help="redraw the 3D robot at most this often (stack time; default 30)",
+    )
     add_node_args(parser)
-    parser.epilog = ("--connect URL with '://' (rerun+http://host:9876/proxy) streams to a "
-                     "running viewer; without, it is a Zenoh endpoint.")
+    parser.epilog = (
+        "--connect URL with '://' (rerun+http://host:9876/proxy) streams to a "
+        "running viewer; without, it is a Zenoh endpoint."
+    )
 
 
 def split_connect(values: list[str] | None) -> tuple[list[str], list[str]]:
@@ -91,7 +108,7 @@ class LiveView:
 
         self.rec = rec
         self.model = ViewModel(max_3d_hz=max_3d_hz)
-        self._q: deque = deque(maxlen=10000)   # a stalled viewer sheds the oldest
+        self._q: deque = deque(maxlen=10000)  # a stalled viewer sheds the oldest
         self.drawn = 0
         self.t: float | None = None
         self._wall: bool | None = None
@@ -102,7 +119,7 @@ class LiveView:
         self._q.append((spec, msg, key))
 
     def _set_time(self, t: float) -> None:
-        if self._wall is None:              # one clock per session: sim or wall
+        if self._wall is None:  # one clock per session: sim or wall
             self._wall = t > 1e9
         if self._wall:
             self.rec.set_time(TIMELINE, timestamp=t)

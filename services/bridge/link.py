@@ -79,16 +79,20 @@ def _percentile(values: list[float], q: float) -> float:
 class SerialLink:
     """One serial port (any pyserial URL) speaking the Ragno frame protocol."""
 
-    def __init__(self, url: str, baud: int = sp.BAUD,
-                 on_frame: Callable[[sp.Frame, float | None], None] | None = None,
-                 rtt_window: int = 1000):
+    def __init__(
+        self,
+        url: str,
+        baud: int = sp.BAUD,
+        on_frame: Callable[[sp.Frame, float | None], None] | None = None,
+        rtt_window: int = 1000,
+    ):
         self.url, self.baud, self.on_frame = url, baud, on_frame
         self.port: serial.SerialBase | None = None
         self.parser = sp.FrameParser()
         self._seq = 0
         self._pending: dict[int, _Pending] = {}
-        self._lock = threading.Lock()        # pending table and seq
-        self._wlock = threading.Lock()       # one writer at a time
+        self._lock = threading.Lock()  # pending table and seq
+        self._wlock = threading.Lock()  # one writer at a time
         self._reader: threading.Thread | None = None
         self._stop = threading.Event()
         self.lost_reason: str | None = None
@@ -106,8 +110,9 @@ class SerialLink:
         self.close()
         try:
             # timeout: how long the reader blocks for data before it checks for stop.
-            port = serial.serial_for_url(self.url, baudrate=self.baud, timeout=0.05,
-                                         write_timeout=1.0)
+            port = serial.serial_for_url(
+                self.url, baudrate=self.baud, timeout=0.05, write_timeout=1.0
+            )
         except (serial.SerialException, OSError, ValueError) as exc:
             raise self._open_error(exc) from None
         self.port = port
@@ -117,15 +122,19 @@ class SerialLink:
             self._pending.clear()
         self._stop.clear()
         self.opens += 1
-        self._reader = threading.Thread(target=self._read_loop, daemon=True,
-                                        name="bridge-serial-reader")
+        self._reader = threading.Thread(
+            target=self._read_loop, daemon=True, name="bridge-serial-reader"
+        )
         self._reader.start()
 
     def _open_error(self, exc: Exception) -> LinkError:
         code = getattr(exc, "errno", None)
         text = str(exc)
-        if code == errno.ENOENT or "No such file" in text or (
-                "://" not in self.url and not os.path.exists(self.url)):
+        if (
+            code == errno.ENOENT
+            or "No such file" in text
+            or ("://" not in self.url and not os.path.exists(self.url))
+        ):
             return DeviceMissing(f"serial device {self.url} not found")
         return LinkError(f"cannot open serial device {self.url}: {text}")
 
@@ -178,8 +187,10 @@ class SerialLink:
         """
         port = self.port
         if port is None or self.lost:
-            raise LinkError(f"serial device {self.url} is not open"
-                            + (f" ({self.lost_reason})" if self.lost_reason else ""))
+            raise LinkError(
+                f"serial device {self.url} is not open"
+                + (f" ({self.lost_reason})" if self.lost_reason else "")
+            )
         data = b"".join(sp.encode(f) for f in frames)
         now = time.monotonic()
         with self._lock:
@@ -218,8 +229,9 @@ class SerialLink:
         """Forget replies older than `timeout` s that nobody waits for; count them."""
         now = time.monotonic()
         with self._lock:
-            old = [s for s, p in self._pending.items()
-                   if p.event is None and now - p.sent_at > timeout]
+            old = [
+                s for s, p in self._pending.items() if p.event is None and now - p.sent_at > timeout
+            ]
             for s in old:
                 del self._pending[s]
         self.timeouts += len(old)

@@ -33,27 +33,49 @@ OK, DEGRADED, ERROR = Health.STATE_OK, Health.STATE_DEGRADED, Health.STATE_ERROR
 
 @dataclass
 class BridgeConfig(Config):
-    device: str = param("/dev/rfcomm0", help="serial device or pyserial URL "
-                        "(/dev/rfcomm0, /dev/ttyUSB0, a pty path, socket://host:port, loop://)")
+    device: str = param(
+        "/dev/rfcomm0",
+        help="serial device or pyserial URL "
+        "(/dev/rfcomm0, /dev/ttyUSB0, a pty path, socket://host:port, loop://)",
+    )
     baud: int = param(sp.BAUD, min=1200, max=4_000_000, help="baud rate (8N1)")
     poll_rate_hz: float = param(50.0, min=1.0, max=500.0, help="STATE_REQUEST rate")
-    timeout_ms: float = param(100.0, min=1.0, max=5000.0,
-                              help="a reply later than this counts as a timeout")
-    max_in_flight: int = param(2, min=1, max=8, help="STATE_REQUESTs awaiting their answer "
-                               "at most; a poll is skipped while that many are out")
-    watchdog_ms: int = param(sp.WATCHDOG_DEFAULT_MS, min=20, max=10000,
-                             help="firmware command watchdog, pushed with CONFIG")
-    calibration: str | None = param(None, help="YAML calibration file: servo offsets and "
-                                    "limits, pot, accelerometer and gyro scales (docs/bridge.md)")
+    timeout_ms: float = param(
+        100.0, min=1.0, max=5000.0, help="a reply later than this counts as a timeout"
+    )
+    max_in_flight: int = param(
+        2,
+        min=1,
+        max=8,
+        help="STATE_REQUESTs awaiting their answer "
+        "at most; a poll is skipped while that many are out",
+    )
+    watchdog_ms: int = param(
+        sp.WATCHDOG_DEFAULT_MS,
+        min=20,
+        max=10000,
+        help="firmware command watchdog, pushed with CONFIG",
+    )
+    calibration: str | None = param(
+        None,
+        help="YAML calibration file: servo offsets and "
+        "limits, pot, accelerometer and gyro scales (docs/bridge.md)",
+    )
     wait: bool = param(True, help="device missing at start: wait and retry (--no-wait: exit 2)")
     reconnect_min_s: float = param(0.25, min=0.01, max=60.0, help="first reconnect delay")
     reconnect_max_s: float = param(5.0, min=0.01, max=600.0, help="reconnect backoff ceiling")
-    silent_after: int = param(3, min=1, max=1000,
-                              help="consecutive timeouts before the robot counts as silent")
-    config_retry_s: float = param(2.0, min=0.05, max=600.0,
-                                  help="retry a failed or mismatched configuration this often")
-    gyro_bias_samples: int = param(0, min=0, max=100000, help="estimate the gyro bias from "
-                                   "this many readings after connect (robot still; 0: off)")
+    silent_after: int = param(
+        3, min=1, max=1000, help="consecutive timeouts before the robot counts as silent"
+    )
+    config_retry_s: float = param(
+        2.0, min=0.05, max=600.0, help="retry a failed or mismatched configuration this often"
+    )
+    gyro_bias_samples: int = param(
+        0,
+        min=0,
+        max=100000,
+        help="estimate the gyro bias from this many readings after connect (robot still; 0: off)",
+    )
 
 
 def _mismatch(sent: sp.Frame, got: sp.Frame) -> str:
@@ -62,8 +84,11 @@ def _mismatch(sent: sp.Frame, got: sp.Frame) -> str:
     for name in ("offsets_us", "min_us", "max_us", "watchdog_ms"):
         a, b = getattr(sent, name), getattr(got, name)
         if isinstance(a, tuple):
-            diffs += [f"{name}[{i}] {y} != {x}"
-                      for i, (x, y) in enumerate(zip(a, b, strict=True)) if x != y]
+            diffs += [
+                f"{name}[{i}] {y} != {x}"
+                for i, (x, y) in enumerate(zip(a, b, strict=True))
+                if x != y
+            ]
         elif a != b:
             diffs.append(f"{name} {b} != {a}")
     if got.config_crc != sp.config_crc(sent):
@@ -82,7 +107,7 @@ class Bridge:
         self._cmd: JointCommand | None = None
         self.connected_once = False
         self.config_ok = False
-        self.problem: tuple[int, str] | None = None   # (health state, why) of the handshake
+        self.problem: tuple[int, str] | None = None  # (health state, why) of the handshake
         self.next_handshake = 0.0
         self.consecutive_timeouts = 0
         self.last_measurement = 0.0
@@ -93,10 +118,10 @@ class Bridge:
         self.conversion_rejects = 0
         self.naks = 0
         self.polls_skipped = 0
-        self.superseded = 0                 # commands replaced by a newer one before sending
+        self.superseded = 0  # commands replaced by a newer one before sending
         self.measurements = 0
         self.leg_faults: list[bool] = [False] * sp.NUM_LEGS
-        self.cmd_seq_of = [0] * 256         # serial seq of a SET_REFS -> JointCommand seq
+        self.cmd_seq_of = [0] * 256  # serial seq of a SET_REFS -> JointCommand seq
         self.last_cmd_at: float | None = None
         self._q_prev: np.ndarray | None = None
         self._t_prev = 0.0
@@ -113,14 +138,15 @@ class Bridge:
             self.log.log(level, msg, *args)
 
     def commands_rejected(self) -> int:
-        return self.node.rejected.get(keys.CMD_JOINTS.expr(self.node.robot), 0) + \
-            self.conversion_rejects
+        return (
+            self.node.rejected.get(keys.CMD_JOINTS.expr(self.node.robot), 0)
+            + self.conversion_rejects
+        )
 
     def register_stats(self) -> None:
         add = self.node.add_stat
         add("fps", lambda: self.link.rx_rate.rate())
-        for name in ("crc_errors", "garbage_bytes", "length_errors", "type_errors",
-                     "value_errors"):
+        for name in ("crc_errors", "garbage_bytes", "length_errors", "type_errors", "value_errors"):
             add(name, lambda n=name: getattr(self.link.parser, n))
         add("timeouts", lambda: self.link.timeouts)
         add("rtt_ms_p50", lambda: self.link.rtt_ms(0.5))
@@ -157,8 +183,15 @@ class Bridge:
         except LinkError as exc:
             what = "not found" if isinstance(exc, DeviceMissing) else "cannot be opened"
             self.node.set_health(ERROR, f"{exc}; retrying every <= {self.cfg.reconnect_max_s:g} s")
-            self._log_every("open", 5.0, logging.WARNING, "%s; retrying (device %s, next try in %.2f s)",
-                            exc, what, delay)
+            self._log_every(
+                "open",
+                5.0,
+                logging.WARNING,
+                "%s; retrying (device %s, next try in %.2f s)",
+                exc,
+                what,
+                delay,
+            )
             self.node.sleep(delay)
             return min(self.cfg.reconnect_max_s, max(delay, self.cfg.reconnect_min_s) * 2)
         self.on_connected()
@@ -196,7 +229,7 @@ class Bridge:
                 if reply is not None:
                     return reply
             else:
-                self.node.sleep(0.1)        # EEPROM still busy with a previous write
+                self.node.sleep(0.1)  # EEPROM still busy with a previous write
         return None
 
     def handshake(self) -> None:
@@ -208,15 +241,24 @@ class Bridge:
             self.problem = (DEGRADED, "robot does not answer VERSION; references refused")
             return
         if vi.protocol != sp.PROTOCOL_VERSION:
-            self.problem = (ERROR, f"firmware speaks protocol v{vi.protocol}, the bridge "
-                                   f"v{sp.PROTOCOL_VERSION}; references refused")
+            self.problem = (
+                ERROR,
+                f"firmware speaks protocol v{vi.protocol}, the bridge "
+                f"v{sp.PROTOCOL_VERSION}; references refused",
+            )
             self.log.error("%s", self.problem[1])
             return
         if vi.schema_crc != sp.SCHEMA_CRC and not self._schema_warned:
             self._schema_warned = True
-            self.log.warning("firmware %d.%d.%d was built from another serial_protocol.yaml "
-                             "(schema 0x%04X, bridge 0x%04X)", vi.fw_major, vi.fw_minor,
-                             vi.fw_patch, vi.schema_crc, sp.SCHEMA_CRC)
+            self.log.warning(
+                "firmware %d.%d.%d was built from another serial_protocol.yaml "
+                "(schema 0x%04X, bridge 0x%04X)",
+                vi.fw_major,
+                vi.fw_minor,
+                vi.fw_patch,
+                vi.schema_crc,
+                sp.SCHEMA_CRC,
+            )
         sent = {}
 
         def make_config(seq: int) -> sp.Frame:
@@ -225,8 +267,11 @@ class Bridge:
 
         ack = self._request(make_config)
         if isinstance(ack, sp.Nak):
-            self.problem = (ERROR, f"robot refused the configuration "
-                                   f"({sp.NakCode(ack.code).name}); references refused")
+            self.problem = (
+                ERROR,
+                f"robot refused the configuration "
+                f"({sp.NakCode(ack.code).name}); references refused",
+            )
             self.log.error("%s", self.problem[1])
             return
         if not isinstance(ack, sp.Ack):
@@ -237,13 +282,22 @@ class Bridge:
             self.problem = (DEGRADED, "robot does not answer CONFIG_READ; references refused")
             return
         if not sp.config_matches(sent["cfg"], data):
-            self.problem = (ERROR, f"configuration mismatch after push: {_mismatch(sent['cfg'], data)}"
-                                   "; references refused")
+            self.problem = (
+                ERROR,
+                f"configuration mismatch after push: {_mismatch(sent['cfg'], data)}"
+                "; references refused",
+            )
             self._log_every("mismatch", 10.0, logging.ERROR, "%s", self.problem[1])
             return
         self.config_ok, self.problem = True, None
-        self.log.info("configuration verified (crc 0x%04X, watchdog %d ms, firmware %d.%d.%d)",
-                      data.config_crc, data.watchdog_ms, vi.fw_major, vi.fw_minor, vi.fw_patch)
+        self.log.info(
+            "configuration verified (crc 0x%04X, watchdog %d ms, firmware %d.%d.%d)",
+            data.config_crc,
+            data.watchdog_ms,
+            vi.fw_major,
+            vi.fw_minor,
+            vi.fw_patch,
+        )
 
     # -- orders ---------------------------------------------------------------------
     def send_command(self) -> None:
@@ -268,7 +322,9 @@ class Bridge:
                 frame = sp.SetRefs(pulses_us=pulses, modes=modes, seq=self.link.next_seq())
         except (convert.ConversionError, sp.ProtocolError) as exc:
             self.conversion_rejects += 1
-            self._log_every("reject", 1.0, logging.WARNING, "cmd/joints rejected, nothing sent: %s", exc)
+            self._log_every(
+                "reject", 1.0, logging.WARNING, "cmd/joints rejected, nothing sent: %s", exc
+            )
             return
         try:
             self.link.send(frame)
@@ -296,9 +352,11 @@ class Bridge:
     def on_measurement(self, m: sp.Frame, stamp: float) -> None:
         now = time.monotonic()
         if self.silent:
-            self.log.info("robot answers again after %.0f ms; re-checking its configuration",
-                          1000 * (now - self.last_measurement))
-            self.next_handshake, self.config_ok = 0.0, False   # it may have rebooted
+            self.log.info(
+                "robot answers again after %.0f ms; re-checking its configuration",
+                1000 * (now - self.last_measurement),
+            )
+            self.next_handshake, self.config_ok = 0.0, False  # it may have rebooted
         self.consecutive_timeouts = 0
         self.last_measurement, self.last_measurement_wall = now, time.time()
         self.measurements += 1
@@ -315,22 +373,40 @@ class Bridge:
         # when the controller dies even though the bridge keeps polling). No host-side
         # estimate: it would report a trip the robot never had, and hide whether it had.
         watchdog = bool(m.status & sp.Status.WATCHDOG)
-        flags = int(m.errors) | sum(1 << (8 + i) for i, f in enumerate(m.leg_faults) if f) \
+        flags = (
+            int(m.errors)
+            | sum(1 << (8 + i) for i, f in enumerate(m.leg_faults) if f)
             | int(m.status) << 16
-        js = JointState(position=q.tolist(), velocity=self._vel.tolist(),
-                        blocked=list(m.blocked), watchdog_tripped=watchdog, error_flags=flags,
-                        command_seq=self.cmd_seq_of[m.refs_seq],
-                        commands_rejected=self.commands_rejected())
+        )
+        js = JointState(
+            position=q.tolist(),
+            velocity=self._vel.tolist(),
+            blocked=list(m.blocked),
+            watchdog_tripped=watchdog,
+            error_flags=flags,
+            command_seq=self.cmd_seq_of[m.refs_seq],
+            commands_rejected=self.commands_rejected(),
+        )
         self.pub_joints.put(js, stamp=stamp)
         self.pub_contacts.put(FootContacts(contact=list(m.foot_switches)), stamp=stamp)
         ax, ay = convert.accel_to_si(m.accel_x, m.accel_y, self.cal)
         roll, pitch = convert.inclination(ax, ay)
         raw_rate = convert.gyro_to_si(m.gyro, self.cal)
         self.gyro_bias.update(raw_rate)
-        self.pub_imu.put(Imu(accel_x=ax, accel_y=ay, gyro_z=raw_rate - self.gyro_bias.bias,
-                             roll=roll, pitch=pitch), stamp=stamp)
+        self.pub_imu.put(
+            Imu(
+                accel_x=ax,
+                accel_y=ay,
+                gyro_z=raw_rate - self.gyro_bias.bias,
+                roll=roll,
+                pitch=pitch,
+            ),
+            stamp=stamp,
+        )
         if m.errors & ~sp.Errors.WATCHDOG_TRIPPED:
-            self._log_every("fw-errors", 5.0, logging.WARNING, "firmware reports %s", sp.Errors(m.errors))
+            self._log_every(
+                "fw-errors", 5.0, logging.WARNING, "firmware reports %s", sp.Errors(m.errors)
+            )
 
     @property
     def silent(self) -> bool:
@@ -342,14 +418,17 @@ class Bridge:
         elif self.silent:
             # A fixed text (the time it fell silent), so health is not republished each poll.
             since = time.strftime("%H:%M:%S", time.localtime(self.last_measurement_wall))
-            self.node.set_health(DEGRADED, f"robot silent on {self.cfg.device}: no measurement "
-                                           f"since {since}; polling on")
+            self.node.set_health(
+                DEGRADED,
+                f"robot silent on {self.cfg.device}: no measurement since {since}; polling on",
+            )
         elif self.problem:
             self.node.set_health(*self.problem)
         elif any(self.leg_faults):
             legs = ", ".join(n for n, f in zip(LEG_NAMES, self.leg_faults, strict=True) if f)
-            self.node.set_health(DEGRADED, f"leg controller link fault on {legs}: "
-                                           "their joint readings are stale")
+            self.node.set_health(
+                DEGRADED, f"leg controller link fault on {legs}: their joint readings are stale"
+            )
         elif not self.config_ok:
             self.node.set_health(DEGRADED, "checking the robot's configuration")
         else:
@@ -392,7 +471,7 @@ class Bridge:
                 self.update_health()
                 period = 1.0 / self.cfg.poll_rate_hz
                 next_poll += period
-                if next_poll < time.monotonic() - period:   # fell behind: no bursts
+                if next_poll < time.monotonic() - period:  # fell behind: no bursts
                     next_poll = time.monotonic() + period
         self.shutdown()
 
@@ -405,8 +484,15 @@ class Bridge:
             self.naks += 1
             nak = ev[1]
             name = sp.FRAME_TYPES[nak.order].NAME if nak.order in sp.FRAME_TYPES else nak.order
-            self._log_every("nak", 2.0, logging.WARNING, "robot refused %s seq %d: %s",
-                            name, nak.seq, sp.NakCode(nak.code).name)
+            self._log_every(
+                "nak",
+                2.0,
+                logging.WARNING,
+                "robot refused %s seq %d: %s",
+                name,
+                nak.seq,
+                sp.NakCode(nak.code).name,
+            )
         elif ev[0] == "params":
             self.apply_params(ev[1], ev[2])
 
@@ -422,7 +508,7 @@ class Bridge:
 
     def shutdown(self) -> None:
         if self.link.is_open and not self.link.lost and self.config_ok:
-            try:   # leave the robot standing still rather than waiting for its watchdog
+            try:  # leave the robot standing still rather than waiting for its watchdog
                 self.link.send(sp.Hold(seq=self.link.next_seq()), expect=False)
             except LinkError:
                 pass
@@ -433,8 +519,11 @@ class Bridge:
         hand it to the loop, which owns the link."""
         assert isinstance(new, BridgeConfig)
         try:
-            cal = convert.Calibration.load(new.calibration) if new.calibration != \
-                self.cfg.calibration else self.cal
+            cal = (
+                convert.Calibration.load(new.calibration)
+                if new.calibration != self.cfg.calibration
+                else self.cal
+            )
         except convert.ConversionError as exc:
             raise ConfigError(str(exc)) from None
         self.events.put(("params", new, cal))
@@ -483,5 +572,6 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    return run_main(lambda: main(config_from_args(BridgeConfig, "bridge", args),
-                                 node_options_from_args(args)))
+    return run_main(
+        lambda: main(config_from_args(BridgeConfig, "bridge", args), node_options_from_args(args))
+    )

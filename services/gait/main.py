@@ -47,9 +47,13 @@ from ragno.robot import kinematics
 from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
 
 log = logging.getLogger("ragno.gait")
-ACTION_NAMES = {GaitCommand.ACTION_WALK: "walk", GaitCommand.ACTION_STAND: "stand",
-                GaitCommand.ACTION_SIT: "sit", GaitCommand.ACTION_STOP: "stop"}
-CLAMP_LOG_PERIOD = 5.0     # s: a persisting clamp is logged again this often
+ACTION_NAMES = {
+    GaitCommand.ACTION_WALK: "walk",
+    GaitCommand.ACTION_STAND: "stand",
+    GaitCommand.ACTION_SIT: "sit",
+    GaitCommand.ACTION_STOP: "stop",
+}
+CLAMP_LOG_PERIOD = 5.0  # s: a persisting clamp is logged again this often
 # Real time: velocity commands are taken on this grid (vx, vy m/s; wz rad/s). The stride
 # limiter evaluates a cycle per new command (~2 ms, ~5 ms clamped; it was 20-40 ms, more
 # than a control period on a loaded 2-core host); a planner's continuously varying
@@ -83,33 +87,39 @@ class GaitService:
         # priority, can wait for the TX thread: on a loaded 2-core host the two
         # express puts took 50-150 us a tick, the pair 5 us (cmd/joints stays express,
         # alone at its priority, first: the robot waits for it).
-        self.pub_phase = node.publisher(replace(keys.GAIT_PHASE, qos=replace(
-            keys.GAIT_PHASE.qos, express=False, priority=keys.STATE_ODOM.qos.priority)))
+        self.pub_phase = node.publisher(
+            replace(
+                keys.GAIT_PHASE,
+                qos=replace(
+                    keys.GAIT_PHASE.qos, express=False, priority=keys.STATE_ODOM.qos.priority
+                ),
+            )
+        )
         self.pub_odom = node.publisher(keys.STATE_ODOM)
         self._lock = threading.Lock()
-        self._new_state = threading.Event()     # a state message arrived (real time)
-        self._joints = None            # (msg, arrival monotonic)
+        self._new_state = threading.Event()  # a state message arrived (real time)
+        self._joints = None  # (msg, arrival monotonic)
         self._contacts = None
         self._imu = None
-        self._sim_clock: tuple[float, float] | None = None   # real-time sim: (sim_time, mono)
+        self._sim_clock: tuple[float, float] | None = None  # real-time sim: (sim_time, mono)
         self.ticks = 0
         self.rejected_commands = 0
         self.tick_ms = 0.0
         self._clamp_logged = ("", -math.inf)
         self._last_mode = ""
         self._t_odom: float | None = None
-        self._held: list = []          # lockstep: commands stamped for a later tick
+        self._held: list = []  # lockstep: commands stamped for a later tick
         self._last_tick = -1
         self.stale_state = 0
         self._last_cmd: JointCommand | None = None
         self._held_seq = 0
-        self._t = 0.0                  # the present tick's time
+        self._t = 0.0  # the present tick's time
         self.reflex_events = 0
         # The plan a switch reading belongs to: JointState.command_seq names the command
         # the robot was executing at that stamp; its stamp is the plan's time.
-        self._cmd_t: dict[int, float] = {}          # cmd/joints seq -> its stamp
-        self._applied: dict[float, int] = {}        # state stamp -> command_seq
-        self.lag_ms = 0.0                           # state stamp - its command's stamp
+        self._cmd_t: dict[int, float] = {}  # cmd/joints seq -> its stamp
+        self._applied: dict[float, int] = {}  # state stamp -> command_seq
+        self.lag_ms = 0.0  # state stamp - its command's stamp
         node.subscribe(keys.STATE_JOINTS, self._on_joints)
         node.subscribe(keys.STATE_CONTACTS, lambda m: self._latest("_contacts", m))
         node.subscribe(keys.STATE_IMU, lambda m: self._latest("_imu", m))
@@ -118,15 +128,18 @@ class GaitService:
         node.subscribe(keys.SIM_CLOCK, self._on_clock)
         node.subscribe(keys.REFLEX_EVENTS, self._on_reflex)
         node.on_params(self._on_params)
-        for name, fn in (("ticks", lambda: self.ticks), ("tick_ms", lambda: self.tick_ms),
-                         ("lockstep", lambda: float(self.lockstep)),
-                         ("gait_switches", lambda: self.engine.switches),
-                         ("commands_rejected", lambda: self.rejected_commands),
-                         ("stale_state", lambda: self.stale_state),
-                         ("state_lag_ms", lambda: self.lag_ms),
-                         ("reflex_events", lambda: self.reflex_events),
-                         ("strategy_level", lambda: self.engine.policy.level),
-                         ("strategy_changes", lambda: self.engine.policy.changes)):
+        for name, fn in (
+            ("ticks", lambda: self.ticks),
+            ("tick_ms", lambda: self.tick_ms),
+            ("lockstep", lambda: float(self.lockstep)),
+            ("gait_switches", lambda: self.engine.switches),
+            ("commands_rejected", lambda: self.rejected_commands),
+            ("stale_state", lambda: self.stale_state),
+            ("state_lag_ms", lambda: self.lag_ms),
+            ("reflex_events", lambda: self.reflex_events),
+            ("strategy_level", lambda: self.engine.policy.level),
+            ("strategy_changes", lambda: self.engine.policy.changes),
+        ):
             node.add_stat(name, fn)
 
     # ------------------------------------------------------------------ callbacks
@@ -178,7 +191,7 @@ class GaitService:
             self.inbox.put(("reflex", msg))
 
     def _on_params(self, new: GaitSettings) -> None:
-        self.engine.check(new)          # ConfigError: the query is answered with it
+        self.engine.check(new)  # ConfigError: the query is answered with it
         self.inbox.put(("settings", new))
 
     # ------------------------------------------------------------------ the loop
@@ -188,8 +201,7 @@ class GaitService:
                 kind, msg = self.inbox.get_nowait()
             except queue.Empty:
                 break
-            if self.lockstep and kind not in ("settings", "reflex") and \
-                    _stamp(msg) > t + 1e-9:
+            if self.lockstep and kind not in ("settings", "reflex") and _stamp(msg) > t + 1e-9:
                 # Stamped ahead on sim time: held for its tick, so a scripted timeline
                 # acts at the same tick however fast this machine is.
                 heapq.heappush(self._held, (_stamp(msg), self._held_seq, kind, msg))
@@ -214,11 +226,21 @@ class GaitService:
                 # another clock); the engine's own foot-switch events are exact
                 self.reflex_events += 1
                 if self.engine.observe_reflex(self._t, int(msg.leg), REFLEX_KINDS[msg.kind]):
-                    log.info("t=%.2f: reflex: leg %d %s (%s)", self._t, msg.leg,
-                             REFLEX_KINDS[msg.kind], msg.detail)
+                    log.info(
+                        "t=%.2f: reflex: leg %d %s (%s)",
+                        self._t,
+                        msg.leg,
+                        REFLEX_KINDS[msg.kind],
+                        msg.detail,
+                    )
             elif kind == "settings":
-                self.engine.update({k: v for k, v in msg.to_dict().items()
-                                    if getattr(self.engine.pending_settings, k) != v})
+                self.engine.update(
+                    {
+                        k: v
+                        for k, v in msg.to_dict().items()
+                        if getattr(self.engine.pending_settings, k) != v
+                    }
+                )
         except (ConfigError, ValueError) as exc:
             self.rejected_commands += 1
             log.warning("rejected a %s command: %s", kind, exc)
@@ -232,8 +254,12 @@ class GaitService:
             changes = changes_from_gait_params(msg.params, gait or self.engine.s.gait)
         action = ACTION_NAMES.get(msg.action)
         self.engine.command(action, gait, changes)
-        log.info("gait command: %s%s%s", action or "-", f", gait {gait}" if gait else "",
-                 f", {changes}" if changes else "")
+        log.info(
+            "gait command: %s%s%s",
+            action or "-",
+            f", gait {gait}" if gait else "",
+            f", {changes}" if changes else "",
+        )
 
     def _sensors(self, t: float) -> Sensors:
         with self._lock:
@@ -277,23 +303,45 @@ class GaitService:
         self.pub_joints.put(cmd, stamp=t)
         self._sent(t)
         self._last_cmd = cmd
-        ph = GaitPhase(gait=out.gait.gait_type, transitioning=out.transitioning,
-                       clamp_reason=out.clamp_reason,
-                       stability_margin=max(-1.0, out.margin))
+        ph = GaitPhase(
+            gait=out.gait.gait_type,
+            transitioning=out.transitioning,
+            clamp_reason=out.clamp_reason,
+            stability_margin=max(-1.0, out.margin),
+        )
         for i in range(6):
-            ph.legs.append(LegPhase(swing=bool(out.swing[i]), phase=float(out.phase[i]),
-                                    touchdown_in=float(out.event_in[i])))
+            ph.legs.append(
+                LegPhase(
+                    swing=bool(out.swing[i]),
+                    phase=float(out.phase[i]),
+                    touchdown_in=float(out.event_in[i]),
+                )
+            )
         dt = 1.0 / self.engine.s.rate_hz if self._t_odom is None else t - self._t_odom
         self._t_odom = t
         feet = kinematics.feet_body(sn.joints) if sn.joints is not None else None
         stance = out.stance if sn.contacts is None else out.stance & sn.contacts
-        self.odom.update(max(dt, 0.0), feet, stance, out.twist,
-                         self.engine.heading.yaw if self.engine.heading.have_gyro else None)
+        self.odom.update(
+            max(dt, 0.0),
+            feet,
+            stance,
+            out.twist,
+            self.engine.heading.yaw if self.engine.heading.have_gyro else None,
+        )
         o = self.odom
-        odom = BodyPose(x=o.x, y=o.y, z=self.engine.height.h, yaw=o.yaw,
-                        roll=self.engine.level.tilt[0], pitch=self.engine.level.tilt[1],
-                        vx=o.vx, vy=o.vy, wz=o.wz, source="odometry")
-        self.pub_phase.put(ph, stamp=t)         # queued, then flushed with the odometry
+        odom = BodyPose(
+            x=o.x,
+            y=o.y,
+            z=self.engine.height.h,
+            yaw=o.yaw,
+            roll=self.engine.level.tilt[0],
+            pitch=self.engine.level.tilt[1],
+            vx=o.vx,
+            vy=o.vy,
+            wz=o.wz,
+            source="odometry",
+        )
+        self.pub_phase.put(ph, stamp=t)  # queued, then flushed with the odometry
         self.pub_odom.put(odom, stamp=t)
 
     def _report(self, out: Tick, t: float) -> None:
@@ -305,8 +353,11 @@ class GaitService:
         reason, when = self._clamp_logged
         if out.clamp_reason and (out.clamp_reason != reason or t - when > CLAMP_LOG_PERIOD):
             lim = self.engine.limit
-            log.warning("command clamped to %s: %s", np.round(lim.twist, 3).tolist() if lim
-                        else "-", out.clamp_reason)
+            log.warning(
+                "command clamped to %s: %s",
+                np.round(lim.twist, 3).tolist() if lim else "-",
+                out.clamp_reason,
+            )
             self._clamp_logged = (out.clamp_reason, t)
         elif not out.clamp_reason and reason:
             self._clamp_logged = ("", -math.inf)
@@ -335,9 +386,9 @@ class GaitService:
         node.ready()
         period = 1.0 / self.engine.s.rate_hz
         last = -math.inf
-        stepped = None                  # stamp of the joint state last stepped on
+        stepped = None  # stamp of the joint state last stepped on
         last_step = -math.inf
-        gap = 1.5                       # periods without state before a wall-clock tick
+        gap = 1.5  # periods without state before a wall-clock tick
         while not node.stopping:
             if self.lockstep:
                 return
@@ -350,10 +401,11 @@ class GaitService:
                 continue
             now = time.monotonic()
             fresh = _stamp(joints[0]) != stepped
-            if (fresh and now - last_step < 0.8 * period) or \
-                    (not fresh and now - last_step < gap * period - 1e-4):
+            if (fresh and now - last_step < 0.8 * period) or (
+                not fresh and now - last_step < gap * period - 1e-4
+            ):
                 continue
-            gap = 1.5 if fresh else 1.0     # no state: on the wall clock at rate_hz
+            gap = 1.5 if fresh else 1.0  # no state: on the wall clock at rate_hz
             if fresh:
                 self._wait_tick(_stamp(joints[0]), now + 0.004)
             with self._lock:
@@ -406,14 +458,17 @@ class GaitService:
                 slots = (self._joints, self._contacts, self._imu)
             # Joint state is required (a first clock can overtake the first state);
             # contacts and IMU only when they exist at all.
-            if slots[0] is not None and \
-                    all(s is None or _stamp(s[0]) >= t - 1e-6 for s in slots):
+            if slots[0] is not None and all(s is None or _stamp(s[0]) >= t - 1e-6 for s in slots):
                 return
             if time.monotonic() >= end:
                 self.stale_state += 1
-                log.warning("lockstep: the state for t=%.3f did not arrive within %.1f s; "
-                            "answering on older state (%d times)", t, timeout,
-                            self.stale_state)
+                log.warning(
+                    "lockstep: the state for t=%.3f did not arrive within %.1f s; "
+                    "answering on older state (%d times)",
+                    t,
+                    timeout,
+                    self.stale_state,
+                )
                 return
             time.sleep(0.0002)
 
@@ -421,11 +476,15 @@ class GaitService:
 def main(cfg: GaitSettings, opts: NodeOptions) -> int:
     with Node("gait", opts, params=cfg) as node:
         svc = GaitService(node, cfg)
-        log.info("gait: %s, %s", cfg.gait, "lockstep" if cfg.lockstep else
-                 f"real time {cfg.rate_hz:g} Hz (lockstep when the sim's clock says so)")
+        log.info(
+            "gait: %s, %s",
+            cfg.gait,
+            "lockstep"
+            if cfg.lockstep
+            else f"real time {cfg.rate_hz:g} Hz (lockstep when the sim's clock says so)",
+        )
         svc.run()
-        log.info("gait: stopped after %d ticks (%d gait switches)", svc.ticks,
-                 svc.engine.switches)
+        log.info("gait: stopped after %d ticks (%d gait switches)", svc.ticks, svc.engine.switches)
     return 0
 
 
@@ -437,7 +496,7 @@ def register(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     def go() -> int:
         cfg = config_from_args(GaitSettings, "gait", args)
-        GaitEngine(cfg)                 # raises ConfigError on settings it cannot walk
+        GaitEngine(cfg)  # raises ConfigError on settings it cannot walk
         return main(cfg, node_options_from_args(args))
 
     return run_main(go)

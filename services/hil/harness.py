@@ -56,11 +56,13 @@ def tools_missing() -> list[str]:
 
 
 def _make(directory: Path, *targets: str) -> None:
-    r = subprocess.run(["make", "-s", "-C", str(directory), *targets],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        ["make", "-s", "-C", str(directory), *targets], capture_output=True, text=True
+    )
     if r.returncode:
-        raise HarnessError(f"make -C {directory} {' '.join(targets)} failed:\n"
-                           f"{r.stdout[-2000:]}{r.stderr[-2000:]}")
+        raise HarnessError(
+            f"make -C {directory} {' '.join(targets)} failed:\n{r.stdout[-2000:]}{r.stderr[-2000:]}"
+        )
 
 
 _build_lock = threading.Lock()
@@ -83,10 +85,10 @@ def build(firmware: bool = True) -> None:
 class Report:
     """One T line: the state of the pins at simulated time t."""
 
-    t: float                       # s
-    widths_us: np.ndarray          # 18 measured pulse widths, 0 = no pulse
-    changed_t: np.ndarray          # 18 end times (s) of the last changed pulse, nan = none
-    rx_t: float                    # s, end of the last byte the master received; nan = none
+    t: float  # s
+    widths_us: np.ndarray  # 18 measured pulse widths, 0 = no pulse
+    changed_t: np.ndarray  # 18 end times (s) of the last changed pulse, nan = none
+    rx_t: float  # s, end of the last byte the master received; nan = none
     extra: dict[str, str] = field(default_factory=dict)
 
     @classmethod
@@ -97,9 +99,13 @@ class Report:
         c = np.array([float(v) for v in w[20:38]])
         rx = float(w[38])
         extra = dict(kv.split("=", 1) for kv in w[39:] if "=" in kv)
-        return cls(t=float(w[1]) * 1e-6, widths_us=np.array([float(v) for v in w[2:20]]),
-                   changed_t=np.where(c < 0, np.nan, c * 1e-6),
-                   rx_t=float("nan") if rx < 0 else rx * 1e-6, extra=extra)
+        return cls(
+            t=float(w[1]) * 1e-6,
+            widths_us=np.array([float(v) for v in w[2:20]]),
+            changed_t=np.where(c < 0, np.nan, c * 1e-6),
+            rx_t=float("nan") if rx < 0 else rx * 1e-6,
+            extra=extra,
+        )
 
     @property
     def halted(self) -> int:
@@ -121,8 +127,10 @@ class Inputs:
         if pots.shape != (N_SERVOS,):
             raise ValueError(f"pots_mv needs {N_SERVOS} values")
         mask = sum(1 << i for i, c in enumerate(self.switches) if c)
-        body = [int(np.clip(round(v), 0, 6000))
-                for v in (self.accel_x_mv, self.accel_y_mv, self.gyro_mv)]
+        body = [
+            int(np.clip(round(v), 0, 6000))
+            for v in (self.accel_x_mv, self.accel_y_mv, self.gyro_mv)
+        ]
         return "S " + " ".join(map(str, pots)) + f" {mask} " + " ".join(map(str, body)) + "\n"
 
 
@@ -134,19 +142,41 @@ class Harness:
     two halves, so the caller can step its physics while the firmware runs.
     """
 
-    def __init__(self, master_elf: Path | str = MASTER_ELF, leg_elf: Path | str = LEG_ELF,
-                 board: Path | str = BOARD, run_dir: Path | str | None = None,
-                 quantum_us: int = 5, sync_us: int = 10000, max_speed: float = 0.0,
-                 legs: int = N_LEGS, pty_link: str | None = None,
-                 harness: Path | str = HARNESS, log_path: Path | str | None = None):
+    def __init__(
+        self,
+        master_elf: Path | str = MASTER_ELF,
+        leg_elf: Path | str = LEG_ELF,
+        board: Path | str = BOARD,
+        run_dir: Path | str | None = None,
+        quantum_us: int = 5,
+        sync_us: int = 10000,
+        max_speed: float = 0.0,
+        legs: int = N_LEGS,
+        pty_link: str | None = None,
+        harness: Path | str = HARNESS,
+        log_path: Path | str | None = None,
+    ):
         self.run_dir = Path(run_dir) if run_dir else Path(tempfile.mkdtemp(prefix="ragno-hil-"))
         self._own_dir = run_dir is None
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = Path(log_path) if log_path else self.run_dir / "harness.log"
-        self.cmd = [str(harness), "--master", str(master_elf), "--leg", str(leg_elf),
-                    "--board", str(board), "--run-dir", str(self.run_dir),
-                    "--quantum-us", str(int(quantum_us)), "--sync-us", str(int(sync_us)),
-                    "--legs", str(int(legs))]
+        self.cmd = [
+            str(harness),
+            "--master",
+            str(master_elf),
+            "--leg",
+            str(leg_elf),
+            "--board",
+            str(board),
+            "--run-dir",
+            str(self.run_dir),
+            "--quantum-us",
+            str(int(quantum_us)),
+            "--sync-us",
+            str(int(sync_us)),
+            "--legs",
+            str(int(legs)),
+        ]
         if max_speed > 0:
             self.cmd += ["--max-speed", repr(float(max_speed))]
         if pty_link:
@@ -164,9 +194,15 @@ class Harness:
             if not Path(p).exists():
                 raise HarnessError(f"{p} does not exist (make -C hil; make -C firmware)")
         self._log = open(self.log_path, "w")  # noqa: SIM115 - closed in close()
-        self.proc = subprocess.Popen(self.cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=self._log, text=True, bufsize=1,
-                                     start_new_session=False)
+        self.proc = subprocess.Popen(
+            self.cmd,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=self._log,
+            text=True,
+            bufsize=1,
+            start_new_session=False,
+        )
         line = self.proc.stdout.readline()
         if not line.startswith("HELLO"):
             self.close()

@@ -51,42 +51,65 @@ log = logging.getLogger("ragno.hil")
 class HilConfig(Config):
     scenario: str = param("", help="scenario file (docs/scenarios.md); empty: flat ground")
     lockstep: bool = param(False, help="advance a tick only when the gait answered it")
-    duration: float = param(0.0, min=0.0, max=1e7,
-                            help="stop after this much simulated time, s (0: until stopped)")
-    control_rate: float = param(50.0, min=5.0, max=500.0,
-                                help="sim/clock and truth/pose rate; lockstep tick rate, Hz")
-    sync_ms: float = param(2.0, min=1.0, max=100.0,
-                           help="harness <-> physics exchange period (simulated ms)")
+    duration: float = param(
+        0.0, min=0.0, max=1e7, help="stop after this much simulated time, s (0: until stopped)"
+    )
+    control_rate: float = param(
+        50.0, min=5.0, max=500.0, help="sim/clock and truth/pose rate; lockstep tick rate, Hz"
+    )
+    sync_ms: float = param(
+        2.0, min=1.0, max=100.0, help="harness <-> physics exchange period (simulated ms)"
+    )
     quantum_us: int = param(5, min=1, max=50, help="lockstep quantum of the seven cores, us")
     timestep: float = param(0.002, min=0.0002, max=0.01, help="physics step, s")
-    realtime_factor: float = param(1.0, min=0.0, max=1000.0,
-                                   help="real-time mode: at most this many simulated s per "
-                                   "wall s (0: as fast as it goes)")
-    lockstep_timeout: float = param(2.0, min=0.01, max=3600.0,
-                                    help="lockstep: wall s to wait for a tick's command")
-    lockstep_resend: float = param(0.5, min=0.01, max=60.0,
-                                   help="lockstep: republish the first tick this often (wall s)")
-    lockstep_repeat: float = param(0.1, min=0.01, max=60.0,
-                                   help="lockstep: republish an unanswered clock this often "
-                                   "(wall s)")
-    run_dir: str = param("", help="folder of this run: the pty link DIR/tty and the harness "
-                         "log (empty: /tmp/ragno-hil-<robot>)")
+    realtime_factor: float = param(
+        1.0,
+        min=0.0,
+        max=1000.0,
+        help="real-time mode: at most this many simulated s per wall s (0: as fast as it goes)",
+    )
+    lockstep_timeout: float = param(
+        2.0, min=0.01, max=3600.0, help="lockstep: wall s to wait for a tick's command"
+    )
+    lockstep_resend: float = param(
+        0.5, min=0.01, max=60.0, help="lockstep: republish the first tick this often (wall s)"
+    )
+    lockstep_repeat: float = param(
+        0.1, min=0.01, max=60.0, help="lockstep: republish an unanswered clock this often (wall s)"
+    )
+    run_dir: str = param(
+        "",
+        help="folder of this run: the pty link DIR/tty and the harness "
+        "log (empty: /tmp/ragno-hil-<robot>)",
+    )
     master_elf: str = param("", help="ATmega128 image (empty: firmware/build/master.elf)")
     leg_elf: str = param("", help="ATmega8 image (empty: firmware/build/leg.elf)")
     board: str = param("", help="board file: pins and ADC channels (empty: hil/board.conf)")
     build: bool = param(True, help="make -C hil and the firmware images first")
-    bridge: bool = param(True, help="run `ragno bridge --device DIR/tty` as a child, so the "
-                         "robot contract (state/*, cmd/joints) is served over the pty "
-                         "(--no-bridge: a separate bridge service opens the pty)")
-    bridge_poll_hz: float = param(50.0, min=1.0, max=500.0,
-                                  help="the child bridge's STATE_REQUEST rate (wall Hz)")
-    bridge_timeout_ms: float = param(500.0, min=10.0, max=5000.0,
-                                     help="the child bridge's reply timeout (wall ms): the "
-                                     "simulated link is slower than real time and pauses")
-    boot_wait_s: float = param(30.0, min=0.0, max=600.0,
-                               help="power-on: run the firmware (physics still) until the "
-                               "bridge has configured it, at most this long (wall s; 0: no "
-                               "wait); sim time starts after it")
+    bridge: bool = param(
+        True,
+        help="run `ragno bridge --device DIR/tty` as a child, so the "
+        "robot contract (state/*, cmd/joints) is served over the pty "
+        "(--no-bridge: a separate bridge service opens the pty)",
+    )
+    bridge_poll_hz: float = param(
+        50.0, min=1.0, max=500.0, help="the child bridge's STATE_REQUEST rate (wall Hz)"
+    )
+    bridge_timeout_ms: float = param(
+        500.0,
+        min=10.0,
+        max=5000.0,
+        help="the child bridge's reply timeout (wall ms): the "
+        "simulated link is slower than real time and pauses",
+    )
+    boot_wait_s: float = param(
+        30.0,
+        min=0.0,
+        max=600.0,
+        help="power-on: run the firmware (physics still) until the "
+        "bridge has configured it, at most this long (wall s; 0: no "
+        "wait); sim time starts after it",
+    )
     noise: bool = param(True, help="accelerometer and gyro noise (as the sim)")
     seed: int = param(0, min=0, help="noise seed (0: the scenario's seed)")
 
@@ -103,20 +126,28 @@ class Coupling:
 
         self.cfg = cfg
         self.sync_s = cfg.sync_ms / 1000.0
-        params = EngineParams(timestep=cfg.timestep, control_rate=1.0 / self.sync_s,
-                              seed=cfg.seed, sensors=SensorParams(noise=cfg.noise))
+        params = EngineParams(
+            timestep=cfg.timestep,
+            control_rate=1.0 / self.sync_s,
+            seed=cfg.seed,
+            sensors=SensorParams(noise=cfg.noise),
+        )
         self.engine = SimEngine(scenario, params)
         given = cfg.run_dir or os.environ.get("RAGNO_HIL_DIR", "")
         run_dir = Path(given or f"/tmp/ragno-hil-{robot}")
         self._auto_dir = run_dir if not given else None
         self.harness = hh.Harness(
-            master_elf=cfg.master_elf or hh.MASTER_ELF, leg_elf=cfg.leg_elf or hh.LEG_ELF,
-            board=cfg.board or hh.BOARD, run_dir=run_dir, quantum_us=cfg.quantum_us,
+            master_elf=cfg.master_elf or hh.MASTER_ELF,
+            leg_elf=cfg.leg_elf or hh.LEG_ELF,
+            board=cfg.board or hh.BOARD,
+            run_dir=run_dir,
+            quantum_us=cfg.quantum_us,
             sync_us=int(round(cfg.sync_ms * 1000)),
-            max_speed=0.0 if cfg.lockstep else cfg.realtime_factor)
+            max_speed=0.0 if cfg.lockstep else cfg.realtime_factor,
+        )
         self.report: hh.Report | None = None
-        self.boot_t = 0.0                           # harness time at sim time 0
-        self.pulsed = np.zeros(18, dtype=bool)     # servo has had a pulse since boot
+        self.boot_t = 0.0  # harness time at sim time 0
+        self.pulsed = np.zeros(18, dtype=bool)  # servo has had a pulse since boot
         self.wall0 = time.monotonic()
 
     @property
@@ -133,9 +164,13 @@ class Coupling:
         e = self.engine
         imu = e.imu_msg()
         ax, ay = signals.accel_mv(imu.accel_x, imu.accel_y)
-        return hh.Inputs(pots_mv=signals.pots_mv(e.joint_angles()),
-                         switches=e.switches.closed.tolist(), accel_x_mv=ax, accel_y_mv=ay,
-                         gyro_mv=signals.gyro_mv(imu.gyro_z))
+        return hh.Inputs(
+            pots_mv=signals.pots_mv(e.joint_angles()),
+            switches=e.switches.closed.tolist(),
+            accel_x_mv=ax,
+            accel_y_mv=ay,
+            gyro_mv=signals.gyro_mv(imu.gyro_z),
+        )
 
     def _drive(self, widths_us: np.ndarray) -> None:
         """The pulses on the leg pins become the servos' targets (each pulse is a refresh).
@@ -162,8 +197,10 @@ class Coupling:
         self.report = self.harness.receive()
         drift = abs(self.report.t - self.boot_t - self.engine.time)
         if drift > 1e-6:
-            raise hh.HarnessError(f"harness at {self.report.t:.6f} s (booted "
-                                  f"{self.boot_t:.3f} s), physics at {self.engine.time:.6f} s")
+            raise hh.HarnessError(
+                f"harness at {self.report.t:.6f} s (booted "
+                f"{self.boot_t:.3f} s), physics at {self.engine.time:.6f} s"
+            )
         return self.report
 
     def rtf(self) -> float:
@@ -196,16 +233,18 @@ class HilService:
         self.per_tick = max(1, int(round(1.0 / cfg.control_rate / self.c.sync_s)))
         self.answered = False
         self.timeouts = self.stale = self.resent = 0
-        self.wait_s = 0.0               # wall time spent waiting for the gait (lockstep)
-        for name, fn in (("rtf", self.c.rtf), ("tick", lambda: self.tick),
-                         ("sim_time", lambda: self.c.engine.time),
-                         ("lockstep_timeouts", lambda: self.timeouts),
-                         ("lockstep_resent", lambda: self.resent),
-                         ("firmware_halted", lambda: self.c.report.halted if self.c.report
-                          else 0),
-                         ("uart_rx_bytes", lambda: self._extra("rxb")),
-                         ("uart_tx_bytes", lambda: self._extra("txb")),
-                         ("spi_bytes", lambda: self._extra("spi"))):
+        self.wait_s = 0.0  # wall time spent waiting for the gait (lockstep)
+        for name, fn in (
+            ("rtf", self.c.rtf),
+            ("tick", lambda: self.tick),
+            ("sim_time", lambda: self.c.engine.time),
+            ("lockstep_timeouts", lambda: self.timeouts),
+            ("lockstep_resent", lambda: self.resent),
+            ("firmware_halted", lambda: self.c.report.halted if self.c.report else 0),
+            ("uart_rx_bytes", lambda: self._extra("rxb")),
+            ("uart_tx_bytes", lambda: self._extra("txb")),
+            ("spi_bytes", lambda: self._extra("spi")),
+        ):
             node.add_stat(name, fn)
 
     def _extra(self, key: str) -> float:
@@ -224,8 +263,11 @@ class HilService:
         while not self.bridge_ok and not self.node.stopping and time.monotonic() < end:
             c.boot_step()
         if self.bridge_ok:
-            log.info("hil: the bridge configured the firmware after %.3f s of firmware time; "
-                     "sim time starts", c.boot_t)
+            log.info(
+                "hil: the bridge configured the firmware after %.3f s of firmware time; "
+                "sim time starts",
+                c.boot_t,
+            )
         else:
             log.warning("hil: no configured bridge after %.0f s; starting anyway", limit)
 
@@ -236,8 +278,12 @@ class HilService:
             pass
 
     def _clock_msg(self) -> Clock:
-        return Clock(sim_time=self.c.engine.time, tick=self.tick, lockstep=self.cfg.lockstep,
-                     rtf=self.c.rtf())
+        return Clock(
+            sim_time=self.c.engine.time,
+            tick=self.tick,
+            lockstep=self.cfg.lockstep,
+            rtf=self.c.rtf(),
+        )
 
     def publish(self) -> None:
         self.truth_pub.put(self.c.engine.truth_msg())
@@ -260,8 +306,12 @@ class HilService:
                 now = time.monotonic()
                 if started and now >= deadline:
                     self.timeouts += 1
-                    log.warning("lockstep: no command for tick %d within %.2f s (%d timeouts)",
-                                k, self.cfg.lockstep_timeout, self.timeouts)
+                    log.warning(
+                        "lockstep: no command for tick %d within %.2f s (%d timeouts)",
+                        k,
+                        self.cfg.lockstep_timeout,
+                        self.timeouts,
+                    )
                     return
                 if now >= resend:
                     self.resent += 1
@@ -279,9 +329,14 @@ class HilService:
     def run(self) -> None:
         """The loop (the coupling is started: `self.c.start()`)."""
         c = self.c
-        log.info("hil: firmware on %s (pty %s), sync %.1f ms, quantum %d us, %s",
-                 c.pty, c.harness.hello.get("pty"), self.cfg.sync_ms, self.cfg.quantum_us,
-                 "lockstep" if self.cfg.lockstep else f"real time x{self.cfg.realtime_factor:g}")
+        log.info(
+            "hil: firmware on %s (pty %s), sync %.1f ms, quantum %d us, %s",
+            c.pty,
+            c.harness.hello.get("pty"),
+            self.cfg.sync_ms,
+            self.cfg.quantum_us,
+            "lockstep" if self.cfg.lockstep else f"real time x{self.cfg.realtime_factor:g}",
+        )
         self.node.ready()
         self.boot()
         c.wall0 = time.monotonic()
@@ -307,8 +362,17 @@ def start_bridge(pty: str, cfg: HilConfig) -> subprocess.Popen:
     """`ragno bridge` on the harness's pty, in this environment (robot, router)."""
     exe = Path(sys.executable).with_name("ragno")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "ragno.cli"]
-    cmd += ["bridge", "--device", pty, "--poll-rate-hz", f"{cfg.bridge_poll_hz:g}",
-            "--timeout-ms", f"{cfg.bridge_timeout_ms:g}", "--silent-after", "5"]
+    cmd += [
+        "bridge",
+        "--device",
+        pty,
+        "--poll-rate-hz",
+        f"{cfg.bridge_poll_hz:g}",
+        "--timeout-ms",
+        f"{cfg.bridge_timeout_ms:g}",
+        "--silent-after",
+        "5",
+    ]
     log.info("hil: starting %s", " ".join(cmd))
     return subprocess.Popen(cmd)
 
@@ -335,9 +399,13 @@ def main(cfg: HilConfig, opts: NodeOptions) -> int:
     from ragno.services.sim.main import DEFAULT_SCENARIO
 
     from ragno.scenario import ScenarioError, load_scenario, parse_scenario
+
     try:
-        scenario = (load_scenario(cfg.scenario) if cfg.scenario
-                    else parse_scenario(DEFAULT_SCENARIO, "<built-in flat>"))
+        scenario = (
+            load_scenario(cfg.scenario)
+            if cfg.scenario
+            else parse_scenario(DEFAULT_SCENARIO, "<built-in flat>")
+        )
     except ScenarioError as exc:
         print(f"ragno hil: bad scenario: {exc}", file=sys.stderr)
         return 2
@@ -363,10 +431,15 @@ def main(cfg: HilConfig, opts: NodeOptions) -> int:
         finally:
             stop_bridge(bridge, svc.c)
             bye = svc.c.close()
-            log.info("hil: stopped at t=%.3f s (%.1f s wall waiting for the gait, %d clocks "
-                     "resent, %d timeouts); harness %s", svc.c.engine.time, svc.wait_s,
-                     svc.resent, svc.timeouts,
-                     " ".join(f"{k}={v}" for k, v in bye.items()))
+            log.info(
+                "hil: stopped at t=%.3f s (%.1f s wall waiting for the gait, %d clocks "
+                "resent, %d timeouts); harness %s",
+                svc.c.engine.time,
+                svc.wait_s,
+                svc.resent,
+                svc.timeouts,
+                " ".join(f"{k}={v}" for k, v in bye.items()),
+            )
     return 0
 
 
@@ -376,8 +449,9 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    return run_main(lambda: main(config_from_args(HilConfig, "hil", args),
-                                 node_options_from_args(args)))
+    return run_main(
+        lambda: main(config_from_args(HilConfig, "hil", args), node_options_from_args(args))
+    )
 
 
 if __name__ == "__main__":

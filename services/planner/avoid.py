@@ -27,16 +27,16 @@ EPS = 1e-6
 
 @dataclass(frozen=True)
 class AvoidParams:
-    half_width: float = 0.16       # m, robot footprint half-width (ragno.robot.plane)
-    margin: float = 0.08           # m, clearance kept beyond the half-width
-    assumed_depth: float = 0.15    # m, unseen depth of an obstacle behind its face
-    merge_distance: float = 0.08   # m, sightings this close are one obstacle
-    min_hits: int = 3              # sightings before an obstacle is planned around
-    max_offset: float = 1.0        # m, a wider detour counts as blocked
-    max_range: float = 1.6         # m, farther sightings are ignored
-    min_range: float = 0.40        # m, nearer ones too (legs, the floor model's strip)
-    min_width: float = 0.03        # m, narrower sightings are noise (a leg, a seam)
-    taper: float = 1.5             # entry/exit run per metre of offset (1: 45 degrees)
+    half_width: float = 0.16  # m, robot footprint half-width (ragno.robot.plane)
+    margin: float = 0.08  # m, clearance kept beyond the half-width
+    assumed_depth: float = 0.15  # m, unseen depth of an obstacle behind its face
+    merge_distance: float = 0.08  # m, sightings this close are one obstacle
+    min_hits: int = 3  # sightings before an obstacle is planned around
+    max_offset: float = 1.0  # m, a wider detour counts as blocked
+    max_range: float = 1.6  # m, farther sightings are ignored
+    min_range: float = 0.40  # m, nearer ones too (legs, the floor model's strip)
+    min_width: float = 0.03  # m, narrower sightings are noise (a leg, a seam)
+    taper: float = 1.5  # entry/exit run per metre of offset (1: 45 degrees)
 
     @property
     def inflation(self) -> float:
@@ -44,18 +44,23 @@ class AvoidParams:
 
 
 # ------------------------------------------------------------------------ the obstacle map
-def face_polygon(x: float, y: float, yaw: float, bx: float, by: float, width: float,
-                 depth: float) -> list[Point]:
+def face_polygon(
+    x: float, y: float, yaw: float, bx: float, by: float, width: float, depth: float
+) -> list[Point]:
     """World polygon of a face seen at body (bx, by), `width` wide across the line of sight,
     extended `depth` away from the robot, for a robot at (x, y, yaw)."""
     c, s = math.cos(yaw), math.sin(yaw)
     cx, cy = x + c * bx - s * by, y + s * bx + c * by
     rx, ry = cx - x, cy - y
     n = math.hypot(rx, ry) or 1.0
-    ux, uy = rx / n, ry / n                   # line of sight
+    ux, uy = rx / n, ry / n  # line of sight
     px, py = -uy * width / 2, ux * width / 2  # across it
-    return [(cx + px, cy + py), (cx - px, cy - py),
-            (cx - px + ux * depth, cy - py + uy * depth), (cx + px + ux * depth, cy + py + uy * depth)]
+    return [
+        (cx + px, cy + py),
+        (cx - px, cy - py),
+        (cx - px + ux * depth, cy - py + uy * depth),
+        (cx + px + ux * depth, cy + py + uy * depth),
+    ]
 
 
 @dataclass
@@ -78,19 +83,24 @@ class ObstacleMap:
             self.items.append(KnownObstacle(convex_hull(poly)))
             return self.p.min_hits <= 1
         was = [o.hits >= self.p.min_hits for o in near]
-        merged = KnownObstacle(convex_hull([v for o in near for v in o.hull] + list(poly)),
-                               sum(o.hits for o in near) + 1)
+        merged = KnownObstacle(
+            convex_hull([v for o in near for v in o.hull] + list(poly)),
+            sum(o.hits for o in near) + 1,
+        )
         grew = any(_grew(o.hull, merged.hull) for o in near)
         self.items = [o for o in self.items if all(o is not m for m in near)] + [merged]
         return merged.hits >= self.p.min_hits and (not all(was) or grew or len(near) > 1)
 
-    def add_sightings(self, pose: tuple[float, float, float],
-                      sightings: list[tuple[float, float, float]]) -> bool:
+    def add_sightings(
+        self, pose: tuple[float, float, float], sightings: list[tuple[float, float, float]]
+    ) -> bool:
         """Sightings (body x, y, width) seen from pose (x, y, yaw); True if the map changed."""
         changed = False
         for bx, by, w in sightings:
-            if not self.p.min_range <= math.hypot(bx, by) <= self.p.max_range or \
-                    w < self.p.min_width:
+            if (
+                not self.p.min_range <= math.hypot(bx, by) <= self.p.max_range
+                or w < self.p.min_width
+            ):
                 continue
             changed |= self.add(face_polygon(*pose, bx, by, w, self.p.assumed_depth))
         return changed
@@ -107,10 +117,10 @@ def _grew(old: list[Point], new: list[Point], tol: float = 0.01) -> bool:
 # ------------------------------------------------------------------------------ detours
 @dataclass(frozen=True)
 class Plan:
-    waypoints: list[tuple[float, float, float]]   # world (x, y, yaw) from here to the goal
-    blocked: bool = False                         # no way past: stop
-    detours: list[float] = field(default_factory=list)   # lateral offset of each detour, m
-    centres: list[Point] = field(default_factory=list)   # world centre of each detour's obstacles
+    waypoints: list[tuple[float, float, float]]  # world (x, y, yaw) from here to the goal
+    blocked: bool = False  # no way past: stop
+    detours: list[float] = field(default_factory=list)  # lateral offset of each detour, m
+    centres: list[Point] = field(default_factory=list)  # world centre of each detour's obstacles
     reason: str = ""
 
 
@@ -140,9 +150,14 @@ def progress(path: list[Point], seg: int, s: float, x: float, y: float) -> tuple
     return seg, s
 
 
-def plan_detours(path: list[tuple[float, float, float]], seg: int, s_from: float,
-                 obstacles: list[list[Point]], p: AvoidParams,
-                 prefer: list[tuple[Point, float]] = ()) -> Plan:
+def plan_detours(
+    path: list[tuple[float, float, float]],
+    seg: int,
+    s_from: float,
+    obstacles: list[list[Point]],
+    p: AvoidParams,
+    prefer: list[tuple[Point, float]] = (),
+) -> Plan:
     """Waypoints from arc position (seg, s_from) of the reference `path` (its first point is
     where following started) to its end, with detours around `obstacles` (world hulls).
     `prefer` holds (world point, offset) of earlier detours: a detour around obstacles
@@ -177,7 +192,9 @@ def plan_detours(path: list[tuple[float, float, float]], seg: int, s_from: float
         for ga, gb, lmin, lmax, members in merged:
             hulls = [obstacles[k] for k in members]
             if i == len(path) - 2 and min(polygon_distance(h, [pts[-1]]) for h in hulls) < infl:
-                return Plan(out, True, offsets, centres, "the goal is within the clearance of an obstacle")
+                return Plan(
+                    out, True, offsets, centres, "the goal is within the clearance of an obstacle"
+                )
             options = sorted((lmax + infl, lmin - infl), key=abs)
             centre = to_xy((ga + gb) / 2, (lmin + lmax) / 2)
             earlier = [o for q, o in prefer if math.hypot(q[0] - centre[0], q[1] - centre[1]) < 0.5]
@@ -197,8 +214,9 @@ def plan_detours(path: list[tuple[float, float, float]], seg: int, s_from: float
                 sl.append((min(gb + run, length), 0.0))
                 xy = [to_xy(*v) for v in sl]
                 legs = list(zip(xy, xy[1:], strict=False))
-                if all(segment_polygon_distance(a, b, h) >= infl - EPS for a, b in legs
-                       for h in others):
+                if all(
+                    segment_polygon_distance(a, b, h) >= infl - EPS for a, b in legs for h in others
+                ):
                     chosen = (off, xy)
                     break
             if chosen is None:
@@ -244,9 +262,9 @@ class Navigator:
         self.seg, self.s = 0, 0.0
         self.plan = Plan([])
         self.replan = False
-        self.plan_changed = False       # a new route to publish (planner/path)
-        self.max_offset = 0.0           # largest detour offset planned, m
-        self._sides: list[tuple[Point, float]] = []   # earlier detours (see plan_detours)
+        self.plan_changed = False  # a new route to publish (planner/path)
+        self.max_offset = 0.0  # largest detour offset planned, m
+        self._sides: list[tuple[Point, float]] = []  # earlier detours (see plan_detours)
 
     @property
     def active(self) -> bool:
@@ -263,8 +281,9 @@ class Navigator:
         if not waypoints:
             self.follower.set_path([])
 
-    def observe(self, pose: tuple[float, float, float],
-                sightings: list[tuple[float, float, float]]) -> None:
+    def observe(
+        self, pose: tuple[float, float, float], sightings: list[tuple[float, float, float]]
+    ) -> None:
         """Vision's obstacles (body x, y, width) seen from `pose` (world x, y, yaw)."""
         if self.map.add_sightings(pose, sightings):
             self.replan = True
@@ -272,8 +291,14 @@ class Navigator:
     def _replan(self) -> None:
         self._sides += list(zip(self.plan.centres, self.plan.detours, strict=True))
         self._sides = self._sides[-20:]
-        plan = plan_detours(self.reference, self.seg, self.s, self.map.confirmed(), self.avoid,
-                            prefer=self._sides[::-1])
+        plan = plan_detours(
+            self.reference,
+            self.seg,
+            self.s,
+            self.map.confirmed(),
+            self.avoid,
+            prefer=self._sides[::-1],
+        )
         self.replan = False
         if plan.waypoints != self.plan.waypoints or plan.blocked != self.plan.blocked:
             self.plan_changed = True
@@ -283,8 +308,9 @@ class Navigator:
                 self.follower.set_path(plan.waypoints)
         self.plan = plan
 
-    def command(self, x: float, y: float, yaw: float,
-                near: list[tuple[float, float]] = ()) -> tuple[float, float, float]:
+    def command(
+        self, x: float, y: float, yaw: float, near: list[tuple[float, float]] = ()
+    ) -> tuple[float, float, float]:
         """(vx, vy, wz) body frame; `near` are vision's (distance, bearing) for slowing."""
         if self._pending is not None:
             self.reference = [(x, y, yaw), *self._pending]
@@ -293,8 +319,7 @@ class Navigator:
             self.replan = True
         if not self.reference:
             return 0.0, 0.0, 0.0
-        self.seg, self.s = progress([(w[0], w[1]) for w in self.reference], self.seg,
-                                    self.s, x, y)
+        self.seg, self.s = progress([(w[0], w[1]) for w in self.reference], self.seg, self.s, x, y)
         if self.replan:
             self._replan()
         if self.plan.blocked:

@@ -8,14 +8,14 @@ from dataclasses import dataclass
 
 @dataclass
 class FollowParams:
-    max_speed: float = 0.12        # m/s
-    max_yaw_rate: float = 0.6      # rad/s
-    lookahead: float = 0.15        # m
-    goal_tolerance: float = 0.03   # m
-    yaw_gain: float = 1.5          # rad/s per rad of heading error
-    face_path: bool = True         # turn to face the direction of travel (else keep heading)
-    stop_distance: float = 0.12    # m: an obstacle this close ahead stops forward motion
-    slow_distance: float = 0.40    # m: obstacles closer than this slow the robot
+    max_speed: float = 0.12  # m/s
+    max_yaw_rate: float = 0.6  # rad/s
+    lookahead: float = 0.15  # m
+    goal_tolerance: float = 0.03  # m
+    yaw_gain: float = 1.5  # rad/s per rad of heading error
+    face_path: bool = True  # turn to face the direction of travel (else keep heading)
+    stop_distance: float = 0.12  # m: an obstacle this close ahead stops forward motion
+    slow_distance: float = 0.40  # m: obstacles closer than this slow the robot
 
 
 def _wrap(a: float) -> float:
@@ -46,24 +46,30 @@ class PathFollower:
         wx, wy, _ = self.waypoints[self.index]
         return wx, wy
 
-    def command(self, x: float, y: float, yaw: float,
-                obstacles: list[tuple[float, float]] = ()) -> tuple[float, float, float]:
+    def command(
+        self, x: float, y: float, yaw: float, obstacles: list[tuple[float, float]] = ()
+    ) -> tuple[float, float, float]:
         """(vx, vy, wz) in the body frame. `obstacles` are (distance, bearing) in the body frame."""
         if self.done:
             return 0.0, 0.0, 0.0
         gx, gy, gyaw = self.waypoints[-1]
-        if math.hypot(gx - x, gy - y) < self.p.goal_tolerance and self.index >= \
-                len(self.waypoints) - 1:
+        if (
+            math.hypot(gx - x, gy - y) < self.p.goal_tolerance
+            and self.index >= len(self.waypoints) - 1
+        ):
             self.done = True
             return 0.0, 0.0, 0.0
         tx, ty = self._target(x, y)
         dx, dy = tx - x, ty - y
         dist = math.hypot(dx, dy)
         # Slow down on the last approach so the goal is not overshot.
-        speed = min(self.p.max_speed, max(0.02, 1.5 * dist)) if self.index == \
-            len(self.waypoints) - 1 else self.p.max_speed
+        speed = (
+            min(self.p.max_speed, max(0.02, 1.5 * dist))
+            if self.index == len(self.waypoints) - 1
+            else self.p.max_speed
+        )
         c, s = math.cos(yaw), math.sin(yaw)
-        bx, by = c * dx + s * dy, -s * dx + c * dy      # world -> body
+        bx, by = c * dx + s * dy, -s * dx + c * dy  # world -> body
         norm = math.hypot(bx, by) or 1.0
         vx, vy = speed * bx / norm, speed * by / norm
         scale = 1.0
@@ -72,13 +78,15 @@ class PathFollower:
                 if d < self.p.stop_distance:
                     scale = 0.0
                 elif d < self.p.slow_distance:
-                    scale = min(scale, (d - self.p.stop_distance) /
-                                (self.p.slow_distance - self.p.stop_distance))
+                    scale = min(
+                        scale,
+                        (d - self.p.stop_distance) / (self.p.slow_distance - self.p.stop_distance),
+                    )
         if scale < 1.0:
             # Keep the sideways part so the robot can step around what blocks it.
             vx *= scale
-        heading = math.atan2(dy, dx) if self.p.face_path and dist > self.p.goal_tolerance \
-            else gyaw
-        wz = max(-self.p.max_yaw_rate, min(self.p.max_yaw_rate,
-                                           self.p.yaw_gain * _wrap(heading - yaw)))
+        heading = math.atan2(dy, dx) if self.p.face_path and dist > self.p.goal_tolerance else gyaw
+        wz = max(
+            -self.p.max_yaw_rate, min(self.p.max_yaw_rate, self.p.yaw_gain * _wrap(heading - yaw))
+        )
         return vx, vy, wz

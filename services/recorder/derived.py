@@ -26,8 +26,9 @@ TOPICS = (TF, BODY_POSE, SCENE)
 INPUTS = (keys.TRUTH_POSE, keys.STATE_ODOM, keys.STATE_JOINTS, keys.STATE_CONTACTS)
 
 
-def _frame_transform(parent: str, child: str, t: np.ndarray, stamp_ns: int,
-                     quat=None) -> FrameTransform:
+def _frame_transform(
+    parent: str, child: str, t: np.ndarray, stamp_ns: int, quat=None
+) -> FrameTransform:
     ft = FrameTransform(parent_frame_id=parent, child_frame_id=child)
     ft.timestamp.FromNanoseconds(stamp_ns)
     x, y, z = t[:3, 3].tolist()
@@ -60,8 +61,10 @@ def leg_transforms(q18, stamp_ns: int, chain=None) -> FrameTransforms:
     links = geo.leg_link_transforms(q18, chain) + [(geo.BODY, geo.CAMERA, _CAMERA)]
     quats = geo.quats_xyzw(np.stack([t[:3, :3] for _, _, t in links]))
     out = FrameTransforms()
-    out.transforms.extend(_frame_transform(parent, child, t, stamp_ns, q)
-                          for (parent, child, t), q in zip(links, quats, strict=True))
+    out.transforms.extend(
+        _frame_transform(parent, child, t, stamp_ns, q)
+        for (parent, child, t), q in zip(links, quats, strict=True)
+    )
     return out
 
 
@@ -84,8 +87,9 @@ def scene(q18, contact, pose, stamp_ns: int, pts=None) -> SceneUpdate:
     robot.cubes[0].size.x, robot.cubes[0].size.y, robot.cubes[0].size.z = sx, sy, sz
     robot.cubes[0].pose.orientation.w = 1.0
     pts = geo.legs_body(q18) if pts is None else pts
-    legs = LinePrimitive(type=LinePrimitive.LINE_LIST, thickness=0.008,
-                         color=_color((220, 170, 60, 255)))
+    legs = LinePrimitive(
+        type=LinePrimitive.LINE_LIST, thickness=0.008, color=_color((220, 170, 60, 255))
+    )
     legs.pose.orientation.w = 1.0
     for leg in pts:
         for j in range(3):
@@ -103,8 +107,9 @@ def scene(q18, contact, pose, stamp_ns: int, pts=None) -> SceneUpdate:
         if len(loop) >= 2:
             poly = su.entities.add(frame_id=geo.WORLD, id="support_polygon")
             poly.timestamp.FromNanoseconds(stamp_ns)
-            line = LinePrimitive(type=LinePrimitive.LINE_STRIP, thickness=0.004,
-                                 color=_color((40, 200, 60, 255)))
+            line = LinePrimitive(
+                type=LinePrimitive.LINE_STRIP, thickness=0.004, color=_color((40, 200, 60, 255))
+            )
             line.pose.orientation.w = 1.0
             line.points.extend(_pt(p) for p in loop)
             poly.lines.append(line)
@@ -157,7 +162,8 @@ class Deriver:
             chain = geo.leg_chain(q)
             out: list[tuple[str, object]] = [(TF, leg_transforms(q, stamp_ns, chain))]
             if self._due("scene", log_ns, self.rate / 2):
-                out.append((SCENE, scene(q, self.contact, self.pose, stamp_ns,
-                                         geo.legs_body(q, chain))))
+                out.append(
+                    (SCENE, scene(q, self.contact, self.pose, stamp_ns, geo.legs_body(q, chain)))
+                )
             return out
         return []

@@ -34,19 +34,31 @@ from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_fr
 @dataclass
 class RecorderConfig(Config):
     out: str = param("", help="output file (default runs/<timestamp>/session.mcap)")
-    keys: str = param("", help="key expressions to record, comma separated, absolute "
-                      "(ragno/...) or relative to ragno/<robot>/ (default: everything, **)")
-    flush_s: float = param(1.0, min=0.05, max=10.0,
-                           help="close a chunk at least this often: the most a crash loses")
+    keys: str = param(
+        "",
+        help="key expressions to record, comma separated, absolute "
+        "(ragno/...) or relative to ragno/<robot>/ (default: everything, **)",
+    )
+    flush_s: float = param(
+        1.0, min=0.05, max=10.0, help="close a chunk at least this often: the most a crash loses"
+    )
     chunk_mb: float = param(4.0, min=0.1, max=256.0, help="close a chunk at this size")
     compression: str = param("zstd", choices=("zstd", "lz4", "none"), help="chunk compression")
     derived: bool = param(True, help="also write /tf, /body_pose, /scene (for Foxglove, rerun)")
-    derived_hz: float = param(50.0, min=0.0, max=1000.0,
-                              help="at most this rate per derived channel (0: every message)")
-    raw_unknown: bool = param(True, help="record keys the registry does not know as raw "
-                              "bytes on a schema-less channel (else skip them)")
-    max_queue: int = param(1_000_000, min=1000, max=100_000_000,
-                           help="messages waiting for the writer before new ones are dropped")
+    derived_hz: float = param(
+        50.0, min=0.0, max=1000.0, help="at most this rate per derived channel (0: every message)"
+    )
+    raw_unknown: bool = param(
+        True,
+        help="record keys the registry does not know as raw "
+        "bytes on a schema-less channel (else skip them)",
+    )
+    max_queue: int = param(
+        1_000_000,
+        min=1000,
+        max=100_000_000,
+        help="messages waiting for the writer before new ones are dropped",
+    )
 
 
 def default_out(now: float | None = None) -> str:
@@ -68,33 +80,42 @@ def key_exprs(spec: str, robot: str) -> list[str]:
 class Recorder:
     """Queue + writer thread around an McapWriter. `on_sample` is the Zenoh callback."""
 
-    def __init__(self, writer: mcap_io.McapWriter, *, flush_s: float = 1.0,
-                 derived: bool = True, derived_hz: float = 50.0, raw_unknown: bool = True,
-                 max_queue: int = 1_000_000, log=None, on_error=None):
+    def __init__(
+        self,
+        writer: mcap_io.McapWriter,
+        *,
+        flush_s: float = 1.0,
+        derived: bool = True,
+        derived_hz: float = 50.0,
+        raw_unknown: bool = True,
+        max_queue: int = 1_000_000,
+        log=None,
+        on_error=None,
+    ):
         self.writer = writer
         self.flush_s = flush_s
         self.raw_unknown = raw_unknown
         self.max_queue = max_queue
         self.deriver = Deriver(derived_hz) if derived else None
         self.log = log
-        self.on_error = on_error      # called (from the writer thread) if writing fails
+        self.on_error = on_error  # called (from the writer thread) if writing fails
         self._q: deque = deque()
         # itertools.count is atomic under the GIL; `x += 1` from several Zenoh threads is not.
         self._dropped = itertools.count()
         self.dropped = 0
-        self.written = 0          # recorded messages (not counting derived ones)
+        self.written = 0  # recorded messages (not counting derived ones)
         self.derived_written = 0
-        self.malformed = 0        # registry keys whose bytes did not parse (still recorded)
-        self.raw = 0              # messages on keys the registry does not know
+        self.malformed = 0  # registry keys whose bytes did not parse (still recorded)
+        self.raw = 0  # messages on keys the registry does not know
         self.skipped = 0
-        self.gaps = 0             # header.seq jumps: lost before they reached us (upstream)
+        self.gaps = 0  # header.seq jumps: lost before they reached us (upstream)
         self.gaps_by_key: dict[str, int] = {}
         self._seq: dict[str, int] = {}
         self.flushes = 0
         self._chan: dict[str, tuple[int, type | None, object] | None] = {}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._rate = (time.monotonic(), 0, 0.0)       # (t, written, msgs/s)
+        self._rate = (time.monotonic(), 0, 0.0)  # (t, written, msgs/s)
         self.error: BaseException | None = None
 
     # -- the receive side: as little as possible ----------------------------------------
@@ -128,11 +149,19 @@ class Recorder:
             if not self.raw_unknown:
                 return None
             return self.writer.channel(key, None, {"key": key, "registry": ""}), None, None
-        meta = {"key": key, "registry": spec.name, "rate_hz": f"{spec.rate_hz:g}",
-                "producer": spec.producer, "reliability": spec.qos.reliability}
+        meta = {
+            "key": key,
+            "registry": spec.name,
+            "rate_hz": f"{spec.rate_hz:g}",
+            "producer": spec.producer,
+            "reliability": spec.qos.reliability,
+        }
         derive = self.deriver is not None and any(spec is s for s in DERIVED_INPUTS)
-        return (self.writer.channel(key, spec.type_name, meta),
-                MESSAGE_TYPES[spec.type_name], spec if derive else None)
+        return (
+            self.writer.channel(key, spec.type_name, meta),
+            MESSAGE_TYPES[spec.type_name],
+            spec if derive else None,
+        )
 
     def _write(self, log_ns: int, key: str, data: bytes) -> None:
         ch = self._chan.get(key, False)
@@ -192,7 +221,7 @@ class Recorder:
                     continue
                 self._write(*item)
                 now = time.monotonic()
-                if now - last_flush >= self.flush_s:   # busy: still a chunk a period
+                if now - last_flush >= self.flush_s:  # busy: still a chunk a period
                     self._flush()
                     last_flush = now
         except BaseException as exc:  # noqa: BLE001 - reported by stop() and in health
@@ -218,18 +247,25 @@ class Recorder:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout)
-        meta = {"messages": self.written, "derived": self.derived_written,
-                "dropped": self.dropped, "malformed": self.malformed, "raw": self.raw,
-                "seq_gaps": self.gaps, "seq_gaps_by_key": json.dumps(self.gaps_by_key),
-                "left_in_queue": len(self._q)}
+        meta = {
+            "messages": self.written,
+            "derived": self.derived_written,
+            "dropped": self.dropped,
+            "malformed": self.malformed,
+            "raw": self.raw,
+            "seq_gaps": self.gaps,
+            "seq_gaps_by_key": json.dumps(self.gaps_by_key),
+            "left_in_queue": len(self._q),
+        }
         try:
             self.writer.add_metadata("ragno.recorder.end", {**meta, **(summary or {})})
             self.writer.finish()
         except Exception as exc:  # noqa: BLE001 - e.g. disk full: what was flushed stays
             self.error = self.error or exc
             if self.log:
-                self.log.error("could not finish the file (%s); McapScan/recover read what "
-                               "was written", exc)
+                self.log.error(
+                    "could not finish the file (%s); McapScan/recover read what was written", exc
+                )
 
 
 def _declare(node: Node, expr: str, callback):
@@ -247,33 +283,56 @@ def main(cfg: RecorderConfig, opts: NodeOptions) -> int:
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     exprs = key_exprs(cfg.keys, opts.robot)
     with Node("recorder", opts, params=cfg) as node:
+
         def on_params(_new) -> None:
             raise ConfigError("recorder parameters are fixed while recording; restart it")
 
         node.on_params(on_params)
-        writer = mcap_io.McapWriter(out, chunk_size=int(cfg.chunk_mb * 1024 * 1024),
-                                    compression=cfg.compression,
-                                    library=f"{mcap_io.LIBRARY} ragno-recorder")
+        writer = mcap_io.McapWriter(
+            out,
+            chunk_size=int(cfg.chunk_mb * 1024 * 1024),
+            compression=cfg.compression,
+            library=f"{mcap_io.LIBRARY} ragno-recorder",
+        )
         started = time.time()
-        writer.add_metadata("ragno.recording", {
-            "robot": opts.robot, "keys": ",".join(exprs), "started_unix": f"{started:.3f}",
-            "host": os.uname().nodename,
-            "clock": "log_time = receive time (wall, ns); publish_time = header.stamp "
-                     "(stack clock: sim time in simulation, wall time on hardware)"})
+        writer.add_metadata(
+            "ragno.recording",
+            {
+                "robot": opts.robot,
+                "keys": ",".join(exprs),
+                "started_unix": f"{started:.3f}",
+                "host": os.uname().nodename,
+                "clock": "log_time = receive time (wall, ns); publish_time = header.stamp "
+                "(stack clock: sim time in simulation, wall time on hardware)",
+            },
+        )
 
         def on_error(exc: BaseException) -> None:
             # A recorder that cannot write is of no use: say so and stop (exit 1).
             node.set_health(Health.STATE_ERROR, f"writing {out} failed: {exc}")
             node.stop()
 
-        rec = Recorder(writer, flush_s=cfg.flush_s, derived=cfg.derived,
-                       derived_hz=cfg.derived_hz, raw_unknown=cfg.raw_unknown,
-                       max_queue=cfg.max_queue, log=node.log, on_error=on_error).start()
-        for name, fn in (("messages", lambda: rec.written), ("messages_per_s", lambda: rec.rate),
-                         ("bytes", lambda: writer.bytes_written), ("dropped", lambda: rec.dropped),
-                         ("queued", lambda: rec.queued), ("malformed", lambda: rec.malformed),
-                         ("raw", lambda: rec.raw), ("derived", lambda: rec.derived_written),
-                         ("seq_gaps", lambda: rec.gaps)):
+        rec = Recorder(
+            writer,
+            flush_s=cfg.flush_s,
+            derived=cfg.derived,
+            derived_hz=cfg.derived_hz,
+            raw_unknown=cfg.raw_unknown,
+            max_queue=cfg.max_queue,
+            log=node.log,
+            on_error=on_error,
+        ).start()
+        for name, fn in (
+            ("messages", lambda: rec.written),
+            ("messages_per_s", lambda: rec.rate),
+            ("bytes", lambda: writer.bytes_written),
+            ("dropped", lambda: rec.dropped),
+            ("queued", lambda: rec.queued),
+            ("malformed", lambda: rec.malformed),
+            ("raw", lambda: rec.raw),
+            ("derived", lambda: rec.derived_written),
+            ("seq_gaps", lambda: rec.gaps),
+        ):
             node.add_stat(name, fn)
         subs = []
         try:
@@ -281,17 +340,25 @@ def main(cfg: RecorderConfig, opts: NodeOptions) -> int:
             node.log.info("recording %s to %s", ", ".join(exprs), out)
             node.spin()
         finally:
-            for sub in subs:            # nothing new arrives while the queue drains
+            for sub in subs:  # nothing new arrives while the queue drains
                 try:
                     sub.undeclare()
                 except Exception:  # noqa: BLE001
                     pass
             rec.stop({"stopped_unix": f"{time.time():.3f}"})
         took = time.time() - started
-        node.log.info("recorded %d messages (%d derived, %d dropped, %d malformed, %d lost "
-                      "upstream by seq) in %.1f s, %.1f MB to %s", rec.written,
-                      rec.derived_written, rec.dropped, rec.malformed, rec.gaps, took,
-                      writer.bytes_written / 1e6, out)
+        node.log.info(
+            "recorded %d messages (%d derived, %d dropped, %d malformed, %d lost "
+            "upstream by seq) in %.1f s, %.1f MB to %s",
+            rec.written,
+            rec.derived_written,
+            rec.dropped,
+            rec.malformed,
+            rec.gaps,
+            took,
+            writer.bytes_written / 1e6,
+            out,
+        )
         if rec.error is not None:
             return 1
     return 0
@@ -302,9 +369,13 @@ def _without_overlaps(exprs: list[str]) -> list[str]:
     import zenoh
 
     kes = [zenoh.KeyExpr(e) for e in dict.fromkeys(exprs)]
-    return [str(k) for i, k in enumerate(kes)
-            if not any(j != i and o.includes(k) and not (k.includes(o) and j > i)
-                       for j, o in enumerate(kes))]
+    return [
+        str(k)
+        for i, k in enumerate(kes)
+        if not any(
+            j != i and o.includes(k) and not (k.includes(o) and j > i) for j, o in enumerate(kes)
+        )
+    ]
 
 
 def register(parser: argparse.ArgumentParser) -> None:
@@ -313,5 +384,8 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    return run_main(lambda: main(config_from_args(RecorderConfig, "recorder", args),
-                                 node_options_from_args(args)))
+    return run_main(
+        lambda: main(
+            config_from_args(RecorderConfig, "recorder", args), node_options_from_args(args)
+        )
+    )

@@ -35,19 +35,30 @@ N_LEGS = 6
 
 @dataclass
 class ReflexConfig(Config):
-    early_margin_s: float = param(0.06, min=0.0, max=1.0,
-                                  help="contact earlier than this before touchdown is early")
-    missed_grace_s: float = param(0.08, min=0.0, max=1.0,
-                                  help="stance without contact for this long is a missed step")
-    early_from: float = param(0.15, min=0.0, max=1.0,
-                              help="swing progress from which a contact is early (before: "
-                                   "the foot leaving the ground)")
-    persist_s: float = param(0.02, min=0.0, max=0.5,
-                             help="an early contact's switch stays closed this long (a "
-                                  "bounce is none)")
-    control_period_s: float = param(0.02, min=0.001, max=1.0,
-                                    help="the robot's control period: a reading stands for "
-                                         "this long after its command's phase")
+    early_margin_s: float = param(
+        0.06, min=0.0, max=1.0, help="contact earlier than this before touchdown is early"
+    )
+    missed_grace_s: float = param(
+        0.08, min=0.0, max=1.0, help="stance without contact for this long is a missed step"
+    )
+    early_from: float = param(
+        0.15,
+        min=0.0,
+        max=1.0,
+        help="swing progress from which a contact is early (before: the foot leaving the ground)",
+    )
+    persist_s: float = param(
+        0.02,
+        min=0.0,
+        max=0.5,
+        help="an early contact's switch stays closed this long (a bounce is none)",
+    )
+    control_period_s: float = param(
+        0.02,
+        min=0.001,
+        max=1.0,
+        help="the robot's control period: a reading stands for this long after its command's phase",
+    )
 
 
 class ReflexMonitor:
@@ -63,7 +74,7 @@ class ReflexMonitor:
         self.missed_reported = [False] * N_LEGS
         self.early_reported = [False] * N_LEGS
         self.swing_since: list[float | None] = [None] * N_LEGS
-        self.pending: list[tuple[float, str] | None] = [None] * N_LEGS   # early, to confirm
+        self.pending: list[tuple[float, str] | None] = [None] * N_LEGS  # early, to confirm
 
     def on_blocked(self, blocked) -> list[tuple[int, int, str]]:
         events = []
@@ -93,13 +104,17 @@ class ReflexMonitor:
         for leg in range(min(N_LEGS, len(contact))):
             c = bool(contact[leg])
             pend = self.pending[leg]
-            if c and not self.contact[leg] and self.swing[leg] and not self.early_reported[leg] \
-                    and self.touchdown_in[leg] > self.cfg.early_margin_s \
-                    and self._progress(leg, t) >= self.cfg.early_from:
-                self.pending[leg] = (t, f"contact {self.touchdown_in[leg]:.3f} s before "
-                                        f"touchdown")
+            if (
+                c
+                and not self.contact[leg]
+                and self.swing[leg]
+                and not self.early_reported[leg]
+                and self.touchdown_in[leg] > self.cfg.early_margin_s
+                and self._progress(leg, t) >= self.cfg.early_from
+            ):
+                self.pending[leg] = (t, f"contact {self.touchdown_in[leg]:.3f} s before touchdown")
             elif not c:
-                self.pending[leg] = None            # a bounce: opened again
+                self.pending[leg] = None  # a bounce: opened again
             elif pend is not None and t >= pend[0] + self.cfg.persist_s - 1e-9:
                 self.pending[leg] = None
                 self.early_reported[leg] = True
@@ -129,8 +144,13 @@ class ReflexMonitor:
                 continue
             if t - since > self.cfg.missed_grace_s:
                 self.missed_reported[leg] = True
-                events.append((leg, ReflexEvent.KIND_MISSED_CONTACT,
-                               f"no ground {t - since:.3f} s after touchdown"))
+                events.append(
+                    (
+                        leg,
+                        ReflexEvent.KIND_MISSED_CONTACT,
+                        f"no ground {t - since:.3f} s after touchdown",
+                    )
+                )
         return events
 
 
@@ -141,10 +161,10 @@ class PhaseAligner:
     def __init__(self, monitor: ReflexMonitor):
         self.monitor = monitor
         self.lock = threading.Lock()
-        self.cmd_t: dict[int, float] = {}           # cmd/joints seq -> stamp
-        self.applied: dict[float, int] = {}         # state stamp -> command_seq
+        self.cmd_t: dict[int, float] = {}  # cmd/joints seq -> stamp
+        self.applied: dict[float, int] = {}  # state stamp -> command_seq
         self.latest_seq = 0
-        self.phases: deque = deque(maxlen=200)      # (stamp, legs) not yet reached
+        self.phases: deque = deque(maxlen=200)  # (stamp, legs) not yet reached
 
     def on_command(self, seq: int, t: float) -> None:
         with self.lock:
@@ -165,7 +185,7 @@ class PhaseAligner:
 
     def on_phase(self, legs, t: float) -> list:
         with self.lock:
-            if not self.latest_seq:                 # nothing to align with: as it comes
+            if not self.latest_seq:  # nothing to align with: as it comes
                 return self.monitor.on_phase(legs, t)
             self.phases.append((t, legs))
             return []
@@ -175,7 +195,7 @@ class PhaseAligner:
             events = []
             seq = self.applied.get(t, self.latest_seq)
             t_cmd = self.cmd_t.get(seq) if seq else None
-            if t_cmd is None:                       # unknown: the phases so far
+            if t_cmd is None:  # unknown: the phases so far
                 t_cmd = self.phases[-1][0] if self.phases else None
             while self.phases and t_cmd is not None and self.phases[0][0] <= t_cmd + 1e-6:
                 ts, legs = self.phases.popleft()
@@ -202,12 +222,17 @@ def main(cfg: ReflexConfig, opts: NodeOptions) -> int:
             return msg.header.stamp.ToNanoseconds() * 1e-9
 
         node.subscribe(keys.CMD_JOINTS, lambda m: align.on_command(m.header.seq, stamp(m)))
-        node.subscribe(keys.STATE_JOINTS, lambda m: emit(
-            align.on_joints(list(m.blocked), m.command_seq, stamp(m)), stamp(m)))
-        node.subscribe(keys.GAIT_PHASE,
-                       lambda m: emit(align.on_phase(list(m.legs), stamp(m)), stamp(m)))
-        node.subscribe(keys.STATE_CONTACTS,
-                       lambda m: emit(align.on_contacts(list(m.contact), stamp(m)), stamp(m)))
+        node.subscribe(
+            keys.STATE_JOINTS,
+            lambda m: emit(align.on_joints(list(m.blocked), m.command_seq, stamp(m)), stamp(m)),
+        )
+        node.subscribe(
+            keys.GAIT_PHASE, lambda m: emit(align.on_phase(list(m.legs), stamp(m)), stamp(m))
+        )
+        node.subscribe(
+            keys.STATE_CONTACTS,
+            lambda m: emit(align.on_contacts(list(m.contact), stamp(m)), stamp(m)),
+        )
 
         def on_params(new: Config) -> None:
             monitor.cfg = new
@@ -223,5 +248,6 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    return run_main(lambda: main(config_from_args(ReflexConfig, "reflex", args),
-                                 node_options_from_args(args)))
+    return run_main(
+        lambda: main(config_from_args(ReflexConfig, "reflex", args), node_options_from_args(args))
+    )

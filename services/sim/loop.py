@@ -36,7 +36,7 @@ log = logging.getLogger("ragno.sim")
 class Port(Protocol):
     """Where the loop's messages go and its commands come from."""
 
-    stopping: bool              # set when the service stops (or the pipe to it is gone)
+    stopping: bool  # set when the service stops (or the pipe to it is gone)
 
     def publish(self, vec) -> None:
         """The tick as a state vector (ragno/twin/state.py; reused after the call)."""
@@ -65,12 +65,12 @@ class SimLoop:
         self.stale = 0
         self.timeouts = 0
         self.resent = 0
-        self.answered = False           # lockstep: a command for the current tick ever came
-        self._vec = np.empty(state.SIZE)    # the tick, as the port takes it
+        self.answered = False  # lockstep: a command for the current tick ever came
+        self._vec = np.empty(state.SIZE)  # the tick, as the port takes it
         self._instabilities = 0
         self._last_reject_log = 0.0
         self.rtf = 0.0
-        self.io_s = 0.0                 # wall time in publish and command intake (real time)
+        self.io_s = 0.0  # wall time in publish and command intake (real time)
         self._rtf_mark = (time.monotonic(), 0.0)
         self._next_report = 0.0
         self.camera = None
@@ -78,20 +78,27 @@ class SimLoop:
         if cfg.camera:
             from ragno.twin.sensors import Camera
 
-            self.camera = Camera(engine.m, cfg.camera_width, cfg.camera_height,
-                                 cfg.jpeg_quality, port.image)
+            self.camera = Camera(
+                engine.m, cfg.camera_width, cfg.camera_height, cfg.jpeg_quality, port.image
+            )
 
     # ------------------------------------------------------------------ figures
     def figures(self) -> dict:
         e = self.engine
-        return {"rtf": self.rtf, "tick": e.tick, "sim_time": e.time,
-                "commands_applied": e.commands_applied,
-                "commands_rejected_engine": e.commands_rejected,
-                "commands_stale": self.stale, "lockstep_timeouts": self.timeouts,
-                "lockstep_resent": self.resent, "supply_current_a": e.supply_current(),
-                "camera_frames": self.camera.frames if self.camera else 0,
-                "io_us_per_tick": 1e6 * self.io_s / max(1, e.tick - 1),
-                "instabilities": e.instabilities}
+        return {
+            "rtf": self.rtf,
+            "tick": e.tick,
+            "sim_time": e.time,
+            "commands_applied": e.commands_applied,
+            "commands_rejected_engine": e.commands_rejected,
+            "commands_stale": self.stale,
+            "lockstep_timeouts": self.timeouts,
+            "lockstep_resent": self.resent,
+            "supply_current_a": e.supply_current(),
+            "camera_frames": self.camera.frames if self.camera else 0,
+            "io_us_per_tick": 1e6 * self.io_s / max(1, e.tick - 1),
+            "instabilities": e.instabilities,
+        }
 
     def set_params(self, cfg) -> None:
         """Live parameters (the service checked which may change)."""
@@ -115,8 +122,11 @@ class SimLoop:
         why = self.engine.apply(cmd)
         if why is not None and time.monotonic() - self._last_reject_log > 1.0:
             self._last_reject_log = time.monotonic()
-            log.warning("rejected a JointCommand: %s (%d rejected by the sim)", why,
-                        self.engine.commands_rejected)
+            log.warning(
+                "rejected a JointCommand: %s (%d rejected by the sim)",
+                why,
+                self.engine.commands_rejected,
+            )
 
     # -------------------------------------------------------------------- loops
     def run(self) -> None:
@@ -131,15 +141,19 @@ class SimLoop:
             self.port.stats(self.figures())
 
     def _done(self) -> bool:
-        return self.port.stopping or (self.cfg.duration > 0 and
-                                      self.engine.time >= self.cfg.duration - 1e-9)
+        return self.port.stopping or (
+            self.cfg.duration > 0 and self.engine.time >= self.cfg.duration - 1e-9
+        )
 
     def _after_step(self) -> None:
         e = self.engine
         if e.instabilities != self._instabilities:
             self._instabilities = e.instabilities
-            log.error("physics diverged (%d times): MuJoCo reset the robot's state; the "
-                      "timestep or the scenario needs a look", e.instabilities)
+            log.error(
+                "physics diverged (%d times): MuJoCo reset the robot's state; the "
+                "timestep or the scenario needs a look",
+                e.instabilities,
+            )
         now = time.monotonic()
         t0, s0 = self._rtf_mark
         if now - t0 >= 1.0:
@@ -166,7 +180,7 @@ class SimLoop:
             self.io_s += clock() - t0
             next_wall += e.period / self.cfg.realtime_factor
             delay = next_wall - time.monotonic()
-            if delay < -0.25:           # far behind (a stall): re-anchor, no catch-up burst
+            if delay < -0.25:  # far behind (a stall): re-anchor, no catch-up burst
                 next_wall = time.monotonic()
             elif delay > 0:
                 port.sleep(delay)
@@ -179,7 +193,7 @@ class SimLoop:
                 self.apply(cmd)
             e.step()
             self._after_step()
-        self.publish(lockstep=False)    # the final state, at the end time
+        self.publish(lockstep=False)  # the final state, at the end time
 
     def _wait_for_tick(self, k: int):
         """The command answering tick k, or None after the timeout (module doc)."""
@@ -195,9 +209,13 @@ class SimLoop:
                 self._report(now)
                 if started and now >= deadline:
                     self.timeouts += 1
-                    log.warning("lockstep: no command for tick %d within %.2f s; holding the "
-                                "previous targets (%d timeouts)", k, self.cfg.lockstep_timeout,
-                                self.timeouts)
+                    log.warning(
+                        "lockstep: no command for tick %d within %.2f s; holding the "
+                        "previous targets (%d timeouts)",
+                        k,
+                        self.cfg.lockstep_timeout,
+                        self.timeouts,
+                    )
                     return None
                 if now >= resend:
                     # Republish the same tick: a gait that came up late (or missed a
@@ -219,7 +237,7 @@ class SimLoop:
         while not self._done():
             t0 = clock()
             self.publish(lockstep=True)
-            self.io_s += clock() - t0       # the wait for the answer is the round trip
+            self.io_s += clock() - t0  # the wait for the answer is the round trip
             cmd = self._wait_for_tick(e.tick)
             if self.port.stopping:
                 break

@@ -34,7 +34,7 @@ from ragno.scenario import Scenario, ScenarioError, load_scenario, parse_scenari
 from ragno.twin import state  # noqa: E402
 
 log = logging.getLogger("ragno.sim")
-logging.getLogger("OpenGL").setLevel(logging.WARNING)   # PyOpenGL's start-up chatter
+logging.getLogger("OpenGL").setLevel(logging.WARNING)  # PyOpenGL's start-up chatter
 DEFAULT_SCENARIO = "name: flat\ndescription: flat ground, no timeline\nduration: 3600\n"
 
 
@@ -42,52 +42,78 @@ DEFAULT_SCENARIO = "name: flat\ndescription: flat ground, no timeline\nduration:
 class SimConfig(Config):
     scenario: str = param("", help="scenario file (docs/scenarios.md); empty: flat ground")
     lockstep: bool = param(False, help="advance a tick only when the gait answered it")
-    duration: float = param(0.0, min=0.0, max=1e7,
-                            help="stop after this much sim time, s (0: run until stopped)")
+    duration: float = param(
+        0.0, min=0.0, max=1e7, help="stop after this much sim time, s (0: run until stopped)"
+    )
     control_rate: float = param(50.0, min=5.0, max=500.0, help="state/command rate, Hz")
     timestep: float = param(0.002, min=0.0002, max=0.01, help="physics step, s")
     solver_iterations: int = param(50, min=1, max=500, help="MuJoCo Newton iterations")
-    realtime_factor: float = param(1.0, min=0.01, max=1000.0,
-                                   help="real-time mode: sim seconds per wall second")
-    lockstep_timeout: float = param(2.0, min=0.01, max=3600.0,
-                                    help="lockstep: wall s to wait for a tick's command")
-    lockstep_resend: float = param(0.5, min=0.01, max=60.0,
-                                   help="lockstep: republish the awaited tick this often (wall s)")
-    watchdog_ms: float = param(250.0, min=10.0, max=60000.0,
-                               help="hold the pose after this long without commands (sim ms)")
+    realtime_factor: float = param(
+        1.0, min=0.01, max=1000.0, help="real-time mode: sim seconds per wall second"
+    )
+    lockstep_timeout: float = param(
+        2.0, min=0.01, max=3600.0, help="lockstep: wall s to wait for a tick's command"
+    )
+    lockstep_resend: float = param(
+        0.5, min=0.01, max=60.0, help="lockstep: republish the awaited tick this often (wall s)"
+    )
+    watchdog_ms: float = param(
+        250.0, min=10.0, max=60000.0, help="hold the pose after this long without commands (sim ms)"
+    )
     noise: bool = param(True, help="sensor noise (quantisation is always on)")
     seed: int = param(0, min=0, help="noise seed (0: the scenario's seed)")
     gyro_bias: float = param(0.005, min=-1.0, max=1.0, help="yaw-rate gyro bias, rad/s")
     switch_force: float = param(1.0, min=0.01, max=100.0, help="foot switch closes above, N")
-    switch_hysteresis: float = param(0.4, min=0.0, max=50.0,
-                                     help="foot switch opens below switch_force minus this, N")
+    switch_hysteresis: float = param(
+        0.4, min=0.0, max=50.0, help="foot switch opens below switch_force minus this, N"
+    )
     camera: bool = param(False, help="render the front camera (MUJOCO_GL=egl)")
     camera_width: int = param(320, min=16, max=1920)
     camera_height: int = param(240, min=16, max=1080)
     camera_rate: float = param(10.0, min=0.1, max=60.0, help="frames per sim second")
     jpeg_quality: int = param(80, min=10, max=100)
-    physics_process: bool = param(True, help="run the physics in its own process (off: in "
-                                             "this one, sharing its GIL with the I/O)")
-    batch_state: bool = param(True, help="send a tick's state in one Zenoh batch, flushed by "
-                                         "the express clock (else every message express)")
+    physics_process: bool = param(
+        True,
+        help="run the physics in its own process (off: in this one, sharing its GIL with the I/O)",
+    )
+    batch_state: bool = param(
+        True,
+        help="send a tick's state in one Zenoh batch, flushed by "
+        "the express clock (else every message express)",
+    )
 
 
 # Parameters that may change while running (the rest shape the model: restart).
-LIVE = {"realtime_factor", "lockstep_timeout", "lockstep_resend", "watchdog_ms",
-        "camera_rate", "jpeg_quality", "duration"}
+LIVE = {
+    "realtime_factor",
+    "lockstep_timeout",
+    "lockstep_resend",
+    "watchdog_ms",
+    "camera_rate",
+    "jpeg_quality",
+    "duration",
+}
 
 
 def engine_params(cfg: SimConfig):
     from ragno.twin.engine import EngineParams
     from ragno.twin.sensors import SensorParams
 
-    sensors = SensorParams(noise=cfg.noise, gyro_bias=cfg.gyro_bias,
-                           switch_close_n=cfg.switch_force,
-                           switch_open_n=max(0.0, cfg.switch_force - cfg.switch_hysteresis))
-    return EngineParams(timestep=cfg.timestep, control_rate=cfg.control_rate,
-                        watchdog_s=cfg.watchdog_ms / 1000.0, seed=cfg.seed,
-                        solver_iterations=cfg.solver_iterations, sensors=sensors,
-                        offscreen=(cfg.camera_width, cfg.camera_height))
+    sensors = SensorParams(
+        noise=cfg.noise,
+        gyro_bias=cfg.gyro_bias,
+        switch_close_n=cfg.switch_force,
+        switch_open_n=max(0.0, cfg.switch_force - cfg.switch_hysteresis),
+    )
+    return EngineParams(
+        timestep=cfg.timestep,
+        control_rate=cfg.control_rate,
+        watchdog_s=cfg.watchdog_ms / 1000.0,
+        seed=cfg.seed,
+        solver_iterations=cfg.solver_iterations,
+        sensors=sensors,
+        offscreen=(cfg.camera_width, cfg.camera_height),
+    )
 
 
 def scenario_of(cfg: SimConfig) -> Scenario:
@@ -134,11 +160,11 @@ class SimService:
         self.node, self.cfg, self.scenario = node, cfg, scenario
         self.sim_time = 0.0
         self.figures: dict = {}
-        self.loop = None                # the SimLoop, when it runs in this process
+        self.loop = None  # the SimLoop, when it runs in this process
         self.proc: subprocess.Popen | None = None
         self.chan: Channel | None = None
-        self._seq = 0                   # header.seq of the tick's five messages
-        self.run_wall = 0.0             # wall s from the first tick to the end (benchmark)
+        self._seq = 0  # header.seq of the tick's five messages
+        self.run_wall = 0.0  # wall s from the first tick to the end (benchmark)
         node.set_clock(lambda: self.sim_time)
         state = (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU, keys.TRUTH_POSE)
         if cfg.batch_state:
@@ -149,34 +175,48 @@ class SimService:
             state = tuple(replace(k, qos=replace(k.qos, express=False)) for k in state)
         # put_state writes the wire bytes itself (ragno/twin/state.py; tests check them
         # against protobuf and the codec); receivers validate every message.
-        self.pubs = (*(node.publisher(k, validate=False) for k in state),
-                     node.publisher(keys.SIM_CLOCK, validate=False))
+        self.pubs = (
+            *(node.publisher(k, validate=False) for k in state),
+            node.publisher(keys.SIM_CLOCK, validate=False),
+        )
         self.image_pub = node.publisher(keys.CAMERA_IMAGE) if cfg.camera else None
         self.cmd_key = keys.CMD_JOINTS.expr(node.robot)
-        for name in ("rtf", "tick", "sim_time", "commands_applied", "commands_stale",
-                     "lockstep_timeouts", "lockstep_resent", "supply_current_a",
-                     "camera_frames", "io_us_per_tick"):
+        for name in (
+            "rtf",
+            "tick",
+            "sim_time",
+            "commands_applied",
+            "commands_stale",
+            "lockstep_timeouts",
+            "lockstep_resent",
+            "supply_current_a",
+            "camera_frames",
+            "io_us_per_tick",
+        ):
             node.add_stat(name, lambda name=name: float(self.figures.get(name, 0.0)))
         node.add_stat("commands_rejected", self.rejected)
         node.on_params(self._on_params)
 
     def rejected(self) -> int:
         """Commands dropped by the codec (malformed, out of range) plus by the engine."""
-        return (self.node.rejected.get(self.cmd_key, 0)
-                + int(self.figures.get("commands_rejected_engine", 0)))
+        return self.node.rejected.get(self.cmd_key, 0) + int(
+            self.figures.get("commands_rejected_engine", 0)
+        )
 
     def on_figures(self, figures: dict) -> None:
         self.figures = figures
         if figures.get("instabilities"):
-            self.node.set_health(Health.STATE_DEGRADED,
-                                 f"physics diverged {figures['instabilities']} times")
+            self.node.set_health(
+                Health.STATE_DEGRADED, f"physics diverged {figures['instabilities']} times"
+            )
 
     def put_state(self, vec) -> None:
         """A tick's state vector as its five messages, in order (one header for all)."""
         self._seq += 1
         self.sim_time = float(vec[state.TIME])
-        payloads = state.payloads(vec, state.header_for(vec, self._seq),
-                                  self.node.rejected.get(self.cmd_key, 0))
+        payloads = state.payloads(
+            vec, state.header_for(vec, self._seq), self.node.rejected.get(self.cmd_key, 0)
+        )
         for pub, payload in zip(self.pubs, payloads, strict=True):
             pub.put_bytes(payload)
 
@@ -189,8 +229,10 @@ class SimService:
         changed = {k for k, v in new.to_dict().items() if getattr(self.cfg, k) != v}
         fixed = changed - LIVE
         if fixed:
-            raise ConfigError(f"{', '.join(sorted(fixed))} cannot change while running; "
-                              f"live: {', '.join(sorted(LIVE))}")
+            raise ConfigError(
+                f"{', '.join(sorted(fixed))} cannot change while running; "
+                f"live: {', '.join(sorted(LIVE))}"
+            )
         self.cfg = new
         if self.loop is not None:
             self.loop.set_params(new)
@@ -217,7 +259,7 @@ class SimService:
         try:
             self.chan.send(data)
         except OSError:
-            pass                        # it is gone; the relay loop reports it
+            pass  # it is gone; the relay loop reports it
 
     def _on_command(self, msg) -> None:
         self._send(b"C" + msg.SerializeToString())
@@ -227,7 +269,9 @@ class SimService:
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "ragno.services.sim.worker", "--fd", str(theirs.fileno())],
-            pass_fds=(theirs.fileno(),), cwd=REPO)
+            pass_fds=(theirs.fileno(),),
+            cwd=REPO,
+        )
         theirs.close()
         self.chan = Channel(ours)
         cfg = self.cfg.to_dict()
@@ -269,7 +313,7 @@ class SimService:
                     self.on_figures(json.loads(msg[1:]))
                 elif kind == b"I":
                     (t,) = _IMAGE_TIME.unpack_from(msg, 1)
-                    self.put_image(msg[1 + _IMAGE_TIME.size:], t)
+                    self.put_image(msg[1 + _IMAGE_TIME.size :], t)
                 elif kind == b"L":
                     log.log(msg[1], "%s", msg[2:].decode(errors="replace"))
                 elif kind == b"H":
@@ -278,13 +322,14 @@ class SimService:
                     self.run_wall = time.perf_counter() - (first or time.perf_counter())
                     return 0
                 else:
-                    log.warning("sim: unknown message kind %r from the physics process "
-                                "(%d bytes): ignored", kind, len(msg))
+                    log.warning(
+                        "sim: unknown message kind %r from the physics process (%d bytes): ignored",
+                        kind,
+                        len(msg),
+                    )
         code = self.proc.wait(timeout=10)
         log.error("sim: the physics process ended without finishing (exit status %s)", code)
         return 1
-
-
 
 
 def _route_mujoco_warnings() -> None:
@@ -304,11 +349,15 @@ def main(cfg: SimConfig, opts: NodeOptions) -> int:
         return 2
     with Node("sim", opts, params=cfg) as node:
         svc = SimService(node, cfg, scenario)
-        log.info("sim: scenario %r (%s terrain), %s, control %.0f Hz, physics %.1f ms%s",
-                 scenario.name, scenario.terrain.kind,
-                 "lockstep" if cfg.lockstep else f"real time x{cfg.realtime_factor:g}",
-                 cfg.control_rate, cfg.timestep * 1000,
-                 " in its own process" if cfg.physics_process else "")
+        log.info(
+            "sim: scenario %r (%s terrain), %s, control %.0f Hz, physics %.1f ms%s",
+            scenario.name,
+            scenario.terrain.kind,
+            "lockstep" if cfg.lockstep else f"real time x{cfg.realtime_factor:g}",
+            cfg.control_rate,
+            cfg.timestep * 1000,
+            " in its own process" if cfg.physics_process else "",
+        )
         code = 0
         try:
             if cfg.physics_process:
@@ -317,10 +366,16 @@ def main(cfg: SimConfig, opts: NodeOptions) -> int:
                 svc.run_here()
         finally:
             f = svc.figures
-            log.info("sim: stopped at t=%.3f s (tick %d); %d commands applied, %d rejected, "
-                     "%d stale, %d lockstep timeouts", f.get("sim_time", 0.0),
-                     f.get("tick", 0), f.get("commands_applied", 0), svc.rejected(),
-                     f.get("commands_stale", 0), f.get("lockstep_timeouts", 0))
+            log.info(
+                "sim: stopped at t=%.3f s (tick %d); %d commands applied, %d rejected, "
+                "%d stale, %d lockstep timeouts",
+                f.get("sim_time", 0.0),
+                f.get("tick", 0),
+                f.get("commands_applied", 0),
+                svc.rejected(),
+                f.get("commands_stale", 0),
+                f.get("lockstep_timeouts", 0),
+            )
     return code
 
 
@@ -330,8 +385,9 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    return run_main(lambda: main(config_from_args(SimConfig, "sim", args),
-                                 node_options_from_args(args)))
+    return run_main(
+        lambda: main(config_from_args(SimConfig, "sim", args), node_options_from_args(args))
+    )
 
 
 if __name__ == "__main__":

@@ -78,14 +78,14 @@ class Channel:
                 closed = True
                 break
             buf += data
-            if len(data) < _READ:       # all there was: spare the syscall that says so
+            if len(data) < _READ:  # all there was: spare the syscall that says so
                 break
         out, i, size, unpack = [], 0, len(buf), _LENGTH.unpack_from
         while size - i >= 4:
             (n,) = unpack(buf, i)
             if size - i - 4 < n:
                 break
-            out.append(bytes(buf[i + 4:i + 4 + n]))
+            out.append(bytes(buf[i + 4 : i + 4 + n]))
             i += 4 + n
         del buf[:i]
         if closed and not out:
@@ -102,10 +102,11 @@ class PipePort:
     def __init__(self, chan: Channel):
         self.chan = chan
         self.stopping = False
-        self.gone = False               # the service closed its end
+        self.gone = False  # the service closed its end
         self._commands: deque = deque()
-        self.on_params = None           # fn(dict of the live config), set by run()
+        self.on_params = None  # fn(dict of the live config), set by run()
         from ragno.msgs import JointCommand
+
         self._parse = JointCommand.FromString
 
     # -- to the service
@@ -146,8 +147,11 @@ class PipePort:
         elif kind == b"Q":
             self.stopping = True
         elif kind != b"P":
-            log.warning("physics process: unknown message kind %r from the service (%d "
-                        "bytes): ignored", kind, len(msg))
+            log.warning(
+                "physics process: unknown message kind %r from the service (%d bytes): ignored",
+                kind,
+                len(msg),
+            )
 
     def commands(self) -> list:
         self._take(0.0)
@@ -168,7 +172,6 @@ class PipePort:
             if left <= 0:
                 return
             self._take(left)
-
 
 
 class _Forward(logging.Handler):
@@ -221,10 +224,15 @@ def run(chan: Channel) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m ragno.services.sim.worker",
-                                 description=__doc__.splitlines()[0])
-    ap.add_argument("--fd", type=int, required=True,
-                    help="the socket to the sim service (started by `ragno sim`, not by hand)")
+    ap = argparse.ArgumentParser(
+        prog="python -m ragno.services.sim.worker", description=__doc__.splitlines()[0]
+    )
+    ap.add_argument(
+        "--fd",
+        type=int,
+        required=True,
+        help="the socket to the sim service (started by `ragno sim`, not by hand)",
+    )
     args = ap.parse_args(argv)
     # Stopping is the service's decision (Q, or its socket closing): a Ctrl-C or a
     # SIGTERM to the process group reaches the service, which stops this process cleanly.
@@ -233,13 +241,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         chan = Channel(socket.socket(fileno=args.fd))
     except OSError as exc:
-        print(f"{ap.prog}: --fd {args.fd} is not a socket ({exc.strerror}); this process is "
-              "started by `ragno sim`", file=sys.stderr)
+        print(
+            f"{ap.prog}: --fd {args.fd} is not a socket ({exc.strerror}); this process is "
+            "started by `ragno sim`",
+            file=sys.stderr,
+        )
         return 2
     try:
         return run(chan)
     except (EOFError, OSError):
-        return 0                        # the service went away first
+        return 0  # the service went away first
     finally:
         chan.close()
 

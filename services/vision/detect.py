@@ -23,9 +23,9 @@ class CameraModel:
     width: int
     height: int
     fovy_deg: float
-    height_m: float        # optical centre above the ground
-    pitch: float           # rad, positive looks down
-    x_offset: float        # m, camera ahead of the body origin
+    height_m: float  # optical centre above the ground
+    pitch: float  # rad, positive looks down
+    x_offset: float  # m, camera ahead of the body origin
 
     @property
     def focal_px(self) -> float:
@@ -49,21 +49,21 @@ class CameraModel:
 
 @dataclass(frozen=True)
 class DetectParams:
-    floor_strip: float = 0.12     # bottom fraction of the image that is floor
-    threshold: float = 18.0       # Lab distance from the floor model that is not floor
-    min_run: int = 3              # rows in a column that must be non-floor
-    min_width_cols: int = 4       # narrower detections are noise
-    seam_cols: int = 11           # vertical features up to this wide are floor texture
-    max_range: float = 1.5        # m; beyond this everything is free
+    floor_strip: float = 0.12  # bottom fraction of the image that is floor
+    threshold: float = 18.0  # Lab distance from the floor model that is not floor
+    min_run: int = 3  # rows in a column that must be non-floor
+    min_width_cols: int = 4  # narrower detections are noise
+    seam_cols: int = 11  # vertical features up to this wide are floor texture
+    max_range: float = 1.5  # m; beyond this everything is free
     group_tolerance: float = 0.15  # relative distance change that splits obstacles
 
 
 @dataclass
 class Detection:
-    distance: float      # m from the body origin, straight ahead along the bearing
-    bearing: float       # rad
-    width: float         # m
-    x: float             # body frame
+    distance: float  # m from the body origin, straight ahead along the bearing
+    bearing: float  # rad
+    width: float  # m
+    x: float  # body frame
     y: float
     confidence: float
 
@@ -72,8 +72,8 @@ def floor_mask(bgr: np.ndarray, p: DetectParams) -> np.ndarray:
     """True where a pixel does not look like the floor strip at the bottom of the frame."""
     lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2LAB).astype(np.float32)
     h = lab.shape[0]
-    strip = lab[int(h * (1 - p.floor_strip)):].reshape(-1, 3)
-    k = 2 if len(strip) >= 8 else 1   # checkered or patterned floors have two tones
+    strip = lab[int(h * (1 - p.floor_strip)) :].reshape(-1, 3)
+    k = 2 if len(strip) >= 8 else 1  # checkered or patterned floors have two tones
     crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
     _, _, centres = cv2.kmeans(strip, k, None, crit, 2, cv2.KMEANS_PP_CENTERS)
     d = np.min(np.linalg.norm(lab[:, :, None, :] - centres[None, None], axis=-1), axis=-1)
@@ -91,7 +91,7 @@ def free_rows(mask: np.ndarray, cam: CameraModel, p: DetectParams) -> np.ndarray
     run = np.ones_like(mask[top:], dtype=bool)
     for k in range(p.min_run):
         shifted = np.zeros_like(run)
-        shifted[: run.shape[0] - k] = mask[top + k:]
+        shifted[: run.shape[0] - k] = mask[top + k :]
         run &= shifted
     for c in range(w):
         rows = np.nonzero(run[:, c])[0]
@@ -100,8 +100,9 @@ def free_rows(mask: np.ndarray, cam: CameraModel, p: DetectParams) -> np.ndarray
     return out
 
 
-def detect(bgr: np.ndarray, cam: CameraModel, p: DetectParams = DetectParams()
-           ) -> tuple[list[Detection], float, np.ndarray]:
+def detect(
+    bgr: np.ndarray, cam: CameraModel, p: DetectParams = DetectParams()
+) -> tuple[list[Detection], float, np.ndarray]:
     """Obstacles, the free bearing (rad) and the per-column free distance (m) of one frame."""
     mask = floor_mask(bgr, p)
     rows = free_rows(mask, cam, p)
@@ -118,8 +119,11 @@ def detect(bgr: np.ndarray, cam: CameraModel, p: DetectParams = DetectParams()
     start = None
     for c in range(cam.width + 1):
         inside = c < cam.width and free[c] < p.max_range
-        if inside and start is not None and \
-                abs(free[c] - free[c - 1]) > p.group_tolerance * free[c - 1]:
+        if (
+            inside
+            and start is not None
+            and abs(free[c] - free[c - 1]) > p.group_tolerance * free[c - 1]
+        ):
             detections += _group(start, c, free, bearing, cam, p)
             start = c
         elif inside and start is None:

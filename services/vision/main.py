@@ -26,8 +26,14 @@ class VisionConfig(Config):
 def camera_model(width: int, height: int) -> CameraModel:
     """The front camera of ragno.robot.geometry, at the standing body height."""
     cam = ROBOT.camera
-    return CameraModel(width, height, cam.fovy_deg, ROBOT.body_height + cam.position[2],
-                       cam.rpy[1], cam.position[0])
+    return CameraModel(
+        width,
+        height,
+        cam.fovy_deg,
+        ROBOT.body_height + cam.position[2],
+        cam.rpy[1],
+        cam.position[0],
+    )
 
 
 def main(cfg: VisionConfig, opts: NodeOptions) -> int:
@@ -42,18 +48,37 @@ def main(cfg: VisionConfig, opts: NodeOptions) -> int:
             img = cv2.imdecode(np.frombuffer(msg.data, np.uint8), cv2.IMREAD_COLOR)
             if img is None:
                 stats["bad_frames"] += 1
-                node.log.warning("camera frame %d bytes (%s) does not decode", len(msg.data),
-                                 msg.format)
+                node.log.warning(
+                    "camera frame %d bytes (%s) does not decode", len(msg.data), msg.format
+                )
                 return
             h, w = img.shape[:2]
             cam = models.setdefault((w, h), camera_model(w, h))
             c = node.params
-            found, free_bearing, _ = detect(img, cam, DetectParams(
-                floor_strip=c.floor_strip, threshold=c.threshold, max_range=c.max_range,
-                min_width_cols=c.min_width_cols))
-            out = Obstacles(free_bearing=free_bearing, obstacles=[
-                Obstacle(x=d.x, y=d.y, width=d.width, distance=d.distance, bearing=d.bearing,
-                         confidence=d.confidence) for d in found])
+            found, free_bearing, _ = detect(
+                img,
+                cam,
+                DetectParams(
+                    floor_strip=c.floor_strip,
+                    threshold=c.threshold,
+                    max_range=c.max_range,
+                    min_width_cols=c.min_width_cols,
+                ),
+            )
+            out = Obstacles(
+                free_bearing=free_bearing,
+                obstacles=[
+                    Obstacle(
+                        x=d.x,
+                        y=d.y,
+                        width=d.width,
+                        distance=d.distance,
+                        bearing=d.bearing,
+                        confidence=d.confidence,
+                    )
+                    for d in found
+                ],
+            )
             out.header.stamp.CopyFrom(msg.timestamp)
             out.header.frame_id = "body"
             pub.put(out)
@@ -70,5 +95,6 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    return run_main(lambda: main(config_from_args(VisionConfig, "vision", args),
-                                 node_options_from_args(args)))
+    return run_main(
+        lambda: main(config_from_args(VisionConfig, "vision", args), node_options_from_args(args))
+    )

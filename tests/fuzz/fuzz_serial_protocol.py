@@ -40,7 +40,7 @@ def _feed_all(chunks: list[bytes]) -> tuple[list[bytes], dict[str, int], int]:
 
 def check_parser(data: bytes, cuts: list[int]) -> None:
     whole = _feed_all([data])
-    bytewise = _feed_all([data[i:i + 1] for i in range(len(data))])
+    bytewise = _feed_all([data[i : i + 1] for i in range(len(data))])
     bounds = sorted({0, len(data), *(c % (len(data) + 1) for c in cuts)})
     chunked = _feed_all([data[a:b] for a, b in zip(bounds, bounds[1:], strict=False)])
     assert whole == bytewise == chunked, "parser result depends on chunking"
