@@ -2,115 +2,33 @@
 
 from ragno.msgs.keyspec import KeySpec, QoS
 
-ROBOT_DEFAULT = "ragno1"
+ROBOT_DEFAULT = 'ragno1'
 
-QOS_COMMAND = QoS(
-    reliability="reliable", priority="interactive_high", express=True, congestion="block"
-)
-QOS_EVENT = QoS(
-    reliability="reliable", priority="interactive_high", express=True, congestion="block"
-)
-QOS_STATE = QoS(reliability="reliable", priority="data_high", express=True, congestion="block")
-QOS_DATA = QoS(reliability="reliable", priority="data", express=False, congestion="block")
-QOS_BULK = QoS(reliability="best_effort", priority="data_low", express=False, congestion="drop")
+QOS_COMMAND = QoS(reliability='reliable', priority='interactive_high', express=True, congestion='block')
+QOS_EVENT = QoS(reliability='reliable', priority='interactive_high', express=True, congestion='block')
+QOS_STATE = QoS(reliability='reliable', priority='data_high', express=True, congestion='block')
+QOS_DATA = QoS(reliability='reliable', priority='data', express=False, congestion='block')
+QOS_BULK = QoS(reliability='best_effort', priority='data_low', express=False, congestion='drop')
 
-CMD_JOINTS = KeySpec(
-    "CMD_JOINTS",
-    "cmd/joints",
-    "ragno.JointCommand",
-    QOS_COMMAND,
-    50.0,
-    "gait",
-    ("sim", "bridge", "hil"),
-)
-CMD_VELOCITY = KeySpec(
-    "CMD_VELOCITY", "cmd/velocity", "ragno.VelocityCommand", QOS_COMMAND, 10.0, "planner", ("gait",)
-)
-CMD_PATH = KeySpec("CMD_PATH", "cmd/path", "ragno.Path", QOS_COMMAND, 0.0, "mission", ("planner",))
-CMD_GAIT = KeySpec(
-    "CMD_GAIT", "cmd/gait", "ragno.GaitCommand", QOS_COMMAND, 0.0, "planner", ("gait",)
-)
-STATE_JOINTS = KeySpec(
-    "STATE_JOINTS",
-    "state/joints",
-    "ragno.JointState",
-    QOS_STATE,
-    50.0,
-    "sim",
-    ("gait", "reflex", "viewer", "recorder"),
-)
-STATE_CONTACTS = KeySpec(
-    "STATE_CONTACTS",
-    "state/contacts",
-    "ragno.FootContacts",
-    QOS_STATE,
-    50.0,
-    "sim",
-    ("gait", "reflex", "viewer"),
-)
-STATE_IMU = KeySpec(
-    "STATE_IMU", "state/imu", "ragno.Imu", QOS_STATE, 50.0, "sim", ("gait", "viewer")
-)
-STATE_ODOM = KeySpec(
-    "STATE_ODOM", "state/odometry", "ragno.BodyPose", QOS_STATE, 50.0, "gait", ("planner", "viewer")
-)
-TRUTH_POSE = KeySpec(
-    "TRUTH_POSE", "truth/pose", "ragno.BodyPose", QOS_DATA, 50.0, "sim", ("evaluation", "viewer")
-)
-SIM_CLOCK = KeySpec(
-    "SIM_CLOCK", "sim/clock", "ragno.Clock", QOS_STATE, 50.0, "sim", ("gait", "planner")
-)
-GAIT_PHASE = KeySpec(
-    "GAIT_PHASE", "gait/phase", "ragno.GaitPhase", QOS_STATE, 50.0, "gait", ("reflex", "viewer")
-)
-REFLEX_EVENTS = KeySpec(
-    "REFLEX_EVENTS",
-    "reflex/events",
-    "ragno.ReflexEvent",
-    QOS_EVENT,
-    0.0,
-    "reflex",
-    ("gait", "planner"),
-)
-CAMERA_IMAGE = KeySpec(
-    "CAMERA_IMAGE",
-    "camera/image",
-    "foxglove.CompressedImage",
-    QOS_BULK,
-    10.0,
-    "sim",
-    ("vision", "viewer"),
-)
-OBSTACLES = KeySpec(
-    "OBSTACLES", "vision/obstacles", "ragno.Obstacles", QOS_DATA, 10.0, "vision", ("planner",)
-)
-PATH = KeySpec("PATH", "planner/path", "ragno.Path", QOS_DATA, 1.0, "planner", ("viewer",))
-HEALTH = KeySpec(
-    "HEALTH", "health/{service}", "ragno.Health", QOS_DATA, 1.0, "any", ("launcher", "viewer")
-)
-LOG = KeySpec("LOG", "log/{service}", "foxglove.Log", QOS_DATA, 0.0, "any", ("recorder",))
-ALIVE = KeySpec("ALIVE", "alive/{service}", "liveliness", QOS_DATA, 0.0, "any", ("launcher",))
-PARAMS = KeySpec("PARAMS", "params/{service}", "queryable", QOS_COMMAND, 0.0, "any", ("cli",))
+CMD_JOINTS = KeySpec('CMD_JOINTS', 'cmd/joints', 'ragno.JointCommand', QOS_COMMAND, 50.0, 'gait', ('sim', 'bridge', 'hil'))
+CMD_VELOCITY = KeySpec('CMD_VELOCITY', 'cmd/velocity', 'ragno.VelocityCommand', QOS_COMMAND, 10.0, 'planner', ('gait',))
+CMD_PATH = KeySpec('CMD_PATH', 'cmd/path', 'ragno.Path', QOS_COMMAND, 0.0, 'mission', ('planner',))
+CMD_GAIT = KeySpec('CMD_GAIT', 'cmd/gait', 'ragno.GaitCommand', QOS_COMMAND, 0.0, 'planner', ('gait',))
+STATE_JOINTS = KeySpec('STATE_JOINTS', 'state/joints', 'ragno.JointState', QOS_STATE, 50.0, 'sim', ('gait', 'reflex', 'viewer', 'recorder'))
+STATE_CONTACTS = KeySpec('STATE_CONTACTS', 'state/contacts', 'ragno.FootContacts', QOS_STATE, 50.0, 'sim', ('gait', 'reflex', 'viewer'))
+STATE_IMU = KeySpec('STATE_IMU', 'state/imu', 'ragno.Imu', QOS_STATE, 50.0, 'sim', ('gait', 'viewer'))
+STATE_ODOM = KeySpec('STATE_ODOM', 'state/odometry', 'ragno.BodyPose', QOS_STATE, 50.0, 'gait', ('planner', 'viewer'))
+TRUTH_POSE = KeySpec('TRUTH_POSE', 'truth/pose', 'ragno.BodyPose', QOS_DATA, 50.0, 'sim', ('evaluation', 'viewer'))
+SIM_CLOCK = KeySpec('SIM_CLOCK', 'sim/clock', 'ragno.Clock', QOS_STATE, 50.0, 'sim', ('gait', 'planner'))
+GAIT_PHASE = KeySpec('GAIT_PHASE', 'gait/phase', 'ragno.GaitPhase', QOS_STATE, 50.0, 'gait', ('reflex', 'viewer'))
+REFLEX_EVENTS = KeySpec('REFLEX_EVENTS', 'reflex/events', 'ragno.ReflexEvent', QOS_EVENT, 0.0, 'reflex', ('gait', 'planner'))
+CAMERA_IMAGE = KeySpec('CAMERA_IMAGE', 'camera/image', 'foxglove.CompressedImage', QOS_BULK, 10.0, 'sim', ('vision', 'viewer'))
+OBSTACLES = KeySpec('OBSTACLES', 'vision/obstacles', 'ragno.Obstacles', QOS_DATA, 10.0, 'vision', ('planner',))
+PATH = KeySpec('PATH', 'planner/path', 'ragno.Path', QOS_DATA, 1.0, 'planner', ('viewer',))
+HEALTH = KeySpec('HEALTH', 'health/{service}', 'ragno.Health', QOS_DATA, 1.0, 'any', ('launcher', 'viewer'))
+LOG = KeySpec('LOG', 'log/{service}', 'foxglove.Log', QOS_DATA, 0.0, 'any', ('recorder',))
+ALIVE = KeySpec('ALIVE', 'alive/{service}', 'liveliness', QOS_DATA, 0.0, 'any', ('launcher',))
+PARAMS = KeySpec('PARAMS', 'params/{service}', 'queryable', QOS_COMMAND, 0.0, 'any', ('cli',))
 
-ALL = (
-    CMD_JOINTS,
-    CMD_VELOCITY,
-    CMD_PATH,
-    CMD_GAIT,
-    STATE_JOINTS,
-    STATE_CONTACTS,
-    STATE_IMU,
-    STATE_ODOM,
-    TRUTH_POSE,
-    SIM_CLOCK,
-    GAIT_PHASE,
-    REFLEX_EVENTS,
-    CAMERA_IMAGE,
-    OBSTACLES,
-    PATH,
-    HEALTH,
-    LOG,
-    ALIVE,
-    PARAMS,
-)
+ALL = (CMD_JOINTS, CMD_VELOCITY, CMD_PATH, CMD_GAIT, STATE_JOINTS, STATE_CONTACTS, STATE_IMU, STATE_ODOM, TRUTH_POSE, SIM_CLOCK, GAIT_PHASE, REFLEX_EVENTS, CAMERA_IMAGE, OBSTACLES, PATH, HEALTH, LOG, ALIVE, PARAMS,)
 BY_NAME = {k.name: k for k in ALL}
