@@ -77,14 +77,15 @@ def run_speed(
 
 
 def run_coupled(seconds: float) -> float:
-    from ragno.services.hil.main import Coupling, HilConfig
+    from ragno.services.hil.main import Coupling, HilSettings
     from ragno.services.sim.main import DEFAULT_SCENARIO
 
     from ragno.scenario import parse_scenario
 
     tmp = tempfile.TemporaryDirectory(prefix="bench-hil-")
     c = Coupling(
-        HilConfig(realtime_factor=0.0, run_dir=tmp.name), parse_scenario(DEFAULT_SCENARIO, "<flat>")
+        HilSettings(realtime_factor=0.0, run_dir=tmp.name),
+        parse_scenario(DEFAULT_SCENARIO, "<flat>"),
     )
     c.start()
     try:

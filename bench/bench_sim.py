@@ -141,14 +141,14 @@ def _peer(endpoint: str, robot: str, role: str) -> subprocess.Popen:
 
 
 def bench_service(seconds: float, lockstep: bool, process: bool = True) -> dict:
-    from ragno.services.sim.main import SimConfig, SimService
+    from ragno.services.sim.main import SimService, SimSettings
 
     from ragno.runtime.node import Node, NodeOptions
 
     robot = f"bench{uuid.uuid4().hex[:8]}"
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     opts = NodeOptions(robot=robot, multicast=False, listen=[endpoint])
-    cfg = SimConfig(
+    cfg = SimSettings(
         lockstep=lockstep,
         duration=seconds,
         realtime_factor=1000.0,

@@ -3,12 +3,12 @@
 A service declares its configuration once as a dataclass of `param(...)` fields:
 
     @dataclass
-    class GaitConfig(Config):
+    class GaitSettings(Settings):
         rate_hz: float = param(50.0, min=10, max=500, help="control rate")
         gait: str = param("tripod", choices=("tripod", "wave", "ripple"))
 
-`add_config_args(parser, GaitConfig)` gives it `--config FILE` and one flag per field
-(`--rate-hz 100`); `config_from_args(GaitConfig, "gait", args)` merges, in order, the
+`add_config_args(parser, GaitSettings)` gives it `--config FILE` and one flag per field
+(`--rate-hz 100`); `config_from_args(GaitSettings, "gait", args)` merges, in order, the
 defaults, the file (its top level, or its `gait:` section), the environment
 (`RAGNO_GAIT_RATE_HZ=100`) and the flags. Unknown keys, wrong types and values out of
 range are `ConfigError`s that name the key and where it came from.
@@ -26,7 +26,7 @@ from typing import Any, TypeVar
 
 import yaml
 
-C = TypeVar("C", bound="Config")
+S = TypeVar("S", bound="Settings")
 
 
 class ConfigError(ValueError):
@@ -49,7 +49,7 @@ def param(
 
 
 @dataclasses.dataclass
-class Config:
+class Settings:
     """Base of every service configuration."""
 
     def to_dict(self) -> dict[str, Any]:
@@ -59,7 +59,7 @@ class Config:
         """One line per field, for the start-up log."""
         return ", ".join(f"{k}={v!r}" for k, v in self.to_dict().items())
 
-    def updated(self: C, changes: dict[str, Any], source: str = "update") -> C:
+    def updated(self: S, changes: dict[str, Any], source: str = "update") -> S:
         """A copy with `changes` applied and checked (for the parameter queryable)."""
         values = self.to_dict()
         fields = _fields(type(self))
@@ -147,8 +147,8 @@ def _check_range(f: dataclasses.Field, value: Any, where: str) -> None:
 
 
 def _build(
-    cls: type[C], values: dict[str, Any], source: str, sources: dict[str, str] | None = None
-) -> C:
+    cls: type[S], values: dict[str, Any], source: str, sources: dict[str, str] | None = None
+) -> S:
     for name, f in _fields(cls).items():
         where = (sources or {}).get(name) or f"{source}: {name}"
         _check_range(f, values[name], where)
@@ -176,13 +176,13 @@ def _env_name(service: str, key: str) -> str:
 
 
 def load_config(
-    cls: type[C],
+    cls: type[S],
     service: str,
     *,
     file: str | os.PathLike | None = None,
     env: typing.Mapping[str, str] | None = None,
     flags: dict[str, Any] | None = None,
-) -> C:
+) -> S:
     """Merge defaults, file, environment and flags into a checked `cls` instance."""
     env = os.environ if env is None else env
     fields = _fields(cls)
@@ -218,7 +218,7 @@ def load_config(
     return _build(cls, values, f"{service} config", sources)
 
 
-def add_config_args(parser: argparse.ArgumentParser, cls: type[Config]) -> None:
+def add_config_args(parser: argparse.ArgumentParser, cls: type[Settings]) -> None:
     """`--config FILE` and one flag per field, each with its default, range and help."""
     parser.add_argument(
         "--config",
@@ -248,6 +248,6 @@ def add_config_args(parser: argparse.ArgumentParser, cls: type[Config]) -> None:
         group.add_argument(f"--{name.replace('_', '-')}", **kwargs)
 
 
-def config_from_args(cls: type[C], service: str, args: argparse.Namespace) -> C:
+def config_from_args(cls: type[S], service: str, args: argparse.Namespace) -> S:
     flags = {k[4:]: v for k, v in vars(args).items() if k.startswith("cfg_")}
     return load_config(cls, service, file=getattr(args, "config", None), flags=flags)

@@ -1,4 +1,4 @@
-# The one registry of Zenoh key expressions (DESIGN.md §3). `make proto` generates
+# The one registry of Zenoh key expressions (docs/design.md §3). `make proto` generates
 # ragno/msgs/keys.py from it; code uses those constants, never key strings.
 #
 # key:   template under ragno/{robot}/ ; {service} is filled per service
@@ -14,6 +14,10 @@ qos:
   # 0-1 % of samples at the publisher on loopback, which the recorder must not lose.
   # Only the camera (bulk) drops frames under congestion.
   state:    {reliability: reliable, priority: data_high, express: true, congestion: block}
+  # State sent in one Zenoh batch a tick: queued (each express put is a write()), then
+  # flushed with the tick's last message, express at the same priority: sim/clock after
+  # the robot's state, state/odometry after gait/phase. Receivers see the same order.
+  batched:  {reliability: reliable, priority: data_high, express: false, congestion: block}
   data:     {reliability: reliable, priority: data, express: false, congestion: block}
   bulk:     {reliability: best_effort, priority: data_low, express: false, congestion: drop}
 
@@ -22,13 +26,13 @@ keys:
   CMD_VELOCITY:   {key: cmd/velocity,     type: ragno.VelocityCommand, qos: command, rate: 10,  producer: planner, consumers: [gait]}
   CMD_PATH:       {key: cmd/path,         type: ragno.Path,            qos: command, rate: 0,   producer: mission, consumers: [planner]}
   CMD_GAIT:       {key: cmd/gait,         type: ragno.GaitCommand,     qos: command, rate: 0,   producer: planner, consumers: [gait]}
-  STATE_JOINTS:   {key: state/joints,     type: ragno.JointState,      qos: state,   rate: 50,  producer: sim,     consumers: [gait, reflex, viewer, recorder]}
-  STATE_CONTACTS: {key: state/contacts,   type: ragno.FootContacts,    qos: state,   rate: 50,  producer: sim,     consumers: [gait, reflex, viewer]}
-  STATE_IMU:      {key: state/imu,        type: ragno.Imu,             qos: state,   rate: 50,  producer: sim,     consumers: [gait, viewer]}
+  STATE_JOINTS:   {key: state/joints,     type: ragno.JointState,      qos: batched, rate: 50,  producer: sim,     consumers: [gait, reflex, viewer, recorder]}
+  STATE_CONTACTS: {key: state/contacts,   type: ragno.FootContacts,    qos: batched, rate: 50,  producer: sim,     consumers: [gait, reflex, viewer]}
+  STATE_IMU:      {key: state/imu,        type: ragno.Imu,             qos: batched, rate: 50,  producer: sim,     consumers: [gait, viewer]}
   STATE_ODOM:     {key: state/odometry,   type: ragno.BodyPose,        qos: state,   rate: 50,  producer: gait,    consumers: [planner, viewer]}
   TRUTH_POSE:     {key: truth/pose,       type: ragno.BodyPose,        qos: data,    rate: 50,  producer: sim,     consumers: [evaluation, viewer]}
   SIM_CLOCK:      {key: sim/clock,        type: ragno.Clock,           qos: state,   rate: 50,  producer: sim,     consumers: [gait, planner]}
-  GAIT_PHASE:     {key: gait/phase,       type: ragno.GaitPhase,       qos: state,   rate: 50,  producer: gait,    consumers: [reflex, viewer]}
+  GAIT_PHASE:     {key: gait/phase,       type: ragno.GaitPhase,       qos: batched, rate: 50,  producer: gait,    consumers: [reflex, viewer]}
   REFLEX_EVENTS:  {key: reflex/events,    type: ragno.ReflexEvent,     qos: event,   rate: 0,   producer: reflex,  consumers: [gait, planner]}
   CAMERA_IMAGE:   {key: camera/image,     type: foxglove.CompressedImage, qos: bulk, rate: 10,  producer: sim,     consumers: [vision, viewer]}
   OBSTACLES:      {key: vision/obstacles, type: ragno.Obstacles,       qos: data,    rate: 10,  producer: vision,  consumers: [planner]}

@@ -7,11 +7,18 @@ from dataclasses import dataclass
 
 import pytest
 
-from ragno.config import Config, ConfigError, add_config_args, config_from_args, load_config, param
+from ragno.config import (
+    ConfigError,
+    Settings,
+    add_config_args,
+    config_from_args,
+    load_config,
+    param,
+)
 
 
 @dataclass
-class Demo(Config):
+class Demo(Settings):
     rate_hz: float = param(50.0, min=10, max=500, help="control rate")
     gait: str = param("tripod", choices=("tripod", "wave"))
     leveling: bool = param(True)

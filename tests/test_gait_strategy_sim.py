@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 
-from ragno.services.reflex.main import ReflexConfig, ReflexMonitor
+from ragno.services.reflex.main import ReflexMonitor, ReflexSettings
 
 from ragno.msgs import ReflexEvent
 from ragno.scenario import load_scenario
@@ -58,7 +58,7 @@ def test_reflex_monitor_early_only_once_the_swing_is_under_way():
         def __init__(self, swing, tdi):
             self.swing, self.touchdown_in = swing, tdi
 
-    mon = ReflexMonitor(ReflexConfig(early_margin_s=0.06, early_from=0.15))
+    mon = ReflexMonitor(ReflexSettings(early_margin_s=0.06, early_from=0.15))
     legs = [Ph(False, 0.0)] * 6
     mon.on_phase(legs, 0.0)
     mon.on_contacts([True] * 6, 0.0)
@@ -86,7 +86,7 @@ def test_reflex_aligner_judges_a_reading_against_the_phase_the_robot_executed():
         def __init__(self, swing, tdi):
             self.swing, self.touchdown_in = swing, tdi
 
-    al = PhaseAligner(ReflexMonitor(ReflexConfig()))
+    al = PhaseAligner(ReflexMonitor(ReflexSettings()))
     down = [Ph(False, 0.0)] * 6
     for k in range(10):  # 0.00..0.18: all down
         al.on_command(k + 1, 0.02 * k)

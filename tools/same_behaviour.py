@@ -6,7 +6,11 @@ JSON (all but the machine-dependent `rtf`) is the same before and after. Run
     .venv/bin/python tools/same_behaviour.py record before.json     # on the old code
     .venv/bin/python tools/same_behaviour.py compare before.json    # on the new code
 
-`compare` prints each scenario that differs, field by field, and exits 1 if any does.
+`record` runs every scenario twice. A scenario whose two runs differ is not deterministic
+as it stands (a service that reacts on wall time: the planner; the gait taking reflex
+events as they arrive): `compare` names it and the fields that vary, and checks it for
+the fields that held. Every other scenario must match bit for bit; `compare` prints each
+difference and exits 1 if there is any.
 """
 
 from __future__ import annotations
@@ -42,12 +46,17 @@ def run_one(path: Path) -> dict:
     return {k: v for k, v in m.items() if k not in MACHINE_DEPENDENT}
 
 
-def record(out: Path, names: list[str]) -> int:
+def record(out: Path, names: list[str], runs: int = 2) -> int:
     results = {}
-    for i, f in enumerate(scenario_files(names), 1):
+    files = scenario_files(names)
+    for i, f in enumerate(files, 1):
         t0 = time.monotonic()
-        results[f.stem] = run_one(f)
-        print(f"[{i}] {f.stem}: {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
+        results[f.stem] = {"runs": [run_one(f) for _ in range(runs)]}
+        print(
+            f"[{i}/{len(files)}] {f.stem}: {time.monotonic() - t0:.0f} s",
+            file=sys.stderr,
+            flush=True,
+        )
     out.write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
     print(f"wrote {out} ({len(results)} scenarios)")
     return 0
@@ -68,8 +77,14 @@ def compare(ref: Path, names: list[str]) -> int:
         if f.stem not in before:
             print(f"{f.stem}: not in {ref}, skipped")
             continue
-        changes = list(diff(before[f.stem], run_one(f)))
-        print(f"{f.stem}: {'same' if not changes else 'DIFFERS'}", flush=True)
+        first, *others = before[f.stem]["runs"]
+        varying = {c.split(":")[0] for o in others for c in diff(first, o)}
+        now = run_one(f)
+        changes = [c for c in diff(first, now) if c.split(":")[0] not in varying]
+        verdict = "same" if not changes else "DIFFERS"
+        if varying:
+            verdict += f" (varies run to run before the change: {', '.join(sorted(varying))})"
+        print(f"{f.stem}: {verdict}", flush=True)
         for c in changes:
             print(f"   {c}")
         bad += bool(changes)

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ragno.msgs.stamps import stamp_s
 from ragno.scenario import Scenario, ScenarioError, Terrain, ground_level, load_scenario
 
 FALL_TILT_DEG = 45.0
@@ -164,15 +165,11 @@ class Recorder:
 
     def on_pose(self, m) -> None:
         with self.lock:
-            self.poses.append(
-                (m.header.stamp.ToNanoseconds() * 1e-9, m.x, m.y, m.z, m.roll, m.pitch, m.yaw)
-            )
+            self.poses.append((stamp_s(m), m.x, m.y, m.z, m.roll, m.pitch, m.yaw))
 
     def on_phase(self, m) -> None:
         with self.lock:
-            self.margins.append(
-                (m.header.stamp.ToNanoseconds() * 1e-9, m.stability_margin, m.gait, m.clamp_reason)
-            )
+            self.margins.append((stamp_s(m), m.stability_margin, m.gait, m.clamp_reason))
 
     def on_joints(self, m) -> None:
         with self.lock:

@@ -1,4 +1,4 @@
-"""The gait service's parameters: one typed, range-checked Config (file, env, flags, queryable).
+"""The gait service's parameters: one typed, range-checked Settings (file, env, flags, queryable).
 
 `GaitParams` fields of a gait command map onto these: cycle_period and duty_factor set
 the `<gait>_period` / `<gait>_duty` of the gait they name (or the present one).
@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from ragno.config import Config, ConfigError, param
+from ragno.config import ConfigError, Settings, param
 from ragno.gait.strategy import SOURCES
 from ragno.robot.geometry import ROBOT
 
@@ -17,7 +17,7 @@ GAITS = ("tripod", "ripple", "wave")
 
 
 @dataclass
-class GaitSettings(Config):
+class GaitSettings(Settings):
     rate_hz: float = param(
         50.0, min=10.0, max=500.0, help="control rate in real-time mode, Hz (servos refresh at 50)"
     )

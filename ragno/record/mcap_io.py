@@ -116,16 +116,6 @@ def rewrite_robot(key: str, robot: str) -> str:
     return key if split is None else f"{ROOT}/{robot}/{split[1]}"
 
 
-def stamp_ns(msg: Message) -> int | None:
-    """The stack time of a message: header.stamp, or `timestamp` (foxglove types)."""
-    fields = msg.DESCRIPTOR.fields_by_name
-    if "header" in fields and msg.HasField("header") and msg.header.HasField("stamp"):
-        return msg.header.stamp.ToNanoseconds()
-    if "timestamp" in fields and msg.HasField("timestamp"):
-        return msg.timestamp.ToNanoseconds()
-    return None
-
-
 def seq_of(msg: Message) -> int:
     if "header" in msg.DESCRIPTOR.fields_by_name:
         return msg.header.seq & 0xFFFFFFFF  # MCAP sequence is uint32

@@ -2,7 +2,7 @@
 
 A service's main is small:
 
-    def main(cfg: GaitConfig, opts: NodeOptions) -> int:
+    def main(cfg: GaitSettings, opts: NodeOptions) -> int:
         with Node("gait", opts, params=cfg) as node:
             pub = node.publisher(keys.CMD_JOINTS)
             state = node.latest(keys.STATE_JOINTS)          # last valid message, or None
@@ -19,7 +19,7 @@ limited) and shown in the health message. `Node` declares the liveliness token
 `ragno/<robot>/alive/<service>`, the parameter queryable `ragno/<robot>/params/<service>`
 (get: JSON of the parameters; get with a JSON payload: validated set), publishes
 `health/<service>` once a second and mirrors its log records on `log/<service>`
-(foxglove.Log). The session is always closed on exit (DESIGN.md §10).
+(foxglove.Log). The session is always closed on exit (docs/design.md §10).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from typing import Any
 
 import zenoh
 
-from ragno.config import Config, ConfigError
+from ragno.config import ConfigError, Settings
 from ragno.msgs import Health, Log, keys
 from ragno.msgs.keyspec import KeySpec, QoS
 from ragno.runtime import codec
@@ -217,8 +217,8 @@ class Node:
         self,
         service: str,
         options: NodeOptions | None = None,
-        params: Config | None = None,
-        on_params: Callable[[Config], None] | None = None,
+        params: Settings | None = None,
+        on_params: Callable[[Settings], None] | None = None,
         install_signals: bool = True,
     ):
         self.service = service
@@ -483,7 +483,7 @@ class Node:
                 return
 
     # -- parameters -------------------------------------------------------------------
-    def on_params(self, fn: Callable[[Config], None]) -> None:
+    def on_params(self, fn: Callable[[Settings], None]) -> None:
         """Call `fn(new_config)` when a validated parameter change arrives (before it applies)."""
         self._on_params = fn
 

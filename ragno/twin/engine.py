@@ -46,7 +46,7 @@ class EngineParams:
 class SimEngine:
     """Ragno on a scenario's terrain. `apply(cmd)`, then `step()` one control period.
 
-    Firmware behaviour reproduced here (DESIGN.md §5):
+    Firmware behaviour reproduced here (docs/design.md §5):
       * servo limits: a command outside JOINT_LIMITS, non-finite, of the wrong length
         or with an unknown leg mode is rejected and counted, never applied;
       * command watchdog (sim time): once commands have started, if none arrives for

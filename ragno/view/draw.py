@@ -27,6 +27,7 @@ import numpy as np
 import rerun as rr
 
 from ragno.msgs import keys
+from ragno.msgs.stamps import time_s
 from ragno.robot.geometry import LEG_NAMES, ROBOT, SIDES
 from ragno.view import geometry as geo
 
@@ -195,15 +196,6 @@ def path_strip(points, color) -> rr.LineStrips3D:
     )
 
 
-def stamp_s(msg) -> float | None:
-    fields = msg.DESCRIPTOR.fields_by_name
-    if "header" in fields and msg.HasField("header") and msg.header.HasField("stamp"):
-        return msg.header.stamp.ToNanoseconds() * 1e-9
-    if "timestamp" in fields and msg.HasField("timestamp"):
-        return msg.timestamp.ToNanoseconds() * 1e-9
-    return None
-
-
 @dataclass
 class ViewModel:
     """The latest robot state and what each new message changes in the drawing."""
@@ -221,7 +213,7 @@ class ViewModel:
 
     def handle(self, spec, msg, t: float | None = None, service: str = "") -> list[Draw]:
         """Draws for one validated message; `t` = its stamp (the timeline), s."""
-        t = stamp_s(msg) if t is None else t
+        t = time_s(msg) if t is None else t
         if spec is keys.STATE_JOINTS:
             self.q = np.array(msg.position, dtype=float)
             if len(msg.blocked) == 6:

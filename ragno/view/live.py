@@ -127,12 +127,12 @@ class LiveView:
             self.rec.set_time(TIMELINE, duration=t)
 
     def pump(self) -> int:
-        from ragno.view.draw import stamp_s
+        from ragno.msgs.stamps import time_s
 
         n = 0
         while self._q:
             spec, msg, key = self._q.popleft()
-            t = stamp_s(msg)
+            t = time_s(msg)
             # Logs come from every service on its own clock: put them at the stack time.
             if spec is not keys.LOG and t is not None:
                 self.t = t

@@ -12,7 +12,6 @@ is polled on, garbage is skipped by the parser and counted. docs/bridge.md has i
 
 from __future__ import annotations
 
-import argparse
 import logging
 import queue
 import time
@@ -21,18 +20,19 @@ from dataclasses import dataclass
 import numpy as np
 from ragno.services.bridge.link import DeviceMissing, LinkError, SerialLink
 
-from ragno.config import Config, ConfigError, add_config_args, config_from_args, param
+from ragno.config import ConfigError, Settings, param
 from ragno.link import convert
 from ragno.link import protocol as sp
 from ragno.msgs import FootContacts, Health, Imu, JointCommand, JointState, keys
 from ragno.robot.geometry import LEG_NAMES
-from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
+from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.service import entry
 
 OK, DEGRADED, ERROR = Health.STATE_OK, Health.STATE_DEGRADED, Health.STATE_ERROR
 
 
 @dataclass
-class BridgeConfig(Config):
+class BridgeSettings(Settings):
     device: str = param(
         "/dev/rfcomm0",
         help="serial device or pyserial URL "
@@ -100,7 +100,7 @@ def _mismatch(sent: sp.Frame, got: sp.Frame) -> str:
 class Bridge:
     """The bridge's state and loop (one thread; the link's reader feeds `self.events`)."""
 
-    def __init__(self, cfg: BridgeConfig, node: Node, cal: convert.Calibration):
+    def __init__(self, cfg: BridgeSettings, node: Node, cal: convert.Calibration):
         self.cfg, self.node, self.cal, self.log = cfg, node, cal, node.log
         self.link = SerialLink(cfg.device, cfg.baud, on_frame=self._on_frame)
         self.events: queue.Queue = queue.Queue()
@@ -514,10 +514,10 @@ class Bridge:
                 pass
         self.link.close()
 
-    def on_params(self, new: Config) -> None:
+    def on_params(self, new: Settings) -> None:
         """Queryable thread: check the change (a bad calibration file is refused), then
         hand it to the loop, which owns the link."""
-        assert isinstance(new, BridgeConfig)
+        assert isinstance(new, BridgeSettings)
         try:
             cal = (
                 convert.Calibration.load(new.calibration)
@@ -528,7 +528,7 @@ class Bridge:
             raise ConfigError(str(exc)) from None
         self.events.put(("params", new, cal))
 
-    def apply_params(self, new: BridgeConfig, cal: convert.Calibration) -> None:
+    def apply_params(self, new: BridgeSettings, cal: convert.Calibration) -> None:
         """Loop thread: reconnect or re-check the configuration as the change requires."""
         relink = (new.device, new.baud) != (self.cfg.device, self.cfg.baud)
         recheck = relink or cal is not self.cal or new.watchdog_ms != self.cfg.watchdog_ms
@@ -541,7 +541,7 @@ class Bridge:
             self.config_ok, self.next_handshake = False, 0.0
 
 
-def main(cfg: BridgeConfig, opts: NodeOptions) -> int:
+def main(cfg: BridgeSettings, opts: NodeOptions) -> int:
     try:
         cal = convert.Calibration.load(cfg.calibration)
     except convert.ConversionError as exc:
@@ -566,12 +566,4 @@ def main(cfg: BridgeConfig, opts: NodeOptions) -> int:
     return 0
 
 
-def register(parser: argparse.ArgumentParser) -> None:
-    add_config_args(parser, BridgeConfig)
-    add_node_args(parser)
-
-
-def run(args: argparse.Namespace) -> int:
-    return run_main(
-        lambda: main(config_from_args(BridgeConfig, "bridge", args), node_options_from_args(args))
-    )
+register, run = entry("bridge", BridgeSettings, main)

@@ -17,19 +17,16 @@ queue their messages.
 
 from __future__ import annotations
 
-import argparse
 import heapq
 import logging
 import math
 import queue
-import sys
 import threading
 import time
-from dataclasses import replace
 
 import numpy as np
 
-from ragno.config import ConfigError, add_config_args, config_from_args
+from ragno.config import ConfigError
 from ragno.gait import GaitEngine, GaitSettings, Odometry, Sensors, Tick, pattern
 from ragno.gait.settings import changes_from_gait_params
 from ragno.gait.strategy import EARLY, MISSED
@@ -43,8 +40,10 @@ from ragno.msgs import (
     ReflexEvent,
     keys,
 )
+from ragno.msgs.stamps import stamp_s
 from ragno.robot import kinematics
-from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
+from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.service import entry
 
 log = logging.getLogger("ragno.gait")
 ACTION_NAMES = {
@@ -65,10 +64,6 @@ VELOCITY_GRID = (0.005, 0.005, 0.02)
 REFLEX_KINDS = {ReflexEvent.KIND_EARLY_CONTACT: EARLY, ReflexEvent.KIND_MISSED_CONTACT: MISSED}
 
 
-def _stamp(msg) -> float:
-    return msg.header.stamp.ToNanoseconds() * 1e-9
-
-
 class GaitService:
     """The engine on the network. `run()` is the loop; everything else feeds it."""
 
@@ -80,21 +75,9 @@ class GaitService:
         self.clocks: queue.Queue = queue.Queue()
         self.lockstep = cfg.lockstep
         self.pub_joints = node.publisher(keys.CMD_JOINTS)
-        # gait/phase and state/odometry leave in one Zenoh batch a tick: the phase is
-        # queued (not express) and the express odometry, put right after it at the same
-        # priority (the state profile), flushes both, in order. Each express put is a
-        # write() and, with congestion control BLOCK and Zenoh's two batches per
-        # priority, can wait for the TX thread: on a loaded 2-core host the two
-        # express puts took 50-150 us a tick, the pair 5 us (cmd/joints stays express,
-        # alone at its priority, first: the robot waits for it).
-        self.pub_phase = node.publisher(
-            replace(
-                keys.GAIT_PHASE,
-                qos=replace(
-                    keys.GAIT_PHASE.qos, express=False, priority=keys.STATE_ODOM.qos.priority
-                ),
-            )
-        )
+        # gait/phase is queued and the express state/odometry right after it flushes
+        # both in one Zenoh batch (the registry's `batched` profile).
+        self.pub_phase = node.publisher(keys.GAIT_PHASE)
         self.pub_odom = node.publisher(keys.STATE_ODOM)
         self._lock = threading.Lock()
         self._new_state = threading.Event()  # a state message arrived (real time)
@@ -152,7 +135,7 @@ class GaitService:
         with self._lock:
             self._joints = (msg, time.monotonic())
             if msg.command_seq:
-                self._applied[_stamp(msg)] = msg.command_seq
+                self._applied[stamp_s(msg)] = msg.command_seq
                 if len(self._applied) > 200:
                     for k in list(self._applied)[:100]:
                         del self._applied[k]
@@ -161,7 +144,7 @@ class GaitService:
     def _plan_time(self, contacts_msg) -> float | None:
         """Stamp of the command in effect when these switches were read (the joint state
         of the same stamp names it; else the latest joint state's), None if unknown."""
-        ts = _stamp(contacts_msg)
+        ts = stamp_s(contacts_msg)
         with self._lock:
             seq = self._applied.get(ts)
             if seq is None and self._joints is not None:
@@ -201,10 +184,10 @@ class GaitService:
                 kind, msg = self.inbox.get_nowait()
             except queue.Empty:
                 break
-            if self.lockstep and kind not in ("settings", "reflex") and _stamp(msg) > t + 1e-9:
+            if self.lockstep and kind not in ("settings", "reflex") and stamp_s(msg) > t + 1e-9:
                 # Stamped ahead on sim time: held for its tick, so a scripted timeline
                 # acts at the same tick however fast this machine is.
-                heapq.heappush(self._held, (_stamp(msg), self._held_seq, kind, msg))
+                heapq.heappush(self._held, (stamp_s(msg), self._held_seq, kind, msg))
                 self._held_seq += 1
                 continue
             self._handle(kind, msg)
@@ -268,7 +251,7 @@ class GaitService:
         timeout = self.engine.s.state_timeout
         if joints is not None:
             msg, arrived = joints
-            age = (t - _stamp(msg)) if self.lockstep else (time.monotonic() - arrived)
+            age = (t - stamp_s(msg)) if self.lockstep else (time.monotonic() - arrived)
             s.state_ok = age <= timeout
             s.joints = np.asarray(msg.position, dtype=float)
             if len(msg.blocked) == 6:
@@ -400,20 +383,20 @@ class GaitService:
             if joints is None:
                 continue
             now = time.monotonic()
-            fresh = _stamp(joints[0]) != stepped
+            fresh = stamp_s(joints[0]) != stepped
             if (fresh and now - last_step < 0.8 * period) or (
                 not fresh and now - last_step < gap * period - 1e-4
             ):
                 continue
             gap = 1.5 if fresh else 1.0  # no state: on the wall clock at rate_hz
             if fresh:
-                self._wait_tick(_stamp(joints[0]), now + 0.004)
+                self._wait_tick(stamp_s(joints[0]), now + 0.004)
             with self._lock:
                 joints = self._joints
             msg, arrived = joints
             now = time.monotonic()
-            t = max(last, _stamp(msg) + now - arrived)
-            last, stepped, last_step = t, _stamp(msg), now
+            t = max(last, stamp_s(msg) + now - arrived)
+            last, stepped, last_step = t, stamp_s(msg), now
             node.set_clock(lambda t=t: t)
             self.step(t, 0)
 
@@ -423,7 +406,7 @@ class GaitService:
         while time.monotonic() < until:
             with self._lock:
                 rest = (self._contacts, self._imu)
-            if all(r is None or _stamp(r[0]) >= stamp - 1e-9 for r in rest):
+            if all(r is None or stamp_s(r[0]) >= stamp - 1e-9 for r in rest):
                 return
             self._new_state.wait(0.0005)
             self._new_state.clear()
@@ -458,7 +441,7 @@ class GaitService:
                 slots = (self._joints, self._contacts, self._imu)
             # Joint state is required (a first clock can overtake the first state);
             # contacts and IMU only when they exist at all.
-            if slots[0] is not None and all(s is None or _stamp(s[0]) >= t - 1e-6 for s in slots):
+            if slots[0] is not None and all(s is None or stamp_s(s[0]) >= t - 1e-6 for s in slots):
                 return
             if time.monotonic() >= end:
                 self.stale_state += 1
@@ -488,21 +471,4 @@ def main(cfg: GaitSettings, opts: NodeOptions) -> int:
     return 0
 
 
-def register(parser: argparse.ArgumentParser) -> None:
-    add_config_args(parser, GaitSettings)
-    add_node_args(parser)
-
-
-def run(args: argparse.Namespace) -> int:
-    def go() -> int:
-        cfg = config_from_args(GaitSettings, "gait", args)
-        GaitEngine(cfg)  # raises ConfigError on settings it cannot walk
-        return main(cfg, node_options_from_args(args))
-
-    return run_main(go)
-
-
-if __name__ == "__main__":
-    _p = argparse.ArgumentParser(prog="gait", description=__doc__.splitlines()[0])
-    register(_p)
-    sys.exit(run(_p.parse_args()))
+register, run = entry("gait", GaitSettings, main, check=GaitEngine)

@@ -26,7 +26,6 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # must precede `import mujoco`
 
-import argparse  # noqa: E402
 import logging  # noqa: E402
 import queue  # noqa: E402
 import shutil  # noqa: E402
@@ -40,15 +39,16 @@ import numpy as np  # noqa: E402
 from ragno.services.hil import harness as hh  # noqa: E402
 from ragno.services.hil import signals  # noqa: E402
 
-from ragno.config import Config, add_config_args, config_from_args, param  # noqa: E402
+from ragno.config import Settings, param  # noqa: E402
 from ragno.msgs import Clock, Health, keys  # noqa: E402
-from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main  # noqa: E402
+from ragno.runtime.node import Node, NodeOptions  # noqa: E402
+from ragno.runtime.service import entry  # noqa: E402
 
 log = logging.getLogger("ragno.hil")
 
 
 @dataclass
-class HilConfig(Config):
+class HilSettings(Settings):
     scenario: str = param("", help="scenario file (docs/scenarios.md); empty: flat ground")
     lockstep: bool = param(False, help="advance a tick only when the gait answered it")
     duration: float = param(
@@ -120,7 +120,7 @@ class Coupling:
     Usable without a network (tests, benchmarks): `start()`, then `step()` per period.
     """
 
-    def __init__(self, cfg: HilConfig, scenario, robot: str = keys.ROBOT_DEFAULT):
+    def __init__(self, cfg: HilSettings, scenario, robot: str = keys.ROBOT_DEFAULT):
         from ragno.twin.engine import EngineParams, SimEngine
         from ragno.twin.sensors import SensorParams
 
@@ -218,7 +218,7 @@ class Coupling:
 class HilService:
     """The coupling on the network: truth/pose and sim/clock out, lockstep on cmd/joints."""
 
-    def __init__(self, node: Node, cfg: HilConfig, scenario):
+    def __init__(self, node: Node, cfg: HilSettings, scenario):
         self.node, self.cfg = node, cfg
         self.c = Coupling(cfg, scenario, node.robot)
         node.set_clock(lambda: self.c.engine.time)
@@ -358,7 +358,7 @@ class HilService:
         self.publish()
 
 
-def start_bridge(pty: str, cfg: HilConfig) -> subprocess.Popen:
+def start_bridge(pty: str, cfg: HilSettings) -> subprocess.Popen:
     """`ragno bridge` on the harness's pty, in this environment (robot, router)."""
     exe = Path(sys.executable).with_name("ragno")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "ragno.cli"]
@@ -395,7 +395,7 @@ def stop_bridge(p: subprocess.Popen | None, c: Coupling, grace: float = 2.0) -> 
     p.wait()
 
 
-def main(cfg: HilConfig, opts: NodeOptions) -> int:
+def main(cfg: HilSettings, opts: NodeOptions) -> int:
     from ragno.services.sim.main import DEFAULT_SCENARIO
 
     from ragno.scenario import ScenarioError, load_scenario, parse_scenario
@@ -443,18 +443,4 @@ def main(cfg: HilConfig, opts: NodeOptions) -> int:
     return 0
 
 
-def register(parser: argparse.ArgumentParser) -> None:
-    add_config_args(parser, HilConfig)
-    add_node_args(parser)
-
-
-def run(args: argparse.Namespace) -> int:
-    return run_main(
-        lambda: main(config_from_args(HilConfig, "hil", args), node_options_from_args(args))
-    )
-
-
-if __name__ == "__main__":
-    _p = argparse.ArgumentParser(prog="hil", description=__doc__.splitlines()[0])
-    register(_p)
-    sys.exit(run(_p.parse_args()))
+register, run = entry("hil", HilSettings, main)

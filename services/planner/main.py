@@ -8,7 +8,6 @@ this file wires it to the keys.
 
 from __future__ import annotations
 
-import argparse
 import math
 import threading
 from dataclasses import dataclass
@@ -16,14 +15,16 @@ from dataclasses import dataclass
 from ragno.services.planner.avoid import AvoidParams, Navigator, PoseHistory
 from ragno.services.planner.follow import FollowParams
 
-from ragno.config import Config, add_config_args, config_from_args, param
+from ragno.config import Settings, param
 from ragno.msgs import Path, VelocityCommand, Waypoint, keys
+from ragno.msgs.stamps import stamp_s
 from ragno.robot.plane import robot_half_width
-from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
+from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.service import entry
 
 
 @dataclass
-class PlannerConfig(Config):
+class PlannerSettings(Settings):
     rate_hz: float = param(10.0, min=1, max=100, help="velocity command rate while following")
     pose_source: str = param(
         "odometry",
@@ -50,7 +51,7 @@ class PlannerConfig(Config):
     min_sightings: int = param(3, min=1, max=100, help="sightings before planning around one")
 
 
-def _follow_params(cfg: PlannerConfig) -> FollowParams:
+def _follow_params(cfg: PlannerSettings) -> FollowParams:
     return FollowParams(
         cfg.max_speed,
         cfg.max_yaw_rate,
@@ -62,7 +63,7 @@ def _follow_params(cfg: PlannerConfig) -> FollowParams:
     )
 
 
-def _avoid_params(cfg: PlannerConfig) -> AvoidParams:
+def _avoid_params(cfg: PlannerSettings) -> AvoidParams:
     return AvoidParams(
         half_width=robot_half_width(),
         margin=cfg.clearance_m,
@@ -72,7 +73,7 @@ def _avoid_params(cfg: PlannerConfig) -> AvoidParams:
     )
 
 
-def main(cfg: PlannerConfig, opts: NodeOptions) -> int:
+def main(cfg: PlannerSettings, opts: NodeOptions) -> int:
     with Node("planner", opts, params=cfg) as node:
         nav = Navigator(_follow_params(cfg), _avoid_params(cfg))
         lock = threading.Lock()  # callbacks and the loop share the navigator
@@ -93,11 +94,11 @@ def main(cfg: PlannerConfig, opts: NodeOptions) -> int:
 
         def on_pose(msg) -> None:
             with lock:
-                history.add(msg.header.stamp.ToNanoseconds() * 1e-9, msg.x, msg.y, msg.yaw)
+                history.add(stamp_s(msg), msg.x, msg.y, msg.yaw)
 
         def on_obstacles(msg) -> None:
             with lock:
-                at = history.at(msg.header.stamp.ToNanoseconds() * 1e-9)
+                at = history.at(stamp_s(msg))
                 if at is not None and node.params.avoid:
                     nav.observe(at, [(o.x, o.y, o.width) for o in msg.obstacles])
 
@@ -127,9 +128,7 @@ def main(cfg: PlannerConfig, opts: NodeOptions) -> int:
                 done = not nav.active
             # Stamped with the pose's time (sim time in the sim): a lockstep gait applies it
             # at once instead of holding it for a wall-clock time its sim never reaches.
-            vel_pub.put(
-                VelocityCommand(vx=vx, vy=vy, wz=wz), stamp=p.header.stamp.ToNanoseconds() * 1e-9
-            )
+            vel_pub.put(VelocityCommand(vx=vx, vy=vy, wz=wz), stamp=stamp_s(p))
             if changed:
                 _report(node, path_pub, route, (p.x, p.y), nav.map.confirmed())
             if route.blocked != state["blocked"]:
@@ -164,12 +163,4 @@ def _report(node: Node, pub, route, here: tuple[float, float], known) -> None:
     )
 
 
-def register(parser: argparse.ArgumentParser) -> None:
-    add_config_args(parser, PlannerConfig)
-    add_node_args(parser)
-
-
-def run(args: argparse.Namespace) -> int:
-    return run_main(
-        lambda: main(config_from_args(PlannerConfig, "planner", args), node_options_from_args(args))
-    )
+register, run = entry("planner", PlannerSettings, main)

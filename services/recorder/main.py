@@ -10,7 +10,6 @@ much (`ragno.record.mcap_io.recover` reads or repairs the file). SIGTERM finishe
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import json
 import os
@@ -24,15 +23,17 @@ from google.protobuf.message import DecodeError
 from ragno.services.recorder.derived import INPUTS as DERIVED_INPUTS
 from ragno.services.recorder.derived import Deriver
 
-from ragno.config import Config, ConfigError, add_config_args, config_from_args, param
+from ragno.config import ConfigError, Settings, param
 from ragno.msgs import MESSAGE_TYPES, Health
 from ragno.msgs.keyspec import ROOT, all_keys
+from ragno.msgs.stamps import time_ns
 from ragno.record import mcap_io
-from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
+from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.service import entry
 
 
 @dataclass
-class RecorderConfig(Config):
+class RecorderSettings(Settings):
     out: str = param("", help="output file (default runs/<timestamp>/session.mcap)")
     keys: str = param(
         "",
@@ -178,7 +179,7 @@ class Recorder:
             msg = cls()
             try:
                 msg.ParseFromString(data)
-                st = mcap_io.stamp_ns(msg)
+                st = time_ns(msg)
                 if st is not None:
                     pub = st
                 seq = mcap_io.seq_of(msg)
@@ -276,7 +277,7 @@ def _declare(node: Node, expr: str, callback):
     return node.raw_subscriber(expr, callback)
 
 
-def main(cfg: RecorderConfig, opts: NodeOptions) -> int:
+def main(cfg: RecorderSettings, opts: NodeOptions) -> int:
     out = cfg.out or default_out()
     if os.path.exists(out):
         raise ConfigError(f"output file {out} exists; choose another --out")
@@ -378,14 +379,4 @@ def _without_overlaps(exprs: list[str]) -> list[str]:
     ]
 
 
-def register(parser: argparse.ArgumentParser) -> None:
-    add_config_args(parser, RecorderConfig)
-    add_node_args(parser)
-
-
-def run(args: argparse.Namespace) -> int:
-    return run_main(
-        lambda: main(
-            config_from_args(RecorderConfig, "recorder", args), node_options_from_args(args)
-        )
-    )
+register, run = entry("recorder", RecorderSettings, main)

@@ -21,20 +21,21 @@ phases are taken as they arrive.
 
 from __future__ import annotations
 
-import argparse
 import threading
 from collections import deque
 from dataclasses import dataclass
 
-from ragno.config import Config, add_config_args, config_from_args, param
+from ragno.config import Settings, param
 from ragno.msgs import ReflexEvent, keys
-from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
+from ragno.msgs.stamps import stamp_s
+from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.service import entry
 
 N_LEGS = 6
 
 
 @dataclass
-class ReflexConfig(Config):
+class ReflexSettings(Settings):
     early_margin_s: float = param(
         0.06, min=0.0, max=1.0, help="contact earlier than this before touchdown is early"
     )
@@ -64,7 +65,7 @@ class ReflexConfig(Config):
 class ReflexMonitor:
     """Pure event logic, fed with the latest phase, contacts and blocks; returns events."""
 
-    def __init__(self, cfg: ReflexConfig):
+    def __init__(self, cfg: ReflexSettings):
         self.cfg = cfg
         self.blocked = [False] * N_LEGS
         self.swing = [False] * N_LEGS
@@ -204,7 +205,7 @@ class PhaseAligner:
             return events + self.monitor.on_contacts(contact, t_read)
 
 
-def main(cfg: ReflexConfig, opts: NodeOptions) -> int:
+def main(cfg: ReflexSettings, opts: NodeOptions) -> int:
     with Node("reflex", opts, params=cfg) as node:
         monitor = ReflexMonitor(cfg)
         align = PhaseAligner(monitor)
@@ -218,23 +219,20 @@ def main(cfg: ReflexConfig, opts: NodeOptions) -> int:
                 counts["events"] += 1
                 node.log.info("leg %d: %s (%s)", leg, ReflexEvent.Kind.Name(kind), detail)
 
-        def stamp(msg) -> float:
-            return msg.header.stamp.ToNanoseconds() * 1e-9
-
-        node.subscribe(keys.CMD_JOINTS, lambda m: align.on_command(m.header.seq, stamp(m)))
+        node.subscribe(keys.CMD_JOINTS, lambda m: align.on_command(m.header.seq, stamp_s(m)))
         node.subscribe(
             keys.STATE_JOINTS,
-            lambda m: emit(align.on_joints(list(m.blocked), m.command_seq, stamp(m)), stamp(m)),
+            lambda m: emit(align.on_joints(list(m.blocked), m.command_seq, stamp_s(m)), stamp_s(m)),
         )
         node.subscribe(
-            keys.GAIT_PHASE, lambda m: emit(align.on_phase(list(m.legs), stamp(m)), stamp(m))
+            keys.GAIT_PHASE, lambda m: emit(align.on_phase(list(m.legs), stamp_s(m)), stamp_s(m))
         )
         node.subscribe(
             keys.STATE_CONTACTS,
-            lambda m: emit(align.on_contacts(list(m.contact), stamp(m)), stamp(m)),
+            lambda m: emit(align.on_contacts(list(m.contact), stamp_s(m)), stamp_s(m)),
         )
 
-        def on_params(new: Config) -> None:
+        def on_params(new: Settings) -> None:
             monitor.cfg = new
 
         node.on_params(on_params)
@@ -242,12 +240,4 @@ def main(cfg: ReflexConfig, opts: NodeOptions) -> int:
     return 0
 
 
-def register(parser: argparse.ArgumentParser) -> None:
-    add_config_args(parser, ReflexConfig)
-    add_node_args(parser)
-
-
-def run(args: argparse.Namespace) -> int:
-    return run_main(
-        lambda: main(config_from_args(ReflexConfig, "reflex", args), node_options_from_args(args))
-    )
+register, run = entry("reflex", ReflexSettings, main)

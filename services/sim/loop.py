@@ -1,6 +1,6 @@
 """The simulator's tick loop without Zenoh: real-time pacing, the lockstep protocol, the state as wire bytes, through a Port.
 
-Lockstep protocol (DESIGN.md §6; the gait service implements the other side):
+Lockstep protocol (docs/design.md §6; the gait service implements the other side):
   tick k (k = 1, 2, ...; sim time (k-1)/control_rate) the sim publishes, in this order,
   state/joints, state/contacts, state/imu, truth/pose, then sim/clock (tick=k,
   lockstep=true), all stamped with the tick's sim time. It then waits for a

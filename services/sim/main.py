@@ -13,23 +13,23 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen camera; must precede `import mujoco`
 
-import argparse  # noqa: E402
 import json  # noqa: E402
 import logging  # noqa: E402
 import socket  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-from dataclasses import dataclass, replace  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
 
 import numpy as np  # noqa: E402
 from ragno.services.sim.worker import IMAGE_TIME as _IMAGE_TIME  # noqa: E402
 from ragno.services.sim.worker import Channel  # noqa: E402
 
 from ragno import REPO  # noqa
-from ragno.config import Config, ConfigError, add_config_args, config_from_args, param  # noqa: E402
+from ragno.config import ConfigError, Settings, param  # noqa: E402
 from ragno.msgs import CompressedImage, Health, keys  # noqa: E402
-from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main  # noqa: E402
+from ragno.runtime.node import Node, NodeOptions  # noqa: E402
+from ragno.runtime.service import entry  # noqa: E402
 from ragno.scenario import Scenario, ScenarioError, load_scenario, parse_scenario  # noqa: E402
 from ragno.twin import state  # noqa: E402
 
@@ -39,7 +39,7 @@ DEFAULT_SCENARIO = "name: flat\ndescription: flat ground, no timeline\nduration:
 
 
 @dataclass
-class SimConfig(Config):
+class SimSettings(Settings):
     scenario: str = param("", help="scenario file (docs/scenarios.md); empty: flat ground")
     lockstep: bool = param(False, help="advance a tick only when the gait answered it")
     duration: float = param(
@@ -76,11 +76,6 @@ class SimConfig(Config):
         True,
         help="run the physics in its own process (off: in this one, sharing its GIL with the I/O)",
     )
-    batch_state: bool = param(
-        True,
-        help="send a tick's state in one Zenoh batch, flushed by "
-        "the express clock (else every message express)",
-    )
 
 
 # Parameters that may change while running (the rest shape the model: restart).
@@ -95,7 +90,7 @@ LIVE = {
 }
 
 
-def engine_params(cfg: SimConfig):
+def engine_params(cfg: SimSettings):
     from ragno.twin.engine import EngineParams
     from ragno.twin.sensors import SensorParams
 
@@ -116,7 +111,7 @@ def engine_params(cfg: SimConfig):
     )
 
 
-def scenario_of(cfg: SimConfig) -> Scenario:
+def scenario_of(cfg: SimSettings) -> Scenario:
     if not cfg.scenario:
         return parse_scenario(DEFAULT_SCENARIO, "<built-in flat>")
     return load_scenario(cfg.scenario)
@@ -156,7 +151,7 @@ class SimService:
     """The sim on the network: publishers, commands in, figures out; the loop in a
     physics process (default) or here."""
 
-    def __init__(self, node: Node, cfg: SimConfig, scenario: Scenario):
+    def __init__(self, node: Node, cfg: SimSettings, scenario: Scenario):
         self.node, self.cfg, self.scenario = node, cfg, scenario
         self.sim_time = 0.0
         self.figures: dict = {}
@@ -167,12 +162,6 @@ class SimService:
         self.run_wall = 0.0  # wall s from the first tick to the end (benchmark)
         node.set_clock(lambda: self.sim_time)
         state = (keys.STATE_JOINTS, keys.STATE_CONTACTS, keys.STATE_IMU, keys.TRUTH_POSE)
-        if cfg.batch_state:
-            # One Zenoh batch a tick: the state messages are queued (not express) and the
-            # express sim/clock, at the same priority, flushes them with it in order. The
-            # registry's state profile is express, which costs a write() per message
-            # (~50 us each here); receivers see the same keys, order and reliability.
-            state = tuple(replace(k, qos=replace(k.qos, express=False)) for k in state)
         # put_state writes the wire bytes itself (ragno/twin/state.py; tests check them
         # against protobuf and the codec); receivers validate every message.
         self.pubs = (
@@ -225,7 +214,7 @@ class SimService:
         msg.timestamp.FromNanoseconds(int(round(sim_time * 1e9)))
         self.image_pub.put(msg)
 
-    def _on_params(self, new: Config) -> None:
+    def _on_params(self, new: Settings) -> None:
         changed = {k for k, v in new.to_dict().items() if getattr(self.cfg, k) != v}
         fixed = changed - LIVE
         if fixed:
@@ -340,7 +329,7 @@ def _route_mujoco_warnings() -> None:
     mujoco.set_mju_user_warning(lambda text: log.warning("mujoco: %s", text.strip()))
 
 
-def main(cfg: SimConfig, opts: NodeOptions) -> int:
+def main(cfg: SimSettings, opts: NodeOptions) -> int:
     _route_mujoco_warnings()
     try:
         scenario = scenario_of(cfg)
@@ -379,18 +368,4 @@ def main(cfg: SimConfig, opts: NodeOptions) -> int:
     return code
 
 
-def register(parser: argparse.ArgumentParser) -> None:
-    add_config_args(parser, SimConfig)
-    add_node_args(parser)
-
-
-def run(args: argparse.Namespace) -> int:
-    return run_main(
-        lambda: main(config_from_args(SimConfig, "sim", args), node_options_from_args(args))
-    )
-
-
-if __name__ == "__main__":
-    _p = argparse.ArgumentParser(prog="sim", description=__doc__.splitlines()[0])
-    register(_p)
-    sys.exit(run(_p.parse_args()))
+register, run = entry("sim", SimSettings, main)

@@ -193,7 +193,7 @@ class _Forward(logging.Handler):
 
 def run(chan: Channel) -> int:
     from ragno.services.sim.loop import SimLoop
-    from ragno.services.sim.main import SimConfig, engine_params, scenario_of
+    from ragno.services.sim.main import SimSettings, engine_params, scenario_of
 
     from ragno.twin.engine import SimEngine
 
@@ -208,7 +208,7 @@ def run(chan: Channel) -> int:
     if first[:1] != b"G":
         log.error("physics process: expected the configuration first, got %r", first[:1])
         return 2
-    cfg = SimConfig(**json.loads(first[1:]))
+    cfg = SimSettings(**json.loads(first[1:]))
     import mujoco
 
     mujoco.set_mju_user_warning(lambda text: log.warning("mujoco: %s", text.strip()))
@@ -216,7 +216,7 @@ def run(chan: Channel) -> int:
     for note in engine.sm.terrain.notes:
         log.info("terrain: %s", note)
     loop = SimLoop(engine, cfg, port)
-    port.on_params = lambda new: loop.set_params(SimConfig(**new))
+    port.on_params = lambda new: loop.set_params(SimSettings(**new))
     port.send(b"H")
     loop.run()
     port.send(b"E")

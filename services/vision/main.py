@@ -2,21 +2,21 @@
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 from ragno.services.vision.detect import CameraModel, DetectParams, detect
 
-from ragno.config import Config, add_config_args, config_from_args, param
+from ragno.config import Settings, param
 from ragno.msgs import CompressedImage, Obstacle, Obstacles, keys
 from ragno.robot.geometry import ROBOT
-from ragno.runtime.node import Node, NodeOptions, add_node_args, node_options_from_args, run_main
+from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.service import entry
 
 
 @dataclass
-class VisionConfig(Config):
+class VisionSettings(Settings):
     threshold: float = param(18.0, min=1.0, max=200.0, help="Lab distance that is not floor")
     max_range: float = param(1.5, min=0.1, max=20.0, help="m; farther is free")
     floor_strip: float = param(0.12, min=0.02, max=0.5, help="bottom image fraction = floor")
@@ -36,7 +36,7 @@ def camera_model(width: int, height: int) -> CameraModel:
     )
 
 
-def main(cfg: VisionConfig, opts: NodeOptions) -> int:
+def main(cfg: VisionSettings, opts: NodeOptions) -> int:
     with Node("vision", opts, params=cfg) as node:
         pub = node.publisher(keys.OBSTACLES)
         stats = {"frames": 0, "bad_frames": 0}
@@ -89,12 +89,4 @@ def main(cfg: VisionConfig, opts: NodeOptions) -> int:
     return 0
 
 
-def register(parser: argparse.ArgumentParser) -> None:
-    add_config_args(parser, VisionConfig)
-    add_node_args(parser)
-
-
-def run(args: argparse.Namespace) -> int:
-    return run_main(
-        lambda: main(config_from_args(VisionConfig, "vision", args), node_options_from_args(args))
-    )
+register, run = entry("vision", VisionSettings, main)
