@@ -17,14 +17,12 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ragno.cli import kin as kin_cli
+    from ragno.robot import sweep
 
     print("== 1. kinematics: workspace, stride reach and stability sweep", flush=True)
-    sweep = argparse.ArgumentParser()
-    kin_cli.register(sweep)
-    rc = kin_cli.run(sweep.parse_args(["sweep"]))
-    if rc or args.sweep_only:
-        return rc
+    print(sweep.table(sweep.write_sweep()))
+    if args.sweep_only:
+        return 0
     try:
         demo_stack = importlib.import_module("ragno.experiment.demo_stack")
     except ModuleNotFoundError:
