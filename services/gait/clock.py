@@ -1,0 +1,170 @@
+"""When the gait ticks, and on which time: once per robot state in real time, once per sim/clock.
+
+Real time: a tick as soon as a new joint state (and the switches and IMU of its stamp)
+has arrived, at most at `rate_hz`, so every control period of the robot gets a command
+computed from its own state; a free-running timer beating against the robot's would
+leave some of its ticks without a new command and jerk the feet. Without state for
+STATE_GAP periods it ticks on the wall clock at `rate_hz` (the engine then holds a stable
+stance). The time is the robot's own clock: the latest joint state's stamp (sim time from
+a sim, wall time from the bridge), extrapolated since its arrival, never going back.
+Nothing is stepped before the first joint state, so a gait started before the robot
+never sees its time jump backwards.
+
+Lockstep (`--lockstep`, or from the first Clock with lockstep=true on): exactly one tick
+per sim/clock message, with that clock's tick, on its sim_time (`node.set_clock`), never
+the wall clock, so a run repeats. A resent tick is answered again with the same command.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import time
+from collections.abc import Callable
+
+from ragno.services.gait.state import RobotState
+
+from ragno.msgs.stamps import stamp_s
+from ragno.runtime.node import Node
+
+log = logging.getLogger("ragno.gait")
+POLL = 0.1  # s: the longest wait, so that a stop or a lockstep clock is noticed
+# Real time, in control periods:
+STATE_GAP = 1.5  # without a new joint state this long after a tick, tick on the wall clock
+WALL_GAP = 1.0  # then on the wall clock at the control rate
+MIN_SPACING = 0.8  # a new joint state this soon after a tick waits (at most rate_hz)
+GAP_SLACK = 1e-4  # s: a wall-clock tick this close to due is due
+TICK_SPREAD = 0.004  # s: the switches and IMU of a joint state's tick are waited this long
+SPREAD_POLL = 0.0005  # s
+# Lockstep: the sim publishes a tick's state before its clock, but the clock can overtake
+# it on a loaded machine; answering on stale state would make the run depend on the machine.
+STATE_WAIT = 0.5  # s waited for a tick's state before answering on older state
+STATE_POLL = 0.0002  # s
+
+Step = Callable[[float, int], object]  # step(t, tick)
+
+
+class _RealTimeTicks:
+    """The real-time rule's memory: the last tick's time, when it ran, what it stepped on."""
+
+    def __init__(self, period: float):
+        self.period = period
+        self.t = -math.inf  # the last tick's time (it never goes back)
+        self.at = -math.inf  # monotonic time of the last tick
+        self.stepped: float | None = None  # stamp of the joint state last stepped on
+        self.gap = STATE_GAP  # periods to the next wall-clock tick
+
+    def wait(self, now: float) -> float:
+        """How long to wait for a state message before looking again."""
+        return max(0.0, min(self.at + self.gap * self.period - now, POLL))
+
+    def due(self, fresh: bool, now: float) -> bool:
+        """A tick is due: on a new joint state, or on the wall clock without one."""
+        since = now - self.at
+        if fresh:
+            return since >= MIN_SPACING * self.period
+        return since >= self.gap * self.period - GAP_SLACK
+
+    def tick(self, joints: tuple, now: float, fresh: bool) -> float:
+        """The time of a tick now on the latest joint state (msg, arrival monotonic)."""
+        msg, arrived = joints
+        self.gap = STATE_GAP if fresh else WALL_GAP
+        self.t = max(self.t, stamp_s(msg) + now - arrived)
+        self.stepped, self.at = stamp_s(msg), now
+        return self.t
+
+
+class ClockPolicy:
+    """Runs the ticks: real time until a lockstep clock is seen (or from the start with
+    `lockstep`), lockstep from then on."""
+
+    def __init__(self, node: Node, lockstep: bool, robot: RobotState):
+        self.node, self.robot = node, robot
+        self.lockstep = lockstep
+        self.clocks: queue.Queue = queue.Queue()
+        self.stale_state = 0  # lockstep ticks answered on older state
+        self._last_tick = -1
+
+    def on_clock(self, msg) -> None:
+        # A real-time sim's clock is not used: real time runs on the robot's own state.
+        if msg.lockstep:
+            if not self.lockstep:
+                log.info("lockstep clock seen: answering sim/clock ticks from now on")
+            self.lockstep = True
+            self.clocks.put(msg)
+
+    def run(self, step: Step, resend: Callable[[float], None], rate_hz: float) -> None:
+        """Tick until the node stops: `step(t, tick)`, or `resend(t)` for a tick asked again."""
+        while not self.node.stopping:
+            if self.lockstep:
+                self._run_lockstep(step, resend)
+            else:
+                self._run_realtime(step, rate_hz)
+
+    # ------------------------------------------------------------------ real time
+    def _run_realtime(self, step: Step, rate_hz: float) -> None:
+        node, robot = self.node, self.robot
+        node.ready()
+        rt = _RealTimeTicks(1.0 / rate_hz)
+        while not node.stopping and not self.lockstep:
+            robot.arrived.wait(rt.wait(time.monotonic()))
+            robot.arrived.clear()
+            joints = robot.joints()
+            if joints is None:
+                continue
+            now = time.monotonic()
+            fresh = stamp_s(joints[0]) != rt.stepped
+            if not rt.due(fresh, now):
+                continue
+            if fresh:
+                self._wait_rest_of_tick(stamp_s(joints[0]), now + TICK_SPREAD)
+            t = rt.tick(robot.joints(), time.monotonic(), fresh)
+            node.set_clock(lambda t=t: t)
+            step(t, 0)
+
+    def _wait_rest_of_tick(self, stamp: float, until: float) -> None:
+        """The switches and IMU of a joint state's tick follow it closely: wait for them
+        (until `until`, monotonic)."""
+        robot = self.robot
+        while time.monotonic() < until:
+            if robot.rest_of_tick(stamp):
+                return
+            robot.arrived.wait(SPREAD_POLL)
+            robot.arrived.clear()
+
+    # ------------------------------------------------------------------ lockstep
+    def _run_lockstep(self, step: Step, resend: Callable[[float], None]) -> None:
+        node = self.node
+        node.ready()
+        while not node.stopping:
+            try:
+                clk = self.clocks.get(timeout=POLL)
+            except queue.Empty:
+                continue
+            t = clk.sim_time
+            if clk.tick == self._last_tick:
+                # the sim resends its first tick until an answer arrives: the same
+                # answer, the engine does not step
+                resend(t)
+                continue
+            node.set_clock(lambda t=t: t)
+            self._wait_state(t)
+            step(t, clk.tick)
+            self._last_tick = clk.tick
+
+    def _wait_state(self, t: float) -> None:
+        """Wait (up to STATE_WAIT) for the state of sim time t; after that go on, and say so."""
+        end = time.monotonic() + STATE_WAIT
+        while not self.robot.tick_complete(t):
+            if time.monotonic() >= end:
+                self.stale_state += 1
+                log.warning(
+                    "lockstep: the state for t=%.3f did not arrive within %.1f s; "
+                    "answering on older state (%d times)",
+                    t,
+                    STATE_WAIT,
+                    self.stale_state,
+                )
+                return
+            time.sleep(STATE_POLL)

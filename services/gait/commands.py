@@ -1,0 +1,130 @@
+"""The gait's commands: velocity, gait, settings and reflex events, applied at their tick.
+
+The callbacks queue them; the loop applies them to the engine at the start of a tick. In
+lockstep a command stamped later than the tick (a scripted timeline, `ragno run`) is held
+until its tick, so it acts at the same tick however fast the machine is. A command the
+engine refuses is logged and counted, never fatal.
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+import queue
+
+from ragno.config import ConfigError
+from ragno.gait import GaitEngine, GaitSettings, pattern
+from ragno.gait.settings import changes_from_gait_params
+from ragno.gait.strategy import EARLY, MISSED
+from ragno.msgs import GaitCommand, GaitType, ReflexEvent
+from ragno.msgs.stamps import stamp_s
+from ragno.runtime.node import Node
+
+log = logging.getLogger("ragno.gait")
+ACTION_NAMES = {
+    GaitCommand.ACTION_WALK: "walk",
+    GaitCommand.ACTION_STAND: "stand",
+    GaitCommand.ACTION_SIT: "sit",
+    GaitCommand.ACTION_STOP: "stop",
+}
+REFLEX_KINDS = {ReflexEvent.KIND_EARLY_CONTACT: EARLY, ReflexEvent.KIND_MISSED_CONTACT: MISSED}
+# Real time: velocity commands are taken on this grid (vx, vy m/s; wz rad/s), so that a
+# planner's continuously varying commands share the stride limiter's cached answer: a new
+# command costs a whole cycle's evaluation, and too many of them make ticks late. Lockstep
+# takes commands as they are (the tick waits for the gait anyway).
+VELOCITY_GRID = (0.005, 0.005, 0.02)
+# Never held for a later tick: settings have no stamp on the stack's clock, and the reflex
+# service may stamp on another clock (an event counts at the tick it arrives on).
+NEVER_HELD = ("settings", "reflex")
+DUE_TOL = 1e-9  # s: a command stamped at the tick's time is due at that tick
+
+
+class Commands:
+    """The command queue and what each kind of command does to the engine."""
+
+    def __init__(self, node: Node, engine: GaitEngine):
+        self.node, self.engine = node, engine
+        self.inbox: queue.Queue = queue.Queue()
+        self._held: list = []  # lockstep: (stamp, arrival order, kind, msg) for a later tick
+        self._held_seq = 0
+        self.rejected = 0
+        self.reflex_events = 0
+
+    # ------------------------------------------------------------------ callbacks
+    def on_velocity(self, msg) -> None:
+        self.inbox.put(("velocity", msg))
+
+    def on_gait(self, msg) -> None:
+        self.inbox.put(("gait", msg))
+
+    def on_reflex(self, msg) -> None:
+        if msg.kind in REFLEX_KINDS:
+            self.inbox.put(("reflex", msg))
+
+    def on_params(self, new: GaitSettings) -> None:
+        self.engine.check(new)  # ConfigError: the query is answered with it
+        self.inbox.put(("settings", new))
+
+    # ------------------------------------------------------------------ the loop's side
+    def apply_due(self, t: float, lockstep: bool) -> None:
+        """Apply every queued command due at tick time t; hold (lockstep) the later ones."""
+        while True:
+            try:
+                kind, msg = self.inbox.get_nowait()
+            except queue.Empty:
+                break
+            if lockstep and kind not in NEVER_HELD and stamp_s(msg) > t + DUE_TOL:
+                heapq.heappush(self._held, (stamp_s(msg), self._held_seq, kind, msg))
+                self._held_seq += 1
+                continue
+            self._apply(kind, msg, t, lockstep)
+        while self._held and self._held[0][0] <= t + DUE_TOL:
+            _, _, kind, msg = heapq.heappop(self._held)
+            self._apply(kind, msg, t, lockstep)
+
+    def _apply(self, kind: str, msg, t: float, lockstep: bool) -> None:
+        try:
+            if kind == "velocity":
+                self._velocity(msg, lockstep)
+            elif kind == "gait":
+                self._gait(msg)
+            elif kind == "reflex":
+                self._reflex(msg, t)
+            elif kind == "settings":
+                self._settings(msg)
+        except (ConfigError, ValueError) as exc:
+            self.rejected += 1
+            log.warning("rejected a %s command: %s", kind, exc)
+        # the params queryable shows what the engine runs (gait commands change it too)
+        self.node.params = self.engine.pending_settings
+
+    def _velocity(self, msg, lockstep: bool) -> None:
+        v = (msg.vx, msg.vy, msg.wz)
+        if not lockstep:
+            v = tuple(round(x / g) * g for x, g in zip(v, VELOCITY_GRID, strict=True))
+        self.engine.set_velocity(*v)
+
+    def _gait(self, msg: GaitCommand) -> None:
+        gait = None if msg.gait == GaitType.GAIT_UNSPECIFIED else pattern(msg.gait).name
+        changes = {}
+        if msg.HasField("params"):
+            changes = changes_from_gait_params(msg.params, gait or self.engine.s.gait)
+        action = ACTION_NAMES.get(msg.action)
+        self.engine.command(action, gait, changes)
+        log.info(
+            "gait command: %s%s%s",
+            action or "-",
+            f", gait {gait}" if gait else "",
+            f", {changes}" if changes else "",
+        )
+
+    def _reflex(self, msg, t: float) -> None:
+        # counted at the tick it arrives on; the engine's own foot-switch events are exact
+        self.reflex_events += 1
+        kind = REFLEX_KINDS[msg.kind]
+        if self.engine.observe_reflex(t, int(msg.leg), kind):
+            log.info("t=%.2f: reflex: leg %d %s (%s)", t, msg.leg, kind, msg.detail)
+
+    def _settings(self, new: GaitSettings) -> None:
+        pending = self.engine.pending_settings
+        self.engine.update({k: v for k, v in new.to_dict().items() if getattr(pending, k) != v})

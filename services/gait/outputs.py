@@ -1,0 +1,131 @@
+"""What a gait tick sends: cmd/joints, then gait/phase and state/odometry in one batch, and its log.
+
+cmd/joints goes first, express, alone at its priority: the robot waits for it. gait/phase
+(the registry's `batched` profile) is queued and flushed by the express state/odometry
+put right after it at the same priority: one Zenoh batch, received in that order.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from ragno.gait import GaitEngine, Odometry, Sensors, Tick
+from ragno.gait.patterns import N_LEGS
+from ragno.msgs import BodyPose, GaitPhase, JointCommand, LegPhase, keys
+from ragno.robot import kinematics
+from ragno.runtime.node import Node
+
+log = logging.getLogger("ragno.gait")
+MARGIN_FLOOR = -1.0  # m: a margin of -inf (fewer than 3 feet down) is sent as this
+CLAMP_LOG_PERIOD = 5.0  # s: a persisting clamp is logged again this often
+
+
+def joint_command(out: Tick, tick: int) -> JointCommand:
+    """The tick's joint references (hold before the first joint state)."""
+    if out.q is None:
+        return JointCommand(hold=True, tick=tick)
+    return JointCommand(position=out.q.tolist(), mode=out.modes, tick=tick)
+
+
+def phase_message(out: Tick) -> GaitPhase:
+    ph = GaitPhase(
+        gait=out.gait.gait_type,
+        transitioning=out.transitioning,
+        clamp_reason=out.clamp_reason,
+        stability_margin=max(MARGIN_FLOOR, out.margin),
+    )
+    for i in range(N_LEGS):
+        ph.legs.append(
+            LegPhase(
+                swing=bool(out.swing[i]),
+                phase=float(out.phase[i]),
+                touchdown_in=float(out.event_in[i]),
+            )
+        )
+    return ph
+
+
+class Outputs:
+    """The three publishers and the leg odometry; `on_sent(seq, t)` hears of each command."""
+
+    def __init__(self, node: Node, engine: GaitEngine, on_sent: Callable[[int, float], None]):
+        self.engine = engine
+        self.pub_joints = node.publisher(keys.CMD_JOINTS)
+        self.pub_phase = node.publisher(keys.GAIT_PHASE)
+        self.pub_odom = node.publisher(keys.STATE_ODOM)
+        self.odom = Odometry()
+        self._on_sent = on_sent
+        self._last_cmd: JointCommand | None = None
+        self._t_odom: float | None = None
+
+    def publish(self, out: Tick, t: float, tick: int, sn: Sensors) -> None:
+        self._put_joints(joint_command(out, tick), t)
+        ph = phase_message(out)
+        odom = self._odometry(out, t, sn)
+        self.pub_phase.put(ph, stamp=t)  # queued, then flushed with the odometry
+        self.pub_odom.put(odom, stamp=t)
+
+    def resend(self, t: float) -> None:
+        """The last joint command again, stamped t (a tick asked for twice)."""
+        self._put_joints(self._last_cmd, t)
+
+    def _put_joints(self, cmd: JointCommand, t: float) -> None:
+        self.pub_joints.put(cmd, stamp=t)
+        self._on_sent(self.pub_joints.seq, t)
+        self._last_cmd = cmd
+
+    def _odometry(self, out: Tick, t: float, sn: Sensors) -> BodyPose:
+        """The leg odometry moved on to t by the measured stance feet (the switches' where
+        there are any) and the gyro's yaw, as a BodyPose."""
+        eng = self.engine
+        dt = 1.0 / eng.s.rate_hz if self._t_odom is None else t - self._t_odom
+        self._t_odom = t
+        feet = kinematics.feet_body(sn.joints) if sn.joints is not None else None
+        stance = out.stance if sn.contacts is None else out.stance & sn.contacts
+        yaw = eng.heading.yaw if eng.heading.have_gyro else None
+        o = self.odom
+        o.update(max(dt, 0.0), feet, stance, out.twist, yaw)
+        return BodyPose(
+            x=o.x,
+            y=o.y,
+            z=eng.height.h,
+            yaw=o.yaw,
+            roll=eng.level.tilt[0],
+            pitch=eng.level.tilt[1],
+            vx=o.vx,
+            vy=o.vy,
+            wz=o.wz,
+            source="odometry",
+        )
+
+
+class TickLog:
+    """The tick's log lines: engine events, mode changes, and a clamp when it changes (and
+    every CLAMP_LOG_PERIOD while it lasts)."""
+
+    def __init__(self, engine: GaitEngine):
+        self.engine = engine
+        self._clamp_logged = ("", -math.inf)  # (reason, t) last logged
+        self._last_mode = ""
+
+    def tick(self, out: Tick, t: float) -> None:
+        for e in out.events:
+            log.info("t=%.2f: %s", t, e)
+        if out.mode != self._last_mode:
+            log.info("t=%.2f: %s (%s)", t, out.mode, out.gait.name)
+            self._last_mode = out.mode
+        reason, when = self._clamp_logged
+        if out.clamp_reason and (out.clamp_reason != reason or t - when > CLAMP_LOG_PERIOD):
+            lim = self.engine.limit
+            log.warning(
+                "command clamped to %s: %s",
+                np.round(lim.twist, 3).tolist() if lim else "-",
+                out.clamp_reason,
+            )
+            self._clamp_logged = (out.clamp_reason, t)
+        elif not out.clamp_reason and reason:
+            self._clamp_logged = ("", -math.inf)

@@ -1,0 +1,129 @@
+"""The robot's state as a gait tick reads it: the latest joints, switches and IMU, as Sensors.
+
+The Zenoh callbacks keep the latest message of each kind with its arrival time; the loop
+thread reads them. A switch reading is judged against the plan of the command the robot
+was executing when it was read (`Sensors.plan_t`): JointState.command_seq names that
+command, and the stamps of the commands sent give its time.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+from ragno.gait import Sensors
+from ragno.gait.patterns import N_LEGS
+from ragno.msgs.stamps import stamp_s
+
+# Only the last few ticks are looked up; a table past its bound loses its older half.
+APPLIED_KEPT = 200  # state stamp -> the command_seq the robot was executing then
+SENT_KEPT = 400  # cmd/joints seq -> its stamp
+SAME_STAMP = 1e-9  # s: the messages of one robot tick carry the same stamp
+CLOCK_TOL = 1e-6  # s: a state stamp at a clock's sim_time (both through nanoseconds)
+
+
+def _trim(table: dict, bound: int) -> None:
+    """Drop the older half of a table once it outgrows `bound` (insertion order is age)."""
+    if len(table) > bound:
+        for k in list(table)[: bound // 2]:
+            del table[k]
+
+
+class RobotState:
+    """The latest state messages, each as (message, arrival monotonic); `arrived` is set
+    whenever one comes in."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self.arrived = threading.Event()
+        self._joints: tuple | None = None
+        self._contacts: tuple | None = None
+        self._imu: tuple | None = None
+        self._applied: dict[float, int] = {}  # state stamp -> command_seq
+        self._sent: dict[int, float] = {}  # cmd/joints seq -> its stamp
+        self.lag_ms = 0.0  # latest switch reading's stamp - its command's stamp
+
+    # ------------------------------------------------------------------ callbacks
+    def on_joints(self, msg) -> None:
+        with self._lock:
+            self._joints = (msg, time.monotonic())
+            if msg.command_seq:
+                self._applied[stamp_s(msg)] = msg.command_seq
+                _trim(self._applied, APPLIED_KEPT)
+        self.arrived.set()
+
+    def on_contacts(self, msg) -> None:
+        self._latest("_contacts", msg)
+
+    def on_imu(self, msg) -> None:
+        self._latest("_imu", msg)
+
+    def _latest(self, slot: str, msg) -> None:
+        with self._lock:
+            setattr(self, slot, (msg, time.monotonic()))
+        self.arrived.set()
+
+    # ------------------------------------------------------------------ the loop's side
+    def sent(self, seq: int, t: float) -> None:
+        """cmd/joints number `seq` went out stamped t."""
+        self._sent[seq] = t
+        _trim(self._sent, SENT_KEPT)
+
+    def joints(self) -> tuple | None:
+        """The latest joint state and its arrival (monotonic), None before the first."""
+        with self._lock:
+            return self._joints
+
+    def rest_of_tick(self, stamp: float) -> bool:
+        """True once the switches and IMU (those that exist) are of `stamp` or later."""
+        with self._lock:
+            rest = (self._contacts, self._imu)
+        return all(r is None or stamp_s(r[0]) >= stamp - SAME_STAMP for r in rest)
+
+    def tick_complete(self, t: float) -> bool:
+        """True once a joint state, and the switches and IMU that exist, are of sim time t."""
+        with self._lock:
+            slots = (self._joints, self._contacts, self._imu)
+        # Joint state is required (a first clock can overtake the first state);
+        # contacts and IMU only when they exist at all.
+        return slots[0] is not None and all(
+            s is None or stamp_s(s[0]) >= t - CLOCK_TOL for s in slots
+        )
+
+    def sensors(self, t: float, lockstep: bool, timeout: float) -> Sensors:
+        """The engine's inputs at tick time t. Joint state older than `timeout` (on sim time
+        in lockstep, since its arrival in real time) is not ok; so in real time is the IMU."""
+        with self._lock:
+            joints, contacts, imu = self._joints, self._contacts, self._imu
+        s = Sensors()
+        if joints is not None:
+            msg, arrived = joints
+            age = (t - stamp_s(msg)) if lockstep else (time.monotonic() - arrived)
+            s.state_ok = age <= timeout
+            s.joints = np.asarray(msg.position, dtype=float)
+            if len(msg.blocked) == N_LEGS:
+                s.blocked = np.asarray(msg.blocked, dtype=bool)
+        else:
+            s.state_ok = False
+        if contacts is not None:
+            s.contacts = np.asarray(contacts[0].contact, dtype=bool)
+            s.plan_t = self._plan_time(contacts[0])
+        if imu is not None and (lockstep or time.monotonic() - imu[1] <= timeout):
+            s.tilt = (imu[0].roll, imu[0].pitch)
+            s.gyro_z = imu[0].gyro_z
+        return s
+
+    def _plan_time(self, contacts_msg) -> float | None:
+        """Stamp of the command in effect when these switches were read (the joint state
+        of the same stamp names it; else the latest joint state's), None if unknown."""
+        ts = stamp_s(contacts_msg)
+        with self._lock:
+            seq = self._applied.get(ts)
+            if seq is None and self._joints is not None:
+                seq = self._joints[0].command_seq
+        t_cmd = self._sent.get(seq) if seq else None
+        if t_cmd is not None:
+            self.lag_ms = 1000 * (ts - t_cmd)
+        return t_cmd
