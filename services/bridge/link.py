@@ -13,6 +13,7 @@ waits at most its timeout.
 from __future__ import annotations
 
 import errno
+import logging
 import os
 import threading
 import time
@@ -22,6 +23,10 @@ from collections.abc import Callable
 import serial
 
 from ragno.link import protocol as sp
+
+READ_WAIT_S = 0.05  # the reader blocks this long for data, then checks whether to stop
+WRITE_TIMEOUT_S = 1.0  # a write stuck this long (a wedged device) fails and marks the link lost
+READER_EXIT_S = 1.0  # close() waits this long for the reader, which wakes within READ_WAIT_S
 
 
 class LinkError(Exception):
@@ -98,9 +103,6 @@ class SerialLink:
         self.lost_reason: str | None = None
         self.rtts: deque[float] = deque(maxlen=rtt_window)
         self.rx_rate = RateMeter()
-        self.frames_sent = 0
-        self.bytes_sent = 0
-        self.bytes_received = 0
         self.timeouts = 0
         self.opens = 0
 
@@ -109,9 +111,8 @@ class SerialLink:
         """Open the port and start reading; DeviceMissing / LinkError name the device."""
         self.close()
         try:
-            # timeout: how long the reader blocks for data before it checks for stop.
             port = serial.serial_for_url(
-                self.url, baudrate=self.baud, timeout=0.05, write_timeout=1.0
+                self.url, baudrate=self.baud, timeout=READ_WAIT_S, write_timeout=WRITE_TIMEOUT_S
             )
         except (serial.SerialException, OSError, ValueError) as exc:
             raise self._open_error(exc) from None
@@ -142,7 +143,7 @@ class SerialLink:
         self._stop.set()
         # The reader wakes within its read timeout; let it go before the fd disappears.
         if self._reader is not None and self._reader is not threading.current_thread():
-            self._reader.join(timeout=1.0)
+            self._reader.join(timeout=READER_EXIT_S)
         self._reader = None
         port, self.port = self.port, None
         if port is not None:
@@ -204,8 +205,6 @@ class SerialLink:
         except (serial.SerialException, OSError) as exc:
             self._mark_lost(f"write failed: {exc}")
             raise LinkError(f"serial device {self.url}: write failed ({exc})") from None
-        self.frames_sent += len(frames)
-        self.bytes_sent += len(data)
         return [f.seq for f in frames]
 
     def request(self, frame: sp.Frame, timeout: float) -> sp.Frame | None:
@@ -258,7 +257,6 @@ class SerialLink:
             if not data:
                 continue
             now = time.monotonic()
-            self.bytes_received += len(data)
             frames = self.parser.feed(data)
             if frames:
                 self.rx_rate.tick(len(frames), now)
@@ -282,25 +280,8 @@ class SerialLink:
             try:
                 self.on_frame(frame, rtt)
             except Exception:  # noqa: BLE001 - a consumer bug must not stop the reader
-                import logging
-
                 logging.getLogger("ragno.bridge").exception("frame handler failed")
 
     # -- statistics ----------------------------------------------------------------
     def rtt_ms(self, q: float) -> float:
         return 1000.0 * _percentile(list(self.rtts), q)
-
-    def stats(self) -> dict[str, float]:
-        c = self.parser.counters()
-        return {
-            "fps": self.rx_rate.rate(),
-            "crc_errors": c["crc_errors"],
-            "garbage_bytes": c["garbage_bytes"],
-            "length_errors": c["length_errors"],
-            "type_errors": c["type_errors"],
-            "value_errors": c["value_errors"],
-            "frames_ok": c["frames_ok"],
-            "timeouts": self.timeouts,
-            "rtt_ms_p50": self.rtt_ms(0.5),
-            "rtt_ms_p99": self.rtt_ms(0.99),
-        }
