@@ -15,7 +15,7 @@ PYTEST_ARGS ?=
 help:
 	@echo "make demo    - create .venv, install, run the stack on the simulator"
 	@echo "make test    - install test tools (apt packages too, as root) and run every test"
-	@echo "make lint    - ruff"
+	@echo "make lint    - ruff check and ruff format --check (one formatter, 100 columns)"
 	@echo "make proto   - regenerate ragno/msgs from schemas/"
 	@echo "make bench   - run the benchmarks under bench/"
 	@echo "make firmware - build the AVR firmware images"
@@ -52,12 +52,14 @@ proto-check: dev
 
 lint: dev
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 
 firmware: apt
 	$(MAKE) -C firmware
 
 test: apt dev
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 	$(BIN)/pytest -q $(PYTEST_ARGS); rc=$$?; \
 	  if [ $$rc = 5 ]; then echo "pytest collected no tests: failing"; exit 1; fi; exit $$rc
 
