@@ -9,8 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from ragno.experiment.runner import ground_height
-from ragno.scenario import Terrain
+from ragno.scenario import Terrain, ground_level
 
 REPO = Path(__file__).resolve().parent.parent
 RAGNO = str(Path(sys.executable).with_name("ragno"))
@@ -110,9 +109,9 @@ def test_bad_scenarios_exit_nonzero_naming_the_problem(tmp_path):
 
 
 def test_ground_height_of_the_terrains():
-    assert ground_height(Terrain(), 3.0, 1.0) == 0.0
+    assert ground_level(Terrain(), 3.0, 1.0) == 0.0
     slope = Terrain(kind="slope", angle_deg=10.0, axis="x", at=1.0)
-    assert ground_height(slope, 0.5, 0.0) == 0.0
-    assert ground_height(slope, 2.0, 0.0) == pytest.approx(0.1763, abs=1e-4)
+    assert ground_level(slope, 0.5, 0.0) == 0.0
+    assert ground_level(slope, 2.0, 0.0) == pytest.approx(0.1763, abs=1e-4)
     steps = Terrain(kind="steps", height=0.03, at_x=(0.4, 0.7))
-    assert ground_height(steps, 0.8, 0.0) == pytest.approx(0.06)
+    assert ground_level(steps, 0.8, 0.0) == pytest.approx(0.06)

@@ -1,4 +1,4 @@
-"""`ragno run SCENARIO [--json] [--lockstep] [--profile P]`: run a scenario on the stack, print its metrics.
+"""`ragno run SCENARIO [--json] [--lockstep] [--profile P]`: a scenario on the stack, its metrics.
 
 The services run as separate processes over Zenoh, started from compose.yaml through
 `ragno.launch.launcher.Stack`: first the router and the gait service (with the scenario's gait
@@ -7,7 +7,8 @@ commands are out — the simulator (`--scenario FILE --duration D`). The timelin
 played on sim time (sim/clock), each command stamped with its time; in lockstep they are
 all published before the sim starts and the gait service holds each for the tick whose
 sim time reaches its stamp, so a run gives the same result however loaded the machine is.
-Metrics come from truth/pose (ground truth), gait/phase and state/joints.
+Metrics (ragno.experiment.metrics) come from truth/pose (ground truth), gait/phase and
+state/joints.
 
 A scenario with a `path` (or timeline goals) also starts the planner and sends it
 cmd/path; with the `vision` profile the sim renders its camera and the vision service
@@ -21,27 +22,26 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import json
 import math
 import os
 import socket
 import sys
 import tempfile
-import threading
 import time
 import uuid
-from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
+from ragno.experiment.metrics import Recorder, goal_metrics, metrics
+from ragno.scenario import Scenario, ScenarioError, load_scenario
 
-from ragno.msgs.stamps import stamp_s
-from ragno.scenario import Scenario, ScenarioError, Terrain, ground_level, load_scenario
-
-FALL_TILT_DEG = 45.0
-FALL_CLEARANCE = 0.03  # m: body origin this close to the ground is a body on the ground
-GOAL_TOLERANCE = 0.10  # m: truth this close to the goal has reached it
 GOAL_LINGER_S = 1.0  # s of sim time a run with a goal goes on after reaching it
+TIMEOUT_BASE_S = 60.0  # wall-clock limit of a run: this plus TIMEOUT_PER_SIM_S per sim second
+TIMEOUT_PER_SIM_S = 20.0
+DECLARATIONS_S = 0.3  # for the router to propagate our declarations before the first put
+CLOCK_POLL_S = 0.2  # longest wait for a sim clock before checking the sim and the deadline
+LAST_MESSAGES_S = 0.1  # after the end, for the last messages in flight
 # The vision profile's camera: 160 x 120 sees a box to a few cm at 1.5 m and costs a
 # quarter of the default 320 x 240 to render, JPEG-encode and analyse (2-core hosts).
 CAMERA_FLAGS = ["--camera", "--camera-width", "160", "--camera-height", "120"]
@@ -145,170 +145,114 @@ def _messages(sc: Scenario):
     return out
 
 
-# --------------------------------------------------------------------------- metrics
-def ground_height(terrain: Terrain, x: float, y: float) -> float:
-    """Height of the scenario's ground under (x, y) (rough and holes: their mean level)."""
-    return ground_level(terrain, x, y)
-
-
-@dataclass
-class Recorder:
-    """What the run produced, collected from the Zenoh callbacks."""
-
-    poses: list = field(default_factory=list)  # (t, x, y, z, roll, pitch, yaw)
-    margins: list = field(default_factory=list)  # (t, margin, gait, clamp reason)
-    currents: list = field(default_factory=list)
-    clocks: list = field(default_factory=list)  # (sim_time, wall)
-    reached: float | None = None  # sim time the goal was reached
-    lock: threading.Lock = field(default_factory=threading.Lock)
-    new_clock: threading.Event = field(default_factory=threading.Event)
-
-    def on_pose(self, m) -> None:
-        with self.lock:
-            self.poses.append((stamp_s(m), m.x, m.y, m.z, m.roll, m.pitch, m.yaw))
-
-    def on_phase(self, m) -> None:
-        with self.lock:
-            self.margins.append((stamp_s(m), m.stability_margin, m.gait, m.clamp_reason))
-
-    def on_joints(self, m) -> None:
-        with self.lock:
-            self.currents.append(m.supply_current_a)
-
-    def on_clock(self, m) -> None:
-        with self.lock:
-            self.clocks.append((m.sim_time, time.monotonic()))
-        self.new_clock.set()
-
-    def goal_reached_at(self, goal) -> float | None:
-        """Sim time the truth pose first came within GOAL_TOLERANCE of `goal` (None: not yet)."""
-        if goal is None:
-            return None
-        with self.lock:
-            if self.reached is None and self.poses:
-                t, x, y = self.poses[-1][:3]
-                if math.hypot(x - goal.x, y - goal.y) < GOAL_TOLERANCE:
-                    self.reached = t
-            return self.reached
-
-    @property
-    def sim_time(self) -> float:
-        with self.lock:
-            return self.clocks[-1][0] if self.clocks else -math.inf
-
-
-def metrics(rec: Recorder, sc: Scenario) -> dict:
-    """The run's figures (README of `ragno run`: docs/gait.md)."""
-    with rec.lock:
-        p = np.array(sorted(rec.poses)) if rec.poses else np.zeros((0, 7))
-        ph = list(rec.margins)
-        clocks = list(rec.clocks)
-        cur = list(rec.currents)
-    if len(p) < 2:
-        raise RuntimeError("no ground-truth poses were received (did the sim run?)")
-    t = p[:, 0]
-    dec = p[:: max(1, int(round(0.1 / max(1e-6, np.median(np.diff(t))))))]  # ~10 Hz
-    distance = float(np.sum(np.hypot(np.diff(dec[:, 1]), np.diff(dec[:, 2]))))
-    span = float(t[-1] - t[0])
-    half = p[t >= t[0] + span / 2]
-    steady = float(np.hypot(*(half[-1, 1:3] - half[0, 1:3])) / max(1e-9, half[-1, 0] - half[0, 0]))
-    tilt = np.degrees(np.arccos(np.clip(np.cos(p[:, 4]) * np.cos(p[:, 5]), -1, 1)))
-    clearance = np.array([z - ground_height(sc.terrain, x, y) for x, y, z in p[:, 1:4]])
-    valid = [m for m in ph if m[1] > -1.0 + 1e-9]  # -1: the gait was not initialised
-    gaits = [m[2] for m in ph]
-    switches = sum(1 for a, b in zip(gaits, gaits[1:], strict=False) if a != b)
-    reasons = sorted({m[3] for m in ph if m[3]})
-    rtf = 0.0
-    if len(clocks) >= 2 and clocks[-1][1] > clocks[0][1]:
-        rtf = (clocks[-1][0] - clocks[0][0]) / (clocks[-1][1] - clocks[0][1])
-    names = {1: "tripod", 2: "wave", 3: "ripple"}
-    return {
-        "scenario": sc.name,
-        "duration_s": round(span, 3),
-        "distance_m": round(distance, 4),
-        "displacement_m": round(float(np.hypot(*(p[-1, 1:3] - p[0, 1:3]))), 4),
-        "mean_speed_mps": round(distance / max(span, 1e-9), 4),
-        "steady_speed_mps": round(steady, 4),
-        "final_pose": {
-            "x": round(float(p[-1, 1]), 4),
-            "y": round(float(p[-1, 2]), 4),
-            "yaw_deg": round(math.degrees(p[-1, 6]), 2),
-        },
-        "max_tilt_deg": round(float(tilt.max()), 2),
-        "steady_tilt_deg": round(float(tilt[t >= t[0] + span / 2].max()), 2),
-        "min_stability_margin_m": round(min(m[1] for m in valid), 4) if valid else None,
-        "fell": bool(tilt.max() > FALL_TILT_DEG or clearance.min() < FALL_CLEARANCE),
-        "gait_switches": switches,
-        "final_gait": names.get(gaits[-1], "?") if gaits else None,
-        "rtf": round(rtf, 3),
-        "supply_current_a": round(float(np.mean(cur)), 3) if cur else None,
-        "clamp_reasons": reasons[:6],
-        "ticks": len(clocks),
-        **_goal_metrics(p, sc),
-    }
-
-
-def _goal_metrics(p: np.ndarray, sc: Scenario) -> dict:
-    """Goal reached (and when), deviation from the straight path, clearance to obstacles."""
-    from ragno.robot.plane import polygon_distance, robot_footprint, transform
-
-    out: dict = {}
-    goal = sc.goal
-    if goal is not None:
-        d = np.hypot(p[:, 1] - goal.x, p[:, 2] - goal.y)
-        hit = np.nonzero(d < GOAL_TOLERANCE)[0]
-        out["goal_reached"] = bool(d[-1] < GOAL_TOLERANCE)
-        out["goal_distance_m"] = round(float(d[-1]), 4)
-        out["time_to_goal_s"] = round(float(p[hit[0], 0] - p[0, 0]), 3) if len(hit) else None
-        # Straying: the distance from the polyline start -> waypoints (or start -> goal).
-        line = [(sc.start.x, sc.start.y)] + [(w.x, w.y) for w in (sc.path or [goal])]
-        dev = [
-            min(_point_segment_distance(x, y, a, b) for a, b in zip(line, line[1:], strict=False))
-            for x, y in p[:: max(1, len(p) // 500), 1:3]
-        ]
-        out["max_deviation_m"] = round(float(max(dev)), 4)
-    if sc.obstacles:
-        from ragno.robot.geometry import ROBOT
-
-        fp = robot_footprint()  # body and standing feet
-        bx, by = ROBOT.body_size[0] / 2, ROBOT.body_size[1] / 2
-        body = [(bx, by), (-bx, by), (-bx, -by), (bx, -by)]
-        rows = p[:: max(1, len(p) // 1000)]
-        obs = []
-        for ob in sc.obstacles:
-            box = list(ob.corners())
-            feet = min(
-                polygon_distance(transform(fp, x, y, yaw), box) for x, y, yaw in rows[:, [1, 2, 6]]
-            )
-            trunk = min(
-                polygon_distance(transform(body, x, y, yaw), box)
-                for x, y, yaw in rows[:, [1, 2, 6]]
-            )
-            obs.append(
-                {
-                    "x": ob.x,
-                    "y": ob.y,
-                    "min_clearance_m": round(float(feet), 4),
-                    "body_clearance_m": round(float(trunk), 4),
-                }
-            )
-        out["obstacles"] = obs
-        out["min_clearance_m"] = min(o["min_clearance_m"] for o in obs)
-    return out
-
-
-def _point_segment_distance(x: float, y: float, a, b) -> float:
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    n = dx * dx + dy * dy
-    t = 0.0 if n == 0 else max(0.0, min(1.0, ((x - a[0]) * dx + (y - a[1]) * dy) / n))
-    return math.hypot(x - a[0] - t * dx, y - a[1] - t * dy)
-
-
 # ----------------------------------------------------------------------------- running
 def _free_port() -> int:
     with contextlib.closing(socket.socket(socket.AF_INET, socket.SOCK_STREAM)) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def _stack_env(robot: str, port: int) -> dict[str, str]:
+    """The services' environment: their own robot name and router, this venv's `ragno`."""
+    bindir = str(Path(sys.executable).parent)
+    return {
+        "RAGNO_ROBOT": robot,
+        "RAGNO_ZENOH_PORT": str(port),
+        "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}",
+        "PATH": bindir + os.pathsep + os.environ.get("PATH", ""),
+    }
+
+
+def _sim_command(sc: Scenario, machine: str, step: list[str], vision: bool) -> list[str]:
+    camera = CAMERA_FLAGS if vision and machine == "sim" else []
+    duration = f"{sc.duration:g}"
+    return ["ragno", machine, "--scenario", sc.source, "--duration", duration, *step, *camera]
+
+
+def _first_services(sc: Scenario, vision: bool) -> list[str]:
+    """What runs before the sim: the gait; a path or a goal needs the planner; the vision
+    profile adds the camera's obstacles."""
+    planner = ["planner"] if sc.goal is not None else []
+    return ["gait", *planner, *(["vision"] if vision else [])]
+
+
+def _open_session(port: int):
+    import zenoh
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps("client"))
+    conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    return zenoh.open(conf)
+
+
+def _subscribe(session, robot: str, rec: Recorder) -> list:
+    """The Recorder's subscriptions: truth, gait phase, joint state, sim clock."""
+    from ragno.msgs import keys
+    from ragno.runtime import codec
+
+    subs = []
+    for spec, fn in (
+        (keys.TRUTH_POSE, rec.on_pose),
+        (keys.GAIT_PHASE, rec.on_phase),
+        (keys.STATE_JOINTS, rec.on_joints),
+        (keys.SIM_CLOCK, rec.on_clock),
+    ):
+
+        def cb(sample, spec=spec, fn=fn):
+            try:
+                fn(codec.decode(spec, sample.payload.to_bytes()))
+            except codec.MessageError:
+                pass
+
+        subs.append(session.declare_subscriber(spec.expr(robot), cb))
+    return subs
+
+
+class _Commands:
+    """The scenario's commands, published in time order as the run reaches their time."""
+
+    def __init__(self, session, robot: str, messages: list):
+        from ragno.msgs import keys
+
+        self._pubs = {
+            k: session.declare_publisher(k.expr(robot))
+            for k in (keys.CMD_VELOCITY, keys.CMD_GAIT, keys.CMD_PATH)
+        }
+        self._pending = list(messages)
+
+    def publish_due(self, until: float) -> None:
+        from ragno.runtime import codec
+
+        while self._pending and self._pending[0][0] <= until + 1e-9:
+            _, spec, msg = self._pending.pop(0)
+            self._pubs[spec].put(codec.encode(msg))
+
+
+def _extras(stack, extra_services: dict[str, list[str] | None] | None):
+    """The extra services as a stack of their own (no dependencies), or nothing."""
+    extra = dict(extra_services or {})
+    if not extra:
+        return contextlib.nullcontext()
+    overrides = {k: {"command": v} for k, v in extra.items() if v}
+    return stack(services=list(extra), no_deps=True, overrides=overrides)
+
+
+def _play(sc, rec: Recorder, sim, commands: _Commands, lead: float, deadline: float, progress):
+    """Follow the sim clock, sending each command `lead` s ahead of its time, until the
+    duration, the sim's exit or GOAL_LINGER_S after the goal (True), or `deadline` (False)."""
+    while time.monotonic() < deadline:
+        rec.new_clock.wait(CLOCK_POLL_S)
+        rec.new_clock.clear()
+        now = rec.sim_time
+        if progress is not None:
+            progress(now, sc.duration)
+        commands.publish_due(now + lead)
+        if now >= sc.duration - 1e-6 or sim.wait(timeout=0) is not None:
+            return True
+        reached = rec.goal_reached_at(sc.goal)
+        if reached is not None and now >= reached + GOAL_LINGER_S:
+            return True
+    return False
 
 
 def run_scenario(
@@ -329,137 +273,58 @@ def run_scenario(
     they see the whole run, and stop after it. `progress(sim_time, duration)` is called
     as the run advances.
     """
-    import zenoh
-
     from ragno.launch.launcher import Stack, find_compose_file
-    from ragno.msgs import keys
-    from ragno.runtime import codec
 
     profiles = list(profiles or [])
     machine = "hil" if "hil" in profiles else "sim"
-    compose_file = compose_file or str(find_compose_file())
-    port = _free_port()
+    vision = "vision" in profiles
     robot = robot or f"run{uuid.uuid4().hex[:8]}"
-    bindir = str(Path(sys.executable).parent)
-    env = {
-        "RAGNO_ROBOT": robot,
-        "RAGNO_ZENOH_PORT": str(port),
-        "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}",
-        "PATH": bindir + os.pathsep + os.environ.get("PATH", ""),
-    }
+    port = _free_port()
     step = ["--lockstep"] if lockstep else []
     gait_cmd = ["ragno", "gait", *gait_flags(sc), *step]
-    vision = "vision" in profiles
-    sim_cmd = [
-        "ragno",
-        machine,
-        "--scenario",
-        sc.source,
-        "--duration",
-        f"{sc.duration:g}",
-        *step,
-        *(CAMERA_FLAGS if vision and machine == "sim" else []),
-    ]
-    # A path or a goal needs the planner; the vision profile adds the camera's obstacles.
-    first = ["gait", *(["planner"] if sc.goal is not None else []), *(["vision"] if vision else [])]
-    timeout = timeout if timeout is not None else 60.0 + 20.0 * sc.duration
-    out = log if log is not None else sys.stderr
+    sim_cmd = _sim_command(sc, machine, step, vision)
+    timeout = timeout if timeout is not None else TIMEOUT_BASE_S + TIMEOUT_PER_SIM_S * sc.duration
+    stack = functools.partial(
+        Stack,
+        compose_file or str(find_compose_file()),
+        profiles=profiles,
+        env=_stack_env(robot, port),
+        out=log if log is not None else sys.stderr,
+    )
     rec = Recorder()
     msgs = _messages(sc)
     # Lockstep: every command goes out before the sim starts, stamped with its time; the
     # gait holds each for its tick, so nothing depends on how fast this process is.
     lead = math.inf if lockstep else 0.0
-    with Stack(
-        compose_file,
-        profiles=profiles,
-        services=first,
-        env=env,
-        overrides={"gait": {"command": gait_cmd}},
-        out=out,
-    ) as _gait_stack:
-        conf = zenoh.Config()
-        conf.insert_json5("mode", json.dumps("client"))
-        conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
-        session = zenoh.open(conf)
+    first = _first_services(sc, vision)
+    with stack(services=first, overrides={"gait": {"command": gait_cmd}}):
+        session = _open_session(port)
         try:
-            subs = []
-            for spec, fn in (
-                (keys.TRUTH_POSE, rec.on_pose),
-                (keys.GAIT_PHASE, rec.on_phase),
-                (keys.STATE_JOINTS, rec.on_joints),
-                (keys.SIM_CLOCK, rec.on_clock),
-            ):
-
-                def cb(sample, spec=spec, fn=fn):
-                    try:
-                        fn(codec.decode(spec, sample.payload.to_bytes()))
-                    except codec.MessageError:
-                        pass
-
-                subs.append(session.declare_subscriber(spec.expr(robot), cb))
-            pubs = {
-                k: session.declare_publisher(k.expr(robot))
-                for k in (keys.CMD_VELOCITY, keys.CMD_GAIT, keys.CMD_PATH)
-            }
-            time.sleep(0.3)  # let the router propagate our declarations
-            pending = list(msgs)
-
-            def publish_due(until: float) -> None:
-                while pending and pending[0][0] <= until + 1e-9:
-                    _, spec, msg = pending.pop(0)
-                    pubs[spec].put(codec.encode(msg))
-
-            publish_due(lead)
-            extra = dict(extra_services or {})
-            extras = (
-                contextlib.nullcontext()
-                if not extra
-                else Stack(
-                    compose_file,
-                    profiles=profiles,
-                    services=list(extra),
-                    no_deps=True,
-                    env=env,
-                    overrides={k: {"command": v} for k, v in extra.items() if v},
-                    out=out,
-                )
-            )
+            subs = _subscribe(session, robot, rec)
+            commands = _Commands(session, robot, msgs)
+            time.sleep(DECLARATIONS_S)
+            commands.publish_due(lead)
+            extras = _extras(stack, extra_services)
             deadline = time.monotonic() + timeout
-            with (
-                extras,
-                Stack(
-                    compose_file,
-                    profiles=profiles,
-                    services=[machine],
-                    no_deps=True,
-                    env=env,
-                    overrides={machine: {"command": sim_cmd}},
-                    out=out,
-                ) as sim,
-            ):
-                while time.monotonic() < deadline:
-                    rec.new_clock.wait(0.2)
-                    rec.new_clock.clear()
-                    now = rec.sim_time
-                    if progress is not None:
-                        progress(now, sc.duration)
-                    publish_due(now + lead)
-                    if now >= sc.duration - 1e-6 or sim.wait(timeout=0) is not None:
-                        break
-                    reached = rec.goal_reached_at(sc.goal)
-                    if reached is not None and now >= reached + GOAL_LINGER_S:
-                        break
-                else:
+            sim_stack = stack(
+                services=[machine], no_deps=True, overrides={machine: {"command": sim_cmd}}
+            )
+            with extras, sim_stack as sim:
+                if not _play(sc, rec, sim, commands, lead, deadline, progress):
                     raise RuntimeError(
                         f"the run did not finish within {timeout:.0f} s "
                         f"(sim time {rec.sim_time:.2f} of {sc.duration:g})"
                     )
-                time.sleep(0.1)  # the last messages
+                time.sleep(LAST_MESSAGES_S)
             for s in subs:
                 s.undeclare()
         finally:
             session.close()
     return metrics(rec, sc)
+
+
+# tests/test_obstacle_avoid.py imports the goal metrics from here under their old name.
+_goal_metrics = goal_metrics
 
 
 def _print_human(m: dict) -> None:
