@@ -13,7 +13,8 @@ import time
 import numpy as np
 import zenoh
 from conftest import wait_until
-from ragno.services.recorder.main import Recorder, _without_overlaps, key_exprs
+from ragno.services.recorder.session import key_exprs, without_overlaps
+from ragno.services.recorder.writer import Recorder
 
 from ragno.msgs import (
     BodyPose,
@@ -318,7 +319,7 @@ def test_registry_mapping_raw_and_malformed(tmp_path):
     assert mcap_io.rewrite_robot("ragno/a/state/imu", "b") == "ragno/b/state/imu"
     assert key_exprs("", "r1") == ["ragno/r1/**"]
     assert key_exprs("state/**, ragno/r2/cmd/*", "r1") == ["ragno/r1/state/**", "ragno/r2/cmd/*"]
-    assert _without_overlaps(["ragno/r1/**", "ragno/r1/state/*", "ragno/r1/**"]) == ["ragno/r1/**"]
+    assert without_overlaps(["ragno/r1/**", "ragno/r1/state/*", "ragno/r1/**"]) == ["ragno/r1/**"]
 
     rec = _synthetic_recording(tmp_path / "a.mcap", "r1")
     assert rec.raw == 1 and rec.malformed == 1 and rec.dropped == 0
