@@ -23,22 +23,22 @@ qos:
 
 keys:
   CMD_JOINTS:     {key: cmd/joints,       type: ragno.JointCommand,    qos: command, rate: 50,  producer: gait,    consumers: [sim, bridge, hil]}
-  CMD_VELOCITY:   {key: cmd/velocity,     type: ragno.VelocityCommand, qos: command, rate: 10,  producer: planner, consumers: [gait]}
-  CMD_PATH:       {key: cmd/path,         type: ragno.Path,            qos: command, rate: 0,   producer: mission, consumers: [planner]}
-  CMD_GAIT:       {key: cmd/gait,         type: ragno.GaitCommand,     qos: command, rate: 0,   producer: planner, consumers: [gait]}
-  STATE_JOINTS:   {key: state/joints,     type: ragno.JointState,      qos: batched, rate: 50,  producer: sim,     consumers: [gait, reflex, viewer, recorder]}
-  STATE_CONTACTS: {key: state/contacts,   type: ragno.FootContacts,    qos: batched, rate: 50,  producer: sim,     consumers: [gait, reflex, viewer]}
+  CMD_VELOCITY:   {key: cmd/velocity,     type: ragno.VelocityCommand, qos: command, rate: 10,  producer: "planner, console", consumers: [gait]}
+  CMD_PATH:       {key: cmd/path,         type: ragno.Path,            qos: command, rate: 0,   producer: "mission, console", consumers: [planner]}
+  CMD_GAIT:       {key: cmd/gait,         type: ragno.GaitCommand,     qos: command, rate: 0,   producer: "planner, console", consumers: [gait]}
+  STATE_JOINTS:   {key: state/joints,     type: ragno.JointState,      qos: batched, rate: 50,  producer: sim,     consumers: [gait, reflex, viewer, recorder, console]}
+  STATE_CONTACTS: {key: state/contacts,   type: ragno.FootContacts,    qos: batched, rate: 50,  producer: sim,     consumers: [gait, reflex, viewer, console]}
   STATE_IMU:      {key: state/imu,        type: ragno.Imu,             qos: batched, rate: 50,  producer: sim,     consumers: [gait, viewer]}
-  STATE_ODOM:     {key: state/odometry,   type: ragno.BodyPose,        qos: state,   rate: 50,  producer: gait,    consumers: [planner, viewer]}
-  TRUTH_POSE:     {key: truth/pose,       type: ragno.BodyPose,        qos: data,    rate: 50,  producer: sim,     consumers: [evaluation, viewer]}
-  SIM_CLOCK:      {key: sim/clock,        type: ragno.Clock,           qos: state,   rate: 50,  producer: sim,     consumers: [gait, planner]}
-  GAIT_PHASE:     {key: gait/phase,       type: ragno.GaitPhase,       qos: batched, rate: 50,  producer: gait,    consumers: [reflex, viewer]}
-  REFLEX_EVENTS:  {key: reflex/events,    type: ragno.ReflexEvent,     qos: event,   rate: 0,   producer: reflex,  consumers: [gait, planner]}
-  CAMERA_IMAGE:   {key: camera/image,     type: foxglove.CompressedImage, qos: bulk, rate: 10,  producer: sim,     consumers: [vision, viewer]}
-  OBSTACLES:      {key: vision/obstacles, type: ragno.Obstacles,       qos: data,    rate: 10,  producer: vision,  consumers: [planner]}
-  PATH:           {key: planner/path,     type: ragno.Path,            qos: data,    rate: 1,   producer: planner, consumers: [viewer]}
-  HEALTH:         {key: "health/{service}", type: ragno.Health,       qos: data,    rate: 1,   producer: any,     consumers: [launcher, viewer]}
+  STATE_ODOM:     {key: state/odometry,   type: ragno.BodyPose,        qos: state,   rate: 50,  producer: gait,    consumers: [planner, viewer, console]}
+  TRUTH_POSE:     {key: truth/pose,       type: ragno.BodyPose,        qos: data,    rate: 50,  producer: sim,     consumers: [evaluation, viewer, console]}
+  SIM_CLOCK:      {key: sim/clock,        type: ragno.Clock,           qos: state,   rate: 50,  producer: sim,     consumers: [gait, planner, console]}
+  GAIT_PHASE:     {key: gait/phase,       type: ragno.GaitPhase,       qos: batched, rate: 50,  producer: gait,    consumers: [reflex, viewer, console]}
+  REFLEX_EVENTS:  {key: reflex/events,    type: ragno.ReflexEvent,     qos: event,   rate: 0,   producer: reflex,  consumers: [gait, planner, console]}
+  CAMERA_IMAGE:   {key: camera/image,     type: foxglove.CompressedImage, qos: bulk, rate: 10,  producer: sim,     consumers: [vision, viewer, console]}
+  OBSTACLES:      {key: vision/obstacles, type: ragno.Obstacles,       qos: data,    rate: 10,  producer: vision,  consumers: [planner, console]}
+  PATH:           {key: planner/path,     type: ragno.Path,            qos: data,    rate: 1,   producer: planner, consumers: [viewer, console]}
+  HEALTH:         {key: "health/{service}", type: ragno.Health,       qos: data,    rate: 1,   producer: any,     consumers: [launcher, viewer, console]}
   LOG:            {key: "log/{service}",  type: foxglove.Log,          qos: data,    rate: 0,   producer: any,     consumers: [recorder]}
   # Not published: liveliness tokens and parameter queryables, one per service.
-  ALIVE:          {key: "alive/{service}", type: liveliness,           qos: data,    rate: 0,   producer: any,     consumers: [launcher]}
+  ALIVE:          {key: "alive/{service}", type: liveliness,           qos: data,    rate: 0,   producer: any,     consumers: [launcher, console]}
   PARAMS:         {key: "params/{service}", type: queryable,           qos: command, rate: 0,   producer: any,     consumers: [cli]}
