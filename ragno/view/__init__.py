@@ -1,1 +1,1 @@
-"""The live Rerun view: what it draws and the geometry behind it."""
+"""The live views: the Rerun view's drawing, the robot as Foxglove messages, their geometry."""
