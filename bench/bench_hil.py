@@ -6,7 +6,7 @@ Speed (rtf = simulated s / wall s, the harness unpaced):
                        the bridge sends them (the master relays, the legs pulse);
   rtf_master_only      the master alone (no legs wired), same traffic;
   rtf_quantum_<q>us    7 cores with traffic at lockstep quantum q (default 5 us);
-  rtf_coupled          7 cores with traffic + the MuJoCo physics (services/hil/main.py
+  rtf_coupled          7 cores with traffic + the MuJoCo physics (services/hil/coupling.py
                        Coupling, 2 ms sync), i.e. what `ragno hil` runs.
 Latency (simulated time): a SET_REFS changes all 18 references by 200 us, at a random
 phase of the leg controllers' 20 ms servo frames; figure = end of the last changed pulse
@@ -77,10 +77,11 @@ def run_speed(
 
 
 def run_coupled(seconds: float) -> float:
-    from ragno.services.hil.main import Coupling, HilSettings
-    from ragno.services.sim.main import DEFAULT_SCENARIO
+    from ragno.services.hil.coupling import Coupling
+    from ragno.services.hil.settings import HilSettings
 
     from ragno.scenario import parse_scenario
+    from ragno.twin.settings import DEFAULT_SCENARIO
 
     tmp = tempfile.TemporaryDirectory(prefix="bench-hil-")
     c = Coupling(

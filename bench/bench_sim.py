@@ -1,4 +1,4 @@
-"""Headless real-time factors of the simulator: bare mj_step, physics with servos and sensors, the service with Zenoh I/O.
+"""Real-time factors of the simulator: bare mj_step, the physics alone, the service with Zenoh I/O.
 
 All on the same model in the same run, walking the scripted tripod (commands computed
 before timing, so IK is not counted):
@@ -141,7 +141,8 @@ def _peer(endpoint: str, robot: str, role: str) -> subprocess.Popen:
 
 
 def bench_service(seconds: float, lockstep: bool, process: bool = True) -> dict:
-    from ragno.services.sim.main import SimService, SimSettings
+    from ragno.services.sim.service import SimService
+    from ragno.services.sim.settings import SimSettings
 
     from ragno.runtime.node import Node, NodeOptions
 

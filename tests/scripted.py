@@ -1,4 +1,4 @@
-"""A scripted open-loop tripod walk in joint space: the stand-in gait for sim tests and benchmarks."""
+"""A scripted open-loop tripod walk in joint space: the stand-in gait of sim tests and benches."""
 
 from __future__ import annotations
 

@@ -6,7 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from ragno.services.hil.main import Coupling
+from ragno.services.hil.coupling import Coupling
 
 from ragno.robot import kinematics
 from ragno.scenario import parse_scenario

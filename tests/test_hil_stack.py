@@ -1,4 +1,4 @@
-"""HIL on the whole stack: the gait service walks the robot through bridge -> pty -> firmware -> sim."""
+"""HIL on the whole stack: the gait walks the robot through bridge -> pty -> firmware -> sim."""
 
 from __future__ import annotations
 

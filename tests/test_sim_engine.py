@@ -1,4 +1,4 @@
-"""The simulated robot without I/O: standing, foot switches, inclinometer, firmware reflexes, watchdog, servos."""
+"""The simulated robot without I/O: standing, switches, inclinometer, reflexes, watchdog, servos."""
 
 from __future__ import annotations
 

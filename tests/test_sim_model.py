@@ -1,4 +1,4 @@
-"""The sim's MuJoCo model: legs agree with ragno.robot.kinematics, servo parameters, every terrain kind."""
+"""The sim's MuJoCo model: legs agree with ragno.robot.kinematics, servos, every terrain kind."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The sim's physics process and the Node inbox: crash and stop handling, live parameters, the pipe's framing, queued decoding."""
+"""The sim's physics process and the Node inbox: crash and stop, live params, framing, decoding."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import zenoh
 from conftest import wait_until
-from ragno.services.sim.worker import Channel, PipePort
+from ragno.services.sim.channel import Channel
+from ragno.services.sim.worker import PipePort
 from test_sim_service import Sim, free_port
 
 from ragno.cli.params import query

@@ -1,4 +1,4 @@
-"""The sim service over real Zenoh: the robot contract in real time, bad commands, watchdog, lockstep, CLI errors."""
+"""The sim service over Zenoh: the robot contract in real time, bad commands, watchdog, lockstep."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The simulated robot without I/O: physics, servos, sensors and what the firmware does, one control tick at a time."""
+"""The simulated robot without I/O: physics, servos, sensors, firmware behaviour, tick by tick."""
 
 from __future__ import annotations
 
@@ -21,8 +21,11 @@ _MODES = (LegMode.LEG_MODE_STANCE, LegMode.LEG_MODE_SWING, LegMode.LEG_MODE_RELE
 # lookups are Python code).
 _STANCE, _SWING, _RELEASE = (int(mo) for mo in _MODES)
 _MODE_SET = frozenset(_MODES)
-_LO = kinematics.JOINT_LIMITS_18[:, 0] - 1e-9
-_HI = kinematics.JOINT_LIMITS_18[:, 1] + 1e-9
+# Sim times are sums of float steps, and limits go through float conversions: comparisons
+# allow this much.
+EPS = 1e-9
+_LO = kinematics.JOINT_LIMITS_18[:, 0] - EPS
+_HI = kinematics.JOINT_LIMITS_18[:, 1] + EPS
 _DIVERGED = (
     mujoco.mjtWarning.mjWARN_BADQACC,
     mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -69,7 +72,7 @@ class SimEngine:
         self.d = mujoco.MjData(self.m)
         self.period = 1.0 / p.control_rate
         self.substeps = max(1, int(round(self.period / p.timestep)))
-        if abs(self.substeps * p.timestep - self.period) > 1e-9:
+        if abs(self.substeps * p.timestep - self.period) > EPS:
             raise ValueError(
                 f"the control period {self.period * 1000:g} ms is not a whole "
                 f"number of physics steps of {p.timestep * 1000:g} ms"
@@ -83,7 +86,6 @@ class SimEngine:
         self._refresh_substeps = max(1, int(round(1.0 / (p.servo.refresh_hz * p.timestep))))
         # Views into MjData (slices are views, so no copies in the hot loop).
         self._q = self.d.qpos[self.sm.joint_qpos]
-        self._v = self.d.qvel[self.sm.joint_qvel]
         self._touch = self.d.sensordata[self.sm.touch]
         self._imu = self.d.sensordata[self.sm.imu]
         self.reset()
@@ -143,18 +145,12 @@ class SimEngine:
         rpy = kinematics.matrix_rpy(self.d.xmat[self.sm.torso].reshape(3, 3))
         return np.concatenate([self.d.qpos[0:3], rpy])
 
-    def foot_forces(self) -> np.ndarray:
-        return np.array(self._touch)
-
     # -------------------------------------------------------------------- commands
-    def check(self, cmd: JointCommand) -> str | None:
-        """Why `cmd` cannot be applied, or None (the Node's codec checks most of this
-        already; the sim checks again because nothing invalid may reach a servo)."""
-        return self._check(cmd)[0]
-
     def _check(self, cmd: JointCommand) -> tuple[str | None, np.ndarray | None]:
-        """(why not, or None; the positions as an array when there are any). Runs for
-        every command: no per-element Python loops, limits precomputed."""
+        """(why `cmd` cannot be applied, or None; its positions as an array when it has
+        any). The Node's codec checks most of this already; the sim checks again because
+        nothing invalid may reach a servo. Runs for every command: no per-element Python
+        loops, limits precomputed."""
         modes = cmd.mode
         if len(modes) not in (0, N_LEGS):
             return f"mode has {len(modes)} values, expected {N_LEGS}", None
@@ -239,7 +235,7 @@ class SimEngine:
             return
         if (
             not self.watchdog_tripped
-            and self.time - self.last_command_time >= self.p.watchdog_s - 1e-9
+            and self.time - self.last_command_time >= self.p.watchdog_s - EPS
         ):
             self.watchdog_tripped = True
             # Hold where the legs are: a joint still travelling to a far target stops,
@@ -325,16 +321,15 @@ class SimEngine:
             return -self.p.servo.damping * self._velocity
         return self.servos.net_torque(self._drive_mean, self._velocity)
 
-    def net_torque(self) -> np.ndarray:
-        """Mean output torque of each servo over the last period (incl. back-EMF), N·m."""
-        return self._net.copy()
-
     def supply_current(self) -> float:
         """Estimated battery current over the last period, A (servos.py has the model)."""
         return self._current
 
-    # The tick's messages, from the state vector (ragno/twin/state.py, which the
-    # service builds its wire bytes from too): the very bytes the sim publishes.
+    # The tick's messages, the very bytes the sim publishes (ragno/twin/state.py builds
+    # them from the state vector, as the service does), each built alone.
+    def _vector(self, lockstep: bool = False, rtf: float = 0.0) -> np.ndarray:
+        return state.fill(self, np.empty(state.SIZE), lockstep, rtf)
+
     def state_payloads(
         self,
         head: bytes | None = None,
@@ -343,20 +338,19 @@ class SimEngine:
         rtf: float = 0.0,
     ) -> tuple:
         """(state/joints, state/contacts, state/imu, truth/pose, sim/clock) payloads."""
-        vec = state.fill(self, np.empty(state.SIZE), lockstep, rtf)
-        return state.payloads(vec, head, rejected_elsewhere)
+        return state.payloads(self._vector(lockstep, rtf), head, rejected_elsewhere)
 
     def joint_state_msg(self, rejected_elsewhere: int = 0) -> JointState:
-        return JointState.FromString(self.state_payloads(None, rejected_elsewhere)[0])
+        return JointState.FromString(state.joints(self._vector(), b"", rejected_elsewhere))
 
     def contacts_msg(self) -> FootContacts:
-        return FootContacts.FromString(self.state_payloads()[1])
+        return FootContacts.FromString(state.contacts(self._vector(), b""))
 
     def imu_msg(self) -> Imu:
-        return Imu.FromString(self.state_payloads()[2])
+        return Imu.FromString(state.imu(self._vector(), b""))
 
     def truth_msg(self) -> BodyPose:
-        return BodyPose.FromString(self.state_payloads()[3])
+        return BodyPose.FromString(state.pose(self._vector(), b""))
 
     def clock_msg(self, lockstep: bool, rtf: float = 0.0) -> Clock:
-        return Clock.FromString(self.state_payloads(None, 0, lockstep, rtf)[4])
+        return Clock.FromString(state.clock(self._vector(lockstep, rtf), b""))

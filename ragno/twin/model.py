@@ -1,4 +1,4 @@
-"""Ragno's MuJoCo model (MJCF) generated from ragno.robot.geometry and the MD-H table, with a scenario's terrain.
+"""Ragno's MuJoCo model (MJCF) from ragno.robot.geometry and the MD-H table, on a terrain.
 
 Each leg is a chain of MD-H bodies: the coxa body sits at `leg_base_transform(i)` (A_1 has
 no fixed part), femur, tibia and foot follow `kinematics.mdh_fixed_poses(side)`, i.e.
@@ -9,6 +9,7 @@ Only feet, tibiae and the body collide, and only with the ground (few contacts, 
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
@@ -120,7 +121,8 @@ def mjcf(
     return f"""<mujoco model="ragno">
 <compiler angle="radian" autolimits="true"/>
 <option timestep="{timestep:.6g}" integrator="implicitfast" solver="Newton"
-        iterations="{solver_iterations}" ls_iterations="20" tolerance="1e-8" cone="elliptic" impratio="10"/>
+        iterations="{solver_iterations}" ls_iterations="20" tolerance="1e-8"
+        cone="elliptic" impratio="10"/>
 <size memory="8M"/>
 <statistic extent="1" center="0 0 0.05"/>
 <visual><global offwidth="{max(offscreen[0], 640)}" offheight="{max(offscreen[1], 480)}"/>
@@ -162,14 +164,11 @@ class SimModel:
     """A compiled model and the addresses the sim reads every step."""
 
     model: mujoco.MjModel
-    xml: str
     terrain: TerrainModel
     joint_qpos: slice  # the 18 hinge angles in qpos, leg-major 3*i + j
-    joint_qvel: slice
     touch: slice  # 6 foot-switch forces in sensordata
     imu: slice  # accelerometer (3) then gyro (3) in sensordata
     foot_sites: np.ndarray
-    foot_geoms: np.ndarray
     torso: int
 
 
@@ -190,8 +189,7 @@ def build_model(
 ) -> SimModel:
     start = start or Start()
     tm = build_terrain(terrain, timestep, (start.x, start.y))
-    xml = mjcf(tm, timestep, servo, solver_iterations, offscreen)
-    m = mujoco.MjModel.from_xml_string(xml)
+    m = mujoco.MjModel.from_xml_string(mjcf(tm, timestep, servo, solver_iterations, offscreen))
     if tm.hfield is not None:
         m.hfield_data[:] = tm.hfield.ravel()
     names = [f"{n}_{j}" for n in LEG_NAMES for j in JOINTS]
@@ -203,20 +201,21 @@ def build_model(
         raise RuntimeError("gyro must follow the accelerometer in sensordata")
     return SimModel(
         model=m,
-        xml=xml,
         terrain=tm,
         joint_qpos=_contiguous(m.jnt_qposadr[jids], "joint angles"),
-        joint_qvel=_contiguous(m.jnt_dofadr[jids], "joint velocities"),
         touch=touch,
         imu=slice(acc, acc + 6),
         foot_sites=np.array(
             [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{n}_foot") for n in LEG_NAMES]
         ),
-        foot_geoms=np.array(
-            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{n}_foot") for n in LEG_NAMES]
-        ),
         torso=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "torso"),
     )
+
+
+def log_warnings(log: logging.Logger) -> None:
+    """MuJoCo's warnings into `log` (it would print them and append to MUJOCO_LOG.TXT in the
+    working directory)."""
+    mujoco.set_mju_user_warning(lambda text: log.warning("mujoco: %s", text.strip()))
 
 
 def ground_height(sm: SimModel, data: mujoco.MjData, x: float, y: float, top: float = 5.0) -> float:

@@ -1,4 +1,4 @@
-"""The robot's sensors as the paper has them: 10-bit potentiometers, foot switches, 2-axis accelerometer, yaw gyro, camera."""
+"""The robot's sensors: 10-bit pots, foot switches, 2-axis accelerometer, yaw gyro, camera."""
 
 from __future__ import annotations
 
@@ -12,6 +12,10 @@ import numpy as np
 from ragno.robot import kinematics
 
 GRAVITY = 9.81
+# Lockstep waits this long at most for the renderer to take a frame: a stuck renderer
+# costs frames, never the run.
+FRAME_WAIT_S = 10.0
+CAMERA_STOP_WAIT_S = 5.0
 log = logging.getLogger("ragno.sim")
 
 
@@ -105,7 +109,6 @@ class Camera:
         self._stop = False
         self.frames = 0
         self.dropped = 0
-        self.render_ms = 0.0
         self.error: str | None = None
         self._thread = threading.Thread(target=self._run, name="sim-camera", daemon=True)
         self._thread.start()
@@ -122,7 +125,7 @@ class Camera:
                         or self.error is not None
                         or not self._thread.is_alive()
                     ),
-                    timeout=10.0,
+                    timeout=FRAME_WAIT_S,
                 )
             if self._slot is not None:
                 self.dropped += 1
@@ -133,11 +136,9 @@ class Camera:
         with self._cv:
             self._stop = True
             self._cv.notify()
-        self._thread.join(timeout=5.0)
+        self._thread.join(timeout=CAMERA_STOP_WAIT_S)
 
     def _run(self) -> None:
-        import time
-
         import cv2
         import mujoco
 
@@ -159,14 +160,12 @@ class Camera:
                     qpos, t = self._slot
                     self._slot = None
                     self._cv.notify_all()  # a waiting offer may go on
-                t0 = time.perf_counter()
                 data.qpos[:] = qpos
                 mujoco.mj_kinematics(self.model, data)
                 mujoco.mj_camlight(self.model, data)
                 renderer.update_scene(data, camera=self.camera)
                 rgb = renderer.render()
                 ok, jpg = cv2.imencode(".jpg", rgb[:, :, ::-1], params)
-                self.render_ms = 1000 * (time.perf_counter() - t0)
                 if ok:
                     self.frames += 1
                     self.on_frame(jpg.tobytes(), t)

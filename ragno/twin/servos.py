@@ -1,4 +1,4 @@
-"""HS-645MG servo model: torque-limited P loop with deadband, back-EMF, 50 Hz refresh, supply current.
+"""HS-645MG servo model: torque-limited P loop, deadband, back-EMF, 50 Hz refresh, supply current.
 
 Why this form (docs in services/sim/README.md): a hobby servo drives its DC motor with a
 PWM duty u = clip(Kp·e, -1, 1) from the position error e between the pulse-width target

@@ -1,12 +1,13 @@
-"""The sim's tick as one float64 vector (the physics side fills it) and the five messages built from it as wire bytes (the network side).
+"""A sim tick as one float64 vector (the physics side fills it) and its messages as wire bytes.
 
-Why a vector: Python code right after a tick of MuJoCo runs 4-6x slower than in a hot
-loop (its caches are MuJoCo's by then), so the physics process does as little of it as
-possible: ~15 numpy copies into this vector and one send. The service process, whose
-core is otherwise idle, turns it into the protobuf wire bytes (`payloads`): tags from the
-generated descriptors (ragno.runtime.wire), arrays by `tobytes`, the scalars of a message by one
-struct call. Every scalar is written, zeros too — valid proto3, parsed exactly like
-protobuf's own bytes (which leave zeros out); tests check both against protobuf.
+Why a vector: Python code right after a tick of MuJoCo runs several times slower than in a
+hot loop (MuJoCo has taken the caches), so the physics process does as little of it as
+possible: a few numpy copies into this vector and one send. The service process, whose
+core is otherwise idle, turns it into the protobuf wire bytes (`payloads`, or one
+message's builder): tags from the generated descriptors (ragno.runtime.wire), arrays by
+`tobytes`, the scalars of a message by one struct call. Every scalar is written, zeros
+too — valid proto3, parsed exactly like protobuf's own bytes (which leave zeros out);
+tests check both against protobuf.
 """
 
 from __future__ import annotations
@@ -29,7 +30,6 @@ QPOS, QVEL = slice(77, 84), slice(84, 90)  # free joint: position + quaternion, 
 WATCHDOG, COMMAND_SEQ, CURRENT, REJECTED = 90, 91, 92, 93  # REJECTED: by the engine
 TIME, TICK, LOCKSTEP, RTF = 94, 95, 96, 97
 SIZE = 98
-NBYTES = 8 * SIZE
 
 
 def fill(e, out: np.ndarray, lockstep: bool = False, rtf: float = 0.0) -> np.ndarray:
@@ -93,14 +93,17 @@ def _interleave(tags: tuple, values) -> list:
     return out
 
 
-def payloads(v: np.ndarray, head: bytes | None = None, rejected_elsewhere: int = 0) -> tuple:
-    """(state/joints, state/contacts, state/imu, truth/pose, sim/clock) wire bytes of the
-    vector `v`; `head` the Header's bytes (wire.header), None for no header;
+def header_field(head: bytes | None) -> bytes:
+    """The header field of every message of a tick: `head` the Header's bytes
+    (wire.header), None for no header."""
+    return b"" if head is None else wire.message(_HEADER_TAG, head)
+
+
+def joints(v: np.ndarray, h: bytes, rejected_elsewhere: int = 0) -> bytes:
+    """state/joints of the vector `v`; `h` its header field (header_field);
     `rejected_elsewhere` adds commands the codec dropped to the engine's count."""
-    h = b"" if head is None else wire.message(_HEADER_TAG, head)
-    s = v[WATCHDOG:].tolist()
-    watchdog, command_seq, current, rejected, sim_time, tick, lockstep, rtf = s
-    joints = b"".join(
+    watchdog, command_seq, current, rejected = v[WATCHDOG : REJECTED + 1].tolist()
+    return b"".join(
         (
             h,
             _P_POS,
@@ -116,43 +119,56 @@ def payloads(v: np.ndarray, head: bytes | None = None, rejected_elsewhere: int =
             wire.uint(_JS.commands_rejected, int(rejected) + rejected_elsewhere),
         )
     )
-    contacts = b"".join((h, _P_CONTACT, (v[CONTACT] != 0).tobytes(), _P_FORCE, v[FORCE].tobytes()))
-    imu = h + _IMU_SCALARS.pack(*_interleave(_IMU_TAGS, v[IMU].tolist()))
+
+
+def contacts(v: np.ndarray, h: bytes) -> bytes:
+    """state/contacts of the vector `v`."""
+    return b"".join((h, _P_CONTACT, (v[CONTACT] != 0).tobytes(), _P_FORCE, v[FORCE].tobytes()))
+
+
+def imu(v: np.ndarray, h: bytes) -> bytes:
+    """state/imu of the vector `v`."""
+    return h + _IMU_SCALARS.pack(*_interleave(_IMU_TAGS, v[IMU].tolist()))
+
+
+def pose(v: np.ndarray, h: bytes) -> bytes:
+    """truth/pose of the vector `v`."""
     px, py, pz, w, x, y, z = v[QPOS].tolist()
     vx, vy, _, p, q, r = v[QVEL].tolist()
     # ZYX angles of the body quaternion (as kinematics.matrix_rpy). Free joint: linear
     # velocity in the world frame, angular in the body frame; the world yaw rate is the
     # third row of R times it.
-    pose = (
-        h
-        + _POSE_SCALARS.pack(
-            *_interleave(
-                _POSE_TAGS,
-                (
-                    px,
-                    py,
-                    pz,
-                    math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
-                    math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))),
-                    math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)),
-                    vx,
-                    vy,
-                    2 * (x * z - w * y) * p
-                    + 2 * (y * z + w * x) * q
-                    + (1 - 2 * (x * x + y * y)) * r,
-                ),
-            )
-        )
-        + _TRUTH_SOURCE
+    values = (
+        px,
+        py,
+        pz,
+        math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
+        math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))),
+        math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)),
+        vx,
+        vy,
+        2 * (x * z - w * y) * p + 2 * (y * z + w * x) * q + (1 - 2 * (x * x + y * y)) * r,
     )
-    clock = (
+    return h + _POSE_SCALARS.pack(*_interleave(_POSE_TAGS, values)) + _TRUTH_SOURCE
+
+
+def clock(v: np.ndarray, h: bytes) -> bytes:
+    """sim/clock of the vector `v`."""
+    sim_time, tick, lockstep, rtf = v[TIME:].tolist()
+    return (
         h
         + _CLOCK_SCALARS.pack(
             _CLOCK_TAGS[0], sim_time, _CLOCK_TAGS[1], lockstep != 0, _CLOCK_TAGS[2], rtf
         )
         + wire.uint(_CLOCK.tick, int(tick))
     )
-    return joints, contacts, imu, pose, clock
+
+
+def payloads(v: np.ndarray, head: bytes | None = None, rejected_elsewhere: int = 0) -> tuple:
+    """(state/joints, state/contacts, state/imu, truth/pose, sim/clock) wire bytes of the
+    vector `v`, in publishing order, one header for all (header_field)."""
+    h = header_field(head)
+    return joints(v, h, rejected_elsewhere), contacts(v, h), imu(v, h), pose(v, h), clock(v, h)
 
 
 def header_for(v: np.ndarray, seq: int) -> bytes:

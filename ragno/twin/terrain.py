@@ -1,4 +1,4 @@
-"""Terrain of a scenario as MJCF: planes and boxes for flat, slope, steps, holes; a heightfield for rough; obstacle blocks."""
+"""A scenario's terrain as MJCF: planes and boxes, a heightfield for rough, obstacle blocks."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The simulator's tick loop without Zenoh: real-time pacing, the lockstep protocol, the state as wire bytes, through a Port.
+"""The simulator's tick loop without Zenoh: real-time pacing and the lockstep protocol, via a Port.
 
 Lockstep protocol (docs/design.md §6; the gait service implements the other side):
   tick k (k = 1, 2, ...; sim time (k-1)/control_rate) the sim publishes, in this order,
@@ -12,25 +12,32 @@ Lockstep protocol (docs/design.md §6; the gait service implements the other sid
   afterwards, if no answer comes within `lockstep_timeout` (wall s) it logs, keeps the
   previous targets (the watchdog counts in sim time) and goes on.
 Real time: the same publications every control period, paced to the wall clock
-(× realtime_factor), clock with lockstep=false. After publishing tick k the loop waits
-out the period, then applies every command received since in order (tick ignored) and
-steps: a gait answering within the period acts on the very next step.
+(× realtime_factor; 0: unpaced), clock with lockstep=false. After publishing tick k the
+loop waits out the period, then applies every command received since in order (tick
+ignored) and steps: a gait answering within the period acts on the very next step.
 
 The loop runs in the physics process (services/sim/worker.py) or in the service's own
-(`--no-physics-process`); the Port is what differs: a pipe to the service, or the Node.
+(`--no-physics-process`); the Port is what differs: a socket to the service, or the Node.
 """
 
 from __future__ import annotations
 
 import logging
 import time
+from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
 
 from ragno.twin import state
+from ragno.twin.engine import EPS
 
 log = logging.getLogger("ragno.sim")
+STALL_S = 0.25  # real time this far behind: re-anchor the pacing, no catch-up burst
+RTF_WINDOW_S = 1.0  # the real-time factor is measured over this much wall time
+REPORT_EVERY_S = 0.5  # figures to the service (its health message shows them)
+REJECT_LOG_EVERY_S = 1.0  # a flood of bad commands logs once in this long
+POLL_S = 0.1  # lockstep: the longest wait for a command before looking at the clock
 
 
 class Port(Protocol):
@@ -102,8 +109,6 @@ class SimLoop:
 
     def set_params(self, cfg) -> None:
         """Live parameters (the service checked which may change)."""
-        from dataclasses import replace
-
         self.engine.p = replace(self.engine.p, watchdog_s=cfg.watchdog_ms / 1000.0)
         if self.camera:
             self.camera.quality = cfg.jpeg_quality
@@ -113,14 +118,14 @@ class SimLoop:
     def publish(self, lockstep: bool) -> None:
         e = self.engine
         self.port.publish(state.fill(e, self._vec, lockstep, self.rtf))
-        if self.camera and e.time >= self._next_frame - 1e-9:
+        if self.camera and e.time >= self._next_frame - EPS:
             self._next_frame = e.time + 1.0 / self.cfg.camera_rate
             self.camera.offer(e.d.qpos, e.time, wait=self.cfg.lockstep)
 
     # ------------------------------------------------------------------- inputs
     def apply(self, cmd) -> None:
         why = self.engine.apply(cmd)
-        if why is not None and time.monotonic() - self._last_reject_log > 1.0:
+        if why is not None and time.monotonic() - self._last_reject_log > REJECT_LOG_EVERY_S:
             self._last_reject_log = time.monotonic()
             log.warning(
                 "rejected a JointCommand: %s (%d rejected by the sim)",
@@ -142,7 +147,7 @@ class SimLoop:
 
     def _done(self) -> bool:
         return self.port.stopping or (
-            self.cfg.duration > 0 and self.engine.time >= self.cfg.duration - 1e-9
+            self.cfg.duration > 0 and self.engine.time >= self.cfg.duration - EPS
         )
 
     def _after_step(self) -> None:
@@ -156,15 +161,15 @@ class SimLoop:
             )
         now = time.monotonic()
         t0, s0 = self._rtf_mark
-        if now - t0 >= 1.0:
+        if now - t0 >= RTF_WINDOW_S:
             self.rtf = (e.time - s0) / (now - t0)
             self._rtf_mark = (now, e.time)
         self._report(now)
 
     def _report(self, now: float) -> None:
-        """The figures to the service twice a second (its health message shows them)."""
+        """The figures to the service, every REPORT_EVERY_S."""
         if now >= self._next_report:
-            self._next_report = now + 0.5
+            self._next_report = now + REPORT_EVERY_S
             self.port.stats(self.figures())
 
     def run_realtime(self) -> None:
@@ -178,12 +183,7 @@ class SimLoop:
             t0 = clock()
             self.publish(lockstep=False)
             self.io_s += clock() - t0
-            next_wall += e.period / self.cfg.realtime_factor
-            delay = next_wall - time.monotonic()
-            if delay < -0.25:  # far behind (a stall): re-anchor, no catch-up burst
-                next_wall = time.monotonic()
-            elif delay > 0:
-                port.sleep(delay)
+            next_wall = self._pace(next_wall)
             if port.stopping:
                 return
             t0 = clock()
@@ -195,6 +195,19 @@ class SimLoop:
             self._after_step()
         self.publish(lockstep=False)  # the final state, at the end time
 
+    def _pace(self, next_wall: float) -> float:
+        """Wait out the period (taking what arrives); the wall time the next one ends."""
+        rate = self.cfg.realtime_factor
+        if rate <= 0:  # unpaced
+            return time.monotonic()
+        next_wall += self.engine.period / rate
+        delay = next_wall - time.monotonic()
+        if delay < -STALL_S:
+            return time.monotonic()
+        if delay > 0:
+            self.port.sleep(delay)
+        return next_wall
+
     def _wait_for_tick(self, k: int):
         """The command answering tick k, or None after the timeout (module doc)."""
         started = self.answered
@@ -203,7 +216,7 @@ class SimLoop:
         while not self.port.stopping:
             now = time.monotonic()
             limit = min(deadline, resend) if started else resend
-            cmd = self.port.wait_command(max(0.0, min(limit - now, 0.1)))
+            cmd = self.port.wait_command(max(0.0, min(limit - now, POLL_S)))
             if cmd is None:
                 now = time.monotonic()
                 self._report(now)

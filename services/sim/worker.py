@@ -1,22 +1,12 @@
-"""The sim's physics process: engine and tick loop on their own core and GIL, talking to the service over a socket pair.
+"""The sim's physics process: engine and tick loop on their own core and GIL, no network I/O.
 
 Why a process: mj_step releases the GIL, and any Python thread that takes it meanwhile (a
 Zenoh callback, a publishing thread) makes the physics thread wait for it back, every
-2 ms step; the Zenoh puts themselves cost more cold, after a tick of physics, than hot
-(measured: docs in services/sim/README.md). Here the physics process does no network
-I/O at all: per tick it writes one message (the five payloads) to the socket and reads
-the commands that came; the service process (services/sim/main.py) decodes, validates,
-publishes and keeps the Node (params, health, liveliness, log).
-
-Messages go over a stream socket pair (`Channel`: u32 length + body, one syscall a
-message), each starting with a kind byte:
-  service -> physics   G config JSON (first), C JointCommand bytes (validated),
-                       P live config JSON, Q stop
-  physics -> service   H ready, T tick (the state vector, ragno/twin/state.py),
-                       S figures JSON, I camera frame (sim time f64 + JPEG),
-                       L log record (level u8 + text), E end
-A closed socket means the other side is gone: the physics process stops, the service
-reports the physics process dead.
+physics step; and the Zenoh puts cost more right after a tick of physics than in a hot
+loop. So this process does no network I/O at all: per tick it writes one message (the
+state vector) to the socket and reads the commands that came (services/sim/channel.py);
+the service process (services/sim/service.py) decodes, validates, publishes and keeps
+the Node (params, health, liveliness, log).
 """
 
 from __future__ import annotations
@@ -28,72 +18,20 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen camera; must precede `imp
 import argparse  # noqa: E402
 import json  # noqa: E402
 import logging  # noqa: E402
-import select  # noqa: E402
 import signal  # noqa: E402
 import socket  # noqa: E402
-import struct  # noqa: E402
 import sys  # noqa: E402
-import threading  # noqa: E402
 import time  # noqa: E402
 from collections import deque  # noqa: E402
 
-IMAGE_TIME = struct.Struct("<d")
-_LENGTH = struct.Struct("<I")
-_READ = 1 << 18
+from ragno.services.sim import channel as ch  # noqa: E402
+from ragno.services.sim.channel import Channel  # noqa: E402
+from ragno.services.sim.settings import SimSettings, engine_params  # noqa: E402
+
+from ragno.msgs import JointCommand  # noqa: E402
+
 log = logging.getLogger("ragno.sim")
-
-
-class Channel:
-    """Whole messages over one stream socket (u32 length + body); sends from several
-    threads. A stream, not SOCK_SEQPACKET: a Unix datagram queue holds only
-    net.unix.max_dgram_qlen (10) messages, so the physics would stall whenever the
-    service fell 10 messages behind; a stream buffers ~200 kB (a few hundred ticks)."""
-
-    def __init__(self, sock: socket.socket):
-        self.sock = sock
-        sock.setblocking(True)
-        self._lock = threading.Lock()
-        self._buf = bytearray()
-
-    def send(self, data: bytes) -> None:
-        """One message (blocks while the other side's buffer is full: backpressure)."""
-        with self._lock:
-            self.sock.sendall(_LENGTH.pack(len(data)) + data)
-
-    def receive(self, timeout: float) -> list[bytes]:
-        """The whole messages that have arrived, after waiting up to `timeout` s for
-        data; EOFError when the other side has closed and nothing is left."""
-        # select, not poll: its timeout has microseconds (poll's: milliseconds, and the
-        # real-time pacing sleeps here).
-        if timeout > 0 and not select.select((self.sock,), (), (), timeout)[0]:
-            return []
-        buf, recv, flags = self._buf, self.sock.recv, socket.MSG_DONTWAIT
-        closed = False
-        while True:
-            try:
-                data = recv(_READ, flags)
-            except BlockingIOError:
-                break
-            if not data:
-                closed = True
-                break
-            buf += data
-            if len(data) < _READ:  # all there was: spare the syscall that says so
-                break
-        out, i, size, unpack = [], 0, len(buf), _LENGTH.unpack_from
-        while size - i >= 4:
-            (n,) = unpack(buf, i)
-            if size - i - 4 < n:
-                break
-            out.append(bytes(buf[i + 4 : i + 4 + n]))
-            i += 4 + n
-        del buf[:i]
-        if closed and not out:
-            raise EOFError("the other end closed the socket")
-        return out
-
-    def close(self) -> None:
-        self.sock.close()
+CONFIG_WAIT_S = 60.0  # the service sends the configuration at once; past this it is gone
 
 
 class PipePort:
@@ -105,8 +43,6 @@ class PipePort:
         self.gone = False  # the service closed its end
         self._commands: deque = deque()
         self.on_params = None  # fn(dict of the live config), set by run()
-        from ragno.msgs import JointCommand
-
         self._parse = JointCommand.FromString
 
     # -- to the service
@@ -119,13 +55,13 @@ class PipePort:
             self.gone = self.stopping = True
 
     def publish(self, vec) -> None:
-        self.send(b"T" + vec.tobytes())
+        self.send(ch.TICK + vec.tobytes())
 
     def image(self, jpeg: bytes, sim_time: float) -> None:
-        self.send(b"I" + IMAGE_TIME.pack(sim_time) + jpeg)
+        self.send(ch.IMAGE + ch.IMAGE_TIME.pack(sim_time) + jpeg)
 
     def stats(self, figures: dict) -> None:
-        self.send(b"S" + json.dumps(figures).encode())
+        self.send(ch.FIGURES + json.dumps(figures).encode())
 
     # -- from the service
     def _take(self, timeout: float) -> None:
@@ -140,13 +76,14 @@ class PipePort:
 
     def _handle(self, msg: bytes) -> None:
         kind, body = msg[:1], msg[1:]
-        if kind == b"C":
+        if kind == ch.COMMAND:
             self._commands.append(self._parse(body))
-        elif kind == b"P" and self.on_params is not None:
-            self.on_params(json.loads(body))
-        elif kind == b"Q":
+        elif kind == ch.PARAMS:
+            if self.on_params is not None:
+                self.on_params(json.loads(body))
+        elif kind == ch.STOP:
             self.stopping = True
-        elif kind != b"P":
+        else:
             log.warning(
                 "physics process: unknown message kind %r from the service (%d bytes): ignored",
                 kind,
@@ -186,40 +123,46 @@ class _Forward(logging.Handler):
             text = record.getMessage()
             if record.exc_info:
                 text += "\n" + logging.Formatter().formatException(record.exc_info)
-            self.port.send(b"L" + bytes((min(record.levelno, 255),)) + text.encode())
+            self.port.send(ch.LOG + bytes((min(record.levelno, 255),)) + text.encode())
         except Exception:  # noqa: BLE001 - logging must never stop the physics
             pass
 
 
+def _settings(chan: Channel) -> SimSettings | None:
+    """The configuration, the service's first message (None: it sent something else)."""
+    first = b""
+    while not first:
+        got = chan.receive(CONFIG_WAIT_S)
+        first = got[0] if got else b""
+    if first[:1] != ch.CONFIG:
+        log.error("physics process: expected the configuration first, got %r", first[:1])
+        return None
+    return SimSettings(**json.loads(first[1:]))
+
+
 def run(chan: Channel) -> int:
     from ragno.services.sim.loop import SimLoop
-    from ragno.services.sim.main import SimSettings, engine_params, scenario_of
 
     from ragno.twin.engine import SimEngine
+    from ragno.twin.model import log_warnings
+    from ragno.twin.settings import scenario_of
 
     port = PipePort(chan)
     root = logging.getLogger()
     root.handlers[:] = [_Forward(port)]
     root.setLevel(logging.INFO)
-    first = b""
-    while not first:
-        got = chan.receive(60.0)
-        first = got[0] if got else b""
-    if first[:1] != b"G":
-        log.error("physics process: expected the configuration first, got %r", first[:1])
+    cfg = _settings(chan)
+    if cfg is None:
         return 2
-    cfg = SimSettings(**json.loads(first[1:]))
-    import mujoco
-
-    mujoco.set_mju_user_warning(lambda text: log.warning("mujoco: %s", text.strip()))
+    log_warnings(log)
     engine = SimEngine(scenario_of(cfg), engine_params(cfg))
     for note in engine.sm.terrain.notes:
         log.info("terrain: %s", note)
     loop = SimLoop(engine, cfg, port)
     port.on_params = lambda new: loop.set_params(SimSettings(**new))
-    port.send(b"H")
+    port.send(ch.READY)
     loop.run()
-    port.send(b"E")
+    port.send(ch.END)
     return 0
 
 
@@ -234,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         help="the socket to the sim service (started by `ragno sim`, not by hand)",
     )
     args = ap.parse_args(argv)
-    # Stopping is the service's decision (Q, or its socket closing): a Ctrl-C or a
+    # Stopping is the service's decision (STOP, or its socket closing): a Ctrl-C or a
     # SIGTERM to the process group reaches the service, which stops this process cleanly.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
