@@ -18,7 +18,13 @@ HEADERS := $(wildcard common/*.h hal/*.h master/*.h leg/*.h) Makefile
 
 # ---- AVR images ---------------------------------------------------------
 AVR_CC := avr-gcc
-SIMAVR_INC := /usr/include/simavr
+PKG_CONFIG ?= pkg-config
+# simavr's headers are included by their own names (<sim_avr.h>,
+# <avr/avr_mcu_section.h>), as they include each other; the directory comes
+# from simavr.pc when pkg-config knows it. -isystem: their warnings are not
+# ours to fix under -Werror.
+SIMAVR_INC := $(or $(patsubst -I%,%,$(filter -I%,$(shell \
+	$(PKG_CONFIG) --cflags-only-I simavr 2>/dev/null))),/usr/include/simavr)
 AVR_CFLAGS := -std=gnu99 $(WARN) -Os -ffunction-sections -fdata-sections \
 	-fshort-enums -isystem $(SIMAVR_INC)
 # Keep the .mmcu section through --gc-sections, placed where simavr looks.
@@ -135,7 +141,8 @@ fuzz: $(addprefix $(BUILD)/fuzz/,$(FUZZERS)) $(BUILD)/fuzz/seeds/.done
 	done
 
 # ---- timing in simavr ---------------------------------------------------------
-SIM_LIBS := -lsimavr -lelf -lpthread -ldl -lutil
+SIM_LIBS := $(shell $(PKG_CONFIG) --libs-only-L simavr 2>/dev/null) \
+	-lsimavr -lelf -lpthread -ldl -lutil
 
 SIM_SUPPORT := common/rp_crc.c common/rp_parser.c common/leg_link.c
 

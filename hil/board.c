@@ -4,6 +4,17 @@
 
 #include "hil.h"
 
+/* The Ragno robot's chips, unless the board file says otherwise. */
+#define DEFAULT_MASTER_HZ 16000000
+#define DEFAULT_LEG_HZ 8000000
+#define DEFAULT_SUPPLY_MV 5000
+/* What a board file may declare. */
+#define MIN_HZ 1000
+#define MAX_HZ 40000000
+#define MIN_SUPPLY_MV 1000
+#define MAX_SUPPLY_MV 6000
+#define MAX_WORDS 8		/* words of one statement */
+
 /*
  * One statement per line, '#' starts a comment:
  *   master.mcu NAME HZ        used when the ELF has no .mmcu section
@@ -25,19 +36,19 @@ void board_defaults(hil_board_t *b)
 	b->master_uart = '0';
 	for (int i = 0; i < HIL_BODY_SIGNALS; i++)
 		b->body_adc[i] = -1;
-	for (int j = 0; j < HIL_JOINTS; j++)
+	for (int j = 0; j < RP_JOINTS_PER_LEG; j++)
 		b->pot_adc[j] = -1;
 	strcpy(b->master_mcu, "atmega128");
 	strcpy(b->leg_mcu, "atmega8");
-	b->master_hz = 16000000;
-	b->leg_hz = 8000000;
-	b->vcc_mv = 5000;
+	b->master_hz = DEFAULT_MASTER_HZ;
+	b->leg_hz = DEFAULT_LEG_HZ;
+	b->vcc_mv = DEFAULT_SUPPLY_MV;
 }
 
 static int parse_pin(const char *s, hil_pin_t *p)
 {
 	if (!s || strlen(s) != 2 || s[0] < 'A' || s[0] > 'G' ||
-	    s[1] < '0' || s[1] > '7')
+	    s[1] < '0' || s[1] >= '0' + HIL_PINS)
 		return -1;
 	p->port = s[0];
 	p->pin = (uint8_t)(s[1] - '0');
@@ -65,32 +76,33 @@ static int statement(hil_board_t *b, char **w, int n)
 	if (!strcmp(w[0], "master.mcu") || !strcmp(w[0], "leg.mcu")) {
 		int m = w[0][0] == 'm';
 		if (n != 3 || strlen(w[1]) >= sizeof(b->leg_mcu) ||
-		    parse_int(w[2], 1000, 40000000, &v))
+		    parse_int(w[2], MIN_HZ, MAX_HZ, &v))
 			return -1;
 		strcpy(m ? b->master_mcu : b->leg_mcu, w[1]);
 		*(m ? &b->master_hz : &b->leg_hz) = (uint32_t)v;
 		return 0;
 	}
 	if (!strcmp(w[0], "supply")) {
-		if (n != 2 || parse_int(w[1], 1000, 6000, &v))
+		if (n != 2 ||
+		    parse_int(w[1], MIN_SUPPLY_MV, MAX_SUPPLY_MV, &v))
 			return -1;
 		b->vcc_mv = (uint32_t)v;
 		return 0;
 	}
 	if (!strcmp(w[0], "master.uart")) {
-		if (n != 2 || parse_int(w[1], 0, 1, &v))
+		if (n != 2 || parse_int(w[1], 0, HIL_UARTS - 1, &v))
 			return -1;
 		b->master_uart = (char)('0' + v);
 		return 0;
 	}
 	if (!strcmp(w[0], "master.cs")) {
-		if (n != 3 || parse_int(w[1], 0, HIL_LEGS - 1, &k))
+		if (n != 3 || parse_int(w[1], 0, RP_NUM_LEGS - 1, &k))
 			return -1;
 		return parse_pin(w[2], &b->cs[k]);
 	}
 	if (!strcmp(w[0], "master.adc")) {
 		static const char *names[] = { "accel_x", "accel_y", "gyro" };
-		if (n != 3 || parse_int(w[2], 0, 7, &v))
+		if (n != 3 || parse_int(w[2], 0, HIL_ADC_CHANNELS - 1, &v))
 			return -1;
 		for (int i = 0; i < HIL_BODY_SIGNALS; i++)
 			if (!strcmp(w[1], names[i])) {
@@ -102,13 +114,13 @@ static int statement(hil_board_t *b, char **w, int n)
 	if (!strcmp(w[0], "leg.ss"))
 		return n == 2 ? parse_pin(w[1], &b->ss) : -1;
 	if (!strcmp(w[0], "leg.servo")) {
-		if (n != 3 || parse_int(w[1], 0, HIL_JOINTS - 1, &k))
+		if (n != 3 || parse_int(w[1], 0, RP_JOINTS_PER_LEG - 1, &k))
 			return -1;
 		return parse_pin(w[2], &b->servo[k]);
 	}
 	if (!strcmp(w[0], "leg.pot")) {
-		if (n != 3 || parse_int(w[1], 0, HIL_JOINTS - 1, &k) ||
-		    parse_int(w[2], 0, 7, &v))
+		if (n != 3 || parse_int(w[1], 0, RP_JOINTS_PER_LEG - 1, &k) ||
+		    parse_int(w[2], 0, HIL_ADC_CHANNELS - 1, &v))
 			return -1;
 		b->pot_adc[k] = (int8_t)v;
 		return 0;
@@ -143,13 +155,14 @@ int board_load(hil_board_t *b, const char *path)
 		return -1;
 	}
 	while (fgets(line, sizeof(line), f)) {
-		char *w[8], *save = NULL, *hash = strchr(line, '#');
+		char *w[MAX_WORDS], *save = NULL, *hash = strchr(line, '#');
 		int n = 0;
 
 		lineno++;
 		if (hash)
 			*hash = 0;
-		for (char *t = strtok_r(line, " \t\r\n", &save); t && n < 8;
+		for (char *t = strtok_r(line, " \t\r\n", &save);
+		     t && n < MAX_WORDS;
 		     t = strtok_r(NULL, " \t\r\n", &save))
 			w[n++] = t;
 		if (n == 0)

@@ -5,13 +5,19 @@
 #include <stdint.h>
 #include <stdio.h>
 
-#include <simavr/sim_avr.h>
-#include <simavr/sim_irq.h>
+#include <sim_avr.h>
+#include <sim_irq.h>
 
-#define HIL_LEGS 6
-#define HIL_JOINTS 3
-#define HIL_SERVOS (HIL_LEGS * HIL_JOINTS)
+/* RP_NUM_LEGS, RP_JOINTS_PER_LEG, RP_NUM_SERVOS: the robot's shape. */
+#include "ragno_protocol.h"
+
 #define HIL_MAX_IDPINS 4
+#define HIL_ADC_CHANNELS 8	/* single-ended inputs ADC0..ADC7 */
+#define HIL_PORTS 8		/* I/O ports 'A'..'H' */
+#define HIL_PINS 8		/* pins of a port */
+#define HIL_UARTS 2		/* UART '0' and '1' */
+#define NS_PER_S 1000000000ll
+#define NS_PER_US 1000ll
 
 /* Master ADC inputs driven from the body's sensors. */
 enum { HIL_AX = 0, HIL_AY, HIL_GZ, HIL_BODY_SIGNALS };
@@ -24,11 +30,11 @@ typedef struct {
 /* The robot's wiring, read from a board file (see board.c). */
 typedef struct {
 	char master_uart;		/* '0' or '1' */
-	hil_pin_t cs[HIL_LEGS];		/* master chip selects, active low */
+	hil_pin_t cs[RP_NUM_LEGS];	/* master chip selects, active low */
 	int8_t body_adc[HIL_BODY_SIGNALS]; /* master ADC channel, -1 = none */
 	hil_pin_t ss;			/* leg SS input, mirrors its cs */
-	hil_pin_t servo[HIL_JOINTS];	/* leg servo pulse outputs */
-	int8_t pot_adc[HIL_JOINTS];	/* leg ADC channel of each pot */
+	hil_pin_t servo[RP_JOINTS_PER_LEG]; /* leg servo pulse outputs */
+	int8_t pot_adc[RP_JOINTS_PER_LEG]; /* leg ADC channel of each pot */
 	hil_pin_t foot;			/* leg foot switch input */
 	uint8_t foot_closed_level;	/* pin level when closed */
 	hil_pin_t id[HIL_MAX_IDPINS];	/* leg address straps, bit i */
@@ -39,7 +45,7 @@ typedef struct {
 
 /* A pin the harness drives, kept across the firmware's PORT/DDR writes. */
 typedef struct {
-	uint8_t mask[8], value[8];	/* per port 'A'+i */
+	uint8_t mask[HIL_PORTS], value[HIL_PORTS]; /* port 'A'+i */
 } hil_drive_t;
 
 /* One measured servo channel. */
@@ -48,7 +54,6 @@ typedef struct {
 	avr_cycle_count_t rise;		/* cycle of the last rising edge */
 	avr_cycle_count_t fall;		/* cycle of the last falling edge */
 	double width_us;		/* last complete pulse */
-	double prev_us;
 	int64_t changed_ns;		/* end of the last pulse that changed */
 	uint32_t pulses;
 } hil_pwm_t;
@@ -60,33 +65,31 @@ typedef struct hil_core {
 	avr_t *avr;
 	int index;			/* -1 master, 0..5 legs */
 	char name[16];
-	uint16_t adc_mv[16];		/* value of each ADC input */
+	uint16_t adc_mv[HIL_ADC_CHANNELS]; /* value of each ADC input */
 	hil_drive_t drive;
-	uint32_t adc_triggers;
 	uint8_t spi_reply;		/* leg: last byte shifted out */
 	uint8_t spi_replied;
-	hil_pwm_t pwm[HIL_JOINTS];	/* leg: measured pulses */
+	hil_pwm_t pwm[RP_JOINTS_PER_LEG];	/* leg: measured pulses */
 } hil_core_t;
 
 typedef struct hil_sim {
 	hil_board_t board;
 	hil_core_t master;
-	hil_core_t leg[HIL_LEGS];
+	hil_core_t leg[RP_NUM_LEGS];
 	int nlegs;
 	int64_t now_ns;			/* simulated time of the quantum end */
-	uint8_t cs_level[HIL_LEGS];	/* 0 = selected */
+	uint8_t cs_level[RP_NUM_LEGS];	/* 0 = selected */
 	int selected;			/* leg index, -1 = none */
 	uint32_t spi_bytes, spi_unrouted, spi_contention;
 	avr_irq_t *master_spi_in;
-	avr_irq_t *leg_spi_in[HIL_LEGS];
+	avr_irq_t *leg_spi_in[RP_NUM_LEGS];
 	uint8_t foot_closed;		/* bit i = leg i switch closed */
-	int verbose;
 } hil_sim_t;
 
 /* Nanoseconds of simulated time at a cycle count of a core. */
 static inline int64_t hil_ns(const hil_core_t *c, avr_cycle_count_t cyc)
 {
-	return (int64_t)(((unsigned __int128)cyc * 1000000000u) /
+	return (int64_t)(((unsigned __int128)cyc * NS_PER_S) /
 			 c->avr->frequency);
 }
 
@@ -94,7 +97,7 @@ static inline int64_t hil_ns(const hil_core_t *c, avr_cycle_count_t cyc)
 static inline avr_cycle_count_t hil_cycles(const hil_core_t *c, int64_t ns)
 {
 	return (avr_cycle_count_t)(((unsigned __int128)ns *
-				    c->avr->frequency) / 1000000000u);
+				    c->avr->frequency) / NS_PER_S);
 }
 
 /* board.c */

@@ -6,11 +6,18 @@
 #include <termios.h>
 #include <unistd.h>
 
-#include <simavr/sim_cycle_timers.h>
+#include <sim_cycle_timers.h>
 
 #include "ptyuart.h"
 
 DEFINE_FIFO(uint16_t, uart_fifo);
+
+#define UCSRC_UPM 0x30		/* UPMn1:0, parity mode (0 = none) */
+#define START_BITS 1u
+#define STOP_BITS 1u		/* plus USBS */
+/* Bit time in clock cycles per (UBRR + 1): asynchronous normal / U2X. */
+#define CYCLES_NORMAL 16u
+#define CYCLES_U2X 8u
 
 static void make_raw(int fd)
 {
@@ -19,6 +26,8 @@ static void make_raw(int fd)
 	if (tcgetattr(fd, &t))
 		return;
 	cfmakeraw(&t);
+	/* A pty has no line speed; the termios value only informs the host.
+	 * The byte clock below paces at the firmware's UBRR. */
 	cfsetispeed(&t, B115200);
 	cfsetospeed(&t, B115200);
 	tcsetattr(fd, TCSANOW, &t);
@@ -66,7 +75,6 @@ static void uart_out(avr_irq_t *irq, uint32_t value, void *param)
 		 * listens to. */
 		memmove(p->out, p->out + PTY_BUF / 2, PTY_BUF / 2);
 		p->out_len = PTY_BUF / 2;
-		p->tx_dropped += PTY_BUF / 2;
 	}
 	p->out[p->out_len++] = (uint8_t)value;
 	p->tx_bytes++;
@@ -82,12 +90,13 @@ static void fix_baud(hil_pty_t *p)
 	avr_uart_t *u = p->uart;
 	uint32_t ubrr = avr_regbit_get(avr, u->ubrrl) |
 			((uint32_t)avr_regbit_get(avr, u->ubrrh) << 8);
-	uint32_t div = avr_regbit_get(avr, u->u2x) ? 8 : 16;
+	uint32_t div = avr_regbit_get(avr, u->u2x) ? CYCLES_U2X :
+		       CYCLES_NORMAL;
 	uint8_t ucsz = avr_regbit_get(avr, u->ucsz) |
 		       (uint8_t)(avr_regbit_get(avr, u->ucsz2) << 2);
-	uint8_t parity = u->r_ucsrc && (avr->data[u->r_ucsrc] & 0x30);
-	uint32_t bits = 1u + data_bits[ucsz & 7] + (parity ? 1u : 0u) + 1u +
-			avr_regbit_get(avr, u->usbs);
+	uint8_t parity = u->r_ucsrc && (avr->data[u->r_ucsrc] & UCSRC_UPM);
+	uint32_t bits = START_BITS + data_bits[ucsz & 7] + (parity ? 1u : 0u) +
+			STOP_BITS + avr_regbit_get(avr, u->usbs);
 
 	u->cycles_per_byte = (avr_cycle_count_t)div * (ubrr + 1) * bits;
 }

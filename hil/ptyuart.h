@@ -5,7 +5,7 @@
 #include <limits.h>
 #include <stdint.h>
 
-#include <simavr/avr_uart.h>
+#include <avr_uart.h>
 
 #include "hil.h"
 
@@ -24,7 +24,7 @@ typedef struct {
 	uint32_t out_len;
 	int feeding;			/* the byte-clock timer is armed */
 	int64_t rx_done_ns;		/* last byte fully received */
-	uint64_t rx_bytes, tx_bytes, tx_dropped, rx_held;
+	uint64_t rx_bytes, tx_bytes, rx_held;
 } hil_pty_t;
 
 /* Creates the pty (raw, non-blocking) and the symlink; 0 on success. */

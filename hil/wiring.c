@@ -3,23 +3,28 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include <simavr/avr_adc.h>
-#include <simavr/avr_extint.h>
-#include <simavr/avr_ioport.h>
-#include <simavr/avr_spi.h>
-#include <simavr/avr_timer.h>
-#include <simavr/avr_uart.h>
-#include <simavr/sim_cycle_timers.h>
-#include <simavr/sim_elf.h>
+#include <avr_adc.h>
+#include <avr_extint.h>
+#include <avr_ioport.h>
+#include <avr_spi.h>
+#include <avr_timer.h>
+#include <avr_uart.h>
+#include <sim_cycle_timers.h>
+#include <sim_elf.h>
 
 #include "hil.h"
 
 /* A pulse "changed" when it differs from the previous one by more than this
- * (us): twice the HS-645MG deadband, above the ~9 us the firmware's edges
- * move when an SPI interrupt delays the servo interrupt. */
+ * (us): twice the HS-645MG deadband, above the jitter an SPI interrupt adds
+ * to the servo interrupt's edges (docs/firmware.md). */
 #define CHANGE_US 16.0
-/* A servo channel silent for this long has no pulse. */
+/* A servo channel silent for this long (three 20 ms frames) has no pulse. */
 #define SILENT_NS 60000000ll
+/* What the master reads on MISO when no leg drives it (pulled up). */
+#define MISO_IDLE 0xFF
+#define SPI_BITS 8		/* SCK periods a byte */
+#define EXT_INTS 2		/* INT0, INT1 */
+#define WGM_FAST_PWM_ICR 14	/* timer mode: fast PWM, TOP = ICR1 */
 
 /* Trap 2: the default sleep throttles to wall time; the harness paces. */
 static void no_sleep(avr_t *avr, avr_cycle_count_t how_long)
@@ -39,9 +44,10 @@ static void patch_timer_mode14(avr_t *avr)
 		if (!io->kind || strcmp(io->kind, "timer"))
 			continue;
 		t = (avr_timer_t *)io;
-		if (t->wgm_op[14].kind == avr_timer_wgm_pwm &&
-		    t->wgm_op[14].top == avr_timer_wgm_reg_icr)
-			t->wgm_op[14].kind = avr_timer_wgm_fast_pwm;
+		if (t->wgm_op[WGM_FAST_PWM_ICR].kind == avr_timer_wgm_pwm &&
+		    t->wgm_op[WGM_FAST_PWM_ICR].top == avr_timer_wgm_reg_icr)
+			t->wgm_op[WGM_FAST_PWM_ICR].kind =
+				avr_timer_wgm_fast_pwm;
 	}
 }
 
@@ -84,7 +90,7 @@ int wire_core(hil_core_t *c, const char *elf, const char *mcu,
 	}
 	avr->sleep = no_sleep;
 	/* Trap 1: each empty poll of a UART status register sleeps 1 us. */
-	for (char u = '0'; u <= '1'; u++) {
+	for (char u = '0'; u < '0' + HIL_UARTS; u++) {
 		if (avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS(u), &flags))
 			continue;
 		flags &= ~(uint32_t)(AVR_UART_FLAG_POLL_SLEEP |
@@ -93,8 +99,8 @@ int wire_core(hil_core_t *c, const char *elf, const char *mcu,
 	}
 	/* Trap 4: INTn held low at the reset sense bits is polled every
 	 * cycle. */
-	avr_extint_set_strict_lvl_trig(avr, 0, 0);
-	avr_extint_set_strict_lvl_trig(avr, 1, 0);
+	for (uint8_t n = 0; n < EXT_INTS; n++)
+		avr_extint_set_strict_lvl_trig(avr, n, 0);
 	patch_timer_mode14(avr);
 	c->avr = avr;
 	return 0;
@@ -133,10 +139,10 @@ static void adc_trigger(avr_irq_t *irq, uint32_t value, void *param)
 		uint32_t v;
 	} e = { .v = value };
 
-	c->adc_triggers++;
-	if (e.mux.kind == ADC_MUX_SINGLE && e.mux.src < 8)
+	if (e.mux.kind == ADC_MUX_SINGLE && e.mux.src < HIL_ADC_CHANNELS)
 		avr_raise_irq(in + e.mux.src, c->adc_mv[e.mux.src]);
-	if (e.mux.kind == ADC_MUX_DIFF && e.mux.src < 8 && e.mux.diff < 8) {
+	if (e.mux.kind == ADC_MUX_DIFF && e.mux.src < HIL_ADC_CHANNELS &&
+	    e.mux.diff < HIL_ADC_CHANNELS) {
 		avr_raise_irq(in + e.mux.src, c->adc_mv[e.mux.src]);
 		avr_raise_irq(in + e.mux.diff, c->adc_mv[e.mux.diff]);
 	}
@@ -165,7 +171,7 @@ static void leg_spi_out(avr_irq_t *irq, uint32_t value, void *param)
 static void master_spi_out(avr_irq_t *irq, uint32_t value, void *param)
 {
 	hil_sim_t *s = param;
-	uint8_t reply = 0xFF;		/* MISO pulled up */
+	uint8_t reply = MISO_IDLE;
 	int sel = s->selected;
 
 	(void)irq;
@@ -241,7 +247,7 @@ static void spdr_write_retime(avr_t *avr, avr_io_addr_t addr, uint8_t v,
 		avr_cycle_timer_t fn = t->timer;
 
 		avr_cycle_timer_cancel(avr, fn, spi);
-		avr_cycle_timer_register(avr, 8 * bit, fn, spi);
+		avr_cycle_timer_register(avr, SPI_BITS * bit, fn, spi);
 	}
 }
 
@@ -288,7 +294,7 @@ typedef struct {
 	int joint;
 } pwm_ref_t;
 
-static pwm_ref_t pwm_refs[HIL_LEGS][HIL_JOINTS];
+static pwm_ref_t pwm_refs[RP_NUM_LEGS][RP_JOINTS_PER_LEG];
 
 static void servo_edge(avr_irq_t *irq, uint32_t value, void *param)
 {
@@ -316,7 +322,6 @@ static void servo_edge(avr_irq_t *irq, uint32_t value, void *param)
 
 		if (silent || fabs(w - p->width_us) > CHANGE_US)
 			p->changed_ns = end;
-		p->prev_us = p->width_us;
 		p->width_us = w;
 		p->fall = now;
 		p->pulses++;
@@ -331,7 +336,7 @@ void wire_legs(hil_sim_t *s)
 		hil_core_t *l = &s->leg[i];
 
 		wire_adc(l);
-		for (int j = 0; j < HIL_JOINTS; j++) {
+		for (int j = 0; j < RP_JOINTS_PER_LEG; j++) {
 			hil_pin_t p = b->servo[j];
 
 			l->pwm[j].changed_ns = -1;
@@ -368,10 +373,10 @@ void set_foot(hil_sim_t *s, int leg, int closed)
 
 double pwm_width(const hil_sim_t *s, int servo, int64_t stale_ns)
 {
-	const hil_core_t *l = &s->leg[servo / HIL_JOINTS];
-	const hil_pwm_t *p = &l->pwm[servo % HIL_JOINTS];
+	const hil_core_t *l = &s->leg[servo / RP_JOINTS_PER_LEG];
+	const hil_pwm_t *p = &l->pwm[servo % RP_JOINTS_PER_LEG];
 
-	if (servo / HIL_JOINTS >= s->nlegs || !p->pulses)
+	if (servo / RP_JOINTS_PER_LEG >= s->nlegs || !p->pulses)
 		return 0.0;
 	if (s->now_ns - hil_ns(l, p->fall) > stale_ns)
 		return 0.0;
