@@ -16,12 +16,12 @@ import time
 from collections import deque
 
 from google.protobuf.message import DecodeError
-from ragno.services.recorder.derived import INPUTS as DERIVED_INPUTS
-from ragno.services.recorder.derived import Deriver
 
 from ragno.msgs import MESSAGE_TYPES
 from ragno.msgs.stamps import time_ns
 from ragno.record import mcap_io
+from ragno.view.foxglove_scene import INPUTS as DERIVED_INPUTS
+from ragno.view.foxglove_scene import Deriver
 
 IDLE_WAIT_S = 0.002  # the writer's nap on an empty queue: short against flush_s and 50 Hz
 
