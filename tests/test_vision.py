@@ -7,7 +7,7 @@ import math
 import numpy as np
 from conftest import wait_until
 from ragno.services.vision.detect import DetectParams, detect
-from ragno.services.vision.main import camera_model
+from ragno.services.vision.frames import camera_model
 
 from ragno.cli.params import alive
 from ragno.msgs import keys

@@ -1,4 +1,4 @@
-"""Obstacle avoidance for the planner: a world map of what vision saw, and detours around it on the path.
+"""The planner's obstacle avoidance: a world map of what vision saw, detours around it on the path.
 
 Vision reports each obstacle as the near face it sees (body-frame centre, width). The
 planner places that face in the world with the pose of the frame's time, gives it an
@@ -23,6 +23,8 @@ from ragno.services.planner.follow import FollowParams, PathFollower
 from ragno.robot.plane import Point, convex_hull, polygon_distance, segment_polygon_distance
 
 EPS = 1e-6
+SAME_DETOUR_M = 0.5  # obstacles this near an earlier detour's centre keep its side
+KEEP_SIDES = 20  # earlier detours remembered for that
 
 
 @dataclass(frozen=True)
@@ -161,7 +163,7 @@ def plan_detours(
     """Waypoints from arc position (seg, s_from) of the reference `path` (its first point is
     where following started) to its end, with detours around `obstacles` (world hulls).
     `prefer` holds (world point, offset) of earlier detours: a detour around obstacles
-    within 0.5 m of such a point tries that side first (no flip-flopping)."""
+    within SAME_DETOUR_M of such a point tries that side first (no flip-flopping)."""
     infl = p.inflation
     pts = [(w[0], w[1]) for w in path]
     out: list[tuple[float, float, float]] = []
@@ -197,7 +199,11 @@ def plan_detours(
                 )
             options = sorted((lmax + infl, lmin - infl), key=abs)
             centre = to_xy((ga + gb) / 2, (lmin + lmax) / 2)
-            earlier = [o for q, o in prefer if math.hypot(q[0] - centre[0], q[1] - centre[1]) < 0.5]
+            earlier = [
+                o
+                for q, o in prefer
+                if math.hypot(q[0] - centre[0], q[1] - centre[1]) < SAME_DETOUR_M
+            ]
             if earlier and (options[0] > 0) != (earlier[0] > 0):
                 options.reverse()
             others = [h for k, h in enumerate(obstacles) if k not in members]
@@ -290,7 +296,7 @@ class Navigator:
 
     def _replan(self) -> None:
         self._sides += list(zip(self.plan.centres, self.plan.detours, strict=True))
-        self._sides = self._sides[-20:]
+        self._sides = self._sides[-KEEP_SIDES:]
         plan = plan_detours(
             self.reference,
             self.seg,

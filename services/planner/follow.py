@@ -1,9 +1,14 @@
-"""Path following for an omnidirectional walker: pure pursuit with heading control and obstacle slowing."""
+"""Path following for an omnidirectional walker: pure pursuit, heading control, obstacle slowing."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+AHEAD_RAD = math.radians(35)  # obstacles this far off the body's x axis slow the robot
+# On the last approach the speed is APPROACH_GAIN * distance (so the goal is not
+# overshot), but at least MIN_APPROACH_SPEED_M_S (so the robot gets there).
+APPROACH_GAIN, MIN_APPROACH_SPEED_M_S = 1.5, 0.02
 
 
 @dataclass
@@ -62,9 +67,8 @@ class PathFollower:
         tx, ty = self._target(x, y)
         dx, dy = tx - x, ty - y
         dist = math.hypot(dx, dy)
-        # Slow down on the last approach so the goal is not overshot.
         speed = (
-            min(self.p.max_speed, max(0.02, 1.5 * dist))
+            min(self.p.max_speed, max(MIN_APPROACH_SPEED_M_S, APPROACH_GAIN * dist))
             if self.index == len(self.waypoints) - 1
             else self.p.max_speed
         )
@@ -74,7 +78,7 @@ class PathFollower:
         vx, vy = speed * bx / norm, speed * by / norm
         scale = 1.0
         for d, bearing in obstacles:
-            if abs(bearing) < math.radians(35):
+            if abs(bearing) < AHEAD_RAD:
                 if d < self.p.stop_distance:
                     scale = 0.0
                 elif d < self.p.slow_distance:

@@ -1,4 +1,4 @@
-"""Obstacle detection from the front camera: floor model, free-space boundary, ground-plane distances.
+"""Obstacle detection from the front camera: floor model, free-space boundary, ground distances.
 
 The paper's layer 2 analyses the camera images "to detect the obstacle, its distance and
 free space". With a calibrated camera on a level body, the ground is a plane: every
@@ -16,6 +16,17 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+# Rows looking down less than this are taken as the horizon (no finite ground distance).
+MIN_DEPRESSION_RAD = 1e-3
+# The floor strip is modelled by two tones (a checkered or patterned floor) when it has
+# at least this many pixels; k-means stops after 20 rounds or a 0.5 move, best of 2.
+TWO_TONE_MIN_PIXELS = 8
+KMEANS_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
+KMEANS_ATTEMPTS = 2
+SMOOTH_COLS = 15  # the free direction is chosen on the free distance averaged this wide
+NEAR_TIE = 0.95  # directions this close to the freest go to the straightest of them
+FULL_CONFIDENCE_WIDTHS = 4  # a detection this many min_width_cols wide has confidence 1
 
 
 @dataclass(frozen=True)
@@ -36,7 +47,9 @@ class CameraModel:
         the horizon."""
         depression = self.pitch + np.arctan((rows + 0.5 - self.height / 2) / self.focal_px)
         with np.errstate(divide="ignore"):
-            d = np.where(depression > 1e-3, self.height_m / np.tan(depression), np.inf)
+            d = np.where(
+                depression > MIN_DEPRESSION_RAD, self.height_m / np.tan(depression), np.inf
+            )
         return d
 
     def col_bearing(self, cols: np.ndarray) -> np.ndarray:
@@ -73,9 +86,10 @@ def floor_mask(bgr: np.ndarray, p: DetectParams) -> np.ndarray:
     lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2LAB).astype(np.float32)
     h = lab.shape[0]
     strip = lab[int(h * (1 - p.floor_strip)) :].reshape(-1, 3)
-    k = 2 if len(strip) >= 8 else 1  # checkered or patterned floors have two tones
-    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
-    _, _, centres = cv2.kmeans(strip, k, None, crit, 2, cv2.KMEANS_PP_CENTERS)
+    k = 2 if len(strip) >= TWO_TONE_MIN_PIXELS else 1
+    _, _, centres = cv2.kmeans(
+        strip, k, None, KMEANS_CRITERIA, KMEANS_ATTEMPTS, cv2.KMEANS_PP_CENTERS
+    )
     d = np.min(np.linalg.norm(lab[:, :, None, :] - centres[None, None], axis=-1), axis=-1)
     mask = (d > p.threshold).astype(np.uint8)
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
@@ -132,9 +146,9 @@ def detect(
             detections += _group(start, c, free, bearing, cam, p)
             start = None
     # Widest free direction: smooth the free distance and take its best column.
-    smooth = np.convolve(np.pad(free, 7, mode="edge"), np.ones(15) / 15, mode="valid")
-    # Near-ties (within 5 %) go to the straightest direction.
-    best = np.nonzero(smooth >= 0.95 * smooth.max())[0]
+    window = np.ones(SMOOTH_COLS) / SMOOTH_COLS
+    smooth = np.convolve(np.pad(free, SMOOTH_COLS // 2, mode="edge"), window, mode="valid")
+    best = np.nonzero(smooth >= NEAR_TIE * smooth.max())[0]
     free_bearing = float(bearing[best[np.argmin(np.abs(bearing[best]))]])
     return detections, free_bearing, free
 
@@ -147,5 +161,5 @@ def _group(a: int, b: int, free, bearing, cam: CameraModel, p: DetectParams) -> 
     width = abs(float(bearing[a] - bearing[b - 1])) * d_cam
     x = cam.x_offset + d_cam * math.cos(brg)
     y = d_cam * math.sin(brg)
-    conf = min(1.0, (b - a) / (4 * p.min_width_cols))
+    conf = min(1.0, (b - a) / (FULL_CONFIDENCE_WIDTHS * p.min_width_cols))
     return [Detection(math.hypot(x, y), math.atan2(y, x), width, x, y, conf)]

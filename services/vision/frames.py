@@ -1,0 +1,74 @@
+"""The vision service's frame step: a camera/image message in, a vision/obstacles message out."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+from ragno.services.vision.detect import CameraModel, DetectParams, detect
+
+from ragno.msgs import CompressedImage, Obstacle, Obstacles
+from ragno.robot.geometry import ROBOT
+
+if TYPE_CHECKING:
+    from ragno.services.vision.main import VisionSettings
+
+
+def camera_model(width: int, height: int) -> CameraModel:
+    """The front camera of ragno.robot.geometry, at the standing body height."""
+    cam = ROBOT.camera
+    return CameraModel(
+        width,
+        height,
+        cam.fovy_deg,
+        ROBOT.body_height + cam.position[2],
+        cam.rpy[1],
+        cam.position[0],
+    )
+
+
+def detect_params(cfg: VisionSettings) -> DetectParams:
+    return DetectParams(
+        floor_strip=cfg.floor_strip,
+        threshold=cfg.threshold,
+        max_range=cfg.max_range,
+        min_width_cols=cfg.min_width_cols,
+    )
+
+
+class FrameAnalyser:
+    """Decodes frames and finds their obstacles, with a camera model per frame size."""
+
+    def __init__(self):
+        self.models: dict[tuple[int, int], CameraModel] = {}
+        self.frames = 0
+        self.bad_frames = 0
+
+    def obstacles(self, msg: CompressedImage, params: DetectParams) -> Obstacles | None:
+        """The frame's obstacles, stamped with its time; None if it does not decode."""
+        img = cv2.imdecode(np.frombuffer(msg.data, np.uint8), cv2.IMREAD_COLOR)
+        if img is None:
+            self.bad_frames += 1
+            return None
+        h, w = img.shape[:2]
+        cam = self.models.setdefault((w, h), camera_model(w, h))
+        found, free_bearing, _ = detect(img, cam, params)
+        out = Obstacles(
+            free_bearing=free_bearing,
+            obstacles=[
+                Obstacle(
+                    x=d.x,
+                    y=d.y,
+                    width=d.width,
+                    distance=d.distance,
+                    bearing=d.bearing,
+                    confidence=d.confidence,
+                )
+                for d in found
+            ],
+        )
+        out.header.stamp.CopyFrom(msg.timestamp)
+        out.header.frame_id = "body"
+        self.frames += 1
+        return out
