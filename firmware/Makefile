@@ -7,7 +7,9 @@
 #   make header-check  the generated protocol header matches the spec
 SHELL := /bin/bash
 BUILD := build
-PYTHON ?= python3
+# The repository's venv when there is one: header-check imports ragno.
+VENV_PYTHON := $(abspath ../.venv/bin/python)
+PYTHON ?= $(if $(wildcard $(VENV_PYTHON)),$(VENV_PYTHON),python3)
 VECTORS := ../tests/vectors/serial
 FUZZ_SECONDS ?= 30
 
