@@ -1,5 +1,6 @@
 # The one registry of Zenoh key expressions (docs/design.md §3). `make proto` generates
-# ragno/msgs/keys.py from it; code uses those constants, never key strings.
+# ragno/msgs/keys.py and docs/keys.md from it; code uses those constants, never key
+# strings.
 #
 # key:   template under ragno/{robot}/ ; {service} is filled per service
 # type:  protobuf full name (ragno.* from schemas/ragno/msgs, foxglove.* well-known)
@@ -10,9 +11,9 @@ robot_default: ragno1
 qos:
   command:  {reliability: reliable, priority: interactive_high, express: true, congestion: block}
   event:    {reliability: reliable, priority: interactive_high, express: true, congestion: block}
-  # 50 Hz state and 1-10 Hz data block rather than drop: measured here, "drop" lost
-  # 0-1 % of samples at the publisher on loopback, which the recorder must not lose.
-  # Only the camera (bulk) drops frames under congestion.
+  # 50 Hz state and 1-10 Hz data block rather than drop: "drop" loses samples at the
+  # publisher even on loopback, and the recorder must not lose any. Only the camera
+  # (bulk) drops frames under congestion.
   state:    {reliability: reliable, priority: data_high, express: true, congestion: block}
   # State sent in one Zenoh batch a tick: queued (each express put is a write()), then
   # flushed with the tick's last message, express at the same priority: sim/clock after
