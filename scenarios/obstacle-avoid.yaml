@@ -1,10 +1,8 @@
 # Walk a straight 2 m path with a box in the way: vision sees it, the planner walks around.
 #   ragno run scenarios/obstacle-avoid.yaml --profile vision            (real time)
-#   ragno run scenarios/obstacle-avoid.yaml --profile vision --lockstep (repeatable)
-# Real time on a loaded 2-core host is not reliable yet: the gait misses some sim ticks
-# (its stride limiter takes 20-40 ms per new planner command), the jerks make the
-# inclinometer read 5-8x the lockstep noise, leveling turns that into body tilts of
-# 5-10 degrees and vision then sees floor as obstacles (services/planner/README.md).
+#   ragno run scenarios/obstacle-avoid.yaml --profile vision --lockstep (on sim time; vision
+#                                           and the planner still run on wall time, so runs vary)
+# Real time on a loaded 2-core host is not reliable yet: docs/timing.md, "Known limits".
 name: obstacle-avoid
 description: >-
   A straight 2 m path along x with a 0.1 x 0.3 x 0.15 m box across it at x = 1.0; the
