@@ -15,8 +15,8 @@ from ragno.link import protocol as sp
 from ragno.robot import kinematics
 
 pytestmark = pytest.mark.skipif(bool(hh.tools_missing()), reason=hh.SKIP_REASON)
-# Edges made by the Timer1 compare interrupt move (up to ~10 us seen) when the
-# SPI interrupt delays it; docs/hil.md has the figures.
+# The SPI interrupt delays the Timer1 compare interrupt that makes the edges, so a pulse
+# deviates by a few microseconds (docs/hil.md has the figures); the bound is above that.
 JITTER_US = 12.0
 
 

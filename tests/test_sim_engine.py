@@ -267,7 +267,8 @@ def test_bench_with_io_runs_both_process_layouts(capsys):
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     for name in ("rtf_service", "rtf_service_in_process", "rtf_lockstep"):
         assert out[name] > 0, name
-        # Unpaced real time runs ~50x: answers come a few ticks late, some after the end.
+        # Unpaced real time outruns the answers' round trip: they come a few ticks late,
+        # some after the end.
         assert out[f"{name}_commands_applied"] > 0, name  # answered over Zenoh
         assert out[f"{name}_messages_received"] >= 5 * 50, name
         assert out[f"{name}_io_us_per_tick"] > 0, name
@@ -302,3 +303,32 @@ def test_camera_in_lockstep_renders_every_frame_offered():
         cam.close()
     assert cam.error is None, cam.error  # make test installs Mesa's EGL
     assert cam.dropped == 0 and got == [0.1 * k for k in range(20)] + [2.0]
+
+
+def test_realtime_factor_zero_runs_unpaced():
+    """--realtime-factor 0 (the range sim and hil share): real time as fast as it goes."""
+    from ragno.services.sim.loop import SimLoop
+    from ragno.services.sim.settings import SimSettings
+
+    class Port:
+        stopping = False
+
+        def __init__(self):
+            self.ticks, self.slept = 0, 0.0
+
+        def publish(self, vec) -> None:
+            self.ticks += 1
+
+        def commands(self) -> list:
+            return []
+
+        def sleep(self, seconds: float) -> None:
+            self.slept += seconds
+
+        def stats(self, figures: dict) -> None:
+            pass
+
+    port = Port()
+    cfg = SimSettings(realtime_factor=0.0, duration=1.0)
+    SimLoop(engine(), cfg, port).run()
+    assert port.ticks == 51 and port.slept == 0.0  # ticks 1..50 and the final state

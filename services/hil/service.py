@@ -106,8 +106,9 @@ class HilService:
 
     def _wait_for_tick(self, k: int) -> None:
         """Until the gait's command for tick k arrives (or the timeout). The clock goes out
-        again every `lockstep_repeat` s meanwhile: it is a drop-on-congestion key, and the
-        gait answers a repeated tick with the same command without stepping."""
+        again meanwhile (every `lockstep_resend` s until the gait's first answer, then every
+        `lockstep_repeat` s): a gait that came up late or missed it answers the repeat, and
+        it answers a repeated tick with the same command without stepping."""
         started = self.answered
         now = time.monotonic()
         deadline = now + self.cfg.lockstep_timeout
