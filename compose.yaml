@@ -146,6 +146,16 @@ services:
     volumes: ["./runs:/app/runs"]
     healthcheck: {<<: *ragno-health, test: ["CMD", "ragno", "params", "recorder", "--ping"]}
 
+  console:
+    <<: *ragno-service
+    # The operator's web console; open http://<host>:8080 (ragno up -p sim -p console).
+    command: ["ragno", "console", "--host", "0.0.0.0"]
+    profiles: [console]
+    ports: ["${RAGNO_CONSOLE_PORT:-8080}:8080"]
+    x-ragno-local:
+      command: ["ragno", "console", "--host", "${RAGNO_CONSOLE_HOST:-127.0.0.1}"]
+    healthcheck: {<<: *ragno-health, test: ["CMD", "ragno", "params", "console", "--ping"]}
+
   viewer:
     <<: *ragno-service
     command: ["ragno", "view"]

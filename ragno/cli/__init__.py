@@ -27,6 +27,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "hardware in the loop: the firmware in simavr drives the sim",
     ),
     "record": ("ragno.services.recorder.main", "record ragno/** to MCAP"),
+    "console": (
+        "ragno.services.console.main",
+        "the operator's web console: camera, map, teleoperation (http://127.0.0.1:8080)",
+    ),
     "replay": ("ragno.record.replay", "republish an MCAP recording"),
     "view": ("ragno.view.live", "live Rerun view of the robot"),
     "kin": ("ragno.cli.kin", "kinematics tools: fk, ik, workspace sweep"),

@@ -1,0 +1,213 @@
+"""The console in a real browser on a real-time stack: page, camera, keys, lease, e-stop.
+
+One stack (sim with its camera, gait, console; real time) for the module; Chromium (the
+Debian package) driven by Playwright, no browser download.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import pytest
+from console_stack import ConsoleStack, browser_missing
+
+from ragno.msgs import GaitCommand
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(browser_missing() is not None, reason=str(browser_missing())),
+]
+RELEASE_STOP_S = 0.2  # the issue's bound: releasing stops the robot's command within this
+STILL_M = 0.006  # m the body may still move once stopped (swing feet landing, settling)
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    with ConsoleStack(tmp_path_factory.mktemp("console"), lockstep=False, camera=True) as st:
+        yield st
+
+
+@pytest.fixture(scope="module")
+def page(stack):
+    return stack.page()
+
+
+MINE = (
+    "window.__console.state && window.__console.state.operator.holder"
+    " && window.__console.state.operator.holder.id === window.__console.me.id"
+)
+
+
+def _take(page) -> None:
+    """Hold the lease (take it if this page does not yet)."""
+    page.wait_for_function("window.__console.state !== null", timeout=5000)
+    if not page.evaluate(MINE):
+        page.click("#take")
+    page.wait_for_function(MINE, timeout=5000)
+
+
+def _moved(stack, seconds: float) -> float:
+    a = stack.pose()
+    time.sleep(seconds)
+    b = stack.pose()
+    return math.hypot(b[0] - a[0], b[1] - a[1])
+
+
+def test_page_loads_without_console_errors_and_shows_the_robot(stack, page):
+    page.wait_for_function("window.__console.state && window.__console.state.pose", timeout=10000)
+    state = page.evaluate("window.__console.state")
+    assert set(state["services"]) >= {"sim", "gait", "console"}, state["services"]
+    assert all(s["alive"] for s in state["services"].values()), state["services"]
+    assert len(state["feet"]) == 6 and len(state["support"]) >= 3, state
+    assert state["robot"]["watchdog"] in (True, False) and state["robot"]["current_a"] > 0
+    assert page.inner_text("#lease").startswith("lease: free")
+    assert page.errors == [], page.errors
+
+
+def test_camera_image_updates(stack, page):
+    page.wait_for_function("window.__console.frames.length >= 3", timeout=15000)
+    first = page.evaluate("window.__console.frames[window.__console.frames.length - 1]")
+    src1 = page.get_attribute("#camera", "src")
+    page.wait_for_function(
+        f"window.__console.frames.some(f => f.n > {first['n']} + 3)", timeout=10000
+    )
+    assert page.get_attribute("#camera", "src") != src1
+    size = page.evaluate(
+        "(i => [i.naturalWidth, i.naturalHeight])(document.getElementById('camera'))"
+    )
+    assert size == [160, 120], size
+    assert page.errors == [], page.errors
+
+
+def test_a_second_page_sees_the_lease_and_cannot_drive(stack, page):
+    _take(page)
+    other = stack.page()
+    other.wait_for_function(
+        "window.__console.state && window.__console.state.operator.holder", timeout=5000
+    )
+    assert other.inner_text("#lease").startswith("driving: operator")
+    assert other.is_disabled("#take")
+    n = len(stack.velocities)
+    other.evaluate(
+        "window.__console.ws.send(JSON.stringify({type: 'drive', vx: 0.1, vy: 0, wz: 0}))"
+    )
+    other.wait_for_function("window.__console.errors.length > 0", timeout=5000)
+    assert "take the controls first" in other.evaluate("window.__console.errors[0]")
+    time.sleep(0.3)
+    assert all(v[1] == 0 for v in stack.velocities[n:]), stack.velocities[n:]
+    other.close()
+    stack.pages.remove(other)
+
+
+def test_key_press_walks_the_robot_and_release_stops_it(stack, page):
+    _take(page)
+    x0 = stack.pose()
+    page.keyboard.down("w")
+    time.sleep(2.5)
+    x1 = stack.pose()
+    # 0.6 of 0.16 m/s forward, less the acceleration ramp
+    dx = (x1[0] - x0[0]) * math.cos(x0[2]) + (x1[1] - x0[1]) * math.sin(x0[2])
+    assert dx > 0.08, (x0, x1, stack.log("gait")[-2000:])
+    t_up = time.monotonic()
+    page.keyboard.up("w")
+    assert stack.wait(lambda: stack.first_velocity(t_up, lambda vx, vy, wz: vx == 0) is not None, 2)
+    lag = stack.first_velocity(t_up, lambda vx, vy, wz: vx == 0 and vy == 0 and wz == 0) - t_up
+    assert lag < RELEASE_STOP_S, lag
+    time.sleep(1.5)  # the gait lands its swing feet and brings them home
+    assert _moved(stack, 1.0) < STILL_M
+    assert page.errors == [], page.errors
+
+
+def test_a_silent_page_is_stopped_by_the_dead_man(stack, page):
+    """A page that sends one drive command and then nothing (frozen, or its link lost)."""
+    _take(page)
+    t0 = time.monotonic()
+    page.evaluate(
+        "window.__console.ws.send(JSON.stringify({type: 'drive', vx: 0.1, vy: 0, wz: 0}))"
+    )
+    assert stack.wait(lambda: stack.first_velocity(t0, lambda vx, vy, wz: vx > 0) is not None, 2)
+    t_go = stack.first_velocity(t0, lambda vx, vy, wz: vx > 0)
+    assert stack.wait(lambda: stack.first_velocity(t_go, lambda vx, vy, wz: vx == 0) is not None, 3)
+    stopped = stack.first_velocity(t_go, lambda vx, vy, wz: vx == 0) - t_go
+    assert 0.3 < stopped < 0.4 + 0.2, stopped  # deadman_s 0.4 by default, the loop at 50 Hz
+    page.wait_for_function(
+        "window.__console.state.events.some(e => e.detail.startsWith('dead-man'))", timeout=5000
+    )
+
+
+def test_closing_the_drivers_page_stops_the_robot(stack, page):
+    page.click("#release")
+    page.wait_for_function("window.__console.state.operator.holder === null", timeout=3000)
+    driver = stack.page()
+    _take(driver)
+    driver.keyboard.down("w")
+    assert stack.wait(lambda: any(v[1] > 0 for v in stack.velocities[-3:]), 3)
+    t_close = time.monotonic()
+    driver.close()
+    stack.pages.remove(driver)
+    assert stack.wait(
+        lambda: stack.first_velocity(t_close, lambda vx, vy, wz: vx == 0) is not None, 2
+    )
+    assert stack.first_velocity(t_close, lambda vx, vy, wz: vx == 0) - t_close < 0.5
+
+
+def test_emergency_stop_stops_a_walking_robot(stack, page):
+    _take(page)
+    page.keyboard.down("w")
+    time.sleep(1.5)
+    assert _moved(stack, 0.5) > 0.02  # walking
+    t_stop = time.monotonic()
+    page.click("#estop")
+    page.keyboard.up("w")
+    assert stack.wait(
+        lambda: any(t >= t_stop and a == GaitCommand.ACTION_STOP for t, a in stack.gaits), 2
+    )
+    assert stack.first_velocity(t_stop, lambda vx, vy, wz: vx == 0) is not None
+    time.sleep(1.0)  # swing feet put down (0.2 s), the body stopped
+    assert _moved(stack, 1.0) < STILL_M
+    page.wait_for_function("window.__console.state.operator.estop === true", timeout=3000)
+    assert page.is_visible("#resume")
+    # while the e-stop is on, driving is refused
+    n_err = page.evaluate("window.__console.errors.length")
+    page.keyboard.down("w")
+    page.wait_for_function(f"window.__console.errors.length > {n_err}", timeout=3000)
+    page.keyboard.up("w")
+    assert "emergency stop" in page.evaluate(
+        "window.__console.errors[window.__console.errors.length - 1]"
+    )
+    page.click("#resume")
+    page.wait_for_function("window.__console.state.operator.estop === false", timeout=3000)
+    assert [e for e in page.errors if "emergency" not in e] == [], page.errors
+
+
+def test_bad_commands_get_clear_errors(stack, page):
+    replies = page.evaluate(
+        """async () => {
+        const out = [];
+        const ws = new WebSocket(`ws://${location.host}/ws`);
+        await new Promise(r => ws.onopen = r);
+        const next = () => new Promise(r => ws.onmessage = ev => r(JSON.parse(ev.data)));
+        await next();  // hello
+        const step = '{"direction": "up", "steps": 2, "gait": "tripod"}';
+        for (const m of ['not json', '{"type": "fly"}', '{"type": "drive", "vx": 9}',
+                         `{"type": "preview", "step": ${step}}`,
+                         '{"type": "path", "waypoints": [[1, "x"]]}']) {
+            ws.send(m);
+            let r = await next();
+            while (r.type === 'state') r = await next();
+            out.push(r);
+        }
+        ws.close();
+        return out;
+    }"""
+    )
+    errors = [r.get("error", "") for r in replies]
+    assert all(r["type"] == "error" for r in replies), replies
+    assert "not JSON" in errors[0]
+    assert "unknown command 'fly'" in errors[1]
+    assert "take the controls first" in errors[2] or "vx 9" in errors[2]
+    assert "direction 'up'" in errors[3]
+    assert "waypoint" in errors[4]
+    assert json.loads(json.dumps(replies))
