@@ -378,7 +378,7 @@ static void bye(int ctl, double wall0)
 		(unsigned long long)pty.tx_bytes);
 
 	if (write(ctl >= 0 ? ctl : 2, buf, (size_t)n) < 0)
-		return;
+		return;		/* the host is gone: nobody to tell */
 }
 
 int main(int argc, char **argv)
