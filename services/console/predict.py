@@ -126,7 +126,8 @@ class Predictor:
                 trail.append(_pose(sim))
                 margins.append(margin)
             if t >= hold_until:
-                still_since = (still_since or t) if not tick.stepping else None
+                # stood: no leg has swung for STILL_S (the criterion the execution uses)
+                still_since = (still_since or t) if not tick.swing.any() else None
                 if (still_since is not None and t - still_since >= STILL_S) or (
                     t - hold_until >= SETTLE_S
                 ):

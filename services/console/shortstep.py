@@ -40,7 +40,9 @@ log = logging.getLogger("ragno.console")
 REUSE_M, REUSE_RAD = 0.005, math.radians(0.5)  # a preview this close to the pose is reused
 PARAMS_TIMEOUT = 2.0  # s to wait for the gait's or the sim's parameters
 STAND_TIMEOUT = SETTLE_S + 3.0  # sim s after the velocity ends to wait for a stand
-SCHEDULE_AHEAD = 0.06  # sim s: lockstep commands are stamped this far ahead of the clock
+# sim s: lockstep commands are stamped this far ahead of the last clock seen, so that they
+# reach the gait before their tick although the sim runs ~20x real time (50 ms of wall time)
+SCHEDULE_AHEAD = 1.0
 
 
 def ask_params(session, robot: str, service: str) -> dict | None:
