@@ -1,12 +1,13 @@
 """The gait engine: velocity and gait commands in, 18 joint references and leg phases out, per tick.
 
 Pure and deterministic (time comes in with every `step`), so the service, the tests and
-the benchmarks run the same code. Feet are planned in the body frame. One tick:
+the benchmarks run the same code. Feet are planned in the body frame. One tick
+(`GaitEngine.step`, each step a method of its own):
 
 1. posture: inclinometer and gyro filtered, body height ramped, servo sag estimated,
    terrain and attitude updated through the stance feet (`ragno.gait.terrain`);
 2. the commanded twist clamped to what the present pattern can walk (`StrideLimiter`,
-   with the reason), then acceleration-limited;
+   with the reason), then acceleration-limited; stepping started or stopped;
 3. touchdowns (planned, or early on the foot switch), the governor (`ragno.gait.guard`),
    the stance feet carried by the body motion;
 4. liftoffs, each only if the stability guard allows it — this is what keeps a gait
@@ -16,28 +17,33 @@ the benchmarks run the same code. Feet are planned in the body frame. One tick:
 
 from __future__ import annotations
 
-import itertools
 import math
 import struct
-from collections import deque
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from ragno.gait import guard
+from ragno.gait.footing import AIR_TOL, ground_feet, max_lift, stance_at
 from ragno.gait.patterns import N_LEGS, GaitPattern, pattern
 from ragno.gait.posture import HeadingHold, HeightRamp, Leveler
+from ragno.gait.readings import SwitchReadings
 from ragno.gait.scheduler import LegScheduler
 from ragno.gait.settings import ConfigError, GaitSettings
 from ragno.gait.strategy import ContactWatch, Strategy, StrategyPolicy
 from ragno.gait.stride import CycleSpec, StrideLimit, StrideLimiter
 from ragno.gait.terrain import Terrain
+from ragno.gait.tick import Sensors, Tick
 from ragno.gait.trajectory import carry, lift, swing_step
 from ragno.msgs import LegMode
 from ragno.robot import kinematics, stability
 from ragno.robot.geometry import LEG_NAMES, ROBOT, neutral_stance
 
+# AIR_TOL, ground_feet, max_lift, Sensors and Tick are also the engine's names: importable
+# from here, as the engine's tests and harnesses do.
+__all__ = ["ACTIONS", "AIR_TOL", "GaitEngine", "Sensors", "Tick", "ground_feet", "max_lift"]
+
 ACTIONS = ("walk", "stand", "sit", "stop")
+HALTING = ("stop", "sit")  # actions under which no leg lifts and the posture holds
 HOME_TOL = 0.002  # m: a foot this close to its neutral point need not step
 STOP_LANDING = 0.2  # s: a swing foot is put down within this after a stop
 EARLY_CONTACT = 0.5  # swing progress after which a closed foot switch is touchdown
@@ -46,111 +52,24 @@ SWING_MODE_FROM = 0.15  # swing progress from which the leg is sent as SWING: th
 SAG_GAIN = 2.0  # 1/s, bandwidth of the sag estimate
 SAG_MAX = 0.025  # m
 MIN_LIFT = 0.005  # m: a body height that cannot lift a foot this high is refused
-LIFT_RESERVE = 0.002  # m kept below the femur's limit at the swing apex
 SWING_SPEED_MAX = 0.6  # m/s, horizontal: a safety net, the limiter keeps well below
-AIR_TOL = 0.004  # m above the plane of the lowest feet: a foot found in the air
 LAND_TIME = 0.25  # s a foot found in the air at start takes to come down
 RECOVER_TOL = 0.005  # m: a foot this far from its neutral point at start is re-placed
-PLAN_HISTORY = 100  # ticks of swing plans kept to judge late foot-switch readings
+START_HEIGHTS = (0.02, 0.12)  # m: the body height read from a posture at start, clipped
+MAX_DT = 0.2  # s: a longer gap between ticks (a stall) counts as this
+HEIGHT_TOL = 0.005  # m: a body this close to a height is at it (settled, sitting)
+MOVING = 1e-4  # m/s, rad/s: a twist component beyond this is motion
+HALT_ACCEL = 3  # halting, the body slows at this many times the acceleration limits
+BELLY_CLEARANCE = 0.003  # m: a body underside this close to the ground rests on it
+STEP_LIMIT_TOL = 5e-4  # m: a step height lowered by less than this is not reported
+TILT_STEPS = 2  # per degree: the limiter's attitude grid (its cache hits while it creeps)
+SPEC_DECIMALS = 3  # m, the limiter's grid for heights and plane slopes
+ROT_DECIMALS = 6
+IK_PULL_STEPS = 12  # bisection steps pulling an unreachable foot towards neutral
 
 
-@dataclass
-class Sensors:
-    """What the robot reported for this tick (None: not available)."""
-
-    joints: np.ndarray | None = None  # (18,) measured joint angles
-    contacts: np.ndarray | None = None  # (6,) foot switches
-    blocked: np.ndarray | None = None  # (6,) legs blocked by their reflex
-    tilt: tuple[float, float] | None = None  # inclinometer roll, pitch
-    gyro_z: float | None = None
-    state_ok: bool = True  # joint state is arriving
-    # The time (stamp) of the command the robot was executing when the switches were
-    # read (JointState.command_seq's command). The switches are judged against that
-    # tick's plan, one control period on (how far the robot gets with a command in a
-    # tick), not against the present one: in real time the robot runs tens of ms behind
-    # the gait. None: the last command sent (lockstep, a perfect robot).
-    plan_t: float | None = None
-
-
-@dataclass
-class Tick:
-    """The engine's output for one tick."""
-
-    t: float
-    q: np.ndarray | None  # (18,) joint references; None: hold (no state yet)
-    modes: list[int]
-    swing: np.ndarray
-    phase: np.ndarray
-    event_in: np.ndarray  # s to the next touchdown (swing) or liftoff
-    margin: float  # m, support margin now (-inf: < 3 feet)
-    transitioning: bool
-    clamp_reason: str
-    gait: GaitPattern
-    feet: np.ndarray  # (6, 3) commanded feet, body frame
-    twist: np.ndarray  # executed body twist (vx, vy, wz)
-    mode: str
-    stepping: bool
-    events: list[str] = field(default_factory=list)
-    strategy: str = ""  # the caution level and its reason (level > 0)
-
-    @property
-    def stance(self) -> np.ndarray:
-        return ~self.swing
-
-
-def ground_feet(feet: np.ndarray, contacts=None, max_slope: float = 0.4) -> np.ndarray:
-    """(6,) bool: the feet (6, 3) (body frame) standing on the ground.
-
-    The foot switches if at least three are closed; else geometry: the ground is the
-    plane through three feet with no foot below it (by more than AIR_TOL) that holds
-    the most feet within AIR_TOL (then the least tilted); those feet are down.
-    """
-    if contacts is not None and np.asarray(contacts, bool).sum() >= 3:
-        return np.asarray(contacts, bool).copy()
-    best, best_key = np.ones(N_LEGS, dtype=bool), None
-    for tri in itertools.combinations(range(N_LEGS), 3):
-        a = np.column_stack([np.ones(3), feet[tri, 0], feet[tri, 1]])
-        if abs(np.linalg.det(a)) < 1e-6:
-            continue
-        c0, b, c = np.linalg.solve(a, feet[tri, 2])
-        if math.hypot(b, c) > max_slope:
-            continue
-        res = feet[:, 2] - (c0 + b * feet[:, 0] + c * feet[:, 1])
-        if res.min() < -AIR_TOL:
-            continue
-        on = res <= AIR_TOL
-        key = (int(on.sum()), -math.hypot(b, c))
-        if best_key is None or key > best_key:
-            best, best_key = on, key
-    return best
-
-
-def _stance_at(h: float, lift_h: float = 0.0) -> np.ndarray:
-    feet = neutral_stance()
-    feet[:, 2] = -(h - ROBOT.foot_radius) + lift_h
-    return feet
-
-
-_MAX_LIFT: dict[float, np.ndarray] = {}
-
-
-def max_lift(h: float) -> np.ndarray:
-    """(6,) highest swing apex (m above its ground) each leg reaches, ground h below it.
-
-    The femur's range caps it (about 38 mm at the standing height): a larger step_height
-    is flattened to this, and said so in the clamp reason.
-    """
-    key = round(h, 3)
-    if key not in _MAX_LIFT:
-        lo, hi = np.zeros(N_LEGS), np.full(N_LEGS, 0.08)
-        for _ in range(16):
-            mid = 0.5 * (lo + hi)
-            feet = _stance_at(key)
-            feet[:, 2] += mid
-            ok = guard.reachable(feet)
-            lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
-        _MAX_LIFT[key] = np.maximum(0.0, lo - LIFT_RESERVE)
-    return _MAX_LIFT[key]
+def _moving(v: np.ndarray) -> bool:
+    return bool(np.any(np.abs(v) > MOVING))
 
 
 class GaitEngine:
@@ -159,7 +78,6 @@ class GaitEngine:
     def __init__(self, settings: GaitSettings | None = None):
         self.s = settings or GaitSettings()
         self.check(self.s)
-        self.neutral = neutral_stance()
         self.limiter = self._make_limiter(self.s)
         pat = pattern(self.s.gait)
         self.sched = LegScheduler(pat, self._duty(pat, self.s), self.s.period(pat.name))
@@ -188,12 +106,10 @@ class GaitEngine:
         self.recovering = False  # re-placing feet found off neutral
         self.policy = StrategyPolicy(self.s)  # gait strategy on reflex events
         self.watch = ContactWatch(early_from=SWING_MODE_FROM)
-        self.plans: deque = deque(maxlen=PLAN_HISTORY)  # (t, swing, t_lift, t_td) sent
-        self.view: tuple | None = None  # the switches' plan: (t, swing, t_lift, t_td)
-        self.await_ground = np.full(N_LEGS, math.nan)  # planned touchdown, no reading yet
+        self.readings = SwitchReadings()
         self.strat: Strategy = self.policy.strategy(self.s.gait, self.s.step_height)
         self._neutral_key: bytes | None = None  # neutral_points, lift_heights: cached
-        self._neutral = self.neutral
+        self._neutral: np.ndarray | None = None
         self._lifts_key: tuple | None = None
         self._lifts: tuple[float, ...] = ()
 
@@ -217,7 +133,7 @@ class GaitEngine:
                 raise ConfigError(str(exc)) from None
         for label, h in (("body_height", s.body_height), ("sit_height", s.sit_height)):
             try:
-                kinematics.joints_from_feet_body(_stance_at(h))
+                kinematics.joints_from_feet_body(stance_at(h))
             except kinematics.UnreachableError as exc:
                 raise ConfigError(f"{label} {h:.3f} m: {exc}") from None
         if max_lift(s.body_height).min() < MIN_LIFT:
@@ -282,14 +198,9 @@ class GaitEngine:
         """Own foot-switch events into the policy, and the walk at its caution level."""
         out = []
         sched = self.sched
-        view = self.view
-        if self.s.strategy_source != "reflex" and view is not None and view[4]:
-            tv, swing, t_lift, t_td, _ = view
-            span = t_td - t_lift
-            u = np.where(
-                span > 0, np.clip((tv - t_lift) / np.where(span > 0, span, 1.0), 0.0, 1.0), 1.0
-            )
-            for leg, kind, detail in self.watch.update(tv, swing, u, t_td - tv, contacts):
+        seen = self.readings.new_swing_progress() if self.s.strategy_source != "reflex" else None
+        if seen is not None:
+            for leg, kind, detail in self.watch.update(*seen, contacts):
                 if self.policy.observe(t, leg, kind):
                     out.append(f"{LEG_NAMES[leg]} {kind} contact ({detail})")
         why = self.policy.update(t, dt, sched.period, sched.stepping)
@@ -298,26 +209,6 @@ class GaitEngine:
         old, self.strat = self.strat, self.policy.strategy(self.s.gait, self.s.step_height)
         out.append(f"strategy {why}: {self.strat.describe().split(' (')[0]}")
         return out + self._set_pattern(pattern(self.strat.gait), t, f"gait {old.gait} -> ")
-
-    def _contact_view(self, t: float, plan_t: float | None, contacts) -> tuple | None:
-        """(t the switches stand for, swing, t_lift, t_td of the plan the robot executed
-        then, new reading): see Sensors.plan_t. None: no switches, or a reading older
-        than the plans kept."""
-        sched = self.sched
-        if contacts is None:
-            return None
-        if plan_t is None:
-            return (t, sched.swing.copy(), sched.t_lift.copy(), sched.t_td.copy(), True)
-        entry = None
-        for e in reversed(self.plans):
-            if e[0] <= plan_t + 1e-6:
-                entry = e
-                break
-        if entry is None:
-            return None
-        tv = min(t, plan_t + 1.0 / self.s.rate_hz)
-        last = self.view[0] if self.view is not None else -math.inf
-        return (max(tv, last), *entry[1:], tv > last + 1e-9)
 
     def _budget(self, horizon: float = 4.0, samples: int = 40) -> np.ndarray | None:
         """(6,) s each stance foot can walk on at the present twist before it leaves
@@ -349,7 +240,8 @@ class GaitEngine:
         q = kinematics.standing_joints() if q18 is None else np.asarray(q18, dtype=float)
         self.feet = feet = kinematics.feet_body(q)
         ground = ground_feet(feet, contacts)
-        self.height.h = float(np.clip(ROBOT.foot_radius - np.median(feet[ground, 2]), 0.02, 0.12))
+        h = ROBOT.foot_radius - np.median(feet[ground, 2])
+        self.height.h = float(np.clip(h, *START_HEIGHTS))
         self.height.v = 0.0
         self.sag = 0.0
         self.terrain.set_offsets(feet[:, 2] - self.ground_z())
@@ -382,7 +274,7 @@ class GaitEngine:
         Read-only (computed once per posture)."""
         key = self._posture_key()
         if key != self._neutral_key:
-            n = _stance_at(self.height.h + self.sag)
+            n = stance_at(self.height.h + self.sag)
             _, b, c = self.terrain.plane
             n[:, 0] -= b * n[:, 2]
             n[:, 1] -= c * n[:, 2]
@@ -416,18 +308,18 @@ class GaitEngine:
     def _spec(self) -> CycleSpec:
         # rounded, so that the limiter's cache hits while the posture creeps
         _, b, c = self.terrain.plane
-        tr, tp = np.round(np.degrees(self.level.tilt) * 2) / 2
+        tr, tp = np.round(np.degrees(self.level.tilt) * TILT_STEPS) / TILT_STEPS
         rot_lb = kinematics.rpy_matrix(np.radians([tr, tp, 0.0]))
         lift_h = min(self.lift_heights())
         return CycleSpec(
             self.sched.pattern,
             self.sched.duty,
             self.sched.period,
-            round(lift_h, 3),
-            round(self.ground_z(), 3),
+            round(lift_h, SPEC_DECIMALS),
+            round(self.ground_z(), SPEC_DECIMALS),
             self.s.stride,
-            (round(float(b), 3), round(float(c), 3)),
-            tuple(map(tuple, np.round(rot_lb, 6))),
+            (round(float(b), SPEC_DECIMALS), round(float(c), SPEC_DECIMALS)),
+            tuple(map(tuple, np.round(rot_lb, ROT_DECIMALS))),
         )
 
     def _com_level(self) -> np.ndarray:
@@ -443,7 +335,7 @@ class GaitEngine:
         q = q.reshape(6, 3)
         for i in np.flatnonzero(~ok):
             lo, hi = 0.0, 1.0
-            for _ in range(12):
+            for _ in range(IK_PULL_STEPS):
                 mid = 0.5 * (lo + hi)
                 p = n.copy()
                 p[i] = n[i] + mid * (feet[i] - n[i])
@@ -456,9 +348,9 @@ class GaitEngine:
 
     # ----------------------------------------------------------------------- the tick
     def step(self, t: float, sensors: Sensors | None = None) -> Tick:
-        """One control tick at time t (s, on the stack's clock)."""
+        """One control tick at time t (s, on the stack's clock): the steps of the module doc."""
         sn = sensors or Sensors()
-        dt = 1.0 / self.s.rate_hz if self.t_prev is None else min(max(t - self.t_prev, 0.0), 0.2)
+        dt = 1.0 / self.s.rate_hz if self.t_prev is None else min(max(t - self.t_prev, 0.0), MAX_DT)
         self.t_prev = t
         events: list[str] = []
         if self._pending is not None:
@@ -469,23 +361,50 @@ class GaitEngine:
                 return self._hold_tick(t)
             self.reset(sn.joints, t, sn.contacts)
             events.append("initialised from joint state")
-        sched, s = self.sched, self.s
         contacts = None if sn.contacts is None else np.asarray(sn.contacts, bool)
         blocked = np.zeros(N_LEGS, bool) if sn.blocked is None else np.asarray(sn.blocked, bool)
-        prev, self.view = self.view, self._contact_view(t, sn.plan_t, contacts)
-        # reading time: a foot feeling for the ground goes down with the readings that
-        # found none, so a late reading does not send it deeper than in lockstep
-        read_dt = (
-            dt if prev is None or self.view is None else min(max(self.view[0] - prev[0], 0.0), 0.2)
-        )
+        read_dt = self.readings.read(t, dt, sn.plan_t, contacts, self.sched, self.s.rate_hz)
         events += self._strategy(t, dt, contacts)
+        halted = self.action in HALTING or not sn.state_ok
+        home = self.home()  # at the posture before this tick's
 
-        # 1. posture
+        h_goal, dz_ground = self._posture(dt, sn, contacts, halted, read_dt)  # 1.
+
+        goal = self._command(dt, halted)  # 2.
+        still = not _moving(goal) and not _moving(self.v_state)
+        settled = abs(h_goal - self.height.h) < HEIGHT_TOL
+        events += self._start_or_stand(t, goal, halted, settled, still, home)
+
+        # 3. Swing feet aim where the next stance is centred for the clamped goal (not the
+        # ramping present twist: after a switch to a slower gait they differ a lot).
+        aep = carry(self.neutral_points(), goal, -0.5 * self.sched.stance_time)
+        self.sched.advance(dt)
+        self._planned_touchdowns(t, dt, aep, dz_ground, contacts)
+        events += self._early_touchdowns(t, sn, contacts, blocked)
+        if halted:
+            self._land_swings(t)
+        com_l, rot_lb = self._com_level(), self.level.rot_lb
+        self._carry_stance(dt, sn.gyro_z, still, com_l, rot_lb)
+
+        if not halted:  # 4.
+            resting = self.height.h < 0.5 * ROBOT.body_size[2] + BELLY_CLEARANCE
+            events += self._liftoffs(t, still, home, com_l, rot_lb, resting)
+            if self.recovering:
+                events += self._replace_feet(t, settled, com_l, rot_lb, resting)
+
+        for i in np.flatnonzero(self.sched.swing):  # 5.
+            self._swing(i, self.sched.progress(i, t), aep, dt, dz_ground)
+        self.q = self._ik(self.feet)
+        return self._tick(t, blocked, sn.state_ok, events, com_l)
+
+    # 1. posture
+    def _posture(self, dt: float, sn: Sensors, contacts, halted: bool, read_dt: float):
+        """Tilt filtered, body height ramped, sag estimated, terrain and attitude followed.
+        Returns (the goal height, how far the nominal ground moved in body z)."""
+        s = self.s
         self.level.update(dt, sn.tilt)
-        halted = self.action in ("stop", "sit") or not sn.state_ok
-        home = self.home()
-        sitting = self.height.h < s.sit_height + 0.005
-        if self.action == "sit" and not sched.swing.any():
+        sitting = self.height.h < s.sit_height + HEIGHT_TOL
+        if self.action == "sit" and not self.sched.swing.any():
             h_goal = s.sit_height
         elif halted:
             h_goal = self.height.h  # hold the stance as it is
@@ -495,95 +414,117 @@ class GaitEngine:
         self.height.update(dt, h_goal)
         self._update_sag(dt, sn, contacts)
         dz_ground = self.ground_z() - z_old
-        level = not sitting and self.action != "sit"
+        leveling = s.leveling and not sitting and self.action != "sit"
         # A support plane under which not even standing still is walkable (a posture
-        # misread at a start, say) is relaxed towards level, whatever the inclinometer.
+        # misread at a start, say) is relaxed towards level, whatever the inclinometer,
+        # and the sag estimate decays.
         unwalkable = self.limit is not None and not self.limit.standing_ok
         if unwalkable:
             self.sag *= 1.0 - min(1.0, SAG_GAIN * dt)
-        if not (halted and not sched.swing.any()):  # holding a stance: nothing moves
-            self.terrain.update(
-                dt,
-                self.feet,
-                ~sched.swing,
-                contacts,
-                None if unwalkable else self.level.rates(s.leveling and level, s.level_gain),
-                s.level_gain,
-                math.radians(s.level_max_deg),
-                search_dt=read_dt,
-            )
+        if not (halted and not self.sched.swing.any()):  # holding a stance: nothing moves
+            rates = None if unwalkable else self.level.rates(leveling, s.level_gain)
+            self._follow_terrain(dt, contacts, rates, read_dt)
+        return h_goal, dz_ground
 
-        # 2. command: clamp, then ramp
-        want = (
-            self.strat.speed_scale * self.v_cmd
-            if (self.action == "walk" and not halted and not self.recovering)
-            else np.zeros(3)
+    def _follow_terrain(self, dt: float, contacts, rates, read_dt: float) -> None:
+        """The support plane through the stance feet; the attitude leveled at `rates`
+        (None: relaxed to the plane)."""
+        s = self.s
+        self.terrain.update(
+            dt,
+            self.feet,
+            ~self.sched.swing,
+            contacts,
+            rates,
+            s.level_gain,
+            math.radians(s.level_max_deg),
+            search_dt=read_dt,
         )
+
+    # 2. command
+    def _command(self, dt: float, halted: bool) -> np.ndarray:
+        """The commanded twist clamped to what the present pattern can walk (`limit`, with
+        the reason), then acceleration-limited into `v_state`. Returns the clamped goal."""
+        s = self.s
+        walking = self.action == "walk" and not halted and not self.recovering
+        want = self.strat.speed_scale * self.v_cmd if walking else np.zeros(3)
         self.limit = self.limiter.limit(want, self._spec())
         goal = np.asarray(self.limit.twist)
-        acc = np.array([s.max_accel, s.max_accel, s.max_yaw_accel]) * dt * (3 if halted else 1)
+        accel = np.array([s.max_accel, s.max_accel, s.max_yaw_accel])
+        acc = accel * dt * (HALT_ACCEL if halted else 1)
         self.v_state += np.clip(goal - self.v_state, -acc, acc)
-        moving_goal = bool(np.any(np.abs(goal) > 1e-4))
-        still = not moving_goal and not np.any(np.abs(self.v_state) > 1e-4)
-        # step only at the body height asked for (standing up first, then the feet home)
-        settled = abs(h_goal - self.height.h) < 0.005
+        return goal
+
+    def _start_or_stand(self, t, goal, halted: bool, settled: bool, still: bool, home):
+        """Start stepping at the body height asked for (standing up first, then the feet
+        home); stand once still with every foot down, home (or halted)."""
+        sched = self.sched
         if (
             not halted
             and not sched.stepping
             and settled
             and not self.recovering
-            and (moving_goal or not home.all())
+            and (_moving(goal) or not home.all())
         ):
             sched.start(t)
-            events.append("stepping")
-        elif sched.stepping and still and not sched.swing.any() and (home.all() or halted):
+            return ["stepping"]
+        if sched.stepping and still and not sched.swing.any() and (home.all() or halted):
             sched.halt()
-            events.append("standing")
+            return ["standing"]
+        return []
 
-        # 3. touchdowns, governor, stance motion. Swing feet aim where the next stance is
-        # centred for the clamped goal (not the ramping present twist: after a switch
-        # to a slower gait they differ a lot).
-        aep = carry(self.neutral_points(), goal, -0.5 * sched.stance_time)
-        sched.advance(dt)
-        view = self.view
-        behind = view is not None and view[0] < t - 1e-6  # the switches lag the plan
-        for i in sched.due_touchdowns(t):
+    # 3. touchdowns and stance
+    def _planned_touchdowns(self, t: float, dt: float, aep, dz_ground: float, contacts) -> None:
+        """Swing legs due land. Without a reading of the switch at its touchdown yet, a leg
+        feels for the ground only once one says there is none (a late reading is no hole)."""
+        behind = self.readings.behind(t)
+        for i in self.sched.due_touchdowns(t):
             self._swing(i, 1.0, aep, dt, dz_ground)  # the last bit of the swing
             if behind:
-                # no reading of the switch at its touchdown yet: it feels for the ground
-                # only once one says there is none (a late reading is no hole)
                 self._touchdown(i, t, early=False, contact=None)
-                self.await_ground[i] = t
+                self.readings.await_reading(i, t)
             else:
-                self._touchdown(
-                    i, t, early=False, contact=None if contacts is None else bool(contacts[i])
-                )
-        self._await_readings(view, contacts)
-        if s.contact_touchdown and (contacts is not None or sn.blocked is not None):
-            hit = blocked | (contacts if contacts is not None else False)
-            t_read = view[0] if view is not None else t
-            for i in np.flatnonzero(sched.swing & hit):
-                # the swing's progress when the switch was read: a closure read late
-                # is judged where the foot was, not where the plan has got to since
-                u = sched.progress(i, t_read)
-                if t_read < sched.t_lift[i] or u < EARLY_CONTACT:
-                    continue  # a scrape: a blocked leg is released (see _tick)
-                if blocked[i] and sn.joints is not None:
-                    # The reflex froze the leg where it met the ground: go on from where
-                    # the foot really is, not where the plan had got to.
-                    self.feet[i] = kinematics.feet_body(sn.joints)[i]
-                    events.append(f"{LEG_NAMES[i]} blocked at u={u:.2f}: touchdown")
-                self._touchdown(i, t, early=True, contact=True)
-        if halted:
-            for i in np.flatnonzero(sched.swing & ~self.landing):
-                sched.cut_swing(i, t, STOP_LANDING)
-                self.landing[i] = True
-        com_l = self._com_level()
-        rot_lb = self.level.rot_lb
+                contact = None if contacts is None else bool(contacts[i])
+                self._touchdown(i, t, early=False, contact=contact)
+        for i in self.readings.no_ground_found(self.sched.swing, contacts):
+            self.terrain.start_search(i)
+
+    def _early_touchdowns(self, t: float, sn: Sensors, contacts, blocked) -> list[str]:
+        """A swing foot whose switch closes (or whose leg the reflex blocks) in the second
+        half of its swing has landed."""
+        if not self.s.contact_touchdown or (contacts is None and sn.blocked is None):
+            return []
+        sched, events = self.sched, []
+        hit = blocked | (contacts if contacts is not None else False)
+        t_read = self.readings.time(t)
+        for i in np.flatnonzero(sched.swing & hit):
+            # the swing's progress when the switch was read: a closure read late
+            # is judged where the foot was, not where the plan has got to since
+            u = sched.progress(i, t_read)
+            if t_read < sched.t_lift[i] or u < EARLY_CONTACT:
+                continue  # a scrape: a blocked leg is released (see _tick)
+            if blocked[i] and sn.joints is not None:
+                # The reflex froze the leg where it met the ground: go on from where
+                # the foot really is, not where the plan had got to.
+                self.feet[i] = kinematics.feet_body(sn.joints)[i]
+                events.append(f"{LEG_NAMES[i]} blocked at u={u:.2f}: touchdown")
+            self._touchdown(i, t, early=True, contact=True)
+        return events
+
+    def _land_swings(self, t: float) -> None:
+        """Halted: every swing foot is put down within STOP_LANDING."""
+        for i in np.flatnonzero(self.sched.swing & ~self.landing):
+            self.sched.cut_swing(i, t, STOP_LANDING)
+            self.landing[i] = True
+
+    def _carry_stance(self, dt: float, gyro_z, still: bool, com_l, rot_lb) -> None:
+        """The body twist (with the heading hold), slowed as the governor says; the
+        stance feet carried by it."""
+        sched, s = self.sched, self.s
         # heading hold only while walking somewhere: stepping home it would turn the body
         wz_corr = self.heading.update(
             dt,
-            sn.gyro_z,
+            gyro_z,
             float(self.v_state[2]),
             sched.stepping and not still,
             s.heading_hold,
@@ -591,22 +532,31 @@ class GaitEngine:
         )
         twist = self.v_state + np.array([0.0, 0.0, wz_corr])
         stance = ~sched.swing
+        self.v_exec = self._speed_scale(twist, stance, dt, com_l, rot_lb) * twist
+        self.feet[stance] = carry(self.feet[stance], self.v_exec, dt)
+        self.feet[stance, 2] = self.ground_z() + self.terrain.dz[stance]
+
+    def _speed_scale(self, twist, stance, dt: float, com_l, rot_lb) -> float:
+        """The governor's body speed scale (its reason in `_slow_reason`), no more than the
+        cap of any leg lifted over a narrow support."""
+        sched = self.sched
         to_lift = np.where(
             np.isfinite(sched.next_lift), (sched.next_lift - sched.phi) * sched.period, np.inf
         )
         g, self._slow_reason = guard.governor(
-            self.feet, stance, twist, to_lift, dt, com_l, rot_lb, s.lift_margin
+            self.feet, stance, twist, to_lift, dt, com_l, rot_lb, self.s.lift_margin
         )
         cap = float(np.min(self.cap[sched.swing], initial=1.0))
         if cap < g:
             g, self._slow_reason = cap, "slowing: a leg swings over a narrow support"
-        self.v_exec = g * twist
-        self.feet[stance] = carry(self.feet[stance], self.v_exec, dt)
-        self.feet[stance, 2] = self.ground_z() + self.terrain.dz[stance]
+        return g
 
-        # 4. liftoffs
-        resting = self.height.h < 0.5 * ROBOT.body_size[2] + 0.003
-        for i in () if halted else sched.due_liftoffs():
+    # 4. liftoffs
+    def _liftoffs(self, t: float, still: bool, home, com_l, rot_lb, resting: bool) -> list[str]:
+        """Due legs lift if the stability guard allows it, at full or reduced body speed;
+        standing still, a leg already home skips its step."""
+        sched, events = self.sched, []
+        for i in sched.due_liftoffs():
             if still and home[i]:
                 sched.skip(i, t)
                 continue
@@ -622,27 +572,25 @@ class GaitEngine:
                 duration,
                 com_l,
                 rot_lb,
-                s.lift_margin,
+                self.s.lift_margin,
                 resting,
             )
             if scale is None:
                 continue
             if scale < 1.0:
                 events.append(f"{LEG_NAMES[i]} lifts with the body slowed to {scale:g}")
-            self.cap[i] = scale
             sched.liftoff(i, t)
-            self.base[i] = self.feet[i]
-            self.u_prev[i] = 0.0
-            self.lift_h[i] = self.lift_for(i)
-            self.landing[i] = False
-        if self.recovering and not halted:
-            events += self._replace_feet(t, settled, com_l, rot_lb, resting)
+            self._begin_swing(i, scale)
+        return events
 
-        # 5. swing feet
-        for i in np.flatnonzero(sched.swing):
-            self._swing(i, sched.progress(i, t), aep, dt, dz_ground)
-        self.q = self._ik(self.feet)
-        return self._tick(t, blocked, sn.state_ok, events, com_l)
+    def _begin_swing(self, i: int, cap: float) -> None:
+        """Leg i has lifted: its swing starts from where the foot is; `cap` is the body
+        speed scale while it is in the air."""
+        self.base[i] = self.feet[i]
+        self.u_prev[i] = 0.0
+        self.lift_h[i] = self.lift_for(i)
+        self.landing[i] = False
+        self.cap[i] = cap
 
     def _replace_feet(self, t: float, settled: bool, com_l, rot_lb, resting: bool) -> list[str]:
         """Recovery: one leg at a time, the farthest from its neutral point whose lift
@@ -656,21 +604,19 @@ class GaitEngine:
         dur = sched.swing_time
         pick = None
         for i in self.to_place:
-            if (
-                guard.lift_scale(
-                    i,
-                    self.feet,
-                    sched.swing,
-                    1,
-                    np.zeros(3),
-                    dur,
-                    com_l,
-                    rot_lb,
-                    self.s.lift_margin,
-                    resting,
-                )
-                is not None
-            ):
+            scale = guard.lift_scale(
+                i,
+                self.feet,
+                sched.swing,
+                1,
+                np.zeros(3),
+                dur,
+                com_l,
+                rot_lb,
+                self.s.lift_margin,
+                resting,
+            )
+            if scale is not None:
                 pick = i
                 break
         if pick is None:
@@ -687,13 +633,10 @@ class GaitEngine:
             pick = self.to_place[k]
         self.to_place.remove(pick)
         sched.lift_now(pick, t, dur)
-        self.base[pick] = self.feet[pick]
-        self.u_prev[pick] = 0.0
-        self.lift_h[pick] = self.lift_for(pick)
-        self.landing[pick] = False
-        self.cap[pick] = 1.0
+        self._begin_swing(pick, 1.0)
         return [f"{LEG_NAMES[pick]} re-placed"]
 
+    # 5. swing feet
     def _swing(self, i: int, u: float, aep: np.ndarray, dt: float, dz_ground: float) -> None:
         """Move swing foot i to progress u: blend its ground point towards the target,
         add the lift."""
@@ -725,96 +668,89 @@ class GaitEngine:
         a = min(1.0, SAG_GAIN * dt)
         self.sag = float(np.clip(self.sag + a * (err - self.sag), 0.0, SAG_MAX))
 
-    def _await_readings(self, view, contacts) -> None:
-        """Legs put down before the switches were read at their touchdown: once a
-        reading covers it, an open switch starts the feel for the ground."""
-        for i in np.flatnonzero(~np.isnan(self.await_ground)):
-            if self.sched.swing[i] or contacts is None or view is None:
-                self.await_ground[i] = math.nan
-            elif view[0] >= self.await_ground[i] - 1e-6:
-                self.await_ground[i] = math.nan
-                if not contacts[i]:
-                    self.terrain.start_search(i)
-
     def _touchdown(self, i: int, t: float, early: bool, contact: bool | None) -> None:
         self.sched.touchdown(i, t)
         self.terrain.landed(i, self.feet[i, 2] - self.ground_z(), early, contact)
         self.landing[i] = False
         self.cap[i] = 1.0
 
+    # the output
     def _hold_tick(self, t: float) -> Tick:
         z = np.zeros(N_LEGS)
         return Tick(
-            t,
-            None,
-            [LegMode.LEG_MODE_STANCE] * N_LEGS,
-            np.zeros(N_LEGS, bool),
-            z,
-            z.copy(),
-            -math.inf,
-            False,
-            "",
-            self.sched.pattern,
-            kinematics.feet_body(self.q),
-            np.zeros(3),
-            "waiting for joint state",
-            False,
-            [],
+            t=t,
+            q=None,
+            modes=[LegMode.LEG_MODE_STANCE] * N_LEGS,
+            swing=np.zeros(N_LEGS, bool),
+            phase=z,
+            event_in=z.copy(),
+            margin=-math.inf,
+            transitioning=False,
+            clamp_reason="",
+            gait=self.sched.pattern,
+            feet=kinematics.feet_body(self.q),
+            twist=np.zeros(3),
+            mode="waiting for joint state",
+            events=[],
         )
 
     def _tick(self, t: float, blocked, state_ok: bool, events: list[str], com_l) -> Tick:
         sched = self.sched
         swing = sched.swing.copy()
+        phase, event_in = np.zeros(N_LEGS), np.zeros(N_LEGS)
+        for i in range(N_LEGS):
+            phase[i], event_in[i] = sched.leg_phase(i, t)
+        self.readings.record(t, sched)
+        return Tick(
+            t=t,
+            q=self.q.copy(),
+            modes=self._leg_modes(t, blocked, swing),
+            swing=swing,
+            phase=phase,
+            event_in=event_in,
+            margin=guard.margin(self.feet, ~swing, com_l, self.level.rot_lb),
+            transitioning=sched.transitioning,
+            clamp_reason="; ".join(r for r in self._clamp_reasons() if r),
+            gait=sched.pattern,
+            feet=self.feet.copy(),
+            twist=self.v_exec.copy(),
+            mode=self._mode(state_ok),
+            events=events,
+            strategy=self.strat.describe() if self.strat.level else "",
+        )
+
+    def _leg_modes(self, t: float, blocked, swing) -> list[int]:
         modes = []
         for i in range(N_LEGS):
             if blocked[i]:  # in stance, or a scrape early in a swing: go on
                 modes.append(LegMode.LEG_MODE_RELEASE)
-            elif swing[i] and sched.progress(i, t) >= SWING_MODE_FROM:
+            elif swing[i] and self.sched.progress(i, t) >= SWING_MODE_FROM:
                 modes.append(LegMode.LEG_MODE_SWING)
             else:
                 modes.append(LegMode.LEG_MODE_STANCE)
-        phase, event_in = np.zeros(N_LEGS), np.zeros(N_LEGS)
-        for i in range(N_LEGS):
-            phase[i], event_in[i] = sched.leg_phase(i, t)
+        return modes
+
+    def _clamp_reasons(self) -> list[str]:
+        """What limits the walk now: the stride limiter, the strategy, the governor, the
+        femur's range."""
         reasons = [self.limit.reason if self.limit is not None else ""]
         if self.strat.level:
             reasons.append(self.strat.describe())
-        if np.any(np.abs(self.v_state) > 1e-4):
+        if _moving(self.v_state):
             reasons.append(self._slow_reason)
         lift_h = min(self.lift_heights())
-        if lift_h < self.strat.step_height - 5e-4 and sched.stepping:
+        if lift_h < self.strat.step_height - STEP_LIMIT_TOL and self.sched.stepping:
             reasons.append(
                 f"step height {self.strat.step_height:.3f} m limited to {lift_h:.3f} m"
                 f" (femur range at body height {self.height.h:.3f} m)"
             )
-        if self.action in ("stop", "sit"):
-            mode = "stopped" if self.action == "stop" else "sitting"
-        elif not state_ok:
-            mode = "no joint state: holding"
-        else:
-            mode = (
-                "walking"
-                if sched.stepping
-                else "recovering: re-placing the feet"
-                if self.recovering
-                else "standing"
-            )
-        self.plans.append((t, swing.copy(), sched.t_lift.copy(), sched.t_td.copy()))
-        return Tick(
-            t,
-            self.q.copy(),
-            modes,
-            swing,
-            phase,
-            event_in,
-            guard.margin(self.feet, ~swing, com_l, self.level.rot_lb),
-            sched.transitioning,
-            "; ".join(r for r in reasons if r),
-            sched.pattern,
-            self.feet.copy(),
-            self.v_exec.copy(),
-            mode,
-            sched.stepping,
-            events,
-            self.strat.describe() if self.strat.level else "",
-        )
+        return reasons
+
+    def _mode(self, state_ok: bool) -> str:
+        if self.action in HALTING:
+            return "stopped" if self.action == "stop" else "sitting"
+        if not state_ok:
+            return "no joint state: holding"
+        if self.sched.stepping:
+            return "walking"
+        return "recovering: re-placing the feet" if self.recovering else "standing"
