@@ -1,0 +1,180 @@
+"""Zenoh keys -> Foxglove channels: one channel per key, its protobuf schema embedded.
+
+A key's channel is made on its first sample (topic = the Zenoh key, schema = the
+registry's type as a FileDescriptorSet of the type and its imports, as the recorder
+embeds it), so the Foxglove app decodes ragno.* types from the schema alone and shows
+foxglove.* types (CompressedImage, Log, ...) in their panels. The bytes go on as they
+came; the log time is the message's stamp on the stack's clock (sim time in simulation),
+the clock the derived transforms carry too. Nothing is parsed for a channel no client
+subscribes to. Keys the registry does not know are skipped and counted.
+
+The derived channels (/tf, /body_pose, /scene, ragno.view.foxglove_scene) are computed on
+a worker thread, never in a Zenoh callback: the geometry costs ~1 ms a joint state.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+
+import foxglove
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from google.protobuf.message import DecodeError
+
+from ragno.msgs import MESSAGE_TYPES, FrameTransforms, PoseInFrame
+from ragno.msgs.keyspec import ROOT, all_keys
+from ragno.msgs.stamps import time_ns
+from ragno.record import mcap_io
+from ragno.view.foxglove_scene import BODY_POSE, SCENE, TF, Deriver
+from ragno.view.foxglove_scene import INPUTS as DERIVED_INPUTS
+
+PROTOBUF = "protobuf"
+DERIVED_QUEUE = 64  # inputs waiting for the worker; the oldest go first when it lags
+WORKER_WAIT_S = 0.05  # the worker's wait for an input: short enough to stop promptly
+DERIVED_TYPES = {TF: FrameTransforms, BODY_POSE: PoseInFrame, SCENE: SceneUpdate}
+
+
+def protobuf_schema(type_name: str, cls=None) -> foxglove.Schema:
+    """A Foxglove schema of a protobuf type: its name and FileDescriptorSet."""
+    return foxglove.Schema(
+        name=type_name, encoding=PROTOBUF, data=mcap_io.file_descriptor_set(cls or type_name)
+    )
+
+
+def key_exprs(spec: str, robot: str) -> list[str]:
+    """The subscriptions for --keys: absolute, or relative to ragno/<robot>/."""
+    parts = [p.strip() for p in spec.split(",") if p.strip()]
+    if not parts:
+        return [all_keys(robot)]
+    return [p if p.startswith(f"{ROOT}/") else f"{ROOT}/{robot}/{p}" for p in parts]
+
+
+class Channels:
+    """The Zenoh callback side: `on_sample` forwards bytes to the key's channel."""
+
+    def __init__(self, context: foxglove.Context, derived_hz: float | None = 30.0, log=None):
+        self.context = context
+        self.log = log
+        self._lock = threading.Lock()  # channel creation from several Zenoh threads
+        self._by_key: dict[str, tuple[foxglove.Channel, type | None, object] | None] = {}
+        self.forwarded = 0
+        self.unknown = 0
+        self.malformed = 0
+        self.last_stamp_ns: int | None = None
+        self.deriver = Deriver(derived_hz) if derived_hz is not None else None
+        # Declared from the start, so the app sees /tf and /scene before the robot moves.
+        self._derived = (
+            {t: self._derived_channel(t, c) for t, c in DERIVED_TYPES.items()}
+            if self.deriver is not None
+            else {}
+        )
+        self._queue: collections.deque = collections.deque(maxlen=DERIVED_QUEUE)
+        self._ready = threading.Event()
+        self._stop = threading.Event()
+        self._worker: threading.Thread | None = None
+        self.derived_sent = 0
+
+    # -- channels ---------------------------------------------------------------------
+    def _channel_for(self, key: str):
+        entry = self._by_key.get(key, False)
+        if entry is not False:
+            return entry
+        with self._lock:
+            entry = self._by_key.get(key, False)
+            if entry is False:
+                entry = self._by_key[key] = self._make(key)
+        return entry
+
+    def _make(self, key: str):
+        spec = mcap_io.spec_for_key(key)
+        if spec is None:
+            return None
+        ch = foxglove.Channel(
+            key,
+            schema=protobuf_schema(spec.type_name),
+            message_encoding=PROTOBUF,
+            context=self.context,
+            metadata={"registry": spec.name, "rate_hz": f"{spec.rate_hz:g}"},
+        )
+        derive = self.deriver is not None and any(spec is s for s in DERIVED_INPUTS)
+        return ch, MESSAGE_TYPES[spec.type_name], spec if derive else None
+
+    @property
+    def topics(self) -> list[str]:
+        return [k for k, v in self._by_key.items() if v is not None] + list(self._derived)
+
+    # -- the Zenoh callback ---------------------------------------------------------
+    def on_sample(self, sample) -> None:
+        self.forward(str(sample.key_expr), sample.payload.to_bytes())
+
+    def forward(self, key: str, data: bytes) -> None:
+        entry = self._channel_for(key)
+        if entry is None:
+            self.unknown += 1
+            return
+        ch, cls, derive_spec = entry
+        wanted = ch.has_sinks()
+        derive = derive_spec is not None and self._derived_wanted()
+        if not (wanted or derive):
+            return
+        msg = cls()
+        try:
+            msg.ParseFromString(data)
+        except (DecodeError, RuntimeError, ValueError):
+            self.malformed += 1  # passed on as it came: the app shows what is on the wire
+            msg = None
+        stamp = time_ns(msg) if msg is not None else None
+        if stamp is None:
+            stamp = self.last_stamp_ns if self.last_stamp_ns is not None else time.time_ns()
+        else:
+            self.last_stamp_ns = stamp
+        if wanted:
+            ch.log(data, log_time=stamp)
+            self.forwarded += 1
+        if derive and msg is not None:
+            self._queue.append((derive_spec, msg, stamp))
+            self._ready.set()
+
+    # -- derived channels -------------------------------------------------------------
+    def _derived_channel(self, topic: str, cls) -> foxglove.Channel:
+        return foxglove.Channel(
+            topic,
+            schema=protobuf_schema(cls.DESCRIPTOR.full_name, cls),
+            message_encoding=PROTOBUF,
+            context=self.context,
+            metadata={"derived": "ragno.view.foxglove_scene"},
+        )
+
+    def _derived_wanted(self) -> bool:
+        return any(ch.has_sinks() for ch in self._derived.values())
+
+    def start(self) -> Channels:
+        if self.deriver is not None:
+            self._worker = threading.Thread(target=self._run, name="foxglove-derived", daemon=True)
+            self._worker.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._ready.set()
+        if self._worker is not None:
+            self._worker.join(2.0)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                spec, msg, stamp = self._queue.popleft()
+            except IndexError:
+                self._ready.wait(WORKER_WAIT_S)
+                self._ready.clear()
+                continue
+            try:
+                out = self.deriver.feed(spec, msg, time.time_ns(), stamp)
+            except Exception as exc:  # noqa: BLE001 - a bad input never stops the server
+                if self.log:
+                    self.log.warning("derived channels from %s failed: %s", spec.name, exc)
+                continue
+            for topic, dmsg in out:
+                self._derived[topic].log(dmsg.SerializeToString(), log_time=stamp)
+                self.derived_sent += 1
