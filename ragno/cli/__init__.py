@@ -33,6 +33,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "replay": ("ragno.record.replay", "republish an MCAP recording"),
     "view": ("ragno.view.live", "live Rerun view of the robot"),
+    "foxglove": (
+        "ragno.services.foxglove.main",
+        "the robot live in the Foxglove app (WebSocket :8765); its Teleop panel drives",
+    ),
     "kin": ("ragno.cli.kin", "kinematics tools: fk, ik, workspace sweep"),
     "bench": ("ragno.cli.bench", "run a benchmark from bench/ (ragno bench NAME --json)"),
     "demo": ("ragno.experiment.demo", "the demo: walk scenarios/demo.yaml on the simulator"),
