@@ -26,7 +26,7 @@ keys:
   CMD_JOINTS:     {key: cmd/joints,       type: ragno.JointCommand,    qos: command, rate: 50,  producer: gait,    consumers: [sim, bridge, hil]}
   CMD_VELOCITY:   {key: cmd/velocity,     type: ragno.VelocityCommand, qos: command, rate: 10,  producer: "planner, console, foxglove", consumers: [gait]}
   CMD_PATH:       {key: cmd/path,         type: ragno.Path,            qos: command, rate: 0,   producer: "mission, console", consumers: [planner]}
-  CMD_GAIT:       {key: cmd/gait,         type: ragno.GaitCommand,     qos: command, rate: 0,   producer: "planner, console, foxglove", consumers: [gait]}
+  CMD_GAIT:       {key: cmd/gait,         type: ragno.GaitCommand,     qos: command, rate: 0,   producer: "planner, console", consumers: [gait]}
   STATE_JOINTS:   {key: state/joints,     type: ragno.JointState,      qos: batched, rate: 50,  producer: sim,     consumers: [gait, reflex, viewer, recorder, console]}
   STATE_CONTACTS: {key: state/contacts,   type: ragno.FootContacts,    qos: batched, rate: 50,  producer: sim,     consumers: [gait, reflex, viewer, console]}
   STATE_IMU:      {key: state/imu,        type: ragno.Imu,             qos: batched, rate: 50,  producer: sim,     consumers: [gait, viewer]}

@@ -14,7 +14,7 @@ QOS_BULK = QoS(reliability='best_effort', priority='data_low', express=False, co
 CMD_JOINTS = KeySpec('CMD_JOINTS', 'cmd/joints', 'ragno.JointCommand', QOS_COMMAND, 50.0, 'gait', ('sim', 'bridge', 'hil'))
 CMD_VELOCITY = KeySpec('CMD_VELOCITY', 'cmd/velocity', 'ragno.VelocityCommand', QOS_COMMAND, 10.0, 'planner, console, foxglove', ('gait',))
 CMD_PATH = KeySpec('CMD_PATH', 'cmd/path', 'ragno.Path', QOS_COMMAND, 0.0, 'mission, console', ('planner',))
-CMD_GAIT = KeySpec('CMD_GAIT', 'cmd/gait', 'ragno.GaitCommand', QOS_COMMAND, 0.0, 'planner, console, foxglove', ('gait',))
+CMD_GAIT = KeySpec('CMD_GAIT', 'cmd/gait', 'ragno.GaitCommand', QOS_COMMAND, 0.0, 'planner, console', ('gait',))
 STATE_JOINTS = KeySpec('STATE_JOINTS', 'state/joints', 'ragno.JointState', QOS_BATCHED, 50.0, 'sim', ('gait', 'reflex', 'viewer', 'recorder', 'console'))
 STATE_CONTACTS = KeySpec('STATE_CONTACTS', 'state/contacts', 'ragno.FootContacts', QOS_BATCHED, 50.0, 'sim', ('gait', 'reflex', 'viewer', 'console'))
 STATE_IMU = KeySpec('STATE_IMU', 'state/imu', 'ragno.Imu', QOS_BATCHED, 50.0, 'sim', ('gait', 'viewer'))
