@@ -36,7 +36,7 @@ Encoding and decoding
             ...
         parser.frames_ok, parser.crc_errors, parser.garbage_bytes,
         parser.length_errors, parser.type_errors, parser.value_errors,
-        parser.counters() -> dict, parser.last_error -> str | None
+        parser.counters() -> dict
 
     The parser is the same byte-wise state machine as the firmware's: it hunts for
     SYNC0 SYNC1, checks TYPE and LEN as soon as they arrive, and on any error drops
@@ -148,10 +148,6 @@ class FieldSpec:
     flags_mask: int = 0
     unit: str | None = None
     doc: str = ""
-
-    @property
-    def is_array(self) -> bool:
-        return self.count is not None and self.type != "bits"
 
 
 @dataclasses.dataclass
@@ -561,7 +557,6 @@ class FrameParser:
     def __init__(self) -> None:
         self._buf = bytearray()
         self.reset_counters()
-        self.last_error: str | None = None
 
     def reset_counters(self) -> None:
         self.frames_ok = 0  # frames returned by feed
@@ -631,9 +626,8 @@ class FrameParser:
                     cls.from_payload(bytes(buf[i + HEADER_SIZE : end - CRC_SIZE]), seq=buf[i + 4])
                 )
                 self.frames_ok += 1
-            except ProtocolError as exc:
+            except ProtocolError:
                 self.value_errors += 1
-                self.last_error = str(exc)
             i = end
         del buf[:i]
         return out
@@ -642,7 +636,6 @@ class FrameParser:
         self.garbage_bytes += 1
         if counter is not None:
             setattr(self, counter, getattr(self, counter) + 1)
-            self.last_error = counter
 
 
 # ---------------------------------------------------------------------------

@@ -394,13 +394,6 @@ class McapScan:
         return self.result
 
 
-def read_messages(
-    path: str | os.PathLike, topics: Iterable[str] | None = None
-) -> list[RecordedMessage]:
-    """All (recoverable) messages of a file, in file order."""
-    return list(McapScan(path).messages(topics))
-
-
 def recover(path: str | os.PathLike, out: str | os.PathLike) -> ScanResult:
     """Rewrite a (possibly truncated) recording into a complete file with summary and index."""
     scan = McapScan(path)

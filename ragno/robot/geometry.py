@@ -66,7 +66,6 @@ def _box_inertia(m: float, sx: float, sy: float, sz: float) -> tuple[float, floa
 
 
 SERVO_MASS = 0.055  # HS-645MG, kg
-SERVO_SIZE = (0.0406, 0.0198, 0.0378)  # HS-645MG case, m
 
 
 @dataclass(frozen=True)

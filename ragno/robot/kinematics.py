@@ -51,10 +51,9 @@ class UnreachableError(ValueError):
 
     REASONS = ("dead_zone", "beyond_reach", "too_close", "joint_limits")
 
-    def __init__(self, message: str, reason: str, point=None, leg: str | None = None):
+    def __init__(self, message: str, reason: str, leg: str | None = None):
         super().__init__(message)
         self.reason = reason
-        self.point = point
         self.leg = leg
 
 
@@ -354,7 +353,7 @@ def _describe(p, side: str, reason_code: int, q, leg: str | None) -> Unreachable
             if not JOINT_LIMITS[j, 0] - 1e-9 <= q[j] <= JOINT_LIMITS[j, 1] + 1e-9
         ]
         msg = f"{who}: foot point {pt} unreachable: outside the joint limits ({'; '.join(bad)})"
-    return UnreachableError(msg, reason, point=(x, y, z), leg=leg)
+    return UnreachableError(msg, reason, leg=leg)
 
 
 def leg_ik(p, side: str, elbow: str = "up", raise_on_error: bool = True, check_limits=True):

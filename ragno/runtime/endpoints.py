@@ -96,14 +96,13 @@ class Inbox:
     callback only appends the payload (no decoding while it holds the GIL the loop
     needs), and `get`/`drain` decode and validate in the reader's thread, counting
     rejects per key like `Node.subscribe`. Nothing is dropped; `maxlen` bounds memory
-    against a flooding publisher (the oldest are dropped and counted in `overflowed`).
+    against a flooding publisher (past it the oldest are dropped).
     """
 
     def __init__(self, node: Node, spec: KeySpec, maxlen: int = 10000):
         self._node, self.spec, self.maxlen = node, spec, maxlen
         self._q: collections.deque = collections.deque()
         self._ready = threading.Condition(threading.Lock())
-        self.overflowed = 0
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         if sample.kind != zenoh.SampleKind.PUT:
@@ -112,7 +111,6 @@ class Inbox:
         with self._ready:
             if len(self._q) >= self.maxlen:
                 self._q.popleft()
-                self.overflowed += 1
             self._q.append(item)
             self._ready.notify()
 

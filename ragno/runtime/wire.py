@@ -55,7 +55,6 @@ class Fields:
     `Fields(JointState).position` is the packed-field tag of `position`."""
 
     def __init__(self, cls):
-        self.type_name = cls.DESCRIPTOR.full_name
         for fd in cls.DESCRIPTOR.fields:
             if fd.type in (
                 FieldDescriptor.TYPE_DOUBLE,
@@ -97,10 +96,6 @@ def double(t: bytes, v: float) -> bytes:
 def uint(t: bytes, v: int) -> bytes:
     """uint32/uint64/int32/int64/enum/bool scalar."""
     return t + (_SMALL[v] if 0 <= v < 128 else varint(v)) if v else b""
-
-
-def boolean(t: bytes, v: bool) -> bytes:
-    return t + b"\x01" if v else b""
 
 
 def string(t: bytes, s: str) -> bytes:

@@ -84,10 +84,6 @@ def quats_xyzw(r) -> np.ndarray:
     return q.reshape(r.shape[:-2] + (4,))
 
 
-def rpy_quat_xyzw(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    return quat_xyzw(rpy_matrix([roll, pitch, yaw]))
-
-
 def quat_z_to(direction) -> np.ndarray:
     """(4,) quaternion (x, y, z, w) turning +z onto `direction` (capsule axes are +z)."""
     d = np.asarray(direction, dtype=float)
