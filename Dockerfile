@@ -20,6 +20,9 @@ WORKDIR /app
 # Pinned dependencies first, in their own layer: code changes do not reinstall them.
 COPY requirements.txt ./
 RUN pip install -r requirements.txt
+# Extra Python packages, e.g. foxglove-sdk for the `foxglove` service (the extra ragno[foxglove]).
+ARG RAGNO_PIP_EXTRA=""
+RUN if [ -n "${RAGNO_PIP_EXTRA}" ]; then pip install ${RAGNO_PIP_EXTRA}; fi
 
 COPY . .
 # Editable, as `make dev` does: repo-relative files (schemas/, scenarios/) stay where the code

@@ -156,6 +156,24 @@ services:
       command: ["ragno", "console", "--host", "${RAGNO_CONSOLE_HOST:-127.0.0.1}"]
     healthcheck: {<<: *ragno-health, test: ["CMD", "ragno", "params", "console", "--ping"]}
 
+  foxglove:
+    <<: *ragno-service
+    image: ragno:foxglove
+    build:
+      context: .
+      dockerfile: Dockerfile
+      args:
+        RAGNO_PIP_EXTRA: foxglove-sdk==0.30.3    # the optional extra ragno[foxglove]
+    # The robot live in the Foxglove app, its Teleop panel driving: open a Foxglove
+    # WebSocket connection to ws://<host>:8765 (ragno up -p sim -p foxglove).
+    command: ["ragno", "foxglove", "--host", "0.0.0.0"]
+    profiles: [foxglove]
+    ports: ["${RAGNO_FOXGLOVE_PORT:-8765}:8765"]
+    x-ragno-local:
+      command: ["ragno", "foxglove", "--host", "${RAGNO_FOXGLOVE_HOST:-127.0.0.1}",
+                "--port", "${RAGNO_FOXGLOVE_PORT:-8765}"]
+    healthcheck: {<<: *ragno-health, test: ["CMD", "ragno", "params", "foxglove", "--ping"]}
+
   viewer:
     <<: *ragno-service
     command: ["ragno", "view"]

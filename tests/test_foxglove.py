@@ -342,3 +342,17 @@ def test_help_names_the_defaults():
     out = subprocess.run([RAGNO, "foxglove", "--help"], capture_output=True, text=True).stdout
     out = " ".join(out.split())  # argparse wraps lines
     assert "default 8765" in out and "default '/cmd_vel'" in out and "default 1.5" in out
+
+
+def test_compose_profile_foxglove_serves_locally_and_in_docker():
+    from conftest import RAGNO, REPO
+
+    from ragno.launch import compose
+
+    env = {"RAGNO_FOXGLOVE_PORT": "8765", "RAGNO_FOXGLOVE_HOST": "127.0.0.1"}
+    project = compose.load(REPO / "compose.yaml", env)
+    assert "foxglove" not in project.select(["sim"]).services
+    svc = project.select(["sim", "foxglove"]).services["foxglove"]
+    assert svc.argv == [RAGNO, "foxglove", "--host", "127.0.0.1", "--port", "8765"]
+    assert svc.compose_command == ["ragno", "foxglove", "--host", "0.0.0.0"]
+    assert svc.healthcheck.argv == (RAGNO, "params", "foxglove", "--ping")
