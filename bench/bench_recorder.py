@@ -15,7 +15,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from mcap.writer import CompressionType  # noqa: E402
 from mcap.writer import Writer as BareWriter  # noqa: E402
-from ragno.services.recorder.main import Recorder  # noqa: E402
+from ragno.services.recorder.writer import Recorder  # noqa: E402
 
 from ragno.msgs import keys  # noqa: E402
 from ragno.record import mcap_io  # noqa: E402

@@ -53,7 +53,7 @@ def support_polygon(feet, contact=None) -> np.ndarray:
 _PAIRS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 # Elements per temporary array in the batched loops below: big batches go in slices of
 # this size (48 KB), which stay in cache and reuse freed memory; larger temporaries come
-# from fresh pages whose faults cost more than the arithmetic (measured: 2x).
+# from fresh pages whose faults cost more than the arithmetic.
 _CHUNK = 6144
 
 
@@ -99,7 +99,8 @@ def polygon_margin(point, feet, contact=None) -> np.ndarray:
             return np.full(shape, -np.inf)
         f0, f1, c, n = f0[:, keep], f1[:, keep], c[:, keep], len(keep)
         if nb <= 4 and np.isfinite(f0).all() and np.isfinite(f1).all() and np.isfinite(xb).all():
-            # one pose a tick (the guard): plain floats, the same operations, 5x faster
+            # one pose a tick (the guard): plain floats, the same operations, none of
+            # numpy's per-call overhead on arrays this small
             return np.array(
                 [
                     _margin_floats(
@@ -172,7 +173,7 @@ def _margin_rows(x0, x1, f0, f1, c, scale: float, ii, jj) -> np.ndarray:
             f0[:, None, :] - a0[:, :, None]
         )
         left = ((side >= thr) | ~c[:, None, :]).all(axis=-1)
-    else:  # many: foot by foot, 1/n the memory, 5x faster
+    else:  # many: foot by foot, 1/n the memory, so the temporaries stay in cache
         left = np.ones(e0.shape, dtype=bool)
         for k in range(n):
             side = e0 * (f1[:, k : k + 1] - a1) - e1 * (f0[:, k : k + 1] - a0)

@@ -61,8 +61,8 @@ _PLANS: dict = {}
 
 def _plan(desc) -> tuple:
     """The fields of a message type that can hold a float, at any depth (cached per
-    type: the generic walk over ListFields cost ~7 us a JointCommand). A type that
-    contains itself is not walked into (the schemas have none)."""
+    type: the generic walk over ListFields is too slow to repeat for every message). A
+    type that contains itself is not walked into (the schemas have none)."""
     plan = _PLANS.get(desc)
     if plan is None:
         _PLANS[desc] = ()  # a recursive type ends here while it is planned

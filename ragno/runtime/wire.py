@@ -1,11 +1,11 @@
-"""Protobuf wire bytes written straight from numbers and numpy arrays, for 50 Hz hot paths; the same bytes as SerializeToString.
+"""Protobuf wire bytes written straight from numbers and arrays (SerializeToString's bytes).
 
-The simulator sends five fixed-shape messages every 20 ms tick. Filling protobuf objects
-field by field and serialising them costs ~15 us a tick in Python; writing the proto3 wire
-format directly (tag, length, little-endian doubles from `ndarray.tobytes()`) costs a few.
-The tags come from the generated descriptors (`Fields(JointState).position`), so the
-schema stays declared once in `schemas/`; tests check every builder against
-`SerializeToString` byte for byte.
+The simulator sends five fixed-shape messages every tick. Filling protobuf objects field
+by field and serialising them is the costly part in Python; writing the proto3 wire
+format directly (tag, length, little-endian doubles from `ndarray.tobytes()`) is a small
+fraction of it. The tags come from the generated descriptors
+(`Fields(JointState).position`), so the schema stays declared once in `schemas/`; tests
+check every builder against `SerializeToString` byte for byte.
 
 proto3 rules kept here (so the bytes are protobuf's own): fields in number order, a scalar
 equal to its default (0, 0.0 — but not -0.0 —, false, "") is not written, an empty

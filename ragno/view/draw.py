@@ -228,7 +228,7 @@ class ViewModel:
             return self._pose(spec, msg)
         if spec is keys.CAMERA_IMAGE:
             out = [Draw(CAMERA_IMAGE, image(msg))]
-            size = _image_size(msg)  # the header only: ~20 us at 10 Hz
+            size = _image_size(msg)  # reads the header only, not the pixels
             if size is not None and size != (
                 self.image_size or (ROBOT.camera.width, ROBOT.camera.height)
             ):
