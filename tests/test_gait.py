@@ -1,4 +1,4 @@
-"""Unit tests of the gait library's parts: patterns, foot paths, scheduler, stride clamping, posture."""
+"""Unit tests of the gait library's parts: patterns, foot paths, scheduler, strides, posture."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from ragno.gait import PATTERNS, RIPPLE, TRIPOD, WAVE, GaitSettings, LegScheduler, min_feet_down
-from ragno.gait.engine import GaitEngine, max_lift
+from ragno.gait.engine import GaitEngine
+from ragno.gait.footing import max_lift
 from ragno.gait.odometry import Odometry
 from ragno.gait.patterns import NEIGHBOURS, pattern
 from ragno.gait.posture import HeadingHold, Leveler

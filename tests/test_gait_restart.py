@@ -14,7 +14,8 @@ import pytest
 from kinsim import KinematicWalk
 
 from ragno.gait import GaitSettings
-from ragno.gait.engine import AIR_TOL, GaitEngine, Sensors, ground_feet
+from ragno.gait.engine import GaitEngine, Sensors
+from ragno.gait.footing import AIR_TOL, ground_feet
 from ragno.robot import kinematics, stability
 
 DT = 0.02
@@ -23,9 +24,9 @@ POSE0 = kinematics.standing_body_pose()
 
 @functools.lru_cache(maxsize=8)
 def snapshots(twist, n: int = 24, gait: str = "tripod", start: float = 2.0):
-    """(q, feet clearly in the air) of a walk at n instants over its steady cycle (a tick apart at 50 Hz
-    the cycle is 35 ticks: every instant of the tripod, both tripods at their stride
-    ends and swing feet at every height)."""
+    """(q, feet clearly in the air) of a walk at n instants over its steady cycle (a tick
+    apart at 50 Hz the cycle is 35 ticks: every instant of the tripod, both tripods at their
+    stride ends and swing feet at every height)."""
     kw = KinematicWalk(GaitSettings(gait=gait)).run(start, [(0.0, {"velocity": twist})])
     ticks = int(round(GaitSettings().period(gait) / DT))
     out = []

@@ -1,4 +1,4 @@
-"""The pure gait library: patterns, phase scheduling, foot paths, stride clamping, posture, odometry.
+"""The pure gait library: patterns, scheduling, foot paths, stride clamping, posture, odometry.
 
     from ragno.gait import GaitEngine, GaitSettings, Sensors
     eng = GaitEngine(GaitSettings(gait="tripod"))
@@ -10,12 +10,13 @@
 See docs/gait.md.
 """
 
-from ragno.gait.engine import ACTIONS, GaitEngine, Sensors, Tick
+from ragno.gait.engine import ACTIONS, GaitEngine
 from ragno.gait.odometry import Odometry
 from ragno.gait.patterns import PATTERNS, RIPPLE, TRIPOD, WAVE, GaitPattern, min_feet_down, pattern
 from ragno.gait.scheduler import LegScheduler
 from ragno.gait.settings import GAITS, GaitSettings
 from ragno.gait.stride import CycleSpec, StrideLimit, StrideLimiter, cycle_feet
+from ragno.gait.tick import Sensors, Tick
 
 __all__ = [
     "ACTIONS",

@@ -23,7 +23,7 @@ import struct
 import numpy as np
 
 from ragno.gait import guard
-from ragno.gait.footing import AIR_TOL, ground_feet, max_lift, stance_at
+from ragno.gait.footing import ground_feet, max_lift, stance_at
 from ragno.gait.patterns import N_LEGS, GaitPattern, pattern
 from ragno.gait.posture import HeadingHold, HeightRamp, Leveler
 from ragno.gait.readings import SwitchReadings
@@ -32,23 +32,16 @@ from ragno.gait.settings import ConfigError, GaitSettings
 from ragno.gait.strategy import ContactWatch, Strategy, StrategyPolicy
 from ragno.gait.stride import CycleSpec, StrideLimit, StrideLimiter
 from ragno.gait.terrain import Terrain
-from ragno.gait.tick import Sensors, Tick
+from ragno.gait.tick import SWING_MODE_FROM, Sensors, Tick, hold_tick, leg_modes, mode_name
 from ragno.gait.trajectory import carry, lift, swing_step
-from ragno.msgs import LegMode
 from ragno.robot import kinematics, stability
 from ragno.robot.geometry import LEG_NAMES, ROBOT, neutral_stance
-
-# AIR_TOL, ground_feet, max_lift, Sensors and Tick are also the engine's names: importable
-# from here, as the engine's tests and harnesses do.
-__all__ = ["ACTIONS", "AIR_TOL", "GaitEngine", "Sensors", "Tick", "ground_feet", "max_lift"]
 
 ACTIONS = ("walk", "stand", "sit", "stop")
 HALTING = ("stop", "sit")  # actions under which no leg lifts and the posture holds
 HOME_TOL = 0.002  # m: a foot this close to its neutral point need not step
 STOP_LANDING = 0.2  # s: a swing foot is put down within this after a stop
 EARLY_CONTACT = 0.5  # swing progress after which a closed foot switch is touchdown
-SWING_MODE_FROM = 0.15  # swing progress from which the leg is sent as SWING: the
-# foot-switch reflex would otherwise catch the foot leaving
 SAG_GAIN = 2.0  # 1/s, bandwidth of the sag estimate
 SAG_MAX = 0.025  # m
 MIN_LIFT = 0.005  # m: a body height that cannot lift a foot this high is refused
@@ -63,8 +56,8 @@ HALT_ACCEL = 3  # halting, the body slows at this many times the acceleration li
 BELLY_CLEARANCE = 0.003  # m: a body underside this close to the ground rests on it
 STEP_LIMIT_TOL = 5e-4  # m: a step height lowered by less than this is not reported
 TILT_STEPS = 2  # per degree: the limiter's attitude grid (its cache hits while it creeps)
-SPEC_DECIMALS = 3  # m, the limiter's grid for heights and plane slopes
-ROT_DECIMALS = 6
+SPEC_DECIMALS = 3  # the limiter's grid for heights (m) and plane slopes: to a thousandth
+ROT_DECIMALS = 6  # and for the attitude matrix
 IK_PULL_STEPS = 12  # bisection steps pulling an unreachable foot towards neutral
 
 
@@ -358,7 +351,7 @@ class GaitEngine:
             self._pending = None
         if self.feet is None:
             if sn.joints is None:
-                return self._hold_tick(t)
+                return hold_tick(t, self.sched.pattern, kinematics.feet_body(self.q))
             self.reset(sn.joints, t, sn.contacts)
             events.append("initialised from joint state")
         contacts = None if sn.contacts is None else np.asarray(sn.contacts, bool)
@@ -675,25 +668,6 @@ class GaitEngine:
         self.cap[i] = 1.0
 
     # the output
-    def _hold_tick(self, t: float) -> Tick:
-        z = np.zeros(N_LEGS)
-        return Tick(
-            t=t,
-            q=None,
-            modes=[LegMode.LEG_MODE_STANCE] * N_LEGS,
-            swing=np.zeros(N_LEGS, bool),
-            phase=z,
-            event_in=z.copy(),
-            margin=-math.inf,
-            transitioning=False,
-            clamp_reason="",
-            gait=self.sched.pattern,
-            feet=kinematics.feet_body(self.q),
-            twist=np.zeros(3),
-            mode="waiting for joint state",
-            events=[],
-        )
-
     def _tick(self, t: float, blocked, state_ok: bool, events: list[str], com_l) -> Tick:
         sched = self.sched
         swing = sched.swing.copy()
@@ -704,7 +678,7 @@ class GaitEngine:
         return Tick(
             t=t,
             q=self.q.copy(),
-            modes=self._leg_modes(t, blocked, swing),
+            modes=leg_modes(sched, t, blocked, swing),
             swing=swing,
             phase=phase,
             event_in=event_in,
@@ -714,21 +688,10 @@ class GaitEngine:
             gait=sched.pattern,
             feet=self.feet.copy(),
             twist=self.v_exec.copy(),
-            mode=self._mode(state_ok),
+            mode=mode_name(self.action, state_ok, sched.stepping, self.recovering),
             events=events,
             strategy=self.strat.describe() if self.strat.level else "",
         )
-
-    def _leg_modes(self, t: float, blocked, swing) -> list[int]:
-        modes = []
-        for i in range(N_LEGS):
-            if blocked[i]:  # in stance, or a scrape early in a swing: go on
-                modes.append(LegMode.LEG_MODE_RELEASE)
-            elif swing[i] and self.sched.progress(i, t) >= SWING_MODE_FROM:
-                modes.append(LegMode.LEG_MODE_SWING)
-            else:
-                modes.append(LegMode.LEG_MODE_STANCE)
-        return modes
 
     def _clamp_reasons(self) -> list[str]:
         """What limits the walk now: the stride limiter, the strategy, the governor, the
@@ -745,12 +708,3 @@ class GaitEngine:
                 f" (femur range at body height {self.height.h:.3f} m)"
             )
         return reasons
-
-    def _mode(self, state_ok: bool) -> str:
-        if self.action in HALTING:
-            return "stopped" if self.action == "stop" else "sitting"
-        if not state_ok:
-            return "no joint state: holding"
-        if self.sched.stepping:
-            return "walking"
-        return "recovering: re-placing the feet" if self.recovering else "standing"

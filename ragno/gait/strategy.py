@@ -15,8 +15,9 @@ deterministic (time passed in):
   service too. The switches are judged against the plan the robot was executing when
   they were read (the engine passes the plan of the command in effect, at the time the
   reading stands for), not against the gait's present plan: in real time the robot
-  runs 50-120 ms behind the gait's clock, which made every liftoff look like an early
-  contact and every touchdown like a missed one.
+  runs behind the gait's clock (its state -> command -> next tick pipeline), and against
+  the present plan every liftoff would look like an early contact and every touchdown
+  like a missed one (`ragno.gait.readings`).
 * `StrategyPolicy` counts those events (one per leg, kind and step: the same contact seen
   by the engine and by the reflex service counts once). `strategy_events` of them within
   `strategy_window` seconds raise the caution level by one, up to `strategy_max_level`;

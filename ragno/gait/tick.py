@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ragno.gait.patterns import GaitPattern
+from ragno.gait.patterns import N_LEGS, GaitPattern
+from ragno.gait.scheduler import LegScheduler
+from ragno.msgs import LegMode
+
+SWING_MODE_FROM = 0.15  # swing progress from which the leg is sent as SWING: the
+# foot-switch reflex would otherwise catch the foot leaving
 
 
 @dataclass
@@ -51,3 +57,51 @@ class Tick:
     @property
     def stance(self) -> np.ndarray:
         return ~self.swing
+
+
+def hold_tick(t: float, gait: GaitPattern, feet: np.ndarray) -> Tick:
+    """The tick before the first joint state: hold, every leg in stance."""
+    z = np.zeros(N_LEGS)
+    return Tick(
+        t=t,
+        q=None,
+        modes=[LegMode.LEG_MODE_STANCE] * N_LEGS,
+        swing=np.zeros(N_LEGS, bool),
+        phase=z,
+        event_in=z.copy(),
+        margin=-math.inf,
+        transitioning=False,
+        clamp_reason="",
+        gait=gait,
+        feet=feet,
+        twist=np.zeros(3),
+        mode="waiting for joint state",
+        events=[],
+    )
+
+
+def leg_modes(sched: LegScheduler, t: float, blocked, swing) -> list[int]:
+    """Each leg's LegMode: RELEASE for a blocked leg (in stance, or a scrape early in a
+    swing: go on), SWING once the foot is clear of the ground, else STANCE."""
+    modes = []
+    for i in range(N_LEGS):
+        if blocked[i]:
+            modes.append(LegMode.LEG_MODE_RELEASE)
+        elif swing[i] and sched.progress(i, t) >= SWING_MODE_FROM:
+            modes.append(LegMode.LEG_MODE_SWING)
+        else:
+            modes.append(LegMode.LEG_MODE_STANCE)
+    return modes
+
+
+def mode_name(action: str, state_ok: bool, stepping: bool, recovering: bool) -> str:
+    """What the robot is doing, in words (Tick.mode)."""
+    if action == "stop":
+        return "stopped"
+    if action == "sit":
+        return "sitting"
+    if not state_ok:
+        return "no joint state: holding"
+    if stepping:
+        return "walking"
+    return "recovering: re-placing the feet" if recovering else "standing"
