@@ -223,7 +223,8 @@ def test_keys_are_channels_with_schemas_and_subscriptions_decode(
         _, log_time, data = client.received(joints_key)[-1]
         js = cls.FromString(data)
         assert len(js.position) == 18 and js.header.seq > 0
-        assert log_time == js.header.stamp.ToNanoseconds()  # the stack's clock
+        # Received on the stack's clock (to the last sim/clock, 20 ms here), not the wall's.
+        assert abs(log_time - js.header.stamp.ToNanoseconds()) <= 0.1e9, log_time
         img_ch = client.channel(keys.CAMERA_IMAGE.expr(robot_name))
         img = class_from_schema(img_ch["schemaName"], schema_bytes(img_ch)).FromString(
             client.received(keys.CAMERA_IMAGE.expr(robot_name))[-1][2]
@@ -293,11 +294,13 @@ class Robot:
 
 
 @pytest.mark.slow
-def test_teleop_twist_walks_the_sim_and_silence_stops_it(start_service, zsession, robot_name):
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+def test_teleop_twist_walks_the_sim_and_silence_stops_it(start_service, zsession, robot_name, mode):
     port = _free_port()
-    timeout_s = 0.5
-    sim = start_service("sim")
-    gait = start_service("gait")
+    timeout_s = 0.5  # wall seconds: a person's hand, in either time mode
+    time_flag = "--lockstep" if mode == "lockstep" else "--no-lockstep"
+    sim = start_service("sim", time_flag)
+    gait = start_service("gait", time_flag)
     fox = start_service("foxglove", "--port", str(port), "--timeout-s", str(timeout_s))
     robot = Robot(zsession, robot_name)
     client = FoxgloveClient(f"ws://127.0.0.1:{port}")

@@ -4,9 +4,11 @@ A key's channel is made on its first sample (topic = the Zenoh key, schema = the
 registry's type as a FileDescriptorSet of the type and its imports, as the recorder
 embeds it), so the Foxglove app decodes ragno.* types from the schema alone and shows
 foxglove.* types (CompressedImage, Log, ...) in their panels. The bytes go on as they
-came; the log time is the message's stamp on the stack's clock (sim time in simulation),
-the clock the derived transforms carry too. Nothing is parsed for a channel no client
-subscribes to. Keys the registry does not know are skipped and counted.
+came, unparsed, and only to channels a client subscribes to. The log time is the
+receive time on the stack's clock (sim time in simulation, to the last sim/clock; wall
+time on hardware): the clock the server tells the app and the derived transforms'
+stamps are on, so the panels agree, whichever clock a service stamps its health and log
+with. Keys the registry does not know are skipped and counted.
 
 The derived channels (/tf, /body_pose, /scene, ragno.view.foxglove_scene) are computed on
 a worker thread, never in a Zenoh callback: the geometry costs ~1 ms a joint state.
@@ -15,8 +17,10 @@ a worker thread, never in a Zenoh callback: the geometry costs ~1 ms a joint sta
 from __future__ import annotations
 
 import collections
+import itertools
 import threading
 import time
+from collections.abc import Callable
 
 import foxglove
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
@@ -53,15 +57,19 @@ def key_exprs(spec: str, robot: str) -> list[str]:
 class Channels:
     """The Zenoh callback side: `on_sample` forwards bytes to the key's channel."""
 
-    def __init__(self, context: foxglove.Context, derived_hz: float | None = 30.0, log=None):
-        self.context = context
-        self.log = log
+    def __init__(
+        self,
+        context: foxglove.Context,
+        clock_ns: Callable[[], int] = time.time_ns,
+        derived_hz: float | None = 30.0,
+        log=None,
+    ):
+        self.context, self.clock_ns, self.log = context, clock_ns, log
         self._lock = threading.Lock()  # channel creation from several Zenoh threads
         self._by_key: dict[str, tuple[foxglove.Channel, type | None, object] | None] = {}
-        self.forwarded = 0
-        self.unknown = 0
-        self.malformed = 0
-        self.last_stamp_ns: int | None = None
+        # Zenoh calls back from several threads: itertools.count is atomic, `x += 1` is not.
+        self._counts = {n: itertools.count(1) for n in ("forwarded", "unknown", "malformed")}
+        self.forwarded = self.unknown = self.malformed = 0
         self.deriver = Deriver(derived_hz) if derived_hz is not None else None
         # Declared from the start, so the app sees /tf and /scene before the robot moves.
         self._derived = (
@@ -111,30 +119,24 @@ class Channels:
     def forward(self, key: str, data: bytes) -> None:
         entry = self._channel_for(key)
         if entry is None:
-            self.unknown += 1
+            self.unknown = next(self._counts["unknown"])
             return
         ch, cls, derive_spec = entry
-        wanted = ch.has_sinks()
-        derive = derive_spec is not None and self._derived_wanted()
-        if not (wanted or derive):
+        now = self.clock_ns()
+        if ch.has_sinks():
+            ch.log(data, log_time=now)
+            self.forwarded = next(self._counts["forwarded"])
+        if derive_spec is None or not self._derived_wanted():
             return
         msg = cls()
         try:
             msg.ParseFromString(data)
         except (DecodeError, RuntimeError, ValueError):
-            self.malformed += 1  # passed on as it came: the app shows what is on the wire
-            msg = None
-        stamp = time_ns(msg) if msg is not None else None
-        if stamp is None:
-            stamp = self.last_stamp_ns if self.last_stamp_ns is not None else time.time_ns()
-        else:
-            self.last_stamp_ns = stamp
-        if wanted:
-            ch.log(data, log_time=stamp)
-            self.forwarded += 1
-        if derive and msg is not None:
-            self._queue.append((derive_spec, msg, stamp))
-            self._ready.set()
+            self.malformed = next(self._counts["malformed"])  # nothing to derive from
+            return
+        stamp = time_ns(msg)
+        self._queue.append((derive_spec, msg, now if stamp is None else stamp, now))
+        self._ready.set()
 
     # -- derived channels -------------------------------------------------------------
     def _derived_channel(self, topic: str, cls) -> foxglove.Channel:
@@ -164,7 +166,7 @@ class Channels:
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
-                spec, msg, stamp = self._queue.popleft()
+                spec, msg, stamp, log_time = self._queue.popleft()
             except IndexError:
                 self._ready.wait(WORKER_WAIT_S)
                 self._ready.clear()
@@ -176,5 +178,5 @@ class Channels:
                     self.log.warning("derived channels from %s failed: %s", spec.name, exc)
                 continue
             for topic, dmsg in out:
-                self._derived[topic].log(dmsg.SerializeToString(), log_time=stamp)
+                self._derived[topic].log(dmsg.SerializeToString(), log_time=log_time)
                 self.derived_sent += 1

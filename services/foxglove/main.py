@@ -74,7 +74,9 @@ def main(cfg: FoxgloveSettings, opts: NodeOptions) -> int:
     with Node("foxglove", opts, params=cfg) as node:
         context, clock = foxglove.Context(), server.StackClock()
         status = server.ClientStatus(node.log)
-        chans = Channels(context, cfg.derived_hz if cfg.derived else None, node.log).start()
+        chans = Channels(
+            context, clock.now_ns, cfg.derived_hz if cfg.derived else None, node.log
+        ).start()
         for name in ("forwarded", "unknown", "malformed", "derived_sent"):
             node.add_stat(name, lambda n=name: getattr(chans, n))
         teleop = _teleop(node, cfg, clock, status.warn)
@@ -89,7 +91,7 @@ def main(cfg: FoxgloveSettings, opts: NodeOptions) -> int:
             for _ in node.ticks(LOOP_HZ):
                 if teleop is not None and teleop.check():
                     node.log.info("teleop: no Twist for %.1f s, stopped", cfg.timeout_s)
-                srv.broadcast_time(int(clock.now() * 1e9))
+                srv.broadcast_time(clock.now_ns())
         finally:
             if teleop is not None:
                 teleop.release()  # leaving while driving: the robot stops

@@ -38,6 +38,9 @@ class StackClock:
             return sim[0]
         return time.time()
 
+    def now_ns(self) -> int:
+        return int(self.now() * 1e9)
+
 
 class ClientStatus:
     """A warning in the service's log and on the clients' screens (the app shows status)."""
