@@ -1,4 +1,4 @@
-"""Gait figures on the simulated robot (lockstep): speed, margin, current and drift per gait; slope tilt.
+"""Gait figures on the simulated robot (lockstep): speed, margin, current, drift; slope tilt.
 
     ragno bench gait [--json] [--duration S]
 

@@ -1,4 +1,4 @@
-"""Batch leg-IK throughput: vectorised ragno.robot.kinematics.leg_ik_batch vs a per-point math loop."""
+"""Batch leg-IK throughput: vectorised kinematics.leg_ik_batch vs a per-point math loop."""
 
 from __future__ import annotations
 
@@ -102,7 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(f"leg IK, {args.n} points ({out['reachable_fraction']:.1%} reachable)")
         print(
-            f"  numpy batch : {out['batch_solves_per_s']:>14,.0f} solves/s  ({t_batch * 1e3:.2f} ms)"
+            f"  numpy batch : {out['batch_solves_per_s']:>14,.0f} solves/s  "
+            f"({t_batch * 1e3:.2f} ms)"
         )
         print(
             f"  python loop : {out['loop_solves_per_s']:>14,.0f} solves/s  "

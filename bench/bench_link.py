@@ -1,4 +1,4 @@
-"""Serial link throughput: SET_REFS + STATE_REQUEST -> MEASUREMENT exchanges per second vs the 115200-baud limit.
+"""Serial link throughput: SET_REFS + STATE_REQUEST -> MEASUREMENT exchanges/s vs the baud limit.
 
 The host side is the bridge's own `SerialLink`; the robot side is the virtual robot
 (tests/virtual_robot.py) in its own process on a pty. A pty has no baud rate: bytes

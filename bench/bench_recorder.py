@@ -1,4 +1,4 @@
-"""Recorder throughput: the recorder's queue + writer thread vs a bare mcap writer on the same messages."""
+"""Recorder throughput: the recorder's queue and writer thread vs a bare mcap writer."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Per-call times of the geometry hot paths (stability, kinematics, robot) against their previous implementations.
+"""Per-call times of the geometry hot paths (stability, kinematics) against their previous versions.
 
     python bench/bench_stability.py [--json] [--repeat N] [--ticks N]
 

@@ -1,4 +1,4 @@
-"""Scenario files (docs/design.md §9): parse and validate YAML experiments; errors name the file and line.
+"""Scenario files (docs/design.md §9): YAML experiments parsed and validated; errors name the line.
 
     name: slope-walk
     terrain: {kind: slope, angle_deg: 10, axis: x, friction: 1.0, softness: 0.0}

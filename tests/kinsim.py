@@ -1,4 +1,4 @@
-"""A kinematic walk: the engine on a perfect robot (exact servos, feet never slip), recorded per tick.
+"""A kinematic walk: the engine on a perfect robot (exact servos, no foot slip), recorded per tick.
 
 For tests and figures that are about the gait itself, without physics: the body moves
 exactly by the executed twist, so stance feet must stay put in the world, and the

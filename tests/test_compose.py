@@ -1,4 +1,4 @@
-"""compose.yaml is valid Compose, designed as docs/design.md §8 says, and the parser checks files."""
+"""compose.yaml is valid Compose, designed as docs/design.md §8 says; the parser checks files."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`ragno run`: scenarios on the whole stack in lockstep (sim + gait over Zenoh), metrics, errors."""
+"""`ragno run`: scenarios on the whole stack in lockstep (sim + gait over Zenoh), metrics."""
 
 from __future__ import annotations
 

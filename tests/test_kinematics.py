@@ -1,4 +1,4 @@
-"""Tests of ragno.robot.kinematics: MD-H convention, FK/IK inverses, errors, mirror symmetry, eq 4."""
+"""Tests of ragno.robot.kinematics: MD-H convention, FK/IK inverses, errors, mirror symmetry."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`ragno up` with real processes: stop on SIGTERM, order, health gating, restarts, output, errors."""
+"""`ragno up` with real processes: SIGTERM stop, order, health gating, restarts, output, errors."""
 
 from __future__ import annotations
 
@@ -292,7 +292,8 @@ services:
   init:
     command: [python, -c, "import time; time.sleep(0.2); print('init done')"]
   db:
-    command: [python, -c, "import time, pathlib; time.sleep(0.6); pathlib.Path('{ready}').touch(); time.sleep(60)"]
+    command: [python, -c, "import time, pathlib; time.sleep(0.6);
+      pathlib.Path('{ready}').touch(); time.sleep(60)"]
     depends_on: {{init: {{condition: service_completed_successfully}}}}
     healthcheck:
       test: [CMD, python, -c, "import os, sys; sys.exit(not os.path.exists('{ready}'))"]
@@ -300,7 +301,8 @@ services:
       start_period: 10s
       start_interval: 100ms
   app:
-    command: [python, -c, "import os, time; print('db ready:', os.path.exists('{ready}'), flush=True); time.sleep(60)"]
+    command: [python, -c, "import os, time;
+      print('db ready:', os.path.exists('{ready}'), flush=True); time.sleep(60)"]
     depends_on: {{db: {{condition: service_healthy}}, init: {{condition: service_started}}}}
 """,
     )
@@ -376,7 +378,8 @@ def test_restart_always_restarts_a_clean_exit_and_output_is_prefixed(tmp_path):
         """
 services:
   tick: {command: [python, -c, "print('tick')"], restart: always}
-  a-long-name: {command: [python, -c, "import sys, time; print('to stderr', file=sys.stderr); time.sleep(60)"]}
+  a-long-name:
+    command: [python, -c, "import sys, time; print('to stderr', file=sys.stderr); time.sleep(60)"]
 """,
     )
     out = io.StringIO()
@@ -441,7 +444,8 @@ services:
   router:
     command: [ragno, router, --no-multicast, --listen, "tcp/127.0.0.1:{port}"]
     healthcheck:
-      test: [CMD, python, -c, "import socket; socket.create_connection(('127.0.0.1', {port}), 1).close()"]
+      test: [CMD, python, -c, "import socket;
+        socket.create_connection(('127.0.0.1', {port}), 1).close()"]
       interval: 1s
       start_period: 10s
       start_interval: 100ms

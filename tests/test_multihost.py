@@ -86,8 +86,9 @@ from ragno.runtime.node import NodeOptions, open_session
 robot, endpoint, seconds = sys.argv[1], sys.argv[2], float(sys.argv[3])
 s = open_session(NodeOptions(robot=robot, mode="client", connect=[endpoint]))
 poses = []
-sub = s.declare_subscriber(keys.TRUTH_POSE.expr(robot),
-                           lambda m: poses.append(codec.decode(keys.TRUTH_POSE, m.payload.to_bytes())))
+def on_pose(m):
+    poses.append(codec.decode(keys.TRUTH_POSE, m.payload.to_bytes()))
+sub = s.declare_subscriber(keys.TRUTH_POSE.expr(robot), on_pose)
 pub = s.declare_publisher(keys.CMD_VELOCITY.expr(robot))
 t_end = time.monotonic() + 60
 while not poses and time.monotonic() < t_end:

@@ -1,4 +1,4 @@
-"""`ragno replay` over real Zenoh: the recorded bytes on the (rewritten) keys, with the recorded timing."""
+"""`ragno replay` over real Zenoh: the recorded bytes on the (rewritten) keys, recorded timing."""
 
 from __future__ import annotations
 

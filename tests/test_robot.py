@@ -1,4 +1,4 @@
-"""Tests of ragno.robot.geometry: the one geometry (mounts, frames, masses, stance) and its conventions."""
+"""Tests of ragno.robot.geometry: the one geometry (mounts, frames, masses, stance), conventions."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests of ragno.robot.stability: support polygon, margin, CoM, and the adjacent-leg collision check."""
+"""Tests of ragno.robot.stability: support polygon, margin, CoM, adjacent-leg collision check."""
 
 from __future__ import annotations
 

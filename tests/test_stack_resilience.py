@@ -1,4 +1,4 @@
-"""Losing a service mid-walk: kill -9 the gait service; the robot holds, it restarts, walking resumes."""
+"""Losing a service mid-walk: kill -9 the gait; the robot holds, the gait restarts, walks on."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The live view: pure drawing functions, and `ragno view --save` over real Zenoh read back from the .rrd."""
+"""The live view: pure drawing functions; `ragno view --save` over Zenoh, read from the .rrd."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Test fixture: a virtual Ragno master on a pty, answering the serial protocol (until the simavr harness).
+"""Test fixture: a virtual Ragno master on a pty, answering the serial protocol (before simavr).
 
 NOT robot code. It speaks through `ragno.link.protocol` on the master side of a pty
 and publishes the slave side as a symlink (the path the bridge opens), so tests can
@@ -18,9 +18,10 @@ radio drops. Its model, deliberately simple:
   report WATCHDOG (and WATCHDOG_TRIPPED once) until the next servo order;
 * knobs: `silent` (read and drop everything), `watchdog_enabled`, `reply_delay_s`
   (every reply leaves that much later: a slow link), `max_requests_outstanding`
-  (observed: the most STATE_REQUESTs received and not yet answered at once), `inject(bytes)` (garbage towards the
-  host), `config_override` (fields the CONFIG_DATA answer reports differently, as a
-  robot with another configuration would), `received` (the orders it got).
+  (observed: the most STATE_REQUESTs received and not yet answered at once),
+  `inject(bytes)` (garbage towards the host), `config_override` (fields the CONFIG_DATA
+  answer reports differently, as a robot with another configuration would), `received`
+  (the orders it got).
 
 Pacing (`pace_baud`): a pty moves bytes instantly, so for honest throughput figures the
 robot delivers each frame only when its last byte would have crossed a UART at that

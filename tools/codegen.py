@@ -1,4 +1,4 @@
-"""Regenerates ragno/msgs from schemas/ (protobuf code and the key registry); --check finds drift."""
+"""Regenerates ragno/msgs from schemas/ (protobuf code, the key registry); --check finds drift."""
 
 from __future__ import annotations
 

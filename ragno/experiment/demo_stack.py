@@ -1,4 +1,4 @@
-"""The stack part of `make demo`: walk scenarios/demo.yaml on the sim, record MCAP and Rerun, summarise."""
+"""The stack part of `make demo`: walk scenarios/demo.yaml on the sim, record MCAP and Rerun."""
 
 from __future__ import annotations
 

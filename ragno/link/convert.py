@@ -1,4 +1,4 @@
-"""Robot units <-> serial frame units: angles <-> pulse widths, pots -> radians, accel/gyro ADC -> SI.
+"""Robot units <-> serial frame units: angles <-> pulses, pots -> radians, accel/gyro ADC -> SI.
 
 Every angle <-> pulse conversion goes through `ragno.robot.kinematics` (angles_to_pulses_us /
 pulses_us_to_angles, the only conversion). The sensors are modelled as follows (the

@@ -1,4 +1,4 @@
-"""MCAP helpers shared by the recorder, replay and tests: protobuf schemas, channel per key, reading and recovery.
+"""MCAP for the recorder, replay and tests: protobuf schemas, a channel per key, reading, recovery.
 
 Writing: `McapWriter` keeps one channel per topic (the Zenoh key) with the protobuf
 schema of the key's registry type embedded as a FileDescriptorSet (the type and all its

@@ -1,4 +1,4 @@
-"""Ragno's geometry and mass model in one place: kinematics, the MuJoCo model and the viewer read it."""
+"""Ragno's geometry and mass model, once: kinematics, the MuJoCo model and the viewer read it."""
 
 from __future__ import annotations
 

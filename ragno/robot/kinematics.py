@@ -336,7 +336,8 @@ def _describe(p, side: str, reason_code: int, q, leg: str | None) -> Unreachable
     reason = UnreachableError.REASONS[reason_code - 1]
     if reason == "dead_zone":
         r = math.hypot(x, y)
-        msg = f"{who}: foot point {pt} unreachable: inside the r < d dead zone (r={r:.4f} m < d={D} m)"
+        why = f"inside the r < d dead zone (r={r:.4f} m < d={D} m)"
+        msg = f"{who}: foot point {pt} unreachable: {why}"
     elif reason in ("beyond_reach", "too_close"):
         e = math.sqrt(max(x * x + y * y - D * D, 0.0))
         c = math.hypot(e - L1, z)

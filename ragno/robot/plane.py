@@ -1,4 +1,4 @@
-"""Plane geometry for planning and metrics: convex hulls, polygon distances, the robot's footprint."""
+"""Plane geometry for planning and metrics: convex hulls, polygon distances, the robot footprint."""
 
 from __future__ import annotations
 

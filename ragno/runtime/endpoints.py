@@ -1,4 +1,4 @@
-"""The Node's endpoints: typed publisher, queued inbox, latest-value holder (ragno.runtime.node creates them; imported from there too)."""
+"""The Node's endpoints: typed publisher, queued inbox, latest-value holder (ragno.runtime.node)."""
 
 from __future__ import annotations
 

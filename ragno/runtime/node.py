@@ -1,4 +1,4 @@
-"""The node runtime every service uses: Zenoh session, typed pub/sub, liveliness, params, health, stop.
+"""The node runtime of every service: Zenoh session, typed pub/sub, liveliness, params, health.
 
 A service's main is small:
 

@@ -1,4 +1,4 @@
-"""`ragno view`: the live Rerun view of the robot (legs, feet, support polygon, path, camera, plots).
+"""`ragno view`: the live Rerun view of the robot (legs, feet, support polygon, path, camera).
 
 Subscribes to the keys it draws, turns each message into rerun archetypes with the pure
 `ragno.view.draw.ViewModel` and logs them on the timeline `stack_time` (the messages'
