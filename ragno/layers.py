@@ -23,7 +23,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...], str], ...] = (
     (
         "engines",
         ("ragno.gait", "ragno.twin", "ragno.record", "ragno.view"),
-        "the gait engine, the MuJoCo robot, MCAP recording, the Rerun view",
+        "the gait engine, the MuJoCo robot, MCAP recording, the live views (Rerun, Foxglove)",
     ),
     ("launch", ("ragno.launch",), "compose.yaml as local processes, a Zenoh router"),
     ("experiment", ("ragno.experiment",), "scenarios run on the stack, their metrics, the demo"),
