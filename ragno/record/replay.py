@@ -25,6 +25,9 @@ from ragno.record import mcap_io
 from ragno.runtime.node import Node, add_node_args, node_options_from_args, run_main
 
 _SKIP_DEFAULT = (keys.HEALTH, keys.LOG)
+PROGRESS_EVERY_S = 1.0  # between progress lines
+MATCH_POLL_S = 0.05  # while waiting for subscribers
+LINK_SETTLE_S = 0.5  # after the first match, for the other peers' links
 
 
 def register(parser: argparse.ArgumentParser) -> None:
@@ -192,7 +195,8 @@ class Replayer:
         return True
 
 
-def main(args: argparse.Namespace) -> int:
+def _check_args(args: argparse.Namespace) -> None:
+    """ConfigError unless the file is a readable MCAP and the speed positive."""
     path = args.file
     try:
         with open(path, "rb") as f:
@@ -202,6 +206,49 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError(f"cannot read {path}: {exc.strerror}") from None
     if args.speed <= 0:
         raise ConfigError("--speed must be > 0")
+
+
+def _wait_for_subscribers(node: Node, rep: Replayer, seconds: float) -> None:
+    """Until a publisher has a subscriber, at most `seconds`."""
+    end = time.monotonic() + seconds
+    while not rep.matched() and time.monotonic() < end and not node.stopping:
+        node.sleep(MATCH_POLL_S)
+    node.sleep(LINK_SETTLE_S)  # matching is announced before every peer link is up
+
+
+class _Progress:
+    """A progress line on stderr at most every PROGRESS_EVERY_S (none with --quiet)."""
+
+    def __init__(self, rep: Replayer, total_s: str, pace: str, quiet: bool):
+        self.rep, self.total_s, self.pace, self.quiet = rep, total_s, pace, quiet
+        self.last = 0.0
+
+    def __call__(self) -> None:
+        now = time.monotonic()
+        if not self.quiet and now - self.last >= PROGRESS_EVERY_S:
+            self.last = now
+            rep = self.rep
+            print(
+                f"replay {rep.position_s:7.1f} / {self.total_s} s  {rep.total} messages  "
+                f"({self.pace})",
+                file=sys.stderr,
+                flush=True,
+            )
+
+
+def _print_result(rep: Replayer, passes: int, took: float, total_s, pace, rewrite) -> None:
+    print(
+        f"replayed {rep.total} messages on {len(rep.sent)} keys in {took:.2f} s "
+        f"({passes} pass{'es' if passes != 1 else ''}, recording {total_s} s, "
+        f"{pace}, worst lag {rep.lag_s * 1e3:.1f} ms){rewrite}"
+    )
+    for key, n in sorted(rep.sent.items()):
+        print(f"  {n:8d}  {key}")
+
+
+def main(args: argparse.Namespace) -> int:
+    _check_args(args)
+    path = args.file
     opts = node_options_from_args(args)
     original = recorded_robot(path)
     target = args.robot or original or opts.robot
@@ -210,14 +257,9 @@ def main(args: argparse.Namespace) -> int:
     duration = (info.end_ns - info.start_ns) * 1e-9 if info else None
     keep = KeyFilter(args.keys, original, args.with_health_log)
     with Node("replay", opts) as node:
+        rewrite_to = target if target != original else None
         rep = Replayer(
-            node,
-            path,
-            target if target != original else None,
-            keep,
-            args.speed,
-            args.as_fast_as_possible,
-            args.block,
+            node, path, rewrite_to, keep, args.speed, args.as_fast_as_possible, args.block
         )
         if info is not None:
             rep.declare_all(info.per_topic)
@@ -225,26 +267,13 @@ def main(args: argparse.Namespace) -> int:
         node.add_stat("position_s", lambda: rep.position_s)
         node.ready()
         if args.wait_subscribers > 0:
-            end = time.monotonic() + args.wait_subscribers
-            while not rep.matched() and time.monotonic() < end and not node.stopping:
-                node.sleep(0.05)
-            node.sleep(0.5)  # matching is announced before every peer link is up
-        t0, last = time.monotonic(), [0.0]
+            _wait_for_subscribers(node, rep, args.wait_subscribers)
+        t0 = time.monotonic()
         total_s = f"{duration:.1f}" if duration is not None else "?"
         pace = "as fast as possible" if args.as_fast_as_possible else f"x{args.speed:g}"
         rewrite = f" as robot {target}" if rep.robot else ""
         node.log.info("replaying %s (%s s, %s)%s", path, total_s, pace, rewrite)
-
-        def progress() -> None:
-            now = time.monotonic()
-            if not args.quiet and now - last[0] >= 1.0:
-                last[0] = now
-                print(
-                    f"replay {rep.position_s:7.1f} / {total_s} s  {rep.total} messages  ({pace})",
-                    file=sys.stderr,
-                    flush=True,
-                )
-
+        progress = _Progress(rep, total_s, pace, args.quiet)
         passes = 0
         while rep.play_once(progress):
             passes += 1
@@ -267,13 +296,7 @@ def main(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps(result, indent=2))
         else:
-            print(
-                f"replayed {rep.total} messages on {len(rep.sent)} keys in {took:.2f} s "
-                f"({passes} pass{'es' if passes != 1 else ''}, recording {total_s} s, "
-                f"{pace}, worst lag {rep.lag_s * 1e3:.1f} ms){rewrite}"
-            )
-            for key, n in sorted(rep.sent.items()):
-                print(f"  {n:8d}  {key}")
+            _print_result(rep, passes, took, total_s, pace, rewrite)
     return 0
 
 
