@@ -18,6 +18,7 @@ import pytest
 from conftest import wait_until
 from foxglove_client import SUBPROTOCOL, FoxgloveClient, schema_bytes, twist
 from google.protobuf.descriptor_pb2 import FileDescriptorSet
+from ragno.services.foxglove.channels import key_exprs
 from ragno.services.foxglove.teleop import (
     Teleop,
     TeleopLimits,
@@ -26,6 +27,7 @@ from ragno.services.foxglove.teleop import (
     parse_twist,
 )
 
+from ragno.config import ConfigError
 from ragno.msgs import (
     BodyPose,
     Clock,
@@ -134,6 +136,17 @@ def test_other_topics_schemas_and_malformed_messages_never_send():
     clock.t = 1.5
     t.message(1, 4, b"[]")
     assert t.rejected == 3 and len(warnings) == 5
+
+
+def test_keys_option_is_relative_absolute_and_without_overlaps():
+    assert key_exprs("", "r") == ["ragno/r/**"]
+    assert key_exprs("state/**, state/joints,truth/pose,state/**", "r") == [
+        "ragno/r/state/**",
+        "ragno/r/truth/pose",
+    ]
+    assert key_exprs("ragno/other/state/joints", "r") == ["ragno/other/state/joints"]
+    with pytest.raises(ConfigError, match="--keys 'a//b'"):
+        key_exprs("a//b", "r")
 
 
 # ------------------------------------------------------------------ the service

@@ -23,9 +23,11 @@ import time
 from collections.abc import Callable
 
 import foxglove
+import zenoh
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf.message import DecodeError
 
+from ragno.config import ConfigError
 from ragno.msgs import MESSAGE_TYPES, FrameTransforms, PoseInFrame
 from ragno.msgs.keyspec import ROOT, all_keys
 from ragno.msgs.stamps import time_ns
@@ -47,11 +49,23 @@ def protobuf_schema(type_name: str, cls=None) -> foxglove.Schema:
 
 
 def key_exprs(spec: str, robot: str) -> list[str]:
-    """The subscriptions for --keys: absolute, or relative to ragno/<robot>/."""
+    """The subscriptions for --keys: absolute, or relative to ragno/<robot>/; an expression
+    another one includes is dropped, so no message goes to a client twice."""
     parts = [p.strip() for p in spec.split(",") if p.strip()]
     if not parts:
         return [all_keys(robot)]
-    return [p if p.startswith(f"{ROOT}/") else f"{ROOT}/{robot}/{p}" for p in parts]
+    full = [p if p.startswith(f"{ROOT}/") else f"{ROOT}/{robot}/{p}" for p in parts]
+    try:
+        kes = [zenoh.KeyExpr(e) for e in dict.fromkeys(full)]
+    except Exception as exc:  # noqa: BLE001 - zenoh raises its own error type
+        raise ConfigError(f"--keys {spec!r}: {exc}") from None
+    return [
+        str(k)
+        for i, k in enumerate(kes)
+        if not any(
+            j != i and o.includes(k) and (not k.includes(o) or j < i) for j, o in enumerate(kes)
+        )
+    ]
 
 
 class Channels:
@@ -107,10 +121,6 @@ class Channels:
         )
         derive = self.deriver is not None and any(spec is s for s in DERIVED_INPUTS)
         return ch, MESSAGE_TYPES[spec.type_name], spec if derive else None
-
-    @property
-    def topics(self) -> list[str]:
-        return [k for k, v in self._by_key.items() if v is not None] + list(self._derived)
 
     # -- the Zenoh callback ---------------------------------------------------------
     def on_sample(self, sample) -> None:

@@ -71,6 +71,7 @@ def main(cfg: FoxgloveSettings, opts: NodeOptions) -> int:
     from ragno.services.foxglove import server
     from ragno.services.foxglove.channels import Channels, key_exprs
 
+    exprs = key_exprs(cfg.keys, opts.robot)  # a bad --keys fails before anything starts
     with Node("foxglove", opts, params=cfg) as node:
         context, clock = foxglove.Context(), server.StackClock()
         status = server.ClientStatus(node.log)
@@ -84,7 +85,7 @@ def main(cfg: FoxgloveSettings, opts: NodeOptions) -> int:
             context, cfg.host, cfg.port, f"ragno {opts.robot}", teleop
         )
         node.subscribe(keys.SIM_CLOCK, clock.on_clock)
-        for expr in key_exprs(cfg.keys, opts.robot):
+        for expr in exprs:
             node.raw_subscriber(expr, chans.on_sample)
         node.log.info("Foxglove: ws://%s:%d (robot %s)", cfg.host, srv.port, opts.robot)
         try:
