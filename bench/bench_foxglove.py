@@ -186,6 +186,7 @@ def run_mode(robot: str, port: int, seconds: float, speedup: float) -> dict:
         sub.undeclare()
         out = probe.figures()
         out["rate_hz"] = RATE_HZ * speedup
+        out["jpeg_kb"] = len(images[0]) / 1024
         out["achieved_hz"] = len(probe.sent) / seconds
         return out
     finally:
@@ -226,7 +227,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, r in modes.items():
         print(
             f"{name}: state/joints at {r['achieved_hz']:.0f} Hz (of {r['rate_hz']:.0f}) "
-            f"with the sim's other keys and a 320x240 JPEG at 1/{CAMERA_EVERY} of it, "
+            f"with the sim's other keys and a 320x240 JPEG ({r['jpeg_kb']:.0f} KiB) at "
+            f"1/{CAMERA_EVERY} of it, "
             f"{r['sent']} measured, {r['lost_ws']} not on the WebSocket"
         )
         for label, what in (
