@@ -474,6 +474,41 @@ def _service(
     name: str, raw: Any, project_dir: Path, interp: Mapping[str, str], names: list[str], path: Path
 ) -> Service:
     where = f"{path}: service {name!r}"
+    local = _local_overrides(name, raw, where)
+    eff = {**raw, **{k: v for k, v in local.items() if k != "environment"}}
+    compose_argv = _command(raw, where)
+    argv = _command(eff, where)
+    if not argv:
+        raise ComposeError(f"{where}: no command to run (give it `command:`)")
+    rewrite = _endpoint_rewriter(names + [str(raw["hostname"])] if raw.get("hostname") else names)
+    environment = _service_environment(raw, local, project_dir, interp, where)
+    depends = _depends_on(name, raw.get("depends_on") or {}, where)
+    profiles = _profiles(raw, where)
+    workdir = project_dir
+    if local.get("working_dir"):
+        workdir = (project_dir / str(local["working_dir"])).resolve()
+    return Service(
+        name=name,
+        argv=[rewrite(a) for a in local_program(argv[0]) + argv[1:]],
+        environment={k: rewrite(v) for k, v in environment.items()},
+        depends_on=depends,
+        restart=_restart(raw.get("restart"), where),
+        healthcheck=_healthcheck(eff.get("healthcheck"), where, rewrite),
+        profiles=profiles,
+        stop_signal=_signal(raw.get("stop_signal", "SIGTERM"), where),
+        stop_grace_period=(
+            duration(raw["stop_grace_period"], f"{where}.stop_grace_period")
+            if "stop_grace_period" in raw
+            else None
+        ),
+        working_dir=workdir,
+        compose_command=compose_argv,
+        has_build="build" in raw,
+    )
+
+
+def _local_overrides(name: str, raw: Any, where: str) -> dict:
+    """The service's x-ragno-local block, once its name and shape are checked."""
     if not _SERVICE_NAME.match(name):
         raise ComposeError(f"{where}: a service name may use only letters, digits, '.', '_', '-'")
     if not isinstance(raw, dict):
@@ -481,22 +516,24 @@ def _service(
     local = raw.get("x-ragno-local") or {}
     if not isinstance(local, dict) or set(local) - set(LOCAL_KEYS):
         raise ComposeError(f"{where}: x-ragno-local may set only {', '.join(LOCAL_KEYS)}")
-    eff = {**raw, **{k: v for k, v in local.items() if k != "environment"}}
     if "image" in raw and "build" not in raw and not ({"command", "entrypoint"} & set(local)):
         raise ComposeError(
             f"{where}: runs image {raw['image']!r}, which has no local "
             "equivalent; say what runs here with x-ragno-local: {command: [...]}"
         )
-    compose_argv = _argv(raw.get("entrypoint"), f"{where}.entrypoint") + _argv(
-        raw.get("command"), f"{where}.command"
-    )
-    argv = _argv(eff.get("entrypoint"), f"{where}.entrypoint") + _argv(
-        eff.get("command"), f"{where}.command"
-    )
-    if not argv:
-        raise ComposeError(f"{where}: no command to run (give it `command:`)")
-    rewrite = _endpoint_rewriter(names + [str(raw["hostname"])] if raw.get("hostname") else names)
+    return local
 
+
+def _command(svc: Mapping, where: str) -> list[str]:
+    """entrypoint + command of a service mapping."""
+    entrypoint = _argv(svc.get("entrypoint"), f"{where}.entrypoint")
+    return entrypoint + _argv(svc.get("command"), f"{where}.command")
+
+
+def _service_environment(
+    raw: dict, local: dict, project_dir: Path, interp: Mapping[str, str], where: str
+) -> dict[str, str]:
+    """env_file entries, then `environment`, then x-ragno-local's environment."""
     environment: dict[str, str] = {}
     env_files = raw.get("env_file") or []
     for item in [env_files] if isinstance(env_files, str | dict) else env_files:
@@ -509,9 +546,11 @@ def _service(
         environment.update(read_env_file(file, interp))
     environment.update(_environment(raw.get("environment"), f"{where}.environment", interp))
     environment.update(_environment(local.get("environment"), f"{where}.x-ragno-local", interp))
-    environment = {k: rewrite(v) for k, v in environment.items()}
+    return environment
 
-    deps_raw = raw.get("depends_on") or {}
+
+def _depends_on(name: str, deps_raw: Any, where: str) -> dict[str, Dependency]:
+    """depends_on in its list or mapping form, conditions checked."""
     if isinstance(deps_raw, list):
         depends = {str(d): Dependency() for d in deps_raw}
     elif isinstance(deps_raw, dict):
@@ -529,33 +568,15 @@ def _service(
         raise ComposeError(f"{where}: depends_on must be a list or a mapping")
     if name in depends:
         raise ComposeError(f"{where}: depends on itself")
+    return depends
 
+
+def _profiles(raw: dict, where: str) -> tuple[str, ...]:
     profiles = tuple(_strings(raw.get("profiles", []), f"{where}.profiles"))
     for p in profiles:
         if not _PROFILE_NAME.match(p):
             raise ComposeError(f"{where}: profile name {p!r} is not valid")
-
-    workdir = project_dir
-    if local.get("working_dir"):
-        workdir = (project_dir / str(local["working_dir"])).resolve()
-    return Service(
-        name=name,
-        argv=[rewrite(a) for a in local_program(argv[0]) + argv[1:]],
-        environment=environment,
-        depends_on=depends,
-        restart=_restart(raw.get("restart"), where),
-        healthcheck=_healthcheck(eff.get("healthcheck"), where, rewrite),
-        profiles=profiles,
-        stop_signal=_signal(raw.get("stop_signal", "SIGTERM"), where),
-        stop_grace_period=(
-            duration(raw["stop_grace_period"], f"{where}.stop_grace_period")
-            if "stop_grace_period" in raw
-            else None
-        ),
-        working_dir=workdir,
-        compose_command=compose_argv,
-        has_build="build" in raw,
-    )
+    return profiles
 
 
 def _endpoint_rewriter(hosts: list[str]):
