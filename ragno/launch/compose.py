@@ -369,6 +369,34 @@ def load(
     """Parse, interpolate, normalise and check a compose file. `env` overrides os.environ;
     `overrides` maps a service to keys merged into its x-ragno-local (not interpolated)."""
     path = Path(path).absolute()
+    raw = _read_yaml(path)
+    project_dir = path.resolve().parent
+    dotenv = project_dir / ".env"
+    # Compose: the shell's environment wins over .env, which only feeds interpolation.
+    interp = {**(read_env_file(dotenv) if dotenv.is_file() else {}), **os.environ, **(env or {})}
+    unset: set[str] = set()
+    raw = _interpolate_tree(raw, interp, path.name, unset)
+    for name, over in (overrides or {}).items():
+        _apply_override(raw, name, over, interp, path)
+    ext = raw.get("x-ragno") or {}
+    if not isinstance(ext, dict):
+        raise ComposeError(f"{path}: x-ragno must be a mapping")
+    names = list(raw["services"])
+    services = {n: _service(n, raw["services"][n], project_dir, interp, names, path) for n in names}
+    _check_dependencies(services, path)
+    defaults = tuple(_strings(ext.get("default_profiles", []), f"{path}: x-ragno.default_profiles"))
+    project = Project(path, services, defaults)
+    for p in defaults:
+        if p not in project.known_profiles:
+            raise ComposeError(
+                f"{path}: x-ragno.default_profiles names {p!r}, which no service has"
+            )
+    project.warnings = [f"variable {v} is not set; using an empty string" for v in sorted(unset)]
+    return project
+
+
+def _read_yaml(path: Path) -> dict:
+    """The file's YAML: a mapping with a non-empty `services` mapping, else ComposeError."""
     if not path.is_file():
         raise ComposeError(f"compose file {path} not found")
     try:
@@ -381,30 +409,27 @@ def load(
         or not raw["services"]
     ):
         raise ComposeError(f"{path}: expected a mapping with a non-empty 'services' mapping")
-    project_dir = path.resolve().parent
-    dotenv = project_dir / ".env"
-    # Compose: the shell's environment wins over .env, which only feeds interpolation.
-    interp = {**(read_env_file(dotenv) if dotenv.is_file() else {}), **os.environ, **(env or {})}
-    unset: set[str] = set()
-    raw = _interpolate_tree(raw, interp, path.name, unset)
-    for name, over in (overrides or {}).items():
-        if name not in raw["services"] or not isinstance(raw["services"][name], dict):
-            raise ComposeError(f"{path}: override for unknown service {name!r}")
-        local = dict(raw["services"][name].get("x-ragno-local") or {})
-        if "environment" in over:
-            over = {
-                **over,
-                "environment": {
-                    **_environment(local.get("environment"), f"{name} x-ragno-local", interp),
-                    **_environment(over["environment"], f"{name} override", interp),
-                },
-            }
-        raw["services"][name] = {**raw["services"][name], "x-ragno-local": {**local, **over}}
-    ext = raw.get("x-ragno") or {}
-    if not isinstance(ext, dict):
-        raise ComposeError(f"{path}: x-ragno must be a mapping")
-    names = list(raw["services"])
-    services = {n: _service(n, raw["services"][n], project_dir, interp, names, path) for n in names}
+    return raw
+
+
+def _apply_override(raw: dict, name: str, over: Mapping, interp: Mapping[str, str], path: Path):
+    """Merge `over` into service `name`'s x-ragno-local (environments merged key by key)."""
+    if name not in raw["services"] or not isinstance(raw["services"][name], dict):
+        raise ComposeError(f"{path}: override for unknown service {name!r}")
+    local = dict(raw["services"][name].get("x-ragno-local") or {})
+    if "environment" in over:
+        over = {
+            **over,
+            "environment": {
+                **_environment(local.get("environment"), f"{name} x-ragno-local", interp),
+                **_environment(over["environment"], f"{name} override", interp),
+            },
+        }
+    raw["services"][name] = {**raw["services"][name], "x-ragno-local": {**local, **over}}
+
+
+def _check_dependencies(services: dict[str, Service], path: Path) -> None:
+    """Every dependency exists, a healthy one has a healthcheck, and there is no cycle."""
     for name, svc in services.items():
         for dep, spec in svc.depends_on.items():
             if dep not in services:
@@ -418,15 +443,6 @@ def load(
         topological_order(services)
     except ComposeError as exc:
         raise ComposeError(f"{path}: {exc}") from None
-    defaults = tuple(_strings(ext.get("default_profiles", []), f"{path}: x-ragno.default_profiles"))
-    project = Project(path, services, defaults)
-    for p in defaults:
-        if p not in project.known_profiles:
-            raise ComposeError(
-                f"{path}: x-ragno.default_profiles names {p!r}, which no service has"
-            )
-    project.warnings = [f"variable {v} is not set; using an empty string" for v in sorted(unset)]
-    return project
 
 
 def _strings(value: Any, where: str) -> list[str]:
