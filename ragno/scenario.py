@@ -459,67 +459,79 @@ def _terrain(doc, source: str, line: int) -> Terrain:
     return Terrain(**vals)
 
 
+_EVENT_KEYS = ("t", "velocity", "gait", "action", "goal")
+_EVENT_T = FieldSpec("float", 0.0, MAX_DURATION, required=True)
+
+
 def _timeline(doc, duration: float, source: str, line: int) -> tuple[Event, ...]:
     if not isinstance(doc, list):
         raise ScenarioError(source, line, "timeline must be a list of events")
     events, last_t = [], 0.0
-    ev_specs = {
-        "t": FieldSpec("float", 0.0, MAX_DURATION, required=True),
-        "velocity": None,
-        "gait": None,
-        "action": None,
-        "goal": None,
-    }
     for item, iline in zip(doc, doc.lines, strict=True):
-        if not isinstance(item, dict):
-            raise ScenarioError(
-                source,
-                iline,
-                "a timeline event is a mapping with t and velocity, gait, action or goal",
-            )
-        for key in item:
-            if key not in ev_specs:
-                raise ScenarioError(
-                    source,
-                    item.lines[key],
-                    f"unknown key {key!r} in a timeline event; known: {', '.join(ev_specs)}",
-                )
-        if "t" not in item:
-            raise ScenarioError(source, item.line, "a timeline event needs t")
-        t = _value(ev_specs["t"], item["t"], lambda i=item: (i.lines["t"], source), "t")
-        if t < last_t:
-            raise ScenarioError(
-                source,
-                item.lines["t"],
-                f"t: {t} is before the previous event ({last_t}); events must be in time order",
-            )
-        if t > duration:
-            raise ScenarioError(
-                source, item.lines["t"], f"t: {t} is after the end of the scenario ({duration})"
-            )
+        _check_event_keys(item, source, iline)
+        t = _event_time(item, last_t, duration, source)
         last_t = t
-        kw: dict[str, Any] = {}
-        if "velocity" in item:
-            kw["velocity"] = Velocity(
-                **_section(item["velocity"], _VELOCITY, "velocity", source, item.lines["velocity"])
-            )
-        if "gait" in item:
-            kw["gait"] = _gait(item["gait"], "gait", source, item.lines["gait"], False)
-        if "action" in item:
-            kw["action"] = _value(
-                FieldSpec("str", choices=ACTIONS),
-                item["action"],
-                lambda i=item: (i.lines["action"], source),
-                "action",
-            )
-        if "goal" in item:
-            kw["goal"] = Goal(**_section(item["goal"], _GOAL, "goal", source, item.lines["goal"]))
-        if not kw:
-            raise ScenarioError(
-                source, item.line, "a timeline event needs velocity, gait, action or goal besides t"
-            )
-        events.append(Event(t=t, line=item.line, **kw))
+        events.append(Event(t=t, line=item.line, **_event_changes(item, source)))
     return tuple(events)
+
+
+def _check_event_keys(item, source: str, iline: int) -> None:
+    if not isinstance(item, dict):
+        raise ScenarioError(
+            source,
+            iline,
+            "a timeline event is a mapping with t and velocity, gait, action or goal",
+        )
+    for key in item:
+        if key not in _EVENT_KEYS:
+            raise ScenarioError(
+                source,
+                item.lines[key],
+                f"unknown key {key!r} in a timeline event; known: {', '.join(_EVENT_KEYS)}",
+            )
+    if "t" not in item:
+        raise ScenarioError(source, item.line, "a timeline event needs t")
+
+
+def _event_time(item, last_t: float, duration: float, source: str) -> float:
+    """The event's t: in time order after `last_t`, within the scenario's duration."""
+    t = _value(_EVENT_T, item["t"], lambda i=item: (i.lines["t"], source), "t")
+    if t < last_t:
+        raise ScenarioError(
+            source,
+            item.lines["t"],
+            f"t: {t} is before the previous event ({last_t}); events must be in time order",
+        )
+    if t > duration:
+        raise ScenarioError(
+            source, item.lines["t"], f"t: {t} is after the end of the scenario ({duration})"
+        )
+    return t
+
+
+def _event_changes(item, source: str) -> dict[str, Any]:
+    """What the event sets (velocity, gait, action, goal): at least one of them."""
+    kw: dict[str, Any] = {}
+    if "velocity" in item:
+        kw["velocity"] = Velocity(
+            **_section(item["velocity"], _VELOCITY, "velocity", source, item.lines["velocity"])
+        )
+    if "gait" in item:
+        kw["gait"] = _gait(item["gait"], "gait", source, item.lines["gait"], False)
+    if "action" in item:
+        kw["action"] = _value(
+            FieldSpec("str", choices=ACTIONS),
+            item["action"],
+            lambda i=item: (i.lines["action"], source),
+            "action",
+        )
+    if "goal" in item:
+        kw["goal"] = Goal(**_section(item["goal"], _GOAL, "goal", source, item.lines["goal"]))
+    if not kw:
+        raise ScenarioError(
+            source, item.line, "a timeline event needs velocity, gait, action or goal besides t"
+        )
+    return kw
 
 
 def _list(doc, what: str, source: str, line: int, most: int) -> list[tuple[Any, int]]:
