@@ -57,27 +57,7 @@ def run_demo(out_dir: str | None = None, scenario: str | None = None) -> int:
             progress=_Progress(),
         )
     summary = mcap_io.summary(mcap)
-    fp = metrics["final_pose"]
-    rows = [
-        ("distance walked", f"{metrics['distance_m']:.3f} m"),
-        (
-            "mean / steady speed",
-            f"{metrics['mean_speed_mps']:.3f} / {metrics['steady_speed_mps']:.3f} m/s",
-        ),
-        ("final pose", f"x {fp['x']:+.3f} m, y {fp['y']:+.3f} m, yaw {fp['yaw_deg']:+.1f} deg"),
-        ("max body tilt", f"{metrics['max_tilt_deg']:.1f} deg"),
-        ("min stability margin", f"{metrics['min_stability_margin_m']} m"),
-        ("fell", str(metrics["fell"])),
-        ("gait switches", f"{metrics['gait_switches']} (final {metrics['final_gait']})"),
-        ("supply current (est.)", f"{metrics['supply_current_a']} A"),
-        ("real-time factor", f"{metrics['rtf']:.2f}"),
-        (
-            "recorded messages",
-            f"{summary.messages} on {len(summary.per_topic)} channels"
-            if summary
-            else "file not finished",
-        ),
-    ]
+    rows = _summary_rows(metrics, summary)
     width = max(len(k) for k, _ in rows)
     print("\n== summary")
     for k, v in rows:
@@ -90,3 +70,26 @@ def run_demo(out_dir: str | None = None, scenario: str | None = None) -> int:
     if not ok:
         print("demo: something is missing or the robot fell; see the log above", file=sys.stderr)
     return 0 if ok else 1
+
+
+def _summary_rows(metrics: dict, summary) -> list[tuple[str, str]]:
+    """(label, value) of the run's figures and the recording's size."""
+    fp = metrics["final_pose"]
+    speeds = f"{metrics['mean_speed_mps']:.3f} / {metrics['steady_speed_mps']:.3f} m/s"
+    recorded = (
+        f"{summary.messages} on {len(summary.per_topic)} channels"
+        if summary
+        else "file not finished"
+    )
+    return [
+        ("distance walked", f"{metrics['distance_m']:.3f} m"),
+        ("mean / steady speed", speeds),
+        ("final pose", f"x {fp['x']:+.3f} m, y {fp['y']:+.3f} m, yaw {fp['yaw_deg']:+.1f} deg"),
+        ("max body tilt", f"{metrics['max_tilt_deg']:.1f} deg"),
+        ("min stability margin", f"{metrics['min_stability_margin_m']} m"),
+        ("fell", str(metrics["fell"])),
+        ("gait switches", f"{metrics['gait_switches']} (final {metrics['final_gait']})"),
+        ("supply current (est.)", f"{metrics['supply_current_a']} A"),
+        ("real-time factor", f"{metrics['rtf']:.2f}"),
+        ("recorded messages", recorded),
+    ]
