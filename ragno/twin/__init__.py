@@ -1,1 +1,1 @@
-"""The MuJoCo robot: model, servos, sensors, terrain, the engine sim and hil step."""
+"""The MuJoCo robot: model, servos, sensors, terrain, the engine sim and hil step, the settings."""

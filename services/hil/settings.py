@@ -10,6 +10,8 @@ from ragno.twin.settings import PhysicsSettings
 
 @dataclass
 class HilSettings(PhysicsSettings):
+    """`ragno hil`: the shared physics settings, the harness, the firmware images, the bridge."""
+
     sync_ms: float = param(
         2.0, min=1.0, max=100.0, help="harness <-> physics exchange period (simulated ms)"
     )

@@ -11,6 +11,8 @@ from ragno.twin.settings import PhysicsSettings
 
 @dataclass
 class SimSettings(PhysicsSettings):
+    """`ragno sim`: the shared physics settings, the command watchdog, camera, processes."""
+
     watchdog_ms: float = param(
         250.0, min=10.0, max=60000.0, help="hold the pose after this long without commands (sim ms)"
     )
