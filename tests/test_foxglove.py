@@ -1,4 +1,4 @@
-"""`ragno foxglove`: the robot's keys as Foxglove channels with schemas, and the Teleop panel's Twist.
+"""`ragno foxglove`: keys as Foxglove channels with schemas; the Teleop panel's Twist drives.
 
 Over real processes: the service on real Zenoh, a WebSocket client speaking the Foxglove
 protocol (tests/foxglove_client.py, subprotocol foxglove.sdk.v1) and, for teleop, the
