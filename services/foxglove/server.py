@@ -1,7 +1,8 @@
 """The Foxglove WebSocket server: capabilities, the client-publish listener, the stack clock.
 
 `start()` serves the channels of one foxglove.Context on host:port (the Foxglove SDK's
-server; subprotocols foxglove.sdk.v1 and the older foxglove.websocket.v1), with
+server: subprotocols foxglove.sdk.v1 and .v1.1; it refuses the older
+foxglove.websocket.v1, so the app must be a current one), with
 Capability.Time so the app's clock is the stack's (sim time in simulation, wall time on
 hardware), and Capability.ClientPublish (JSON) when teleop is on: the listener hands the
 client's channels and messages to ragno.services.foxglove.teleop.Teleop.
