@@ -56,7 +56,12 @@ from ragno.launch import compose
 from ragno.launch.compose import ComposeError, Plan, Service
 
 DEFAULT_GRACE = 3.0  # seconds between SIGTERM and SIGKILL, unless stop_grace_period
-BACKOFF = (0.5, 30.0)  # restart delay: first, doubling up to max; reset after 10 s up
+BACKOFF = (0.5, 30.0)  # restart delay: first, doubling up to max; reset after STABLE_S up
+STABLE_S = 10.0  # a service up this long before it exited was not failing quickly
+LEVEL_GRACE_MIN = 0.5  # s every dependency level gets to stop, even past the whole grace
+STOP_POLL_S = 0.02  # while waiting for a process to exit
+THREAD_JOIN_S = 2.0  # for a service's threads once its processes are gone
+OUTPUT_JOIN_S = 1.0  # for a service's output readers after it exited
 _COLORS = ("36", "33", "32", "35", "34", "31", "96", "93", "92", "95", "94", "91")
 _LINUX = sys.platform.startswith("linux")
 # Exec'd in front of each command: dies with the launcher even if it is SIGKILLed
@@ -138,7 +143,7 @@ class Stack:
                 and "NO_COLOR" not in os.environ
             )
         self._color = color
-        self._grace, self._backoff, self._abort = grace, backoff, abort_on_failure
+        self._grace_s, self._backoff, self._abort = grace, backoff, abort_on_failure
         self._cond = threading.Condition()
         self._write_lock = threading.Lock()
         self._units = {
@@ -241,48 +246,55 @@ class Stack:
             self._event(f"{self._stop_requested}: stopping")
         t0 = time.monotonic()
         for level in reversed(self.plan.levels()):
-            live = [self._units[n] for n in level if self._alive(self._units[n])]
-            for u in live:
-                self._kill(u, u.svc.stop_signal)
-            level_t = time.monotonic()
-            for u in live:
-                grace = (
-                    timeout
-                    if timeout is not None
-                    else (
-                        self._grace
-                        if self._grace is not None
-                        else u.svc.stop_grace_period
-                        if u.svc.stop_grace_period is not None
-                        else DEFAULT_GRACE
-                    )
-                )
-                # Every level gets a moment even when an earlier one used the whole grace.
-                until = max(t0 + grace, level_t + 0.5)
-                while self._alive(u) and time.monotonic() < until and not self._hurry:
-                    time.sleep(0.02)
-                if self._alive(u):
-                    self._event(
-                        f"{u.svc.name}: killing it (second signal)"
-                        if self._hurry
-                        else f"{u.svc.name} did not stop in {grace:g} s: killing it"
-                    )
-                    self._kill(u, signal.SIGKILL)
-        for u in self._units.values():  # leftovers: checks, children of exited leaders
-            self._kill(u, signal.SIGKILL, session_only=True)
-            with self._cond:
-                checks = list(u.checks)
-            for check in checks:
-                self._kill_pid(check.pid, signal.SIGKILL)
+            self._stop_level(level, t0, timeout)
+        self._kill_leftovers()
         for u in self._units.values():
             for t in u.threads:
-                t.join(timeout=2.0)
+                t.join(timeout=THREAD_JOIN_S)
         with self._cond:
             self._stopped = True
             self._cond.notify_all()
         _live_stacks.discard(self)
         self._event(f"stopped (exit code {self.exit_code})")
         return self.exit_code
+
+    def _grace(self, u: _Unit, timeout: float | None) -> float:
+        """Seconds `u` gets between its stop signal and SIGKILL."""
+        if timeout is not None:
+            return timeout
+        if self._grace_s is not None:
+            return self._grace_s
+        return u.svc.stop_grace_period if u.svc.stop_grace_period is not None else DEFAULT_GRACE
+
+    def _stop_level(self, level, t0: float, timeout: float | None) -> None:
+        """Signal every live service of one dependency level, then SIGKILL what outlives its
+        grace (counted from the start of the stop, t0)."""
+        live = [self._units[n] for n in level if self._alive(self._units[n])]
+        for u in live:
+            self._kill(u, u.svc.stop_signal)
+        level_t = time.monotonic()
+        for u in live:
+            grace = self._grace(u, timeout)
+            # Every level gets a moment even when an earlier one used the whole grace.
+            until = max(t0 + grace, level_t + LEVEL_GRACE_MIN)
+            while self._alive(u) and time.monotonic() < until and not self._hurry:
+                time.sleep(STOP_POLL_S)
+            if self._alive(u):
+                self._event(
+                    f"{u.svc.name}: killing it (second signal)"
+                    if self._hurry
+                    else f"{u.svc.name} did not stop in {grace:g} s: killing it"
+                )
+                self._kill(u, signal.SIGKILL)
+
+    def _kill_leftovers(self) -> None:
+        """SIGKILL what is left: running health checks, children of exited leaders."""
+        for u in self._units.values():
+            self._kill(u, signal.SIGKILL, session_only=True)
+            with self._cond:
+                checks = list(u.checks)
+            for check in checks:
+                self._kill_pid(check.pid, signal.SIGKILL)
 
     def __enter__(self) -> Stack:
         return self.start()
@@ -314,21 +326,9 @@ class Stack:
             quick_failures = 0
             while True:
                 t_start = time.monotonic()
-                started = self._spawn(u)
-                if started is None:
+                code = self._run_once(u)
+                if code is None:
                     return
-                code = u.proc.wait() if started else 127
-                self._kill(u, signal.SIGKILL, session_only=True)  # as Docker ends a container
-                for t in u.threads:
-                    if t.name.endswith("-out"):
-                        t.join(timeout=1.0)
-                with self._cond:
-                    u.healthy = False
-                    u.state = "exited"
-                    self._cond.notify_all()
-                    if self._stopping:
-                        u.state = "stopped"
-                        return
                 again = u.svc.restart.should_restart(code, u.restarts)
                 self._event(
                     f"{u.svc.name} {_exit_text(code)}"
@@ -341,17 +341,9 @@ class Stack:
                 if not again:
                     self._finish(u, code)
                     return
-                quick_failures = 0 if time.monotonic() - t_start >= 10.0 else quick_failures + 1
-                delay = min(self._backoff[0] * 2 ** max(quick_failures - 1, 0), self._backoff[1])
-                u.restarts += 1
-                limit = f"/{u.svc.restart.max_retries}" if u.svc.restart.max_retries else ""
-                self._event(
-                    f"{u.svc.name} restarting in {delay:.1f} s "
-                    f"(restart {u.restarts}{limit}, {u.svc.restart})"
-                )
-                with self._cond:
-                    u.state = "restarting"
-                if self._stop_evt.wait(delay):
+                up_s = time.monotonic() - t_start
+                quick_failures = 0 if up_s >= STABLE_S else quick_failures + 1
+                if self._stop_evt.wait(self._restart_delay(u, quick_failures)):
                     return
         except Exception as exc:  # noqa: BLE001 - a launcher bug must still end the stack cleanly
             self._event(f"{u.svc.name}: launcher error: {exc!r}")
@@ -360,6 +352,39 @@ class Stack:
             with self._cond:
                 u.done = True
                 self._cond.notify_all()
+
+    def _run_once(self, u: _Unit) -> int | None:
+        """Start the service and wait for it to exit: its exit code (127: could not start),
+        or None when the stack is stopping."""
+        started = self._spawn(u)
+        if started is None:
+            return None
+        code = u.proc.wait() if started else 127
+        self._kill(u, signal.SIGKILL, session_only=True)  # as Docker ends a container
+        for t in u.threads:
+            if t.name.endswith("-out"):
+                t.join(timeout=OUTPUT_JOIN_S)
+        with self._cond:
+            u.healthy = False
+            u.state = "exited"
+            self._cond.notify_all()
+            if self._stopping:
+                u.state = "stopped"
+                return None
+        return code
+
+    def _restart_delay(self, u: _Unit, quick_failures: int) -> float:
+        """Count the restart and announce it; the backoff before it, s."""
+        delay = min(self._backoff[0] * 2 ** max(quick_failures - 1, 0), self._backoff[1])
+        u.restarts += 1
+        limit = f"/{u.svc.restart.max_retries}" if u.svc.restart.max_retries else ""
+        self._event(
+            f"{u.svc.name} restarting in {delay:.1f} s "
+            f"(restart {u.restarts}{limit}, {u.svc.restart})"
+        )
+        with self._cond:
+            u.state = "restarting"
+        return delay
 
     def _finish(self, u: _Unit, code: int, fatal: str | None = None) -> None:
         with self._cond:
