@@ -1,4 +1,4 @@
-"""The bridge's unit conversions: angles <-> pulses, pots -> radians, accelerometer and gyro, calibration files."""
+"""Frames <-> units (ragno.link.convert): angles, pulses, pots, accelerometer, gyro, calibration."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The recorder over real Zenoh: nothing dropped at stack rates and in a burst, kill -9 recovery, schemas, rerun."""
+"""The recorder over real Zenoh: nothing dropped at rate or in a burst, kill -9 recovery, schemas."""
 
 from __future__ import annotations
 

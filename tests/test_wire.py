@@ -1,4 +1,4 @@
-"""ragno.runtime.wire and the sim's wire-built state: byte for byte what protobuf's SerializeToString writes."""
+"""ragno.runtime.wire and the sim's state bytes: byte for byte what protobuf itself writes."""
 
 from __future__ import annotations
 
