@@ -1,4 +1,4 @@
-"""The bridge service over real Zenoh and a real pty: a `ragno bridge` process, the virtual robot."""
+"""The bridge service over real Zenoh and a real pty: `ragno bridge` and the virtual robot."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The bridge's serial link alone: request/response, resync, missing and vanishing devices, bench."""
+"""The bridge's serial link alone: request/response, resync, missing or vanishing devices, bench."""
 
 from __future__ import annotations
 

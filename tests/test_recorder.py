@@ -1,4 +1,4 @@
-"""The recorder over real Zenoh: nothing dropped at rate or in a burst, kill -9 recovery, schemas."""
+"""The recorder over real Zenoh: none dropped at rate or in a burst, kill -9 recovery, schemas."""
 
 from __future__ import annotations
 
