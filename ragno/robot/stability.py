@@ -55,6 +55,8 @@ _PAIRS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 # this size (48 KB), which stay in cache and reuse freed memory; larger temporaries come
 # from fresh pages whose faults cost more than the arithmetic.
 _CHUNK = 6144
+_FLOAT_PATH_POSES = 4  # up to this many poses in plain Python floats (the guard's tick)
+_ALL_AT_ONCE = 4096  # side tests (poses x edges x feet) done in one numpy expression
 
 
 def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -98,7 +100,12 @@ def polygon_margin(point, feet, contact=None) -> np.ndarray:
         if len(keep) < 3:
             return np.full(shape, -np.inf)
         f0, f1, c, n = f0[:, keep], f1[:, keep], c[:, keep], len(keep)
-        if nb <= 4 and np.isfinite(f0).all() and np.isfinite(f1).all() and np.isfinite(xb).all():
+        if (
+            nb <= _FLOAT_PATH_POSES
+            and np.isfinite(f0).all()
+            and np.isfinite(f1).all()
+            and np.isfinite(xb).all()
+        ):
             # one pose a tick (the guard): plain floats, the same operations, none of
             # numpy's per-call overhead on arrays this small
             return np.array(
@@ -168,7 +175,7 @@ def _margin_rows(x0, x1, f0, f1, c, scale: float, ii, jj) -> np.ndarray:
     length = np.sqrt(e0 * e0 + e1 * e1)  # = np.linalg.norm, bit for bit
     # side[b, m, k]: cross(e, f_k - a) >= 0 means foot k is left of (or on) edge m
     thr = -1e-12 * scale * scale
-    if len(e0) * len(ii) * n <= 4096:  # a few poses: all at once, fewest numpy calls
+    if len(e0) * len(ii) * n <= _ALL_AT_ONCE:  # a few poses: all at once, fewest numpy calls
         side = e0[:, :, None] * (f1[:, None, :] - a1[:, :, None]) - e1[:, :, None] * (
             f0[:, None, :] - a0[:, :, None]
         )
