@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from conftest import wait_until
 from foxglove_client import SUBPROTOCOL, FoxgloveClient, schema_bytes, twist
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf.descriptor_pb2 import FileDescriptorSet
 from ragno.services.foxglove.channels import key_exprs
 from ragno.services.foxglove.teleop import (
@@ -33,6 +34,7 @@ from ragno.msgs import (
     Clock,
     CompressedImage,
     FootContacts,
+    FrameTransforms,
     JointState,
     keys,
 )
@@ -319,6 +321,10 @@ def test_teleop_twist_walks_the_sim_and_silence_stops_it(start_service, zsession
     client = FoxgloveClient(f"ws://127.0.0.1:{port}")
     try:
         assert wait_until(lambda: len(robot.poses) > 20, 30), sim.output()[-2000:]
+        # What the 3D panel draws, from the real sim: the transforms and the scene.
+        assert wait_until(lambda: {"/tf", "/scene"} <= client.topics(), 5)
+        client.subscribe("/tf")
+        client.subscribe("/scene")
         cid = client.advertise("/cmd_vel", TWIST)
         assert wait_until(lambda: "clientPublish" in client.server_info["capabilities"], 5)
         x0, t_start = robot.x(), time.monotonic()
@@ -344,6 +350,14 @@ def test_teleop_twist_walks_the_sim_and_silence_stops_it(start_service, zsession
         assert abs(robot.x_at(time.monotonic()) - robot.x_at(t)) < 0.005
         assert any("not finite" in s.get("message", "") for s in client.statuses)
         assert "teleop: no Twist for 0.5 s, stopped" in fox.output()
+        frames = {
+            (t.parent_frame_id, t.child_frame_id)
+            for _, _, data in client.received("/tf")
+            for t in FrameTransforms.FromString(data).transforms
+        }
+        assert {("world", "body"), ("lf_tibia", "lf_foot"), ("body", "camera")} <= frames
+        scene = SceneUpdate.FromString(client.received("/scene")[-1][2])
+        assert {e.id for e in scene.entities} == {"robot", "support_polygon"}
     finally:
         client.close()
     for svc in (fox, gait, sim):
