@@ -314,7 +314,8 @@ def test_teleop_twist_walks_the_sim_and_silence_stops_it(start_service, zsession
     port = _free_port()
     timeout_s = 0.5  # wall seconds: a person's hand, in either time mode
     time_flag = "--lockstep" if mode == "lockstep" else "--no-lockstep"
-    sim = start_service("sim", time_flag)
+    camera = mode == "realtime"  # the Image panel's feed, rendered once (10 Hz) in real time
+    sim = start_service("sim", time_flag, env={"RAGNO_SIM_CAMERA": str(camera).lower()})
     gait = start_service("gait", time_flag)
     fox = start_service("foxglove", "--port", str(port), "--timeout-s", str(timeout_s))
     robot = Robot(zsession, robot_name)
@@ -325,6 +326,10 @@ def test_teleop_twist_walks_the_sim_and_silence_stops_it(start_service, zsession
         assert wait_until(lambda: {"/tf", "/scene"} <= client.topics(), 5)
         client.subscribe("/tf")
         client.subscribe("/scene")
+        image_key = keys.CAMERA_IMAGE.expr(robot_name)
+        if camera:
+            assert wait_until(lambda: client.channel(image_key) is not None, 10)
+            client.subscribe(image_key)
         cid = client.advertise("/cmd_vel", TWIST)
         assert wait_until(lambda: "clientPublish" in client.server_info["capabilities"], 5)
         x0, t_start = robot.x(), time.monotonic()
@@ -332,15 +337,15 @@ def test_teleop_twist_walks_the_sim_and_silence_stops_it(start_service, zsession
         # with a malformed message in the middle that must not reach the gait.
         while time.monotonic() - t_start < 4.0:
             client.publish(cid, twist(1.0, 0.0, 0.0))
-            if abs(time.monotonic() - t_start - 2.0) < 0.05:
+            t_last = time.monotonic()  # CLOCK_MONOTONIC: the same clock in every process
+            if abs(t_last - t_start - 2.0) < 0.05:
                 client.publish(cid, b'{"linear": {"x": NaN}}')
             time.sleep(0.1)
-        t_release = time.monotonic()
         walked = robot.x() - x0
         assert walked > 0.15, (walked, gait.output()[-2000:], fox.output()[-2000:])
         assert wait_until(lambda: robot.cmds and robot.cmds[-1][1:] == (0.0, 0.0, 0.0), 3)
-        t_stop_cmd = robot.cmds[-1][0]
-        assert timeout_s - 0.1 < t_stop_cmd - t_release < timeout_s + 0.3
+        # The stop comes timeout_s after the last Twist (+ the 50 ms check and delivery).
+        assert timeout_s <= robot.cmds[-1][0] - t_last < timeout_s + 0.5
         # Every command the gait got: the limited Twist or the stop, nothing else.
         assert {c[1:] for c in robot.cmds} == {(0.15, 0.0, 0.0), (0.0, 0.0, 0.0)}
         # The robot stops: it decelerates for a moment, then stands.
@@ -358,6 +363,10 @@ def test_teleop_twist_walks_the_sim_and_silence_stops_it(start_service, zsession
         assert {("world", "body"), ("lf_tibia", "lf_foot"), ("body", "camera")} <= frames
         scene = SceneUpdate.FromString(client.received("/scene")[-1][2])
         assert {e.id for e in scene.entities} == {"robot", "support_polygon"}
+        if camera:
+            img = CompressedImage.FromString(client.received(image_key)[-1][2])
+            assert img.format == "jpeg"
+            assert cv2.imdecode(np.frombuffer(img.data, np.uint8), cv2.IMREAD_COLOR) is not None
     finally:
         client.close()
     for svc in (fox, gait, sim):
