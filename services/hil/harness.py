@@ -16,6 +16,7 @@ talks on its stdin/stdout, one exchange per sync period of simulated time:
 from __future__ import annotations
 
 import fcntl
+import glob
 import shutil
 import subprocess
 import tempfile
@@ -38,8 +39,9 @@ LEG_ELF = FIRMWARE_DIR / "build" / "leg.elf"
 TESTFW_MASTER = HIL_DIR / "build" / "testfw-master.elf"
 TESTFW_LEG = HIL_DIR / "build" / "testfw-leg.elf"
 TESTFW_BOARD = HIL_DIR / "testfw" / "board.conf"
-SIMAVR_LIB = Path("/usr/lib/x86_64-linux-gnu/libsimavr.a")
-SIMAVR_HEADER = Path("/usr/include/simavr/sim_avr.h")
+# Where a Debian-style install puts simavr when pkg-config does not know it (any multiarch).
+SIMAVR_LIB_GLOBS = ("/usr/lib/*/libsimavr.a", "/usr/lib/libsimavr.a", "/usr/local/lib/libsimavr.a")
+SIMAVR_HEADER_DIRS = ("/usr/include/simavr", "/usr/local/include/simavr")
 N_SERVOS, N_LEGS = 18, 6
 SKIP_REASON = "simavr/avr-gcc not installed (make test installs them)"
 
@@ -48,10 +50,36 @@ class HarnessError(RuntimeError):
     """The harness could not be built or started, or it died."""
 
 
+def _pkg_config(*args: str) -> str | None:
+    """pkg-config's answer about simavr, None when pkg-config or simavr.pc is missing."""
+    if shutil.which("pkg-config") is None:
+        return None
+    r = subprocess.run(["pkg-config", *args, "simavr"], capture_output=True, text=True)
+    return r.stdout.strip() if r.returncode == 0 else None
+
+
+def _simavr_lib_found() -> bool:
+    """libsimavr.a where pkg-config says, else in the usual library folders (as hil/Makefile)."""
+    libdir = _pkg_config("--variable=libdir")
+    if libdir and (Path(libdir) / "libsimavr.a").exists():
+        return True
+    return any(glob.glob(pattern) for pattern in SIMAVR_LIB_GLOBS)
+
+
+def _simavr_header_found() -> bool:
+    """sim_avr.h in pkg-config's include folders, else in the usual ones."""
+    flags = _pkg_config("--cflags-only-I") or ""
+    dirs = [f[2:] for f in flags.split() if f.startswith("-I")] + list(SIMAVR_HEADER_DIRS)
+    return any((Path(d) / "sim_avr.h").exists() for d in dirs)
+
+
 def tools_missing() -> list[str]:
     """What of avr-gcc / simavr is missing on this machine (empty: all there)."""
     missing = [t for t in ("avr-gcc", "make", "cc") if shutil.which(t) is None]
-    missing += [str(p) for p in (SIMAVR_LIB, SIMAVR_HEADER) if not p.exists()]
+    if not _simavr_lib_found():
+        missing.append("libsimavr.a (libsimavr-dev)")
+    if not _simavr_header_found():
+        missing.append("sim_avr.h (libsimavr-dev)")
     return missing
 
 
