@@ -114,6 +114,8 @@ def pytest_sessionstart(session):
     missing = [t for t in ("avr-gcc", "clang", "ip") if shutil.which(t) is None]
     if not Path("/usr/include/simavr/sim_avr.h").is_file():
         missing.append("libsimavr-dev")
+    if not Path("/usr/bin/chromium").is_file():
+        missing.append("chromium (the console's browser tests)")
     if os.geteuid() != 0:
         missing.append("root (network namespaces)")
     if missing:

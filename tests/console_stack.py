@@ -73,11 +73,19 @@ class ConsoleStack:
         return self.procs[name][1].read_text(errors="replace")
 
     def __enter__(self) -> ConsoleStack:
+        try:
+            return self._up()
+        except BaseException:
+            self.__exit__()  # what started is stopped, the Zenoh session closed
+            raise
+
+    def _up(self) -> ConsoleStack:
         import zenoh
 
         from ragno.msgs import keys
         from ragno.runtime import codec
 
+        self.workdir.mkdir(parents=True, exist_ok=True)
         self.session = zenoh.open(zenoh.Config())
         r = self.robot
 
