@@ -57,12 +57,14 @@ static void usage(FILE *f)
 "                   [--run-dir DIR | --pty-link PATH] [--legs N]\n"
 "                   [--quantum-us US] [--sync-us US] [--duration S]\n"
 "                   [--max-speed X] [--free-run [--pot-mv MV]]\n"
-"                   [--spi-simavr]\n"
+"                   [--spi-simavr] [--swap-cs A,B] [--dead-leg N ...]\n"
 "Runs the master and the legs in lockstep. The master's UART is a pty\n"
 "(DIR/tty links to it). Coupled mode (default) talks the line protocol of\n"
 "docs/hil.md on stdin/stdout: one T line per sync period, then waits for\n"
 "an S line (sensor inputs) or Q (quit). SPI bytes take 8 SCK periods as\n"
-"on the chip; --spi-simavr keeps simavr's fixed 100 us per byte.\n");
+"on the chip; --spi-simavr keeps simavr's fixed 100 us per byte.\n"
+"Faults for bring-up tests: --swap-cs A,B wires legs A and B to each\n"
+"other's chip select; --dead-leg N leaves leg N's controller silent.\n");
 }
 
 static double wall_s(void)
@@ -197,6 +199,20 @@ static void on_signal(int sig)
 	_exit(0);
 }
 
+/* --swap-cs A,B: legs A and B (0..5) on each other's chip select. */
+static int swap_cs(const char *arg)
+{
+	int a, b, t;
+
+	if (sscanf(arg, "%d,%d", &a, &b) != 2 || a < 0 || b < 0 ||
+	    a >= RP_NUM_LEGS || b >= RP_NUM_LEGS || a == b)
+		return -1;
+	t = sim.cs_of[a];
+	sim.cs_of[a] = sim.cs_of[b];
+	sim.cs_of[b] = t;
+	return 0;
+}
+
 static int parse(int argc, char **argv, opts_t *o)
 {
 	static const struct option lo[] = {
@@ -207,6 +223,7 @@ static int parse(int argc, char **argv, opts_t *o)
 		{ "duration", 1, 0, 'd' }, { "max-speed", 1, 0, 'x' },
 		{ "free-run", 0, 0, 'f' }, { "pot-mv", 1, 0, 'v' },
 		{ "spi-simavr", 0, 0, 'S' },
+		{ "swap-cs", 1, 0, 'w' }, { "dead-leg", 1, 0, 'D' },
 		{ "help", 0, 0, 'h' }, { 0, 0, 0, 0 },
 	};
 	int c;
@@ -216,6 +233,8 @@ static int parse(int argc, char **argv, opts_t *o)
 	o->sync_us = DEFAULT_SYNC_US;
 	o->pot_mv = DEFAULT_POT_MV;
 	sim.nlegs = RP_NUM_LEGS;
+	for (int i = 0; i < RP_NUM_LEGS; i++)
+		sim.cs_of[i] = i;
 	while ((c = getopt_long(argc, argv, "h", lo, NULL)) != -1) {
 		switch (c) {
 		case 'm': o->master = optarg; break;
@@ -235,6 +254,18 @@ static int parse(int argc, char **argv, opts_t *o)
 		case 'f': o->free_run = 1; break;
 		case 'S': o->spi_simavr = 1; break;
 		case 'v': o->pot_mv = atol(optarg); break;
+		case 'w':
+			if (swap_cs(optarg))
+				return -1;
+			break;
+		case 'D': {
+			int n = atoi(optarg);
+
+			if (n < 0 || n >= RP_NUM_LEGS)
+				return -1;
+			sim.dead_legs |= (uint8_t)(1u << n);
+			break;
+		}
 		case 'h': usage(stdout); exit(0);
 		default: return -1;
 		}

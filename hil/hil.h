@@ -84,6 +84,10 @@ typedef struct hil_sim {
 	avr_irq_t *master_spi_in;
 	avr_irq_t *leg_spi_in[RP_NUM_LEGS];
 	uint8_t foot_closed;		/* bit i = leg i switch closed */
+	/* Faults a bring-up must find (--swap-cs, --dead-leg): leg i listens
+	 * on the master's chip select cs_of[i]; a dead leg never answers. */
+	int cs_of[RP_NUM_LEGS];
+	uint8_t dead_legs;		/* bit i = leg i's controller dead */
 } hil_sim_t;
 
 /* Nanoseconds of simulated time at a cycle count of a core. */

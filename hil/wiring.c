@@ -176,7 +176,7 @@ static void master_spi_out(avr_irq_t *irq, uint32_t value, void *param)
 
 	(void)irq;
 	s->spi_bytes++;
-	if (sel >= 0 && sel < s->nlegs) {
+	if (sel >= 0 && sel < s->nlegs && !(s->dead_legs & (1u << sel))) {
 		hil_core_t *l = &s->leg[sel];
 
 		l->spi_replied = 0;
@@ -269,7 +269,7 @@ void wire_spi(hil_sim_t *s, int real_clock)
 	avr_irq_register_notify(out, master_spi_out, s);
 	for (int i = 0; i < s->nlegs; i++) {
 		hil_core_t *l = &s->leg[i];
-		hil_pin_t cs = s->board.cs[i];
+		hil_pin_t cs = s->board.cs[s->cs_of[i]];
 
 		s->cs_level[i] = 1;
 		s->leg_spi_in[i] = avr_io_getirq(l->avr,

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 from ragno.services.hil import harness as hh
 from ragno.services.hil import signals
+from ragno.services.hil.faults import Faults
 from ragno.services.hil.settings import HilSettings
 
 from ragno.msgs import keys
@@ -39,6 +40,9 @@ class Coupling:
         given = cfg.run_dir or os.environ.get("RAGNO_HIL_DIR", "")
         run_dir = Path(given or f"/tmp/ragno-hil-{robot}")
         self._auto_dir = run_dir if not given else None
+        self.faults = Faults.from_settings(
+            cfg.horn_offsets_us, cfg.reversed_servos, cfg.swap_cs, cfg.dead_legs
+        )
         self.harness = hh.Harness(
             master_elf=cfg.master_elf or hh.MASTER_ELF,
             leg_elf=cfg.leg_elf or hh.LEG_ELF,
@@ -47,6 +51,8 @@ class Coupling:
             quantum_us=cfg.quantum_us,
             sync_us=int(round(cfg.sync_ms * 1000)),
             max_speed=0.0 if cfg.lockstep else cfg.realtime_factor,
+            swap_cs=self.faults.swap_cs,
+            dead_legs=self.faults.dead_legs,
         )
         self.report: hh.Report | None = None
         self.boot_t = 0.0  # harness time at sim time 0
@@ -81,7 +87,7 @@ class Coupling:
         A servo that never had a pulse holds the start pose (as the sim before its first
         command); one whose pulses stopped goes limp (the engine's per-servo enable).
         """
-        q, on = signals.pulses_to_angles(widths_us)
+        q, on = signals.pulses_to_angles(self.faults.joint_pulses(widths_us))
         self.pulsed |= on
         self.engine.set_servo_targets(q, on | ~self.pulsed)
 

@@ -183,6 +183,8 @@ class Harness:
         pty_link: str | None = None,
         harness: Path | str = HARNESS,
         log_path: Path | str | None = None,
+        swap_cs: tuple[int, int] | None = None,
+        dead_legs: Sequence[int] = (),
     ):
         self.run_dir = Path(run_dir) if run_dir else Path(tempfile.mkdtemp(prefix="ragno-hil-"))
         self._own_dir = run_dir is None
@@ -209,6 +211,10 @@ class Harness:
             self.cmd += ["--max-speed", repr(float(max_speed))]
         if pty_link:
             self.cmd += ["--pty-link", str(pty_link)]
+        if swap_cs is not None:
+            self.cmd += ["--swap-cs", f"{int(swap_cs[0])},{int(swap_cs[1])}"]
+        for leg in dead_legs:
+            self.cmd += ["--dead-leg", str(int(leg))]
         self.sync_s = sync_us * 1e-6
         self.proc: subprocess.Popen | None = None
         self.hello: dict[str, str] = {}

@@ -56,3 +56,14 @@ class HilSettings(PhysicsSettings):
         "bridge has configured it, at most this long (wall s; 0: no "
         "wait); sim time starts after it",
     )
+    # Faults for bring-up tests (ragno doctor, ragno calibrate; docs/hardware.md).
+    horn_offsets_us: list[float] = param(
+        [],
+        help="fault: 18 servo horn offsets, us (servo 3*leg+joint; the joint sits where a "
+        "pulse that much shorter would put it); empty: none",
+    )
+    reversed_servos: list[int] = param([], help="fault: servos (0..17) mounted reversed")
+    swap_cs: list[int] = param(
+        [], help="fault: two legs (0..5) wired to each other's chip select, e.g. 0,3"
+    )
+    dead_legs: list[int] = param([], help="fault: legs (0..5) whose controller never answers")
