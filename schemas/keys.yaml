@@ -6,7 +6,23 @@
 # type:  protobuf full name (ragno.* from schemas/ragno/msgs, foxglove.* well-known)
 # qos:   one of the profiles below
 # rate:  nominal Hz (0 = on event)
+# put:   roles that may publish it (for liveliness: declare the token; for a queryable:
+#        serve it); sub: roles that may subscribe (liveliness: watch; queryable: query).
+#        A role is a certificate's common name (docs/security.md); `self` is the service
+#        named in the key, `all` every role, other names are groups from `roles` below.
+#        `tools/codegen.py` turns them into the router's access-control policy.
 robot_default: ragno1
+
+# The roles of the secure mode (`ragno secure init`): one certificate each, CN = the name.
+# Every service is a role of its own; `operator` is a person at `ragno params` (and the
+# other CLI tools), `run` is `ragno run` playing a scenario. Groups name sets of roles.
+roles:
+  services: [bridge, console, foxglove, gait, hil, planner, recorder, reflex, sim, viewer, vision]
+  others: [router, operator, run]
+  groups:
+    robot: [sim, bridge, hil]
+    commanders: [operator, console, planner, foxglove, run]
+    setters: [operator, console]
 
 qos:
   command:  {reliability: reliable, priority: interactive_high, express: true, congestion: block}
@@ -23,23 +39,23 @@ qos:
   bulk:     {reliability: best_effort, priority: data_low, express: false, congestion: drop}
 
 keys:
-  CMD_JOINTS:     {key: cmd/joints,       type: ragno.JointCommand,    qos: command, rate: 50,  producer: gait,    consumers: [sim, bridge, hil]}
-  CMD_VELOCITY:   {key: cmd/velocity,     type: ragno.VelocityCommand, qos: command, rate: 10,  producer: "planner, console, foxglove", consumers: [gait]}
-  CMD_PATH:       {key: cmd/path,         type: ragno.Path,            qos: command, rate: 0,   producer: "mission, console", consumers: [planner]}
-  CMD_GAIT:       {key: cmd/gait,         type: ragno.GaitCommand,     qos: command, rate: 0,   producer: "planner, console", consumers: [gait]}
-  STATE_JOINTS:   {key: state/joints,     type: ragno.JointState,      qos: batched, rate: 50,  producer: sim,     consumers: [gait, reflex, viewer, recorder, console]}
-  STATE_CONTACTS: {key: state/contacts,   type: ragno.FootContacts,    qos: batched, rate: 50,  producer: sim,     consumers: [gait, reflex, viewer, console]}
-  STATE_IMU:      {key: state/imu,        type: ragno.Imu,             qos: batched, rate: 50,  producer: sim,     consumers: [gait, viewer]}
-  STATE_ODOM:     {key: state/odometry,   type: ragno.BodyPose,        qos: state,   rate: 50,  producer: gait,    consumers: [planner, viewer, console]}
-  TRUTH_POSE:     {key: truth/pose,       type: ragno.BodyPose,        qos: data,    rate: 50,  producer: sim,     consumers: [evaluation, viewer, console]}
-  SIM_CLOCK:      {key: sim/clock,        type: ragno.Clock,           qos: state,   rate: 50,  producer: sim,     consumers: [gait, planner, console]}
-  GAIT_PHASE:     {key: gait/phase,       type: ragno.GaitPhase,       qos: batched, rate: 50,  producer: gait,    consumers: [reflex, viewer, console]}
-  REFLEX_EVENTS:  {key: reflex/events,    type: ragno.ReflexEvent,     qos: event,   rate: 0,   producer: reflex,  consumers: [gait, planner, console]}
-  CAMERA_IMAGE:   {key: camera/image,     type: foxglove.CompressedImage, qos: bulk, rate: 10,  producer: sim,     consumers: [vision, viewer, console]}
-  OBSTACLES:      {key: vision/obstacles, type: ragno.Obstacles,       qos: data,    rate: 10,  producer: vision,  consumers: [planner, console]}
-  PATH:           {key: planner/path,     type: ragno.Path,            qos: data,    rate: 1,   producer: planner, consumers: [viewer, console]}
-  HEALTH:         {key: "health/{service}", type: ragno.Health,       qos: data,    rate: 1,   producer: any,     consumers: [launcher, viewer, console]}
-  LOG:            {key: "log/{service}",  type: foxglove.Log,          qos: data,    rate: 0,   producer: any,     consumers: [recorder]}
+  CMD_JOINTS:     {key: cmd/joints,       type: ragno.JointCommand,    qos: command, rate: 50,  producer: gait,    consumers: [sim, bridge, hil], put: [gait], sub: all}
+  CMD_VELOCITY:   {key: cmd/velocity,     type: ragno.VelocityCommand, qos: command, rate: 10,  producer: "planner, console, foxglove", consumers: [gait], put: [commanders], sub: all}
+  CMD_PATH:       {key: cmd/path,         type: ragno.Path,            qos: command, rate: 0,   producer: "mission, console", consumers: [planner], put: [commanders], sub: all}
+  CMD_GAIT:       {key: cmd/gait,         type: ragno.GaitCommand,     qos: command, rate: 0,   producer: "planner, console", consumers: [gait], put: [commanders], sub: all}
+  STATE_JOINTS:   {key: state/joints,     type: ragno.JointState,      qos: batched, rate: 50,  producer: sim,     consumers: [gait, reflex, viewer, recorder, console], put: [robot], sub: all}
+  STATE_CONTACTS: {key: state/contacts,   type: ragno.FootContacts,    qos: batched, rate: 50,  producer: sim,     consumers: [gait, reflex, viewer, console], put: [robot], sub: all}
+  STATE_IMU:      {key: state/imu,        type: ragno.Imu,             qos: batched, rate: 50,  producer: sim,     consumers: [gait, viewer], put: [robot], sub: all}
+  STATE_ODOM:     {key: state/odometry,   type: ragno.BodyPose,        qos: state,   rate: 50,  producer: gait,    consumers: [planner, viewer, console], put: [gait], sub: all}
+  TRUTH_POSE:     {key: truth/pose,       type: ragno.BodyPose,        qos: data,    rate: 50,  producer: sim,     consumers: [evaluation, viewer, console], put: [sim, hil], sub: all}
+  SIM_CLOCK:      {key: sim/clock,        type: ragno.Clock,           qos: state,   rate: 50,  producer: sim,     consumers: [gait, planner, console], put: [sim, hil], sub: all}
+  GAIT_PHASE:     {key: gait/phase,       type: ragno.GaitPhase,       qos: batched, rate: 50,  producer: gait,    consumers: [reflex, viewer, console], put: [gait], sub: all}
+  REFLEX_EVENTS:  {key: reflex/events,    type: ragno.ReflexEvent,     qos: event,   rate: 0,   producer: reflex,  consumers: [gait, planner, console], put: [reflex], sub: all}
+  CAMERA_IMAGE:   {key: camera/image,     type: foxglove.CompressedImage, qos: bulk, rate: 10,  producer: sim,     consumers: [vision, viewer, console], put: [sim], sub: all}
+  OBSTACLES:      {key: vision/obstacles, type: ragno.Obstacles,       qos: data,    rate: 10,  producer: vision,  consumers: [planner, console], put: [vision], sub: all}
+  PATH:           {key: planner/path,     type: ragno.Path,            qos: data,    rate: 1,   producer: planner, consumers: [viewer, console], put: [planner], sub: all}
+  HEALTH:         {key: "health/{service}", type: ragno.Health,       qos: data,    rate: 1,   producer: any,     consumers: [launcher, viewer, console], put: [self], sub: all}
+  LOG:            {key: "log/{service}",  type: foxglove.Log,          qos: data,    rate: 0,   producer: any,     consumers: [recorder], put: [self], sub: all}
   # Not published: liveliness tokens and parameter queryables, one per service.
-  ALIVE:          {key: "alive/{service}", type: liveliness,           qos: data,    rate: 0,   producer: any,     consumers: [launcher, console]}
-  PARAMS:         {key: "params/{service}", type: queryable,           qos: command, rate: 0,   producer: any,     consumers: [cli]}
+  ALIVE:          {key: "alive/{service}", type: liveliness,           qos: data,    rate: 0,   producer: any,     consumers: [launcher, console], put: [self], sub: all}
+  PARAMS:         {key: "params/{service}", type: queryable,           qos: command, rate: 0,   producer: any,     consumers: [cli], put: [self], sub: [setters, self]}

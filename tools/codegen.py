@@ -16,7 +16,8 @@ SCHEMAS = REPO / "schemas"
 OUT = REPO / "ragno" / "msgs"
 PROTO_DIR = SCHEMAS / "ragno" / "msgs"
 QOS_FIELDS = {"reliability", "priority", "express", "congestion"}
-KEY_FIELDS = {"key", "type", "qos", "rate", "producer", "consumers"}
+KEY_FIELDS = {"key", "type", "qos", "rate", "producer", "consumers", "put", "sub"}
+ROLE_WORDS = ("self", "all")  # the key's own service; every role
 
 
 def _protoc(out_dir: Path) -> None:
@@ -107,7 +108,107 @@ def render_keys_doc(path: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _roles(doc: dict, path: Path) -> tuple[list[str], dict[str, list[str]]]:
+    """The registry's roles (services, then the others) and its groups, checked."""
+    raw = doc.get("roles") or {}
+    roles = [*raw.get("services", []), *raw.get("others", [])]
+    groups = raw.get("groups", {}) or {}
+    for name, members in groups.items():
+        unknown = sorted(set(members) - set(roles))
+        if name in roles or unknown:
+            raise SystemExit(f"{path}: role group {name}: a role's name or unknown roles {unknown}")
+    return roles, groups
+
+
+def _who(value, roles: list[str], groups: dict, where: str) -> tuple[str, ...]:
+    """A key's `put`/`sub` as role names (`self` kept, `all` and groups expanded)."""
+    names = [value] if isinstance(value, str) else list(value or [])
+    out: list[str] = []
+    for n in names:
+        if n == "all":
+            out += roles
+        elif n in groups:
+            out += groups[n]
+        elif n in roles or n == "self":
+            out.append(n)
+        else:
+            raise SystemExit(f"{where}: unknown role {n!r} (roles, groups, self, all)")
+    return tuple(dict.fromkeys(out))
+
+
+def access_table(path: Path) -> tuple[list[str], list[tuple[str, str, str, tuple, tuple]]]:
+    """keys.yaml -> (roles, [(constant, key, kind, may put, may subscribe)]), every key
+    with its `put` and `sub` (the secure mode's policy, docs/security.md)."""
+    doc = yaml.safe_load(path.read_text())
+    roles, groups = _roles(doc, path)
+    rows = []
+    for name, e in doc["keys"].items():
+        if "put" not in e or "sub" not in e:
+            raise SystemExit(f"{path}: key {name}: needs `put` and `sub` (who may publish, read)")
+        kind = e["type"] if e["type"] in ("liveliness", "queryable") else "data"
+        where = f"{path}: key {name}"
+        put, sub = _who(e["put"], roles, groups, where), _who(e["sub"], roles, groups, where)
+        rows.append((name, e["key"], kind, put, sub))
+    return roles, rows
+
+
+def render_access(path: Path) -> str:
+    """keys.yaml -> Python source of ragno/msgs/access.py (the access-control policy)."""
+    roles, rows = access_table(path)
+    lines = [
+        '"""Access policy, generated from schemas/keys.yaml by `make proto`. Do not edit.',
+        "",
+        "POLICY: constant -> (key template, kind: data | liveliness | queryable, the roles",
+        "that may put (declare the token, serve the queryable), the roles that may subscribe",
+        '(watch the tokens, query)); "self" is the service named in the key."""',
+        "",
+        f"ROLES = {tuple(roles)!r}",
+        "",
+        "POLICY = {",
+    ]
+    for name, key, kind, put, sub in rows:
+        lines.append(f"    {name!r}: ({key!r}, {kind!r}, {put!r}, {sub!r}),")
+    lines += ["}", ""]
+    return "\n".join(lines)
+
+
+POLICY_BEGIN = "<!-- policy table: generated from schemas/keys.yaml by `make proto` -->"
+POLICY_END = "<!-- end of the policy table -->"
+
+
+def render_policy_doc(path: Path) -> str:
+    """The policy as a Markdown table, for docs/security.md between the markers."""
+    roles, rows = access_table(path)
+
+    def names(who: tuple) -> str:
+        return "every role" if set(roles) <= set(who) else ", ".join(who).replace("self", "itself")
+
+    lines = [
+        POLICY_BEGIN,
+        "",
+        "| key | kind | who may put (serve, declare) | who may subscribe (query, watch) |",
+        "|---|---|---|---|",
+    ]
+    for _, key, kind, put, sub in rows:
+        lines.append(f"| `{key}` | {kind} | {names(put)} | {names(sub)} |")
+    lines += ["", f"Roles: {', '.join(f'`{r}`' for r in roles)}.", "", POLICY_END]
+    return "\n".join(lines)
+
+
+def security_doc_text(path: Path) -> str | None:
+    """docs/security.md with its policy table as the registry says now (None: no doc)."""
+    if not SECURITY_DOC.exists():
+        return None
+    text = SECURITY_DOC.read_text()
+    head, sep, rest = text.partition(POLICY_BEGIN)
+    _, sep2, tail = rest.partition(POLICY_END)
+    if not sep or not sep2:
+        raise SystemExit(f"{SECURITY_DOC}: the policy table's markers are missing")
+    return head + render_policy_doc(path) + tail
+
+
 KEYS_DOC = REPO / "docs" / "keys.md"
+SECURITY_DOC = REPO / "docs" / "security.md"
 
 
 def generate(out_dir: Path) -> None:
@@ -119,13 +220,14 @@ def generate(out_dir: Path) -> None:
         shutil.move(str(f), out_dir / f.name)
     shutil.rmtree(out_dir / "ragno")
     (out_dir / "keys.py").write_text(render_keys(SCHEMAS / "keys.yaml"))
+    (out_dir / "access.py").write_text(render_access(SCHEMAS / "keys.yaml"))
 
 
 def generated_names(directory: Path) -> set[str]:
     return {
         p.name
         for p in directory.iterdir()
-        if p.name.endswith(("_pb2.py", "_pb2.pyi")) or p.name == "keys.py"
+        if p.name.endswith(("_pb2.py", "_pb2.pyi")) or p.name in ("keys.py", "access.py")
     }
 
 
@@ -143,6 +245,9 @@ def check() -> list[str]:
         ]
     if not KEYS_DOC.exists() or KEYS_DOC.read_text() != render_keys_doc(SCHEMAS / "keys.yaml"):
         drift.append("docs/keys.md")
+    security = security_doc_text(SCHEMAS / "keys.yaml")
+    if security is not None and security != SECURITY_DOC.read_text():
+        drift.append("docs/security.md")
     return drift
 
 
@@ -164,6 +269,9 @@ def main(argv: list[str] | None = None) -> int:
         for n in generated_names(Path(tmp)):
             shutil.copy(Path(tmp) / n, OUT / n)
     KEYS_DOC.write_text(render_keys_doc(SCHEMAS / "keys.yaml"))
+    security = security_doc_text(SCHEMAS / "keys.yaml")
+    if security is not None:
+        SECURITY_DOC.write_text(security)
     print(f"wrote {len(generated_names(OUT))} files to {OUT.relative_to(REPO)}")
     return 0
 

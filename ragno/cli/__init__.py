@@ -41,6 +41,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("ragno.cli.bench", "run a benchmark from bench/ (ragno bench NAME --json)"),
     "demo": ("ragno.experiment.demo", "the demo: walk scenarios/demo.yaml on the simulator"),
     "params": ("ragno.cli.params", "get or set a running service's parameters"),
+    "secure": (
+        "ragno.cli.secure",
+        "secure mode: `init DIR` makes the CA and role certificates (mutual TLS, access control)",
+    ),
 }
 
 
