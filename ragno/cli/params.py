@@ -13,6 +13,8 @@ from ragno.config import ConfigError
 from ragno.msgs import keys
 from ragno.runtime.node import add_node_args, node_options_from_args, open_session
 
+OPERATOR = "operator"  # the role of a person at the command line, in secure mode
+
 
 def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("service", nargs="?", help="service name (omit with --list)")
@@ -79,6 +81,10 @@ def alive(session: zenoh.Session, robot: str, timeout: float = 1.0) -> list[str]
 
 def run(args: argparse.Namespace) -> int:
     opts = node_options_from_args(args)
+    if opts.secure_dir and not opts.role:
+        # A health check presents the service's own certificate (compose runs it in that
+        # service's container); a person is the operator (docs/security.md).
+        opts.role = args.service if args.ping and args.service else OPERATOR
     if not args.list and not args.service:
         print("ragno params: name a service, or use --list", file=sys.stderr)
         return 2

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import argparse
 import signal
+import sys
 import threading
 
 import zenoh
 
+from ragno.config import ConfigError
+from ragno.launch.acl_log import DenialLog
+from ragno.runtime import secure
 from ragno.runtime.node import NodeOptions, setup_logging
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
@@ -30,6 +34,12 @@ def register(parser: argparse.ArgumentParser) -> None:
         "--no-multicast", action="store_true", help="do not answer multicast scouting"
     )
     parser.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 configuration file")
+    parser.add_argument(
+        "--secure",
+        metavar="DIR",
+        help="secure mode: TLS only with mutual authentication and the access policy of "
+        "schemas/keys.yaml, certificates from `ragno secure init DIR` (or RAGNO_SECURE_DIR)",
+    )
 
 
 def main(opts: NodeOptions) -> int:
@@ -40,7 +50,11 @@ def main(opts: NodeOptions) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    if opts.secure_dir:
+        DenialLog().start()  # refused messages as log lines (docs/security.md)
     session = zenoh.open(opts.zenoh_config_obj())
+    if opts.secure_dir:
+        log.info("secure mode: mutual TLS only, access control from %s", opts.secure_dir)
     try:
         log.info("zenoh router %s listening on %s", session.zid(), ", ".join(opts.listen))
         stop.wait()
@@ -58,5 +72,13 @@ def run(args: argparse.Namespace) -> int:
     opts.multicast = not args.no_multicast
     if args.zenoh_config:
         opts.zenoh_config = args.zenoh_config
-    opts.check()
+    if args.secure:
+        opts.secure_dir = args.secure
+    try:
+        opts.check()
+        if opts.secure_dir:
+            secure.check_dir(opts.secure_dir, secure.ROUTER_ROLE)
+    except ConfigError as exc:
+        print(f"ragno router: {exc}", file=sys.stderr)
+        return 2
     return main(opts)

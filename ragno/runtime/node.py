@@ -25,6 +25,7 @@ limited) and shown in the health message. `Node` declares the liveliness token
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import os
@@ -41,7 +42,7 @@ import zenoh
 from ragno.config import ConfigError, Settings
 from ragno.msgs import Health, Log, keys
 from ragno.msgs.keyspec import KeySpec, QoS
-from ragno.runtime import codec
+from ragno.runtime import codec, secure
 from ragno.runtime.endpoints import Inbox, Latest, Publisher, _qos_kwargs
 
 __all__ = [
@@ -79,6 +80,8 @@ class NodeOptions:
     zenoh_config: str | None = None  # a Zenoh JSON5 config file, applied first
     multicast: bool = True  # multicast scouting (peers find each other)
     health_period: float = 1.0
+    secure_dir: str | None = None  # mutual TLS and access control (ragno.runtime.secure)
+    role: str | None = None  # the certificate used in secure mode (default: the service)
 
     @classmethod
     def from_env(cls, env: dict[str, str] | None = None) -> NodeOptions:
@@ -91,6 +94,8 @@ class NodeOptions:
             listen=split(env.get("RAGNO_ZENOH_LISTEN", "")),
             zenoh_config=env.get("RAGNO_ZENOH_CONFIG") or None,
             multicast=env.get("RAGNO_ZENOH_MULTICAST", "1").lower() not in ("0", "false", "no"),
+            secure_dir=env.get(secure.ENV_DIR) or None,
+            role=env.get(secure.ENV_ROLE) or None,
         )
         opts.check()
         return opts
@@ -106,6 +111,8 @@ class NodeOptions:
         for ep in self.connect + self.listen:
             if "/" not in ep:
                 raise ConfigError(f"zenoh endpoint {ep!r} should look like tcp/host:port")
+        if self.secure_dir:
+            secure.normalize(self)
         if self.zenoh_config and not os.path.isfile(self.zenoh_config):
             raise ConfigError(f"zenoh config file {self.zenoh_config} does not exist")
         if self.mode == "client" and not self.connect:
@@ -123,6 +130,10 @@ class NodeOptions:
             conf.insert_json5("listen/endpoints", json.dumps(self.listen))
         if not self.multicast:
             conf.insert_json5("scouting/multicast/enabled", "false")
+        if self.secure_dir:
+            role = secure.ROUTER_ROLE if self.mode == "router" else self.role
+            secure.check_dir(self.secure_dir, role or "")
+            secure.apply(conf, self.secure_dir, role, router=self.mode == "router")
         return conf
 
 
@@ -167,6 +178,12 @@ def add_node_args(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--listen", action="append", metavar="ENDPOINT", help="endpoint to listen on")
     g.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 configuration file")
+    g.add_argument(
+        "--secure",
+        metavar="DIR",
+        help=f"secure mode: mutual TLS to the router with the certificates of `ragno secure "
+        f"init DIR` (or {secure.ENV_DIR}; docs/security.md)",
+    )
 
 
 def node_options_from_args(args: argparse.Namespace) -> NodeOptions:
@@ -181,6 +198,8 @@ def node_options_from_args(args: argparse.Namespace) -> NodeOptions:
         opts.listen = list(args.listen)
     if getattr(args, "zenoh_config", None):
         opts.zenoh_config = args.zenoh_config
+    if getattr(args, "secure", None):
+        opts.secure_dir = args.secure
     opts.check()
     return opts
 
@@ -246,6 +265,8 @@ class Node:
         if self._install_signals and threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(sig, self._on_signal)
+        if self.options.secure_dir and not self.options.role:
+            self.options = dataclasses.replace(self.options, role=self.service)
         self.session = open_session(self.options, self.log, self.stop_event)
         self._token = None
         self._entities.append(

@@ -30,6 +30,7 @@ ROUTER_ROLE = "router"
 # The one link protocol of secure mode; `tcp/` endpoints are taken as `tls/` on the same
 # host and port, so compose.yaml and RAGNO_ZENOH_CONNECT work unchanged.
 TLS = "tls"
+DEFAULT_CONNECT = f"{TLS}/localhost:7447"
 # Every robot name is one key segment: ragno/<robot>/...
 PREFIX = "ragno/*/"
 # What the router sends to an authenticated client. Safe to allow on everything: a
@@ -90,6 +91,23 @@ def tls_endpoint(endpoint: str) -> str:
     if proto in ("tcp", TLS):
         return f"{TLS}/{rest}"
     raise ConfigError(f"secure mode: endpoint {endpoint!r} is not tls/ (the only link allowed)")
+
+
+def normalize(opts) -> None:
+    """A NodeOptions in secure mode: every endpoint tls/, peers become clients of the
+    router (nothing but the router listens), `tls/localhost:7447` when none is given."""
+    opts.connect = [tls_endpoint(e) for e in opts.connect]
+    opts.listen = [tls_endpoint(e) for e in opts.listen]
+    opts.multicast = False
+    if opts.mode == "router":
+        return
+    if opts.listen:
+        raise ConfigError(
+            f"secure mode: only the router listens (listen={opts.listen}); "
+            "connect to it with RAGNO_ZENOH_CONNECT=tls/host:7447"
+        )
+    opts.mode = "client"
+    opts.connect = opts.connect or [DEFAULT_CONNECT]
 
 
 def _insert(conf, path: str, value: Any) -> None:
