@@ -91,7 +91,7 @@ def test_scenario_obstacles_are_solid_boxes_in_the_sim():
 def test_goal_and_clearance_metrics():
     import numpy as np
 
-    from ragno.experiment.runner import _goal_metrics
+    from ragno.experiment.metrics import goal_metrics
     from ragno.scenario import parse_scenario
 
     sc = parse_scenario(
@@ -101,11 +101,11 @@ def test_goal_and_clearance_metrics():
     t = np.linspace(0, 8, 81)
     y = 0.45 * np.sin(np.pi * t / 8)  # an arc around the box
     p = np.column_stack([t, 2.0 * t / 8, y, np.full_like(t, 0.07), 0 * t, 0 * t, 0 * t])
-    m = _goal_metrics(p, sc)
+    m = goal_metrics(p, sc)
     assert m["goal_reached"] and m["time_to_goal_s"] == pytest.approx(7.7, abs=0.2)
     assert m["max_deviation_m"] == pytest.approx(0.45, abs=1e-3)
     ob = m["obstacles"][0]
     assert 0.0 < ob["min_clearance_m"] < ob["body_clearance_m"]
     straight = p.copy()
     straight[:, 2] = 0.0  # through the box
-    assert _goal_metrics(straight, sc)["min_clearance_m"] == 0.0
+    assert goal_metrics(straight, sc)["min_clearance_m"] == 0.0

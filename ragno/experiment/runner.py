@@ -33,7 +33,7 @@ import time
 import uuid
 from pathlib import Path
 
-from ragno.experiment.metrics import Recorder, goal_metrics, metrics
+from ragno.experiment.metrics import Recorder, metrics
 from ragno.scenario import Scenario, ScenarioError, load_scenario
 
 GOAL_LINGER_S = 1.0  # s of sim time a run with a goal goes on after reaching it
@@ -321,10 +321,6 @@ def run_scenario(
         finally:
             session.close()
     return metrics(rec, sc)
-
-
-# tests/test_obstacle_avoid.py imports the goal metrics from here under their old name.
-_goal_metrics = goal_metrics
 
 
 def _print_human(m: dict) -> None:

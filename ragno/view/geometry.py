@@ -1,8 +1,9 @@
 """Drawing geometry of the robot, pure numpy: frames, link segments, feet, support polygon.
 
-Shared by the live view (`ragno.view.draw`, rerun) and the recorder's derived Foxglove
-channels (`services/recorder/derived.py`), so both show the same robot. Everything comes
-from `ragno.robot.geometry` and `ragno.robot.kinematics`; nothing here knows about messages.
+Shared by the live view (`ragno.view.draw`, rerun) and the derived Foxglove channels
+(`ragno.view.foxglove_scene`: the recorder, `ragno foxglove`), so all show the same robot.
+Everything comes from `ragno.robot.geometry` and `ragno.robot.kinematics`; nothing here
+knows about messages.
 """
 
 from __future__ import annotations
