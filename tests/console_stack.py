@@ -1,9 +1,10 @@
 """A console on a real stack (sim, gait, console processes), a Zenoh watcher and Chromium.
 
 with ConsoleStack(tmp_path, lockstep=False, camera=True) as st:
-    page = st.page()             # a Playwright page on the console, console errors kept
-    st.pose()                    # truth/pose (x, y, yaw) as the test process sees it
-    st.velocities                # [(monotonic arrival, vx, vy, wz)] on cmd/velocity
+    page = st.page()        # a Playwright page on the console, console errors kept
+    st.pose()               # truth/pose (x, y, yaw) as the test process sees it
+    st.velocities           # [(monotonic arrival, vx, vy, wz)] on cmd/velocity
+    st.gaits, st.paths      # cmd/gait (arrival, action), cmd/path waypoints
 """
 
 from __future__ import annotations
@@ -37,8 +38,16 @@ def browser_missing() -> str | None:
 class ConsoleStack:
     """sim + gait + console as processes on a robot name of their own, watched over Zenoh."""
 
-    def __init__(self, workdir: Path, lockstep: bool = False, camera: bool = True, extra=()):
+    def __init__(
+        self,
+        workdir: Path,
+        lockstep: bool = False,
+        camera: bool = True,
+        extra=(),
+        scenario: Path | None = None,
+    ):
         self.workdir, self.lockstep, self.camera = Path(workdir), lockstep, camera
+        self.scenario = scenario
         self.robot = f"c{uuid.uuid4().hex[:10]}"
         self.env = {
             **os.environ,
@@ -51,6 +60,7 @@ class ConsoleStack:
         self.url = ""
         self.velocities: list[tuple[float, float, float, float]] = []
         self.gaits: list[tuple[float, int]] = []
+        self.paths: list[list[tuple[float, float]]] = []
         self._pose = None
         self._lock = threading.Lock()
         self._pw = self._browser = None
@@ -101,9 +111,12 @@ class ConsoleStack:
         )
         watch(keys.CMD_GAIT, lambda m: self.gaits.append((time.monotonic(), m.action)))
         watch(keys.TRUTH_POSE, self._on_pose)
+        watch(keys.CMD_PATH, lambda m: self.paths.append([(w.x, w.y) for w in m.waypoints]))
         sim = ["--lockstep"] if self.lockstep else []
         if self.camera:
             sim += ["--camera", "--camera-width", "160", "--camera-height", "120"]
+        if self.scenario is not None:
+            sim += ["--scenario", str(self.scenario)]
         self._start("sim", *sim)
         self._start("gait", *(["--lockstep"] if self.lockstep else []))
         self._start("console", "--port", "0", *self.extra)

@@ -188,7 +188,10 @@ def test_bad_commands_get_clear_errors(stack, page):
         const out = [];
         const ws = new WebSocket(`ws://${location.host}/ws`);
         await new Promise(r => ws.onopen = r);
-        const next = () => new Promise(r => ws.onmessage = ev => r(JSON.parse(ev.data)));
+        // camera frames (binary) are not replies
+        const next = () => new Promise(r => ws.onmessage = ev => {
+            if (typeof ev.data === 'string') r(JSON.parse(ev.data));
+        });
         await next();  // hello
         const step = '{"direction": "up", "steps": 2, "gait": "tripod"}';
         for (const m of ['not json', '{"type": "fly"}', '{"type": "drive", "vx": 9}',
@@ -211,3 +214,24 @@ def test_bad_commands_get_clear_errors(stack, page):
     assert "direction 'up'" in errors[3]
     assert "waypoint" in errors[4]
     assert json.loads(json.dumps(replies))
+
+
+def test_path_mode_sends_the_clicked_waypoints_to_the_planner(stack, page):
+    _take(page)
+    page.click(".tabs button[data-mode='path']")
+    box = page.locator("#map").bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.click(cx + 100, cy)  # ahead of the robot (the map follows it, +x right)
+    page.mouse.click(cx + 100, cy - 60)  # and to its left (+y up)
+    assert page.evaluate("window.__console.waypoints.length") == 2
+    n = len(stack.paths)
+    page.click("#sendpath")
+    assert stack.wait(lambda: len(stack.paths) > n, 3)
+    sent = stack.paths[n]
+    here = stack.pose()
+    assert len(sent) == 2 and sent[0][0] > here[0] + 0.2 and sent[1][1] > sent[0][1] + 0.1, sent
+    page.wait_for_function("document.getElementById('pathinfo').textContent.includes('goal')")
+    page.click("#stoppath")
+    assert stack.wait(lambda: stack.paths[-1] == [], 3)  # the planner stops following
+    page.click(".tabs button[data-mode='step']")
+    assert page.errors == [], page.errors

@@ -19,9 +19,19 @@ pytestmark = [
 END_TOL_M = 0.02  # the robot ends within this of the ghost (lockstep)
 END_TOL_YAW = math.radians(3.0)
 GHOST_RGB = (204, 136, 255)  # map.js draws the prediction in #c8f
+OBSTACLE_RGB = (255, 85, 85)  # and the scenario's obstacles in #f55
+# An obstacle the map shows (the robot steps away from it): the prediction walks on the
+# sim's own scenario.
+SCENARIO = """name: console-test
+description: flat, one box off the robot's way
+terrain: {kind: flat}
+obstacles:
+  - {kind: box, x: 0.5, y: -0.45, size_x: 0.1, size_y: 0.2, height: 0.1}
+duration: 3600
+"""
 
 
-def _ghost_pixels(page) -> int:
+def _pixels(page, rgb) -> int:
     return page.evaluate(
         """([r, g, b]) => {
         const c = document.getElementById('map');
@@ -31,18 +41,26 @@ def _ghost_pixels(page) -> int:
             if (Math.abs(d[i] - r) < 30 && Math.abs(d[i + 1] - g) < 30 && Math.abs(d[i + 2] - b) < 30) n++;
         return n;
     }""",
-        list(GHOST_RGB),
+        list(rgb),
     )
 
 
 def test_short_step_ghost_appears_and_the_robot_ends_within_it(tmp_path):
-    with ConsoleStack(tmp_path, lockstep=True, camera=False) as st:
+    scenario = tmp_path / "console-test.yaml"
+    scenario.write_text(SCENARIO)
+    with ConsoleStack(tmp_path, lockstep=True, camera=False, scenario=scenario) as st:
         page = st.page()
+        page.wait_for_function(
+            "window.__console.state && window.__console.state.world_obstacles.length === 1",
+            timeout=20000,
+        )
+        page.wait_for_timeout(300)
+        assert _pixels(page, OBSTACLE_RGB) > 30
         page.click("#take")
         page.click("#dirs button[data-dir='forward-left']")
         page.fill("#steps", "2")
         page.select_option("#gait", "tripod")
-        assert _ghost_pixels(page) == 0
+        assert _pixels(page, GHOST_RGB) == 0
         page.click("#preview")
         page.wait_for_function(
             "window.__console.prediction !== null || window.__console.errors.length", timeout=60000
@@ -50,7 +68,7 @@ def test_short_step_ghost_appears_and_the_robot_ends_within_it(tmp_path):
         assert page.evaluate("window.__console.errors") == []
         pred = page.evaluate("window.__console.prediction.prediction")
         page.wait_for_timeout(300)  # a state update redraws the map with the ghost
-        assert _ghost_pixels(page) > 30
+        assert _pixels(page, GHOST_RGB) > 30
         start = st.pose()
         moved = math.hypot(pred["end"][0] - start[0], pred["end"][1] - start[1])
         assert moved > 0.1, pred  # 2 tripod cycles at 0.12 m/s, slantwise
@@ -67,4 +85,5 @@ def test_short_step_ghost_appears_and_the_robot_ends_within_it(tmp_path):
         assert res["error_m"] < END_TOL_M, (res, st.log("console")[-2000:])
         assert abs(res["error_yaw_rad"]) < END_TOL_YAW, res
         assert "from the prediction" in page.inner_text("#result")
+        assert "prediction terrain: console-test" in st.log("console")
         assert page.errors == [], page.errors

@@ -71,3 +71,4 @@ class Commands:
 
     def close(self) -> None:
         self._worker.shutdown(wait=False, cancel_futures=True)
+        self.steps.close()

@@ -12,6 +12,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")  # the prediction's robot; must precede mujoco
 
 import logging  # noqa: E402
+import threading  # noqa: E402
 import time  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 
@@ -94,6 +95,7 @@ def main(cfg: ConsoleSettings, opts: NodeOptions) -> int:
         )
         web.start()
         _subscribe(node, live, web)
+        threading.Thread(target=steps.warm_up, name="console-warm-up", daemon=True).start()
         node.add_stat("pages", lambda: len(web.clients))
         node.add_stat("frames_sent", lambda: web.frames_sent)
         node.add_stat("frames_skipped", lambda: web.frames_skipped)
@@ -104,6 +106,7 @@ def main(cfg: ConsoleSettings, opts: NodeOptions) -> int:
             if n % every == 0 and web.clients:
                 snap = live.snapshot()
                 snap.update(operator=op.status(), step_running=steps.running, wall=time.time())
+                snap["world_obstacles"] = steps.world_obstacles()
                 web.broadcast(snap)
         commands.close()
         web.stop()

@@ -149,6 +149,29 @@ class Predictor:
         )
 
 
+# The prediction's own process (ShortSteps runs it there, so that it has a core of its own
+# and the console's event loop and Zenoh callbacks never wait for its GIL).
+_WORKER: Predictor | None = None
+
+
+def init_worker(scenario: Scenario, physics: PhysicsSettings | None) -> None:
+    """The worker process's initializer: its Predictor on the sim's terrain."""
+    global _WORKER
+    _WORKER = Predictor(scenario, physics)
+
+
+def worker_ready() -> bool:
+    """A no-op the console submits at start, so the worker is up before the first preview."""
+    return _WORKER is not None
+
+
+def run_in_worker(step: ShortStep, pose: tuple[float, float, float], gait: GaitSettings):
+    """Predictor.run in the worker process (init_worker first)."""
+    if _WORKER is None:
+        raise RuntimeError("the prediction worker was not initialised")
+    return _WORKER.run(step, pose, gait)
+
+
 def _pose(sim) -> tuple[float, float, float]:
     p = sim.body_pose()
     return (float(p[0]), float(p[1]), float(p[5]))

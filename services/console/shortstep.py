@@ -17,15 +17,17 @@ from __future__ import annotations
 import json
 import logging
 import math
+import multiprocessing
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 
+from ragno.services.console import predict
 from ragno.services.console.operator import VELOCITY_HZ, Client, CommandError, Operator
 from ragno.services.console.predict import (
     LEAD_S,
     Prediction,
-    Predictor,
     gait_from_params,
     physics_from_params,
 )
@@ -63,7 +65,8 @@ class ShortSteps:
         self.op, self.live, self.session, self.robot = operator, live, session, robot
         self.publish = publish  # a message to every page
         self._lock = threading.Lock()
-        self._predictor: Predictor | None = None
+        self._pool: ProcessPoolExecutor | None = None  # the prediction's process
+        self.terrain = None  # the scenario the prediction walks on, once known
         self._gait: GaitSettings | None = None
         self.preview: tuple[ShortStep, Prediction] | None = None
         self._cancel = threading.Event()
@@ -72,9 +75,9 @@ class ShortSteps:
         operator.on_cancel = self._cancel.set
 
     # ------------------------------------------------------------------ set-up
-    def _setup(self) -> tuple[Predictor, GaitSettings]:
-        """The predictor on the sim's terrain and the gait's settings (asked once)."""
-        if self._predictor is None:
+    def _setup(self) -> tuple[ProcessPoolExecutor, GaitSettings]:
+        """The prediction's process on the sim's terrain and the gait's settings (asked once)."""
+        if self._pool is None:
             sim = ask_params(self.session, self.robot, "sim") or {}
             scenario, physics = parse_scenario(DEFAULT_SCENARIO, "<flat>"), None
             try:
@@ -83,12 +86,41 @@ class ShortSteps:
                 physics = physics_from_params(sim) if sim else None
             except (ScenarioError, OSError, ValueError) as exc:
                 log.warning("prediction on flat ground: the sim's scenario: %s", exc)
-            self._predictor = Predictor(scenario, physics)
+            self.terrain = scenario
+            self._pool = ProcessPoolExecutor(
+                max_workers=1,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=predict.init_worker,
+                initargs=(scenario, physics),
+            )
             log.info("prediction terrain: %s (%s)", scenario.name, scenario.terrain.kind)
         if self._gait is None:
             params = ask_params(self.session, self.robot, "gait")
             self._gait = gait_from_params(params) if params else GaitSettings()
-        return self._predictor, self._gait
+        return self._pool, self._gait
+
+    def warm_up(self) -> None:
+        """Ask the sim and the gait for their parameters and start the prediction's process
+        (a thread calls this at start: the first preview then waits for neither)."""
+        try:
+            with self._lock:
+                pool, _ = self._setup()
+            pool.submit(predict.worker_ready).result()
+        except Exception:  # noqa: BLE001 - the first preview tries again and reports it
+            log.exception("could not start the prediction's process")
+
+    def world_obstacles(self) -> list:
+        """The sim's scenario obstacles (world footprints) for the map, once known."""
+        sc = self.terrain
+        if sc is None:
+            return []
+        return [
+            [[round(x, 3), round(y, 3)] for x, y in ob.corners()] for ob in sc.terrain.obstacles
+        ]
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
 
     def _pose(self) -> tuple[float, float, float]:
         pose = self.live.pose()
@@ -100,8 +132,8 @@ class ShortSteps:
     def predict(self, step: ShortStep) -> Prediction:
         """Run the prediction from the present pose (blocking: seconds) and show it."""
         with self._lock:
-            predictor, gait = self._setup()
-            pred = predictor.run(step, self._pose(), gait)
+            pool, gait = self._setup()
+            pred = pool.submit(predict.run_in_worker, step, self._pose(), gait).result()
             self.preview = (step, pred)
         self.publish({"type": "prediction", "step": step.__dict__, "prediction": pred.to_json()})
         log.info(

@@ -50,7 +50,8 @@ def _static(path: str) -> Response | None:
 
 
 class WebServer:
-    """HTTP + WebSocket on host:port. `handler(client, message dict)` runs each command."""
+    """HTTP + WebSocket on host:port. `handler(client, message dict)` runs each command
+    on the event loop: it must not block."""
 
     def __init__(
         self,
@@ -129,7 +130,7 @@ class WebServer:
         try:
             await ws.send(json.dumps(self.on_connect(client)))
             async for raw in ws:
-                reply = await self._message(client, raw)
+                reply = self._message(client, raw)
                 if reply is not None:
                     await ws.send(json.dumps(reply))
         except ConnectionClosed:
@@ -140,7 +141,7 @@ class WebServer:
             log.info("%s disconnected", client.name)
             self.on_close(client)
 
-    async def _message(self, client: Client, raw) -> dict | None:
+    def _message(self, client: Client, raw) -> dict | None:
         if isinstance(raw, bytes):
             return {"type": "error", "error": "the console takes JSON text messages only"}
         try:
@@ -151,8 +152,9 @@ class WebServer:
             return {"type": "error", "error": 'a message is a JSON object with a "type"'}
         if msg["type"] == "ping":  # answered here: the round trip measures the link alone
             return {"type": "pong", "t": msg.get("t")}
-        # commands may block (a prediction takes seconds): off the event loop
-        return await asyncio.to_thread(self.handler, client, msg)
+        # in the loop: a handler never blocks (predictions and steps run on a worker), and
+        # a thread hop per drive command cost tens of ms under load
+        return self.handler(client, msg)
 
     # ------------------------------------------------------------------ to the pages
     def broadcast(self, message: dict) -> None:

@@ -84,6 +84,10 @@ const RagnoMap = (() => {
       if (pose) this.center = [pose.x, pose.y];
       this.grid();
       if (!state) return;
+      (state.world_obstacles || []).forEach((poly) => {
+        this.fill(poly, "rgba(255,85,85,0.35)");
+        this.line(poly, "#f55", 1.5, true);
+      });
       this.line(state.trail, "#5af", 1.5);
       (state.obstacles || []).forEach(([x, y, w]) => {
         this.dot(x, y, Math.max(3, (w / 2) * this.scale), "#f55", false);
