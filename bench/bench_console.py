@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import statistics
 import sys
 import tempfile
@@ -200,7 +201,8 @@ def main() -> int:
         print(f"ragno bench console: {why}", file=sys.stderr)
         return 2
     log = sys.stderr if args.json else sys.stdout
-    fig: dict = {}
+    # the machine's load, at the start and the end: real-time figures depend on it
+    fig: dict = {"load_avg_1min_start": os.getloadavg()[0], "cpus": os.cpu_count()}
     with tempfile.TemporaryDirectory() as tmp:
         modes = [m for m in args.modes.split(",") if m]
         for mode in modes:
@@ -237,6 +239,12 @@ def main() -> int:
                       f"max {f['yaw_error_deg_max']:.1f} deg; {100 * f['error_vs_moved']:.1f} % of "
                       f"the distance moved; prediction {f['prediction_x_realtime_median']:.1f}x real time",
                       file=log, flush=True)  # fmt: skip
+    fig["load_avg_1min_end"] = os.getloadavg()[0]
+    print(
+        f"   load average {fig['load_avg_1min_start']:.1f} -> {fig['load_avg_1min_end']:.1f} "
+        f"on {fig['cpus']} cpus",
+        file=log,
+    )
     if args.json:
         print(json.dumps(fig, indent=1))
     return 0

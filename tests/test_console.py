@@ -30,6 +30,9 @@ class FakePublishers:
     def put_path(self, pts):
         self.sent.append(("path", pts))
 
+    def held_after_now(self):
+        return None
+
 
 A, B = Client(1, "10.0.0.1"), Client(2, "10.0.0.2")
 
@@ -148,3 +151,30 @@ def test_prediction_walks_ahead_on_the_mujoco_robot():
     assert abs(pred.end[2] - math.pi / 2) < math.radians(3)
     assert pred.min_margin > 0.005 and not pred.collisions and not pred.fell
     assert len(pred.feet) == 6 and len(pred.margins) > 5
+
+
+def test_a_stop_is_repeated_after_commands_held_for_later_ticks():
+    """Lockstep: a short step's commands wait at the gait for their stamps; an e-stop
+    sent before them must come again after them, or the held walk would undo it."""
+    from ragno.services.console.operator import Publishers
+
+    class Put:
+        def __init__(self):
+            self.got = []
+
+        def put(self, msg, stamp=None):
+            self.got.append((type(msg).__name__, stamp))
+
+    t = {"now": 10.0}
+    vel, gait, path = Put(), Put(), Put()
+    pubs = Publishers(vel, gait, path, lambda: t["now"])
+    op = Operator(pubs, deadman_s=0.3)
+    pubs.put_gait(GaitCommand.ACTION_WALK, "tripod", stamp=11.0)
+    pubs.put_velocity((0.1, 0.0, 0.0), stamp=11.1)
+    op.estop(A)
+    assert vel.got[-2:] == [("VelocityCommand", 10.0), ("VelocityCommand", 11.1)]
+    assert gait.got[-2:] == [("GaitCommand", 10.0), ("GaitCommand", 11.1)]
+    t["now"] = 12.0  # nothing held any more: one stop
+    n = len(vel.got)
+    op.estop(A)
+    assert len(vel.got) == n + 1

@@ -56,6 +56,20 @@ class Publishers:
         self.velocity, self.gait, self.path = velocity, gait, path
         self.clock = clock  # () -> sim time or None
         self.last_velocity: tuple[float, float, float] | None = None
+        # the latest stamp sent: a lockstep short step's commands wait at the gait until
+        # their ticks, so a stop must be repeated at that stamp or they would undo it
+        self.latest_stamp = -math.inf
+
+    def _stamped(self, stamp: float | None) -> float | None:
+        stamp = self.stamp() if stamp is None else stamp
+        if stamp is not None:
+            self.latest_stamp = max(self.latest_stamp, stamp)
+        return stamp
+
+    def held_after_now(self) -> float | None:
+        """The stamp of commands sent for a later tick (lockstep), None if there are none."""
+        now = self.clock()
+        return self.latest_stamp if now is not None and self.latest_stamp > now else None
 
     def stamp(self, ahead: float = 0.0) -> float | None:
         t = self.clock()
@@ -63,14 +77,14 @@ class Publishers:
 
     def put_velocity(self, v: tuple[float, float, float], stamp: float | None = None) -> None:
         msg = VelocityCommand(vx=v[0], vy=v[1], wz=v[2])
-        self.velocity.put(msg, stamp=self.stamp() if stamp is None else stamp)
+        self.velocity.put(msg, stamp=self._stamped(stamp))
         self.last_velocity = v
 
     def put_gait(self, action: int, gait: str | None = None, stamp: float | None = None) -> None:
         msg = GaitCommand(
             action=action, gait=GAIT_TYPES[gait] if gait else GaitType.GAIT_UNSPECIFIED
         )
-        self.gait.put(msg, stamp=self.stamp() if stamp is None else stamp)
+        self.gait.put(msg, stamp=self._stamped(stamp))
 
     def put_path(self, waypoints: list[tuple[float, float]]) -> None:
         msg = Path(waypoints=[Waypoint(x=x, y=y) for x, y in waypoints], frame_id="world")
@@ -207,9 +221,12 @@ class Operator:
         if self.mode == "path":
             self.pubs.put_path([])  # an empty path: the planner stops following
         self.mode, self._drive, self.path = "idle", (0.0, 0.0, 0.0), []
-        self.pubs.put_velocity((0.0, 0.0, 0.0))
+        later = self.pubs.held_after_now()
+        for stamp in (None,) if later is None else (None, later):
+            self.pubs.put_velocity((0.0, 0.0, 0.0), stamp=stamp)
+            if gait_stop:
+                self.pubs.put_gait(GaitCommand.ACTION_STOP, stamp=stamp)
         if gait_stop:
-            self.pubs.put_gait(GaitCommand.ACTION_STOP)
             self.walking = False
 
     def disconnected(self, client: Client) -> None:
