@@ -42,6 +42,7 @@ TIMEOUT_PER_SIM_S = 20.0
 DECLARATIONS_S = 0.3  # for the router to propagate our declarations before the first put
 CLOCK_POLL_S = 0.2  # longest wait for a sim clock before checking the sim and the deadline
 LAST_MESSAGES_S = 0.1  # after the end, for the last messages in flight
+RUN_ROLE = "run"  # the certificate `ragno run` presents in secure mode (docs/security.md)
 # The vision profile's camera: 160 x 120 sees a box to a few cm at 1.5 m and costs a
 # quarter of the default 320 x 240 to render, JPEG-encode and analyse (2-core hosts).
 CAMERA_FLAGS = ["--camera", "--camera-width", "160", "--camera-height", "120"]
@@ -177,12 +178,19 @@ def _first_services(sc: Scenario, vision: bool) -> list[str]:
 
 
 def _open_session(port: int):
-    import zenoh
+    """The runner's client session; in secure mode (RAGNO_SECURE_DIR) as the role `run`."""
+    from ragno.runtime import secure
+    from ragno.runtime.node import NodeOptions, open_session
 
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps("client"))
-    conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
-    return zenoh.open(conf)
+    opts = NodeOptions(
+        mode="client",
+        connect=[f"tcp/127.0.0.1:{port}"],
+        multicast=False,
+        secure_dir=os.environ.get(secure.ENV_DIR) or None,
+        role=RUN_ROLE,
+    )
+    opts.check()
+    return open_session(opts)
 
 
 def _subscribe(session, robot: str, rec: Recorder) -> list:

@@ -52,8 +52,10 @@ from typing import IO, Any
 
 import yaml
 
+from ragno.config import ConfigError
 from ragno.launch import compose
 from ragno.launch.compose import ComposeError, Plan, Service
+from ragno.runtime import secure
 
 DEFAULT_GRACE = 3.0  # seconds between SIGTERM and SIGKILL, unless stop_grace_period
 BACKOFF = (0.5, 30.0)  # restart delay: first, doubling up to max; reset after STABLE_S up
@@ -687,12 +689,35 @@ def register(parser: argparse.ArgumentParser) -> None:
         help="stop everything when a service fails without a restart",
     )
     parser.add_argument("--no-color", action="store_true", help="no colors in the output")
+    parser.add_argument(
+        "--secure",
+        metavar="DIR",
+        help="secure mode for every service and the router: mutual TLS, access control; "
+        "certificates from `ragno secure init DIR` (or RAGNO_SECURE_DIR; docs/security.md)",
+    )
+
+
+def secure_env(directory: str | None) -> dict[str, str]:
+    """RAGNO_SECURE_DIR for every process when `--secure DIR` (or the environment) says
+    so, the directory checked first (a clear error rather than each service failing)."""
+    directory = directory or os.environ.get(secure.ENV_DIR)
+    if not directory:
+        return {}
+    directory = str(Path(directory).resolve())
+    secure.check_dir(directory, secure.ROUTER_ROLE)
+    return {secure.ENV_DIR: directory}
 
 
 def run(args: argparse.Namespace) -> int:
     try:
+        env = secure_env(args.secure)
+    except ConfigError as exc:
+        print(f"ragno up: {exc}", file=sys.stderr)
+        return 2
+    try:
         stack = Stack(
             args.file,
+            env=env,
             profiles=args.profile,
             services=[*args.services, *args.service],
             no_deps=args.no_deps,
