@@ -26,7 +26,11 @@ LAYERS: tuple[tuple[str, tuple[str, ...], str], ...] = (
         "the gait engine, the MuJoCo robot, MCAP recording, the live views (Rerun, Foxglove)",
     ),
     ("launch", ("ragno.launch",), "compose.yaml as local processes, a Zenoh router"),
-    ("experiment", ("ragno.experiment",), "scenarios run on the stack, their metrics, the demo"),
+    (
+        "experiment",
+        ("ragno.experiment", "ragno.bringup"),
+        "scenarios run on the stack, their metrics, the demo; the robot's bring-up",
+    ),
     (
         "services",
         ("ragno.services",),

@@ -41,6 +41,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("ragno.cli.bench", "run a benchmark from bench/ (ragno bench NAME --json)"),
     "demo": ("ragno.experiment.demo", "the demo: walk scenarios/demo.yaml on the simulator"),
     "params": ("ragno.cli.params", "get or set a running service's parameters"),
+    "doctor": ("ragno.bringup.doctor", "bring-up check of the robot (or --profile hil)"),
+    "calibrate": ("ragno.bringup.calibrate", "find the servo offsets; write the calibration file"),
     "secure": (
         "ragno.cli.secure",
         "secure mode: `init DIR` makes the CA and role certificates (mutual TLS, access control)",

@@ -25,9 +25,11 @@ import logging  # noqa: E402
 import sys  # noqa: E402
 
 from ragno.services.hil import harness as hh  # noqa: E402
+from ragno.services.hil.faults import Faults  # noqa: E402
 from ragno.services.hil.service import HilService, start_bridge, stop_bridge  # noqa: E402
 from ragno.services.hil.settings import HilSettings  # noqa: E402
 
+from ragno.config import ConfigError  # noqa: E402
 from ragno.runtime.node import Node, NodeOptions  # noqa: E402
 from ragno.runtime.service import entry  # noqa: E402
 from ragno.scenario import ScenarioError  # noqa: E402
@@ -41,6 +43,11 @@ def main(cfg: HilSettings, opts: NodeOptions) -> int:
         scenario = scenario_of(cfg)
     except ScenarioError as exc:
         print(f"ragno hil: bad scenario: {exc}", file=sys.stderr)
+        return 2
+    try:
+        Faults.from_settings(cfg.horn_offsets_us, cfg.reversed_servos, cfg.swap_cs, cfg.dead_legs)
+    except ConfigError as exc:
+        print(f"ragno hil: {exc}", file=sys.stderr)
         return 2
     if cfg.build:
         try:

@@ -192,6 +192,8 @@ def start_bridge(pty: str, cfg: HilSettings) -> subprocess.Popen:
         "--silent-after",
         BRIDGE_SILENT_AFTER,
     ]
+    if cfg.bridge_calibration:
+        cmd += ["--calibration", cfg.bridge_calibration]
     log.info("hil: starting %s", " ".join(cmd))
     return subprocess.Popen(cmd)
 

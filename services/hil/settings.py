@@ -38,6 +38,9 @@ class HilSettings(PhysicsSettings):
         "robot contract (state/*, cmd/joints) is served over the pty "
         "(--no-bridge: a separate bridge service opens the pty)",
     )
+    bridge_calibration: str = param(
+        "", help="the child bridge's calibration file (empty: the bridge's defaults)"
+    )
     bridge_poll_hz: float = param(
         50.0, min=1.0, max=500.0, help="the child bridge's STATE_REQUEST rate (wall Hz)"
     )

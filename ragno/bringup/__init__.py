@@ -1,0 +1,1 @@
+"""Bring-up of a new robot: `ragno doctor` (checks) and `ragno calibrate` (servo offsets)."""
