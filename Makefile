@@ -8,7 +8,8 @@ PY := $(BIN)/python
 # offscreen MuJoCo rendering, iproute2 for the multi-host (netns) tests, chromium for the
 # console's browser tests (Playwright drives the system browser).
 APT_PACKAGES := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libsimavrparts1 \
-	libelf-dev libegl1 libegl-mesa0 libgl1-mesa-dri iproute2 clang libclang-rt-14-dev chromium
+	libelf-dev libegl1 libegl-mesa0 libgl1-mesa-dri iproute2 clang libclang-rt-14-dev chromium \
+	avrdude
 PYTEST_ARGS ?=
 
 .PHONY: help venv dev apt test test-fast lint proto proto-check demo bench firmware clean

@@ -5,6 +5,8 @@
 #   make measure    simavr: time to hand 18 references to the six legs
 #   make leg-check  simavr: the leg image's SPI, pulses, ADC and reflex
 #   make header-check  the generated protocol header matches the spec
+#   make flash      avrdude: the master, then each leg (PROGRAMMER, PORT; DRY_RUN=1
+#                   prints the commands only); flash-master, flash-leg LEG=lf
 SHELL := /bin/bash
 BUILD := build
 # The repository's venv when there is one: header-check imports ragno.
@@ -51,7 +53,8 @@ LEG_FLASH := 8192
 LEG_RAM := 1024
 LEG_STACK := 128
 
-.PHONY: all size test fuzz measure leg-check header-check clean
+.PHONY: all size test fuzz measure leg-check header-check clean \
+	flash flash-master flash-leg
 all: $(BUILD)/master.hex $(BUILD)/leg.hex size
 
 $(BUILD):
@@ -168,3 +171,69 @@ header-check:
 
 clean:
 	rm -rf $(BUILD)
+
+# ---- flashing (avrdude; docs/hardware.md) ----------------------------------
+# Any avrdude programmer: usbasp, avrisp2 (PORT=usb or /dev/ttyACM0), arduino
+# as ISP (PROGRAMMER=stk500v1 PORT=/dev/ttyUSB0 AVRDUDE_FLAGS=-b19200), ...
+PROGRAMMER ?= usbasp
+PORT ?= usb
+AVRDUDE ?= avrdude
+AVRDUDE_FLAGS ?=
+# A new chip runs on its 1 MHz RC oscillator: ISP at <= 1/4 of that until the
+# fuses select the crystal (-B: bit clock period, us), then fast.
+SLOW_BITCLOCK ?= 10
+FAST_BITCLOCK ?= 1
+DRY_RUN ?=
+LEGS := lf lm lr rf rm rr
+LEG ?= lf
+# Fuses (docs/hardware.md, "Fuses"), each verified after it is written.
+# master ATmega128: lfuse 0x3F = external crystal > 8 MHz, slow rising power
+# (CKSEL 1111, SUT 11), brown-out detection at 4.0 V (BODEN, BODLEVEL);
+# hfuse 0xC1 = SPI programming on, CKOPT (full swing for 16 MHz), EESAVE (the
+# configuration survives a chip erase), JTAG and OCD off (PF4..7 free), no
+# boot loader; efuse 0xFF = M103C unprogrammed (ATmega128 mode, all its RAM),
+# watchdog not forced on (WDTON).
+MASTER_PART := m128
+MASTER_FUSES := lfuse:w:0x3F:m hfuse:w:0xC1:m efuse:w:0xFF:m
+# leg ATmega8: lfuse 0x3F = external 8 MHz crystal (CKSEL 1111, SUT 11), BOD
+# 4.0 V; hfuse 0xD9 = the factory value (SPI programming on, reset pin kept,
+# watchdog not forced on, CKOPT off: enough swing at 8 MHz, no boot loader).
+LEG_PART := m8
+LEG_FUSES := lfuse:w:0x3F:m hfuse:w:0xD9:m
+
+ifeq ($(DRY_RUN),)
+RUN :=
+else
+RUN := @echo
+endif
+AVRDUDE_BASE = $(AVRDUDE) -c $(PROGRAMMER) -P $(PORT) $(AVRDUDE_FLAGS)
+# $(1) part, $(2) fuses, $(3) hex: fuses (verified), then erase, write,
+# verify the flash (avrdude reads it back; a mismatch fails the target).
+define avrdude_flash
+	$(RUN) $(AVRDUDE_BASE) -p $(1) -B $(SLOW_BITCLOCK) \
+		$(foreach f,$(2),-U $(f) -U $(subst :w:,:v:,$(f)))
+	$(RUN) $(AVRDUDE_BASE) -p $(1) -B $(FAST_BITCLOCK) -e \
+		-U flash:w:$(3):i -U flash:v:$(3):i
+endef
+
+# The dry run needs only the images' names: no build, no programmer.
+FLASH_DEPS := $(if $(DRY_RUN),,$(BUILD)/master.hex $(BUILD)/leg.hex size)
+
+flash-master: $(FLASH_DEPS)
+	@echo "== master (ATmega128): programmer $(PROGRAMMER) on $(PORT)"
+	$(call avrdude_flash,$(MASTER_PART),$(MASTER_FUSES),$(BUILD)/master.hex)
+
+flash-leg: $(FLASH_DEPS)
+	@case " $(LEGS) " in *" $(LEG) "*) ;; \
+	*) echo "LEG=$(LEG): one of $(LEGS)"; exit 2;; esac
+	@echo "== leg $(LEG) (ATmega8): programmer $(PROGRAMMER) on $(PORT)"
+	$(call avrdude_flash,$(LEG_PART),$(LEG_FUSES),$(BUILD)/leg.hex)
+
+# Each board has its own ISP header: the programmer moves from board to board.
+flash: $(FLASH_DEPS)
+	@$(MAKE) --no-print-directory flash-master
+	@for leg in $(LEGS); do \
+		if [ -z "$(DRY_RUN)" ]; then \
+			read -r -p "connect the programmer to leg $$leg, Enter: " _; fi; \
+		$(MAKE) --no-print-directory flash-leg LEG=$$leg || exit 1; \
+	done
