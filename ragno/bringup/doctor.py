@@ -291,19 +291,28 @@ class Doctor:
         return int(np.argmax(cos))
 
     def _chip_selects(self, moved_by: dict[int, int | None]) -> None:
+        """A swapped pair shows both ways (a's select moves b, b's moves a); one way only
+        is a tilt confounded by another fault, not a finding."""
         for leg, moved in moved_by.items():
             name = f"chip select {CS_PINS[leg]} moves leg {LEG_NAMES[leg]}"
             if moved is None:
                 self.add(name, None, "the body did not tilt", "stand the robot on the ground")
             elif moved == leg:
                 self.add(name, True)
-            else:
+            elif moved_by.get(moved) == leg:
                 self.add(
                     name,
                     False,
                     f"it moves leg {LEG_NAMES[moved]}",
                     f"swap the chip-select wires {CS_PINS[leg]} and {CS_PINS[moved]} "
                     f"(legs {LEG_NAMES[leg]} and {LEG_NAMES[moved]})",
+                )
+            else:
+                self.add(
+                    name,
+                    None,
+                    f"the body tilts towards leg {LEG_NAMES[moved]}, which does not point back",
+                    "fix the failures above (they bend the stance), then run ragno doctor again",
                 )
 
     def _inclinometer(self, r: bn.Reading) -> None:

@@ -1,0 +1,247 @@
+"""Bring-up: make flash, ragno doctor, ragno calibrate; the hil's injected faults found and fixed."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from ragno.services.hil import harness as hh
+from ragno.services.hil.faults import Faults
+
+from ragno import REPO
+from ragno.bringup.hilrun import HilRobot
+from ragno.config import ConfigError
+from ragno.link import convert
+from ragno.robot import kinematics
+
+RAGNO = str(Path(sys.executable).with_name("ragno"))
+needs_hil = pytest.mark.skipif(bool(hh.tools_missing()), reason=hh.SKIP_REASON)
+# The horn offsets calibrate must recover (seeded, +-100 us as the issue asks).
+HORN_US = np.round(np.random.default_rng(17).uniform(-100.0, 100.0, 18))
+RECOVER_US = 5.0
+
+
+def ragno(*args: str, timeout: float = 600, stdin: str | None = None):
+    return subprocess.run(
+        [RAGNO, *args], capture_output=True, text=True, timeout=timeout, input=stdin
+    )
+
+
+def csv(values) -> str:
+    return ",".join(f"{v:g}" for v in values)
+
+
+# ---------------------------------------------------------------- faults (one function each)
+def test_faults_move_the_joint_where_the_mounting_puts_it():
+    horn = np.zeros(18)
+    horn[4] = 100.0
+    f = Faults.from_settings(list(horn), [7], [0, 3], [5])
+    w = np.full(18, 1600.0)
+    w[2] = 0.0  # no pulse
+    j = f.joint_pulses(w)
+    assert j[4] == pytest.approx(1500.0)  # joint = w - h
+    assert j[7] == pytest.approx(1400.0)  # reversed about neutral
+    assert j[2] == 0.0 and j[0] == pytest.approx(1600.0)
+    assert f.swap_cs == (0, 3) and f.dead_legs == (5,) and f.any
+    assert not Faults.none().any
+
+
+@pytest.mark.parametrize(
+    "args, word",
+    [
+        (([1.0] * 5, [], [], []), "horn_offsets_us"),
+        (([500.0] * 18, [], [], []), "horn_offsets_us"),
+        (([], [18], [], []), "reversed_servos"),
+        (([], [], [2, 2], []), "swap_cs"),
+        (([], [], [], [6]), "dead_legs"),
+    ],
+)
+def test_bad_faults_are_refused_by_name(args, word):
+    with pytest.raises(ConfigError, match=word):
+        Faults.from_settings(*args)
+
+
+def test_tools_missing_names_simavr_when_neither_pkg_config_nor_the_folders_have_it(
+    monkeypatch,
+):
+    monkeypatch.setattr(hh, "_pkg_config", lambda *a: None)
+    monkeypatch.setattr(hh, "SIMAVR_LIB_GLOBS", ("/nonexistent/*/libsimavr.a",))
+    monkeypatch.setattr(hh, "SIMAVR_HEADER_DIRS", ("/nonexistent",))
+    missing = hh.tools_missing()
+    assert any("libsimavr.a" in m for m in missing) and any("sim_avr.h" in m for m in missing)
+
+
+@needs_hil
+def test_tools_missing_finds_this_machines_simavr_without_a_hard_coded_path():
+    assert hh.tools_missing() == []
+
+
+# ---------------------------------------------------------------- make flash
+def make_flash(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        ["make", "-s", "-C", str(REPO / "firmware"), *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+
+
+def test_flash_dry_run_prints_every_avrdude_command_with_fuses_and_verification():
+    r = make_flash("flash", "DRY_RUN=1", "PROGRAMMER=avrisp2", "PORT=/dev/ttyACM7")
+    assert r.returncode == 0, r.stderr
+    cmds = [ln for ln in r.stdout.splitlines() if ln.startswith("avrdude ")]
+    assert len(cmds) == 2 * 7, r.stdout  # fuses, then flash: master and six legs
+    assert all("-c avrisp2 -P /dev/ttyACM7" in c for c in cmds)
+    master_fuses, master_flash = cmds[0], cmds[1]
+    assert "-p m128" in master_fuses and "-B 10" in master_fuses
+    for fuse in ("lfuse:w:0x3F:m", "lfuse:v:0x3F:m", "hfuse:w:0xC1:m", "efuse:v:0xFF:m"):
+        assert fuse in master_fuses
+    assert "-e -U flash:w:build/master.hex:i -U flash:v:build/master.hex:i" in master_flash
+    legs = [c for c in cmds[2:] if "flash:w:build/leg.hex:i" in c]
+    assert len(legs) == 6 and all("-p m8" in c and "flash:v:build/leg.hex:i" in c for c in legs)
+    assert sum("hfuse:v:0xD9:m" in c for c in cmds) == 6
+    for leg in ("lf", "lm", "lr", "rf", "rm", "rr"):
+        assert f"== leg {leg} (ATmega8)" in r.stdout
+
+
+def test_flash_leg_refuses_an_unknown_leg():
+    r = make_flash("flash-leg", "DRY_RUN=1", "LEG=xx")
+    assert r.returncode != 0 and "LEG=xx: one of lf lm lr rf rm rr" in r.stdout
+
+
+@pytest.mark.skipif(shutil.which("avrdude") is None, reason="avrdude not installed (make test)")
+def test_avrdude_knows_the_parts_and_the_default_programmer():
+    """The names the Makefile passes are this avrdude's (a typo would fail only on the bench)."""
+    parts = subprocess.run(["avrdude", "-p", "?"], capture_output=True, text=True).stderr
+    progs = subprocess.run(["avrdude", "-c", "?"], capture_output=True, text=True).stderr
+    assert any(ln.split()[:1] == ["m128"] for ln in parts.splitlines()), parts[:500]
+    assert any(ln.split()[:1] == ["m8"] for ln in parts.splitlines())
+    assert any(ln.split()[:1] == ["usbasp"] for ln in progs.splitlines())
+
+
+# ---------------------------------------------------------------- doctor / calibrate CLI
+def test_doctor_on_a_missing_device_fails_saying_what_to_do(tmp_path):
+    r = ragno("doctor", "--device", str(tmp_path / "nothing"), timeout=60)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "FAIL  serial device opens" in r.stdout and "not found" in r.stdout
+    assert "rfcomm bind" in r.stdout
+
+
+def test_calibrate_without_confirmation_moves_nothing(tmp_path):
+    r = ragno("calibrate", "--device", str(tmp_path / "nothing"), stdin="n\n", timeout=60)
+    assert r.returncode == 1 and "not confirmed" in r.stderr
+    assert "body must be supported" in r.stdout
+
+
+def test_a_bad_calibration_file_is_named(tmp_path):
+    bad = tmp_path / "cal.yaml"
+    bad.write_text("offsets_us: [1, 2]\n")
+    r = ragno("doctor", "--device", "/dev/null", "--calibration", str(bad), timeout=60)
+    assert r.returncode != 0 and "offsets_us" in r.stderr
+
+
+# ---------------------------------------------------------------- on the simulated hardware
+@needs_hil
+@pytest.mark.slow
+def test_doctor_names_each_injected_fault():
+    horn = np.zeros(18)
+    horn[10] = 100.0  # rf femur
+    hil = f"--horn-offsets-us {csv(horn)} --reversed-servos 7 --swap-cs 0,4 --dead-legs 5"
+    hh.build()
+    with HilRobot(hil) as tty:
+        r = ragno("doctor", "--device", tty, "--timeout-ms", "2000")
+    out = r.stdout
+    assert r.returncode == 1, out + r.stderr
+    assert "FAIL  leg rr answers on SPI (chip select PC5)" in out, out
+    assert "FAIL  leg lr femur (servo 7) follows a move: REVERSED" in out, out
+    assert "FAIL  leg rf femur (servo 10) at its reference: -10" in out, out
+    assert "swap the chip-select wires PC0 and PC4 (legs lf and rm)" in out, out
+    assert "PASS  leg lm answers on SPI" in out and "PASS  master answers" in out
+
+
+@pytest.fixture(scope="module")
+def calibrated(tmp_path_factory):
+    """ragno calibrate on a hil robot with HORN_US injected; then doctor with its file."""
+    hh.build()
+    out = tmp_path_factory.mktemp("cal") / "calibration.yaml"
+    with HilRobot(f"--horn-offsets-us {csv(HORN_US)}") as tty:
+        cal = ragno("calibrate", "--device", tty, "--yes", "--output", str(out))
+        doc = ragno("doctor", "--device", tty, "--calibration", str(out), "--timeout-ms", "2000")
+    return out, cal, doc
+
+
+@needs_hil
+@pytest.mark.slow
+def test_calibrate_recovers_injected_offsets_within_5_us(calibrated):
+    path, cal, _ = calibrated
+    assert cal.returncode == 0, cal.stdout + cal.stderr
+    got = np.asarray(yaml.safe_load(path.read_text())["offsets_us"])
+    assert np.max(np.abs(got - HORN_US)) <= RECOVER_US, (got - HORN_US, cal.stdout)
+    assert "before" in cal.stdout and "after" in cal.stdout
+    # The bridge reads the file, and reads the joints as the pots see them.
+    c = convert.Calibration.load(path)
+    q = np.linspace(-0.3, 0.3, 18) + np.tile(kinematics.NEUTRAL_ANGLE, 6)
+    joint_pots = convert.angles_to_pots(q, convert.Calibration())
+    assert np.allclose(convert.pots_to_angles(joint_pots, c), q, atol=1e-9)
+
+
+@needs_hil
+@pytest.mark.slow
+def test_doctor_passes_once_calibrated(calibrated):
+    _, _, doc = calibrated
+    assert doc.returncode == 0, doc.stdout + doc.stderr
+    assert "FAIL" not in doc.stdout
+
+
+WALK = """\
+name: bringup-walk
+description: tripod straight ahead, to compare a calibrated robot with a true one
+terrain: {kind: flat}
+gait: {type: tripod}
+timeline:
+  - {t: 0.3, velocity: {vx: 0.16}}
+duration: 3.5
+"""
+
+
+@needs_hil
+@pytest.mark.slow
+def test_a_calibrated_walk_with_offsets_goes_as_far_and_straight_as_a_true_one(
+    calibrated, tmp_path, monkeypatch
+):
+    from ragno.experiment.runner import run_scenario
+    from ragno.scenario import load_scenario
+
+    path, cal, _ = calibrated
+    assert cal.returncode == 0, cal.stdout + cal.stderr
+    (tmp_path / "walk.yaml").write_text(WALK)
+    sc = load_scenario(tmp_path / "walk.yaml")
+    results = {}
+    for name, env in (
+        ("true", {}),
+        (
+            "calibrated",
+            {
+                "RAGNO_HIL_HORN_OFFSETS_US": csv(HORN_US),
+                "RAGNO_HIL_BRIDGE_CALIBRATION": str(path),
+            },
+        ),
+    ):
+        for k in ("RAGNO_HIL_HORN_OFFSETS_US", "RAGNO_HIL_BRIDGE_CALIBRATION"):
+            monkeypatch.delenv(k, raising=False)
+        for k, v in env.items():
+            monkeypatch.setenv(k, v)
+        with open(tmp_path / f"{name}.log", "w") as log:
+            results[name] = run_scenario(sc, lockstep=True, profiles=["hil"], log=log, timeout=200)
+    ref, got = results["true"], results["calibrated"]
+    assert not ref["fell"] and not got["fell"], (ref, got)
+    d_ref, d_got = ref["displacement_m"], got["displacement_m"]
+    assert d_ref > 0.2, ref
+    assert abs(d_got - d_ref) <= 0.1 * d_ref, (d_ref, d_got)
+    y_ref, y_got = ref["final_pose"]["y"], got["final_pose"]["y"]
+    assert abs(y_got - y_ref) <= 0.1 * d_ref, (y_ref, y_got)
