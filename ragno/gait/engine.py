@@ -33,7 +33,7 @@ from ragno.gait.strategy import ContactWatch, Strategy, StrategyPolicy
 from ragno.gait.stride import CycleSpec, StrideLimit, StrideLimiter
 from ragno.gait.terrain import Terrain
 from ragno.gait.tick import SWING_MODE_FROM, Sensors, Tick, hold_tick, leg_modes, mode_name
-from ragno.gait.trajectory import carry, lift, swing_step
+from ragno.gait.trajectory import carry, lift, swing_step, touchdown_point
 from ragno.robot import kinematics, stability
 from ragno.robot.geometry import LEG_NAMES, ROBOT, neutral_stance
 
@@ -370,7 +370,7 @@ class GaitEngine:
 
         # 3. Swing feet aim where the next stance is centred for the clamped goal (not the
         # ramping present twist: after a switch to a slower gait they differ a lot).
-        aep = carry(self.neutral_points(), goal, -0.5 * self.sched.stance_time)
+        aep = touchdown_point(self.neutral_points(), goal, self.sched.stance_time)
         self.sched.advance(dt)
         self._planned_touchdowns(t, dt, aep, dz_ground, contacts)
         events += self._early_touchdowns(t, sn, contacts, blocked)

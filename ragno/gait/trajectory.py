@@ -46,16 +46,6 @@ def carry(points, twist, tau) -> np.ndarray:
     return out
 
 
-def stance_velocity(points, twist) -> np.ndarray:
-    """(..., 3) velocity in G of world-fixed points: -(v + w x p)."""
-    p = np.asarray(points, dtype=float)
-    vx, vy, wz = (float(v) for v in twist)
-    out = np.zeros_like(p)
-    out[..., 0] = -(vx - wz * p[..., 1])
-    out[..., 1] = -(vy + wz * p[..., 0])
-    return out
-
-
 def ease(u):
     """Swing progress 0..1 along the ground: smoothstep, zero speed at both ends.
 
@@ -75,11 +65,6 @@ def lift(u):
 def touchdown_point(neutral, twist, stance_time) -> np.ndarray:
     """AEP: where a foot must land so its stance is centred on `neutral` (..., 3)."""
     return carry(neutral, twist, -0.5 * np.asarray(stance_time))
-
-
-def liftoff_point(neutral, twist, stance_time) -> np.ndarray:
-    """PEP: where the same foot leaves the ground at the end of its stance."""
-    return carry(neutral, twist, 0.5 * np.asarray(stance_time))
 
 
 def swing_step(base, target, u_prev: float, u: float) -> np.ndarray:

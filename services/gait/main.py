@@ -33,7 +33,7 @@ class GaitService:
         self.out = Outputs(node, engine, on_sent=self.robot.sent)
         self.commands = Commands(node, engine)
         self.clock = ClockPolicy(node, cfg.lockstep, self.robot)
-        self.log = TickLog(engine)
+        self.tick_log = TickLog(engine)
         self.ticks, self.tick_ms = 0, 0.0
         node.subscribe(keys.STATE_JOINTS, self.robot.on_joints)
         node.subscribe(keys.STATE_CONTACTS, self.robot.on_contacts)
@@ -68,7 +68,7 @@ class GaitService:
         self.out.publish(out, t, tick, sn)
         self.ticks += 1
         self.tick_ms = 1000 * (time.perf_counter() - t0)
-        self.log.tick(out, t)
+        self.tick_log.tick(out, t)
         return out
 
     def run(self) -> None:
