@@ -28,6 +28,7 @@ POSE_WAIT_S = 60.0
 PERIOD_S = 0.02
 # The attack lifts every joint this far from where it is: a move anyone would see.
 ATTACK_OFFSET_RAD = 0.3
+IMPERSONATED = "planner"  # a service the attack claims to be (not running in the test)
 
 
 def _connect(endpoint: str, files: list[str]) -> None:
@@ -102,6 +103,9 @@ def _attack(robot: str, endpoint: str, seconds: float) -> None:
         print(json.dumps({"error": "no pose or joint state from the robot", "n": len(poses)}))
         return
     p0 = poses[-1]
+    # Claim to be a service that is not running: nobody may see this token.
+    token = s.liveliness().declare_token(keys.ALIVE.expr(robot, IMPERSONATED))
+    own = s.liveliness().declare_token(keys.ALIVE.expr(robot, "vision"))  # allowed: the control
     pub = s.declare_publisher(keys.CMD_JOINTS.expr(robot))
     seq = 10**9  # far beyond the gait's own sequence numbers
     now = zip(states[-1].position, JOINT_LIMITS_18, strict=True)
@@ -124,7 +128,10 @@ def _attack(robot: str, endpoint: str, seconds: float) -> None:
         "param_replies": len(replies),
         "n": len(poses),
     }
-    print(json.dumps(out))
+    print(json.dumps(out), flush=True)
+    time.sleep(float(os.environ.get("PROBE_LINGER_S", "0")))  # the token stays meanwhile
+    token.undeclare()
+    own.undeclare()
     s.close()
 
 

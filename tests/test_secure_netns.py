@@ -100,9 +100,37 @@ def test_no_certificate_no_session(stack):
     assert _probe(stack, [*no_cert, ca, *mine], None)["open"] is True
 
 
+def _alive(stack) -> list[str]:
+    hosts = stack["hosts"]
+    r = subprocess.run(
+        hosts.cmd(hosts.a, [RAGNO, "params", "--list", "--timeout", "2"]),
+        env=stack["env"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 0, r.stderr
+    return r.stdout.split()
+
+
 def test_vision_cannot_move_the_joints_nor_set_the_gait(stack):
     robot, endpoint = stack["robot"], stack["endpoint"]
-    out = _probe(stack, ["attack", robot, endpoint, "3"], "vision")
+    hosts = stack["hosts"]
+    env = {**stack["env"], "RAGNO_SECURE_ROLE": "vision", "PROBE_LINGER_S": "8"}
+    attack = subprocess.Popen(
+        hosts.cmd(hosts.b, [sys.executable, PROBE, "attack", robot, endpoint, "3"]),
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    line = attack.stdout.readline()
+    alive = _alive(stack)  # while the attack's token on alive/planner is declared
+    rest, err = attack.communicate(timeout=60)
+    assert attack.returncode == 0 and line, err[-2000:]
+    out = json.loads(line)
+    assert {"sim", "gait", "vision"} <= set(alive), alive  # its own token is seen
+    assert "planner" not in alive, alive
     assert "error" not in out, out
     assert out["applied_seq_max"] < out["attack_seq_from"], out  # no command of its own
     assert out["moved_m"] < STILL_M, out
