@@ -2,9 +2,9 @@
 
     ragno bench secure [--json] [--duration S] [--commands N]
 
-Both halves run twice in the same run, once on plain TCP and once in secure mode (mutual
-TLS, the router's access control from schemas/keys.yaml and its denial log on), and print
-the ratio secure / plain:
+Both halves run in the same run on plain TCP and in secure mode (mutual TLS, the router's
+access control from schemas/keys.yaml and its denial log on), alternating for `--rounds`
+rounds; the medians and the ratio secure / plain are printed:
 
 - lockstep: `ragno run --lockstep` of a tripod walk (router, gait and sim as processes,
   the runner as the `run` role): the sim's measured real-time factor and the wall time;
@@ -21,6 +21,7 @@ import argparse
 import json
 import os
 import socket
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -175,6 +176,11 @@ def latency(secure_dir: str | None, count: int, tmp: Path) -> dict:
     return {"p50_ms": _pct(lat, 0.5), "p99_ms": _pct(lat, 0.99), "received": len(lat)}
 
 
+def _median(rounds: list[dict]) -> dict:
+    """Each figure's median over the rounds."""
+    return {k: round(statistics.median(r[k] for r in rounds), 3) for k in rounds[0]}
+
+
 def _ratio(a: float, b: float) -> float:
     return round(a / b, 3) if b else float("nan")
 
@@ -189,21 +195,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--duration", type=float, default=6.0, help="sim seconds of the walk (6)")
     p.add_argument("--commands", type=int, default=1000, help="commands measured (1000)")
+    p.add_argument("--rounds", type=int, default=2, help="alternating rounds, medians (2)")
     args = p.parse_args(argv)
     from ragno.runtime.certs import init
 
-    out: dict = {}
+    runs: dict = {"lockstep": {}, "command_latency": {}}
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         certs = str(tmp / "certs")
         init(certs)
-        for mode, sdir in (("plain", None), ("tls", certs)):
-            if not args.json:
-                print(f"-- {mode}: lockstep walk of {args.duration:g} s ...", flush=True)
-            out.setdefault("lockstep", {})[mode] = lockstep(sdir, args.duration, tmp)
-            if not args.json:
-                print(f"-- {mode}: {args.commands} commands gait -> sim ...", flush=True)
-            out.setdefault("command_latency", {})[mode] = latency(sdir, args.commands, tmp)
+        # Plain and TLS alternate, so a change in the machine's load hits both alike.
+        for i in range(args.rounds):
+            for mode, sdir in (("plain", None), ("tls", certs)):
+                if not args.json:
+                    print(f"-- round {i + 1}, {mode}: lockstep walk, commands ...", flush=True)
+                runs["lockstep"].setdefault(mode, []).append(lockstep(sdir, args.duration, tmp))
+                lat = latency(sdir, args.commands, tmp)
+                runs["command_latency"].setdefault(mode, []).append(lat)
+    out = {part: {m: _median(r) for m, r in modes.items()} for part, modes in runs.items()}
+    out["rounds"] = args.rounds
     ls, cl = out["lockstep"], out["command_latency"]
     out["ratio_tls_over_plain"] = {
         "lockstep_rtf": _ratio(ls["tls"]["rtf"], ls["plain"]["rtf"]),
