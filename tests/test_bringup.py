@@ -124,6 +124,55 @@ def test_avrdude_knows_the_parts_and_the_default_programmer():
     assert any(ln.split()[:1] == ["usbasp"] for ln in progs.splitlines())
 
 
+def hex_image(path: Path) -> dict[int, int]:
+    """Intel HEX data records -> {address: byte} (the images are < 64 KiB: no segments)."""
+    out = {}
+    for line in path.read_text().split():
+        n, addr, kind = int(line[1:3], 16), int(line[3:7], 16), int(line[7:9], 16)
+        if kind == 0:
+            for i in range(n):
+                out[addr + i] = int(line[9 + 2 * i : 11 + 2 * i], 16)
+    return out
+
+
+@pytest.mark.skipif(shutil.which("avrdude") is None, reason="avrdude not installed (make test)")
+@pytest.mark.parametrize(
+    "target, part, image, fuses",
+    [
+        ("flash-master", "m128", "master.hex", {"lfuse": 0x3F, "hfuse": 0xC1, "efuse": 0xFF}),
+        ("flash-leg", "m8", "leg.hex", {"lfuse": 0x3F, "hfuse": 0xD9}),
+    ],
+)
+def test_make_flash_runs_real_avrdude_and_the_chip_holds_the_image(target, part, image, fuses):
+    """avrdude (as `make flash` calls it) against an STK500v1 programmer on a pty with a
+    chip behind it: fuses written and verified, chip erased, flash written and verified."""
+    from stk500_chip import Stk500Chip
+
+    chip = Stk500Chip(part)
+    with chip as port:
+        chip_args = ["PROGRAMMER=stk500v1", f"PORT={port}", "AVRDUDE_FLAGS=-b115200"]
+        r = subprocess.run(
+            ["make", "-s", "-C", str(REPO / "firmware"), target, "LEG=rm", *chip_args],
+            capture_output=True,
+            text=True,
+            timeout=180,
+        )
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    assert chip_of(r.stderr) == part
+    want = hex_image(REPO / "firmware" / "build" / image)
+    assert want and all(chip.flash[a] == b for a, b in want.items())
+    assert {k: chip.fuses[k] for k in fuses} == fuses
+    assert chip.erased == 1
+    assert r.stderr.count("bytes of flash verified") >= 1 and "failed" not in r.stderr
+
+
+def chip_of(avrdude_log: str) -> str:
+    for line in avrdude_log.splitlines():
+        if "device signature" in line and "probably" in line:
+            return line.split("probably ")[1].rstrip(")")
+    return ""
+
+
 # ---------------------------------------------------------------- doctor / calibrate CLI
 def test_doctor_on_a_missing_device_fails_saying_what_to_do(tmp_path):
     r = ragno("doctor", "--device", str(tmp_path / "nothing"), timeout=60)
