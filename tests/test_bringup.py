@@ -24,6 +24,8 @@ needs_hil = pytest.mark.skipif(bool(hh.tools_missing()), reason=hh.SKIP_REASON)
 # The horn offsets calibrate must recover (seeded, +-100 us as the issue asks).
 HORN_US = np.round(np.random.default_rng(17).uniform(-100.0, 100.0, 18))
 RECOVER_US = 5.0
+# doctor on a hil pty: the simulated link's pace (docs/hardware.md), not a real one's
+HIL_LINK = ("--timeout-ms", "2000", "--min-rate-hz", "5", "--max-rtt-ms", "500")
 
 
 def ragno(*args: str, timeout: float = 600, stdin: str | None = None):
@@ -197,20 +199,35 @@ def test_a_bad_calibration_file_is_named(tmp_path):
 # ---------------------------------------------------------------- on the simulated hardware
 @needs_hil
 @pytest.mark.slow
-def test_doctor_names_each_injected_fault():
+def test_doctor_names_a_dead_leg_a_reversed_servo_and_a_horn_offset():
     horn = np.zeros(18)
     horn[10] = 100.0  # rf femur
-    hil = f"--horn-offsets-us {csv(horn)} --reversed-servos 7 --swap-cs 0,4 --dead-legs 5"
+    hil = f"--horn-offsets-us {csv(horn)} --reversed-servos 7 --dead-legs 5"
     hh.build()
     with HilRobot(hil) as tty:
-        r = ragno("doctor", "--device", tty, "--timeout-ms", "2000")
+        r = ragno("doctor", "--device", tty, *HIL_LINK)
     out = r.stdout
     assert r.returncode == 1, out + r.stderr
     assert "FAIL  leg rr answers on SPI (chip select PC5)" in out, out
     assert "FAIL  leg lr femur (servo 7) follows a move: REVERSED" in out, out
     assert "FAIL  leg rf femur (servo 10) at its reference: -10" in out, out
-    assert "swap the chip-select wires PC0 and PC4 (legs lf and rm)" in out, out
+    assert "SKIP  chip selects move their own legs: not checked: a dead leg" in out, out
     assert "PASS  leg lm answers on SPI" in out and "PASS  master answers" in out
+    assert "PASS  leg rf coxa (servo 9) follows a move" in out
+
+
+@needs_hil
+@pytest.mark.slow
+def test_doctor_names_swapped_chip_selects():
+    hh.build()
+    with HilRobot("--swap-cs 0,4") as tty:
+        r = ragno("doctor", "--device", tty, *HIL_LINK)
+    out = r.stdout
+    assert r.returncode == 1, out + r.stderr
+    assert "FAIL  chip select PC0 moves leg lf: it moves leg rm" in out, out
+    assert "FAIL  chip select PC4 moves leg rm: it moves leg lf" in out, out
+    assert "swap the chip-select wires PC0 and PC4 (legs lf and rm)" in out, out
+    assert out.count("FAIL") == 2, out
 
 
 @pytest.fixture(scope="module")
@@ -220,7 +237,7 @@ def calibrated(tmp_path_factory):
     out = tmp_path_factory.mktemp("cal") / "calibration.yaml"
     with HilRobot(f"--horn-offsets-us {csv(HORN_US)}") as tty:
         cal = ragno("calibrate", "--device", tty, "--yes", "--output", str(out))
-        doc = ragno("doctor", "--device", tty, "--calibration", str(out), "--timeout-ms", "2000")
+        doc = ragno("doctor", "--device", tty, "--calibration", str(out), *HIL_LINK)
     return out, cal, doc
 
 

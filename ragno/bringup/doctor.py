@@ -210,10 +210,19 @@ class Doctor:
         self._switches_closed(r, alive)
         base = b.mean_reading()
         self._inclinometer(base)
-        moved_by: dict[int, int | None] = {}
         for leg in np.flatnonzero(alive):
             self._leg_in_air(int(leg), stand)
-            moved_by[int(leg)] = self._which_leg_moves(int(leg), stand, base)
+        bent = [c.name for c in self.checks if c.ok is False and "follows" in c.name]
+        if not np.all(alive) or bent:
+            why = "a dead leg" if not np.all(alive) else "a joint that does not follow"
+            self.add(
+                "chip selects move their own legs",
+                None,
+                f"not checked: {why} bends the stance the check relies on",
+                "fix the failures above, then run ragno doctor again",
+            )
+            return
+        moved_by = {leg: self._which_leg_moves(leg, stand, base) for leg in range(sp.NUM_LEGS)}
         self._chip_selects(moved_by)
 
     def _switches_closed(self, r: bn.Reading, alive: np.ndarray) -> None:
@@ -392,6 +401,18 @@ def register(parser) -> None:
         default=sp.WATCHDOG_DEFAULT_MS,
         help=f"the command watchdog pushed with the configuration ({sp.WATCHDOG_DEFAULT_MS})",
     )
+    parser.add_argument(
+        "--min-rate-hz",
+        type=float,
+        default=None,
+        help=f"the link must do this many exchanges/s ({MIN_RATE_HZ:g}; hil {HIL_MIN_RATE_HZ:g})",
+    )
+    parser.add_argument(
+        "--max-rtt-ms",
+        type=float,
+        default=None,
+        help=f"round trip p95 at most (ms; {MAX_RTT_MS:g}; hil {HIL_MAX_RTT_MS:g})",
+    )
 
 
 def timeout_s(args) -> float:
@@ -413,7 +434,11 @@ def run(args) -> int:
 
     cal = load_calibration(args.calibration)
     hil = args.profile == "hil"
-    limits = (HIL_MIN_RATE_HZ, HIL_MAX_RTT_MS) if hil else (MIN_RATE_HZ, MAX_RTT_MS)
+    rate, rtt = (HIL_MIN_RATE_HZ, HIL_MAX_RTT_MS) if hil else (MIN_RATE_HZ, MAX_RTT_MS)
+    limits = (
+        rate if args.min_rate_hz is None else args.min_rate_hz,
+        rtt if args.max_rtt_ms is None else args.max_rtt_ms,
+    )
 
     def check(device: str) -> int:
         s = Session(device, baud=args.baud, timeout_s=timeout_s(args))
