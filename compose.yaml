@@ -48,6 +48,8 @@ services:
   router:
     image: eclipse/zenoh:${RAGNO_ZENOH_VERSION:-1.10.2}
     # zenohd; its REST plugin on :8000 (inside the network only) serves the health check.
+    # Secure mode (mutual TLS, access control; docs/security.md): add compose.secure.yaml,
+    # which runs zenohd with the zenohd.json5 that `ragno secure init` writes.
     command: ["--listen", "tcp/0.0.0.0:${RAGNO_ZENOH_PORT:-7447}", "--rest-http-port", "8000"]
     ports: ["${RAGNO_ZENOH_PORT:-7447}:${RAGNO_ZENOH_PORT:-7447}"]
     restart: unless-stopped

@@ -178,3 +178,33 @@ def test_the_denial_log_reads_zenohs_records(capfd):
     assert "role 'vision' may not query on ragno/r/params/gait" in out
     assert "an ordinary line" in out and "caching" not in out
     assert sum(log.denials.values()) == 2
+
+
+def test_the_docker_override_covers_every_service():
+    """compose.secure.yaml: valid Compose, zenohd on the generated configuration, every
+    ragno service of compose.yaml with the directory and RAGNO_SECURE_DIR."""
+    import json
+
+    import jsonschema
+    from test_compose import SHARED
+
+    from ragno.cli.secure import ZENOHD_CONFIG, ZENOHD_DIR, zenohd_config
+
+    override = yaml.safe_load((REPO / "compose.secure.yaml").read_text())
+    schema = json.loads((SHARED / "data" / "compose-spec.json").read_text())
+    errors = list(jsonschema.Draft7Validator(schema).iter_errors(override))
+    assert not errors, [e.message for e in errors]
+    base = yaml.safe_load((REPO / "compose.yaml").read_text())["services"]
+    assert set(override["services"]) == set(base)
+    mount = f"${{RAGNO_SECURE_DIR:?set RAGNO_SECURE_DIR}}:{ZENOHD_DIR}:ro"
+    for name, svc in override["services"].items():
+        assert svc["volumes"] == [mount], name
+        if name != "router":
+            assert svc["environment"] == {secure.ENV_DIR: ZENOHD_DIR}, name
+    assert override["services"]["router"]["command"][:2] == [
+        "--config",
+        f"{ZENOHD_DIR}/{ZENOHD_CONFIG}",
+    ]
+    conf = zenohd_config("unused")
+    assert conf["transport"]["link"]["protocols"] == ["tls"]
+    assert conf["access_control"] == secure.access_control()
