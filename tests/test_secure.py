@@ -208,3 +208,46 @@ def test_the_docker_override_covers_every_service():
     conf = zenohd_config("unused")
     assert conf["transport"]["link"]["protocols"] == ["tls"]
     assert conf["access_control"] == secure.access_control()
+
+
+def test_ragno_up_refuses_a_directory_without_certificates(tmp_path):
+    r = subprocess.run(
+        [RAGNO, "up", "--secure", str(tmp_path), "--dry-run"], capture_output=True, text=True
+    )
+    assert r.returncode == 2 and "ca.pem is missing" in r.stderr, r.stderr
+
+
+@pytest.mark.slow
+def test_ragno_up_secure_runs_healthy_services(certs, robot_name):
+    """`ragno up --secure` through the launcher's API: the router in secure mode, reflex
+    healthy (its check presents reflex's certificate), the operator reads its parameters
+    and an unauthenticated client does not."""
+    import io
+    import socket
+
+    from ragno.launch.launcher import Stack, secure_env
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {
+        **secure_env(str(certs)),
+        "RAGNO_ROBOT": robot_name,
+        "RAGNO_ZENOH_PORT": str(port),
+        "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}",
+    }
+    out = io.StringIO()
+    with Stack(REPO / "compose.yaml", services=["reflex"], env=env, out=out):
+        base = {**__import__("os").environ, **env}
+        base["RAGNO_ZENOH_CONNECT"] = f"tcp/127.0.0.1:{port}"
+        ok = subprocess.run(
+            [RAGNO, "params", "reflex", "--timeout", "5"], env=base, capture_output=True
+        )
+        assert ok.returncode == 0 and b"missed_grace_s" in ok.stdout, ok.stderr
+        plain = {k: v for k, v in base.items() if k != secure.ENV_DIR}
+        plain["RAGNO_ZENOH_MODE"], plain["RAGNO_ZENOH_WAIT"] = "client", "1"
+        no = subprocess.run(
+            [RAGNO, "params", "reflex", "--timeout", "2"], env=plain, capture_output=True
+        )
+        assert no.returncode != 0
+    assert "secure mode: mutual TLS only" in out.getvalue()
