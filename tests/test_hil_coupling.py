@@ -7,6 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from ragno.services.hil.coupling import Coupling
+from ragno.services.hil.faults import Faults
 
 from ragno.robot import kinematics
 from ragno.scenario import parse_scenario
@@ -59,7 +60,7 @@ def test_hil_pulses_drive_through_the_hook():
     pulses stopped -> that servo alone goes limp (no longer all-or-nothing)."""
     e = engine()
     q0 = e.joint_angles()
-    c = SimpleNamespace(engine=e, pulsed=np.zeros(18, dtype=bool))
+    c = SimpleNamespace(engine=e, pulsed=np.zeros(18, dtype=bool), faults=Faults.none())
     w = np.zeros(18)
     w[3:] = kinematics.angles_to_pulses_us(q0)[3:]
     Coupling._drive(c, w)
