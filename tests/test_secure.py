@@ -166,12 +166,11 @@ def test_the_denial_log_reads_zenohs_records(capfd):
         log.line(f"{t}::access_control: {who} is authorized to Liveliness Query (ingress) on y")
     assert log.denials == {}  # the permissions being cached, not messages
     log.line(f"{t}::access_control: Using cached result: {zid} is unauthorized to Put ")
-    log.line(
-        f"{t}::access_control: Using cached result: {zid} is unauthorized to Put (ingress) on ragno/r/cmd/joints"
-    )  # noqa: E501
+    cached = f"{t}::access_control: Using cached result: {zid}"
+    log.line(f"{cached} is unauthorized to Put (ingress) on ragno/r/cmd/joints")
     log.line(
         f"{t}::access_control: {who} is unauthorized to Query (ingress) on ragno/r/params/gait"
-    )  # noqa: E501
+    )
     log.line("10:00:00.000 INFO  ragno.launch.router: an ordinary line")
     out = capfd.readouterr().out
     assert "role 'vision' may not put on ragno/r/cmd/joints (1 so far)" in out
