@@ -311,3 +311,31 @@ def test_a_calibrated_walk_with_offsets_goes_as_far_and_straight_as_a_true_one(
     assert abs(d_got - d_ref) <= 0.1 * d_ref, (d_ref, d_got)
     y_ref, y_got = ref["final_pose"]["y"], got["final_pose"]["y"]
     assert abs(y_got - y_ref) <= 0.1 * d_ref, (y_ref, y_got)
+
+
+def test_the_documented_fuses_are_the_ones_make_flash_writes():
+    text = (REPO / "firmware" / "Makefile").read_text()
+    doc = (REPO / "docs" / "hardware.md").read_text()
+    for var, row in (("MASTER_FUSES", "| master ATmega128 |"), ("LEG_FUSES", "| leg ATmega8 |")):
+        line = next(ln for ln in text.splitlines() if ln.startswith(f"{var} :="))
+        values = [f.split(":")[2] for f in line.split(":=")[1].split()]
+        cells = next(ln for ln in doc.splitlines() if ln.startswith(row)).split("|")[2:5]
+        assert values == [c.strip() for c in cells if c.strip() != "—"], (values, cells)
+
+
+def test_the_jig_pose_sets_the_pots_neutral_counts():
+    """Calibrator.jig alone: relaxed servos, the pots read in the jig become the neutral."""
+    from types import SimpleNamespace
+
+    from ragno.bringup.calibrate import Calibrator
+
+    pots = np.arange(500, 518, dtype=float)
+    sent = []
+    c = Calibrator.__new__(Calibrator)
+    c.s = SimpleNamespace(request=lambda make: sent.append(make(1)))
+    c.cal, c.say = convert.Calibration(), lambda m: None
+    c.bench = SimpleNamespace(read=lambda: SimpleNamespace(pots=pots), c_neutral=None)
+    asked = []
+    c.jig(asked.append)
+    assert type(sent[0]).__name__ == "Relax" and "jig" in asked[0]
+    assert np.array_equal(c.neutral, pots) and np.array_equal(c.bench.c_neutral, pots)
