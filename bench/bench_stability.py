@@ -532,7 +532,7 @@ def _cases(rng):
 @contextmanager
 def reference_patched():
     """The gait library calling the reference implementations instead of the new ones."""
-    from ragno.gait import engine
+    from ragno.gait import engine, footing
 
     patches = [
         (kinematics, "joints_from_feet_body", ref_joints_from_feet_body),
@@ -544,6 +544,7 @@ def reference_patched():
         (stability, "leg_points", ref_leg_points),
         (robot, "neutral_stance", ref_neutral_stance),
         (engine, "neutral_stance", ref_neutral_stance),
+        (footing, "neutral_stance", ref_neutral_stance),
     ]
     saved = [(m, name, getattr(m, name)) for m, name, _ in patches]
     try:

@@ -1,12 +1,11 @@
 """Real time (not lockstep), whole stack: flat ground must raise no reflex events.
 
-In real time the robot executes a command 40-120 ms after the gait's plan time (the
-sim's state -> command -> next tick pipeline, the gait's tick, a loaded 2-core host);
-judged against the gait's present plan, every liftoff looked like an early contact and
-every touchdown like a missed one, and the gait strategy dropped a flat walk to ripple
-within seconds (and the feel for ground pushed feet into the floor). The engine now
-judges each switch reading against the plan of the command the robot was executing
-(JointState.command_seq), so a flat walk has no events, in real time as in lockstep.
+In real time the robot executes a command some ticks after the gait's plan time (the
+state -> command -> next tick pipeline; docs/timing.md). Judged against the gait's
+present plan, every liftoff would look like an early contact and every touchdown like a
+missed one; the engine judges each switch reading against the plan of the command the
+robot was executing (JointState.command_seq), so a flat walk has no events, in real time
+as in lockstep.
 """
 
 from __future__ import annotations
@@ -52,7 +51,7 @@ def test_flat_realtime_walk_has_no_reflex_events_or_strategy_change(tmp_path):
     reflex = re.findall(r"ragno\.reflex: leg \d: KIND_(EARLY|MISSED)_CONTACT", text)
     assert "strategy more cautious" not in text, text[-3000:]
     assert m["gait_switches"] == 0 and m["final_gait"] == "tripod", m
-    # at most a stray one in 8 s (the strategy needs 3 within 4 s); before: 4-6
+    # at most a stray one in 8 s: the strategy needs 3 within 4 s to change gait
     assert len(own) <= 1, own
     assert len(reflex) <= 1, reflex
     assert not any("strategy level" in r for r in m["clamp_reasons"]), m

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import re
 
-from ragno.services.reflex.main import ReflexMonitor, ReflexSettings
+from ragno.services.reflex.main import ReflexSettings
+from ragno.services.reflex.monitor import ReflexMonitor
 
 from ragno.msgs import ReflexEvent
 from ragno.scenario import load_scenario
@@ -80,7 +81,7 @@ def test_reflex_monitor_early_only_once_the_swing_is_under_way():
 def test_reflex_aligner_judges_a_reading_against_the_phase_the_robot_executed():
     """Real time: the gait is 60 ms ahead; its latest phase has lf swinging, but the
     reading belongs to a command whose phase still had lf down: no early contact."""
-    from ragno.services.reflex.main import PhaseAligner
+    from ragno.services.reflex.align import PhaseAligner
 
     class Ph:
         def __init__(self, swing, tdi):
