@@ -1,4 +1,4 @@
-"""The gait service over real Zenoh: control rate, lockstep ticks, holding stance, params, commands."""
+"""The gait service over real Zenoh: control rate, lockstep ticks, holding, params, commands."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The gait strategy on reflex events: the pure policy, the contact watch, and the engine switching on it."""
+"""The gait strategy on reflex events: the policy, the contact watch, the engine switching on it."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The reflex layer changes the gait strategy on the whole stack: real Zenoh, MuJoCo, lockstep, holes."""
+"""The reflex layer changes the gait strategy on the whole stack: Zenoh, MuJoCo, lockstep, holes."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The gait engine walking on a perfect robot: support sets, margins, continuity, reach, speed, stop."""
+"""The gait engine on a perfect robot: support sets, margins, continuity, reach, speed, stop."""
 
 from __future__ import annotations
 
