@@ -3,8 +3,9 @@
     ragno bench secure [--json] [--duration S] [--commands N]
 
 Both halves run in the same run on plain TCP and in secure mode (mutual TLS, the router's
-access control from schemas/keys.yaml and its denial log on), alternating for `--rounds`
-rounds; the medians and the ratio secure / plain are printed:
+access control from schemas/keys.yaml and its denial log on; and once more with the
+denial log off, RAGNO_DENIAL_LOG=0), alternating for `--rounds` rounds; the medians and
+the ratio secure / plain are printed:
 
 - lockstep: `ragno run --lockstep` of a tripod walk (router, gait and sim as processes,
   the runner as the `run` role): the sim's measured real-time factor and the wall time;
@@ -18,6 +19,7 @@ rounds; the medians and the ratio secure / plain are printed:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import socket
@@ -32,6 +34,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from ragno.experiment.runner import run_scenario  # noqa: E402
+from ragno.launch.router import DENIAL_LOG_ENV  # noqa: E402
 from ragno.runtime import secure  # noqa: E402
 from ragno.scenario import parse_scenario  # noqa: E402
 
@@ -46,6 +49,9 @@ duration: {duration}
 RATE_HZ = 50.0  # the control rate: one JointCommand a tick
 WARMUP = 50  # commands before the measured ones (connections, caches)
 READY_S = 1.0  # for the router to propagate the subscriber before the first put
+# (name, secure, the router's denial log): plain TCP; TLS + access control as shipped;
+# the same without the denial log, to tell its cost from TLS's.
+MODES = (("plain", False, None), ("tls", True, None), ("tls-nolog", True, "0"))
 
 
 def _free_port() -> int:
@@ -61,24 +67,34 @@ def _env(secure_dir: str | None) -> dict[str, str]:
     return env
 
 
+@contextlib.contextmanager
+def _environ(changes: dict[str, str | None]):
+    """os.environ with `changes` (None: unset) for the block: the runner's stack and
+    its router inherit it."""
+    saved = {k: os.environ.get(k) for k in changes}
+    try:
+        for k, v in changes.items():
+            os.environ.pop(k, None)
+            if v is not None:
+                os.environ[k] = v
+        yield
+    finally:
+        for k, v in saved.items():
+            os.environ.pop(k, None)
+            if v is not None:
+                os.environ[k] = v
+
+
 def lockstep(secure_dir: str | None, duration: float, tmp: Path) -> dict:
     """One lockstep walk; the sim's real-time factor and the wall time."""
     path = tmp / "walk.yaml"
     path.write_text(WALK.format(duration=duration))
     sc = parse_scenario(path.read_text(), str(path))
-    saved = os.environ.get(secure.ENV_DIR)
-    os.environ.pop(secure.ENV_DIR, None)
-    if secure_dir:
-        os.environ[secure.ENV_DIR] = secure_dir
-    try:
+    with _environ({secure.ENV_DIR: secure_dir}):
         t0 = time.monotonic()
         with open(tmp / "stack.log", "a") as log:
             m = run_scenario(sc, lockstep=True, log=log)
         wall = time.monotonic() - t0
-    finally:
-        os.environ.pop(secure.ENV_DIR, None)
-        if saved:
-            os.environ[secure.ENV_DIR] = saved
     return {"rtf": m["rtf"], "wall_s": round(wall, 2), "distance_m": m["distance_m"]}
 
 
@@ -206,11 +222,13 @@ def main(argv: list[str] | None = None) -> int:
         init(certs)
         # Plain and TLS alternate, so a change in the machine's load hits both alike.
         for i in range(args.rounds):
-            for mode, sdir in (("plain", None), ("tls", certs)):
+            for mode, sdir, denial_log in MODES:
                 if not args.json:
                     print(f"-- round {i + 1}, {mode}: lockstep walk, commands ...", flush=True)
-                runs["lockstep"].setdefault(mode, []).append(lockstep(sdir, args.duration, tmp))
-                lat = latency(sdir, args.commands, tmp)
+                with _environ({DENIAL_LOG_ENV: denial_log}):
+                    walk = lockstep(certs if sdir else None, args.duration, tmp)
+                    lat = latency(certs if sdir else None, args.commands, tmp)
+                runs["lockstep"].setdefault(mode, []).append(walk)
                 runs["command_latency"].setdefault(mode, []).append(lat)
     out = {part: {m: _median(r) for m, r in modes.items()} for part, modes in runs.items()}
     out["rounds"] = args.rounds
@@ -225,15 +243,16 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(out))
         return 0
     r = out["ratio_tls_over_plain"]
-    print(f"{'':24}{'plain':>10}{'tls+acl':>10}{'ratio':>8}")
+    q = {m: out["lockstep"][m] | out["command_latency"][m] for m in out["lockstep"]}
+    print(f"{'':22}{'plain':>9}{'tls+acl':>9}{'ratio':>7}{'(no log)':>10}")
     rows = [
-        ("lockstep rtf (x)", ls["plain"]["rtf"], ls["tls"]["rtf"], r["lockstep_rtf"]),
-        ("lockstep wall (s)", ls["plain"]["wall_s"], ls["tls"]["wall_s"], r["lockstep_wall"]),
-        ("gait->sim p50 (ms)", cl["plain"]["p50_ms"], cl["tls"]["p50_ms"], r["latency_p50"]),
-        ("gait->sim p99 (ms)", cl["plain"]["p99_ms"], cl["tls"]["p99_ms"], r["latency_p99"]),
+        ("lockstep rtf (x)", "rtf", r["lockstep_rtf"]),
+        ("lockstep wall (s)", "wall_s", r["lockstep_wall"]),
+        ("gait->sim p50 (ms)", "p50_ms", r["latency_p50"]),
+        ("gait->sim p99 (ms)", "p99_ms", r["latency_p99"]),
     ]
-    for name, a, b, q in rows:
-        print(f"{name:24}{a:>10}{b:>10}{q:>8}")
+    for name, k, ratio in rows:
+        print(f"{name:22}{q['plain'][k]:>9}{q['tls'][k]:>9}{ratio:>7}{q['tls-nolog'][k]:>10}")
     return 0
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -15,6 +16,8 @@ from ragno.runtime import secure
 from ragno.runtime.node import NodeOptions, setup_logging
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
+# "0" turns the secure router's denial log off (it reads a Zenoh record per message).
+DENIAL_LOG_ENV = "RAGNO_DENIAL_LOG"
 
 
 def register(parser: argparse.ArgumentParser) -> None:
@@ -50,7 +53,7 @@ def main(opts: NodeOptions) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    if opts.secure_dir:
+    if opts.secure_dir and os.environ.get(DENIAL_LOG_ENV, "1") not in ("0", "false", "no"):
         DenialLog().start()  # refused messages as log lines (docs/security.md)
     session = zenoh.open(opts.zenoh_config_obj())
     if opts.secure_dir:
