@@ -226,6 +226,7 @@ def test_doctor_names_swapped_chip_selects():
     assert r.returncode == 1, out + r.stderr
     assert "FAIL  chip select PC0 moves leg lf: it moves leg rm" in out, out
     assert "FAIL  chip select PC4 moves leg rm: it moves leg lf" in out, out
+    assert "PASS  chip select PC3 moves leg rf" in out, out
     assert "swap the chip-select wires PC0 and PC4 (legs lf and rm)" in out, out
     assert out.count("FAIL") == 2, out
 
@@ -236,7 +237,7 @@ def calibrated(tmp_path_factory):
     hh.build()
     out = tmp_path_factory.mktemp("cal") / "calibration.yaml"
     with HilRobot(f"--horn-offsets-us {csv(HORN_US)}") as tty:
-        cal = ragno("calibrate", "--device", tty, "--yes", "--output", str(out))
+        cal = ragno("calibrate", "--device", tty, "--yes", "--output", str(out), *HIL_LINK[:2])
         doc = ragno("doctor", "--device", tty, "--calibration", str(out), *HIL_LINK)
     return out, cal, doc
 

@@ -31,6 +31,7 @@ FOLLOWS = 0.5  # the pot moved at least this fraction of the move, the right way
 OFFSET_MAX_US = 25.0  # a joint this far from its reference in the air needs calibrating
 PRESS_M = 0.02  # the chip-select check presses one foot this far down
 TILT_MIN_RAD = np.radians(0.4)  # smaller tilts tell nothing (body supported?)
+SAME_WAY = 0.5  # cos between a press's tilt and the one its leg gives: at most 60 deg apart
 LEVEL_MAX_RAD = np.radians(5.0)  # standing on level ground reads within this of level
 RATE_EXCHANGES = 50
 MIN_RATE_HZ = 40.0  # the bridge polls at 50 Hz
@@ -222,8 +223,8 @@ class Doctor:
                 "fix the failures above, then run ragno doctor again",
             )
             return
-        moved_by = {leg: self._which_leg_moves(leg, stand, base) for leg in range(sp.NUM_LEGS)}
-        self._chip_selects(moved_by)
+        tilts = {leg: self._tilt_of_press(leg, stand, base) for leg in range(sp.NUM_LEGS)}
+        self._chip_selects(tilts)
 
     def _switches_closed(self, r: bn.Reading, alive: np.ndarray) -> None:
         open_ = [LEG_NAMES[i] for i in range(sp.NUM_LEGS) if alive[i] and not r.switches[i]]
@@ -285,43 +286,49 @@ class Doctor:
                 "servo unpowered, its signal wire off its pin, or the horn slips",
             )
 
-    def _which_leg_moves(self, leg: int, stand: np.ndarray, base: bn.Reading) -> int | None:
-        """Press leg's foot down and see which corner of the body rises (None: no tilt)."""
+    def _tilt_of_press(self, leg: int, stand: np.ndarray, base: bn.Reading):
+        """Press leg's foot down: the body's (roll, pitch) change, None when it did not tilt."""
         b = self.bench
         b.move(bn.lifted_us(leg, -PRESS_M))
         r = b.mean_reading()
         b.move(stand)
         tilt = np.array([r.roll - base.roll, r.pitch - base.pitch])
-        if np.linalg.norm(tilt) < TILT_MIN_RAD:
-            return None
-        feet = kinematics.feet_body(kinematics.standing_joints())[:, :2]
-        expected = np.stack([feet[:, 1], -feet[:, 0]], axis=1)  # corner (x, y) up
-        cos = expected @ tilt / (np.linalg.norm(expected, axis=1) * np.linalg.norm(tilt))
-        return int(np.argmax(cos))
+        return None if np.linalg.norm(tilt) < TILT_MIN_RAD else tilt
 
-    def _chip_selects(self, moved_by: dict[int, int | None]) -> None:
-        """A swapped pair shows both ways (a's select moves b, b's moves a); one way only
-        is a tilt confounded by another fault, not a finding."""
-        for leg, moved in moved_by.items():
+    def _chip_selects(self, tilts: dict[int, np.ndarray | None]) -> None:
+        """Pressing a foot down raises the body's corner over it: the tilt (roll, pitch)
+        points along (y, -x) of that foot. A leg whose tilt points the wrong way (cos < 0)
+        and a leg whose tilt points at the first, and back, are a swapped pair; a tilt
+        that points roughly its own way (cos >= SAME_WAY) is right."""
+        feet = kinematics.feet_body(kinematics.standing_joints())[:, :2]
+        expected = np.stack([feet[:, 1], -feet[:, 0]], axis=1)
+        expected /= np.linalg.norm(expected, axis=1, keepdims=True)
+        cos = {leg: expected @ (t / np.linalg.norm(t)) for leg, t in tilts.items() if t is not None}
+        for leg in range(sp.NUM_LEGS):
             name = f"chip select {CS_PINS[leg]} moves leg {LEG_NAMES[leg]}"
-            if moved is None:
+            if leg not in cos:
                 self.add(name, None, "the body did not tilt", "stand the robot on the ground")
-            elif moved == leg:
-                self.add(name, True)
-            elif moved_by.get(moved) == leg:
+                continue
+            c = cos[leg]
+            tilt = np.degrees(tilts[leg])
+            seen = f"tilt roll {tilt[0]:+.1f}, pitch {tilt[1]:+.1f} deg"
+            other = int(np.argmax(c))
+            if c[leg] >= SAME_WAY:
+                self.add(name, True, seen)
+            elif c[leg] < 0 and other in cos and cos[other][leg] >= SAME_WAY:
                 self.add(
                     name,
                     False,
-                    f"it moves leg {LEG_NAMES[moved]}",
-                    f"swap the chip-select wires {CS_PINS[leg]} and {CS_PINS[moved]} "
-                    f"(legs {LEG_NAMES[leg]} and {LEG_NAMES[moved]})",
+                    f"it moves leg {LEG_NAMES[other]} ({seen})",
+                    f"swap the chip-select wires {CS_PINS[leg]} and {CS_PINS[other]} "
+                    f"(legs {LEG_NAMES[leg]} and {LEG_NAMES[other]})",
                 )
             else:
                 self.add(
                     name,
                     None,
-                    f"the body tilts towards leg {LEG_NAMES[moved]}, which does not point back",
-                    "fix the failures above (they bend the stance), then run ragno doctor again",
+                    f"unclear: {seen}",
+                    "stand the robot on level ground and run ragno doctor again",
                 )
 
     def _inclinometer(self, r: bn.Reading) -> None:
