@@ -24,3 +24,28 @@ def time_s(msg: Message) -> float | None:
     """`time_ns` in seconds."""
     ns = time_ns(msg)
     return None if ns is None else ns * 1e-9
+
+
+# A robot's clock only runs forward; a stamp this far behind the latest one seen is a
+# new time base (a sim restarted, another robot source, a replay started again), not
+# a late message (those are a few control periods behind at most).
+RESTART_BACK_S = 1.0
+
+
+class TimeBase:
+    """Notices a robot time base that restarts: `restarted(t)` is True for the first stamp
+    of a new one. Whoever keeps time (a last tick, a table keyed by stamp) drops it then."""
+
+    def __init__(self, back_s: float = RESTART_BACK_S):
+        self.back_s = back_s
+        self.latest: float | None = None
+        self.restarts = 0
+
+    def restarted(self, t: float) -> bool:
+        """Take stamp t (s); True when it starts a new time base."""
+        new = self.latest is not None and t < self.latest - self.back_s
+        if new:
+            self.restarts += 1
+        if self.latest is None or new or t > self.latest:
+            self.latest = t
+        return new

@@ -8,7 +8,10 @@ STATE_GAP periods it ticks on the wall clock at `rate_hz` (the engine then holds
 stance). The time is the robot's own clock: the latest joint state's stamp (sim time from
 a sim, wall time from the bridge), extrapolated since its arrival, never going back.
 Nothing is stepped before the first joint state, so a gait started before the robot
-never sees its time jump backwards.
+never sees its time jump backwards. A robot time base that restarts (a stamp well behind
+the latest: the sim restarted, another robot source) is followed: the tick memory is
+dropped and `on_restart` builds a fresh engine on the new clock, which would otherwise
+stay frozen at the old clock until the new one passed it.
 
 Lockstep (`--lockstep`, or from the first Clock with lockstep=true on): exactly one tick
 per sim/clock message, with that clock's tick, on its sim_time (`node.set_clock`), never
@@ -25,7 +28,7 @@ from collections.abc import Callable
 
 from ragno.services.gait.state import RobotState
 
-from ragno.msgs.stamps import stamp_s
+from ragno.msgs.stamps import TimeBase, stamp_s
 from ragno.runtime.node import Node
 
 log = logging.getLogger("ragno.gait")
@@ -43,6 +46,7 @@ STATE_WAIT = 0.5  # s waited for a tick's state before answering on older state
 STATE_POLL = 0.0002  # s
 
 Step = Callable[[float, int], object]  # step(t, tick)
+Restart = Callable[[float, float], None]  # on_restart(old latest stamp, new stamp)
 
 
 class _RealTimeTicks:
@@ -79,12 +83,33 @@ class ClockPolicy:
     """Runs the ticks: real time until a lockstep clock is seen (or from the start with
     `lockstep`), lockstep from then on."""
 
-    def __init__(self, node: Node, lockstep: bool, robot: RobotState):
+    def __init__(
+        self, node: Node, lockstep: bool, robot: RobotState, on_restart: Restart | None = None
+    ):
         self.node, self.robot = node, robot
         self.lockstep = lockstep
         self.clocks: queue.Queue = queue.Queue()
         self.stale_state = 0  # lockstep ticks answered on older state
+        self.timebase = TimeBase()
+        self.on_restart = on_restart
         self._last_tick = -1
+
+    def _new_time_base(self, t: float) -> bool:
+        """True (and the engine's owner told) when stamp t starts a new robot time base."""
+        old = self.timebase.latest
+        if not self.timebase.restarted(t):
+            return False
+        log.warning(
+            "the robot's time went back from %.3f s to %.3f s (a new time base: the sim "
+            "restarted or another robot source): following it (%d times)",
+            old,
+            t,
+            self.timebase.restarts,
+        )
+        self.robot.new_time_base()
+        if self.on_restart is not None:
+            self.on_restart(old, t)
+        return True
 
     def on_clock(self, msg) -> None:
         # A real-time sim's clock is not used: real time runs on the robot's own state.
@@ -113,6 +138,8 @@ class ClockPolicy:
             joints = robot.joints()
             if joints is None:
                 continue
+            if self._new_time_base(stamp_s(joints[0])):
+                rt = _RealTimeTicks(1.0 / rate_hz)
             now = time.monotonic()
             fresh = stamp_s(joints[0]) != rt.stepped
             if not rt.due(fresh, now):
@@ -143,6 +170,8 @@ class ClockPolicy:
             except queue.Empty:
                 continue
             t = clk.sim_time
+            if self._new_time_base(t):
+                self._last_tick = -1
             if clk.tick == self._last_tick:
                 # the sim resends its first tick until an answer arrives: the same
                 # answer, the engine does not step

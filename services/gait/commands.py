@@ -50,6 +50,11 @@ class Commands:
         self.rejected = 0
         self.reflex_events = 0
 
+    def new_engine(self, engine: GaitEngine) -> None:
+        """A new robot time base: commands held for the old clock's ticks are dropped."""
+        self.engine = engine
+        self._held.clear()
+
     # ------------------------------------------------------------------ callbacks
     def on_velocity(self, msg) -> None:
         self.inbox.put(("velocity", msg))

@@ -32,7 +32,7 @@ class GaitService:
         self.robot = RobotState()
         self.out = Outputs(node, engine, on_sent=self.robot.sent)
         self.commands = Commands(node, engine)
-        self.clock = ClockPolicy(node, cfg.lockstep, self.robot)
+        self.clock = ClockPolicy(node, cfg.lockstep, self.robot, on_restart=self.new_time_base)
         self.tick_log = TickLog(engine)
         self.ticks, self.tick_ms = 0, 0.0
         node.subscribe(keys.STATE_JOINTS, self.robot.on_joints)
@@ -47,16 +47,26 @@ class GaitService:
             "ticks": lambda: self.ticks,
             "tick_ms": lambda: self.tick_ms,
             "lockstep": lambda: float(self.clock.lockstep),
-            "gait_switches": lambda: engine.switches,
+            "gait_switches": lambda: self.engine.switches,
             "commands_rejected": lambda: self.commands.rejected,
             "stale_state": lambda: self.clock.stale_state,
             "state_lag_ms": lambda: self.robot.lag_ms,
             "reflex_events": lambda: self.commands.reflex_events,
-            "strategy_level": lambda: engine.policy.level,
-            "strategy_changes": lambda: engine.policy.changes,
+            "strategy_level": lambda: self.engine.policy.level,
+            "strategy_changes": lambda: self.engine.policy.changes,
+            "time_base_restarts": lambda: self.clock.timebase.restarts,
         }
         for name, fn in stats.items():
             node.add_stat(name, fn)
+
+    def new_time_base(self, old: float, t: float) -> None:
+        """The robot's clock restarted: a fresh engine (it starts from the measured joints
+        on the new clock), keeping the settings, the commanded velocity and action."""
+        old_engine = self.engine
+        self.engine = engine = GaitEngine(old_engine.pending_settings)
+        engine.v_cmd, engine.action = old_engine.v_cmd.copy(), old_engine.action
+        self.out.engine = self.tick_log.engine = engine
+        self.commands.new_engine(engine)
 
     def step(self, t: float, tick: int) -> Tick:
         """One tick at time t: due commands in, the engine stepped on the latest state, out."""

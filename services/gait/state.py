@@ -65,6 +65,12 @@ class RobotState:
             setattr(self, slot, (msg, time.monotonic()))
         self.arrived.set()
 
+    def new_time_base(self) -> None:
+        """The robot's clock restarted: the tables keyed by the old clock's stamps go."""
+        with self._lock:
+            self._applied.clear()
+            self._sent.clear()
+
     # ------------------------------------------------------------------ the loop's side
     def sent(self, seq: int, t: float) -> None:
         """cmd/joints number `seq` went out stamped t."""

@@ -14,6 +14,8 @@ from collections import deque
 
 from ragno.services.reflex.monitor import ReflexMonitor
 
+from ragno.msgs.stamps import TimeBase
+
 # Remembered so a late reading still finds its command and phase (a few seconds at 50 Hz);
 # past the bound the older half is forgotten.
 KEEP_COMMANDS, KEEP_READINGS, KEEP_PHASES = 400, 200, 200
@@ -31,6 +33,16 @@ class PhaseAligner:
         self.applied: dict[float, int] = {}  # state stamp -> command_seq
         self.latest_seq = 0
         self.phases: deque = deque(maxlen=KEEP_PHASES)  # (stamp, legs) not yet reached
+        self.timebase = TimeBase()
+
+    def _new_time_base(self) -> None:
+        """The gait's clock restarted (the robot's did): phases, commands and readings of
+        the old clock would hold every new phase back; the monitor starts afresh."""
+        self.cmd_t.clear()
+        self.applied.clear()
+        self.phases.clear()
+        self.latest_seq = 0
+        self.monitor.reset()
 
     def on_command(self, seq: int, t: float) -> None:
         with self.lock:
@@ -51,6 +63,8 @@ class PhaseAligner:
 
     def on_phase(self, legs, t: float) -> list:
         with self.lock:
+            if self.timebase.restarted(t):
+                self._new_time_base()
             if not self.latest_seq:  # nothing to align with: as it comes
                 return self.monitor.on_phase(legs, t)
             self.phases.append((t, legs))

@@ -26,6 +26,10 @@ class ReflexMonitor:
 
     def __init__(self, cfg: ReflexSettings):
         self.cfg = cfg
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every leg's state (a new robot time base: its times are of the old one)."""
         self.blocked = [False] * N_LEGS
         self.swing = [False] * N_LEGS
         self.touchdown_in = [0.0] * N_LEGS
