@@ -9,6 +9,7 @@ with ConsoleStack(tmp_path, lockstep=False, camera=True) as st:
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import signal
@@ -61,6 +62,7 @@ class ConsoleStack:
         self.velocities: list[tuple[float, float, float, float]] = []
         self.gaits: list[tuple[float, int]] = []
         self.paths: list[list[tuple[float, float]]] = []
+        self.track: list[tuple[float, float, float]] = []  # truth (arrival, x, y)
         self._pose = None
         self._lock = threading.Lock()
         self._pw = self._browser = None
@@ -159,8 +161,20 @@ class ConsoleStack:
 
     # ------------------------------------------------------------------ the robot
     def _on_pose(self, msg) -> None:
+        now = time.monotonic()
         with self._lock:
-            self._pose = (msg.x, msg.y, msg.yaw, time.monotonic())
+            self._pose = (msg.x, msg.y, msg.yaw, now)
+            self.track.append((now, msg.x, msg.y))
+            if len(self.track) > 6000:
+                del self.track[:2000]
+
+    def moved_between(self, t0: float, t1: float) -> float:
+        """m the body moved between the truth poses that arrived nearest t0 and t1."""
+        with self._lock:
+            track = list(self.track)
+        a = min(track, key=lambda r: abs(r[0] - t0))
+        b = min(track, key=lambda r: abs(r[0] - t1))
+        return math.hypot(b[1] - a[1], b[2] - a[2])
 
     def pose(self) -> tuple[float, float, float]:
         with self._lock:

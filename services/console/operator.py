@@ -3,10 +3,11 @@
 One page at a time holds the lease (the others see who and watch); only its drive, short
 step and path commands are taken. The e-stop is everyone's: any page may stop the robot.
 
-Continuous mode: the page repeats its drive command every 100 ms while a key or the
+Continuous mode: the page repeats its drive command every 50 ms while a key or the
 joystick is held and sends a zero when it is released; the console stops the robot
 itself when no repeat came for `deadman_s` (a page that froze or lost its connection),
-and when the holder's connection closes. While driving, cmd/velocity goes out at
+and when the holder's connection closes. Each of these stops is the gait's stop, the
+fastest it has (`_halt`). While driving, cmd/velocity goes out at
 VELOCITY_HZ, stamped on the sim's clock when there is one (a lockstep gait applies a
 command at its stamp).
 """
@@ -24,6 +25,7 @@ from ragno.msgs import GaitCommand, GaitType, Path, VelocityCommand, Waypoint
 log = logging.getLogger("ragno.console")
 VELOCITY_HZ = 10.0  # cmd/velocity rate while driving (the key's nominal rate)
 MAX_VX, MAX_VY, MAX_WZ = 0.2, 0.15, 0.8  # m/s, m/s, rad/s: what the page may ask
+HOME_AFTER_S = 0.6  # s after a dead-man stop that the feet are stepped home
 MAX_WAYPOINTS = 50
 MAP_LIMIT_M = 50.0  # waypoints farther from the origin are refused
 GAIT_TYPES = {
@@ -136,6 +138,7 @@ class Operator:
         self.path: list[tuple[float, float]] = []
         self.walking = False  # a walk action sent since the last stop
         self.on_cancel = lambda: None  # the short-step runner's cancel, set by main
+        self._home_at: float | None = None  # when a halted robot re-homes its feet
 
     # ------------------------------------------------------------------ the lease
     def take(self, client: Client) -> None:
@@ -149,7 +152,10 @@ class Operator:
         with self._lock:
             if self.holder is None or self.holder.id != client.id:
                 return
-            self._stop_motion()
+            if self.mode == "drive":
+                self._halt()
+            else:
+                self._stop_motion()
             self.holder = None
         self.notify(f"{client.name} {why}")
 
@@ -169,16 +175,21 @@ class Operator:
                 raise CommandError(f"a {self.mode} is running: wait for it or stop it")
             self._drive, self._drive_at = v, time.monotonic()
             moving = any(abs(x) > 0 for x in v)
-            if moving and not self.walking:
+            if not moving:
+                if self.mode == "drive":
+                    self._halt()  # released
+                return
+            if not self.walking:
                 self.pubs.put_gait(GaitCommand.ACTION_WALK)
                 self.walking = True
-            if moving or self.mode == "drive":
-                self.mode = "drive" if moving else "idle"
-                # a change goes out at once; the same twist at VELOCITY_HZ (tick)
-                due = time.monotonic() - self._sent_at >= 1.0 / VELOCITY_HZ
-                if v != self.pubs.last_velocity or due or not moving:
-                    self.pubs.put_velocity(v)
-                    self._sent_at = time.monotonic()
+            self.mode, self._home_at = "drive", None
+            # a change goes out at once; the same twist at VELOCITY_HZ (tick)
+            if (
+                v != self.pubs.last_velocity
+                or time.monotonic() - self._sent_at >= 1.0 / VELOCITY_HZ
+            ):
+                self.pubs.put_velocity(v)
+                self._sent_at = time.monotonic()
 
     def start_path(self, client: Client, pts: list[tuple[float, float]]) -> None:
         with self._lock:
@@ -217,10 +228,19 @@ class Operator:
             self._stop_motion()
         self.on_cancel()
 
+    def _halt(self) -> None:
+        """The dead-man's stop (a released key, a silent or closed page): the gait's stop
+        (swing feet down within 0.2 s, the body stopped at three times its acceleration
+        limit), then after HOME_AFTER_S a walk at zero speed, which steps the feet back
+        to their neutral stance (a short step's prediction starts from it)."""
+        self._stop_motion(gait_stop=True)
+        self._home_at = time.monotonic() + HOME_AFTER_S
+
     def _stop_motion(self, gait_stop: bool = False) -> None:
         if self.mode == "path":
             self.pubs.put_path([])  # an empty path: the planner stops following
         self.mode, self._drive, self.path = "idle", (0.0, 0.0, 0.0), []
+        self._home_at = None
         later = self.pubs.held_after_now()
         for stamp in (None,) if later is None else (None, later):
             self.pubs.put_velocity((0.0, 0.0, 0.0), stamp=stamp)
@@ -237,10 +257,15 @@ class Operator:
         """Called often (50 Hz): the dead-man, and the drive command at its rate."""
         now = time.monotonic()
         with self._lock:
+            if self._home_at is not None and now >= self._home_at:
+                self._home_at = None
+                if self.mode == "idle" and not self.estopped:
+                    self.pubs.put_gait(GaitCommand.ACTION_WALK)
+                    self.walking = True
             if self.mode != "drive":
                 return
             if now - self._drive_at > self.deadman_s:
-                self._stop_motion()
+                self._halt()
                 who = self.holder.name if self.holder else "the page"
                 log.warning("dead-man: no drive command from %s for %.2f s", who, self.deadman_s)
                 self.notify(f"dead-man: no drive command for {self.deadman_s:.2f} s, stopped")
