@@ -88,6 +88,16 @@ def _base_type(tp: Any) -> tuple[Any, bool]:
     return tp, False
 
 
+def _plain(convert: type, raw: Any, what: str) -> Any:
+    """convert(raw), or a ValueError in plain words (not Python's own conversion text)."""
+    if not isinstance(raw, (str, int, float)):
+        raise ValueError(f"{raw!r} is not {what} (a {type(raw).__name__})")
+    try:
+        return convert(raw)
+    except ValueError:
+        raise ValueError(f"{raw!r} is not {what}") from None
+
+
 def _coerce(f: dataclasses.Field, raw: Any, where: str) -> Any:
     tp, optional = _base_type(f.type)
     if raw is None or (isinstance(raw, str) and raw.lower() in ("none", "null") and optional):
@@ -108,11 +118,11 @@ def _coerce(f: dataclasses.Field, raw: Any, where: str) -> Any:
         if tp is int:
             if isinstance(raw, bool) or (isinstance(raw, float) and not raw.is_integer()):
                 raise ValueError(f"{raw!r} is not an integer")
-            return int(raw)
+            return _plain(int, raw, "an integer")
         if tp is float:
             if isinstance(raw, bool):
                 raise ValueError(f"{raw!r} is not a number")
-            v = float(raw)
+            v = _plain(float, raw, "a number")
             if v != v or v in (float("inf"), float("-inf")):
                 raise ValueError(f"{raw!r} is not a finite number")
             return v
@@ -122,6 +132,8 @@ def _coerce(f: dataclasses.Field, raw: Any, where: str) -> Any:
             return str(raw)
         if origin in (list, tuple):
             (inner,) = typing.get_args(tp)[:1] or (str,)
+            if not isinstance(raw, (str, list, tuple)):
+                raise ValueError(f"{raw!r} is not a list")
             items = raw.split(",") if isinstance(raw, str) else list(raw)
             sub = dataclasses.field()
             sub.type = inner

@@ -42,7 +42,7 @@ def test_defaults_file_env_flags_in_order(tmp_path):
             {"env": {"RAGNO_DEMO_RATE_HZ": "1000"}},
             "environment RAGNO_DEMO_RATE_HZ: 1000.0 is above",
         ),
-        ({"env": {"RAGNO_DEMO_RATE_HZ": "fast"}}, "RAGNO_DEMO_RATE_HZ: could not convert"),
+        ({"env": {"RAGNO_DEMO_RATE_HZ": "fast"}}, "RAGNO_DEMO_RATE_HZ: 'fast' is not a number$"),
         ({"flags": {"gait": "gallop"}}, "flag --gait: 'gallop' is not one of tripod, wave"),
         ({"flags": {"leveling": "maybe"}}, "'maybe' is not a boolean"),
         ({"env": {"RAGNO_DEMO_RATE_HZ": "nan"}}, "not a finite number"),
@@ -51,6 +51,21 @@ def test_defaults_file_env_flags_in_order(tmp_path):
 def test_bad_values_name_their_source(kwargs, match):
     with pytest.raises(ConfigError, match=match):
         load_config(Demo, "demo", **{"env": {}, **kwargs})
+
+
+@pytest.mark.parametrize(
+    "raw, words",
+    [
+        ("high", "'high' is not a number"),
+        ([1], r"\[1\] is not a number \(a list\)"),
+        ({"a": 1}, r"\{'a': 1\} is not a number \(a dict\)"),
+    ],
+)
+def test_wrong_types_in_plain_words(raw, words):
+    """A parameter of the wrong type says so in words, never Python's conversion text."""
+    with pytest.raises(ConfigError, match=f"^params: rate_hz: {words}$") as err:
+        Demo().updated({"rate_hz": raw}, source="params")
+    assert "float()" not in str(err.value) and "convert" not in str(err.value)
 
 
 def test_unknown_key_in_file(tmp_path):

@@ -27,6 +27,9 @@ ACTION_NAMES = {
     GaitCommand.ACTION_SIT: "sit",
     GaitCommand.ACTION_STOP: "stop",
 }
+# Settings the running loop was started with (its rate, its time mode): a change would read
+# back as made and do nothing, so it is refused; they take a restart of the service.
+FIXED_WHILE_RUNNING = ("rate_hz", "lockstep")
 REFLEX_KINDS = {ReflexEvent.KIND_EARLY_CONTACT: EARLY, ReflexEvent.KIND_MISSED_CONTACT: MISSED}
 # Real time: velocity commands are taken on this grid (vx, vy m/s; wz rad/s), so that a
 # planner's continuously varying commands share the stride limiter's cached answer: a new
@@ -67,7 +70,15 @@ class Commands:
             self.inbox.put(("reflex", msg))
 
     def on_params(self, new: GaitSettings) -> None:
-        self.engine.check(new)  # ConfigError: the query is answered with it
+        """A params query's settings (ConfigError: the query is answered with it)."""
+        running = self.engine.pending_settings
+        fixed = [k for k in FIXED_WHILE_RUNNING if getattr(new, k) != getattr(running, k)]
+        if fixed:
+            raise ConfigError(
+                f"{', '.join(fixed)} cannot change while the gait runs (the loop was started "
+                "with it): restart the gait service with the new value"
+            )
+        self.engine.check(new)
         self.inbox.put(("settings", new))
 
     # ------------------------------------------------------------------ the loop's side
@@ -114,6 +125,11 @@ class Commands:
         changes = {}
         if msg.HasField("params"):
             changes = changes_from_gait_params(msg.params, gait or self.engine.s.gait)
+        if msg.action != GaitCommand.ACTION_NONE and msg.action not in ACTION_NAMES:
+            raise ValueError(
+                f"unknown action {msg.action}; known: "
+                + ", ".join(f"{v} ({n})" for v, n in ACTION_NAMES.items())
+            )
         action = ACTION_NAMES.get(msg.action)
         self.engine.command(action, gait, changes)
         log.info(
