@@ -162,3 +162,43 @@ def test_killing_the_gait_service_makes_the_firmware_watchdog_hold_the_stance(
         assert not Path(f"/tmp/ragno-hil-{robot_name}").exists()
     finally:
         poses.close()
+
+
+def test_state_is_stamped_on_the_harness_clock_as_sim_clock_is(
+    built, start_service, zsession, robot_name
+):
+    """One clock in a hil run (docs/design.md §6): the child bridge stamps state/* on
+    sim/clock (`--clock sim`), within a control period or two of the clock it follows."""
+    from ragno.msgs.stamps import stamp_s
+
+    seen, lock = [], threading.Lock()
+    latest = {"clock": None}
+
+    def on_clock(sample):
+        m = codec.decode(keys.SIM_CLOCK, sample.payload.to_bytes())
+        with lock:
+            latest["clock"] = m.sim_time
+
+    def on_joint(sample):
+        m = codec.decode(keys.STATE_JOINTS, sample.payload.to_bytes())
+        with lock:
+            if latest["clock"] is not None:
+                seen.append((stamp_s(m), latest["clock"]))
+
+    subs = [
+        zsession.declare_subscriber(keys.SIM_CLOCK.expr(robot_name), on_clock),
+        zsession.declare_subscriber(keys.STATE_JOINTS.expr(robot_name), on_joint),
+    ]
+    try:
+        hil = start_service("hil", "--no-build", "--realtime-factor", "1")
+        assert wait_until(lambda: len(seen) > 20, 40), hil.output()[-3000:]
+    finally:
+        for s in subs:
+            s.undeclare()
+    with lock:
+        pairs = np.array(seen)
+    stamps, clocks = pairs[:, 0], pairs[:, 1]
+    assert np.all(np.diff(stamps) >= 0), stamps  # one clock, forward only
+    # a reading is stamped with the end of the period it was read in; Zenoh may deliver
+    # the next clock before it, or it the clock before
+    assert np.all(np.abs(stamps - clocks) <= 0.04 + 1e-9), np.c_[stamps, clocks][:10]

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ragno.services.bridge.exchange import Bridge, Outputs, load_calibration, open_now
+from ragno.services.bridge.simclock import follow_sim_clock
 
 from ragno.config import Settings, param
 from ragno.link import protocol as sp
@@ -63,12 +64,19 @@ class BridgeSettings(Settings):
         max=100000,
         help="estimate the gyro bias from this many readings after connect (robot still; 0: off)",
     )
+    clock: str = param(
+        "wall",
+        choices=("wall", "sim"),
+        help="stamp measurements on the wall clock (a robot) or on sim/clock (the hil profile)",
+    )
 
 
 def main(cfg: BridgeSettings, opts: NodeOptions) -> int:
     cal = load_calibration(cfg.calibration)
     first_link = None if cfg.wait else open_now(cfg.device, cfg.baud)
     with Node("bridge", opts, params=cfg) as node:
+        if cfg.clock == "sim":
+            follow_sim_clock(node)
         outputs = Outputs(
             joints=node.publisher(keys.STATE_JOINTS),
             contacts=node.publisher(keys.STATE_CONTACTS),

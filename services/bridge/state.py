@@ -41,7 +41,9 @@ class StateReader:
         if self._q_prev is not None and stamp > self._t_prev:
             step = (1 - VELOCITY_SMOOTHING) * (q - self._q_prev) / (stamp - self._t_prev)
             self._vel = VELOCITY_SMOOTHING * self._vel + step
-        self._q_prev, self._t_prev = q, stamp
+        # Readings of one stamp (sim clock: one per tick) keep the first as the reference.
+        if self._q_prev is None or stamp > self._t_prev:
+            self._q_prev, self._t_prev = q, stamp
         return JointState(
             position=q.tolist(),
             velocity=self._vel.tolist(),

@@ -191,6 +191,9 @@ def start_bridge(pty: str, cfg: HilSettings) -> subprocess.Popen:
         f"{cfg.bridge_timeout_ms:g}",
         "--silent-after",
         BRIDGE_SILENT_AFTER,
+        # The stack runs on the harness's simulated time: state/* on it too.
+        "--clock",
+        "sim",
     ]
     if cfg.bridge_calibration:
         cmd += ["--calibration", cfg.bridge_calibration]
