@@ -326,9 +326,8 @@ class McapScan:
     def _inner(self, opcode: int, body: bytes) -> Iterable[Any]:
         stream = ReadDataStream(io.BytesIO(body))
         if opcode == Opcode.CHUNK:
-            chunk = Chunk.read(stream)
             try:
-                return breakup_chunk(chunk, validate_crc=True)
+                return breakup_chunk(Chunk.read(stream), validate_crc=True)
             except Exception:  # noqa: BLE001 - a damaged chunk is skipped, the rest is read
                 self.result.bad_chunks += 1
                 return ()

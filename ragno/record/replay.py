@@ -6,13 +6,15 @@ for the sim (or the robot) for every consumer. `--robot NAME` rewrites the key p
 ragno/<recorded robot>/ to ragno/NAME/. Derived channels (topics starting with "/") are
 not Zenoh keys and are never published; health/* and log/* describe the services of the
 recording and are skipped unless --with-health-log. Files cut short by a crash replay
-up to their last complete chunk.
+up to their last complete chunk, damaged chunks are skipped; what was lost is said on
+stderr (and under "lost" in --json), and a file of which nothing could be read exits 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -144,6 +146,7 @@ class Replayer:
         self.total = 0
         self.position_s = 0.0  # recording time reached, s
         self.lag_s = 0.0  # worst lateness against the schedule
+        self.scan = mcap_io.ScanResult()  # what the last pass could read of the file
 
     def publisher(self, topic: str) -> tuple[zenoh.Publisher, str]:
         """(publisher, key) of a recorded topic, with the registry's QoS for the key."""
@@ -172,7 +175,9 @@ class Replayer:
         """One pass over the file; False if stopped."""
         start = time.monotonic()
         first = None
-        for m in mcap_io.McapScan(self.path).messages():
+        scan = mcap_io.McapScan(self.path)
+        for m in scan.messages():
+            self.scan = scan.result
             if self.node.stopping:
                 return False
             if not self.keep(m.topic):
@@ -192,7 +197,26 @@ class Replayer:
             self.sent[key] = self.sent.get(key, 0) + 1
             self.total += 1
             progress()
+        self.scan = scan.result
         return True
+
+
+def losses(scan: mcap_io.ScanResult, info: mcap_io.FileSummary | None, size: int) -> list[str]:
+    """What a pass could not read, in words (empty: the whole file was read)."""
+    out = []
+    if scan.truncated:
+        out.append(
+            f"the file is cut short: {size - scan.complete_bytes} of its {size} bytes "
+            "after the last complete record could not be read (the writer never finished)"
+        )
+    if scan.bad_chunks:
+        out.append(f"{scan.bad_chunks} damaged chunk(s) skipped, with their messages")
+    if info is not None and info.messages > scan.messages:
+        out.append(
+            f"{info.messages - scan.messages} of the {info.messages} recorded "
+            "messages could not be read"
+        )
+    return out
 
 
 def _check_args(args: argparse.Namespace) -> None:
@@ -280,6 +304,7 @@ def main(args: argparse.Namespace) -> int:
             if not args.loop:
                 break
         took = time.monotonic() - t0
+        lost = losses(rep.scan, info, os.path.getsize(path))
         result = {
             "file": path,
             "messages": rep.total,
@@ -292,11 +317,18 @@ def main(args: argparse.Namespace) -> int:
             "max_lag_s": round(rep.lag_s, 4),
             "per_key": rep.sent,
             "stopped": node.stopping,
+            "read": rep.scan.messages,
+            "lost": lost,
         }
         if args.json:
             print(json.dumps(result, indent=2))
         else:
             _print_result(rep, passes, took, total_s, pace, rewrite)
+    for what in lost:
+        print(f"warning: {path}: {what}", file=sys.stderr)
+    if rep.scan.messages == 0 and lost and not result["stopped"]:
+        print(f"error: nothing could be read from {path}", file=sys.stderr)
+        return 1
     return 0
 
 
