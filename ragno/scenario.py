@@ -33,6 +33,12 @@ AXES = ("x", "y", "-x", "-y")
 MAX_DURATION = 24 * 3600.0
 MAX_LINEAR_SPEED = 2.0  # m/s, as ragno.runtime.codec accepts on cmd/velocity
 MAX_YAW_RATE = 10.0  # rad/s
+# A scenario is a page of YAML: these bounds refuse a huge file, or a small one whose
+# aliases expand into millions of values (11 lines can take minutes and gigabytes).
+MAX_FILE_BYTES = 1 << 20
+MAX_VALUES = 100_000  # every mapping, sequence and scalar, aliases counted each time used
+# libyaml's parser where it is installed (several times faster), the Python one otherwise
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 class ScenarioError(ValueError):
@@ -59,8 +65,12 @@ class _Seq(list):
 
 def _located(text: str, source: str):
     """YAML text -> plain values (dict/list/scalars) whose containers carry line numbers."""
+    if len(text) > MAX_FILE_BYTES:
+        raise ScenarioError(
+            source, None, f"{len(text)} characters: a scenario is at most {MAX_FILE_BYTES} bytes"
+        )
     try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        root = yaml.compose(text, Loader=_LOADER)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc)
@@ -70,8 +80,17 @@ def _located(text: str, source: str):
     if root is None:
         raise ScenarioError(source, 1, "the file is empty")
     scalars = yaml.constructor.SafeConstructor()
+    count = [0]
 
     def conv(node):
+        count[0] += 1
+        if count[0] > MAX_VALUES:
+            raise ScenarioError(
+                source,
+                node.start_mark.line + 1,
+                f"more than {MAX_VALUES} values once its aliases are expanded "
+                "(aliases nested in aliases?)",
+            )
         if isinstance(node, yaml.MappingNode):
             out = _Map()
             out.line, out.lines = node.start_mark.line + 1, {}
@@ -103,7 +122,10 @@ def _located(text: str, source: str):
         except yaml.YAMLError as exc:
             raise ScenarioError(source, node.start_mark.line + 1, f"bad value: {exc}") from None
 
-    return conv(root)
+    try:
+        return conv(root)
+    except RecursionError:
+        raise ScenarioError(source, None, "nested too deeply (or an alias inside itself)") from None
 
 
 # ------------------------------------------------------------------------ field specs
@@ -627,6 +649,11 @@ def load_scenario(path: str | Path) -> Scenario:
     if not p.is_file():
         raise ScenarioError(str(p), None, "no such scenario file")
     try:
+        size = p.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ScenarioError(
+                str(p), None, f"{size} bytes: a scenario is at most {MAX_FILE_BYTES} bytes"
+            )
         text = p.read_text()
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(p), None, f"cannot read it ({exc})") from None
