@@ -53,8 +53,9 @@ from typing import IO, Any
 import yaml
 
 from ragno.config import ConfigError
-from ragno.launch import compose
+from ragno.launch import compose, preflight
 from ragno.launch.compose import ComposeError, Plan, Service
+from ragno.launch.preflight import PreflightError
 from ragno.runtime import secure
 
 DEFAULT_GRACE = 3.0  # seconds between SIGTERM and SIGKILL, unless stop_grace_period
@@ -738,6 +739,12 @@ def run(args: argparse.Namespace) -> int:
             end="",
         )
         return 0
+
+    try:
+        preflight.check(stack.plan, {**os.environ, **env})
+    except PreflightError as exc:
+        print(f"ragno up: {exc}", file=sys.stderr)
+        return 2
 
     def on_signal(signum: int, _frame: object) -> None:
         stack.request_stop(signal.Signals(signum).name)
