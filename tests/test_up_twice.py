@@ -86,3 +86,18 @@ def test_a_second_up_is_refused_and_the_first_robot_keeps_running(zsession, robo
         os.killpg(first.pid, 15)
         first.communicate(timeout=20)
     time.sleep(0.1)
+
+
+def test_a_router_on_a_busy_port_says_so_without_a_traceback():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        r = subprocess.run(
+            [RAGNO, "router", "--no-multicast", "--listen", f"tcp/127.0.0.1:{port}"],
+            capture_output=True,
+            text=True,
+            timeout=UP_S,
+        )
+    assert r.returncode == 2, r.stderr
+    assert "the port is already in use" in r.stderr and "Traceback" not in r.stderr

@@ -55,7 +55,17 @@ def main(opts: NodeOptions) -> int:
         signal.signal(sig, lambda *_: stop.set())
     if opts.secure_dir and os.environ.get(DENIAL_LOG_ENV, "1") not in ("0", "false", "no"):
         DenialLog().start()  # refused messages as log lines (docs/security.md)
-    session = zenoh.open(opts.zenoh_config_obj())
+    try:
+        session = zenoh.open(opts.zenoh_config_obj())
+    except zenoh.ZError as exc:
+        if "Address already in use" not in str(exc):
+            raise
+        print(
+            f"ragno router: {', '.join(opts.listen)}: the port is already in use (another "
+            "router or `ragno up` on this machine?); stop it or listen on another port",
+            file=sys.stderr,
+        )
+        return 2
     if opts.secure_dir:
         log.info("secure mode: mutual TLS only, access control from %s", opts.secure_dir)
     try:
@@ -68,7 +78,11 @@ def main(opts: NodeOptions) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    opts = NodeOptions.from_env()
+    try:
+        opts = NodeOptions.from_env({**os.environ, "RAGNO_ZENOH_MODE": "router"})
+    except ConfigError as exc:
+        print(f"ragno router: {exc}", file=sys.stderr)
+        return 2
     opts.mode = "router"
     opts.listen = args.listen or opts.listen or [DEFAULT_LISTEN]
     opts.connect = args.connect or []
