@@ -116,8 +116,9 @@ def _zero(vx: float, vy: float, wz: float) -> bool:
 
 
 def test_key_press_walks_the_robot_and_release_stops_it(stack, page):
-    """Three presses: each walks the robot, each release stops its command and its body
-    within 0.2 s (the median; every one within RELEASE_WORST_S on a loaded machine)."""
+    """Three presses: each walks the robot; each release sends the zero command within
+    0.2 s (the median; every one within RELEASE_WORST_S on a loaded machine) and the body
+    stands still from 0.2 s after that command."""
     _take(page)
     lags, stops = [], []
     for hold in (2.5, 1.2, 1.2):
@@ -132,13 +133,15 @@ def test_key_press_walks_the_robot_and_release_stops_it(stack, page):
         t_up = time.monotonic()
         page.keyboard.up("w")
         assert stack.wait(lambda t=t_up: stack.first_velocity(t, _zero) is not None, 10)
-        lags.append(stack.first_velocity(t_up, _zero) - t_up)
+        t_zero = stack.first_velocity(t_up, _zero)
+        lags.append(t_zero - t_up)
         time.sleep(2.0)  # stopped, then the feet stepped home
-        # the body stood still from 0.2 s after the release (walking: ~20 mm per 0.2 s),
-        # until the feet are stepped home (HOME_AFTER_S, 0.6 s)
-        stops.append(stack.moved_between(t_up + RELEASE_STOP_S, t_up + 0.55))
-    assert sorted(lags)[1] < RELEASE_STOP_S and max(lags) < RELEASE_WORST_S, lags
-    assert sorted(stops)[1] < STOPPED_M and max(stops) < 2 * STOPPED_M, stops
+        # the body stood still from 0.2 s after the zero command (walking: ~20 mm per
+        # 0.2 s), until the feet are stepped home (HOME_AFTER_S, 0.6 s)
+        stops.append(stack.moved_between(t_zero + RELEASE_STOP_S, t_zero + 0.55))
+    why = f"release -> zero command {lags} s, moved after {stops} m"
+    assert sorted(lags)[1] < RELEASE_STOP_S and max(lags) < RELEASE_WORST_S, why
+    assert sorted(stops)[1] < STOPPED_M and max(stops) < 2 * STOPPED_M, why
     assert _moved(stack, 0.5) < STOPPED_M
     assert page.errors == [], page.errors
 
