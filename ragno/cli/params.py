@@ -79,6 +79,29 @@ def alive(session: zenoh.Session, robot: str, timeout: float = 1.0) -> list[str]
     return sorted(set(names))
 
 
+LIST_ASK_S = 0.5  # one liveliness question of --list
+
+
+def _list(session: zenoh.Session, opts, timeout: float) -> int:
+    """`--list`: the services alive, one a line; none is said (exit 1), not left blank."""
+    # asked again until the deadline: a peer's first question can precede its scouting
+    deadline = time.monotonic() + timeout
+    names = alive(session, opts.robot, min(LIST_ASK_S, timeout))
+    while not names and time.monotonic() < deadline:
+        names = alive(session, opts.robot, max(0.05, min(LIST_ASK_S, deadline - time.monotonic())))
+    for name in names:
+        print(name)
+    if names:
+        return 0
+    where = ", ".join(opts.connect) if opts.connect else "peers found by multicast scouting"
+    print(
+        f"ragno params: no service of robot {opts.robot!r} is alive (asked {where} for "
+        f"{timeout:g} s): is the stack up, and are RAGNO_ROBOT and RAGNO_ZENOH_CONNECT right?",
+        file=sys.stderr,
+    )
+    return 1
+
+
 def run(args: argparse.Namespace) -> int:
     opts = node_options_from_args(args)
     if opts.secure_dir and not opts.role:
@@ -102,9 +125,7 @@ def run(args: argparse.Namespace) -> int:
         return 1
     try:
         if args.list:
-            for name in alive(session, opts.robot, args.timeout):
-                print(name)
-            return 0
+            return _list(session, opts, args.timeout)
         try:
             body = query(session, opts.robot, args.service, changes, args.timeout)
         except TimeoutError as exc:
