@@ -250,3 +250,11 @@ def test_ragno_up_secure_runs_healthy_services(certs, robot_name):
         )
         assert no.returncode != 0
     assert "secure mode: mutual TLS only" in out.getvalue()
+
+
+def test_ragno_secure_policy_prints_the_routers_section():
+    import json
+
+    r = subprocess.run([RAGNO, "secure", "policy"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout) == secure.access_control()
