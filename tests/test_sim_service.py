@@ -292,11 +292,20 @@ def test_lockstep_protocol(tmp_path):
         "100",
     )
     try:
+        imus, joints = [], []
+        sim.node.subscribe(
+            keys.STATE_IMU, lambda m: imus.append((m.accel_x, m.accel_y, m.gyro_z, m.roll))
+        )
+        sim.node.subscribe(keys.STATE_JOINTS, lambda m: joints.append(list(m.position)))
         first = sim.get(keys.SIM_CLOCK)
         time.sleep(0.6)  # nobody answers: time stands still
         clock = sim.get(keys.SIM_CLOCK)
         assert first.lockstep and clock.tick == 1 and clock.sim_time == 0.0
         assert sim.latest["SIM_CLOCK"].count >= 3  # tick 1 republished while waiting
+        # The same readings each time (noise is not drawn again), so a slow gait does
+        # not change a lockstep run.
+        assert len(imus) >= 3 and len(set(imus)) == 1, imus
+        assert len({tuple(q) for q in joints}) == 1, joints
         # A real-time command (tick 0) and a wrong tick are stale, not applied.
         sim.cmd.put(stance_command(tick=0))
         sim.cmd.put(stance_command(tick=7))

@@ -51,7 +51,9 @@ class Recorder:
 
     def on_clock(self, m) -> None:
         with self.lock:
-            self.clocks.append((m.sim_time, time.monotonic()))
+            # A lockstep sim republishes a tick its gait is slow to answer: one tick.
+            if not self.clocks or m.sim_time != self.clocks[-1][0]:
+                self.clocks.append((m.sim_time, time.monotonic()))
         self.new_clock.set()
 
     def goal_reached_at(self, goal) -> float | None:
