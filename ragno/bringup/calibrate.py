@@ -32,6 +32,7 @@ from ragno.robot.geometry import LEG_NAMES
 APPROACH_US = 30.0  # each measurement approaches its pose from this far above and below
 BUSY_RETRIES, BUSY_WAIT_S = 40, 0.1  # CONFIG while the previous one is written to EEPROM
 DEFAULT_OUTPUT = "calibration.yaml"
+OFFSET_DECIMALS, CENTER_DECIMALS = 1, 6  # in the file: offsets to 0.1 us, pot centres finer
 JIG_POSE_US = sp.PULSE_NEUTRAL_US  # the jig holds every joint at neutral
 
 
@@ -134,13 +135,15 @@ class Calibrator:
 
 
 def write_file(src: str | None, dst: Path, cal: convert.Calibration, res: Result) -> None:
-    """The source file's keys with the new offsets and pot model (rounded to 0.1 us)."""
+    """The source file's keys with the new offsets (to 0.1 us) and the pot model."""
     doc = {}
     if src:
         doc = dict(yaml.safe_load(Path(src).read_text()) or {})
-    doc["offsets_us"] = [round(float(v), 1) for v in res.offsets_us]
-    centre = res.neutral_counts - res.offsets_us / cal.pot_us_per_count
-    doc["pot_center"] = [round(float(v), 3) for v in centre]
+    offsets = np.round(res.offsets_us, OFFSET_DECIMALS)
+    doc["offsets_us"] = [float(v) for v in offsets]
+    # From the rounded offsets: the bridge's joint readings stay exactly the pots'.
+    centre = res.neutral_counts - offsets / cal.pot_us_per_count
+    doc["pot_center"] = [round(float(v), CENTER_DECIMALS) for v in centre]
     head = "# Ragno calibration (ragno calibrate, docs/hardware.md); read by ragno bridge.\n"
     dst.write_text(head + yaml.safe_dump(doc, sort_keys=False))
     convert.Calibration.load(dst)  # what the bridge will read must load
