@@ -11,7 +11,11 @@
 #        A role is a certificate's common name (docs/security.md); `self` is the service
 #        named in the key, `all` every role, other names are groups from `roles` below.
 #        `tools/codegen.py` turns them into the router's access-control policy.
+# max_bytes: the largest payload a receiver decodes on the key (default max_bytes_default
+#        below); a larger one is rejected unparsed and counted, so a 10 MB message cannot
+#        grow a service's memory.
 robot_default: ragno1
+max_bytes_default: 65536
 
 # The roles of the secure mode (`ragno secure init`): one certificate each, CN = the name.
 # Every service is a role of its own; `operator` is a person at `ragno params` (and the
@@ -51,7 +55,7 @@ keys:
   SIM_CLOCK:      {key: sim/clock,        type: ragno.Clock,           qos: state,   rate: 50,  producer: sim,     consumers: [gait, planner, console], put: [sim, hil], sub: all}
   GAIT_PHASE:     {key: gait/phase,       type: ragno.GaitPhase,       qos: batched, rate: 50,  producer: gait,    consumers: [reflex, viewer, console], put: [gait], sub: all}
   REFLEX_EVENTS:  {key: reflex/events,    type: ragno.ReflexEvent,     qos: event,   rate: 0,   producer: reflex,  consumers: [gait, planner, console], put: [reflex], sub: all}
-  CAMERA_IMAGE:   {key: camera/image,     type: foxglove.CompressedImage, qos: bulk, rate: 10,  producer: sim,     consumers: [vision, viewer, console], put: [sim], sub: all}
+  CAMERA_IMAGE:   {key: camera/image,     type: foxglove.CompressedImage, qos: bulk, rate: 10,  producer: sim,     consumers: [vision, viewer, console], put: [sim], sub: all, max_bytes: 8388608}
   OBSTACLES:      {key: vision/obstacles, type: ragno.Obstacles,       qos: data,    rate: 10,  producer: vision,  consumers: [planner, console], put: [vision], sub: all}
   PATH:           {key: planner/path,     type: ragno.Path,            qos: data,    rate: 1,   producer: planner, consumers: [viewer, console], put: [planner], sub: all}
   HEALTH:         {key: "health/{service}", type: ragno.Health,       qos: data,    rate: 1,   producer: any,     consumers: [launcher, viewer, console], put: [self], sub: all}

@@ -16,7 +16,7 @@ SCHEMAS = REPO / "schemas"
 OUT = REPO / "ragno" / "msgs"
 PROTO_DIR = SCHEMAS / "ragno" / "msgs"
 QOS_FIELDS = {"reliability", "priority", "express", "congestion"}
-KEY_FIELDS = {"key", "type", "qos", "rate", "producer", "consumers", "put", "sub"}
+KEY_FIELDS = {"key", "type", "qos", "rate", "producer", "consumers", "put", "sub", "max_bytes"}
 ROLE_WORDS = ("self", "all")  # the key's own service; every role
 
 
@@ -68,10 +68,19 @@ def render_keys(path: Path) -> str:
         lines.append(
             f"{name} = KeySpec({name!r}, {entry['key']!r}, {entry['type']!r}, "
             f"QOS_{entry['qos'].upper()}, {float(entry.get('rate', 0))!r}, "
-            f"{entry.get('producer', '')!r}, {tuple(entry.get('consumers', []))!r})"
+            f"{entry.get('producer', '')!r}, {tuple(entry.get('consumers', []))!r}, "
+            f"{_max_bytes(doc, entry, name, path)!r})"
         )
     lines += ["", f"ALL = ({', '.join(names)},)", "BY_NAME = {k.name: k for k in ALL}", ""]
     return "\n".join(lines)
+
+
+def _max_bytes(doc: dict, entry: dict, name: str, path: Path) -> int:
+    """A key's payload bound: its max_bytes, else the registry's max_bytes_default."""
+    n = entry.get("max_bytes", doc.get("max_bytes_default", 0))
+    if not isinstance(n, int) or isinstance(n, bool) or n < 0:
+        raise SystemExit(f"{path}: key {name}: max_bytes must be a whole number >= 0")
+    return n
 
 
 def render_keys_doc(path: Path) -> str:
@@ -83,15 +92,15 @@ def render_keys_doc(path: Path) -> str:
         "Generated from `schemas/keys.yaml` by `make proto`; a test fails when it drifts.",
         f"Every key is `ragno/<robot>/<key>` (`<robot>` defaults to `{doc['robot_default']}`).",
         "",
-        "| constant | key | type | QoS | rate (Hz) | producer | consumers |",
-        "|---|---|---|---|---|---|---|",
+        "| constant | key | type | QoS | rate (Hz) | max bytes | producer | consumers |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, e in doc["keys"].items():
         rate = e.get("rate", 0)
         lines.append(
             f"| `{name}` | `{e['key']}` | `{e['type']}` | {e['qos']} | "
-            f"{rate if rate else 'event'} | {e.get('producer', '')} | "
-            f"{', '.join(e.get('consumers', []))} |"
+            f"{rate if rate else 'event'} | {_max_bytes(doc, e, name, path) or '-'} | "
+            f"{e.get('producer', '')} | {', '.join(e.get('consumers', []))} |"
         )
     lines += [
         "",

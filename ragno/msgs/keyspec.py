@@ -26,6 +26,7 @@ class KeySpec:
     rate_hz: float = 0.0
     producer: str = ""
     consumers: tuple[str, ...] = ()
+    max_bytes: int = 0  # the largest payload a receiver decodes (0: no bound)
 
     def expr(self, robot: str, service: str | None = None) -> str:
         """The concrete key expression for a robot (and service, for per-service keys)."""

@@ -205,9 +205,22 @@ def validate(msg: Message) -> None:
         raise MessageError(exc.reason, exc.key, desc.full_name) from None
 
 
+def check_size(spec: KeySpec, size: int, key: str = "") -> None:
+    """MessageError when a payload of `size` bytes exceeds the key's max_bytes (keys.yaml):
+    receivers check before copying or parsing it, which would cost memory a flood keeps."""
+    if spec.max_bytes and size > spec.max_bytes:
+        raise MessageError(
+            f"{size} bytes, more than the key's {spec.max_bytes} (max_bytes, keys.yaml)",
+            key,
+            spec.type_name,
+        )
+
+
 def decode(spec: KeySpec | str, payload: bytes, key: str = "") -> Message:
     """Bytes -> validated message of the key's type; MessageError names what is wrong."""
     type_name = spec if isinstance(spec, str) else spec.type_name
+    if not isinstance(spec, str):
+        check_size(spec, len(payload), key)
     cls = message_class(type_name)
     msg = cls()
     try:

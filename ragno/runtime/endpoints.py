@@ -107,6 +107,11 @@ class Inbox:
     def _on_sample(self, sample: zenoh.Sample) -> None:
         if sample.kind != zenoh.SampleKind.PUT:
             return
+        try:
+            codec.check_size(self.spec, len(sample.payload), str(sample.key_expr))
+        except codec.MessageError as exc:  # never queued: maxlen of them would be gigabytes
+            self._node._reject(str(sample.key_expr), exc)
+            return
         item = (sample.payload.to_bytes(), str(sample.key_expr))
         with self._ready:
             if len(self._q) >= self.maxlen:

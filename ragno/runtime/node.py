@@ -44,6 +44,7 @@ from ragno.msgs import Health, Log, keys
 from ragno.msgs.keyspec import KeySpec, QoS
 from ragno.runtime import codec, secure
 from ragno.runtime.endpoints import Inbox, Latest, Publisher, _qos_kwargs
+from ragno.runtime.rejects import RejectRate
 
 __all__ = [
     "Inbox",
@@ -249,6 +250,8 @@ class Node:
         self.log = logging.getLogger(f"ragno.{service}")
         self.rejected: dict[str, int] = {}
         self._last_reject_log: dict[str, float] = {}
+        self._reject_rate = RejectRate()
+        self._degraded_by_rejects = False
         self._stats: dict[str, Callable[[], float]] = {}
         self._state, self._detail = Health.STATE_STARTING, ""
         self._entities: list[Any] = []
@@ -411,6 +414,7 @@ class Node:
                 return
             k = str(sample.key_expr)
             try:
+                codec.check_size(spec, len(sample.payload), k)  # before copying it
                 msg = codec.decode(spec, sample.payload.to_bytes(), key=k)
             except codec.MessageError as exc:
                 self._reject(k, exc)
@@ -472,9 +476,21 @@ class Node:
         self._stats[name] = fn
 
     def set_health(self, state: int, detail: str = "") -> None:
+        self._degraded_by_rejects = False  # the service's own word stands
         if (state, detail) != (self._state, self._detail):
             self._state, self._detail = state, detail
             self._publish_health()
+
+    def _follow_rejects(self) -> None:
+        """Degrade an OK health while messages are rejected fast; OK again once they stop."""
+        why = self._reject_rate.update(self.rejected, time.monotonic())
+        if why and (self._state == Health.STATE_OK or self._degraded_by_rejects):
+            self._state, self._detail = Health.STATE_DEGRADED, why
+            self._degraded_by_rejects = True
+        elif not why and self._degraded_by_rejects:
+            self._degraded_by_rejects = False
+            if self._state == Health.STATE_DEGRADED:
+                self._state, self._detail = Health.STATE_OK, ""
 
     def _publish_health(self) -> None:
         h = Health(
@@ -499,6 +515,7 @@ class Node:
             self._state = Health.STATE_OK
         while not self.stop_event.wait(self.options.health_period):
             try:
+                self._follow_rejects()
                 self._publish_health()
             except Exception:  # noqa: BLE001 - the session may be closing
                 return
