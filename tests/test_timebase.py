@@ -135,3 +135,16 @@ def test_reflex_aligner_follows_a_restarted_gait_clock():
     al.on_joints([False] * 6, 103, 0.06)  # the robot runs command 103 (stamp 0.06)
     al.on_contacts([False] + [True] * 5, 0.06)
     assert al.monitor.swing[0] is True
+
+
+def test_planner_pose_history_follows_a_restarted_clock():
+    """Old poses never aged out (the history grew without bound) and answered lookups."""
+    from ragno.services.planner.avoid import PoseHistory
+
+    h = PoseHistory(keep_s=3.0)
+    for k in range(200):
+        h.add(OLD_CLOCK + 0.02 * k, 1.0, 0.0, 0.0)
+    for k in range(400):
+        h.add(0.02 * k, 0.0, 2.0, 0.0)
+    assert len(h._poses) <= 3.0 / 0.02 + 2
+    assert h.at(OLD_CLOCK) is None and h.at(7.9) == (0.0, 2.0, 0.0)

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 from ragno.services.planner.follow import FollowParams, PathFollower
 
+from ragno.msgs.stamps import TimeBase
 from ragno.robot.plane import Point, convex_hull, polygon_distance, segment_polygon_distance
 
 EPS = 1e-6
@@ -241,8 +242,13 @@ class PoseHistory:
     def __init__(self, keep_s: float = 3.0):
         self.keep_s = keep_s
         self._poses: deque[tuple[float, float, float, float]] = deque()
+        self.timebase = TimeBase()
 
     def add(self, t: float, x: float, y: float, yaw: float) -> None:
+        if self.timebase.restarted(t):
+            # the robot's clock restarted: the old poses would never age out (the deque
+            # would grow and every lookup slow down) and would answer for the new times
+            self._poses.clear()
         self._poses.append((t, x, y, yaw))
         while self._poses and self._poses[0][0] < t - self.keep_s:
             self._poses.popleft()
