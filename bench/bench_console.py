@@ -232,7 +232,13 @@ def main() -> int:
                         f"camera frame period {fig['camera_frame_period_ms']:.0f} ms",
                         file=log,
                     )
-                fig[f"prediction_{mode}"] = step_figures(short_steps(st, args.commands, log))
+                try:
+                    results = short_steps(st, args.commands, log)
+                except Exception:
+                    for name in ("console", "gait", "sim"):  # what the stack said
+                        print(f"-- {name} log:\n{st.log(name)[-3000:]}", file=sys.stderr)
+                    raise
+                fig[f"prediction_{mode}"] = step_figures(results)
                 f = fig[f"prediction_{mode}"]
                 print(f"   prediction error ({mode}): median {f['error_mm_median']:.1f} mm, max "
                       f"{f['error_mm_max']:.1f} mm, yaw median {f['yaw_error_deg_median']:.1f} deg "

@@ -15,7 +15,7 @@ from collections import deque
 import numpy as np
 import zenoh
 
-from ragno.msgs import GaitType, Health, ReflexEvent
+from ragno.msgs import GaitType, Health, ReflexEvent, keys
 from ragno.msgs.stamps import stamp_s
 from ragno.robot import kinematics, stability
 from ragno.robot.geometry import LEG_NAMES
@@ -104,6 +104,33 @@ class LiveState:
             self.events.append(
                 {"t": _r(t, 3) if t is not None else None, "kind": "console", "detail": text}
             )
+
+    def subscribe(self, node, send_frame) -> None:
+        """The keys the page shows, on `node`; camera frames go to `send_frame(header,
+        jpeg)` as they come."""
+        for spec, name in (
+            (keys.STATE_JOINTS, "joints"),
+            (keys.STATE_CONTACTS, "contacts"),
+            (keys.GAIT_PHASE, "phase"),
+            (keys.SIM_CLOCK, "clock"),
+            (keys.OBSTACLES, "obstacles"),
+            (keys.PATH, "path"),
+        ):
+            node.subscribe(spec, self.keep(name))
+        node.subscribe(keys.TRUTH_POSE, self.on_pose("truth"))
+        node.subscribe(keys.STATE_ODOM, self.on_pose("odometry"))
+        node.subscribe(keys.REFLEX_EVENTS, self.on_reflex)
+        node.subscribe(keys.HEALTH, self.on_health)
+        node.session.liveliness().declare_subscriber(
+            keys.ALIVE.wildcard(node.robot), self.on_alive, history=True
+        )
+
+        def on_frame(msg) -> None:
+            self.frames += 1
+            stamp = msg.timestamp.seconds + msg.timestamp.nanos * 1e-9
+            send_frame({"n": self.frames, "stamp": stamp, "format": msg.format}, msg.data)
+
+        node.subscribe(keys.CAMERA_IMAGE, on_frame)
 
     # ------------------------------------------------------------------ reading
     def _pose_name(self) -> str:

@@ -50,32 +50,6 @@ class ConsoleSettings(Settings):
     )
 
 
-def _subscribe(node: Node, live: LiveState, web: WebServer) -> None:
-    for spec, name in (
-        (keys.STATE_JOINTS, "joints"),
-        (keys.STATE_CONTACTS, "contacts"),
-        (keys.GAIT_PHASE, "phase"),
-        (keys.SIM_CLOCK, "clock"),
-        (keys.OBSTACLES, "obstacles"),
-        (keys.PATH, "path"),
-    ):
-        node.subscribe(spec, live.keep(name))
-    node.subscribe(keys.TRUTH_POSE, live.on_pose("truth"))
-    node.subscribe(keys.STATE_ODOM, live.on_pose("odometry"))
-    node.subscribe(keys.REFLEX_EVENTS, live.on_reflex)
-    node.subscribe(keys.HEALTH, live.on_health)
-    node.session.liveliness().declare_subscriber(
-        keys.ALIVE.wildcard(node.robot), live.on_alive, history=True
-    )
-
-    def on_frame(msg) -> None:
-        live.frames += 1
-        stamp = msg.timestamp.seconds + msg.timestamp.nanos * 1e-9
-        web.send_frame({"n": live.frames, "stamp": stamp, "format": msg.format}, msg.data)
-
-    node.subscribe(keys.CAMERA_IMAGE, on_frame)
-
-
 def main(cfg: ConsoleSettings, opts: NodeOptions) -> int:
     with Node("console", opts, params=cfg) as node:
         live = LiveState(cfg.pose_source)
@@ -93,8 +67,12 @@ def main(cfg: ConsoleSettings, opts: NodeOptions) -> int:
         web = WebServer(
             cfg.host, cfg.port, commands.handle, lambda c: _hello(c, cfg), op.disconnected
         )
-        web.start()
-        _subscribe(node, live, web)
+        try:
+            web.start()
+        except OSError as exc:
+            log.error("console: cannot serve on %s:%d: %s", cfg.host, cfg.port, exc)
+            return 2
+        live.subscribe(node, web.send_frame)
         threading.Thread(target=steps.warm_up, name="console-warm-up", daemon=True).start()
         node.add_stat("pages", lambda: len(web.clients))
         node.add_stat("frames_sent", lambda: web.frames_sent)

@@ -21,6 +21,7 @@ import time
 from dataclasses import dataclass
 
 from ragno.msgs import GaitCommand, GaitType, Path, VelocityCommand, Waypoint
+from ragno.msgs.stamps import TimeBase
 
 log = logging.getLogger("ragno.console")
 VELOCITY_HZ = 10.0  # cmd/velocity rate while driving (the key's nominal rate)
@@ -61,6 +62,16 @@ class Publishers:
         # the latest stamp sent: a lockstep short step's commands wait at the gait until
         # their ticks, so a stop must be repeated at that stamp or they would undo it
         self.latest_stamp = -math.inf
+        self.timebase = TimeBase()
+
+    def _now(self) -> float | None:
+        """The sim's time; a restarted sim clock forgets the stamps sent on the old one (a
+        stop repeated at such a stamp would be held by the gait until the new clock got
+        there, and stop the robot then)."""
+        t = self.clock()
+        if t is not None and self.timebase.restarted(t):
+            self.latest_stamp = -math.inf
+        return t
 
     def _stamped(self, stamp: float | None) -> float | None:
         stamp = self.stamp() if stamp is None else stamp
@@ -70,11 +81,11 @@ class Publishers:
 
     def held_after_now(self) -> float | None:
         """The stamp of commands sent for a later tick (lockstep), None if there are none."""
-        now = self.clock()
+        now = self._now()
         return self.latest_stamp if now is not None and self.latest_stamp > now else None
 
     def stamp(self, ahead: float = 0.0) -> float | None:
-        t = self.clock()
+        t = self._now()
         return None if t is None else t + ahead
 
     def put_velocity(self, v: tuple[float, float, float], stamp: float | None = None) -> None:

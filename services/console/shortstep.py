@@ -24,6 +24,7 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 
 from ragno.services.console import predict
+from ragno.services.console.live import GAIT_NAMES
 from ragno.services.console.operator import VELOCITY_HZ, Client, CommandError, Operator
 from ragno.services.console.predict import (
     LEAD_S,
@@ -40,6 +41,7 @@ from ragno.twin.settings import DEFAULT_SCENARIO
 
 log = logging.getLogger("ragno.console")
 REUSE_M, REUSE_RAD = 0.005, math.radians(0.5)  # a preview this close to the pose is reused
+WALL_SLACK = 3.0  # real time: a step may take this many times its duration on the wall clock
 PARAMS_TIMEOUT = 2.0  # s to wait for the gait's or the sim's parameters
 STAND_TIMEOUT = SETTLE_S + 3.0  # sim s after the velocity ends to wait for a stand
 # sim s: lockstep commands are stamped this far ahead of the last clock seen, so that they
@@ -72,6 +74,7 @@ class ShortSteps:
         self._cancel = threading.Event()
         self.running = False
         self.results: list[dict] = []  # every executed step's error, for the bench and the page
+        self.gait_notes: set[str] = set()  # what the gait did differently while executing
         operator.on_cancel = self._cancel.set
 
     # ------------------------------------------------------------------ set-up
@@ -159,6 +162,7 @@ class ShortSteps:
         try:
             pred = self._fresh_prediction(step)
             self._cancel.clear()
+            self.gait_notes = set()
             self.running = True
             self._execute(step)
             if self._cancel.is_set():
@@ -197,14 +201,23 @@ class ShortSteps:
             self.op.walking = True
             self._sleep(LEAD_S)
             t_end = self._clock() + duration
+            # a sim whose clock stalls must not keep the robot walking
+            wall_end = time.monotonic() + WALL_SLACK * duration + 5.0
             while not self._cancel.is_set():
                 left = t_end - self._clock()
                 if left <= 0:
                     break
+                if time.monotonic() > wall_end:
+                    pubs.put_velocity((0.0, 0.0, 0.0))
+                    raise CommandError(
+                        f"the sim's clock did not reach the step's end within "
+                        f"{WALL_SLACK * duration + 5.0:.0f} s of wall time: stopped"
+                    )
                 pubs.put_velocity(v)
+                self._watch_gait(step)
                 self._sleep(min(left, 1.0 / VELOCITY_HZ))
             pubs.put_velocity((0.0, 0.0, 0.0))
-        self._wait_stand(t_end)
+        self._wait_stand(t_end, step)
 
     def _clock(self) -> float:
         t = self.live.sim_time()
@@ -213,7 +226,7 @@ class ShortSteps:
     def _sleep(self, s: float) -> None:
         self._cancel.wait(max(0.0, s))
 
-    def _wait_stand(self, t_end: float) -> None:
+    def _wait_stand(self, t_end: float, step: ShortStep) -> None:
         """Until no leg has swung for STILL_S of sim time after t_end (or a timeout)."""
         still_since = None
         wall_limit = time.monotonic() + 60.0  # a sim that stopped must not hang the console
@@ -230,7 +243,23 @@ class ShortSteps:
                     t - t_end >= STAND_TIMEOUT
                 ):
                     return
+            self._watch_gait(step)
             self._sleep(0.02)
+
+    def _watch_gait(self, step: ShortStep) -> None:
+        """Note what the gait did that the prediction does not model: another gait than
+        asked (its caution level), a command clamped by the caution level."""
+        phase = self.live.get("phase")
+        if phase is None:
+            return
+        name = GAIT_NAMES.get(phase.gait, "?")
+        if name != step.gait:
+            self.gait_notes.add(f"walked {name}, not {step.gait}")
+        reason = phase.clamp_reason
+        if "strategy level" in reason:
+            self.gait_notes.add(
+                "strategy level" + reason.split("strategy level", 1)[1].split(":")[0]
+            )
 
     def _compare(self, step: ShortStep, pred: Prediction) -> None:
         actual = self._pose()
@@ -245,12 +274,14 @@ class ShortSteps:
             "error_yaw_rad": dyaw,
             "moved_m": moved,
             "lockstep": self.live.lockstep(),
+            "gait_notes": sorted(self.gait_notes),
         }
         self.results.append(result)
         self.publish(result)
         text = (
             f"short step {step.describe()}: ended {1000 * dist:.0f} mm, "
             f"{math.degrees(dyaw):+.1f} deg from the prediction"
+            + (f" (the gait: {', '.join(sorted(self.gait_notes))})" if self.gait_notes else "")
         )
         self.live.note(text, self.live.sim_time())
         log.info(text)

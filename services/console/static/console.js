@@ -203,7 +203,8 @@ function drawMargins(ms) {
 function showResult(m) {
   if (m.cancelled) { $("result").textContent = "short step cancelled"; return; }
   C.results.push(m);
-  $("result").textContent = `ended ${fmt(m.error_m * 1000, 0)} mm and ${fmt(m.error_yaw_rad * 180 / Math.PI, 1)}° from the prediction`;
+  const notes = m.gait_notes && m.gait_notes.length ? `\nthe gait: ${m.gait_notes.join(", ")} (not predicted)` : "";
+  $("result").textContent = `ended ${fmt(m.error_m * 1000, 0)} mm and ${fmt(m.error_yaw_rad * 180 / Math.PI, 1)}° from the prediction${notes}`;
 }
 
 // ------------------------------------------------------------------------ continuous driving
