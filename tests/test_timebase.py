@@ -148,3 +148,24 @@ def test_planner_pose_history_follows_a_restarted_clock():
         h.add(0.02 * k, 0.0, 2.0, 0.0)
     assert len(h._poses) <= 3.0 / 0.02 + 2
     assert h.at(OLD_CLOCK) is None and h.at(7.9) == (0.0, 2.0, 0.0)
+
+
+def test_console_forgets_stamps_of_a_restarted_sim_clock():
+    """A stop repeated at a stamp of the old clock would wait at the gait until the new
+    clock reached it, and stop the robot then."""
+    from ragno.services.console.operator import Publishers
+
+    now = [OLD_CLOCK]
+    sent: list = []
+
+    class Pub:
+        def put(self, msg, stamp=None):
+            sent.append(stamp)
+
+    pubs = Publishers(Pub(), Pub(), Pub(), lambda: now[0])
+    pubs.put_velocity((0.1, 0.0, 0.0), stamp=OLD_CLOCK + 2.0)  # a short step, held
+    assert pubs.held_after_now() == OLD_CLOCK + 2.0
+    now[0] = 0.5  # the sim restarted
+    assert pubs.held_after_now() is None
+    pubs.put_velocity((0.0, 0.0, 0.0))
+    assert sent[-1] == 0.5
