@@ -70,7 +70,7 @@ _LOG_LEVEL = {
 }
 
 
-# s a starting node waits for an answer from a node of the same service and robot
+# How long (s) a starting node waits for a node of the same service and robot to answer
 ALREADY_ALIVE_WAIT_S = 1.0
 ALREADY_ASK_S = 0.1  # one question of a peer's, repeated until then
 
