@@ -343,3 +343,36 @@ def test_the_jig_pose_sets_the_pots_neutral_counts():
     c.jig(asked.append)
     assert type(sent[0]).__name__ == "Relax" and "jig" in asked[0]
     assert np.array_equal(c.neutral, pots) and np.array_equal(c.bench.c_neutral, pots)
+
+
+def _chip_select_lines(tilts_deg: dict[int, tuple[float, float]]) -> list[str]:
+    from ragno.bringup.doctor import Doctor
+
+    d = Doctor.__new__(Doctor)
+    d.checks, d.report = [], lambda c: None
+    d._chip_selects({k: np.radians(v) for k, v in tilts_deg.items()})
+    return [c.line() for c in d.checks]
+
+
+def test_a_swapped_pair_is_told_from_the_press_tilts():
+    """Doctor._chip_selects alone, on tilts seen in a hil run with legs lf and rm swapped:
+    lm, a neighbour of lf, tilts almost as lf does and must not be taken for the partner."""
+    lines = _chip_select_lines(
+        {
+            0: (-3.2, 0.3),
+            1: (2.3, 0.1),
+            2: (0.3, 0.5),
+            3: (-6.4, 0.9),
+            4: (3.3, -0.8),
+            5: (-0.2, 5.1),
+        }
+    )
+    assert lines[0].startswith("FAIL  chip select PC0 moves leg lf: it moves leg rm")
+    assert lines[4].startswith("FAIL  chip select PC4 moves leg rm: it moves leg lf")
+    assert all(ln.startswith("PASS") for ln in (lines[1], lines[2], lines[3], lines[5]))
+
+
+def test_a_lone_wrong_tilt_is_unclear_not_a_swap():
+    lines = _chip_select_lines({0: (-3.0, 0.0), 1: (2.3, 0.1), 3: (-6.4, 0.9), 4: (-3.3, 0.0)})
+    assert lines[0].startswith("SKIP  chip select PC0 moves leg lf: unclear")
+    assert lines[2].startswith("SKIP  chip select PC2 moves leg lr: the body did not tilt")

@@ -312,10 +312,12 @@ class Doctor:
             c = cos[leg]
             tilt = np.degrees(tilts[leg])
             seen = f"tilt roll {tilt[0]:+.1f}, pitch {tilt[1]:+.1f} deg"
-            other = int(np.argmax(c))
+            # partners: legs this press tilts towards whose own press tilts towards this one
+            partners = [o for o in cos if o != leg and c[o] >= SAME_WAY and cos[o][leg] >= SAME_WAY]
+            other = max(partners, key=lambda o: c[o] + cos[o][leg]) if partners else None
             if c[leg] >= SAME_WAY:
                 self.add(name, True, seen)
-            elif c[leg] < 0 and other in cos and cos[other][leg] >= SAME_WAY:
+            elif c[leg] < 0 and other is not None:
                 self.add(
                     name,
                     False,
