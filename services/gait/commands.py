@@ -42,6 +42,14 @@ NEVER_HELD = ("settings", "reflex")
 DUE_TOL = 1e-9  # s: a command stamped at the tick's time is due at that tick
 
 
+def _without_header(msg: GaitCommand) -> bytes:
+    """A gait command's content (action, gait, params), to recognise a repeat."""
+    body = GaitCommand()
+    body.CopyFrom(msg)
+    body.ClearField("header")
+    return body.SerializeToString(deterministic=True)
+
+
 class Commands:
     """The command queue and what each kind of command does to the engine."""
 
@@ -52,17 +60,24 @@ class Commands:
         self._held_seq = 0
         self.rejected = 0
         self.reflex_events = 0
+        self.received = 0  # velocity and gait commands (a flood shows here)
+        self.coalesced = 0  # velocities replaced by a later one due at the same tick
+        self.repeated = 0  # gait commands identical to the one applied before: no-ops
+        self._last_gait: tuple | None = None  # (content, settings, action) after it
 
     def new_engine(self, engine: GaitEngine) -> None:
         """A new robot time base: commands held for the old clock's ticks are dropped."""
         self.engine = engine
         self._held.clear()
+        self._last_gait = None
 
     # ------------------------------------------------------------------ callbacks
     def on_velocity(self, msg) -> None:
+        self.received += 1
         self.inbox.put(("velocity", msg))
 
     def on_gait(self, msg) -> None:
+        self.received += 1
         self.inbox.put(("gait", msg))
 
     def on_reflex(self, msg) -> None:
@@ -83,7 +98,11 @@ class Commands:
 
     # ------------------------------------------------------------------ the loop's side
     def apply_due(self, t: float, lockstep: bool) -> None:
-        """Apply every queued command due at tick time t; hold (lockstep) the later ones."""
+        """Apply every queued command due at tick time t; hold (lockstep) the later ones.
+
+        Of the velocities due at one tick only the last is applied (each replaces the one
+        before): a flood of them costs the tick its queue, not an engine call each."""
+        velocity = None
         while True:
             try:
                 kind, msg = self.inbox.get_nowait()
@@ -93,7 +112,13 @@ class Commands:
                 heapq.heappush(self._held, (stamp_s(msg), self._held_seq, kind, msg))
                 self._held_seq += 1
                 continue
+            if kind == "velocity":
+                self.coalesced += velocity is not None
+                velocity = msg
+                continue
             self._apply(kind, msg, t, lockstep)
+        if velocity is not None:
+            self._apply("velocity", velocity, t, lockstep)
         while self._held and self._held[0][0] <= t + DUE_TOL:
             _, _, kind, msg = heapq.heappop(self._held)
             self._apply(kind, msg, t, lockstep)
@@ -131,7 +156,14 @@ class Commands:
                 + ", ".join(f"{v} ({n})" for v, n in ACTION_NAMES.items())
             )
         action = ACTION_NAMES.get(msg.action)
+        # the same command on the same engine state (settings, action) changes nothing:
+        # not applied nor logged, so a flood of repeats is cheap
+        key = (_without_header(msg), self.engine.pending_settings, self.engine.action)
+        if key == self._last_gait:
+            self.repeated += 1
+            return
         self.engine.command(action, gait, changes)
+        self._last_gait = (key[0], self.engine.pending_settings, self.engine.action)
         log.info(
             "gait command: %s%s%s",
             action or "-",

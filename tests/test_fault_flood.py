@@ -1,0 +1,119 @@
+"""Faults (issue 16): a flood on every cmd/* key (10 k/s for 5 s) from a role allowed to
+command: the gait keeps its control period, the robot stays standing and walks on, the
+counters show the flood. Figures in docs/reliability.md."""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+
+import pytest
+import zenoh
+from conftest import REPO, wait_until
+from test_stack_resilience import Watch, _free_port
+
+from ragno.launch.launcher import Stack
+from ragno.msgs import GaitCommand, Health, Path, VelocityCommand, Waypoint, keys
+from ragno.runtime import codec
+
+FLOOD_PER_S = 10_000  # messages a second over the cmd/* keys together
+FLOOD_S = 5.0
+
+
+def _flood(session, robot: str, stop: threading.Event, sent: list[int]) -> None:
+    """VelocityCommand, GaitCommand (walk) and Path at FLOOD_PER_S in all, for FLOOD_S."""
+    pubs = [
+        (session.declare_publisher(keys.CMD_VELOCITY.expr(robot)), VelocityCommand(vx=0.1)),
+        (session.declare_publisher(keys.CMD_GAIT.expr(robot)), GaitCommand(action=1)),
+        (
+            session.declare_publisher(keys.CMD_PATH.expr(robot)),
+            Path(waypoints=[Waypoint(x=0.0, y=0.0)], frame_id="world"),
+        ),
+    ]
+    for _, m in pubs:
+        m.header.seq = 1
+    payloads = [(p, codec.encode(m)) for p, m in pubs]
+    t0, n = time.monotonic(), 0
+    while not stop.is_set() and time.monotonic() - t0 < FLOOD_S:
+        due = int((time.monotonic() - t0) * FLOOD_PER_S)
+        while n < due:
+            pub, data = payloads[n % len(payloads)]
+            pub.put(data)
+            n += 1
+        time.sleep(0.001)
+    sent.append(n)
+    sent.append(time.monotonic() - t0)
+
+
+@pytest.mark.slow
+def test_a_flood_on_cmd_keys_keeps_the_control_period(tmp_path, robot_name):
+    port = _free_port()
+    env = {
+        "RAGNO_ROBOT": robot_name,
+        "RAGNO_ZENOH_PORT": str(port),
+        "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}",
+    }
+    w = Watch()
+    gait: list[Health] = []
+    with (
+        open(tmp_path / "stack.log", "w") as log,
+        Stack(REPO / "compose.yaml", services=["sim", "gait"], env=env, out=log) as stack,
+    ):
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps("client"))
+        conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+        s = zenoh.open(conf)
+        stop = threading.Event()
+        try:
+            subs = [
+                s.declare_subscriber(
+                    keys.TRUTH_POSE.expr(robot_name),
+                    lambda m: w.on_pose(codec.decode(keys.TRUTH_POSE, m.payload.to_bytes())),
+                ),
+                s.declare_subscriber(
+                    keys.HEALTH.expr(robot_name, "gait"),
+                    lambda m: gait.append(codec.decode(keys.HEALTH, m.payload.to_bytes())),
+                ),
+            ]
+            vel = s.declare_publisher(keys.CMD_VELOCITY.expr(robot_name))
+            start = VelocityCommand(vx=0.1)
+            start.header.seq = 1
+            vel.put(codec.encode(start))
+            assert wait_until(lambda: w.pose is not None and len(gait) > 2, 30), stack.tail("sim")
+            x0 = w.x()
+            assert wait_until(lambda: w.x() - x0 > 0.03, 30), stack.tail("gait")
+            before = gait[-1]
+            sent: list = []
+            t_flood = time.monotonic()
+            flood = threading.Thread(target=_flood, args=(s, robot_name, stop, sent))
+            flood.start()
+            flood.join(FLOOD_S + 30)
+            time.sleep(1.5)  # the last health report of the flood
+            after = gait[-1]
+            n_sent, took = sent
+            rate = n_sent / took
+            ticks_per_s = (after.stats["ticks"] - before.stats["ticks"]) / (
+                after.uptime - before.uptime
+            )
+            received = after.stats["commands_received"] - before.stats["commands_received"]
+            with w.lock:
+                during = [p for p in w.poses if p[0] >= t_flood]
+            print(
+                f"\nflood: {n_sent} messages in {took:.2f} s ({rate:.0f}/s); gait received "
+                f"{received:.0f}, ticked {ticks_per_s:.1f}/s, tick_ms {after.stats['tick_ms']:.2f}; "
+                f"min z {min(p[2] for p in during):.3f} m, max tilt "
+                f"{max(p[3] for p in during):.1f} deg, walked {w.x() - x0:.3f} m"
+            )
+            assert rate > 0.5 * FLOOD_PER_S  # the flood was one
+            assert received >= 0.9 * n_sent * 2 / 3  # velocity and gait: counted
+            assert ticks_per_s > 40  # 50 Hz control period kept (a loaded machine: some late)
+            assert min(p[2] for p in during) > 0.04 and max(p[3] for p in during) < 10
+            assert not math.isnan(w.x()) and w.x() - x0 > 0.1  # it walked on
+            assert gait[-1].state == Health.STATE_OK
+        finally:
+            stop.set()
+            for x in subs:
+                x.undeclare()
+            s.close()
