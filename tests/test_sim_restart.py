@@ -9,6 +9,7 @@ import json
 import os
 import signal
 import threading
+import time
 
 import pytest
 import zenoh
@@ -86,6 +87,7 @@ def test_kill_sim_the_gait_follows_the_new_clock(tmp_path, robot_name):
             assert wait_until(lambda: w.x() - x0 > 0.03, 30), stack.tail("gait")
 
             sim_pid, gait_pid = stack.pid("sim"), stack.pid("gait")
+            t_kill = time.monotonic()
             os.kill(sim_pid, signal.SIGKILL)
             assert wait_until(lambda: stack.pid("sim") not in (None, sim_pid), 20)
             # the new sim's clock: from zero, behind the old one
@@ -97,9 +99,14 @@ def test_kill_sim_the_gait_follows_the_new_clock(tmp_path, robot_name):
                 last,
                 stack.tail("gait"),
             )
+            t_follow = time.monotonic() - t_kill
             x1 = w.x()
             assert wait_until(lambda: w.x() - x1 > 0.03, 30), (
                 f"the robot does not walk on the new sim ({last})\n" + "\n".join(stack.tail("gait"))
+            )
+            print(
+                f"\nsim killed: new sim and gait on its clock {t_follow:.1f} s later, "
+                f"walking 3 cm on it {time.monotonic() - t_kill:.1f} s after the kill"
             )
             assert stack.pid("gait") == gait_pid  # followed, not restarted
             assert any("time went back" in line for line in stack.tail("gait"))
