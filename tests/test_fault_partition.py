@@ -1,0 +1,117 @@
+"""Faults (issue 16): a 2 s network partition between the robot's host (router, sim; netns
+A) and the control host (gait; netns B): the veth of B goes down mid-walk. The robot
+holds (servo watchdog) and resumes once the link is back, no service restarted.
+Figures in docs/reliability.md."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import pytest
+from conftest import RAGNO
+from netns import can_make_namespaces, make_hosts
+from test_multihost import NsProc
+
+pytestmark = pytest.mark.skipif(
+    can_make_namespaces() is not None, reason=can_make_namespaces() or ""
+)
+
+PARTITION_S = 2.0
+WALK_BEFORE_S = 3.0  # walking on both sides of the partition
+WALK_AFTER_S = 8.0
+MOVED_M = 0.02  # walking again: this far beyond the pose at the link's return
+
+# On host A: drive at 0.1 m/s, print "walking" once poses arrive, then every pose as
+# (monotonic time, x, watchdog seen since the last pose) when done.
+PROBE = r"""
+import json, sys, time
+from ragno.runtime import codec
+from ragno.msgs import VelocityCommand, keys
+from ragno.runtime.node import NodeOptions, open_session
+robot, endpoint, seconds = sys.argv[1], sys.argv[2], float(sys.argv[3])
+s = open_session(NodeOptions(robot=robot, mode="client", connect=[endpoint]))
+poses, trips = [], []
+s.declare_subscriber(keys.TRUTH_POSE.expr(robot), lambda m: poses.append(
+    (time.monotonic(), codec.decode(keys.TRUTH_POSE, m.payload.to_bytes()).x)))
+s.declare_subscriber(keys.STATE_JOINTS.expr(robot), lambda m: trips.append(time.monotonic())
+    if codec.decode(keys.STATE_JOINTS, m.payload.to_bytes()).watchdog_tripped else None)
+pub = s.declare_publisher(keys.CMD_VELOCITY.expr(robot))
+cmd = VelocityCommand(vx=0.1)
+t_end = time.monotonic() + 90
+while not poses and time.monotonic() < t_end:
+    cmd.header.seq += 1; pub.put(codec.encode(cmd)); time.sleep(0.1)
+print("walking", flush=True)
+t_end = time.monotonic() + seconds
+while time.monotonic() < t_end:
+    cmd.header.seq += 1; pub.put(codec.encode(cmd)); time.sleep(0.1)
+print(json.dumps({"poses": poses, "trips": trips}), flush=True)
+s.close()
+"""
+
+
+@pytest.fixture
+def hosts():
+    h = make_hosts()
+    yield h
+    h.delete()
+
+
+@pytest.mark.slow
+def test_a_2s_partition_holds_then_resumes(hosts, service_env, tmp_path, robot_name):
+    endpoint = f"tcp/{hosts.addr_a}:7447"
+    env = {**service_env, "RAGNO_ZENOH_MODE": "client", "RAGNO_ZENOH_CONNECT": endpoint}
+    veth_b = "rvb" + hosts.b.rsplit("-", 1)[1]
+    procs = [
+        NsProc(
+            hosts,
+            hosts.a,
+            [RAGNO, "router", "--listen", endpoint],
+            service_env,
+            tmp_path / "router.log",
+        ),
+        NsProc(hosts, hosts.a, [RAGNO, "sim"], env, tmp_path / "sim.log"),
+        NsProc(hosts, hosts.b, [RAGNO, "gait"], env, tmp_path / "gait.log"),
+    ]
+    seconds = str(WALK_BEFORE_S + PARTITION_S + WALK_AFTER_S)
+    probe = subprocess.Popen(
+        hosts.cmd(hosts.a, [sys.executable, "-c", PROBE, robot_name, endpoint, seconds]),
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert probe.stdout.readline().strip() == "walking", probe.stderr.read()
+        time.sleep(WALK_BEFORE_S)
+        link = ["ip", "-n", hosts.b, "link", "set", veth_b]
+        subprocess.run([*link, "down"], check=True, timeout=10)
+        t_down = time.monotonic()
+        time.sleep(PARTITION_S)
+        subprocess.run([*link, "up"], check=True, timeout=10)
+        t_up = time.monotonic()
+        out, err = probe.communicate(timeout=60)
+        data = json.loads(out.strip().splitlines()[-1])
+        poses, trips = data["poses"], data["trips"]
+        x_down = [x for t, x in poses if t <= t_down][-1]
+        x_up = [x for t, x in poses if t <= t_up][-1]
+        held = [x for t, x in poses if t_down + 0.5 < t <= t_up]
+        again = [t for t, x in poses if t > t_up and x - x_up > MOVED_M]
+        hold_t = min((t for t in trips if t > t_down), default=float("nan")) - t_down
+        resume = again[0] - t_up if again else float("nan")
+        print(
+            f"\npartition {PARTITION_S:g} s: watchdog tripped {hold_t:.2f} s after the link "
+            f"went down; moved {abs(x_up - x_down) * 1000:.0f} mm while down; walking again "
+            f"({MOVED_M * 100:.0f} cm) {resume:.2f} s after it came back; "
+            f"walked {poses[-1][1] - x_up:.3f} m after"
+        )
+        assert held and max(held) - min(held) < 0.02  # holding, not walking on
+        assert again, "the walk did not resume"
+        assert all(p.proc.poll() is None for p in procs)  # nothing restarted or died
+    finally:
+        if probe.poll() is None:
+            probe.kill()
+        for p in reversed(procs):
+            p.stop()
