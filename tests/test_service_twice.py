@@ -20,6 +20,4 @@ def test_a_second_gait_for_the_same_robot_says_so_and_exits(start_service, zsess
     assert first.proc.poll() is None
     assert query(zsession, robot_name, "gait", None, 5)["params"]["gait"] == "tripod"
     other = start_service("gait", env={"RAGNO_ROBOT": robot_name + "b"})
-    assert wait_until(lambda: "gait" in alive(zsession, robot_name + "b", 0.5), 15), (
-        other.output()
-    )
+    assert wait_until(lambda: "gait" in alive(zsession, robot_name + "b", 0.5), 15), other.output()
