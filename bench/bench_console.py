@@ -163,8 +163,10 @@ def short_steps(st: ConsoleStack, n: int, log) -> list[dict]:
             res["wall_s"], res["sim_s"] = p["wall_s"], p["sim_s"]
             out.append(res)
             print(
-                f"   {i + 1:2d} {steps} {gait:6s} {direction:13s} moved {1000 * res['moved_m']:4.0f} mm"
-                f"  error {1000 * res['error_m']:5.1f} mm {math.degrees(res['error_yaw_rad']):+5.1f} deg"
+                f"   {i + 1:2d} {steps} {gait:6s} {direction:13s} "
+                f"moved {1000 * res['moved_m']:4.0f} mm"
+                f"  error {1000 * res['error_m']:5.1f} mm "
+                f"{math.degrees(res['error_yaw_rad']):+5.1f} deg"
                 f"  (prediction {p['sim_s']:.1f} s sim in {p['wall_s']:.1f} s)",
                 file=log,
                 flush=True,
@@ -224,7 +226,8 @@ def main() -> int:
                     for k in ("key_press_to_cmd", "key_release_to_zero_cmd", "camera_to_page"):
                         f = fig[k]
                         print(
-                            f"   {k:26s} p50 {f['p50_ms']:6.1f} ms  p99 {f['p99_ms']:6.1f} ms  (n={f['n']})",
+                            f"   {k:26s} p50 {f['p50_ms']:6.1f} ms  "
+                            f"p99 {f['p99_ms']:6.1f} ms  (n={f['n']})",
                             file=log,
                         )
                     print(
@@ -243,7 +246,8 @@ def main() -> int:
                 print(f"   prediction error ({mode}): median {f['error_mm_median']:.1f} mm, max "
                       f"{f['error_mm_max']:.1f} mm, yaw median {f['yaw_error_deg_median']:.1f} deg "
                       f"max {f['yaw_error_deg_max']:.1f} deg; {100 * f['error_vs_moved']:.1f} % of "
-                      f"the distance moved; prediction {f['prediction_x_realtime_median']:.1f}x real time",
+                      f"the distance moved; prediction "
+                      f"{f['prediction_x_realtime_median']:.1f}x real time",
                       file=log, flush=True)  # fmt: skip
     fig["load_avg_1min_end"] = os.getloadavg()[0]
     print(

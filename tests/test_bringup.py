@@ -1,4 +1,4 @@
-"""Bring-up: make flash, ragno doctor, ragno calibrate; the hil's injected faults found and fixed."""
+"""Bring-up: make flash, ragno doctor, ragno calibrate; the hil's injected faults found, fixed."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The console's pieces without a stack: requests, the lease, the dead-man, files, the prediction."""
+"""The console's pieces without a stack: requests, the lease, the dead-man, files, prediction."""
 
 from __future__ import annotations
 

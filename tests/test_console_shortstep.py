@@ -1,4 +1,4 @@
-"""Short-step mode in a real browser on a lockstep stack: the ghost appears, the robot ends where it said.
+"""Short-step mode in a real browser on a lockstep stack: the ghost appears, the robot ends there.
 
 Lockstep makes the executed step exact (every command stamped on the sim's clock), so the
 prediction's error is the model's alone: the same gait engine and MuJoCo robot, from the
@@ -38,7 +38,8 @@ def _pixels(page, rgb) -> int:
         const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
         let n = 0;
         for (let i = 0; i < d.length; i += 4)
-            if (Math.abs(d[i] - r) < 30 && Math.abs(d[i + 1] - g) < 30 && Math.abs(d[i + 2] - b) < 30) n++;
+            if (Math.abs(d[i] - r) < 30 && Math.abs(d[i + 1] - g) < 30
+                && Math.abs(d[i + 2] - b) < 30) n++;
         return n;
     }""",
         list(rgb),
