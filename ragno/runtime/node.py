@@ -71,7 +71,7 @@ _LOG_LEVEL = {
 
 
 # How long (s) a starting node waits for a node of the same service and robot to answer
-ALREADY_ALIVE_WAIT_S = 1.0
+ALREADY_ALIVE_WAIT_S = 0.5
 ALREADY_ASK_S = 0.1  # one question of a peer's, repeated until then
 
 
@@ -267,7 +267,6 @@ class Node:
         self.session: zenoh.Session | None = None
         self._token = None
         self._twin: str | None = None  # the key of this service's twin, if one answered
-        self._twin_check: threading.Thread | None = None
 
     # -- life cycle -------------------------------------------------------------------
     def open(self) -> Node:
@@ -279,11 +278,8 @@ class Node:
             self.options = dataclasses.replace(self.options, role=self.service)
         self.session = open_session(self.options, self.log, self.stop_event)
         self._token = None
-        self._twin = None
-        self._twin_check = threading.Thread(
-            target=self._look_for_a_twin, daemon=True, name=f"{self.service}-twin"
-        )
-        self._twin_check.start()
+        self._look_for_a_twin()
+        self._refuse_a_twin()
         self._entities.append(
             self.session.declare_queryable(
                 keys.PARAMS.expr(self.robot, self.service), self._on_query
@@ -311,33 +307,27 @@ class Node:
 
     def _look_for_a_twin(self) -> None:
         """Whether this service already runs for this robot (its liveliness token
-        answers), asked in the background from open(); ready() waits for the answer. A
-        client asks its router once; a peer asks until ALREADY_ALIVE_WAIT_S, as the
-        others are found by scouting."""
+        answers), asked before the service starts its loops. A client asks its router
+        once; a peer asks until ALREADY_ALIVE_WAIT_S, as the others are found by
+        scouting."""
         key = keys.ALIVE.expr(self.robot, self.service)
+        client = self.options.mode == "client"
         deadline = time.monotonic() + ALREADY_ALIVE_WAIT_S
         liveliness = self.session.liveliness()
-        while not self.stop_event.is_set():
-            try:
-                client = self.options.mode == "client"
-                wait = ALREADY_ALIVE_WAIT_S if client else ALREADY_ASK_S
-                replies = liveliness.get(key, timeout=wait)
-                if any(r.ok is not None for r in replies):
-                    self._twin = key
-                    return
-            except zenoh.ZError:  # closing
+        while True:
+            wait = ALREADY_ALIVE_WAIT_S if client else ALREADY_ASK_S
+            if any(r.ok is not None for r in liveliness.get(key, timeout=wait)):
+                self._twin = key
                 return
             if client or time.monotonic() >= deadline:
                 return
 
     def _refuse_a_twin(self) -> None:
-        """ConfigError (and the node stopped) when a twin answered: two gaits, or two
+        """ConfigError (the session closed) when a twin answered: two gaits, or two
         sims, would both drive the one robot."""
-        if self._twin_check is not None:
-            self._twin_check.join()
-            self._twin_check = None
         if self._twin:
-            self.stop_event.set()
+            self.session.close()
+            self.session = None
             raise ConfigError(
                 f"{self.service} is already running for robot {self.robot!r} (its "
                 f"liveliness token {self._twin} answers): a second would drive the same "
@@ -375,7 +365,6 @@ class Node:
         `ticks()`, `spin()` and the first publish on a service key call it.
         """
         if self._token is None and self.session is not None:
-            self._refuse_a_twin()
             self._token = self.session.liveliness().declare_token(
                 keys.ALIVE.expr(self.robot, self.service)
             )
