@@ -4,15 +4,13 @@ Figures in docs/reliability.md."""
 
 from __future__ import annotations
 
-import json
 import shutil
 import subprocess
 import time
 
 import pytest
-import zenoh
 from conftest import REPO, wait_until
-from test_stack_resilience import Watch, _free_port
+from local_stack import Watch, free_port, router_client, stack_env
 
 from ragno.launch.launcher import Stack
 from ragno.msgs import VelocityCommand, keys
@@ -41,12 +39,10 @@ def small_disk(tmp_path):
 
 @pytest.mark.slow
 def test_the_recorders_disk_fills_while_the_robot_walks(tmp_path, robot_name, small_disk):
-    port = _free_port()
+    port = free_port()
     out = small_disk / "rec.mcap"
     env = {
-        "RAGNO_ROBOT": robot_name,
-        "RAGNO_ZENOH_PORT": str(port),
-        "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}",
+        **stack_env(robot_name, port),
         "RAGNO_RECORDER_OUT": str(out),
         "RAGNO_RECORDER_COMPRESSION": "none",
         "RAGNO_RECORDER_FLUSH_S": "0.2",
@@ -63,10 +59,7 @@ def test_the_recorders_disk_fills_while_the_robot_walks(tmp_path, robot_name, sm
             out=log,
         ) as stack,
     ):
-        conf = zenoh.Config()
-        conf.insert_json5("mode", json.dumps("client"))
-        conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
-        s = zenoh.open(conf)
+        s = router_client(port)
         try:
             sub = s.declare_subscriber(
                 keys.TRUTH_POSE.expr(robot_name),

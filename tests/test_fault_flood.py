@@ -4,15 +4,13 @@ counters show the flood. Figures in docs/reliability.md."""
 
 from __future__ import annotations
 
-import json
 import math
 import threading
 import time
 
 import pytest
-import zenoh
 from conftest import REPO, wait_until
-from test_stack_resilience import Watch, _free_port
+from local_stack import Watch, free_port, router_client, stack_env
 
 from ragno.launch.launcher import Stack
 from ragno.msgs import GaitCommand, Health, Path, VelocityCommand, Waypoint, keys
@@ -50,22 +48,15 @@ def _flood(session, robot: str, stop: threading.Event, sent: list[int]) -> None:
 
 @pytest.mark.slow
 def test_a_flood_on_cmd_keys_keeps_the_control_period(tmp_path, robot_name):
-    port = _free_port()
-    env = {
-        "RAGNO_ROBOT": robot_name,
-        "RAGNO_ZENOH_PORT": str(port),
-        "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}",
-    }
+    port = free_port()
+    env = stack_env(robot_name, port)
     w = Watch()
     gait: list[Health] = []
     with (
         open(tmp_path / "stack.log", "w") as log,
         Stack(REPO / "compose.yaml", services=["sim", "gait"], env=env, out=log) as stack,
     ):
-        conf = zenoh.Config()
-        conf.insert_json5("mode", json.dumps("client"))
-        conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
-        s = zenoh.open(conf)
+        s = router_client(port)
         stop = threading.Event()
         try:
             subs = [

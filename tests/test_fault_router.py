@@ -4,37 +4,24 @@ the walk resumes. Figures in docs/reliability.md."""
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import threading
 import time
 
 import pytest
-import zenoh
 from conftest import REPO, wait_until
-from test_stack_resilience import Watch, _free_port
+from local_stack import Watch, free_port, router_client, stack_env
 
 from ragno.launch.launcher import Stack
 from ragno.msgs import VelocityCommand, keys
 from ragno.runtime import codec
 
 
-def _client(port: int) -> zenoh.Session:
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps("client"))
-    conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
-    return zenoh.open(conf)
-
-
 @pytest.mark.slow
 def test_router_restart_mid_walk(tmp_path, robot_name):
-    port = _free_port()
-    env = {
-        "RAGNO_ROBOT": robot_name,
-        "RAGNO_ZENOH_PORT": str(port),
-        "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}",
-    }
+    port = free_port()
+    env = stack_env(robot_name, port)
     w = Watch()
     with (
         open(tmp_path / "stack.log", "w") as log,
@@ -46,7 +33,7 @@ def test_router_restart_mid_walk(tmp_path, robot_name):
             backoff=(0.5, 2.0),
         ) as stack,
     ):
-        s = _client(port)
+        s = router_client(port)
         stop = threading.Event()
         try:
             s.declare_subscriber(

@@ -5,16 +5,14 @@ sim's clock until the new one passes it."""
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import threading
 import time
 
 import pytest
-import zenoh
 from conftest import REPO, wait_until
-from test_stack_resilience import Watch, _free_port
+from local_stack import Watch, free_port, router_client, stack_env
 
 from ragno.launch.launcher import Stack
 from ragno.msgs import JointCommand, JointState, VelocityCommand, keys
@@ -27,12 +25,8 @@ STAMP_TOL_S = 0.5  # a command stamped on the robot's clock is this close to its
 
 @pytest.mark.slow
 def test_kill_sim_the_gait_follows_the_new_clock(tmp_path, robot_name):
-    port = _free_port()
-    env = {
-        "RAGNO_ROBOT": robot_name,
-        "RAGNO_ZENOH_PORT": str(port),
-        "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}",
-    }
+    port = free_port()
+    env = stack_env(robot_name, port)
     w = Watch()
     last = {"state": None, "cmd": None}
 
@@ -53,10 +47,7 @@ def test_kill_sim_the_gait_follows_the_new_clock(tmp_path, robot_name):
             backoff=(0.5, 2.0),
         ) as stack,
     ):
-        conf = zenoh.Config()
-        conf.insert_json5("mode", json.dumps("client"))
-        conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
-        s = zenoh.open(conf)
+        s = router_client(port)
         stop = threading.Event()
         try:
 

@@ -2,61 +2,22 @@
 
 from __future__ import annotations
 
-import json
-import math
 import os
 import signal
-import socket
 import threading
 import time
 
-import zenoh
 from conftest import REPO, wait_until
+from local_stack import Watch, free_port, router_client, stack_env
 
 from ragno.launch.launcher import Stack
-from ragno.msgs import Health, JointState, VelocityCommand, keys
+from ragno.msgs import Health, VelocityCommand, keys
 from ragno.runtime import codec
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Watch:
-    """What the test sees of the robot: pose, watchdog flag, health events."""
-
-    def __init__(self):
-        self.lock = threading.Lock()
-        self.pose = None
-        self.poses: list[tuple[float, float, float, float]] = []  # wall t, x, z, tilt
-        self.watchdog = False
-        self.watchdog_seen = False
-        self.health: list[tuple[str, int]] = []
-
-    def on_pose(self, m) -> None:
-        with self.lock:
-            self.pose = m
-            tilt = math.degrees(math.hypot(m.roll, m.pitch))
-            self.poses.append((time.monotonic(), m.x, m.z, tilt))
-
-    def on_joints(self, m: JointState) -> None:
-        self.watchdog = m.watchdog_tripped
-        self.watchdog_seen |= m.watchdog_tripped
-
-    def x(self) -> float:
-        with self.lock:
-            return self.pose.x if self.pose else float("nan")
-
-
 def test_kill_gait_robot_holds_then_walks_again(tmp_path, robot_name):
-    port = _free_port()
-    env = {
-        "RAGNO_ROBOT": robot_name,
-        "RAGNO_ZENOH_PORT": str(port),
-        "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}",
-    }
+    port = free_port()
+    env = stack_env(robot_name, port)
     log = open(tmp_path / "stack.log", "w")
     w = Watch()
     with Stack(
@@ -66,10 +27,7 @@ def test_kill_gait_robot_holds_then_walks_again(tmp_path, robot_name):
         out=log,
         backoff=(0.5, 2.0),
     ) as stack:
-        conf = zenoh.Config()
-        conf.insert_json5("mode", json.dumps("client"))
-        conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
-        s = zenoh.open(conf)
+        s = router_client(port)
         try:
 
             def sub(spec, fn, key=None):
