@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 import sys
@@ -24,6 +25,8 @@ needs_hil = pytest.mark.skipif(bool(hh.tools_missing()), reason=hh.SKIP_REASON)
 # The horn offsets calibrate must recover (seeded, +-100 us as the issue asks).
 HORN_US = np.round(np.random.default_rng(17).uniform(-100.0, 100.0, 18))
 RECOVER_US = 5.0
+DOCTOR_HORN_US = 100.0  # the horn offset the doctor test injects
+HORN_READ_TOL_US = 8  # what doctor reads of it: the servo deadband and the femur's sag
 # doctor on a hil pty: the simulated link's pace (docs/hardware.md), not a real one's
 HIL_LINK = ("--timeout-ms", "2000", "--min-rate-hz", "5", "--max-rtt-ms", "500")
 
@@ -201,7 +204,7 @@ def test_a_bad_calibration_file_is_named(tmp_path):
 @pytest.mark.slow
 def test_doctor_names_a_dead_leg_a_reversed_servo_and_a_horn_offset():
     horn = np.zeros(18)
-    horn[10] = 100.0  # rf femur
+    horn[10] = DOCTOR_HORN_US  # rf femur
     hil = f"--horn-offsets-us {csv(horn)} --reversed-servos 7 --dead-legs 5"
     hh.build()
     with HilRobot(hil) as tty:
@@ -210,7 +213,9 @@ def test_doctor_names_a_dead_leg_a_reversed_servo_and_a_horn_offset():
     assert r.returncode == 1, out + r.stderr
     assert "FAIL  leg rr answers on SPI (chip select PC5)" in out, out
     assert "FAIL  leg lr femur (servo 7) follows a move: REVERSED" in out, out
-    assert "FAIL  leg rf femur (servo 10) at its reference: -10" in out, out
+    # The injected +100 us horn reads back as about -100 us (the femur sags a few us).
+    off = re.search(r"FAIL  leg rf femur \(servo 10\) at its reference: ([+-]\d+) us", out)
+    assert off and abs(int(off.group(1)) + DOCTOR_HORN_US) <= HORN_READ_TOL_US, out
     assert "SKIP  chip selects move their own legs: not checked: a dead leg" in out, out
     assert "PASS  leg lm answers on SPI" in out and "PASS  master answers" in out
     assert "PASS  leg rf coxa (servo 9) follows a move" in out
