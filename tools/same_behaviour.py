@@ -64,7 +64,8 @@ def record(out: Path, names: list[str], runs: int = 2) -> int:
 
 def diff(a, b, path=""):
     if isinstance(a, dict) and isinstance(b, dict):
-        for k in sorted(set(a) | set(b)):
+        # a metric added since the record (in b only) is a new figure, not a new behaviour
+        for k in sorted(a if path == "" else set(a) | set(b)):
             yield from diff(a.get(k), b.get(k), f"{path}.{k}" if path else k)
     elif a != b:
         yield f"{path}: {a!r} -> {b!r}"

@@ -11,6 +11,7 @@ import numpy as np
 
 from ragno.msgs.stamps import stamp_s
 from ragno.robot.geometry import ROBOT
+from ragno.robot.kinematics import rpy_matrix
 from ragno.robot.plane import polygon_distance, robot_footprint, transform
 from ragno.scenario import Scenario, ground_level
 
@@ -90,6 +91,7 @@ def metrics(rec: Recorder, sc: Scenario) -> dict:
         "scenario": sc.name,
         **_motion(p),
         "max_tilt_deg": round(float(tilt.max()), 2),
+        "min_body_clearance_m": round(body_clearance(p, sc), 4),
         "steady_tilt_deg": round(float(tilt[second_half].max()), 2),
         "min_stability_margin_m": _min_margin(ph),
         "fell": _fell(p, sc, tilt),
@@ -135,6 +137,32 @@ def _fell(p: np.ndarray, sc: Scenario, tilt: np.ndarray) -> bool:
     """Tipped over, or the body down on the ground."""
     clearance = np.array([z - ground_level(sc.terrain, x, y) for x, y, z in p[:, 1:4]])
     return bool(tilt.max() > FALL_TILT_DEG or clearance.min() < FALL_CLEARANCE)
+
+
+def body_clearance(p: np.ndarray, sc: Scenario) -> float:
+    """The least height of the body box's underside (a grid of points on it) above the
+    ground or an obstacle's top under it, m, over the poses p: <= 0 is the body touching
+    (an edge, a step, a block)."""
+    sx, sy, sz = ROBOT.body_size
+    u, v = np.meshgrid(np.linspace(-sx / 2, sx / 2, 7), np.linspace(-sy / 2, sy / 2, 3))
+    under = np.stack([u.ravel(), v.ravel(), np.full(u.size, -sz / 2)], axis=-1)
+    least = math.inf
+    for row in p[:: max(1, len(p) // CLEARANCE_SAMPLES)]:
+        pts = under @ rpy_matrix(row[4:7]).T + row[1:4]
+        for x, y, z in pts:
+            least = min(least, z - _top(sc, x, y))
+    return float(least)
+
+
+def _top(sc: Scenario, x: float, y: float) -> float:
+    """The ground's height at (x, y), or the top of an obstacle standing there."""
+    z = ground_level(sc.terrain, x, y)
+    for ob in sc.obstacles:
+        c, s = math.cos(math.radians(ob.yaw_deg)), math.sin(math.radians(ob.yaw_deg))
+        dx, dy = x - ob.x, y - ob.y
+        if abs(c * dx + s * dy) <= ob.size_x / 2 and abs(-s * dx + c * dy) <= ob.size_y / 2:
+            z = max(z, ground_level(sc.terrain, ob.x, ob.y) + ob.height)
+    return z
 
 
 def _min_margin(ph: list) -> float | None:
