@@ -36,9 +36,7 @@ def test_level_body_at_standing_height_lifts_about_40_mm_and_cannot_climb_8_cm()
     up = reach.highest_step(h)
     assert 0.035 < up < 0.045
     # no level posture from which a front foot stands 8 cm up with the others below
-    assert all(
-        math.isnan(s) or s < 0.08 for s in (reach.highest_step(x) for x in reach.HEIGHTS)
-    )
+    assert all(math.isnan(s) or s < 0.08 for s in (reach.highest_step(x) for x in reach.HEIGHTS))
 
 
 def test_pitching_nose_up_raises_the_front_reach_and_lowers_the_rear():
