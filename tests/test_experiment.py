@@ -113,3 +113,28 @@ def test_ground_height_of_the_terrains():
     assert ground_level(slope, 2.0, 0.0) == pytest.approx(0.1763, abs=1e-4)
     steps = Terrain(kind="steps", height=0.03, at_x=(0.4, 0.7))
     assert ground_level(steps, 0.8, 0.0) == pytest.approx(0.06)
+
+
+def test_body_clearance_sees_the_body_on_an_edge():
+    import numpy as np
+
+    from ragno.experiment.metrics import body_clearance
+    from ragno.scenario import Obstacle, Scenario
+
+    step = Scenario(
+        name="s", duration=1.0, terrain=Terrain(kind="steps", height=0.08, at_x=(0.45,))
+    )
+    level = np.array([[0.0, 0.0, 0.0, 0.073, 0.0, 0.0, 0.0]])
+    assert body_clearance(level, step) == pytest.approx(0.073 - 0.025)
+    # the front half of the body over the step, 2 cm above its top: 2 cm
+    over = np.array([[0.0, 0.40, 0.0, 0.125, 0.0, 0.0, 0.0]])
+    assert body_clearance(over, step) == pytest.approx(0.02)
+    # nose up 10 degrees, 1 cm lower: the rear corner is the lowest point
+    pitched = over.copy()
+    pitched[0, 5], pitched[0, 1] = -0.17, 0.6
+    assert body_clearance(pitched, step) < 0.02
+    box = Obstacle(x=0.6, y=0.0, size_x=0.3, size_y=1.0, height=0.08)
+    block = Scenario(name="b", duration=1.0, terrain=Terrain(obstacles=(box,)))
+    assert body_clearance(over, block) == pytest.approx(0.02)  # its front over the block
+    on = np.array([[0.0, 0.6, 0.0, 0.09, 0.0, 0.0, 0.0]])
+    assert body_clearance(on, block) < 0.0  # the body inside the block: touching
