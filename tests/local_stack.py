@@ -12,6 +12,8 @@ import time
 import zenoh
 
 from ragno.msgs import JointState
+from ragno.runtime import secure
+from ragno.runtime.node import NodeOptions
 
 
 def free_port() -> int:
@@ -30,8 +32,17 @@ def stack_env(robot: str, port: int, **more: str) -> dict[str, str]:
     }
 
 
-def router_client(port: int) -> zenoh.Session:
-    """A Zenoh client session of the stack's router."""
+def router_client(port: int, secure_dir: str | None = None, role: str = "operator"):
+    """A Zenoh client session of the stack's router (in secure mode: mutual TLS with the
+    certificate of `role`)."""
+    if secure_dir:
+        env = {
+            "RAGNO_ZENOH_MODE": "client",
+            "RAGNO_ZENOH_CONNECT": f"tcp/127.0.0.1:{port}",
+            secure.ENV_DIR: secure_dir,
+            secure.ENV_ROLE: role,
+        }
+        return zenoh.open(NodeOptions.from_env(env).zenoh_config_obj())
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps("client"))
     conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))

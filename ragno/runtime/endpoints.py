@@ -1,4 +1,4 @@
-"""The Node's endpoints: typed publisher, queued inbox, latest-value holder (ragno.runtime.node)."""
+"""The Node's endpoints: typed publisher, queued inbox, Zenoh-side ring, latest-value holder."""
 
 from __future__ import annotations
 
@@ -154,6 +154,38 @@ class Inbox:
 
     def __len__(self) -> int:
         return len(self._q)
+
+
+class Ring:
+    """The newest messages of one key, kept in a ring by Zenoh itself and decoded by the reader.
+
+    For a command key a flood may hit: no Python runs when a message arrives (the ring is
+    Zenoh's, on its Rust side), so a flood of any rate costs the reader's loop at most
+    `capacity` decodes per `drain()`, never the GIL per message the loop needs for its
+    control period. Past `capacity` unread messages Zenoh drops the oldest: the capacity
+    is far above what a legitimate sender queues between two reads (a lockstep timeline
+    sent ahead of its ticks).
+    """
+
+    def __init__(self, node: Node, spec: KeySpec, key: str, capacity: int):
+        self._node, self.spec = node, spec
+        self.taken = 0  # messages read off the ring (valid or not)
+        self.sub = node.session.declare_subscriber(key, zenoh.handlers.RingChannel(capacity))
+
+    def drain(self) -> list:
+        """Every valid message in the ring, oldest first (rejects counted per key)."""
+        out = []
+        while (sample := self.sub.try_recv()) is not None:
+            if sample.kind != zenoh.SampleKind.PUT:
+                continue
+            self.taken += 1
+            key = str(sample.key_expr)
+            try:
+                codec.check_size(self.spec, len(sample.payload), key)
+                out.append(codec.decode(self.spec, sample.payload.to_bytes(), key=key))
+            except codec.MessageError as exc:
+                self._node._reject(key, exc)
+        return out
 
 
 class Latest:

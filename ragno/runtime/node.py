@@ -43,7 +43,7 @@ from ragno.config import ConfigError, Settings
 from ragno.msgs import Health, Log, keys
 from ragno.msgs.keyspec import KeySpec, QoS
 from ragno.runtime import codec, secure
-from ragno.runtime.endpoints import Inbox, Latest, Publisher, _qos_kwargs
+from ragno.runtime.endpoints import Inbox, Latest, Publisher, Ring, _qos_kwargs
 from ragno.runtime.rejects import RejectRate
 
 __all__ = [
@@ -478,6 +478,18 @@ class Node:
         box = Inbox(self, spec, maxlen)
         self._entities.append(self.session.declare_subscriber(key, box._on_sample))
         return box
+
+    def ring(self, spec: KeySpec, capacity: int = 4096, service: str | None = None) -> Ring:
+        """The newest `capacity` messages of `spec`, held by Zenoh until the loop drains
+        them (Ring): a command key's subscription that a flood cannot make cost the GIL."""
+        key = (
+            spec.wildcard(self.robot)
+            if spec.per_service and service is None
+            else spec.expr(self.robot, service)
+        )
+        ring = Ring(self, spec, key, capacity)
+        self._entities.append(ring.sub)
+        return ring
 
     def raw_subscriber(self, key_expr: str, callback: Callable[[zenoh.Sample], None]):
         """A subscriber that gets the samples as they came (no decoding: the recorder's

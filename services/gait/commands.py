@@ -16,7 +16,7 @@ from ragno.config import ConfigError
 from ragno.gait import GaitEngine, GaitSettings, pattern
 from ragno.gait.settings import changes_from_gait_params
 from ragno.gait.strategy import EARLY, MISSED
-from ragno.msgs import GaitCommand, GaitType, ReflexEvent
+from ragno.msgs import GaitCommand, GaitType, ReflexEvent, keys
 from ragno.msgs.stamps import stamp_s
 from ragno.runtime.node import Node
 
@@ -55,6 +55,12 @@ class Commands:
 
     def __init__(self, node: Node, engine: GaitEngine):
         self.node, self.engine = node, engine
+        # velocity and gait commands wait in Zenoh's rings (a flood costs no GIL); reflex
+        # events and settings, rare and never flooded by a commander, in the queue
+        self.rings = (
+            ("velocity", node.ring(keys.CMD_VELOCITY)),
+            ("gait", node.ring(keys.CMD_GAIT)),
+        )
         self.inbox: queue.Queue = queue.Queue()
         self._held: list = []  # lockstep: (stamp, arrival order, kind, msg) for a later tick
         self._held_seq = 0
@@ -72,14 +78,6 @@ class Commands:
         self._last_gait = None
 
     # ------------------------------------------------------------------ callbacks
-    def on_velocity(self, msg) -> None:
-        self.received += 1
-        self.inbox.put(("velocity", msg))
-
-    def on_gait(self, msg) -> None:
-        self.received += 1
-        self.inbox.put(("gait", msg))
-
     def on_reflex(self, msg) -> None:
         if msg.kind in REFLEX_KINDS:
             self.inbox.put(("reflex", msg))
@@ -103,6 +101,10 @@ class Commands:
         Of the velocities due at one tick only the last is applied (each replaces the one
         before): a flood of them costs the tick its queue, not an engine call each."""
         velocity = None
+        for kind, ring in self.rings:
+            for msg in ring.drain():
+                self.received += 1
+                self.inbox.put((kind, msg))
         while True:
             try:
                 kind, msg = self.inbox.get_nowait()

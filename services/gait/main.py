@@ -1,7 +1,8 @@
 """The gait service: velocity and gait commands in; joint commands, leg phases and odometry out.
 
-The callbacks only keep the latest state (state.py) and queue commands (commands.py); the
-engine (`ragno.gait.GaitEngine`) runs on the loop thread alone, ticking as clock.py decides
+The callbacks only keep the latest state (state.py); commands wait in Zenoh's rings and a
+queue (commands.py); the engine (`ragno.gait.GaitEngine`) runs on the loop thread alone,
+ticking as clock.py decides
 (once per robot state in real time, once per sim/clock tick in lockstep), and outputs.py
 sends what each tick computed. See README.md.
 """
@@ -38,8 +39,6 @@ class GaitService:
         node.subscribe(keys.STATE_JOINTS, self.robot.on_joints)
         node.subscribe(keys.STATE_CONTACTS, self.robot.on_contacts)
         node.subscribe(keys.STATE_IMU, self.robot.on_imu)
-        node.subscribe(keys.CMD_VELOCITY, self.commands.on_velocity)
-        node.subscribe(keys.CMD_GAIT, self.commands.on_gait)
         node.subscribe(keys.SIM_CLOCK, self.clock.on_clock)
         node.subscribe(keys.REFLEX_EVENTS, self.commands.on_reflex)
         node.on_params(self.commands.on_params)
