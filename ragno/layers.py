@@ -22,8 +22,9 @@ LAYERS: tuple[tuple[str, tuple[str, ...], str], ...] = (
     ),
     (
         "engines",
-        ("ragno.gait", "ragno.twin", "ragno.record", "ragno.view"),
-        "the gait engine, the MuJoCo robot, MCAP recording, the live views (Rerun, Foxglove)",
+        ("ragno.gait", "ragno.twin", "ragno.record", "ragno.view", "ragno.nav"),
+        "the gait engine, the MuJoCo robot, MCAP recording, the live views (Rerun, Foxglove), "
+        "navigation (visual odometry, fusion)",
     ),
     ("launch", ("ragno.launch",), "compose.yaml as local processes, a Zenoh router"),
     (

@@ -1,0 +1,244 @@
+"""Visual odometry on the ground plane: floor features tracked between two camera frames.
+
+The front camera looks down at a floor it knows the height of: corners in the lower part
+of the image are tracked into the next frame (pyramidal Lucas-Kanade, checked backwards),
+each pixel's ray is cut with the floor plane (camera mount from `ragno.robot.geometry`;
+the body's height and tilt over the floor from the stance feet, `ground_from_feet`), and
+a RANSAC rigid fit of the two point sets gives the body's planar motion between the
+frames. Points that are not on the floor (an obstacle's face) do not move rigidly with
+the ground and fall out as outliers. The fit's scatter gives the estimate's uncertainty
+(`Increment.sigma_xy`), which the fusion weighs it by.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ragno.robot import kinematics
+from ragno.robot.geometry import ROBOT
+from ragno.robot.kinematics import rpy_matrix
+
+MAX_CORNERS = 160  # features sought per frame
+CORNER_QUALITY = 0.01  # of the strongest corner's response
+CORNER_SPACING_PX = 4
+LK_WINDOW = (15, 15)
+LK_LEVELS = 2
+LK_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 20, 0.03)
+MAX_FB_ERROR_PX = 0.5  # forward-backward tracking error that rejects a track
+MIN_RAY_DOWN = 0.05  # rays flatter than this (sin of depression) do not meet the floor usefully
+RANSAC_TOL_M = 0.006  # ground-plane residual that makes an inlier
+RANSAC_ROUNDS = 60
+MIN_INLIERS = 12
+MIN_INLIER_FRACTION = 0.5
+SCALE_SIGMA = 0.02  # relative: the body height's uncertainty (the gait's bob) scales the step
+
+
+@dataclass(frozen=True)
+class Ground:
+    """The floor under the body: the body origin's height over it and the body's tilt."""
+
+    height: float
+    roll: float = 0.0
+    pitch: float = 0.0
+
+
+def ground_from_feet(joints: np.ndarray, stance: np.ndarray) -> Ground | None:
+    """The plane of the stance feet (18 joint angles, 6 stance flags), None under 3 feet.
+
+    The feet stand on the floor the camera looks at, so this is the camera's floor, also
+    on a slope; the inclinometer's tilt is gravity's, shaken by the body's accelerations
+    (on a flat walk its error is several times the tilt itself)."""
+    stance = np.asarray(stance, dtype=bool)
+    if stance.sum() < 3:
+        return None
+    return ground_of_points(kinematics.feet_body(np.asarray(joints, dtype=float))[stance])
+
+
+def ground_of_points(feet: np.ndarray) -> Ground:
+    """The floor under foot-sphere centres (k >= 3, 3) given in the body frame."""
+    centre = feet.mean(axis=0)
+    normal = np.linalg.svd(feet - centre)[2][2]
+    normal = normal if normal[2] > 0 else -normal
+    return Ground(
+        float(ROBOT.foot_radius - normal @ centre),
+        float(math.atan2(normal[1], normal[2])),
+        float(math.asin(-normal[0])),
+    )
+
+
+@dataclass(frozen=True)
+class GroundCamera:
+    """A pinhole camera on the body (geometry's CameraMount) at a frame size."""
+
+    width: int
+    height: int
+    fovy_deg: float
+    position: tuple[float, float, float]  # body frame
+    rpy: tuple[float, float, float]  # camera frame in the body frame
+
+    @classmethod
+    def front(cls, width: int, height: int) -> GroundCamera:
+        cam = ROBOT.camera
+        return cls(width, height, cam.fovy_deg, cam.position, cam.rpy)
+
+    @property
+    def focal_px(self) -> float:
+        return (self.height / 2) / math.tan(math.radians(self.fovy_deg) / 2)
+
+    def rays_body(self, px: np.ndarray) -> np.ndarray:
+        """(n, 3) unit rays in the body frame through pixel centres px (n, 2) (u right, v down)."""
+        f = self.focal_px
+        u = px[:, 0] + 0.5 - self.width / 2
+        v = px[:, 1] + 0.5 - self.height / 2
+        rays_cam = np.stack([np.full_like(u, f), -u, -v], axis=1)
+        rays_cam /= np.linalg.norm(rays_cam, axis=1, keepdims=True)
+        return rays_cam @ rpy_matrix(np.asarray(self.rpy)).T
+
+    def ground_points(
+        self, px: np.ndarray, body_height: float, roll: float = 0.0, pitch: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Where the pixels' rays meet the floor, (n, 2) in the level frame under the body
+        (x forward, y left, yaw of the body), and a mask of the rays that meet it."""
+        level = rpy_matrix(np.array([roll, pitch, 0.0]))
+        rays = self.rays_body(px) @ level.T
+        origin = level @ np.asarray(self.position) + np.array([0.0, 0.0, body_height])
+        down = -rays[:, 2]
+        ok = down > MIN_RAY_DOWN
+        s = np.where(ok, origin[2] / np.where(ok, down, 1.0), 0.0)
+        pts = origin[None, :2] + s[:, None] * rays[:, :2]
+        return pts, ok
+
+    def floor_rows(self, max_range: float, body_height: float) -> tuple[int, int]:
+        """The image rows (first, last) that see the floor nearer than max_range, level body."""
+        h = body_height + self.position[2]
+        depression = math.atan2(h, max(max_range - self.position[0], 1e-3))
+        top = self.height / 2 + self.focal_px * math.tan(depression - self.rpy[1]) - 0.5
+        return max(0, int(math.ceil(top))), self.height - 1
+
+
+@dataclass(frozen=True)
+class Increment:
+    """The body's planar motion between two frames, in the earlier frame's body axes."""
+
+    dx: float
+    dy: float
+    dyaw: float
+    sigma_xy: float  # m, 1-sigma of dx and dy
+    sigma_yaw: float  # rad
+    inliers: int
+    tracked: int
+
+
+def rigid_fit(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation (2, 2) and translation (2,) with a ≈ R b + t, least squares (Kabsch)."""
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    h = (b - cb).T @ (a - ca)
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    r = vt.T @ np.diag([1.0, d]) @ u.T
+    return r, ca - r @ cb
+
+
+def ransac_rigid(
+    a: np.ndarray, b: np.ndarray, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The rigid motion most point pairs agree on (a ≈ R b + t) and its inlier mask."""
+    n = len(a)
+    if n < MIN_INLIERS:
+        return None
+    best = None
+    for _ in range(RANSAC_ROUNDS):
+        i, j = rng.choice(n, 2, replace=False)
+        if np.linalg.norm(b[i] - b[j]) < 0.02:
+            continue
+        r, t = rigid_fit(a[[i, j]], b[[i, j]])
+        inl = np.linalg.norm(a - (b @ r.T + t), axis=1) < RANSAC_TOL_M
+        if best is None or inl.sum() > best.sum():
+            best = inl
+    if best is None or best.sum() < max(MIN_INLIERS, MIN_INLIER_FRACTION * n):
+        return None
+    r, t = rigid_fit(a[best], b[best])
+    inl = np.linalg.norm(a - (b @ r.T + t), axis=1) < RANSAC_TOL_M
+    if inl.sum() < MIN_INLIERS:
+        return None
+    r, t = rigid_fit(a[inl], b[inl])
+    return r, t, inl
+
+
+class GroundVO:
+    """Frame to frame visual odometry; `step(gray, ground)` per frame."""
+
+    def __init__(self, cam: GroundCamera, max_range: float = 1.2, seed: int = 0):
+        self.cam = cam
+        self.max_range = max_range
+        self.rng = np.random.default_rng(seed)
+        self._prev: tuple[np.ndarray, Ground] | None = None
+        self.frames = 0
+        self.rejected = 0
+
+    def reset(self) -> None:
+        self._prev = None
+
+    def step(self, gray: np.ndarray, ground: Ground) -> Increment | None:
+        """The motion since the previous frame (None: first frame, or too few floor tracks)."""
+        prev, self._prev = self._prev, (gray, ground)
+        self.frames += 1
+        if prev is None:
+            return None
+        inc = self._increment(prev, self._prev)
+        if inc is None:
+            self.rejected += 1
+        return inc
+
+    def _corners(self, gray: np.ndarray, height: float) -> np.ndarray | None:
+        top, bottom = self.cam.floor_rows(self.max_range, height)
+        mask = np.zeros_like(gray)
+        mask[top : bottom + 1] = 255
+        pts = cv2.goodFeaturesToTrack(
+            gray, MAX_CORNERS, CORNER_QUALITY, CORNER_SPACING_PX, mask=mask
+        )
+        return None if pts is None else pts.astype(np.float32)
+
+    def _increment(self, prev, cur) -> Increment | None:
+        g0, f0 = prev
+        g1, f1 = cur
+        pts0 = self._corners(g0, f0.height)
+        if pts0 is None or len(pts0) < MIN_INLIERS:
+            return None
+        lk = dict(winSize=LK_WINDOW, maxLevel=LK_LEVELS, criteria=LK_CRITERIA)
+        pts1, st1, _ = cv2.calcOpticalFlowPyrLK(g0, g1, pts0, None, **lk)
+        back, st0, _ = cv2.calcOpticalFlowPyrLK(g1, g0, pts1, None, **lk)
+        fb = np.linalg.norm((back - pts0).reshape(-1, 2), axis=1)
+        good = (st1.ravel() == 1) & (st0.ravel() == 1) & (fb < MAX_FB_ERROR_PX)
+        a_px, b_px = pts0.reshape(-1, 2)[good], pts1.reshape(-1, 2)[good]
+        inside = (b_px[:, 1] >= 0) & (b_px[:, 1] < self.cam.height)
+        a_px, b_px = a_px[inside], b_px[inside]
+        a, ok_a = self.cam.ground_points(a_px.astype(float), f0.height, f0.roll, f0.pitch)
+        b, ok_b = self.cam.ground_points(b_px.astype(float), f1.height, f1.roll, f1.pitch)
+        ok = ok_a & ok_b & (a[:, 0] < self.max_range + 0.3)
+        fit = ransac_rigid(a[ok], b[ok], self.rng)
+        if fit is None:
+            return None
+        r, t, inl = fit
+        # A floor point at b in the new body's level frame is at a = R b + t in the old:
+        # (R, t) is the new body pose in the old one, the increment the odometry adds.
+        res = np.linalg.norm(a[ok][inl] - (b[ok][inl] @ r.T + t), axis=1)
+        n = int(inl.sum())
+        rms = float(np.sqrt(np.mean(res**2)))
+        spread = float(np.sqrt(np.mean(np.sum((b[ok][inl] - b[ok][inl].mean(0)) ** 2, axis=1))))
+        step = float(np.hypot(*t))
+        sigma_xy = math.hypot(rms / math.sqrt(n), SCALE_SIGMA * step)
+        sigma_yaw = rms / max(spread, 1e-3) / math.sqrt(n)
+        return Increment(
+            float(t[0]),
+            float(t[1]),
+            float(math.atan2(r[1, 0], r[0, 0])),
+            sigma_xy,
+            sigma_yaw,
+            n,
+            int(ok.sum()),
+        )

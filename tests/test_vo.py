@@ -1,0 +1,144 @@
+"""Visual odometry and its fusion: the ground geometry, the sim's rendered camera moved by known
+steps, the floor plane from the stance feet, and the fusion's bias estimates."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import mujoco
+import numpy as np
+import pytest
+
+from ragno.nav.fusion import PoseFusion, between, compose
+from ragno.nav.vo import (
+    Ground,
+    GroundCamera,
+    GroundVO,
+    Increment,
+    ground_from_feet,
+    ground_of_points,
+)
+from ragno.robot import kinematics
+from ragno.robot.geometry import ROBOT
+from ragno.scenario import parse_scenario
+from ragno.twin.engine import SimEngine
+
+
+def test_the_optical_axis_meets_the_floor_where_the_mount_says():
+    cam = GroundCamera.front(160, 120)
+    centre = np.array([[cam.width / 2 - 0.5, cam.height / 2 - 0.5]])
+    h = ROBOT.body_height
+    pts, ok = cam.ground_points(centre, h)
+    z = h + cam.position[2]
+    assert ok[0]
+    assert pts[0, 0] == pytest.approx(cam.position[0] + z / math.tan(cam.rpy[1]), rel=1e-9)
+    assert pts[0, 1] == pytest.approx(0.0, abs=1e-12)
+    # The top row looks above the horizon: no floor there.
+    _, ok = cam.ground_points(np.array([[80.0, 0.0]]), h)
+    assert not ok[0]
+
+
+def test_the_floor_plane_from_the_feet_of_a_tilted_body():
+    q = kinematics.standing_joints()
+    flat = ground_from_feet(q, np.ones(6, bool))
+    assert flat is not None
+    assert flat.roll == pytest.approx(0.0, abs=1e-6)
+    assert flat.pitch == pytest.approx(0.0, abs=1e-6)
+    assert flat.height == pytest.approx(ROBOT.body_height, abs=1e-6)
+    # The same feet seen from a body pitched 3 deg nose down (feet rotated the other way).
+    r = kinematics.rpy_matrix(np.array([0.0, math.radians(3.0), 0.0]))
+    feet = kinematics.feet_body(q) @ r  # body <- level: level points rotated by R^T
+    tilted = ground_of_points(feet[[0, 2, 4]])
+    assert math.degrees(tilted.pitch) == pytest.approx(3.0, abs=1e-6)
+    assert tilted.roll == pytest.approx(0.0, abs=1e-9)
+    assert ground_from_feet(q, np.array([1, 1, 0, 0, 0, 0], bool)) is None
+
+
+class _Renderer:
+    """The sim's front camera at a body pose set directly (the standing robot, moved)."""
+
+    def __init__(self, width: int, height: int):
+        self.e = SimEngine(parse_scenario("name: vo\nduration: 10\n"))
+        self.r = mujoco.Renderer(self.e.m, height=height, width=width)
+        self.d = mujoco.MjData(self.e.m)
+        self.d.qpos[:] = self.e.d.qpos
+        self.height = float(self.d.qpos[2])
+
+    def gray(self, x: float, y: float, yaw: float) -> np.ndarray:
+        self.d.qpos[0], self.d.qpos[1] = x, y
+        self.d.qpos[3:7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+        mujoco.mj_kinematics(self.e.m, self.d)
+        mujoco.mj_camlight(self.e.m, self.d)
+        self.r.update_scene(self.d, camera="front")
+        ok, jpg = cv2.imencode(".jpg", self.r.render()[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 80])
+        return cv2.imdecode(jpg, cv2.IMREAD_GRAYSCALE)
+
+    def close(self) -> None:
+        self.r.close()
+
+
+@pytest.mark.parametrize("size", [(160, 120), (320, 240)])
+def test_vo_measures_known_steps_on_the_rendered_floor(size):
+    """Random steps (0-20 mm forward, +-5 mm sideways, +-1.7 deg) of the rendered robot:
+    every step is measured, within 1.5 mm and 0.15 deg (sd), with no bias beyond 0.5 mm."""
+    ren = _Renderer(*size)
+    try:
+        vo = GroundVO(GroundCamera.front(*size))
+        rng = np.random.default_rng(3)
+        pose = np.array([0.03, 0.01, 0.1])
+        ground = Ground(ren.height)
+        assert vo.step(ren.gray(*pose), ground) is None  # the first frame
+        errors = []
+        for _ in range(30):
+            step = np.array(
+                [rng.uniform(0, 0.02), rng.uniform(-0.005, 0.005), rng.uniform(-0.03, 0.03)]
+            )
+            pose = compose(pose, step)
+            inc = vo.step(ren.gray(*pose), ground)
+            assert inc is not None, "a step on a textured floor was not measured"
+            errors.append((inc.dx - step[0], inc.dy - step[1], inc.dyaw - step[2]))
+    finally:
+        ren.close()
+    e = np.array(errors)
+    assert np.all(np.abs(e[:, :2].mean(axis=0)) < 0.0005), e.mean(axis=0)
+    assert np.all(e[:, :2].std(axis=0) < 0.0015), e.std(axis=0)
+    assert math.degrees(e[:, 2].std()) < 0.15
+
+
+def test_vo_refuses_a_frame_without_floor():
+    vo = GroundVO(GroundCamera.front(160, 120))
+    blank = np.full((120, 160), 128, np.uint8)
+    vo.step(blank, Ground(ROBOT.body_height))
+    assert vo.step(blank, Ground(ROBOT.body_height)) is None
+    assert vo.rejected == 1
+
+
+def test_fusion_learns_the_legs_scale_and_the_gyro_bias():
+    """Legs 5 % short and a gyro 0.01 rad/s biased, a camera unbiased but noisy: the fused
+    track ends within 1 % of the truth's distance where the legs' ends 5 % off."""
+    rng = np.random.default_rng(0)
+    dt, truth, legs_pose = 0.1, np.zeros(3), np.zeros(3)
+    fusion = PoseFusion()
+    for k in range(600):
+        step = np.array([0.012, 0.0, 0.03 if (k // 100) % 2 else 0.0])
+        truth = compose(truth, step)
+        legs = np.array([0.95 * step[0], 0.0, step[2] + 0.01 * dt])
+        legs_pose = compose(legs_pose, legs)
+        vo = Increment(
+            step[0] + rng.normal(0, 0.002),
+            rng.normal(0, 0.002),
+            step[2] + rng.normal(0, 0.002),
+            0.002,
+            0.002,
+            40,
+            50,
+        )
+        fusion.step(dt, legs, vo if k % 3 else None)  # a third of the frames unmeasured
+    walked = 600 * 0.012
+    fused_err = np.hypot(*between(truth, fusion.pose)[:2])
+    legs_err = np.hypot(*between(truth, legs_pose)[:2])
+    assert legs_err > 0.03 * walked
+    assert fused_err < 0.01 * walked, (fused_err, legs_err)
+    assert fusion.scale.value == pytest.approx(1 / 0.95, rel=0.03)
+    assert fusion.bias.value == pytest.approx(0.01, abs=0.003)
