@@ -16,6 +16,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "router": ("ragno.launch.router", "run a Zenoh router (for hosts without zenohd)"),
     "run": ("ragno.experiment.runner", "run a scenario on the stack and print its metrics"),
+    "sweep": (
+        "ragno.cli.sweep",
+        "run a sweep spec's cases in lockstep, in parallel (or on Ray); table and plots",
+    ),
     "sim": ("ragno.services.sim.main", "the MuJoCo simulator service"),
     "gait": ("ragno.services.gait.main", "the gait service: tripod, wave, ripple"),
     "planner": ("ragno.services.planner.main", "the trajectory planner service"),
