@@ -35,20 +35,28 @@ class Recorder:
     currents: list = field(default_factory=list)
     clocks: list = field(default_factory=list)  # (sim_time, wall)
     reached: float | None = None  # sim time the goal was reached
+    _joints_stamp: float | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)
     new_clock: threading.Event = field(default_factory=threading.Event)
 
     def on_pose(self, m) -> None:
+        t = stamp_s(m)
         with self.lock:
-            self.poses.append((stamp_s(m), m.x, m.y, m.z, m.roll, m.pitch, m.yaw))
+            # A lockstep sim republishes the tick its gait is slow to answer, unchanged:
+            # counted once, or the figures would depend on how loaded the machine was.
+            if not self.poses or t != self.poses[-1][0]:
+                self.poses.append((t, m.x, m.y, m.z, m.roll, m.pitch, m.yaw))
 
     def on_phase(self, m) -> None:
         with self.lock:
             self.margins.append((stamp_s(m), m.stability_margin, m.gait, m.clamp_reason))
 
     def on_joints(self, m) -> None:
+        t = stamp_s(m)
         with self.lock:
-            self.currents.append(m.supply_current_a)
+            if t != self._joints_stamp:  # a republished tick once, as for the poses
+                self._joints_stamp = t
+                self.currents.append(m.supply_current_a)
 
     def on_clock(self, m) -> None:
         with self.lock:

@@ -30,11 +30,36 @@ from typing import Any
 
 import yaml
 
+from ragno.config import ConfigError
+from ragno.experiment.runner import gait_flags
 from ragno.scenario import GAIT_TYPES, ScenarioError, load_scenario, parse_scenario
 
 SPEC_KEYS = ("name", "description", "base", "set", "grid", "cases", "timeout", "plot")
 MAX_CASES = 10_000  # a typo such as 100 values x 100 x 100 is refused, not run for days
 DEFAULT_PLOT = ("steady_speed_mps", "min_stability_margin_m", "max_tilt_deg")
+# The table's numeric columns (sweep_table.flatten of `ragno run`'s metrics), for `plot`.
+PLOTTABLE = (
+    "duration_s",
+    "distance_m",
+    "displacement_m",
+    "mean_speed_mps",
+    "steady_speed_mps",
+    "final_x_m",
+    "final_y_m",
+    "final_yaw_deg",
+    "max_tilt_deg",
+    "steady_tilt_deg",
+    "min_stability_margin_m",
+    "gait_switches",
+    "rtf",
+    "supply_current_a",
+    "ticks",
+    "goal_distance_m",
+    "time_to_goal_s",
+    "max_deviation_m",
+    "min_clearance_m",
+    "wall_s",
+)
 # Parameters by name: where each goes in the scenario (docs/sweeps.md). Dotted names
 # (`terrain.amplitude`, `gait.cycle_period`, `start.yaw_deg`) set that key directly.
 NAMED = {
@@ -116,7 +141,7 @@ def parse_spec(text: str, source: str = "<spec>", base_dir: Path | None = None) 
         raise SpecError(source, "grid", "nothing to vary: give a grid, a list of cases, or both")
     params = _param_names(grid, listed, source)
     combos = _combinations(grid, listed, source)
-    cases = [_case(i, p, base_doc, where, source) for i, (p, where) in enumerate(combos)]
+    cases = [_case(i, p, base_doc, o, source) for i, (p, o) in enumerate(combos)]
     seen: dict[str, int] = {}
     for c in cases:
         if c.id in seen:
@@ -220,16 +245,15 @@ def _param_names(grid: dict, listed: list[dict], source: str) -> list[str]:
 
 
 def _combinations(grid: dict, listed: list[dict], source: str):
-    """(params, where) for every case: each listed case crossed with every grid point."""
+    """(params, origin of each) for every case: each listed case crossed with the grid."""
     points = [dict(zip(grid, vals, strict=True)) for vals in itertools.product(*grid.values())]
     n = len(points) * max(1, len(listed))
     if n > MAX_CASES:
         raise SpecError(source, "grid", f"{n} cases: at most {MAX_CASES} in one sweep")
     out = []
     for i, c in enumerate(listed or [{}]):
-        for p in points:
-            where = ", ".join([f"cases[{i}]"] * bool(listed) + ["grid"] * bool(grid))
-            out.append(({**c, **p}, where))
+        origins = {**{k: f"cases[{i}].{k}" for k in c}, **{k: f"grid.{k}" for k in grid}}
+        out.extend(({**c, **p}, origins) for p in points)
     return out
 
 
@@ -246,24 +270,51 @@ def _plot(raw, source: str) -> tuple[str, ...]:
         return DEFAULT_PLOT
     if not isinstance(raw, list) or not all(isinstance(m, str) for m in raw):
         raise SpecError(source, "plot", "must be a list of metric names")
+    for i, m in enumerate(raw):
+        if m not in PLOTTABLE:
+            raise SpecError(
+                source, f"plot[{i}]", f"{m!r} is no metric; known: {', '.join(PLOTTABLE)}"
+            )
     return tuple(raw)
 
 
 # ---------------------------------------------------------------------- applying
-def _case(index: int, params: dict, base_doc: dict, where: str, source: str) -> Case:
+def _case(index: int, params: dict, base_doc: dict, origins: dict, source: str) -> Case:
     doc = copy.deepcopy(base_doc)
     for k, v in params.items():
-        _apply(doc, k, v, source, f"{where}: {k}")
+        _apply(doc, k, v, source, origins[k])
     text = yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
-    label = ", ".join(f"{k}={v}" for k, v in params.items())
-    try:
-        parse_scenario(text, f"case {index}")
-    except ScenarioError as exc:
+    problem = _invalid(text)
+    if problem:
+        label = ", ".join(f"{k}={v}" for k, v in params.items())
         raise SpecError(
-            source, where, f"case {index} ({label}) is not a valid scenario: {exc.message}"
-        ) from None
+            source,
+            _culprit(params, base_doc, origins, source),
+            f"case {index} ({label}) is not a valid scenario: {problem}",
+        )
     digest = hashlib.sha1(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:10]
     return Case(index=index, params=dict(params), scenario=doc, text=text, id=digest)
+
+
+def _invalid(text: str) -> str | None:
+    """Why the scenario `text` cannot run (the scenario format, the gait's settings)."""
+    try:
+        gait_flags(parse_scenario(text, "case"))
+    except ScenarioError as exc:
+        return exc.message
+    except ConfigError as exc:
+        return str(exc).removeprefix("case: ")
+    return None
+
+
+def _culprit(params: dict, base_doc: dict, origins: dict, source: str) -> str:
+    """The spec field of the first parameter that alone makes the base invalid (else all)."""
+    for k, v in params.items():
+        doc = copy.deepcopy(base_doc)
+        _apply(doc, k, v, source, origins[k])
+        if _invalid(yaml.safe_dump(doc, sort_keys=False)):
+            return origins[k]
+    return ", ".join(origins[k] for k in params)
 
 
 def _apply(doc: dict, name: str, value, source: str, where: str) -> None:

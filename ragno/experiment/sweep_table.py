@@ -86,3 +86,33 @@ def _md(v) -> str:
     if isinstance(v, float):
         return f"{v:.4g}"
     return str(v)
+
+
+def differences(a: list[dict], b: list[dict]) -> list[str]:
+    """Where two sweeps' tables of the same cases differ, leaving out the wall-clock
+    columns (MACHINE_DEPENDENT): empty for two lockstep runs of the same cases."""
+    by_case = {r["case"]: r for r in b}
+    out = []
+    for ra in a:
+        rb = by_case.get(ra["case"])
+        if rb is None:
+            out.append(f"case {ra['case']}: only in the first")
+            continue
+        for col in sorted(set(ra) | set(rb)):
+            if col not in MACHINE_DEPENDENT and ra.get(col) != rb.get(col):
+                out.append(f"case {ra['case']}: {col}: {ra.get(col)!r} != {rb.get(col)!r}")
+    out += [f"case {c}: only in the second" for c in by_case.keys() - {r["case"] for r in a}]
+    return out
+
+
+def read_rows(out_dir: Path) -> list[dict]:
+    """A finished sweep's table back from results.csv's sibling results.jsonl, flat."""
+    meta = json.loads((out_dir / "sweep.json").read_text())
+    rows = {}
+    for line in (out_dir / "results.jsonl").read_text().splitlines():
+        try:
+            r = json.loads(line)
+        except ValueError:
+            continue
+        rows[r["case"]] = r
+    return [flatten(rows[c["case"]], meta["params"]) for c in meta["cases"] if c["case"] in rows]
