@@ -118,5 +118,8 @@ def pytest_sessionstart(session):
         missing.append("chromium (the console's browser tests)")
     if os.geteuid() != 0:
         missing.append("root (network namespaces)")
+    import importlib.util
+
+    missing += [f"python {m}" for m in ("ray", "matplotlib") if not importlib.util.find_spec(m)]
     if missing:
         raise pytest.UsageError("CI is missing what make test installs: " + ", ".join(missing))
