@@ -10,6 +10,7 @@ The spec format and the outputs are in docs/sweeps.md.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from pathlib import Path
@@ -95,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
     )
     print(f"sweep {spec.name}: {len(spec.cases)} cases, {backend}, into {out}", file=sys.stderr)
     bar = Progress(sys.stderr)
+    signal.signal(signal.SIGTERM, _interrupt)  # stopped like Ctrl-C: its cases end too
     try:
         res = sweep.run_sweep(
             spec,
@@ -118,6 +120,10 @@ def run(args: argparse.Namespace) -> int:
     bar.finish()
     _report(res)
     return 0 if res.count("ok") == len(res.rows) == len(spec.cases) else 1
+
+
+def _interrupt(signum, _frame) -> None:
+    raise KeyboardInterrupt
 
 
 def _report(res) -> None:
