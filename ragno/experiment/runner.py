@@ -273,13 +273,15 @@ def run_scenario(
     robot: str | None = None,
     extra_services: dict[str, list[str] | None] | None = None,
     progress=None,
+    router_port: int | None = None,
 ) -> dict:
     """Bring up the stack for `sc`, play it, stop everything; returns `metrics`.
 
     `extra_services` maps more compose services (e.g. recorder, viewer) to a command
     override (None: compose's command); they start after the gait, before the sim, so
     they see the whole run, and stop after it. `progress(sim_time, duration)` is called
-    as the run advances.
+    as the run advances. `router_port`: join the router already listening there (several
+    robots on one router, each its own `robot` name) instead of starting one.
     """
     from ragno.launch.launcher import Stack, find_compose_file
 
@@ -287,7 +289,7 @@ def run_scenario(
     machine = "hil" if "hil" in profiles else "sim"
     vision = "vision" in profiles
     robot = robot or f"run{uuid.uuid4().hex[:8]}"
-    port = _free_port()
+    port = router_port or _free_port()
     step = ["--lockstep"] if lockstep else []
     gait_cmd = ["ragno", "gait", *gait_flags(sc), *step]
     sim_cmd = _sim_command(sc, machine, step, vision)
@@ -305,7 +307,8 @@ def run_scenario(
     # gait holds each for its tick, so nothing depends on how fast this process is.
     lead = math.inf if lockstep else 0.0
     first = _first_services(sc, vision)
-    with stack(services=first, overrides={"gait": {"command": gait_cmd}}):
+    own_router = router_port is None
+    with stack(services=first, no_deps=not own_router, overrides={"gait": {"command": gait_cmd}}):
         session = _open_session(port)
         try:
             subs = _subscribe(session, robot, rec)
