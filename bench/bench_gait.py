@@ -72,7 +72,7 @@ def gait_timing(ticks: int = 300, rounds: int = 3) -> dict:
     spec, lim = w.eng._spec(), w.eng.limiter
 
     def miss(v):
-        lim._cache.clear()
+        lim.clear_cache()
         t = time.perf_counter()
         lim.limit(v, spec)
         return 1000 * (time.perf_counter() - t)

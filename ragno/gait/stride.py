@@ -86,6 +86,40 @@ def cycle_feet(neutral, twist, spec: CycleSpec, samples: int = 48):
     return feet, stance, aep[..., 0, :, :], pep[..., 0, :, :]
 
 
+# What `_Cycle` depends on besides the twists: every CycleSpec field but the attitude.
+_BODY_FIELDS = ("pattern", "duty", "period", "step_height", "stance_z", "stride_max", "slope")
+CYCLES_KEPT = 64  # body-frame cycles cached (least recently used dropped; ~0.2 MB each)
+
+
+class _Cycle:
+    """The attitude-free figures of candidate twists (S, 3) over one steady cycle: the
+    feet (body frame), strides, and, filled in as `evaluate` gets to them, the IK (the
+    first `ik_done` candidates), joint speeds, leg clearance and CoM."""
+
+    def __init__(self, feet_b, stance, aep, pep, stride_max: float):
+        self.feet_b, self.stance = feet_b, stance
+        self.stride = np.linalg.norm((aep - pep)[..., :2], axis=-1)  # (S, 6)
+        self.stride_ok = self.stride.max(axis=-1) <= stride_max + 1e-9
+        n_c, k_n = feet_b.shape[:2]
+        self.q = np.full((n_c, k_n, 18), np.nan)
+        self.ok = np.zeros((n_c, k_n, 6), dtype=bool)
+        self.ik_done = 0
+        self.speed = np.zeros((n_c, 18))
+        self.clear = np.full((n_c, k_n, 4), np.inf)
+        self.com = np.full((n_c, k_n, 3), np.nan)
+        self._checked = np.zeros(n_c, dtype=bool)
+
+    def check(self, sel: list[int]) -> None:
+        """Leg clearance and CoM of the candidates sel (reachable everywhere, so q is
+        finite), those not done yet, as one batch."""
+        need = [j for j in sel if not self._checked[j]]
+        if need:
+            qs = self.q[need]  # (n, K, 18)
+            self.clear[need] = stability.adjacent_leg_clearance(qs)  # (n, K, 4)
+            self.com[need] = stability.center_of_mass(qs)
+            self._checked[need] = True
+
+
 class StrideLimiter:
     """Clamps body twists to what a pattern can walk; caches the last few answers."""
 
@@ -102,9 +136,30 @@ class StrideLimiter:
         self.min_clearance = min_clearance
         self.joint_speed_max = joint_speed_max
         self.samples = samples
-        self._cache: dict = {}
+        self._cache: dict = {}  # (twist, spec, min_margin) -> StrideLimit
+        self._cycles: dict[tuple, _Cycle] = {}  # attitude-free part, least recent first
 
     # -- evaluation -------------------------------------------------------------------
+    def _cycle(self, tw: np.ndarray, spec: CycleSpec) -> _Cycle:
+        """The body-frame part of evaluating candidates tw (S, 3) under spec, cached: it
+        does not depend on the attitude (`rot_lb`), which changes far more often than
+        the posture (the inclinometer's grid is finer than the support plane's)."""
+        key = (tw.tobytes(), tw.shape, *(getattr(spec, f) for f in _BODY_FIELDS))
+        cyc = self._cycles.get(key)
+        if cyc is None:
+            cyc = _Cycle(*cycle_feet(self.neutral, tw, spec, self.samples), spec.stride_max)
+            if len(self._cycles) >= CYCLES_KEPT:
+                self._cycles.pop(next(iter(self._cycles)))
+        else:
+            del self._cycles[key]  # re-inserted last: the oldest is the least recently used
+        self._cycles[key] = cyc
+        return cyc
+
+    def clear_cache(self) -> None:
+        """Forget every cached answer (the benchmark's cost of a new command)."""
+        self._cache.clear()
+        self._cycles.clear()
+
     def evaluate(self, twists, spec: CycleSpec, first: bool = False) -> dict:
         """Per-candidate figures for twists (S, 3): feasibility and the first reason.
 
@@ -115,19 +170,16 @@ class StrideLimiter:
         at the first feasible one (later ones are left unchecked, infeasible), and past
         the first candidate (up to the last) clearance and margin only where the joint
         speed passes.
-        Every figure computed has the same bits either way.
+        Every figure computed has the same bits either way, and whether or not the
+        body-frame part (`_cycle`: feet, IK, speed, clearance, CoM) came from the cache.
         """
         tw = np.atleast_2d(np.asarray(twists, dtype=float))
         n_c = len(tw)
-        feet_b, stance, aep, pep = cycle_feet(self.neutral, tw, spec, self.samples)
+        cyc = self._cycle(tw, spec)
+        feet_b, stance, stride, stride_ok = cyc.feet_b, cyc.stance, cyc.stride, cyc.stride_ok
+        q, ok, clear, speed = cyc.q, cyc.ok, cyc.clear, cyc.speed
         rot_lb = np.asarray(spec.rot_lb)
-        stride = np.linalg.norm((aep - pep)[..., :2], axis=-1)  # (S, 6)
-        stride_ok = stride.max(axis=-1) <= spec.stride_max + 1e-9
         k_n = feet_b.shape[-3]
-        q = np.full((n_c, k_n, 18), np.nan)
-        ok = np.zeros((n_c, k_n, 6), dtype=bool)
-        clear = np.full((n_c, k_n, 4), np.inf)
-        speed = np.zeros((n_c, 18))
         margin = np.full((n_c, k_n), -np.inf)
         feasible = np.zeros(n_c, dtype=bool)
         feet_l = feet_b @ rot_lb.T
@@ -144,14 +196,17 @@ class StrideLimiter:
                 # IK: the first candidate alone when only the first feasible one is
                 # wanted (a command as asked usually is), then all the rest at once
                 hi = 1 if first and done == 0 else n_c
-                q[done:hi], ok[done:hi] = kinematics.joints_from_feet_body(
-                    feet_b[done:hi], raise_on_error=False
-                )
-                new = np.arange(done, hi)
-                new = new[stride_ok[new] & ok[new].all(axis=(-1, -2))]
-                if len(new):  # cheap: every reachable candidate at once
-                    qs = q[new]
-                    speed[new] = (np.abs(np.roll(qs, -1, axis=-2) - qs) / dt).max(axis=-2)
+                if cyc.ik_done < hi:
+                    lo = cyc.ik_done
+                    q[lo:hi], ok[lo:hi] = kinematics.joints_from_feet_body(
+                        feet_b[lo:hi], raise_on_error=False
+                    )
+                    new = np.arange(lo, hi)
+                    new = new[stride_ok[new] & ok[new].all(axis=(-1, -2))]
+                    if len(new):  # cheap: every reachable candidate at once
+                        qs = q[new]
+                        speed[new] = (np.abs(np.roll(qs, -1, axis=-2) - qs) / dt).max(axis=-2)
+                    cyc.ik_done = hi
                 done = hi
             # clearance and margin (the costly checks): with `first`, only where the
             # joint speed passes (but always the first candidate, whose first failing
@@ -170,7 +225,8 @@ class StrideLimiter:
             nxt = sel[-1] + 1 if first and sel else done
             if not sel:
                 continue
-            self._check(sel, q, feet_l, stance, f_max, rot_lb, clear, margin)
+            cyc.check(sel)
+            margin[sel] = self._margin(sel, cyc.com, feet_l, stance, f_max, rot_lb)
             feasible[sel] = (
                 (clear[sel].min(axis=(-1, -2)) >= self.min_clearance)
                 & (speed[sel].max(axis=-1) <= self.joint_speed_max)
@@ -192,13 +248,11 @@ class StrideLimiter:
         }
 
     @staticmethod
-    def _check(sel, q, feet_l, stance, f_max, rot_lb, clear, margin) -> None:
-        """Leg clearance and support margin of the candidates sel (reachable everywhere,
-        so q is finite), into clear and margin."""
-        qs = q[sel]  # (n, K, 18)
-        n, k_n = qs.shape[:2]
-        clear[sel] = stability.adjacent_leg_clearance(qs)  # (n, K, 4)
-        com_l = stability.center_of_mass(qs) @ rot_lb.T  # (n, K, 3)
+    def _margin(sel, com, feet_l, stance, f_max, rot_lb) -> np.ndarray:
+        """(n, K) support margin of the candidates sel (reachable everywhere, their CoM
+        in `com`), in the level frame."""
+        com_l = com[sel] @ rot_lb.T  # (n, K, 3)
+        n, k_n = com_l.shape[:2]
         # one flat batch plus a pose with a foot at the largest stance coordinate (all
         # six feet on one point: no polygon, its own margin -inf, ignored)
         pts = np.concatenate([com_l.reshape(-1, 3), np.zeros((1, 3))])
@@ -208,7 +262,7 @@ class StrideLimiter:
         down = np.concatenate(
             [np.broadcast_to(stance, (n, k_n, 6)).reshape(-1, 6), np.ones((1, 6), dtype=bool)]
         )
-        margin[sel] = stability.polygon_margin(pts, feet, down)[:-1].reshape(n, k_n)
+        return stability.polygon_margin(pts, feet, down)[:-1].reshape(n, k_n)
 
     def _reason(self, ev: dict, k: int, spec: CycleSpec) -> str:
         ok = ev["reach_ok"][k]
