@@ -10,7 +10,10 @@ of sim/clock and of the gait's cmd/joints (the goal: 50 Hz each, within 4 %), an
 CPU its processes used (from /proc: utime + stime, in cores); the router's CPU apart.
 The reference is the single robot of the same run: CPU per robot at N over that at 1.
 It stops at --max, or after the first N at which a robot fell below 50 Hz. Real-time
-figures depend on the load: the output gives the load average beside them.
+figures depend on the load: the output gives the load average beside them. First, one
+robot in lockstep gives the CPU a control tick costs its processes — a figure the load
+changes little — and from it the cores a robot needs at 50 Hz and how many robots the
+machine's cores would carry when nothing else runs.
 """
 
 from __future__ import annotations
@@ -77,14 +80,16 @@ def _descendants(roots: list[int]) -> set[int]:
 class Robot:
     """One robot's stack and what the bench sees of it."""
 
-    def __init__(self, name: str, port: int, scenario: Path, log):
+    def __init__(self, name: str, port: int, scenario: Path, log, lockstep: bool = False):
         self.name = name
+        step = ["--lockstep"] if lockstep else []
+        sim = ["ragno", "sim", "--scenario", str(scenario), *step]
         self.stack = Stack(
             str(REPO / "compose.yaml"),
             services=["gait", "reflex", "sim"],
             no_deps=True,
             env={**stack_env(name, port), "PATH": _path()},
-            overrides={"sim": {"command": ["ragno", "sim", "--scenario", str(scenario)]}},
+            overrides={"sim": {"command": sim}, "gait": {"command": ["ragno", "gait", *step]}},
             out=log,
         )
         self.lock = threading.Lock()
@@ -172,6 +177,40 @@ def measure(n: int, port: int, router_pid: int, window: float, tmp: Path, log) -
             r.stack.stop()
 
 
+def lockstep_cost(port: int, window: float, tmp: Path, log) -> dict:
+    """One robot in lockstep: the CPU of its processes per control tick, whatever the
+    load does to the wall clock, and so the cores a robot needs at 50 Hz."""
+    scenario = tmp / "walk.yaml"
+    scenario.write_text(WALK)
+    robot = Robot("benchr-lockstep", port, scenario, log, lockstep=True)
+    session = router_client(port)
+    subs: list = []
+    try:
+        robot.stack.start(timeout=180)
+        subs = _subscribe(session, robot)
+        _walk(session, robot)
+        time.sleep(WARMUP_S)
+        a = robot.sample()
+        time.sleep(window)
+        b = robot.sample()
+    finally:
+        for s in subs:
+            s.undeclare()
+        session.close()
+        robot.stack.stop()
+    ticks = (b[3] - a[3]) * RATE_HZ
+    per_tick = (b[4] - a[4]) / max(ticks, 1.0)
+    return {
+        "ticks": int(round(ticks)),
+        "rtf": round((b[3] - a[3]) / (b[0] - a[0]), 3),
+        "cpu_ms_per_tick": round(1000 * per_tick, 3),
+        "cores_at_50hz": round(per_tick * RATE_HZ, 3),
+        "robots_per_machine_estimate": int((os.cpu_count() or 1) // (per_tick * RATE_HZ))
+        if per_tick > 0
+        else None,
+    }
+
+
 def _figures(name: str, a, b) -> dict:
     wall = b[0] - a[0]
     clock_hz, cmd_hz = (b[1] - a[1]) / wall, (b[2] - a[2]) / wall
@@ -206,6 +245,9 @@ def main(argv: list[str] | None = None) -> int:
             )
             with router:
                 router_pid = router.pid("router")
+                cost = lockstep_cost(port, args.window, tmp, log)
+                if not args.json:
+                    _print_cost(cost)
                 for n in range(1, args.max + 1):
                     lv = measure(n, port, router_pid, args.window, tmp, log)
                     levels.append(lv)
@@ -213,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
                         _print_level(lv, levels[0])
                     if not all(r["kept_50hz"] for r in lv["per_robot"]):
                         break
-    out = _result(levels, time.monotonic() - t0)
+    out = {**_result(levels, time.monotonic() - t0), "lockstep_cost": cost}
     if args.json:
         print(json.dumps(out))
     else:
@@ -241,6 +283,14 @@ def _result(levels: list[dict], wall: float) -> dict:
         "reference": "one robot alone in the same run",
         "wall_s": round(wall, 1),
     }
+
+
+def _print_cost(c: dict) -> None:
+    print(
+        f"one robot in lockstep: {c['cpu_ms_per_tick']:.2f} ms of CPU a tick (sim, gait, "
+        f"reflex) at {c['rtf']:.2f}x real time: {c['cores_at_50hz']:.2f} cores at 50 Hz, so "
+        f"~{c['robots_per_machine_estimate']} robots on {os.cpu_count()} idle cores"
+    )
 
 
 def _print_level(lv: dict, ref: dict) -> None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -23,10 +24,16 @@ BAR = 24  # characters of the progress bar
 def register(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = (
-        "writes into the output folder: results.jsonl (one line per case as it ends), "
-        "results.csv and results.parquet, plots/*.png and overview.png, summary.json, "
-        "cases/<id>.yaml and logs/<id>.log. Exit 0 when every case ran, 1 when one failed "
-        "or timed out (the table says which), 2 for a bad spec."
+        textwrap.fill(
+            "Writes into the output folder: results.jsonl (one line per case as it ends), "
+            "results.csv and results.parquet, plots/*.png and overview.png, summary.json, "
+            "cases/<id>.yaml and logs/<id>.log. Exit 0 when every case ran, 1 when one failed "
+            "or timed out (the table says which), 2 for a bad spec. The spec format: "
+            "docs/sweeps.md.",
+            78,
+        )
+        + "\n\nexamples:\n"
+        + "\n".join("  " + ln.strip() for ln in __doc__.splitlines()[2:5])
     )
     parser.add_argument("spec", nargs="?", help="sweep spec (YAML, docs/sweeps.md)")
     parser.add_argument(
