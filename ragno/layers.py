@@ -24,7 +24,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...], str], ...] = (
         "engines",
         ("ragno.gait", "ragno.twin", "ragno.record", "ragno.view", "ragno.nav"),
         "the gait engine, the MuJoCo robot, MCAP recording, the live views (Rerun, Foxglove), "
-        "navigation (visual odometry, fusion)",
+        "navigation (visual odometry, fusion; the map and path search)",
     ),
     ("launch", ("ragno.launch",), "compose.yaml as local processes, a Zenoh router"),
     (

@@ -1,8 +1,7 @@
 # Walk a straight 2 m path with a box in the way: vision sees it, the planner walks around.
 #   ragno run scenarios/obstacle-avoid.yaml --profile vision            (real time)
-#   ragno run scenarios/obstacle-avoid.yaml --profile vision --lockstep (on sim time; vision
-#                                           and the planner still run on wall time, so runs vary)
-# Real time on a loaded 2-core host is not reliable yet: docs/timing.md, "Known limits".
+#   ragno run scenarios/obstacle-avoid.yaml --profile vision --lockstep (on sim time, vision
+#                                           and the planner too: the same path every run)
 name: obstacle-avoid
 description: >-
   A straight 2 m path along x with a 0.1 x 0.3 x 0.15 m box across it at x = 1.0; the

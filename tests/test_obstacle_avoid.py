@@ -1,8 +1,8 @@
 """End to end: `ragno run scenarios/obstacle-avoid.yaml --profile vision` walks around the box.
 
 Real router, gait, planner, vision and MuJoCo sim with its EGL camera, over Zenoh, in
-lockstep (the gait's timing does not depend on this 2-core machine's load; vision and
-the planner run on wall time beside it).
+lockstep: the sim waits for the gait, the planner and vision (services/sim/README.md,
+Lockstep parties), so a run does not depend on this 2-core machine's load.
 """
 
 from __future__ import annotations
@@ -20,35 +20,46 @@ REPO = Path(__file__).resolve().parent.parent
 RAGNO = str(Path(sys.executable).with_name("ragno"))
 
 
-@pytest.mark.slow
-def test_walks_around_the_box_to_the_goal(tmp_path):
-    log = tmp_path / "run.log"
+def _run(scenario: str, tmp_path, name: str, lockstep: bool = True) -> tuple[dict, str, float]:
+    """`ragno run SCENARIO --profile vision [--lockstep] --json`: metrics, log, wall s."""
+    log = tmp_path / f"{name}.log"
     t0 = time.monotonic()
     r = subprocess.run(
         [
             RAGNO,
             "run",
-            "scenarios/obstacle-avoid.yaml",
+            scenario,
             "--profile",
             "vision",
-            "--lockstep",
+            *(["--lockstep"] if lockstep else []),
             "--json",
             "--log",
             str(log),
             "--timeout",
-            "90",
+            "900",
         ],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=960,
         cwd=REPO,
         env={**os.environ, "MUJOCO_GL": "egl"},
     )
     wall = time.monotonic() - t0
-    out = log.read_text(errors="replace")[-4000:] if log.exists() else ""
-    assert r.returncode == 0, r.stderr[-3000:] + out
-    m = json.loads(r.stdout)
-    assert m["goal_reached"], (m, out)
+    out = log.read_text(errors="replace") if log.exists() else ""
+    assert r.returncode == 0, r.stderr[-3000:] + out[-4000:]
+    return json.loads(r.stdout), out, wall
+
+
+@pytest.fixture(scope="module")
+def two_lockstep_runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("avoid")
+    return [_run("scenarios/obstacle-avoid.yaml", tmp, f"run{k}") for k in (1, 2)]
+
+
+@pytest.mark.slow
+def test_walks_around_the_box_to_the_goal(two_lockstep_runs):
+    m, out, wall = two_lockstep_runs[0]
+    assert m["goal_reached"], (m, out[-4000:])
     assert m["goal_distance_m"] < 0.1 and m["time_to_goal_s"] is not None
     ob = m["obstacles"][0]
     assert ob["min_clearance_m"] > 0.0, m  # no foot or body touched the box
@@ -56,12 +67,30 @@ def test_walks_around_the_box_to_the_goal(tmp_path):
     # Around, not through: the box spans y = -0.15..0.15 and the robot's footprint is
     # ~0.16 m wide on each side, so passing it needs more than 0.3 m off the line.
     assert m["max_deviation_m"] > 0.3, m
-    assert "detours -0." in log.read_text() or "detours +0." in log.read_text()
+    assert "route: " in out and "party timeouts" not in out
     assert not m["fell"]
     print(
         f"time to goal {m['time_to_goal_s']} s sim, clearance {ob['min_clearance_m']} m, "
         f"deviation {m['max_deviation_m']} m, wall {wall:.1f} s"
     )
+
+
+@pytest.mark.slow
+def test_two_lockstep_runs_walk_the_same_path(two_lockstep_runs):
+    """Vision and the planner tick on sim time and the sim waits for them: the same run."""
+    (a, _, _), (b, _, _) = two_lockstep_runs
+    same = ("final_pose", "time_to_goal_s", "distance_m", "max_deviation_m", "obstacles")
+    assert {k: a[k] for k in same} == {k: b[k] for k in same}
+
+
+@pytest.mark.slow
+def test_two_waypoints_past_two_boxes_one_turned(tmp_path):
+    """Issue 13's case: the robot touched the first box and stalled 1.6 m from the goal."""
+    m, out, wall = _run("scenarios/two-boxes.yaml", tmp_path, "two-boxes")
+    assert m["goal_reached"], (m, out[-4000:])
+    assert all(ob["min_clearance_m"] > 0.0 for ob in m["obstacles"]), m
+    assert not m["fell"]
+    print(f"two boxes: {m['time_to_goal_s']} s sim, {m['obstacles']}, wall {wall:.1f} s")
 
 
 def test_scenario_obstacles_are_solid_boxes_in_the_sim():

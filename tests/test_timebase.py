@@ -139,7 +139,7 @@ def test_reflex_aligner_follows_a_restarted_gait_clock():
 
 def test_planner_pose_history_follows_a_restarted_clock():
     """Old poses never aged out (the history grew without bound) and answered lookups."""
-    from ragno.services.planner.avoid import PoseHistory
+    from ragno.services.planner.navigate import PoseHistory
 
     h = PoseHistory(keep_s=3.0)
     for k in range(200):

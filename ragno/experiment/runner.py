@@ -170,6 +170,18 @@ def _sim_command(sc: Scenario, machine: str, step: list[str], vision: bool) -> l
     return ["ragno", machine, "--scenario", sc.source, "--duration", duration, *step, *camera]
 
 
+def _parties(first: list[str], machine: str, lockstep: bool) -> list[str]:
+    """The services the lockstep sim waits for besides the gait: the planner and vision
+    tick on sim time and acknowledge it (services/sim/README.md, Lockstep parties)."""
+    if not lockstep or machine != "sim":
+        return []
+    return [s for s in ("planner", "vision") if s in first]
+
+
+def _party_overrides(parties: list[str]) -> dict:
+    return {s: {"command": ["ragno", s, "--lockstep"]} for s in parties}
+
+
 def _first_services(sc: Scenario, vision: bool) -> list[str]:
     """What runs before the sim: the gait; a path or a goal needs the planner; the vision
     profile adds the camera's obstacles."""
@@ -308,7 +320,11 @@ def run_scenario(
     lead = math.inf if lockstep else 0.0
     first = _first_services(sc, vision)
     own_router = router_port is None
-    with stack(services=first, no_deps=not own_router, overrides={"gait": {"command": gait_cmd}}):
+    parties = _parties(first, machine, lockstep)
+    if parties:
+        sim_cmd += ["--lockstep-parties", ",".join(parties)]
+    overrides = {"gait": {"command": gait_cmd}, **_party_overrides(parties)}
+    with stack(services=first, no_deps=not own_router, overrides=overrides):
         session = _open_session(port)
         try:
             subs = _subscribe(session, robot, rec)

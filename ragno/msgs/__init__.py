@@ -15,8 +15,16 @@ from ragno.msgs.control_pb2 import (
     ReflexEvent,
     VelocityCommand,
 )
-from ragno.msgs.perception_pb2 import Obstacle, Obstacles, Path, Waypoint
-from ragno.msgs.robot_pb2 import BodyPose, Clock, FootContacts, Imu, JointCommand, JointState
+from ragno.msgs.perception_pb2 import Obstacle, Obstacles, OccupancyGrid, Path, Waypoint
+from ragno.msgs.robot_pb2 import (
+    BodyPose,
+    Clock,
+    FootContacts,
+    Imu,
+    JointCommand,
+    JointState,
+    LockstepAck,
+)
 from ragno.msgs.system_pb2 import Health
 
 MESSAGE_TYPES = {
@@ -29,6 +37,7 @@ MESSAGE_TYPES = {
         Imu,
         BodyPose,
         Clock,
+        LockstepAck,
         VelocityCommand,
         GaitParams,
         GaitCommand,
@@ -37,6 +46,7 @@ MESSAGE_TYPES = {
         ReflexEvent,
         Obstacle,
         Obstacles,
+        OccupancyGrid,
         Waypoint,
         Path,
         Health,
@@ -59,6 +69,7 @@ __all__ = [
     "Imu",
     "BodyPose",
     "Clock",
+    "LockstepAck",
     "VelocityCommand",
     "GaitParams",
     "GaitCommand",
@@ -67,6 +78,7 @@ __all__ = [
     "ReflexEvent",
     "Obstacle",
     "Obstacles",
+    "OccupancyGrid",
     "Waypoint",
     "Path",
     "Health",

@@ -25,11 +25,13 @@ GAIT_PHASE = KeySpec('GAIT_PHASE', 'gait/phase', 'ragno.GaitPhase', QOS_BATCHED,
 REFLEX_EVENTS = KeySpec('REFLEX_EVENTS', 'reflex/events', 'ragno.ReflexEvent', QOS_EVENT, 0.0, 'reflex', ('gait', 'planner', 'console'), 65536)
 CAMERA_IMAGE = KeySpec('CAMERA_IMAGE', 'camera/image', 'foxglove.CompressedImage', QOS_BULK, 10.0, 'sim', ('vision', 'viewer', 'console'), 8388608)
 OBSTACLES = KeySpec('OBSTACLES', 'vision/obstacles', 'ragno.Obstacles', QOS_DATA, 10.0, 'vision', ('planner', 'console'), 65536)
+MAP = KeySpec('MAP', 'planner/map', 'ragno.OccupancyGrid', QOS_DATA, 2.0, 'planner', ('viewer', 'console', 'recorder'), 1048576)
+LOCKSTEP_ACK = KeySpec('LOCKSTEP_ACK', 'sim/ack', 'ragno.LockstepAck', QOS_STATE, 10.0, 'planner, vision', ('sim',), 65536)
 PATH = KeySpec('PATH', 'planner/path', 'ragno.Path', QOS_DATA, 1.0, 'planner', ('viewer', 'console'), 65536)
 HEALTH = KeySpec('HEALTH', 'health/{service}', 'ragno.Health', QOS_DATA, 1.0, 'any', ('launcher', 'viewer', 'console'), 65536)
 LOG = KeySpec('LOG', 'log/{service}', 'foxglove.Log', QOS_DATA, 0.0, 'any', ('recorder',), 65536)
 ALIVE = KeySpec('ALIVE', 'alive/{service}', 'liveliness', QOS_DATA, 0.0, 'any', ('launcher', 'console'), 65536)
 PARAMS = KeySpec('PARAMS', 'params/{service}', 'queryable', QOS_COMMAND, 0.0, 'any', ('cli',), 65536)
 
-ALL = (CMD_JOINTS, CMD_VELOCITY, CMD_PATH, CMD_GAIT, STATE_JOINTS, STATE_CONTACTS, STATE_IMU, STATE_ODOM, TRUTH_POSE, SIM_CLOCK, GAIT_PHASE, REFLEX_EVENTS, CAMERA_IMAGE, OBSTACLES, PATH, HEALTH, LOG, ALIVE, PARAMS,)
+ALL = (CMD_JOINTS, CMD_VELOCITY, CMD_PATH, CMD_GAIT, STATE_JOINTS, STATE_CONTACTS, STATE_IMU, STATE_ODOM, TRUTH_POSE, SIM_CLOCK, GAIT_PHASE, REFLEX_EVENTS, CAMERA_IMAGE, OBSTACLES, MAP, LOCKSTEP_ACK, PATH, HEALTH, LOG, ALIVE, PARAMS,)
 BY_NAME = {k.name: k for k in ALL}

@@ -25,7 +25,7 @@ _sym_db = _symbol_database.Default()
 from ragno.msgs import common_pb2 as ragno_dot_msgs_dot_common__pb2
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1bragno/msgs/perception.proto\x12\x05ragno\x1a\x17ragno/msgs/common.proto\"f\n\x08Obstacle\x12\t\n\x01x\x18\x01 \x01(\x01\x12\t\n\x01y\x18\x02 \x01(\x01\x12\r\n\x05width\x18\x03 \x01(\x01\x12\x10\n\x08\x64istance\x18\x04 \x01(\x01\x12\x0f\n\x07\x62\x65\x61ring\x18\x05 \x01(\x01\x12\x12\n\nconfidence\x18\x06 \x01(\x01\"d\n\tObstacles\x12\x1d\n\x06header\x18\x01 \x01(\x0b\x32\r.ragno.Header\x12\"\n\tobstacles\x18\x02 \x03(\x0b\x32\x0f.ragno.Obstacle\x12\x14\n\x0c\x66ree_bearing\x18\x03 \x01(\x01\"-\n\x08Waypoint\x12\t\n\x01x\x18\x01 \x01(\x01\x12\t\n\x01y\x18\x02 \x01(\x01\x12\x0b\n\x03yaw\x18\x03 \x01(\x01\"[\n\x04Path\x12\x1d\n\x06header\x18\x01 \x01(\x0b\x32\r.ragno.Header\x12\"\n\twaypoints\x18\x02 \x03(\x0b\x32\x0f.ragno.Waypoint\x12\x10\n\x08\x66rame_id\x18\x03 \x01(\tb\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1bragno/msgs/perception.proto\x12\x05ragno\x1a\x17ragno/msgs/common.proto\"v\n\x08Obstacle\x12\t\n\x01x\x18\x01 \x01(\x01\x12\t\n\x01y\x18\x02 \x01(\x01\x12\r\n\x05width\x18\x03 \x01(\x01\x12\x10\n\x08\x64istance\x18\x04 \x01(\x01\x12\x0f\n\x07\x62\x65\x61ring\x18\x05 \x01(\x01\x12\x12\n\nconfidence\x18\x06 \x01(\x01\x12\x0e\n\x06height\x18\x07 \x01(\x01\"\xbf\x01\n\tObstacles\x12\x1d\n\x06header\x18\x01 \x01(\x0b\x32\r.ragno.Header\x12\"\n\tobstacles\x18\x02 \x03(\x0b\x32\x0f.ragno.Obstacle\x12\x14\n\x0c\x66ree_bearing\x18\x03 \x01(\x01\x12\x0e\n\x06\x65\x64ge_x\x18\x04 \x03(\x02\x12\x0e\n\x06\x65\x64ge_y\x18\x05 \x03(\x02\x12\x10\n\x08\x65\x64ge_hit\x18\x06 \x03(\x08\x12\x13\n\x0b\x65\x64ge_height\x18\x07 \x03(\x02\x12\x12\n\nnear_range\x18\x08 \x01(\x01\"\xbd\x01\n\rOccupancyGrid\x12\x1d\n\x06header\x18\x01 \x01(\x0b\x32\r.ragno.Header\x12\x10\n\x08\x66rame_id\x18\x02 \x01(\t\x12\x12\n\nresolution\x18\x03 \x01(\x01\x12\r\n\x05width\x18\x04 \x01(\r\x12\x0e\n\x06height\x18\x05 \x01(\r\x12\x10\n\x08origin_x\x18\x06 \x01(\x01\x12\x10\n\x08origin_y\x18\x07 \x01(\x01\x12\x11\n\toccupancy\x18\x08 \x01(\x0c\x12\x11\n\tclimbable\x18\t \x01(\x0c\"-\n\x08Waypoint\x12\t\n\x01x\x18\x01 \x01(\x01\x12\t\n\x01y\x18\x02 \x01(\x01\x12\x0b\n\x03yaw\x18\x03 \x01(\x01\"[\n\x04Path\x12\x1d\n\x06header\x18\x01 \x01(\x0b\x32\r.ragno.Header\x12\"\n\twaypoints\x18\x02 \x03(\x0b\x32\x0f.ragno.Waypoint\x12\x10\n\x08\x66rame_id\x18\x03 \x01(\tb\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
@@ -33,11 +33,13 @@ _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'ragno.msgs.perception_pb2',
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
   _globals['_OBSTACLE']._serialized_start=63
-  _globals['_OBSTACLE']._serialized_end=165
-  _globals['_OBSTACLES']._serialized_start=167
-  _globals['_OBSTACLES']._serialized_end=267
-  _globals['_WAYPOINT']._serialized_start=269
-  _globals['_WAYPOINT']._serialized_end=314
-  _globals['_PATH']._serialized_start=316
-  _globals['_PATH']._serialized_end=407
+  _globals['_OBSTACLE']._serialized_end=181
+  _globals['_OBSTACLES']._serialized_start=184
+  _globals['_OBSTACLES']._serialized_end=375
+  _globals['_OCCUPANCYGRID']._serialized_start=378
+  _globals['_OCCUPANCYGRID']._serialized_end=567
+  _globals['_WAYPOINT']._serialized_start=569
+  _globals['_WAYPOINT']._serialized_end=614
+  _globals['_PATH']._serialized_start=616
+  _globals['_PATH']._serialized_end=707
 # @@protoc_insertion_point(module_scope)

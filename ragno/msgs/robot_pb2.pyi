@@ -112,3 +112,13 @@ class Clock(_message.Message):
     lockstep: bool
     rtf: float
     def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., sim_time: _Optional[float] = ..., tick: _Optional[int] = ..., lockstep: _Optional[bool] = ..., rtf: _Optional[float] = ...) -> None: ...
+
+class LockstepAck(_message.Message):
+    __slots__ = ("header", "party", "until")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    PARTY_FIELD_NUMBER: _ClassVar[int]
+    UNTIL_FIELD_NUMBER: _ClassVar[int]
+    header: _common_pb2.Header
+    party: str
+    until: float
+    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., party: _Optional[str] = ..., until: _Optional[float] = ...) -> None: ...

@@ -170,6 +170,24 @@ def _validate_image(m) -> None:
         raise MessageError("image has no data")
 
 
+def _validate_obstacles(m) -> None:
+    n = len(m.edge_x)
+    for name in ("edge_y", "edge_hit", "edge_height"):
+        _need_len(name, getattr(m, name), n, allow_empty=name == "edge_height")
+
+
+MAX_GRID_CELLS = 1 << 20  # a planner's map larger than this is not one
+
+
+def _validate_grid(m) -> None:
+    if not m.resolution > 0:
+        raise MessageError(f"resolution {m.resolution} m is not positive")
+    if m.width * m.height > MAX_GRID_CELLS:
+        raise MessageError(f"{m.width} x {m.height} cells exceed {MAX_GRID_CELLS}")
+    _need_len("occupancy", m.occupancy, m.width * m.height)
+    _need_len("climbable", m.climbable, m.width * m.height, allow_empty=True)
+
+
 _VALIDATORS = {
     "ragno.JointCommand": _validate_joint_command,
     "ragno.JointState": _validate_joint_state,
@@ -178,6 +196,8 @@ _VALIDATORS = {
     "ragno.GaitPhase": _validate_gait_phase,
     "ragno.ReflexEvent": _validate_reflex,
     "foxglove.CompressedImage": _validate_image,
+    "ragno.Obstacles": _validate_obstacles,
+    "ragno.OccupancyGrid": _validate_grid,
 }
 
 

@@ -1,26 +1,35 @@
-"""The planner's work between its keys: paths, poses and sightings in, a command a tick out.
+"""The planner's work between its keys: paths, poses and frames in, a command a tick out.
 
-`Pilot` holds the navigator (`avoid.py`), the recent poses and whether a path is being
-followed; the Zenoh callbacks and the service's loop share it under one lock.
+`Pilot` holds the navigator (`navigate.py`), the recent poses and the frames of vision
+not yet put on the map; the Zenoh callbacks and the service's loop share it under one
+lock. Frames are put on the map at the tick, in stamp order, up to a cutoff time (in
+lockstep a fixed lag behind the tick, so what a tick sees does not depend on when a
+message happened to arrive).
 """
 
 from __future__ import annotations
 
 import math
 import threading
+from collections import deque
 from typing import TYPE_CHECKING
 
-from ragno.services.planner.avoid import AvoidParams, Navigator, PoseHistory
 from ragno.services.planner.follow import FollowParams
+from ragno.services.planner.navigate import Navigator, NavParams, PoseHistory
 
-from ragno.msgs import Path, VelocityCommand, Waypoint
+from ragno.msgs import OccupancyGrid, Path, VelocityCommand, Waypoint
 from ragno.msgs.stamps import stamp_s
+from ragno.nav.route import length
+from ragno.robot.geometry import ROBOT
 from ragno.robot.plane import robot_half_width
 
 if TYPE_CHECKING:
     import logging
 
     from ragno.services.planner.main import PlannerSettings
+
+SEEN_KEPT = 64  # frame stamps remembered to drop a frame sent twice (a lockstep resend)
+EPS = 1e-6
 
 
 def follow_params(cfg: PlannerSettings) -> FollowParams:
@@ -35,28 +44,33 @@ def follow_params(cfg: PlannerSettings) -> FollowParams:
     )
 
 
-def avoid_params(cfg: PlannerSettings) -> AvoidParams:
-    return AvoidParams(
+def nav_params(cfg: PlannerSettings) -> NavParams:
+    return NavParams(
         half_width=robot_half_width(),
-        margin=cfg.clearance_m,
-        assumed_depth=cfg.obstacle_depth_m,
-        min_hits=cfg.min_sightings,
-        max_offset=cfg.max_detour_m,
+        clearance=cfg.clearance_m,
+        climb_max=cfg.climb_max_m,
+        replan_s=cfg.replan_s,
+        camera_x=ROBOT.camera.position[0],
     )
 
 
 class Pilot:
-    """The navigator between the callbacks (path, pose, sightings) and the loop (`command`,
-    then `report`)."""
+    """The navigator between the callbacks (path, pose, frames) and the loop (`tick`, then
+    `report`)."""
 
     def __init__(self, cfg: PlannerSettings, log: logging.Logger):
-        self.nav = Navigator(follow_params(cfg), avoid_params(cfg))
+        self.nav = Navigator(follow_params(cfg), nav_params(cfg))
         self.lock = threading.Lock()
         self.history = PoseHistory()
         self.log = log
         self.active = False  # following a path
         self.blocked = False
-        self._route, self._changed, self._done = None, False, False  # of the last command
+        self.late_frames = 0  # frames that arrived after their time was planned
+        self.frames_used = 0
+        self._frames: list = []  # vision/obstacles not on the map yet
+        self._seen: deque[float] = deque(maxlen=SEEN_KEPT)
+        self._cutoff = -math.inf
+        self._changed, self._done = False, False  # of the last tick
 
     # -- inputs (Zenoh threads) -------------------------------------------------------
     def on_path(self, msg: Path) -> None:
@@ -70,41 +84,51 @@ class Pilot:
         with self.lock:
             self.history.add(stamp_s(msg), msg.x, msg.y, msg.yaw)
 
-    def on_obstacles(self, msg, avoid: bool) -> None:
-        """Vision's sightings, placed with the pose of the frame's time."""
+    def on_obstacles(self, msg) -> None:
+        t = stamp_s(msg)
         with self.lock:
-            at = self.history.at(stamp_s(msg))
-            if at is not None and avoid:
-                self.nav.observe(at, [(o.x, o.y, o.width) for o in msg.obstacles])
-
-    def on_params(self, new: PlannerSettings) -> None:
-        self.nav.follower.p = follow_params(new)
+            if any(abs(t - s) < EPS for s in self._seen):
+                return
+            self._seen.append(t)
+            if t <= self._cutoff:
+                self.late_frames += 1
+            self._frames.append((t, msg))
 
     # -- the loop ---------------------------------------------------------------------
-    def command(self, pose, obstacles, avoid: bool) -> VelocityCommand:
-        """The command for `pose`; `obstacles` (vision's latest, or None) only slow the
-        robot when it does not avoid: avoiding, the map's detours keep the clearance."""
-        near = (
-            [(o.distance, o.bearing) for o in obstacles.obstacles]
-            if obstacles and not avoid
-            else []
-        )
+    def tick(self, pose, cutoff: float, avoid: bool) -> VelocityCommand:
+        """The command for `pose`, after putting the frames stamped up to `cutoff` on the
+        map. Not avoiding, the map stays empty and vision's obstacles ahead only slow the
+        robot."""
+        t = stamp_s(pose)
         with self.lock:
-            vx, vy, wz = self.nav.command(pose.x, pose.y, pose.yaw, near)
-            self._route, changed, self.nav.plan_changed = (
-                self.nav.plan,
-                self.nav.plan_changed,
-                False,
-            )
-            self._changed, self._done = changed, not self.nav.active
+            near = self._integrate(cutoff, avoid)
+            vx, vy, wz = self.nav.command(pose.x, pose.y, pose.yaw, t, near)
+            self._changed, self.nav.plan_changed = self.nav.plan_changed, False
+            self._done = not self.nav.active
         return VelocityCommand(vx=vx, vy=vy, wz=wz)
 
+    def _integrate(self, cutoff: float, avoid: bool) -> list[tuple[float, float]]:
+        due = sorted((f for f in self._frames if f[0] <= cutoff), key=lambda f: f[0])
+        self._frames = [f for f in self._frames if f[0] > cutoff]
+        self._cutoff = max(self._cutoff, cutoff)
+        near = []
+        for t, msg in due:
+            self.frames_used += 1
+            if not avoid:
+                near = [(o.distance, o.bearing) for o in msg.obstacles]
+                continue
+            at = self.history.at(t)
+            if at is not None:
+                edges = (msg.edge_x, msg.edge_y, msg.edge_hit, msg.edge_height)
+                self.nav.observe(at, edges, msg.near_range)
+        return near
+
     def report(self, pose) -> Path | None:
-        """After `command`: the route for planner/path if it changed; logs what happened."""
-        route = self._route
+        """After `tick`: the route for planner/path if it changed; logs what happened."""
+        route = self.nav.route
         path = self._route_msg(route, (pose.x, pose.y)) if self._changed else None
         self._report_blocked(route)
-        if self._done:
+        if self._done and self.active:
             self.active = False
             self.log.info(
                 "goal reached at x=%.3f y=%.3f yaw=%.1f deg",
@@ -113,6 +137,23 @@ class Pilot:
                 math.degrees(pose.yaw),
             )
         return path
+
+    def map_msg(self) -> OccupancyGrid | None:
+        """The map as planner/map (None before the first path)."""
+        with self.lock:
+            grid = self.nav.map
+            if grid is None:
+                return None
+            return OccupancyGrid(
+                frame_id="world",
+                resolution=grid.p.resolution,
+                width=grid.width,
+                height=grid.height,
+                origin_x=grid.origin[0],
+                origin_y=grid.origin[1],
+                occupancy=grid.occupancy_bytes(),
+                climbable=grid.climbable_bytes(self.nav.p.climb_max),
+            )
 
     def _report_blocked(self, route) -> None:
         if route.blocked == self.blocked:
@@ -129,15 +170,10 @@ class Pilot:
             Waypoint(x=x, y=y, yaw=yaw) for x, y, yaw in route.waypoints
         ]
         self.log.info(
-            "route: %d waypoints, detours %s%s; obstacles %s",
+            "route: %d waypoints, %.2f m%s (search %d)",
             len(route.waypoints),
-            ", ".join(f"{o:+.2f} m" for o in route.detours) or "none",
+            length(here, route),
             f" (blocked: {route.reason})" if route.blocked else "",
-            "; ".join(_extent(h) for h in self.nav.map.confirmed()) or "none",
+            self.nav.searches,
         )
         return Path(waypoints=wps, frame_id="world")
-
-
-def _extent(hull) -> str:
-    xs, ys = [v[0] for v in hull], [v[1] for v in hull]
-    return f"x {min(xs):.2f}..{max(xs):.2f} y {min(ys):.2f}..{max(ys):.2f}"

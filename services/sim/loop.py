@@ -10,7 +10,9 @@ Lockstep protocol (docs/design.md §6; the gait service implements the other sid
   time; a repeated tick asks for the answer again. Until the first command ever
   arrives it never gives up (a slow-starting gait loses nothing: sim time stays at 0);
   afterwards, if no answer comes within `lockstep_timeout` (wall s) it logs, keeps the
-  previous targets (the watchdog counts in sim time) and goes on.
+  previous targets (the watchdog counts in sim time) and goes on. With lockstep parties
+  (services/sim/parties.py: the planner, vision) it then also waits for their
+  acknowledgements before it steps.
 Real time: the same publications every control period, paced to the wall clock
 (× realtime_factor; 0: unpaced), clock with lockstep=false. After publishing tick k the
 loop waits out the period, then applies every command received since in order (tick
@@ -28,6 +30,7 @@ from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
+from ragno.services.sim.parties import Parties, party_names
 
 from ragno.twin import state
 from ragno.twin.engine import EPS
@@ -60,6 +63,10 @@ class Port(Protocol):
     def image(self, jpeg: bytes, sim_time: float) -> None:
         """A camera frame (from the camera's thread)."""
 
+    def wait_acks(self, timeout: float) -> list:
+        """Lockstep parties' acknowledgements (party, stamp, until) received since the last
+        call, after waiting up to `timeout` wall seconds for one."""
+
     def stats(self, figures: dict) -> None:
         """The loop's figures, about once a second and at the end."""
 
@@ -82,11 +89,13 @@ class SimLoop:
         self._next_report = 0.0
         self.camera = None
         self._next_frame = 0.0
+        self.parties = Parties(party_names(cfg.lockstep_parties) if cfg.lockstep else ())
+        self._frame: tuple[bytes, float] | None = None  # the last one, resent to parties
         if cfg.camera:
             from ragno.twin.sensors import Camera
 
             self.camera = Camera(
-                engine.m, cfg.camera_width, cfg.camera_height, cfg.jpeg_quality, port.image
+                engine.m, cfg.camera_width, cfg.camera_height, cfg.jpeg_quality, self._image
             )
 
     # ------------------------------------------------------------------ figures
@@ -105,6 +114,7 @@ class SimLoop:
             "camera_frames": self.camera.frames if self.camera else 0,
             "io_us_per_tick": 1e6 * self.io_s / max(1, e.tick - 1),
             "instabilities": e.instabilities,
+            "party_timeouts": self.parties.timeouts,
         }
 
     def set_params(self, cfg) -> None:
@@ -121,6 +131,14 @@ class SimLoop:
         if self.camera and e.time >= self._next_frame - EPS:
             self._next_frame = e.time + 1.0 / self.cfg.camera_rate
             self.camera.offer(e.d.qpos, e.time, wait=self.cfg.lockstep)
+            # The frame renders on the camera's thread; a frame party is waited for from
+            # now, not from when the frame is out (by then the sim may have stepped on).
+            self.parties.frame_time = e.time
+
+    def _image(self, jpeg: bytes, sim_time: float) -> None:
+        if self.parties:
+            self._frame = (jpeg, sim_time)
+        self.port.image(jpeg, sim_time)
 
     # ------------------------------------------------------------------- inputs
     def apply(self, cmd) -> None:
@@ -254,9 +272,44 @@ class SimLoop:
             cmd = self._wait_for_tick(e.tick)
             if self.port.stopping:
                 break
+            if self.parties:
+                self._wait_for_parties(e.time)
             if cmd is not None:
                 self.apply(cmd)
             e.step()
             self._after_step()
         if not self.port.stopping:
             self.publish(lockstep=True)
+
+    def _wait_for_parties(self, t: float) -> None:
+        """Until every lockstep party has acknowledged what it needs of tick time t
+        (services/sim/parties.py); a frame party is sent the awaited frame again every
+        `lockstep_resend` s (camera frames may be dropped on the way)."""
+        parties, port = self.parties, self.port
+        deadline = time.monotonic() + self.cfg.lockstep_timeout
+        resend = time.monotonic() + self.cfg.lockstep_resend
+        while not port.stopping:
+            for party, stamp, until in port.wait_acks(0.0):
+                parties.take(party, stamp, until)
+            waiting = parties.waiting(t)
+            if not waiting:
+                return
+            now = time.monotonic()
+            if parties.started() and now >= deadline:
+                parties.timeouts += 1
+                log.warning(
+                    "lockstep: no acknowledgement from %s for t=%.3f s within %.2f s; going "
+                    "on (%d party timeouts)",
+                    ", ".join(waiting),
+                    t,
+                    self.cfg.lockstep_timeout,
+                    parties.timeouts,
+                )
+                return
+            if now >= resend:
+                resend = now + self.cfg.lockstep_resend
+                if self._frame is not None:
+                    port.image(*self._frame)
+            self._report(now)
+            for party, stamp, until in port.wait_acks(POLL_S):
+                parties.take(party, stamp, until)

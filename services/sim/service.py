@@ -19,11 +19,13 @@ import time
 import numpy as np
 from ragno.services.sim import channel as ch
 from ragno.services.sim.channel import Channel
+from ragno.services.sim.parties import ACK
 from ragno.services.sim.settings import LIVE, SimSettings, engine_params
 
 from ragno import REPO
 from ragno.config import ConfigError, Settings
 from ragno.msgs import CompressedImage, Health, keys
+from ragno.msgs.stamps import stamp_s
 from ragno.runtime.node import Node
 from ragno.scenario import Scenario
 from ragno.twin import state
@@ -41,6 +43,7 @@ STATS = (
     "supply_current_a",
     "camera_frames",
     "io_us_per_tick",
+    "party_timeouts",
 )
 RELAY_POLL_S = 0.2  # the relay looks at the stop flag and the process this often
 EXIT_WAIT_S = 10.0  # for the physics process to end after END, STOP or a closed socket
@@ -52,6 +55,7 @@ class NodePort:
     def __init__(self, svc: SimService):
         self.svc, self._node = svc, svc.node
         self.inbox = svc.node.inbox(keys.CMD_JOINTS)
+        self.ack_inbox = svc.node.inbox(keys.LOCKSTEP_ACK) if svc.cfg.lockstep_parties else None
 
     @property
     def stopping(self) -> bool:
@@ -68,6 +72,13 @@ class NodePort:
 
     def sleep(self, seconds: float) -> None:
         self._node.sleep(seconds)
+
+    def wait_acks(self, timeout: float) -> list:
+        if self.ack_inbox is None:
+            return []
+        first = self.ack_inbox.get(timeout)
+        msgs = ([first] if first is not None else []) + self.ack_inbox.drain()
+        return [(m.party, stamp_s(m), m.until) for m in msgs]
 
     def image(self, jpeg: bytes, sim_time: float) -> None:
         self.svc.put_image(jpeg, sim_time)
@@ -181,6 +192,8 @@ class SimService:
         cfg["scenario"] = os.path.abspath(cfg["scenario"]) if cfg["scenario"] else ""
         self._send(ch.CONFIG + json.dumps(cfg).encode())
         self.node.subscribe(keys.CMD_JOINTS, self._on_command)
+        if self.cfg.lockstep and self.cfg.lockstep_parties:
+            self.node.subscribe(keys.LOCKSTEP_ACK, self._on_ack)
         try:
             return self._relay()
         finally:
@@ -195,6 +208,9 @@ class SimService:
 
     def _on_command(self, msg) -> None:
         self._send(ch.COMMAND + msg.SerializeToString())
+
+    def _on_ack(self, msg) -> None:
+        self._send(ch.ACK + ACK.pack(stamp_s(msg), msg.until) + msg.party.encode())
 
     def _relay(self) -> int:
         """What the physics process sends, until its END (0) or its death (1)."""

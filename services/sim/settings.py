@@ -21,6 +21,11 @@ class SimSettings(PhysicsSettings):
     camera_height: int = param(240, min=16, max=1080)
     camera_rate: float = param(10.0, min=0.1, max=60.0, help="frames per sim second")
     jpeg_quality: int = param(80, min=10, max=100)
+    lockstep_parties: str = param(
+        "",
+        help="lockstep: services (comma-separated) whose sim/ack the sim also waits for, "
+        "e.g. planner,vision",
+    )
     physics_process: bool = param(
         True,
         help="run the physics in its own process (off: in this one, sharing its GIL with the I/O)",

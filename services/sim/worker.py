@@ -26,6 +26,7 @@ from collections import deque  # noqa: E402
 
 from ragno.services.sim import channel as ch  # noqa: E402
 from ragno.services.sim.channel import Channel  # noqa: E402
+from ragno.services.sim.parties import ACK  # noqa: E402
 from ragno.services.sim.settings import SimSettings, engine_params  # noqa: E402
 
 from ragno.msgs import JointCommand  # noqa: E402
@@ -42,6 +43,7 @@ class PipePort:
         self.stopping = False
         self.gone = False  # the service closed its end
         self._commands: deque = deque()
+        self._acks: list = []
         self.on_params = None  # fn(dict of the live config), set by run()
         self._parse = JointCommand.FromString
 
@@ -78,6 +80,9 @@ class PipePort:
         kind, body = msg[:1], msg[1:]
         if kind == ch.COMMAND:
             self._commands.append(self._parse(body))
+        elif kind == ch.ACK:
+            stamp, until = ACK.unpack_from(body)
+            self._acks.append((body[ACK.size :].decode(errors="replace"), stamp, until))
         elif kind == ch.PARAMS:
             if self.on_params is not None:
                 self.on_params(json.loads(body))
@@ -100,6 +105,12 @@ class PipePort:
         if not self._commands:
             self._take(timeout)
         return self._commands.popleft() if self._commands else None
+
+    def wait_acks(self, timeout: float) -> list:
+        if not self._acks:
+            self._take(timeout)
+        out, self._acks = self._acks, []
+        return out
 
     def sleep(self, seconds: float) -> None:
         """Until `seconds` from now (pacing), handling what arrives meanwhile."""

@@ -24,6 +24,7 @@ MIN_DEPRESSION_RAD = 1e-3
 TWO_TONE_MIN_PIXELS = 8
 KMEANS_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
 KMEANS_ATTEMPTS = 2
+KMEANS_SEED = 12345
 SMOOTH_COLS = 15  # the free direction is chosen on the free distance averaged this wide
 NEAR_TIE = 0.95  # directions this close to the freest go to the straightest of them
 FULL_CONFIDENCE_WIDTHS = 4  # a detection this many min_width_cols wide has confidence 1
@@ -79,6 +80,18 @@ class Detection:
     x: float  # body frame
     y: float
     confidence: float
+    height: float = 0.0  # m, an upper bound (see edge_heights); 0: not measured
+
+
+@dataclass
+class Frame:
+    """What one frame shows: obstacles, the free bearing, and per image column the free
+    distance (m, ahead of the camera) and the height bound of what ends it (m; 0: free)."""
+
+    detections: list[Detection]
+    free_bearing: float
+    free: np.ndarray
+    heights: np.ndarray
 
 
 def floor_mask(bgr: np.ndarray, p: DetectParams) -> np.ndarray:
@@ -87,6 +100,10 @@ def floor_mask(bgr: np.ndarray, p: DetectParams) -> np.ndarray:
     h = lab.shape[0]
     strip = lab[int(h * (1 - p.floor_strip)) :].reshape(-1, 3)
     k = 2 if len(strip) >= TWO_TONE_MIN_PIXELS else 1
+    # k-means draws its first centres from OpenCV's RNG, one per thread and advanced by
+    # every call: seeded here, a frame's result depends on the frame alone (a lockstep run
+    # repeats, whichever Zenoh thread delivers the frame and however many came before).
+    cv2.setRNGSeed(KMEANS_SEED)
     _, _, centres = cv2.kmeans(
         strip, k, None, KMEANS_CRITERIA, KMEANS_ATTEMPTS, cv2.KMEANS_PP_CENTERS
     )
@@ -114,10 +131,44 @@ def free_rows(mask: np.ndarray, cam: CameraModel, p: DetectParams) -> np.ndarray
     return out
 
 
+TALL_M = 10.0  # the height bound of something that reaches the top of the image
+
+
+def edge_heights(mask: np.ndarray, rows: np.ndarray, cam: CameraModel) -> np.ndarray:
+    """Per column, an upper bound of the height (m) of what ends the free space there (0
+    where free). The non-floor run above the bottom edge is taken as a wall standing at the
+    edge's distance: a box whose top face is in view reaches higher in the image than its
+    front face alone, so the bound is never below the true height (conservative: a low but
+    deep box may be called too tall to walk over, never the other way round)."""
+    out = np.zeros(cam.width)
+    for c in np.nonzero(rows >= 0)[0]:
+        col = mask[: rows[c] + 1, c][::-1]
+        run = int(np.argmin(col)) if not col.all() else len(col)
+        top = rows[c] - run + 1
+        if top <= 0:
+            out[c] = TALL_M
+            continue
+        d = float(cam.row_distance(np.array([float(rows[c])]))[0])
+        dep = cam.pitch + math.atan((top + 0.5 - cam.height / 2) / cam.focal_px)
+        out[c] = max(0.0, cam.height_m - d * math.tan(dep))
+    return out
+
+
+def _running(values: np.ndarray, k: int, fn) -> np.ndarray:
+    padded = np.pad(values, k // 2, mode="edge")
+    return fn(np.lib.stride_tricks.sliding_window_view(padded, k), axis=-1)
+
+
 def detect(
     bgr: np.ndarray, cam: CameraModel, p: DetectParams = DetectParams()
 ) -> tuple[list[Detection], float, np.ndarray]:
     """Obstacles, the free bearing (rad) and the per-column free distance (m) of one frame."""
+    f = detect_frame(bgr, cam, p)
+    return f.detections, f.free_bearing, f.free
+
+
+def detect_frame(bgr: np.ndarray, cam: CameraModel, p: DetectParams = DetectParams()) -> Frame:
+    """Everything `Frame` holds, of one frame."""
     mask = floor_mask(bgr, p)
     rows = free_rows(mask, cam, p)
     cols = np.arange(cam.width)
@@ -126,8 +177,9 @@ def detect(
     # Thin vertical features (a seam in the floor, a pole farther than it looks) are not
     # obstacles to a walking robot: a running median across columns removes them.
     k = 2 * (p.seam_cols // 2) + 1
-    padded = np.pad(free, k // 2, mode="edge")
-    free = np.median(np.lib.stride_tricks.sliding_window_view(padded, k), axis=-1)
+    free = _running(free, k, np.median)
+    # The heights' bound stays a bound: the widest of the neighbours', where not free.
+    heights = np.where(free < p.max_range, _running(edge_heights(mask, rows, cam), k, np.max), 0)
     bearing = cam.col_bearing(cols.astype(float))
     detections: list[Detection] = []
     start = None
@@ -138,22 +190,24 @@ def detect(
             and start is not None
             and abs(free[c] - free[c - 1]) > p.group_tolerance * free[c - 1]
         ):
-            detections += _group(start, c, free, bearing, cam, p)
+            detections += _group(start, c, free, bearing, cam, p, heights)
             start = c
         elif inside and start is None:
             start = c
         elif not inside and start is not None:
-            detections += _group(start, c, free, bearing, cam, p)
+            detections += _group(start, c, free, bearing, cam, p, heights)
             start = None
     # Widest free direction: smooth the free distance and take its best column.
     window = np.ones(SMOOTH_COLS) / SMOOTH_COLS
     smooth = np.convolve(np.pad(free, SMOOTH_COLS // 2, mode="edge"), window, mode="valid")
     best = np.nonzero(smooth >= NEAR_TIE * smooth.max())[0]
     free_bearing = float(bearing[best[np.argmin(np.abs(bearing[best]))]])
-    return detections, free_bearing, free
+    return Frame(detections, free_bearing, free, heights)
 
 
-def _group(a: int, b: int, free, bearing, cam: CameraModel, p: DetectParams) -> list[Detection]:
+def _group(
+    a: int, b: int, free, bearing, cam: CameraModel, p: DetectParams, heights
+) -> list[Detection]:
     if b - a < p.min_width_cols:
         return []
     d_cam = float(np.min(free[a:b]))
@@ -162,4 +216,5 @@ def _group(a: int, b: int, free, bearing, cam: CameraModel, p: DetectParams) -> 
     x = cam.x_offset + d_cam * math.cos(brg)
     y = d_cam * math.sin(brg)
     conf = min(1.0, (b - a) / (FULL_CONFIDENCE_WIDTHS * p.min_width_cols))
-    return [Detection(math.hypot(x, y), math.atan2(y, x), width, x, y, conf)]
+    height = float(np.max(heights[a:b]))
+    return [Detection(math.hypot(x, y), math.atan2(y, x), width, x, y, conf, height)]

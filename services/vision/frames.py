@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-from ragno.services.vision.detect import CameraModel, DetectParams, detect
+from ragno.services.vision.detect import CameraModel, DetectParams, detect_frame
 
 from ragno.msgs import CompressedImage, Obstacle, Obstacles
 from ragno.robot.geometry import ROBOT
@@ -37,6 +38,21 @@ def detect_params(cfg: VisionSettings) -> DetectParams:
     )
 
 
+def ground_points(cam: CameraModel, forward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Body-frame (x, y) of the ground points at `forward` m ahead of the camera, one per
+    image column: the pinhole ray of the column at the row that sees that distance."""
+    cols = np.arange(cam.width, dtype=float)
+    right = (cols + 0.5 - cam.width / 2) / cam.focal_px
+    down = np.tan(np.arctan2(cam.height_m, forward) - cam.pitch)
+    lateral = -right * forward / (math.cos(cam.pitch) - math.sin(cam.pitch) * down)
+    return cam.x_offset + forward, lateral
+
+
+def near_range(cam: CameraModel) -> float:
+    """The ground distance ahead of the camera seen by the image's bottom row."""
+    return float(cam.row_distance(np.array([cam.height - 1.0]))[0])
+
+
 class FrameAnalyser:
     """Decodes frames and finds their obstacles, with a camera model per frame size."""
 
@@ -53,9 +69,10 @@ class FrameAnalyser:
             return None
         h, w = img.shape[:2]
         cam = self.models.setdefault((w, h), camera_model(w, h))
-        found, free_bearing, _ = detect(img, cam, params)
+        frame = detect_frame(img, cam, params)
+        ex, ey = ground_points(cam, frame.free)
         out = Obstacles(
-            free_bearing=free_bearing,
+            free_bearing=frame.free_bearing,
             obstacles=[
                 Obstacle(
                     x=d.x,
@@ -64,9 +81,15 @@ class FrameAnalyser:
                     distance=d.distance,
                     bearing=d.bearing,
                     confidence=d.confidence,
+                    height=d.height,
                 )
-                for d in found
+                for d in frame.detections
             ],
+            edge_x=ex.tolist(),
+            edge_y=ey.tolist(),
+            edge_hit=(frame.free < params.max_range).tolist(),
+            edge_height=frame.heights.tolist(),
+            near_range=near_range(cam),
         )
         out.header.stamp.CopyFrom(msg.timestamp)
         out.header.frame_id = "body"

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from ragno.services.vision.frames import FrameAnalyser, detect_params
 
 from ragno.config import Settings, param
-from ragno.msgs import CompressedImage, keys
+from ragno.msgs import CompressedImage, LockstepAck, keys
 from ragno.runtime.node import Node, NodeOptions
 from ragno.runtime.service import entry
 
@@ -21,11 +21,15 @@ class VisionSettings(Settings):
     max_range: float = param(1.5, min=0.1, max=20.0, help="m; farther is free")
     floor_strip: float = param(0.12, min=0.02, max=0.5, help="bottom image fraction = floor")
     min_width_cols: int = param(4, min=1, max=200, help="narrower detections are noise")
+    lockstep: bool = param(
+        False, help="acknowledge each frame on sim/ack (the lockstep sim waits for it)"
+    )
 
 
 def main(cfg: VisionSettings, opts: NodeOptions) -> int:
     with Node("vision", opts, params=cfg) as node:
         pub = node.publisher(keys.OBSTACLES)
+        ack = node.publisher(keys.LOCKSTEP_ACK) if cfg.lockstep else None
         analyser = FrameAnalyser()
         node.add_stat("frames", lambda: analyser.frames)
         node.add_stat("bad_frames", lambda: analyser.bad_frames)
@@ -38,6 +42,11 @@ def main(cfg: VisionSettings, opts: NodeOptions) -> int:
                 )
                 return
             pub.put(out)
+            if ack is not None:
+                # After the obstacles: the sim steps past this frame only once they are out.
+                done = LockstepAck(party="vision", until=0.0)
+                done.header.stamp.CopyFrom(out.header.stamp)
+                ack.put(done)
 
         node.subscribe(keys.CAMERA_IMAGE, on_image)
         node.spin()
