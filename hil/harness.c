@@ -143,7 +143,8 @@ static void send_report(int fd, double wall0)
 		exit(0);
 }
 
-/* S pot_mv[18] switches ax_mv ay_mv gz_mv; returns 1 to go on, 0 to quit. */
+/* S pot_mv[18] switches ax_mv ay_mv gz_mv (after any U: unplug the serial
+ * line, P: plug it back); returns 1 to go on, 0 to quit. */
 static int read_inputs(FILE *in)
 {
 	char line[1024], *p, *end;
@@ -156,6 +157,15 @@ static int read_inputs(FILE *in)
 			return 0;
 		if (line[0] == 'S')
 			break;
+		if (line[0] == 'U') { /* the serial cable pulled */
+			pty_unplug(&pty);
+			continue;
+		}
+		if (line[0] == 'P') { /* and put back */
+			if (pty_plug(&pty))
+				return 0;
+			continue;
+		}
 		fprintf(stderr, "hil: bad control line: %s", line);
 	}
 	p = line + 1;

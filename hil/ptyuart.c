@@ -158,10 +158,55 @@ int pty_attach(hil_pty_t *p, hil_core_t *core, char uart)
 	return 0;
 }
 
+/* The cable pulled: both ends of the pty closed (the host's reads fail, as
+ * on a USB adapter unplugged), the symlink gone, the bytes on the wire lost.
+ * The UART stays attached: the firmware sees a silent line. */
+void pty_unplug(hil_pty_t *p)
+{
+	if (p->mfd < 0)
+		return;
+	close(p->mfd);
+	close(p->sfd);
+	p->mfd = p->sfd = -1;
+	if (p->link[0])
+		unlink(p->link);
+	p->in_head = p->in_len = p->out_len = 0;
+}
+
+/* The cable back: a fresh pty at the same symlink; 0 on success. */
+int pty_plug(hil_pty_t *p)
+{
+	char *name;
+
+	if (p->mfd >= 0)
+		return 0;
+	if (openpty(&p->mfd, &p->sfd, NULL, NULL, NULL)) {
+		perror("hil: openpty");
+		p->mfd = p->sfd = -1;
+		return -1;
+	}
+	make_raw(p->sfd);
+	make_raw(p->mfd);
+	fcntl(p->mfd, F_SETFL, fcntl(p->mfd, F_GETFL) | O_NONBLOCK);
+	fcntl(p->mfd, F_SETFD, FD_CLOEXEC);
+	fcntl(p->sfd, F_SETFD, FD_CLOEXEC);
+	name = ttyname(p->sfd);
+	if (!name)
+		return -1;
+	snprintf(p->slave, sizeof(p->slave), "%s", name);
+	if (p->link[0] && symlink(p->slave, p->link)) {
+		perror(p->link);
+		return -1;
+	}
+	return 0;
+}
+
 void pty_pump(hil_pty_t *p)
 {
 	avr_t *avr = p->core->avr;
 
+	if (p->mfd < 0) /* unplugged: nothing moves either way */
+		return;
 	fix_baud(p);
 	while (p->out_len) {
 		ssize_t n = write(p->mfd, p->out, p->out_len);

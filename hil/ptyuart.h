@@ -33,6 +33,10 @@ int pty_open(hil_pty_t *p, const char *link);
 int pty_attach(hil_pty_t *p, hil_core_t *core, char uart);
 /* Moves bytes both ways; call often (every ~1 ms simulated). */
 void pty_pump(hil_pty_t *p);
+/* Pulls the cable: the pty closes, the symlink goes, bytes in flight lost. */
+void pty_unplug(hil_pty_t *p);
+/* Puts it back: a fresh pty at the same symlink; 0 on success. */
+int pty_plug(hil_pty_t *p);
 /* Removes the symlink (the process exits right after). */
 void pty_unlink(hil_pty_t *p);
 

@@ -13,7 +13,7 @@ from conftest import wait_until
 from ragno.services.hil import harness as hh
 
 from ragno.link import protocol as sp
-from ragno.msgs import VelocityCommand, keys
+from ragno.msgs import Health, VelocityCommand, keys
 from ragno.runtime import codec
 from ragno.scenario import load_scenario
 
@@ -202,3 +202,100 @@ def test_state_is_stamped_on_the_harness_clock_as_sim_clock_is(
     # a reading is stamped with the end of the period it was read in; Zenoh may deliver
     # the next clock before it, or it the clock before
     assert np.all(np.abs(stamps - clocks) <= 0.04 + 1e-9), np.c_[stamps, clocks][:10]
+
+
+class Walker(threading.Thread):
+    """Velocity commands at 10 Hz (wall) until stopped, as a console sends them."""
+
+    def __init__(self, zsession, robot: str, vx: float = 0.12):
+        super().__init__(daemon=True)
+        self.pub = zsession.declare_publisher(keys.CMD_VELOCITY.expr(robot))
+        self.vx, self.halt = vx, threading.Event()
+
+    def run(self) -> None:
+        seq = 0
+        while not self.halt.wait(0.1):
+            seq += 1
+            cmd = VelocityCommand(vx=self.vx)
+            cmd.header.seq = seq
+            cmd.header.stamp.FromNanoseconds(time.time_ns())
+            self.pub.put(codec.encode(cmd))
+
+    def stop(self) -> None:
+        self.halt.set()
+        self.join()
+        self.pub.undeclare()
+
+
+def _sim_s(pose) -> float:
+    return pose.header.stamp.seconds + pose.header.stamp.nanos * 1e-9
+
+
+def test_the_serial_cable_pulled_and_back_the_firmware_holds_and_the_bridge_resumes(
+    built, start_service, zsession, robot_name
+):
+    """The real firmware's watchdog holds the stance while the pty is gone; the bridge
+    reports the loss, reopens the device when a fresh pty is back, pushes its
+    configuration again, and the gait walks on; nothing is restarted. Waits are on the
+    harness's clock (a loaded machine runs it slower than real time)."""
+    from ragno.cli.params import query
+
+    poses = Poses(zsession, robot_name)
+    bridge_health: list = []
+    sub = zsession.declare_subscriber(
+        keys.HEALTH.expr(robot_name, "bridge"),
+        lambda s: bridge_health.append(codec.decode(keys.HEALTH, s.payload.to_bytes())),
+    )
+    walker = Walker(zsession, robot_name)
+    try:
+        hil = start_service("hil", "--no-build", "--realtime-factor", "1")
+        gait = start_service("gait")
+        assert wait_until(lambda: len(poses.joints) > 10 and poses.last() is not None, 30), (
+            hil.output()[-3000:] + gait.output()[-2000:]
+        )
+        start = poses.last()
+        walker.start()
+        assert wait_until(lambda: poses.last().x - start.x > 0.03, 60), hil.output()[-2000:]
+
+        t_pull = time.monotonic()
+        query(zsession, robot_name, "hil", {"serial_link_down": True}, 5)
+        lost = (
+            lambda: any(  # noqa: E731
+                h.state == Health.STATE_ERROR and "tty" in h.detail for h in bridge_health[-5:]
+            )
+        )
+        assert wait_until(lost, 20), [(h.state, h.detail) for h in bridge_health[-5:]]
+        t_error = time.monotonic() - t_pull
+        # the watchdog (250 ms) and the motion settle, then 1 s of the robot held
+        t_settle = _sim_s(poses.last()) + 1.0
+        assert wait_until(lambda: _sim_s(poses.last()) > t_settle + 1.0, 60)
+        with poses.lock:
+            held = [m for _, m in poses.poses if _sim_s(m) >= t_settle]
+        x = np.array([p.x for p in held])
+        assert len(held) > 10 and np.ptp(x) < 0.01, x  # the firmware holds: no walking on
+        assert min(p.z for p in held) > 0.045  # on its legs
+
+        t_plug = time.monotonic()
+        query(zsession, robot_name, "hil", {"serial_link_down": False}, 5)
+        x_back = poses.last().x
+        assert wait_until(lambda: poses.last().x - x_back > 0.03, 60), (
+            hil.output()[-3000:] + gait.output()[-1000:]
+        )
+        t_resume = time.monotonic() - t_plug
+        ok = lambda: bridge_health[-1].state == Health.STATE_OK  # noqa: E731
+        assert wait_until(ok, 10), (bridge_health[-1].state, bridge_health[-1].detail)
+        last = bridge_health[-1]
+        assert last.stats.get("reconnects", 0) >= 1, last.stats
+        assert last.stats.get("config_ok") == 1.0
+        assert hil.proc.poll() is None and gait.proc.poll() is None
+        assert "firmware halted" not in hil.output()
+        print(
+            f"\nhil serial cable pulled: the bridge reported it {t_error:.2f} s later, the "
+            f"firmware's watchdog held; walking again {t_resume:.2f} s (wall) after it was "
+            "back"
+        )
+    finally:
+        if walker.is_alive():
+            walker.stop()
+        sub.undeclare()
+        poses.close()

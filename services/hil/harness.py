@@ -6,6 +6,7 @@ talks on its stdin/stdout, one exchange per sync period of simulated time:
     harness -> host   HELLO 1 pty=/dev/pts/N link=DIR/tty quantum_us=.. sync_us=.. ...
     harness -> host   T t_us w[18] c[18] rx_us key=value...   (at t = 0, sync, 2 sync...)
     host -> harness   S pot_mv[18] switches ax_mv ay_mv gz_mv  (then it runs one period)
+    host -> harness   U | P      (before an S: the serial cable pulled / put back)
     host -> harness   Q                                        (it exits)
 
 `w` are the last pulse widths measured on the leg pins (us, 0 = no pulse for 60 ms),
@@ -298,6 +299,17 @@ class Harness:
         except (BrokenPipeError, OSError) as exc:
             raise HarnessError(f"harness died: {exc}; log: {self.log_tail()}") from None
         self._pending = True
+
+    def serial_link(self, up: bool) -> None:
+        """Pull the serial cable (the pty closes, its symlink goes; the firmware hears a
+        silent line) or put it back (a fresh pty at the same symlink); applied before the
+        next step."""
+        if self.proc is None:
+            raise HarnessError("harness not running")
+        try:
+            self.proc.stdin.write("P\n" if up else "U\n")
+        except (BrokenPipeError, OSError) as exc:
+            raise HarnessError(f"harness died: {exc}; log: {self.log_tail()}") from None
 
     def receive(self) -> Report:
         line = self.proc.stdout.readline() if self.proc else ""

@@ -13,6 +13,7 @@ from ragno.services.hil import harness as hh
 from ragno.services.hil.coupling import Coupling
 from ragno.services.hil.settings import HilSettings
 
+from ragno.config import ConfigError
 from ragno.msgs import Clock, Health, keys
 from ragno.runtime.node import Node
 from ragno.scenario import Scenario
@@ -47,6 +48,9 @@ class HilService:
         self.answered = False
         self.timeouts = self.resent = 0
         self.wait_s = 0.0  # wall time spent waiting for the gait (lockstep)
+        self.link_up = True  # the harness starts plugged; the loop applies the setting
+        self.link_drops = 0
+        node.on_params(self._on_params)
         for name, fn in (
             ("rtf", self.c.rtf),
             ("tick", lambda: self.tick),
@@ -57,6 +61,8 @@ class HilService:
             ("uart_rx_bytes", lambda: self._extra("rxb")),
             ("uart_tx_bytes", lambda: self._extra("txb")),
             ("spi_bytes", lambda: self._extra("spi")),
+            ("serial_link_up", lambda: float(self.link_up)),
+            ("serial_link_drops", lambda: self.link_drops),
         ):
             node.add_stat(name, fn)
 
@@ -66,6 +72,29 @@ class HilService:
 
     def _on_bridge_health(self, msg) -> None:
         self.bridge_ok = msg.stats.get("config_ok", 0.0) > 0.5
+
+    def _on_params(self, new: HilSettings) -> None:
+        """Only the serial-link fault changes while running; the rest needs a restart."""
+        fixed = [
+            k
+            for k, v in new.to_dict().items()
+            if k != "serial_link_down" and getattr(self.cfg, k) != v
+        ]
+        if fixed:
+            raise ConfigError(
+                f"{', '.join(fixed)} cannot change while hil runs: restart it with the new "
+                "value (serial_link_down can)"
+            )
+        self.cfg = new
+
+    def _serial_fault(self) -> None:
+        """The cable pulled or put back when serial_link_down changed (at a step boundary)."""
+        up = not self.cfg.serial_link_down
+        if up != self.link_up:
+            self.c.harness.serial_link(up)
+            self.link_up = up
+            self.link_drops += not up
+            log.warning("hil: serial cable %s", "back in" if up else "pulled")
 
     def _on_command(self, msg) -> None:
         try:
@@ -170,6 +199,7 @@ class HilService:
                 self._tick()
             if self.cfg.duration and c.engine.time >= self.cfg.duration - EPS:
                 break
+            self._serial_fault()
             rep = c.step()
             n += 1
             if rep.halted:

@@ -70,3 +70,8 @@ class HilSettings(PhysicsSettings):
         [], help="fault: two legs (0..5) wired to each other's chip select, e.g. 0,3"
     )
     dead_legs: list[int] = param([], help="fault: legs (0..5) whose controller never answers")
+    serial_link_down: bool = param(
+        False,
+        help="fault, settable while running: the serial cable pulled (the pty closes under "
+        "the bridge; false again: a fresh pty at the same path)",
+    )
