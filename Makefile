@@ -5,11 +5,11 @@ VENV := .venv
 BIN := $(VENV)/bin
 PY := $(BIN)/python
 # Debian packages: the AVR toolchain and simavr for the firmware, Mesa EGL for
-# offscreen MuJoCo rendering, iproute2 for the multi-host (netns) tests, chromium for the
-# console's browser tests (Playwright drives the system browser).
+# offscreen MuJoCo rendering, iproute2 for the multi-host (netns) tests, nftables for their
+# lossy link, chromium for the console's browser tests (Playwright drives the system browser).
 APT_PACKAGES := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libsimavrparts1 \
 	libelf-dev libegl1 libegl-mesa0 libgl1-mesa-dri iproute2 clang libclang-rt-14-dev chromium \
-	avrdude
+	avrdude nftables
 PYTEST_ARGS ?=
 
 .PHONY: help venv dev apt test test-fast lint proto proto-check demo bench firmware clean

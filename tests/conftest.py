@@ -111,7 +111,8 @@ def pytest_sessionstart(session):
         return
     import shutil
 
-    missing = [t for t in ("avr-gcc", "clang", "ip", "avrdude", "mount") if shutil.which(t) is None]
+    tools = ("avr-gcc", "clang", "ip", "avrdude", "mount", "nft")
+    missing = [t for t in tools if shutil.which(t) is None]
     if not Path("/usr/include/simavr/sim_avr.h").is_file():
         missing.append("libsimavr-dev")
     if not Path("/usr/bin/chromium").is_file():

@@ -1,11 +1,14 @@
-"""Faults (issue 16): a 2 s network partition between the robot's host (router, sim; netns
-A) and the control host (gait; netns B): the veth of B goes down mid-walk. The robot
-holds (servo watchdog) and resumes once the link is back, no service restarted.
-Figures in docs/reliability.md."""
+"""Faults (issue 16) between the robot's host (router, sim; netns A) and the control host
+(gait; netns B): a 2 s partition (the veth of B goes down mid-walk: the robot holds on its
+servo watchdog and resumes once the link is back, no service restarted), and a lossy link
+(nftables drops 5 % of B's packets both ways: the robot walks on). Figures in
+docs/reliability.md."""
 
 from __future__ import annotations
 
 import json
+import re
+import shutil
 import subprocess
 import sys
 import time
@@ -59,11 +62,10 @@ def hosts():
     h.delete()
 
 
-@pytest.mark.slow
-def test_a_2s_partition_holds_then_resumes(hosts, service_env, tmp_path, robot_name):
+def _two_hosts(hosts, service_env, tmp_path, robot_name, seconds: float):
+    """Router and sim on A, gait on B, and the probe on A driving for `seconds`."""
     endpoint = f"tcp/{hosts.addr_a}:7447"
     env = {**service_env, "RAGNO_ZENOH_MODE": "client", "RAGNO_ZENOH_CONNECT": endpoint}
-    veth_b = "rvb" + hosts.b.rsplit("-", 1)[1]
     procs = [
         NsProc(
             hosts,
@@ -75,14 +77,21 @@ def test_a_2s_partition_holds_then_resumes(hosts, service_env, tmp_path, robot_n
         NsProc(hosts, hosts.a, [RAGNO, "sim"], env, tmp_path / "sim.log"),
         NsProc(hosts, hosts.b, [RAGNO, "gait"], env, tmp_path / "gait.log"),
     ]
-    seconds = str(WALK_BEFORE_S + PARTITION_S + WALK_AFTER_S)
     probe = subprocess.Popen(
-        hosts.cmd(hosts.a, [sys.executable, "-c", PROBE, robot_name, endpoint, seconds]),
+        hosts.cmd(hosts.a, [sys.executable, "-c", PROBE, robot_name, endpoint, str(seconds)]),
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
+    return procs, probe
+
+
+@pytest.mark.slow
+def test_a_2s_partition_holds_then_resumes(hosts, service_env, tmp_path, robot_name):
+    veth_b = "rvb" + hosts.b.rsplit("-", 1)[1]
+    seconds = WALK_BEFORE_S + PARTITION_S + WALK_AFTER_S
+    procs, probe = _two_hosts(hosts, service_env, tmp_path, robot_name, seconds)
     try:
         assert probe.stdout.readline().strip() == "walking", probe.stderr.read()
         time.sleep(WALK_BEFORE_S)
@@ -110,6 +119,61 @@ def test_a_2s_partition_holds_then_resumes(hosts, service_env, tmp_path, robot_n
         assert held and max(held) - min(held) < 0.02  # holding, not walking on
         assert again, "the walk did not resume"
         assert all(p.proc.poll() is None for p in procs)  # nothing restarted or died
+    finally:
+        if probe.poll() is None:
+            probe.kill()
+        for p in reversed(procs):
+            p.stop()
+
+
+LOSS_PERCENT = 5
+LOSSLESS_S, LOSSY_S = 5.0, 10.0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("nft") is None, reason="nftables is not installed (make test)")
+def test_a_lossy_link_still_walks(hosts, service_env, tmp_path, robot_name):
+    """5 % of the control host's packets dropped, both ways, by the kernel (nftables; this
+    kernel has no sch_netem for a delay): the robot walks on, at what speed, with what
+    servo-watchdog trips."""
+    procs, probe = _two_hosts(hosts, service_env, tmp_path, robot_name, LOSSLESS_S + LOSSY_S)
+    nft = ["ip", "netns", "exec", hosts.b, "nft"]
+    try:
+        assert probe.stdout.readline().strip() == "walking", probe.stderr.read()
+        time.sleep(LOSSLESS_S)
+        subprocess.run([*nft, "add", "table", "inet", "loss"], check=True, timeout=10)
+        for hook in ("input", "output"):
+            subprocess.run(
+                [*nft, "add", "chain", "inet", "loss", hook,
+                 f"{{ type filter hook {hook} priority 0; }}"],
+                check=True, timeout=10,
+            )  # fmt: skip
+            subprocess.run(
+                [*nft, "add", "rule", "inet", "loss", hook, "numgen", "random", "mod", "100",
+                 "<", str(LOSS_PERCENT), "counter", "drop"],
+                check=True, timeout=10,
+            )  # fmt: skip
+        t_lossy = time.monotonic()
+        out, err = probe.communicate(timeout=60)
+        counters = subprocess.run(
+            [*nft, "list", "table", "inet", "loss"], capture_output=True, text=True, timeout=10
+        ).stdout
+        dropped = sum(int(n) for n in re.findall(r"counter packets (\d+)", counters))
+        data = json.loads(out.strip().splitlines()[-1])
+        poses, trips = data["poses"], data["trips"]
+        clean = [(t, x) for t, x in poses if t_lossy - LOSSLESS_S + 1.0 < t <= t_lossy]
+        lossy = [(t, x) for t, x in poses if t > t_lossy + 1.0]
+        speed = lambda ps: (ps[-1][1] - ps[0][1]) / (ps[-1][0] - ps[0][0])  # noqa: E731
+        v_clean, v_lossy = speed(clean), speed(lossy)
+        lossy_trips = [t for t in trips if t > t_lossy]
+        print(
+            f"\n{LOSS_PERCENT} % loss: {dropped} packets dropped; {v_lossy:.3f} m/s against "
+            f"{v_clean:.3f} m/s before; {len(lossy_trips)} watchdog-tripped states of "
+            f"{len(lossy)} poses"
+        )
+        assert dropped > 0  # the link was lossy
+        assert v_lossy > 0.5 * v_clean > 0  # it still walks
+        assert all(p.proc.poll() is None for p in procs)
     finally:
         if probe.poll() is None:
             probe.kill()

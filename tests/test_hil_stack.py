@@ -259,11 +259,11 @@ def test_the_serial_cable_pulled_and_back_the_firmware_holds_and_the_bridge_resu
 
         t_pull = time.monotonic()
         query(zsession, robot_name, "hil", {"serial_link_down": True}, 5)
-        lost = (
-            lambda: any(  # noqa: E731
+        def lost() -> bool:
+            return any(
                 h.state == Health.STATE_ERROR and "tty" in h.detail for h in bridge_health[-5:]
             )
-        )
+
         assert wait_until(lost, 20), [(h.state, h.detail) for h in bridge_health[-5:]]
         t_error = time.monotonic() - t_pull
         # the watchdog (250 ms) and the motion settle, then 1 s of the robot held
