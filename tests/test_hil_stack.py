@@ -259,6 +259,7 @@ def test_the_serial_cable_pulled_and_back_the_firmware_holds_and_the_bridge_resu
 
         t_pull = time.monotonic()
         query(zsession, robot_name, "hil", {"serial_link_down": True}, 5)
+
         def lost() -> bool:
             return any(
                 h.state == Health.STATE_ERROR and "tty" in h.detail for h in bridge_health[-5:]
