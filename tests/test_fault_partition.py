@@ -12,6 +12,7 @@ import shutil
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from conftest import RAGNO
@@ -62,10 +63,12 @@ def hosts():
     h.delete()
 
 
-def _two_hosts(hosts, service_env, tmp_path, robot_name, seconds: float):
-    """Router and sim on A, gait on B, and the probe on A driving for `seconds`."""
+def _two_hosts(hosts, service_env, tmp_path, robot_name, seconds: float, gait_via=None):
+    """Router and sim on A, gait on B (through `gait_via`, an endpoint on B, when given),
+    and the probe on A driving for `seconds`."""
     endpoint = f"tcp/{hosts.addr_a}:7447"
     env = {**service_env, "RAGNO_ZENOH_MODE": "client", "RAGNO_ZENOH_CONNECT": endpoint}
+    gait_env = {**env, "RAGNO_ZENOH_CONNECT": gait_via or endpoint}
     procs = [
         NsProc(
             hosts,
@@ -75,7 +78,7 @@ def _two_hosts(hosts, service_env, tmp_path, robot_name, seconds: float):
             tmp_path / "router.log",
         ),
         NsProc(hosts, hosts.a, [RAGNO, "sim"], env, tmp_path / "sim.log"),
-        NsProc(hosts, hosts.b, [RAGNO, "gait"], env, tmp_path / "gait.log"),
+        NsProc(hosts, hosts.b, [RAGNO, "gait"], gait_env, tmp_path / "gait.log"),
     ]
     probe = subprocess.Popen(
         hosts.cmd(hosts.a, [sys.executable, "-c", PROBE, robot_name, endpoint, str(seconds)]),
@@ -127,30 +130,50 @@ def test_a_2s_partition_holds_then_resumes(hosts, service_env, tmp_path, robot_n
 
 
 LOSS_PERCENT = 5
+DELAY_MS = 50
 LOSSLESS_S, LOSSY_S = 5.0, 10.0
+RELAY_PORT = 7448  # on B's loopback: the gait's way to the router, 50 ms later each way
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(shutil.which("nft") is None, reason="nftables is not installed (make test)")
-def test_a_lossy_link_still_walks(hosts, service_env, tmp_path, robot_name):
-    """5 % of the control host's packets dropped, both ways, by the kernel (nftables; this
-    kernel has no sch_netem for a delay): the robot walks on, at what speed, with what
-    servo-watchdog trips."""
-    procs, probe = _two_hosts(hosts, service_env, tmp_path, robot_name, LOSSLESS_S + LOSSY_S)
+def test_a_slow_lossy_link_still_walks(hosts, service_env, tmp_path, robot_name):
+    """The control host's link 50 ms slower each way (a relay on B: this kernel has no
+    sch_netem) and, mid-walk, 5 % of its packets dropped both ways by the kernel
+    (nftables): the robot walks on, at what speed, with what servo-watchdog trips."""
+    relay = subprocess.Popen(
+        hosts.cmd(
+            hosts.b,
+            [sys.executable, str(Path(__file__).with_name("delay_relay.py")), str(RELAY_PORT),
+             f"{hosts.addr_a}:7447", str(DELAY_MS)],
+        ),
+        stdout=subprocess.PIPE,
+        text=True,
+    )  # fmt: skip
+    assert relay.stdout.readline().strip() == "ready"
+    procs, probe = _two_hosts(
+        hosts,
+        service_env,
+        tmp_path,
+        robot_name,
+        LOSSLESS_S + LOSSY_S,
+        gait_via=f"tcp/127.0.0.1:{RELAY_PORT}",
+    )
     nft = ["ip", "netns", "exec", hosts.b, "nft"]
     try:
         assert probe.stdout.readline().strip() == "walking", probe.stderr.read()
         time.sleep(LOSSLESS_S)
         subprocess.run([*nft, "add", "table", "inet", "loss"], check=True, timeout=10)
-        for hook in ("input", "output"):
+        veth_b = "rvb" + hosts.b.rsplit("-", 1)[1]
+        for hook, dev in (("input", "iifname"), ("output", "oifname")):
             subprocess.run(
                 [*nft, "add", "chain", "inet", "loss", hook,
                  f"{{ type filter hook {hook} priority 0; }}"],
                 check=True, timeout=10,
             )  # fmt: skip
             subprocess.run(
-                [*nft, "add", "rule", "inet", "loss", hook, "numgen", "random", "mod", "100",
-                 "<", str(LOSS_PERCENT), "counter", "drop"],
+                [*nft, "add", "rule", "inet", "loss", hook, dev, veth_b, "numgen", "random",
+                 "mod", "100", "<", str(LOSS_PERCENT), "counter", "drop"],
                 check=True, timeout=10,
             )  # fmt: skip
         t_lossy = time.monotonic()
@@ -167,9 +190,9 @@ def test_a_lossy_link_still_walks(hosts, service_env, tmp_path, robot_name):
         v_clean, v_lossy = speed(clean), speed(lossy)
         lossy_trips = [t for t in trips if t > t_lossy]
         print(
-            f"\n{LOSS_PERCENT} % loss: {dropped} packets dropped; {v_lossy:.3f} m/s against "
-            f"{v_clean:.3f} m/s before; {len(lossy_trips)} watchdog-tripped states of "
-            f"{len(lossy)} poses"
+            f"\n{DELAY_MS} ms each way: {v_clean:.3f} m/s; and {LOSS_PERCENT} % loss "
+            f"({dropped} packets dropped): {v_lossy:.3f} m/s, {len(lossy_trips)} "
+            f"watchdog-tripped states of {len(lossy)} poses"
         )
         assert dropped > 0  # the link was lossy
         assert v_lossy > 0.5 * v_clean > 0  # it still walks
@@ -179,3 +202,4 @@ def test_a_lossy_link_still_walks(hosts, service_env, tmp_path, robot_name):
             probe.kill()
         for p in reversed(procs):
             p.stop()
+        relay.kill()
