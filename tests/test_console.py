@@ -178,3 +178,16 @@ def test_a_stop_is_repeated_after_commands_held_for_later_ticks():
     n = len(vel.got)
     op.estop(A)
     assert len(vel.got) == n + 1
+
+
+def test_the_page_gets_the_planners_occupied_cells():
+    from ragno.services.console.live import LiveState
+
+    from ragno.msgs import OccupancyGrid
+
+    grid = OccupancyGrid(resolution=0.05, width=3, height=2, origin_x=1.0, origin_y=-1.0)
+    grid.occupancy = bytes([255, 0, 200, 250, 255, 10])  # two occupied, one climbable
+    grid.climbable = bytes([0, 0, 0, 1, 0, 0])
+    m = LiveState._map({"map": (grid, 0.0)})
+    assert m == {"cell": 0.05, "cells": [[1.125, -0.975, 0], [1.025, -0.925, 1]]}
+    assert LiveState._map({}) is None

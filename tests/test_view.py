@@ -148,3 +148,17 @@ def test_view_saves_rrd_over_zenoh(start_service, zsession, robot_name, tmp_path
     ):
         assert component in found.get(path, set()), (path, sorted(found.get(path, ())))
     assert "stack_time" in timelines
+
+
+def test_view_draws_the_planners_map():
+    from ragno.msgs import OccupancyGrid
+
+    occ = bytes([255, 0, 200, 250, 255, 10])  # 3 x 2: two occupied cells, one climbable
+    grid = OccupancyGrid(
+        resolution=0.05, width=3, height=2, origin_x=1.0, origin_y=-1.0, occupancy=occ
+    )
+    grid.climbable = bytes([0, 0, 0, 1, 0, 0])
+    (d,) = ViewModel().handle(keys.MAP, grid)
+    assert d.path == "world/map"
+    pos = d.archetype.positions.as_arrow_array().to_pylist()
+    assert [tuple(round(v, 3) for v in p[:2]) for p in pos] == [(1.125, -0.975), (1.025, -0.925)]

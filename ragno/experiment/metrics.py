@@ -35,6 +35,7 @@ class Recorder:
     currents: list = field(default_factory=list)
     clocks: list = field(default_factory=list)  # (sim_time, wall)
     reached: float | None = None  # sim time the goal was reached
+    odometry: tuple | None = None  # the latest state/odometry: (t, x, y, yaw)
     _joints_stamp: float | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)
     new_clock: threading.Event = field(default_factory=threading.Event)
@@ -57,6 +58,10 @@ class Recorder:
             if t != self._joints_stamp:  # a republished tick once, as for the poses
                 self._joints_stamp = t
                 self.currents.append(m.supply_current_a)
+
+    def on_odometry(self, m) -> None:
+        with self.lock:
+            self.odometry = (stamp_s(m), m.x, m.y, m.yaw)
 
     def on_clock(self, m) -> None:
         with self.lock:
@@ -89,6 +94,7 @@ def metrics(rec: Recorder, sc: Scenario) -> dict:
         ph = list(rec.margins)
         clocks = list(rec.clocks)
         cur = list(rec.currents)
+        odom = rec.odometry
     if len(p) < 2:
         raise RuntimeError("no ground-truth poses were received (did the sim run?)")
     tilt = _tilt_deg(p)
@@ -110,7 +116,17 @@ def metrics(rec: Recorder, sc: Scenario) -> dict:
         "clamp_reasons": sorted({m[3] for m in ph if m[3]})[:MAX_CLAMP_REASONS],
         "ticks": len(clocks),
         **goal_metrics(p, sc),
+        **_odometry_error(p, odom),
     }
+
+
+def _odometry_error(p: np.ndarray, odom) -> dict:
+    """How far the gait's odometry was from the truth at its last message (the truth pose
+    of the same stamp, or the nearest before it)."""
+    if odom is None:
+        return {}
+    k = max(0, int(np.searchsorted(p[:, 0], odom[0] + 1e-9)) - 1)
+    return {"odometry_error_m": round(math.hypot(odom[1] - p[k, 1], odom[2] - p[k, 2]), 4)}
 
 
 def _motion(p: np.ndarray) -> dict:

@@ -206,7 +206,7 @@ def _open_session(port: int):
 
 
 def _subscribe(session, robot: str, rec: Recorder) -> list:
-    """The Recorder's subscriptions: truth, gait phase, joint state, sim clock."""
+    """The Recorder's subscriptions: truth, gait phase, joint state, sim clock, odometry."""
     from ragno.msgs import keys
     from ragno.runtime import codec
 
@@ -216,6 +216,7 @@ def _subscribe(session, robot: str, rec: Recorder) -> list:
         (keys.GAIT_PHASE, rec.on_phase),
         (keys.STATE_JOINTS, rec.on_joints),
         (keys.SIM_CLOCK, rec.on_clock),
+        (keys.STATE_ODOM, rec.on_odometry),
     ):
 
         def cb(sample, spec=spec, fn=fn):

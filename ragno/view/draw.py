@@ -11,6 +11,7 @@ tree (world is z up, the robot's body frame is x forward, y left):
     world/support_polygon  LineStrips3D    world/com  Points3D (green: stable)
     world/path/truth/<n>, world/path/odometry/<n>   LineStrips3D, pieces of the path walked
     world/path/planned     LineStrips3D (planner/path)
+    world/map              Points3D, the planner's occupied cells (red; yellow: climbable)
     world/robot/camera     Transform3D body <- camera (static)
     world/robot/camera/image  Pinhole + EncodedImage: the frame in 2D and as a frustum in 3D
     plots/joints/<leg>, plots/imu/*, plots/stability/*   Scalars
@@ -190,6 +191,29 @@ def _image_size(m) -> tuple[int, int] | None:
         return None
 
 
+MAP_OCCUPIED = 127  # planner/map bytes above this (p > 0.5) are drawn; 255 is unknown
+TALL, LOW = (220, 50, 40, 255), (230, 200, 40, 255)
+
+
+def map_points(msg) -> rr.Points3D:
+    """planner/map's occupied cells as points on the ground, a cell wide."""
+    occ = np.frombuffer(msg.occupancy, np.uint8).reshape(msg.height, msg.width)
+    rows, cols = np.nonzero((occ > MAP_OCCUPIED) & (occ != 255))
+    res = msg.resolution
+    pts = np.column_stack(
+        [
+            msg.origin_x + (cols + 0.5) * res,
+            msg.origin_y + (rows + 0.5) * res,
+            np.full(len(rows), 0.005),
+        ]
+    )
+    low = np.zeros(len(rows), bool)
+    if len(msg.climbable) == msg.width * msg.height:
+        low = np.frombuffer(msg.climbable, np.uint8).reshape(msg.height, msg.width)[rows, cols] > 0
+    colors = np.where(low[:, None], LOW, TALL)
+    return rr.Points3D(pts, colors=colors, radii=res / 2)
+
+
 def path_strip(points, color) -> rr.LineStrips3D:
     return rr.LineStrips3D(
         [np.asarray(points)] if len(points) >= 2 else [], radii=0.0015, colors=[color]
@@ -241,6 +265,8 @@ class ViewModel:
         if spec is keys.PATH:
             pts = [[w.x, w.y, 0.0] for w in msg.waypoints]
             return [Draw("world/path/planned", path_strip(pts, (200, 80, 200, 255)))]
+        if spec is keys.MAP:
+            return [Draw("world/map", map_points(msg))]
         if spec is keys.LOG:
             return [
                 Draw(

@@ -33,6 +33,7 @@ DRAWN = (
     keys.CAMERA_IMAGE,
     keys.GAIT_PHASE,
     keys.PATH,
+    keys.MAP,
     keys.LOG,
 )
 TIMELINE = "stack_time"

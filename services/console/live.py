@@ -24,6 +24,8 @@ TRAIL_LEN = 600  # poses kept in the trail
 TRAIL_STEP_M = 0.01  # a new trail point once the body moved this far
 EVENTS_KEPT = 30
 STALE_S = 1.0  # a robot key older than this is shown as stale
+MAP_OCCUPIED, MAP_UNKNOWN = 127, 255  # planner/map bytes: above 127 occupied, 255 unseen
+MAP_CELLS = 4000  # occupied cells sent to the page at most
 GAIT_NAMES = {
     GaitType.GAIT_TRIPOD: "tripod",
     GaitType.GAIT_RIPPLE: "ripple",
@@ -115,6 +117,7 @@ class LiveState:
             (keys.SIM_CLOCK, "clock"),
             (keys.OBSTACLES, "obstacles"),
             (keys.PATH, "path"),
+            (keys.MAP, "map"),
         ):
             node.subscribe(spec, self.keep(name))
         node.subscribe(keys.TRUTH_POSE, self.on_pose("truth"))
@@ -186,6 +189,7 @@ class LiveState:
         out.update(self._robot(latest, pose, now))
         out.update(self._gait(latest))
         out["obstacles"] = self._obstacles(latest, pose)
+        out["map"] = self._map(latest)
         path = latest.get("path")
         out["path"] = [[_r(w.x, 3), _r(w.y, 3)] for w in path[0].waypoints] if path else []
         out["events"] = events
@@ -250,6 +254,28 @@ class LiveState:
                 "clamp": ph.clamp_reason,
                 "legs": [[bool(leg.swing), _r(leg.phase, 3)] for leg in ph.legs],
             }
+        }
+
+    @staticmethod
+    def _map(latest: dict) -> dict | None:
+        """planner/map's occupied cells: world centres, a cell's size, which are climbable."""
+        item = latest.get("map")
+        if item is None:
+            return None
+        g = item[0]
+        occ = np.frombuffer(g.occupancy, np.uint8).reshape(g.height, g.width)
+        rows, cols = np.nonzero((occ > MAP_OCCUPIED) & (occ != MAP_UNKNOWN))
+        rows, cols = rows[:MAP_CELLS], cols[:MAP_CELLS]
+        low = np.zeros(len(rows), bool)
+        if len(g.climbable) == g.width * g.height:
+            low = np.frombuffer(g.climbable, np.uint8).reshape(g.height, g.width)[rows, cols] > 0
+        res = g.resolution
+        return {
+            "cell": res,
+            "cells": [
+                [_r(g.origin_x + (c + 0.5) * res, 3), _r(g.origin_y + (r + 0.5) * res, 3), int(k)]
+                for r, c, k in zip(rows.tolist(), cols.tolist(), low.tolist(), strict=True)
+            ],
         }
 
     @staticmethod

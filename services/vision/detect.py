@@ -25,6 +25,7 @@ TWO_TONE_MIN_PIXELS = 8
 KMEANS_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
 KMEANS_ATTEMPTS = 2
 KMEANS_SEED = 12345
+FLOOR_MEMORY_FRAMES = 30  # 3 s of frames at 10 Hz (FloorMemory)
 SMOOTH_COLS = 15  # the free direction is chosen on the free distance averaged this wide
 NEAR_TIE = 0.95  # directions this close to the freest go to the straightest of them
 FULL_CONFIDENCE_WIDTHS = 4  # a detection this many min_width_cols wide has confidence 1
@@ -94,8 +95,34 @@ class Frame:
     heights: np.ndarray
 
 
-def floor_mask(bgr: np.ndarray, p: DetectParams) -> np.ndarray:
-    """True where a pixel does not look like the floor strip at the bottom of the frame."""
+class FloorMemory:
+    """The floor's tones of the last frames. The bottom strip sometimes shows only one tone
+    of a two-tone floor (the robot stands on one square of a checkerboard): then the other
+    tone, a few rows up, would be an obstacle. Remembered tones stay floor for
+    `FLOOR_MEMORY_FRAMES` frames after they were last seen in the strip."""
+
+    def __init__(self, same: float):
+        self.same = same  # Lab distance within which two tones are one
+        self.tones: list[tuple[np.ndarray, int]] = []  # (Lab centre, frame last seen)
+        self.frame = 0
+
+    def update(self, centres: np.ndarray) -> np.ndarray:
+        """This frame's strip tones in, every remembered tone out."""
+        self.frame += 1
+        for c in centres:
+            for i, (t, _) in enumerate(self.tones):
+                if np.linalg.norm(t - c) < self.same:
+                    self.tones[i] = (c, self.frame)
+                    break
+            else:
+                self.tones.append((c, self.frame))
+        self.tones = [(t, f) for t, f in self.tones if self.frame - f < FLOOR_MEMORY_FRAMES]
+        return np.array([t for t, _ in self.tones], np.float32)
+
+
+def floor_mask(bgr: np.ndarray, p: DetectParams, memory: FloorMemory | None = None) -> np.ndarray:
+    """True where a pixel does not look like the floor strip at the bottom of the frame (or,
+    with a memory, like the floor of the last frames' strips)."""
     lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2LAB).astype(np.float32)
     h = lab.shape[0]
     strip = lab[int(h * (1 - p.floor_strip)) :].reshape(-1, 3)
@@ -107,6 +134,8 @@ def floor_mask(bgr: np.ndarray, p: DetectParams) -> np.ndarray:
     _, _, centres = cv2.kmeans(
         strip, k, None, KMEANS_CRITERIA, KMEANS_ATTEMPTS, cv2.KMEANS_PP_CENTERS
     )
+    if memory is not None:
+        centres = memory.update(centres)
     d = np.min(np.linalg.norm(lab[:, :, None, :] - centres[None, None], axis=-1), axis=-1)
     mask = (d > p.threshold).astype(np.uint8)
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
@@ -167,9 +196,11 @@ def detect(
     return f.detections, f.free_bearing, f.free
 
 
-def detect_frame(bgr: np.ndarray, cam: CameraModel, p: DetectParams = DetectParams()) -> Frame:
-    """Everything `Frame` holds, of one frame."""
-    mask = floor_mask(bgr, p)
+def detect_frame(
+    bgr: np.ndarray, cam: CameraModel, p: DetectParams = DetectParams(), memory=None
+) -> Frame:
+    """Everything `Frame` holds, of one frame (`memory`: a FloorMemory of the last ones)."""
+    mask = floor_mask(bgr, p, memory)
     rows = free_rows(mask, cam, p)
     cols = np.arange(cam.width)
     dist = np.where(rows >= 0, cam.row_distance(rows.astype(float)), np.inf)

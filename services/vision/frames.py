@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-from ragno.services.vision.detect import CameraModel, DetectParams, detect_frame
+from ragno.services.vision.detect import CameraModel, DetectParams, FloorMemory, detect_frame
 
 from ragno.msgs import CompressedImage, Obstacle, Obstacles
 from ragno.robot.geometry import ROBOT
@@ -58,6 +58,7 @@ class FrameAnalyser:
 
     def __init__(self):
         self.models: dict[tuple[int, int], CameraModel] = {}
+        self.floor: FloorMemory | None = None
         self.frames = 0
         self.bad_frames = 0
 
@@ -69,7 +70,9 @@ class FrameAnalyser:
             return None
         h, w = img.shape[:2]
         cam = self.models.setdefault((w, h), camera_model(w, h))
-        frame = detect_frame(img, cam, params)
+        if self.floor is None:
+            self.floor = FloorMemory(params.threshold / 2)
+        frame = detect_frame(img, cam, params, self.floor)
         ex, ey = ground_points(cam, frame.free)
         out = Obstacles(
             free_bearing=frame.free_bearing,

@@ -1,4 +1,4 @@
-// The top-down map: grid, trail, body, feet, support polygon, obstacles, paths, the prediction's ghost.
+// The top-down map: grid, the planner's map, trail, body, feet, support polygon, obstacles, paths, the prediction's ghost.
 "use strict";
 
 const RagnoMap = (() => {
@@ -84,6 +84,13 @@ const RagnoMap = (() => {
       if (pose) this.center = [pose.x, pose.y];
       this.grid();
       if (!state) return;
+      if (state.map) {
+        const h = state.map.cell / 2;
+        state.map.cells.forEach(([x, y, low]) => {
+          this.fill([[x - h, y - h], [x + h, y - h], [x + h, y + h], [x - h, y + h]],
+            low ? "rgba(230,200,40,0.5)" : "rgba(220,60,50,0.6)");
+        });
+      }
       (state.world_obstacles || []).forEach((poly) => {
         this.fill(poly, "rgba(255,85,85,0.35)");
         this.line(poly, "#f55", 1.5, true);
