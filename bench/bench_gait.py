@@ -1,6 +1,6 @@
-"""Gait figures on the simulated robot (lockstep): speed, margin, current, drift; slope tilt.
+"""Gait figures on the simulated robot (lockstep): speed, margin, current, drift; slope tilt; speed.
 
-    ragno bench gait [--json] [--duration S]
+    ragno bench gait [--json] [--duration S] [--speed-only]
 
 Each gait walks flat ground commanded faster than it can go, so the stride limiter
 clamps it to its own top speed; then the tripod climbs a 10 degree slope with leveling
@@ -8,7 +8,12 @@ on and off. Everything runs as in `ragno run --lockstep` (sim and gait as proces
 Zenoh). Goals (docs/gait.md): tripod >= 0.16 m/s, drift < 5 % of the distance walked,
 tilt < 3 deg on the slope with leveling. `timing` (in process, no sim): the engine's ms
 per tick on the kinematic tripod walk at 0.16 m/s, and the stride limiter's ms per new
-command (a cache miss), walkable as asked and clamped.
+command (a cache miss), walkable as asked and clamped. `speed` (bench/stack_speed.py): for
+the flat tripod walk (scenarios/walk-tripod.yaml) and the rough-ground wave walk
+(scenarios/rough.yaml), the whole stack's lockstep real-time factor against a bare mj_step
+loop of the same model measured in the same run, and a tick's costs (gait tick, sim tick,
+messages, round trip); and the stride limiter per new command, p50/p99, with the command
+changing every tick. Goal: both walks >= 10x real time (issue 15), limiter p99 <= 2 ms.
 """
 
 from __future__ import annotations
@@ -25,7 +30,12 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tests"))  # the test harnesses (kinsim)
 
 from ragno.experiment.runner import run_scenario  # noqa: E402
-from ragno.scenario import parse_scenario  # noqa: E402
+from ragno.scenario import load_scenario, parse_scenario  # noqa: E402
+
+sys.path.insert(0, str(REPO / "bench"))
+import stack_speed  # noqa: E402
+
+SPEED_WALKS = ("walk-tripod", "rough")  # the flat tripod and the rough-ground wave walk
 
 FLAT = """name: bench-{gait}
 description: {gait} on flat ground, commanded faster than it can walk
@@ -92,8 +102,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
     ap.add_argument("--duration", type=float, default=8.0, help="sim s per flat walk (8)")
+    ap.add_argument(
+        "--speed-only",
+        action="store_true",
+        help="only the speed figures (the stack's real-time factor, tick costs, limiter)",
+    )
     args = ap.parse_args(argv)
-    out: dict = {"gaits": {}, "slope": {}}
+    out: dict = {"speed": speed()}
+    if args.speed_only:
+        return _print_speed(out, args.json)
+    out.update({"gaits": {}, "slope": {}})
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory() as d, open(Path(d) / "services.log", "w") as log:
         tmp = Path(d)
@@ -156,7 +174,47 @@ def main(argv: list[str] | None = None) -> int:
         print(
             "goals: " + ", ".join(f"{k} {'ok' if v else 'MISSED'}" for k, v in out["goals"].items())
         )
+        _print_speed(out, False)
     return 0 if all(out["goals"].values()) else 1
+
+
+def speed() -> dict:
+    """The speed figures (module doc): both walks, then the limiter per new command."""
+    out: dict = {"walks": {}}
+    for i, name in enumerate(SPEED_WALKS, 1):
+        print(f"[speed {i}/{len(SPEED_WALKS)}] {name} ...", file=sys.stderr, flush=True)
+        sc = load_scenario(REPO / "scenarios" / f"{name}.yaml")
+        out["walks"][name] = stack_speed.experiment_speed(sc)
+    out["limiter"] = {g: stack_speed.limiter_new_commands(g) for g in ("tripod", "wave")}
+    out["goal_limiter_p99_2ms"] = all(v["ms_p99"] <= 2.0 for v in out["limiter"].values())
+    return out
+
+
+def _print_speed(out: dict, as_json: bool) -> int:
+    sp = out["speed"]
+    if as_json and "gaits" not in out:
+        print(json.dumps(out))
+        return 0
+    if as_json:
+        return 0
+    print(
+        "lockstep walk   stack rtf  bare mj_step rtf  gait ms p50/p99  sim ms  msgs ms"
+        "  round trip ms  load"
+    )
+    for name, w in sp["walks"].items():
+        ip = w["in_process"]
+        print(
+            f"{name:15s} {w['stack']['rtf']:9.2f} {w['bare_mj_step_rtf']:17.1f} "
+            f"{ip['gait_tick_ms_p50']:8.2f}/{ip['gait_tick_ms_p99']:<6.2f} "
+            f"{ip['sim_tick_ms_p50']:7.2f}"
+            f" {ip['messages_ms_per_tick']:8.2f} {w['round_trip_ms']:14.2f}  {w['load_1min_after']}"
+        )
+    for g, r in sp["limiter"].items():
+        print(
+            f"stride limiter per new command ({g}, {r['commands']}, {r['clamped']} clamped): "
+            f"p50 {r['ms_p50']:.2f} ms, p99 {r['ms_p99']:.2f} ms"
+        )
+    return 0
 
 
 if __name__ == "__main__":

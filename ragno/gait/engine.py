@@ -17,6 +17,7 @@ the benchmarks run the same code. Feet are planned in the body frame. One tick
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 
@@ -59,6 +60,13 @@ TILT_STEPS = 2  # per degree: the limiter's attitude grid (its cache hits while 
 SPEC_DECIMALS = 3  # the limiter's grid for heights (m) and plane slopes: to a thousandth
 ROT_DECIMALS = 6  # and for the attitude matrix
 IK_PULL_STEPS = 12  # bisection steps pulling an unreachable foot towards neutral
+
+
+@functools.lru_cache(maxsize=1024)
+def _grid_rotation(roll_deg: float, pitch_deg: float) -> tuple:
+    """The limiter's attitude (level <- body) at a grid point, as CycleSpec holds it."""
+    rot = kinematics.rpy_matrix(np.radians([roll_deg, pitch_deg, 0.0]))
+    return tuple(map(tuple, np.round(rot, ROT_DECIMALS)))
 
 
 def _moving(v: np.ndarray) -> bool:
@@ -302,7 +310,7 @@ class GaitEngine:
         # rounded, so that the limiter's cache hits while the posture creeps
         _, b, c = self.terrain.plane
         tr, tp = np.round(np.degrees(self.level.tilt) * TILT_STEPS) / TILT_STEPS
-        rot_lb = kinematics.rpy_matrix(np.radians([tr, tp, 0.0]))
+        rot_lb = _grid_rotation(float(tr), float(tp))
         lift_h = min(self.lift_heights())
         return CycleSpec(
             self.sched.pattern,
@@ -312,7 +320,7 @@ class GaitEngine:
             round(self.ground_z(), SPEC_DECIMALS),
             self.s.stride,
             (round(float(b), SPEC_DECIMALS), round(float(c), SPEC_DECIMALS)),
-            tuple(map(tuple, np.round(rot_lb, ROT_DECIMALS))),
+            rot_lb,
         )
 
     def _com_level(self) -> np.ndarray:
@@ -499,7 +507,7 @@ class GaitEngine:
             if blocked[i] and sn.joints is not None:
                 # The reflex froze the leg where it met the ground: go on from where
                 # the foot really is, not where the plan had got to.
-                self.feet[i] = kinematics.feet_body(sn.joints)[i]
+                self.feet[i] = sn.feet_body()[i]
                 events.append(f"{LEG_NAMES[i]} blocked at u={u:.2f}: touchdown")
             self._touchdown(i, t, early=True, contact=True)
         return events
@@ -654,7 +662,7 @@ class GaitEngine:
         loaded = ~self.sched.swing & (True if contacts is None else contacts)
         if loaded.sum() < 3:
             return
-        meas = kinematics.feet_body(sn.joints)
+        meas = sn.feet_body()
         # The servo error under load, filtered (not integrated: a servo deadband would
         # wind an integral up for ever).
         err = float(np.mean(meas[loaded, 2] - self.feet[loaded, 2]))

@@ -10,6 +10,7 @@ import numpy as np
 from ragno.gait.patterns import N_LEGS, GaitPattern
 from ragno.gait.scheduler import LegScheduler
 from ragno.msgs import LegMode
+from ragno.robot import kinematics
 
 SWING_MODE_FROM = 0.15  # swing progress from which the leg is sent as SWING: the
 # foot-switch reflex would otherwise catch the foot leaving
@@ -32,6 +33,15 @@ class Sensors:
     # by its state -> command -> next tick pipeline. None: the last command sent
     # (lockstep, a perfect robot).
     plan_t: float | None = None
+    _feet: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+
+    def feet_body(self) -> np.ndarray:
+        """(6, 3) the measured feet in the body frame (FK of `joints`), computed once a
+        tick for the engine and the odometry alike; read-only."""
+        if self._feet is None:
+            self._feet = kinematics.feet_body(self.joints)
+            self._feet.setflags(write=False)
+        return self._feet
 
 
 @dataclass

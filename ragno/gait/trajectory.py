@@ -10,6 +10,8 @@ foot jump, and the foot lands on the target exactly when the swing ends.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -37,10 +39,30 @@ def carry(points, twist, tau) -> np.ndarray:
     (..., 3) and tau (...) broadcast against the points' leading axes.
     """
     p = np.asarray(points, dtype=float)
+    if np.ndim(tau) == 0 and np.shape(twist) == (3,):
+        return _carry_one(p, twist, float(tau))
     dx, dy, th = body_motion(twist, tau)
     c, s = np.cos(th), np.sin(th)
     x, y = p[..., 0] - dx, p[..., 1] - dy
     out = np.array(np.broadcast_to(p, np.broadcast_shapes(p.shape, np.shape(x) + (3,))))
+    out[..., 0] = c * x + s * y
+    out[..., 1] = -s * x + c * y
+    return out
+
+
+def _carry_one(p: np.ndarray, twist, tau: float) -> np.ndarray:
+    """carry for one twist (3,) and one tau (the engine's every tick): the same
+    operations in Python floats (libm's sin and cos, which numpy's are), so the same
+    bits without numpy's overhead on 0-d arrays."""
+    vx, vy, wz = (float(v) for v in twist)
+    th = wz * tau
+    s, c = math.sin(th), math.cos(th)
+    if abs(th) < 1e-9:
+        dx, dy = vx * tau, vy * tau
+    else:
+        dx, dy = (s * vx - (1 - c) * vy) / wz, ((1 - c) * vx + s * vy) / wz
+    x, y = p[..., 0] - dx, p[..., 1] - dy
+    out = p.copy()
     out[..., 0] = c * x + s * y
     out[..., 1] = -s * x + c * y
     return out

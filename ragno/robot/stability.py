@@ -78,6 +78,9 @@ def polygon_margin(point, feet, contact=None) -> np.ndarray:
     Vectorised: the hull edges are the ordered contact pairs (i, j) with every contact
     foot on or left of i -> j, which for n <= 6 feet is cheaper than a hull per pose.
     """
+    few = _few_poses(point, feet, contact)
+    if few is not None:
+        return few
     x = np.asarray(point, dtype=float)[..., :2]
     f = np.asarray(feet, dtype=float)[..., :2]
     n = f.shape[-2]
@@ -126,6 +129,40 @@ def polygon_margin(point, feet, contact=None) -> np.ndarray:
         rows = slice(r, r + step)
         out[rows] = _margin_rows(x0[rows], x1[rows], f0[rows], f1[rows], c[rows], scale, ii, jj)
     return out.reshape(shape)
+
+
+def _few_poses(point, feet, contact) -> np.ndarray | None:
+    """polygon_margin of up to _FLOAT_PATH_POSES poses sharing one contact set (the
+    guard's every tick: one pose, or a few look-aheads) with finite feet and points, in
+    Python floats without the general path's broadcasting; None for any other case. The
+    same operations on the same numbers as that path's float branch, so the same bits."""
+    if contact is None or not isinstance(feet, np.ndarray) or feet.ndim not in (2, 3):
+        return None
+    c = np.asarray(contact)
+    x = np.asarray(point, dtype=float)
+    if c.shape != feet.shape[-2:-1] or c.dtype != bool or x.ndim not in (1, 2):
+        return None
+    shape = np.broadcast_shapes(x.shape[:-1], feet.shape[:-2])
+    nb = math.prod(shape)
+    if not 0 < nb <= _FLOAT_PATH_POSES:
+        return None
+    keep = np.flatnonzero(c)
+    if len(keep) < 3:
+        return np.full(shape, -np.inf)
+    f = feet[..., keep, :2].astype(float, copy=False).reshape(-1, len(keep), 2)
+    xb = x[..., :2].reshape(-1, 2)
+    if not (np.isfinite(f).all() and np.isfinite(xb).all()):
+        return None
+    # the largest contact coordinate; the general path's zeros for feet off the ground
+    # cannot exceed it, and its 1e-9 floor is kept
+    scale = max(float(np.max(np.abs(f))), 1e-9)
+    pts, fl = xb.tolist(), f.tolist()
+    out = []
+    for b in range(nb):
+        px, py = pts[b if len(pts) > 1 else 0]
+        fb = fl[b if len(fl) > 1 else 0]
+        out.append(_margin_floats(px, py, [p[0] for p in fb], [p[1] for p in fb], scale))
+    return np.array(out).reshape(shape)
 
 
 def _margin_floats(x0: float, x1: float, f0: list, f1: list, scale: float) -> float:

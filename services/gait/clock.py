@@ -70,6 +70,11 @@ class _RealTimeTicks:
             return since >= MIN_SPACING * self.period
         return since >= self.gap * self.period - GAP_SLACK
 
+    def skipped(self, stamp: float) -> int:
+        """Robot ticks between the state last stepped on and the one at `stamp` that got
+        no command of their own (the gait was busy past their period)."""
+        return max(0, round((stamp - self.stepped) / self.period) - 1)
+
     def tick(self, joints: tuple, now: float, fresh: bool) -> float:
         """The time of a tick now on the latest joint state (msg, arrival monotonic)."""
         msg, arrived = joints
@@ -90,6 +95,7 @@ class ClockPolicy:
         self.lockstep = lockstep
         self.clocks: queue.Queue = queue.Queue()
         self.stale_state = 0  # lockstep ticks answered on older state
+        self.robot_ticks_skipped = 0  # real time: robot ticks that got no command
         self.timebase = TimeBase()
         self.on_restart = on_restart
         self._last_tick = -1
@@ -146,6 +152,8 @@ class ClockPolicy:
                 continue
             if fresh:
                 self._wait_rest_of_tick(stamp_s(joints[0]), now + TICK_SPREAD)
+            if fresh and rt.stepped is not None:
+                self.robot_ticks_skipped += rt.skipped(stamp_s(robot.joints()[0]))
             t = rt.tick(robot.joints(), time.monotonic(), fresh)
             node.set_clock(lambda t=t: t)
             step(t, 0)

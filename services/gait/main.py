@@ -52,6 +52,7 @@ class GaitService:
             "commands_repeated": lambda: self.commands.repeated,
             "commands_rejected": lambda: self.commands.rejected,
             "stale_state": lambda: self.clock.stale_state,
+            "robot_ticks_skipped": lambda: self.clock.robot_ticks_skipped,
             "state_lag_ms": lambda: self.robot.lag_ms,
             "reflex_events": lambda: self.commands.reflex_events,
             "strategy_level": lambda: self.engine.policy.level,
@@ -97,7 +98,12 @@ def main(cfg: GaitSettings, opts: NodeOptions) -> int:
         )
         log.info("gait: %s, %s", cfg.gait, how)
         svc.run()
-        log.info("gait: stopped after %d ticks (%d gait switches)", svc.ticks, svc.engine.switches)
+        log.info(
+            "gait: stopped after %d ticks (%d gait switches, %d robot ticks skipped)",
+            svc.ticks,
+            svc.engine.switches,
+            svc.clock.robot_ticks_skipped,
+        )
     return 0
 
 

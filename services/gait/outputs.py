@@ -16,7 +16,6 @@ import numpy as np
 from ragno.gait import GaitEngine, Odometry, Sensors, Tick
 from ragno.gait.patterns import N_LEGS
 from ragno.msgs import BodyPose, GaitPhase, JointCommand, LegPhase, keys
-from ragno.robot import kinematics
 from ragno.runtime.node import Node
 
 log = logging.getLogger("ragno.gait")
@@ -84,7 +83,7 @@ class Outputs:
         eng = self.engine
         dt = 1.0 / eng.s.rate_hz if self._t_odom is None else t - self._t_odom
         self._t_odom = t
-        feet = kinematics.feet_body(sn.joints) if sn.joints is not None else None
+        feet = sn.feet_body() if sn.joints is not None else None
         stance = out.stance if sn.contacts is None else out.stance & sn.contacts
         yaw = eng.heading.yaw if eng.heading.have_gyro else None
         o = self.odom
