@@ -17,14 +17,20 @@ from ragno.robot import kinematics as kin  # noqa: E402
 
 
 def ik_point(x: float, y: float, z: float, s: float) -> tuple[float, float, float] | None:
-    """The same equations (paper 1, 2a-b, 3, elbow up) for one point with the math module."""
-    l1, l2, l3, d = kin.L1, kin.L2, kin.L3, kin.D
+    """The same equations (paper 1, 2a-b, 3, elbow up) for one point with the math module:
+    eq (1)'s hip-yaw branch, then the other one (the foot behind the yaw axis)."""
+    d = kin.D
     r2 = x * x + y * y
     if r2 < d * d:
         return None
     e = math.sqrt(r2 - d * d)
-    q1 = math.atan2(y, x) + math.atan2(d, e)
-    u = e - l1
+    return _branch(x, y, z, e, s) or _branch(x, y, z, -e, s)
+
+
+def _branch(x: float, y: float, z: float, rho: float, s: float):
+    l1, l2, l3, d = kin.L1, kin.L2, kin.L3, kin.D
+    q1 = math.atan2(y, x) + math.atan2(d, rho)
+    u = rho - l1
     c3 = (u * u + z * z - l2 * l2 - l3 * l3) / (2 * l2 * l3)
     if c3 > 1 or c3 < -1:
         return None

@@ -163,10 +163,41 @@ def test_fk_of_ik_round_trip_both_sides_both_elbows(q, side, elbow):
 @given(within_q, side_st)
 def test_ik_of_fk_recovers_the_joints_within_limits(q, side):
     q = np.asarray(q)
-    if rho(q) < 0.002:
-        return  # foot behind the yaw axis: eq (1) takes e >= 0, i.e. the other branch
-    qi = kin.leg_ik(kin.leg_fk(q, side), side)
-    assert wrapped_diff(qi, q).max() < 1e-9
+    p = kin.leg_fk(q, side)
+    qi = kin.leg_ik(p, side)  # never refused: q itself is a solution inside the limits
+    assert kin.within_limits(qi) and np.abs(kin.leg_fk(qi, side) - p).max() < 1e-12
+    if rho(q) >= 0.002:  # foot in front of the yaw axis: eq (1)'s branch, the same q
+        assert wrapped_diff(qi, q).max() < 1e-9
+
+
+@pytest.mark.parametrize("side", SIDES2)
+def test_ik_solves_every_point_reachable_inside_the_limits(side):
+    # joint space sampled inside the servo limits, edges and corners included: every foot
+    # point gets a solution inside the limits (eq 1's branch alone refused 5.4 %)
+    rng = np.random.default_rng(12)
+    q = rng.uniform(LIM[:, 0], LIM[:, 1], size=(200_000, 3))
+    edges = rng.integers(0, 3, size=(20_000, 3))  # each joint at its low, high or inside
+    qe = np.where(edges == 0, LIM[:, 0], np.where(edges == 1, LIM[:, 1], q[:20_000]))
+    q = np.concatenate([q, qe])
+    p = kin.leg_fk(q, side)
+    qi, ok, reason = kin.leg_ik_batch(p, side)
+    assert ok.all(), f"{(~ok).sum()} refused, e.g. {p[~ok][0]} (reason {reason[~ok][0]})"
+    assert kin.within_limits(qi).all()
+    assert np.abs(kin.leg_fk(qi, side) - p).max() < 1e-12
+    # the issue's point: q1 = -68.7 deg on eq (1)'s branch, inside the limits on the other
+    qa = kin.leg_ik(
+        np.array([-0.0136, -0.0182, -0.0315]) * [1, 1, 1 if side == "right" else -1], side
+    )
+    assert kin.within_limits(qa)
+
+
+def test_ik_prefers_eq_1s_branch_and_reports_its_reason_when_neither_solves():
+    q = kin.standing_joints()[9:12]  # rf: the foot well in front of its yaw axis
+    p = kin.leg_fk(q, "right")
+    assert wrapped_diff(kin.leg_ik(p, "right"), q).max() < 1e-12
+    # behind the yaw axis, far enough that no branch is inside the limits
+    with pytest.raises(kin.UnreachableError, match="outside the joint limits"):
+        kin.leg_ik((-0.06, -D, -0.04), "right")
 
 
 def test_right_leg_ik_is_the_papers_eq_3a_verbatim():

@@ -29,7 +29,9 @@ IK (paper eqs 1, 2a-b and 3): with r = |(x, y)|, e = sqrt(r² - d²), c = |(e - 
 with s = +1 right, -1 left. For the right leg (3) is the paper's (3a) verbatim; for the
 left leg it is (3b)'s first term with (3a)'s f (the printed (3b) inverts neither table:
 tests/test_kinematics.py shows it). "Elbow up" (q3 <= 0) is the knee above the line
-hip-pitch to foot on both sides.
+hip-pitch to foot on both sides. (1) is one of two hip-yaw branches: with e replaced by
+-e (and e - l1 by -e - l1) the foot lies behind the yaw axis; near the hip only that
+branch is inside the joint limits, so the IK tries it where (1) fails.
 """
 
 from __future__ import annotations
@@ -304,13 +306,32 @@ def leg_ik_batch(p, side: str, elbow: str = "up", check_limits: bool = True):
 
 def _ik(p, s, es: float, check_limits: bool):
     """leg_ik_batch with s = +1 / -1 a float or an array broadcasting to p[..., 0]: all
-    six legs in one pass (the operations element by element the same as for one leg)."""
+    six legs in one pass (the operations element by element the same as for one leg).
+
+    The hip-yaw equation has two branches: the foot in front of the yaw axis (radial
+    reach rho = +e, eq 1) and behind it (rho = -e: q1 half a turn round, the femur and
+    tibia folded back over the hip). Near the hip only the second one is inside the
+    joint limits, so where the first fails it is tried too."""
     x, y, z = p[..., 0], p[..., 1], p[..., 2]
     r2 = x * x + y * y
     dead = r2 < D * D
     e = np.sqrt(np.maximum(r2 - D * D, 0.0))
-    q1 = np.arctan2(y, x) + np.arctan2(D, e)  # (1)
-    u = e - L1
+    q, reason = _ik_branch(x, y, z, e, dead, s, es, check_limits)
+    retry = reason > 1
+    if check_limits and retry.any():  # only the points the first branch refused
+        sb = np.broadcast_to(s, retry.shape)[retry]
+        qb, rb = _ik_branch(x[retry], y[retry], z[retry], -e[retry], dead[retry], sb, es, True)
+        ok_b = rb == 0  # else the first branch's reason and angles stand
+        sub_q, sub_r = q[retry], reason[retry]
+        sub_q[ok_b], sub_r[ok_b] = qb[ok_b], 0
+        q[retry], reason[retry] = sub_q, sub_r
+    return q, reason == 0, reason
+
+
+def _ik_branch(x, y, z, rho, dead, s, es: float, check_limits: bool):
+    """One hip-yaw branch of the IK, radial reach rho (+e or -e): (q, reason code)."""
+    q1 = np.arctan2(y, x) + np.arctan2(D, rho)  # (1); rho = +e is the paper's
+    u = rho - L1
     c2 = u * u + z * z
     cos3 = (c2 - L2 * L2 - L3 * L3) / (2 * L2 * L3)  # (2a)
     beyond = cos3 > 1 + _IK_EPS
@@ -326,7 +347,7 @@ def _ik(p, s, es: float, check_limits: bool):
         lim_bad = ~((q >= _LIM_LO) & (q <= _LIM_HI)).all(axis=-1) & ~geom_bad
         reason = np.where(lim_bad, 4, reason)
     q = np.where(geom_bad[..., None], np.nan, q)
-    return q, reason == 0, reason
+    return q, reason
 
 
 def _describe(p, side: str, reason_code: int, q, leg: str | None) -> UnreachableError:
@@ -362,7 +383,8 @@ def leg_ik(p, side: str, elbow: str = "up", raise_on_error: bool = True, check_l
 
     Raises UnreachableError for the first unreachable point (naming it and why); with
     ``raise_on_error=False`` returns ``(q, ok)`` like `leg_ik_batch` instead. Eq (1) takes
-    e >= 0: the solution has the foot in front of the hip-yaw axis. Elbow down (q3 >= 0)
+    e >= 0 (the foot in front of the hip-yaw axis); where that is outside the limits the
+    other branch (e < 0, the leg folded back over the hip) is the answer. Elbow down (q3 >= 0)
     is outside the knee's servo range, so it needs ``check_limits=False``.
     """
     q, ok, reason = leg_ik_batch(p, side, elbow, check_limits)
