@@ -10,9 +10,10 @@ import pytest
 from ragno.gait import PATTERNS, RIPPLE, TRIPOD, WAVE, GaitSettings, LegScheduler, min_feet_down
 from ragno.gait.engine import GaitEngine
 from ragno.gait.footing import max_lift
+from ragno.gait.heading import HeadingHold
 from ragno.gait.odometry import Odometry
 from ragno.gait.patterns import NEIGHBOURS, pattern
-from ragno.gait.posture import HeadingHold, Leveler
+from ragno.gait.posture import Leveler
 from ragno.gait.settings import ConfigError
 from ragno.gait.stride import CycleSpec, StrideLimiter, cycle_feet
 from ragno.gait.terrain import Terrain

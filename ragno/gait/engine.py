@@ -25,8 +25,9 @@ import numpy as np
 
 from ragno.gait import guard
 from ragno.gait.footing import ground_feet, max_lift, stance_at
+from ragno.gait.heading import HeadingHold, LegYawRate
 from ragno.gait.patterns import N_LEGS, GaitPattern, pattern
-from ragno.gait.posture import HeadingHold, HeightRamp, Leveler
+from ragno.gait.posture import HeightRamp, Leveler
 from ragno.gait.readings import SwitchReadings
 from ragno.gait.scheduler import LegScheduler
 from ragno.gait.settings import ConfigError, GaitSettings
@@ -85,6 +86,7 @@ class GaitEngine:
         self.height = HeightRamp(self.s.body_height)
         self.level = Leveler()
         self.heading = HeadingHold()
+        self.leg_yaw = LegYawRate()  # the stance feet's yaw rate, for the gyro's bias
         self.terrain = Terrain()
         self.feet: np.ndarray | None = None  # (6, 3) commanded, body frame
         self.sag = 0.0  # m the servos give under the weight
@@ -385,7 +387,7 @@ class GaitEngine:
         if halted:
             self._land_swings(t)
         com_l, rot_lb = self._com_level(), self.level.rot_lb
-        self._carry_stance(dt, sn.gyro_z, still, com_l, rot_lb)
+        self._carry_stance(dt, sn, contacts, still, com_l, rot_lb)
 
         if not halted:  # 4.
             resting = self.height.h < 0.5 * ROBOT.body_size[2] + BELLY_CLEARANCE
@@ -518,18 +520,22 @@ class GaitEngine:
             self.sched.cut_swing(i, t, STOP_LANDING)
             self.landing[i] = True
 
-    def _carry_stance(self, dt: float, gyro_z, still: bool, com_l, rot_lb) -> None:
+    def _carry_stance(self, dt: float, sn: Sensors, contacts, still: bool, com_l, rot_lb):
         """The body twist (with the heading hold), slowed as the governor says; the
         stance feet carried by it."""
         sched, s = self.sched, self.s
+        feet_meas = None if sn.joints is None else kinematics.feet_body(sn.joints)
+        down = ~sched.swing if contacts is None else ~sched.swing & contacts
+        leg_rate = self.leg_yaw.update(dt, feet_meas, down)
         # heading hold only while walking somewhere: stepping home it would turn the body
         wz_corr = self.heading.update(
             dt,
-            gyro_z,
+            sn.gyro_z,
             float(self.v_state[2]),
             sched.stepping and not still,
             s.heading_hold,
             s.heading_gain,
+            leg_rate,
         )
         twist = self.v_state + np.array([0.0, 0.0, wz_corr])
         stance = ~sched.swing

@@ -1,24 +1,16 @@
-"""Posture, the paper's second loop: leveling on the inclinometer, heading on the gyro, body height.
+"""Posture, the paper's second loop: leveling on the inclinometer, body height (heading: `heading`).
 
 Leveling: the inclinometer reads the body's tilt against gravity; the correction rate is
 proportional to it (with the foot-plane integration in `ragno.gait.terrain` that makes
-an I-controller: no steady tilt on a constant slope). Heading: yaw integrates the gyro
-(minus the bias it reads while the robot stands still); while stepping, a reference
-integrates the commanded yaw rate and the difference feeds back as a small extra yaw
-rate, so slip does not turn a straight walk into an arc.
+an I-controller: no steady tilt on a constant slope). The heading hold on the gyro is
+`ragno.gait.heading`.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ragno.robot.kinematics import rpy_matrix
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 class Leveler:
@@ -46,46 +38,6 @@ class Leveler:
     def rot_lb(self) -> np.ndarray:
         """3x3 level (gravity-aligned) <- body, from the measured tilt."""
         return rpy_matrix(np.array([self.tilt[0], self.tilt[1], 0.0]))
-
-
-class HeadingHold:
-    """Yaw from the integrated gyro, and the yaw-rate correction that holds the heading."""
-
-    def __init__(self, max_rate: float = 0.3, max_error: float = 0.6, bias_tau: float = 2.0):
-        self.yaw = 0.0
-        self.ref = 0.0
-        self.bias = 0.0
-        self.max_rate = max_rate
-        self.max_error = max_error
-        self.bias_tau = bias_tau
-        self.have_gyro = False
-
-    def update(
-        self,
-        dt: float,
-        gyro_z: float | None,
-        wz_cmd: float,
-        stepping: bool,
-        enabled: bool,
-        gain: float,
-    ) -> float:
-        if gyro_z is None:
-            return 0.0
-        if not stepping:
-            # Standing still the body does not turn: what the gyro reads is its bias
-            # (a MEMS gyro drifts; uncorrected, 0.005 rad/s is 3 deg in 10 s).
-            a = min(1.0, dt / self.bias_tau) if self.have_gyro else 1.0
-            self.bias += a * (gyro_z - self.bias)
-        self.have_gyro = True
-        self.yaw = _wrap(self.yaw + (gyro_z - self.bias) * dt)
-        if not (stepping and enabled):
-            self.ref = self.yaw
-            return 0.0
-        self.ref = _wrap(self.ref + wz_cmd * dt)
-        err = _wrap(self.ref - self.yaw)
-        if abs(err) > self.max_error:  # pushed or turned by hand: adopt the new heading
-            self.ref, err = self.yaw, 0.0
-        return float(np.clip(gain * err, -self.max_rate, self.max_rate))
 
 
 class HeightRamp:
