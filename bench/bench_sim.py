@@ -17,7 +17,12 @@ physics, (1/rtf_service - 1/rtf_physics) / (1/rtf_bare_mj_step): every cost and 
 network adds to the physics' rate. The goal (issue: "the service's I/O costs at most 30 %
 of the bare loop's rate") is checked on both. *_service_cpu_us_per_tick is the CPU time of
 this (the service) process a tick: with the physics process, all of it is I/O, on the
-other core.
+other core. lockstep_round_trip_us: the lockstep tick's wall time beyond the physics' own
+(publishing, the answer's way back); *_messages_per_tick: what the peer received a tick.
+`stack` (bench/stack_speed.py, skipped with --no-io): the whole stack (router, sim, gait)
+walking scenarios/walk-tripod.yaml in lockstep, its real-time factor against a bare
+mj_step loop of that model in the same run, and the tick's costs (gait, sim, messages,
+round trip).
 """
 
 from __future__ import annotations
@@ -40,7 +45,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ragno.scenario import parse_scenario  # noqa: E402
+from ragno.scenario import load_scenario, parse_scenario  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import stack_speed  # noqa: E402
 
 SCENARIO = "name: bench\nduration: 3600\n"
 CYCLE_TICKS = 50  # the scripted walk repeats every second (50 ticks)
@@ -187,6 +195,7 @@ def bench_service(seconds: float, lockstep: bool, process: bool = True) -> dict:
         f"{name}_io_us_per_tick": fig.get("io_us_per_tick", 0.0),
         f"{name}_service_cpu_us_per_tick": 1e6 * cpu / ticks,
         f"{name}_messages_received": got.get("received", 0),
+        f"{name}_messages_per_tick": round(got.get("received", 0) / ticks, 2),
         f"{name}_commands_applied": fig.get("commands_applied", 0),
         f"{name}_stale": fig.get("commands_stale", 0),
         f"{name}_timeouts": fig.get("lockstep_timeouts", 0),
@@ -306,6 +315,9 @@ def main(argv: list[str] | None = None) -> int:
         slow = 1 / out["rtf_service"] - 1 / out["rtf_physics"]
         out["service_slowdown_vs_bare"] = slow * out["rtf_bare_mj_step"]
         out["service_vs_physics"] = out["rtf_service"] / out["rtf_physics"]
+        out["lockstep_round_trip_us"] = 1e6 * 0.02 / out["rtf_lockstep"] - out["tick_us"]
+        walk = load_scenario(Path(__file__).resolve().parent.parent / "scenarios/walk-tripod.yaml")
+        out["stack"] = stack_speed.experiment_speed(walk)
     out["goal_physics_20x"] = out["rtf_physics"] >= 20.0
     if "io_cost_vs_bare" in out:
         out["goal_io_30pct"] = (

@@ -92,6 +92,11 @@ def governor(
     tau = np.clip(np.where(np.isfinite(to_lift), to_lift, LOOKAHEAD), 0.0, LOOKAHEAD) + dt
     scales = np.array([1.0, 0.75, 0.5, 0.25])
     tws = scales[:, None, None] * np.asarray(twist)[None, None, :]  # (4, 1, 3)
+    # the full speed first, alone: it usually passes, and the slower ones are not needed
+    ok = reachable(carry(feet, tws[:1], tau[None, :]))  # (1, 6)
+    m = margin(carry(feet, tws[:1], LOOKAHEAD), stance, com_l, rot_lb)
+    if np.all(ok[0][stance]) and not m[0] < floor - 1e-6:
+        return 1.0, ""
     ok = reachable(carry(feet, tws, tau[None, :]))  # (4, 6)
     m = margin(carry(feet, tws, LOOKAHEAD), stance, com_l, rot_lb)
     reason = ""
