@@ -51,6 +51,7 @@ keys:
   STATE_CONTACTS: {key: state/contacts,   type: ragno.FootContacts,    qos: batched, rate: 50,  producer: sim,     consumers: [gait, reflex, viewer, console], put: [robot], sub: all}
   STATE_IMU:      {key: state/imu,        type: ragno.Imu,             qos: batched, rate: 50,  producer: sim,     consumers: [gait, viewer], put: [robot], sub: all}
   STATE_ODOM:     {key: state/odometry,   type: ragno.BodyPose,        qos: state,   rate: 50,  producer: gait,    consumers: [planner, viewer, console], put: [gait], sub: all}
+  STATE_POSE:     {key: state/pose,       type: ragno.BodyPose,        qos: state,   rate: 10,  producer: vision,  consumers: [planner, viewer, console], put: [vision], sub: all}
   TRUTH_POSE:     {key: truth/pose,       type: ragno.BodyPose,        qos: data,    rate: 50,  producer: sim,     consumers: [evaluation, viewer, console], put: [sim, hil], sub: all}
   SIM_CLOCK:      {key: sim/clock,        type: ragno.Clock,           qos: state,   rate: 50,  producer: sim,     consumers: [gait, planner, console], put: [sim, hil], sub: all}
   GAIT_PHASE:     {key: gait/phase,       type: ragno.GaitPhase,       qos: batched, rate: 50,  producer: gait,    consumers: [reflex, viewer, console], put: [gait], sub: all}

@@ -15,6 +15,7 @@ POLICY = {
     'STATE_CONTACTS': ('state/contacts', 'data', ('sim', 'bridge', 'hil'), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),
     'STATE_IMU': ('state/imu', 'data', ('sim', 'bridge', 'hil'), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),
     'STATE_ODOM': ('state/odometry', 'data', ('gait',), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),
+    'STATE_POSE': ('state/pose', 'data', ('vision',), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),
     'TRUTH_POSE': ('truth/pose', 'data', ('sim', 'hil'), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),
     'SIM_CLOCK': ('sim/clock', 'data', ('sim', 'hil'), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),
     'GAIT_PHASE': ('gait/phase', 'data', ('gait',), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),

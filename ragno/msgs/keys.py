@@ -19,6 +19,7 @@ STATE_JOINTS = KeySpec('STATE_JOINTS', 'state/joints', 'ragno.JointState', QOS_B
 STATE_CONTACTS = KeySpec('STATE_CONTACTS', 'state/contacts', 'ragno.FootContacts', QOS_BATCHED, 50.0, 'sim', ('gait', 'reflex', 'viewer', 'console'), 65536)
 STATE_IMU = KeySpec('STATE_IMU', 'state/imu', 'ragno.Imu', QOS_BATCHED, 50.0, 'sim', ('gait', 'viewer'), 65536)
 STATE_ODOM = KeySpec('STATE_ODOM', 'state/odometry', 'ragno.BodyPose', QOS_STATE, 50.0, 'gait', ('planner', 'viewer', 'console'), 65536)
+STATE_POSE = KeySpec('STATE_POSE', 'state/pose', 'ragno.BodyPose', QOS_STATE, 10.0, 'vision', ('planner', 'viewer', 'console'), 65536)
 TRUTH_POSE = KeySpec('TRUTH_POSE', 'truth/pose', 'ragno.BodyPose', QOS_DATA, 50.0, 'sim', ('evaluation', 'viewer', 'console'), 65536)
 SIM_CLOCK = KeySpec('SIM_CLOCK', 'sim/clock', 'ragno.Clock', QOS_STATE, 50.0, 'sim', ('gait', 'planner', 'console'), 65536)
 GAIT_PHASE = KeySpec('GAIT_PHASE', 'gait/phase', 'ragno.GaitPhase', QOS_BATCHED, 50.0, 'gait', ('reflex', 'viewer', 'console'), 65536)
@@ -33,5 +34,5 @@ LOG = KeySpec('LOG', 'log/{service}', 'foxglove.Log', QOS_DATA, 0.0, 'any', ('re
 ALIVE = KeySpec('ALIVE', 'alive/{service}', 'liveliness', QOS_DATA, 0.0, 'any', ('launcher', 'console'), 65536)
 PARAMS = KeySpec('PARAMS', 'params/{service}', 'queryable', QOS_COMMAND, 0.0, 'any', ('cli',), 65536)
 
-ALL = (CMD_JOINTS, CMD_VELOCITY, CMD_PATH, CMD_GAIT, STATE_JOINTS, STATE_CONTACTS, STATE_IMU, STATE_ODOM, TRUTH_POSE, SIM_CLOCK, GAIT_PHASE, REFLEX_EVENTS, CAMERA_IMAGE, OBSTACLES, MAP, LOCKSTEP_ACK, PATH, HEALTH, LOG, ALIVE, PARAMS,)
+ALL = (CMD_JOINTS, CMD_VELOCITY, CMD_PATH, CMD_GAIT, STATE_JOINTS, STATE_CONTACTS, STATE_IMU, STATE_ODOM, STATE_POSE, TRUTH_POSE, SIM_CLOCK, GAIT_PHASE, REFLEX_EVENTS, CAMERA_IMAGE, OBSTACLES, MAP, LOCKSTEP_ACK, PATH, HEALTH, LOG, ALIVE, PARAMS,)
 BY_NAME = {k.name: k for k in ALL}

@@ -28,6 +28,7 @@ CORNER_SPACING_PX = 4
 LK_WINDOW = (15, 15)
 LK_LEVELS = 2
 LK_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 20, 0.03)
+BORDER_PX = 6  # tracks this close to the image's sides or bottom are dropped
 MAX_FB_ERROR_PX = 0.5  # forward-backward tracking error that rejects a track
 MIN_RAY_DOWN = 0.05  # rays flatter than this (sin of depression) do not meet the floor usefully
 RANSAC_TOL_M = 0.006  # ground-plane residual that makes an inlier
@@ -203,6 +204,16 @@ class GroundVO:
         )
         return None if pts is None else pts.astype(np.float32)
 
+    def _inside(self, px: np.ndarray) -> np.ndarray:
+        """Pixels away from the border: a corner leaving the image is tracked short."""
+        m = BORDER_PX
+        return (
+            (px[:, 0] >= m)
+            & (px[:, 0] < self.cam.width - m)
+            & (px[:, 1] >= 0)
+            & (px[:, 1] < self.cam.height - m)
+        )
+
     def _increment(self, prev, cur) -> Increment | None:
         g0, f0 = prev
         g1, f1 = cur
@@ -215,7 +226,7 @@ class GroundVO:
         fb = np.linalg.norm((back - pts0).reshape(-1, 2), axis=1)
         good = (st1.ravel() == 1) & (st0.ravel() == 1) & (fb < MAX_FB_ERROR_PX)
         a_px, b_px = pts0.reshape(-1, 2)[good], pts1.reshape(-1, 2)[good]
-        inside = (b_px[:, 1] >= 0) & (b_px[:, 1] < self.cam.height)
+        inside = self._inside(a_px) & self._inside(b_px)
         a_px, b_px = a_px[inside], b_px[inside]
         a, ok_a = self.cam.ground_points(a_px.astype(float), f0.height, f0.roll, f0.pitch)
         b, ok_b = self.cam.ground_points(b_px.astype(float), f1.height, f1.roll, f1.pitch)

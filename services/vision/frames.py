@@ -62,11 +62,19 @@ class FrameAnalyser:
         self.frames = 0
         self.bad_frames = 0
 
-    def obstacles(self, msg: CompressedImage, params: DetectParams) -> Obstacles | None:
-        """The frame's obstacles, stamped with its time; None if it does not decode."""
+    def decode(self, msg: CompressedImage) -> np.ndarray | None:
+        """The frame's BGR pixels; None (counted) if it does not decode."""
         img = cv2.imdecode(np.frombuffer(msg.data, np.uint8), cv2.IMREAD_COLOR)
         if img is None:
             self.bad_frames += 1
+        return img
+
+    def obstacles(
+        self, msg: CompressedImage, params: DetectParams, img: np.ndarray | None = None
+    ) -> Obstacles | None:
+        """The frame's obstacles, stamped with its time; None if it does not decode."""
+        img = self.decode(msg) if img is None else img
+        if img is None:
             return None
         h, w = img.shape[:2]
         cam = self.models.setdefault((w, h), camera_model(w, h))

@@ -1,13 +1,17 @@
-"""The vision service (layer 2): camera/image -> vision/obstacles (distance, bearing, free way).
+"""The vision service (layer 2): camera/image -> vision/obstacles (distance, bearing, free way),
+and the visual odometry fused with the legs and the gyro -> state/pose.
 
-Each frame is analysed as it comes (`frames.py`; the detection itself is `detect.py`).
+Each frame is analysed as it comes (`frames.py`; the detection itself is `detect.py`), and
+its floor's motion moves the fused pose on (`pose.py`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 from ragno.services.vision.frames import FrameAnalyser, detect_params
+from ragno.services.vision.pose import PoseTracker
 
 from ragno.config import Settings, param
 from ragno.msgs import CompressedImage, LockstepAck, keys
@@ -24,6 +28,7 @@ class VisionSettings(Settings):
     lockstep: bool = param(
         False, help="acknowledge each frame on sim/ack (the lockstep sim waits for it)"
     )
+    pose: bool = param(True, help="visual odometry fused with state/odometry into state/pose")
 
 
 def main(cfg: VisionSettings, opts: NodeOptions) -> int:
@@ -33,24 +38,48 @@ def main(cfg: VisionSettings, opts: NodeOptions) -> int:
         analyser = FrameAnalyser()
         node.add_stat("frames", lambda: analyser.frames)
         node.add_stat("bad_frames", lambda: analyser.bad_frames)
+        tracker = _PosePublisher(node) if cfg.pose else None
 
         def on_image(msg: CompressedImage) -> None:
-            out = analyser.obstacles(msg, detect_params(node.params))
-            if out is None:
+            img = analyser.decode(msg)
+            if img is None:
                 node.log.warning(
                     "camera frame %d bytes (%s) does not decode", len(msg.data), msg.format
                 )
                 return
+            out = analyser.obstacles(msg, detect_params(node.params), img)
             pub.put(out)
             if ack is not None:
                 # After the obstacles: the sim steps past this frame only once they are out.
                 done = LockstepAck(party="vision", until=0.0)
                 done.header.stamp.CopyFrom(out.header.stamp)
                 ack.put(done)
+            if tracker is not None:
+                # The pose waits for the frame's odometry, stamped, so it needs no lockstep.
+                t = msg.timestamp.ToNanoseconds() * 1e-9
+                tracker.put(tracker.poses.frame(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), t))
 
         node.subscribe(keys.CAMERA_IMAGE, on_image)
         node.spin()
     return 0
+
+
+class _PosePublisher:
+    """The tracker and the publisher of its poses."""
+
+    def __init__(self, node: Node):
+        self.poses = PoseTracker()
+        self.pub = node.publisher(keys.STATE_POSE)
+        node.add_stat("pose_frames", lambda: self.poses.fusion.frames if self.poses.fusion else 0)
+        node.add_stat("vo_used", lambda: self.poses.fusion.vo_used if self.poses.fusion else 0)
+        node.subscribe(keys.STATE_JOINTS, self.poses.on_joints)
+        node.subscribe(keys.STATE_CONTACTS, self.poses.on_contacts)
+        node.subscribe(keys.GAIT_PHASE, self.poses.on_phase)
+        node.subscribe(keys.STATE_ODOM, lambda m: self.put(self.poses.on_odometry(m)))
+
+    def put(self, poses) -> None:
+        for p in poses:
+            self.pub.put(p)
 
 
 register, run = entry("vision", VisionSettings, main)
