@@ -25,10 +25,12 @@ from ragno.robot.kinematics import rpy_matrix
 MAX_CORNERS = 160  # features sought per frame
 CORNER_QUALITY = 0.01  # of the strongest corner's response
 CORNER_SPACING_PX = 4
-LK_WINDOW = (15, 15)
+# A larger window pulls a match short as the floor's perspective stretches the patch
+# (15 px: -2 %, 21 px: -3 % of a step on the rendered floor); a smaller one is noisier.
+LK_WINDOW = (11, 11)
 LK_LEVELS = 2
 LK_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 20, 0.03)
-BORDER_PX = 6  # tracks this close to the image's sides or bottom are dropped
+BORDER_PX = 4  # tracks this close to the image's sides or bottom are dropped
 MAX_FB_ERROR_PX = 0.5  # forward-backward tracking error that rejects a track
 MIN_RAY_DOWN = 0.05  # rays flatter than this (sin of depression) do not meet the floor usefully
 RANSAC_TOL_M = 0.006  # ground-plane residual that makes an inlier
@@ -228,6 +230,8 @@ class GroundVO:
         a_px, b_px = pts0.reshape(-1, 2)[good], pts1.reshape(-1, 2)[good]
         inside = self._inside(a_px) & self._inside(b_px)
         a_px, b_px = a_px[inside], b_px[inside]
+        if len(b_px) < MIN_INLIERS:
+            return None
         a, ok_a = self.cam.ground_points(a_px.astype(float), f0.height, f0.roll, f0.pitch)
         b, ok_b = self.cam.ground_points(b_px.astype(float), f1.height, f1.roll, f1.pitch)
         ok = ok_a & ok_b & (a[:, 0] < self.max_range + 0.3)
