@@ -5,11 +5,13 @@ Measured in one run, on one scenario's model:
   in_process        the lockstep tick without Zenoh: SimEngine, the tick's state as wire
                     bytes, decoded and validated as the gait service does, the gait engine
                     stepped on it, its command encoded, decoded, applied, stepped. Per tick
-                    (ms, p50/p99): gait engine, sim (apply + physics), messages (encode +
-                    decode of the tick's 5 state and 2 gait messages), and its rtf;
+                    (CPU ms, p50/p99): gait engine, sim (apply + physics), messages (encode
+                    + decode of the tick's 5 state and 2 gait messages); its rtf on the wall
+                    clock and on that CPU time (cpu_rtf: what an idle core would give);
   stack_rtf         `ragno run --lockstep` of the scenario (router, sim, gait as processes);
   round_trip_ms     the stack's wall time a tick beyond the in-process CPU of the same tick:
-                    what the processes, Zenoh and the router add;
+                    what the processes, Zenoh and the router add (and, on a loaded host,
+                    the waits for a core);
   limiter           the stride limiter per new command (nothing cached), p50/p99 over a walk
                     whose command changes every tick (speed and turn rate), wall and CPU.
 Wall-clock figures move with the machine's load: `load_1min` is reported beside them.
@@ -77,8 +79,10 @@ def in_process(sc) -> dict:
     timeline = [ev for ev in sc.timeline if ev.velocity is not None]
     ticks = int(round(sc.duration / sim.period))
     gait_ms, sim_ms, msg_ms = [], [], []
-    clock = time.perf_counter
-    t_all = clock()
+    # CPU time of this thread: on a shared host the wall clock also holds the waits for
+    # a core, which are not the tick's cost
+    clock = time.thread_time
+    t_all = time.perf_counter()
     for k in range(1, ticks + 1):
         t0 = clock()
         state.fill(sim, vec, True, 0.0)
@@ -108,11 +112,12 @@ def in_process(sc) -> dict:
         gait_ms.append(1e3 * (t2 - t1))
         msg_ms.append(1e3 * (t1 - t0 + t3 - t2))
         sim_ms.append(1e3 * (t4 - t3))
-    wall = clock() - t_all
+    wall = time.perf_counter() - t_all
     return {
         "ticks": ticks,
         "rtf": round(ticks * sim.period / wall, 2),
-        "cpu_ms_per_tick": round(1e3 * wall / ticks, 3),
+        "cpu_rtf": round(ticks * sim.period / (1e-3 * sum(gait_ms + sim_ms + msg_ms)), 2),
+        "cpu_ms_per_tick": round(float(np.mean(gait_ms) + np.mean(sim_ms) + np.mean(msg_ms)), 3),
         "gait_tick_ms_p50": _pct(gait_ms, 50),
         "gait_tick_ms_p99": _pct(gait_ms, 99),
         "gait_tick_ms_mean": round(float(np.mean(gait_ms)), 3),
