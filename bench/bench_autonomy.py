@@ -10,6 +10,8 @@ gait's odometry, the figures come from the sim's ground truth:
 
   success      the robot (truth) ends within 0.10 m of the goal
   touches      fields where the footprint's clearance to a box it cannot climb was <= 0
+  failures     by cause: "odometry" (the planner stopped where its odometry put the goal,
+               more than 0.10 m from the true goal), other (blocked, out of time)
   time         sim time to the goal
   path ratio   distance walked / the shortest free path (truth, same clearance)
   odometry     |odometry - truth| at the end
@@ -47,6 +49,9 @@ BOXES = (3, 6)  # boxes per field
 KEEP_OFF_M = 0.55  # no box this near the start or the goal
 DURATION_PER_M = 22.0  # sim s of run per metre to the goal (then it counts as failed)
 MAX_TRIES = 200  # fields drawn to find one with a free way
+# A failed field ending this near where its odometry error would put the goal is the
+# odometry's failure (the planner stopped at the goal it believed in).
+ODOMETRY_SLACK_M = 0.05
 
 
 def _box(rng: random.Random, gx: float, gy: float) -> dict:
@@ -147,16 +152,17 @@ def run_field(field: dict, lockstep: bool, tmp: Path) -> dict:
         try:
             m = run_scenario(sc, lockstep=lockstep, profiles=["vision"], log=log)
         except Exception as exc:  # noqa: BLE001 - a stack that fails is a failed field
-            return {"seed": field["seed"], "error": str(exc), "success": False}
-    tall = [o for o, b in zip(m.get("obstacles", []), field["boxes"], strict=True)]
+            return {"seed": field["seed"], "error": str(exc), "success": False, "failure": "error"}
     touches = [
         o["min_clearance_m"]
-        for o, b in zip(tall, field["boxes"], strict=True)
+        for o, b in zip(m.get("obstacles", []), field["boxes"], strict=True)
         if b["height"] > CLIMBABLE_M
     ]
+    success = bool(m.get("goal_reached"))
     return {
         "seed": field["seed"],
-        "success": bool(m.get("goal_reached")),
+        "success": success,
+        "failure": None if success else _failure(m),
         "touched": any(c <= 0.0 for c in touches),
         "min_clearance_m": min(touches) if touches else None,
         "time_to_goal_s": m.get("time_to_goal_s"),
@@ -168,6 +174,14 @@ def run_field(field: dict, lockstep: bool, tmp: Path) -> dict:
         "rtf": m.get("rtf"),
         "wall_s": round(time.monotonic() - t0, 1),
     }
+
+
+def _failure(m: dict) -> str:
+    """Why a field failed: the planner stopped where its odometry put the goal, or not."""
+    gd, oe = m.get("goal_distance_m"), m.get("odometry_error_m")
+    if gd is not None and oe is not None and gd <= oe + ODOMETRY_SLACK_M:
+        return "odometry"  # the planner thought it was there
+    return "short"  # stopped elsewhere: blocked, or out of time
 
 
 def _median(xs):
@@ -186,6 +200,8 @@ def summary(results: list[dict], lockstep: bool) -> dict:
         "fields": n,
         "success_rate": round(rate, 3),
         "touches": touches,
+        "failures_odometry": sum(1 for r in results if r.get("failure") == "odometry"),
+        "failures_other": sum(1 for r in results if r.get("failure") not in (None, "odometry")),
         "time_to_goal_s_median": _median(r["time_to_goal_s"] for r in ok),
         "path_ratio_median": _median(r["path_ratio"] for r in ok),
         "path_ratio_max": max((r["path_ratio"] for r in ok), default=None),
@@ -226,6 +242,8 @@ def main(argv: list[str] | None = None) -> int:
                 + (f", {r['time_to_goal_s']} s" if r.get("time_to_goal_s") else "")
                 + (", TOUCHED" if r.get("touched") else "")
                 + (f", path x{r['path_ratio']}" if "path_ratio" in r else "")
+                + (f", odometry off {r['odometry_error_m']} m" if r.get("odometry_error_m") else "")
+                + (f" (failure: {r['failure']})" if r.get("failure") else "")
                 + (f" ({r['error']})" if "error" in r else ""),
                 file=sys.stderr,
                 flush=True,
@@ -242,6 +260,8 @@ def main(argv: list[str] | None = None) -> int:
         for k in (
             "success_rate",
             "touches",
+            "failures_odometry",
+            "failures_other",
             "time_to_goal_s_median",
             "path_ratio_median",
             "path_ratio_max",

@@ -67,15 +67,19 @@ def camera_edges(pose, boxes, cols=64):
 
 
 def _blocked_grid(boxes, points=((0, 0), (4, 0))):
+    """A map whose cells inside the (convex, counter-clockwise) boxes are occupied."""
     g = OccupancyGrid.around(list(points))
+    res = g.p.resolution
+    xs, ys = np.meshgrid(
+        g.origin[0] + (np.arange(g.width) + 0.5) * res,
+        g.origin[1] + (np.arange(g.height) + 0.5) * res,
+    )
     for poly, height in boxes:
-        xs = np.arange(g.width) * g.p.resolution + g.origin[0] + g.p.resolution / 2
-        ys = np.arange(g.height) * g.p.resolution + g.origin[1] + g.p.resolution / 2
-        for r, yy in enumerate(ys):
-            for cc, xx in enumerate(xs):
-                if polygon_distance(poly, [(xx, yy)]) == 0.0:
-                    g.logodds[r, cc] = 3.0
-                    g.tallest[r, cc] = height
+        inside = np.ones(xs.shape, bool)
+        for (ax, ay), (bx, by) in zip(poly, poly[1:] + poly[:1], strict=True):
+            inside &= (bx - ax) * (ys - ay) - (by - ay) * (xs - ax) >= 0
+        g.logodds[inside] = 3.0
+        g.tallest[inside] = height
     return g
 
 

@@ -56,7 +56,12 @@ def two_lockstep_runs(tmp_path_factory):
     return [_run("scenarios/obstacle-avoid.yaml", tmp, f"run{k}") for k in (1, 2)]
 
 
+# A run takes 40-50 s of wall time on a quiet 2-core host, several minutes on a loaded one.
+RUN_TIMEOUT_S = 2000
+
+
 @pytest.mark.slow
+@pytest.mark.timeout(RUN_TIMEOUT_S)
 def test_walks_around_the_box_to_the_goal(two_lockstep_runs):
     m, out, wall = two_lockstep_runs[0]
     assert m["goal_reached"], (m, out[-4000:])
@@ -76,6 +81,7 @@ def test_walks_around_the_box_to_the_goal(two_lockstep_runs):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(RUN_TIMEOUT_S)
 def test_two_lockstep_runs_walk_the_same_path(two_lockstep_runs):
     """Vision and the planner tick on sim time and the sim waits for them: the same run."""
     (a, _, _), (b, _, _) = two_lockstep_runs
@@ -84,6 +90,7 @@ def test_two_lockstep_runs_walk_the_same_path(two_lockstep_runs):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(RUN_TIMEOUT_S)
 def test_two_waypoints_past_two_boxes_one_turned(tmp_path):
     """Issue 13's case: the robot touched the first box and stalled 1.6 m from the goal."""
     m, out, wall = _run("scenarios/two-boxes.yaml", tmp_path, "two-boxes")
