@@ -82,8 +82,32 @@ def test_sim_camera_sees_the_step(start_service, zsession, robot_name, tmp_path)
         lambda s: got.append(codec.decode(keys.OBSTACLES, s.payload.to_bytes())),
     )
     assert wait_until(lambda: any(m.obstacles for m in got), 30), sim.output() + vis.output()
-    ob = [m for m in got if m.obstacles][-1].obstacles[0]
+    last = [m for m in got if m.obstacles][-1]
+    ob = last.obstacles[0]
     assert abs(ob.x - 0.40) < 0.05 and abs(ob.bearing) < 0.15, ob
+    # The free-space edge, column by column: the step's face straight ahead, 0.4 m away.
+    mid = len(last.edge_x) // 2
+    assert len(last.edge_x) == 160 and last.edge_hit[mid], last
+    assert abs(last.edge_x[mid] - 0.40) < 0.05 and abs(last.edge_y[mid]) < 0.02
+    assert 0.0 < last.near_range < 0.2
     sub.undeclare()
     assert vis.terminate()[0] == 0
     assert sim.terminate()[0] == 0
+
+
+def test_the_floor_memory_keeps_a_tone_the_strip_no_longer_shows():
+    """On one square of a checkerboard the strip shows one tone; the other stays floor."""
+    from ragno.services.vision.detect import FLOOR_MEMORY_FRAMES, FloorMemory, floor_mask
+
+    p = DetectParams()
+    img = np.full((120, 160, 3), (90, 100, 110), np.uint8)  # dark floor everywhere
+    img[40:90] = (160, 170, 180)  # a band of the light tone, above the strip
+    assert floor_mask(img, p)[60].any()  # alone, the light tone is an obstacle
+    mem = FloorMemory(p.threshold / 2)
+    both = img.copy()
+    both[110:, :80] = (160, 170, 180)  # an earlier frame's strip showed both tones
+    floor_mask(both, p, mem)
+    assert not floor_mask(img, p, mem)[60].any()
+    for _ in range(FLOOR_MEMORY_FRAMES):
+        floor_mask(img, p, mem)
+    assert floor_mask(img, p, mem)[60].any()  # forgotten once unseen for long
