@@ -23,6 +23,7 @@ shortest free path on the true map (the ratio above).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import random
@@ -210,6 +211,7 @@ def summary(results: list[dict], lockstep: bool) -> dict:
             (r["odometry_error_m"] for r in results if r.get("odometry_error_m") is not None),
             default=None,
         ),
+        "rtf_median": _median(r.get("rtf") for r in results),
         "goal_success": goal,
         "goal_met": rate >= goal and (touches == 0 or not lockstep),
         "runs": results,
@@ -225,13 +227,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--jobs", type=int, default=1, help="fields run at once, each its own stack (default 1)"
     )
+    ap.add_argument("--keep", metavar="DIR", help="keep each field's scenario and service log here")
     args = ap.parse_args(argv)
     if args.fields < 1 or args.jobs < 1:
         ap.error("--fields and --jobs must be at least 1")
     lockstep = not args.realtime
     fields = [make_field(args.seed + k) for k in range(args.fields)]
     done: list[dict] = []
-    with tempfile.TemporaryDirectory(prefix="ragno-bench-autonomy-") as d:
+    keep = Path(args.keep) if args.keep else None
+    if keep is not None:
+        keep.mkdir(parents=True, exist_ok=True)
+    with (
+        contextlib.nullcontext(str(keep))
+        if keep
+        else tempfile.TemporaryDirectory(prefix="ragno-bench-autonomy-")
+    ) as d:
 
         def one(field):
             r = run_field(field, lockstep, Path(d))
@@ -267,6 +277,7 @@ def main(argv: list[str] | None = None) -> int:
             "path_ratio_max",
             "odometry_error_m_median",
             "odometry_error_m_max",
+            "rtf_median",
         ):
             print(f"  {k:26s} {out[k]}")
         print(f"  goal (>= {out['goal_success']:.0%}, no touch in lockstep): {out['goal_met']}")
