@@ -250,9 +250,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--walk-s", type=float, default=120.0, help="sim s of the flat walk (120)")
     ap.add_argument("--no-walks", action="store_true", help="accuracy only (no stack runs)")
     ap.add_argument("--no-accuracy", action="store_true", help="the walks only")
+    ap.add_argument(
+        "--walks",
+        default=",".join(WALKS),
+        help=f"comma-separated, of {', '.join(WALKS)} (default all)",
+    )
     args = ap.parse_args(argv)
     if args.walk_s <= 5:
         ap.error("--walk-s must be more than 5 s")
+    walk_names = [w.strip() for w in args.walks.split(",") if w.strip()]
+    unknown = [w for w in walk_names if w not in WALKS]
+    if unknown:
+        ap.error(f"unknown walk {', '.join(unknown)}; known: {', '.join(WALKS)}")
     t0 = time.monotonic()
     out: dict = {"mode": "realtime" if args.realtime else "lockstep"}
 
@@ -265,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_walks:
         walks = []
         with tempfile.TemporaryDirectory() as d, open(Path(d) / "services.log", "w") as log:
-            for name in WALKS:
+            for name in walk_names:
                 secs = args.walk_s if name == "flat_turns" else min(args.walk_s, 30.0)
                 print(f"vision: {name} walk, {secs:g} s sim ...", file=sys.stderr, flush=True)
                 walks.append(false_positives(name, secs, args.realtime, log))
@@ -276,8 +285,9 @@ def main(argv: list[str] | None = None) -> int:
         out["goals"]["distance_error_le_5pct"] = (
             out["accuracy"]["max_abs_distance_error_pct"] <= GOAL_DISTANCE_PCT
         )
-    if "walks" in out:
-        out["goals"]["no_false_obstacle_flat"] = out["walks"][0]["false_sightings"] == 0
+    flat = [w for w in out.get("walks", []) if w["walk"] == "flat_turns"]
+    if flat:
+        out["goals"]["no_false_obstacle_flat"] = flat[0]["false_sightings"] == 0
     out["wall_s"] = round(time.monotonic() - t0, 1)
     if args.json:
         print(json.dumps(out))
