@@ -142,3 +142,46 @@ def test_fusion_learns_the_legs_scale_and_the_gyro_bias():
     assert fused_err < 0.01 * walked, (fused_err, legs_err)
     assert fusion.scale.value == pytest.approx(1 / 0.95, rel=0.03)
     assert fusion.bias.value == pytest.approx(0.01, abs=0.003)
+
+
+def _state(t: float, x: float):
+    """The robot's messages of one tick: standing feet, all switches closed, odometry at x."""
+    from ragno.msgs import BodyPose, FootContacts, GaitPhase, JointState, LegPhase
+
+    msgs = [
+        JointState(position=list(kinematics.standing_joints())),
+        FootContacts(contact=[True] * 6),
+        GaitPhase(legs=[LegPhase(swing=False) for _ in range(6)]),
+        BodyPose(x=x, z=ROBOT.body_height, source="odometry"),
+    ]
+    for m in msgs:
+        m.header.stamp.FromNanoseconds(int(round(t * 1e9)))
+    return msgs
+
+
+def _feed(order: str):
+    """Ten frames and their ticks' state to a PoseTracker; `order`: frames before their
+    odometry ("frames_first") or after it; returns the poses (t, x)."""
+    from ragno.services.vision.pose import PoseTracker
+
+    tr, out = PoseTracker(), []
+    gray = np.full((120, 160), 128, np.uint8)  # no floor texture: legs + gyro only
+    for k in range(1, 11):
+        t = 0.1 * k
+        joints, contacts, phase, odom = _state(t, 0.01 * k)
+        if order == "frames_first":
+            out += tr.frame(gray, t)
+        tr.on_joints(joints)
+        tr.on_contacts(contacts)
+        tr.on_phase(phase)
+        out += tr.on_odometry(odom)
+        if order != "frames_first":
+            out += tr.frame(gray, t)
+    return [(round(p.header.stamp.ToNanoseconds() * 1e-9, 3), round(p.x, 9)) for p in out]
+
+
+def test_the_fused_pose_depends_on_the_stamps_not_the_arrival_order():
+    first, after = _feed("frames_first"), _feed("odometry_first")
+    assert first == after
+    assert len(first) == 10
+    assert first[-1] == (1.0, pytest.approx(0.1))  # the legs' 10 cm, no camera fit
