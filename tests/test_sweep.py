@@ -256,3 +256,30 @@ def test_ray_sweep_gives_the_same_table_as_the_local_one(local_sweep, tmp_path):
     remote = read_rows(tmp_path / "ray")
     assert [x["case"] for x in remote] == [x["case"] for x in local]
     assert differences(local, remote) == []
+
+
+def test_plots_per_gait_and_per_category(tmp_path):
+    from ragno.experiment import sweep_plot
+
+    rows = [
+        {
+            "case": f"c{i}",
+            "status": "ok",
+            "gait": g,
+            "friction": f,
+            "leveling": lv,
+            "steady_speed_mps": 0.1 * f + (0.05 if g == "tripod" else 0.0),
+        }
+        for i, (g, f, lv) in enumerate(
+            (g, f, lv) for g in ("tripod", "wave") for f in (0.2, 1.0) for lv in (True, False)
+        )
+    ]
+    rows.append({"case": "x", "status": "failed", "gait": "wave", "friction": 0.6})
+    params = ["gait", "friction", "leveling"]
+    assert sweep_plot.numeric_params(rows, params) == ["friction"]
+    assert sweep_plot.series_key(rows, params) == "gait"
+    assert sweep_plot.series_key(rows, ["friction", "leveling"]) == "leveling"
+    files = sweep_plot.plot_all(rows, params, ("steady_speed_mps", "max_tilt_deg"), tmp_path)
+    # no tilt in any row: only the speed plot, and the overview
+    assert [f.name for f in files] == ["overview.png", "steady_speed_mps-vs-friction.png"]
+    assert all(f.stat().st_size > 3000 for f in files)

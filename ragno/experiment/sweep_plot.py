@@ -1,5 +1,8 @@
 """The sweep's plots: each metric against each swept parameter, one colour per gait (PNG).
 
+The colours are the gait when it is swept, else the first other swept parameter that is
+not a number (`gait.leveling`, ...), else the gait each case ended with.
+
 matplotlib is the optional extra `sweep` (`pip install 'ragno[sweep]'`); without it the
 sweep writes its table and says that it drew no plot.
 """
@@ -34,8 +37,15 @@ def numeric_params(rows: list[dict], params: list[str]) -> list[str]:
     return out
 
 
+def series_key(rows: list[dict], params: list[str]) -> str | None:
+    """The parameter the colours stand for (None: the gait each case ended with)."""
+    numeric = numeric_params(rows, params)
+    cats = [p for p in params if p not in numeric and len({str(r.get(p)) for r in rows}) > 1]
+    return "gait" if "gait" in cats else (cats[0] if cats else None)
+
+
 def _series(rows: list[dict], param: str, metric: str, gait_key: str | None):
-    """{gait: [(x, y), ...]} over the cases that finished with this metric."""
+    """{colour label: [(x, y), ...]} over the cases that finished with this metric."""
     out = defaultdict(list)
     for r in rows:
         x, y = r.get(param), r.get(metric)
@@ -43,8 +53,11 @@ def _series(rows: list[dict], param: str, metric: str, gait_key: str | None):
             continue
         if x is None or not math.isfinite(float(y)):
             continue
-        gait = (r.get(gait_key) if gait_key else None) or r.get("final_gait") or "all"
-        out[str(gait)].append((float(x), float(y)))
+        if gait_key in (None, "gait"):
+            label = str((r.get(gait_key) if gait_key else None) or r.get("final_gait") or "all")
+        else:
+            label = f"{gait_key}={r.get(gait_key)}"
+        out[label].append((float(x), float(y)))
     return out
 
 
@@ -74,7 +87,7 @@ def plot_all(rows: list[dict], params: list[str], metrics: tuple[str, ...], out_
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    gait_key = "gait" if "gait" in params else None
+    gait_key = series_key(rows, params)
     xs = numeric_params(rows, params)
     metrics = tuple(m for m in metrics if any(isinstance(r.get(m), int | float) for r in rows))
     if not xs or not metrics:
