@@ -169,9 +169,10 @@ cases:
   - {{speed: 0.1, friction: 0.5}}
   - {{speed: 0.1, gait: wave}}
 {extra}"""
-# A case that cannot end within the timeout (600 s of sim): recorded, the sweep goes on.
-LONG = "  - {speed: 0.1, duration: 600}\n"
-TIMEOUT_S = 20
+# A case that cannot end within the timeout (an hour of sim): recorded, the sweep goes on.
+# The timeout covers the sim's start too, which takes tens of seconds on a loaded machine.
+LONG = "  - {speed: 0.1, duration: 3600}\n"
+TIMEOUT_S = 60
 
 
 def _sweep(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
