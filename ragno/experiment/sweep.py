@@ -100,6 +100,7 @@ def run_sweep(
     timeout = timeout if timeout is not None else spec.timeout
     t0 = time.monotonic()
     done_now: set[str] = set()
+    _end_cut_line(out_dir / RESULTS)
     with open(out_dir / RESULTS, "a") as results:
 
         def on_done(case: Case, row: dict) -> None:
@@ -130,6 +131,15 @@ def run_sweep(
     result = SweepResult(out_dir, rows, len(done_now), wall, files, note)
     _summary(spec, result, ray_address, workers)
     return result
+
+
+def _end_cut_line(path: Path) -> None:
+    """A line cut short by a kill gets its newline, so the next row is a line of its own."""
+    if path.is_file() and path.stat().st_size:
+        with open(path, "rb+") as f:
+            f.seek(-1, os.SEEK_END)
+            if f.read(1) != b"\n":
+                f.write(b"\n")
 
 
 def default_workers() -> int:
