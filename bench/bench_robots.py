@@ -97,9 +97,13 @@ class Robot:
         self.sim_time = 0.0
         self.commands = 0
 
-    def pids(self) -> set[int]:
-        roots = [self.stack.pid(s) for s in ("gait", "reflex", "sim")]
+    def pids(self, services=("gait", "reflex", "sim")) -> set[int]:
+        roots = [self.stack.pid(s) for s in services]
         return _descendants([p for p in roots if p])
+
+    def cpu_by_service(self) -> dict[str, float]:
+        """CPU s of each service with its children (the sim's physics process)."""
+        return {s: sum(map(_cpu_s, self.pids((s,)))) for s in ("sim", "gait", "reflex")}
 
     def on_clock(self, m) -> None:
         with self.lock:
@@ -190,9 +194,9 @@ def lockstep_cost(port: int, window: float, tmp: Path, log) -> dict:
         subs = _subscribe(session, robot)
         _walk(session, robot)
         time.sleep(WARMUP_S)
-        a = robot.sample()
+        a, sa = robot.sample(), robot.cpu_by_service()
         time.sleep(window)
-        b = robot.sample()
+        b, sb = robot.sample(), robot.cpu_by_service()
     finally:
         for s in subs:
             s.undeclare()
@@ -205,6 +209,9 @@ def lockstep_cost(port: int, window: float, tmp: Path, log) -> dict:
         "rtf": round((b[3] - a[3]) / (b[0] - a[0]), 3),
         "cpu_ms_per_tick": round(1000 * per_tick, 3),
         "cores_at_50hz": round(per_tick * RATE_HZ, 3),
+        "cpu_ms_per_tick_by_service": {
+            k: round(1000 * (sb[k] - sa[k]) / max(ticks, 1.0), 3) for k in sa
+        },
         "robots_per_machine_estimate": int((os.cpu_count() or 1) // (per_tick * RATE_HZ))
         if per_tick > 0
         else None,

@@ -16,13 +16,23 @@ from pathlib import Path
 from local_stack import free_port
 
 START_S = 120.0  # a head on a loaded 2-core machine takes 10-40 s
+# Ray gives its raylet a fixed 30 s to register with the GCS; on a machine loaded past
+# ~30 runnable processes that can run out, and the head exits: started again.
+ATTEMPTS = 3
+RAY = str(Path(sys.executable).with_name("ray"))
 
 
 class RayHead:
     def __init__(self, num_cpus: int = 2):
-        self.port = free_port()
+        self.num_cpus = num_cpus
         # Short: Ray's unix sockets live under it (a socket path is at most 107 bytes).
         self.tmp = Path(tempfile.mkdtemp(prefix="ragno-ray-", dir="/tmp"))
+        self.log = self.tmp / "head.log"
+        self.proc: subprocess.Popen | None = None
+        self.address = ""
+
+    def _launch(self) -> None:
+        port = free_port()
         ports = {
             "--node-manager-port": free_port(),
             "--object-manager-port": free_port(),
@@ -32,32 +42,40 @@ class RayHead:
             "--metrics-export-port": free_port(),
             "--runtime-env-agent-port": free_port(),
         }
-        ray = Path(sys.executable).with_name("ray")
-        cmd = [str(ray), "start", "--head", "--block", "--node-ip-address", "127.0.0.1"]
-        cmd += ["--port", str(self.port), "--num-cpus", str(num_cpus)]
+        cmd = [RAY, "start", "--head", "--block", "--node-ip-address", "127.0.0.1"]
+        cmd += ["--port", str(port), "--num-cpus", str(self.num_cpus)]
         cmd += ["--include-dashboard=false", "--disable-usage-stats", "--temp-dir", str(self.tmp)]
         for k, v in ports.items():
             cmd += [k, str(v)]
-        self.log = self.tmp / "head.log"
         self.proc = subprocess.Popen(
-            cmd, stdout=open(self.log, "w"), stderr=subprocess.STDOUT, start_new_session=True
+            cmd, stdout=open(self.log, "a"), stderr=subprocess.STDOUT, start_new_session=True
         )
-        self.address = f"127.0.0.1:{self.port}"
+        self.address = f"127.0.0.1:{port}"
 
-    def wait_ready(self) -> None:
+    def start(self) -> RayHead:
         """Until a driver can connect (a `ray status` probe answers)."""
-        deadline = time.monotonic() + START_S
-        status = [str(Path(sys.executable).with_name("ray")), "status", "--address", self.address]
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"ray start exited: {self.log.read_text()[-2000:]}")
-            r = subprocess.run(status, capture_output=True, text=True, timeout=60)
-            if r.returncode == 0 and "CPU" in r.stdout:
-                return
-            time.sleep(2)
+        for _ in range(ATTEMPTS):
+            self._launch()
+            if self._wait_ready():
+                return self
+            self._kill()
         raise RuntimeError(f"the Ray head did not come up: {self.log.read_text()[-2000:]}")
 
-    def stop(self) -> None:
+    def _wait_ready(self) -> bool:
+        deadline = time.monotonic() + START_S
+        status = [RAY, "status", "--address", self.address]
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                return False
+            r = subprocess.run(status, capture_output=True, text=True, timeout=60)
+            if r.returncode == 0 and "CPU" in r.stdout:
+                return True
+            time.sleep(2)
+        return False
+
+    def _kill(self) -> None:
+        if self.proc is None:
+            return
         for sig in (signal.SIGTERM, signal.SIGKILL):
             try:
                 os.killpg(self.proc.pid, sig)
@@ -73,4 +91,7 @@ class RayHead:
             os.killpg(self.proc.pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
+
+    def stop(self) -> None:
+        self._kill()
         shutil.rmtree(self.tmp, ignore_errors=True)

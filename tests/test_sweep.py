@@ -246,7 +246,7 @@ def test_ray_sweep_gives_the_same_table_as_the_local_one(local_sweep, tmp_path):
     (d / "spec-ray.yaml").write_text(SWEEP.format(timeout=TIMEOUT_S, extra=""))
     head = RayHead(num_cpus=2)
     try:
-        head.wait_ready()
+        head.start()
         r = _sweep(str(d / "spec-ray.yaml"), "--out", str(tmp_path / "ray"), "--ray", head.address)
     finally:
         head.stop()
