@@ -66,6 +66,7 @@ class Everything:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # three lockstep walks; minutes on a loaded 2-core machine
 def test_two_robots_on_one_router_never_cross(tmp_path):
     a_sc, b_sc = _scenario(tmp_path, FORWARD), _scenario(tmp_path, SIDEWAYS)
     a, b = f"ra{uuid.uuid4().hex[:6]}", f"rb{uuid.uuid4().hex[:6]}"

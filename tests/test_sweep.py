@@ -190,7 +190,12 @@ def local_sweep(tmp_path_factory):
     return d, r
 
 
+# A whole sweep takes minutes on a loaded 2-core machine, a Ray head up to a few more.
+SWEEP_TEST_TIMEOUT_S = 1200
+
+
 @pytest.mark.slow
+@pytest.mark.timeout(SWEEP_TEST_TIMEOUT_S)
 def test_local_sweep_records_each_case_and_goes_on_past_a_hung_one(local_sweep):
     d, r = local_sweep
     assert r.returncode == 1, r.stderr[-3000:]  # one case timed out
@@ -217,6 +222,7 @@ def test_local_sweep_records_each_case_and_goes_on_past_a_hung_one(local_sweep):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(SWEEP_TEST_TIMEOUT_S)
 def test_resume_runs_only_the_missing_case_and_lockstep_repeats_it(local_sweep, tmp_path):
     d, _ = local_sweep
     out = tmp_path / "out"
@@ -238,6 +244,7 @@ def test_resume_runs_only_the_missing_case_and_lockstep_repeats_it(local_sweep, 
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(SWEEP_TEST_TIMEOUT_S)
 def test_ray_sweep_gives_the_same_table_as_the_local_one(local_sweep, tmp_path):
     pytest.importorskip("ray", reason="the extra `cluster` (make test installs it)")
     from ray_cluster import RayHead
