@@ -15,11 +15,12 @@ from pathlib import Path
 
 from local_stack import free_port
 
-START_S = 120.0  # a head on a loaded 2-core machine takes 10-40 s
+START_S = 300.0  # a head on a loaded 2-core machine takes 10 s to minutes
 # Ray gives its raylet a fixed 30 s to register with the GCS; on a machine loaded past
 # ~30 runnable processes that can run out, and the head exits: started again.
 ATTEMPTS = 3
 RAY = str(Path(sys.executable).with_name("ray"))
+READY = "Ray runtime started."
 
 
 class RayHead:
@@ -47,13 +48,14 @@ class RayHead:
         cmd += ["--include-dashboard=false", "--disable-usage-stats", "--temp-dir", str(self.tmp)]
         for k, v in ports.items():
             cmd += [k, str(v)]
+        self.log.write_text("")  # READY is looked for in this attempt's output only
         self.proc = subprocess.Popen(
             cmd, stdout=open(self.log, "a"), stderr=subprocess.STDOUT, start_new_session=True
         )
         self.address = f"127.0.0.1:{port}"
 
     def start(self) -> RayHead:
-        """Until a driver can connect (a `ray status` probe answers)."""
+        """Start the head; returns once a driver can connect to `address`."""
         for _ in range(ATTEMPTS):
             self._launch()
             if self._wait_ready():
@@ -62,15 +64,15 @@ class RayHead:
         raise RuntimeError(f"the Ray head did not come up: {self.log.read_text()[-2000:]}")
 
     def _wait_ready(self) -> bool:
+        """`ray start` says so once its GCS and raylet are up (a `ray status` probe, a
+        Python process importing Ray, itself took over a minute at a load average of 45)."""
         deadline = time.monotonic() + START_S
-        status = [RAY, "status", "--address", self.address]
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
                 return False
-            r = subprocess.run(status, capture_output=True, text=True, timeout=60)
-            if r.returncode == 0 and "CPU" in r.stdout:
+            if READY in self.log.read_text(errors="replace"):
                 return True
-            time.sleep(2)
+            time.sleep(1)
         return False
 
     def _kill(self) -> None:
