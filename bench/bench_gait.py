@@ -212,7 +212,8 @@ def _print_speed(out: dict, as_json: bool) -> int:
     for g, r in sp["limiter"].items():
         print(
             f"stride limiter per new command ({g}, {r['commands']}, {r['clamped']} clamped): "
-            f"p50 {r['ms_p50']:.2f} ms, p99 {r['ms_p99']:.2f} ms"
+            f"p50 {r['ms_p50']:.2f} ms, p99 {r['ms_p99']:.2f} ms (CPU {r['cpu_ms_p50']:.2f} / "
+            f"{r['cpu_ms_p99']:.2f} ms; load {r['load_1min']})"
         )
     return 0
 
