@@ -524,7 +524,7 @@ class GaitEngine:
         """The body twist (with the heading hold), slowed as the governor says; the
         stance feet carried by it."""
         sched, s = self.sched, self.s
-        feet_meas = None if sn.joints is None else kinematics.feet_body(sn.joints)
+        feet_meas = None if sn.joints is None else sn.feet_body()
         down = ~sched.swing if contacts is None else ~sched.swing & contacts
         leg_rate = self.leg_yaw.update(dt, feet_meas, down)
         # heading hold only while walking somewhere: stepping home it would turn the body
