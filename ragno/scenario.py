@@ -25,7 +25,7 @@ from typing import Any
 
 import yaml
 
-GAIT_TYPES = ("tripod", "wave", "ripple")
+GAIT_TYPES = ("tripod", "wave", "ripple", "auto")  # auto: chosen by the ground
 ACTIONS = ("walk", "stand", "sit", "stop")
 TERRAIN_KINDS = ("flat", "slope", "steps", "rough", "holes")
 OBSTACLE_KINDS = ("box",)

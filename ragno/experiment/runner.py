@@ -113,6 +113,7 @@ def _messages(sc: Scenario):
         "tripod": GaitType.GAIT_TRIPOD,
         "wave": GaitType.GAIT_WAVE,
         "ripple": GaitType.GAIT_RIPPLE,
+        "auto": GaitType.GAIT_AUTO,
     }
     actions = {
         "walk": GaitCommand.ACTION_WALK,

@@ -31,7 +31,15 @@ from ragno.gait.posture import HeightRamp, Leveler
 from ragno.gait.readings import SwitchReadings
 from ragno.gait.scheduler import LegScheduler
 from ragno.gait.settings import ConfigError, GaitSettings
-from ragno.gait.strategy import ContactWatch, Strategy, StrategyPolicy
+from ragno.gait.strategy import (
+    AUTO,
+    BODY,
+    ContactWatch,
+    GroundWatch,
+    Strategy,
+    StrategyPolicy,
+    base_gait,
+)
 from ragno.gait.stride import CycleSpec, StrideLimit, StrideLimiter
 from ragno.gait.terrain import Terrain
 from ragno.gait.tick import SWING_MODE_FROM, Sensors, Tick, hold_tick, leg_modes, mode_name
@@ -81,7 +89,7 @@ class GaitEngine:
         self.s = settings or GaitSettings()
         self.check(self.s)
         self.limiter = self._make_limiter(self.s)
-        pat = pattern(self.s.gait)
+        pat = pattern(base_gait(self.s.gait))
         self.sched = LegScheduler(pat, self._duty(pat, self.s), self.s.period(pat.name))
         self.height = HeightRamp(self.s.body_height)
         self.level = Leveler()
@@ -109,6 +117,7 @@ class GaitEngine:
         self.recovering = False  # re-placing feet found off neutral
         self.policy = StrategyPolicy(self.s)  # gait strategy on reflex events
         self.watch = ContactWatch(early_from=SWING_MODE_FROM)
+        self.ground = GroundWatch()  # gait auto: the body's signals of irregular ground
         self.readings = SwitchReadings()
         self.strat: Strategy = self.policy.strategy(self.s.gait, self.s.step_height)
         self._neutral_key: bytes | None = None  # neutral_points, lift_heights: cached
@@ -198,7 +207,8 @@ class GaitEngine:
         return self.policy.observe(t, leg, kind)
 
     def _strategy(self, t: float, dt: float, contacts) -> list[str]:
-        """Own foot-switch events into the policy, and the walk at its caution level."""
+        """Own foot-switch events (and in gait auto the body's) into the policy, and the
+        walk at its caution level."""
         out = []
         sched = self.sched
         seen = self.readings.new_swing_progress() if self.s.strategy_source != "reflex" else None
@@ -206,6 +216,13 @@ class GaitEngine:
             for leg, kind, detail in self.watch.update(*seen, contacts):
                 if self.policy.observe(t, leg, kind):
                     out.append(f"{LEG_NAMES[leg]} {kind} contact ({detail})")
+        if self.s.gait == AUTO and sched.stepping:
+            slope = math.atan(math.hypot(*self.terrain.plane[1:]))
+            for kind, detail in self.ground.update(
+                dt, self.level.tilt, slope, math.radians(self.s.level_max_deg)
+            ):
+                if self.policy.observe(t, BODY, kind):
+                    out.append(f"{kind} ({detail})")
         why = self.policy.update(t, dt, sched.period, sched.stepping)
         if why is None:
             return out

@@ -10,10 +10,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from ragno.config import ConfigError, Settings, param
-from ragno.gait.strategy import SOURCES
+from ragno.gait.strategy import AUTO, SOURCES
 from ragno.robot.geometry import ROBOT
 
 GAITS = ("tripod", "ripple", "wave")
+GAIT_CHOICES = GAITS + (AUTO,)  # auto: tripod, or a more stable one on irregular ground
 
 
 @dataclass
@@ -25,7 +26,11 @@ class GaitSettings(Settings):
         False,
         help="answer the sim's lockstep clock only (also switched on by the first lockstep Clock)",
     )
-    gait: str = param("tripod", choices=GAITS, help="gait at start")
+    gait: str = param(
+        "tripod",
+        choices=GAIT_CHOICES,
+        help="gait at start; auto: tripod on smooth ground, ripple or wave on irregular ground",
+    )
     step_height: float = param(0.015, min=0.005, max=0.05, help="foot lift, m")
     stride: float = param(
         0.09, min=0.0, max=0.14, help="maximum stride length (stance travel of a foot), m"
@@ -103,6 +108,14 @@ class GaitSettings(Settings):
         return float(getattr(self, f"{gait}_duty"))
 
 
+def _one_gait(key: str, gait: str) -> None:
+    if gait == AUTO:
+        raise ConfigError(
+            f"{key} with gait auto: a cycle period or duty factor is one gait's; "
+            "set tripod_period, ripple_duty, ... instead"
+        )
+
+
 def changes_from_gait_params(params: Any, gait: str) -> dict[str, Any]:
     """Settings changes from a ragno.msgs.GaitParams (set fields only) for `gait`."""
     out: dict[str, Any] = {}
@@ -110,8 +123,10 @@ def changes_from_gait_params(params: Any, gait: str) -> dict[str, Any]:
         if params.HasField(name):
             out[name] = getattr(params, name)
     if params.HasField("cycle_period"):
+        _one_gait("cycle_period", gait)
         out[f"{gait}_period"] = params.cycle_period
     if params.HasField("duty_factor"):
+        _one_gait("duty_factor", gait)
         out[f"{gait}_duty"] = params.duty_factor
     return out
 
@@ -121,8 +136,10 @@ def changes_from_scenario(params: dict[str, Any], gait: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in params.items():
         if k == "cycle_period":
+            _one_gait(k, gait)
             out[f"{gait}_period"] = v
         elif k == "duty_factor":
+            _one_gait(k, gait)
             out[f"{gait}_duty"] = v
         else:
             out[k] = v
@@ -131,6 +148,7 @@ def changes_from_scenario(params: dict[str, Any], gait: str) -> dict[str, Any]:
 
 __all__ = [
     "GAITS",
+    "GAIT_CHOICES",
     "ConfigError",
     "GaitSettings",
     "changes_from_gait_params",

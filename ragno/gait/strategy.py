@@ -26,6 +26,18 @@ deterministic (time passed in):
   step height raised by k x `strategy_step_gain` and the commanded speed scaled by
   `strategy_speed_scale`^k. Switching `strategy` off returns to level 0 at once.
 
+* Gait `auto` (the paper's layer 1 choosing the gait by the ground): tripod on flat,
+  smooth ground, and the same levels up to wave (`AUTO_MAX_LEVEL`) when the ground is
+  irregular, whatever `strategy` says. Besides the contact events (an early contact is a
+  foothold higher than planned, a missed one lower: the ground's irregularity where the
+  feet meet it), `GroundWatch` turns two body signals into events: BODY_MOTION, the
+  filtered inclinometer (the leveler's) more than `AUTO_ROCK_DEG` off its 1 s mean (the
+  body pitched and rolled by the footholds under it: on flat ground a tripod walk stays
+  within 1.1 deg, on 5 cm rough ground it passes 1.4 deg one tick in 20; the raw
+  accelerometer is not used, its foot impacts reach 8 deg on flat ground), and INCLINE, a support
+  plane steeper than `level_max_deg` (the body can no longer be leveled, so its centre
+  of mass shifts towards the downhill feet). Clean cycles bring it back towards tripod.
+
 The gait change itself goes through the scheduler's online switch and the engine's
 stability guard (`ragno.gait.scheduler`, `ragno.gait.guard`), so the support margin stays
 positive through it like through any commanded switch.
@@ -44,9 +56,16 @@ from ragno.robot.geometry import LEG_NAMES
 N_LEGS = 6
 EARLY = "early"
 MISSED = "missed"
-KINDS = (EARLY, MISSED)
+BODY_MOTION = "body-motion"
+INCLINE = "incline"
+KINDS = (EARLY, MISSED, BODY_MOTION, INCLINE)
+BODY = -1  # the "leg" of the body's events
 SOURCES = ("reflex", "contacts", "both")
 ORDER = ("tripod", "ripple", "wave")  # more stable to the right
+AUTO = "auto"  # the gait chosen by the ground: tripod, up to wave
+AUTO_MAX_LEVEL = len(ORDER) - 1
+AUTO_ROCK_DEG = 1.3  # deg the filtered inclinometer is off its 1 s mean: the body rocks
+ROCK_TAU = 1.0  # s, that mean's time constant
 STEP_HEIGHT_MAX = 0.05  # m, the step_height setting's maximum
 DEDUP_S = 0.3  # s: one event per leg and kind within this
 
@@ -143,6 +162,38 @@ class ContactWatch:
         return out
 
 
+def base_gait(gait: str) -> str:
+    """The gait walked at caution level 0: `auto` starts from tripod."""
+    return ORDER[0] if gait == AUTO else gait
+
+
+class GroundWatch:
+    """The body's signals of irregular ground for gait `auto`: rocking and an incline the
+    leveling cannot take (module doc), fed once a tick with the inclinometer."""
+
+    def __init__(self):
+        self.mean: np.ndarray | None = None  # (roll, pitch), rad: the slow tilt
+
+    def update(self, dt: float, tilt, slope: float, level_max: float) -> list[tuple[str, str]]:
+        """(kind, detail) events. tilt: (roll, pitch) read now (None: no inclinometer);
+        slope: the support plane's inclination, rad; level_max: the leveling's limit."""
+        out = []
+        if slope > level_max:
+            out.append(
+                (INCLINE, f"ground {math.degrees(slope):.1f} deg > {math.degrees(level_max):.0f}")
+            )
+        if tilt is None:
+            return out
+        tilt = np.asarray(tilt, dtype=float)
+        if self.mean is None:
+            self.mean = tilt.copy()
+        self.mean += min(1.0, dt / ROCK_TAU) * (tilt - self.mean)
+        rock = math.degrees(float(np.max(np.abs(tilt - self.mean))))
+        if rock > AUTO_ROCK_DEG:
+            out.append((BODY_MOTION, f"body rocks {rock:.1f} deg"))
+        return out
+
+
 class StrategyPolicy:
     """Caution level from the reflex events; see the module doc. `s`: the GaitSettings
     (its strategy_* fields are read at every call, so online changes apply at once)."""
@@ -162,10 +213,10 @@ class StrategyPolicy:
         or the same leg and kind within DEDUP_S: one contact seen twice)."""
         if kind not in KINDS:
             raise ValueError(f"unknown reflex event kind {kind!r}; known: {', '.join(KINDS)}")
-        if not 0 <= leg < N_LEGS:
+        if not (0 <= leg < N_LEGS or (leg == BODY and kind in (BODY_MOTION, INCLINE))):
             raise ValueError(f"leg {leg} out of range 0..{N_LEGS - 1}")
         last = self._last.get((leg, kind), -math.inf)
-        if not self.s.strategy or t - last < DEDUP_S:
+        if not self.active or t - last < DEDUP_S:
             return False
         self._last[(leg, kind)] = t
         self.events.append((t, leg, kind))
@@ -173,26 +224,38 @@ class StrategyPolicy:
         self.counted += 1
         return True
 
+    @property
+    def active(self) -> bool:
+        """Events count: the strategy is on, or the gait is `auto`."""
+        return bool(self.s.strategy) or self.s.gait == AUTO
+
+    @property
+    def max_level(self) -> int:
+        return AUTO_MAX_LEVEL if self.s.gait == AUTO else int(self.s.strategy_max_level)
+
     def update(self, t: float, dt: float, period: float, stepping: bool) -> str | None:
         """Advance to t (dt since the last call; period: the present gait cycle, s).
         Returns the reason when the level changed, else None."""
         s = self.s
-        if not s.strategy:
+        if not self.active:
             self.events.clear()
             if self.level:
                 return self._set(0, "strategy switched off: the commanded gait")
             return None
         while self.events and self.events[0][0] < t - s.strategy_window:
             self.events.popleft()
-        if len(self.events) >= s.strategy_events and self.level < s.strategy_max_level:
-            what = ", ".join(f"{LEG_NAMES[leg]} {kind}" for _, leg, kind in self.events)
+        if len(self.events) >= s.strategy_events and self.level < self.max_level:
+            what = ", ".join(
+                f"{'body' if leg == BODY else LEG_NAMES[leg]} {kind}"
+                for _, leg, kind in self.events
+            )
             self.events.clear()
             return self._set(
                 self.level + 1,
-                f"{s.strategy_events} contact events within {s.strategy_window:g} s: {what}",
+                f"{s.strategy_events} ground events within {s.strategy_window:g} s: {what}",
             )
-        if self.level > s.strategy_max_level:
-            return self._set(s.strategy_max_level, "strategy_max_level lowered")
+        if self.level > self.max_level:
+            return self._set(self.max_level, "strategy_max_level lowered")
         if stepping and period > 0:
             self.clean += dt / period
         if self.level and self.clean >= s.strategy_clean_cycles:
@@ -210,7 +273,7 @@ class StrategyPolicy:
     def strategy(self, gait: str, step_height: float) -> Strategy:
         """The walk at the present level for the commanded gait and step height."""
         k = self.level
-        g = ORDER[min(ORDER.index(gait) + k, len(ORDER) - 1)]
+        g = ORDER[min(ORDER.index(base_gait(gait)) + k, len(ORDER) - 1)]
         h = min(STEP_HEIGHT_MAX, step_height + k * self.s.strategy_step_gain)
         return Strategy(
             k, g, h, float(self.s.strategy_speed_scale) ** k, self.reason, max(1.0, h / step_height)
@@ -218,12 +281,18 @@ class StrategyPolicy:
 
 
 __all__ = [
+    "AUTO",
+    "BODY",
+    "BODY_MOTION",
     "EARLY",
+    "INCLINE",
     "KINDS",
     "MISSED",
     "ORDER",
     "SOURCES",
     "ContactWatch",
+    "GroundWatch",
     "Strategy",
     "StrategyPolicy",
+    "base_gait",
 ]

@@ -25,7 +25,7 @@ _sym_db = _symbol_database.Default()
 from google.protobuf import timestamp_pb2 as google_dot_protobuf_dot_timestamp__pb2
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x17ragno/msgs/common.proto\x12\x05ragno\x1a\x1fgoogle/protobuf/timestamp.proto\"R\n\x06Header\x12)\n\x05stamp\x18\x01 \x01(\x0b\x32\x1a.google.protobuf.Timestamp\x12\x0b\n\x03seq\x18\x02 \x01(\x04\x12\x10\n\x08\x66rame_id\x18\x03 \x01(\t*Q\n\x08GaitType\x12\x14\n\x10GAIT_UNSPECIFIED\x10\x00\x12\x0f\n\x0bGAIT_TRIPOD\x10\x01\x12\r\n\tGAIT_WAVE\x10\x02\x12\x0f\n\x0bGAIT_RIPPLE\x10\x03*H\n\x07LegMode\x12\x13\n\x0fLEG_MODE_STANCE\x10\x00\x12\x12\n\x0eLEG_MODE_SWING\x10\x01\x12\x14\n\x10LEG_MODE_RELEASE\x10\x02\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x17ragno/msgs/common.proto\x12\x05ragno\x1a\x1fgoogle/protobuf/timestamp.proto\"R\n\x06Header\x12)\n\x05stamp\x18\x01 \x01(\x0b\x32\x1a.google.protobuf.Timestamp\x12\x0b\n\x03seq\x18\x02 \x01(\x04\x12\x10\n\x08\x66rame_id\x18\x03 \x01(\t*`\n\x08GaitType\x12\x14\n\x10GAIT_UNSPECIFIED\x10\x00\x12\x0f\n\x0bGAIT_TRIPOD\x10\x01\x12\r\n\tGAIT_WAVE\x10\x02\x12\x0f\n\x0bGAIT_RIPPLE\x10\x03\x12\r\n\tGAIT_AUTO\x10\x04*H\n\x07LegMode\x12\x13\n\x0fLEG_MODE_STANCE\x10\x00\x12\x12\n\x0eLEG_MODE_SWING\x10\x01\x12\x14\n\x10LEG_MODE_RELEASE\x10\x02\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
@@ -33,9 +33,9 @@ _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'ragno.msgs.common_pb2', _gl
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
   _globals['_GAITTYPE']._serialized_start=151
-  _globals['_GAITTYPE']._serialized_end=232
-  _globals['_LEGMODE']._serialized_start=234
-  _globals['_LEGMODE']._serialized_end=306
+  _globals['_GAITTYPE']._serialized_end=247
+  _globals['_LEGMODE']._serialized_start=249
+  _globals['_LEGMODE']._serialized_end=321
   _globals['_HEADER']._serialized_start=67
   _globals['_HEADER']._serialized_end=149
 # @@protoc_insertion_point(module_scope)

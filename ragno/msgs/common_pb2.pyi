@@ -15,6 +15,7 @@ class GaitType(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     GAIT_TRIPOD: _ClassVar[GaitType]
     GAIT_WAVE: _ClassVar[GaitType]
     GAIT_RIPPLE: _ClassVar[GaitType]
+    GAIT_AUTO: _ClassVar[GaitType]
 
 class LegMode(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
@@ -25,6 +26,7 @@ GAIT_UNSPECIFIED: GaitType
 GAIT_TRIPOD: GaitType
 GAIT_WAVE: GaitType
 GAIT_RIPPLE: GaitType
+GAIT_AUTO: GaitType
 LEG_MODE_STANCE: LegMode
 LEG_MODE_SWING: LegMode
 LEG_MODE_RELEASE: LegMode

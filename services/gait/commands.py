@@ -15,7 +15,7 @@ import queue
 from ragno.config import ConfigError
 from ragno.gait import GaitEngine, GaitSettings, pattern
 from ragno.gait.settings import changes_from_gait_params
-from ragno.gait.strategy import EARLY, MISSED
+from ragno.gait.strategy import AUTO, EARLY, MISSED
 from ragno.msgs import GaitCommand, GaitType, ReflexEvent, keys
 from ragno.msgs.stamps import stamp_s
 from ragno.runtime.node import Node
@@ -148,7 +148,10 @@ class Commands:
         self.engine.set_velocity(*v)
 
     def _gait(self, msg: GaitCommand) -> None:
-        gait = None if msg.gait == GaitType.GAIT_UNSPECIFIED else pattern(msg.gait).name
+        if msg.gait == GaitType.GAIT_AUTO:
+            gait = AUTO
+        else:
+            gait = None if msg.gait == GaitType.GAIT_UNSPECIFIED else pattern(msg.gait).name
         changes = {}
         if msg.HasField("params"):
             changes = changes_from_gait_params(msg.params, gait or self.engine.s.gait)
