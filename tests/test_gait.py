@@ -10,7 +10,7 @@ import pytest
 from ragno.gait import PATTERNS, RIPPLE, TRIPOD, WAVE, GaitSettings, LegScheduler, min_feet_down
 from ragno.gait.engine import GaitEngine
 from ragno.gait.footing import max_lift
-from ragno.gait.heading import HeadingHold
+from ragno.gait.heading import HeadingHold, LegYawRate
 from ragno.gait.odometry import Odometry
 from ragno.gait.patterns import NEIGHBOURS, pattern
 from ragno.gait.posture import Leveler
@@ -230,6 +230,39 @@ def test_heading_hold_counters_drift_and_learns_the_gyro_bias():
     for _ in range(50):  # walking, the body turns left by itself
         corr = hh.update(0.02, 0.005 + 0.1, 0.0, stepping=True, enabled=True, gain=1.5)
     assert corr < 0
+
+
+def test_heading_hold_learns_the_bias_walking_from_the_first_tick():
+    # never stood: the bias comes from the gyro minus the stance feet's yaw rate
+    hh, legs = HeadingHold(), LegYawRate()
+    rng = np.random.default_rng(4)
+    feet, true_rate, bias = NEUTRAL.copy(), 0.02, 0.005
+    for _ in range(1500):
+        feet = carry(feet, (0.05, 0.0, true_rate), 0.02)  # the body turns at true_rate
+        rate = legs.update(0.02, feet, np.ones(6, bool))
+        gyro = true_rate + bias + rng.normal(0.0, 0.003)
+        hh.update(0.02, gyro, true_rate, stepping=True, enabled=True, gain=1.5, leg_rate=rate)
+    assert rate == pytest.approx(true_rate, abs=1e-9)
+    assert hh.bias == pytest.approx(bias, abs=5e-4)
+    # fewer than three feet down at both readings: no rate
+    assert legs.update(0.02, feet, np.array([1, 1, 0, 0, 0, 0], bool)) is None
+    # a standstill's samples weigh 20 times a walking one's
+    hh2 = HeadingHold()
+    for _ in range(50):
+        hh2.update(0.02, 0.005, 0.0, stepping=False, enabled=True, gain=1.5)
+    for _ in range(50):
+        hh2.update(0.02, 0.005, 0.0, stepping=True, enabled=True, gain=1.5, leg_rate=0.02)
+    assert hh2.bias == pytest.approx(0.005 - 0.02 * 2.5 / 52.5, abs=2e-5)
+
+
+def test_heading_hold_integral_removes_a_steady_turn():
+    # the gait turns the body by itself at 0.01 rad/s; proportional alone would leave
+    # 0.01 / 1.5 rad of error, the integral takes it to zero
+    hh, corr = HeadingHold(), 0.0
+    hh.update(0.02, 0.0, 0.0, stepping=False, enabled=True, gain=1.5)  # bias 0
+    for _ in range(1500):
+        corr = hh.update(0.02, 0.01 + corr, 0.0, stepping=True, enabled=True, gain=1.5)
+    assert abs(hh.yaw) < 2e-4 and corr == pytest.approx(-0.01, abs=2e-4)
 
 
 def test_odometry_from_stance_feet():

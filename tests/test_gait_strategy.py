@@ -9,7 +9,16 @@ from test_gait_walk import check_walk
 
 from ragno.config import ConfigError
 from ragno.gait import GaitSettings
-from ragno.gait.strategy import EARLY, MISSED, ContactWatch, StrategyPolicy
+from ragno.gait.strategy import (
+    BODY,
+    BODY_MOTION,
+    EARLY,
+    INCLINE,
+    MISSED,
+    ContactWatch,
+    GroundWatch,
+    StrategyPolicy,
+)
 
 
 def policy(**kw) -> StrategyPolicy:
@@ -177,3 +186,73 @@ def test_engine_ignores_events_with_the_strategy_off_or_other_source():
     for changes in ({"strategy": False}, {"strategy_source": "contacts"}):
         kw = _walk_with_events(GaitSettings().updated(changes), until=4.0)
         assert set(kw.record().gait) == {"tripod"} and kw.eng.policy.level == 0
+
+
+# ------------------------------------------------------------------------ gait auto
+def test_auto_climbs_the_ladder_to_wave_on_body_events_and_comes_back():
+    p = policy(gait="auto", strategy=False, strategy_events=3, strategy_clean_cycles=2.0)
+    assert p.strategy("auto", 0.015).gait == "tripod"  # level 0 of auto: tripod
+    for k, t in enumerate((0.0, 0.4, 0.8)):
+        assert p.observe(t, BODY, BODY_MOTION), k  # counted with the strategy off
+    why = p.update(0.8, 0.02, 0.7, True)
+    assert p.level == 1 and "3 ground events" in why and "body body-motion" in why
+    for t in (1.2, 1.6, 2.0):
+        p.observe(t, BODY, INCLINE)
+    p.update(2.0, 0.02, 0.7, True)
+    assert p.level == 2 and p.strategy("auto", 0.015).gait == "wave"
+    for t in (2.4, 2.8, 3.2):  # no level beyond wave
+        p.observe(t, 0, MISSED)
+    assert p.update(3.2, 0.02, 0.7, True) is None and p.level == 2
+    t = 3.2
+    while p.level and t < 30:  # smooth ground again: clean cycles bring it back
+        t += 0.02
+        p.update(t, 0.02, 0.7, True)
+    assert p.level == 0 and p.strategy("auto", 0.015).gait == "tripod"
+    # a commanded gait caps at strategy_max_level, and its body events are refused
+    q = policy(strategy_max_level=1)
+    with pytest.raises(ValueError, match="leg -1"):
+        q.observe(0.0, BODY, EARLY)
+    assert q.max_level == 1 and p.max_level == 2
+
+
+def test_ground_watch_rocking_and_incline():
+    gw = GroundWatch()
+    level = np.radians(12.0)
+    for _ in range(100):  # a steady tilt is no rocking, a moderate slope no incline
+        assert gw.update(0.02, (0.02, -0.03), np.radians(10.0), level) == []
+    ev = gw.update(0.02, (0.02 + np.radians(2.0), -0.03), np.radians(10.0), level)
+    assert [k for k, _ in ev] == [BODY_MOTION] and "rocks 2.0 deg" in ev[0][1]
+    ev = gw.update(0.02, None, np.radians(14.0), level)
+    assert [k for k, _ in ev] == [INCLINE] and "14.0 deg > 12" in ev[0][1]
+
+
+def test_auto_in_settings_scenarios_and_gait_params():
+    from ragno.gait.engine import GaitEngine
+    from ragno.gait.settings import changes_from_scenario
+    from ragno.scenario import parse_scenario
+
+    eng = GaitEngine(GaitSettings(gait="auto"))
+    assert eng.sched.pattern.name == "tripod" and eng.strat.gait == "tripod"
+    eng.command(gait="wave")
+    eng.step(0.0)
+    assert eng.sched.pattern.name == "wave"
+    eng.command(gait="auto")
+    eng.step(0.02)
+    assert eng.strat.gait == "tripod"
+    with pytest.raises(ConfigError, match="cycle_period with gait auto"):
+        changes_from_scenario({"cycle_period": 1.0}, "auto")
+    sc = parse_scenario(
+        "name: a\nterrain: {kind: flat}\ngait: {type: auto, step_height: 0.02}\nduration: 1\n"
+    )
+    assert sc.gait.type == "auto"
+    with pytest.raises(ConfigError, match="gait"):
+        GaitSettings().updated({"gait": "gallop"}, source="test")
+
+
+def test_auto_walks_tripod_on_flat_ground_with_no_events():
+    kw = KinematicWalk(GaitSettings(gait="auto"))
+    kw.step({"velocity": (0.12, 0.0, 0.0)})
+    for _ in range(300):
+        kw.step(None)
+    rec = kw.record()
+    assert set(rec.gait) == {"tripod"} and kw.eng.policy.level == 0

@@ -249,10 +249,11 @@ class StrategyPolicy:
                 f"{'body' if leg == BODY else LEG_NAMES[leg]} {kind}"
                 for _, leg, kind in self.events
             )
+            label = "contact" if all(k in (EARLY, MISSED) for _, _, k in self.events) else "ground"
             self.events.clear()
             return self._set(
                 self.level + 1,
-                f"{s.strategy_events} ground events within {s.strategy_window:g} s: {what}",
+                f"{s.strategy_events} {label} events within {s.strategy_window:g} s: {what}",
             )
         if self.level > self.max_level:
             return self._set(self.max_level, "strategy_max_level lowered")
