@@ -24,6 +24,8 @@ import struct
 import numpy as np
 
 from ragno.gait import guard
+from ragno.gait.climbing import BUMP_FROM, OVER_REMAINING, ClimbingMixin
+from ragno.gait.foothold import Footholds, StepOver
 from ragno.gait.footing import ground_feet, max_lift, stance_at
 from ragno.gait.heading import HeadingHold, LegYawRate
 from ragno.gait.patterns import N_LEGS, GaitPattern, pattern
@@ -44,6 +46,7 @@ from ragno.gait.stride import CycleSpec, StrideLimit, StrideLimiter
 from ragno.gait.terrain import Terrain
 from ragno.gait.tick import SWING_MODE_FROM, Sensors, Tick, hold_tick, leg_modes, mode_name
 from ragno.gait.trajectory import carry, lift, swing_step, touchdown_point
+from ragno.gait.walkplane import ClimbPosture
 from ragno.robot import kinematics, stability
 from ragno.robot.geometry import LEG_NAMES, ROBOT, neutral_stance
 
@@ -69,6 +72,7 @@ TILT_STEPS = 2  # per degree: the limiter's attitude grid (its cache hits while 
 SPEC_DECIMALS = 3  # the limiter's grid for heights (m) and plane slopes: to a thousandth
 ROT_DECIMALS = 6  # and for the attitude matrix
 IK_PULL_STEPS = 12  # bisection steps pulling an unreachable foot towards neutral
+CLIMB_SLOPE_DEG = 20.0  # the steepest walk-plane pitch a climb uses (reach.POSTURE_PITCH_DEG)
 
 
 @functools.lru_cache(maxsize=1024)
@@ -82,8 +86,9 @@ def _moving(v: np.ndarray) -> bool:
     return bool(np.any(np.abs(v) > MOVING))
 
 
-class GaitEngine:
-    """Tripod, ripple and wave in any direction, switched online; see the module doc."""
+class GaitEngine(ClimbingMixin):
+    """Tripod, ripple and wave in any direction, switched online; see the module doc.
+    Climbing (edges, steps, feeling for ground): `ragno.gait.climbing`."""
 
     def __init__(self, settings: GaitSettings | None = None):
         self.s = settings or GaitSettings()
@@ -124,6 +129,15 @@ class GaitEngine:
         self._neutral: np.ndarray | None = None
         self._lifts_key: tuple | None = None
         self._lifts: tuple[float, ...] = ()
+        self.holds = Footholds()  # ground the feet found (follow the leader)
+        self.over: dict[int, StepOver] = {}  # legs stepping over an edge / feeling down
+        self.climb = ClimbPosture()  # the body raised and pitched for a climbing leg
+        self._prev_hit = np.zeros(N_LEGS, dtype=bool)
+        self.lift_from = np.zeros((N_LEGS, 3))  # where each swing lifted from
+        self.aep = np.zeros((N_LEGS, 3))  # this tick's swing targets
+        self._events: list[str] = []  # what the climbing said this tick
+        self._meas: np.ndarray | None = None  # measured feet (pots), this tick
+        self._lag = np.zeros(N_LEGS)  # m: measured feet off their last command (xy)
 
     # ------------------------------------------------------------------ configuration
     @staticmethod
@@ -267,6 +281,7 @@ class GaitEngine:
         self.terrain.set_offsets(feet[:, 2] - self.ground_z())
         self.terrain.fit(feet, ground)
         self.sched.swing[:] = False
+        self.holds, self.over, self.climb = Footholds(), {}, ClimbPosture()
         for i in np.flatnonzero(~ground):
             # put down where it is: the second half of a swing from its ground point
             self.terrain.dz[i] = 0.0
@@ -384,6 +399,7 @@ class GaitEngine:
         contacts = None if sn.contacts is None else np.asarray(sn.contacts, bool)
         blocked = np.zeros(N_LEGS, bool) if sn.blocked is None else np.asarray(sn.blocked, bool)
         read_dt = self.readings.read(t, dt, sn.plan_t, contacts, self.sched, self.s.rate_hz)
+        self._measure(sn)
         events += self._strategy(t, dt, contacts)
         halted = self.action in HALTING or not sn.state_ok
         home = self.home()  # at the posture before this tick's
@@ -398,6 +414,7 @@ class GaitEngine:
         # 3. Swing feet aim where the next stance is centred for the clamped goal (not the
         # ramping present twist: after a switch to a slower gait they differ a lot).
         aep = touchdown_point(self.neutral_points(), goal, self.sched.stance_time)
+        self.aep = aep
         self.sched.advance(dt)
         self._planned_touchdowns(t, dt, aep, dz_ground, contacts)
         events += self._early_touchdowns(t, sn, contacts, blocked)
@@ -414,6 +431,9 @@ class GaitEngine:
 
         for i in np.flatnonzero(self.sched.swing):  # 5.
             self._swing(i, self.sched.progress(i, t), aep, dt, dz_ground)
+        self._climb_update(dt)
+        events += self._events
+        self._events = []
         self.q = self._ik(self.feet)
         return self._tick(t, blocked, sn.state_ok, events, com_l)
 
@@ -429,7 +449,7 @@ class GaitEngine:
         elif halted:
             h_goal = self.height.h  # hold the stance as it is
         else:
-            h_goal = s.body_height
+            h_goal = s.body_height + self.climb.dz
         z_old = self.ground_z()
         self.height.update(dt, h_goal)
         self._update_sag(dt, sn, contacts)
@@ -450,16 +470,26 @@ class GaitEngine:
         """The support plane through the stance feet; the attitude leveled at `rates`
         (None: relaxed to the plane)."""
         s = self.s
-        self.terrain.update(
+        climbing = self.climb.climbing
+        moved = self.terrain.update(
             dt,
             self.feet,
             ~self.sched.swing,
             contacts,
             rates,
             s.level_gain,
-            math.radians(s.level_max_deg),
+            math.radians(CLIMB_SLOPE_DEG if climbing else s.level_max_deg),
             search_dt=read_dt,
+            tilt_goal=self.climb.b_goal,
         )
+        if any(moved):
+            self.holds.shift(*moved)
+            for so in self.over.values():
+                so.shift(*moved)
+        if s.contact_touchdown and self.terrain.exhausted.any():
+            for i in np.flatnonzero(self.terrain.exhausted & ~self.sched.swing):
+                self._feel_down(i, self.t_prev, relift=True)  # on down, in the air
+            self.terrain.exhausted[:] = False
 
     # 2. command
     def _command(self, dt: float, halted: bool) -> np.ndarray:
@@ -498,7 +528,12 @@ class GaitEngine:
         """Swing legs due land. Without a reading of the switch at its touchdown yet, a leg
         feels for the ground only once one says there is none (a late reading is no hole)."""
         behind = self.readings.behind(t)
+        for i in self.over:  # these time their own swings
+            self.sched.hold_swing(i, t, 0.5, OVER_REMAINING)
         for i in self.sched.due_touchdowns(t):
+            if self._obstructed(i, landing=True):
+                self._events += self._bump(i, t)
+                continue
             self._swing(i, 1.0, aep, dt, dz_ground)  # the last bit of the swing
             if behind:
                 self._touchdown(i, t, early=False, contact=None)
@@ -516,13 +551,27 @@ class GaitEngine:
             return []
         sched, events = self.sched, []
         hit = blocked | (contacts if contacts is not None else False)
+        new_hit, self._prev_hit = hit & ~self._prev_hit, hit.copy()
         t_read = self.readings.time(t)
+        for i in np.flatnonzero(sched.swing & ~hit & ~self.landing):
+            if i not in self.over and sched.progress(i, t_read) >= BUMP_FROM:
+                if self._obstructed(i, landing=False):
+                    events += self._bump(i, t)  # something stops the leg on its way
         for i in np.flatnonzero(sched.swing & hit):
+            if i in self.over:
+                events += self._over_contact(i, t, sn, blocked, bool(new_hit[i]))
+                continue
             # the swing's progress when the switch was read: a closure read late
             # is judged where the foot was, not where the plan has got to since
             u = sched.progress(i, t_read)
-            if t_read < sched.t_lift[i] or u < EARLY_CONTACT:
+            if t_read < sched.t_lift[i]:
+                continue
+            if u < EARLY_CONTACT:
                 continue  # a scrape: a blocked leg is released (see _tick)
+            if not self.landing[i] and self._above_ground(i):
+                if new_hit[i]:
+                    events += self._bump(i, t)  # a face or a corner, not ground
+                continue
             if blocked[i] and sn.joints is not None:
                 # The reflex froze the leg where it met the ground: go on from where
                 # the foot really is, not where the plan had got to.
@@ -532,8 +581,13 @@ class GaitEngine:
         return events
 
     def _land_swings(self, t: float) -> None:
-        """Halted: every swing foot is put down within STOP_LANDING."""
+        """Halted: every swing foot is put down within STOP_LANDING (a step-over feels
+        down where it is)."""
+        for so in self.over.values():
+            so.phase = "descend"
         for i in np.flatnonzero(self.sched.swing & ~self.landing):
+            if i in self.over:
+                continue
             self.sched.cut_swing(i, t, STOP_LANDING)
             self.landing[i] = True
 
@@ -558,6 +612,7 @@ class GaitEngine:
         stance = ~sched.swing
         self.v_exec = self._speed_scale(twist, stance, dt, com_l, rot_lb) * twist
         self.feet[stance] = carry(self.feet[stance], self.v_exec, dt)
+        self.holds.carry(self.v_exec, dt)
         self.feet[stance, 2] = self.ground_z() + self.terrain.dz[stance]
 
     def _speed_scale(self, twist, stance, dt: float, com_l, rot_lb) -> float:
@@ -580,6 +635,8 @@ class GaitEngine:
         """Due legs lift if the stability guard allows it, at full or reduced body speed;
         standing still, a leg already home skips its step."""
         sched, events = self.sched, []
+        if self.over:
+            return events  # one leg over an edge at a time, the others on the ground
         for i in sched.due_liftoffs():
             if still and home[i]:
                 sched.skip(i, t)
@@ -611,6 +668,7 @@ class GaitEngine:
         """Leg i has lifted: its swing starts from where the foot is; `cap` is the body
         speed scale while it is in the air."""
         self.base[i] = self.feet[i]
+        self.lift_from[i] = self.feet[i]
         self.u_prev[i] = 0.0
         self.lift_h[i] = self.lift_for(i)
         self.landing[i] = False
@@ -663,7 +721,12 @@ class GaitEngine:
     # 5. swing feet
     def _swing(self, i: int, u: float, aep: np.ndarray, dt: float, dz_ground: float) -> None:
         """Move swing foot i to progress u: blend its ground point towards the target,
-        add the lift."""
+        add the lift (a leg stepping over an edge: `_step_over`)."""
+        if i in self.over:
+            self._step_over(i, dt)
+            return
+        if self.u_prev[i] == 0.0 and not self.landing[i] and self._step_ahead(i, aep[i]):
+            return
         target = self.base[i].copy() if self.landing[i] else aep[i].copy()
         target[2] = self.ground_z() + (0.0 if self.landing[i] else self.terrain.predict(target[:2]))
         nxt = swing_step(self.base[i], target, self.u_prev[i], u)
@@ -694,7 +757,11 @@ class GaitEngine:
 
     def _touchdown(self, i: int, t: float, early: bool, contact: bool | None) -> None:
         self.sched.touchdown(i, t)
-        self.terrain.landed(i, self.feet[i, 2] - self.ground_z(), early, contact)
+        dz = self.feet[i, 2] - self.ground_z()
+        self.terrain.landed(i, dz, early, contact)
+        if contact is not False:
+            self.holds.add(self.feet[i, :2], dz)
+        self.over.pop(i, None)
         self.landing[i] = False
         self.cap[i] = 1.0
 

@@ -246,6 +246,12 @@ class LegScheduler:
             self.t_td[i] = t + remaining
             self.t_lift[i] = t - u * remaining / max(1e-9, 1.0 - u) if u < 1 else t
 
+    def hold_swing(self, i: int, t: float, u: float, remaining: float) -> None:
+        """Keep leg i in the air at progress u, `remaining` s before its touchdown: a swing
+        that times itself (stepping over an edge, feeling down for ground)."""
+        self.t_td[i] = t + remaining
+        self.t_lift[i] = t - u * remaining / (1.0 - u)
+
     @property
     def transitioning(self) -> bool:
         return bool(np.any(self.swings_since_switch == 0)) and math.isfinite(self.switched_at)
