@@ -255,7 +255,9 @@ GAIT_PARAMS: dict[str, FieldSpec] = {
     "duty_factor": FieldSpec("float", 0.05, 0.99, help="stance fraction of the cycle"),
     "body_height": FieldSpec("float", 0.0, 0.3, help="body origin above the ground, m"),
     "leveling": FieldSpec("bool", help="level roll/pitch on the inclinometer"),
+    "climb": FieldSpec("bool", help="step over edges, feel down for ground (top-level gait only)"),
 }
+START_ONLY_GAIT_PARAMS = ("climb",)  # gait service settings at start, not in cmd/gait
 
 
 _OBSTACLE = {
@@ -448,6 +450,11 @@ class Scenario:
 def _gait(doc, what: str, source: str, line: int, need_type: bool) -> Gait:
     specs = {"type": FieldSpec("str", choices=GAIT_TYPES, required=need_type), **GAIT_PARAMS}
     vals = _section(doc, specs, what, source, line)
+    for k in START_ONLY_GAIT_PARAMS:
+        if not need_type and k in vals:
+            raise ScenarioError(
+                source, doc.lines.get(k, line), f"{what}: {k} is set in the top-level gait only"
+            )
     gtype = vals.pop("type", None)
     if not need_type and gtype is None and not vals:
         raise ScenarioError(source, line, f"{what} is empty")

@@ -26,7 +26,7 @@ from ragno.robot import kinematics, reach
 from ragno.robot.geometry import LEG_NAMES
 
 BUMP_FROM = 0.2  # swing progress from which a closed switch before mid-swing is an edge
-CLIMB_GUESS = 0.04  # m above where a foot met an edge its top is first looked for (again if it meets it again)
+CLIMB_GUESS = 0.04  # m above where a foot met an edge its top is looked for (each time)
 APEX_STEP = 0.005  # m: the apex search's resolution
 SEARCH_FREE = 0.025  # m a foot feels down with the body still walking; deeper it waits
 DEEPER = 0.02  # m a foot at its reach asks the posture for, to feel further down
@@ -104,18 +104,24 @@ class ClimbingMixin:
             self._meas = None
             self._lag[:] = 0.0
             return
-        self._meas = kinematics.feet_body(sn.joints)
+        self._meas = sn.feet_body()
         self._lag = np.hypot(*(self._meas[:, :2] - self.feet[:, :2]).T)
 
     def _obstructed(self, i: int, landing: bool) -> bool:
         """Swing leg i is held back by something (the measured foot off its command)."""
         return bool(self._lag[i] > (OBSTRUCTED_LANDING if landing else OBSTRUCTED))
 
+    def _ground_at(self, xy) -> float:
+        """The ground offset a swing aims at, at xy: the support plane, or a foothold
+        found there (`Footholds.expected`)."""
+        plane = self.terrain.predict(xy)
+        return self.holds.expected(xy, plane, self._uneven) if self.s.climb else plane
+
     def _above_ground(self, i: int) -> bool:
         """Swing foot i's switch closed with the foot (measured) above the ground it aims
         at by more than EDGE_MIN: the face or the corner of an edge, not ground."""
         foot = self.feet[i] if self._meas is None else self._meas[i]
-        return foot[2] - self.ground_z() > self.terrain.predict(self.aep[i, :2]) + EDGE_MIN
+        return foot[2] - self.ground_z() > self._ground_at(self.aep[i, :2]) + EDGE_MIN
 
     def _bump(self, i: int, t: float) -> list[str]:
         """Swing leg i met an edge on its way: step over it, from where the foot is."""
@@ -181,9 +187,8 @@ class ClimbingMixin:
         down from here steps over (True)."""
         here = self._dz_point(self.feet[i])
         tgt = self._dz_point(aep_i)
-        plane = self.terrain.predict(tgt[:2])
-        tgt[2] = self.holds.expected(tgt[:2], plane)
-        if abs(tgt[2] - here[2]) < STEP_MIN or tgt[2] == plane:
+        tgt[2] = self._ground_at(tgt[:2])
+        if abs(tgt[2] - here[2]) < STEP_MIN or tgt[2] == self.terrain.predict(tgt[:2]):
             return False
         t = self.sched.t_lift[i]
         self._start_over(i, t, tgt, max(here[2], tgt[2]) + CLEARANCE, bumped=False)
@@ -238,5 +243,5 @@ class ClimbingMixin:
     def _climb_update(self, dt: float) -> None:
         """The climb posture kept while a leg climbs or the ground under the feet is uneven."""
         stance = ~self.sched.swing
-        uneven = walkplane.uneven(self.terrain.dz, self.feet, stance, self.terrain.plane)
-        self.climb.update(dt, bool(self.over), uneven)
+        self._uneven = walkplane.uneven(self.terrain.dz, self.feet, stance, self.terrain.plane)
+        self.climb.update(dt, bool(self.over), self._uneven)

@@ -138,6 +138,7 @@ class GaitEngine(ClimbingMixin):
         self._events: list[str] = []  # what the climbing said this tick
         self._meas: np.ndarray | None = None  # measured feet (pots), this tick
         self._lag = np.zeros(N_LEGS)  # m: measured feet off their last command (xy)
+        self._uneven = False  # the stance feet stand on more than one plane
 
     # ------------------------------------------------------------------ configuration
     @staticmethod
@@ -486,7 +487,7 @@ class GaitEngine(ClimbingMixin):
             self.holds.shift(*moved)
             for so in self.over.values():
                 so.shift(*moved)
-        if s.contact_touchdown and self.terrain.exhausted.any():
+        if s.climb and s.contact_touchdown and self.terrain.exhausted.any():
             for i in np.flatnonzero(self.terrain.exhausted & ~self.sched.swing):
                 self._feel_down(i, self.t_prev, relift=True)  # on down, in the air
             self.terrain.exhausted[:] = False
@@ -531,7 +532,7 @@ class GaitEngine(ClimbingMixin):
         for i in self.over:  # these time their own swings
             self.sched.hold_swing(i, t, 0.5, OVER_REMAINING)
         for i in self.sched.due_touchdowns(t):
-            if self._obstructed(i, landing=True):
+            if self.s.climb and self._obstructed(i, landing=True):
                 self._events += self._bump(i, t)
                 continue
             self._swing(i, 1.0, aep, dt, dz_ground)  # the last bit of the swing
@@ -553,7 +554,7 @@ class GaitEngine(ClimbingMixin):
         hit = blocked | (contacts if contacts is not None else False)
         new_hit, self._prev_hit = hit & ~self._prev_hit, hit.copy()
         t_read = self.readings.time(t)
-        for i in np.flatnonzero(sched.swing & ~hit & ~self.landing):
+        for i in np.flatnonzero(sched.swing & ~hit & ~self.landing & self.s.climb):
             if i not in self.over and sched.progress(i, t_read) >= BUMP_FROM:
                 if self._obstructed(i, landing=False):
                     events += self._bump(i, t)  # something stops the leg on its way
@@ -568,7 +569,7 @@ class GaitEngine(ClimbingMixin):
                 continue
             if u < EARLY_CONTACT:
                 continue  # a scrape: a blocked leg is released (see _tick)
-            if not self.landing[i] and self._above_ground(i):
+            if self.s.climb and not self.landing[i] and self._above_ground(i):
                 if new_hit[i]:
                     events += self._bump(i, t)  # a face or a corner, not ground
                 continue
@@ -612,7 +613,8 @@ class GaitEngine(ClimbingMixin):
         stance = ~sched.swing
         self.v_exec = self._speed_scale(twist, stance, dt, com_l, rot_lb) * twist
         self.feet[stance] = carry(self.feet[stance], self.v_exec, dt)
-        self.holds.carry(self.v_exec, dt)
+        if self.s.climb:
+            self.holds.carry(self.v_exec, dt)
         self.feet[stance, 2] = self.ground_z() + self.terrain.dz[stance]
 
     def _speed_scale(self, twist, stance, dt: float, com_l, rot_lb) -> float:
@@ -669,6 +671,8 @@ class GaitEngine(ClimbingMixin):
         speed scale while it is in the air."""
         self.base[i] = self.feet[i]
         self.lift_from[i] = self.feet[i]
+        if self._uneven:
+            self.holds.add(self.feet[i, :2], self.feet[i, 2] - self.ground_z())
         self.u_prev[i] = 0.0
         self.lift_h[i] = self.lift_for(i)
         self.landing[i] = False
@@ -725,10 +729,11 @@ class GaitEngine(ClimbingMixin):
         if i in self.over:
             self._step_over(i, dt)
             return
-        if self.u_prev[i] == 0.0 and not self.landing[i] and self._step_ahead(i, aep[i]):
-            return
+        if self.s.climb and self.u_prev[i] == 0.0 and not self.landing[i]:
+            if self._step_ahead(i, aep[i]):
+                return
         target = self.base[i].copy() if self.landing[i] else aep[i].copy()
-        target[2] = self.ground_z() + (0.0 if self.landing[i] else self.terrain.predict(target[:2]))
+        target[2] = self.ground_z() + (0.0 if self.landing[i] else self._ground_at(target[:2]))
         nxt = swing_step(self.base[i], target, self.u_prev[i], u)
         d = nxt[:2] - self.base[i, :2]  # a far-moved target must not whip the foot
         if np.hypot(*d) > SWING_SPEED_MAX * dt:

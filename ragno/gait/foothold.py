@@ -21,6 +21,7 @@ import numpy as np
 from ragno.gait.trajectory import carry
 
 HOLD_RADIUS = 0.04  # m: a foothold this close to a swing target is where it lands
+HOLD_NEAR = 0.08  # m: on uneven ground, the nearest foothold this close tells the ground
 HOLD_STEP = 0.015  # m: a foothold this far off the support plane is a step (else: plane)
 HOLD_KEEP = 24  # footholds remembered (the oldest are forgotten)
 HOLD_RANGE = 0.5  # m: footholds farther than this from the body are forgotten
@@ -54,13 +55,17 @@ class Footholds:
         if len(self.pts):
             self.pts[:, 2] += da + db * self.pts[:, 0] + dc * self.pts[:, 1]
 
-    def expected(self, xy, plane_dz: float) -> float:
+    def expected(self, xy, plane_dz: float, uneven: bool = False) -> float:
         """The ground offset expected at xy: the nearest foothold within HOLD_RADIUS if it
-        is a step off the support plane's `plane_dz` there, else plane_dz."""
+        is a step off the support plane's `plane_dz` there, else plane_dz. On uneven
+        ground (the stance feet on more than one level, where a plane through them
+        says little of any one place) the nearest foothold within HOLD_NEAR."""
         if not len(self.pts):
             return plane_dz
         d = np.hypot(self.pts[:, 0] - xy[0], self.pts[:, 1] - xy[1])
         k = int(np.argmin(d))
+        if uneven and d[k] < HOLD_NEAR:
+            return float(self.pts[k, 2])
         if d[k] < HOLD_RADIUS and abs(self.pts[k, 2] - plane_dz) > HOLD_STEP:
             return float(self.pts[k, 2])
         return plane_dz

@@ -70,6 +70,11 @@ class GaitSettings(Settings):
         0.5, min=0.05, max=10.0, help="no joint state for this long: hold a stable stance, s"
     )
     contact_touchdown: bool = param(True, help="a swing foot lands early on its foot switch")
+    climb: bool = param(
+        False,
+        help="climbing (ragno.gait.climbing): a leg stopped by an edge steps over it, a foot "
+        "finding no ground feels down in the air, the body is raised and pitched for it",
+    )
     strategy: bool = param(
         True,
         help="change the gait strategy on repeated early/missed contacts (ragno.gait.strategy)",

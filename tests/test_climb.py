@@ -1,0 +1,121 @@
+"""Climbing pieces: footholds, the step-over swing, the walk-plane posture, the reach model's
+posture search, and the climbing engine on a perfect robot (no switches: nothing changes)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from kinsim import walk
+
+from ragno.gait import walkplane
+from ragno.gait.foothold import CLEARANCE, Footholds, StepOver
+from ragno.gait.settings import GaitSettings
+from ragno.robot import kinematics, reach
+from ragno.robot.geometry import neutral_stance
+
+
+def test_footholds_follow_the_body_and_the_terrain_offsets():
+    h = Footholds()
+    h.add((0.20, 0.10), 0.08)
+    h.add((0.20, 0.101), 0.081)  # the same place again: replaced, not doubled
+    assert len(h.pts) == 1
+    h.carry(np.array([0.1, 0.0, 0.0]), 0.5)  # the body walked 5 cm on
+    assert h.pts[0, :2] == pytest.approx([0.15, 0.101])
+    h.shift(0.01, 0.1, 0.0)  # the posture moved the offsets by 0.01 + 0.1 x
+    assert h.pts[0, 2] == pytest.approx(0.081 + 0.01 + 0.015)
+    # near it, a step off the plane: that height; far from it, or on the plane: the plane
+    assert h.expected((0.16, 0.10), 0.0) == pytest.approx(h.pts[0, 2])
+    assert h.expected((0.30, 0.10), 0.0) == 0.0
+    assert h.expected((0.16, 0.10), h.pts[0, 2] - 0.005) == pytest.approx(h.pts[0, 2] - 0.005)
+    # uneven ground: the nearest foothold within HOLD_NEAR, even near the plane
+    assert h.expected((0.21, 0.10), h.pts[0, 2] - 0.005, uneven=True) == h.pts[0, 2]
+    h.carry(np.array([1.0, 0.0, 0.0]), 1.0)  # far behind now: forgotten
+    assert len(h.pts) == 0
+
+
+def test_step_over_backs_off_rises_crosses_and_comes_down():
+    so = StepOver((0.15, -0.13, 0.01), (0.19, -0.13, 0.01), 0.09, bumped=True)
+    assert so.back[0] < 0.15  # backed off the edge it met
+    ps = [so.step(0.02, ready=False) for _ in range(60)]
+    assert so.phase == "rise" and ps[-1][2] == pytest.approx(0.09)  # up, waiting
+    assert ps[-1][0] == pytest.approx(so.back[0])
+    zs = []
+    while so.phase != "descend":
+        zs.append(so.step(0.02, ready=True)[2])
+    assert min(zs) >= 0.09 - 1e-9  # across at the apex
+    assert so.p[:2] == pytest.approx([0.19, -0.13])
+    for _ in range(100):
+        so.step(0.02, ready=True)
+    assert so.below_expected  # down past the expected ground, feeling for it
+
+
+def test_step_over_makes_do_when_the_posture_does_not_come():
+    so = StepOver((0.15, -0.13, 0.0), (0.19, -0.13, 0.0), 0.09, bumped=False)
+    for _ in range(20):
+        so.step(0.02, ready=False)
+    for _ in range(200):
+        so.stuck(0.02)  # the apex out of reach for good
+    assert so.phase in ("cross", "descend") and so.apex < 0.09
+
+
+def test_uneven_and_the_climb_posture_settle():
+    feet = neutral_stance()
+    dz = np.zeros(6)
+    stance = np.ones(6, bool)
+    assert not walkplane.uneven(dz, feet, stance, np.zeros(3))
+    dz[0] = 0.08  # one front foot up a step
+    assert walkplane.uneven(dz, feet, stance, np.zeros(3))
+    c = walkplane.ClimbPosture()
+    c.want(0.1, -0.2)
+    assert c.climbing and c.dz == walkplane.DZ_MAX
+    c.update(0.5, busy=False, uneven=True)
+    c.update(walkplane.SETTLE, busy=False, uneven=False)
+    assert not c.climbing and c.dz == 0.0
+
+
+def test_posture_for_raises_and_pitches_only_as_needed():
+    feet = neutral_stance()
+    feet[:, 2] = -0.065
+    stance = np.ones(6, bool)
+    stance[0] = False
+    p = feet[0].copy()
+    p[2] = -0.05  # 15 mm up: reachable as it stands
+    assert reach.posture_for(feet, stance, 0, [p]) == (0.0, 0.0)
+    p[2] = 0.01  # 75 mm over the ground: nose up
+    dz, pitch = reach.posture_for(feet, stance, 0, [p])
+    assert pitch < 0
+    moved = reach.moved_points(np.vstack([feet, p]), dz, pitch)[0]
+    pose = moved[:6].copy()
+    pose[0] = moved[6]
+    assert kinematics.joints_from_feet_body(pose, raise_on_error=False)[1].all()
+    p[2] = 0.2  # far above the hips: nothing does it
+    assert reach.posture_for(feet, stance, 0, [p]) is None
+
+
+def test_climb_is_off_by_default_and_a_setting():
+    assert GaitSettings().climb is False
+    assert GaitSettings().updated({"climb": True}, source="t").climb is True
+
+
+def test_a_perfect_robot_walks_the_same_with_climbing_on():
+    """No switches, no pots lagging: no edge is ever met, so climbing changes nothing."""
+    cmds = [(0.0, {"velocity": (0.04, 0.0, 0.0)})]
+    a = walk(GaitSettings(gait="wave"), cmds, duration=4.0)
+    b = walk(GaitSettings(gait="wave", climb=True), cmds, duration=4.0)
+    assert np.array_equal(a.q, b.q)
+    assert math.isfinite(a.margin.min()) and a.margin.min() > 0
+
+
+def test_clearance_constant_is_sane():
+    assert 0.005 <= CLEARANCE <= 0.03
+
+
+def test_climb_is_a_start_setting_of_a_scenario():
+    from ragno.scenario import ScenarioError, parse_scenario
+
+    base = "name: x\nduration: 1\ngait: {type: wave, climb: true}\n"
+    assert parse_scenario(base).gait.params == {"climb": True}
+    with pytest.raises(ScenarioError, match="climb is set in the top-level gait only"):
+        parse_scenario(base + "timeline:\n  - {t: 0.5, gait: {climb: false}}\n")
