@@ -29,7 +29,7 @@ SPEED = 0.15  # m/s forward
 TURN = 0.5  # rad/s in place
 START_S = 0.5  # standing before the first command (the gait learns the gyro's bias)
 DISTANCE_SAMPLE_S = 0.1
-TRUTH_MATCH_S = 0.011  # an estimate's stamp this close to a truth stamp is the same tick
+STAMP_MATCH_MS = 11  # the gait phase this close to a joint state belongs to its tick
 
 GROUNDS = {
     "flat": "{kind: flat}",
@@ -118,11 +118,17 @@ def read_tracks(mcap: str | Path) -> Tracks:
         else:
             stance[k] = np.array([not leg.swing for leg in msg.legs])
     legs, o, last = [], Odometry(), None
-    for k in sorted(set(joints) & set(contacts) & set(stance)):
+    phase_ms = np.array(sorted(stance))
+    for k in sorted(set(joints) & set(contacts)):
+        if not len(phase_ms):
+            break
+        near = phase_ms[np.argmin(np.abs(phase_ms - k))]
+        if abs(near - k) > STAMP_MATCH_MS:
+            continue
         t = k / 1000
         dt = 0.02 if last is None else t - last
         last = t
-        o.update(dt, kinematics.feet_body(joints[k]), stance[k] & contacts[k], (0.0, 0.0, 0.0))
+        o.update(dt, kinematics.feet_body(joints[k]), stance[near] & contacts[k], (0.0, 0.0, 0.0))
         legs.append((t, o.x, o.y, o.yaw))
     arr = [np.array(a, dtype=float).reshape(-1, 4) for a in (truth, legs, odom, fused)]
     return Tracks(*arr)
@@ -143,10 +149,18 @@ def drift(truth: np.ndarray, est: np.ndarray) -> dict:
     """End and largest position error (m, and % of the distance walked), end heading error."""
     if len(est) < 2:
         return {"samples": int(len(est))}
-    idx = np.searchsorted(truth[:, 0], est[:, 0] - TRUTH_MATCH_S)
-    idx = np.clip(idx, 0, len(truth) - 1)
-    keep = np.abs(truth[idx, 0] - est[:, 0]) <= TRUTH_MATCH_S
-    tr, es = _relative(truth[idx[keep]]), _relative(est[keep])
+    # Truth at the estimate's stamps, interpolated: in real time the gait stamps its
+    # outputs with the joint state's stamp extrapolated, not on the sim's tick grid.
+    keep = (est[:, 0] >= truth[0, 0]) & (est[:, 0] <= truth[-1, 0])
+    es = est[keep]
+    yaw = np.unwrap(truth[:, 3])
+    tr = np.stack(
+        [es[:, 0]] + [np.interp(es[:, 0], truth[:, 0], c) for c in (truth[:, 1], truth[:, 2], yaw)],
+        axis=1,
+    )
+    if len(es) < 2:
+        return {"samples": int(len(es))}
+    tr, es = _relative(tr), _relative(es)
     step = max(1, int(round(DISTANCE_SAMPLE_S / max(np.median(np.diff(tr[:, 0])), 1e-3))))
     walked = float(np.sum(np.hypot(np.diff(tr[::step, 1]), np.diff(tr[::step, 2]))))
     err = np.hypot(es[:, 1] - tr[:, 1], es[:, 2] - tr[:, 2])
