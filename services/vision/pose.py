@@ -23,6 +23,7 @@ from ragno.nav.vo import Ground, GroundCamera, GroundVO, ground_from_feet
 
 MATCH_S = 0.005  # stamps this close are the same tick
 KEEP_TICKS = 100  # robot state kept per key, by stamp (2 s at 50 Hz)
+MAX_ODOM_GAP_S = 0.1  # odometry samples farther apart do not interpolate a frame's
 MAX_WAITING_FRAMES = 5  # frames waiting for their odometry; older ones are dropped
 
 
@@ -99,11 +100,21 @@ class PoseTracker:
             return self._drain()
 
     def _odometry_at(self, t: float):
-        for row in reversed(self._odom):
+        """The odometry at stamp t, interpolated between the samples around it: in real time
+        the gait stamps its outputs off the sim's tick grid (None: no samples around t)."""
+        rows = list(self._odom)
+        for row in reversed(rows):
             if abs(row[0] - t) <= MATCH_S:
                 return row
-            if row[0] < t - MATCH_S:
-                return None
+        for i in range(len(rows) - 1, 0, -1):
+            a, b = rows[i - 1], rows[i]
+            if a[0] - MATCH_S <= t <= b[0] + MATCH_S:
+                if b[0] - a[0] > MAX_ODOM_GAP_S:
+                    return None
+                w = 0.0 if b[0] <= a[0] else min(max((t - a[0]) / (b[0] - a[0]), 0.0), 1.0)
+                yaw = a[3] + w * ((b[3] - a[3] + np.pi) % (2 * np.pi) - np.pi)
+                mid = [a[k] + w * (b[k] - a[k]) for k in (1, 2, 4, 5, 6)]
+                return (t, mid[0], mid[1], yaw, mid[2], mid[3], mid[4])
         return None
 
     def _drain(self) -> list[BodyPose]:
