@@ -291,3 +291,17 @@ def test_plots_per_gait_and_per_category(tmp_path):
     # no tilt in any row: only the speed plot, and the overview
     assert [f.name for f in files] == ["overview.png", "steady_speed_mps-vs-friction.png"]
     assert all(f.stat().st_size > 3000 for f in files)
+
+
+def test_a_failed_case_is_tried_again_but_not_a_timed_out_one(monkeypatch):
+    calls = []
+
+    def fake_run_case(text, case_id, timeout, workdir, running):
+        calls.append(case_id)
+        status = {"f": "failed", "t": "timeout"}[case_id[0]]
+        return {"case": case_id, "status": status, "error": "x", "metrics": None}
+
+    monkeypatch.setattr(sweep_case, "run_case", fake_run_case)
+    assert sweep_case.run_case_retrying("", "f1", retries=2)["attempts"] == 3
+    assert sweep_case.run_case_retrying("", "t1", retries=2)["attempts"] == 1
+    assert calls == ["f1", "f1", "f1", "t1"]

@@ -68,6 +68,14 @@ def register(parser: argparse.ArgumentParser) -> None:
         help="run the cases as Ray tasks: HOST:PORT of `ray start --head`, ray://HOST:PORT, "
         "or `local` (needs the extra: pip install 'ragno[cluster]')",
     )
+    parser.add_argument(
+        "--retries",
+        type=int,
+        default=1,
+        metavar="N",
+        help="run a failed case again up to N times (a stack that did not come up on a "
+        "loaded machine); not a timed-out one (default 1)",
+    )
     parser.add_argument("--list", action="store_true", help="print the cases and stop")
 
 
@@ -77,6 +85,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         print("ragno sweep: --workers must be at least 1", file=sys.stderr)
+        return 2
+    if args.retries < 0:
+        print("ragno sweep: --retries must be 0 or more", file=sys.stderr)
         return 2
     spec_path = args.spec
     if spec_path is None and args.resume:
@@ -113,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
             timeout=args.timeout,
             resume=bool(args.resume),
             retry_failed=args.retry_failed,
+            retries=args.retries,
             progress=bar.update,
         )
     except FileExistsError as exc:

@@ -90,6 +90,7 @@ def run_sweep(
     timeout: float | None = None,
     resume: bool = False,
     retry_failed: bool = False,
+    retries: int = 1,
     progress: Callable[[int, int, dict], None] | None = None,
 ) -> SweepResult:
     """Run every case not yet done; write the table and plots; the result."""
@@ -117,9 +118,9 @@ def run_sweep(
         if todo and ray_address:
             from ragno.experiment.sweep_ray import run_on_ray
 
-            run_on_ray(ray_address, todo, timeout, workers, on_done)
+            run_on_ray(ray_address, todo, timeout, workers, on_done, retries)
         elif todo:
-            run_local(todo, timeout, workers or default_workers(), out_dir, on_done)
+            run_local(todo, timeout, workers or default_workers(), out_dir, on_done, retries)
     wall = time.monotonic() - t0
     rows = [sweep_table.flatten(done[c.id], spec.params) for c in spec.cases if c.id in done]
     files = sweep_table.write_tables(rows, out_dir)
@@ -147,13 +148,20 @@ def default_workers() -> int:
 
 
 def run_local(
-    cases: Iterable[Case], timeout, workers: int, out_dir: Path, on_done: Callable
+    cases: Iterable[Case],
+    timeout,
+    workers: int,
+    out_dir: Path,
+    on_done: Callable,
+    retries: int = 0,
 ) -> None:
     """Each case on a pool thread that supervises its `ragno run`; Ctrl-C ends them all."""
     running = sweep_case.Running()
     pool = cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="sweep")
     futures = {
-        pool.submit(sweep_case.run_case, c.text, c.id, timeout, str(out_dir), running): c
+        pool.submit(
+            sweep_case.run_case_retrying, c.text, c.id, timeout, str(out_dir), running, retries
+        ): c
         for c in cases
     }
     try:

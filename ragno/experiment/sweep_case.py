@@ -98,6 +98,21 @@ def run_case(
         return {**row, **_outcome(code, out, err, killed, limit, log)}
 
 
+def run_case_retrying(
+    text: str, case_id: str, timeout=None, workdir=None, running=None, retries: int = 0
+) -> dict:
+    """`run_case`, again up to `retries` times while it fails: a stack that did not come
+    up on an overloaded machine comes up the next time. A timeout is not tried again (it
+    would cost the whole timeout again), nor anything once the sweep is stopping."""
+    attempts = 0
+    while True:
+        attempts += 1
+        row = run_case(text, case_id, timeout, workdir, running)
+        stopping = running is not None and running.stopping
+        if row["status"] != FAILED or stopping or attempts > retries:
+            return {**row, "attempts": attempts}
+
+
 def _default_timeout(text: str) -> float:
     from ragno.experiment.runner import TIMEOUT_BASE_S, TIMEOUT_PER_SIM_S
     from ragno.scenario import parse_scenario

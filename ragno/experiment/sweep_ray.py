@@ -34,7 +34,12 @@ def _ray():
 
 
 def run_on_ray(
-    address: str, cases: list[Case], timeout, workers: int | None, on_done: Callable
+    address: str,
+    cases: list[Case],
+    timeout,
+    workers: int | None,
+    on_done: Callable,
+    retries: int = 0,
 ) -> None:
     """Every case as a Ray task, at most `workers` at once (None: as many as Ray schedules);
     `on_done(case, row)` as each ends. A task Ray itself loses is a failed row."""
@@ -55,7 +60,7 @@ def run_on_ray(
         while pending or flying:
             while pending and len(flying) < limit:
                 c = pending.pop(0)
-                flying[task.remote(c.text, c.id, timeout)] = c
+                flying[task.remote(c.text, c.id, timeout, retries)] = c
             ready, _ = ray.wait(list(flying), num_returns=1, timeout=WAIT_S)
             for ref in ready:
                 case = flying.pop(ref)
@@ -65,9 +70,9 @@ def run_on_ray(
             ray.shutdown()
 
 
-def _task(text: str, case_id: str, timeout) -> dict:
+def _task(text: str, case_id: str, timeout, retries: int) -> dict:
     """Inside the Ray worker: the case in a temporary directory of that node."""
-    return sweep_case.run_case(text, case_id, timeout)
+    return sweep_case.run_case_retrying(text, case_id, timeout, retries=retries)
 
 
 def _get(ray, ref, case: Case) -> dict:

@@ -14,7 +14,7 @@ from pathlib import Path
 _FLAT_POSE = {"x": "final_x_m", "y": "final_y_m", "yaw_deg": "final_yaw_deg"}
 _SKIP = {"scenario"}  # the base's name, the same in every row
 # The wall-clock figures: they depend on the machine and its load, not on the behaviour.
-MACHINE_DEPENDENT = ("rtf", "wall_s", "host")
+MACHINE_DEPENDENT = ("rtf", "wall_s", "host", "attempts")
 
 
 def flatten(row: dict, params: list[str]) -> dict:
@@ -23,7 +23,7 @@ def flatten(row: dict, params: list[str]) -> dict:
     for p in params:
         out[p] = row.get("params", {}).get(p)
     out.update(status=row["status"], error=row.get("error"), wall_s=row.get("wall_s"))
-    out["host"] = row.get("host")
+    out.update(host=row.get("host"), attempts=row.get("attempts"))
     for k, v in (row.get("metrics") or {}).items():
         if k in _SKIP:
             continue
