@@ -9,7 +9,7 @@ bench measures per robot: the sim's real-time factor (sim time / wall time), the
 of sim/clock and of the gait's cmd/joints (the goal: 50 Hz each, within 4 %), and the
 CPU its processes used (from /proc: utime + stime, in cores); the router's CPU apart.
 The reference is the single robot of the same run: CPU per robot at N over that at 1.
-It stops at --max, or after the first N at which a robot fell below 50 Hz. Real-time
+It stops at --max, or once a sim falls to half real time. Real-time
 figures depend on the load: the output gives the load average beside them. First, one
 robot in lockstep gives the CPU a control tick costs its processes — a figure the load
 changes little — and from it the cores a robot needs at 50 Hz and how many robots the
@@ -37,6 +37,7 @@ from ragno.launch.launcher import Stack  # noqa: E402
 
 RATE_HZ = 50.0
 KEEP = 0.96  # a robot keeps 50 Hz when its sim and its gait both do within 4 %
+GIVE_UP_RTF = 0.5  # more robots are not tried once a sim runs at half real time
 WALK = """name: bench-robot
 terrain: {kind: flat}
 gait: {type: tripod}
@@ -235,7 +236,7 @@ def _figures(name: str, a, b) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    ap.add_argument("--max", type=int, default=6, help="most robots tried (6)")
+    ap.add_argument("--max", type=int, default=4, help="most robots tried (4)")
     ap.add_argument("--window", type=float, default=10.0, help="s of walking measured (10)")
     args = ap.parse_args(argv)
     port = free_port()
@@ -260,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
                     levels.append(lv)
                     if not args.json:
                         _print_level(lv, levels[0])
-                    if not all(r["kept_50hz"] for r in lv["per_robot"]):
+                    if any(r["sim_rtf"] < GIVE_UP_RTF for r in lv["per_robot"]):
                         break
     out = {**_result(levels, time.monotonic() - t0), "lockstep_cost": cost}
     if args.json:
@@ -298,6 +299,8 @@ def _print_cost(c: dict) -> None:
         f"reflex) at {c['rtf']:.2f}x real time: {c['cores_at_50hz']:.2f} cores at 50 Hz, so "
         f"~{c['robots_per_machine_estimate']} robots on {os.cpu_count()} idle cores"
     )
+    parts = c["cpu_ms_per_tick_by_service"].items()
+    print("  CPU ms a tick: " + ", ".join(f"{k} {v:.2f}" for k, v in parts))
 
 
 def _print_level(lv: dict, ref: dict) -> None:
