@@ -53,6 +53,9 @@ MAX_TRIES = 200  # fields drawn to find one with a free way
 # A failed field ending this near where its odometry error would put the goal is the
 # odometry's failure (the planner stopped at the goal it believed in).
 ODOMETRY_SLACK_M = 0.05
+# A stack that does not come up (a service not healthy in time on a loaded host) is no
+# run of the field: it is tried again, and the attempts are reported.
+STACK_RETRIES = 1
 
 
 def _box(rng: random.Random, gx: float, gy: float) -> dict:
@@ -149,11 +152,16 @@ def run_field(field: dict, lockstep: bool, tmp: Path) -> dict:
     path.write_text(scenario_text(field))
     sc = load_scenario(path)
     t0 = time.monotonic()
-    with open(tmp / f"field-{field['seed']}.log", "w") as log:
-        try:
-            m = run_scenario(sc, lockstep=lockstep, profiles=["vision"], log=log)
-        except Exception as exc:  # noqa: BLE001 - a stack that fails is a failed field
-            return {"seed": field["seed"], "error": str(exc), "success": False, "failure": "error"}
+    errors = []
+    for _ in range(1 + STACK_RETRIES):
+        with open(tmp / f"field-{field['seed']}.log", "w") as log:
+            try:
+                m = run_scenario(sc, lockstep=lockstep, profiles=["vision"], log=log)
+                break
+            except Exception as exc:  # noqa: BLE001 - a stack that fails is a failed field
+                errors.append(str(exc))
+    else:
+        return {"seed": field["seed"], "error": errors[-1], "success": False, "failure": "error"}
     touches = [
         o["min_clearance_m"]
         for o, b in zip(m.get("obstacles", []), field["boxes"], strict=True)
@@ -174,6 +182,7 @@ def run_field(field: dict, lockstep: bool, tmp: Path) -> dict:
         "goal_distance_m": m.get("goal_distance_m"),
         "rtf": m.get("rtf"),
         "wall_s": round(time.monotonic() - t0, 1),
+        "stack_errors": errors,  # attempts whose stack did not come up (retried)
     }
 
 

@@ -93,3 +93,24 @@ def test_pose_history_finds_the_pose_of_a_frame():
         h.add(k * 0.1, k * 0.01, 0.0, 0.0)
     assert h.at(2.5)[0] == pytest.approx(0.25)
     assert h.at(5.0) is None and h.at(0.5) is None  # beyond the tolerance; forgotten
+
+
+def test_the_fused_pose_corrects_the_odometry_from_its_own_stamp_on():
+    from ragno.services.planner.fused import FusedPose
+
+    f = FusedPose()
+    # The odometry reads 10 % short and 0.1 rad off; the fused pose (truth here) comes late.
+    for k in range(60):
+        t = k * 0.02
+        f.on_odometry(t, 0.9 * 0.1 * t, 0.0, 0.1)
+    f.on_fused(0.6, 0.06, 0.0, 0.0)
+    f.update(cutoff=0.5)
+    assert f.apply(0.054, 0.0, 0.1) == (0.054, 0.0, 0.1)  # stamped after the cutoff: unused
+    f.update(cutoff=0.7)
+    x, y, yaw = f.apply(0.9 * 0.1 * 0.6, 0.0, 0.1)  # the odometry of the fused stamp
+    assert (x, y, yaw) == pytest.approx((0.06, 0.0, 0.0), abs=1e-9) and f.used == 1
+    x2, _, _ = f.apply(0.9 * 0.1 * 1.0, 0.0, 0.1)  # 0.036 m of odometry later
+    assert x2 == pytest.approx(0.06 + 0.036 * math.cos(0.1), abs=1e-9)
+    f.on_fused(5.0, 1.0, 1.0, 0.0)  # no odometry of that stamp (kept 3 s): skipped
+    f.update(cutoff=6.0)
+    assert f.used == 1

@@ -37,9 +37,11 @@ POSE_WAIT_S = 0.2
 class PlannerSettings(Settings):
     rate_hz: float = param(10.0, min=1, max=100, help="velocity command rate while following")
     pose_source: str = param(
-        "odometry",
-        choices=("odometry", "truth"),
-        help="pose the planner follows with (truth: sim evaluation only)",
+        "fused",
+        choices=("odometry", "fused", "truth"),
+        help="pose the planner follows with: the gait's odometry corrected by vision's "
+        "state/pose when vision publishes it (fused), the odometry alone, or the sim's "
+        "truth (evaluation only)",
     )
     max_speed: float = param(0.12, min=0.0, max=0.5, help="m/s")
     max_yaw_rate: float = param(0.6, min=0.0, max=3.0, help="rad/s")
@@ -72,7 +74,10 @@ def main(cfg: PlannerSettings, opts: NodeOptions) -> int:
         pilot = Pilot(cfg, node.log)
         pubs = (node.publisher(keys.CMD_VELOCITY), node.publisher(keys.PATH))
         map_pub = node.publisher(keys.MAP)
-        pose_key = keys.STATE_ODOM if cfg.pose_source == "odometry" else keys.TRUTH_POSE
+        pose_key = keys.TRUTH_POSE if cfg.pose_source == "truth" else keys.STATE_ODOM
+        if cfg.pose_source == "fused":
+            node.subscribe(keys.STATE_POSE, pilot.on_fused)
+            node.add_stat("fused_poses", lambda: float(pilot.fused.used))
         node.subscribe(keys.CMD_PATH, pilot.on_path)
         node.subscribe(keys.OBSTACLES, pilot.on_obstacles)
         node.add_stat("following", lambda: float(pilot.active))
@@ -93,7 +98,7 @@ def _step(node, pilot, pubs, pose, cutoff: float, stamp: float) -> None:
         return
     cmd = pilot.tick(pose, cutoff, node.params.avoid)
     pubs[0].put(cmd, stamp=stamp)
-    route = pilot.report(pose)
+    route = pilot.report()
     if route is not None:
         pubs[1].put(route)
 

@@ -15,6 +15,7 @@ from collections import deque
 from typing import TYPE_CHECKING
 
 from ragno.services.planner.follow import FollowParams
+from ragno.services.planner.fused import FusedPose
 from ragno.services.planner.navigate import Navigator, NavParams, PoseHistory
 
 from ragno.msgs import OccupancyGrid, Path, VelocityCommand, Waypoint
@@ -71,6 +72,9 @@ class Pilot:
         self._seen: deque[float] = deque(maxlen=SEEN_KEPT)
         self._cutoff = -math.inf
         self._changed, self._done = False, False  # of the last tick
+        # pose_source fused: the odometry corrected by vision's state/pose (fused.py)
+        self.fused = FusedPose() if cfg.pose_source == "fused" else None
+        self.pose = (0.0, 0.0, 0.0)  # the pose of the last tick, as navigated
 
     # -- inputs (Zenoh threads) -------------------------------------------------------
     def on_path(self, msg: Path) -> None:
@@ -81,8 +85,20 @@ class Pilot:
         self.log.info("new path: %d waypoints, goal %s", len(wps), wps[-1] if wps else "-")
 
     def on_pose(self, msg) -> None:
+        t = stamp_s(msg)
         with self.lock:
-            self.history.add(stamp_s(msg), msg.x, msg.y, msg.yaw)
+            if self.fused is not None:
+                self.fused.on_odometry(t, msg.x, msg.y, msg.yaw)
+            self.history.add(t, *self._corrected(msg))
+
+    def on_fused(self, msg) -> None:
+        with self.lock:
+            self.fused.on_fused(stamp_s(msg), msg.x, msg.y, msg.yaw)
+
+    def _corrected(self, msg) -> tuple[float, float, float]:
+        if self.fused is None:
+            return msg.x, msg.y, msg.yaw
+        return self.fused.apply(msg.x, msg.y, msg.yaw)
 
     def on_obstacles(self, msg) -> None:
         t = stamp_s(msg)
@@ -101,8 +117,11 @@ class Pilot:
         robot."""
         t = stamp_s(pose)
         with self.lock:
+            if self.fused is not None:
+                self.fused.update(cutoff)
+            self.pose = x, y, yaw = self._corrected(pose)
             near = self._integrate(cutoff, avoid)
-            vx, vy, wz = self.nav.command(pose.x, pose.y, pose.yaw, t, near)
+            vx, vy, wz = self.nav.command(x, y, yaw, t, near)
             self._changed, self.nav.plan_changed = self.nav.plan_changed, False
             self._done = not self.nav.active
         return VelocityCommand(vx=vx, vy=vy, wz=wz)
@@ -123,19 +142,15 @@ class Pilot:
                 self.nav.observe(at, edges, msg.near_range)
         return near
 
-    def report(self, pose) -> Path | None:
+    def report(self) -> Path | None:
         """After `tick`: the route for planner/path if it changed; logs what happened."""
         route = self.nav.route
-        path = self._route_msg(route, (pose.x, pose.y)) if self._changed else None
+        x, y, yaw = self.pose
+        path = self._route_msg(route, (x, y)) if self._changed else None
         self._report_blocked(route)
         if self._done and self.active:
             self.active = False
-            self.log.info(
-                "goal reached at x=%.3f y=%.3f yaw=%.1f deg",
-                pose.x,
-                pose.y,
-                math.degrees(pose.yaw),
-            )
+            self.log.info("goal reached at x=%.3f y=%.3f yaw=%.1f deg", x, y, math.degrees(yaw))
         return path
 
     def map_msg(self) -> OccupancyGrid | None:
