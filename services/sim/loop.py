@@ -286,7 +286,7 @@ class SimLoop:
         (services/sim/parties.py); a frame party is sent the awaited frame again every
         `lockstep_resend` s (camera frames may be dropped on the way)."""
         parties, port = self.parties, self.port
-        deadline = time.monotonic() + self.cfg.lockstep_timeout
+        deadline = time.monotonic() + self.cfg.lockstep_party_timeout
         resend = time.monotonic() + self.cfg.lockstep_resend
         while not port.stopping:
             for party, stamp, until in port.wait_acks(0.0):
@@ -302,7 +302,7 @@ class SimLoop:
                     "on (%d party timeouts)",
                     ", ".join(waiting),
                     t,
-                    self.cfg.lockstep_timeout,
+                    self.cfg.lockstep_party_timeout,
                     parties.timeouts,
                 )
                 return

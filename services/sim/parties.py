@@ -12,8 +12,8 @@ and see the run at a machine-dependent point. A party acknowledges on `sim/ack`
   before the party acknowledged that frame's stamp (vision).
 
 Before a party's first acknowledgement the sim waits for ever (it may start late: sim
-time stays where it is); after that, `lockstep_timeout` wall seconds without one logs a
-warning, is counted (`party_timeouts`) and the sim goes on.
+time stays where it is); after that, `lockstep_party_timeout` wall seconds (30) without
+one logs a warning, is counted (`party_timeouts`) and the sim goes on.
 """
 
 from __future__ import annotations

@@ -26,6 +26,13 @@ class SimSettings(PhysicsSettings):
         help="lockstep: services (comma-separated) whose sim/ack the sim also waits for, "
         "e.g. planner,vision",
     )
+    lockstep_party_timeout: float = param(
+        30.0,
+        min=0.1,
+        max=3600.0,
+        help="lockstep: wall s to wait for a party's acknowledgement before going on (a "
+        "frame's analysis takes seconds on a loaded host; going on loses the repeatability)",
+    )
     physics_process: bool = param(
         True,
         help="run the physics in its own process (off: in this one, sharing its GIL with the I/O)",
@@ -38,6 +45,7 @@ LIVE = frozenset(
         "realtime_factor",
         "lockstep_timeout",
         "lockstep_resend",
+        "lockstep_party_timeout",
         "watchdog_ms",
         "camera_rate",
         "jpeg_quality",
