@@ -25,9 +25,11 @@ class FusedPose:
         self._fused: list[tuple[float, float, float, float]] = []
         self.correction = (0.0, 0.0, 0.0)  # (tx, ty, dyaw): fused = R(dyaw) odom + t
         self.used = 0  # fused poses applied
+        self.latest = -math.inf  # stamp of the latest fused pose received
 
     def on_fused(self, t: float, x: float, y: float, yaw: float) -> None:
         self._fused.append((t, x, y, yaw))
+        self.latest = max(self.latest, t)
 
     def on_odometry(self, t: float, x: float, y: float, yaw: float) -> None:
         if self._odom and t < self._odom[-1][0] - 1.0:

@@ -31,6 +31,8 @@ MAP_EVERY_S = 0.5  # planner/map this often (robot time in lockstep, wall in rea
 LAG_S = 0.04
 EPS = 1e-6
 POSE_WAIT_S = 0.2
+FUSED_WAIT_S = 5.0  # lockstep: the longest wait for vision's pose of a frame
+FUSED_POLL_S = 0.002
 
 
 @dataclass
@@ -78,6 +80,7 @@ def main(cfg: PlannerSettings, opts: NodeOptions) -> int:
         if cfg.pose_source == "fused":
             node.subscribe(keys.STATE_POSE, pilot.on_fused)
             node.add_stat("fused_poses", lambda: float(pilot.fused.used))
+            node.add_stat("fused_timeouts", lambda: float(pilot.fused_timeouts))
         node.subscribe(keys.CMD_PATH, pilot.on_path)
         node.subscribe(keys.OBSTACLES, pilot.on_obstacles)
         node.add_stat("following", lambda: float(pilot.active))
@@ -134,6 +137,7 @@ def _lockstep(node, cfg, pilot, pubs, map_pub, poses) -> None:
         t = stamp_s(p)
         if next_t is not None and next_t - 2 * period < t < next_t - EPS:
             continue  # between ticks (a time far back: the sim restarted, tick now)
+        _wait_fused(node, pilot, t - LAG_S)
         _step(node, pilot, pubs, p, t - LAG_S, t + LAG_S)
         if t >= next_map - EPS or t < next_map - 2 * MAP_EVERY_S:
             next_map = t + MAP_EVERY_S
@@ -142,6 +146,17 @@ def _lockstep(node, cfg, pilot, pubs, map_pub, poses) -> None:
         ack = LockstepAck(party="planner", until=next_t)
         ack.header.stamp.CopyFrom(p.header.stamp)
         ack_pub.put(ack)
+
+
+def _wait_fused(node, pilot, cutoff: float) -> None:
+    """Lockstep, fused pose: until vision's pose of the last frame up to the cutoff is in
+    (it may come after the frame's acknowledgement), at most FUSED_WAIT_S (then counted)."""
+    deadline = time.monotonic() + FUSED_WAIT_S
+    while not pilot.fused_ready(cutoff) and not node.stopping:
+        if time.monotonic() >= deadline:
+            pilot.fused_timeouts += 1
+            return
+        time.sleep(FUSED_POLL_S)
 
 
 def _put_map(pilot, map_pub, t: float) -> None:

@@ -69,12 +69,13 @@ class Pilot:
         self.late_frames = 0  # frames that arrived after their time was planned
         self.frames_used = 0
         self._frames: list = []  # vision/obstacles not on the map yet
-        self._seen: deque[float] = deque(maxlen=SEEN_KEPT)
+        self._seen: deque[float] = deque(maxlen=SEEN_KEPT)  # frame stamps, arrival order
         self._cutoff = -math.inf
         self._changed, self._done = False, False  # of the last tick
         # pose_source fused: the odometry corrected by vision's state/pose (fused.py)
         self.fused = FusedPose() if cfg.pose_source == "fused" else None
         self.pose = (0.0, 0.0, 0.0)  # the pose of the last tick, as navigated
+        self.fused_timeouts = 0  # lockstep ticks that went on without a frame's fused pose
 
     # -- inputs (Zenoh threads) -------------------------------------------------------
     def on_path(self, msg: Path) -> None:
@@ -94,6 +95,16 @@ class Pilot:
     def on_fused(self, msg) -> None:
         with self.lock:
             self.fused.on_fused(stamp_s(msg), msg.x, msg.y, msg.yaw)
+
+    def fused_ready(self, cutoff: float) -> bool:
+        """Lockstep: whether vision's pose of the last frame stamped up to `cutoff` has come
+        (vision publishes it after the frame's obstacles, when its visual odometry is done;
+        the sim waits for the obstacles only). True before vision's first pose."""
+        with self.lock:
+            if self.fused is None or self.fused.latest == -math.inf:
+                return True
+            due = [s for s in self._seen if s <= cutoff]
+            return not due or self.fused.latest >= max(due) - EPS
 
     def _corrected(self, msg) -> tuple[float, float, float]:
         if self.fused is None:
