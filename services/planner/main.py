@@ -39,10 +39,10 @@ FUSED_POLL_S = 0.002
 class PlannerSettings(Settings):
     rate_hz: float = param(10.0, min=1, max=100, help="velocity command rate while following")
     pose_source: str = param(
-        "fused",
+        "odometry",
         choices=("odometry", "fused", "truth"),
-        help="pose the planner follows with: the gait's odometry corrected by vision's "
-        "state/pose when vision publishes it (fused), the odometry alone, or the sim's "
+        help="pose the planner follows with: the gait's odometry, the odometry corrected by "
+        "vision's state/pose (fused; lockstep runs with it do not repeat yet), or the sim's "
         "truth (evaluation only)",
     )
     max_speed: float = param(0.12, min=0.0, max=0.5, help="m/s")
