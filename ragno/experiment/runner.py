@@ -349,7 +349,17 @@ def run_scenario(
                 s.undeclare()
         finally:
             session.close()
+    _until_linger(rec)
     return metrics(rec, sc)
+
+
+def _until_linger(rec: Recorder) -> None:
+    """A run with a goal is measured up to GOAL_LINGER_S after reaching it: the sim is
+    stopped on the wall clock a few ticks later or sooner, which a lockstep run's figures
+    must not depend on."""
+    if rec.reached is not None:
+        end = rec.reached + GOAL_LINGER_S + 1e-9
+        rec.poses = [p for p in rec.poses if p[0] <= end]
 
 
 def _print_human(m: dict) -> None:
