@@ -42,6 +42,12 @@ s.declare_subscriber(keys.TRUTH_POSE.expr(robot), lambda m: poses.append(
     (time.monotonic(), codec.decode(keys.TRUTH_POSE, m.payload.to_bytes()).x)))
 s.declare_subscriber(keys.STATE_JOINTS.expr(robot), lambda m: trips.append(time.monotonic())
     if codec.decode(keys.STATE_JOINTS, m.payload.to_bytes()).watchdog_tripped else None)
+health = {}  # service -> (monotonic time, state name, detail, stats) of its last report
+def on_health(m):
+    h = codec.decode(keys.HEALTH, m.payload.to_bytes())
+    health[str(m.key_expr).rsplit("/", 1)[-1]] = (
+        time.monotonic(), h.State.Name(h.state), h.detail, dict(h.stats))
+s.declare_subscriber(keys.HEALTH.wildcard(robot), on_health)
 pub = s.declare_publisher(keys.CMD_VELOCITY.expr(robot))
 cmd = VelocityCommand(vx=0.1)
 t_end = time.monotonic() + 90
@@ -51,7 +57,7 @@ print("walking", flush=True)
 t_end = time.monotonic() + seconds
 while time.monotonic() < t_end:
     cmd.header.seq += 1; pub.put(codec.encode(cmd)); time.sleep(0.1)
-print(json.dumps({"poses": poses, "trips": trips}), flush=True)
+print(json.dumps({"poses": poses, "trips": trips, "health": health}), flush=True)
 s.close()
 """
 
@@ -189,6 +195,14 @@ def test_a_slow_lossy_link_still_walks(hosts, service_env, tmp_path, robot_name)
         speed = lambda ps: (ps[-1][1] - ps[0][1]) / (ps[-1][0] - ps[0][0])  # noqa: E731
         v_clean, v_lossy = speed(clean), speed(lossy)
         lossy_trips = [t for t in trips if t > t_lossy]
+        health = {k: v for k, v in data["health"].items() if v[0] > t_lossy}
+        gait = health["gait"][3]
+        print(
+            "\nhealth at the end of the lossy walk: "
+            + "; ".join(f"{k} {v[1]} {v[2]!r}".rstrip(" '") for k, v in sorted(health.items()))
+            + f"; gait stale_state {gait.get('stale_state')}, state_lag_ms "
+            f"{gait.get('state_lag_ms', 0):.0f}, ticks {gait.get('ticks')}"
+        )
         print(
             f"\n{DELAY_MS} ms each way: {v_clean:.3f} m/s; and {LOSS_PERCENT} % loss "
             f"({dropped} packets dropped): {v_lossy:.3f} m/s, {len(lossy_trips)} "
