@@ -27,7 +27,7 @@ from ragno.robot.plane import robot_half_width
 if TYPE_CHECKING:
     import logging
 
-    from ragno.services.planner.main import PlannerSettings
+    from ragno.services.planner.settings import PlannerSettings
 
 SEEN_KEPT = 64  # frame stamps remembered to drop a frame sent twice (a lockstep resend)
 EPS = 1e-6

@@ -1,0 +1,43 @@
+"""The planner's settings: following, the route around obstacles, the pose, the time mode."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ragno.config import Settings, param
+
+
+@dataclass
+class PlannerSettings(Settings):
+    rate_hz: float = param(10.0, min=1, max=100, help="velocity command rate while following")
+    pose_source: str = param(
+        "odometry",
+        choices=("odometry", "fused", "truth"),
+        help="pose the planner follows with: the gait's odometry, the odometry corrected by "
+        "vision's state/pose (fused; lockstep runs with it do not repeat yet), or the sim's "
+        "truth (evaluation only)",
+    )
+    max_speed: float = param(0.12, min=0.0, max=0.5, help="m/s")
+    max_yaw_rate: float = param(0.6, min=0.0, max=3.0, help="rad/s")
+    lookahead: float = param(0.15, min=0.02, max=2.0, help="pure-pursuit lookahead, m")
+    goal_tolerance: float = param(0.03, min=0.005, max=0.5, help="m")
+    face_path: bool = param(True, help="turn to face the direction of travel")
+    obstacle_stop_m: float = param(0.12, min=0.0, max=2.0, help="--no-avoid: stop closer")
+    obstacle_slow_m: float = param(0.40, min=0.0, max=5.0, help="--no-avoid: slow closer")
+    avoid: bool = param(True, help="map vision's obstacles and plan the route around them")
+    clearance_m: float = param(
+        0.08, min=0.0, max=1.0, help="kept between the robot's footprint and an obstacle"
+    )
+    climb_max_m: float = param(
+        0.03,
+        min=0.0,
+        max=0.2,
+        help="obstacles seen no taller than this are walked over (conservative: the gait "
+        "climbs more)",
+    )
+    replan_s: float = param(
+        2.0, min=0.1, max=60.0, help="robot s between searches for a shorter route"
+    )
+    lockstep: bool = param(
+        False, help="tick on the poses' sim time and acknowledge on sim/ack (lockstep sim)"
+    )
