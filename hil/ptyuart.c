@@ -33,13 +33,15 @@ static void make_raw(int fd)
 	tcsetattr(fd, TCSANOW, &t);
 }
 
-int pty_open(hil_pty_t *p, const char *link)
+/* A raw, non-blocking pty and the symlink `p->link` ("" = none) to its slave
+ * side; 0 on success (the fds -1 on failure). */
+static int open_linked(hil_pty_t *p)
 {
 	char *name;
 
-	memset(p, 0, sizeof(*p));
 	if (openpty(&p->mfd, &p->sfd, NULL, NULL, NULL)) {
 		perror("hil: openpty");
+		p->mfd = p->sfd = -1;
 		return -1;
 	}
 	/* Raw on both ends: no echo of the host's bytes back to it. */
@@ -54,15 +56,22 @@ int pty_open(hil_pty_t *p, const char *link)
 		return -1;
 	}
 	snprintf(p->slave, sizeof(p->slave), "%s", name);
-	if (link && *link) {
-		snprintf(p->link, sizeof(p->link), "%s", link);
-		unlink(link);
-		if (symlink(p->slave, link)) {
-			perror(link);
+	if (p->link[0]) {
+		unlink(p->link);
+		if (symlink(p->slave, p->link)) {
+			perror(p->link);
 			return -1;
 		}
 	}
 	return 0;
+}
+
+int pty_open(hil_pty_t *p, const char *link)
+{
+	memset(p, 0, sizeof(*p));
+	if (link && *link)
+		snprintf(p->link, sizeof(p->link), "%s", link);
+	return open_linked(p);
 }
 
 static void uart_out(avr_irq_t *irq, uint32_t value, void *param)
@@ -176,29 +185,7 @@ void pty_unplug(hil_pty_t *p)
 /* The cable back: a fresh pty at the same symlink; 0 on success. */
 int pty_plug(hil_pty_t *p)
 {
-	char *name;
-
-	if (p->mfd >= 0)
-		return 0;
-	if (openpty(&p->mfd, &p->sfd, NULL, NULL, NULL)) {
-		perror("hil: openpty");
-		p->mfd = p->sfd = -1;
-		return -1;
-	}
-	make_raw(p->sfd);
-	make_raw(p->mfd);
-	fcntl(p->mfd, F_SETFL, fcntl(p->mfd, F_GETFL) | O_NONBLOCK);
-	fcntl(p->mfd, F_SETFD, FD_CLOEXEC);
-	fcntl(p->sfd, F_SETFD, FD_CLOEXEC);
-	name = ttyname(p->sfd);
-	if (!name)
-		return -1;
-	snprintf(p->slave, sizeof(p->slave), "%s", name);
-	if (p->link[0] && symlink(p->slave, p->link)) {
-		perror(p->link);
-		return -1;
-	}
-	return 0;
+	return p->mfd >= 0 ? 0 : open_linked(p);
 }
 
 void pty_pump(hil_pty_t *p)
