@@ -121,3 +121,36 @@ def test_params_cli_ping(start_service, service_env, robot_name, zsession):
         [RAGNO, "params", "reflex"], env=service_env, capture_output=True, text=True, timeout=20
     )
     assert r.returncode == 0 and json.loads(r.stdout)["early_margin_s"] == 0.06
+
+
+def test_a_command_ring_holds_its_newest_and_counts_a_full_drain(robot_name):
+    """Node.ring over real sessions: a burst beyond the capacity keeps the newest messages,
+    the drain that finds the ring full is counted (the gait's `command_rings_full`), and a
+    malformed command is rejected and counted on its key, never returned."""
+    import zenoh
+    from local_stack import free_port
+
+    from ragno.msgs import VelocityCommand
+    from ragno.runtime.node import Node, NodeOptions
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    opts = NodeOptions(robot=robot_name, listen=[endpoint], multicast=False)
+    key = keys.CMD_VELOCITY.expr(robot_name)
+    with Node("ringtest", opts, install_signals=False) as node:
+        ring = node.ring(keys.CMD_VELOCITY, capacity=8)
+        conf = zenoh.Config()
+        conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        with zenoh.open(conf) as sender:
+            time.sleep(0.5)  # the link up before the burst
+            for i in range(20):
+                cmd = VelocityCommand()
+                cmd.header.seq = i + 1
+                cmd.vx = 0.001 * i
+                sender.put(key, cmd.SerializeToString())
+            time.sleep(1.0)  # delivered over loopback
+            assert [m.header.seq for m in ring.drain()] == list(range(13, 21))
+            assert ring.full == 1
+            sender.put(key, b"\xff\xfe not protobuf")
+            assert wait_until(lambda: ring.drain() == [] and node.rejected.get(key) == 1, 5)
+            assert ring.full == 1 and ring.taken == 9

@@ -168,14 +168,18 @@ class Ring:
     """
 
     def __init__(self, node: Node, spec: KeySpec, key: str, capacity: int):
-        self._node, self.spec = node, spec
+        self._node, self.spec, self.capacity = node, spec, capacity
         self.taken = 0  # messages read off the ring (valid or not)
+        # drains that found the ring full: Zenoh may have dropped older messages then (a
+        # flood, or a reader that stalled), which the health shows rather than hides
+        self.full = 0
         self.sub = node.session.declare_subscriber(key, zenoh.handlers.RingChannel(capacity))
 
     def drain(self) -> list:
         """Every valid message in the ring, oldest first (rejects counted per key)."""
-        out = []
+        out, read = [], 0
         while (sample := self.sub.try_recv()) is not None:
+            read += 1
             if sample.kind != zenoh.SampleKind.PUT:
                 continue
             self.taken += 1
@@ -185,6 +189,9 @@ class Ring:
                 out.append(codec.decode(self.spec, sample.payload.to_bytes(), key=key))
             except codec.MessageError as exc:
                 self._node._reject(key, exc)
+            if read == self.capacity:
+                self.full += 1
+                break  # what arrives meanwhile waits for the next drain: the loop's period
         return out
 
 

@@ -1,91 +1,22 @@
 """The gait service: velocity and gait commands in; joint commands, leg phases and odometry out.
 
 The callbacks only keep the latest state (state.py); commands wait in Zenoh's rings and a
-queue (commands.py); the engine (`ragno.gait.GaitEngine`) runs on the loop thread alone,
-ticking as clock.py decides
-(once per robot state in real time, once per sim/clock tick in lockstep), and outputs.py
-sends what each tick computed. See README.md.
+queue (commands.py); the engine (`ragno.gait.GaitEngine`) runs on the loop thread alone
+(service.py), ticking as clock.py decides (once per robot state in real time, once per
+sim/clock tick in lockstep), and outputs.py sends what each tick computed. See README.md.
 """
 
 from __future__ import annotations
 
 import logging
-import time
 
-from ragno.services.gait.clock import ClockPolicy
-from ragno.services.gait.commands import Commands
-from ragno.services.gait.outputs import Outputs, TickLog
-from ragno.services.gait.state import RobotState
+from ragno.services.gait.service import GaitService
 
-from ragno.gait import GaitEngine, GaitSettings, Tick
-from ragno.msgs import keys
+from ragno.gait import GaitEngine, GaitSettings
 from ragno.runtime.node import Node, NodeOptions
 from ragno.runtime.service import entry
 
 log = logging.getLogger("ragno.gait")
-
-
-class GaitService:
-    """The engine on the network. `run()` is the loop; everything else feeds it."""
-
-    def __init__(self, node: Node, cfg: GaitSettings):
-        self.engine = engine = GaitEngine(cfg)
-        self.robot = RobotState()
-        self.out = Outputs(node, engine, on_sent=self.robot.sent)
-        self.commands = Commands(node, engine)
-        self.clock = ClockPolicy(node, cfg.lockstep, self.robot, on_restart=self.new_time_base)
-        self.tick_log = TickLog(engine)
-        self.ticks, self.tick_ms = 0, 0.0
-        node.subscribe(keys.STATE_JOINTS, self.robot.on_joints)
-        node.subscribe(keys.STATE_CONTACTS, self.robot.on_contacts)
-        node.subscribe(keys.STATE_IMU, self.robot.on_imu)
-        node.subscribe(keys.SIM_CLOCK, self.clock.on_clock)
-        node.subscribe(keys.REFLEX_EVENTS, self.commands.on_reflex)
-        node.on_params(self.commands.on_params)
-        stats = {
-            "ticks": lambda: self.ticks,
-            "tick_ms": lambda: self.tick_ms,
-            "lockstep": lambda: float(self.clock.lockstep),
-            "gait_switches": lambda: self.engine.switches,
-            "commands_received": lambda: self.commands.received,
-            "commands_coalesced": lambda: self.commands.coalesced,
-            "commands_repeated": lambda: self.commands.repeated,
-            "commands_rejected": lambda: self.commands.rejected,
-            "stale_state": lambda: self.clock.stale_state,
-            "robot_ticks_skipped": lambda: self.clock.robot_ticks_skipped,
-            "state_lag_ms": lambda: self.robot.lag_ms,
-            "reflex_events": lambda: self.commands.reflex_events,
-            "strategy_level": lambda: self.engine.policy.level,
-            "strategy_changes": lambda: self.engine.policy.changes,
-            "time_base_restarts": lambda: self.clock.timebase.restarts,
-        }
-        for name, fn in stats.items():
-            node.add_stat(name, fn)
-
-    def new_time_base(self, old: float, t: float) -> None:
-        """The robot's clock restarted: a fresh engine (it starts from the measured joints
-        on the new clock), keeping the settings, the commanded velocity and action."""
-        old_engine = self.engine
-        self.engine = engine = GaitEngine(old_engine.pending_settings)
-        engine.v_cmd, engine.action = old_engine.v_cmd.copy(), old_engine.action
-        self.out.engine = self.tick_log.engine = engine
-        self.commands.new_engine(engine)
-
-    def step(self, t: float, tick: int) -> Tick:
-        """One tick at time t: due commands in, the engine stepped on the latest state, out."""
-        t0 = time.perf_counter()
-        lockstep = self.clock.lockstep
-        self.commands.apply_due(t, lockstep)
-        sn = self.robot.sensors(t, lockstep, self.engine.s.state_timeout)
-        out = self.engine.step(t, sn)
-        self.out.publish(out, t, tick, sn)
-        self.ticks += 1
-        self.tick_ms = 1000 * (time.perf_counter() - t0)
-        self.tick_log.tick(out, t)
-        return out
-
-    def run(self) -> None:
-        self.clock.run(self.step, self.out.resend, self.engine.s.rate_hz)
 
 
 def main(cfg: GaitSettings, opts: NodeOptions) -> int:
