@@ -59,7 +59,7 @@ keys:
   CAMERA_IMAGE:   {key: camera/image,     type: foxglove.CompressedImage, qos: bulk, rate: 10,  producer: sim,     consumers: [vision, viewer, console], put: [sim], sub: all, max_bytes: 8388608}
   OBSTACLES:      {key: vision/obstacles, type: ragno.Obstacles,       qos: data,    rate: 10,  producer: vision,  consumers: [planner, console], put: [vision], sub: all}
   MAP:            {key: planner/map,      type: ragno.OccupancyGrid,   qos: data,    rate: 2,   producer: planner, consumers: [viewer, console, recorder], put: [planner], sub: all, max_bytes: 1048576}
-  LOCKSTEP_ACK:   {key: sim/ack,          type: ragno.LockstepAck,     qos: state,   rate: 10,  producer: "planner, vision", consumers: [sim], put: [planner, vision], sub: all}
+  LOCKSTEP_ACK:   {key: sim/ack,          type: ragno.LockstepAck,     qos: state,   rate: 50,  producer: "planner, vision, reflex", consumers: [sim], put: [planner, vision, reflex], sub: all}
   PATH:           {key: planner/path,     type: ragno.Path,            qos: data,    rate: 1,   producer: planner, consumers: [viewer, console], put: [planner], sub: all}
   HEALTH:         {key: "health/{service}", type: ragno.Health,       qos: data,    rate: 1,   producer: any,     consumers: [launcher, viewer, console], put: [self], sub: all}
   LOG:            {key: "log/{service}",  type: foxglove.Log,          qos: data,    rate: 0,   producer: any,     consumers: [recorder], put: [self], sub: all}

@@ -172,11 +172,12 @@ def _sim_command(sc: Scenario, machine: str, step: list[str], vision: bool) -> l
 
 
 def _parties(first: list[str], machine: str, lockstep: bool) -> list[str]:
-    """The services the lockstep sim waits for besides the gait: the planner and vision
-    tick on sim time and acknowledge it (services/sim/README.md, Lockstep parties)."""
+    """The services the lockstep sim waits for besides the gait: the planner, vision and
+    the reflex tick on sim time and acknowledge it (services/sim/README.md, Lockstep
+    parties)."""
     if not lockstep or machine != "sim":
         return []
-    return [s for s in ("planner", "vision") if s in first]
+    return [s for s in ("planner", "reflex", "vision") if s in first]
 
 
 def _party_overrides(parties: list[str]) -> dict:
@@ -184,9 +185,9 @@ def _party_overrides(parties: list[str]) -> dict:
 
 
 def _first_services(sc: Scenario, vision: bool) -> list[str]:
-    """What runs before the sim: the gait; a path or a goal needs the planner; the vision
-    profile adds the camera's obstacles."""
-    planner = ["planner"] if sc.goal is not None else []
+    """What runs before the sim: the gait; a path or a goal needs the planner (and the
+    reflex: the autonomy stack); the vision profile adds the camera's obstacles."""
+    planner = ["reflex", "planner"] if sc.goal is not None else []
     return ["gait", *planner, *(["vision"] if vision else [])]
 
 

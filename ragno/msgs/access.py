@@ -23,7 +23,7 @@ POLICY = {
     'CAMERA_IMAGE': ('camera/image', 'data', ('sim',), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),
     'OBSTACLES': ('vision/obstacles', 'data', ('vision',), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),
     'MAP': ('planner/map', 'data', ('planner',), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),
-    'LOCKSTEP_ACK': ('sim/ack', 'data', ('planner', 'vision'), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),
+    'LOCKSTEP_ACK': ('sim/ack', 'data', ('planner', 'vision', 'reflex'), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),
     'PATH': ('planner/path', 'data', ('planner',), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),
     'HEALTH': ('health/{service}', 'data', ('self',), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),
     'LOG': ('log/{service}', 'data', ('self',), ('bridge', 'console', 'foxglove', 'gait', 'hil', 'planner', 'recorder', 'reflex', 'sim', 'viewer', 'vision', 'router', 'operator', 'run')),

@@ -36,10 +36,12 @@ REFLEX_KINDS = {ReflexEvent.KIND_EARLY_CONTACT: EARLY, ReflexEvent.KIND_MISSED_C
 # command costs a whole cycle's evaluation, and too many of them make ticks late. Lockstep
 # takes commands as they are (the tick waits for the gait anyway).
 VELOCITY_GRID = (0.005, 0.005, 0.02)
-# Never held for a later tick: settings have no stamp on the stack's clock, and the reflex
-# service may stamp on another clock (an event counts at the tick it arrives on).
-NEVER_HELD = ("settings", "reflex")
+# Never held for a later tick: settings have no stamp on the stack's clock.
+NEVER_HELD = ("settings",)
 DUE_TOL = 1e-9  # s: a command stamped at the tick's time is due at that tick
+# A lockstep reflex (a party of the sim) stamps its events for the tick they act at, a few
+# ticks ahead; one stamped further ahead is on another clock: it counts at once.
+REFLEX_HOLD_MAX_S = 0.5
 
 
 def _without_header(msg: GaitCommand) -> bytes:
@@ -110,7 +112,7 @@ class Commands:
                 kind, msg = self.inbox.get_nowait()
             except queue.Empty:
                 break
-            if lockstep and kind not in NEVER_HELD and stamp_s(msg) > t + DUE_TOL:
+            if lockstep and kind not in NEVER_HELD and self._later(kind, stamp_s(msg), t):
                 heapq.heappush(self._held, (stamp_s(msg), self._held_seq, kind, msg))
                 self._held_seq += 1
                 continue
@@ -124,6 +126,13 @@ class Commands:
         while self._held and self._held[0][0] <= t + DUE_TOL:
             _, _, kind, msg = heapq.heappop(self._held)
             self._apply(kind, msg, t, lockstep)
+
+    @staticmethod
+    def _later(kind: str, stamp: float, t: float) -> bool:
+        """Held for a later tick: stamped after t (a reflex event: not too far after)."""
+        if kind == "reflex" and stamp > t + REFLEX_HOLD_MAX_S:
+            return False
+        return stamp > t + DUE_TOL
 
     def _apply(self, kind: str, msg, t: float, lockstep: bool) -> None:
         try:
@@ -177,7 +186,8 @@ class Commands:
         )
 
     def _reflex(self, msg, t: float) -> None:
-        # counted at the tick it arrives on; the engine's own foot-switch events are exact
+        # counted at its tick (lockstep party) or the one it arrives on; the engine's own
+        # foot-switch events are exact
         self.reflex_events += 1
         kind = REFLEX_KINDS[msg.kind]
         if self.engine.observe_reflex(t, int(msg.leg), kind):

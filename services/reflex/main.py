@@ -4,19 +4,20 @@ The firmware (or the sim) blocks a swing leg the instant its switch closes; this
 tells the layers above what happened (`monitor.py`), judging each switch reading against
 the gait phase the robot executed (`align.py`), so they can choose a reaction: the gait
 counts early and missed contacts to change its strategy (ragno.gait.strategy). Events
-carry the stamp of the message that revealed them (sim time in simulation).
+carry the stamp of the message that revealed them (sim time in simulation); with
+`--lockstep` the inputs are taken in tick order and acknowledged (`inputs.py`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ragno.services.reflex import inputs
 from ragno.services.reflex.align import PhaseAligner
 from ragno.services.reflex.monitor import ReflexMonitor
 
 from ragno.config import Settings, param
 from ragno.msgs import ReflexEvent, keys
-from ragno.msgs.stamps import stamp_s
 from ragno.runtime.node import Node, NodeOptions
 from ragno.runtime.service import entry
 
@@ -47,6 +48,11 @@ class ReflexSettings(Settings):
         max=1.0,
         help="the robot's control period: a reading stands for this long after its command's phase",
     )
+    lockstep: bool = param(
+        False,
+        help="judge the inputs in tick order, stamp events two ticks later and acknowledge "
+        "each tick on sim/ack (a lockstep party of the sim)",
+    )
 
 
 def main(cfg: ReflexSettings, opts: NodeOptions) -> int:
@@ -63,18 +69,11 @@ def main(cfg: ReflexSettings, opts: NodeOptions) -> int:
                 counts["events"] += 1
                 node.log.info("leg %d: %s (%s)", leg, ReflexEvent.Kind.Name(kind), detail)
 
-        node.subscribe(keys.CMD_JOINTS, lambda m: align.on_command(m.header.seq, stamp_s(m)))
-        node.subscribe(
-            keys.STATE_JOINTS,
-            lambda m: emit(align.on_joints(list(m.blocked), m.command_seq, stamp_s(m)), stamp_s(m)),
-        )
-        node.subscribe(
-            keys.GAIT_PHASE, lambda m: emit(align.on_phase(list(m.legs), stamp_s(m)), stamp_s(m))
-        )
-        node.subscribe(
-            keys.STATE_CONTACTS,
-            lambda m: emit(align.on_contacts(list(m.contact), stamp_s(m)), stamp_s(m)),
-        )
+        if cfg.lockstep:
+            order = inputs.lockstep(node, align, emit)
+            node.add_stat("ticks_incomplete", lambda: order.incomplete)
+        else:
+            inputs.realtime(node, align, emit)
 
         def on_params(new: Settings) -> None:
             monitor.cfg = new
