@@ -1,4 +1,4 @@
-"""Lockstep parties: services beside the gait (planner, vision) the sim waits for each tick.
+"""Lockstep parties: services beside the gait (planner, reflex, vision) the sim waits for.
 
 In lockstep the sim advances when the gait answered the tick; a service that acts on the
 robot's state or camera frames beside the gait would otherwise run on its own wall clock
@@ -6,7 +6,8 @@ and see the run at a machine-dependent point. A party acknowledges on `sim/ack`
 (`LockstepAck`: its name, the sim time it consumed as the stamp, `until`):
 
 - `until > 0`: it has acted on everything up to the stamp and needs no tick before
-  `until` (the planner: its next planning tick). The sim does not step from a tick whose
+  `until` (the planner: its next planning tick; the reflex: two ticks on, its events'
+  tick). The sim does not step from a tick whose
   time reaches `until` before a newer acknowledgement.
 - `until == 0`: it acts on camera frames; the sim does not step past a frame it published
   before the party acknowledged that frame's stamp (vision).
