@@ -43,3 +43,24 @@ def test_the_summary_counts_successes_touches_and_failure_causes():
     s = bench.summary(runs, lockstep=True)
     assert s["success_rate"] == pytest.approx(1 / 3, abs=1e-3) and s["touches"] == 1
     assert (s["failures_odometry"], s["failures_other"]) == (1, 1) and not s["goal_met"]
+
+
+def test_a_goal_run_is_cut_after_the_first_pose_at_the_goal_not_when_it_was_noticed():
+    """The runner notices the goal at the latest pose when it looks (a few poses late on a
+    loaded host); the figures must end GOAL_LINGER_S after the first pose there."""
+    from types import SimpleNamespace
+
+    from ragno.experiment.metrics import Recorder
+    from ragno.experiment.runner import GOAL_LINGER_S, _until_linger
+
+    rec = Recorder()
+    for k in range(200):
+        t = 0.02 * k
+        rec.poses.append((t, 0.01 * k, 0.0, 0.07, 0.0, 0.0, 0.0))
+        rec.odometry_track.append((t, 0.0095 * k, 0.0, 0.0))
+    goal = SimpleNamespace(x=1.005, y=0.0)  # first within 0.10 m at k = 91 (x = 0.91)
+    rec.reached = 0.02 * 120  # noticed late
+    _until_linger(rec, SimpleNamespace(goal=goal))
+    end = 0.02 * 91 + GOAL_LINGER_S
+    assert max(p[0] for p in rec.poses) == pytest.approx(end)
+    assert rec.odometry[0] == pytest.approx(end) and rec.odometry == rec.odometry_track[-1]

@@ -36,6 +36,7 @@ class Recorder:
     clocks: list = field(default_factory=list)  # (sim_time, wall)
     reached: float | None = None  # sim time the goal was reached
     odometry: tuple | None = None  # the latest state/odometry: (t, x, y, yaw)
+    odometry_track: list = field(default_factory=list)  # every state/odometry, as above
     _joints_stamp: float | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)
     new_clock: threading.Event = field(default_factory=threading.Event)
@@ -62,6 +63,7 @@ class Recorder:
     def on_odometry(self, m) -> None:
         with self.lock:
             self.odometry = (stamp_s(m), m.x, m.y, m.yaw)
+            self.odometry_track.append(self.odometry)
 
     def on_clock(self, m) -> None:
         with self.lock:
@@ -69,6 +71,24 @@ class Recorder:
             if not self.clocks or m.sim_time != self.clocks[-1][0]:
                 self.clocks.append((m.sim_time, time.monotonic()))
         self.new_clock.set()
+
+    def first_reached(self, goal) -> float | None:
+        """Sim time of the first truth pose within GOAL_TOLERANCE of `goal`, over every pose
+        received (`goal_reached_at` looks at the latest one when asked: on a loaded host it
+        may be asked a few poses late)."""
+        with self.lock:
+            for t, x, y, *_ in sorted(self.poses):
+                if math.hypot(x - goal.x, y - goal.y) < GOAL_TOLERANCE:
+                    return t
+        return None
+
+    def cut(self, end: float) -> None:
+        """Forget the truth poses and odometry after sim time `end`."""
+        with self.lock:
+            self.poses = [p for p in self.poses if p[0] <= end]
+            kept = [o for o in self.odometry_track if o[0] <= end]
+            self.odometry_track = kept
+            self.odometry = max(kept) if kept else None
 
     def goal_reached_at(self, goal) -> float | None:
         """Sim time the truth pose first came within GOAL_TOLERANCE of `goal` (None: not yet)."""

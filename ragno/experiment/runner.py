@@ -350,17 +350,17 @@ def run_scenario(
                 s.undeclare()
         finally:
             session.close()
-    _until_linger(rec)
+    _until_linger(rec, sc)
     return metrics(rec, sc)
 
 
-def _until_linger(rec: Recorder) -> None:
-    """A run with a goal is measured up to GOAL_LINGER_S after reaching it: the sim is
-    stopped on the wall clock a few ticks later or sooner, which a lockstep run's figures
-    must not depend on."""
-    if rec.reached is not None:
-        end = rec.reached + GOAL_LINGER_S + 1e-9
-        rec.poses = [p for p in rec.poses if p[0] <= end]
+def _until_linger(rec: Recorder, sc: Scenario) -> None:
+    """A run with a goal is measured up to GOAL_LINGER_S after first reaching it: the sim
+    is stopped on the wall clock a few ticks later or sooner, which a lockstep run's
+    figures (the odometry's error among them) must not depend on."""
+    reached = rec.first_reached(sc.goal) if rec.reached is not None else None
+    if reached is not None:
+        rec.cut(reached + GOAL_LINGER_S + 1e-9)
 
 
 def _print_human(m: dict) -> None:
