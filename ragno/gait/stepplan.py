@@ -1,0 +1,321 @@
+"""A free-gait plan over a sensed edge (step up or down): one leg at a time, the body moved between.
+
+Everything is in the climb frame C: the body's frame when the climb began, levelled, its
+origin on the lower ground under the body (z up, x the body's forward). The ground is a
+straight edge (`Edge`): height 0 on the near side, `height` beyond the line n·xy = x.
+The body keeps y = 0 and no roll; its pose is (x, z, pitch up). A plan is a list of
+`BodyMove` and `Swing` actions, each checked before it is taken:
+
+* every stance foot reachable with SLACK rad to spare at each joint limit;
+* the centre of mass inside the polygon of the feet on the ground by MARGIN (five feet
+  while a leg swings);
+* the body box's underside CLEARANCE above the ground and the top beside it;
+* a swing foot rising straight up to APEX above the higher of its two grounds, across,
+  and straight down (its tibia then passes over the edge, never into its face).
+
+The plan is greedy: the body goes forward as far as the feet allow, at the height and
+pitch (searched on a grid) that leave the joints the most room; when it cannot, the leg
+furthest behind its neutral point steps as far ahead as it reaches, never onto a strip
+EDGE_KEEP wide either side of the edge. It ends with every foot and the whole body beyond
+the edge and the body level at its standing height over the far ground.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ragno.robot import kinematics, stability
+from ragno.robot.geometry import ROBOT, neutral_stance
+
+SLACK = 0.04  # rad a stance joint keeps from its limit
+SWING_SLACK = 0.02  # rad, along a swing path
+MARGIN = 0.012  # m, static stability margin, six feet or five
+CLEARANCE = 0.008  # m the body's underside keeps above the ground
+APEX = 0.010  # m a swing foot rises above the higher of its two grounds
+SHORT = 0.008  # m short of the edge line a crossing foot is at its apex
+EDGE_KEEP = 0.02  # m: no foothold nearer the edge than this on the top (its corner)
+# m, on the lower side: a foot crossing from (to) there rises (comes down) on a diagonal
+EDGE_KEEP_LOW = 0.05
+BEYOND = 0.025  # m the body's rear is past the edge when the climb is over
+Z_RANGE = (0.050, 0.140)  # m, body heights over the lower ground
+PITCH_MAX = math.radians(24.0)  # rad either way
+# the poses searched round the present one: each move changes the posture a little
+Z_STEPS = np.arange(-0.02, 0.0201, 0.005)
+PITCH_STEPS = np.radians(np.arange(-8.0, 8.01, 2.0))
+ADVANCE = (0.03, 0.02, 0.012, 0.006)  # m the body tries to move forward at once
+# m past its neutral point a foot steps to, the furthest it reaches
+STEP_AHEAD = (0.07, 0.06, 0.05, 0.04, 0.03, 0.02, 0.01, 0.0)
+MAX_ACTIONS = 160
+STEP_MIN = 0.01  # m: a step shorter than this is no step
+_R = ROBOT.foot_radius
+_NEUTRAL = neutral_stance()
+_LO, _HI = kinematics.JOINT_LIMITS[:, 0], kinematics.JOINT_LIMITS[:, 1]
+
+
+@dataclass
+class Edge:
+    """The ground: 0 on the near side, `height` (negative: down) past n·xy = x."""
+
+    x: float
+    height: float
+    n: tuple[float, float] = (1.0, 0.0)
+
+    def dist(self, xy) -> np.ndarray:
+        """Signed distance of points (..., 2) past the edge line."""
+        xy = np.asarray(xy, dtype=float)
+        return xy[..., 0] * self.n[0] + xy[..., 1] * self.n[1] - self.x
+
+    def ground(self, xy) -> np.ndarray:
+        return np.where(self.dist(xy) >= 0.0, self.height, 0.0)
+
+
+@dataclass
+class BodyMove:
+    pose: np.ndarray  # (x, z, pitch up) to go to
+
+
+@dataclass
+class Swing:
+    leg: int
+    path: np.ndarray  # (k, 3) C-frame waypoints: start, up, across, down (the target)
+
+
+def rotation(pitch_up) -> np.ndarray:
+    """(..., 3, 3) world <- body for a pitch nose up (rad)."""
+    p = np.asarray(pitch_up, dtype=float)
+    rpy = np.stack([np.zeros_like(p), -p, np.zeros_like(p)], axis=-1)
+    return kinematics.rpy_matrix(rpy)
+
+
+def to_body(feet_c, pose) -> np.ndarray:
+    """C-frame points (..., k, 3) into the body frame of poses (..., 3)."""
+    pose = np.asarray(pose, dtype=float)
+    t = np.stack([pose[..., 0], np.zeros_like(pose[..., 0]), pose[..., 1]], axis=-1)
+    return (np.asarray(feet_c) - t[..., None, :]) @ rotation(pose[..., 2])
+
+
+def to_c(feet_b, pose) -> np.ndarray:
+    """Body-frame points (k, 3) into C for one pose."""
+    pose = np.asarray(pose, dtype=float)
+    return np.asarray(feet_b) @ rotation(pose[2]).T + np.array([pose[0], 0.0, pose[1]])
+
+
+def joint_slack(feet_b) -> tuple[np.ndarray, np.ndarray]:
+    """(q (..., 18), slack (..., 6)): each leg's least room to a joint limit, rad (-1: the
+    foot is out of reach)."""
+    q, ok = kinematics.joints_from_feet_body(feet_b, raise_on_error=False)
+    qq = q.reshape(q.shape[:-1] + (6, 3))
+    room = np.minimum(qq - _LO, _HI - qq).min(axis=-1)
+    return q, np.where(ok & np.isfinite(room), room, -1.0)
+
+
+def _underside(n: int = 25) -> np.ndarray:
+    sx, sy, sz = ROBOT.body_size
+    u, v = np.meshgrid(np.linspace(-sx / 2, sx / 2, n), np.array([-sy / 2, 0.0, sy / 2]))
+    return np.stack([u.ravel(), v.ravel(), np.full(u.size, -sz / 2)], axis=-1)
+
+
+_UNDER = _underside()
+
+
+def clearance(pose, edge: Edge) -> np.ndarray:
+    """(...,) the least height of the body's underside over the ground under it, m."""
+    pts = to_c_many(_UNDER, pose)
+    return (pts[..., 2] - edge.ground(pts[..., :2])).min(axis=-1)
+
+
+def to_c_many(pts_b, pose) -> np.ndarray:
+    pose = np.asarray(pose, dtype=float)
+    t = np.stack([pose[..., 0], np.zeros_like(pose[..., 0]), pose[..., 1]], axis=-1)
+    return pts_b @ np.swapaxes(rotation(pose[..., 2]), -1, -2) + t[..., None, :]
+
+
+def margin(q, feet_c, stance, pose) -> np.ndarray:
+    """(...,) static margin of the CoM over the stance feet's polygon, m."""
+    com_b = stability.center_of_mass(q)
+    com = to_c_many(com_b[..., None, :], pose)[..., 0, :]
+    return stability.polygon_margin(com[..., :2], feet_c[..., :2], stance)
+
+
+@dataclass
+class Check:
+    ok: np.ndarray
+    slack: np.ndarray  # (...,) least stance slack
+
+
+def check_poses(poses, feet_c, stance, edge: Edge) -> Check:
+    """Whether the stance feet hold each pose (reach, margin, body clearance)."""
+    poses = np.asarray(poses, dtype=float)
+    fb = to_body(np.broadcast_to(feet_c, poses.shape[:-1] + (6, 3)), poses)
+    q, sl = joint_slack(fb)
+    least = np.where(stance, sl, np.inf).min(axis=-1)
+    ok = (least >= SLACK) & (clearance(poses, edge) >= CLEARANCE)
+    m = np.full(ok.shape, -np.inf)
+    if ok.any():
+        fc = np.broadcast_to(feet_c, poses.shape[:-1] + (6, 3))
+        m[ok] = margin(q[ok], fc[ok], stance, poses[ok])
+    return Check(ok & (m >= MARGIN), least)
+
+
+def _grid(x: float, near) -> np.ndarray:
+    """The poses at body x round `near` (None: the whole range, coarser)."""
+    if near is None:
+        zs = np.arange(Z_RANGE[0], Z_RANGE[1] + 1e-9, 0.005)
+        ps = np.radians(np.arange(-24.0, 24.01, 2.0))
+    else:
+        zs, ps = near[1] + Z_STEPS, near[2] + PITCH_STEPS
+    z, p = np.meshgrid(zs, ps, indexing="ij")
+    g = np.stack([np.full(z.size, x), z.ravel(), p.ravel()], axis=-1)
+    keep = (g[:, 1] >= Z_RANGE[0]) & (g[:, 1] <= Z_RANGE[1]) & (np.abs(g[:, 2]) <= PITCH_MAX)
+    return g[keep]
+
+
+def best_pose(x: float, near, feet_c, stance, edge: Edge, swing_ok=None):
+    """The feasible pose at body x, near the pose `near`, leaving the stance joints the
+    most room (None)."""
+    g = _grid(x, near)
+    c = check_poses(g, feet_c, stance, edge)
+    ok = c.ok if swing_ok is None else c.ok & swing_ok(g)
+    if not ok.any():
+        return None
+    score = np.where(ok, c.slack - 0.02 * np.abs(g[:, 2]), -np.inf)
+    return g[int(np.argmax(score))]
+
+
+def path_ok(pose, feet_c, stance, edge, a, b, samples: int = 4) -> bool:
+    """The straight move from pose a to b keeps every check."""
+    u = np.linspace(0.0, 1.0, samples + 2)[1:-1, None]
+    mid = a + u * (b - a)
+    return bool(check_poses(mid, feet_c, stance, edge).ok.all())
+
+
+def swing_path(start, target, edge: Edge) -> np.ndarray:
+    """The swing's waypoints. A step across the edge goes diagonally between its lower
+    end and a point SHORT of the edge line on the lower side at APEX over the top
+    (straight up or down there would ask more of the leg than its reach band has), and
+    straight up or down at its higher end; any other step rises to APEX over the higher
+    of its ends at mid-step."""
+    start, target = np.asarray(start, float), np.asarray(target, float)
+    top = max(start[2], target[2])
+    ds, dt = float(edge.dist(start[:2])), float(edge.dist(target[:2]))
+    if np.sign(ds) == np.sign(dt):
+        mid = 0.5 * (start + target)
+        mid[2] = top + APEX
+        return np.array([start, mid, target])
+    z = max(top - _R, edge.height, 0.0) + _R + APEX
+    low_d = ds if start[2] < target[2] else dt
+    u = (ds - math.copysign(_R + SHORT, low_d)) / (ds - dt)
+    short = start + u * (target - start)
+    short[2] = z
+    if start[2] < target[2]:
+        return np.array([start, short, [*target[:2], z], target])
+    return np.array([start, [*start[:2], z], short, target])
+
+
+def swing_reachable(path, poses, leg: int) -> np.ndarray:
+    """(n,) the swing path of `leg` reachable at each pose, with SWING_SLACK."""
+    u = np.linspace(0.0, 1.0, 7)[:, None]
+    pts = np.concatenate([path[k] + u * (path[k + 1] - path[k]) for k in range(len(path) - 1)])
+    fb = to_body(np.broadcast_to(pts[:, None, :], (len(pts), 6, 3)), poses[:, None, :])
+    _, sl = joint_slack(fb)
+    return (sl[..., leg] >= SWING_SLACK).all(axis=-1)
+
+
+def targets(leg: int, pose, edge: Edge, here) -> list[np.ndarray]:
+    """Footholds for `leg`, furthest ahead first, at least STEP_MIN ahead of `here`, off
+    the edge strip, on the ground."""
+    out = []
+    for a in STEP_AHEAD:
+        nb = _NEUTRAL[leg].copy()
+        nb[0] += a
+        p = to_c(nb[None], pose)[0]
+        p[1] = _NEUTRAL[leg, 1]
+        d = float(edge.dist(p[:2]))
+        keep = EDGE_KEEP if (d >= 0) == (edge.height > 0) else EDGE_KEEP_LOW
+        if abs(d) < keep or p[0] < here[0] + STEP_MIN:
+            continue
+        p[2] = float(edge.ground(p[:2])) + _R
+        out.append(p)
+    return out
+
+
+def done(pose, feet_c, edge: Edge) -> bool:
+    pts = to_c_many(_UNDER, pose)
+    return bool((edge.dist(feet_c[:, :2]) > 0).all() and edge.dist(pts[..., :2]).min() > BEYOND)
+
+
+def _behind(leg_order, pose, feet_c) -> list[int]:
+    fb = to_body(feet_c, pose)
+    return sorted(leg_order, key=lambda i: fb[i, 0] - _NEUTRAL[i, 0])
+
+
+def _step(leg: int, pose, feet_c, edge: Edge, crossing: bool) -> list | None:
+    """Leg `leg`'s step as far ahead as it goes (crossing the edge, or not), with the body
+    move it needs first; None if it cannot step."""
+    stance = np.ones(6, bool)
+    five = stance.copy()
+    five[leg] = False
+    here = feet_c[leg]
+    for tgt in targets(leg, pose, edge, here):
+        if (np.sign(edge.dist(tgt[:2])) != np.sign(edge.dist(here[:2]))) != crossing:
+            continue
+        path = swing_path(here, tgt, edge)
+        now = pose[None]
+        if swing_reachable(path, now, leg)[0] and check_poses(now, feet_c, five, edge).ok[0]:
+            return [Swing(leg, path)]
+
+        def swing_ok(g, path=path):
+            return swing_reachable(path, g, leg)
+
+        for near in (pose, None):
+            new = best_pose(pose[0], near, feet_c, five, edge, swing_ok)
+            if new is None or not check_poses(new[None], feet_c, stance, edge).ok[0]:
+                continue
+            if path_ok(pose, feet_c, stance, edge, pose, new, samples=8):
+                return [BodyMove(new), Swing(leg, path)]
+    return None
+
+
+def next_actions(pose, feet_c, edge: Edge) -> list | None:
+    """The next actions: a leg that can cross the edge now steps over it (rearmost
+    first); else the body goes forward; else the leg furthest behind steps. [] when
+    over; None when stuck."""
+    stance = np.ones(6, bool)
+    if done(pose, feet_c, edge):
+        return []
+    near = [i for i in range(6) if edge.dist(feet_c[i, :2]) < 0]
+    for leg in _behind(near, pose, feet_c):
+        got = _step(leg, pose, feet_c, edge, crossing=True)
+        if got:
+            return got
+    for d in ADVANCE:
+        nxt = best_pose(pose[0] + d, pose, feet_c, stance, edge)
+        if nxt is not None and path_ok(pose, feet_c, stance, edge, pose, nxt):
+            return [BodyMove(nxt)]
+    for leg in _behind(range(6), pose, feet_c):
+        got = _step(leg, pose, feet_c, edge, crossing=False)
+        if got:
+            return got
+    return None
+
+
+def plan(pose, feet_c, edge: Edge, max_actions: int = MAX_ACTIONS) -> tuple[list, str]:
+    """The whole sequence from here (actions, '' or why it stops short)."""
+    pose, feet = np.asarray(pose, float).copy(), np.asarray(feet_c, float).copy()
+    out: list = []
+    while len(out) < max_actions:
+        nxt = next_actions(pose, feet, edge)
+        if nxt is None:
+            return out, f"stuck at body x {pose[0]:.3f} m"
+        if not nxt:
+            return out, ""
+        for a in nxt:
+            if isinstance(a, BodyMove):
+                pose = a.pose
+            else:
+                feet[a.leg] = a.path[-1]
+            out.append(a)
+    return out, "too many actions"
