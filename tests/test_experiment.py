@@ -77,6 +77,9 @@ def test_short_lockstep_run_is_deterministic(short_file, tmp_path):
     for log in logs:
         text = log.read_text()
         assert " 0 lockstep timeouts" in text and "did not arrive" not in text, trouble
+        # lockstep links the services directly (peers), not through the router
+        assert "gait up: robot=" in text and "sim up: robot=" in text
+        assert " mode=client " not in text and text.count(" mode=peer ") >= 2, text[-2000:]
 
 
 def _lockstep_trouble(log: Path) -> list[str]:

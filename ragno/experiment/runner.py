@@ -154,15 +154,29 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _stack_env(robot: str, port: int) -> dict[str, str]:
-    """The services' environment: their own robot name and router, this venv's `ragno`."""
+def _peer_links(lockstep: bool) -> bool:
+    """Lockstep services link to each other directly (peers that find each other through
+    the router's gossip, no multicast) rather than through the router: every message of
+    a tick crosses one hop instead of two. Not in secure mode (its links are TLS to the
+    router only, gossip off) nor in real time."""
+    from ragno.runtime import secure
+
+    return lockstep and not os.environ.get(secure.ENV_DIR)
+
+
+def _stack_env(robot: str, port: int, peer: bool = False) -> dict[str, str]:
+    """The services' environment: their own robot name and router, this venv's `ragno`;
+    with `peer`, peer sessions linked directly (`_peer_links`)."""
     bindir = str(Path(sys.executable).parent)
-    return {
+    env = {
         "RAGNO_ROBOT": robot,
         "RAGNO_ZENOH_PORT": str(port),
         "RAGNO_ROUTER_LISTEN": f"tcp/127.0.0.1:{port}",
         "PATH": bindir + os.pathsep + os.environ.get("PATH", ""),
     }
+    if peer:
+        env |= {"RAGNO_ZENOH_MODE": "peer", "RAGNO_ZENOH_MULTICAST": "0"}
+    return env
 
 
 def _sim_command(sc: Scenario, machine: str, step: list[str], vision: bool) -> list[str]:
@@ -191,13 +205,14 @@ def _first_services(sc: Scenario, vision: bool) -> list[str]:
     return ["gait", *planner, *(["vision"] if vision else [])]
 
 
-def _open_session(port: int):
-    """The runner's client session; in secure mode (RAGNO_SECURE_DIR) as the role `run`."""
+def _open_session(port: int, peer: bool = False):
+    """The runner's client session (a peer one with `peer`: `_peer_links`); in secure
+    mode (RAGNO_SECURE_DIR) as the role `run`."""
     from ragno.runtime import secure
     from ragno.runtime.node import NodeOptions, open_session
 
     opts = NodeOptions(
-        mode="client",
+        mode="peer" if peer else "client",
         connect=[f"tcp/127.0.0.1:{port}"],
         multicast=False,
         secure_dir=os.environ.get(secure.ENV_DIR) or None,
@@ -306,6 +321,7 @@ def run_scenario(
     robot = robot or f"run{uuid.uuid4().hex[:8]}"
     port = router_port or _free_port()
     step = ["--lockstep"] if lockstep else []
+    peer = _peer_links(lockstep)
     gait_cmd = ["ragno", "gait", *gait_flags(sc), *step]
     sim_cmd = _sim_command(sc, machine, step, vision)
     timeout = timeout if timeout is not None else TIMEOUT_BASE_S + TIMEOUT_PER_SIM_S * sc.duration
@@ -313,7 +329,7 @@ def run_scenario(
         Stack,
         compose_file or str(find_compose_file()),
         profiles=profiles,
-        env=_stack_env(robot, port),
+        env=_stack_env(robot, port, peer),
         out=log if log is not None else sys.stderr,
     )
     rec = Recorder()
@@ -328,7 +344,7 @@ def run_scenario(
         sim_cmd += ["--lockstep-parties", ",".join(parties)]
     overrides = {"gait": {"command": gait_cmd}, **_party_overrides(parties)}
     with stack(services=first, no_deps=not own_router, overrides=overrides):
-        session = _open_session(port)
+        session = _open_session(port, peer)
         try:
             subs = _subscribe(session, robot, rec)
             commands = _Commands(session, robot, msgs)
