@@ -193,7 +193,9 @@ def _walk_text(name: str, seconds: float) -> str:
             break
         # straight 4 s, then a turn in place of 3 s, alternately left and right
         lines.append(f"  - {{t: {t:.2f}, velocity: {{vx: 0.15, wz: 0.0}}}}")
-        lines.append(f"  - {{t: {t + 4:.2f}, velocity: {{vx: 0.0, wz: {0.6 if k % 2 else -0.6}}}}}")
+        if t + 4 < seconds:  # a walk's end may cut the turn (events after it are refused)
+            wz = 0.6 if k % 2 else -0.6
+            lines.append(f"  - {{t: {t + 4:.2f}, velocity: {{vx: 0.0, wz: {wz}}}}}")
         t, k = t + 7.0, k + 1
     return (
         f"name: vision-fp-{name}\nterrain: {terrain}\ngait: {gait}\ntimeline:\n"

@@ -111,3 +111,66 @@ def test_the_floor_memory_keeps_a_tone_the_strip_no_longer_shows():
     for _ in range(FLOOR_MEMORY_FRAMES):
         floor_mask(img, p, mem)
     assert floor_mask(img, p, mem)[60].any()  # forgotten once unseen for long
+
+
+# Body poses (x, y, yaw, z, roll, pitch) of a lockstep 1-minute walk with turns on the flat
+# checkered floor (`ragno bench vision --walks flat_turns`) at frames where the vision
+# reported an obstacle on empty ground: the far floor, a mix of the two tones, was neither.
+FALSE_POSITIVE_POSES = (
+    (0.525, -0.3866, -1.80748, 0.07274, 0.00462, 0.00646),  # 10.2 s, after the first turn
+    (0.55763, -0.60924, -0.0159, 0.07308, -0.00358, 0.01898),  # 15.2 s
+    (1.09655, -0.62602, -0.43358, 0.0728, 0.00686, -0.01626),  # 19.3 s, turning
+    (1.42936, -1.7529, -1.82993, 0.07302, -0.00262, 0.00028),  # 39.0 s
+    (1.86596, -2.48321, -0.76286, 0.07285, -0.00155, -0.00141),  # 55.4 s, turning
+)
+
+
+def _sim_frame(poses):
+    """The sim's front camera (160x120, JPEG 80 as the sim sends it) at body poses."""
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import cv2
+    import mujoco
+
+    from ragno.robot.kinematics import rpy_matrix
+    from ragno.scenario import parse_scenario
+    from ragno.twin.engine import SimEngine
+
+    e = SimEngine(parse_scenario("name: fp\nduration: 10\n"))
+    r = mujoco.Renderer(e.m, height=120, width=160)
+    d = mujoco.MjData(e.m)
+    d.qpos[:] = e.d.qpos
+    try:
+        for x, y, yaw, z, roll, pitch in poses:
+            d.qpos[0:3] = x, y, z
+            mujoco.mju_mat2Quat(d.qpos[3:7], rpy_matrix(np.array([roll, pitch, yaw])).ravel())
+            mujoco.mj_kinematics(e.m, d)
+            mujoco.mj_camlight(e.m, d)
+            r.update_scene(d, camera="front")
+            ok, jpg = cv2.imencode(".jpg", r.render()[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 80])
+            yield cv2.imdecode(jpg, cv2.IMREAD_COLOR)
+    finally:
+        r.close()
+
+
+def test_the_far_checkered_floor_is_no_obstacle_on_the_sims_frames():
+    """Frames of the walk where the far floor was taken for an obstacle (with the nearest
+    tone alone as the floor model, each of these frames had one or three): none now."""
+    cam = camera_model(160, 120)
+    for pose, img in zip(FALSE_POSITIVE_POSES, _sim_frame(FALSE_POSITIVE_POSES), strict=True):
+        found, _, free = detect(img, cam, DetectParams())
+        assert found == [], (pose, [(o.distance, math.degrees(o.bearing)) for o in found])
+        assert free.min() == DetectParams().max_range
+
+
+def test_a_blend_of_the_floor_tones_is_floor_and_another_colour_is_not():
+    from ragno.services.vision.detect import floor_distance
+
+    tones = np.array([[110.0, 129.0, 134.0], [150.0, 129.0, 136.0]], np.float32)
+    lab = np.array([[[130.0, 129.0, 135.0], [113.0, 181.0, 169.0], [207.0, 129.0, 119.0]]])
+    d = floor_distance(lab.astype(np.float32), tones)
+    assert d[0, 0] < 1.0  # the far checkerboard: the tones' average
+    assert d[0, 1] > 50.0  # a red box
+    assert d[0, 2] > 50.0  # the sky
+    assert np.min(np.linalg.norm(lab[0, 0] - tones, axis=1)) > DetectParams().threshold

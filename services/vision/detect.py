@@ -120,6 +120,21 @@ class FloorMemory:
         return np.array([t for t, _ in self.tones], np.float32)
 
 
+def floor_distance(lab: np.ndarray, tones: np.ndarray) -> np.ndarray:
+    """Per pixel, the Lab distance to the floor: to the nearest of its tones, or to a blend
+    of two of them. Far away a pixel covers several squares of a patterned floor, and its
+    colour is a mix of the tones (the far checkerboard is the tones' average); a mix lies
+    on the segment between them."""
+    px = lab.reshape(-1, 3)
+    d = np.min(np.linalg.norm(px[:, None, :] - tones[None], axis=-1), axis=-1)
+    for i in range(len(tones)):
+        for j in range(i + 1, len(tones)):
+            a, ab = tones[i], tones[j] - tones[i]
+            w = np.clip((px - a) @ ab / max(float(ab @ ab), 1e-9), 0.0, 1.0)
+            d = np.minimum(d, np.linalg.norm(px - (a + w[:, None] * ab), axis=-1))
+    return d.reshape(lab.shape[:-1])
+
+
 def floor_mask(bgr: np.ndarray, p: DetectParams, memory: FloorMemory | None = None) -> np.ndarray:
     """True where a pixel does not look like the floor strip at the bottom of the frame (or,
     with a memory, like the floor of the last frames' strips)."""
@@ -136,8 +151,7 @@ def floor_mask(bgr: np.ndarray, p: DetectParams, memory: FloorMemory | None = No
     )
     if memory is not None:
         centres = memory.update(centres)
-    d = np.min(np.linalg.norm(lab[:, :, None, :] - centres[None, None], axis=-1), axis=-1)
-    mask = (d > p.threshold).astype(np.uint8)
+    mask = (floor_distance(lab, centres) > p.threshold).astype(np.uint8)
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     return mask.astype(bool)
 

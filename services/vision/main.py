@@ -40,7 +40,17 @@ def main(cfg: VisionSettings, opts: NodeOptions) -> int:
         node.add_stat("bad_frames", lambda: analyser.bad_frames)
         tracker = _PosePublisher(node) if cfg.pose else None
 
+        last: list = [None, None, 0]  # the last frame's stamp, its obstacles, repeats
+        node.add_stat("repeated_frames", lambda: last[2])
+
         def on_image(msg: CompressedImage) -> None:
+            stamp = msg.timestamp.ToNanoseconds()
+            if stamp == last[0]:
+                # The lockstep sim sends a frame again until it is acknowledged: the same
+                # answer again, not a second look (the pose would move on by a zero step).
+                last[2] += 1
+                _answer(last[1])
+                return
             img = analyser.decode(msg)
             if img is None:
                 node.log.warning(
@@ -48,16 +58,20 @@ def main(cfg: VisionSettings, opts: NodeOptions) -> int:
                 )
                 return
             out = analyser.obstacles(msg, detect_params(node.params), img)
+            last[:2] = [stamp, out]
+            _answer(out)
+            if tracker is not None:
+                # The pose waits for the frame's odometry, stamped, so it needs no lockstep.
+                t = msg.timestamp.ToNanoseconds() * 1e-9
+                tracker.put(tracker.poses.frame(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), t))
+
+        def _answer(out) -> None:
             pub.put(out)
             if ack is not None:
                 # After the obstacles: the sim steps past this frame only once they are out.
                 done = LockstepAck(party="vision", until=0.0)
                 done.header.stamp.CopyFrom(out.header.stamp)
                 ack.put(done)
-            if tracker is not None:
-                # The pose waits for the frame's odometry, stamped, so it needs no lockstep.
-                t = msg.timestamp.ToNanoseconds() * 1e-9
-                tracker.put(tracker.poses.frame(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), t))
 
         node.subscribe(keys.CAMERA_IMAGE, on_image)
         node.spin()
