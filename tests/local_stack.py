@@ -1,18 +1,21 @@
 """A stack on this host for the fault tests: its router port, its environment, a client of it,
-and what the test watches of the robot."""
+what the test watches of the robot, and a stack walking under a steady command."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import socket
 import threading
 import time
+from pathlib import Path
 
 import zenoh
 
-from ragno.msgs import JointState
-from ragno.runtime import secure
+from ragno.launch.launcher import Stack
+from ragno.msgs import JointState, VelocityCommand, keys
+from ragno.runtime import codec, secure
 from ragno.runtime.node import NodeOptions
 
 
@@ -73,3 +76,70 @@ class Watch:
     def x(self) -> float:
         with self.lock:
             return self.pose.x if self.pose else float("nan")
+
+
+def subscribe(session, spec, key: str, fn):
+    """A subscriber of `key` that hands `fn` each message decoded as `spec`."""
+    return session.declare_subscriber(
+        key, lambda smp: fn(codec.decode(spec, smp.payload.to_bytes()))
+    )
+
+
+class Driver:
+    """A commander repeating one forward velocity at 10 Hz, as a console held forward."""
+
+    def __init__(self, session, robot: str, vx: float = 0.10):
+        self._pub = session.declare_publisher(keys.CMD_VELOCITY.expr(robot))
+        self._msg = VelocityCommand(vx=vx)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self._msg.header.seq += 1
+            self._pub.put(codec.encode(self._msg))
+            self._stop.wait(0.1)
+
+    def __enter__(self) -> Driver:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+@contextlib.contextmanager
+def walking_stack(log_dir: Path, robot: str, services: list[str], **env: str):
+    """compose.yaml's `services` on this host, walked forward at 0.1 m/s by a router client
+    that watches truth pose and joints: yields (stack, watch, client session) once the
+    robot has walked 5 cm, so a test starts its fault on a robot that walks."""
+    from conftest import REPO, wait_until  # the pytest side only (bench/ imports this file)
+
+    port = free_port()
+    w = Watch()
+    with (
+        open(log_dir / "stack.log", "w") as log,
+        Stack(
+            REPO / "compose.yaml",
+            services=services,
+            env=stack_env(robot, port, **env),
+            out=log,
+            backoff=(0.5, 2.0),
+        ) as stack,
+    ):
+        s = router_client(port)
+        try:
+            subs = [
+                subscribe(s, keys.TRUTH_POSE, keys.TRUTH_POSE.expr(robot), w.on_pose),
+                subscribe(s, keys.STATE_JOINTS, keys.STATE_JOINTS.expr(robot), w.on_joints),
+            ]
+            with Driver(s, robot):
+                assert wait_until(lambda: w.pose is not None, 30), stack.tail("sim")
+                x0 = w.x()
+                assert wait_until(lambda: w.x() - x0 > 0.05, 30), stack.tail("gait")
+                yield stack, w, s
+            for x in subs:
+                x.undeclare()
+        finally:
+            s.close()

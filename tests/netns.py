@@ -4,9 +4,14 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
+import sys
 import uuid
 from dataclasses import dataclass
+from pathlib import Path
+
+RAGNO = str(Path(sys.executable).with_name("ragno"))
 
 SUBNET = "10.213.{n}.{host}"  # only ever inside namespaces this fixture creates
 
@@ -61,3 +66,48 @@ def make_hosts() -> Hosts:
         hosts.delete()
         raise RuntimeError(f"could not create test hosts: {exc.stderr.strip()}") from None
     return hosts
+
+
+class NsProc:
+    """A process in one namespace, its output in a log; stop() ends its process group."""
+
+    def __init__(self, hosts, ns, argv, env, log):
+        self.log = log
+        self._f = open(log, "wb")
+        self.proc = subprocess.Popen(
+            hosts.cmd(ns, argv),
+            env=env,
+            stdout=self._f,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGTERM)
+            try:
+                return self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                return self.proc.wait(timeout=5)
+        return self.proc.returncode
+
+    def output(self) -> str:
+        self._f.flush()
+        return self.log.read_text(errors="replace")
+
+
+def robot_across(hosts: Hosts, service_env: dict, log_dir: Path, gait_via: str | None = None):
+    """The robot split over two hosts: router and sim on A, the gait on B (connected through
+    `gait_via`, an endpoint on B, when given, else straight to A's router). Returns the
+    router's endpoint, the clients' environment and the processes (router first)."""
+    endpoint = f"tcp/{hosts.addr_a}:7447"
+    env = {**service_env, "RAGNO_ZENOH_MODE": "client", "RAGNO_ZENOH_CONNECT": endpoint}
+    gait_env = {**env, "RAGNO_ZENOH_CONNECT": gait_via or endpoint}
+    router = [RAGNO, "router", "--listen", endpoint]
+    procs = [
+        NsProc(hosts, hosts.a, router, service_env, log_dir / "router.log"),
+        NsProc(hosts, hosts.a, [RAGNO, "sim"], env, log_dir / "sim.log"),
+        NsProc(hosts, hosts.b, [RAGNO, "gait"], gait_env, log_dir / "gait.log"),
+    ]
+    return endpoint, env, procs

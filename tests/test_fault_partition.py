@@ -15,9 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import RAGNO
-from netns import can_make_namespaces, make_hosts
-from test_multihost import NsProc
+from netns import can_make_namespaces, make_hosts, robot_across
 
 pytestmark = pytest.mark.skipif(
     can_make_namespaces() is not None, reason=can_make_namespaces() or ""
@@ -72,20 +70,7 @@ def hosts():
 def _two_hosts(hosts, service_env, tmp_path, robot_name, seconds: float, gait_via=None):
     """Router and sim on A, gait on B (through `gait_via`, an endpoint on B, when given),
     and the probe on A driving for `seconds`."""
-    endpoint = f"tcp/{hosts.addr_a}:7447"
-    env = {**service_env, "RAGNO_ZENOH_MODE": "client", "RAGNO_ZENOH_CONNECT": endpoint}
-    gait_env = {**env, "RAGNO_ZENOH_CONNECT": gait_via or endpoint}
-    procs = [
-        NsProc(
-            hosts,
-            hosts.a,
-            [RAGNO, "router", "--listen", endpoint],
-            service_env,
-            tmp_path / "router.log",
-        ),
-        NsProc(hosts, hosts.a, [RAGNO, "sim"], env, tmp_path / "sim.log"),
-        NsProc(hosts, hosts.b, [RAGNO, "gait"], gait_env, tmp_path / "gait.log"),
-    ]
+    endpoint, env, procs = robot_across(hosts, service_env, tmp_path, gait_via)
     probe = subprocess.Popen(
         hosts.cmd(hosts.a, [sys.executable, "-c", PROBE, robot_name, endpoint, str(seconds)]),
         env=env,

@@ -10,8 +10,9 @@ import time
 
 import pytest
 from conftest import wait_until
-from test_bridge import Listener, start_bridge
-from virtual_robot import VirtualRobot
+
+# robot and listen: test_bridge's fixtures (a virtual robot on a pty; what the bridge publishes)
+from test_bridge import listen, robot, start_bridge  # noqa: F401
 
 from ragno.cli.params import alive
 from ragno.link import protocol as sp
@@ -20,22 +21,8 @@ from ragno.msgs import Health
 LOST_S = 1.0  # the link is gone this long
 
 
-@pytest.fixture
-def robot(tmp_path):
-    r = VirtualRobot(tmp_path / "robot.tty").start()
-    yield r
-    r.stop()
-
-
-@pytest.fixture
-def listen(zsession, robot_name):
-    lis = Listener(zsession, robot_name)
-    yield lis
-    lis.close()
-
-
 @pytest.mark.slow
-def test_serial_link_lost_and_back(start_service, robot, listen, zsession, robot_name):
+def test_serial_link_lost_and_back(start_service, robot, listen, zsession, robot_name):  # noqa: F811
     bridge = start_bridge(start_service, robot, listen)
     gait = start_service("gait")
     assert wait_until(lambda: "gait" in alive(zsession, robot_name, 0.5), 20), gait.output()

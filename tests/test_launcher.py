@@ -5,7 +5,6 @@ from __future__ import annotations
 import io
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -14,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from local_stack import free_port
 
 from ragno import cli
 from ragno.launch.launcher import Stack, StackError
@@ -54,12 +54,6 @@ def compose_file(tmp_path: Path, text: str) -> Path:
     path = tmp_path / "compose.yaml"
     path.write_text(text)
     return path
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def gone(pid: int) -> bool:

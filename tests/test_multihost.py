@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 
 import pytest
 from conftest import RAGNO, wait_until
-from netns import can_make_namespaces, make_hosts
+from netns import NsProc, can_make_namespaces, make_hosts, robot_across
 
 pytestmark = pytest.mark.skipif(
     can_make_namespaces() is not None, reason=can_make_namespaces() or ""
@@ -20,33 +18,6 @@ def hosts():
     h = make_hosts()
     yield h
     h.delete()
-
-
-class NsProc:
-    def __init__(self, hosts, ns, argv, env, log):
-        self.log = log
-        self._f = open(log, "wb")
-        self.proc = subprocess.Popen(
-            hosts.cmd(ns, argv),
-            env=env,
-            stdout=self._f,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-
-    def stop(self) -> int:
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGTERM)
-            try:
-                return self.proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                return self.proc.wait(timeout=5)
-        return self.proc.returncode
-
-    def output(self) -> str:
-        self._f.flush()
-        return self.log.read_text(errors="replace")
 
 
 def test_service_on_another_host_through_the_router(hosts, service_env, tmp_path, robot_name):
@@ -110,19 +81,7 @@ def test_robot_walks_with_gait_on_another_host(hosts, service_env, tmp_path, rob
     """Router and sim on host A, the gait service on host B: commands cross the veth link."""
     import json
 
-    endpoint = f"tcp/{hosts.addr_a}:7447"
-    env = {**service_env, "RAGNO_ZENOH_MODE": "client", "RAGNO_ZENOH_CONNECT": endpoint}
-    procs = [
-        NsProc(
-            hosts,
-            hosts.a,
-            [RAGNO, "router", "--listen", endpoint],
-            service_env,
-            tmp_path / "router.log",
-        ),
-        NsProc(hosts, hosts.a, [RAGNO, "sim"], env, tmp_path / "sim.log"),
-        NsProc(hosts, hosts.b, [RAGNO, "gait"], env, tmp_path / "gait.log"),
-    ]
+    endpoint, env, procs = robot_across(hosts, service_env, tmp_path)
     try:
         import sys
 

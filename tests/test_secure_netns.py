@@ -13,8 +13,7 @@ import sys
 
 import pytest
 from conftest import RAGNO, REPO, wait_until
-from netns import can_make_namespaces, make_hosts
-from test_multihost import NsProc
+from netns import NsProc, can_make_namespaces, make_hosts
 
 from ragno.runtime.certs import init
 

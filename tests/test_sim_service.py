@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -15,18 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import RAGNO, wait_until
+from local_stack import free_port
 
 from ragno.msgs import JointCommand, keys
 from ragno.robot.geometry import neutral_stance
 from ragno.runtime.node import Node, NodeOptions
 
 REPO = Path(__file__).resolve().parent.parent
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Sim:
