@@ -6,7 +6,8 @@ only if the true geometry has a free way (A* on the true map, inflated by the pl
 clearance: ragno.nav), whose length is the reference for the path walked. Each field
 runs as `ragno run --profile vision` (sim with its camera, vision, the map, the planner,
 gait, reflex) in lockstep, or in real time with `--realtime`; the planner follows the
-gait's odometry, the figures come from the sim's ground truth:
+gait's odometry (or, `--pose-source fused`, the odometry corrected by vision's fused pose),
+the figures come from the sim's ground truth:
 
   success      the robot (truth) ends within 0.10 m of the goal
   touches      fields where the footprint's clearance to a box it cannot climb was <= 0
@@ -26,6 +27,7 @@ import argparse
 import contextlib
 import json
 import math
+import os
 import random
 import statistics
 import sys
@@ -237,9 +239,16 @@ def main(argv: list[str] | None = None) -> int:
         "--jobs", type=int, default=1, help="fields run at once, each its own stack (default 1)"
     )
     ap.add_argument("--keep", metavar="DIR", help="keep each field's scenario and service log here")
+    ap.add_argument(
+        "--pose-source",
+        choices=("odometry", "fused"),
+        default="odometry",
+        help="the pose the planner follows (default: the gait's odometry)",
+    )
     args = ap.parse_args(argv)
     if args.fields < 1 or args.jobs < 1:
         ap.error("--fields and --jobs must be at least 1")
+    os.environ["RAGNO_PLANNER_POSE_SOURCE"] = args.pose_source  # the stacks inherit it
     lockstep = not args.realtime
     fields = [make_field(args.seed + k) for k in range(args.fields)]
     done: list[dict] = []
@@ -272,10 +281,14 @@ def main(argv: list[str] | None = None) -> int:
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
             results = list(pool.map(one, fields))
     out = summary(results, lockstep)
+    out["pose_source"] = args.pose_source
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"autonomy ({out['mode']}, {out['fields']} fields, seeds {args.seed}..)")
+        print(
+            f"autonomy ({out['mode']}, {out['fields']} fields, seeds {args.seed}.., "
+            f"pose {args.pose_source})"
+        )
         for k in (
             "success_rate",
             "touches",
