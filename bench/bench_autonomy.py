@@ -57,7 +57,7 @@ MAX_TRIES = 200  # fields drawn to find one with a free way
 ODOMETRY_SLACK_M = 0.05
 # A stack that does not come up (a service not healthy in time on a loaded host) is no
 # run of the field: it is tried again, and the attempts are reported.
-STACK_RETRIES = 1
+STACK_RETRIES = 2
 
 
 def _box(rng: random.Random, gx: float, gy: float) -> dict:
