@@ -124,3 +124,12 @@ def pytest_sessionstart(session):
     missing += [f"python {m}" for m in ("ray", "matplotlib") if not importlib.util.find_spec(m)]
     if missing:
         raise pytest.UsageError("CI is missing what make test installs: " + ", ".join(missing))
+
+
+@pytest.fixture(scope="session")
+def hil_walk(tmp_path_factory):
+    """tests/hil_walk.py's walk on the hil profile (firmware in simavr driving the sim), with
+    no injected fault: the reference the hil tests compare with, run once."""
+    from hil_walk import run_walk
+
+    return run_walk(tmp_path_factory.mktemp("hilwalk"), "hil")

@@ -271,46 +271,18 @@ def test_doctor_passes_once_calibrated(calibrated):
     assert "FAIL" not in doc.stdout
 
 
-WALK = """\
-name: bringup-walk
-description: tripod straight ahead, to compare a calibrated robot with a true one
-terrain: {kind: flat}
-gait: {type: tripod}
-timeline:
-  - {t: 0.3, velocity: {vx: 0.16}}
-duration: 3.5
-"""
-
-
 @needs_hil
 @pytest.mark.slow
 def test_a_calibrated_walk_with_offsets_goes_as_far_and_straight_as_a_true_one(
-    calibrated, tmp_path, monkeypatch
+    calibrated, hil_walk, tmp_path, monkeypatch
 ):
-    from ragno.experiment.runner import run_scenario
-    from ragno.scenario import load_scenario
+    from hil_walk import run_walk
 
     path, cal, _ = calibrated
     assert cal.returncode == 0, cal.stdout + cal.stderr
-    (tmp_path / "walk.yaml").write_text(WALK)
-    sc = load_scenario(tmp_path / "walk.yaml")
-    results = {}
-    for name, env in (
-        ("true", {}),
-        (
-            "calibrated",
-            {
-                "RAGNO_HIL_HORN_OFFSETS_US": csv(HORN_US),
-                "RAGNO_HIL_BRIDGE_CALIBRATION": str(path),
-            },
-        ),
-    ):
-        for k in ("RAGNO_HIL_HORN_OFFSETS_US", "RAGNO_HIL_BRIDGE_CALIBRATION"):
-            monkeypatch.delenv(k, raising=False)
-        for k, v in env.items():
-            monkeypatch.setenv(k, v)
-        with open(tmp_path / f"{name}.log", "w") as log:
-            results[name] = run_scenario(sc, lockstep=True, profiles=["hil"], log=log, timeout=200)
+    monkeypatch.setenv("RAGNO_HIL_HORN_OFFSETS_US", csv(HORN_US))
+    monkeypatch.setenv("RAGNO_HIL_BRIDGE_CALIBRATION", str(path))
+    results = {"true": hil_walk, "calibrated": run_walk(tmp_path, "hil", "calibrated")}
     ref, got = results["true"], results["calibrated"]
     assert not ref["fell"] and not got["fell"], (ref, got)
     d_ref, d_got = ref["displacement_m"], got["displacement_m"]

@@ -8,6 +8,7 @@ import subprocess
 import pytest
 from conftest import RAGNO
 
+from ragno import cli
 from ragno.cli import COMMANDS
 
 
@@ -35,7 +36,10 @@ def _available():
 
 
 @pytest.mark.parametrize("name", _available())
-def test_subcommand_help(name):
-    r = subprocess.run([RAGNO, name, "--help"], capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0, r.stderr
-    assert f"ragno {name}" in r.stdout
+def test_subcommand_help(name, capsys):
+    """In this process (the entry point itself runs above): each subcommand's parser builds
+    and prints its help, which a separate interpreter per command only made slower."""
+    with pytest.raises(SystemExit) as exit_:
+        cli.main([name, "--help"])
+    assert exit_.value.code == 0
+    assert f"ragno {name}" in capsys.readouterr().out

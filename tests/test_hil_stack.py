@@ -10,24 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import wait_until
+from hil_walk import run_walk
 from ragno.services.hil import harness as hh
 
 from ragno.link import protocol as sp
 from ragno.msgs import Health, VelocityCommand, keys
 from ragno.runtime import codec
-from ragno.scenario import load_scenario
 
 pytestmark = [pytest.mark.slow, pytest.mark.skipif(bool(hh.tools_missing()), reason=hh.SKIP_REASON)]
-
-WALK = """\
-name: hil-walk
-description: a few seconds of tripod walking straight ahead
-terrain: {kind: flat}
-gait: {type: tripod}
-timeline:
-  - {t: 0.3, velocity: {vx: 0.16}}
-duration: 3.5
-"""
 
 
 @pytest.fixture(scope="module")
@@ -35,22 +25,8 @@ def built():
     hh.build()
 
 
-def test_tripod_walk_in_hil_moves_like_the_sim(built, tmp_path):
-    from ragno.experiment.runner import run_scenario
-
-    path = tmp_path / "walk.yaml"
-    path.write_text(WALK)
-    sc = load_scenario(path)
-    results = {}
-    for profile in ("sim", "hil"):
-        with open(tmp_path / f"{profile}.log", "w") as log:
-            try:
-                results[profile] = run_scenario(
-                    sc, lockstep=True, profiles=[profile], log=log, timeout=150
-                )
-            except RuntimeError:
-                log.flush()
-                raise AssertionError((tmp_path / f"{profile}.log").read_text()[-4000:]) from None
+def test_tripod_walk_in_hil_moves_like_the_sim(built, hil_walk, tmp_path):
+    results = {"sim": run_walk(tmp_path, "sim", timeout=150), "hil": hil_walk}
     sim, hil = results["sim"], results["hil"]
     assert not sim["fell"] and not hil["fell"], (sim, hil)
     d_sim, d_hil = sim["displacement_m"], hil["displacement_m"]
