@@ -180,7 +180,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def speed() -> dict:
     """The speed figures (module doc): both walks, then the limiter per new command."""
-    out: dict = {"walks": {}}
+    from ragno.robot import kernels
+
+    # in this process: compiled on a fresh checkout, else loaded from numba's cache
+    out: dict = {"kernels": {"numba": kernels.AVAILABLE, "first_call_s": kernels.first_call_s()}}
+    out["walks"] = {}
     for i, name in enumerate(SPEED_WALKS, 1):
         print(f"[speed {i}/{len(SPEED_WALKS)}] {name} ...", file=sys.stderr, flush=True)
         sc = load_scenario(REPO / "scenarios" / f"{name}.yaml")
@@ -209,6 +213,11 @@ def _print_speed(out: dict, as_json: bool) -> int:
             f"{ip['sim_tick_ms_p50']:7.2f}"
             f" {ip['messages_ms_per_tick']:8.2f} {w['round_trip_ms']:14.2f}  {w['load_1min_after']}"
         )
+    k = sp["kernels"]
+    print(
+        f"compiled kernels: {'on' if k['numba'] else 'off (no numba)'}, "
+        f"first call {k['first_call_s']} s"
+    )
     for g, r in sp["limiter"].items():
         print(
             f"stride limiter per new command ({g}, {r['commands']}, {r['clamped']} clamped): "

@@ -40,6 +40,7 @@ import math
 
 import numpy as np
 
+from ragno.robot import kernels
 from ragno.robot.geometry import BASE_TRANSFORMS, LEG_NAMES, ROBOT, SIDES, leg_index
 
 L1, L2, L3, D = ROBOT.leg.l1, ROBOT.leg.l2, ROBOT.leg.l3, ROBOT.leg.d
@@ -490,7 +491,7 @@ def joints_from_feet_body(feet, elbow: str = "up", raise_on_error: bool = True):
     p = np.empty(feet.shape)
     for i in range(6):  # base <- body, leg by leg as the same matmul (bit for bit)
         p[..., i, :] = (feet[..., i, :] - _BASE_T[i]) @ _BASE_R[i]
-    q, ok, reason = _ik(p, _LEG_SIGNS, _elbow_sign(elbow), True)  # all legs in one pass
+    q, ok, reason = _ik_legs(p, _elbow_sign(elbow))  # all legs in one pass
     if raise_on_error and not ok.all():
         i = int(np.flatnonzero(~ok.reshape(-1, 6).all(axis=0))[0])  # the first leg failing
         oki = ok[..., i]
@@ -504,6 +505,18 @@ def joints_from_feet_body(feet, elbow: str = "up", raise_on_error: bool = True):
         raise err
     q18 = q.reshape(feet.shape[:-2] + (18,))
     return q18 if raise_on_error else (q18, ok)
+
+
+def _ik_legs(p, es: float):
+    """`_ik` of the six legs' base-frame points p (..., 6, 3): compiled with numba
+    (`ragno.robot.kernels`, the same bits), else in numpy."""
+    if not kernels.AVAILABLE or p.ndim < 2:
+        return _ik(p, _LEG_SIGNS, es, True)
+    q, reason = kernels.leg_ik(
+        p.reshape(-1, 6, 3), _LEG_SIGNS, es, True, (_LIM_LO, _LIM_HI), (D, L1, L2, L3, _IK_EPS)
+    )
+    q, reason = q.reshape(p.shape), reason.reshape(p.shape[:-1])
+    return q, reason == 0, reason
 
 
 def robot_ik(body_pose, feet_world, elbow: str = "up", raise_on_error: bool = True):

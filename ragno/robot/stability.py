@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from ragno.robot import kernels
 from ragno.robot.geometry import (
     ADJACENT_LEGS,
     BASE_TRANSFORMS,
@@ -77,7 +78,12 @@ def polygon_margin(point, feet, contact=None) -> np.ndarray:
     collinear feet: a zero-area polygon, so the margin is <= 0.
     Vectorised: the hull edges are the ordered contact pairs (i, j) with every contact
     foot on or left of i -> j, which for n <= 6 feet is cheaper than a hull per pose.
+    With numba (`ragno.robot.kernels`), finite poses go to its compiled loop: the same bits.
     """
+    if kernels.AVAILABLE:
+        fast = _compiled(point, feet, contact)
+        if fast is not None:
+            return fast
     few = _few_poses(point, feet, contact)
     if few is not None:
         return few
@@ -129,6 +135,32 @@ def polygon_margin(point, feet, contact=None) -> np.ndarray:
         rows = slice(r, r + step)
         out[rows] = _margin_rows(x0[rows], x1[rows], f0[rows], f1[rows], c[rows], scale, ii, jj)
     return out.reshape(shape)
+
+
+def _compiled(point, feet, contact) -> np.ndarray | None:
+    """polygon_margin by `kernels.polygon_margins`, broadcast as the numpy path does; None
+    for what that path alone handles (non-finite poses, unusual shapes)."""
+    x = np.asarray(point, dtype=float)
+    f = np.asarray(feet, dtype=float)
+    if x.ndim < 1 or x.shape[-1] < 2 or f.ndim < 2 or f.shape[-1] < 2:
+        return None
+    n = f.shape[-2]
+    c = np.ones(f.shape[:-1], dtype=bool) if contact is None else np.asarray(contact, bool)
+    if c.ndim < 1 or c.shape[-1] != n:
+        return None
+    try:
+        shape = np.broadcast_shapes(x.shape[:-1], f.shape[:-2], c.shape[:-1])
+    except ValueError:
+        return None
+    nb = math.prod(shape)
+    if x.ndim == 1 and f.ndim == 2 and c.ndim == 1:  # one pose (the guard's): no broadcasting
+        out = kernels.polygon_margins(x[None, :2], f[None, :, :2], c[None])
+        return None if out is None else out.reshape(shape)
+    xb = np.broadcast_to(x[..., :2], shape + (2,)).reshape(nb, 2)
+    fb = np.broadcast_to(f[..., :2], shape + (n, 2)).reshape(nb, n, 2)
+    cb = np.broadcast_to(c, shape + (n,)).reshape(nb, n)
+    out = kernels.polygon_margins(xb, fb, cb)
+    return None if out is None else out.reshape(shape)
 
 
 def _few_poses(point, feet, contact) -> np.ndarray | None:

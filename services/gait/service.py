@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import time
 
 from ragno.services.gait.clock import ClockPolicy
@@ -11,13 +12,21 @@ from ragno.services.gait.state import RobotState
 
 from ragno.gait import GaitEngine, GaitSettings, Tick
 from ragno.msgs import keys
+from ragno.robot import kernels
 from ragno.runtime.node import Node
+
+log = logging.getLogger("ragno.gait")
 
 
 class GaitService:
     """The engine on the network. `run()` is the loop; everything else feeds it."""
 
     def __init__(self, node: Node, cfg: GaitSettings):
+        # the compiled kernels before the first tick: compiling them in one (the first
+        # run of a checkout) would make a real-time gait miss its robot's ticks
+        took = kernels.first_call_s()
+        if took:
+            log.info("compiled kernels ready (s, compiled or loaded from cache): %s", took)
         self.engine = engine = GaitEngine(cfg)
         self.robot = RobotState()
         self.out = Outputs(node, engine, on_sent=self.robot.sent)

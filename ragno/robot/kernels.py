@@ -1,0 +1,216 @@
+"""Compiled (numba, cached) kernels of the gait's hot float loops: their references' bits.
+
+numba is an optional extra (`pip install 'ragno[fast]'`): without it `AVAILABLE` is False
+and callers keep their numpy/Python paths. The kernels do the very IEEE operations of the
+reference in the same order (no fastmath, so no reassociation or fused multiply-add), so
+a run gives the same bits with or without them; tests/test_kernels.py checks that on
+random inputs. `RAGNO_KERNELS=0` turns them off (an A/B of their speed). The first call
+in a fresh checkout compiles (~1 s a kernel); the machine code is cached next to this file
+(`cache=True`) and later processes load it (`first_call_s` below measures both).
+
+Kernels:
+- `leg_ik`: `ragno.robot.kinematics._ik` of the six legs (both hip-yaw branches, the reason
+  codes), the base-frame points made by kinematics itself (its matmul stays in numpy);
+- `polygon_margins`: `ragno.robot.stability.polygon_margin` of a flat batch of poses whose
+  feet and points are finite: its `_margin_floats` per pose, the contact feet per pose.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import time
+
+import numpy as np
+
+AVAILABLE = importlib.util.find_spec("numba") is not None and os.environ.get(
+    "RAGNO_KERNELS", "1"
+).lower() not in ("0", "false", "no")
+
+
+class _Jit:
+    """fn compiled by numba on its first call (importing numba only then: it costs a
+    process ~0.5 s that never needs a kernel), the machine code cached on disk."""
+
+    def __init__(self, fn):
+        self.fn, self._compiled = fn, None
+
+    def __call__(self, *args):
+        if self._compiled is None:
+            import numba
+
+            self._compiled = numba.njit(cache=True, nogil=True, error_model="numpy")(self.fn)
+        return self._compiled(*args)
+
+
+_jit = _Jit
+
+
+@_jit
+def _polygon_margins(x, f, c):  # pragma: no cover - compiled (the test runs it both ways)
+    """x (B, 2) points, f (B, n, 2) feet, c (B, n) bool contact: ((B,) margins, True), with
+    the degeneracy tolerances scaled by the largest contact coordinate of the whole batch
+    (stability.polygon_margin's `scale`); (empty, False) if a point or a contact foot is
+    not finite (the numpy path's NaN rules are not repeated here)."""
+    nb, n = c.shape
+    scale = 0.0
+    for b in range(nb):
+        if not (math.isfinite(x[b, 0]) and math.isfinite(x[b, 1])):
+            return np.empty(0), False
+        for i in range(n):
+            if c[b, i]:
+                if not (math.isfinite(f[b, i, 0]) and math.isfinite(f[b, i, 1])):
+                    return np.empty(0), False
+                scale = max(scale, abs(f[b, i, 0]), abs(f[b, i, 1]))
+    scale = max(scale, 1e-9)
+    thr, tol = -1e-12 * scale * scale, 1e-12 * scale
+    out = np.empty(nb)
+    idx = np.empty(n, np.int64)
+    edges = np.empty((n * n, 6))
+    for b in range(nb):
+        m = 0
+        for i in range(n):
+            if c[b, i]:
+                idx[m] = i
+                m += 1
+        if m < 3:
+            out[b] = -math.inf
+            continue
+        x0, x1 = x[b, 0], x[b, 1]
+        inside, ne = math.inf, 0
+        for ii in range(m):
+            ax, ay = f[b, idx[ii], 0], f[b, idx[ii], 1]
+            for jj in range(m):
+                if jj == ii:
+                    continue
+                ex, ey = f[b, idx[jj], 0] - ax, f[b, idx[jj], 1] - ay
+                length = math.sqrt(ex * ex + ey * ey)
+                if not length > tol:
+                    continue
+                left = True
+                for kk in range(m):
+                    k = idx[kk]
+                    if not ex * (f[b, k, 1] - ay) - ey * (f[b, k, 0] - ax) >= thr:
+                        left = False
+                        break
+                if left:
+                    rx, ry = x0 - ax, x1 - ay
+                    v = (ex * ry - ey * rx) / length
+                    if v < inside:  # Python's min(inside, v)
+                        inside = v
+                    edges[ne, 0], edges[ne, 1], edges[ne, 2] = ax, ay, ex
+                    edges[ne, 3], edges[ne, 4], edges[ne, 5] = ey, rx, ry
+                    ne += 1
+        if ne == 0:
+            out[b] = -math.inf
+        elif inside >= 0:
+            out[b] = inside
+        else:
+            outside = math.inf
+            for e in range(ne):
+                ax, ay, ex, ey, rx, ry = edges[e]
+                den = ex * ex + ey * ey
+                t = min(max((rx * ex + ry * ey) / (den if den > 0 else 1.0), 0.0), 1.0)
+                d0, d1 = x0 - (ax + t * ex), x1 - (ay + t * ey)
+                d = math.sqrt(d0 * d0 + d1 * d1)
+                if d < outside:
+                    outside = d
+            out[b] = -outside
+    return out, True
+
+
+@_jit
+def _ik(p, signs, es, lim_lo, lim_hi, d, l1, l2, l3, eps, check):  # pragma: no cover
+    """kinematics._ik on p (N, 6, 3) leg-base points, leg signs (6,): q (N, 6, 3) and the
+    reason codes (N, 6). Per point its `_ik_branch` with rho = +e, then, where that one's
+    code is > 1 (and `check`), with rho = -e, kept if that one has no fault."""
+    n = p.shape[0]
+    q = np.empty(p.shape)
+    reason = np.empty((n, 6), np.int64)
+    for k in range(n):
+        for i in range(6):
+            x, y, z = p[k, i, 0], p[k, i, 1], p[k, i, 2]
+            s = signs[i]
+            r2 = x * x + y * y
+            dead = r2 < d * d
+            t = r2 - d * d
+            if t < 0.0:  # np.maximum(t, 0.0): a NaN stays NaN
+                t = 0.0
+            e = math.sqrt(t)
+            for branch in range(2):
+                rho = e if branch == 0 else -e
+                q1 = math.atan2(y, x) + math.atan2(d, rho)
+                u = rho - l1
+                c2 = u * u + z * z
+                cos3 = (c2 - l2 * l2 - l3 * l3) / (2 * l2 * l3)
+                beyond = cos3 > 1 + eps
+                close = cos3 < -1 - eps
+                if cos3 < -1.0:  # np.maximum / np.minimum (a NaN stays NaN)
+                    cos3 = -1.0
+                if cos3 > 1.0:
+                    cos3 = 1.0
+                q3 = math.atan2(es * math.sqrt(1.0 - cos3 * cos3), cos3)
+                q2 = s * math.atan2(z, u) + math.atan2(l3 * math.sin(-q3), l3 * math.cos(q3) + l2)
+                a1 = (q1 + math.pi) % (2 * math.pi) - math.pi
+                a2 = (q2 + math.pi) % (2 * math.pi) - math.pi
+                code = 1 if dead else (2 if beyond else (3 if close else 0))
+                if (check or branch == 1) and code == 0:
+                    if not (lim_lo[0] <= a1 <= lim_hi[0]):
+                        code = 4
+                    elif not (lim_lo[1] <= a2 <= lim_hi[1]):
+                        code = 4
+                    elif not (lim_lo[2] <= q3 <= lim_hi[2]):
+                        code = 4
+                if branch == 1 and code != 0:
+                    break  # the first branch's angles and reason stand
+                if dead or beyond or close:
+                    a1 = a2 = q3 = math.nan
+                q[k, i, 0], q[k, i, 1], q[k, i, 2] = a1, a2, q3
+                reason[k, i] = code
+                if not (check and code > 1):
+                    break
+    return q, reason
+
+
+def leg_ik(p: np.ndarray, signs: np.ndarray, es: float, check: bool, limits, consts):
+    """`_ik` on p (N, 6, 3) (made contiguous); limits (lo (3,), hi (3,)); consts (d, l1, l2,
+    l3, eps)."""
+    return _ik(
+        np.require(p, float, _REQ),
+        np.require(signs, float, _REQ),
+        float(es),
+        np.require(limits[0], float, _REQ),
+        np.require(limits[1], float, _REQ),
+        *(float(v) for v in consts),
+        bool(check),
+    )
+
+
+_REQ = ("C", "W")
+
+
+def polygon_margins(x: np.ndarray, f: np.ndarray, c: np.ndarray) -> np.ndarray | None:
+    """The kernel on x (B, 2), f (B, n, 2) and bool c (B, n) (made contiguous); None
+    where a point or a contact foot is not finite."""
+    # contiguous and writeable: one compiled signature (numba types read-only apart)
+    out, finite = _polygon_margins(
+        np.require(x, float, _REQ), np.require(f, float, _REQ), np.require(c, np.bool_, _REQ)
+    )
+    return out if finite else None
+
+
+def first_call_s() -> dict[str, float]:
+    """Seconds each kernel's first call took in this process (compiling it, or loading it
+    from the cache), for the benchmarks; {} without numba."""
+    if not AVAILABLE:
+        return {}
+    out = {}
+    t0 = time.perf_counter()
+    polygon_margins(np.zeros((1, 2)), np.eye(3, 2)[None], np.ones((1, 3), bool))
+    out["polygon_margins"] = round(time.perf_counter() - t0, 3)
+    t0 = time.perf_counter()
+    lim = (np.full(3, -4.0), np.full(3, 4.0))
+    leg_ik(np.ones((1, 6, 3)), np.ones(6), -1.0, True, lim, (0.01, 0.05, 0.1, 0.1, 1e-12))
+    out["leg_ik"] = round(time.perf_counter() - t0, 3)
+    return out

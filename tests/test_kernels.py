@@ -1,0 +1,151 @@
+"""The compiled kernels (ragno.robot.kernels) give the very bits of the numpy/Python paths."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ragno.robot import kernels
+from ragno.robot import kinematics as kin
+from ragno.robot import stability as st
+from ragno.robot.geometry import neutral_stance
+
+
+def _reference(monkeypatch, point, feet, contact):
+    with monkeypatch.context() as m:
+        m.setattr(kernels, "AVAILABLE", False)
+        return st.polygon_margin(point, feet, contact)
+
+
+def _same_bits(a, b) -> bool:
+    """Bit for bit, but for the sign of a zero margin (a point exactly on an edge): numpy's
+    min picks either of 0.0 and -0.0, and nothing downstream tells them apart."""
+    a, b = np.asarray(a, dtype=float) + 0.0, np.asarray(b, dtype=float) + 0.0
+    return a.shape == b.shape and np.array_equal(a.view(np.int64), b.view(np.int64))
+
+
+def test_numba_is_installed_for_the_kernels():
+    assert kernels.AVAILABLE, "numba missing: pip install -r requirements-dev.txt (or .[fast])"
+
+
+def _cases(rng, n_cases: int):
+    """Poses as the gait makes them (the stance around the neutral points, CoM inside or
+    out), and degenerate ones: feet on a coarse grid (collinear, repeated, a point on an
+    edge or a vertex), few feet down, a NaN on a foot in the air, tiny and large scales."""
+    base = neutral_stance()
+    for k in range(n_cases):
+        b = int(rng.integers(1, 60))
+        scale = float(rng.choice([1e-6, 1e-3, 1.0, 30.0]))
+        if k % 3 == 0:
+            feet = np.round(rng.normal(0, 3, (b, 6, 3))) * 0.01 * scale  # on a grid
+            point = np.round(rng.normal(0, 2, (b, 3))) * 0.01 * scale
+        else:
+            feet = (base + rng.normal(0, 0.02, (b, 6, 3))) * scale
+            point = rng.normal(0, 0.05, (b, 3)) * scale
+        contact = rng.random((b, 6)) < rng.choice([0.4, 0.7, 1.0])
+        if k % 5 == 0:
+            feet[~contact] = np.nan  # a swing leg's failed IK
+        if k % 4 == 0:
+            contact[:] = contact[0]  # one contact set for all (the guard's look-ahead)
+        yield point, feet, contact
+
+
+def test_polygon_margin_kernel_matches_the_numpy_path(monkeypatch):
+    assert kernels.AVAILABLE
+    rng = np.random.default_rng(15)
+    for point, feet, contact in _cases(rng, 400):
+        ref = _reference(monkeypatch, point, feet, contact)
+        got = st.polygon_margin(point, feet, contact)
+        assert _same_bits(got, ref), (point, feet, contact, got, ref)
+        # one pose as the guard asks, and a point broadcast over a batch
+        ref1 = _reference(monkeypatch, point[0], feet[0], contact[0])
+        assert _same_bits(st.polygon_margin(point[0], feet[0], contact[0]), ref1)
+        refb = _reference(monkeypatch, point[0, :2], feet, contact[0])
+        assert _same_bits(st.polygon_margin(point[0, :2], feet, contact[0]), refb)
+
+
+def test_polygon_margin_kernel_on_the_edge_cases(monkeypatch):
+    square = np.array([[0, 0], [2, 0], [2, 2], [0, 2], [1, 1], [1, 1]], dtype=float)
+    line = np.array([[0, 0], [1, 0], [2, 0], [3, 0], [4, 0], [5, 0]], dtype=float)
+    same = np.zeros((6, 2))
+    for feet in (square, line, same):
+        for p in ([1, 1], [0, 0], [2, 1], [1, 0], [3, 3], [-1, 0.5], [1, 0.2]):
+            for c in (None, [1, 1, 0, 0, 0, 0], [1, 1, 1, 0, 0, 0], [1] * 6):
+                c = None if c is None else np.array(c, bool)
+                ref = _reference(monkeypatch, p, feet, c)
+                assert _same_bits(st.polygon_margin(p, feet, c), ref), (feet, p, c)
+
+
+def test_polygon_margin_with_a_nan_point_falls_back(monkeypatch):
+    feet = neutral_stance()
+    point = np.array([np.nan, 0.0, 0.0])
+    down = np.ones((1, 6), bool)
+    assert kernels.polygon_margins(point[None, :2], feet[None, :, :2], down) is None
+    ref = _reference(monkeypatch, point, feet, None)
+    assert _same_bits(st.polygon_margin(point, feet), ref)
+
+
+@pytest.mark.parametrize("bad", [np.zeros(3), np.zeros((2, 6, 3))])
+def test_polygon_margin_shapes_the_kernel_cannot_take_go_the_numpy_way(monkeypatch, bad):
+    # feet without a (n, 2+) shape: the numpy path raises or answers as before
+    try:
+        ref = _reference(monkeypatch, np.zeros(2), bad, None)
+    except Exception as exc:  # noqa: BLE001 - whichever error, the same one
+        with pytest.raises(type(exc)):
+            st.polygon_margin(np.zeros(2), bad, None)
+    else:
+        assert _same_bits(st.polygon_margin(np.zeros(2), bad, None), ref)
+
+
+def test_first_call_reports_each_kernel():
+    took = kernels.first_call_s()
+    assert set(took) == {"polygon_margins", "leg_ik"} and all(s >= 0 for s in took.values())
+
+
+def _ik_reference(monkeypatch, feet):
+    with monkeypatch.context() as m:
+        m.setattr(kernels, "AVAILABLE", False)
+        return kin.joints_from_feet_body(feet, raise_on_error=False)
+
+
+def test_leg_ik_kernel_matches_the_numpy_path(monkeypatch):
+    """Random foot points over the whole workspace and past it: inside reach, beyond it,
+    too close, in the dead zone, at the joint limits (where the second hip-yaw branch
+    answers), and a NaN."""
+    rng = np.random.default_rng(12)
+    base = neutral_stance()
+    for k in range(300):
+        n = int(rng.integers(1, 80))
+        spread = float(rng.choice([0.01, 0.05, 0.12, 0.3]))
+        feet = base + rng.normal(0, spread, (n, 6, 3))
+        if k % 3 == 0:
+            feet[:, :, :2] *= rng.uniform(0, 1.2, (n, 6, 1))  # pulled in to the hip
+        if k % 7 == 0:
+            feet[0, int(rng.integers(6)), int(rng.integers(3))] = np.nan
+        q_ref, ok_ref = _ik_reference(monkeypatch, feet)
+        q, ok = kin.joints_from_feet_body(feet, raise_on_error=False)
+        assert np.array_equal(ok, ok_ref)
+        assert _same_bits(q, q_ref) or np.array_equal(q, q_ref, equal_nan=True), k
+        assert np.array_equal(np.isnan(q), np.isnan(q_ref))
+    assert (~ok_ref).any()  # the last batches did reach past the limits
+
+
+def test_leg_ik_kernel_at_the_joint_limits(monkeypatch):
+    """Feet placed by FK from joints on and just past every limit, both hip-yaw branches."""
+    lim = kin.JOINT_LIMITS_18.reshape(6, 3, 2)
+    rng = np.random.default_rng(3)
+    for k in range(60):
+        q = rng.uniform(lim[..., 0], lim[..., 1])
+        j = int(rng.integers(3))
+        q[:, j] = lim[:, j, int(rng.integers(2))] + rng.choice([-1e-9, 0.0, 1e-9, 1e-3])
+        feet = kin.feet_body(q.reshape(18))
+        q_ref, ok_ref = _ik_reference(monkeypatch, feet)
+        got, ok = kin.joints_from_feet_body(feet, raise_on_error=False)
+        assert np.array_equal(ok, ok_ref) and _same_bits(got, q_ref), k
+
+
+def test_leg_ik_kernel_raises_the_same_error():
+    feet = neutral_stance().copy()
+    feet[2] = [0.0, 0.0, 0.0]  # inside the dead zone / too close
+    with pytest.raises(kin.UnreachableError, match="leg"):
+        kin.joints_from_feet_body(feet)
