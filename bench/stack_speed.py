@@ -152,7 +152,9 @@ def limiter_new_commands(gait: str = "tripod", commands: int = 150) -> dict:
     from kinsim import KinematicWalk
 
     from ragno.gait import GaitSettings
+    from ragno.robot import kernels
 
+    kernels.first_call_s()  # as the gait service has them
     w = KinematicWalk(GaitSettings(gait=gait))
     for k in range(50):
         w.step({"velocity": (0.1, 0.0, 0.0)} if k == 0 else None)
@@ -186,7 +188,10 @@ def limiter_new_commands(gait: str = "tripod", commands: int = 150) -> dict:
 
 def experiment_speed(sc, with_stack: bool = True) -> dict:
     """Every figure of the module doc for one scenario, measured back to back."""
+    from ragno.robot import kernels
+
     out = {"scenario": sc.name, "load_1min_before": load_1min()}
+    out["kernels_first_call_s"] = kernels.first_call_s()  # as the gait service has them
     out["bare_mj_step_rtf"] = round(bare_rtf(sc), 1)
     out["in_process"] = in_process(sc)
     if with_stack:

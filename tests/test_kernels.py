@@ -13,7 +13,7 @@ from ragno.robot.geometry import neutral_stance
 
 def _reference(monkeypatch, point, feet, contact):
     with monkeypatch.context() as m:
-        m.setattr(kernels, "AVAILABLE", False)
+        m.setattr(kernels, "ready", False)
         return st.polygon_margin(point, feet, contact)
 
 
@@ -24,8 +24,28 @@ def _same_bits(a, b) -> bool:
     return a.shape == b.shape and np.array_equal(a.view(np.int64), b.view(np.int64))
 
 
-def test_numba_is_installed_for_the_kernels():
+@pytest.fixture(autouse=True)
+def _loaded():
     assert kernels.AVAILABLE, "numba missing: pip install -r requirements-dev.txt (or .[fast])"
+    kernels.first_call_s()
+    assert kernels.ready
+
+
+def test_kernels_come_in_only_when_asked(monkeypatch):
+    # a process that never warms them up takes the numpy paths (and never imports numba)
+    monkeypatch.setattr(kernels, "ready", False)
+    calls = []
+    monkeypatch.setattr(kernels, "polygon_margins", lambda *a: calls.append(a))
+    st.polygon_margin(np.zeros(2), neutral_stance())
+    assert not calls
+
+
+def test_warm_up_on_a_thread_reports_when_ready(monkeypatch):
+    monkeypatch.setattr(kernels, "ready", False)
+    got = []
+    th = kernels.warm_up(got.append)
+    th.join(120)
+    assert kernels.ready and set(got[0]) == {"polygon_margins", "leg_ik"}
 
 
 def _cases(rng, n_cases: int):
@@ -51,7 +71,6 @@ def _cases(rng, n_cases: int):
 
 
 def test_polygon_margin_kernel_matches_the_numpy_path(monkeypatch):
-    assert kernels.AVAILABLE
     rng = np.random.default_rng(15)
     for point, feet, contact in _cases(rng, 400):
         ref = _reference(monkeypatch, point, feet, contact)
@@ -104,7 +123,7 @@ def test_first_call_reports_each_kernel():
 
 def _ik_reference(monkeypatch, feet):
     with monkeypatch.context() as m:
-        m.setattr(kernels, "AVAILABLE", False)
+        m.setattr(kernels, "ready", False)
         return kin.joints_from_feet_body(feet, raise_on_error=False)
 
 

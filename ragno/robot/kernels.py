@@ -4,9 +4,11 @@ numba is an optional extra (`pip install 'ragno[fast]'`): without it `AVAILABLE`
 and callers keep their numpy/Python paths. The kernels do the very IEEE operations of the
 reference in the same order (no fastmath, so no reassociation or fused multiply-add), so
 a run gives the same bits with or without them; tests/test_kernels.py checks that on
-random inputs. `RAGNO_KERNELS=0` turns them off (an A/B of their speed). The first call
-in a fresh checkout compiles (~1 s a kernel); the machine code is cached next to this file
-(`cache=True`) and later processes load it (`first_call_s` below measures both).
+random inputs. `RAGNO_KERNELS=0` turns them off (an A/B of their speed). They are used
+once a process has loaded them (`first_call_s`, or `warm_up` on a thread: the gait
+service, the benchmarks); the first load in a fresh checkout compiles them (seconds),
+the machine code is then cached next to this file (`cache=True`) and later processes
+load it (~0.8 s of CPU, most of it importing numba).
 
 Kernels:
 - `leg_ik`: `ragno.robot.kinematics._ik` of the six legs (both hip-yaw branches, the reason
@@ -20,6 +22,7 @@ from __future__ import annotations
 import importlib.util
 import math
 import os
+import threading
 import time
 
 import numpy as np
@@ -27,6 +30,12 @@ import numpy as np
 AVAILABLE = importlib.util.find_spec("numba") is not None and os.environ.get(
     "RAGNO_KERNELS", "1"
 ).lower() not in ("0", "false", "no")
+# Set once `first_call_s` has compiled or loaded every kernel: callers use them from then
+# on. A process that never asks (a planner, a test of something else) never imports numba
+# (~0.8 s of CPU); until then, and without numba, callers take their numpy paths, which
+# give the same bits, so when the kernels come in changes nothing but the time.
+ready = False
+_loading = threading.Lock()
 
 
 class _Jit:
@@ -201,10 +210,35 @@ def polygon_margins(x: np.ndarray, f: np.ndarray, c: np.ndarray) -> np.ndarray |
 
 
 def first_call_s() -> dict[str, float]:
-    """Seconds each kernel's first call took in this process (compiling it, or loading it
-    from the cache), for the benchmarks; {} without numba."""
+    """Compile or load every kernel (then `ready`): the seconds each one's first call took
+    in this process, for the benchmarks; {} without numba."""
+    global ready
     if not AVAILABLE:
         return {}
+    with _loading:
+        out = _first_calls()
+    ready = True
+    return out
+
+
+def warm_up(on_ready=None) -> threading.Thread | None:
+    """`first_call_s` on a daemon thread (the gait service at its start: the imports and
+    the cache overlap the rest of the stack's start, and no tick waits for them);
+    `on_ready(seconds)` is called when done. None without numba."""
+    if not AVAILABLE:
+        return None
+
+    def load() -> None:
+        took = first_call_s()
+        if on_ready is not None:
+            on_ready(took)
+
+    th = threading.Thread(target=load, daemon=True, name="kernels-warm-up")
+    th.start()
+    return th
+
+
+def _first_calls() -> dict[str, float]:
     out = {}
     t0 = time.perf_counter()
     polygon_margins(np.zeros((1, 2)), np.eye(3, 2)[None], np.ones((1, 3), bool))

@@ -510,7 +510,7 @@ def joints_from_feet_body(feet, elbow: str = "up", raise_on_error: bool = True):
 def _ik_legs(p, es: float):
     """`_ik` of the six legs' base-frame points p (..., 6, 3): compiled with numba
     (`ragno.robot.kernels`, the same bits), else in numpy."""
-    if not kernels.AVAILABLE or p.ndim < 2:
+    if not kernels.ready or p.ndim < 2:
         return _ik(p, _LEG_SIGNS, es, True)
     q, reason = kernels.leg_ik(
         p.reshape(-1, 6, 3), _LEG_SIGNS, es, True, (_LIM_LO, _LIM_HI), (D, L1, L2, L3, _IK_EPS)

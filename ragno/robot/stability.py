@@ -80,7 +80,7 @@ def polygon_margin(point, feet, contact=None) -> np.ndarray:
     foot on or left of i -> j, which for n <= 6 feet is cheaper than a hull per pose.
     With numba (`ragno.robot.kernels`), finite poses go to its compiled loop: the same bits.
     """
-    if kernels.AVAILABLE:
+    if kernels.ready:
         fast = _compiled(point, feet, contact)
         if fast is not None:
             return fast

@@ -22,11 +22,10 @@ class GaitService:
     """The engine on the network. `run()` is the loop; everything else feeds it."""
 
     def __init__(self, node: Node, cfg: GaitSettings):
-        # the compiled kernels before the first tick: compiling them in one (the first
-        # run of a checkout) would make a real-time gait miss its robot's ticks
-        took = kernels.first_call_s()
-        if took:
-            log.info("compiled kernels ready (s, compiled or loaded from cache): %s", took)
+        # the compiled kernels load beside the start (the ticks meanwhile take the numpy
+        # paths, the same bits): compiling them in a tick (a checkout's first run) would
+        # make a real-time gait miss its robot's ticks
+        kernels.warm_up(lambda s: log.info("compiled kernels ready (first calls, s): %s", s))
         self.engine = engine = GaitEngine(cfg)
         self.robot = RobotState()
         self.out = Outputs(node, engine, on_sent=self.robot.sent)
