@@ -49,7 +49,7 @@ class _Jit:
         if self._compiled is None:
             import numba
 
-            self._compiled = numba.njit(cache=True, nogil=True, error_model="numpy")(self.fn)
+            self._compiled = numba.njit(cache=True, error_model="numpy")(self.fn)
         return self._compiled(*args)
 
 

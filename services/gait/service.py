@@ -22,10 +22,13 @@ class GaitService:
     """The engine on the network. `run()` is the loop; everything else feeds it."""
 
     def __init__(self, node: Node, cfg: GaitSettings):
-        # the compiled kernels load beside the start (the ticks meanwhile take the numpy
-        # paths, the same bits): compiling them in a tick (a checkout's first run) would
-        # make a real-time gait miss its robot's ticks
-        kernels.warm_up(lambda s: log.info("compiled kernels ready (first calls, s): %s", s))
+        if cfg.lockstep:
+            # the compiled kernels (the same bits as the numpy paths) before the first
+            # tick. Not in real time: loading them (~0.8 s of CPU, on a thread or not)
+            # while the robot's state comes in costs a real-time gait its ticks.
+            took = kernels.first_call_s()
+            if took:
+                log.info("compiled kernels ready (first calls, s): %s", took)
         self.engine = engine = GaitEngine(cfg)
         self.robot = RobotState()
         self.out = Outputs(node, engine, on_sent=self.robot.sent)
