@@ -21,10 +21,14 @@ from __future__ import annotations
 import numpy as np
 
 from ragno.gait import guard, walkplane
+from ragno.gait.climbseq import ClimbSequence
 from ragno.gait.foothold import CLEARANCE, StepOver
+from ragno.gait.tick import Tick
+from ragno.msgs import LegMode
 from ragno.robot import kinematics, reach
 from ragno.robot.geometry import LEG_NAMES
 
+FRONT_LEGS = (0, 3)  # lf, rf: the legs that find an edge and start the climb sequence
 BUMP_FROM = 0.2  # swing progress from which a closed switch before mid-swing is an edge
 CLIMB_GUESS = 0.04  # m above where a foot met an edge its top is looked for (each time)
 APEX_STEP = 0.005  # m: the apex search's resolution
@@ -97,6 +101,70 @@ class ClimbingMixin:
         self.sched.hold_swing(i, t, 0.5, OVER_REMAINING)
         return so
 
+    # ------------------------------------------------------------------ the sequence
+    def _climbs_over(self, i: int, up: bool, t: float) -> bool:
+        """A front leg found an edge (stopped on its way up: `up`; no ground where it
+        landed): the climb sequence starts (True). Other legs: False."""
+        if i not in FRONT_LEGS or self.seq is not None:
+            return False
+        ground = ~self.sched.swing.copy()
+        ground[i] = False
+        if self.terrain.searching.any():
+            ground &= ~self.terrain.searching
+        pitch_up = -float(self.level.tilt[1])
+        self.seq = ClimbSequence(
+            self.feet,
+            ground,
+            i,
+            up,
+            None if self._meas is None else self._meas[i],
+            pitch_up=pitch_up,
+            back_to=self.lift_from[i],
+        )
+        self.over.clear()
+        return True
+
+    def _climb_tick(self, t: float, dt: float, sn, contacts, blocked, events: list[str]) -> Tick:
+        """A tick of the climb sequence: its feet, IK; the gait walks on once it is over."""
+        seq = self.seq
+        feet, swinging, armed = seq.tick(dt, contacts, self._meas)
+        events += seq.events
+        seq.events = []
+        self.feet = feet
+        self.sched.swing[:] = swinging
+        self.q = self._ik(feet)
+        com_l, rot_lb = self._com_level(), self.level.rot_lb
+        modes = [
+            LegMode.LEG_MODE_RELEASE
+            if blocked[i]
+            else LegMode.LEG_MODE_SWING
+            if armed[i]
+            else LegMode.LEG_MODE_STANCE
+            for i in range(len(feet))
+        ]
+        tick = Tick(
+            t=t,
+            q=self.q.copy(),
+            modes=modes,
+            swing=swinging.copy(),
+            phase=np.zeros(len(feet)),
+            event_in=np.zeros(len(feet)),
+            margin=guard.margin(feet, ~swinging, com_l, rot_lb),
+            transitioning=False,
+            clamp_reason=f"climbing: {seq.state}",
+            gait=self.sched.pattern,
+            feet=feet.copy(),
+            twist=np.zeros(3),
+            mode="climbing",
+            events=events,
+            strategy="",
+        )
+        if seq.finished and sn.joints is not None:
+            self.seq = None
+            self.reset(sn.joints, t, contacts)
+            tick.events.append("walking on from the climb")
+        return tick
+
     # ------------------------------------------------------------------ events
     def _measure(self, sn) -> None:
         """The feet the pots read and how far each is off its last command (xy)."""
@@ -124,7 +192,10 @@ class ClimbingMixin:
         return foot[2] - self.ground_z() > self._ground_at(self.aep[i, :2]) + EDGE_MIN
 
     def _bump(self, i: int, t: float) -> list[str]:
-        """Swing leg i met an edge on its way: step over it, from where the foot is."""
+        """Swing leg i met an edge on its way: a front leg starts the climb sequence;
+        another steps over it, from where the foot is."""
+        if self._climbs_over(i, up=True, t=t):
+            return []
         if self._meas is not None:
             self.feet[i] = self._meas[i]
         here = self._dz_point(self.feet[i])

@@ -139,6 +139,7 @@ class GaitEngine(ClimbingMixin):
         self._meas: np.ndarray | None = None  # measured feet (pots), this tick
         self._lag = np.zeros(N_LEGS)  # m: measured feet off their last command (xy)
         self._uneven = False  # the stance feet stand on more than one plane
+        self.seq = None  # a climb sequence over an edge in progress (`_climb_tick`)
 
     # ------------------------------------------------------------------ configuration
     @staticmethod
@@ -401,6 +402,8 @@ class GaitEngine(ClimbingMixin):
         blocked = np.zeros(N_LEGS, bool) if sn.blocked is None else np.asarray(sn.blocked, bool)
         read_dt = self.readings.read(t, dt, sn.plan_t, contacts, self.sched, self.s.rate_hz)
         self._measure(sn)
+        if self.seq is not None:
+            return self._climb_tick(t, dt, sn, contacts, blocked, events)
         events += self._strategy(t, dt, contacts)
         halted = self.action in HALTING or not sn.state_ok
         home = self.home()  # at the posture before this tick's
@@ -543,6 +546,8 @@ class GaitEngine(ClimbingMixin):
                 contact = None if contacts is None else bool(contacts[i])
                 self._touchdown(i, t, early=False, contact=contact)
         for i in self.readings.no_ground_found(self.sched.swing, contacts):
+            if self.s.climb and self._climbs_over(i, up=False, t=t):
+                return
             self.terrain.start_search(i)
 
     def _early_touchdowns(self, t: float, sn: Sensors, contacts, blocked) -> list[str]:

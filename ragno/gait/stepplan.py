@@ -38,17 +38,22 @@ APEX = 0.010  # m a swing foot rises above the higher of its two grounds
 SHORT = 0.008  # m short of the edge line a crossing foot is at its apex
 EDGE_KEEP = 0.02  # m: no foothold nearer the edge than this on the top (its corner)
 # m, on the lower side: a foot crossing from (to) there rises (comes down) on a diagonal
-EDGE_KEEP_LOW = 0.05
+EDGE_KEEP_LOW = 0.06
 BEYOND = 0.025  # m the body's rear is past the edge when the climb is over
 Z_RANGE = (0.050, 0.140)  # m, body heights over the lower ground
 PITCH_MAX = math.radians(24.0)  # rad either way
 # the poses searched round the present one: each move changes the posture a little
 Z_STEPS = np.arange(-0.02, 0.0201, 0.005)
 PITCH_STEPS = np.radians(np.arange(-8.0, 8.01, 2.0))
-ADVANCE = (0.03, 0.02, 0.012, 0.006)  # m the body tries to move forward at once
+ADVANCE = (0.03, 0.02, 0.012, 0.006, 0.003)  # m the body tries to move forward at once
 # m past its neutral point a foot steps to, the furthest it reaches
 STEP_AHEAD = (0.07, 0.06, 0.05, 0.04, 0.03, 0.02, 0.01, 0.0)
 MAX_ACTIONS = 160
+APPROACH_UP, APPROACH_DOWN = 0.046, 0.03  # m the front feet start behind an edge up, down
+APPROACH_MAX = 0.04  # m the body moves at most to get there
+OUTWARD = (0.0, 0.025)  # m a foothold may be put further out than the neutral point
+SLACK_ENOUGH = 0.25  # rad: more room than this at every joint is no better
+PLANE_WEIGHT = 0.5  # per rad off the walk plane's pitch (and per 50 mm off its height)
 STEP_MIN = 0.01  # m: a step shorter than this is no step
 _R = ROBOT.foot_radius
 _NEUTRAL = neutral_stance()
@@ -164,7 +169,7 @@ def _grid(x: float, near) -> np.ndarray:
     """The poses at body x round `near` (None: the whole range, coarser)."""
     if near is None:
         zs = np.arange(Z_RANGE[0], Z_RANGE[1] + 1e-9, 0.005)
-        ps = np.radians(np.arange(-24.0, 24.01, 2.0))
+        ps = np.radians(np.arange(-24.0, 24.01, 3.0))
     else:
         zs, ps = near[1] + Z_STEPS, near[2] + PITCH_STEPS
     z, p = np.meshgrid(zs, ps, indexing="ij")
@@ -173,16 +178,45 @@ def _grid(x: float, near) -> np.ndarray:
     return g[keep]
 
 
-def best_pose(x: float, near, feet_c, stance, edge: Edge, swing_ok=None):
-    """The feasible pose at body x, near the pose `near`, leaving the stance joints the
-    most room (None)."""
-    g = _grid(x, near)
-    c = check_poses(g, feet_c, stance, edge)
-    ok = c.ok if swing_ok is None else c.ok & swing_ok(g)
-    if not ok.any():
-        return None
-    score = np.where(ok, c.slack - 0.02 * np.abs(g[:, 2]), -np.inf)
-    return g[int(np.argmax(score))]
+def plane_posture(feet_c, stance, x: float) -> tuple[float, float]:
+    """The body height and pitch the stance feet's walk plane asks at body x: the line
+    through the feet (x, z) fitted, the standing height over it."""
+    f = feet_c[stance]
+    a, b = np.polyfit(f[:, 0], f[:, 2] - _R, 1) if np.ptp(f[:, 0]) > 1e-6 else (0.0, 0.0)
+    pitch = math.atan(a)
+    return float(a * x + b + ROBOT.body_height / math.cos(pitch)), pitch
+
+
+class Poses:
+    """A grid of poses at one body x with the checks of a stance done once (for all the
+    footholds of a step)."""
+
+    def __init__(self, x: float, near, feet_c, stance, edge: Edge, also=None):
+        self.g = _grid(x, near)
+        c = check_poses(self.g, feet_c, stance, edge)
+        self.ok, self.slack = c.ok, c.slack
+        if also is not None and self.ok.any():  # these stance feet must hold it too
+            self.ok = self.ok & check_poses(self.g, feet_c, also, edge).ok
+        zg, pg = plane_posture(feet_c, stance, x)
+        self.fit = np.minimum(self.slack, SLACK_ENOUGH) - PLANE_WEIGHT * (
+            np.abs(self.g[:, 2] - pg) + np.abs(self.g[:, 1] - zg) / 0.05
+        )
+
+    def best(self, swing_ok=None):
+        """The feasible pose leaving the stance joints the most room, nearest the walk
+        plane (None)."""
+        ok = self.ok
+        if swing_ok is not None and ok.any():
+            ok = ok.copy()
+            ok[ok] = swing_ok(self.g[ok])
+        if not ok.any():
+            return None
+        return self.g[int(np.argmax(np.where(ok, self.fit, -np.inf)))]
+
+
+def best_pose(x: float, near, feet_c, stance, edge: Edge):
+    """The feasible pose at body x near the pose `near` (None: any) (`Poses.best`)."""
+    return Poses(x, near, feet_c, stance, edge).best()
 
 
 def path_ok(pose, feet_c, stance, edge, a, b, samples: int = 4) -> bool:
@@ -225,20 +259,29 @@ def swing_reachable(path, poses, leg: int) -> np.ndarray:
 
 
 def targets(leg: int, pose, edge: Edge, here) -> list[np.ndarray]:
-    """Footholds for `leg`, furthest ahead first, at least STEP_MIN ahead of `here`, off
-    the edge strip, on the ground."""
+    """Footholds for `leg`, furthest ahead first (and for each, straight ahead of the
+    neutral point, then further out: a hip yawed forward reaches further ahead with the
+    foot out), at least STEP_MIN ahead of `here`, off the edge strips, on the ground."""
     out = []
+    side = 1.0 if _NEUTRAL[leg, 1] > 0 else -1.0
     for a in STEP_AHEAD:
-        nb = _NEUTRAL[leg].copy()
-        nb[0] += a
-        p = to_c(nb[None], pose)[0]
-        p[1] = _NEUTRAL[leg, 1]
-        d = float(edge.dist(p[:2]))
-        keep = EDGE_KEEP if (d >= 0) == (edge.height > 0) else EDGE_KEEP_LOW
-        if abs(d) < keep or p[0] < here[0] + STEP_MIN:
-            continue
-        p[2] = float(edge.ground(p[:2])) + _R
-        out.append(p)
+        for w in OUTWARD:
+            nb = _NEUTRAL[leg].copy()
+            nb[0] += a
+            p = to_c(nb[None], pose)[0]
+            p[1] = _NEUTRAL[leg, 1] + side * w
+            d = float(edge.dist(p[:2]))
+            keep = EDGE_KEEP if (d >= 0) == (edge.height > 0) else EDGE_KEEP_LOW
+            if abs(d) < keep:
+                if d >= 0:
+                    continue
+                # short of the edge's strip: as near it as allowed
+                low = EDGE_KEEP if edge.height < 0 else EDGE_KEEP_LOW
+                p[:2] -= (low + 1e-3 + d) * np.asarray(edge.n)
+            if p[0] < here[0] + STEP_MIN or any(np.allclose(p[:2], o[:2]) for o in out):
+                continue
+            p[2] = float(edge.ground(p[:2])) + _R
+            out.append(p)
     return out
 
 
@@ -259,22 +302,20 @@ def _step(leg: int, pose, feet_c, edge: Edge, crossing: bool) -> list | None:
     five = stance.copy()
     five[leg] = False
     here = feet_c[leg]
+    now = pose[None]
+    holds_now = bool(check_poses(now, feet_c, five, edge).ok[0])
+    grids: list[Poses] = []
     for tgt in targets(leg, pose, edge, here):
         if (np.sign(edge.dist(tgt[:2])) != np.sign(edge.dist(here[:2]))) != crossing:
             continue
         path = swing_path(here, tgt, edge)
-        now = pose[None]
-        if swing_reachable(path, now, leg)[0] and check_poses(now, feet_c, five, edge).ok[0]:
+        if holds_now and swing_reachable(path, now, leg)[0]:
             return [Swing(leg, path)]
-
-        def swing_ok(g, path=path):
-            return swing_reachable(path, g, leg)
-
-        for near in (pose, None):
-            new = best_pose(pose[0], near, feet_c, five, edge, swing_ok)
-            if new is None or not check_poses(new[None], feet_c, stance, edge).ok[0]:
-                continue
-            if path_ok(pose, feet_c, stance, edge, pose, new, samples=8):
+        if not grids:
+            grids = [Poses(pose[0], near, feet_c, five, edge, stance) for near in (pose, None)]
+        for grid in grids:
+            new = grid.best(lambda g, path=path: swing_reachable(path, g, leg))
+            if new is not None and path_ok(pose, feet_c, stance, edge, pose, new, samples=8):
                 return [BodyMove(new), Swing(leg, path)]
     return None
 
@@ -319,3 +360,44 @@ def plan(pose, feet_c, edge: Edge, max_actions: int = MAX_ACTIONS) -> tuple[list
                 feet[a.leg] = a.path[-1]
             out.append(a)
     return out, "too many actions"
+
+
+def _replace_all(pose, feet, edge: Edge, out: list) -> None:
+    """Each foot to its neutral point under `pose`, rear legs first, where the other five
+    hold the body (feet updated)."""
+    five = np.ones(6, bool)
+    for leg in (2, 5, 1, 4, 0, 3):
+        tgt = to_c(_NEUTRAL[leg][None], pose)[0]
+        tgt[2] = float(edge.ground(tgt[:2])) + _R
+        if (
+            np.linalg.norm(tgt[:2] - feet[leg, :2]) < STEP_MIN / 2
+            or abs(tgt[2] - feet[leg, 2]) > 1e-3
+        ):
+            continue
+        five[:] = True
+        five[leg] = False
+        path = swing_path(feet[leg], tgt, edge)
+        if (
+            swing_reachable(path, pose[None], leg)[0]
+            and check_poses(pose[None], feet, five, edge).ok[0]
+        ):
+            out.append(Swing(leg, path))
+            feet[leg] = tgt
+
+
+def approach(pose, feet_c, edge: Edge) -> tuple[list, np.ndarray, np.ndarray]:
+    """Actions that bring the robot to the same start before every edge: the feet at their
+    neutral points, the front ones APPROACH behind the edge, the body level at its height.
+    Returns (actions, the pose, the feet after them)."""
+    pose, feet = np.asarray(pose, float).copy(), np.asarray(feet_c, float).copy()
+    out: list = []
+    _replace_all(pose, feet, edge, out)
+    front = float(np.mean(_NEUTRAL[[0, 3], 0]))
+    gap = APPROACH_UP if edge.height > 0 else APPROACH_DOWN
+    goal = np.array([edge.x - gap - front, ROBOT.body_height, 0.0])
+    goal[0] = float(np.clip(goal[0], pose[0] - APPROACH_MAX, pose[0] + APPROACH_MAX))
+    if check_poses(goal[None], feet, np.ones(6, bool), edge).ok[0]:
+        out.append(BodyMove(goal))
+        pose = goal
+        _replace_all(pose, feet, edge, out)
+    return out, pose, feet

@@ -1,0 +1,255 @@
+"""The climb sequence: a sensed edge crossed by a `stepplan` plan, one leg at a time, tick by tick.
+
+It starts when a front leg is stopped by an edge on its way (a step up) or finds no
+ground where it was to land (a step down). The body's frame then becomes the climb frame
+C (`ragno.gait.stepplan`); the edge is put where the foot was stopped (or just behind
+where it found no ground), its height a guess. Feet still in the air are put down first.
+Each swing comes down until its switch closes (past its target, if need be, by up to
+SEEK); where it closed is the ground there: a foot that lands more than REPLAN off the
+height it aimed at tells the edge's height (or, on the wrong side of the edge, where the
+edge is), and the rest of the plan is made again from there. The sequence is over when
+the plan is (then the gait walks on from the posture it left), or stuck when no plan goes
+on (the robot then stands and says so).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ragno.gait import stepplan as sp
+from ragno.robot.geometry import LEG_NAMES, ROBOT
+
+V_SWING = 0.06  # m/s a swing foot moves along its path
+V_SEEK = 0.02  # m/s below its target a foot comes down, feeling for the ground
+SEEK = 0.10  # m at most a foot feels below its target
+V_BODY = 0.02  # m/s, the body's moves (x and z)
+W_BODY = math.radians(10.0)  # rad/s, its pitch
+RISE_MODE = 0.01  # m a swing foot rises before it is sent as SWING (the reflex arms)
+LAND_FROM = 0.5  # of its path, from which a closed switch is the foot landing
+REPLAN = 0.01  # m: a foot landing this far off the height it aimed at changes the plan
+GUESS_UP, GUESS_DOWN = 0.08, -0.08  # m, the edge's height until a foot finds it
+SETTLE = 0.3  # s the body holds still before the gait takes over
+
+
+class ClimbSequence:
+    """One climb over one edge; `tick` gives the body-frame feet each control tick."""
+
+    def __init__(
+        self,
+        feet_b,
+        ground,
+        leg: int,
+        up: bool,
+        foot_b=None,
+        pitch_up: float = 0.0,
+        back_to=None,
+    ):
+        """feet_b: (6, 3) commanded feet (body frame); ground: (6,) feet on the ground;
+        leg: the front leg that found the edge; up: stopped (True) or no ground (False);
+        foot_b: where that foot really is (measured); pitch_up: the body's measured
+        pitch; back_to: where that leg lifted from (body frame), where it goes back."""
+        feet_b = np.asarray(feet_b, dtype=float).copy()
+        if foot_b is not None:
+            feet_b[leg] = foot_b
+        ground = np.asarray(ground, bool)
+        r = ROBOT.foot_radius
+        self.pose = np.array([0.0, 0.0, pitch_up])
+        f = sp.to_c(feet_b, self.pose)
+        h0 = r - float(np.median(f[ground, 2]))
+        self.pose[1] = h0
+        self.feet = f + np.array([0.0, 0.0, h0])
+        x = float(self.feet[leg, 0])
+        edge_x = x + r if up else x - r - 0.005
+        self.edge = sp.Edge(edge_x, GUESS_UP if up else GUESS_DOWN)
+        self.found = False  # the edge's height measured
+        self.queue: list = []
+        self.swing: int | None = None
+        self.path: np.ndarray | None = None
+        self.s = 0.0  # m along the swing path
+        self.seek = 0.0
+        self.move_from: np.ndarray | None = None
+        self.move_to = self.pose.copy()
+        self.move_u = 0.0
+        self.move_T = 0.0
+        self.state = "running"  # running, over, stuck
+        self.settle = 0.0
+        self.events: list[str] = [
+            f"{LEG_NAMES[leg]} found an edge ({'stopped' if up else 'no ground'}) "
+            f"{1000 * (edge_x - float(np.mean(self.feet[:, 0]))):.0f} mm ahead: climbing"
+        ]
+        for i in np.flatnonzero(~ground):
+            here = self.feet[i].copy()
+            if i == leg and back_to is not None:
+                home = sp.to_c(np.asarray(back_to, float)[None], self.pose)[0]
+                home[2] = r
+                over = np.array([*home[:2], max(here[2], home[2]) + sp.APEX])
+                path = np.array([here, [*here[:2], over[2]], over, home])
+            else:
+                down = here.copy()
+                down[2] = r
+                path = np.array([here, down])
+            self.queue.append(sp.Swing(int(i), path))
+        self.planned = False
+        self.leveled = False
+
+    # ------------------------------------------------------------------ the tick
+    def tick(self, dt: float, contacts, meas_b) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance by dt; (body-frame feet (6, 3), swinging (6,), armed (6,): swing legs
+        the switch reflex may block)."""
+        if self.state == "running" and self.move_from is None and self.swing is None:
+            self._next()
+        if self.move_from is not None:
+            self._move(dt)
+        elif self.swing is not None:
+            self._swing(dt, contacts, meas_b)
+        elif self.state == "over":
+            self.settle += dt
+        swinging = np.zeros(6, bool)
+        armed = np.zeros(6, bool)
+        feet = self.feet.copy()
+        if self.swing is not None:
+            swinging[self.swing] = True
+            feet[self.swing] = self._foot()
+            armed[self.swing] = feet[self.swing, 2] > self.path[0, 2] + RISE_MODE or (
+                self.s > 0.5 * self._length()
+            )
+        return sp.to_body(feet, self.pose), swinging, armed
+
+    @property
+    def finished(self) -> bool:
+        return self.state == "over" and self.settle >= SETTLE
+
+    def _next(self) -> None:
+        """The next action: the approach first, then the plan's next step from here (made
+        one step at a time: each is a fraction of a second of planning)."""
+        while True:
+            if not self.queue:
+                if not self.planned:
+                    self.planned = True
+                    self.queue = sp.approach(self.pose, self.feet, self.edge)[0]
+                    continue
+                nxt = sp.next_actions(self.pose, self.feet, self.edge)
+                if nxt is None:
+                    self.state = "stuck"
+                    self.events.append(
+                        f"climb stuck at {1000 * self.pose[0]:.0f} mm: no step keeps the"
+                        " feet in reach, the body clear and the margin: standing"
+                    )
+                    return
+                if not nxt:
+                    if not self.leveled and self._level():
+                        continue
+                    self.state = "over"
+                    self.events.append(f"climbed: the edge was {1000 * self.edge.height:.0f} mm")
+                    return
+                self.queue = nxt
+            a = self.queue.pop(0)
+            if isinstance(a, sp.BodyMove):
+                d = np.abs(a.pose - self.pose)
+                T = max(d[0] / V_BODY, d[1] / V_BODY, d[2] / W_BODY)
+                if T < 1e-6:
+                    continue
+                self.move_from, self.move_to, self.move_u, self.move_T = (
+                    self.pose.copy(),
+                    a.pose.copy(),
+                    0.0,
+                    T,
+                )
+                return
+            self.swing, self.path, self.s, self.seek = a.leg, a.path.copy(), 0.0, 0.0
+            return
+
+    def _level(self) -> bool:
+        """The plan is over: the body level at its standing height over the far ground,
+        if the feet hold that (True: queued)."""
+        self.leveled = True
+        goal = np.array([self.pose[0], self.edge.height + ROBOT.body_height, 0.0])
+        if sp.check_poses(goal[None], self.feet, np.ones(6, bool), self.edge).ok[0]:
+            self.queue.append(sp.BodyMove(goal))
+            return True
+        return False
+
+    def _move(self, dt: float) -> None:
+        self.move_u = min(1.0, self.move_u + dt / self.move_T)
+        u = 0.5 - 0.5 * math.cos(math.pi * self.move_u)
+        self.pose = self.move_from + u * (self.move_to - self.move_from)
+        if self.move_u >= 1.0:
+            self.move_from = None
+
+    # ------------------------------------------------------------------ swings
+    def _length(self) -> float:
+        return float(np.linalg.norm(np.diff(self.path, axis=0), axis=1).sum())
+
+    def _foot(self) -> np.ndarray:
+        """The swing foot's point at arc length s (below the target by seek)."""
+        seg = np.diff(self.path, axis=0)
+        lens = np.linalg.norm(seg, axis=1)
+        s = self.s
+        for k, n in enumerate(lens):
+            if s <= n or k == len(lens) - 1:
+                u = 0.0 if n < 1e-9 else min(1.0, s / n)
+                p = self.path[k] + u * seg[k]
+                break
+            s -= n
+        p = p.copy()
+        p[2] -= self.seek
+        return p
+
+    def _swing(self, dt: float, contacts, meas_b) -> None:
+        i = self.swing
+        total = self._length()
+        closed = contacts is not None and bool(contacts[i])
+        if closed and self.s >= LAND_FROM * total:
+            self._landed(meas_b)
+            return
+        if self.s < total:
+            self.s = min(total, self.s + V_SWING * dt)
+            return
+        if contacts is None:  # no switches: the plan's ground is the ground
+            self._landed(meas_b)
+            return
+        self.seek += V_SEEK * dt
+        if self.seek > SEEK or not self._reachable():
+            self.events.append(f"{LEG_NAMES[i]}: no ground within reach; standing on it")
+            self._landed(meas_b)
+
+    def _reachable(self) -> bool:
+        feet = self.feet.copy()
+        feet[self.swing] = self._foot()
+        _, sl = sp.joint_slack(sp.to_body(feet, self.pose))
+        return bool(sl[self.swing] >= 0.0)
+
+    def _landed(self, meas_b) -> None:
+        i = self.swing
+        aim = self.path[-1].copy()
+        p = self._foot()
+        if meas_b is not None:
+            m = sp.to_c(np.asarray(meas_b)[i : i + 1], self.pose)[0]
+            p = np.array([p[0], p[1], m[2]])  # the height the switch closed at
+        self.feet[i] = p
+        self.swing, self.path = None, None
+        off = p[2] - aim[2]
+        if self.planned and abs(off) > REPLAN:
+            self._learn(i, p)
+            self.queue.clear()  # planned for the edge as it was believed
+
+    def _learn(self, i: int, p) -> None:
+        """A foot landed off the height it aimed at: what that says about the edge."""
+        r = ROBOT.foot_radius
+        ground = p[2] - r
+        d = float(self.edge.dist(p[:2]))
+        e = self.edge
+        if d >= 0:
+            if abs(ground) < REPLAN and not self.found:
+                # level with the near side past the edge: the edge is further on
+                e.x = float(p[0]) + 2 * r
+                self.events.append(f"{LEG_NAMES[i]}: the edge is further on")
+            else:
+                e.height = ground
+                self.found = True
+                self.events.append(f"{LEG_NAMES[i]} found the top at {1000 * ground:.0f} mm")
+        else:
+            e.x = float(p[0]) - 2 * r
+            self.events.append(f"{LEG_NAMES[i]}: the edge is nearer")
