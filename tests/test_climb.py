@@ -119,3 +119,76 @@ def test_climb_is_a_start_setting_of_a_scenario():
     assert parse_scenario(base).gait.params == {"climb": True}
     with pytest.raises(ScenarioError, match="climb is set in the top-level gait only"):
         parse_scenario(base + "timeline:\n  - {t: 0.5, gait: {climb: false}}\n")
+
+
+# ---------------------------------------------------------------- the climb sequence
+
+
+def _perfect_climb(height: float, edge_x: float = 0.19, dt: float = 0.02):
+    """A ClimbSequence on a perfect robot (the body where the sequence puts it, switches
+    closed on the ground): the front right foot stopped at the edge (or over no ground).
+    Returns (sequence, least clearance, least margin over the ticks, the true edge)."""
+    from ragno.gait import stepplan as sp
+    from ragno.gait.climbseq import ClimbSequence
+    from ragno.robot.geometry import ROBOT
+
+    r = ROBOT.foot_radius
+    fb = neutral_stance()
+    fb[:, 2] = -ROBOT.body_height + r
+    true = sp.Edge(edge_x, height)
+    ground = np.ones(6, bool)
+    ground[3] = False
+    foot = fb[3].copy()
+    foot[0] = edge_x - r if height > 0 else edge_x + 0.01
+    if height > 0:
+        foot[2] += 0.02
+    seq = ClimbSequence(fb, ground, 3, height > 0, foot, back_to=fb[3])
+    contacts = np.ones(6, bool)
+    least_clr, least_margin, t = math.inf, math.inf, 0.0
+    while t < 150.0 and (seq.state == "running" or (seq.state == "over" and not seq.finished)):
+        feet_b, swinging, _ = seq.tick(dt, contacts, None)
+        fc = sp.to_c(feet_b, seq.pose)
+        contacts = fc[:, 2] <= true.ground(fc[:, :2]) + r + 1e-4
+        least_clr = min(least_clr, float(sp.clearance(seq.pose[None], true)[0]))
+        q = kinematics.joints_from_feet_body(feet_b)
+        least_margin = min(least_margin, float(sp.margin(q, fc, ~swinging, seq.pose)))
+        t += dt
+    return seq, least_clr, least_margin, true
+
+
+@pytest.mark.slow  # ~10 s each on a quiet machine, over 60 s on a loaded one
+@pytest.mark.parametrize("height", [0.05, 0.06])
+def test_a_perfect_robot_climbs_a_step_one_leg_at_a_time(height):
+    seq, clr, margin, true = _perfect_climb(height)
+    assert seq.state == "over", seq.events
+    assert seq.edge.height == pytest.approx(height, abs=0.003)  # found by the first foot
+    from ragno.gait import stepplan as sp
+
+    assert (true.dist(seq.feet[:, :2]) > 0).all()  # every foot on the top
+    assert np.allclose(seq.feet[:, 2], height + 0.008, atol=0.002)
+    assert sp.done(seq.pose, seq.feet, true)  # and the whole body over it
+    assert clr > 0.004 and margin > 0.01
+
+
+@pytest.mark.slow
+def test_the_rear_legs_reach_over_a_006_step_but_not_a_007_one():
+    """The limit the geometry sets: a rear foot crosses the edge only while the body's
+    rear end is behind it (with it over the top, the body clear, the rear hips are too
+    high for a foot on the lower ground), i.e. reaching ahead of its hip, where the hip's
+    yaw range stops it. Checked over body poses and crossing steps."""
+    from ragno.gait import stepplan as sp
+
+    def crossings(h):
+        e = sp.Edge(0.17, h)
+        n = 0
+        for bx in np.arange(0.22, 0.32, 0.01):
+            g = sp._grid(bx, None)
+            clear = sp.clearance(g, e) >= 0.005
+            for back in (0.05, 0.06, 0.08):
+                for y in (-0.111, -0.136):
+                    start, tgt = np.array([0.17 - back, y, 0.008]), np.array([0.19, y, h + 0.008])
+                    n += int((sp.swing_reachable(sp.swing_path(start, tgt, e), g, 5) & clear).sum())
+        return n
+
+    assert crossings(0.06) > 0
+    assert crossings(0.07) == 0

@@ -18,6 +18,8 @@ A mixin of `GaitEngine` (it works on the engine's feet, scheduler, terrain and p
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ragno.gait import guard, walkplane
@@ -111,7 +113,11 @@ class ClimbingMixin:
         ground[i] = False
         if self.terrain.searching.any():
             ground &= ~self.terrain.searching
-        pitch_up = -float(self.level.tilt[1])
+        # the body's pitch over the ground its feet stand on (the plane through them:
+        # steadier than the inclinometer while a leg is being stopped)
+        f = self.feet[ground]
+        slope = np.polyfit(f[:, 0], f[:, 2], 1)[0] if np.ptp(f[:, 0]) > 0.05 else 0.0
+        pitch_up = -math.atan(float(slope))
         self.seq = ClimbSequence(
             self.feet,
             ground,

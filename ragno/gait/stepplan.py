@@ -48,7 +48,9 @@ PITCH_STEPS = np.radians(np.arange(-8.0, 8.01, 2.0))
 ADVANCE = (0.03, 0.02, 0.012, 0.006, 0.003)  # m the body tries to move forward at once
 # m past its neutral point a foot steps to, the furthest it reaches
 STEP_AHEAD = (0.07, 0.06, 0.05, 0.04, 0.03, 0.02, 0.01, 0.0)
-MAX_ACTIONS = 160
+MAX_ACTIONS = 400
+CROSS_ZONE = 0.10  # m: a foot this near the edge (behind it) may cross it
+CREEP = 0.01  # m the body moves at once while a foot is there
 APPROACH_UP, APPROACH_DOWN = 0.046, 0.03  # m the front feet start behind an edge up, down
 APPROACH_MAX = 0.04  # m the body moves at most to get there
 OUTWARD = (0.0, 0.025)  # m a foothold may be put further out than the neutral point
@@ -327,12 +329,14 @@ def next_actions(pose, feet_c, edge: Edge) -> list | None:
     stance = np.ones(6, bool)
     if done(pose, feet_c, edge):
         return []
-    near = [i for i in range(6) if edge.dist(feet_c[i, :2]) < 0]
+    d_feet = edge.dist(feet_c[:, :2])
+    near = [i for i in range(6) if -CROSS_ZONE < d_feet[i] < 0]
     for leg in _behind(near, pose, feet_c):
         got = _step(leg, pose, feet_c, edge, crossing=True)
         if got:
             return got
-    for d in ADVANCE:
+    # a leg that may cross soon: the body creeps, not to pass the poses it crosses from
+    for d in ADVANCE if not near else [a for a in ADVANCE if a <= CREEP]:
         nxt = best_pose(pose[0] + d, pose, feet_c, stance, edge)
         if nxt is not None and path_ok(pose, feet_c, stance, edge, pose, nxt):
             return [BodyMove(nxt)]
