@@ -174,3 +174,55 @@ def test_a_blend_of_the_floor_tones_is_floor_and_another_colour_is_not():
     assert d[0, 1] > 50.0  # a red box
     assert d[0, 2] > 50.0  # the sky
     assert np.min(np.linalg.norm(lab[0, 0] - tones, axis=1)) > DetectParams().threshold
+
+
+def _box_frame(box: dict):
+    """The standing robot's camera frame (160x120, JPEG 80) with one box in the world."""
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import cv2
+    import mujoco
+
+    from ragno.scenario import parse_scenario
+    from ragno.twin.engine import SimEngine
+
+    obs = "{kind: box, " + ", ".join(f"{k}: {v}" for k, v in box.items()) + "}"
+    e = SimEngine(parse_scenario(f"name: box\nobstacles:\n  - {obs}\nduration: 10\n"))
+    for _ in range(25):  # settle, as bench/bench_vision.py does
+        e.step()
+    r = mujoco.Renderer(e.m, height=120, width=160)
+    try:
+        mujoco.mj_camlight(e.m, e.d)
+        r.update_scene(e.d, camera="front")
+        ok, jpg = cv2.imencode(".jpg", r.render()[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 80])
+    finally:
+        r.close()
+    return cv2.imdecode(jpg, cv2.IMREAD_COLOR)
+
+
+def test_a_turned_box_and_a_narrow_far_one_at_their_distance():
+    """Boxes the detection measured worst (a 30-deg turned 0.1 m box at 1.25 m: 7.3 % long,
+    at 0.6 m 12 deg aside: 7 % short) or missed (0.1 m wide at 1.5 m): within 5 % now.
+    Truth: the nearest point of the box's footprint to the body origin."""
+    cam = camera_model(160, 120)
+    boxes = (
+        {"x": 1.3, "y": 0.0, "size_x": 0.1, "size_y": 0.3, "yaw_deg": 30.0},
+        {"x": 0.6358, "y": 0.1351, "size_x": 0.1, "size_y": 0.3, "yaw_deg": 30.0},
+        {"x": 1.65, "y": 0.0, "size_x": 0.3, "size_y": 0.1, "yaw_deg": 0.0},
+    )
+    for box in boxes:
+        c, s = math.cos(math.radians(box["yaw_deg"])), math.sin(math.radians(box["yaw_deg"]))
+        pts = []
+        for u in np.linspace(-0.5, 0.5, 101):
+            for v in (-0.5, 0.5):
+                for a, b in (
+                    (u * box["size_x"], v * box["size_y"]),
+                    (v * box["size_x"], u * box["size_y"]),
+                ):
+                    pts.append((box["x"] + c * a - s * b, box["y"] + s * a + c * b))
+        truth = float(np.min(np.hypot(*np.array(pts).T)))
+        found, _, _ = detect(_box_frame({**box, "height": 0.15}), cam, DetectParams())
+        assert len(found) == 1, (box, found)
+        err = (found[0].distance - truth) / truth
+        assert abs(err) < 0.05, (box, f"{100 * err:+.1f} %")

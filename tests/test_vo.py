@@ -81,7 +81,8 @@ class _Renderer:
 @pytest.mark.parametrize("size", [(160, 120), (320, 240)])
 def test_vo_measures_known_steps_on_the_rendered_floor(size):
     """Random steps (0-20 mm forward, +-5 mm sideways, +-1.7 deg) of the rendered robot:
-    every step is measured, within 1.5 mm and 0.15 deg (sd), with no bias beyond 0.5 mm."""
+    every step is measured, within 1.5 mm and 0.15 deg (sd), with no bias beyond 0.5 mm and
+    the distance within 2 % (the guess it is given is 5 % short)."""
     ren = _Renderer(*size)
     try:
         vo = GroundVO(GroundCamera.front(*size))
@@ -89,18 +90,22 @@ def test_vo_measures_known_steps_on_the_rendered_floor(size):
         pose = np.array([0.03, 0.01, 0.1])
         ground = Ground(ren.height)
         assert vo.step(ren.gray(*pose), ground) is None  # the first frame
-        errors = []
+        errors, forward = [], []
         for _ in range(30):
             step = np.array(
                 [rng.uniform(0, 0.02), rng.uniform(-0.005, 0.005), rng.uniform(-0.03, 0.03)]
             )
             pose = compose(pose, step)
-            inc = vo.step(ren.gray(*pose), ground)
+            # the legs' guess, 5 % short as the feet slip: it only tells where to look
+            inc = vo.step(ren.gray(*pose), ground, 0.95 * step)
             assert inc is not None, "a step on a textured floor was not measured"
             errors.append((inc.dx - step[0], inc.dy - step[1], inc.dyaw - step[2]))
+            forward.append((inc.dx, step[0]))
     finally:
         ren.close()
     e = np.array(errors)
+    f = np.array(forward).sum(axis=0)
+    assert abs(f[0] / f[1] - 1) < 0.02, f"steps measured {100 * (f[0] / f[1] - 1):+.1f} %"
     assert np.all(np.abs(e[:, :2].mean(axis=0)) < 0.0005), e.mean(axis=0)
     assert np.all(e[:, :2].std(axis=0) < 0.0015), e.std(axis=0)
     assert math.degrees(e[:, 2].std()) < 0.15
@@ -119,7 +124,7 @@ def test_fusion_learns_the_legs_scale_and_the_gyro_bias():
     track ends within 1 % of the truth's distance where the legs' ends 5 % off."""
     rng = np.random.default_rng(0)
     dt, truth, legs_pose = 0.1, np.zeros(3), np.zeros(3)
-    fusion = PoseFusion()
+    fusion = PoseFusion(learn_bias=True)
     for k in range(600):
         step = np.array([0.012, 0.0, 0.03 if (k // 100) % 2 else 0.0])
         truth = compose(truth, step)
@@ -185,3 +190,31 @@ def test_the_fused_pose_depends_on_the_stamps_not_the_arrival_order():
     assert first == after
     assert len(first) == 10
     assert first[-1] == (1.0, pytest.approx(0.1))  # the legs' 10 cm, no camera fit
+
+
+def test_a_camera_with_a_biased_yaw_does_not_turn_the_fused_heading():
+    """The camera's yaw biased as measured on the checkered floor (-0.01 deg a frame), the
+    gyro right: the fused heading follows the gyro (within 0.5 deg over 600 frames), where
+    learning the gyro's bias from the camera turns it by degrees."""
+    rng = np.random.default_rng(1)
+
+    def walk(fusion):
+        truth = np.zeros(3)
+        for k in range(600):
+            step = np.array([0.012, 0.0, 0.03 if (k // 100) % 2 else 0.0])
+            truth = compose(truth, step)
+            legs = np.array([0.97 * step[0], 0.0, step[2] + rng.normal(0, 0.0003)])
+            vo = Increment(
+                step[0] + rng.normal(0, 0.0025),
+                rng.normal(0, 0.0025),
+                step[2] - math.radians(0.01) + rng.normal(0, 0.0016),
+                0.0025,
+                0.0016,
+                40,
+                50,
+            )
+            fusion.step(0.1, legs, vo)
+        return math.degrees(abs(between(truth, fusion.pose)[2]))
+
+    assert walk(PoseFusion()) < 0.5
+    assert walk(PoseFusion(learn_bias=True)) > 2.0

@@ -28,7 +28,7 @@ from ragno.nav.vo import Increment
 
 LEG_SIGMA_REL = 0.01  # 1-sigma of a leg step's length once its scale is corrected, relative
 LEG_SIGMA_ABS = 0.0003  # m, per frame (pot quantisation)
-GYRO_SIGMA = 0.002  # rad per frame, the integrated gyro's noise
+GYRO_SIGMA = 0.0003  # rad per frame, the integrated gyro's noise (measured on walks: 0.015 deg)
 MIN_STEP_FOR_SCALE = 0.003  # m: shorter leg steps say nothing about the scale
 SCALE_LIMITS = (0.7, 1.3)  # a scale outside this is a failure, not slip
 SCALE_PRIOR_SIGMA = 0.05
@@ -74,8 +74,12 @@ def between(a, b) -> np.ndarray:
 class PoseFusion:
     """The fused pose, moved on once per camera frame (`step`)."""
 
-    def __init__(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0):
+    def __init__(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, learn_bias: bool = False):
         self.pose = np.array([x, y, yaw], dtype=float)
+        # Off by default: on the sim's checkered floor the camera's own yaw is biased
+        # (-0.01 deg a frame, docs/odometry.md), more than the gyro once the gait's heading
+        # hold has learnt its bias at a standstill; learning from it made the heading worse.
+        self.learn_bias = learn_bias
         self.scale = Scalar(1.0, SCALE_PRIOR_SIGMA**2, SCALE_WALK**2)
         self.bias = Scalar(0.0, BIAS_PRIOR_SIGMA**2, BIAS_WALK**2)
         self.frames = 0
@@ -101,6 +105,8 @@ class PoseFusion:
             along = (vo.dx * legs[0] + vo.dy * legs[1]) / length**2
             if SCALE_LIMITS[0] < along < SCALE_LIMITS[1]:
                 self.scale.update(along, (vo.sigma_xy / length) ** 2)
+        if not self.learn_bias:
+            return
         gyro_bias = (legs[2] - vo.dyaw) / dt
         self.bias.update(gyro_bias, (math.hypot(vo.sigma_yaw, GYRO_SIGMA) / dt) ** 2)
 

@@ -38,6 +38,11 @@ RANSAC_ROUNDS = 60
 MIN_INLIERS = 12
 MIN_INLIER_FRACTION = 0.5
 SCALE_SIGMA = 0.02  # relative: the body height's uncertainty (the gait's bob) scales the step
+# A frame's error is mostly common to all its tracks (the few corners of a patterned floor,
+# features sliding along its lines), so it does not shrink with their number: measured
+# against the sim's truth on walks (tests/test_odometry_drift.py), 2-3 mm and 0.08-0.1 deg.
+FRAME_SIGMA_XY = 0.0025  # m
+FRAME_SIGMA_YAW = 0.0016  # rad
 
 
 @dataclass(frozen=True)
@@ -115,6 +120,20 @@ class GroundCamera:
         pts = origin[None, :2] + s[:, None] * rays[:, :2]
         return pts, ok
 
+    def pixels_of(
+        self, pts: np.ndarray, body_height: float, roll: float = 0.0, pitch: float = 0.0
+    ) -> np.ndarray:
+        """The pixels (n, 2) that see floor points pts (n, 2) of the level frame under the
+        body: `ground_points` inverted."""
+        level = rpy_matrix(np.array([roll, pitch, 0.0]))
+        origin = level @ np.asarray(self.position) + np.array([0.0, 0.0, body_height])
+        rays = np.column_stack([pts, np.zeros(len(pts))]) - origin
+        cam = rays @ level @ rpy_matrix(np.asarray(self.rpy))  # level -> body -> camera
+        f = self.focal_px
+        u = -f * cam[:, 1] / cam[:, 0]
+        v = -f * cam[:, 2] / cam[:, 0]
+        return np.column_stack([u + self.width / 2 - 0.5, v + self.height / 2 - 0.5])
+
     def floor_rows(self, max_range: float, body_height: float) -> tuple[int, int]:
         """The image rows (first, last) that see the floor nearer than max_range, level body."""
         h = body_height + self.position[2]
@@ -186,21 +205,23 @@ class GroundVO:
     def reset(self) -> None:
         self._prev = None
 
-    def step(self, gray: np.ndarray, ground: Ground) -> Increment | None:
-        """The motion since the previous frame (None: first frame, or too few floor tracks)."""
+    def step(self, gray: np.ndarray, ground: Ground, predict=None) -> Increment | None:
+        """The motion since the previous frame (None: first frame, or too few floor tracks).
+        `predict` (dx, dy, dyaw), the legs' guess of it, only tells the tracker where to look."""
         prev, self._prev = self._prev, (gray, ground)
         self.frames += 1
         if prev is None:
             return None
-        inc = self._increment(prev, self._prev)
+        inc = self._increment(prev, self._prev, (0.0, 0.0, 0.0) if predict is None else predict)
         if inc is None:
             self.rejected += 1
         return inc
 
-    def _corners(self, gray: np.ndarray, height: float) -> np.ndarray | None:
+    def _corners(self, gray: np.ndarray, height: float, valid: np.ndarray) -> np.ndarray | None:
         top, bottom = self.cam.floor_rows(self.max_range, height)
         mask = np.zeros_like(gray)
         mask[top : bottom + 1] = 255
+        mask &= valid
         pts = cv2.goodFeaturesToTrack(
             gray, MAX_CORNERS, CORNER_QUALITY, CORNER_SPACING_PX, mask=mask
         )
@@ -216,18 +237,47 @@ class GroundVO:
             & (px[:, 1] < self.cam.height - m)
         )
 
-    def _increment(self, prev, cur) -> Increment | None:
+    def floor_homography(self, f0: Ground, f1: Ground, predict) -> np.ndarray | None:
+        """H (3, 3): the pixel of the previous frame (ground f0) that sees the floor point a
+        pixel of this frame (ground f1) sees, had the body moved by `predict`."""
+        top, bottom = self.cam.floor_rows(self.max_range, f1.height)
+        u, v = np.meshgrid(
+            np.linspace(0, self.cam.width - 1, 5), np.linspace(top, bottom, 5), indexing="xy"
+        )
+        px1 = np.column_stack([u.ravel(), v.ravel()])
+        b, ok = self.cam.ground_points(px1, f1.height, f1.roll, f1.pitch)
+        if ok.sum() < 4:
+            return None
+        c, s = math.cos(predict[2]), math.sin(predict[2])
+        a = b[ok] @ np.array([[c, s], [-s, c]]) + np.array([predict[0], predict[1]])
+        px0 = self.cam.pixels_of(a, f0.height, f0.roll, f0.pitch)
+        h, _ = cv2.findHomography(px1[ok].astype(np.float32), px0.astype(np.float32), 0)
+        return h
+
+    def _increment(self, prev, cur, predict) -> Increment | None:
         g0, f0 = prev
         g1, f1 = cur
-        pts0 = self._corners(g0, f0.height)
-        if pts0 is None or len(pts0) < MIN_INLIERS:
+        # The previous frame warped to where the floor should be now: the tracker then only
+        # finds what the prediction missed, on patches the perspective no longer stretches
+        # (LK assumes a patch only shifts; unwarped, steps came out several % short).
+        hom = self.floor_homography(f0, f1, predict)
+        if hom is None:
+            return None
+        size = (self.cam.width, self.cam.height)
+        flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+        warped = cv2.warpPerspective(g0, hom, size, flags=flags)
+        valid = cv2.warpPerspective(np.full_like(g0, 255), hom, size, flags=flags)
+        valid = cv2.erode(valid, np.ones((2 * BORDER_PX + 1,) * 2, np.uint8))
+        pts1 = self._corners(g1, f1.height, valid)
+        if pts1 is None or len(pts1) < MIN_INLIERS:
             return None
         lk = dict(winSize=LK_WINDOW, maxLevel=LK_LEVELS, criteria=LK_CRITERIA)
-        pts1, st1, _ = cv2.calcOpticalFlowPyrLK(g0, g1, pts0, None, **lk)
-        back, st0, _ = cv2.calcOpticalFlowPyrLK(g1, g0, pts1, None, **lk)
-        fb = np.linalg.norm((back - pts0).reshape(-1, 2), axis=1)
+        ptsw, st1, _ = cv2.calcOpticalFlowPyrLK(g1, warped, pts1, None, **lk)
+        back, st0, _ = cv2.calcOpticalFlowPyrLK(warped, g1, ptsw, None, **lk)
+        fb = np.linalg.norm((back - pts1).reshape(-1, 2), axis=1)
         good = (st1.ravel() == 1) & (st0.ravel() == 1) & (fb < MAX_FB_ERROR_PX)
-        a_px, b_px = pts0.reshape(-1, 2)[good], pts1.reshape(-1, 2)[good]
+        b_px = pts1.reshape(-1, 2)[good]
+        a_px = cv2.perspectiveTransform(ptsw.reshape(-1, 1, 2)[good], hom).reshape(-1, 2)
         inside = self._inside(a_px) & self._inside(b_px)
         a_px, b_px = a_px[inside], b_px[inside]
         if len(b_px) < MIN_INLIERS:
@@ -246,8 +296,8 @@ class GroundVO:
         rms = float(np.sqrt(np.mean(res**2)))
         spread = float(np.sqrt(np.mean(np.sum((b[ok][inl] - b[ok][inl].mean(0)) ** 2, axis=1))))
         step = float(np.hypot(*t))
-        sigma_xy = math.hypot(rms / math.sqrt(n), SCALE_SIGMA * step)
-        sigma_yaw = rms / max(spread, 1e-3) / math.sqrt(n)
+        sigma_xy = float(np.linalg.norm([rms / math.sqrt(n), SCALE_SIGMA * step, FRAME_SIGMA_XY]))
+        sigma_yaw = math.hypot(rms / max(spread, 1e-3) / math.sqrt(n), FRAME_SIGMA_YAW)
         return Increment(
             float(t[0]),
             float(t[1]),

@@ -58,6 +58,14 @@ class CameraModel:
         """Bearing (rad, left positive) of image columns."""
         return -np.arctan((cols + 0.5 - self.width / 2) / self.focal_px)
 
+    def ground_xy(self, cols: np.ndarray, forward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Body-frame (x, y) of the ground points `forward` m ahead of the camera seen in
+        image columns `cols`: a row sees one forward distance, the column's ray its side."""
+        right = (cols + 0.5 - self.width / 2) / self.focal_px
+        down = np.tan(np.arctan2(self.height_m, forward) - self.pitch)
+        lateral = -right * forward / (math.cos(self.pitch) - math.sin(self.pitch) * down)
+        return self.x_offset + forward, lateral
+
     def horizon_row(self) -> float:
         return self.height / 2 - self.focal_px * math.tan(self.pitch) - 0.5
 
@@ -138,6 +146,11 @@ def floor_distance(lab: np.ndarray, tones: np.ndarray) -> np.ndarray:
 def floor_mask(bgr: np.ndarray, p: DetectParams, memory: FloorMemory | None = None) -> np.ndarray:
     """True where a pixel does not look like the floor strip at the bottom of the frame (or,
     with a memory, like the floor of the last frames' strips)."""
+    return mask_of(floor_image(bgr, p, memory), p)
+
+
+def floor_image(bgr: np.ndarray, p: DetectParams, memory: FloorMemory | None = None) -> np.ndarray:
+    """Per pixel, its Lab distance to the floor the strip (and the memory) shows."""
     lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2LAB).astype(np.float32)
     h = lab.shape[0]
     strip = lab[int(h * (1 - p.floor_strip)) :].reshape(-1, 3)
@@ -151,9 +164,33 @@ def floor_mask(bgr: np.ndarray, p: DetectParams, memory: FloorMemory | None = No
     )
     if memory is not None:
         centres = memory.update(centres)
-    mask = (floor_distance(lab, centres) > p.threshold).astype(np.uint8)
+    return floor_distance(lab, centres)
+
+
+def mask_of(dist: np.ndarray, p: DetectParams) -> np.ndarray:
+    mask = (dist > p.threshold).astype(np.uint8)
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     return mask.astype(bool)
+
+
+def edge_rows(dist: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Per column, where the obstacle above row `rows` meets the floor, in rows (sub-pixel,
+    the image coordinate minus 0.5 as `row_distance` takes it): where the floor distance
+    crosses half-way from the obstacle's level (its bottom rows) to the floor's (the rows
+    below). A row holds the bottom edge part-way: at 1.5 m one row is 0.15 m of ground."""
+    out = rows.astype(float)
+    h = dist.shape[0]
+    for c in np.nonzero((rows >= 2) & (rows < h - 4))[0]:
+        r = rows[c]
+        col = dist[:, c]
+        obs = float(np.median(col[r - 2 : r + 1]))
+        floor = float(np.median(col[r + 2 : r + 5]))
+        mid = 0.5 * (obs + floor)
+        for k in (r - 1, r, r + 1):  # the crossing between row k and k + 1
+            if col[k] >= mid > col[k + 1]:
+                out[c] = k + (col[k] - mid) / (col[k] - col[k + 1])
+                break
+    return out
 
 
 def free_rows(mask: np.ndarray, cam: CameraModel, p: DetectParams) -> np.ndarray:
@@ -214,10 +251,11 @@ def detect_frame(
     bgr: np.ndarray, cam: CameraModel, p: DetectParams = DetectParams(), memory=None
 ) -> Frame:
     """Everything `Frame` holds, of one frame (`memory`: a FloorMemory of the last ones)."""
-    mask = floor_mask(bgr, p, memory)
+    fdist = floor_image(bgr, p, memory)
+    mask = mask_of(fdist, p)
     rows = free_rows(mask, cam, p)
     cols = np.arange(cam.width)
-    dist = np.where(rows >= 0, cam.row_distance(rows.astype(float)), np.inf)
+    dist = np.where(rows >= 0, cam.row_distance(edge_rows(fdist, rows)), np.inf)
     free = np.where(np.isfinite(dist) & (dist < p.max_range), dist, p.max_range)
     # Thin vertical features (a seam in the floor, a pole farther than it looks) are not
     # obstacles to a walking robot: a running median across columns removes them.
@@ -255,11 +293,14 @@ def _group(
 ) -> list[Detection]:
     if b - a < p.min_width_cols:
         return []
-    d_cam = float(np.min(free[a:b]))
-    brg = float(np.mean(bearing[a:b]))
-    width = abs(float(bearing[a] - bearing[b - 1])) * d_cam
-    x = cam.x_offset + d_cam * math.cos(brg)
-    y = d_cam * math.sin(brg)
+    # Each column's edge as a ground point (a row is a forward distance, not a range): the
+    # nearest of them is the obstacle's distance, the middle of its extent its bearing.
+    x, y = cam.ground_xy(np.arange(a, b, dtype=float), free[a:b])
+    near = int(np.argmin(np.hypot(x, y)))
+    left, right = math.atan2(y[0], x[0]), math.atan2(y[-1], x[-1])
+    brg = 0.5 * (left + right)
+    width = float(np.hypot(x[0] - x[-1], y[0] - y[-1]))
     conf = min(1.0, (b - a) / (FULL_CONFIDENCE_WIDTHS * p.min_width_cols))
     height = float(np.max(heights[a:b]))
-    return [Detection(math.hypot(x, y), math.atan2(y, x), width, x, y, conf, height)]
+    dist = float(np.hypot(x[near], y[near]))
+    return [Detection(dist, brg, width, dist * math.cos(brg), dist * math.sin(brg), conf, height)]

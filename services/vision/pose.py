@@ -132,8 +132,10 @@ class PoseTracker:
         return out
 
     def _fuse(self, t: float, gray, ground: Ground, odom) -> BodyPose:
-        inc = self.vo.step(gray, ground)
         legs_pose = np.array(odom[1:4])
+        # The legs' step since the last frame tells the tracker where the floor went.
+        guess = None if self._last is None else between(self._last[1], legs_pose)
+        inc = self.vo.step(gray, ground, guess)
         if self.fusion is None:
             self.fusion = PoseFusion(*legs_pose)
             pose, dt = self.fusion.pose, 0.0
