@@ -22,13 +22,6 @@ class GaitService:
     """The engine on the network. `run()` is the loop; everything else feeds it."""
 
     def __init__(self, node: Node, cfg: GaitSettings):
-        if cfg.lockstep:
-            # the compiled kernels (the same bits as the numpy paths) before the first
-            # tick. Not in real time: loading them (~0.8 s of CPU, on a thread or not)
-            # while the robot's state comes in costs a real-time gait its ticks.
-            took = kernels.first_call_s()
-            if took:
-                log.info("compiled kernels ready (first calls, s): %s", took)
         self.engine = engine = GaitEngine(cfg)
         self.robot = RobotState()
         self.out = Outputs(node, engine, on_sent=self.robot.sent)
@@ -62,6 +55,14 @@ class GaitService:
         }
         for name, fn in stats.items():
             node.add_stat(name, fn)
+        if cfg.lockstep:
+            # the compiled kernels (the same bits as the numpy paths) before the first
+            # tick, once subscribed (commands sent meanwhile wait in their rings). Not in
+            # real time: loading them (~0.8 s of CPU, on a thread or not) while the
+            # robot's state comes in costs a real-time gait its ticks.
+            took = kernels.first_call_s()
+            if took:
+                log.info("compiled kernels ready (first calls, s): %s", took)
 
     def new_time_base(self, old: float, t: float) -> None:
         """The robot's clock restarted: a fresh engine (it starts from the measured joints
