@@ -45,7 +45,7 @@ def test_warm_up_on_a_thread_reports_when_ready(monkeypatch):
     got = []
     th = kernels.warm_up(got.append)
     th.join(120)
-    assert kernels.ready and set(got[0]) == {"polygon_margins", "leg_ik"}
+    assert kernels.ready and set(got[0]) == {"import_numba", "polygon_margins", "leg_ik"}
 
 
 def _cases(rng, n_cases: int):
@@ -118,7 +118,8 @@ def test_polygon_margin_shapes_the_kernel_cannot_take_go_the_numpy_way(monkeypat
 
 def test_first_call_reports_each_kernel():
     took = kernels.first_call_s()
-    assert set(took) == {"polygon_margins", "leg_ik"} and all(s >= 0 for s in took.values())
+    assert set(took) == {"import_numba", "polygon_margins", "leg_ik"}
+    assert all(s >= 0 for s in took.values())
 
 
 def _ik_reference(monkeypatch, feet):

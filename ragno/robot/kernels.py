@@ -239,7 +239,10 @@ def warm_up(on_ready=None) -> threading.Thread | None:
 
 
 def _first_calls() -> dict[str, float]:
-    out = {}
+    t0 = time.perf_counter()
+    import numba  # noqa: F401 - timed apart: most of a cached load is this import
+
+    out = {"import_numba": round(time.perf_counter() - t0, 3)}
     t0 = time.perf_counter()
     polygon_margins(np.zeros((1, 2)), np.eye(3, 2)[None], np.ones((1, 3), bool))
     out["polygon_margins"] = round(time.perf_counter() - t0, 3)
