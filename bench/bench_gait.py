@@ -183,7 +183,8 @@ def speed() -> dict:
     from ragno.robot import kernels
 
     # in this process: compiled on a fresh checkout, else loaded from numba's cache
-    out: dict = {"kernels": {"numba": kernels.AVAILABLE, "first_call_s": kernels.first_call_s()}}
+    took = kernels.first_call_s() if kernels.ENABLED else {}
+    out: dict = {"kernels": {"enabled": kernels.ENABLED, "first_call_s": took}}
     out["walks"] = {}
     for i, name in enumerate(SPEED_WALKS, 1):
         print(f"[speed {i}/{len(SPEED_WALKS)}] {name} ...", file=sys.stderr, flush=True)
@@ -215,7 +216,7 @@ def _print_speed(out: dict, as_json: bool) -> int:
         )
     k = sp["kernels"]
     print(
-        f"compiled kernels: {'on' if k['numba'] else 'off (no numba)'}, "
+        f"compiled kernels: {'on' if k['enabled'] else 'off (RAGNO_KERNELS=1, numba)'}, "
         f"first call {k['first_call_s']} s"
     )
     for g, r in sp["limiter"].items():

@@ -154,7 +154,8 @@ def limiter_new_commands(gait: str = "tripod", commands: int = 150) -> dict:
     from ragno.gait import GaitSettings
     from ragno.robot import kernels
 
-    kernels.first_call_s()  # as the gait service has them
+    if kernels.ENABLED:  # as the gait service has them
+        kernels.first_call_s()
     w = KinematicWalk(GaitSettings(gait=gait))
     for k in range(50):
         w.step({"velocity": (0.1, 0.0, 0.0)} if k == 0 else None)
@@ -191,7 +192,8 @@ def experiment_speed(sc, with_stack: bool = True) -> dict:
     from ragno.robot import kernels
 
     out = {"scenario": sc.name, "load_1min_before": load_1min()}
-    out["kernels_first_call_s"] = kernels.first_call_s()  # as the gait service has them
+    # as the gait service has them (RAGNO_KERNELS=1)
+    out["kernels_first_call_s"] = kernels.first_call_s() if kernels.ENABLED else {}
     out["bare_mj_step_rtf"] = round(bare_rtf(sc), 1)
     out["in_process"] = in_process(sc)
     if with_stack:

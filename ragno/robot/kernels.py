@@ -1,14 +1,15 @@
 """Compiled (numba, cached) kernels of the gait's hot float loops: their references' bits.
 
-numba is an optional extra (`pip install 'ragno[fast]'`): without it `AVAILABLE` is False
-and callers keep their numpy/Python paths. The kernels do the very IEEE operations of the
-reference in the same order (no fastmath, so no reassociation or fused multiply-add), so
-a run gives the same bits with or without them; tests/test_kernels.py checks that on
-random inputs. `RAGNO_KERNELS=0` turns them off (an A/B of their speed). They are used
-once a process has loaded them (`first_call_s`, or `warm_up` on a thread: the gait
-service, the benchmarks); the first load in a fresh checkout compiles them (seconds),
-the machine code is then cached next to this file (`cache=True`) and later processes
-load it (~0.8 s of CPU, most of it importing numba).
+numba is an optional extra (`pip install 'ragno[fast]'`; `AVAILABLE`: it is installed).
+The kernels do the very IEEE operations of the reference in the same order (no fastmath,
+so no reassociation or fused multiply-add), so a run gives the same bits with or without
+them; tests/test_kernels.py checks that on random inputs. A process uses them once it has
+loaded them (`first_call_s`; `warm_up` on a thread). The lockstep gait service does that
+only with `RAGNO_KERNELS=1` (`ENABLED`): loading them costs a process ~0.8 s of CPU (most
+of it importing numba) against ~0.3 ms saved a tick, a loss for runs shorter than about
+a minute of sim time (docs/timing.md). The first load after a checkout (numba keys its
+cache, next to this file, on the file's time stamp) compiles them: seconds on a quiet
+host, a minute at load 60.
 
 Kernels:
 - `leg_ik`: `ragno.robot.kinematics._ik` of the six legs (both hip-yaw branches, the reason
@@ -27,9 +28,8 @@ import time
 
 import numpy as np
 
-AVAILABLE = importlib.util.find_spec("numba") is not None and os.environ.get(
-    "RAGNO_KERNELS", "1"
-).lower() not in ("0", "false", "no")
+AVAILABLE = importlib.util.find_spec("numba") is not None
+ENABLED = AVAILABLE and os.environ.get("RAGNO_KERNELS", "").lower() in ("1", "true", "yes")
 # Set once `first_call_s` has compiled or loaded every kernel: callers use them from then
 # on. A process that never asks (a planner, a test of something else) never imports numba
 # (~0.8 s of CPU); until then, and without numba, callers take their numpy paths, which

@@ -55,7 +55,7 @@ class GaitService:
         }
         for name, fn in stats.items():
             node.add_stat(name, fn)
-        if cfg.lockstep:
+        if cfg.lockstep and kernels.ENABLED:
             # the compiled kernels (the same bits as the numpy paths) before the first
             # tick, once subscribed (commands sent meanwhile wait in their rings). Not in
             # real time: loading them (~0.8 s of CPU, on a thread or not) while the
