@@ -192,3 +192,34 @@ def test_the_rear_legs_reach_over_a_006_step_but_not_a_007_one():
 
     assert crossings(0.06) > 0
     assert crossings(0.07) == 0
+
+
+# ---------------------------------------------------------------- on the stack
+
+
+@pytest.mark.slow
+def test_the_stack_climbs_a_005_step_in_lockstep():
+    """`ragno run --lockstep` on terrain-step-up-05 (the climb sequence on): no fall, the
+    margin above 0 on every tick, the body never on the edge, the whole robot on the top
+    and walking on at the end (truth)."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parent.parent
+    ragno = str(Path(sys.executable).with_name("ragno"))
+    r = subprocess.run(
+        [ragno, "run", "scenarios/terrain-step-up-05.yaml", "--lockstep", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=3600,
+        cwd=repo,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    m = json.loads(r.stdout)
+    assert not m["fell"]
+    assert m["min_stability_margin_m"] > 0.0
+    assert m["min_body_clearance_m"] > 0.0
+    # every foot past the edge: on the top (a robot below it cannot get past it)
+    assert m["final_pose"]["x"] >= 0.45 + 0.20

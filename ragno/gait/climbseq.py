@@ -162,14 +162,11 @@ class ClimbSequence:
             return
 
     def _level(self) -> bool:
-        """The plan is over: the body level at its standing height over the far ground,
-        if the feet hold that (True: queued)."""
+        """The plan is over: the feet under the hips, the body level at its standing
+        height over the far ground (`stepplan.settle`); True if anything is queued."""
         self.leveled = True
-        goal = np.array([self.pose[0], self.edge.height + ROBOT.body_height, 0.0])
-        if sp.check_poses(goal[None], self.feet, np.ones(6, bool), self.edge).ok[0]:
-            self.queue.append(sp.BodyMove(goal))
-            return True
-        return False
+        self.queue = sp.settle(self.pose, self.feet, self.edge)
+        return bool(self.queue)
 
     def _move(self, dt: float) -> None:
         self.move_u = min(1.0, self.move_u + dt / self.move_T)

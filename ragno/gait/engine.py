@@ -490,9 +490,10 @@ class GaitEngine(ClimbingMixin):
             self.holds.shift(*moved)
             for so in self.over.values():
                 so.shift(*moved)
-        if s.climb and s.contact_touchdown and self.terrain.exhausted.any():
-            for i in np.flatnonzero(self.terrain.exhausted & ~self.sched.swing):
-                self._feel_down(i, self.t_prev, relift=True)  # on down, in the air
+        # Going down, climbing or not, a foot that finds no ground feels for it by the
+        # stance search (`Terrain`): the climb sequence's step down does not get the body
+        # over the edge yet, and feeling down in the air did worse than the search.
+        if s.climb:
             self.terrain.exhausted[:] = False
 
     # 2. command
@@ -546,8 +547,6 @@ class GaitEngine(ClimbingMixin):
                 contact = None if contacts is None else bool(contacts[i])
                 self._touchdown(i, t, early=False, contact=contact)
         for i in self.readings.no_ground_found(self.sched.swing, contacts):
-            if self.s.climb and self._climbs_over(i, up=False, t=t):
-                return
             self.terrain.start_search(i)
 
     def _early_touchdowns(self, t: float, sn: Sensors, contacts, blocked) -> list[str]:

@@ -288,8 +288,15 @@ def targets(leg: int, pose, edge: Edge, here) -> list[np.ndarray]:
 
 
 def done(pose, feet_c, edge: Edge) -> bool:
+    """Every foot past the edge, the body's underside BEYOND it, and the points the gait
+    centres the feet on (under the hips) EDGE_KEEP past it: the gait walks on from here."""
     pts = to_c_many(_UNDER, pose)
-    return bool((edge.dist(feet_c[:, :2]) > 0).all() and edge.dist(pts[..., :2]).min() > BEYOND)
+    home = to_c(_NEUTRAL, pose)
+    return bool(
+        (edge.dist(feet_c[:, :2]) > 0).all()
+        and edge.dist(pts[..., :2]).min() > BEYOND
+        and edge.dist(home[:, :2]).min() > EDGE_KEEP
+    )
 
 
 def _behind(leg_order, pose, feet_c) -> list[int]:
@@ -364,6 +371,21 @@ def plan(pose, feet_c, edge: Edge, max_actions: int = MAX_ACTIONS) -> tuple[list
                 feet[a.leg] = a.path[-1]
             out.append(a)
     return out, "too many actions"
+
+
+def settle(pose, feet_c, edge: Edge) -> list:
+    """Once over: the feet under the hips, then the body level at its standing height
+    over the far ground (what the feet hold of it)."""
+    pose, feet = np.asarray(pose, float).copy(), np.asarray(feet_c, float).copy()
+    out: list = []
+    _replace_all(pose, feet, edge, out)
+    goal = np.array([pose[0], edge.height + ROBOT.body_height, 0.0])
+    for u in (1.0, 0.75, 0.5):
+        mid = pose + u * (goal - pose)
+        if check_poses(mid[None], feet, np.ones(6, bool), edge).ok[0]:
+            out.append(BodyMove(mid))
+            break
+    return out
 
 
 def _replace_all(pose, feet, edge: Edge, out: list) -> None:
