@@ -1,19 +1,13 @@
-"""The gait engine's climbing: edges met, steps over them, feeling down, the posture for it.
+"""The gait engine's climbing: a front leg that meets an edge hands over to the climb sequence.
 
 A mixin of `GaitEngine` (it works on the engine's feet, scheduler, terrain and posture):
 
-* a swing foot whose switch closes before mid-swing has met an edge (`_bump`): it backs
-  off, rises to the highest apex the reach model lets the body give it, crosses once the
-  body is there and comes down on top (`ragno.gait.foothold.StepOver`);
-* a foot that reaches its planned ground without contact feels on down, in the air (the
-  body walks on while it is shallow, waits when it is deep), the body lowered and pitched
-  by the reach model when the leg is at its reach; no ground within reach: the foot goes
-  back to where it lifted from, and that is reported (`_feel_down`);
-* a leg about to swing to where an earlier foot found a step steps over it at once
-  (`_step_ahead`: follow the leader);
-* the body's height and pitch for it: `ragno.robot.reach.posture_for` (the least move
-  that lets the stepping leg reach its points with every stance foot in reach), kept by
-  `ragno.gait.walkplane.ClimbPosture` on the walk plane until the ground is even again.
+* a front swing leg held back by something (its measured foot off the command) or whose
+  switch closes above the ground it aims at has met an edge: `_climbs_over` starts the
+  climb sequence (`ragno.gait.climbseq`), and `_climb_tick` runs it in place of the gait
+  until it is over (the gait then takes the posture as at a start);
+* older pieces (`StepOver`, feeling down in the air, `ClimbPosture` on the walk plane) are
+  reached only from `_bump` when no sequence can start; going down is the stance search's.
 """
 
 from __future__ import annotations
@@ -182,7 +176,11 @@ class ClimbingMixin:
         self._lag = np.hypot(*(self._meas[:, :2] - self.feet[:, :2]).T)
 
     def _obstructed(self, i: int, landing: bool) -> bool:
-        """Swing leg i is held back by something (the measured foot off its command)."""
+        """Front swing leg i is held back by something (the measured foot off its
+        command). The legs behind do not look for edges: the climb sequence the front
+        legs start steps them over (a lag of theirs on even ground is no edge)."""
+        if i not in FRONT_LEGS:
+            return False
         return bool(self._lag[i] > (OBSTRUCTED_LANDING if landing else OBSTRUCTED))
 
     def _ground_at(self, xy) -> float:
@@ -194,6 +192,8 @@ class ClimbingMixin:
     def _above_ground(self, i: int) -> bool:
         """Swing foot i's switch closed with the foot (measured) above the ground it aims
         at by more than EDGE_MIN: the face or the corner of an edge, not ground."""
+        if i not in FRONT_LEGS:
+            return False
         foot = self.feet[i] if self._meas is None else self._meas[i]
         return foot[2] - self.ground_z() > self._ground_at(self.aep[i, :2]) + EDGE_MIN
 
@@ -258,19 +258,6 @@ class ClimbingMixin:
         self.over[i] = so
         self.cap[i] = 1.0
         self.sched.hold_swing(i, t, 0.5, OVER_REMAINING)
-
-    def _step_ahead(self, i: int, aep_i) -> bool:
-        """A leg starting its swing towards a foothold an earlier leg found a step up or
-        down from here steps over (True)."""
-        here = self._dz_point(self.feet[i])
-        tgt = self._dz_point(aep_i)
-        tgt[2] = self._ground_at(tgt[:2])
-        if abs(tgt[2] - here[2]) < STEP_MIN or tgt[2] == self.terrain.predict(tgt[:2]):
-            return False
-        t = self.sched.t_lift[i]
-        self._start_over(i, t, tgt, max(here[2], tgt[2]) + CLEARANCE, bumped=False)
-        self._step_over(i, 0.0)
-        return True
 
     # ------------------------------------------------------------------ the swing
     def _step_over(self, i: int, dt: float) -> None:

@@ -733,9 +733,6 @@ class GaitEngine(ClimbingMixin):
         if i in self.over:
             self._step_over(i, dt)
             return
-        if self.s.climb and self.u_prev[i] == 0.0 and not self.landing[i]:
-            if self._step_ahead(i, aep[i]):
-                return
         target = self.base[i].copy() if self.landing[i] else aep[i].copy()
         target[2] = self.ground_z() + (0.0 if self.landing[i] else self._ground_at(target[:2]))
         nxt = swing_step(self.base[i], target, self.u_prev[i], u)
