@@ -218,3 +218,22 @@ def test_a_camera_with_a_biased_yaw_does_not_turn_the_fused_heading():
 
     assert walk(PoseFusion()) < 0.5
     assert walk(PoseFusion(learn_bias=True)) > 2.0
+
+
+def test_a_step_depends_on_its_two_frames_alone():
+    """The same two frames give the same step, whatever frames came before (a lockstep run
+    repeats even if one run dropped a frame the other did not)."""
+    ren = _Renderer(160, 120)
+    try:
+        poses = [(0.03, 0.01, 0.1), (0.045, 0.012, 0.11), (0.06, 0.01, 0.125)]
+        frames = [ren.gray(*p) for p in poses]
+    finally:
+        ren.close()
+    ground = Ground(ren.height)
+    guess = np.array([0.015, 0.0, 0.015])
+    a = GroundVO(GroundCamera.front(160, 120))
+    for f in frames[:2]:
+        a.step(f, ground, guess)
+    b = GroundVO(GroundCamera.front(160, 120))
+    b.step(frames[1], ground)
+    assert a.step(frames[2], ground, guess) == b.step(frames[2], ground, guess)

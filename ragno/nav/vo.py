@@ -197,7 +197,7 @@ class GroundVO:
     def __init__(self, cam: GroundCamera, max_range: float = 1.2, seed: int = 0):
         self.cam = cam
         self.max_range = max_range
-        self.rng = np.random.default_rng(seed)
+        self.seed = seed
         self._prev: tuple[np.ndarray, Ground] | None = None
         self.frames = 0
         self.rejected = 0
@@ -285,7 +285,9 @@ class GroundVO:
         a, ok_a = self.cam.ground_points(a_px.astype(float), f0.height, f0.roll, f0.pitch)
         b, ok_b = self.cam.ground_points(b_px.astype(float), f1.height, f1.roll, f1.pitch)
         ok = ok_a & ok_b & (a[:, 0] < self.max_range + 0.3)
-        fit = ransac_rigid(a[ok], b[ok], self.rng)
+        # Seeded per frame pair: a fit depends on its two frames alone, not on how many
+        # came before (a dropped or late frame in one run must not change the next fits).
+        fit = ransac_rigid(a[ok], b[ok], np.random.default_rng(self.seed))
         if fit is None:
             return None
         r, t, inl = fit
