@@ -286,3 +286,20 @@ def test_settings_validation():
     assert eng.update({"step_height": 0.02, "wave_period": 3.0}).wave_period == 3.0
     assert GaitSettings().rate_hz >= 50
     assert 0.03 < max_lift(0.073).min() < 0.04
+
+
+@pytest.mark.parametrize("gait, period", [("ripple", 1.05), ("ripple", 1.33), ("tripod", 0.7)])
+def test_a_step_the_servos_cannot_follow_is_lowered_not_a_standstill(gait, period):
+    """A step raised past what the servos follow in the pattern's swing time (the strategy
+    raises it on rough ground) is lowered to what they can: the limiter is left walkable
+    commands instead of none, 'even standing still'."""
+    from ragno.gait import GaitEngine, GaitSettings
+
+    s = GaitSettings(gait=gait, step_height=0.045, ripple_period=period, tripod_period=period)
+    eng = GaitEngine(s)
+    lift = min(eng.lift_heights())
+    assert 0.01 < lift < 0.045
+    assert eng.limiter.limit((0.0, 0.0, 0.0), eng._spec()).standing_ok
+    assert eng.limiter.limit((0.05, 0.0, 0.0), eng._spec()).scale > 0
+    # a step they can follow is kept to the bit
+    assert GaitEngine(GaitSettings(gait=gait, step_height=0.015)).lift_heights() == (0.015,) * 6

@@ -67,6 +67,9 @@ HEIGHT_TOL = 0.005  # m: a body this close to a height is at it (settled, sittin
 MOVING = 1e-4  # m/s, rad/s: a twist component beyond this is motion
 HALT_ACCEL = 3  # halting, the body slows at this many times the acceleration limits
 BELLY_CLEARANCE = 0.003  # m: a body underside this close to the ground rests on it
+# a step the servos follow in place at this share of their speed limit: the rest is the
+# walking's (the stride limiter scales a command to it)
+SERVO_LIFT_HEADROOM = 0.85
 STEP_LIMIT_TOL = 5e-4  # m: a step height lowered by less than this is not reported
 TILT_STEPS = 2  # per degree: the limiter's attitude grid (its cache hits while it creeps)
 SPEC_DECIMALS = 3  # the limiter's grid for heights (m) and plane slopes: to a thousandth
@@ -128,6 +131,8 @@ class GaitEngine(ClimbingMixin):
         self._neutral_key: bytes | None = None  # neutral_points, lift_heights: cached
         self._neutral: np.ndarray | None = None
         self._lifts_key: tuple | None = None
+        self._servo_lifts: dict[tuple, float] = {}  # `_servo_lift`'s answers
+        self._servo_limited = False  # the step lowered by the servos' speed, not the femur
         self._lifts: tuple[float, ...] = ()
         self.holds = Footholds()  # ground the feet found (follow the leader)
         self.over: dict[int, StepOver] = {}  # legs stepping over an edge / feeling down
@@ -323,15 +328,45 @@ class GaitEngine(ClimbingMixin):
         """(6,) each leg's step height: the setting, or what the leg reaches at its
         swing apex (over its neutral point, on the support plane). Computed once per
         posture and step height."""
-        key = (self._posture_key(), self.strat.step_height)
+        sched = self.sched
+        key = (self._posture_key(), self.strat.step_height, sched.pattern.name, sched.duty)
+        key += (sched.period,)
         if key != self._lifts_key:
             n, gz = self.neutral_points(), self.ground_z()
             lifts = []
             for i in range(N_LEGS):
                 h = -(gz + self.terrain.predict(n[i, :2])) + ROBOT.foot_radius
                 lifts.append(float(min(self.strat.step_height, max_lift(h)[i])))
-            self._lifts, self._lifts_key = tuple(lifts), key
+            servo = self._servo_lift(min(lifts), gz)
+            self._servo_limited = servo < min(lifts) - STEP_LIMIT_TOL
+            self._lifts, self._lifts_key = tuple(min(v, servo) for v in lifts), key
         return self._lifts
+
+    def _servo_lift(self, step: float, gz: float) -> float:
+        """The highest step, up to `step`, whose swing the servos can follow in place: the
+        pattern's swing time fixes how fast a foot must rise and fall, and a step the
+        joints cannot follow even standing still would leave the stride limiter no
+        walkable command at all (a gait raised by the strategy would stand for good)."""
+        sched = self.sched
+        key = (sched.pattern.name, sched.duty, sched.period, round(gz, 3), step)
+        hit = self._servo_lifts.get(key)
+        if hit is not None:
+            return hit
+        if step <= 0.0:
+            return step
+        most = SERVO_LIFT_HEADROOM * self.s.joint_speed_max
+        lift = step
+        for _ in range(4):  # the joint speed grows about linearly with the lift
+            spec = CycleSpec(sched.pattern, sched.duty, sched.period, lift, gz, self.s.stride)
+            ev = self.limiter.evaluate(np.zeros((1, 3)), spec)
+            fast = float(ev["speed"][0].max()) if ev["reach_ok"][0].all() else 0.0
+            if fast <= most:
+                break
+            lift *= 0.98 * most / fast
+        if len(self._servo_lifts) > 64:
+            self._servo_lifts.clear()
+        self._servo_lifts[key] = lift
+        return lift
 
     def lift_for(self, i: int) -> float:
         """Leg i's step height (`lift_heights`)."""
@@ -807,8 +842,12 @@ class GaitEngine(ClimbingMixin):
             reasons.append(self._slow_reason)
         lift_h = min(self.lift_heights())
         if lift_h < self.strat.step_height - STEP_LIMIT_TOL and self.sched.stepping:
+            why = (
+                f"servo speed in a {self.sched.period:.2f} s {self.sched.pattern.name} cycle"
+                if self._servo_limited
+                else f"femur range at body height {self.height.h:.3f} m"
+            )
             reasons.append(
-                f"step height {self.strat.step_height:.3f} m limited to {lift_h:.3f} m"
-                f" (femur range at body height {self.height.h:.3f} m)"
+                f"step height {self.strat.step_height:.3f} m limited to {lift_h:.3f} m ({why})"
             )
         return reasons
