@@ -69,7 +69,7 @@ HALT_ACCEL = 3  # halting, the body slows at this many times the acceleration li
 BELLY_CLEARANCE = 0.003  # m: a body underside this close to the ground rests on it
 # a step the servos follow in place at this share of their speed limit: the rest is the
 # walking's (the stride limiter scales a command to it)
-SERVO_LIFT_HEADROOM = 0.85
+SERVO_LIFT_HEADROOM = 0.95
 STEP_LIMIT_TOL = 5e-4  # m: a step height lowered by less than this is not reported
 TILT_STEPS = 2  # per degree: the limiter's attitude grid (its cache hits while it creeps)
 SPEC_DECIMALS = 3  # the limiter's grid for heights (m) and plane slopes: to a thousandth
