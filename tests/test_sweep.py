@@ -170,9 +170,10 @@ cases:
   - {{speed: 0.1, gait: wave}}
 {extra}"""
 # A case that cannot end within the timeout (an hour of sim): recorded, the sweep goes on.
-# The timeout covers the sim's start too, which takes tens of seconds on a loaded machine.
+# The timeout covers the stack's start too (a few seconds here, tens on a loaded machine);
+# the sweep waits it out once for the hung case, so it is no longer than it must be.
 LONG = "  - {speed: 0.1, duration: 3600}\n"
-TIMEOUT_S = 60
+TIMEOUT_S = 30
 
 
 def _sweep(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
@@ -229,9 +230,12 @@ def test_resume_runs_only_the_missing_case_and_lockstep_repeats_it(local_sweep, 
     subprocess.run(["cp", "-r", str(d / "out"), str(out)], check=True)
     before = read_rows(out)
     lines = (out / "results.jsonl").read_text().splitlines()
-    dropped = json.loads(lines[1])["case"]
-    # as if killed while case 1 ran: its line gone, the last one cut short
-    (out / "results.jsonl").write_text("\n".join([lines[0], *lines[2:]])[:-5])
+    hung = [x for x in lines if json.loads(x)["status"] == "timeout"]
+    done = [x for x in lines if json.loads(x)["status"] == "ok"]
+    dropped = json.loads(done[1])["case"]
+    # as if killed while case 1 ran: its line gone, the last one written cut short (an ok
+    # case's: the hung case, recorded as such, is not run again and its timeout not waited)
+    (out / "results.jsonl").write_text("\n".join([*hung, done[0], *done[2:]])[:-5])
     r = _sweep("--resume", str(out))  # the spec found from the folder
     assert r.returncode == 1, r.stderr[-3000:]
     summary = json.loads((out / "summary.json").read_text())
