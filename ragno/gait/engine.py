@@ -343,24 +343,26 @@ class GaitEngine(ClimbingMixin):
         return self._lifts
 
     def _servo_lift(self, step: float, gz: float) -> float:
-        """The highest step, up to `step`, whose swing the servos can follow in place: the
+        """The highest step (inf: `step` itself) whose swing the servos follow in place: the
         pattern's swing time fixes how fast a foot must rise and fall, and a step the
         joints cannot follow even standing still would leave the stride limiter no
         walkable command at all (a gait raised by the strategy would stand for good)."""
         sched = self.sched
-        key = (sched.pattern.name, sched.duty, sched.period, round(gz, 3), step)
+        # rounded (0.1 mm, 1 mm), so the posture creeping on rough ground hits the cache:
+        # the answer is inf (no cap: the step kept to the bit) unless the servos bind
+        step, gz = round(step, 4), round(gz, 3)
+        key = (sched.pattern.name, sched.duty, sched.period, gz, step)
         hit = self._servo_lifts.get(key)
         if hit is not None:
             return hit
-        if step <= 0.0:
-            return step
         most = SERVO_LIFT_HEADROOM * self.s.joint_speed_max
         lift = step
-        for _ in range(4):  # the joint speed grows about linearly with the lift
+        for k in range(5):  # the joint speed grows about linearly with the lift
             spec = CycleSpec(sched.pattern, sched.duty, sched.period, lift, gz, self.s.stride)
             ev = self.limiter.evaluate(np.zeros((1, 3)), spec)
             fast = float(ev["speed"][0].max()) if ev["reach_ok"][0].all() else 0.0
             if fast <= most:
+                lift = math.inf if k == 0 else lift
                 break
             lift *= 0.98 * most / fast
         if len(self._servo_lifts) > 64:
