@@ -163,6 +163,24 @@ def test_lockstep_answers_each_clock_tick_once(start_service, zsession, robot_na
     assert probe.cmds[-1][1].position == probe.cmds[-2][1].position
 
 
+def test_lockstep_tick_waits_for_its_switches_and_imu(start_service, zsession, robot_name, probe):
+    """A lockstep tick is stepped on the tick's whole state: a first tick whose switches and
+    IMU are still on their way (or lost while the links came up, then resent) waits for
+    them rather than stepping on the joints alone, which another run would not."""
+    svc = start_service("gait", "--lockstep")
+    _wait_alive(zsession, robot_name, svc)
+    probe.put(keys.STATE_JOINTS, JointState(position=Q0, blocked=[False] * 6), 0.0)
+    probe.put(keys.SIM_CLOCK, Clock(tick=1, sim_time=0.0, lockstep=True), 0.0)
+    time.sleep(0.4)
+    assert not probe.cmds, "answered tick 1 on the joints alone"
+    probe.put(keys.STATE_CONTACTS, FootContacts(contact=[True] * 6), 0.0)
+    time.sleep(0.2)
+    assert not probe.cmds, "answered tick 1 without its IMU"
+    probe.put(keys.STATE_IMU, Imu(), 0.0)
+    assert wait_until(lambda: any(m.tick == 1 for _, m in probe.cmds), 3), svc.output()
+    assert "answering on older state" not in svc.output()
+
+
 def test_params_set_and_rejected(start_service, zsession, robot_name):
     svc = start_service("gait")
     _wait_alive(zsession, robot_name, svc)

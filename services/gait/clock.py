@@ -41,8 +41,10 @@ GAP_SLACK = 1e-4  # s: a wall-clock tick this close to due is due
 TICK_SPREAD = 0.004  # s: the switches and IMU of a joint state's tick are waited this long
 SPREAD_POLL = 0.0005  # s
 # Lockstep: the sim publishes a tick's state before its clock, but the clock can overtake
-# it on a loaded machine; answering on stale state would make the run depend on the machine.
-STATE_WAIT = 0.5  # s waited for a tick's state before answering on older state
+# it on a loaded machine, and a message put while the links come up can be lost; answering
+# on stale state would make the run depend on the machine. The sim resends the awaited tick
+# every `lockstep_resend` (0.5 s): this wait covers a few resends.
+STATE_WAIT = 1.5  # s waited for a tick's whole state before answering on older state
 STATE_POLL = 0.0002  # s
 
 Step = Callable[[float, int], object]  # step(t, tick)

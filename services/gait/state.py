@@ -89,14 +89,15 @@ class RobotState:
         return all(r is None or stamp_s(r[0]) >= stamp - SAME_STAMP for r in rest)
 
     def tick_complete(self, t: float) -> bool:
-        """True once a joint state, and the switches and IMU that exist, are of sim time t."""
+        """True once the joint state, the switches and the IMU are all of sim time t.
+
+        All three, from the first tick on: a lockstep robot (the sim, hil's bridge) sends
+        the three every tick, and a tick stepped without one of them (its first message
+        lost while the links came up, or still on its way) is stepped on other inputs than
+        the same tick of another run."""
         with self._lock:
             slots = (self._joints, self._contacts, self._imu)
-        # Joint state is required (a first clock can overtake the first state);
-        # contacts and IMU only when they exist at all.
-        return slots[0] is not None and all(
-            s is None or stamp_s(s[0]) >= t - CLOCK_TOL for s in slots
-        )
+        return all(s is not None and stamp_s(s[0]) >= t - CLOCK_TOL for s in slots)
 
     def sensors(self, t: float, lockstep: bool, timeout: float) -> Sensors:
         """The engine's inputs at tick time t. Joint state older than `timeout` (on sim time
