@@ -237,3 +237,26 @@ def test_a_step_depends_on_its_two_frames_alone():
     b = GroundVO(GroundCamera.front(160, 120))
     b.step(frames[1], ground)
     assert a.step(frames[2], ground, guess) == b.step(frames[2], ground, guess)
+
+
+def test_the_legs_scale_is_the_ratio_of_the_sums_under_a_noisy_camera():
+    """Legs 5 % short, the camera's step unbiased but scattered by ~25 % a frame (its 2-3 mm
+    on a 12 mm step, as on the stack's walks): the scale comes out within 1 % of the legs'
+    true scale. Cutting each frame's ratio at fixed limits cut one tail of the scatter
+    more than the other, and a per-frame filter followed the last frames' noise."""
+    rng = np.random.default_rng(3)
+    fusion = PoseFusion()
+    for k in range(600):
+        step = np.array([0.012, 0.0, 0.02 if (k // 60) % 2 else -0.02])
+        legs = np.array([0.95 * step[0], 0.0, step[2]])
+        vo = Increment(
+            step[0] + rng.normal(0, 0.003),
+            rng.normal(0, 0.003),
+            step[2] + rng.normal(0, 0.0016),
+            0.003,
+            0.0016,
+            40,
+            50,
+        )
+        fusion.step(0.1, legs, vo)
+    assert fusion.scale.value == pytest.approx(1 / 0.95, rel=0.01)

@@ -1,14 +1,15 @@
 """Legs + gyro + visual odometry fused into one planar pose: a complementary filter whose
-slow part is two Kalman-estimated biases.
+slow part is the legs' scale (and, optionally, the gyro's residual bias) from the camera.
 
 Measured on a walk (docs/odometry.md): the leg odometry's error from one camera frame to
 the next is small and *slowly varying* (the feet slip or sink by a fraction of each
 stride, so the distance comes out a few per cent short or long), the integrated gyro's is
 a slowly varying bias; the camera's error per frame is several times larger but
 *unbiased* (white). So the fast part of the pose comes from the legs and the gyro, and the
-camera calibrates their slow errors: each frame it measures the legs' scale (VO distance
-over legs distance along the step) and the gyro's residual bias (gyro turn minus VO turn
-over the frame time), each a scalar Kalman filter with a random-walk model. The corrected
+camera calibrates their slow errors: the legs' scale is the camera's distance along the
+legs' steps over the legs' distance, both summed over the last metres walked; the gyro's
+residual bias (gyro turn minus VO turn over the frame time, off by default) a scalar Kalman
+filter with a random-walk model. The corrected
 legs' step and the camera's step are then averaged by their variances (the Kalman update
 of one increment measured twice). A frame without a VO fit keeps the corrected legs' step,
 so losing the camera costs only the calibration's freshness.
@@ -30,9 +31,13 @@ LEG_SIGMA_REL = 0.01  # 1-sigma of a leg step's length once its scale is correct
 LEG_SIGMA_ABS = 0.0003  # m, per frame (pot quantisation)
 GYRO_SIGMA = 0.0003  # rad per frame, the integrated gyro's noise (measured on walks: 0.015 deg)
 MIN_STEP_FOR_SCALE = 0.003  # m: shorter leg steps say nothing about the scale
-SCALE_LIMITS = (0.7, 1.3)  # a scale outside this is a failure, not slip
-SCALE_PRIOR_SIGMA = 0.05
-SCALE_WALK = 0.002  # per frame: how fast the scale may change (ground changes)
+OUTLIER_SIGMAS, OUTLIER_REL = 4.0, 0.3  # a camera step farther from the legs' is a failure
+# The legs' scale is the camera's distance over the legs' along their steps, summed over
+# the last SCALE_WINDOW_M walked (a ratio of sums, forgotten with the distance): a single
+# frame's ratio is skewed (on a curving walk its median is 4 % below the ratio of the
+# sums), so a per-frame filter settles off the sums' value however it is tuned.
+SCALE_WINDOW_M = 5.0
+SCALE_PRIOR_M = 0.3  # the prior (scale 1) weighs as much as this distance walked
 BIAS_PRIOR_SIGMA = 0.01  # rad/s
 BIAS_WALK = 0.00005  # rad/s per frame: a gyro bias drifts slowly (temperature)
 
@@ -50,6 +55,24 @@ class Scalar:
         k = self.var / (self.var + r)
         self.value += k * (z - self.value)
         self.var *= 1.0 - k
+
+
+@dataclass
+class RatioOfSums:
+    """A ratio num/den of sums, older terms forgotten as `den` grows by `window`."""
+
+    num: float
+    den: float
+    window: float
+
+    @property
+    def value(self) -> float:
+        return self.num / self.den
+
+    def update(self, num: float, den: float) -> None:
+        keep = math.exp(-den / self.window)
+        self.num = keep * self.num + num
+        self.den = keep * self.den + den
 
 
 def wrap(a: float) -> float:
@@ -80,7 +103,7 @@ class PoseFusion:
         # (-0.01 deg a frame, docs/odometry.md), more than the gyro once the gait's heading
         # hold has learnt its bias at a standstill; learning from it made the heading worse.
         self.learn_bias = learn_bias
-        self.scale = Scalar(1.0, SCALE_PRIOR_SIGMA**2, SCALE_WALK**2)
+        self.scale = RatioOfSums(SCALE_PRIOR_M, SCALE_PRIOR_M, SCALE_WINDOW_M)
         self.bias = Scalar(0.0, BIAS_PRIOR_SIGMA**2, BIAS_WALK**2)
         self.frames = 0
         self.vo_used = 0
@@ -102,9 +125,13 @@ class PoseFusion:
     def _calibrate(self, dt: float, legs: np.ndarray, vo: Increment) -> None:
         length = math.hypot(legs[0], legs[1])
         if length >= MIN_STEP_FOR_SCALE:
-            along = (vo.dx * legs[0] + vo.dy * legs[1]) / length**2
-            if SCALE_LIMITS[0] < along < SCALE_LIMITS[1]:
-                self.scale.update(along, (vo.sigma_xy / length) ** 2)
+            along = (vo.dx * legs[0] + vo.dy * legs[1]) / length
+            # A frame's ratio scatters by ~20 % (the camera's 2-3 mm on a 15 mm step):
+            # cutting it at fixed limits would cut one tail more than the other and bias
+            # the sum, so only a step off by more than its noise allows is left out.
+            miss = abs(along - self.scale.value * length)
+            if miss <= OUTLIER_SIGMAS * vo.sigma_xy + OUTLIER_REL * length:
+                self.scale.update(along, length)
         if not self.learn_bias:
             return
         gyro_bias = (legs[2] - vo.dyaw) / dt
