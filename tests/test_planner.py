@@ -6,7 +6,7 @@ import math
 
 import pytest
 from conftest import wait_until
-from ragno.services.planner.follow import FollowParams, PathFollower
+from ragno.services.planner.follow import CommandHold, FollowParams, PathFollower
 
 from ragno.cli.params import alive
 from ragno.msgs import BodyPose, Path, Waypoint, keys
@@ -47,6 +47,35 @@ def test_obstacle_ahead_stops_forward_motion_only():
     vx2, _, _ = f.command(0.0, 0.0, 0.0, obstacles=[(0.3, 0.0)])
     vx3, _, _ = f.command(0.0, 0.0, 0.0)
     assert 0.0 < vx2 < vx3
+
+
+def test_a_command_within_the_hold_is_the_last_one_sent_again():
+    hold = CommandHold((0.01, 0.01, 0.05))
+    assert hold((0.1, 0.0, 0.2)) == (0.1, 0.0, 0.2)
+    assert hold((0.105, 0.004, 0.24)) == (0.1, 0.0, 0.2)  # within: the same again
+    assert hold((0.105, 0.004, 0.26)) == (0.105, 0.004, 0.26)  # wz moved 0.06: sent
+    assert hold((0.0, 0.0, 0.0)) == (0.0, 0.0, 0.0)  # a stop always goes out
+    assert hold((0.005, 0.0, 0.0)) == (0.005, 0.0, 0.0)  # and the first move after it
+    assert hold.held == 1
+
+
+def test_a_held_command_still_follows_a_curved_path_to_its_goal():
+    """Pure pursuit through the hold: the goal is reached as closely, with a small fraction
+    of the distinct commands (each a stride-limiter evaluation in the gait)."""
+    path = [(0.5, 0.0, 0.0), (0.8, 0.4, 0.0), (0.6, 0.9, 0.0), (0.0, 1.0, 0.0)]
+    for hold, most_distinct in ((CommandHold((0.0, 0.0, 0.0)), None), (CommandHold(), 0.5)):
+        f, x, y, yaw, sent = PathFollower(FollowParams()), 0.0, 0.0, 0.0, []
+        f.set_path(path)
+        for _ in range(600):
+            vx, vy, wz = hold(f.command(x, y, yaw))
+            if f.done:
+                break
+            sent.append((vx, vy, wz))
+            c, s = math.cos(yaw), math.sin(yaw)
+            x, y, yaw = x + (c * vx - s * vy) * 0.1, y + (s * vx + c * vy) * 0.1, yaw + wz * 0.1
+        assert f.done and math.hypot(x, y - 1.0) < 0.035
+        if most_distinct is not None:
+            assert len(set(sent)) < most_distinct * len(sent), (len(set(sent)), len(sent))
 
 
 def test_planner_service_follows_a_path(start_service, zsession, robot_name):

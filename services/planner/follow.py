@@ -27,6 +27,36 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+class CommandHold:
+    """The last command sent, kept while a new one stays within `tolerance` of it.
+
+    Pure pursuit moves the command a little every tick (vy and wz follow the bearing to the
+    lookahead point continuously). To the gait every new command is a new stride-limiter
+    question (a whole walking cycle evaluated, ~5 ms, tens under load) where a repeated one
+    is a cached answer; at 10 Hz that made the real-time gait late. The heading loop still
+    closes: an error that grows past the tolerance sends the new command. A stop, and the
+    first move from a stop, always go out as they are."""
+
+    def __init__(self, tolerance: tuple[float, float, float] = (0.01, 0.01, 0.05)):
+        self.tolerance = tolerance
+        self.sent: tuple[float, float, float] | None = None
+        self.held = 0  # commands replaced by the one sent before
+
+    def __call__(self, cmd: tuple[float, float, float]) -> tuple[float, float, float]:
+        last = self.sent
+        stop = not any(cmd)
+        if (
+            last is not None
+            and not stop
+            and any(last)
+            and all(abs(a - b) <= tol for a, b, tol in zip(cmd, last, self.tolerance, strict=True))
+        ):
+            self.held += 1
+            return last
+        self.sent = tuple(float(v) for v in cmd)
+        return self.sent
+
+
 class PathFollower:
     """Turns a pose and a list of world waypoints into a body-frame velocity command."""
 

@@ -37,6 +37,7 @@ def main(cfg: PlannerSettings, opts: NodeOptions) -> int:
         node.add_stat("blocked", lambda: float(pilot.blocked))
         node.add_stat("searches", lambda: float(pilot.nav.searches))
         node.add_stat("late_frames", lambda: float(pilot.late_frames))
+        node.add_stat("held_commands", lambda: float(pilot.hold.held))
         node.on_params(lambda new: setattr(pilot.nav.follower, "p", follow_params(new)))
         if cfg.lockstep:
             lockstep(node, cfg, pilot, pubs, map_pub, node.inbox(pose_key))

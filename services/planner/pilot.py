@@ -14,7 +14,7 @@ import threading
 from collections import deque
 from typing import TYPE_CHECKING
 
-from ragno.services.planner.follow import FollowParams
+from ragno.services.planner.follow import CommandHold, FollowParams
 from ragno.services.planner.fused import FusedPose
 from ragno.services.planner.navigate import Navigator, NavParams, PoseHistory
 
@@ -61,6 +61,7 @@ class Pilot:
 
     def __init__(self, cfg: PlannerSettings, log: logging.Logger):
         self.nav = Navigator(follow_params(cfg), nav_params(cfg))
+        self.hold = CommandHold((cfg.hold_speed, cfg.hold_speed, cfg.hold_yaw_rate))
         self.lock = threading.Lock()
         self.history = PoseHistory()
         self.log = log
@@ -82,6 +83,7 @@ class Pilot:
         wps = [(w.x, w.y, w.yaw) for w in msg.waypoints]
         with self.lock:
             self.nav.set_path(wps)
+            self.hold.sent = None
             self.active = bool(wps)
         self.log.info("new path: %d waypoints, goal %s", len(wps), wps[-1] if wps else "-")
 
@@ -132,7 +134,7 @@ class Pilot:
                 self.fused.update(cutoff)
             self.pose = x, y, yaw = self._corrected(pose)
             near = self._integrate(cutoff, avoid)
-            vx, vy, wz = self.nav.command(x, y, yaw, t, near)
+            vx, vy, wz = self.hold(self.nav.command(x, y, yaw, t, near))
             self._changed, self.nav.plan_changed = self.nav.plan_changed, False
             self._done = not self.nav.active
         return VelocityCommand(vx=vx, vy=vy, wz=wz)

@@ -19,6 +19,16 @@ class PlannerSettings(Settings):
     )
     max_speed: float = param(0.12, min=0.0, max=0.5, help="m/s")
     max_yaw_rate: float = param(0.6, min=0.0, max=3.0, help="rad/s")
+    hold_speed: float = param(
+        0.01,
+        min=0.0,
+        max=0.2,
+        help="m/s: a new command is sent when vx or vy moved this much from the last one "
+        "sent (else that one again: the gait's stride limiter answers a repeat from its cache)",
+    )
+    hold_yaw_rate: float = param(
+        0.05, min=0.0, max=1.0, help="rad/s: the same for wz (0 and 0: every tick's command)"
+    )
     lookahead: float = param(0.15, min=0.02, max=2.0, help="pure-pursuit lookahead, m")
     goal_tolerance: float = param(0.03, min=0.005, max=0.5, help="m")
     face_path: bool = param(True, help="turn to face the direction of travel")
