@@ -6,16 +6,18 @@ only if the true geometry has a free way (A* on the true map, inflated by the pl
 clearance: ragno.nav), whose length is the reference for the path walked. Each field
 runs as `ragno run --profile vision` (sim with its camera, vision, the map, the planner,
 gait, reflex) in lockstep, or in real time with `--realtime`; the planner follows the
-gait's odometry (or, `--pose-source fused`, the odometry corrected by vision's fused pose),
+gait's odometry corrected by vision's fused pose (or, `--pose-source odometry`, the
+odometry alone),
 the figures come from the sim's ground truth:
 
   success      the robot (truth) ends within 0.10 m of the goal
   touches      fields where the footprint's clearance to a box it cannot climb was <= 0
-  failures     by cause: "odometry" (the planner stopped where its odometry put the goal,
-               more than 0.10 m from the true goal), other (blocked, out of time)
+  failures     by cause: "odometry" (the planner stopped where its pose - fused or the
+               odometry - put the goal, more than 0.10 m from the true goal), other
+               (blocked, out of time)
   time         sim time to the goal
   path ratio   distance walked / the shortest free path (truth, same clearance)
-  odometry     |odometry - truth| at the end
+  odometry     |odometry - truth| at the end; fused: |vision's fused pose - truth|
 
 Progress on stderr; `--json` prints one object. The reference in the same run is the
 shortest free path on the true map (the ratio above).
@@ -146,7 +148,7 @@ def scenario_text(field: dict) -> str:
     return yaml.safe_dump(doc, sort_keys=False)
 
 
-def run_field(field: dict, lockstep: bool, tmp: Path) -> dict:
+def run_field(field: dict, lockstep: bool, tmp: Path, pose_source: str = "fused") -> dict:
     from ragno.experiment.runner import run_scenario
     from ragno.scenario import load_scenario
 
@@ -173,7 +175,7 @@ def run_field(field: dict, lockstep: bool, tmp: Path) -> dict:
     return {
         "seed": field["seed"],
         "success": success,
-        "failure": None if success else _failure(m),
+        "failure": None if success else _failure(m, pose_source),
         "touched": any(c <= 0.0 for c in touches),
         "min_clearance_m": min(touches) if touches else None,
         "time_to_goal_s": m.get("time_to_goal_s"),
@@ -181,6 +183,7 @@ def run_field(field: dict, lockstep: bool, tmp: Path) -> dict:
         "shortest_m": round(field["shortest_m"], 3),
         "path_ratio": round(m["distance_m"] / field["shortest_m"], 3),
         "odometry_error_m": m.get("odometry_error_m"),
+        "fused_error_m": m.get("fused_error_m"),
         "goal_distance_m": m.get("goal_distance_m"),
         "rtf": m.get("rtf"),
         "wall_s": round(time.monotonic() - t0, 1),
@@ -188,9 +191,11 @@ def run_field(field: dict, lockstep: bool, tmp: Path) -> dict:
     }
 
 
-def _failure(m: dict) -> str:
-    """Why a field failed: the planner stopped where its odometry put the goal, or not."""
+def _failure(m: dict, pose_source: str = "fused") -> str:
+    """Why a field failed: the planner stopped where its pose put the goal, or not."""
     gd, oe = m.get("goal_distance_m"), m.get("odometry_error_m")
+    if pose_source == "fused" and m.get("fused_error_m") is not None:
+        oe = m["fused_error_m"]
     if gd is not None and oe is not None and gd <= oe + ODOMETRY_SLACK_M:
         return "odometry"  # the planner thought it was there
     return "short"  # stopped elsewhere: blocked, or out of time
@@ -218,6 +223,11 @@ def summary(results: list[dict], lockstep: bool) -> dict:
         "path_ratio_median": _median(r["path_ratio"] for r in ok),
         "path_ratio_max": max((r["path_ratio"] for r in ok), default=None),
         "odometry_error_m_median": _median(r.get("odometry_error_m") for r in results),
+        "fused_error_m_median": _median(r.get("fused_error_m") for r in results),
+        "fused_error_m_max": max(
+            (r["fused_error_m"] for r in results if r.get("fused_error_m") is not None),
+            default=None,
+        ),
         "odometry_error_m_max": max(
             (r["odometry_error_m"] for r in results if r.get("odometry_error_m") is not None),
             default=None,
@@ -242,8 +252,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--pose-source",
         choices=("odometry", "fused"),
-        default="odometry",
-        help="the pose the planner follows (default: the gait's odometry)",
+        default="fused",
+        help="the pose the planner follows (default: fused, the planner's default)",
     )
     args = ap.parse_args(argv)
     if args.fields < 1 or args.jobs < 1:
@@ -262,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     ) as d:
 
         def one(field):
-            r = run_field(field, lockstep, Path(d))
+            r = run_field(field, lockstep, Path(d), args.pose_source)
             done.append(r)
             print(
                 f"[{len(done)}/{len(fields)}] seed {r['seed']}: "
@@ -271,6 +281,7 @@ def main(argv: list[str] | None = None) -> int:
                 + (", TOUCHED" if r.get("touched") else "")
                 + (f", path x{r['path_ratio']}" if "path_ratio" in r else "")
                 + (f", odometry off {r['odometry_error_m']} m" if r.get("odometry_error_m") else "")
+                + (f", fused off {r['fused_error_m']} m" if r.get("fused_error_m") else "")
                 + (f" (failure: {r['failure']})" if r.get("failure") else "")
                 + (f" ({r['error']})" if "error" in r else ""),
                 file=sys.stderr,
@@ -299,6 +310,8 @@ def main(argv: list[str] | None = None) -> int:
             "path_ratio_max",
             "odometry_error_m_median",
             "odometry_error_m_max",
+            "fused_error_m_median",
+            "fused_error_m_max",
             "rtf_median",
         ):
             print(f"  {k:26s} {out[k]}")

@@ -37,6 +37,7 @@ class Recorder:
     reached: float | None = None  # sim time the goal was reached
     odometry: tuple | None = None  # the latest state/odometry: (t, x, y, yaw)
     odometry_track: list = field(default_factory=list)  # every state/odometry, as above
+    fused_track: list = field(default_factory=list)  # every state/pose (vision's), as above
     _joints_stamp: float | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)
     new_clock: threading.Event = field(default_factory=threading.Event)
@@ -65,6 +66,10 @@ class Recorder:
             self.odometry = (stamp_s(m), m.x, m.y, m.yaw)
             self.odometry_track.append(self.odometry)
 
+    def on_fused(self, m) -> None:
+        with self.lock:
+            self.fused_track.append((stamp_s(m), m.x, m.y, m.yaw))
+
     def on_clock(self, m) -> None:
         with self.lock:
             # A lockstep sim republishes a tick its gait is slow to answer: one tick.
@@ -89,6 +94,7 @@ class Recorder:
             kept = [o for o in self.odometry_track if o[0] <= end]
             self.odometry_track = kept
             self.odometry = max(kept) if kept else None
+            self.fused_track = [o for o in self.fused_track if o[0] <= end]
 
     def goal_reached_at(self, goal) -> float | None:
         """Sim time the truth pose first came within GOAL_TOLERANCE of `goal` (None: not yet)."""
@@ -115,6 +121,7 @@ def metrics(rec: Recorder, sc: Scenario) -> dict:
         clocks = list(rec.clocks)
         cur = list(rec.currents)
         odom = rec.odometry
+        fused = max(rec.fused_track) if rec.fused_track else None
     if len(p) < 2:
         raise RuntimeError("no ground-truth poses were received (did the sim run?)")
     tilt = _tilt_deg(p)
@@ -137,16 +144,17 @@ def metrics(rec: Recorder, sc: Scenario) -> dict:
         "ticks": len(clocks),
         **goal_metrics(p, sc),
         **_odometry_error(p, odom),
+        **_odometry_error(p, fused, "fused_error_m"),
     }
 
 
-def _odometry_error(p: np.ndarray, odom) -> dict:
-    """How far the gait's odometry was from the truth at its last message (the truth pose
-    of the same stamp, or the nearest before it)."""
+def _odometry_error(p: np.ndarray, odom, name: str = "odometry_error_m") -> dict:
+    """How far the gait's odometry (or vision's fused pose) was from the truth at its last
+    message (the truth pose of the same stamp, or the nearest before it)."""
     if odom is None:
         return {}
     k = max(0, int(np.searchsorted(p[:, 0], odom[0] + 1e-9)) - 1)
-    return {"odometry_error_m": round(math.hypot(odom[1] - p[k, 1], odom[2] - p[k, 2]), 4)}
+    return {name: round(math.hypot(odom[1] - p[k, 1], odom[2] - p[k, 2]), 4)}
 
 
 def _motion(p: np.ndarray) -> dict:

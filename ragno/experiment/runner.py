@@ -234,6 +234,7 @@ def _subscribe(session, robot: str, rec: Recorder) -> list:
         (keys.STATE_JOINTS, rec.on_joints),
         (keys.SIM_CLOCK, rec.on_clock),
         (keys.STATE_ODOM, rec.on_odometry),
+        (keys.STATE_POSE, rec.on_fused),
     ):
 
         def cb(sample, spec=spec, fn=fn):

@@ -11,11 +11,11 @@ from ragno.config import Settings, param
 class PlannerSettings(Settings):
     rate_hz: float = param(10.0, min=1, max=100, help="velocity command rate while following")
     pose_source: str = param(
-        "odometry",
+        "fused",
         choices=("odometry", "fused", "truth"),
-        help="pose the planner follows with: the gait's odometry, the odometry corrected by "
-        "vision's state/pose (fused; lockstep runs with it do not repeat yet), or the sim's "
-        "truth (evaluation only)",
+        help="pose the planner follows with: the gait's odometry corrected by vision's "
+        "state/pose (fused; the odometry alone while vision publishes none), the gait's "
+        "odometry alone, or the sim's truth (evaluation only)",
     )
     max_speed: float = param(0.12, min=0.0, max=0.5, help="m/s")
     max_yaw_rate: float = param(0.6, min=0.0, max=3.0, help="rad/s")
