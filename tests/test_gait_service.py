@@ -181,6 +181,30 @@ def test_lockstep_tick_waits_for_its_switches_and_imu(start_service, zsession, r
     assert "answering on older state" not in svc.output()
 
 
+def test_lockstep_tick_waits_for_the_commands_its_clock_counts(
+    start_service, zsession, robot_name, probe
+):
+    """A command can come after the clock of the tick it is due at (it travels on its own
+    path): the tick waits until as many commands have arrived as its clock counts, and a
+    command due at the tick acts at it, however late it came."""
+    svc = start_service("gait", "--lockstep")
+    _wait_alive(zsession, robot_name, svc)
+    probe.state(0.0)
+    probe.put(keys.SIM_CLOCK, Clock(tick=1, sim_time=0.0, lockstep=True, inputs=1), 0.0)
+    time.sleep(0.4)
+    assert not probe.cmds, "stepped before the command its clock counts"
+    probe.put(keys.CMD_VELOCITY, VelocityCommand(vx=0.12), t=0.02)
+    assert wait_until(lambda: any(m.tick == 1 for _, m in probe.cmds), 3), svc.output()
+    for k in (2, 3):  # counted once: no more waiting; the velocity acts at its tick, 2
+        t = (k - 1) * 0.02
+        probe.state(t)
+        probe.put(keys.SIM_CLOCK, Clock(tick=k, sim_time=t, lockstep=True, inputs=1), t)
+        assert wait_until(lambda k=k: any(m.tick == k for _, m in probe.cmds), 1), svc.output()
+    assert "did not arrive" not in svc.output()
+    pos = {m.tick: m.position for _, m in probe.cmds}
+    assert np.allclose(pos[1], Q0, atol=1e-9) and not np.allclose(pos[2], Q0, atol=1e-9)
+
+
 def test_params_set_and_rejected(start_service, zsession, robot_name):
     svc = start_service("gait")
     _wait_alive(zsession, robot_name, svc)

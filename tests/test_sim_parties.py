@@ -35,3 +35,16 @@ def test_a_frame_party_holds_the_sim_until_it_has_the_last_frame():
     assert p.waiting(0.1) == ["vision"]
     p.take("vision", 0.1, 0.0)
     assert p.waiting(0.1) == []
+
+
+def test_the_commands_parties_sent_add_up_and_only_grow():
+    p = Parties(("planner", "reflex"))
+    assert p.sent() == 0
+    p.take("reflex", 0.0, 0.04, 2)
+    p.take("planner", 0.0, 0.1, 1)
+    assert p.sent() == 3
+    p.take("reflex", 0.02, 0.06, 5)
+    p.take("reflex", 0.0, 0.04, 2)  # late and out of order: the count does not fall
+    assert p.sent() == 6
+    p.take("someone", 1.0, 2.0, 100)  # not a party
+    assert p.sent() == 6

@@ -51,7 +51,7 @@ def test_packed_and_empty_repeated_fields():
     assert wire.string(wire.Fields(BodyPose).source, "") == b""
 
 
-def _reference(e: SimEngine, head: Header, rejected: int, lockstep: bool, rtf: float):
+def _reference(e: SimEngine, head: Header, rejected: int, lockstep: bool, rtf: float, inputs=0):
     """The five messages built field by field with protobuf, from the engine's state."""
     js = JointState(
         position=e._meas.tolist(),
@@ -79,7 +79,7 @@ def _reference(e: SimEngine, head: Header, rejected: int, lockstep: bool, rtf: f
         wz=t.wz,
         source="ground_truth",
     )
-    clock = Clock(sim_time=e.time, tick=e.tick, lockstep=lockstep, rtf=rtf)
+    clock = Clock(sim_time=e.time, tick=e.tick, lockstep=lockstep, rtf=rtf, inputs=inputs)
     out = []
     for m in (js, fc, imu, pose, clock):
         m.header.CopyFrom(head)
@@ -98,8 +98,9 @@ def test_sim_state_payloads_parse_as_protobufs_own(ticks):
     head.stamp.FromNanoseconds(ns)
     head.stamp.seconds = ns // 1_000_000_000
     lockstep = ticks % 2 == 0
-    got = e.state_payloads(wire.header(ns, ticks + 1), 2, lockstep, 31.5)
-    want = _reference(e, head, 2, lockstep, 31.5)
+    inputs = 3 * ticks  # commands for the gait put so far (0: the field left out)
+    got = e.state_payloads(wire.header(ns, ticks + 1), 2, lockstep, 31.5, inputs)
+    want = _reference(e, head, 2, lockstep, 31.5, inputs)
     for cls, payload, ref in zip(
         (JointState, FootContacts, Imu, BodyPose, Clock), got, want, strict=True
     ):

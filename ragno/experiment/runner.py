@@ -5,8 +5,11 @@ The services run as separate processes over Zenoh, started from compose.yaml thr
 and parameters as flags), then — once this process is connected and the initial
 commands are out — the simulator (`--scenario FILE --duration D`). The timeline is
 played on sim time (sim/clock), each command stamped with its time; in lockstep they are
-all published before the sim starts and the gait service holds each for the tick whose
-sim time reaches its stamp, so a run gives the same result however loaded the machine is.
+all published before the sim starts (once the gait's subscriptions are known), the sim is
+told how many (`--lockstep-inputs`: its clock counts them, and the gait steps no tick
+before it has them all) and the gait service holds each for the tick whose sim time
+reaches its stamp, so a run gives the same result however loaded the machine is
+(docs/lockstep.md).
 Metrics (ragno.experiment.metrics) come from truth/pose (ground truth), gait/phase and
 state/joints.
 
@@ -40,6 +43,7 @@ GOAL_LINGER_S = 1.0  # s of sim time a run with a goal goes on after reaching it
 TIMEOUT_BASE_S = 60.0  # wall-clock limit of a run: this plus TIMEOUT_PER_SIM_S per sim second
 TIMEOUT_PER_SIM_S = 20.0
 DECLARATIONS_S = 0.3  # for the router to propagate our declarations before the first put
+MATCHING_WAIT_S = 30.0  # lockstep: the longest wait for a command's subscriber to be known
 CLOCK_POLL_S = 0.2  # longest wait for a sim clock before checking the sim and the deadline
 LAST_MESSAGES_S = 0.1  # after the end, for the last messages in flight
 RUN_ROLE = "run"  # the certificate `ragno run` presents in secure mode (docs/security.md)
@@ -247,6 +251,13 @@ def _subscribe(session, robot: str, rec: Recorder) -> list:
     return subs
 
 
+def gait_inputs(messages: list) -> int:
+    """How many of the run's messages are commands for the gait (Clock.inputs counts them)."""
+    from ragno.msgs import keys
+
+    return sum(spec in (keys.CMD_VELOCITY, keys.CMD_GAIT) for _, spec, _ in messages)
+
+
 class _Commands:
     """The scenario's commands, published in time order as the run reaches their time."""
 
@@ -258,6 +269,21 @@ class _Commands:
             for k in (keys.CMD_VELOCITY, keys.CMD_GAIT, keys.CMD_PATH)
         }
         self._pending = list(messages)
+
+    def wait_matched(self, timeout: float) -> None:
+        """Until every key with a command to send has a subscriber this session knows of
+        (a put before that reaches nobody); RuntimeError after `timeout` wall seconds."""
+        deadline = time.monotonic() + timeout
+        for spec in {spec for _, spec, _ in self._pending}:
+            pub = self._pubs[spec]
+            while not pub.matching_status.matching:
+                if time.monotonic() >= deadline:
+                    reader = "planner" if spec.template == "cmd/path" else "gait"
+                    raise RuntimeError(
+                        f"no subscriber of {spec.template} within {timeout:.0f} s: the "
+                        f"{reader} is not reachable"
+                    )
+                time.sleep(0.01)
 
     def publish_due(self, until: float) -> None:
         from ragno.runtime import codec
@@ -343,6 +369,8 @@ def run_scenario(
     parties = _parties(first, machine, lockstep)
     if parties:
         sim_cmd += ["--lockstep-parties", ",".join(parties)]
+    if lockstep and machine == "sim":
+        sim_cmd += ["--lockstep-inputs", str(gait_inputs(msgs))]
     overrides = {"gait": {"command": gait_cmd}, **_party_overrides(parties)}
     with stack(services=first, no_deps=not own_router, overrides=overrides):
         session = _open_session(port, peer)
@@ -350,6 +378,8 @@ def run_scenario(
             subs = _subscribe(session, robot, rec)
             commands = _Commands(session, robot, msgs)
             time.sleep(DECLARATIONS_S)
+            if lockstep:
+                commands.wait_matched(MATCHING_WAIT_S)
             commands.publish_due(lead)
             extras = _extras(stack, extra_services)
             deadline = time.monotonic() + timeout

@@ -100,25 +100,29 @@ class BodyPose(_message.Message):
     def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., x: _Optional[float] = ..., y: _Optional[float] = ..., z: _Optional[float] = ..., roll: _Optional[float] = ..., pitch: _Optional[float] = ..., yaw: _Optional[float] = ..., vx: _Optional[float] = ..., vy: _Optional[float] = ..., wz: _Optional[float] = ..., source: _Optional[str] = ...) -> None: ...
 
 class Clock(_message.Message):
-    __slots__ = ("header", "sim_time", "tick", "lockstep", "rtf")
+    __slots__ = ("header", "sim_time", "tick", "lockstep", "rtf", "inputs")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     SIM_TIME_FIELD_NUMBER: _ClassVar[int]
     TICK_FIELD_NUMBER: _ClassVar[int]
     LOCKSTEP_FIELD_NUMBER: _ClassVar[int]
     RTF_FIELD_NUMBER: _ClassVar[int]
+    INPUTS_FIELD_NUMBER: _ClassVar[int]
     header: _common_pb2.Header
     sim_time: float
     tick: int
     lockstep: bool
     rtf: float
-    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., sim_time: _Optional[float] = ..., tick: _Optional[int] = ..., lockstep: _Optional[bool] = ..., rtf: _Optional[float] = ...) -> None: ...
+    inputs: int
+    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., sim_time: _Optional[float] = ..., tick: _Optional[int] = ..., lockstep: _Optional[bool] = ..., rtf: _Optional[float] = ..., inputs: _Optional[int] = ...) -> None: ...
 
 class LockstepAck(_message.Message):
-    __slots__ = ("header", "party", "until")
+    __slots__ = ("header", "party", "until", "sent")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     PARTY_FIELD_NUMBER: _ClassVar[int]
     UNTIL_FIELD_NUMBER: _ClassVar[int]
+    SENT_FIELD_NUMBER: _ClassVar[int]
     header: _common_pb2.Header
     party: str
     until: float
-    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., party: _Optional[str] = ..., until: _Optional[float] = ...) -> None: ...
+    sent: int
+    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., party: _Optional[str] = ..., until: _Optional[float] = ..., sent: _Optional[int] = ...) -> None: ...

@@ -327,8 +327,8 @@ class SimEngine:
 
     # The tick's messages, the very bytes the sim publishes (ragno/twin/state.py builds
     # them from the state vector, as the service does), each built alone.
-    def _vector(self, lockstep: bool = False, rtf: float = 0.0) -> np.ndarray:
-        return state.fill(self, np.empty(state.SIZE), lockstep, rtf)
+    def _vector(self, lockstep: bool = False, rtf: float = 0.0, inputs: int = 0) -> np.ndarray:
+        return state.fill(self, np.empty(state.SIZE), lockstep, rtf, inputs)
 
     def state_payloads(
         self,
@@ -336,9 +336,10 @@ class SimEngine:
         rejected_elsewhere: int = 0,
         lockstep: bool = False,
         rtf: float = 0.0,
+        inputs: int = 0,
     ) -> tuple:
         """(state/joints, state/contacts, state/imu, truth/pose, sim/clock) payloads."""
-        return state.payloads(self._vector(lockstep, rtf), head, rejected_elsewhere)
+        return state.payloads(self._vector(lockstep, rtf, inputs), head, rejected_elsewhere)
 
     def joint_state_msg(self, rejected_elsewhere: int = 0) -> JointState:
         return JointState.FromString(state.joints(self._vector(), b"", rejected_elsewhere))

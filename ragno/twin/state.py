@@ -29,11 +29,14 @@ IMU = slice(72, 77)  # accel_x, accel_y, gyro_z, roll, pitch
 QPOS, QVEL = slice(77, 84), slice(84, 90)  # free joint: position + quaternion, velocity
 WATCHDOG, COMMAND_SEQ, CURRENT, REJECTED = 90, 91, 92, 93  # REJECTED: by the engine
 TIME, TICK, LOCKSTEP, RTF = 94, 95, 96, 97
-SIZE = 98
+INPUTS = 98  # lockstep: the gait's commands put so far (Clock.inputs)
+SIZE = 99
 
 
-def fill(e, out: np.ndarray, lockstep: bool = False, rtf: float = 0.0) -> np.ndarray:
-    """The engine's present tick into `out` (SIZE float64)."""
+def fill(
+    e, out: np.ndarray, lockstep: bool = False, rtf: float = 0.0, inputs: int = 0
+) -> np.ndarray:
+    """The engine's present tick into `out` (SIZE float64); `inputs` is Clock.inputs."""
     out[POS] = e._meas
     out[VEL] = e._meas_velocity
     out[EFF] = e._net
@@ -53,6 +56,7 @@ def fill(e, out: np.ndarray, lockstep: bool = False, rtf: float = 0.0) -> np.nda
         e.tick,
         lockstep,
         rtf if math.isfinite(rtf) else 0.0,
+        inputs,
     )
     return out
 
@@ -154,13 +158,14 @@ def pose(v: np.ndarray, h: bytes) -> bytes:
 
 def clock(v: np.ndarray, h: bytes) -> bytes:
     """sim/clock of the vector `v`."""
-    sim_time, tick, lockstep, rtf = v[TIME:].tolist()
+    sim_time, tick, lockstep, rtf, inputs = v[TIME : INPUTS + 1].tolist()
     return (
         h
         + _CLOCK_SCALARS.pack(
             _CLOCK_TAGS[0], sim_time, _CLOCK_TAGS[1], lockstep != 0, _CLOCK_TAGS[2], rtf
         )
         + wire.uint(_CLOCK.tick, int(tick))
+        + wire.uint(_CLOCK.inputs, int(inputs))
     )
 
 

@@ -15,7 +15,9 @@ stay frozen at the old clock until the new one passed it.
 
 Lockstep (`--lockstep`, or from the first Clock with lockstep=true on): exactly one tick
 per sim/clock message, with that clock's tick, on its sim_time (`node.set_clock`), never
-the wall clock, so a run repeats. A resent tick is answered again with the same command.
+the wall clock, so a run repeats. A tick is stepped once its whole state is in and as many
+commands have arrived as the clock's `inputs` says were put (docs/lockstep.md). A resent
+tick is answered again with the same command.
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ STATE_WAIT = 1.5  # s waited for a tick's whole state before answering on older 
 STATE_POLL = 0.0002  # s
 
 Step = Callable[[float, int], object]  # step(t, tick)
+Arrived = Callable[[], int]  # commands arrived so far
 Restart = Callable[[float, float], None]  # on_restart(old latest stamp, new stamp)
 
 
@@ -91,12 +94,18 @@ class ClockPolicy:
     `lockstep`), lockstep from then on."""
 
     def __init__(
-        self, node: Node, lockstep: bool, robot: RobotState, on_restart: Restart | None = None
+        self,
+        node: Node,
+        lockstep: bool,
+        robot: RobotState,
+        on_restart: Restart | None = None,
+        arrived: Arrived | None = None,
     ):
-        self.node, self.robot = node, robot
+        self.node, self.robot, self.arrived = node, robot, arrived
         self.lockstep = lockstep
         self.clocks: queue.Queue = queue.Queue()
         self.stale_state = 0  # lockstep ticks answered on older state
+        self.inputs_missing = 0  # commands a clock counted that did not come in time
         self.robot_ticks_skipped = 0  # real time: robot ticks that got no command
         self.timebase = TimeBase()
         self.on_restart = on_restart
@@ -189,8 +198,33 @@ class ClockPolicy:
                 continue
             node.set_clock(lambda t=t: t)
             self._wait_state(t)
+            self._wait_inputs(t, clk.inputs)
             step(t, clk.tick)
             self._last_tick = clk.tick
+
+    def _wait_inputs(self, t: float, put: int) -> None:
+        """Wait (up to STATE_WAIT) until the commands the clock says were put have arrived:
+        a command comes on its own path (from `ragno run`, the planner, the reflex) and may
+        come after the clock of the tick it is due at. Those that do not come in time are
+        counted and not waited for again."""
+        if self.arrived is None or not put:
+            return
+        need = put - self.inputs_missing
+        end = time.monotonic() + STATE_WAIT
+        while (got := self.arrived()) < need:
+            if time.monotonic() >= end:
+                self.inputs_missing += need - got
+                log.warning(
+                    "lockstep: %d of the %d commands put by t=%.3f did not arrive within "
+                    "%.1f s; going on without them (%d in all)",
+                    need - got,
+                    put,
+                    t,
+                    STATE_WAIT,
+                    self.inputs_missing,
+                )
+                return
+            time.sleep(STATE_POLL)
 
     def _wait_state(self, t: float) -> None:
         """Wait (up to STATE_WAIT) for the state of sim time t; after that go on, and say so."""

@@ -2,8 +2,10 @@
 
 The callbacks queue them; the loop applies them to the engine at the start of a tick. In
 lockstep a command stamped later than the tick (a scripted timeline, `ragno run`) is held
-until its tick, so it acts at the same tick however fast the machine is. A command the
-engine refuses is logged and counted, never fatal.
+until its tick, so it acts at the same tick however fast the machine is; and the tick
+waits until as many commands have arrived as its clock says were put (`arrived`,
+docs/lockstep.md), so a command that took longer on its way than the clock still acts at
+its tick. A command the engine refuses is logged and counted, never fatal.
 """
 
 from __future__ import annotations
@@ -69,6 +71,7 @@ class Commands:
         self.rejected = 0
         self.reflex_events = 0
         self.received = 0  # velocity and gait commands (a flood shows here)
+        self.reflex_arrived = 0  # every reflex/events message, of any kind
         self.coalesced = 0  # velocities replaced by a later one due at the same tick
         self.repeated = 0  # gait commands identical to the one applied before: no-ops
         self._last_gait: tuple | None = None  # (content, settings, action) after it
@@ -81,6 +84,7 @@ class Commands:
 
     # ------------------------------------------------------------------ callbacks
     def on_reflex(self, msg) -> None:
+        self.reflex_arrived += 1  # one writer (this callback), read by the loop
         if msg.kind in REFLEX_KINDS:
             self.inbox.put(("reflex", msg))
 
@@ -97,16 +101,25 @@ class Commands:
         self.inbox.put(("settings", new))
 
     # ------------------------------------------------------------------ the loop's side
+    def arrived(self) -> int:
+        """Commands arrived so far (velocity, gait, reflex events; valid or not): what a
+        lockstep clock's `inputs` is compared with. Takes the rings' messages in."""
+        self._take_rings()
+        return sum(ring.taken for _, ring in self.rings) + self.reflex_arrived
+
+    def _take_rings(self) -> None:
+        for kind, ring in self.rings:
+            for msg in ring.drain():
+                self.received += 1
+                self.inbox.put((kind, msg))
+
     def apply_due(self, t: float, lockstep: bool) -> None:
         """Apply every queued command due at tick time t; hold (lockstep) the later ones.
 
         Of the velocities due at one tick only the last is applied (each replaces the one
         before): a flood of them costs the tick its queue, not an engine call each."""
         velocity = None
-        for kind, ring in self.rings:
-            for msg in ring.drain():
-                self.received += 1
-                self.inbox.put((kind, msg))
+        self._take_rings()
         while True:
             try:
                 kind, msg = self.inbox.get_nowait()

@@ -26,7 +26,13 @@ class GaitService:
         self.robot = RobotState()
         self.out = Outputs(node, engine, on_sent=self.robot.sent)
         self.commands = Commands(node, engine)
-        self.clock = ClockPolicy(node, cfg.lockstep, self.robot, on_restart=self.new_time_base)
+        self.clock = ClockPolicy(
+            node,
+            cfg.lockstep,
+            self.robot,
+            on_restart=self.new_time_base,
+            arrived=self.commands.arrived,
+        )
         self.tick_log = TickLog(engine)
         self.ticks, self.tick_ms = 0, 0.0
         node.subscribe(keys.STATE_JOINTS, self.robot.on_joints)
@@ -46,6 +52,7 @@ class GaitService:
             "commands_rejected": lambda: self.commands.rejected,
             "command_rings_full": lambda: sum(r.full for _, r in self.commands.rings),
             "stale_state": lambda: self.clock.stale_state,
+            "inputs_missing": lambda: self.clock.inputs_missing,
             "robot_ticks_skipped": lambda: self.clock.robot_ticks_skipped,
             "state_lag_ms": lambda: self.robot.lag_ms,
             "reflex_events": lambda: self.commands.reflex_events,

@@ -68,7 +68,8 @@ def lockstep(node, cfg, pilot, pubs, map_pub, poses) -> None:
             next_map = t + MAP_EVERY_S
             _put_map(pilot, map_pub, t)
         next_t = (math.floor(t / period + EPS) + 1) * period
-        ack = LockstepAck(party="planner", until=next_t)
+        # sent: its velocities so far, each put before this (the gait waits for them)
+        ack = LockstepAck(party="planner", until=next_t, sent=pubs[0].seq)
         ack.header.stamp.CopyFrom(p.header.stamp)
         ack_pub.put(ack)
 

@@ -4,11 +4,14 @@ Lockstep (`--lockstep`, a lockstep party of the sim: services/sim/parties.py): t
 come out of `TickOrder` whole and oldest first; each tick's events are stamped LAG_S after
 it, and the gait holds them for that tick, then the tick is acknowledged on sim/ack with
 `until` = the tick + LAG_S, so the sim does not step from that time before the reflex has
-judged the tick. The events of tick t so act at tick t + LAG_S in every run, whatever the
-machine's load.
+judged the tick, and `sent` = the events put so far, so the gait does not step a tick
+before it has them (docs/lockstep.md). The events of tick t so act at tick t + LAG_S in
+every run, whatever the machine's load.
 """
 
 from __future__ import annotations
+
+import threading
 
 from ragno.services.reflex.ticks import TickOrder
 
@@ -51,15 +54,21 @@ def judge_tick(align, t: float, msgs: dict) -> list:
     return events
 
 
-def lockstep(node, align, emit) -> TickOrder:
-    """Ticks in order, judged, their events stamped LAG_S later, each acknowledged."""
+def lockstep(node, align, emit, sent) -> TickOrder:
+    """Ticks in order, judged, their events stamped LAG_S later, each acknowledged with
+    `sent()`, the events put so far."""
     order = TickOrder()
     ack_pub = node.publisher(keys.LOCKSTEP_ACK)
+    # The callbacks run on several Zenoh threads: one at a time, so that the ticks' events
+    # and acknowledgements go out in tick order, each acknowledgement after its events.
+    one_at_a_time = threading.Lock()
 
     def put(kind: str, m, payload) -> None:
-        for t, msgs in order.put(kind, stamp_s(m), payload):
-            emit(judge_tick(align, t, msgs), t + LAG_S)
-            ack_pub.put(LockstepAck(party="reflex", until=t + LAG_S), stamp=t)
+        with one_at_a_time:
+            for t, msgs in order.put(kind, stamp_s(m), payload):
+                emit(judge_tick(align, t, msgs), t + LAG_S)
+                ack = LockstepAck(party="reflex", until=t + LAG_S, sent=sent())
+                ack_pub.put(ack, stamp=t)
 
     node.subscribe(keys.CMD_JOINTS, lambda m: put("command", m, m.header.seq))
     node.subscribe(keys.STATE_JOINTS, lambda m: put("joints", m, (list(m.blocked), m.command_seq)))

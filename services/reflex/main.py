@@ -70,7 +70,7 @@ def main(cfg: ReflexSettings, opts: NodeOptions) -> int:
                 node.log.info("leg %d: %s (%s)", leg, ReflexEvent.Kind.Name(kind), detail)
 
         if cfg.lockstep:
-            order = inputs.lockstep(node, align, emit)
+            order = inputs.lockstep(node, align, emit, sent=lambda: pub.seq)
             node.add_stat("ticks_incomplete", lambda: order.incomplete)
         else:
             inputs.realtime(node, align, emit)

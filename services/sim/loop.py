@@ -64,8 +64,8 @@ class Port(Protocol):
         """A camera frame (from the camera's thread)."""
 
     def wait_acks(self, timeout: float) -> list:
-        """Lockstep parties' acknowledgements (party, stamp, until) received since the last
-        call, after waiting up to `timeout` wall seconds for one."""
+        """Lockstep parties' acknowledgements (party, stamp, until, sent) received since the
+        last call, after waiting up to `timeout` wall seconds for one."""
 
     def stats(self, figures: dict) -> None:
         """The loop's figures, about once a second and at the end."""
@@ -127,7 +127,8 @@ class SimLoop:
     # ------------------------------------------------------------------ outputs
     def publish(self, lockstep: bool) -> None:
         e = self.engine
-        self.port.publish(state.fill(e, self._vec, lockstep, self.rtf))
+        inputs = self.cfg.lockstep_inputs + self.parties.sent() if lockstep else 0
+        self.port.publish(state.fill(e, self._vec, lockstep, self.rtf, inputs))
         if self.camera and e.time >= self._next_frame - EPS:
             self._next_frame = e.time + 1.0 / self.cfg.camera_rate
             self.camera.offer(e.d.qpos, e.time, wait=self.cfg.lockstep)
@@ -289,8 +290,8 @@ class SimLoop:
         deadline = time.monotonic() + self.cfg.lockstep_party_timeout
         resend = time.monotonic() + self.cfg.lockstep_resend
         while not port.stopping:
-            for party, stamp, until in port.wait_acks(0.0):
-                parties.take(party, stamp, until)
+            for ack in port.wait_acks(0.0):
+                parties.take(*ack)
             waiting = parties.waiting(t)
             if not waiting:
                 return
@@ -311,5 +312,5 @@ class SimLoop:
                 if self._frame is not None:
                     port.image(*self._frame)
             self._report(now)
-            for party, stamp, until in port.wait_acks(POLL_S):
-                parties.take(party, stamp, until)
+            for ack in port.wait_acks(POLL_S):
+                parties.take(*ack)

@@ -78,7 +78,7 @@ class NodePort:
             return []
         first = self.ack_inbox.get(timeout)
         msgs = ([first] if first is not None else []) + self.ack_inbox.drain()
-        return [(m.party, stamp_s(m), m.until) for m in msgs]
+        return [(m.party, stamp_s(m), m.until, m.sent) for m in msgs]
 
     def image(self, jpeg: bytes, sim_time: float) -> None:
         self.svc.put_image(jpeg, sim_time)
@@ -210,7 +210,7 @@ class SimService:
         self._send(ch.COMMAND + msg.SerializeToString())
 
     def _on_ack(self, msg) -> None:
-        self._send(ch.ACK + ACK.pack(stamp_s(msg), msg.until) + msg.party.encode())
+        self._send(ch.ACK + ACK.pack(stamp_s(msg), msg.until, msg.sent) + msg.party.encode())
 
     def _relay(self) -> int:
         """What the physics process sends, until its END (0) or its death (1)."""

@@ -33,6 +33,13 @@ class SimSettings(PhysicsSettings):
         help="lockstep: wall s to wait for a party's acknowledgement before going on (a "
         "frame's analysis takes seconds on a loaded host; going on loses the repeatability)",
     )
+    lockstep_inputs: int = param(
+        0,
+        min=0,
+        help="lockstep: commands for the gait put before the sim started (`ragno run` "
+        "sends its timeline so): each tick's clock counts them, and the gait steps no tick "
+        "before it has them",
+    )
     physics_process: bool = param(
         True,
         help="run the physics in its own process (off: in this one, sharing its GIL with the I/O)",

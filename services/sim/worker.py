@@ -81,8 +81,8 @@ class PipePort:
         if kind == ch.COMMAND:
             self._commands.append(self._parse(body))
         elif kind == ch.ACK:
-            stamp, until = ACK.unpack_from(body)
-            self._acks.append((body[ACK.size :].decode(errors="replace"), stamp, until))
+            stamp, until, sent = ACK.unpack_from(body)
+            self._acks.append((body[ACK.size :].decode(errors="replace"), stamp, until, sent))
         elif kind == ch.PARAMS:
             if self.on_params is not None:
                 self.on_params(json.loads(body))
