@@ -50,12 +50,24 @@ def short_file(tmp_path_factory) -> Path:
     return p
 
 
+BUSY_LOOPS = 2  # one per core of the 2-core machines: the second run shares its CPU
+
+
 @pytest.mark.slow
-def test_short_lockstep_run_is_deterministic(short_file, tmp_path):
+def test_a_lockstep_run_under_load_repeats_a_quiet_one_to_the_bit(short_file, tmp_path):
+    """The same run twice, the second beside busy processes that take the cores from the
+    stack's: lockstep makes nothing depend on when a message arrives (docs/lockstep.md), so
+    the figures are the same to the bit, and no wait ran out."""
     runs, logs = [], []
     for k in range(2):
         logs.append(tmp_path / f"run{k}.log")
-        r = _run(str(short_file), "--lockstep", "--json", "--log", str(logs[-1]))
+        busy = [_busy_loop() for _ in range(BUSY_LOOPS if k else 0)]
+        try:
+            r = _run(str(short_file), "--lockstep", "--json", "--log", str(logs[-1]))
+        finally:
+            for p in busy:
+                p.kill()
+                p.wait()
         assert r.returncode == 0, r.stderr[-3000:]
         runs.append(json.loads(r.stdout))
     m = runs[0]
@@ -66,20 +78,20 @@ def test_short_lockstep_run_is_deterministic(short_file, tmp_path):
     assert abs(m["final_pose"]["y"]) < 0.05 * m["distance_m"]  # drift under 5 %
     assert m["max_tilt_deg"] < 5 and m["rtf"] > 0
     assert m["supply_current_a"] > 1.0
-    # Lockstep: the same run twice, whatever the machine did meanwhile. Not yet to the
-    # bit: runs on a loaded machine can differ by a fraction of a millimetre and a degree
-    # of heading (docs/timing.md, "Known limits"). No tick may time out.
     trouble = [_lockstep_trouble(p) for p in logs]
-    b = runs[1]
-    assert abs(b["distance_m"] - m["distance_m"]) < 0.005, trouble
-    assert abs(b["final_pose"]["x"] - m["final_pose"]["x"]) < 0.005, trouble
-    assert abs(b["final_pose"]["yaw_deg"] - m["final_pose"]["yaw_deg"]) < 1.0, trouble
+    quiet, loaded = ({k: v for k, v in x.items() if k != "rtf"} for x in runs)
+    assert loaded == quiet, trouble
     for log in logs:
         text = log.read_text()
         assert " 0 lockstep timeouts" in text and "did not arrive" not in text, trouble
+        assert "answering on older state" not in text, trouble
         # lockstep links the services directly (peers), not through the router
         assert "gait up: robot=" in text and "sim up: robot=" in text
         assert " mode=client " not in text and text.count(" mode=peer ") >= 2, text[-2000:]
+
+
+def _busy_loop() -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"])
 
 
 def _lockstep_trouble(log: Path) -> list[str]:
