@@ -216,7 +216,7 @@ def _print_speed(out: dict, as_json: bool) -> int:
         )
     k = sp["kernels"]
     print(
-        f"compiled kernels: {'on' if k['enabled'] else 'off (RAGNO_KERNELS=1, numba)'}, "
+        f"compiled kernels: {'on' if k['enabled'] else 'off (numba missing, or RAGNO_KERNELS=0)'}, "
         f"first call {k['first_call_s']} s"
     )
     for g, r in sp["limiter"].items():

@@ -192,7 +192,7 @@ def experiment_speed(sc, with_stack: bool = True) -> dict:
     from ragno.robot import kernels
 
     out = {"scenario": sc.name, "load_1min_before": load_1min()}
-    # as the gait service has them (RAGNO_KERNELS=1)
+    # as the lockstep gait service has them (numba installed, RAGNO_KERNELS not 0)
     out["kernels_first_call_s"] = kernels.first_call_s() if kernels.ENABLED else {}
     out["bare_mj_step_rtf"] = round(bare_rtf(sc), 1)
     out["in_process"] = in_process(sc)

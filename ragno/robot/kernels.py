@@ -4,12 +4,13 @@ numba is an optional extra (`pip install 'ragno[fast]'`; `AVAILABLE`: it is inst
 The kernels do the very IEEE operations of the reference in the same order (no fastmath,
 so no reassociation or fused multiply-add), so a run gives the same bits with or without
 them; tests/test_kernels.py checks that on random inputs. A process uses them once it has
-loaded them (`first_call_s`; `warm_up` on a thread). The lockstep gait service does that
-only with `RAGNO_KERNELS=1` (`ENABLED`): loading them costs a process ~0.8 s of CPU (most
-of it importing numba) against ~0.3 ms saved a tick, a loss for runs shorter than about
-a minute of sim time (docs/timing.md). The first load after a checkout (numba keys its
-cache, next to this file, on the file's time stamp) compiles them: seconds on a quiet
-host, a minute at load 60.
+loaded them (`first_call_s`; `warm_up` on a thread). The lockstep gait service loads them
+on a thread as it starts (`ENABLED`: numba installed, `RAGNO_KERNELS` not `0`), so the
+~0.8 s of CPU of loading (most of it importing numba) overlaps the rest of the stack's
+start; they save ~1 ms of the gait's ~5 ms a tick (docs/timing.md). The first load after
+a checkout (numba keys its cache, next to this file, on the file's time stamp) compiles
+them: seconds on a quiet host, a minute at load 60; the ticks take the numpy paths until
+then.
 
 Kernels:
 - `leg_ik`: `ragno.robot.kinematics._ik` of the six legs (both hip-yaw branches, the reason
@@ -29,7 +30,7 @@ import time
 import numpy as np
 
 AVAILABLE = importlib.util.find_spec("numba") is not None
-ENABLED = AVAILABLE and os.environ.get("RAGNO_KERNELS", "").lower() in ("1", "true", "yes")
+ENABLED = AVAILABLE and os.environ.get("RAGNO_KERNELS", "").lower() not in ("0", "false", "no")
 # Set once `first_call_s` has compiled or loaded every kernel: callers use them from then
 # on. A process that never asks (a planner, a test of something else) never imports numba
 # (~0.8 s of CPU); until then, and without numba, callers take their numpy paths, which

@@ -62,14 +62,7 @@ class GaitService:
         }
         for name, fn in stats.items():
             node.add_stat(name, fn)
-        if cfg.lockstep and kernels.ENABLED:
-            # the compiled kernels (the same bits as the numpy paths) before the first
-            # tick, once subscribed (commands sent meanwhile wait in their rings). Not in
-            # real time: loading them (~0.8 s of CPU, on a thread or not) while the
-            # robot's state comes in costs a real-time gait its ticks.
-            took = kernels.first_call_s()
-            if took:
-                log.info("compiled kernels ready (first calls, s): %s", took)
+        self._kernels = cfg.lockstep and kernels.ENABLED
 
     def new_time_base(self, old: float, t: float) -> None:
         """The robot's clock restarted: a fresh engine (it starts from the measured joints
@@ -94,4 +87,10 @@ class GaitService:
         return out
 
     def run(self) -> None:
+        if self._kernels:
+            # The compiled kernels (the same bits as the numpy paths) load on a thread
+            # while the rest of the stack starts; the ticks take the numpy paths until
+            # then. Not in real time: loading them (~0.8 s of CPU, on a thread or not)
+            # while the robot's state comes in costs a real-time gait its ticks.
+            kernels.warm_up(lambda took: log.info("compiled kernels ready (s): %s", took))
         self.clock.run(self.step, self.out.resend, self.engine.s.rate_hz)
