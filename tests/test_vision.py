@@ -5,12 +5,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from conftest import wait_until
 from ragno.services.vision.detect import DetectParams, detect
 from ragno.services.vision.frames import camera_model
 
 from ragno.cli.params import alive
 from ragno.msgs import keys
+from ragno.robot.geometry import ROBOT
 from ragno.runtime import codec
 
 
@@ -226,3 +228,70 @@ def test_a_turned_box_and_a_narrow_far_one_at_their_distance():
         assert len(found) == 1, (box, found)
         err = (found[0].distance - truth) / truth
         assert abs(err) < 0.05, (box, f"{100 * err:+.1f} %")
+
+
+def _slope_frames(angle_deg: float, xs, z: float):
+    """The sim's front camera on a slope (up along +x for a positive angle) through the
+    origin, the body level (as the leveling holds it) at height z above the slope's
+    surface under it, at x in xs."""
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import cv2
+    import mujoco
+
+    from ragno.scenario import parse_scenario
+    from ragno.twin.engine import SimEngine
+
+    terrain = f"{{kind: slope, angle_deg: {abs(angle_deg)}, axis: x}}"
+    yaw = 0.0 if angle_deg >= 0 else math.pi  # walking down: face -x
+    e = SimEngine(parse_scenario(f"name: slope\nterrain: {terrain}\nduration: 10\n"))
+    r = mujoco.Renderer(e.m, height=120, width=160)
+    d = mujoco.MjData(e.m)
+    d.qpos[:] = e.d.qpos
+    slope = math.tan(math.radians(abs(angle_deg)))
+    try:
+        for x in xs:
+            d.qpos[0:3] = x, 0.0, x * slope + z
+            d.qpos[3:7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+            mujoco.mj_kinematics(e.m, d)
+            mujoco.mj_camlight(e.m, d)
+            r.update_scene(d, camera="front")
+            ok, jpg = cv2.imencode(".jpg", r.render()[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 80])
+            yield cv2.imdecode(jpg, cv2.IMREAD_COLOR)
+    finally:
+        r.close()
+
+
+@pytest.mark.parametrize("angle_deg", [10.0, -10.0])
+def test_on_a_slope_with_the_body_level_the_feet_floor_sees_no_obstacle(angle_deg):
+    """Up and down a 10 deg slope with the body leveled, walking on (the floor's tones kept
+    from frame to frame, as the service does): going down, the level-floor model takes the
+    sky above the slope's horizon, which the camera sees 5 deg down at the floor where the
+    model says 15, for obstacles at ~0.6 m; the floor of the stance feet (the slope's
+    plane under the body, tilted against it) sees none, up or down. Up the slope at the
+    origin the sun's shadow map over the model's whole extent speckled the floor (shadow
+    acne, ragno/twin/model.py): an obstacle at 0.74 m there before the map was narrowed."""
+    from ragno.services.vision.detect import FloorMemory, detect_frame
+
+    from ragno.nav.vo import Ground
+
+    a = math.radians(angle_deg)
+    z = ROBOT.body_height
+    ground = Ground(z * math.cos(a), 0.0, a)  # the plane's distance, its tilt to the body
+    p = DetectParams()
+    feet, level = FloorMemory(p.threshold / 2), FloorMemory(p.threshold / 2)
+    xs = np.arange(-0.4, 1.0, 0.1) * math.copysign(1.0, angle_deg)
+    found_level = 0
+    for x, img in zip(xs, _slope_frames(angle_deg, xs, z), strict=True):
+        found = detect_frame(img, camera_model(160, 120, ground), p, feet).detections
+        assert found == [], (x, [(o.distance, math.degrees(o.bearing)) for o in found])
+        found_level += len(detect_frame(img, camera_model(160, 120), p, level).detections)
+    if angle_deg < 0:
+        assert found_level >= len(xs) // 2  # the cause, shown
+
+
+def test_the_feet_floor_of_a_standing_robot_is_the_level_model():
+    from ragno.nav.vo import Ground
+
+    assert camera_model(160, 120, Ground(ROBOT.body_height)) == camera_model(160, 120)

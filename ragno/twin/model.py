@@ -126,8 +126,10 @@ def mjcf(
 <size memory="8M"/>
 <statistic extent="1" center="0 0 0.05"/>
 <visual><global offwidth="{max(offscreen[0], 640)}" offheight="{max(offscreen[1], 480)}"/>
-  <!-- near/far are fractions of the extent (1 m): the ground 5 cm ahead must not clip -->
-  <map znear="0.005" zfar="50"/><quality shadowsize="1024"/></visual>
+  <!-- near/far are fractions of the extent (1 m): the ground 5 cm ahead must not clip;
+       the sun's shadow map over half the extent: over all of it a slope's own shadow
+       speckled it (shadow acne, thousands of dark pixels a frame: false obstacles) -->
+  <map znear="0.005" zfar="50" shadowclip="0.5"/><quality shadowsize="1024"/></visual>
 <asset>
 {terrain.assets}
 <material name="body" rgba="0.2 0.25 0.3 1"/>

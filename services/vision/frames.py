@@ -10,22 +10,33 @@ import numpy as np
 from ragno.services.vision.detect import CameraModel, DetectParams, FloorMemory, detect_frame
 
 from ragno.msgs import CompressedImage, Obstacle, Obstacles
+from ragno.nav.vo import Ground
+from ragno.robot import kinematics
 from ragno.robot.geometry import ROBOT
 
 if TYPE_CHECKING:
     from ragno.services.vision.main import VisionSettings
 
 
-def camera_model(width: int, height: int) -> CameraModel:
-    """The front camera of ragno.robot.geometry, at the standing body height."""
+def camera_model(width: int, height: int, ground: Ground | None = None) -> CameraModel:
+    """The front camera of ragno.robot.geometry over the floor: the floor of the stance feet
+    (`ground`: its height under the body and its tilt against the body), or, without one, a
+    level floor at the standing body height. On a slope with the body leveled the floor
+    ahead rises against the camera (10 deg: the camera looks 5 deg down at it, not 15), and
+    a level floor put the sky above the slope's horizon at 0.6-1.5 m: false obstacles.
+    The model has no roll: the floor's roll against the body is left out."""
     cam = ROBOT.camera
+    if ground is None:
+        ground = Ground(ROBOT.body_height)
+    level = kinematics.rpy_matrix(np.array([ground.roll, ground.pitch, 0.0]))
+    pos = level @ np.asarray(cam.position)
     return CameraModel(
         width,
         height,
         cam.fovy_deg,
-        ROBOT.body_height + cam.position[2],
-        cam.rpy[1],
-        cam.position[0],
+        ground.height + float(pos[2]),
+        cam.rpy[1] + ground.pitch,
+        float(pos[0]),
     )
 
 
@@ -61,6 +72,7 @@ class FrameAnalyser:
         self.floor: FloorMemory | None = None
         self.frames = 0
         self.bad_frames = 0
+        self.level_frames = 0  # frames analysed on the level floor (no feet's floor known)
 
     def decode(self, msg: CompressedImage) -> np.ndarray | None:
         """The frame's BGR pixels; None (counted) if it does not decode."""
@@ -70,14 +82,23 @@ class FrameAnalyser:
         return img
 
     def obstacles(
-        self, msg: CompressedImage, params: DetectParams, img: np.ndarray | None = None
+        self,
+        msg: CompressedImage,
+        params: DetectParams,
+        img: np.ndarray | None = None,
+        ground: Ground | None = None,
     ) -> Obstacles | None:
-        """The frame's obstacles, stamped with its time; None if it does not decode."""
+        """The frame's obstacles, stamped with its time; None if it does not decode.
+        `ground`: the floor under the body (the stance feet's); None: a level floor."""
         img = self.decode(msg) if img is None else img
         if img is None:
             return None
         h, w = img.shape[:2]
-        cam = self.models.setdefault((w, h), camera_model(w, h))
+        if ground is None:
+            self.level_frames += 1
+            cam = self.models.setdefault((w, h), camera_model(w, h))
+        else:
+            cam = camera_model(w, h, ground)
         if self.floor is None:
             self.floor = FloorMemory(params.threshold / 2)
         frame = detect_frame(img, cam, params, self.floor)

@@ -38,6 +38,7 @@ def main(cfg: VisionSettings, opts: NodeOptions) -> int:
         analyser = FrameAnalyser()
         node.add_stat("frames", lambda: analyser.frames)
         node.add_stat("bad_frames", lambda: analyser.bad_frames)
+        node.add_stat("level_frames", lambda: analyser.level_frames)
         tracker = _PosePublisher(node) if cfg.pose else None
 
         last: list = [None, None, 0]  # the last frame's stamp, its obstacles, repeats
@@ -57,12 +58,13 @@ def main(cfg: VisionSettings, opts: NodeOptions) -> int:
                     "camera frame %d bytes (%s) does not decode", len(msg.data), msg.format
                 )
                 return
-            out = analyser.obstacles(msg, detect_params(node.params), img)
+            t = msg.timestamp.ToNanoseconds() * 1e-9
+            ground = tracker.poses.ground_before(t) if tracker is not None else None
+            out = analyser.obstacles(msg, detect_params(node.params), img, ground)
             last[:2] = [stamp, out]
             _answer(out)
             if tracker is not None:
                 # The pose waits for the frame's odometry, stamped, so it needs no lockstep.
-                t = msg.timestamp.ToNanoseconds() * 1e-9
                 tracker.put(tracker.poses.frame(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), t))
 
         def _answer(out) -> None:

@@ -25,6 +25,11 @@ MATCH_S = 0.005  # stamps this close are the same tick
 KEEP_TICKS = 100  # robot state kept per key, by stamp (2 s at 50 Hz)
 MAX_ODOM_GAP_S = 0.1  # odometry samples farther apart do not interpolate a frame's
 MAX_WAITING_FRAMES = 5  # frames waiting for their odometry; older ones are dropped
+# The detection's floor is that of the stance feet GROUND_LAG_S before the frame: the state
+# of that tick was published two ticks before the frame (in lockstep, with a gait round
+# trip between), so it is in when the frame comes, whatever the load; the body's attitude
+# changes little in 0.04 s.
+GROUND_LAG_S = 0.04
 
 
 def _key(t: float) -> int:
@@ -85,6 +90,17 @@ class PoseTracker:
         if stance is None or len(stance) != 6:
             return None
         return ground_from_feet(q, stance)
+
+    def ground_before(self, t: float, lag: float = GROUND_LAG_S) -> Ground | None:
+        """The floor of the stance feet at the latest tick stamped up to t - lag (None: no
+        state that old yet)."""
+        with self._lock:
+            last = _key(t - lag)
+            for k in sorted((k for k in self._joints if k <= last), reverse=True)[:5]:
+                g = self._ground_at(k * MATCH_S)
+                if g is not None:
+                    return g
+        return None
 
     # ---------------------------------------------------------------------- frames
     def frame(self, gray: np.ndarray, t: float) -> list[BodyPose]:
