@@ -7,9 +7,8 @@ JSON (all but the machine-dependent `rtf`) is the same before and after. Run
     .venv/bin/python tools/same_behaviour.py compare before.json    # on the new code
 
 `record` runs every scenario twice. A scenario whose two runs differ is not deterministic
-as it stands (a service that reacts on wall time: the planner; the gait taking reflex
-events as they arrive): `compare` names it and the fields that vary, and checks it for
-the fields that held. Every other scenario must match bit for bit; `compare` prints each
+as it stands (a service outside the lockstep contract, docs/lockstep.md): `compare` names
+it and the fields that vary, and checks it for the fields that held. Every other scenario must match bit for bit; `compare` prints each
 difference and exits 1 if there is any.
 """
 
