@@ -153,3 +153,43 @@ def test_body_clearance_sees_the_body_on_an_edge():
     assert body_clearance(over, block) == pytest.approx(0.02)  # its front over the block
     on = np.array([[0.0, 0.6, 0.0, 0.09, 0.0, 0.0, 0.0]])
     assert body_clearance(on, block) < 0.0  # the body inside the block: touching
+
+
+def test_a_lockstep_run_waits_for_its_last_ticks_messages():
+    """The last tick's truth pose (a lower priority than the clock) and the gait's answer
+    to it can come after its clock: the figures wait for them rather than end without."""
+    import threading
+    import time
+
+    from ragno.experiment.metrics import Recorder
+    from ragno.experiment.runner import _wait_last_tick
+    from ragno.msgs import BodyPose, Clock, GaitPhase, JointState
+
+    def stamped(msg, t):
+        msg.header.stamp.FromNanoseconds(int(round(t * 1e9)))
+        return msg
+
+    rec = Recorder()
+    for k in range(3):
+        t = 0.02 * k
+        rec.on_clock(Clock(sim_time=t, tick=k + 1, lockstep=True))
+        rec.on_joints(stamped(JointState(), t))
+        if k < 2:  # the last tick's pose and the gait's answer to it are late
+            rec.on_pose(stamped(BodyPose(x=0.01 * k), t))
+            rec.on_phase(stamped(GaitPhase(), t))
+            rec.on_odometry(stamped(BodyPose(), t))
+    assert not rec.has_tick(0.04) and rec.has_tick(0.02)
+
+    def late():
+        time.sleep(0.3)
+        rec.on_pose(stamped(BodyPose(x=0.02), 0.04))
+        rec.on_phase(stamped(GaitPhase(), 0.04))
+        rec.on_odometry(stamped(BodyPose(), 0.04))
+
+    th = threading.Thread(target=late)
+    t0 = time.monotonic()
+    th.start()
+    _wait_last_tick(rec, 5.0)
+    th.join()
+    assert rec.has_tick(0.04) and 0.25 < time.monotonic() - t0 < 4.0
+    assert max(p[0] for p in rec.poses) == pytest.approx(0.04)

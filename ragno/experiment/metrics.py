@@ -96,6 +96,19 @@ class Recorder:
             self.odometry = max(kept) if kept else None
             self.fused_track = [o for o in self.fused_track if o[0] <= end]
 
+    def has_tick(self, t: float) -> bool:
+        """The tick of sim time t is in: its truth pose and joint state, and the gait's
+        phase and odometry answering it (the truth pose has a lower priority than the
+        clock, the gait answers after it: both can come after the clock of the tick)."""
+        with self.lock:
+            stamps = (
+                max((p[0] for p in self.poses), default=-math.inf),
+                self._joints_stamp if self._joints_stamp is not None else -math.inf,
+                max((m[0] for m in self.margins), default=-math.inf),
+                self.odometry[0] if self.odometry is not None else -math.inf,
+            )
+        return all(s >= t - 1e-6 for s in stamps)
+
     def goal_reached_at(self, goal) -> float | None:
         """Sim time the truth pose first came within GOAL_TOLERANCE of `goal` (None: not yet)."""
         if goal is None:

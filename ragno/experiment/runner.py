@@ -46,6 +46,7 @@ DECLARATIONS_S = 0.3  # for the router to propagate our declarations before the 
 MATCHING_WAIT_S = 30.0  # lockstep: the longest wait for a command's subscriber to be known
 CLOCK_POLL_S = 0.2  # longest wait for a sim clock before checking the sim and the deadline
 LAST_MESSAGES_S = 0.1  # after the end, for the last messages in flight
+LAST_TICK_WAIT_S = 10.0  # lockstep: the longest wait for the last tick's messages
 RUN_ROLE = "run"  # the certificate `ragno run` presents in secure mode (docs/security.md)
 # The vision profile's camera: 160 x 120 sees a box to a few cm at 1.5 m and costs a
 # quarter of the default 320 x 240 to render, JPEG-encode and analyse (2-core hosts).
@@ -392,6 +393,8 @@ def run_scenario(
                         f"the run did not finish within {timeout:.0f} s "
                         f"(sim time {rec.sim_time:.2f} of {sc.duration:g})"
                     )
+                if lockstep:
+                    _wait_last_tick(rec, LAST_TICK_WAIT_S)
                 time.sleep(LAST_MESSAGES_S)
             for s in subs:
                 s.undeclare()
@@ -399,6 +402,14 @@ def run_scenario(
             session.close()
     _until_linger(rec, sc)
     return metrics(rec, sc)
+
+
+def _wait_last_tick(rec: Recorder, timeout: float) -> None:
+    """Until the last tick's messages are in (`Recorder.has_tick`), at most `timeout` wall
+    seconds: a lockstep run's figures must not depend on how soon they came."""
+    deadline = time.monotonic() + timeout
+    while not rec.has_tick(rec.sim_time) and time.monotonic() < deadline:
+        time.sleep(0.01)
 
 
 def _until_linger(rec: Recorder, sc: Scenario) -> None:
