@@ -8,8 +8,8 @@ JSON (all but the machine-dependent `rtf`) is the same before and after. Run
 
 `record` runs every scenario twice. A scenario whose two runs differ is not deterministic
 as it stands (a service outside the lockstep contract, docs/lockstep.md): `compare` names
-it and the fields that vary, and checks it for the fields that held. Every other scenario must match bit for bit; `compare` prints each
-difference and exits 1 if there is any.
+it and the fields that vary, and checks it for the fields that held. Every other scenario
+must match bit for bit; `compare` prints each difference and exits 1 if there is any.
 """
 
 from __future__ import annotations
