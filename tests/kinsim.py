@@ -20,8 +20,11 @@ import numpy as np
 
 from ragno.gait.engine import GaitEngine, Tick
 from ragno.gait.settings import GaitSettings
+from ragno.gait.tick import Sensors
 from ragno.gait.trajectory import body_motion
 from ragno.robot import kinematics, stability
+
+SWITCH_TOL = 0.001  # m: a foot this close above the ground closes its switch
 
 
 @dataclass
@@ -50,10 +53,15 @@ def _apply(eng: GaitEngine, cmd: dict) -> None:
 
 
 class KinematicWalk:
-    """Step an engine on the perfect robot; `copy()` forks a walk (e.g. at a switch)."""
+    """Step an engine on the perfect robot; `copy()` forks a walk (e.g. at a switch).
 
-    def __init__(self, settings: GaitSettings | None = None, dt: float = 0.02):
+    `ground(x, y)`: the ground's height (m, world) under a point; given, the robot has foot
+    switches, closed when a foot is on or below it (the body still moves exactly).
+    """
+
+    def __init__(self, settings: GaitSettings | None = None, dt: float = 0.02, ground=None):
         self.eng = GaitEngine(settings or GaitSettings())
+        self.ground = ground
         self.eng.reset()
         self.dt = dt
         self.k = 0
@@ -71,7 +79,7 @@ class KinematicWalk:
         if cmd:
             _apply(self.eng, cmd)
         t = self.k * self.dt
-        tick = self.eng.step(t)
+        tick = self.eng.step(t, self._sensors())
         # the body moved by the twist the engine carried the stance feet with this tick
         x, y, yaw = self.pose
         c, s = math.cos(yaw), math.sin(yaw)
@@ -87,6 +95,13 @@ class KinematicWalk:
         self.rows.append((t, tick, world, self.pose.copy()))
         self.k += 1
         return tick
+
+    def _sensors(self) -> Sensors | None:
+        if self.ground is None or not self.rows:
+            return None
+        world = self.rows[-1][2]
+        below = [world[i, 2] - self.ground(world[i, 0], world[i, 1]) for i in range(6)]
+        return Sensors(contacts=np.array(below) <= SWITCH_TOL)
 
     def run(self, until: float, timeline=()) -> KinematicWalk:
         events = sorted(timeline, key=lambda e: e[0])

@@ -28,6 +28,7 @@ from ragno.gait.climbing import BUMP_FROM, OVER_REMAINING, ClimbingMixin
 from ragno.gait.foothold import Footholds, StepOver
 from ragno.gait.footing import ground_feet, max_lift, stance_at
 from ragno.gait.heading import HeadingHold, LegYawRate
+from ragno.gait.holes import HolesMixin, Probe
 from ragno.gait.patterns import N_LEGS, GaitPattern, pattern
 from ragno.gait.posture import HeightRamp, Leveler
 from ragno.gait.readings import SwitchReadings
@@ -89,7 +90,7 @@ def _moving(v: np.ndarray) -> bool:
     return bool(np.any(np.abs(v) > MOVING))
 
 
-class GaitEngine(ClimbingMixin):
+class GaitEngine(ClimbingMixin, HolesMixin):
     """Tripod, ripple and wave in any direction, switched online; see the module doc.
     Climbing (edges, steps, feeling for ground): `ragno.gait.climbing`."""
 
@@ -469,6 +470,8 @@ class GaitEngine(ClimbingMixin):
             events += self._liftoffs(t, still, home, com_l, rot_lb, resting)
             if self.recovering:
                 events += self._replace_feet(t, settled, com_l, rot_lb, resting)
+            if not self.s.climb:
+                events += self._probe_holes(t)
 
         for i in np.flatnonzero(self.sched.swing):  # 5.
             self._swing(i, self.sched.progress(i, t), aep, dt, dz_ground)
@@ -600,6 +603,9 @@ class GaitEngine(ClimbingMixin):
                 if self._obstructed(i, landing=False):
                     events += self._bump(i, t)  # something stops the leg on its way
         for i in np.flatnonzero(sched.swing & hit):
+            if isinstance(self.over.get(i), Probe):
+                events += self._probe_contact(i, t)
+                continue
             if i in self.over:
                 events += self._over_contact(i, t, sn, blocked, bool(new_hit[i]))
                 continue
@@ -712,6 +718,7 @@ class GaitEngine(ClimbingMixin):
         speed scale while it is in the air."""
         self.base[i] = self.feet[i]
         self.lift_from[i] = self.feet[i]
+        self.terrain.void[i] = False
         if self._uneven:
             self.holds.add(self.feet[i, :2], self.feet[i, 2] - self.ground_z())
         self.u_prev[i] = 0.0
@@ -767,6 +774,9 @@ class GaitEngine(ClimbingMixin):
     def _swing(self, i: int, u: float, aep: np.ndarray, dt: float, dz_ground: float) -> None:
         """Move swing foot i to progress u: blend its ground point towards the target,
         add the lift (a leg stepping over an edge: `_step_over`)."""
+        if isinstance(self.over.get(i), Probe):
+            self._probe_step(i, dt)
+            return
         if i in self.over:
             self._step_over(i, dt)
             return

@@ -36,12 +36,14 @@ class Terrain:
         self.dz = np.zeros(N_LEGS)
         self.searching = np.zeros(N_LEGS, dtype=bool)
         self.exhausted = np.zeros(N_LEGS, dtype=bool)  # searched SEARCH_MAX, no ground
+        self.void = np.zeros(N_LEGS, dtype=bool)  # in stance over no ground (`ragno.gait.holes`)
         self._search0 = np.zeros(N_LEGS)
         self.plane = np.zeros(3)  # (a, b, c) of the last fit
 
     def set_offsets(self, dz) -> None:
         self.dz = np.array(dz, dtype=float)
         self.searching[:] = False
+        self.void[:] = False
 
     def landed(self, i: int, dz: float, early: bool, contact: bool | None) -> None:
         """Leg i touched down with offset dz; without contact it feels down."""
@@ -96,9 +98,12 @@ class Terrain:
                     self.exhausted[i] = True
         else:
             self.searching[:] = False
-        if stance.sum() < 3:
+        # a foot that found no ground bears nothing: not the support (one still feeling
+        # for it is, as on flat ground a touchdown is often read a tick before its contact)
+        support = stance & ~self.exhausted & ~self.void
+        if support.sum() < 3:
             return 0.0, 0.0, 0.0
-        a, b, c = self.fit(feet, stance)
+        a, b, c = self.fit(feet, support)
         da = -float(np.clip(a, -DZ_RATE * dt, DZ_RATE * dt))
         if tilt_goal is not None:
             k = min(1.0, gain * dt)
