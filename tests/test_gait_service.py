@@ -247,3 +247,25 @@ def test_gait_command_switches_and_rejects(start_service, zsession, robot_name, 
     finally:
         stop.set()
         feeder.join()
+
+
+def test_a_clamp_that_moves_between_legs_is_logged_once_per_period(caplog):
+    from types import SimpleNamespace
+
+    from ragno.services.gait.outputs import CLAMP_LOG_PERIOD, TickLog, clamp_kind
+
+    stride = "stride: leg {} would travel 0.105 m > stride 0.090 m"
+    assert clamp_kind(stride.format("lf")) == clamp_kind(stride.format("lr"))
+    assert clamp_kind(stride.format("lf")) != clamp_kind("reach: leg lf cannot reach (1, 2, 3) m")
+    engine = SimpleNamespace(limit=SimpleNamespace(twist=(0.03, 0.0, 0.0)), name="wave")
+    log = TickLog(engine)
+    ticks = [(0.02 * k, stride.format("lf" if k % 2 else "lr")) for k in range(300)]
+    ticks.append((6.02, "reach: leg rr cannot reach (-0.23, -0.11, -0.05) m (beyond reach)"))
+    with caplog.at_level("WARNING"):
+        for t, reason in ticks:
+            out = SimpleNamespace(events=[], mode="walking", gait=engine, clamp_reason=reason)
+            log.tick(out, t)
+    lines = [r.getMessage() for r in caplog.records if "clamped" in r.getMessage()]
+    # the alternating stride clamp at 0 s and again once the period is over; the new kind
+    assert len(lines) == 2 + 1 and CLAMP_LOG_PERIOD < 6.0, lines
+    assert "reach: leg rr" in lines[-1]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 from collections.abc import Callable
 
 import numpy as np
@@ -102,9 +103,18 @@ class Outputs:
         )
 
 
+def clamp_kind(reason: str) -> str:
+    """A clamp reason without its legs and figures: a walk limited by one leg then its
+    neighbour (lf, lr, lf...) or by a figure that creeps is the same clamp, logged once."""
+    return _LEG_OR_FIGURE.sub("#", reason)
+
+
+_LEG_OR_FIGURE = re.compile(r"\b(?:lf|lm|lr|rf|rm|rr)\b|[-+]?\d+(?:\.\d+)?")
+
+
 class TickLog:
-    """The tick's log lines: engine events, mode changes, and a clamp when it changes (and
-    every CLAMP_LOG_PERIOD while it lasts)."""
+    """The tick's log lines: engine events, mode changes, and a clamp when its kind
+    changes (`clamp_kind`; and every CLAMP_LOG_PERIOD while it lasts)."""
 
     def __init__(self, engine: GaitEngine):
         self.engine = engine
@@ -118,13 +128,14 @@ class TickLog:
             log.info("t=%.2f: %s (%s)", t, out.mode, out.gait.name)
             self._last_mode = out.mode
         reason, when = self._clamp_logged
-        if out.clamp_reason and (out.clamp_reason != reason or t - when > CLAMP_LOG_PERIOD):
+        kind = clamp_kind(out.clamp_reason)
+        if out.clamp_reason and (kind != reason or t - when > CLAMP_LOG_PERIOD):
             lim = self.engine.limit
             log.warning(
                 "command clamped to %s: %s",
                 np.round(lim.twist, 3).tolist() if lim else "-",
                 out.clamp_reason,
             )
-            self._clamp_logged = (out.clamp_reason, t)
+            self._clamp_logged = (kind, t)
         elif not out.clamp_reason and reason:
             self._clamp_logged = ("", -math.inf)
