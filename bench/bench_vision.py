@@ -10,8 +10,9 @@ a detection elsewhere is a false positive. Goal: distance error <= 5 %.
 
 False positives: walks on empty ground on the stack (vision profile, recorder), any
 obstacle in vision/obstacles is false; counted per minute of sim time: a 2-minute walk
-with turns on flat ground (goal: none), a 10 deg slope walked up with the body leveling,
-and mildly rough ground. Lockstep by default; --realtime paces the sim (report the load).
+with turns on flat ground (goal: none), a 10 deg slope walked up and one walked down with
+the body leveling, the slope walked with turns (up, across, down), mildly rough ground.
+Lockstep by default; --realtime paces the sim (report the load).
 
     ragno bench vision [--json] [--realtime] [--walk-s 120] [--no-walks]
 """
@@ -177,6 +178,12 @@ WALKS = {
     # name: (terrain, gait section, timeline builder)
     "flat_turns": ("{kind: flat}", "{type: tripod}"),
     "slope_leveling": ("{kind: slope, angle_deg: 10, axis: x}", "{type: tripod, leveling: true}"),
+    "slope_down_leveling": (
+        "{kind: slope, angle_deg: -10, axis: x}",
+        "{type: tripod, leveling: true}",
+    ),
+    # straight 4 s, a turn of 3 s, ...: up, across and down the slope in turn
+    "slope_turns": ("{kind: slope, angle_deg: 10, axis: x}", "{type: tripod, leveling: true}"),
     "rough": (
         "{kind: rough, amplitude: 0.015, seed: 5, scale: 0.1, extent: 10.0, clear_radius: 0.25}",
         "{type: tripod}",
@@ -188,13 +195,14 @@ def _walk_text(name: str, seconds: float) -> str:
     terrain, gait = WALKS[name]
     lines, t, k = [], 0.5, 0
     while t < seconds - 0.5:
-        if name == "slope_leveling":  # up the slope, straight: it is the leveling that moves
+        if name in ("slope_leveling", "slope_down_leveling"):  # straight up (down) the slope
             lines.append(f"  - {{t: {t:.2f}, velocity: {{vx: 0.10, wz: 0.0}}}}")
             break
         # straight 4 s, then a turn in place of 3 s, alternately left and right
         lines.append(f"  - {{t: {t:.2f}, velocity: {{vx: 0.15, wz: 0.0}}}}")
         if t + 4 < seconds:  # a walk's end may cut the turn (events after it are refused)
-            wz = 0.6 if k % 2 else -0.6
+            # on the slope always left: up, across, down, across, ... (~103 deg a turn)
+            wz = 0.6 if k % 2 or name == "slope_turns" else -0.6
             lines.append(f"  - {{t: {t + 4:.2f}, velocity: {{vx: 0.0, wz: {wz}}}}}")
         t, k = t + 7.0, k + 1
     return (
