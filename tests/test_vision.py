@@ -230,10 +230,10 @@ def test_a_turned_box_and_a_narrow_far_one_at_their_distance():
         assert abs(err) < 0.05, (box, f"{100 * err:+.1f} %")
 
 
-def _slope_frames(angle_deg: float, xs, z: float):
+def _slope_frames(angle_deg: float, xs, z: float, yaw: float | None = None):
     """The sim's front camera on a slope (up along +x for a positive angle) through the
     origin, the body level (as the leveling holds it) at height z above the slope's
-    surface under it, at x in xs."""
+    surface under it, at x in xs (facing up or down the slope, or `yaw`: y = x then)."""
     import os
 
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -244,7 +244,9 @@ def _slope_frames(angle_deg: float, xs, z: float):
     from ragno.twin.engine import SimEngine
 
     terrain = f"{{kind: slope, angle_deg: {abs(angle_deg)}, axis: x}}"
-    yaw = 0.0 if angle_deg >= 0 else math.pi  # walking down: face -x
+    across = yaw is not None
+    if yaw is None:
+        yaw = 0.0 if angle_deg >= 0 else math.pi  # walking down: face -x
     e = SimEngine(parse_scenario(f"name: slope\nterrain: {terrain}\nduration: 10\n"))
     r = mujoco.Renderer(e.m, height=120, width=160)
     d = mujoco.MjData(e.m)
@@ -252,7 +254,8 @@ def _slope_frames(angle_deg: float, xs, z: float):
     slope = math.tan(math.radians(abs(angle_deg)))
     try:
         for x in xs:
-            d.qpos[0:3] = x, 0.0, x * slope + z
+            px, py = (0.3, x) if across else (x, 0.0)
+            d.qpos[0:3] = px, py, px * slope + z
             d.qpos[3:7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
             mujoco.mj_kinematics(e.m, d)
             mujoco.mj_camlight(e.m, d)
@@ -295,3 +298,36 @@ def test_the_feet_floor_of_a_standing_robot_is_the_level_model():
     from ragno.nav.vo import Ground
 
     assert camera_model(160, 120, Ground(ROBOT.body_height)) == camera_model(160, 120)
+
+
+@pytest.mark.parametrize("yaw_deg", [90.0, -90.0])
+def test_across_a_slope_the_frame_turned_level_sees_no_obstacle(yaw_deg):
+    """Facing across a 10 deg slope, the body leveled: the floor rolls 10 deg against the
+    camera. The frame turned by that roll (frames.level_roll) shows no obstacle; unturned,
+    the low side's sky and far floor fall at floor distances (obstacles in most frames)."""
+    from ragno.services.vision.detect import FloorMemory, detect_frame
+    from ragno.services.vision.frames import level_roll
+
+    from ragno.nav.vo import Ground
+
+    a, yaw = math.radians(10.0), math.radians(yaw_deg)
+    # the slope's normal (rising along +x) in the body frame of a body turned by yaw
+    normal = np.array([-math.sin(a) * math.cos(yaw), math.sin(a) * math.sin(yaw), math.cos(a)])
+    ground = Ground(
+        ROBOT.body_height * math.cos(a),
+        math.atan2(normal[1], normal[2]),
+        math.asin(-normal[0]),
+    )
+    assert abs(math.degrees(ground.roll)) == pytest.approx(10.0, abs=1e-6)
+    p, cam = DetectParams(), camera_model(160, 120, ground)
+    turned, unturned = FloorMemory(p.threshold / 2), FloorMemory(p.threshold / 2)
+    ys = np.arange(-0.5, 0.9, 0.1) * math.copysign(1.0, yaw_deg)
+    found_unturned = 0
+    frames = _slope_frames(10.0, ys, ROBOT.body_height, yaw)
+    for k, (y, img) in enumerate(zip(ys, frames, strict=True)):
+        found = detect_frame(level_roll(img, ground), cam, p, turned).detections
+        found_unturned += len(detect_frame(img, cam, p, unturned).detections)
+        if k < 2:
+            continue  # the floor memory's cold start: the first strip shows one tone only
+        assert found == [], (y, [(o.distance, math.degrees(o.bearing)) for o in found])
+    assert found_unturned >= len(ys) // 2

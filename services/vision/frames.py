@@ -24,7 +24,8 @@ def camera_model(width: int, height: int, ground: Ground | None = None) -> Camer
     level floor at the standing body height. On a slope with the body leveled the floor
     ahead rises against the camera (10 deg: the camera looks 5 deg down at it, not 15), and
     a level floor put the sky above the slope's horizon at 0.6-1.5 m: false obstacles.
-    The model has no roll: the floor's roll against the body is left out."""
+    The model has no roll: a frame whose floor rolls against the body is turned level
+    first (`level_roll`)."""
     cam = ROBOT.camera
     if ground is None:
         ground = Ground(ROBOT.body_height)
@@ -38,6 +39,24 @@ def camera_model(width: int, height: int, ground: Ground | None = None) -> Camer
         cam.rpy[1] + ground.pitch,
         float(pos[0]),
     )
+
+
+ROLL_MIN_RAD = math.radians(0.5)  # less roll than this moves a corner pixel by < 1 px
+
+
+def level_roll(img: np.ndarray, ground: Ground | None) -> np.ndarray:
+    """The frame turned about the optical axis by the floor's roll against the body, so that
+    the floor's horizon is level (the camera model has no roll); img itself if the roll is
+    below ROLL_MIN_RAD. Across a 10 deg slope with the body leveled the unturned frame put
+    the low side's sky at the model's floor distances. The corners are the border's pixels
+    repeated (floor below, sky above). The turn is about the optical axis, the floor's roll
+    about the body's x: the camera's 15 deg pitch makes them differ by 3 %, left out."""
+    if ground is None or abs(ground.roll) < ROLL_MIN_RAD:
+        return img
+    h, w = img.shape[:2]
+    turn = cv2.getRotationMatrix2D((w / 2 - 0.5, h / 2 - 0.5), -math.degrees(ground.roll), 1.0)
+    flags, border = cv2.INTER_LINEAR, cv2.BORDER_REPLICATE
+    return cv2.warpAffine(img, turn, (w, h), flags=flags, borderMode=border)
 
 
 def detect_params(cfg: VisionSettings) -> DetectParams:
@@ -99,6 +118,7 @@ class FrameAnalyser:
             cam = self.models.setdefault((w, h), camera_model(w, h))
         else:
             cam = camera_model(w, h, ground)
+            img = level_roll(img, ground)
         if self.floor is None:
             self.floor = FloorMemory(params.threshold / 2)
         frame = detect_frame(img, cam, params, self.floor)
