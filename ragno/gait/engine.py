@@ -473,7 +473,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
             if self.recovering:
                 events += self._replace_feet(t, settled, com_l, rot_lb, resting)
             if not self.s.climb:
-                events += self._probe_holes(t)
+                events += self._probe_holes(t, com_l, rot_lb)
 
         for i in np.flatnonzero(self.sched.swing):  # 5.
             self._swing(i, self.sched.progress(i, t), aep, dt, dz_ground)

@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from ragno.gait import guard
 from ragno.gait.foothold import StepOver
 from ragno.gait.terrain import SEARCH_MAX
 from ragno.robot.geometry import LEG_NAMES
@@ -50,13 +51,19 @@ class Probe(StepOver):
 class HolesMixin:
     """Methods of GaitEngine; see the module doc."""
 
-    def _probe_holes(self, t: float) -> list[str]:
-        """Stance legs whose search found no ground start probing (one leg at a time)."""
+    def _probe_holes(self, t: float, com_l, rot_lb) -> list[str]:
+        """Stance legs whose search found no ground start probing (one leg at a time),
+        each once the other legs on the ground hold the body by the lift margin without
+        it (until then it hangs, out of the support plane, and waits)."""
         events = []
         for i in np.flatnonzero(self.terrain.exhausted & ~self.sched.swing):
-            self.terrain.exhausted[i] = False
             if self.over or self.terrain.void[i]:
+                self.terrain.exhausted[i] = False
                 continue
+            others = ~self.sched.swing & (np.arange(len(self.feet)) != i)
+            if guard.margin(self.feet, others, com_l, rot_lb) < self.s.lift_margin:
+                continue
+            self.terrain.exhausted[i] = False
             here = self._dz_point(self.feet[i])
             d = self.lift_from[i, :2] - here[:2]
             n = math.hypot(*d)
