@@ -165,7 +165,7 @@ def test_the_planner_finds_a_whole_climb(height, edge_x):
 
 
 @pytest.mark.slow
-def test_the_rear_legs_reach_over_a_010_step_but_not_a_011_one():
+def test_the_rear_legs_reach_over_a_009_step_but_not_a_010_one():
     """The limit the geometry sets (docs/kinematics.md, "Why the rear legs splay 80 deg"):
     a rear foot crosses the edge in one swing, far out from its hip and ahead of it, while
     the body's rear end is still behind the edge (once the body is over the top the rear
@@ -188,8 +188,8 @@ def test_the_rear_legs_reach_over_a_010_step_but_not_a_011_one():
         return n
 
     for leg in (2, 5):  # lr, rr
-        assert crossings(0.08, leg) > 0 and crossings(0.10, leg) > 0
-    assert crossings(0.11, 5) == 0
+        assert crossings(0.08, leg) > 0 and crossings(0.09, leg) > 0
+    assert crossings(0.10, 5) == 0
 
 
 # ---------------------------------------------------------------- on the stack
