@@ -5,8 +5,7 @@
 Each case is a scenario of scenarios/ run on the real stack (`ragno run`'s runner:
 the sim, the gait and the reflex as processes over Zenoh), in lockstep by default or in
 real time (`--realtime`). Printed for each: passed or not, the sim time, mean speed,
-minimum stability margin, minimum body clearance, maximum tilt, gait changes, the final x
-and the machine's load when it ended. A case passes
+minimum stability margin, maximum tilt, gait changes and the final x. A case passes
 when the robot did not fall, its margin stayed positive, its body never touched the
 ground under it (when the run measures it) and it got at least to the case's `x`. The
 auto course also runs with its gait replaced by tripod and by wave, for comparison.
@@ -18,7 +17,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import sys
 import tempfile
 import time
@@ -115,7 +113,6 @@ def run_case(name: str, stem: str, x_min: float, gait: str | None, realtime: boo
         "time_s": m["duration_s"],
         "mean_speed_mps": m["mean_speed_mps"],
         "min_margin_m": m["min_stability_margin_m"],
-        "min_clearance_m": m.get("min_body_clearance_m"),
         "max_tilt_deg": m["max_tilt_deg"],
         "gait_changes": m["gait_switches"],
         "final_gait": m.get("final_gait"),
@@ -123,8 +120,6 @@ def run_case(name: str, stem: str, x_min: float, gait: str | None, realtime: boo
         "final_yaw_deg": m["final_pose"]["yaw_deg"],
         "fell": m["fell"],
         "rtf": m.get("rtf"),
-        # the machine's 1-minute load at the end (real-time figures depend on it)
-        "load": round(os.getloadavg()[0], 1),
     }
 
 
@@ -132,19 +127,16 @@ def _table(rows: list[dict], mode: str) -> str:
     out = [
         f"terrain cases ({mode})",
         f"  {'case':28} {'result':7} {'time s':>6} {'speed m/s':>9} {'margin mm':>9} "
-        f"{'clear mm':>8} {'tilt deg':>8} {'changes':>7} {'x m':>5} {'load':>5}",
+        f"{'tilt deg':>8} {'changes':>7} {'x m':>5}",
     ]
     for r in rows:
         if "skipped" in r:
             out.append(f"  {r['case']:28} skipped ({r['skipped']})")
             continue
-        clear = r["min_clearance_m"]
-        clear = "-" if clear is None else f"{1000 * clear:.1f}"
         out.append(
             f"  {r['case']:28} {'passed' if r['passed'] else 'FAILED':7} {r['time_s']:6.1f} "
-            f"{r['mean_speed_mps']:9.3f} {1000 * r['min_margin_m']:9.1f} {clear:>8} "
-            f"{r['max_tilt_deg']:8.1f} {r['gait_changes']:7d} {r['final_x_m']:5.2f} "
-            f"{r['load']:5.1f}"
+            f"{r['mean_speed_mps']:9.3f} {1000 * r['min_margin_m']:9.1f} {r['max_tilt_deg']:8.1f} "
+            f"{r['gait_changes']:7d} {r['final_x_m']:5.2f}"
         )
     return "\n".join(out)
 

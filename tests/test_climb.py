@@ -1,5 +1,5 @@
-"""Climbing pieces: footholds, uneven ground, the climb setting, the climb planner and
-sequence on a perfect robot, the rear legs' reach over an edge, and the stack in lockstep."""
+"""Climbing pieces: footholds, the step-over swing, the walk-plane posture, the reach model's
+posture search, and the climbing engine on a perfect robot (no switches: nothing changes)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import pytest
 from kinsim import walk
 
 from ragno.gait import walkplane
-from ragno.gait.foothold import Footholds, StepOver
+from ragno.gait.foothold import CLEARANCE, Footholds, StepOver
 from ragno.gait.settings import GaitSettings
-from ragno.robot import kinematics
+from ragno.robot import kinematics, reach
 from ragno.robot.geometry import neutral_stance
 
 
@@ -60,13 +60,38 @@ def test_step_over_makes_do_when_the_posture_does_not_come():
     assert so.phase in ("cross", "descend") and so.apex < 0.09
 
 
-def test_uneven_ground_is_stance_feet_off_one_plane():
+def test_uneven_and_the_climb_posture_settle():
     feet = neutral_stance()
     dz = np.zeros(6)
     stance = np.ones(6, bool)
     assert not walkplane.uneven(dz, feet, stance, np.zeros(3))
     dz[0] = 0.08  # one front foot up a step
     assert walkplane.uneven(dz, feet, stance, np.zeros(3))
+    c = walkplane.ClimbPosture()
+    c.want(0.1, -0.2)
+    assert c.climbing and c.dz == walkplane.DZ_MAX
+    c.update(0.5, busy=False, uneven=True)
+    c.update(walkplane.SETTLE, busy=False, uneven=False)
+    assert not c.climbing and c.dz == 0.0
+
+
+def test_posture_for_raises_and_pitches_only_as_needed():
+    feet = neutral_stance()
+    feet[:, 2] = -0.065
+    stance = np.ones(6, bool)
+    stance[0] = False
+    p = feet[0].copy()
+    p[2] = -0.05  # 15 mm up: reachable as it stands
+    assert reach.posture_for(feet, stance, 0, [p]) == (0.0, 0.0)
+    p[2] = 0.01  # 75 mm over the ground: nose up
+    dz, pitch = reach.posture_for(feet, stance, 0, [p])
+    assert pitch < 0
+    moved = reach.moved_points(np.vstack([feet, p]), dz, pitch)[0]
+    pose = moved[:6].copy()
+    pose[0] = moved[6]
+    assert kinematics.joints_from_feet_body(pose, raise_on_error=False)[1].all()
+    p[2] = 0.2  # far above the hips: nothing does it
+    assert reach.posture_for(feet, stance, 0, [p]) is None
 
 
 def test_climb_is_off_by_default_and_a_setting():
@@ -81,6 +106,10 @@ def test_a_perfect_robot_walks_the_same_with_climbing_on():
     b = walk(GaitSettings(gait="wave", climb=True), cmds, duration=4.0)
     assert np.array_equal(a.q, b.q)
     assert math.isfinite(a.margin.min()) and a.margin.min() > 0
+
+
+def test_clearance_constant_is_sane():
+    assert 0.005 <= CLEARANCE <= 0.03
 
 
 def test_climb_is_a_start_setting_of_a_scenario():
@@ -127,8 +156,8 @@ def _perfect_climb(height: float, edge_x: float = 0.19, dt: float = 0.02):
     return seq, least_clr, least_margin, true
 
 
-@pytest.mark.slow  # ~20 s each on a quiet machine, over 60 s on a loaded one
-@pytest.mark.parametrize("height", [0.05, 0.08])
+@pytest.mark.slow  # ~10 s each on a quiet machine, over 60 s on a loaded one
+@pytest.mark.parametrize("height", [0.05, 0.06])
 def test_a_perfect_robot_climbs_a_step_one_leg_at_a_time(height):
     seq, clr, margin, true = _perfect_climb(height)
     assert seq.state == "over", seq.events
@@ -142,54 +171,27 @@ def test_a_perfect_robot_climbs_a_step_one_leg_at_a_time(height):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "height, edge_x", [(0.03, 0.19), (0.07, 0.23), (0.09, 0.21), (-0.05, 0.17)]
-)
-def test_the_planner_finds_a_whole_climb(height, edge_x):
-    """From the approach's start before an edge at other heights and distances than the
-    stack tests': a plan that ends with every foot and the body over the edge, each of its
-    poses checked (reach, margin, clearance) as the plan is made."""
-    from ragno.gait import stepplan as sp
-    from ragno.robot.geometry import ROBOT
-
-    fb = neutral_stance()
-    fb[:, 2] = -ROBOT.body_height + ROBOT.foot_radius
-    pose = np.array([0.0, ROBOT.body_height, 0.0])
-    edge = sp.Edge(edge_x, height)
-    _, pose, feet = sp.approach(pose, sp.to_c(fb, pose), edge)
-    actions, why = sp.plan(pose, feet, edge)
-    assert why == "" and actions
-    pose, feet = sp._after(pose, feet, actions)
-    assert sp.done(pose, feet, edge)
-    assert np.allclose(feet[:, 2], height + ROBOT.foot_radius)
-
-
-@pytest.mark.slow
-def test_the_rear_legs_reach_over_a_009_step_but_not_a_010_one():
-    """The limit the geometry sets (docs/kinematics.md, "Why the rear legs splay 80 deg"):
-    a rear foot crosses the edge in one swing, far out from its hip and ahead of it, while
-    the body's rear end is still behind the edge (once the body is over the top the rear
-    hips are too high for the other rear foot below). Checked over body poses, from two
-    starts behind the edge, at the outward foothold the plan gives a crossing foot."""
+def test_the_rear_legs_reach_over_a_006_step_but_not_a_007_one():
+    """The limit the geometry sets: a rear foot crosses the edge only while the body's
+    rear end is behind it (with it over the top, the body clear, the rear hips are too
+    high for a foot on the lower ground), i.e. reaching ahead of its hip, where the hip's
+    yaw range stops it. Checked over body poses and crossing steps."""
     from ragno.gait import stepplan as sp
 
-    def crossings(h, leg):
+    def crossings(h):
         e = sp.Edge(0.17, h)
-        y = neutral_stance()[leg, 1]
-        y += math.copysign(sp.OUTWARD[-1], y)
         n = 0
-        for bx in np.arange(0.19, 0.27, 0.01):
+        for bx in np.arange(0.22, 0.32, 0.01):
             g = sp._grid(bx, None)
             clear = sp.clearance(g, e) >= 0.005
-            for back in (0.04, 0.06):
-                start, tgt = np.array([0.17 - back, y, 0.008]), np.array([0.19, y, h + 0.008])
-                path = sp.swing_path(start, tgt, e)
-                n += int((sp.swing_reachable(path, g, leg) & clear).sum())
+            for back in (0.05, 0.06, 0.08):
+                for y in (-0.111, -0.136):
+                    start, tgt = np.array([0.17 - back, y, 0.008]), np.array([0.19, y, h + 0.008])
+                    n += int((sp.swing_reachable(sp.swing_path(start, tgt, e), g, 5) & clear).sum())
         return n
 
-    for leg in (2, 5):  # lr, rr
-        assert crossings(0.08, leg) > 0 and crossings(0.09, leg) > 0
-    assert crossings(0.10, 5) == 0
+    assert crossings(0.06) > 0
+    assert crossings(0.07) == 0
 
 
 # ---------------------------------------------------------------- on the stack

@@ -130,7 +130,7 @@ def test_feasible_commands_are_not_clamped(limiter):
     [
         ({"stride_max": 0.03}, (0.12, 0, 0), "stride"),
         ({"pattern": WAVE, "duty": 5 / 6, "period": 2.1}, (0.2, 0, 0), "reach"),
-        ({"step_height": 0.025}, (0.22, 0, 0), "servo speed"),
+        ({"step_height": 0.02}, (0.2, 0, 0), "servo speed"),
         ({}, (0.0, 0.0, 3.0), ""),
     ],
 )

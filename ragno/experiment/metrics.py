@@ -208,9 +208,9 @@ def body_clearance(p: np.ndarray, sc: Scenario) -> float:
     """The least height of the body box's underside (a grid of points on it) above the
     ground or an obstacle's top under it, m, over the poses p: <= 0 is the body touching
     (an edge, a step, a block)."""
-    sx, sy, _ = ROBOT.body_size
+    sx, sy, sz = ROBOT.body_size
     u, v = np.meshgrid(np.linspace(-sx / 2, sx / 2, 7), np.linspace(-sy / 2, sy / 2, 3))
-    under = np.stack([u.ravel(), v.ravel(), np.full(u.size, ROBOT.body_bottom)], axis=-1)
+    under = np.stack([u.ravel(), v.ravel(), np.full(u.size, -sz / 2)], axis=-1)
     least = math.inf
     for row in p[:: max(1, len(p) // CLEARANCE_SAMPLES)]:
         pts = under @ rpy_matrix(row[4:7]).T + row[1:4]

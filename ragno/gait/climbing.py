@@ -6,8 +6,8 @@ A mixin of `GaitEngine` (it works on the engine's feet, scheduler, terrain and p
   switch closes above the ground it aims at has met an edge: `_climbs_over` starts the
   climb sequence (`ragno.gait.climbseq`), and `_climb_tick` runs it in place of the gait
   until it is over (the gait then takes the posture as at a start);
-* going down, a foot that finds no ground feels for it by the stance search
-  (`ragno.gait.terrain`).
+* older pieces (`StepOver`, feeling down in the air, `ClimbPosture` on the walk plane) are
+  reached only from `_bump` when no sequence can start; going down is the stance search's.
 """
 
 from __future__ import annotations
@@ -18,14 +18,23 @@ import numpy as np
 
 from ragno.gait import guard, walkplane
 from ragno.gait.climbseq import ClimbSequence
+from ragno.gait.foothold import CLEARANCE, StepOver
 from ragno.gait.tick import Tick
 from ragno.msgs import LegMode
-from ragno.robot import stability
+from ragno.robot import kinematics, reach
+from ragno.robot.geometry import LEG_NAMES
 
 FRONT_LEGS = (0, 3)  # lf, rf: the legs that find an edge and start the climb sequence
 BUMP_FROM = 0.2  # swing progress from which a closed switch before mid-swing is an edge
-OVER_REMAINING = 0.2  # s a probing swing is kept from its touchdown while it times itself
+CLIMB_GUESS = 0.04  # m above where a foot met an edge its top is looked for (each time)
+APEX_STEP = 0.005  # m: the apex search's resolution
+SEARCH_FREE = 0.025  # m a foot feels down with the body still walking; deeper it waits
+DEEPER = 0.02  # m a foot at its reach asks the posture for, to feel further down
+ASK_EVERY = 0.5  # s between a waiting foot's requests to the posture
+OVER_REMAINING = 0.2  # s a step-over is kept from its touchdown while it times itself
+STEP_MIN = 0.015  # m: a foothold this far above or below the lift point is stepped over
 EDGE_MIN = 0.015  # m: a switch closing this far above the ground aimed at is an edge
+STEP_BEYOND = 0.04  # m past where an edge stopped a foot it is put down, on the top
 # m a swing foot (measured) is held off its last command: the leg (the tibia, often: it
 # leads the foot) is stopped by an edge. Landing, the command is nearly still; mid-swing
 # the servos lag it by up to ~10 mm in lockstep, more in real time.
@@ -50,6 +59,44 @@ class ClimbingMixin:
             feet[k, i] = self._body_point(q)
         return bool(guard.reachable(feet)[:, i].all())
 
+    def _ask_posture(self, i: int, pts) -> bool:
+        """Set the climb posture that lets leg i reach the points (x, y, dz); False if no
+        body move does."""
+        body = np.array([self._body_point(q) for q in pts])
+        mv = reach.posture_for(self.feet, ~self.sched.swing, i, body)
+        if mv is None:
+            return False
+        dz, dpitch = mv
+        if dz or dpitch or self.climb.climbing:
+            b = float(self.terrain.plane[1])
+            self.climb.want(self.height.h + dz - self.s.body_height, b + dpitch)
+        return True
+
+    def _highest_apex(self, i: int, xys, lo: float, hi: float) -> float:
+        """The highest dz in [lo, hi] over all xys the posture lets leg i reach (lo if
+        none), bisected to APEX_STEP; the posture asked for it is set."""
+        if self._ask_posture(i, [(x, y, hi) for x, y in xys]):
+            return hi
+        while hi - lo > APEX_STEP:
+            mid = 0.5 * (lo + hi)
+            if self._ask_posture(i, [(x, y, mid) for x, y in xys]):
+                lo = mid
+            else:
+                hi = mid
+        self._ask_posture(i, [(x, y, lo) for x, y in xys])
+        return lo
+
+    def _start_over(self, i: int, t: float, target, apex_hi: float, bumped: bool) -> StepOver:
+        start = self._dz_point(self.feet[i])
+        so = StepOver(start, target, apex_hi, bumped)
+        lo = max(start[2], so.target[2]) + 0.5 * CLEARANCE
+        so.apex = self._highest_apex(i, [so.back, so.target[:2]], lo, max(apex_hi, lo))
+        so.origin = self._dz_point(self.lift_from[i])
+        self.over[i] = so
+        self.cap[i] = 0.0  # the body waits for a leg stepping over an edge
+        self.sched.hold_swing(i, t, 0.5, OVER_REMAINING)
+        return so
+
     # ------------------------------------------------------------------ the sequence
     def _climbs_over(self, i: int, up: bool, t: float) -> bool:
         """A front leg found an edge (stopped on its way up: `up`; no ground where it
@@ -73,9 +120,8 @@ class ClimbingMixin:
             None if self._meas is None else self._meas[i],
             pitch_up=pitch_up,
             back_to=self.lift_from[i],
-            knee_b=None if self._meas_q is None else stability.leg_points(self._meas_q)[i, 2],
         )
-        self.seq.budget = self.plan_budget
+        self.over.clear()
         return True
 
     def _climb_tick(self, t: float, dt: float, sn, contacts, blocked, events: list[str]) -> Tick:
@@ -87,7 +133,6 @@ class ClimbingMixin:
         self.feet = feet
         self.sched.swing[:] = swinging
         self.q = self._ik(feet)
-        self._remember_command(t)
         com_l, rot_lb = self._com_level(), self.level.rot_lb
         modes = [
             LegMode.LEG_MODE_RELEASE
@@ -121,31 +166,14 @@ class ClimbingMixin:
         return tick
 
     # ------------------------------------------------------------------ events
-    def _remember_command(self, t: float) -> None:
-        """The feet commanded at t, kept to judge later measurements by (`_measure`)."""
-        self._sent.append((t, self.feet.copy()))
-
-    def _commanded(self, plan_t: float | None) -> np.ndarray:
-        """The feet commanded at plan_t (None: the last command sent)."""
-        if plan_t is not None:
-            for t, feet in reversed(self._sent):
-                if t <= plan_t + 1e-6:
-                    return feet
-        return self.feet
-
     def _measure(self, sn) -> None:
-        """The feet the pots read and how far each is off the command the robot was
-        executing then (xy): in real time the state arrives a pipeline late, so against
-        the present command a swing foot on open ground would lag by its speed times
-        that delay, and read as stopped by an edge."""
-        self._meas_q = sn.joints
+        """The feet the pots read and how far each is off its last command (xy)."""
         if sn.joints is None or self.feet is None:
             self._meas = None
             self._lag[:] = 0.0
             return
         self._meas = sn.feet_body()
-        ref = self._commanded(sn.plan_t)
-        self._lag = np.hypot(*(self._meas[:, :2] - ref[:, :2]).T)
+        self._lag = np.hypot(*(self._meas[:, :2] - self.feet[:, :2]).T)
 
     def _obstructed(self, i: int, landing: bool) -> bool:
         """Front swing leg i is held back by something (the measured foot off its
@@ -170,11 +198,114 @@ class ClimbingMixin:
         return foot[2] - self.ground_z() > self._ground_at(self.aep[i, :2]) + EDGE_MIN
 
     def _bump(self, i: int, t: float) -> list[str]:
-        """Front swing leg i met an edge on its way: the climb sequence starts."""
-        self._climbs_over(i, up=True, t=t)
-        return []
+        """Swing leg i met an edge on its way: a front leg starts the climb sequence;
+        another steps over it, from where the foot is."""
+        if self._climbs_over(i, up=True, t=t):
+            return []
+        if self._meas is not None:
+            self.feet[i] = self._meas[i]
+        here = self._dz_point(self.feet[i])
+        target = self._dz_point(self.aep[i])
+        # onto the top, past the edge that stopped the foot: STEP_BEYOND on from where it
+        # was stopped along its swing, at least as far as it was going
+        d = target[:2] - self._dz_point(self.lift_from[i])[:2]
+        n = float(np.hypot(*d))
+        if n > 1e-6:
+            beyond = here[:2] + STEP_BEYOND * d / n
+            if np.dot(beyond - target[:2], d) > 0:
+                target[:2] = beyond
+        target[2] = here[2]  # the top is at least as high as where the foot met it
+        so = self._start_over(i, t, target, here[2] + CLIMB_GUESS, bumped=True)
+        return [
+            f"{LEG_NAMES[i]} met an edge {1000 * here[2]:.0f} mm up: stepping over it"
+            f" (apex {1000 * so.apex:.0f} mm)"
+        ]
+
+    def _over_contact(self, i: int, t: float, sn, blocked, new: bool) -> list[str]:
+        """The switch of a leg stepping over closed: landed (coming down), or the edge
+        again (going up or across: higher, if the body can give it)."""
+        so = self.over[i]
+        if so.phase == "descend":
+            if blocked[i] and sn.joints is not None:
+                self.feet[i] = kinematics.feet_body(sn.joints)[i]
+            back = getattr(so, "retreating", False)
+            self._touchdown(i, t, early=True, contact=True)
+            if back:
+                return [f"{LEG_NAMES[i]} back where it lifted from"]
+            return []
+        return self._over_again(i) if new else []
+
+    def _over_again(self, i: int) -> list[str]:
+        """A leg stepping over met the edge again on its way up or across: higher, from
+        where the foot is, if the body can give it."""
+        so = self.over[i]
+        if self._meas is not None:
+            so.p[:] = self._dz_point(self._meas[i])
+        here = so.p
+        apex = self._highest_apex(i, [here[:2], so.target[:2]], so.apex, here[2] + CLIMB_GUESS)
+        so.raise_apex(apex)
+        return [f"{LEG_NAMES[i]} met the edge again {1000 * here[2]:.0f} mm up"]
+
+    def _feel_down(self, i: int, t: float, relift: bool = False) -> None:
+        """Leg i found no ground where it was to land: it feels on down, in the air."""
+        if relift:  # it had been put down (it searched, or a reading came late): in the air
+            self.sched.lift_now(i, t, 2 * OVER_REMAINING)
+            self.terrain.searching[i] = False
+        here = self._dz_point(self.feet[i])
+        so = StepOver(here, here, here[2], bumped=False)
+        so.phase = "descend"
+        so.origin = self._dz_point(self.lift_from[i])
+        self.over[i] = so
+        self.cap[i] = 1.0
+        self.sched.hold_swing(i, t, 0.5, OVER_REMAINING)
+
+    # ------------------------------------------------------------------ the swing
+    def _step_over(self, i: int, dt: float) -> None:
+        """Advance leg i's step-over (or feeling down); the foot waits where it is while
+        the posture the leg needs is still coming."""
+        so = self.over[i]
+        if so.phase == "cross" and self._obstructed(i, landing=False):
+            self._events += self._over_again(i)
+        ready = so.phase == "rise" and self._reaches(i, [(*so.target[:2], so.apex)])
+        prev = so.p.copy()
+        p = so.step(dt, ready)
+        if not self._reaches(i, [p]):
+            so.p[:] = prev
+            if so.phase == "descend":
+                self._deeper(i, so, dt)
+            else:
+                so.stuck(dt)
+        if so.phase == "descend" and so.p[2] < so.target[2] - SEARCH_FREE:
+            self.cap[i] = 0.0  # deep: the body waits for the foot
+        self.feet[i] = self._body_point(so.p)
+
+    def _deeper(self, i: int, so: StepOver, dt: float) -> None:
+        """A foot feeling down is at its reach: the body lowers (pitches) for it, or there
+        is no ground within reach and the foot goes back to where it lifted from."""
+        so.asked = getattr(so, "asked", ASK_EVERY) + dt
+        if so.asked < ASK_EVERY:
+            return
+        so.asked = 0.0
+        deeper = so.p.copy()
+        deeper[2] -= DEEPER
+        if self._ask_posture(i, [deeper]) and self.climb.dz > -walkplane.DZ_MAX + 1e-6:
+            return
+        if getattr(so, "retreating", False):
+            return
+        depth = so.target[2] - so.p[2]
+        self._events.append(
+            f"{LEG_NAMES[i]}: no ground within reach ({1000 * depth:.0f} mm below where"
+            " it was expected): stepped back"
+        )
+        origin = so.origin
+        so.target = origin.copy()
+        so.apex = max(so.p[2], origin[2]) + CLEARANCE
+        so.back = so.p[:2].copy()
+        so.phase = "rise"
+        so.retreating = True
 
     def _climb_update(self, dt: float) -> None:
-        """Whether the stance feet stand on more than one plane (footholds tell the ground)."""
+        """The climb posture kept while a leg climbs or the ground under the feet is uneven."""
         stance = ~self.sched.swing
         self._uneven = walkplane.uneven(self.terrain.dz, self.feet, stance, self.terrain.plane)
+        self.climb.update(dt, bool(self.over), self._uneven)

@@ -7,9 +7,7 @@ where it found no ground), its height a guess. Feet still in the air are put dow
 Each swing comes down until its switch closes (past its target, if need be, by up to
 SEEK); where it closed is the ground there: a foot that lands more than REPLAN off the
 height it aimed at tells the edge's height (or, on the wrong side of the edge, where the
-edge is), and the rest of the plan is made again from there. A plan is made whole before
-the robot moves on (`stepplan.planner`, a search that backs out of dead ends), a bounded
-slice a tick in real time, the robot standing still meanwhile. The sequence is over when
+edge is), and the rest of the plan is made again from there. The sequence is over when
 the plan is (then the gait walks on from the posture it left), or stuck when no plan goes
 on (the robot then stands and says so).
 """
@@ -17,7 +15,6 @@ on (the robot then stands and says so).
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
@@ -33,20 +30,7 @@ RISE_MODE = 0.01  # m a swing foot rises before it is sent as SWING (the reflex 
 LAND_FROM = 0.5  # of its path, from which a closed switch is the foot landing
 REPLAN = 0.01  # m: a foot landing this far off the height it aimed at changes the plan
 GUESS_UP, GUESS_DOWN = 0.08, -0.08  # m, the edge's height until a foot finds it
-TIBIA_LOW = 0.03  # m above the foot: the part of a stopped tibia an edge can be at
 SETTLE = 0.3  # s the body holds still before the gait takes over
-# s of planning a real-time tick gives a climb (a check under way finishes: one check is
-# a few ms to ~0.1 s on a loaded machine)
-PLAN_SLICE = 0.008
-
-
-def _tibia_front(foot_c, knee_c) -> float:
-    """The furthest forward the tibia reaches within TIBIA_LOW above the foot (C frame),
-    its tube's radius on: where an edge that stopped the leg there can be at the nearest."""
-    u = np.linspace(0.0, 1.0, 11)[:, None]
-    pts = foot_c + u * (knee_c - foot_c)
-    low = pts[pts[:, 2] <= foot_c[2] + TIBIA_LOW]
-    return float(low[:, 0].max()) + ROBOT.link_radius[2]
 
 
 class ClimbSequence:
@@ -61,14 +45,11 @@ class ClimbSequence:
         foot_b=None,
         pitch_up: float = 0.0,
         back_to=None,
-        knee_b=None,
     ):
         """feet_b: (6, 3) commanded feet (body frame); ground: (6,) feet on the ground;
         leg: the front leg that found the edge; up: stopped (True) or no ground (False);
         foot_b: where that foot really is (measured); pitch_up: the body's measured
-        pitch; back_to: where that leg lifted from (body frame), where it goes back;
-        knee_b: that leg's knee (measured): the tibia, ahead of the foot, often meets the
-        edge first."""
+        pitch; back_to: where that leg lifted from (body frame), where it goes back."""
         feet_b = np.asarray(feet_b, dtype=float).copy()
         if foot_b is not None:
             feet_b[leg] = foot_b
@@ -81,8 +62,6 @@ class ClimbSequence:
         self.feet = f + np.array([0.0, 0.0, h0])
         x = float(self.feet[leg, 0])
         edge_x = x + r if up else x - r - 0.005
-        if up and knee_b is not None:
-            edge_x = max(edge_x, _tibia_front(self.feet[leg], sp.to_c(knee_b[None], self.pose)[0]))
         self.edge = sp.Edge(edge_x, GUESS_UP if up else GUESS_DOWN)
         self.found = False  # the edge's height measured
         self.queue: list = []
@@ -114,19 +93,11 @@ class ClimbSequence:
             self.queue.append(sp.Swing(int(i), path))
         self.planned = False
         self.leveled = False
-        # the plan: made ahead, whole, after the approach (and again whenever a foot finds
-        # the edge other than believed); `budget` s of it a tick (None: all at once, as in
-        # lockstep, where the sim waits for the tick), the robot holding still meanwhile
-        self.planning = None
-        self.plan_done = False
-        self.budget: float | None = None
-        self.seen: np.ndarray | None = None  # the body's pose from the stance feet measured
 
     # ------------------------------------------------------------------ the tick
     def tick(self, dt: float, contacts, meas_b) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance by dt; (body-frame feet (6, 3), swinging (6,), armed (6,): swing legs
         the switch reflex may block)."""
-        self._sense(contacts, meas_b)
         if self.state == "running" and self.move_from is None and self.swing is None:
             self._next()
         if self.move_from is not None:
@@ -146,56 +117,34 @@ class ClimbSequence:
             )
         return sp.to_body(feet, self.pose), swinging, armed
 
-    def _sense(self, contacts, meas_b) -> None:
-        """Where the body really is (`seen`: the pose that puts the measured stance feet
-        on their footholds; the servos give under the load, so the body is some mm below
-        and off the pitch it is commanded to): a landing foot's height is measured from
-        it."""
-        if meas_b is None:
-            return
-        down = np.ones(6, bool) if contacts is None else np.asarray(contacts, bool).copy()
-        if self.swing is not None:
-            down[self.swing] = False
-        if down.sum() < 3:
-            return
-        self.seen = sp.fit_pose(self.feet[down], np.asarray(meas_b)[down])
-
     @property
     def finished(self) -> bool:
         return self.state == "over" and self.settle >= SETTLE
 
     def _next(self) -> None:
-        """The next action: the approach first, then the plan's (made whole from there,
-        `budget` s a tick), then the settle."""
+        """The next action: the approach first, then the plan's next step from here (made
+        one step at a time: each is a fraction of a second of planning)."""
         while True:
             if not self.queue:
                 if not self.planned:
                     self.planned = True
                     self.queue = sp.approach(self.pose, self.feet, self.edge)[0]
                     continue
-                if not self.plan_done:
-                    if self.planning is None:
-                        self.planning = sp.planner(
-                            self.pose, self.feet, self.edge, to_cross=not self.found
-                        )
-                    got = self._plan_some()
-                    if got is None:
-                        return  # planning on: the robot holds still this tick
-                    actions, why = got
-                    self.planning, self.plan_done = None, why != sp.PARTIAL
-                    if why and why != sp.PARTIAL:
-                        self.state = "stuck"
-                        self.events.append(
-                            f"climb stuck at {1000 * self.pose[0]:.0f} mm: {why}: standing"
-                        )
-                        return
-                    self.queue = actions
-                    continue
-                if not self.leveled and self._level():
-                    continue
-                self.state = "over"
-                self.events.append(f"climbed: the edge was {1000 * self.edge.height:.0f} mm")
-                return
+                nxt = sp.next_actions(self.pose, self.feet, self.edge)
+                if nxt is None:
+                    self.state = "stuck"
+                    self.events.append(
+                        f"climb stuck at {1000 * self.pose[0]:.0f} mm: no step keeps the"
+                        " feet in reach, the body clear and the margin: standing"
+                    )
+                    return
+                if not nxt:
+                    if not self.leveled and self._level():
+                        continue
+                    self.state = "over"
+                    self.events.append(f"climbed: the edge was {1000 * self.edge.height:.0f} mm")
+                    return
+                self.queue = nxt
             a = self.queue.pop(0)
             if isinstance(a, sp.BodyMove):
                 d = np.abs(a.pose - self.pose)
@@ -211,18 +160,6 @@ class ClimbSequence:
                 return
             self.swing, self.path, self.s, self.seek = a.leg, a.path.copy(), 0.0, 0.0
             return
-
-    def _plan_some(self):
-        """Advance the plan by this tick's budget (all of it with `budget` None):
-        (actions, why) once it is made, None while it is not."""
-        t0 = time.perf_counter()
-        while True:
-            try:
-                next(self.planning)
-            except StopIteration as stop:
-                return stop.value
-            if self.budget is not None and time.perf_counter() - t0 >= self.budget:
-                return None
 
     def _level(self) -> bool:
         """The plan is over: the feet under the hips, the body level at its standing
@@ -286,43 +223,30 @@ class ClimbSequence:
         aim = self.path[-1].copy()
         p = self._foot()
         if meas_b is not None:
-            seen = self.pose if self.seen is None else self.seen
-            m = sp.to_c(np.asarray(meas_b)[i : i + 1], seen)[0]
+            m = sp.to_c(np.asarray(meas_b)[i : i + 1], self.pose)[0]
             p = np.array([p[0], p[1], m[2]])  # the height the switch closed at
         self.feet[i] = p
         self.swing, self.path = None, None
         off = p[2] - aim[2]
-        if self.planned and not self.found and self.edge.dist(p[:2]) >= 0 and abs(off) <= REPLAN:
-            self.found = True  # on the top where it was guessed
-            self.events.append(
-                f"{LEG_NAMES[i]} found the top at {1000 * (p[2] - ROBOT.foot_radius):.0f} mm"
-            )
-        if self.planned and abs(off) > REPLAN and self._learn(i, p):
+        if self.planned and abs(off) > REPLAN:
+            self._learn(i, p)
             self.queue.clear()  # planned for the edge as it was believed
-            self.planning, self.plan_done = None, False
 
-    def _learn(self, i: int, p) -> bool:
-        """A foot landed off the height it aimed at: what that says about the edge (True
-        if it changed it). The top's height is the first top foot's; after that a foot
-        off its aim by less than half the step is the measurement's error (the body's
-        pose is seen through the servos' give), not a new edge: it stands where it is."""
+    def _learn(self, i: int, p) -> None:
+        """A foot landed off the height it aimed at: what that says about the edge."""
         r = ROBOT.foot_radius
         ground = p[2] - r
         d = float(self.edge.dist(p[:2]))
         e = self.edge
-        half = 0.5 * abs(e.height)
-        if d >= 0 and not self.found and abs(ground) >= REPLAN:
-            e.height = ground
-            self.found = True
-            self.events.append(f"{LEG_NAMES[i]} found the top at {1000 * ground:.0f} mm")
-        elif d >= 0 and abs(ground) < min(half, REPLAN if not self.found else half):
-            # level with the near side past the edge: the edge is further on
-            e.x = float(p[0]) + 2 * r
-            self.events.append(f"{LEG_NAMES[i]}: the edge is further on")
-        elif d < 0 and abs(ground - e.height) < half:
-            # the top's height before the edge line: the edge is nearer
+        if d >= 0:
+            if abs(ground) < REPLAN and not self.found:
+                # level with the near side past the edge: the edge is further on
+                e.x = float(p[0]) + 2 * r
+                self.events.append(f"{LEG_NAMES[i]}: the edge is further on")
+            else:
+                e.height = ground
+                self.found = True
+                self.events.append(f"{LEG_NAMES[i]} found the top at {1000 * ground:.0f} mm")
+        else:
             e.x = float(p[0]) - 2 * r
             self.events.append(f"{LEG_NAMES[i]}: the edge is nearer")
-        else:
-            return False
-        return True

@@ -20,7 +20,6 @@ from __future__ import annotations
 import functools
 import math
 import struct
-from collections import deque
 
 import numpy as np
 
@@ -32,7 +31,7 @@ from ragno.gait.heading import HeadingHold, LegYawRate
 from ragno.gait.holes import HolesMixin, Probe
 from ragno.gait.patterns import N_LEGS, GaitPattern, pattern
 from ragno.gait.posture import HeightRamp, Leveler
-from ragno.gait.readings import PLAN_HISTORY, SwitchReadings
+from ragno.gait.readings import SwitchReadings
 from ragno.gait.scheduler import LegScheduler
 from ragno.gait.settings import ConfigError, GaitSettings
 from ragno.gait.strategy import (
@@ -48,6 +47,7 @@ from ragno.gait.stride import CycleSpec, StrideLimit, StrideLimiter
 from ragno.gait.terrain import Terrain
 from ragno.gait.tick import SWING_MODE_FROM, Sensors, Tick, hold_tick, leg_modes, mode_name
 from ragno.gait.trajectory import carry, lift, swing_step, touchdown_point
+from ragno.gait.walkplane import ClimbPosture
 from ragno.robot import kinematics, stability
 from ragno.robot.geometry import LEG_NAMES, ROBOT, neutral_stance
 
@@ -76,6 +76,7 @@ TILT_STEPS = 2  # per degree: the limiter's attitude grid (its cache hits while 
 SPEC_DECIMALS = 3  # the limiter's grid for heights (m) and plane slopes: to a thousandth
 ROT_DECIMALS = 6  # and for the attitude matrix
 IK_PULL_STEPS = 12  # bisection steps pulling an unreachable foot towards neutral
+CLIMB_SLOPE_DEG = 20.0  # the steepest walk-plane pitch a climb uses (reach.POSTURE_PITCH_DEG)
 
 
 @functools.lru_cache(maxsize=1024)
@@ -135,19 +136,16 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         self._servo_limited = False  # the step lowered by the servos' speed, not the femur
         self._lifts: tuple[float, ...] = ()
         self.holds = Footholds()  # ground the feet found (follow the leader)
-        self.over: dict[int, StepOver] = {}  # legs probing for ground (`HolesMixin`)
+        self.over: dict[int, StepOver] = {}  # legs stepping over an edge / feeling down
+        self.climb = ClimbPosture()  # the body raised and pitched for a climbing leg
         self._prev_hit = np.zeros(N_LEGS, dtype=bool)
         self.lift_from = np.zeros((N_LEGS, 3))  # where each swing lifted from
         self.aep = np.zeros((N_LEGS, 3))  # this tick's swing targets
         self._events: list[str] = []  # what the climbing said this tick
         self._meas: np.ndarray | None = None  # measured feet (pots), this tick
-        self._meas_q: np.ndarray | None = None  # the joints measured, this tick
-        self._lag = np.zeros(N_LEGS)  # m: measured feet off the command they executed (xy)
-        self._sent: deque = deque(maxlen=PLAN_HISTORY)  # (t, feet commanded), `_measure`
+        self._lag = np.zeros(N_LEGS)  # m: measured feet off their last command (xy)
         self._uneven = False  # the stance feet stand on more than one plane
         self.seq = None  # a climb sequence over an edge in progress (`_climb_tick`)
-        # s of a climb's planning a tick (None: all in one tick; real time bounds it)
-        self.plan_budget: float | None = None
 
     # ------------------------------------------------------------------ configuration
     @staticmethod
@@ -291,7 +289,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         self.terrain.set_offsets(feet[:, 2] - self.ground_z())
         self.terrain.fit(feet, ground)
         self.sched.swing[:] = False
-        self.holds, self.over = Footholds(), {}
+        self.holds, self.over, self.climb = Footholds(), {}, ClimbPosture()
         for i in np.flatnonzero(~ground):
             # put down where it is: the second half of a swing from its ground point
             self.terrain.dz[i] = 0.0
@@ -468,7 +466,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         self._carry_stance(dt, sn, contacts, still, com_l, rot_lb)
 
         if not halted:  # 4.
-            resting = self.height.h < -ROBOT.body_bottom + BELLY_CLEARANCE
+            resting = self.height.h < 0.5 * ROBOT.body_size[2] + BELLY_CLEARANCE
             events += self._liftoffs(t, still, home, com_l, rot_lb, resting)
             if self.recovering:
                 events += self._replace_feet(t, settled, com_l, rot_lb, resting)
@@ -495,7 +493,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         elif halted:
             h_goal = self.height.h  # hold the stance as it is
         else:
-            h_goal = s.body_height
+            h_goal = s.body_height + self.climb.dz
         z_old = self.ground_z()
         self.height.update(dt, h_goal)
         self._update_sag(dt, sn, contacts)
@@ -516,6 +514,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         """The support plane through the stance feet; the attitude leveled at `rates`
         (None: relaxed to the plane)."""
         s = self.s
+        climbing = self.climb.climbing
         moved = self.terrain.update(
             dt,
             self.feet,
@@ -523,8 +522,9 @@ class GaitEngine(ClimbingMixin, HolesMixin):
             contacts,
             rates,
             s.level_gain,
-            math.radians(s.level_max_deg),
+            math.radians(CLIMB_SLOPE_DEG if climbing else s.level_max_deg),
             search_dt=read_dt,
+            tilt_goal=self.climb.b_goal,
         )
         if any(moved):
             self.holds.shift(*moved)
@@ -605,6 +605,9 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         for i in np.flatnonzero(sched.swing & hit):
             if isinstance(self.over.get(i), Probe):
                 events += self._probe_contact(i, t)
+                continue
+            if i in self.over:
+                events += self._over_contact(i, t, sn, blocked, bool(new_hit[i]))
                 continue
             # the swing's progress when the switch was read: a closure read late
             # is judged where the foot was, not where the plan has got to since
@@ -770,9 +773,12 @@ class GaitEngine(ClimbingMixin, HolesMixin):
     # 5. swing feet
     def _swing(self, i: int, u: float, aep: np.ndarray, dt: float, dz_ground: float) -> None:
         """Move swing foot i to progress u: blend its ground point towards the target,
-        add the lift (a leg probing for ground: `_probe_step`)."""
+        add the lift (a leg stepping over an edge: `_step_over`)."""
         if isinstance(self.over.get(i), Probe):
             self._probe_step(i, dt)
+            return
+        if i in self.over:
+            self._step_over(i, dt)
             return
         target = self.base[i].copy() if self.landing[i] else aep[i].copy()
         target[2] = self.ground_z() + (0.0 if self.landing[i] else self._ground_at(target[:2]))
@@ -820,7 +826,6 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         for i in range(N_LEGS):
             phase[i], event_in[i] = sched.leg_phase(i, t)
         self.readings.record(t, sched)
-        self._remember_command(t)
         return Tick(
             t=t,
             q=self.q.copy(),

@@ -37,7 +37,6 @@ CLEARANCE = 0.008  # m the body's underside keeps above the ground
 APEX = 0.010  # m a swing foot rises above the higher of its two grounds
 SHORT = 0.008  # m short of the edge line a crossing foot is at its apex
 EDGE_KEEP = 0.02  # m: no foothold nearer the edge than this on the top (its corner)
-JUST_PAST = 0.005  # m past that strip a crossing foot may land when it reaches no further
 # m, on the lower side: a foot crossing from (to) there rises (comes down) on a diagonal
 EDGE_KEEP_LOW = 0.06
 BEYOND = 0.025  # m the body's rear is past the edge when the climb is over
@@ -50,8 +49,6 @@ ADVANCE = (0.03, 0.02, 0.012, 0.006, 0.003)  # m the body tries to move forward 
 # m past its neutral point a foot steps to, the furthest it reaches
 STEP_AHEAD = (0.07, 0.06, 0.05, 0.04, 0.03, 0.02, 0.01, 0.0)
 MAX_ACTIONS = 400
-BUDGET = 600  # moves a plan tries at most
-PARTIAL = "partial"  # a plan that stops at the first foot crossing the edge
 CROSS_ZONE = 0.10  # m: a foot this near the edge (behind it) may cross it
 CREEP = 0.01  # m the body moves at once while a foot is there
 APPROACH_UP, APPROACH_DOWN = 0.046, 0.03  # m the front feet start behind an edge up, down
@@ -60,7 +57,6 @@ OUTWARD = (0.0, 0.025)  # m a foothold may be put further out than the neutral p
 SLACK_ENOUGH = 0.25  # rad: more room than this at every joint is no better
 PLANE_WEIGHT = 0.5  # per rad off the walk plane's pitch (and per 50 mm off its height)
 STEP_MIN = 0.01  # m: a step shorter than this is no step
-TRAIL = 0.04  # m behind its neutral point a foot steps before the body moves on
 _R = ROBOT.foot_radius
 _NEUTRAL = neutral_stance()
 _LO, _HI = kinematics.JOINT_LIMITS[:, 0], kinematics.JOINT_LIMITS[:, 1]
@@ -114,20 +110,6 @@ def to_c(feet_b, pose) -> np.ndarray:
     return np.asarray(feet_b) @ rotation(pose[2]).T + np.array([pose[0], 0.0, pose[1]])
 
 
-def fit_pose(feet_c, feet_b) -> np.ndarray | None:
-    """The pose (x, z, pitch up) that best puts body-frame points on C-frame ones (a rigid
-    fit in the x-z plane; y is not fitted), None if they span no length."""
-    c, b = np.asarray(feet_c)[:, [0, 2]], np.asarray(feet_b)[:, [0, 2]]
-    cm, bm = c.mean(axis=0), b.mean(axis=0)
-    h = (b - bm).T @ (c - cm)
-    if np.abs(h).sum() < 1e-9:
-        return None
-    p = math.atan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1])
-    r = np.array([[math.cos(p), -math.sin(p)], [math.sin(p), math.cos(p)]])
-    t = cm - r @ bm
-    return np.array([t[0], t[1], p])
-
-
 def joint_slack(feet_b) -> tuple[np.ndarray, np.ndarray]:
     """(q (..., 18), slack (..., 6)): each leg's least room to a joint limit, rad (-1: the
     foot is out of reach)."""
@@ -138,9 +120,9 @@ def joint_slack(feet_b) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _underside(n: int = 25) -> np.ndarray:
-    sx, sy, _ = ROBOT.body_size
+    sx, sy, sz = ROBOT.body_size
     u, v = np.meshgrid(np.linspace(-sx / 2, sx / 2, n), np.array([-sy / 2, 0.0, sy / 2]))
-    return np.stack([u.ravel(), v.ravel(), np.full(u.size, ROBOT.body_bottom)], axis=-1)
+    return np.stack([u.ravel(), v.ravel(), np.full(u.size, -sz / 2)], axis=-1)
 
 
 _UNDER = _underside()
@@ -284,11 +266,8 @@ def targets(leg: int, pose, edge: Edge, here) -> list[np.ndarray]:
     foot out), at least STEP_MIN ahead of `here`, off the edge strips, on the ground."""
     out = []
     side = 1.0 if _NEUTRAL[leg, 1] > 0 else -1.0
-    # a foot that will cross an edge up from the lower side waits far out: there its reach
-    # band is higher (docs/kinematics.md, "Why the rear legs splay 80 deg")
-    waits = edge.height > 0 and -CROSS_ZONE < float(edge.dist(here[:2])) < 0
     for a in STEP_AHEAD:
-        for w in OUTWARD[::-1] if waits else OUTWARD:
+        for w in OUTWARD:
             nb = _NEUTRAL[leg].copy()
             nb[0] += a
             p = to_c(nb[None], pose)[0]
@@ -301,22 +280,10 @@ def targets(leg: int, pose, edge: Edge, here) -> list[np.ndarray]:
                 # short of the edge's strip: as near it as allowed
                 low = EDGE_KEEP if edge.height < 0 else EDGE_KEEP_LOW
                 p[:2] -= (low + 1e-3 + d) * np.asarray(edge.n)
-            # ahead, or (a waiting foot) out to the side
-            out_by = side * (p[1] - here[1]) if waits else 0.0
-            if p[0] < here[0] + STEP_MIN and not (out_by >= STEP_MIN and p[0] > here[0] - 1e-3):
-                continue
-            if any(np.allclose(p[:2], o[:2]) for o in out):
+            if p[0] < here[0] + STEP_MIN or any(np.allclose(p[:2], o[:2]) for o in out):
                 continue
             p[2] = float(edge.ground(p[:2])) + _R
             out.append(p)
-    if waits:  # and last, just past the edge: a hip behind it reaches no further
-        for w in OUTWARD[::-1]:
-            p = here.copy()
-            p[:2] += (EDGE_KEEP + JUST_PAST - float(edge.dist(here[:2]))) * np.asarray(edge.n)
-            p[1] = _NEUTRAL[leg, 1] + side * w
-            p[2] = edge.height + _R
-            if not any(np.allclose(p[:2], o[:2]) for o in out):
-                out.append(p)
     return out
 
 
@@ -337,10 +304,9 @@ def _behind(leg_order, pose, feet_c) -> list[int]:
     return sorted(leg_order, key=lambda i: fb[i, 0] - _NEUTRAL[i, 0])
 
 
-def _step(leg: int, pose, feet_c, edge: Edge, crossing: bool):
+def _step(leg: int, pose, feet_c, edge: Edge, crossing: bool) -> list | None:
     """Leg `leg`'s step as far ahead as it goes (crossing the edge, or not), with the body
-    move it needs first; None if it cannot step. A generator yielding None after each
-    costly check; it returns the step."""
+    move it needs first; None if it cannot step."""
     stance = np.ones(6, bool)
     five = stance.copy()
     five[leg] = False
@@ -354,140 +320,57 @@ def _step(leg: int, pose, feet_c, edge: Edge, crossing: bool):
         path = swing_path(here, tgt, edge)
         if holds_now and swing_reachable(path, now, leg)[0]:
             return [Swing(leg, path)]
-        yield None
         if not grids:
-            for near in (pose, None):
-                grids.append(Poses(pose[0], near, feet_c, five, edge, stance))
-                yield None
+            grids = [Poses(pose[0], near, feet_c, five, edge, stance) for near in (pose, None)]
         for grid in grids:
             new = grid.best(lambda g, path=path: swing_reachable(path, g, leg))
-            yield None
             if new is not None and path_ok(pose, feet_c, stance, edge, pose, new, samples=8):
                 return [BodyMove(new), Swing(leg, path)]
     return None
 
 
-def options(pose, feet_c, edge: Edge):
-    """The next moves worth trying from here, best first (each a list of actions, and None
-    after each costly check: a tick may stop there): a leg
-    that can cross the edge now steps over it (rearmost first); a leg left far behind, or
-    a foot that will cross up and is not yet out where it waits (`targets`), steps; the
-    body goes forward; any other leg steps."""
+def next_actions(pose, feet_c, edge: Edge) -> list | None:
+    """The next actions: a leg that can cross the edge now steps over it (rearmost
+    first); else the body goes forward; else the leg furthest behind steps. [] when
+    over; None when stuck."""
     stance = np.ones(6, bool)
+    if done(pose, feet_c, edge):
+        return []
     d_feet = edge.dist(feet_c[:, :2])
     near = [i for i in range(6) if -CROSS_ZONE < d_feet[i] < 0]
     for leg in _behind(near, pose, feet_c):
-        got = yield from _step(leg, pose, feet_c, edge, crossing=True)
+        got = _step(leg, pose, feet_c, edge, crossing=True)
         if got:
-            yield got
-    # (at its reach's end a foot left behind would hold the body low and pitched)
-    fb = to_body(feet_c, pose)
-    out = np.abs(feet_c[:, 1]) < np.abs(_NEUTRAL[:, 1]) + OUTWARD[-1] - 1e-3
-    first = [i for i in range(6) if fb[i, 0] - _NEUTRAL[i, 0] < -TRAIL]
-    first += [i for i in near if edge.height > 0 and out[i] and i not in first]
-    for leg in _behind(first, pose, feet_c):
-        got = yield from _step(leg, pose, feet_c, edge, crossing=False)
-        if got:
-            yield got
+            return got
     # a leg that may cross soon: the body creeps, not to pass the poses it crosses from
     for d in ADVANCE if not near else [a for a in ADVANCE if a <= CREEP]:
         nxt = best_pose(pose[0] + d, pose, feet_c, stance, edge)
-        yield None
         if nxt is not None and path_ok(pose, feet_c, stance, edge, pose, nxt):
-            yield [BodyMove(nxt)]
-    for leg in _behind([i for i in range(6) if i not in first], pose, feet_c):
-        got = yield from _step(leg, pose, feet_c, edge, crossing=False)
+            return [BodyMove(nxt)]
+    for leg in _behind(range(6), pose, feet_c):
+        got = _step(leg, pose, feet_c, edge, crossing=False)
         if got:
-            yield got
-
-
-def _after(pose, feet_c, actions) -> tuple[np.ndarray, np.ndarray]:
-    pose, feet = np.asarray(pose, float).copy(), np.asarray(feet_c, float).copy()
-    for a in actions:
-        if isinstance(a, BodyMove):
-            pose = a.pose
-        else:
-            feet[a.leg] = a.path[-1]
-    return pose, feet
-
-
-_END = object()  # an `options` generator's end
-
-
-def _key(pose, feet) -> tuple:
-    return tuple(np.round(np.concatenate([pose, feet.ravel()]) * 1000).astype(int))
-
-
-def _crosses(actions, edge: Edge) -> bool:
-    return any(
-        isinstance(a, Swing)
-        and np.sign(edge.dist(a.path[0][:2])) != np.sign(edge.dist(a.path[-1][:2]))
-        for a in actions
-    )
-
-
-def planner(
-    pose,
-    feet_c,
-    edge: Edge,
-    max_actions: int = MAX_ACTIONS,
-    budget: int = BUDGET,
-    to_cross: bool = False,
-):
-    """The whole sequence from here, searched depth first: the best move at each state,
-    the next best where a state leads nowhere (a posture that blocks every leg, say).
-    With `to_cross` (the edge's height still a guess) it stops at the first foot that
-    crosses: (actions, PARTIAL); the foot tells the height, the rest is planned on it.
-    A generator: it yields None after each costly check (a tick may stop there and go on
-    at the next), then returns (actions, '' or why there is none)."""
-    pose, feet = np.asarray(pose, float).copy(), np.asarray(feet_c, float).copy()
-    stack = [(pose, feet, options(pose, feet, edge))]
-    taken: list[list] = []
-    seen = {_key(pose, feet)}
-    tried, deepest = 0, pose[0]
-    while stack:
-        pose, feet, gen = stack[-1]
-        if done(pose, feet, edge):
-            return [a for acts in taken for a in acts], ""
-        nxt = None
-        while sum(map(len, taken)) < max_actions:
-            nxt = next(gen, _END)
-            if nxt is not None:
-                break
-            yield None
-        tried += 1
-        if nxt is None or nxt is _END:
-            stack.pop()
-            if taken:
-                taken.pop()
-            continue
-        if tried > budget:
-            return [], f"no plan in {budget} moves tried (got to body x {deepest:.3f} m)"
-        if to_cross and _crosses(nxt, edge):
-            return [a for acts in taken for a in acts] + nxt, PARTIAL
-        new_pose, new_feet = _after(pose, feet, nxt)
-        k = _key(new_pose, new_feet)
-        if k in seen:
-            continue
-        seen.add(k)
-        deepest = max(deepest, float(new_pose[0]))
-        stack.append((new_pose, new_feet, options(new_pose, new_feet, edge)))
-        taken.append(nxt)
-    return [], f"stuck: no move goes on (got to body x {deepest:.3f} m)"
-
-
-def run(gen):
-    """Run a `planner` generator to its end: its (actions, why)."""
-    while True:
-        try:
-            next(gen)
-        except StopIteration as stop:
-            return stop.value
+            return got
+    return None
 
 
 def plan(pose, feet_c, edge: Edge, max_actions: int = MAX_ACTIONS) -> tuple[list, str]:
-    """The whole sequence from here (actions, '' or why there is none)."""
-    return run(planner(pose, feet_c, edge, max_actions))
+    """The whole sequence from here (actions, '' or why it stops short)."""
+    pose, feet = np.asarray(pose, float).copy(), np.asarray(feet_c, float).copy()
+    out: list = []
+    while len(out) < max_actions:
+        nxt = next_actions(pose, feet, edge)
+        if nxt is None:
+            return out, f"stuck at body x {pose[0]:.3f} m"
+        if not nxt:
+            return out, ""
+        for a in nxt:
+            if isinstance(a, BodyMove):
+                pose = a.pose
+            else:
+                feet[a.leg] = a.path[-1]
+            out.append(a)
+    return out, "too many actions"
 
 
 def settle(pose, feet_c, edge: Edge) -> list:

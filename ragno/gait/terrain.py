@@ -28,6 +28,7 @@ DZ_RATE = 0.03  # m/s the body follows the terrain under its feet at
 DZ_MAX = 0.04  # m, largest terrain offset a swing aims at
 SEARCH_RATE = 0.05  # m/s a foot that found no ground is lowered at
 SEARCH_MAX = 0.025  # m it is lowered at most (on, the leg feels down in the air)
+CLIMB_TILT_RATE = 0.15  # rad/s: the walk-plane pitch changes no faster while climbing
 
 
 class Terrain:
@@ -77,12 +78,15 @@ class Terrain:
         gain: float,
         max_slope: float,
         search_dt: float | None = None,
+        tilt_goal: float | None = None,
     ) -> tuple[float, float, float]:
         """One tick: feel down, then body height and attitude from the support plane.
 
         tilt_rate: (d pitch, d roll) correction rates from the leveler, or None (decay).
         search_dt: how far the switch readings advanced (default dt): a foot feels down
         by the time it was read without ground, not by the gait's clock.
+        tilt_goal: climbing (`ragno.gait.walkplane`), the attitude is not leveled but
+        follows the plane of the stance feet, pitched `tilt_goal` (b) against it.
         Returns the (da, db, dc) the offsets moved by (footholds move with them).
         """
         if contacts is not None:
@@ -101,7 +105,12 @@ class Terrain:
             return 0.0, 0.0, 0.0
         a, b, c = self.fit(feet, support)
         da = -float(np.clip(a, -DZ_RATE * dt, DZ_RATE * dt))
-        if tilt_rate is not None:
+        if tilt_goal is not None:
+            k = min(1.0, gain * dt)
+            lim = CLIMB_TILT_RATE * dt
+            db = float(np.clip(-k * (b - tilt_goal), -lim, lim))
+            dc = float(np.clip(-k * c, -lim, lim))
+        elif tilt_rate is not None:
             db, dc = -tilt_rate[0] * dt, tilt_rate[1] * dt
         else:
             k = min(1.0, gain * dt)

@@ -105,7 +105,6 @@ class RobotModel:
     leg: LegGeometry = field(default_factory=LegGeometry)
     legs: tuple[LegMount, ...] = ()
     body_size: tuple[float, float, float] = (0.24, 0.16, 0.05)  # box, x y z, m
-    body_z: float = 0.0  # m the box's centre sits above the hip plane (the mounts' z)
     body: Inertial = Inertial(1.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     # links[j] is the link moved by joint j (coxa, femur, tibia), see Inertial.
     links: tuple[Inertial, ...] = ()
@@ -124,11 +123,6 @@ class RobotModel:
         return self.body.mass + self.n_legs * sum(link.mass for link in self.links)
 
     @property
-    def body_bottom(self) -> float:
-        """The body box's underside in the body frame (z, m; below the hip plane: < 0)."""
-        return self.body_z - self.body_size[2] / 2
-
-    @property
     def body_height(self) -> float:
         """Standing height of the body origin above flat ground, m."""
         return self.stand.foot_drop - self.legs[0].position[2] + self.foot_radius
@@ -137,21 +131,17 @@ class RobotModel:
 def _make_robot() -> RobotModel:
     leg = LegGeometry()
     # Mounts: front and rear hips at the chamfered corners, middle hips at the side
-    # edges. The front legs splay 55 deg from the body axis: a body-x stride is then
+    # edges. Front/rear legs splay 55 deg from the body axis: a body-x stride is then
     # mostly a hip-yaw swing rather than a reach change, which the knee's 135 deg servo
     # travel limits (a sweep over splay/reach/drop gave +-0.06 m in x, +-0.05 m in y).
-    # The rear legs splay 80 deg (nearly sideways), their hips 10 mm further back: a
-    # rear foot then reaches forward over an edge while the body's rear end is still
-    # behind it, which a 0.08 m step needs (at 55 deg they crossed 0.06 m at most;
-    # docs/kinematics.md, "Why the rear legs splay 80 deg").
-    xf, xr, yf, ym, splay, splay_rear = 0.100, 0.110, 0.065, 0.080, 55.0, 80.0
+    xf, yf, ym, splay = 0.100, 0.065, 0.080, 55.0
     spec = {
         "lf": ("left", (xf, yf), splay),
         "lm": ("left", (0.0, ym), 90.0),
-        "lr": ("left", (-xr, yf), 180.0 - splay_rear),
+        "lr": ("left", (-xf, yf), 180.0 - splay),
         "rf": ("right", (xf, -yf), -splay),
         "rm": ("right", (0.0, -ym), -90.0),
-        "rr": ("right", (-xr, -yf), splay_rear - 180.0),
+        "rr": ("right", (-xf, -yf), splay - 180.0),
     }
     legs = tuple(
         LegMount(n, spec[n][0], (spec[n][1][0], spec[n][1][1], 0.0), math.radians(spec[n][2]))
@@ -160,12 +150,8 @@ def _make_robot() -> RobotModel:
     # Masses: 18 HS-645MG servos (55 g) dominate. The 6 hip-yaw servos sit in the body;
     # link 1 carries the hip-pitch servo, link 2 the knee servo. Total ~2.0 kg.
     body_mass = 6 * SERVO_MASS + 0.70  # frame plates, boards, battery, camera
-    # The box stands on the hip plane: each hip-yaw servo stands between the plates, its
-    # shaft down through the bottom plate, and the coxa (hip-pitch servo) hangs below it,
-    # so the hip-pitch axes are 5 mm under the bottom plate's underside (docs/kinematics.md).
     sx, sy, sz = 0.24, 0.16, 0.05
-    body_z = sz / 2 - 0.005
-    body = Inertial(body_mass, (0.0, 0.0, body_z), _box_inertia(body_mass, sx, sy, sz))
+    body = Inertial(body_mass, (0.0, 0.0, 0.0), _box_inertia(body_mass, sx, sy, sz))
     m1, m2, m3 = SERVO_MASS + 0.010, SERVO_MASS + 0.015, 0.025
     links = (
         # coxa bracket + hip-pitch servo, whose case sits near the hip-pitch axis
@@ -175,9 +161,7 @@ def _make_robot() -> RobotModel:
         # tibia: a light tube from the knee to the foot (offset d at its end)
         Inertial(m3, (0.5 * leg.l3, 0.0, 0.5 * leg.d), _box_inertia(m3, leg.l3, 0.012, 0.012)),
     )
-    return RobotModel(
-        leg=leg, legs=legs, body_size=(sx, sy, sz), body_z=body_z, body=body, links=links
-    )
+    return RobotModel(leg=leg, legs=legs, body_size=(sx, sy, sz), body=body, links=links)
 
 
 ROBOT: RobotModel = _make_robot()

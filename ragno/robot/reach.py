@@ -105,9 +105,8 @@ def deepest_step(h: float, pitch: float = 0.0, legs=FRONT, forward: float = 0.0)
 def body_clearance(h: float, pitch: float) -> float:
     """Height (m) of the lowest point of the body box's underside above the ground it
     stands over (z = 0)."""
-    sx = ROBOT.body_size[0]
-    z = ROBOT.body_bottom
-    corners = np.array([[sx / 2, 0.0, z], [-sx / 2, 0.0, z]]) @ _rot(pitch).T
+    sx, _, sz = ROBOT.body_size
+    corners = np.array([[sx / 2, 0.0, -sz / 2], [-sx / 2, 0.0, -sz / 2]]) @ _rot(pitch).T
     return float(h + corners[:, 2].min())
 
 
@@ -154,3 +153,58 @@ def reach_table(heights=(0.06, 0.073, 0.08, 0.09, 0.10), pitches_deg=(0, -5, -10
             down = deepest_step(h, math.radians(-p), FRONT)
             rows.append((h, p, *up, down))
     return rows
+
+
+# posture_for's grid: body raised/lowered and pitched about its origin
+POSTURE_DZ = tuple(round(-0.03 + 0.005 * k, 4) for k in range(15))  # -0.03 .. +0.04 m
+POSTURE_PITCH_DEG = tuple(range(-20, 21, 2))
+
+
+def _posture_grid() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    dz, p = np.meshgrid(np.array(POSTURE_DZ), np.radians(POSTURE_PITCH_DEG), indexing="ij")
+    dz, p = dz.ravel(), p.ravel()
+    cost = np.abs(dz) / COST_HEIGHT + np.degrees(np.abs(p)) / COST_PITCH_DEG
+    order = np.argsort(cost, kind="stable")
+    return dz[order], p[order], cost[order]
+
+
+_GRID = _posture_grid()
+
+
+def moved_points(points: np.ndarray, dz, pitch) -> np.ndarray:
+    """Body-frame points (..., 3) seen from the body raised dz and pitched by `pitch` more
+    (about its origin): (k, ..., 3) for k candidates."""
+    dz, pitch = np.atleast_1d(dz), np.atleast_1d(pitch)
+    c, s = np.cos(pitch), np.sin(pitch)
+    x, y = points[..., 0][None], points[..., 1][None]
+    z = points[..., 2][None] - dz.reshape((-1,) + (1,) * (points.ndim - 1))
+    cc, ss = (a.reshape((-1,) + (1,) * (points.ndim - 1)) for a in (c, s))
+    return np.stack([cc * x - ss * z, np.broadcast_to(y, z.shape), ss * x + cc * z], axis=-1)
+
+
+def posture_for(
+    feet: np.ndarray, stance: np.ndarray, leg: int, points
+) -> tuple[float, float] | None:
+    """(dz, dpitch): the least body move (raise dz m, pitch dpitch rad more, positive nose
+    down) after which the stance feet (6, 3, body frame) stay reachable and leg `leg`
+    reaches every one of `points` ((k, 3), body frame now). (0, 0) if it already does;
+    None if no move on the grid does."""
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
+    feet = np.asarray(feet, dtype=float)
+    need = np.asarray(stance, bool).copy()
+    need[leg] = False
+    now = np.repeat(feet[None], len(pts), axis=0)
+    now[:, leg] = pts
+    ok = kinematics.joints_from_feet_body(now, raise_on_error=False)[1]
+    if ok[:, leg].all() and ok[:, need].all():
+        return 0.0, 0.0  # as it stands
+    dz, pitch, _ = _GRID
+    # one pose per (candidate, point): the stance feet moved, leg `leg` at that point
+    fm = moved_points(feet, dz, pitch)  # (n, 6, 3)
+    pm = moved_points(pts, dz, pitch)  # (n, k, 3)
+    poses = np.repeat(fm[:, None], len(pts), axis=1)  # (n, k, 6, 3)
+    poses[:, :, leg] = pm
+    _, ok = kinematics.joints_from_feet_body(poses, raise_on_error=False)  # (n, k, 6)
+    good = ok[:, :, leg].all(axis=1) & ok[:, :, need].all(axis=(1, 2))
+    k = np.flatnonzero(good)
+    return (float(dz[k[0]]), float(pitch[k[0]])) if len(k) else None

@@ -144,8 +144,7 @@ def mjcf(
 <body name="torso" pos="0 0 {ROBOT.body_height + 0.01:.6g}">
 <freejoint name="root"/>
 <inertial pos="{_f(body.com)}" mass="{body.mass:.6g}" diaginertia="{_f(body.inertia)}"/>
-<geom name="torso" type="box" pos="0 0 {ROBOT.body_z:.6g}" size="{_f(half)}" material="body"
-      {ROBOT_BITS}/>
+<geom name="torso" type="box" size="{_f(half)}" material="body" {ROBOT_BITS}/>
 <site name="imu" pos="0 0 0" size="0.005" group="3"/>
 <camera name="front" pos="{_f(cam.position)}" xyaxes="{_f(_camera_xyaxes())}"
         fovy="{cam.fovy_deg:.6g}"/>

@@ -67,11 +67,7 @@ def static_scene() -> list[Draw]:
         Draw("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, True),
         Draw(
             "world/robot/body",
-            rr.Boxes3D(
-                half_sizes=[[sx / 2, sy / 2, sz / 2]],
-                centers=[[0.0, 0.0, ROBOT.body_z]],
-                colors=[(90, 110, 140, 255)],
-            ),
+            rr.Boxes3D(half_sizes=[[sx / 2, sy / 2, sz / 2]], colors=[(90, 110, 140, 255)]),
             True,
         ),
         Draw(

@@ -87,7 +87,6 @@ def scene(q18, contact, pose, stamp_ns: int, pts=None) -> SceneUpdate:
     robot.cubes.append(CubePrimitive(color=_color((90, 110, 140, 200))))
     robot.cubes[0].size.x, robot.cubes[0].size.y, robot.cubes[0].size.z = sx, sy, sz
     robot.cubes[0].pose.orientation.w = 1.0
-    robot.cubes[0].pose.position.z = ROBOT.body_z
     pts = geo.legs_body(q18) if pts is None else pts
     legs = LinePrimitive(
         type=LinePrimitive.LINE_LIST, thickness=0.008, color=_color((220, 170, 60, 255))

@@ -11,7 +11,6 @@ from ragno.services.gait.outputs import Outputs, TickLog
 from ragno.services.gait.state import RobotState
 
 from ragno.gait import GaitEngine, GaitSettings, Tick
-from ragno.gait.climbseq import PLAN_SLICE
 from ragno.msgs import keys
 from ragno.robot import kernels
 from ragno.runtime.node import Node
@@ -80,8 +79,6 @@ class GaitService:
         lockstep = self.clock.lockstep
         self.commands.apply_due(t, lockstep)
         sn = self.robot.sensors(t, lockstep, self.engine.s.state_timeout)
-        # in real time a climb plans in slices (lockstep: the sim waits for the tick)
-        self.engine.plan_budget = None if lockstep else PLAN_SLICE
         out = self.engine.step(t, sn)
         self.out.publish(out, t, tick, sn)
         self.ticks += 1
