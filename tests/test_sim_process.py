@@ -145,8 +145,10 @@ def test_inbox_decodes_in_the_reader_and_counts_rejects(robot_name):
         good.header.seq = 2
         pub.put(good.SerializeToString())
         assert box.get(5.0).header.seq == 1
-        assert wait_until(lambda: len(box) >= 1, 5.0)
-        assert [m.header.seq for m in box.drain()] == [2]  # the garbage is not
+        # drained until seq 2 is in: the garbage between them can be in the box first
+        got: list[int] = []
+        assert wait_until(lambda: got.extend(m.header.seq for m in box.drain()) or got, 5.0)
+        assert got == [2]  # the garbage is not
         assert reader.rejected[keys.STATE_CONTACTS.expr(robot_name)] == 1
         t0 = time.monotonic()
         assert box.get(0.2) is None and time.monotonic() - t0 >= 0.19
