@@ -645,7 +645,10 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         sched, s = self.sched, self.s
         feet_meas = None if sn.joints is None else sn.feet_body()
         down = ~sched.swing if contacts is None else ~sched.swing & contacts
-        leg_rate = self.leg_yaw.update(dt, feet_meas, down)
+        # the robot time the readings span: the tick's in lockstep, in real time that of
+        # the readings since the last tick (missed ticks add theirs; none came: 0)
+        span = dt if sn.gyro_dt is None else sn.gyro_dt
+        leg_rate = self.leg_yaw.update(span, feet_meas, down)
         # heading hold only while walking somewhere: stepping home it would turn the body
         wz_corr = self.heading.update(
             dt,
@@ -655,6 +658,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
             s.heading_hold,
             s.heading_gain,
             leg_rate,
+            gyro_dt=sn.gyro_dt,
         )
         twist = self.v_state + np.array([0.0, 0.0, wz_corr])
         stance = ~sched.swing

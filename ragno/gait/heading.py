@@ -95,17 +95,21 @@ class HeadingHold:
         enabled: bool,
         gain: float,
         leg_rate: float | None = None,
+        gyro_dt: float | None = None,
     ) -> float:
         """The yaw-rate correction, rad/s. leg_rate: the stance feet's yaw rate (None:
-        not known this tick)."""
+        not known this tick); gyro_dt: the robot time gyro_z is the mean over (None: dt;
+        in real time several readings, or none: 0)."""
         if gyro_z is None:
             return 0.0
-        if not stepping:
-            self._learn(dt, gyro_z, 1.0)
-        elif leg_rate is not None:
-            self._learn(dt, gyro_z - leg_rate, self.walk_weight)
+        g_dt = dt if gyro_dt is None else gyro_dt
+        if gyro_dt is None or gyro_dt > 0:  # no reading since the last tick: nothing new
+            if not stepping:
+                self._learn(g_dt, gyro_z, 1.0)
+            elif leg_rate is not None:
+                self._learn(g_dt, gyro_z - leg_rate, self.walk_weight)
         self.have_gyro = True
-        self.yaw = _wrap(self.yaw + (gyro_z - self.bias) * dt)
+        self.yaw = _wrap(self.yaw + (gyro_z - self.bias) * g_dt)
         if not (stepping and enabled):
             self.ref, self.integral = self.yaw, 0.0
             return 0.0

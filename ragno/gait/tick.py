@@ -25,6 +25,9 @@ class Sensors:
     blocked: np.ndarray | None = None  # (6,) legs blocked by their reflex
     tilt: tuple[float, float] | None = None  # inclinometer roll, pitch
     gyro_z: float | None = None
+    # the robot time (s) gyro_z is the mean over: in real time the readings since the last
+    # tick, which can be several (ticks the gait missed) or none (0); None: the tick's dt
+    gyro_dt: float | None = None
     state_ok: bool = True  # joint state is arriving
     # The time (stamp) of the command the robot was executing when the switches were
     # read (JointState.command_seq's command). The switches are judged against that

@@ -21,6 +21,7 @@ from ragno.msgs.stamps import stamp_s
 APPLIED_KEPT = 200  # state stamp -> the command_seq the robot was executing then
 SENT_KEPT = 400  # cmd/joints seq -> its stamp
 SAME_STAMP = 1e-9  # s: the messages of one robot tick carry the same stamp
+GYRO_GAP = 0.2  # s: a longer gap between two IMU readings (a stall) is not integrated
 CLOCK_TOL = 1e-6  # s: a state stamp at a clock's sim_time (both through nanoseconds)
 
 
@@ -44,6 +45,11 @@ class RobotState:
         self._applied: dict[float, int] = {}  # state stamp -> command_seq
         self._sent: dict[int, float] = {}  # cmd/joints seq -> its stamp
         self.lag_ms = 0.0  # latest switch reading's stamp - its command's stamp
+        # real time: the gyro integrated over every IMU reading since the last tick read it
+        # (each reading is the mean over its control period), so a tick that comes late
+        # (the robot ticks the gait skipped) still gets the turn of all of them
+        self._gyro_sum = 0.0  # rad
+        self._gyro_span = 0.0  # s of robot time
 
     # ------------------------------------------------------------------ callbacks
     def on_joints(self, msg) -> None:
@@ -58,7 +64,14 @@ class RobotState:
         self._latest("_contacts", msg)
 
     def on_imu(self, msg) -> None:
-        self._latest("_imu", msg)
+        with self._lock:
+            if self._imu is not None:
+                span = stamp_s(msg) - stamp_s(self._imu[0])
+                if 0.0 < span <= GYRO_GAP:
+                    self._gyro_sum += msg.gyro_z * span
+                    self._gyro_span += span
+            self._imu = (msg, time.monotonic())
+        self.arrived.set()
 
     def _latest(self, slot: str, msg) -> None:
         with self._lock:
@@ -70,6 +83,7 @@ class RobotState:
         with self._lock:
             self._applied.clear()
             self._sent.clear()
+            self._gyro_sum = self._gyro_span = 0.0
 
     # ------------------------------------------------------------------ the loop's side
     def sent(self, seq: int, t: float) -> None:
@@ -101,9 +115,14 @@ class RobotState:
 
     def sensors(self, t: float, lockstep: bool, timeout: float) -> Sensors:
         """The engine's inputs at tick time t. Joint state older than `timeout` (on sim time
-        in lockstep, since its arrival in real time) is not ok; so in real time is the IMU."""
+        in lockstep, since its arrival in real time) is not ok; so in real time is the IMU.
+        In real time the gyro is the mean over the IMU readings since the last call
+        (`gyro_dt` their robot time; 0 when none came): it is read once a tick."""
         with self._lock:
             joints, contacts, imu = self._joints, self._contacts, self._imu
+            gyro_sum, gyro_span = self._gyro_sum, self._gyro_span
+            if not lockstep:
+                self._gyro_sum = self._gyro_span = 0.0
         s = Sensors()
         if joints is not None:
             msg, arrived = joints
@@ -120,6 +139,11 @@ class RobotState:
         if imu is not None and (lockstep or time.monotonic() - imu[1] <= timeout):
             s.tilt = (imu[0].roll, imu[0].pitch)
             s.gyro_z = imu[0].gyro_z
+            if not lockstep:
+                # one reading a tick in lockstep (the tick's dt); in real time all since
+                s.gyro_dt = gyro_span
+                if gyro_span > 0.0:
+                    s.gyro_z = gyro_sum / gyro_span
         return s
 
     def _plan_time(self, contacts_msg) -> float | None:
