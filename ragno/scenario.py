@@ -338,8 +338,8 @@ def ground_level(terrain: Terrain, x: float, y: float) -> float:
     if terrain.kind == "slope":
         d = {"x": (1, 0), "-x": (-1, 0), "y": (0, 1), "-y": (0, -1)}[terrain.axis]
         s = d[0] * x + d[1] * y
-        if terrain.at is not None:
-            s = max(0.0, s - terrain.at) if terrain.angle_deg >= 0 else min(0.0, s - terrain.at)
+        if terrain.at is not None:  # flat up to `at`, then the slope, rising or falling
+            s = max(0.0, s - terrain.at)
         return math.tan(math.radians(terrain.angle_deg)) * s
     if terrain.kind == "steps":
         return terrain.height * sum(1 for e in terrain.at_x if x >= e)

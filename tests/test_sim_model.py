@@ -142,3 +142,26 @@ def test_start_pose_sits_on_the_ground_of_any_terrain():
         assert gap.min() >= 0.0 and gap.max() < 0.02, (text, gap)
         yaw = kinematics.matrix_rpy(d.xmat[sm.torso].reshape(3, 3))[2]
         assert yaw == pytest.approx(math.radians(30), abs=0.05)
+
+
+@pytest.mark.parametrize(
+    "terrain",
+    [
+        Terrain(kind="slope", angle_deg=10, axis="x", at=0.3),
+        Terrain(kind="slope", angle_deg=-10, axis="x", at=0.3),
+        Terrain(kind="slope", angle_deg=-7, axis="-y", at=0.2),
+        Terrain(kind="slope", angle_deg=-12, axis="x"),
+        Terrain(kind="steps", height=-0.05, at_x=(0.45,)),
+        Terrain(kind="steps", height=0.05, at_x=(0.45, 0.75)),
+    ],
+    ids=["up-at", "down-at", "down-y-at", "down-whole", "step-down", "stairs"],
+)
+def test_the_scenario_ground_level_is_the_sim_ground(terrain):
+    # the runner's fall and clearance figures and the obstacles' footing read ground_level
+    from ragno.scenario import ground_level
+
+    sm = build_model(terrain)
+    d = mujoco.MjData(sm.model)
+    mujoco.mj_forward(sm.model, d)
+    for x, y in [(-0.4, 0.0), (0.1, 0.1), (0.6, -0.2), (1.2, 0.3), (0.0, -0.7), (0.3, 0.9)]:
+        assert ground_level(terrain, x, y) == pytest.approx(ground_height(sm, d, x, y), abs=1e-6)
