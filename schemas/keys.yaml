@@ -54,7 +54,7 @@ keys:
   STATE_POSE:     {key: state/pose,       type: ragno.BodyPose,        qos: state,   rate: 10,  producer: vision,  consumers: [planner, viewer, console], put: [vision], sub: all}
   TRUTH_POSE:     {key: truth/pose,       type: ragno.BodyPose,        qos: data,    rate: 50,  producer: sim,     consumers: [evaluation, viewer, console], put: [sim, hil], sub: all}
   SIM_CLOCK:      {key: sim/clock,        type: ragno.Clock,           qos: state,   rate: 50,  producer: sim,     consumers: [gait, planner, console], put: [sim, hil], sub: all}
-  GAIT_PHASE:     {key: gait/phase,       type: ragno.GaitPhase,       qos: batched, rate: 50,  producer: gait,    consumers: [reflex, viewer, console], put: [gait], sub: all}
+  GAIT_PHASE:     {key: gait/phase,       type: ragno.GaitPhase,       qos: batched, rate: 50,  producer: gait,    consumers: [reflex, planner, viewer, console], put: [gait], sub: all}
   REFLEX_EVENTS:  {key: reflex/events,    type: ragno.ReflexEvent,     qos: event,   rate: 0,   producer: reflex,  consumers: [gait, planner, console], put: [reflex], sub: all}
   CAMERA_IMAGE:   {key: camera/image,     type: foxglove.CompressedImage, qos: bulk, rate: 10,  producer: sim,     consumers: [vision, viewer, console], put: [sim], sub: all, max_bytes: 8388608}
   OBSTACLES:      {key: vision/obstacles, type: ragno.Obstacles,       qos: data,    rate: 10,  producer: vision,  consumers: [planner, console], put: [vision], sub: all}

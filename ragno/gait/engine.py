@@ -138,6 +138,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         self.holds = Footholds()  # ground the feet found (follow the leader)
         self.over: dict[int, StepOver] = {}  # legs stepping over an edge / feeling down
         self.climb = ClimbPosture()  # the body raised and pitched for a climbing leg
+        self.settled = False  # the body at the height asked (the last tick's posture)
         self._prev_hit = np.zeros(N_LEGS, dtype=bool)
         self.lift_from = np.zeros((N_LEGS, 3))  # where each swing lifted from
         self.aep = np.zeros((N_LEGS, 3))  # this tick's swing targets
@@ -450,7 +451,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
 
         goal = self._command(dt, halted)  # 2.
         still = not _moving(goal) and not _moving(self.v_state)
-        settled = abs(h_goal - self.height.h) < HEIGHT_TOL
+        settled = self.settled = abs(h_goal - self.height.h) < HEIGHT_TOL
         events += self._start_or_stand(t, goal, halted, settled, still, home)
 
         # 3. Swing feet aim where the next stance is centred for the clamped goal (not the
@@ -846,6 +847,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
             mode=mode_name(self.action, state_ok, sched.stepping, self.recovering),
             events=events,
             strategy=self.strat.describe() if self.strat.level else "",
+            standing_up=not sched.stepping and (self.recovering or not self.settled),
         )
 
     def _clamp_reasons(self) -> list[str]:

@@ -66,6 +66,9 @@ class Tick:
     mode: str
     events: list[str] = field(default_factory=list)
     strategy: str = ""  # the caution level and its reason (level > 0)
+    # rising to the body height asked (or re-placing the feet) before stepping: a velocity
+    # command is not walked yet (gait/phase.standing_up: a planner waits for it)
+    standing_up: bool = False
 
     @property
     def stance(self) -> np.ndarray:
@@ -90,6 +93,7 @@ def hold_tick(t: float, gait: GaitPattern, feet: np.ndarray) -> Tick:
         twist=np.zeros(3),
         mode="waiting for joint state",
         events=[],
+        standing_up=True,
     )
 
 

@@ -71,20 +71,22 @@ class LegPhase(_message.Message):
     def __init__(self, swing: _Optional[bool] = ..., phase: _Optional[float] = ..., touchdown_in: _Optional[float] = ...) -> None: ...
 
 class GaitPhase(_message.Message):
-    __slots__ = ("header", "gait", "legs", "stability_margin", "transitioning", "clamp_reason")
+    __slots__ = ("header", "gait", "legs", "stability_margin", "transitioning", "clamp_reason", "standing_up")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     GAIT_FIELD_NUMBER: _ClassVar[int]
     LEGS_FIELD_NUMBER: _ClassVar[int]
     STABILITY_MARGIN_FIELD_NUMBER: _ClassVar[int]
     TRANSITIONING_FIELD_NUMBER: _ClassVar[int]
     CLAMP_REASON_FIELD_NUMBER: _ClassVar[int]
+    STANDING_UP_FIELD_NUMBER: _ClassVar[int]
     header: _common_pb2.Header
     gait: _common_pb2.GaitType
     legs: _containers.RepeatedCompositeFieldContainer[LegPhase]
     stability_margin: float
     transitioning: bool
     clamp_reason: str
-    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., gait: _Optional[_Union[_common_pb2.GaitType, str]] = ..., legs: _Optional[_Iterable[_Union[LegPhase, _Mapping]]] = ..., stability_margin: _Optional[float] = ..., transitioning: _Optional[bool] = ..., clamp_reason: _Optional[str] = ...) -> None: ...
+    standing_up: bool
+    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., gait: _Optional[_Union[_common_pb2.GaitType, str]] = ..., legs: _Optional[_Iterable[_Union[LegPhase, _Mapping]]] = ..., stability_margin: _Optional[float] = ..., transitioning: _Optional[bool] = ..., clamp_reason: _Optional[str] = ..., standing_up: _Optional[bool] = ...) -> None: ...
 
 class ReflexEvent(_message.Message):
     __slots__ = ("header", "leg", "kind", "detail")

@@ -37,6 +37,7 @@ def phase_message(out: Tick) -> GaitPhase:
         transitioning=out.transitioning,
         clamp_reason=out.clamp_reason,
         stability_margin=max(MARGIN_FLOOR, out.margin),
+        standing_up=out.standing_up,
     )
     for i in range(N_LEGS):
         ph.legs.append(

@@ -31,18 +31,46 @@ def _step(node, pilot, pubs, pose, cutoff: float, stamp: float) -> None:
         pubs[1].put(route)
 
 
+class GaitReady:
+    """Real time: whether the gait walks a command now. While it stands up (its gait/phase
+    says so, or none has come within MAX_AGE_S) a path is not followed yet: commands sent
+    then would be clamped by a posture that cannot walk, and each new one costs the gait's
+    stride limiter an evaluation while the robot rises."""
+
+    def __init__(self, node, log):
+        self.phase, self.log = node.latest(keys.GAIT_PHASE), log
+        self.waits = 0  # ticks a path waited for the gait
+        self._waiting = False
+
+    def __call__(self) -> bool:
+        ph = self.phase.get(max_age=MAX_AGE_S)
+        ready = ph is not None and not ph.standing_up
+        if ready == self._waiting:
+            self._waiting = not ready
+            self.log.info(
+                "the gait is ready: following the path"
+                if ready
+                else "waiting for the gait to stand up before following the path"
+            )
+        self.waits += not ready
+        return ready
+
+
 def realtime(node, cfg, pilot, pubs, map_pub, pose_key) -> None:
     """Ticks on the wall clock with the latest pose; frames go on the map as they come.
     Velocity commands carry the pose's stamp (sim time in the sim), so a lockstep gait
-    applies them at once."""
+    applies them at once. A path waits for the gait to stand up (`GaitReady`)."""
     pose = node.latest(pose_key)
     node.subscribe(pose_key, pilot.on_pose)
+    ready = GaitReady(node, pilot.log)
+    node.add_stat("gait_waits", lambda: float(ready.waits))
     next_map = 0.0
     for _ in node.ticks(cfg.rate_hz):
         p = pose.get(max_age=MAX_AGE_S)
         if p is None:
             continue
-        _step(node, pilot, pubs, p, math.inf, stamp_s(p))
+        if not pilot.active or ready():
+            _step(node, pilot, pubs, p, math.inf, stamp_s(p))
         if time.monotonic() >= next_map:
             next_map = time.monotonic() + MAP_EVERY_S
             _put_map(pilot, map_pub, stamp_s(p))
