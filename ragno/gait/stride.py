@@ -18,7 +18,7 @@ import numpy as np
 
 from ragno.gait.patterns import GaitPattern
 from ragno.gait.trajectory import carry, ease, lift
-from ragno.robot import kinematics, stability
+from ragno.robot import kernels, kinematics, stability
 from ragno.robot.geometry import LEG_NAMES
 
 COARSE = np.array([1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.05, 0.0])
@@ -67,16 +67,22 @@ def cycle_feet(neutral, twist, spec: CycleSpec, samples: int = 48):
     stance = theta < beta
     t_st = beta * period
     tau = np.where(stance, (theta - 0.5 * beta) * period, 0.0)
+    u = np.where(stance, 0.0, (theta - beta) / (1.0 - beta))
+    b, c = spec.slope
+    if kernels.ready and np.ndim(twist) == 2:  # compiled: the same operations, the same bits
+        zextra = np.where(stance, 0.0, spec.step_height * lift(u))
+        feet, aep, pep = kernels.cycle_feet(
+            n, tw[:, 0, 0], tau, stance, ease(u), zextra, spec.stance_z, b, c, t_st
+        )
+        return feet, stance, aep, pep
     p_st = carry(n, tw, tau)  # (..., K, 6, 3)
     # touchdown and liftoff points do not depend on the sample: one row (..., 1, 6, 3),
     # broadcast below (element by element the same values as a (K, 6) tau of them)
     aep = carry(n, tw, np.full((1, theta.shape[1]), -0.5 * t_st))
     pep = carry(n, tw, np.full((1, theta.shape[1]), 0.5 * t_st))
-    u = np.where(stance, 0.0, (theta - beta) / (1.0 - beta))
     s = ease(u)[..., None]
     p_sw = pep + (aep - pep) * s
     feet = np.where(stance[..., None], p_st, p_sw)
-    b, c = spec.slope
     feet[..., 2] = (
         spec.stance_z
         + b * feet[..., 0]
@@ -115,8 +121,7 @@ class _Cycle:
         need = [j for j in sel if not self._checked[j]]
         if need:
             qs = self.q[need]  # (n, K, 18)
-            self.clear[need] = stability.adjacent_leg_clearance(qs)  # (n, K, 4)
-            self.com[need] = stability.center_of_mass(qs)
+            self.clear[need], self.com[need] = stability.clearance_and_com(qs)  # (n, K, 4|3)
             self._checked[need] = True
 
 

@@ -183,6 +183,187 @@ def _ik(p, signs, es, lim_lo, lim_hi, d, l1, l2, l3, eps, check):  # pragma: no 
     return q, reason
 
 
+@_jit
+def _leg_figures(
+    q, rot, tr, side, lens, com_links, mass, pairs, rad, mc, total
+):  # pragma: no cover
+    """stability.adjacent_leg_clearance and center_of_mass of q (B, 6, 3) (finite):
+    ((B, 4) clearance, (B, 3) CoM), each the numpy path's operations in its order. rot
+    (6, 5): the base rotations' non-zero terms r00 r01 r10 r11 r22; tr (6, 3) the mounts;
+    side (6,) the legs' sign; lens (L1, L2, L3, D); com_links (3, 3, 6) the link CoMs
+    (link, axis, leg); mass (4,): the link masses and their sum; pairs (36, 4) la ja lb
+    jb; rad (36,) the radius sums; mc (3,) body mass x body CoM; total the robot's mass."""
+    nb = q.shape[0]
+    l1, l2, l3, dd = lens[0], lens[1], lens[2], lens[3]
+    clear = np.empty((nb, 4))
+    com = np.empty((nb, 3))
+    pts = np.empty((6, 4, 3))
+    for b in range(nb):
+        mom0 = mom1 = mom2 = 0.0
+        for i in range(6):
+            c1, s1 = math.cos(q[b, i, 0]), math.sin(q[b, i, 0])
+            c2, s2 = math.cos(q[b, i, 1]), math.sin(q[b, i, 1])
+            q23 = q[b, i, 1] + q[b, i, 2]
+            c23, s23 = math.cos(q23), math.sin(q23)
+            rho2 = l1 + l2 * c2
+            h2 = l2 * s2
+            rho = rho2 + l3 * c23
+            h = h2 + l3 * s23
+            s = side[i]
+            r00, r01, r10, r11, r22 = rot[i, 0], rot[i, 1], rot[i, 2], rot[i, 3], rot[i, 4]
+            # leg points (stability._Legs.points): mount, hip pitch, knee, foot
+            pts[i, 0, 0], pts[i, 0, 1], pts[i, 0, 2] = tr[i, 0], tr[i, 1], tr[i, 2]
+            for k in range(1, 4):
+                if k == 1:
+                    x, y, z = l1 * c1, l1 * s1, 0.0
+                elif k == 2:
+                    x, y, z = rho2 * c1, rho2 * s1, s * h2
+                else:
+                    x, y, z = c1 * rho + s1 * dd, s1 * rho - c1 * dd, s * h
+                pts[i, k, 0] = (r00 * x + r01 * y) + tr[i, 0]
+                pts[i, k, 1] = (r10 * x + r11 * y) + tr[i, 1]
+                pts[i, k, 2] = r22 * z + tr[i, 2]
+            # mass moment (stability._Legs.mass_moment)
+            cx, cy, cz = com_links[0, 0, i], com_links[0, 1, i], com_links[0, 2, i]
+            x0, y0, z0 = c1 * cx - s1 * cy, s1 * cx + c1 * cy, cz
+            cx, cy, cz = com_links[1, 0, i], com_links[1, 1, i], com_links[1, 2, i]
+            u = l1 + (c2 * cx - s2 * cy)
+            v = 0.0 + (s2 * cx + c2 * cy)
+            w = -s * cz
+            x1, y1, z1 = c1 * u - s1 * w, s1 * u + c1 * w, s * v
+            cx, cy, cz = com_links[2, 0, i], com_links[2, 1, i], com_links[2, 2, i]
+            u = rho2 + (c23 * cx - s23 * cy)
+            v = h2 + (s23 * cx + c23 * cy)
+            w = -s * cz
+            x2, y2, z2 = c1 * u - s1 * w, s1 * u + c1 * w, s * v
+            mx = ((0.0 + mass[0] * x0) + mass[1] * x1) + mass[2] * x2
+            my = ((0.0 + mass[0] * y0) + mass[1] * y1) + mass[2] * y2
+            mz = ((0.0 + mass[0] * z0) + mass[1] * z1) + mass[2] * z2
+            bx, by, bz = r00 * mx + r01 * my, r10 * mx + r11 * my, r22 * mz
+            ex, ey, ez = bx + mass[3] * tr[i, 0], by + mass[3] * tr[i, 1], bz + mass[3] * tr[i, 2]
+            if i == 0:
+                mom0, mom1, mom2 = ex, ey, ez
+            else:
+                mom0, mom1, mom2 = mom0 + ex, mom1 + ey, mom2 + ez
+        com[b, 0] = (mc[0] + mom0) / total
+        com[b, 1] = (mc[1] + mom1) / total
+        com[b, 2] = (mc[2] + mom2) / total
+        # segment distances (stability._segment_distance), the minimum of each leg pair's 9
+        for pr in range(4):
+            best = math.inf
+            for m in range(9):
+                row = 9 * pr + m
+                la, ja, lb, jb = pairs[row, 0], pairs[row, 1], pairs[row, 2], pairs[row, 3]
+                p0x, p0y, p0z = pts[la, ja, 0], pts[la, ja, 1], pts[la, ja, 2]
+                q0x, q0y, q0z = pts[lb, jb, 0], pts[lb, jb, 1], pts[lb, jb, 2]
+                d1x, d1y, d1z = (
+                    pts[la, ja + 1, 0] - p0x,
+                    pts[la, ja + 1, 1] - p0y,
+                    pts[la, ja + 1, 2] - p0z,
+                )
+                d2x, d2y, d2z = (
+                    pts[lb, jb + 1, 0] - q0x,
+                    pts[lb, jb + 1, 1] - q0y,
+                    pts[lb, jb + 1, 2] - q0z,
+                )
+                rx, ry, rz = p0x - q0x, p0y - q0y, p0z - q0z
+                a = d1x * d1x + d1y * d1y + d1z * d1z
+                e = d2x * d2x + d2y * d2y + d2z * d2z
+                f = d2x * rx + d2y * ry + d2z * rz
+                c = d1x * rx + d1y * ry + d1z * rz
+                bb = d1x * d2x + d1y * d2y + d1z * d2z
+                tiny = 1e-18
+                denom = a * e - bb * bb
+                safe_a = a if a > tiny else 1.0
+                safe_e = e if e > tiny else 1.0
+                sv = (bb * f - c * e) / denom if denom > 1e-12 * a * e else 0.0
+                sv = min(max(sv, 0.0), 1.0)
+                t = (bb * sv + f) / safe_e
+                t_c = min(max(t, 0.0), 1.0)
+                if t < 0 or t > 1:
+                    sv = min(max((bb * t_c - c) / safe_a, 0.0), 1.0)
+                t = t_c
+                if a <= tiny:
+                    sv = 0.0
+                if e <= tiny:
+                    t = 0.0
+                elif a <= tiny:
+                    t = min(max(f / safe_e, 0.0), 1.0)
+                if e <= tiny and a > tiny:
+                    sv = min(max(-c / safe_a, 0.0), 1.0)
+                dx = (p0x + sv * d1x) - (q0x + t * d2x)
+                dy = (p0y + sv * d1y) - (q0y + t * d2y)
+                dz = (p0z + sv * d1z) - (q0z + t * d2z)
+                dist = math.sqrt(dx * dx + dy * dy + dz * dz) - rad[row]
+                if dist < best:
+                    best = dist
+            clear[b, pr] = best
+    return clear, com
+
+
+@_jit
+def _cycle_feet(n, tw, tau, stance, ease, zextra, stance_z, b, c, t_st):  # pragma: no cover
+    """stride.cycle_feet's twist-dependent part, in its operations and order: n (6, 3) the
+    neutral points, tw (S, 3) the twists, tau (K, 6) each sample's stance time (0 in
+    swing), stance (K, 6), ease (K, 6) the swing's ground progress, zextra (K, 6) the
+    lift (0 in stance). (feet (S, K, 6, 3), aep (S, 6, 3), pep (S, 6, 3))."""
+    ns, kn = tw.shape[0], tau.shape[0]
+    feet = np.empty((ns, kn, 6, 3))
+    aep = np.empty((ns, 6, 3))
+    pep = np.empty((ns, 6, 3))
+    for j in range(ns):
+        vx, vy, wz = tw[j, 0], tw[j, 1], tw[j, 2]
+        for which in range(2):  # trajectory.carry of n at -t_st / 2 (aep), +t_st / 2 (pep)
+            ta = -0.5 * t_st if which == 0 else 0.5 * t_st
+            th = wz * ta
+            sn, cs = math.sin(th), math.cos(th)
+            if abs(th) < 1e-9:
+                dx, dy = vx * ta, vy * ta
+            else:
+                dx, dy = (sn * vx - (1 - cs) * vy) / wz, ((1 - cs) * vx + sn * vy) / wz
+            out = aep if which == 0 else pep
+            for i in range(6):
+                x, y = n[i, 0] - dx, n[i, 1] - dy
+                out[j, i, 0] = cs * x + sn * y
+                out[j, i, 1] = -sn * x + cs * y
+                out[j, i, 2] = n[i, 2]
+        for k in range(kn):
+            for i in range(6):
+                if stance[k, i]:
+                    ta = tau[k, i]
+                    th = wz * ta
+                    sn, cs = math.sin(th), math.cos(th)
+                    if abs(th) < 1e-9:
+                        dx, dy = vx * ta, vy * ta
+                    else:
+                        dx, dy = (sn * vx - (1 - cs) * vy) / wz, ((1 - cs) * vx + sn * vy) / wz
+                    x, y = n[i, 0] - dx, n[i, 1] - dy
+                    fx, fy = cs * x + sn * y, -sn * x + cs * y
+                else:
+                    px, py = pep[j, i, 0], pep[j, i, 1]
+                    fx = px + (aep[j, i, 0] - px) * ease[k, i]
+                    fy = py + (aep[j, i, 1] - py) * ease[k, i]
+                feet[j, k, i, 0], feet[j, k, i, 1] = fx, fy
+                feet[j, k, i, 2] = ((stance_z + b * fx) + c * fy) + zextra[k, i]
+    return feet, aep, pep
+
+
+def cycle_feet(n, tw, tau, stance, ease, zextra, stance_z, b, c, t_st):
+    """`_cycle_feet` (arrays made contiguous, the figures floats)."""
+    return _cycle_feet(
+        *(np.require(a, float, _REQ) for a in (n, tw, tau)),
+        np.require(stance, np.bool_, _REQ),
+        *(np.require(a, float, _REQ) for a in (ease, zextra)),
+        *(float(v) for v in (stance_z, b, c, t_st)),
+    )
+
+
+def leg_figures(q: np.ndarray, consts: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """`_leg_figures` on finite q (B, 6, 3) (made contiguous); consts as stability builds
+    them (`_LEG_CONSTS`)."""
+    return _leg_figures(np.require(q, float, _REQ), *consts)
+
+
 def leg_ik(p: np.ndarray, signs: np.ndarray, es: float, check: bool, limits, consts):
     """`_ik` on p (N, 6, 3) (made contiguous); limits (lo (3,), hi (3,)); consts (d, l1, l2,
     l3, eps)."""
@@ -251,4 +432,13 @@ def _first_calls() -> dict[str, float]:
     lim = (np.full(3, -4.0), np.full(3, 4.0))
     leg_ik(np.ones((1, 6, 3)), np.ones(6), -1.0, True, lim, (0.01, 0.05, 0.1, 0.1, 1e-12))
     out["leg_ik"] = round(time.perf_counter() - t0, 3)
+    t0 = time.perf_counter()
+    from ragno.robot import stability  # its constants (it imports this module)
+
+    leg_figures(np.zeros((1, 6, 3)), stability.leg_consts())
+    out["leg_figures"] = round(time.perf_counter() - t0, 3)
+    t0 = time.perf_counter()
+    z = np.zeros((1, 6))
+    cycle_feet(np.zeros((6, 3)), np.zeros((1, 3)), z, z > 0, z, z, 0.0, 0.0, 0.0, 1.0)
+    out["cycle_feet"] = round(time.perf_counter() - t0, 3)
     return out

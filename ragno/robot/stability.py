@@ -381,6 +381,10 @@ def center_of_mass(q18, body_pose=None) -> np.ndarray:
     q = np.asarray(q18, dtype=float)
     if q.shape[-1] != 18:
         raise ValueError(f"q18 must have shape (..., 18), got {q.shape}")
+    if body_pose is None:
+        fast = _compiled_figures(q)
+        if fast is not None:
+            return fast[1]
     moment = _Legs(q.reshape(q.shape[:-1] + (6, 3))).mass_moment()
     com = (ROBOT.body.mass * np.asarray(ROBOT.body.com) + moment) / _TOTAL_MASS
     if body_pose is None:
@@ -481,6 +485,9 @@ def adjacent_leg_clearance(q18) -> np.ndarray:
     over the 3x3 link pairs of segment distance minus both capsule radii
     (ROBOT.link_radius). Negative: the capsules overlap.
     """
+    fast = _compiled_figures(np.asarray(q18, dtype=float))
+    if fast is not None:
+        return fast[0]
     pts = leg_points(q18)
     shape = pts.shape[:-3]
     pts = np.moveaxis(pts.reshape((-1, 6, 4, 3)), -1, 0)  # (3, B, 6, 4)
@@ -502,6 +509,47 @@ def adjacent_leg_clearance(q18) -> np.ndarray:
         )
         out[r : r + step] = dist.reshape(dist.shape[:-1] + (len(ADJACENT_LEGS), 9)).min(axis=-1)
     return out.reshape(shape + (len(ADJACENT_LEGS),))
+
+
+def leg_consts() -> tuple:
+    """The robot's constants as `kernels.leg_figures` takes them."""
+    rot = np.stack([_R[:, 0, 0], _R[:, 0, 1], _R[:, 1, 0], _R[:, 1, 1], _R[:, 2, 2]], axis=-1)
+    pairs = np.stack([_PAIR_LA, _PAIR_JA, _PAIR_LB, _PAIR_JB], axis=-1).astype(np.int64)
+    mass = np.array([*_LINK_MASS, sum(_LINK_MASS)])
+    mc = ROBOT.body.mass * np.asarray(ROBOT.body.com, dtype=float)
+    lens = np.array([L1, L2, L3, D], dtype=float)
+    com_links = np.stack(_LINK_COM).astype(float)
+    return tuple(
+        np.ascontiguousarray(a, dtype=float) if a.dtype != np.int64 else np.ascontiguousarray(a)
+        for a in (rot, np.asarray(_T, float), np.asarray(_S, float), lens, com_links, mass, pairs)
+    ) + (np.asarray(_PAIR_RAD, float).copy(), mc, float(_TOTAL_MASS))
+
+
+_LEG_CONSTS: tuple | None = None
+
+
+def _compiled_figures(q: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(clearance (..., 4), CoM (..., 3)) of q (..., 18) by `kernels.leg_figures` (the same
+    bits as adjacent_leg_clearance and center_of_mass), None when the kernels are not in
+    or q is not finite (the numpy paths' NaN rules are not repeated there)."""
+    global _LEG_CONSTS
+    if not kernels.ready or q.ndim < 1 or q.shape[-1] != 18 or not np.isfinite(q).all():
+        return None
+    if _LEG_CONSTS is None:
+        _LEG_CONSTS = leg_consts()
+    shape = q.shape[:-1]
+    clear, com = kernels.leg_figures(q.reshape(-1, 6, 3), _LEG_CONSTS)
+    return clear.reshape(shape + (4,)), com.reshape(shape + (3,))
+
+
+def clearance_and_com(q18) -> tuple[np.ndarray, np.ndarray]:
+    """adjacent_leg_clearance and center_of_mass (body frame) of q (..., 18) at once (one
+    compiled pass when the kernels are in)."""
+    q = np.asarray(q18, dtype=float)
+    fast = _compiled_figures(q)
+    if fast is not None:
+        return fast
+    return adjacent_leg_clearance(q), center_of_mass(q)
 
 
 def legs_collide(q18, clearance: float = 0.0) -> np.ndarray:
