@@ -12,6 +12,7 @@ servo speed, and the centre of mass inside the support polygon by `min_margin`
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,35 +62,41 @@ def cycle_feet(neutral, twist, spec: CycleSpec, samples: int = 48):
     n[:, 2] = spec.stance_z
     n[:, 0] -= spec.slope[0] * spec.stance_z  # as GaitEngine.neutral_points
     n[:, 1] -= spec.slope[1] * spec.stance_z
-    phis = (np.arange(samples) + 0.5) / samples  # mid-sample: no beat boundary
-    theta = np.mod(phis[:, None] - np.asarray(spec.pattern.offsets)[None, :], 1.0)  # (K,6)
     beta, period = spec.duty, spec.period
-    stance = theta < beta
     t_st = beta * period
-    tau = np.where(stance, (theta - 0.5 * beta) * period, 0.0)
-    u = np.where(stance, 0.0, (theta - beta) / (1.0 - beta))
+    stance, tau, _u, s_ease, zextra = _samples(
+        tuple(spec.pattern.offsets), beta, period, spec.step_height, samples
+    )
     b, c = spec.slope
     if kernels.ready and np.ndim(twist) == 2:  # compiled: the same operations, the same bits
-        zextra = np.where(stance, 0.0, spec.step_height * lift(u))
         feet, aep, pep = kernels.cycle_feet(
-            n, tw[:, 0, 0], tau, stance, ease(u), zextra, spec.stance_z, b, c, t_st
+            n, tw[:, 0, 0], tau, stance, s_ease, zextra, spec.stance_z, b, c, t_st
         )
-        return feet, stance, aep, pep
+        return feet, np.array(stance), aep, pep
     p_st = carry(n, tw, tau)  # (..., K, 6, 3)
     # touchdown and liftoff points do not depend on the sample: one row (..., 1, 6, 3),
     # broadcast below (element by element the same values as a (K, 6) tau of them)
-    aep = carry(n, tw, np.full((1, theta.shape[1]), -0.5 * t_st))
-    pep = carry(n, tw, np.full((1, theta.shape[1]), 0.5 * t_st))
-    s = ease(u)[..., None]
-    p_sw = pep + (aep - pep) * s
+    aep = carry(n, tw, np.full((1, stance.shape[1]), -0.5 * t_st))
+    pep = carry(n, tw, np.full((1, stance.shape[1]), 0.5 * t_st))
+    p_sw = pep + (aep - pep) * s_ease[..., None]
     feet = np.where(stance[..., None], p_st, p_sw)
-    feet[..., 2] = (
-        spec.stance_z
-        + b * feet[..., 0]
-        + c * feet[..., 1]
-        + np.where(stance, 0.0, spec.step_height * lift(u))
-    )
-    return feet, stance, aep[..., 0, :, :], pep[..., 0, :, :]
+    feet[..., 2] = spec.stance_z + b * feet[..., 0] + c * feet[..., 1] + zextra
+    return feet, np.array(stance), aep[..., 0, :, :], pep[..., 0, :, :]
+
+
+@functools.lru_cache(maxsize=64)
+def _samples(offsets: tuple, beta: float, period: float, step_height: float, samples: int):
+    """What a cycle's samples are, whatever the twist (read-only, cached): stance (K, 6),
+    the stance time tau (0 in swing), the swing progress u, its ease and the lift."""
+    phis = (np.arange(samples) + 0.5) / samples  # mid-sample: no beat boundary
+    theta = np.mod(phis[:, None] - np.asarray(offsets)[None, :], 1.0)  # (K, 6)
+    stance = theta < beta
+    tau = np.where(stance, (theta - 0.5 * beta) * period, 0.0)
+    u = np.where(stance, 0.0, (theta - beta) / (1.0 - beta))
+    out = (stance, tau, u, ease(u), np.where(stance, 0.0, step_height * lift(u)))
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 # What `_Cycle` depends on besides the twists: every CycleSpec field but the attitude.
@@ -99,8 +106,8 @@ CYCLES_KEPT = 64  # body-frame cycles cached (least recently used dropped; ~0.2 
 
 class _Cycle:
     """The attitude-free figures of candidate twists (S, 3) over one steady cycle: the
-    feet (body frame), strides, and, filled in as `evaluate` gets to them, the IK (the
-    first `ik_done` candidates), joint speeds, leg clearance and CoM."""
+    feet (body frame), strides, and, filled in as `evaluate` gets to them, the IK (where
+    `ik_have`), joint speeds, leg clearance and CoM."""
 
     def __init__(self, feet_b, stance, aep, pep, stride_max: float):
         self.feet_b, self.stance = feet_b, stance
@@ -109,11 +116,31 @@ class _Cycle:
         n_c, k_n = feet_b.shape[:2]
         self.q = np.full((n_c, k_n, 18), np.nan)
         self.ok = np.zeros((n_c, k_n, 6), dtype=bool)
-        self.ik_done = 0
+        self.ik_have = np.zeros(n_c, dtype=bool)
+        self.reach_all = np.zeros(n_c, dtype=bool)  # every foot point reachable
+        self.speed_max = np.zeros(n_c)
         self.speed = np.zeros((n_c, 18))
         self.clear = np.full((n_c, k_n, 4), np.inf)
         self.com = np.full((n_c, k_n, 3), np.nan)
         self._checked = np.zeros(n_c, dtype=bool)
+
+    def ik(self, idx: list[int], dt: float) -> None:
+        """IK (and, where reachable within the stride, the joint speeds) of the candidates
+        idx not done yet, as one batch: each candidate's own (K, 6, 3) matmul and IK, so
+        the same bits whichever others come with it."""
+        need = [j for j in idx if not self.ik_have[j]]
+        if not need:
+            return
+        self.q[need], self.ok[need] = kinematics.joints_from_feet_body(
+            self.feet_b[need], raise_on_error=False
+        )
+        self.ik_have[need] = True
+        self.reach_all[need] = self.ok[need].all(axis=(-1, -2))
+        new = [j for j in need if self.stride_ok[j] and self.reach_all[j]]
+        if new:  # cheap: every reachable candidate at once
+            qs = self.q[new]
+            self.speed[new] = (np.abs(np.roll(qs, -1, axis=-2) - qs) / dt).max(axis=-2)
+            self.speed_max[new] = self.speed[new].max(axis=-1)
 
     def check(self, sel: list[int]) -> None:
         """Leg clearance and CoM of the candidates sel (reachable everywhere, so q is
@@ -172,9 +199,9 @@ class StrideLimiter:
         the support margin are computed only for candidates that pass both (speed 0,
         clearance inf, margin -inf for the others: they are infeasible anyway). With
         `first`, what `limit` needs: candidates are checked in order and checking stops
-        at the first feasible one (later ones are left unchecked, infeasible), and past
-        the first candidate (up to the last) clearance and margin only where the joint
-        speed passes.
+        at the first feasible one (later ones are left unchecked, infeasible), past the
+        first candidate the reach (IK, `reach_ok`) only where the stride passes, and
+        (up to the last) clearance and margin only where the joint speed passes.
         Every figure computed has the same bits either way, and whether or not the
         body-frame part (`_cycle`: feet, IK, speed, clearance, CoM) came from the cache.
         """
@@ -182,7 +209,7 @@ class StrideLimiter:
         n_c = len(tw)
         cyc = self._cycle(tw, spec)
         feet_b, stance, stride, stride_ok = cyc.feet_b, cyc.stance, cyc.stride, cyc.stride_ok
-        q, ok, clear, speed = cyc.q, cyc.ok, cyc.clear, cyc.speed
+        ok, clear, speed = cyc.ok, cyc.clear, cyc.speed
         rot_lb = np.asarray(spec.rot_lb)
         k_n = feet_b.shape[-3]
         margin = np.full((n_c, k_n), -np.inf)
@@ -196,33 +223,28 @@ class StrideLimiter:
         )
         dt = spec.period / self.samples
         done, nxt, chunk = 0, 0, 1  # candidates [0, done) have IK; [0, nxt) decided
+        ik_chunk = 1
         while nxt < n_c:
             if nxt >= done:
-                # IK: the first candidate alone when only the first feasible one is
-                # wanted (a command as asked usually is), then all the rest at once
-                hi = 1 if first and done == 0 else n_c
-                if cyc.ik_done < hi:
-                    lo = cyc.ik_done
-                    q[lo:hi], ok[lo:hi] = kinematics.joints_from_feet_body(
-                        feet_b[lo:hi], raise_on_error=False
-                    )
-                    new = np.arange(lo, hi)
-                    new = new[stride_ok[new] & ok[new].all(axis=(-1, -2))]
-                    if len(new):  # cheap: every reachable candidate at once
-                        qs = q[new]
-                        speed[new] = (np.abs(np.roll(qs, -1, axis=-2) - qs) / dt).max(axis=-2)
-                    cyc.ik_done = hi
+                # IK: with `first`, the first candidate alone (a command as asked usually
+                # is feasible), then 2, 4 ... more, only those within the stride (the
+                # first's reach is its reason, the others' is not needed when their
+                # stride fails); else all of them
+                hi = min(n_c, done + ik_chunk) if first else n_c
+                cyc.ik([j for j in range(done, hi) if not first or j == 0 or stride_ok[j]], dt)
+                ik_chunk *= 2
                 done = hi
             # clearance and margin (the costly checks): with `first`, only where the
             # joint speed passes (but always the first candidate, whose first failing
             # check is the reason, and the last, standing still in `limit`: its margin
             # is reported if none is feasible), 1, 1, 2, 4 ... candidates at a time
+            reach, fast = cyc.reach_all, cyc.speed_max
             sel = [
                 j
                 for j in range(nxt, done)
                 if stride_ok[j]
-                and ok[j].all()
-                and (not first or j in (0, n_c - 1) or speed[j].max() <= self.joint_speed_max)
+                and reach[j]
+                and (not first or j in (0, n_c - 1) or fast[j] <= self.joint_speed_max)
             ]
             if first:
                 sel = sel[:chunk]

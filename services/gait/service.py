@@ -16,6 +16,10 @@ from ragno.robot import kernels
 from ragno.runtime.node import Node
 
 log = logging.getLogger("ragno.gait")
+# Real time: the compiled kernels are loaded before the first tick, waited for this long
+# (a cached load takes ~1 s of CPU; the first after a checkout compiles, and goes on on
+# its thread past this, the ticks taking the numpy paths until it is in)
+KERNELS_WAIT = 10.0  # s
 
 
 class GaitService:
@@ -62,7 +66,7 @@ class GaitService:
         }
         for name, fn in stats.items():
             node.add_stat(name, fn)
-        self._kernels = cfg.lockstep and kernels.ENABLED
+        self._kernels = kernels.ENABLED
 
     def new_time_base(self, old: float, t: float) -> None:
         """The robot's clock restarted: a fresh engine (it starts from the measured joints
@@ -88,9 +92,13 @@ class GaitService:
 
     def run(self) -> None:
         if self._kernels:
-            # The compiled kernels (the same bits as the numpy paths) load on a thread
-            # while the rest of the stack starts; the ticks take the numpy paths until
-            # then. Not in real time: loading them (~0.8 s of CPU, on a thread or not)
-            # while the robot's state comes in costs a real-time gait its ticks.
-            kernels.warm_up(lambda took: log.info("compiled kernels ready (s): %s", took))
+            # The compiled kernels (the same bits as the numpy paths) load on a thread.
+            # Lockstep: while the rest of the stack starts; the ticks take the numpy paths
+            # until then. Real time: before the first tick (the service is announced
+            # after), since loading them (~0.8 s of CPU) beside the ticks would cost the
+            # gait its ticks; the stride limiter without them costs a new command more
+            # than a tick's budget.
+            th = kernels.warm_up(lambda took: log.info("compiled kernels ready (s): %s", took))
+            if th is not None and not self.engine.s.lockstep:
+                th.join(KERNELS_WAIT)
         self.clock.run(self.step, self.out.resend, self.engine.s.rate_hz)
