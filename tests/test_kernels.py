@@ -11,6 +11,9 @@ from ragno.robot import stability as st
 from ragno.robot.geometry import neutral_stance
 
 
+KERNELS = {"import_numba", "polygon_margins", "leg_ik", "leg_figures", "cycle_feet"}
+
+
 def _reference(monkeypatch, point, feet, contact):
     with monkeypatch.context() as m:
         m.setattr(kernels, "ready", False)
@@ -45,7 +48,7 @@ def test_warm_up_on_a_thread_reports_when_ready(monkeypatch):
     got = []
     th = kernels.warm_up(got.append)
     th.join(120)
-    assert kernels.ready and set(got[0]) == {"import_numba", "polygon_margins", "leg_ik"}
+    assert kernels.ready and set(got[0]) == KERNELS
 
 
 def _cases(rng, n_cases: int):
@@ -118,7 +121,7 @@ def test_polygon_margin_shapes_the_kernel_cannot_take_go_the_numpy_way(monkeypat
 
 def test_first_call_reports_each_kernel():
     took = kernels.first_call_s()
-    assert set(took) == {"import_numba", "polygon_margins", "leg_ik"}
+    assert set(took) == KERNELS
     assert all(s >= 0 for s in took.values())
 
 
@@ -169,3 +172,71 @@ def test_leg_ik_kernel_raises_the_same_error():
     feet[2] = [0.0, 0.0, 0.0]  # inside the dead zone / too close
     with pytest.raises(kin.UnreachableError, match="leg"):
         kin.joints_from_feet_body(feet)
+
+
+def test_leg_clearance_and_com_kernel_match_the_numpy_paths(monkeypatch):
+    """Joint angles around the stance and far from it (legs crossing: negative clearance),
+    in batches of every shape the limiter and the guard ask for."""
+    rng = np.random.default_rng(15)
+    q0 = kin.standing_joints()
+    for k in range(60):
+        shape = [(18,), (5, 18), (3, 48, 18)][k % 3]
+        q = q0 + rng.normal(0, float(rng.choice([0.05, 0.3, 1.0])), shape)
+        with monkeypatch.context() as m:
+            m.setattr(kernels, "ready", False)
+            ref = st.adjacent_leg_clearance(q), st.center_of_mass(q)
+        got = st.adjacent_leg_clearance(q), st.center_of_mass(q), *st.clearance_and_com(q)
+        for a, b in zip(ref * 2, got, strict=True):
+            assert a.shape == b.shape and np.array_equal(a, b), k
+    q[0, 0, 0] = np.nan  # the numpy path's NaN rules: not repeated in the kernel
+    with monkeypatch.context() as m:
+        m.setattr(kernels, "ready", False)
+        ref = st.adjacent_leg_clearance(q), st.center_of_mass(q)
+    for a, b in zip(ref, st.clearance_and_com(q), strict=True):
+        assert np.array_equal(a, b, equal_nan=True) and np.isnan(a).any()
+
+
+def test_cycle_feet_kernel_matches_the_numpy_path(monkeypatch):
+    from ragno.gait import GaitEngine, GaitSettings
+    from ragno.gait.stride import COARSE, CycleSpec, cycle_feet
+
+    rng = np.random.default_rng(16)
+    for gait in ("tripod", "ripple", "wave"):
+        base = GaitEngine(GaitSettings(gait=gait))._spec()
+        for _ in range(10):
+            spec = CycleSpec(
+                base.pattern,
+                base.duty,
+                base.period * rng.uniform(0.7, 1.5),
+                base.step_height * rng.uniform(0.0, 1.3),
+                base.stance_z + rng.uniform(-0.01, 0.01),
+                base.stride_max,
+                tuple(rng.uniform(-0.1, 0.1, 2)),
+            )
+            tw = rng.uniform(-0.3, 0.3, 3) * [1.0, 0.5, 2.0]
+            for twists in (COARSE[:, None] * tw, np.zeros((1, 3)), tw[None]):
+                with monkeypatch.context() as m:
+                    m.setattr(kernels, "ready", False)
+                    ref = cycle_feet(neutral_stance(), twists, spec)
+                got = cycle_feet(neutral_stance(), twists, spec)
+                for a, b in zip(ref, got, strict=True):
+                    assert a.shape == b.shape and np.array_equal(a, b)
+
+
+def test_the_stride_limiter_gives_the_same_limits_with_and_without_kernels(monkeypatch):
+    from ragno.gait import GaitEngine, GaitSettings
+    from ragno.gait.stride import StrideLimiter
+
+    rng = np.random.default_rng(17)
+    clamped = 0
+    for gait in ("tripod", "wave"):
+        spec = GaitEngine(GaitSettings(gait=gait))._spec()
+        for _ in range(25):
+            tw = rng.uniform(-0.3, 0.3, 3) * [1.0, 0.3, 1.5]
+            with monkeypatch.context() as m:
+                m.setattr(kernels, "ready", False)
+                ref = StrideLimiter(neutral_stance()).limit(tw, spec)
+            got = StrideLimiter(neutral_stance()).limit(tw, spec)
+            assert got == ref
+            clamped += ref.scale < 1
+    assert 5 < clamped < 45  # clamped and not
