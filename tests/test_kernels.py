@@ -10,7 +10,6 @@ from ragno.robot import kinematics as kin
 from ragno.robot import stability as st
 from ragno.robot.geometry import neutral_stance
 
-
 KERNELS = {"import_numba", "polygon_margins", "leg_ik", "leg_figures", "cycle_feet"}
 
 

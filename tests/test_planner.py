@@ -9,7 +9,7 @@ from conftest import wait_until
 from ragno.services.planner.follow import CommandHold, FollowParams, PathFollower
 
 from ragno.cli.params import alive
-from ragno.msgs import BodyPose, Path, Waypoint, keys
+from ragno.msgs import BodyPose, GaitPhase, LegPhase, Path, Waypoint, keys
 from ragno.runtime import codec
 
 
@@ -92,15 +92,24 @@ def test_planner_service_follows_a_path(start_service, zsession, robot_name):
     path = Path(waypoints=[Waypoint(x=1.0, y=0.0)])
     path.header.seq = 1
     zsession.put(keys.CMD_PATH.expr(robot_name), path.SerializeToString())
-    for _ in range(20):
-        zsession.put(keys.STATE_ODOM.expr(robot_name), pose.SerializeToString())
-        if wait_until(lambda: len(cmds) >= 3, 0.1):
-            break
+    # in real time a path waits for the gait to stand up (its gait/phase says when)
+    for standing_up in (True, False):
+        msg = GaitPhase(standing_up=standing_up, legs=[LegPhase()] * 6)
+        msg.header.seq = 1
+        phase = msg.SerializeToString()
+        for _ in range(5 if standing_up else 20):
+            zsession.put(keys.GAIT_PHASE.expr(robot_name), phase)
+            zsession.put(keys.STATE_ODOM.expr(robot_name), pose.SerializeToString())
+            if wait_until(lambda: len(cmds) >= 3, 0.1):
+                break
+        if standing_up:
+            assert not cmds, svc.output()
     assert len(cmds) >= 3, svc.output()
     assert cmds[-1].vx > 0.05 and abs(cmds[-1].vy) < 1e-6
     # At the goal: one zero command, then silence.
     pose.x = 1.0
     for _ in range(10):
+        zsession.put(keys.GAIT_PHASE.expr(robot_name), phase)
         zsession.put(keys.STATE_ODOM.expr(robot_name), pose.SerializeToString())
         if wait_until(lambda: cmds[-1].vx == 0.0, 0.1):
             break
