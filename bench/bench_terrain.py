@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 import tempfile
 import time
@@ -91,7 +92,9 @@ def _progress(name: str):
         now = time.monotonic()
         if now - last[0] >= 2.0:
             last[0] = now
-            print(f"\r  {name}: {sim_t:5.1f} / {duration:.0f} s sim", end="", file=sys.stderr)
+            # before the sim's first clock there is no sim time yet
+            at = f"{sim_t:5.1f}" if math.isfinite(sim_t) else "start"
+            print(f"\r  {name}: {at} / {duration:.0f} s sim", end="", file=sys.stderr)
 
     return report
 
