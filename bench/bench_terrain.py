@@ -117,6 +117,7 @@ def run_case(name: str, stem: str, x_min: float, gait: str | None, realtime: boo
         "mean_speed_mps": m["mean_speed_mps"],
         "min_margin_m": m["min_stability_margin_m"],
         "max_tilt_deg": m["max_tilt_deg"],
+        "min_body_clearance_m": m.get("min_body_clearance_m"),
         "gait_changes": m["gait_switches"],
         "final_gait": m.get("final_gait"),
         "final_x_m": m["final_pose"]["x"],
@@ -126,11 +127,15 @@ def run_case(name: str, stem: str, x_min: float, gait: str | None, realtime: boo
     }
 
 
+def _mm(v: float | None) -> str:
+    return "-" if v is None else f"{1000 * v:.1f}"
+
+
 def _table(rows: list[dict], mode: str) -> str:
     out = [
         f"terrain cases ({mode})",
         f"  {'case':28} {'result':7} {'time s':>6} {'speed m/s':>9} {'margin mm':>9} "
-        f"{'tilt deg':>8} {'changes':>7} {'x m':>5}",
+        f"{'tilt deg':>8} {'clear mm':>8} {'changes':>7} {'x m':>5}",
     ]
     for r in rows:
         if "skipped" in r:
@@ -138,7 +143,8 @@ def _table(rows: list[dict], mode: str) -> str:
             continue
         out.append(
             f"  {r['case']:28} {'passed' if r['passed'] else 'FAILED':7} {r['time_s']:6.1f} "
-            f"{r['mean_speed_mps']:9.3f} {1000 * r['min_margin_m']:9.1f} {r['max_tilt_deg']:8.1f} "
+            f"{r['mean_speed_mps']:9.3f} {_mm(r['min_margin_m']):>9} {r['max_tilt_deg']:8.1f} "
+            f"{_mm(r['min_body_clearance_m']):>8} "
             f"{r['gait_changes']:7d} {r['final_x_m']:5.2f}"
         )
     return "\n".join(out)
