@@ -31,6 +31,7 @@ import json
 import math
 import os
 import random
+import re
 import statistics
 import sys
 import tempfile
@@ -156,6 +157,7 @@ def run_field(field: dict, lockstep: bool, tmp: Path, pose_source: str = "fused"
     path.write_text(scenario_text(field))
     sc = load_scenario(path)
     t0 = time.monotonic()
+    load = os.getloadavg()[0]
     errors = []
     for _ in range(1 + STACK_RETRIES):
         with open(tmp / f"field-{field['seed']}.log", "w") as log:
@@ -187,7 +189,26 @@ def run_field(field: dict, lockstep: bool, tmp: Path, pose_source: str = "fused"
         "goal_distance_m": m.get("goal_distance_m"),
         "rtf": m.get("rtf"),
         "wall_s": round(time.monotonic() - t0, 1),
+        "load_1min": round(load, 1),  # at the field's start
+        **_gait_ticks((tmp / f"field-{field['seed']}.log").read_text()),
         "stack_errors": errors,  # attempts whose stack did not come up (retried)
+    }
+
+
+_GAIT_EXIT = re.compile(r"gait: stopped after (\d+) ticks \(\d+ gait switches, (\d+) robot ticks")
+
+
+def _gait_ticks(log: str) -> dict:
+    """The gait's ticks and the robot ticks it skipped (real time: they got no command of
+    their own), from its exit line in the services' log."""
+    got = _GAIT_EXIT.findall(log)
+    if not got:
+        return {"gait_ticks": None, "robot_ticks_skipped": None}
+    ticks, skipped = (int(v) for v in got[-1])
+    return {
+        "gait_ticks": ticks,
+        "robot_ticks_skipped": skipped,
+        "skipped_share": round(skipped / max(1, ticks + skipped), 3),
     }
 
 
@@ -233,6 +254,11 @@ def summary(results: list[dict], lockstep: bool) -> dict:
             default=None,
         ),
         "rtf_median": _median(r.get("rtf") for r in results),
+        "skipped_share_median": _median(r.get("skipped_share") for r in results),
+        "load_1min_range": [
+            min((r.get("load_1min", 0.0) for r in results), default=None),
+            max((r.get("load_1min", 0.0) for r in results), default=None),
+        ],
         "goal_success": goal,
         "goal_met": rate >= goal and (touches == 0 or not lockstep),
         "runs": results,
