@@ -4,10 +4,11 @@ numba is an optional extra (`pip install 'ragno[fast]'`; `AVAILABLE`: it is inst
 The kernels do the very IEEE operations of the reference in the same order (no fastmath,
 so no reassociation or fused multiply-add), so a run gives the same bits with or without
 them; tests/test_kernels.py checks that on random inputs. A process uses them once it has
-loaded them (`first_call_s`; `warm_up` on a thread). The lockstep gait service loads them
-on a thread as it starts (`ENABLED`: numba installed, `RAGNO_KERNELS` not `0`), so the
-~0.8 s of CPU of loading (most of it importing numba) overlaps the rest of the stack's
-start; they save ~1 ms of the gait's ~5 ms a tick (docs/timing.md). The first load after
+loaded them (`first_call_s`; `warm_up` on a thread). The gait service loads them
+(`ENABLED`: numba installed, `RAGNO_KERNELS` not `0`): in lockstep on a thread as it
+starts, so the ~0.8 s of CPU of loading (most of it importing numba) overlaps the rest
+of the stack's start, in real time before its first tick; they save ~1 ms of the gait's
+~5 ms a tick and most of the stride limiter's cost per new command (docs/timing.md). The first load after
 a checkout (numba keys its cache, next to this file, on the file's time stamp) compiles
 them: seconds on a quiet host, a minute at load 60; the ticks take the numpy paths until
 then.
@@ -16,7 +17,13 @@ Kernels:
 - `leg_ik`: `ragno.robot.kinematics._ik` of the six legs (both hip-yaw branches, the reason
   codes), the base-frame points made by kinematics itself (its matmul stays in numpy);
 - `polygon_margins`: `ragno.robot.stability.polygon_margin` of a flat batch of poses whose
-  feet and points are finite: its `_margin_floats` per pose, the contact feet per pose.
+  feet and points are finite: its `_margin_floats` per pose, the contact feet per pose;
+- `leg_figures`: `stability.adjacent_leg_clearance` and `center_of_mass` of finite joint
+  angles, both in one pass (the closed-form leg chain, the 36 segment distances);
+- `cycle_feet`: the twist-dependent part of `ragno.gait.stride.cycle_feet` (the stance
+  feet carried, the swing blend, the lifted z) for the stride limiter's candidates.
+Matrix products stay in numpy: OpenBLAS forms them with fused multiply-adds, which
+these kernels could not repeat bit for bit.
 """
 
 from __future__ import annotations
