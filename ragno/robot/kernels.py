@@ -8,10 +8,10 @@ loaded them (`first_call_s`; `warm_up` on a thread). The gait service loads them
 (`ENABLED`: numba installed, `RAGNO_KERNELS` not `0`): in lockstep on a thread as it
 starts, so the ~0.8 s of CPU of loading (most of it importing numba) overlaps the rest
 of the stack's start, in real time before its first tick; they save ~1 ms of the gait's
-~5 ms a tick and most of the stride limiter's cost per new command (docs/timing.md). The first load after
-a checkout (numba keys its cache, next to this file, on the file's time stamp) compiles
-them: seconds on a quiet host, a minute at load 60; the ticks take the numpy paths until
-then.
+~5 ms a tick and most of the stride limiter's cost per new command (docs/timing.md).
+The first load after a checkout (numba keys its cache, next to this file, on the file's
+time stamp) compiles them: seconds on a quiet host, a minute at load 60; the ticks take
+the numpy paths until then.
 
 Kernels:
 - `leg_ik`: `ragno.robot.kinematics._ik` of the six legs (both hip-yaw branches, the reason
