@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from kinsim import KinematicWalk
 
+from ragno.gait import guard
 from ragno.gait.holes import PROBE_STEP
 from ragno.gait.settings import GaitSettings
 from ragno.robot.geometry import LEG_NAMES, neutral_stance
@@ -50,3 +51,24 @@ def test_a_foot_over_a_hole_feels_back_for_ground_and_the_walk_goes_on():
     depth = feet[..., 2] - np.vectorize(ground)(feet[..., 0], feet[..., 1])
     assert np.all(depth[rec.stance[after]] > -0.005), depth.min()
     assert rec.margin.min() > 0.0
+
+
+def test_a_probe_waits_until_the_other_feet_hold_the_body():
+    # a foot that found no ground bears nothing: it may lift to probe only once the
+    # other feet on the ground hold the body by the lift margin without it
+    walk = KinematicWalk(GaitSettings(gait="wave")).run(1.0, [(0.0, {"velocity": (0.0, 0, 0)})])
+    eng = walk.eng
+    lf = LEG_NAMES.index("lf")
+    com_l, rot_lb = eng._com_level(), eng.level.rot_lb
+    eng.terrain.exhausted[lf] = True
+    # lf hangs; of the rest only lr, rm and rr are down: the CoM near that support's edge
+    eng.sched.swing[:] = [False, True, False, True, True, False]
+    others = ~eng.sched.swing & (np.arange(6) != lf)
+    assert guard.margin(eng.feet, others, com_l, rot_lb) < eng.s.lift_margin
+    assert eng._probe_holes(0.0, com_l, rot_lb) == []
+    assert eng.terrain.exhausted[lf] and lf not in eng.over
+    # the others down again: it probes
+    eng.sched.swing[:] = False
+    events = eng._probe_holes(0.02, com_l, rot_lb)
+    assert events and events[0].startswith("lf: no ground within"), events
+    assert lf in eng.over and not eng.terrain.exhausted[lf]
