@@ -255,41 +255,6 @@ def test_heading_hold_learns_the_bias_walking_from_the_first_tick():
     assert hh2.bias == pytest.approx(0.005 - 0.02 * 2.5 / 52.5, abs=2e-5)
 
 
-def _walk_turning(hh, rates, slip=0.01, bias=0.005, stood=1.0):
-    """Stand `stood` s, then walk at each (seconds, yaw rate) in turn; the stance feet slip
-    with the body's turn by `slip` of it, so they read the turn that much short. The gyro
-    has no noise here: the figures are the slip's alone. The bias after each part."""
-    legs, feet, learnt = LegYawRate(), NEUTRAL.copy(), []
-    for _ in range(int(round(stood / 0.02))):
-        hh.update(0.02, bias, 0.0, stepping=False, enabled=True, gain=1.5, leg_rate=0.0)
-    for seconds, rate in rates:
-        for _ in range(int(round(seconds / 0.02))):
-            feet = carry(feet, (0.1, 0.0, (1.0 - slip) * rate), 0.02)
-            leg = legs.update(0.02, feet, np.ones(6, bool))
-            hh.update(0.02, rate + bias, rate, stepping=True, enabled=True, gain=1.5, leg_rate=leg)
-        learnt.append(hh.bias)
-    return learnt
-
-
-def test_heading_hold_bias_is_not_the_slip_of_the_last_turns():
-    # the feet read turns 1 % short: gyro minus the feet's rate is the bias plus 1 % of
-    # the turn, which a mean of it learnt as bias; the fit of the feet's rate against the
-    # gyro takes the slip as a scale
-    turns = [(10.0, 0.5), (10.0, -0.3)]
-    hh = HeadingHold()
-    after_left, at_end = _walk_turning(hh, turns)
-    assert abs(after_left - 0.005) < 5e-4 and abs(at_end - 0.005) < 1e-4
-    assert hh.scale == pytest.approx(0.99, abs=2e-3)
-    # the scale held at 1 is the former mean of gyro minus the feet's rate
-    mean_left, mean_end = _walk_turning(HeadingHold(scale_prior=1e9), turns)
-    assert mean_left - 0.005 > 1.5e-3 and mean_end - 0.005 > 2.5e-4
-    # a walk that only turns one way from its first tick cannot tell slip from bias: the
-    # scale stays at its prior and the bias carries the slip
-    one = HeadingHold()
-    (bias,) = _walk_turning(one, [(20.0, 0.3)], stood=0.0)
-    assert bias == pytest.approx(0.005 + 0.01 * 0.3, abs=1e-4) and one.scale == pytest.approx(1)
-
-
 def test_heading_hold_integral_removes_a_steady_turn():
     # the gait turns the body by itself at 0.01 rad/s; proportional alone would leave
     # 0.01 / 1.5 rad of error, the integral takes it to zero

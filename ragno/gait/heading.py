@@ -1,25 +1,16 @@
-"""Heading hold on the gyro: yaw integrated minus a bias learnt from the stance feet's turn.
+"""Heading hold on the gyro: yaw integrated minus a bias learnt standing and walking.
 
 The yaw-rate gyro (the paper put it on the robot for this) reads the body's turn plus a
 bias. Integrated uncorrected, the sim's 0.005 rad/s bias is 3.4° in 12 s and 11.5° in
-40 s, so the bias is estimated all the time from the stance feet's measured turn
-(`LegYawRate`, from the potentiometers), which has no bias of its own but reads turns a
-little short: the stance feet slip with the body as it turns (docs/odometry.md has the
-figures). So the bias is not the mean of gyro minus the feet's rate — that mean carries
-the slip of every turn, and a walk that turns one way more than the other learnt it as
-bias — but the offset of a straight-line fit of the feet's rate against the gyro:
+40 s, so the bias is estimated all the time, as a running mean (forgotten over
+`horizon`) of two kinds of sample:
 
-    leg_rate = scale * (gyro_z - bias)
-
-fitted by least squares over samples forgotten over `horizon`, with a prior that the
-scale is 1 (`scale_prior`). Turns both ways (or a standstill beside a turn) tell the
-scale from the bias; a walk that only turns one way from the start keeps the scale near
-1 and learns what it can. The gyro is the fit's abscissa, not the feet: its noise is a
-tenth of the feet's rate's a tick, and noise on the abscissa would flatten the slope.
-Samples weigh 1 standing (the feet do not slip; the body may still settle, which the
-feet see) and `walk_weight` (1/20) walking, since walking slip is also systematic in
-other ways than the scale (up to 0.002 rad/s on a slanted ripple). Standing with no feet
-reading, the body is taken as still.
+* standing still the body does not turn, so the gyro reads its bias: weight 1;
+* walking, the stance feet's measured motion (`LegYawRate`, from the potentiometers)
+  gives the body's yaw rate too, so gyro minus that rate is the bias plus the feet's
+  slip: weight `walk_weight` (1/20), since slip is systematic on some gaits (up to
+  0.002 rad/s on a slanted ripple). A walk commanded from the first tick, which never
+  stood, learns its bias from these alone; after a standstill they only refine it.
 
 While stepping a reference integrates the commanded yaw rate; the difference between it
 and the gyro's yaw feeds back (proportional and integral) as a small extra yaw rate, so
@@ -31,9 +22,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-# the stance feet's turn scale the bias fit may take: slip is a few % at most
-SCALE_MIN, SCALE_MAX = 0.9, 1.1
 
 
 def _wrap(a: float) -> float:
@@ -79,7 +67,6 @@ class HeadingHold:
         max_error: float = 0.6,
         horizon: float = 60.0,
         walk_weight: float = 0.05,
-        scale_prior: float = 1.0,
     ):
         self.yaw = 0.0
         self.ref = 0.0
@@ -88,29 +75,16 @@ class HeadingHold:
         self.max_error = max_error
         self.horizon = horizon
         self.walk_weight = walk_weight
-        # the prior on the feet's turn scale, in weight x (rad/s)^2: as much as 20 walking
-        # ticks turning at 1 rad/s
-        self.scale_prior = scale_prior
-        self.scale = 1.0  # the stance feet's turn over the body's (slip makes it < 1)
-        # the fit's weighted sums, forgotten over `horizon`: weight, gyro, legs,
-        # gyro^2, gyro x legs
-        self._sums = (0.0, 0.0, 0.0, 0.0, 0.0)
+        self._sum = 0.0  # the bias's running mean: weighted sum of its samples ...
+        self._weight = 0.0  # ... and of their weights, both forgotten over `horizon`
         self.integral = 0.0  # rad s: the heading error integrated while stepping
         self.have_gyro = False
 
-    def _learn(self, dt: float, gyro_z: float, leg_rate: float, weight: float) -> None:
-        """One sample of the fit leg_rate = scale * gyro_z + offset; bias = -offset/scale."""
+    def _learn(self, dt: float, sample: float, weight: float) -> None:
         keep = math.exp(-dt / self.horizon)
-        new = (1.0, gyro_z, leg_rate, gyro_z * gyro_z, gyro_z * leg_rate)
-        self._sums = tuple(keep * s + weight * n for s, n in zip(self._sums, new, strict=True))
-        w, sx, sy, sxx, sxy = self._sums
-        lam = self.scale_prior
-        # the normal equations with the prior lam * (scale - 1)^2
-        scale = (w * (sxy + lam) - sx * sy) / (w * (sxx + lam) - sx * sx)
-        # a scale far from 1 is no slip but a fault (a leg misread): the offset is then
-        # the best one for a scale at the bound
-        self.scale = min(max(scale, SCALE_MIN), SCALE_MAX)
-        self.bias = -(sy - self.scale * sx) / (w * self.scale)
+        self._sum = keep * self._sum + weight * sample
+        self._weight = keep * self._weight + weight
+        self.bias = self._sum / self._weight
 
     def update(
         self,
@@ -131,9 +105,9 @@ class HeadingHold:
         g_dt = dt if gyro_dt is None else gyro_dt
         if gyro_dt is None or gyro_dt > 0:  # no reading since the last tick: nothing new
             if not stepping:
-                self._learn(g_dt, gyro_z, 0.0 if leg_rate is None else leg_rate, 1.0)
+                self._learn(g_dt, gyro_z, 1.0)
             elif leg_rate is not None:
-                self._learn(g_dt, gyro_z, leg_rate, self.walk_weight)
+                self._learn(g_dt, gyro_z - leg_rate, self.walk_weight)
         self.have_gyro = True
         self.yaw = _wrap(self.yaw + (gyro_z - self.bias) * g_dt)
         if not (stepping and enabled):
