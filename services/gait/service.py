@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import logging
 import time
 
@@ -101,4 +102,9 @@ class GaitService:
             th = kernels.warm_up(lambda took: log.info("compiled kernels ready (s): %s", took))
             if th is not None and not self.engine.s.lockstep:
                 th.join(KERNELS_WAIT)
+        # What is alive now (the imports: numba, zenoh, protobuf, ~10^5 objects) lives as
+        # long as the process: out of the collector's sight, a full collection no longer
+        # walks it (0.1-0.3 s on this host, 5-15 ticks without a command in real time)
+        gc.collect()
+        gc.freeze()
         self.clock.run(self.step, self.out.resend, self.engine.s.rate_hz)
