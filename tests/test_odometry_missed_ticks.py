@@ -122,9 +122,11 @@ def _imu(t: float, gyro_z: float) -> Imu:
 
 def test_a_real_time_tick_gets_the_mean_gyro_of_every_reading_since_the_last():
     robot = RobotState()
+    for k in range(1, 50):  # the robot's readings while the gait service started
+        robot.on_imu(_imu(0.02 * k - 0.96, 0.1))
     robot.on_imu(_imu(0.02, 0.1))
     first = robot.sensors(0.02, False, 0.5)
-    assert first.gyro_dt == 0.0  # nothing before the first reading to span
+    assert first.gyro_dt == 0.0  # those before the first tick are not the gait's
     for k, g in ((2, 0.2), (3, 0.4), (4, 0.6)):  # three ticks while the gait was busy
         robot.on_imu(_imu(0.02 * k, g))
     sn = robot.sensors(0.08, False, 0.5)

@@ -50,6 +50,8 @@ class RobotState:
         # (the robot ticks the gait skipped) still gets the turn of all of them
         self._gyro_sum = 0.0  # rad
         self._gyro_span = 0.0  # s of robot time
+        self._gyro_read = False  # a tick has read it: readings before the first are not
+        # the gait's (the robot stood while the service started: only the gyro's bias)
 
     # ------------------------------------------------------------------ callbacks
     def on_joints(self, msg) -> None:
@@ -67,7 +69,7 @@ class RobotState:
         with self._lock:
             if self._imu is not None:
                 span = stamp_s(msg) - stamp_s(self._imu[0])
-                if 0.0 < span <= GYRO_GAP:
+                if 0.0 < span <= GYRO_GAP and self._gyro_read:
                     self._gyro_sum += msg.gyro_z * span
                     self._gyro_span += span
             self._imu = (msg, time.monotonic())
@@ -123,6 +125,7 @@ class RobotState:
             gyro_sum, gyro_span = self._gyro_sum, self._gyro_span
             if not lockstep:
                 self._gyro_sum = self._gyro_span = 0.0
+                self._gyro_read = True
         s = Sensors()
         if joints is not None:
             msg, arrived = joints
