@@ -127,8 +127,9 @@ FALSE_POSITIVE_POSES = (
 )
 
 
-def _sim_frame(poses):
-    """The sim's front camera (160x120, JPEG 80 as the sim sends it) at body poses."""
+def _sim_frame(poses, terrain: str | None = None):
+    """The sim's front camera (160x120, JPEG 80 as the sim sends it) at body poses
+    (x, y, yaw, z, roll, pitch), over flat ground or `terrain` (a scenario's, YAML)."""
     import os
 
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -139,7 +140,8 @@ def _sim_frame(poses):
     from ragno.scenario import parse_scenario
     from ragno.twin.engine import SimEngine
 
-    e = SimEngine(parse_scenario("name: fp\nduration: 10\n"))
+    ground = f"terrain: {terrain}\n" if terrain else ""
+    e = SimEngine(parse_scenario(f"name: fp\n{ground}duration: 10\n"))
     r = mujoco.Renderer(e.m, height=120, width=160)
     d = mujoco.MjData(e.m)
     d.qpos[:] = e.d.qpos
@@ -234,36 +236,14 @@ def _slope_frames(angle_deg: float, xs, z: float, yaw: float | None = None):
     """The sim's front camera on a slope (up along +x for a positive angle) through the
     origin, the body level (as the leveling holds it) at height z above the slope's
     surface under it, at x in xs (facing up or down the slope, or `yaw`: y = x then)."""
-    import os
-
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    import cv2
-    import mujoco
-
-    from ragno.scenario import parse_scenario
-    from ragno.twin.engine import SimEngine
-
     terrain = f"{{kind: slope, angle_deg: {abs(angle_deg)}, axis: x}}"
     across = yaw is not None
     if yaw is None:
         yaw = 0.0 if angle_deg >= 0 else math.pi  # walking down: face -x
-    e = SimEngine(parse_scenario(f"name: slope\nterrain: {terrain}\nduration: 10\n"))
-    r = mujoco.Renderer(e.m, height=120, width=160)
-    d = mujoco.MjData(e.m)
-    d.qpos[:] = e.d.qpos
     slope = math.tan(math.radians(abs(angle_deg)))
-    try:
-        for x in xs:
-            px, py = (0.3, x) if across else (x, 0.0)
-            d.qpos[0:3] = px, py, px * slope + z
-            d.qpos[3:7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
-            mujoco.mj_kinematics(e.m, d)
-            mujoco.mj_camlight(e.m, d)
-            r.update_scene(d, camera="front")
-            ok, jpg = cv2.imencode(".jpg", r.render()[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 80])
-            yield cv2.imdecode(jpg, cv2.IMREAD_COLOR)
-    finally:
-        r.close()
+    points = [(0.3, x) if across else (x, 0.0) for x in xs]
+    poses = [(px, py, yaw, px * slope + z, 0.0, 0.0) for px, py in points]
+    return _sim_frame(poses, terrain)
 
 
 @pytest.mark.parametrize("angle_deg", [10.0, -10.0])
