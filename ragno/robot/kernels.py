@@ -22,6 +22,8 @@ Kernels:
   angles, both in one pass (the closed-form leg chain, the 36 segment distances);
 - `cycle_feet`: the twist-dependent part of `ragno.gait.stride.cycle_feet` (the stance
   feet carried, the swing blend, the lifted z) for the stride limiter's candidates.
+Each batch kernel loops over one of one pose or point (`_margin_pose`, `_ik_point`,
+`_pose_figures`, `_carry_xy`): a kernel calls another by its name, compiled (`_compile`).
 Matrix products stay in numpy: OpenBLAS forms them with fused multiply-adds, which
 these kernels could not repeat bit for bit.
 """
@@ -46,22 +48,86 @@ ready = False
 _loading = threading.Lock()
 
 
-class _Jit:
-    """fn compiled by numba on its first call (importing numba only then: it costs a
-    process ~0.5 s that never needs a kernel), the machine code cached on disk."""
-
-    def __init__(self, fn):
-        self.fn, self._compiled = fn, None
-
-    def __call__(self, *args):
-        if self._compiled is None:
-            import numba
-
-            self._compiled = numba.njit(cache=True, error_model="numpy")(self.fn)
-        return self._compiled(*args)
+_KERNELS: dict[str, object] = {}  # name -> the Python function, in definition order
 
 
-_jit = _Jit
+def _jit(fn):
+    """fn, a kernel: plain Python until `_compile` puts its numba dispatcher in its place
+    in this module (importing numba only then: it costs a process ~0.5 s that never needs
+    a kernel), so that a kernel calls another one by its name, compiled."""
+    _KERNELS[fn.__name__] = fn
+    return fn
+
+
+def _compile() -> None:
+    """Every kernel's name bound to its numba dispatcher (each compiled on its first call,
+    the machine code cached on disk)."""
+    import numba
+
+    g = globals()
+    for name, fn in _KERNELS.items():
+        if g[name] is fn:
+            g[name] = numba.njit(cache=True, error_model="numpy")(fn)
+
+
+@_jit
+def _margin_pose(x0, x1, f, c, thr, tol, idx, edges):  # pragma: no cover - compiled
+    """stability._margin_floats of one pose: point (x0, x1), feet f (n, 2), contact c (n,);
+    thr, tol the degeneracy tolerances; idx (n,), edges (n * n, 6) scratch."""
+    n = c.shape[0]
+    m = 0
+    for i in range(n):
+        if c[i]:
+            idx[m] = i
+            m += 1
+    if m < 3:
+        return -math.inf
+    inside, ne = math.inf, 0
+    for ii in range(m):
+        ax, ay = f[idx[ii], 0], f[idx[ii], 1]
+        for jj in range(m):
+            if jj == ii:
+                continue
+            ex, ey = f[idx[jj], 0] - ax, f[idx[jj], 1] - ay
+            length = math.sqrt(ex * ex + ey * ey)
+            if not length > tol:
+                continue
+            left = True
+            for kk in range(m):
+                k = idx[kk]
+                if not ex * (f[k, 1] - ay) - ey * (f[k, 0] - ax) >= thr:
+                    left = False
+                    break
+            if left:
+                rx, ry = x0 - ax, x1 - ay
+                v = (ex * ry - ey * rx) / length
+                if v < inside:  # Python's min(inside, v)
+                    inside = v
+                edges[ne, 0], edges[ne, 1], edges[ne, 2] = ax, ay, ex
+                edges[ne, 3], edges[ne, 4], edges[ne, 5] = ey, rx, ry
+                ne += 1
+    if ne == 0:
+        return -math.inf
+    if inside >= 0:
+        return inside
+    outside = math.inf
+    for e in range(ne):
+        ax, ay, ex, ey, rx, ry = edges[e]
+        den = ex * ex + ey * ey
+        t = min(max((rx * ex + ry * ey) / (den if den > 0 else 1.0), 0.0), 1.0)
+        d0, d1 = x0 - (ax + t * ex), x1 - (ay + t * ey)
+        d = math.sqrt(d0 * d0 + d1 * d1)
+        if d < outside:
+            outside = d
+    return -outside
+
+
+@_jit
+def _tolerances(scale):  # pragma: no cover - compiled
+    """polygon_margin's degeneracy tolerances (thr, tol) for the batch's largest contact
+    coordinate."""
+    scale = max(scale, 1e-9)
+    return -1e-12 * scale * scale, 1e-12 * scale
 
 
 @_jit
@@ -80,114 +146,186 @@ def _polygon_margins(x, f, c):  # pragma: no cover - compiled (the test runs it 
                 if not (math.isfinite(f[b, i, 0]) and math.isfinite(f[b, i, 1])):
                     return np.empty(0), False
                 scale = max(scale, abs(f[b, i, 0]), abs(f[b, i, 1]))
-    scale = max(scale, 1e-9)
-    thr, tol = -1e-12 * scale * scale, 1e-12 * scale
+    thr, tol = _tolerances(scale)
     out = np.empty(nb)
     idx = np.empty(n, np.int64)
     edges = np.empty((n * n, 6))
     for b in range(nb):
-        m = 0
-        for i in range(n):
-            if c[b, i]:
-                idx[m] = i
-                m += 1
-        if m < 3:
-            out[b] = -math.inf
-            continue
-        x0, x1 = x[b, 0], x[b, 1]
-        inside, ne = math.inf, 0
-        for ii in range(m):
-            ax, ay = f[b, idx[ii], 0], f[b, idx[ii], 1]
-            for jj in range(m):
-                if jj == ii:
-                    continue
-                ex, ey = f[b, idx[jj], 0] - ax, f[b, idx[jj], 1] - ay
-                length = math.sqrt(ex * ex + ey * ey)
-                if not length > tol:
-                    continue
-                left = True
-                for kk in range(m):
-                    k = idx[kk]
-                    if not ex * (f[b, k, 1] - ay) - ey * (f[b, k, 0] - ax) >= thr:
-                        left = False
-                        break
-                if left:
-                    rx, ry = x0 - ax, x1 - ay
-                    v = (ex * ry - ey * rx) / length
-                    if v < inside:  # Python's min(inside, v)
-                        inside = v
-                    edges[ne, 0], edges[ne, 1], edges[ne, 2] = ax, ay, ex
-                    edges[ne, 3], edges[ne, 4], edges[ne, 5] = ey, rx, ry
-                    ne += 1
-        if ne == 0:
-            out[b] = -math.inf
-        elif inside >= 0:
-            out[b] = inside
-        else:
-            outside = math.inf
-            for e in range(ne):
-                ax, ay, ex, ey, rx, ry = edges[e]
-                den = ex * ex + ey * ey
-                t = min(max((rx * ex + ry * ey) / (den if den > 0 else 1.0), 0.0), 1.0)
-                d0, d1 = x0 - (ax + t * ex), x1 - (ay + t * ey)
-                d = math.sqrt(d0 * d0 + d1 * d1)
-                if d < outside:
-                    outside = d
-            out[b] = -outside
+        out[b] = _margin_pose(x[b, 0], x[b, 1], f[b], c[b], thr, tol, idx, edges)
     return out, True
+
+
+@_jit
+def _ik_point(x, y, z, s, es, lim_lo, lim_hi, d, l1, l2, l3, eps, check):  # pragma: no cover
+    """kinematics._ik of one leg-base point, leg sign s: (q1, q2, q3, reason code). Its
+    `_ik_branch` with rho = +e, then, where that one's code is > 1 (and `check`), with
+    rho = -e, kept if that one has no fault."""
+    r2 = x * x + y * y
+    dead = r2 < d * d
+    t = r2 - d * d
+    if t < 0.0:  # np.maximum(t, 0.0): a NaN stays NaN
+        t = 0.0
+    e = math.sqrt(t)
+    out1 = out2 = out3 = math.nan
+    out_code = 0
+    for branch in range(2):
+        rho = e if branch == 0 else -e
+        q1 = math.atan2(y, x) + math.atan2(d, rho)
+        u = rho - l1
+        c2 = u * u + z * z
+        cos3 = (c2 - l2 * l2 - l3 * l3) / (2 * l2 * l3)
+        beyond = cos3 > 1 + eps
+        close = cos3 < -1 - eps
+        if cos3 < -1.0:  # np.maximum / np.minimum (a NaN stays NaN)
+            cos3 = -1.0
+        if cos3 > 1.0:
+            cos3 = 1.0
+        q3 = math.atan2(es * math.sqrt(1.0 - cos3 * cos3), cos3)
+        q2 = s * math.atan2(z, u) + math.atan2(l3 * math.sin(-q3), l3 * math.cos(q3) + l2)
+        a1 = (q1 + math.pi) % (2 * math.pi) - math.pi
+        a2 = (q2 + math.pi) % (2 * math.pi) - math.pi
+        code = 1 if dead else (2 if beyond else (3 if close else 0))
+        if (check or branch == 1) and code == 0:
+            if not (lim_lo[0] <= a1 <= lim_hi[0]):
+                code = 4
+            elif not (lim_lo[1] <= a2 <= lim_hi[1]):
+                code = 4
+            elif not (lim_lo[2] <= q3 <= lim_hi[2]):
+                code = 4
+        if branch == 1 and code != 0:
+            break  # the first branch's angles and reason stand
+        if dead or beyond or close:
+            a1 = a2 = q3 = math.nan
+        out1, out2, out3, out_code = a1, a2, q3, code
+        if not (check and code > 1):
+            break
+    return out1, out2, out3, out_code
 
 
 @_jit
 def _ik(p, signs, es, lim_lo, lim_hi, d, l1, l2, l3, eps, check):  # pragma: no cover
     """kinematics._ik on p (N, 6, 3) leg-base points, leg signs (6,): q (N, 6, 3) and the
-    reason codes (N, 6). Per point its `_ik_branch` with rho = +e, then, where that one's
-    code is > 1 (and `check`), with rho = -e, kept if that one has no fault."""
+    reason codes (N, 6), `_ik_point` by point."""
     n = p.shape[0]
     q = np.empty(p.shape)
     reason = np.empty((n, 6), np.int64)
     for k in range(n):
         for i in range(6):
-            x, y, z = p[k, i, 0], p[k, i, 1], p[k, i, 2]
-            s = signs[i]
-            r2 = x * x + y * y
-            dead = r2 < d * d
-            t = r2 - d * d
-            if t < 0.0:  # np.maximum(t, 0.0): a NaN stays NaN
-                t = 0.0
-            e = math.sqrt(t)
-            for branch in range(2):
-                rho = e if branch == 0 else -e
-                q1 = math.atan2(y, x) + math.atan2(d, rho)
-                u = rho - l1
-                c2 = u * u + z * z
-                cos3 = (c2 - l2 * l2 - l3 * l3) / (2 * l2 * l3)
-                beyond = cos3 > 1 + eps
-                close = cos3 < -1 - eps
-                if cos3 < -1.0:  # np.maximum / np.minimum (a NaN stays NaN)
-                    cos3 = -1.0
-                if cos3 > 1.0:
-                    cos3 = 1.0
-                q3 = math.atan2(es * math.sqrt(1.0 - cos3 * cos3), cos3)
-                q2 = s * math.atan2(z, u) + math.atan2(l3 * math.sin(-q3), l3 * math.cos(q3) + l2)
-                a1 = (q1 + math.pi) % (2 * math.pi) - math.pi
-                a2 = (q2 + math.pi) % (2 * math.pi) - math.pi
-                code = 1 if dead else (2 if beyond else (3 if close else 0))
-                if (check or branch == 1) and code == 0:
-                    if not (lim_lo[0] <= a1 <= lim_hi[0]):
-                        code = 4
-                    elif not (lim_lo[1] <= a2 <= lim_hi[1]):
-                        code = 4
-                    elif not (lim_lo[2] <= q3 <= lim_hi[2]):
-                        code = 4
-                if branch == 1 and code != 0:
-                    break  # the first branch's angles and reason stand
-                if dead or beyond or close:
-                    a1 = a2 = q3 = math.nan
-                q[k, i, 0], q[k, i, 1], q[k, i, 2] = a1, a2, q3
-                reason[k, i] = code
-                if not (check and code > 1):
-                    break
+            a1, a2, a3, code = _ik_point(
+                p[k, i, 0], p[k, i, 1], p[k, i, 2], signs[i], es, lim_lo, lim_hi,
+                d, l1, l2, l3, eps, check,
+            )  # fmt: skip
+            q[k, i, 0], q[k, i, 1], q[k, i, 2] = a1, a2, a3
+            reason[k, i] = code
     return q, reason
+
+
+@_jit
+def _pose_figures(
+    q, rot, tr, side, lens, com_links, mass, pairs, rad, mc, total, pts, clear, com
+):  # pragma: no cover - compiled
+    """stability.adjacent_leg_clearance and center_of_mass of one pose q (6, 3) (finite),
+    into clear (4,) and com (3,); pts (6, 4, 3) scratch. The constants: `_leg_figures`."""
+    l1, l2, l3, dd = lens[0], lens[1], lens[2], lens[3]
+    mom0 = mom1 = mom2 = 0.0
+    for i in range(6):
+        c1, s1 = math.cos(q[i, 0]), math.sin(q[i, 0])
+        c2, s2 = math.cos(q[i, 1]), math.sin(q[i, 1])
+        q23 = q[i, 1] + q[i, 2]
+        c23, s23 = math.cos(q23), math.sin(q23)
+        rho2 = l1 + l2 * c2
+        h2 = l2 * s2
+        rho = rho2 + l3 * c23
+        h = h2 + l3 * s23
+        s = side[i]
+        r00, r01, r10, r11, r22 = rot[i, 0], rot[i, 1], rot[i, 2], rot[i, 3], rot[i, 4]
+        # leg points (stability._Legs.points): mount, hip pitch, knee, foot
+        pts[i, 0, 0], pts[i, 0, 1], pts[i, 0, 2] = tr[i, 0], tr[i, 1], tr[i, 2]
+        for k in range(1, 4):
+            if k == 1:
+                x, y, z = l1 * c1, l1 * s1, 0.0
+            elif k == 2:
+                x, y, z = rho2 * c1, rho2 * s1, s * h2
+            else:
+                x, y, z = c1 * rho + s1 * dd, s1 * rho - c1 * dd, s * h
+            pts[i, k, 0] = (r00 * x + r01 * y) + tr[i, 0]
+            pts[i, k, 1] = (r10 * x + r11 * y) + tr[i, 1]
+            pts[i, k, 2] = r22 * z + tr[i, 2]
+        # mass moment (stability._Legs.mass_moment)
+        cx, cy, cz = com_links[0, 0, i], com_links[0, 1, i], com_links[0, 2, i]
+        x0, y0, z0 = c1 * cx - s1 * cy, s1 * cx + c1 * cy, cz
+        cx, cy, cz = com_links[1, 0, i], com_links[1, 1, i], com_links[1, 2, i]
+        u = l1 + (c2 * cx - s2 * cy)
+        v = 0.0 + (s2 * cx + c2 * cy)
+        w = -s * cz
+        x1, y1, z1 = c1 * u - s1 * w, s1 * u + c1 * w, s * v
+        cx, cy, cz = com_links[2, 0, i], com_links[2, 1, i], com_links[2, 2, i]
+        u = rho2 + (c23 * cx - s23 * cy)
+        v = h2 + (s23 * cx + c23 * cy)
+        w = -s * cz
+        x2, y2, z2 = c1 * u - s1 * w, s1 * u + c1 * w, s * v
+        mx = ((0.0 + mass[0] * x0) + mass[1] * x1) + mass[2] * x2
+        my = ((0.0 + mass[0] * y0) + mass[1] * y1) + mass[2] * y2
+        mz = ((0.0 + mass[0] * z0) + mass[1] * z1) + mass[2] * z2
+        bx, by, bz = r00 * mx + r01 * my, r10 * mx + r11 * my, r22 * mz
+        ex, ey, ez = bx + mass[3] * tr[i, 0], by + mass[3] * tr[i, 1], bz + mass[3] * tr[i, 2]
+        if i == 0:
+            mom0, mom1, mom2 = ex, ey, ez
+        else:
+            mom0, mom1, mom2 = mom0 + ex, mom1 + ey, mom2 + ez
+    com[0] = (mc[0] + mom0) / total
+    com[1] = (mc[1] + mom1) / total
+    com[2] = (mc[2] + mom2) / total
+    # segment distances (stability._segment_distance), the minimum of each leg pair's 9
+    for pr in range(4):
+        best = math.inf
+        for m in range(9):
+            row = 9 * pr + m
+            la, ja, lb, jb = pairs[row, 0], pairs[row, 1], pairs[row, 2], pairs[row, 3]
+            p0x, p0y, p0z = pts[la, ja, 0], pts[la, ja, 1], pts[la, ja, 2]
+            q0x, q0y, q0z = pts[lb, jb, 0], pts[lb, jb, 1], pts[lb, jb, 2]
+            d1x, d1y, d1z = (
+                pts[la, ja + 1, 0] - p0x,
+                pts[la, ja + 1, 1] - p0y,
+                pts[la, ja + 1, 2] - p0z,
+            )
+            d2x, d2y, d2z = (
+                pts[lb, jb + 1, 0] - q0x,
+                pts[lb, jb + 1, 1] - q0y,
+                pts[lb, jb + 1, 2] - q0z,
+            )
+            rx, ry, rz = p0x - q0x, p0y - q0y, p0z - q0z
+            a = d1x * d1x + d1y * d1y + d1z * d1z
+            e = d2x * d2x + d2y * d2y + d2z * d2z
+            f = d2x * rx + d2y * ry + d2z * rz
+            c = d1x * rx + d1y * ry + d1z * rz
+            bb = d1x * d2x + d1y * d2y + d1z * d2z
+            tiny = 1e-18
+            denom = a * e - bb * bb
+            safe_a = a if a > tiny else 1.0
+            safe_e = e if e > tiny else 1.0
+            sv = (bb * f - c * e) / denom if denom > 1e-12 * a * e else 0.0
+            sv = min(max(sv, 0.0), 1.0)
+            t = (bb * sv + f) / safe_e
+            t_c = min(max(t, 0.0), 1.0)
+            if t < 0 or t > 1:
+                sv = min(max((bb * t_c - c) / safe_a, 0.0), 1.0)
+            t = t_c
+            if a <= tiny:
+                sv = 0.0
+            if e <= tiny:
+                t = 0.0
+            elif a <= tiny:
+                t = min(max(f / safe_e, 0.0), 1.0)
+            if e <= tiny and a > tiny:
+                sv = min(max(-c / safe_a, 0.0), 1.0)
+            dx = (p0x + sv * d1x) - (q0x + t * d2x)
+            dy = (p0y + sv * d1y) - (q0y + t * d2y)
+            dz = (p0z + sv * d1z) - (q0z + t * d2z)
+            dist = math.sqrt(dx * dx + dy * dy + dz * dz) - rad[row]
+            if dist < best:
+                best = dist
+        clear[pr] = best
 
 
 @_jit
@@ -201,111 +339,28 @@ def _leg_figures(
     (link, axis, leg); mass (4,): the link masses and their sum; pairs (36, 4) la ja lb
     jb; rad (36,) the radius sums; mc (3,) body mass x body CoM; total the robot's mass."""
     nb = q.shape[0]
-    l1, l2, l3, dd = lens[0], lens[1], lens[2], lens[3]
     clear = np.empty((nb, 4))
     com = np.empty((nb, 3))
     pts = np.empty((6, 4, 3))
     for b in range(nb):
-        mom0 = mom1 = mom2 = 0.0
-        for i in range(6):
-            c1, s1 = math.cos(q[b, i, 0]), math.sin(q[b, i, 0])
-            c2, s2 = math.cos(q[b, i, 1]), math.sin(q[b, i, 1])
-            q23 = q[b, i, 1] + q[b, i, 2]
-            c23, s23 = math.cos(q23), math.sin(q23)
-            rho2 = l1 + l2 * c2
-            h2 = l2 * s2
-            rho = rho2 + l3 * c23
-            h = h2 + l3 * s23
-            s = side[i]
-            r00, r01, r10, r11, r22 = rot[i, 0], rot[i, 1], rot[i, 2], rot[i, 3], rot[i, 4]
-            # leg points (stability._Legs.points): mount, hip pitch, knee, foot
-            pts[i, 0, 0], pts[i, 0, 1], pts[i, 0, 2] = tr[i, 0], tr[i, 1], tr[i, 2]
-            for k in range(1, 4):
-                if k == 1:
-                    x, y, z = l1 * c1, l1 * s1, 0.0
-                elif k == 2:
-                    x, y, z = rho2 * c1, rho2 * s1, s * h2
-                else:
-                    x, y, z = c1 * rho + s1 * dd, s1 * rho - c1 * dd, s * h
-                pts[i, k, 0] = (r00 * x + r01 * y) + tr[i, 0]
-                pts[i, k, 1] = (r10 * x + r11 * y) + tr[i, 1]
-                pts[i, k, 2] = r22 * z + tr[i, 2]
-            # mass moment (stability._Legs.mass_moment)
-            cx, cy, cz = com_links[0, 0, i], com_links[0, 1, i], com_links[0, 2, i]
-            x0, y0, z0 = c1 * cx - s1 * cy, s1 * cx + c1 * cy, cz
-            cx, cy, cz = com_links[1, 0, i], com_links[1, 1, i], com_links[1, 2, i]
-            u = l1 + (c2 * cx - s2 * cy)
-            v = 0.0 + (s2 * cx + c2 * cy)
-            w = -s * cz
-            x1, y1, z1 = c1 * u - s1 * w, s1 * u + c1 * w, s * v
-            cx, cy, cz = com_links[2, 0, i], com_links[2, 1, i], com_links[2, 2, i]
-            u = rho2 + (c23 * cx - s23 * cy)
-            v = h2 + (s23 * cx + c23 * cy)
-            w = -s * cz
-            x2, y2, z2 = c1 * u - s1 * w, s1 * u + c1 * w, s * v
-            mx = ((0.0 + mass[0] * x0) + mass[1] * x1) + mass[2] * x2
-            my = ((0.0 + mass[0] * y0) + mass[1] * y1) + mass[2] * y2
-            mz = ((0.0 + mass[0] * z0) + mass[1] * z1) + mass[2] * z2
-            bx, by, bz = r00 * mx + r01 * my, r10 * mx + r11 * my, r22 * mz
-            ex, ey, ez = bx + mass[3] * tr[i, 0], by + mass[3] * tr[i, 1], bz + mass[3] * tr[i, 2]
-            if i == 0:
-                mom0, mom1, mom2 = ex, ey, ez
-            else:
-                mom0, mom1, mom2 = mom0 + ex, mom1 + ey, mom2 + ez
-        com[b, 0] = (mc[0] + mom0) / total
-        com[b, 1] = (mc[1] + mom1) / total
-        com[b, 2] = (mc[2] + mom2) / total
-        # segment distances (stability._segment_distance), the minimum of each leg pair's 9
-        for pr in range(4):
-            best = math.inf
-            for m in range(9):
-                row = 9 * pr + m
-                la, ja, lb, jb = pairs[row, 0], pairs[row, 1], pairs[row, 2], pairs[row, 3]
-                p0x, p0y, p0z = pts[la, ja, 0], pts[la, ja, 1], pts[la, ja, 2]
-                q0x, q0y, q0z = pts[lb, jb, 0], pts[lb, jb, 1], pts[lb, jb, 2]
-                d1x, d1y, d1z = (
-                    pts[la, ja + 1, 0] - p0x,
-                    pts[la, ja + 1, 1] - p0y,
-                    pts[la, ja + 1, 2] - p0z,
-                )
-                d2x, d2y, d2z = (
-                    pts[lb, jb + 1, 0] - q0x,
-                    pts[lb, jb + 1, 1] - q0y,
-                    pts[lb, jb + 1, 2] - q0z,
-                )
-                rx, ry, rz = p0x - q0x, p0y - q0y, p0z - q0z
-                a = d1x * d1x + d1y * d1y + d1z * d1z
-                e = d2x * d2x + d2y * d2y + d2z * d2z
-                f = d2x * rx + d2y * ry + d2z * rz
-                c = d1x * rx + d1y * ry + d1z * rz
-                bb = d1x * d2x + d1y * d2y + d1z * d2z
-                tiny = 1e-18
-                denom = a * e - bb * bb
-                safe_a = a if a > tiny else 1.0
-                safe_e = e if e > tiny else 1.0
-                sv = (bb * f - c * e) / denom if denom > 1e-12 * a * e else 0.0
-                sv = min(max(sv, 0.0), 1.0)
-                t = (bb * sv + f) / safe_e
-                t_c = min(max(t, 0.0), 1.0)
-                if t < 0 or t > 1:
-                    sv = min(max((bb * t_c - c) / safe_a, 0.0), 1.0)
-                t = t_c
-                if a <= tiny:
-                    sv = 0.0
-                if e <= tiny:
-                    t = 0.0
-                elif a <= tiny:
-                    t = min(max(f / safe_e, 0.0), 1.0)
-                if e <= tiny and a > tiny:
-                    sv = min(max(-c / safe_a, 0.0), 1.0)
-                dx = (p0x + sv * d1x) - (q0x + t * d2x)
-                dy = (p0y + sv * d1y) - (q0y + t * d2y)
-                dz = (p0z + sv * d1z) - (q0z + t * d2z)
-                dist = math.sqrt(dx * dx + dy * dy + dz * dz) - rad[row]
-                if dist < best:
-                    best = dist
-            clear[b, pr] = best
+        _pose_figures(
+            q[b], rot, tr, side, lens, com_links, mass, pairs, rad, mc, total, pts,
+            clear[b], com[b],
+        )  # fmt: skip
     return clear, com
+
+
+@_jit
+def _carry_xy(nx, ny, vx, vy, wz, ta):  # pragma: no cover - compiled
+    """trajectory.carry of the point (nx, ny) by the twist (vx, vy, wz) over ta: (x, y)."""
+    th = wz * ta
+    sn, cs = math.sin(th), math.cos(th)
+    if abs(th) < 1e-9:
+        dx, dy = vx * ta, vy * ta
+    else:
+        dx, dy = (sn * vx - (1 - cs) * vy) / wz, ((1 - cs) * vx + sn * vy) / wz
+    x, y = nx - dx, ny - dy
+    return cs * x + sn * y, -sn * x + cs * y
 
 
 @_jit
@@ -320,32 +375,14 @@ def _cycle_feet(n, tw, tau, stance, ease, zextra, stance_z, b, c, t_st):  # prag
     pep = np.empty((ns, 6, 3))
     for j in range(ns):
         vx, vy, wz = tw[j, 0], tw[j, 1], tw[j, 2]
-        for which in range(2):  # trajectory.carry of n at -t_st / 2 (aep), +t_st / 2 (pep)
-            ta = -0.5 * t_st if which == 0 else 0.5 * t_st
-            th = wz * ta
-            sn, cs = math.sin(th), math.cos(th)
-            if abs(th) < 1e-9:
-                dx, dy = vx * ta, vy * ta
-            else:
-                dx, dy = (sn * vx - (1 - cs) * vy) / wz, ((1 - cs) * vx + sn * vy) / wz
-            out = aep if which == 0 else pep
-            for i in range(6):
-                x, y = n[i, 0] - dx, n[i, 1] - dy
-                out[j, i, 0] = cs * x + sn * y
-                out[j, i, 1] = -sn * x + cs * y
-                out[j, i, 2] = n[i, 2]
+        for i in range(6):  # carried by -t_st / 2 (touchdown), +t_st / 2 (liftoff)
+            aep[j, i, 0], aep[j, i, 1] = _carry_xy(n[i, 0], n[i, 1], vx, vy, wz, -0.5 * t_st)
+            pep[j, i, 0], pep[j, i, 1] = _carry_xy(n[i, 0], n[i, 1], vx, vy, wz, 0.5 * t_st)
+            aep[j, i, 2] = pep[j, i, 2] = n[i, 2]
         for k in range(kn):
             for i in range(6):
                 if stance[k, i]:
-                    ta = tau[k, i]
-                    th = wz * ta
-                    sn, cs = math.sin(th), math.cos(th)
-                    if abs(th) < 1e-9:
-                        dx, dy = vx * ta, vy * ta
-                    else:
-                        dx, dy = (sn * vx - (1 - cs) * vy) / wz, ((1 - cs) * vx + sn * vy) / wz
-                    x, y = n[i, 0] - dx, n[i, 1] - dy
-                    fx, fy = cs * x + sn * y, -sn * x + cs * y
+                    fx, fy = _carry_xy(n[i, 0], n[i, 1], vx, vy, wz, tau[k, i])
                 else:
                     px, py = pep[j, i, 0], pep[j, i, 1]
                     fx = px + (aep[j, i, 0] - px) * ease[k, i]
@@ -432,6 +469,7 @@ def _first_calls() -> dict[str, float]:
     import numba  # noqa: F401 - timed apart: most of a cached load is this import
 
     out = {"import_numba": round(time.perf_counter() - t0, 3)}
+    _compile()
     t0 = time.perf_counter()
     polygon_margins(np.zeros((1, 2)), np.eye(3, 2)[None], np.ones((1, 3), bool))
     out["polygon_margins"] = round(time.perf_counter() - t0, 3)
