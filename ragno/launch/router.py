@@ -12,7 +12,7 @@ import zenoh
 
 from ragno.config import ConfigError
 from ragno.launch.acl_log import DenialLog
-from ragno.runtime import secure
+from ragno.runtime import priority, secure
 from ragno.runtime.node import NodeOptions, setup_logging
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
@@ -48,6 +48,9 @@ def register(parser: argparse.ArgumentParser) -> None:
 def main(opts: NodeOptions) -> int:
     setup_logging()
     import logging
+
+    # the router carries the control path's messages in real time (priority.py)
+    priority.apply("router", priority.CONTROL)
 
     log = logging.getLogger("ragno.launch.router")
     stop = threading.Event()

@@ -7,7 +7,8 @@ Every `services/<name>/main.py` ends with
 `register(parser)` adds the settings' flags (and `--config FILE`) and the Zenoh flags;
 `run(args)` merges the settings (defaults < file < `RAGNO_<SERVICE>_<KEY>` < flags),
 calls `check(settings)` when given (a service that can refuse settings its fields alone
-cannot: the gait's engine), then `main(settings, node_options)`. A `ConfigError`
+cannot: the gait's engine), then `main(settings, node_options)`. A service on the control
+path (`priority=CONTROL`) first raises its CPU priority (ragno/runtime/priority.py). A `ConfigError`
 anywhere in that becomes a one-line error and exit status 2.
 """
 
@@ -17,6 +18,7 @@ import argparse
 from collections.abc import Callable
 
 from ragno.config import S, add_config_args, config_from_args
+from ragno.runtime import priority as prio
 from ragno.runtime.node import NodeOptions, add_node_args, node_options_from_args, run_main
 
 Register = Callable[[argparse.ArgumentParser], None]
@@ -28,6 +30,7 @@ def entry(
     settings: type[S],
     main: Callable[[S, NodeOptions], int],
     check: Callable[[S], object] | None = None,
+    priority: str = prio.NORMAL,
 ) -> tuple[Register, Run]:
     """The (register, run) pair `ragno.cli` calls for the service `service`."""
 
@@ -37,6 +40,7 @@ def entry(
 
     def run(args: argparse.Namespace) -> int:
         def go() -> int:
+            prio.apply(service, priority)
             cfg = config_from_args(settings, service, args)
             if check is not None:
                 check(cfg)

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ragno.robot import kinematics
+from ragno.runtime import priority
 
 GRAVITY = 9.81
 # Lockstep waits this long at most for the renderer to take a frame: a stuck renderer
@@ -142,6 +143,9 @@ class Camera:
         import cv2
         import mujoco
 
+        # below the physics and vision (the renderer's own threads start from this one
+        # and inherit it): a frame late by a few ms costs nothing, a physics tick does
+        priority.lower_this_thread()
         try:
             renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
         except Exception as exc:  # noqa: BLE001 - no GL: the sim goes on without a camera

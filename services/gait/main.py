@@ -14,6 +14,7 @@ from ragno.services.gait.service import GaitService
 
 from ragno.gait import GaitEngine, GaitSettings
 from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.priority import CONTROL
 from ragno.runtime.service import entry
 
 log = logging.getLogger("ragno.gait")
@@ -38,4 +39,4 @@ def main(cfg: GaitSettings, opts: NodeOptions) -> int:
     return 0
 
 
-register, run = entry("gait", GaitSettings, main, check=GaitEngine)
+register, run = entry("gait", GaitSettings, main, check=GaitEngine, priority=CONTROL)

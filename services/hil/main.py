@@ -31,6 +31,7 @@ from ragno.services.hil.settings import HilSettings  # noqa: E402
 
 from ragno.config import ConfigError  # noqa: E402
 from ragno.runtime.node import Node, NodeOptions  # noqa: E402
+from ragno.runtime.priority import CONTROL  # noqa: E402
 from ragno.runtime.service import entry  # noqa: E402
 from ragno.scenario import ScenarioError  # noqa: E402
 from ragno.twin.settings import scenario_of  # noqa: E402
@@ -83,4 +84,4 @@ def main(cfg: HilSettings, opts: NodeOptions) -> int:
     return 0
 
 
-register, run = entry("hil", HilSettings, main)
+register, run = entry("hil", HilSettings, main, priority=CONTROL)

@@ -19,6 +19,7 @@ from ragno.services.reflex.monitor import ReflexMonitor
 from ragno.config import Settings, param
 from ragno.msgs import ReflexEvent, keys
 from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.priority import CONTROL
 from ragno.runtime.service import entry
 
 
@@ -83,4 +84,4 @@ def main(cfg: ReflexSettings, opts: NodeOptions) -> int:
     return 0
 
 
-register, run = entry("reflex", ReflexSettings, main)
+register, run = entry("reflex", ReflexSettings, main, priority=CONTROL)
