@@ -21,18 +21,25 @@ def _may_raise_priority() -> bool:
     return os.geteuid() == 0
 
 
-def _thread_nices(pid: int) -> dict[str, set[int]]:
-    """Each thread name of a process and the nice values its threads run at."""
-    out: dict[str, set[int]] = {}
+def _threads(pid: int) -> dict[str, set[tuple[int, int, int]]]:
+    """Each thread name of a process and the (policy, rt priority, nice) its threads run at."""
+    out: dict[str, set[tuple[int, int, int]]] = {}
     for tid in os.listdir(f"/proc/{pid}/task"):
         try:
             comm = Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip()
             stat = Path(f"/proc/{pid}/task/{tid}/stat").read_text()
         except OSError:
             continue  # a thread that ended meanwhile
-        nice = int(stat.rsplit(")", 1)[1].split()[16])
-        out.setdefault(comm, set()).add(nice)
+        f = stat.rsplit(")", 1)[1].split()  # f[i] is field i + 3 of proc(5)
+        out.setdefault(comm, set()).add((int(f[38]), int(f[37]), int(f[16])))
     return out
+
+
+def _all(threads: dict) -> set:
+    return set().union(*threads.values())
+
+
+RR = os.SCHED_RR
 
 
 def _children(pid: int) -> list[int]:
@@ -45,71 +52,71 @@ def _children(pid: int) -> list[int]:
     return kids
 
 
-def test_the_classes_and_the_environment_override():
-    assert priority.wanted_nice(priority.CONTROL, {}) == priority.CONTROL_NICE < 0
-    assert priority.wanted_nice(priority.NORMAL, {}) is None
-    assert priority.wanted_nice(priority.CONTROL, {"RAGNO_NICE": "-5"}) == -5
-    assert priority.wanted_nice(priority.NORMAL, {"RAGNO_NICE": "-5"}) is None
-    assert priority.wanted_nice(priority.CONTROL, {"RAGNO_NICE": "off"}) is None
-    with pytest.raises(ConfigError, match="RAGNO_NICE='fast'"):
-        priority.wanted_nice(priority.CONTROL, {"RAGNO_NICE": "fast"})
-    with pytest.raises(ConfigError, match="-20..19"):
-        priority.wanted_nice(priority.CONTROL, {"RAGNO_NICE": "-40"})
+def test_the_mode_from_the_environment():
+    assert priority.mode({}) == "auto"
+    assert priority.mode({"RAGNO_PRIORITY": " Nice "}) == "nice"
+    with pytest.raises(ConfigError, match="RAGNO_PRIORITY='fast': one of auto, nice, off"):
+        priority.mode({"RAGNO_PRIORITY": "fast"})
     with pytest.raises(ValueError, match="unknown priority class"):
-        priority.wanted_nice("urgent", {})
+        priority.apply("x", "urgent", env={})
+    assert priority.apply("vision", priority.NORMAL, env={}).policy == "unchanged"
+    assert priority.apply("gait", priority.CONTROL, env={"RAGNO_PRIORITY": "off"}).policy == (
+        "unchanged"
+    )
 
 
-def test_a_refused_raise_is_said_and_the_service_goes_on(monkeypatch, caplog):
-    def refuse(which, who, value):
+def test_a_refused_raise_falls_back_and_is_said(monkeypatch, caplog):
+    def refuse(*args):
         raise PermissionError(1, "Operation not permitted")
 
+    monkeypatch.setattr(priority.os, "sched_setscheduler", lambda *a: None)
+    monkeypatch.setattr(priority, "_realtime", refuse)
     monkeypatch.setattr(priority.os, "setpriority", refuse)
-    monkeypatch.delenv("RAGNO_NICE", raising=False)
-    out = priority.apply("gait", priority.CONTROL)
-    assert out.wanted == priority.CONTROL_NICE and out.nice == os.getpriority(os.PRIO_PROCESS, 0)
-    assert out.refused and "CAP_SYS_NICE" in out.refused and "gait" in out.refused
+    out = priority.apply("gait", priority.CONTROL, env={})
+    assert out.policy == "unchanged"
+    assert "SCHED_RR 10" in out.refused and "nice -10" in out.refused
+    assert "gait" in out.refused and "CAP_SYS_NICE" in out.refused
     assert any("cannot raise its CPU priority" in r.getMessage() for r in caplog.records)
 
 
-def test_a_lowered_thread_keeps_the_process_where_it_was():
-    before = os.getpriority(os.PRIO_PROCESS, 0)
+def test_an_ordinary_thread_leaves_the_process_where_it_was():
+    before = (os.sched_getscheduler(0), os.getpriority(os.PRIO_PROCESS, 0))
     seen = {}
 
     def body():
-        priority.lower_this_thread(19)
-        seen["thread"] = os.getpriority(os.PRIO_PROCESS, 0)
+        os.setpriority(os.PRIO_PROCESS, 0, 7)  # raising a nice value needs no privilege
+        priority.ordinary_thread()
+        seen["thread"] = (os.sched_getscheduler(0), os.getpriority(os.PRIO_PROCESS, 0))
 
     t = threading.Thread(target=body)
     t.start()
     t.join()
-    assert seen["thread"] == 19
-    assert os.getpriority(os.PRIO_PROCESS, 0) == before
+    assert seen["thread"] == (os.SCHED_OTHER, 7)  # never raised
+    assert (os.sched_getscheduler(0), os.getpriority(os.PRIO_PROCESS, 0)) == before
 
 
 @pytest.mark.skipif(not _may_raise_priority(), reason="needs root or CAP_SYS_NICE to raise")
 def test_the_stack_runs_its_control_path_first(tmp_path, robot_name):
-    """On the real stack every thread of the sim (its physics process too), the gait, the
-    reflex and the router between them runs at the control nice value; the camera's
-    renderer below the default; the planner at the default."""
+    """On the real stack in real time every thread of the sim (its physics process too)
+    runs in the real-time class at the robot's priority, the gait, the reflex and the
+    router between them just below; the camera's thread (and its renderer's) and the
+    planner in the ordinary class."""
     env = {"RAGNO_SIM_CAMERA": "true"}
-    with walking_stack(tmp_path, robot_name, ["sim", "gait", "reflex", "planner"], **env) as (
-        stack,
-        _w,
-        _s,
-    ):
-        for name in ("router", "gait", "reflex", "sim"):
-            nices = _thread_nices(stack.pid(name))
-            assert set().union(*nices.values()) == {priority.CONTROL_NICE}, (name, nices)
+    services = ["sim", "gait", "reflex", "planner"]
+    with walking_stack(tmp_path, robot_name, services, **env) as (stack, _w, _s):
+        for name in ("router", "gait", "reflex"):
+            got = _all(_threads(stack.pid(name)))
+            assert got == {(RR, priority.CONTROL_RT, 0)}, (name, got)
+        assert _all(_threads(stack.pid("sim"))) == {(RR, priority.ROBOT_RT, 0)}
         physics = [p for p in _children(stack.pid("sim")) if "worker" in _cmdline(p)]
         assert len(physics) == 1
-        nices = _thread_nices(physics[0])
-        assert priority.SENSOR_NICE in set().union(*nices.values()), nices  # the camera
-        for name, values in nices.items():
-            if name.startswith("llvmpipe"):  # Mesa's renderer threads, started by the camera's
-                assert values == {priority.SENSOR_NICE}, nices
-        assert priority.CONTROL_NICE in set().union(*nices.values()), nices  # the physics
-        planner = _thread_nices(stack.pid("planner"))
-        assert set().union(*planner.values()) == {os.getpriority(os.PRIO_PROCESS, 0)}, planner
+        threads = _threads(physics[0])
+        assert (RR, priority.ROBOT_RT, 0) in _all(threads), threads  # the physics
+        assert (os.SCHED_OTHER, 0, 0) in _all(threads), threads  # the camera
+        for name, values in threads.items():
+            if name.startswith("llvmpipe"):  # Mesa's renderer threads, started by the camera
+                assert values == {(os.SCHED_OTHER, 0, 0)}, threads
+        assert {p for p, _, _ in _all(_threads(stack.pid("planner")))} == {os.SCHED_OTHER}
 
 
 def _cmdline(pid: int) -> str:

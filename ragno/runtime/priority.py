@@ -1,115 +1,150 @@
-"""CPU priority of a service's process: the control loop ahead of perception and the viewers.
+"""CPU priority of a service's process: the control path ahead of perception and the viewers.
 
 In real time the robot's period is 20 ms and the control path (the robot or its sim, the
 gait, the reflex, the router between them) must answer within it. On a host that also
 renders the camera, runs vision and viewers (or someone's build), a control process that
-waits for a core answers late and the robot misses commands. So a control service asks the
-kernel for a lower nice value (`CONTROL_NICE`) as it starts, before its session opens
-threads (a thread inherits its creator's nice value; on Linux the value is per thread, so
-the threads already running are set too). Everything else keeps the default, and a
-thread that only makes the sim's sensors look real (the camera's renderer) runs below it.
+waits for a core answers late and the robot misses commands. So a control service asks
+the kernel, as it starts and before its session opens threads, for
 
-A lower nice value needs root or CAP_SYS_NICE (in a container: `cap_add: [SYS_NICE]`,
-compose.yaml) or an `RLIMIT_NICE` that allows it (`ulimit -e`); without them the service
-says so once and runs at the priority it was started with. `RAGNO_NICE` (an integer) sets
-the value for every service started with it; `RAGNO_NICE=off` leaves the priority alone.
-Nothing here changes what a lockstep run computes, only who waits for a core.
+- real time: the round-robin real-time class (`SCHED_RR`), which runs before every
+  ordinary process: the robot's side (`ROBOT`: the sim, the bridge; not hil, whose
+  simulated AVR cores run flat out) at priority `ROBOT_RT`, the controllers (`CONTROL`:
+  gait, reflex, the router) just below it, so a robot tick never waits for a controller;
+- lockstep: only a lower nice value (`CONTROL_NICE`): nothing waits for a deadline there,
+  and a stack that runs flat out in a real-time class would take a core from everything
+  else on the host.
+
+A thread inherits its creator's policy and nice value, and on Linux both are per thread,
+so the threads already running are set too. Everything else (vision, planner, recorder,
+console) keeps the default, and so does the sim's camera thread (`ordinary_thread`): it is
+a sensor, like vision that consumes its frames.
+
+Raising a priority needs root or CAP_SYS_NICE (in a container: `cap_add: [SYS_NICE]`,
+compose.yaml), or `RLIMIT_RTPRIO` / `RLIMIT_NICE` that allow it (`ulimit -r` / `-e`);
+without them the service falls back to what it may (a nice value, else nothing) and says
+so once. `RAGNO_PRIORITY`: `auto` (the default, as above), `nice` (never a real-time
+class) or `off` (leave the priority alone). Nothing here changes what a lockstep run
+computes, only who waits for a core. The kernel's real-time throttling (95 % of a core by
+default, /proc/sys/kernel/sched_rt_runtime_us) still bounds a runaway real-time thread.
 """
 
 from __future__ import annotations
 
 import logging
 import os
-import threading
 from dataclasses import dataclass
 
 from ragno.config import ConfigError
 
 log = logging.getLogger("ragno.runtime")
 
-ENV = "RAGNO_NICE"
-CONTROL_NICE = -10  # CFS weight ~10x a default process: the control path gets its core first
-NORMAL_NICE = 0
-SENSOR_NICE = 5  # the sim's camera renderer: below vision, which consumes its frames
-CONTROL, NORMAL = "control", "normal"
-CLASSES = {CONTROL: CONTROL_NICE, NORMAL: NORMAL_NICE}
+ENV = "RAGNO_PRIORITY"
+MODES = ("auto", "nice", "off")
+ROBOT, CONTROL, NORMAL = "robot", "control", "normal"
+ROBOT_RT = 20  # SCHED_RR priority of the robot's side (1..99)
+CONTROL_RT = 10  # the controllers: below the robot they answer
+CONTROL_NICE = -10  # CFS weight ~10x a default process
 
 
 @dataclass(frozen=True)
 class Outcome:
-    """What `apply` did: the nice value asked for, the one the process has, and why not."""
+    """What `apply` did: the policy and nice value the process has, and what was refused."""
 
-    wanted: int | None  # None: left alone (RAGNO_NICE=off, or a normal service)
-    nice: int
+    policy: str  # "rr <prio>", "nice <n>", or "unchanged"
     refused: str | None = None
 
 
-def wanted_nice(kind: str, env: dict | None = None) -> int | None:
-    """The nice value a service of this class asks for (None: leave it)."""
-    if kind not in CLASSES:
-        raise ValueError(f"unknown priority class {kind!r}: one of {', '.join(CLASSES)}")
-    raw = (os.environ if env is None else env).get(ENV, "").strip()
-    if raw.lower() == "off":
-        return None
-    if raw:
-        try:
-            value = int(raw)
-        except ValueError:
-            raise ConfigError(f"{ENV}={raw!r}: an integer nice value (-20..19) or 'off'") from None
-        if not -20 <= value <= 19:
-            raise ConfigError(f"{ENV}={value}: a nice value is -20..19")
-        return value if kind == CONTROL else None
-    return CLASSES[kind] if kind == CONTROL else None
-
-
-def current_nice() -> int:
-    return os.getpriority(os.PRIO_PROCESS, 0)
+def mode(env: dict | None = None) -> str:
+    raw = (os.environ if env is None else env).get(ENV, "auto").strip().lower() or "auto"
+    if raw not in MODES:
+        raise ConfigError(f"{ENV}={raw!r}: one of {', '.join(MODES)}")
+    return raw
 
 
 def _threads() -> list[int]:
     try:
         return [int(t) for t in os.listdir("/proc/self/task")]
     except OSError:
-        return [threading.get_native_id()]
+        return [0]
 
 
-def set_thread_nice(value: int, tid: int | None = None) -> None:
-    """One thread's nice value (Linux: `who` is a thread id; 0 the calling thread)."""
-    os.setpriority(os.PRIO_PROCESS, 0 if tid is None else tid, value)
+def _every_thread(fn) -> None:
+    """fn(tid) for this thread and then every thread of the process."""
+    fn(0)
+    for tid in _threads():
+        try:
+            fn(tid)
+        except ProcessLookupError:
+            pass  # a thread that ended meanwhile
 
 
-def apply(service: str, kind: str) -> Outcome:
-    """Give this process (all its threads) the nice value of its class; say why not."""
-    wanted = wanted_nice(kind)
-    if wanted is None:
-        return Outcome(None, current_nice())
+def _realtime(prio: int) -> None:
+    _every_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_RR, os.sched_param(prio)))
+
+
+def _ordinary(nice: int | None) -> None:
+    def one(tid: int) -> None:
+        os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        if nice is not None:
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
+
+    _every_thread(one)
+
+
+def apply(service: str, kind: str, lockstep: bool = False, env: dict | None = None) -> Outcome:
+    """Give this process (all its threads) the priority of its class; say what was refused."""
+    if kind not in (ROBOT, CONTROL, NORMAL):
+        raise ValueError(f"unknown priority class {kind!r}: robot, control or normal")
+    how = mode(env)
+    if kind == NORMAL or how == "off":
+        return Outcome("unchanged")
+    refused = []
+    if how == "auto" and not lockstep:
+        prio = ROBOT_RT if kind == ROBOT else CONTROL_RT
+        try:
+            _realtime(prio)
+            return Outcome(f"rr {prio}")
+        except (PermissionError, AttributeError) as exc:  # AttributeError: not Linux
+            refused.append(f"the real-time class SCHED_RR {prio} ({exc.__class__.__name__})")
     try:
-        set_thread_nice(wanted)
-        for tid in _threads():
-            try:
-                set_thread_nice(wanted, tid)
-            except ProcessLookupError:
-                pass  # a thread that ended meanwhile
+        _ordinary(CONTROL_NICE)
+        out = Outcome(f"nice {CONTROL_NICE}")
     except PermissionError:
-        now = current_nice()
+        refused.append(f"nice {CONTROL_NICE}")
+        out = Outcome("unchanged")
+    if refused:
         why = (
-            f"{service}: cannot raise its CPU priority to nice {wanted} (stays at {now}): "
-            f"not root and no CAP_SYS_NICE or RLIMIT_NICE; on a busy host its real-time "
-            f"ticks may come late (grant CAP_SYS_NICE, `ulimit -e {20 - wanted}`, or set "
-            f"{ENV}=off to silence this)"
+            f"{service}: cannot raise its CPU priority to {' or '.join(refused)}; runs at "
+            f"{out.policy}: not root and no CAP_SYS_NICE, RLIMIT_RTPRIO or RLIMIT_NICE. On a "
+            f"busy host its real-time ticks may come late (grant CAP_SYS_NICE or `ulimit -r "
+            f"{ROBOT_RT}`, or set {ENV}=nice / off to silence this)"
         )
         log.warning(why)
-        return Outcome(wanted, now, why)
-    return Outcome(wanted, current_nice())
+        return Outcome(out.policy, why)
+    return out
 
 
-def lower_this_thread(nice: int = SENSOR_NICE) -> None:
-    """Run the calling thread (and the threads it starts) at `nice` or below its present
-    priority, whichever is lower; lowering a priority needs no privilege. Not with
-    RAGNO_NICE=off."""
-    if os.environ.get(ENV, "").strip().lower() == "off":
+def relax(service: str) -> None:
+    """A control service that finds itself in lockstep (a lockstep clock seen) leaves the
+    real-time class for its lockstep priority."""
+    if mode() == "off":
         return
     try:
-        set_thread_nice(max(nice, current_nice()))
-    except OSError as exc:  # not on Linux, or a sandbox without setpriority
+        if os.sched_getscheduler(0) == os.SCHED_OTHER:
+            return
+        _ordinary(CONTROL_NICE)
+        log.info("%s: lockstep: the real-time class left for nice %d", service, CONTROL_NICE)
+    except OSError as exc:
+        log.warning("%s: could not leave the real-time class: %s", service, exc)
+
+
+def ordinary_thread() -> None:
+    """The calling thread (and the threads it starts) in the ordinary class at the default
+    nice value, whatever its process runs at: lowering a priority needs no privilege."""
+    if mode() == "off":
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        os.setpriority(os.PRIO_PROCESS, 0, max(0, os.getpriority(os.PRIO_PROCESS, 0)))
+    except (OSError, AttributeError) as exc:  # not on Linux, or a sandbox without it
         log.debug("could not lower the thread's priority: %s", exc)

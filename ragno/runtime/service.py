@@ -8,7 +8,8 @@ Every `services/<name>/main.py` ends with
 `run(args)` merges the settings (defaults < file < `RAGNO_<SERVICE>_<KEY>` < flags),
 calls `check(settings)` when given (a service that can refuse settings its fields alone
 cannot: the gait's engine), then `main(settings, node_options)`. A service on the control
-path (`priority=CONTROL`) first raises its CPU priority (ragno/runtime/priority.py). A `ConfigError`
+path (`priority=ROBOT` or `CONTROL`) first raises its CPU priority
+(ragno/runtime/priority.py). A `ConfigError`
 anywhere in that becomes a one-line error and exit status 2.
 """
 
@@ -40,8 +41,8 @@ def entry(
 
     def run(args: argparse.Namespace) -> int:
         def go() -> int:
-            prio.apply(service, priority)
             cfg = config_from_args(settings, service, args)
+            prio.apply(service, priority, lockstep=bool(getattr(cfg, "lockstep", False)))
             if check is not None:
                 check(cfg)
             return main(cfg, node_options_from_args(args))

@@ -143,9 +143,9 @@ class Camera:
         import cv2
         import mujoco
 
-        # below the physics and vision (the renderer's own threads start from this one
-        # and inherit it): a frame late by a few ms costs nothing, a physics tick does
-        priority.lower_this_thread()
+        # a sensor, not the robot: out of the physics' real-time class (the renderer's
+        # own threads start from this one and inherit it)
+        priority.ordinary_thread()
         try:
             renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
         except Exception as exc:  # noqa: BLE001 - no GL: the sim goes on without a camera

@@ -16,7 +16,7 @@ from ragno.config import Settings, param
 from ragno.link import protocol as sp
 from ragno.msgs import keys
 from ragno.runtime.node import Node, NodeOptions
-from ragno.runtime.priority import CONTROL
+from ragno.runtime.priority import ROBOT
 from ragno.runtime.service import entry
 
 
@@ -93,4 +93,4 @@ def main(cfg: BridgeSettings, opts: NodeOptions) -> int:
     return 0
 
 
-register, run = entry("bridge", BridgeSettings, main, priority=CONTROL)
+register, run = entry("bridge", BridgeSettings, main, priority=ROBOT)

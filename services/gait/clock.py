@@ -31,6 +31,7 @@ from collections.abc import Callable
 from ragno.services.gait.state import RobotState
 
 from ragno.msgs.stamps import TimeBase, stamp_s
+from ragno.runtime import priority
 from ragno.runtime.node import Node
 
 log = logging.getLogger("ragno.gait")
@@ -133,6 +134,7 @@ class ClockPolicy:
         if msg.lockstep:
             if not self.lockstep:
                 log.info("lockstep clock seen: answering sim/clock ticks from now on")
+                priority.relax("gait")
             self.lockstep = True
             self.clocks.put(msg)
 

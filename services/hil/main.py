@@ -31,7 +31,7 @@ from ragno.services.hil.settings import HilSettings  # noqa: E402
 
 from ragno.config import ConfigError  # noqa: E402
 from ragno.runtime.node import Node, NodeOptions  # noqa: E402
-from ragno.runtime.priority import CONTROL  # noqa: E402
+from ragno.runtime.priority import NORMAL  # noqa: E402
 from ragno.runtime.service import entry  # noqa: E402
 from ragno.scenario import ScenarioError  # noqa: E402
 from ragno.twin.settings import scenario_of  # noqa: E402
@@ -84,4 +84,6 @@ def main(cfg: HilSettings, opts: NodeOptions) -> int:
     return 0
 
 
-register, run = entry("hil", HilSettings, main, priority=CONTROL)
+# NORMAL: simavr's seven AVR cores run flat out; in a real-time class they would take the
+# host from everything, the gait and the reflex that answer them included
+register, run = entry("hil", HilSettings, main, priority=NORMAL)

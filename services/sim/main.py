@@ -17,7 +17,7 @@ from ragno.services.sim.service import SimService  # noqa: E402
 from ragno.services.sim.settings import SimSettings  # noqa: E402
 
 from ragno.runtime.node import Node, NodeOptions  # noqa: E402
-from ragno.runtime.priority import CONTROL  # noqa: E402
+from ragno.runtime.priority import ROBOT  # noqa: E402
 from ragno.runtime.service import entry  # noqa: E402
 from ragno.scenario import ScenarioError  # noqa: E402
 from ragno.twin.settings import scenario_of  # noqa: E402
@@ -62,4 +62,4 @@ def main(cfg: SimSettings, opts: NodeOptions) -> int:
             )
 
 
-register, run = entry("sim", SimSettings, main, priority=CONTROL)
+register, run = entry("sim", SimSettings, main, priority=ROBOT)
