@@ -77,7 +77,7 @@ services:
   sim:
     <<: *ragno-service
     command: ["ragno", "sim"]
-    cap_add: [SYS_NICE]            # the control path runs at nice -10 (docs/timing.md)
+    ulimits: {rtprio: 20, nice: 30}  # its real-time class as user ragno (docs/timing.md)
     profiles: [sim]
     environment:
       <<: *ragno-env
@@ -95,7 +95,6 @@ services:
         RAGNO_APT_EXTRA: gcc-avr avr-libc binutils-avr simavr libsimavr-dev libsimavrparts1 libelf-dev make gcc libc6-dev
     # The MuJoCo robot driven by the real firmware in simavr (same keys as sim and bridge).
     command: ["ragno", "hil"]
-    cap_add: [SYS_NICE]            # the control path runs at nice -10 (docs/timing.md)
     profiles: [hil]
     stop_grace_period: 5s          # the harness, its bridge child and the pty
     environment:
@@ -107,7 +106,7 @@ services:
   bridge:
     <<: *ragno-service
     command: ["ragno", "bridge"]
-    cap_add: [SYS_NICE]            # the control path runs at nice -10 (docs/timing.md)
+    ulimits: {rtprio: 20, nice: 30}  # its real-time class as user ragno (docs/timing.md)
     profiles: [hardware]
     devices: ["${RAGNO_SERIAL_DEVICE:-/dev/rfcomm0}:${RAGNO_SERIAL_DEVICE:-/dev/rfcomm0}"]
     environment:
@@ -119,14 +118,14 @@ services:
   gait:
     <<: *ragno-service
     command: ["ragno", "gait"]
-    cap_add: [SYS_NICE]            # the control path runs at nice -10 (docs/timing.md)
+    ulimits: {rtprio: 20, nice: 30}  # its real-time class as user ragno (docs/timing.md)
     restart: on-failure
     healthcheck: {<<: *ragno-health, test: ["CMD", "ragno", "params", "gait", "--ping"]}
 
   reflex:
     <<: *ragno-service
     command: ["ragno", "reflex"]
-    cap_add: [SYS_NICE]            # the control path runs at nice -10 (docs/timing.md)
+    ulimits: {rtprio: 20, nice: 30}  # its real-time class as user ragno (docs/timing.md)
     healthcheck: {<<: *ragno-health, test: ["CMD", "ragno", "params", "reflex", "--ping"]}
 
   planner:

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -93,6 +96,49 @@ def test_an_ordinary_thread_leaves_the_process_where_it_was():
     t.join()
     assert seen["thread"] == (os.SCHED_OTHER, 7)  # never raised
     assert (os.sched_getscheduler(0), os.getpriority(os.PRIO_PROCESS, 0)) == before
+
+
+PROBE = (
+    "import os; from ragno.runtime import priority as p; "
+    "o = p.apply('gait', p.CONTROL, lockstep=LOCKSTEP); "
+    "print(o.policy, os.sched_getscheduler(0), os.getpriority(os.PRIO_PROCESS, 0), "
+    "bool(o.refused))"
+)
+
+
+def _probe(lockstep: bool = False, env: dict | None = None, user: list | None = None) -> str:
+    code = PROBE.replace("LOCKSTEP", str(lockstep))
+    run = subprocess.run(
+        [*(user or []), sys.executable, "-c", code],
+        env={**os.environ, **(env or {})},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert run.returncode == 0, run.stderr
+    return run.stdout.strip() + "\n" + run.stderr
+
+
+@pytest.mark.skipif(not _may_raise_priority(), reason="needs root or CAP_SYS_NICE to raise")
+def test_real_time_lockstep_and_the_modes_in_a_process():
+    rr, other = os.SCHED_RR, os.SCHED_OTHER
+    assert _probe().startswith(f"rr 10 {rr} 0 False")
+    assert _probe(lockstep=True).startswith(f"nice -10 {other} -10 False")
+    assert _probe(env={"RAGNO_PRIORITY": "nice"}).startswith(f"nice -10 {other} -10 False")
+    assert _probe(env={"RAGNO_PRIORITY": "off"}).startswith(f"unchanged {other} 0 False")
+
+
+@pytest.mark.skipif(
+    os.geteuid() != 0 or shutil.which("setpriv") is None,
+    reason="runs the probe as user nobody without capabilities: needs root and setpriv",
+)
+def test_an_unprivileged_service_says_what_it_cannot():
+    nobody = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups"]
+    nobody += ["--inh-caps=-all", "--bounding-set=-all"]
+    out = _probe(user=nobody)
+    assert out.startswith(f"unchanged {os.SCHED_OTHER} 0 True"), out
+    assert "gait: cannot raise its CPU priority to the real-time class SCHED_RR 10" in out
+    assert "ulimit -r" in out
 
 
 @pytest.mark.skipif(not _may_raise_priority(), reason="needs root or CAP_SYS_NICE to raise")

@@ -19,8 +19,9 @@ so the threads already running are set too. Everything else (vision, planner, re
 console) keeps the default, and so does the sim's camera thread (`ordinary_thread`): it is
 a sensor, like vision that consumes its frames.
 
-Raising a priority needs root or CAP_SYS_NICE (in a container: `cap_add: [SYS_NICE]`,
-compose.yaml), or `RLIMIT_RTPRIO` / `RLIMIT_NICE` that allow it (`ulimit -r` / `-e`);
+Raising a priority needs root or CAP_SYS_NICE, or the resource limits `RLIMIT_RTPRIO`
+(`ulimit -r`, ≥ the priority) and `RLIMIT_NICE` (`ulimit -e`, 20 − the nice value) that
+allow it — what compose.yaml gives the containers (`ulimits`), whose user is not root;
 without them the service falls back to what it may (a nice value, else nothing) and says
 so once. `RAGNO_PRIORITY`: `auto` (the default, as above), `nice` (never a real-time
 class) or `off` (leave the priority alone). Nothing here changes what a lockstep run
