@@ -65,9 +65,11 @@ class _Renderer:
         self.d.qpos[:] = self.e.d.qpos
         self.height = float(self.d.qpos[2])
 
-    def gray(self, x: float, y: float, yaw: float) -> np.ndarray:
+    def gray(self, x: float, y: float, yaw: float, pitch: float = 0.0) -> np.ndarray:
         self.d.qpos[0], self.d.qpos[1] = x, y
-        self.d.qpos[3:7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, kinematics.rpy_matrix(np.array([0.0, pitch, yaw])).ravel())
+        self.d.qpos[3:7] = quat
         mujoco.mj_kinematics(self.e.m, self.d)
         mujoco.mj_camlight(self.e.m, self.d)
         self.r.update_scene(self.d, camera="front")
@@ -109,6 +111,74 @@ def test_vo_measures_known_steps_on_the_rendered_floor(size):
     assert np.all(np.abs(e[:, :2].mean(axis=0)) < 0.0005), e.mean(axis=0)
     assert np.all(e[:, :2].std(axis=0) < 0.0015), e.std(axis=0)
     assert math.degrees(e[:, 2].std()) < 0.15
+
+
+def _walk_pitching(ren: _Renderer, frames: int, seed: int, pitch_sd_deg: float):
+    """Walking steps (15 mm forward, a little sideways and turning) of the rendered robot
+    whose body pitches at random from frame to frame (sd in degrees): poses, pitches, images."""
+    rng = np.random.default_rng(seed)
+    pose, poses, pitches = np.array([0.03, 0.01, 0.1]), [], []
+    for _ in range(frames + 1):
+        poses.append(pose)
+        pitches.append(math.radians(rng.normal(0.0, pitch_sd_deg)))
+        pose = compose(pose, [0.015, rng.uniform(-0.002, 0.002), rng.uniform(-0.01, 0.01)])
+    images = [ren.gray(*p, pitch=q) for p, q in zip(poses, pitches, strict=True)]
+    return poses, pitches, images
+
+
+def _distance_ratio(vo: GroundVO, poses, grounds, images) -> tuple[float, int]:
+    """Measured forward distance over the true one, and the frames not measured."""
+    vo.step(images[0], grounds[0])
+    measured = true = 0.0
+    refused = 0
+    for k in range(1, len(images)):
+        step = between(poses[k - 1], poses[k])
+        inc = vo.step(images[k], grounds[k], step)
+        if inc is None:
+            refused += 1
+            continue
+        measured, true = measured + inc.dx, true + step[0]
+    return measured / true, refused
+
+
+def test_vo_is_not_shortened_by_the_body_pitching_between_frames():
+    """The body pitches by 0.1 deg (sd) from frame to frame, each frame's floor known exactly:
+    the warp then resamples the previous frame at a sub-pixel phase that changes every frame;
+    tracked on the sharp images the steps came out 2.1-3.3 % short (walks seeded 3-8). Two
+    walks here, within 2 % together."""
+    ren = _Renderer(160, 120)
+    ratios = []
+    try:
+        for seed in (3, 4):
+            poses, pitches, images = _walk_pitching(ren, 40, seed=seed, pitch_sd_deg=0.1)
+            grounds = [Ground(ren.height, 0.0, p) for p in pitches]
+            vo = GroundVO(GroundCamera.front(160, 120))
+            ratio, refused = _distance_ratio(vo, poses, grounds, images)
+            assert refused == 0
+            ratios.append(ratio)
+    finally:
+        ren.close()
+    ratio = float(np.mean(ratios))
+    assert abs(ratio - 1) < 0.02, f"steps measured {100 * (ratio - 1):+.1f} %"
+
+
+def test_vo_measures_every_frame_whose_floor_tilt_is_a_little_off():
+    """The floor's tilt from the stance feet is a few hundredths of a degree off (the pots):
+    here 0.06 deg (sd) on a level walk. A far point moves ~6 mm per 0.1 deg, so a frame pair
+    whose tilt errors differ disagreed at the far tracks and was refused (9 of 40 frames on
+    this walk; the frames refused are not a fair sample, the distance of those kept was 1-6 %
+    off on walks seeded 3-8). Now every frame is measured, each frame's tilt error entering
+    one step long and the next short."""
+    ren = _Renderer(160, 120)
+    try:
+        poses, _, images = _walk_pitching(ren, 40, seed=3, pitch_sd_deg=0.0)
+    finally:
+        ren.close()
+    rng = np.random.default_rng(4)
+    grounds = [Ground(ren.height, 0.0, math.radians(rng.normal(0.0, 0.06))) for _ in images]
+    ratio, refused = _distance_ratio(GroundVO(GroundCamera.front(160, 120)), poses, grounds, images)
+    assert refused == 0
+    assert abs(ratio - 1) < 0.03, f"steps measured {100 * (ratio - 1):+.1f} %"
 
 
 def test_vo_refuses_a_frame_without_floor():

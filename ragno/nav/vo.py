@@ -22,6 +22,13 @@ from ragno.robot import kinematics
 from ragno.robot.geometry import ROBOT
 from ragno.robot.kinematics import rpy_matrix
 
+# The tracker's two images are low-passed: the warp below resamples the previous frame
+# (bilinear), and resampling a sharp image (the floor's checker edges, a pixel or two wide
+# in the far rows) moves its fine detail towards whole pixels by an amount that depends on
+# the warp's sub-pixel phase, which the body's pitch changes from frame to frame: tracked
+# sharp, walking steps came out short (docs/odometry.md). Corners are found on the frame
+# as it is.
+TRACK_BLUR_PX = 1.0  # Gaussian sigma
 MAX_CORNERS = 160  # features sought per frame
 CORNER_QUALITY = 0.01  # of the strongest corner's response
 CORNER_SPACING_PX = 4
@@ -35,6 +42,15 @@ MAX_FB_ERROR_PX = 0.5  # forward-backward tracking error that rejects a track
 MIN_RAY_DOWN = 0.05  # rays flatter than this (sin of depression) do not meet the floor usefully
 RANSAC_TOL_M = 0.006  # ground-plane residual that makes an inlier
 RANSAC_ROUNDS = 60
+# The floor's tilt comes from the stance feet, a few hundredths of a degree off (the pots);
+# a far point moves ~6 mm per 0.1 deg of pitch, so two frames whose tilts are off by
+# different amounts disagree beyond the inlier tolerance at the far tracks. The inliers are
+# sought under pitch differences up to PITCH_SPAN, so no frame is refused for it (refusing
+# them biased the frames kept); the motion itself is fitted on the frames' own floors,
+# whose tilt errors then cancel from one frame to the next.
+PITCH_SPAN = 0.0025  # rad
+PITCH_STEPS = 11
+PITCH_PROBE = 1e-4  # rad: the finite difference of the floor points' pitch sensitivity
 MIN_INLIERS = 12
 MIN_INLIER_FRACTION = 0.5
 SCALE_SIGMA = 0.02  # relative: the body height's uncertainty (the gait's bob) scales the step
@@ -165,30 +181,55 @@ def rigid_fit(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return r, ca - r @ cb
 
 
+def _pair_hypotheses(a: np.ndarray, b: np.ndarray, i: np.ndarray, j: np.ndarray):
+    """Rigid fits a = R b + t of the point pairs (i, j), b (k, n, 2) for k floors at once:
+    the rotations' cos and sin (k, m) and translations (k, m, 2)."""
+    bi, bj = b[:, i], b[:, j]
+    da, db = a[j] - a[i], bj - bi
+    th = np.arctan2(db[..., 0] * da[..., 1] - db[..., 1] * da[..., 0], (db * da).sum(-1))
+    c, s = np.cos(th), np.sin(th)
+    mb, ma = 0.5 * (bi + bj), 0.5 * (a[i] + a[j])
+    t = ma - np.stack([c * mb[..., 0] - s * mb[..., 1], s * mb[..., 0] + c * mb[..., 1]], -1)
+    return c, s, t
+
+
 def ransac_rigid(
-    a: np.ndarray, b: np.ndarray, rng: np.random.Generator
+    a: np.ndarray, b: np.ndarray, rng: np.random.Generator, db_dpitch: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """The rigid motion most point pairs agree on (a ≈ R b + t) and its inlier mask."""
+    """The rigid motion most point pairs agree on (a ≈ R b + t) and its inlier mask.
+
+    With `db_dpitch` (n, 2), how b moves per radian of the later frame's pitch, the inliers
+    are those of the best hypothesis over pitch differences within PITCH_SPAN; the motion
+    returned is then the least-squares fit of those inliers as given."""
     n = len(a)
     if n < MIN_INLIERS:
         return None
-    best = None
-    for _ in range(RANSAC_ROUNDS):
-        i, j = rng.choice(n, 2, replace=False)
-        if np.linalg.norm(b[i] - b[j]) < 0.02:
-            continue
-        r, t = rigid_fit(a[[i, j]], b[[i, j]])
-        inl = np.linalg.norm(a - (b @ r.T + t), axis=1) < RANSAC_TOL_M
-        if best is None or inl.sum() > best.sum():
-            best = inl
-    if best is None or best.sum() < max(MIN_INLIERS, MIN_INLIER_FRACTION * n):
+    pairs = np.array([rng.choice(n, 2, replace=False) for _ in range(RANSAC_ROUNDS)])
+    pairs = pairs[np.linalg.norm(b[pairs[:, 0]] - b[pairs[:, 1]], axis=1) >= 0.02]
+    if len(pairs) == 0:
         return None
-    r, t = rigid_fit(a[best], b[best])
-    inl = np.linalg.norm(a - (b @ r.T + t), axis=1) < RANSAC_TOL_M
-    if inl.sum() < MIN_INLIERS:
+    steps = 1 if db_dpitch is None else PITCH_STEPS
+    dps = np.linspace(-PITCH_SPAN, PITCH_SPAN, steps) if steps > 1 else np.zeros(1)
+    db_dpitch = np.zeros_like(b) if db_dpitch is None else db_dpitch
+    bd = b[None] + dps[:, None, None] * db_dpitch[None]  # (k, n, 2)
+    c, s, t = _pair_hypotheses(a, bd, pairs[:, 0], pairs[:, 1])
+    x, y = bd[:, None, :, 0], bd[:, None, :, 1]
+    ex = a[:, 0] - (c[..., None] * x - s[..., None] * y + t[..., 0:1])
+    ey = a[:, 1] - (s[..., None] * x + c[..., None] * y + t[..., 1:2])
+    inl = ex**2 + ey**2 < RANSAC_TOL_M**2  # (k, m, n)
+    # Most inliers; among equals the smallest pitch difference (the feet's own is likeliest).
+    count = inl.sum(-1) * (steps + 1) - np.abs(np.arange(steps) - steps // 2)[:, None]
+    k, m = np.unravel_index(np.argmax(count), count.shape)
+    best = inl[k, m]
+    if best.sum() < max(MIN_INLIERS, MIN_INLIER_FRACTION * n):
         return None
-    r, t = rigid_fit(a[inl], b[inl])
-    return r, t, inl
+    for _ in range(2):
+        r, tt = rigid_fit(a[best], bd[k][best])
+        best = np.linalg.norm(a - (bd[k] @ r.T + tt), axis=1) < RANSAC_TOL_M
+        if best.sum() < MIN_INLIERS:
+            return None
+    r, tt = rigid_fit(a[best], b[best])
+    return r, tt, best
 
 
 class GroundVO:
@@ -272,8 +313,10 @@ class GroundVO:
         if pts1 is None or len(pts1) < MIN_INLIERS:
             return None
         lk = dict(winSize=LK_WINDOW, maxLevel=LK_LEVELS, criteria=LK_CRITERIA)
-        ptsw, st1, _ = cv2.calcOpticalFlowPyrLK(g1, warped, pts1, None, **lk)
-        back, st0, _ = cv2.calcOpticalFlowPyrLK(warped, g1, ptsw, None, **lk)
+        s1 = cv2.GaussianBlur(g1, (0, 0), TRACK_BLUR_PX)
+        sw = cv2.GaussianBlur(warped, (0, 0), TRACK_BLUR_PX)
+        ptsw, st1, _ = cv2.calcOpticalFlowPyrLK(s1, sw, pts1, None, **lk)
+        back, st0, _ = cv2.calcOpticalFlowPyrLK(sw, s1, ptsw, None, **lk)
         fb = np.linalg.norm((back - pts1).reshape(-1, 2), axis=1)
         good = (st1.ravel() == 1) & (st0.ravel() == 1) & (fb < MAX_FB_ERROR_PX)
         b_px = pts1.reshape(-1, 2)[good]
@@ -287,7 +330,11 @@ class GroundVO:
         ok = ok_a & ok_b & (a[:, 0] < self.max_range + 0.3)
         # Seeded per frame pair: a fit depends on its two frames alone, not on how many
         # came before (a dropped or late frame in one run must not change the next fits).
-        fit = ransac_rigid(a[ok], b[ok], np.random.default_rng(self.seed))
+        tilted, _ = self.cam.ground_points(
+            b_px.astype(float), f1.height, f1.roll, f1.pitch + PITCH_PROBE
+        )
+        db_dpitch = (tilted - b) / PITCH_PROBE
+        fit = ransac_rigid(a[ok], b[ok], np.random.default_rng(self.seed), db_dpitch[ok])
         if fit is None:
             return None
         r, t, inl = fit
