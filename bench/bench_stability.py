@@ -56,10 +56,10 @@ from ragno.robot.kinematics import (  # noqa: E402
     L3,
     D,
     _describe,
-    _elbow_sign,
     _sign,
     _wrap,
     body_transform,
+    elbow_sign,
     mdh_table,
 )
 
@@ -146,7 +146,7 @@ def ref_leg_fk(q, side):
 
 def ref_leg_ik_batch(p, side, elbow="up", check_limits=True):
     p = np.asarray(p, dtype=float)
-    s, es = _sign(side), _elbow_sign(elbow)
+    s, es = _sign(side), elbow_sign(elbow)
     x, y, z = p[..., 0], p[..., 1], p[..., 2]
     r2 = x * x + y * y
     dead = r2 < D * D

@@ -222,20 +222,62 @@ def test_cycle_feet_kernel_matches_the_numpy_path(monkeypatch):
                     assert a.shape == b.shape and np.array_equal(a, b)
 
 
-def test_the_stride_limiter_gives_the_same_limits_with_and_without_kernels(monkeypatch):
+def _random_specs(rng, n: int):
+    """Limiter specs as the engine makes them, and others: each gait, periods, step
+    heights, stance heights, support planes and attitudes around them."""
     from ragno.gait import GaitEngine, GaitSettings
+    from ragno.gait.stride import CycleSpec
+
+    for k in range(n):
+        base = GaitEngine(GaitSettings(gait=("tripod", "ripple", "wave")[k % 3]))._spec()
+        tilt = np.radians(rng.uniform(-12, 12, 2)) if k % 4 else np.zeros(2)
+        rot = tuple(map(tuple, kin.rpy_matrix([*tilt, 0.0])))
+        yield CycleSpec(
+            base.pattern,
+            base.duty,
+            base.period * rng.uniform(0.8, 1.3),
+            base.step_height * rng.uniform(0.5, 1.2),
+            base.stance_z + rng.uniform(-0.01, 0.01),
+            base.stride_max,
+            tuple(rng.uniform(-0.1, 0.1, 2)) if k % 5 else (0.0, 0.0),
+            rot,
+        )
+
+
+def test_the_stride_limiter_gives_the_same_limits_with_and_without_kernels(monkeypatch):
+    """`limit` (its compiled scan checks only what it reads) on random commands and specs:
+    the same scale, twist, reason, margin and stride to the bit."""
     from ragno.gait.stride import StrideLimiter
 
     rng = np.random.default_rng(17)
+    reasons = set()
     clamped = 0
-    for gait in ("tripod", "wave"):
-        spec = GaitEngine(GaitSettings(gait=gait))._spec()
-        for _ in range(25):
+    for spec in _random_specs(rng, 60):
+        for _ in range(4):
             tw = rng.uniform(-0.3, 0.3, 3) * [1.0, 0.3, 1.5]
             with monkeypatch.context() as m:
                 m.setattr(kernels, "ready", False)
                 ref = StrideLimiter(neutral_stance()).limit(tw, spec)
             got = StrideLimiter(neutral_stance()).limit(tw, spec)
-            assert got == ref
+            assert got == ref, (spec, tw)
             clamped += ref.scale < 1
-    assert 5 < clamped < 45  # clamped and not
+            reasons.add(ref.reason.split(":")[0])
+    assert 20 < clamped < 220  # clamped and not
+    assert {"", "reach", "stride", "servo speed"} <= reasons, reasons
+
+
+def test_the_stride_limiters_figures_are_the_same_with_and_without_kernels(monkeypatch):
+    """`evaluate` of every candidate (not `first`): each figure to the bit."""
+    from ragno.gait.stride import COARSE, StrideLimiter
+
+    rng = np.random.default_rng(18)
+    for spec in _random_specs(rng, 12):
+        tw = COARSE[:, None] * (rng.uniform(-0.3, 0.3, 3) * [1.0, 0.3, 1.5])
+        with monkeypatch.context() as m:
+            m.setattr(kernels, "ready", False)
+            ref = StrideLimiter(neutral_stance()).evaluate(tw, spec)
+        got = StrideLimiter(neutral_stance()).evaluate(tw, spec)
+        assert set(got) == set(ref)
+        for key, a in ref.items():
+            b = got[key]
+            assert a.shape == b.shape and (_same_bits(a, b) or np.array_equal(a, b)), key

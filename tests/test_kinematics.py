@@ -539,7 +539,9 @@ def test_whole_robot_ik_and_fk_are_bit_for_bit_the_per_leg_functions():
         fb = kin.feet_body(qs)
         for i, side in enumerate(SIDES):
             r, t = bases[i][:3, :3], bases[i][:3, 3]
-            qi, oki, _ = kin.leg_ik_batch((feet[..., i, :] - t) @ r, side)
+            d = feet[..., i, :] - t  # to the leg base as plain sums (no fused multiply-adds)
+            p = (d[..., 0, None] * r[0] + d[..., 1, None] * r[1]) + d[..., 2, None] * r[2]
+            qi, oki, _ = kin.leg_ik_batch(p, side)
             np.testing.assert_array_equal(q18[..., 3 * i : 3 * i + 3], qi)
             np.testing.assert_array_equal(ok[..., i], oki)
             fi = kin.leg_fk(qs[..., 3 * i : 3 * i + 3], side) @ r.T + t

@@ -24,6 +24,7 @@ from ragno.robot.geometry import LEG_NAMES
 
 COARSE = np.array([1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.05, 0.0])
 JOINT_NAMES = ("coxa", "femur", "tibia")
+ELBOW = kinematics.elbow_sign("up")  # the IK's elbow, as the kernels take it
 
 
 @dataclass(frozen=True)
@@ -58,19 +59,10 @@ def cycle_feet(neutral, twist, spec: CycleSpec, samples: int = 48):
     twist (..., 3) broadcasts (e.g. one row per candidate scale).
     """
     tw = np.asarray(twist, dtype=float)[..., None, None, :]  # (..., 1, 1, 3)
-    n = np.array(neutral, dtype=float)
-    n[:, 2] = spec.stance_z
-    n[:, 0] -= spec.slope[0] * spec.stance_z  # as GaitEngine.neutral_points
-    n[:, 1] -= spec.slope[1] * spec.stance_z
-    beta, period = spec.duty, spec.period
-    t_st = beta * period
-    stance, tau, _u, s_ease, zextra = _samples(
-        tuple(spec.pattern.offsets), beta, period, spec.step_height, samples
-    )
-    b, c = spec.slope
+    n, tau, stance, s_ease, zextra, (stance_z, b, c, t_st) = _cycle_inputs(neutral, spec, samples)
     if kernels.ready and np.ndim(twist) == 2:  # compiled: the same operations, the same bits
         feet, aep, pep = kernels.cycle_feet(
-            n, tw[:, 0, 0], tau, stance, s_ease, zextra, spec.stance_z, b, c, t_st
+            n, tw[:, 0, 0], tau, stance, s_ease, zextra, stance_z, b, c, t_st
         )
         return feet, np.array(stance), aep, pep
     p_st = carry(n, tw, tau)  # (..., K, 6, 3)
@@ -80,8 +72,24 @@ def cycle_feet(neutral, twist, spec: CycleSpec, samples: int = 48):
     pep = carry(n, tw, np.full((1, stance.shape[1]), 0.5 * t_st))
     p_sw = pep + (aep - pep) * s_ease[..., None]
     feet = np.where(stance[..., None], p_st, p_sw)
-    feet[..., 2] = spec.stance_z + b * feet[..., 0] + c * feet[..., 1] + zextra
+    feet[..., 2] = stance_z + b * feet[..., 0] + c * feet[..., 1] + zextra
     return feet, np.array(stance), aep[..., 0, :, :], pep[..., 0, :, :]
+
+
+def _cycle_inputs(neutral, spec: CycleSpec, samples: int) -> tuple:
+    """What a cycle's feet are made of besides the twist: the neutral points on the plane
+    (6, 3), each sample's stance time tau, stance, swing ease and lift (K, 6), and
+    (stance z, plane b, c, stance time)."""
+    n = np.array(neutral, dtype=float)
+    n[:, 2] = spec.stance_z
+    n[:, 0] -= spec.slope[0] * spec.stance_z  # as GaitEngine.neutral_points
+    n[:, 1] -= spec.slope[1] * spec.stance_z
+    beta, period = spec.duty, spec.period
+    stance, tau, _u, s_ease, zextra = _samples(
+        tuple(spec.pattern.offsets), beta, period, spec.step_height, samples
+    )
+    b, c = spec.slope
+    return n, tau, stance, s_ease, zextra, (spec.stance_z, b, c, beta * period)
 
 
 @functools.lru_cache(maxsize=64)
@@ -152,6 +160,22 @@ class _Cycle:
             self._checked[need] = True
 
 
+def _figures(feasible, ok, feet_b, stride, stride_ok, clear, speed, margin) -> dict:
+    """`StrideLimiter.evaluate`'s answer."""
+    return {
+        "feasible": feasible,
+        "reach_ok": ok,
+        "feet_b": feet_b,
+        "stride": stride,
+        "clear": clear,
+        "speed": speed,
+        "margin": margin,
+        "margin_min": margin.min(axis=-1),
+        "stride_ok": stride_ok,
+        "clear_min": clear.min(axis=(-1, -2)),
+    }
+
+
 class StrideLimiter:
     """Clamps body twists to what a pattern can walk; caches the last few answers."""
 
@@ -170,6 +194,7 @@ class StrideLimiter:
         self.samples = samples
         self._cache: dict = {}  # (twist, spec, min_margin) -> StrideLimit
         self._cycles: dict[tuple, _Cycle] = {}  # attitude-free part, least recent first
+        self._scan_inputs: dict[tuple, tuple] = {}  # the compiled scan's, per posture
 
     # -- evaluation -------------------------------------------------------------------
     def _cycle(self, tw: np.ndarray, spec: CycleSpec) -> _Cycle:
@@ -192,7 +217,7 @@ class StrideLimiter:
         self._cache.clear()
         self._cycles.clear()
 
-    def evaluate(self, twists, spec: CycleSpec, first: bool = False) -> dict:
+    def evaluate(self, twists, spec: CycleSpec, first: bool = False, explain=True) -> dict:
         """Per-candidate figures for twists (S, 3): feasibility and the first reason.
 
         Stride and reach (IK) come first and are cheap; servo speed, leg clearance and
@@ -204,8 +229,13 @@ class StrideLimiter:
         (up to the last) clearance and margin only where the joint speed passes.
         Every figure computed has the same bits either way, and whether or not the
         body-frame part (`_cycle`: feet, IK, speed, clearance, CoM) came from the cache.
+        Compiled (`kernels.scan`), `first` checks only what `limit` reads: each candidate
+        up to its first failing check, but (with `explain`) the first candidate up to its
+        reason and the last one whole.
         """
         tw = np.atleast_2d(np.asarray(twists, dtype=float))
+        if kernels.ready:
+            return self._evaluate_compiled(tw, spec, first, explain)
         n_c = len(tw)
         cyc = self._cycle(tw, spec)
         feet_b, stance, stride, stride_ok = cyc.feet_b, cyc.stance, cyc.stride, cyc.stride_ok
@@ -214,7 +244,7 @@ class StrideLimiter:
         k_n = feet_b.shape[-3]
         margin = np.full((n_c, k_n), -np.inf)
         feasible = np.zeros(n_c, dtype=bool)
-        feet_l = feet_b @ rot_lb.T
+        feet_l = kinematics.rotate(feet_b, rot_lb)
         # polygon_margin's degeneracy tolerances scale with the largest stance foot
         # coordinate of its whole batch: a pose carrying exactly that is added to each
         # subset, so every candidate gets the bits it gets among all of them
@@ -261,24 +291,40 @@ class StrideLimiter:
             )
             if first and feasible[sel].any():
                 break
-        return {
-            "feasible": feasible,
-            "reach_ok": ok,
-            "feet_b": feet_b,
-            "stride": stride,
-            "clear": clear,
-            "speed": speed,
-            "margin": margin,
-            "margin_min": margin.min(axis=-1),
-            "stride_ok": stride_ok,
-            "clear_min": clear.min(axis=(-1, -2)),
-        }
+        return _figures(feasible, ok, feet_b, stride, stride_ok, clear, speed, margin)
+
+    def _evaluate_compiled(self, tw, spec: CycleSpec, first: bool, explain: bool) -> dict:
+        """`evaluate` in one compiled pass (`kernels.scan`)."""
+        key = tuple(getattr(spec, f) for f in _BODY_FIELDS)
+        cyc = self._scan_inputs.get(key)
+        if cyc is None:
+            n, *rest, zbc = _cycle_inputs(self.neutral, spec, self.samples)
+            # writeable copies: the compiled signature (numba types read-only arrays apart)
+            cyc = (n, *(np.array(a) for a in rest), np.array(zbc, dtype=float))
+            if len(self._scan_inputs) >= CYCLES_KEPT:
+                self._scan_inputs.clear()
+            self._scan_inputs[key] = cyc
+        return _figures(
+            *kernels.scan(
+                cyc,
+                tw,
+                float(spec.stride_max),
+                np.array(spec.rot_lb, dtype=float),
+                spec.period / self.samples,
+                (self.min_clearance, self.joint_speed_max, self.min_margin),
+                first,
+                explain,
+                ELBOW,
+                kinematics.ik_consts(),
+                stability.leg_consts(),
+            )
+        )
 
     @staticmethod
     def _margin(sel, com, feet_l, stance, f_max, rot_lb) -> np.ndarray:
         """(n, K) support margin of the candidates sel (reachable everywhere, their CoM
         in `com`), in the level frame."""
-        com_l = com[sel] @ rot_lb.T  # (n, K, 3)
+        com_l = kinematics.rotate(com[sel], rot_lb)  # (n, K, 3)
         n, k_n = com_l.shape[:2]
         # one flat batch plus a pose with a foot at the largest stance coordinate (all
         # six feet on one point: no polygon, its own margin -inf, ignored)
@@ -296,11 +342,9 @@ class StrideLimiter:
         if not ok.all():
             kk, leg = (int(v) for v in np.argwhere(~ok)[0])
             p = ev["feet_b"][k, kk, leg]
-            try:
-                kinematics.joints_from_feet_body(ev["feet_b"][k, kk])
-                why = "out of reach"
-            except kinematics.UnreachableError as exc:
-                why = exc.reason.replace("_", " ")
+            code = int(kinematics.ik_reasons(ev["feet_b"][k, kk])[leg])
+            why = kinematics.UnreachableError.REASONS[code - 1] if code else "out_of_reach"
+            why = why.replace("_", " ")
             return (
                 f"reach: leg {LEG_NAMES[leg]} cannot reach ({p[0]:.3f}, {p[1]:.3f}, "
                 f"{p[2]:.3f}) m ({why})"
@@ -363,7 +407,7 @@ class StrideLimiter:
                 lo = COARSE[good[0]]
                 hi = COARSE[good[0] - 1]
                 fine = np.linspace(hi, lo, 7)[1:-1]
-                ev2 = self.evaluate(fine[:, None] * tw, spec, first=True)
+                ev2 = self.evaluate(fine[:, None] * tw, spec, first=True, explain=False)
                 best, m, st = lo, ev["margin_min"][good[0]], ev["stride"][good[0]].max()
                 for i, s in enumerate(fine):
                     if ev2["feasible"][i]:

@@ -203,18 +203,34 @@ def _ik_point(x, y, z, s, es, lim_lo, lim_hi, d, l1, l2, l3, eps, check):  # pra
 
 
 @_jit
-def _ik(p, signs, es, lim_lo, lim_hi, d, l1, l2, l3, eps, check):  # pragma: no cover
-    """kinematics._ik on p (N, 6, 3) leg-base points, leg signs (6,): q (N, 6, 3) and the
-    reason codes (N, 6), `_ik_point` by point."""
-    n = p.shape[0]
-    q = np.empty(p.shape)
+def _to_base(f, r, t, i):  # pragma: no cover - compiled
+    """kinematics.to_leg_bases of leg i's foot f (3,): (x, y, z), the same plain sums."""
+    x, y, z = f[0] - t[i, 0], f[1] - t[i, 1], f[2] - t[i, 2]
+    return (
+        (x * r[i, 0, 0] + y * r[i, 1, 0]) + z * r[i, 2, 0],
+        (x * r[i, 0, 1] + y * r[i, 1, 1]) + z * r[i, 2, 1],
+        (x * r[i, 0, 2] + y * r[i, 1, 2]) + z * r[i, 2, 2],
+    )
+
+
+@_jit
+def _ik_foot(f, i, es, check, ik):  # pragma: no cover - compiled
+    """`_ik_point` of leg i's body-frame foot f (3,); ik: kinematics.ik_consts()."""
+    r, t, signs, lo, hi, c = ik
+    x, y, z = _to_base(f, r, t, i)
+    return _ik_point(x, y, z, signs[i], es, lo, hi, c[0], c[1], c[2], c[3], c[4], check)
+
+
+@_jit
+def _ik(feet, es, check, ik):  # pragma: no cover - compiled
+    """kinematics._ik of body-frame feet (N, 6, 3) in their leg bases: q (N, 6, 3) and the
+    reason codes (N, 6), `_ik_foot` by foot."""
+    n = feet.shape[0]
+    q = np.empty(feet.shape)
     reason = np.empty((n, 6), np.int64)
     for k in range(n):
         for i in range(6):
-            a1, a2, a3, code = _ik_point(
-                p[k, i, 0], p[k, i, 1], p[k, i, 2], signs[i], es, lim_lo, lim_hi,
-                d, l1, l2, l3, eps, check,
-            )  # fmt: skip
+            a1, a2, a3, code = _ik_foot(feet[k, i], i, es, check, ik)
             q[k, i, 0], q[k, i, 1], q[k, i, 2] = a1, a2, a3
             reason[k, i] = code
     return q, reason
@@ -392,6 +408,116 @@ def _cycle_feet(n, tw, tau, stance, ease, zextra, stance_z, b, c, t_st):  # prag
     return feet, aep, pep
 
 
+@_jit
+def _scan(
+    cyc, tw, stride_max, rot_lb, dt, lims, first, explain, es, ik, lc
+):  # pragma: no cover - compiled
+    """stride.StrideLimiter.evaluate of candidate twists tw (S, 3): each candidate's cycle
+    feet, stride, IK, joint speeds, leg clearance, CoM and support margin, the numpy
+    path's operations in its order (the attitude and base products as the plain sums of
+    kinematics.rotate and to_leg_bases). cyc: `_cycle_feet`'s inputs but the twists (n,
+    tau, stance, ease, zextra, (stance_z, b, c, t_st)); lims (min clearance, joint speed
+    max, min margin); es the elbow's sign, ik: kinematics.ik_consts(); lc:
+    stability.leg_consts(). With `first`, only what `StrideLimiter.limit` reads: the
+    candidates in order up to the first feasible one, each checked up to its first
+    failure (stride, reach, joint speed, clearance, margin) and, with `explain`, the
+    first one up to what names its reason and the last one whole; figures left out stay
+    at their defaults (reach False, clearance inf, margin -inf). Returns (feasible (S,),
+    reach (S, K, 6), feet (S, K, 6, 3), stride (S, 6), stride_ok (S,), clearance (S, K,
+    4), speed (S, 18), margin (S, K))."""
+    n, tau, stance, ease, zextra, zbc = cyc
+    ns, kn = tw.shape[0], tau.shape[0]
+    feet, aep, pep = _cycle_feet(n, tw, tau, stance, ease, zextra, zbc[0], zbc[1], zbc[2], zbc[3])
+    min_clear, speed_most, min_margin = lims
+    rot, tr, side, lens, com_links, mass, pairs, rad, mc, total = lc
+    stride = np.empty((ns, 6))
+    stride_ok = np.empty(ns, np.bool_)
+    for j in range(ns):
+        top = -math.inf
+        for i in range(6):
+            dx, dy = aep[j, i, 0] - pep[j, i, 0], aep[j, i, 1] - pep[j, i, 1]
+            stride[j, i] = math.sqrt(dx * dx + dy * dy)
+            top = max(top, stride[j, i])
+        stride_ok[j] = top <= stride_max + 1e-9
+    # the level-frame feet (xy), and polygon_margin's tolerances from the largest stance
+    # coordinate of every candidate (as the numpy path's batch has it)
+    fl = np.empty((ns, kn, 6, 2))
+    f_max = 0.0
+    for j in range(ns):
+        for k in range(kn):
+            for i in range(6):
+                x, y, z = feet[j, k, i, 0], feet[j, k, i, 1], feet[j, k, i, 2]
+                fl[j, k, i, 0] = (x * rot_lb[0, 0] + y * rot_lb[0, 1]) + z * rot_lb[0, 2]
+                fl[j, k, i, 1] = (x * rot_lb[1, 0] + y * rot_lb[1, 1]) + z * rot_lb[1, 2]
+                if stance[k, i]:
+                    f_max = max(f_max, abs(fl[j, k, i, 0]), abs(fl[j, k, i, 1]))
+    thr, tol = _tolerances(f_max)
+    reach = np.zeros((ns, kn, 6), np.bool_)
+    clear = np.full((ns, kn, 4), math.inf)
+    speed = np.zeros((ns, 18))
+    margin = np.full((ns, kn), -math.inf)
+    feasible = np.zeros(ns, np.bool_)
+    q = np.empty((kn, 6, 3))
+    pts = np.empty((6, 4, 3))
+    com = np.empty((kn, 3))
+    idx = np.empty(6, np.int64)
+    edges = np.empty((36, 6))
+    for j in range(ns):
+        # with `first`: the first candidate's figures up to its reason's (`limit` names
+        # it), the last's all (its margin is reported when none is feasible), the others'
+        # up to their first failing check
+        last = not first or (explain and j == ns - 1)
+        j0 = explain and j == 0
+        if first and j > 0 and not stride_ok[j]:
+            continue
+        ok = True
+        for k in range(kn):
+            for i in range(6):
+                a1, a2, a3, code = _ik_foot(feet[j, k, i], i, es, True, ik)
+                q[k, i, 0], q[k, i, 1], q[k, i, 2] = a1, a2, a3
+                reach[j, k, i] = code == 0
+                ok = ok and code == 0
+            if not ok and first:  # the reason names the first point out of reach
+                break
+        if not (ok and stride_ok[j]):
+            continue
+        fast = 0.0
+        for i in range(6):
+            for a in range(3):
+                top = 0.0
+                for k in range(kn):
+                    v = abs(q[(k + 1) % kn, i, a] - q[k, i, a]) / dt
+                    top = max(top, v)
+                speed[j, 3 * i + a] = top
+                fast = max(fast, top)
+        good = fast <= speed_most
+        if not (good or last or j0):
+            continue
+        for k in range(kn):
+            _pose_figures(
+                q[k], rot, tr, side, lens, com_links, mass, pairs, rad, mc, total, pts,
+                clear[j, k], com[k],
+            )  # fmt: skip
+            for m in range(4):
+                good = good and clear[j, k, m] >= min_clear
+            if not (good or last or j0):
+                break
+        if not (good or last):
+            continue
+        for k in range(kn):
+            x, y, z = com[k, 0], com[k, 1], com[k, 2]
+            cx = (x * rot_lb[0, 0] + y * rot_lb[0, 1]) + z * rot_lb[0, 2]
+            cy = (x * rot_lb[1, 0] + y * rot_lb[1, 1]) + z * rot_lb[1, 2]
+            margin[j, k] = _margin_pose(cx, cy, fl[j, k], stance[k], thr, tol, idx, edges)
+            good = good and margin[j, k] >= min_margin
+            if not (good or last or j0):
+                break
+        feasible[j] = good
+        if first and good:
+            break
+    return feasible, reach, feet, stride, stride_ok, clear, speed, margin
+
+
 def cycle_feet(n, tw, tau, stance, ease, zextra, stance_z, b, c, t_st):
     """`_cycle_feet` (arrays made contiguous, the figures floats)."""
     return _cycle_feet(
@@ -402,24 +528,22 @@ def cycle_feet(n, tw, tau, stance, ease, zextra, stance_z, b, c, t_st):
     )
 
 
+def scan(cyc: tuple, tw, stride_max, rot_lb, dt, lims, first, explain, es, ik, lc) -> tuple:
+    """`_scan`; its arrays contiguous and writeable (one compiled signature), tw (S, 3)
+    and rot_lb (3, 3) float, cyc's stance bool, zbc a float array; lims a tuple of floats."""
+    tw = np.require(tw, float, _REQ)
+    return _scan(cyc, tw, stride_max, rot_lb, dt, lims, first, explain, es, ik, lc)
+
+
 def leg_figures(q: np.ndarray, consts: tuple) -> tuple[np.ndarray, np.ndarray]:
     """`_leg_figures` on finite q (B, 6, 3) (made contiguous); consts as stability builds
-    them (`_LEG_CONSTS`)."""
+    them (`stability.leg_consts()`)."""
     return _leg_figures(np.require(q, float, _REQ), *consts)
 
 
-def leg_ik(p: np.ndarray, signs: np.ndarray, es: float, check: bool, limits, consts):
-    """`_ik` on p (N, 6, 3) (made contiguous); limits (lo (3,), hi (3,)); consts (d, l1, l2,
-    l3, eps)."""
-    return _ik(
-        np.require(p, float, _REQ),
-        np.require(signs, float, _REQ),
-        float(es),
-        np.require(limits[0], float, _REQ),
-        np.require(limits[1], float, _REQ),
-        *(float(v) for v in consts),
-        bool(check),
-    )
+def leg_ik(feet: np.ndarray, es: float, check: bool, consts: tuple):
+    """`_ik` on body-frame feet (N, 6, 3) (made contiguous); consts: kinematics.ik_consts()."""
+    return _ik(np.require(feet, float, _REQ), float(es), bool(check), consts)
 
 
 _REQ = ("C", "W")
@@ -474,8 +598,9 @@ def _first_calls() -> dict[str, float]:
     polygon_margins(np.zeros((1, 2)), np.eye(3, 2)[None], np.ones((1, 3), bool))
     out["polygon_margins"] = round(time.perf_counter() - t0, 3)
     t0 = time.perf_counter()
-    lim = (np.full(3, -4.0), np.full(3, 4.0))
-    leg_ik(np.ones((1, 6, 3)), np.ones(6), -1.0, True, lim, (0.01, 0.05, 0.1, 0.1, 1e-12))
+    from ragno.robot import kinematics  # its constants (it imports this module)
+
+    leg_ik(np.ones((1, 6, 3)), -1.0, True, kinematics.ik_consts())
     out["leg_ik"] = round(time.perf_counter() - t0, 3)
     t0 = time.perf_counter()
     from ragno.robot import stability  # its constants (it imports this module)

@@ -284,7 +284,8 @@ def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-def _elbow_sign(elbow: str) -> float:
+def elbow_sign(elbow: str) -> float:
+    """The IK's sign of q3 for an elbow "up" or "down"."""
     if elbow == "up":
         return -1.0
     if elbow == "down":
@@ -302,7 +303,7 @@ def leg_ik_batch(p, side: str, elbow: str = "up", check_limits: bool = True):
     p = np.asarray(p, dtype=float)
     if p.shape[-1] != 3:
         raise ValueError(f"p must have shape (..., 3), got {p.shape}")
-    return _ik(p, _sign(side), _elbow_sign(elbow), check_limits)
+    return _ik(p, _sign(side), elbow_sign(elbow), check_limits)
 
 
 def _ik(p, s, es: float, check_limits: bool):
@@ -450,6 +451,11 @@ def body_transform(pose) -> np.ndarray:
 _BASES = BASE_TRANSFORMS  # (6, 4, 4) body <- leg base: the paper's O_i (read-only)
 _BASE_R, _BASE_T = _BASES[:, :3, :3], _BASES[:, :3, 3]
 _LEG_SIGNS = np.array([_sign(side) for side in SIDES])  # (6,) +1 right, -1 left
+# writeable copies: one compiled signature (numba types read-only arrays apart)
+_IK_CONSTS = tuple(
+    np.array(a, dtype=float)
+    for a in (_BASE_R, _BASE_T, _LEG_SIGNS, _LIM_LO, _LIM_HI, (D, L1, L2, L3, _IK_EPS))
+)
 
 
 def feet_body(q18) -> np.ndarray:
@@ -479,6 +485,29 @@ def world_to_body(body_pose, points) -> np.ndarray:
     return pts @ t[..., :3, :3]
 
 
+def rotate(v, r) -> np.ndarray:
+    """v (..., 3) rotated by r (3, 3) (v @ r.T) as plain sums, ((v0 r_j0 + v1 r_j1) +
+    v2 r_j2): the compiled kernels repeat them bit for bit (a BLAS product may fuse the
+    multiply-adds)."""
+    v = np.asarray(v, dtype=float)
+    r = np.asarray(r, dtype=float)
+    out = np.empty(np.broadcast_shapes(v.shape, (3,)))
+    for j in range(3):
+        out[..., j] = (v[..., 0] * r[j, 0] + v[..., 1] * r[j, 1]) + v[..., 2] * r[j, 2]
+    return out
+
+
+def to_leg_bases(feet) -> np.ndarray:
+    """(..., 6, 3) foot points in the body frame -> each in its leg's base frame, (f - t_i)
+    @ r_i as plain sums (`rotate`; `kernels.leg_ik` repeats them)."""
+    d = np.asarray(feet, dtype=float) - _BASE_T
+    x, y, z, r = d[..., 0], d[..., 1], d[..., 2], _BASE_R
+    out = np.empty(d.shape)
+    for j in range(3):
+        out[..., j] = (x * r[:, 0, j] + y * r[:, 1, j]) + z * r[:, 2, j]
+    return out
+
+
 def joints_from_feet_body(feet, elbow: str = "up", raise_on_error: bool = True):
     """18 joints (..., 18) from foot points in the body frame (..., 6, 3).
 
@@ -488,11 +517,10 @@ def joints_from_feet_body(feet, elbow: str = "up", raise_on_error: bool = True):
     feet = np.asarray(feet, dtype=float)
     if feet.shape[-2:] != (6, 3):
         raise ValueError(f"feet must have shape (..., 6, 3), got {feet.shape}")
-    p = np.empty(feet.shape)
-    for i in range(6):  # base <- body, leg by leg as the same matmul (bit for bit)
-        p[..., i, :] = (feet[..., i, :] - _BASE_T[i]) @ _BASE_R[i]
-    q, ok, reason = _ik_legs(p, _elbow_sign(elbow))  # all legs in one pass
+    q, reason = _ik_legs(feet, elbow_sign(elbow))  # all legs in one pass
+    ok = reason == 0
     if raise_on_error and not ok.all():
+        p = to_leg_bases(feet)
         i = int(np.flatnonzero(~ok.reshape(-1, 6).all(axis=0))[0])  # the first leg failing
         oki = ok[..., i]
         idx = np.argwhere(~np.atleast_1d(oki))[0]
@@ -507,16 +535,26 @@ def joints_from_feet_body(feet, elbow: str = "up", raise_on_error: bool = True):
     return q18 if raise_on_error else (q18, ok)
 
 
-def _ik_legs(p, es: float):
-    """`_ik` of the six legs' base-frame points p (..., 6, 3): compiled with numba
-    (`ragno.robot.kernels`, the same bits), else in numpy."""
-    if not kernels.ready or p.ndim < 2:
-        return _ik(p, _LEG_SIGNS, es, True)
-    q, reason = kernels.leg_ik(
-        p.reshape(-1, 6, 3), _LEG_SIGNS, es, True, (_LIM_LO, _LIM_HI), (D, L1, L2, L3, _IK_EPS)
-    )
-    q, reason = q.reshape(p.shape), reason.reshape(p.shape[:-1])
-    return q, reason == 0, reason
+def ik_reasons(feet, elbow: str = "up") -> np.ndarray:
+    """(..., 6) int: why each body-frame foot (..., 6, 3) is out of reach, 0 if it is
+    not, else 1 + the index into UnreachableError.REASONS (`joints_from_feet_body`'s)."""
+    return _ik_legs(np.asarray(feet, dtype=float), elbow_sign(elbow))[1]
+
+
+def ik_consts() -> tuple:
+    """The IK's constants as `kernels.leg_ik` takes them: (base rotations (6, 3, 3), mounts
+    (6, 3), leg signs (6,), joint limits lo (3,), hi (3,), (D, L1, L2, L3, eps))."""
+    return _IK_CONSTS
+
+
+def _ik_legs(feet, es: float):
+    """`_ik` of the six legs' body-frame feet (..., 6, 3): (q (..., 6, 3), reason codes
+    (..., 6)), compiled with numba (`ragno.robot.kernels`, the same bits), else in numpy."""
+    if not kernels.ready:
+        q, _, reason = _ik(to_leg_bases(feet), _LEG_SIGNS, es, True)
+        return q, reason
+    q, reason = kernels.leg_ik(feet.reshape(-1, 6, 3), es, True, _IK_CONSTS)
+    return q.reshape(feet.shape), reason.reshape(feet.shape[:-1])
 
 
 def robot_ik(body_pose, feet_world, elbow: str = "up", raise_on_error: bool = True):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -511,8 +512,9 @@ def adjacent_leg_clearance(q18) -> np.ndarray:
     return out.reshape(shape + (len(ADJACENT_LEGS),))
 
 
+@functools.cache
 def leg_consts() -> tuple:
-    """The robot's constants as `kernels.leg_figures` takes them."""
+    """The robot's constants as `kernels.leg_figures` takes them (built once)."""
     rot = np.stack([_R[:, 0, 0], _R[:, 0, 1], _R[:, 1, 0], _R[:, 1, 1], _R[:, 2, 2]], axis=-1)
     pairs = np.stack([_PAIR_LA, _PAIR_JA, _PAIR_LB, _PAIR_JB], axis=-1).astype(np.int64)
     mass = np.array([*_LINK_MASS, sum(_LINK_MASS)])
@@ -525,20 +527,14 @@ def leg_consts() -> tuple:
     ) + (np.asarray(_PAIR_RAD, float).copy(), mc, float(_TOTAL_MASS))
 
 
-_LEG_CONSTS: tuple | None = None
-
-
 def _compiled_figures(q: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """(clearance (..., 4), CoM (..., 3)) of q (..., 18) by `kernels.leg_figures` (the same
     bits as adjacent_leg_clearance and center_of_mass), None when the kernels are not in
     or q is not finite (the numpy paths' NaN rules are not repeated there)."""
-    global _LEG_CONSTS
     if not kernels.ready or q.ndim < 1 or q.shape[-1] != 18 or not np.isfinite(q).all():
         return None
-    if _LEG_CONSTS is None:
-        _LEG_CONSTS = leg_consts()
     shape = q.shape[:-1]
-    clear, com = kernels.leg_figures(q.reshape(-1, 6, 3), _LEG_CONSTS)
+    clear, com = kernels.leg_figures(q.reshape(-1, 6, 3), leg_consts())
     return clear.reshape(shape + (4,)), com.reshape(shape + (3,))
 
 
