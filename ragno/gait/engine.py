@@ -25,6 +25,7 @@ import numpy as np
 
 from ragno.gait import guard
 from ragno.gait.climbing import BUMP_FROM, OVER_REMAINING, ClimbingMixin
+from ragno.gait.floats import clip
 from ragno.gait.foothold import Footholds, StepOver
 from ragno.gait.footing import ground_feet, max_lift, stance_at
 from ragno.gait.heading import HeadingHold, LegYawRate
@@ -811,7 +812,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         # wind an integral up for ever).
         err = float(np.mean(meas[loaded, 2] - self.feet[loaded, 2]))
         a = min(1.0, SAG_GAIN * dt)
-        self.sag = float(np.clip(self.sag + a * (err - self.sag), 0.0, SAG_MAX))
+        self.sag = float(clip(self.sag + a * (err - self.sag), 0.0, SAG_MAX))
 
     def _touchdown(self, i: int, t: float, early: bool, contact: bool | None) -> None:
         self.sched.touchdown(i, t)

@@ -23,6 +23,8 @@ import math
 
 import numpy as np
 
+from ragno.gait.floats import clip
+
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
@@ -123,8 +125,8 @@ class HeadingHold:
         ki = 0.25 * gain * gain
         if ki > 0:
             lim = 0.5 * self.max_rate / ki
-            self.integral = float(np.clip(self.integral + err * dt, -lim, lim))
-        return float(np.clip(gain * err + ki * self.integral, -self.max_rate, self.max_rate))
+            self.integral = float(clip(self.integral + err * dt, -lim, lim))
+        return float(clip(gain * err + ki * self.integral, -self.max_rate, self.max_rate))
 
 
 __all__ = ["HeadingHold", "LegYawRate"]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ragno.gait.floats import clip
 from ragno.robot.kinematics import rpy_matrix
 
 
@@ -50,9 +51,9 @@ class HeightRamp:
 
     def update(self, dt: float, goal: float) -> float:
         err = goal - self.h
-        want = float(np.clip(4.0 * err, -self.rate, self.rate))  # slows near the goal
+        want = float(clip(4.0 * err, -self.rate, self.rate))  # slows near the goal
         acc = 4.0 * self.rate  # reaches full rate in 0.25 s
-        self.v += float(np.clip(want - self.v, -acc * dt, acc * dt))
+        self.v += float(clip(want - self.v, -acc * dt, acc * dt))
         step = self.v * dt
         if abs(step) > abs(err):
             step, self.v = err, 0.0

@@ -23,6 +23,8 @@ import math
 
 import numpy as np
 
+from ragno.gait.floats import clip
+
 N_LEGS = 6
 DZ_RATE = 0.03  # m/s the body follows the terrain under its feet at
 DZ_MAX = 0.04  # m, largest terrain offset a swing aims at
@@ -104,20 +106,20 @@ class Terrain:
         if support.sum() < 3:
             return 0.0, 0.0, 0.0
         a, b, c = self.fit(feet, support)
-        da = -float(np.clip(a, -DZ_RATE * dt, DZ_RATE * dt))
+        da = -float(clip(a, -DZ_RATE * dt, DZ_RATE * dt))
         if tilt_goal is not None:
             k = min(1.0, gain * dt)
             lim = CLIMB_TILT_RATE * dt
-            db = float(np.clip(-k * (b - tilt_goal), -lim, lim))
-            dc = float(np.clip(-k * c, -lim, lim))
+            db = float(clip(-k * (b - tilt_goal), -lim, lim))
+            dc = float(clip(-k * c, -lim, lim))
         elif tilt_rate is not None:
             db, dc = -tilt_rate[0] * dt, tilt_rate[1] * dt
         else:
             k = min(1.0, gain * dt)
             db, dc = -k * b, -k * c
         lim = math.tan(max_slope)
-        db = float(np.clip(b + db, -lim, lim) - b)
-        dc = float(np.clip(c + dc, -lim, lim) - c)
+        db = float(clip(b + db, -lim, lim) - b)
+        dc = float(clip(c + dc, -lim, lim) - c)
         self.dz += da + db * feet[:, 0] + dc * feet[:, 1]
         self.plane = self.plane + np.array([da, db, dc])
         return da, db, dc

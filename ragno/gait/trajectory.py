@@ -78,6 +78,13 @@ def ease(u):
     return u * u * (3.0 - 2.0 * u)
 
 
+def _ease_float(u: float) -> float:
+    """ease of one float, in Python floats: the same operations (np.clip is
+    min(max(u, 0), 1), NaN kept), so the same bits without numpy's overhead on a scalar."""
+    u = min(max(u, 0.0), 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
 def lift(u):
     """Foot lift profile 0..1..0: a half sine, so the foot leaves and meets the ground
     moving vertically (clears the ground first, lands straight down on the switch)."""
@@ -95,7 +102,7 @@ def swing_step(base, target, u_prev: float, u: float) -> np.ndarray:
     Covers the `ease` fraction of the *remaining* way to `target`: continuous for any
     target, exact arrival at u = 1. The caller adds the lift on z.
     """
-    s0, s1 = float(ease(u_prev)), float(ease(u))
+    s0, s1 = _ease_float(float(u_prev)), _ease_float(float(u))
     frac = 1.0 if s0 >= 1.0 - 1e-12 else (s1 - s0) / (1.0 - s0)
     b = np.asarray(base, dtype=float)
     return b + (np.asarray(target, dtype=float) - b) * frac

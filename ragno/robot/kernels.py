@@ -521,9 +521,9 @@ def _scan(
 def cycle_feet(n, tw, tau, stance, ease, zextra, stance_z, b, c, t_st):
     """`_cycle_feet` (arrays made contiguous, the figures floats)."""
     return _cycle_feet(
-        *(np.require(a, float, _REQ) for a in (n, tw, tau)),
-        np.require(stance, np.bool_, _REQ),
-        *(np.require(a, float, _REQ) for a in (ease, zextra)),
+        *(_c(a) for a in (n, tw, tau)),
+        _c(stance, np.bool_),
+        *(_c(a) for a in (ease, zextra)),
         *(float(v) for v in (stance_z, b, c, t_st)),
     )
 
@@ -531,31 +531,37 @@ def cycle_feet(n, tw, tau, stance, ease, zextra, stance_z, b, c, t_st):
 def scan(cyc: tuple, tw, stride_max, rot_lb, dt, lims, first, explain, es, ik, lc) -> tuple:
     """`_scan`; its arrays contiguous and writeable (one compiled signature), tw (S, 3)
     and rot_lb (3, 3) float, cyc's stance bool, zbc a float array; lims a tuple of floats."""
-    tw = np.require(tw, float, _REQ)
+    tw = _c(tw)
     return _scan(cyc, tw, stride_max, rot_lb, dt, lims, first, explain, es, ik, lc)
 
 
 def leg_figures(q: np.ndarray, consts: tuple) -> tuple[np.ndarray, np.ndarray]:
     """`_leg_figures` on finite q (B, 6, 3) (made contiguous); consts as stability builds
     them (`stability.leg_consts()`)."""
-    return _leg_figures(np.require(q, float, _REQ), *consts)
+    return _leg_figures(_c(q), *consts)
 
 
 def leg_ik(feet: np.ndarray, es: float, check: bool, consts: tuple):
     """`_ik` on body-frame feet (N, 6, 3) (made contiguous); consts: kinematics.ik_consts()."""
-    return _ik(np.require(feet, float, _REQ), float(es), bool(check), consts)
+    return _ik(_c(feet), float(es), bool(check), consts)
 
 
-_REQ = ("C", "W")
+def _c(a, dtype=np.float64) -> np.ndarray:
+    """a as a kernel takes it: a C-contiguous, writeable array of dtype (one compiled
+    signature: numba types read-only and strided arrays apart), a itself if it is one
+    (np.require's checks cost more than most kernels' work here)."""
+    if type(a) is np.ndarray and a.dtype == dtype:
+        f = a.flags
+        if f.c_contiguous and f.writeable:
+            return a
+    return np.array(a, dtype=dtype, order="C")
 
 
 def polygon_margins(x: np.ndarray, f: np.ndarray, c: np.ndarray) -> np.ndarray | None:
     """The kernel on x (B, 2), f (B, n, 2) and bool c (B, n) (made contiguous); None
     where a point or a contact foot is not finite."""
     # contiguous and writeable: one compiled signature (numba types read-only apart)
-    out, finite = _polygon_margins(
-        np.require(x, float, _REQ), np.require(f, float, _REQ), np.require(c, np.bool_, _REQ)
-    )
+    out, finite = _polygon_margins(_c(x), _c(f), _c(c, np.bool_))
     return out if finite else None
 
 
