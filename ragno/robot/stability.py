@@ -149,14 +149,14 @@ def _compiled(point, feet, contact) -> np.ndarray | None:
     c = np.ones(f.shape[:-1], dtype=bool) if contact is None else np.asarray(contact, bool)
     if c.ndim < 1 or c.shape[-1] != n:
         return None
+    if x.ndim == 1 and f.ndim == 2 and c.ndim == 1:  # one pose (the guard's): no broadcasting
+        out = kernels.polygon_margins(x[None, :2], f[None, :, :2], c[None])
+        return None if out is None else out.reshape(())
     try:
         shape = np.broadcast_shapes(x.shape[:-1], f.shape[:-2], c.shape[:-1])
     except ValueError:
         return None
     nb = math.prod(shape)
-    if x.ndim == 1 and f.ndim == 2 and c.ndim == 1:  # one pose (the guard's): no broadcasting
-        out = kernels.polygon_margins(x[None, :2], f[None, :, :2], c[None])
-        return None if out is None else out.reshape(shape)
     xb = np.broadcast_to(x[..., :2], shape + (2,)).reshape(nb, 2)
     fb = np.broadcast_to(f[..., :2], shape + (n, 2)).reshape(nb, n, 2)
     cb = np.broadcast_to(c, shape + (n,)).reshape(nb, n)
