@@ -6,26 +6,27 @@ so no reassociation or fused multiply-add), so a run gives the same bits with or
 them; tests/test_kernels.py checks that on random inputs. A process uses them once it has
 loaded them (`first_call_s`; `warm_up` on a thread). The gait service loads them
 (`ENABLED`: numba installed, `RAGNO_KERNELS` not `0`): in lockstep on a thread as it
-starts, so the ~0.8 s of CPU of loading (most of it importing numba) overlaps the rest
-of the stack's start, in real time before its first tick; they save ~1 ms of the gait's
-~5 ms a tick and most of the stride limiter's cost per new command (docs/timing.md).
-The first load after a checkout (numba keys its cache, next to this file, on the file's
-time stamp) compiles them: seconds on a quiet host, a minute at load 60; the ticks take
-the numpy paths until then.
+starts, so the CPU of loading (most of it importing numba) overlaps the rest of the
+stack's start, in real time before its first tick (what they save: docs/timing.md). The
+first load after a checkout (numba keys its cache, next to this file, on the file's time
+stamp) compiles them; the ticks take the numpy paths until then.
 
 Kernels:
-- `leg_ik`: `ragno.robot.kinematics._ik` of the six legs (both hip-yaw branches, the reason
-  codes), the base-frame points made by kinematics itself (its matmul stays in numpy);
+- `leg_ik`: `ragno.robot.kinematics._ik` of the six legs' body-frame feet (both hip-yaw
+  branches, the reason codes), each foot taken to its leg base as kinematics does it;
 - `polygon_margins`: `ragno.robot.stability.polygon_margin` of a flat batch of poses whose
   feet and points are finite: its `_margin_floats` per pose, the contact feet per pose;
 - `leg_figures`: `stability.adjacent_leg_clearance` and `center_of_mass` of finite joint
   angles, both in one pass (the closed-form leg chain, the 36 segment distances);
 - `cycle_feet`: the twist-dependent part of `ragno.gait.stride.cycle_feet` (the stance
-  feet carried, the swing blend, the lifted z) for the stride limiter's candidates.
-Each batch kernel loops over one of one pose or point (`_margin_pose`, `_ik_point`,
+  feet carried, the swing blend, the lifted z) for the stride limiter's candidates;
+- `scan`: `ragno.gait.stride.StrideLimiter.evaluate` whole (the candidates' cycle feet,
+  stride, IK, joint speeds, clearance, CoM and support margin), candidate by candidate.
+Each batch kernel loops over one of one pose or point (`_margin_pose`, `_ik_foot`,
 `_pose_figures`, `_carry_xy`): a kernel calls another by its name, compiled (`_compile`).
-Matrix products stay in numpy: OpenBLAS forms them with fused multiply-adds, which
-these kernels could not repeat bit for bit.
+The products with a rotation that these repeat (a foot into its leg base, the attitude)
+are plain sums in the reference too (`kinematics.to_leg_bases`, `kinematics.rotate`): a
+BLAS product forms them with fused multiply-adds, which no kernel here repeats.
 """
 
 from __future__ import annotations
