@@ -1,0 +1,37 @@
+"""ragno.gait.floats (and the float paths beside it) give numpy's bits on scalars."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from ragno.gait.floats import clip
+from ragno.gait.trajectory import _ease_float, ease
+
+SPECIAL = [0.0, -0.0, 1.0, -1.0, 0.5, np.nan, np.inf, -np.inf, 1e-300, -2.0, 2.0]
+
+
+def _bits(v: float) -> int:
+    return int(np.float64(v).view(np.int64))
+
+
+def _same(a: float, b: float) -> bool:
+    return (a != a and b != b) or _bits(a) == _bits(b)
+
+
+def test_clip_is_numpys_on_zeros_infinities_nans_and_crossed_bounds():
+    for x, lo, hi in itertools.product(SPECIAL, repeat=3):
+        assert _same(clip(x, lo, hi), float(np.clip(x, lo, hi))), (x, lo, hi)
+
+
+def test_clip_is_numpys_on_random_floats():
+    rng = np.random.default_rng(4)
+    for x, lo, hi in rng.normal(0, 1, (20000, 3)):
+        assert _bits(clip(x, lo, hi)) == _bits(float(np.clip(x, lo, hi)))
+
+
+def test_ease_of_a_float_is_numpys():
+    rng = np.random.default_rng(5)
+    for u in [*SPECIAL, *rng.uniform(-0.5, 1.5, 20000)]:
+        assert _same(_ease_float(float(u)), float(ease(u)))
