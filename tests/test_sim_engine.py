@@ -305,6 +305,28 @@ def test_camera_in_lockstep_renders_every_frame_offered():
     assert cam.dropped == 0 and got == [0.1 * k for k in range(20)] + [2.0]
 
 
+def test_the_camera_has_started_before_the_physics_steps():
+    """Its start (OpenCV's import, the GL context, a first frame) holds the GIL for long
+    stretches: done inside the constructor, so before the physics loop runs, and the
+    warm-up frame is not sent."""
+    import sys
+    import threading
+
+    from ragno.twin.sensors import Camera
+
+    e = engine()
+    got = threading.Event()
+    cam = Camera(e.m, 64, 48, 80, lambda jpeg, t: got.set())
+    try:
+        assert cam._ready.is_set() and "cv2" in sys.modules
+        assert cam.error is None, cam.error
+        assert cam.frames == 0 and not got.is_set()  # the warm-up is not a frame
+        cam.offer(e.d.qpos, 0.0)
+        assert got.wait(10) and cam.frames == 1
+    finally:
+        cam.close()
+
+
 def test_realtime_factor_zero_runs_unpaced():
     """--realtime-factor 0 (the range sim and hil share): real time as fast as it goes."""
     from ragno.services.sim.loop import SimLoop

@@ -17,6 +17,9 @@ GRAVITY = 9.81
 # costs frames, never the run.
 FRAME_WAIT_S = 10.0
 CAMERA_STOP_WAIT_S = 5.0
+# The camera's start (importing OpenCV, the GL context, the first frame) holds the GIL for
+# up to a second on a loaded host; waited for before the physics steps (see Camera)
+CAMERA_START_WAIT_S = 30.0
 log = logging.getLogger("ragno.sim")
 
 
@@ -98,6 +101,11 @@ class Camera:
     down; in lockstep none is (the sim waits), so a run's frames do not depend on the
     machine.
     `on_frame(jpeg_bytes, sim_time)` is called from the worker thread.
+
+    The constructor returns once the worker has rendered and encoded a first frame: its
+    start holds the GIL for long stretches (importing OpenCV, building the GL context),
+    and beside a running physics loop that stalled the robot for 0.5 s or more a second
+    after a real-time start, which the gait read as a lost robot.
     """
 
     def __init__(
@@ -111,8 +119,11 @@ class Camera:
         self.frames = 0
         self.dropped = 0
         self.error: str | None = None
+        self._ready = threading.Event()
         self._thread = threading.Thread(target=self._run, name="sim-camera", daemon=True)
         self._thread.start()
+        if not self._ready.wait(CAMERA_START_WAIT_S):
+            log.warning("the camera took over %.0f s to start: going on", CAMERA_START_WAIT_S)
 
     def offer(self, qpos: np.ndarray, sim_time: float, wait: bool = False) -> None:
         """A frame to render. `wait` (lockstep): wait until the previous offer has been
@@ -140,6 +151,12 @@ class Camera:
         self._thread.join(timeout=CAMERA_STOP_WAIT_S)
 
     def _run(self) -> None:
+        try:
+            self._work()
+        finally:
+            self._ready.set()  # also when it failed: the sim goes on without frames
+
+    def _work(self) -> None:
         import cv2
         import mujoco
 
@@ -155,6 +172,8 @@ class Camera:
         data = mujoco.MjData(self.model)
         params = [int(cv2.IMWRITE_JPEG_QUALITY), int(self.quality)]
         try:
+            self._render(renderer, data, self.model.qpos0, params)  # warm-up, not sent
+            self._ready.set()
             while True:
                 with self._cv:
                     while self._slot is None and not self._stop:
@@ -164,16 +183,24 @@ class Camera:
                     qpos, t = self._slot
                     self._slot = None
                     self._cv.notify_all()  # a waiting offer may go on
-                data.qpos[:] = qpos
-                mujoco.mj_kinematics(self.model, data)
-                mujoco.mj_camlight(self.model, data)
-                renderer.update_scene(data, camera=self.camera)
-                rgb = renderer.render()
-                ok, jpg = cv2.imencode(".jpg", rgb[:, :, ::-1], params)
-                if ok:
+                jpg = self._render(renderer, data, qpos, params)
+                if jpg is not None:
                     self.frames += 1
-                    self.on_frame(jpg.tobytes(), t)
+                    self.on_frame(jpg, t)
         except Exception:  # noqa: BLE001
             log.exception("camera thread failed")
         finally:
             renderer.close()
+
+    def _render(self, renderer, data, qpos, params) -> bytes | None:
+        """One frame of the pose `qpos`, JPEG-encoded (None: the encoder refused it)."""
+        import cv2
+        import mujoco
+
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(self.model, data)
+        mujoco.mj_camlight(self.model, data)
+        renderer.update_scene(data, camera=self.camera)
+        rgb = renderer.render()
+        ok, jpg = cv2.imencode(".jpg", rgb[:, :, ::-1], params)
+        return jpg.tobytes() if ok else None
