@@ -10,7 +10,7 @@ from ragno.robot import kinematics as kin
 from ragno.robot import stability as st
 from ragno.robot.geometry import neutral_stance
 
-KERNELS = {"import_numba", "polygon_margins", "leg_ik", "leg_figures", "cycle_feet"}
+KERNELS = {"import_numba", "polygon_margins", "leg_ik", "leg_figures", "cycle_feet", "scan"}
 
 
 def _reference(monkeypatch, point, feet, contact):
@@ -116,6 +116,16 @@ def test_polygon_margin_shapes_the_kernel_cannot_take_go_the_numpy_way(monkeypat
             st.polygon_margin(np.zeros(2), bad, None)
     else:
         assert _same_bits(st.polygon_margin(np.zeros(2), bad, None), ref)
+
+
+def test_the_cache_is_current_once_loaded_and_not_for_a_moved_kernel(monkeypatch):
+    # the gait's warm-up compiles a stale cache in a child process (compiling holds the
+    # GIL for seconds: a lockstep tick would wait past the sim's timeout)
+    kernels.first_call_s()
+    assert kernels.cache_current()
+    moved = dict(kernels._KERNELS, _scan=lambda: None)  # another first line: no index there
+    monkeypatch.setattr(kernels, "_KERNELS", moved)
+    assert not kernels.cache_current()
 
 
 def test_first_call_reports_each_kernel():

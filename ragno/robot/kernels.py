@@ -8,8 +8,8 @@ loaded them (`first_call_s`; `warm_up` on a thread). The gait service loads them
 (`ENABLED`: numba installed, `RAGNO_KERNELS` not `0`): in lockstep on a thread as it
 starts, so the CPU of loading (most of it importing numba) overlaps the rest of the
 stack's start, in real time before its first tick (what they save: docs/timing.md). The
-first load after a checkout (numba keys its cache, next to this file, on the file's time
-stamp) compiles them; the ticks take the numpy paths until then.
+first load after a change of this file (numba keys its cache, next to it, on its SHA-256)
+compiles them, in a child process (`warm_up`); the ticks take the numpy paths until then.
 
 Kernels:
 - `leg_ik`: `ragno.robot.kinematics._ik` of the six legs' body-frame feet (both hip-yaw
@@ -31,11 +31,15 @@ BLAS product forms them with fused multiply-adds, which no kernel here repeats.
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import math
 import os
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -530,10 +534,11 @@ def cycle_feet(n, tw, tau, stance, ease, zextra, stance_z, b, c, t_st):
 
 
 def scan(cyc: tuple, tw, stride_max, rot_lb, dt, lims, first, explain, es, ik, lc) -> tuple:
-    """`_scan`; its arrays contiguous and writeable (one compiled signature), tw (S, 3)
-    and rot_lb (3, 3) float, cyc's stance bool, zbc a float array; lims a tuple of floats."""
-    tw = _c(tw)
-    return _scan(cyc, tw, stride_max, rot_lb, dt, lims, first, explain, es, ik, lc)
+    """`_scan`, in the one compiled signature `first_call_s` loads: cyc (n (6, 3), tau,
+    stance (bool), ease, zextra (K, 6), zbc (4,)) contiguous and writeable, rot_lb (3, 3)."""
+    lims = tuple(float(v) for v in lims)
+    tw, rot_lb, stride_max, dt = _c(tw), _c(rot_lb), float(stride_max), float(dt)
+    return _scan(cyc, tw, stride_max, rot_lb, dt, lims, bool(first), bool(explain), es, ik, lc)
 
 
 def leg_figures(q: np.ndarray, consts: tuple) -> tuple[np.ndarray, np.ndarray]:
@@ -581,11 +586,19 @@ def first_call_s() -> dict[str, float]:
 def warm_up(on_ready=None) -> threading.Thread | None:
     """`first_call_s` on a daemon thread (the gait service at its start: the imports and
     the cache overlap the rest of the stack's start, and no tick waits for them);
-    `on_ready(seconds)` is called when done. None without numba."""
+    `on_ready(seconds)` is called when done. None without numba. A cache older than this
+    file is compiled first by a child process: compiling holds a process's GIL for
+    seconds at a time, which would starve the ticks (in lockstep past the sim's wait)."""
     if not AVAILABLE:
         return None
 
     def load() -> None:
+        if not cache_current():
+            subprocess.run(
+                [sys.executable, "-c", "from ragno.robot import kernels; kernels.first_call_s()"],
+                stdout=subprocess.DEVNULL,
+                check=False,
+            )
         took = first_call_s()
         if on_ready is not None:
             on_ready(took)
@@ -593,6 +606,27 @@ def warm_up(on_ready=None) -> threading.Thread | None:
     th = threading.Thread(target=load, daemon=True, name="kernels-warm-up")
     th.start()
     return th
+
+
+_ENTRIES = ("_polygon_margins", "_ik", "_leg_figures", "_cycle_feet", "_scan")  # `_first_calls`'
+
+
+def cache_current() -> bool:
+    """Each kernel `first_call_s` calls has a numba cache index (`__pycache__` beside this
+    file, named by the function and its line) that records this file's SHA-256, numba's
+    test of a fresh cache: loading them will not compile."""
+    src = Path(__file__)
+    digest = hashlib.sha256(src.read_bytes()).digest()
+    tag = "py{}{}".format(*sys.version_info[:2])
+    for name in _ENTRIES:
+        line = _KERNELS[name].__code__.co_firstlineno
+        try:
+            index = (src.parent / "__pycache__" / f"kernels.{name}-{line}.{tag}.nbi").read_bytes()
+        except OSError:
+            return False
+        if digest not in index:
+            return False
+    return True
 
 
 def _first_calls() -> dict[str, float]:
@@ -618,4 +652,10 @@ def _first_calls() -> dict[str, float]:
     z = np.zeros((1, 6))
     cycle_feet(np.zeros((6, 3)), np.zeros((1, 3)), z, z > 0, z, z, 0.0, 0.0, 0.0, 1.0)
     out["cycle_feet"] = round(time.perf_counter() - t0, 3)
+    t0 = time.perf_counter()
+    cyc = (np.zeros((6, 3)), z, z > 0, z, z, np.zeros(4))
+    lims = (0.0, 1.0, 0.0)
+    ik, lc = kinematics.ik_consts(), stability.leg_consts()
+    scan(cyc, np.zeros((1, 3)), 0.1, np.eye(3), 0.02, lims, True, True, -1.0, ik, lc)
+    out["scan"] = round(time.perf_counter() - t0, 3)
     return out
