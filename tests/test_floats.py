@@ -35,3 +35,18 @@ def test_ease_of_a_float_is_numpys():
     rng = np.random.default_rng(5)
     for u in [*SPECIAL, *rng.uniform(-0.5, 1.5, 20000)]:
         assert _same(_ease_float(float(u)), float(ease(u)))
+
+
+def test_carry_legs_is_carry_point_by_point():
+    from ragno.gait.trajectory import carry, carry_legs
+    from ragno.robot.geometry import neutral_stance
+
+    rng = np.random.default_rng(6)
+    for k in range(500):
+        feet = neutral_stance() + rng.normal(0, 0.02, (6, 3))
+        twist = rng.normal(0, 0.2, 3)
+        twist[2] = (0.0, 1e-12, twist[2])[k % 3]  # straight, the small-angle branch, turning
+        taus = rng.uniform(0.0, 0.14, 6)
+        ref = carry(feet, twist[None, None, :], taus[None, :])
+        got = carry_legs(feet, twist, taus)[None]
+        assert ref.shape == got.shape and np.array_equal(ref.view(np.int64), got.view(np.int64))

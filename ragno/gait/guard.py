@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from ragno.gait.patterns import N_LEGS, NEIGHBOURS
-from ragno.gait.trajectory import carry
+from ragno.gait.trajectory import carry, carry_legs
 from ragno.robot import kinematics, stability
 from ragno.robot.geometry import LEG_NAMES
 
@@ -93,8 +93,10 @@ def governor(
     scales = np.array([1.0, 0.75, 0.5, 0.25])
     tws = scales[:, None, None] * np.asarray(twist)[None, None, :]  # (4, 1, 3)
     # the full speed first, alone: it usually passes, and the slower ones are not needed
-    ok = reachable(carry(feet, tws[:1], tau[None, :]))  # (1, 6)
-    m = margin(carry(feet, tws[:1], LOOKAHEAD), stance, com_l, rot_lb)
+    # (in floats: carry's operations on the one twist)
+    ok = reachable(carry_legs(feet, tws[0, 0], tau)[None])  # (1, 6)
+    ahead = carry_legs(feet, tws[0, 0], np.full(len(feet), LOOKAHEAD))[None]
+    m = margin(ahead, stance, com_l, rot_lb)
     if np.all(ok[0][stance]) and not m[0] < floor - 1e-6:
         return 1.0, ""
     ok = reachable(carry(feet, tws, tau[None, :]))  # (4, 6)

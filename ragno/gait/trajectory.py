@@ -68,6 +68,26 @@ def _carry_one(p: np.ndarray, twist, tau: float) -> np.ndarray:
     return out
 
 
+def carry_legs(p: np.ndarray, twist, taus) -> np.ndarray:
+    """carry of each point p[i] (n, 3) by one twist (3,) over its own taus[i] (n,): the
+    same operations in Python floats, point by point (so the same bits: libm's sin and
+    cos are numpy's), without the broadcasting's overhead (the governor's every tick)."""
+    vx, vy, wz = (float(v) for v in twist)
+    out = np.array(p, dtype=float)
+    rows = zip(np.asarray(taus, dtype=float).tolist(), out.tolist(), strict=True)
+    for i, (tau, (px, py, _)) in enumerate(rows):
+        th = wz * tau
+        s, c = math.sin(th), math.cos(th)
+        if abs(th) < 1e-9:
+            dx, dy = vx * tau, vy * tau
+        else:
+            dx, dy = (s * vx - (1 - c) * vy) / wz, ((1 - c) * vx + s * vy) / wz
+        x, y = px - dx, py - dy
+        out[i, 0] = c * x + s * y
+        out[i, 1] = -s * x + c * y
+    return out
+
+
 def ease(u):
     """Swing progress 0..1 along the ground: smoothstep, zero speed at both ends.
 
