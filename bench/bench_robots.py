@@ -33,7 +33,7 @@ sys.path.insert(0, str(REPO / "tests"))  # the test harness: free ports, a stack
 
 from local_stack import free_port, router_client, stack_env  # noqa: E402
 
-from ragno.launch.launcher import Stack  # noqa: E402
+from ragno.launch.launcher import Stack, StackError  # noqa: E402
 
 RATE_HZ = 50.0
 KEEP = 0.96  # a robot keeps 50 Hz when its sim and its gait both do within 4 %
@@ -256,14 +256,24 @@ def main(argv: list[str] | None = None) -> int:
                 cost = lockstep_cost(port, args.window, tmp, log)
                 if not args.json:
                     _print_cost(cost)
+                stopped = None
                 for n in range(1, args.max + 1):
-                    lv = measure(n, port, router_pid, args.window, tmp, log)
+                    try:
+                        lv = measure(n, port, router_pid, args.window, tmp, log)
+                    except StackError as exc:
+                        # the machine is full: the robots already walking (their control
+                        # path in the real-time class) leave a new stack too little CPU
+                        stopped = {"robots": n, "why": str(exc).splitlines()[0]}
+                        if not args.json:
+                            print(f"{n} robot(s): not started: {stopped['why']}")
+                        break
                     levels.append(lv)
                     if not args.json:
                         _print_level(lv, levels[0])
                     if any(r["sim_rtf"] < GIVE_UP_RTF for r in lv["per_robot"]):
                         break
     out = {**_result(levels, time.monotonic() - t0), "lockstep_cost": cost}
+    out["not_started"] = stopped
     if args.json:
         print(json.dumps(out))
     else:
