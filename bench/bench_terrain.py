@@ -30,7 +30,8 @@ from ragno.experiment.runner import run_scenario  # noqa: E402
 from ragno.scenario import Gait, load_scenario  # noqa: E402
 
 STEP_PAST = 0.20  # m past an edge: the rear feet (~0.17 m behind the origin) are past it
-EDGE = 0.45  # m, where the climbing cases' edge is (/tmp/h/a1-scenarios.md)
+EDGE = 0.45  # m, where the climbing cases' edge is (their scenario files)
+PROGRESS_LOG_S = 20.0  # s between progress lines when stderr is not a terminal
 
 # (name, scenario file stem, x the body must reach, gait override or None)
 CASES = [
@@ -87,14 +88,17 @@ def _passed(m: dict, x_min: float) -> tuple[bool, str]:
 
 def _progress(name: str):
     last = [0.0]
+    # on a terminal one line rewritten in place; in a log a line every PROGRESS_LOG_S
+    tty = sys.stderr.isatty()
+    every, start, end = (2.0, "\r", "") if tty else (PROGRESS_LOG_S, "", "\n")
 
     def report(sim_t: float, duration: float) -> None:
         now = time.monotonic()
-        if now - last[0] >= 2.0:
+        if now - last[0] >= every:
             last[0] = now
             # before the sim's first clock there is no sim time yet
             at = f"{sim_t:5.1f}" if math.isfinite(sim_t) else "start"
-            print(f"\r  {name}: {at} / {duration:.0f} s sim", end="", file=sys.stderr)
+            print(f"{start}  {name}: {at} / {duration:.0f} s sim", end=end, file=sys.stderr)
 
     return report
 
@@ -105,7 +109,8 @@ def run_case(name: str, stem: str, x_min: float, gait: str | None, realtime: boo
     m = run_scenario(sc, lockstep=not realtime, log=log, progress=_progress(name))
     ok, why = _passed(m, x_min)
     print(
-        f"\r  {name}: {'passed' if ok else 'FAILED ' + why} ({time.monotonic() - t0:.0f} s wall)",
+        f"{chr(13) if sys.stderr.isatty() else ''}  {name}: "
+        f"{'passed' if ok else 'FAILED ' + why} ({time.monotonic() - t0:.0f} s wall)",
         file=sys.stderr,
     )
     return {
