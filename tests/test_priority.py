@@ -17,11 +17,19 @@ from ragno.runtime import priority
 
 
 def _may_raise_priority() -> bool:
-    """Root or CAP_SYS_NICE (bit 23 of the effective capabilities)."""
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("CapEff:"):
-            return bool(int(line.split()[1], 16) >> 23 & 1)
-    return os.geteuid() == 0
+    """Whether this host lets a process of ours into the real-time class and to a lower
+    nice value (root or CAP_SYS_NICE, and a kernel whose cgroup allows it), tried in a
+    child process."""
+    probe = (
+        "import os; os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(1)); "
+        "os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0)); "
+        "os.setpriority(os.PRIO_PROCESS, 0, -1)"
+    )
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
+RAISE = _may_raise_priority()
+NO_RAISE = "this host refuses SCHED_RR or a lower nice value to our processes"
 
 
 def _threads(pid: int) -> dict[str, set[tuple[int, int, int]]]:
@@ -119,7 +127,7 @@ def _probe(lockstep: bool = False, env: dict | None = None, user: list | None = 
     return run.stdout.strip() + "\n" + run.stderr
 
 
-@pytest.mark.skipif(not _may_raise_priority(), reason="needs root or CAP_SYS_NICE to raise")
+@pytest.mark.skipif(not RAISE, reason=NO_RAISE)
 def test_real_time_lockstep_and_the_modes_in_a_process():
     rr, other = os.SCHED_RR, os.SCHED_OTHER
     assert _probe().startswith(f"rr 10 {rr} 0 False")
@@ -141,7 +149,7 @@ def test_an_unprivileged_service_says_what_it_cannot():
     assert "ulimit -r" in out
 
 
-@pytest.mark.skipif(not _may_raise_priority(), reason="needs root or CAP_SYS_NICE to raise")
+@pytest.mark.skipif(not RAISE, reason=NO_RAISE)
 def test_the_stack_runs_its_control_path_first(tmp_path, robot_name):
     """On the real stack in real time every thread of the sim (its physics process too)
     runs in the real-time class at the robot's priority, the gait, the reflex and the
