@@ -76,6 +76,18 @@ def test_the_mode_from_the_environment():
     )
 
 
+def test_only_a_paced_real_time_service_has_a_deadline():
+    from ragno.services.sim.settings import SimSettings
+
+    from ragno.gait import GaitSettings
+
+    assert priority.has_deadline(SimSettings()) and priority.has_deadline(GaitSettings())
+    assert not priority.has_deadline(SimSettings(lockstep=True))
+    assert not priority.has_deadline(GaitSettings(lockstep=True))
+    assert not priority.has_deadline(SimSettings(realtime_factor=0.0))  # unpaced
+    assert priority.has_deadline(SimSettings(realtime_factor=0.5))
+
+
 def test_a_refused_raise_falls_back_and_is_said(monkeypatch, caplog):
     def refuse(*args):
         raise PermissionError(1, "Operation not permitted")

@@ -10,9 +10,9 @@ the kernel, as it starts and before its session opens threads, for
   ordinary process: the robot's side (`ROBOT`: the sim, the bridge; not hil, whose
   simulated AVR cores run flat out) at priority `ROBOT_RT`, the controllers (`CONTROL`:
   gait, reflex, the router) just below it, so a robot tick never waits for a controller;
-- lockstep: only a lower nice value (`CONTROL_NICE`): nothing waits for a deadline there,
-  and a stack that runs flat out in a real-time class would take a core from everything
-  else on the host.
+- lockstep, or a sim unpaced (`--realtime-factor 0`): only a lower nice value
+  (`CONTROL_NICE`): nothing waits for a deadline there, and a process that runs flat out
+  in a real-time class would take a core from everything else on the host.
 
 A thread inherits its creator's policy and nice value, and on Linux both are per thread,
 so the threads already running are set too. Everything else (vision, planner, recorder,
@@ -90,6 +90,14 @@ def _ordinary(nice: int | None) -> None:
             os.setpriority(os.PRIO_PROCESS, tid, nice)
 
     _every_thread(one)
+
+
+def has_deadline(settings) -> bool:
+    """Whether a service with these settings answers a clock in real time: not in lockstep,
+    nor a sim unpaced (`realtime_factor` 0, as fast as it goes)."""
+    if getattr(settings, "lockstep", False):
+        return False
+    return getattr(settings, "realtime_factor", 1.0) != 0
 
 
 def apply(service: str, kind: str, lockstep: bool = False, env: dict | None = None) -> Outcome:

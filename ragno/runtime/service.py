@@ -42,7 +42,7 @@ def entry(
     def run(args: argparse.Namespace) -> int:
         def go() -> int:
             cfg = config_from_args(settings, service, args)
-            prio.apply(service, priority, lockstep=bool(getattr(cfg, "lockstep", False)))
+            prio.apply(service, priority, lockstep=not prio.has_deadline(cfg))
             if check is not None:
                 check(cfg)
             return main(cfg, node_options_from_args(args))
