@@ -143,7 +143,7 @@ def _probe(lockstep: bool = False, env: dict | None = None, user: list | None = 
 def test_real_time_lockstep_and_the_modes_in_a_process():
     rr, other = os.SCHED_RR, os.SCHED_OTHER
     assert _probe().startswith(f"rr 10 {rr} 0 False")
-    assert _probe(lockstep=True).startswith(f"nice -10 {other} -10 False")
+    assert _probe(lockstep=True).startswith(f"unchanged {other} 0 False")
     assert _probe(env={"RAGNO_PRIORITY": "nice"}).startswith(f"nice -10 {other} -10 False")
     assert _probe(env={"RAGNO_PRIORITY": "off"}).startswith(f"unchanged {other} 0 False")
 

@@ -10,9 +10,10 @@ the kernel, as it starts and before its session opens threads, for
   ordinary process: the robot's side (`ROBOT`: the sim, the bridge; not hil, whose
   simulated AVR cores run flat out) at priority `ROBOT_RT`, the controllers (`CONTROL`:
   gait, reflex, the router) just below it, so a robot tick never waits for a controller;
-- lockstep, or a sim unpaced (`--realtime-factor 0`): only a lower nice value
-  (`CONTROL_NICE`): nothing waits for a deadline there, and a process that runs flat out
-  in a real-time class would take a core from everything else on the host.
+- lockstep, or a sim unpaced (`--realtime-factor 0`): the priority it was started with.
+  Nothing waits for a deadline there, and a process that runs flat out at a raised
+  priority would take the host from everything else (a sweep's workers, the user's
+  desktop).
 
 A thread inherits its creator's policy and nice value, and on Linux both are per thread,
 so the threads already running are set too. Everything else (vision, planner, recorder,
@@ -105,10 +106,10 @@ def apply(service: str, kind: str, lockstep: bool = False, env: dict | None = No
     if kind not in (ROBOT, CONTROL, NORMAL):
         raise ValueError(f"unknown priority class {kind!r}: robot, control or normal")
     how = mode(env)
-    if kind == NORMAL or how == "off":
+    if kind == NORMAL or how == "off" or lockstep:
         return Outcome("unchanged")
     refused = []
-    if how == "auto" and not lockstep:
+    if how == "auto":
         prio = ROBOT_RT if kind == ROBOT else CONTROL_RT
         try:
             _realtime(prio)
@@ -135,14 +136,14 @@ def apply(service: str, kind: str, lockstep: bool = False, env: dict | None = No
 
 def relax(service: str) -> None:
     """A control service that finds itself in lockstep (a lockstep clock seen) leaves the
-    real-time class for its lockstep priority."""
+    real-time class for the ordinary one (its nice value as started)."""
     if mode() == "off":
         return
     try:
         if os.sched_getscheduler(0) == os.SCHED_OTHER:
             return
-        _ordinary(CONTROL_NICE)
-        log.info("%s: lockstep: the real-time class left for nice %d", service, CONTROL_NICE)
+        _ordinary(None)
+        log.info("%s: lockstep: the real-time class left for the ordinary one", service)
     except OSError as exc:
         log.warning("%s: could not leave the real-time class: %s", service, exc)
 
