@@ -50,3 +50,7 @@ def test_carry_legs_is_carry_point_by_point():
         ref = carry(feet, twist[None, None, :], taus[None, :])
         got = carry_legs(feet, twist, taus)[None]
         assert ref.shape == got.shape and np.array_equal(ref.view(np.int64), got.view(np.int64))
+        # one twist, one tau (the engine's every tick: the float path) against broadcasting
+        one = carry(feet, twist, float(taus[0]))
+        wide = carry(feet[None], twist[None, None, :], np.full((1, 1), taus[0]))[0]
+        assert np.array_equal(one.view(np.int64), wide.view(np.int64))

@@ -50,17 +50,22 @@ def carry(points, twist, tau) -> np.ndarray:
     return out
 
 
+def _motion_float(vx: float, vy: float, wz: float, tau: float) -> tuple:
+    """(sin, cos of the turn, dx, dy): body_motion's operations for one twist and tau in
+    Python floats (libm's sin and cos, which numpy's are: the same bits)."""
+    th = wz * tau
+    s, c = math.sin(th), math.cos(th)
+    if abs(th) < 1e-9:
+        return s, c, vx * tau, vy * tau
+    return s, c, (s * vx - (1 - c) * vy) / wz, ((1 - c) * vx + s * vy) / wz
+
+
 def _carry_one(p: np.ndarray, twist, tau: float) -> np.ndarray:
     """carry for one twist (3,) and one tau (the engine's every tick): the same
     operations in Python floats (libm's sin and cos, which numpy's are), so the same
     bits without numpy's overhead on 0-d arrays."""
     vx, vy, wz = (float(v) for v in twist)
-    th = wz * tau
-    s, c = math.sin(th), math.cos(th)
-    if abs(th) < 1e-9:
-        dx, dy = vx * tau, vy * tau
-    else:
-        dx, dy = (s * vx - (1 - c) * vy) / wz, ((1 - c) * vx + s * vy) / wz
+    s, c, dx, dy = _motion_float(vx, vy, wz, tau)
     x, y = p[..., 0] - dx, p[..., 1] - dy
     out = p.copy()
     out[..., 0] = c * x + s * y
@@ -76,12 +81,7 @@ def carry_legs(p: np.ndarray, twist, taus) -> np.ndarray:
     out = np.array(p, dtype=float)
     rows = zip(np.asarray(taus, dtype=float).tolist(), out.tolist(), strict=True)
     for i, (tau, (px, py, _)) in enumerate(rows):
-        th = wz * tau
-        s, c = math.sin(th), math.cos(th)
-        if abs(th) < 1e-9:
-            dx, dy = vx * tau, vy * tau
-        else:
-            dx, dy = (s * vx - (1 - c) * vy) / wz, ((1 - c) * vx + s * vy) / wz
+        s, c, dx, dy = _motion_float(vx, vy, wz, tau)
         x, y = px - dx, py - dy
         out[i, 0] = c * x + s * y
         out[i, 1] = -s * x + c * y
