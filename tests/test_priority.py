@@ -187,3 +187,17 @@ def test_the_stack_runs_its_control_path_first(tmp_path, robot_name):
 
 def _cmdline(pid: int) -> str:
     return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+
+
+@pytest.mark.parametrize("service", ["router", "reflex"])
+def test_a_wrong_priority_mode_is_a_clear_error(service):
+    run = subprocess.run(
+        [str(Path(sys.executable).with_name("ragno")), service],
+        env={**os.environ, "RAGNO_PRIORITY": "fast"},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert run.returncode == 2, run.stderr
+    assert "RAGNO_PRIORITY='fast': one of auto, nice, off" in run.stderr
+    assert "Traceback" not in run.stderr

@@ -98,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
         opts.check()
         if opts.secure_dir:
             secure.check_dir(opts.secure_dir, secure.ROUTER_ROLE)
+        priority.mode()  # a wrong RAGNO_PRIORITY is named before anything starts
     except ConfigError as exc:
         print(f"ragno router: {exc}", file=sys.stderr)
         return 2
