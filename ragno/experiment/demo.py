@@ -1,4 +1,4 @@
-"""`ragno demo` (what `make demo` runs): the kinematics sweep, then the stack walking on the sim."""
+"""`ragno demo` (what `make demo` runs): the kinematics sweep, then the stack walks and climbs."""
 
 from __future__ import annotations
 
@@ -14,6 +14,11 @@ def register(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="only the kinematics workspace and stability sweep",
     )
+    parser.add_argument(
+        "--no-step-up",
+        action="store_true",
+        help="leave out the last part, the climb onto a 0.05 m step (~90 s of sim)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -28,4 +33,5 @@ def run(args: argparse.Namespace) -> int:
     except ModuleNotFoundError:
         print("(the full stack demo needs the sim and gait services)", file=sys.stderr)
         return 0
-    return demo_stack.run_demo(args.out)
+    parts = demo_stack.PARTS[:1] if args.no_step_up else demo_stack.PARTS
+    return demo_stack.run_demo(args.out, parts)
