@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 
 # name -> (module, one-line help). Each module defines `register(parser)` and
@@ -90,10 +91,25 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog=f"ragno {name}", description=help_text)
     module.register(parser)
     args = parser.parse_args(rest)
+    _exit_cleanly_on_termination()
     try:
         return int(module.run(args) or 0)
     except KeyboardInterrupt:
         return 130
+
+
+def _exit_cleanly_on_termination() -> None:
+    """SIGTERM and SIGHUP end the command through its `finally` blocks and atexit hooks, as
+    Ctrl-C does: Python's default would die at once, and a `ragno run` or a bench killed so
+    would leave the stack it started to PR_SET_PDEATHSIG's SIGKILL, its services' own
+    children (the hil's bridge) behind. A service's Node sets its own handlers over these."""
+
+    def leave(signum: int, _frame: object) -> None:
+        raise SystemExit(128 + signum)
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(sig) is signal.SIG_DFL:
+            signal.signal(sig, leave)
 
 
 if __name__ == "__main__":
