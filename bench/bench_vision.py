@@ -253,6 +253,16 @@ def false_positives(name: str, seconds: float, realtime: bool, log) -> dict:
     }
 
 
+def _walk_or_failure(name: str, seconds: float, realtime: bool, log) -> dict:
+    """The walk's figures, or what stopped it (a run that did not finish in time on a loaded
+    host): one walk's failure is reported and the others still run."""
+    try:
+        return false_positives(name, seconds, realtime, log)
+    except RuntimeError as exc:
+        print(f"vision: {name} walk failed: {exc}", file=sys.stderr, flush=True)
+        return {"walk": name, "error": str(exc)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
@@ -287,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
             for name in walk_names:
                 secs = args.walk_s if name == "flat_turns" else min(args.walk_s, 30.0)
                 print(f"vision: {name} walk, {secs:g} s sim ...", file=sys.stderr, flush=True)
-                walks.append(false_positives(name, secs, args.realtime, log))
+                walks.append(_walk_or_failure(name, secs, args.realtime, log))
         out["walks"] = walks
     out["load_1min"] = round(os.getloadavg()[0], 2)
     out["goals"] = {}
@@ -297,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     flat = [w for w in out.get("walks", []) if w["walk"] == "flat_turns"]
     if flat:
-        out["goals"]["no_false_obstacle_flat"] = flat[0]["false_sightings"] == 0
+        out["goals"]["no_false_obstacle_flat"] = flat[0].get("false_sightings") == 0
     out["wall_s"] = round(time.monotonic() - t0, 1)
     if args.json:
         print(json.dumps(out))
@@ -320,6 +330,9 @@ def _print(out: dict) -> None:
                 f"{r['max_abs_distance_error_pct']:11.2f}  {r['max_abs_bearing_error_deg']:10.2f}"
             )
     for w in out.get("walks", []):
+        if "error" in w:
+            print(f"walk {w['walk']:<15} failed: {w['error']}")
+            continue
         print(
             f"walk {w['walk']:<15} {w['sim_s']:6.1f} s sim, {w['distance_m']:.2f} m: "
             f"{w['false_sightings']} false sightings ({w['false_per_minute']}/min, "
