@@ -44,6 +44,8 @@ CASES = [
     ("step up 0.05 m, ripple", "terrain-step-up-05-ripple", EDGE + STEP_PAST, None),
     ("step down 0.03 m", "terrain-step-down-03", EDGE + STEP_PAST, None),
     ("step down 0.05 m", "terrain-step-down-05", EDGE + STEP_PAST, None),
+    ("step down 0.06 m", "terrain-step-down-06", EDGE + STEP_PAST, None),
+    ("step down 0.07 m", "terrain-step-down-07", EDGE + STEP_PAST, None),
     ("step down 0.08 m", "terrain-step-down-08", EDGE + STEP_PAST, None),
     ("block 0.08 m x 0.3 m", "terrain-block-08", 0.75 + STEP_PAST, None),
     ("block 0.05 m x 0.5 m", "terrain-block-05-deep", 0.95 + STEP_PAST, None),

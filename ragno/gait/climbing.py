@@ -308,4 +308,4 @@ class ClimbingMixin:
         """The climb posture kept while a leg climbs or the ground under the feet is uneven."""
         stance = ~self.sched.swing
         self._uneven = walkplane.uneven(self.terrain.dz, self.feet, stance, self.terrain.plane)
-        self.climb.update(dt, bool(self.over), self._uneven)
+        self.climb.update(dt, bool(self.over) or bool(self._searching_deep()), self._uneven)

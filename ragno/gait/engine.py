@@ -25,6 +25,7 @@ import numpy as np
 
 from ragno.gait import guard
 from ragno.gait.climbing import BUMP_FROM, OVER_REMAINING, ClimbingMixin
+from ragno.gait.descent import DescentMixin, Voids
 from ragno.gait.floats import clip
 from ragno.gait.foothold import Footholds, StepOver
 from ragno.gait.footing import ground_feet, max_lift, stance_at
@@ -91,7 +92,7 @@ def _moving(v: np.ndarray) -> bool:
     return bool(np.any(np.abs(v) > MOVING))
 
 
-class GaitEngine(ClimbingMixin, HolesMixin):
+class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
     """Tripod, ripple and wave in any direction, switched online; see the module doc.
     Climbing (edges, steps, feeling for ground): `ragno.gait.climbing`."""
 
@@ -148,6 +149,9 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         self._lag = np.zeros(N_LEGS)  # m: measured feet off their last command (xy)
         self._uneven = False  # the stance feet stand on more than one plane
         self.seq = None  # a climb sequence over an edge in progress (`_climb_tick`)
+        self.voids = Voids()  # where feet found no ground within reach (`ragno.gait.descent`)
+        self._refused = ""  # why the walk towards a drop is refused
+        self._deep: dict[int, list] = {}  # legs reaching down: [deepest, s since it deepened]
 
     # ------------------------------------------------------------------ configuration
     @staticmethod
@@ -516,6 +520,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         """The support plane through the stance feet; the attitude leveled at `rates`
         (None: relaxed to the plane)."""
         s = self.s
+        hold = self._reach_down(dt)
         climbing = self.climb.climbing
         moved = self.terrain.update(
             dt,
@@ -527,6 +532,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
             math.radians(CLIMB_SLOPE_DEG if climbing else s.level_max_deg),
             search_dt=read_dt,
             tilt_goal=self.climb.b_goal,
+            hold=hold,
         )
         if any(moved):
             self.holds.shift(*moved)
@@ -545,6 +551,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         s = self.s
         walking = self.action == "walk" and not halted and not self.recovering
         want = self.strat.speed_scale * self.v_cmd if walking else np.zeros(3)
+        want = self._refuse_drops(want)
         self.limit = self.limiter.limit(want, self._spec())
         goal = np.asarray(self.limit.twist)
         accel = np.array([s.max_accel, s.max_accel, s.max_yaw_accel])
@@ -668,6 +675,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         self.feet[stance] = carry(self.feet[stance], self.v_exec, dt)
         if self.s.climb:
             self.holds.carry(self.v_exec, dt)
+        self.voids.carry(self.v_exec, dt)
         self.feet[stance, 2] = self.ground_z() + self.terrain.dz[stance]
 
     def _speed_scale(self, twist, stance, dt: float, com_l, rot_lb) -> float:
@@ -683,6 +691,9 @@ class GaitEngine(ClimbingMixin, HolesMixin):
         cap = float(np.min(self.cap[sched.swing], initial=1.0))
         if cap < g:
             g, self._slow_reason = cap, "slowing: a leg swings over a narrow support"
+        deep = self._searching_deep()
+        if deep:
+            g, self._slow_reason = 0.0, deep
         return g
 
     # 4. liftoffs
@@ -854,7 +865,7 @@ class GaitEngine(ClimbingMixin, HolesMixin):
     def _clamp_reasons(self) -> list[str]:
         """What limits the walk now: the stride limiter, the strategy, the governor, the
         femur's range."""
-        reasons = [self.limit.reason if self.limit is not None else ""]
+        reasons = [self.limit.reason if self.limit is not None else "", self._refused]
         if self.strat.level:
             reasons.append(self.strat.describe())
         if _moving(self.v_state):

@@ -19,12 +19,12 @@ import numpy as np
 
 from ragno.gait import guard
 from ragno.gait.foothold import StepOver
-from ragno.gait.terrain import SEARCH_MAX
+from ragno.gait.terrain import SEARCH_FREE
 from ragno.robot.geometry import LEG_NAMES
 
 PROBE_STEP = 0.02  # m back along the swing's way per probe
 PROBE_TRIES = 3  # probes before the leg gives up
-PROBE_DEPTH = SEARCH_MAX  # m below the expected ground a probe feels before the next one
+PROBE_DEPTH = SEARCH_FREE  # m below the expected ground a probe feels before the next one
 PROBE_SWING = 0.4  # s the scheduler is told a probe lasts (it times itself)
 # m a probe clears the ground it moves back over (known ground: less than a step-over's),
 # and m/s it comes down at (the switch stops it; ground is expected a few mm below)
@@ -64,6 +64,7 @@ class HolesMixin:
             if guard.margin(self.feet, others, com_l, rot_lb) < self.s.lift_margin:
                 continue
             self.terrain.exhausted[i] = False
+            depth = self.terrain.depth(i)
             here = self._dz_point(self.feet[i])
             d = self.lift_from[i, :2] - here[:2]
             n = math.hypot(*d)
@@ -72,7 +73,7 @@ class HolesMixin:
             self.sched.lift_now(i, t, PROBE_SWING)
             self.cap[i] = 0.0  # the body waits for the foot
             events.append(
-                f"{LEG_NAMES[i]}: no ground within {1000 * SEARCH_MAX:.0f} mm:"
+                f"{LEG_NAMES[i]}: no ground within {1000 * depth:.0f} mm:"
                 f" feeling for it {1000 * PROBE_STEP:.0f} mm back"
             )
         return events

@@ -29,7 +29,8 @@ N_LEGS = 6
 DZ_RATE = 0.03  # m/s the body follows the terrain under its feet at
 DZ_MAX = 0.04  # m, largest terrain offset a swing aims at
 SEARCH_RATE = 0.05  # m/s a foot that found no ground is lowered at
-SEARCH_MAX = 0.025  # m it is lowered at most (on, the leg feels down in the air)
+SEARCH_FREE = 0.025  # m it is lowered with the body walking on; deeper the body waits
+SEARCH_MAX = 0.10  # m it is lowered at most, the body lowering for it (`ragno.gait.descent`)
 CLIMB_TILT_RATE = 0.15  # rad/s: the walk-plane pitch changes no faster while climbing
 
 
@@ -58,6 +59,15 @@ class Terrain:
         self.searching[i] = True
         self._search0[i] = self.dz[i]
 
+    def depth(self, i: int) -> float:
+        """m leg i has searched below where it was expected."""
+        return float(self._search0[i] - self.dz[i])
+
+    def give_up(self, i: int) -> None:
+        """Leg i reaches no lower: no ground within its range."""
+        self.searching[i] = False
+        self.exhausted[i] = True
+
     def fit(self, feet: np.ndarray, stance: np.ndarray) -> np.ndarray:
         """(a, b, c) of dz = a + b x + c y through the stance feet (zeros if < 3)."""
         if stance.sum() >= 3:
@@ -81,6 +91,7 @@ class Terrain:
         max_slope: float,
         search_dt: float | None = None,
         tilt_goal: float | None = None,
+        hold=None,
     ) -> tuple[float, float, float]:
         """One tick: feel down, then body height and attitude from the support plane.
 
@@ -89,11 +100,14 @@ class Terrain:
         by the time it was read without ground, not by the gait's clock.
         tilt_goal: climbing (`ragno.gait.walkplane`), the attitude is not leveled but
         follows the plane of the stance feet, pitched `tilt_goal` (b) against it.
+        hold: (6,) bool, searching feet that wait this tick (the body moves for them).
         Returns the (da, db, dc) the offsets moved by (footholds move with them).
         """
         if contacts is not None:
             self.searching &= stance & ~np.asarray(contacts, bool)
             for i in np.flatnonzero(self.searching):
+                if hold is not None and hold[i]:
+                    continue
                 self.dz[i] -= SEARCH_RATE * (dt if search_dt is None else search_dt)
                 if self._search0[i] - self.dz[i] >= SEARCH_MAX:
                     self.searching[i] = False

@@ -1,0 +1,125 @@
+"""A foot finding no ground reaches down for it, the body lowering; a drop too deep is refused."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ragno.gait import GaitEngine, GaitSettings
+from ragno.gait.descent import (
+    UNDER_CLEAR,
+    VOID_CLEAR,
+    VOID_NEAR,
+    VOID_RANGE,
+    Voids,
+    _lowering,
+    underside_clear,
+)
+from ragno.gait.footing import stance_at
+from ragno.robot import kinematics, reach
+from ragno.robot.geometry import LEG_NAMES, ROBOT
+
+LF = LEG_NAMES.index("lf")
+
+
+def _standing():
+    return stance_at(ROBOT.body_height)
+
+
+def test_the_underside_over_flat_ground_lowers_with_the_body_and_its_nose():
+    feet = _standing()
+    dz, pitch = np.array([0.0, -0.02, 0.0]), np.array([0.0, 0.0, math.radians(10)])
+    got = underside_clear(feet, np.ones(6, bool), dz, pitch, np.eye(3))
+    sx, _, sz = ROBOT.body_size
+    standing = ROBOT.body_height - sz / 2
+    # pitched nose down, the front corners of the underside come down first
+    want = [standing, standing - 0.02, standing - sx / 2 * math.sin(math.radians(10))]
+    assert got == pytest.approx(want, abs=5e-4)
+
+
+def test_the_ground_of_a_higher_foot_ends_at_a_lower_one():
+    # front and middle feet on ground 80 mm down: the top the rear feet stand on need not
+    # reach under the body's front past them, so a nose-down pitch keeps more room there
+    # than it would if the top went on
+    feet = _standing()
+    low = feet.copy()
+    low[[0, 1, 3, 4], 2] -= 0.08
+    pitch = np.array([math.radians(14)])
+    dz = np.array([-0.01])
+    on_top = underside_clear(feet, np.ones(6, bool), dz, pitch, np.eye(3))[0]
+    stepped = underside_clear(low, np.ones(6, bool), dz, pitch, np.eye(3))[0]
+    assert stepped > on_top + 0.01, (stepped, on_top)
+
+
+@pytest.mark.parametrize("drop", [0.05, 0.06, 0.07])
+def test_a_front_foot_reaches_lower_ground_with_the_body_lowered_and_pitched(drop):
+    feet, stance = _standing(), np.ones(6, bool)
+    point = feet[LF].copy()
+    point[2] -= drop
+    ground = stance.copy()
+    ground[LF] = False
+    assert not kinematics.joints_from_feet_body(
+        np.where(np.arange(6)[:, None] == LF, point, feet), raise_on_error=False
+    )[1][LF]
+    mv = _lowering(feet, stance, LF, point, ground, np.eye(3))
+    assert mv is not None
+    dz, dpitch = mv
+    assert dz < 0.0 and dpitch >= 0.0  # down, and if pitched then nose down
+    # checked again from scratch: after the move every foot is in reach, the body clear
+    moved = reach.moved_points(feet, dz, dpitch)[0]
+    moved[LF] = reach.moved_points(point[None], dz, dpitch)[0, 0]
+    assert kinematics.joints_from_feet_body(moved, raise_on_error=False)[1].all()
+    clear = underside_clear(feet, ground, np.array([dz]), np.array([dpitch]), np.eye(3))[0]
+    assert clear >= UNDER_CLEAR
+
+
+def test_no_body_move_reaches_a_drop_of_a_tenth_of_a_metre():
+    feet, stance = _standing(), np.ones(6, bool)
+    point = feet[LF].copy()
+    point[2] -= 0.10
+    ground = stance.copy()
+    ground[LF] = False
+    assert _lowering(feet, stance, LF, point, ground, np.eye(3)) is None
+
+
+def test_voids_a_second_miss_near_the_first_is_a_drop_and_they_move_with_the_body():
+    v = Voids()
+    assert not v.add((0.2, 0.1))
+    assert not v.add((0.2, -0.1))  # the other side: another place
+    assert len(v.drops()) == 0
+    assert v.add((0.2 + 0.5 * VOID_NEAR, 0.1))
+    assert len(v.drops()) == 1 and len(v.pts) == 2
+    v.carry(np.array([0.1, 0.0, 0.0]), 1.0)  # the body 0.1 m on: the places 0.1 m back
+    assert v.drops()[0] == pytest.approx([0.2 + 0.5 * VOID_NEAR - 0.1, 0.1])
+    v.carry(np.array([-1.0, 0.0, 0.0]), 1.0)
+    assert len(v.pts) == 0  # beyond VOID_RANGE: forgotten
+    assert VOID_RANGE < 1.0
+
+
+def _engine_with_drop(xy) -> GaitEngine:
+    eng = GaitEngine(GaitSettings(gait="wave"))
+    eng.reset()
+    eng.voids.add(xy)
+    eng.voids.add(xy)
+    return eng
+
+
+def test_a_walk_towards_a_refused_drop_stands_and_one_away_from_it_walks():
+    n = stance_at(ROBOT.body_height)[LF]
+    eng = _engine_with_drop((n[0] + 2 * VOID_CLEAR, n[1]))  # just ahead of lf's place
+    ahead = eng._refuse_drops(np.array([0.04, 0.0, 0.0]))
+    assert ahead[0] <= 1e-9 and "refused" in eng._refused and "lf" in eng._refused
+    back = eng._refuse_drops(np.array([-0.04, 0.0, 0.0]))
+    assert back[0] == pytest.approx(-0.04) and eng._refused == ""
+    right = eng._refuse_drops(np.array([0.0, -0.04, 0.0]))  # away from the left side
+    assert right[1] == pytest.approx(-0.04)
+
+
+def test_a_drop_under_a_foots_place_backs_the_body_off_it():
+    n = stance_at(ROBOT.body_height)[LF]
+    eng = _engine_with_drop((n[0] + 0.5 * VOID_CLEAR, n[1]))
+    got = eng._refuse_drops(np.array([0.0, 0.0, 0.0]))
+    assert got[0] < 0.0 and got[1] < 0.0  # away from the place ahead on the left
+    assert "backing off" in eng._refused
