@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -106,6 +107,10 @@ def test_shipped_tripod_walk_reaches_the_papers_speed():
     m = json.loads(r.stdout)
     assert m["steady_speed_mps"] >= 0.16 and not m["fell"]
     assert m["min_stability_margin_m"] > 0.01
+    # progress on stderr while it ran (stdout is the JSON alone), from the start to the end
+    ticks = re.findall(r"sim\s+([.\d]+) / (\d+) s\s+\(wall", r.stderr)
+    assert ticks and float(ticks[0][0]) < 1.0, r.stderr[-2000:]
+    assert float(ticks[-1][0]) >= float(ticks[-1][1]) - 10.0, r.stderr[-2000:]
 
 
 def test_bad_scenarios_exit_nonzero_naming_the_problem(tmp_path):

@@ -7,22 +7,9 @@ import time
 from pathlib import Path
 
 from ragno import REPO
-from ragno.experiment.runner import run_scenario
+from ragno.experiment.runner import Progress, run_scenario
 from ragno.launch.launcher import find_compose_file
 from ragno.scenario import load_scenario
-
-
-class _Progress:
-    """One line per few sim seconds, so a long run shows it is alive."""
-
-    def __init__(self, every: float = 3.0):
-        self.every, self.next, self.t0 = every, 0.0, time.monotonic()
-
-    def __call__(self, t: float, duration: float) -> None:
-        if t >= self.next:
-            self.next = t + self.every
-            wall = time.monotonic() - self.t0
-            print(f"   sim {t:5.1f} / {duration:.0f} s   (wall {wall:5.1f} s)", flush=True)
 
 
 def _size(path: Path) -> str:
@@ -71,7 +58,7 @@ def _run_part(number: int, scenario: Path, out: Path, stem: str) -> bool:
                 "recorder": ["ragno", "record", "--out", str(mcap)],
                 "viewer": ["ragno", "view", "--save", str(rrd)],
             },
-            progress=_Progress(),
+            progress=Progress(every=3.0, stream=sys.stdout),
         )
     summary = mcap_io.summary(mcap)
     rows = _summary_rows(metrics, summary)

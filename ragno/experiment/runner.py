@@ -80,6 +80,28 @@ def register(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="wall-clock limit, s (default: 60 + 20 x duration)",
     )
+    parser.add_argument(
+        "--quiet", action="store_true", help="no progress lines on stderr while it runs"
+    )
+
+
+class Progress:
+    """A line on stderr every `every` sim seconds (sim time against wall time), so a long
+    run shows it is alive and how fast it goes."""
+
+    def __init__(self, every: float = 10.0, stream=None):
+        self.every, self.next, self.t0 = every, 0.0, time.monotonic()
+        self.stream = stream
+
+    def __call__(self, t: float, duration: float) -> None:
+        if t >= self.next:
+            self.next = t + self.every
+            wall = time.monotonic() - self.t0
+            print(
+                f"   sim {t:5.1f} / {duration:.0f} s   (wall {wall:5.1f} s)",
+                file=self.stream or sys.stderr,
+                flush=True,
+            )
 
 
 # --------------------------------------------------------------------------- commands
@@ -480,6 +502,7 @@ def run(args: argparse.Namespace) -> int:
                 compose_file=args.compose,
                 log=log,
                 timeout=args.timeout,
+                progress=None if args.quiet else Progress(),
             )
         except (StackError, RuntimeError) as exc:
             log.flush()
