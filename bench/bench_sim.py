@@ -4,7 +4,8 @@ All on the same model in the same run, walking the scripted tripod (commands com
 before timing, so IK is not counted):
   rtf_bare_mj_step  a Python loop of mujoco.mj_step replaying the walk's controls;
   rtf_physics       SimEngine: apply + step (servo loops, switches, watchdog) + filling
-                    the tick's state vector, no I/O;
+                    the tick's state vector, no I/O; its substep loop compiled as the
+                    sim has it (`physics_loop_compiled`: ragno/twin/substeps.py);
   rtf_service       `ragno sim` as it runs by default (physics process + service process),
                     real time unpaced, publishing everything at 50 Hz over Zenoh to a
                     process that answers every clock with a command;
@@ -62,8 +63,10 @@ def _commands(period: float):
 
 def bench_physics(seconds: float) -> dict:
     """SimEngine walking, and the bare mj_step loop replaying the very same controls."""
+    from ragno.twin import substeps
     from ragno.twin.engine import SimEngine
 
+    compiled = substeps.load() is not None  # as the sim steps (the Python loop's bits)
     e = SimEngine(parse_scenario(SCENARIO))
     cmds = _commands(e.period)
     ticks = int(seconds / e.period)
@@ -79,12 +82,14 @@ def bench_physics(seconds: float) -> dict:
         orig(m, d)
 
     mujoco.mj_step = recording
+    substeps.ready = False  # the Python loop calls mj_step through the binding
     try:
         for k in range(ticks):
             e.apply(cmds[k % CYCLE_TICKS])
             e.step()
     finally:
         mujoco.mj_step = orig
+        substeps.ready = compiled
     end_pose = e.body_pose()
 
     bare = mujoco.MjData(e.m)
@@ -115,6 +120,7 @@ def bench_physics(seconds: float) -> dict:
         "bare_step_us": 1e6 * wall_bare / len(controls),
         "bare_same_walk": bool(np.allclose(bare.qpos[:3], end_pose[:3], atol=1e-6)),
         "rtf_physics": sim_t / wall,
+        "physics_loop_compiled": compiled,
         "tick_us": 1e6 * wall / ticks,
         "walk_distance_m": float(e.body_pose()[0]),
         "supply_current_walking_a": current / ticks,

@@ -69,9 +69,10 @@ def in_process(sc) -> dict:
 
     from ragno.msgs import keys
     from ragno.runtime import codec
-    from ragno.twin import state
+    from ragno.twin import state, substeps
     from ragno.twin.engine import SimEngine
 
+    substeps.load()  # the sim's compiled substep loop, as the sim has it
     eng = _gait_engine(sc)
     sim = SimEngine(sc)
     robot = RobotState()

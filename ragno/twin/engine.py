@@ -10,7 +10,7 @@ import numpy as np
 from ragno.msgs import BodyPose, Clock, FootContacts, Imu, JointCommand, JointState, LegMode
 from ragno.robot import kinematics
 from ragno.scenario import Scenario
-from ragno.twin import state
+from ragno.twin import state, substeps
 from ragno.twin.model import SimModel, build_model, place_standing
 from ragno.twin.sensors import FootSwitches, Inclinometer, Potentiometers, SensorParams
 from ragno.twin.servos import HS645MG, ServoBank, ServoParams
@@ -26,11 +26,11 @@ _MODE_SET = frozenset(_MODES)
 EPS = 1e-9
 _LO = kinematics.JOINT_LIMITS_18[:, 0] - EPS
 _HI = kinematics.JOINT_LIMITS_18[:, 1] + EPS
-_DIVERGED = (
-    mujoco.mjtWarning.mjWARN_BADQACC,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-)
+_DIVERGED = [
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+]
 
 
 @dataclass(frozen=True)
@@ -88,6 +88,12 @@ class SimEngine:
         self._q = self.d.qpos[self.sm.joint_qpos]
         self._touch = self.d.sensordata[self.sm.touch]
         self._imu = self.d.sensordata[self.sm.imu]
+        # The compiled substep loop's constants: MuJoCo's pointers, the drive law
+        self._ptrs = (self.m._address, self.d._address)
+        xp, fp = self.servos.drive_law
+        self._law = (xp, fp, substeps.interp_slopes(xp, fp))
+        self._no_watch = np.full(N_LEGS, np.inf)
+        self._warnings = self.d.warning.number  # a view: MuJoCo's counts as they change
         self.reset()
 
     # ----------------------------------------------------------------------- state
@@ -266,22 +272,22 @@ class SimEngine:
         refresh, since = self._refresh_substeps, self._since_refresh
         t_end = d.time + self.substeps * self.p.timestep
         bad_before = self._divergences()
-        for _ in range(self.substeps):
-            if since >= refresh:
-                servos.latch()
-                since = 0
-            since += 1
-            drive(q, ctrl)
-            if self._some_limp:
-                ctrl[self._limp] = 0.0
-            drive_sum += ctrl
-            mj_step(m, d)
-            imu_sum += imu
-            if watch and (touch > thr).any():
-                hit = touch > thr
-                self._block(hit)
-                thr[hit] = np.inf
-                watch = bool(np.isfinite(thr).any())
+        if substeps.ready:
+            since = self._compiled_substeps(since, watch, thr if watch else self._no_watch)
+        else:
+            for _ in range(self.substeps):
+                if since >= refresh:
+                    servos.latch()
+                    since = 0
+                since += 1
+                drive(q, ctrl)
+                if self._some_limp:
+                    ctrl[self._limp] = 0.0
+                drive_sum += ctrl
+                mj_step(m, d)
+                imu_sum += imu
+                if watch and (touch > thr).any():
+                    watch = self._watched_closed(thr)
         self._since_refresh = since
         if self._divergences() != bad_before:
             # MuJoCo reset the state (and its clock) after a divergence: keep sim time
@@ -304,9 +310,47 @@ class SimEngine:
         self._imu_reading = self.imu.read(self._imu_mean[:3], self._imu_mean[5])
         self._watchdog()  # so the state of this tick shows a trip
 
+    def _compiled_substeps(self, since: int, watch: bool, thr: np.ndarray) -> int:
+        """The tick's physics steps in the compiled loop (ragno/twin/substeps.py: the
+        Python loop's bits), stopping for a watched switch that closed; the new `since`."""
+        s, left = self.servos, self.substeps
+        while left:
+            done, since, closed = substeps.run(
+                self._ptrs[0],
+                self._ptrs[1],
+                left,
+                self._refresh_substeps,
+                since,
+                s.commanded,
+                s.latched,
+                s.enabled,
+                self._limp,
+                self._some_limp,
+                self._q,
+                self.d.ctrl,
+                *self._law,
+                self._drive_sum,
+                self._imu_sum,
+                self._imu,
+                self._touch,
+                thr,
+                watch,
+            )
+            left -= done
+            if closed:
+                watch = self._watched_closed(thr)
+        return since
+
+    def _watched_closed(self, thr: np.ndarray) -> bool:
+        """Block the legs whose watched switch closed (their force above `thr`, which then
+        stops watching them); whether any leg is still watched."""
+        hit = self._touch > thr
+        self._block(hit)
+        thr[hit] = np.inf
+        return bool(np.isfinite(thr).any())
+
     def _divergences(self) -> int:
-        w = self.d.warning
-        return int(sum(w[k].number for k in _DIVERGED))
+        return int(self._warnings[_DIVERGED].sum())
 
     def _block(self, legs: np.ndarray) -> None:
         for leg in np.flatnonzero(legs):

@@ -76,6 +76,11 @@ class ServoBank:
         self._xp = np.array([-db - tau / kp, -db, db, db + tau / kp])
         self._fp = np.array([-tau, 0.0, 0.0, tau])
 
+    @property
+    def drive_law(self) -> tuple[np.ndarray, np.ndarray]:
+        """(xp, fp): the drive torque is np.interp(target - q, xp, fp)."""
+        return self._xp, self._fp
+
     def latch(self) -> None:
         """A refresh pulse: the servo takes the commanded target."""
         self.latched[:] = self.commanded

@@ -43,6 +43,18 @@ REJECT_LOG_EVERY_S = 1.0  # a flood of bad commands logs once in this long
 POLL_S = 0.1  # lockstep: the longest wait for a command before looking at the clock
 
 
+def load_substeps() -> None:
+    """The compiled substep loop (ragno/twin/substeps.py), before the first tick: compiling
+    it (the first start after its file changed) holds the GIL for seconds."""
+    from ragno.twin import substeps
+
+    took = substeps.load()
+    if took is None:
+        log.info("physics: the substep loop runs in Python (numba off or missing)")
+    elif took > 1.0:
+        log.info("physics: the compiled substep loop took %.1f s to load", took)
+
+
 class Port(Protocol):
     """Where the loop's messages go and its commands come from."""
 

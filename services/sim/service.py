@@ -165,10 +165,11 @@ class SimService:
         return 0
 
     def run_here(self) -> None:
-        from ragno.services.sim.loop import SimLoop
+        from ragno.services.sim.loop import SimLoop, load_substeps
 
         from ragno.twin.engine import SimEngine
 
+        load_substeps()
         engine = SimEngine(self.scenario, engine_params(self.cfg))
         for note in engine.sm.terrain.notes:
             log.info("terrain: %s", note)

@@ -152,7 +152,7 @@ def _settings(chan: Channel) -> SimSettings | None:
 
 
 def run(chan: Channel) -> int:
-    from ragno.services.sim.loop import SimLoop
+    from ragno.services.sim.loop import SimLoop, load_substeps
 
     from ragno.twin.engine import SimEngine
     from ragno.twin.model import log_warnings
@@ -166,6 +166,7 @@ def run(chan: Channel) -> int:
     if cfg is None:
         return 2
     log_warnings(log)
+    load_substeps()
     engine = SimEngine(scenario_of(cfg), engine_params(cfg))
     for note in engine.sm.terrain.notes:
         log.info("terrain: %s", note)
