@@ -68,6 +68,7 @@ class GaitService:
         for name, fn in stats.items():
             node.add_stat(name, fn)
         self._kernels = kernels.ENABLED
+        self._warming = None  # lockstep: the kernels' loading thread, joined at the first tick
 
     def new_time_base(self, old: float, t: float) -> None:
         """The robot's clock restarted: a fresh engine (it starts from the measured joints
@@ -80,6 +81,8 @@ class GaitService:
 
     def step(self, t: float, tick: int) -> Tick:
         """One tick at time t: due commands in, the engine stepped on the latest state, out."""
+        if self._warming is not None:
+            self._await_kernels()
         t0 = time.perf_counter()
         lockstep = self.clock.lockstep
         self.commands.apply_due(t, lockstep)
@@ -91,20 +94,37 @@ class GaitService:
         self.tick_log.tick(out, t)
         return out
 
+    def _await_kernels(self) -> None:
+        """Lockstep's first tick: the kernels' loading done (it began as the service
+        started, and the sim's start is longer); loading beside the ticks would hold the
+        GIL they need, and they would take the slower numpy paths meanwhile."""
+        self._warming.join(KERNELS_WAIT)
+        self._warming = None
+
     def run(self) -> None:
         if self._kernels:
-            # The compiled kernels (the same bits as the numpy paths) load on a thread.
-            # Lockstep: while the rest of the stack starts; the ticks take the numpy paths
-            # until then. Real time: before the first tick (the service is announced
-            # after), since loading them (~0.8 s of CPU) beside the ticks would cost the
-            # gait its ticks; the stride limiter without them costs a new command more
-            # than a tick's budget.
-            th = kernels.warm_up(lambda took: log.info("compiled kernels ready (s): %s", took))
+            # The compiled kernels (the same bits as the numpy paths) load on a thread:
+            # in lockstep while the rest of the stack starts, waited for at the first
+            # tick; in real time before the first tick (the service is announced after).
+            # Loading them (~0.8 s of CPU) beside the ticks would cost the gait its
+            # ticks; the stride limiter without them costs a new command more than a
+            # tick's budget.
+            th = kernels.warm_up(self._kernels_ready)
             if th is not None and not self.engine.s.lockstep:
                 th.join(KERNELS_WAIT)
-        # What is alive now (the imports: numba, zenoh, protobuf, ~10^5 objects) lives as
-        # long as the process: out of the collector's sight, a full collection no longer
-        # walks it (0.1-0.3 s on this host, 5-15 ticks without a command in real time)
-        gc.collect()
-        gc.freeze()
+            elif th is not None:
+                self._warming = th
+        _freeze()
         self.clock.run(self.step, self.out.resend, self.engine.s.rate_hz)
+
+    def _kernels_ready(self, took: dict) -> None:
+        log.info("compiled kernels ready (s): %s", took)
+        _freeze()  # what loading them left alive (numba's objects) too
+
+
+def _freeze() -> None:
+    """What is alive now (the imports: numba, zenoh, protobuf, ~10^5 objects) lives as long
+    as the process: out of the collector's sight, a full collection no longer walks it
+    (0.1-0.3 s on this host, 5-15 ticks without a command in real time)."""
+    gc.collect()
+    gc.freeze()
