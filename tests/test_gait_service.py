@@ -79,6 +79,11 @@ def probe(zsession, robot_name):
     p.close()
 
 
+# s: a lockstep gait's first tick waits for its compiled kernels to be loaded (seconds on a
+# loaded host; the service's KERNELS_WAIT is 10 s)
+FIRST_TICK = 15
+
+
 def _wait_alive(zsession, robot_name, svc) -> None:
     assert wait_until(lambda: "gait" in alive(zsession, robot_name, 0.5), 15), svc.output()
 
@@ -145,7 +150,8 @@ def test_lockstep_answers_each_clock_tick_once(start_service, zsession, robot_na
         t = (k - 1) * 0.02
         probe.state(t)
         probe.put(keys.SIM_CLOCK, Clock(tick=k, sim_time=t, lockstep=True), t)
-        assert wait_until(lambda k=k: any(m.tick == k for _, m in probe.cmds), 3), (
+        wait = FIRST_TICK if k == 1 else 3
+        assert wait_until(lambda k=k: any(m.tick == k for _, m in probe.cmds), wait), (
             f"no answer to tick {k}\n{svc.output()}"
         )
         positions.append(next(m.position for _, m in probe.cmds if m.tick == k))
@@ -177,7 +183,7 @@ def test_lockstep_tick_waits_for_its_switches_and_imu(start_service, zsession, r
     time.sleep(0.2)
     assert not probe.cmds, "answered tick 1 without its IMU"
     probe.put(keys.STATE_IMU, Imu(), 0.0)
-    assert wait_until(lambda: any(m.tick == 1 for _, m in probe.cmds), 3), svc.output()
+    assert wait_until(lambda: any(m.tick == 1 for _, m in probe.cmds), FIRST_TICK), svc.output()
     assert "answering on older state" not in svc.output()
 
 
@@ -194,7 +200,7 @@ def test_lockstep_tick_waits_for_the_commands_its_clock_counts(
     time.sleep(0.4)
     assert not probe.cmds, "stepped before the command its clock counts"
     probe.put(keys.CMD_VELOCITY, VelocityCommand(vx=0.12), t=0.02)
-    assert wait_until(lambda: any(m.tick == 1 for _, m in probe.cmds), 3), svc.output()
+    assert wait_until(lambda: any(m.tick == 1 for _, m in probe.cmds), FIRST_TICK), svc.output()
     for k in (2, 3):  # counted once: no more waiting; the velocity acts at its tick, 2
         t = (k - 1) * 0.02
         probe.state(t)

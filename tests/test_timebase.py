@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 from conftest import wait_until
-from test_gait_service import Q0, Probe, _wait_alive
+from test_gait_service import FIRST_TICK, Q0, Probe, _wait_alive
 
 from ragno.msgs import Clock, VelocityCommand, keys
 from ragno.msgs.stamps import TimeBase
@@ -90,8 +90,9 @@ def test_lockstep_gait_follows_a_restarted_sim_clock(start_service, zsession, ro
 
     def tick(k: int, t: float):
         probe.state(t)
+        wait = 3 if probe.cmds else FIRST_TICK
         probe.put(keys.SIM_CLOCK, Clock(tick=k, sim_time=t, lockstep=True), t)
-        assert wait_until(lambda: probe.cmds and probe.cmds[-1][1].tick == k, 3), (
+        assert wait_until(lambda: probe.cmds and probe.cmds[-1][1].tick == k, wait), (
             f"no answer to tick {k} at t={t:.2f}\n{svc.output()}"
         )
         return probe.cmds[-1][1]
