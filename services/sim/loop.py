@@ -25,6 +25,7 @@ The loop runs in the physics process (services/sim/worker.py) or in the service'
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from dataclasses import replace
 from typing import Protocol
@@ -32,7 +33,7 @@ from typing import Protocol
 import numpy as np
 from ragno.services.sim.parties import Parties, party_names
 
-from ragno.twin import state
+from ragno.twin import state, substeps
 from ragno.twin.engine import EPS
 
 log = logging.getLogger("ragno.sim")
@@ -41,18 +42,25 @@ RTF_WINDOW_S = 1.0  # the real-time factor is measured over this much wall time
 REPORT_EVERY_S = 0.5  # figures to the service (its health message shows them)
 REJECT_LOG_EVERY_S = 1.0  # a flood of bad commands logs once in this long
 POLL_S = 0.1  # lockstep: the longest wait for a command before looking at the clock
+SUBSTEPS_WAIT = 30.0  # s: real time waits this long for the compiled substep loop to load
 
 
-def load_substeps() -> None:
-    """The compiled substep loop (ragno/twin/substeps.py), before the first tick: compiling
-    it (the first start after its file changed) holds the GIL for seconds."""
-    from ragno.twin import substeps
+def load_substeps() -> threading.Thread:
+    """The compiled substep loop (ragno/twin/substeps.py) loading on a thread while the
+    model is built and settles; SimEngine steps with it once it is in (the same bits). A
+    real-time loop waits for it before its first tick (`SimLoop.loading`): compiling or
+    loading holds the GIL for long stretches, which would stall the running physics."""
 
-    took = substeps.load()
-    if took is None:
-        log.info("physics: the substep loop runs in Python (numba off or missing)")
-    elif took > 1.0:
-        log.info("physics: the compiled substep loop took %.1f s to load", took)
+    def load() -> None:
+        took = substeps.load()
+        if took is None:
+            log.info("physics: the substep loop runs in Python (numba off or missing)")
+        elif took > 1.0:
+            log.info("physics: the compiled substep loop took %.1f s to load", took)
+
+    th = threading.Thread(target=load, daemon=True, name="substeps-load")
+    th.start()
+    return th
 
 
 class Port(Protocol):
@@ -103,6 +111,7 @@ class SimLoop:
         self._next_frame = 0.0
         self.parties = Parties(party_names(cfg.lockstep_parties) if cfg.lockstep else ())
         self._frame: tuple[bytes, float] | None = None  # the last one, resent to parties
+        self.loading: threading.Thread | None = None  # `load_substeps`, if it was started
         if cfg.camera:
             from ragno.twin.sensors import Camera
 
@@ -208,6 +217,8 @@ class SimLoop:
         command answering tick k's state acts in tick k's step (one period of latency,
         as in lockstep), not in the next one."""
         e, port = self.engine, self.port
+        if self.loading is not None:
+            self.loading.join(SUBSTEPS_WAIT)
         next_wall = time.monotonic()
         clock = time.perf_counter
         while not self._done():

@@ -169,11 +169,12 @@ class SimService:
 
         from ragno.twin.engine import SimEngine
 
-        load_substeps()
+        loading = load_substeps()
         engine = SimEngine(self.scenario, engine_params(self.cfg))
         for note in engine.sm.terrain.notes:
             log.info("terrain: %s", note)
         self.loop = SimLoop(engine, self.cfg, NodePort(self))
+        self.loop.loading = loading
         self.node.ready()
         t0 = time.perf_counter()
         self.loop.run()

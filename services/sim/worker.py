@@ -166,11 +166,12 @@ def run(chan: Channel) -> int:
     if cfg is None:
         return 2
     log_warnings(log)
-    load_substeps()
+    loading = load_substeps()
     engine = SimEngine(scenario_of(cfg), engine_params(cfg))
     for note in engine.sm.terrain.notes:
         log.info("terrain: %s", note)
     loop = SimLoop(engine, cfg, port)
+    loop.loading = loading
     port.on_params = lambda new: loop.set_params(SimSettings(**new))
     port.send(ch.READY)
     loop.run()
