@@ -44,7 +44,7 @@ def main(cfg: SimSettings, opts: NodeOptions) -> int:
             cfg.time_mode(),
             cfg.control_rate,
             cfg.timestep * 1000,
-            " in its own process" if cfg.physics_process else "",
+            " in its own process" if SimService.own_process(cfg) else "",
         )
         try:
             return svc.run()

@@ -1,9 +1,10 @@
 """The sim on the network: publishers, stats, live params; the tick loop in its process or here.
 
-By default the loop runs in the physics process (services/sim/worker.py): this side starts
-it, sends it the settings, the validated commands and live parameters, and turns what it
-sends back (services/sim/channel.py) into the tick's five messages, camera frames, health
-stats and log records. With `--no-physics-process` the loop runs here, on the Node.
+In real time the loop runs in the physics process (services/sim/worker.py): this side
+starts it, sends it the settings, the validated commands and live parameters, and turns
+what it sends back (services/sim/channel.py) into the tick's five messages, camera frames,
+health stats and log records. In lockstep, and with `--no-physics-process`, the loop runs
+here, on the Node (`SimService.own_process`).
 """
 
 from __future__ import annotations
@@ -158,11 +159,21 @@ class SimService:
 
     # ------------------------------------------------------------------ running
     def run(self) -> int:
-        """The loop in the physics process (or here, without one); the exit status."""
-        if self.cfg.physics_process:
+        """The loop in the physics process (real time; or here, without one or in
+        lockstep); the exit status."""
+        if self.own_process(self.cfg):
             return self.run_process()
         self.run_here()
         return 0
+
+    @staticmethod
+    def own_process(cfg: SimSettings) -> bool:
+        """Whether the loop runs in a physics process of its own: in real time (unless
+        `physics_process` is off), never in lockstep. Real time has deadlines, and the
+        Node's Python (Zenoh callbacks, puts) beside the physics would delay its steps; a
+        lockstep tick has none and runs one part after the other, so there the process
+        would only add a hop each way (the state out, the command in)."""
+        return cfg.physics_process and not cfg.lockstep
 
     def run_here(self) -> None:
         from ragno.services.sim.loop import SimLoop, load_substeps
