@@ -8,10 +8,13 @@ Measured in one run, on one scenario's model:
                     (CPU ms, p50/p99): gait engine, sim (apply + physics), messages (encode
                     + decode of the tick's 5 state and 2 gait messages); its rtf on the wall
                     clock and on that CPU time (cpu_rtf: what an idle core would give);
-  stack_rtf         `ragno run --lockstep` of the scenario (router, sim, gait as processes);
+  stack_rtf         `ragno run --lockstep` of the scenario (router, sim, gait as processes),
+                    and each process's CPU a tick over the run (`cpu_ms_per_tick`: gait,
+                    sim, physics when it has its own process, router, the runner);
   round_trip_ms     the stack's wall time a tick beyond the in-process CPU of the same tick:
-                    what the processes, Zenoh and the router add (and, on a loaded host,
-                    the waits for a core);
+                    what the processes, Zenoh and the router add (the services' own
+                    work beyond the tick's, the hops; on a loaded host the waits for a
+                    core);
   limiter           the stride limiter per new command (nothing cached), p50/p99 over a walk
                     whose command changes every tick (speed and turn rate), wall and CPU.
 Wall-clock figures move with the machine's load: `load_1min` is reported beside them.
@@ -128,18 +131,81 @@ def in_process(sc) -> dict:
     }
 
 
+_ROLES = (("sim.worker", "physics"), ("ragno gait", "gait"), ("ragno sim", "sim"))
+_ROLES += (("ragno router", "router"), ("zenohd", "router"))
+
+
+def _stack_cpu() -> dict[str, float]:
+    """CPU seconds so far of this process's children and theirs, by role (gait, sim,
+    physics, router), and of this process (the runner: `ragno run`'s recorder)."""
+    tck = os.sysconf("SC_CLK_TCK")
+    parents, out = {os.getpid()}, {"runner": time.process_time()}
+    procs = []
+    for name in os.listdir("/proc"):
+        if not name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{name}/stat") as f:
+                st = f.read().rsplit(")", 1)[1].split()
+            with open(f"/proc/{name}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        procs.append((int(name), int(st[1]), (int(st[11]) + int(st[12])) / tck, cmd))
+    for _ in range(3):  # children, grandchildren (a physics process), ...
+        parents |= {pid for pid, ppid, _, _ in procs if ppid in parents}
+    for pid, _, cpu, cmd in procs:
+        if pid in parents and pid != os.getpid():
+            role = next((r for k, r in _ROLES if k in cmd), None)
+            if role is not None:
+                out[role] = out.get(role, 0.0) + cpu
+    return out
+
+
+class _CpuWindow:
+    """The stack's CPU by role between the run's first clock and its last (the start-up
+    left out), sampled as the run reports its progress."""
+
+    EVERY_S = 0.25  # wall s between samples
+
+    def __init__(self):
+        self.first: tuple[float, dict] | None = None
+        self.last: tuple[float, dict] | None = None
+        self._at = 0.0
+
+    def __call__(self, sim_time: float, duration: float) -> None:
+        now = time.monotonic()
+        if self.first is None or now - self._at >= self.EVERY_S or sim_time >= duration - 1e-6:
+            sample = (sim_time, _stack_cpu())
+            self._at = now
+            if self.first is None:
+                self.first = sample
+            else:
+                self.last = sample
+
+    def per_tick_ms(self, period: float) -> dict[str, float]:
+        if self.first is None or self.last is None or self.last[0] <= self.first[0]:
+            return {}
+        ticks = (self.last[0] - self.first[0]) / period
+        a, b = self.first[1], self.last[1]
+        return {k: round(1e3 * (b[k] - a.get(k, 0.0)) / ticks, 3) for k in b}
+
+
 def stack(sc) -> dict:
-    """`ragno run --lockstep` of the scenario: the whole stack's real-time factor."""
+    """`ragno run --lockstep` of the scenario: the whole stack's real-time factor, and its
+    processes' CPU a tick (gait, sim, router, the runner's recorder) over the run."""
     from ragno.experiment.runner import run_scenario
 
+    window = _CpuWindow()
     with tempfile.TemporaryDirectory() as d, open(Path(d) / "services.log", "w") as log:
         t0 = time.monotonic()
-        m = run_scenario(sc, lockstep=True, log=log)
+        m = run_scenario(sc, lockstep=True, log=log, progress=window)
         wall = time.monotonic() - t0
     return {
         "rtf": m["rtf"],
         "ticks": m["ticks"],
         "wall_s": round(wall, 1),
+        "cpu_ms_per_tick": window.per_tick_ms(1.0 / 50.0),
         "final_x": m["final_pose"]["x"],
     }
 
