@@ -7,7 +7,8 @@ the sim, the gait and the reflex as processes over Zenoh), in lockstep by defaul
 real time (`--realtime`). Printed for each: passed or not, the sim time, mean speed,
 minimum stability margin, maximum tilt, gait changes and the final x. A case passes
 when the robot did not fall, its margin stayed positive, its body never touched the
-ground under it (when the run measures it) and it got at least to the case's `x`. The
+ground under it (when the run measures it) and it got at least to the case's `x` (a drop
+deeper than the legs walk down: it stood before its edge, refusing it). The
 auto course also runs with its gait replaced by tripod and by wave, for comparison.
 Cases whose file is not in scenarios/ are skipped and said so. Progress on stderr.
 """
@@ -33,7 +34,10 @@ STEP_PAST = 0.20  # m past an edge: the rear feet (~0.17 m behind the origin) ar
 EDGE = 0.45  # m, where the climbing cases' edge is (their scenario files)
 PROGRESS_LOG_S = 20.0  # s between progress lines when stderr is not a terminal
 
-# (name, scenario file stem, x the body must reach, gait override or None)
+REFUSE_BEFORE = 0.05  # m: a refused drop's body origin stands this far before its edge
+# (name, scenario file stem, x the body must reach — None: a drop deeper than the legs
+# walk down, which the robot must refuse, standing REFUSE_BEFORE before it —, gait
+# override or None)
 CASES = [
     ("step up 0.03 m", "terrain-step-up-03", EDGE + STEP_PAST, None),
     ("step up 0.05 m", "terrain-step-up-05", EDGE + STEP_PAST, None),
@@ -47,6 +51,7 @@ CASES = [
     ("step down 0.06 m", "terrain-step-down-06", EDGE + STEP_PAST, None),
     ("step down 0.07 m", "terrain-step-down-07", EDGE + STEP_PAST, None),
     ("step down 0.08 m", "terrain-step-down-08", EDGE + STEP_PAST, None),
+    ("step down 0.10 m (refused)", "terrain-step-down-10", None, None),
     ("block 0.08 m x 0.3 m", "terrain-block-08", 0.75 + STEP_PAST, None),
     ("block 0.05 m x 0.5 m", "terrain-block-05-deep", 0.95 + STEP_PAST, None),
     ("stairs 3 x 0.05 m", "terrain-stairs-05", 1.05 + STEP_PAST, None),
@@ -73,7 +78,7 @@ def _scenario(stem: str, gait: str | None):
     return sc
 
 
-def _passed(m: dict, x_min: float) -> tuple[bool, str]:
+def _passed(m: dict, x_min: float | None) -> tuple[bool, str]:
     why = []
     if m.get("fell"):
         why.append("fell")
@@ -83,8 +88,11 @@ def _passed(m: dict, x_min: float) -> tuple[bool, str]:
     clearance = m.get("min_body_clearance_m")
     if clearance is not None and clearance <= 0:
         why.append("body touched")
-    if m["final_pose"]["x"] < x_min:
-        why.append(f"x {m['final_pose']['x']:.2f} < {x_min:.2f} m")
+    x = m["final_pose"]["x"]
+    if x_min is None and x > EDGE - REFUSE_BEFORE:
+        why.append(f"not refused: x {x:.2f} > {EDGE - REFUSE_BEFORE:.2f} m")
+    elif x_min is not None and x < x_min:
+        why.append(f"x {x:.2f} < {x_min:.2f} m")
     return not why, "; ".join(why)
 
 
@@ -105,7 +113,9 @@ def _progress(name: str):
     return report
 
 
-def run_case(name: str, stem: str, x_min: float, gait: str | None, realtime: bool, log) -> dict:
+def run_case(
+    name: str, stem: str, x_min: float | None, gait: str | None, realtime: bool, log
+) -> dict:
     sc = _scenario(stem, gait)
     t0 = time.monotonic()
     m = run_scenario(sc, lockstep=not realtime, log=log, progress=_progress(name))

@@ -9,6 +9,8 @@ import pytest
 
 from ragno.gait import GaitEngine, GaitSettings
 from ragno.gait.descent import (
+    DROP_TOL,
+    DROP_WALKABLE,
     UNDER_CLEAR,
     VOID_CLEAR,
     VOID_NEAR,
@@ -123,3 +125,36 @@ def test_a_drop_under_a_foots_place_backs_the_body_off_it():
     got = eng._refuse_drops(np.array([0.0, 0.0, 0.0]))
     assert got[0] < 0.0 and got[1] < 0.0  # away from the place ahead on the left
     assert "backing off" in eng._refused
+
+
+@pytest.mark.slow
+def test_the_deepest_walkable_drop_is_the_kinematics():
+    """DROP_WALKABLE against the reach model: the front legs reaching down from over the
+    top, and the rear legs leaving a top, the body's underside UNDER_CLEAR above it."""
+    sx, _, sz = ROBOT.body_size
+    front, rear = 0.0, 0.0
+    for h in np.arange(0.04, 0.121, 0.0025):
+        for p in np.radians(np.arange(-20, 21, 1)):
+            d = -reach.deepest_step(h, p, reach.FRONT)
+            if not math.isnan(d) and reach.body_clearance(h, p) >= UNDER_CLEAR:
+                front = max(front, d)
+            up = reach.highest_step(h, p, reach.REAR)
+            corner = h + (np.array([-sx / 2, 0.0, -sz / 2]) @ reach._rot(p).T)[2]
+            if not math.isnan(up) and corner - up >= UNDER_CLEAR:
+                rear = max(rear, up)
+    assert min(front, rear) == pytest.approx(DROP_WALKABLE, abs=0.003), (front, rear)
+    assert DROP_WALKABLE + DROP_TOL < 0.10  # a tenth of a metre is refused
+
+
+def test_a_front_leg_stepping_off_a_top_does_not_take_its_tibia_for_an_edge_ahead():
+    eng = GaitEngine(GaitSettings(gait="wave", climb=True))
+    eng.reset()
+    eng.sched.swing[:] = False
+    eng.sched.swing[LF] = True
+    eng._lag[:] = 0.0
+    eng._lag[LF] = 0.05  # the measured foot held 50 mm off its command mid-swing
+    eng.lift_from[LF] = eng.feet[LF]
+    eng.lift_from[LF, 2] = eng.ground_z()  # lifted from the ground the others stand on
+    assert eng._obstructed(LF, landing=False)  # an edge ahead: the climb's cue
+    eng.lift_from[LF, 2] = eng.ground_z() - 0.05  # lifted from 50 mm below them: a far edge
+    assert not eng._obstructed(LF, landing=False)

@@ -181,7 +181,20 @@ class ClimbingMixin:
         legs start steps them over (a lag of theirs on even ground is no edge)."""
         if i not in FRONT_LEGS:
             return False
-        return bool(self._lag[i] > (OBSTRUCTED_LANDING if landing else OBSTRUCTED))
+        if self._lag[i] <= (OBSTRUCTED_LANDING if landing else OBSTRUCTED):
+            return False
+        if self._stepping_off(i):
+            return False
+        # a command out of the leg's reach is held short by the IK, not by an edge
+        return bool(guard.reachable(self.feet)[i])
+
+    def _stepping_off(self, i: int) -> bool:
+        """Swing leg i lifted from ground below the feet on the ground: it steps off a top
+        it is leaving (a far edge); that top's edge against its tibia, behind it, or ground
+        above its aim is no edge ahead."""
+        down = ~self.sched.swing
+        lifted = self.lift_from[i, 2] - self.ground_z()
+        return bool(down.any() and lifted < float(np.median(self.terrain.dz[down])) - STEP_MIN)
 
     def _ground_at(self, xy) -> float:
         """The ground offset a swing aims at, at xy: the support plane, or a foothold
@@ -192,7 +205,7 @@ class ClimbingMixin:
     def _above_ground(self, i: int) -> bool:
         """Swing foot i's switch closed with the foot (measured) above the ground it aims
         at by more than EDGE_MIN: the face or the corner of an edge, not ground."""
-        if i not in FRONT_LEGS:
+        if i not in FRONT_LEGS or self._stepping_off(i):
             return False
         foot = self.feet[i] if self._meas is None else self._meas[i]
         return foot[2] - self.ground_z() > self._ground_at(self.aep[i, :2]) + EDGE_MIN

@@ -39,6 +39,11 @@ VOID_CLEAR = 0.03  # m every neutral point is kept from a drop the walk was refu
 VOID_RANGE = 0.5  # m: places farther than this from the body are forgotten
 RETREAT_SPEED = 0.02  # m/s the body backs off a refused drop at
 LOWER_WAIT = 1.5  # s a foot at its reach waits for the body to lower before it gives up
+# m: the deepest drop this body walks down with its underside UNDER_CLEAR above the upper
+# ground, its feet at their neutral points (`walkable_drop`: the front legs reach 81 mm
+# down from over the top, the rear legs leave a top 79 mm up), and what feet standing off
+# their neutral points add (a foot finding ground farther below the highest foot is said)
+DROP_WALKABLE, DROP_TOL = 0.08, 0.01
 
 
 class Voids:
@@ -49,11 +54,11 @@ class Voids:
         self.pts = np.zeros((0, 2))
         self.drop = np.zeros(0, dtype=bool)
 
-    def add(self, xy) -> bool:
-        """Remember xy; True if it confirms an earlier place (a drop)."""
+    def add(self, xy, drop: bool = False) -> bool:
+        """Remember xy (`drop`: known to be one); True if it confirms an earlier place."""
         p = np.asarray(xy, dtype=float)[:2]
         near = np.hypot(*(self.pts - p).T) < VOID_NEAR if len(self.pts) else np.zeros(0, bool)
-        confirmed = bool(near.any())
+        confirmed = bool(near.any()) or drop
         self.pts = np.concatenate([self.pts[~near], p[None]])
         self.drop = np.concatenate([self.drop[~near], [confirmed or bool(self.drop[near].any())]])
         return confirmed
@@ -80,8 +85,15 @@ class DescentMixin:
         for i in list(self._deep):
             if not ter.searching[i]:
                 if not ter.exhausted[i] and not self.sched.swing[i]:
+                    below = self._below_highest(i)
+                    # said, not acted on: refused once the foot bears the body (or when
+                    # its search passed that depth, which the readings' lag overshoots on
+                    # a 0.08 m step) the robot fell or refused what it walks down
+                    drop = below > DROP_WALKABLE + DROP_TOL
                     self._events.append(
                         f"{LEG_NAMES[i]} found ground {1000 * ter.depth(i):.0f} mm down"
+                        f" ({1000 * below:.0f} mm below the highest foot)"
+                        + (": deeper than the body walks down" if drop else "")
                     )
                 del self._deep[i]
         for i in np.flatnonzero(ter.searching & ~self.sched.swing):
@@ -119,6 +131,15 @@ class DescentMixin:
                     )
                 )
         return hold
+
+    def _below_highest(self, i: int) -> float:
+        """m foot i stands below the highest foot on the ground (level frame)."""
+        ter = self.terrain
+        ground = ~self.sched.swing & ~ter.searching & ~ter.exhausted & ~ter.void
+        if not ground.any():
+            return 0.0
+        z = (self.feet @ self.level.rot_lb.T)[:, 2]
+        return float(z[ground].max() - z[i])
 
     def _refuse_drops(self, want: np.ndarray) -> np.ndarray:
         """The twist asked for; one that walks towards a refused drop only turns, and while a
