@@ -246,13 +246,73 @@ def test_heading_hold_learns_the_bias_walking_from_the_first_tick():
     assert hh.bias == pytest.approx(bias, abs=5e-4)
     # fewer than three feet down at both readings: no rate
     assert legs.update(0.02, feet, np.array([1, 1, 0, 0, 0, 0], bool)) is None
-    # a standstill's samples weigh 20 times a walking one's
+    # a standstill's readings weigh 20 times a walking pair's (the fit's scale stays at
+    # its prior 1 without turns, so the bias is the weighted mean of gyro minus feet)
     hh2 = HeadingHold()
     for _ in range(50):
         hh2.update(0.02, 0.005, 0.0, stepping=False, enabled=True, gain=1.5)
     for _ in range(50):
         hh2.update(0.02, 0.005, 0.0, stepping=True, enabled=True, gain=1.5, leg_rate=0.02)
-    assert hh2.bias == pytest.approx(0.005 - 0.02 * 2.5 / 52.5, abs=2e-5)
+    assert hh2.bias == pytest.approx(0.005 - 0.02 * 2.5 / 52.5, abs=2e-4)
+
+
+def _slipping_walk(hh, legs, rng, feet, bias, seconds, turn, slip=0.01):
+    """Walk at 0.1 m/s turning at turn(t) rad/s, the stance feet reading the turn `slip`
+    short (they slip as the body turns, as the sim's feet do by ~1 %)."""
+    for k in range(int(round(seconds / 0.02))):
+        rate = turn(k * 0.02)
+        feet = carry(feet, (0.1, 0.0, (1.0 - slip) * rate), 0.02)
+        leg = legs.update(0.02, feet, np.ones(6, bool))
+        gyro = rate + bias + rng.normal(0.0, 0.003)
+        hh.update(0.02, gyro, rate, stepping=True, enabled=False, gain=1.5, leg_rate=leg)
+    return feet
+
+
+def test_heading_hold_bias_is_not_the_slip_of_the_last_turns():
+    # a slalom that turns right more than left (0.6 rad/s: 4 s right, 2 s left, 2 s
+    # straight between): gyro minus the feet is the bias plus 1 % of the mean turn, which
+    # the mean of that difference learnt as bias (1.2 mrad/s off here); the fit of the
+    # feet against the gyro takes the slip as its scale and leaves the bias
+    def turn(t):
+        t = t % 10.0
+        return -0.6 if t < 4.0 else 0.6 if 6.0 <= t < 8.0 else 0.0
+
+    hh, legs, rng = HeadingHold(), LegYawRate(), np.random.default_rng(7)
+    _slipping_walk(hh, legs, rng, NEUTRAL.copy(), 0.005, 60.0, turn)
+    assert hh.bias == pytest.approx(0.005, abs=1.5e-4)
+    # the same from the first tick after a standstill of a few ticks
+    hh, legs = HeadingHold(), LegYawRate()
+    for _ in range(2):
+        hh.update(0.02, 0.005, 0.0, stepping=False, enabled=False, gain=1.5, leg_rate=None)
+    _slipping_walk(hh, legs, rng, NEUTRAL.copy(), 0.005, 40.0, turn)
+    assert hh.bias == pytest.approx(0.005, abs=1.5e-4)
+
+
+def test_heading_hold_standstill_counts_the_feet_once_it_is_long_enough():
+    # standing, the body settles and turns a little (-1.5 mrad/s, the feet see it); the
+    # feet's rate of one tick scatters by ~0.02 rad/s (the pots differentiated)
+    def stand(hh, legs, rng, seconds, settle):
+        feet, rates = NEUTRAL.copy(), []
+        for _ in range(int(round(seconds / 0.02))):
+            noisy = feet + rng.normal(0.0, 1.5e-4, feet.shape)  # the pots, ~0.15 mm
+            leg = legs.update(0.02, noisy, np.ones(6, bool))
+            rates += [] if leg is None else [leg]
+            feet = carry(feet, (0.0, 0.0, settle), 0.02)
+            gyro = settle + 0.005 + rng.normal(0.0, 0.003)
+            hh.update(0.02, gyro, 0.0, stepping=False, enabled=True, gain=1.5, leg_rate=leg)
+        return np.std(rates)
+
+    rng = np.random.default_rng(3)
+    hh, legs = HeadingHold(), LegYawRate()
+    scatter = stand(hh, legs, rng, 3.0, -0.0015)
+    assert scatter > 5e-3  # one tick's rate is far noisier than the settling turn
+    assert hh.bias == pytest.approx(0.005, abs=3e-4)  # the gyro alone: 0.0035
+    # two ticks' standstill (a walk commanded at once): the feet's noise stays out
+    for seed in range(10):
+        hh, legs = HeadingHold(), LegYawRate()
+        stand(hh, legs, np.random.default_rng(seed), 0.06, 0.0)
+        assert hh.bias == pytest.approx(0.005, abs=4e-3)  # the gyro's two readings
+        assert hh.fit.bias() == pytest.approx(hh.bias, abs=1e-12)
 
 
 def test_heading_hold_integral_removes_a_steady_turn():

@@ -2,15 +2,24 @@
 
 The yaw-rate gyro (the paper put it on the robot for this) reads the body's turn plus a
 bias. Integrated uncorrected, the sim's 0.005 rad/s bias is 3.4° in 12 s and 11.5° in
-40 s, so the bias is estimated all the time, as a running mean (forgotten over
-`horizon`) of two kinds of sample:
+40 s, so the bias is estimated all the time, from samples forgotten over `horizon`: pairs
+of the gyro's reading and the stance feet's yaw rate (`LegYawRate`, from the
+potentiometers), both the body's turn. The feet read a turn ~1 % short (they slip as the
+body turns), so the bias is not the mean of gyro minus feet (that would carry 1 % of the
+recent turns, ±0.005 rad/s in 0.6 rad/s turns) but the offset of a line fitted through
+the pairs: feet = scale × (gyro − bias), the scale's prior 1 (weight `scale_prior`), so
+turns tell the scale and the straight stretches and standstills the bias.
 
-* standing still the body does not turn, so the gyro reads its bias: weight 1;
-* walking, the stance feet's measured motion (`LegYawRate`, from the potentiometers)
-  gives the body's yaw rate too, so gyro minus that rate is the bias plus the feet's
-  slip: weight `walk_weight` (1/20), since slip is systematic on some gaits (up to
-  0.002 rad/s on a slanted ripple). A walk commanded from the first tick, which never
-  stood, learns its bias from these alone; after a standstill they only refine it.
+* walking, each pair weighs `walk_weight` (1/20): the feet also carry a small systematic
+  turn of their own on some gaits (up to 0.002 rad/s on a slanted ripple);
+* standing, the pairs of one standstill count as one sample of weight 1 per reading:
+  the gyro's mean and the feet's mean turn over the standstill. The feet's rate of one
+  tick scatters by ~0.02 rad/s (pots differentiated over 20 ms), but its mean over a
+  standstill of T seconds only by the readings at its ends (~0.0005 rad/s / T), while a
+  settling body still turns by ~0.0015 rad/s; so the feet's mean enters scaled by
+  T² / (T² + `settle_time`²): a standstill of a few ticks is taken as still (the gyro
+  alone, as a walk commanded from the first tick has), one of a second or more has its
+  settling turn taken out.
 
 While stepping a reference integrates the commanded yaw rate; the difference between it
 and the gyro's yaw feeds back (proportional and integral) as a small extra yaw rate, so
@@ -59,6 +68,60 @@ class LegYawRate:
         return -rot / dt
 
 
+class BiasFit:
+    """The gyro's bias as the offset of feet = scale × (gyro − bias), least squares over
+    weighted pairs forgotten over `horizon`, the scale's prior 1 (see the module doc)."""
+
+    def __init__(self, horizon: float, scale_prior: float, settle_time: float):
+        self.horizon = horizon
+        self.scale_prior = scale_prior
+        self.settle_time = settle_time
+        self._sums = np.zeros(5)  # weight, Σw·gyro, Σw·feet, Σw·gyro², Σw·gyro·feet
+        self._still = np.zeros(5)  # this standstill: readings, Σgyro·dt, T, Σfeet·dt, T_feet
+
+    def walk(self, dt: float, gyro: float, feet: float, weight: float) -> None:
+        self._fold()
+        self._sums = math.exp(-dt / self.horizon) * self._sums + weight * _pair(gyro, feet)
+
+    def stand(self, dt: float, gyro: float, feet: float | None) -> None:
+        keep = math.exp(-dt / self.horizon)
+        self._sums *= keep
+        seen = 0.0 if feet is None else 1.0
+        self._still = keep * self._still + (1.0, gyro * dt, dt, (feet or 0.0) * dt, seen * dt)
+
+    def bias(self) -> float | None:
+        """None until a sample came."""
+        s = self._sums + self._standstill()
+        w, g, f, gg, gf = s
+        if w <= 0:
+            return None
+        # minimise Σ w (feet − scale·gyro − offset)² + prior (scale − 1)²; bias = −offset/scale
+        det = w * (gg + self.scale_prior) - g * g
+        # clipped: feet that disagree with the gyro this much (a pot broken, the robot
+        # carried) must not divide the offset by a scale near zero
+        scale = float(clip((w * (gf + self.scale_prior) - g * f) / det, 0.5, 2.0))
+        offset = (f - scale * g) / w
+        return -offset / scale
+
+    def _standstill(self) -> np.ndarray:
+        n, g_dt, t, f_dt, t_f = self._still
+        if n <= 0 or t <= 0:
+            return np.zeros(5)
+        # the feet's mean turn, trusted as the standstill grows (module doc)
+        feet = 0.0 if t_f <= 0 else f_dt / t_f * (t_f * t_f / (t_f * t_f + self.settle_time**2))
+        return n * _pair(g_dt / t, feet)
+
+    def _fold(self) -> None:
+        """A standstill ended: its one sample joins the others."""
+        if self._still[0] > 0:
+            self._sums = self._sums + self._standstill()
+            self._still = np.zeros(5)
+
+
+def _pair(gyro: float, feet: float) -> np.ndarray:
+    return np.array([1.0, gyro, feet, gyro * gyro, gyro * feet])
+
+
 class HeadingHold:
     """Yaw from the integrated gyro, its bias, and the yaw-rate correction that holds the
     heading (see the module doc)."""
@@ -69,24 +132,18 @@ class HeadingHold:
         max_error: float = 0.6,
         horizon: float = 60.0,
         walk_weight: float = 0.05,
+        scale_prior: float = 1.0,
+        settle_time: float = 0.33,
     ):
         self.yaw = 0.0
         self.ref = 0.0
         self.bias = 0.0
         self.max_rate = max_rate
         self.max_error = max_error
-        self.horizon = horizon
         self.walk_weight = walk_weight
-        self._sum = 0.0  # the bias's running mean: weighted sum of its samples ...
-        self._weight = 0.0  # ... and of their weights, both forgotten over `horizon`
+        self.fit = BiasFit(horizon, scale_prior, settle_time)
         self.integral = 0.0  # rad s: the heading error integrated while stepping
         self.have_gyro = False
-
-    def _learn(self, dt: float, sample: float, weight: float) -> None:
-        keep = math.exp(-dt / self.horizon)
-        self._sum = keep * self._sum + weight * sample
-        self._weight = keep * self._weight + weight
-        self.bias = self._sum / self._weight
 
     def update(
         self,
@@ -106,10 +163,16 @@ class HeadingHold:
             return 0.0
         g_dt = dt if gyro_dt is None else gyro_dt
         if gyro_dt is None or gyro_dt > 0:  # no reading since the last tick: nothing new
+            learnt = True
             if not stepping:
-                self._learn(g_dt, gyro_z, 1.0)
+                self.fit.stand(g_dt, gyro_z, leg_rate)
             elif leg_rate is not None:
-                self._learn(g_dt, gyro_z - leg_rate, self.walk_weight)
+                self.fit.walk(g_dt, gyro_z, leg_rate, self.walk_weight)
+            else:
+                learnt = False
+            bias = self.fit.bias() if learnt else None
+            if bias is not None:
+                self.bias = bias
         self.have_gyro = True
         self.yaw = _wrap(self.yaw + (gyro_z - self.bias) * g_dt)
         if not (stepping and enabled):
@@ -129,4 +192,4 @@ class HeadingHold:
         return float(clip(gain * err + ki * self.integral, -self.max_rate, self.max_rate))
 
 
-__all__ = ["HeadingHold", "LegYawRate"]
+__all__ = ["BiasFit", "HeadingHold", "LegYawRate"]
