@@ -71,6 +71,7 @@ def _walk(sc, drop: float, lag: int, seed: int = 1) -> dict:
         if k > 1 and rng.random() < drop:
             dropped += 1
         else:
+            seen = sim.body_pose()  # the truth of the state this tick reads
             while times and times[0] <= t + 1e-9:
                 times.pop(0)
                 v = timeline.pop(0)
@@ -85,7 +86,9 @@ def _walk(sc, drop: float, lag: int, seed: int = 1) -> dict:
             out._odometry(tick, t, sn)
             pending.append((k + 1 + lag, cmd))
         sim.step()
-    p, o = sim.body_pose(), out.odom
+    # against the truth of the last state the odometry saw: a missed last tick leaves it a
+    # few ticks old, and the walk may end turning at 0.4 rad/s (0.46 deg a tick)
+    p, o = seen, out.odom
     return {
         "dropped": dropped,
         "walked": math.hypot(p[0], p[1]),
