@@ -47,8 +47,9 @@ SUBSTEPS_WAIT = 30.0  # s: real time waits this long for the compiled substep lo
 
 def load_substeps() -> threading.Thread:
     """The compiled substep loop (ragno/twin/substeps.py) loading on a thread while the
-    model is built and settles; SimEngine steps with it once it is in (the same bits). A
-    real-time loop waits for it before its first tick (`SimLoop.loading`): compiling or
+    model is built and settles; SimEngine steps with it once it is in (the same bits). The
+    loop waits for it (`SimLoop.loading`) before its first tick in real time, before its
+    first step in lockstep (tick 1 is out, the gait's answer takes longer): compiling or
     loading holds the GIL for long stretches, which would stall the running physics."""
 
     def load() -> None:
@@ -298,6 +299,9 @@ class SimLoop:
                 break
             if self.parties:
                 self._wait_for_parties(e.time)
+            if self.loading is not None:  # no step beside it: loading holds the GIL
+                self.loading.join(SUBSTEPS_WAIT)
+                self.loading = None
             if cmd is not None:
                 self.apply(cmd)
             e.step()
