@@ -174,6 +174,8 @@ class _CpuWindow:
         self._at = 0.0
 
     def __call__(self, sim_time: float, duration: float) -> None:
+        if not sim_time > 0.0:  # no clock yet (-inf), or the first tick's
+            return
         now = time.monotonic()
         if self.first is None or now - self._at >= self.EVERY_S or sim_time >= duration - 1e-6:
             sample = (sim_time, _stack_cpu())
