@@ -10,9 +10,8 @@ before timing, so IK is not counted):
                     real time unpaced, publishing everything at 50 Hz over Zenoh to a
                     process that answers every clock with a command;
   rtf_service_in_process  the same with --no-physics-process (the loop in the service);
-  rtf_lockstep      the service in lockstep as it runs (the loop in the service's process),
-                    answered by that process each tick; rtf_lockstep_physics_process the
-                    same with the loop in a physics process (real time's layout).
+  rtf_lockstep      the default service in lockstep, answered by that process each tick;
+                    rtf_lockstep_in_process the same with --no-physics-process.
 io_cost_vs_bare: the physics loop's wall time in I/O a tick (handing the tick over,
 taking the commands; the loop measures it, `io_us_per_tick` in the sim's health) over
 the bare loop's time a tick. service_slowdown_vs_bare: the whole difference service vs
@@ -193,12 +192,9 @@ def bench_service(seconds: float, lockstep: bool, process: bool = True) -> dict:
         peer.stdin.close()
         got = json.loads(peer.stdout.readline() or "{}")
         peer.wait(timeout=10)
-    # each time mode's default layout has the plain name (services/sim/service.py:
-    # own_process): real time in the physics process, lockstep in the service's
-    if lockstep:
-        name = "rtf_lockstep_physics_process" if process else "rtf_lockstep"
-    else:
-        name = "rtf_service" if process else "rtf_service_in_process"
+    # the default layout (the physics process) has the plain name
+    mode = "rtf_lockstep" if lockstep else "rtf_service"
+    name = mode if process else mode + "_in_process"
     ticks = max(1, int(fig.get("tick", 1)) - 1)
     return {
         name: fig.get("sim_time", 0.0) / max(svc.run_wall, 1e-9),
@@ -281,7 +277,7 @@ _LAYOUTS = (
     "rtf_service",
     "rtf_service_in_process",
     "rtf_lockstep",
-    "rtf_lockstep_physics_process",
+    "rtf_lockstep_in_process",
 )
 
 
@@ -319,8 +315,8 @@ def main(argv: list[str] | None = None) -> int:
         n = max(1, rounds - 1)
         best(out, [bench_service(args.seconds, lockstep=False) for _ in range(n)])
         best(out, [bench_service(args.seconds, lockstep=False, process=False) for _ in range(n)])
-        best(out, [bench_service(args.seconds, lockstep=True, process=False) for _ in range(n)])
         best(out, [bench_service(args.seconds, lockstep=True) for _ in range(n)])
+        best(out, [bench_service(args.seconds, lockstep=True, process=False) for _ in range(n)])
         bare_tick_us = out["bare_step_us"] * round(0.02 / 0.002)
         # The I/O's share of the bare loop: the physics loop's time in I/O per tick over
         # the bare loop's time per tick; and the whole slowdown of the service against

@@ -1,10 +1,9 @@
 """The sim on the network: publishers, stats, live params; the tick loop in its process or here.
 
-In real time the loop runs in the physics process (services/sim/worker.py): this side
-starts it, sends it the settings, the validated commands and live parameters, and turns
-what it sends back (services/sim/channel.py) into the tick's five messages, camera frames,
-health stats and log records. In lockstep, and with `--no-physics-process`, the loop runs
-here, on the Node (`SimService.own_process`).
+By default the loop runs in the physics process (services/sim/worker.py): this side starts
+it, sends it the settings, the validated commands and live parameters, and turns what it
+sends back (services/sim/channel.py) into the tick's five messages, camera frames, health
+stats and log records. With `--no-physics-process` the loop runs here, on the Node.
 """
 
 from __future__ import annotations
@@ -159,8 +158,7 @@ class SimService:
 
     # ------------------------------------------------------------------ running
     def run(self) -> int:
-        """The loop in the physics process (real time; or here, without one or in
-        lockstep); the exit status."""
+        """The loop in the physics process (or here, without one); the exit status."""
         if self.own_process(self.cfg):
             return self.run_process()
         self.run_here()
@@ -168,12 +166,11 @@ class SimService:
 
     @staticmethod
     def own_process(cfg: SimSettings) -> bool:
-        """Whether the loop runs in a physics process of its own: in real time (unless
-        `physics_process` is off), never in lockstep. Real time has deadlines, and the
-        Node's Python (Zenoh callbacks, puts) beside the physics would delay its steps; a
-        lockstep tick has none and runs one part after the other, so there the process
-        would only add a hop each way (the state out, the command in)."""
-        return cfg.physics_process and not cfg.lockstep
+        """Whether the loop runs in a physics process of its own (`physics_process`), in
+        both time modes. Lockstep too: its parts run one after the other, yet measured
+        (docs/timing.md) the loop in this process made the lockstep stack slower, not
+        faster: the state's puts then run right after the physics on its core."""
+        return cfg.physics_process
 
     def run_here(self) -> None:
         from ragno.services.sim.loop import SimLoop, load_substeps

@@ -42,8 +42,7 @@ class SimSettings(PhysicsSettings):
     )
     physics_process: bool = param(
         True,
-        help="real time: run the physics in its own process (off: in this one, sharing its "
-        "GIL with the I/O); lockstep always runs it in this one",
+        help="run the physics in its own process (off: in this one, sharing its GIL with the I/O)",
     )
 
 
