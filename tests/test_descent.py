@@ -158,3 +158,35 @@ def test_a_front_leg_stepping_off_a_top_does_not_take_its_tibia_for_an_edge_ahea
     assert eng._obstructed(LF, landing=False)  # an edge ahead: the climb's cue
     eng.lift_from[LF, 2] = eng.ground_z() - 0.05  # lifted from 50 mm below them: a far edge
     assert not eng._obstructed(LF, landing=False)
+
+
+@pytest.mark.slow
+def test_the_stack_walks_down_a_0075_step_in_lockstep(tmp_path):
+    """`ragno run --lockstep` down a 0.075 m step 0.30 m ahead at 0.05 m/s (not a case of
+    scenarios/: another height, edge and speed): no fall, the margin above 0 on every
+    tick, the body never on the edge, and the whole robot below it at the end."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    sc = tmp_path / "down-075.yaml"
+    sc.write_text(
+        "name: down-075\ndescription: wave down a 0.075 m step\n"
+        "terrain: {kind: steps, height: -0.075, at_x: 0.30}\ngait: {type: wave}\n"
+        "timeline:\n  - {t: 0.0, velocity: {vx: 0.05, vy: 0.0, wz: 0.0}}\nduration: 35.0\n"
+    )
+    ragno = str(Path(sys.executable).with_name("ragno"))
+    r = subprocess.run(
+        [ragno, "run", str(sc), "--lockstep", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=1800,
+        cwd=Path(__file__).resolve().parent.parent,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    m = json.loads(r.stdout)
+    assert not m["fell"]
+    assert m["min_stability_margin_m"] > 0.0
+    assert m["min_body_clearance_m"] > 0.0
+    assert m["final_pose"]["x"] >= 0.30 + 0.20  # the rear feet past the edge: all below
