@@ -57,6 +57,13 @@ class CommandHold:
         return self.sent
 
 
+def _along(a: tuple[float, float], b, x: float, y: float) -> float:
+    """Where (x, y) projects on the segment a -> b: 0 at a, 1 at b (1 for a zero segment)."""
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    n = dx * dx + dy * dy
+    return 1.0 if n <= 1e-12 else ((x - a[0]) * dx + (y - a[1]) * dy) / n
+
+
 class PathFollower:
     """Turns a pose and a list of world waypoints into a body-frame velocity command."""
 
@@ -70,16 +77,34 @@ class PathFollower:
         self.waypoints = list(waypoints)
         self.index = 0
         self.done = not self.waypoints
+        self._leg_from: tuple[float, float] | None = None  # the robot where the path began
 
     def _target(self, x: float, y: float) -> tuple[float, float]:
-        """The lookahead point: first waypoint beyond the lookahead radius, walking the path."""
+        """The lookahead point: `lookahead` along the path from the robot's nearest point on
+        its leg. (Aiming at the next corner once within the lookahead of it, as before, cut
+        each corner by up to lookahead x sin(turn) — 0.12 m round a 52 deg corner, more than
+        the clearance the route keeps; rounding it along the path cuts a fraction of that.)"""
+        if self._leg_from is None:
+            self._leg_from = (x, y)
+        # the legs whose end the robot's projection has passed are done
         while self.index < len(self.waypoints) - 1:
-            wx, wy, _ = self.waypoints[self.index]
-            if math.hypot(wx - x, wy - y) > self.p.lookahead:
+            end = self.waypoints[self.index]
+            if _along(self._leg_from, end, x, y) < 1.0:
                 break
+            self._leg_from = (end[0], end[1])
             self.index += 1
-        wx, wy, _ = self.waypoints[self.index]
-        return wx, wy
+        start, end = self._leg_from, self.waypoints[self.index]
+        t = min(max(_along(start, end, x, y), 0.0), 1.0)
+        px, py = start[0] + t * (end[0] - start[0]), start[1] + t * (end[1] - start[1])
+        left, k = self.p.lookahead, self.index
+        while True:
+            wx, wy, _ = self.waypoints[k]
+            step = math.hypot(wx - px, wy - py)
+            if step >= left or k == len(self.waypoints) - 1:
+                f = min(left / step, 1.0) if step > 0 else 1.0
+                return px + f * (wx - px), py + f * (wy - py)
+            left -= step
+            px, py, k = wx, wy, k + 1
 
     def command(
         self, x: float, y: float, yaw: float, obstacles: list[tuple[float, float]] = ()
