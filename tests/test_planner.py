@@ -32,6 +32,38 @@ def test_follower_reaches_the_goal_of_a_polyline():
     assert f.done and math.hypot(x - 0.0, y - 0.3) < 0.035
 
 
+def _off_path(x, y, path):
+    """Distance from (x, y) to the polyline from the origin through `path`."""
+    pts, best = [(0.0, 0.0)] + [(w[0], w[1]) for w in path], math.inf
+    for (ax, ay), (bx, by) in zip(pts, pts[1:], strict=False):
+        dx, dy = bx - ax, by - ay
+        t = max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / (dx * dx + dy * dy)))
+        best = min(best, math.hypot(x - ax - t * dx, y - ay - t * dy))
+    return best
+
+
+@pytest.mark.parametrize("turn_deg", [30, 52, 90, 120, -75])
+def test_the_follower_rounds_a_corner_close_to_the_route(turn_deg):
+    """The route keeps its clearance up to its corners; a follower that aims at the next
+    corner once within the lookahead of this one cuts it by up to lookahead x sin(turn)
+    (0.13 m at 90 deg, more than the 0.08 m clearance). Along the path it stays within a
+    third of the lookahead."""
+    th = math.radians(turn_deg)
+    path = [(1.0, 0.0, 0.0), (1.0 + math.cos(th), math.sin(th), 0.0)]
+    f = PathFollower(FollowParams())
+    f.set_path(path)
+    x, y, yaw, worst = 0.0, 0.0, 0.0, 0.0
+    for _ in range(3000):
+        vx, vy, wz = f.command(x, y, yaw)
+        if f.done:
+            break
+        c, s = math.cos(yaw), math.sin(yaw)
+        x, y, yaw = x + (c * vx - s * vy) * 0.02, y + (s * vx + c * vy) * 0.02, yaw + wz * 0.02
+        worst = max(worst, _off_path(x, y, path))
+    assert f.done and math.hypot(x - path[-1][0], y - path[-1][1]) < 0.035
+    assert worst < FollowParams().lookahead / 3, worst
+
+
 def test_follower_holding_heading_walks_sideways():
     f = PathFollower(FollowParams(face_path=False))
     f.set_path([(0.0, 0.4, 0.0)])

@@ -64,6 +64,12 @@ def _along(a: tuple[float, float], b, x: float, y: float) -> float:
     return 1.0 if n <= 1e-12 else ((x - a[0]) * dx + (y - a[1]) * dy) / n
 
 
+def _off(a: tuple[float, float], b, x: float, y: float) -> float:
+    """Distance from (x, y) to the segment a -> b."""
+    t = min(max(_along(a, b, x, y), 0.0), 1.0)
+    return math.hypot(x - a[0] - t * (b[0] - a[0]), y - a[1] - t * (b[1] - a[1]))
+
+
 class PathFollower:
     """Turns a pose and a list of world waypoints into a body-frame velocity command."""
 
@@ -86,10 +92,13 @@ class PathFollower:
         the clearance the route keeps; rounding it along the path cuts a fraction of that.)"""
         if self._leg_from is None:
             self._leg_from = (x, y)
-        # the legs whose end the robot's projection has passed are done
+        # a leg is done once the robot's projection passed its end, or the next leg is
+        # nearer (round a turn sharper than 90 deg the next leg projects before the end)
         while self.index < len(self.waypoints) - 1:
-            end = self.waypoints[self.index]
-            if _along(self._leg_from, end, x, y) < 1.0:
+            end, after = self.waypoints[self.index], self.waypoints[self.index + 1]
+            if _along(self._leg_from, end, x, y) < 1.0 and _off(self._leg_from, end, x, y) < _off(
+                end, after, x, y
+            ):
                 break
             self._leg_from = (end[0], end[1])
             self.index += 1
