@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
+import threading
 
 # name -> (module, one-line help). Each module defines `register(parser)` and
 # `run(args) -> int`. Modules are imported lazily so `ragno --help` is instant and
@@ -99,12 +101,23 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _exit_cleanly_on_termination() -> None:
-    """SIGTERM and SIGHUP end the command through its `finally` blocks and atexit hooks, as
-    Ctrl-C does: Python's default would die at once, and a `ragno run` or a bench killed so
-    would leave the stack it started to PR_SET_PDEATHSIG's SIGKILL, its services' own
-    children (the hil's bridge) behind. A service's Node sets its own handlers over these."""
+    """SIGTERM and SIGHUP stop the stacks the command started (each service gets its stop
+    signal and grace, so the hil's bridge says goodbye) and end it through its `finally`
+    blocks, as Ctrl-C does: Python's default would die at once, leaving the services to
+    PR_SET_PDEATHSIG's SIGKILL and their own children behind. A service's Node sets its
+    own handlers over these."""
 
     def leave(signum: int, _frame: object) -> None:
+        launcher = sys.modules.get("ragno.launch.launcher")
+        if launcher is not None:
+            launcher.stop_live_stacks()
+        main = threading.main_thread()
+        if any(t is not main and t.is_alive() and not t.daemon for t in threading.enumerate()):
+            # A bench's worker threads are inside runs that would go on to their ends (the
+            # interpreter joins them before it exits): their stacks are stopped, so leave.
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(128 + signum)
         raise SystemExit(128 + signum)
 
     for sig in (signal.SIGTERM, signal.SIGHUP):

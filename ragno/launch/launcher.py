@@ -646,7 +646,8 @@ def _session_members(sid: int) -> list[int]:
 
 
 @atexit.register
-def _stop_leftover_stacks() -> None:
+def stop_live_stacks() -> None:
+    """Stop every stack this process started that is still up (at exit, on SIGTERM)."""
     for stack in list(_live_stacks):
         stack.stop(timeout=1.0)
 
