@@ -104,6 +104,23 @@ def wait_until(pred, timeout: float = 5.0, interval: float = 0.02) -> bool:
     return pred()
 
 
+def tagged_processes(tag: str) -> dict[int, str]:
+    """pid -> command line of every process whose environment holds `tag` (a test sets it
+    in the environment of a command it starts; every process that command starts inherits
+    it), to find what a command left behind."""
+    found = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            if tag.encode() in (entry / "environ").read_bytes():
+                cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ")
+                found[int(entry.name)] = cmd.decode(errors="replace")
+        except OSError:
+            continue
+    return found
+
+
 def pytest_sessionstart(session):
     """In CI every tool the skip marks look for is installed by `make test`: a missing one
     is a set-up failure there, never a silent skip."""

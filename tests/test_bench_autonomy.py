@@ -66,19 +66,6 @@ def test_a_goal_run_is_cut_after_the_first_pose_at_the_goal_not_when_it_was_noti
     assert rec.odometry[0] == pytest.approx(end) and rec.odometry == rec.odometry_track[-1]
 
 
-def _tagged(tag: str) -> list[int]:
-    """Pids of the processes whose environment carries `tag`."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                if tag.encode() in (entry / "environ").read_bytes():
-                    found.append(int(entry.name))
-            except OSError:
-                continue
-    return found
-
-
 @pytest.mark.slow
 def test_a_terminated_bench_stops_its_stacks_at_once(tmp_path):
     """SIGTERM to a bench running two fields at once (two stacks, a worker thread each)
@@ -86,10 +73,9 @@ def test_a_terminated_bench_stops_its_stacks_at_once(tmp_path):
     import os
     import signal
     import subprocess
-    import time
     import uuid
 
-    from conftest import RAGNO, REPO, wait_until
+    from conftest import RAGNO, REPO, tagged_processes, wait_until
 
     tag = uuid.uuid4().hex
     env = dict(os.environ, RAGNO_TEST_TAG=tag)
@@ -100,23 +86,19 @@ def test_a_terminated_bench_stops_its_stacks_at_once(tmp_path):
         stdout=subprocess.DEVNULL,
         stderr=open(tmp_path / "bench.log", "w"),
     )
+
+    def sims() -> int:
+        return sum(" sim " in c for c in tagged_processes(tag).values())
+
     try:
         # both fields' sims up: the runs are under way
-        up = wait_until(lambda: sum(b" sim " in _cmdline(p) for p in _tagged(tag)) >= 2, 120, 0.5)
+        up = wait_until(lambda: sims() >= 2, 120, 0.5)
         assert up, (tmp_path / "bench.log").read_text()[-3000:]
-        t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
+        # the fields' runs would take minutes more: the exit does not wait for them
         assert proc.wait(timeout=40) == 128 + signal.SIGTERM
-        assert time.monotonic() - t0 < 40
-        assert wait_until(lambda: not _tagged(tag), 15, 0.2), _tagged(tag)
+        assert wait_until(lambda: not tagged_processes(tag), 15, 0.2), tagged_processes(tag)
     finally:
         proc.kill()
-        for pid in _tagged(tag):
+        for pid in tagged_processes(tag):
             os.kill(pid, signal.SIGKILL)
-
-
-def _cmdline(pid: int) -> bytes:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")
-    except OSError:
-        return b""

@@ -278,20 +278,6 @@ def test_the_serial_cable_pulled_and_back_the_firmware_holds_and_the_bridge_resu
         poses.close()
 
 
-def _tagged(tag: str) -> dict[int, str]:
-    """pid -> command line of every process whose environment carries `tag`."""
-    found = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            if tag.encode() in (entry / "environ").read_bytes():
-                found[int(entry.name)] = (entry / "cmdline").read_bytes().replace(b"\0", b" ")
-        except OSError:
-            continue
-    return {pid: cmd.decode(errors="replace") for pid, cmd in found.items()}
-
-
 def test_a_terminated_hil_run_leaves_no_process_behind(built, tmp_path):
     """SIGTERM to `ragno run --profile hil` (a user's kill, a CI timeout) stops the whole
     stack: the services, the harness and the hil's own child, the bridge."""
@@ -300,14 +286,14 @@ def test_a_terminated_hil_run_leaves_no_process_behind(built, tmp_path):
     import subprocess
     import uuid
 
-    from conftest import RAGNO, REPO
+    from conftest import RAGNO, REPO, tagged_processes
 
-    tag = f"RAGNO_TEST_TAG={uuid.uuid4().hex}"
+    tag = uuid.uuid4().hex
     (tmp_path / "walk.yaml").write_text(
         "name: long-walk\nterrain: {kind: flat}\ngait: {type: tripod}\n"
         "timeline:\n  - {t: 0.3, velocity: {vx: 0.1}}\nduration: 600\n"
     )
-    env = dict(os.environ, **dict([tag.split("=")]))
+    env = dict(os.environ, RAGNO_TEST_TAG=tag)
     run = subprocess.Popen(
         [RAGNO, "run", str(tmp_path / "walk.yaml"), "--profile", "hil", "--lockstep"],
         cwd=REPO,
@@ -315,15 +301,18 @@ def test_a_terminated_hil_run_leaves_no_process_behind(built, tmp_path):
         stdout=subprocess.DEVNULL,
         stderr=open(tmp_path / "run.log", "w"),
     )
+
+    def bridge_running() -> bool:
+        return any(" bridge " in c for c in tagged_processes(tag).values())
+
     try:
-        bridge_up = wait_until(
-            lambda: any(" bridge " in c for c in _tagged(tag).values()), timeout=120, interval=0.5
-        )
-        assert bridge_up, (tmp_path / "run.log").read_text()[-3000:]
+        up = wait_until(bridge_running, timeout=120, interval=0.5)
+        assert up, (tmp_path / "run.log").read_text()[-3000:]
         run.send_signal(signal.SIGTERM)
         assert run.wait(timeout=30) == 128 + signal.SIGTERM
-        assert wait_until(lambda: not _tagged(tag), timeout=15, interval=0.2), _tagged(tag)
+        gone = wait_until(lambda: not tagged_processes(tag), timeout=15, interval=0.2)
+        assert gone, tagged_processes(tag)
     finally:
         run.kill()
-        for pid in _tagged(tag):
+        for pid in tagged_processes(tag):
             os.kill(pid, signal.SIGKILL)

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from ragno import REPO
+from ragno.runtime.lifeline import tied_to_this_process
 
 # A stack takes a few seconds to come up (more on a loaded machine) before `ragno run`'s
 # own deadline starts: the child is killed this long after its --timeout.
@@ -27,14 +28,6 @@ STARTUP_GRACE_S = 45.0
 STOP_GRACE_S = 5.0  # between SIGTERM and SIGKILL for a case past its time
 LOG_TAIL_LINES = 15
 OK, FAILED, TIMEOUT = "ok", "failed", "timeout"
-# Exec'd in front of `ragno run`: it gets SIGTERM when the sweep dies, however it died
-# (PR_SET_PDEATHSIG, kept across exec; its services die with it the same way).
-_GUARD = (
-    "import ctypes,os,sys\n"
-    "ctypes.CDLL(None).prctl(1, 15)\n"
-    "os.getppid() == int(sys.argv[1]) or sys.exit(143)\n"
-    "os.execvp(sys.argv[2], sys.argv[2:])\n"
-)
 
 
 class Running:
@@ -124,10 +117,9 @@ def _supervise(cmd: list[str], limit: float, running: Running | None):
     """Run `cmd` in its own process group; (exit code, stdout, stderr, killed for time)."""
     if running is not None and running.stopping:
         return None, "", "the sweep was interrupted", False
-    if sys.platform.startswith("linux"):
-        cmd = [sys.executable, "-c", _GUARD, str(os.getpid()), *cmd]
+    # SIGTERM when the sweep dies, however it died: `ragno run` then stops its stack
     proc = subprocess.Popen(
-        cmd,
+        tied_to_this_process(cmd, signal.SIGTERM),
         cwd=REPO,  # ragno run finds compose.yaml from here
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

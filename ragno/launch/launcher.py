@@ -57,6 +57,7 @@ from ragno.launch import compose, preflight
 from ragno.launch.compose import ComposeError, Plan, Service
 from ragno.launch.preflight import PreflightError
 from ragno.runtime import secure
+from ragno.runtime.lifeline import tied_to_this_process
 
 DEFAULT_GRACE = 3.0  # seconds between SIGTERM and SIGKILL, unless stop_grace_period
 BACKOFF = (0.5, 30.0)  # restart delay: first, doubling up to max; reset after STABLE_S up
@@ -66,17 +67,6 @@ STOP_POLL_S = 0.02  # while waiting for a process to exit
 THREAD_JOIN_S = 2.0  # for a service's threads once its processes are gone
 OUTPUT_JOIN_S = 1.0  # for a service's output readers after it exited
 _COLORS = ("36", "33", "32", "35", "34", "31", "96", "93", "92", "95", "94", "91")
-_LINUX = sys.platform.startswith("linux")
-# Exec'd in front of each command: dies with the launcher even if it is SIGKILLed
-# (PR_SET_PDEATHSIG survives exec; checking getppid closes the fork/prctl race).
-_GUARD = (
-    "import ctypes,os,sys\n"
-    "ctypes.CDLL(None).prctl(1, 9)\n"
-    "os.getppid() == int(sys.argv[1]) or sys.exit(137)\n"
-    "try: os.execvp(sys.argv[2], sys.argv[2:])\n"
-    "except OSError as e: sys.stderr.write(f'cannot run {sys.argv[2]}: {e}\\n'); "
-    "sys.exit(127)\n"
-)
 _live_stacks: weakref.WeakSet[Stack] = weakref.WeakSet()
 
 
@@ -447,10 +437,9 @@ class Stack:
         return env
 
     def _popen(self, argv: list[str], svc: Service, **kw: Any) -> subprocess.Popen:
-        if _LINUX:
-            argv = [sys.executable, "-c", _GUARD, str(os.getpid()), *argv]
+        # dies with the launcher even if it is SIGKILLed
         return subprocess.Popen(
-            argv,
+            tied_to_this_process(argv),
             cwd=svc.working_dir,
             env=self._process_env(svc),
             stdin=subprocess.DEVNULL,

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import ctypes
 import logging
-import os
 import queue
 import signal
 import subprocess
@@ -18,6 +16,7 @@ from ragno.services.hil.settings import HilSettings
 
 from ragno.config import ConfigError
 from ragno.msgs import Clock, Health, keys
+from ragno.runtime.lifeline import tied_to_this_process
 from ragno.runtime.node import Node
 from ragno.scenario import Scenario
 from ragno.twin.engine import EPS
@@ -26,7 +25,6 @@ log = logging.getLogger("ragno.hil")
 COMMAND_QUEUE = 10000  # lockstep commands waiting to be looked at; more are dropped
 POLL_S = 0.05  # lockstep: the longest wait for a command before looking at the clock
 BRIDGE_SILENT_AFTER = "5"  # the child bridge's --silent-after (s)
-PR_SET_PDEATHSIG = 1  # prctl(2): the signal this process gets when its parent dies
 BRIDGE_STOP_GRACE_S = 2.0  # the bridge's goodbye (HOLD, ACK) before it is killed
 
 
@@ -232,17 +230,9 @@ def start_bridge(pty: str, cfg: HilSettings) -> subprocess.Popen:
     if cfg.bridge_calibration:
         cmd += ["--calibration", cfg.bridge_calibration]
     log.info("hil: starting %s", " ".join(cmd))
-    parent = os.getpid()
-    return subprocess.Popen(cmd, preexec_fn=lambda: _terminated_with(parent))
-
-
-def _terminated_with(parent: int) -> None:
-    """In the bridge's child before exec: SIGTERM when this service dies, however it dies
-    (killed, it never reaches `stop_bridge`, and a bridge left behind would poll a pty that
-    is gone for ever). Checking the parent after closes the fork/prctl race."""
-    ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    if os.getppid() != parent:
-        os._exit(1)
+    # SIGTERM to the bridge when this service dies however it dies: killed, it never
+    # reaches `stop_bridge`, and a bridge left behind would poll a pty that is gone for ever
+    return subprocess.Popen(tied_to_this_process(cmd, signal.SIGTERM))
 
 
 def stop_bridge(
