@@ -146,9 +146,17 @@ class HilService:
         every = self.cfg.lockstep_repeat if started else self.cfg.lockstep_resend
         resend = now + every
         while not self.node.stopping:
+            if not started:
+                # Until the gait's first answer the firmware runs on (about the wall's
+                # pace), the physics still, as at power-on: the bridge's polls are
+                # answered, so the state of this first tick reaches the gait, and the
+                # bridge sees no silent robot (a stall here made it re-check the
+                # firmware's configuration and refuse references for seconds).
+                self.c.boot_step()
             now = time.monotonic()
+            wait = min(resend - now, POLL_S if started else self.c.sync_s)
             try:
-                cmd = self.commands.get(timeout=max(0.0, min(resend - now, POLL_S)))
+                cmd = self.commands.get(timeout=max(0.0, wait))
             except queue.Empty:
                 now = time.monotonic()
                 if started and now >= deadline:
