@@ -79,8 +79,8 @@ def probe(zsession, robot_name):
     p.close()
 
 
-# s: a lockstep gait's first tick waits for its compiled kernels to be loaded (seconds on a
-# loaded host; the service's KERNELS_WAIT is 10 s)
+# s: a lockstep gait announces itself and ticks once its compiled kernels are loaded
+# (seconds on a loaded host; the service's KERNELS_WAIT is 10 s)
 FIRST_TICK = 15
 
 

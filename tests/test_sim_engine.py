@@ -354,3 +354,53 @@ def test_realtime_factor_zero_runs_unpaced():
     cfg = SimSettings(realtime_factor=0.0, duration=1.0)
     SimLoop(engine(), cfg, port).run()
     assert port.ticks == 51 and port.slept == 0.0  # ticks 1..50 and the final state
+
+
+@pytest.mark.parametrize("lockstep", [True, False])
+def test_the_loop_publishes_its_first_tick_once_the_substep_loop_is_loaded(lockstep):
+    """Loading the compiled substep loop holds the GIL: the first tick (in lockstep the
+    first clock, from which a run's real-time factor counts) waits until it is in."""
+    import threading
+    import time
+
+    from ragno.services.sim.loop import SimLoop
+    from ragno.services.sim.settings import SimSettings
+
+    done = threading.Event()
+
+    class Port:
+        stopping = False
+
+        def __init__(self):
+            self.loaded_at_first = None
+            self.ticks = 0
+
+        def publish(self, vec) -> None:
+            if self.loaded_at_first is None:
+                self.loaded_at_first = done.is_set()
+            self.ticks += 1
+
+        def commands(self) -> list:
+            return []
+
+        def wait_command(self, timeout: float):
+            return JointCommand(hold=True, tick=self.ticks)
+
+        def sleep(self, seconds: float) -> None:
+            pass
+
+        def stats(self, figures: dict) -> None:
+            pass
+
+    def load():
+        time.sleep(0.3)
+        done.set()
+
+    port = Port()
+    cfg = SimSettings(lockstep=lockstep, realtime_factor=0.0, duration=0.1)
+    loop = SimLoop(engine(), cfg, port)
+    loop.loading = threading.Thread(target=load, daemon=True)
+    loop.loading.start()
+    loop.run()
+    assert port.loaded_at_first is True and loop.loading is None
+    assert port.ticks == 6  # ticks 1..5 and the final state

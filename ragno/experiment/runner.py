@@ -5,7 +5,8 @@ The services run as separate processes over Zenoh, started from compose.yaml thr
 and parameters as flags), then — once this process is connected and the initial
 commands are out — the simulator (`--scenario FILE --duration D`). The timeline is
 played on sim time (sim/clock), each command stamped with its time; in lockstep they are
-all published before the sim starts (once the gait's subscriptions are known), the sim is
+all published before the sim starts (once the gait's subscriptions are known and it has
+announced itself, its kernels loaded), the sim is
 told how many (`--lockstep-inputs`: its clock counts them, and the gait steps no tick
 before it has them all) and the gait service holds each for the tick whose sim time
 reaches its stamp, so a run gives the same result however loaded the machine is
@@ -44,6 +45,8 @@ TIMEOUT_BASE_S = 60.0  # wall-clock limit of a run: this plus TIMEOUT_PER_SIM_S 
 TIMEOUT_PER_SIM_S = 20.0
 DECLARATIONS_S = 0.3  # for the router to propagate our declarations before the first put
 MATCHING_WAIT_S = 30.0  # lockstep: the longest wait for a command's subscriber to be known
+ALIVE_ASK_S = 0.2  # lockstep: the longest wait for an answer about the gait's liveliness
+ALIVE_POLL_S = 0.02  # between two questions (with no token to answer, one returns at once)
 CLOCK_POLL_S = 0.2  # longest wait for a sim clock before checking the sim and the deadline
 LAST_MESSAGES_S = 0.1  # after the end, for the last messages in flight
 LAST_TICK_WAIT_S = 10.0  # lockstep: the longest wait for the last tick's messages
@@ -403,6 +406,7 @@ def run_scenario(
             time.sleep(DECLARATIONS_S)
             if lockstep:
                 commands.wait_matched(MATCHING_WAIT_S)
+                _wait_alive(session, robot, "gait", MATCHING_WAIT_S)
             commands.publish_due(lead)
             extras = _extras(stack, extra_services)
             deadline = time.monotonic() + timeout
@@ -424,6 +428,23 @@ def run_scenario(
             session.close()
     _until_linger(rec, sc)
     return metrics(rec, sc)
+
+
+def _wait_alive(session, robot: str, service: str, timeout: float) -> None:
+    """Until `service` is announced (its liveliness token: a lockstep gait declares it once
+    its compiled kernels are loaded), so that the sim's first clock, from which the run's
+    real-time factor counts, finds it ready; RuntimeError after `timeout` wall seconds."""
+    from ragno.msgs import keys
+
+    key = keys.ALIVE.expr(robot, service)
+    deadline = time.monotonic() + timeout
+    while True:
+        left = deadline - time.monotonic()
+        if any(r.ok is not None for r in session.liveliness().get(key, timeout=ALIVE_ASK_S)):
+            return
+        if left <= 0:
+            raise RuntimeError(f"the {service} did not announce itself within {timeout:.0f} s")
+        time.sleep(ALIVE_POLL_S)
 
 
 def _wait_last_tick(rec: Recorder, timeout: float) -> None:

@@ -17,9 +17,9 @@ from ragno.robot import kernels
 from ragno.runtime.node import Node
 
 log = logging.getLogger("ragno.gait")
-# Real time: the compiled kernels are loaded before the first tick, waited for this long
-# (a cached load takes ~1 s of CPU; the first after a checkout compiles, and goes on on
-# its thread past this, the ticks taking the numpy paths until it is in)
+# The compiled kernels are loaded before the service announces itself and ticks, waited
+# for this long (a cached load takes ~0.5-1 s of CPU; the first after a checkout compiles,
+# and goes on on its thread past this, the ticks taking the numpy paths until it is in)
 KERNELS_WAIT = 10.0  # s
 
 
@@ -68,7 +68,6 @@ class GaitService:
         for name, fn in stats.items():
             node.add_stat(name, fn)
         self._kernels = kernels.ENABLED
-        self._warming = None  # lockstep: the kernels' loading thread, joined at the first tick
 
     def new_time_base(self, old: float, t: float) -> None:
         """The robot's clock restarted: a fresh engine (it starts from the measured joints
@@ -81,8 +80,6 @@ class GaitService:
 
     def step(self, t: float, tick: int) -> Tick:
         """One tick at time t: due commands in, the engine stepped on the latest state, out."""
-        if self._warming is not None:
-            self._await_kernels()
         t0 = time.perf_counter()
         lockstep = self.clock.lockstep
         self.commands.apply_due(t, lockstep)
@@ -94,26 +91,18 @@ class GaitService:
         self.tick_log.tick(out, t)
         return out
 
-    def _await_kernels(self) -> None:
-        """Lockstep's first tick: the kernels' loading done (it began as the service
-        started, and the sim's start is longer); loading beside the ticks would hold the
-        GIL they need, and they would take the slower numpy paths meanwhile."""
-        self._warming.join(KERNELS_WAIT)
-        self._warming = None
-
     def run(self) -> None:
         if self._kernels:
-            # The compiled kernels (the same bits as the numpy paths) load on a thread:
-            # in lockstep while the rest of the stack starts, waited for at the first
-            # tick; in real time before the first tick (the service is announced after).
-            # Loading them (~0.8 s of CPU) beside the ticks would cost the gait its
-            # ticks; the stride limiter without them costs a new command more than a
-            # tick's budget.
+            # The compiled kernels (the same bits as the numpy paths) load before the
+            # service is announced (its liveliness token, `clock.run`) and ticks, in both
+            # time modes: loading them (~0.5-1 s of CPU, holding the GIL) beside the ticks
+            # would cost the gait its ticks, and the stride limiter without them costs a
+            # new command more than a tick's budget. A lockstep run starts its sim once
+            # the gait is announced (ragno/experiment/runner.py), so the loading falls
+            # before its first clock, not inside its measured time.
             th = kernels.warm_up(self._kernels_ready)
-            if th is not None and not self.engine.s.lockstep:
+            if th is not None:
                 th.join(KERNELS_WAIT)
-            elif th is not None:
-                self._warming = th
         _freeze()
         self.clock.run(self.step, self.out.resend, self.engine.s.rate_hz)
 

@@ -42,15 +42,16 @@ RTF_WINDOW_S = 1.0  # the real-time factor is measured over this much wall time
 REPORT_EVERY_S = 0.5  # figures to the service (its health message shows them)
 REJECT_LOG_EVERY_S = 1.0  # a flood of bad commands logs once in this long
 POLL_S = 0.1  # lockstep: the longest wait for a command before looking at the clock
-SUBSTEPS_WAIT = 30.0  # s: real time waits this long for the compiled substep loop to load
+SUBSTEPS_WAIT = 30.0  # s: the loop waits this long for the compiled substep loop to load
 
 
 def load_substeps() -> threading.Thread:
     """The compiled substep loop (ragno/twin/substeps.py) loading on a thread while the
     model is built and settles; SimEngine steps with it once it is in (the same bits). The
-    loop waits for it (`SimLoop.loading`) before its first tick in real time, before its
-    first step in lockstep (tick 1 is out, the gait's answer takes longer): compiling or
-    loading holds the GIL for long stretches, which would stall the running physics."""
+    loop waits for it (`SimLoop.loading`) before its first tick in both time modes:
+    compiling or loading holds the GIL for long stretches, which would stall the running
+    physics, and in lockstep a wait after the first clock falls inside the run's measured
+    time (a run's real-time factor counts from its first clock)."""
 
     def load() -> None:
         took = substeps.load()
@@ -176,6 +177,9 @@ class SimLoop:
 
     # -------------------------------------------------------------------- loops
     def run(self) -> None:
+        if self.loading is not None:
+            self.loading.join(SUBSTEPS_WAIT)
+            self.loading = None
         try:
             if self.cfg.lockstep:
                 self.run_lockstep()
@@ -218,8 +222,6 @@ class SimLoop:
         command answering tick k's state acts in tick k's step (one period of latency,
         as in lockstep), not in the next one."""
         e, port = self.engine, self.port
-        if self.loading is not None:
-            self.loading.join(SUBSTEPS_WAIT)
         next_wall = time.monotonic()
         clock = time.perf_counter
         while not self._done():
@@ -299,9 +301,6 @@ class SimLoop:
                 break
             if self.parties:
                 self._wait_for_parties(e.time)
-            if self.loading is not None:  # no step beside it: loading holds the GIL
-                self.loading.join(SUBSTEPS_WAIT)
-                self.loading = None
             if cmd is not None:
                 self.apply(cmd)
             e.step()
