@@ -20,6 +20,7 @@ from __future__ import annotations
 import functools
 import math
 import struct
+from collections import deque
 
 import numpy as np
 
@@ -65,7 +66,10 @@ SWING_SPEED_MAX = 0.6  # m/s, horizontal: a safety net, the limiter keeps well b
 LAND_TIME = 0.25  # s a foot found in the air at start takes to come down
 RECOVER_TOL = 0.005  # m: a foot this far from its neutral point at start is re-placed
 START_HEIGHTS = (0.02, 0.12)  # m: the body height read from a posture at start, clipped
-MAX_DT = 0.2  # s: a longer gap between ticks (a stall) counts as this
+MAX_DT = 0.2  # s: a longer gap between the plan's ticks counts as this
+# a gap between ticks of this many control periods or more is a stall (`_plan_clock`)
+STALL_PERIODS = 3
+PAUSES_KEPT = 16  # stalls remembered, to map the robot's command stamps onto the plan's time
 HEIGHT_TOL = 0.005  # m: a body this close to a height is at it (settled, sitting)
 MOVING = 1e-4  # m/s, rad/s: a twist component beyond this is motion
 HALT_ACCEL = 3  # halting, the body slows at this many times the acceleration limits
@@ -120,7 +124,10 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         self.action = "walk"
         self.limit: StrideLimit | None = None
         self.q = kinematics.standing_joints()
-        self.t_prev: float | None = None
+        self.t_prev: float | None = None  # the plan's time of the last tick
+        self._t_robot: float | None = None  # the robot's time of the last tick
+        self._lost = 0.0  # s of robot time the plan stood still through (stalls)
+        self._pauses: deque = deque(maxlen=PAUSES_KEPT)  # (robot t resumed, lost before, after)
         self.switches = 0
         self._pending: GaitSettings | None = None
         self._slow_reason = ""
@@ -232,7 +239,7 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         """A reflex/events early or missed contact (the reflex service); True if counted."""
         if self.s.strategy_source == "contacts":
             return False
-        return self.policy.observe(t, leg, kind)
+        return self.policy.observe(self.plan_time(t), leg, kind)
 
     def _strategy(self, t: float, dt: float, contacts) -> list[str]:
         """Own foot-switch events (and in gait auto the body's) into the policy, and the
@@ -431,6 +438,7 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
     def step(self, t: float, sensors: Sensors | None = None) -> Tick:
         """One control tick at time t (s, on the stack's clock): the steps of the module doc."""
         sn = sensors or Sensors()
+        t = self._plan_clock(t)
         dt = 1.0 / self.s.rate_hz if self.t_prev is None else min(max(t - self.t_prev, 0.0), MAX_DT)
         self.t_prev = t
         events: list[str] = []
@@ -444,7 +452,8 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
             events.append("initialised from joint state")
         contacts = None if sn.contacts is None else np.asarray(sn.contacts, bool)
         blocked = np.zeros(N_LEGS, bool) if sn.blocked is None else np.asarray(sn.blocked, bool)
-        read_dt = self.readings.read(t, dt, sn.plan_t, contacts, self.sched, self.s.rate_hz)
+        plan_t = None if sn.plan_t is None else self.plan_time(sn.plan_t)
+        read_dt = self.readings.read(t, dt, plan_t, contacts, self.sched, self.s.rate_hz)
         self._measure(sn)
         if self.seq is not None:
             return self._climb_tick(t, dt, sn, contacts, blocked, events)
@@ -486,6 +495,32 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         self._events = []
         self.q = self._ik(self.feet)
         return self._tick(t, blocked, sn.state_ok, events, com_l)
+
+    def _plan_clock(self, t: float) -> float:
+        """The plan's time at the robot's time t. A gap of STALL_PERIODS control periods or
+        more since the last tick is a stall (real time: the gait got no CPU, or its state
+        came late), through which the robot held its last command: the plan resumes where
+        it stopped, one period on, instead of jumping the feet, the body and the searches
+        ahead of a robot that did not move (a swing's progress, the body's carry, a foot's
+        search all at once: on a step down the body pitched past the walk plane onto the
+        edge). In lockstep every tick is one period on: the plan's time is the robot's."""
+        period = 1.0 / self.s.rate_hz
+        if self._t_robot is not None and t - self._t_robot >= STALL_PERIODS * period - 1e-9:
+            before = self._lost
+            self._lost += t - self._t_robot - period
+            self._pauses.append((t, before, self._lost))
+        self._t_robot = t
+        return t - self._lost if self._lost else t
+
+    def plan_time(self, t_robot: float) -> float:
+        """The plan's time of a command the robot's clock stamped t_robot (a foot-switch
+        reading's `plan_t`, a reflex event): before a stall, the time lost up to it."""
+        lost = self._lost
+        for resumed, before, _after in reversed(self._pauses):
+            if t_robot >= resumed - 1e-9:
+                break
+            lost = before
+        return t_robot - lost if lost else t_robot
 
     # 1. posture
     def _posture(self, dt: float, sn: Sensors, contacts, halted: bool, read_dt: float):
