@@ -55,7 +55,7 @@ class ClimbSequence:
             feet_b[leg] = foot_b
         ground = np.asarray(ground, bool)
         r = ROBOT.foot_radius
-        self.pose = np.array([0.0, 0.0, pitch_up])
+        self.pose = np.array([0.0, 0.0, pitch_up, 0.0])
         f = sp.to_c(feet_b, self.pose)
         h0 = r - float(np.median(f[ground, 2]))
         self.pose[1] = h0
@@ -148,7 +148,7 @@ class ClimbSequence:
             a = self.queue.pop(0)
             if isinstance(a, sp.BodyMove):
                 d = np.abs(a.pose - self.pose)
-                T = max(d[0] / V_BODY, d[1] / V_BODY, d[2] / W_BODY)
+                T = max(d[0] / V_BODY, d[1] / V_BODY, d[2] / W_BODY, d[3] / W_BODY)
                 if T < 1e-6:
                     continue
                 self.move_from, self.move_to, self.move_u, self.move_T = (
@@ -209,6 +209,7 @@ class ClimbSequence:
             return
         self.seek += V_SEEK * dt
         if self.seek > SEEK or not self._reachable():
+            self.seek -= V_SEEK * dt  # the last point it reached, not past it
             self.events.append(f"{LEG_NAMES[i]}: no ground within reach; standing on it")
             self._landed(meas_b)
 

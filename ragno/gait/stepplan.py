@@ -3,7 +3,7 @@
 Everything is in the climb frame C: the body's frame when the climb began, levelled, its
 origin on the lower ground under the body (z up, x the body's forward). The ground is a
 straight edge (`Edge`): height 0 on the near side, `height` beyond the line n·xy = x.
-The body keeps y = 0 and no roll; its pose is (x, z, pitch up). A plan is a list of
+The body keeps y = 0 and no roll; its pose is (x, z, pitch up, yaw). A plan is a list of
 `BodyMove` and `Swing` actions, each checked before it is taken:
 
 * every stance foot reachable with SLACK rad to spare at each joint limit;
@@ -18,6 +18,11 @@ pitch (searched on a grid) that leave the joints the most room; when it cannot, 
 furthest behind its neutral point steps as far ahead as it reaches, never onto a strip
 EDGE_KEEP wide either side of the edge. It ends with every foot and the whole body beyond
 the edge and the body level at its standing height over the far ground.
+
+The body turns (yaw) only for a rear leg that cannot cross otherwise: the rear hips' yaw
+range stops a rear foot short of reaching ahead of its hip, and the body turned away from
+that leg's side points it more along the body's path (a right rear leg crosses 0.08 m with
+the body turned ~20 degrees left, not straight; `tests/test_climb.py`).
 """
 
 from __future__ import annotations
@@ -56,7 +61,14 @@ APPROACH_MAX = 0.04  # m the body moves at most to get there
 OUTWARD = (0.0, 0.025)  # m a foothold may be put further out than the neutral point
 SLACK_ENOUGH = 0.25  # rad: more room than this at every joint is no better
 PLANE_WEIGHT = 0.5  # per rad off the walk plane's pitch (and per 50 mm off its height)
+YAW_WEIGHT = 1.0  # per rad the body is turned: straight is better
+# rad the body may turn for a rear leg that cannot cross straight (away from its side)
+YAW_CROSS = np.radians((10.0, 15.0, 20.0, 25.0, 30.0))
+YAW_STEPS = np.radians(np.arange(-6.0, 6.01, 3.0))  # round a turned body's yaw
+OUTWARD_REAR = (0.0, 0.025, 0.05, 0.075)  # m: a turned rear leg's footholds, further out
+REAR_LEGS = (2, 5)
 STEP_MIN = 0.01  # m: a step shorter than this is no step
+PATH_STEP, PATH_TURN = 0.005, math.radians(2.0)  # a body move is checked at least this often
 _R = ROBOT.foot_radius
 _NEUTRAL = neutral_stance()
 _LO, _HI = kinematics.JOINT_LIMITS[:, 0], kinematics.JOINT_LIMITS[:, 1]
@@ -90,24 +102,29 @@ class Swing:
     path: np.ndarray  # (k, 3) C-frame waypoints: start, up, across, down (the target)
 
 
-def rotation(pitch_up) -> np.ndarray:
-    """(..., 3, 3) world <- body for a pitch nose up (rad)."""
+def rotation(pitch_up, yaw=None) -> np.ndarray:
+    """(..., 3, 3) world <- body for a pitch nose up and a yaw (rad)."""
     p = np.asarray(pitch_up, dtype=float)
-    rpy = np.stack([np.zeros_like(p), -p, np.zeros_like(p)], axis=-1)
+    y = np.zeros_like(p) if yaw is None else np.broadcast_to(np.asarray(yaw, float), p.shape)
+    rpy = np.stack([np.zeros_like(p), -p, y], axis=-1)
     return kinematics.rpy_matrix(rpy)
 
 
+def _rot(pose) -> np.ndarray:
+    return rotation(pose[..., 2], pose[..., 3])
+
+
 def to_body(feet_c, pose) -> np.ndarray:
-    """C-frame points (..., k, 3) into the body frame of poses (..., 3)."""
+    """C-frame points (..., k, 3) into the body frame of poses (..., 4)."""
     pose = np.asarray(pose, dtype=float)
     t = np.stack([pose[..., 0], np.zeros_like(pose[..., 0]), pose[..., 1]], axis=-1)
-    return (np.asarray(feet_c) - t[..., None, :]) @ rotation(pose[..., 2])
+    return (np.asarray(feet_c) - t[..., None, :]) @ _rot(pose)
 
 
 def to_c(feet_b, pose) -> np.ndarray:
     """Body-frame points (k, 3) into C for one pose."""
     pose = np.asarray(pose, dtype=float)
-    return np.asarray(feet_b) @ rotation(pose[2]).T + np.array([pose[0], 0.0, pose[1]])
+    return np.asarray(feet_b) @ _rot(pose).T + np.array([pose[0], 0.0, pose[1]])
 
 
 def joint_slack(feet_b) -> tuple[np.ndarray, np.ndarray]:
@@ -137,7 +154,7 @@ def clearance(pose, edge: Edge) -> np.ndarray:
 def to_c_many(pts_b, pose) -> np.ndarray:
     pose = np.asarray(pose, dtype=float)
     t = np.stack([pose[..., 0], np.zeros_like(pose[..., 0]), pose[..., 1]], axis=-1)
-    return pts_b @ np.swapaxes(rotation(pose[..., 2]), -1, -2) + t[..., None, :]
+    return pts_b @ np.swapaxes(_rot(pose), -1, -2) + t[..., None, :]
 
 
 def margin(q, feet_c, stance, pose) -> np.ndarray:
@@ -167,17 +184,28 @@ def check_poses(poses, feet_c, stance, edge: Edge) -> Check:
     return Check(ok & (m >= MARGIN), least)
 
 
-def _grid(x: float, near) -> np.ndarray:
-    """The poses at body x round `near` (None: the whole range, coarser)."""
+def _grid(x: float, near, yaws=None) -> np.ndarray:
+    """The poses at body x round `near` (None: the whole range, coarser), at the yaws given
+    (None: near's yaw, and round it if the body is turned; straight for the whole range)."""
     if near is None:
         zs = np.arange(Z_RANGE[0], Z_RANGE[1] + 1e-9, 0.005)
         ps = np.radians(np.arange(-24.0, 24.01, 3.0))
+        ys = np.zeros(1) if yaws is None else np.asarray(yaws, float)
     else:
         zs, ps = near[1] + Z_STEPS, near[2] + PITCH_STEPS
-    z, p = np.meshgrid(zs, ps, indexing="ij")
-    g = np.stack([np.full(z.size, x), z.ravel(), p.ravel()], axis=-1)
+        ys = np.asarray(yaws, float) if yaws is not None else _yaws_round(near[3])
+    z, p, y = np.meshgrid(zs, ps, ys, indexing="ij")
+    g = np.stack([np.full(z.size, x), z.ravel(), p.ravel(), y.ravel()], axis=-1)
     keep = (g[:, 1] >= Z_RANGE[0]) & (g[:, 1] <= Z_RANGE[1]) & (np.abs(g[:, 2]) <= PITCH_MAX)
     return g[keep]
+
+
+def _yaws_round(yaw: float) -> np.ndarray:
+    """A straight body stays straight; a turned one may turn a little either way (back)."""
+    if abs(yaw) < 1e-9:
+        return np.zeros(1)
+    ys = yaw + YAW_STEPS
+    return ys[np.abs(ys) <= YAW_CROSS[-1] + 1e-9]
 
 
 def plane_posture(feet_c, stance, x: float) -> tuple[float, float]:
@@ -193,15 +221,17 @@ class Poses:
     """A grid of poses at one body x with the checks of a stance done once (for all the
     footholds of a step)."""
 
-    def __init__(self, x: float, near, feet_c, stance, edge: Edge, also=None):
-        self.g = _grid(x, near)
+    def __init__(self, x: float, near, feet_c, stance, edge: Edge, also=None, yaws=None):
+        self.g = _grid(x, near, yaws)
         c = check_poses(self.g, feet_c, stance, edge)
         self.ok, self.slack = c.ok, c.slack
         if also is not None and self.ok.any():  # these stance feet must hold it too
             self.ok = self.ok & check_poses(self.g, feet_c, also, edge).ok
         zg, pg = plane_posture(feet_c, stance, x)
-        self.fit = np.minimum(self.slack, SLACK_ENOUGH) - PLANE_WEIGHT * (
-            np.abs(self.g[:, 2] - pg) + np.abs(self.g[:, 1] - zg) / 0.05
+        self.fit = (
+            np.minimum(self.slack, SLACK_ENOUGH)
+            - PLANE_WEIGHT * (np.abs(self.g[:, 2] - pg) + np.abs(self.g[:, 1] - zg) / 0.05)
+            - YAW_WEIGHT * np.abs(self.g[:, 3])
         )
 
     def best(self, swing_ok=None):
@@ -222,7 +252,11 @@ def best_pose(x: float, near, feet_c, stance, edge: Edge):
 
 
 def path_ok(pose, feet_c, stance, edge, a, b, samples: int = 4) -> bool:
-    """The straight move from pose a to b keeps every check."""
+    """The straight move from pose a to b keeps every check (at least every PATH_STEP of
+    x or z and PATH_TURN of pitch or yaw)."""
+    d = np.abs(np.asarray(b, float) - np.asarray(a, float))
+    need = max(d[0] / PATH_STEP, d[1] / PATH_STEP, d[2] / PATH_TURN, d[3] / PATH_TURN)
+    samples = max(samples, math.ceil(need))
     u = np.linspace(0.0, 1.0, samples + 2)[1:-1, None]
     mid = a + u * (b - a)
     return bool(check_poses(mid, feet_c, stance, edge).ok.all())
@@ -260,14 +294,14 @@ def swing_reachable(path, poses, leg: int) -> np.ndarray:
     return (sl[..., leg] >= SWING_SLACK).all(axis=-1)
 
 
-def targets(leg: int, pose, edge: Edge, here) -> list[np.ndarray]:
+def targets(leg: int, pose, edge: Edge, here, outward=OUTWARD) -> list[np.ndarray]:
     """Footholds for `leg`, furthest ahead first (and for each, straight ahead of the
     neutral point, then further out: a hip yawed forward reaches further ahead with the
     foot out), at least STEP_MIN ahead of `here`, off the edge strips, on the ground."""
     out = []
     side = 1.0 if _NEUTRAL[leg, 1] > 0 else -1.0
     for a in STEP_AHEAD:
-        for w in OUTWARD:
+        for w in outward:
             nb = _NEUTRAL[leg].copy()
             nb[0] += a
             p = to_c(nb[None], pose)[0]
@@ -310,18 +344,34 @@ def _step(leg: int, pose, feet_c, edge: Edge, crossing: bool) -> list | None:
     stance = np.ones(6, bool)
     five = stance.copy()
     five[leg] = False
+    holds_now = bool(check_poses(pose[None], feet_c, five, edge).ok[0])
+    got = _step_at(leg, pose, feet_c, edge, crossing, holds_now, None, OUTWARD)
+    if got or not crossing or leg not in REAR_LEGS:
+        return got
+    # a rear leg that cannot cross straight: the body turned away from its side
+    yaws = (1.0 if _NEUTRAL[leg, 1] < 0 else -1.0) * YAW_CROSS
+    return _step_at(leg, pose, feet_c, edge, crossing, False, yaws, OUTWARD_REAR)
+
+
+def _step_at(leg, pose, feet_c, edge: Edge, crossing: bool, holds_now, yaws, outward):
+    """`_step` over the footholds `outward` allows, the body at the yaws given (None: as
+    `_grid` has it)."""
+    stance = np.ones(6, bool)
+    five = stance.copy()
+    five[leg] = False
     here = feet_c[leg]
     now = pose[None]
-    holds_now = bool(check_poses(now, feet_c, five, edge).ok[0])
     grids: list[Poses] = []
-    for tgt in targets(leg, pose, edge, here):
+    for tgt in targets(leg, pose, edge, here, outward):
         if (np.sign(edge.dist(tgt[:2])) != np.sign(edge.dist(here[:2]))) != crossing:
             continue
         path = swing_path(here, tgt, edge)
         if holds_now and swing_reachable(path, now, leg)[0]:
             return [Swing(leg, path)]
         if not grids:
-            grids = [Poses(pose[0], near, feet_c, five, edge, stance) for near in (pose, None)]
+            grids = [
+                Poses(pose[0], near, feet_c, five, edge, stance, yaws) for near in (pose, None)
+            ]
         for grid in grids:
             new = grid.best(lambda g, path=path: swing_reachable(path, g, leg))
             if new is not None and path_ok(pose, feet_c, stance, edge, pose, new, samples=8):
@@ -379,7 +429,7 @@ def settle(pose, feet_c, edge: Edge) -> list:
     pose, feet = np.asarray(pose, float).copy(), np.asarray(feet_c, float).copy()
     out: list = []
     _replace_all(pose, feet, edge, out)
-    goal = np.array([pose[0], edge.height + ROBOT.body_height, 0.0])
+    goal = np.array([pose[0], edge.height + ROBOT.body_height, 0.0, 0.0])
     for u in (1.0, 0.75, 0.5):
         mid = pose + u * (goal - pose)
         if check_poses(mid[None], feet, np.ones(6, bool), edge).ok[0]:
@@ -420,7 +470,7 @@ def approach(pose, feet_c, edge: Edge) -> tuple[list, np.ndarray, np.ndarray]:
     _replace_all(pose, feet, edge, out)
     front = float(np.mean(_NEUTRAL[[0, 3], 0]))
     gap = APPROACH_UP if edge.height > 0 else APPROACH_DOWN
-    goal = np.array([edge.x - gap - front, ROBOT.body_height, 0.0])
+    goal = np.array([edge.x - gap - front, ROBOT.body_height, 0.0, 0.0])
     goal[0] = float(np.clip(goal[0], pose[0] - APPROACH_MAX, pose[0] + APPROACH_MAX))
     if check_poses(goal[None], feet, np.ones(6, bool), edge).ok[0]:
         out.append(BodyMove(goal))
