@@ -135,11 +135,28 @@ _ROLES = (("sim.worker", "physics"), ("ragno gait", "gait"), ("ragno sim", "sim"
 _ROLES += (("ragno router", "router"), ("zenohd", "router"))
 
 
-def _stack_cpu() -> dict[str, float]:
+def _stack_cpu(known: dict[int, str] | None = None) -> tuple[dict[str, float], dict[int, str]]:
     """CPU seconds so far of this process's children and theirs, by role (gait, sim,
-    physics, router), and of this process (the runner: `ragno run`'s recorder)."""
+    physics, router), and of this process (the runner: `ragno run`'s recorder); and the
+    processes found ({pid: role}). With `known` only those are read: walking the whole
+    of /proc costs ~5 ms of this process's CPU, which the runner's figure would count."""
     tck = os.sysconf("SC_CLK_TCK")
-    parents, out = {os.getpid()}, {"runner": time.process_time()}
+    out = {"runner": time.process_time()}
+    if known is None:
+        known = _stack_roles()
+    for pid, role in known.items():
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                st = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        out[role] = out.get(role, 0.0) + (int(st[11]) + int(st[12])) / tck
+    return out, known
+
+
+def _stack_roles() -> dict[int, str]:
+    """{pid: role} of this process's descendants that are the stack's services."""
+    parents = {os.getpid()}
     procs = []
     for name in os.listdir("/proc"):
         if not name.isdigit():
@@ -151,15 +168,16 @@ def _stack_cpu() -> dict[str, float]:
                 cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
         except OSError:
             continue
-        procs.append((int(name), int(st[1]), (int(st[11]) + int(st[12])) / tck, cmd))
+        procs.append((int(name), int(st[1]), cmd))
     for _ in range(3):  # children, grandchildren (a physics process), ...
-        parents |= {pid for pid, ppid, _, _ in procs if ppid in parents}
-    for pid, _, cpu, cmd in procs:
+        parents |= {pid for pid, ppid, _ in procs if ppid in parents}
+    roles = {}
+    for pid, _, cmd in procs:
         if pid in parents and pid != os.getpid():
             role = next((r for k, r in _ROLES if k in cmd), None)
             if role is not None:
-                out[role] = out.get(role, 0.0) + cpu
-    return out
+                roles[pid] = role
+    return roles
 
 
 class _CpuWindow:
@@ -172,13 +190,15 @@ class _CpuWindow:
         self.first: tuple[float, dict] | None = None
         self.last: tuple[float, dict] | None = None
         self._at = 0.0
+        self._procs: dict[int, str] | None = None  # found at the first clock
 
     def __call__(self, sim_time: float, duration: float) -> None:
         if not sim_time > 0.0:  # no clock yet (-inf), or the first tick's
             return
         now = time.monotonic()
         if self.first is None or now - self._at >= self.EVERY_S or sim_time >= duration - 1e-6:
-            sample = (sim_time, _stack_cpu())
+            cpu, self._procs = _stack_cpu(self._procs)
+            sample = (sim_time, cpu)
             self._at = now
             if self.first is None:
                 self.first = sample

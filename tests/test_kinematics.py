@@ -568,3 +568,38 @@ def test_mdh_transforms_are_the_link_matrices_multiplied_in_order():
             kin.mdh_transforms(q, side, cumulative=True), np.stack(mats, axis=-3)
         )
     assert not kin._MDH_SIDE["left"].template.flags.writeable  # computed once, shared
+
+
+def test_the_odometry_planar_fit_is_the_general_one_to_the_bit():
+    """`planar_motion_from_feet` (the leg odometry's every tick) gives the bits of the general
+    planar fit and its (dx, dy, dyaw), on stance sets of 1 to 6 feet at every scale, moved,
+    turned, still, collinear, coincident; a NaN refused by both."""
+    rng = np.random.default_rng(15)
+    cases = 0
+    for trial in range(6000):
+        k = 1 + trial % 6
+        scale = float(rng.choice([1e-6, 1e-3, 0.1, 1.0, 30.0]))
+        a = rng.normal(size=(k, 3)) * scale
+        yaw = rng.normal() * 0.1
+        c, s = np.cos(yaw), np.sin(yaw)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        b = a @ rot.T + rng.normal(size=3) * 0.01 * scale + rng.normal(size=(k, 3)) * 1e-4 * scale
+        if trial % 7 == 0:
+            b = a.copy()
+        if trial % 11 == 0:
+            a[:, 1] = b[:, 1] = 0.0
+        if trial % 13 == 0:
+            a[:] = a[0]
+        if trial == 17:  # both refuse it alike
+            b[0, 0] = np.nan
+            with pytest.raises(np.linalg.LinAlgError):
+                kin.body_motion_from_feet(a, b, planar=True)
+            with pytest.raises(np.linalg.LinAlgError):
+                kin.planar_motion_from_feet(a, b)
+            cases += 1
+            continue
+        ref = kin.transform_to_xyyaw(kin.body_motion_from_feet(a, b, planar=True))
+        got = np.array(kin.planar_motion_from_feet(a, b))
+        assert got.tobytes() == ref.tobytes(), (trial, got, ref)
+        cases += 1
+    assert cases == 6000

@@ -39,6 +39,7 @@ class Recorder:
     odometry_track: list = field(default_factory=list)  # every state/odometry, as above
     fused_track: list = field(default_factory=list)  # every state/pose (vision's), as above
     _joints_stamp: float | None = None
+    _goal_looked: int = 0  # truth poses goal_reached_at has looked at
     lock: threading.Lock = field(default_factory=threading.Lock)
     new_clock: threading.Event = field(default_factory=threading.Event)
 
@@ -79,8 +80,8 @@ class Recorder:
 
     def first_reached(self, goal) -> float | None:
         """Sim time of the first truth pose within GOAL_TOLERANCE of `goal`, over every pose
-        received (`goal_reached_at` looks at the latest one when asked: on a loaded host it
-        may be asked a few poses late)."""
+        received in time order (what the run's figures are cut to; `goal_reached_at`, which
+        ends the run, takes them in their order of arrival as the run goes)."""
         with self.lock:
             for t, x, y, *_ in sorted(self.poses):
                 if math.hypot(x - goal.x, y - goal.y) < GOAL_TOLERANCE:
@@ -110,12 +111,15 @@ class Recorder:
         return all(s >= t - 1e-6 for s in stamps)
 
     def goal_reached_at(self, goal) -> float | None:
-        """Sim time the truth pose first came within GOAL_TOLERANCE of `goal` (None: not yet)."""
+        """Sim time of the first truth pose within GOAL_TOLERANCE of `goal` among those
+        received (None: not yet): every pose since the last call is looked at, however
+        seldom it is called."""
         if goal is None:
             return None
         with self.lock:
-            if self.reached is None and self.poses:
-                t, x, y = self.poses[-1][:3]
+            while self.reached is None and self._goal_looked < len(self.poses):
+                t, x, y = self.poses[self._goal_looked][:3]
+                self._goal_looked += 1
                 if math.hypot(x - goal.x, y - goal.y) < GOAL_TOLERANCE:
                     self.reached = t
             return self.reached

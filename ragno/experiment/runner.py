@@ -48,6 +48,7 @@ MATCHING_WAIT_S = 30.0  # lockstep: the longest wait for a command's subscriber 
 ALIVE_ASK_S = 0.2  # lockstep: the longest wait for an answer about the gait's liveliness
 ALIVE_POLL_S = 0.02  # between two questions (with no token to answer, one returns at once)
 CLOCK_POLL_S = 0.2  # longest wait for a sim clock before checking the sim and the deadline
+LOCKSTEP_POLL_S = 0.02  # lockstep: wall s between two looks at the run's progress
 LAST_MESSAGES_S = 0.1  # after the end, for the last messages in flight
 LAST_TICK_WAIT_S = 10.0  # lockstep: the longest wait for the last tick's messages
 RUN_ROLE = "run"  # the certificate `ragno run` presents in secure mode (docs/security.md)
@@ -330,10 +331,19 @@ def _extras(stack, extra_services: dict[str, list[str] | None] | None):
 
 def _play(sc, rec: Recorder, sim, commands: _Commands, lead: float, deadline: float, progress):
     """Follow the sim clock, sending each command `lead` s ahead of its time, until the
-    duration, the sim's exit or GOAL_LINGER_S after the goal (True), or `deadline` (False)."""
+    duration, the sim's exit or GOAL_LINGER_S after the goal (True), or `deadline` (False).
+
+    With every command out already (lockstep: `lead` infinite) nothing waits for this loop,
+    so it looks every LOCKSTEP_POLL_S rather than at every clock: waking at each of a fast
+    run's ticks cost this process's main thread a third of a millisecond of CPU a tick, on
+    the cores the stack's ticks need. The figures do not depend on it: the goal is judged
+    on every truth pose (`Recorder.goal_reached_at`), the end cut to it (`_until_linger`)."""
+    poll = LOCKSTEP_POLL_S if math.isinf(lead) else 0.0
     while time.monotonic() < deadline:
         rec.new_clock.wait(CLOCK_POLL_S)
         rec.new_clock.clear()
+        if poll:
+            time.sleep(poll)
         now = rec.sim_time
         if progress is not None:
             progress(now, sc.duration)

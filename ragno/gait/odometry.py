@@ -1,8 +1,8 @@
 """Odometry: the body's planar pose from the stance feet's measured motion and the gyro.
 
 Stance feet stay put on the ground, so the body moved by the inverse of their rigid
-motion in the body frame (`ragno.robot.kinematics.body_motion_from_feet`, the paper's "the tip
-moves right, so the platform moves left"). Yaw comes from the integrated gyro when
+motion in the body frame (`ragno.robot.kinematics.planar_motion_from_feet`, the paper's
+"the tip moves right, so the platform moves left"). Yaw comes from the integrated gyro when
 there is one (it does not slip), else from the same fit. Without joint state it falls
 back to the commanded twist.
 """
@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from ragno.robot.kinematics import body_motion_from_feet, transform_to_xyyaw
+from ragno.robot.kinematics import planar_motion_from_feet
 
 
 class Odometry:
@@ -36,8 +36,7 @@ class Odometry:
         if feet_b is not None and self._prev_feet is not None:
             both = stance & self._prev_stance
             if both.sum() >= 3:
-                t = body_motion_from_feet(self._prev_feet[both], feet_b[both], planar=True)
-                d = transform_to_xyyaw(t)
+                d = planar_motion_from_feet(self._prev_feet[both], feet_b[both])
         if d is None:
             vx, vy, wz = (float(v) for v in twist)
             d = np.array([vx * dt, vy * dt, wz * dt])

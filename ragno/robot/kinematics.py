@@ -631,6 +631,53 @@ def body_motion_from_feet(feet_before, feet_after, contact=None, planar: bool = 
     return inv
 
 
+def planar_motion_from_feet(feet_before: np.ndarray, feet_after: np.ndarray) -> tuple:
+    """(dx, dy, dyaw): `transform_to_xyyaw(body_motion_from_feet(a, b, planar=True))` for
+    one set of k (1..6) feet (k, 3), to the bit, at a tenth of its cost (the leg
+    odometry's fit, every tick): the sums in Python floats in numpy's order (its reduction
+    over k and einsum's accumulation from zero), the SVD and the rotation's product by
+    numpy itself on the same arrays, the reflection test on the determinant's sign alone.
+    tests/test_kinematics.py checks it against the general fit."""
+    a = feet_before.tolist()
+    b = feet_after.tolist()
+    k = len(a)
+    if not 1 <= k <= len(LEG_NAMES) or len(b) != k:  # the general fit beyond what is checked
+        general = body_motion_from_feet(feet_before, feet_after, planar=True)
+        return tuple(transform_to_xyyaw(general).tolist())
+    ca = [_seq_sum([p[j] for p in a]) / k for j in range(3)]
+    cb = [_seq_sum([p[j] for p in b]) / k for j in range(3)]
+    ac = [[p[j] - ca[j] for j in range(2)] for p in a]
+    bc = [[p[j] - cb[j] for j in range(2)] for p in b]
+    h = np.empty((2, 2))
+    for i in range(2):
+        for j in range(2):
+            acc = 0.0
+            for q in range(k):
+                acc += ac[q][i] * bc[q][j]
+            h[i, j] = acc
+    u, _, vt = np.linalg.svd(h)
+    v, ut = vt.T, u.T
+    m = v @ ut
+    det = float(m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0])  # +-1: its sign is what counts
+    fix = np.array([1.0, float(np.sign(det)) + (det == 0)])
+    (r00, r01), (r10, r11) = (v @ (fix[:, None] * ut)).tolist()
+    # t = cb - r @ ca (einsum from zero, r's third row and column the identity's), z = 0
+    t0 = cb[0] - (((0.0 + r00 * ca[0]) + r01 * ca[1]) + 0.0 * ca[2])
+    t1 = cb[1] - (((0.0 + r10 * ca[0]) + r11 * ca[1]) + 0.0 * ca[2])
+    # the inverse's translation, -r.T @ t (einsum from zero, t's z 0)
+    x = -(((0.0 + r00 * t0) + r10 * t1) + 0.0 * 0.0)
+    y = -(((0.0 + r01 * t0) + r11 * t1) + 0.0 * 0.0)
+    return x, y, float(np.arctan2(np.float64(r01), np.float64(r00)))
+
+
+def _seq_sum(values: list) -> float:
+    """A sum from the first term on, one after the other (numpy's over a few rows)."""
+    acc = values[0]
+    for v in values[1:]:
+        acc += v
+    return acc
+
+
 def transform_to_xyyaw(t) -> np.ndarray:
     """(..., 3) (dx, dy, dyaw) of planar transforms (..., 4, 4)."""
     t = np.asarray(t, dtype=float)

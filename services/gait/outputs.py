@@ -15,8 +15,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ragno.gait import GaitEngine, Odometry, Sensors, Tick
-from ragno.gait.patterns import N_LEGS
-from ragno.msgs import BodyPose, GaitPhase, JointCommand, LegPhase, keys
+from ragno.msgs import BodyPose, GaitPhase, JointCommand, keys
 from ragno.runtime.node import Node
 
 log = logging.getLogger("ragno.gait")
@@ -39,14 +38,11 @@ def phase_message(out: Tick) -> GaitPhase:
         stability_margin=max(MARGIN_FLOOR, out.margin),
         standing_up=out.standing_up,
     )
-    for i in range(N_LEGS):
-        ph.legs.append(
-            LegPhase(
-                swing=bool(out.swing[i]),
-                phase=float(out.phase[i]),
-                touchdown_in=float(out.event_in[i]),
-            )
-        )
+    add = ph.legs.add
+    for swing, phase, event_in in zip(
+        out.swing.tolist(), out.phase.tolist(), out.event_in.tolist(), strict=True
+    ):
+        add(swing=swing, phase=phase, touchdown_in=event_in)
     return ph
 
 
@@ -55,9 +51,12 @@ class Outputs:
 
     def __init__(self, node: Node, engine: GaitEngine, on_sent: Callable[[int, float], None]):
         self.engine = engine
-        self.pub_joints = node.publisher(keys.CMD_JOINTS)
-        self.pub_phase = node.publisher(keys.GAIT_PHASE)
-        self.pub_odom = node.publisher(keys.STATE_ODOM)
+        self.pub_joints = node.publisher(keys.CMD_JOINTS)  # to the robot: checked here too
+        # gait/phase and state/odometry, built here every tick, are checked by their
+        # receivers only: the sender's check (~40 us of CPU a tick for the phase's six legs)
+        # would guard nothing a receiver does not (tests/test_gait_outputs.py decodes them)
+        self.pub_phase = node.publisher(keys.GAIT_PHASE, validate=False)
+        self.pub_odom = node.publisher(keys.STATE_ODOM, validate=False)
         self.odom = Odometry()
         self._on_sent = on_sent
         self._last_cmd: JointCommand | None = None
@@ -129,7 +128,7 @@ class TickLog:
             log.info("t=%.2f: %s (%s)", t, out.mode, out.gait.name)
             self._last_mode = out.mode
         reason, when = self._clamp_logged
-        kind = clamp_kind(out.clamp_reason)
+        kind = clamp_kind(out.clamp_reason) if out.clamp_reason else ""
         if out.clamp_reason and (kind != reason or t - when > CLAMP_LOG_PERIOD):
             lim = self.engine.limit
             log.warning(
