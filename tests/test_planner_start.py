@@ -59,3 +59,43 @@ def test_a_path_waits_while_the_gait_stands_up_and_without_its_phase(caplog):
         "waiting for the gait to stand up before following the path",
         "the gait is ready: following the path",
     ]
+
+
+def _pose(t: float, x: float = 0.0):
+    from ragno.msgs import BodyPose
+
+    p = BodyPose(x=x)
+    p.header.stamp.FromNanoseconds(int(round(t * 1e9)))
+    return p
+
+
+def _pilot(still: float):
+    from ragno.services.planner.pilot import Pilot
+    from ragno.services.planner.settings import PlannerSettings
+
+    from ragno.msgs import Path, Waypoint
+
+    pilot = Pilot(PlannerSettings(start_still_s=still), logging.getLogger("planner-test"))
+    return pilot, Path(waypoints=[Waypoint(x=1.0, y=0.0)])
+
+
+def test_a_path_from_the_first_tick_waits_standing_for_the_gyro_bias(caplog):
+    pilot, path = _pilot(1.0)
+    pilot.on_path(path)
+    with caplog.at_level(logging.INFO, "planner-test"):
+        for k in range(15):
+            t = 0.1 * k
+            pilot.on_pose(_pose(t))
+            cmd = pilot.tick(_pose(t), t, avoid=False)
+            assert (cmd.vx > 0) == (t >= 1.0 - 1e-9), (t, cmd)
+    assert "standing 1.0 s for the gyro's bias" in caplog.text
+    # a path that comes after the robot stood that long is followed at once
+    pilot, path = _pilot(1.0)
+    pilot.on_pose(_pose(0.0))
+    pilot.on_path(path)
+    assert pilot.tick(_pose(1.5), 1.5, avoid=False).vx > 0
+    # 0: at once
+    pilot, path = _pilot(0.0)
+    pilot.on_path(path)
+    pilot.on_pose(_pose(0.0))
+    assert pilot.tick(_pose(0.0), 0.0, avoid=False).vx > 0

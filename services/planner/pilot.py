@@ -77,6 +77,13 @@ class Pilot:
         self.fused = FusedPose() if cfg.pose_source == "fused" else None
         self.pose = (0.0, 0.0, 0.0)  # the pose of the last tick, as navigated
         self.fused_timeouts = 0  # lockstep ticks that went on without a frame's fused pose
+        # A robot that walks the moment it comes up turns its first corners on a gyro bias
+        # the gait has not learnt yet (it learns it walking, over ~10 s: 1-1.5 deg of
+        # heading by then, ~0.1 m at the goal of a 4 m walk); standing, it learns it in a
+        # second (the gyro's mean). So a path waits until start_still_s after the first pose.
+        self.start_still_s = cfg.start_still_s
+        self._first_pose_t: float | None = None
+        self._still_logged = False
 
     # -- inputs (Zenoh threads) -------------------------------------------------------
     def on_path(self, msg: Path) -> None:
@@ -90,6 +97,8 @@ class Pilot:
     def on_pose(self, msg) -> None:
         t = stamp_s(msg)
         with self.lock:
+            if self._first_pose_t is None:
+                self._first_pose_t = t
             if self.fused is not None:
                 self.fused.on_odometry(t, msg.x, msg.y, msg.yaw)
             self.history.add(t, *self._corrected(msg))
@@ -134,10 +143,21 @@ class Pilot:
                 self.fused.update(cutoff)
             self.pose = x, y, yaw = self._corrected(pose)
             near = self._integrate(cutoff, avoid)
+            if self._still_to_stand(t):
+                return VelocityCommand()
             vx, vy, wz = self.hold(self.nav.command(x, y, yaw, t, near))
             self._changed, self.nav.plan_changed = self.nav.plan_changed, False
             self._done = not self.nav.active
         return VelocityCommand(vx=vx, vy=vy, wz=wz)
+
+    def _still_to_stand(self, t: float) -> bool:
+        """Whether the robot still stands for its gyro's bias (see __init__)."""
+        first = t if self._first_pose_t is None else self._first_pose_t
+        wait = first + self.start_still_s - t
+        if wait > EPS and not self._still_logged:
+            self._still_logged = True
+            self.log.info("standing %.1f s for the gyro's bias before following the path", wait)
+        return wait > EPS
 
     def _integrate(self, cutoff: float, avoid: bool) -> list[tuple[float, float]]:
         due = sorted((f for f in self._frames if f[0] <= cutoff), key=lambda f: f[0])

@@ -45,6 +45,13 @@ class PlannerSettings(Settings):
         help="obstacles seen no taller than this are walked over (conservative: the gait "
         "climbs more)",
     )
+    start_still_s: float = param(
+        1.0,
+        min=0.0,
+        max=30.0,
+        help="robot s the robot stands when it comes up before it follows a path: the gait "
+        "learns the gyro's bias standing (0: walk at once)",
+    )
     replan_s: float = param(
         2.0, min=0.1, max=60.0, help="robot s between searches for a shorter route"
     )
