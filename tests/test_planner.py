@@ -111,7 +111,8 @@ def test_a_held_command_still_follows_a_curved_path_to_its_goal():
 
 
 def test_planner_service_follows_a_path(start_service, zsession, robot_name):
-    svc = start_service("planner", "--rate-hz", "20")
+    # these poses carry no stamps (robot time stands still): no standing for the gyro first
+    svc = start_service("planner", "--rate-hz", "20", "--start-still-s", "0")
     assert wait_until(lambda: "planner" in alive(zsession, robot_name, 0.5), 10), svc.output()
     cmds = []
     sub = zsession.declare_subscriber(
