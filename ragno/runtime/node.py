@@ -439,8 +439,15 @@ class Node:
         callback: Callable[[Any], None],
         service: str | None = None,
         raw_key: bool = False,
+        direct: bool = False,
     ):
-        """Deliver validated messages of `spec` to `callback(msg)` (or `(msg, key)`)."""
+        """Deliver validated messages of `spec` to `callback(msg)` (or `(msg, key)`).
+
+        `direct`: the callback runs on Zenoh's receiving thread itself rather than on a
+        Python thread of its own that each message wakes (zenoh-python's `indirect`
+        callbacks): one thread switch less a message, for a lockstep tick's few messages
+        on the critical path. Only for a callback that is quick and never waits on
+        Zenoh (it holds the link's receiving while it runs)."""
         if spec.per_service and service is None:
             key = spec.wildcard(self.robot)
         else:
@@ -464,7 +471,8 @@ class Node:
             except Exception:  # noqa: BLE001 - a bad callback must not kill the session
                 self.log.exception("%s: callback for %s failed", self.service, k)
 
-        sub = self.session.declare_subscriber(key, on_sample)
+        handler = zenoh.handlers.Callback(on_sample, indirect=False) if direct else on_sample
+        sub = self.session.declare_subscriber(key, handler)
         self._entities.append(sub)
         return sub
 
