@@ -401,6 +401,20 @@ def next_actions(pose, feet_c, edge: Edge) -> list | None:
         got = _step(leg, pose, feet_c, edge, crossing=False)
         if got:
             return got
+    return _turn_cross(pose, feet_c, edge, d_feet)
+
+
+def _turn_cross(pose, feet_c, edge: Edge, d_feet) -> list | None:
+    """The last resort of a step up: a rear leg below crosses with the body turned, the
+    feet re-placed for the turn (`climbturn`); None if none does."""
+    from ragno.gait import climbturn  # it builds on this module's checks
+
+    for leg in REAR_LEGS if edge.height > 0 else ():
+        if d_feet[leg] < 0:
+            yaws = (1.0 if _NEUTRAL[leg, 1] < 0 else -1.0) * YAW_CROSS
+            got = climbturn.turn_cross(leg, pose, feet_c, edge, yaws)
+            if got:
+                return got
     return None
 
 
@@ -428,6 +442,15 @@ def settle(pose, feet_c, edge: Edge) -> list:
     over the far ground (what the feet hold of it)."""
     pose, feet = np.asarray(pose, float).copy(), np.asarray(feet_c, float).copy()
     out: list = []
+    if abs(pose[3]) > 1e-6:  # a turned body straightened first, the feet re-placed for it
+        from ragno.gait import climbturn
+
+        for u in (1.0, 0.75, 0.5, 0.25):
+            got = climbturn.turn_to(pose, feet, edge, [*pose[:3], (1.0 - u) * pose[3]])
+            if got is not None:
+                out += got[0]
+                pose, feet = got[1], got[2]
+                break
     _replace_all(pose, feet, edge, out)
     goal = np.array([pose[0], edge.height + ROBOT.body_height, 0.0, 0.0])
     for u in (1.0, 0.75, 0.5):

@@ -1,0 +1,168 @@
+"""A rear leg crossing with the body turned: the feet re-placed for it, the body turned in steps.
+
+A rear hip's yaw range stops its foot short of reaching ahead of the hip, so on a high
+step a rear leg cannot cross with the body straight (`stepplan`'s limit: 0.06 m). Turned
+away from that leg's side, the body points the leg's reachable sector along its path. A
+turn of 10-30 degrees about the body's centre moves the front feet 50-100 mm relative to
+their hips, more than their reach leaves: the turn is made in TURN_STEP increments, each
+foot first re-placed (one at a time, the other five holding the body) on its own ground
+at its neutral point under the next increment's pose, then the body turned to it. The
+goal is a pose from which the leg's crossing swing is reachable, the body clear of the
+edge and the other five feet, at their neutral points under it, holding the body by the
+margin. The same turn brings the body back straight once it is over (`turn_to`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ragno.gait import stepplan as sp
+
+TURN_STEP = math.radians(5.0)  # rad the body turns between re-placements
+MOVE_STEP = 0.02  # m it moves between them
+GOAL_DX = (0.0, -0.02, 0.02, -0.04, -0.06, -0.08, -0.10)  # m: body x tried for the turned goal
+MAX_GOALS = 6  # turned goals tried, the best first
+CROSS_PAST = (0.03, 0.02, 0.01, 0.001)  # m past the edge's strip a crossing rear foot lands
+
+
+def home(leg: int, pose, edge: sp.Edge, foot) -> np.ndarray:
+    """Leg's neutral point under `pose`, on the ground its foot stands on now (kept off the
+    edge's strips on that side)."""
+    p = sp.to_c(sp._NEUTRAL[leg][None], pose)[0]
+    d_now, d = float(edge.dist(foot[:2])), float(edge.dist(p[:2]))
+    n = np.asarray(edge.n)
+    top = (d_now >= 0) == (edge.height > 0)
+    keep = sp.EDGE_KEEP if top else sp.EDGE_KEEP_LOW
+    if d_now >= 0 and d < keep:
+        p[:2] += (keep + 1e-3 - d) * n
+    elif d_now < 0 and d > -keep:
+        p[:2] -= (keep + 1e-3 + d) * n
+    p[2] = float(edge.ground(p[:2])) + sp._R
+    return p
+
+
+def _homes(pose, feet, edge: sp.Edge, legs) -> np.ndarray:
+    out = feet.copy()
+    for j in legs:
+        out[j] = home(j, pose, edge, feet[j])
+    return out
+
+
+def turn_to(pose, feet, edge: sp.Edge, goal, legs=range(6)):
+    """Actions that turn (and move) the body from `pose` to `goal`, the feet `legs`
+    re-placed under each increment first: (actions, pose, feet), or None if a move fails."""
+    pose, feet = np.asarray(pose, float).copy(), np.asarray(feet, float).copy()
+    goal = np.asarray(goal, float)
+    k = max(
+        1,
+        math.ceil(abs(goal[3] - pose[3]) / TURN_STEP),
+        math.ceil(abs(goal[0] - pose[0]) / MOVE_STEP),
+    )
+    start = pose.copy()
+    out: list = []
+    six = np.ones(6, bool)
+    for s in range(1, k + 1):
+        nxt = start + (s / k) * (goal - start)
+        for j in sorted(legs, key=lambda j: -_off(j, nxt, feet, edge)):
+            tgt = home(j, nxt, edge, feet[j])
+            if np.linalg.norm(tgt[:2] - feet[j, :2]) < sp.STEP_MIN / 2:
+                continue
+            five = six.copy()
+            five[j] = False
+            path = sp.swing_path(feet[j], tgt, edge)
+            if (
+                sp.swing_reachable(path, pose[None], j)[0]
+                and sp.check_poses(pose[None], feet, five, edge).ok[0]
+            ):
+                out.append(sp.Swing(j, path))
+                feet[j] = tgt
+        if not sp.path_ok(pose, feet, six, edge, pose, nxt):
+            return None
+        out.append(sp.BodyMove(nxt))
+        pose = nxt
+    return out, pose, feet
+
+
+def _off(j: int, pose, feet, edge: sp.Edge) -> float:
+    return float(np.linalg.norm(home(j, pose, edge, feet[j])[:2] - feet[j, :2]))
+
+
+def homes_many(leg: int, poses, edge: sp.Edge, foot) -> np.ndarray:
+    """`home` of one leg under many poses (n, 4): (n, 3)."""
+    p = sp.to_c_many(sp._NEUTRAL[leg][None], poses)[:, 0, :]
+    d_now, d = float(edge.dist(foot[:2])), edge.dist(p[:, :2])
+    n = np.asarray(edge.n)
+    top = (d_now >= 0) == (edge.height > 0)
+    keep = sp.EDGE_KEEP if top else sp.EDGE_KEEP_LOW
+    if d_now >= 0:
+        p[:, :2] += np.maximum(keep + 1e-3 - d, 0.0)[:, None] * n
+    else:
+        p[:, :2] -= np.maximum(keep + 1e-3 + d, 0.0)[:, None] * n
+    p[:, 2] = edge.ground(p[:, :2]) + sp._R
+    return p
+
+
+def _goals(leg: int, pose, feet, edge: sp.Edge, yaws) -> list[np.ndarray]:
+    """Turned poses from which `leg` crosses, every foot (the crossing one too, on its own
+    ground) at home under them, the other five holding the body; the best first."""
+    five = np.ones(6, bool)
+    five[leg] = False
+    g = np.concatenate([sp._grid(pose[0] + dx, None, yaws) for dx in GOAL_DX])
+    g = g[sp.clearance(g, edge) >= sp.CLEARANCE]
+    f = np.stack([homes_many(j, g, edge, feet[j]) for j in range(6)], axis=1)
+    ok = sp.check_poses(g, f, five, edge).ok
+    g, f = g[ok], f[ok]
+    ok = sp.check_poses(g, f, np.ones(6, bool), edge).ok
+    g, f = g[ok], f[ok]
+    # straighter and nearer first
+    order = np.argsort(np.abs(g[:, 3]) + 2.0 * np.abs(g[:, 0] - pose[0]), kind="stable")
+    found = []
+    for k in order:
+        if _crossing(leg, g[k], f[k], edge) is not None:
+            found.append(g[k])
+            if len(found) >= MAX_GOALS:
+                break
+    return found
+
+
+def _crossing(leg: int, pose, feet, edge: sp.Edge):
+    """`leg`'s crossing swing reachable at `pose` (the furthest foothold first), or None."""
+    for tgt in cross_targets(leg, edge, feet[leg]):
+        path = sp.swing_path(feet[leg], tgt, edge)
+        if sp.swing_reachable(path, pose[None], leg)[0]:
+            return path
+    return None
+
+
+def cross_targets(leg: int, edge: sp.Edge, foot) -> list[np.ndarray]:
+    """Footholds past the edge for a rear foot crossing from `foot`: CROSS_PAST beyond the
+    edge's strip (the furthest first), straight across or further out (OUTWARD_REAR)."""
+    n = np.asarray(edge.n)
+    side = 1.0 if sp._NEUTRAL[leg, 1] > 0 else -1.0
+    out = []
+    for past in CROSS_PAST:
+        for w in sp.OUTWARD_REAR:
+            p = np.asarray(foot, float).copy()
+            p[:2] += (sp.EDGE_KEEP + past - float(edge.dist(foot[:2]))) * n
+            p[1] += side * w
+            p[2] = float(edge.ground(p[:2])) + sp._R
+            out.append(p)
+    return out
+
+
+def turn_cross(leg: int, pose, feet, edge: sp.Edge, yaws) -> list | None:
+    """The actions that turn the body to a pose from which rear `leg` crosses, and its
+    crossing swing; None if no turn does it."""
+    five = np.ones(6, bool)
+    five[leg] = False
+    for goal in _goals(leg, pose, feet, edge, yaws):
+        got = turn_to(pose, feet, edge, goal)
+        if got is None:
+            continue
+        acts, p, f = got
+        path = _crossing(leg, p, f, edge)
+        if path is not None and sp.check_poses(p[None], f, five, edge).ok[0]:
+            return [*acts, sp.Swing(leg, path)]
+    return None
