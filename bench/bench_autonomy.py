@@ -45,10 +45,11 @@ import numpy as np  # noqa: E402
 
 from ragno.nav.grid import OccupancyGrid  # noqa: E402
 from ragno.nav.route import length, plan_route  # noqa: E402
-from ragno.nav.search import SearchParams  # noqa: E402
-from ragno.robot.plane import robot_half_width  # noqa: E402
+from ragno.nav.search import SearchParams, inflation  # noqa: E402
+from ragno.robot.plane import robot_half_width, robot_reach_radius  # noqa: E402
 
 CLEARANCE_M = 0.08  # the planner's default clearance_m
+CORNER_CLEARANCE_M = 0.03  # and its corner_clearance_m
 CLIMBABLE_M = 0.02  # height of the low boxes (the planner walks over <= 0.03 m)
 GOAL_RANGE_M = (3.0, 4.0)
 BOXES = (3, 6)  # boxes per field
@@ -106,7 +107,8 @@ def true_route(boxes: list[dict], goal: tuple[float, float]):
         grid.logodds[inside] = grid.p.l_max
         grid.tallest[inside] = np.maximum(grid.tallest[inside], b["height"])
     half = robot_half_width()
-    p = SearchParams(inflation=half + CLEARANCE_M, footprint=half, escape=0.0)
+    grow = inflation(half, CLEARANCE_M, robot_reach_radius(), CORNER_CLEARANCE_M)
+    p = SearchParams(inflation=grow, footprint=half, escape=0.0)
     route = plan_route(grid, 0.03, (0.0, 0.0), [(goal[0], goal[1], 0.0)], p)
     return None if route.blocked else route
 

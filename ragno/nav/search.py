@@ -26,6 +26,14 @@ _STEPS = ((0, 1, 1.0), (1, 0, 1.0), (0, -1, 1.0), (-1, 0, 1.0)) + tuple(
 )
 
 
+def inflation(half_width: float, clearance: float, reach: float, corner_clearance: float) -> float:
+    """How far from an obstacle a route keeps the body origin: the footprint's half-width
+    plus `clearance` (passing with the body along the route), and no less than its
+    corners' reach plus `corner_clearance` (turning round a box's corner, the body is
+    turned to it: the disc of the half-width alone let a corner onto a box)."""
+    return max(half_width + clearance, reach + corner_clearance)
+
+
 @dataclass(frozen=True)
 class SearchParams:
     inflation: float  # m: half-width + clearance; nearer cells are closed

@@ -112,3 +112,9 @@ def robot_footprint() -> tuple[Point, ...]:
 def robot_half_width() -> float:
     fp = robot_footprint()
     return max(abs(v) for _, v in fp)
+
+
+def robot_reach_radius() -> float:
+    """The footprint's farthest point from the body origin (a corner): the disc a robot
+    turned any way stays inside."""
+    return max(math.hypot(x, y) for x, y in robot_footprint())

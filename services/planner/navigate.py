@@ -22,7 +22,7 @@ from ragno.services.planner.follow import FollowParams, PathFollower
 from ragno.msgs.stamps import TimeBase
 from ragno.nav.grid import GridParams, OccupancyGrid
 from ragno.nav.route import Inflated, Route, plan_route, route_open
-from ragno.nav.search import SearchParams
+from ragno.nav.search import SearchParams, inflation
 from ragno.robot.plane import robot_footprint, transform
 
 Pose2 = tuple[float, float, float]
@@ -32,6 +32,8 @@ Pose2 = tuple[float, float, float]
 class NavParams:
     half_width: float = 0.158  # m, the standing footprint's (ragno.robot.plane)
     clearance: float = 0.08  # m kept beyond it
+    reach: float = 0.228  # m, the footprint's corners from the body origin
+    corner_clearance: float = 0.03  # m the corners keep, the robot turned any way
     climb_max: float = 0.03  # m: lower obstacles are walked over
     replan_s: float = 2.0  # s of robot time between searches for a better route
     waypoint_tolerance: float = 0.2  # m: an intermediate waypoint this near is reached
@@ -40,7 +42,8 @@ class NavParams:
     grid: GridParams = field(default_factory=GridParams)
 
     def search(self) -> SearchParams:
-        return SearchParams(inflation=self.half_width + self.clearance, footprint=self.half_width)
+        grow = inflation(self.half_width, self.clearance, self.reach, self.corner_clearance)
+        return SearchParams(inflation=grow, footprint=self.half_width)
 
 
 class Navigator:

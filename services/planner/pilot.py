@@ -22,7 +22,7 @@ from ragno.msgs import OccupancyGrid, Path, VelocityCommand, Waypoint
 from ragno.msgs.stamps import stamp_s
 from ragno.nav.route import length
 from ragno.robot.geometry import ROBOT
-from ragno.robot.plane import robot_half_width
+from ragno.robot.plane import robot_half_width, robot_reach_radius
 
 if TYPE_CHECKING:
     import logging
@@ -49,6 +49,8 @@ def nav_params(cfg: PlannerSettings) -> NavParams:
     return NavParams(
         half_width=robot_half_width(),
         clearance=cfg.clearance_m,
+        reach=robot_reach_radius(),
+        corner_clearance=cfg.corner_clearance_m,
         climb_max=cfg.climb_max_m,
         replan_s=cfg.replan_s,
         camera_x=ROBOT.camera.position[0],
@@ -79,8 +81,11 @@ class Pilot:
         self.fused_timeouts = 0  # lockstep ticks that went on without a frame's fused pose
         # A robot that walks the moment it comes up turns its first corners on a gyro bias
         # the gait has not learnt yet (it learns it walking, over ~10 s: 1-1.5 deg of
-        # heading by then, ~0.1 m at the goal of a 4 m walk); standing, it learns it in a
-        # second (the gyro's mean). So a path waits until start_still_s after the first pose.
+        # heading by then, ~0.1 m at the goal of a 4 m walk); standing, it learns it from
+        # the gyro's mean. Put down, the body still settles by ~1 mrad of turn over its
+        # first ~1.5 s, which the feet do not see and the mean takes for bias (divided by
+        # the time stood: 1 s left the heading drifting ~1 mrad/s, 3 s a third of that). So
+        # a path waits until start_still_s after the first pose.
         self.start_still_s = cfg.start_still_s
         self._first_pose_t: float | None = None
         self._still_logged = False

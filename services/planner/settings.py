@@ -38,6 +38,12 @@ class PlannerSettings(Settings):
     clearance_m: float = param(
         0.08, min=0.0, max=1.0, help="kept between the robot's footprint and an obstacle"
     )
+    corner_clearance_m: float = param(
+        0.03,
+        min=0.0,
+        max=1.0,
+        help="kept by the footprint's corners, the robot turned any way (turning round a box)",
+    )
     climb_max_m: float = param(
         0.03,
         min=0.0,
@@ -46,7 +52,7 @@ class PlannerSettings(Settings):
         "climbs more)",
     )
     start_still_s: float = param(
-        1.0,
+        3.0,
         min=0.0,
         max=30.0,
         help="robot s the robot stands when it comes up before it follows a path: the gait "
