@@ -255,8 +255,6 @@ def _open_session(port: int, peer: bool = False):
 
 def _subscribe(session, robot: str, rec: Recorder) -> list:
     """The Recorder's subscriptions: truth, gait phase, joint state, sim clock, odometry."""
-    import zenoh
-
     from ragno.msgs import keys
     from ragno.runtime import codec
 
@@ -276,10 +274,7 @@ def _subscribe(session, robot: str, rec: Recorder) -> list:
             except codec.MessageError:
                 pass
 
-        # on Zenoh's receiving thread (the Recorder only appends): no Python thread woken
-        # for each of a tick's five messages, on the cores the stack's ticks need
-        handler = zenoh.handlers.Callback(cb, indirect=False)
-        subs.append(session.declare_subscriber(spec.expr(robot), handler))
+        subs.append(session.declare_subscriber(spec.expr(robot), cb))
     return subs
 
 

@@ -439,15 +439,8 @@ class Node:
         callback: Callable[[Any], None],
         service: str | None = None,
         raw_key: bool = False,
-        direct: bool = False,
     ):
-        """Deliver validated messages of `spec` to `callback(msg)` (or `(msg, key)`).
-
-        `direct`: the callback runs on Zenoh's receiving thread itself rather than on a
-        Python thread of its own that each message wakes (zenoh-python's `indirect`
-        callbacks): one thread switch less a message, for a lockstep tick's few messages
-        on the critical path. Only for a callback that is quick and never waits on
-        Zenoh (it holds the link's receiving while it runs)."""
+        """Deliver validated messages of `spec` to `callback(msg)` (or `(msg, key)`)."""
         if spec.per_service and service is None:
             key = spec.wildcard(self.robot)
         else:
@@ -471,8 +464,7 @@ class Node:
             except Exception:  # noqa: BLE001 - a bad callback must not kill the session
                 self.log.exception("%s: callback for %s failed", self.service, k)
 
-        handler = zenoh.handlers.Callback(on_sample, indirect=False) if direct else on_sample
-        sub = self.session.declare_subscriber(key, handler)
+        sub = self.session.declare_subscriber(key, on_sample)
         self._entities.append(sub)
         return sub
 

@@ -40,13 +40,10 @@ class GaitService:
         )
         self.tick_log = TickLog(engine)
         self.ticks, self.tick_ms = 0, 0.0
-        # lockstep: a tick's state and clock are taken on Zenoh's receiving thread (the
-        # callbacks only keep the message), no Python thread woken per message
-        direct = cfg.lockstep
-        node.subscribe(keys.STATE_JOINTS, self.robot.on_joints, direct=direct)
-        node.subscribe(keys.STATE_CONTACTS, self.robot.on_contacts, direct=direct)
-        node.subscribe(keys.STATE_IMU, self.robot.on_imu, direct=direct)
-        node.subscribe(keys.SIM_CLOCK, self.clock.on_clock, direct=direct)
+        node.subscribe(keys.STATE_JOINTS, self.robot.on_joints)
+        node.subscribe(keys.STATE_CONTACTS, self.robot.on_contacts)
+        node.subscribe(keys.STATE_IMU, self.robot.on_imu)
+        node.subscribe(keys.SIM_CLOCK, self.clock.on_clock)
         node.subscribe(keys.REFLEX_EVENTS, self.commands.on_reflex)
         node.on_params(self.commands.on_params)
         stats = {

@@ -201,9 +201,7 @@ class SimService:
         cfg = self.cfg.to_dict()
         cfg["scenario"] = os.path.abspath(cfg["scenario"]) if cfg["scenario"] else ""
         self._send(ch.CONFIG + json.dumps(cfg).encode())
-        # lockstep: the gait's answer forwarded from Zenoh's receiving thread (one socket
-        # write), no Python thread woken for it
-        self.node.subscribe(keys.CMD_JOINTS, self._on_command, direct=self.cfg.lockstep)
+        self.node.subscribe(keys.CMD_JOINTS, self._on_command)
         if self.cfg.lockstep and self.cfg.lockstep_parties:
             self.node.subscribe(keys.LOCKSTEP_ACK, self._on_ack)
         try:
