@@ -233,3 +233,59 @@ def test_the_stack_climbs_a_005_step_in_lockstep(tmp_path):
         # every foot past the edge: on the top (a robot below it cannot get past it)
         climbed.append(m["final_pose"]["x"] >= edge + 0.20)
     assert sum(climbed) >= 2, dict(zip(EDGES_M, climbed, strict=True))
+
+
+# ---------------------------------------------------------------- turning for a rear leg
+
+
+def test_a_turned_body_is_straightened_with_its_feet_re_placed():
+    """`climbturn.turn_to` on flat ground (the edge far ahead): a body turned 20 degrees with
+    its feet under it turns straight in increments, every swing reachable and every body
+    move kept by the feet on the ground; at the end the feet are at their neutral points."""
+    from ragno.gait import climbturn
+    from ragno.gait import stepplan as sp
+    from ragno.robot.geometry import ROBOT
+
+    edge = sp.Edge(1.0, 0.08)
+    pose = np.array([0.0, ROBOT.body_height, 0.0, math.radians(20.0)])
+    feet = sp.to_c(neutral_stance(), pose)
+    feet[:, 2] = ROBOT.foot_radius
+    goal = np.array([0.0, ROBOT.body_height, 0.0, 0.0])
+    acts, end, end_feet = climbturn.turn_to(pose, feet, edge, goal)
+    turns = 0
+    for a in acts:
+        if isinstance(a, sp.BodyMove):
+            assert sp.path_ok(pose, feet, np.ones(6, bool), edge, pose, a.pose)
+            assert abs(a.pose[3] - pose[3]) <= climbturn.TURN_STEP + 1e-9
+            pose, turns = a.pose, turns + 1
+        else:
+            five = np.ones(6, bool)
+            five[a.leg] = False
+            assert sp.swing_reachable(a.path, pose[None], a.leg)[0]
+            assert sp.check_poses(pose[None], feet, five, edge).ok[0]
+            feet[a.leg] = a.path[-1]
+    assert turns == 4 and end[3] == 0.0
+    home = sp.to_c(neutral_stance(), end)
+    assert np.abs(end_feet[:, :2] - home[:, :2]).max() < 0.005
+
+
+def test_the_straight_limit_is_the_geometrys():
+    """A rear leg crosses 0.06 m with the body straight, not 0.07 m (the test above); the
+    climb plan turns the body for it from 0.07 m on, and only then."""
+    from ragno.gait import climbturn
+
+    assert climbturn.crosses_straight(0.06)
+    assert not climbturn.crosses_straight(0.07)
+
+
+@pytest.mark.slow  # a minute or more of planning on a loaded machine
+def test_a_rear_leg_crosses_a_008_step_with_the_body_turned():
+    """On a perfect robot, 0.08 m: the front and middle legs cross straight, a rear leg,
+    which cannot straight, crosses with the body turned, the feet re-placed for the turn,
+    the body clear and the margin kept throughout (the other rear leg does not yet get
+    over: docs/gait.md)."""
+    seq, clr, margin, true = _perfect_climb(0.08)
+    on_top = true.dist(seq.feet[:, :2]) > 0
+    assert on_top[[0, 1, 3, 4]].all()
+    assert on_top[[2, 5]].any()
+    assert clr > 0.004 and margin > 0.01

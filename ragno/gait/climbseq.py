@@ -220,7 +220,7 @@ class ClimbSequence:
         return bool(sl[self.swing] >= 0.0)
 
     def _landed(self, meas_b) -> None:
-        i = self.swing
+        i, r = self.swing, ROBOT.foot_radius
         aim = self.path[-1].copy()
         p = self._foot()
         if meas_b is not None:
@@ -229,7 +229,9 @@ class ClimbSequence:
         self.feet[i] = p
         self.swing, self.path = None, None
         off = p[2] - aim[2]
-        if self.planned and abs(off) > REPLAN:
+        # the first foot on the top tells its height, however near the guess it landed
+        first_top = not self.found and self.edge.dist(p[:2]) >= 0 and p[2] - r > REPLAN
+        if self.planned and (abs(off) > REPLAN or (first_top and abs(off) > 1e-3)):
             self._learn(i, p)
             self.queue.clear()  # planned for the edge as it was believed
 

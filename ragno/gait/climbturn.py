@@ -29,7 +29,8 @@ CROSS_PAST = (0.03, 0.02, 0.01, 0.001)  # m past the edge's strip a crossing rea
 
 def home(leg: int, pose, edge: sp.Edge, foot) -> np.ndarray:
     """Leg's neutral point under `pose`, on the ground its foot stands on now (kept off the
-    edge's strips on that side)."""
+    edge's strips on that side; a rear foot near a step up, below it, no further from it
+    than now: it crosses later)."""
     p = sp.to_c(sp._NEUTRAL[leg][None], pose)[0]
     d_now, d = float(edge.dist(foot[:2])), float(edge.dist(p[:2]))
     n = np.asarray(edge.n)
@@ -39,6 +40,8 @@ def home(leg: int, pose, edge: sp.Edge, foot) -> np.ndarray:
         p[:2] += (keep + 1e-3 - d) * n
     elif d_now < 0 and d > -keep:
         p[:2] -= (keep + 1e-3 + d) * n
+    elif -sp.CROSS_ZONE < d_now < 0 and leg in sp.REAR_LEGS and d < d_now:
+        p[:2] += (d_now - d) * n
     p[2] = float(edge.ground(p[:2])) + sp._R
     return p
 
@@ -100,6 +103,8 @@ def homes_many(leg: int, poses, edge: sp.Edge, foot) -> np.ndarray:
         p[:, :2] += np.maximum(keep + 1e-3 - d, 0.0)[:, None] * n
     else:
         p[:, :2] -= np.maximum(keep + 1e-3 + d, 0.0)[:, None] * n
+        if leg in sp.REAR_LEGS and d_now > -sp.CROSS_ZONE:
+            p[:, :2] += np.maximum(d_now - edge.dist(p[:, :2]), 0.0)[:, None] * n
     p[:, 2] = edge.ground(p[:, :2]) + sp._R
     return p
 
@@ -166,3 +171,25 @@ def turn_cross(leg: int, pose, feet, edge: sp.Edge, yaws) -> list | None:
         if path is not None and sp.check_poses(p[None], f, five, edge).ok[0]:
             return [*acts, sp.Swing(leg, path)]
     return None
+
+
+_STRAIGHT: dict[int, bool] = {}
+
+
+def crosses_straight(height: float) -> bool:
+    """A rear leg can cross a step up this high with the body straight (at some body x,
+    height and pitch, from 50-80 mm behind the edge; the other feet not asked): the
+    geometry's limit, 0.06 m on this robot (`tests/test_climb.py`)."""
+    key = round(1000 * height)
+    if key not in _STRAIGHT:
+        e = sp.Edge(0.17, height)
+        g = np.concatenate([sp._grid(x, None) for x in np.arange(0.22, 0.32, 0.01)])
+        g = g[sp.clearance(g, e) >= sp.CLEARANCE]
+        ok = False
+        for back in (0.05, 0.06, 0.08):
+            for y in (-0.111, -0.136):
+                start = np.array([e.x - back, y, sp._R])
+                tgt = np.array([e.x + sp.EDGE_KEEP, y, height + sp._R])
+                ok = ok or bool(sp.swing_reachable(sp.swing_path(start, tgt, e), g, 5).any())
+        _STRAIGHT[key] = ok
+    return _STRAIGHT[key]

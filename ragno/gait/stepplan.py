@@ -22,7 +22,7 @@ the edge and the body level at its standing height over the far ground.
 The body turns (yaw) only for a rear leg that cannot cross otherwise: the rear hips' yaw
 range stops a rear foot short of reaching ahead of its hip, and the body turned away from
 that leg's side points it more along the body's path (a right rear leg crosses 0.08 m with
-the body turned ~20 degrees left, not straight; `tests/test_climb.py`).
+the body turned ~15 degrees left, not straight; `ragno.gait.climbturn`).
 """
 
 from __future__ import annotations
@@ -350,7 +350,16 @@ def _step(leg: int, pose, feet_c, edge: Edge, crossing: bool) -> list | None:
         return got
     # a rear leg that cannot cross straight: the body turned away from its side
     yaws = (1.0 if _NEUTRAL[leg, 1] < 0 else -1.0) * YAW_CROSS
-    return _step_at(leg, pose, feet_c, edge, crossing, False, yaws, OUTWARD_REAR)
+    got = _step_at(leg, pose, feet_c, edge, crossing, False, yaws, OUTWARD_REAR)
+    if got or edge.height <= 0:
+        return got
+    from ragno.gait import climbturn  # it builds on this module's checks
+
+    # too high for a rear leg ever to cross straight: the turn now, before the body passes
+    # the poses it turns from (lower steps keep it as the last resort)
+    if not climbturn.crosses_straight(edge.height):
+        return climbturn.turn_cross(leg, pose, feet_c, edge, yaws)
+    return None
 
 
 def _step_at(leg, pose, feet_c, edge: Edge, crossing: bool, holds_now, yaws, outward):
@@ -405,11 +414,14 @@ def next_actions(pose, feet_c, edge: Edge) -> list | None:
 
 
 def _turn_cross(pose, feet_c, edge: Edge, d_feet) -> list | None:
-    """The last resort of a step up: a rear leg below crosses with the body turned, the
-    feet re-placed for the turn (`climbturn`); None if none does."""
+    """The last resort of a step up too high for a rear leg to cross straight: a rear leg
+    below crosses with the body turned, the feet re-placed for the turn (`climbturn`);
+    None if none does (lower steps: the search is long, and a straight crossing exists)."""
     from ragno.gait import climbturn  # it builds on this module's checks
 
-    for leg in REAR_LEGS if edge.height > 0 else ():
+    if edge.height <= 0 or climbturn.crosses_straight(edge.height):
+        return None
+    for leg in REAR_LEGS:
         if d_feet[leg] < 0:
             yaws = (1.0 if _NEUTRAL[leg, 1] < 0 else -1.0) * YAW_CROSS
             got = climbturn.turn_cross(leg, pose, feet_c, edge, yaws)
