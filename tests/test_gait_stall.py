@@ -51,8 +51,8 @@ def test_command_stamps_map_onto_the_plans_time_across_stalls():
     assert a.eng.plan_time(t_before) == pytest.approx(t_before)
     assert a.eng.plan_time(t_after) == pytest.approx(t_after - lost)
     a.run(a.k * DT + 0.5)
-    a.k += 5
+    a.k += 12
     a.step()
     t_late = (a.k - 1) * DT
     assert a.eng.plan_time(t_after) == pytest.approx(t_after - lost)
-    assert a.eng.plan_time(t_late) == pytest.approx(t_late - lost - 5 * DT)
+    assert a.eng.plan_time(t_late) == pytest.approx(t_late - lost - 12 * DT)

@@ -67,8 +67,12 @@ LAND_TIME = 0.25  # s a foot found in the air at start takes to come down
 RECOVER_TOL = 0.005  # m: a foot this far from its neutral point at start is re-placed
 START_HEIGHTS = (0.02, 0.12)  # m: the body height read from a posture at start, clipped
 MAX_DT = 0.2  # s: a longer gap between the plan's ticks counts as this
-# a gap between ticks of this many control periods or more is a stall (`_plan_clock`)
-STALL_PERIODS = 3
+# a gap between ticks of this many control periods or more is a stall (`_plan_clock`): the
+# 0.2-0.6 s a starved gait loses at once. A few ticks missed in a row are real time's
+# ordinary jitter, which the plan catches up on: pausing for those too (from 3 periods on)
+# made a walk with half its ticks missed at random lag its own odometry (0.084 m off over
+# 0.68 m walked, 0.020 m over 0.97 m without the pauses: tests/test_odometry_missed_ticks)
+STALL_PERIODS = 10
 PAUSES_KEPT = 16  # stalls remembered, to map the robot's command stamps onto the plan's time
 HEIGHT_TOL = 0.005  # m: a body this close to a height is at it (settled, sitting)
 MOVING = 1e-4  # m/s, rad/s: a twist component beyond this is motion
