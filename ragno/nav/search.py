@@ -2,7 +2,8 @@
 
 The robot's footprint is taken as a disc of its standing half-width turning to face its
 path (docs/planning.md): a cell is open when its distance to the nearest blocking cell
-exceeds that half-width plus the clearance (the grid inflated). A* searches the open
+exceeds that half-width plus the clearance, and no less than the footprint corners'
+reach plus theirs (`inflation`: the grid inflated). A* searches the open
 cells, 8-connected, with the octile distance as its heuristic (admissible: no step costs
 less than its length), so the path it returns is the shortest open one; a step nearer
 than `soft` to an obstacle costs more, so among nearly equal paths the one through the
