@@ -121,6 +121,36 @@ def tagged_processes(tag: str) -> dict[int, str]:
     return found
 
 
+def terminate_when_up(
+    argv: list[str], log: Path, service: str, count: int = 1, exit_s: float = 30.0
+) -> None:
+    """Start a ragno command (tagged), wait until `count` of its `service` processes run,
+    SIGTERM it: it must exit with 128 + SIGTERM within `exit_s` and leave no process
+    behind (anything left is killed)."""
+    tag = uuid.uuid4().hex
+    with open(log, "w") as err:
+        proc = subprocess.Popen(
+            argv,
+            cwd=REPO,
+            env=dict(os.environ, RAGNO_TEST_TAG=tag),
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+        )
+
+    def running() -> int:
+        return sum(f" {service} " in c for c in tagged_processes(tag).values())
+
+    try:
+        assert wait_until(lambda: running() >= count, 120, 0.5), log.read_text()[-3000:]
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=exit_s) == 128 + signal.SIGTERM
+        assert wait_until(lambda: not tagged_processes(tag), 15, 0.2), tagged_processes(tag)
+    finally:
+        proc.kill()
+        for pid in tagged_processes(tag):
+            os.kill(pid, signal.SIGKILL)
+
+
 def pytest_sessionstart(session):
     """In CI every tool the skip marks look for is installed by `make test`: a missing one
     is a set-up failure there, never a silent skip."""

@@ -69,36 +69,9 @@ def test_a_goal_run_is_cut_after_the_first_pose_at_the_goal_not_when_it_was_noti
 @pytest.mark.slow
 def test_a_terminated_bench_stops_its_stacks_at_once(tmp_path):
     """SIGTERM to a bench running two fields at once (two stacks, a worker thread each)
-    stops both stacks and exits; it does not wait for the fields' runs to finish."""
-    import os
-    import signal
-    import subprocess
-    import uuid
+    stops both stacks and exits; it does not wait for the fields' runs to finish (they
+    would take minutes more)."""
+    from conftest import RAGNO, terminate_when_up
 
-    from conftest import RAGNO, REPO, tagged_processes, wait_until
-
-    tag = uuid.uuid4().hex
-    env = dict(os.environ, RAGNO_TEST_TAG=tag)
-    proc = subprocess.Popen(
-        [RAGNO, "bench", "autonomy", "--fields", "2", "--jobs", "2", "--json"],
-        cwd=REPO,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=open(tmp_path / "bench.log", "w"),
-    )
-
-    def sims() -> int:
-        return sum(" sim " in c for c in tagged_processes(tag).values())
-
-    try:
-        # both fields' sims up: the runs are under way
-        up = wait_until(lambda: sims() >= 2, 120, 0.5)
-        assert up, (tmp_path / "bench.log").read_text()[-3000:]
-        proc.send_signal(signal.SIGTERM)
-        # the fields' runs would take minutes more: the exit does not wait for them
-        assert proc.wait(timeout=40) == 128 + signal.SIGTERM
-        assert wait_until(lambda: not tagged_processes(tag), 15, 0.2), tagged_processes(tag)
-    finally:
-        proc.kill()
-        for pid in tagged_processes(tag):
-            os.kill(pid, signal.SIGKILL)
+    argv = [RAGNO, "bench", "autonomy", "--fields", "2", "--jobs", "2", "--json"]
+    terminate_when_up(argv, tmp_path / "bench.log", "sim", count=2, exit_s=40)

@@ -281,38 +281,11 @@ def test_the_serial_cable_pulled_and_back_the_firmware_holds_and_the_bridge_resu
 def test_a_terminated_hil_run_leaves_no_process_behind(built, tmp_path):
     """SIGTERM to `ragno run --profile hil` (a user's kill, a CI timeout) stops the whole
     stack: the services, the harness and the hil's own child, the bridge."""
-    import os
-    import signal
-    import subprocess
-    import uuid
+    from conftest import RAGNO, terminate_when_up
 
-    from conftest import RAGNO, REPO, tagged_processes
-
-    tag = uuid.uuid4().hex
     (tmp_path / "walk.yaml").write_text(
         "name: long-walk\nterrain: {kind: flat}\ngait: {type: tripod}\n"
         "timeline:\n  - {t: 0.3, velocity: {vx: 0.1}}\nduration: 600\n"
     )
-    env = dict(os.environ, RAGNO_TEST_TAG=tag)
-    run = subprocess.Popen(
-        [RAGNO, "run", str(tmp_path / "walk.yaml"), "--profile", "hil", "--lockstep"],
-        cwd=REPO,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=open(tmp_path / "run.log", "w"),
-    )
-
-    def bridge_running() -> bool:
-        return any(" bridge " in c for c in tagged_processes(tag).values())
-
-    try:
-        up = wait_until(bridge_running, timeout=120, interval=0.5)
-        assert up, (tmp_path / "run.log").read_text()[-3000:]
-        run.send_signal(signal.SIGTERM)
-        assert run.wait(timeout=30) == 128 + signal.SIGTERM
-        gone = wait_until(lambda: not tagged_processes(tag), timeout=15, interval=0.2)
-        assert gone, tagged_processes(tag)
-    finally:
-        run.kill()
-        for pid in tagged_processes(tag):
-            os.kill(pid, signal.SIGKILL)
+    argv = [RAGNO, "run", str(tmp_path / "walk.yaml"), "--profile", "hil", "--lockstep"]
+    terminate_when_up(argv, tmp_path / "run.log", "bridge")
