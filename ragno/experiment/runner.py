@@ -253,29 +253,59 @@ def _open_session(port: int, peer: bool = False):
     return open_session(opts)
 
 
-def _subscribe(session, robot: str, rec: Recorder) -> list:
-    """The Recorder's subscriptions: truth, gait phase, joint state, sim clock, odometry."""
-    from ragno.msgs import keys
-    from ragno.runtime import codec
+class _Feeds:
+    """The Recorder's subscriptions. The clock is taken on Zenoh's receiving thread (its
+    arrival times are the run's wall clock); truth, gait phase, joint state, odometry and
+    the fused pose wait in Zenoh's rings until the loop `take`s them (every
+    LOCKSTEP_POLL_S in lockstep, at every clock in real time): a Python thread woken for
+    each of a tick's messages would take a core from the stack's ticks on a 2-core host
+    at the very moments the sim and the gait need one."""
 
-    subs = []
-    for spec, fn in (
-        (keys.TRUTH_POSE, rec.on_pose),
-        (keys.GAIT_PHASE, rec.on_phase),
-        (keys.STATE_JOINTS, rec.on_joints),
-        (keys.SIM_CLOCK, rec.on_clock),
-        (keys.STATE_ODOM, rec.on_odometry),
-        (keys.STATE_POSE, rec.on_fused),
-    ):
+    RING = 1 << 16  # messages a key's ring holds: minutes of ticks between two takes
 
-        def cb(sample, spec=spec, fn=fn):
-            try:
-                fn(codec.decode(spec, sample.payload.to_bytes()))
-            except codec.MessageError:
-                pass
+    def __init__(self, session, robot: str, rec: Recorder):
+        import zenoh
 
-        subs.append(session.declare_subscriber(spec.expr(robot), cb))
-    return subs
+        from ragno.msgs import keys
+
+        self._rings = [
+            (
+                spec,
+                fn,
+                session.declare_subscriber(spec.expr(robot), zenoh.handlers.RingChannel(self.RING)),
+            )
+            for spec, fn in (
+                (keys.TRUTH_POSE, rec.on_pose),
+                (keys.GAIT_PHASE, rec.on_phase),
+                (keys.STATE_JOINTS, rec.on_joints),
+                (keys.STATE_ODOM, rec.on_odometry),
+                (keys.STATE_POSE, rec.on_fused),
+            )
+        ]
+        clock = zenoh.handlers.Callback(
+            lambda sample: self._decode(keys.SIM_CLOCK, rec.on_clock, sample), indirect=False
+        )
+        self._subs = [sub for _, _, sub in self._rings]
+        self._subs.append(session.declare_subscriber(keys.SIM_CLOCK.expr(robot), clock))
+
+    @staticmethod
+    def _decode(spec, fn, sample) -> None:
+        from ragno.runtime import codec
+
+        try:
+            fn(codec.decode(spec, sample.payload.to_bytes()))
+        except codec.MessageError:
+            pass
+
+    def take(self) -> None:
+        """What the rings hold, into the Recorder (each key in its order of arrival)."""
+        for spec, fn, sub in self._rings:
+            while (sample := sub.try_recv()) is not None:
+                self._decode(spec, fn, sample)
+
+    def undeclare(self) -> None:
+        for sub in self._subs:
+            sub.undeclare()
 
 
 def gait_inputs(messages: list) -> int:
@@ -329,7 +359,16 @@ def _extras(stack, extra_services: dict[str, list[str] | None] | None):
     return stack(services=list(extra), no_deps=True, overrides=overrides)
 
 
-def _play(sc, rec: Recorder, sim, commands: _Commands, lead: float, deadline: float, progress):
+def _play(
+    sc,
+    rec: Recorder,
+    feeds: _Feeds,
+    sim,
+    commands: _Commands,
+    lead: float,
+    deadline: float,
+    progress,
+):
     """Follow the sim clock, sending each command `lead` s ahead of its time, until the
     duration, the sim's exit or GOAL_LINGER_S after the goal (True), or `deadline` (False).
 
@@ -344,6 +383,7 @@ def _play(sc, rec: Recorder, sim, commands: _Commands, lead: float, deadline: fl
         rec.new_clock.clear()
         if poll:
             time.sleep(poll)
+        feeds.take()
         now = rec.sim_time
         if progress is not None:
             progress(now, sc.duration)
@@ -411,7 +451,7 @@ def run_scenario(
     with stack(services=first, no_deps=not own_router, overrides=overrides):
         session = _open_session(port, peer)
         try:
-            subs = _subscribe(session, robot, rec)
+            feeds = _Feeds(session, robot, rec)
             commands = _Commands(session, robot, msgs)
             time.sleep(DECLARATIONS_S)
             if lockstep:
@@ -424,16 +464,16 @@ def run_scenario(
                 services=[machine], no_deps=True, overrides={machine: {"command": sim_cmd}}
             )
             with extras, sim_stack as sim:
-                if not _play(sc, rec, sim, commands, lead, deadline, progress):
+                if not _play(sc, rec, feeds, sim, commands, lead, deadline, progress):
                     raise RuntimeError(
                         f"the run did not finish within {timeout:.0f} s "
                         f"(sim time {rec.sim_time:.2f} of {sc.duration:g})"
                     )
                 if lockstep:
-                    _wait_last_tick(rec, LAST_TICK_WAIT_S)
+                    _wait_last_tick(rec, LAST_TICK_WAIT_S, feeds)
                 time.sleep(LAST_MESSAGES_S)
-            for s in subs:
-                s.undeclare()
+            feeds.take()
+            feeds.undeclare()
         finally:
             session.close()
     _until_linger(rec, sc)
@@ -457,11 +497,16 @@ def _wait_alive(session, robot: str, service: str, timeout: float) -> None:
         time.sleep(ALIVE_POLL_S)
 
 
-def _wait_last_tick(rec: Recorder, timeout: float) -> None:
-    """Until the last tick's messages are in (`Recorder.has_tick`), at most `timeout` wall
-    seconds: a lockstep run's figures must not depend on how soon they came."""
+def _wait_last_tick(rec: Recorder, timeout: float, feeds: _Feeds | None = None) -> None:
+    """Until the last tick's messages are in (`Recorder.has_tick`; `feeds` taken into it),
+    at most `timeout` wall seconds: a lockstep run's figures must not depend on how soon
+    they came."""
     deadline = time.monotonic() + timeout
-    while not rec.has_tick(rec.sim_time) and time.monotonic() < deadline:
+    while True:
+        if feeds is not None:
+            feeds.take()
+        if rec.has_tick(rec.sim_time) or time.monotonic() >= deadline:
+            return
         time.sleep(0.01)
 
 

@@ -39,9 +39,12 @@ def _check_finite(msg: Message, path: str = "") -> None:
         value = getattr(msg, name)
         if kind == _FLOAT:
             if repeated:
-                if not all(map(math.isfinite, value)):  # a C loop; find it only if bad
-                    i = next(i for i, v in enumerate(value) if not math.isfinite(v))
-                    raise MessageError(f"field {path}{name}[{i}] is {value[i]}")
+                # one C copy to a list, then a C loop over it (iterating protobuf's
+                # container itself costs twice as much); the bad one found only if bad
+                values = value[:]
+                if not all(map(math.isfinite, values)):
+                    i = next(i for i, v in enumerate(values) if not math.isfinite(v))
+                    raise MessageError(f"field {path}{name}[{i}] is {values[i]}")
             elif not math.isfinite(value):
                 raise MessageError(f"field {path}{name} is {value}")
         elif kind == _FLOAT_MAP:

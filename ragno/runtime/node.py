@@ -439,8 +439,15 @@ class Node:
         callback: Callable[[Any], None],
         service: str | None = None,
         raw_key: bool = False,
+        direct: bool = False,
     ):
-        """Deliver validated messages of `spec` to `callback(msg)` (or `(msg, key)`)."""
+        """Deliver validated messages of `spec` to `callback(msg)` (or `(msg, key)`).
+
+        By default the callback runs on a Python thread of the subscription's own, which
+        each message wakes. `direct` runs it on Zenoh's receiving thread instead: one
+        wake-up less a message, for a short callback whose sender waits for what it
+        starts (a lockstep tick); that thread receives nothing else meanwhile, and waits
+        for the GIL while another thread holds it."""
         if spec.per_service and service is None:
             key = spec.wildcard(self.robot)
         else:
@@ -464,7 +471,8 @@ class Node:
             except Exception:  # noqa: BLE001 - a bad callback must not kill the session
                 self.log.exception("%s: callback for %s failed", self.service, k)
 
-        sub = self.session.declare_subscriber(key, on_sample)
+        handler = zenoh.handlers.Callback(on_sample, indirect=False) if direct else on_sample
+        sub = self.session.declare_subscriber(key, handler)
         self._entities.append(sub)
         return sub
 

@@ -101,8 +101,10 @@ class ClockPolicy:
         robot: RobotState,
         on_restart: Restart | None = None,
         arrived: Arrived | None = None,
+        take_state: Callable[[], None] | None = None,
     ):
         self.node, self.robot, self.arrived = node, robot, arrived
+        self.take_state = take_state  # lockstep: the state's rings into `robot` (StateRings)
         self.lockstep = lockstep
         self.clocks: queue.Queue = queue.Queue()
         self.stale_state = 0  # lockstep ticks answered on older state
@@ -231,7 +233,11 @@ class ClockPolicy:
     def _wait_state(self, t: float) -> None:
         """Wait (up to STATE_WAIT) for the state of sim time t; after that go on, and say so."""
         end = time.monotonic() + STATE_WAIT
-        while not self.robot.tick_complete(t):
+        while True:
+            if self.take_state is not None:
+                self.take_state()
+            if self.robot.tick_complete(t):
+                return
             if time.monotonic() >= end:
                 self.stale_state += 1
                 log.warning(

@@ -9,7 +9,7 @@ import time
 from ragno.services.gait.clock import ClockPolicy
 from ragno.services.gait.commands import Commands
 from ragno.services.gait.outputs import Outputs, TickLog
-from ragno.services.gait.state import RobotState
+from ragno.services.gait.state import RobotState, StateRings
 
 from ragno.gait import GaitEngine, GaitSettings, Tick
 from ragno.msgs import keys
@@ -31,19 +31,20 @@ class GaitService:
         self.robot = RobotState()
         self.out = Outputs(node, engine, on_sent=self.robot.sent)
         self.commands = Commands(node, engine)
+        self.rings = self._state_intake(node, cfg.lockstep)
         self.clock = ClockPolicy(
             node,
             cfg.lockstep,
             self.robot,
             on_restart=self.new_time_base,
             arrived=self.commands.arrived,
+            take_state=self.rings.take if self.rings else None,
         )
         self.tick_log = TickLog(engine)
         self.ticks, self.tick_ms = 0, 0.0
-        node.subscribe(keys.STATE_JOINTS, self.robot.on_joints)
-        node.subscribe(keys.STATE_CONTACTS, self.robot.on_contacts)
-        node.subscribe(keys.STATE_IMU, self.robot.on_imu)
-        node.subscribe(keys.SIM_CLOCK, self.clock.on_clock)
+        # lockstep: the clock's callback on Zenoh's receiving thread (it only queues the
+        # clock for the loop), one thread's wake-up less on every tick's path
+        node.subscribe(keys.SIM_CLOCK, self.clock.on_clock, direct=cfg.lockstep)
         node.subscribe(keys.REFLEX_EVENTS, self.commands.on_reflex)
         node.on_params(self.commands.on_params)
         stats = {
@@ -56,6 +57,7 @@ class GaitService:
             "commands_repeated": lambda: self.commands.repeated,
             "commands_rejected": lambda: self.commands.rejected,
             "command_rings_full": lambda: sum(r.full for _, r in self.commands.rings),
+            "state_rings_full": lambda: self.rings.full if self.rings else 0,
             "stale_state": lambda: self.clock.stale_state,
             "inputs_missing": lambda: self.clock.inputs_missing,
             "robot_ticks_skipped": lambda: self.clock.robot_ticks_skipped,
@@ -68,6 +70,17 @@ class GaitService:
         for name, fn in stats.items():
             node.add_stat(name, fn)
         self._kernels = kernels.ENABLED
+
+    def _state_intake(self, node: Node, lockstep: bool) -> StateRings | None:
+        """The state's subscriptions: in lockstep Zenoh's rings, which the loop takes
+        when a clock has come (StateRings); in real time callbacks, each arrival
+        noticed at once (a tick follows each joint state)."""
+        if lockstep:
+            return StateRings(node, self.robot)
+        node.subscribe(keys.STATE_JOINTS, self.robot.on_joints)
+        node.subscribe(keys.STATE_CONTACTS, self.robot.on_contacts)
+        node.subscribe(keys.STATE_IMU, self.robot.on_imu)
+        return None
 
     def new_time_base(self, old: float, t: float) -> None:
         """The robot's clock restarted: a fresh engine (it starts from the measured joints

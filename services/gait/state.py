@@ -15,7 +15,9 @@ import numpy as np
 
 from ragno.gait import Sensors
 from ragno.gait.patterns import N_LEGS
+from ragno.msgs import keys
 from ragno.msgs.stamps import stamp_s
+from ragno.runtime.node import Node
 
 # Only the last few ticks are looked up; a table past its bound loses its older half.
 APPLIED_KEPT = 200  # state stamp -> the command_seq the robot was executing then
@@ -23,6 +25,9 @@ SENT_KEPT = 400  # cmd/joints seq -> its stamp
 SAME_STAMP = 1e-9  # s: the messages of one robot tick carry the same stamp
 GYRO_GAP = 0.2  # s: a longer gap between two IMU readings (a stall) is not integrated
 CLOCK_TOL = 1e-6  # s: a state stamp at a clock's sim_time (both through nanoseconds)
+# Lockstep: each key's messages Zenoh holds until the loop takes them (a tick's one, its
+# resends; more only from a sender outside the contract, the oldest then dropped)
+STATE_RING = 64
 
 
 def _trim(table: dict, bound: int) -> None:
@@ -161,3 +166,29 @@ class RobotState:
         if t_cmd is not None:
             self.lag_ms = 1000 * (ts - t_cmd)
         return t_cmd
+
+
+class StateRings:
+    """Lockstep: the state messages (joints, switches, IMU) kept in Zenoh's rings until the
+    loop takes them into the RobotState (`take`, in arrival order), instead of a Python
+    callback thread woken for each: a lockstep tick waits for its state anyway, and the sim
+    puts it before the tick's clock on the same link, so it is in the rings when the clock
+    comes; `take` then decodes and validates it on the loop's thread."""
+
+    def __init__(self, node: Node, robot: RobotState, capacity: int = STATE_RING):
+        self._feeds = (
+            (node.ring(keys.STATE_JOINTS, capacity), robot.on_joints),
+            (node.ring(keys.STATE_CONTACTS, capacity), robot.on_contacts),
+            (node.ring(keys.STATE_IMU, capacity), robot.on_imu),
+        )
+
+    def take(self) -> None:
+        """What has arrived, into the RobotState."""
+        for ring, feed in self._feeds:
+            for msg in ring.drain():
+                feed(msg)
+
+    @property
+    def full(self) -> int:
+        """Drains that found a ring full (messages may have been dropped)."""
+        return sum(ring.full for ring, _ in self._feeds)
