@@ -11,6 +11,7 @@ from ragno.robot import stability as st
 from ragno.robot.geometry import neutral_stance
 
 KERNELS = {"import_numba", "polygon_margins", "leg_ik", "leg_figures", "cycle_feet", "scan"}
+KERNELS |= {"guard"}
 
 
 def _reference(monkeypatch, point, feet, contact):
@@ -291,3 +292,30 @@ def test_the_stride_limiters_figures_are_the_same_with_and_without_kernels(monke
         for key, a in ref.items():
             b = got[key]
             assert a.shape == b.shape and (_same_bits(a, b) or np.array_equal(a, b)), key
+
+
+def test_the_guard_gives_the_same_margins_and_speeds_with_and_without_kernels(monkeypatch):
+    """`guard.margin` of one pose and `guard.governor` (its look-ahead compiled) on stance
+    feet around the neutral points, tilted, with twists that pass and that it slows,
+    some feet out of reach: the same bits, the same reason."""
+    from ragno.gait import guard
+
+    rng = np.random.default_rng(19)
+    base = neutral_stance()
+    com = st.center_of_mass(kin.standing_joints())
+    slowed = 0
+    for k in range(300):
+        feet = base + rng.normal(0, float(rng.choice([0.005, 0.02, 0.05])), (6, 3))
+        stance = rng.random(6) < rng.choice([0.5, 0.8, 1.0])
+        rot = kin.rpy_matrix([*np.radians(rng.uniform(-10, 10, 2)), 0.0])
+        com_l = (com + rng.normal(0, 0.02, 3)) @ rot.T
+        twist = rng.uniform(-0.4, 0.4, 3) * [1.0, 0.5, 2.0] * (k % 7 != 0)
+        to_lift = np.where(rng.random(6) < 0.3, np.inf, rng.uniform(-0.05, 0.3, 6))
+        args = (feet, stance, twist, to_lift, 0.02, com_l, rot, float(rng.uniform(0, 0.03)))
+        with monkeypatch.context() as m:
+            m.setattr(kernels, "ready", False)
+            ref = guard.margin(feet, stance, com_l, rot), guard.governor(*args)
+        got = guard.margin(feet, stance, com_l, rot), guard.governor(*args)
+        assert _same_bits(got[0], ref[0]) and got[1] == ref[1], k
+        slowed += ref[1][0] < 1.0
+    assert 10 < slowed < 290  # the full speed passes and fails

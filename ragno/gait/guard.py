@@ -19,12 +19,14 @@ import math
 
 import numpy as np
 
+from ragno.gait.floats import clip
 from ragno.gait.patterns import N_LEGS, NEIGHBOURS
 from ragno.gait.trajectory import carry, carry_legs
-from ragno.robot import kinematics, stability
+from ragno.robot import kernels, kinematics, stability
 from ragno.robot.geometry import LEG_NAMES
 
 LOOKAHEAD = 0.12  # s
+ELBOW = kinematics.elbow_sign("up")  # the IK's elbow, as the kernels take it
 NEIGH = [
     [b for a, b in NEIGHBOURS if a == i] + [a for a, b in NEIGHBOURS if b == i]
     for i in range(N_LEGS)
@@ -36,7 +38,12 @@ def margin(feet, support: np.ndarray, com_l, rot_lb: np.ndarray):
     feet = np.asarray(feet)
     if support.sum() < 3:
         return np.full(feet.shape[:-2], -math.inf) if feet.ndim > 2 else -math.inf
-    m = stability.polygon_margin(com_l, feet @ rot_lb.T, support)
+    feet_l = feet @ rot_lb.T
+    if feet.ndim == 2 and kernels.ready:  # one pose (every tick): the kernel, read in place
+        m = kernels.margin_one(com_l, feet_l, support)
+        if m is not None:
+            return m
+    m = stability.polygon_margin(com_l, feet_l, support)
     return m if feet.ndim > 2 else float(m)
 
 
@@ -85,20 +92,20 @@ def governor(
     lift_margin: float,
 ) -> tuple[float, str]:
     """(scale, reason): the body speed every stance foot and the margin allow."""
-    if not np.any(np.abs(twist) > 1e-9) or stance.sum() < 3:
+    twist = np.asarray(twist, dtype=float)
+    if not any(abs(v) > 1e-9 for v in twist.tolist()) or stance.sum() < 3:
         return 1.0, ""
     now = margin(feet, stance, com_l, rot_lb)
     floor = min(0.5 * lift_margin, now)
-    tau = np.clip(np.where(np.isfinite(to_lift), to_lift, LOOKAHEAD), 0.0, LOOKAHEAD) + dt
-    scales = np.array([1.0, 0.75, 0.5, 0.25])
-    tws = scales[:, None, None] * np.asarray(twist)[None, None, :]  # (4, 1, 3)
+    # np.clip(np.where(np.isfinite(to_lift), to_lift, LOOKAHEAD), 0, LOOKAHEAD) + dt, in floats
+    tau = np.array(
+        [clip(v if math.isfinite(v) else LOOKAHEAD, 0.0, LOOKAHEAD) + dt for v in to_lift.tolist()]
+    )
     # the full speed first, alone: it usually passes, and the slower ones are not needed
-    # (in floats: carry's operations on the one twist)
-    ok = reachable(carry_legs(feet, tws[0, 0], tau)[None])  # (1, 6)
-    ahead = carry_legs(feet, tws[0, 0], np.full(len(feet), LOOKAHEAD))[None]
-    m = margin(ahead, stance, com_l, rot_lb)
-    if np.all(ok[0][stance]) and not m[0] < floor - 1e-6:
+    if _full_speed_ok(feet, stance, twist, tau, com_l, rot_lb, floor):
         return 1.0, ""
+    scales = np.array([1.0, 0.75, 0.5, 0.25])
+    tws = scales[:, None, None] * twist[None, None, :]  # (4, 1, 3)
     ok = reachable(carry(feet, tws, tau[None, :]))  # (4, 6)
     m = margin(carry(feet, tws, LOOKAHEAD), stance, com_l, rot_lb)
     reason = ""
@@ -112,3 +119,17 @@ def governor(
             continue
         return float(g), reason
     return 0.0, reason
+
+
+def _full_speed_ok(feet, stance, twist, tau, com_l, rot_lb, floor: float) -> bool:
+    """Every stance foot reachable at its liftoff (tau) and the margin LOOKAHEAD on above
+    `floor`, at the full twist: carry's operations on the one twist (compiled, or in
+    floats), the same bits either way."""
+    if kernels.ready:
+        ok, ahead = kernels.carry_reach(feet, twist, tau, LOOKAHEAD, ELBOW, kinematics.ik_consts())
+        m = margin(ahead, stance, com_l, rot_lb)
+        return bool(ok[stance].all()) and not m < floor - 1e-6
+    ok = reachable(carry_legs(feet, twist, tau)[None])  # (1, 6)
+    ahead = carry_legs(feet, twist, np.full(len(feet), LOOKAHEAD))[None]
+    m = margin(ahead, stance, com_l, rot_lb)
+    return bool(np.all(ok[0][stance])) and not m[0] < floor - 1e-6

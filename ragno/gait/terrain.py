@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.linalg import _linalg, _umath_linalg
 
 from ragno.gait.floats import clip
 
@@ -32,6 +33,28 @@ SEARCH_RATE = 0.05  # m/s a foot that found no ground is lowered at
 SEARCH_FREE = 0.025  # m it is lowered with the body walking on; deeper the body waits
 SEARCH_MAX = 0.10  # m it is lowered at most, the body lowering for it (`ragno.gait.descent`)
 CLIMB_TILT_RATE = 0.15  # rad/s: the walk-plane pitch changes no faster while climbing
+
+
+def _lstsq(feet: np.ndarray, dz: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """np.linalg.lstsq(rows [1, x, y] of feet[idx], dz[idx], rcond=None)'s solution: its
+    very LAPACK call (the same bits) without its wrapper's checks and conversions, which
+    cost more than the solve of a few rows (the terrain's every tick)."""
+    m = len(idx)
+    a = np.ones((m, 3))
+    a[:, 1], a[:, 2] = feet[idx, 0], feet[idx, 1]
+    rcond = _EPS * max(3, m)  # lstsq's default
+    with np.errstate(
+        call=_linalg._raise_linalgerror_lstsq,
+        invalid="call",
+        over="ignore",
+        divide="ignore",
+        under="ignore",
+    ):
+        x, _, _, _ = _umath_linalg.lstsq(a, dz[idx, None], rcond, signature="ddd->ddid")
+    return x[:, 0].copy()
+
+
+_EPS = float(np.finfo(float).eps)
 
 
 class Terrain:
@@ -70,9 +93,9 @@ class Terrain:
 
     def fit(self, feet: np.ndarray, stance: np.ndarray) -> np.ndarray:
         """(a, b, c) of dz = a + b x + c y through the stance feet (zeros if < 3)."""
-        if stance.sum() >= 3:
-            a = np.column_stack([np.ones(int(stance.sum())), feet[stance, 0], feet[stance, 1]])
-            self.plane, *_ = np.linalg.lstsq(a, self.dz[stance], rcond=None)
+        idx = np.flatnonzero(stance)
+        if len(idx) >= 3:
+            self.plane = _lstsq(feet, self.dz, idx)
         return self.plane
 
     def predict(self, xy) -> float:

@@ -21,7 +21,9 @@ Kernels:
 - `cycle_feet`: the twist-dependent part of `ragno.gait.stride.cycle_feet` (the stance
   feet carried, the swing blend, the lifted z) for the stride limiter's candidates;
 - `scan`: `ragno.gait.stride.StrideLimiter.evaluate` whole (the candidates' cycle feet,
-  stride, IK, joint speeds, clearance, CoM and support margin), candidate by candidate.
+  stride, IK, joint speeds, clearance, CoM and support margin), candidate by candidate;
+- `margin_one`, `carry_reach` (`guard`): the stability guard's every tick, one pose's
+  support margin and the governor's look-ahead (the feet carried, their reach).
 Each batch kernel loops over one of one pose or point (`_margin_pose`, `_ik_foot`,
 `_pose_figures`, `_carry_xy`): a kernel calls another by its name, compiled (`_compile`).
 The products with a rotation that these repeat (a foot into its leg base, the attitude)
@@ -385,6 +387,43 @@ def _carry_xy(nx, ny, vx, vy, wz, ta):  # pragma: no cover - compiled
 
 
 @_jit
+def _margin_one(x, f, c):  # pragma: no cover - compiled
+    """`_polygon_margins` of one pose, read in place: point x (2+,), feet f (n, 2+), contact
+    c (n,) bool; NaN if the point or a contact foot is not finite."""
+    if not (math.isfinite(x[0]) and math.isfinite(x[1])):
+        return math.nan
+    n = c.shape[0]
+    scale = 0.0
+    for i in range(n):
+        if c[i]:
+            if not (math.isfinite(f[i, 0]) and math.isfinite(f[i, 1])):
+                return math.nan
+            scale = max(scale, abs(f[i, 0]), abs(f[i, 1]))
+    thr, tol = _tolerances(scale)
+    idx = np.empty(n, np.int64)
+    edges = np.empty((n * n, 6))
+    return _margin_pose(x[0], x[1], f, c, thr, tol, idx, edges)
+
+
+@_jit
+def _carry_reach(feet, tw, tau, ta, es, ik):  # pragma: no cover - compiled
+    """guard.governor's look-ahead at one twist tw (3,): each foot of feet (6, 3) carried
+    over its own tau (6,) and whether its leg reaches it there (IK within the limits),
+    and every foot carried over ta: (reachable (6,) bool, carried (6, 3))."""
+    vx, vy, wz = tw[0], tw[1], tw[2]
+    ok = np.empty(6, np.bool_)
+    ahead = np.empty((6, 3))
+    p = np.empty(3)
+    for i in range(6):
+        p[0], p[1] = _carry_xy(feet[i, 0], feet[i, 1], vx, vy, wz, tau[i])
+        p[2] = feet[i, 2]
+        ok[i] = _ik_foot(p, i, es, True, ik)[3] == 0
+        ahead[i, 0], ahead[i, 1] = _carry_xy(feet[i, 0], feet[i, 1], vx, vy, wz, ta)
+        ahead[i, 2] = feet[i, 2]
+    return ok, ahead
+
+
+@_jit
 def _cycle_feet(n, tw, tau, stance, ease, zextra, stance_z, b, c, t_st):  # pragma: no cover
     """stride.cycle_feet's twist-dependent part, in its operations and order: n (6, 3) the
     neutral points, tw (S, 3) the twists, tau (K, 6) each sample's stance time (0 in
@@ -563,6 +602,18 @@ def _c(a, dtype=np.float64) -> np.ndarray:
     return np.array(a, dtype=dtype, order="C")
 
 
+def margin_one(x: np.ndarray, f: np.ndarray, c: np.ndarray) -> float | None:
+    """`_margin_one` (x, f float, c bool, made contiguous); None where a point or a
+    contact foot is not finite."""
+    m = _margin_one(_c(x), _c(f), _c(c, np.bool_))
+    return None if m != m else m
+
+
+def carry_reach(feet: np.ndarray, tw, tau, ta: float, es: float, ik: tuple):
+    """`_carry_reach` (arrays made contiguous, the figures floats)."""
+    return _carry_reach(_c(feet), _c(tw), _c(tau), float(ta), float(es), ik)
+
+
 def polygon_margins(x: np.ndarray, f: np.ndarray, c: np.ndarray) -> np.ndarray | None:
     """The kernel on x (B, 2), f (B, n, 2) and bool c (B, n) (made contiguous); None
     where a point or a contact foot is not finite."""
@@ -608,7 +659,8 @@ def warm_up(on_ready=None) -> threading.Thread | None:
     return th
 
 
-_ENTRIES = ("_polygon_margins", "_ik", "_leg_figures", "_cycle_feet", "_scan")  # `_first_calls`'
+_ENTRIES = ("_polygon_margins", "_ik", "_leg_figures", "_cycle_feet", "_scan", "_margin_one")
+_ENTRIES += ("_carry_reach",)  # `_first_calls`'
 
 
 def cache_current() -> bool:
@@ -658,4 +710,8 @@ def _first_calls() -> dict[str, float]:
     ik, lc = kinematics.ik_consts(), stability.leg_consts()
     scan(cyc, np.zeros((1, 3)), 0.1, np.eye(3), 0.02, lims, True, True, -1.0, ik, lc)
     out["scan"] = round(time.perf_counter() - t0, 3)
+    t0 = time.perf_counter()
+    margin_one(np.zeros(3), np.eye(6, 3), np.ones(6, bool))
+    carry_reach(np.ones((6, 3)), np.zeros(3), np.zeros(6), 0.1, -1.0, ik)
+    out["guard"] = round(time.perf_counter() - t0, 3)
     return out
