@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from operator import le
 
 import mujoco
 import numpy as np
@@ -26,11 +28,15 @@ _MODE_SET = frozenset(_MODES)
 EPS = 1e-9
 _LO = kinematics.JOINT_LIMITS_18[:, 0] - EPS
 _HI = kinematics.JOINT_LIMITS_18[:, 1] + EPS
-_DIVERGED = [
+# The same limits as Python floats: a command's 18 values are checked in C loops over a
+# list (numpy's calls on 18 values, right after the physics has taken the caches, cost
+# several times more)
+_LO_LIST, _HI_LIST = _LO.tolist(), _HI.tolist()
+_BADQACC, _BADQVEL, _BADQPOS = (
     int(mujoco.mjtWarning.mjWARN_BADQACC),
     int(mujoco.mjtWarning.mjWARN_BADQVEL),
     int(mujoco.mjtWarning.mjWARN_BADQPOS),
-]
+)
 
 
 @dataclass(frozen=True)
@@ -167,14 +173,13 @@ class SimEngine:
             return None, None
         if n != N_JOINTS:
             return f"position has {n} values, expected {N_JOINTS}", None
-        q = np.array(cmd.position[:], dtype=float)
-        if not np.isfinite(q).all():
+        position = cmd.position[:]
+        if not all(map(math.isfinite, position)):
             return "position is not finite", None
-        bad = (q < _LO) | (q > _HI)
-        if bad.any():
-            i = int(bad.argmax())
-            return f"position[{i}] = {q[i]:.4f} rad is outside the servo range", None
-        return None, q
+        if not (all(map(le, _LO_LIST, position)) and all(map(le, position, _HI_LIST))):
+            i = next(i for i, v in enumerate(position) if not _LO_LIST[i] <= v <= _HI_LIST[i])
+            return f"position[{i}] = {position[i]:.4f} rad is outside the servo range", None
+        return None, np.array(position, dtype=float)
 
     def apply(self, cmd: JointCommand) -> str | None:
         """Apply a command now (the next refresh pulse carries it); returns a rejection."""
@@ -350,7 +355,8 @@ class SimEngine:
         return bool(np.isfinite(thr).any())
 
     def _divergences(self) -> int:
-        return int(self._warnings[_DIVERGED].sum())
+        w = self._warnings
+        return int(w[_BADQACC]) + int(w[_BADQVEL]) + int(w[_BADQPOS])
 
     def _block(self, legs: np.ndarray) -> None:
         for leg in np.flatnonzero(legs):

@@ -2,8 +2,8 @@
 
 Lockstep protocol (docs/design.md §6; the gait service implements the other side):
   tick k (k = 1, 2, ...; sim time (k-1)/control_rate) the sim publishes, in this order,
-  state/joints, state/contacts, state/imu, truth/pose, then sim/clock (tick=k,
-  lockstep=true), all stamped with the tick's sim time. It then waits for a
+  state/joints, state/contacts, state/imu, sim/clock (tick=k, lockstep=true), then
+  truth/pose, all stamped with the tick's sim time. It then waits for a
   JointCommand with `tick == k` (others are stale: counted, ignored), applies it and
   advances one control period. While it waits it republishes tick k (same tick, same
   stamps) every `lockstep_resend` s, so a late gait or a lost message costs nothing but

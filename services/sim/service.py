@@ -128,14 +128,19 @@ class SimService:
             )
 
     def put_state(self, vec) -> None:
-        """A tick's state vector as its five messages, in order (one header for all)."""
+        """A tick's state vector as its five messages (one header for all): first what the
+        gait's tick waits for, the joints, switches and IMU, then the clock that flushes
+        them; the truth pose (no tick waits for it) after them, built while the gait
+        ticks."""
         self._seq += 1
         self.sim_time = float(vec[state.TIME])
-        payloads = state.payloads(
-            vec, state.header_for(vec, self._seq), self.node.rejected.get(self.cmd_key, 0)
-        )
-        for pub, payload in zip(self.pubs, payloads, strict=True):
-            pub.put_bytes(payload)
+        h = state.header_field(state.header_for(vec, self._seq))
+        joints, contacts, imu, pose, clock = self.pubs
+        joints.put_bytes(state.joints(vec, h, self.node.rejected.get(self.cmd_key, 0)))
+        contacts.put_bytes(state.contacts(vec, h))
+        imu.put_bytes(state.imu(vec, h))
+        clock.put_bytes(state.clock(vec, h))
+        pose.put_bytes(state.pose(vec, h))
 
     def put_image(self, jpeg: bytes, sim_time: float) -> None:
         msg = CompressedImage(frame_id="camera", format="jpeg", data=jpeg)
