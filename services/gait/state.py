@@ -136,13 +136,15 @@ class RobotState:
             msg, arrived = joints
             age = (t - stamp_s(msg)) if lockstep else (time.monotonic() - arrived)
             s.state_ok = age <= timeout
-            s.joints = np.asarray(msg.position, dtype=float)
+            # arrays from a list copy of each field: numpy iterating protobuf's container
+            # itself costs two to three times more, on every tick's path
+            s.joints = np.array(msg.position[:], dtype=float)
             if len(msg.blocked) == N_LEGS:
-                s.blocked = np.asarray(msg.blocked, dtype=bool)
+                s.blocked = np.array(msg.blocked[:], dtype=bool)
         else:
             s.state_ok = False
         if contacts is not None:
-            s.contacts = np.asarray(contacts[0].contact, dtype=bool)
+            s.contacts = np.array(contacts[0].contact[:], dtype=bool)
             s.plan_t = self._plan_time(contacts[0])
         if imu is not None and (lockstep or time.monotonic() - imu[1] <= timeout):
             s.tilt = (imu[0].roll, imu[0].pitch)
