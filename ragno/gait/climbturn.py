@@ -23,7 +23,11 @@ from ragno.gait import stepplan as sp
 TURN_STEP = math.radians(5.0)  # rad the body turns between re-placements
 MOVE_STEP = 0.02  # m it moves between them
 GOAL_DX = (0.0, -0.02, 0.02, -0.04, -0.06, -0.08, -0.10)  # m: body x tried for the turned goal
+# m: body x tried for the second rear leg's goal (the first one's foot on the top: the
+# body is often past the poses it crosses from, or short of them)
+SECOND_DX = (0.0, -0.02, 0.02, -0.04, 0.04, -0.06, 0.06, -0.08)
 MAX_GOALS = 6  # turned goals tried, the best first
+PASSES = 3  # rounds of re-placing the feet for the next increment
 CROSS_PAST = (0.03, 0.02, 0.01, 0.001)  # m past the edge's strip a crossing rear foot lands
 
 
@@ -68,7 +72,24 @@ def turn_to(pose, feet, edge: sp.Edge, goal, legs=range(6)):
     six = np.ones(6, bool)
     for s in range(1, k + 1):
         nxt = start + (s / k) * (goal - start)
-        for j in sorted(legs, key=lambda j: -_off(j, nxt, feet, edge)):
+        _replace(pose, feet, edge, nxt, legs, out)
+        if not sp.path_ok(pose, feet, six, edge, pose, nxt):
+            return None
+        out.append(sp.BodyMove(nxt))
+        pose = nxt
+    return out, pose, feet
+
+
+def _replace(pose, feet, edge: sp.Edge, nxt, legs, out: list) -> None:
+    """The feet `legs` re-placed at home under pose `nxt`, the furthest off first, each
+    swing reachable at `pose` with the other five holding it (feet updated, the swings
+    appended to `out`). A foot that cannot yet is tried again once others have moved: a
+    far foot often needs its neighbours under the body before it may lift."""
+    six = np.ones(6, bool)
+    todo = sorted(legs, key=lambda j: -_off(j, nxt, feet, edge))
+    for _ in range(PASSES):
+        left = []
+        for j in todo:
             tgt = home(j, nxt, edge, feet[j])
             if np.linalg.norm(tgt[:2] - feet[j, :2]) < sp.STEP_MIN / 2:
                 continue
@@ -81,11 +102,11 @@ def turn_to(pose, feet, edge: sp.Edge, goal, legs=range(6)):
             ):
                 out.append(sp.Swing(j, path))
                 feet[j] = tgt
-        if not sp.path_ok(pose, feet, six, edge, pose, nxt):
-            return None
-        out.append(sp.BodyMove(nxt))
-        pose = nxt
-    return out, pose, feet
+            else:
+                left.append(j)
+        if len(left) == len(todo):
+            return
+        todo = left
 
 
 def _off(j: int, pose, feet, edge: sp.Edge) -> float:
@@ -109,14 +130,34 @@ def homes_many(leg: int, poses, edge: sp.Edge, foot) -> np.ndarray:
     return p
 
 
-def _goals(leg: int, pose, feet, edge: sp.Edge, yaws) -> list[np.ndarray]:
+def to_strip(p, edge: sp.Edge) -> np.ndarray:
+    """Points (..., 3) on the lower side of a step up moved on to the edge's strip there
+    (as near the edge as a foot that crosses from it stands)."""
+    p = np.array(p, dtype=float)
+    gap = -(sp.EDGE_KEEP_LOW + 1e-3) - edge.dist(p[..., :2])
+    p[..., :2] += np.maximum(gap, 0.0)[..., None] * np.asarray(edge.n)
+    return p
+
+
+def _goals(
+    leg: int, pose, feet, edge: sp.Edge, yaws, keep=(), dxs=GOAL_DX, near=False
+) -> list[np.ndarray]:
     """Turned poses from which `leg` crosses, every foot (the crossing one too, on its own
-    ground) at home under them, the other five holding the body; the best first."""
+    ground; `near`: on the edge's strip ahead of it) at home under them but the feet
+    `keep` (where they stand), the other five holding the body; the best first."""
     five = np.ones(6, bool)
     five[leg] = False
-    g = np.concatenate([sp._grid(pose[0] + dx, None, yaws) for dx in GOAL_DX])
+    g = np.concatenate([sp._grid(pose[0] + dx, None, yaws) for dx in dxs])
     g = g[sp.clearance(g, edge) >= sp.CLEARANCE]
-    f = np.stack([homes_many(j, g, edge, feet[j]) for j in range(6)], axis=1)
+    f = np.stack(
+        [
+            np.broadcast_to(feet[j], (len(g), 3)) if j in keep else homes_many(j, g, edge, feet[j])
+            for j in range(6)
+        ],
+        axis=1,
+    )
+    if near:
+        f[:, leg] = to_strip(f[:, leg], edge)
     ok = sp.check_poses(g, f, five, edge).ok
     g, f = g[ok], f[ok]
     ok = sp.check_poses(g, f, np.ones(6, bool), edge).ok
@@ -159,18 +200,48 @@ def cross_targets(leg: int, edge: sp.Edge, foot) -> list[np.ndarray]:
 
 def turn_cross(leg: int, pose, feet, edge: sp.Edge, yaws) -> list | None:
     """The actions that turn the body to a pose from which rear `leg` crosses, and its
-    crossing swing; None if no turn does it."""
+    crossing swing; None if no turn does it. The second rear leg to cross: the first
+    one's foot on the top stays where it is (it cannot reach ahead of its hip: re-placed
+    under the next pose it would not stand), the body may also stay straight, and the
+    crossing leg steps up to the edge's strip first (it crosses from as near as it can)."""
     five = np.ones(6, bool)
     five[leg] = False
-    for goal in _goals(leg, pose, feet, edge, yaws):
-        got = turn_to(pose, feet, edge, goal)
+    other = sp.REAR_LEGS[1 - sp.REAR_LEGS.index(leg)]
+    second = bool(edge.dist(feet[other, :2]) > 0)
+    keep, dxs = ((other,), SECOND_DX) if second else ((), GOAL_DX)
+    if second:
+        yaws = np.concatenate([[0.0], yaws])
+    legs = [j for j in range(6) if j not in keep]
+    for goal in _goals(leg, pose, feet, edge, yaws, keep, dxs, near=second):
+        got = turn_to(pose, feet, edge, goal, legs)
         if got is None:
             continue
         acts, p, f = got
+        if second and (got := _to_strip(leg, p, f, edge)) is not None:
+            acts, f = acts + got[0], got[1]
         path = _crossing(leg, p, f, edge)
         if path is not None and sp.check_poses(p[None], f, five, edge).ok[0]:
             return [*acts, sp.Swing(leg, path)]
     return None
+
+
+def _to_strip(leg: int, pose, feet, edge: sp.Edge):
+    """Leg's step on to the edge's strip ahead of it, the other five holding the body:
+    ([Swing], feet), or None (there already, or it cannot)."""
+    tgt = to_strip(home(leg, pose, edge, feet[leg]), edge)
+    if np.linalg.norm(tgt[:2] - feet[leg, :2]) < sp.STEP_MIN / 2:
+        return None
+    five = np.ones(6, bool)
+    five[leg] = False
+    path = sp.swing_path(feet[leg], tgt, edge)
+    if not (
+        sp.swing_reachable(path, pose[None], leg)[0]
+        and sp.check_poses(pose[None], feet, five, edge).ok[0]
+    ):
+        return None
+    feet = feet.copy()
+    feet[leg] = tgt
+    return [sp.Swing(leg, path)], feet
 
 
 _STRAIGHT: dict[int, bool] = {}
