@@ -31,6 +31,10 @@ LAND_FROM = 0.5  # of its path, from which a closed switch is the foot landing
 REPLAN = 0.01  # m: a foot landing this far off the height it aimed at changes the plan
 GUESS_UP, GUESS_DOWN = 0.08, -0.08  # m, the edge's height until a foot finds it
 SETTLE = 0.3  # s the body holds still before the gait takes over
+# m below the known top a foot crossing onto it comes down without a contact before it is
+# taken to be short of the edge (in front of its face: the body is behind where the plan
+# has it): it goes back where it lifted from and the plan is made again, the edge further on
+TOP_SEEK = 0.015
 
 
 class ClimbSequence:
@@ -69,6 +73,7 @@ class ClimbSequence:
         self.path: np.ndarray | None = None
         self.s = 0.0  # m along the swing path
         self.seek = 0.0
+        self.back = False  # the swing is going back where it lifted from (no top found)
         self.move_from: np.ndarray | None = None
         self.move_to = self.pose.copy()
         self.move_u = 0.0
@@ -208,10 +213,37 @@ class ClimbSequence:
             self._landed(meas_b)
             return
         self.seek += V_SEEK * dt
+        if self._no_top():
+            self._go_back()
+            return
         if self.seek > SEEK or not self._reachable():
             self.seek -= V_SEEK * dt  # the last point it reached, not past it
             self.events.append(f"{LEG_NAMES[i]}: no ground within reach; standing on it")
             self._landed(meas_b)
+
+    def _no_top(self) -> bool:
+        """A foot crossing onto a top whose height is known came down TOP_SEEK below it
+        (or to its reach) without a contact: it is not over the top."""
+        e, path = self.edge, self.path
+        crossing_up = e.dist(path[0, :2]) < 0 <= e.dist(path[-1, :2])
+        if self.back or not self.found or e.height <= 0 or not crossing_up:
+            return False
+        return self.seek > TOP_SEEK or not self._reachable()
+
+    def _go_back(self) -> None:
+        """The crossing foot goes back the way it came, to where it lifted from; the edge
+        is at least past that foot (the plan is made again once it is down)."""
+        i, r = self.swing, ROBOT.foot_radius
+        p = self._foot()
+        # the foot (its sphere) is short of the edge, which the plan had it past
+        short = float(self.edge.dist(p[:2])) + r + 1e-3
+        self.edge.x += short
+        self.events.append(
+            f"{LEG_NAMES[i]}: no ground {1000 * self.seek:.0f} mm below the top: back where it"
+            f" lifted from, the edge {1000 * short:.0f} mm further on"
+        )
+        self.path = np.vstack([p[None], self.path[-2::-1]])
+        self.s, self.seek, self.back = 0.0, 0.0, True
 
     def _reachable(self) -> bool:
         feet = self.feet.copy()
@@ -228,6 +260,10 @@ class ClimbSequence:
             p = np.array([p[0], p[1], m[2]])  # the height the switch closed at
         self.feet[i] = p
         self.swing, self.path = None, None
+        if self.back:  # back on the ground it stood on: a plan for the edge as it is now
+            self.back = False
+            self.queue.clear()
+            return
         off = p[2] - aim[2]
         # the first foot on the top tells its height, however near the guess it landed
         first_top = not self.found and self.edge.dist(p[:2]) >= 0 and p[2] - r > REPLAN
