@@ -127,7 +127,7 @@ class ClimbingMixin:
     def _climb_tick(self, t: float, dt: float, sn, contacts, blocked, events: list[str]) -> Tick:
         """A tick of the climb sequence: its feet, IK; the gait walks on once it is over."""
         seq = self.seq
-        feet, swinging, armed = seq.tick(dt, contacts, self._meas)
+        feet, swinging, armed = seq.tick(dt, contacts, self._meas, background=sn.realtime)
         events += seq.events
         seq.events = []
         self.feet = feet

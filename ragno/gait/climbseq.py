@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from ragno.gait import stepplan as sp
+from ragno.gait.planahead import PENDING, NextStep
 from ragno.robot.geometry import LEG_NAMES, ROBOT
 
 V_SWING = 0.06  # m/s a swing foot moves along its path
@@ -98,11 +99,17 @@ class ClimbSequence:
             self.queue.append(sp.Swing(int(i), path))
         self.planned = False
         self.leveled = False
+        self.next_step = NextStep()  # the plan's next step, searched in or off the tick
+        self.background = False
 
     # ------------------------------------------------------------------ the tick
-    def tick(self, dt: float, contacts, meas_b) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def tick(
+        self, dt: float, contacts, meas_b, background: bool = False
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance by dt; (body-frame feet (6, 3), swinging (6,), armed (6,): swing legs
-        the switch reflex may block)."""
+        the switch reflex may block). `background`: the plan's searches run off the tick
+        (real time; the robot stands still until one answers, `planahead`)."""
+        self.background = background
         if self.state == "running" and self.move_from is None and self.swing is None:
             self._next()
         if self.move_from is not None:
@@ -135,7 +142,9 @@ class ClimbSequence:
                     self.planned = True
                     self.queue = sp.approach(self.pose, self.feet, self.edge)[0]
                     continue
-                nxt = sp.next_actions(self.pose, self.feet, self.edge)
+                nxt = self.next_step.get(self.pose, self.feet, self.edge, self.background)
+                if nxt is PENDING:
+                    return
                 if nxt is None:
                     self.state = "stuck"
                     self.events.append(

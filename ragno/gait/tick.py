@@ -36,6 +36,9 @@ class Sensors:
     # by its state -> command -> next tick pipeline. None: the last command sent
     # (lockstep, a perfect robot).
     plan_t: float | None = None
+    # the tick runs in real time (not lockstep, not a perfect robot): the climb plan's long
+    # searches run off the tick (`ragno.gait.planahead`)
+    realtime: bool = False
     _feet: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
 
     def feet_body(self) -> np.ndarray:

@@ -131,7 +131,7 @@ class RobotState:
             if not lockstep:
                 self._gyro_sum = self._gyro_span = 0.0
                 self._gyro_read = True
-        s = Sensors()
+        s = Sensors(realtime=not lockstep)
         if joints is not None:
             msg, arrived = joints
             age = (t - stamp_s(msg)) if lockstep else (time.monotonic() - arrived)
