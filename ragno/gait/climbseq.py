@@ -286,7 +286,14 @@ class ClimbSequence:
         ground = p[2] - r
         d = float(self.edge.dist(p[:2]))
         e = self.edge
-        if d >= 0:
+        if d >= 0 and self.found:
+            # the top is flat: a foot on it off the height found says that the body is not
+            # where the plan has it (it slid, sagged), not that the top moved; re-learnt,
+            # a 0.08 m climb went on for a top 11 mm higher and stuck
+            self.events.append(
+                f"{LEG_NAMES[i]} on the top {1000 * (ground - e.height):+.0f} mm off its height"
+            )
+        elif d >= 0:
             if abs(ground) < REPLAN and not self.found:
                 # level with the near side past the edge: the edge is further on
                 e.x = float(p[0]) + 2 * r
