@@ -150,6 +150,7 @@ class ClimbSequence:
                     self.events.append(
                         f"climb stuck at {1000 * self.pose[0]:.0f} mm: no step keeps the"
                         " feet in reach, the body clear and the margin: standing"
+                        f" ({self._where_feet()})"
                     )
                     return
                 if not nxt:
@@ -174,6 +175,11 @@ class ClimbSequence:
                 return
             self.swing, self.path, self.s, self.seek = a.leg, a.path.copy(), 0.0, 0.0
             return
+
+    def _where_feet(self) -> str:
+        """Each foot's distance past the edge (mm, negative: behind it), for the logs."""
+        d = self.edge.dist(self.feet[:, :2])
+        return ", ".join(f"{LEG_NAMES[i]} {1000 * d[i]:+.0f}" for i in range(len(d)))
 
     def _level(self) -> bool:
         """The plan is over: the feet under the hips, the body level at its standing
