@@ -279,13 +279,106 @@ def test_the_straight_limit_is_the_geometrys():
 
 
 @pytest.mark.slow  # a minute or more of planning on a loaded machine
-def test_a_rear_leg_crosses_a_008_step_with_the_body_turned():
-    """On a perfect robot, 0.08 m: the front and middle legs cross straight, a rear leg,
-    which cannot straight, crosses with the body turned, the feet re-placed for the turn,
-    the body clear and the margin kept throughout (the other rear leg does not yet get
-    over: docs/gait.md)."""
-    seq, clr, margin, true = _perfect_climb(0.08)
-    on_top = true.dist(seq.feet[:, :2]) > 0
-    assert on_top[[0, 1, 3, 4]].all()
-    assert on_top[[2, 5]].any()
+@pytest.mark.parametrize("edge_x", [0.16, 0.19])
+def test_a_perfect_robot_climbs_a_008_step_both_rear_legs_crossing(edge_x):
+    """On a perfect robot, 0.08 m: the front and middle legs cross straight, the first rear
+    leg with the body turned (the feet re-placed for the turn), the second with the first
+    one's foot kept on the top and itself stepped up to the edge's strip; then the robot
+    is over, levelled on the top, the body clear and the margin kept throughout."""
+    from ragno.gait import stepplan as sp
+
+    seq, clr, margin, true = _perfect_climb(0.08, edge_x=edge_x)
+    assert seq.state == "over", seq.events
+    assert (true.dist(seq.feet[:, :2]) > 0).all()  # every foot on the top
+    assert np.allclose(seq.feet[:, 2], 0.08 + 0.008, atol=0.002)
+    assert sp.done(seq.pose, seq.feet, true)
     assert clr > 0.004 and margin > 0.01
+
+
+def _crossing_sequence(true_edge_x: float):
+    """A climb sequence that knows the 0.08 m top at 0.19 m, its left middle foot about to
+    cross onto it; the true edge at true_edge_x. Ticked on a perfect robot until that swing
+    is over: (sequence, the swing's start, every commanded foot of the swing)."""
+    from ragno.gait import stepplan as sp
+    from ragno.gait.climbseq import ClimbSequence
+    from ragno.robot.geometry import ROBOT
+
+    r = ROBOT.foot_radius
+    fb = neutral_stance()
+    fb[:, 2] = -ROBOT.body_height + r
+    seq = ClimbSequence(fb, np.ones(6, bool), 3, True)
+    seq.edge, seq.found, seq.planned = sp.Edge(0.19, 0.08), True, True
+    start = seq.feet[1].copy()
+    tgt = np.array([0.19 + sp.EDGE_KEEP + 0.01, start[1], 0.08 + r])
+    seq.queue = [sp.Swing(1, sp.swing_path(start, tgt, seq.edge))]
+    true = sp.Edge(true_edge_x, 0.08)
+    contacts, path = np.ones(6, bool), []
+    for _ in range(2000):
+        feet_b, swinging, _ = seq.tick(0.02, contacts, None)
+        fc = sp.to_c(feet_b, seq.pose)
+        contacts = fc[:, 2] <= true.ground(fc[:, :2]) + r + 1e-4
+        if not swinging[1] and path:
+            break
+        if swinging[1]:
+            path.append(fc[1])
+    return seq, start, np.array(path)
+
+
+def test_a_foot_that_finds_no_top_goes_back_and_the_edge_moves_on():
+    """The plan has the edge 50 mm short of the truth (the body slid back): the crossing
+    foot comes down past the known top without a contact, goes back where it lifted from
+    (never further down than TOP_SEEK below the top), the edge moves past where it was, and
+    the plan is made again; with the edge where the plan has it, the foot lands on the top."""
+    from ragno.gait.climbseq import TOP_SEEK
+    from ragno.robot.geometry import ROBOT
+
+    r = ROBOT.foot_radius
+    seq, start, path = _crossing_sequence(0.24)
+    assert any("no ground" in e and "back where it lifted from" in e for e in seq.events)
+    over = path[path[:, 0] >= 0.19]  # where the plan had the top: not down the face there
+    assert len(over) and over[:, 2].min() >= 0.08 + r - TOP_SEEK - 0.002
+    assert np.allclose(seq.feet[1], start, atol=1e-6)  # back on its own ground
+    assert seq.edge.x > 0.19 + 0.03 and seq.edge.height == 0.08
+    assert seq.swing is None and not seq.queue and not seq.back  # a new plan comes next
+    seq, start, path = _crossing_sequence(0.19)
+    assert not any("no ground" in e for e in seq.events)
+    assert seq.feet[1, 2] == pytest.approx(0.08 + r, abs=1e-3) and seq.edge.x == 0.19
+
+
+def test_the_plan_is_searched_off_the_tick_in_real_time(monkeypatch):
+    """In real time the plan's next step runs in a worker thread: the sequence keeps
+    ticking, the robot standing still (no swing, the feet and the body where they were),
+    until the answer comes; then it acts on it. In lockstep it is searched in the tick."""
+    import threading
+
+    from ragno.gait import stepplan as sp
+    from ragno.gait.climbseq import ClimbSequence
+    from ragno.robot.geometry import ROBOT
+
+    fb = neutral_stance()
+    fb[:, 2] = -ROBOT.body_height + ROBOT.foot_radius
+    go, calls = threading.Event(), []
+
+    def slow(pose, feet_c, edge):
+        calls.append(threading.current_thread().name)
+        assert go.wait(10.0)
+        return [sp.BodyMove(np.asarray(pose) + np.array([0.01, 0.0, 0.0, 0.0]))]
+
+    monkeypatch.setattr(sp, "next_actions", slow)
+    seq = ClimbSequence(fb, np.ones(6, bool), 3, True)
+    seq.planned = True
+    first = seq.tick(0.02, np.ones(6, bool), None, background=True)[0]
+    for _ in range(20):
+        feet, swinging, _ = seq.tick(0.02, np.ones(6, bool), None, background=True)
+        assert seq.next_step.running and not swinging.any()
+        assert np.array_equal(feet, first) and seq.move_from is None
+    go.set()
+    for _ in range(500):
+        seq.tick(0.02, np.ones(6, bool), None, background=True)
+        if seq.move_from is not None:
+            break
+    assert seq.move_from is not None and calls == ["climb-plan"]
+    seq = ClimbSequence(fb, np.ones(6, bool), 3, True)
+    seq.planned = True
+    seq.tick(0.02, np.ones(6, bool), None)  # lockstep: in the tick, acting at once
+    assert seq.move_from is not None and calls[-1] == threading.current_thread().name

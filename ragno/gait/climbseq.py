@@ -34,7 +34,8 @@ GUESS_UP, GUESS_DOWN = 0.08, -0.08  # m, the edge's height until a foot finds it
 SETTLE = 0.3  # s the body holds still before the gait takes over
 # m below the known top a foot crossing onto it comes down without a contact before it is
 # taken to be short of the edge (in front of its face: the body is behind where the plan
-# has it): it goes back where it lifted from and the plan is made again, the edge further on
+# has it): it goes back where it lifted from and the plan is made again, the edge further
+# on (the top not yet found: SEEK below its guess, or as far as the leg reaches)
 TOP_SEEK = 0.015
 
 
@@ -229,6 +230,8 @@ class ClimbSequence:
             return
         self.seek += V_SEEK * dt
         if self._no_top():
+            if not self._reachable():
+                self.seek -= V_SEEK * dt  # from the last point it reached
             self._go_back()
             return
         if self.seek > SEEK or not self._reachable():
@@ -237,13 +240,14 @@ class ClimbSequence:
             self._landed(meas_b)
 
     def _no_top(self) -> bool:
-        """A foot crossing onto a top whose height is known came down TOP_SEEK below it
-        (or to its reach) without a contact: it is not over the top."""
+        """A foot crossing onto a top came down without a contact TOP_SEEK below its
+        height if it is known, else SEEK below its guess or to the leg's reach: it is not
+        over the top (the edge is further on; before, the foot stood on the air there)."""
         e, path = self.edge, self.path
         crossing_up = e.dist(path[0, :2]) < 0 <= e.dist(path[-1, :2])
-        if self.back or not self.found or e.height <= 0 or not crossing_up:
+        if self.back or e.height <= 0 or not crossing_up:
             return False
-        return self.seek > TOP_SEEK or not self._reachable()
+        return self.seek > (TOP_SEEK if self.found else SEEK) or not self._reachable()
 
     def _go_back(self) -> None:
         """The crossing foot goes back the way it came, to where it lifted from; the edge

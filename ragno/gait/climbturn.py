@@ -28,6 +28,7 @@ GOAL_DX = (0.0, -0.02, 0.02, -0.04, -0.06, -0.08, -0.10)  # m: body x tried for 
 SECOND_DX = (0.0, -0.02, 0.02, -0.04, 0.04, -0.06, 0.06, -0.08)
 MAX_GOALS = 6  # turned goals tried, the best first
 PASSES = 3  # rounds of re-placing the feet for the next increment
+ROOM_OUT = (0.0, 0.02, 0.04)  # m further out the first rear foot may step for the second
 CROSS_PAST = (0.03, 0.02, 0.01, 0.001)  # m past the edge's strip a crossing rear foot lands
 
 
@@ -203,14 +204,28 @@ def turn_cross(leg: int, pose, feet, edge: sp.Edge, yaws) -> list | None:
     crossing swing; None if no turn does it. The second rear leg to cross: the first
     one's foot on the top stays where it is (it cannot reach ahead of its hip: re-placed
     under the next pose it would not stand), the body may also stay straight, and the
-    crossing leg steps up to the edge's strip first (it crosses from as near as it can)."""
+    crossing leg steps up to the edge's strip first (it crosses from as near as it can).
+    If that does not do it, the first rear foot first steps back to the top's strip and
+    out (`ROOM_OUT`): a few millimetres of it decide whether the second crosses."""
+    other = sp.REAR_LEGS[1 - sp.REAR_LEGS.index(leg)]
+    if not edge.dist(feet[other, :2]) > 0:
+        return _turn_cross(leg, pose, feet, edge, yaws, (), GOAL_DX)
+    yaws = np.concatenate([[0.0], yaws])
+    got = _turn_cross(leg, pose, feet, edge, yaws, (other,), SECOND_DX)
+    if got is not None:
+        return got
+    for step, moved in _make_room(other, pose, feet, edge):
+        got = _turn_cross(leg, pose, moved, edge, yaws, (other,), SECOND_DX)
+        if got is not None:
+            return [step, *got]
+    return None
+
+
+def _turn_cross(leg: int, pose, feet, edge: sp.Edge, yaws, keep, dxs) -> list | None:
+    """`turn_cross` with the feet `keep` where they stand and the body x `dxs` tried."""
     five = np.ones(6, bool)
     five[leg] = False
-    other = sp.REAR_LEGS[1 - sp.REAR_LEGS.index(leg)]
-    second = bool(edge.dist(feet[other, :2]) > 0)
-    keep, dxs = ((other,), SECOND_DX) if second else ((), GOAL_DX)
-    if second:
-        yaws = np.concatenate([[0.0], yaws])
+    second = bool(keep)
     legs = [j for j in range(6) if j not in keep]
     for goal in _goals(leg, pose, feet, edge, yaws, keep, dxs, near=second):
         got = turn_to(pose, feet, edge, goal, legs)
@@ -223,6 +238,27 @@ def turn_cross(leg: int, pose, feet, edge: sp.Edge, yaws) -> list | None:
         if path is not None and sp.check_poses(p[None], f, five, edge).ok[0]:
             return [*acts, sp.Swing(leg, path)]
     return None
+
+
+def _make_room(leg: int, pose, feet, edge: sp.Edge):
+    """Rear `leg`'s foot on the top stepping back to the top's strip and out, each step
+    reachable with the other five holding the body: (Swing, feet after it) each."""
+    five = np.ones(6, bool)
+    five[leg] = False
+    if not sp.check_poses(pose[None], feet, five, edge).ok[0]:
+        return
+    side = 1.0 if sp._NEUTRAL[leg, 1] > 0 else -1.0
+    for w in ROOM_OUT:
+        tgt = feet[leg].copy()
+        tgt[:2] -= (float(edge.dist(tgt[:2])) - sp.EDGE_KEEP - 1e-3) * np.asarray(edge.n)
+        tgt[1] += side * w
+        if np.linalg.norm(tgt[:2] - feet[leg, :2]) < sp.STEP_MIN / 2:
+            continue
+        path = sp.swing_path(feet[leg], tgt, edge)
+        if sp.swing_reachable(path, pose[None], leg)[0]:
+            moved = feet.copy()
+            moved[leg] = tgt
+            yield sp.Swing(leg, path), moved
 
 
 def _to_strip(leg: int, pose, feet, edge: sp.Edge):
