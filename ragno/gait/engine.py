@@ -49,7 +49,7 @@ from ragno.gait.strategy import (
 from ragno.gait.stride import CycleSpec, StrideLimit, StrideLimiter
 from ragno.gait.terrain import Terrain
 from ragno.gait.tick import SWING_MODE_FROM, Sensors, Tick, hold_tick, leg_modes, mode_name
-from ragno.gait.trajectory import carry, lift, swing_step, touchdown_point
+from ragno.gait.trajectory import carry, lift_float, swing_fraction, touchdown_point
 from ragno.gait.walkplane import ClimbPosture
 from ragno.robot import kinematics, stability
 from ragno.robot.geometry import LEG_NAMES, ROBOT, neutral_stance
@@ -96,8 +96,17 @@ def _grid_rotation(roll_deg: float, pitch_deg: float) -> tuple:
     return tuple(map(tuple, np.round(rot, ROT_DECIMALS)))
 
 
+def _tilt_step(rad: float) -> float:
+    """np.round(np.degrees(rad) * TILT_STEPS) / TILT_STEPS of a float: the same bits
+    (round half to even, the sign of a zero kept)."""
+    x = math.degrees(rad) * TILT_STEPS
+    if not math.isfinite(x):
+        return float(np.round(x)) / TILT_STEPS
+    return math.copysign(float(round(x)), x) / TILT_STEPS
+
+
 def _moving(v: np.ndarray) -> bool:
-    return bool(np.any(np.abs(v) > MOVING))
+    return any(abs(x) > MOVING for x in v.tolist())  # np.any(np.abs(v) > MOVING)
 
 
 class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
@@ -352,8 +361,8 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         if key != self._lifts_key:
             n, gz = self.neutral_points(), self.ground_z()
             lifts = []
-            for i in range(N_LEGS):
-                h = -(gz + self.terrain.predict(n[i, :2])) + ROBOT.foot_radius
+            for i, (x, y, _) in enumerate(n.tolist()):
+                h = -(gz + self.terrain.predict((x, y))) + ROBOT.foot_radius
                 lifts.append(float(min(self.strat.step_height, max_lift(h)[i])))
             servo = self._servo_lift(min(lifts), gz)
             self._servo_limited = servo < min(lifts) - STEP_LIMIT_TOL
@@ -400,8 +409,7 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
     def _spec(self) -> CycleSpec:
         # rounded, so that the limiter's cache hits while the posture creeps
         _, b, c = self.terrain.plane
-        tr, tp = np.round(np.degrees(self.level.tilt) * TILT_STEPS) / TILT_STEPS
-        rot_lb = _grid_rotation(float(tr), float(tp))
+        rot_lb = _grid_rotation(*(_tilt_step(v) for v in self.level.tilt.tolist()))
         lift_h = min(self.lift_heights())
         return CycleSpec(
             self.sched.pattern,
@@ -836,18 +844,26 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         if i in self.over:
             self._step_over(i, dt)
             return
-        target = self.base[i].copy() if self.landing[i] else aep[i].copy()
-        target[2] = self.ground_z() + (0.0 if self.landing[i] else self._ground_at(target[:2]))
-        nxt = swing_step(self.base[i], target, self.u_prev[i], u)
-        d = nxt[:2] - self.base[i, :2]  # a far-moved target must not whip the foot
-        if np.hypot(*d) > SWING_SPEED_MAX * dt:
-            nxt[:2] = self.base[i, :2] + d * (SWING_SPEED_MAX * dt / np.hypot(*d))
-        self.base[i] = nxt
-        if self.landing[i]:
-            self.base[i, 2] += dz_ground
+        # in floats: the numpy path's operations on the foot's three coordinates
+        landing, (bx, by, bz) = bool(self.landing[i]), self.base[i].tolist()
+        if landing:
+            tx, ty, tz = bx, by, self.ground_z() + 0.0
+        else:
+            tx, ty, _ = aep[i].tolist()
+            tz = self.ground_z() + self._ground_at(aep[i, :2].copy())
+        frac = swing_fraction(float(self.u_prev[i]), u)
+        nx, ny, nz = bx + (tx - bx) * frac, by + (ty - by) * frac, bz + (tz - bz) * frac
+        dx, dy = nx - bx, ny - by  # a far-moved target must not whip the foot
+        if not dx * dx + dy * dy <= (0.999 * SWING_SPEED_MAX * dt) ** 2:
+            reach = float(np.hypot(dx, dy))  # np.hypot's bits near the limit
+            if reach > SWING_SPEED_MAX * dt:
+                k = SWING_SPEED_MAX * dt / reach
+                nx, ny = bx + dx * k, by + dy * k
+        if landing:
+            nz += dz_ground
+        self.base[i] = nx, ny, nz
         self.u_prev[i] = u
-        self.feet[i] = self.base[i]
-        self.feet[i, 2] += self.lift_h[i] * float(lift(u))
+        self.feet[i] = nx, ny, nz + self.lift_h[i] * lift_float(u)
 
     def _update_sag(self, dt: float, sn: Sensors, contacts) -> None:
         """The paper's potentiometer loop: stance feet measured higher than commanded
@@ -878,9 +894,7 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
     def _tick(self, t: float, blocked, state_ok: bool, events: list[str], com_l) -> Tick:
         sched = self.sched
         swing = sched.swing.copy()
-        phase, event_in = np.zeros(N_LEGS), np.zeros(N_LEGS)
-        for i in range(N_LEGS):
-            phase[i], event_in[i] = sched.leg_phase(i, t)
+        phase, event_in = (np.array(v) for v in sched.leg_phases(t))
         self.readings.record(t, sched)
         return Tick(
             t=t,

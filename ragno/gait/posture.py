@@ -21,6 +21,8 @@ class Leveler:
         self.tilt = np.zeros(2)  # (roll, pitch)
         self.tau = tau
         self.have_imu = False
+        self._rot_key: bytes | None = None  # the tilt `rot_lb` was made from
+        self._rot: np.ndarray | None = None
 
     def update(self, dt: float, imu_rpy: tuple[float, float] | None) -> None:
         if imu_rpy is None:
@@ -37,8 +39,14 @@ class Leveler:
 
     @property
     def rot_lb(self) -> np.ndarray:
-        """3x3 level (gravity-aligned) <- body, from the measured tilt."""
-        return rpy_matrix(np.array([self.tilt[0], self.tilt[1], 0.0]))
+        """3x3 level (gravity-aligned) <- body, from the measured tilt. Read-only (made
+        once per tilt: the tick asks for it several times)."""
+        key = self.tilt.tobytes()
+        if key != self._rot_key:
+            rot = rpy_matrix(np.array([self.tilt[0], self.tilt[1], 0.0]))
+            rot.setflags(write=False)
+            self._rot, self._rot_key = rot, key
+        return self._rot
 
 
 class HeightRamp:

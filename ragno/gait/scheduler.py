@@ -256,6 +256,28 @@ class LegScheduler:
     def transitioning(self) -> bool:
         return bool(np.any(self.swings_since_switch == 0)) and math.isfinite(self.switched_at)
 
+    def leg_phases(self, t: float) -> tuple[list[float], list[float]]:
+        """`leg_phase` of every leg (the tick's output), on the plan read once."""
+        swing, t_lift, t_td = self.swing.tolist(), self.t_lift.tolist(), self.t_td.tolist()
+        next_lift, t_down = self.next_lift.tolist(), self.t_down.tolist()
+        d, phases, times = self.duty, [], []
+        for i in range(N_LEGS):
+            if swing[i]:
+                span = t_td[i] - t_lift[i]
+                u = 1.0 if span <= 0 else min(1.0, max(0.0, (t - t_lift[i]) / span))
+                phases.append(d + u * (1.0 - d))
+                times.append(max(0.0, t_td[i] - t))
+            elif not self.stepping or not math.isfinite(next_lift[i]):
+                phases.append(0.0)
+                times.append(0.0)
+            else:
+                to_lift = max(0.0, (next_lift[i] - self.phi) * self.period)
+                stood = t - t_down[i] if math.isfinite(t_down[i]) else 0.0
+                total = stood + to_lift
+                phases.append(d * stood / total if total > 0 else 0.0)
+                times.append(to_lift)
+        return phases, times
+
     def leg_phase(self, i: int, t: float) -> tuple[float, float]:
         """(phase 0..1 in the leg's cycle, s until its next touchdown or liftoff)."""
         d = self.duty

@@ -35,14 +35,14 @@ SEARCH_MAX = 0.10  # m it is lowered at most, the body lowering for it (`ragno.g
 CLIMB_TILT_RATE = 0.15  # rad/s: the walk-plane pitch changes no faster while climbing
 
 
-def _lstsq(feet: np.ndarray, dz: np.ndarray, idx: np.ndarray) -> np.ndarray:
+def _lstsq(feet: np.ndarray, dz: np.ndarray, idx: list[int]) -> np.ndarray:
     """np.linalg.lstsq(rows [1, x, y] of feet[idx], dz[idx], rcond=None)'s solution: its
     very LAPACK call (the same bits) without its wrapper's checks and conversions, which
     cost more than the solve of a few rows (the terrain's every tick)."""
-    m = len(idx)
-    a = np.ones((m, 3))
-    a[:, 1], a[:, 2] = feet[idx, 0], feet[idx, 1]
-    rcond = _EPS * max(3, m)  # lstsq's default
+    rows, heights = feet.tolist(), dz.tolist()
+    a = np.array([(1.0, rows[i][0], rows[i][1]) for i in idx])
+    b = np.array([(heights[i],) for i in idx])
+    rcond = _EPS * max(3, len(idx))  # lstsq's default
     with np.errstate(
         call=_linalg._raise_linalgerror_lstsq,
         invalid="call",
@@ -50,8 +50,8 @@ def _lstsq(feet: np.ndarray, dz: np.ndarray, idx: np.ndarray) -> np.ndarray:
         divide="ignore",
         under="ignore",
     ):
-        x, _, _, _ = _umath_linalg.lstsq(a, dz[idx, None], rcond, signature="ddd->ddid")
-    return x[:, 0].copy()
+        x, _, _, _ = _umath_linalg.lstsq(a, b, rcond, signature="ddd->ddid")
+    return x.reshape(3)
 
 
 _EPS = float(np.finfo(float).eps)
@@ -93,13 +93,13 @@ class Terrain:
 
     def fit(self, feet: np.ndarray, stance: np.ndarray) -> np.ndarray:
         """(a, b, c) of dz = a + b x + c y through the stance feet (zeros if < 3)."""
-        idx = np.flatnonzero(stance)
+        idx = [i for i, on in enumerate(stance.tolist()) if on]
         if len(idx) >= 3:
             self.plane = _lstsq(feet, self.dz, idx)
         return self.plane
 
     def predict(self, xy) -> float:
-        a, b, c = self.plane
+        a, b, c = self.plane.tolist()  # floats: numpy's scalar operations, the same bits
         # min/max, not np.clip: the same value, without its overhead on a scalar
         return float(min(max(a + b * xy[0] + c * xy[1], -DZ_MAX), DZ_MAX))
 
@@ -128,7 +128,7 @@ class Terrain:
         """
         if contacts is not None:
             self.searching &= stance & ~np.asarray(contacts, bool)
-            for i in np.flatnonzero(self.searching):
+            for i in np.flatnonzero(self.searching) if np.count_nonzero(self.searching) else ():
                 if hold is not None and hold[i]:
                     continue
                 self.dz[i] -= SEARCH_RATE * (dt if search_dt is None else search_dt)
@@ -140,7 +140,7 @@ class Terrain:
         # a foot that found no ground bears nothing: not the support (one still feeling
         # for it is, as on flat ground a touchdown is often read a tick before its contact)
         support = stance & ~self.exhausted & ~self.void
-        if support.sum() < 3:
+        if np.count_nonzero(support) < 3:
             return 0.0, 0.0, 0.0
         a, b, c = self.fit(feet, support)
         da = -float(clip(a, -DZ_RATE * dt, DZ_RATE * dt))

@@ -111,6 +111,12 @@ def lift(u):
     return np.sin(np.pi * np.clip(u, 0.0, 1.0))
 
 
+def lift_float(u: float) -> float:
+    """lift of one float in Python floats (np.clip as min/max, libm's sin as numpy's):
+    the same bits without numpy's overhead on a scalar."""
+    return math.sin(math.pi * min(max(u, 0.0), 1.0))
+
+
 def touchdown_point(neutral, twist, stance_time) -> np.ndarray:
     """AEP: where a foot must land so its stance is centred on `neutral` (..., 3)."""
     return carry(neutral, twist, -0.5 * np.asarray(stance_time))
@@ -122,7 +128,13 @@ def swing_step(base, target, u_prev: float, u: float) -> np.ndarray:
     Covers the `ease` fraction of the *remaining* way to `target`: continuous for any
     target, exact arrival at u = 1. The caller adds the lift on z.
     """
-    s0, s1 = _ease_float(float(u_prev)), _ease_float(float(u))
-    frac = 1.0 if s0 >= 1.0 - 1e-12 else (s1 - s0) / (1.0 - s0)
+    frac = swing_fraction(float(u_prev), float(u))
     b = np.asarray(base, dtype=float)
     return b + (np.asarray(target, dtype=float) - b) * frac
+
+
+def swing_fraction(u_prev: float, u: float) -> float:
+    """The share of the remaining way to its target a swing covers from progress u_prev
+    to u (`swing_step`): 1 once the ease has arrived."""
+    s0, s1 = _ease_float(u_prev), _ease_float(u)
+    return 1.0 if s0 >= 1.0 - 1e-12 else (s1 - s0) / (1.0 - s0)

@@ -450,6 +450,7 @@ def body_transform(pose) -> np.ndarray:
 
 _BASES = BASE_TRANSFORMS  # (6, 4, 4) body <- leg base: the paper's O_i (read-only)
 _BASE_R, _BASE_T = _BASES[:, :3, :3], _BASES[:, :3, 3]
+_BASE_RT = _BASE_R.transpose(0, 2, 1)  # each leg's R.T, as feet_body's products take it
 _LEG_SIGNS = np.array([_sign(side) for side in SIDES])  # (6,) +1 right, -1 left
 # writeable copies: one compiled signature (numba types read-only arrays apart)
 _IK_CONSTS = tuple(
@@ -464,6 +465,8 @@ def feet_body(q18) -> np.ndarray:
     if q.shape[-1] != 18:
         raise ValueError(f"q18 must have shape (..., 18), got {q.shape}")
     fk = _fk(q.reshape(q.shape[:-1] + (6, 3)), _LEG_SIGNS)  # all legs in one pass
+    if q.ndim == 1:  # one pose: the six vector-matrix products in one call, the same ones
+        return (fk[:, None, :] @ _BASE_RT)[:, 0, :] + _BASE_T
     out = np.empty(fk.shape)
     # the rotation leg by leg, as the same matmul, so the result is bit for bit the same
     for i in range(6):
