@@ -403,8 +403,13 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
 
     def home(self) -> np.ndarray:
         """(6,) bool: stance feet at their neutral points (xy)."""
-        d = np.linalg.norm(self.feet[:, :2] - self.neutral_points()[:, :2], axis=-1)
-        return (d < HOME_TOL) & ~self.sched.swing
+        # np.linalg.norm of the xy offsets (sqrt of x^2 + y^2), in floats
+        rows = zip(self.feet.tolist(), self.neutral_points().tolist(), strict=True)
+        near = [
+            math.sqrt((x - nx) * (x - nx) + (y - ny) * (y - ny)) < HOME_TOL
+            for (x, y, _), (nx, ny, _) in rows
+        ]
+        return np.array(near) & ~self.sched.swing
 
     def _spec(self) -> CycleSpec:
         # rounded, so that the limiter's cache hits while the posture creeps
@@ -600,11 +605,19 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         want = self.strat.speed_scale * self.v_cmd if walking else np.zeros(3)
         want = self._refuse_drops(want)
         self.limit = self.limiter.limit(want, self._spec())
-        goal = np.asarray(self.limit.twist)
-        accel = np.array([s.max_accel, s.max_accel, s.max_yaw_accel])
-        acc = accel * dt * (HALT_ACCEL if halted else 1)
-        self.v_state += np.clip(goal - self.v_state, -acc, acc)
-        return goal
+        goal = self.limit.twist
+        k = HALT_ACCEL if halted else 1
+        # v_state += np.clip(goal - v_state, -acc, acc), acc = accel * dt * k, in floats
+        self.v_state[:] = [
+            v + clip(g - v, -(a * dt * k), a * dt * k)
+            for g, v, a in zip(
+                goal,
+                self.v_state.tolist(),
+                (s.max_accel, s.max_accel, s.max_yaw_accel),
+                strict=True,
+            )
+        ]
+        return np.array(goal, dtype=float)
 
     def _start_or_stand(self, t, goal, halted: bool, settled: bool, still: bool, home):
         """Start stepping at the body height asked for (standing up first, then the feet
@@ -871,7 +884,7 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         if sn.joints is None or not sn.state_ok:
             return
         loaded = ~self.sched.swing & (True if contacts is None else contacts)
-        if loaded.sum() < 3:
+        if np.count_nonzero(loaded) < 3:
             return
         meas = sn.feet_body()
         # The servo error under load, filtered (not integrated: a servo deadband would

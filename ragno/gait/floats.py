@@ -3,6 +3,10 @@ without numpy's overhead on a 0-d value (microseconds a call, tens of calls a ti
 
 from __future__ import annotations
 
+import numpy as np
+
+_PAIRWISE_MAX = 128  # numpy sums longer runs by halves (not repeated here)
+
 
 def clip(x: float, lo: float, hi: float) -> float:
     """np.clip(x, lo, hi) of floats, as numpy forms it: x kept unless it is beyond a
@@ -14,3 +18,34 @@ def clip(x: float, lo: float, hi: float) -> float:
     if x > hi:
         x = hi
     return x
+
+
+def array_sum(values: list[float]) -> float:
+    """np.sum of a short float64 array (values in memory order), as numpy adds: under 8
+    one by one from 0.0, from 8 on in eight running sums (its pairwise sum's block)."""
+    n = len(values)
+    if n < 8:
+        total = 0.0
+        for v in values:
+            total += v
+        return total
+    if n > _PAIRWISE_MAX:
+        return float(np.sum(np.array(values, dtype=float)))
+    r = list(values[:8])
+    i = 8
+    while i < n - n % 8:
+        r = [r[j] + values[i + j] for j in range(8)]
+        i += 8
+    total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for v in values[i:]:
+        total += v
+    return total
+
+
+def column_mean(rows: list, j: int) -> float:
+    """np.mean(a, axis=0)[j] of a short (k, m) float64 array as rows: numpy adds the
+    rows one by one, then divides by k."""
+    total = rows[0][j]
+    for r in rows[1:]:
+        total += r[j]
+    return total / len(rows)

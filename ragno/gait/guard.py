@@ -36,7 +36,7 @@ NEIGH = [
 def margin(feet, support: np.ndarray, com_l, rot_lb: np.ndarray):
     """Support margin (...,) of feet (..., 6, 3) (body frame) with legs `support` (6,)."""
     feet = np.asarray(feet)
-    if support.sum() < 3:
+    if np.count_nonzero(support) < 3:
         return np.full(feet.shape[:-2], -math.inf) if feet.ndim > 2 else -math.inf
     feet_l = feet @ rot_lb.T
     if feet.ndim == 2 and kernels.ready:  # one pose (every tick): the kernel, read in place
@@ -66,7 +66,7 @@ def lift_scale(
     resting: bool = False,
 ) -> float | None:
     """None if leg i may not lift now, else the body speed scale its swing needs."""
-    if swing.sum() >= max_swing or any(swing[j] for j in NEIGH[i]):
+    if np.count_nonzero(swing) >= max_swing or any(swing[j] for j in NEIGH[i]):
         return None
     if resting:
         return 1.0  # the body rests on the ground
@@ -93,7 +93,7 @@ def governor(
 ) -> tuple[float, str]:
     """(scale, reason): the body speed every stance foot and the margin allow."""
     twist = np.asarray(twist, dtype=float)
-    if not any(abs(v) > 1e-9 for v in twist.tolist()) or stance.sum() < 3:
+    if not any(abs(v) > 1e-9 for v in twist.tolist()) or np.count_nonzero(stance) < 3:
         return 1.0, ""
     now = margin(feet, stance, com_l, rot_lb)
     floor = min(0.5 * lift_margin, now)

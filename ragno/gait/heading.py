@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from ragno.gait.floats import clip
+from ragno.gait.floats import array_sum, clip, column_mean
 
 
 def _wrap(a: float) -> float:
@@ -43,8 +43,8 @@ class LegYawRate:
     """The body's yaw rate from the measured stance feet between two readings (rad/s)."""
 
     def __init__(self):
-        self._prev: np.ndarray | None = None
-        self._prev_stance: np.ndarray | None = None
+        self._prev: list | None = None  # the last reading's feet (x, y) and stance
+        self._prev_stance: list | None = None
 
     def update(self, dt: float, feet_b: np.ndarray | None, stance) -> float | None:
         """feet_b: measured feet (6, 3), body frame (None: no reading); stance (6,) bool.
@@ -52,19 +52,24 @@ class LegYawRate:
         if feet_b is None:
             self._prev = None
             return None
-        stance = np.asarray(stance, dtype=bool)
+        # in floats: numpy's operations in its order (floats.array_sum, column_mean)
+        now, down = feet_b[:, :2].tolist(), np.asarray(stance, dtype=bool).tolist()
         prev, prev_stance = self._prev, self._prev_stance
-        self._prev, self._prev_stance = feet_b[:, :2].copy(), stance.copy()
+        self._prev, self._prev_stance = now, down
         if prev is None or dt <= 0:
             return None
-        both = stance & prev_stance
-        if both.sum() < 3:
+        both = [i for i, (d, p) in enumerate(zip(down, prev_stance, strict=True)) if d and p]
+        if len(both) < 3:
             return None
-        a, b = prev[both], feet_b[both, :2]
-        a = a - a.mean(axis=0)
-        b = b - b.mean(axis=0)
+        a, b = [prev[i] for i in both], [now[i] for i in both]
+        ma, mb = (column_mean(a, 0), column_mean(a, 1)), (column_mean(b, 0), column_mean(b, 1))
+        a = [(x - ma[0], y - ma[1]) for x, y in a]
+        b = [(x - mb[0], y - mb[1]) for x, y in b]
         # the feet's rotation in the body frame (2-D Kabsch); the body turned the other way
-        rot = math.atan2(float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])), float(np.sum(a * b)))
+        pairs = list(zip(a, b, strict=True))
+        cross = array_sum([ax * by - ay * bx for (ax, ay), (bx, by) in pairs])
+        dot = array_sum([v for (ax, ay), (bx, by) in pairs for v in (ax * bx, ay * by)])
+        rot = math.atan2(cross, dot)
         return -rot / dt
 
 
@@ -76,23 +81,27 @@ class BiasFit:
         self.horizon = horizon
         self.scale_prior = scale_prior
         self.settle_time = settle_time
-        self._sums = np.zeros(5)  # weight, Σw·gyro, Σw·feet, Σw·gyro², Σw·gyro·feet
-        self._still = np.zeros(5)  # this standstill: readings, Σgyro·dt, T, Σfeet·dt, T_feet
+        # (5,) sums as tuples of floats (elementwise as numpy would, the same bits)
+        self._sums = _ZEROS  # weight, Σw·gyro, Σw·feet, Σw·gyro², Σw·gyro·feet
+        self._still = _ZEROS  # this standstill: readings, Σgyro·dt, T, Σfeet·dt, T_feet
 
     def walk(self, dt: float, gyro: float, feet: float, weight: float) -> None:
         self._fold()
-        self._sums = math.exp(-dt / self.horizon) * self._sums + weight * _pair(gyro, feet)
+        keep = math.exp(-dt / self.horizon)
+        self._sums = tuple(
+            keep * s + weight * p for s, p in zip(self._sums, _pair(gyro, feet), strict=True)
+        )
 
     def stand(self, dt: float, gyro: float, feet: float | None) -> None:
         keep = math.exp(-dt / self.horizon)
-        self._sums *= keep
+        self._sums = tuple(s * keep for s in self._sums)
         seen = 0.0 if feet is None else 1.0
-        self._still = keep * self._still + (1.0, gyro * dt, dt, (feet or 0.0) * dt, seen * dt)
+        new = (1.0, gyro * dt, dt, (feet or 0.0) * dt, seen * dt)
+        self._still = tuple(keep * s + v for s, v in zip(self._still, new, strict=True))
 
     def bias(self) -> float | None:
         """None until a sample came."""
-        s = self._sums + self._standstill()
-        w, g, f, gg, gf = s
+        w, g, f, gg, gf = _add(self._sums, self._standstill())
         if w <= 0:
             return None
         # minimise Σ w (feet − scale·gyro − offset)² + prior (scale − 1)²; bias = −offset/scale
@@ -103,23 +112,30 @@ class BiasFit:
         offset = (f - scale * g) / w
         return -offset / scale
 
-    def _standstill(self) -> np.ndarray:
+    def _standstill(self) -> tuple:
         n, g_dt, t, f_dt, t_f = self._still
         if n <= 0 or t <= 0:
-            return np.zeros(5)
+            return _ZEROS
         # the feet's mean turn, trusted as the standstill grows (module doc)
         feet = 0.0 if t_f <= 0 else f_dt / t_f * (t_f * t_f / (t_f * t_f + self.settle_time**2))
-        return n * _pair(g_dt / t, feet)
+        return tuple(n * p for p in _pair(g_dt / t, feet))
 
     def _fold(self) -> None:
         """A standstill ended: its one sample joins the others."""
         if self._still[0] > 0:
-            self._sums = self._sums + self._standstill()
-            self._still = np.zeros(5)
+            self._sums = _add(self._sums, self._standstill())
+            self._still = _ZEROS
 
 
-def _pair(gyro: float, feet: float) -> np.ndarray:
-    return np.array([1.0, gyro, feet, gyro * gyro, gyro * feet])
+_ZEROS = (0.0,) * 5
+
+
+def _add(a: tuple, b: tuple) -> tuple:
+    return tuple(x + y for x, y in zip(a, b, strict=True))
+
+
+def _pair(gyro: float, feet: float) -> tuple:
+    return (1.0, gyro, feet, gyro * gyro, gyro * feet)
 
 
 class HeadingHold:

@@ -13,6 +13,7 @@ servo speed, and the centre of mass inside the support polygon by `min_margin`
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -174,6 +175,15 @@ def _figures(feasible, ok, feet_b, stride, stride_ok, clear, speed, margin) -> d
         "stride_ok": stride_ok,
         "clear_min": clear.min(axis=(-1, -2)),
     }
+
+
+def _round5(x: float) -> float:
+    """np.round(x, 5) of a float, as numpy forms it (x * 1e5, to the even integer, / 1e5;
+    a zero's sign kept): the limiter's cache key."""
+    y = x * 1e5
+    if not math.isfinite(y):
+        return float(np.round(x, 5))
+    return math.copysign(float(round(y)), y) / 1e5
 
 
 class StrideLimiter:
@@ -377,7 +387,7 @@ class StrideLimiter:
     def limit(self, twist, spec: CycleSpec) -> StrideLimit:
         """The largest scale s <= 1 with s * twist walkable, and why it is not 1."""
         tw = np.asarray(twist, dtype=float)
-        key = (tuple(np.round(tw, 5)), spec, self.min_margin)
+        key = (tuple(_round5(v) for v in tw.tolist()), spec, self.min_margin)
         hit = self._cache.get(key)
         if hit is not None:
             return hit

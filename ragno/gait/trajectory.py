@@ -66,6 +66,9 @@ def _carry_one(p: np.ndarray, twist, tau: float) -> np.ndarray:
     bits without numpy's overhead on 0-d arrays."""
     vx, vy, wz = (float(v) for v in twist)
     s, c, dx, dy = _motion_float(vx, vy, wz, tau)
+    if p.ndim == 2 and p.shape[0] and p.shape[1] == 3:  # a few points: floats throughout
+        rows = [(px - dx, py - dy, pz) for px, py, pz in p.tolist()]
+        return np.array([(c * x + s * y, -s * x + c * y, z) for x, y, z in rows])
     x, y = p[..., 0] - dx, p[..., 1] - dy
     out = p.copy()
     out[..., 0] = c * x + s * y
