@@ -35,50 +35,70 @@ def message_class(type_name: str) -> type[Message]:
 
 
 def _check_finite(msg: Message, path: str = "") -> None:
-    for name, kind, repeated in _plan(msg.DESCRIPTOR):
+    for name, kind, extra in _plan(msg.DESCRIPTOR):
+        if kind == _SCALARS:  # `name`: the single float fields' names, `extra` their getter
+            values = extra(msg)
+            if not all(map(math.isfinite, values)):
+                i = next(i for i, v in enumerate(values) if not math.isfinite(v))
+                raise MessageError(f"field {path}{name[i]} is {values[i]}")
+            continue
         value = getattr(msg, name)
-        if kind == _FLOAT:
-            if repeated:
-                # one C copy to a list, then a C loop over it (iterating protobuf's
-                # container itself costs twice as much); the bad one found only if bad
-                values = value[:]
-                if not all(map(math.isfinite, values)):
-                    i = next(i for i, v in enumerate(values) if not math.isfinite(v))
-                    raise MessageError(f"field {path}{name}[{i}] is {values[i]}")
-            elif not math.isfinite(value):
-                raise MessageError(f"field {path}{name} is {value}")
+        if kind == _FLOAT:  # a repeated one
+            # one C copy to a list, then a C loop over it (iterating protobuf's container
+            # itself costs twice as much); the bad one found only if bad
+            values = value[:]
+            if not all(map(math.isfinite, values)):
+                i = next(i for i, v in enumerate(values) if not math.isfinite(v))
+                raise MessageError(f"field {path}{name}[{i}] is {values[i]}")
         elif kind == _FLOAT_MAP:
             for k, v in value.items():
                 if not math.isfinite(v):
                     raise MessageError(f"field {path}{name}[{k!r}] is {v}")
-        elif repeated:
+        elif extra:  # a repeated message
             for i, item in enumerate(value):
-                _check_finite(item, f"{path}{name}[{i}].")
+                try:
+                    _check_finite(item)
+                except MessageError:  # the path built only for the one that is bad
+                    _check_finite(item, f"{path}{name}[{i}].")
         elif msg.HasField(name):
             _check_finite(value, f"{path}{name}.")
 
 
-_FLOAT, _FLOAT_MAP, _MESSAGE = 0, 1, 2
+_FLOAT, _FLOAT_MAP, _MESSAGE, _SCALARS = 0, 1, 2, 3
 _PLANS: dict = {}
+
+
+def _scalars(names: tuple):
+    """The plan's entry for a type's single float fields: read in one C call
+    (operator.attrgetter), checked in one C loop (a Python loop over them costs several
+    times more: a BodyPose has nine)."""
+    if len(names) == 1:
+        return (names, _SCALARS, lambda m, n=names[0]: (getattr(m, n),))
+    return (names, _SCALARS, operator.attrgetter(*names))
 
 
 def _plan(desc) -> tuple:
     """The fields of a message type that can hold a float, at any depth (cached per
-    type: the generic walk over ListFields is too slow to repeat for every message). A
-    type that contains itself is not walked into (the schemas have none)."""
+    type: the generic walk over ListFields is too slow to repeat for every message), its
+    single float fields in one entry (`_scalars`). A type that contains itself is not
+    walked into (the schemas have none)."""
     plan = _PLANS.get(desc)
     if plan is None:
         _PLANS[desc] = ()  # a recursive type ends here while it is planned
-        out = []
+        out, scalars = [], []
         for fd in desc.fields:
-            if fd.type in _FLOATS:
-                out.append((fd.name, _FLOAT, _is_repeated(fd)))
+            if fd.type in _FLOATS and not _is_repeated(fd):
+                scalars.append(fd.name)
+            elif fd.type in _FLOATS:
+                out.append((fd.name, _FLOAT, True))
             elif fd.type == FieldDescriptor.TYPE_MESSAGE:
                 if fd.message_type.GetOptions().map_entry:
                     if fd.message_type.fields_by_name["value"].type in _FLOATS:
                         out.append((fd.name, _FLOAT_MAP, True))
                 elif _plan(fd.message_type):
                     out.append((fd.name, _MESSAGE, _is_repeated(fd)))
+        if scalars:
+            out.insert(0, _scalars(tuple(scalars)))
         plan = _PLANS[desc] = tuple(out)
     return plan
 
