@@ -382,3 +382,48 @@ def test_the_plan_is_searched_off_the_tick_in_real_time(monkeypatch):
     seq.planned = True
     seq.tick(0.02, np.ones(6, bool), None)  # lockstep: in the tick, acting at once
     assert seq.move_from is not None and calls[-1] == threading.current_thread().name
+
+
+@pytest.mark.slow  # ~30 s of a perfect robot's climb
+def test_the_first_rear_foot_makes_room_for_the_second():
+    """A state a stack run stuck in (0.08 m, lockstep): five feet on the top, the left rear
+    one far out (0.21 m), the right rear 70 mm behind the edge, which no goal lets cross
+    with that foot where it stands. The left rear foot first steps in on the top's strip,
+    then the right one crosses; the rest of the climb goes over on a perfect robot."""
+    from ragno.gait import climbturn
+    from ragno.gait import stepplan as sp
+    from ragno.gait.climbseq import ClimbSequence
+    from ragno.robot.geometry import ROBOT
+
+    r = ROBOT.foot_radius
+    pose = np.array([0.28795, 0.13, 0.10472, -0.06981])
+    feet = np.array(
+        [
+            [0.4879, 0.1319, 0.1032],
+            [0.3458, 0.15, 0.1018],
+            [0.2033, 0.2103, 0.0977],
+            [0.475, -0.1338, 0.1039],
+            [0.3269, -0.1496, 0.1],
+            [0.113, -0.1048, 0.0165],
+        ]
+    )
+    edge = sp.Edge(0.18229, 0.08489)
+    assert climbturn._turn_cross(5, pose, feet, edge, [0.0], (2,), climbturn.SECOND_DX) is None
+    acts = climbturn.turn_cross(5, pose, feet, edge, sp.YAW_CROSS)
+    assert acts is not None and isinstance(acts[0], sp.Swing) and acts[0].leg == 2
+    assert acts[0].path[-1][1] < feet[2, 1]  # in
+    assert edge.dist(acts[-1].path[-1][:2]) > 0 and acts[-1].leg == 5  # then rr crosses
+    fb = neutral_stance()
+    fb[:, 2] = -ROBOT.body_height + r
+    seq = ClimbSequence(fb, np.ones(6, bool), 3, True)
+    seq.pose, seq.feet, seq.edge = pose.copy(), feet.copy(), sp.Edge(edge.x, edge.height)
+    seq.found = seq.planned = True
+    contacts, t, least_clr = np.ones(6, bool), 0.0, math.inf
+    while t < 100.0 and (seq.state == "running" or (seq.state == "over" and not seq.finished)):
+        feet_b, _, _ = seq.tick(0.02, contacts, None)
+        fc = sp.to_c(feet_b, seq.pose)
+        contacts = fc[:, 2] <= edge.ground(fc[:, :2]) + r + 1e-4
+        least_clr = min(least_clr, float(sp.clearance(seq.pose[None], edge)[0]))
+        t += 0.02
+    assert seq.state == "over", seq.events
+    assert (edge.dist(seq.feet[:, :2]) > 0).all() and least_clr > 0.004

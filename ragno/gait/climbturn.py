@@ -28,7 +28,8 @@ GOAL_DX = (0.0, -0.02, 0.02, -0.04, -0.06, -0.08, -0.10)  # m: body x tried for 
 SECOND_DX = (0.0, -0.02, 0.02, -0.04, 0.04, -0.06, 0.06, -0.08)
 MAX_GOALS = 6  # turned goals tried, the best first
 PASSES = 3  # rounds of re-placing the feet for the next increment
-ROOM_OUT = (0.0, 0.02, 0.04)  # m further out the first rear foot may step for the second
+# m further out (negative: in) the first rear foot may step for the second to cross
+ROOM_OUT = (0.0, 0.02, 0.04, -0.01, -0.02, -0.03)
 CROSS_PAST = (0.03, 0.02, 0.01, 0.001)  # m past the edge's strip a crossing rear foot lands
 
 
@@ -206,7 +207,7 @@ def turn_cross(leg: int, pose, feet, edge: sp.Edge, yaws) -> list | None:
     under the next pose it would not stand), the body may also stay straight, and the
     crossing leg steps up to the edge's strip first (it crosses from as near as it can).
     If that does not do it, the first rear foot first steps back to the top's strip and
-    out (`ROOM_OUT`): a few millimetres of it decide whether the second crosses."""
+    out or in (`ROOM_OUT`): a few millimetres of it decide whether the second crosses."""
     other = sp.REAR_LEGS[1 - sp.REAR_LEGS.index(leg)]
     if not edge.dist(feet[other, :2]) > 0:
         return _turn_cross(leg, pose, feet, edge, yaws, (), GOAL_DX)
@@ -241,7 +242,7 @@ def _turn_cross(leg: int, pose, feet, edge: sp.Edge, yaws, keep, dxs) -> list | 
 
 
 def _make_room(leg: int, pose, feet, edge: sp.Edge):
-    """Rear `leg`'s foot on the top stepping back to the top's strip and out, each step
+    """Rear `leg`'s foot on the top stepping back to the top's strip and out or in, each step
     reachable with the other five holding the body: (Swing, feet after it) each."""
     five = np.ones(6, bool)
     five[leg] = False
