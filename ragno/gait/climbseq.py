@@ -312,6 +312,11 @@ class ClimbSequence:
                 e.height = ground
                 self.found = True
                 self.events.append(f"{LEG_NAMES[i]} found the top at {1000 * ground:.0f} mm")
+        elif self.found and e.height > 0 and ground < 0.5 * e.height:
+            # nearer the lower ground than the top: the body's error again, not the edge's
+            # (moved nearer, the edge passed a rear foot still below and the climb ended
+            # "over" with it there)
+            self.events.append(f"{LEG_NAMES[i]} on the lower ground {1000 * ground:+.0f} mm off")
         else:
             e.x = float(p[0]) - 2 * r
             self.events.append(f"{LEG_NAMES[i]}: the edge is nearer")
