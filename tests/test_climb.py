@@ -307,7 +307,7 @@ def _crossing_sequence(true_edge_x: float):
     fb = neutral_stance()
     fb[:, 2] = -ROBOT.body_height + r
     seq = ClimbSequence(fb, np.ones(6, bool), 3, True)
-    seq.edge, seq.found, seq.planned = sp.Edge(0.19, 0.08), True, True
+    seq.edge, seq.planned = sp.Edge(0.19, 0.08, found=True), True
     start = seq.feet[1].copy()
     tgt = np.array([0.19 + sp.EDGE_KEEP + 0.01, start[1], 0.08 + r])
     seq.queue = [sp.Swing(1, sp.swing_path(start, tgt, seq.edge))]
@@ -416,8 +416,8 @@ def test_the_first_rear_foot_makes_room_for_the_second():
     fb = neutral_stance()
     fb[:, 2] = -ROBOT.body_height + r
     seq = ClimbSequence(fb, np.ones(6, bool), 3, True)
-    seq.pose, seq.feet, seq.edge = pose.copy(), feet.copy(), sp.Edge(edge.x, edge.height)
-    seq.found = seq.planned = True
+    seq.pose, seq.feet = pose.copy(), feet.copy()
+    seq.edge, seq.planned = sp.Edge(edge.x, edge.height, found=True), True
     contacts, t, least_clr = np.ones(6, bool), 0.0, math.inf
     while t < 100.0 and (seq.state == "running" or (seq.state == "over" and not seq.finished)):
         feet_b, _, _ = seq.tick(0.02, contacts, None)

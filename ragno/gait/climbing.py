@@ -39,6 +39,7 @@ STEP_BEYOND = 0.04  # m past where an edge stopped a foot it is put down, on the
 # leads the foot) is stopped by an edge. Landing, the command is nearly still; mid-swing
 # the servos lag it by up to ~10 mm in lockstep, more in real time.
 OBSTRUCTED_LANDING, OBSTRUCTED = 0.015, 0.03
+COMMANDS_KEPT = 50  # ticks of commanded feet kept, to find the one a reading stands for
 
 
 class ClimbingMixin:
@@ -166,14 +167,25 @@ class ClimbingMixin:
         return tick
 
     # ------------------------------------------------------------------ events
-    def _measure(self, sn) -> None:
-        """The feet the pots read and how far each is off its last command (xy)."""
+    def _measure(self, sn, t: float, plan_t: float | None) -> None:
+        """The feet the pots read and how far each is off the command the robot was
+        executing when they were read (xy): the last one in lockstep; in real time the
+        one of `plan_t` (the robot runs behind the gait by its pipeline: against the last
+        command, a front foot's ordinary lag read as a leg stopped by an edge, the edge
+        placed 35 mm short on the 0.06 m step)."""
+        sent = self.feet
+        if self.s.climb and self.feet is not None:
+            if self._cmd_t is not None:
+                self._cmds.append((self._cmd_t, self.feet.copy()))
+            self._cmd_t = t  # this tick's command: self.feet at the next tick
+            if plan_t is not None:
+                sent = next((f for tc, f in reversed(self._cmds) if tc <= plan_t + 1e-6), sent)
         if sn.joints is None or self.feet is None:
             self._meas = None
             self._lag[:] = 0.0
             return
         self._meas = sn.feet_body()
-        self._lag = np.hypot(*(self._meas[:, :2] - self.feet[:, :2]).T)
+        self._lag = np.hypot(*(self._meas[:, :2] - sent[:, :2]).T)
 
     def _obstructed(self, i: int, landing: bool) -> bool:
         """Front swing leg i is held back by something (the measured foot off its

@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 
+from ragno.gait import edges
 from ragno.gait import stepplan as sp
 from ragno.gait.planahead import PENDING, NextStep
 from ragno.robot.geometry import LEG_NAMES, ROBOT
@@ -37,6 +38,13 @@ SETTLE = 0.3  # s the body holds still before the gait takes over
 # has it): it goes back where it lifted from and the plan is made again, the edge further
 # on (the top not yet found: SEEK below its guess, or as far as the leg reaches)
 TOP_SEEK = 0.015
+FRONT_LEGS = (0, 3)  # lf, rf: the legs that lead, and find the edges further on
+# m a front swing foot over the last tread (measured) is held off its last command: its leg
+# is stopped by the face of a further step (the climb's swings are slow: the servos follow
+# them within a few mm)
+STOPPED, STOPPED_LANDING = 0.02, 0.012  # mid-swing; landing (the command nearly still)
+RAISE = 0.02  # m a guessed step's height is raised by when a foot crossing it is stopped
+BACK_OFF = 0.01  # m a stopped foot backs off the face before it comes down
 
 
 class ClimbSequence:
@@ -69,7 +77,6 @@ class ClimbSequence:
         x = float(self.feet[leg, 0])
         edge_x = x + r if up else x - r - 0.005
         self.edge = sp.Edge(edge_x, GUESS_UP if up else GUESS_DOWN)
-        self.found = False  # the edge's height measured
         self.queue: list = []
         self.swing: int | None = None
         self.path: np.ndarray | None = None
@@ -102,6 +109,7 @@ class ClimbSequence:
         self.leveled = False
         self.next_step = NextStep()  # the plan's next step, searched in or off the tick
         self.background = False
+        self._sent: np.ndarray | None = None  # the feet sent last tick (body frame)
 
     # ------------------------------------------------------------------ the tick
     def tick(
@@ -128,7 +136,8 @@ class ClimbSequence:
             armed[self.swing] = feet[self.swing, 2] > self.path[0, 2] + RISE_MODE or (
                 self.s > 0.5 * self._length()
             )
-        return sp.to_body(feet, self.pose), swinging, armed
+        self._sent = sp.to_body(feet, self.pose)
+        return self._sent.copy(), swinging, armed
 
     @property
     def finished(self) -> bool:
@@ -158,7 +167,8 @@ class ClimbSequence:
                     if not self.leveled and self._level():
                         continue
                     self.state = "over"
-                    self.events.append(f"climbed: the edge was {1000 * self.edge.height:.0f} mm")
+                    tops = ", ".join(f"{1000 * e.height:.0f}" for e in self.edge.lines())
+                    self.events.append(f"climbed: the edge was {tops} mm")
                     return
                 self.queue = nxt
             a = self.queue.pop(0)
@@ -222,6 +232,8 @@ class ClimbSequence:
         if closed and self.s >= LAND_FROM * total:
             self._landed(meas_b)
             return
+        if not closed and self._stopped_ahead(meas_b):
+            return
         if self.s < total:
             self.s = min(total, self.s + V_SWING * dt)
             return
@@ -237,7 +249,60 @@ class ClimbSequence:
         if self.seek > SEEK or not self._reachable():
             self.seek -= V_SEEK * dt  # the last point it reached, not past it
             self.events.append(f"{LEG_NAMES[i]}: no ground within reach; standing on it")
-            self._landed(meas_b)
+            self._landed(meas_b, contact=False)
+
+    def _stopped_ahead(self, meas_b) -> bool:
+        """A front swing foot over the last tread held back on its way (True): the face of
+        a further step; the edge goes into the model, the foot goes back where it lifted
+        from (off the face's strip: the ground there is known) and the plan is made again."""
+        m = self._held_back(meas_b, STOPPED)
+        if m is None:
+            return False
+        here, start = self._foot(), self.path[0]
+        back = np.array([m[0] - BACK_OFF, m[1], here[2]])
+        over = np.array([*start[:2], max(here[2], start[2] + sp.APEX)])
+        self.path, self.s, self.seek = np.array([here, back, over, start]), 0.0, 0.0
+        self.back = True  # going back: held by the face a while yet
+        self.queue.clear()
+        if self.leveled:  # settling over what was the last edge: not over yet
+            self.leveled = False
+            self.state = "running"
+        return True
+
+    def _held_back(self, meas_b, lag_min: float):
+        """Front swing foot measured lag_min short of its last command along the path: over
+        the last tread, it met the face of a further step, which goes into the model;
+        crossing a step whose height is a guess, that step is higher (`_higher`). Returns
+        the measured foot (C), or None."""
+        i = self.swing
+        if meas_b is None or self._sent is None or i not in FRONT_LEGS or self.back:
+            return None
+        short = float(np.dot(self._sent[i, :2] - np.asarray(meas_b)[i, :2], self.edge.n))
+        if short <= lag_min:
+            return None
+        m = sp.to_c(np.asarray(meas_b)[i : i + 1], self.pose)[0]
+        if self._higher(m):
+            return m
+        if float(self.edge.last.dist(m[:2])) < sp.EDGE_KEEP:
+            return None  # at the edge it is crossing
+        new = edges.found_ahead(self.edge, float(m[0]), GUESS_UP)
+        d = 1000 * (new.x - float(np.mean(self.feet[:, 0])))
+        self.events.append(f"{LEG_NAMES[i]} found a further edge (stopped) {d:.0f} mm ahead")
+        return m
+
+    def _higher(self, m) -> bool:
+        """The swing crosses an edge whose height is a guess and its foot, measured at m, is
+        held short of it: the step is higher than guessed (True; the guess raised, up to
+        GUESS_UP over the tread before it)."""
+        for e, base in self.edge.crossed(self.path[0][:2], self.path[-1][:2]):
+            if not e.found and float(e.dist(m[:2])) < 0 and e.height < base + GUESS_UP - 1e-9:
+                e.height = min(base + GUESS_UP, e.height + RAISE)
+                self.events.append(
+                    f"{LEG_NAMES[self.swing]}: the step is higher than guessed: now"
+                    f" {1000 * (e.height - base):.0f} mm"
+                )
+                return True
+        return False
 
     def _no_top(self) -> bool:
         """A foot crossing onto a top came down without a contact TOP_SEEK below its
@@ -247,7 +312,7 @@ class ClimbSequence:
         crossing_up = e.dist(path[0, :2]) < 0 <= e.dist(path[-1, :2])
         if self.back or e.height <= 0 or not crossing_up:
             return False
-        return self.seek > (TOP_SEEK if self.found else SEEK) or not self._reachable()
+        return self.seek > (TOP_SEEK if e.found else SEEK) or not self._reachable()
 
     def _go_back(self) -> None:
         """The crossing foot goes back the way it came, to where it lifted from; the edge
@@ -270,10 +335,18 @@ class ClimbSequence:
         _, sl = sp.joint_slack(sp.to_body(feet, self.pose))
         return bool(sl[self.swing] >= 0.0)
 
-    def _landed(self, meas_b) -> None:
+    def _landed(self, meas_b, contact: bool = True) -> None:
+        """The swing is down (its switch closed; `contact` False: at the end of its search
+        without, where its height says nothing of the ground): what it tells."""
         i, r = self.swing, ROBOT.foot_radius
         aim = self.path[-1].copy()
         p = self._foot()
+        held = self._held_back(meas_b, STOPPED_LANDING)
+        if held is not None:  # short of where it aimed, against a face: where it stands
+            p[:2] = held[:2]
+            self.queue.clear()
+            if self.leveled:
+                self.leveled, self.state = False, "running"
         if meas_b is not None:
             m = sp.to_c(np.asarray(meas_b)[i : i + 1], self.pose)[0]
             p = np.array([p[0], p[1], m[2]])  # the height the switch closed at
@@ -284,39 +357,16 @@ class ClimbSequence:
             self.queue.clear()
             return
         off = p[2] - aim[2]
-        # the first foot on the top tells its height, however near the guess it landed
-        first_top = not self.found and self.edge.dist(p[:2]) >= 0 and p[2] - r > REPLAN
+        # the first foot on a tread tells its height, however near the guess it landed
+        k = int(self.edge.tread(p[:2]))
+        base = self.edge.bases()[k - 1] if k else 0.0
+        first_top = k >= 1 and not self.edge.lines()[k - 1].found and p[2] - r - base > REPLAN
         if self.planned and (abs(off) > REPLAN or (first_top and abs(off) > 1e-3)):
-            self._learn(i, p)
-            self.queue.clear()  # planned for the edge as it was believed
-
-    def _learn(self, i: int, p) -> None:
-        """A foot landed off the height it aimed at: what that says about the edge."""
-        r = ROBOT.foot_radius
-        ground = p[2] - r
-        d = float(self.edge.dist(p[:2]))
-        e = self.edge
-        if d >= 0 and self.found:
-            # the top is flat: a foot on it off the height found says that the body is not
-            # where the plan has it (it slid, sagged), not that the top moved; re-learnt,
-            # a 0.08 m climb went on for a top 11 mm higher and stuck
-            self.events.append(
-                f"{LEG_NAMES[i]} on the top {1000 * (ground - e.height):+.0f} mm off its height"
-            )
-        elif d >= 0:
-            if abs(ground) < REPLAN and not self.found:
-                # level with the near side past the edge: the edge is further on
-                e.x = float(p[0]) + 2 * r
-                self.events.append(f"{LEG_NAMES[i]}: the edge is further on")
-            else:
-                e.height = ground
-                self.found = True
-                self.events.append(f"{LEG_NAMES[i]} found the top at {1000 * ground:.0f} mm")
-        elif self.found and e.height > 0 and ground < 0.5 * e.height:
-            # nearer the lower ground than the top: the body's error again, not the edge's
-            # (moved nearer, the edge passed a rear foot still below and the climb ended
-            # "over" with it there)
-            self.events.append(f"{LEG_NAMES[i]} on the lower ground {1000 * ground:+.0f} mm off")
-        else:
-            e.x = float(p[0]) - 2 * r
-            self.events.append(f"{LEG_NAMES[i]}: the edge is nearer")
+            ground = np.array([p[0], p[1], p[2] - r])
+            # at the end of a search without contact a foot tells no more than a first height
+            said = ""
+            if contact or first_top:
+                said = edges.learn(self.edge, ground, LEG_NAMES[i], i in FRONT_LEGS)
+            if said:
+                self.events.append(said)
+            self.queue.clear()  # planned for the foot where it was to land

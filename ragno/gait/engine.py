@@ -25,7 +25,7 @@ from collections import deque
 import numpy as np
 
 from ragno.gait import guard
-from ragno.gait.climbing import BUMP_FROM, OVER_REMAINING, ClimbingMixin
+from ragno.gait.climbing import BUMP_FROM, COMMANDS_KEPT, OVER_REMAINING, ClimbingMixin
 from ragno.gait.descent import DescentMixin, Voids
 from ragno.gait.floats import clip
 from ragno.gait.foothold import Footholds, StepOver
@@ -167,6 +167,8 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         self._events: list[str] = []  # what the climbing said this tick
         self._meas: np.ndarray | None = None  # measured feet (pots), this tick
         self._lag = np.zeros(N_LEGS)  # m: measured feet off their last command (xy)
+        self._cmds: deque = deque(maxlen=COMMANDS_KEPT)  # (t, feet) commanded (climbing)
+        self._cmd_t: float | None = None
         self._uneven = False  # the stance feet stand on more than one plane
         self.seq = None  # a climb sequence over an edge in progress (`_climb_tick`)
         self.voids = Voids()  # where feet found no ground within reach (`ragno.gait.descent`)
@@ -471,7 +473,7 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         blocked = np.zeros(N_LEGS, bool) if sn.blocked is None else np.asarray(sn.blocked, bool)
         plan_t = None if sn.plan_t is None else self.plan_time(sn.plan_t)
         read_dt = self.readings.read(t, dt, plan_t, contacts, self.sched, self.s.rate_hz)
-        self._measure(sn)
+        self._measure(sn, t, plan_t)
         if self.seq is not None:
             return self._climb_tick(t, dt, sn, contacts, blocked, events)
         events += self._strategy(t, dt, contacts)

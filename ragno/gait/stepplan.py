@@ -2,7 +2,10 @@
 
 Everything is in the climb frame C: the body's frame when the climb began, levelled, its
 origin on the lower ground under the body (z up, x the body's forward). The ground is a
-straight edge (`Edge`): height 0 on the near side, `height` beyond the line n·xy = x.
+straight edge (`Edge`): height 0 on the near side, `height` beyond the line n·xy = x, and
+any edges found past it (a staircase, `ragno.gait.edges`): a crossing is a step from one
+tread to the next, the strips are kept either side of every edge, the plan is over past
+the last one.
 The body keeps y = 0 and no roll; its pose is (x, z, pitch up, yaw). A plan is a list of
 `BodyMove` and `Swing` actions, each checked before it is taken:
 
@@ -32,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ragno.gait.edges import Edge
 from ragno.robot import kinematics, stability
 from ragno.robot.geometry import ROBOT, neutral_stance
 
@@ -45,7 +49,7 @@ EDGE_KEEP = 0.02  # m: no foothold nearer the edge than this on the top (its cor
 # m, on the lower side: a foot crossing from (to) there rises (comes down) on a diagonal
 EDGE_KEEP_LOW = 0.06
 BEYOND = 0.025  # m the body's rear is past the edge when the climb is over
-Z_RANGE = (0.050, 0.140)  # m, body heights over the lower ground
+Z_RANGE = (0.050, 0.140)  # m, body heights over the lower ground (`_floor`)
 PITCH_MAX = math.radians(24.0)  # rad either way
 # the poses searched round the present one: each move changes the posture a little
 Z_STEPS = np.arange(-0.02, 0.0201, 0.005)
@@ -56,6 +60,8 @@ STEP_AHEAD = (0.07, 0.06, 0.05, 0.04, 0.03, 0.02, 0.01, 0.0)
 MAX_ACTIONS = 400
 CROSS_ZONE = 0.10  # m: a foot this near the edge (behind it) may cross it
 CREEP = 0.01  # m the body moves at once while a foot is there
+BACK_OFF = (0.01, 0.02, 0.03)  # m the body may move back for a leg to step (`_back_and_step`)
+SETTLE_BACK = (0.0, 0.01, 0.02, 0.03)  # m the body may move back to settle level
 APPROACH_UP, APPROACH_DOWN = 0.046, 0.03  # m the front feet start behind an edge up, down
 APPROACH_MAX = 0.04  # m the body moves at most to get there
 OUTWARD = (0.0, 0.025)  # m a foothold may be put further out than the neutral point
@@ -72,23 +78,6 @@ PATH_STEP, PATH_TURN = 0.005, math.radians(2.0)  # a body move is checked at lea
 _R = ROBOT.foot_radius
 _NEUTRAL = neutral_stance()
 _LO, _HI = kinematics.JOINT_LIMITS[:, 0], kinematics.JOINT_LIMITS[:, 1]
-
-
-@dataclass
-class Edge:
-    """The ground: 0 on the near side, `height` (negative: down) past n·xy = x."""
-
-    x: float
-    height: float
-    n: tuple[float, float] = (1.0, 0.0)
-
-    def dist(self, xy) -> np.ndarray:
-        """Signed distance of points (..., 2) past the edge line."""
-        xy = np.asarray(xy, dtype=float)
-        return xy[..., 0] * self.n[0] + xy[..., 1] * self.n[1] - self.x
-
-    def ground(self, xy) -> np.ndarray:
-        return np.where(self.dist(xy) >= 0.0, self.height, 0.0)
 
 
 @dataclass
@@ -184,11 +173,21 @@ def check_poses(poses, feet_c, stance, edge: Edge) -> Check:
     return Check(ok & (m >= MARGIN), least)
 
 
-def _grid(x: float, near, yaws=None) -> np.ndarray:
+def _floor(edge: Edge, feet_c) -> float:
+    """The ground the body's heights are counted from: the tread before the edge the
+    rearmost foot has still to cross (the last edge's, all crossed; one edge: the lower
+    ground)."""
+    j = min(int(edge.tread(feet_c[:, :2]).min()), len(edge.more))
+    return edge.bases()[j]
+
+
+def _grid(x: float, near, yaws=None, floor: float = 0.0) -> np.ndarray:
     """The poses at body x round `near` (None: the whole range, coarser), at the yaws given
-    (None: near's yaw, and round it if the body is turned; straight for the whole range)."""
+    (None: near's yaw, and round it if the body is turned; straight for the whole range),
+    the body's heights Z_RANGE over `floor`."""
+    lo, hi = Z_RANGE[0] + floor, Z_RANGE[1] + floor
     if near is None:
-        zs = np.arange(Z_RANGE[0], Z_RANGE[1] + 1e-9, 0.005)
+        zs = np.arange(lo, hi + 1e-9, 0.005)
         ps = np.radians(np.arange(-24.0, 24.01, 3.0))
         ys = np.zeros(1) if yaws is None else np.asarray(yaws, float)
     else:
@@ -196,7 +195,7 @@ def _grid(x: float, near, yaws=None) -> np.ndarray:
         ys = np.asarray(yaws, float) if yaws is not None else _yaws_round(near[3])
     z, p, y = np.meshgrid(zs, ps, ys, indexing="ij")
     g = np.stack([np.full(z.size, x), z.ravel(), p.ravel(), y.ravel()], axis=-1)
-    keep = (g[:, 1] >= Z_RANGE[0]) & (g[:, 1] <= Z_RANGE[1]) & (np.abs(g[:, 2]) <= PITCH_MAX)
+    keep = (g[:, 1] >= lo) & (g[:, 1] <= hi) & (np.abs(g[:, 2]) <= PITCH_MAX)
     return g[keep]
 
 
@@ -222,7 +221,7 @@ class Poses:
     footholds of a step)."""
 
     def __init__(self, x: float, near, feet_c, stance, edge: Edge, also=None, yaws=None):
-        self.g = _grid(x, near, yaws)
+        self.g = _grid(x, near, yaws, _floor(edge, feet_c))
         c = check_poses(self.g, feet_c, stance, edge)
         self.ok, self.slack = c.ok, c.slack
         if also is not None and self.ok.any():  # these stance feet must hold it too
@@ -270,12 +269,17 @@ def swing_path(start, target, edge: Edge) -> np.ndarray:
     of its ends at mid-step."""
     start, target = np.asarray(start, float), np.asarray(target, float)
     top = max(start[2], target[2])
-    ds, dt = float(edge.dist(start[:2])), float(edge.dist(target[:2]))
-    if np.sign(ds) == np.sign(dt):
+    crossed = edge.crossed(start[:2], target[:2])
+    if not crossed:
         mid = 0.5 * (start + target)
         mid[2] = top + APEX
         return np.array([start, mid, target])
-    z = max(top - _R, edge.height, 0.0) + _R + APEX
+    if len(crossed) > 1:  # over more than one edge: up, across, down
+        z = max(top - _R, *(e.height for e, _ in crossed)) + _R + APEX
+        return np.array([start, [*start[:2], z], [*target[:2], z], target])
+    edge, base = crossed[0]
+    ds, dt = float(edge.dist(start[:2])), float(edge.dist(target[:2]))
+    z = max(top - _R, edge.height, base) + _R + APEX
     low_d = ds if start[2] < target[2] else dt
     u = (ds - math.copysign(_R + SHORT, low_d)) / (ds - dt)
     short = start + u * (target - start)
@@ -306,14 +310,8 @@ def targets(leg: int, pose, edge: Edge, here, outward=OUTWARD) -> list[np.ndarra
             nb[0] += a
             p = to_c(nb[None], pose)[0]
             p[1] = _NEUTRAL[leg, 1] + side * w
-            d = float(edge.dist(p[:2]))
-            keep = EDGE_KEEP if (d >= 0) == (edge.height > 0) else EDGE_KEEP_LOW
-            if abs(d) < keep:
-                if d >= 0:
-                    continue
-                # short of the edge's strip: as near it as allowed
-                low = EDGE_KEEP if edge.height < 0 else EDGE_KEEP_LOW
-                p[:2] -= (low + 1e-3 + d) * np.asarray(edge.n)
+            if not _off_strips(p, edge):
+                continue
             if p[0] < here[0] + STEP_MIN or any(np.allclose(p[:2], o[:2]) for o in out):
                 continue
             p[2] = float(edge.ground(p[:2])) + _R
@@ -321,9 +319,27 @@ def targets(leg: int, pose, edge: Edge, here, outward=OUTWARD) -> list[np.ndarra
     return out
 
 
+def _off_strips(p, edge: Edge) -> bool:
+    """Foothold p kept off every edge's strips: short of one on its near side, as near it
+    as allowed (p moved); False if it is in one on its far side."""
+    for e, base in reversed(list(zip(edge.lines(), edge.bases(), strict=True))):
+        rise = e.height - base
+        d = float(e.dist(p[:2]))
+        keep = EDGE_KEEP if (d >= 0) == (rise > 0) else EDGE_KEEP_LOW
+        if abs(d) < keep:
+            if d >= 0:
+                return False
+            # short of the edge's strip: as near it as allowed
+            low = EDGE_KEEP if rise < 0 else EDGE_KEEP_LOW
+            p[:2] -= (low + 1e-3 + d) * np.asarray(e.n)
+    return True
+
+
 def done(pose, feet_c, edge: Edge) -> bool:
-    """Every foot past the edge, the body's underside BEYOND it, and the points the gait
-    centres the feet on (under the hips) EDGE_KEEP past it: the gait walks on from here."""
+    """Every foot past the (last) edge, the body's underside BEYOND it, and the points the
+    gait centres the feet on (under the hips) EDGE_KEEP past it: the gait walks on from
+    here."""
+    edge = edge.last
     pts = to_c_many(_UNDER, pose)
     home = to_c(_NEUTRAL, pose)
     return bool(
@@ -372,7 +388,8 @@ def _step_at(leg, pose, feet_c, edge: Edge, crossing: bool, holds_now, yaws, out
     now = pose[None]
     grids: list[Poses] = []
     for tgt in targets(leg, pose, edge, here, outward):
-        if (np.sign(edge.dist(tgt[:2])) != np.sign(edge.dist(here[:2]))) != crossing:
+        steps = abs(int(edge.tread(tgt[:2])) - int(edge.tread(here[:2])))
+        if (steps != 0) != crossing or steps > 1:
             continue
         path = swing_path(here, tgt, edge)
         if holds_now and swing_reachable(path, now, leg)[0]:
@@ -395,7 +412,7 @@ def next_actions(pose, feet_c, edge: Edge) -> list | None:
     stance = np.ones(6, bool)
     if done(pose, feet_c, edge):
         return []
-    d_feet = edge.dist(feet_c[:, :2])
+    d_feet = edge.ahead(feet_c[:, :2])
     near = [i for i in range(6) if -CROSS_ZONE < d_feet[i] < 0]
     for leg in _behind(near, pose, feet_c):
         got = _step(leg, pose, feet_c, edge, crossing=True)
@@ -410,7 +427,26 @@ def next_actions(pose, feet_c, edge: Edge) -> list | None:
         got = _step(leg, pose, feet_c, edge, crossing=False)
         if got:
             return got
-    return _turn_cross(pose, feet_c, edge, d_feet)
+    got = _turn_cross(pose, feet_c, edge, d_feet)
+    return got if got is not None else _back_and_step(pose, feet_c, edge, near)
+
+
+def _back_and_step(pose, feet_c, edge: Edge, near) -> list | None:
+    """The last resort: the body a little back (the legs behind it, at their reach, get
+    room to step), then a leg steps: crossing if it is near an edge, else ahead. The feet
+    only go forward, so this cannot go round in circles."""
+    stance = np.ones(6, bool)
+    for back in BACK_OFF:
+        for near_pose in (pose, None):
+            nxt = best_pose(pose[0] - back, near_pose, feet_c, stance, edge)
+            if nxt is None or not path_ok(pose, feet_c, stance, edge, pose, nxt):
+                continue
+            for crossing, legs in ((True, near), (False, range(6))):
+                for leg in _behind(legs, nxt, feet_c):
+                    got = _step(leg, nxt, feet_c, edge, crossing)
+                    if got:
+                        return [BodyMove(nxt), *got]
+    return None
 
 
 def _turn_cross(pose, feet_c, edge: Edge, d_feet) -> list | None:
@@ -464,12 +500,14 @@ def settle(pose, feet_c, edge: Edge) -> list:
                 pose, feet = got[1], got[2]
                 break
     _replace_all(pose, feet, edge, out)
-    goal = np.array([pose[0], edge.height + ROBOT.body_height, 0.0, 0.0])
-    for u in (1.0, 0.75, 0.5):
-        mid = pose + u * (goal - pose)
-        if check_poses(mid[None], feet, np.ones(6, bool), edge).ok[0]:
-            out.append(BodyMove(mid))
-            break
+    goal = np.array([pose[0], edge.last.height + ROBOT.body_height, 0.0, 0.0])
+    for back in SETTLE_BACK:  # back a little if need be: its front kept off unknown ground
+        for u in (1.0, 0.75, 0.5):
+            mid = pose + u * (goal - pose)
+            mid[0] -= back
+            if check_poses(mid[None], feet, np.ones(6, bool), edge).ok[0]:
+                out.append(BodyMove(mid))
+                return out
     return out
 
 

@@ -1,0 +1,170 @@
+"""Several edges in one climb: the staircase model (`ragno.gait.edges`), what landings and a
+stopped front foot teach it, and the climb sequence over stairs on a perfect robot whose
+feet the steps' faces stop."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ragno.gait import edges
+from ragno.gait import stepplan as sp
+from ragno.gait.edges import Edge
+from ragno.robot import kinematics
+from ragno.robot.geometry import ROBOT, neutral_stance
+
+R = ROBOT.foot_radius
+
+
+def stairs(xs, rise) -> Edge:
+    """The true ground: a step of `rise` (one for all, or one each; < 0: down) at each x."""
+    rises = list(rise) if isinstance(rise, tuple) else [rise] * len(xs)
+    e = Edge(xs[0], rises[0], found=True)
+    for k, x in enumerate(xs[1:], 1):
+        e.add(x, sum(rises[: k + 1]), found=True)
+    return e
+
+
+def test_the_ground_of_a_staircase():
+    e = stairs([0.2, 0.5, 0.8], 0.05)
+    xy = np.array([[0.1, 0.0], [0.3, 0.0], [0.6, 0.1], [0.9, -0.1]])
+    assert e.ground(xy) == pytest.approx([0.0, 0.05, 0.10, 0.15])
+    assert list(e.tread(xy)) == [0, 1, 2, 3]
+    # the nearest edge ahead of each point; past them all, past the last
+    assert e.ahead(xy) == pytest.approx([-0.1, -0.2, -0.2, 0.1])
+    assert e.bases() == pytest.approx([0.0, 0.05, 0.10])
+    assert e.last.x == 0.8
+    crossed = e.crossed(np.array([0.3, 0.0]), np.array([0.6, 0.0]))
+    assert [(c.x, b) for c, b in crossed] == [(0.5, 0.05)]
+    assert len(e.crossed(np.array([0.1, 0.0]), np.array([0.6, 0.0]))) == 2
+
+
+def test_one_edge_is_the_old_model():
+    e = Edge(0.2, 0.05)
+    xy = np.array([[0.1, 0.0], [0.3, 0.0]])
+    assert e.ahead(xy) == pytest.approx(e.dist(xy))
+    assert e.last is e and e.lines() == [e]
+    assert sp._floor(e, np.zeros((6, 3))) == 0.0
+
+
+def test_a_landing_within_the_noise_of_a_measured_tread_changes_nothing():
+    e = Edge(0.2, 0.05, found=True)
+    assert edges.learn(e, (0.3, 0.0, 0.062), "lm") == ""  # 12 mm: the readings' noise
+    assert (e.x, e.height, e.more) == (0.2, 0.05, [])
+
+
+def test_the_first_foot_on_a_tread_tells_its_height_or_that_its_edge_is_further():
+    e = Edge(0.2, 0.08)  # a guess
+    assert "further on" in edges.learn(e, (0.21, 0.0, 0.003), "rf")  # level with below
+    assert e.x == pytest.approx(0.21 + 2 * R) and not e.found
+    assert "found the top at 52 mm" in edges.learn(e, (0.3, 0.0, 0.052), "rf")
+    assert e.found and e.height == pytest.approx(0.052)
+
+
+def test_landings_on_another_tread_move_the_edges_or_add_one():
+    e = stairs([0.2, 0.5], 0.05)
+    # on the second tread's height before its edge: that edge is nearer
+    assert "nearer" in edges.learn(e, (0.46, 0.0, 0.10), "lf")
+    assert e.more[0].x == pytest.approx(0.46 - 2 * R)
+    # on the first tread's height past the second edge: it is further on
+    assert "further on" in edges.learn(e, (0.47, 0.0, 0.05), "lf")
+    assert e.more[0].x == pytest.approx(0.47 + 2 * R)
+    # higher than the last tread: a further step just behind the foot
+    assert "further step" in edges.learn(e, (0.9, 0.0, 0.15), "rf")
+    assert e.last.x == pytest.approx(0.9 - 2 * R) and e.last.height == pytest.approx(0.15)
+
+
+def test_a_further_edge_is_guessed_a_little_higher_than_the_last_step():
+    e = Edge(0.2, 0.05, found=True)
+    new = edges.found_ahead(e, 0.45, most=0.08)
+    assert new.x == pytest.approx(0.45 + R)
+    assert new.height == pytest.approx(0.05 + 0.05 + edges.AGAIN)
+    assert not new.found
+    # nothing measured yet: the most
+    assert edges.found_ahead(Edge(0.2, 0.08), 0.45, most=0.08).height == pytest.approx(0.16)
+
+
+def test_footholds_keep_off_every_edges_strips():
+    e = stairs([0.2, 0.5], 0.05)
+    on_top = np.array([0.51, 0.1, 0.0])  # 10 mm past the second edge: its corner
+    assert not sp._off_strips(on_top.copy(), e)
+    below = np.array([0.47, 0.1, 0.0])  # 30 mm before it: pulled back off its low strip
+    assert sp._off_strips(below, e)
+    assert below[0] == pytest.approx(0.5 - sp.EDGE_KEEP_LOW - 1e-3)
+    path = sp.swing_path(np.array([0.4, 0.1, 0.05 + R]), np.array([0.55, 0.1, 0.1 + R]), e)
+    assert path[:, 2].max() == pytest.approx(0.1 + R + sp.APEX)  # over the second step
+
+
+# ---------------------------------------------------------------- the sequence on stairs
+
+
+def _held(fc, true: Edge, prev):
+    """The feet (C) where the true steps let them be: a foot coming at a step's face from in
+    front of it is held at the face; one coming down from above it stands on its top."""
+    m = fc.copy()
+    for e, base in zip(true.lines(), true.bases(), strict=True):
+        if e.height <= base:
+            continue  # a drop has no face
+        inside = (m[:, 2] - R < e.height - 1e-4) & (m[:, 0] + R > e.x)
+        inside &= true.ground(m[:, :2]) >= e.height - 1e-9  # on its tread, not past a drop
+        above = np.zeros(6, bool)
+        if prev is not None:
+            above = (prev[:, 2] - R >= e.height - 2e-3) & (prev[:, 0] + R > e.x)
+        on = inside & above
+        m[on, 2] = e.height + R
+        face = inside & ~on & (m[:, 0] < e.x + 0.05)
+        m[face, 0] = e.x - R
+    return m
+
+
+def _perfect_stairs(xs, rise: float, t_max: float = 400.0, dt: float = 0.02):
+    """The climb sequence on a perfect robot (the body where the sequence puts it, the
+    measured feet held by the true steps' faces, the switches closed on the true ground):
+    the front right foot stopped at the first edge. Returns (sequence, least clearance over
+    the true ground, least margin, the truth)."""
+    from ragno.gait.climbseq import ClimbSequence
+
+    fb = neutral_stance()
+    fb[:, 2] = -ROBOT.body_height + R
+    true = stairs(xs, rise)
+    ground = np.ones(6, bool)
+    ground[3] = False
+    foot = fb[3].copy()
+    foot[0], foot[2] = xs[0] - R, foot[2] + 0.02
+    seq = ClimbSequence(fb, ground, 3, True, foot, back_to=fb[3])
+    contacts, meas = np.ones(6, bool), None
+    least_clr, least_margin, t = math.inf, math.inf, 0.0
+    while t < t_max and (seq.state == "running" or (seq.state == "over" and not seq.finished)):
+        feet_b, swinging, _ = seq.tick(dt, contacts, meas)
+        fc = sp.to_c(feet_b, seq.pose)
+        mc = _held(fc, true, None if meas is None else sp.to_c(meas, seq.pose))
+        meas = sp.to_body(mc, seq.pose)
+        contacts = mc[:, 2] <= true.ground(mc[:, :2]) + R + 1e-4
+        least_clr = min(least_clr, float(sp.clearance(seq.pose[None], true)[0]))
+        q = kinematics.joints_from_feet_body(feet_b)
+        least_margin = min(least_margin, float(sp.margin(q, fc, ~swinging, seq.pose)))
+        t += dt
+    return seq, least_clr, least_margin, true
+
+
+@pytest.mark.slow  # ~15 s on a quiet machine, minutes on a loaded one
+@pytest.mark.parametrize("rise", [0.04, 0.06])
+def test_a_perfect_robot_climbs_stairs_finding_each_edge_on_its_way(rise):
+    """Three steps on 0.3 m treads (the robot's feet span 0.28 m: a tread never holds it
+    whole): every edge past the first found by a front foot stopped at its face, every
+    tread's height by the first foot on it; over with every foot on the top tread, the
+    body never nearer the true steps than the plan's clearance, the margin kept."""
+    xs = (0.19, 0.49, 0.79)
+    seq, clr, margin, true = _perfect_stairs(xs, rise)
+    assert seq.state == "over", seq.events
+    lines = seq.edge.lines()
+    assert len(lines) == len(xs)
+    for got, want in zip(lines, true.lines(), strict=True):
+        assert got.found
+        assert got.height == pytest.approx(want.height, abs=0.003)
+        assert got.x == pytest.approx(want.x, abs=0.02)
+    assert (true.tread(seq.feet[:, :2]) == len(xs)).all()  # every foot on the top tread
+    assert sp.done(seq.pose, seq.feet, true.last)
+    assert clr > 0.004 and margin > 0.01
