@@ -168,3 +168,28 @@ def test_a_perfect_robot_climbs_stairs_finding_each_edge_on_its_way(rise):
     assert (true.tread(seq.feet[:, :2]) == len(xs)).all()  # every foot on the top tread
     assert sp.done(seq.pose, seq.feet, true.last)
     assert clr > 0.004 and margin > 0.01
+
+
+# ---------------------------------------------------------------- real time
+
+
+def test_a_front_foots_lag_is_judged_against_the_command_the_reading_stands_for():
+    """In real time the robot executes an older command than the last one sent (`plan_t`):
+    a foot exactly where that command put it has no lag, though the last command is 30 mm
+    on; without plan_t (lockstep) the last command is the one executed."""
+    from ragno.gait import GaitEngine, GaitSettings, Sensors
+
+    eng = GaitEngine(GaitSettings(climb=True))
+    c0 = kinematics.feet_body(kinematics.standing_joints())
+    c1 = c0.copy()
+    c1[3, 0] += 0.03  # the next command moves the front right foot 30 mm on
+    sn = Sensors(joints=kinematics.standing_joints())  # the robot: still at c0
+    eng.feet = c0
+    eng._measure(sn, 0.00, None)
+    eng.feet = c0  # tick 0 sends c0
+    eng._measure(sn, 0.02, None)
+    eng.feet = c1  # tick 1 sends c1
+    eng._measure(sn, 0.04, 0.00)  # the robot, a tick behind, was executing tick 0's c0
+    assert eng._lag[3] == pytest.approx(0.0, abs=1e-9)
+    eng._measure(sn, 0.06, None)  # judged against the last command sent instead
+    assert eng._lag[3] == pytest.approx(0.03, abs=1e-6)

@@ -61,7 +61,6 @@ MAX_ACTIONS = 400
 CROSS_ZONE = 0.10  # m: a foot this near the edge (behind it) may cross it
 CREEP = 0.01  # m the body moves at once while a foot is there
 BACK_OFF = (0.01, 0.02, 0.03)  # m the body may move back for a leg to step (`_back_and_step`)
-SETTLE_BACK = (0.0, 0.01, 0.02, 0.03)  # m the body may move back to settle level
 APPROACH_UP, APPROACH_DOWN = 0.046, 0.03  # m the front feet start behind an edge up, down
 APPROACH_MAX = 0.04  # m the body moves at most to get there
 OUTWARD = (0.0, 0.025)  # m a foothold may be put further out than the neutral point
@@ -501,13 +500,11 @@ def settle(pose, feet_c, edge: Edge) -> list:
                 break
     _replace_all(pose, feet, edge, out)
     goal = np.array([pose[0], edge.last.height + ROBOT.body_height, 0.0, 0.0])
-    for back in SETTLE_BACK:  # back a little if need be: its front kept off unknown ground
-        for u in (1.0, 0.75, 0.5):
-            mid = pose + u * (goal - pose)
-            mid[0] -= back
-            if check_poses(mid[None], feet, np.ones(6, bool), edge).ok[0]:
-                out.append(BodyMove(mid))
-                return out
+    for u in (1.0, 0.75, 0.5):
+        mid = pose + u * (goal - pose)
+        if check_poses(mid[None], feet, np.ones(6, bool), edge).ok[0]:
+            out.append(BodyMove(mid))
+            break
     return out
 
 
