@@ -319,3 +319,27 @@ def test_the_guard_gives_the_same_margins_and_speeds_with_and_without_kernels(mo
         assert _same_bits(got[0], ref[0]) and got[1] == ref[1], k
         slowed += ref[1][0] < 1.0
     assert 10 < slowed < 290  # the full speed passes and fails
+
+
+def test_the_compiled_scans_memo_gives_the_limits_of_a_fresh_limiter(monkeypatch):
+    """One limiter (its scan's attitude-free memo kept) asked the same commands under
+    attitudes and postures that come back, as the engine's creep does: every limit the
+    bits of a fresh limiter's numpy path."""
+    from dataclasses import replace
+
+    from ragno.gait.stride import StrideLimiter
+
+    rng = np.random.default_rng(20)
+    kept = StrideLimiter(neutral_stance())
+    specs = list(_random_specs(rng, 6))
+    tws = [rng.uniform(-0.3, 0.3, 3) * [1.0, 0.3, 1.5] for _ in range(3)]
+    for k in range(90):
+        spec, tw = specs[k % 4], tws[k % 3]
+        tilt = np.radians(rng.choice([-6.0, 0.0, 4.0], 2))
+        spec = replace(spec, rot_lb=tuple(map(tuple, kin.rpy_matrix([*tilt, 0.0]))))
+        with monkeypatch.context() as m:
+            m.setattr(kernels, "ready", False)
+            ref = StrideLimiter(neutral_stance()).limit(tw, spec)
+        kept._cache.clear()  # the limits' own cache would answer repeats
+        assert kept.limit(tw, spec) == ref, k
+    assert kept._memos  # the memo was used

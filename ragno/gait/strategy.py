@@ -126,37 +126,40 @@ class ContactWatch:
             self.swing = swing.copy()
             return out
         c = np.asarray(contacts, dtype=bool)
-        for i in range(N_LEGS):
-            if swing[i] and not self.swing[i]:
+        # the per-leg reads as Python values (the same ones, without numpy's scalar overhead)
+        was_swing, was_contact = self.swing.tolist(), self.contact.tolist()
+        progress, touchdown_in = np.asarray(progress).tolist(), np.asarray(touchdown_in).tolist()
+        for i, (sw, ci) in enumerate(zip(swing.tolist(), c.tolist(), strict=True)):
+            if sw and not was_swing[i]:
                 self.stance_since[i] = math.nan
-            if not swing[i] and self.swing[i]:
+            if not sw and was_swing[i]:
                 self.stance_since[i] = t
                 self.missed_done[i] = False
             if (
-                swing[i]
-                and c[i]
-                and not self.contact[i]
+                sw
+                and ci
+                and not was_contact[i]
                 and progress[i] >= self.early_from
                 and touchdown_in[i] > self.early_margin_s
             ):
                 self.pending[i] = t
                 self.pending_detail[i] = f"contact {touchdown_in[i]:.2f} s before touchdown"
-            elif not c[i]:
+            elif not ci:
                 self.pending[i] = math.nan  # a bounce: opened again
             elif not math.isnan(self.pending[i]) and t >= self.pending[i] + self.persist_s - 1e-9:
                 self.pending[i] = math.nan
                 out.append((i, EARLY, self.pending_detail[i]))
             since = self.stance_since[i]
             if (
-                not swing[i]
+                not sw
                 and not math.isnan(since)
-                and not c[i]
+                and not ci
                 and not self.missed_done[i]
                 and t - since > self.missed_grace_s
             ):
                 self.missed_done[i] = True
                 out.append((i, MISSED, f"no ground {t - since:.2f} s after touchdown"))
-            if c[i] and not swing[i]:
+            if ci and not sw:
                 self.stance_since[i] = math.nan  # found its ground
         self.swing, self.contact = swing.copy(), c.copy()
         return out

@@ -111,6 +111,7 @@ def _samples(offsets: tuple, beta: float, period: float, step_height: float, sam
 # What `_Cycle` depends on besides the twists: every CycleSpec field but the attitude.
 _BODY_FIELDS = ("pattern", "duty", "period", "step_height", "stance_z", "stride_max", "slope")
 CYCLES_KEPT = 64  # body-frame cycles cached (least recently used dropped; ~0.2 MB each)
+MEMOS_KEPT = 32  # the compiled scan's (~0.25 MB each)
 
 
 class _Cycle:
@@ -205,6 +206,7 @@ class StrideLimiter:
         self._cache: dict = {}  # (twist, spec, min_margin) -> StrideLimit
         self._cycles: dict[tuple, _Cycle] = {}  # attitude-free part, least recent first
         self._scan_inputs: dict[tuple, tuple] = {}  # the compiled scan's, per posture
+        self._memos: dict[tuple, tuple] = {}  # and its attitude-free figures, least recent first
 
     # -- evaluation -------------------------------------------------------------------
     def _cycle(self, tw: np.ndarray, spec: CycleSpec) -> _Cycle:
@@ -226,6 +228,7 @@ class StrideLimiter:
         """Forget every cached answer (the benchmark's cost of a new command)."""
         self._cache.clear()
         self._cycles.clear()
+        self._memos.clear()
 
     def evaluate(self, twists, spec: CycleSpec, first: bool = False, explain=True) -> dict:
         """Per-candidate figures for twists (S, 3): feasibility and the first reason.
@@ -327,8 +330,22 @@ class StrideLimiter:
                 ELBOW,
                 kinematics.ik_consts(),
                 stability.leg_consts(),
+                self._memo(tw, key, cyc[1].shape[0]),
             )
         )
+
+    def _memo(self, tw: np.ndarray, body: tuple, samples: int) -> tuple:
+        """The compiled scan's attitude-free figures of candidates tw under the body-frame
+        cycle `body` (`kernels.scan_memo`), least recently used dropped: the attitude
+        changes far more often than the posture."""
+        key = (tw.tobytes(), tw.shape, *body)
+        memo = self._memos.pop(key, None)  # re-inserted last
+        if memo is None:
+            memo = kernels.scan_memo(len(tw), samples)
+            if len(self._memos) >= MEMOS_KEPT:
+                self._memos.pop(next(iter(self._memos)))
+        self._memos[key] = memo
+        return memo
 
     @staticmethod
     def _margin(sel, com, feet_l, stance, f_max, rot_lb) -> np.ndarray:

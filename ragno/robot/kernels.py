@@ -454,7 +454,7 @@ def _cycle_feet(n, tw, tau, stance, ease, zextra, stance_z, b, c, t_st):  # prag
 
 @_jit
 def _scan(
-    cyc, tw, stride_max, rot_lb, dt, lims, first, explain, es, ik, lc
+    cyc, tw, stride_max, rot_lb, dt, lims, first, explain, es, ik, lc, memo
 ):  # pragma: no cover - compiled
     """stride.StrideLimiter.evaluate of candidate twists tw (S, 3): each candidate's cycle
     feet, stride, IK, joint speeds, leg clearance, CoM and support margin, the numpy
@@ -468,10 +468,21 @@ def _scan(
     first one up to what names its reason and the last one whole; figures left out stay
     at their defaults (reach False, clearance inf, margin -inf). Returns (feasible (S,),
     reach (S, K, 6), feet (S, K, 6, 3), stride (S, 6), stride_ok (S,), clearance (S, K,
-    4), speed (S, 18), margin (S, K))."""
+    4), speed (S, 18), margin (S, K)). memo: what does not depend on the attitude, kept
+    between calls on the same twists and body-frame cycle (`scan_memo`): the cycle's feet,
+    the IK and the clearance and CoM of the samples done so far (read, else computed and
+    kept), so a call that differs only in rot_lb does the margins alone."""
     n, tau, stance, ease, zextra, zbc = cyc
     ns, kn = tw.shape[0], tau.shape[0]
-    feet, aep, pep = _cycle_feet(n, tw, tau, stance, ease, zextra, zbc[0], zbc[1], zbc[2], zbc[3])
+    made, feet, aep, pep, q_m, code_m, ik_n, clear_m, com_m, fig_n = memo
+    if not made[0]:
+        f_new, a_new, p_new = _cycle_feet(
+            n, tw, tau, stance, ease, zextra, zbc[0], zbc[1], zbc[2], zbc[3]
+        )
+        feet[:] = f_new
+        aep[:] = a_new
+        pep[:] = p_new
+        made[0] = True
     min_clear, speed_most, min_margin = lims
     rot, tr, side, lens, com_links, mass, pairs, rad, mc, total = lc
     stride = np.empty((ns, 6))
@@ -516,11 +527,16 @@ def _scan(
             continue
         ok = True
         for k in range(kn):
+            if k >= ik_n[j]:  # not in the memo yet
+                for i in range(6):
+                    a1, a2, a3, code_m[j, k, i] = _ik_foot(feet[j, k, i], i, es, True, ik)
+                    q_m[j, k, i, 0], q_m[j, k, i, 1], q_m[j, k, i, 2] = a1, a2, a3
+                ik_n[j] = k + 1
             for i in range(6):
-                a1, a2, a3, code = _ik_foot(feet[j, k, i], i, es, True, ik)
-                q[k, i, 0], q[k, i, 1], q[k, i, 2] = a1, a2, a3
-                reach[j, k, i] = code == 0
-                ok = ok and code == 0
+                for a in range(3):
+                    q[k, i, a] = q_m[j, k, i, a]
+                reach[j, k, i] = code_m[j, k, i] == 0
+                ok = ok and code_m[j, k, i] == 0
             if not ok and first:  # the reason names the first point out of reach
                 break
         if not (ok and stride_ok[j]):
@@ -538,10 +554,14 @@ def _scan(
         if not (good or last or j0):
             continue
         for k in range(kn):
-            _pose_figures(
-                q[k], rot, tr, side, lens, com_links, mass, pairs, rad, mc, total, pts,
-                clear[j, k], com[k],
-            )  # fmt: skip
+            if k >= fig_n[j]:  # not in the memo yet
+                _pose_figures(
+                    q[k], rot, tr, side, lens, com_links, mass, pairs, rad, mc, total, pts,
+                    clear_m[j, k], com_m[j, k],
+                )  # fmt: skip
+                fig_n[j] = k + 1
+            clear[j, k, :] = clear_m[j, k, :]
+            com[k, :] = com_m[j, k, :]
             for m in range(4):
                 good = good and clear[j, k, m] >= min_clear
             if not (good or last or j0):
@@ -572,12 +592,30 @@ def cycle_feet(n, tw, tau, stance, ease, zextra, stance_z, b, c, t_st):
     )
 
 
-def scan(cyc: tuple, tw, stride_max, rot_lb, dt, lims, first, explain, es, ik, lc) -> tuple:
+def scan(cyc: tuple, tw, stride_max, rot_lb, dt, lims, first, explain, es, ik, lc, memo) -> tuple:
     """`_scan`, in the one compiled signature `first_call_s` loads: cyc (n (6, 3), tau,
-    stance (bool), ease, zextra (K, 6), zbc (4,)) contiguous and writeable, rot_lb (3, 3)."""
+    stance (bool), ease, zextra (K, 6), zbc (4,)) contiguous and writeable, rot_lb (3, 3);
+    memo from `scan_memo` for these twists and this cycle (filled in by the call)."""
     lims = tuple(float(v) for v in lims)
     tw, rot_lb, stride_max, dt = _c(tw), _c(rot_lb), float(stride_max), float(dt)
-    return _scan(cyc, tw, stride_max, rot_lb, dt, lims, bool(first), bool(explain), es, ik, lc)
+    first, explain = bool(first), bool(explain)
+    return _scan(cyc, tw, stride_max, rot_lb, dt, lims, first, explain, es, ik, lc, memo)
+
+
+def scan_memo(ns: int, kn: int) -> tuple:
+    """An empty memo for `scan` of ns twists over kn samples."""
+    return (
+        np.zeros(1, np.bool_),  # the feet made
+        np.empty((ns, kn, 6, 3)),  # the cycle's feet, touchdown and liftoff points
+        np.empty((ns, 6, 3)),
+        np.empty((ns, 6, 3)),
+        np.empty((ns, kn, 6, 3)),  # the IK of the samples [0, ik_n) of each twist
+        np.empty((ns, kn, 6), np.int64),
+        np.zeros(ns, np.int64),
+        np.empty((ns, kn, 4)),  # the clearance and CoM of the samples [0, fig_n)
+        np.empty((ns, kn, 3)),
+        np.zeros(ns, np.int64),
+    )
 
 
 def leg_figures(q: np.ndarray, consts: tuple) -> tuple[np.ndarray, np.ndarray]:
@@ -708,7 +746,8 @@ def _first_calls() -> dict[str, float]:
     cyc = (np.zeros((6, 3)), z, z > 0, z, z, np.zeros(4))
     lims = (0.0, 1.0, 0.0)
     ik, lc = kinematics.ik_consts(), stability.leg_consts()
-    scan(cyc, np.zeros((1, 3)), 0.1, np.eye(3), 0.02, lims, True, True, -1.0, ik, lc)
+    memo = scan_memo(1, 1)
+    scan(cyc, np.zeros((1, 3)), 0.1, np.eye(3), 0.02, lims, True, True, -1.0, ik, lc, memo)
     out["scan"] = round(time.perf_counter() - t0, 3)
     t0 = time.perf_counter()
     margin_one(np.zeros(3), np.eye(6, 3), np.ones(6, bool))
