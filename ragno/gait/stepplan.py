@@ -55,8 +55,9 @@ PITCH_MAX = math.radians(24.0)  # rad either way
 Z_STEPS = np.arange(-0.02, 0.0201, 0.005)
 PITCH_STEPS = np.radians(np.arange(-8.0, 8.01, 2.0))
 ADVANCE = (0.03, 0.02, 0.012, 0.006, 0.003)  # m the body tries to move forward at once
-# m past its neutral point a foot steps to, the furthest it reaches
-STEP_AHEAD = (0.07, 0.06, 0.05, 0.04, 0.03, 0.02, 0.01, 0.0)
+# m past its neutral point a foot steps to, the furthest it reaches; the last short of it (a
+# foot left far behind its hip, a front one as the body moves over the top, steps less far)
+STEP_AHEAD = (0.07, 0.06, 0.05, 0.04, 0.03, 0.02, 0.01, 0.0, -0.02, -0.04, -0.06)
 MAX_ACTIONS = 400
 CROSS_ZONE = 0.10  # m: a foot this near the edge (behind it) may cross it
 CREEP = 0.01  # m the body moves at once while a foot is there
