@@ -427,3 +427,47 @@ def test_the_first_rear_foot_makes_room_for_the_second():
         t += 0.02
     assert seq.state == "over", seq.events
     assert (edge.dist(seq.feet[:, :2]) > 0).all() and least_clr > 0.004
+
+
+def test_a_front_foot_far_behind_its_hip_steps_short_of_its_neutral_point():
+    """A state a stack run stuck in (0.08 m, lockstep, 160 s): every foot past the edge,
+    the front feet 66 mm behind their hips (the body moved on over the top), the rear
+    feet's neutral points not yet 20 mm past the edge. A front foot's step to its neutral
+    point or beyond is out of its swing's reach; one short of it is not, and from there a
+    perfect robot is over."""
+    from ragno.gait import stepplan as sp
+    from ragno.gait.climbseq import ClimbSequence
+    from ragno.robot.geometry import ROBOT
+
+    r = ROBOT.foot_radius
+    pose = np.array([0.35295, 0.14, -0.13963, 0.0])
+    feet = np.array(
+        [
+            [0.3865, 0.1332, 0.0994],
+            [0.3855, 0.15, 0.1013],
+            [0.2555, 0.1392, 0.1019],
+            [0.387, -0.1337, 0.1011],
+            [0.3853, -0.15, 0.1024],
+            [0.2553, -0.1394, 0.1024],
+        ]
+    )
+    edge = sp.Edge(0.18229, 0.08489)
+    assert (edge.dist(feet[:, :2]) > 0).all() and not sp.done(pose, feet, edge)
+    nxt = sp.next_actions(pose, feet, edge)
+    assert nxt is not None
+    steps = [a for a in nxt if isinstance(a, sp.Swing)]
+    assert steps and steps[0].leg in (0, 3)
+    home = sp.to_c(sp._NEUTRAL, pose)
+    assert steps[0].path[-1][0] < home[steps[0].leg, 0]  # short of its neutral point
+    fb = neutral_stance()
+    fb[:, 2] = -ROBOT.body_height + r
+    seq = ClimbSequence(fb, np.ones(6, bool), 3, True)
+    seq.pose, seq.feet, seq.edge = pose.copy(), feet.copy(), sp.Edge(edge.x, edge.height)
+    seq.found = seq.planned = True
+    contacts, t = np.ones(6, bool), 0.0
+    while t < 60.0 and (seq.state == "running" or (seq.state == "over" and not seq.finished)):
+        feet_b, _, _ = seq.tick(0.02, contacts, None)
+        fc = sp.to_c(feet_b, seq.pose)
+        contacts = fc[:, 2] <= edge.ground(fc[:, :2]) + r + 1e-4
+        t += 0.02
+    assert seq.state == "over", seq.events
