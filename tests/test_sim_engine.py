@@ -333,7 +333,7 @@ def test_realtime_factor_zero_runs_unpaced():
     from ragno.services.sim.settings import SimSettings
 
     class Port:
-        stopping = False
+        stopping = gait_alive = False
 
         def __init__(self):
             self.ticks, self.slept = 0, 0.0
@@ -369,7 +369,7 @@ def test_the_loop_publishes_its_first_tick_once_the_substep_loop_is_loaded(locks
     done = threading.Event()
 
     class Port:
-        stopping = False
+        stopping = gait_alive = False
 
         def __init__(self):
             self.loaded_at_first = None

@@ -414,3 +414,44 @@ def test_camera_publishes_jpeg_frames(tmp_path):
         assert t < 3600 and math.isclose(t * 5, round(t * 5), abs_tol=1e-6)  # sim time
     finally:
         assert sim.close() == 0, sim.output()
+
+
+def test_lockstep_waits_for_a_slow_gait_that_is_alive_and_goes_on_without_a_dead_one(tmp_path):
+    """A lockstep sim waits past its timeout while the gait's liveliness token answers (a
+    long search in a gait tick, a loaded host: stepping on the old targets would make the
+    run another run), and after its timeout goes on once the gait is gone."""
+    sim = Sim(tmp_path, "--lockstep", "--lockstep-resend", "0.2", "--lockstep-timeout", "0.5")
+    gait = Node(
+        "gait",
+        NodeOptions(robot=sim.robot, connect=[sim.endpoint], multicast=False),
+        install_signals=False,
+    )
+    try:
+        gait.open()
+        cmd = gait.publisher(keys.CMD_JOINTS)
+        slow_tick, held = 5, {}
+
+        def answer(clock) -> None:
+            if clock.tick == slow_tick and "from" not in held:
+                held["from"] = time.monotonic()
+                time.sleep(2.0)  # four timeouts, the token alive all along
+                held["until"] = time.monotonic()
+            if clock.tick <= slow_tick + 3:
+                cmd.put(stance_command(tick=clock.tick), stamp=clock.sim_time)
+
+        gait.subscribe(keys.SIM_CLOCK, answer)
+        gait.ready()
+        assert wait_until(lambda: sim.get(keys.SIM_CLOCK).tick == slow_tick + 4, 20.0), sim.output()
+        health = {}
+        sim.node.subscribe(keys.HEALTH, lambda h: health.update(h.stats), service="sim")
+        assert wait_until(lambda: "lockstep_timeouts" in health, 5.0), health
+        assert health["lockstep_timeouts"] == 0, sim.output()
+        assert held["until"] - held["from"] >= 1.9
+        assert "the gait is alive" in sim.output()
+        # the gait stops answering and goes: after the timeout the sim steps on without it
+        gait.close()
+        assert wait_until(lambda: sim.get(keys.SIM_CLOCK).tick >= slow_tick + 6, 10.0), sim.output()
+        assert wait_until(lambda: health.get("lockstep_timeouts", 0) >= 1, 5.0), health
+    finally:
+        gait.close()
+        assert sim.close() == 0, sim.output()

@@ -499,6 +499,18 @@ class Node:
         self._entities.append(ring.sub)
         return ring
 
+    def watch_alive(self, service: str, callback: Callable[[bool], None]) -> None:
+        """`callback(alive)` whenever this robot's `service` announces itself (its liveliness
+        token appears: True) or goes (it stopped or died: False); the present state first."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            callback(sample.kind == zenoh.SampleKind.PUT)
+
+        sub = self.session.liveliness().declare_subscriber(
+            keys.ALIVE.expr(self.robot, service), on_sample, history=True
+        )
+        self._entities.append(sub)
+
     def raw_subscriber(self, key_expr: str, callback: Callable[[zenoh.Sample], None]):
         """A subscriber that gets the samples as they came (no decoding: the recorder's
         case), on this node's session and undeclared when the node closes."""

@@ -37,7 +37,10 @@ class PhysicsSettings(Settings):
         help="real-time mode: at most this many simulated s per wall s (0: as fast as it goes)",
     )
     lockstep_timeout: float = param(
-        2.0, min=0.01, max=3600.0, help="lockstep: wall s to wait for a tick's command"
+        2.0,
+        min=0.01,
+        max=3600.0,
+        help="lockstep: wall s to wait for a tick's command (the sim: once the gait is gone)",
     )
     lockstep_resend: float = param(
         0.5, min=0.01, max=60.0, help="lockstep: republish the awaited tick this often (wall s)"

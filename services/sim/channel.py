@@ -3,7 +3,8 @@
 A message is a u32 length and a body that starts with its kind byte:
   service -> physics   CONFIG settings JSON (first), COMMAND JointCommand bytes (validated),
                        PARAMS live settings JSON, ACK a lockstep party's acknowledgement
-                       (stamp f64, until f64, the party's name), STOP
+                       (stamp f64, until f64, the party's name), GAIT whether the
+                       gait is alive (u8, lockstep: its liveliness token), STOP
   physics -> service   READY, TICK the state vector (ragno/twin/state.py), FIGURES JSON,
                        IMAGE a camera frame (sim time f64 + JPEG), LOG level u8 + text, END
 A closed socket means the other side is gone: the physics process stops, the service
@@ -17,7 +18,7 @@ import socket
 import struct
 import threading
 
-CONFIG, COMMAND, PARAMS, ACK, STOP = b"G", b"C", b"P", b"A", b"Q"
+CONFIG, COMMAND, PARAMS, ACK, GAIT, STOP = b"G", b"C", b"P", b"A", b"V", b"Q"
 READY, TICK, FIGURES, IMAGE, LOG, END = b"H", b"T", b"S", b"I", b"L", b"E"
 IMAGE_TIME = struct.Struct("<d")
 _LENGTH = struct.Struct("<I")

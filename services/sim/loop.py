@@ -10,7 +10,10 @@ Lockstep protocol (docs/design.md §6; the gait service implements the other sid
   time; a repeated tick asks for the answer again. Until the first command ever
   arrives it never gives up (a slow-starting gait loses nothing: sim time stays at 0);
   afterwards, if no answer comes within `lockstep_timeout` (wall s) it logs, keeps the
-  previous targets (the watchdog counts in sim time) and goes on. With lockstep parties
+  previous targets (the watchdog counts in sim time) and goes on — unless the gait's
+  liveliness token still answers (the port's `gait_alive`): a gait that is alive is
+  only slow (a long search in its tick, a loaded host) and is waited for, so that the run
+  stays the same run; a gait that died is gone within milliseconds. With lockstep parties
   (services/sim/parties.py: the planner, vision) it then also waits for their
   acknowledgements before it steps.
 Real time: the same publications every control period, paced to the wall clock
@@ -69,6 +72,7 @@ class Port(Protocol):
     """Where the loop's messages go and its commands come from."""
 
     stopping: bool  # set when the service stops (or the pipe to it is gone)
+    gait_alive: bool  # lockstep: the gait's liveliness token answers (it may be busy)
 
     def publish(self, vec) -> None:
         """The tick as a state vector (ragno/twin/state.py; reused after the call)."""
@@ -255,7 +259,7 @@ class SimLoop:
 
     def _wait_for_tick(self, k: int):
         """The command answering tick k, or None after the timeout (module doc)."""
-        started = self.answered
+        started, waited = self.answered, 0.0
         deadline = time.monotonic() + self.cfg.lockstep_timeout
         resend = time.monotonic() + self.cfg.lockstep_resend
         while not self.port.stopping:
@@ -265,7 +269,13 @@ class SimLoop:
             if cmd is None:
                 now = time.monotonic()
                 self._report(now)
-                if started and now >= deadline:
+                if started and now >= deadline and self.port.gait_alive:
+                    # alive, only slow (a climb's search, a loaded host): a step on the old
+                    # targets would make the run differ from the same run on a quiet host
+                    waited += self.cfg.lockstep_timeout
+                    log.info("lockstep: the gait is alive, %.0f s on tick %d: waiting", waited, k)
+                    deadline = now + self.cfg.lockstep_timeout
+                elif started and now >= deadline:
                     self.timeouts += 1
                     log.warning(
                         "lockstep: no command for tick %d within %.2f s; holding the "

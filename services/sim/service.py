@@ -14,6 +14,7 @@ import os
 import socket
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -58,6 +59,10 @@ class NodePort:
         self.ack_inbox = svc.node.inbox(keys.LOCKSTEP_ACK) if svc.cfg.lockstep_parties else None
 
     @property
+    def gait_alive(self) -> bool:
+        return self.svc.gait_alive
+
+    @property
     def stopping(self) -> bool:
         return self._node.stopping
 
@@ -98,6 +103,9 @@ class SimService:
         self.proc: subprocess.Popen | None = None
         self.chan: Channel | None = None
         self._seq = 0  # header.seq of the tick's five messages
+        self.gait_alive = False  # lockstep: the gait's liveliness token (_on_gait)
+        self._gait_lock = threading.Lock()  # its state reaches the physics in order
+        self._configured = False  # the physics process has its settings: it may be told
         self.run_wall = 0.0  # wall s from the first tick to the end (benchmark)
         node.set_clock(lambda: self.sim_time)
         # put_state writes the wire bytes itself (ragno/twin/state.py; tests check them
@@ -112,6 +120,8 @@ class SimService:
             node.add_stat(name, lambda name=name: float(self.figures.get(name, 0.0)))
         node.add_stat("commands_rejected", self.rejected)
         node.on_params(self._on_params)
+        if cfg.lockstep:
+            node.watch_alive("gait", self._on_gait)
 
     # ------------------------------------------------------------------ outputs
     def rejected(self) -> int:
@@ -205,7 +215,11 @@ class SimService:
         self.chan = Channel(ours)
         cfg = self.cfg.to_dict()
         cfg["scenario"] = os.path.abspath(cfg["scenario"]) if cfg["scenario"] else ""
-        self._send(ch.CONFIG + json.dumps(cfg).encode())
+        with self._gait_lock:
+            self._send(ch.CONFIG + json.dumps(cfg).encode())
+            self._configured = True
+            if self.gait_alive:  # seen before the physics process was there
+                self._send(ch.GAIT + b"\x01")
         self.node.subscribe(keys.CMD_JOINTS, self._on_command)
         if self.cfg.lockstep and self.cfg.lockstep_parties:
             self.node.subscribe(keys.LOCKSTEP_ACK, self._on_ack)
@@ -223,6 +237,14 @@ class SimService:
 
     def _on_command(self, msg) -> None:
         self._send(ch.COMMAND + msg.SerializeToString())
+
+    def _on_gait(self, alive: bool) -> None:
+        """The gait came or went: a lockstep loop waits for a live gait however long its
+        tick takes (loop.py), and goes on without a dead one after lockstep_timeout."""
+        with self._gait_lock:
+            self.gait_alive = alive
+            if self._configured:
+                self._send(ch.GAIT + (b"\x01" if alive else b"\x00"))
 
     def _on_ack(self, msg) -> None:
         self._send(ch.ACK + ACK.pack(stamp_s(msg), msg.until, msg.sent) + msg.party.encode())

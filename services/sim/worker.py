@@ -42,6 +42,7 @@ class PipePort:
         self.chan = chan
         self.stopping = False
         self.gone = False  # the service closed its end
+        self.gait_alive = False  # lockstep: the gait's liveliness token, as the service sees it
         self._commands: deque = deque()
         self._acks: list = []
         self.on_params = None  # fn(dict of the live config), set by run()
@@ -86,6 +87,8 @@ class PipePort:
         elif kind == ch.PARAMS:
             if self.on_params is not None:
                 self.on_params(json.loads(body))
+        elif kind == ch.GAIT:
+            self.gait_alive = body[:1] == b"\x01"
         elif kind == ch.STOP:
             self.stopping = True
         else:
@@ -139,15 +142,18 @@ class _Forward(logging.Handler):
             pass
 
 
-def _settings(chan: Channel) -> SimSettings | None:
-    """The configuration, the service's first message (None: it sent something else)."""
-    first = b""
-    while not first:
-        got = chan.receive(CONFIG_WAIT_S)
-        first = got[0] if got else b""
+def _settings(port: PipePort) -> SimSettings | None:
+    """The configuration, the service's first message (None: it sent something else);
+    what came with it in the same read (the gait's liveliness, a command) is handled."""
+    got: list[bytes] = []
+    while not got:
+        got = port.chan.receive(CONFIG_WAIT_S)
+    first, rest = got[0], got[1:]
     if first[:1] != ch.CONFIG:
         log.error("physics process: expected the configuration first, got %r", first[:1])
         return None
+    for msg in rest:
+        port._handle(msg)
     return SimSettings(**json.loads(first[1:]))
 
 
@@ -162,7 +168,7 @@ def run(chan: Channel) -> int:
     root = logging.getLogger()
     root.handlers[:] = [_Forward(port)]
     root.setLevel(logging.INFO)
-    cfg = _settings(chan)
+    cfg = _settings(port)
     if cfg is None:
         return 2
     log_warnings(log)
