@@ -345,10 +345,14 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         Read-only (computed once per posture)."""
         key = self._posture_key()
         if key != self._neutral_key:
-            n = stance_at(self.height.h + self.sag)
-            _, b, c = self.terrain.plane
-            n[:, 0] -= b * n[:, 2]
-            n[:, 1] -= c * n[:, 2]
+            _, b, c = self.terrain.plane.tolist()
+            # stance_at's points moved along the tilt, in floats (numpy's operations)
+            n = np.array(
+                [
+                    (x - b * z, y - c * z, z)
+                    for x, y, z in stance_at(self.height.h + self.sag).tolist()
+                ]
+            )
             n.setflags(write=False)
             self._neutral, self._neutral_key = n, key
         return self._neutral
@@ -744,13 +748,16 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         """The governor's body speed scale (its reason in `_slow_reason`), no more than the
         cap of any leg lifted over a narrow support."""
         sched = self.sched
-        to_lift = np.where(
-            np.isfinite(sched.next_lift), (sched.next_lift - sched.phi) * sched.period, np.inf
-        )
+        phi, period = sched.phi, sched.period
+        # s to each leg's liftoff (inf: none planned), in floats
+        to_lift = [
+            (v - phi) * period if math.isfinite(v) else math.inf for v in sched.next_lift.tolist()
+        ]
         g, self._slow_reason = guard.governor(
             self.feet, stance, twist, to_lift, dt, com_l, rot_lb, self.s.lift_margin
         )
-        cap = float(np.min(self.cap[sched.swing], initial=1.0))
+        caps = self.cap.tolist()
+        cap = min([1.0] + [caps[i] for i, sw in enumerate(sched.swing.tolist()) if sw])
         if cap < g:
             g, self._slow_reason = cap, "slowing: a leg swings over a narrow support"
         deep = self._searching_deep()

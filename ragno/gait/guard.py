@@ -99,7 +99,10 @@ def governor(
     floor = min(0.5 * lift_margin, now)
     # np.clip(np.where(np.isfinite(to_lift), to_lift, LOOKAHEAD), 0, LOOKAHEAD) + dt, in floats
     tau = np.array(
-        [clip(v if math.isfinite(v) else LOOKAHEAD, 0.0, LOOKAHEAD) + dt for v in to_lift.tolist()]
+        [
+            clip(v if math.isfinite(v) else LOOKAHEAD, 0.0, LOOKAHEAD) + dt
+            for v in np.asarray(to_lift, dtype=float).tolist()
+        ]
     )
     # the full speed first, alone: it usually passes, and the slower ones are not needed
     if _full_speed_ok(feet, stance, twist, tau, com_l, rot_lb, floor):

@@ -157,6 +157,11 @@ class Terrain:
         lim = math.tan(max_slope)
         db = float(clip(b + db, -lim, lim) - b)
         dc = float(clip(c + dc, -lim, lim) - c)
-        self.dz += da + db * feet[:, 0] + dc * feet[:, 1]
-        self.plane = self.plane + np.array([da, db, dc])
+        # dz += da + db x + dc y and the plane moved, in floats (numpy's order, the same bits)
+        self.dz[:] = [
+            z + ((da + db * x) + dc * y)
+            for z, (x, y, _) in zip(self.dz.tolist(), feet.tolist(), strict=True)
+        ]
+        pa, pb, pc = self.plane.tolist()
+        self.plane = np.array([pa + da, pb + db, pc + dc])
         return da, db, dc
