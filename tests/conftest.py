@@ -152,8 +152,9 @@ def terminate_when_up(
 
 
 def pytest_sessionstart(session):
-    """In CI every tool the skip marks look for is installed by `make test`: a missing one
-    is a set-up failure there, never a silent skip."""
+    """The compiled caches first (below); in CI every tool the skip marks look for is
+    installed by `make test`: a missing one is a set-up failure there, never a silent skip."""
+    _compile_caches()
     if not os.environ.get("CI"):
         return
     import shutil
@@ -171,6 +172,20 @@ def pytest_sessionstart(session):
     missing += [f"python {m}" for m in ("ray", "matplotlib") if not importlib.util.find_spec(m)]
     if missing:
         raise pytest.UsageError("CI is missing what make test installs: " + ", ".join(missing))
+
+
+def _compile_caches() -> None:
+    """The gait's kernels and the sim's substep loop compiled into their caches once, before
+    any test, as a first `make demo` does on a fresh checkout: otherwise the first services
+    a test starts compile them (minutes of CPU on a loaded host), and a real-time test
+    measures the compiler, not the stack."""
+    code = (
+        "from ragno.robot import kernels; from ragno.twin import substeps\n"
+        "kernels.cache_current() or kernels.first_call_s(); substeps.load()"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise pytest.UsageError("compiling the kernels' caches failed:\n" + done.stderr[-3000:])
 
 
 @pytest.fixture(scope="session")
