@@ -9,7 +9,9 @@ minimum stability margin, maximum tilt, gait changes and the final x. A case pas
 when the robot did not fall, its margin stayed positive, its body never touched the
 ground under it (when the run measures it) and it got at least to the case's `x` (a drop
 deeper than the legs walk down: it stood before its edge, refusing it). The
-auto course also runs with its gait replaced by tripod and by wave, for comparison.
+auto course and the holes (gait auto) also run with their gait replaced by tripod and by
+wave, for comparison (issue 12's rule for auto: farther than wave alone, its margin and
+tilt no worse than tripod alone's).
 Cases whose file is not in scenarios/ are skipped and said so. Progress on stderr.
 """
 
@@ -56,6 +58,8 @@ CASES = [
     ("block 0.05 m x 0.5 m", "terrain-block-05-deep", 0.95 + STEP_PAST, None),
     ("stairs 3 x 0.05 m", "terrain-stairs-05", 1.05 + STEP_PAST, None),
     ("holes (auto)", "terrain-holes", 0.75 + STEP_PAST, None),
+    ("holes (tripod only)", "terrain-holes", 0.75 + STEP_PAST, "tripod"),
+    ("holes (wave only)", "terrain-holes", 0.75 + STEP_PAST, "wave"),
     ("rough 0.03 m (wave)", "terrain-rough-03", 0.5, None),
     ("rough 0.05 m (wave)", "terrain-rough-05", 0.5, None),
     ("rough 0.07 m (wave)", "terrain-rough-07", 0.5, None),
