@@ -116,6 +116,31 @@ def test_channel_frames_whole_messages_big_and_small():
     assert port.commands() == [] and port.gone  # a closed end reads as gone
 
 
+def test_what_comes_with_the_configuration_is_handled_not_dropped():
+    """The service may send the gait's liveliness, a command and live settings right
+    behind the configuration, in one read: none of it is lost, the settings wait for the
+    loop that takes them."""
+    import json
+
+    from ragno.services.sim import worker
+
+    a, b = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+    port, far = PipePort(Channel(a)), Channel(b)
+    far.send(b"G" + json.dumps({"lockstep": True}).encode())
+    far.send(b"V\x01")
+    far.send(b"C" + JointCommand(tick=3, hold=True).SerializeToString())
+    far.send(b"P" + json.dumps({"realtime_factor": 2.0}).encode())
+    time.sleep(0.1)  # all four in the socket: one read takes them
+    cfg = worker._settings(port)
+    assert cfg.lockstep and port.gait_alive
+    assert port.wait_command(0.5).tick == 3
+    taken = []
+    port.on_params = taken.append
+    port.params(None)
+    assert taken == [{"realtime_factor": 2.0}]
+    far.close()
+
+
 def test_inbox_decodes_in_the_reader_and_counts_rejects(robot_name):
     opts = dict(robot=robot_name, multicast=False)
     port = free_port()

@@ -46,6 +46,7 @@ class PipePort:
         self._commands: deque = deque()
         self._acks: list = []
         self.on_params = None  # fn(dict of the live config), set by run()
+        self._early_params: dict | None = None  # came before the loop could take them
         self._parse = JointCommand.FromString
 
     # -- to the service
@@ -85,8 +86,7 @@ class PipePort:
             stamp, until, sent = ACK.unpack_from(body)
             self._acks.append((body[ACK.size :].decode(errors="replace"), stamp, until, sent))
         elif kind == ch.PARAMS:
-            if self.on_params is not None:
-                self.on_params(json.loads(body))
+            self.params(json.loads(body))
         elif kind == ch.GAIT:
             self.gait_alive = body[:1] == b"\x01"
         elif kind == ch.STOP:
@@ -97,6 +97,15 @@ class PipePort:
                 kind,
                 len(msg),
             )
+
+    def params(self, new: dict | None) -> None:
+        """Live settings to the loop; kept until `on_params` is set (they came with the
+        configuration, before the loop was built) and given to it then."""
+        if new is not None:
+            self._early_params = new
+        if self.on_params is not None and self._early_params is not None:
+            new, self._early_params = self._early_params, None
+            self.on_params(new)
 
     def commands(self) -> list:
         self._take(0.0)
@@ -179,6 +188,7 @@ def run(chan: Channel) -> int:
     loop = SimLoop(engine, cfg, port)
     loop.loading = loading
     port.on_params = lambda new: loop.set_params(SimSettings(**new))
+    port.params(None)  # any that came before the loop was there
     port.send(ch.READY)
     loop.run()
     port.send(ch.END)
