@@ -17,6 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ragno.link import protocol as sp
+from ragno.link import spec as spec_module
 
 REPO = Path(__file__).resolve().parent.parent
 VECTORS = REPO / "tests" / "vectors" / "serial"
@@ -100,9 +101,9 @@ def test_generated_header_and_docs_match_the_spec():
 def test_schema_crc_ignores_prose_only():
     spec = json.loads(json.dumps(sp.SPEC))
     spec["frames"][0]["doc"] = "reworded"
-    assert sp._layout(spec) == sp._layout(sp.SPEC)
+    assert spec_module._layout(spec) == spec_module._layout(sp.SPEC)
     spec["frames"][0]["id"] = 0x20
-    assert sp._layout(spec) != sp._layout(sp.SPEC)
+    assert spec_module._layout(spec) != spec_module._layout(sp.SPEC)
 
 
 # ---- shared vectors ------------------------------------------------------------------
@@ -115,7 +116,7 @@ def test_vectors_are_for_this_spec():
 
 @pytest.mark.parametrize("vec", FRAMES["frames"], ids=lambda v: v["name"])
 def test_vector_encodes_and_decodes(vec):
-    cls = sp._BY_NAME[vec["type"]]
+    cls = sp.BY_NAME[vec["type"]]
     frame = cls(seq=vec["seq"], **vec["fields"])
     raw = bytes.fromhex(vec["hex"])
     assert sp.encode(frame) == raw

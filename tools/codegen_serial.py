@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from ragno.link import protocol as sp
+from ragno.link import spec
 
 ROOT = Path(__file__).resolve().parent.parent
 HEADER = ROOT / "firmware" / "common" / "ragno_protocol.h"
@@ -197,7 +198,7 @@ def _field(base: str, fld: sp.FieldSpec) -> list[str]:
     if fld.count is not None:
         out.append(_define(f"{base}_COUNT", f"{fld.count}u"))
     # A range only where it is narrower than the type's own.
-    lo, hi = sp._INT_TYPES[fld.type][2:] if fld.type in sp._INT_TYPES else (0, 1)
+    lo, hi = spec.INT_TYPES[fld.type][2:] if fld.type in spec.INT_TYPES else (0, 1)
     if fld.lo != lo:
         out.append(_define(f"{base}_MIN", _num(fld.lo)))
     if fld.hi != hi:

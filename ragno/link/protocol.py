@@ -65,450 +65,72 @@ Constants
 
 from __future__ import annotations
 
-import binascii
-import dataclasses
-import enum
-import json
-import math
-import numbers
-import struct
-from collections.abc import Iterable
-from pathlib import Path
-from typing import Any, ClassVar
-
-import yaml
-
-from ragno import REPO
-
-SPEC_PATH = REPO / "schemas" / "serial_protocol.yaml"
-
-
-class ProtocolError(ValueError):
-    """A frame or field value that the protocol does not allow."""
-
-
-class CrcError(ProtocolError):
-    """A complete frame whose CRC does not match."""
-
-
-class LengthError(ProtocolError):
-    """LEN (or the data's size) does not match the frame type."""
-
-
-class UnknownTypeError(ProtocolError):
-    """TYPE is not declared in the spec."""
-
-
-def crc16(data: bytes | bytearray | memoryview, crc: int = 0xFFFF) -> int:
-    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xorout)."""
-    # binascii.crc_hqx is exactly this CRC with a caller-given initial value, in C.
-    return binascii.crc_hqx(bytes(data), crc)
-
-
-# ---------------------------------------------------------------------------
-# Spec loading
-
-_INT_TYPES = {  # type -> (struct code, size, lo, hi)
-    "u8": ("B", 1, 0, 0xFF),
-    "u16": ("H", 2, 0, 0xFFFF),
-    "i16": ("h", 2, -0x8000, 0x7FFF),
-    "u32": ("I", 4, 0, 0xFFFFFFFF),
-}
-
-
-def _camel(name: str) -> str:
-    return "".join(part.capitalize() for part in name.lower().split("_"))
-
-
-def _resolve(value: Any, constants: dict[str, int], where: str) -> int | None:
-    """A count/min/max: an int, a constant name, or '-NAME'."""
-    if value is None or isinstance(value, int):
-        return value
-    if isinstance(value, str):
-        neg = value.startswith("-")
-        key = value[1:] if neg else value
-        if key in constants:
-            return -constants[key] if neg else constants[key]
-    raise ValueError(f"{SPEC_PATH.name}: {where}: cannot resolve {value!r}")
-
-
-@dataclasses.dataclass
-class FieldSpec:
-    """One payload field as declared in the spec (resolved)."""
-
-    name: str
-    type: str
-    count: int | None  # None = scalar
-    offset: int
-    size: int  # bytes on the wire, whole field
-    lo: int
-    hi: int
-    enum: type[enum.IntEnum] | None = None
-    flags: type[enum.IntFlag] | None = None
-    flags_mask: int = 0
-    unit: str | None = None
-    doc: str = ""
-
-
-@dataclasses.dataclass
-class FrameSpec:
-    """One frame type as declared in the spec (resolved)."""
-
-    name: str
-    id: int
-    direction: str
-    fields: list[FieldSpec]
-    payload_len: int
-    replies: list[str]
-    rules: list[str]
-    doc: str
-    cls: type[Frame] | None = None
-
-    @property
-    def size(self) -> int:
-        return HEADER_SIZE + self.payload_len + CRC_SIZE
-
-
-def _load_spec(path: Path) -> dict[str, Any]:
-    if not path.is_file():
-        raise ImportError(f"ragno.link.protocol: spec not found at {path}")
-    with path.open(encoding="utf-8") as fh:
-        return yaml.safe_load(fh)
-
-
-SPEC: dict[str, Any] = _load_spec(SPEC_PATH)
-
-if SPEC["crc"]["name"] != "CRC-16/CCITT-FALSE" or crc16(b"123456789") != SPEC["crc"]["check"]:
-    raise ImportError("ragno.link.protocol: the spec's CRC is not the one implemented here")
-
-
-def _layout(node: Any) -> Any:
-    """The spec without its prose: what the schema CRC covers."""
-    if isinstance(node, dict):
-        return {k: _layout(v) for k, v in node.items() if k != "doc"}
-    if isinstance(node, list):
-        return [_layout(v) for v in node]
-    return node
-
-
-# The spec's identity: CRC-16 of its canonical JSON form (keys sorted, no spaces,
-# every "doc" key removed so rewording a description changes nothing). The generator
-# writes the same number into the firmware header and VERSION_INFO reports it.
-SCHEMA_CRC: int = crc16(json.dumps(_layout(SPEC), sort_keys=True, separators=(",", ":")).encode())
-
-PROTOCOL_VERSION: int = SPEC["protocol_version"]
-BAUD: int = SPEC["baud"]
-BITS_PER_BYTE: int = SPEC["bits_per_byte"]
-BYTE_TIME_S: float = BITS_PER_BYTE / BAUD
-SYNC: bytes = bytes(SPEC["sync"])
-HEADER_SIZE = 5  # SYNC0 SYNC1 TYPE LEN SEQ
-CRC_SIZE = 2
-OVERHEAD = HEADER_SIZE + CRC_SIZE
-CONSTANTS: dict[str, int] = dict(SPEC["constants"])
-RULES: dict[str, str] = dict(SPEC.get("rules", {}))
-
-ENUMS: dict[str, type[enum.IntEnum]] = {
-    name: enum.IntEnum(name, {k: v["value"] for k, v in e["values"].items()})
-    for name, e in SPEC["enums"].items()
-}
-FLAGS: dict[str, type[enum.IntFlag]] = {
-    name: enum.IntFlag(name, {k: 1 << v["bit"] for k, v in f["bits"].items()})
-    for name, f in SPEC["flags"].items()
-}
-for _name, _cls in (*ENUMS.items(), *FLAGS.items()):
-    _cls.__doc__ = (SPEC["enums"].get(_name) or SPEC["flags"][_name])["doc"]
-    _cls.__module__ = __name__
-
-
-def _field_spec(raw: dict[str, Any], offset: int, where: str) -> FieldSpec:
-    ftype = raw["type"]
-    count = _resolve(raw.get("count"), CONSTANTS, where)
-    if ftype == "bits":
-        if not count:
-            raise ValueError(f"{where}: bits needs a count")
-        size, lo, hi = (count + 7) // 8, 0, 1
-    elif ftype in _INT_TYPES:
-        _, esize, lo, hi = _INT_TYPES[ftype]
-        size = esize * (count or 1)
-    else:
-        raise ValueError(f"{where}: unknown type {ftype!r}")
-    smin = _resolve(raw.get("min"), CONSTANTS, where)
-    smax = _resolve(raw.get("max"), CONSTANTS, where)
-    lo = lo if smin is None else max(lo, smin)
-    hi = hi if smax is None else min(hi, smax)
-    fs = FieldSpec(
-        raw["name"],
-        ftype,
-        count,
-        offset,
-        size,
-        lo,
-        hi,
-        unit=raw.get("unit"),
-        doc=str(raw.get("doc", "")),
-    )
-    if "enum" in raw:
-        fs.enum = ENUMS[raw["enum"]]
-    if "flags" in raw:
-        fs.flags = FLAGS[raw["flags"]]
-        fs.flags_mask = sum(int(m) for m in fs.flags)
-    return fs
-
-
-def _frame_specs() -> list[FrameSpec]:
-    specs = []
-    for raw in SPEC["frames"]:
-        fields, off = [], 0
-        for rf in raw["fields"]:
-            fs = _field_spec(rf, off, f"{raw['name']}.{rf['name']}")
-            fields.append(fs)
-            off += fs.size
-        for rule in raw.get("rules", []):
-            if rule not in _RULE_CHECKS:
-                raise ImportError(f"ragno.link.protocol: rule {rule!r} not implemented")
-        specs.append(
-            FrameSpec(
-                raw["name"],
-                raw["id"],
-                raw["direction"],
-                fields,
-                off,
-                list(raw.get("replies", [])),
-                list(raw.get("rules", [])),
-                str(raw.get("doc", "")),
-            )
-        )
-    return specs
-
-
-def _rule_limits_ordered(frame: Frame) -> None:
-    for i, (lo, hi) in enumerate(zip(frame.min_us, frame.max_us, strict=True)):  # type: ignore[attr-defined]
-        if lo > hi:
-            raise ProtocolError(f"{type(frame).__name__}: min_us[{i}]={lo} > max_us[{i}]={hi}")
-
-
-_RULE_CHECKS = {"limits_ordered": _rule_limits_ordered}
-
-
-# ---------------------------------------------------------------------------
-# Field normalisation (shared by construction and decoding)
-
-
-def _to_int(value: Any, fs: FieldSpec, where: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ProtocolError(f"{where}: {value!r} is not a number")
-    if not isinstance(value, numbers.Integral):
-        if not math.isfinite(value):
-            raise ProtocolError(f"{where}: {value!r} is not a finite number")
-        value = round(value)
-    value = int(value)
-    if not fs.lo <= value <= fs.hi:
-        raise ProtocolError(f"{where}: {value} is outside {fs.lo}..{fs.hi}")
-    return value
-
-
-def _scalar(value: Any, fs: FieldSpec, where: str) -> Any:
-    if fs.enum is not None:
-        if isinstance(value, fs.enum):
-            return value
-        try:
-            return fs.enum(_to_int(value, fs, where))
-        except ValueError as exc:  # ProtocolError is a ValueError: keep its message
-            if isinstance(exc, ProtocolError):
-                raise
-            names = ", ".join(f"{m.name}={m.value}" for m in fs.enum)
-            raise ProtocolError(
-                f"{where}: {value!r} is not a {fs.enum.__name__} ({names})"
-            ) from None
-    v = _to_int(value, fs, where)
-    if fs.flags is not None:
-        if v & ~fs.flags_mask:
-            raise ProtocolError(f"{where}: reserved {fs.flags.__name__} bits set in 0x{v:02X}")
-        return fs.flags(v)
-    return v
-
-
-def _sequence(value: Any, count: int, where: str) -> list[Any]:
-    if isinstance(value, (str, bytes, bytearray)) or not isinstance(value, Iterable):
-        raise ProtocolError(f"{where}: expected a sequence of {count} values, got {value!r}")
-    items = list(value)
-    if len(items) != count:
-        raise ProtocolError(f"{where}: expected {count} values, got {len(items)}")
-    return items
-
-
-def _normalise(value: Any, fs: FieldSpec, owner: str) -> Any:
-    where = f"{owner}.{fs.name}"
-    if fs.type == "bits":
-        out = []
-        for i, b in enumerate(_sequence(value, fs.count or 0, where)):
-            if isinstance(b, bool) or (isinstance(b, numbers.Integral) and int(b) in (0, 1)):
-                out.append(bool(b))
-            elif type(b).__module__ == "numpy" and type(b).__name__ in ("bool", "bool_"):
-                out.append(bool(b))  # numpy's bool is not a bool subclass
-            else:
-                raise ProtocolError(f"{where}[{i}]: {b!r} is not a bool")
-        return tuple(out)
-    if fs.count is not None:
-        return tuple(
-            _scalar(v, fs, f"{where}[{i}]") for i, v in enumerate(_sequence(value, fs.count, where))
-        )
-    return _scalar(value, fs, where)
-
-
-# ---------------------------------------------------------------------------
-# Frame classes
-
-
-class Frame:
-    """Base of every frame dataclass. Subclasses are generated from the spec."""
-
-    SPEC: ClassVar[FrameSpec]
-    TYPE_ID: ClassVar[int]
-    NAME: ClassVar[str]
-    SIZE: ClassVar[int]
-    PAYLOAD_LEN: ClassVar[int]
-    REPLIES: ClassVar[tuple[type[Frame], ...]]
-    seq: int
-
-    def __post_init__(self) -> None:
-        owner = type(self).__name__
-        for fs in self.SPEC.fields:
-            object.__setattr__(self, fs.name, _normalise(getattr(self, fs.name), fs, owner))
-        seq = self.seq
-        if isinstance(seq, bool) or not isinstance(seq, numbers.Integral) or not 0 <= seq <= 255:
-            raise ProtocolError(f"{owner}.seq: {seq!r} is not an integer in 0..255")
-        object.__setattr__(self, "seq", int(seq))
-        for rule in self.SPEC.rules:
-            _RULE_CHECKS[rule](self)
-
-    def payload(self) -> bytes:
-        """The payload bytes (without header and CRC)."""
-        out = bytearray()
-        for fs in self.SPEC.fields:
-            value = getattr(self, fs.name)
-            if fs.type == "bits":
-                packed = sum(1 << i for i, b in enumerate(value) if b)
-                out += packed.to_bytes(fs.size, "little")
-            else:
-                code = _INT_TYPES[fs.type][0]
-                values = value if fs.count is not None else (value,)
-                out += struct.pack(f"<{len(values)}{code}", *(int(v) for v in values))
-        return bytes(out)
-
-    def encode(self) -> bytes:
-        """The complete frame: sync, header, payload, CRC."""
-        body = bytes((self.TYPE_ID, self.PAYLOAD_LEN, self.seq)) + self.payload()
-        return SYNC + body + crc16(body).to_bytes(2, "little")
-
-    @classmethod
-    def from_payload(cls, payload: bytes, seq: int = 0) -> Frame:
-        """Decode a payload of this frame type (fields are range-checked)."""
-        if len(payload) != cls.PAYLOAD_LEN:
-            raise LengthError(
-                f"{cls.__name__}: payload is {len(payload)} bytes, expected {cls.PAYLOAD_LEN}"
-            )
-        kwargs: dict[str, Any] = {}
-        for fs in cls.SPEC.fields:
-            chunk = payload[fs.offset : fs.offset + fs.size]
-            if fs.type == "bits":
-                packed = int.from_bytes(chunk, "little")
-                if packed >> (fs.count or 0):
-                    raise ProtocolError(
-                        f"{cls.__name__}.{fs.name}: unused bits set in 0x{packed:0{2 * fs.size}X}"
-                    )
-                kwargs[fs.name] = [bool(packed >> i & 1) for i in range(fs.count or 0)]
-            else:
-                code = _INT_TYPES[fs.type][0]
-                values = struct.unpack(f"<{fs.count or 1}{code}", chunk)
-                kwargs[fs.name] = values if fs.count is not None else values[0]
-        return cls(seq=seq, **kwargs)
-
-
-def _make_class(fspec: FrameSpec) -> type[Frame]:
-    def annotation(fs: FieldSpec) -> Any:
-        base = fs.enum or fs.flags or (bool if fs.type == "bits" else int)
-        return tuple[base, ...] if fs.count is not None else base
-
-    fields = [(fs.name, annotation(fs)) for fs in fspec.fields]
-    fields.append(("seq", int, dataclasses.field(default=0)))
-    doc_fields = "".join(
-        f"\n    {fs.name}: {fs.type}{f'[{fs.count}]' if fs.count else ''}"
-        f"{f' ({fs.unit})' if fs.unit else ''} {fs.lo}..{fs.hi}. {fs.doc}"
-        for fs in fspec.fields
-    )
-    cls = dataclasses.make_dataclass(
-        _camel(fspec.name),
-        fields,
-        bases=(Frame,),
-        frozen=True,
-        kw_only=True,
-        namespace={
-            "__doc__": f"{fspec.name} (0x{fspec.id:02X}, {fspec.direction}, "
-            f"{fspec.size} bytes): {fspec.doc}{doc_fields}",
-            "SPEC": fspec,
-            "TYPE_ID": fspec.id,
-            "NAME": fspec.name,
-            "SIZE": fspec.size,
-            "PAYLOAD_LEN": fspec.payload_len,
-            "__module__": __name__,
-        },
-    )
-    fspec.cls = cls
-    return cls
-
-
-FRAME_SPECS: list[FrameSpec] = _frame_specs()
-FRAME_TYPES: dict[int, type[Frame]] = {fs.id: _make_class(fs) for fs in FRAME_SPECS}
-_BY_NAME: dict[str, type[Frame]] = {c.NAME: c for c in FRAME_TYPES.values()}
-for _cls in FRAME_TYPES.values():
-    _cls.REPLIES = tuple(_BY_NAME[n] for n in _cls.SPEC.replies)
-FRAME_SIZE: dict[str, int] = {c.NAME: c.SIZE for c in FRAME_TYPES.values()}
-MAX_FRAME_SIZE: int = max(FRAME_SIZE.values())
-_PAYLOAD_LEN: dict[int, int] = {c.TYPE_ID: c.PAYLOAD_LEN for c in FRAME_TYPES.values()}
-
-# Named exports; the spec must declare each of these (a KeyError here is drift).
-ReflexMode = ENUMS["ReflexMode"]
-NakCode = ENUMS["NakCode"]
-ConfigSource = ENUMS["ConfigSource"]
-Status = FLAGS["Status"]
-Errors = FLAGS["Errors"]
-SetRefs = _BY_NAME["SET_REFS"]
-StateRequest = _BY_NAME["STATE_REQUEST"]
-Hold = _BY_NAME["HOLD"]
-Relax = _BY_NAME["RELAX"]
-Config = _BY_NAME["CONFIG"]
-ConfigRead = _BY_NAME["CONFIG_READ"]
-Version = _BY_NAME["VERSION"]
-Ping = _BY_NAME["PING"]
-Measurement = _BY_NAME["MEASUREMENT"]
-Ack = _BY_NAME["ACK"]
-Nak = _BY_NAME["NAK"]
-ConfigData = _BY_NAME["CONFIG_DATA"]
-VersionInfo = _BY_NAME["VERSION_INFO"]
-Pong = _BY_NAME["PONG"]
-
-NUM_LEGS: int = CONSTANTS["NUM_LEGS"]
-JOINTS_PER_LEG: int = CONSTANTS["JOINTS_PER_LEG"]
-NUM_SERVOS: int = CONSTANTS["NUM_SERVOS"]
-PULSE_MIN_US: int = CONSTANTS["PULSE_MIN_US"]
-PULSE_NEUTRAL_US: int = CONSTANTS["PULSE_NEUTRAL_US"]
-PULSE_MAX_US: int = CONSTANTS["PULSE_MAX_US"]
-PULSE_ABS_MIN_US: int = CONSTANTS["PULSE_ABS_MIN_US"]
-PULSE_ABS_MAX_US: int = CONSTANTS["PULSE_ABS_MAX_US"]
-WATCHDOG_DEFAULT_MS: int = CONSTANTS["WATCHDOG_DEFAULT_MS"]
-ADC_MAX: int = CONSTANTS["ADC_MAX"]
-
-
-def link_time_s(n_bytes: int) -> float:
-    """Time n_bytes take on the wire at BAUD (8N1), back to back."""
-    return n_bytes * BYTE_TIME_S
-
-
-EXCHANGE_BYTES: int = SetRefs.SIZE + StateRequest.SIZE + Measurement.SIZE
-EXCHANGE_TIME_S: float = link_time_s(EXCHANGE_BYTES)
-MAX_EXCHANGE_RATE_HZ: float = 1.0 / EXCHANGE_TIME_S
-
+from ragno.link.frames import (  # noqa: F401  (the public names live here)
+    ADC_MAX,
+    BY_NAME,
+    EXCHANGE_BYTES,
+    EXCHANGE_TIME_S,
+    FRAME_SIZE,
+    FRAME_SPECS,
+    FRAME_TYPES,
+    JOINTS_PER_LEG,
+    MAX_EXCHANGE_RATE_HZ,
+    MAX_FRAME_SIZE,
+    NUM_LEGS,
+    NUM_SERVOS,
+    PAYLOAD_LEN,
+    PULSE_ABS_MAX_US,
+    PULSE_ABS_MIN_US,
+    PULSE_MAX_US,
+    PULSE_MIN_US,
+    PULSE_NEUTRAL_US,
+    WATCHDOG_DEFAULT_MS,
+    Ack,
+    Config,
+    ConfigData,
+    ConfigRead,
+    ConfigSource,
+    Errors,
+    Frame,
+    Hold,
+    Measurement,
+    Nak,
+    NakCode,
+    Ping,
+    Pong,
+    ReflexMode,
+    Relax,
+    SetRefs,
+    StateRequest,
+    Status,
+    Version,
+    VersionInfo,
+    link_time_s,
+)
+from ragno.link.spec import (  # noqa: F401
+    BAUD,
+    BITS_PER_BYTE,
+    BYTE_TIME_S,
+    CONSTANTS,
+    CRC_SIZE,
+    ENUMS,
+    FLAGS,
+    HEADER_SIZE,
+    OVERHEAD,
+    PROTOCOL_VERSION,
+    RULES,
+    SCHEMA_CRC,
+    SPEC,
+    SPEC_PATH,
+    SYNC,
+    CrcError,
+    FieldSpec,
+    FrameSpec,
+    LengthError,
+    ProtocolError,
+    UnknownTypeError,
+    crc16,
+)
 
 # ---------------------------------------------------------------------------
 # Encode / decode
@@ -601,7 +223,7 @@ class FrameParser:
                 continue
             if n - i < 3:
                 break
-            plen = _PAYLOAD_LEN.get(buf[i + 2])
+            plen = PAYLOAD_LEN.get(buf[i + 2])
             if plen is None:
                 self._drop_sync("type_errors")
                 i += 1
