@@ -13,7 +13,8 @@ import pytest
 from conftest import REPO, wait_until
 from local_stack import Watch, free_port, router_client, stack_env
 
-from ragno.launch.launcher import Stack, secure_env
+from ragno.cli.up import secure_env
+from ragno.launch.launcher import Stack
 from ragno.msgs import GaitCommand, Health, Path, VelocityCommand, Waypoint, keys
 from ragno.runtime import codec
 from ragno.runtime.certs import init

@@ -224,7 +224,8 @@ def test_ragno_up_secure_runs_healthy_services(certs, robot_name):
     import io
     import socket
 
-    from ragno.launch.launcher import Stack, secure_env
+    from ragno.cli.up import secure_env
+    from ragno.launch.launcher import Stack
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

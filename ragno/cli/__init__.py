@@ -14,7 +14,7 @@ import threading
 # a broken optional part never takes the whole CLI down.
 COMMANDS: dict[str, tuple[str, str]] = {
     "up": (
-        "ragno.launch.launcher",
+        "ragno.cli.up",
         "run compose.yaml as local processes (profiles, depends_on, restart)",
     ),
     "router": ("ragno.launch.router", "run a Zenoh router (for hosts without zenohd)"),

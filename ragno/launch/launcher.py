@@ -1,6 +1,6 @@
-"""`ragno up`: run compose.yaml as local processes (profiles, depends_on, health, restart, stop).
+"""Run compose.yaml as local processes (profiles, depends_on, health, restart, stop).
 
-Command line:
+Command line (`ragno/cli/up.py`):
 
     ragno up [-f compose.yaml] [-p PROFILE ...] [-s a,b | SERVICE ...] [--no-deps]
              [--dry-run] [-t GRACE] [--abort-on-failure] [--no-color]
@@ -35,7 +35,6 @@ too; on Linux it also dies with the launcher (PR_SET_PDEATHSIG) if the launcher 
 
 from __future__ import annotations
 
-import argparse
 import atexit
 import contextlib
 import os
@@ -50,13 +49,9 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import IO, Any
 
-import yaml
-
-from ragno.config import ConfigError
-from ragno.launch import compose, preflight
+from ragno.launch import compose
 from ragno.launch.compose import ComposeError, Plan, Service
-from ragno.launch.preflight import PreflightError
-from ragno.runtime import secure
+from ragno.launch.procs import exit_text, session_members
 from ragno.runtime.lifeline import tied_to_this_process
 
 DEFAULT_GRACE = 3.0  # seconds between SIGTERM and SIGKILL, unless stop_grace_period
@@ -324,7 +319,7 @@ class Stack:
                     return
                 again = u.svc.restart.should_restart(code, u.restarts)
                 self._event(
-                    f"{u.svc.name} {_exit_text(code)}"
+                    f"{u.svc.name} {exit_text(code)}"
                     + (
                         ""
                         if again or code == 0 or u.svc.restart.policy == "no"
@@ -393,7 +388,7 @@ class Stack:
 
     def _failure_text(self, u: _Unit) -> str:
         lines = "\n".join(f"  {line}" for line in list(u.tail)[-10:])
-        why = _exit_text(u.exit_code) if u.exit_code is not None else u.state
+        why = exit_text(u.exit_code) if u.exit_code is not None else u.state
         return f"service {u.svc.name} {why}" + (f"; its last output:\n{lines}" if lines else "")
 
     def _wait_dependencies(self, u: _Unit) -> bool:
@@ -412,7 +407,7 @@ class Stack:
                 why = (
                     "is unhealthy"
                     if d.unhealthy
-                    else _exit_text(d.exit_code)
+                    else exit_text(d.exit_code)
                     if d.exit_code is not None
                     else "did not start"
                 )
@@ -548,7 +543,7 @@ class Stack:
         if not session_only and self._alive(u):
             self._kill_pid(u.proc.pid, sig)
         else:
-            for pid in _session_members(u.proc.pid):
+            for pid in session_members(u.proc.pid):
                 with contextlib.suppress(ProcessLookupError, PermissionError):
                     os.kill(pid, sig)
 
@@ -558,7 +553,7 @@ class Stack:
         another group (shell job control)."""
         with contextlib.suppress(ProcessLookupError, PermissionError):
             os.killpg(pid, sig)
-        for member in _session_members(pid):
+        for member in session_members(pid):
             with contextlib.suppress(ProcessLookupError, PermissionError):
                 os.kill(member, sig)
 
@@ -598,13 +593,6 @@ class Stack:
         return out
 
 
-def _exit_text(code: int) -> str:
-    if code < 0:
-        with contextlib.suppress(ValueError):
-            return f"was killed by {signal.Signals(-code).name} (exit code {128 - code})"
-    return f"exited with code {code}"
-
-
 def _dependency(condition: str, d: _Unit) -> bool | None:
     """Whether dependency `d` meets `condition`: True, False (never will), None (not yet)."""
     if condition == "service_healthy":
@@ -614,138 +602,8 @@ def _dependency(condition: str, d: _Unit) -> bool | None:
     return True if d.started else False if d.done else None
 
 
-def _session_members(sid: int) -> list[int]:
-    """Processes in session `sid` other than its leader (Linux /proc; empty elsewhere)."""
-    members = []
-    try:
-        entries = os.listdir("/proc")
-    except OSError:
-        return members
-    for entry in entries:
-        if not entry.isdigit() or int(entry) == sid:
-            continue
-        try:
-            with open(f"/proc/{entry}/stat", "rb") as f:
-                fields = f.read().rsplit(b")", 1)[1].split()
-        except (OSError, IndexError):
-            continue
-        if len(fields) > 3 and int(fields[3]) == sid:  # state ppid pgrp session ...
-            members.append(int(entry))
-    return members
-
-
 @atexit.register
 def stop_live_stacks() -> None:
     """Stop every stack this process started that is still up (at exit, on SIGTERM)."""
     for stack in list(_live_stacks):
         stack.stop(timeout=1.0)
-
-
-# -- the command ------------------------------------------------------------------------------
-
-
-def register(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("service", nargs="*", help="services to start (default: by profiles)")
-    parser.add_argument("-f", "--file", help="compose file (default: ./compose.yaml or a parent's)")
-    parser.add_argument(
-        "-p",
-        "--profile",
-        action="append",
-        default=[],
-        help="activate a profile (repeatable or a,b; default: x-ragno."
-        "default_profiles, i.e. sim; '*' for all)",
-    )
-    parser.add_argument(
-        "-s",
-        "--services",
-        action="append",
-        default=[],
-        metavar="A,B",
-        help="only these services, plus their dependencies",
-    )
-    parser.add_argument("--no-deps", action="store_true", help="do not start dependencies")
-    parser.add_argument("--dry-run", action="store_true", help="print the resolved plan and exit")
-    parser.add_argument(
-        "-t",
-        "--timeout",
-        type=float,
-        default=None,
-        metavar="SECONDS",
-        help="grace between SIGTERM and SIGKILL on stop "
-        f"(default: stop_grace_period, else {DEFAULT_GRACE:g})",
-    )
-    parser.add_argument(
-        "--abort-on-failure",
-        action="store_true",
-        help="stop everything when a service fails without a restart",
-    )
-    parser.add_argument("--no-color", action="store_true", help="no colors in the output")
-    parser.add_argument(
-        "--secure",
-        metavar="DIR",
-        help="secure mode for every service and the router: mutual TLS, access control; "
-        "certificates from `ragno secure init DIR` (or RAGNO_SECURE_DIR; docs/security.md)",
-    )
-
-
-def secure_env(directory: str | None) -> dict[str, str]:
-    """RAGNO_SECURE_DIR for every process when `--secure DIR` (or the environment) says
-    so, the directory checked first (a clear error rather than each service failing)."""
-    directory = directory or os.environ.get(secure.ENV_DIR)
-    if not directory:
-        return {}
-    directory = str(Path(directory).resolve())
-    secure.check_dir(directory, secure.ROUTER_ROLE)
-    return {secure.ENV_DIR: directory}
-
-
-def run(args: argparse.Namespace) -> int:
-    try:
-        env = secure_env(args.secure)
-    except ConfigError as exc:
-        print(f"ragno up: {exc}", file=sys.stderr)
-        return 2
-    try:
-        stack = Stack(
-            args.file,
-            env=env,
-            profiles=args.profile,
-            services=[*args.services, *args.service],
-            no_deps=args.no_deps,
-            grace=args.timeout,
-            color=False if args.no_color else None,
-            abort_on_failure=args.abort_on_failure,
-        )
-    except ComposeError as exc:
-        print(f"ragno up: {exc}", file=sys.stderr)
-        return 2
-    if args.dry_run:
-        for w in stack.warnings:
-            print(f"# warning: {w}")
-        print(
-            yaml.safe_dump(
-                stack.plan.describe(), sort_keys=False, width=120, default_flow_style=None
-            ),
-            end="",
-        )
-        return 0
-
-    try:
-        preflight.check(stack.plan, {**os.environ, **env})
-    except PreflightError as exc:
-        print(f"ragno up: {exc}", file=sys.stderr)
-        return 2
-
-    def on_signal(signum: int, _frame: object) -> None:
-        stack.request_stop(signal.Signals(signum).name)
-
-    handled = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-    previous = {s: signal.signal(s, on_signal) for s in handled}
-    try:
-        stack.start(wait=False)
-        stack.wait()
-    finally:
-        rc = stack.stop()
-        for s, h in previous.items():
-            signal.signal(s, h)
-    return rc
