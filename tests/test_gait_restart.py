@@ -144,3 +144,30 @@ def test_standing_start_does_not_recover_and_stop_interrupts_a_recovery():
             assert tk.mode.startswith("recovering") or tk.mode == "walking"
     assert not tk.swing.any() and tk.mode == "stopped"
     assert np.abs(tk.twist).max() == 0.0
+
+
+@pytest.mark.parametrize("leg", [0, 3, 4])
+def test_the_same_engine_retaking_its_posture_mid_stride_walks_every_leg(leg):
+    """The climb hands back to the gait so: the engine takes the posture it left (`reset`)
+    while its scheduler was stepping, with a leg it had lifted now standing near its
+    neutral point (the climb put it down there). That leg gets a liftoff again: before, it
+    kept none, never lifted, and the governor held the body at its reach limit for ever."""
+    twist = (0.04, 0.0, 0.0)
+    kw = KinematicWalk(GaitSettings(gait="wave")).run(4.0, [(0.0, {"velocity": twist})])
+    while not kw.eng.sched.swing[leg]:
+        kw.step()
+    for _ in range(3):
+        kw.step()
+    eng = kw.eng
+    feet = eng.feet.copy()
+    feet[leg] = eng.neutral_points()[leg]  # down at its neutral point, within RECOVER_TOL
+    q = kinematics.joints_from_feet_body(feet)
+    t0 = kw.k * DT
+    eng.reset(q, t0)
+    kw.run(t0 + 30.0)
+    rec = kw.record()
+    lifts = np.sum(rec.stance[:-1] & ~rec.stance[1:], axis=0)
+    assert np.all(lifts >= 3), lifts  # every leg steps, the re-taken one too
+    walked = rec.pose[-1, 0] - rec.pose[0, 0]
+    assert walked > 0.8 * twist[0] * 30.0, walked
+    assert not any("reach limit" in r for r in rec.reasons[-500:])

@@ -316,6 +316,10 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         self.sag = 0.0
         self.terrain.set_offsets(feet[:, 2] - self.ground_z())
         self.terrain.fit(feet, ground)
+        # the gait's plan starts again from this posture: a leg the climb sequence took
+        # over mid-swing kept no liftoff (it would never lift again, and the governor
+        # would hold the body for it at its reach limit for ever)
+        self.sched.halt()
         self.sched.swing[:] = False
         self.holds, self.over, self.climb = Footholds(), {}, ClimbPosture()
         for i in np.flatnonzero(~ground):
