@@ -11,7 +11,8 @@ import yaml
 
 from ragno.cli import COMMANDS
 from ragno.launch import compose
-from ragno.launch.compose import ComposeError, interpolate
+from ragno.launch.compose import ComposeError
+from ragno.launch.interpolate import interpolate
 
 REPO = Path(__file__).resolve().parent.parent
 COMPOSE = REPO / "compose.yaml"

@@ -30,123 +30,14 @@ from typing import Any
 
 import yaml
 
+from ragno.launch.interpolate import ComposeError, interpolate_tree, read_env_file
+
 CONDITIONS = ("service_started", "service_healthy", "service_completed_successfully")
 LOCAL_KEYS = ("command", "entrypoint", "healthcheck", "working_dir", "environment")
-_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _SERVICE_NAME = re.compile(r"^[a-zA-Z0-9._-]+$")
 _PROFILE_NAME = re.compile(r"^[a-zA-Z0-9][a-zA-Z0-9_.-]*$")
 _DURATION = re.compile(r"(\d+(?:\.\d*)?|\.\d+)(ns|us|µs|ms|s|m|h)")
 _UNIT = {"ns": 1e-9, "us": 1e-6, "µs": 1e-6, "ms": 1e-3, "s": 1.0, "m": 60.0, "h": 3600.0}
-
-
-class ComposeError(ValueError):
-    """A compose file that cannot be run; the message names the file and the problem."""
-
-
-# -- interpolation (${VAR}, ${VAR:-default}, ${VAR-default}, ${VAR:?err}, ${VAR:+alt}, $$) ---
-
-
-def interpolate(
-    text: str, env: Mapping[str, str], where: str = "", unset: set[str] | None = None
-) -> str:
-    """Expand variables the way Compose does; `unset` collects names used without a value."""
-    out, i, n = [], 0, len(text)
-    while i < n:
-        c = text[i]
-        if c != "$" or i + 1 == n:
-            out.append(c)
-            i += 1
-        elif text[i + 1] == "$":
-            out.append("$")
-            i += 2
-        elif text[i + 1] == "{":
-            end = _closing_brace(text, i + 2)
-            if end < 0:
-                raise ComposeError(f"{where}: unterminated '${{' in {text!r}")
-            out.append(_expand(text[i + 2 : end], env, where, unset))
-            i = end + 1
-        elif m := _NAME.match(text, i + 1):
-            if m.group() not in env and unset is not None:
-                unset.add(m.group())
-            out.append(env.get(m.group(), ""))
-            i = m.end()
-        else:
-            out.append(c)
-            i += 1
-    return "".join(out)
-
-
-def _closing_brace(text: str, j: int) -> int:
-    depth = 1
-    while j < len(text):
-        if text.startswith("${", j):
-            depth, j = depth + 1, j + 2
-            continue
-        if text[j] == "}":
-            depth -= 1
-            if depth == 0:
-                return j
-        j += 1
-    return -1
-
-
-def _expand(body: str, env: Mapping[str, str], where: str, unset: set[str] | None) -> str:
-    m = _NAME.match(body)
-    if not m:
-        raise ComposeError(f"{where}: invalid variable '${{{body}}}'")
-    name, rest = m.group(), body[m.end() :]
-    value = env.get(name)
-    if rest == "":
-        if value is None and unset is not None:
-            unset.add(name)
-        return value or ""
-    for op in (":-", ":?", ":+", "-", "?", "+"):
-        if rest.startswith(op):
-            arg = rest[len(op) :]
-            present = value is not None and (value != "" or ":" not in op)
-            if op.endswith("-"):
-                return value if present else interpolate(arg, env, where, unset)
-            if op.endswith("+"):
-                return interpolate(arg, env, where, unset) if present else ""
-            if not present:
-                msg = interpolate(arg, env, where, unset) or "it must be set"
-                raise ComposeError(f"{where}: required variable {name} is missing a value: {msg}")
-            return value
-    raise ComposeError(f"{where}: invalid variable '${{{body}}}'")
-
-
-def _interpolate_tree(node: Any, env: Mapping[str, str], where: str, unset: set[str]) -> Any:
-    if isinstance(node, str):
-        return interpolate(node, env, where, unset)
-    if isinstance(node, dict):
-        return {k: _interpolate_tree(v, env, f"{where}.{k}", unset) for k, v in node.items()}
-    if isinstance(node, list):
-        return [_interpolate_tree(v, env, f"{where}[{i}]", unset) for i, v in enumerate(node)]
-    return node
-
-
-def read_env_file(path: Path, env: Mapping[str, str] | None = None) -> dict[str, str]:
-    """KEY=VALUE lines (`export`, comments, quotes); unquoted/double-quoted values interpolate."""
-    out: dict[str, str] = {}
-    for no, line in enumerate(path.read_text().splitlines(), 1):
-        line = line.strip()
-        if not line or line.startswith("#"):
-            continue
-        line = line.removeprefix("export ").strip()
-        key, sep, value = line.partition("=")
-        key = key.strip()
-        if not sep or not _NAME.fullmatch(key):
-            raise ComposeError(f"{path}:{no}: expected KEY=VALUE, got {line!r}")
-        value = value.strip()
-        if len(value) >= 2 and value[0] == value[-1] == "'":
-            out[key] = value[1:-1]
-            continue
-        if len(value) >= 2 and value[0] == value[-1] == '"':
-            value = value[1:-1].replace('\\"', '"').replace("\\n", "\n")
-        elif " #" in value:
-            value = value.split(" #", 1)[0].rstrip()
-        out[key] = interpolate(value, {**(env or {}), **out}, f"{path}:{no}")
-    return out
 
 
 # -- the normalised model --------------------------------------------------------------------
@@ -375,7 +266,7 @@ def load(
     # Compose: the shell's environment wins over .env, which only feeds interpolation.
     interp = {**(read_env_file(dotenv) if dotenv.is_file() else {}), **os.environ, **(env or {})}
     unset: set[str] = set()
-    raw = _interpolate_tree(raw, interp, path.name, unset)
+    raw = interpolate_tree(raw, interp, path.name, unset)
     for name, over in (overrides or {}).items():
         _apply_override(raw, name, over, interp, path)
     ext = raw.get("x-ragno") or {}
