@@ -18,12 +18,20 @@ in `GAIT_PARAMS` (add one with `register_gait_param`), every key is validated ag
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
+# MAX_* and FieldSpec are part of the scenario API, as users import them from here.
+from ragno.scenario_yaml import (  # noqa: F401
+    MAX_FILE_BYTES,
+    MAX_VALUES,
+    FieldSpec,
+    ScenarioError,
+    check_section,
+    check_value,
+    read_located,
+)
 
 GAIT_TYPES = ("tripod", "wave", "ripple", "auto")  # auto: chosen by the ground
 ACTIONS = ("walk", "stand", "sit", "stop")
@@ -33,171 +41,6 @@ AXES = ("x", "y", "-x", "-y")
 MAX_DURATION = 24 * 3600.0
 MAX_LINEAR_SPEED = 2.0  # m/s, as ragno.runtime.codec accepts on cmd/velocity
 MAX_YAW_RATE = 10.0  # rad/s
-# A scenario is a page of YAML: these bounds refuse a huge file, or a small one whose
-# aliases expand into millions of values (11 lines can take minutes and gigabytes).
-MAX_FILE_BYTES = 1 << 20
-MAX_VALUES = 100_000  # every mapping, sequence and scalar, aliases counted each time used
-# libyaml's parser where it is installed (several times faster), the Python one otherwise
-_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-
-
-class ScenarioError(ValueError):
-    """A scenario that cannot be used; str() is ``source:line: message``."""
-
-    def __init__(self, source: str, line: int | None, message: str):
-        self.source, self.line, self.message = source, line, message
-        where = f"{source}:{line}" if line else source
-        super().__init__(f"{where}: {message}")
-
-
-# ----------------------------------------------------------------- located YAML values
-class _Map(dict):
-    """A YAML mapping that remembers its own line and the line of each key (1-based)."""
-
-    line: int = 0
-    lines: dict
-
-
-class _Seq(list):
-    line: int = 0
-    lines: list
-
-
-def _located(text: str, source: str):
-    """YAML text -> plain values (dict/list/scalars) whose containers carry line numbers."""
-    if len(text) > MAX_FILE_BYTES:
-        raise ScenarioError(
-            source, None, f"{len(text)} characters: a scenario is at most {MAX_FILE_BYTES} bytes"
-        )
-    try:
-        root = yaml.compose(text, Loader=_LOADER)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ScenarioError(
-            source, mark.line + 1 if mark else None, f"not valid YAML: {problem}"
-        ) from None
-    if root is None:
-        raise ScenarioError(source, 1, "the file is empty")
-    scalars = yaml.constructor.SafeConstructor()
-    count = [0]
-
-    def conv(node):
-        count[0] += 1
-        if count[0] > MAX_VALUES:
-            raise ScenarioError(
-                source,
-                node.start_mark.line + 1,
-                f"more than {MAX_VALUES} values once its aliases are expanded "
-                "(aliases nested in aliases?)",
-            )
-        if isinstance(node, yaml.MappingNode):
-            out = _Map()
-            out.line, out.lines = node.start_mark.line + 1, {}
-            for knode, vnode in node.value:
-                line = knode.start_mark.line + 1
-                if not isinstance(knode, yaml.ScalarNode):
-                    raise ScenarioError(source, line, "keys must be plain names")
-                key = scalars.construct_object(knode)
-                if not isinstance(key, str):
-                    raise ScenarioError(source, line, f"key {key!r} is not a name")
-                if key in out:
-                    raise ScenarioError(
-                        source, line, f"duplicate key {key!r} (first on line {out.lines[key]})"
-                    )
-                out[key] = conv(vnode)
-                out.lines[key] = (
-                    vnode.start_mark.line + 1
-                    if not isinstance(vnode, yaml.MappingNode | yaml.SequenceNode)
-                    else line
-                )
-            return out
-        if isinstance(node, yaml.SequenceNode):
-            seq = _Seq(conv(n) for n in node.value)
-            seq.line = node.start_mark.line + 1
-            seq.lines = [n.start_mark.line + 1 for n in node.value]
-            return seq
-        try:
-            return scalars.construct_object(node)
-        except yaml.YAMLError as exc:
-            raise ScenarioError(source, node.start_mark.line + 1, f"bad value: {exc}") from None
-
-    try:
-        return conv(root)
-    except RecursionError:
-        raise ScenarioError(source, None, "nested too deeply (or an alias inside itself)") from None
-
-
-# ------------------------------------------------------------------------ field specs
-@dataclass(frozen=True)
-class FieldSpec:
-    """One key of a section: its type, range and whether it must be present."""
-
-    type: str  # float | int | bool | str | floats (a number or a list)
-    min: float | None = None
-    max: float | None = None
-    choices: tuple | None = None
-    required: bool = False
-    help: str = ""
-
-
-def _value(spec: FieldSpec, raw: Any, where: Callable[[], tuple[int, str]], key: str):
-    line, source = where()
-
-    def bad(msg: str):
-        return ScenarioError(source, line, f"{key}: {msg}")
-
-    if spec.type == "floats":
-        items = list(raw) if isinstance(raw, list) else [raw]
-        if not items:
-            raise bad("needs at least one number")
-        return tuple(_value(FieldSpec("float", spec.min, spec.max), v, where, key) for v in items)
-    if spec.type == "bool":
-        if not isinstance(raw, bool):
-            raise bad(f"{raw!r} is not true or false")
-        return raw
-    if spec.type in ("float", "int"):
-        if isinstance(raw, bool) or not isinstance(raw, int | float):
-            raise bad(f"{raw!r} is not a number")
-        if spec.type == "int" and not float(raw).is_integer():
-            raise bad(f"{raw!r} is not an integer")
-        if not math.isfinite(raw):
-            raise bad(f"{raw!r} is not a finite number")
-        if spec.min is not None and raw < spec.min:
-            raise bad(f"{raw} is below the minimum {spec.min}")
-        if spec.max is not None and raw > spec.max:
-            raise bad(f"{raw} is above the maximum {spec.max}")
-        return int(raw) if spec.type == "int" else float(raw)
-    if spec.type == "str":
-        if not isinstance(raw, str) or not raw.strip():
-            raise bad(f"{raw!r} is not a non-empty string")
-        if spec.choices and raw not in spec.choices:
-            raise bad(f"{raw!r} is not one of {', '.join(spec.choices)}")
-        return raw
-    raise TypeError(f"unknown field type {spec.type}")
-
-
-def _section(
-    doc: Any, specs: dict[str, FieldSpec], what: str, source: str, line: int
-) -> dict[str, Any]:
-    """Validate one mapping against `specs`: unknown keys, types, ranges, required keys."""
-    if not isinstance(doc, dict):
-        raise ScenarioError(
-            source, line, f"{what} must be a mapping (key: value), not {type(doc).__name__}"
-        )
-    out = {}
-    for key, raw in doc.items():
-        kline = doc.lines.get(key, doc.line)
-        if key not in specs:
-            raise ScenarioError(
-                source, kline, f"unknown key {key!r} in {what}; known: {', '.join(specs)}"
-            )
-        out[key] = _value(specs[key], raw, lambda kline=kline: (kline, source), f"{what}.{key}")
-    missing = [k for k, s in specs.items() if s.required and k not in out]
-    if missing:
-        raise ScenarioError(source, doc.line, f"{what} needs {', '.join(missing)}")
-    return out
-
 
 # --------------------------------------------------------------------------- sections
 _COMMON_TERRAIN = {
@@ -449,7 +292,7 @@ class Scenario:
 
 def _gait(doc, what: str, source: str, line: int, need_type: bool) -> Gait:
     specs = {"type": FieldSpec("str", choices=GAIT_TYPES, required=need_type), **GAIT_PARAMS}
-    vals = _section(doc, specs, what, source, line)
+    vals = check_section(doc, specs, what, source, line)
     for k in START_ONLY_GAIT_PARAMS:
         if not need_type and k in vals:
             raise ScenarioError(
@@ -470,7 +313,7 @@ def _terrain(doc, source: str, line: int) -> Terrain:
         raise ScenarioError(
             source, kl, f"terrain.kind: {kind!r} is not one of {', '.join(TERRAIN_KINDS)}"
         )
-    vals = _section(
+    vals = check_section(
         doc, {**_COMMON_TERRAIN, **TERRAIN_PARAMS[kind]}, f"terrain ({kind})", source, line
     )
     if kind == "steps":
@@ -524,7 +367,7 @@ def _check_event_keys(item, source: str, iline: int) -> None:
 
 def _event_time(item, last_t: float, duration: float, source: str) -> float:
     """The event's t: in time order after `last_t`, within the scenario's duration."""
-    t = _value(_EVENT_T, item["t"], lambda i=item: (i.lines["t"], source), "t")
+    t = check_value(_EVENT_T, item["t"], lambda i=item: (i.lines["t"], source), "t")
     if t < last_t:
         raise ScenarioError(
             source,
@@ -543,19 +386,19 @@ def _event_changes(item, source: str) -> dict[str, Any]:
     kw: dict[str, Any] = {}
     if "velocity" in item:
         kw["velocity"] = Velocity(
-            **_section(item["velocity"], _VELOCITY, "velocity", source, item.lines["velocity"])
+            **check_section(item["velocity"], _VELOCITY, "velocity", source, item.lines["velocity"])
         )
     if "gait" in item:
         kw["gait"] = _gait(item["gait"], "gait", source, item.lines["gait"], False)
     if "action" in item:
-        kw["action"] = _value(
+        kw["action"] = check_value(
             FieldSpec("str", choices=ACTIONS),
             item["action"],
             lambda i=item: (i.lines["action"], source),
             "action",
         )
     if "goal" in item:
-        kw["goal"] = Goal(**_section(item["goal"], _GOAL, "goal", source, item.lines["goal"]))
+        kw["goal"] = Goal(**check_section(item["goal"], _GOAL, "goal", source, item.lines["goal"]))
     if not kw:
         raise ScenarioError(
             source, item.line, "a timeline event needs velocity, gait, action or goal besides t"
@@ -576,14 +419,14 @@ def _list(doc, what: str, source: str, line: int, most: int) -> list[tuple[Any, 
 def _obstacles(doc, source: str, line: int) -> tuple[Obstacle, ...]:
     out = []
     for k, (item, iline) in enumerate(_list(doc, "obstacles", source, line, MAX_OBSTACLES)):
-        vals = _section(item, _OBSTACLE, f"obstacles[{k}]", source, iline)
+        vals = check_section(item, _OBSTACLE, f"obstacles[{k}]", source, iline)
         out.append(Obstacle(**vals, line=getattr(item, "line", iline)))
     return tuple(out)
 
 
 def _path(doc, source: str, line: int) -> tuple[Waypoint, ...]:
     return tuple(
-        Waypoint(**_section(item, _WAYPOINT, f"path[{k}]", source, iline))
+        Waypoint(**check_section(item, _WAYPOINT, f"path[{k}]", source, iline))
         for k, (item, iline) in enumerate(_list(doc, "path", source, line, MAX_WAYPOINTS))
     )
 
@@ -604,7 +447,7 @@ _TOP = (
 
 def parse_scenario(text: str, source: str = "<string>") -> Scenario:
     """YAML text -> validated Scenario (ScenarioError names source:line on any problem)."""
-    doc = _located(text, source)
+    doc = read_located(text, source)
     if not isinstance(doc, dict):
         raise ScenarioError(
             source,
@@ -623,7 +466,7 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
             if spec.required:
                 raise ScenarioError(source, doc.line, f"the scenario needs {key!r}")
             return None
-        return _value(spec, doc[key], lambda: (doc.lines[key], source), key)
+        return check_value(spec, doc[key], lambda: (doc.lines[key], source), key)
 
     name = top("name", FieldSpec("str", required=True))
     duration = top("duration", FieldSpec("float", 0.0, MAX_DURATION, required=True))
@@ -637,7 +480,9 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
     if "terrain" in doc:
         kw["terrain"] = _terrain(doc["terrain"], source, doc.lines["terrain"])
     if "start" in doc:
-        kw["start"] = Start(**_section(doc["start"], _START, "start", source, doc.lines["start"]))
+        kw["start"] = Start(
+            **check_section(doc["start"], _START, "start", source, doc.lines["start"])
+        )
     if "gait" in doc:
         kw["gait"] = _gait(doc["gait"], "gait", source, doc.lines["gait"], True)
     if "timeline" in doc and doc["timeline"] is not None:
