@@ -7,8 +7,8 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from ragno import scenario, scenario_yaml
-from ragno.scenario import MAX_FILE_BYTES, MAX_VALUES, ScenarioError, load_scenario
+from ragno import scenario
+from ragno.scenario import MAX_FILE_BYTES, MAX_VALUES, ScenarioError, load_scenario, located
 
 MINIMAL = "name: n\nterrain: {kind: flat}\nduration: 1.0\n"
 
@@ -49,4 +49,4 @@ def test_a_few_aliases_still_work_and_name_their_lines(tmp_path):
 
 def test_the_c_loader_is_used_where_installed():
     expected = yaml.CSafeLoader if yaml.__with_libyaml__ else yaml.SafeLoader
-    assert scenario_yaml._LOADER is expected
+    assert located._LOADER is expected

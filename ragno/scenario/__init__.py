@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 # MAX_* and FieldSpec are part of the scenario API, as users import them from here.
-from ragno.scenario_yaml import (  # noqa: F401
+from ragno.scenario.located import (  # noqa: F401
     MAX_FILE_BYTES,
     MAX_VALUES,
     FieldSpec,
