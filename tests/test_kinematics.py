@@ -14,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ragno.robot import kinematics as kin
+from ragno.robot import motion
 from ragno.robot.geometry import LEG_NAMES, ROBOT, SIDES, leg_base_transform, neutral_stance
 
 L1, L2, L3, D = 0.0323, 0.0450, 0.0700, 0.0193
@@ -460,16 +461,16 @@ def test_body_motion_from_feet_recovers_a_known_motion(planar):
     # swing legs (not in contact) move arbitrarily and must be ignored
     contact = np.array([1, 0, 1, 0, 1, 1], bool)
     p1[~contact] += rng.normal(0, 0.05, size=(2, 3))
-    est = kin.body_motion_from_feet(p0, p1, contact=contact, planar=planar)
+    est = motion.body_motion_from_feet(p0, p1, contact=contact, planar=planar)
     np.testing.assert_allclose(est, delta, atol=1e-12)
     if planar:
-        np.testing.assert_allclose(kin.transform_to_xyyaw(est), [0.03, -0.02, 0.15], atol=1e-12)
+        np.testing.assert_allclose(motion.transform_to_xyyaw(est), [0.03, -0.02, 0.15], atol=1e-12)
 
 
 def test_tip_moving_right_moves_the_body_left_batched():
     p0 = np.repeat(neutral_stance()[None], 3, 0)
     shift = np.array([[0, -0.01, 0], [0, -0.02, 0], [0.01, 0, 0]])  # feet right, right, fwd
-    est = kin.body_motion_from_feet(p0, p0 + shift[:, None, :])
+    est = motion.body_motion_from_feet(p0, p0 + shift[:, None, :])
     assert est.shape == (3, 4, 4)
     np.testing.assert_allclose(est[:, :3, 3], -shift, atol=1e-12)  # body left, left, back
     np.testing.assert_allclose(est[:, :3, :3], np.broadcast_to(np.eye(3), (3, 3, 3)), atol=1e-12)
@@ -477,7 +478,7 @@ def test_tip_moving_right_moves_the_body_left_batched():
 
 def test_rigid_fit_needs_a_point():
     with pytest.raises(ValueError, match="at least one"):
-        kin.rigid_fit(np.zeros((3, 3)), np.zeros((3, 3)), weights=np.zeros(3))
+        motion.rigid_fit(np.zeros((3, 3)), np.zeros((3, 3)), weights=np.zeros(3))
 
 
 # --------------------------------------------------------------- CLI and the bench
@@ -593,13 +594,13 @@ def test_the_odometry_planar_fit_is_the_general_one_to_the_bit():
         if trial == 17:  # both refuse it alike
             b[0, 0] = np.nan
             with pytest.raises(np.linalg.LinAlgError):
-                kin.body_motion_from_feet(a, b, planar=True)
+                motion.body_motion_from_feet(a, b, planar=True)
             with pytest.raises(np.linalg.LinAlgError):
-                kin.planar_motion_from_feet(a, b)
+                motion.planar_motion_from_feet(a, b)
             cases += 1
             continue
-        ref = kin.transform_to_xyyaw(kin.body_motion_from_feet(a, b, planar=True))
-        got = np.array(kin.planar_motion_from_feet(a, b))
+        ref = motion.transform_to_xyyaw(motion.body_motion_from_feet(a, b, planar=True))
+        got = np.array(motion.planar_motion_from_feet(a, b))
         assert got.tobytes() == ref.tobytes(), (trial, got, ref)
         cases += 1
     assert cases == 6000

@@ -1,7 +1,7 @@
 """Odometry: the body's planar pose from the stance feet's measured motion and the gyro.
 
 Stance feet stay put on the ground, so the body moved by the inverse of their rigid
-motion in the body frame (`ragno.robot.kinematics.planar_motion_from_feet`, the paper's
+motion in the body frame (`ragno.robot.motion.planar_motion_from_feet`, the paper's
 "the tip moves right, so the platform moves left"). Yaw comes from the integrated gyro when
 there is one (it does not slip), else from the same fit. Without joint state it falls
 back to the commanded twist.
@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from ragno.robot.kinematics import planar_motion_from_feet
+from ragno.robot.motion import planar_motion_from_feet
 
 
 class Odometry:

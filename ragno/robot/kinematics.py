@@ -1,4 +1,7 @@
-"""Leg and whole-robot kinematics of Ragno: MD-H tables, FK, the paper's geometric IK, servo pulses.
+"""Leg and whole-robot kinematics of Ragno: MD-H tables, FK, the paper's geometric IK.
+
+The servos' pulse <-> angle map and joint limits are `ragno.robot.servo` (their names are
+re-exported here); the body's motion from its feet is `ragno.robot.motion`.
 
 Convention (see docs/kinematics.md for the derivation and the paper's misprints)
 -------------------------------------------------------------------------------
@@ -43,6 +46,27 @@ import numpy as np
 from ragno.robot import kernels
 from ragno.robot.geometry import BASE_TRANSFORMS, LEG_NAMES, ROBOT, SIDES, leg_index
 
+# The servos are part of the kinematics: their names are used from here too.
+from ragno.robot.servo import (  # noqa: F401
+    _LIM_HI,
+    _LIM_LO,
+    DEG_PER_US,
+    JOINT_LIMITS,
+    JOINT_LIMITS_18,
+    JOINT_NAMES,
+    NEUTRAL_ANGLE,
+    PULSE_DIRECTION,
+    PULSE_MAX_US,
+    PULSE_MIN_US,
+    PULSE_NEUTRAL_US,
+    RAD_PER_US,
+    angle_to_pulse_us,
+    angles_to_pulses_us,
+    pulse_us_to_angle,
+    pulses_us_to_angles,
+    within_limits,
+)
+
 L1, L2, L3, D = ROBOT.leg.l1, ROBOT.leg.l2, ROBOT.leg.l3, ROBOT.leg.d
 REACH_MAX = L2 + L3  # largest distance hip-pitch axis -> foot
 REACH_MIN = L3 - L2  # smallest (knee fully folded)
@@ -66,61 +90,6 @@ def _sign(side: str) -> float:
     if side == "left":
         return -1.0
     raise ValueError(f"side must be 'left' or 'right', not {side!r}")
-
-
-# --------------------------------------------------------------------------- servos
-# HS-645MG: 0.9-2.1 ms, neutral 1.5 ms, 45 deg per 400 us (Hitec data sheet), so the
-# 1200 us span is 135 deg of travel. Neutral angle per joint is where the servo sits at
-# 1500 us; it is chosen so the standing pose is mid-range: coxa straight out, femur
-# horizontal, tibia perpendicular to the femur (pointing down).
-PULSE_MIN_US, PULSE_NEUTRAL_US, PULSE_MAX_US = 900.0, 1500.0, 2100.0
-DEG_PER_US = 45.0 / 400.0
-RAD_PER_US = math.radians(DEG_PER_US)
-NEUTRAL_ANGLE = np.array([0.0, 0.0, -math.pi / 2])  # rad at 1500 us, per joint j
-# +1: a longer pulse increases q. The mirror convention gives left and right the same
-# q for mirror-image poses, and mirrored servos turn mirrored, so one table serves both.
-PULSE_DIRECTION = np.array([1.0, 1.0, 1.0])
-_HALF_SPAN = (PULSE_MAX_US - PULSE_NEUTRAL_US) * RAD_PER_US
-# JOINT_LIMITS[j] = (lo, hi) rad: the angles reached at 900 and 2100 us.
-JOINT_LIMITS = np.stack([NEUTRAL_ANGLE - _HALF_SPAN, NEUTRAL_ANGLE + _HALF_SPAN], axis=-1)
-JOINT_LIMITS_18 = np.tile(JOINT_LIMITS, (6, 1))  # leg-major, index 3*i + j
-JOINT_NAMES = ("coxa", "femur", "tibia")
-# The bounds within_limits compares against with its default tolerance, computed once
-# (the IK checks them for every point it solves).
-_LIM_LO, _LIM_HI = JOINT_LIMITS[:, 0] - 1e-9, JOINT_LIMITS[:, 1] + 1e-9
-
-
-def angle_to_pulse_us(q, joint):
-    """Servo pulse width (us) for joint angle q (rad) of joint index 0..2 (broadcasts)."""
-    j = np.asarray(joint)
-    q = np.asarray(q, dtype=float)
-    return PULSE_NEUTRAL_US + (q - NEUTRAL_ANGLE[j]) / (PULSE_DIRECTION[j] * RAD_PER_US)
-
-
-def pulse_us_to_angle(us, joint):
-    """Joint angle (rad) of joint index 0..2 for a servo pulse width in us (broadcasts)."""
-    j = np.asarray(joint)
-    us = np.asarray(us, dtype=float)
-    return NEUTRAL_ANGLE[j] + PULSE_DIRECTION[j] * RAD_PER_US * (us - PULSE_NEUTRAL_US)
-
-
-def angles_to_pulses_us(q18):
-    """(..., 18) joint angles -> (..., 18) pulse widths, leg-major 3*i + j."""
-    return angle_to_pulse_us(q18, np.arange(18) % 3)
-
-
-def pulses_us_to_angles(us18):
-    """(..., 18) pulse widths -> (..., 18) joint angles."""
-    return pulse_us_to_angle(us18, np.arange(18) % 3)
-
-
-def within_limits(q, tol: float = 1e-9):
-    """Boolean (...,): every joint of q (..., 3) or (..., 18) inside JOINT_LIMITS."""
-    q = np.asarray(q, dtype=float)
-    if q.shape[-1] == 3 and tol == 1e-9:
-        return ((q >= _LIM_LO) & (q <= _LIM_HI)).all(axis=-1)
-    lim = JOINT_LIMITS if q.shape[-1] == 3 else JOINT_LIMITS_18
-    return np.all((q >= lim[:, 0] - tol) & (q <= lim[:, 1] + tol), axis=-1)
 
 
 # ---------------------------------------------------------------------------- MD-H
@@ -577,116 +546,6 @@ def standing_body_pose() -> np.ndarray:
     return np.array([0.0, 0.0, ROBOT.body_height, 0.0, 0.0, 0.0])
 
 
-# ------------------------------------------------------------- body motion from feet
-def rigid_fit(p_from, p_to, weights=None, planar: bool = False) -> np.ndarray:
-    """Least-squares rigid transform T (..., 4, 4) with p_to ≈ T·p_from (Kabsch).
-
-    p_from, p_to: (..., k, 3). weights (..., k) (0 drops a point, e.g. swing legs).
-    ``planar=True`` fits only x, y and yaw (z and tilt untouched): the 2-D Kabsch.
-    """
-    a = np.asarray(p_from, dtype=float)
-    b = np.asarray(p_to, dtype=float)
-    if a.shape != b.shape or a.shape[-1] != 3:
-        raise ValueError(f"point sets must both be (..., k, 3), got {a.shape} and {b.shape}")
-    w = (
-        np.ones(a.shape[:-1])
-        if weights is None
-        else np.broadcast_to(np.asarray(weights, dtype=float), a.shape[:-1])
-    )
-    wsum = w.sum(axis=-1, keepdims=True)
-    if np.any(wsum <= 0):
-        raise ValueError("rigid_fit needs at least one point with positive weight")
-    dims = 2 if planar else 3
-    ca = (w[..., None] * a).sum(-2) / wsum
-    cb = (w[..., None] * b).sum(-2) / wsum
-    ac, bc = a - ca[..., None, :], b - cb[..., None, :]
-    h = np.einsum("...k,...ki,...kj->...ij", w, ac[..., :dims], bc[..., :dims])
-    u, _, vt = np.linalg.svd(h)
-    det = np.linalg.det(np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2))
-    fix = np.ones(h.shape[:-1])
-    fix[..., -1] = np.sign(det) + (det == 0)  # no reflections
-    r_d = np.swapaxes(vt, -1, -2) @ (fix[..., :, None] * np.swapaxes(u, -1, -2))
-    r = np.broadcast_to(np.eye(3), a.shape[:-2] + (3, 3)).copy()
-    r[..., :dims, :dims] = r_d
-    t = cb - np.einsum("...ij,...j->...i", r, ca)
-    if planar:
-        t[..., 2] = 0.0
-    out = np.zeros(a.shape[:-2] + (4, 4))
-    out[..., :3, :3], out[..., :3, 3], out[..., 3, 3] = r, t, 1.0
-    return out
-
-
-def body_motion_from_feet(feet_before, feet_after, contact=None, planar: bool = False):
-    """Body displacement (..., 4, 4) from the stance feet's motion in the body frame.
-
-    The paper's "the tip moves right, so the hip (body) moves left": stance feet stay put
-    in the world, so if their body-frame points go from `feet_before` to `feet_after`
-    (..., k, 3), the body moved by the inverse of the feet's rigid motion. The result is
-    the new body frame expressed in the old one (old_body <- new_body). `contact` (..., k)
-    masks the stance feet.
-    """
-    t = rigid_fit(feet_before, feet_after, weights=contact, planar=planar)
-    inv = np.zeros_like(t)
-    r = t[..., :3, :3]
-    inv[..., :3, :3] = np.swapaxes(r, -1, -2)
-    inv[..., :3, 3] = -np.einsum("...ji,...j->...i", r, t[..., :3, 3])
-    inv[..., 3, 3] = 1.0
-    return inv
-
-
-def planar_motion_from_feet(feet_before: np.ndarray, feet_after: np.ndarray) -> tuple:
-    """(dx, dy, dyaw): `transform_to_xyyaw(body_motion_from_feet(a, b, planar=True))` for
-    one set of k (1..6) feet (k, 3), to the bit, at a tenth of its cost (the leg
-    odometry's fit, every tick): the sums in Python floats in numpy's order (its reduction
-    over k and einsum's accumulation from zero), the SVD and the rotation's product by
-    numpy itself on the same arrays, the reflection test on the determinant's sign alone.
-    tests/test_kinematics.py checks it against the general fit."""
-    a = feet_before.tolist()
-    b = feet_after.tolist()
-    k = len(a)
-    if not 1 <= k <= len(LEG_NAMES) or len(b) != k:  # the general fit beyond what is checked
-        general = body_motion_from_feet(feet_before, feet_after, planar=True)
-        return tuple(transform_to_xyyaw(general).tolist())
-    ca = [_seq_sum([p[j] for p in a]) / k for j in range(3)]
-    cb = [_seq_sum([p[j] for p in b]) / k for j in range(3)]
-    ac = [[p[j] - ca[j] for j in range(2)] for p in a]
-    bc = [[p[j] - cb[j] for j in range(2)] for p in b]
-    h = np.empty((2, 2))
-    for i in range(2):
-        for j in range(2):
-            acc = 0.0
-            for q in range(k):
-                acc += ac[q][i] * bc[q][j]
-            h[i, j] = acc
-    u, _, vt = np.linalg.svd(h)
-    v, ut = vt.T, u.T
-    m = v @ ut
-    det = float(m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0])  # +-1: its sign is what counts
-    fix = np.array([1.0, float(np.sign(det)) + (det == 0)])
-    (r00, r01), (r10, r11) = (v @ (fix[:, None] * ut)).tolist()
-    # t = cb - r @ ca (einsum from zero, r's third row and column the identity's), z = 0
-    t0 = cb[0] - (((0.0 + r00 * ca[0]) + r01 * ca[1]) + 0.0 * ca[2])
-    t1 = cb[1] - (((0.0 + r10 * ca[0]) + r11 * ca[1]) + 0.0 * ca[2])
-    # the inverse's translation, -r.T @ t (einsum from zero, t's z 0)
-    x = -(((0.0 + r00 * t0) + r10 * t1) + 0.0 * 0.0)
-    y = -(((0.0 + r01 * t0) + r11 * t1) + 0.0 * 0.0)
-    return x, y, float(np.arctan2(np.float64(r01), np.float64(r00)))
-
-
-def _seq_sum(values: list) -> float:
-    """A sum from the first term on, one after the other (numpy's over a few rows)."""
-    acc = values[0]
-    for v in values[1:]:
-        acc += v
-    return acc
-
-
-def transform_to_xyyaw(t) -> np.ndarray:
-    """(..., 3) (dx, dy, dyaw) of planar transforms (..., 4, 4)."""
-    t = np.asarray(t, dtype=float)
-    return np.stack([t[..., 0, 3], t[..., 1, 3], np.arctan2(t[..., 1, 0], t[..., 0, 0])], -1)
-
-
 __all__ = [
     "D",
     "JOINT_LIMITS",
@@ -700,7 +559,6 @@ __all__ = [
     "UnreachableError",
     "angle_to_pulse_us",
     "angles_to_pulses_us",
-    "body_motion_from_feet",
     "body_transform",
     "feet_body",
     "joints_from_feet_body",
@@ -714,13 +572,11 @@ __all__ = [
     "mdh_transforms",
     "pulse_us_to_angle",
     "pulses_us_to_angles",
-    "rigid_fit",
     "robot_fk",
     "robot_ik",
     "rpy_matrix",
     "standing_body_pose",
     "standing_joints",
-    "transform_to_xyyaw",
     "within_limits",
     "world_to_body",
 ]
