@@ -75,3 +75,38 @@ def test_hil_pulses_drive_through_the_hook():
     assert e.servos.enabled and list(np.flatnonzero(e._limp)) == [0, 1, 2]
     Coupling._drive(c, np.zeros(18))  # all stop: motors off
     assert not e.servos.enabled
+
+
+def _waiting_hil(gait_alive: bool):
+    """A HilService past its first answer, with only what `_wait_for_tick` reads."""
+    import queue
+
+    from ragno.services.hil.service import HilService
+
+    svc = HilService.__new__(HilService)
+    svc.cfg = SimpleNamespace(lockstep_timeout=0.05, lockstep_repeat=0.02, lockstep_resend=0.5)
+    svc.node = SimpleNamespace(stopping=False)
+    svc.c = SimpleNamespace(sync_s=0.001, boot_step=lambda: None, engine=None)
+    svc.commands = queue.Queue()
+    svc.clock_pub = SimpleNamespace(put=lambda msg: None)
+    svc._clock_msg = lambda: None
+    svc.answered, svc.timeouts, svc.resent, svc.gait_alive = True, 0, 0, gait_alive
+    return svc
+
+
+def test_lockstep_hil_waits_for_a_live_slow_gait_and_not_for_a_dead_one():
+    import threading
+    import time
+
+    svc = _waiting_hil(gait_alive=True)
+    late = threading.Timer(0.3, lambda: svc.commands.put(SimpleNamespace(tick=7)))
+    late.start()
+    t0 = time.monotonic()
+    svc._wait_for_tick(7)  # six timeouts long: a live gait is only slow
+    assert time.monotonic() - t0 >= 0.25
+    assert svc.timeouts == 0 and svc.answered
+    late.join()
+
+    gone = _waiting_hil(gait_alive=False)
+    gone._wait_for_tick(7)  # nobody answers: the tick goes on after one timeout
+    assert gone.timeouts == 1

@@ -41,8 +41,10 @@ class HilService:
         self.truth_pub = node.publisher(keys.TRUTH_POSE)
         self.clock_pub = node.publisher(keys.SIM_CLOCK)
         self.commands: queue.Queue = queue.Queue(maxsize=COMMAND_QUEUE)
+        self.gait_alive = False  # lockstep: the gait's liveliness token answers (_on_gait)
         if cfg.lockstep:
             node.subscribe(keys.CMD_JOINTS, self._on_command)
+            node.watch_alive("gait", self._on_gait)
         self.bridge_ok = False
         node.subscribe(keys.HEALTH, self._on_bridge_health, service="bridge")
         self.tick = 1
@@ -98,6 +100,9 @@ class HilService:
             self.link_drops += not up
             log.warning("hil: serial cable %s", "back in" if up else "pulled")
 
+    def _on_gait(self, alive: bool) -> None:
+        self.gait_alive = alive
+
     def _on_command(self, msg) -> None:
         try:
             self.commands.put_nowait(msg)
@@ -139,8 +144,10 @@ class HilService:
         """Until the gait's command for tick k arrives (or the timeout). The clock goes out
         again meanwhile (every `lockstep_resend` s until the gait's first answer, then every
         `lockstep_repeat` s): a gait that came up late or missed it answers the repeat, and
-        it answers a repeated tick with the same command without stepping."""
-        started = self.answered
+        it answers a repeated tick with the same command without stepping. A gait whose
+        liveliness token still answers is only slow (a climb's search, a loaded host) and is
+        waited for, so that the run stays the same run; the timeout counts once it is gone."""
+        started, waited = self.answered, 0.0
         now = time.monotonic()
         deadline = now + self.cfg.lockstep_timeout
         every = self.cfg.lockstep_repeat if started else self.cfg.lockstep_resend
@@ -159,7 +166,11 @@ class HilService:
                 cmd = self.commands.get(timeout=max(0.0, wait))
             except queue.Empty:
                 now = time.monotonic()
-                if started and now >= deadline:
+                if started and now >= deadline and self.gait_alive:
+                    waited += self.cfg.lockstep_timeout
+                    log.info("lockstep: the gait is alive, %.0f s on tick %d: waiting", waited, k)
+                    deadline = now + self.cfg.lockstep_timeout
+                elif started and now >= deadline:
                     self.timeouts += 1
                     log.warning(
                         "lockstep: no command for tick %d within %.2f s (%d timeouts)",
