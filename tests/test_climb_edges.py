@@ -134,6 +134,12 @@ def _perfect_stairs(xs, rise: float, t_max: float = 400.0, dt: float = 0.02):
     foot = fb[3].copy()
     foot[0], foot[2] = xs[0] - R, foot[2] + 0.02
     seq = ClimbSequence(fb, ground, 3, True, foot, back_to=fb[3])
+    return (seq, *_perfect_run(seq, true, t_max, dt), true)
+
+
+def _perfect_run(seq, true: Edge, t_max: float = 400.0, dt: float = 0.02):
+    """Run a climb sequence on the perfect robot over the true ground (in its C frame) to
+    its end: (least clearance over the true ground, least margin)."""
     contacts, meas = np.ones(6, bool), None
     least_clr, least_margin, t = math.inf, math.inf, 0.0
     while t < t_max and (seq.state == "running" or (seq.state == "over" and not seq.finished)):
@@ -146,7 +152,7 @@ def _perfect_stairs(xs, rise: float, t_max: float = 400.0, dt: float = 0.02):
         q = kinematics.joints_from_feet_body(feet_b)
         least_margin = min(least_margin, float(sp.margin(q, fc, ~swinging, seq.pose)))
         t += dt
-    return seq, least_clr, least_margin, true
+    return least_clr, least_margin
 
 
 @pytest.mark.slow  # ~15 s on a quiet machine, minutes on a loaded one
@@ -168,6 +174,118 @@ def test_a_perfect_robot_climbs_stairs_finding_each_edge_on_its_way(rise):
     assert (true.tread(seq.feet[:, :2]) == len(xs)).all()  # every foot on the top tread
     assert sp.done(seq.pose, seq.feet, true.last)
     assert clr > 0.004 and margin > 0.01
+
+
+# ---------------------------------------------------------------- a fresh climb
+
+
+def test_passed_edges_are_carried_with_the_body_and_read_in_a_new_frame():
+    e = stairs([0.2, 0.5], 0.05)
+    pose = np.array([0.6, 0.173, 0.0, 0.0])  # over both, level
+    passed = edges.Passed.of(e, lambda p: sp.to_body(p, pose))
+    assert passed.heights == pytest.approx([-0.05, 0.0]) and passed.base == pytest.approx(-0.1)
+    passed.carry(np.array([0.05, 0.0, 0.0]), 2.0)  # the body walked 0.1 m on
+    lines = passed.lines_c(lambda p: sp.to_c(p, np.zeros(4)))
+    assert [x for x, _, _ in lines] == pytest.approx([0.2 - 0.7, 0.5 - 0.7])
+    assert np.array([(b, h) for _, b, h in lines]) == pytest.approx(
+        np.array([(-0.1, -0.05), (-0.05, 0.0)])
+    )
+    assert not passed.far()
+    passed.carry(np.array([0.1, 0.0, 0.0]), 10.0)
+    assert passed.far()
+
+
+def test_a_fresh_climb_keeps_the_passed_edges_its_feet_are_near():
+    passed = edges.Passed.of(stairs([0.2, 0.5], 0.05), lambda p: sp.to_body(p, np.zeros(4)))
+    feet = np.zeros((6, 3))
+    feet[:, 0] = [0.75, 0.6, 0.47, 0.75, 0.6, 0.52]  # the rear ones near the second edge
+    got = edges.inherit(passed, lambda p: p, feet, np.ones(6, bool), new_x=0.78)
+    # the first edge is more than KEEP_BEHIND behind every foot: the ground before the
+    # second is the new zero
+    assert len(got.lines()) == 1 and got.found
+    assert (got.x, got.height) == pytest.approx((0.5, 0.05))
+    assert edges.inherit(passed, lambda p: p, feet + [0.5, 0, 0], np.ones(6, bool), 1.3) is None
+    # the rear right foot stands past the line, 20 mm: the line may be further on (the
+    # robot slid back under the plan), up to just behind it; the left one is behind it
+    said = edges.as_far_as_the_feet(got, feet[:, :2])
+    assert said and got.x == pytest.approx(0.52 - 1e-3)
+    assert edges.as_far_as_the_feet(got, feet[:, :2]) == []  # there already
+
+
+def test_a_fresh_climb_starts_on_the_treads_of_the_last():
+    """A fresh climb whose rear feet stand behind the last climb's edge (on the tread before
+    it) counts the body's height over that lower tread and keeps the edge in its model,
+    with the edge the front foot found past it."""
+    from ragno.gait.climbseq import ClimbSequence
+
+    fb = neutral_stance()
+    h = ROBOT.body_height
+    fb[:, 2] = -h + R
+    fb[[2, 5], 2] -= 0.05  # the rear feet on the lower tread
+    # the last climb's edge 20 mm ahead of the rear feet, where the model still has it
+    edge_x = float(fb[2, 0]) + 0.02
+    old = Edge(edge_x, 0.05, found=True)
+    passed = edges.Passed.of(old, lambda p: sp.to_body(p, np.array([0.0, h + 0.05, 0, 0])))
+    ground = np.ones(6, bool)
+    ground[3] = False
+    foot = fb[3].copy()
+    foot[0] += 0.04
+    seq = ClimbSequence(fb, ground, 3, True, foot, back_to=fb[3], passed=passed)
+    lines = seq.edge.lines()
+    assert len(lines) == 2 and lines[0].found and not lines[1].found
+    assert lines[0].height == pytest.approx(0.05)
+    assert lines[0].x > edge_x - 1e-9  # never moved back
+    assert lines[1].x == pytest.approx(float(foot[0]) + R)
+    assert lines[1].height == pytest.approx(0.05 + 0.05 + edges.AGAIN)
+    assert seq.pose[1] == pytest.approx(h + 0.05, abs=1e-6)  # over the lower tread
+    assert (seq.edge.tread(seq.feet[[2, 5], :2]) == 0).all()
+
+
+@pytest.mark.slow  # ~30 s a case on a quiet machine, minutes on a loaded one
+@pytest.mark.parametrize("tread, slide", [(0.35, 0.0), (0.40, 0.03)])
+def test_a_perfect_robot_climbs_stairs_of_long_treads_climb_after_climb(tread, slide):
+    """Treads longer than one climb reaches: the first climb is over short of the second
+    edge, the gait walks on until a front foot is stopped by the next face (the robot
+    sliding `slide` back meanwhile, which its carried edges do not see), and a fresh climb
+    starts from the edges passed: over every step, the body clear, the margin kept,
+    every foot on the top tread in the end."""
+    from ragno.gait.climbseq import ClimbSequence
+
+    xs, rise = (0.19, 0.19 + tread, 0.19 + 2 * tread), 0.05
+    seq, clr, margin, true = _perfect_stairs(xs, rise)
+    climbs, x_world, z_world = 1, 0.0, 0.0  # the C frame's origin in the world
+    while seq.state == "over" and true.tread(seq.feet[:, :2] + [x_world, 0]).min() < len(xs):
+        assert clr > 0.004 and margin > 0.01, (climbs, clr, margin)
+        # walk on: the body straight on, until the front right foot, 40 mm past its
+        # neutral point, meets the next face
+        body_x = x_world + float(seq.pose[0])
+        top = float(true.ground(np.array([[body_x, 0.0]]))[0])
+        face = min(e.x for e in true.lines() if e.x > body_x + 0.1)
+        fb = neutral_stance()
+        walk = face - R - (body_x + float(fb[3, 0]) + 0.04)
+        passed = edges.Passed.of(seq.edge, lambda p, pose=seq.pose: sp.to_body(p, pose))
+        passed.carry(np.array([walk, 0.0, 0.0]), 1.0)
+        body_x += walk - slide
+        body_z = top + ROBOT.body_height
+        world_xy = fb[:, :2] + [body_x, 0.0]
+        fb[:, 2] = true.ground(world_xy) + R - body_z
+        foot = fb[3].copy()
+        foot[0] = face - R - body_x  # stopped at the face (where it truly is)
+        foot[2] += 0.02
+        ground = np.ones(6, bool)
+        ground[3] = False
+        seq = ClimbSequence(fb, ground, 3, True, foot, back_to=fb[3], passed=passed)
+        climbs += 1
+        x_world, z_world = body_x, body_z - float(seq.pose[1])
+        here = Edge(true.x - x_world, true.height - z_world, found=True)
+        for e in true.more:
+            here.add(e.x - x_world, e.height - z_world, found=True)
+        clr, margin = _perfect_run(seq, here)
+        assert climbs <= len(xs), seq.events
+    assert seq.state == "over", seq.events
+    assert climbs >= 2 and any("of the last climb behind" in ev for ev in seq.events)
+    assert clr > 0.004 and margin > 0.01
+    assert (true.tread(seq.feet[:, :2] + [x_world, 0]) == len(xs)).all()
 
 
 # ---------------------------------------------------------------- real time

@@ -16,7 +16,8 @@ import math
 
 import numpy as np
 
-from ragno.gait import guard, walkplane
+from ragno.gait import edges, guard, walkplane
+from ragno.gait import stepplan as sp
 from ragno.gait.climbseq import ClimbSequence
 from ragno.gait.foothold import CLEARANCE, StepOver
 from ragno.gait.tick import Tick
@@ -44,6 +45,10 @@ COMMANDS_KEPT = 50  # ticks of commanded feet kept, to find the one a reading st
 
 class ClimbingMixin:
     """Methods of GaitEngine; see the module doc."""
+
+    # the edges the last climb crossed, carried with the body (`edges.Passed`): a fresh
+    # climb near them starts from them
+    passed: edges.Passed | None = None
 
     # ------------------------------------------------------------------ helpers
     def _dz_point(self, p) -> np.ndarray:
@@ -121,7 +126,9 @@ class ClimbingMixin:
             None if self._meas is None else self._meas[i],
             pitch_up=pitch_up,
             back_to=self.lift_from[i],
+            passed=self.passed,
         )
+        self.passed = None
         self.over.clear()
         return True
 
@@ -163,6 +170,7 @@ class ClimbingMixin:
         if seq.finished and sn.joints is not None:
             self.seq = None
             self.reset(sn.joints, t, contacts)
+            self.passed = edges.Passed.of(seq.edge, lambda p: sp.to_body(p, seq.pose))
             tick.events.append("walking on from the climb")
         return tick
 
@@ -331,6 +339,10 @@ class ClimbingMixin:
 
     def _climb_update(self, dt: float) -> None:
         """The climb posture kept while a leg climbs or the ground under the feet is uneven."""
+        if self.passed is not None:
+            self.passed.carry(self.v_exec, dt)
+            if self.passed.far():
+                self.passed = None
         stance = ~self.sched.swing
         self._uneven = walkplane.uneven(self.terrain.dz, self.feet, stance, self.terrain.plane)
         self.climb.update(dt, bool(self.over) or bool(self._searching_deep()), self._uneven)

@@ -59,11 +59,14 @@ class ClimbSequence:
         foot_b=None,
         pitch_up: float = 0.0,
         back_to=None,
+        passed: edges.Passed | None = None,
     ):
         """feet_b: (6, 3) commanded feet (body frame); ground: (6,) feet on the ground;
         leg: the front leg that found the edge; up: stopped (True) or no ground (False);
         foot_b: where that foot really is (measured); pitch_up: the body's measured
-        pitch; back_to: where that leg lifted from (body frame), where it goes back."""
+        pitch; back_to: where that leg lifted from (body frame), where it goes back;
+        passed: the edges an earlier climb crossed (body frame), which this one's model
+        starts from if the feet are near them (`edges.inherit`)."""
         feet_b = np.asarray(feet_b, dtype=float).copy()
         if foot_b is not None:
             feet_b[leg] = foot_b
@@ -71,12 +74,32 @@ class ClimbSequence:
         r = ROBOT.foot_radius
         self.pose = np.array([0.0, 0.0, pitch_up, 0.0])
         f = sp.to_c(feet_b, self.pose)
-        h0 = r - float(np.median(f[ground, 2]))
+        x = float(f[leg, 0])
+        edge_x = x + r if up else x - r - 0.005
+        self.events: list[str] = []
+        model = None
+        if passed is not None and up:
+            model = edges.inherit(passed, lambda p: sp.to_c(p, self.pose), f, ground, edge_x)
+        if model is None:
+            h0 = r - float(np.median(f[ground, 2]))
+            self.edge = sp.Edge(edge_x, GUESS_UP if up else GUESS_DOWN)
+        else:
+            # the body's height over the lowest tread, from each foot on the ground over
+            # the tread the model has it on
+            g = model.ground(f[ground, :2])
+            h0 = float(np.median(g + r - f[ground, 2]))
+            self.events.append(
+                f"{len(model.lines())} edge(s) of the last climb behind: in the model"
+            )
+            for i in np.flatnonzero(ground):  # a foot on the tread before one: it is further
+                said = edges.learn(model, (*f[i, :2], f[i, 2] + h0 - r), LEG_NAMES[i], False)
+                if said:
+                    self.events.append(said)
+            self.events += edges.as_far_as_the_feet(model, f[ground, :2])
+            edges.found_ahead(model, x, GUESS_UP)
+            self.edge = model
         self.pose[1] = h0
         self.feet = f + np.array([0.0, 0.0, h0])
-        x = float(self.feet[leg, 0])
-        edge_x = x + r if up else x - r - 0.005
-        self.edge = sp.Edge(edge_x, GUESS_UP if up else GUESS_DOWN)
         self.queue: list = []
         self.swing: int | None = None
         self.path: np.ndarray | None = None
@@ -89,10 +112,11 @@ class ClimbSequence:
         self.move_T = 0.0
         self.state = "running"  # running, over, stuck
         self.settle = 0.0
-        self.events: list[str] = [
+        self.events.insert(
+            0,
             f"{LEG_NAMES[leg]} found an edge ({'stopped' if up else 'no ground'}) "
-            f"{1000 * (edge_x - float(np.mean(self.feet[:, 0]))):.0f} mm ahead: climbing"
-        ]
+            f"{1000 * (edge_x - float(np.mean(self.feet[:, 0]))):.0f} mm ahead: climbing",
+        )
         for i in np.flatnonzero(~ground):
             here = self.feet[i].copy()
             if i == leg and back_to is not None:

@@ -15,6 +15,12 @@ one at the height of the tread before or after moves the edge between; one highe
 the last tread is on a further step (a new edge just behind the foot). A front foot
 stopped on its way over the last tread has met the face of a further step
 (`ClimbSequence`, `found_ahead`).
+
+The edges a climb crossed outlive it (`Passed`): carried with the body while the gait walks
+on, a fresh climb that starts with feet near them (stairs whose treads are longer than one
+climb reaches: it ends "over" short of the next edge) takes them into its model (`inherit`),
+instead of counting the ground under its feet as one flat tread; the feet standing on the
+tread before one of them move it (`learn`), as the model may be off by the slides.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ragno.gait.trajectory import carry
 from ragno.robot.geometry import ROBOT
 
 # m: a landing this near a measured tread's height is on it (the readings' noise is ~10 mm;
@@ -32,6 +39,8 @@ LEVEL = 0.01  # m: a landing this near the tread before an unmeasured one is on 
 MOVE_NEAR = 0.06  # m: a landing this near past an edge, level with below, moves it
 AGAIN = 0.01  # m a further step is guessed higher than the last one
 _R = ROBOT.foot_radius
+KEEP_BEHIND = 0.10  # m behind the rearmost foot a passed edge still matters to a climb
+PASSED_RANGE = 0.6  # m: a passed edge further than this from the body is forgotten
 
 
 @dataclass
@@ -147,3 +156,84 @@ def found_ahead(edge: Edge, foot_x: float, most: float) -> Edge:
         else most
     )
     return edge.add(foot_x + _R, edge.last.height + min(most, rise + AGAIN), found=False)
+
+
+@dataclass
+class Passed:
+    """The edges a finished climb crossed, in the body frame: two points on each line
+    (`pts`, (m, 2, 3)) and the height of the ground past each (`heights`, (m,)) and before
+    the first (`base`), relative to the tread past the last."""
+
+    pts: np.ndarray
+    heights: np.ndarray
+    base: float
+
+    @classmethod
+    def of(cls, edge: Edge, to_body) -> Passed:
+        """A climb's edges, its C frame's points put into the body frame by `to_body`."""
+        lines = edge.lines()
+        top = lines[-1].height
+        c = np.array([[(e.x, -0.1, top), (e.x, 0.1, top)] for e in lines])
+        pts = np.asarray(to_body(c.reshape(-1, 3)), float).reshape(len(lines), 2, 3)
+        heights = np.array([e.height - top for e in lines])
+        return cls(pts, heights, -top)
+
+    def carry(self, twist, dt: float) -> None:
+        """The body moved by twist for dt (the lines are fixed on the ground)."""
+        if np.any(twist):
+            self.pts = carry(self.pts.reshape(-1, 3), twist, dt).reshape(self.pts.shape)
+
+    def far(self) -> bool:
+        """Every line further than PASSED_RANGE from the body: nothing to keep."""
+        mid = 0.5 * (self.pts[:, 0, :2] + self.pts[:, 1, :2])
+        return bool((np.hypot(mid[:, 0], mid[:, 1]) > PASSED_RANGE).all())
+
+    def lines_c(self, to_c) -> list[tuple[float, float, float]]:
+        """(x where each line crosses the C frame's x axis, the height before it and past
+        it, relative to the last tread), nearest first; `to_c` puts body-frame points
+        into C."""
+        out = []
+        before = [self.base, *self.heights[:-1].tolist()]
+        for k, h in enumerate(self.heights.tolist()):
+            a, b = np.asarray(to_c(self.pts[k]), float)[:, :2]
+            if abs(b[1] - a[1]) < 1e-6:
+                continue  # along the body's path: not an edge across it
+            x = a[0] + (b[0] - a[0]) * (0.0 - a[1]) / (b[1] - a[1])
+            out.append((float(x), float(before[k]), float(h)))
+        return sorted(out)
+
+
+def as_far_as_the_feet(edge: Edge, xy) -> list[str]:
+    """Each line put as far on as the feet on the ground past it (xy, (k, 2)) let it be:
+    just behind the rearmost of them. A passed edge carried with the body is further on
+    than its model when the robot slid back (it does, pushing up a step, and the pots do
+    not see it): a foot then put just past the model's line is really short of it, and
+    comes down on no ground; one put behind a line that is further back lands early, on
+    its switch, and tells it (`learn`). Returns what moved."""
+    xy = np.asarray(xy, float)
+    said = []
+    for e in edge.lines():
+        d = e.dist(xy)
+        past = d >= 0.0
+        if past.any() and float(d[past].min()) > 2e-3:
+            step = float(d[past].min()) - 1e-3
+            e.x += step
+            said.append(f"an edge behind put {1000 * step:.0f} mm on, at the feet past it")
+    return said
+
+
+def inherit(passed: Passed, to_c, feet_c, ground, new_x: float) -> Edge | None:
+    """The staircase model a fresh climb starts from: the passed edges the feet are near
+    (not more than KEEP_BEHIND behind the rearmost foot on the ground, and short of the new
+    edge at new_x), the ground before the first of them at height 0. None if there are
+    none. The new edge is not in it yet (`found_ahead` puts it in)."""
+    feet_c = np.asarray(feet_c, float)
+    rear = float(feet_c[np.asarray(ground, bool), 0].min())
+    kept = [ln for ln in passed.lines_c(to_c) if rear - KEEP_BEHIND < ln[0] < new_x - 2 * _R]
+    if not kept:
+        return None
+    zero = kept[0][1]
+    e = Edge(kept[0][0], kept[0][2] - zero, found=True)
+    for x, _, h in kept[1:]:
+        e.add(x, h - zero, found=True)
+    return e

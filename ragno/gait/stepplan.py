@@ -540,8 +540,11 @@ def approach(pose, feet_c, edge: Edge) -> tuple[list, np.ndarray, np.ndarray]:
     out: list = []
     _replace_all(pose, feet, edge, out)
     front = float(np.mean(_NEUTRAL[[0, 3], 0]))
-    gap = APPROACH_UP if edge.height > 0 else APPROACH_DOWN
-    goal = np.array([edge.x - gap - front, ROBOT.body_height, 0.0, 0.0])
+    # the edge the front feet face (a fresh climb's model may have edges behind them)
+    lines, bases = edge.lines(), edge.bases()
+    k = min(int(edge.tread(feet[[0, 3], :2]).max()), len(lines) - 1)
+    gap = APPROACH_UP if lines[k].height > bases[k] else APPROACH_DOWN
+    goal = np.array([lines[k].x - gap - front, bases[k] + ROBOT.body_height, 0.0, 0.0])
     goal[0] = float(np.clip(goal[0], pose[0] - APPROACH_MAX, pose[0] + APPROACH_MAX))
     if check_poses(goal[None], feet, np.ones(6, bool), edge).ok[0]:
         out.append(BodyMove(goal))
