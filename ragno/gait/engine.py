@@ -29,7 +29,7 @@ from ragno.gait.climbing import BUMP_FROM, COMMANDS_KEPT, OVER_REMAINING, Climbi
 from ragno.gait.descent import DescentMixin, Voids
 from ragno.gait.floats import clip
 from ragno.gait.foothold import Footholds, StepOver
-from ragno.gait.footing import ground_feet, max_lift, stance_at
+from ragno.gait.footing import LIFT_KEY_DECIMALS, ground_feet, max_lift, stance_at
 from ragno.gait.heading import HeadingHold, LegYawRate
 from ragno.gait.holes import HolesMixin, Probe
 from ragno.gait.patterns import N_LEGS, GaitPattern, pattern
@@ -85,6 +85,7 @@ STEP_LIMIT_TOL = 5e-4  # m: a step height lowered by less than this is not repor
 TILT_STEPS = 2  # per degree: the limiter's attitude grid (its cache hits while it creeps)
 SPEC_DECIMALS = 3  # the limiter's grid for heights (m) and plane slopes: to a thousandth
 ROT_DECIMALS = 6  # and for the attitude matrix
+SERVO_STEP_DECIMALS, SERVO_GZ_DECIMALS = 4, 3  # `_servo_lift`'s cache: 0.1 mm, 1 mm
 IK_PULL_STEPS = 12  # bisection steps pulling an unreachable foot towards neutral
 CLIMB_SLOPE_DEG = 20.0  # the steepest walk-plane pitch a climb uses (reach.POSTURE_PITCH_DEG)
 
@@ -99,14 +100,41 @@ def _grid_rotation(roll_deg: float, pitch_deg: float) -> tuple:
 def _tilt_step(rad: float) -> float:
     """np.round(np.degrees(rad) * TILT_STEPS) / TILT_STEPS of a float: the same bits
     (round half to even, the sign of a zero kept)."""
-    x = math.degrees(rad) * TILT_STEPS
+    return _tilt_step_of(math.degrees(rad) * TILT_STEPS) / TILT_STEPS
+
+
+def _tilt_step_of(x: float) -> float:
+    """np.round(x) of a float (`_tilt_step` before its division)."""
     if not math.isfinite(x):
-        return float(np.round(x)) / TILT_STEPS
-    return math.copysign(float(round(x)), x) / TILT_STEPS
+        return float(np.round(x))
+    return math.copysign(float(round(x)), x)
+
+
+def _cell(r: float, half: float) -> tuple[float, float]:
+    """The open interval of values that surely round to r on a grid of step 2 * half
+    (round half to even or correctly rounded decimals alike): a little less than half
+    a step either side, the side of its sign only for a zero (rounding keeps the sign),
+    empty for a value not finite."""
+    inner = half * (1.0 - 2e-4)
+    if not math.isfinite(r):
+        return math.inf, -math.inf
+    if r != 0.0:
+        return r - inner, r + inner
+    return (0.0, inner) if math.copysign(1.0, r) > 0 else (-inner, -0.0)
 
 
 def _moving(v: np.ndarray) -> bool:
     return any(abs(x) > MOVING for x in v.tolist())  # np.any(np.abs(v) > MOVING)
+
+
+def _legs(mask: np.ndarray) -> list[int]:
+    """np.flatnonzero of a (6,) bool array, as a list (a third of its cost)."""
+    return [i for i, on in enumerate(mask.tolist()) if on]
+
+
+def _any(mask: np.ndarray) -> bool:
+    """mask.any() of a (6,) bool array (a third of its cost)."""
+    return True in mask.tolist()
 
 
 class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
@@ -157,6 +185,8 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         self._servo_lifts: dict[tuple, float] = {}  # `_servo_lift`'s answers
         self._servo_limited = False  # the step lowered by the servos' speed, not the femur
         self._lifts: tuple[float, ...] = ()
+        self._spec_kept: tuple | None = None  # `_spec`'s last answer, and its cells
+        self._lifts_kept: tuple | None = None  # what `lift_heights` last depended on
         self.holds = Footholds()  # ground the feet found (follow the leader)
         self.over: dict[int, StepOver] = {}  # legs stepping over an edge / feeling down
         self.climb = ClimbPosture()  # the body raised and pitched for a climbing leg
@@ -368,15 +398,34 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         sched = self.sched
         key = (self._posture_key(), self.strat.step_height, sched.pattern.name, sched.duty)
         key += (sched.period,)
-        if key != self._lifts_key:
-            n, gz = self.neutral_points(), self.ground_z()
-            lifts = []
-            for i, (x, y, _) in enumerate(n.tolist()):
-                h = -(gz + self.terrain.predict((x, y))) + ROBOT.foot_radius
-                lifts.append(float(min(self.strat.step_height, max_lift(h)[i])))
-            servo = self._servo_lift(min(lifts), gz)
-            self._servo_limited = servo < min(lifts) - STEP_LIMIT_TOL
-            self._lifts, self._lifts_key = tuple(min(v, servo) for v in lifts), key
+        if key == self._lifts_key:
+            return self._lifts
+        n, gz = self.neutral_points(), self.ground_z()
+        heights = [
+            -(gz + self.terrain.predict((x, y))) + ROBOT.foot_radius for x, y, _ in n.tolist()
+        ]
+        # the answer depends on these figures rounded (`max_lift`'s keys, `_servo_lift`'s
+        # gz; its step is the lifts'): kept while each stays inside the cell it was
+        # rounded in (`_cell`), with the same settings
+        figures = (*heights, gz)
+        same = (self.s, self.limiter, *key[1:])
+        kept = self._lifts_kept
+        if (
+            kept is not None
+            and all(a is b or a == b for a, b in zip(kept[0], same, strict=True))
+            and all(lo < v < hi for v, (lo, hi) in zip(figures, kept[1], strict=True))
+        ):
+            self._lifts_key = key
+            return self._lifts
+        lifts = [float(min(self.strat.step_height, max_lift(h)[i])) for i, h in enumerate(heights)]
+        servo = self._servo_lift(min(lifts), gz)
+        self._servo_limited = servo < min(lifts) - STEP_LIMIT_TOL
+        self._lifts, self._lifts_key = tuple(min(v, servo) for v in lifts), key
+        cells = [
+            _cell(round(v, LIFT_KEY_DECIMALS), 0.5 * 10.0**-LIFT_KEY_DECIMALS) for v in heights
+        ]
+        cells.append(_cell(round(gz, SERVO_GZ_DECIMALS), 0.5 * 10.0**-SERVO_GZ_DECIMALS))
+        self._lifts_kept = (same, cells)
         return self._lifts
 
     def _servo_lift(self, step: float, gz: float) -> float:
@@ -387,7 +436,7 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         sched = self.sched
         # rounded (0.1 mm, 1 mm), so the posture creeping on rough ground hits the cache:
         # the answer is inf (no cap: the step kept to the bit) unless the servos bind
-        step, gz = round(step, 4), round(gz, 3)
+        step, gz = round(step, SERVO_STEP_DECIMALS), round(gz, SERVO_GZ_DECIMALS)
         key = (sched.pattern.name, sched.duty, sched.period, gz, step)
         hit = self._servo_lifts.get(key)
         if hit is not None:
@@ -422,20 +471,37 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         return np.array(near) & ~self.sched.swing
 
     def _spec(self) -> CycleSpec:
-        # rounded, so that the limiter's cache hits while the posture creeps
-        _, b, c = self.terrain.plane
-        rot_lb = _grid_rotation(*(_tilt_step(v) for v in self.level.tilt.tolist()))
-        lift_h = min(self.lift_heights())
-        return CycleSpec(
-            self.sched.pattern,
-            self.sched.duty,
-            self.sched.period,
-            round(lift_h, SPEC_DECIMALS),
-            round(self.ground_z(), SPEC_DECIMALS),
+        # rounded, so that the limiter's cache hits while the posture creeps; the last
+        # spec is taken again while each of its figures stays inside the cell it was
+        # rounded in (`_cells`), which is most ticks
+        sched = self.sched
+        _, b, c = self.terrain.plane.tolist()
+        raw = (min(self.lift_heights()), self.ground_z(), b, c)
+        tilt = tuple(math.degrees(v) * TILT_STEPS for v in self.level.tilt.tolist())
+        same = (sched.pattern, sched.duty, sched.period, self.s.stride)
+        kept = self._spec_kept
+        if (
+            kept is not None
+            and all(a is b for a, b in zip(kept[0], same, strict=True))
+            and all(lo < v < hi for v, (lo, hi) in zip(raw + tilt, kept[1], strict=True))
+        ):
+            return kept[2]
+        heights = [round(v, SPEC_DECIMALS) for v in raw]
+        steps = [_tilt_step_of(v) for v in tilt]
+        spec = CycleSpec(
+            sched.pattern,
+            sched.duty,
+            sched.period,
+            heights[0],
+            heights[1],
             self.s.stride,
-            (round(float(b), SPEC_DECIMALS), round(float(c), SPEC_DECIMALS)),
-            rot_lb,
+            (heights[2], heights[3]),
+            _grid_rotation(*(v / TILT_STEPS for v in steps)),
         )
+        cells = [_cell(r, 0.5 * 10.0**-SPEC_DECIMALS) for r in heights]
+        cells += [_cell(r, 0.5) for r in steps]
+        self._spec_kept = (same, cells, spec)
+        return spec
 
     def _com_level(self) -> np.ndarray:
         return stability.center_of_mass(self.q) @ self.level.rot_lb.T
@@ -515,7 +581,7 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
             if not self.s.climb:
                 events += self._probe_holes(t, com_l, rot_lb)
 
-        for i in np.flatnonzero(self.sched.swing):  # 5.
+        for i in _legs(self.sched.swing):  # 5.
             self._swing(i, self.sched.progress(i, t), aep, dt, dz_ground)
         self._climb_update(dt)
         events += self._events
@@ -556,7 +622,7 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         s = self.s
         self.level.update(dt, sn.tilt)
         sitting = self.height.h < s.sit_height + HEIGHT_TOL
-        if self.action == "sit" and not self.sched.swing.any():
+        if self.action == "sit" and not _any(self.sched.swing):
             h_goal = s.sit_height
         elif halted:
             h_goal = self.height.h  # hold the stance as it is
@@ -573,7 +639,7 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         unwalkable = self.limit is not None and not self.limit.standing_ok
         if unwalkable:
             self.sag *= 1.0 - min(1.0, SAG_GAIN * dt)
-        if not (halted and not self.sched.swing.any()):  # holding a stance: nothing moves
+        if not (halted and not _any(self.sched.swing)):  # holding a stance: nothing moves
             rates = None if unwalkable else self.level.rates(leveling, s.level_gain)
             self._follow_terrain(dt, contacts, rates, read_dt)
         return h_goal, dz_ground
@@ -638,11 +704,11 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
             and not sched.stepping
             and settled
             and not self.recovering
-            and (_moving(goal) or not home.all())
+            and (_moving(goal) or False in home.tolist())
         ):
             sched.start(t)
             return ["stepping"]
-        if sched.stepping and still and not sched.swing.any() and (home.all() or halted):
+        if sched.stepping and still and not _any(sched.swing) and (halted or not _any(~home)):
             sched.halt()
             return ["standing"]
         return []
@@ -677,11 +743,11 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         hit = blocked | (contacts if contacts is not None else False)
         new_hit, self._prev_hit = hit & ~self._prev_hit, hit.copy()
         t_read = self.readings.time(t)
-        for i in np.flatnonzero(sched.swing & ~hit & ~self.landing & self.s.climb):
+        for i in _legs(sched.swing & ~hit & ~self.landing & self.s.climb):
             if i not in self.over and sched.progress(i, t_read) >= BUMP_FROM:
                 if self._obstructed(i, landing=False):
                     events += self._bump(i, t)  # something stops the leg on its way
-        for i in np.flatnonzero(sched.swing & hit):
+        for i in _legs(sched.swing & hit):
             if isinstance(self.over.get(i), Probe):
                 events += self._probe_contact(i, t)
                 continue

@@ -3,6 +3,8 @@ without numpy's overhead on a 0-d value (microseconds a call, tens of calls a ti
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _PAIRWISE_MAX = 128  # numpy sums longer runs by halves (not repeated here)
@@ -49,3 +51,20 @@ def column_mean(rows: list, j: int) -> float:
     for r in rows[1:]:
         total += r[j]
     return total / len(rows)
+
+
+_TENS = tuple(10.0**k for k in range(8))
+_TIE = 0.4999  # a scaled value this far from an integer or more is near a tie
+
+
+def round_to(x: float, decimals: int) -> float:
+    """round(x, decimals) of a float (decimals 0..7): Python's correctly rounded result,
+    several times faster. Away from a tie the decimal integer n nearest to x * 10**d
+    is that of its float product, and the float nearest n / 10**d is the IEEE quotient
+    (both exact); near a tie, and beyond 2**50, Python's own rounding decides."""
+    scale = _TENS[decimals]
+    y = x * scale
+    n = math.floor(y + 0.5) if -1e15 < y < 1e15 else None
+    if n is None or not -_TIE < y - n < _TIE:
+        return round(x, decimals)
+    return math.copysign(n / scale, x)

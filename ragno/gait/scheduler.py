@@ -174,16 +174,17 @@ class LegScheduler:
             self.phi += dt / self.period
 
     def due_touchdowns(self, t: float) -> list[int]:
-        return [i for i in range(N_LEGS) if self.swing[i] and t >= self.t_td[i] - EPS]
+        rows = zip(self.swing.tolist(), self.t_td.tolist(), strict=True)
+        return [i for i, (sw, td) in enumerate(rows) if sw and t >= td - EPS]
 
     def due_liftoffs(self) -> list[int]:
         """Stance legs whose liftoff time has come, most overdue first."""
         if not self.stepping:
             return []
-        due = [
-            i for i in range(N_LEGS) if not self.swing[i] and self.phi >= self.next_lift[i] - EPS
-        ]
-        return sorted(due, key=lambda i: (self.next_lift[i], i))
+        phi, next_lift = self.phi, self.next_lift.tolist()
+        rows = zip(self.swing.tolist(), next_lift, strict=True)
+        due = [i for i, (sw, lift) in enumerate(rows) if not sw and phi >= lift - EPS]
+        return sorted(due, key=lambda i: (next_lift[i], i)) if len(due) > 1 else due
 
     def touchdown(self, i: int, t: float) -> None:
         self.swing[i] = False
@@ -254,7 +255,7 @@ class LegScheduler:
 
     @property
     def transitioning(self) -> bool:
-        return bool(np.any(self.swings_since_switch == 0)) and math.isfinite(self.switched_at)
+        return math.isfinite(self.switched_at) and 0 in self.swings_since_switch.tolist()
 
     def leg_phases(self, t: float) -> tuple[list[float], list[float]]:
         """`leg_phase` of every leg (the tick's output), on the plan read once."""

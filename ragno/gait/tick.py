@@ -14,6 +14,8 @@ from ragno.robot import kinematics
 
 SWING_MODE_FROM = 0.15  # swing progress from which the leg is sent as SWING: the
 # foot-switch reflex would otherwise catch the foot leaving
+# the modes' values, read once (the message enum's attribute lookup costs a tick ~2 us each)
+STANCE, SWING, RELEASE = LegMode.LEG_MODE_STANCE, LegMode.LEG_MODE_SWING, LegMode.LEG_MODE_RELEASE
 
 
 @dataclass
@@ -104,13 +106,13 @@ def leg_modes(sched: LegScheduler, t: float, blocked, swing) -> list[int]:
     """Each leg's LegMode: RELEASE for a blocked leg (in stance, or a scrape early in a
     swing: go on), SWING once the foot is clear of the ground, else STANCE."""
     modes = []
-    for i in range(N_LEGS):
-        if blocked[i]:
-            modes.append(LegMode.LEG_MODE_RELEASE)
-        elif swing[i] and sched.progress(i, t) >= SWING_MODE_FROM:
-            modes.append(LegMode.LEG_MODE_SWING)
+    for i, (b, sw) in enumerate(zip(blocked.tolist(), swing.tolist(), strict=True)):
+        if b:
+            modes.append(RELEASE)
+        elif sw and sched.progress(i, t) >= SWING_MODE_FROM:
+            modes.append(SWING)
         else:
-            modes.append(LegMode.LEG_MODE_STANCE)
+            modes.append(STANCE)
     return modes
 
 

@@ -464,7 +464,8 @@ def _scan(
     max, min margin); es the elbow's sign, ik: kinematics.ik_consts(); lc:
     stability.leg_consts(). With `first`, only what `StrideLimiter.limit` reads: the
     candidates in order up to the first feasible one, each checked up to its first
-    failure (stride, reach, joint speed, clearance, margin) and, with `explain`, the
+    failure (stride, reach, joint speed, clearance, margin; reach and joint speed sample
+    by sample, so one too fast early stops before its reach is all known) and, with `explain`, the
     first one up to what names its reason and the last one whole; figures left out stay
     at their defaults (reach False, clearance inf, margin -inf). Returns (feasible (S,),
     reach (S, K, 6), feet (S, K, 6, 3), stride (S, 6), stride_ok (S,), clearance (S, K,
@@ -525,7 +526,10 @@ def _scan(
         j0 = explain and j == 0
         if first and j > 0 and not stride_ok[j]:
             continue
-        ok = True
+        # a candidate of which `limit` reads only whether it is feasible stops at the
+        # first pair of samples whose joint speed is too high: its IK need not go on
+        brief = first and not (last or j0)
+        ok, too_fast = True, False
         for k in range(kn):
             if k >= ik_n[j]:  # not in the memo yet
                 for i in range(6):
@@ -539,7 +543,13 @@ def _scan(
                 ok = ok and code_m[j, k, i] == 0
             if not ok and first:  # the reason names the first point out of reach
                 break
-        if not (ok and stride_ok[j]):
+            if brief and k > 0:
+                for i in range(6):
+                    for a in range(3):
+                        too_fast = too_fast or abs(q[k, i, a] - q[k - 1, i, a]) / dt > speed_most
+                if too_fast:
+                    break
+        if too_fast or not (ok and stride_ok[j]):
             continue
         fast = 0.0
         for i in range(6):
