@@ -27,7 +27,7 @@ import numpy as np
 from ragno.gait import guard
 from ragno.gait.climbing import BUMP_FROM, COMMANDS_KEPT, OVER_REMAINING, ClimbingMixin
 from ragno.gait.descent import DescentMixin, Voids
-from ragno.gait.floats import clip
+from ragno.gait.floats import array_sum, clip
 from ragno.gait.foothold import Footholds, StepOver
 from ragno.gait.footing import LIFT_KEY_DECIMALS, ground_feet, max_lift, stance_at
 from ragno.gait.heading import HeadingHold, LegYawRate
@@ -808,11 +808,14 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         twist = self.v_state + np.array([0.0, 0.0, wz_corr])
         stance = ~sched.swing
         self.v_exec = self._speed_scale(twist, stance, dt, com_l, rot_lb) * twist
-        self.feet[stance] = carry(self.feet[stance], self.v_exec, dt)
         if self.s.climb:
             self.holds.carry(self.v_exec, dt)
         self.voids.carry(self.v_exec, dt)
-        self.feet[stance, 2] = self.ground_z() + self.terrain.dz[stance]
+        # the stance feet carried (each point by itself: carrying all six gives these
+        # their bits) and put on their ground, in one write
+        gz, moved = self.ground_z(), carry(self.feet, self.v_exec, dt).tolist()
+        rows = zip(stance.tolist(), moved, self.feet.tolist(), self.terrain.dz.tolist())
+        self.feet[:] = [(x, y, gz + dz) if on else old for on, (x, y, _), old, dz in rows]
 
     def _speed_scale(self, twist, stance, dt: float, com_l, rot_lb) -> float:
         """The governor's body speed scale (its reason in `_slow_reason`), no more than the
@@ -962,13 +965,15 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         (the servos give under load) are commanded that much lower."""
         if sn.joints is None or not sn.state_ok:
             return
-        loaded = ~self.sched.swing & (True if contacts is None else contacts)
-        if np.count_nonzero(loaded) < 3:
+        loaded = (~self.sched.swing & (True if contacts is None else contacts)).tolist()
+        if loaded.count(True) < 3:
             return
         meas = sn.feet_body()
         # The servo error under load, filtered (not integrated: a servo deadband would
-        # wind an integral up for ever).
-        err = float(np.mean(meas[loaded, 2] - self.feet[loaded, 2]))
+        # wind an integral up for ever); np.mean's sum and division in floats
+        rows = zip(loaded, meas.tolist(), self.feet.tolist(), strict=True)
+        errs = [m[2] - f[2] for on, m, f in rows if on]
+        err = array_sum(errs) / len(errs)
         a = min(1.0, SAG_GAIN * dt)
         self.sag = float(clip(self.sag + a * (err - self.sag), 0.0, SAG_MAX))
 

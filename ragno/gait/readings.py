@@ -16,6 +16,7 @@ from collections import deque
 
 import numpy as np
 
+from ragno.gait.floats import clip
 from ragno.gait.patterns import N_LEGS
 from ragno.gait.scheduler import LegScheduler
 
@@ -80,11 +81,13 @@ class SwitchReadings:
         if view is None or not view[4]:
             return None
         tv, swing, t_lift, t_td, _ = view
-        span = t_td - t_lift
-        u = np.where(
-            span > 0, np.clip((tv - t_lift) / np.where(span > 0, span, 1.0), 0.0, 1.0), 1.0
-        )
-        return tv, swing, u, t_td - tv
+        # np.where(span > 0, np.clip((tv - t_lift) / span, 0, 1), 1), t_td - tv, in floats
+        u, to_td = [], []
+        for lift, td in zip(t_lift.tolist(), t_td.tolist(), strict=True):
+            span = td - lift
+            u.append(clip((tv - lift) / span, 0.0, 1.0) if span > 0 else 1.0)
+            to_td.append(td - tv)
+        return tv, swing, u, to_td
 
     def await_reading(self, i: int, t: float) -> None:
         """Leg i was put down at t before any reading covered its touchdown."""

@@ -18,6 +18,7 @@ Kernels:
   feet and points are finite: its `_margin_floats` per pose, the contact feet per pose;
 - `leg_figures`: `stability.adjacent_leg_clearance` and `center_of_mass` of finite joint
   angles, both in one pass (the closed-form leg chain, the 36 segment distances);
+  `com_one` the CoM of one pose by the same pass (the engine's every tick);
 - `cycle_feet`: the twist-dependent part of `ragno.gait.stride.cycle_feet` (the stance
   feet carried, the swing blend, the lifted z) for the stride limiter's candidates;
 - `scan`: `ragno.gait.stride.StrideLimiter.evaluate` whole (the candidates' cycle feet,
@@ -374,6 +375,22 @@ def _leg_figures(
 
 
 @_jit
+def _com_one(q, lc):  # pragma: no cover - compiled
+    """stability.center_of_mass of one pose q (18,), `_pose_figures`'s (lc:
+    stability.leg_consts()): (com (3,), True), or (empty, False) if q is not finite."""
+    for k in range(18):
+        if not math.isfinite(q[k]):
+            return np.empty(0), False
+    rot, tr, side, lens, com_links, mass, pairs, rad, mc, total = lc
+    com = np.empty(3)
+    _pose_figures(
+        q.reshape(6, 3), rot, tr, side, lens, com_links, mass, pairs, rad, mc, total,
+        np.empty((6, 4, 3)), np.empty(4), com,
+    )  # fmt: skip
+    return com, True
+
+
+@_jit
 def _carry_xy(nx, ny, vx, vy, wz, ta):  # pragma: no cover - compiled
     """trajectory.carry of the point (nx, ny) by the twist (vx, vy, wz) over ta: (x, y)."""
     th = wz * ta
@@ -634,6 +651,12 @@ def leg_figures(q: np.ndarray, consts: tuple) -> tuple[np.ndarray, np.ndarray]:
     return _leg_figures(_c(q), *consts)
 
 
+def com_one(q: np.ndarray, consts: tuple) -> np.ndarray | None:
+    """`_com_one` of q (18,) (made contiguous); None where q is not finite."""
+    com, finite = _com_one(_c(q), consts)
+    return com if finite else None
+
+
 def leg_ik(feet: np.ndarray, es: float, check: bool, consts: tuple):
     """`_ik` on body-frame feet (N, 6, 3) (made contiguous); consts: kinematics.ik_consts()."""
     return _ik(_c(feet), float(es), bool(check), consts)
@@ -708,7 +731,7 @@ def warm_up(on_ready=None) -> threading.Thread | None:
 
 
 _ENTRIES = ("_polygon_margins", "_ik", "_leg_figures", "_cycle_feet", "_scan", "_margin_one")
-_ENTRIES += ("_carry_reach",)  # `_first_calls`'
+_ENTRIES += ("_carry_reach", "_com_one")  # `_first_calls`'
 
 
 def cache_current() -> bool:
@@ -747,6 +770,7 @@ def _first_calls() -> dict[str, float]:
     from ragno.robot import stability  # its constants (it imports this module)
 
     leg_figures(np.zeros((1, 6, 3)), stability.leg_consts())
+    com_one(np.zeros(18), stability.leg_consts())
     out["leg_figures"] = round(time.perf_counter() - t0, 3)
     t0 = time.perf_counter()
     z = np.zeros((1, 6))

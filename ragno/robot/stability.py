@@ -382,6 +382,10 @@ def center_of_mass(q18, body_pose=None) -> np.ndarray:
     q = np.asarray(q18, dtype=float)
     if q.shape[-1] != 18:
         raise ValueError(f"q18 must have shape (..., 18), got {q.shape}")
+    if body_pose is None and q.ndim == 1 and kernels.ready:  # one pose: every gait tick
+        com = kernels.com_one(q, leg_consts())
+        if com is not None:
+            return com
     if body_pose is None:
         fast = _compiled_figures(q)
         if fast is not None:

@@ -1,0 +1,115 @@
+"""What the gait engine keeps between ticks is what it would compute afresh, to the bit:
+the stride limiter's spec and the step heights (kept while their rounded figures stay
+in their cells), the compiled CoM of one pose, the switch readings' swing progress."""
+
+from __future__ import annotations
+
+import math
+import numpy as np
+import pytest
+
+from ragno.gait import GaitEngine, GaitSettings
+from ragno.gait.engine import SPEC_DECIMALS, _cell, _tilt_step_of
+from ragno.gait.readings import SwitchReadings
+from ragno.robot import kernels, kinematics, stability
+
+
+def _bits(v) -> bytes:
+    return np.asarray(v, dtype=float).tobytes()
+
+
+def test_a_value_inside_its_cell_rounds_as_the_value_it_was_made_from():
+    rng = np.random.default_rng(31)
+    half = 0.5 * 10.0**-SPEC_DECIMALS
+    xs = [*rng.normal(0, 0.05, 4000), *(rng.integers(-100, 100, 500) * 1e-3), 0.0, -0.0]
+    for x in xs:
+        r = round(float(x), SPEC_DECIMALS)
+        lo, hi = _cell(r, half)
+        for y in rng.uniform(lo, hi, 20).tolist() + [lo + 1e-12, hi - 1e-12]:
+            if lo < y < hi:
+                assert _bits(round(y, SPEC_DECIMALS)) == _bits(r), (x, y)
+        t = _tilt_step_of(float(x) * 400)
+        lo, hi = _cell(t, 0.5)
+        for y in rng.uniform(lo, hi, 20).tolist():
+            if lo < y < hi:
+                assert _bits(_tilt_step_of(y)) == _bits(t), (x, y)
+    # a zero's cell is on its own side (rounding keeps the sign); no cell for inf, NaN
+    assert _cell(0.0, half)[0] == 0.0 and _cell(-0.0, half)[1] == 0.0
+    lo, hi = _cell(math.inf, 0.5)
+    assert not lo < math.inf < hi and not lo < 1.0 < hi
+
+
+def _creeping_engine(gait: str, seed: int):
+    """An engine standing, its posture then moved tick by tick as rough ground moves it:
+    the height, sag, support plane and tilt creeping, now and then jumping."""
+    rng = np.random.default_rng(seed)
+    eng = GaitEngine(GaitSettings(gait=gait))
+    eng.step(0.0, None)
+    eng.reset()
+    for k in range(400):
+        jump = rng.random() < 0.05
+        eng.height.h += rng.normal(0, 0.003 if jump else 0.0002)
+        eng.sag = max(0.0, eng.sag + rng.normal(0, 0.0002))
+        eng.terrain.plane = eng.terrain.plane + rng.normal(0, 0.004 if jump else 0.0003, 3)
+        eng.level.tilt = eng.level.tilt + rng.normal(0, 0.02 if jump else 0.001, 2)
+        if k % 97 == 5:
+            eng.terrain.plane[1:] = (0.0, -0.0) if k % 2 else (-1e-9, 1e-9)  # zeros, signs
+        yield eng
+
+
+def _figures(spec) -> list[float]:
+    """A spec's rounded figures (their zeros' signs too)."""
+    return [spec.step_height, spec.stance_z, *spec.slope, *np.ravel(spec.rot_lb)]
+
+
+@pytest.mark.parametrize("gait", ["tripod", "wave"])
+def test_the_kept_limiter_spec_and_step_heights_are_the_fresh_ones(gait):
+    kept_specs = kept_lifts = 0
+    for eng in _creeping_engine(gait, 32 if gait == "tripod" else 33):
+        before = eng._spec_kept
+        spec = eng._spec()
+        kept_specs += before is not None and spec is before[2]
+        lifts_before = eng._lifts
+        lifts = eng.lift_heights()
+        kept_lifts += lifts is lifts_before
+        eng._spec_kept = eng._lifts_kept = eng._lifts_key = None  # afresh
+        assert eng.lift_heights() == lifts
+        fresh = eng._spec()
+        assert fresh == spec and _bits(_figures(fresh)) == _bits(_figures(spec))
+    assert 50 < kept_specs < 390 and kept_lifts > 50  # kept, and not always
+
+
+def test_the_compiled_com_of_one_pose_is_the_numpy_paths(monkeypatch):
+    kernels.first_call_s()
+    rng = np.random.default_rng(34)
+    q0 = kinematics.standing_joints()
+    for _ in range(500):
+        q = q0 + rng.normal(0, 0.4, 18)
+        got = stability.center_of_mass(q)
+        with monkeypatch.context() as m:
+            m.setattr(kernels, "ready", False)
+            ref = stability.center_of_mass(q)
+        assert _bits(got) == _bits(ref)
+    q = q0.copy()
+    q[4] = np.nan  # not finite: the numpy path's NaN rules
+    with monkeypatch.context() as m:
+        m.setattr(kernels, "ready", False)
+        ref = stability.center_of_mass(q)
+    assert _bits(stability.center_of_mass(q)) == _bits(ref)
+
+
+def test_the_swing_progress_of_a_reading_is_numpys():
+    rng = np.random.default_rng(35)
+    for _ in range(300):
+        t_lift = rng.uniform(0, 1, 6)
+        t_td = t_lift + rng.choice([0.0, -0.1, 0.3, np.nan], 6) * rng.random(6)
+        tv = float(rng.uniform(0, 1.5))
+        r = SwitchReadings()
+        r.view = (tv, rng.random(6) < 0.5, t_lift, t_td, True)
+        _, _, u, to_td = r.new_swing_progress()
+        span = t_td - t_lift
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ref = np.where(
+                span > 0, np.clip((tv - t_lift) / np.where(span > 0, span, 1.0), 0, 1), 1.0
+            )
+        assert _bits(u) == _bits(ref) and _bits(to_td) == _bits(t_td - tv)
