@@ -5,6 +5,7 @@ in their cells), the compiled CoM of one pose, the switch readings' swing progre
 from __future__ import annotations
 
 import math
+
 import numpy as np
 import pytest
 

@@ -814,7 +814,9 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         # the stance feet carried (each point by itself: carrying all six gives these
         # their bits) and put on their ground, in one write
         gz, moved = self.ground_z(), carry(self.feet, self.v_exec, dt).tolist()
-        rows = zip(stance.tolist(), moved, self.feet.tolist(), self.terrain.dz.tolist())
+        rows = zip(
+            stance.tolist(), moved, self.feet.tolist(), self.terrain.dz.tolist(), strict=True
+        )
         self.feet[:] = [(x, y, gz + dz) if on else old for on, (x, y, _), old, dz in rows]
 
     def _speed_scale(self, twist, stance, dt: float, com_l, rot_lb) -> float:
