@@ -207,6 +207,8 @@ class StrideLimiter:
         self._cycles: dict[tuple, _Cycle] = {}  # attitude-free part, least recent first
         self._scan_inputs: dict[tuple, tuple] = {}  # the compiled scan's, per posture
         self._memos: dict[tuple, tuple] = {}  # and its attitude-free figures, least recent first
+        self._twist_key: tuple = (b"", ())  # the last command's bytes and its cache key
+        self._spec_parts: tuple = (None, (), None)  # the last spec, its body fields, rot_lb
 
     # -- evaluation -------------------------------------------------------------------
     def _cycle(self, tw: np.ndarray, spec: CycleSpec) -> _Cycle:
@@ -308,7 +310,10 @@ class StrideLimiter:
 
     def _evaluate_compiled(self, tw, spec: CycleSpec, first: bool, explain: bool) -> dict:
         """`evaluate` in one compiled pass (`kernels.scan`)."""
-        key = tuple(getattr(spec, f) for f in _BODY_FIELDS)
+        if spec is not self._spec_parts[0]:  # `limit` evaluates a spec twice, ticks reuse it
+            body = tuple(getattr(spec, f) for f in _BODY_FIELDS)
+            self._spec_parts = (spec, body, np.array(spec.rot_lb, dtype=float))
+        _, key, rot_lb = self._spec_parts
         cyc = self._scan_inputs.get(key)
         if cyc is None:
             n, *rest, zbc = _cycle_inputs(self.neutral, spec, self.samples)
@@ -322,7 +327,7 @@ class StrideLimiter:
                 cyc,
                 tw,
                 float(spec.stride_max),
-                np.array(spec.rot_lb, dtype=float),
+                rot_lb,
                 spec.period / self.samples,
                 (self.min_clearance, self.joint_speed_max, self.min_margin),
                 first,
@@ -404,7 +409,10 @@ class StrideLimiter:
     def limit(self, twist, spec: CycleSpec) -> StrideLimit:
         """The largest scale s <= 1 with s * twist walkable, and why it is not 1."""
         tw = np.asarray(twist, dtype=float)
-        key = (tuple(_round5(v) for v in tw.tolist()), spec, self.min_margin)
+        raw = tw.tobytes()
+        if raw != self._twist_key[0]:  # the command rounded once while it stays
+            self._twist_key = (raw, tuple(_round5(v) for v in tw.tolist()))
+        key = (self._twist_key[1], spec, self.min_margin)
         hit = self._cache.get(key)
         if hit is not None:
             return hit

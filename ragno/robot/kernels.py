@@ -164,6 +164,16 @@ def _polygon_margins(x, f, c):  # pragma: no cover - compiled (the test runs it 
 
 
 @_jit
+def _wrap(v):  # pragma: no cover - compiled
+    """v % (2 * pi) as Python forms it: v itself within [0, 2 pi) (where fmod is exact;
+    a -0.0 kept, which the subtraction of pi that follows takes to the same -pi), else
+    the modulo."""
+    if 0.0 <= v < 2 * math.pi:
+        return v
+    return v % (2 * math.pi)
+
+
+@_jit
 def _ik_point(x, y, z, s, es, lim_lo, lim_hi, d, l1, l2, l3, eps, check):  # pragma: no cover
     """kinematics._ik of one leg-base point, leg sign s: (q1, q2, q3, reason code). Its
     `_ik_branch` with rho = +e, then, where that one's code is > 1 (and `check`), with
@@ -190,8 +200,8 @@ def _ik_point(x, y, z, s, es, lim_lo, lim_hi, d, l1, l2, l3, eps, check):  # pra
             cos3 = 1.0
         q3 = math.atan2(es * math.sqrt(1.0 - cos3 * cos3), cos3)
         q2 = s * math.atan2(z, u) + math.atan2(l3 * math.sin(-q3), l3 * math.cos(q3) + l2)
-        a1 = (q1 + math.pi) % (2 * math.pi) - math.pi
-        a2 = (q2 + math.pi) % (2 * math.pi) - math.pi
+        a1 = _wrap(q1 + math.pi) - math.pi
+        a2 = _wrap(q2 + math.pi) - math.pi
         code = 1 if dead else (2 if beyond else (3 if close else 0))
         if (check or branch == 1) and code == 0:
             if not (lim_lo[0] <= a1 <= lim_hi[0]):
