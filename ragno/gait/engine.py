@@ -47,7 +47,7 @@ from ragno.gait.strategy import (
     base_gait,
 )
 from ragno.gait.stride import CycleSpec, StrideLimit, StrideLimiter
-from ragno.gait.terrain import Terrain
+from ragno.gait.terrain import DZ_MAX, Terrain
 from ragno.gait.tick import SWING_MODE_FROM, Sensors, Tick, hold_tick, leg_modes, mode_name
 from ragno.gait.trajectory import carry, lift_float, swing_fraction, touchdown_point
 from ragno.gait.walkplane import ClimbPosture
@@ -401,8 +401,10 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
         if key == self._lifts_key:
             return self._lifts
         n, gz = self.neutral_points(), self.ground_z()
+        a, b, c = self.terrain.plane.tolist()  # Terrain.predict's operations, the plane read once
         heights = [
-            -(gz + self.terrain.predict((x, y))) + ROBOT.foot_radius for x, y, _ in n.tolist()
+            -(gz + float(min(max(a + b * x + c * y, -DZ_MAX), DZ_MAX))) + ROBOT.foot_radius
+            for x, y, _ in n.tolist()
         ]
         # the answer depends on these figures rounded (`max_lift`'s keys, `_servo_lift`'s
         # gz; its step is the lifts'): kept while each stays inside the cell it was
@@ -463,12 +465,18 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
     def home(self) -> np.ndarray:
         """(6,) bool: stance feet at their neutral points (xy)."""
         # np.linalg.norm of the xy offsets (sqrt of x^2 + y^2), in floats
-        rows = zip(self.feet.tolist(), self.neutral_points().tolist(), strict=True)
-        near = [
-            math.sqrt((x - nx) * (x - nx) + (y - ny) * (y - ny)) < HOME_TOL
-            for (x, y, _), (nx, ny, _) in rows
-        ]
-        return np.array(near) & ~self.sched.swing
+        rows = zip(
+            self.feet.tolist(),
+            self.neutral_points().tolist(),
+            self.sched.swing.tolist(),
+            strict=True,
+        )
+        return np.array(
+            [
+                not sw and math.sqrt((x - nx) * (x - nx) + (y - ny) * (y - ny)) < HOME_TOL
+                for (x, y, _), (nx, ny, _), sw in rows
+            ]
+        )
 
     def _spec(self) -> CycleSpec:
         # rounded, so that the limiter's cache hits while the posture creeps; the last
@@ -508,7 +516,7 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
 
     def _ik(self, feet: np.ndarray) -> np.ndarray:
         q, ok = kinematics.joints_from_feet_body(feet, raise_on_error=False)
-        if np.all(ok):
+        if False not in ok.tolist():
             return q
         # Out of reach (a transient the limiter did not foresee): pull the foot towards
         # its neutral point just enough; failing that, the leg keeps its last angles.
