@@ -17,7 +17,12 @@ Lockstep (`--lockstep`, or from the first Clock with lockstep=true on): exactly 
 per sim/clock message, with that clock's tick, on its sim_time (`node.set_clock`), never
 the wall clock, so a run repeats. A tick is stepped once its whole state is in and as many
 commands have arrived as the clock's `inputs` says were put (docs/lockstep.md). A resent
-tick is answered again with the same command.
+tick is answered again with the same command. With `inline` (a lockstep gait, whose clock
+callback runs on Zenoh's receiving thread) a tick whose state and commands are all in when
+its clock comes is stepped right there, in the callback: the loop's thread is not woken
+for it (the wake-up and the hand-over of the GIL cost more than the rest of the hop). A
+tick that has to wait for its state or commands, or comes while the loop has clocks to
+work through, goes to the loop, which waits as before: the same inputs either way.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from __future__ import annotations
 import logging
 import math
 import queue
+import threading
 import time
 from collections.abc import Callable
 
@@ -102,11 +108,19 @@ class ClockPolicy:
         on_restart: Restart | None = None,
         arrived: Arrived | None = None,
         take_state: Callable[[], None] | None = None,
+        inline: bool = False,
     ):
         self.node, self.robot, self.arrived = node, robot, arrived
         self.take_state = take_state  # lockstep: the state's rings into `robot` (StateRings)
         self.lockstep = lockstep
         self.clocks: queue.Queue = queue.Queue()
+        self.inline = inline  # lockstep: a tick that need not wait is stepped in on_clock
+        self.inline_ticks = 0  # ticks stepped so, the rest by the loop
+        self._ticking = threading.Lock()  # one tick at a time, on either thread
+        self._queued = 0  # clocks put for the loop and not yet done: the next waits too
+        self._queue_lock = threading.Lock()
+        self._handlers: tuple[Step, Callable[[float], None]] | None = None  # (step, resend)
+        self._failed: BaseException | None = None  # an inline tick's error, for the loop
         self.stale_state = 0  # lockstep ticks answered on older state
         self.inputs_missing = 0  # commands a clock counted that did not come in time
         self.robot_ticks_skipped = 0  # real time: robot ticks that got no command
@@ -138,10 +152,35 @@ class ClockPolicy:
                 log.info("lockstep clock seen: answering sim/clock ticks from now on")
                 priority.relax("gait")
             self.lockstep = True
-            self.clocks.put(msg)
+            if not (self.inline and self._tick_inline(msg)):
+                self._queue(msg)
+
+    def _queue(self, msg) -> None:
+        with self._queue_lock:
+            self._queued += 1
+        self.clocks.put(msg)
+
+    def _tick_inline(self, clk) -> bool:
+        """Step the clock's tick here, on the receiving thread, if nothing makes it wait:
+        the loop has started and has no clock of its own to do, and the tick's state and
+        the commands its clock counts are in. False: the loop is to do it."""
+        if self._handlers is None or self._failed is not None:
+            return False
+        with self._queue_lock:
+            if self._queued or not self._ticking.acquire(blocking=False):
+                return False
+        try:
+            return self._lockstep_tick(clk, *self._handlers, wait=False)
+        except BaseException as exc:  # noqa: BLE001 - the loop raises it, as its own
+            self._failed = exc
+            self._queue(None)
+            return True
+        finally:
+            self._ticking.release()
 
     def run(self, step: Step, resend: Callable[[float], None], rate_hz: float) -> None:
         """Tick until the node stops: `step(t, tick)`, or `resend(t)` for a tick asked again."""
+        self._handlers = (step, resend)
         while not self.node.stopping:
             if self.lockstep:
                 self._run_lockstep(step, resend)
@@ -192,19 +231,44 @@ class ClockPolicy:
                 clk = self.clocks.get(timeout=POLL)
             except queue.Empty:
                 continue
-            t = clk.sim_time
-            if self._new_time_base(t):
-                self._last_tick = -1
-            if clk.tick == self._last_tick:
-                # the sim resends its first tick until an answer arrives: the same
-                # answer, the engine does not step
-                resend(t)
-                continue
-            node.set_clock(lambda t=t: t)
+            if self._failed is not None:
+                raise self._failed
+            with self._ticking:
+                self._lockstep_tick(clk, step, resend, wait=True)
+            with self._queue_lock:
+                self._queued -= 1
+
+    def _lockstep_tick(self, clk, step: Step, resend: Callable[[float], None], wait: bool) -> bool:
+        """The clock's tick: stepped once its state and counted commands are in (`wait`:
+        waited for, up to STATE_WAIT each; else False at once if they are not), answered
+        again if it is the last one repeated. True once done."""
+        t = clk.sim_time
+        if self._new_time_base(t):
+            self._last_tick = -1
+        if clk.tick == self._last_tick:
+            # the sim resends its first tick until an answer arrives: the same
+            # answer, the engine does not step
+            resend(t)
+            return True
+        self.node.set_clock(lambda t=t: t)
+        if wait:
             self._wait_state(t)
             self._wait_inputs(t, clk.inputs)
-            step(t, clk.tick)
-            self._last_tick = clk.tick
+        elif not self._all_in(t, clk.inputs):
+            return False
+        else:
+            self.inline_ticks += 1
+        step(t, clk.tick)
+        self._last_tick = clk.tick
+        return True
+
+    def _all_in(self, t: float, put: int) -> bool:
+        """The state of sim time t and the commands a clock counted have all arrived."""
+        if self.take_state is not None:
+            self.take_state()
+        if not self.robot.tick_complete(t):
+            return False
+        return self.arrived is None or not put or self.arrived() >= put - self.inputs_missing
 
     def _wait_inputs(self, t: float, put: int) -> None:
         """Wait (up to STATE_WAIT) until the commands the clock says were put have arrived:

@@ -39,11 +39,13 @@ class GaitService:
             on_restart=self.new_time_base,
             arrived=self.commands.arrived,
             take_state=self.rings.take if self.rings else None,
+            inline=cfg.lockstep,
         )
         self.tick_log = TickLog(engine)
         self.ticks, self.tick_ms = 0, 0.0
-        # lockstep: the clock's callback on Zenoh's receiving thread (it only queues the
-        # clock for the loop), one thread's wake-up less on every tick's path
+        # lockstep: the clock's callback on Zenoh's receiving thread, which steps a tick
+        # whose inputs are all in (ClockPolicy's inline ticks) and queues the others for
+        # the loop: no other thread is woken on the tick's path
         node.subscribe(keys.SIM_CLOCK, self.clock.on_clock, direct=cfg.lockstep)
         node.subscribe(keys.REFLEX_EVENTS, self.commands.on_reflex)
         node.on_params(self.commands.on_params)
@@ -59,6 +61,7 @@ class GaitService:
             "command_rings_full": lambda: sum(r.full for _, r in self.commands.rings),
             "state_rings_full": lambda: self.rings.full if self.rings else 0,
             "stale_state": lambda: self.clock.stale_state,
+            "inline_ticks": lambda: self.clock.inline_ticks,
             "inputs_missing": lambda: self.clock.inputs_missing,
             "robot_ticks_skipped": lambda: self.clock.robot_ticks_skipped,
             "state_lag_ms": lambda: self.robot.lag_ms,
