@@ -181,10 +181,14 @@ class SimService:
 
     @staticmethod
     def own_process(cfg: SimSettings) -> bool:
-        """Whether the loop runs in a physics process of its own (`physics_process`), in
-        both time modes. Lockstep too: its parts run one after the other, yet measured
-        (docs/timing.md) the loop in this process made the lockstep stack slower, not
-        faster: the state's puts then run right after the physics on its core."""
+        """Whether the loop runs in a physics process of its own (`physics_process`; unset:
+        by the time mode). Real time: its own, so that the I/O (Zenoh's callbacks, the
+        puts) never takes the GIL from a physics step. Lockstep: this one, since a tick's
+        parts run one after the other there (nothing but this process's own loop wants
+        the GIL during a step) and the process's two socket hops a tick are what it
+        would add (measured, docs/timing.md)."""
+        if cfg.physics_process is None:
+            return not cfg.lockstep
         return cfg.physics_process
 
     def run_here(self) -> None:

@@ -40,9 +40,10 @@ class SimSettings(PhysicsSettings):
         "sends its timeline so): each tick's clock counts them, and the gait steps no tick "
         "before it has them",
     )
-    physics_process: bool = param(
-        True,
-        help="run the physics in its own process (off: in this one, sharing its GIL with the I/O)",
+    physics_process: bool | None = param(
+        None,
+        help="run the physics in its own process (off: in this one, sharing its GIL with the "
+        "I/O); unset: its own in real time, this one in lockstep",
     )
 
 
