@@ -136,8 +136,12 @@ def _validate_joint_command(m) -> None:
         _need_len("position", position, N_JOINTS)
         low, high = _joint_bounds()
         # Two C loops over the 18 values; the per-joint walk only to name the bad one.
+        # They are the type's finite check too (`validate` runs no other): NaN compares
+        # false and an infinity is outside every range.
         if not (all(map(operator.le, low, position)) and all(map(operator.le, position, high))):
             for i, (q, (lo, hi)) in enumerate(zip(position, _joint_limits(), strict=False)):
+                if not math.isfinite(q):
+                    raise MessageError(f"field position[{i}] is {q}")
                 if not lo - 1e-9 <= q <= hi + 1e-9:
                     raise MessageError(
                         f"position[{i}] (leg {i // 3} joint {i % 3}) = {q:.4f} rad is outside "
@@ -224,7 +228,10 @@ _VALIDATORS = {
 }
 
 
-_RULES: dict = {}  # descriptor -> (needs a header, its validator): cached per type
+# Types whose validator rejects every non-finite float they hold (these fields, their
+# only floating-point ones), so the generic walk would only check them a second time.
+_FINITE_BY_VALIDATOR = {"ragno.JointCommand": ("position",)}
+_RULES: dict = {}  # descriptor -> (needs a header, the finite walk, its validator)
 
 
 def validate(msg: Message) -> None:
@@ -233,15 +240,18 @@ def validate(msg: Message) -> None:
     rules = _RULES.get(desc)
     if rules is None:
         type_name = desc.full_name
+        floats = tuple(name for name, *_ in _plan(desc))
         rules = _RULES[desc] = (
             type_name.startswith("ragno.") and "header" in desc.fields_by_name,
+            floats != _FINITE_BY_VALIDATOR.get(type_name),
             _VALIDATORS.get(type_name),
         )
-    needs_header, check = rules
+    needs_header, walk, check = rules
     try:
         if needs_header and not msg.HasField("header"):
             raise MessageError("missing field header")
-        _check_finite(msg)
+        if walk:
+            _check_finite(msg)
         if check:
             check(msg)
     except MessageError as exc:
