@@ -1,9 +1,10 @@
 """The sim on the network: publishers, stats, live params; the tick loop in its process or here.
 
-By default the loop runs in the physics process (services/sim/worker.py): this side starts
-it, sends it the settings, the validated commands and live parameters, and turns what it
-sends back (services/sim/channel.py) into the tick's five messages, camera frames, health
-stats and log records. With `--no-physics-process` the loop runs here, on the Node.
+In real time the loop runs in the physics process (services/sim/worker.py): this side
+starts it, sends it the settings, the validated commands and live parameters, and turns
+what it sends back (services/sim/channel.py) into the tick's five messages, camera frames,
+health stats and log records. In lockstep (or with `--no-physics-process`) the loop runs
+here, on the Node (`own_process`).
 """
 
 from __future__ import annotations
