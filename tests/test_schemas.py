@@ -11,6 +11,7 @@ from ragno.msgs import (
     MESSAGE_TYPES,
     CompressedImage,
     FootContacts,
+    GaitPhase,
     JointCommand,
     ReflexEvent,
     VelocityCommand,
@@ -111,3 +112,16 @@ def test_hold_command_needs_no_positions():
     m = JointCommand(hold=True)
     m.header.seq = 1
     codec.validate(m)
+
+
+@pytest.mark.parametrize("field", ["phase", "touchdown_in"])
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_float_of_any_leg_is_named(field, bad):
+    m = GaitPhase(stability_margin=0.05)
+    m.header.seq = 1
+    for leg in range(6):
+        m.legs.add(swing=leg % 2 == 0, phase=0.1 * leg, touchdown_in=0.2)
+    codec.validate(m)
+    setattr(m.legs[4], field, bad)
+    with pytest.raises(codec.MessageError, match=rf"field legs\[4\]\.{field} is {bad}"):
+        codec.validate(m)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import operator
+from itertools import chain
 
 from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import DecodeError, Message
@@ -54,6 +55,10 @@ def _check_finite(msg: Message, path: str = "") -> None:
             for k, v in value.items():
                 if not math.isfinite(v):
                     raise MessageError(f"field {path}{name}[{k!r}] is {v}")
+        elif kind == _SCALAR_ITEMS:  # `extra`: the item type's getter of its float fields
+            if not all(map(math.isfinite, chain.from_iterable(map(extra, value)))):
+                for i, item in enumerate(value):  # the path built only for the bad one
+                    _check_finite(item, f"{path}{name}[{i}].")
         elif extra:  # a repeated message
             for i, item in enumerate(value):
                 try:
@@ -64,7 +69,7 @@ def _check_finite(msg: Message, path: str = "") -> None:
             _check_finite(value, f"{path}{name}.")
 
 
-_FLOAT, _FLOAT_MAP, _MESSAGE, _SCALARS = 0, 1, 2, 3
+_FLOAT, _FLOAT_MAP, _MESSAGE, _SCALARS, _SCALAR_ITEMS = 0, 1, 2, 3, 4
 _PLANS: dict = {}
 
 
@@ -95,8 +100,13 @@ def _plan(desc) -> tuple:
                 if fd.message_type.GetOptions().map_entry:
                     if fd.message_type.fields_by_name["value"].type in _FLOATS:
                         out.append((fd.name, _FLOAT_MAP, True))
-                elif _plan(fd.message_type):
-                    out.append((fd.name, _MESSAGE, _is_repeated(fd)))
+                elif item := _plan(fd.message_type):
+                    if _is_repeated(fd) and len(item) == 1 and item[0][1] == _SCALARS:
+                        # a repeated message of single floats only (GaitPhase's legs):
+                        # every item's floats through its getter, in one C loop
+                        out.append((fd.name, _SCALAR_ITEMS, item[0][2]))
+                    else:
+                        out.append((fd.name, _MESSAGE, _is_repeated(fd)))
         if scalars:
             out.insert(0, _scalars(tuple(scalars)))
         plan = _PLANS[desc] = tuple(out)
