@@ -311,3 +311,43 @@ def test_a_front_foots_lag_is_judged_against_the_command_the_reading_stands_for(
     assert eng._lag[3] == pytest.approx(0.0, abs=1e-9)
     eng._measure(sn, 0.06, None)  # judged against the last command sent instead
     assert eng._lag[3] == pytest.approx(0.03, abs=1e-6)
+
+
+# ---------------------------------------------------------------- below a far edge
+
+
+def _landing(front_dz: float, lift_dz: float, plane_slope: float):
+    """An engine (climbing on) whose front right swing foot closes its switch at front_dz
+    (above the nominal ground), lifted from lift_dz, the stance plane sloping plane_slope
+    down ahead: whether that is read as an edge up."""
+    from ragno.gait import GaitEngine, GaitSettings
+
+    eng = GaitEngine(GaitSettings(climb=True))
+    eng.reset()
+    gz = eng.ground_z()
+    eng.sched.swing[3] = True
+    eng.lift_from[3] = eng.feet[3] + [0.0, 0.0, lift_dz]
+    eng.aep[3] = eng.feet[3] + [0.04, 0.0, 0.0]
+    # the plane through the stance feet: high behind (the rear feet still on a top), low
+    # ahead; its dz at the aim
+    eng.terrain.plane = np.array([0.0, -plane_slope, 0.0])
+    eng.terrain.dz[:] = lift_dz  # the front and middle feet down on the ground it lifted from
+    eng.terrain.dz[[2, 5]] = lift_dz + 0.05 * (plane_slope > 0)
+    meas = eng.feet.copy()
+    meas[3, 2] = gz + front_dz
+    eng._meas = meas
+    return eng._above_ground(3), eng.terrain.predict(eng.aep[3, :2])
+
+
+def test_a_front_foot_landing_level_with_where_it_lifted_below_a_drop_is_no_edge():
+    """Below a block's far edge, the rear feet still on its top, the plane through the
+    stance feet aims a front foot below the lower ground: landing level with where it
+    lifted from (the lower ground) is no edge up; before, that started a climb there. A
+    landing 20 mm above both is one."""
+    edge, aim = _landing(front_dz=-0.02, lift_dz=-0.02, plane_slope=0.35)
+    assert aim < -0.02 - 0.015  # aimed more than EDGE_MIN below the ground it is on
+    assert not edge
+    edge, _ = _landing(front_dz=0.0, lift_dz=-0.02, plane_slope=0.35)
+    assert edge
+    edge, _ = _landing(front_dz=0.02, lift_dz=0.0, plane_slope=0.0)  # flat: a step up
+    assert edge
