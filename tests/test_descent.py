@@ -20,6 +20,7 @@ from ragno.gait.descent import (
     underside_clear,
 )
 from ragno.gait.footing import stance_at
+from ragno.gait.tick import Sensors
 from ragno.robot import kinematics, reach
 from ragno.robot.geometry import LEG_NAMES, ROBOT
 
@@ -98,6 +99,41 @@ def test_voids_a_second_miss_near_the_first_is_a_drop_and_they_move_with_the_bod
     v.carry(np.array([-1.0, 0.0, 0.0]), 1.0)
     assert len(v.pts) == 0  # beyond VOID_RANGE: forgotten
     assert VOID_RANGE < 1.0
+
+
+def _walking_wave() -> GaitEngine:
+    """A wave walk on flat ground, every stance foot's switch closed, its legs stopped
+    on the ground (none in the air, none due to lift)."""
+    eng = GaitEngine(GaitSettings(gait="wave"))
+    eng.reset()
+    eng.set_velocity(0.04, 0.0, 0.0)
+    for k in range(200):
+        eng.step(0.02 * k, Sensors(contacts=~eng.sched.swing))
+    eng.sched.swing[:] = False
+    eng.sched.next_lift[:] = math.inf
+    return eng
+
+
+@pytest.mark.parametrize("felt", [0.0, 0.002, 0.03])
+def test_a_foot_still_feeling_for_its_ground_bears_nothing_so_its_neighbour_keeps_down(felt):
+    # lf came down where its ground was expected, found none and has felt `felt` lower: a
+    # foot in the air holds nothing up. rf lifting would leave the body on the middle and
+    # rear feet, its centre of mass ahead of the middle ones: it waits for lf's contact.
+    eng = _walking_wave()
+    rf = LEG_NAMES.index("rf")
+    eng.terrain.landed(LF, eng.terrain.dz[LF], early=False, contact=False)
+    eng.terrain.dz[LF] -= felt
+    eng.feet[LF, 2] -= felt
+    assert not eng._bearing()[LF]
+    eng.sched.next_lift[rf] = eng.sched.phi
+    com_l, rot_lb = eng._com_level(), eng.level.rot_lb
+    assert eng._liftoffs(20.0, False, np.zeros(6, bool), com_l, rot_lb, False) == []
+    assert not eng.sched.swing[rf]
+    # its switch closes: it bears, and rf lifts
+    eng.terrain.update(0.02, eng.feet, ~eng.sched.swing, np.ones(6, bool), None, 2.0, 0.2)
+    assert eng._bearing()[LF]
+    eng._liftoffs(20.02, False, np.zeros(6, bool), com_l, rot_lb, False)
+    assert eng.sched.swing[rf]
 
 
 def _engine_with_drop(xy) -> GaitEngine:

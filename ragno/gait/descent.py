@@ -132,6 +132,13 @@ class DescentMixin:
                 )
         return hold
 
+    def _bearing(self) -> np.ndarray:
+        """(6,) bool: the feet that may hold the body up: not one still feeling for its
+        ground (down where it was expected, no contact yet: in the air over a step down,
+        say), nor one that found none. A leg lifts only if the others hold the body."""
+        ter = self.terrain
+        return ~ter.searching & ~ter.exhausted & ~ter.void
+
     def _below_highest(self, i: int) -> float:
         """m foot i stands below the highest foot on the ground (level frame)."""
         ter = self.terrain

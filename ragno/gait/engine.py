@@ -873,6 +873,7 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
                 rot_lb,
                 self.s.lift_margin,
                 resting,
+                self._bearing(),
             )
             if scale is None:
                 continue
@@ -918,6 +919,7 @@ class GaitEngine(ClimbingMixin, HolesMixin, DescentMixin):
                 rot_lb,
                 self.s.lift_margin,
                 resting,
+                self._bearing(),
             )
             if scale is not None:
                 pick = i

@@ -64,13 +64,16 @@ def lift_scale(
     rot_lb,
     lift_margin: float,
     resting: bool = False,
+    bearing: np.ndarray | None = None,
 ) -> float | None:
-    """None if leg i may not lift now, else the body speed scale its swing needs."""
+    """None if leg i may not lift now, else the body speed scale its swing needs.
+    `bearing` (6,) bool: the stance feet that hold the body (default all): a foot still
+    feeling for its ground bears nothing, and the others must hold the body without it."""
     if np.count_nonzero(swing) >= max_swing or any(swing[j] for j in NEIGH[i]):
         return None
     if resting:
         return 1.0  # the body rests on the ground
-    support = ~swing
+    support = ~swing if bearing is None else ~swing & bearing
     support[i] = False
     # the margin is concave along a straight body motion: its ends and middle suffice
     scales = np.array([1.0, 0.5, 0.25, 0.0])

@@ -60,7 +60,7 @@ class HolesMixin:
             if self.over or self.terrain.void[i]:
                 self.terrain.exhausted[i] = False
                 continue
-            others = ~self.sched.swing & (np.arange(len(self.feet)) != i)
+            others = ~self.sched.swing & self._bearing() & (np.arange(len(self.feet)) != i)
             if guard.margin(self.feet, others, com_l, rot_lb) < self.s.lift_margin:
                 continue
             self.terrain.exhausted[i] = False
