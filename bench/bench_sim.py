@@ -6,12 +6,13 @@ before timing, so IK is not counted):
   rtf_physics       SimEngine: apply + step (servo loops, switches, watchdog) + filling
                     the tick's state vector, no I/O; its substep loop compiled as the
                     sim has it (`physics_loop_compiled`: ragno/twin/substeps.py);
-  rtf_service       `ragno sim` as it runs by default (physics process + service process),
-                    real time unpaced, publishing everything at 50 Hz over Zenoh to a
+  rtf_service       `ragno sim` as real time runs it (physics process + service process),
+                    unpaced, publishing everything at 50 Hz over Zenoh to a
                     process that answers every clock with a command;
   rtf_service_in_process  the same with --no-physics-process (the loop in the service);
-  rtf_lockstep      the default service in lockstep, answered by that process each tick;
-                    rtf_lockstep_in_process the same with --no-physics-process.
+  rtf_lockstep      the service with its physics process in lockstep, answered by that
+                    process each tick; rtf_lockstep_in_process the same with the loop in the
+                    service's process (lockstep's default layout, `SimService.own_process`).
 io_cost_vs_bare: the physics loop's wall time in I/O a tick (handing the tick over,
 taking the commands; the loop measures it, `io_us_per_tick` in the sim's health) over
 the bare loop's time a tick. service_slowdown_vs_bare: the whole difference service vs
@@ -192,7 +193,7 @@ def bench_service(seconds: float, lockstep: bool, process: bool = True) -> dict:
         peer.stdin.close()
         got = json.loads(peer.stdout.readline() or "{}")
         peer.wait(timeout=10)
-    # the default layout (the physics process) has the plain name
+    # the physics process's layout (real time's default) has the plain name
     mode = "rtf_lockstep" if lockstep else "rtf_service"
     name = mode if process else mode + "_in_process"
     ticks = max(1, int(fig.get("tick", 1)) - 1)
