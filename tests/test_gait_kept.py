@@ -114,3 +114,11 @@ def test_the_swing_progress_of_a_reading_is_numpys():
                 span > 0, np.clip((tv - t_lift) / np.where(span > 0, span, 1.0), 0, 1), 1.0
             )
         assert _bits(u) == _bits(ref) and _bits(to_td) == _bits(t_td - tv)
+
+
+def test_the_level_rotation_in_floats_is_rpy_matrixs():
+    rng = np.random.default_rng(36)
+    tilts = [*rng.normal(0, 0.3, (3000, 2)), (0.0, -0.0), (-0.0, 0.0), (1e-300, -1e-300)]
+    for roll, pitch in tilts:
+        ref = kinematics.rpy_matrix(np.array([roll, pitch, 0.0]))
+        assert kinematics.rpy_matrix_one(float(roll), float(pitch), 0.0).tobytes() == ref.tobytes()

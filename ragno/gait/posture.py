@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ragno.gait.floats import clip
-from ragno.robot.kinematics import rpy_matrix
+from ragno.robot.kinematics import rpy_matrix_one
 
 
 class Leveler:
@@ -43,7 +43,7 @@ class Leveler:
         once per tilt: the tick asks for it several times)."""
         key = self.tilt.tobytes()
         if key != self._rot_key:
-            rot = rpy_matrix(np.array([self.tilt[0], self.tilt[1], 0.0]))
+            rot = rpy_matrix_one(*self.tilt.tolist(), 0.0)
             rot.setflags(write=False)
             self._rot, self._rot_key = rot, key
         return self._rot

@@ -396,6 +396,22 @@ def rpy_matrix(rpy) -> np.ndarray:
     return r
 
 
+def rpy_matrix_one(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """rpy_matrix of one (roll, pitch, yaw) of floats: its operations in Python floats
+    (libm's cos and sin, which numpy's are), the same bits without numpy's overhead on
+    0-d arrays (the gait's level rotation, every tick)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array(
+        [
+            (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+            (sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+            (-sp, cp * sr, cp * cr),
+        ]
+    )
+
+
 def matrix_rpy(r) -> np.ndarray:
     """(..., 3) (roll, pitch, yaw) of rotation matrices (..., 3, 3); inverse of rpy_matrix."""
     r = np.asarray(r, dtype=float)
@@ -575,6 +591,7 @@ __all__ = [
     "robot_fk",
     "robot_ik",
     "rpy_matrix",
+    "rpy_matrix_one",
     "standing_body_pose",
     "standing_joints",
     "within_limits",
