@@ -122,3 +122,18 @@ def test_the_level_rotation_in_floats_is_rpy_matrixs():
     for roll, pitch in tilts:
         ref = kinematics.rpy_matrix(np.array([roll, pitch, 0.0]))
         assert kinematics.rpy_matrix_one(float(roll), float(pitch), 0.0).tobytes() == ref.tobytes()
+
+
+def test_the_compiled_fk_of_one_pose_is_the_numpy_paths(monkeypatch):
+    kernels.first_call_s()
+    rng = np.random.default_rng(37)
+    q0 = kinematics.standing_joints()
+    for k in range(500):
+        q = q0 + rng.normal(0, 0.5, 18)
+        if k % 50 == 0:
+            q[k % 18] = np.nan  # not finite: the numpy path
+        got = kinematics.feet_body(q)
+        with monkeypatch.context() as m:
+            m.setattr(kernels, "ready", False)
+            ref = kinematics.feet_body(q)
+        assert _bits(got) == _bits(ref)

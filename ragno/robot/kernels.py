@@ -14,6 +14,7 @@ compiles them, in a child process (`warm_up`); the ticks take the numpy paths un
 Kernels:
 - `leg_ik`: `ragno.robot.kinematics._ik` of the six legs' body-frame feet (both hip-yaw
   branches, the reason codes), each foot taken to its leg base as kinematics does it;
+  `leg_fk` its `_fk` of one pose's 18 joints (the rotation into the body stays numpy's);
 - `polygon_margins`: `ragno.robot.stability.polygon_margin` of a flat batch of poses whose
   feet and points are finite: its `_margin_floats` per pose, the contact feet per pose;
 - `leg_figures`: `stability.adjacent_leg_clearance` and `center_of_mass` of finite joint
@@ -237,6 +238,27 @@ def _ik_foot(f, i, es, check, ik):  # pragma: no cover - compiled
     r, t, signs, lo, hi, c = ik
     x, y, z = _to_base(f, r, t, i)
     return _ik_point(x, y, z, signs[i], es, lo, hi, c[0], c[1], c[2], c[3], c[4], check)
+
+
+@_jit
+def _fk(q, signs, lens):  # pragma: no cover - compiled
+    """kinematics._fk of the six legs' joints q (18,) (finite), leg signs (6,), lens (L1, L2,
+    L3, D): (the feet in their leg bases (6, 3), True), or (empty, False) if q is not
+    finite."""
+    for k in range(18):
+        if not math.isfinite(q[k]):
+            return np.empty((0, 3)), False
+    l1, l2, l3, d = lens[0], lens[1], lens[2], lens[3]
+    out = np.empty((6, 3))
+    for i in range(6):
+        q1, q2, q3 = q[3 * i], q[3 * i + 1], q[3 * i + 2]
+        rho = l1 + l2 * math.cos(q2) + l3 * math.cos(q2 + q3)
+        h = l2 * math.sin(q2) + l3 * math.sin(q2 + q3)
+        c1, s1 = math.cos(q1), math.sin(q1)
+        out[i, 0] = c1 * rho + s1 * d
+        out[i, 1] = s1 * rho - c1 * d
+        out[i, 2] = signs[i] * h
+    return out, True
 
 
 @_jit
@@ -667,6 +689,12 @@ def com_one(q: np.ndarray, consts: tuple) -> np.ndarray | None:
     return com if finite else None
 
 
+def leg_fk(q: np.ndarray, signs: np.ndarray, lens: np.ndarray) -> np.ndarray | None:
+    """`_fk` of q (18,) (made contiguous); None where q is not finite."""
+    out, finite = _fk(_c(q), signs, lens)
+    return out if finite else None
+
+
 def leg_ik(feet: np.ndarray, es: float, check: bool, consts: tuple):
     """`_ik` on body-frame feet (N, 6, 3) (made contiguous); consts: kinematics.ik_consts()."""
     return _ik(_c(feet), float(es), bool(check), consts)
@@ -741,7 +769,7 @@ def warm_up(on_ready=None) -> threading.Thread | None:
 
 
 _ENTRIES = ("_polygon_margins", "_ik", "_leg_figures", "_cycle_feet", "_scan", "_margin_one")
-_ENTRIES += ("_carry_reach", "_com_one")  # `_first_calls`'
+_ENTRIES += ("_carry_reach", "_com_one", "_fk")  # `_first_calls`'
 
 
 def cache_current() -> bool:
@@ -775,6 +803,7 @@ def _first_calls() -> dict[str, float]:
     from ragno.robot import kinematics  # its constants (it imports this module)
 
     leg_ik(np.ones((1, 6, 3)), -1.0, True, kinematics.ik_consts())
+    kinematics.feet_body(np.zeros(18))  # its FK kernel (`leg_fk`)
     out["leg_ik"] = round(time.perf_counter() - t0, 3)
     t0 = time.perf_counter()
     from ragno.robot import stability  # its constants (it imports this module)

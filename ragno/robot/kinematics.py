@@ -437,6 +437,7 @@ _BASES = BASE_TRANSFORMS  # (6, 4, 4) body <- leg base: the paper's O_i (read-on
 _BASE_R, _BASE_T = _BASES[:, :3, :3], _BASES[:, :3, 3]
 _BASE_RT = _BASE_R.transpose(0, 2, 1)  # each leg's R.T, as feet_body's products take it
 _LEG_SIGNS = np.array([_sign(side) for side in SIDES])  # (6,) +1 right, -1 left
+_FK_LENS = np.array([L1, L2, L3, D], dtype=float)  # as `kernels.leg_fk` takes them
 # writeable copies: one compiled signature (numba types read-only arrays apart)
 _IK_CONSTS = tuple(
     np.array(a, dtype=float)
@@ -449,7 +450,11 @@ def feet_body(q18) -> np.ndarray:
     q = np.asarray(q18, dtype=float)
     if q.shape[-1] != 18:
         raise ValueError(f"q18 must have shape (..., 18), got {q.shape}")
-    fk = _fk(q.reshape(q.shape[:-1] + (6, 3)), _LEG_SIGNS)  # all legs in one pass
+    fk = None
+    if q.ndim == 1 and kernels.ready:  # one pose (every gait tick): the legs compiled
+        fk = kernels.leg_fk(q, _LEG_SIGNS, _FK_LENS)
+    if fk is None:
+        fk = _fk(q.reshape(q.shape[:-1] + (6, 3)), _LEG_SIGNS)  # all legs in one pass
     if q.ndim == 1:  # one pose: the six vector-matrix products in one call, the same ones
         return (fk[:, None, :] @ _BASE_RT)[:, 0, :] + _BASE_T
     out = np.empty(fk.shape)
