@@ -137,3 +137,41 @@ def test_the_compiled_fk_of_one_pose_is_the_numpy_paths(monkeypatch):
             m.setattr(kernels, "ready", False)
             ref = kinematics.feet_body(q)
         assert _bits(got) == _bits(ref)
+
+
+def test_a_dropped_scan_memo_reused_gives_a_fresh_limiters_limits(monkeypatch):
+    """The compiled scan's memos kept two at a time, so that each new posture reuses a
+    dropped one's arrays: every limit the bits of a fresh limiter's numpy path."""
+    from ragno.gait import stride
+    from ragno.robot.geometry import neutral_stance
+
+    kernels.first_call_s()
+    monkeypatch.setattr(stride, "MEMOS_KEPT", 2)
+    base = GaitEngine(GaitSettings(gait="wave"))._spec()
+    kept = stride.StrideLimiter(neutral_stance())
+    reused = []
+    fresh_memo = kernels.scan_memo
+
+    def scan_memo(ns, kn, reuse=None):
+        memo = fresh_memo(ns, kn, reuse)
+        reused.append(memo is reuse)
+        return memo
+
+    monkeypatch.setattr(kernels, "scan_memo", scan_memo)
+    for k in range(60):
+        spec = stride.CycleSpec(
+            base.pattern,
+            base.duty,
+            base.period,
+            base.step_height,
+            base.stance_z + 0.002 * (k % 5),
+            base.stride_max,
+            (0.01 * (k % 3), 0.0),
+            base.rot_lb,
+        )
+        tw = np.array([0.3, 0.05, 0.4]) * (1.0 + 0.3 * (k % 4))
+        with monkeypatch.context() as m:
+            m.setattr(kernels, "ready", False)
+            ref = stride.StrideLimiter(neutral_stance()).limit(tw, spec)
+        assert kept.limit(tw, spec) == ref, k
+    assert sum(reused) > 10

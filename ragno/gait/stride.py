@@ -346,9 +346,10 @@ class StrideLimiter:
         key = (tw.tobytes(), tw.shape, *body)
         memo = self._memos.pop(key, None)  # re-inserted last
         if memo is None:
-            memo = kernels.scan_memo(len(tw), samples)
+            old = None
             if len(self._memos) >= MEMOS_KEPT:
-                self._memos.pop(next(iter(self._memos)))
+                old = self._memos.pop(next(iter(self._memos)))
+            memo = kernels.scan_memo(len(tw), samples, reuse=old)
         self._memos[key] = memo
         return memo
 

@@ -661,8 +661,15 @@ def scan(cyc: tuple, tw, stride_max, rot_lb, dt, lims, first, explain, es, ik, l
     return _scan(cyc, tw, stride_max, rot_lb, dt, lims, first, explain, es, ik, lc, memo)
 
 
-def scan_memo(ns: int, kn: int) -> tuple:
-    """An empty memo for `scan` of ns twists over kn samples."""
+def scan_memo(ns: int, kn: int, reuse: tuple | None = None) -> tuple:
+    """An empty memo for `scan` of ns twists over kn samples: `reuse`'s arrays emptied (a
+    memo dropped, of that shape: nothing of it is read once its counts are 0), else new."""
+    if reuse is not None and reuse[1].shape[:2] == (ns, kn):
+        made, ik_n, fig_n = reuse[0], reuse[6], reuse[9]
+        made[0] = False
+        ik_n[:] = 0
+        fig_n[:] = 0
+        return reuse
     return (
         np.zeros(1, np.bool_),  # the feet made
         np.empty((ns, kn, 6, 3)),  # the cycle's feet, touchdown and liftoff points
