@@ -220,8 +220,17 @@ def test_ground_watch_rocking_and_incline():
     level = np.radians(12.0)
     for _ in range(100):  # a steady tilt is no rocking, a moderate slope no incline
         assert gw.update(0.02, (0.02, -0.03), np.radians(10.0), level) == []
-    ev = gw.update(0.02, (0.02 + np.radians(2.0), -0.03), np.radians(10.0), level)
-    assert [k for k, _ in ev] == [BODY_MOTION] and "rocks 2.0 deg" in ev[0][1]
+    # a jolt of the reading for two ticks (a wave's liftoff on flat ground) is no rocking
+    for _ in range(2):
+        assert gw.update(0.02, (0.02 + np.radians(2.0), -0.03), np.radians(10.0), level) == []
+    for _ in range(25):
+        assert gw.update(0.02, (0.02, -0.03), np.radians(10.0), level) == []
+    # the body turned by its footholds, for a tenth of a second and more, is
+    ev = []
+    for _ in range(10):
+        ev += gw.update(0.02, (0.02 + np.radians(2.0), -0.03), np.radians(10.0), level)
+    assert ev and {k for k, _ in ev} == {BODY_MOTION}
+    assert ev[0][1].startswith("body rocks 1.")
     ev = gw.update(0.02, None, np.radians(14.0), level)
     assert [k for k, _ in ev] == [INCLINE] and "14.0 deg > 12" in ev[0][1]
 

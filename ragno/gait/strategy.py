@@ -31,12 +31,13 @@ deterministic (time passed in):
   irregular, whatever `strategy` says. Besides the contact events (an early contact is a
   foothold higher than planned, a missed one lower: the ground's irregularity where the
   feet meet it), `GroundWatch` turns two body signals into events: BODY_MOTION, the
-  filtered inclinometer (the leveler's) more than `AUTO_ROCK_DEG` off its 1 s mean (the
-  body pitched and rolled by the footholds under it: on flat ground a tripod walk stays
-  within 1.1 deg, on 5 cm rough ground it passes 1.4 deg one tick in 20; the raw
-  accelerometer is not used, its foot impacts reach 8 deg on flat ground), and INCLINE, a support
-  plane steeper than `level_max_deg` (the body can no longer be leveled, so its centre
-  of mass shifts towards the downhill feet). Clean cycles bring it back towards tripod.
+  filtered inclinometer (the leveler's), averaged over `ROCK_SHORT`, more than
+  `AUTO_ROCK_DEG` off its 1 s mean (the body pitched and rolled by the footholds under it;
+  the raw accelerometer is not used, its foot impacts reach 8 deg on flat ground, and the
+  filtered one still jolts 1.5-1.9 deg for a tick or two at a wave's liftoffs), and
+  INCLINE, a support plane steeper than `level_max_deg` (the body can no longer be
+  leveled, so its centre of mass shifts towards the downhill feet). Clean cycles bring
+  it back towards tripod.
 
 The gait change itself goes through the scheduler's online switch and the engine's
 stability guard (`ragno.gait.scheduler`, `ragno.gait.guard`), so the support margin stays
@@ -66,6 +67,10 @@ AUTO = "auto"  # the gait chosen by the ground: tripod, up to wave
 AUTO_MAX_LEVEL = len(ORDER) - 1
 AUTO_ROCK_DEG = 1.3  # deg the filtered inclinometer is off its 1 s mean: the body rocks
 ROCK_TAU = 1.0  # s, that mean's time constant
+# s: the tilt is averaged this long before it is compared with its mean: a body rocked by
+# its footholds turns for longer, while the inclinometer's one- or two-tick jolts at a
+# wave's liftoffs (1.5-1.9 deg on flat ground, the body itself turned < 0.4 deg) are none
+ROCK_SHORT = 0.1
 STEP_HEIGHT_MAX = 0.05  # m, the step_height setting's maximum
 DEDUP_S = 0.3  # s: one event per leg and kind within this
 
@@ -176,6 +181,7 @@ class GroundWatch:
 
     def __init__(self):
         self.mean: np.ndarray | None = None  # (roll, pitch), rad: the slow tilt
+        self.now: np.ndarray | None = None  # (roll, pitch), rad: the tilt over ROCK_SHORT
 
     def update(self, dt: float, tilt, slope: float, level_max: float) -> list[tuple[str, str]]:
         """(kind, detail) events. tilt: (roll, pitch) read now (None: no inclinometer);
@@ -190,8 +196,10 @@ class GroundWatch:
         tilt = np.asarray(tilt, dtype=float)
         if self.mean is None:
             self.mean = tilt.copy()
+            self.now = tilt.copy()
         self.mean += min(1.0, dt / ROCK_TAU) * (tilt - self.mean)
-        rock = math.degrees(float(np.max(np.abs(tilt - self.mean))))
+        self.now += min(1.0, dt / ROCK_SHORT) * (tilt - self.now)
+        rock = math.degrees(float(np.max(np.abs(self.now - self.mean))))
         if rock > AUTO_ROCK_DEG:
             out.append((BODY_MOTION, f"body rocks {rock:.1f} deg"))
         return out
