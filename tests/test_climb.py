@@ -471,3 +471,105 @@ def test_a_front_foot_far_behind_its_hip_steps_short_of_its_neutral_point():
         contacts = fc[:, 2] <= edge.ground(fc[:, :2]) + r + 1e-4
         t += 0.02
     assert seq.state == "over", seq.events
+
+
+# ---------------------------------------------------------------- re-anchored on the robot
+
+
+def _standing_sequence(edge_x: float = 0.19, height: float = 0.08):
+    """A climb sequence between actions, the top known, the front and middle feet on it,
+    the rear ones below, the body where a perfect robot has it."""
+    from ragno.gait import stepplan as sp
+    from ragno.gait.climbseq import ClimbSequence
+    from ragno.robot.geometry import ROBOT
+
+    r = ROBOT.foot_radius
+    fb = neutral_stance()
+    fb[:, 2] = -ROBOT.body_height + r
+    seq = ClimbSequence(fb, np.ones(6, bool), 3, True)
+    seq.edge, seq.planned = sp.Edge(edge_x, height, found=True), True
+    seq.pose = np.array([0.12, 0.12, math.radians(12.0), 0.0])
+    home = sp.to_c(neutral_stance(), seq.pose)
+    feet = home.copy()
+    feet[:, 2] = seq.edge.ground(feet[:, :2]) + r
+    seq.feet = feet
+    return seq
+
+
+def test_the_plan_is_re_anchored_on_the_feet_on_known_ground_and_the_gyro():
+    """The robot's body 10 mm lower, pitched 1.5 degrees more and turned 6 degrees more
+    than the plan has it (servos exact: the pots read where the joints are): between
+    actions the sequence takes the robot's pose from its feet on the lower ground and the
+    top and from the gyro, the feet re-expressed under it, the command unchanged then."""
+    from ragno.gait import climbanchor
+    from ragno.gait import stepplan as sp
+
+    seq = _standing_sequence()
+    plan = seq.pose.copy()
+    true = plan + np.array([0.0, -0.010, math.radians(1.5), math.radians(6.0)])
+    world = seq.feet.copy()  # where the feet are
+    seq.feet = sp.to_c(sp.to_body(world, true), plan)  # where the plan has them
+    seq.feet[:, 2] += 0.002  # and the landings read a little high
+    sent = sp.to_body(seq.feet, plan)
+    meas = sp.to_body(world, true)
+    seq.gyro = climbanchor.ClimbYaw(0.0)
+    seq.gyro.add(math.radians(6.0) / 0.02, 0.02, still=True)
+    seq._anchor(np.ones(6, bool), meas)
+    assert seq.pose[1] == pytest.approx(true[1], abs=0.003)
+    assert seq.pose[2] == pytest.approx(true[2], abs=math.radians(0.3))
+    assert seq.pose[3] == pytest.approx(true[3], abs=math.radians(0.1))
+    assert np.abs(seq.feet - world).max() < 0.004  # where they are
+    assert np.allclose(sp.to_body(seq.feet, seq.pose), sent, atol=1e-9)  # nothing moved
+    # a foot on the corner of the edge (30 mm down its face) is left out of the fit
+    meas[4] = sp.to_body(world[4:5] - [0.0, 0.0, 0.03], true)[0]
+    dz, dp = climbanchor.posture_error(true, world, meas, np.ones(6, bool), seq.edge)
+    assert abs(dz) < 0.002 and abs(dp) < math.radians(0.3)
+
+
+def test_the_gyros_bias_is_the_median_of_its_still_readings():
+    """The climb's yaw: the gyro summed less the median of its readings with the body held
+    still (0.005 rad/s here, the sim's), not the prior learnt walking (25 % off): slips of a
+    leg lifting (brief, fast) and the body's turns do not move it."""
+    from ragno.gait import climbanchor
+
+    rng = np.random.default_rng(1)
+    g, true, dt = climbanchor.ClimbYaw(0.0037), 0.0, 0.02
+    for k in range(5000):  # 100 s: turns of 5 degrees in 1 s every 20 s, slips
+        turning = k % 1000 < 50
+        rate = math.radians(5.0) if turning else (0.3 if k % 300 < 5 else 0.0)
+        true += rate * dt
+        g.add(rate + 0.005 + rng.normal(0.0, 0.02), dt, still=not turning)
+    assert g.bias() == pytest.approx(0.005, abs=0.0005)
+    assert g.yaw() == pytest.approx(true, abs=math.radians(1.0))
+    assert abs(climbanchor.ClimbYaw(0.0037).bias() - 0.0037) < 1e-12  # no readings: the prior
+
+
+@pytest.mark.parametrize("gyro", [False, True])
+def test_a_body_turned_more_than_the_plan_has_it_crosses_onto_the_top_on_the_gyro(gyro):
+    """The body is turned 10 degrees more (left) than the plan has it, its left front foot
+    about to cross to 20 mm past the edge: without the gyro it comes down short of the
+    edge, finds no top and goes back; re-anchored on the gyro it lands on the top."""
+    from ragno.gait import stepplan as sp
+    from ragno.robot.geometry import ROBOT
+
+    r = ROBOT.foot_radius
+    seq = _standing_sequence(edge_x=0.20)
+    seq.pose = np.array([0.0, ROBOT.body_height, 0.0, 0.0])
+    true = seq.pose + np.array([0.0, 0.0, 0.0, math.radians(10.0)])  # it stays there
+    world = sp.to_c(neutral_stance(), true)
+    world[:, 2] = r
+    seq.feet = sp.to_c(sp.to_body(world, true), seq.pose)
+    tgt = np.array([0.20 + sp.EDGE_KEEP, seq.feet[0, 1], 0.08 + r])
+    seq.queue = [sp.Swing(0, sp.swing_path(seq.feet[0], tgt, seq.edge))]
+    meas, contacts = sp.to_body(world, true), np.ones(6, bool)
+    rate = math.radians(10.0) / 0.02  # the turn the plan did not see, in the first reading
+    for _ in range(3000):
+        reading = (rate, 0.02, 0.0) if gyro else None
+        feet_b, _, _ = seq.tick(0.02, contacts, meas, gyro=reading)
+        rate, meas = 0.0, feet_b  # the servos exact
+        fw = sp.to_c(feet_b, true)
+        contacts = fw[:, 2] <= seq.edge.ground(fw[:, :2]) + r + 1e-4
+        if seq.swing is None:
+            break
+    assert any("no ground" in e for e in seq.events) != gyro, seq.events
+    assert (fw[0, 2] > 0.08) == gyro  # on the top

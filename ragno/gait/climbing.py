@@ -135,7 +135,10 @@ class ClimbingMixin:
     def _climb_tick(self, t: float, dt: float, sn, contacts, blocked, events: list[str]) -> Tick:
         """A tick of the climb sequence: its feet, IK; the gait walks on once it is over."""
         seq = self.seq
-        feet, swinging, armed = seq.tick(dt, contacts, self._meas, background=sn.realtime)
+        gyro = None
+        if sn.gyro_z is not None:  # with the bias the heading learnt walking to the edge
+            gyro = (sn.gyro_z, dt if sn.gyro_dt is None else sn.gyro_dt, self.heading.bias)
+        feet, swinging, armed = seq.tick(dt, contacts, self._meas, sn.realtime, gyro)
         events += seq.events
         seq.events = []
         self.feet = feet

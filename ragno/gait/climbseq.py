@@ -18,15 +18,18 @@ import math
 
 import numpy as np
 
-from ragno.gait import edges
+from ragno.gait import climbanchor, edges
 from ragno.gait import stepplan as sp
 from ragno.gait.planahead import PENDING, NextStep
 from ragno.robot.geometry import LEG_NAMES, ROBOT
 
-V_SWING = 0.06  # m/s a swing foot moves along its path
+V_SWING = 0.10  # m/s a swing foot moves along its path, in the air
+# m/s over its last LAND_SLOW to its target (and below it, feeling for the ground: V_SEEK),
+# so that it lands as softly as it did at 0.06 m/s all the way
+V_LAND, LAND_SLOW = 0.04, 0.015
 V_SEEK = 0.02  # m/s below its target a foot comes down, feeling for the ground
 SEEK = 0.10  # m at most a foot feels below its target
-V_BODY = 0.02  # m/s, the body's moves (x and z)
+V_BODY = 0.03  # m/s, the body's moves (x and z)
 W_BODY = math.radians(10.0)  # rad/s, its pitch
 RISE_MODE = 0.01  # m a swing foot rises before it is sent as SWING (the reflex arms)
 LAND_FROM = 0.5  # of its path, from which a closed switch is the foot landing
@@ -134,16 +137,25 @@ class ClimbSequence:
         self.next_step = NextStep()  # the plan's next step, searched in or off the tick
         self.background = False
         self._sent: np.ndarray | None = None  # the feet sent last tick (body frame)
+        self.gyro: climbanchor.ClimbYaw | None = None  # the body's yaw on the gyro
 
     # ------------------------------------------------------------------ the tick
     def tick(
-        self, dt: float, contacts, meas_b, background: bool = False
+        self, dt: float, contacts, meas_b, background: bool = False, gyro=None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance by dt; (body-frame feet (6, 3), swinging (6,), armed (6,): swing legs
         the switch reflex may block). `background`: the plan's searches run off the tick
-        (real time; the robot stands still until one answers, `planahead`)."""
+        (real time; the robot stands still until one answers, `planahead`). `gyro`: (yaw
+        rate, the robot time it is the mean over, the bias learnt before the climb), or
+        None (no gyro)."""
         self.background = background
+        if gyro is not None:
+            if self.gyro is None:
+                self.gyro = climbanchor.ClimbYaw(gyro[2])
+            self.gyro.add(gyro[0], gyro[1], self.move_from is None)
         if self.state == "running" and self.move_from is None and self.swing is None:
+            if not self.next_step.running:
+                self._anchor(contacts, meas_b)
             self._next()
         if self.move_from is not None:
             self._move(dt)
@@ -209,7 +221,17 @@ class ClimbSequence:
                 )
                 return
             self.swing, self.path, self.s, self.seek = a.leg, a.path.copy(), 0.0, 0.0
+            self.path[0] = self.feet[a.leg]  # from where the foot is (re-anchored since)
             return
+
+    def _anchor(self, contacts, meas_b) -> None:
+        """Between actions: the plan's body (and its feet) moved to the height and pitch the
+        feet on known ground measure and to the gyro's yaw (`climbanchor`)."""
+        if contacts is None or meas_b is None:
+            return  # a perfect robot: the plan is the robot
+        err = climbanchor.posture_error(self.pose, self.feet, meas_b, contacts, self.edge)
+        yaw = None if self.gyro is None else self.gyro.yaw()
+        self.pose, self.feet = climbanchor.anchored(self.pose, self.feet, err, yaw)
 
     def _where_feet(self) -> str:
         """Each foot's distance past the edge (mm, negative: behind it), for the logs."""
@@ -259,7 +281,8 @@ class ClimbSequence:
         if not closed and self._stopped_ahead(meas_b):
             return
         if self.s < total:
-            self.s = min(total, self.s + V_SWING * dt)
+            v = V_SWING if self.s < total - LAND_SLOW else V_LAND
+            self.s = min(total, self.s + v * dt)
             return
         if contacts is None:  # no switches: the plan's ground is the ground
             self._landed(meas_b)

@@ -159,18 +159,33 @@ class Check:
     slack: np.ndarray  # (...,) least stance slack
 
 
-def check_poses(poses, feet_c, stance, edge: Edge) -> Check:
-    """Whether the stance feet hold each pose (reach, margin, body clearance)."""
+def check_poses(poses, feet_c, stance, edge: Edge, floors=None) -> Check:
+    """Whether the stance feet hold each pose (reach, margin, body clearance); `floors`:
+    (slack, clearance, margin) asked instead of SLACK, CLEARANCE, MARGIN."""
+    slack_min, clear_min, margin_min = (SLACK, CLEARANCE, MARGIN) if floors is None else floors
     poses = np.asarray(poses, dtype=float)
     fb = to_body(np.broadcast_to(feet_c, poses.shape[:-1] + (6, 3)), poses)
     q, sl = joint_slack(fb)
     least = np.where(stance, sl, np.inf).min(axis=-1)
-    ok = (least >= SLACK) & (clearance(poses, edge) >= CLEARANCE)
+    ok = (least >= slack_min) & (clearance(poses, edge) >= clear_min)
     m = np.full(ok.shape, -np.inf)
     if ok.any():
         fc = np.broadcast_to(feet_c, poses.shape[:-1] + (6, 3))
         m[ok] = margin(q[ok], fc[ok], stance, poses[ok])
-    return Check(ok & (m >= MARGIN), least)
+    return Check(ok & (m >= margin_min), least)
+
+
+def _floors(a, feet_c, stance, edge: Edge) -> tuple[float, float, float]:
+    """The checks a move from pose a must keep: SLACK, CLEARANCE, MARGIN, or what a has if
+    that is less (a start short of one: the plan re-anchored on the robot, lower than it
+    had it, say; it may move as long as it gets no worse there)."""
+    a = np.asarray(a, dtype=float)
+    fb = to_body(feet_c, a)
+    q, sl = joint_slack(fb)
+    slack = float(np.where(stance, sl, np.inf).min())
+    clear = float(clearance(a[None], edge)[0])
+    m = float(margin(q[None], np.asarray(feet_c)[None], stance, a[None])[0])
+    return min(SLACK, slack), min(CLEARANCE, clear), min(MARGIN, m)
 
 
 def _floor(edge: Edge, feet_c) -> float:
@@ -258,7 +273,7 @@ def path_ok(pose, feet_c, stance, edge, a, b, samples: int = 4) -> bool:
     samples = max(samples, math.ceil(need))
     u = np.linspace(0.0, 1.0, samples + 2)[1:-1, None]
     mid = a + u * (b - a)
-    return bool(check_poses(mid, feet_c, stance, edge).ok.all())
+    return bool(check_poses(mid, feet_c, stance, edge, _floors(a, feet_c, stance, edge)).ok.all())
 
 
 def swing_path(start, target, edge: Edge) -> np.ndarray:
