@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -127,6 +130,14 @@ def test_the_cache_is_current_once_loaded_and_not_for_a_moved_kernel(monkeypatch
     moved = dict(kernels._KERNELS, _scan=lambda: None)  # another first line: no index there
     monkeypatch.setattr(kernels, "_KERNELS", moved)
     assert not kernels.cache_current()
+
+
+def test_a_fresh_process_loading_the_kernels_leaves_the_cache_current():
+    """`first_call_s` calls every kernel the cache test looks for (a process of its own:
+    in this one others may have been compiled by earlier tests)."""
+    code = "from ragno.robot import kernels; kernels.first_call_s(); print(kernels.cache_current())"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "True", out.stderr
 
 
 def test_first_call_reports_each_kernel():

@@ -810,7 +810,7 @@ def _first_calls() -> dict[str, float]:
     from ragno.robot import kinematics  # its constants (it imports this module)
 
     leg_ik(np.ones((1, 6, 3)), -1.0, True, kinematics.ik_consts())
-    kinematics.feet_body(np.zeros(18))  # its FK kernel (`leg_fk`)
+    leg_fk(np.zeros(18), np.ones(6), np.ones(4))
     out["leg_ik"] = round(time.perf_counter() - t0, 3)
     t0 = time.perf_counter()
     from ragno.robot import stability  # its constants (it imports this module)
