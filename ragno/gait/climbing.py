@@ -227,17 +227,20 @@ class ClimbingMixin:
 
     def _above_ground(self, i: int) -> bool:
         """Swing foot i's switch closed with the foot (measured) above the ground it aims
-        at and above where it lifted from, by more than EDGE_MIN: the face or the corner
-        of an edge up, not ground. (Below a drop, with feet still on the top behind, the
+        at and above where it lifted from (level), by more than EDGE_MIN: the face or the
+        corner of an edge up, not ground. (Below a drop, with feet still on the top behind, the
         plane through the feet slopes down ahead of the front feet and aims them below the
         lower ground: a front foot landing level with where it lifted from there started a
         climb below the block's far edge.)"""
         if i not in FRONT_LEGS or self._stepping_off(i):
             return False
         foot = self.feet[i] if self._meas is None else self._meas[i]
-        lifted = self.lift_from[i, 2] - self.ground_z()
-        here = foot[2] - self.ground_z()
-        return here > max(self._ground_at(self.aep[i, :2]), lifted) + EDGE_MIN
+        if foot[2] - self.ground_z() <= self._ground_at(self.aep[i, :2]) + EDGE_MIN:
+            return False
+        # its rise from where it lifted, in the level frame: the body pitched over the two
+        # levels (its rear feet still up) sees level ground ahead rise towards its nose
+        rise = self.level.rot_lb @ (np.asarray(foot, float) - self.lift_from[i])
+        return bool(rise[2] > EDGE_MIN)
 
     def _bump(self, i: int, t: float) -> list[str]:
         """Swing leg i met an edge on its way: a front leg starts the climb sequence;
