@@ -99,7 +99,7 @@ def lockstep(secure_dir: str | None, duration: float, tmp: Path) -> dict:
 
 
 def _session(endpoint: str, role: str):
-    from ragno.runtime.node import NodeOptions, open_session
+    from ragno.runtime.options import NodeOptions, open_session
 
     opts = NodeOptions(
         mode="client",

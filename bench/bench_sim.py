@@ -160,7 +160,8 @@ def bench_service(seconds: float, lockstep: bool, process: bool = True) -> dict:
     from ragno.services.sim.service import SimService
     from ragno.services.sim.settings import SimSettings
 
-    from ragno.runtime.node import Node, NodeOptions
+    from ragno.runtime.node import Node
+    from ragno.runtime.options import NodeOptions
 
     robot = f"bench{uuid.uuid4().hex[:8]}"
     endpoint = f"tcp/127.0.0.1:{_free_port()}"

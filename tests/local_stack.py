@@ -16,7 +16,7 @@ import zenoh
 from ragno.launch.launcher import Stack
 from ragno.msgs import JointState, VelocityCommand, keys
 from ragno.runtime import codec, secure
-from ragno.runtime.node import NodeOptions
+from ragno.runtime.options import NodeOptions
 
 
 def free_port() -> int:

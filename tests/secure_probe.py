@@ -22,7 +22,7 @@ import zenoh
 from ragno.msgs import JointCommand, VelocityCommand, keys
 from ragno.robot.kinematics import JOINT_LIMITS_18
 from ragno.runtime import codec
-from ragno.runtime.node import NodeOptions, open_session
+from ragno.runtime.options import NodeOptions, open_session
 
 POSE_WAIT_S = 60.0
 PERIOD_S = 0.02

@@ -10,7 +10,8 @@ from ragno.services.gait.service import GaitService
 
 from ragno.gait import GaitSettings
 from ragno.robot import kernels
-from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.node import Node
+from ragno.runtime.options import NodeOptions
 
 
 @pytest.mark.parametrize("lockstep", [True, False])

@@ -53,7 +53,7 @@ PROBE = r"""
 import json, sys, time
 from ragno.runtime import codec
 from ragno.msgs import VelocityCommand, keys
-from ragno.runtime.node import NodeOptions, open_session
+from ragno.runtime.options import NodeOptions, open_session
 robot, endpoint, seconds = sys.argv[1], sys.argv[2], float(sys.argv[3])
 s = open_session(NodeOptions(robot=robot, mode="client", connect=[endpoint]))
 poses = []

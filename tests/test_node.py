@@ -131,7 +131,8 @@ def test_a_command_ring_holds_its_newest_and_counts_a_full_drain(robot_name):
     from local_stack import free_port
 
     from ragno.msgs import VelocityCommand
-    from ragno.runtime.node import Node, NodeOptions
+    from ragno.runtime.node import Node
+    from ragno.runtime.options import NodeOptions
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     opts = NodeOptions(robot=robot_name, listen=[endpoint], multicast=False)

@@ -19,7 +19,7 @@ from ragno.launch.acl_log import DenialLog
 from ragno.msgs.access import POLICY, ROLES
 from ragno.runtime import secure
 from ragno.runtime.certs import InitError, init
-from ragno.runtime.node import NodeOptions
+from ragno.runtime.options import NodeOptions
 
 COMMANDERS = {"operator", "console", "planner", "foxglove", "run"}
 

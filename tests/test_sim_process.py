@@ -18,7 +18,8 @@ from test_sim_service import Sim, free_port
 
 from ragno.cli.params import query
 from ragno.msgs import FootContacts, JointCommand, keys
-from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.node import Node
+from ragno.runtime.options import NodeOptions
 from ragno.twin import state
 
 

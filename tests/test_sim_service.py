@@ -18,7 +18,8 @@ from local_stack import free_port
 
 from ragno.msgs import JointCommand, keys
 from ragno.robot.geometry import neutral_stance
-from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.node import Node
+from ragno.runtime.options import NodeOptions
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -11,7 +11,7 @@ import zenoh  # noqa: F401 - the session type in signatures
 
 from ragno.config import ConfigError
 from ragno.msgs import keys
-from ragno.runtime.node import add_node_args, node_options_from_args, open_session
+from ragno.runtime.options import add_node_args, node_options_from_args, open_session
 
 OPERATOR = "operator"  # the role of a person at the command line, in secure mode
 

@@ -240,7 +240,7 @@ def _open_session(port: int, peer: bool = False):
     """The runner's client session (a peer one with `peer`: `_peer_links`); in secure
     mode (RAGNO_SECURE_DIR) as the role `run`."""
     from ragno.runtime import secure
-    from ragno.runtime.node import NodeOptions, open_session
+    from ragno.runtime.options import NodeOptions, open_session
 
     opts = NodeOptions(
         mode="peer" if peer else "client",

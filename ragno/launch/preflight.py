@@ -18,7 +18,7 @@ import zenoh
 
 from ragno.launch.compose import Plan
 from ragno.msgs import keys
-from ragno.runtime.node import NodeOptions
+from ragno.runtime.options import NodeOptions
 
 ROUTER = "router"
 # tcp/HOST:PORT or tcp/[v6]:PORT in a listen argument

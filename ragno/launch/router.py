@@ -13,7 +13,8 @@ import zenoh
 from ragno.config import ConfigError
 from ragno.launch.acl_log import DenialLog
 from ragno.runtime import priority, secure
-from ragno.runtime.node import NodeOptions, setup_logging
+from ragno.runtime.logs import setup_logging
+from ragno.runtime.options import NodeOptions
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 # "0" turns the secure router's denial log off (it reads a Zenoh record per message).

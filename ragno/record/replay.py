@@ -24,7 +24,8 @@ from ragno.config import ConfigError
 from ragno.msgs import keys
 from ragno.msgs.keyspec import ROOT
 from ragno.record import mcap_io
-from ragno.runtime.node import Node, add_node_args, node_options_from_args, run_main
+from ragno.runtime.node import Node, run_main
+from ragno.runtime.options import add_node_args, node_options_from_args
 
 _SKIP_DEFAULT = (keys.HEALTH, keys.LOG)
 PROGRESS_EVERY_S = 1.0  # between progress lines

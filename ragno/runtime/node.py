@@ -20,32 +20,44 @@ limited) and shown in the health message. `Node` declares the liveliness token
 (get: JSON of the parameters; get with a JSON payload: validated set), publishes
 `health/<service>` once a second and mirrors its log records on `log/<service>`
 (foxglove.Log). The session is always closed on exit (docs/design.md §10).
+
+Its parts in their own modules: where and how it connects (options.py: NodeOptions, the
+session), the log format and mirror (logs.py), the health message (health.py) and the
+parameter queryable (params.py).
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import logging
-import os
 import signal
 import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
 from typing import Any
 
 import zenoh
 
 from ragno.config import ConfigError, Settings
-from ragno.msgs import Health, Log, keys
+from ragno.msgs import Health, keys
 from ragno.msgs.keyspec import KeySpec, QoS
-from ragno.runtime import codec, secure
+from ragno.runtime import codec
 from ragno.runtime.endpoints import Inbox, Latest, Publisher, Ring, _qos_kwargs
+from ragno.runtime.health import HealthReport
+from ragno.runtime.logs import ZenohLogHandler, setup_logging
+from ragno.runtime.options import (
+    MODES,
+    NodeOptions,
+    add_node_args,
+    node_options_from_args,
+    open_session,
+)
+from ragno.runtime.params import ParamsQueryable
 from ragno.runtime.rejects import RejectRate
 
+# The options, the session and the logging live in their own modules; the names stay
+# importable from here too.
 __all__ = [
     "Inbox",
     "Latest",
@@ -60,182 +72,13 @@ __all__ = [
     "setup_logging",
 ]
 
-MODES = ("peer", "client", "router")
-_LOG_LEVEL = {
-    logging.DEBUG: 1,
-    logging.INFO: 2,
-    logging.WARNING: 3,
-    logging.ERROR: 4,
-    logging.CRITICAL: 5,
-}
-
 
 # How long (s) a starting node waits for a node of the same service and robot to answer
 ALREADY_ALIVE_WAIT_S = 0.5
 ALREADY_ASK_S = 0.1  # one question of a peer's, repeated until then
 
 
-@dataclass
-class NodeOptions:
-    """Where and how a node connects. From RAGNO_* environment variables and flags."""
-
-    robot: str = keys.ROBOT_DEFAULT
-    mode: str = "peer"  # peer | client | router
-    connect: list[str] = field(default_factory=list)  # e.g. tcp/10.0.0.2:7447
-    listen: list[str] = field(default_factory=list)
-    zenoh_config: str | None = None  # a Zenoh JSON5 config file, applied first
-    multicast: bool = True  # multicast scouting (peers find each other)
-    health_period: float = 1.0
-    secure_dir: str | None = None  # mutual TLS and access control (ragno.runtime.secure)
-    role: str | None = None  # the certificate used in secure mode (default: the service)
-
-    @classmethod
-    def from_env(cls, env: dict[str, str] | None = None) -> NodeOptions:
-        env = os.environ if env is None else env
-        split = lambda s: [e.strip() for e in s.split(",") if e.strip()]  # noqa: E731
-        opts = cls(
-            robot=env.get("RAGNO_ROBOT", keys.ROBOT_DEFAULT),
-            mode=env.get("RAGNO_ZENOH_MODE", "peer"),
-            connect=split(env.get("RAGNO_ZENOH_CONNECT", "")),
-            listen=split(env.get("RAGNO_ZENOH_LISTEN", "")),
-            zenoh_config=env.get("RAGNO_ZENOH_CONFIG") or None,
-            multicast=env.get("RAGNO_ZENOH_MULTICAST", "1").lower() not in ("0", "false", "no"),
-            secure_dir=env.get(secure.ENV_DIR) or None,
-            role=env.get(secure.ENV_ROLE) or None,
-        )
-        opts.check()
-        return opts
-
-    def check(self) -> None:
-        if self.mode not in MODES:
-            raise ConfigError(
-                f"zenoh mode {self.mode!r} is not one of {', '.join(MODES)} "
-                "(RAGNO_ZENOH_MODE / --zenoh-mode)"
-            )
-        if not self.robot or "/" in self.robot or "*" in self.robot:
-            raise ConfigError(f"robot name {self.robot!r}: one path segment, no wildcards")
-        for ep in self.connect + self.listen:
-            if "/" not in ep:
-                raise ConfigError(f"zenoh endpoint {ep!r} should look like tcp/host:port")
-        if self.secure_dir:
-            secure.normalize(self)
-        if self.zenoh_config and not os.path.isfile(self.zenoh_config):
-            raise ConfigError(f"zenoh config file {self.zenoh_config} does not exist")
-        if self.mode == "client" and not self.connect:
-            raise ConfigError(
-                "client mode needs a router to connect to "
-                "(RAGNO_ZENOH_CONNECT=tcp/host:7447 or --connect)"
-            )
-
-    def zenoh_config_obj(self) -> zenoh.Config:
-        conf = zenoh.Config.from_file(self.zenoh_config) if self.zenoh_config else zenoh.Config()
-        conf.insert_json5("mode", json.dumps(self.mode))
-        if self.connect:
-            conf.insert_json5("connect/endpoints", json.dumps(self.connect))
-        if self.listen:
-            conf.insert_json5("listen/endpoints", json.dumps(self.listen))
-        if not self.multicast:
-            conf.insert_json5("scouting/multicast/enabled", "false")
-        if self.secure_dir:
-            role = secure.ROUTER_ROLE if self.mode == "router" else self.role
-            secure.check_dir(self.secure_dir, role or "")
-            secure.apply(conf, self.secure_dir, role, router=self.mode == "router")
-        return conf
-
-
-def open_session(
-    opts: NodeOptions, log: logging.Logger | None = None, stop: threading.Event | None = None
-) -> zenoh.Session:
-    """Open a Zenoh session; a client waits (up to RAGNO_ZENOH_WAIT s, default 30) for its
-    router so that services may start before the router in any order."""
-    wait = float(os.environ.get("RAGNO_ZENOH_WAIT", "30"))
-    deadline = time.monotonic() + wait
-    delay = 0.1
-    while True:
-        try:
-            return zenoh.open(opts.zenoh_config_obj())
-        except zenoh.ZError as exc:
-            if (
-                opts.mode != "client"
-                or time.monotonic() + delay > deadline
-                or (stop is not None and stop.is_set())
-            ):
-                raise ConfigError(
-                    f"cannot open a Zenoh {opts.mode} session (connect={opts.connect}): {exc}"
-                ) from None
-            if log:
-                log.info("waiting for the router at %s ...", ", ".join(opts.connect))
-            time.sleep(delay)
-            delay = min(1.0, delay * 2)
-
-
-def add_node_args(parser: argparse.ArgumentParser) -> None:
-    g = parser.add_argument_group(
-        "zenoh (defaults from RAGNO_ROBOT, RAGNO_ZENOH_MODE, "
-        "RAGNO_ZENOH_CONNECT, RAGNO_ZENOH_LISTEN, RAGNO_ZENOH_CONFIG)"
-    )
-    g.add_argument("--robot", help="robot name, the key prefix ragno/<robot>/ (default ragno1)")
-    g.add_argument("--zenoh-mode", choices=MODES, help="peer (default), client or router")
-    g.add_argument(
-        "--connect",
-        action="append",
-        metavar="ENDPOINT",
-        help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
-    )
-    g.add_argument("--listen", action="append", metavar="ENDPOINT", help="endpoint to listen on")
-    g.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 configuration file")
-    g.add_argument(
-        "--secure",
-        metavar="DIR",
-        help=f"secure mode: mutual TLS to the router with the certificates of `ragno secure "
-        f"init DIR` (or {secure.ENV_DIR}; docs/security.md)",
-    )
-
-
-def node_options_from_args(args: argparse.Namespace) -> NodeOptions:
-    opts = NodeOptions.from_env()
-    if getattr(args, "robot", None):
-        opts.robot = args.robot
-    if getattr(args, "zenoh_mode", None):
-        opts.mode = args.zenoh_mode
-    if getattr(args, "connect", None):
-        opts.connect = list(args.connect)
-    if getattr(args, "listen", None):
-        opts.listen = list(args.listen)
-    if getattr(args, "zenoh_config", None):
-        opts.zenoh_config = args.zenoh_config
-    if getattr(args, "secure", None):
-        opts.secure_dir = args.secure
-    opts.check()
-    return opts
-
-
-class _ZenohLogHandler(logging.Handler):
-    def __init__(self, node: Node):
-        super().__init__(logging.INFO)
-        self.node = node
-        self._busy = threading.local()
-
-    def emit(self, record: logging.LogRecord) -> None:
-        if getattr(self._busy, "on", False) or self.node._log_pub is None:
-            return
-        self._busy.on = True
-        try:
-            msg = Log(
-                level=_LOG_LEVEL.get(record.levelno, 2),
-                message=record.getMessage(),
-                name=self.node.service,
-                file=record.pathname,
-                line=record.lineno,
-            )
-            self.node._log_pub.put(msg)
-        except Exception:  # noqa: BLE001 - logging must never take a service down
-            pass
-        finally:
-            self._busy.on = False
-
-
-class Node:
+class Node(HealthReport, ParamsQueryable):
     """One service's presence on the stack. Use as a context manager."""
 
     def __init__(
@@ -287,7 +130,7 @@ class Node:
         )
         self._health_pub = self.publisher(keys.HEALTH)
         self._log_pub = self.publisher(keys.LOG)
-        self._log_handler = _ZenohLogHandler(self)
+        self._log_handler = ZenohLogHandler(self)
         self.log.addHandler(self._log_handler)
         self.log.info(
             "%s up: robot=%s mode=%s connect=%s listen=%s",
@@ -538,108 +381,6 @@ class Node:
         if now - self._last_reject_log.get(key, 0.0) > 1.0:
             self._last_reject_log[key] = now
             self.log.warning("%s (%d rejected on this key)", exc, self.rejected[key])
-
-    # -- health and stats -------------------------------------------------------------
-    def add_stat(self, name: str, fn: Callable[[], float]) -> None:
-        """A figure reported in every health message (a rate, a counter, a latency)."""
-        self._stats[name] = fn
-
-    def set_health(self, state: int, detail: str = "") -> None:
-        self._degraded_by_rejects = False  # the service's own word stands
-        if (state, detail) != (self._state, self._detail):
-            self._state, self._detail = state, detail
-            self._publish_health()
-
-    def _follow_rejects(self) -> None:
-        """Degrade an OK health while messages are rejected fast; OK again once they stop."""
-        why = self._reject_rate.update(self.rejected, time.monotonic())
-        if why and (self._state == Health.STATE_OK or self._degraded_by_rejects):
-            self._state, self._detail = Health.STATE_DEGRADED, why
-            self._degraded_by_rejects = True
-        elif not why and self._degraded_by_rejects:
-            self._degraded_by_rejects = False
-            if self._state == Health.STATE_DEGRADED:
-                self._state, self._detail = Health.STATE_OK, ""
-
-    def _publish_health(self) -> None:
-        h = Health(
-            service=self.service,
-            state=self._state,
-            detail=self._detail,
-            uptime=time.monotonic() - self._started,
-        )
-        for name, fn in self._stats.items():
-            try:
-                v = float(fn())
-                if v == v and abs(v) != float("inf"):
-                    h.stats[name] = v
-            except Exception:  # noqa: BLE001
-                pass
-        for k, n in self.rejected.items():
-            h.rejected[k] = n
-        self._health_pub.put(h, stamp=time.time())
-
-    def _health_loop(self) -> None:
-        if self._state == Health.STATE_STARTING:
-            self._state = Health.STATE_OK
-        while not self.stop_event.wait(self.options.health_period):
-            try:
-                self._follow_rejects()
-                self._publish_health()
-            except Exception:  # noqa: BLE001 - the session may be closing
-                return
-
-    # -- parameters -------------------------------------------------------------------
-    def on_params(self, fn: Callable[[Settings], None]) -> None:
-        """Call `fn(new_config)` when a validated parameter change arrives (before it applies)."""
-        self._on_params = fn
-
-    def _on_query(self, query: zenoh.Query) -> None:
-        try:
-            payload = query.payload.to_bytes() if query.payload is not None else b""
-            if payload:
-                if self.params is None:
-                    raise ConfigError(f"{self.service} has no settable parameters")
-                try:
-                    changes = json.loads(payload)
-                except json.JSONDecodeError as exc:
-                    raise ConfigError(f"parameters must be a JSON object ({exc})") from None
-                if not isinstance(changes, dict):
-                    raise ConfigError("parameters must be a JSON object")
-                new = self.params.updated(changes, source=f"{self.service} params")
-                if self._on_params:
-                    self._on_params(new)
-                self.params = new
-                self.log.info("%s parameters set: %s", self.service, changes)
-            body = {
-                "service": self.service,
-                "params": self.params.to_dict() if self.params is not None else {},
-            }
-            query.reply(query.key_expr, json.dumps(body))
-        except (ConfigError, ValueError) as exc:
-            query.reply_err(json.dumps({"error": str(exc)}))
-        except Exception as exc:  # noqa: BLE001
-            self.log.exception("parameter query failed")
-            query.reply_err(json.dumps({"error": f"internal error: {exc}"}))
-
-
-_LOGGING_READY = False
-
-
-def setup_logging(level: str | None = None) -> None:
-    """One log format for every service (stderr; the launcher prefixes service names)."""
-    global _LOGGING_READY
-    if _LOGGING_READY:
-        return
-    _LOGGING_READY = True
-    logging.basicConfig(
-        level=getattr(
-            logging, (level or os.environ.get("RAGNO_LOG", "INFO")).upper(), logging.INFO
-        ),
-        format="%(asctime)s.%(msecs)03d %(levelname)-5s %(name)s: %(message)s",
-        datefmt="%H:%M:%S",
-        stream=sys.stderr,
-    )
 
 
 def run_main(main: Callable[..., int], *args: Any) -> int:

@@ -20,7 +20,8 @@ from collections.abc import Callable
 
 from ragno.config import S, add_config_args, config_from_args
 from ragno.runtime import priority as prio
-from ragno.runtime.node import NodeOptions, add_node_args, node_options_from_args, run_main
+from ragno.runtime.node import run_main
+from ragno.runtime.options import NodeOptions, add_node_args, node_options_from_args
 
 Register = Callable[[argparse.ArgumentParser], None]
 Run = Callable[[argparse.Namespace], int]

@@ -22,7 +22,8 @@ from pathlib import Path
 
 from ragno.config import ConfigError
 from ragno.msgs import keys
-from ragno.runtime.node import Node, add_node_args, node_options_from_args, run_main
+from ragno.runtime.node import Node, run_main
+from ragno.runtime.options import add_node_args, node_options_from_args
 
 DRAWN = (
     keys.STATE_JOINTS,

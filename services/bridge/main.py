@@ -15,7 +15,8 @@ from ragno.services.bridge.simclock import follow_sim_clock
 from ragno.config import Settings, param
 from ragno.link import protocol as sp
 from ragno.msgs import keys
-from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.node import Node
+from ragno.runtime.options import NodeOptions
 from ragno.runtime.priority import ROBOT
 from ragno.runtime.service import entry
 

@@ -24,7 +24,8 @@ from ragno.services.console.web import WebServer  # noqa: E402
 
 from ragno.config import Settings, param  # noqa: E402
 from ragno.msgs import keys  # noqa: E402
-from ragno.runtime.node import Node, NodeOptions  # noqa: E402
+from ragno.runtime.node import Node  # noqa: E402
+from ragno.runtime.options import NodeOptions  # noqa: E402
 from ragno.runtime.service import entry  # noqa: E402
 
 log = logging.getLogger("ragno.console")

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 from ragno.config import ConfigError, Settings, param
 from ragno.msgs import VelocityCommand, keys
-from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.node import Node
+from ragno.runtime.options import NodeOptions
 from ragno.runtime.service import entry
 
 LOOP_HZ = 20.0  # the teleop timeout's resolution and the app's clock updates

@@ -13,7 +13,8 @@ import logging
 from ragno.services.gait.service import GaitService
 
 from ragno.gait import GaitEngine, GaitSettings
-from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.node import Node
+from ragno.runtime.options import NodeOptions
 from ragno.runtime.priority import CONTROL
 from ragno.runtime.service import entry
 

@@ -30,7 +30,8 @@ from ragno.services.hil.service import HilService, start_bridge, stop_bridge  # 
 from ragno.services.hil.settings import HilSettings  # noqa: E402
 
 from ragno.config import ConfigError  # noqa: E402
-from ragno.runtime.node import Node, NodeOptions  # noqa: E402
+from ragno.runtime.node import Node  # noqa: E402
+from ragno.runtime.options import NodeOptions  # noqa: E402
 from ragno.runtime.priority import NORMAL  # noqa: E402
 from ragno.runtime.service import entry  # noqa: E402
 from ragno.scenario import ScenarioError  # noqa: E402

@@ -17,7 +17,8 @@ from ragno.services.planner.pilot import Pilot, follow_params
 from ragno.services.planner.settings import PlannerSettings
 
 from ragno.msgs import keys
-from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.node import Node
+from ragno.runtime.options import NodeOptions
 from ragno.runtime.service import entry
 
 

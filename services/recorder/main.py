@@ -16,7 +16,8 @@ from ragno.services.recorder.writer import Recorder
 
 from ragno.config import ConfigError, Settings, param
 from ragno.msgs import Health
-from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.node import Node
+from ragno.runtime.options import NodeOptions
 from ragno.runtime.service import entry
 
 

@@ -18,7 +18,8 @@ from ragno.services.reflex.monitor import ReflexMonitor
 
 from ragno.config import Settings, param
 from ragno.msgs import ReflexEvent, keys
-from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.node import Node
+from ragno.runtime.options import NodeOptions
 from ragno.runtime.priority import CONTROL
 from ragno.runtime.service import entry
 

@@ -16,7 +16,8 @@ import sys  # noqa: E402
 from ragno.services.sim.service import SimService  # noqa: E402
 from ragno.services.sim.settings import SimSettings  # noqa: E402
 
-from ragno.runtime.node import Node, NodeOptions  # noqa: E402
+from ragno.runtime.node import Node  # noqa: E402
+from ragno.runtime.options import NodeOptions  # noqa: E402
 from ragno.runtime.priority import ROBOT  # noqa: E402
 from ragno.runtime.service import entry  # noqa: E402
 from ragno.scenario import ScenarioError  # noqa: E402

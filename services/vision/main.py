@@ -15,7 +15,8 @@ from ragno.services.vision.pose import PoseTracker
 
 from ragno.config import Settings, param
 from ragno.msgs import CompressedImage, LockstepAck, keys
-from ragno.runtime.node import Node, NodeOptions
+from ragno.runtime.node import Node
+from ragno.runtime.options import NodeOptions
 from ragno.runtime.service import entry
 
 
