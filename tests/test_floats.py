@@ -97,8 +97,8 @@ def test_leg_yaw_rate_in_floats_is_the_numpy_formula():
 
 
 def test_the_limiters_key_and_the_tilt_grid_round_as_numpy_does():
-    from ragno.gait.engine import TILT_STEPS, _tilt_step
     from ragno.gait.stride import _round5
+    from ragno.gait.tick_command import TILT_STEPS, _tilt_step
 
     rng = np.random.default_rng(9)
     xs = [*SPECIAL, *rng.normal(0, 0.3, 20000), *np.round(rng.normal(0, 0.3, 5000), 5)]

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from ragno.gait import GaitEngine, GaitSettings
-from ragno.gait.engine import SPEC_DECIMALS, _cell, _tilt_step_of
+from ragno.gait.floats import rounding_cell as _cell
 from ragno.gait.readings import SwitchReadings
+from ragno.gait.tick_command import SPEC_DECIMALS, _tilt_step_of
 from ragno.robot import kernels, kinematics, stability
 
 

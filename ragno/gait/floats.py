@@ -1,5 +1,6 @@
 """numpy's scalar operations the gait does every tick, in Python floats: the same bits,
-without numpy's overhead on a 0-d value (microseconds a call, tens of calls a tick)."""
+without numpy's overhead on a 0-d value (microseconds a call, tens of calls a tick); the
+legs of a (6,) mask as a list; the values that surely round to a given one."""
 
 from __future__ import annotations
 
@@ -68,3 +69,26 @@ def round_to(x: float, decimals: int) -> float:
     if n is None or not -_TIE < y - n < _TIE:
         return round(x, decimals)
     return math.copysign(n / scale, x)
+
+
+def mask_legs(mask: np.ndarray) -> list[int]:
+    """np.flatnonzero of a (6,) bool array, as a list (a third of its cost)."""
+    return [i for i, on in enumerate(mask.tolist()) if on]
+
+
+def mask_any(mask: np.ndarray) -> bool:
+    """mask.any() of a (6,) bool array (a third of its cost)."""
+    return True in mask.tolist()
+
+
+def rounding_cell(r: float, half: float) -> tuple[float, float]:
+    """The open interval of values that surely round to r on a grid of step 2 * half
+    (round half to even or correctly rounded decimals alike): a little less than half
+    a step either side, the side of its sign only for a zero (rounding keeps the sign),
+    empty for a value not finite."""
+    inner = half * (1.0 - 2e-4)
+    if not math.isfinite(r):
+        return math.inf, -math.inf
+    if r != 0.0:
+        return r - inner, r + inner
+    return (0.0, inner) if math.copysign(1.0, r) > 0 else (-inner, -0.0)
