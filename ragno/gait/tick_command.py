@@ -102,7 +102,7 @@ class CommandMixin:
     def _spec(self) -> CycleSpec:
         # rounded, so that the limiter's cache hits while the posture creeps; the last
         # spec is taken again while each of its figures stays inside the cell it was
-        # rounded in (`_cells`), which is most ticks
+        # rounded in (`floats.rounding_cell`), which is most ticks
         sched = self.sched
         _, b, c = self.terrain.plane.tolist()
         raw = (min(self.lift_heights()), self.ground_z(), b, c)

@@ -148,7 +148,7 @@ class PostureMixin:
         ]
         # the answer depends on these figures rounded (`max_lift`'s keys, `_servo_lift`'s
         # gz; its step is the lifts'): kept while each stays inside the cell it was
-        # rounded in (`_cell`), with the same settings
+        # rounded in (`floats.rounding_cell`), with the same settings
         figures = (*heights, gz)
         same = (self.s, self.limiter, *key[1:])
         kept = self._lifts_kept
