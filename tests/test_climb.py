@@ -573,3 +573,37 @@ def test_a_body_turned_more_than_the_plan_has_it_crosses_onto_the_top_on_the_gyr
             break
     assert any("no ground" in e for e in seq.events) != gyro, seq.events
     assert (fw[0, 2] > 0.08) == gyro  # on the top
+
+
+def test_a_foot_that_cannot_reach_its_known_ground_goes_back_once():
+    """A swing aimed at the lower ground comes to its reach without a contact (here the
+    ground really is 60 mm lower there: the body, in truth, higher than the plan has it):
+    it goes back where it lifted from, once, the plan to be made again; the next time it
+    stands where it got to, as before."""
+    from ragno.gait import stepplan as sp
+    from ragno.robot.geometry import ROBOT
+
+    r = ROBOT.foot_radius
+    seq = _standing_sequence(edge_x=0.40)
+    seq.pose = np.array([0.0, ROBOT.body_height, 0.0, 0.0])
+    seq.feet = sp.to_c(neutral_stance(), seq.pose)
+    seq.feet[:, 2] = r
+    start = seq.feet[1].copy()
+    events = []
+    for attempt in range(2):
+        tgt = start + np.array([0.04, 0.0, 0.0])
+        seq.queue = [sp.Swing(1, sp.swing_path(seq.feet[1], tgt, seq.edge))]
+        contacts = np.ones(6, bool)
+        for _ in range(3000):
+            feet_b, swinging, _ = seq.tick(0.02, contacts, None)
+            fc = sp.to_c(feet_b, seq.pose)
+            contacts = fc[:, 2] <= r + 1e-4
+            contacts[1] &= fc[1, 0] < start[0] + 0.01  # nothing within reach ahead
+            if seq.swing is None:
+                break
+        events += seq.events
+        seq.events = []
+        if attempt == 0:
+            assert any("out of reach" in e and "back where it lifted from" in e for e in events)
+            assert np.allclose(seq.feet[1], start, atol=1e-6) and not seq.queue
+    assert any("standing on it" in e for e in events), events

@@ -109,6 +109,7 @@ class ClimbSequence:
         self.s = 0.0  # m along the swing path
         self.seek = 0.0
         self.back = False  # the swing is going back where it lifted from (no top found)
+        self.unreached = np.zeros(6, bool)  # its known ground out of reach: gone back once
         self.move_from: np.ndarray | None = None
         self.move_to = self.pose.copy()
         self.move_u = 0.0
@@ -295,8 +296,29 @@ class ClimbSequence:
             return
         if self.seek > SEEK or not self._reachable():
             self.seek -= V_SEEK * dt  # the last point it reached, not past it
+            if self._unreached():
+                return
             self.events.append(f"{LEG_NAMES[i]}: no ground within reach; standing on it")
             self._landed(meas_b, contact=False)
+
+    def _unreached(self) -> bool:
+        """A swing aimed at known ground (the lower ground, a found top) came to its reach
+        without a contact: the body is not where the plan has it (higher, or pitched), not
+        the ground; the foot goes back where it lifted from (True), once until it lands
+        again, and the plan, re-anchored, is made again. Before, it stood on the air there
+        and the climb stuck (a real-time 0.08 m run, rf 236 mm on the top)."""
+        i = self.swing
+        _, known = climbanchor.known_ground(self.edge, self.path[-1][None, :2])
+        if self.back or not known[0] or self.unreached[i]:
+            return False
+        self.unreached[i] = True
+        self.events.append(
+            f"{LEG_NAMES[i]}: its ground out of reach {1000 * self.seek:.0f} mm below its aim:"
+            " back where it lifted from"
+        )
+        self.path = np.vstack([self._foot()[None], self.path[-2::-1]])
+        self.s, self.seek, self.back = 0.0, 0.0, True
+        return True
 
     def _stopped_ahead(self, meas_b) -> bool:
         """A front swing foot over the last tread held back on its way (True): the face of
@@ -399,6 +421,8 @@ class ClimbSequence:
             p = np.array([p[0], p[1], m[2]])  # the height the switch closed at
         self.feet[i] = p
         self.swing, self.path = None, None
+        if contact and not self.back:
+            self.unreached[i] = False
         if self.back:  # back on the ground it stood on: a plan for the edge as it is now
             self.back = False
             self.queue.clear()
