@@ -497,16 +497,18 @@ def _standing_sequence(edge_x: float = 0.19, height: float = 0.08):
 
 
 def test_the_plan_is_re_anchored_on_the_feet_on_known_ground_and_the_gyro():
-    """The robot's body 10 mm lower, pitched 1.5 degrees more and turned 6 degrees more
+    """The robot's body 6 mm lower, pitched 1.5 degrees more and turned 6 degrees more
     than the plan has it (servos exact: the pots read where the joints are): between
     actions the sequence takes the robot's pose from its feet on the lower ground and the
-    top and from the gyro, the feet re-expressed under it, the command unchanged then."""
+    top and from the gyro, the feet re-expressed under it, the command unchanged then. A
+    height error of 20 mm at once is the model's (a foot on a tread it is not on), not the
+    plan's drift: left alone."""
     from ragno.gait import climbanchor
     from ragno.gait import stepplan as sp
 
     seq = _standing_sequence()
     plan = seq.pose.copy()
-    true = plan + np.array([0.0, -0.010, math.radians(1.5), math.radians(6.0)])
+    true = plan + np.array([0.0, -0.006, math.radians(1.5), math.radians(6.0)])
     world = seq.feet.copy()  # where the feet are
     seq.feet = sp.to_c(sp.to_body(world, true), plan)  # where the plan has them
     seq.feet[:, 2] += 0.002  # and the landings read a little high
@@ -524,6 +526,11 @@ def test_the_plan_is_re_anchored_on_the_feet_on_known_ground_and_the_gyro():
     meas[4] = sp.to_body(world[4:5] - [0.0, 0.0, 0.03], true)[0]
     dz, dp = climbanchor.posture_error(true, world, meas, np.ones(6, bool), seq.edge)
     assert abs(dz) < 0.002 and abs(dp) < math.radians(0.3)
+    lower = true - np.array([0.0, 0.02, 0.0, 0.0])
+    assert (
+        climbanchor.posture_error(true, world, sp.to_body(world, lower), np.ones(6, bool), seq.edge)
+        is None
+    )
 
 
 def test_the_gyros_bias_is_the_median_of_its_still_readings():

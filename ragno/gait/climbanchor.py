@@ -36,7 +36,9 @@ from ragno.robot.geometry import ROBOT
 STILL_MIN = 100  # gyro readings with the body held still before their median is the bias
 HEIGHT_MIN = 0.0005  # m: a height error smaller than this is left (the readings' noise)
 YAW_MIN = np.radians(0.2)  # rad: a yaw error smaller than this is left
-HEIGHT_MAX = 0.03  # m: a larger height error is not the plan's drift (a foot on a corner)
+# a larger error at one re-anchoring is not the plan's drift (1-3 mm an action) but the
+# model's: a foot on a tread it is not on (an edge misplaced), on a corner; left alone
+HEIGHT_MAX, PITCH_ERR_MAX = 0.01, np.radians(3.0)
 PITCH_MIN = np.radians(0.2)  # rad: a pitch error smaller than this is left
 PITCH_SPAN = 0.12  # m along x the feet on known ground span to tell the body's pitch
 OUTLIER = 0.008  # m: a foot this far off the others' line is not on its tread as modelled
@@ -101,7 +103,7 @@ def posture_error(pose, feet_c, meas_b, standing, edge: Edge) -> tuple[float, fl
         if not (off & use).any() or (use & ~off).sum() < 1:
             break
         use = use & ~off
-    if abs(dz) > HEIGHT_MAX:
+    if abs(dz) > HEIGHT_MAX or abs(np.arctan(slope)) > PITCH_ERR_MAX:
         return None
     # a foot dx ahead of the body goes up by dx * pitch when the body pitches nose up
     return float(dz), float(np.arctan(slope))
