@@ -9,6 +9,7 @@ import pytest
 
 from ragno.gait import GaitEngine, GaitSettings
 from ragno.gait.descent import (
+    BEAR_DEPTH,
     DROP_TOL,
     DROP_WALKABLE,
     UNDER_CLEAR,
@@ -114,11 +115,12 @@ def _walking_wave() -> GaitEngine:
     return eng
 
 
-@pytest.mark.parametrize("felt", [0.0, 0.002, 0.03])
+@pytest.mark.parametrize("felt", [0.006, 0.03])
 def test_a_foot_still_feeling_for_its_ground_bears_nothing_so_its_neighbour_keeps_down(felt):
     # lf came down where its ground was expected, found none and has felt `felt` lower: a
     # foot in the air holds nothing up. rf lifting would leave the body on the middle and
     # rear feet, its centre of mass ahead of the middle ones: it waits for lf's contact.
+    assert felt > BEAR_DEPTH
     eng = _walking_wave()
     rf = LEG_NAMES.index("rf")
     eng.terrain.landed(LF, eng.terrain.dz[LF], early=False, contact=False)
@@ -134,6 +136,19 @@ def test_a_foot_still_feeling_for_its_ground_bears_nothing_so_its_neighbour_keep
     assert eng._bearing()[LF]
     eng._liftoffs(20.02, False, np.zeros(6, bool), com_l, rot_lb, False)
     assert eng.sched.swing[rf]
+
+
+@pytest.mark.parametrize("felt", [0.0, 0.002])
+def test_a_touchdown_read_before_its_contact_still_bears(felt):
+    # on flat ground a foot is often down a tick or a few before its switch closes: it
+    # stands on its ground, so the walk does not wait for the switch (a walk backwards
+    # lost a third of its distance so)
+    assert felt <= BEAR_DEPTH
+    eng = _walking_wave()
+    eng.terrain.landed(LF, eng.terrain.dz[LF], early=False, contact=False)
+    eng.terrain.dz[LF] -= felt
+    eng.feet[LF, 2] -= felt
+    assert eng.terrain.searching[LF] and eng._bearing()[LF]
 
 
 def _engine_with_drop(xy) -> GaitEngine:

@@ -29,6 +29,11 @@ from ragno.gait.trajectory import carry
 from ragno.robot import kinematics, reach
 from ragno.robot.geometry import LEG_NAMES, ROBOT
 
+# m a foot has felt below its expected ground before it bears nothing: on flat ground a
+# touchdown is often read a few ticks before its contact (a foot that has gone deeper is
+# in the air: over a step down, say)
+BEAR_DEPTH = 0.005
+
 DEEPER = 0.01  # m below the foot a leg at its reach asks the posture for
 STEP = 0.003  # m: a leg that reaches this much lower can go on down as it stands
 UNDER_CLEAR = 0.008  # m the body's underside is kept above the ground of its stance feet
@@ -137,7 +142,10 @@ class DescentMixin:
         ground (down where it was expected, no contact yet: in the air over a step down,
         say), nor one that found none. A leg lifts only if the others hold the body."""
         ter = self.terrain
-        return ~ter.searching & ~ter.exhausted & ~ter.void
+        deep = ter.searching.copy()
+        for i in np.flatnonzero(deep) if np.count_nonzero(deep) else ():
+            deep[i] = ter.depth(i) > BEAR_DEPTH
+        return ~deep & ~ter.exhausted & ~ter.void
 
     def _below_highest(self, i: int) -> float:
         """m foot i stands below the highest foot on the ground (level frame)."""
