@@ -27,6 +27,7 @@ class SwingMixin:
         sched, events = self.sched, []
         if self.over:
             return events  # one leg over an edge at a time, the others on the ground
+        bearing = self._bearing()  # the feet do not change while the due legs are looked at
         for i in sched.due_liftoffs():
             if still and home[i]:
                 sched.skip(i, t)
@@ -45,7 +46,7 @@ class SwingMixin:
                 rot_lb,
                 self.s.lift_margin,
                 resting,
-                self._bearing(),
+                bearing,
             )
             if scale is None:
                 continue
@@ -79,6 +80,7 @@ class SwingMixin:
             return ["feet re-placed: walking from here"]
         dur = sched.swing_time
         pick = None
+        bearing = self._bearing()
         for i in self.to_place:
             scale = guard.lift_scale(
                 i,
@@ -91,7 +93,7 @@ class SwingMixin:
                 rot_lb,
                 self.s.lift_margin,
                 resting,
-                self._bearing(),
+                bearing,
             )
             if scale is not None:
                 pick = i
